@@ -1,0 +1,229 @@
+//! The command line: clap derive definitions (doc comments are the help text) and their parse
+//! tests. Values are parsed into typed options here; `cmd/*` turns them into library calls.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+/// Tune multirotor attitude controllers from flight logs with closed-loop VRFT.
+///
+/// Exit codes: 0 success, 1 error (bad input, failed fit), 2 usage error.
+#[derive(Debug, Parser)]
+#[command(name = "vrft", version, about, long_about = None, propagate_version = true)]
+pub struct Cli {
+    /// Print no warnings or progress on stderr (errors are still printed).
+    #[arg(long, short, global = true)]
+    pub quiet: bool,
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Tune the cascade (outer P on angle, inner PID on rate) from an identification flight.
+    Tune(TuneArgs),
+    /// Score doublet flights with the paper's costs J_M and J_r.
+    Eval(EvalArgs),
+    /// Show what a log holds: format, time span, streams and rates, parameters.
+    Inspect(InspectArgs),
+}
+
+/// Output formats of results.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
+pub enum OutputFormat {
+    /// A readable table.
+    #[default]
+    Table,
+    /// JSON (the stable machine interface, docs/report-schema.md).
+    Json,
+    /// TOML.
+    Toml,
+    /// CSV, one row per gain entry (or per axis for eval).
+    Csv,
+    /// Markdown tables.
+    Markdown,
+}
+
+/// Where a result goes.
+#[derive(Debug, Args)]
+pub struct OutputArgs {
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = OutputFormat::Table)]
+    pub format: OutputFormat,
+    /// Write the result to FILE instead of stdout (`-` for stdout). Never overwrites without --force.
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Overwrite FILE if it exists (the file is replaced atomically).
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// The instrument of the extended IV (METHOD §6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum InstrumentArg {
+    /// The logged excitation (consistent on closed-loop data).
+    Excitation,
+    /// The plant input, the paper's literal choice (biased on closed-loop data).
+    Input,
+    /// Ordinary least squares (biased under noise; for comparison).
+    None,
+}
+
+/// The weight of the IV criterion (METHOD §6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum WeightArg {
+    /// W = I.
+    Identity,
+    /// Two steps, W = residual covariance of the first.
+    Residual,
+}
+
+/// The filters' state before each window (METHOD §4).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum InitialArg {
+    /// Every signal constant at its first in-window value.
+    Steady,
+    /// Every signal 0.
+    Zero,
+}
+
+/// The inner PID's derivative form (METHOD §3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ControllerArg {
+    /// Derivative on the measured rate (PX4, the paper).
+    Px4,
+    /// Derivative on the rate error (ArduPilot).
+    Ardupilot,
+}
+
+/// Arguments of `vrft tune`.
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    /// The identification flight: canonical CSV (or a log format vrft reads).
+    pub file: PathBuf,
+    /// Tune full 2x2 gain matrices with the roll/pitch cross terms (the default).
+    #[arg(long, conflicts_with = "siso")]
+    pub mimo: bool,
+    /// Tune each axis on its own (diagonal gains).
+    #[arg(long)]
+    pub siso: bool,
+    /// Inner (rate) reference model: natural frequency rad/s, damping, extra delay in samples.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "20,0.4")]
+    pub inner: String,
+    /// Outer (angle) reference model: natural frequency rad/s, damping, extra delay in samples.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,0.7")]
+    pub outer: String,
+    /// Custom discrete inner reference model: coefficients of z^0, z^-1, … as `NUM/DEN`,
+    /// e.g. `0,0.003131,0.003065/1,-1.932,0.938` (overrides --inner; DC gain must be 1).
+    #[arg(long, value_name = "NUM/DEN")]
+    pub inner_tf: Option<String>,
+    /// Custom discrete outer reference model, as --inner-tf (overrides --outer).
+    #[arg(long, value_name = "NUM/DEN")]
+    pub outer_tf: Option<String>,
+    /// Signal the instrument is built from.
+    #[arg(long, value_enum, default_value_t = InstrumentArg::Excitation)]
+    pub instrument: InstrumentArg,
+    /// Half-length l of the instrument window (samples).
+    #[arg(long, default_value_t = 10)]
+    pub lag: usize,
+    /// Samples left out at the start of each window.
+    #[arg(long, default_value_t = 50)]
+    pub discard: usize,
+    /// Weight of the IV criterion.
+    #[arg(long, value_enum, default_value_t = WeightArg::Identity)]
+    pub weight: WeightArg,
+    /// Signals before each window: constant at the first value, or zero.
+    #[arg(long, value_enum, default_value_t = InitialArg::Steady)]
+    pub initial: InitialArg,
+    /// Derivative form of the inner PID.
+    #[arg(long, value_enum, default_value_t = ControllerArg::Px4)]
+    pub controller: ControllerArg,
+    /// Use this span instead of the detected windows: `[roll:|pitch:]START:END` in seconds of the
+    /// log's clock; repeatable. A span without an axis serves both axes.
+    #[arg(long = "window", value_name = "[AXIS:]START:END")]
+    pub windows: Vec<String>,
+    /// Output options.
+    #[command(flatten)]
+    pub out: OutputArgs,
+}
+
+/// Arguments of `vrft eval`.
+#[derive(Debug, Args)]
+pub struct EvalArgs {
+    /// The doublet flight: canonical CSV (or a log format vrft reads).
+    pub file: PathBuf,
+    /// Outer reference model M_o the response is scored against.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,0.7")]
+    pub outer: String,
+    /// Custom discrete outer reference model `NUM/DEN` (overrides --outer).
+    #[arg(long, value_name = "NUM/DEN")]
+    pub outer_tf: Option<String>,
+    /// Seconds added after each doublet segment.
+    #[arg(long, default_value_t = 0.0, value_name = "S")]
+    pub tail: f64,
+    /// Output options.
+    #[command(flatten)]
+    pub out: OutputArgs,
+}
+
+/// Arguments of `vrft inspect`.
+#[derive(Debug, Args)]
+pub struct InspectArgs {
+    /// The log to look at.
+    pub file: PathBuf,
+    /// MAVLink system id of the vehicle (when a tlog holds several).
+    #[arg(long)]
+    pub sysid: Option<u8>,
+    /// Output format: table or json.
+    #[arg(long, value_enum, default_value_t = OutputFormat::Table)]
+    pub format: OutputFormat,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(args: &[&str]) -> Result<Cli, clap::Error> {
+        Cli::try_parse_from(std::iter::once("vrft").chain(args.iter().copied()))
+    }
+
+    #[test]
+    fn tune_defaults_are_methods() {
+        let Command::Tune(t) = parse(&["tune", "f.csv"]).unwrap().command else {
+            panic!("not tune")
+        };
+        assert_eq!(t.lag, 10);
+        assert_eq!(t.discard, 50);
+        assert_eq!(t.instrument, InstrumentArg::Excitation);
+        assert_eq!(t.weight, WeightArg::Identity);
+        assert_eq!(t.initial, InitialArg::Steady);
+        assert_eq!(t.inner, "20,0.4");
+        assert_eq!(t.outer, "10,0.7");
+        assert!(!t.siso);
+    }
+
+    #[test]
+    fn mimo_and_siso_conflict() {
+        assert!(parse(&["tune", "f.csv", "--mimo", "--siso"]).is_err());
+        assert!(parse(&["tune", "f.csv", "--siso"]).is_ok());
+    }
+
+    #[test]
+    fn windows_repeat() {
+        let Command::Tune(t) = parse(&["tune", "f", "--window", "1:2", "--window", "roll:3:4"])
+            .unwrap()
+            .command
+        else {
+            panic!()
+        };
+        assert_eq!(t.windows, vec!["1:2", "roll:3:4"]);
+    }
+
+    #[test]
+    fn unknown_instrument_is_a_usage_error() {
+        let e = parse(&["tune", "f", "--instrument", "magic"]).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+    }
+}

@@ -1,0 +1,272 @@
+//! Flight-log readers: format detection by magic bytes and extension, the common result of every
+//! reader ([`LogData`]), and the typed [`LogError`]. Nothing here knows about VRFT: a reader maps
+//! its autopilot's messages to the canonical channels of `crate::signals` and stops there.
+//!
+//! One file per format: `tlog` (MAVLink telemetry), `ulog` (PX4), `dataflash` (ArduPilot .bin),
+//! `mcap` (ROS 2 / JSON / MAVLink channels); `px4` and `mavlink_map` hold the autopilot mappings
+//! shared by several formats.
+
+pub mod dataflash;
+pub mod mavlink_map;
+pub mod mcap;
+pub mod px4;
+pub mod tlog;
+pub mod ulog;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::signals::{Axis, RawSignals};
+use crate::units::Seconds;
+
+/// The file formats vrft reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// The canonical CSV of METHOD §1.
+    Csv,
+    /// MAVLink telemetry log (8-byte big-endian µs timestamp before each frame).
+    Tlog,
+    /// PX4 ULog.
+    Ulog,
+    /// ArduPilot DataFlash (.bin).
+    Dataflash,
+    /// MCAP container.
+    Mcap,
+}
+
+impl Format {
+    /// Lower-case name, as `--format` takes it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::Tlog => "tlog",
+            Format::Ulog => "ulog",
+            Format::Dataflash => "dataflash",
+            Format::Mcap => "mcap",
+        }
+    }
+}
+
+/// Which autopilot wrote the log.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Autopilot {
+    /// ArduPilot (Copter).
+    Ardupilot,
+    /// PX4.
+    Px4,
+    /// Not known from the log.
+    #[default]
+    Unknown,
+}
+
+/// One message type, topic or channel found in a log, for `inspect`.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct StreamInfo {
+    /// Message name, topic (`topic` or `topic#k` for instance k) or channel topic.
+    pub name: String,
+    /// Messages read with a valid framing/CRC.
+    pub count: u64,
+    /// First timestamp, vehicle clock, seconds.
+    pub first_s: Option<Seconds>,
+    /// Last timestamp, vehicle clock, seconds.
+    pub last_s: Option<Seconds>,
+    /// Schema or type name, where the format has one.
+    pub schema: Option<String>,
+    /// Field names, where known.
+    pub fields: Vec<String>,
+}
+
+impl StreamInfo {
+    /// Mean rate in Hz over the stream's span (None when it has fewer than 2 messages).
+    pub fn rate_hz(&self) -> Option<f64> {
+        match (self.first_s, self.last_s) {
+            (Some(a), Some(b)) if b > a && self.count >= 2 => Some((self.count - 1) as f64 / (b - a)),
+            _ => None,
+        }
+    }
+}
+
+/// A span the log itself marks as an excitation (ArduPilot SystemID, PX4 autotune).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Marker {
+    /// Axis the excitation was on; None when the log does not say.
+    pub axis: Option<Axis>,
+    /// Start, vehicle clock, seconds.
+    pub start_s: Seconds,
+    /// End, vehicle clock, seconds.
+    pub end_s: Seconds,
+    /// What in the log gave the span (e.g. `SIDS/MODE 25`).
+    pub source: String,
+}
+
+/// What a reader returns: the canonical channels it found plus what `inspect` shows.
+#[derive(Clone, Debug, Default)]
+pub struct LogData {
+    /// Autopilot that wrote the log.
+    pub autopilot: Autopilot,
+    /// Every message type / topic with its count and span.
+    pub streams: Vec<StreamInfo>,
+    /// Canonical channels, irregularly sampled.
+    pub raw: RawSignals,
+    /// Excitation spans marked by the log.
+    pub markers: Vec<Marker>,
+    /// Autopilot parameters found in the log (name → value).
+    pub params: BTreeMap<String, f64>,
+    /// Things a user should know (truncation, bad CRCs, slow streams...).
+    pub warnings: Vec<String>,
+}
+
+/// Options a reader may honour.
+#[derive(Clone, Debug, Default)]
+pub struct ReadOptions {
+    /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels).
+    pub sysid: Option<u8>,
+    /// Multi-instance topic instance to use (ULog).
+    pub instance: Option<u8>,
+}
+
+/// Why a log could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum LogError {
+    /// The file could not be opened or read.
+    #[error("cannot read `{path}`: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// The bytes are not what the format says, at a known offset.
+    #[error("`{path}` is not a valid {format} file at byte {offset}: {message}")]
+    Corrupt {
+        /// File.
+        path: PathBuf,
+        /// Format name.
+        format: &'static str,
+        /// Byte offset of the problem.
+        offset: u64,
+        /// What is wrong and, where possible, what to do.
+        message: String,
+    },
+    /// The format is recognised but this reader cannot handle it (yet).
+    #[error("`{path}`: {message}")]
+    Unsupported {
+        /// File.
+        path: PathBuf,
+        /// What is missing and what to do.
+        message: String,
+    },
+}
+
+/// Detects a file's format from its first bytes, falling back to the extension.
+pub fn detect(path: &Path, head: &[u8]) -> Option<Format> {
+    if head.starts_with(b"\x89MCAP") {
+        return Some(Format::Mcap);
+    }
+    if head.starts_with(b"ULog\x01\x12\x35") {
+        return Some(Format::Ulog);
+    }
+    if head.len() >= 3 && head[0] == 0xA3 && head[1] == 0x95 && head[2] == 0x80 {
+        return Some(Format::Dataflash);
+    }
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(|e| e.to_ascii_lowercase());
+    match ext.as_deref() {
+        Some("csv") => Some(Format::Csv),
+        Some("tlog") | Some("mavlink") => Some(Format::Tlog),
+        Some("ulg") => Some(Format::Ulog),
+        Some("bin") => Some(Format::Dataflash),
+        Some("mcap") => Some(Format::Mcap),
+        _ => {
+            if head.len() > 8 && (head[8] == 0xFE || head[8] == 0xFD) {
+                Some(Format::Tlog)
+            } else if head.starts_with(b"time_s") {
+                Some(Format::Csv)
+            } else {
+                None
+            }
+        }
+    }
+}
+
+/// Reads the first bytes of a file for [`detect`].
+///
+/// # Errors
+/// [`LogError::Io`] when the file cannot be opened or read.
+pub fn read_head(path: &Path) -> Result<Vec<u8>, LogError> {
+    use std::io::Read;
+    let mut f = std::fs::File::open(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let mut head = vec![0u8; 64];
+    let mut got = 0;
+    loop {
+        let n = f.read(&mut head[got..]).map_err(|source| LogError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
+        if n == 0 {
+            break;
+        }
+        got += n;
+        if got == head.len() {
+            break;
+        }
+    }
+    head.truncate(got);
+    Ok(head)
+}
+
+/// Reads a binary flight log of a known format.
+///
+/// # Errors
+/// Whatever the format's reader returns; [`LogError::Unsupported`] for CSV (read it with
+/// `crate::signals::csv`).
+pub fn read(path: &Path, format: Format, opts: &ReadOptions) -> Result<LogData, LogError> {
+    match format {
+        Format::Tlog => tlog::read(path, opts),
+        Format::Ulog => ulog::read(path, opts),
+        Format::Dataflash => dataflash::read(path, opts),
+        Format::Mcap => mcap::read(path, opts),
+        Format::Csv => Err(LogError::Unsupported {
+            path: path.to_path_buf(),
+            message: "the canonical CSV is read by signals::csv, not as a log".into(),
+        }),
+    }
+}
+
+/// The error a reader returns before it is written.
+pub(crate) fn not_yet(path: &Path, format: &str) -> LogError {
+    LogError::Unsupported {
+        path: path.to_path_buf(),
+        message: format!(
+            "reading {format} logs is not implemented in this build; convert the flight to the canonical CSV (docs/formats.md)"
+        ),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn magic_bytes_win_over_extension() {
+        assert_eq!(detect(Path::new("x.csv"), b"\x89MCAP0\r\n"), Some(Format::Mcap));
+        assert_eq!(
+            detect(Path::new("x.bin"), b"ULog\x01\x12\x35\x01"),
+            Some(Format::Ulog)
+        );
+        assert_eq!(
+            detect(Path::new("x"), &[0xA3, 0x95, 0x80, 0x80]),
+            Some(Format::Dataflash)
+        );
+        assert_eq!(detect(Path::new("a.tlog"), b""), Some(Format::Tlog));
+        assert_eq!(detect(Path::new("a.CSV"), b"time_s,"), Some(Format::Csv));
+        assert_eq!(detect(Path::new("a.txt"), b"hello"), None);
+    }
+}

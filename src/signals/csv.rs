@@ -1,0 +1,420 @@
+//! The canonical CSV of METHOD §1, read and written.
+//!
+//! Reading is strict where a mistake would silently change the tuning (a missing or duplicated
+//! column, text or NaN in a number field, time that goes backwards) and lenient where it cannot
+//! (extra columns are ignored with a warning). A grid with small jitter is resampled with a
+//! warning; one too irregular to trust is refused.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use super::resample::{snap_ts, to_grid};
+use super::{Channel, RawSignals, Signals};
+
+/// Why a canonical CSV could not be read. Every variant names the file; those about a value name
+/// the line (1-based, the header is line 1) and the column.
+#[derive(Debug, thiserror::Error)]
+pub enum CsvError {
+    /// Open/read failure.
+    #[error("cannot read `{path}`: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// Cause.
+        source: std::io::Error,
+    },
+    /// No header, or a header and no rows.
+    #[error("`{path}` is empty{detail}: a canonical CSV needs the header `time_s,roll,…,pitch_exc` and at least 2 rows")]
+    Empty {
+        /// File.
+        path: PathBuf,
+        /// ": no header" or ": header only".
+        detail: &'static str,
+    },
+    /// A required column is absent.
+    #[error("`{path}` line 1: column `{column}` is missing; the header must hold all of {expected}")]
+    MissingColumn {
+        /// File.
+        path: PathBuf,
+        /// Missing column.
+        column: &'static str,
+        /// The full expected header.
+        expected: String,
+    },
+    /// A column name appears twice.
+    #[error("`{path}` line 1: column `{column}` appears twice (columns {first} and {second}); keep one")]
+    DuplicateColumn {
+        /// File.
+        path: PathBuf,
+        /// Name.
+        column: String,
+        /// 1-based position of the first.
+        first: usize,
+        /// 1-based position of the second.
+        second: usize,
+    },
+    /// A row is shorter than the header.
+    #[error("`{path}` line {line}: the row has {found} fields, the header {expected}")]
+    ShortRow {
+        /// File.
+        path: PathBuf,
+        /// Line.
+        line: u64,
+        /// Fields found.
+        found: usize,
+        /// Fields in the header.
+        expected: usize,
+    },
+    /// A field is not a number.
+    #[error("`{path}` line {line}, column `{column}` ({col_no}): `{text}` is not a number")]
+    BadNumber {
+        /// File.
+        path: PathBuf,
+        /// Line.
+        line: u64,
+        /// Column name.
+        column: &'static str,
+        /// 1-based column number.
+        col_no: usize,
+        /// The text found.
+        text: String,
+    },
+    /// A field is NaN or infinite.
+    #[error("`{path}` line {line}, column `{column}` ({col_no}): `{text}` is not a finite number; fill or cut the gap before tuning")]
+    NotFinite {
+        /// File.
+        path: PathBuf,
+        /// Line.
+        line: u64,
+        /// Column name.
+        column: &'static str,
+        /// 1-based column number.
+        col_no: usize,
+        /// The text found.
+        text: String,
+    },
+    /// time_s does not increase.
+    #[error("`{path}` line {line}, column `time_s`: time goes from {prev} s to {t} s; rows must be in increasing time order (sort the file, or remove the repeated rows)")]
+    TimeNotIncreasing {
+        /// File.
+        path: PathBuf,
+        /// Line.
+        line: u64,
+        /// Previous time.
+        prev: f64,
+        /// This time.
+        t: f64,
+    },
+    /// The grid is too irregular to resample.
+    #[error("`{path}` line {line}, column `time_s`: an interval of {dt} s against a median of {ts} s; the grid is too irregular to resample (gaps over 2.5 samples); cut the file at the gap and tune each part with --window")]
+    Irregular {
+        /// File.
+        path: PathBuf,
+        /// Line of the worst interval's second row.
+        line: u64,
+        /// The interval.
+        dt: f64,
+        /// The median interval.
+        ts: f64,
+    },
+    /// A malformed CSV record (quoting, encoding).
+    #[error("`{path}` line {line}: {message}")]
+    Malformed {
+        /// File.
+        path: PathBuf,
+        /// Line.
+        line: u64,
+        /// The parser's message.
+        message: String,
+    },
+}
+
+/// A canonical CSV read into a uniform record.
+#[derive(Debug)]
+pub struct CsvRecord {
+    /// The record.
+    pub signals: Signals,
+    /// Warnings (extra columns ignored, resampling done).
+    pub warnings: Vec<String>,
+}
+
+/// The canonical header line.
+pub fn header() -> String {
+    std::iter::once("time_s")
+        .chain(Channel::ALL.iter().map(|c| c.name()))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// Reads a canonical CSV file.
+///
+/// # Errors
+/// A [`CsvError`] naming the file, line and column of the first problem.
+pub fn read_path(path: &Path) -> Result<CsvRecord, CsvError> {
+    let file = std::fs::File::open(path).map_err(|source| CsvError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    read(std::io::BufReader::new(file), path)
+}
+
+/// Reads a canonical CSV from any reader; `path` is used in messages only.
+///
+/// # Errors
+/// See [`read_path`].
+pub fn read<R: std::io::Read>(input: R, path: &Path) -> Result<CsvRecord, CsvError> {
+    let p = || path.to_path_buf();
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(input);
+    let mut records = rdr.records();
+    let malformed = |e: csv::Error| match e.kind() {
+        csv::ErrorKind::Io(_) => CsvError::Io {
+            path: path.to_path_buf(),
+            source: std::io::Error::other(e.to_string()),
+        },
+        _ => CsvError::Malformed {
+            path: path.to_path_buf(),
+            line: e.position().map_or(0, |p| p.line()),
+            message: e.to_string(),
+        },
+    };
+    let head = match records.next() {
+        None => return Err(CsvError::Empty { path: p(), detail: ": no header" }),
+        Some(r) => r.map_err(malformed)?,
+    };
+    let mut warnings = Vec::new();
+    // column index in the file for time and each channel
+    let mut pos: [Option<usize>; 13] = [None; 13];
+    let mut ignored = Vec::new();
+    for (i, name) in head.iter().enumerate() {
+        let name = name.trim_start_matches('\u{feff}');
+        let slot = if name == "time_s" {
+            Some(0)
+        } else {
+            Channel::from_name(name).map(|c| c.index() + 1)
+        };
+        match slot {
+            Some(s) => {
+                if let Some(first) = pos[s] {
+                    return Err(CsvError::DuplicateColumn {
+                        path: p(),
+                        column: name.to_string(),
+                        first: first + 1,
+                        second: i + 1,
+                    });
+                }
+                pos[s] = Some(i);
+            }
+            None => {
+                if head.iter().filter(|h| *h == name).count() > 1 {
+                    let first = head.iter().position(|h| h == name).unwrap_or(0);
+                    if first != i {
+                        return Err(CsvError::DuplicateColumn {
+                            path: p(),
+                            column: name.to_string(),
+                            first: first + 1,
+                            second: i + 1,
+                        });
+                    }
+                }
+                ignored.push(name.to_string())
+            }
+        }
+    }
+    for (s, c) in pos.iter().enumerate() {
+        if c.is_none() {
+            let column = if s == 0 { "time_s" } else { Channel::ALL[s - 1].name() };
+            return Err(CsvError::MissingColumn {
+                path: p(),
+                column,
+                expected: header(),
+            });
+        }
+    }
+    if !ignored.is_empty() {
+        warnings.push(format!(
+            "`{}`: columns not in the canonical set are ignored: {}",
+            path.display(),
+            ignored.join(", ")
+        ));
+    }
+    let pos: Vec<usize> = pos.iter().map(|c| c.unwrap_or(0)).collect();
+    let names: Vec<&'static str> = std::iter::once("time_s")
+        .chain(Channel::ALL.iter().map(|c| c.name()))
+        .collect();
+    let mut time_s: Vec<f64> = Vec::new();
+    let mut lines: Vec<u64> = Vec::new();
+    let mut data: [Vec<f64>; 12] = Default::default();
+    for rec in records {
+        let rec = rec.map_err(malformed)?;
+        let line = rec.position().map_or(0, |p| p.line());
+        if rec.len() == 1 && rec.get(0) == Some("") {
+            continue; // blank line
+        }
+        if rec.len() < head.len() {
+            return Err(CsvError::ShortRow {
+                path: p(),
+                line,
+                found: rec.len(),
+                expected: head.len(),
+            });
+        }
+        for (s, &col) in pos.iter().enumerate() {
+            let text = rec.get(col).unwrap_or("");
+            let v: f64 = text.parse().map_err(|_| CsvError::BadNumber {
+                path: p(),
+                line,
+                column: names[s],
+                col_no: col + 1,
+                text: text.to_string(),
+            })?;
+            if !v.is_finite() {
+                return Err(CsvError::NotFinite {
+                    path: p(),
+                    line,
+                    column: names[s],
+                    col_no: col + 1,
+                    text: text.to_string(),
+                });
+            }
+            if s == 0 {
+                if let Some(&prev) = time_s.last() {
+                    if v <= prev {
+                        return Err(CsvError::TimeNotIncreasing {
+                            path: p(),
+                            line,
+                            prev,
+                            t: v,
+                        });
+                    }
+                }
+                time_s.push(v);
+                lines.push(line);
+            } else {
+                data[s - 1].push(v);
+            }
+        }
+    }
+    if time_s.len() < 2 {
+        return Err(CsvError::Empty {
+            path: p(),
+            detail: if time_s.is_empty() { ": header only" } else { ": one row only" },
+        });
+    }
+    let mut dts: Vec<f64> = time_s.windows(2).map(|w| w[1] - w[0]).collect();
+    let (worst_i, worst_dt) = dts
+        .iter()
+        .copied()
+        .enumerate()
+        .fold((0, 0.0), |(bi, bd), (i, d)| if d > bd { (i, d) } else { (bi, bd) });
+    let min_dt = dts.iter().copied().fold(f64::INFINITY, f64::min);
+    dts.sort_by(f64::total_cmp);
+    let ts = snap_ts(dts[dts.len() / 2]);
+    let jitter = (worst_dt - ts).abs().max((min_dt - ts).abs()) / ts;
+    if jitter <= 0.01 {
+        return Ok(CsvRecord {
+            signals: Signals { ts, time_s, data },
+            warnings,
+        });
+    }
+    if worst_dt > 2.5 * ts {
+        return Err(CsvError::Irregular {
+            path: p(),
+            line: lines[worst_i + 1],
+            dt: worst_dt,
+            ts,
+        });
+    }
+    warnings.push(format!(
+        "`{}`: the time grid is not uniform (intervals {:.6}..{:.6} s, median {} s); resampled onto a {} s grid (linear for measurements, hold for commands and set-points)",
+        path.display(),
+        min_dt,
+        worst_dt,
+        ts,
+        ts
+    ));
+    let mut raw = RawSignals::default();
+    for c in Channel::ALL {
+        let s = raw.series_mut(c);
+        s.t = time_s.clone();
+        s.y = std::mem::take(&mut data[c.index()]);
+    }
+    let g = to_grid(&raw, Some(ts)).map_err(|e| CsvError::Malformed {
+        path: p(),
+        line: 0,
+        message: e.to_string(),
+    })?;
+    warnings.extend(g.warnings);
+    Ok(CsvRecord {
+        signals: g.signals,
+        warnings,
+    })
+}
+
+/// Writes a record as canonical CSV, every value at full (round-trip) precision.
+///
+/// # Errors
+/// The writer's I/O error.
+pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
+    let mut out = std::io::BufWriter::new(out);
+    writeln!(out, "{}", header())?;
+    for k in 0..s.len() {
+        write!(out, "{}", s.time_s[k])?;
+        for c in Channel::ALL {
+            write!(out, ",{}", s.get(c)[k])?;
+        }
+        writeln!(out)?;
+    }
+    out.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(n: usize) -> Signals {
+        let mut s = Signals::zeros(n, 0.004, 100.0);
+        for c in Channel::ALL {
+            for (k, v) in s.get_mut(c).iter_mut().enumerate() {
+                *v = ((k * (c.index() + 1)) as f64 * 0.013).sin() / 3.0;
+            }
+        }
+        s
+    }
+
+    #[test]
+    fn write_then_read_is_exact() {
+        let s = sample(50);
+        let mut buf = Vec::new();
+        write(&s, &mut buf).unwrap();
+        let r = read(&buf[..], Path::new("mem.csv")).unwrap();
+        assert_eq!(r.signals.data, s.data);
+        assert_eq!(r.signals.time_s, s.time_s);
+        assert_eq!(r.signals.ts, 0.004);
+        assert!(r.warnings.is_empty());
+    }
+
+    #[test]
+    fn columns_in_any_order_and_extra_ones() {
+        let s = sample(5);
+        let mut buf = Vec::new();
+        write(&s, &mut buf).unwrap();
+        let text = String::from_utf8(buf).unwrap();
+        // move time_s to the end and add an extra column
+        let moved: String = text
+            .lines()
+            .map(|l| {
+                let (a, b) = l.split_once(',').unwrap();
+                format!("{b},{a},x\n")
+            })
+            .collect();
+        let moved = moved.replacen(",x\n", ",extra\n", 1);
+        let r = read(moved.as_bytes(), Path::new("m.csv")).unwrap();
+        assert_eq!(r.signals.data, s.data);
+        assert_eq!(r.warnings.len(), 1);
+    }
+}
