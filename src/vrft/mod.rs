@@ -2,25 +2,13 @@
 //! regressions with the extended instrumental variable, the column-scaled least-squares solve,
 //! and the doublet costs.
 
+pub mod cascade;
 pub mod controller;
+pub mod eval;
+pub mod reference;
+pub mod solver;
 
+pub use cascade::{tune, Initial, Instrument, Mode, ReferenceSpec, TuneError, TuneOptions, TuneResult, TunedGains};
 pub use controller::{CascadeController, ControllerClass, Gains};
-
-/// Options of a tuning run (all METHOD defaults).
-#[derive(Clone, Debug, Default)]
-pub struct TuneOptions {}
-
-/// A tuning result.
-#[derive(Clone, Debug)]
-pub struct TuneResult {
-    /// Tuned gains.
-    pub gains: Gains,
-}
-
-/// Tunes the cascade.
-///
-/// # Errors
-/// Not yet.
-pub fn tune(_s: &crate::signals::Signals, _o: &TuneOptions) -> anyhow::Result<TuneResult> {
-    anyhow::bail!("not yet")
-}
+pub use reference::ReferenceModel;
+pub use solver::Weight;

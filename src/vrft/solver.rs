@@ -1,0 +1,567 @@
+//! The estimator of METHOD §6: the extended instrumental variable
+//! `theta = (R^T W^-1 R)^-1 R^T W^-1 r`, `R = (1/N) Σ ζ(t) ⊗ φ(t)^T`, `r = (1/N) Σ ζ(t) ⊗ y(t)`,
+//! solved as a column-scaled least-squares problem by QR (never by normal equations), and
+//! ordinary least squares (a tall-skinny QR over the stacked regressors) for `--instrument none`.
+//!
+//! Every loop of the cascade is a linear model `y(t) = Θ ψ(t)`, `Θ` m × p, with
+//! `φ(t)^T = ψ(t)^T ⊗ I_m` and `θ = vec Θ`; m = 2 for MIMO, 1 for SISO. With that structure
+//! `ζ ⊗ φ^T = (ζ ψ^T) ⊗ I_m`, so only the q × p cross-moments `Σ ζ ψ^T` and the m × q moments
+//! `Σ y ζ^T` are accumulated, blockwise for cache locality.
+
+use nalgebra::DMatrix;
+
+/// The weight W of the IV criterion (METHOD §6).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Weight {
+    /// W = I.
+    Identity,
+    /// A second step with W = (1/N) Σ g g^T, g = ζ ⊗ (y − Θ̂₁ ψ).
+    Residual,
+}
+
+/// One window's regression data. All channels are indexed by the window's local sample index.
+#[derive(Clone, Debug, Default)]
+pub struct Block {
+    /// Target channels y (m of them).
+    pub y: Vec<Vec<f64>>,
+    /// Regressor channels ψ (p of them).
+    pub psi: Vec<Vec<f64>>,
+    /// Filtered instrument channels (ms of them), each with `lag` pre-window samples prepended;
+    /// empty for ordinary least squares.
+    pub s: Vec<Vec<f64>>,
+    /// First local index that gives an equation.
+    pub first: usize,
+    /// Number of equations.
+    pub count: usize,
+}
+
+/// Why a fit failed.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum SolveError {
+    /// No equations at all.
+    #[error("no equations: every window is shorter than discard + lag + 1 samples")]
+    NoEquations,
+    /// Fewer equations than unknowns.
+    #[error("{equations} equations for {params} unknowns: the windows are too short")]
+    TooFewEquations {
+        /// Equations.
+        equations: usize,
+        /// Unknowns.
+        params: usize,
+    },
+    /// The scaled system is singular.
+    #[error("the fit is rank-deficient (numerical rank {rank} of {params}, condition {condition:.3e}): {hint}")]
+    RankDeficient {
+        /// Numerical rank.
+        rank: usize,
+        /// Unknowns.
+        params: usize,
+        /// Condition number of the scaled system.
+        condition: f64,
+        /// Which parameter is least determined, and what to do.
+        hint: String,
+    },
+    /// The residual weight is singular.
+    #[error("the residual weight W is singular ({equations} equations for a {size}x{size} W); use --weight identity or a longer record")]
+    WeightSingular {
+        /// Equations.
+        equations: usize,
+        /// W's size.
+        size: usize,
+    },
+    /// Non-finite numbers reached the solver.
+    #[error("the regression holds non-finite numbers (NaN or infinity) — a signal overflowed or a reference model is unstable")]
+    NotFinite,
+}
+
+/// The result of one fit.
+#[derive(Clone, Debug)]
+pub struct Fit {
+    /// Θ, m × p.
+    pub theta: DMatrix<f64>,
+    /// Number of equations N (time instants).
+    pub equations: usize,
+    /// Condition number of the column-scaled (and whitened) system.
+    pub condition: f64,
+    /// RMS of y − Θψ over all equations and outputs.
+    pub residual_rms: f64,
+}
+
+/// Rows of the instrument vector ζ: q = ms (2l + 1).
+fn instrument_rows(blocks: &[Block], lag: usize) -> usize {
+    blocks.first().map_or(0, |b| b.s.len()) * (2 * lag + 1)
+}
+
+#[inline]
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    let n = a.len().min(b.len());
+    let (a, b) = (&a[..n], &b[..n]);
+    let mut acc = [0.0f64; 4];
+    let ca = a.chunks_exact(4);
+    let cb = b.chunks_exact(4);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        acc[0] += x[0] * y[0];
+        acc[1] += x[1] * y[1];
+        acc[2] += x[2] * y[2];
+        acc[3] += x[3] * y[3];
+    }
+    let mut tail = 0.0;
+    for (x, y) in ra.iter().zip(rb) {
+        tail += x * y;
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+/// ζ_i(t) for block-local t: i = lag_index * ms + c, lag_index 0 ↔ s(t + l).
+#[inline]
+fn zeta_index(t: usize, lag: usize, lag_index: usize) -> usize {
+    t + 2 * lag - lag_index
+}
+
+const CHUNK: usize = 2048;
+
+/// Accumulates C = Σ ζ ψ^T (q × p) and E = Σ y ζ^T (m × q).
+fn moments(blocks: &[Block], lag: usize, m: usize, p: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+    let ms = blocks.first().map_or(0, |b| b.s.len());
+    let q = ms * (2 * lag + 1);
+    let mut c = DMatrix::<f64>::zeros(q, p);
+    let mut e = DMatrix::<f64>::zeros(m, q);
+    for b in blocks {
+        let mut t0 = b.first;
+        let end = b.first + b.count;
+        while t0 < end {
+            let len = CHUNK.min(end - t0);
+            for li in 0..(2 * lag + 1) {
+                let off = zeta_index(t0, lag, li);
+                for ch in 0..ms {
+                    let i = li * ms + ch;
+                    let z = &b.s[ch][off..off + len];
+                    for j in 0..p {
+                        c[(i, j)] += dot(z, &b.psi[j][t0..t0 + len]);
+                    }
+                    for a in 0..m {
+                        e[(a, i)] += dot(z, &b.y[a][t0..t0 + len]);
+                    }
+                }
+            }
+            t0 += len;
+        }
+    }
+    (c, e)
+}
+
+/// Residual RMS of Θ over the blocks' equations.
+fn residual_rms(blocks: &[Block], theta: &DMatrix<f64>) -> f64 {
+    let (m, p) = theta.shape();
+    let mut ss = 0.0;
+    let mut n = 0usize;
+    for b in blocks {
+        for t in b.first..b.first + b.count {
+            for a in 0..m {
+                let mut pred = 0.0;
+                for j in 0..p {
+                    pred += theta[(a, j)] * b.psi[j][t];
+                }
+                let r = b.y[a][t] - pred;
+                ss += r * r;
+            }
+            n += m;
+        }
+    }
+    if n == 0 {
+        0.0
+    } else {
+        (ss / n as f64).sqrt()
+    }
+}
+
+/// Solves `min ‖A x − rhs‖` by QR after scaling A's columns to unit norm; returns x, the
+/// condition number of the scaled A, and its numerical rank.
+fn scaled_lstsq(
+    a: &DMatrix<f64>,
+    rhs: &DMatrix<f64>,
+    names: &dyn Fn(usize) -> String,
+) -> Result<(DMatrix<f64>, f64), SolveError> {
+    let (rows, cols) = a.shape();
+    if a.iter().chain(rhs.iter()).any(|v| !v.is_finite()) {
+        return Err(SolveError::NotFinite);
+    }
+    if rows < cols {
+        return Err(SolveError::TooFewEquations {
+            equations: rows,
+            params: cols,
+        });
+    }
+    let norms: Vec<f64> = (0..cols).map(|j| a.column(j).norm()).collect();
+    let max_norm = norms.iter().copied().fold(0.0, f64::max);
+    if let Some(j) = norms.iter().position(|&n| n <= max_norm * 1e-14) {
+        return Err(SolveError::RankDeficient {
+            rank: norms.iter().filter(|&&n| n > max_norm * 1e-14).count(),
+            params: cols,
+            condition: f64::INFINITY,
+            hint: format!(
+                "{} has no data behind it (its regressor is zero); excite that axis or tune with --siso",
+                names(j)
+            ),
+        });
+    }
+    let mut scaled = a.clone();
+    for j in 0..cols {
+        let s = 1.0 / norms[j];
+        scaled.column_mut(j).scale_mut(s);
+    }
+    let svd = scaled.clone().svd(false, true);
+    let sv = &svd.singular_values;
+    let smax = sv.max();
+    let smin = sv.min();
+    let condition = if smin > 0.0 { smax / smin } else { f64::INFINITY };
+    let rank = sv.iter().filter(|&&v| v > smax * 1e-12).count();
+    if rank < cols {
+        // the least-determined parameter: largest entry of the right singular vector of smin
+        let hint = svd
+            .v_t
+            .as_ref()
+            .map(|vt| {
+                let kmin = sv.imin();
+                let row = vt.row(kmin);
+                let j = (0..row.len())
+                    .max_by(|&x, &y| row[x].abs().total_cmp(&row[y].abs()))
+                    .unwrap_or(0);
+                format!(
+                    "{} cannot be told apart from the others; excite both axes independently, lengthen the record, or tune with --siso",
+                    names(j)
+                )
+            })
+            .unwrap_or_default();
+        return Err(SolveError::RankDeficient {
+            rank,
+            params: cols,
+            condition,
+            hint,
+        });
+    }
+    let qr = scaled.qr();
+    let mut qtb = rhs.clone();
+    qr.q_tr_mul(&mut qtb);
+    let r = qr.r();
+    let top = qtb.rows(0, cols).into_owned();
+    let z = r
+        .solve_upper_triangular(&top)
+        .ok_or(SolveError::RankDeficient {
+            rank,
+            params: cols,
+            condition,
+            hint: "the triangular factor is singular".into(),
+        })?;
+    let mut x = z;
+    for j in 0..cols {
+        x.row_mut(j).scale_mut(1.0 / norms[j]);
+    }
+    Ok((x, condition))
+}
+
+/// The extended-IV estimate of Θ (m × p) from the blocks (METHOD §6).
+///
+/// Preconditions: every block has m target and p regressor channels, ms instrument channels with
+/// `lag` prepended samples, and `first ≥ 0`, `first + count + lag ≤ n`.
+///
+/// # Errors
+/// [`SolveError`] when there are too few equations, the scaled system is rank-deficient, or W
+/// is singular.
+#[track_caller]
+pub fn solve_iv(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    lag: usize,
+    weight: Weight,
+    names: &dyn Fn(usize) -> String,
+) -> Result<Fit, SolveError> {
+    let n: usize = blocks.iter().map(|b| b.count).sum();
+    if n == 0 {
+        return Err(SolveError::NoEquations);
+    }
+    for b in blocks {
+        assert!(b.y.len() == m && b.psi.len() == p, "block shape");
+    }
+    let q = instrument_rows(blocks, lag);
+    let (c, e) = moments(blocks, lag, m, p);
+    let inv_n = 1.0 / n as f64;
+    // R = (C ⊗ I_m)/N, rows (i, a) → i*m + a, cols (j, b) → j*m + b; r = vec(E)/N
+    let mut big_r = DMatrix::<f64>::zeros(q * m, p * m);
+    let mut r = DMatrix::<f64>::zeros(q * m, 1);
+    for i in 0..q {
+        for a in 0..m {
+            for j in 0..p {
+                big_r[(i * m + a, j * m + a)] = c[(i, j)] * inv_n;
+            }
+            r[(i * m + a, 0)] = e[(a, i)] * inv_n;
+        }
+    }
+    let theta_names = |k: usize| names(k);
+    let (x1, cond1) = scaled_lstsq(&big_r, &r, &theta_names)?;
+    let theta1 = unvec(&x1, m, p);
+    let (theta, condition) = match weight {
+        Weight::Identity => (theta1, cond1),
+        Weight::Residual => {
+            let w = residual_weight(blocks, &theta1, lag, q) * inv_n;
+            let size = q * m;
+            let chol = w.cholesky().ok_or(SolveError::WeightSingular {
+                equations: n,
+                size,
+            })?;
+            let l = chol.l();
+            let rw = l
+                .solve_lower_triangular(&big_r)
+                .ok_or(SolveError::WeightSingular { equations: n, size })?;
+            let bw = l
+                .solve_lower_triangular(&r)
+                .ok_or(SolveError::WeightSingular { equations: n, size })?;
+            let (x2, cond2) = scaled_lstsq(&rw, &bw, &theta_names)?;
+            (unvec(&x2, m, p), cond2)
+        }
+    };
+    let residual_rms = residual_rms(blocks, &theta);
+    Ok(Fit {
+        theta,
+        equations: n,
+        condition,
+        residual_rms,
+    })
+}
+
+/// W·N = Σ g g^T with g = ζ ⊗ ε, accumulated in batches by matrix products.
+fn residual_weight(blocks: &[Block], theta: &DMatrix<f64>, lag: usize, q: usize) -> DMatrix<f64> {
+    let (m, p) = theta.shape();
+    let ms = blocks.first().map_or(0, |b| b.s.len());
+    let size = q * m;
+    let mut w = DMatrix::<f64>::zeros(size, size);
+    const BATCH: usize = 512;
+    let mut g = DMatrix::<f64>::zeros(BATCH, size);
+    let mut rows = 0;
+    let flush = |g: &mut DMatrix<f64>, rows: &mut usize, w: &mut DMatrix<f64>| {
+        if *rows > 0 {
+            let gv = g.rows(0, *rows);
+            w.gemm_tr(1.0, &gv, &gv, 1.0);
+            *rows = 0;
+        }
+    };
+    for b in blocks {
+        for t in b.first..b.first + b.count {
+            let mut eps = [0.0f64; 8];
+            for (a, e) in eps.iter_mut().enumerate().take(m) {
+                let mut pred = 0.0;
+                for j in 0..p {
+                    pred += theta[(a, j)] * b.psi[j][t];
+                }
+                *e = b.y[a][t] - pred;
+            }
+            for li in 0..(2 * lag + 1) {
+                let off = zeta_index(t, lag, li);
+                for ch in 0..ms {
+                    let zi = b.s[ch][off];
+                    let i = li * ms + ch;
+                    for a in 0..m {
+                        g[(rows, i * m + a)] = zi * eps[a];
+                    }
+                }
+            }
+            rows += 1;
+            if rows == BATCH {
+                flush(&mut g, &mut rows, &mut w);
+            }
+        }
+    }
+    flush(&mut g, &mut rows, &mut w);
+    w
+}
+
+/// θ = vec Θ (columns stacked) back to Θ (m × p).
+fn unvec(x: &DMatrix<f64>, m: usize, p: usize) -> DMatrix<f64> {
+    DMatrix::from_fn(m, p, |a, j| x[(j * m + a, 0)])
+}
+
+/// Ordinary least squares of Θ (m × p) over the stacked equations, by a tall-skinny QR
+/// (`--instrument none`).
+///
+/// # Errors
+/// [`SolveError`] when there are too few equations or the scaled regressor is rank-deficient.
+pub fn solve_ols(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    names: &dyn Fn(usize) -> String,
+) -> Result<Fit, SolveError> {
+    let n: usize = blocks.iter().map(|b| b.count).sum();
+    if n == 0 {
+        return Err(SolveError::NoEquations);
+    }
+    if n < p {
+        return Err(SolveError::TooFewEquations {
+            equations: n * m,
+            params: p * m,
+        });
+    }
+    // TSQR: keep R (p × p) and Q^T Y (p × m) while stacking blocks of rows.
+    const ROWS: usize = 1024;
+    let mut r_acc = DMatrix::<f64>::zeros(0, p);
+    let mut c_acc = DMatrix::<f64>::zeros(0, m);
+    let mut rows: Vec<(usize, usize)> = Vec::with_capacity(ROWS); // (block, t)
+    let step = |rows: &mut Vec<(usize, usize)>, r_acc: &mut DMatrix<f64>, c_acc: &mut DMatrix<f64>| {
+        let k = r_acc.nrows();
+        let tot = k + rows.len();
+        let mut a = DMatrix::<f64>::zeros(tot, p);
+        let mut y = DMatrix::<f64>::zeros(tot, m);
+        a.rows_mut(0, k).copy_from(r_acc);
+        y.rows_mut(0, k).copy_from(c_acc);
+        for (row, &(bi, t)) in rows.iter().enumerate() {
+            let b = &blocks[bi];
+            for j in 0..p {
+                a[(k + row, j)] = b.psi[j][t];
+            }
+            for aa in 0..m {
+                y[(k + row, aa)] = b.y[aa][t];
+            }
+        }
+        let keep = tot.min(p);
+        let qr = a.qr();
+        qr.q_tr_mul(&mut y);
+        let r = qr.r();
+        *r_acc = r.rows(0, keep).into_owned();
+        *c_acc = y.rows(0, keep).into_owned();
+        rows.clear();
+    };
+    for (bi, b) in blocks.iter().enumerate() {
+        for t in b.first..b.first + b.count {
+            rows.push((bi, t));
+            if rows.len() == ROWS {
+                step(&mut rows, &mut r_acc, &mut c_acc);
+            }
+        }
+    }
+    if !rows.is_empty() {
+        step(&mut rows, &mut r_acc, &mut c_acc);
+    }
+    // r_acc is p × p upper triangular with Q^T y in c_acc: solve it column-scaled
+    let names_k = |k: usize| names(k * m);
+    let (z, condition) = scaled_lstsq(&r_acc, &c_acc, &names_k)?;
+    let theta = z.transpose();
+    let residual_rms = residual_rms(blocks, &theta);
+    Ok(Fit {
+        theta,
+        equations: n,
+        condition,
+        residual_rms,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic pseudo-random sequence in [-1, 1).
+    fn noise(seed: u64, n: usize) -> Vec<f64> {
+        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (0..n)
+            .map(|_| {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    fn names(k: usize) -> String {
+        format!("theta[{k}]")
+    }
+
+    #[test]
+    fn iv_recovers_an_exact_linear_model_and_normal_equations_hold() {
+        let n = 3000;
+        let lag = 3;
+        let s0 = noise(1, n + 3 * lag);
+        let s1 = noise(2, n + 3 * lag);
+        // regressors driven by the instruments (lagged), plus independent parts
+        let psi: Vec<Vec<f64>> = (0..3)
+            .map(|j| {
+                let w = noise(10 + j as u64, n);
+                (0..n)
+                    .map(|t| s0[t + lag - j] * (j as f64 + 1.0) + 0.5 * s1[t + lag + j] + 0.3 * w[t])
+                    .collect()
+            })
+            .collect();
+        let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, 0.1, 0.7, -0.3]);
+        let y: Vec<Vec<f64>> = (0..2)
+            .map(|a| (0..n).map(|t| (0..3).map(|j| theta[(a, j)] * psi[j][t]).sum()).collect())
+            .collect();
+        let b = Block {
+            y,
+            psi,
+            s: vec![s0, s1],
+            first: 0,
+            count: n - lag,
+        };
+        let fit = solve_iv(&[b.clone()], 2, 3, lag, Weight::Identity, &names).unwrap();
+        assert!((&fit.theta - &theta).norm() < 1e-10, "{}", fit.theta);
+        assert!(fit.residual_rms < 1e-12);
+        // with noise on y (uncorrelated with the instruments) both weights stay close to Θ
+        let mut noisy = b.clone();
+        for (a, ya) in noisy.y.iter_mut().enumerate() {
+            let w = noise(50 + a as u64, n);
+            for (v, e) in ya.iter_mut().zip(w) {
+                *v += 0.05 * e;
+            }
+        }
+        for weight in [Weight::Identity, Weight::Residual] {
+            let f = solve_iv(&[noisy.clone()], 2, 3, lag, weight, &names).unwrap();
+            assert!((&f.theta - &theta).norm() < 0.05, "{weight:?}: {}", f.theta);
+            assert!((f.residual_rms - 0.05 / 3f64.sqrt()).abs() < 0.005);
+        }
+        let ols = solve_ols(&[b], 2, 3, &names).unwrap();
+        assert!((&ols.theta - &theta).norm() < 1e-10);
+    }
+
+    #[test]
+    fn ols_satisfies_the_normal_equations() {
+        let n = 5000;
+        let psi: Vec<Vec<f64>> = (0..4).map(|j| noise(j + 20, n)).collect();
+        let y = vec![noise(99, n)];
+        let b = Block {
+            y: y.clone(),
+            psi: psi.clone(),
+            s: vec![],
+            first: 0,
+            count: n,
+        };
+        let fit = solve_ols(&[b], 1, 4, &names).unwrap();
+        // Ψ^T (y − Ψ θ) = 0
+        for j in 0..4 {
+            let g: f64 = (0..n)
+                .map(|t| {
+                    let pred: f64 = (0..4).map(|k| fit.theta[(0, k)] * psi[k][t]).sum();
+                    psi[j][t] * (y[0][t] - pred)
+                })
+                .sum();
+            assert!(g.abs() < 1e-9, "normal equation {j}: {g}");
+        }
+    }
+
+    #[test]
+    fn a_zero_regressor_is_named_in_the_error() {
+        let n = 200;
+        let b = Block {
+            y: vec![noise(1, n)],
+            psi: vec![noise(2, n), vec![0.0; n]],
+            s: vec![noise(3, n + 2)],
+            first: 0,
+            count: n - 2,
+        };
+        let e = solve_iv(&[b], 1, 2, 2, Weight::Identity, &names).unwrap_err();
+        match e {
+            SolveError::RankDeficient { hint, .. } => assert!(hint.contains("theta[1]"), "{hint}"),
+            other => panic!("{other:?}"),
+        }
+    }
+}

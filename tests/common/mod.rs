@@ -1,0 +1,273 @@
+//! Test support: closed-loop data with a known answer, and helpers to run the binary.
+//!
+//! `exact_plant_data` builds, from the project's own reference models, a linear 2x2 plant for
+//! which a chosen controller C* is exactly ideal (METHOD §5/§7 and issue 2):
+//! inner `P = M_i [(1 − M_i) C_e − M_i C_y]⁻¹` with `C_e = K_P + K_I Ts/(1 − z⁻¹)`,
+//! `C_y = K_D (1 − z⁻¹)/Ts` (derivative on the measurement; on the error for ArduPilot's class,
+//! where `C_e` takes the D term and `C_y = 0`), and outer `P_o = M_o / ((1 − M_o) M_i) · K_P^O*⁻¹`.
+//! It flies that plant with a different stabilising cascade plus an excitation and returns the
+//! canonical record; VRFT on it must return C*.
+#![allow(dead_code)]
+
+use nalgebra::{Matrix2, Vector2};
+use vrft::signals::{Channel, Signals};
+use vrft::vrft::{CascadeController, ControllerClass, Gains, ReferenceModel};
+
+/// Polynomial product (coefficients of z^0, z^-1, …).
+pub fn conv(a: &[f64], b: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; a.len() + b.len() - 1];
+    for (i, x) in a.iter().enumerate() {
+        for (j, y) in b.iter().enumerate() {
+            out[i + j] += x * y;
+        }
+    }
+    out
+}
+
+/// A deterministic PRBS-like sequence of ±amp with random hold lengths in [1, max_hold].
+pub fn prbs(seed: u64, n: usize, amp: f64, max_hold: usize) -> Vec<f64> {
+    let mut x = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+    let mut next = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    let mut out = Vec::with_capacity(n);
+    let mut level = amp;
+    while out.len() < n {
+        let hold = 1 + (next() % max_hold as u64) as usize;
+        if next() & 1 == 0 {
+            level = -level;
+        }
+        for _ in 0..hold {
+            out.push(level);
+        }
+    }
+    out.truncate(n);
+    out
+}
+
+/// Gaussian-ish noise (sum of uniforms), seeded.
+pub fn noise(seed: u64, n: usize, sigma: f64) -> Vec<f64> {
+    let mut x = seed.wrapping_mul(0xD1B5_4A32_D192_ED03) | 1;
+    let mut u = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    (0..n)
+        .map(|_| ((0..12).map(|_| u()).sum::<f64>() - 6.0) * sigma)
+        .collect()
+}
+
+/// The C* of the MIMO tests: full, asymmetric matrices (a transposed vec() fails).
+pub fn cstar_mimo() -> Gains {
+    Gains {
+        outer_p: Matrix2::new(5.2, 0.11, -0.07, 4.9),
+        inner_p: Matrix2::new(0.146, 0.0094, -0.006, 0.1275),
+        inner_i: Matrix2::new(0.263, 0.0138, 0.0052, 0.2555),
+        inner_d: Matrix2::new(0.0031, 0.0004, -0.0002, 0.0026),
+    }
+}
+
+/// The C* of the SISO tests: diagonal, different per axis.
+pub fn cstar_siso() -> Gains {
+    Gains::diagonal([4.66, 4.68], [0.149, 0.130], [0.1765, 0.1807], [0.0012, 0.0009])
+}
+
+/// The flying controller: the Table 1 baseline, which differs from every C*.
+pub fn flying() -> Gains {
+    Gains::baseline()
+}
+
+/// What `exact_plant_data` flies.
+pub struct ExactSetup {
+    /// Ideal controller.
+    pub cstar: Gains,
+    /// Flying controller.
+    pub cd: Gains,
+    /// Derivative form of C* and of the flying controller.
+    pub class: ControllerClass,
+    /// Inner model.
+    pub mi: ReferenceModel,
+    /// Outer model.
+    pub mo: ReferenceModel,
+    /// Samples.
+    pub n: usize,
+    /// Samples at rest before the excitation starts.
+    pub rest: usize,
+    /// Measurement noise σ on rates (rad/s) and angles (rad).
+    pub noise: (f64, f64),
+    /// Seed of the excitation and noise.
+    pub seed: u64,
+}
+
+impl ExactSetup {
+    /// The default setup with reference-model delay `d` on both loops.
+    pub fn new(cstar: Gains, d: usize) -> ExactSetup {
+        ExactSetup {
+            cstar,
+            cd: flying(),
+            class: ControllerClass::Px4,
+            mi: ReferenceModel::second_order(20.0, 0.4, d, 0.004).unwrap(),
+            mo: ReferenceModel::second_order(10.0, 0.7, d, 0.004).unwrap(),
+            n: 6000,
+            rest: 25,
+            noise: (0.0, 0.0),
+            seed: 7,
+        }
+    }
+}
+
+fn mat_poly_apply(q: &[Matrix2<f64>], w: &[Vector2<f64>], t: usize, from: usize) -> Vector2<f64> {
+    let mut acc = Vector2::zeros();
+    for (k, qk) in q.iter().enumerate().skip(from) {
+        if t >= k {
+            acc += qk * w[t - k];
+        }
+    }
+    acc
+}
+
+/// Flies the exact plant in closed loop with `setup.cd` plus PRBS excitation on both axes at once
+/// (after `rest` samples at rest) and returns the canonical record, time starting at 100 s.
+pub fn exact_plant_data(setup: &ExactSetup) -> Signals {
+    let ts = 0.004;
+    let (mi, mo) = (&setup.mi, &setup.mo);
+    let (a_i, b_i) = (&mi.den, &mi.num);
+    let c: Vec<f64> = a_i.iter().zip(b_i).map(|(a, b)| a - b).collect();
+    let g = &setup.cstar;
+    // Q(z^-1) w = Δu, y = B w
+    let q: Vec<Matrix2<f64>> = match setup.class {
+        ControllerClass::Px4 => {
+            let e_part = [g.inner_p + g.inner_i * ts, -g.inner_p];
+            let y_part = [g.inner_d / ts, -2.0 * g.inner_d / ts, g.inner_d / ts];
+            let len = (c.len() + 1).max(b_i.len() + 2);
+            (0..len)
+                .map(|k| {
+                    let mut m = Matrix2::zeros();
+                    for (j, ej) in e_part.iter().enumerate() {
+                        if k >= j && k - j < c.len() {
+                            m += ej * c[k - j];
+                        }
+                    }
+                    for (j, yj) in y_part.iter().enumerate() {
+                        if k >= j && k - j < b_i.len() {
+                            m -= yj * b_i[k - j];
+                        }
+                    }
+                    m
+                })
+                .collect()
+        }
+        ControllerClass::Ardupilot => {
+            let e_part = [
+                g.inner_p + g.inner_i * ts + g.inner_d / ts,
+                -g.inner_p - 2.0 * g.inner_d / ts,
+                g.inner_d / ts,
+            ];
+            let len = c.len() + 2;
+            (0..len)
+                .map(|k| {
+                    let mut m = Matrix2::zeros();
+                    for (j, ej) in e_part.iter().enumerate() {
+                        if k >= j && k - j < c.len() {
+                            m += ej * c[k - j];
+                        }
+                    }
+                    m
+                })
+                .collect()
+        }
+    };
+    let q0inv = q[0].try_inverse().unwrap();
+    // outer: y_o = h(z) K*^-1 y_i, h = Bo' Ai / ((Ao - Bo) Bi'), Bo', Bi' without leading zeros
+    let lead = |b: &[f64]| b.iter().take_while(|v| **v == 0.0).count();
+    let bo_t = &mo.num[lead(&mo.num)..];
+    let bi_t = &b_i[lead(b_i)..];
+    assert_eq!(lead(&mo.num), lead(b_i), "the test needs equal delays on both loops");
+    let ao_bo: Vec<f64> = mo.den.iter().zip(&mo.num).map(|(a, b)| a - b).collect();
+    let hn = conv(bo_t, a_i);
+    let hd = conv(&ao_bo, bi_t);
+    let kinv = g.outer_p.try_inverse().unwrap();
+
+    let n = setup.n;
+    let exc_r = prbs(setup.seed, n, 0.08, 12);
+    let exc_p = prbs(setup.seed + 101, n, 0.08, 12);
+    let nr = noise(setup.seed + 1, n, setup.noise.0);
+    let np = noise(setup.seed + 2, n, setup.noise.0);
+    let nar = noise(setup.seed + 3, n, setup.noise.1);
+    let nap = noise(setup.seed + 4, n, setup.noise.1);
+    let mut ctl = CascadeController::new(setup.cd, ts, setup.class);
+    let mut w: Vec<Vector2<f64>> = vec![Vector2::zeros(); n];
+    let mut u: Vec<Vector2<f64>> = vec![Vector2::zeros(); n];
+    let mut yi: Vec<Vector2<f64>> = vec![Vector2::zeros(); n];
+    let mut v: Vec<Vector2<f64>> = vec![Vector2::zeros(); n];
+    let mut yo: Vec<Vector2<f64>> = vec![Vector2::zeros(); n];
+    let mut s = Signals::zeros(n, ts, 100.0);
+    for t in 0..n {
+        // plant outputs at t from the past
+        let mut y = Vector2::zeros();
+        for (k, bk) in b_i.iter().enumerate().skip(1) {
+            if t >= k {
+                y += w[t - k] * *bk;
+            }
+        }
+        yi[t] = y;
+        v[t] = kinv * y;
+        let mut acc = Vector2::zeros();
+        for (k, nk) in hn.iter().enumerate() {
+            if t >= k {
+                acc += v[t - k] * *nk;
+            }
+        }
+        for (k, dk) in hd.iter().enumerate().skip(1) {
+            if t >= k {
+                acc -= yo[t - k] * *dk;
+            }
+        }
+        yo[t] = acc / hd[0];
+        // measured (noisy) signals go to the controller and the log
+        let rate_m = yi[t] + Vector2::new(nr[t], np[t]);
+        let att_m = yo[t] + Vector2::new(nar[t], nap[t]);
+        let out = ctl.step(Vector2::zeros(), att_m, rate_m);
+        let exc = if t >= setup.rest {
+            Vector2::new(exc_r[t], exc_p[t])
+        } else {
+            Vector2::zeros()
+        };
+        u[t] = out.u + exc;
+        let du = if t > 0 { u[t] - u[t - 1] } else { u[t] };
+        w[t] = q0inv * (du - mat_poly_apply(&q, &w, t, 1));
+        let put = |s: &mut Signals, c: Channel, val: f64| s.get_mut(c)[t] = val;
+        put(&mut s, Channel::Roll, att_m[0]);
+        put(&mut s, Channel::Pitch, att_m[1]);
+        put(&mut s, Channel::RollRate, rate_m[0]);
+        put(&mut s, Channel::PitchRate, rate_m[1]);
+        put(&mut s, Channel::RollRateSp, out.rate_sp[0]);
+        put(&mut s, Channel::PitchRateSp, out.rate_sp[1]);
+        put(&mut s, Channel::RollCmd, u[t][0]);
+        put(&mut s, Channel::PitchCmd, u[t][1]);
+        put(&mut s, Channel::RollExc, exc[0]);
+        put(&mut s, Channel::PitchExc, exc[1]);
+    }
+    let peak = s.get(Channel::RollRate).iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(peak.is_finite() && peak < 1e3, "the flying controller does not stabilise the test plant (peak rate {peak})");
+    s
+}
+
+/// Largest relative error between two gain matrices, relative to the largest entry of `want`.
+pub fn rel_err(got: &Matrix2<f64>, want: &Matrix2<f64>) -> f64 {
+    let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    (got - want).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale
+}
+
+/// Entry-wise relative error (each entry against itself), for matrices with no zero entry.
+pub fn entry_rel_err(got: &Matrix2<f64>, want: &Matrix2<f64>) -> f64 {
+    got.iter()
+        .zip(want.iter())
+        .map(|(g, w)| if *w == 0.0 { g.abs() } else { ((g - w) / w).abs() })
+        .fold(0.0, f64::max)
+}
