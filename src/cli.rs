@@ -137,9 +137,10 @@ pub struct TuneArgs {
     /// Signals before each window: constant at the first value, or zero.
     #[arg(long, value_enum, default_value_t = InitialArg::Steady)]
     pub initial: InitialArg,
-    /// Derivative form of the inner PID.
-    #[arg(long, value_enum, default_value_t = ControllerArg::Px4)]
-    pub controller: ControllerArg,
+    /// Derivative form of the inner PID: px4 (on the measurement, the paper's) or ardupilot (on
+    /// the error). Default: the autopilot the log came from, px4 for a CSV.
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
     /// Use this span instead of the detected windows: `[roll:|pitch:]START:END` in seconds of the
     /// log's clock; repeatable. A span without an axis serves both axes.
     #[arg(long = "window", value_name = "[AXIS:]START:END")]

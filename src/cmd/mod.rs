@@ -1,15 +1,49 @@
 //! One file per subcommand; `dispatch` runs the one the user chose. Commands add file context to
 //! library errors; `main` prints them and picks the exit code.
 
-use crate::cli::{Cli, Command};
+use anyhow::Context;
+use vrft::report::Format;
+use vrft::vrft::{ReferenceModel, ReferenceSpec};
 
+use crate::cli::{Cli, Command, OutputFormat};
+
+mod eval;
 mod inspect;
+mod load;
+mod output;
+mod tune;
 
 /// Runs the chosen subcommand.
 pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Tune(_) => anyhow::bail!("not yet"),
-        Command::Eval(_) => anyhow::bail!("not yet"),
+        Command::Tune(a) => tune::run(a, cli.quiet),
+        Command::Eval(a) => eval::run(a, cli.quiet),
         Command::Inspect(a) => inspect::run(a, cli.quiet),
     }
+}
+
+/// The report format for an output format.
+pub fn report_format(f: OutputFormat) -> Format {
+    match f {
+        OutputFormat::Table => Format::Table,
+        OutputFormat::Json => Format::Json,
+        OutputFormat::Toml => Format::Toml,
+        OutputFormat::Csv => Format::Csv,
+        OutputFormat::Markdown => Format::Markdown,
+    }
+}
+
+/// A reference model from `W,ZETA[,DELAY]` or a custom `NUM/DEN` (which wins), checked at a
+/// nominal Ts so that syntax errors show before any file is read.
+pub fn reference_spec(spec: &str, tf: Option<&str>, flag: &str) -> anyhow::Result<ReferenceSpec> {
+    if let Some(tf) = tf {
+        let m = ReferenceModel::parse_tf(tf, 0.004).with_context(|| format!("{flag}-tf"))?;
+        return Ok(ReferenceSpec::Tf { num: m.num, den: m.den });
+    }
+    let m = ReferenceModel::parse_spec(spec, 0.004).with_context(|| flag.to_string())?;
+    Ok(ReferenceSpec::SecondOrder {
+        omega: m.omega.unwrap_or(0.0),
+        zeta: m.zeta.unwrap_or(0.0),
+        delay: m.delay,
+    })
 }

@@ -106,7 +106,7 @@ pub enum CsvError {
         t: f64,
     },
     /// The grid is too irregular to resample.
-    #[error("`{path}` line {line}, column `time_s`: an interval of {dt} s against a median of {ts} s; the grid is too irregular to resample (gaps over 2.5 samples); cut the file at the gap and tune each part with --window")]
+    #[error("`{path}` line {line}, column `time_s`: an interval of {dt:.6} s against a median of {ts} s; the grid is too irregular to resample (gaps over 2.5 samples); cut the file at the gap and tune each part with --window")]
     Irregular {
         /// File.
         path: PathBuf,

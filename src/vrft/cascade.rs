@@ -172,6 +172,12 @@ pub enum TuneError {
         /// End.
         end_s: f64,
     },
+    /// MIMO with the excitation instrument needs excitation on both axes.
+    #[error("MIMO tuning needs excitation on both axes, but {axis}_exc is zero in every window: the cross terms cannot be identified; excite {axis} too, or tune with --siso")]
+    AxisNotExcited {
+        /// Axis.
+        axis: &'static str,
+    },
     /// The lag is too short for the number of unknowns.
     #[error("--lag {lag} gives {rows} instrument equations for {params} unknowns; use --lag {min} or more")]
     LagTooShort {
@@ -541,6 +547,19 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
                     samples: w.samples(),
                 });
                 usable.push(w.clone());
+            }
+        }
+    }
+    if opts.mode == Mode::Mimo && opts.instrument == Instrument::Excitation {
+        for ax in Axis::BOTH {
+            let excited = usable
+                .iter()
+                .any(|w| s.get(ax.exc())[w.first..=w.last].iter().any(|v| *v != 0.0));
+            let moving = usable
+                .iter()
+                .any(|w| s.get(ax.rate())[w.first..=w.last].iter().any(|v| *v != 0.0));
+            if !excited && moving {
+                return Err(TuneError::AxisNotExcited { axis: ax.name() });
             }
         }
     }

@@ -102,6 +102,8 @@ pub struct ExactSetup {
     pub noise: (f64, f64),
     /// Seed of the excitation and noise.
     pub seed: u64,
+    /// Which axes (roll, pitch) are excited.
+    pub excite: [bool; 2],
 }
 
 impl ExactSetup {
@@ -117,6 +119,7 @@ impl ExactSetup {
             rest: 25,
             noise: (0.0, 0.0),
             seed: 7,
+            excite: [true, true],
         }
     }
 }
@@ -234,7 +237,10 @@ pub fn exact_plant_data(setup: &ExactSetup) -> Signals {
         let att_m = yo[t] + Vector2::new(nar[t], nap[t]);
         let out = ctl.step(Vector2::zeros(), att_m, rate_m);
         let exc = if t >= setup.rest {
-            Vector2::new(exc_r[t], exc_p[t])
+            Vector2::new(
+                if setup.excite[0] { exc_r[t] } else { 0.0 },
+                if setup.excite[1] { exc_p[t] } else { 0.0 },
+            )
         } else {
             Vector2::zeros()
         };

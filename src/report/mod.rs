@@ -1,0 +1,279 @@
+//! Results as users and programs read them: the serialisable tune and eval reports (the JSON
+//! shape of docs/report-schema.md), and their renderings as JSON, TOML, CSV, Markdown and a
+//! terminal table. Rendering is pure: `render(&Report, format) -> String`; nothing here computes.
+
+mod text;
+
+use serde::Serialize;
+
+use crate::signals::Axis;
+use crate::vrft::cascade::{LoopDiagnostics, TuneResult, WindowUse};
+use crate::vrft::controller::mat_to_rows;
+use crate::vrft::eval::AxisScore;
+use crate::vrft::ReferenceModel;
+
+/// Output formats.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Format {
+    /// Terminal table.
+    Table,
+    /// JSON, pretty-printed.
+    Json,
+    /// TOML.
+    Toml,
+    /// CSV.
+    Csv,
+    /// Markdown.
+    Markdown,
+}
+
+/// A reference model in a report.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ReferenceReport {
+    /// Natural frequency, rad/s (null for a custom model).
+    pub omega: Option<f64>,
+    /// Damping (null for a custom model).
+    pub zeta: Option<f64>,
+    /// Extra delay, samples.
+    pub delay: usize,
+    /// Numerator, coefficients of z^0, z^-1, … (equal length to `den`).
+    pub num: Vec<f64>,
+    /// Denominator, same convention, `den[0] = 1`.
+    pub den: Vec<f64>,
+}
+
+impl From<&ReferenceModel> for ReferenceReport {
+    fn from(m: &ReferenceModel) -> Self {
+        ReferenceReport {
+            omega: m.omega,
+            zeta: m.zeta,
+            delay: m.delay,
+            num: m.num.clone(),
+            den: m.den.clone(),
+        }
+    }
+}
+
+/// Inner and outer models.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct References {
+    /// M_i.
+    pub inner: ReferenceReport,
+    /// M_o.
+    pub outer: ReferenceReport,
+}
+
+/// The instrument used.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct InstrumentReport {
+    /// `excitation`, `input` or `none`.
+    pub signal: &'static str,
+    /// Half-length l.
+    pub lag: usize,
+}
+
+/// A 2x2 matrix, row-major: `[[roll<-roll, roll<-pitch], [pitch<-roll, pitch<-pitch]]`.
+pub type Rows = [[f64; 2]; 2];
+
+/// The tuned gains.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct GainsReport {
+    /// Outer P, (rad/s)/rad; null when the outer loop is undefined.
+    pub outer_p: Option<Rows>,
+    /// Inner P, moment/(rad/s).
+    pub inner_p: Rows,
+    /// Inner I, moment/rad.
+    pub inner_i: Rows,
+    /// Inner D, moment/(rad/s²).
+    pub inner_d: Rows,
+}
+
+/// Fit diagnostics: the inner loop pooled, plus every fit.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Diagnostics {
+    /// Inner-loop equations (time instants, summed over fits).
+    pub equations: usize,
+    /// Worst condition number of the column-scaled inner systems.
+    pub condition: f64,
+    /// Pooled inner-loop residual RMS (normalised moment).
+    pub residual_rms: f64,
+    /// Every fit (inner and outer, per axis for SISO).
+    pub loops: Vec<LoopDiagnostics>,
+}
+
+/// What `vrft tune` reports (the stable JSON interface).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct TuneReport {
+    /// `mimo` or `siso`.
+    pub mode: &'static str,
+    /// Sample time, s.
+    pub ts: f64,
+    /// Reference models.
+    pub reference: References,
+    /// Instrument.
+    pub instrument: InstrumentReport,
+    /// Gains.
+    pub gains: GainsReport,
+    /// Windows used.
+    pub windows: Vec<WindowUse>,
+    /// Diagnostics.
+    pub diagnostics: Diagnostics,
+    /// Warnings.
+    pub warnings: Vec<String>,
+    /// Inner PID derivative form: `px4` (on the measurement) or `ardupilot` (on the error).
+    pub controller: crate::vrft::ControllerClass,
+    /// Samples left out at the start of each window.
+    pub discard: usize,
+    /// Units of the gains.
+    pub units: Units,
+}
+
+/// Units of the gain matrices.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Units {
+    /// Outer P.
+    pub outer_p: &'static str,
+    /// Inner P.
+    pub inner_p: &'static str,
+    /// Inner I.
+    pub inner_i: &'static str,
+    /// Inner D.
+    pub inner_d: &'static str,
+}
+
+impl TuneReport {
+    /// The report of a tuning run, with the run's warnings plus `extra` ones (from reading).
+    pub fn new(r: &TuneResult, extra: &[String]) -> TuneReport {
+        let (equations, condition, residual_rms) = r.inner_summary();
+        let mut warnings = extra.to_vec();
+        warnings.extend(r.warnings.iter().cloned());
+        TuneReport {
+            mode: match r.mode {
+                crate::vrft::Mode::Mimo => "mimo",
+                crate::vrft::Mode::Siso => "siso",
+            },
+            ts: r.ts,
+            reference: References {
+                inner: (&r.inner).into(),
+                outer: (&r.outer).into(),
+            },
+            instrument: InstrumentReport {
+                signal: r.instrument.name(),
+                lag: r.lag,
+            },
+            gains: GainsReport {
+                outer_p: r.gains.outer_p.as_ref().map(mat_to_rows),
+                inner_p: mat_to_rows(&r.gains.inner_p),
+                inner_i: mat_to_rows(&r.gains.inner_i),
+                inner_d: mat_to_rows(&r.gains.inner_d),
+            },
+            windows: r.windows.clone(),
+            diagnostics: Diagnostics {
+                equations,
+                condition,
+                residual_rms,
+                loops: r.loops.clone(),
+            },
+            warnings,
+            controller: r.controller,
+            discard: r.discard,
+            units: Units {
+                outer_p: "(rad/s)/rad",
+                inner_p: "moment/(rad/s)",
+                inner_i: "moment/rad",
+                inner_d: "moment/(rad/s^2)",
+            },
+        }
+    }
+}
+
+/// One axis of `vrft eval`.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct EvalAxis {
+    /// `roll` or `pitch`.
+    pub axis: Axis,
+    /// Segment start, s.
+    pub start_s: f64,
+    /// Segment end, s.
+    pub end_s: f64,
+    /// Samples.
+    pub samples: usize,
+    /// J_M, rad².
+    pub j_m: f64,
+    /// J_r, rad².
+    pub j_r: f64,
+    /// Coupling RMS, rad.
+    pub coupling_rms: f64,
+}
+
+/// What `vrft eval` reports.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct EvalReport {
+    /// Per axis.
+    pub axes: Vec<EvalAxis>,
+    /// The outer model scored against.
+    pub reference: ReferenceReport,
+    /// Warnings.
+    pub warnings: Vec<String>,
+}
+
+impl EvalReport {
+    /// The report of an evaluation.
+    pub fn new(scores: &[AxisScore], mo: &ReferenceModel, warnings: &[String]) -> EvalReport {
+        EvalReport {
+            axes: scores
+                .iter()
+                .map(|s| EvalAxis {
+                    axis: s.axis,
+                    start_s: s.start_s,
+                    end_s: s.end_s,
+                    samples: s.samples,
+                    j_m: s.j_m,
+                    j_r: s.j_r,
+                    coupling_rms: s.coupling_rms,
+                })
+                .collect(),
+            reference: mo.into(),
+            warnings: warnings.to_vec(),
+        }
+    }
+}
+
+/// Why a report could not be rendered.
+#[derive(Debug, thiserror::Error)]
+pub enum RenderError {
+    /// JSON serialisation failed.
+    #[error("cannot render JSON: {0}")]
+    Json(#[from] serde_json::Error),
+    /// TOML serialisation failed.
+    #[error("cannot render TOML: {0}")]
+    Toml(#[from] toml::ser::Error),
+}
+
+/// Renders a tune report.
+///
+/// # Errors
+/// [`RenderError`] when serialisation fails (it does not for finite reports).
+pub fn render_tune(r: &TuneReport, f: Format) -> Result<String, RenderError> {
+    Ok(match f {
+        Format::Json => serde_json::to_string_pretty(r)? + "\n",
+        Format::Toml => toml::to_string(r)?,
+        Format::Csv => text::tune_csv(r),
+        Format::Markdown => text::tune_markdown(r),
+        Format::Table => text::tune_table(r),
+    })
+}
+
+/// Renders an eval report.
+///
+/// # Errors
+/// [`RenderError`] when serialisation fails.
+pub fn render_eval(r: &EvalReport, f: Format) -> Result<String, RenderError> {
+    Ok(match f {
+        Format::Json => serde_json::to_string_pretty(r)? + "\n",
+        Format::Toml => toml::to_string(r)?,
+        Format::Csv => text::eval_csv(r),
+        Format::Markdown => text::eval_markdown(r),
+        Format::Table => text::eval_table(r),
+    })
+}
