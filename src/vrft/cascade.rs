@@ -344,14 +344,6 @@ fn diff2(x: &[f64], prev: f64) -> Vec<f64> {
     out
 }
 
-/// `s` filtered by M with `lag` pre-window samples prepended (for ζ(t) = s_L(t−l…t+l)).
-fn instrument_channel(m: &ReferenceModel, s: &[f64], initial: Initial, lag: usize) -> Vec<f64> {
-    let sb = before(s, initial);
-    let mut out = vec![m.output_before(sb); lag];
-    out.extend(m.filter(s, sb));
-    out
-}
-
 /// Equations a window of `n` samples gives.
 fn equation_range(n: usize, discard: usize, lag: usize, instrument: Instrument) -> Option<(usize, usize)> {
     let tail = if instrument == Instrument::None { 0 } else { lag };
@@ -374,37 +366,45 @@ impl Ctx<'_> {
     fn inner_block(&self, w: &Window, axes: &[Axis], mi: &ReferenceModel) -> Block {
         let ts = self.s.ts;
         let init = self.opts.initial;
+        let steady = init == Initial::Steady;
         let r = w.first..w.last + 1;
         let mut de = Vec::new();
         let mut ie = Vec::new();
         let mut dd = Vec::new();
         let mut y = Vec::new();
         let mut inst = Vec::new();
+        // every signal to filter by M_i, filtered together: u, y_i (and s) per axis
+        let mut raw: Vec<&[f64]> = Vec::new();
         for &ax in axes {
-            let u = &self.s.get(ax.cmd())[r.clone()];
-            let yi = &self.s.get(ax.rate())[r.clone()];
+            raw.push(&self.s.get(ax.cmd())[r.clone()]);
+            raw.push(&self.s.get(ax.rate())[r.clone()]);
+            match self.opts.instrument {
+                Instrument::Excitation => raw.push(&self.s.get(ax.exc())[r.clone()]),
+                Instrument::Input => raw.push(&self.s.get(ax.cmd())[r.clone()]),
+                Instrument::None => {}
+            }
+        }
+        let filtered = mi.filter_many(&raw, steady);
+        let per = if self.opts.instrument == Instrument::None { 2 } else { 3 };
+        for (i, _) in axes.iter().enumerate() {
+            let (u, yi) = (raw[per * i], raw[per * i + 1]);
+            let (ul, yl) = (&filtered[per * i], &filtered[per * i + 1]);
             let (ub, yb) = (before(u, init), before(yi, init));
-            let ul = mi.filter(u, ub);
-            let yl = mi.filter(yi, yb);
             let (ulb, ylb) = (mi.output_before(ub), mi.output_before(yb));
-            let el: Vec<f64> = yi.iter().zip(&yl).map(|(a, b)| a - b).collect();
+            let el: Vec<f64> = yi.iter().zip(yl).map(|(a, b)| a - b).collect();
             let elb = yb - ylb;
-            y.push(diff(&ul, ulb));
+            y.push(diff(ul, ulb));
             de.push(diff(&el, elb));
             ie.push(el.iter().map(|v| ts * v).collect::<Vec<f64>>());
             dd.push(match self.opts.controller {
-                ControllerClass::Px4 => diff2(&yl, ylb).into_iter().map(|v| -v / ts).collect(),
+                ControllerClass::Px4 => diff2(yl, ylb).into_iter().map(|v| -v / ts).collect(),
                 ControllerClass::Ardupilot => diff2(&el, elb).into_iter().map(|v| v / ts).collect(),
             });
-            match self.opts.instrument {
-                Instrument::Excitation => inst.push(instrument_channel(
-                    mi,
-                    &self.s.get(ax.exc())[r.clone()],
-                    init,
-                    self.opts.lag,
-                )),
-                Instrument::Input => inst.push(instrument_channel(mi, u, init, self.opts.lag)),
-                Instrument::None => {}
+            if per == 3 {
+                let sb = before(raw[per * i + 2], init);
+                let mut ch = vec![mi.output_before(sb); self.opts.lag];
+                ch.extend_from_slice(&filtered[per * i + 2]);
+                inst.push(ch);
             }
         }
         let mut psi = de;
@@ -425,25 +425,35 @@ impl Ctx<'_> {
     /// The outer-loop block of one window.
     fn outer_block(&self, w: &Window, axes: &[Axis], mo: &ReferenceModel, ri: &[Vec<f64>; 2]) -> Block {
         let init = self.opts.initial;
+        let steady = init == Initial::Steady;
         let r = w.first..w.last + 1;
+        let mut raw: Vec<&[f64]> = Vec::new();
+        for &ax in axes {
+            raw.push(&ri[ax.index()][r.clone()]);
+            raw.push(&self.s.get(ax.angle())[r.clone()]);
+            if self.opts.instrument == Instrument::Excitation {
+                raw.push(&self.s.get(ax.exc())[r.clone()]);
+            }
+        }
+        let filtered = mo.filter_many(&raw, steady);
+        let per = if self.opts.instrument == Instrument::Excitation { 3 } else { 2 };
         let mut y = Vec::new();
         let mut psi = Vec::new();
         let mut inst = Vec::new();
-        for &ax in axes {
-            let rin = &ri[ax.index()][r.clone()];
-            let yo = &self.s.get(ax.angle())[r.clone()];
-            y.push(mo.filter(rin, before(rin, init)));
-            let yol = mo.filter(yo, before(yo, init));
-            psi.push(yo.iter().zip(&yol).map(|(a, b)| a - b).collect());
-            match self.opts.instrument {
-                Instrument::Excitation => inst.push(instrument_channel(
-                    mo,
-                    &self.s.get(ax.exc())[r.clone()],
-                    init,
-                    self.opts.lag,
-                )),
-                Instrument::Input => inst.push(instrument_channel(mo, rin, init, self.opts.lag)),
-                Instrument::None => {}
+        for (i, _) in axes.iter().enumerate() {
+            let yo = raw[per * i + 1];
+            y.push(filtered[per * i].clone());
+            psi.push(yo.iter().zip(&filtered[per * i + 1]).map(|(a, b)| a - b).collect());
+            let src = match self.opts.instrument {
+                Instrument::Excitation => Some(per * i + 2),
+                Instrument::Input => Some(per * i),
+                Instrument::None => None,
+            };
+            if let Some(k) = src {
+                let sb = before(raw[k], init);
+                let mut ch = vec![mo.output_before(sb); self.opts.lag];
+                ch.extend_from_slice(&filtered[k]);
+                inst.push(ch);
             }
         }
         let (first, count) =
@@ -567,10 +577,7 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
     let (inner_p, inner_i, inner_d);
     match opts.mode {
         Mode::Mimo => {
-            let blocks: Vec<Block> = usable
-                .iter()
-                .map(|w| ctx.inner_block(w, &Axis::BOTH, &mi))
-                .collect();
+            let blocks: Vec<Block> = par_map(&usable, |w| ctx.inner_block(w, &Axis::BOTH, &mi));
             let names = |k: usize| {
                 let (j, a) = (k / 2, k % 2);
                 format!(
@@ -625,10 +632,7 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
         }
         Ok(ri) => match opts.mode {
             Mode::Mimo => {
-                let blocks: Vec<Block> = usable
-                    .iter()
-                    .map(|w| ctx.outer_block(w, &Axis::BOTH, &mo, &ri))
-                    .collect();
+                let blocks: Vec<Block> = par_map(&usable, |w| ctx.outer_block(w, &Axis::BOTH, &mo, &ri));
                 let names = |k: usize| {
                     let (j, a) = (k / 2, k % 2);
                     format!("K_P^O[{}<-{}]", Axis::BOTH[a].name(), Axis::BOTH[j].name())
@@ -687,6 +691,24 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
         windows: uses,
         loops,
         warnings: ctx.warnings,
+    })
+}
+
+/// Maps windows to blocks on two threads (the machine's cores), keeping the order.
+fn par_map<F: Fn(&Window) -> Block + Sync>(windows: &[Window], f: F) -> Vec<Block> {
+    if windows.len() < 2 {
+        return windows.iter().map(&f).collect();
+    }
+    let mid = windows.len() / 2;
+    let (a, b) = windows.split_at(mid);
+    std::thread::scope(|sc| {
+        let h = sc.spawn(|| b.iter().map(&f).collect::<Vec<Block>>());
+        let mut out: Vec<Block> = a.iter().map(&f).collect();
+        match h.join() {
+            Ok(rest) => out.extend(rest),
+            Err(_) => out.extend(b.iter().map(&f)),
+        }
+        out
     })
 }
 

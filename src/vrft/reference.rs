@@ -264,20 +264,70 @@ impl ReferenceModel {
     /// [`ReferenceModel::filter`] into a caller's buffer of the same length.
     pub fn filter_into(&self, x: &[f64], x_before: f64, out: &mut [f64]) {
         let len = self.num.len();
-        let y_before = if x_before == 0.0 { 0.0 } else { self.dc_gain() * x_before };
-        let xs = |k: isize| if k < 0 { x_before } else { x[k as usize] };
-        for k in 0..x.len() {
+        let y_before = self.output_before(x_before);
+        let warm = len.min(x.len());
+        // the first samples reach back before the window
+        for k in 0..warm {
             let mut acc = 0.0;
             for j in 0..len {
-                let kj = k as isize - j as isize;
-                acc += self.num[j] * xs(kj);
+                let (xv, yv) = if j > k {
+                    (x_before, y_before)
+                } else {
+                    (x[k - j], out[k - j])
+                };
+                acc += self.num[j] * xv;
                 if j > 0 {
-                    let yp = if kj < 0 { y_before } else { out[kj as usize] };
-                    acc -= self.den[j] * yp;
+                    acc -= self.den[j] * yv;
                 }
             }
             out[k] = acc;
         }
+        // non-zero taps only, no branches
+        let taps: Vec<(usize, f64, f64)> = (0..len)
+            .map(|j| (j, self.num[j], if j > 0 { self.den[j] } else { 0.0 }))
+            .filter(|&(_, b, a)| b != 0.0 || a != 0.0)
+            .collect();
+        for k in warm..x.len() {
+            let mut acc = 0.0;
+            for &(j, b, a) in &taps {
+                acc += b * x[k - j] - a * out[k - j];
+            }
+            out[k] = acc;
+        }
+    }
+
+    /// Filters several signals of one window at once (independent recursions interleaved, which
+    /// hides the latency of each); same result as [`ReferenceModel::filter`] on each.
+    pub fn filter_many(&self, xs: &[&[f64]], initial_steady: bool) -> Vec<Vec<f64>> {
+        let mut outs: Vec<Vec<f64>> = xs.iter().map(|x| vec![0.0; x.len()]).collect();
+        let n = xs.iter().map(|x| x.len()).min().unwrap_or(0);
+        if xs.iter().any(|x| x.len() != n) || n < self.num.len() || xs.len() > 8 {
+            for (x, o) in xs.iter().zip(outs.iter_mut()) {
+                let xb = if initial_steady { x.first().copied().unwrap_or(0.0) } else { 0.0 };
+                self.filter_into(x, xb, o);
+            }
+            return outs;
+        }
+        let len = self.num.len();
+        // warm-up samples one signal at a time
+        for (x, o) in xs.iter().zip(outs.iter_mut()) {
+            let xb = if initial_steady { x[0] } else { 0.0 };
+            self.filter_into(&x[..len], xb, &mut o[..len]);
+        }
+        let taps: Vec<(usize, f64, f64)> = (0..len)
+            .map(|j| (j, self.num[j], if j > 0 { self.den[j] } else { 0.0 }))
+            .filter(|&(_, b, a)| b != 0.0 || a != 0.0)
+            .collect();
+        for k in len..n {
+            for (x, o) in xs.iter().zip(outs.iter_mut()) {
+                let mut acc = 0.0;
+                for &(j, b, a) in &taps {
+                    acc += b * x[k - j] - a * o[k - j];
+                }
+                o[k] = acc;
+            }
+        }
+        outs
     }
 
     /// The value the filter output holds before a window whose input is `x_before` before it.
@@ -372,6 +422,20 @@ mod tests {
         let y = m.filter(&[1.0, 0.0, 0.0, 0.0], 0.0);
         assert_eq!(&y[..2], &[0.0, 0.0]);
         assert!(y[2] > 0.0);
+    }
+
+    #[test]
+    fn filter_many_equals_filter() {
+        let m = ReferenceModel::second_order(20.0, 0.4, 1, 0.004).unwrap();
+        let a: Vec<f64> = (0..300).map(|k| (k as f64 * 0.1).sin() + 0.5).collect();
+        let b: Vec<f64> = (0..300).map(|k| (k as f64 * 0.37).cos()).collect();
+        for steady in [true, false] {
+            let many = m.filter_many(&[&a, &b], steady);
+            for (x, got) in [&a, &b].iter().zip(&many) {
+                let xb = if steady { x[0] } else { 0.0 };
+                assert_eq!(&m.filter(x, xb), got);
+            }
+        }
     }
 
     #[test]

@@ -92,62 +92,130 @@ fn instrument_rows(blocks: &[Block], lag: usize) -> usize {
     blocks.first().map_or(0, |b| b.s.len()) * (2 * lag + 1)
 }
 
-#[inline]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let ca = a.chunks_exact(4);
-    let cb = b.chunks_exact(4);
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        acc[0] += x[0] * y[0];
-        acc[1] += x[1] * y[1];
-        acc[2] += x[2] * y[2];
-        acc[3] += x[3] * y[3];
-    }
-    let mut tail = 0.0;
-    for (x, y) in ra.iter().zip(rb) {
-        tail += x * y;
-    }
-    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
-}
-
 /// ζ_i(t) for block-local t: i = lag_index * ms + c, lag_index 0 ↔ s(t + l).
 #[inline]
 fn zeta_index(t: usize, lag: usize, lag_index: usize) -> usize {
     t + 2 * lag - lag_index
 }
 
-const CHUNK: usize = 2048;
+const CHUNK: usize = 1024;
 
-/// Accumulates C = Σ ζ ψ^T (q × p) and E = Σ y ζ^T (m × q).
+/// Accumulates C = Σ ζ ψ^T (q × p) and E = Σ y ζ^T (m × q), blockwise as matrix products
+/// (`[C | Eᵀ] += Zᵀ [Ψ | Y]` over chunks of rows) in faer's SIMD GEMM kernel.
 fn moments(blocks: &[Block], lag: usize, m: usize, p: usize) -> (DMatrix<f64>, DMatrix<f64>) {
-    let ms = blocks.first().map_or(0, |b| b.s.len());
+    // split the equations in two halves and run them on two threads
+    let total: usize = blocks.iter().map(|b| b.count).sum();
+    if total < 4 * CHUNK {
+        return moments_seq(blocks, lag, m, p);
+    }
+    let half = total / 2;
+    let (mut a, mut b): (Vec<BlockRef>, Vec<BlockRef>) = (Vec::new(), Vec::new());
+    let mut seen = 0usize;
+    for blk in blocks {
+        let lo = seen;
+        let hi = seen + blk.count;
+        if hi <= half {
+            a.push(view(blk, blk.first, blk.count));
+        } else if lo >= half {
+            b.push(view(blk, blk.first, blk.count));
+        } else {
+            let k = half - lo;
+            a.push(view(blk, blk.first, k));
+            b.push(view(blk, blk.first + k, blk.count - k));
+        }
+        seen = hi;
+    }
+    let (ra, rb) = std::thread::scope(|sc| {
+        let h = sc.spawn(|| moments_seq(&b, lag, m, p));
+        let ra = moments_seq(&a, lag, m, p);
+        (ra, h.join())
+    });
+    match rb {
+        Ok(rb) => (ra.0 + rb.0, ra.1 + rb.1),
+        Err(_) => moments_seq(blocks, lag, m, p),
+    }
+}
+
+/// A block restricted to a range of its equations (the data are borrowed, not copied).
+fn view<'a>(b: &'a Block, first: usize, count: usize) -> BlockRef<'a> {
+    BlockRef { b, first, count }
+}
+
+struct BlockRef<'a> {
+    b: &'a Block,
+    first: usize,
+    count: usize,
+}
+
+trait Equations {
+    fn block(&self) -> &Block;
+    fn first(&self) -> usize;
+    fn count(&self) -> usize;
+}
+
+impl Equations for Block {
+    fn block(&self) -> &Block {
+        self
+    }
+    fn first(&self) -> usize {
+        self.first
+    }
+    fn count(&self) -> usize {
+        self.count
+    }
+}
+
+impl Equations for BlockRef<'_> {
+    fn block(&self) -> &Block {
+        self.b
+    }
+    fn first(&self) -> usize {
+        self.first
+    }
+    fn count(&self) -> usize {
+        self.count
+    }
+}
+
+fn moments_seq<E: Equations>(blocks: &[E], lag: usize, m: usize, p: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+    use faer::linalg::matmul::matmul;
+    use faer::{Accum, Mat, Par};
+    let ms = blocks.first().map_or(0, |b| b.block().s.len());
     let q = ms * (2 * lag + 1);
-    let mut c = DMatrix::<f64>::zeros(q, p);
-    let mut e = DMatrix::<f64>::zeros(m, q);
-    for b in blocks {
-        let mut t0 = b.first;
-        let end = b.first + b.count;
+    let mut ce = Mat::<f64>::zeros(q, p + m);
+    let mut zeta = Mat::<f64>::zeros(CHUNK, q);
+    let mut rhs = Mat::<f64>::zeros(CHUNK, p + m);
+    for e in blocks {
+        let b = e.block();
+        let mut t0 = e.first();
+        let end = e.first() + e.count();
         while t0 < end {
             let len = CHUNK.min(end - t0);
             for li in 0..(2 * lag + 1) {
                 let off = zeta_index(t0, lag, li);
                 for ch in 0..ms {
-                    let i = li * ms + ch;
-                    let z = &b.s[ch][off..off + len];
-                    for j in 0..p {
-                        c[(i, j)] += dot(z, &b.psi[j][t0..t0 + len]);
-                    }
-                    for a in 0..m {
-                        e[(a, i)] += dot(z, &b.y[a][t0..t0 + len]);
-                    }
+                    zeta.col_as_slice_mut(li * ms + ch)[..len].copy_from_slice(&b.s[ch][off..off + len]);
                 }
             }
+            for j in 0..p {
+                rhs.col_as_slice_mut(j)[..len].copy_from_slice(&b.psi[j][t0..t0 + len]);
+            }
+            for a in 0..m {
+                rhs.col_as_slice_mut(p + a)[..len].copy_from_slice(&b.y[a][t0..t0 + len]);
+            }
+            matmul(
+                ce.as_mut(),
+                Accum::Add,
+                zeta.as_ref().subrows(0, len).transpose(),
+                rhs.as_ref().subrows(0, len),
+                1.0,
+                Par::Seq,
+            );
             t0 += len;
         }
     }
+    let c = DMatrix::from_fn(q, p, |i, j| ce[(i, j)]);
+    let e = DMatrix::from_fn(m, q, |a, i| ce[(i, p + a)]);
     (c, e)
 }
 
@@ -156,17 +224,20 @@ fn residual_rms(blocks: &[Block], theta: &DMatrix<f64>) -> f64 {
     let (m, p) = theta.shape();
     let mut ss = 0.0;
     let mut n = 0usize;
+    let mut pred = Vec::new();
     for b in blocks {
-        for t in b.first..b.first + b.count {
-            for a in 0..m {
-                let mut pred = 0.0;
-                for j in 0..p {
-                    pred += theta[(a, j)] * b.psi[j][t];
+        let r = b.first..b.first + b.count;
+        for a in 0..m {
+            pred.clear();
+            pred.extend_from_slice(&b.y[a][r.clone()]);
+            for j in 0..p {
+                let th = theta[(a, j)];
+                for (e, x) in pred.iter_mut().zip(&b.psi[j][r.clone()]) {
+                    *e -= th * x;
                 }
-                let r = b.y[a][t] - pred;
-                ss += r * r;
             }
-            n += m;
+            ss += pred.iter().map(|e| e * e).sum::<f64>();
+            n += b.count;
         }
     }
     if n == 0 {
