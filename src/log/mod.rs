@@ -131,7 +131,7 @@ pub struct ReadOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum LogError {
     /// The file could not be opened or read.
-    #[error("cannot read `{path}`: {source}")]
+    #[error("cannot read `{path}`")]
     Io {
         /// File.
         path: PathBuf,

@@ -16,7 +16,7 @@ use super::{Channel, RawSignals, Signals};
 #[derive(Debug, thiserror::Error)]
 pub enum CsvError {
     /// Open/read failure.
-    #[error("cannot read `{path}`: {source}")]
+    #[error("cannot read `{path}`")]
     Io {
         /// File.
         path: PathBuf,
