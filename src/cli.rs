@@ -28,6 +28,56 @@ pub enum Command {
     Eval(EvalArgs),
     /// Show what a log holds: format, time span, streams and rates, parameters.
     Inspect(InspectArgs),
+    /// Simulate a flight of an ADAM-0-like quadrotor and write it as canonical CSV.
+    Sim(SimArgs),
+}
+
+/// The experiment `vrft sim` flies.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ExperimentArg {
+    /// The paper's identification flight: PRBS on the roll moment, then on the pitch moment.
+    Prbs,
+    /// ArduPilot SystemID's logarithmic chirp at the mixer, roll then pitch.
+    Chirp,
+    /// Attitude doublets (0.42 s, 22.5 deg), roll then pitch, to evaluate a tuning.
+    Doublet,
+}
+
+/// Arguments of `vrft sim`.
+#[derive(Debug, Args)]
+pub struct SimArgs {
+    /// The experiment to fly.
+    #[arg(long, value_enum)]
+    pub experiment: ExperimentArg,
+    /// Seed of the sensor noise and the PRBS sequences (same seed, same flight).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Gains to fly with: the JSON `vrft tune --format json` writes (default: the paper's Table 1
+    /// baseline).
+    #[arg(long, value_name = "FILE")]
+    pub gains: Option<PathBuf>,
+    /// Vehicle parameters: a TOML file (fields not given keep their defaults, docs/sim.md).
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<PathBuf>,
+    /// Excitation time per axis, s (prbs and chirp; default 20).
+    #[arg(long, value_name = "S")]
+    pub duration: Option<f64>,
+    /// Amplitude: normalised moment for prbs and chirp (default 0.15), degrees for doublet
+    /// (default 22.5).
+    #[arg(long, value_name = "A")]
+    pub amplitude: Option<f64>,
+    /// Switch the sensor noise off.
+    #[arg(long)]
+    pub no_noise: bool,
+    /// Derivative form of the simulated inner PID.
+    #[arg(long, value_enum, default_value_t = ControllerArg::Px4)]
+    pub controller: ControllerArg,
+    /// Output file (`.csv`; `-` for stdout). Never overwrites without --force.
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: PathBuf,
+    /// Overwrite FILE if it exists (the file is replaced atomically).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Output formats of results.
@@ -219,6 +269,23 @@ mod tests {
             panic!()
         };
         assert_eq!(t.windows, vec!["1:2", "roll:3:4"]);
+    }
+
+    #[test]
+    fn sim_arguments() {
+        let Command::Sim(s) = parse(&["sim", "--experiment", "prbs", "-o", "f.csv"])
+            .unwrap()
+            .command
+        else {
+            panic!("not sim")
+        };
+        assert_eq!(s.experiment, ExperimentArg::Prbs);
+        assert_eq!(s.seed, 1);
+        assert!(s.gains.is_none() && !s.force && !s.no_noise);
+        assert!(parse(&["sim", "-o", "f.csv"]).is_err()); // --experiment is required
+        assert!(parse(&["sim", "--experiment", "doublet"]).is_err()); // -o is required
+        let e = parse(&["sim", "--experiment", "sine", "-o", "f"]).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
     }
 
     #[test]

@@ -4,6 +4,7 @@
 use crate::cli::{Cli, Command};
 
 mod inspect;
+mod sim;
 
 /// Runs the chosen subcommand.
 pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
@@ -11,5 +12,6 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Tune(_) => anyhow::bail!("not yet"),
         Command::Eval(_) => anyhow::bail!("not yet"),
         Command::Inspect(a) => inspect::run(a, cli.quiet),
+        Command::Sim(a) => sim::run(a, cli.quiet),
     }
 }

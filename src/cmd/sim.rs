@@ -1,0 +1,237 @@
+//! `vrft sim`: fly an experiment on the simulated vehicle with the baseline or given gains and
+//! write the canonical CSV (atomically; never over an existing file without --force). A summary
+//! of what was flown goes to stderr.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+
+use crate::cli::{ControllerArg, ExperimentArg, SimArgs};
+use vrft::signals::{Axis, Signals};
+use vrft::sim::{Experiment, ExperimentKind, Noise, Vehicle};
+use vrft::vrft::{ControllerClass, Gains};
+
+/// Runs `vrft sim`.
+pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
+    let to_stdout = a.output.as_os_str() == "-";
+    if !to_stdout {
+        check_extension(&a.output)?;
+    }
+    let mut vehicle = match &a.vehicle {
+        Some(p) => Vehicle::read(p)?,
+        None => Vehicle::default(),
+    };
+    if a.no_noise {
+        vehicle.noise = Noise {
+            angle: 0.0,
+            rate: 0.0,
+        };
+    }
+    let gains = match &a.gains {
+        Some(p) => vrft::sim::read_gains(p)?,
+        None => Gains::baseline(),
+    };
+    let experiment = build_experiment(&a)?;
+    let class = match a.controller {
+        ControllerArg::Px4 => ControllerClass::Px4,
+        ControllerArg::Ardupilot => ControllerClass::Ardupilot,
+    };
+    let sig = vrft::sim::simulate_with(&vehicle, &gains, class, &experiment, a.seed)
+        .context("the simulation failed")?;
+    if to_stdout {
+        let stdout = std::io::stdout();
+        vrft::signals::csv::write(&sig, stdout.lock()).context("cannot write to stdout")?;
+    } else {
+        write_atomic(&a.output, a.force, |f| vrft::signals::csv::write(&sig, f))?;
+    }
+    if !quiet {
+        eprintln!(
+            "{}",
+            summary(&sig, &experiment, &vehicle, a.seed, &a.output)
+        );
+    }
+    Ok(())
+}
+
+fn build_experiment(a: &SimArgs) -> anyhow::Result<Experiment> {
+    let mut e = match a.experiment {
+        ExperimentArg::Prbs => Experiment::prbs(),
+        ExperimentArg::Chirp => Experiment::chirp(),
+        ExperimentArg::Doublet => Experiment::doublet(),
+    };
+    match &mut e.kind {
+        ExperimentKind::Prbs(p) => {
+            if let Some(d) = a.duration {
+                p.duration = d;
+            }
+            if let Some(x) = a.amplitude {
+                p.amplitude = x;
+            }
+        }
+        ExperimentKind::Chirp(c) => {
+            if let Some(d) = a.duration {
+                c.duration = d;
+                // keep ArduPilot's shape on a shorter record: fades and dwell scale with it
+                let k = (d / 20.0).min(1.0);
+                c.fade_in *= k;
+                c.fade_out *= k;
+                c.const_freq *= k;
+            }
+            if let Some(x) = a.amplitude {
+                c.amplitude = x;
+            }
+        }
+        ExperimentKind::Doublet(dbl) => {
+            if a.duration.is_some() {
+                bail!("--duration applies to prbs and chirp; a doublet lasts its 0.42 s period");
+            }
+            if let Some(x) = a.amplitude {
+                dbl.amplitude = x.to_radians();
+            }
+        }
+        ExperimentKind::Step(_) | ExperimentKind::Hover(_) => {}
+    }
+    e.validate()?;
+    Ok(e)
+}
+
+fn check_extension(path: &Path) -> anyhow::Result<()> {
+    let ext = path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
+    match ext.as_deref() {
+        Some("csv") => Ok(()),
+        Some(e @ ("mcap" | "tlog" | "ulg" | "bin")) => bail!(
+            "`{}`: writing .{e} is not supported yet; write .csv (the canonical CSV) for now",
+            path.display()
+        ),
+        _ => bail!(
+            "`{}`: vrft sim writes the canonical CSV; name the output `*.csv` (or `-` for stdout)",
+            path.display()
+        ),
+    }
+}
+
+/// Writes through a temporary file in the destination's directory, then renames it into place,
+/// so a reader never sees a half-written file. Without `force` an existing file is kept (the
+/// final step is a hard link, which fails if the name exists, so a file created meanwhile is not
+/// clobbered either).
+fn write_atomic(
+    path: &Path,
+    force: bool,
+    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
+) -> anyhow::Result<()> {
+    if !force && path.exists() {
+        bail!("`{}` exists; pass --force to overwrite it", path.display());
+    }
+    let name = path
+        .file_name()
+        .with_context(|| format!("`{}` is not a file name", path.display()))?;
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".{}.tmp", std::process::id()));
+    let tmp = dir.join(tmp_name);
+    let result = (|| -> anyhow::Result<()> {
+        let mut f = std::fs::OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&tmp)
+            .with_context(|| format!("cannot create `{}`", tmp.display()))?;
+        write(&mut f).with_context(|| format!("cannot write `{}`", tmp.display()))?;
+        f.flush()
+            .and_then(|()| f.sync_all())
+            .with_context(|| format!("cannot write `{}`", tmp.display()))?;
+        drop(f);
+        if force {
+            std::fs::rename(&tmp, path).with_context(|| {
+                format!("cannot move `{}` to `{}`", tmp.display(), path.display())
+            })?;
+            return Ok(());
+        }
+        match std::fs::hard_link(&tmp, path) {
+            Ok(()) => Ok(()),
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                bail!("`{}` exists; pass --force to overwrite it", path.display())
+            }
+            Err(_) => {
+                // a file system without hard links: check, then rename
+                if path.exists() {
+                    bail!("`{}` exists; pass --force to overwrite it", path.display());
+                }
+                std::fs::rename(&tmp, path).with_context(|| {
+                    format!("cannot move `{}` to `{}`", tmp.display(), path.display())
+                })
+            }
+        }
+    })();
+    let _ = std::fs::remove_file(&tmp);
+    result
+}
+
+fn summary(sig: &Signals, e: &Experiment, v: &Vehicle, seed: u64, out: &Path) -> String {
+    let n = sig.len();
+    let t0 = sig.time_s.first().copied().unwrap_or(0.0);
+    let t1 = sig.time_s.last().copied().unwrap_or(0.0);
+    let mut s = format!(
+        "vrft sim: {} flight, {n} samples at {} Hz ({t0:.3}-{t1:.3} s), seed {seed}, written to `{}`",
+        e.kind.name(),
+        (1.0 / sig.ts).round(),
+        out.display()
+    );
+    let lim = v.moment_limit;
+    for axis in Axis::BOTH {
+        let sat = sig
+            .get(axis.cmd())
+            .iter()
+            .filter(|x| x.abs() >= lim)
+            .count();
+        if sat > 0 {
+            s.push_str(&format!(
+                "\nwarning: the {} moment command saturated on {sat} samples (limit {lim})",
+                axis.name()
+            ));
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn extensions() {
+        assert!(check_extension(Path::new("a/b.csv")).is_ok());
+        assert!(check_extension(Path::new("b.CSV")).is_ok());
+        let e = check_extension(Path::new("b.ulg")).unwrap_err();
+        assert!(e.to_string().contains("not supported yet"));
+        assert!(check_extension(Path::new("b")).is_err());
+    }
+
+    #[test]
+    fn atomic_write_refuses_to_clobber() {
+        let dir = std::env::temp_dir().join(format!("vrft-sim-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("x.csv");
+        let _ = std::fs::remove_file(&p);
+        write_atomic(&p, false, |f| f.write_all(b"one")).unwrap();
+        let e = write_atomic(&p, false, |f| f.write_all(b"two")).unwrap_err();
+        assert!(e.to_string().contains("--force"));
+        assert_eq!(std::fs::read(&p).unwrap(), b"one");
+        write_atomic(&p, true, |f| f.write_all(b"three")).unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"three");
+        // a failing writer leaves neither the file nor a temporary behind
+        let q = dir.join("y.csv");
+        assert!(write_atomic(&q, false, |_| Err(std::io::Error::other("disk full"))).is_err());
+        assert!(!q.exists());
+        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+        assert_eq!(left.len(), 1);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
