@@ -516,7 +516,10 @@ mod tests {
         assert_eq!(nz.last(), Some(&605));
         assert!(sp[500..553].iter().all(|&x| x == a));
         assert!(sp[553..606].iter().all(|&x| x == -a));
-        assert_eq!(sp.iter().sum::<f64>(), 0.0);
+        // zero mean: as many samples at +A as at −A
+        let pos = sp.iter().filter(|&&x| x > 0.0).count();
+        let neg = sp.iter().filter(|&&x| x < 0.0).count();
+        assert_eq!((pos, neg), (53, 53));
         assert!(inp.exc.iter().all(|v| v.iter().all(|&x| x == 0.0)));
         assert_eq!(inp.segments[1].start, 500 + 106 + 750);
     }
