@@ -133,7 +133,7 @@ fn pure_roll_moment_integrates_exactly_and_one_sample_late() {
 fn lagged_damped_rate_matches_the_closed_form_solution() {
     // τ ṁ = u − m, ṗ = b m − a p from rest, u held from t = 0:
     // p(t) = (b u / a)(1 − e^{−a t}) − b u (e^{−t/τ} − e^{−a t}) / (a − 1/τ).
-    let (tau, d) = (0.015, 0.03);
+    let (tau, d) = (0.02, 0.03);
     let v = decoupled(tau, d);
     let u = -0.002; // small enough to stay under the 80° tilt limit
     let rec = simulate(

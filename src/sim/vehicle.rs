@@ -141,7 +141,7 @@ pub struct Vehicle {
     /// Saturation of the normalised moment command on every axis. Default 1.0.
     pub moment_limit: f64,
     /// Time constant of the first-order lag between the command and the moment the rotors
-    /// produce (motor and propeller spin-up), s. Default 0.015. 0 means no lag.
+    /// produce (motor and propeller spin-up), s. Default 0.02. 0 means no lag.
     pub moment_lag: f64,
     /// Aerodynamic rate damping, N·m per (rad/s), `[roll, pitch, yaw]`. Default
     /// `[0.03, 0.03, 0.02]` (a pole near 1.6 rad/s on roll).
@@ -166,7 +166,7 @@ impl Default for Vehicle {
             inertia: Inertia::default(),
             moment_scale: [3.1, 3.1, 0.35],
             moment_limit: 1.0,
-            moment_lag: 0.015,
+            moment_lag: 0.02,
             damping: [0.03, 0.03, 0.02],
             moment_bias: [0.0; 3],
             noise: Noise::default(),
