@@ -11,6 +11,7 @@ mod eval;
 mod inspect;
 mod load;
 mod output;
+mod sim;
 mod tune;
 
 /// Runs the chosen subcommand.
@@ -19,6 +20,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Tune(a) => tune::run(a, cli.quiet),
         Command::Eval(a) => eval::run(a, cli.quiet),
         Command::Inspect(a) => inspect::run(a, cli.quiet),
+        Command::Sim(a) => sim::run(a, cli.quiet),
     }
 }
 
