@@ -30,6 +30,12 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Simulate a flight of an ADAM-0-like quadrotor and write it as canonical CSV.
     Sim(SimArgs),
+    /// Fly simulated doublets with candidate gains (and the baseline) and compare J_M, J_r,
+    /// coupling and rate-loop matching side by side.
+    Validate(ValidateArgs),
+    /// The one-command demo: simulate an identification flight, tune SISO and MIMO, validate
+    /// both, and print the gains and the comparison. No files, no network.
+    Demo(DemoArgs),
 }
 
 /// The experiment `vrft sim` flies.
@@ -217,6 +223,37 @@ pub struct EvalArgs {
     /// Output options.
     #[command(flatten)]
     pub out: OutputArgs,
+}
+
+/// Arguments of `vrft validate`.
+#[derive(Debug, Args)]
+pub struct ValidateArgs {
+    /// Gain files (the JSON `vrft tune --format json` writes), flown one after another.
+    #[arg(required = true)]
+    pub gains: Vec<PathBuf>,
+    /// Vehicle parameters (TOML, docs/sim.md); the built-in ADAM-0-like vehicle by default.
+    #[arg(long, value_name = "FILE")]
+    pub vehicle: Option<PathBuf>,
+    /// Inner reference model the rate loop is compared with.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "20,0.4")]
+    pub inner: String,
+    /// Outer reference model J_M is computed against.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,0.7")]
+    pub outer: String,
+    /// Seed of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output format: table or json.
+    #[arg(long, value_enum, default_value_t = OutputFormat::Table)]
+    pub format: OutputFormat,
+}
+
+/// Arguments of `vrft demo`.
+#[derive(Debug, Args)]
+pub struct DemoArgs {
+    /// Seed of the simulated flights.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
 }
 
 /// Arguments of `vrft inspect`.

@@ -11,8 +11,10 @@ mod eval;
 mod inspect;
 mod load;
 mod output;
+mod demo;
 mod sim;
 mod tune;
+mod validate;
 
 /// Runs the chosen subcommand.
 pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
@@ -21,6 +23,8 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(a, cli.quiet),
         Command::Inspect(a) => inspect::run(a, cli.quiet),
         Command::Sim(a) => sim::run(a, cli.quiet),
+        Command::Validate(a) => validate::run(a, cli.quiet),
+        Command::Demo(a) => demo::run(a, cli.quiet),
     }
 }
 

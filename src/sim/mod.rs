@@ -18,6 +18,7 @@
 //! function of the vehicle, gains, experiment and seed.
 
 pub mod experiment;
+pub mod validation;
 pub mod vehicle;
 
 use std::path::{Path, PathBuf};
