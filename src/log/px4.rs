@@ -5,16 +5,29 @@
 //! | topic | fields | channels |
 //! |---|---|---|
 //! | `vehicle_attitude` | `q[0..4]` (w, x, y, z) | roll, pitch (ZYX Euler) |
-//! | `vehicle_attitude_setpoint` | `q_d[0..4]` | roll_sp, pitch_sp |
+//! | `vehicle_attitude_setpoint` | `q_d[0..4]` (older: `roll_body`, `pitch_body`) | roll_sp, pitch_sp |
 //! | `vehicle_angular_velocity` | `xyz[0..3]` | roll_rate, pitch_rate |
 //! | `vehicle_rates_setpoint` | `roll`, `pitch` | roll_rate_sp, pitch_rate_sp |
 //! | `vehicle_torque_setpoint` | `xyz[0..3]` | roll_cmd, pitch_cmd |
 //! | `actuator_controls_0` (older) | `control[0..2]` | roll_cmd, pitch_cmd |
+//! | `vrft_excitation` (written by `vrft sim`) | `roll`, `pitch` | roll_exc, pitch_exc |
+//! | `autotune_attitude_control_status` | `state` | [`Marker`]s (roll / pitch excitation spans) |
 //!
 //! Older logs without `vehicle_angular_velocity` take the rates from `vehicle_attitude`
 //! (`rollspeed`, `pitchspeed`) or `sensor_combined` (`gyro_rad[0..2]`), in that order.
+//!
+//! Multi-instance topics: a format that knows instances ([`Px4InstanceMapper`]) keeps one
+//! collection per instance and picks one instance per topic at the end: the one asked for when
+//! that topic has it, else instance 0, else the instance with the most messages.
+//!
+//! The controller the log flew with is in [`Px4ControllerParams`].
 
-use crate::signals::{Channel, RawSignals, Series};
+use std::collections::BTreeMap;
+
+use super::Marker;
+use crate::signals::{Axis, Channel, RawSignals, Series};
+use crate::units::Hertz;
+use crate::vrft::controller::Gains;
 
 /// Strips a ROS 2 prefix (`/fmu/out/`, `/fmu/in/`, any leading `/…/`) and a version suffix
 /// (`_v1`, `_v2`…) from a topic name: `/fmu/out/vehicle_attitude_v1` → `vehicle_attitude`.
@@ -43,28 +56,120 @@ pub fn quat_to_roll_pitch(q: [f64; 4]) -> (f64, f64) {
     (roll, pitch)
 }
 
-#[derive(Default)]
-struct RateSources {
-    angular_velocity: [Series; 2],
-    attitude_speed: [Series; 2],
-    sensor_combined: [Series; 2],
-    torque: [Series; 2],
-    actuator_controls: [Series; 2],
+/// The unit quaternion (w, x, y, z) of a ZYX Euler attitude (roll, pitch, yaw), the inverse of
+/// [`quat_to_roll_pitch`] for |pitch| < π/2.
+pub fn roll_pitch_yaw_to_quat(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
+    let (sr, cr) = (roll / 2.0).sin_cos();
+    let (sp, cp) = (pitch / 2.0).sin_cos();
+    let (sy, cy) = (yaw / 2.0).sin_cos();
+    [
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    ]
+}
+
+/// The topics the mapper reads, one slot each.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Src {
+    Attitude,
+    AttitudeSp,
+    AngularVelocity,
+    RatesSp,
+    Torque,
+    ActuatorControls,
+    SensorCombined,
+    Excitation,
+    Autotune,
+}
+
+const N_SRC: usize = 9;
+
+impl Src {
+    const ALL: [Src; N_SRC] = [
+        Src::Attitude,
+        Src::AttitudeSp,
+        Src::AngularVelocity,
+        Src::RatesSp,
+        Src::Torque,
+        Src::ActuatorControls,
+        Src::SensorCombined,
+        Src::Excitation,
+        Src::Autotune,
+    ];
+
+    fn of(topic: &str) -> Option<Src> {
+        Some(match base_topic(topic) {
+            "vehicle_attitude" => Src::Attitude,
+            "vehicle_attitude_setpoint" => Src::AttitudeSp,
+            "vehicle_angular_velocity" => Src::AngularVelocity,
+            "vehicle_rates_setpoint" => Src::RatesSp,
+            "vehicle_torque_setpoint" => Src::Torque,
+            "actuator_controls_0" => Src::ActuatorControls,
+            "sensor_combined" => Src::SensorCombined,
+            VRFT_EXCITATION_TOPIC => Src::Excitation,
+            "autotune_attitude_control_status" => Src::Autotune,
+            _ => return None,
+        })
+    }
+
+    fn topic(self) -> &'static str {
+        match self {
+            Src::Attitude => "vehicle_attitude",
+            Src::AttitudeSp => "vehicle_attitude_setpoint",
+            Src::AngularVelocity => "vehicle_angular_velocity",
+            Src::RatesSp => "vehicle_rates_setpoint",
+            Src::Torque => "vehicle_torque_setpoint",
+            Src::ActuatorControls => "actuator_controls_0",
+            Src::SensorCombined => "sensor_combined",
+            Src::Excitation => VRFT_EXCITATION_TOPIC,
+            Src::Autotune => "autotune_attitude_control_status",
+        }
+    }
+}
+
+/// The topic `vrft sim` writes its injected excitation to (fields `roll`, `pitch`, normalised
+/// moment), read back as `roll_exc`, `pitch_exc`.
+pub const VRFT_EXCITATION_TOPIC: &str = "vrft_excitation";
+
+/// What one topic (of one instance) gave.
+#[derive(Clone, Debug, Default)]
+struct TopicData {
+    /// The topic's (roll, pitch) pair.
+    pair: [Series; 2],
+    /// `vehicle_attitude` only: `rollspeed`, `pitchspeed` (older logs).
+    speed: [Series; 2],
+    /// `autotune_attitude_control_status` only: (time, state) at each change of state, plus
+    /// the last message.
+    states: Vec<(f64, u8)>,
+    /// Messages taken.
+    count: u64,
+}
+
+impl TopicData {
+    fn is_empty(&self) -> bool {
+        self.pair[0].is_empty() && self.speed[0].is_empty() && self.states.is_empty()
+    }
 }
 
 /// Collects PX4 messages into canonical series.
-#[derive(Default)]
+#[derive(Clone, Debug, Default)]
 pub struct Px4Mapper {
-    raw: RawSignals,
-    src: RateSources,
+    topics: [TopicData; N_SRC],
+    /// `ver_sw_release` of the firmware, when the log says (selects the autotune state numbers).
+    release: Option<u32>,
 }
 
-fn get4(field: &dyn Fn(&str) -> Option<f64>, name: &str) -> Option<[f64; 4]> {
+const Q: [&str; 4] = ["q[0]", "q[1]", "q[2]", "q[3]"];
+const Q_D: [&str; 4] = ["q_d[0]", "q_d[1]", "q_d[2]", "q_d[3]"];
+
+fn get4(field: &dyn Fn(&str) -> Option<f64>, names: &[&str; 4]) -> Option<[f64; 4]> {
     Some([
-        field(&format!("{name}[0]"))?,
-        field(&format!("{name}[1]"))?,
-        field(&format!("{name}[2]"))?,
-        field(&format!("{name}[3]"))?,
+        field(names[0])?,
+        field(names[1])?,
+        field(names[2])?,
+        field(names[3])?,
     ])
 }
 
@@ -81,109 +186,323 @@ impl Px4Mapper {
         Px4Mapper::default()
     }
 
-    /// True when messages of this topic (any prefix or version suffix) feed a channel.
+    /// True when messages of this topic (any prefix or version suffix) feed a channel or a
+    /// marker.
     pub fn wants(topic: &str) -> bool {
-        matches!(
-            base_topic(topic),
-            "vehicle_attitude"
-                | "vehicle_attitude_setpoint"
-                | "vehicle_angular_velocity"
-                | "vehicle_rates_setpoint"
-                | "vehicle_torque_setpoint"
-                | "actuator_controls_0"
-                | "sensor_combined"
-        )
+        Src::of(topic).is_some()
+    }
+
+    /// Tells the mapper the firmware's `ver_sw_release` (ULog info message): PX4 1.17 renumbered
+    /// the autotune states. Without it the numbering is guessed from the states seen.
+    pub fn set_firmware_release(&mut self, ver_sw_release: u32) {
+        self.release = Some(ver_sw_release);
     }
 
     /// Takes one message. `t_s` is the message's own `timestamp` in seconds; `field` looks a
     /// field up by name, arrays as `name[i]`.
     pub fn push(&mut self, topic: &str, t_s: f64, field: &dyn Fn(&str) -> Option<f64>) {
-        match base_topic(topic) {
-            "vehicle_attitude" => {
-                if let Some(q) = get4(field, "q") {
+        let Some(src) = Src::of(topic) else {
+            return;
+        };
+        let d = &mut self.topics[src as usize];
+        d.count += 1;
+        match src {
+            Src::Attitude => {
+                if let Some(q) = get4(field, &Q) {
                     let (r, p) = quat_to_roll_pitch(q);
-                    self.raw.series_mut(Channel::Roll).push(t_s, r);
-                    self.raw.series_mut(Channel::Pitch).push(t_s, p);
+                    d.pair[0].push(t_s, r);
+                    d.pair[1].push(t_s, p);
                 }
-                push2(
-                    &mut self.src.attitude_speed,
-                    t_s,
-                    field("rollspeed"),
-                    field("pitchspeed"),
-                );
+                push2(&mut d.speed, t_s, field("rollspeed"), field("pitchspeed"));
             }
-            "vehicle_attitude_setpoint" => {
-                let q = get4(field, "q_d");
-                let (r, p) = match q {
+            Src::AttitudeSp => {
+                let (r, p) = match get4(field, &Q_D) {
                     Some(q) => {
                         let (r, p) = quat_to_roll_pitch(q);
                         (Some(r), Some(p))
                     }
                     None => (field("roll_body"), field("pitch_body")),
                 };
-                if let (Some(r), Some(p)) = (r, p) {
-                    self.raw.series_mut(Channel::RollSp).push(t_s, r);
-                    self.raw.series_mut(Channel::PitchSp).push(t_s, p);
+                push2(&mut d.pair, t_s, r, p);
+            }
+            Src::AngularVelocity | Src::Torque => {
+                push2(&mut d.pair, t_s, field("xyz[0]"), field("xyz[1]"))
+            }
+            Src::RatesSp | Src::Excitation => {
+                push2(&mut d.pair, t_s, field("roll"), field("pitch"))
+            }
+            Src::ActuatorControls => {
+                push2(&mut d.pair, t_s, field("control[0]"), field("control[1]"))
+            }
+            Src::SensorCombined => {
+                push2(&mut d.pair, t_s, field("gyro_rad[0]"), field("gyro_rad[1]"))
+            }
+            Src::Autotune => {
+                if let Some(s) = field("state") {
+                    if (0.0..=255.0).contains(&s) {
+                        let s = s as u8;
+                        // keep changes of state only, plus the latest message of the current one
+                        match d.states.len() {
+                            n if n >= 2 && d.states[n - 1].1 == s && d.states[n - 2].1 == s => {
+                                d.states[n - 1].0 = t_s;
+                            }
+                            _ => d.states.push((t_s, s)),
+                        }
+                    }
                 }
             }
-            "vehicle_angular_velocity" => push2(
-                &mut self.src.angular_velocity,
-                t_s,
-                field("xyz[0]"),
-                field("xyz[1]"),
-            ),
-            "vehicle_rates_setpoint" => {
-                if let (Some(r), Some(p)) = (field("roll"), field("pitch")) {
-                    self.raw.series_mut(Channel::RollRateSp).push(t_s, r);
-                    self.raw.series_mut(Channel::PitchRateSp).push(t_s, p);
-                }
-            }
-            "vehicle_torque_setpoint" => {
-                push2(&mut self.src.torque, t_s, field("xyz[0]"), field("xyz[1]"))
-            }
-            "actuator_controls_0" => push2(
-                &mut self.src.actuator_controls,
-                t_s,
-                field("control[0]"),
-                field("control[1]"),
-            ),
-            "sensor_combined" => push2(
-                &mut self.src.sensor_combined,
-                t_s,
-                field("gyro_rad[0]"),
-                field("gyro_rad[1]"),
-            ),
-            _ => {}
         }
+    }
+
+    /// The spans where PX4's autotune excited roll or pitch (`autotune_attitude_control_status`
+    /// in state ROLL or PITCH): from the first message in the state to the first message in the
+    /// next state (or the last message when the log ends in it).
+    pub fn markers(&self) -> Vec<Marker> {
+        let states = &self.topics[Src::Autotune as usize].states;
+        let new_numbering = match self.release {
+            // 1.17.0 = 0x01110000: amplitude-detection states inserted (PX4 PR #25508)
+            Some(r) if r != 0 => r >= 0x0111_0000,
+            _ => states.windows(2).any(|w| w[0].1 == 1 && w[1].1 == 3),
+        };
+        let (roll, pitch) = if new_numbering { (3, 6) } else { (2, 4) };
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < states.len() {
+            let (t0, s) = states[i];
+            let mut j = i + 1;
+            while j < states.len() && states[j].1 == s {
+                j += 1;
+            }
+            let axis = if s == roll {
+                Some(Axis::Roll)
+            } else if s == pitch {
+                Some(Axis::Pitch)
+            } else {
+                None
+            };
+            if let Some(axis) = axis {
+                let end = states.get(j).or(states.get(j - 1)).map_or(t0, |e| e.0);
+                out.push(Marker {
+                    axis: Some(axis),
+                    start_s: t0,
+                    end_s: end,
+                    source: format!(
+                        "autotune_attitude_control_status state {s} ({})",
+                        axis.name()
+                    ),
+                });
+            }
+            i = j;
+        }
+        out
     }
 
     /// The canonical series, with a note of which source fed the rates and the commands.
     pub fn finish(self) -> (RawSignals, Vec<String>) {
-        let Px4Mapper { mut raw, src } = self;
+        let Px4Mapper { topics, .. } = self;
+        let [att, att_sp, ang_vel, rates_sp, torque, act, sensor, exc, _autotune] = topics;
+        let mut raw = RawSignals::default();
         let mut notes = Vec::new();
-        let pick = |cands: Vec<(&'static str, [Series; 2])>| cands.into_iter().find(|(_, s)| !s[0].is_empty());
-        if let Some((name, [r, p])) = pick(vec![
-            ("vehicle_angular_velocity", src.angular_velocity),
-            ("vehicle_attitude rollspeed/pitchspeed", src.attitude_speed),
-            ("sensor_combined gyro_rad", src.sensor_combined),
+        let mut put = |dst: [Channel; 2], [a, b]: [Series; 2]| {
+            if !a.is_empty() {
+                raw.series[dst[0].index()] = Some(a);
+                raw.series[dst[1].index()] = Some(b);
+            }
+        };
+        put([Channel::Roll, Channel::Pitch], att.pair);
+        put([Channel::RollSp, Channel::PitchSp], att_sp.pair);
+        put([Channel::RollRateSp, Channel::PitchRateSp], rates_sp.pair);
+        put([Channel::RollExc, Channel::PitchExc], exc.pair);
+        let pick =
+            |cands: Vec<(&'static str, [Series; 2])>| cands.into_iter().find(|(_, s)| !s[0].is_empty());
+        if let Some((name, s)) = pick(vec![
+            ("vehicle_angular_velocity", ang_vel.pair),
+            ("vehicle_attitude rollspeed/pitchspeed", att.speed),
+            ("sensor_combined gyro_rad", sensor.pair),
         ]) {
             if name != "vehicle_angular_velocity" {
-                notes.push(format!("no vehicle_angular_velocity in the log: rates taken from {name}"));
+                notes.push(format!(
+                    "no vehicle_angular_velocity in the log: rates taken from {name}"
+                ));
             }
-            raw.series[Channel::RollRate.index()] = Some(r);
-            raw.series[Channel::PitchRate.index()] = Some(p);
+            put([Channel::RollRate, Channel::PitchRate], s);
         }
-        if let Some((name, [r, p])) = pick(vec![
-            ("vehicle_torque_setpoint", src.torque),
-            ("actuator_controls_0", src.actuator_controls),
+        if let Some((name, s)) = pick(vec![
+            ("vehicle_torque_setpoint", torque.pair),
+            ("actuator_controls_0", act.pair),
         ]) {
             if name != "vehicle_torque_setpoint" {
-                notes.push(format!("no vehicle_torque_setpoint in the log: moment commands taken from {name}"));
+                notes.push(format!(
+                    "no vehicle_torque_setpoint in the log: moment commands taken from {name}"
+                ));
             }
-            raw.series[Channel::RollCmd.index()] = Some(r);
-            raw.series[Channel::PitchCmd.index()] = Some(p);
+            put([Channel::RollCmd, Channel::PitchCmd], s);
         }
         (raw, notes)
+    }
+}
+
+/// One [`Px4Mapper`] per instance of the multi-instance topics, and the choice of one instance
+/// per topic (see the module doc).
+#[derive(Clone, Debug, Default)]
+pub struct Px4InstanceMapper {
+    instances: BTreeMap<u8, Px4Mapper>,
+    prefer: Option<u8>,
+    release: Option<u32>,
+}
+
+impl Px4InstanceMapper {
+    /// A mapper that prefers instance `prefer` (`--instance`) where a topic has it.
+    pub fn new(prefer: Option<u8>) -> Px4InstanceMapper {
+        Px4InstanceMapper {
+            prefer,
+            ..Px4InstanceMapper::default()
+        }
+    }
+
+    /// See [`Px4Mapper::set_firmware_release`].
+    pub fn set_firmware_release(&mut self, ver_sw_release: u32) {
+        self.release = Some(ver_sw_release);
+    }
+
+    /// Takes one message of instance `instance` (see [`Px4Mapper::push`]).
+    pub fn push(
+        &mut self,
+        topic: &str,
+        instance: u8,
+        t_s: f64,
+        field: &dyn Fn(&str) -> Option<f64>,
+    ) {
+        self.instances
+            .entry(instance)
+            .or_default()
+            .push(topic, t_s, field);
+    }
+
+    /// One mapper holding, for each topic, the instance chosen, and a note for each topic that
+    /// had several instances or lacked the one asked for.
+    pub fn select(self) -> (Px4Mapper, Vec<String>) {
+        let mut out = Px4Mapper {
+            release: self.release,
+            ..Px4Mapper::default()
+        };
+        let mut notes = Vec::new();
+        let mut instances = self.instances;
+        for src in Src::ALL {
+            let i = src as usize;
+            let have: Vec<(u8, u64)> = instances
+                .iter()
+                .filter(|(_, m)| !m.topics[i].is_empty())
+                .map(|(&k, m)| (k, m.topics[i].count))
+                .collect();
+            let chosen = match self.prefer {
+                Some(p) if have.iter().any(|h| h.0 == p) => Some(p),
+                _ => have
+                    .iter()
+                    .find(|h| h.0 == 0)
+                    .or_else(|| have.iter().max_by_key(|h| (h.1, std::cmp::Reverse(h.0))))
+                    .map(|h| h.0),
+            };
+            let Some(chosen) = chosen else {
+                continue;
+            };
+            let list = have
+                .iter()
+                .map(|h| h.0.to_string())
+                .collect::<Vec<_>>()
+                .join(", ");
+            if let Some(p) = self.prefer.filter(|&p| p != chosen) {
+                notes.push(format!(
+                    "{}: instance {p} asked for but the log has only {list}; instance {chosen} used",
+                    src.topic()
+                ));
+            } else if have.len() > 1 {
+                notes.push(format!(
+                    "{}: instances {list} in the log; instance {chosen} used (choose with --instance)",
+                    src.topic()
+                ));
+            }
+            if let Some(m) = instances.get_mut(&chosen) {
+                out.topics[i] = std::mem::take(&mut m.topics[i]);
+            }
+        }
+        (out, notes)
+    }
+}
+
+/// One axis of PX4's rate controller (`MC_ROLLRATE_*` or `MC_PITCHRATE_*`).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Px4RatePid {
+    /// `*_P`, moment per (rad/s), before the K scaling.
+    pub p: f64,
+    /// `*_I`, moment per rad, before the K scaling.
+    pub i: f64,
+    /// `*_D`, moment per (rad/s²), before the K scaling.
+    pub d: f64,
+    /// `*_K`, the overall gain (1 when the firmware predates it).
+    pub k: f64,
+    /// `*_FF`, rate feed-forward (not part of the paper's controller class).
+    pub ff: f64,
+}
+
+impl Px4RatePid {
+    fn from_params(params: &BTreeMap<String, f64>, prefix: &str) -> Option<Px4RatePid> {
+        let get = |s: &str| params.get(&format!("{prefix}_{s}")).copied();
+        Some(Px4RatePid {
+            p: get("P")?,
+            i: get("I")?,
+            d: get("D")?,
+            k: get("K").unwrap_or(1.0),
+            ff: get("FF").unwrap_or(0.0),
+        })
+    }
+}
+
+/// PX4's multicopter attitude controller as the log's parameters give it.
+///
+/// PX4's rate PID is the paper's controller class (METHOD §3): parallel form with an overall
+/// gain K, `u = K (P e + I ∫e dt − D dy/dt) + FF r`, backward-Euler integral and derivative on
+/// the measured rate. So K_P^I = K·P, K_I^I = K·I, K_D^I = K·D (diagonal), K_P^O =
+/// `MC_ROLL_P` / `MC_PITCH_P`; the feed-forward is outside the class and is reported apart.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct Px4ControllerParams {
+    /// `MC_ROLLRATE_P/I/D/K/FF`.
+    pub roll_rate: Px4RatePid,
+    /// `MC_PITCHRATE_P/I/D/K/FF`.
+    pub pitch_rate: Px4RatePid,
+    /// `MC_ROLL_P`, (rad/s) per rad.
+    pub roll_p: f64,
+    /// `MC_PITCH_P`, (rad/s) per rad.
+    pub pitch_p: f64,
+    /// Rate-loop rate, Hz: `IMU_GYRO_RATEMAX` where the firmware has it.
+    pub loop_rate_hz: Option<Hertz>,
+}
+
+impl Px4ControllerParams {
+    /// Reads the gains from a log's parameters; None when any of the rate P/I/D or attitude P
+    /// parameters is missing (not a multicopter log, or parameters not logged).
+    pub fn from_params(params: &BTreeMap<String, f64>) -> Option<Px4ControllerParams> {
+        Some(Px4ControllerParams {
+            roll_rate: Px4RatePid::from_params(params, "MC_ROLLRATE")?,
+            pitch_rate: Px4RatePid::from_params(params, "MC_PITCHRATE")?,
+            roll_p: *params.get("MC_ROLL_P")?,
+            pitch_p: *params.get("MC_PITCH_P")?,
+            loop_rate_hz: params
+                .get("IMU_GYRO_RATEMAX")
+                .copied()
+                .filter(|&r| r > 0.0),
+        })
+    }
+
+    /// The controller as the paper's diagonal gain matrices (K folded into P, I and D).
+    pub fn gains(&self) -> Gains {
+        let (r, p) = (&self.roll_rate, &self.pitch_rate);
+        Gains::diagonal(
+            [self.roll_p, self.pitch_p],
+            [r.k * r.p, p.k * p.p],
+            [r.k * r.i, p.k * p.i],
+            [r.k * r.d, p.k * p.d],
+        )
     }
 }
 
@@ -214,5 +533,94 @@ mod tests {
         ];
         let (rr, pp) = quat_to_roll_pitch(q);
         assert!((rr - r).abs() < 1e-12 && (pp - p).abs() < 1e-12);
+        let q2 = roll_pitch_yaw_to_quat(r, p, y);
+        for k in 0..4 {
+            assert!((q[k] - q2[k]).abs() < 1e-15);
+        }
+    }
+
+    fn fields<'a>(kv: &'a [(&'a str, f64)]) -> impl Fn(&str) -> Option<f64> + 'a {
+        move |n: &str| kv.iter().find(|(k, _)| *k == n).map(|(_, v)| *v)
+    }
+
+    #[test]
+    fn excitation_topic_feeds_the_excitation_channels() {
+        let mut m = Px4Mapper::new();
+        assert!(Px4Mapper::wants("vrft_excitation"));
+        m.push("vrft_excitation", 1.0, &fields(&[("roll", 0.1), ("pitch", -0.2)]));
+        let (raw, _) = m.finish();
+        assert_eq!(raw.get(Channel::RollExc).map(|s| s.y.clone()), Some(vec![0.1]));
+        assert_eq!(raw.get(Channel::PitchExc).map(|s| s.y.clone()), Some(vec![-0.2]));
+    }
+
+    #[test]
+    fn autotune_states_become_markers_in_both_numberings() {
+        // PX4 ≤ 1.16: INIT 1, ROLL 2, ROLL_PAUSE 3, PITCH 4, PITCH_PAUSE 5
+        let mut m = Px4Mapper::new();
+        for (t, s) in [(0.0, 1.0), (1.0, 2.0), (1.5, 2.0), (2.0, 2.0), (3.0, 3.0), (4.0, 4.0), (5.0, 4.0)] {
+            m.push("autotune_attitude_control_status", t, &fields(&[("state", s)]));
+        }
+        let mk = m.markers();
+        assert_eq!(mk.len(), 2);
+        assert_eq!((mk[0].axis, mk[0].start_s, mk[0].end_s), (Some(Axis::Roll), 1.0, 3.0));
+        assert_eq!((mk[1].axis, mk[1].start_s, mk[1].end_s), (Some(Axis::Pitch), 4.0, 5.0));
+        // PX4 ≥ 1.17: ROLL 3, PITCH 6, told by the firmware version
+        let mut m = Px4Mapper::new();
+        m.set_firmware_release(0x0111_00ff);
+        for (t, s) in [(0.0, 1.0), (1.0, 3.0), (2.0, 4.0), (3.0, 6.0), (4.0, 7.0)] {
+            m.push("autotune_attitude_control_status", t, &fields(&[("state", s)]));
+        }
+        let mk = m.markers();
+        assert_eq!(mk.len(), 2);
+        assert_eq!((mk[0].axis, mk[0].start_s, mk[0].end_s), (Some(Axis::Roll), 1.0, 2.0));
+        assert_eq!((mk[1].axis, mk[1].start_s, mk[1].end_s), (Some(Axis::Pitch), 3.0, 4.0));
+    }
+
+    #[test]
+    fn instance_choice_prefers_the_asked_one_then_zero() {
+        let av = |x: f64| [("xyz[0]", x), ("xyz[1]", x)];
+        let mut m = Px4InstanceMapper::new(Some(1));
+        m.push("vehicle_angular_velocity", 0, 0.0, &fields(&av(0.0)));
+        m.push("vehicle_angular_velocity", 1, 0.0, &fields(&av(1.0)));
+        m.push("vehicle_torque_setpoint", 0, 0.0, &fields(&av(5.0)));
+        let (m, notes) = m.select();
+        let (raw, _) = m.finish();
+        assert_eq!(raw.get(Channel::RollRate).map(|s| s.y[0]), Some(1.0));
+        assert_eq!(raw.get(Channel::RollCmd).map(|s| s.y[0]), Some(5.0));
+        assert!(notes.iter().any(|n| n.contains("vehicle_torque_setpoint: instance 1 asked for")));
+        let mut m = Px4InstanceMapper::new(None);
+        m.push("vehicle_angular_velocity", 2, 0.0, &fields(&av(2.0)));
+        m.push("vehicle_angular_velocity", 0, 0.0, &fields(&av(0.0)));
+        let (raw, _) = m.select().0.finish();
+        assert_eq!(raw.get(Channel::RollRate).map(|s| s.y[0]), Some(0.0));
+    }
+
+    #[test]
+    fn controller_params_fold_k_into_the_pid() {
+        let mut p = BTreeMap::new();
+        for (k, v) in [
+            ("MC_ROLLRATE_P", 0.15),
+            ("MC_ROLLRATE_I", 0.2),
+            ("MC_ROLLRATE_D", 0.003),
+            ("MC_ROLLRATE_K", 2.0),
+            ("MC_PITCHRATE_P", 0.1),
+            ("MC_PITCHRATE_I", 0.3),
+            ("MC_PITCHRATE_D", 0.004),
+            ("MC_ROLL_P", 6.5),
+            ("MC_PITCH_P", 6.0),
+            ("IMU_GYRO_RATEMAX", 400.0),
+        ] {
+            p.insert(k.to_string(), v);
+        }
+        let c = Px4ControllerParams::from_params(&p).unwrap();
+        assert_eq!(c.pitch_rate.k, 1.0);
+        assert_eq!(c.loop_rate_hz, Some(400.0));
+        let g = c.gains();
+        assert_eq!(g.inner_p[(0, 0)], 0.3);
+        assert_eq!(g.inner_i[(0, 0)], 0.4);
+        assert_eq!(g.inner_d[(1, 1)], 0.004);
+        assert_eq!(g.outer_p[(1, 1)], 6.0);
+        p.remove("MC_PITCH_P");
+        assert!(Px4ControllerParams::from_params(&p).is_none());
     }
 }

@@ -1,13 +1,56 @@
-//! ulog reader: maps the format's records onto the canonical channels (see docs/formats.md).
+//! PX4 ULog (.ulg): the reader that turns a log into [`LogData`] (canonical channels through
+//! [`crate::log::px4`], every topic and instance with its count and span, parameters, markers,
+//! warnings) and the writer `vrft sim` uses. Format notes and the topic → channel mapping:
+//! `docs/formats/ulog.md`.
+//!
+//! - [`format`]: `F` message parsing and the flattened byte layout of a message type.
+//! - [`reader`]: the single-pass, fixed-buffer reader.
+//! - [`writer`]: [`Writer`] (any topics) and [`write`] (a [`crate::signals::Signals`] record).
+//!
+//! ```no_run
+//! use std::path::Path;
+//! use vrft::log::{ulog, ReadOptions};
+//! let data = ulog::read(Path::new("flight.ulg"), &ReadOptions::default()).unwrap();
+//! for s in &data.streams {
+//!     println!("{} {} messages", s.name, s.count);
+//! }
+//! ```
+
+pub mod format;
+pub mod reader;
+pub mod writer;
 
 use std::path::Path;
 
 use super::{LogData, LogError, ReadOptions};
 
-/// Reads a ulog file.
+pub use reader::read_from;
+pub use writer::{write, Writer};
+
+/// Reads a ULog file.
+///
+/// One pass through a 1 MiB buffer: memory is bounded by the signals kept, not the file size.
+/// `opts.instance` picks the instance of multi-instance topics (default: instance 0, else the
+/// instance with the most messages).
 ///
 /// # Errors
-/// [`LogError`] when the file cannot be read or is corrupt.
-pub fn read(path: &Path, _opts: &ReadOptions) -> Result<LogData, LogError> {
-    Err(super::not_yet(path, "ulog"))
+/// [`LogError::Io`] when the file cannot be read; [`LogError::Corrupt`] when it is not a ULog
+/// (too short for the header, wrong magic); [`LogError::Unsupported`] when its flag bits ask
+/// for a feature this reader does not know. Damage after the header is not an error: the
+/// reader skips to the next valid message and says so in `warnings`; a file cut mid-message
+/// gives what came before, with a warning.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+    let f = std::fs::File::open(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    read_from(f, path, opts)
+}
+
+/// Reads a ULog held in memory (tests, data from a socket); `name` is used in messages.
+///
+/// # Errors
+/// As [`read`].
+pub fn read_bytes(bytes: &[u8], name: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+    read_from(std::io::Cursor::new(bytes), name, opts)
 }

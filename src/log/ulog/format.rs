@@ -1,0 +1,343 @@
+//! ULog message formats (`F` messages): parsing the `name:type field;…` text, and flattening a
+//! format with its nested types into the byte layout of one data message (a list of leaves,
+//! each a base type at an offset, named as pyulog names them: `q[0]`, `esc[1].rpm`).
+
+use std::collections::HashMap;
+
+/// Largest payload a ULog message can have (the size field is a u16).
+pub const MAX_PAYLOAD: usize = u16::MAX as usize;
+
+/// Nesting deeper than this is refused (a format that contains itself would recurse forever).
+const MAX_DEPTH: usize = 16;
+
+/// The base types of ULog fields.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BaseType {
+    /// `int8_t`
+    I8,
+    /// `uint8_t`
+    U8,
+    /// `int16_t`
+    I16,
+    /// `uint16_t`
+    U16,
+    /// `int32_t`
+    I32,
+    /// `uint32_t`
+    U32,
+    /// `int64_t`
+    I64,
+    /// `uint64_t`
+    U64,
+    /// `float`
+    F32,
+    /// `double`
+    F64,
+    /// `bool`
+    Bool,
+    /// `char`
+    Char,
+}
+
+impl BaseType {
+    /// The type of a ULog type name, None for a nested (message) type.
+    pub fn parse(name: &str) -> Option<BaseType> {
+        Some(match name {
+            "int8_t" => BaseType::I8,
+            "uint8_t" => BaseType::U8,
+            "int16_t" => BaseType::I16,
+            "uint16_t" => BaseType::U16,
+            "int32_t" => BaseType::I32,
+            "uint32_t" => BaseType::U32,
+            "int64_t" => BaseType::I64,
+            "uint64_t" => BaseType::U64,
+            "float" => BaseType::F32,
+            "double" => BaseType::F64,
+            "bool" => BaseType::Bool,
+            "char" => BaseType::Char,
+            _ => return None,
+        })
+    }
+
+    /// Size in bytes.
+    pub fn size(self) -> usize {
+        match self {
+            BaseType::I8 | BaseType::U8 | BaseType::Bool | BaseType::Char => 1,
+            BaseType::I16 | BaseType::U16 => 2,
+            BaseType::I32 | BaseType::U32 | BaseType::F32 => 4,
+            BaseType::I64 | BaseType::U64 | BaseType::F64 => 8,
+        }
+    }
+
+    /// The value at `off` in `b` as f64 (64-bit integers lose precision above 2^53); None when
+    /// `b` is too short.
+    #[inline]
+    pub fn read_f64(self, b: &[u8], off: usize) -> Option<f64> {
+        let get = |n: usize| b.get(off..off.checked_add(n)?);
+        Some(match self {
+            BaseType::I8 => *b.get(off)? as i8 as f64,
+            BaseType::U8 | BaseType::Bool | BaseType::Char => *b.get(off)? as f64,
+            BaseType::I16 => i16::from_le_bytes(get(2)?.try_into().ok()?) as f64,
+            BaseType::U16 => u16::from_le_bytes(get(2)?.try_into().ok()?) as f64,
+            BaseType::I32 => i32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
+            BaseType::U32 => u32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
+            BaseType::I64 => i64::from_le_bytes(get(8)?.try_into().ok()?) as f64,
+            BaseType::U64 => u64::from_le_bytes(get(8)?.try_into().ok()?) as f64,
+            BaseType::F32 => f32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
+            BaseType::F64 => f64::from_le_bytes(get(8)?.try_into().ok()?),
+        })
+    }
+
+    /// The value at `off` as an unsigned integer (for timestamps); None for floats or when `b`
+    /// is too short.
+    #[inline]
+    pub fn read_u64(self, b: &[u8], off: usize) -> Option<u64> {
+        let get = |n: usize| b.get(off..off.checked_add(n)?);
+        Some(match self {
+            BaseType::U64 | BaseType::I64 => u64::from_le_bytes(get(8)?.try_into().ok()?),
+            BaseType::U32 | BaseType::I32 => u32::from_le_bytes(get(4)?.try_into().ok()?) as u64,
+            BaseType::U16 | BaseType::I16 => u16::from_le_bytes(get(2)?.try_into().ok()?) as u64,
+            BaseType::U8 | BaseType::I8 => *b.get(off)? as u64,
+            _ => return None,
+        })
+    }
+}
+
+/// One field of a format, as declared.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct FieldDef {
+    /// Base type, or the name of a nested format.
+    pub ty: FieldType,
+    /// Array length, None for a scalar.
+    pub array: Option<usize>,
+    /// Field name.
+    pub name: String,
+}
+
+/// A field's type.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum FieldType {
+    /// One of the base types.
+    Base(BaseType),
+    /// Another format, by name.
+    Nested(String),
+}
+
+/// A parsed `F` message.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Format {
+    /// Message name.
+    pub name: String,
+    /// Fields in order.
+    pub fields: Vec<FieldDef>,
+}
+
+/// Parses the text of an `F` message: `name:type field;type[n] field;…`.
+///
+/// # Errors
+/// A short description of what is malformed.
+pub fn parse_format(text: &str) -> Result<Format, String> {
+    let text = text.trim_end_matches('\0');
+    let (name, rest) = text
+        .split_once(':')
+        .ok_or_else(|| format!("format `{}` has no `:`", clip(text)))?;
+    if name.is_empty() {
+        return Err("format with an empty name".into());
+    }
+    let mut fields = Vec::new();
+    for part in rest.split(';') {
+        if part.is_empty() {
+            continue;
+        }
+        let (ty, fname) = part
+            .split_once(' ')
+            .ok_or_else(|| format!("field `{}` of `{name}` has no type", clip(part)))?;
+        let fname = fname.trim();
+        let (tname, array) = match ty.split_once('[') {
+            None => (ty, None),
+            Some((t, n)) => {
+                let n = n
+                    .strip_suffix(']')
+                    .and_then(|n| n.parse::<usize>().ok())
+                    .filter(|&n| n <= MAX_PAYLOAD)
+                    .ok_or_else(|| format!("field `{}` of `{name}`: bad array length", clip(part)))?;
+                (t, Some(n))
+            }
+        };
+        if fname.is_empty() || tname.is_empty() {
+            return Err(format!("field `{}` of `{name}` is malformed", clip(part)));
+        }
+        let ty = match BaseType::parse(tname) {
+            Some(b) => FieldType::Base(b),
+            None => FieldType::Nested(tname.to_string()),
+        };
+        fields.push(FieldDef {
+            ty,
+            array,
+            name: fname.to_string(),
+        });
+    }
+    Ok(Format {
+        name: name.to_string(),
+        fields,
+    })
+}
+
+fn clip(s: &str) -> String {
+    s.chars().take(60).collect()
+}
+
+/// One scalar of a flattened message.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Leaf {
+    /// Flattened name (`q[0]`, `esc[1].esc_rpm`).
+    pub name: String,
+    /// Base type.
+    pub ty: BaseType,
+    /// Byte offset in the payload (after the 2-byte msg_id).
+    pub offset: usize,
+    /// True for `_padding*` fields.
+    pub padding: bool,
+}
+
+/// The byte layout of one message type.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Layout {
+    /// Every scalar, padding included, in payload order.
+    pub leaves: Vec<Leaf>,
+    /// Full size in bytes.
+    pub size: usize,
+    /// Size without the trailing padding, which PX4 does not write: the least a data message
+    /// must hold.
+    pub min_size: usize,
+    /// Offset and type of the top-level `timestamp` field.
+    pub timestamp: Option<(usize, BaseType)>,
+}
+
+/// Flattens `name` with its nested formats.
+///
+/// # Errors
+/// A short description: an unknown nested type, nesting too deep, a message over 65535 bytes.
+pub fn layout(name: &str, formats: &HashMap<String, Format>) -> Result<Layout, String> {
+    let mut leaves = Vec::new();
+    let mut size = 0usize;
+    let mut steps = 0usize;
+    flatten(name, "", formats, 0, &mut leaves, &mut size, &mut steps)?;
+    let mut min_size = size;
+    for l in leaves.iter().rev() {
+        if !l.padding {
+            break;
+        }
+        min_size = l.offset;
+    }
+    let timestamp = leaves
+        .iter()
+        .find(|l| l.name == "timestamp")
+        .filter(|l| l.ty.read_u64(&[0; 8], 0).is_some())
+        .map(|l| (l.offset, l.ty));
+    Ok(Layout {
+        leaves,
+        size,
+        min_size,
+        timestamp,
+    })
+}
+
+fn flatten(
+    name: &str,
+    prefix: &str,
+    formats: &HashMap<String, Format>,
+    depth: usize,
+    leaves: &mut Vec<Leaf>,
+    size: &mut usize,
+    steps: &mut usize,
+) -> Result<(), String> {
+    if depth > MAX_DEPTH {
+        return Err(format!("`{name}` is nested more than {MAX_DEPTH} deep"));
+    }
+    let f = formats
+        .get(name)
+        .ok_or_else(|| format!("no format defined for `{name}`"))?;
+    for fd in &f.fields {
+        let padding = fd.name.starts_with("_padding");
+        let n = fd.array.unwrap_or(1);
+        for i in 0..n {
+            // arrays of empty nested types add no bytes but could take forever
+            *steps += 1;
+            if *steps > 4 * MAX_PAYLOAD {
+                return Err(format!("`{name}` has more than {} fields", 4 * MAX_PAYLOAD));
+            }
+            let fname = match fd.array {
+                Some(_) => format!("{prefix}{}[{i}]", fd.name),
+                None => format!("{prefix}{}", fd.name),
+            };
+            match &fd.ty {
+                FieldType::Base(b) => {
+                    let offset = *size;
+                    *size += b.size();
+                    if *size > MAX_PAYLOAD {
+                        return Err(format!("`{name}` is larger than 65535 bytes"));
+                    }
+                    leaves.push(Leaf {
+                        name: fname,
+                        ty: *b,
+                        offset,
+                        padding,
+                    });
+                }
+                FieldType::Nested(t) => {
+                    flatten(t, &format!("{fname}."), formats, depth + 1, leaves, size, steps)?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_px4_format_with_nested_type_and_padding() {
+        let mut formats = HashMap::new();
+        for text in [
+            "esc_report:uint32_t esc_errorcount;int32_t esc_rpm;",
+            "esc_status:uint64_t timestamp;uint16_t counter;uint8_t esc_count;uint8_t[5] _padding0;esc_report[2] esc;uint8_t[3] _padding1;",
+        ] {
+            let f = parse_format(text).unwrap();
+            formats.insert(f.name.clone(), f);
+        }
+        let l = layout("esc_status", &formats).unwrap();
+        // 8 + 2 + 1 + 5 + 2 * 8 + 3
+        assert_eq!(l.size, 35);
+        assert_eq!(l.min_size, 32);
+        assert_eq!(l.timestamp, Some((0, BaseType::U64)));
+        let names: Vec<&str> = l.leaves.iter().filter(|x| !x.padding).map(|x| x.name.as_str()).collect();
+        assert_eq!(
+            names,
+            ["timestamp", "counter", "esc_count", "esc[0].esc_errorcount", "esc[0].esc_rpm", "esc[1].esc_errorcount", "esc[1].esc_rpm"]
+        );
+        assert_eq!(l.leaves.iter().find(|x| x.name == "esc[1].esc_rpm").map(|x| x.offset), Some(28));
+    }
+
+    #[test]
+    fn bad_formats_are_errors_not_panics() {
+        assert!(parse_format("nocolon").is_err());
+        assert!(parse_format("x:float[99999999] a;").is_err());
+        assert!(parse_format("x:float[3 a;").is_err());
+        let mut formats = HashMap::new();
+        let f = parse_format("loop:loop inner;").unwrap();
+        formats.insert(f.name.clone(), f);
+        assert!(layout("loop", &formats).is_err());
+        let f = parse_format("big:double[9000] a;").unwrap();
+        formats.insert(f.name.clone(), f);
+        for text in ["empty:", "a:empty[65535] x;", "b:a[65535] y;"] {
+            let f = parse_format(text).unwrap();
+            formats.insert(f.name.clone(), f);
+        }
+        assert!(layout("b", &formats).is_err());
+        assert!(layout("big", &formats).is_err());
+        assert!(layout("missing", &formats).is_err());
+    }
+}

@@ -1,0 +1,830 @@
+//! The ULog reader: one forward pass over the file through a fixed-size buffer (memory is the
+//! buffer plus the signals kept, whatever the file size), decoding only the topics the PX4
+//! mapping wants and counting the rest. Handles the definitions section (formats, info,
+//! parameters, default parameters, flag bits), subscriptions added and removed at any point,
+//! multi-instance topics, dropouts, logged strings, appended data (`DATA_APPENDED` and its
+//! offsets), corrupt regions (resynchronised on the next sync marker or the next plausible
+//! message) and a file cut mid-message (what came before is kept, with a warning).
+
+use std::collections::{BTreeMap, BTreeSet, HashMap};
+use std::io::{self, Read, Seek, SeekFrom};
+use std::path::Path;
+use std::rc::Rc;
+
+use super::format::{self, Format, Layout};
+use crate::log::px4::{Px4InstanceMapper, Px4Mapper};
+use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
+use crate::signals::{Channel, RawSignals};
+
+/// The 16-byte file header starts with these 7 bytes, then the version, then a u64 timestamp.
+pub const MAGIC: &[u8; 7] = b"ULog\x01\x12\x35";
+/// Payload of a sync (`S`) message.
+pub const SYNC_MAGIC: [u8; 8] = [0x2F, 0x73, 0x13, 0x20, 0x25, 0x0C, 0xBB, 0x12];
+
+/// Buffer size. A message is at most 3 + 65535 bytes, and a plausibility check looks at the
+/// header of the message after it, so any size above 2 × 65541 works.
+const BUF: usize = 1 << 20;
+/// Flattened fields allowed over all message layouts (real logs: ~10⁴).
+const LEAF_BUDGET: usize = 1 << 21;
+/// Individual warnings kept per kind before they are only counted.
+const KEEP: usize = 5;
+
+const NONE: u32 = u32::MAX;
+
+/// The least payload each known message type has.
+fn min_payload(ty: u8) -> Option<usize> {
+    Some(match ty {
+        b'B' => 40,
+        b'F' => 2,
+        b'I' => 2,
+        b'M' => 3,
+        b'P' => 3,
+        b'Q' => 4,
+        b'A' => 4,
+        b'R' => 2,
+        b'D' => 2,
+        b'L' => 9,
+        b'C' => 11,
+        b'S' => 8,
+        b'O' => 2,
+        _ => return None,
+    })
+}
+
+/// The input: a reader behind a buffer, with the file offset of the first unread byte.
+struct Input<R> {
+    r: R,
+    buf: Vec<u8>,
+    start: usize,
+    end: usize,
+    /// File offset of `buf[start]`.
+    pos: u64,
+    eof: bool,
+}
+
+impl<R: Read + Seek> Input<R> {
+    /// Makes at least `need` bytes available; false when the file ends first (what there is
+    /// stays available).
+    fn fill(&mut self, need: usize) -> io::Result<bool> {
+        if self.end - self.start >= need {
+            return Ok(true);
+        }
+        if self.start + need > self.buf.len() {
+            self.buf.copy_within(self.start..self.end, 0);
+            self.end -= self.start;
+            self.start = 0;
+        }
+        while self.end - self.start < need && !self.eof {
+            let Some(dst) = self.buf.get_mut(self.end..) else {
+                break;
+            };
+            match self.r.read(dst) {
+                Ok(0) => self.eof = true,
+                Ok(n) => self.end += n,
+                Err(e) if e.kind() == io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        Ok(self.end - self.start >= need)
+    }
+
+    fn avail(&self) -> &[u8] {
+        self.buf.get(self.start..self.end).unwrap_or(&[])
+    }
+
+    fn consume(&mut self, n: usize) {
+        let n = n.min(self.end - self.start);
+        self.start += n;
+        self.pos += n as u64;
+    }
+
+    fn seek(&mut self, off: u64) -> io::Result<()> {
+        self.r.seek(SeekFrom::Start(off))?;
+        self.start = 0;
+        self.end = 0;
+        self.pos = off;
+        self.eof = false;
+        Ok(())
+    }
+}
+
+/// One subscription (`A` message).
+struct Sub {
+    stream: usize,
+    layout: Rc<Layout>,
+    topic: Rc<str>,
+    multi_id: u8,
+    wanted: bool,
+}
+
+/// What is counted per topic and instance.
+struct StreamAcc {
+    topic: String,
+    multi_id: u8,
+    count: u64,
+    first_us: Option<u64>,
+    last_us: Option<u64>,
+    fields: Vec<String>,
+}
+
+/// Counts of things that went wrong, with the first few described.
+#[derive(Default)]
+struct Problems {
+    count: u64,
+    first: Vec<String>,
+}
+
+impl Problems {
+    fn add(&mut self, what: impl FnOnce() -> String) {
+        self.count += 1;
+        if self.first.len() < KEEP {
+            self.first.push(what());
+        }
+    }
+
+    fn report(&self, kind: &str, out: &mut Vec<String>) {
+        out.extend(self.first.iter().cloned());
+        if self.count > self.first.len() as u64 {
+            out.push(format!(
+                "{} more {kind} not listed",
+                self.count - self.first.len() as u64
+            ));
+        }
+    }
+}
+
+enum Handled {
+    Ok,
+    /// The bytes at this offset are not a message: resynchronise.
+    Corrupt,
+}
+
+/// The reader's state over one pass.
+struct State<'p> {
+    path: &'p Path,
+    formats: HashMap<String, Format>,
+    layouts: HashMap<String, Rc<Layout>>,
+    leaves_used: usize,
+    subs: Vec<u32>,
+    subs_v: Vec<Sub>,
+    streams: Vec<StreamAcc>,
+    stream_index: HashMap<(String, u8), usize>,
+    mapper: Px4InstanceMapper,
+    params: BTreeMap<String, f64>,
+    defaults: BTreeMap<String, f64>,
+    changed: Problems,
+    in_data: bool,
+    last_us: u64,
+    appended: Vec<u64>,
+    dropouts: (u64, u64, u64, u64),
+    logged: Problems,
+    bad_defs: Problems,
+    unknown_ids: BTreeSet<u16>,
+    unknown_id_msgs: u64,
+    short_msgs: Problems,
+    zero_ts: u64,
+    corrupt: Problems,
+    notes: Vec<String>,
+}
+
+fn u16_at(b: &[u8], off: usize) -> Option<u16> {
+    Some(u16::from_le_bytes(b.get(off..off + 2)?.try_into().ok()?))
+}
+
+fn u64_at(b: &[u8], off: usize) -> Option<u64> {
+    Some(u64::from_le_bytes(b.get(off..off + 8)?.try_into().ok()?))
+}
+
+fn text(b: &[u8]) -> String {
+    let b = match b.iter().position(|&c| c == 0) {
+        Some(n) => b.get(..n).unwrap_or(b),
+        None => b,
+    };
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn short(s: &str) -> String {
+    let mut out: String = s.chars().take(160).collect();
+    if out.len() < s.len() {
+        out.push('…');
+    }
+    out
+}
+
+/// A value as f32 shown shortest, so that a parameter 0.15 reads back 0.15, not 0.15000000596.
+fn f32_value(v: f32) -> f64 {
+    format!("{v}").parse::<f64>().unwrap_or(v as f64)
+}
+
+/// Key-value body of `I`, `P`, `Q` messages: u8 key length, `type name`, value bytes.
+fn key_value(p: &[u8]) -> Option<(String, String, &[u8])> {
+    let klen = *p.first()? as usize;
+    let key = text(p.get(1..1 + klen)?);
+    let value = p.get(1 + klen..)?;
+    let (ty, name) = key.split_once(' ')?;
+    Some((ty.to_string(), name.to_string(), value))
+}
+
+fn param_value(ty: &str, v: &[u8]) -> Option<f64> {
+    match ty {
+        "float" => Some(f32_value(f32::from_le_bytes(v.get(..4)?.try_into().ok()?))),
+        "int32_t" => Some(i32::from_le_bytes(v.get(..4)?.try_into().ok()?) as f64),
+        "double" => Some(f64::from_le_bytes(v.get(..8)?.try_into().ok()?)),
+        _ => None,
+    }
+}
+
+fn level_name(level: u8) -> Option<&'static str> {
+    let l = if level >= b'0' { level - b'0' } else { level };
+    Some(match l {
+        0 => "EMERGENCY",
+        1 => "ALERT",
+        2 => "CRITICAL",
+        3 => "ERROR",
+        4 => "WARNING",
+        _ => return None,
+    })
+}
+
+impl<'p> State<'p> {
+    fn new(path: &'p Path, opts: &ReadOptions) -> State<'p> {
+        State {
+            path,
+            formats: HashMap::new(),
+            layouts: HashMap::new(),
+            leaves_used: 0,
+            subs: vec![NONE; 1 << 16],
+            subs_v: Vec::new(),
+            streams: Vec::new(),
+            stream_index: HashMap::new(),
+            mapper: Px4InstanceMapper::new(opts.instance),
+            params: BTreeMap::new(),
+            defaults: BTreeMap::new(),
+            changed: Problems::default(),
+            in_data: false,
+            last_us: 0,
+            appended: Vec::new(),
+            dropouts: (0, 0, 0, 0),
+            logged: Problems::default(),
+            bad_defs: Problems::default(),
+            unknown_ids: BTreeSet::new(),
+            unknown_id_msgs: 0,
+            short_msgs: Problems::default(),
+            zero_ts: 0,
+            corrupt: Problems::default(),
+            notes: Vec::new(),
+        }
+    }
+
+    fn sub(&self, msg_id: u16) -> Option<&Sub> {
+        match self.subs.get(msg_id as usize) {
+            Some(&i) if i != NONE => self.subs_v.get(i as usize),
+            _ => None,
+        }
+    }
+
+    /// True when a message header at the start of `a` looks like a real message and, where
+    /// the bytes are there, so does the next one.
+    fn plausible(&self, a: &[u8], at_eof: bool) -> bool {
+        let header_ok = |a: &[u8]| -> Option<(usize, u8)> {
+            let size = u16_at(a, 0)? as usize;
+            let ty = *a.get(2)?;
+            (size >= min_payload(ty)?).then_some((size, ty))
+        };
+        let Some((size, ty)) = header_ok(a) else {
+            return false;
+        };
+        let payload = a.get(3..3 + size);
+        match ty {
+            b'S' => return payload == Some(&SYNC_MAGIC[..]),
+            b'D' => {
+                let ok = u16_at(a, 3)
+                    .and_then(|id| self.sub(id))
+                    .is_some_and(|s| size - 2 >= s.layout.min_size && size - 2 <= s.layout.size);
+                if !ok {
+                    return false;
+                }
+            }
+            _ => {}
+        }
+        match a.get(3 + size..) {
+            Some(next) if next.len() >= 3 => header_ok(next).is_some(),
+            Some(next) => at_eof && next.is_empty(),
+            None => false,
+        }
+    }
+
+    fn handle(&mut self, ty: u8, p: &[u8], off: u64) -> Result<Handled, LogError> {
+        let Some(min) = min_payload(ty) else {
+            // pyulog's test: a zero type or size, or a size no message has, is corruption;
+            // anything else is a message type newer than this reader, skipped
+            return Ok(if ty == 0 || p.is_empty() || p.len() > 10_000 {
+                Handled::Corrupt
+            } else {
+                Handled::Ok
+            });
+        };
+        if p.len() < min {
+            return Ok(Handled::Corrupt);
+        }
+        match ty {
+            b'D' => self.data(p),
+            b'A' => self.add_logged(p, off),
+            b'R' => {
+                if let Some(id) = u16_at(p, 0) {
+                    if let Some(slot) = self.subs.get_mut(id as usize) {
+                        *slot = NONE;
+                    }
+                }
+            }
+            b'F' => match format::parse_format(&text(p)) {
+                Ok(f) => {
+                    self.formats.insert(f.name.clone(), f);
+                }
+                Err(e) => self
+                    .bad_defs
+                    .add(|| format!("format message at byte {off} ignored: {e}")),
+            },
+            b'I' => {
+                if let Some((t, k, v)) = key_value(p) {
+                    if t == "uint32_t" && k == "ver_sw_release" {
+                        if let Some(r) = v.get(..4).and_then(|b| b.try_into().ok()) {
+                            self.mapper.set_firmware_release(u32::from_le_bytes(r));
+                        }
+                    }
+                }
+            }
+            b'P' => self.param(p, off),
+            b'Q' => {
+                // bit 0: system default, bit 1: current-configuration (airframe) default
+                let flags = p.first().copied().unwrap_or(0);
+                let kv = p.get(1..).and_then(key_value);
+                if let Some((t, k, v)) = kv {
+                    if let Some(v) = param_value(&t, v) {
+                        if flags & 1 != 0 || !self.defaults.contains_key(&k) {
+                            self.defaults.insert(k, v);
+                        }
+                    }
+                }
+            }
+            b'B' => self.flag_bits(p, off)?,
+            b'L' | b'C' => {
+                self.in_data = true;
+                let (level, ts_off) = (p.first().copied().unwrap_or(0), if ty == b'L' { 1 } else { 3 });
+                if let Some(name) = level_name(level) {
+                    let t = u64_at(p, ts_off).unwrap_or(0);
+                    let msg = text(p.get(ts_off + 8..).unwrap_or(&[]));
+                    self.logged.add(|| {
+                        format!(
+                            "logged {name} at {:.3} s: {}",
+                            t as f64 / 1e6,
+                            short(msg.trim())
+                        )
+                    });
+                }
+            }
+            b'O' => {
+                let ms = u16_at(p, 0).unwrap_or(0) as u64;
+                let d = &mut self.dropouts;
+                d.0 += 1;
+                d.1 += ms;
+                if ms > d.2 {
+                    d.2 = ms;
+                    d.3 = self.last_us;
+                }
+            }
+            _ => {} // S, M
+        }
+        Ok(Handled::Ok)
+    }
+
+    #[inline]
+    fn data(&mut self, p: &[u8]) {
+        let Some(id) = u16_at(p, 0) else {
+            return;
+        };
+        let idx = self.subs.get(id as usize).copied().unwrap_or(NONE);
+        let Some(sub) = self.subs_v.get(idx as usize) else {
+            self.unknown_id_msgs += 1;
+            if self.unknown_ids.len() < 64 {
+                self.unknown_ids.insert(id);
+            }
+            return;
+        };
+        let d = p.get(2..).unwrap_or(&[]);
+        let layout = &sub.layout;
+        if d.len() < layout.min_size {
+            let (topic, need, got) = (&sub.topic, layout.min_size, d.len());
+            self.short_msgs.add(|| {
+                format!("a `{topic}` message of {got} bytes (its format needs {need}) was skipped")
+            });
+            return;
+        }
+        let ts = layout.timestamp.and_then(|(o, t)| t.read_u64(d, o));
+        if let Some(acc) = self.streams.get_mut(sub.stream) {
+            acc.count += 1;
+            if let Some(t) = ts {
+                acc.first_us = Some(acc.first_us.map_or(t, |f| f.min(t)));
+                acc.last_us = Some(acc.last_us.map_or(t, |l| l.max(t)));
+                if t > self.last_us {
+                    self.last_us = t;
+                }
+            }
+        }
+        if sub.wanted {
+            match ts {
+                Some(t) if t > 0 => {
+                    let field = |n: &str| {
+                        layout
+                            .leaves
+                            .iter()
+                            .find(|l| l.name == n)
+                            .and_then(|l| l.ty.read_f64(d, l.offset))
+                    };
+                    self.mapper
+                        .push(&sub.topic, sub.multi_id, t as f64 / 1e6, &field);
+                }
+                _ => self.zero_ts += 1,
+            }
+        }
+    }
+
+    fn add_logged(&mut self, p: &[u8], off: u64) {
+        self.in_data = true;
+        let (Some(&multi_id), Some(msg_id)) = (p.first(), u16_at(p, 1)) else {
+            return;
+        };
+        let topic = text(p.get(3..).unwrap_or(&[]));
+        let layout = match self.layouts.get(&topic) {
+            Some(l) => Rc::clone(l),
+            None => match format::layout(&topic, &self.formats) {
+                Ok(l) if self.leaves_used + l.leaves.len() <= LEAF_BUDGET => {
+                    self.leaves_used += l.leaves.len();
+                    let l = Rc::new(l);
+                    self.layouts.insert(topic.clone(), Rc::clone(&l));
+                    l
+                }
+                Ok(_) => {
+                    self.bad_defs.add(|| {
+                        format!("subscription to `{}` at byte {off} ignored: the formats of this file have more than {LEAF_BUDGET} fields in all", short(&topic))
+                    });
+                    return;
+                }
+                Err(e) => {
+                    self.bad_defs.add(|| {
+                        format!("subscription to `{}` at byte {off} ignored: {e}", short(&topic))
+                    });
+                    return;
+                }
+            },
+        };
+        let key = (topic.clone(), multi_id);
+        let stream = match self.stream_index.get(&key) {
+            Some(&i) => i,
+            None => {
+                let fields = layout
+                    .leaves
+                    .iter()
+                    .filter(|l| !l.padding)
+                    .map(|l| l.name.clone())
+                    .collect();
+                self.streams.push(StreamAcc {
+                    topic: topic.clone(),
+                    multi_id,
+                    count: 0,
+                    first_us: None,
+                    last_us: None,
+                    fields,
+                });
+                self.stream_index.insert(key, self.streams.len() - 1);
+                self.streams.len() - 1
+            }
+        };
+        let wanted = Px4Mapper::wants(&topic);
+        self.subs_v.push(Sub {
+            stream,
+            layout,
+            topic: Rc::from(topic.as_str()),
+            multi_id,
+            wanted,
+        });
+        if let Some(slot) = self.subs.get_mut(msg_id as usize) {
+            *slot = (self.subs_v.len() - 1) as u32;
+        }
+    }
+
+    fn param(&mut self, p: &[u8], off: u64) {
+        let Some((t, k, v)) = key_value(p) else {
+            self.bad_defs
+                .add(|| format!("parameter message at byte {off} is malformed"));
+            return;
+        };
+        let Some(v) = param_value(&t, v) else {
+            return;
+        };
+        if !self.in_data {
+            self.params.insert(k, v);
+            return;
+        }
+        match self.params.get(&k) {
+            Some(&old) if old == v => {}
+            old => {
+                let at = self.last_us as f64 / 1e6;
+                let was = old.map_or("unset".to_string(), |o| o.to_string());
+                self.changed
+                    .add(|| format!("parameter {k} changed at {at:.3} s: {was} → {v} (the value at the start of the log is used)"));
+                self.params.entry(k).or_insert(v);
+            }
+        }
+    }
+
+    fn flag_bits(&mut self, p: &[u8], off: u64) -> Result<(), LogError> {
+        if off != 16 {
+            self.notes
+                .push(format!("flag-bits message at byte {off}, not first in the file"));
+        }
+        let incompat = p.get(8..16).unwrap_or(&[]);
+        let known = incompat.first().is_some_and(|&b| b & !1 == 0)
+            && incompat.iter().skip(1).all(|&b| b == 0);
+        if !known {
+            return Err(LogError::Unsupported {
+                path: self.path.to_path_buf(),
+                message: format!(
+                    "the ULog flag bits at byte {off} set incompatible flags {incompat:02x?} this reader does not know; the log needs a newer reader (or is corrupt)"
+                ),
+            });
+        }
+        if incompat.first().is_some_and(|&b| b & 1 != 0) {
+            self.appended = (0..3)
+                .filter_map(|i| u64_at(p, 16 + 8 * i))
+                .filter(|&o| o != 0)
+                .collect();
+            self.notes.push(format!(
+                "the log has appended data (at byte{} {})",
+                if self.appended.len() == 1 { "" } else { "s" },
+                self.appended
+                    .iter()
+                    .map(|o| o.to_string())
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Reads a ULog from any seekable reader; `path` is used in messages only.
+///
+/// # Errors
+/// As [`super::read`].
+pub fn read_from<R: Read + Seek>(
+    r: R,
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<LogData, LogError> {
+    let io_err = |source: io::Error| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut inp = Input {
+        r,
+        buf: vec![0; BUF],
+        start: 0,
+        end: 0,
+        pos: 0,
+        eof: false,
+    };
+    let file_len = inp.r.seek(SeekFrom::End(0)).map_err(io_err)?;
+    inp.seek(0).map_err(io_err)?;
+    if !inp.fill(16).map_err(io_err)? {
+        return Err(LogError::Corrupt {
+            path: path.to_path_buf(),
+            format: "ULog",
+            offset: inp.avail().len() as u64,
+            message: format!(
+                "the file is {} bytes long; a ULog file starts with a 16-byte header",
+                inp.avail().len()
+            ),
+        });
+    }
+    let head = inp.avail();
+    if head.get(..7) != Some(&MAGIC[..]) {
+        return Err(LogError::Corrupt {
+            path: path.to_path_buf(),
+            format: "ULog",
+            offset: 0,
+            message: "the file does not start with the ULog magic `ULog 01 12 35`; is it a PX4 .ulg file?".into(),
+        });
+    }
+    let mut st = State::new(path, opts);
+    if let Some(&v) = head.get(7) {
+        if v > 1 {
+            st.notes.push(format!(
+                "ULog version {v}: newer than this reader knows (1); read as version 1"
+            ));
+        }
+    }
+    inp.consume(16);
+    let mut segment = 0usize; // index of the next appended offset
+    let mut truncated: Option<String> = None;
+    loop {
+        // appended data: the section before an offset ends at the last message that fits
+        // before it (the writer may have stopped mid-message), then reading goes on at it
+        if let Some(&limit) = st.appended.get(segment) {
+            let fits = |inp: &Input<R>| {
+                let size = u16_at(inp.avail(), 0).map_or(0, |s| s as u64 + 3);
+                inp.pos + size.max(3) <= limit
+            };
+            if limit < inp.pos || limit > file_len {
+                st.notes.push(format!(
+                    "appended-data offset {limit} ignored: it is {}",
+                    if limit > file_len { "past the end of the file" } else { "behind data already read" }
+                ));
+                segment += 1;
+                continue;
+            }
+            inp.fill(3).map_err(io_err)?;
+            if inp.avail().len() < 3 || !fits(&inp) {
+                if inp.pos != limit {
+                    st.notes.push(format!(
+                        "{} bytes before the appended data at byte {limit} skipped (an unfinished message)",
+                        limit - inp.pos
+                    ));
+                    inp.seek(limit).map_err(io_err)?;
+                }
+                segment += 1;
+                continue;
+            }
+        }
+        if !inp.fill(3).map_err(io_err)? {
+            if !inp.avail().is_empty() {
+                truncated = Some(format!(
+                    "the file ends inside a message header at byte {}",
+                    inp.pos
+                ));
+            }
+            break;
+        }
+        let a = inp.avail();
+        let (size, ty) = (u16_at(a, 0).unwrap_or(0) as usize, a.get(2).copied().unwrap_or(0));
+        let total = 3 + size;
+        if !inp.fill(total).map_err(io_err)? {
+            if st.plausible(inp.avail(), false) || min_payload(ty).is_some() {
+                truncated = Some(format!(
+                    "the file ends inside a message at byte {} ({} of its {total} bytes are there)",
+                    inp.pos,
+                    inp.avail().len()
+                ));
+                break;
+            }
+            // garbage at the end: look for a message in it
+            if !resync(&mut st, &mut inp, file_len).map_err(io_err)? {
+                break;
+            }
+            continue;
+        }
+        let off = inp.pos;
+        let payload = inp.avail().get(3..total).unwrap_or(&[]);
+        match st.handle(ty, payload, off)? {
+            Handled::Ok => inp.consume(total),
+            Handled::Corrupt => {
+                if !resync(&mut st, &mut inp, file_len).map_err(io_err)? {
+                    break;
+                }
+            }
+        }
+    }
+    Ok(finish(st, truncated))
+}
+
+/// Skips forward from a corrupt message to the next sync marker or plausible message; false
+/// when the file ends first.
+fn resync<R: Read + Seek>(st: &mut State, inp: &mut Input<R>, file_len: u64) -> io::Result<bool> {
+    let from = inp.pos;
+    inp.consume(1);
+    loop {
+        let full = inp.fill(2 * (3 + format::MAX_PAYLOAD) + 3)?;
+        let a = inp.avail();
+        if a.len() < 3 {
+            let skipped = file_len.saturating_sub(from);
+            st.corrupt.add(|| {
+                format!("corrupt data at byte {from}: no valid message after it, the last {skipped} bytes were not read")
+            });
+            return Ok(false);
+        }
+        if a.starts_with(&SYNC_MAGIC) {
+            inp.consume(SYNC_MAGIC.len());
+            break;
+        }
+        if st.plausible(a, !full) {
+            break;
+        }
+        inp.consume(1);
+    }
+    let (to, skipped) = (inp.pos, inp.pos - from);
+    st.corrupt.add(|| {
+        format!("corrupt data at byte {from}: {skipped} bytes skipped to the next valid message at byte {to}")
+    });
+    Ok(true)
+}
+
+/// Sorts a series by time when a log's messages came out of order (appended sections).
+fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<String>) {
+    for (i, s) in raw.series.iter_mut().enumerate() {
+        let Some(s) = s else { continue };
+        if s.t.windows(2).all(|w| w[0] <= w[1]) {
+            continue;
+        }
+        let mut idx: Vec<usize> = (0..s.t.len()).collect();
+        idx.sort_by(|&a, &b| s.t[a].total_cmp(&s.t[b]));
+        s.t = idx.iter().map(|&k| s.t[k]).collect();
+        s.y = idx.iter().map(|&k| s.y[k]).collect();
+        if let Some(c) = Channel::ALL.get(i) {
+            warnings.push(format!(
+                "{}: timestamps out of order in the log; samples sorted by time",
+                c.name()
+            ));
+        }
+    }
+}
+
+fn finish(st: State, truncated: Option<String>) -> LogData {
+    let State {
+        mut streams,
+        mapper,
+        mut params,
+        defaults,
+        changed,
+        dropouts,
+        logged,
+        bad_defs,
+        unknown_ids,
+        unknown_id_msgs,
+        short_msgs,
+        zero_ts,
+        corrupt,
+        notes,
+        ..
+    } = st;
+    let mut warnings = notes;
+    if let Some(t) = truncated {
+        warnings.push(format!("{t}: the log is truncated; the messages before it were read"));
+    }
+    corrupt.report("corrupt regions", &mut warnings);
+    bad_defs.report("bad definitions", &mut warnings);
+    short_msgs.report("short data messages", &mut warnings);
+    if unknown_id_msgs > 0 {
+        warnings.push(format!(
+            "{unknown_id_msgs} data messages with no subscription (msg_id {}) skipped; the file is probably corrupt",
+            unknown_ids.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
+        ));
+    }
+    if zero_ts > 0 {
+        warnings.push(format!(
+            "{zero_ts} messages of the topics vrft reads have no timestamp (or 0) and were left out of the signals"
+        ));
+    }
+    let (n, total, max, at) = dropouts;
+    if n > 0 {
+        warnings.push(format!(
+            "{n} logging dropout{} ({total} ms lost in all; the longest, {max} ms, at {:.3} s)",
+            if n == 1 { "" } else { "s" },
+            at as f64 / 1e6
+        ));
+    }
+    changed.report("parameter changes", &mut warnings);
+    logged.report("logged warnings or errors", &mut warnings);
+    for (k, v) in defaults {
+        params.entry(k).or_insert(v);
+    }
+    let (mapper, pick_notes) = mapper.select();
+    let markers = mapper.markers();
+    let (mut raw, map_notes) = mapper.finish();
+    warnings.extend(pick_notes);
+    warnings.extend(map_notes);
+    sort_raw(&mut raw, &mut warnings);
+    streams.sort_by(|a, b| (&a.topic, a.multi_id).cmp(&(&b.topic, b.multi_id)));
+    let streams = streams
+        .into_iter()
+        .map(|s| StreamInfo {
+            name: if s.multi_id == 0 {
+                s.topic.clone()
+            } else {
+                format!("{}#{}", s.topic, s.multi_id)
+            },
+            count: s.count,
+            first_s: s.first_us.map(|t| t as f64 / 1e6),
+            last_s: s.last_us.map(|t| t as f64 / 1e6),
+            schema: Some(s.topic),
+            fields: s.fields,
+        })
+        .collect();
+    LogData {
+        autopilot: Autopilot::Px4,
+        streams,
+        raw,
+        markers,
+        params,
+        warnings,
+    }
+}
