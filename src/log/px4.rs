@@ -129,6 +129,11 @@ impl Src {
     }
 }
 
+/// A topic the mapper reads, resolved once ([`Px4Mapper::topic`]) so that a reader with many
+/// messages does not match names per message.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Px4Topic(Src);
+
 /// The topic `vrft sim` writes its injected excitation to (fields `roll`, `pitch`, normalised
 /// moment), read back as `roll_exc`, `pitch_exc`.
 pub const VRFT_EXCITATION_TOPIC: &str = "vrft_excitation";
@@ -192,6 +197,36 @@ impl Px4Mapper {
         Src::of(topic).is_some()
     }
 
+    /// The handle of a topic the mapper reads, None for the others.
+    pub fn topic(topic: &str) -> Option<Px4Topic> {
+        Src::of(topic).map(Px4Topic)
+    }
+
+    /// Every field name the mapper may ask a message for: a reader may keep only these.
+    pub const FIELDS: [&'static str; 21] = [
+        "state",
+        "q[0]",
+        "q[1]",
+        "q[2]",
+        "q[3]",
+        "q_d[0]",
+        "q_d[1]",
+        "q_d[2]",
+        "q_d[3]",
+        "roll_body",
+        "pitch_body",
+        "rollspeed",
+        "pitchspeed",
+        "xyz[0]",
+        "xyz[1]",
+        "roll",
+        "pitch",
+        "control[0]",
+        "control[1]",
+        "gyro_rad[0]",
+        "gyro_rad[1]",
+    ];
+
     /// Tells the mapper the firmware's `ver_sw_release` (ULog info message): PX4 1.17 renumbered
     /// the autotune states. Without it the numbering is guessed from the states seen.
     pub fn set_firmware_release(&mut self, ver_sw_release: u32) {
@@ -201,9 +236,14 @@ impl Px4Mapper {
     /// Takes one message. `t_s` is the message's own `timestamp` in seconds; `field` looks a
     /// field up by name, arrays as `name[i]`.
     pub fn push(&mut self, topic: &str, t_s: f64, field: &dyn Fn(&str) -> Option<f64>) {
-        let Some(src) = Src::of(topic) else {
-            return;
-        };
+        if let Some(t) = Px4Mapper::topic(topic) {
+            self.push_topic(t, t_s, field);
+        }
+    }
+
+    /// [`Px4Mapper::push`] with the topic already resolved.
+    pub fn push_topic(&mut self, topic: Px4Topic, t_s: f64, field: &dyn Fn(&str) -> Option<f64>) {
+        let src = topic.0;
         let d = &mut self.topics[src as usize];
         d.count += 1;
         match src {
@@ -346,7 +386,7 @@ impl Px4Mapper {
 /// per topic (see the module doc).
 #[derive(Clone, Debug, Default)]
 pub struct Px4InstanceMapper {
-    instances: BTreeMap<u8, Px4Mapper>,
+    instances: Vec<(u8, Px4Mapper)>,
     prefer: Option<u8>,
     release: Option<u32>,
 }
@@ -373,10 +413,33 @@ impl Px4InstanceMapper {
         t_s: f64,
         field: &dyn Fn(&str) -> Option<f64>,
     ) {
-        self.instances
-            .entry(instance)
-            .or_default()
-            .push(topic, t_s, field);
+        if let Some(t) = Px4Mapper::topic(topic) {
+            self.push_topic(t, instance, t_s, field);
+        }
+    }
+
+    /// [`Px4InstanceMapper::push`] with the topic already resolved.
+    pub fn push_topic(
+        &mut self,
+        topic: Px4Topic,
+        instance: u8,
+        t_s: f64,
+        field: &dyn Fn(&str) -> Option<f64>,
+    ) {
+        let i = match self.instances.iter().position(|(k, _)| *k == instance) {
+            Some(i) => i,
+            None => {
+                self.instances.push((instance, Px4Mapper::default()));
+                self.instances.sort_by_key(|(k, _)| *k);
+                self.instances
+                    .iter()
+                    .position(|(k, _)| *k == instance)
+                    .unwrap_or(0)
+            }
+        };
+        if let Some((_, m)) = self.instances.get_mut(i) {
+            m.push_topic(topic, t_s, field);
+        }
     }
 
     /// One mapper holding, for each topic, the instance chosen, and a note for each topic that
@@ -393,7 +456,7 @@ impl Px4InstanceMapper {
             let have: Vec<(u8, u64)> = instances
                 .iter()
                 .filter(|(_, m)| !m.topics[i].is_empty())
-                .map(|(&k, m)| (k, m.topics[i].count))
+                .map(|(k, m)| (*k, m.topics[i].count))
                 .collect();
             let chosen = match self.prefer {
                 Some(p) if have.iter().any(|h| h.0 == p) => Some(p),
@@ -422,7 +485,7 @@ impl Px4InstanceMapper {
                     src.topic()
                 ));
             }
-            if let Some(m) = instances.get_mut(&chosen) {
+            if let Some((_, m)) = instances.iter_mut().find(|(k, _)| *k == chosen) {
                 out.topics[i] = std::mem::take(&mut m.topics[i]);
             }
         }

@@ -25,7 +25,7 @@ use std::path::Path;
 use super::{LogData, LogError, ReadOptions};
 
 pub use reader::read_from;
-pub use writer::{write, Writer};
+pub use writer::{sample_payloads, write, write_definitions, Writer};
 
 /// Reads a ULog file.
 ///

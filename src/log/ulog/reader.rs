@@ -12,7 +12,8 @@ use std::path::Path;
 use std::rc::Rc;
 
 use super::format::{self, Format, Layout};
-use crate::log::px4::{Px4InstanceMapper, Px4Mapper};
+use super::format::Leaf;
+use crate::log::px4::{Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
 
@@ -114,7 +115,10 @@ struct Sub {
     layout: Rc<Layout>,
     topic: Rc<str>,
     multi_id: u8,
-    wanted: bool,
+    /// The PX4 mapping's handle, for the topics it reads.
+    px4: Option<Px4Topic>,
+    /// The leaves the mapping may ask for (empty for other topics).
+    wanted: Vec<Leaf>,
 }
 
 /// What is counted per topic and instance.
@@ -173,6 +177,7 @@ struct State<'p> {
     params: BTreeMap<String, f64>,
     defaults: BTreeMap<String, f64>,
     changed: Problems,
+    current: BTreeMap<String, f64>,
     in_data: bool,
     last_us: u64,
     appended: Vec<u64>,
@@ -261,6 +266,7 @@ impl<'p> State<'p> {
             params: BTreeMap::new(),
             defaults: BTreeMap::new(),
             changed: Problems::default(),
+            current: BTreeMap::new(),
             in_data: false,
             last_us: 0,
             appended: Vec::new(),
@@ -431,18 +437,18 @@ impl<'p> State<'p> {
                 }
             }
         }
-        if sub.wanted {
+        if let Some(px4) = sub.px4 {
             match ts {
                 Some(t) if t > 0 => {
+                    let wanted = &sub.wanted;
                     let field = |n: &str| {
-                        layout
-                            .leaves
+                        wanted
                             .iter()
                             .find(|l| l.name == n)
                             .and_then(|l| l.ty.read_f64(d, l.offset))
                     };
                     self.mapper
-                        .push(&sub.topic, sub.multi_id, t as f64 / 1e6, &field);
+                        .push_topic(px4, sub.multi_id, t as f64 / 1e6, &field);
                 }
                 _ => self.zero_ts += 1,
             }
@@ -500,12 +506,22 @@ impl<'p> State<'p> {
                 self.streams.len() - 1
             }
         };
-        let wanted = Px4Mapper::wants(&topic);
+        let px4 = Px4Mapper::topic(&topic);
+        let wanted = match px4 {
+            Some(_) => layout
+                .leaves
+                .iter()
+                .filter(|l| Px4Mapper::FIELDS.contains(&l.name.as_str()))
+                .cloned()
+                .collect(),
+            None => Vec::new(),
+        };
         self.subs_v.push(Sub {
             stream,
             layout,
             topic: Rc::from(topic.as_str()),
             multi_id,
+            px4,
             wanted,
         });
         if let Some(slot) = self.subs.get_mut(msg_id as usize) {
@@ -526,14 +542,16 @@ impl<'p> State<'p> {
             self.params.insert(k, v);
             return;
         }
-        match self.params.get(&k) {
-            Some(&old) if old == v => {}
+        let old = self.current.get(&k).or(self.params.get(&k)).copied();
+        match old {
+            Some(old) if old == v => {}
             old => {
                 let at = self.last_us as f64 / 1e6;
                 let was = old.map_or("unset".to_string(), |o| o.to_string());
                 self.changed
                     .add(|| format!("parameter {k} changed at {at:.3} s: {was} → {v} (the value at the start of the log is used)"));
-                self.params.entry(k).or_insert(v);
+                self.params.entry(k.clone()).or_insert(v);
+                self.current.insert(k, v);
             }
         }
     }

@@ -246,6 +246,68 @@ impl Msg {
     }
 }
 
+/// The data payloads [`write`] writes for sample `k` of `s` at time `t_us`, in [`FORMATS`]
+/// order (without msg_id and trailing padding). A sample index past the end gives zeros.
+pub fn sample_payloads(s: &Signals, k: usize, t_us: u64) -> [Vec<u8>; 6] {
+    let g = |c: Channel| s.get(c).get(k).copied().unwrap_or(0.0);
+    let t = t_us;
+    let q = roll_pitch_yaw_to_quat(g(Channel::Roll), g(Channel::Pitch), 0.0);
+    let q_d = roll_pitch_yaw_to_quat(g(Channel::RollSp), g(Channel::PitchSp), 0.0);
+    [
+        // timestamp, timestamp_sample, q, delta_q_reset, quat_reset_counter
+        Msg::new(t).u64(t).f32s(&q).f32s(&[0.0; 4]).bytes(&[0]).0,
+        // timestamp, yaw_sp_move_rate, q_d, thrust_body, reset_integral, fw_control_yaw_wheel
+        Msg::new(t)
+            .f32s(&[0.0])
+            .f32s(&q_d)
+            .f32s(&[0.0, 0.0, -0.5])
+            .bytes(&[0, 0])
+            .0,
+        // timestamp, timestamp_sample, xyz, xyz_derivative
+        Msg::new(t)
+            .u64(t)
+            .f32s(&[g(Channel::RollRate), g(Channel::PitchRate), 0.0])
+            .f32s(&[0.0; 3])
+            .0,
+        // timestamp, roll, pitch, yaw, thrust_body, reset_integral
+        Msg::new(t)
+            .f32s(&[g(Channel::RollRateSp), g(Channel::PitchRateSp), 0.0])
+            .f32s(&[0.0, 0.0, -0.5])
+            .bytes(&[0])
+            .0,
+        // timestamp, timestamp_sample, xyz
+        Msg::new(t)
+            .u64(t)
+            .f32s(&[g(Channel::RollCmd), g(Channel::PitchCmd), 0.0])
+            .0,
+        // timestamp, roll, pitch
+        Msg::new(t)
+            .f32s(&[g(Channel::RollExc), g(Channel::PitchExc)])
+            .0,
+    ]
+}
+
+/// Writes the definitions [`write`] uses ([`FORMATS`], info, `params`) to a fresh writer.
+///
+/// # Errors
+/// Whatever `w` returns.
+pub fn write_definitions<W: Write>(w: &mut Writer<W>, params: &BTreeMap<String, f64>) -> io::Result<()> {
+    for (name, fields) in FORMATS {
+        w.format(name, fields)?;
+    }
+    w.info("sys_name", "vrft")?;
+    w.info("ver_sw", env!("CARGO_PKG_VERSION"))?;
+    w.info("ver_hw", "VRFT_SIM")?;
+    for (k, &v) in params {
+        if INT_PARAMS.contains(&k.as_str()) && v.fract() == 0.0 && v.abs() < 2e9 {
+            w.param_i32(k, v as i32)?;
+        } else {
+            w.param_f32(k, v as f32)?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes `s` as a PX4 ULog: `vehicle_attitude.q` (roll, pitch, yaw 0), `vehicle_attitude_setpoint.q_d`,
 /// `vehicle_angular_velocity.xyz`, `vehicle_rates_setpoint`, `vehicle_torque_setpoint.xyz`
 /// (the total moment command) and `vrft_excitation` (`roll`, `pitch`), one message of each per
@@ -268,51 +330,21 @@ pub fn write<W: Write>(s: &Signals, params: &BTreeMap<String, f64>, out: W) -> i
     };
     let start = s.time_s.first().map_or(Ok(0), |&t| to_us(t))?;
     let mut w = Writer::new(out, start)?;
-    for (name, fields) in FORMATS {
-        w.format(name, fields)?;
-    }
-    w.info("sys_name", "vrft")?;
-    w.info("ver_sw", env!("CARGO_PKG_VERSION"))?;
-    w.info("ver_hw", "VRFT_SIM")?;
-    for (k, &v) in params {
-        if INT_PARAMS.contains(&k.as_str()) && v.fract() == 0.0 && v.abs() < 2e9 {
-            w.param_i32(k, v as i32)?;
-        } else {
-            w.param_f32(k, v as f32)?;
-        }
-    }
+    write_definitions(&mut w, params)?;
     let mut ids = [0u16; 6];
     for (i, (name, _)) in FORMATS.iter().enumerate() {
         ids[i] = w.subscribe(name, 0)?;
     }
-    let g = |c: Channel, k: usize| s.get(c).get(k).copied().unwrap_or(0.0);
-    let per_second = if s.ts > 0.0 { (1.0 / s.ts).round().max(1.0) as usize } else { 250 };
+    let per_second = if s.ts > 0.0 {
+        (1.0 / s.ts).round().max(1.0) as usize
+    } else {
+        250
+    };
     for k in 0..s.len() {
         let t = to_us(s.time_s.get(k).copied().unwrap_or(0.0))?;
-        let q = roll_pitch_yaw_to_quat(g(Channel::Roll, k), g(Channel::Pitch, k), 0.0);
-        let q_d = roll_pitch_yaw_to_quat(g(Channel::RollSp, k), g(Channel::PitchSp, k), 0.0);
-        let msgs = [
-            Msg::new(t).u64(t).f32s(&q).f32s(&[0.0; 4]).bytes(&[0]),
-            Msg::new(t)
-                .f32s(&[0.0])
-                .f32s(&q_d)
-                .f32s(&[0.0, 0.0, -0.5])
-                .bytes(&[0, 0]),
-            Msg::new(t)
-                .u64(t)
-                .f32s(&[g(Channel::RollRate, k), g(Channel::PitchRate, k), 0.0])
-                .f32s(&[0.0; 3]),
-            Msg::new(t)
-                .f32s(&[g(Channel::RollRateSp, k), g(Channel::PitchRateSp, k), 0.0])
-                .f32s(&[0.0, 0.0, -0.5])
-                .bytes(&[0]),
-            Msg::new(t)
-                .u64(t)
-                .f32s(&[g(Channel::RollCmd, k), g(Channel::PitchCmd, k), 0.0]),
-            Msg::new(t).f32s(&[g(Channel::RollExc, k), g(Channel::PitchExc, k)]),
-        ];
+        let msgs = sample_payloads(s, k, t);
         for (id, m) in ids.iter().zip(msgs) {
-            w.data(*id, &m.0)?;
+            w.data(*id, &m)?;
         }
         if (k + 1) % per_second == 0 {
             w.sync()?;
