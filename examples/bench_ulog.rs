@@ -44,12 +44,22 @@ fn filler() -> Vec<(String, String, usize, u32, u8)> {
         } else {
             floats(n)
         };
-        let size = if name == "sensor_combined" { 8 + 12 + 4 + 4 + 12 + 4 } else { 8 + 4 * n };
+        let size = if name == "sensor_combined" {
+            8 + 12 + 4 + 4 + 12 + 4
+        } else {
+            8 + 4 * n
+        };
         v.push((name.to_string(), fields, size, rate, inst));
     }
     for i in 0..40 {
         // the long tail of low-rate status topics
-        v.push((format!("status_topic_{i:02}"), floats(4 + i % 20), 8 + 4 * (4 + i % 20), [1, 2, 5, 10][i % 4], 1 + (i % 3 == 0) as u8));
+        v.push((
+            format!("status_topic_{i:02}"),
+            floats(4 + i % 20),
+            8 + 4 * (4 + i % 20),
+            [1, 2, 5, 10][i % 4],
+            1 + (i % 3 == 0) as u8,
+        ));
     }
     v
 }
@@ -93,7 +103,16 @@ fn generate(path: &Path, mb: u64) -> std::io::Result<(u64, usize)> {
     let n = seconds * 250;
     let s = signals(n);
     let mut params = BTreeMap::new();
-    for (k, v) in [("MC_ROLLRATE_P", 0.15), ("MC_ROLLRATE_I", 0.05), ("MC_ROLLRATE_D", 0.003), ("MC_PITCHRATE_P", 0.15), ("MC_PITCHRATE_I", 0.05), ("MC_PITCHRATE_D", 0.003), ("MC_ROLL_P", 6.5), ("MC_PITCH_P", 6.5)] {
+    for (k, v) in [
+        ("MC_ROLLRATE_P", 0.15),
+        ("MC_ROLLRATE_I", 0.05),
+        ("MC_ROLLRATE_D", 0.003),
+        ("MC_PITCHRATE_P", 0.15),
+        ("MC_PITCHRATE_I", 0.05),
+        ("MC_PITCHRATE_D", 0.003),
+        ("MC_ROLL_P", 6.5),
+        ("MC_PITCH_P", 6.5),
+    ] {
         params.insert(k.to_string(), v);
     }
     let file = std::fs::File::create(path)?;
@@ -221,7 +240,11 @@ fn best_of(n: usize, mut run: impl FnMut() -> Option<(f64, u64, f64)>) -> Option
 fn parse_child(out: &[u8]) -> Option<(f64, u64, f64)> {
     let s = String::from_utf8_lossy(out).to_string();
     let f: Vec<&str> = s.split_whitespace().collect();
-    Some((f.first()?.parse().ok()?, f.get(1)?.parse().ok()?, f.get(3)?.parse().ok()?))
+    Some((
+        f.first()?.parse().ok()?,
+        f.get(1)?.parse().ok()?,
+        f.get(3)?.parse().ok()?,
+    ))
 }
 
 fn main() {
@@ -232,7 +255,11 @@ fn main() {
         }
         return;
     }
-    let get = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1));
+    let get = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1))
+    };
     let mb: u64 = get("--mb").and_then(|s| s.parse().ok()).unwrap_or(300);
     let path = PathBuf::from(get("--out").map_or("/tmp/vrft_bench.ulg", |s| s.as_str()));
     let keep = args.iter().any(|a| a == "--keep");
@@ -246,7 +273,11 @@ fn main() {
         }
     };
     let size_mb = bytes as f64 / 1e6;
-    println!("nproc {}, {}", std::thread::available_parallelism().map_or(0, |n| n.get()), cpu_model());
+    println!(
+        "nproc {}, {}",
+        std::thread::available_parallelism().map_or(0, |n| n.get()),
+        cpu_model()
+    );
     println!(
         "generated {} ({size_mb:.1} MB, {} topic instances, {n} samples at 250 Hz = {:.0} s) in {:.1} s",
         path.display(),
@@ -260,7 +291,11 @@ fn main() {
     };
     let _ = std::fs::read(&path); // warm the page cache
     let vrft = best_of(3, || {
-        let out = Command::new(&exe).arg("--read-once").arg(&path).output().ok()?;
+        let out = Command::new(&exe)
+            .arg("--read-once")
+            .arg(&path)
+            .output()
+            .ok()?;
         parse_child(&out.stdout)
     });
     let report = |name: &str, r: Option<(f64, u64, f64)>| match r {
@@ -280,16 +315,35 @@ fn main() {
     };
     let v = report("vrft ulog::read + to_grid", vrft);
     let wanted = "vehicle_attitude,vehicle_attitude_setpoint,vehicle_angular_velocity,vehicle_rates_setpoint,vehicle_torque_setpoint,vrft_excitation";
-    for (name, filt) in [("pyulog ULog(file)", "all"), ("pyulog ULog(file, 6 vrft topics)", wanted)] {
-        let r = best_of(if args.iter().any(|a| a == "--quick") { 1 } else { 3 }, || {
-            let out = Command::new("python3").args(["-c", PY]).arg(&path).arg(filt).output().ok()?;
-            if !out.status.success() {
-                return None;
-            }
-            parse_child(&out.stdout)
-        });
+    for (name, filt) in [
+        ("pyulog ULog(file)", "all"),
+        ("pyulog ULog(file, 6 vrft topics)", wanted),
+    ] {
+        let r = best_of(
+            if args.iter().any(|a| a == "--quick") {
+                1
+            } else {
+                3
+            },
+            || {
+                let out = Command::new("python3")
+                    .args(["-c", PY])
+                    .arg(&path)
+                    .arg(filt)
+                    .output()
+                    .ok()?;
+                if !out.status.success() {
+                    return None;
+                }
+                parse_child(&out.stdout)
+            },
+        );
         if let (Some(p), Some(v)) = (report(name, r), v) {
-            println!("  vrft speed-up: {:.1}x wall, {:.1}x cpu", p.0 / v.0, p.1 / v.1);
+            println!(
+                "  vrft speed-up: {:.1}x wall, {:.1}x cpu",
+                p.0 / v.0,
+                p.1 / v.1
+            );
         }
     }
     if !keep {

@@ -20,7 +20,10 @@ fn real(name: &str) -> Option<PathBuf> {
     if p.exists() {
         Some(p)
     } else {
-        eprintln!("skipping: {} not found (real logs live outside the project)", p.display());
+        eprintln!(
+            "skipping: {} not found (real logs live outside the project)",
+            p.display()
+        );
         None
     }
 }
@@ -30,7 +33,10 @@ fn mem(bytes: &[u8]) -> LogData {
 }
 
 fn count(d: &LogData, name: &str) -> u64 {
-    d.streams.iter().find(|s| s.name == name).map_or(0, |s| s.count)
+    d.streams
+        .iter()
+        .find(|s| s.name == name)
+        .map_or(0, |s| s.count)
 }
 
 // ---------------------------------------------------------------- real logs vs counts.json
@@ -49,7 +55,11 @@ fn every_real_ulog_has_the_counts_pyulog_reports() {
         }
         let Some(path) = real(file) else { continue };
         let d = ulog::read(&path, &ReadOptions::default()).unwrap();
-        eprintln!("{file}: {} streams, warnings: {:#?}", d.streams.len(), d.warnings);
+        eprintln!(
+            "{file}: {} streams, warnings: {:#?}",
+            d.streams.len(),
+            d.warnings
+        );
         assert_eq!(d.autopilot, Autopilot::Px4);
         let want = entry["counts"].as_object().unwrap();
         for (topic, n) in want {
@@ -57,7 +67,11 @@ fn every_real_ulog_has_the_counts_pyulog_reports() {
         }
         // and nothing pyulog does not list (it leaves out topics with no data)
         for s in d.streams.iter().filter(|s| s.count > 0) {
-            assert!(want.contains_key(&s.name), "{file}: extra stream {}", s.name);
+            assert!(
+                want.contains_key(&s.name),
+                "{file}: extra stream {}",
+                s.name
+            );
         }
         for s in &d.streams {
             if let (Some(a), Some(b)) = (s.first_s, s.last_s) {
@@ -87,13 +101,23 @@ fn real_log_channels_come_from_the_right_topics() {
     assert_eq!(n(Channel::RollExc), 0);
     // the controller in the log (values as pyulog 1.3.0 reads them, float32 shown shortest)
     let c = Px4ControllerParams::from_params(&d.params).unwrap();
-    assert_eq!((c.roll_rate.p, c.roll_rate.i, c.roll_rate.d), (0.15, 0.2, 0.003));
-    assert_eq!((c.roll_rate.k, c.roll_p, c.loop_rate_hz), (1.05, 6.5, Some(800.0)));
+    assert_eq!(
+        (c.roll_rate.p, c.roll_rate.i, c.roll_rate.d),
+        (0.15, 0.2, 0.003)
+    );
+    assert_eq!(
+        (c.roll_rate.k, c.roll_p, c.loop_rate_hz),
+        (1.05, 6.5, Some(800.0))
+    );
     let g = c.gains();
     assert!((g.inner_p[(0, 0)] - 1.05 * 0.15).abs() < 1e-12);
     // the grid: torque set-point stream, 50 Hz
     let grid = to_grid(&d.raw, None).unwrap();
-    assert!((grid.signals.ts - 0.02).abs() < 0.002, "ts {}", grid.signals.ts);
+    assert!(
+        (grid.signals.ts - 0.02).abs() < 0.002,
+        "ts {}",
+        grid.signals.ts
+    );
 
     // 2016 log: no vehicle_angular_velocity or vehicle_torque_setpoint
     let Some(p) = real("pyulog/sample.ulg") else {
@@ -102,11 +126,26 @@ fn real_log_channels_come_from_the_right_topics() {
     let d = ulog::read(&p, &ReadOptions::default()).unwrap();
     assert_eq!(d.raw.get(Channel::RollCmd).map(|s| s.len()), Some(3269)); // actuator_controls_0
     assert_eq!(d.raw.get(Channel::RollRate).map(|s| s.len()), Some(6461)); // vehicle_attitude
-    assert!(d.warnings.iter().any(|w| w.contains("rates taken from vehicle_attitude")));
-    assert!(d.warnings.iter().any(|w| w.contains("moment commands taken from actuator_controls_0")));
+    assert!(d
+        .warnings
+        .iter()
+        .any(|w| w.contains("rates taken from vehicle_attitude")));
+    assert!(d
+        .warnings
+        .iter()
+        .any(|w| w.contains("moment commands taken from actuator_controls_0")));
     // pyulog: 4 dropouts, 119 ms in all; 6 parameter changes
-    assert!(d.warnings.iter().any(|w| w.starts_with("4 logging dropouts (119 ms")), "{:?}", d.warnings);
-    assert!(d.warnings.iter().any(|w| w.contains("parameter") && w.contains("changed")));
+    assert!(
+        d.warnings
+            .iter()
+            .any(|w| w.starts_with("4 logging dropouts (119 ms")),
+        "{:?}",
+        d.warnings
+    );
+    assert!(d
+        .warnings
+        .iter()
+        .any(|w| w.contains("parameter") && w.contains("changed")));
     assert_eq!(d.params.get("MC_ROLLRATE_P"), Some(&0.14));
     assert!(Px4ControllerParams::from_params(&d.params).is_some_and(|c| c.roll_rate.k == 1.0));
 }
@@ -125,7 +164,11 @@ fn real_log_default_params_and_logged_strings() {
     };
     // two logged strings, levels '3' (error) and '4' (warning): both reported
     let d = ulog::read(&p, &ReadOptions::default()).unwrap();
-    let logged: Vec<&String> = d.warnings.iter().filter(|w| w.starts_with("logged ")).collect();
+    let logged: Vec<&String> = d
+        .warnings
+        .iter()
+        .filter(|w| w.starts_with("logged "))
+        .collect();
     assert_eq!(logged.len(), 2, "{:?}", d.warnings);
 }
 
@@ -135,7 +178,11 @@ fn real_appended_log_reads_past_the_appended_offset() {
         return;
     };
     let d = ulog::read(&p, &ReadOptions::default()).unwrap();
-    assert!(d.warnings.iter().any(|w| w.contains("appended data")), "{:?}", d.warnings);
+    assert!(
+        d.warnings.iter().any(|w| w.contains("appended data")),
+        "{:?}",
+        d.warnings
+    );
     assert_eq!(count(&d, "actuator_outputs#1"), 96);
 }
 
@@ -174,10 +221,18 @@ fn av(out: &mut Vec<u8>, id: u16, t_us: u64, x: f32, y: f32) {
 fn small_log() -> Vec<u8> {
     let mut f = Vec::new();
     header(&mut f, None); // 16 + 43 bytes
-    msg(&mut f, b'F', b"vehicle_angular_velocity:uint64_t timestamp;float[3] xyz;");
+    msg(
+        &mut f,
+        b'F',
+        b"vehicle_angular_velocity:uint64_t timestamp;float[3] xyz;",
+    );
     // nested type: a wrapper holding two vectors and trailing padding
     msg(&mut f, b'F', b"vec2:float a;float b;");
-    msg(&mut f, b'F', b"pair_topic:uint64_t timestamp;vec2[2] v;uint8_t x;uint8_t[3] _padding0;");
+    msg(
+        &mut f,
+        b'F',
+        b"pair_topic:uint64_t timestamp;vec2[2] v;uint8_t x;uint8_t[3] _padding0;",
+    );
     // parameter: key length 19, "float MC_ROLLRATE_P", value 0.15f32
     let mut p = vec![19u8];
     p.extend_from_slice(b"float MC_ROLLRATE_P");
@@ -204,12 +259,16 @@ fn small_log() -> Vec<u8> {
     d.push(7);
     msg(&mut f, b'D', &d);
     msg(&mut f, b'O', &50u16.to_le_bytes()); // dropout, 50 ms
-    // logged string: level '4' (warning), timestamp, text
+                                             // logged string: level '4' (warning), timestamp, text
     let mut l = vec![b'4'];
     l.extend_from_slice(&2_003_000u64.to_le_bytes());
     l.extend_from_slice(b"low battery");
     msg(&mut f, b'L', &l);
-    msg(&mut f, b'S', &[0x2F, 0x73, 0x13, 0x20, 0x25, 0x0C, 0xBB, 0x12]); // sync
+    msg(
+        &mut f,
+        b'S',
+        &[0x2F, 0x73, 0x13, 0x20, 0x25, 0x0C, 0xBB, 0x12],
+    ); // sync
     msg(&mut f, b'R', &1u16.to_le_bytes()); // instance 1 unsubscribed
     av(&mut f, 1, 2_008_000, 9.0, 9.0); // no subscription now: skipped
     f
@@ -223,10 +282,16 @@ fn byte_exact_small_log() {
     assert_eq!(count(&d, "vehicle_angular_velocity#1"), 1);
     assert_eq!(count(&d, "pair_topic"), 1);
     let s = d.streams.iter().find(|s| s.name == "pair_topic").unwrap();
-    assert_eq!(s.fields, ["timestamp", "v[0].a", "v[0].b", "v[1].a", "v[1].b", "x"]);
+    assert_eq!(
+        s.fields,
+        ["timestamp", "v[0].a", "v[0].b", "v[1].a", "v[1].b", "x"]
+    );
     assert_eq!((s.first_s, s.last_s), (Some(2.002), Some(2.002)));
     let r = d.raw.get(Channel::RollRate).unwrap();
-    assert_eq!((r.t.clone(), r.y.clone()), (vec![2.0, 2.004], vec![0.5, 0.75]));
+    assert_eq!(
+        (r.t.clone(), r.y.clone()),
+        (vec![2.0, 2.004], vec![0.5, 0.75])
+    );
     assert_eq!(d.raw.get(Channel::PitchRate).unwrap().y, vec![-0.25, -0.5]);
     assert_eq!(d.params.get("MC_ROLLRATE_P"), Some(&0.15));
     assert_eq!(d.params.get("SYS_AUTOSTART"), Some(&4001.0));
@@ -234,10 +299,16 @@ fn byte_exact_small_log() {
     assert!(w.contains("1 logging dropout (50 ms"), "{w}");
     assert!(w.contains("logged WARNING at 2.003 s: low battery"), "{w}");
     assert!(w.contains("1 data messages with no subscription"), "{w}");
-    assert!(w.contains("instances 0, 1 in the log; instance 0 used"), "{w}");
+    assert!(
+        w.contains("instances 0, 1 in the log; instance 0 used"),
+        "{w}"
+    );
 
     // --instance 1 takes the other instance where the topic has it
-    let opts = ReadOptions { instance: Some(1), ..ReadOptions::default() };
+    let opts = ReadOptions {
+        instance: Some(1),
+        ..ReadOptions::default()
+    };
     let d = ulog::read_bytes(&f, Path::new("<test>"), &opts).unwrap();
     assert_eq!(d.raw.get(Channel::RollRate).unwrap().y, vec![9.0]);
 }
@@ -252,11 +323,18 @@ fn a_file_cut_mid_message_keeps_what_came_before() {
     let last_av_len = 3 + 2 + 8 + 12;
     cut.truncate(f.len() - 5); // inside the last message
     let d = mem(&cut);
-    assert!(d.warnings.iter().any(|w| w.contains("truncated")), "{:?}", d.warnings);
+    assert!(
+        d.warnings.iter().any(|w| w.contains("truncated")),
+        "{:?}",
+        d.warnings
+    );
     assert_eq!(count(&d, "vehicle_angular_velocity"), 2);
     cut.truncate(f.len() - last_av_len - 2); // inside the R message's payload
     let d = mem(&cut);
-    assert!(d.warnings.iter().any(|w| w.contains("ends inside a message at byte")));
+    assert!(d
+        .warnings
+        .iter()
+        .any(|w| w.contains("ends inside a message at byte")));
 }
 
 #[test]
@@ -268,7 +346,10 @@ fn not_a_ulog_is_a_clear_error() {
     let e = ulog::read_bytes(&[0u8; 64], Path::new("x.ulg"), &ReadOptions::default())
         .unwrap_err()
         .to_string();
-    assert!(e.contains("`x.ulg` is not a valid ULog file at byte 0"), "{e}");
+    assert!(
+        e.contains("`x.ulg` is not a valid ULog file at byte 0"),
+        "{e}"
+    );
     // an incompatible flag this reader does not know
     let mut f = Vec::new();
     header(&mut f, None);
@@ -282,7 +363,11 @@ fn appended_data_after_an_unfinished_message() {
     // main section ends with half a message; the appended section starts at a known offset
     let mut f = Vec::new();
     header(&mut f, Some(0)); // offset patched below
-    msg(&mut f, b'F', b"vehicle_angular_velocity:uint64_t timestamp;float[3] xyz;");
+    msg(
+        &mut f,
+        b'F',
+        b"vehicle_angular_velocity:uint64_t timestamp;float[3] xyz;",
+    );
     msg(&mut f, b'A', b"\x00\x00\x00vehicle_angular_velocity");
     av(&mut f, 0, 1_000_000, 1.0, 1.0);
     let mut half = Vec::new();
@@ -295,20 +380,29 @@ fn appended_data_after_an_unfinished_message() {
     let d = mem(&f);
     assert_eq!(count(&d, "vehicle_angular_velocity"), 3);
     assert_eq!(d.raw.get(Channel::RollRate).unwrap().y, vec![1.0, 3.0, 4.0]);
-    assert!(d.warnings.iter().any(|w| w.contains("10 bytes before the appended data")), "{:?}", d.warnings);
+    assert!(
+        d.warnings
+            .iter()
+            .any(|w| w.contains("10 bytes before the appended data")),
+        "{:?}",
+        d.warnings
+    );
 }
 
 #[test]
 fn corrupt_bytes_are_skipped_to_the_next_message() {
     let mut f = small_log();
     // overwrite the type byte of the first data message with 0 (no such type)
-    let pos = f
-        .windows(3)
-        .position(|w| w == [22, 0, b'D'])
-        .unwrap();
+    let pos = f.windows(3).position(|w| w == [22, 0, b'D']).unwrap();
     f[pos + 2] = 0;
     let d = mem(&f);
-    assert!(d.warnings.iter().any(|w| w.contains("corrupt data at byte")), "{:?}", d.warnings);
+    assert!(
+        d.warnings
+            .iter()
+            .any(|w| w.contains("corrupt data at byte")),
+        "{:?}",
+        d.warnings
+    );
     assert_eq!(count(&d, "vehicle_angular_velocity"), 1); // the damaged one is lost
     assert_eq!(count(&d, "pair_topic"), 1);
 }
@@ -325,7 +419,10 @@ fn test_signals(n: usize) -> Signals {
             (Channel::Roll, 0.3 * (1.3 * t).sin()),
             (Channel::Pitch, -0.25 * (0.7 * t).cos()),
             (Channel::RollSp, 0.2 * (0.5 * t).sin()),
-            (Channel::PitchSp, if (k / 200) % 2 == 0 { 0.1 } else { -0.1 }),
+            (
+                Channel::PitchSp,
+                if (k / 200) % 2 == 0 { 0.1 } else { -0.1 },
+            ),
             (Channel::RollRate, 1.5 * (3.1 * t).cos()),
             (Channel::PitchRate, -2.0 * (2.3 * t).sin()),
             (Channel::RollRateSp, 0.8 * chirp),
@@ -375,13 +472,20 @@ fn write_then_read_gives_the_signals_back_to_float32_precision() {
     }
     for c in Channel::ALL {
         // float32: 2^-24 relative; roll and pitch also pass through a float32 quaternion
-        let tol = if matches!(c, Channel::Roll | Channel::Pitch | Channel::RollSp | Channel::PitchSp) {
+        let tol = if matches!(
+            c,
+            Channel::Roll | Channel::Pitch | Channel::RollSp | Channel::PitchSp
+        ) {
             4e-7
         } else {
             6e-8
         };
         for (k, (a, b)) in g.signals.get(c).iter().zip(s.get(c)).enumerate() {
-            assert!((a - b).abs() <= tol * b.abs().max(1.0), "{} at {k}: {a} vs {b}", c.name());
+            assert!(
+                (a - b).abs() <= tol * b.abs().max(1.0),
+                "{} at {k}: {a} vs {b}",
+                c.name()
+            );
         }
     }
     // pyulog-compatible framing: every data message of vehicle_attitude is 2 + 49 bytes
@@ -403,7 +507,11 @@ fn writer_rejects_what_ulog_cannot_hold() {
 #[test]
 fn autotune_status_gives_markers() {
     let mut w = Writer::new(Vec::new(), 0).unwrap();
-    w.format("autotune_attitude_control_status", "uint64_t timestamp;float[5] coeff;uint8_t state;uint8_t[3] _padding0;").unwrap();
+    w.format(
+        "autotune_attitude_control_status",
+        "uint64_t timestamp;float[5] coeff;uint8_t state;uint8_t[3] _padding0;",
+    )
+    .unwrap();
     w.info_u32("ver_sw_release", 0x010E_00FF).unwrap(); // 1.14.0 release: ROLL 2, PITCH 4
     let id = w.subscribe("autotune_attitude_control_status", 0).unwrap();
     for (k, state) in [0u8, 1, 2, 2, 2, 3, 4, 4, 5, 11].iter().enumerate() {
@@ -448,7 +556,10 @@ fn sweep(f: &[u8], what: &str) {
     let took = started.elapsed();
     eprintln!("{what}: {ok} truncations read, sweep took {took:?}");
     assert!(ok > 0);
-    assert!(took < Duration::from_secs(60), "{what}: sweep took {took:?}");
+    assert!(
+        took < Duration::from_secs(60),
+        "{what}: sweep took {took:?}"
+    );
 }
 
 #[test]
@@ -465,4 +576,49 @@ fn corruption_sweep_real() {
         return;
     };
     sweep(&std::fs::read(p).unwrap(), "esc_status_log.ulg");
+}
+
+#[test]
+fn late_subscription_and_tagged_logged_string() {
+    let mut f = Vec::new();
+    header(&mut f, None);
+    msg(
+        &mut f,
+        b'F',
+        b"vehicle_angular_velocity:uint64_t timestamp;float[3] xyz;",
+    );
+    msg(
+        &mut f,
+        b'F',
+        b"vehicle_torque_setpoint:uint64_t timestamp;float[3] xyz;",
+    );
+    msg(&mut f, b'A', b"\x00\x00\x00vehicle_angular_velocity"); // multi_id 0, msg_id 0
+    av(&mut f, 0, 5_000_000, 0.1, 0.2);
+    // subscribed only now, after data has started: multi_id 0, msg_id 7
+    msg(&mut f, b'A', b"\x00\x07\x00vehicle_torque_setpoint");
+    av(&mut f, 7, 5_004_000, 0.01, 0.02); // same layout as angular velocity
+    av(&mut f, 0, 5_004_000, 0.3, 0.4);
+    // tagged logged string: level '3' (error), tag 0x0102, timestamp, text
+    let mut c = vec![b'3', 0x02, 0x01];
+    c.extend_from_slice(&5_005_000u64.to_le_bytes());
+    c.extend_from_slice(b"motor failure");
+    msg(&mut f, b'C', &c);
+    // info-level string: not reported
+    let mut l = vec![b'6'];
+    l.extend_from_slice(&5_006_000u64.to_le_bytes());
+    l.extend_from_slice(b"takeoff");
+    msg(&mut f, b'L', &l);
+    let d = mem(&f);
+    assert_eq!(count(&d, "vehicle_torque_setpoint"), 1);
+    assert_eq!(count(&d, "vehicle_angular_velocity"), 2);
+    assert_eq!(
+        d.raw.get(Channel::PitchCmd).unwrap().y,
+        vec![0.02f32 as f64]
+    );
+    let logged: Vec<&String> = d
+        .warnings
+        .iter()
+        .filter(|w| w.starts_with("logged"))
+        .collect();
+    assert_eq!(logged, ["logged ERROR at 5.005 s: motor failure"]);
 }

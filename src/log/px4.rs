@@ -353,8 +353,9 @@ impl Px4Mapper {
         put([Channel::RollSp, Channel::PitchSp], att_sp.pair);
         put([Channel::RollRateSp, Channel::PitchRateSp], rates_sp.pair);
         put([Channel::RollExc, Channel::PitchExc], exc.pair);
-        let pick =
-            |cands: Vec<(&'static str, [Series; 2])>| cands.into_iter().find(|(_, s)| !s[0].is_empty());
+        let pick = |cands: Vec<(&'static str, [Series; 2])>| {
+            cands.into_iter().find(|(_, s)| !s[0].is_empty())
+        };
         if let Some((name, s)) = pick(vec![
             ("vehicle_angular_velocity", ang_vel.pair),
             ("vehicle_attitude rollspeed/pitchspeed", att.speed),
@@ -550,10 +551,7 @@ impl Px4ControllerParams {
             pitch_rate: Px4RatePid::from_params(params, "MC_PITCHRATE")?,
             roll_p: *params.get("MC_ROLL_P")?,
             pitch_p: *params.get("MC_PITCH_P")?,
-            loop_rate_hz: params
-                .get("IMU_GYRO_RATEMAX")
-                .copied()
-                .filter(|&r| r > 0.0),
+            loop_rate_hz: params.get("IMU_GYRO_RATEMAX").copied().filter(|&r| r > 0.0),
         })
     }
 
@@ -575,9 +573,18 @@ mod tests {
 
     #[test]
     fn topic_names_lose_prefix_and_version() {
-        assert_eq!(base_topic("/fmu/out/vehicle_attitude_v1"), "vehicle_attitude");
-        assert_eq!(base_topic("vehicle_torque_setpoint"), "vehicle_torque_setpoint");
-        assert_eq!(base_topic("/fmu/out/vehicle_angular_velocity"), "vehicle_angular_velocity");
+        assert_eq!(
+            base_topic("/fmu/out/vehicle_attitude_v1"),
+            "vehicle_attitude"
+        );
+        assert_eq!(
+            base_topic("vehicle_torque_setpoint"),
+            "vehicle_torque_setpoint"
+        );
+        assert_eq!(
+            base_topic("/fmu/out/vehicle_angular_velocity"),
+            "vehicle_angular_velocity"
+        );
         assert_eq!(base_topic("foo_vx"), "foo_vx");
     }
 
@@ -610,33 +617,71 @@ mod tests {
     fn excitation_topic_feeds_the_excitation_channels() {
         let mut m = Px4Mapper::new();
         assert!(Px4Mapper::wants("vrft_excitation"));
-        m.push("vrft_excitation", 1.0, &fields(&[("roll", 0.1), ("pitch", -0.2)]));
+        m.push(
+            "vrft_excitation",
+            1.0,
+            &fields(&[("roll", 0.1), ("pitch", -0.2)]),
+        );
         let (raw, _) = m.finish();
-        assert_eq!(raw.get(Channel::RollExc).map(|s| s.y.clone()), Some(vec![0.1]));
-        assert_eq!(raw.get(Channel::PitchExc).map(|s| s.y.clone()), Some(vec![-0.2]));
+        assert_eq!(
+            raw.get(Channel::RollExc).map(|s| s.y.clone()),
+            Some(vec![0.1])
+        );
+        assert_eq!(
+            raw.get(Channel::PitchExc).map(|s| s.y.clone()),
+            Some(vec![-0.2])
+        );
     }
 
     #[test]
     fn autotune_states_become_markers_in_both_numberings() {
         // PX4 ≤ 1.16: INIT 1, ROLL 2, ROLL_PAUSE 3, PITCH 4, PITCH_PAUSE 5
         let mut m = Px4Mapper::new();
-        for (t, s) in [(0.0, 1.0), (1.0, 2.0), (1.5, 2.0), (2.0, 2.0), (3.0, 3.0), (4.0, 4.0), (5.0, 4.0)] {
-            m.push("autotune_attitude_control_status", t, &fields(&[("state", s)]));
+        for (t, s) in [
+            (0.0, 1.0),
+            (1.0, 2.0),
+            (1.5, 2.0),
+            (2.0, 2.0),
+            (3.0, 3.0),
+            (4.0, 4.0),
+            (5.0, 4.0),
+        ] {
+            m.push(
+                "autotune_attitude_control_status",
+                t,
+                &fields(&[("state", s)]),
+            );
         }
         let mk = m.markers();
         assert_eq!(mk.len(), 2);
-        assert_eq!((mk[0].axis, mk[0].start_s, mk[0].end_s), (Some(Axis::Roll), 1.0, 3.0));
-        assert_eq!((mk[1].axis, mk[1].start_s, mk[1].end_s), (Some(Axis::Pitch), 4.0, 5.0));
+        assert_eq!(
+            (mk[0].axis, mk[0].start_s, mk[0].end_s),
+            (Some(Axis::Roll), 1.0, 3.0)
+        );
+        assert_eq!(
+            (mk[1].axis, mk[1].start_s, mk[1].end_s),
+            (Some(Axis::Pitch), 4.0, 5.0)
+        );
         // PX4 ≥ 1.17: ROLL 3, PITCH 6, told by the firmware version
         let mut m = Px4Mapper::new();
         m.set_firmware_release(0x0111_00ff);
         for (t, s) in [(0.0, 1.0), (1.0, 3.0), (2.0, 4.0), (3.0, 6.0), (4.0, 7.0)] {
-            m.push("autotune_attitude_control_status", t, &fields(&[("state", s)]));
+            m.push(
+                "autotune_attitude_control_status",
+                t,
+                &fields(&[("state", s)]),
+            );
         }
         let mk = m.markers();
         assert_eq!(mk.len(), 2);
-        assert_eq!((mk[0].axis, mk[0].start_s, mk[0].end_s), (Some(Axis::Roll), 1.0, 2.0));
-        assert_eq!((mk[1].axis, mk[1].start_s, mk[1].end_s), (Some(Axis::Pitch), 3.0, 4.0));
+        assert_eq!(
+            (mk[0].axis, mk[0].start_s, mk[0].end_s),
+            (Some(Axis::Roll), 1.0, 2.0)
+        );
+        assert_eq!(
+            (mk[1].axis, mk[1].start_s, mk[1].end_s),
+            (Some(Axis::Pitch), 3.0, 4.0)
+        );
     }
 
     #[test]
@@ -650,7 +695,9 @@ mod tests {
         let (raw, _) = m.finish();
         assert_eq!(raw.get(Channel::RollRate).map(|s| s.y[0]), Some(1.0));
         assert_eq!(raw.get(Channel::RollCmd).map(|s| s.y[0]), Some(5.0));
-        assert!(notes.iter().any(|n| n.contains("vehicle_torque_setpoint: instance 1 asked for")));
+        assert!(notes
+            .iter()
+            .any(|n| n.contains("vehicle_torque_setpoint: instance 1 asked for")));
         let mut m = Px4InstanceMapper::new(None);
         m.push("vehicle_angular_velocity", 2, 0.0, &fields(&av(2.0)));
         m.push("vehicle_angular_velocity", 0, 0.0, &fields(&av(0.0)));

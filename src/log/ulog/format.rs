@@ -160,7 +160,9 @@ pub fn parse_format(text: &str) -> Result<Format, String> {
                     .strip_suffix(']')
                     .and_then(|n| n.parse::<usize>().ok())
                     .filter(|&n| n <= MAX_PAYLOAD)
-                    .ok_or_else(|| format!("field `{}` of `{name}`: bad array length", clip(part)))?;
+                    .ok_or_else(|| {
+                        format!("field `{}` of `{name}`: bad array length", clip(part))
+                    })?;
                 (t, Some(n))
             }
         };
@@ -286,7 +288,15 @@ fn flatten(
                     });
                 }
                 FieldType::Nested(t) => {
-                    flatten(t, &format!("{fname}."), formats, depth + 1, leaves, size, steps)?;
+                    flatten(
+                        t,
+                        &format!("{fname}."),
+                        formats,
+                        depth + 1,
+                        leaves,
+                        size,
+                        steps,
+                    )?;
                 }
             }
         }
@@ -313,12 +323,31 @@ mod tests {
         assert_eq!(l.size, 35);
         assert_eq!(l.min_size, 32);
         assert_eq!(l.timestamp, Some((0, BaseType::U64)));
-        let names: Vec<&str> = l.leaves.iter().filter(|x| !x.padding).map(|x| x.name.as_str()).collect();
+        let names: Vec<&str> = l
+            .leaves
+            .iter()
+            .filter(|x| !x.padding)
+            .map(|x| x.name.as_str())
+            .collect();
         assert_eq!(
             names,
-            ["timestamp", "counter", "esc_count", "esc[0].esc_errorcount", "esc[0].esc_rpm", "esc[1].esc_errorcount", "esc[1].esc_rpm"]
+            [
+                "timestamp",
+                "counter",
+                "esc_count",
+                "esc[0].esc_errorcount",
+                "esc[0].esc_rpm",
+                "esc[1].esc_errorcount",
+                "esc[1].esc_rpm"
+            ]
         );
-        assert_eq!(l.leaves.iter().find(|x| x.name == "esc[1].esc_rpm").map(|x| x.offset), Some(28));
+        assert_eq!(
+            l.leaves
+                .iter()
+                .find(|x| x.name == "esc[1].esc_rpm")
+                .map(|x| x.offset),
+            Some(28)
+        );
     }
 
     #[test]

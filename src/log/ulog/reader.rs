@@ -11,8 +11,8 @@ use std::io::{self, Read, Seek, SeekFrom};
 use std::path::Path;
 use std::rc::Rc;
 
-use super::format::{self, Format, Layout};
 use super::format::Leaf;
+use super::format::{self, Format, Layout};
 use crate::log::px4::{Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
@@ -27,6 +27,8 @@ pub const SYNC_MAGIC: [u8; 8] = [0x2F, 0x73, 0x13, 0x20, 0x25, 0x0C, 0xBB, 0x12]
 const BUF: usize = 1 << 20;
 /// Flattened fields allowed over all message layouts (real logs: ~10⁴).
 const LEAF_BUDGET: usize = 1 << 21;
+/// Formats and subscriptions kept at most (real logs: a few hundred of each).
+const MAX_DEFS: usize = 1 << 16;
 /// Individual warnings kept per kind before they are only counted.
 const KEEP: usize = 5;
 
@@ -344,9 +346,12 @@ impl<'p> State<'p> {
                 }
             }
             b'F' => match format::parse_format(&text(p)) {
-                Ok(f) => {
+                Ok(f) if self.formats.len() < MAX_DEFS || self.formats.contains_key(&f.name) => {
                     self.formats.insert(f.name.clone(), f);
                 }
+                Ok(_) => self.bad_defs.add(|| {
+                    format!("format message at byte {off} ignored: more than {MAX_DEFS} formats")
+                }),
                 Err(e) => self
                     .bad_defs
                     .add(|| format!("format message at byte {off} ignored: {e}")),
@@ -376,7 +381,10 @@ impl<'p> State<'p> {
             b'B' => self.flag_bits(p, off)?,
             b'L' | b'C' => {
                 self.in_data = true;
-                let (level, ts_off) = (p.first().copied().unwrap_or(0), if ty == b'L' { 1 } else { 3 });
+                let (level, ts_off) = (
+                    p.first().copied().unwrap_or(0),
+                    if ty == b'L' { 1 } else { 3 },
+                );
                 if let Some(name) = level_name(level) {
                     let t = u64_at(p, ts_off).unwrap_or(0);
                     let msg = text(p.get(ts_off + 8..).unwrap_or(&[]));
@@ -461,6 +469,18 @@ impl<'p> State<'p> {
             return;
         };
         let topic = text(p.get(3..).unwrap_or(&[]));
+        // the same subscription again: nothing new
+        if let Some(s) = self.sub(msg_id) {
+            if s.multi_id == multi_id && *s.topic == *topic {
+                return;
+            }
+        }
+        if self.subs_v.len() >= MAX_DEFS {
+            self.bad_defs.add(|| {
+                format!("subscription at byte {off} ignored: more than {MAX_DEFS} subscriptions")
+            });
+            return;
+        }
         let layout = match self.layouts.get(&topic) {
             Some(l) => Rc::clone(l),
             None => match format::layout(&topic, &self.formats) {
@@ -478,7 +498,10 @@ impl<'p> State<'p> {
                 }
                 Err(e) => {
                     self.bad_defs.add(|| {
-                        format!("subscription to `{}` at byte {off} ignored: {e}", short(&topic))
+                        format!(
+                            "subscription to `{}` at byte {off} ignored: {e}",
+                            short(&topic)
+                        )
                     });
                     return;
                 }
@@ -558,8 +581,9 @@ impl<'p> State<'p> {
 
     fn flag_bits(&mut self, p: &[u8], off: u64) -> Result<(), LogError> {
         if off != 16 {
-            self.notes
-                .push(format!("flag-bits message at byte {off}, not first in the file"));
+            self.notes.push(format!(
+                "flag-bits message at byte {off}, not first in the file"
+            ));
         }
         let incompat = p.get(8..16).unwrap_or(&[]);
         let known = incompat.first().is_some_and(|&b| b & !1 == 0)
@@ -656,7 +680,11 @@ pub fn read_from<R: Read + Seek>(
             if limit < inp.pos || limit > file_len {
                 st.notes.push(format!(
                     "appended-data offset {limit} ignored: it is {}",
-                    if limit > file_len { "past the end of the file" } else { "behind data already read" }
+                    if limit > file_len {
+                        "past the end of the file"
+                    } else {
+                        "behind data already read"
+                    }
                 ));
                 segment += 1;
                 continue;
@@ -684,7 +712,10 @@ pub fn read_from<R: Read + Seek>(
             break;
         }
         let a = inp.avail();
-        let (size, ty) = (u16_at(a, 0).unwrap_or(0) as usize, a.get(2).copied().unwrap_or(0));
+        let (size, ty) = (
+            u16_at(a, 0).unwrap_or(0) as usize,
+            a.get(2).copied().unwrap_or(0),
+        );
         let total = 3 + size;
         if !inp.fill(total).map_err(io_err)? {
             if st.plausible(inp.avail(), false) || min_payload(ty).is_some() {
@@ -786,7 +817,9 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
     } = st;
     let mut warnings = notes;
     if let Some(t) = truncated {
-        warnings.push(format!("{t}: the log is truncated; the messages before it were read"));
+        warnings.push(format!(
+            "{t}: the log is truncated; the messages before it were read"
+        ));
     }
     corrupt.report("corrupt regions", &mut warnings);
     bad_defs.report("bad definitions", &mut warnings);

@@ -51,8 +51,11 @@ impl<W: Write> Writer<W> {
 
     fn message(&mut self, ty: u8, parts: &[&[u8]]) -> io::Result<()> {
         let len: usize = parts.iter().map(|p| p.len()).sum();
-        let size = u16::try_from(len)
-            .map_err(|_| invalid(format!("a ULog message holds at most 65535 bytes, not {len}")))?;
+        let size = u16::try_from(len).map_err(|_| {
+            invalid(format!(
+                "a ULog message holds at most 65535 bytes, not {len}"
+            ))
+        })?;
         self.scratch.clear();
         self.scratch.extend_from_slice(&size.to_le_bytes());
         self.scratch.push(ty);
@@ -291,7 +294,10 @@ pub fn sample_payloads(s: &Signals, k: usize, t_us: u64) -> [Vec<u8>; 6] {
 ///
 /// # Errors
 /// Whatever `w` returns.
-pub fn write_definitions<W: Write>(w: &mut Writer<W>, params: &BTreeMap<String, f64>) -> io::Result<()> {
+pub fn write_definitions<W: Write>(
+    w: &mut Writer<W>,
+    params: &BTreeMap<String, f64>,
+) -> io::Result<()> {
     for (name, fields) in FORMATS {
         w.format(name, fields)?;
     }
