@@ -138,7 +138,7 @@ fn generate(path: &Path, mb: u64) -> std::io::Result<(u64, usize)> {
             w.data(*id, &p)?;
         }
         for &(id, size, every) in &fill_ids {
-            if k as u32 % every == 0 {
+            if (k as u32).is_multiple_of(every) {
                 buf.clear();
                 buf.extend_from_slice(&t.to_le_bytes());
                 let x = (k as f32 * 0.001).sin();

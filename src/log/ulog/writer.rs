@@ -326,7 +326,7 @@ pub fn write_definitions<W: Write>(
 /// `InvalidInput` when a sample time is negative or not finite; else whatever `out` returns.
 pub fn write<W: Write>(s: &Signals, params: &BTreeMap<String, f64>, out: W) -> io::Result<()> {
     let to_us = |t: f64| -> io::Result<u64> {
-        if t.is_finite() && t >= 0.0 && t < 1.8e13 {
+        if (0.0..1.8e13).contains(&t) {
             Ok((t * 1e6).round() as u64)
         } else {
             Err(invalid(format!(
