@@ -201,6 +201,13 @@ pub struct TuneArgs {
     /// log's clock; repeatable. A span without an axis serves both axes.
     #[arg(long = "window", value_name = "[AXIS:]START:END")]
     pub windows: Vec<String>,
+    /// Regression check: compare the gains with those of this `vrft tune --format json` output
+    /// and exit 1, naming each gain that moved, when they differ by more than --rtol.
+    #[arg(long, value_name = "EXPECTED.json")]
+    pub expect: Option<PathBuf>,
+    /// Tolerance of --expect, relative to the largest entry of each expected matrix.
+    #[arg(long, default_value_t = 1e-6, value_name = "R")]
+    pub rtol: f64,
     /// Output options.
     #[command(flatten)]
     pub out: OutputArgs,

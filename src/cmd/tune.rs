@@ -85,5 +85,75 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     let report = TuneReport::new(&result, &loaded.warnings);
     load::warn_all(&report.warnings, quiet);
     let text = render_tune(&report, report_format(a.out.format))?;
-    output::emit(a.out.output.as_deref(), a.out.force, &text)
+    output::emit(a.out.output.as_deref(), a.out.force, &text)?;
+    if let Some(exp) = &a.expect {
+        check_expected(&report, exp, a.rtol)?;
+        if !quiet {
+            eprintln!("vrft tune: gains agree with `{}` (rtol {})", exp.display(), a.rtol);
+        }
+    }
+    Ok(())
+}
+
+/// Compares the report's gains with an expected `vrft tune --format json` output.
+fn check_expected(report: &TuneReport, path: &std::path::Path, rtol: f64) -> anyhow::Result<()> {
+    if !(rtol.is_finite() && rtol >= 0.0) {
+        anyhow::bail!("--rtol {rtol} must be a number ≥ 0");
+    }
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read `{}`", path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .with_context(|| format!("`{}` is not JSON; --expect takes what `vrft tune --format json` wrote", path.display()))?;
+    let got = serde_json::to_value(&report.gains)?;
+    let axes = ["roll", "pitch"];
+    let mut drift = Vec::new();
+    for name in ["outer_p", "inner_p", "inner_i", "inner_d"] {
+        let want = v.get("gains").and_then(|g| g.get(name)).with_context(|| {
+            format!("`{}` has no gains.{name}; --expect takes what `vrft tune --format json` wrote", path.display())
+        })?;
+        let g = &got[name];
+        match (want.is_null(), g.is_null()) {
+            (true, true) => continue,
+            (true, false) => {
+                drift.push(format!("{name}: expected undefined (null), got a value"));
+                continue;
+            }
+            (false, true) => {
+                drift.push(format!("{name}: expected a value, got undefined (see the warnings)"));
+                continue;
+            }
+            _ => {}
+        }
+        let cell = |m: &serde_json::Value, i: usize, j: usize| m.get(i).and_then(|r| r.get(j)).and_then(|x| x.as_f64());
+        let mut scale = 0.0f64;
+        for i in 0..2 {
+            for j in 0..2 {
+                let w = cell(want, i, j)
+                    .with_context(|| format!("`{}`: gains.{name}[{i}][{j}] is not a number", path.display()))?;
+                scale = scale.max(w.abs());
+            }
+        }
+        for i in 0..2 {
+            for j in 0..2 {
+                let (w, x) = (cell(want, i, j).unwrap_or(0.0), cell(g, i, j).unwrap_or(f64::NAN));
+                let tol = rtol * scale;
+                if !((x - w).abs() <= tol) {
+                    drift.push(format!(
+                        "{name}[{}<-{}]: expected {w}, got {x} (moved {:+.3e}, {:.2e} of the matrix's largest entry; tolerance {rtol:.1e})",
+                        axes[i],
+                        axes[j],
+                        x - w,
+                        if scale > 0.0 { (x - w).abs() / scale } else { f64::INFINITY }
+                    ));
+                }
+            }
+        }
+    }
+    if !drift.is_empty() {
+        anyhow::bail!(
+            "the gains drifted from `{}`:\n  {}",
+            path.display(),
+            drift.join("\n  ")
+        );
+    }
+    Ok(())
 }
