@@ -1,13 +1,635 @@
-//! dataflash reader: maps the format's records onto the canonical channels (see docs/formats.md).
+//! ArduPilot DataFlash (.bin) reader and writer. The reader walks the records of a memory-mapped
+//! file once: FMT defines each message type, FMTU/UNIT/MULT give units and multipliers, PARM the
+//! parameters, MSG the firmware, and the messages vrft needs go to the ArduPilot mapping
+//! ([`super::ardupilot`]). Every other message is framed and counted without being decoded.
+//!
+//! Scaling: a message type with an FMTU record takes its multipliers from MULT (ArduPilot's
+//! built-in table for ids the log has not defined yet); a type without one (older logs) takes the
+//! fixed scaling of its format characters (`c` × 0.01, `L` × 1e-7); never both. Time is the
+//! `TimeUS` field / 1e6 (`TimeMS` / 1e3 in old logs), the vehicle clock, never re-based.
+//!
+//! Bad bytes never panic: a record header that does not match, or an unknown type, starts a
+//! resync (the next `A3 95 type` whose record is followed by another header or the end of the
+//! file), and a file cut mid-record keeps every record before the cut, with a warning.
+//! See `docs/formats/dataflash.md`.
 
+pub mod format;
+pub mod writer;
+
+pub use writer::{write, DfWriter, Value};
+
+use std::collections::BTreeMap;
+use std::collections::HashMap;
 use std::path::Path;
 
-use super::{LogData, LogError, ReadOptions};
+use self::format::{
+    builtin_multiplier, clean_multiplier, raw_number, raw_text, MessageFormat, FMT_TYPE, HEAD1,
+    HEAD2, HEADER_LEN,
+};
+use super::ardupilot::{ArdupilotMapper, Message};
+use super::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 
-/// Reads a dataflash file.
+const FORMAT: &str = "DataFlash";
+/// At most this many detailed warnings of one kind; the rest are counted.
+const MAX_DETAILED: usize = 8;
+
+/// What the reader does with a message type beyond counting it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Handler {
+    Plain,
+    Fmt,
+    Fmtu,
+    Unit,
+    Mult,
+    Parm,
+    Msg,
+    Mapped(Message),
+}
+
+/// Reader state for one type id.
+struct TypeState {
+    fmt: MessageFormat,
+    stream: usize,
+    handler: Handler,
+    /// For mapped types: field index of each of `Message::fields()`.
+    picks: Vec<Option<usize>>,
+    /// Cached scale of every field (None: to be recomputed).
+    scales: Option<Vec<f64>>,
+}
+
+/// Everything gathered while walking the records.
+struct Walk {
+    types: Vec<Option<TypeState>>,
+    /// FMTU MultIds per type id.
+    fmtu_mults: Vec<Option<Vec<u8>>>,
+    mults: [Option<f64>; 256],
+    streams: Vec<StreamInfo>,
+    stream_index: HashMap<String, usize>,
+    params: BTreeMap<String, f64>,
+    param_changes: Vec<String>,
+    param_changes_more: usize,
+    mapper: ArdupilotMapper,
+    warnings: Vec<String>,
+    garbage_regions: usize,
+    garbage_bytes: u64,
+    first_garbage: Option<(u64, u64)>,
+    records: u64,
+    bad_fmt: usize,
+    values: Vec<Option<f64>>,
+}
+
+fn fmtu_applies(ids: &[u8], i: usize) -> Option<u8> {
+    ids.get(i).copied().filter(|&b| b != 0)
+}
+
+impl Walk {
+    fn new() -> Walk {
+        let mut w = Walk {
+            types: (0..256).map(|_| None).collect(),
+            fmtu_mults: vec![None; 256],
+            mults: [None; 256],
+            streams: Vec::new(),
+            stream_index: HashMap::new(),
+            params: BTreeMap::new(),
+            param_changes: Vec::new(),
+            param_changes_more: 0,
+            mapper: ArdupilotMapper::new(),
+            warnings: Vec::new(),
+            garbage_regions: 0,
+            garbage_bytes: 0,
+            first_garbage: None,
+            records: 0,
+            bad_fmt: 0,
+            values: Vec::new(),
+        };
+        w.define(MessageFormat::fmt());
+        w
+    }
+
+    fn define(&mut self, fmt: MessageFormat) {
+        let handler = match fmt.name.as_str() {
+            "FMT" => Handler::Fmt,
+            "FMTU" => Handler::Fmtu,
+            "UNIT" => Handler::Unit,
+            "MULT" => Handler::Mult,
+            "PARM" => Handler::Parm,
+            "MSG" => Handler::Msg,
+            name => Message::from_name(name).map_or(Handler::Plain, Handler::Mapped),
+        };
+        let picks = match handler {
+            Handler::Mapped(m) => m.fields().iter().map(|n| fmt.field_index(n)).collect(),
+            _ => Vec::new(),
+        };
+        let stream = match self.stream_index.get(&fmt.name) {
+            Some(&i) => i,
+            None => {
+                let i = self.streams.len();
+                self.streams.push(StreamInfo {
+                    name: fmt.name.clone(),
+                    schema: Some(fmt.format.clone()),
+                    fields: fmt.columns.clone(),
+                    ..StreamInfo::default()
+                });
+                self.stream_index.insert(fmt.name.clone(), i);
+                i
+            }
+        };
+        if let Some(s) = self.streams.get_mut(stream) {
+            s.schema = Some(fmt.format.clone());
+            s.fields = fmt.columns.clone();
+        }
+        if let Some(problem) = &fmt.problem {
+            if self.warnings.len() < 4 * MAX_DETAILED {
+                self.warnings
+                    .push(format!("message type {}: {problem}", fmt.name));
+            }
+        }
+        let id = usize::from(fmt.type_id);
+        if let Some(slot) = self.types.get_mut(id) {
+            *slot = Some(TypeState {
+                fmt,
+                stream,
+                handler,
+                picks,
+                scales: None,
+            });
+        }
+    }
+
+    fn invalidate_scales(&mut self, only: Option<usize>) {
+        for (i, t) in self.types.iter_mut().enumerate() {
+            if only.is_none_or(|o| o == i) {
+                if let Some(t) = t.as_mut() {
+                    t.scales = None;
+                }
+            }
+        }
+    }
+
+    /// Scale of every field of type `id`: MULT where FMTU exists, else the format characters.
+    fn scales(&mut self, id: usize) -> Vec<f64> {
+        let Some(Some(t)) = self.types.get(id) else {
+            return Vec::new();
+        };
+        if let Some(s) = &t.scales {
+            return s.clone();
+        }
+        let fmtu = self.fmtu_mults.get(id).and_then(|m| m.as_ref());
+        let s: Vec<f64> = t
+            .fmt
+            .fields
+            .iter()
+            .enumerate()
+            .map(|(i, f)| match fmtu {
+                Some(ids) => fmtu_applies(ids, i)
+                    .and_then(|m| self.mults[usize::from(m)].or_else(|| builtin_multiplier(m)))
+                    .filter(|m| *m != 0.0 && m.is_finite())
+                    .unwrap_or(1.0),
+                None => f.ty.fixed_scale(),
+            })
+            .collect();
+        if let Some(Some(t)) = self.types.get_mut(id) {
+            t.scales = Some(s.clone());
+        }
+        s
+    }
+
+    /// Handles one complete record of known type `id`.
+    fn record(&mut self, id: usize, rec: &[u8]) {
+        let Some(Some(t)) = self.types.get(id) else {
+            return;
+        };
+        self.records += 1;
+        let time = t.fmt.time_s(rec);
+        let handler = t.handler;
+        if let Some(s) = self.streams.get_mut(t.stream) {
+            s.count += 1;
+            if let Some(ts) = time {
+                if s.first_s.is_none() {
+                    s.first_s = Some(ts);
+                }
+                s.last_s = Some(ts);
+            }
+        }
+        match handler {
+            Handler::Plain => {}
+            Handler::Fmt => match MessageFormat::from_fmt_record(rec) {
+                Some(f) if f.length >= HEADER_LEN && f.type_id != FMT_TYPE => {
+                    let tid = usize::from(f.type_id);
+                    self.define(f);
+                    self.invalidate_scales(Some(tid));
+                }
+                Some(f) if f.type_id == FMT_TYPE && f.length == format::FMT_LEN => {}
+                _ => {
+                    self.bad_fmt += 1;
+                }
+            },
+            Handler::Fmtu => {
+                // UnitIds only name units for display; the multipliers are what scales values.
+                let (Some(tid), Some(mults)) = (
+                    self.number(id, rec, "FmtType"),
+                    self.text(id, rec, "MultIds"),
+                ) else {
+                    return;
+                };
+                if let Some(tid) = u8::try_from(tid as i64).ok().map(usize::from) {
+                    self.fmtu_mults[tid] = Some(mults.into_bytes());
+                    self.invalidate_scales(Some(tid));
+                }
+            }
+            // UNIT labels are for display only (values are scaled by MULT); they are counted.
+            Handler::Unit => {}
+            Handler::Mult => {
+                if let (Some(mid), Some(m)) =
+                    (self.number(id, rec, "Id"), self.number(id, rec, "Mult"))
+                {
+                    if let Ok(u) = u8::try_from(mid as i64) {
+                        self.mults[usize::from(u)] = Some(clean_multiplier(m));
+                        self.invalidate_scales(None);
+                    }
+                }
+            }
+            Handler::Parm => {
+                if let (Some(name), Some(v)) =
+                    (self.text(id, rec, "Name"), self.number(id, rec, "Value"))
+                {
+                    self.parm(name, v, time);
+                }
+            }
+            Handler::Msg => {
+                if let Some(text) = self.text(id, rec, "Message") {
+                    self.mapper.note_firmware(&text);
+                }
+            }
+            Handler::Mapped(msg) => {
+                let Some(ts) = time else { return };
+                let scales = self.scales(id);
+                let Some(Some(t)) = self.types.get(id) else {
+                    return;
+                };
+                self.values.clear();
+                for pick in &t.picks {
+                    let v = pick.and_then(|i| {
+                        let f = t.fmt.fields.get(i)?;
+                        Some(
+                            raw_number(f.ty, rec, f.offset)?
+                                * scales.get(i).copied().unwrap_or(1.0),
+                        )
+                    });
+                    self.values.push(v);
+                }
+                self.mapper.push(msg, ts, &self.values);
+            }
+        }
+    }
+
+    fn parm(&mut self, name: String, v: f64, time: Option<f64>) {
+        let watched = name.starts_with("ATC_RAT_")
+            || name.starts_with("ATC_ANG_")
+            || name == "SCHED_LOOP_RATE"
+            || name == "INS_GYRO_FILTER";
+        if let Some(old) = self.params.insert(name.clone(), v) {
+            if watched && old != v {
+                if self.param_changes.len() < MAX_DETAILED {
+                    let at = time.map_or(String::new(), |t| format!(" at {t:.3} s"));
+                    self.param_changes
+                        .push(format!("{name} changed from {old} to {v}{at}"));
+                } else {
+                    self.param_changes_more += 1;
+                }
+            }
+        }
+    }
+
+    fn number(&self, id: usize, rec: &[u8], field: &str) -> Option<f64> {
+        let t = self.types.get(id)?.as_ref()?;
+        let f = t.fmt.fields.get(t.fmt.field_index(field)?)?;
+        raw_number(f.ty, rec, f.offset)
+    }
+
+    fn text(&self, id: usize, rec: &[u8], field: &str) -> Option<String> {
+        let t = self.types.get(id)?.as_ref()?;
+        let f = t.fmt.fields.get(t.fmt.field_index(field)?)?;
+        raw_text(f.ty, rec, f.offset)
+    }
+
+    fn garbage(&mut self, from: usize, to: usize) {
+        if to <= from {
+            return;
+        }
+        self.garbage_regions += 1;
+        self.garbage_bytes += (to - from) as u64;
+        if self.first_garbage.is_none() {
+            self.first_garbage = Some((from as u64, (to - from) as u64));
+        }
+    }
+
+    fn length_of(&self, id: u8) -> Option<usize> {
+        self.types
+            .get(usize::from(id))?
+            .as_ref()
+            .map(|t| t.fmt.length)
+    }
+
+    /// True when a record of a known type starts at `pos` and is followed by another record
+    /// header, or runs exactly or past the end of the file (the truncation check takes it).
+    fn plausible(&self, data: &[u8], pos: usize) -> bool {
+        let (Some(&h1), Some(&h2), Some(&id)) =
+            (data.get(pos), data.get(pos + 1), data.get(pos + 2))
+        else {
+            return false;
+        };
+        if h1 != HEAD1 || h2 != HEAD2 {
+            return false;
+        }
+        let Some(len) = self.length_of(id) else {
+            return false;
+        };
+        let end = pos + len;
+        if end >= data.len() {
+            return true;
+        }
+        match (data.get(end), data.get(end + 1)) {
+            (Some(&a), Some(&b)) => a == HEAD1 && b == HEAD2,
+            _ => true,
+        }
+    }
+
+    /// The next position at or after `from` where a plausible record starts.
+    fn resync(&self, data: &[u8], from: usize) -> usize {
+        let mut p = from;
+        while let Some(rest) = data.get(p..) {
+            match rest.iter().position(|&b| b == HEAD1) {
+                None => return data.len(),
+                Some(k) => {
+                    let cand = p + k;
+                    if self.plausible(data, cand) {
+                        return cand;
+                    }
+                    p = cand + 1;
+                }
+            }
+        }
+        data.len()
+    }
+}
+
+/// Reads an ArduPilot DataFlash log from memory. `path` is used only in errors and warnings.
 ///
 /// # Errors
-/// [`LogError`] when the file cannot be read or is corrupt.
+/// [`LogError::Corrupt`] when the bytes hold no DataFlash record at all (empty file, another
+/// format). A file that is cut or damaged part-way gives Ok with warnings.
+pub fn read_bytes(data: &[u8], path: &Path) -> Result<LogData, LogError> {
+    let corrupt = |offset: u64, message: String| LogError::Corrupt {
+        path: path.to_path_buf(),
+        format: FORMAT,
+        offset,
+        message,
+    };
+    if data.is_empty() {
+        return Err(corrupt(
+            0,
+            "the file is empty; download the log from the vehicle again".into(),
+        ));
+    }
+    let mut w = Walk::new();
+    let mut pos = 0usize;
+    let mut truncated: Option<String> = None;
+    while pos < data.len() {
+        let head = data.get(pos..pos + HEADER_LEN);
+        let Some(&[h1, h2, id]) = head else {
+            if data.get(pos) != Some(&HEAD1) {
+                w.garbage(pos, data.len());
+                break;
+            }
+            truncated = Some(format!(
+                "the file ends at byte {} inside a record header ({} byte(s) after the last complete record at byte {pos}); the {} records before it are used",
+                data.len(),
+                data.len() - pos,
+                w.records
+            ));
+            break;
+        };
+        let len = if h1 == HEAD1 && h2 == HEAD2 {
+            w.length_of(id)
+        } else {
+            None
+        };
+        let Some(len) = len else {
+            let next = w.resync(data, pos + 1);
+            w.garbage(pos, next);
+            pos = next;
+            continue;
+        };
+        let Some(rec) = data.get(pos..pos + len) else {
+            let name = w
+                .types
+                .get(usize::from(id))
+                .and_then(|t| t.as_ref())
+                .map_or(String::new(), |t| t.fmt.name.clone());
+            truncated = Some(format!(
+                "the file ends mid-record: a {name} record at byte {pos} needs {len} bytes but only {} remain; the {} records before it are used",
+                data.len() - pos,
+                w.records
+            ));
+            break;
+        };
+        // A record must be followed by another header (or the end of the file). When it is not,
+        // it may be a false header inside garbage: prefer a plausible record starting inside it.
+        let end = pos + len;
+        let followed = match (data.get(end), data.get(end + 1)) {
+            (None, _) => true,
+            (Some(&a), None) => a == HEAD1,
+            (Some(&a), Some(&b)) => a == HEAD1 && b == HEAD2,
+        };
+        if !followed {
+            let next = w.resync(data, pos + 1);
+            if next < end {
+                w.garbage(pos, next);
+                pos = next;
+                continue;
+            }
+        }
+        w.record(usize::from(id), rec);
+        pos = end;
+    }
+    if w.records == 0 {
+        return Err(corrupt(
+            w.first_garbage.map_or(0, |g| g.0),
+            "no DataFlash record found (a record starts with bytes A3 95 and the first defines its format with FMT); is this a text log or another format?".into(),
+        ));
+    }
+    let mut warnings = std::mem::take(&mut w.warnings);
+    if let Some((first, len)) = w.first_garbage {
+        warnings.push(format!(
+            "skipped {} byte(s) that are not records in {} place(s) (the first {len} byte(s) at byte {first}); reading resumed at the next valid record header",
+            w.garbage_bytes, w.garbage_regions
+        ));
+    }
+    if w.bad_fmt > 0 {
+        warnings.push(format!(
+            "ignored {} FMT record(s) with an impossible length or a redefinition of FMT itself",
+            w.bad_fmt
+        ));
+    }
+    warnings.extend(w.param_changes.drain(..));
+    if w.param_changes_more > 0 {
+        warnings.push(format!(
+            "{} more controller parameter changes; the last value of each is used",
+            w.param_changes_more
+        ));
+    }
+    if let Some(t) = truncated {
+        warnings.push(t);
+    }
+    let mapped = std::mem::take(&mut w.mapper).finish();
+    warnings.extend(mapped.notes);
+    let mut streams = std::mem::take(&mut w.streams);
+    streams.retain(|s| s.count > 0);
+    streams.sort_by(|a, b| a.name.cmp(&b.name));
+    Ok(LogData {
+        autopilot: Autopilot::Ardupilot,
+        streams,
+        raw: mapped.raw,
+        markers: mapped.markers,
+        params: std::mem::take(&mut w.params),
+        warnings,
+    })
+}
+
+/// Reads an ArduPilot DataFlash (.bin) log: counts and spans of every message type, the
+/// canonical channels (ATT/ANG, RATE, SIDD by SIDS axis, PIDR/PIDP as fallback), SystemID
+/// markers and PARM parameters. The file is memory-mapped; memory grows only with the channels
+/// kept.
+///
+/// # Errors
+/// [`LogError::Io`] when the file cannot be opened or mapped; [`LogError::Corrupt`] when it
+/// holds no DataFlash record.
 pub fn read(path: &Path, _opts: &ReadOptions) -> Result<LogData, LogError> {
-    Err(super::not_yet(path, "dataflash"))
+    let io = |source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    if len == 0 {
+        return read_bytes(&[], path);
+    }
+    // SAFETY: the map is read-only and private to this call. If another process truncates or
+    // rewrites the file while it is being read the contents may change under us (or the process
+    // may receive SIGBUS); that is the documented limit of reading logs by memory map, and the
+    // parser itself only ever reads through checked slices.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    read_bytes(&map, path)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The FMT record that defines FMT itself, byte by byte.
+    fn fmt_of_fmt() -> Vec<u8> {
+        let mut r = vec![0xA3, 0x95, 0x80]; // header, type 128 = FMT
+        r.push(0x80); // Type: 128
+        r.push(89); // Length: 89 bytes
+        r.extend(b"FMT\0"); // Name char[4]
+        let mut f = b"BBnNZ".to_vec(); // Format char[16]
+        f.resize(16, 0);
+        r.extend(f);
+        let mut c = b"Type,Length,Name,Format,Columns".to_vec(); // Columns char[64]
+        c.resize(64, 0);
+        r.extend(c);
+        r
+    }
+
+    fn fmt(id: u8, len: u8, name: &str, format: &str, cols: &str) -> Vec<u8> {
+        let mut r = vec![0xA3, 0x95, 0x80, id, len];
+        let pad = |s: &str, n: usize| {
+            let mut v = s.as_bytes().to_vec();
+            v.resize(n, 0);
+            v
+        };
+        r.extend(pad(name, 4));
+        r.extend(pad(format, 16));
+        r.extend(pad(cols, 64));
+        r
+    }
+
+    #[test]
+    fn old_log_centidegrees_and_timems_are_scaled_by_the_format() {
+        let mut d = fmt_of_fmt();
+        assert_eq!(d.len(), 89);
+        // ATT of a 3.x log: TimeMS u32, Roll c (int16 centidegrees), Pitch c. 3 + 4 + 2 + 2 = 11.
+        d.extend(fmt(30, 11, "ATT", "Icc", "TimeMS,Roll,Pitch"));
+        d.extend([0xA3, 0x95, 30]); // ATT header
+        d.extend(2500u32.to_le_bytes()); // TimeMS = 2.5 s
+        d.extend(4500i16.to_le_bytes()); // Roll = 45.00 deg
+        d.extend((-9000i16).to_le_bytes()); // Pitch = -90.00 deg
+        let log = read_bytes(&d, Path::new("t.bin")).unwrap();
+        let roll = log.raw.get(crate::signals::Channel::Roll).unwrap();
+        assert_eq!(roll.t, vec![2.5]);
+        assert!((roll.y[0] - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
+        let att = log.streams.iter().find(|s| s.name == "ATT").unwrap();
+        assert_eq!((att.count, att.first_s), (1, Some(2.5)));
+        assert!(log.warnings.is_empty(), "{:?}", log.warnings);
+    }
+
+    #[test]
+    fn with_fmtu_the_multiplier_rules_and_the_character_does_not() {
+        let mut d = fmt_of_fmt();
+        d.extend(fmt(1, 44, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds"));
+        d.extend(fmt(2, 13, "XYZ", "Qc", "TimeUS,V"));
+        // FMTU for type 2: units "s-", mults "F0": V has multiplier '0' (1×), not the c's 0.01.
+        d.extend([0xA3, 0x95, 1]);
+        d.extend(0u64.to_le_bytes());
+        d.push(2);
+        let mut u = b"s-".to_vec();
+        u.resize(16, 0);
+        d.extend(u);
+        let mut m = b"F0".to_vec();
+        m.resize(16, 0);
+        d.extend(m);
+        d.extend([0xA3, 0x95, 2]);
+        d.extend(1_000_000u64.to_le_bytes());
+        d.extend(123i16.to_le_bytes());
+        let mut w = Walk::new();
+        let mut pos = 0;
+        while let Some(&id) = d.get(pos + 2) {
+            let len = w.length_of(id).unwrap();
+            w.record(usize::from(id), &d[pos..pos + len]);
+            pos += len;
+        }
+        assert_eq!(w.scales(2), vec![1e-6, 1.0]);
+        assert_eq!(w.records, 5);
+    }
+
+    #[test]
+    fn garbage_between_records_is_skipped_and_counted() {
+        let mut d = fmt_of_fmt();
+        d.extend(fmt(5, 13, "XYZ", "Qh", "TimeUS,V")); // 3 + 8 + 2 bytes
+        let rec = |t: u64| {
+            let mut r = vec![0xA3, 0x95, 5];
+            r.extend(t.to_le_bytes());
+            r.extend(7i16.to_le_bytes());
+            r
+        };
+        d.extend(rec(1));
+        d.extend([0xA3, 0x95, 5, 0xA3, 0x00, 0x11]); // a false header, then junk
+        d.extend(rec(2));
+        d.extend(rec(3));
+        let log = read_bytes(&d, Path::new("t.bin")).unwrap();
+        let x = log.streams.iter().find(|s| s.name == "XYZ").unwrap();
+        assert_eq!(x.count, 3);
+        assert!(
+            log.warnings.iter().any(|w| w.contains("skipped 6 byte(s)")),
+            "{:?}",
+            log.warnings
+        );
+    }
+
+    #[test]
+    fn empty_and_foreign_files_are_errors() {
+        assert!(read_bytes(&[], Path::new("e.bin")).is_err());
+        assert!(read_bytes(b"ULog\x01\x12\x35 not dataflash", Path::new("x.bin")).is_err());
+    }
 }

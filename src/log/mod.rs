@@ -6,6 +6,7 @@
 //! `mcap` (ROS 2 / JSON / MAVLink channels); `px4` and `mavlink_map` hold the autopilot mappings
 //! shared by several formats.
 
+pub mod ardupilot;
 pub mod dataflash;
 pub mod mavlink_map;
 pub mod mcap;

@@ -1,0 +1,744 @@
+//! The ArduPilot message → canonical channel mapping (METHOD §1), with the unit conversion to SI,
+//! the SystemID spans (markers) and ArduPilot's controller parameters. The DataFlash reader
+//! decodes each record and hands the mapper the message kind, the time and the field values in
+//! the log's own units (after FMTU/MULT scaling); the mapper converts and keeps only what vrft
+//! needs.
+//!
+//! | message | fields (log unit) | channels (SI) |
+//! |---|---|---|
+//! | `ATT` or `ANG` (the denser) | `Roll`, `Pitch`, `DesRoll`, `DesPitch` (deg) | roll, pitch, roll_sp, pitch_sp (rad) |
+//! | `RATE` | `R`, `P`, `RDes`, `PDes` (deg/s) | roll_rate, pitch_rate, roll_rate_sp, pitch_rate_sp (rad/s) |
+//! | `RATE` | `ROut`, `POut` (normalised, excitation included) | roll_cmd, pitch_cmd |
+//! | `SIDD` | `Targ` (normalised, SID_AXIS 10/11 only) | roll_exc or pitch_exc |
+//! | `SIDS` | `Ax`, `Mag`, `FSt`, `FSp`, `TFin`, `TC`, `TR`, `TFout` | which axis a run excites |
+//! | `MODE` | `Mode` (25 = SystemID on Copter) | SystemID spans → markers |
+//! | `PIDR`, `PIDP` | `Tar`, `Act` (rad/s), `P+I+D+FF+DFF` | rates and commands when `RATE` is absent |
+//!
+//! Only a SystemID run on SID_AXIS 10 (mixer roll) or 11 (mixer pitch) adds its chirp to the
+//! moment command as the paper's experiment does; runs on other axes are reported as not usable,
+//! with the reason, and give no excitation.
+
+use std::collections::BTreeMap;
+
+use super::Marker;
+use crate::signals::{Axis, Channel, RawSignals, Series};
+use crate::vrft::controller::{Gains, Mat2};
+
+/// The Copter flight-mode number of SystemID.
+pub const MODE_SYSTEMID: u8 = 25;
+/// SID_AXIS of the mixer roll excitation (the chirp is added to the roll moment).
+pub const SID_AXIS_MIX_ROLL: u8 = 10;
+/// SID_AXIS of the mixer pitch excitation.
+pub const SID_AXIS_MIX_PITCH: u8 = 11;
+
+/// The ArduPilot messages the mapper reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Message {
+    /// `ATT`: AHRS attitude and the attitude controller's targets.
+    Att,
+    /// `ANG`: the attitude controller's view of the attitude (4.6+, loop rate).
+    Ang,
+    /// `RATE`: rate targets, measured rates and the moment outputs.
+    Rate,
+    /// `SIDD`: SystemID data (the injected waveform).
+    Sidd,
+    /// `SIDS`: SystemID settings, logged when a run starts.
+    Sids,
+    /// `MODE`: flight-mode changes.
+    Mode,
+    /// `PIDR`: roll rate PID state.
+    PidRoll,
+    /// `PIDP`: pitch rate PID state.
+    PidPitch,
+}
+
+impl Message {
+    /// The kind of a message name, None for messages the mapper ignores.
+    pub fn from_name(name: &str) -> Option<Message> {
+        Some(match name {
+            "ATT" => Message::Att,
+            "ANG" => Message::Ang,
+            "RATE" => Message::Rate,
+            "SIDD" => Message::Sidd,
+            "SIDS" => Message::Sids,
+            "MODE" => Message::Mode,
+            "PIDR" => Message::PidRoll,
+            "PIDP" => Message::PidPitch,
+            _ => return None,
+        })
+    }
+
+    /// The fields the mapper reads, in the order [`ArdupilotMapper::push`] takes them.
+    pub fn fields(self) -> &'static [&'static str] {
+        match self {
+            Message::Att | Message::Ang => &["Roll", "Pitch", "DesRoll", "DesPitch"],
+            Message::Rate => &["R", "P", "RDes", "PDes", "ROut", "POut"],
+            Message::Sidd => &["Time", "Targ"],
+            Message::Sids => &["Ax", "Mag", "FSt", "FSp", "TFin", "TC", "TR", "TFout"],
+            Message::Mode => &["Mode"],
+            Message::PidRoll | Message::PidPitch => &["Tar", "Act", "P", "I", "D", "FF", "DFF"],
+        }
+    }
+}
+
+/// What SID_AXIS value `ax` excites, in words.
+pub fn sid_axis_name(ax: u8) -> &'static str {
+    match ax {
+        0 => "none",
+        1 => "input roll angle",
+        2 => "input pitch angle",
+        3 => "input yaw angle",
+        4 => "recovery roll angle",
+        5 => "recovery pitch angle",
+        6 => "recovery yaw angle",
+        7 => "rate roll",
+        8 => "rate pitch",
+        9 => "rate yaw",
+        10 => "mixer roll",
+        11 => "mixer pitch",
+        12 => "mixer yaw",
+        13 => "mixer throttle",
+        14 => "disturbance lateral position",
+        15 => "disturbance longitudinal position",
+        16 => "disturbance lateral velocity",
+        17 => "disturbance longitudinal velocity",
+        18 => "input lateral velocity",
+        19 => "input longitudinal velocity",
+        20 => "fixed-wing input roll angle",
+        21 => "fixed-wing input pitch angle",
+        22 => "fixed-wing mixer roll",
+        23 => "fixed-wing mixer pitch",
+        _ => "unknown",
+    }
+}
+
+/// Why a SystemID run on `ax` gives no moment excitation for this method.
+fn why_not_usable(ax: u8) -> &'static str {
+    match ax {
+        1..=6 => "the chirp is added to the attitude target, so it reaches the moment only through the controllers being tuned",
+        7..=9 => "the chirp is added to the rate target, so the moment command carries it only through the rate controller being tuned",
+        12 | 13 => "the chirp excites yaw or thrust, which this roll/pitch method does not tune",
+        14..=19 => "the chirp disturbs the position/velocity loops, far from the attitude loops",
+        20..=23 => "this is a fixed-wing axis",
+        _ => "it is not a moment excitation",
+    }
+}
+
+/// The SystemID settings one SIDS record carries.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SystemIdSettings {
+    /// SID_AXIS.
+    pub axis: Option<u8>,
+    /// SID_MAGNITUDE, in the axis's unit (normalised moment for 10/11).
+    pub magnitude: Option<f64>,
+    /// SID_F_START_HZ, Hz.
+    pub f_start_hz: Option<f64>,
+    /// SID_F_STOP_HZ, Hz.
+    pub f_stop_hz: Option<f64>,
+    /// SID_T_FADE_IN, s.
+    pub t_fade_in: Option<f64>,
+    /// SID_T_REC (chirp duration), s.
+    pub t_record: Option<f64>,
+    /// SID_T_FADE_OUT, s.
+    pub t_fade_out: Option<f64>,
+}
+
+#[derive(Debug, Default)]
+struct Run {
+    settings: Option<SystemIdSettings>,
+    mode_start: Option<f64>,
+    mode_end: Option<f64>,
+    last_time: f64,
+    samples: Series,
+}
+
+/// Collects ArduPilot messages into canonical series, markers and notes.
+#[derive(Debug, Default)]
+pub struct ArdupilotMapper {
+    att: [Series; 4],
+    ang: [Series; 4],
+    rate: [Series; 6],
+    pid: [[Series; 3]; 2],
+    rate_seen: bool,
+    current: Option<Run>,
+    runs: Vec<Run>,
+    last_settings: Option<SystemIdSettings>,
+    in_systemid: bool,
+    not_copter: Option<String>,
+}
+
+/// What the mapper found.
+#[derive(Debug, Default)]
+pub struct Mapped {
+    /// Canonical series in SI units.
+    pub raw: RawSignals,
+    /// One marker per usable SystemID run (SID_AXIS 10 or 11).
+    pub markers: Vec<Marker>,
+    /// Which source fed which channel, and the SystemID runs that are not usable (with why).
+    pub notes: Vec<String>,
+}
+
+fn push_some(s: &mut Series, t: f64, v: Option<f64>, scale: f64) {
+    if let Some(v) = v {
+        if v.is_finite() {
+            s.push(t, v * scale);
+        }
+    }
+}
+
+fn axis_of(ax: u8) -> Option<Axis> {
+    match ax {
+        SID_AXIS_MIX_ROLL => Some(Axis::Roll),
+        SID_AXIS_MIX_PITCH => Some(Axis::Pitch),
+        _ => None,
+    }
+}
+
+fn as_u8(v: Option<f64>) -> Option<u8> {
+    v.filter(|x| x.is_finite() && *x >= 0.0 && *x <= 255.0)
+        .map(|x| x as u8)
+}
+
+impl ArdupilotMapper {
+    /// A mapper with nothing collected.
+    pub fn new() -> ArdupilotMapper {
+        ArdupilotMapper::default()
+    }
+
+    /// Takes the firmware banner (a `MSG` text or `VER` string). On a vehicle other than Copter
+    /// mode 25 is not SystemID.
+    pub fn note_firmware(&mut self, text: &str) {
+        let t = text.trim_start();
+        for other in [
+            "ArduPlane",
+            "ArduRover",
+            "Rover",
+            "ArduSub",
+            "AntennaTracker",
+            "Blimp",
+        ] {
+            if t.starts_with(other) {
+                self.not_copter = Some(other.to_string());
+            }
+        }
+    }
+
+    /// Takes one message: `t_s` its TimeUS in seconds, `v` the values of
+    /// [`Message::fields`] in that order (None where the log lacks the field), in the log's
+    /// units after FMTU/MULT scaling.
+    pub fn push(&mut self, msg: Message, t_s: f64, v: &[Option<f64>]) {
+        let f = |i: usize| v.get(i).copied().flatten();
+        let deg = std::f64::consts::PI / 180.0;
+        match msg {
+            Message::Att | Message::Ang => {
+                let dst = if msg == Message::Att {
+                    &mut self.att
+                } else {
+                    &mut self.ang
+                };
+                for (i, s) in dst.iter_mut().enumerate() {
+                    push_some(s, t_s, f(i), deg);
+                }
+            }
+            Message::Rate => {
+                if !self.rate_seen {
+                    self.rate_seen = true;
+                    self.pid = Default::default();
+                }
+                for (i, s) in self.rate.iter_mut().enumerate() {
+                    push_some(s, t_s, f(i), if i < 4 { deg } else { 1.0 });
+                }
+            }
+            Message::PidRoll | Message::PidPitch => {
+                if self.rate_seen {
+                    return;
+                }
+                let a = usize::from(msg == Message::PidPitch);
+                let (Some(tar), Some(act)) = (f(0), f(1)) else {
+                    return;
+                };
+                let out: f64 = (2..7).filter_map(f).sum();
+                let dst = &mut self.pid[a];
+                push_some(&mut dst[0], t_s, Some(act), 1.0);
+                push_some(&mut dst[1], t_s, Some(tar), 1.0);
+                push_some(&mut dst[2], t_s, Some(out), 1.0);
+            }
+            Message::Sids => {
+                let s = SystemIdSettings {
+                    axis: as_u8(f(0)),
+                    magnitude: f(1),
+                    f_start_hz: f(2),
+                    f_stop_hz: f(3),
+                    t_fade_in: f(4),
+                    t_record: f(6),
+                    t_fade_out: f(7),
+                };
+                self.last_settings = Some(s);
+                let mode_start = if self.in_systemid { Some(t_s) } else { None };
+                match self.current.take() {
+                    Some(mut run) if run.samples.is_empty() => {
+                        run.settings = Some(s);
+                        self.current = Some(run);
+                    }
+                    other => {
+                        self.close(other);
+                        self.current = Some(Run {
+                            settings: Some(s),
+                            mode_start,
+                            ..Run::default()
+                        });
+                    }
+                }
+            }
+            Message::Mode => {
+                let Some(m) = as_u8(f(0)) else { return };
+                let sysid = m == MODE_SYSTEMID && self.not_copter.is_none();
+                if sysid {
+                    match self.current.as_mut() {
+                        Some(run) if run.samples.is_empty() && run.mode_start.is_none() => {
+                            run.mode_start = Some(t_s);
+                        }
+                        _ => {
+                            let prev = self.current.take();
+                            self.close(prev);
+                            self.current = Some(Run {
+                                settings: self.last_settings,
+                                mode_start: Some(t_s),
+                                ..Run::default()
+                            });
+                        }
+                    }
+                } else if let Some(mut run) = self.current.take() {
+                    run.mode_end = Some(t_s);
+                    self.close(Some(run));
+                }
+                self.in_systemid = sysid;
+            }
+            Message::Sidd => {
+                let (Some(time), Some(targ)) = (f(0), f(1)) else {
+                    return;
+                };
+                if !(targ.is_finite() && time.is_finite()) {
+                    return;
+                }
+                let restart = matches!(&self.current, Some(r) if !r.samples.is_empty() && time + 1e-6 < r.last_time);
+                if restart || self.current.is_none() {
+                    let prev = self.current.take();
+                    self.close(prev);
+                    self.current = Some(Run {
+                        settings: self.last_settings,
+                        ..Run::default()
+                    });
+                }
+                if let Some(run) = self.current.as_mut() {
+                    run.samples.push(t_s, targ);
+                    run.last_time = time;
+                }
+            }
+        }
+    }
+
+    fn close(&mut self, run: Option<Run>) {
+        if let Some(run) = run {
+            if !run.samples.is_empty() || run.mode_start.is_some() {
+                self.runs.push(run);
+            }
+        }
+    }
+
+    /// The canonical series, the SystemID markers and the notes.
+    pub fn finish(mut self) -> Mapped {
+        let cur = self.current.take();
+        self.close(cur);
+        let mut out = Mapped::default();
+        let ArdupilotMapper {
+            att,
+            ang,
+            rate,
+            pid,
+            runs,
+            ..
+        } = self;
+
+        // Attitude: the denser of ATT and ANG.
+        let (att_src, att_name) = if ang[0].len() > att[0].len() {
+            (ang, "ANG")
+        } else {
+            (att, "ATT")
+        };
+        if !att_src[0].is_empty() && att_name == "ANG" {
+            out.notes.push(format!(
+                "attitude taken from ANG ({} samples) rather than ATT",
+                att_src[0].len()
+            ));
+        }
+        let [roll, pitch, roll_sp, pitch_sp] = att_src;
+        for (c, s) in [
+            (Channel::Roll, roll),
+            (Channel::Pitch, pitch),
+            (Channel::RollSp, roll_sp),
+            (Channel::PitchSp, pitch_sp),
+        ] {
+            if !s.is_empty() {
+                out.raw.series[c.index()] = Some(s);
+            }
+        }
+
+        // Rates and moment commands: RATE, else PIDR/PIDP.
+        if rate[0].is_empty() && rate[4].is_empty() && !pid[0][0].is_empty() {
+            out.notes.push(
+                "no RATE in the log: rates from PIDR/PIDP Act and Tar, moment commands from P+I+D+FF+DFF (which leave out any SystemID excitation)".into(),
+            );
+            let [[rr, rsp, rc], [pr, psp, pc]] = pid;
+            for (c, s) in [
+                (Channel::RollRate, rr),
+                (Channel::RollRateSp, rsp),
+                (Channel::RollCmd, rc),
+                (Channel::PitchRate, pr),
+                (Channel::PitchRateSp, psp),
+                (Channel::PitchCmd, pc),
+            ] {
+                if !s.is_empty() {
+                    out.raw.series[c.index()] = Some(s);
+                }
+            }
+        } else {
+            let [r, p, rdes, pdes, rout, pout] = rate;
+            for (c, s) in [
+                (Channel::RollRate, r),
+                (Channel::PitchRate, p),
+                (Channel::RollRateSp, rdes),
+                (Channel::PitchRateSp, pdes),
+                (Channel::RollCmd, rout),
+                (Channel::PitchCmd, pout),
+            ] {
+                if !s.is_empty() {
+                    out.raw.series[c.index()] = Some(s);
+                }
+            }
+        }
+
+        // SystemID runs → excitation and markers.
+        let cmd_t: Vec<f64> = out
+            .raw
+            .get(Channel::RollCmd)
+            .or(out.raw.get(Channel::PitchCmd))
+            .map(|s| s.t.clone())
+            .unwrap_or_default();
+        let mut exc: [Series; 2] = Default::default();
+        let mut usable = 0usize;
+        for run in runs {
+            let ax = run.settings.and_then(|s| s.axis);
+            let (start, end) = match (run.samples.t.first(), run.samples.t.last()) {
+                (Some(&a), Some(&b)) => (a, b),
+                _ => match run.mode_start {
+                    Some(a) => (a, run.mode_end.unwrap_or(a)),
+                    None => continue,
+                },
+            };
+            let span = format!("{start:.3}–{end:.3} s");
+            let Some(ax) = ax else {
+                out.notes.push(format!(
+                    "SystemID run {span}: no SIDS record says which axis it excites, so it is not used as an excitation window"
+                ));
+                continue;
+            };
+            let Some(axis) = axis_of(ax) else {
+                out.notes.push(format!(
+                    "SystemID run {span} on SID_AXIS {ax} ({}) is not usable for this method: {}; use SID_AXIS 10 (mixer roll) or 11 (mixer pitch), which add the chirp to the moment command",
+                    sid_axis_name(ax),
+                    why_not_usable(ax)
+                ));
+                continue;
+            };
+            usable += 1;
+            out.markers.push(Marker {
+                axis: Some(axis),
+                start_s: start,
+                end_s: end,
+                source: format!("SIDS axis {ax} ({}), MODE 25, SIDD", sid_axis_name(ax)),
+            });
+            if run.samples.is_empty() {
+                out.notes.push(format!(
+                    "SystemID run {span} on SID_AXIS {ax} has no SIDD records: the excitation signal is missing (use the command as instrument)"
+                ));
+                continue;
+            }
+            let dst = &mut exc[axis.index()];
+            let first = run.samples.t.first().copied().unwrap_or(start);
+            if dst.t.last().is_some_and(|&l| l >= first) {
+                out.notes.push(format!(
+                    "SystemID run {span} overlaps the previous {} run; its samples are skipped",
+                    axis.name()
+                ));
+                continue;
+            }
+            dst.t.extend_from_slice(&run.samples.t);
+            dst.y.extend_from_slice(&run.samples.y);
+            // The chirp ends with the run: zero from the mode change, or from the first command
+            // sample after the last SIDD.
+            let next_cmd = cmd_t.get(cmd_t.partition_point(|&x| x <= end)).copied();
+            let zero_at = run.mode_end.filter(|&m| m > end).or(next_cmd);
+            if let Some(z) = zero_at {
+                dst.push(z, 0.0);
+            }
+        }
+        if usable > 0 {
+            let t0 = cmd_t.first().copied();
+            for (axis, s) in Axis::BOTH.into_iter().zip(exc) {
+                let mut series = Series::default();
+                let first = s.t.first().copied();
+                match (t0, first) {
+                    (Some(t0), Some(f)) if t0 < f => series.push(t0, 0.0),
+                    (Some(t0), None) => series.push(t0, 0.0),
+                    _ => {}
+                }
+                series.t.extend_from_slice(&s.t);
+                series.y.extend_from_slice(&s.y);
+                if !series.is_empty() {
+                    out.raw.series[axis.exc().index()] = Some(series);
+                }
+            }
+        }
+        out
+    }
+}
+
+/// One ArduPilot rate PID (`ATC_RAT_RLL_*` or `ATC_RAT_PIT_*`). Units as ArduPilot uses them:
+/// error in rad/s, output a normalised moment, so P is moment per rad/s, I moment per rad, D
+/// moment per rad/s² — the same units as the canonical inner gains.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct RatePid {
+    /// `_P`.
+    pub p: Option<f64>,
+    /// `_I`.
+    pub i: Option<f64>,
+    /// `_D`.
+    pub d: Option<f64>,
+    /// `_FF`, feed-forward on the rate target.
+    pub ff: Option<f64>,
+    /// `_IMAX`, integrator limit (normalised moment).
+    pub imax: Option<f64>,
+    /// `_FLTT`, target filter cut-off, Hz.
+    pub filt_target_hz: Option<f64>,
+    /// `_FLTE` (`_FILT` before 4.0), error filter cut-off, Hz.
+    pub filt_error_hz: Option<f64>,
+    /// `_FLTD`, derivative filter cut-off, Hz.
+    pub filt_d_hz: Option<f64>,
+    /// `_SMAX`, slew-rate limit.
+    pub slew_max: Option<f64>,
+}
+
+impl RatePid {
+    fn from_params(p: &BTreeMap<String, f64>, prefix: &str) -> RatePid {
+        let g = |s: &str| p.get(&format!("{prefix}_{s}")).copied();
+        RatePid {
+            p: g("P"),
+            i: g("I"),
+            d: g("D"),
+            ff: g("FF"),
+            imax: g("IMAX"),
+            filt_target_hz: g("FLTT"),
+            filt_error_hz: g("FLTE").or_else(|| g("FILT")),
+            filt_d_hz: g("FLTD"),
+            slew_max: g("SMAX"),
+        }
+    }
+}
+
+/// ArduPilot's attitude controller parameters, as the log's PARM records give them.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct ArdupilotParams {
+    /// Roll rate PID (`ATC_RAT_RLL_*`).
+    pub rate_roll: RatePid,
+    /// Pitch rate PID (`ATC_RAT_PIT_*`).
+    pub rate_pitch: RatePid,
+    /// `ATC_ANG_RLL_P`, roll angle P, (rad/s) per rad.
+    pub angle_roll_p: Option<f64>,
+    /// `ATC_ANG_PIT_P`, pitch angle P, (rad/s) per rad.
+    pub angle_pitch_p: Option<f64>,
+    /// `INS_GYRO_FILTER`, gyro low-pass cut-off, Hz.
+    pub gyro_filter_hz: Option<f64>,
+    /// `SCHED_LOOP_RATE`, main loop (and rate controller) rate, Hz.
+    pub loop_rate_hz: Option<f64>,
+}
+
+impl ArdupilotParams {
+    /// Picks the controller parameters out of a log's parameters.
+    pub fn from_params(p: &BTreeMap<String, f64>) -> ArdupilotParams {
+        ArdupilotParams {
+            rate_roll: RatePid::from_params(p, "ATC_RAT_RLL"),
+            rate_pitch: RatePid::from_params(p, "ATC_RAT_PIT"),
+            angle_roll_p: p.get("ATC_ANG_RLL_P").copied(),
+            angle_pitch_p: p.get("ATC_ANG_PIT_P").copied(),
+            gyro_filter_hz: p.get("INS_GYRO_FILTER").copied(),
+            loop_rate_hz: p.get("SCHED_LOOP_RATE").copied(),
+        }
+    }
+
+    /// True when the log had none of these parameters.
+    pub fn is_empty(&self) -> bool {
+        self == &ArdupilotParams::default()
+    }
+
+    /// The rate-controller period `1 / SCHED_LOOP_RATE`, s.
+    pub fn loop_ts(&self) -> Option<f64> {
+        self.loop_rate_hz.filter(|r| *r > 0.0).map(|r| 1.0 / r)
+    }
+
+    /// The cascade gains the parameters set (diagonal: ArduPilot has no cross-axis terms), None
+    /// when any of the eight P/I/D/angle-P parameters is missing.
+    pub fn gains(&self) -> Option<Gains> {
+        let (r, p) = (&self.rate_roll, &self.rate_pitch);
+        Some(Gains::diagonal(
+            [self.angle_roll_p?, self.angle_pitch_p?],
+            [r.p?, p.p?],
+            [r.i?, p.i?],
+            [r.d?, p.d?],
+        ))
+    }
+
+    /// The parameters as (name, value) rows in ArduPilot's names, for showing next to tuned
+    /// gains; missing ones are None.
+    pub fn rows(&self) -> Vec<(&'static str, Option<f64>)> {
+        let (r, p) = (&self.rate_roll, &self.rate_pitch);
+        vec![
+            ("ATC_ANG_RLL_P", self.angle_roll_p),
+            ("ATC_ANG_PIT_P", self.angle_pitch_p),
+            ("ATC_RAT_RLL_P", r.p),
+            ("ATC_RAT_RLL_I", r.i),
+            ("ATC_RAT_RLL_D", r.d),
+            ("ATC_RAT_RLL_FF", r.ff),
+            ("ATC_RAT_RLL_IMAX", r.imax),
+            ("ATC_RAT_RLL_FLTT", r.filt_target_hz),
+            ("ATC_RAT_RLL_FLTE", r.filt_error_hz),
+            ("ATC_RAT_RLL_FLTD", r.filt_d_hz),
+            ("ATC_RAT_RLL_SMAX", r.slew_max),
+            ("ATC_RAT_PIT_P", p.p),
+            ("ATC_RAT_PIT_I", p.i),
+            ("ATC_RAT_PIT_D", p.d),
+            ("ATC_RAT_PIT_FF", p.ff),
+            ("ATC_RAT_PIT_IMAX", p.imax),
+            ("ATC_RAT_PIT_FLTT", p.filt_target_hz),
+            ("ATC_RAT_PIT_FLTE", p.filt_error_hz),
+            ("ATC_RAT_PIT_FLTD", p.filt_d_hz),
+            ("ATC_RAT_PIT_SMAX", p.slew_max),
+            ("INS_GYRO_FILTER", self.gyro_filter_hz),
+            ("SCHED_LOOP_RATE", self.loop_rate_hz),
+        ]
+    }
+
+    /// The PARM entries that set these gains on ArduPilot (the diagonal of each matrix; the
+    /// cross-axis terms have no ArduPilot parameter), plus `SCHED_LOOP_RATE` from `ts`.
+    pub fn params_for(gains: &Gains, ts: f64) -> BTreeMap<String, f64> {
+        let d = |m: &Mat2, i: usize| m[(i, i)];
+        let mut p = BTreeMap::new();
+        for (i, ax) in ["RLL", "PIT"].into_iter().enumerate() {
+            p.insert(format!("ATC_ANG_{ax}_P"), d(&gains.outer_p, i));
+            p.insert(format!("ATC_RAT_{ax}_P"), d(&gains.inner_p, i));
+            p.insert(format!("ATC_RAT_{ax}_I"), d(&gains.inner_i, i));
+            p.insert(format!("ATC_RAT_{ax}_D"), d(&gains.inner_d, i));
+        }
+        if ts > 0.0 && ts.is_finite() {
+            p.insert("SCHED_LOOP_RATE".into(), (1.0 / ts).round());
+        }
+        p
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn feed_rate(m: &mut ArdupilotMapper, t: f64, rout: f64) {
+        m.push(
+            Message::Rate,
+            t,
+            &[
+                Some(1.0),
+                Some(2.0),
+                Some(3.0),
+                Some(4.0),
+                Some(rout),
+                Some(0.0),
+            ],
+        );
+    }
+
+    #[test]
+    fn degrees_become_radians_and_outputs_stay_normalised() {
+        let mut m = ArdupilotMapper::new();
+        m.push(
+            Message::Att,
+            1.0,
+            &[Some(90.0), Some(-45.0), Some(180.0), None],
+        );
+        feed_rate(&mut m, 1.0, 0.25);
+        let out = m.finish();
+        let g = |c: Channel| out.raw.get(c).map(|s| s.y[0]);
+        assert!((g(Channel::Roll).unwrap() - std::f64::consts::FRAC_PI_2).abs() < 1e-15);
+        assert!((g(Channel::Pitch).unwrap() + std::f64::consts::FRAC_PI_4).abs() < 1e-15);
+        assert!((g(Channel::RollSp).unwrap() - std::f64::consts::PI).abs() < 1e-15);
+        assert_eq!(g(Channel::PitchSp), None);
+        assert!((g(Channel::RollRate).unwrap() - 1f64.to_radians()).abs() < 1e-15);
+        assert_eq!(g(Channel::RollCmd), Some(0.25));
+    }
+
+    #[test]
+    fn a_mixer_roll_run_gives_roll_excitation_and_a_marker() {
+        let mut m = ArdupilotMapper::new();
+        m.push(Message::Mode, 0.5, &[Some(2.0)]);
+        for k in 0..10 {
+            feed_rate(&mut m, 1.0 + 0.1 * f64::from(k), 0.0);
+        }
+        m.push(Message::Sids, 1.2, &[Some(10.0), Some(0.1)]);
+        m.push(Message::Mode, 1.2, &[Some(25.0)]);
+        m.push(Message::Sidd, 1.2, &[Some(0.0), Some(0.05)]);
+        m.push(Message::Sidd, 1.3, &[Some(0.1), Some(-0.05)]);
+        m.push(Message::Mode, 1.45, &[Some(2.0)]);
+        let out = m.finish();
+        assert_eq!(out.markers.len(), 1);
+        assert_eq!(out.markers[0].axis, Some(Axis::Roll));
+        assert_eq!((out.markers[0].start_s, out.markers[0].end_s), (1.2, 1.3));
+        let e = out.raw.get(Channel::RollExc).unwrap();
+        assert_eq!(e.t, vec![1.0, 1.2, 1.3, 1.45]);
+        assert_eq!(e.y, vec![0.0, 0.05, -0.05, 0.0]);
+        let p = out.raw.get(Channel::PitchExc).unwrap();
+        assert_eq!((p.t.clone(), p.y.clone()), (vec![1.0], vec![0.0]));
+    }
+
+    #[test]
+    fn a_rate_axis_run_is_reported_not_used() {
+        let mut m = ArdupilotMapper::new();
+        feed_rate(&mut m, 1.0, 0.0);
+        m.push(Message::Sids, 1.0, &[Some(7.0)]);
+        m.push(Message::Mode, 1.0, &[Some(25.0)]);
+        m.push(Message::Sidd, 1.1, &[Some(0.0), Some(5.0)]);
+        let out = m.finish();
+        assert!(out.markers.is_empty());
+        assert!(out.raw.get(Channel::RollExc).is_none());
+        assert!(out
+            .notes
+            .iter()
+            .any(|n| n.contains("SID_AXIS 7 (rate roll)") && n.contains("rate target")));
+    }
+
+    #[test]
+    fn plane_mode_25_is_not_systemid() {
+        let mut m = ArdupilotMapper::new();
+        m.note_firmware("ArduPlane V4.5.0");
+        m.push(Message::Mode, 1.0, &[Some(25.0)]);
+        assert!(m.finish().notes.is_empty());
+    }
+
+    #[test]
+    fn params_round_trip_through_gains() {
+        let g = Gains::baseline();
+        let p = ArdupilotParams::params_for(&g, 0.0025);
+        let back = ArdupilotParams::from_params(&p);
+        assert_eq!(back.gains(), Some(g));
+        assert_eq!(back.loop_rate_hz, Some(400.0));
+        assert_eq!(back.loop_ts(), Some(0.0025));
+        assert_eq!(ArdupilotParams::default().gains(), None);
+    }
+}
