@@ -299,7 +299,7 @@ fn generate(path: &PathBuf, mb: u64) -> std::io::Result<()> {
             )?;
             written += 47;
         }
-        if k % 40 == 0 {
+        if k.is_multiple_of(40) {
             for name in every10 {
                 let f = fmt_of(name);
                 let id = DEFS.iter().find(|d| d.1 == name).map_or(0, |d| d.0);
@@ -307,11 +307,11 @@ fn generate(path: &PathBuf, mb: u64) -> std::io::Result<()> {
                 written += len(f);
             }
         }
-        if k % 80 == 0 {
+        if k.is_multiple_of(80) {
             w.record(94, &filler(fmt_of("GPS"), t, s))?;
             written += len(fmt_of("GPS"));
         }
-        if k % 400 == 0 {
+        if k.is_multiple_of(400) {
             w.record(68, &filler(fmt_of("POWR"), t, s))?;
             w.record(88, &filler(fmt_of("BAT"), t, s))?;
             written += len(fmt_of("POWR")) + len(fmt_of("BAT"));
@@ -320,6 +320,14 @@ fn generate(path: &PathBuf, mb: u64) -> std::io::Result<()> {
     }
     use std::io::Write;
     w.into_inner().flush()
+}
+
+/// CPU time of this thread so far, seconds (Linux: /proc/thread-self/schedstat), so that the
+/// figure does not depend on what else the shared machine runs.
+fn thread_cpu_s() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
+    Some(ns / 1e9)
 }
 
 fn main() -> std::io::Result<()> {
@@ -341,17 +349,25 @@ fn main() -> std::io::Result<()> {
     let size = std::fs::metadata(&path)?.len() as f64 / 1e6;
     println!("file: {} ({size:.1} MB)", path.display());
     let mut best = f64::INFINITY;
+    let mut best_cpu = f64::INFINITY;
     for run in 1..=5 {
         let t = Instant::now();
+        let c0 = thread_cpu_s();
         let log = read(&path, &ReadOptions::default()).map_err(std::io::Error::other)?;
         let dt = t.elapsed().as_secs_f64();
+        let cpu = match (c0, thread_cpu_s()) {
+            (Some(a), Some(b)) => b - a,
+            _ => f64::NAN,
+        };
         best = best.min(dt);
+        best_cpu = best_cpu.min(cpu);
         let records: u64 = log.streams.iter().map(|s| s.count).sum();
         let t2 = Instant::now();
         let g = vrft::signals::resample::to_grid(&log.raw, None).map_err(std::io::Error::other)?;
         println!(
-            "run {run}: read {dt:.3} s = {:.0} MB/s ({records} records, {} markers); to_grid {:.3} s ({} samples at {} s)",
+            "run {run}: read {dt:.3} s wall = {:.0} MB/s, {cpu:.3} s CPU = {:.0} MB/s ({records} records, {} markers); to_grid {:.3} s ({} samples at {} s)",
             size / dt,
+            size / cpu,
             log.markers.len(),
             t2.elapsed().as_secs_f64(),
             g.signals.len(),
@@ -359,9 +375,11 @@ fn main() -> std::io::Result<()> {
         );
     }
     println!(
-        "best: {:.0} MB/s = {:.0}x pymavlink's 7 MB/s",
+        "best: {:.0} MB/s wall = {:.0}x pymavlink's 7 MB/s; {:.0} MB/s of CPU time = {:.0}x",
         size / best,
-        size / best / 7.0
+        size / best / 7.0,
+        size / best_cpu,
+        size / best_cpu / 7.0
     );
     Ok(())
 }

@@ -214,7 +214,7 @@ fn sweep_flips(bytes: &[u8], path: &Path, trials: usize, seed: u64) {
             let i = (rng.next() % b.len() as u64) as usize;
             b[i] ^= 1 << (rng.next() % 8);
         }
-        if rng.next() % 4 == 0 {
+        if rng.next().is_multiple_of(4) {
             let i = (rng.next() % b.len() as u64) as usize;
             b.truncate(i);
         }

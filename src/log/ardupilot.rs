@@ -223,6 +223,12 @@ impl ArdupilotMapper {
         }
     }
 
+    /// False for messages the mapper would drop unread (PIDR/PIDP once RATE has been seen), so
+    /// that a reader can skip decoding them.
+    pub fn wants(&self, msg: Message) -> bool {
+        !(self.rate_seen && matches!(msg, Message::PidRoll | Message::PidPitch))
+    }
+
     /// Takes one message: `t_s` its TimeUS in seconds, `v` the values of
     /// [`Message::fields`] in that order (None where the log lacks the field), in the log's
     /// units after FMTU/MULT scaling.
@@ -721,6 +727,43 @@ mod tests {
             .notes
             .iter()
             .any(|n| n.contains("SID_AXIS 7 (rate roll)") && n.contains("rate target")));
+    }
+
+    #[test]
+    fn pidr_feeds_the_channels_only_without_rate() {
+        let pid = |m: &mut ArdupilotMapper, msg, t| {
+            // Tar, Act (rad/s), P, I, D, FF, DFF: the command is their sum (0.1+0.2+0.3+0.4+0.5).
+            m.push(
+                msg,
+                t,
+                &[
+                    Some(0.5),
+                    Some(0.25),
+                    Some(0.1),
+                    Some(0.2),
+                    Some(0.3),
+                    Some(0.4),
+                    Some(0.5),
+                ],
+            );
+        };
+        let mut m = ArdupilotMapper::new();
+        pid(&mut m, Message::PidRoll, 1.0);
+        pid(&mut m, Message::PidPitch, 1.0);
+        let out = m.finish();
+        assert_eq!(out.raw.get(Channel::RollRateSp).unwrap().y, vec![0.5]);
+        assert_eq!(out.raw.get(Channel::PitchRate).unwrap().y, vec![0.25]);
+        assert!((out.raw.get(Channel::RollCmd).unwrap().y[0] - 1.5).abs() < 1e-12);
+        assert!(out.notes.iter().any(|n| n.contains("no RATE")));
+
+        let mut m = ArdupilotMapper::new();
+        pid(&mut m, Message::PidRoll, 1.0);
+        feed_rate(&mut m, 1.0, 0.3);
+        assert!(!m.wants(Message::PidRoll) && m.wants(Message::Att));
+        pid(&mut m, Message::PidRoll, 1.1);
+        let out = m.finish();
+        assert_eq!(out.raw.get(Channel::RollCmd).unwrap().y, vec![0.3]);
+        assert!(out.notes.is_empty(), "{:?}", out.notes);
     }
 
     #[test]

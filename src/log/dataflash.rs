@@ -166,13 +166,14 @@ impl Walk {
         }
     }
 
-    /// Scale of every field of type `id`: MULT where FMTU exists, else the format characters.
-    fn scales(&mut self, id: usize) -> Vec<f64> {
+    /// Makes sure the scales of type `id` are computed: MULT where FMTU exists, else the format
+    /// characters.
+    fn ensure_scales(&mut self, id: usize) {
         let Some(Some(t)) = self.types.get(id) else {
-            return Vec::new();
+            return;
         };
-        if let Some(s) = &t.scales {
-            return s.clone();
+        if t.scales.is_some() {
+            return;
         }
         let fmtu = self.fmtu_mults.get(id).and_then(|m| m.as_ref());
         let s: Vec<f64> = t
@@ -189,9 +190,18 @@ impl Walk {
             })
             .collect();
         if let Some(Some(t)) = self.types.get_mut(id) {
-            t.scales = Some(s.clone());
+            t.scales = Some(s);
         }
-        s
+    }
+
+    #[cfg(test)]
+    fn scales(&mut self, id: usize) -> Vec<f64> {
+        self.ensure_scales(id);
+        self.types
+            .get(id)
+            .and_then(|t| t.as_ref())
+            .and_then(|t| t.scales.clone())
+            .unwrap_or_default()
     }
 
     /// Handles one complete record of known type `id`.
@@ -263,10 +273,14 @@ impl Walk {
             }
             Handler::Mapped(msg) => {
                 let Some(ts) = time else { return };
-                let scales = self.scales(id);
+                if !self.mapper.wants(msg) {
+                    return;
+                }
+                self.ensure_scales(id);
                 let Some(Some(t)) = self.types.get(id) else {
                     return;
                 };
+                let scales = t.scales.as_deref().unwrap_or(&[]);
                 self.values.clear();
                 for pick in &t.picks {
                     let v = pick.and_then(|i| {
@@ -472,7 +486,7 @@ pub fn read_bytes(data: &[u8], path: &Path) -> Result<LogData, LogError> {
             w.bad_fmt
         ));
     }
-    warnings.extend(w.param_changes.drain(..));
+    warnings.append(&mut w.param_changes);
     if w.param_changes_more > 0 {
         warnings.push(format!(
             "{} more controller parameter changes; the last value of each is used",
@@ -520,6 +534,11 @@ pub fn read(path: &Path, _opts: &ReadOptions) -> Result<LogData, LogError> {
     // may receive SIGBUS); that is the documented limit of reading logs by memory map, and the
     // parser itself only ever reads through checked slices.
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    #[cfg(unix)]
+    {
+        // One pass front to back: let the kernel read ahead. Failure only costs speed.
+        let _ = map.advise(memmap2::Advice::Sequential);
+    }
     read_bytes(&map, path)
 }
 

@@ -352,6 +352,7 @@ impl MessageFormat {
     }
 
     /// The record's timestamp in seconds (vehicle clock), if the type has one.
+    #[inline]
     pub fn time_s(&self, rec: &[u8]) -> Option<f64> {
         let tf = self.time?;
         let f = self.fields.get(tf.index)?;
@@ -370,6 +371,7 @@ impl fmt::Display for MessageFormat {
     }
 }
 
+#[inline]
 fn array<const N: usize>(rec: &[u8], offset: usize) -> Option<[u8; N]> {
     rec.get(offset..offset.checked_add(N)?)?.try_into().ok()
 }
@@ -388,6 +390,7 @@ pub fn f16_to_f64(bits: u16) -> f64 {
 }
 
 /// The number a field holds, before any scaling (None for text, arrays, or bytes past the end).
+#[inline]
 pub fn raw_number(ty: FieldType, rec: &[u8], offset: usize) -> Option<f64> {
     Some(match ty {
         FieldType::I8 => f64::from(i8::from_le_bytes(array::<1>(rec, offset)?)),

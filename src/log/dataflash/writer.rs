@@ -97,9 +97,8 @@ impl<W: Write> DfWriter<W> {
         r.extend(pad(format, 16)?);
         r.extend(pad(columns, 64)?);
         debug_assert_eq!(r.len(), FMT_LEN);
-        if type_id != FMT_TYPE {
-            self.out.write_all(&r)?;
-        } else if self.types[usize::from(FMT_TYPE)].is_none() {
+        // FMT itself is written once, by `new`.
+        if type_id != FMT_TYPE || self.types[usize::from(FMT_TYPE)].is_none() {
             self.out.write_all(&r)?;
         }
         self.types[usize::from(type_id)] = Some((name.to_string(), types, len));
@@ -348,7 +347,7 @@ pub fn write<W: Write>(s: &Signals, params: &BTreeMap<String, f64>, out: W) -> i
     }
     let mut t_us = Vec::with_capacity(n);
     for &t in &s.time_s {
-        if !(t.is_finite() && t >= 0.0 && t < 1.8e13) {
+        if !(0.0..1.8e13).contains(&t) {
             return Err(invalid(format!(
                 "time {t} s cannot be written as TimeUS (it must be finite and not negative)"
             )));
