@@ -125,6 +125,8 @@ fn modern_log_values_parameters_and_units() {
     );
     assert!(p.gains().is_some());
     assert!(log.markers.is_empty(), "no SystemID in this log");
+    // The only warning is the cut at the end: every unit of ATT/RATE is what the mapping takes.
+    assert_eq!(log.warnings.len(), 1, "{:?}", log.warnings);
     let fmt = log.streams.iter().find(|s| s.name == "RATE").unwrap();
     assert_eq!(fmt.fields.len(), 14);
     assert_eq!(fmt.first_s, Some(140.184892));
@@ -142,6 +144,7 @@ fn old_log_centidegrees_without_fmtu() {
     assert_eq!(log.params.len(), 809);
     // The plane's PIDR has no Tar/Act, and there is no RATE: no rate channels.
     assert!(log.raw.get(Channel::RollRate).is_none());
+    assert_eq!(log.warnings.len(), 1, "only the cut: {:?}", log.warnings);
 }
 
 #[test]

@@ -81,6 +81,19 @@ impl Message {
     }
 }
 
+impl Message {
+    /// The unit the mapping takes field `i` of [`Message::fields`] in, where the log labels it
+    /// (FMTU/UNIT); None for unitless or unlabelled fields.
+    pub fn unit(self, i: usize) -> Option<&'static str> {
+        match self {
+            Message::Att | Message::Ang if i < 4 => Some("deg"),
+            Message::Rate if i < 4 => Some("deg/s"),
+            Message::Sidd if i == 0 => Some("s"),
+            _ => None,
+        }
+    }
+}
+
 /// What SID_AXIS value `ax` excites, in words.
 pub fn sid_axis_name(ax: u8) -> &'static str {
     match ax {

@@ -23,8 +23,8 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use self::format::{
-    builtin_multiplier, clean_multiplier, raw_number, raw_text, MessageFormat, FMT_TYPE, HEAD1,
-    HEAD2, HEADER_LEN,
+    builtin_multiplier, builtin_unit, clean_multiplier, raw_number, raw_text, MessageFormat,
+    FMT_TYPE, HEAD1, HEAD2, HEADER_LEN,
 };
 use super::ardupilot::{ArdupilotMapper, Message};
 use super::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
@@ -62,7 +62,12 @@ struct Walk {
     types: Vec<Option<TypeState>>,
     /// FMTU MultIds per type id.
     fmtu_mults: Vec<Option<Vec<u8>>>,
+    /// FMTU UnitIds per type id.
+    fmtu_units: Vec<Option<Vec<u8>>>,
     mults: [Option<f64>; 256],
+    units: Vec<Option<String>>,
+    /// "TYPE.Field" whose unit was reported.
+    unit_noted: std::collections::BTreeSet<String>,
     streams: Vec<StreamInfo>,
     stream_index: HashMap<String, usize>,
     params: BTreeMap<String, f64>,
@@ -87,7 +92,10 @@ impl Walk {
         let mut w = Walk {
             types: (0..256).map(|_| None).collect(),
             fmtu_mults: vec![None; 256],
+            fmtu_units: vec![None; 256],
             mults: [None; 256],
+            units: vec![None; 256],
+            unit_noted: std::collections::BTreeSet::new(),
             streams: Vec::new(),
             stream_index: HashMap::new(),
             params: BTreeMap::new(),
@@ -167,7 +175,9 @@ impl Walk {
     }
 
     /// Makes sure the scales of type `id` are computed: MULT where FMTU exists, else the format
-    /// characters.
+    /// characters; for the fields the mapping reads, also the unit: a field FMTU labels in rad
+    /// or rad/s where the mapping takes deg or deg/s is converted, any other unexpected label
+    /// is reported once.
     fn ensure_scales(&mut self, id: usize) {
         let Some(Some(t)) = self.types.get(id) else {
             return;
@@ -189,6 +199,47 @@ impl Walk {
                 None => f.ty.fixed_scale(),
             })
             .collect();
+        let mut s = s;
+        let mut notes = Vec::new();
+        if let (Handler::Mapped(msg), Some(Some(unit_ids))) = (t.handler, self.fmtu_units.get(id)) {
+            for (j, pick) in t.picks.iter().enumerate() {
+                let (Some(i), Some(want)) = (*pick, msg.unit(j)) else {
+                    continue;
+                };
+                let Some(uid) = fmtu_applies(unit_ids, i) else {
+                    continue;
+                };
+                let label = self.units[usize::from(uid)]
+                    .as_deref()
+                    .or_else(|| builtin_unit(uid));
+                let factor = match label {
+                    Some(l) if l == want || l.is_empty() => 1.0,
+                    Some("rad") if want == "deg" => 180.0 / std::f64::consts::PI,
+                    Some("rad/s") if want == "deg/s" => 180.0 / std::f64::consts::PI,
+                    other => {
+                        let field = t.fmt.fields.get(i).map_or("?", |f| f.name.as_str());
+                        notes.push((
+                            format!("{}.{field}", t.fmt.name),
+                            format!(
+                                "{}.{field} is logged in `{}` (unit id `{}`); it is read as {want}",
+                                t.fmt.name,
+                                other.unwrap_or("an undefined unit"),
+                                uid.escape_ascii()
+                            ),
+                        ));
+                        1.0
+                    }
+                };
+                if let Some(x) = s.get_mut(i) {
+                    *x *= factor;
+                }
+            }
+        }
+        for (key, note) in notes {
+            if self.unit_noted.insert(key) {
+                self.warnings.push(note);
+            }
+        }
         if let Some(Some(t)) = self.types.get_mut(id) {
             t.scales = Some(s);
         }
@@ -235,20 +286,29 @@ impl Walk {
                 }
             },
             Handler::Fmtu => {
-                // UnitIds only name units for display; the multipliers are what scales values.
-                let (Some(tid), Some(mults)) = (
+                let (Some(tid), Some(units), Some(mults)) = (
                     self.number(id, rec, "FmtType"),
+                    self.text(id, rec, "UnitIds"),
                     self.text(id, rec, "MultIds"),
                 ) else {
                     return;
                 };
                 if let Some(tid) = u8::try_from(tid as i64).ok().map(usize::from) {
+                    self.fmtu_units[tid] = Some(units.into_bytes());
                     self.fmtu_mults[tid] = Some(mults.into_bytes());
                     self.invalidate_scales(Some(tid));
                 }
             }
-            // UNIT labels are for display only (values are scaled by MULT); they are counted.
-            Handler::Unit => {}
+            Handler::Unit => {
+                if let (Some(uid), Some(label)) =
+                    (self.number(id, rec, "Id"), self.text(id, rec, "Label"))
+                {
+                    if let Ok(u) = u8::try_from(uid as i64) {
+                        self.units[usize::from(u)] = Some(label);
+                        self.invalidate_scales(None);
+                    }
+                }
+            }
             Handler::Mult => {
                 if let (Some(mid), Some(m)) =
                     (self.number(id, rec, "Id"), self.number(id, rec, "Mult"))
@@ -620,6 +680,49 @@ mod tests {
         }
         assert_eq!(w.scales(2), vec![1e-6, 1.0]);
         assert_eq!(w.records, 5);
+    }
+
+    /// FMT + FMTU + one reduced RATE record (`TimeUS,R`) whose R FMTU labels with `unit`.
+    fn rate_with_unit(unit: u8) -> Vec<u8> {
+        let mut d = fmt_of_fmt();
+        d.extend(fmt(1, 44, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds"));
+        d.extend(fmt(75, 15, "RATE", "Qf", "TimeUS,R")); // 3 + 8 + 4 bytes
+        d.extend([0xA3, 0x95, 1]); // FMTU header
+        d.extend(0u64.to_le_bytes()); // TimeUS
+        d.push(75); // FmtType: RATE
+        let mut u = vec![b's', unit]; // UnitIds: TimeUS in s, R in `unit`
+        u.resize(16, 0);
+        d.extend(u);
+        let mut m = b"F0".to_vec(); // MultIds: TimeUS × 1e-6, R × 1
+        m.resize(16, 0);
+        d.extend(m);
+        d.extend([0xA3, 0x95, 75]); // RATE header
+        d.extend(2_000_000u64.to_le_bytes()); // TimeUS = 2 s
+        d.extend(1.5f32.to_le_bytes()); // R = 1.5 (in `unit`)
+        d
+    }
+
+    #[test]
+    fn the_logged_unit_of_a_mapped_field_is_honoured() {
+        use crate::signals::Channel;
+        let r = |unit| {
+            let log = read_bytes(&rate_with_unit(unit), Path::new("u.bin")).unwrap();
+            (log.raw.get(Channel::RollRate).unwrap().y[0], log.warnings)
+        };
+        let (deg_s, w) = r(b'k'); // deg/s: converted to rad/s
+        assert!(
+            (deg_s - 1.5f64.to_radians()).abs() < 1e-15 && w.is_empty(),
+            "{w:?}"
+        );
+        let (rad_s, w) = r(b'E'); // rad/s: kept
+        assert!((rad_s - 1.5).abs() < 1e-15 && w.is_empty(), "{w:?}");
+        let (other, w) = r(b'm'); // metres: reported, read as deg/s
+        assert!((other - 1.5f64.to_radians()).abs() < 1e-15);
+        assert!(
+            w.iter()
+                .any(|w| w.contains("RATE.R is logged in `an undefined unit`")),
+            "{w:?}"
+        );
     }
 
     #[test]

@@ -186,6 +186,21 @@ pub fn builtin_multiplier(id: u8) -> Option<f64> {
     })
 }
 
+/// The labels of ArduPilot's unit ids (`log_Units` in `LogStructure.h`) that the mapping checks,
+/// used for ids a log references in FMTU before its UNIT records define them.
+pub fn builtin_unit(id: u8) -> Option<&'static str> {
+    Some(match id {
+        b'-' => "",
+        b'd' => "deg",
+        b'k' => "deg/s",
+        b'r' => "rad",
+        b'E' => "rad/s",
+        b's' => "s",
+        b'z' => "Hz",
+        _ => return None,
+    })
+}
+
 /// Rounds a logged multiplier to 7 significant digits: ArduPilot writes single-precision
 /// constants into a double (0.01 arrives as 0.009999999776), and the table means the decimal.
 pub fn clean_multiplier(m: f64) -> f64 {
