@@ -68,6 +68,8 @@ struct Walk {
     units: Vec<Option<String>>,
     /// "TYPE.Field" whose unit was reported.
     unit_noted: std::collections::BTreeSet<String>,
+    /// Mapped message types whose records have no TimeUS/TimeMS (and so cannot be placed).
+    untimed: std::collections::BTreeSet<String>,
     streams: Vec<StreamInfo>,
     stream_index: HashMap<String, usize>,
     params: BTreeMap<String, f64>,
@@ -96,6 +98,7 @@ impl Walk {
             mults: [None; 256],
             units: vec![None; 256],
             unit_noted: std::collections::BTreeSet::new(),
+            untimed: std::collections::BTreeSet::new(),
             streams: Vec::new(),
             stream_index: HashMap::new(),
             params: BTreeMap::new(),
@@ -332,7 +335,14 @@ impl Walk {
                 }
             }
             Handler::Mapped(msg) => {
-                let Some(ts) = time else { return };
+                let Some(ts) = time else {
+                    if let Some(Some(t)) = self.types.get(id) {
+                        if !self.untimed.contains(&t.fmt.name) {
+                            self.untimed.insert(t.fmt.name.clone());
+                        }
+                    }
+                    return;
+                };
                 if !self.mapper.wants(msg) {
                     return;
                 }
@@ -553,6 +563,13 @@ pub fn read_bytes(data: &[u8], path: &Path) -> Result<LogData, LogError> {
             w.param_changes_more
         ));
     }
+    if !w.untimed.is_empty() {
+        let names: Vec<&str> = w.untimed.iter().map(String::as_str).collect();
+        warnings.push(format!(
+            "{} record(s) have no TimeUS or TimeMS field, so they cannot be placed in time and are not mapped (a log this old needs converting with its GPS time first)",
+            names.join(", ")
+        ));
+    }
     if let Some(t) = truncated {
         warnings.push(t);
     }
@@ -747,6 +764,21 @@ mod tests {
             "{:?}",
             log.warnings
         );
+    }
+
+    #[test]
+    fn a_mapped_message_without_time_is_counted_and_reported() {
+        let mut d = fmt_of_fmt();
+        d.extend(fmt(30, 7, "ATT", "cc", "Roll,Pitch")); // 3 + 2 + 2 bytes, no time field
+        d.extend([0xA3, 0x95, 30, 0x10, 0x00, 0x20, 0x00]); // ATT: Roll 16, Pitch 32
+        let log = read_bytes(&d, Path::new("t.bin")).unwrap();
+        let att = log.streams.iter().find(|s| s.name == "ATT").unwrap();
+        assert_eq!((att.count, att.first_s), (1, None));
+        assert!(log.raw.get(crate::signals::Channel::Roll).is_none());
+        assert!(log
+            .warnings
+            .iter()
+            .any(|w| w.starts_with("ATT record(s) have no TimeUS")));
     }
 
     #[test]
