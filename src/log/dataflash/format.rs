@@ -13,8 +13,8 @@ pub const HEAD2: u8 = 0x95;
 pub const HEADER_LEN: usize = 3;
 /// The message type of FMT records (they define every other type, and themselves).
 pub const FMT_TYPE: u8 = 0x80;
-/// Total length of a FMT record: header, Type u8, Length u8, Name char[4], Format char[16],
-/// Columns char[64].
+/// Total length of a FMT record: header, Type u8, Length u8, Name `char[4]`, Format `char[16]`,
+/// Columns `char[64]`.
 pub const FMT_LEN: usize = 89;
 
 /// The C type behind one format character (ArduPilot `LogStructure.h`).
@@ -42,13 +42,13 @@ pub enum FieldType {
     F32,
     /// `d`: double.
     F64,
-    /// `n`: char[4].
+    /// `n`: `char[4]`.
     Char4,
-    /// `N`: char[16].
+    /// `N`: `char[16]`.
     Char16,
-    /// `Z`: char[64].
+    /// `Z`: `char[64]`.
     Char64,
-    /// `a`: int16[32] (not decoded as a number).
+    /// `a`: `int16[32]` (not decoded as a number).
     I16Array32,
     /// `c`: int16, value × 100 (centi-units) in logs without FMTU.
     Centi16,

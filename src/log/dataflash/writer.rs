@@ -1,5 +1,5 @@
 //! DataFlash writing: [`DfWriter`], a record-level writer (FMT definitions and typed records),
-//! and [`write`], which writes a canonical record as an ArduCopter 4.6-style SystemID log (FMT,
+//! and [`write()`], which writes a canonical record as an ArduCopter 4.6-style SystemID log (FMT,
 //! UNIT, MULT, FMTU, PARM, MODE, ATT, RATE, SIDD, SIDS) that the reader maps back to the same
 //! channels within the precision of the format (f32 values, whole-microsecond times).
 
