@@ -1,0 +1,67 @@
+//! The same flight in every log format gives the same gains as its canonical CSV (issue 3 item 6,
+//! issues 5-7 item 4): the fixture flight is written with each format's writer, read back,
+//! put on the grid and tuned. The formats store values as float32, so the gains agree to the
+//! precision that float32 signals allow (checked at 1e-4 of each matrix's largest entry; the
+//! observed differences are printed).
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use vrft::log::ReadOptions;
+use vrft::signals::{csv, resample, Signals};
+use vrft::vrft::{tune, Mode, TuneOptions, TunedGains};
+
+fn fixture() -> Signals {
+    let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/id_prbs.csv");
+    csv::read_path(&p).unwrap().signals
+}
+
+fn gains(s: &Signals, mode: Mode) -> TunedGains {
+    tune(s, &TuneOptions { mode, ..TuneOptions::default() }).unwrap().gains
+}
+
+fn max_rel(a: &TunedGains, b: &TunedGains) -> f64 {
+    let pairs = [
+        (a.outer_p.unwrap(), b.outer_p.unwrap()),
+        (a.inner_p, b.inner_p),
+        (a.inner_i, b.inner_i),
+        (a.inner_d, b.inner_d),
+    ];
+    pairs
+        .iter()
+        .map(|(x, y)| {
+            let scale = y.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            (x - y).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale
+        })
+        .fold(0.0, f64::max)
+}
+
+fn check(name: &str, back: Signals, s: &Signals) {
+    assert_eq!(back.len(), s.len(), "{name}: samples");
+    assert!((back.ts - s.ts).abs() < 1e-12, "{name}: ts {}", back.ts);
+    for mode in [Mode::Mimo, Mode::Siso] {
+        let e = max_rel(&gains(&back, mode), &gains(s, mode));
+        eprintln!("{name} {mode:?}: largest relative gain difference {e:.2e}");
+        assert!(e < 1e-4, "{name} {mode:?}: {e:.2e}");
+    }
+}
+
+#[test]
+fn ulog_gives_the_csv_gains() {
+    let s = fixture();
+    let mut buf = Vec::new();
+    vrft::log::ulog::write(&s, &BTreeMap::new(), &mut buf).unwrap();
+    let data = vrft::log::ulog::read_bytes(&buf, Path::new("mem.ulg"), &ReadOptions::default()).unwrap();
+    let g = resample::to_grid(&data.raw, None).unwrap();
+    check("ulog", g.signals, &s);
+}
+
+#[test]
+fn dataflash_gives_the_csv_gains() {
+    let s = fixture();
+    let mut buf = Vec::new();
+    vrft::log::dataflash::write(&s, &BTreeMap::new(), &mut buf).unwrap();
+    let data = vrft::log::dataflash::read_bytes(&buf, Path::new("mem.bin")).unwrap();
+    let g = resample::to_grid(&data.raw, None).unwrap();
+    check("dataflash", g.signals, &s);
+}
