@@ -1,3 +1,1309 @@
-//! The MAVLink message → canonical channel mapping shared by the tlog reader and MAVLink
-//! channels inside MCAP files (ATTITUDE, ATTITUDE_TARGET, ACTUATOR_CONTROL_TARGET, PID_TUNING,
-//! NAMED_VALUE_FLOAT, HEARTBEAT).
+//! The MAVLink message → canonical channel mapping (METHOD §1), shared by the tlog reader and
+//! MAVLink channels inside MCAP files, and the stream-rate analysis that says whether telemetry
+//! is fast enough to tune from.
+//!
+//! A reader decodes each frame with the `mavlink` crate (ardupilotmega dialect) and hands
+//! [`MavlinkMapper::push`] the sender's system and component ids, the message and the time the
+//! record carries (the tlog record header, an MCAP `log_time`). The mapper keeps every system
+//! apart; [`MavlinkMapper::finish`] picks one vehicle (`--sysid`, or the one autopilot in the log)
+//! and ignores the rest, ground stations included.
+//!
+//! | message | fields | channels |
+//! |---|---|---|
+//! | `ATTITUDE` | `roll`, `pitch` | roll, pitch |
+//! | `ATTITUDE` | `rollspeed`, `pitchspeed` | roll_rate, pitch_rate |
+//! | `ATTITUDE_TARGET` | `q` (w, x, y, z; unless type_mask bit 7) | roll_sp, pitch_sp (ZYX Euler) |
+//! | `ATTITUDE_TARGET` | `body_roll_rate`, `body_pitch_rate` (unless type_mask bits 0, 1) | roll_rate_sp, pitch_rate_sp |
+//! | `ACTUATOR_CONTROL_TARGET` | group 0 `controls[0]`, `controls[1]` | roll_cmd, pitch_cmd |
+//! | `PID_TUNING` axis 1, 2 | `desired` / `achieved` / `FF+P+I+D` | rate_sp / rate / cmd |
+//! | `HIGHRES_IMU` | `xgyro`, `ygyro` | roll_rate, pitch_rate (when nothing better) |
+//! | `NAMED_VALUE_FLOAT` | `VRFT_*` names, see [`NAMED_VALUES`] | any channel, overriding the above |
+//! | `HEARTBEAT` | `autopilot`, `type`, `custom_mode` | autopilot, flight modes, SYSTEMID markers |
+//! | `PARAM_VALUE` | `param_id`, `param_value` | parameters |
+//!
+//! When several messages feed a channel the first in this order wins: `NAMED_VALUE_FLOAT`, then
+//! for the rates `PID_TUNING`, `ATTITUDE`, `HIGHRES_IMU`; for the rate set-points `PID_TUNING`,
+//! `ATTITUDE_TARGET`; for the commands `ACTUATOR_CONTROL_TARGET`, `PID_TUNING` (plus the
+//! excitation, held, when one is streamed: ArduPilot's PID output does not contain it).
+//! `ACTUATOR_OUTPUT_STATUS` holds motor outputs, not moments: turning them back into roll and
+//! pitch moments needs the mixer geometry, so it is counted but not mapped.
+//!
+//! Time (METHOD §1): a message's own `time_boot_ms` / `time_usec` when it has one and was sent
+//! by the vehicle's autopilot component; otherwise the record time, carried onto the vehicle
+//! clock by the offset `record time − own time` of the autopilot's time-stamped messages (the
+//! smallest offset within ±10 s: the least-delayed message is the best estimate of the clock
+//! difference). A `time_usec` larger than 10^14 µs is a Unix time and is treated as absent.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fmt::Write as _;
+
+use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
+
+use super::{Autopilot, Marker};
+use crate::signals::{Channel, RawSignals, Series};
+use crate::units::{Hertz, Seconds};
+
+/// `NAMED_VALUE_FLOAT` names vrft reads, one per canonical channel, in channel order. A user
+/// who streams a channel under its name (10 characters at most, case-sensitive) gets it used in
+/// preference to every standard message: `VRFT_EXR` / `VRFT_EXP` carry the injected roll /
+/// pitch excitation (normalised moment), `VRFT_CMR` / `VRFT_CMP` the total moment command.
+pub const NAMED_VALUES: [(&str, Channel); 12] = [
+    ("VRFT_ANR", Channel::Roll),
+    ("VRFT_ANP", Channel::Pitch),
+    ("VRFT_ASR", Channel::RollSp),
+    ("VRFT_ASP", Channel::PitchSp),
+    ("VRFT_RTR", Channel::RollRate),
+    ("VRFT_RTP", Channel::PitchRate),
+    ("VRFT_RSR", Channel::RollRateSp),
+    ("VRFT_RSP", Channel::PitchRateSp),
+    ("VRFT_CMR", Channel::RollCmd),
+    ("VRFT_CMP", Channel::PitchCmd),
+    ("VRFT_EXR", Channel::RollExc),
+    ("VRFT_EXP", Channel::PitchExc),
+];
+
+/// The `NAMED_VALUE_FLOAT` name of a channel (see [`NAMED_VALUES`]).
+pub fn named_value_name(c: Channel) -> &'static str {
+    NAMED_VALUES[c.index()].0
+}
+
+/// The channel a `NAMED_VALUE_FLOAT` name carries, if it is one of [`NAMED_VALUES`].
+pub fn channel_of_named_value(name: &str) -> Option<Channel> {
+    NAMED_VALUES
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|&(_, c)| c)
+}
+
+/// Message ids the mapper reads; a reader need decode no other.
+pub const WANTED_IDS: [u32; 10] = [
+    0,   // HEARTBEAT
+    2,   // SYSTEM_TIME (clock pairs only)
+    22,  // PARAM_VALUE
+    30,  // ATTITUDE
+    83,  // ATTITUDE_TARGET
+    105, // HIGHRES_IMU
+    140, // ACTUATOR_CONTROL_TARGET
+    148, // AUTOPILOT_VERSION
+    194, // PID_TUNING
+    251, // NAMED_VALUE_FLOAT
+];
+
+/// True when [`MavlinkMapper::push`] uses messages with this id.
+pub fn wants(msgid: u32) -> bool {
+    WANTED_IDS.contains(&msgid)
+}
+
+/// Where a channel's samples came from, for messages and rate advice.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ChannelSource {
+    /// MAVLink message name.
+    pub message: &'static str,
+    /// MAVLink message id (what `MAV_CMD_SET_MESSAGE_INTERVAL` takes as param1).
+    pub msgid: u32,
+    /// Field(s) read.
+    pub field: &'static str,
+}
+
+/// The source of every canonical channel, indexed by [`Channel::index`].
+pub type ChannelSources = [Option<ChannelSource>; 12];
+
+const fn cs(message: &'static str, msgid: u32, field: &'static str) -> ChannelSource {
+    ChannelSource {
+        message,
+        msgid,
+        field,
+    }
+}
+
+// Source slots: one raw stream per (message, field) the mapping can use.
+const S_ATT_ROLL: usize = 0;
+const S_ATT_PITCH: usize = 1;
+const S_ATT_P: usize = 2;
+const S_ATT_Q: usize = 3;
+const S_TGT_ROLL: usize = 4;
+const S_TGT_PITCH: usize = 5;
+const S_TGT_P: usize = 6;
+const S_TGT_Q: usize = 7;
+const S_ACT_ROLL: usize = 8;
+const S_ACT_PITCH: usize = 9;
+const S_PID_R_DES: usize = 10;
+const S_PID_R_ACH: usize = 11;
+const S_PID_R_OUT: usize = 12;
+const S_PID_P_DES: usize = 13;
+const S_PID_P_ACH: usize = 14;
+const S_PID_P_OUT: usize = 15;
+const S_IMU_X: usize = 16;
+const S_IMU_Y: usize = 17;
+const S_NAMED: usize = 18; // + channel index
+const N_SRC: usize = S_NAMED + 12;
+
+const SOURCE_INFO: [ChannelSource; S_NAMED] = [
+    cs("ATTITUDE", 30, "roll"),
+    cs("ATTITUDE", 30, "pitch"),
+    cs("ATTITUDE", 30, "rollspeed"),
+    cs("ATTITUDE", 30, "pitchspeed"),
+    cs("ATTITUDE_TARGET", 83, "q"),
+    cs("ATTITUDE_TARGET", 83, "q"),
+    cs("ATTITUDE_TARGET", 83, "body_roll_rate"),
+    cs("ATTITUDE_TARGET", 83, "body_pitch_rate"),
+    cs("ACTUATOR_CONTROL_TARGET", 140, "controls[0]"),
+    cs("ACTUATOR_CONTROL_TARGET", 140, "controls[1]"),
+    cs("PID_TUNING", 194, "desired (axis 1)"),
+    cs("PID_TUNING", 194, "achieved (axis 1)"),
+    cs("PID_TUNING", 194, "FF+P+I+D (axis 1)"),
+    cs("PID_TUNING", 194, "desired (axis 2)"),
+    cs("PID_TUNING", 194, "achieved (axis 2)"),
+    cs("PID_TUNING", 194, "FF+P+I+D (axis 2)"),
+    cs("HIGHRES_IMU", 105, "xgyro"),
+    cs("HIGHRES_IMU", 105, "ygyro"),
+];
+
+/// Candidate slots per channel, best first (the named value always comes first).
+fn candidates(c: Channel) -> &'static [usize] {
+    match c {
+        Channel::Roll => &[S_ATT_ROLL],
+        Channel::Pitch => &[S_ATT_PITCH],
+        Channel::RollSp => &[S_TGT_ROLL],
+        Channel::PitchSp => &[S_TGT_PITCH],
+        Channel::RollRate => &[S_PID_R_ACH, S_ATT_P, S_IMU_X],
+        Channel::PitchRate => &[S_PID_P_ACH, S_ATT_Q, S_IMU_Y],
+        Channel::RollRateSp => &[S_PID_R_DES, S_TGT_P],
+        Channel::PitchRateSp => &[S_PID_P_DES, S_TGT_Q],
+        Channel::RollCmd => &[S_ACT_ROLL, S_PID_R_OUT],
+        Channel::PitchCmd => &[S_ACT_PITCH, S_PID_P_OUT],
+        Channel::RollExc | Channel::PitchExc => &[],
+    }
+}
+
+const MAV_AUTOPILOT_ARDUPILOTMEGA: u8 = 3;
+const MAV_AUTOPILOT_INVALID: u8 = 8;
+const MAV_AUTOPILOT_PX4: u8 = 12;
+const MAV_TYPE_GCS: u8 = 6;
+const MAV_TYPE_SUBMARINE: u8 = 12;
+/// ArduCopter's SYSTEMID flight mode (custom_mode).
+const COPTER_MODE_SYSTEMID: u32 = 25;
+/// A `time_usec` above this is a Unix time, not time since boot (about 3 years of uptime).
+const UNIX_TIME_THRESHOLD_US: u64 = 100_000_000_000_000;
+/// An own clock that steps back by more than this means the sender rebooted.
+const REBOOT_STEP_S: f64 = 2.0;
+/// Half-width of the window over which the clock offset is minimised.
+const CLOCK_WINDOW_S: i64 = 10;
+
+#[derive(Clone, Copy)]
+struct MsgTime {
+    recv_s: f64,
+    own_s: f64, // NaN when the message has no own time
+    compid: u8,
+}
+
+#[derive(Default)]
+struct Slot {
+    idx: Vec<u32>,
+    y: Vec<f64>,
+}
+
+#[derive(Clone, Copy)]
+struct Beat {
+    compid: u8,
+    recv_s: f64,
+    autopilot: u8,
+    mav_type: u8,
+    custom_mode: u32,
+}
+
+#[derive(Default)]
+struct System {
+    messages: u64,
+    times: Vec<MsgTime>,
+    slots: Vec<Slot>,
+    beats: Vec<Beat>,
+    /// Per component: bin (floor of the record time, s) → smallest record − own time.
+    clock: HashMap<u8, BTreeMap<i64, f64>>,
+    max_own: HashMap<u8, f64>,
+    frozen_at: Option<(f64, u8)>,
+    params: BTreeMap<String, f64>,
+    sw_major: Option<u8>,
+}
+
+impl System {
+    fn new() -> System {
+        System {
+            slots: (0..N_SRC).map(|_| Slot::default()).collect(),
+            ..System::default()
+        }
+    }
+
+    fn is_gcs(&self) -> bool {
+        !self.beats.is_empty() && self.beats.iter().all(|b| b.mav_type == MAV_TYPE_GCS)
+    }
+
+    fn autopilot_beat(&self) -> Option<&Beat> {
+        self.beats
+            .iter()
+            .find(|b| b.autopilot != MAV_AUTOPILOT_INVALID && b.mav_type != MAV_TYPE_GCS)
+    }
+
+    fn has_data(&self) -> bool {
+        self.slots.iter().any(|s| !s.y.is_empty())
+    }
+}
+
+/// A system seen in the log, for `--sysid` choices and messages.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SystemSummary {
+    /// MAVLink system id.
+    pub sysid: u8,
+    /// Messages the mapper read from it (the ids in [`WANTED_IDS`]).
+    pub messages: u64,
+    /// Autopilot its heartbeat names.
+    pub autopilot: Autopilot,
+    /// `MAV_TYPE` of its autopilot heartbeat, if any.
+    pub mav_type: Option<u8>,
+    /// True when all its heartbeats say `MAV_TYPE_GCS`.
+    pub ground_station: bool,
+}
+
+/// A flight mode and the span it was active, vehicle clock.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ModeSpan {
+    /// Mode name (`STABILIZE`, `POSCTL`, … or `mode N`).
+    pub name: String,
+    /// Raw `custom_mode` of the heartbeat.
+    pub custom_mode: u32,
+    /// First heartbeat in the mode, seconds.
+    pub start_s: Seconds,
+    /// First heartbeat in the next mode (or the last heartbeat), seconds.
+    pub end_s: Seconds,
+}
+
+/// What the mapper found for the chosen vehicle.
+#[derive(Clone, Debug, Default)]
+pub struct MappedVehicle {
+    /// System id read (None when the log holds no vehicle).
+    pub sysid: Option<u8>,
+    /// Autopilot from its heartbeat.
+    pub autopilot: Autopilot,
+    /// `MAV_TYPE` from its heartbeat.
+    pub mav_type: Option<u8>,
+    /// The canonical channels, vehicle clock.
+    pub raw: RawSignals,
+    /// Which message fed each channel.
+    pub sources: ChannelSources,
+    /// Flight modes from the heartbeats.
+    pub modes: Vec<ModeSpan>,
+    /// SYSTEMID-mode spans (ArduCopter).
+    pub markers: Vec<Marker>,
+    /// Parameters (`PARAM_VALUE`), name → value.
+    pub params: BTreeMap<String, f64>,
+    /// What the user should know about the mapping.
+    pub notes: Vec<String>,
+    clock: BTreeMap<i64, f64>,
+}
+
+impl MappedVehicle {
+    /// Carries a record time (tlog header, MCAP log_time) onto the vehicle clock, with the
+    /// same offset the mapper used for messages without their own time. Returns the time
+    /// unchanged when no message carried the vehicle clock.
+    pub fn to_vehicle_time(&self, recv_s: f64) -> Seconds {
+        match offset_near(&self.clock, recv_s) {
+            Some(off) => recv_s - off,
+            None => recv_s,
+        }
+    }
+}
+
+fn offset_near(bins: &BTreeMap<i64, f64>, recv_s: f64) -> Option<f64> {
+    if bins.is_empty() || !recv_s.is_finite() {
+        return None;
+    }
+    let k = recv_s.floor() as i64;
+    let lo = k.saturating_sub(CLOCK_WINDOW_S);
+    let hi = k.saturating_add(CLOCK_WINDOW_S);
+    let near = bins.range(lo..=hi).map(|(_, &v)| v).reduce(f64::min);
+    near.or_else(|| {
+        let below = bins.range(..lo).next_back();
+        let above = bins.range(hi..).next();
+        match (below, above) {
+            (Some((kb, vb)), Some((ka, va))) => Some(if k - kb <= ka - k { *vb } else { *va }),
+            (Some((_, v)), None) | (None, Some((_, v))) => Some(*v),
+            (None, None) => None,
+        }
+    })
+}
+
+/// Collects MAVLink messages of every system into per-system source streams; `finish` picks
+/// the vehicle and builds its canonical channels.
+pub struct MavlinkMapper {
+    only: Option<u8>,
+    systems: BTreeMap<u8, System>,
+}
+
+fn finite(v: f32) -> Option<f64> {
+    let v = f64::from(v);
+    v.is_finite().then_some(v)
+}
+
+impl MavlinkMapper {
+    /// A mapper that keeps data from every system (`only = None`) or from one system id
+    /// (heartbeats of all systems are still noted, to list them).
+    pub fn new(only: Option<u8>) -> MavlinkMapper {
+        MavlinkMapper {
+            only,
+            systems: BTreeMap::new(),
+        }
+    }
+
+    /// Takes one message. `recv_s` is the record time in seconds (tlog header, MCAP
+    /// log_time); the message's own time field is used where it has one (module doc).
+    pub fn push(&mut self, sysid: u8, compid: u8, msg: &MavMessage, recv_s: f64) {
+        if !recv_s.is_finite() {
+            return;
+        }
+        let is_beat = matches!(msg, MavMessage::HEARTBEAT(_));
+        if let Some(only) = self.only {
+            if sysid != only && !is_beat {
+                return;
+            }
+        }
+        let sys = self.systems.entry(sysid).or_insert_with(System::new);
+        if let Some((t, _)) = sys.frozen_at {
+            if recv_s >= t {
+                return;
+            }
+        }
+        let own_s = own_time(msg);
+        if let Some(own) = own_s {
+            let max = sys.max_own.entry(compid).or_insert(own);
+            if own < *max - REBOOT_STEP_S {
+                sys.frozen_at = Some((recv_s, compid));
+                return;
+            }
+            if own > *max {
+                *max = own;
+            }
+            let bin = sys
+                .clock
+                .entry(compid)
+                .or_default()
+                .entry(recv_s.floor() as i64)
+                .or_insert(f64::INFINITY);
+            *bin = bin.min(recv_s - own);
+        }
+        sys.messages += 1;
+        let Ok(ti) = u32::try_from(sys.times.len()) else {
+            return;
+        };
+        let mut pushed = false;
+        let mut put = |slot: usize, v: Option<f64>| {
+            if let (Some(v), Some(s)) = (v, sys.slots.get_mut(slot)) {
+                s.idx.push(ti);
+                s.y.push(v);
+                pushed = true;
+            }
+        };
+        match msg {
+            MavMessage::HEARTBEAT(h) => {
+                let beat = Beat {
+                    compid,
+                    recv_s,
+                    autopilot: h.autopilot as u8,
+                    mav_type: h.mavtype as u8,
+                    custom_mode: h.custom_mode,
+                };
+                sys.beats.push(beat);
+            }
+            MavMessage::ATTITUDE(a) => {
+                put(S_ATT_ROLL, finite(a.roll));
+                put(S_ATT_PITCH, finite(a.pitch));
+                put(S_ATT_P, finite(a.rollspeed));
+                put(S_ATT_Q, finite(a.pitchspeed));
+            }
+            MavMessage::ATTITUDE_TARGET(a) => {
+                let mask = a.type_mask.bits();
+                let q = a.q.map(f64::from);
+                let norm2: f64 = q.iter().map(|v| v * v).sum();
+                if mask & 0x80 == 0 && norm2.is_finite() && norm2 > 0.25 {
+                    let (r, p) = super::px4::quat_to_roll_pitch(q);
+                    put(S_TGT_ROLL, Some(r));
+                    put(S_TGT_PITCH, Some(p));
+                }
+                if mask & 0x01 == 0 {
+                    put(S_TGT_P, finite(a.body_roll_rate));
+                }
+                if mask & 0x02 == 0 {
+                    put(S_TGT_Q, finite(a.body_pitch_rate));
+                }
+            }
+            MavMessage::ACTUATOR_CONTROL_TARGET(a) if a.group_mlx == 0 => {
+                put(S_ACT_ROLL, finite(a.controls[0]));
+                put(S_ACT_PITCH, finite(a.controls[1]));
+            }
+            MavMessage::PID_TUNING(p) => {
+                let out = f64::from(p.FF) + f64::from(p.P) + f64::from(p.I) + f64::from(p.D);
+                let out = out.is_finite().then_some(out);
+                match p.axis {
+                    apm::PidTuningAxis::PID_TUNING_ROLL => {
+                        put(S_PID_R_DES, finite(p.desired));
+                        put(S_PID_R_ACH, finite(p.achieved));
+                        put(S_PID_R_OUT, out);
+                    }
+                    apm::PidTuningAxis::PID_TUNING_PITCH => {
+                        put(S_PID_P_DES, finite(p.desired));
+                        put(S_PID_P_ACH, finite(p.achieved));
+                        put(S_PID_P_OUT, out);
+                    }
+                    _ => {}
+                }
+            }
+            MavMessage::HIGHRES_IMU(m) => {
+                put(S_IMU_X, finite(m.xgyro));
+                put(S_IMU_Y, finite(m.ygyro));
+            }
+            MavMessage::NAMED_VALUE_FLOAT(n) => {
+                if let Some(c) = n.name.to_str().ok().and_then(channel_of_named_value) {
+                    put(S_NAMED + c.index(), finite(n.value));
+                }
+            }
+            MavMessage::PARAM_VALUE(p) => {
+                if let (Ok(name), Some(v)) = (p.param_id.to_str(), finite(p.param_value)) {
+                    if !name.is_empty() {
+                        sys.params.insert(name.to_string(), v);
+                    }
+                }
+            }
+            MavMessage::AUTOPILOT_VERSION(v) => {
+                sys.sw_major = Some((v.flight_sw_version >> 24) as u8);
+            }
+            _ => {}
+        }
+        if pushed {
+            sys.times.push(MsgTime {
+                recv_s,
+                own_s: own_s.unwrap_or(f64::NAN),
+                compid,
+            });
+        }
+    }
+
+    /// The systems seen so far.
+    pub fn systems(&self) -> Vec<SystemSummary> {
+        self.systems
+            .iter()
+            .map(|(&sysid, s)| {
+                let beat = s.autopilot_beat();
+                SystemSummary {
+                    sysid,
+                    messages: s.messages,
+                    autopilot: beat.map_or(Autopilot::Unknown, |b| autopilot_of(b.autopilot)),
+                    mav_type: beat.map(|b| b.mav_type),
+                    ground_station: s.is_gcs(),
+                }
+            })
+            .collect()
+    }
+
+    /// Picks the vehicle and builds its channels. `sysid` chooses it; without one, the system
+    /// whose heartbeat names an autopilot is read (the one with most messages when there are
+    /// several, with a note), ground stations never.
+    ///
+    /// # Errors
+    /// A message saying which systems the log holds, when `sysid` names none of them.
+    pub fn finish(mut self, sysid: Option<u8>) -> Result<MappedVehicle, String> {
+        let summaries = self.systems();
+        let list = describe_systems(&summaries);
+        let mut notes = Vec::new();
+        let chosen = match sysid.or(self.only) {
+            Some(id) => {
+                let found = self
+                    .systems
+                    .get(&id)
+                    .is_some_and(|s| s.messages > 0 && (s.has_data() || !s.beats.is_empty()));
+                if !found {
+                    return Err(format!(
+                        "no messages from system id {id} in the log; the systems in it are: {list}; pass one of them with --sysid"
+                    ));
+                }
+                id
+            }
+            None => {
+                let mut cands: Vec<&SystemSummary> = summaries
+                    .iter()
+                    .filter(|s| s.autopilot != Autopilot::Unknown || s.mav_type.is_some())
+                    .collect();
+                if cands.is_empty() {
+                    cands = summaries
+                        .iter()
+                        .filter(|s| {
+                            !s.ground_station
+                                && self.systems.get(&s.sysid).is_some_and(System::has_data)
+                        })
+                        .collect();
+                }
+                cands.sort_by(|a, b| b.messages.cmp(&a.messages).then(a.sysid.cmp(&b.sysid)));
+                match cands.first() {
+                    Some(c) => {
+                        if cands.len() > 1 {
+                            notes.push(format!(
+                                "the log holds several vehicles ({list}); read system {} (most messages); choose another with --sysid",
+                                c.sysid
+                            ));
+                        }
+                        c.sysid
+                    }
+                    None => {
+                        return Ok(MappedVehicle {
+                            notes: vec![format!(
+                                "no vehicle found: no heartbeat names an autopilot and no system sent attitude data (systems: {list})"
+                            )],
+                            ..MappedVehicle::default()
+                        })
+                    }
+                }
+            }
+        };
+        let Some(sys) = self.systems.remove(&chosen) else {
+            return Err(format!("system id {chosen} vanished from the mapper"));
+        };
+        Ok(build_vehicle(chosen, sys, notes))
+    }
+}
+
+fn describe_systems(s: &[SystemSummary]) -> String {
+    if s.is_empty() {
+        return "none".into();
+    }
+    let mut out = String::new();
+    for (i, x) in s.iter().enumerate() {
+        if i > 0 {
+            out.push_str(", ");
+        }
+        let what = if x.ground_station {
+            "ground station".to_string()
+        } else {
+            match x.autopilot {
+                Autopilot::Ardupilot => "ArduPilot".into(),
+                Autopilot::Px4 => "PX4".into(),
+                Autopilot::Unknown => "no autopilot heartbeat".into(),
+            }
+        };
+        let _ = write!(out, "{} ({what}, {} messages)", x.sysid, x.messages);
+    }
+    out
+}
+
+fn autopilot_of(code: u8) -> Autopilot {
+    match code {
+        MAV_AUTOPILOT_ARDUPILOTMEGA => Autopilot::Ardupilot,
+        MAV_AUTOPILOT_PX4 => Autopilot::Px4,
+        _ => Autopilot::Unknown,
+    }
+}
+
+fn own_time(msg: &MavMessage) -> Option<f64> {
+    let usec = |t: u64| (t < UNIX_TIME_THRESHOLD_US).then(|| t as f64 * 1e-6);
+    match msg {
+        MavMessage::ATTITUDE(m) => Some(f64::from(m.time_boot_ms) * 1e-3),
+        MavMessage::ATTITUDE_TARGET(m) => Some(f64::from(m.time_boot_ms) * 1e-3),
+        MavMessage::NAMED_VALUE_FLOAT(m) => Some(f64::from(m.time_boot_ms) * 1e-3),
+        MavMessage::SYSTEM_TIME(m) => Some(f64::from(m.time_boot_ms) * 1e-3),
+        MavMessage::ACTUATOR_CONTROL_TARGET(m) => usec(m.time_usec),
+        MavMessage::HIGHRES_IMU(m) => usec(m.time_usec),
+        _ => None,
+    }
+}
+
+fn is_copter(mav_type: u8) -> bool {
+    // QUADROTOR, COAXIAL, HELICOPTER, HEXAROTOR, OCTOROTOR, TRICOPTER, DODECAROTOR, DECAROTOR
+    matches!(mav_type, 2 | 3 | 4 | 13 | 14 | 15 | 29 | 35)
+}
+
+/// The name of a flight mode from a heartbeat's `custom_mode`.
+pub fn mode_name(autopilot: Autopilot, mav_type: u8, custom_mode: u32) -> String {
+    let copter = [
+        (0, "STABILIZE"),
+        (1, "ACRO"),
+        (2, "ALT_HOLD"),
+        (3, "AUTO"),
+        (4, "GUIDED"),
+        (5, "LOITER"),
+        (6, "RTL"),
+        (7, "CIRCLE"),
+        (9, "LAND"),
+        (11, "DRIFT"),
+        (13, "SPORT"),
+        (14, "FLIP"),
+        (15, "AUTOTUNE"),
+        (16, "POSHOLD"),
+        (17, "BRAKE"),
+        (18, "THROW"),
+        (19, "AVOID_ADSB"),
+        (20, "GUIDED_NOGPS"),
+        (21, "SMART_RTL"),
+        (22, "FLOWHOLD"),
+        (23, "FOLLOW"),
+        (24, "ZIGZAG"),
+        (25, "SYSTEMID"),
+        (26, "AUTOROTATE"),
+        (27, "AUTO_RTL"),
+        (28, "TURTLE"),
+    ];
+    let sub = [
+        (0, "STABILIZE"),
+        (1, "ACRO"),
+        (2, "ALT_HOLD"),
+        (3, "AUTO"),
+        (4, "GUIDED"),
+        (7, "CIRCLE"),
+        (9, "SURFACE"),
+        (16, "POSHOLD"),
+        (19, "MANUAL"),
+        (20, "MOTOR_DETECT"),
+        (21, "SURFTRAK"),
+    ];
+    let find = |t: &[(u32, &'static str)]| t.iter().find(|(k, _)| *k == custom_mode).map(|x| x.1);
+    let name = match autopilot {
+        Autopilot::Ardupilot if mav_type == MAV_TYPE_SUBMARINE => find(&sub).map(str::to_string),
+        Autopilot::Ardupilot if is_copter(mav_type) => find(&copter).map(str::to_string),
+        Autopilot::Px4 => {
+            let main = (custom_mode >> 16) & 0xFF;
+            let sub_mode = (custom_mode >> 24) & 0xFF;
+            let auto = [
+                (1, "READY"),
+                (2, "TAKEOFF"),
+                (3, "LOITER"),
+                (4, "MISSION"),
+                (5, "RTL"),
+                (6, "LAND"),
+                (8, "FOLLOW_TARGET"),
+                (9, "PRECLAND"),
+            ];
+            match main {
+                1 => Some("MANUAL".into()),
+                2 => Some("ALTCTL".into()),
+                3 => Some("POSCTL".into()),
+                4 => Some(match auto.iter().find(|(k, _)| *k == sub_mode) {
+                    Some((_, s)) => format!("AUTO.{s}"),
+                    None => "AUTO".into(),
+                }),
+                5 => Some("ACRO".into()),
+                6 => Some("OFFBOARD".into()),
+                7 => Some("STABILIZED".into()),
+                8 => Some("RATTITUDE".into()),
+                _ => None,
+            }
+        }
+        _ => None,
+    };
+    name.unwrap_or_else(|| format!("mode {custom_mode}"))
+}
+
+fn build_vehicle(sysid: u8, sys: System, mut notes: Vec<String>) -> MappedVehicle {
+    let beat = sys.autopilot_beat().copied();
+    let autopilot = beat.map_or(Autopilot::Unknown, |b| autopilot_of(b.autopilot));
+    let mav_type = beat.map(|b| b.mav_type);
+    // The clock reference: the autopilot component, else the component with most clock bins.
+    let ref_comp = beat.map(|b| b.compid).or_else(|| {
+        sys.clock
+            .iter()
+            .max_by_key(|(c, b)| (b.len(), std::cmp::Reverse(**c)))
+            .map(|(c, _)| *c)
+    });
+    let clock = ref_comp
+        .and_then(|c| sys.clock.get(&c).cloned())
+        .unwrap_or_default();
+    if clock.is_empty() && !sys.times.is_empty() {
+        notes.push(format!(
+            "no message of system {sysid} carries the vehicle clock (time_boot_ms/time_usec): times are the recording computer's clock"
+        ));
+    }
+    if let Some((t, c)) = sys.frozen_at {
+        notes.push(format!(
+            "component {c} of system {sysid} rebooted (its clock stepped back) at record time {t:.3} s: only the messages before it are read; split the log to read the rest"
+        ));
+    }
+    // Resolve every message's time on the vehicle clock.
+    let mut cache: Option<(i64, Option<f64>)> = None;
+    let times: Vec<f64> = sys
+        .times
+        .iter()
+        .map(|m| {
+            if Some(m.compid) == ref_comp && m.own_s.is_finite() {
+                return m.own_s;
+            }
+            let k = m.recv_s.floor() as i64;
+            let off = match cache {
+                Some((ck, off)) if ck == k => off,
+                _ => {
+                    let off = offset_near(&clock, m.recv_s);
+                    cache = Some((k, off));
+                    off
+                }
+            };
+            m.recv_s - off.unwrap_or(0.0)
+        })
+        .collect();
+    let series_of = |slot: &Slot, scale: f64| -> Series {
+        let mut pairs: Vec<(f64, f64)> = slot
+            .idx
+            .iter()
+            .zip(&slot.y)
+            .filter_map(|(&i, &y)| times.get(i as usize).map(|&t| (t, y * scale)))
+            .collect();
+        if !pairs.windows(2).all(|w| w[0].0 <= w[1].0) {
+            pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        }
+        let (t, y) = pairs.into_iter().unzip();
+        Series { t, y }
+    };
+    // ArduSub and pre-4.0 ArduPilot send PID_TUNING in deg/s with unnormalised terms.
+    let legacy_pid = autopilot == Autopilot::Ardupilot
+        && (mav_type == Some(MAV_TYPE_SUBMARINE) || sys.sw_major.is_some_and(|m| m < 4));
+    let has_pid = [S_PID_R_OUT, S_PID_P_OUT]
+        .iter()
+        .any(|&s| sys.slots.get(s).is_some_and(|x| !x.y.is_empty()));
+    if legacy_pid && has_pid {
+        notes.push("PID_TUNING of this firmware (ArduSub or ArduPilot before 4.0) is in deg/s with unnormalised P/I/D terms: rates converted to rad/s, its output not used as the moment command".into());
+    }
+    let mut raw = RawSignals::default();
+    let mut sources: ChannelSources = [None; 12];
+    for c in Channel::ALL {
+        let named = S_NAMED + c.index();
+        let mut order: Vec<usize> = vec![named];
+        order.extend_from_slice(candidates(c));
+        for slot in order {
+            let Some(s) = sys.slots.get(slot) else {
+                continue;
+            };
+            if s.y.is_empty() {
+                continue;
+            }
+            let is_pid_rate = matches!(slot, S_PID_R_DES | S_PID_R_ACH | S_PID_P_DES | S_PID_P_ACH);
+            let is_pid_out = matches!(slot, S_PID_R_OUT | S_PID_P_OUT);
+            if is_pid_out && legacy_pid {
+                continue;
+            }
+            let scale = if is_pid_rate && legacy_pid {
+                std::f64::consts::PI / 180.0
+            } else {
+                1.0
+            };
+            raw.series[c.index()] = Some(series_of(s, scale));
+            sources[c.index()] = Some(if slot >= S_NAMED {
+                cs("NAMED_VALUE_FLOAT", 251, named_value_name(c))
+            } else {
+                SOURCE_INFO[slot]
+            });
+            break;
+        }
+    }
+    // ArduPilot's PID output excludes a mixer-level excitation: add it back, held.
+    for axis in crate::signals::Axis::BOTH {
+        let from_pid = sources[axis.cmd().index()].is_some_and(|s| s.message == "PID_TUNING");
+        let exc = raw.get(axis.exc()).cloned();
+        if let (true, Some(exc)) = (from_pid, exc) {
+            if let Some(cmd) = raw.series[axis.cmd().index()].as_mut() {
+                for (t, y) in cmd.t.iter().zip(cmd.y.iter_mut()) {
+                    *y += hold_at(&exc, *t);
+                }
+                notes.push(format!(
+                    "{} = PID_TUNING FF+P+I+D + {} (held): the PID output does not contain a mixer-level excitation",
+                    axis.cmd().name(),
+                    named_value_name(axis.exc())
+                ));
+            }
+        }
+    }
+    // Flight modes and SYSTEMID markers from the autopilot's heartbeats.
+    let mut modes: Vec<ModeSpan> = Vec::new();
+    let to_vehicle = |recv: f64| recv - offset_near(&clock, recv).unwrap_or(0.0);
+    if let Some(b0) = beat {
+        for b in sys.beats.iter().filter(|b| b.compid == b0.compid) {
+            let t = to_vehicle(b.recv_s);
+            match modes.last_mut() {
+                Some(m) if m.custom_mode == b.custom_mode => m.end_s = t,
+                other => {
+                    if let Some(m) = other {
+                        m.end_s = t;
+                    }
+                    modes.push(ModeSpan {
+                        name: mode_name(autopilot, b0.mav_type, b.custom_mode),
+                        custom_mode: b.custom_mode,
+                        start_s: t,
+                        end_s: t,
+                    });
+                }
+            }
+        }
+    }
+    let markers = if autopilot == Autopilot::Ardupilot && mav_type.is_some_and(is_copter) {
+        modes
+            .iter()
+            .filter(|m| m.custom_mode == COPTER_MODE_SYSTEMID)
+            .map(|m| Marker {
+                axis: None,
+                start_s: m.start_s,
+                end_s: m.end_s,
+                source: "HEARTBEAT custom_mode 25 (SYSTEMID)".into(),
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    MappedVehicle {
+        sysid: Some(sysid),
+        autopilot,
+        mav_type,
+        raw,
+        sources,
+        modes,
+        markers,
+        params: sys.params,
+        notes,
+        clock,
+    }
+}
+
+/// The value of `s` held at `t` (its first value before it starts).
+fn hold_at(s: &Series, t: f64) -> f64 {
+    let i = s.t.partition_point(|&x| x <= t);
+    match i.checked_sub(1).and_then(|j| s.y.get(j)) {
+        Some(&v) => v,
+        None => s.y.first().copied().unwrap_or(0.0),
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Rates (issue 5 item 3)
+
+/// Samples per radian of closed-loop bandwidth a loop needs: `f_s >= 20 * omega / (2 pi)`, the
+/// rule of thumb for a sampled loop to follow its continuous design (Franklin, Powell and
+/// Workman, *Digital Control of Dynamic Systems*, ch. 11: sample at 20 times the bandwidth).
+pub const SAMPLES_PER_BANDWIDTH: f64 = 20.0;
+
+/// The natural frequencies of the reference models a tuning run uses, which fix the stream
+/// rates it needs.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RateNeeds {
+    /// Inner (rate) loop reference-model ω, rad/s.
+    pub inner_omega: f64,
+    /// Outer (attitude) loop reference-model ω, rad/s.
+    pub outer_omega: f64,
+}
+
+impl Default for RateNeeds {
+    /// METHOD §2 defaults: inner 20 rad/s, outer 10 rad/s.
+    fn default() -> RateNeeds {
+        RateNeeds {
+            inner_omega: 20.0,
+            outer_omega: 10.0,
+        }
+    }
+}
+
+impl RateNeeds {
+    /// Lowest stream rate for the inner loop, Hz.
+    pub fn inner_hz(&self) -> Hertz {
+        SAMPLES_PER_BANDWIDTH * self.inner_omega / std::f64::consts::TAU
+    }
+    /// Lowest stream rate for the outer loop, Hz.
+    pub fn outer_hz(&self) -> Hertz {
+        SAMPLES_PER_BANDWIDTH * self.outer_omega / std::f64::consts::TAU
+    }
+}
+
+/// One channel's stream rate and what it is good for.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ChannelRate {
+    /// The channel.
+    pub channel: Channel,
+    /// The message that fed it, where known.
+    pub source: Option<ChannelSource>,
+    /// Samples.
+    pub samples: usize,
+    /// 1 / median sample interval, Hz (None below 2 samples).
+    pub rate_hz: Option<Hertz>,
+    /// The inner-loop regression reads this channel (rates, commands, excitation).
+    pub inner_needed: bool,
+    /// The outer-loop regression reads this channel (also the angles).
+    pub outer_needed: bool,
+    /// Fast enough for the inner loop.
+    pub inner_ok: bool,
+    /// Fast enough for the outer loop.
+    pub outer_ok: bool,
+}
+
+/// Per-channel rates against the needs of both loops.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RateReport {
+    /// The reference models judged against.
+    pub needs: RateNeeds,
+    /// Autopilot (for the advice).
+    pub autopilot: Autopilot,
+    /// Every channel the log has, plus the required ones it lacks.
+    pub channels: Vec<ChannelRate>,
+}
+
+fn inner_channel(c: Channel) -> bool {
+    matches!(
+        c,
+        Channel::RollRate
+            | Channel::PitchRate
+            | Channel::RollCmd
+            | Channel::PitchCmd
+            | Channel::RollExc
+            | Channel::PitchExc
+    )
+}
+
+fn outer_channel(c: Channel) -> bool {
+    inner_channel(c) || matches!(c, Channel::Roll | Channel::Pitch)
+}
+
+/// The usual MAVLink source of a channel when the reader did not say.
+fn default_source(c: Channel, ap: Autopilot) -> ChannelSource {
+    match c {
+        Channel::Roll | Channel::Pitch | Channel::RollRate | Channel::PitchRate => {
+            cs("ATTITUDE", 30, "")
+        }
+        Channel::RollSp | Channel::PitchSp | Channel::RollRateSp | Channel::PitchRateSp => {
+            cs("ATTITUDE_TARGET", 83, "")
+        }
+        Channel::RollCmd | Channel::PitchCmd if ap == Autopilot::Ardupilot => {
+            cs("PID_TUNING", 194, "")
+        }
+        Channel::RollCmd | Channel::PitchCmd => cs("ACTUATOR_CONTROL_TARGET", 140, ""),
+        Channel::RollExc | Channel::PitchExc => cs("NAMED_VALUE_FLOAT", 251, ""),
+    }
+}
+
+/// Judges every channel's stream rate against what each loop needs.
+///
+/// A channel is fast enough for a loop when `1 / median interval >= RateNeeds::*_hz()`. The
+/// inner loop reads the rates, the commands and the excitation; the outer loop those plus the
+/// angles (METHOD §5, §7). An absent excitation is not required (the instrument may be the
+/// input); absent rates or commands are listed with no rate. `sources` names the message of
+/// each channel (from [`MappedVehicle::sources`]); without it the usual one is assumed.
+pub fn rate_report(
+    raw: &RawSignals,
+    autopilot: Autopilot,
+    needs: RateNeeds,
+    sources: Option<&ChannelSources>,
+) -> RateReport {
+    let (inner_hz, outer_hz) = (needs.inner_hz(), needs.outer_hz());
+    let mut channels = Vec::new();
+    for c in Channel::ALL {
+        let s = raw.get(c);
+        let is_exc = matches!(c, Channel::RollExc | Channel::PitchExc);
+        let (inner_needed, outer_needed) = (inner_channel(c), outer_channel(c));
+        if s.is_none() && (is_exc || !outer_needed) {
+            continue;
+        }
+        let rate_hz = s
+            .and_then(Series::median_interval)
+            .filter(|d| *d > 0.0)
+            .map(|d| 1.0 / d);
+        let r = rate_hz.unwrap_or(0.0);
+        channels.push(ChannelRate {
+            channel: c,
+            source: sources
+                .and_then(|x| x.get(c.index()).copied().flatten())
+                .or_else(|| s.map(|_| default_source(c, autopilot))),
+            samples: s.map_or(0, Series::len),
+            rate_hz,
+            inner_needed,
+            outer_needed,
+            inner_ok: r >= inner_hz,
+            outer_ok: r >= outer_hz,
+        });
+    }
+    RateReport {
+        needs,
+        autopilot,
+        channels,
+    }
+}
+
+impl RateReport {
+    /// True when every channel the inner loop reads is fast enough.
+    pub fn inner_ok(&self) -> bool {
+        self.channels
+            .iter()
+            .filter(|c| c.inner_needed)
+            .all(|c| c.inner_ok)
+    }
+
+    /// True when every channel the outer loop reads is fast enough.
+    pub fn outer_ok(&self) -> bool {
+        self.channels
+            .iter()
+            .filter(|c| c.outer_needed)
+            .all(|c| c.outer_ok)
+    }
+
+    fn refusal(&self, inner: bool) -> Option<String> {
+        let (need, omega, name) = if inner {
+            (
+                self.needs.inner_hz(),
+                self.needs.inner_omega,
+                "inner (rate)",
+            )
+        } else {
+            (
+                self.needs.outer_hz(),
+                self.needs.outer_omega,
+                "outer (attitude)",
+            )
+        };
+        let slow: Vec<&ChannelRate> = self
+            .channels
+            .iter()
+            .filter(|c| {
+                if inner {
+                    c.inner_needed && !c.inner_ok
+                } else {
+                    c.outer_needed && !c.outer_ok
+                }
+            })
+            .collect();
+        if slow.is_empty() {
+            return None;
+        }
+        let mut s = format!(
+            "the {name} loop cannot be tuned from these signals: its reference model (ω = {omega} rad/s) needs every signal it reads at {need:.0} Hz or more ({SAMPLES_PER_BANDWIDTH} samples per radian of bandwidth), and "
+        );
+        for (i, c) in slow.iter().enumerate() {
+            if i > 0 {
+                s.push_str(", ");
+            }
+            let src = c
+                .source
+                .map(|x| {
+                    format!(
+                        " ({}{}{})",
+                        x.message,
+                        if x.field.is_empty() { "" } else { "." },
+                        x.field
+                    )
+                })
+                .unwrap_or_default();
+            match c.rate_hz {
+                Some(r) => {
+                    let _ = write!(s, "{}{src} streams at {r:.1} Hz", c.channel.name());
+                }
+                None if c.samples == 0 => {
+                    let _ = write!(s, "{} is missing", c.channel.name());
+                }
+                None => {
+                    let _ = write!(s, "{}{src} has {} sample(s)", c.channel.name(), c.samples);
+                }
+            }
+        }
+        s.push_str(". ");
+        s.push_str(&self.advice(need, &slow));
+        Some(s)
+    }
+
+    /// The explanation for refusing the inner loop, or None when its signals suffice.
+    pub fn inner_refusal(&self) -> Option<String> {
+        self.refusal(true)
+    }
+
+    /// The explanation for refusing the outer loop, or None when its signals suffice.
+    pub fn outer_refusal(&self) -> Option<String> {
+        self.refusal(false)
+    }
+
+    /// How to raise the rates of the given slow channels.
+    fn advice(&self, need: f64, slow: &[&ChannelRate]) -> String {
+        let interval_us = (1e6 / need.max(1.0)).floor() as u64;
+        let mut msgs: Vec<(&str, u32)> = slow
+            .iter()
+            .filter_map(|c| c.source.map(|s| (s.message, s.msgid)))
+            .collect();
+        msgs.sort();
+        msgs.dedup();
+        let ids: Vec<String> = msgs.iter().map(|(m, id)| format!("{m} = {id}")).collect();
+        let set_interval = format!(
+            "send MAV_CMD_SET_MESSAGE_INTERVAL (511) with param1 = the message id ({}) and param2 = {interval_us} µs",
+            if ids.is_empty() {
+                "see the MAVLink common set".to_string()
+            } else {
+                ids.join(", ")
+            }
+        );
+        let mut s = String::from("To raise it: ");
+        match self.autopilot {
+            Autopilot::Ardupilot => {
+                let _ = write!(
+                    s,
+                    "on ArduPilot, ATTITUDE and PID_TUNING are in the EXTRA1 stream: set SRn_EXTRA1 (n = the MAVLink port: 0 USB, 1 TELEM1, 2 TELEM2…) to {need:.0} or more, PID_TUNING also needs GCS_PID_MASK = 3 (roll, pitch); ArduPilot caps SRn_* at 50 Hz, so for more {set_interval}, on a link that can carry it (USB, Ethernet, a companion computer's UART at 921600 baud); NAMED_VALUE_FLOAT values come from a Lua script (gcs:send_named_float), whose update period must be {:.1} ms or less",
+                    1e3 / need.max(1.0)
+                );
+            }
+            Autopilot::Px4 => {
+                let _ = write!(
+                    s,
+                    "on PX4, {set_interval}, or in the shell `mavlink stream -d <port> -s <MESSAGE> -r {need:.0}`; use an Onboard or Config link mode (MAV_n_MODE) on USB or a fast UART and raise MAV_n_RATE"
+                );
+            }
+            Autopilot::Unknown => {
+                let _ = write!(
+                    s,
+                    "{set_interval} (ArduPilot: the SRn_* stream-rate parameters, 50 Hz at most; PX4: `mavlink stream -s <MESSAGE> -r {need:.0}`)"
+                );
+            }
+        }
+        s.push('.');
+        s
+    }
+
+    /// One line per problem, for `LogData.warnings`: each loop whose signals are too slow,
+    /// with the rates and how to raise them.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        let outer = self.outer_refusal();
+        if let Some(r) = self.inner_refusal() {
+            // An outer refusal names the same slow streams; give the fuller one first.
+            w.push(r);
+        }
+        if let Some(r) = outer {
+            w.push(r);
+        }
+        w
+    }
+
+    /// A table line per channel: name, source, samples, rate, inner/outer verdict.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "channel        source                      samples     rate   inner ≥{:.0} Hz  outer ≥{:.0} Hz\n",
+            self.needs.inner_hz(),
+            self.needs.outer_hz()
+        );
+        for c in &self.channels {
+            let src = c.source.map_or("-".to_string(), |x| x.message.to_string());
+            let rate = c.rate_hz.map_or("-".to_string(), |r| format!("{r:.1} Hz"));
+            let verdict = |needed: bool, ok: bool| match (needed, ok) {
+                (false, _) => "-",
+                (true, true) => "ok",
+                (true, false) => "too slow",
+            };
+            let _ = writeln!(
+                s,
+                "{:<14} {:<27} {:>7} {:>9}   {:<13} {}",
+                c.channel.name(),
+                src,
+                c.samples,
+                rate,
+                verdict(c.inner_needed, c.inner_ok),
+                verdict(c.outer_needed, c.outer_ok)
+            );
+        }
+        s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn named_values_fit_mavlink_and_round_trip() {
+        for (name, c) in NAMED_VALUES {
+            assert!(
+                name.len() <= 10,
+                "{name} does not fit NAMED_VALUE_FLOAT.name"
+            );
+            assert_eq!(channel_of_named_value(name), Some(c));
+            assert_eq!(named_value_name(c), name);
+        }
+        assert_eq!(channel_of_named_value("RollPitch"), None);
+    }
+
+    #[test]
+    fn required_rates_follow_the_reference_models() {
+        let n = RateNeeds::default();
+        // 20 * 20 / 2π and 20 * 10 / 2π
+        assert!((n.inner_hz() - 63.661977).abs() < 1e-5);
+        assert!((n.outer_hz() - 31.830989).abs() < 1e-5);
+    }
+
+    fn series_at(hz: f64, n: usize) -> Series {
+        let mut s = Series::default();
+        for k in 0..n {
+            s.push(100.0 + k as f64 / hz, 0.0);
+        }
+        s
+    }
+
+    #[test]
+    fn fifty_hz_telemetry_tunes_the_outer_loop_only() {
+        let mut raw = RawSignals::default();
+        for c in [
+            Channel::Roll,
+            Channel::Pitch,
+            Channel::RollRate,
+            Channel::PitchRate,
+            Channel::RollCmd,
+            Channel::PitchCmd,
+        ] {
+            *raw.series_mut(c) = series_at(50.0, 200);
+        }
+        let r = rate_report(&raw, Autopilot::Ardupilot, RateNeeds::default(), None);
+        assert!(!r.inner_ok());
+        assert!(r.outer_ok());
+        let why = r.inner_refusal().unwrap_or_default();
+        assert!(
+            why.contains("roll_rate (ATTITUDE) streams at 50.0 Hz"),
+            "{why}"
+        );
+        assert!(why.contains("SRn_EXTRA1") && why.contains("MAV_CMD_SET_MESSAGE_INTERVAL"));
+        assert!(why.contains("15707 µs"), "{why}"); // 1e6 / 63.66 Hz
+        assert_eq!(r.outer_refusal(), None);
+        assert_eq!(r.warnings().len(), 1);
+        // 250 Hz passes both.
+        for c in Channel::ALL {
+            if raw.get(c).is_some() {
+                *raw.series_mut(c) = series_at(250.0, 500);
+            }
+        }
+        let r = rate_report(&raw, Autopilot::Px4, RateNeeds::default(), None);
+        assert!(r.inner_ok() && r.outer_ok() && r.warnings().is_empty());
+    }
+
+    #[test]
+    fn a_missing_command_refuses_both_loops() {
+        let mut raw = RawSignals::default();
+        *raw.series_mut(Channel::Roll) = series_at(250.0, 100);
+        let r = rate_report(&raw, Autopilot::Unknown, RateNeeds::default(), None);
+        assert!(!r.inner_ok() && !r.outer_ok());
+        assert!(r
+            .inner_refusal()
+            .unwrap_or_default()
+            .contains("roll_cmd is missing"));
+    }
+
+    #[test]
+    fn clock_offset_takes_the_least_delayed_message_nearby() {
+        let mut bins = BTreeMap::new();
+        bins.insert(100, 50.2);
+        bins.insert(101, 50.1);
+        bins.insert(200, 40.0);
+        assert_eq!(offset_near(&bins, 100.5), Some(50.1));
+        assert_eq!(offset_near(&bins, 150.0), Some(50.1)); // nearest bin 101 (49 s) vs 200 (50 s)
+        assert_eq!(offset_near(&bins, 195.0), Some(40.0));
+        assert_eq!(offset_near(&BTreeMap::new(), 1.0), None);
+    }
+
+    #[test]
+    fn mode_names() {
+        assert_eq!(mode_name(Autopilot::Ardupilot, 2, 25), "SYSTEMID");
+        assert_eq!(mode_name(Autopilot::Ardupilot, 12, 19), "MANUAL");
+        assert_eq!(mode_name(Autopilot::Px4, 2, 3 << 16), "POSCTL");
+        assert_eq!(
+            mode_name(Autopilot::Px4, 2, (4 << 16) | (4 << 24)),
+            "AUTO.MISSION"
+        );
+        assert_eq!(mode_name(Autopilot::Unknown, 2, 7), "mode 7");
+    }
+}

@@ -1,13 +1,741 @@
-//! tlog reader: maps the format's records onto the canonical channels (see docs/formats.md).
+//! MAVLink telemetry logs (.tlog): the framing, a reader that maps them onto the canonical
+//! channels (through [`super::mavlink_map`]) and a writer for `vrft sim --format tlog`.
+//!
+//! A tlog is what a ground station records: each MAVLink frame as it came off the link, preceded
+//! by an 8-byte big-endian timestamp in microseconds (the recording computer's clock, Unix time
+//! for QGroundControl and MAVProxy). The `mavlink` crate decodes payloads but has no tlog
+//! framing, so it is here, in [`FrameReader`]:
+//!
+//! ```text
+//! record   = timestamp_us:u64be  frame
+//! frame v1 = 0xFE len seq sysid compid msgid:u8            payload[len] crc:u16le
+//! frame v2 = 0xFD len incompat compat seq sysid compid msgid:u24le payload[len] crc:u16le [signature:13]
+//! ```
+//!
+//! The CRC is X.25 (MCRF4XX) over every byte after the magic up to the payload's end, then the
+//! message's CRC_EXTRA byte from the ardupilotmega dialect. MAVLink 2 senders trim trailing zero
+//! bytes of the payload; the decoder pads them back. Signed frames (incompat bit 0) carry 13
+//! more bytes; the signature is not checked (the key is not in the log).
+//!
+//! Resynchronisation: where a record does not parse (no magic after the timestamp, a bad CRC,
+//! a frame that runs past the end of the file) the reader looks for the next byte that can be
+//! a magic eight bytes into a record and tries again there. Every byte passed over is counted,
+//! as is every bad CRC seen at a position where a record was expected (a bad CRC on a candidate
+//! found while scanning garbage is just garbage). Frames whose id is outside the dialect have no
+//! known CRC_EXTRA: they are accepted, as `UNKNOWN_<id>`, when one of the 256 possible extras
+//! gives the CRC and the next record starts right after them, and not decoded.
 
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
 use std::path::Path;
 
-use super::{LogData, LogError, ReadOptions};
+use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
+use mavlink::{MavlinkVersion, Message};
+
+use super::mavlink_map::{self, MavlinkMapper, RateNeeds};
+use super::{LogData, LogError, ReadOptions, StreamInfo};
+use crate::signals::{Channel, Signals};
+
+/// MAVLink 1 frame start.
+pub const MAGIC_V1: u8 = 0xFE;
+/// MAVLink 2 frame start.
+pub const MAGIC_V2: u8 = 0xFD;
+/// Bytes of the record timestamp before each frame.
+pub const TIMESTAMP_LEN: usize = 8;
+const V1_HEADER: usize = 6; // magic, len, seq, sysid, compid, msgid
+const V2_HEADER: usize = 10; // magic, len, incompat, compat, seq, sysid, compid, msgid ×3
+const CRC_LEN: usize = 2;
+/// Length of a MAVLink 2 signature block.
+pub const SIGNATURE_LEN: usize = 13;
+/// The incompat flag that says a MAVLink 2 frame is signed.
+pub const INCOMPAT_SIGNED: u8 = 0x01;
+
+const fn crc_table() -> [u16; 256] {
+    // Table form of the MCRF4XX byte step used by MAVLink (reflected poly 0x8408).
+    let mut t = [0u16; 256];
+    let mut i = 0;
+    while i < 256 {
+        let mut c = i as u16;
+        let mut k = 0;
+        while k < 8 {
+            c = if c & 1 != 0 {
+                (c >> 1) ^ 0x8408
+            } else {
+                c >> 1
+            };
+            k += 1;
+        }
+        t[i] = c;
+        i += 1;
+    }
+    t
+}
+
+static CRC_TABLE: [u16; 256] = crc_table();
+
+/// Adds one byte to a running MAVLink (X.25 / MCRF4XX) CRC.
+#[inline]
+pub fn crc_accumulate(crc: u16, b: u8) -> u16 {
+    (crc >> 8) ^ CRC_TABLE[usize::from((crc as u8) ^ b)]
+}
+
+/// The MAVLink CRC of `bytes` (without CRC_EXTRA), starting from 0xFFFF.
+pub fn crc16(bytes: &[u8]) -> u16 {
+    bytes.iter().fold(0xFFFF, |c, &b| crc_accumulate(c, b))
+}
+
+/// CRC_EXTRA and name of a message id in the ardupilotmega dialect, cached.
+struct Dialect {
+    // 0 = not looked up, 1 = not in the dialect, 2 = known
+    state: Vec<u8>,
+    extra: Vec<u8>,
+    name: Vec<&'static str>,
+    wide: HashMap<u32, Option<(u8, &'static str)>>,
+}
+
+const DENSE_IDS: usize = 1 << 16;
+
+fn look_up(id: u32) -> Option<(u8, &'static str)> {
+    MavMessage::default_message_from_id(id).map(|m| (MavMessage::extra_crc(id), m.message_name()))
+}
+
+impl Dialect {
+    fn new() -> Dialect {
+        Dialect {
+            state: vec![0; DENSE_IDS],
+            extra: vec![0; DENSE_IDS],
+            name: vec![""; DENSE_IDS],
+            wide: HashMap::new(),
+        }
+    }
+
+    #[inline]
+    fn info(&mut self, id: u32) -> Option<(u8, &'static str)> {
+        let i = id as usize;
+        match self.state.get(i).copied() {
+            Some(2) => Some((self.extra[i], self.name[i])),
+            Some(1) => None,
+            Some(_) => {
+                let r = look_up(id);
+                if let (Some(s), Some(e), Some(n)) = (
+                    self.state.get_mut(i),
+                    self.extra.get_mut(i),
+                    self.name.get_mut(i),
+                ) {
+                    match r {
+                        Some((x, name)) => {
+                            *s = 2;
+                            *e = x;
+                            *n = name;
+                        }
+                        None => *s = 1,
+                    }
+                }
+                r
+            }
+            None => *self.wide.entry(id).or_insert_with(|| look_up(id)),
+        }
+    }
+}
+
+/// One frame found in a tlog.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Frame<'a> {
+    /// Byte offset of the record (its timestamp) in the file.
+    pub offset: usize,
+    /// Record timestamp, µs (recording computer's clock).
+    pub time_us: u64,
+    /// MAVLink 1 or 2.
+    pub version: MavlinkVersion,
+    /// MAVLink 2 incompat flags (0 for MAVLink 1).
+    pub incompat_flags: u8,
+    /// Packet sequence number.
+    pub seq: u8,
+    /// Sender system id.
+    pub sysid: u8,
+    /// Sender component id.
+    pub compid: u8,
+    /// Message id.
+    pub msgid: u32,
+    /// Payload as sent (MAVLink 2: trailing zeros trimmed).
+    pub payload: &'a [u8],
+    /// Message name, None for an id outside the ardupilotmega dialect.
+    pub name: Option<&'static str>,
+    /// Bytes of the whole record, timestamp and signature included.
+    pub record_len: usize,
+}
+
+impl Frame<'_> {
+    /// True when the frame carries a MAVLink 2 signature.
+    pub fn signed(&self) -> bool {
+        self.incompat_flags & INCOMPAT_SIGNED != 0
+    }
+}
+
+/// What the framing noticed, for the warnings.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FrameStats {
+    /// Frames with a valid CRC.
+    pub frames: u64,
+    /// Records at an expected position whose CRC did not match.
+    pub bad_crc: u64,
+    /// Bytes passed over while resynchronising.
+    pub skipped_bytes: u64,
+    /// Runs of skipped bytes.
+    pub skipped_runs: u64,
+    /// Offset of the first skipped byte.
+    pub first_skip: Option<usize>,
+    /// Valid frames with an id outside the dialect.
+    pub unknown_id_frames: u64,
+    /// Signed MAVLink 2 frames.
+    pub signed_frames: u64,
+    /// Frames with incompat flags other than signing (not decoded).
+    pub unsupported_flags: u64,
+    /// Where the file ends inside a record that was expected there: (offset, bytes present).
+    pub cut: Option<(usize, usize)>,
+}
+
+enum Miss {
+    NotAFrame,
+    Incomplete,
+}
+
+/// Iterates over the frames of an in-memory tlog, resynchronising after garbage (module doc).
+/// Does no I/O.
+pub struct FrameReader<'a> {
+    buf: &'a [u8],
+    pos: usize,
+    in_sync: bool,
+    in_run: bool,
+    stats: FrameStats,
+    dialect: Dialect,
+}
+
+impl<'a> FrameReader<'a> {
+    /// A reader over a whole tlog.
+    pub fn new(buf: &'a [u8]) -> FrameReader<'a> {
+        FrameReader {
+            buf,
+            pos: 0,
+            in_sync: true,
+            in_run: false,
+            stats: FrameStats::default(),
+            dialect: Dialect::new(),
+        }
+    }
+
+    /// What the framing has noticed so far.
+    pub fn stats(&self) -> &FrameStats {
+        &self.stats
+    }
+
+    fn is_magic(b: u8) -> bool {
+        b == MAGIC_V1 || b == MAGIC_V2
+    }
+
+    fn try_frame(&mut self, p: usize) -> Result<Frame<'a>, Miss> {
+        let buf = self.buf;
+        let b = buf.get(p..).ok_or(Miss::NotAFrame)?;
+        let magic = *b.get(TIMESTAMP_LEN).ok_or(Miss::Incomplete)?;
+        let v2 = match magic {
+            MAGIC_V1 => false,
+            MAGIC_V2 => true,
+            _ => return Err(Miss::NotAFrame),
+        };
+        let hdr = if v2 { V2_HEADER } else { V1_HEADER };
+        let h = b
+            .get(TIMESTAMP_LEN..TIMESTAMP_LEN + hdr)
+            .ok_or(Miss::Incomplete)?;
+        let len = usize::from(h[1]);
+        let (incompat, seq, sysid, compid, msgid) = if v2 {
+            let id = u32::from(h[7]) | u32::from(h[8]) << 8 | u32::from(h[9]) << 16;
+            (h[2], h[4], h[5], h[6], id)
+        } else {
+            (0, h[2], h[3], h[4], u32::from(h[5]))
+        };
+        let signed = incompat & INCOMPAT_SIGNED != 0;
+        let body_end = TIMESTAMP_LEN + hdr + len;
+        let total = body_end + CRC_LEN + if signed { SIGNATURE_LEN } else { 0 };
+        if b.len() < total {
+            return Err(Miss::Incomplete);
+        }
+        let crc_body = b.get(TIMESTAMP_LEN + 1..body_end).ok_or(Miss::Incomplete)?;
+        let stored = match b.get(body_end..body_end + CRC_LEN) {
+            Some(&[lo, hi]) => u16::from_le_bytes([lo, hi]),
+            _ => return Err(Miss::Incomplete),
+        };
+        let partial = crc16(crc_body);
+        let name = match self.dialect.info(msgid) {
+            Some((extra, name)) => {
+                if crc_accumulate(partial, extra) != stored {
+                    if self.in_sync {
+                        self.stats.bad_crc += 1;
+                    }
+                    return Err(Miss::NotAFrame);
+                }
+                Some(name)
+            }
+            None => {
+                let next_ok = match buf.get(p + total..) {
+                    Some([]) | None => true,
+                    Some(rest) => rest.get(TIMESTAMP_LEN).is_some_and(|&m| Self::is_magic(m)),
+                };
+                let some_extra = (0..=255u8).any(|e| crc_accumulate(partial, e) == stored);
+                if !(next_ok && some_extra) {
+                    if self.in_sync {
+                        self.stats.bad_crc += 1;
+                    }
+                    return Err(Miss::NotAFrame);
+                }
+                self.stats.unknown_id_frames += 1;
+                None
+            }
+        };
+        let ts: [u8; 8] = b
+            .get(..TIMESTAMP_LEN)
+            .and_then(|s| s.try_into().ok())
+            .ok_or(Miss::Incomplete)?;
+        let payload = b
+            .get(TIMESTAMP_LEN + hdr..body_end)
+            .ok_or(Miss::Incomplete)?;
+        Ok(Frame {
+            offset: p,
+            time_us: u64::from_be_bytes(ts),
+            version: if v2 {
+                MavlinkVersion::V2
+            } else {
+                MavlinkVersion::V1
+            },
+            incompat_flags: incompat,
+            seq,
+            sysid,
+            compid,
+            msgid,
+            payload,
+            name,
+            record_len: total,
+        })
+    }
+}
+
+impl<'a> Iterator for FrameReader<'a> {
+    type Item = Frame<'a>;
+
+    fn next(&mut self) -> Option<Frame<'a>> {
+        loop {
+            let p = self.pos;
+            let len = self.buf.len();
+            if p >= len {
+                return None;
+            }
+            match self.try_frame(p) {
+                Ok(f) => {
+                    self.pos = p + f.record_len;
+                    self.in_sync = true;
+                    self.in_run = false;
+                    self.stats.frames += 1;
+                    if f.signed() {
+                        self.stats.signed_frames += 1;
+                    }
+                    if f.incompat_flags & !INCOMPAT_SIGNED != 0 {
+                        self.stats.unsupported_flags += 1;
+                    }
+                    return Some(f);
+                }
+                Err(Miss::Incomplete) if self.in_sync => {
+                    self.stats.cut = Some((p, len - p));
+                    self.pos = len;
+                    return None;
+                }
+                Err(_) => {
+                    self.in_sync = false;
+                    // The next place where a magic byte sits right after a timestamp.
+                    let from = p + TIMESTAMP_LEN + 1;
+                    let q = self
+                        .buf
+                        .get(from..)
+                        .and_then(|rest| rest.iter().position(|&b| Self::is_magic(b)))
+                        .map_or(len, |i| from + i - TIMESTAMP_LEN);
+                    if !self.in_run {
+                        self.in_run = true;
+                        self.stats.skipped_runs += 1;
+                        self.stats.first_skip.get_or_insert(p);
+                    }
+                    self.stats.skipped_bytes += (q - p) as u64;
+                    self.pos = q;
+                }
+            }
+        }
+    }
+}
+
+#[derive(Clone, Copy)]
+struct Count {
+    n: u64,
+    first_us: u64,
+    last_us: u64,
+    name: Option<&'static str>,
+}
 
 /// Reads a tlog file.
 ///
 /// # Errors
-/// [`LogError`] when the file cannot be read or is corrupt.
-pub fn read(path: &Path, _opts: &ReadOptions) -> Result<LogData, LogError> {
-    Err(super::not_yet(path, "tlog"))
+/// [`LogError::Io`] when the file cannot be read; [`LogError::Corrupt`] when it holds no valid
+/// frame at all; [`LogError::Unsupported`] when `opts.sysid` names a system that is not in it.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    parse(&bytes, path, opts)
+}
+
+/// Reads a tlog held in memory; `path` is only used in errors.
+///
+/// # Errors
+/// As [`read`], without the I/O error.
+pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+    let corrupt = |offset: usize, message: String| LogError::Corrupt {
+        path: path.to_path_buf(),
+        format: "tlog",
+        offset: offset as u64,
+        message,
+    };
+    if bytes.is_empty() {
+        return Err(corrupt(0, "the file is empty".into()));
+    }
+    let mut frames = FrameReader::new(bytes);
+    let mut dense: Vec<Option<Count>> = vec![None; 1024];
+    let mut wide: HashMap<u32, Count> = HashMap::new();
+    let mut mapper = MavlinkMapper::new(opts.sysid);
+    let mut undecodable: BTreeMap<&'static str, u64> = BTreeMap::new();
+    for f in frames.by_ref() {
+        let fresh = Count {
+            n: 0,
+            first_us: f.time_us,
+            last_us: f.time_us,
+            name: f.name,
+        };
+        let c = match dense.get_mut(f.msgid as usize) {
+            Some(slot) => slot.get_or_insert(fresh),
+            None => wide.entry(f.msgid).or_insert(fresh),
+        };
+        c.n += 1;
+        c.last_us = f.time_us;
+        let wanted = mavlink_map::wants(f.msgid)
+            && f.incompat_flags & !INCOMPAT_SIGNED == 0
+            && (f.msgid == 0 || opts.sysid.is_none_or(|s| s == f.sysid));
+        if let (true, Some(name)) = (wanted, f.name) {
+            match MavMessage::parse(f.version, f.msgid, f.payload) {
+                Ok(m) => mapper.push(f.sysid, f.compid, &m, f.time_us as f64 * 1e-6),
+                Err(_) => *undecodable.entry(name).or_insert(0) += 1,
+            }
+        }
+    }
+    let stats = frames.stats().clone();
+    if stats.frames == 0 {
+        return Err(corrupt(
+            stats.first_skip.unwrap_or(0),
+            format!(
+                "no valid MAVLink frame in {} bytes (records are an 8-byte big-endian timestamp then a 0xFE or 0xFD frame); is this a tlog?",
+                bytes.len()
+            ),
+        ));
+    }
+    let vehicle = mapper
+        .finish(opts.sysid)
+        .map_err(|message| LogError::Unsupported {
+            path: path.to_path_buf(),
+            message,
+        })?;
+    let mut counts: Vec<(u32, Count)> = dense
+        .iter()
+        .enumerate()
+        .filter_map(|(i, c)| c.map(|c| (i as u32, c)))
+        .chain(wide.into_iter())
+        .collect();
+    counts.sort_by_key(|(id, _)| *id);
+    let mut streams: Vec<StreamInfo> = counts
+        .iter()
+        .map(|(id, c)| StreamInfo {
+            name: c
+                .name
+                .map_or_else(|| format!("UNKNOWN_{id}"), str::to_string),
+            count: c.n,
+            first_s: Some(vehicle.to_vehicle_time(c.first_us as f64 * 1e-6)),
+            last_s: Some(vehicle.to_vehicle_time(c.last_us as f64 * 1e-6)),
+            schema: Some(format!("MAVLink message {id}")),
+            fields: Vec::new(),
+        })
+        .collect();
+    streams.sort_by(|a, b| a.name.cmp(&b.name));
+
+    let mut warnings = framing_warnings(&stats, &undecodable, &counts);
+    warnings.extend(vehicle.notes.iter().cloned());
+    if !vehicle.modes.is_empty() {
+        let list: Vec<String> = vehicle
+            .modes
+            .iter()
+            .map(|m| format!("{} {:.1}-{:.1} s", m.name, m.start_s, m.end_s))
+            .collect();
+        warnings.push(format!("flight modes (HEARTBEAT): {}", list.join(", ")));
+    }
+    if Channel::ALL.iter().any(|&c| vehicle.raw.get(c).is_some()) {
+        let report = mavlink_map::rate_report(
+            &vehicle.raw,
+            vehicle.autopilot,
+            RateNeeds::default(),
+            Some(&vehicle.sources),
+        );
+        warnings.extend(report.warnings());
+    } else {
+        warnings.push(
+            "no canonical channel in the log: it has none of ATTITUDE, ATTITUDE_TARGET, ACTUATOR_CONTROL_TARGET, PID_TUNING, HIGHRES_IMU or VRFT_* NAMED_VALUE_FLOAT from the vehicle (docs/formats/tlog.md)".into(),
+        );
+    }
+    Ok(LogData {
+        autopilot: vehicle.autopilot,
+        streams,
+        raw: vehicle.raw,
+        markers: vehicle.markers,
+        params: vehicle.params,
+        warnings,
+    })
+}
+
+fn framing_warnings(
+    s: &FrameStats,
+    undecodable: &BTreeMap<&'static str, u64>,
+    counts: &[(u32, Count)],
+) -> Vec<String> {
+    let mut w = Vec::new();
+    if let Some((at, n)) = s.cut {
+        w.push(format!(
+            "the file ends inside a record at byte {at} ({n} bytes of it present): it was cut there; the {} frames before it are read",
+            s.frames
+        ));
+    }
+    if s.bad_crc > 0 {
+        w.push(format!(
+            "{} frame(s) failed the CRC check (corrupt bytes, or a dialect other than ardupilotmega) and were skipped",
+            s.bad_crc
+        ));
+    }
+    if s.skipped_bytes > 0 {
+        w.push(format!(
+            "{} byte(s) in {} run(s) held no valid frame and were skipped (the first at byte {})",
+            s.skipped_bytes,
+            s.skipped_runs,
+            s.first_skip.unwrap_or(0)
+        ));
+    }
+    if s.unknown_id_frames > 0 {
+        let ids: Vec<String> = counts
+            .iter()
+            .filter(|(_, c)| c.name.is_none())
+            .map(|(id, _)| id.to_string())
+            .collect();
+        w.push(format!(
+            "{} frame(s) carry message ids outside the ardupilotmega dialect ({}): counted as UNKNOWN_<id>, not decoded",
+            s.unknown_id_frames,
+            ids.join(", ")
+        ));
+    }
+    for (name, n) in undecodable {
+        w.push(format!(
+            "{n} {name} frame(s) have a valid CRC but the mavlink crate cannot decode them (an enum value it does not know): counted, not mapped"
+        ));
+    }
+    if s.signed_frames > 0 {
+        w.push(format!(
+            "{} frame(s) are signed (MAVLink 2 signing): read without checking the signature",
+            s.signed_frames
+        ));
+    }
+    if s.unsupported_flags > 0 {
+        w.push(format!(
+            "{} frame(s) have MAVLink 2 incompat flags other than signing: counted, not decoded",
+            s.unsupported_flags
+        ));
+    }
+    w
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writer
+
+/// System id the writer sends as.
+pub const WRITER_SYSID: u8 = 1;
+/// Component id the writer sends as (MAV_COMP_ID_AUTOPILOT1).
+pub const WRITER_COMPID: u8 = 1;
+/// Record time of vehicle time 0 in written files: 2026-01-01T00:00:00Z, µs.
+pub const WRITER_EPOCH_US: u64 = 1_767_225_600_000_000;
+
+struct FrameWriter<W: Write> {
+    out: W,
+    seq: u8,
+}
+
+impl<W: Write> FrameWriter<W> {
+    fn put(&mut self, t_us: u64, msg: &MavMessage) -> std::io::Result<()> {
+        let mut payload = [0u8; 255];
+        let n = msg.ser(MavlinkVersion::V2, &mut payload).min(255);
+        let id = msg.message_id();
+        let header = [
+            MAGIC_V2,
+            n as u8,
+            0, // incompat flags
+            0, // compat flags
+            self.seq,
+            WRITER_SYSID,
+            WRITER_COMPID,
+            (id & 0xFF) as u8,
+            ((id >> 8) & 0xFF) as u8,
+            ((id >> 16) & 0xFF) as u8,
+        ];
+        let body = &payload[..n];
+        let crc = body
+            .iter()
+            .fold(crc16(&header[1..]), |c, &b| crc_accumulate(c, b));
+        let crc = crc_accumulate(crc, MavMessage::extra_crc(id));
+        self.out
+            .write_all(&(WRITER_EPOCH_US + t_us).to_be_bytes())?;
+        self.out.write_all(&header)?;
+        self.out.write_all(body)?;
+        self.out.write_all(&crc.to_le_bytes())?;
+        self.seq = self.seq.wrapping_add(1);
+        Ok(())
+    }
+}
+
+fn named(t_ms: u32, c: Channel, v: f64) -> MavMessage {
+    MavMessage::NAMED_VALUE_FLOAT(apm::NAMED_VALUE_FLOAT_DATA {
+        time_boot_ms: t_ms,
+        value: v as f32,
+        name: mavlink_map::named_value_name(c).into(),
+    })
+}
+
+/// Quaternion (w, x, y, z) of a roll and pitch with zero yaw (ZYX Euler).
+fn quat_of(roll: f64, pitch: f64) -> [f32; 4] {
+    let (sr, cr) = (roll / 2.0).sin_cos();
+    let (sp, cp) = (pitch / 2.0).sin_cos();
+    [
+        (cr * cp) as f32,
+        (sr * cp) as f32,
+        (cr * sp) as f32,
+        (-sr * sp) as f32,
+    ]
+}
+
+/// Writes a record as a tlog, one set of messages per sample: `ATTITUDE` (angles and rates),
+/// `ATTITUDE_TARGET` (attitude and rate set-points), `ACTUATOR_CONTROL_TARGET` group 0 (the
+/// moment commands, µs timestamps: the grid), `NAMED_VALUE_FLOAT` `VRFT_EXR` / `VRFT_EXP` (the
+/// excitation, for which no standard message exists) and a `HEARTBEAT` (quadrotor, generic
+/// autopilot, sysid 1) every second. Record timestamps are [`WRITER_EPOCH_US`] plus the vehicle
+/// time; `time_boot_ms` fields round the vehicle time to the millisecond.
+///
+/// # Errors
+/// Any error of `out`; `InvalidInput` when a time is negative, not finite or past the 49.7 days
+/// `time_boot_ms` can hold.
+pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
+    let mut w = FrameWriter {
+        out: std::io::BufWriter::new(out),
+        seq: 0,
+    };
+    let bad = |t: f64| {
+        std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("time {t} s cannot be written to a tlog (0 ≤ t < 4294967 s)"),
+        )
+    };
+    let mut next_beat = f64::NEG_INFINITY;
+    for (k, &t) in s.time_s.iter().enumerate() {
+        if !(t.is_finite() && (0.0..4_294_967.0).contains(&t)) {
+            return Err(bad(t));
+        }
+        let t_us = (t * 1e6).round() as u64;
+        let t_ms = (t * 1e3).round() as u32;
+        let v = |c: Channel| s.get(c).get(k).copied().unwrap_or(0.0);
+        if t >= next_beat {
+            next_beat = if next_beat.is_finite() {
+                next_beat + 1.0
+            } else {
+                t + 1.0
+            };
+            w.put(
+                t_us,
+                &MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+                    custom_mode: 0,
+                    mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
+                    autopilot: apm::MavAutopilot::MAV_AUTOPILOT_GENERIC,
+                    base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                    system_status: apm::MavState::MAV_STATE_ACTIVE,
+                    mavlink_version: 3,
+                }),
+            )?;
+        }
+        w.put(
+            t_us,
+            &MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+                time_boot_ms: t_ms,
+                roll: v(Channel::Roll) as f32,
+                pitch: v(Channel::Pitch) as f32,
+                yaw: 0.0,
+                rollspeed: v(Channel::RollRate) as f32,
+                pitchspeed: v(Channel::PitchRate) as f32,
+                yawspeed: 0.0,
+            }),
+        )?;
+        let mut target = apm::ATTITUDE_TARGET_DATA::default();
+        target.time_boot_ms = t_ms;
+        target.q = quat_of(v(Channel::RollSp), v(Channel::PitchSp));
+        target.body_roll_rate = v(Channel::RollRateSp) as f32;
+        target.body_pitch_rate = v(Channel::PitchRateSp) as f32;
+        target.type_mask =
+            apm::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE;
+        w.put(t_us, &MavMessage::ATTITUDE_TARGET(target))?;
+        let mut controls = [0f32; 8];
+        controls[0] = v(Channel::RollCmd) as f32;
+        controls[1] = v(Channel::PitchCmd) as f32;
+        w.put(
+            t_us,
+            &MavMessage::ACTUATOR_CONTROL_TARGET(apm::ACTUATOR_CONTROL_TARGET_DATA {
+                time_usec: t_us,
+                controls,
+                group_mlx: 0,
+            }),
+        )?;
+        w.put(t_us, &named(t_ms, Channel::RollExc, v(Channel::RollExc)))?;
+        w.put(t_us, &named(t_ms, Channel::PitchExc, v(Channel::PitchExc)))?;
+    }
+    w.out.flush()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crc_matches_the_mavlink_check_value() {
+        // CRC-16/MCRF4XX of "123456789" is 0x6F91 (the catalogue's check value).
+        assert_eq!(crc16(b"123456789"), 0x6F91);
+        assert_eq!(crc16(b""), 0xFFFF);
+    }
+
+    #[test]
+    fn dialect_knows_heartbeat_and_not_an_unused_id() {
+        let mut d = Dialect::new();
+        assert_eq!(d.info(0), Some((50, "HEARTBEAT")));
+        assert_eq!(d.info(30), Some((39, "ATTITUDE")));
+        assert_eq!(d.info(65_000), None);
+        assert_eq!(d.info(0xFF_FFFF), None);
+    }
+
+    #[test]
+    fn quaternion_round_trips_roll_and_pitch() {
+        let q = quat_of(0.3, -0.2).map(f64::from);
+        let (r, p) = crate::log::px4::quat_to_roll_pitch(q);
+        assert!((r - 0.3).abs() < 1e-6 && (p + 0.2).abs() < 1e-6);
+    }
 }
