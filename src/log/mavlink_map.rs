@@ -601,12 +601,12 @@ fn autopilot_of(code: u8) -> Autopilot {
 }
 
 fn own_time(msg: &MavMessage) -> Option<f64> {
-    let usec = |t: u64| (t < UNIX_TIME_THRESHOLD_US).then(|| t as f64 * 1e-6);
+    let usec = |t: u64| (t < UNIX_TIME_THRESHOLD_US).then(|| t as f64 / 1e6);
     match msg {
-        MavMessage::ATTITUDE(m) => Some(f64::from(m.time_boot_ms) * 1e-3),
-        MavMessage::ATTITUDE_TARGET(m) => Some(f64::from(m.time_boot_ms) * 1e-3),
-        MavMessage::NAMED_VALUE_FLOAT(m) => Some(f64::from(m.time_boot_ms) * 1e-3),
-        MavMessage::SYSTEM_TIME(m) => Some(f64::from(m.time_boot_ms) * 1e-3),
+        MavMessage::ATTITUDE(m) => Some(f64::from(m.time_boot_ms) / 1e3),
+        MavMessage::ATTITUDE_TARGET(m) => Some(f64::from(m.time_boot_ms) / 1e3),
+        MavMessage::NAMED_VALUE_FLOAT(m) => Some(f64::from(m.time_boot_ms) / 1e3),
+        MavMessage::SYSTEM_TIME(m) => Some(f64::from(m.time_boot_ms) / 1e3),
         MavMessage::ACTUATOR_CONTROL_TARGET(m) => usec(m.time_usec),
         MavMessage::HIGHRES_IMU(m) => usec(m.time_usec),
         _ => None,

@@ -427,7 +427,7 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, L
             && (f.msgid == 0 || opts.sysid.is_none_or(|s| s == f.sysid));
         if let (true, Some(name)) = (wanted, f.name) {
             match MavMessage::parse(f.version, f.msgid, f.payload) {
-                Ok(m) => mapper.push(f.sysid, f.compid, &m, f.time_us as f64 * 1e-6),
+                Ok(m) => mapper.push(f.sysid, f.compid, &m, f.time_us as f64 / 1e6),
                 Err(_) => *undecodable.entry(name).or_insert(0) += 1,
             }
         }
@@ -462,8 +462,8 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, L
                 .name
                 .map_or_else(|| format!("UNKNOWN_{id}"), str::to_string),
             count: c.n,
-            first_s: Some(vehicle.to_vehicle_time(c.first_us as f64 * 1e-6)),
-            last_s: Some(vehicle.to_vehicle_time(c.last_us as f64 * 1e-6)),
+            first_s: Some(vehicle.to_vehicle_time(c.first_us as f64 / 1e6)),
+            last_s: Some(vehicle.to_vehicle_time(c.last_us as f64 / 1e6)),
             schema: Some(format!("MAVLink message {id}")),
             fields: Vec::new(),
         })
