@@ -34,7 +34,7 @@
 //! smallest offset within ±10 s: the least-delayed message is the best estimate of the clock
 //! difference). A `time_usec` larger than 10^14 µs is a Unix time and is treated as absent.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
@@ -212,15 +212,45 @@ struct Beat {
     custom_mode: u32,
 }
 
+/// One component's clock: the largest own time seen (reboot detection) and, per 1-s bin of
+/// record time, the smallest `record − own` offset. The current bin is kept aside and folded
+/// into the map when the bin changes, so most messages touch no map.
+struct CompClock {
+    compid: u8,
+    max_own: f64,
+    bins: BTreeMap<i64, f64>,
+    cur: Option<(i64, f64)>,
+}
+
+impl CompClock {
+    fn add(&mut self, recv_s: f64, own_s: f64) {
+        let k = recv_s.floor() as i64;
+        let off = recv_s - own_s;
+        match &mut self.cur {
+            Some((ck, m)) if *ck == k => *m = m.min(off),
+            _ => {
+                self.flush();
+                self.cur = Some((k, off));
+            }
+        }
+    }
+
+    fn flush(&mut self) {
+        if let Some((k, m)) = self.cur.take() {
+            let e = self.bins.entry(k).or_insert(f64::INFINITY);
+            *e = e.min(m);
+        }
+    }
+}
+
 #[derive(Default)]
 struct System {
     messages: u64,
     times: Vec<MsgTime>,
     slots: Vec<Slot>,
     beats: Vec<Beat>,
-    /// Per component: bin (floor of the record time, s) → smallest record − own time.
-    clock: HashMap<u8, BTreeMap<i64, f64>>,
-    max_own: HashMap<u8, f64>,
+    /// Per component clock bins (a handful of components: a linear search).
+    comps: Vec<CompClock>,
     frozen_at: Option<(f64, u8)>,
     params: BTreeMap<String, f64>,
     sw_major: Option<u8>,
@@ -374,21 +404,26 @@ impl MavlinkMapper {
         }
         let own_s = own_time(msg);
         if let Some(own) = own_s {
-            let max = sys.max_own.entry(compid).or_insert(own);
-            if own < *max - REBOOT_STEP_S {
-                sys.frozen_at = Some((recv_s, compid));
-                return;
+            let i = match sys.comps.iter().position(|c| c.compid == compid) {
+                Some(i) => i,
+                None => {
+                    sys.comps.push(CompClock {
+                        compid,
+                        max_own: own,
+                        bins: BTreeMap::new(),
+                        cur: None,
+                    });
+                    sys.comps.len() - 1
+                }
+            };
+            if let Some(c) = sys.comps.get_mut(i) {
+                if own < c.max_own - REBOOT_STEP_S {
+                    sys.frozen_at = Some((recv_s, compid));
+                    return;
+                }
+                c.max_own = c.max_own.max(own);
+                c.add(recv_s, own);
             }
-            if own > *max {
-                *max = own;
-            }
-            let bin = sys
-                .clock
-                .entry(compid)
-                .or_default()
-                .entry(recv_s.floor() as i64)
-                .or_insert(f64::INFINITY);
-            *bin = bin.min(recv_s - own);
         }
         sys.messages += 1;
         let Ok(ti) = u32::try_from(sys.times.len()) else {
@@ -698,19 +733,21 @@ pub fn mode_name(autopilot: Autopilot, mav_type: u8, custom_mode: u32) -> String
     name.unwrap_or_else(|| format!("mode {custom_mode}"))
 }
 
-fn build_vehicle(sysid: u8, sys: System, mut notes: Vec<String>) -> MappedVehicle {
+fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVehicle {
+    sys.comps.iter_mut().for_each(CompClock::flush);
     let beat = sys.autopilot_beat().copied();
     let autopilot = beat.map_or(Autopilot::Unknown, |b| autopilot_of(b.autopilot));
     let mav_type = beat.map(|b| b.mav_type);
     // The clock reference: the autopilot component, else the component with most clock bins.
     let ref_comp = beat.map(|b| b.compid).or_else(|| {
-        sys.clock
+        sys.comps
             .iter()
-            .max_by_key(|(c, b)| (b.len(), std::cmp::Reverse(**c)))
-            .map(|(c, _)| *c)
+            .max_by_key(|c| (c.bins.len(), std::cmp::Reverse(c.compid)))
+            .map(|c| c.compid)
     });
     let clock = ref_comp
-        .and_then(|c| sys.clock.get(&c).cloned())
+        .and_then(|id| sys.comps.iter_mut().find(|c| c.compid == id))
+        .map(|c| std::mem::take(&mut c.bins))
         .unwrap_or_default();
     if clock.is_empty() && !sys.times.is_empty() {
         notes.push(format!(
@@ -744,17 +781,22 @@ fn build_vehicle(sysid: u8, sys: System, mut notes: Vec<String>) -> MappedVehicl
         })
         .collect();
     let series_of = |slot: &Slot, scale: f64| -> Series {
-        let mut pairs: Vec<(f64, f64)> = slot
-            .idx
-            .iter()
-            .zip(&slot.y)
-            .filter_map(|(&i, &y)| times.get(i as usize).map(|&t| (t, y * scale)))
-            .collect();
-        if !pairs.windows(2).all(|w| w[0].0 <= w[1].0) {
-            pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut out = Series {
+            t: Vec::with_capacity(slot.y.len()),
+            y: Vec::with_capacity(slot.y.len()),
+        };
+        for (&i, &y) in slot.idx.iter().zip(&slot.y) {
+            if let Some(&t) = times.get(i as usize) {
+                out.push(t, y * scale);
+            }
         }
-        let (t, y) = pairs.into_iter().unzip();
-        Series { t, y }
+        if !out.t.windows(2).all(|w| w[0] <= w[1]) {
+            let mut pairs: Vec<(f64, f64)> =
+                out.t.iter().copied().zip(out.y.iter().copied()).collect();
+            pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+            (out.t, out.y) = pairs.into_iter().unzip();
+        }
+        out
     };
     // ArduSub and pre-4.0 ArduPilot send PID_TUNING in deg/s with unnormalised terms.
     let legacy_pid = autopilot == Autopilot::Ardupilot
@@ -977,6 +1019,17 @@ fn default_source(c: Channel, ap: Autopilot) -> ChannelSource {
     }
 }
 
+/// Median sample interval (as [`Series::median_interval`], by selection instead of a sort).
+fn median_interval(s: &Series) -> Option<f64> {
+    if s.t.len() < 2 {
+        return None;
+    }
+    let mut d: Vec<f64> = s.t.windows(2).map(|w| w[1] - w[0]).collect();
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
 /// Judges every channel's stream rate against what each loop needs.
 ///
 /// A channel is fast enough for a loop when `1 / median interval >= RateNeeds::*_hz()`. The
@@ -1000,7 +1053,7 @@ pub fn rate_report(
             continue;
         }
         let rate_hz = s
-            .and_then(Series::median_interval)
+            .and_then(median_interval)
             .filter(|d| *d > 0.0)
             .map(|d| 1.0 / d);
         let r = rate_hz.unwrap_or(0.0);

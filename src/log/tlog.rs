@@ -50,9 +50,10 @@ pub const SIGNATURE_LEN: usize = 13;
 /// The incompat flag that says a MAVLink 2 frame is signed.
 pub const INCOMPAT_SIGNED: u8 = 0x01;
 
-const fn crc_table() -> [u16; 256] {
-    // Table form of the MCRF4XX byte step used by MAVLink (reflected poly 0x8408).
-    let mut t = [0u16; 256];
+const fn crc_tables() -> [[u16; 256]; 4] {
+    // T[0] is the table form of the MCRF4XX byte step MAVLink uses (reflected poly 0x8408);
+    // T[k][i] is the state after byte i then k zero bytes, for four bytes per step.
+    let mut t = [[0u16; 256]; 4];
     let mut i = 0;
     while i < 256 {
         let mut c = i as u16;
@@ -65,23 +66,50 @@ const fn crc_table() -> [u16; 256] {
             };
             k += 1;
         }
-        t[i] = c;
+        t[0][i] = c;
         i += 1;
+    }
+    let mut k = 1;
+    while k < 4 {
+        let mut i = 0;
+        while i < 256 {
+            let prev = t[k - 1][i];
+            t[k][i] = (prev >> 8) ^ t[0][(prev & 0xFF) as usize];
+            i += 1;
+        }
+        k += 1;
     }
     t
 }
 
-static CRC_TABLE: [u16; 256] = crc_table();
+static CRC_TABLES: [[u16; 256]; 4] = crc_tables();
 
 /// Adds one byte to a running MAVLink (X.25 / MCRF4XX) CRC.
 #[inline]
 pub fn crc_accumulate(crc: u16, b: u8) -> u16 {
-    (crc >> 8) ^ CRC_TABLE[usize::from((crc as u8) ^ b)]
+    (crc >> 8) ^ CRC_TABLES[0][usize::from((crc as u8) ^ b)]
 }
 
-/// The MAVLink CRC of `bytes` (without CRC_EXTRA), starting from 0xFFFF.
+/// The MAVLink CRC of `bytes` (without CRC_EXTRA), starting from 0xFFFF. Four bytes per step:
+/// the 16-bit state folds into the first two, and each byte's effect is looked up by how many
+/// bytes follow it in the step.
 pub fn crc16(bytes: &[u8]) -> u16 {
-    bytes.iter().fold(0xFFFF, |c, &b| crc_accumulate(c, b))
+    let [t0, t1, t2, t3] = &CRC_TABLES;
+    let mut crc: u16 = 0xFFFF;
+    let mut chunks = bytes.chunks_exact(4);
+    for c in &mut chunks {
+        if let &[b0, b1, b2, b3] = c {
+            let x = crc ^ u16::from_le_bytes([b0, b1]);
+            crc = t3[usize::from(x as u8)]
+                ^ t2[usize::from(x >> 8)]
+                ^ t1[usize::from(b2)]
+                ^ t0[usize::from(b3)];
+        }
+    }
+    chunks
+        .remainder()
+        .iter()
+        .fold(crc, |c, &b| crc_accumulate(c, b))
 }
 
 /// CRC_EXTRA and name of a message id in the ardupilotmega dialect, cached.
@@ -721,6 +749,14 @@ mod tests {
         // CRC-16/MCRF4XX of "123456789" is 0x6F91 (the catalogue's check value).
         assert_eq!(crc16(b"123456789"), 0x6F91);
         assert_eq!(crc16(b""), 0xFFFF);
+        // Four bytes at a time equals one at a time, at every length and alignment.
+        let data: Vec<u8> = (0..300u32).map(|i| (i * 37 + 11) as u8).collect();
+        for len in 0..data.len() {
+            let one = data[..len]
+                .iter()
+                .fold(0xFFFF, |c, &b| crc_accumulate(c, b));
+            assert_eq!(crc16(&data[..len]), one, "length {len}");
+        }
     }
 
     #[test]

@@ -1,0 +1,92 @@
+//! Benchmark of the tlog reader (issue 5 item 6): writes a large tlog with `vrft::log::tlog::write`
+//! (the messages `vrft sim --format tlog` writes: ATTITUDE, ATTITUDE_TARGET,
+//! ACTUATOR_CONTROL_TARGET, two NAMED_VALUE_FLOAT and a 1 Hz HEARTBEAT per 4 ms sample), then
+//! times `vrft::log::tlog::read` on it (file in the page cache, best of 3).
+//!
+//! ```text
+//! cargo run --release --example bench_tlog -- [SIZE_MB] [PATH]
+//! ```
+//! SIZE_MB defaults to 300, PATH to `$TMPDIR/vrft-bench.tlog` (kept, so pymavlink can be timed
+//! on the same file: see docs/formats/tlog.md).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use vrft::log::{tlog, ReadOptions};
+use vrft::signals::{Channel, Signals};
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let size_mb: f64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(300.0);
+    let path = args
+        .next()
+        .map(PathBuf::from)
+        .unwrap_or_else(|| std::env::temp_dir().join("vrft-bench.tlog"));
+
+    // About 217 bytes per sample (measured on a short file first).
+    let probe = make_signals(1000);
+    let mut buf = Vec::new();
+    tlog::write(&probe, &mut buf)?;
+    let per_sample = buf.len() as f64 / 1000.0;
+    let n = (size_mb * 1e6 / per_sample).ceil() as usize;
+    let t = Instant::now();
+    let s = make_signals(n);
+    let reuse = std::env::var_os("VRFT_BENCH_REUSE").is_some() && path.exists();
+    if !reuse {
+        let file = std::fs::File::create(&path)?;
+        tlog::write(&s, file)?;
+    }
+    let bytes = std::fs::metadata(&path)?.len() as f64;
+    println!(
+        "wrote {} ({:.1} MB, {n} samples, {:.1} s of flight at 250 Hz) in {:.2} s",
+        path.display(),
+        bytes / 1e6,
+        n as f64 * 0.004,
+        t.elapsed().as_secs_f64()
+    );
+    drop(s);
+
+    let data = std::fs::read(&path)?;
+    let mut best_framing = f64::INFINITY;
+    for _ in 0..3 {
+        let t = Instant::now();
+        let k = tlog::FrameReader::new(&data).count();
+        best_framing = best_framing.min(t.elapsed().as_secs_f64());
+        assert!(k > n);
+    }
+    drop(data);
+    println!(
+        "framing + CRC only (in memory): {:.0} MB/s",
+        bytes / 1e6 / best_framing
+    );
+    let mut best = f64::INFINITY;
+    let mut frames = 0;
+    for _ in 0..3 {
+        let t = Instant::now();
+        let d = tlog::read(&path, &ReadOptions::default())?;
+        best = best.min(t.elapsed().as_secs_f64());
+        frames = d.streams.iter().map(|s| s.count).sum::<u64>();
+        assert!(d.raw.get(Channel::RollCmd).is_some_and(|c| c.len() == n));
+    }
+    println!(
+        "tlog::read: {frames} frames in {best:.3} s = {:.0} MB/s, {:.2} M frames/s (best of 3)",
+        bytes / 1e6 / best,
+        frames as f64 / 1e6 / best
+    );
+    Ok(())
+}
+
+/// A record with every channel moving (sines and a ±0.05 square excitation).
+fn make_signals(n: usize) -> Signals {
+    let mut s = Signals::zeros(n, 0.004, 30.0);
+    for c in Channel::ALL {
+        let f = 0.3 + 0.1 * c.index() as f64;
+        for (k, y) in s.get_mut(c).iter_mut().enumerate() {
+            *y = 0.2 * (k as f64 * 0.004 * f).sin();
+        }
+    }
+    for (k, y) in s.get_mut(Channel::RollExc).iter_mut().enumerate() {
+        *y = if (k / 25) % 2 == 0 { 0.05 } else { -0.05 };
+    }
+    s
+}
