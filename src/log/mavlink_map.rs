@@ -257,7 +257,8 @@ struct System {
 }
 
 impl System {
-    fn new() -> System {
+    /// A system with one empty slot per source (`Default` has none).
+    fn with_slots() -> System {
         System {
             slots: (0..N_SRC).map(|_| Slot::default()).collect(),
             ..System::default()
@@ -396,7 +397,7 @@ impl MavlinkMapper {
                 return;
             }
         }
-        let sys = self.systems.entry(sysid).or_insert_with(System::new);
+        let sys = self.systems.entry(sysid).or_insert_with(System::with_slots);
         if let Some((t, _)) = sys.frozen_at {
             if recv_s >= t {
                 return;

@@ -480,7 +480,7 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, L
         .iter()
         .enumerate()
         .filter_map(|(i, c)| c.map(|c| (i as u32, c)))
-        .chain(wide.into_iter())
+        .chain(wide)
         .collect();
     counts.sort_by_key(|(id, _)| *id);
     let mut streams: Vec<StreamInfo> = counts
@@ -715,13 +715,14 @@ pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
                 yawspeed: 0.0,
             }),
         )?;
-        let mut target = apm::ATTITUDE_TARGET_DATA::default();
-        target.time_boot_ms = t_ms;
-        target.q = quat_of(v(Channel::RollSp), v(Channel::PitchSp));
-        target.body_roll_rate = v(Channel::RollRateSp) as f32;
-        target.body_pitch_rate = v(Channel::PitchRateSp) as f32;
-        target.type_mask =
-            apm::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE;
+        let target = apm::ATTITUDE_TARGET_DATA {
+            time_boot_ms: t_ms,
+            q: quat_of(v(Channel::RollSp), v(Channel::PitchSp)),
+            body_roll_rate: v(Channel::RollRateSp) as f32,
+            body_pitch_rate: v(Channel::PitchRateSp) as f32,
+            type_mask: apm::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+            ..apm::ATTITUDE_TARGET_DATA::default()
+        };
         w.put(t_us, &MavMessage::ATTITUDE_TARGET(target))?;
         let mut controls = [0f32; 8];
         controls[0] = v(Channel::RollCmd) as f32;
