@@ -486,6 +486,8 @@ fn write_read_grid_round_trip_within_float32() {
         "{:?}",
         d.warnings
     );
+    // 250 Hz on every channel: fast enough for both loops, so no rate warning.
+    assert!(!has_warning(&d, "cannot be tuned"), "{:?}", d.warnings);
     let g = to_grid(&d.raw, None).expect("grid").signals;
     assert_eq!(g.ts, 0.004);
     assert_eq!(g.len(), s.len());
@@ -688,6 +690,29 @@ fn real_battery_status_capture_reports_its_trailing_bytes() {
         "{:?}",
         d.warnings
     );
+}
+
+#[test]
+fn a_real_log_cut_mid_frame_gives_the_frames_before_the_cut() {
+    let path = Path::new(REAL).join("rust-mavlink/log.tlog");
+    let Ok(bytes) = std::fs::read(&path) else {
+        eprintln!("skipping: {} not found", path.display());
+        return;
+    };
+    let whole = parse_ok(&bytes);
+    let half = parse_ok(&bytes[..bytes.len() / 2]);
+    let total = |d: &LogData| d.streams.iter().map(|s| s.count).sum::<u64>();
+    assert!(total(&half) > 0 && total(&half) < total(&whole));
+    assert!(
+        has_warning(&half, "ends inside a record at byte"),
+        "{:?}",
+        half.warnings
+    );
+    assert!(!has_warning(&whole, "ends inside a record"));
+    // And through the format dispatch of `log::read`.
+    let via =
+        vrft::log::read(&path, vrft::log::Format::Tlog, &ReadOptions::default()).expect("read");
+    assert_eq!(total(&via), total(&whole));
 }
 
 #[test]
