@@ -1146,7 +1146,14 @@ impl RateReport {
                     let _ = write!(s, "{}{src} streams at {r:.1} Hz", c.channel.name());
                 }
                 None if c.samples == 0 => {
-                    let _ = write!(s, "{} is missing", c.channel.name());
+                    let usual = default_source(c.channel, self.autopilot);
+                    let _ = write!(
+                        s,
+                        "{} is missing (stream {} or NAMED_VALUE_FLOAT {})",
+                        c.channel.name(),
+                        usual.message,
+                        named_value_name(c.channel)
+                    );
                 }
                 None => {
                     let _ = write!(s, "{}{src} has {} sample(s)", c.channel.name(), c.samples);
@@ -1331,10 +1338,9 @@ mod tests {
         *raw.series_mut(Channel::Roll) = series_at(250.0, 100);
         let r = rate_report(&raw, Autopilot::Unknown, RateNeeds::default(), None);
         assert!(!r.inner_ok() && !r.outer_ok());
-        assert!(r
-            .inner_refusal()
-            .unwrap_or_default()
-            .contains("roll_cmd is missing"));
+        assert!(r.inner_refusal().unwrap_or_default().contains(
+            "roll_cmd is missing (stream ACTUATOR_CONTROL_TARGET or NAMED_VALUE_FLOAT VRFT_CMR)"
+        ));
     }
 
     #[test]
