@@ -65,3 +65,17 @@ fn dataflash_gives_the_csv_gains() {
     let g = resample::to_grid(&data.raw, None).unwrap();
     check("dataflash", g.signals, &s);
 }
+
+#[test]
+fn tlog_gives_the_csv_gains() {
+    let s = fixture();
+    let dir = std::env::temp_dir().join(format!("vrft-rt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("flight.tlog");
+    let mut buf = Vec::new();
+    vrft::log::tlog::write(&s, &mut buf).unwrap();
+    std::fs::write(&p, &buf).unwrap();
+    let data = vrft::log::tlog::read(&p, &ReadOptions::default()).unwrap();
+    let g = resample::to_grid(&data.raw, None).unwrap();
+    check("tlog", g.signals, &s);
+}
