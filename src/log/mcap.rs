@@ -1,13 +1,1142 @@
-//! mcap reader: maps the format's records onto the canonical channels (see docs/formats.md).
+//! The MCAP reader and writer (docs/formats/mcap.md).
+//!
+//! Reading maps the file into memory (memmap2) and walks its records once with the `mcap`
+//! crate's sans-io linear reader (zstd and lz4 chunks, every record length checked against the
+//! file size before anything is allocated). The summary section, when the file has a readable
+//! one, supplies the channels and schemas up front and its statistics are checked against what
+//! the walk counted; when it is missing or the file is truncated the walk alone is used, every
+//! message before the cut is kept and a warning says where the file ended.
+//!
+//! Payloads are decoded per channel by message encoding:
+//! - `cdr` with a `ros2msg` schema (ROS 2, e.g. PX4's px4_msgs over uXRCE-DDS) and `ros1` with a
+//!   `ros1msg` schema, through [`crate::log::ros2msg`];
+//! - `json`, numbers found by field name (nested objects `a.b`, arrays `a[i]`);
+//! - `mavlink`: raw MAVLink v1/v2 frames, decoded with the `mavlink` crate (ardupilotmega).
+//!
+//! A channel that cannot be decoded (unknown encoding, unparsable schema) is still counted and
+//! is skipped with a warning naming it. PX4 topics go to [`Px4Mapper`]; a message's time is its
+//! own `timestamp` field (µs) where the schema has one, else the record's log_time (ns).
+//!
+//! [`write`] produces the reverse: a ROS 2 MCAP (CDR, zstd chunks, px4_msgs schema text) of a
+//! [`Signals`] record plus the `vrft_excitation` channel.
 
+use std::collections::{BTreeMap, HashMap};
+use std::io::{Seek, Write};
 use std::path::Path;
+use std::sync::Arc;
 
-use super::{LogData, LogError, ReadOptions};
+use mcap::records::{op, MessageHeader, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::{Compression, McapError, WriteOptions};
 
-/// Reads a mcap file.
+use super::px4::{base_topic, Px4Mapper};
+use super::ros2msg::{Primitive, Schema, Wire};
+use super::{Autopilot, LogData, LogError, Marker, ReadOptions, StreamInfo};
+use crate::signals::{Axis, Channel, Series, Signals};
+
+const FORMAT: &str = "MCAP";
+
+/// Bytes handed to the linear reader per read request, at least.
+const FEED: usize = 1 << 18;
+
+/// The topic (after [`base_topic`]) that carries the injected excitation.
+pub const EXCITATION_TOPIC: &str = "vrft_excitation";
+
+/// PX4's autotune status topic, whose `state` gives the identification windows.
+const AUTOTUNE_TOPIC: &str = "autotune_attitude_control_status";
+
+/// How one channel's payloads are decoded.
+enum Decoder {
+    /// ROS message definition; `ts` locates a root `timestamp` field at a fixed offset.
+    Ros {
+        schema: Arc<Schema>,
+        wire: Wire,
+        ts: Option<(usize, Primitive)>,
+    },
+    /// JSON objects.
+    Json,
+    /// Raw MAVLink frames.
+    Mavlink,
+    /// Not decodable; the reason is in the warnings.
+    Skip,
+}
+
+/// What the reader keeps per channel id.
+struct ChannelState {
+    topic: String,
+    /// Index into `Reader::streams`.
+    stream: usize,
+    decoder: Decoder,
+    /// Fed to the PX4 mapper (or to the excitation / autotune collection).
+    wanted: bool,
+    /// Decoded numbers of the current message.
+    values: Vec<f64>,
+    /// Names of `values`, when the schema gives the same names for every message.
+    names: Vec<String>,
+    /// name → index into `values`.
+    index: HashMap<String, usize>,
+    names_known: bool,
+    errors: u64,
+    first_error: Option<String>,
+    /// MAVLink frames decoded from this channel.
+    frames: u64,
+}
+
+#[derive(Default)]
+struct Reader {
+    opts: ReadOptions,
+    /// channel id → index into `channels` (u32::MAX when unknown).
+    by_id: Vec<u32>,
+    channels: Vec<ChannelState>,
+    /// schema id → (name, encoding, data).
+    schemas: HashMap<u16, (String, String, Vec<u8>)>,
+    /// schema id → parsed ROS schema or the parse error.
+    parsed: HashMap<u16, Result<Arc<Schema>, String>>,
+    streams: Vec<StreamInfo>,
+    by_topic: HashMap<String, usize>,
+    mapper: Px4Mapper,
+    excitation: [Series; 2],
+    /// (time, state) of the autotune status messages.
+    autotune: Vec<(f64, f64)>,
+    autotune_states: (f64, f64),
+    unknown_channel: BTreeMap<u16, u64>,
+    short_messages: u64,
+    messages: u64,
+    warnings: Vec<String>,
+    px4_topics: bool,
+    clock_timestamp: Vec<String>,
+    clock_log_time: Vec<String>,
+}
+
+fn corrupt(path: &Path, offset: u64, message: String) -> LogError {
+    LogError::Corrupt {
+        path: path.to_path_buf(),
+        format: FORMAT,
+        offset,
+        message,
+    }
+}
+
+fn flatten_json(
+    v: &serde_json::Value,
+    path: &mut String,
+    out: &mut Vec<(String, f64)>,
+    depth: usize,
+) {
+    if depth > 64 {
+        return;
+    }
+    match v {
+        serde_json::Value::Number(n) => {
+            if let Some(x) = n.as_f64() {
+                out.push((path.clone(), x));
+            }
+        }
+        serde_json::Value::Bool(b) => out.push((path.clone(), if *b { 1.0 } else { 0.0 })),
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                let len = path.len();
+                if !path.is_empty() {
+                    path.push('.');
+                }
+                path.push_str(k);
+                flatten_json(x, path, out, depth + 1);
+                path.truncate(len);
+            }
+        }
+        serde_json::Value::Array(a) => {
+            for (i, x) in a
+                .iter()
+                .enumerate()
+                .take(super::ros2msg::MAX_EMITTED_ELEMENTS)
+            {
+                let len = path.len();
+                use std::fmt::Write as _;
+                let _ = write!(path, "[{i}]");
+                flatten_json(x, path, out, depth + 1);
+                path.truncate(len);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// Flattens a JSON message to `name → number` (nested objects `a.b`, arrays `a[i]`, booleans
+/// 0/1; strings and nulls are left out).
 ///
 /// # Errors
-/// [`LogError`] when the file cannot be read or is corrupt.
-pub fn read(path: &Path, _opts: &ReadOptions) -> Result<LogData, LogError> {
-    Err(super::not_yet(path, "mcap"))
+/// The serde_json error when the bytes are not JSON.
+pub fn json_fields(payload: &[u8]) -> Result<Vec<(String, f64)>, serde_json::Error> {
+    let v: serde_json::Value = serde_json::from_slice(payload)?;
+    let mut out = Vec::new();
+    flatten_json(&v, &mut String::new(), &mut out, 0);
+    Ok(out)
+}
+
+/// The one place decoded MAVLink messages from MCAP channels leave this reader.
+///
+/// LEAD: connect `crate::log::mavlink_map` here (same mapping as the tlog reader). For now the
+/// frames are decoded and counted only.
+fn on_mavlink_message(
+    _header: &mavlink::MavHeader,
+    _msg: &mavlink::dialects::ardupilotmega::MavMessage,
+    _t_s: f64,
+) {
+}
+
+impl Reader {
+    fn new(opts: &ReadOptions) -> Reader {
+        Reader {
+            opts: opts.clone(),
+            by_id: vec![u32::MAX; 1 << 16],
+            autotune_states: (2.0, 4.0),
+            ..Reader::default()
+        }
+    }
+
+    fn add_schema(&mut self, id: u16, name: &str, encoding: &str, data: &[u8]) {
+        self.schemas
+            .entry(id)
+            .or_insert_with(|| (name.to_string(), encoding.to_string(), data.to_vec()));
+    }
+
+    fn ros_schema(&mut self, schema_id: u16) -> Result<Arc<Schema>, String> {
+        if let Some(p) = self.parsed.get(&schema_id) {
+            return p.clone();
+        }
+        let r = match self.schemas.get(&schema_id) {
+            None => Err(format!("its schema id {schema_id} has no schema record")),
+            Some((name, _, data)) => match std::str::from_utf8(data) {
+                Err(e) => Err(format!("schema `{name}` is not UTF-8 text: {e}")),
+                Ok(text) => Schema::parse(name, text)
+                    .map(Arc::new)
+                    .map_err(|e| e.to_string()),
+            },
+        };
+        self.parsed.insert(schema_id, r.clone());
+        r
+    }
+
+    fn add_channel(&mut self, id: u16, schema_id: u16, topic: &str, encoding: &str) {
+        if self
+            .by_id
+            .get(usize::from(id))
+            .is_some_and(|&i| i != u32::MAX)
+        {
+            return;
+        }
+        let schema_meta = self.schemas.get(&schema_id).cloned();
+        let schema_name = schema_meta.as_ref().map(|s| s.0.clone());
+        let schema_enc = schema_meta
+            .as_ref()
+            .map(|s| s.1.clone())
+            .unwrap_or_default();
+        let decoder = match encoding {
+            "cdr" | "ros1" => {
+                let wire = if encoding == "cdr" {
+                    Wire::Cdr
+                } else {
+                    Wire::Ros1
+                };
+                let expected = if encoding == "cdr" {
+                    "ros2msg"
+                } else {
+                    "ros1msg"
+                };
+                if schema_enc != expected {
+                    self.warnings.push(format!(
+                        "channel `{topic}`: message encoding `{encoding}` with schema encoding `{schema_enc}` (expected `{expected}`); its messages are counted but not decoded"
+                    ));
+                    Decoder::Skip
+                } else {
+                    match self.ros_schema(schema_id) {
+                        Ok(schema) => Decoder::Ros {
+                            ts: schema.fixed_offset("timestamp", wire),
+                            schema,
+                            wire,
+                        },
+                        Err(e) => {
+                            self.warnings.push(format!(
+                                "channel `{topic}` skipped: its schema cannot be parsed ({e}); its messages are counted but not decoded"
+                            ));
+                            Decoder::Skip
+                        }
+                    }
+                }
+            }
+            "json" => Decoder::Json,
+            "mavlink" => Decoder::Mavlink,
+            other => {
+                self.warnings.push(format!(
+                    "channel `{topic}` skipped: message encoding `{other}` is not supported (cdr, ros1, json and mavlink are); its messages are counted but not decoded"
+                ));
+                Decoder::Skip
+            }
+        };
+        let stream = match self.by_topic.get(topic) {
+            Some(&s) => s,
+            None => {
+                self.streams.push(StreamInfo {
+                    name: topic.to_string(),
+                    schema: schema_name.clone(),
+                    ..StreamInfo::default()
+                });
+                let s = self.streams.len() - 1;
+                self.by_topic.insert(topic.to_string(), s);
+                s
+            }
+        };
+        let base = base_topic(topic);
+        let wanted = Px4Mapper::wants(topic) || base == EXCITATION_TOPIC || base == AUTOTUNE_TOPIC;
+        if base == AUTOTUNE_TOPIC {
+            if let Decoder::Ros { schema, .. } = &decoder {
+                let roll = schema.constant("STATE_ROLL").and_then(|c| c.number());
+                let pitch = schema.constant("STATE_PITCH").and_then(|c| c.number());
+                self.autotune_states = (roll.unwrap_or(2.0), pitch.unwrap_or(4.0));
+            }
+        }
+        let fixed = matches!(&decoder, Decoder::Ros { schema, .. } if schema.fixed_names());
+        self.channels.push(ChannelState {
+            topic: topic.to_string(),
+            stream,
+            decoder,
+            wanted,
+            values: Vec::new(),
+            names: Vec::new(),
+            index: HashMap::new(),
+            names_known: false,
+            errors: 0,
+            first_error: None,
+            frames: 0,
+        });
+        let _ = fixed;
+        if let Some(slot) = self.by_id.get_mut(usize::from(id)) {
+            *slot = (self.channels.len() - 1) as u32;
+        }
+    }
+
+    fn record(&mut self, opcode: u8, body: &[u8]) {
+        match opcode {
+            op::MESSAGE => self.message(body),
+            op::SCHEMA | op::CHANNEL => match mcap::parse_record(opcode, body) {
+                Ok(Record::Schema { header, data }) => {
+                    self.add_schema(header.id, &header.name, &header.encoding, &data)
+                }
+                Ok(Record::Channel(c)) => {
+                    self.add_channel(c.id, c.schema_id, &c.topic, &c.message_encoding)
+                }
+                Ok(_) => {}
+                Err(e) => self.warnings.push(format!(
+                    "a schema or channel record could not be parsed ({e}); it is ignored"
+                )),
+            },
+            _ => {}
+        }
+    }
+
+    fn message(&mut self, body: &[u8]) {
+        // Message record: channel_id u16, sequence u32, log_time u64, publish_time u64, data.
+        let Some(head) = body.get(..22) else {
+            self.short_messages += 1;
+            return;
+        };
+        let channel_id = u16::from_le_bytes([head[0], head[1]]);
+        let mut lt = [0u8; 8];
+        lt.copy_from_slice(&head[6..14]);
+        let log_time = u64::from_le_bytes(lt);
+        let payload = &body[22..];
+        let idx = self
+            .by_id
+            .get(usize::from(channel_id))
+            .copied()
+            .unwrap_or(u32::MAX);
+        let Some(ch) = self.channels.get_mut(idx as usize) else {
+            *self.unknown_channel.entry(channel_id).or_insert(0) += 1;
+            return;
+        };
+        self.messages += 1;
+        let log_s = log_time as f64 * 1e-9;
+        let mut t_s = log_s;
+        let mut used_timestamp = false;
+        let first = !ch.names_known;
+        match &ch.decoder {
+            Decoder::Ros { schema, wire, ts } => {
+                if let Some(t) = ts.and_then(|(off, p)| read_timestamp(payload, *wire, off, p)) {
+                    t_s = t;
+                    used_timestamp = true;
+                }
+                if ch.wanted || first {
+                    ch.values.clear();
+                    let need_names = !ch.names_known || !schema.fixed_names();
+                    let r = if need_names {
+                        ch.names.clear();
+                        schema.decode(payload, *wire, &mut ch.values, Some(&mut ch.names))
+                    } else {
+                        schema.decode(payload, *wire, &mut ch.values, None)
+                    };
+                    match r {
+                        Ok(()) => {
+                            if need_names {
+                                ch.index = ch
+                                    .names
+                                    .iter()
+                                    .enumerate()
+                                    .map(|(i, n)| (n.clone(), i))
+                                    .collect();
+                                if !ch.names_known {
+                                    if let Some(s) = self.streams.get_mut(ch.stream) {
+                                        if s.fields.is_empty() {
+                                            s.fields = ch.names.clone();
+                                        }
+                                    }
+                                }
+                                ch.names_known = true;
+                            }
+                            if ts.is_none() {
+                                if let Some(&i) = ch.index.get("timestamp") {
+                                    if let Some(&v) = ch.values.get(i) {
+                                        t_s = v * 1e-6;
+                                        used_timestamp = true;
+                                    }
+                                }
+                            }
+                            if ch.wanted {
+                                let values = &ch.values;
+                                let index = &ch.index;
+                                let field =
+                                    |n: &str| index.get(n).and_then(|&i| values.get(i)).copied();
+                                dispatch(
+                                    &mut self.mapper,
+                                    &mut self.excitation,
+                                    &mut self.autotune,
+                                    &ch.topic,
+                                    t_s,
+                                    &field,
+                                );
+                            }
+                        }
+                        Err(e) => {
+                            ch.errors += 1;
+                            if ch.first_error.is_none() {
+                                ch.first_error = Some(e.to_string());
+                            }
+                        }
+                    }
+                }
+            }
+            Decoder::Json => {
+                if ch.wanted || first {
+                    match json_fields(payload) {
+                        Ok(fields) => {
+                            let map: HashMap<&str, f64> =
+                                fields.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+                            if let Some(&t) = map.get("timestamp") {
+                                t_s = t * 1e-6;
+                                used_timestamp = true;
+                            }
+                            if first {
+                                if let Some(s) = self.streams.get_mut(ch.stream) {
+                                    if s.fields.is_empty() {
+                                        s.fields = fields.iter().map(|(n, _)| n.clone()).collect();
+                                    }
+                                }
+                                ch.names_known = true;
+                            }
+                            if ch.wanted {
+                                let field = |n: &str| map.get(n).copied();
+                                dispatch(
+                                    &mut self.mapper,
+                                    &mut self.excitation,
+                                    &mut self.autotune,
+                                    &ch.topic,
+                                    t_s,
+                                    &field,
+                                );
+                            }
+                        }
+                        Err(e) => {
+                            ch.errors += 1;
+                            if ch.first_error.is_none() {
+                                ch.first_error = Some(format!("not JSON: {e}"));
+                            }
+                        }
+                    }
+                }
+            }
+            Decoder::Mavlink => {
+                let mut r = mavlink::MavlinkReader::new(payload);
+                loop {
+                    match r.read_any_message::<mavlink::dialects::ardupilotmega::MavMessage>() {
+                        Ok((header, msg)) => {
+                            ch.frames += 1;
+                            let keep = self
+                                .opts
+                                .sysid
+                                .is_none_or(|s| header.system_id == u32::from(s));
+                            if keep {
+                                on_mavlink_message(&header, &msg, log_s);
+                            }
+                        }
+                        Err(mavlink::error::MessageReadError::Io(_)) => break,
+                        Err(mavlink::error::MessageReadError::Parse(_)) => {
+                            ch.errors += 1;
+                        }
+                    }
+                }
+            }
+            Decoder::Skip => {}
+        }
+        if ch.wanted {
+            let list = if used_timestamp {
+                &mut self.clock_timestamp
+            } else {
+                &mut self.clock_log_time
+            };
+            if !list.contains(&ch.topic) {
+                list.push(ch.topic.clone());
+            }
+        }
+        if let Some(s) = self.streams.get_mut(ch.stream) {
+            s.count += 1;
+            if s.first_s.is_none_or(|f| t_s < f) {
+                s.first_s = Some(t_s);
+            }
+            if s.last_s.is_none_or(|l| t_s > l) {
+                s.last_s = Some(t_s);
+            }
+        }
+    }
+}
+
+/// Hands one decoded message to whoever uses its topic.
+fn dispatch(
+    mapper: &mut Px4Mapper,
+    excitation: &mut [Series; 2],
+    autotune: &mut Vec<(f64, f64)>,
+    topic: &str,
+    t_s: f64,
+    field: &dyn Fn(&str) -> Option<f64>,
+) {
+    match base_topic(topic) {
+        EXCITATION_TOPIC => {
+            if let (Some(r), Some(p)) = (field("roll"), field("pitch")) {
+                excitation[0].push(t_s, r);
+                excitation[1].push(t_s, p);
+            }
+        }
+        AUTOTUNE_TOPIC => {
+            if let Some(s) = field("state") {
+                autotune.push((t_s, s));
+            }
+        }
+        _ => {}
+    }
+    mapper.push(topic, t_s, field);
+}
+
+/// Reads a root `timestamp` (µs) at a known offset without decoding the rest.
+fn read_timestamp(payload: &[u8], wire: Wire, off: usize, p: Primitive) -> Option<f64> {
+    let (body, little) = match wire {
+        Wire::Ros1 => (payload, true),
+        Wire::Cdr => {
+            let kind = payload.get(1)?;
+            (payload.get(4..)?, kind & 1 == 1)
+        }
+    };
+    let size = p.size()?;
+    let b = body.get(off..off.checked_add(size)?)?;
+    let v = match (p, little) {
+        (Primitive::UInt64, true) => u64::from_le_bytes(b.try_into().ok()?) as f64,
+        (Primitive::UInt64, false) => u64::from_be_bytes(b.try_into().ok()?) as f64,
+        (Primitive::Int64, true) => i64::from_le_bytes(b.try_into().ok()?) as f64,
+        (Primitive::Int64, false) => i64::from_be_bytes(b.try_into().ok()?) as f64,
+        _ => return None,
+    };
+    Some(v * 1e-6)
+}
+
+/// Where the top-level record around byte `at` starts, and what it is.
+struct Located {
+    start: u64,
+    opcode: Option<u8>,
+    claimed: Option<u64>,
+    /// The record runs past the end of the file.
+    cut: bool,
+}
+
+fn locate(data: &[u8], at: usize) -> Located {
+    let mut pos = mcap::MAGIC.len();
+    loop {
+        let Some(head) = data.get(pos..pos.saturating_add(9)) else {
+            return Located {
+                start: pos as u64,
+                opcode: data.get(pos).copied(),
+                claimed: None,
+                cut: pos < data.len(),
+            };
+        };
+        let opcode = head[0];
+        let mut l = [0u8; 8];
+        l.copy_from_slice(&head[1..9]);
+        let len = u64::from_le_bytes(l);
+        let end = (pos as u64).saturating_add(9).saturating_add(len);
+        if end > data.len() as u64 || end >= at as u64 {
+            return Located {
+                start: pos as u64,
+                opcode: Some(opcode),
+                claimed: Some(len),
+                cut: end > data.len() as u64,
+            };
+        }
+        pos = end as usize;
+    }
+}
+
+fn opcode_name(op: u8) -> &'static str {
+    match op {
+        op::HEADER => "header",
+        op::FOOTER => "footer",
+        op::SCHEMA => "schema",
+        op::CHANNEL => "channel",
+        op::MESSAGE => "message",
+        op::CHUNK => "chunk",
+        op::MESSAGE_INDEX => "message index",
+        op::CHUNK_INDEX => "chunk index",
+        op::ATTACHMENT => "attachment",
+        op::STATISTICS => "statistics",
+        op::DATA_END => "data end",
+        op::SUMMARY_OFFSET => "summary offset",
+        op::METADATA => "metadata",
+        _ => "unknown",
+    }
+}
+
+/// Reads an MCAP file: every channel counted by topic, PX4 topics mapped to the canonical
+/// channels, excitation and autotune spans collected.
+///
+/// # Errors
+/// [`LogError::Io`] when the file cannot be opened or mapped; [`LogError::Corrupt`] (with the
+/// byte offset) when it is not MCAP or breaks before its first message. A file that breaks
+/// later gives the messages before the break and a warning.
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+    let io = |source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    let len = file.metadata().map_err(io)?.len();
+    if len < mcap::MAGIC.len() as u64 {
+        return Err(corrupt(
+            path,
+            0,
+            format!("the file has {len} bytes, fewer than the 8-byte MCAP magic"),
+        ));
+    }
+    // SAFETY: the map is read-only and lives only inside this call. A file truncated by another
+    // process while mapped could fault; flight logs are finished files, and every length read
+    // from the bytes is checked against the map's length before use.
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
+    #[cfg(unix)]
+    let _ = map.advise(memmap2::Advice::Sequential);
+    read_bytes(path, &map, opts)
+}
+
+/// [`read`] on bytes already in memory (`path` only names them in messages).
+///
+/// # Errors
+/// As [`read`].
+pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogData, LogError> {
+    if !data.starts_with(mcap::MAGIC) {
+        return Err(corrupt(
+            path,
+            0,
+            "the file does not start with the MCAP magic `\\x89MCAP0\\r\\n`".into(),
+        ));
+    }
+    let mut rd = Reader::new(opts);
+    let mut stats_count = None;
+    match mcap::Summary::read(data) {
+        Ok(Some(summary)) => {
+            let mut schemas: Vec<_> = summary.schemas.values().collect();
+            schemas.sort_by_key(|s| s.id);
+            for s in schemas {
+                rd.add_schema(s.id, &s.name, &s.encoding, &s.data);
+            }
+            let mut channels: Vec<_> = summary.channels.values().collect();
+            channels.sort_by_key(|c| c.id);
+            for c in channels {
+                let sid = c.schema.as_ref().map_or(0, |s| s.id);
+                rd.add_channel(c.id, sid, &c.topic, &c.message_encoding);
+            }
+            stats_count = summary.stats.as_ref().map(|s| s.message_count);
+        }
+        Ok(None) => rd
+            .warnings
+            .push("the file has no summary section: read linearly from the start".to_string()),
+        Err(e) => rd.warnings.push(format!(
+            "the summary section cannot be read ({e}): read linearly from the start"
+        )),
+    }
+
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default().with_record_length_limit(data.len()),
+    );
+    let mut fed = 0usize;
+    let mut failure: Option<McapError> = None;
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(need)) => {
+                let n = need.max(FEED).min(data.len() - fed);
+                let src = &data[fed..fed + n];
+                reader.insert(n).copy_from_slice(src);
+                reader.notify_read(n);
+                fed += n;
+            }
+            Ok(LinearReadEvent::Record { opcode, data: body }) => rd.record(opcode, body),
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        }
+    }
+
+    if let Some(e) = failure {
+        let at = locate(data, fed);
+        let what = at.opcode.map_or("record", opcode_name);
+        let claim = at
+            .claimed
+            .map(|c| format!(", claiming {c} bytes"))
+            .unwrap_or_default();
+        let place = if at.cut {
+            format!(
+                "the file ({} bytes) ends inside the {what} record at byte {}{claim}",
+                data.len(),
+                at.start
+            )
+        } else {
+            format!(
+                "reading stopped in the {what} record at byte {}{claim}: {e}",
+                at.start
+            )
+        };
+        if rd.messages == 0 {
+            return Err(corrupt(
+                path,
+                at.start,
+                format!("{place}; no message precedes it (was the writer stopped before it closed the file?)"),
+            ));
+        }
+        rd.warnings.push(format!(
+            "{place}; the {} messages before it are used",
+            rd.messages
+        ));
+    } else if let Some(n) = stats_count {
+        if n != rd.messages {
+            rd.warnings.push(format!(
+                "the summary statistics count {n} messages but {} were read",
+                rd.messages
+            ));
+        }
+    }
+    Ok(rd.finish())
+}
+
+impl Reader {
+    fn finish(mut self) -> LogData {
+        for (id, n) in &self.unknown_channel {
+            self.warnings.push(format!(
+                "{n} messages name channel id {id}, which no channel record defines: they are not counted"
+            ));
+        }
+        if self.short_messages > 0 {
+            self.warnings.push(format!(
+                "{} message records are shorter than their 22-byte header and are ignored",
+                self.short_messages
+            ));
+        }
+        for ch in &self.channels {
+            if ch.errors > 0 {
+                let what = match ch.decoder {
+                    Decoder::Mavlink => "MAVLink frames failed to parse".to_string(),
+                    _ => format!(
+                        "messages could not be decoded ({})",
+                        ch.first_error.as_deref().unwrap_or("")
+                    ),
+                };
+                self.warnings
+                    .push(format!("channel `{}`: {} {what}", ch.topic, ch.errors));
+            }
+            if matches!(ch.decoder, Decoder::Mavlink) {
+                self.warnings.push(format!(
+                    "channel `{}`: {} MAVLink frames decoded; the MAVLink mapping to the canonical signals is not connected in this build",
+                    ch.topic, ch.frames
+                ));
+            }
+            if ch.wanted && !matches!(ch.decoder, Decoder::Mavlink) {
+                self.px4_topics = true;
+            }
+        }
+        let empty: Vec<String> = self
+            .streams
+            .iter()
+            .filter(|s| s.count == 0)
+            .map(|s| s.name.clone())
+            .collect();
+        for name in &empty {
+            self.warnings
+                .push(format!("channel `{name}` is declared but has no messages"));
+        }
+        self.streams.retain(|s| s.count > 0);
+        if !self.clock_timestamp.is_empty() && !self.clock_log_time.is_empty() {
+            self.warnings.push(format!(
+                "mixed clocks: {} carry their own `timestamp` (µs since boot) but {} have none and use the record's log_time (ns); their times cannot be compared",
+                self.clock_timestamp.join(", "),
+                self.clock_log_time.join(", ")
+            ));
+        }
+
+        let (mut raw, notes) = self.mapper.finish();
+        self.warnings.extend(notes);
+        // Until px4.rs maps `vrft_excitation` itself, the excitation collected here is used.
+        for (axis, s) in Axis::BOTH
+            .into_iter()
+            .zip(std::mem::take(&mut self.excitation))
+        {
+            if raw.get(axis.exc()).is_none() && !s.is_empty() {
+                raw.series[axis.exc().index()] = Some(s);
+            }
+        }
+        let markers = autotune_markers(&self.autotune, self.autotune_states);
+        let has_exc = raw.get(Channel::RollExc).is_some() || raw.get(Channel::PitchExc).is_some();
+        if self.px4_topics && !has_exc {
+            let windows = if markers.is_empty() {
+                "the log has no autotune_attitude_control_status spans either, so give the identification span with --window START:END (vehicle-clock seconds, as `inspect` prints them)".to_string()
+            } else {
+                format!(
+                    "windows are taken from the {} PX4 autotune spans (autotune_attitude_control_status) unless --window is given",
+                    markers.len()
+                )
+            };
+            self.warnings.push(format!(
+                "no excitation signal (`{EXCITATION_TOPIC}` roll/pitch) in the log: the default instrument (the injected excitation, METHOD §6) cannot be built; {windows}; use --instrument input (the paper's choice, biased on closed-loop data) or the set-point where it is the exciting signal"
+            ));
+        }
+        let autopilot = if self.px4_topics {
+            Autopilot::Px4
+        } else {
+            Autopilot::Unknown
+        };
+        LogData {
+            autopilot,
+            streams: self.streams,
+            raw,
+            markers,
+            params: BTreeMap::new(),
+            warnings: self.warnings,
+        }
+    }
+}
+
+/// Spans where PX4's autotune was exciting roll or pitch.
+fn autotune_markers(states: &[(f64, f64)], (roll, pitch): (f64, f64)) -> Vec<Marker> {
+    let mut out = Vec::new();
+    let mut open: Option<(Axis, f64, f64)> = None;
+    for &(t, s) in states {
+        let axis = if s == roll {
+            Some(Axis::Roll)
+        } else if s == pitch {
+            Some(Axis::Pitch)
+        } else {
+            None
+        };
+        match (open, axis) {
+            (Some((a, t0, _)), Some(b)) if a == b => open = Some((a, t0, t)),
+            (cur, next) => {
+                if let Some((a, t0, t1)) = cur {
+                    out.push(Marker {
+                        axis: Some(a),
+                        start_s: t0,
+                        end_s: t.max(t1),
+                        source: format!("{AUTOTUNE_TOPIC} state {}", a.name()),
+                    });
+                }
+                open = next.map(|a| (a, t, t));
+            }
+        }
+    }
+    if let Some((a, t0, t1)) = open {
+        out.push(Marker {
+            axis: Some(a),
+            start_s: t0,
+            end_s: t1,
+            source: format!("{AUTOTUNE_TOPIC} state {}", a.name()),
+        });
+    }
+    out
+}
+
+// ---------------------------------------------------------------------------------------------
+// Writing
+
+/// px4_msgs definitions of the topics the PX4 mapper reads (the fields vrft fills; PX4's own
+/// comments shortened).
+const VEHICLE_ATTITUDE: &str = "\
+uint64 timestamp # time since system start (microseconds)
+uint64 timestamp_sample # the timestamp of the raw data (microseconds)
+float32[4] q # quaternion (w, x, y, z) rotating FRD body to NED earth
+float32[4] delta_q_reset # change of q at the last estimator reset
+uint8 quat_reset_counter # incremented at every reset
+";
+const VEHICLE_ATTITUDE_SETPOINT: &str = "\
+uint64 timestamp # time since system start (microseconds)
+float32 yaw_sp_move_rate # rad/s, commanded by the user
+float32[4] q_d # desired quaternion (w, x, y, z)
+float32[3] thrust_body # normalised thrust in body FRD [-1, 1]
+bool reset_integral # reset roll/pitch/yaw integrals
+bool fw_control_yaw_wheel # fixed-wing steering-wheel yaw control
+";
+const VEHICLE_ANGULAR_VELOCITY: &str = "\
+uint64 timestamp # time since system start (microseconds)
+uint64 timestamp_sample # timestamp of the raw data (microseconds)
+float32[3] xyz # body angular rates, FRD, rad/s
+float32[3] xyz_derivative # body angular acceleration, FRD, rad/s^2
+";
+const VEHICLE_RATES_SETPOINT: &str = "\
+uint64 timestamp # time since system start (microseconds)
+float32 roll # body roll-rate set-point, rad/s
+float32 pitch # body pitch-rate set-point, rad/s
+float32 yaw # body yaw-rate set-point, rad/s
+float32[3] thrust_body # normalised thrust in body FRD [-1, 1]
+bool reset_integral # reset roll/pitch/yaw integrals
+";
+const VEHICLE_TORQUE_SETPOINT: &str = "\
+uint64 timestamp # time since system start (microseconds)
+uint64 timestamp_sample # timestamp of the data the set-point was computed from
+float32[3] xyz # normalised torque set-point, body FRD [-1, 1]
+";
+const EXCITATION: &str = "\
+# The excitation vrft injected on top of the rate controller's output (normalised moment).
+uint64 timestamp # time since system start (microseconds)
+float32 roll # roll moment excitation
+float32 pitch # pitch moment excitation
+";
+
+/// Little-endian CDR (XCDR1) serialiser for the flat messages [`write`] emits.
+struct Cdr(Vec<u8>);
+
+impl Cdr {
+    fn new() -> Cdr {
+        Cdr(vec![0x00, 0x01, 0x00, 0x00])
+    }
+    fn align(&mut self, n: usize) {
+        while (self.0.len() - 4) % n != 0 {
+            self.0.push(0);
+        }
+    }
+    fn u64(&mut self, v: u64) -> &mut Self {
+        self.align(8);
+        self.0.extend_from_slice(&v.to_le_bytes());
+        self
+    }
+    fn f32(&mut self, v: f64) -> &mut Self {
+        self.align(4);
+        self.0.extend_from_slice(&(v as f32).to_le_bytes());
+        self
+    }
+    fn f32s(&mut self, v: &[f64]) -> &mut Self {
+        for &x in v {
+            self.f32(x);
+        }
+        self
+    }
+    fn u8(&mut self, v: u8) -> &mut Self {
+        self.0.push(v);
+        self
+    }
+}
+
+/// Quaternion (w, x, y, z) of roll and pitch with zero yaw (ZYX, PX4's convention).
+fn quat(roll: f64, pitch: f64) -> [f64; 4] {
+    let (sr, cr) = (roll / 2.0).sin_cos();
+    let (sp, cp) = (pitch / 2.0).sin_cos();
+    [cr * cp, sr * cp, cr * sp, -sr * sp]
+}
+
+/// Writes `s` as a ROS 2 MCAP with zstd chunks (see [`write_with`]).
+///
+/// # Errors
+/// As [`write_with`].
+pub fn write<W: Write + Seek>(s: &Signals, out: W) -> Result<(), McapError> {
+    write_with(s, out, Some(Compression::Zstd))
+}
+
+/// Writes `s` as a ROS 2 MCAP: profile `ros2`, CDR messages with embedded px4_msgs schema text
+/// on `/fmu/out/vehicle_attitude`, `vehicle_attitude_setpoint`, `vehicle_angular_velocity`,
+/// `vehicle_rates_setpoint`, `vehicle_torque_setpoint`, plus `/vrft/vrft_excitation`
+/// (`timestamp`, `roll`, `pitch`). One message per topic per sample; `timestamp` is the
+/// sample time in µs and log_time the same instant in ns. Yaw is written as 0.
+///
+/// # Errors
+/// [`McapError::Io`] on a write failure or when a sample time is negative or not finite
+/// (MCAP times are unsigned); any other [`McapError`] the writer raises.
+pub fn write_with<W: Write + Seek>(
+    s: &Signals,
+    out: W,
+    compression: Option<Compression>,
+) -> Result<(), McapError> {
+    let mut w = WriteOptions::new()
+        .compression(compression)
+        .profile("ros2")
+        .library(concat!("vrft/", env!("CARGO_PKG_VERSION")))
+        .create(out)?;
+    let meta = BTreeMap::new();
+    let chan = |w: &mut mcap::Writer<W>, schema: &str, text: &str, topic: &str| {
+        let sid = w.add_schema(schema, "ros2msg", text.as_bytes())?;
+        w.add_channel(sid, topic, "cdr", &meta)
+    };
+    let c_att = chan(
+        &mut w,
+        "px4_msgs/msg/VehicleAttitude",
+        VEHICLE_ATTITUDE,
+        "/fmu/out/vehicle_attitude",
+    )?;
+    let c_sp = chan(
+        &mut w,
+        "px4_msgs/msg/VehicleAttitudeSetpoint",
+        VEHICLE_ATTITUDE_SETPOINT,
+        "/fmu/out/vehicle_attitude_setpoint",
+    )?;
+    let c_rate = chan(
+        &mut w,
+        "px4_msgs/msg/VehicleAngularVelocity",
+        VEHICLE_ANGULAR_VELOCITY,
+        "/fmu/out/vehicle_angular_velocity",
+    )?;
+    let c_rsp = chan(
+        &mut w,
+        "px4_msgs/msg/VehicleRatesSetpoint",
+        VEHICLE_RATES_SETPOINT,
+        "/fmu/out/vehicle_rates_setpoint",
+    )?;
+    let c_tq = chan(
+        &mut w,
+        "px4_msgs/msg/VehicleTorqueSetpoint",
+        VEHICLE_TORQUE_SETPOINT,
+        "/fmu/out/vehicle_torque_setpoint",
+    )?;
+    let c_exc = chan(
+        &mut w,
+        "vrft_msgs/msg/Excitation",
+        EXCITATION,
+        "/vrft/vrft_excitation",
+    )?;
+    let mut seq = 0u32;
+    for (k, &t) in s.time_s.iter().enumerate() {
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(McapError::Io(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("sample {k} has time {t} s; MCAP needs non-negative times"),
+            )));
+        }
+        let us = (t * 1e6).round() as u64;
+        let g = |c: Channel| s.data[c.index()].get(k).copied().unwrap_or(0.0);
+        let q = quat(g(Channel::Roll), g(Channel::Pitch));
+        let qd = quat(g(Channel::RollSp), g(Channel::PitchSp));
+        let mut msgs: Vec<(u16, Cdr)> = Vec::with_capacity(6);
+        let mut m = Cdr::new();
+        m.u64(us).u64(us).f32s(&q).f32s(&[1.0, 0.0, 0.0, 0.0]).u8(0);
+        msgs.push((c_att, m));
+        let mut m = Cdr::new();
+        m.u64(us)
+            .f32(0.0)
+            .f32s(&qd)
+            .f32s(&[0.0, 0.0, -0.5])
+            .u8(0)
+            .u8(0);
+        msgs.push((c_sp, m));
+        let mut m = Cdr::new();
+        m.u64(us)
+            .u64(us)
+            .f32s(&[g(Channel::RollRate), g(Channel::PitchRate), 0.0])
+            .f32s(&[0.0; 3]);
+        msgs.push((c_rate, m));
+        let mut m = Cdr::new();
+        m.u64(us)
+            .f32(g(Channel::RollRateSp))
+            .f32(g(Channel::PitchRateSp))
+            .f32(0.0)
+            .f32s(&[0.0, 0.0, -0.5])
+            .u8(0);
+        msgs.push((c_rsp, m));
+        let mut m = Cdr::new();
+        m.u64(us)
+            .u64(us)
+            .f32s(&[g(Channel::RollCmd), g(Channel::PitchCmd), 0.0]);
+        msgs.push((c_tq, m));
+        let mut m = Cdr::new();
+        m.u64(us).f32(g(Channel::RollExc)).f32(g(Channel::PitchExc));
+        msgs.push((c_exc, m));
+        for (channel_id, m) in msgs {
+            seq = seq.wrapping_add(1);
+            w.write_to_known_channel(
+                &MessageHeader {
+                    channel_id,
+                    sequence: seq,
+                    log_time: us.saturating_mul(1000),
+                    publish_time: us.saturating_mul(1000),
+                },
+                &m.0,
+            )?;
+        }
+    }
+    w.finish()?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_is_flattened_by_name() {
+        let f =
+            json_fields(br#"{"timestamp": 5, "q": [1, 0.5], "a": {"b": true, "s": "x"}}"#).unwrap();
+        let m: HashMap<_, _> = f.into_iter().collect();
+        assert_eq!(m.get("timestamp"), Some(&5.0));
+        assert_eq!(m.get("q[1]"), Some(&0.5));
+        assert_eq!(m.get("a.b"), Some(&1.0));
+        assert!(!m.contains_key("a.s"));
+    }
+
+    #[test]
+    fn autotune_states_give_axis_spans() {
+        let st = [
+            (0.0, 1.0),
+            (1.0, 2.0),
+            (2.0, 2.0),
+            (3.0, 3.0),
+            (4.0, 4.0),
+            (5.0, 4.0),
+            (6.0, 11.0),
+        ];
+        let m = autotune_markers(&st, (2.0, 4.0));
+        assert_eq!(m.len(), 2);
+        assert_eq!(
+            (m[0].axis, m[0].start_s, m[0].end_s),
+            (Some(Axis::Roll), 1.0, 3.0)
+        );
+        assert_eq!(
+            (m[1].axis, m[1].start_s, m[1].end_s),
+            (Some(Axis::Pitch), 4.0, 6.0)
+        );
+    }
+
+    #[test]
+    fn cdr_writer_aligns_after_the_header() {
+        let mut m = Cdr::new();
+        m.u8(1).u64(2);
+        // header 4, u8 at body 0, pad to body 8, u64
+        assert_eq!(m.0.len(), 4 + 8 + 8);
+        assert_eq!(m.0[12], 2);
+    }
 }

@@ -10,6 +10,7 @@ pub mod dataflash;
 pub mod mavlink_map;
 pub mod mcap;
 pub mod px4;
+pub mod ros2msg;
 pub mod tlog;
 pub mod ulog;
 

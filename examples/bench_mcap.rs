@@ -1,0 +1,92 @@
+//! Benchmark of the MCAP reader (issue 4, item 8): writes a large PX4-over-ROS 2 MCAP with
+//! `vrft::log::mcap::write_with` (uncompressed and zstd), then times `read` + `to_grid`, the
+//! extraction of the canonical signals, and reports MB/s and the peak resident memory.
+//!
+//! Run: `cargo run --release --example bench_mcap [-- SECONDS [DIR]]` (default 2400 s of flight
+//! at 250 Hz, about 340 MB uncompressed; files go to DIR, default the system temp dir, and are
+//! removed afterwards).
+
+use std::path::Path;
+use std::time::Instant;
+
+use vrft::log::mcap::{read, write_with};
+use vrft::log::ReadOptions;
+use vrft::signals::resample::to_grid;
+use vrft::signals::{Channel, Signals};
+
+fn signals(seconds: f64) -> Signals {
+    let ts = 0.004;
+    let n = (seconds / ts) as usize;
+    let mut s = Signals::zeros(n, ts, 10.0);
+    for (i, c) in Channel::ALL.into_iter().enumerate() {
+        let f = 0.3 + 0.17 * i as f64;
+        let v = s.get_mut(c);
+        for (k, x) in v.iter_mut().enumerate() {
+            let t = k as f64 * ts;
+            *x = 0.2 * (std::f64::consts::TAU * f * t).sin()
+                + 0.01 * ((k * 7919 + i) % 101) as f64 / 101.0;
+        }
+    }
+    s
+}
+
+fn peak_rss_mb() -> f64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|v| v.parse::<f64>().ok())
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let seconds: f64 = args.next().map_or(Ok(2400.0), |a| a.parse())?;
+    let dir = args
+        .next()
+        .map_or_else(std::env::temp_dir, std::path::PathBuf::from);
+    let s = signals(seconds);
+    println!(
+        "{} samples ({seconds} s at 250 Hz), 6 messages each",
+        s.len()
+    );
+    for (label, comp) in [
+        ("uncompressed", None),
+        ("zstd", Some(mcap::Compression::Zstd)),
+    ] {
+        let path = dir.join(format!("vrft_bench_{label}.mcap"));
+        let t = Instant::now();
+        write_with(
+            &s,
+            std::io::BufWriter::new(std::fs::File::create(&path)?),
+            comp,
+        )?;
+        let size = std::fs::metadata(&path)?.len() as f64 / 1e6;
+        println!(
+            "{label}: wrote {size:.1} MB in {:.2} s",
+            t.elapsed().as_secs_f64()
+        );
+        let mut best = f64::INFINITY;
+        for _ in 0..3 {
+            let t = Instant::now();
+            let d = read(Path::new(&path), &ReadOptions::default())?;
+            let g = to_grid(&d.raw, None)?;
+            let dt = t.elapsed().as_secs_f64();
+            best = best.min(dt);
+            assert_eq!(g.signals.len(), s.len());
+        }
+        println!(
+            "{label}: read + to_grid best of 3: {best:.3} s = {:.0} MB/s (Python mcap reader: {} MB/s)",
+            size / best,
+            if comp.is_some() { 20 } else { 120 }
+        );
+        std::fs::remove_file(&path)?;
+    }
+    println!(
+        "peak resident memory: {:.0} MB (signals kept: {:.0} MB as f64 series)",
+        peak_rss_mb(),
+        s.len() as f64 * 12.0 * 16.0 / 1e6
+    );
+    Ok(())
+}
