@@ -80,6 +80,27 @@ struct ChannelState {
     first_error: Option<String>,
     /// MAVLink frames decoded from this channel.
     frames: u64,
+    /// CDR payloads of this channel cap alignment at 4 although their header says XCDR1.
+    align4: bool,
+}
+
+/// Decodes one ROS payload into the channel's buffers (names too when `names`).
+fn decode_into(
+    schema: &Schema,
+    payload: &[u8],
+    wire: Wire,
+    cap: Option<usize>,
+    values: &mut Vec<f64>,
+    names: Option<&mut Vec<String>>,
+) -> Result<usize, super::ros2msg::DecodeError> {
+    values.clear();
+    match names {
+        Some(n) => {
+            n.clear();
+            schema.decode_with(payload, wire, cap, values, Some(n))
+        }
+        None => schema.decode_with(payload, wire, cap, values, None),
+    }
 }
 
 #[derive(Default)]
@@ -308,6 +329,7 @@ impl Reader {
             errors: 0,
             first_error: None,
             frames: 0,
+            align4: false,
         });
         let _ = fixed;
         if let Some(slot) = self.by_id.get_mut(usize::from(id)) {
@@ -366,16 +388,39 @@ impl Reader {
                     used_timestamp = true;
                 }
                 if ch.wanted || first {
-                    ch.values.clear();
                     let need_names = !ch.names_known || !schema.fixed_names();
-                    let r = if need_names {
-                        ch.names.clear();
-                        schema.decode(payload, *wire, &mut ch.values, Some(&mut ch.names))
-                    } else {
-                        schema.decode(payload, *wire, &mut ch.values, None)
-                    };
+                    let cap = ch.align4.then_some(4);
+                    let mut r = decode_into(
+                        schema,
+                        payload,
+                        *wire,
+                        cap,
+                        &mut ch.values,
+                        need_names.then_some(&mut ch.names),
+                    );
+                    if r.is_err() && !ch.align4 && *wire == Wire::Cdr {
+                        // Some writers align 8-byte values to 4 under an XCDR1 header; accept
+                        // that reading only when it consumes the payload exactly.
+                        if let Ok(used) = decode_into(
+                            schema,
+                            payload,
+                            *wire,
+                            Some(4),
+                            &mut ch.values,
+                            need_names.then_some(&mut ch.names),
+                        ) {
+                            if payload.len().saturating_sub(used) < 4 {
+                                ch.align4 = true;
+                                self.warnings.push(format!(
+                                    "channel `{}`: payloads align 8-byte values to 4 bytes (XCDR2 style) under an XCDR1 header; decoded that way",
+                                    ch.topic
+                                ));
+                                r = Ok(used);
+                            }
+                        }
+                    }
                     match r {
-                        Ok(()) => {
+                        Ok(_) => {
                             if need_names {
                                 ch.index = ch
                                     .names

@@ -371,6 +371,12 @@ fn parse_section(
         if line.is_empty() {
             continue;
         }
+        if line == "---" {
+            return Err(err(
+                lineno,
+                "`---` splits a service or action definition into its parts; that text describes no single message (rosbag2 stores it for service-event topics)".into(),
+            ));
+        }
         let (tok, rest) = match line.split_once(|c: char| c.is_whitespace()) {
             Some((t, r)) => (t, r.trim_start()),
             None => {
@@ -669,8 +675,26 @@ impl Schema {
         values: &mut Vec<f64>,
         names: Option<&mut Vec<String>>,
     ) -> Result<(), DecodeError> {
-        let (body, little, max_align) = match wire {
-            Wire::Ros1 => (data, true, 1),
+        self.decode_with(data, wire, None, values, names)
+            .map(|_| ())
+    }
+
+    /// [`Schema::decode`] with the CDR alignment cap forced to `max_align` (4 reads payloads
+    /// that some writers align as XCDR2 under an XCDR1 header). Returns the bytes consumed,
+    /// header included.
+    ///
+    /// # Errors
+    /// As [`Schema::decode`].
+    pub fn decode_with(
+        &self,
+        data: &[u8],
+        wire: Wire,
+        max_align: Option<usize>,
+        values: &mut Vec<f64>,
+        names: Option<&mut Vec<String>>,
+    ) -> Result<usize, DecodeError> {
+        let (body, little, cap, header) = match wire {
+            Wire::Ros1 => (data, true, 1, 0),
             Wire::Cdr => {
                 let head = data.get(..4).ok_or_else(|| DecodeError::Short {
                     field: "<encapsulation header>".into(),
@@ -679,27 +703,28 @@ impl Schema {
                     len: data.len(),
                 })?;
                 let kind = u16::from_be_bytes([head[0], head[1]]);
-                let (little, max_align) = match kind {
+                let (little, cap) = match kind {
                     0x0000 => (false, 8),
                     0x0001 => (true, 8),
                     0x0006 => (false, 4),
                     0x0007 => (true, 4),
                     k => return Err(DecodeError::Encapsulation(k)),
                 };
-                (&data[4..], little, max_align)
+                (&data[4..], little, max_align.unwrap_or(cap), 4)
             }
         };
         let mut d = Cursor {
             data: body,
             pos: 0,
             little,
-            max_align,
+            max_align: cap,
             ros2_empty: wire == Wire::Cdr,
             values,
             names,
             path: String::new(),
         };
-        d.message(self, 0, true)
+        d.message(self, 0, true)?;
+        Ok(header + d.pos)
     }
 }
 
