@@ -40,6 +40,21 @@ fn peak_rss_mb() -> f64 {
         .map_or(f64::NAN, |kb| kb / 1024.0)
 }
 
+/// CPU time (user + system) of this process so far, seconds (the machine is shared, so wall
+/// time overstates the cost).
+fn cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the `(comm)`: state is field 3; utime, stime are fields 14, 15.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let seconds: f64 = args.next().map_or(Ok(2400.0), |a| a.parse())?;
@@ -68,17 +83,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             t.elapsed().as_secs_f64()
         );
         let mut best = f64::INFINITY;
+        let mut best_cpu = f64::INFINITY;
         for _ in 0..3 {
             let t = Instant::now();
+            let c = cpu_s();
             let d = read(Path::new(&path), &ReadOptions::default())?;
             let g = to_grid(&d.raw, None)?;
-            let dt = t.elapsed().as_secs_f64();
-            best = best.min(dt);
+            best = best.min(t.elapsed().as_secs_f64());
+            best_cpu = best_cpu.min(cpu_s() - c);
             assert_eq!(g.signals.len(), s.len());
         }
         println!(
-            "{label}: read + to_grid best of 3: {best:.3} s = {:.0} MB/s (Python mcap reader: {} MB/s)",
+            "{label}: read + to_grid best of 3: wall {best:.3} s = {:.0} MB/s, CPU {best_cpu:.2} s = {:.0} MB/s (Python mcap reader: {} MB/s)",
             size / best,
+            size / best_cpu,
             if comp.is_some() { 20 } else { 120 }
         );
         std::fs::remove_file(&path)?;

@@ -334,26 +334,28 @@ fn write_gives_zstd_chunks_and_px4_names() {
     );
 }
 
-/// Truncation keeps the messages before the cut and says where the file ended.
+/// Truncation keeps the messages before the cut and says where the file ended, for
+/// uncompressed and zstd chunks (the cut chunk's complete records are read too).
 #[test]
 fn truncated_file_keeps_messages_before_the_cut() {
     let s = demo_signals(2000);
-    let mut buf = Cursor::new(Vec::new());
-    // Uncompressed, so a cut in the middle still leaves whole messages before it.
-    write_with(&s, &mut buf, None).unwrap();
-    let bytes = buf.into_inner();
-    let cut = &bytes[..bytes.len() / 2];
-    let d = read_bytes(Path::new("cut.mcap"), cut, &ReadOptions::default()).unwrap();
-    let n = d.streams.iter().map(|s| s.count).sum::<u64>();
-    assert!(n > 1000 && n < 6 * 2000, "{n}");
-    assert!(
-        d.warnings
-            .iter()
-            .any(|w| w.contains(&format!("ends inside")) && w.contains(&cut.len().to_string())),
-        "{:?}",
-        d.warnings
-    );
-    assert!(to_grid(&d.raw, None).is_ok());
+    for comp in [None, Some(mcap::Compression::Zstd)] {
+        let mut buf = Cursor::new(Vec::new());
+        write_with(&s, &mut buf, comp).unwrap();
+        let bytes = buf.into_inner();
+        let cut = &bytes[..bytes.len() / 2];
+        let d = read_bytes(Path::new("cut.mcap"), cut, &ReadOptions::default()).unwrap();
+        let n = d.streams.iter().map(|s| s.count).sum::<u64>();
+        assert!(n > 1000 && n < 6 * 2000, "{comp:?}: {n}");
+        assert!(
+            d.warnings
+                .iter()
+                .any(|w| w.contains("ends inside") && w.contains(&cut.len().to_string())),
+            "{:?}",
+            d.warnings
+        );
+        assert!(to_grid(&d.raw, None).is_ok());
+    }
 }
 
 fn sweep(name: &str, bytes: &[u8]) {
@@ -429,4 +431,123 @@ fn not_mcap_is_an_error_with_offset_zero() {
         read_bytes(Path::new("x.mcap"), b"hello world", &ReadOptions::default()),
         Err(LogError::Corrupt { offset: 0, .. })
     ));
+}
+
+#[test]
+fn embedded_timestamp_payloads_with_4_byte_alignment_decode() {
+    let Some(p) = real("pj-official-plugins/test_embedded_timestamp.mcap") else {
+        return;
+    };
+    let d = read(&p, &ReadOptions::default()).unwrap();
+    let s = stream(&d, "/stamped/value");
+    assert_eq!(s.count, 50);
+    assert_eq!(s.fields, ["header.sec", "header.nanosec", "value"]);
+    assert!(
+        d.warnings.iter().any(|w| w.contains("XCDR2")),
+        "{:?}",
+        d.warnings
+    );
+}
+
+/// Builds an MCAP in memory with the given channels: (topic, message encoding, payloads).
+fn build(channels: &[(&str, &str, Vec<(u64, Vec<u8>)>)]) -> Vec<u8> {
+    let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
+    for (topic, enc, msgs) in channels {
+        let ch = w
+            .add_channel(0, topic, enc, &std::collections::BTreeMap::new())
+            .unwrap();
+        for (i, (t_ns, data)) in msgs.iter().enumerate() {
+            let header = mcap::records::MessageHeader {
+                channel_id: ch,
+                sequence: i as u32,
+                log_time: *t_ns,
+                publish_time: *t_ns,
+            };
+            w.write_to_known_channel(&header, data).unwrap();
+        }
+    }
+    w.finish().unwrap();
+    w.into_inner().into_inner()
+}
+
+#[test]
+fn json_px4_topics_are_mapped_by_field_name() {
+    let torque: Vec<(u64, Vec<u8>)> = (0..10)
+        .map(|k| {
+            let t_us = 5_000_000 + k * 4000;
+            let text = format!(
+                r#"{{"timestamp": {t_us}, "xyz": [{}, {}, 0.0], "note": "x"}}"#,
+                0.01 * k as f64,
+                -0.02 * k as f64
+            );
+            // log_time deliberately far from the timestamp: the timestamp field wins.
+            (k * 1_000_000, text.into_bytes())
+        })
+        .collect();
+    let bytes = build(&[("/fmu/out/vehicle_torque_setpoint", "json", torque)]);
+    let d = read_bytes(Path::new("json.mcap"), &bytes, &ReadOptions::default()).unwrap();
+    let s = stream(&d, "/fmu/out/vehicle_torque_setpoint");
+    assert_eq!(s.count, 10);
+    // Keys in serde_json order; the string `note` gives no number.
+    assert_eq!(s.fields, ["timestamp", "xyz[0]", "xyz[1]", "xyz[2]"]);
+    let cmd = d.raw.get(Channel::RollCmd).unwrap();
+    assert_eq!(cmd.len(), 10);
+    assert!((cmd.t[3] - 5.012).abs() < 1e-12);
+    assert!((cmd.y[3] - 0.03).abs() < 1e-12);
+    let pitch = d.raw.get(Channel::PitchCmd).unwrap();
+    assert!((pitch.y[9] + 0.18).abs() < 1e-12);
+}
+
+/// CRC-16/MCRF4XX as MAVLink defines it, written here independently of the mavlink crate.
+fn x25(bytes: &[u8]) -> u16 {
+    let mut crc = 0xFFFFu16;
+    for &b in bytes {
+        let mut tmp = b ^ (crc & 0xFF) as u8;
+        tmp ^= tmp << 4;
+        crc = (crc >> 8) ^ (u16::from(tmp) << 8) ^ (u16::from(tmp) << 3) ^ (u16::from(tmp) >> 4);
+    }
+    crc
+}
+
+#[test]
+fn mavlink_channels_are_decoded_and_counted() {
+    let heartbeat = |seq: u8| {
+        let mut f = vec![
+            0xFE, // STX: MAVLink 1
+            0x09, // payload length 9
+            seq,  // sequence
+            0x01, // system id 1
+            0x01, // component id 1
+            0x00, // message id 0: HEARTBEAT
+            0x00, 0x00, 0x00, 0x00, // custom_mode u32 = 0
+            0x02, // type: MAV_TYPE_QUADROTOR
+            0x03, // autopilot: MAV_AUTOPILOT_ARDUPILOTMEGA
+            0x51, // base_mode
+            0x04, // system_status: MAV_STATE_ACTIVE
+            0x03, // mavlink_version 3
+        ];
+        let mut crc_in = f[1..].to_vec();
+        crc_in.push(50); // CRC_EXTRA of HEARTBEAT
+        f.extend_from_slice(&x25(&crc_in).to_le_bytes()); // checksum, little-endian
+        f
+    };
+    let mut bad = heartbeat(9);
+    let last = bad.len() - 1;
+    bad[last] ^= 0xFF; // broken checksum: not a frame
+    let msgs = vec![
+        (1_000, heartbeat(0)),
+        (2_000, heartbeat(1)),
+        (3_000, [heartbeat(2), heartbeat(3)].concat()),
+        (4_000, bad),
+    ];
+    let bytes = build(&[("/mavlink/from", "mavlink", msgs)]);
+    let d = read_bytes(Path::new("mav.mcap"), &bytes, &ReadOptions::default()).unwrap();
+    assert_eq!(stream(&d, "/mavlink/from").count, 4);
+    assert!(
+        d.warnings
+            .iter()
+            .any(|w| w.contains("`/mavlink/from`: 4 MAVLink frames decoded")),
+        "{:?}",
+        d.warnings
+    );
 }

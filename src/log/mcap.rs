@@ -30,7 +30,7 @@ use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, McapError, WriteOptions};
 
 use super::px4::{base_topic, Px4Mapper};
-use super::ros2msg::{Primitive, Schema, Wire};
+use super::ros2msg::{FlatPlan, Primitive, Schema, Wire};
 use super::{Autopilot, LogData, LogError, Marker, ReadOptions, StreamInfo};
 use crate::signals::{Axis, Channel, Series, Signals};
 
@@ -52,6 +52,8 @@ enum Decoder {
         schema: Arc<Schema>,
         wire: Wire,
         ts: Option<(usize, Primitive)>,
+        /// Fast path for flat fixed-layout messages.
+        plan: Option<FlatPlan>,
     },
     /// JSON objects.
     Json,
@@ -61,9 +63,25 @@ enum Decoder {
     Skip,
 }
 
+/// What a wanted channel feeds.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Role {
+    /// The PX4 mapper.
+    Px4,
+    /// The excitation channels (and the mapper).
+    Excitation,
+    /// The autotune markers (and the mapper).
+    Autotune,
+}
+
 /// What the reader keeps per channel id.
 struct ChannelState {
     topic: String,
+    /// The topic without prefix and version suffix ([`base_topic`]).
+    base: String,
+    role: Role,
+    /// The clock this channel's time comes from has been noted.
+    clock_noted: bool,
     /// Index into `Reader::streams`.
     stream: usize,
     decoder: Decoder,
@@ -75,6 +93,8 @@ struct ChannelState {
     names: Vec<String>,
     /// name → index into `values`.
     index: HashMap<String, usize>,
+    /// The names looked up, by call position within a message, with their index.
+    memo: std::cell::RefCell<Vec<(String, Option<usize>)>>,
     names_known: bool,
     errors: u64,
     first_error: Option<String>,
@@ -121,6 +141,10 @@ struct Reader {
     autotune: Vec<(f64, f64)>,
     autotune_states: (f64, f64),
     unknown_channel: BTreeMap<u16, u64>,
+    /// Decompressed records of the current chunk (reused).
+    chunk_buf: Vec<u8>,
+    /// Chunks that could not be read (their messages are lost).
+    chunk_errors: Vec<String>,
     short_messages: u64,
     messages: u64,
     warnings: Vec<String>,
@@ -273,6 +297,7 @@ impl Reader {
                     match self.ros_schema(schema_id) {
                         Ok(schema) => Decoder::Ros {
                             ts: schema.fixed_offset("timestamp", wire),
+                            plan: schema.flat_plan(wire),
                             schema,
                             wire,
                         },
@@ -316,22 +341,29 @@ impl Reader {
                 self.autotune_states = (roll.unwrap_or(2.0), pitch.unwrap_or(4.0));
             }
         }
-        let fixed = matches!(&decoder, Decoder::Ros { schema, .. } if schema.fixed_names());
+        let role = match base {
+            EXCITATION_TOPIC => Role::Excitation,
+            AUTOTUNE_TOPIC => Role::Autotune,
+            _ => Role::Px4,
+        };
         self.channels.push(ChannelState {
             topic: topic.to_string(),
+            base: base.to_string(),
+            role,
+            clock_noted: false,
             stream,
             decoder,
             wanted,
             values: Vec::new(),
             names: Vec::new(),
             index: HashMap::new(),
+            memo: std::cell::RefCell::new(Vec::new()),
             names_known: false,
             errors: 0,
             first_error: None,
             frames: 0,
             align4: false,
         });
-        let _ = fixed;
         if let Some(slot) = self.by_id.get_mut(usize::from(id)) {
             *slot = (self.channels.len() - 1) as u32;
         }
@@ -354,6 +386,124 @@ impl Reader {
             },
             _ => {}
         }
+    }
+
+    /// Decompresses one chunk record (whole, into a reused buffer) and reads its records.
+    fn chunk(&mut self, body: &[u8], approx_offset: u64) {
+        match mcap::parse_record(op::CHUNK, body) {
+            Ok(Record::Chunk { header, data }) => self.chunk_data(&header, &data, approx_offset),
+            Ok(_) => {}
+            Err(e) => self
+                .chunk_errors
+                .push(format!("near byte {approx_offset}: {e}")),
+        }
+    }
+
+    /// Reads what is left of a chunk record that the end of the file cuts: its header, then
+    /// every complete record in the bytes that are there.
+    fn salvage_chunk(&mut self, partial: &[u8], offset: u64) {
+        let u64_at = |i: usize| -> Option<u64> {
+            Some(u64::from_le_bytes(partial.get(i..i + 8)?.try_into().ok()?))
+        };
+        let parsed = (|| {
+            let message_start_time = u64_at(0)?;
+            let message_end_time = u64_at(8)?;
+            let uncompressed_size = u64_at(16)?;
+            let uncompressed_crc = u32::from_le_bytes(partial.get(24..28)?.try_into().ok()?);
+            let clen = u32::from_le_bytes(partial.get(28..32)?.try_into().ok()?) as usize;
+            let cend = 32usize.checked_add(clen)?;
+            let compression = std::str::from_utf8(partial.get(32..cend)?)
+                .ok()?
+                .to_string();
+            let compressed_size = u64_at(cend)?;
+            let rest = partial.get(cend + 8..)?;
+            let keep = usize::try_from(compressed_size).map_or(rest.len(), |c| c.min(rest.len()));
+            Some((
+                mcap::records::ChunkHeader {
+                    message_start_time,
+                    message_end_time,
+                    uncompressed_size,
+                    uncompressed_crc,
+                    compression,
+                    compressed_size,
+                },
+                rest.get(..keep)?,
+            ))
+        })();
+        if let Some((header, data)) = parsed {
+            let before = self.chunk_errors.len();
+            self.chunk_data(&header, data, offset);
+            // The cut itself is reported by the caller.
+            self.chunk_errors.truncate(before);
+        }
+    }
+
+    fn chunk_data(&mut self, header: &mcap::records::ChunkHeader, data: &[u8], approx_offset: u64) {
+        let mut buf = std::mem::take(&mut self.chunk_buf);
+        buf.clear();
+        // The records to read, and what went wrong with the chunk (its complete records before
+        // the fault are still read).
+        let (records, fault): (&[u8], Option<String>) = match header.compression.as_str() {
+            "" => (&data[..], None),
+            "zstd" | "lz4" => {
+                use std::io::Read;
+                // Grows with the bytes that really come out, up to the size the header claims
+                // (never allocated from the claim itself).
+                let limit = header.uncompressed_size;
+                let r = if header.compression == "zstd" {
+                    zstd::stream::read::Decoder::with_buffer(&data[..])
+                        .and_then(|d| d.single_frame().take(limit).read_to_end(&mut buf))
+                } else {
+                    lz4::Decoder::new(&data[..]).and_then(|d| d.take(limit).read_to_end(&mut buf))
+                };
+                let fault = match r {
+                    Ok(_) if buf.len() as u64 == limit => None,
+                    Ok(n) => Some(format!(
+                        "{} chunk decompresses to {n} bytes, not the {limit} its header gives",
+                        header.compression
+                    )),
+                    Err(e) => Some(format!(
+                        "{} chunk cannot be decompressed past byte {} of its records: {e}",
+                        header.compression,
+                        buf.len()
+                    )),
+                };
+                (&buf[..], fault)
+            }
+            other => (
+                &[][..],
+                Some(format!(
+                    "chunk compression `{other}` is not supported (zstd, lz4 and none are)"
+                )),
+            ),
+        };
+        let mut pos = 0usize;
+        let mut fault = fault;
+        while pos < records.len() {
+            let Some(head) = records.get(pos..pos.saturating_add(9)) else {
+                fault.get_or_insert_with(|| "a record header is cut at the chunk's end".into());
+                break;
+            };
+            let opcode = head[0];
+            let mut l = [0u8; 8];
+            l.copy_from_slice(&head[1..9]);
+            let len = u64::from_le_bytes(l);
+            let start = pos + 9;
+            let end = usize::try_from(len).ok().and_then(|n| start.checked_add(n));
+            let Some(rec) = end.and_then(|e| records.get(start..e)) else {
+                fault.get_or_insert_with(|| {
+                    format!("a record claims {len} bytes, more than the chunk holds")
+                });
+                break;
+            };
+            self.record(opcode, rec);
+            pos = start + rec.len();
+        }
+        if let Some(f) = fault {
+            self.chunk_errors
+                .push(format!("chunk near byte {approx_offset}: {f}"));
+        }
+        self.chunk_buf = buf;
     }
 
     fn message(&mut self, body: &[u8]) {
@@ -382,7 +532,12 @@ impl Reader {
         let mut used_timestamp = false;
         let first = !ch.names_known;
         match &ch.decoder {
-            Decoder::Ros { schema, wire, ts } => {
+            Decoder::Ros {
+                schema,
+                wire,
+                ts,
+                plan,
+            } => {
                 if let Some(t) = ts.and_then(|(off, p)| read_timestamp(payload, *wire, off, p)) {
                     t_s = t;
                     used_timestamp = true;
@@ -390,14 +545,24 @@ impl Reader {
                 if ch.wanted || first {
                     let need_names = !ch.names_known || !schema.fixed_names();
                     let cap = ch.align4.then_some(4);
-                    let mut r = decode_into(
-                        schema,
-                        payload,
-                        *wire,
-                        cap,
-                        &mut ch.values,
-                        need_names.then_some(&mut ch.names),
-                    );
+                    let fast = match plan {
+                        Some(plan) if !need_names && !ch.align4 => {
+                            ch.values.clear();
+                            plan.decode(payload, &mut ch.values).map(|()| payload.len())
+                        }
+                        _ => None,
+                    };
+                    let mut r = match fast {
+                        Some(n) => Ok(n),
+                        None => decode_into(
+                            schema,
+                            payload,
+                            *wire,
+                            cap,
+                            &mut ch.values,
+                            need_names.then_some(&mut ch.names),
+                        ),
+                    };
                     if r.is_err() && !ch.align4 && *wire == Wire::Cdr {
                         // Some writers align 8-byte values to 4 under an XCDR1 header; accept
                         // that reading only when it consumes the payload exactly.
@@ -428,6 +593,7 @@ impl Reader {
                                     .enumerate()
                                     .map(|(i, n)| (n.clone(), i))
                                     .collect();
+                                ch.memo.get_mut().clear();
                                 if !ch.names_known {
                                     if let Some(s) = self.streams.get_mut(ch.stream) {
                                         if s.fields.is_empty() {
@@ -448,13 +614,35 @@ impl Reader {
                             if ch.wanted {
                                 let values = &ch.values;
                                 let index = &ch.index;
-                                let field =
-                                    |n: &str| index.get(n).and_then(|&i| values.get(i)).copied();
+                                let memo = &ch.memo;
+                                let cursor = std::cell::Cell::new(0usize);
+                                // The mapper asks the same names in the same order for every
+                                // message of a topic: remember them by position, so a look-up
+                                // is a short string compare instead of a hash.
+                                let field = |n: &str| {
+                                    let k = cursor.get();
+                                    cursor.set(k + 1);
+                                    let mut memo = memo.borrow_mut();
+                                    let i = match memo.get(k) {
+                                        Some((name, i)) if name == n => *i,
+                                        _ => {
+                                            let i = index.get(n).copied();
+                                            match memo.get_mut(k) {
+                                                Some(slot) => *slot = (n.to_string(), i),
+                                                None if k < 64 => memo.push((n.to_string(), i)),
+                                                None => {}
+                                            }
+                                            i
+                                        }
+                                    };
+                                    i.and_then(|i| values.get(i)).copied()
+                                };
                                 dispatch(
                                     &mut self.mapper,
                                     &mut self.excitation,
                                     &mut self.autotune,
-                                    &ch.topic,
+                                    ch.role,
+                                    &ch.base,
                                     t_s,
                                     &field,
                                 );
@@ -493,7 +681,8 @@ impl Reader {
                                     &mut self.mapper,
                                     &mut self.excitation,
                                     &mut self.autotune,
-                                    &ch.topic,
+                                    ch.role,
+                                    &ch.base,
                                     t_s,
                                     &field,
                                 );
@@ -531,7 +720,8 @@ impl Reader {
             }
             Decoder::Skip => {}
         }
-        if ch.wanted {
+        if ch.wanted && !ch.clock_noted {
+            ch.clock_noted = true;
             let list = if used_timestamp {
                 &mut self.clock_timestamp
             } else {
@@ -558,25 +748,27 @@ fn dispatch(
     mapper: &mut Px4Mapper,
     excitation: &mut [Series; 2],
     autotune: &mut Vec<(f64, f64)>,
-    topic: &str,
+    role: Role,
+    base: &str,
     t_s: f64,
     field: &dyn Fn(&str) -> Option<f64>,
 ) {
-    match base_topic(topic) {
-        EXCITATION_TOPIC => {
+    match role {
+        Role::Excitation => {
             if let (Some(r), Some(p)) = (field("roll"), field("pitch")) {
                 excitation[0].push(t_s, r);
                 excitation[1].push(t_s, p);
             }
         }
-        AUTOTUNE_TOPIC => {
+        Role::Autotune => {
             if let Some(s) = field("state") {
                 autotune.push((t_s, s));
             }
         }
-        _ => {}
+        Role::Px4 => {}
     }
-    mapper.push(topic, t_s, field);
+    // The base name: the mapper strips prefixes again, cheaply on a short name.
+    mapper.push(base, t_s, field);
 }
 
 /// Reads a root `timestamp` (µs) at a known offset without decoding the rest.
@@ -724,7 +916,9 @@ pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogDat
     }
 
     let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default().with_record_length_limit(data.len()),
+        LinearReaderOptions::default()
+            .with_record_length_limit(data.len())
+            .with_emit_chunks(true),
     );
     let mut fed = 0usize;
     let mut failure: Option<McapError> = None;
@@ -737,6 +931,10 @@ pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogDat
                 reader.notify_read(n);
                 fed += n;
             }
+            Ok(LinearReadEvent::Record {
+                opcode: op::CHUNK,
+                data: body,
+            }) => rd.chunk(body, fed.saturating_sub(body.len()) as u64),
             Ok(LinearReadEvent::Record { opcode, data: body }) => rd.record(opcode, body),
             Err(e) => {
                 failure = Some(e);
@@ -747,6 +945,14 @@ pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogDat
 
     if let Some(e) = failure {
         let at = locate(data, fed);
+        if at.cut && at.opcode == Some(op::CHUNK) {
+            let from = usize::try_from(at.start)
+                .unwrap_or(usize::MAX)
+                .saturating_add(9);
+            if let Some(partial) = data.get(from..) {
+                rd.salvage_chunk(partial, at.start);
+            }
+        }
         let what = at.opcode.map_or("record", opcode_name);
         let claim = at
             .claimed
@@ -788,6 +994,12 @@ pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogDat
 
 impl Reader {
     fn finish(mut self) -> LogData {
+        if let Some(first) = self.chunk_errors.first() {
+            self.warnings.push(format!(
+                "{} chunks could not be read to their end and the messages after the fault are missing (first: {first})",
+                self.chunk_errors.len()
+            ));
+        }
         for (id, n) in &self.unknown_channel {
             self.warnings.push(format!(
                 "{n} messages name channel id {id}, which no channel record defines: they are not counted"

@@ -662,6 +662,45 @@ impl Schema {
         None
     }
 
+    /// A precomputed layout for a root message made only of fixed-size numeric primitives and
+    /// fixed arrays of them (most px4_msgs): each number at a known offset. None for any other
+    /// schema.
+    pub fn flat_plan(&self, wire: Wire) -> Option<FlatPlan> {
+        let mut cells = Vec::new();
+        let mut pos = 0usize;
+        for f in &self.root().fields {
+            let FieldType::Primitive(p) = f.ty else {
+                return None;
+            };
+            if matches!(p, Primitive::Time | Primitive::Duration) {
+                return None;
+            }
+            let size = p.size()?;
+            let count = match f.array {
+                ArrayKind::Single => 1,
+                ArrayKind::Fixed(n) => n,
+                _ => return None,
+            };
+            if wire == Wire::Cdr {
+                pos = align_up(pos, p.align().min(8));
+            }
+            for i in 0..count {
+                if i < MAX_EMITTED_ELEMENTS {
+                    cells.push((pos.checked_add(i.checked_mul(size)?)?, p));
+                }
+            }
+            pos = pos.checked_add(size.checked_mul(count)?)?;
+        }
+        if cells.is_empty() {
+            return None;
+        }
+        Some(FlatPlan {
+            cells,
+            size: pos,
+            wire,
+        })
+    }
+
     /// Decodes one payload. Appends the numbers to `values`; when `names` is given, appends
     /// each number's name too (same order).
     ///
@@ -713,18 +752,100 @@ impl Schema {
                 (&data[4..], little, max_align.unwrap_or(cap), 4)
             }
         };
+        let start = values.len();
+        let track = names.is_some();
         let mut d = Cursor {
             data: body,
             pos: 0,
             little,
             max_align: cap,
             ros2_empty: wire == Wire::Cdr,
+            track,
             values,
             names,
             path: String::new(),
         };
-        d.message(self, 0, true)?;
-        Ok(header + d.pos)
+        match d.message(self, 0, true) {
+            Ok(()) => Ok(header + d.pos),
+            Err(_) if !track => {
+                // The fast pass keeps no field path; decode again with it for the message.
+                let mut scratch = Vec::new();
+                let mut d = Cursor {
+                    data: body,
+                    pos: 0,
+                    little,
+                    max_align: cap,
+                    ros2_empty: wire == Wire::Cdr,
+                    track: true,
+                    values: &mut scratch,
+                    names: None,
+                    path: String::new(),
+                };
+                let e = d.message(self, 0, true);
+                values.truncate(start);
+                Err(e.err().unwrap_or_else(|| DecodeError::Bad {
+                    field: String::new(),
+                    offset: 0,
+                    message: "decoding failed".into(),
+                }))
+            }
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// See [`Schema::flat_plan`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct FlatPlan {
+    cells: Vec<(usize, Primitive)>,
+    size: usize,
+    wire: Wire,
+}
+
+impl FlatPlan {
+    /// Decodes one payload the way [`Schema::decode`] would (same numbers, same order), or
+    /// returns None without touching `values` when this payload needs the general decoder
+    /// (another CDR encapsulation, or too short: the general decoder says why).
+    pub fn decode(&self, data: &[u8], values: &mut Vec<f64>) -> Option<()> {
+        let (body, little) = match self.wire {
+            Wire::Ros1 => (data, true),
+            Wire::Cdr => match data.get(..4)? {
+                [0, 0, _, _] => (data.get(4..)?, false),
+                [0, 1, _, _] => (data.get(4..)?, true),
+                _ => return None,
+            },
+        };
+        let body = body.get(..self.size)?;
+        values.reserve(self.cells.len());
+        for &(off, p) in &self.cells {
+            macro_rules! num {
+                ($t:ty, $n:expr) => {{
+                    let b: [u8; $n] = body.get(off..off + $n)?.try_into().ok()?;
+                    (if little {
+                        <$t>::from_le_bytes(b)
+                    } else {
+                        <$t>::from_be_bytes(b)
+                    }) as f64
+                }};
+            }
+            let v = match p {
+                Primitive::Bool | Primitive::Byte | Primitive::Char | Primitive::UInt8 => {
+                    f64::from(*body.get(off)?)
+                }
+                Primitive::Int8 => num!(i8, 1),
+                Primitive::Int16 => num!(i16, 2),
+                Primitive::UInt16 => num!(u16, 2),
+                Primitive::Int32 => num!(i32, 4),
+                Primitive::UInt32 => num!(u32, 4),
+                Primitive::Float32 => num!(f32, 4),
+                Primitive::Int64 => num!(i64, 8),
+                Primitive::UInt64 => num!(u64, 8),
+                Primitive::Float64 => num!(f64, 8),
+                _ => return None,
+            };
+            values.push(v);
+        }
+        Some(())
     }
 }
 
@@ -747,6 +868,8 @@ struct Cursor<'a, 'o> {
     max_align: usize,
     /// ROS 2 serialises a message with no fields as one byte.
     ros2_empty: bool,
+    /// Keep `path` (field names) up to date: for names and error messages.
+    track: bool,
     values: &'o mut Vec<f64>,
     names: Option<&'o mut Vec<String>>,
     path: String,
@@ -906,6 +1029,12 @@ impl Cursor<'_, '_> {
             }
             return Ok(());
         }
+        if !self.track {
+            for f in &def.fields {
+                self.field(schema, f, emit)?;
+            }
+            return Ok(());
+        }
         for f in &def.fields {
             let base_len = self.path.len();
             if !self.path.is_empty() {
@@ -955,7 +1084,7 @@ impl Cursor<'_, '_> {
                 };
                 let base_len = self.path.len();
                 for i in 0..shown {
-                    if self.names.is_some() {
+                    if self.track {
                         self.path.truncate(base_len);
                         use std::fmt::Write;
                         let _ = write!(self.path, "[{i}]");
@@ -977,7 +1106,7 @@ impl Cursor<'_, '_> {
         let base_len = self.path.len();
         for i in 0..count {
             let show = emit && i < MAX_EMITTED_ELEMENTS;
-            if show && self.names.is_some() {
+            if show && self.track {
                 self.path.truncate(base_len);
                 use std::fmt::Write;
                 let _ = write!(self.path, "[{i}]");
@@ -1112,6 +1241,34 @@ mod tests {
         .map(|(n, v)| (n.to_string(), *v))
         .collect();
         assert_eq!(got, want);
+    }
+
+    #[test]
+    fn flat_plan_matches_the_general_decoder() {
+        let s =
+            Schema::parse("p/M", "uint8 a\nfloat64 b\nint16[3] c\nbool d\nfloat32 e\n").unwrap();
+        let plan = s.flat_plan(Wire::Cdr).unwrap();
+        #[rustfmt::skip]
+        let data = [
+            0x00, 0x01, 0x00, 0x00,                   // CDR_LE
+            0x05, 0, 0, 0, 0, 0, 0, 0,                // a = 5, pad to 8
+            0, 0, 0, 0, 0, 0, 0x04, 0xC0,             // b = -2.5
+            0x01, 0x00, 0xFE, 0xFF, 0x03, 0x00,       // c = [1, -2, 3]
+            0x01,                                     // d = true
+            0x00,                                     // pad to 4 (body offset 27)
+            0x00, 0x00, 0x20, 0x41,                   // e = 10.0
+        ];
+        let mut a = Vec::new();
+        let mut b = Vec::new();
+        plan.decode(&data, &mut a).unwrap();
+        s.decode(&data, Wire::Cdr, &mut b, None).unwrap();
+        assert_eq!(a, vec![5.0, -2.5, 1.0, -2.0, 3.0, 1.0, 10.0]);
+        assert_eq!(a, b);
+        assert!(plan.decode(&data[..20], &mut a).is_none());
+        assert!(Schema::parse("p/M", "string s\n")
+            .unwrap()
+            .flat_plan(Wire::Cdr)
+            .is_none());
     }
 
     #[test]
