@@ -55,9 +55,30 @@ fn cpu_s() -> f64 {
     (tick(11) + tick(12)) / 100.0
 }
 
+/// `--read PATH`: one read + to_grid in this process; prints wall s, CPU s, peak RSS MB.
+fn read_once(path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    let t = Instant::now();
+    let c = cpu_s();
+    let d = read(path, &ReadOptions::default())?;
+    let g = to_grid(&d.raw, None)?;
+    println!(
+        "{} {} {} {}",
+        t.elapsed().as_secs_f64(),
+        cpu_s() - c,
+        peak_rss_mb(),
+        g.signals.len()
+    );
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let seconds: f64 = args.next().map_or(Ok(2400.0), |a| a.parse())?;
+    let first = args.next();
+    if first.as_deref() == Some("--read") {
+        let p = args.next().ok_or("--read needs a path")?;
+        return read_once(Path::new(&p));
+    }
+    let seconds: f64 = first.map_or(Ok(2400.0), |a| a.parse())?;
     let dir = args
         .next()
         .map_or_else(std::env::temp_dir, std::path::PathBuf::from);
@@ -66,6 +87,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "{} samples ({seconds} s at 250 Hz), 6 messages each",
         s.len()
     );
+    let exe = std::env::current_exe()?;
     for (label, comp) in [
         ("uncompressed", None),
         ("zstd", Some(mcap::Compression::Zstd)),
@@ -82,29 +104,42 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "{label}: wrote {size:.1} MB in {:.2} s",
             t.elapsed().as_secs_f64()
         );
-        let mut best = f64::INFINITY;
-        let mut best_cpu = f64::INFINITY;
+        // Each read runs in a fresh process, so its peak memory is the reader's alone.
+        let (mut best, mut best_cpu, mut rss) = (f64::INFINITY, f64::INFINITY, 0.0f64);
         for _ in 0..3 {
-            let t = Instant::now();
-            let c = cpu_s();
-            let d = read(Path::new(&path), &ReadOptions::default())?;
-            let g = to_grid(&d.raw, None)?;
-            best = best.min(t.elapsed().as_secs_f64());
-            best_cpu = best_cpu.min(cpu_s() - c);
-            assert_eq!(g.signals.len(), s.len());
+            let out = std::process::Command::new(&exe)
+                .arg("--read")
+                .arg(&path)
+                .output()?;
+            let text = String::from_utf8_lossy(&out.stdout);
+            let v: Vec<f64> = text
+                .split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            let [wall, cpu, peak, n] = v[..] else {
+                return Err(format!(
+                    "reader failed: {text} {}",
+                    String::from_utf8_lossy(&out.stderr)
+                )
+                .into());
+            };
+            assert_eq!(n as usize, s.len());
+            best = best.min(wall);
+            best_cpu = best_cpu.min(cpu);
+            rss = rss.max(peak);
         }
         println!(
-            "{label}: read + to_grid best of 3: wall {best:.3} s = {:.0} MB/s, CPU {best_cpu:.2} s = {:.0} MB/s (Python mcap reader: {} MB/s)",
+            "{label}: read + to_grid best of 3: wall {best:.3} s = {:.0} MB/s, CPU {best_cpu:.2} s = {:.0} MB/s (Python mcap reader: {} MB/s); reader peak RSS {rss:.0} MB",
             size / best,
             size / best_cpu,
             if comp.is_some() { 20 } else { 120 }
         );
         std::fs::remove_file(&path)?;
     }
+    let kept = s.len() as f64 * 12.0 * 16.0 / 1e6;
     println!(
-        "peak resident memory: {:.0} MB (signals kept: {:.0} MB as f64 series)",
-        peak_rss_mb(),
-        s.len() as f64 * 12.0 * 16.0 / 1e6
+        "signals kept by the reader: {kept:.0} MB as 12 (t, y) f64 series, plus the {:.0} MB grid",
+        s.len() as f64 * 13.0 * 8.0 / 1e6
     );
     Ok(())
 }

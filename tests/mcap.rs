@@ -7,7 +7,7 @@ use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use vrft::log::mcap::{read, read_bytes, write, write_with};
+use vrft::log::mcap::{read, read_bytes, write, write_json, write_with};
 use vrft::log::{LogData, LogError, ReadOptions, StreamInfo};
 use vrft::signals::resample::to_grid;
 use vrft::signals::{Channel, Signals};
@@ -205,7 +205,11 @@ fn cdr_test_values() {
             }
             // The *_default arrays hold the defaults of the schema text.
             assert_eq!(get("float32_values_default[2]"), -1.125);
-            assert_eq!(get("float64_values_default[0]"), 3.1415);
+            // 3.1415 as the schema text writes it (not π).
+            assert_eq!(
+                get("float64_values_default[0]"),
+                "3.1415".parse::<f64>().unwrap()
+            );
             assert_eq!(get("int8_values_default[2]"), -128.0);
             assert_eq!(get("int16_values_default[1]"), 32767.0);
             assert_eq!(get("uint16_values_default[2]"), 65535.0);
@@ -270,10 +274,14 @@ fn demo_signals(n: usize) -> Signals {
     s
 }
 
-fn round_trip(compression: Option<mcap::Compression>) {
+fn round_trip(compression: Option<mcap::Compression>, json: bool) {
     let s = demo_signals(1000);
     let mut buf = Cursor::new(Vec::new());
-    write_with(&s, &mut buf, compression).unwrap();
+    if json {
+        write_json(&s, &mut buf, compression).unwrap();
+    } else {
+        write_with(&s, &mut buf, compression).unwrap();
+    }
     let bytes = buf.into_inner();
     let d = read_bytes(Path::new("memory.mcap"), &bytes, &ReadOptions::default()).unwrap();
     for s in &d.streams {
@@ -300,12 +308,17 @@ fn round_trip(compression: Option<mcap::Compression>) {
 
 #[test]
 fn writer_round_trips_zstd() {
-    round_trip(Some(mcap::Compression::Zstd));
+    round_trip(Some(mcap::Compression::Zstd), false);
+}
+
+#[test]
+fn json_writer_round_trips() {
+    round_trip(Some(mcap::Compression::Lz4), true);
 }
 
 #[test]
 fn writer_round_trips_uncompressed() {
-    round_trip(None);
+    round_trip(None, false);
 }
 
 #[test]
@@ -449,8 +462,11 @@ fn embedded_timestamp_payloads_with_4_byte_alignment_decode() {
     );
 }
 
-/// Builds an MCAP in memory with the given channels: (topic, message encoding, payloads).
-fn build(channels: &[(&str, &str, Vec<(u64, Vec<u8>)>)]) -> Vec<u8> {
+/// One channel for [`build`]: topic, message encoding, (log_time ns, payload) messages.
+type TestChannel<'a> = (&'a str, &'a str, Vec<(u64, Vec<u8>)>);
+
+/// Builds an MCAP in memory with the given channels.
+fn build(channels: &[TestChannel]) -> Vec<u8> {
     let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
     for (topic, enc, msgs) in channels {
         let ch = w

@@ -444,17 +444,17 @@ impl Reader {
         // The records to read, and what went wrong with the chunk (its complete records before
         // the fault are still read).
         let (records, fault): (&[u8], Option<String>) = match header.compression.as_str() {
-            "" => (&data[..], None),
+            "" => (data, None),
             "zstd" | "lz4" => {
                 use std::io::Read;
                 // Grows with the bytes that really come out, up to the size the header claims
                 // (never allocated from the claim itself).
                 let limit = header.uncompressed_size;
                 let r = if header.compression == "zstd" {
-                    zstd::stream::read::Decoder::with_buffer(&data[..])
+                    zstd::stream::read::Decoder::with_buffer(data)
                         .and_then(|d| d.single_frame().take(limit).read_to_end(&mut buf))
                 } else {
-                    lz4::Decoder::new(&data[..]).and_then(|d| d.take(limit).read_to_end(&mut buf))
+                    lz4::Decoder::new(data).and_then(|d| d.take(limit).read_to_end(&mut buf))
                 };
                 let fault = match r {
                     Ok(_) if buf.len() as u64 == limit => None,
@@ -875,7 +875,18 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
     let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
     #[cfg(unix)]
     let _ = map.advise(memmap2::Advice::Sequential);
-    read_bytes(path, &map, opts)
+    let release = |from: usize, len: usize| {
+        #[cfg(unix)]
+        // SAFETY: the map is a read-only shared file mapping, so MADV_DONTNEED only drops pages
+        // that are copies of the file; a later access reads them from the file again. The bytes
+        // released here have already been copied into the linear reader.
+        unsafe {
+            let _ = map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, from, len);
+        }
+        #[cfg(not(unix))]
+        let _ = (from, len);
+    };
+    read_inner(path, &map, opts, &release)
 }
 
 /// [`read`] on bytes already in memory (`path` only names them in messages).
@@ -883,6 +894,20 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
 /// # Errors
 /// As [`read`].
 pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogData, LogError> {
+    read_inner(path, data, opts, &|_, _| {})
+}
+
+/// Bytes of the map kept resident behind the read position before they are released.
+const RELEASE_STEP: usize = 32 << 20;
+
+/// [`read_bytes`], calling `release(offset, len)` on spans of `data` it has finished with (so a
+/// memory map's pages do not accumulate: memory stays bounded by the signals kept).
+fn read_inner(
+    path: &Path,
+    data: &[u8],
+    opts: &ReadOptions,
+    release: &dyn Fn(usize, usize),
+) -> Result<LogData, LogError> {
     if !data.starts_with(mcap::MAGIC) {
         return Err(corrupt(
             path,
@@ -921,6 +946,7 @@ pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogDat
             .with_emit_chunks(true),
     );
     let mut fed = 0usize;
+    let mut released = 0usize;
     let mut failure: Option<McapError> = None;
     while let Some(event) = reader.next_event() {
         match event {
@@ -930,6 +956,11 @@ pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogDat
                 reader.insert(n).copy_from_slice(src);
                 reader.notify_read(n);
                 fed += n;
+                if fed - released >= 2 * RELEASE_STEP {
+                    let upto = (fed - RELEASE_STEP) & !((1 << 20) - 1);
+                    release(released, upto - released);
+                    released = upto;
+                }
             }
             Ok(LinearReadEvent::Record {
                 opcode: op::CHUNK,
@@ -1186,7 +1217,7 @@ impl Cdr {
         Cdr(vec![0x00, 0x01, 0x00, 0x00])
     }
     fn align(&mut self, n: usize) {
-        while (self.0.len() - 4) % n != 0 {
+        while !(self.0.len() - 4).is_multiple_of(n) {
             self.0.push(0);
         }
     }
@@ -1343,6 +1374,75 @@ pub fn write_with<W: Write + Seek>(
                     publish_time: us.saturating_mul(1000),
                 },
                 &m.0,
+            )?;
+        }
+    }
+    w.finish()?;
+    Ok(())
+}
+
+/// Writes `s` as an MCAP with JSON messages (no schema records) on the same topics and fields as
+/// [`write_with`]; numbers are written as f64, so they round-trip exactly.
+///
+/// # Errors
+/// As [`write_with`].
+pub fn write_json<W: Write + Seek>(
+    s: &Signals,
+    out: W,
+    compression: Option<Compression>,
+) -> Result<(), McapError> {
+    let mut w = WriteOptions::new()
+        .compression(compression)
+        .library(concat!("vrft/", env!("CARGO_PKG_VERSION")))
+        .create(out)?;
+    let meta = BTreeMap::new();
+    let topics = [
+        "/fmu/out/vehicle_attitude",
+        "/fmu/out/vehicle_attitude_setpoint",
+        "/fmu/out/vehicle_angular_velocity",
+        "/fmu/out/vehicle_rates_setpoint",
+        "/fmu/out/vehicle_torque_setpoint",
+        "/vrft/vrft_excitation",
+    ];
+    let mut ids = [0u16; 6];
+    for (id, topic) in ids.iter_mut().zip(topics) {
+        *id = w.add_channel(0, topic, "json", &meta)?;
+    }
+    let mut seq = 0u32;
+    for (k, &t) in s.time_s.iter().enumerate() {
+        if !(t.is_finite() && t >= 0.0) {
+            return Err(McapError::Io(std::io::Error::new(
+                std::io::ErrorKind::InvalidInput,
+                format!("sample {k} has time {t} s; MCAP needs non-negative times"),
+            )));
+        }
+        let us = (t * 1e6).round() as u64;
+        let g = |c: Channel| s.data[c.index()].get(k).copied().unwrap_or(0.0);
+        let q = quat(g(Channel::Roll), g(Channel::Pitch));
+        let qd = quat(g(Channel::RollSp), g(Channel::PitchSp));
+        let msgs = [
+            serde_json::json!({"timestamp": us, "timestamp_sample": us, "q": q}),
+            serde_json::json!({"timestamp": us, "q_d": qd}),
+            serde_json::json!({"timestamp": us, "timestamp_sample": us,
+                "xyz": [g(Channel::RollRate), g(Channel::PitchRate), 0.0]}),
+            serde_json::json!({"timestamp": us, "roll": g(Channel::RollRateSp),
+                "pitch": g(Channel::PitchRateSp), "yaw": 0.0}),
+            serde_json::json!({"timestamp": us, "timestamp_sample": us,
+                "xyz": [g(Channel::RollCmd), g(Channel::PitchCmd), 0.0]}),
+            serde_json::json!({"timestamp": us, "roll": g(Channel::RollExc),
+                "pitch": g(Channel::PitchExc)}),
+        ];
+        for (&channel_id, m) in ids.iter().zip(msgs) {
+            seq = seq.wrapping_add(1);
+            let bytes = serde_json::to_vec(&m).map_err(|e| McapError::Io(e.into()))?;
+            w.write_to_known_channel(
+                &MessageHeader {
+                    channel_id,
+                    sequence: seq,
+                    log_time: us.saturating_mul(1000),
+                    publish_time: us.saturating_mul(1000),
+                },
+                &bytes,
             )?;
         }
     }
