@@ -512,6 +512,14 @@ fn json_px4_topics_are_mapped_by_field_name() {
     assert!((cmd.y[3] - 0.03).abs() < 1e-12);
     let pitch = d.raw.get(Channel::PitchCmd).unwrap();
     assert!((pitch.y[9] + 0.18).abs() < 1e-12);
+    // A PX4 log with no excitation channel: the instrument choice is explained.
+    assert!(
+        d.warnings
+            .iter()
+            .any(|w| w.contains("no excitation signal") && w.contains("--window")),
+        "{:?}",
+        d.warnings
+    );
 }
 
 /// CRC-16/MCRF4XX as MAVLink defines it, written here independently of the mavlink crate.
