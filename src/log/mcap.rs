@@ -1005,7 +1005,7 @@ fn read_inner(
             return Err(corrupt(
                 path,
                 at.start,
-                format!("{place}; no message precedes it (was the writer stopped before it closed the file?)"),
+                format!("{place}; no message precedes it (was the writer stopped before it closed the file? `mcap recover` from the MCAP CLI may rebuild what is left)"),
             ));
         }
         rd.warnings.push(format!(
