@@ -75,7 +75,7 @@ fn counts_match_counts_json_for_every_mcap() {
         }
         checked += 1;
     }
-    assert_eq!(checked, 16);
+    assert!(checked >= 16, "{checked} MCAP files in counts.json");
 }
 
 #[test]
