@@ -1,0 +1,145 @@
+//! Benchmark of the MCAP reader (issue 4, item 8): writes a large PX4-over-ROS 2 MCAP with
+//! `vrft::log::mcap::write_with` (uncompressed and zstd), then times `read` + `to_grid`, the
+//! extraction of the canonical signals, and reports MB/s and the peak resident memory.
+//!
+//! Run: `cargo run --release --example bench_mcap [-- SECONDS [DIR]]` (default 2400 s of flight
+//! at 250 Hz, about 340 MB uncompressed; files go to DIR, default the system temp dir, and are
+//! removed afterwards).
+
+use std::path::Path;
+use std::time::Instant;
+
+use vrft::log::mcap::{read, write_with};
+use vrft::log::ReadOptions;
+use vrft::signals::resample::to_grid;
+use vrft::signals::{Channel, Signals};
+
+fn signals(seconds: f64) -> Signals {
+    let ts = 0.004;
+    let n = (seconds / ts) as usize;
+    let mut s = Signals::zeros(n, ts, 10.0);
+    for (i, c) in Channel::ALL.into_iter().enumerate() {
+        let f = 0.3 + 0.17 * i as f64;
+        let v = s.get_mut(c);
+        for (k, x) in v.iter_mut().enumerate() {
+            let t = k as f64 * ts;
+            *x = 0.2 * (std::f64::consts::TAU * f * t).sin()
+                + 0.01 * ((k * 7919 + i) % 101) as f64 / 101.0;
+        }
+    }
+    s
+}
+
+fn peak_rss_mb() -> f64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|v| v.parse::<f64>().ok())
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+/// CPU time (user + system) of this process so far, seconds (the machine is shared, so wall
+/// time overstates the cost).
+fn cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the `(comm)`: state is field 3; utime, stime are fields 14, 15.
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| {
+        f.get(i)
+            .and_then(|v| v.parse::<f64>().ok())
+            .unwrap_or(f64::NAN)
+    };
+    (tick(11) + tick(12)) / 100.0
+}
+
+/// `--read PATH`: one read + to_grid in this process; prints wall s, CPU s, peak RSS MB.
+fn read_once(path: &Path) -> Result<(), Box<dyn std::error::Error>> {
+    let t = Instant::now();
+    let c = cpu_s();
+    let d = read(path, &ReadOptions::default())?;
+    let g = to_grid(&d.raw, None)?;
+    println!(
+        "{} {} {} {}",
+        t.elapsed().as_secs_f64(),
+        cpu_s() - c,
+        peak_rss_mb(),
+        g.signals.len()
+    );
+    Ok(())
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let first = args.next();
+    if first.as_deref() == Some("--read") {
+        let p = args.next().ok_or("--read needs a path")?;
+        return read_once(Path::new(&p));
+    }
+    let seconds: f64 = first.map_or(Ok(2400.0), |a| a.parse())?;
+    let dir = args
+        .next()
+        .map_or_else(std::env::temp_dir, std::path::PathBuf::from);
+    let s = signals(seconds);
+    println!(
+        "{} samples ({seconds} s at 250 Hz), 6 messages each",
+        s.len()
+    );
+    let exe = std::env::current_exe()?;
+    for (label, comp) in [
+        ("uncompressed", None),
+        ("zstd", Some(mcap::Compression::Zstd)),
+    ] {
+        let path = dir.join(format!("vrft_bench_{label}.mcap"));
+        let t = Instant::now();
+        write_with(
+            &s,
+            std::io::BufWriter::new(std::fs::File::create(&path)?),
+            comp,
+        )?;
+        let size = std::fs::metadata(&path)?.len() as f64 / 1e6;
+        println!(
+            "{label}: wrote {size:.1} MB in {:.2} s",
+            t.elapsed().as_secs_f64()
+        );
+        // Each read runs in a fresh process, so its peak memory is the reader's alone.
+        let (mut best, mut best_cpu, mut rss) = (f64::INFINITY, f64::INFINITY, 0.0f64);
+        for _ in 0..3 {
+            let out = std::process::Command::new(&exe)
+                .arg("--read")
+                .arg(&path)
+                .output()?;
+            let text = String::from_utf8_lossy(&out.stdout);
+            let v: Vec<f64> = text
+                .split_whitespace()
+                .filter_map(|x| x.parse().ok())
+                .collect();
+            let [wall, cpu, peak, n] = v[..] else {
+                return Err(format!(
+                    "reader failed: {text} {}",
+                    String::from_utf8_lossy(&out.stderr)
+                )
+                .into());
+            };
+            assert_eq!(n as usize, s.len());
+            best = best.min(wall);
+            best_cpu = best_cpu.min(cpu);
+            rss = rss.max(peak);
+        }
+        println!(
+            "{label}: read + to_grid best of 3: wall {best:.3} s = {:.0} MB/s, CPU {best_cpu:.2} s = {:.0} MB/s (Python mcap reader: {} MB/s); reader peak RSS {rss:.0} MB",
+            size / best,
+            size / best_cpu,
+            if comp.is_some() { 20 } else { 120 }
+        );
+        std::fs::remove_file(&path)?;
+    }
+    let kept = s.len() as f64 * 12.0 * 16.0 / 1e6;
+    println!(
+        "signals kept by the reader: {kept:.0} MB as 12 (t, y) f64 series, plus the {:.0} MB grid",
+        s.len() as f64 * 13.0 * 8.0 / 1e6
+    );
+    Ok(())
+}
