@@ -223,12 +223,12 @@ impl Experiment {
         }
     }
 
-    /// The paper's PRBS identification flight (47 s at the defaults).
+    /// The paper's PRBS identification flight (48 s at the defaults).
     pub fn prbs() -> Experiment {
         Experiment::new(ExperimentKind::Prbs(Prbs::default()))
     }
 
-    /// ArduPilot SystemID's chirp on the roll then the pitch moment (47 s at the defaults).
+    /// ArduPilot SystemID's chirp on the roll then the pitch moment (48 s at the defaults).
     pub fn chirp() -> Experiment {
         Experiment::new(ExperimentKind::Chirp(Chirp::default()))
     }
@@ -285,7 +285,7 @@ impl Experiment {
             ));
         }
         let total = self.flight_seconds();
-        if !(total <= MAX_FLIGHT) {
+        if !total.is_finite() || total > MAX_FLIGHT {
             return bad(format!(
                 "the flight would last {total:.1} s; vrft simulates at most {MAX_FLIGHT} s"
             ));
