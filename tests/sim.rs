@@ -500,3 +500,40 @@ fn sim_command() {
     assert!(!dir.join("y.csv").exists());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Truncated and corrupted vehicle and gains files give Ok or a clear Err, never a panic.
+#[test]
+fn corrupted_vehicle_and_gains_files_never_panic() {
+    let toml_text = Vehicle::default().to_toml_string().unwrap();
+    let json_text = r#"{"gains": {"outer_p": [[5.2, 0.01], [0.011, 5.18]], "inner_p": [[0.146, 0.009], [0.0094, 0.1275]], "inner_i": [[0.26, 0.0038], [0.0038, 0.2555]], "inner_d": [[0.0005, 0], [0, 0.0004]]}}"#;
+    let p = Path::new("x");
+    let mut rng = vrft::sim::Rng::new(99);
+    for text in [toml_text.as_str(), json_text] {
+        let bytes = text.as_bytes();
+        for cut in 0..=bytes.len() {
+            let s = String::from_utf8_lossy(&bytes[..cut]);
+            let _ = Vehicle::from_toml_str(&s, p);
+            let _ = vrft::sim::gains_from_json(&s, p);
+        }
+        for _ in 0..2000 {
+            let mut b = bytes.to_vec();
+            for _ in 0..3 {
+                let i = (rng.next_u64() % b.len() as u64) as usize;
+                b[i] = (rng.next_u64() & 0x7f) as u8;
+            }
+            let s = String::from_utf8_lossy(&b);
+            if let Ok(v) = Vehicle::from_toml_str(&s, p) {
+                // whatever parsed is in range: a short flight runs or reports divergence
+                let e = Experiment {
+                    lead_in: 0.0,
+                    rest: 0.0,
+                    ..Experiment::new(ExperimentKind::Hover(0.05))
+                };
+                let _ = simulate(&v, &Gains::baseline(), &e, 1);
+            }
+            if let Ok(g) = vrft::sim::gains_from_json(&s, p) {
+                let _ = simulate(&Vehicle::default(), &g, &Experiment::doublet(), 1);
+            }
+        }
+    }
+}

@@ -208,8 +208,12 @@ impl Inputs {
     }
 }
 
-/// The longest flight simulated, s (a bound on memory: 1 h at 250 Hz is 900 000 samples).
+/// The longest flight simulated, s.
 pub const MAX_FLIGHT: f64 = 3600.0;
+
+/// The most samples a flight may have (a bound on memory, about 100 MB of record: 1 h at 250 Hz
+/// is 900 000 samples).
+pub const MAX_SAMPLES: usize = 1_000_000;
 
 impl Experiment {
     /// An experiment on roll then pitch with the default timeline.
@@ -352,6 +356,17 @@ impl Experiment {
     /// than 2 samples or a PRBS bit shorter than one sample.
     pub fn inputs(&self, ts: f64, rng: &mut Rng) -> Result<Inputs, SimError> {
         self.validate()?;
+        if !(ts.is_finite() && ts >= 1e-5 && ts <= 0.1) {
+            return Err(SimError::InvalidExperiment(format!(
+                "sample time {ts} s must be in [1e-5, 0.1] s"
+            )));
+        }
+        let estimate = self.flight_seconds() / ts;
+        if estimate > MAX_SAMPLES as f64 {
+            return Err(SimError::InvalidExperiment(format!(
+                "the flight would take {estimate:.0} samples of {ts} s; vrft simulates at most {MAX_SAMPLES}"
+            )));
+        }
         let samples = |s: f64| (s / ts).round() as usize;
         let lead = samples(self.lead_in);
         let rest = samples(self.rest);
@@ -562,5 +577,10 @@ mod tests {
             ..Prbs::default()
         });
         assert!(e.validate().is_err());
+        // too many samples for the memory bound, and nonsense sample times
+        let e = Experiment::prbs();
+        assert!(e.inputs(1e-5, &mut Rng::new(0)).is_err());
+        assert!(e.inputs(0.0, &mut Rng::new(0)).is_err());
+        assert!(e.inputs(f64::NAN, &mut Rng::new(0)).is_err());
     }
 }
