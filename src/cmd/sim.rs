@@ -178,11 +178,15 @@ fn summary(sig: &Signals, e: &Experiment, v: &Vehicle, seed: u64, out: &Path) ->
     let n = sig.len();
     let t0 = sig.time_s.first().copied().unwrap_or(0.0);
     let t1 = sig.time_s.last().copied().unwrap_or(0.0);
+    let dest = if out.as_os_str() == "-" {
+        "stdout".to_string()
+    } else {
+        format!("`{}`", out.display())
+    };
     let mut s = format!(
-        "vrft sim: {} flight, {n} samples at {} Hz ({t0:.3}-{t1:.3} s), seed {seed}, written to `{}`",
+        "vrft sim: {} flight, {n} samples at {} Hz ({t0:.3}-{t1:.3} s), seed {seed}, written to {dest}",
         e.kind.name(),
         (1.0 / sig.ts).round(),
-        out.display()
     );
     let lim = v.moment_limit;
     for axis in Axis::BOTH {

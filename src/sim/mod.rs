@@ -37,12 +37,12 @@ use crate::vrft::controller::{
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
     /// A file could not be read.
-    #[error("cannot read `{path}`: {source}")]
+    #[error("cannot read `{path}`: {error}")]
     Io {
         /// File.
         path: PathBuf,
-        /// Cause.
-        source: std::io::Error,
+        /// Cause (in the message; not chained, so it prints once).
+        error: std::io::Error,
     },
     /// A vehicle file is not valid TOML for [`Vehicle`].
     #[error("`{path}` is not a valid vehicle file: {message} (see docs/sim.md for the fields)")]
@@ -299,20 +299,20 @@ fn check_gains(g: &Gains) -> Result<(), SimError> {
 #[derive(Debug, thiserror::Error)]
 pub enum GainsFileError {
     /// The file could not be read.
-    #[error("cannot read `{path}`: {source}")]
+    #[error("cannot read `{path}`: {error}")]
     Io {
         /// File.
         path: PathBuf,
-        /// Cause.
-        source: std::io::Error,
+        /// Cause (in the message; not chained, so it prints once).
+        error: std::io::Error,
     },
     /// Not the JSON `vrft tune` writes.
-    #[error("`{path}` is not a gains file: {source}; expected the JSON `vrft tune --format json` writes, {{\"gains\": {{\"outer_p\": [[..],[..]], \"inner_p\": .., \"inner_i\": .., \"inner_d\": ..}}}}")]
+    #[error("`{path}` is not a gains file: {error}; expected the JSON `vrft tune --format json` writes, {{\"gains\": {{\"outer_p\": [[..],[..]], \"inner_p\": .., \"inner_i\": .., \"inner_d\": ..}}}}")]
     Json {
         /// File.
         path: PathBuf,
         /// The parser's error (line and column).
-        source: serde_json::Error,
+        error: serde_json::Error,
     },
     /// `outer_p` is null: the tuning reported the outer loop as undefined.
     #[error("`{path}` has no outer loop (`gains.outer_p` is null: the tuning could not define it); tune again, or give gains with an outer_p matrix")]
@@ -342,9 +342,9 @@ struct GainsJson {
 /// [`GainsFileError::Json`] when the text is not that JSON; [`GainsFileError::NoOuterLoop`] when
 /// `outer_p` is null.
 pub fn gains_from_json(text: &str, path: &Path) -> Result<Gains, GainsFileError> {
-    let f: GainsFile = serde_json::from_str(text).map_err(|source| GainsFileError::Json {
+    let f: GainsFile = serde_json::from_str(text).map_err(|error| GainsFileError::Json {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     let g = f.gains;
     let outer = g.outer_p.ok_or_else(|| GainsFileError::NoOuterLoop {
@@ -363,9 +363,9 @@ pub fn gains_from_json(text: &str, path: &Path) -> Result<Gains, GainsFileError>
 /// # Errors
 /// [`GainsFileError::Io`] when it cannot be read, otherwise as [`gains_from_json`].
 pub fn read_gains(path: &Path) -> Result<Gains, GainsFileError> {
-    let text = std::fs::read_to_string(path).map_err(|source| GainsFileError::Io {
+    let text = std::fs::read_to_string(path).map_err(|error| GainsFileError::Io {
         path: path.to_path_buf(),
-        source,
+        error,
     })?;
     gains_from_json(&text, path)
 }

@@ -212,9 +212,9 @@ impl Vehicle {
     /// # Errors
     /// [`SimError::Io`] when the file cannot be read, otherwise as [`Vehicle::from_toml_str`].
     pub fn read(path: &Path) -> Result<Vehicle, SimError> {
-        let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+        let text = std::fs::read_to_string(path).map_err(|error| SimError::Io {
             path: PathBuf::from(path),
-            source,
+            error,
         })?;
         Vehicle::from_toml_str(&text, path)
     }
