@@ -537,3 +537,31 @@ fn corrupted_vehicle_and_gains_files_never_panic() {
         }
     }
 }
+
+#[test]
+fn chirp_windows_are_found_by_nonzero_excitation() {
+    let rec = simulate(
+        &Vehicle::default(),
+        &Gains::baseline(),
+        &Experiment::chirp(),
+        1,
+    )
+    .unwrap();
+    for (axis, start) in [(Axis::Roll, 500), (Axis::Pitch, 6250)] {
+        let exc = rec.get(axis.exc());
+        let nz: Vec<usize> = (0..exc.len()).filter(|&k| exc[k] != 0.0).collect();
+        assert_eq!(nz[0], start);
+        assert_eq!(*nz.last().unwrap(), start + 4999);
+        // zero runs inside the window are far shorter than the 0.5 s METHOD §4 bridges
+        let longest_gap = nz.windows(2).map(|w| w[1] - w[0] - 1).max().unwrap();
+        assert!(longest_gap < 125, "{longest_gap}");
+        // full magnitude between the fades, and the other axis is quiet meanwhile
+        let peak = exc[start + 1000..start + 4500]
+            .iter()
+            .fold(0.0f64, |m, x| m.max(x.abs()));
+        assert!((peak - 0.15).abs() < 1e-3, "{peak}");
+        assert!(rec.get(axis.other().exc())[start..start + 5000]
+            .iter()
+            .all(|&x| x == 0.0));
+    }
+}

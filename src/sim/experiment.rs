@@ -429,10 +429,10 @@ impl Experiment {
                     }
                 }
                 ExperimentKind::Chirp(c) => {
-                    // sample j of the segment is 1 + j samples into the record: the first
-                    // sample is already inside the fade-in, none is at the record's t = 0
+                    // sample j of the segment is the waveform at (j + ½) Ts: every sample of the
+                    // segment is inside the record (the window is 0 at both ends)
                     for (j, x) in exc_out.iter_mut().enumerate() {
-                        *x = c.value((j + 1) as f64 * ts);
+                        *x = c.value((j as f64 + 0.5) * ts);
                     }
                 }
                 ExperimentKind::Doublet(d) => {
