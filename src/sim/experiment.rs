@@ -208,8 +208,12 @@ impl Inputs {
     }
 }
 
-/// The longest flight simulated, s (a bound on memory: 1 h at 250 Hz is 900 000 samples).
+/// The longest flight simulated, s.
 pub const MAX_FLIGHT: f64 = 3600.0;
+
+/// The most samples a flight may have (a bound on memory, about 100 MB of record: 1 h at 250 Hz
+/// is 900 000 samples).
+pub const MAX_SAMPLES: usize = 1_000_000;
 
 impl Experiment {
     /// An experiment on roll then pitch with the default timeline.
@@ -223,12 +227,12 @@ impl Experiment {
         }
     }
 
-    /// The paper's PRBS identification flight (47 s at the defaults).
+    /// The paper's PRBS identification flight (48 s at the defaults).
     pub fn prbs() -> Experiment {
         Experiment::new(ExperimentKind::Prbs(Prbs::default()))
     }
 
-    /// ArduPilot SystemID's chirp on the roll then the pitch moment (47 s at the defaults).
+    /// ArduPilot SystemID's chirp on the roll then the pitch moment (48 s at the defaults).
     pub fn chirp() -> Experiment {
         Experiment::new(ExperimentKind::Chirp(Chirp::default()))
     }
@@ -285,7 +289,7 @@ impl Experiment {
             ));
         }
         let total = self.flight_seconds();
-        if !(total <= MAX_FLIGHT) {
+        if !total.is_finite() || total > MAX_FLIGHT {
             return bad(format!(
                 "the flight would last {total:.1} s; vrft simulates at most {MAX_FLIGHT} s"
             ));
@@ -352,6 +356,17 @@ impl Experiment {
     /// than 2 samples or a PRBS bit shorter than one sample.
     pub fn inputs(&self, ts: f64, rng: &mut Rng) -> Result<Inputs, SimError> {
         self.validate()?;
+        if !(ts.is_finite() && ts >= 1e-5 && ts <= 0.1) {
+            return Err(SimError::InvalidExperiment(format!(
+                "sample time {ts} s must be in [1e-5, 0.1] s"
+            )));
+        }
+        let estimate = self.flight_seconds() / ts;
+        if estimate > MAX_SAMPLES as f64 {
+            return Err(SimError::InvalidExperiment(format!(
+                "the flight would take {estimate:.0} samples of {ts} s; vrft simulates at most {MAX_SAMPLES}"
+            )));
+        }
         let samples = |s: f64| (s / ts).round() as usize;
         let lead = samples(self.lead_in);
         let rest = samples(self.rest);
@@ -414,10 +429,10 @@ impl Experiment {
                     }
                 }
                 ExperimentKind::Chirp(c) => {
-                    // sample j of the segment is 1 + j samples into the record: the first
-                    // sample is already inside the fade-in, none is at the record's t = 0
+                    // sample j of the segment is the waveform at (j + ½) Ts: every sample of the
+                    // segment is inside the record (the window is 0 at both ends)
                     for (j, x) in exc_out.iter_mut().enumerate() {
-                        *x = c.value((j + 1) as f64 * ts);
+                        *x = c.value((j as f64 + 0.5) * ts);
                     }
                 }
                 ExperimentKind::Doublet(d) => {
@@ -562,5 +577,10 @@ mod tests {
             ..Prbs::default()
         });
         assert!(e.validate().is_err());
+        // too many samples for the memory bound, and nonsense sample times
+        let e = Experiment::prbs();
+        assert!(e.inputs(1e-5, &mut Rng::new(0)).is_err());
+        assert!(e.inputs(0.0, &mut Rng::new(0)).is_err());
+        assert!(e.inputs(f64::NAN, &mut Rng::new(0)).is_err());
     }
 }
