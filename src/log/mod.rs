@@ -242,16 +242,6 @@ pub fn read(path: &Path, format: Format, opts: &ReadOptions) -> Result<LogData, 
     }
 }
 
-/// The error a reader returns before it is written.
-pub(crate) fn not_yet(path: &Path, format: &str) -> LogError {
-    LogError::Unsupported {
-        path: path.to_path_buf(),
-        message: format!(
-            "reading {format} logs is not implemented in this build; convert the flight to the canonical CSV (docs/formats.md)"
-        ),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

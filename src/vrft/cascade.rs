@@ -321,15 +321,25 @@ fn before(x: &[f64], initial: Initial) -> f64 {
     }
 }
 
-/// First difference with a given value before the start.
-fn diff(x: &[f64], prev: f64) -> Vec<f64> {
-    let mut out = Vec::with_capacity(x.len());
+/// First difference in place over `x[start..]`, with `prev` before `x[start]`.
+fn diff_in_place(x: &mut [f64], start: usize, prev: f64) {
     let mut p = prev;
-    for &v in x {
-        out.push(v - p);
-        p = v;
+    for v in x[start..].iter_mut() {
+        let cur = *v;
+        *v = cur - p;
+        p = cur;
     }
-    out
+}
+
+/// Second difference in place over `x[start..]`, with `prev` constant before `x[start]`.
+fn diff2_in_place(x: &mut [f64], start: usize, prev: f64) {
+    let (mut p1, mut p2) = (prev, prev);
+    for v in x[start..].iter_mut() {
+        let cur = *v;
+        *v = cur - 2.0 * p1 + p2;
+        p2 = p1;
+        p1 = cur;
+    }
 }
 
 /// Second difference with a constant value before the start.
@@ -384,27 +394,47 @@ impl Ctx<'_> {
                 Instrument::None => {}
             }
         }
-        let filtered = mi.filter_many(&raw, steady);
+        let lag = self.opts.lag;
         let per = if self.opts.instrument == Instrument::None { 2 } else { 3 };
+        let mut filtered = mi.filter_many_prefixed(&raw, steady, lag).into_iter();
         for (i, _) in axes.iter().enumerate() {
-            let (u, yi) = (raw[per * i], raw[per * i + 1]);
-            let (ul, yl) = (&filtered[per * i], &filtered[per * i + 1]);
-            let (ub, yb) = (before(u, init), before(yi, init));
+            let yi = raw[per * i + 1];
+            let (ub, yb) = (before(raw[per * i], init), before(yi, init));
             let (ulb, ylb) = (mi.output_before(ub), mi.output_before(yb));
-            let el: Vec<f64> = yi.iter().zip(yl).map(|(a, b)| a - b).collect();
             let elb = yb - ylb;
-            y.push(diff(ul, ulb));
-            de.push(diff(&el, elb));
-            ie.push(el.iter().map(|v| ts * v).collect::<Vec<f64>>());
-            dd.push(match self.opts.controller {
-                ControllerClass::Px4 => diff2(yl, ylb).into_iter().map(|v| -v / ts).collect(),
-                ControllerClass::Ardupilot => diff2(&el, elb).into_iter().map(|v| v / ts).collect(),
-            });
+            let mut ul = filtered.next().unwrap_or_default();
+            let mut yl = filtered.next().unwrap_or_default();
+            // Δu_L in place, then drop the prefix
+            diff_in_place(&mut ul, lag, ulb);
+            ul.drain(..lag);
+            // e_L = y_i − y_L, its difference and Ts e_L
+            let mut d_e = Vec::with_capacity(yi.len());
+            let mut i_e = Vec::with_capacity(yi.len());
+            let mut prev = elb;
+            for (k, &v) in yi.iter().enumerate() {
+                let el = v - yl[lag + k];
+                d_e.push(el - prev);
+                i_e.push(ts * el);
+                prev = el;
+            }
+            // the derivative regressor in place of y_L
+            match self.opts.controller {
+                ControllerClass::Px4 => {
+                    diff2_in_place(&mut yl, lag, ylb);
+                    yl.drain(..lag);
+                    yl.iter_mut().for_each(|v| *v = -*v / ts);
+                }
+                ControllerClass::Ardupilot => {
+                    let el: Vec<f64> = i_e.iter().map(|v| v / ts).collect();
+                    yl = diff2(&el, elb).into_iter().map(|v| v / ts).collect();
+                }
+            }
+            y.push(ul);
+            de.push(d_e);
+            ie.push(i_e);
+            dd.push(yl);
             if per == 3 {
-                let sb = before(raw[per * i + 2], init);
-                let mut ch = vec![mi.output_before(sb); self.opts.lag];
-                ch.extend_from_slice(&filtered[per * i + 2]);
-                inst.push(ch);
+                inst.push(filtered.next().unwrap_or_default());
             }
         }
         let mut psi = de;
@@ -435,25 +465,33 @@ impl Ctx<'_> {
                 raw.push(&self.s.get(ax.exc())[r.clone()]);
             }
         }
-        let filtered = mo.filter_many(&raw, steady);
+        let lag = self.opts.lag;
         let per = if self.opts.instrument == Instrument::Excitation { 3 } else { 2 };
+        let mut filtered = mo.filter_many_prefixed(&raw, steady, lag).into_iter();
         let mut y = Vec::new();
         let mut psi = Vec::new();
         let mut inst = Vec::new();
         for (i, _) in axes.iter().enumerate() {
             let yo = raw[per * i + 1];
-            y.push(filtered[per * i].clone());
-            psi.push(yo.iter().zip(&filtered[per * i + 1]).map(|(a, b)| a - b).collect());
-            let src = match self.opts.instrument {
-                Instrument::Excitation => Some(per * i + 2),
-                Instrument::Input => Some(per * i),
-                Instrument::None => None,
-            };
-            if let Some(k) = src {
-                let sb = before(raw[k], init);
-                let mut ch = vec![mo.output_before(sb); self.opts.lag];
-                ch.extend_from_slice(&filtered[k]);
-                inst.push(ch);
+            let target = filtered.next().unwrap_or_default();
+            let mut yol = filtered.next().unwrap_or_default();
+            yol.drain(..lag);
+            for (v, o) in yol.iter_mut().zip(yo) {
+                *v = o - *v;
+            }
+            psi.push(yol);
+            match self.opts.instrument {
+                Instrument::Excitation => {
+                    inst.push(filtered.next().unwrap_or_default());
+                    let mut t = target;
+                    t.drain(..lag);
+                    y.push(t);
+                }
+                Instrument::Input => {
+                    y.push(target[lag..].to_vec());
+                    inst.push(target);
+                }
+                Instrument::None => y.push(target[lag..].to_vec()),
             }
         }
         let (first, count) =
@@ -492,7 +530,9 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
         .build(ts)
         .map_err(|source| TuneError::Reference { which: "outer", source })?;
     for c in Channel::ALL {
-        if s.get(c).iter().any(|v| !v.is_finite()) {
+        // a sum is NaN or infinite exactly when some term is non-finite (or it overflows)
+        let sum: f64 = s.get(c).iter().map(|v| v * 0.0).sum();
+        if !sum.is_finite() {
             return Err(TuneError::NotFinite(c.name()));
         }
     }

@@ -263,68 +263,106 @@ impl ReferenceModel {
 
     /// [`ReferenceModel::filter`] into a caller's buffer of the same length.
     pub fn filter_into(&self, x: &[f64], x_before: f64, out: &mut [f64]) {
-        let len = self.num.len();
-        let y_before = self.output_before(x_before);
-        let warm = len.min(x.len());
-        // the first samples reach back before the window
-        for k in 0..warm {
-            let mut acc = 0.0;
-            for j in 0..len {
-                let (xv, yv) = if j > k {
-                    (x_before, y_before)
-                } else {
-                    (x[k - j], out[k - j])
-                };
-                acc += self.num[j] * xv;
-                if j > 0 {
-                    acc -= self.den[j] * yv;
-                }
-            }
-            out[k] = acc;
-        }
-        // non-zero taps only, no branches
-        let taps: Vec<(usize, f64, f64)> = (0..len)
-            .map(|j| (j, self.num[j], if j > 0 { self.den[j] } else { 0.0 }))
-            .filter(|&(_, b, a)| b != 0.0 || a != 0.0)
-            .collect();
-        for k in warm..x.len() {
-            let mut acc = 0.0;
-            for &(j, b, a) in &taps {
-                acc += b * x[k - j] - a * out[k - j];
-            }
-            out[k] = acc;
+        let n = self.num.len() - 1;
+        let mut st = self.initial_state(x_before);
+        let (b, a) = (&self.num, &self.den);
+        for (xk, yk) in x.iter().zip(out.iter_mut()) {
+            *yk = df2t_step(b, a, n, &mut st, *xk);
         }
     }
 
+    /// Transposed direct-form II state for an input constant at `x_before` forever before:
+    /// `s_i = Σ_{j>i} (b_j x − a_j y)` with `y = G x`.
+    fn initial_state(&self, x_before: f64) -> Vec<f64> {
+        let n = self.num.len() - 1;
+        let y_before = self.output_before(x_before);
+        (0..n.max(1))
+            .map(|i| {
+                (i + 1..=n)
+                    .map(|j| self.num[j] * x_before - self.den[j] * y_before)
+                    .sum()
+            })
+            .collect()
+    }
+
     /// Filters several signals of one window at once (independent recursions interleaved, which
-    /// hides the latency of each); same result as [`ReferenceModel::filter`] on each.
+    /// hides the latency of each); the same arithmetic, so the same result, as
+    /// [`ReferenceModel::filter`] on each with `x_before` = its first sample (steady) or 0.
     pub fn filter_many(&self, xs: &[&[f64]], initial_steady: bool) -> Vec<Vec<f64>> {
-        let mut outs: Vec<Vec<f64>> = xs.iter().map(|x| vec![0.0; x.len()]).collect();
-        let n = xs.iter().map(|x| x.len()).min().unwrap_or(0);
-        if xs.iter().any(|x| x.len() != n) || n < self.num.len() || xs.len() > 8 {
-            for (x, o) in xs.iter().zip(outs.iter_mut()) {
-                let xb = if initial_steady { x.first().copied().unwrap_or(0.0) } else { 0.0 };
-                self.filter_into(x, xb, o);
+        self.filter_many_prefixed(xs, initial_steady, 0)
+    }
+
+    /// [`ReferenceModel::filter_many`] with `prefix` extra leading samples in each output holding
+    /// the pre-window output value (what an instrument window needs before the first sample).
+    pub fn filter_many_prefixed(&self, xs: &[&[f64]], initial_steady: bool, prefix: usize) -> Vec<Vec<f64>> {
+        match self.num.len() - 1 {
+            1 => self.filter_many_n::<1>(xs, initial_steady, prefix),
+            2 => self.filter_many_n::<2>(xs, initial_steady, prefix),
+            3 => self.filter_many_n::<3>(xs, initial_steady, prefix),
+            4 => self.filter_many_n::<4>(xs, initial_steady, prefix),
+            5 => self.filter_many_n::<5>(xs, initial_steady, prefix),
+            6 => self.filter_many_n::<6>(xs, initial_steady, prefix),
+            _ => xs
+                .iter()
+                .map(|x| {
+                    let xb = if initial_steady { x.first().copied().unwrap_or(0.0) } else { 0.0 };
+                    let mut o = vec![self.output_before(xb); prefix];
+                    o.extend(self.filter(x, xb));
+                    o
+                })
+                .collect(),
+        }
+    }
+
+    /// [`ReferenceModel::filter_many`] for order `N`, the state in registers.
+    fn filter_many_n<const N: usize>(&self, xs: &[&[f64]], initial_steady: bool, prefix: usize) -> Vec<Vec<f64>> {
+        let mut b = [0.0; 8];
+        let mut a = [0.0; 8];
+        b[..=N].copy_from_slice(&self.num[..=N]);
+        a[..=N].copy_from_slice(&self.den[..=N]);
+        let mut outs: Vec<Vec<f64>> = Vec::with_capacity(xs.len());
+        let step = |st: &mut [f64; N], x: f64| -> f64 {
+            let y = b[0] * x + st[0];
+            for i in 0..N - 1 {
+                st[i] = st[i + 1] + b[i + 1] * x - a[i + 1] * y;
             }
-            return outs;
-        }
-        let len = self.num.len();
-        // warm-up samples one signal at a time
-        for (x, o) in xs.iter().zip(outs.iter_mut()) {
-            let xb = if initial_steady { x[0] } else { 0.0 };
-            self.filter_into(&x[..len], xb, &mut o[..len]);
-        }
-        let taps: Vec<(usize, f64, f64)> = (0..len)
-            .map(|j| (j, self.num[j], if j > 0 { self.den[j] } else { 0.0 }))
-            .filter(|&(_, b, a)| b != 0.0 || a != 0.0)
-            .collect();
-        for k in len..n {
-            for (x, o) in xs.iter().zip(outs.iter_mut()) {
-                let mut acc = 0.0;
-                for &(j, b, a) in &taps {
-                    acc += b * x[k - j] - a * o[k - j];
+            st[N - 1] = b[N] * x - a[N] * y;
+            y
+        };
+        let start = |x: &[f64]| -> ([f64; N], Vec<f64>) {
+            let xb = if initial_steady { x.first().copied().unwrap_or(0.0) } else { 0.0 };
+            let init = self.initial_state(xb);
+            let mut st = [0.0; N];
+            st.copy_from_slice(&init[..N]);
+            (st, vec![self.output_before(xb); x.len() + prefix])
+        };
+        // channels in pairs: two independent recursions per loop hide each other's latency
+        for pair in xs.chunks(2) {
+            match pair {
+                [x0, x1] if x0.len() == x1.len() => {
+                    let (mut s0, mut o0) = start(x0);
+                    let (mut s1, mut o1) = start(x1);
+                    for (((a0, a1), y0), y1) in x0
+                        .iter()
+                        .zip(x1.iter())
+                        .zip(o0[prefix..].iter_mut())
+                        .zip(o1[prefix..].iter_mut())
+                    {
+                        *y0 = step(&mut s0, *a0);
+                        *y1 = step(&mut s1, *a1);
+                    }
+                    outs.push(o0);
+                    outs.push(o1);
                 }
-                o[k] = acc;
+                _ => {
+                    for x in pair {
+                        let (mut s0, mut o0) = start(x);
+                        for (a0, y0) in x.iter().zip(o0[prefix..].iter_mut()) {
+                            *y0 = step(&mut s0, *a0);
+                        }
+                        outs.push(o0);
+                    }
+                }
             }
         }
         outs
@@ -338,6 +376,19 @@ impl ReferenceModel {
             self.dc_gain() * x_before
         }
     }
+}
+
+/// One step of the transposed direct-form II recursion of order `n`.
+#[inline(always)]
+fn df2t_step(b: &[f64], a: &[f64], n: usize, st: &mut [f64], x: f64) -> f64 {
+    let y = b[0] * x + st[0];
+    for i in 0..n.saturating_sub(1) {
+        st[i] = st[i + 1] + b[i + 1] * x - a[i + 1] * y;
+    }
+    if n >= 1 {
+        st[n - 1] = b[n] * x - a[n] * y;
+    }
+    y
 }
 
 /// Schur–Cohn test: are all roots of `1 + a1 z^-1 + … + an z^-n` strictly inside the unit circle?

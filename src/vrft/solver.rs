@@ -179,11 +179,12 @@ impl Equations for BlockRef<'_> {
 
 fn moments_seq<E: Equations>(blocks: &[E], lag: usize, m: usize, p: usize) -> (DMatrix<f64>, DMatrix<f64>) {
     use faer::linalg::matmul::matmul;
-    use faer::{Accum, Mat, Par};
+    use faer::{Accum, Mat, MatRef, Par};
     let ms = blocks.first().map_or(0, |b| b.block().s.len());
-    let q = ms * (2 * lag + 1);
-    let mut ce = Mat::<f64>::zeros(q, p + m);
-    let mut zeta = Mat::<f64>::zeros(CHUNK, q);
+    let lags = 2 * lag + 1;
+    let q = ms * lags;
+    // one accumulator per instrument channel: rows = lag index, columns = [ψ | y]
+    let mut acc: Vec<Mat<f64>> = (0..ms).map(|_| Mat::<f64>::zeros(lags, p + m)).collect();
     let mut rhs = Mat::<f64>::zeros(CHUNK, p + m);
     for e in blocks {
         let b = e.block();
@@ -191,36 +192,60 @@ fn moments_seq<E: Equations>(blocks: &[E], lag: usize, m: usize, p: usize) -> (D
         let end = e.first() + e.count();
         while t0 < end {
             let len = CHUNK.min(end - t0);
-            for li in 0..(2 * lag + 1) {
-                let off = zeta_index(t0, lag, li);
-                for ch in 0..ms {
-                    zeta.col_as_slice_mut(li * ms + ch)[..len].copy_from_slice(&b.s[ch][off..off + len]);
-                }
-            }
             for j in 0..p {
                 rhs.col_as_slice_mut(j)[..len].copy_from_slice(&b.psi[j][t0..t0 + len]);
             }
             for a in 0..m {
                 rhs.col_as_slice_mut(p + a)[..len].copy_from_slice(&b.y[a][t0..t0 + len]);
             }
-            matmul(
-                ce.as_mut(),
-                Accum::Add,
-                zeta.as_ref().subrows(0, len).transpose(),
-                rhs.as_ref().subrows(0, len),
-                1.0,
-                Par::Seq,
-            );
+            for (ch, acc_ch) in acc.iter_mut().enumerate() {
+                let sc = &b.s[ch];
+                // ζ rows for this channel: element (t, li) = s[t0 + 2l − li + t]
+                let hi = zeta_index(t0, lag, 0) + len;
+                assert!(hi <= sc.len() && zeta_index(t0, lag, 2 * lag) <= sc.len(), "instrument too short");
+                // SAFETY: the view reads s[t0 + 2l − li + t] for li in 0..=2l, t in 0..len, which
+                // lies in s[t0 .. t0 + 2l + len], inside `sc` by the assert above; it is only read.
+                let zeta = unsafe {
+                    MatRef::<f64>::from_raw_parts(sc.as_ptr().add(zeta_index(t0, lag, 0)), len, lags, 1, -1)
+                };
+                matmul(
+                    acc_ch.as_mut(),
+                    Accum::Add,
+                    zeta.transpose(),
+                    rhs.as_ref().subrows(0, len),
+                    1.0,
+                    Par::Seq,
+                );
+            }
             t0 += len;
         }
     }
-    let c = DMatrix::from_fn(q, p, |i, j| ce[(i, j)]);
-    let e = DMatrix::from_fn(m, q, |a, i| ce[(i, p + a)]);
+    // ζ row i = li * ms + ch
+    let c = DMatrix::from_fn(q, p, |i, j| acc[i % ms][(i / ms, j)]);
+    let e = DMatrix::from_fn(m, q, |a, i| acc[i % ms][(i / ms, p + a)]);
     (c, e)
 }
 
-/// Residual RMS of Θ over the blocks' equations.
+/// Residual RMS of Θ over the blocks' equations (blocks shared between two threads).
 fn residual_rms(blocks: &[Block], theta: &DMatrix<f64>) -> f64 {
+    if blocks.len() < 2 {
+        return residual_rms_seq(blocks, theta);
+    }
+    let (a, b) = blocks.split_at(blocks.len() / 2);
+    let weight = |bl: &[Block]| bl.iter().map(|x| x.count).sum::<usize>() as f64;
+    let (ra, rb) = std::thread::scope(|sc| {
+        let h = sc.spawn(|| residual_rms_seq(b, theta));
+        (residual_rms_seq(a, theta), h.join())
+    });
+    let rb = rb.unwrap_or_else(|_| residual_rms_seq(b, theta));
+    let (wa, wb) = (weight(a), weight(b));
+    if wa + wb == 0.0 {
+        return 0.0;
+    }
+    ((ra * ra * wa + rb * rb * wb) / (wa + wb)).sqrt()
+}
+
+fn residual_rms_seq(blocks: &[Block], theta: &DMatrix<f64>) -> f64 {
     let (m, p) = theta.shape();
     let mut ss = 0.0;
     let mut n = 0usize;
