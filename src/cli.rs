@@ -78,9 +78,13 @@ pub struct SimArgs {
     /// Derivative form of the simulated inner PID.
     #[arg(long, value_enum, default_value_t = ControllerArg::Px4)]
     pub controller: ControllerArg,
-    /// Output file (`.csv`; `-` for stdout). Never overwrites without --force.
+    /// Output file: the format follows the extension (`.csv`, `.ulg`, `.bin`, `.tlog`, `.mcap`)
+    /// unless --format says otherwise; `-` writes CSV to stdout. Never overwrites without --force.
     #[arg(short = 'o', long = "output", value_name = "FILE")]
     pub output: PathBuf,
+    /// Output log format (default: from the file's extension).
+    #[arg(long = "format", value_enum)]
+    pub log_format: Option<LogFormatArg>,
     /// Overwrite FILE if it exists (the file is replaced atomically).
     #[arg(long)]
     pub force: bool,
@@ -230,6 +234,21 @@ pub struct EvalArgs {
     /// Output options.
     #[command(flatten)]
     pub out: OutputArgs,
+}
+
+/// Log formats `vrft sim` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum LogFormatArg {
+    /// The canonical CSV.
+    Csv,
+    /// PX4 ULog.
+    Ulg,
+    /// ArduPilot DataFlash.
+    Bin,
+    /// MAVLink telemetry log.
+    Tlog,
+    /// MCAP (ROS 2 CDR, px4_msgs topics, zstd chunks).
+    Mcap,
 }
 
 /// Arguments of `vrft validate`.

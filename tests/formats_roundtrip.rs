@@ -79,3 +79,42 @@ fn tlog_gives_the_csv_gains() {
     let g = resample::to_grid(&data.raw, None).unwrap();
     check("tlog", g.signals, &s);
 }
+
+#[test]
+fn vrft_sim_writes_every_format_and_tune_reads_each_to_the_same_gains() {
+    let dir = std::env::temp_dir().join(format!("vrft-simfmt-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bin = env!("CARGO_BIN_EXE_vrft");
+    let mut reference: Option<Vec<f64>> = None;
+    for ext in ["csv", "ulg", "bin", "tlog", "mcap"] {
+        let f = dir.join(format!("flight.{ext}"));
+        let st = std::process::Command::new(bin)
+            .args(["sim", "--experiment", "prbs", "--duration", "6", "--force", "-q", "-o"])
+            .arg(&f)
+            .status()
+            .unwrap();
+        assert!(st.success(), "sim {ext}");
+        let out = std::process::Command::new(bin)
+            .arg("tune")
+            .arg(&f)
+            .args(["--controller", "px4", "--format", "json", "-q"])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "tune {ext}: {}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let flat: Vec<f64> = ["outer_p", "inner_p", "inner_i", "inner_d"]
+            .iter()
+            .flat_map(|k| (0..4).map(move |i| (k, i)))
+            .map(|(k, i)| v["gains"][*k][i / 2][i % 2].as_f64().unwrap())
+            .collect();
+        match &reference {
+            None => reference = Some(flat),
+            Some(r) => {
+                for (a, b) in flat.iter().zip(r) {
+                    let scale = r.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                    assert!((a - b).abs() < 1e-4 * scale.max(1e-3), "{ext}: {a} vs {b}");
+                }
+            }
+        }
+    }
+}

@@ -567,11 +567,6 @@ fn mavlink_channels_are_decoded_and_counted() {
     let bytes = build(&[("/mavlink/from", "mavlink", msgs)]);
     let d = read_bytes(Path::new("mav.mcap"), &bytes, &ReadOptions::default()).unwrap();
     assert_eq!(stream(&d, "/mavlink/from").count, 4);
-    assert!(
-        d.warnings
-            .iter()
-            .any(|w| w.contains("`/mavlink/from`: 4 MAVLink frames decoded")),
-        "{:?}",
-        d.warnings
-    );
+    // the frames go through the tlog reader's MAVLink mapping: the heartbeats name the autopilot
+    assert_eq!(d.autopilot, vrft::log::Autopilot::Ardupilot, "{:?}", d.warnings);
 }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
-use crate::cli::{ControllerArg, ExperimentArg, SimArgs};
+use crate::cli::{LogFormatArg, ControllerArg, ExperimentArg, SimArgs};
 use vrft::signals::{Axis, Signals};
 use vrft::sim::{Experiment, ExperimentKind, Noise, Vehicle};
 use vrft::vrft::{ControllerClass, Gains};
@@ -15,9 +15,11 @@ use vrft::vrft::{ControllerClass, Gains};
 /// Runs `vrft sim`.
 pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
     let to_stdout = a.output.as_os_str() == "-";
-    if !to_stdout {
-        check_extension(&a.output)?;
-    }
+    let format = if to_stdout {
+        LogFormatArg::Csv
+    } else {
+        output_format(&a.output, a.log_format)?
+    };
     let mut vehicle = match &a.vehicle {
         Some(p) => Vehicle::read(p)?,
         None => Vehicle::default(),
@@ -43,7 +45,20 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
         let stdout = std::io::stdout();
         vrft::signals::csv::write(&sig, stdout.lock()).context("cannot write to stdout")?;
     } else {
-        write_atomic(&a.output, a.force, |f| vrft::signals::csv::write(&sig, f))?;
+        let ap_params = vrft::log::ardupilot::ArdupilotParams::params_for(&gains, sig.ts);
+        let none = std::collections::BTreeMap::new();
+        write_atomic(&a.output, a.force, |f| {
+            let mut bw = std::io::BufWriter::new(f);
+            match format {
+                LogFormatArg::Csv => vrft::signals::csv::write(&sig, &mut bw)?,
+                LogFormatArg::Ulg => vrft::log::ulog::write(&sig, &none, &mut bw)?,
+                LogFormatArg::Bin => vrft::log::dataflash::write(&sig, &ap_params, &mut bw)?,
+                LogFormatArg::Tlog => vrft::log::tlog::write(&sig, &mut bw)?,
+                LogFormatArg::Mcap => vrft::log::mcap::write(&sig, &mut bw)
+                    .map_err(|e| std::io::Error::other(e.to_string()))?,
+            }
+            bw.flush()
+        })?;
     }
     if !quiet {
         eprintln!(
@@ -96,22 +111,25 @@ fn build_experiment(a: &SimArgs) -> anyhow::Result<Experiment> {
     Ok(e)
 }
 
-fn check_extension(path: &Path) -> anyhow::Result<()> {
+fn output_format(path: &Path, given: Option<LogFormatArg>) -> anyhow::Result<LogFormatArg> {
+    if let Some(f) = given {
+        return Ok(f);
+    }
     let ext = path
         .extension()
         .and_then(|e| e.to_str())
         .map(str::to_ascii_lowercase);
-    match ext.as_deref() {
-        Some("csv") => Ok(()),
-        Some(e @ ("mcap" | "tlog" | "ulg" | "bin")) => bail!(
-            "`{}`: writing .{e} is not supported yet; write .csv (the canonical CSV) for now",
-            path.display()
-        ),
+    Ok(match ext.as_deref() {
+        Some("csv") => LogFormatArg::Csv,
+        Some("ulg") => LogFormatArg::Ulg,
+        Some("bin") => LogFormatArg::Bin,
+        Some("tlog") => LogFormatArg::Tlog,
+        Some("mcap") => LogFormatArg::Mcap,
         _ => bail!(
-            "`{}`: vrft sim writes the canonical CSV; name the output `*.csv` (or `-` for stdout)",
+            "`{}`: cannot tell the output format from the extension; name it *.csv, *.ulg, *.bin, *.tlog or *.mcap, or pass --format",
             path.display()
         ),
-    }
+    })
 }
 
 /// Writes through a temporary file in the destination's directory, then renames it into place,

@@ -136,6 +136,8 @@ struct Reader {
     streams: Vec<StreamInfo>,
     by_topic: HashMap<String, usize>,
     mapper: Px4Mapper,
+    /// MAVLink channels, mapped as the tlog reader maps them.
+    mav: Option<crate::log::mavlink_map::MavlinkMapper>,
     excitation: [Series; 2],
     /// (time, state) of the autotune status messages.
     autotune: Vec<(f64, f64)>,
@@ -218,15 +220,20 @@ pub fn json_fields(payload: &[u8]) -> Result<Vec<(String, f64)>, serde_json::Err
     Ok(out)
 }
 
-/// The one place decoded MAVLink messages from MCAP channels leave this reader.
-///
-/// LEAD: connect `crate::log::mavlink_map` here (same mapping as the tlog reader). For now the
-/// frames are decoded and counted only.
+/// The one place decoded MAVLink messages from MCAP channels leave this reader: into the same
+/// mapping as the tlog reader (`crate::log::mavlink_map`).
 fn on_mavlink_message(
-    _header: &mavlink::MavHeader,
-    _msg: &mavlink::dialects::ardupilotmega::MavMessage,
-    _t_s: f64,
+    mapper: &mut Option<crate::log::mavlink_map::MavlinkMapper>,
+    only: Option<u8>,
+    header: &mavlink::MavHeader,
+    msg: &mavlink::dialects::ardupilotmega::MavMessage,
+    t_s: f64,
 ) {
+    let m = mapper.get_or_insert_with(|| crate::log::mavlink_map::MavlinkMapper::new(only));
+    let (Ok(sys), Ok(comp)) = (u8::try_from(header.system_id), u8::try_from(header.component_id)) else {
+        return;
+    };
+    m.push(sys, comp, msg, t_s);
 }
 
 impl Reader {
@@ -708,7 +715,7 @@ impl Reader {
                                 .sysid
                                 .is_none_or(|s| header.system_id == u32::from(s));
                             if keep {
-                                on_mavlink_message(&header, &msg, log_s);
+                                on_mavlink_message(&mut self.mav, self.opts.sysid, &header, &msg, log_s);
                             }
                         }
                         Err(mavlink::error::MessageReadError::Io(_)) => break,
@@ -1054,12 +1061,6 @@ impl Reader {
                 self.warnings
                     .push(format!("channel `{}`: {} {what}", ch.topic, ch.errors));
             }
-            if matches!(ch.decoder, Decoder::Mavlink) {
-                self.warnings.push(format!(
-                    "channel `{}`: {} MAVLink frames decoded; the MAVLink mapping to the canonical signals is not connected in this build",
-                    ch.topic, ch.frames
-                ));
-            }
             if ch.wanted && !matches!(ch.decoder, Decoder::Mavlink) {
                 self.px4_topics = true;
             }
@@ -1094,7 +1095,25 @@ impl Reader {
                 raw.series[axis.exc().index()] = Some(s);
             }
         }
-        let markers = autotune_markers(&self.autotune, self.autotune_states);
+        let mut markers = autotune_markers(&self.autotune, self.autotune_states);
+        let mut mav_autopilot = None;
+        let mut mav_params = BTreeMap::new();
+        if let Some(mav) = self.mav.take() {
+            if !self.px4_topics {
+                match mav.finish(self.opts.sysid) {
+                    Ok(v) => {
+                        raw = v.raw;
+                        markers.extend(v.markers);
+                        mav_params = v.params;
+                        mav_autopilot = Some(v.autopilot);
+                        self.warnings.extend(v.notes);
+                    }
+                    Err(e) => self.warnings.push(format!("MAVLink channels: {e}")),
+                }
+            } else {
+                self.warnings.push("the file has both PX4 topics and MAVLink channels: the PX4 topics are used".into());
+            }
+        }
         let has_exc = raw.get(Channel::RollExc).is_some() || raw.get(Channel::PitchExc).is_some();
         if self.px4_topics && !has_exc {
             let windows = if markers.is_empty() {
@@ -1112,14 +1131,14 @@ impl Reader {
         let autopilot = if self.px4_topics {
             Autopilot::Px4
         } else {
-            Autopilot::Unknown
+            mav_autopilot.unwrap_or(Autopilot::Unknown)
         };
         LogData {
             autopilot,
             streams: self.streams,
             raw,
             markers,
-            params: BTreeMap::new(),
+            params: mav_params,
             warnings: self.warnings,
         }
     }
