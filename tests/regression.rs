@@ -60,6 +60,7 @@ fn the_simulator_reproduces_the_fixtures() {
     std::fs::create_dir_all(&dir).unwrap();
     for (args, name) in [
         (vec!["--experiment", "prbs", "--seed", "1", "--duration", "10"], "id_prbs.csv"),
+        (vec!["--experiment", "chirp", "--seed", "2", "--duration", "15"], "id_chirp.csv"),
         (vec!["--experiment", "doublet", "--seed", "3"], "doublet_baseline.csv"),
     ] {
         let out = dir.join(name);
