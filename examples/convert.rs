@@ -5,7 +5,10 @@ use std::collections::BTreeMap;
 
 fn main() -> anyhow::Result<()> {
     let args: Vec<String> = std::env::args().collect();
-    anyhow::ensure!(args.len() == 3, "usage: convert IN.csv OUT.{{ulg,bin,tlog}}");
+    anyhow::ensure!(
+        args.len() == 3,
+        "usage: convert IN.csv OUT.{{ulg,bin,tlog}}"
+    );
     let s = vrft::signals::csv::read_path(std::path::Path::new(&args[1]))?.signals;
     let out = std::io::BufWriter::new(std::fs::File::create(&args[2])?);
     match args[2].rsplit('.').next() {

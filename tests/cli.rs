@@ -45,14 +45,28 @@ fn exact_csv(dir: &Path) -> PathBuf {
 fn tune_json_has_the_documented_shape_and_recovers_cstar() {
     let d = tmpdir("json");
     let f = exact_csv(&d);
-    let o = vrft(&["tune", f.to_str().unwrap(), "--mimo", "--initial", "zero", "--format", "json"]);
+    let o = vrft(&[
+        "tune",
+        f.to_str().unwrap(),
+        "--mimo",
+        "--initial",
+        "zero",
+        "--format",
+        "json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["mode"], "mimo");
     assert_eq!(v["ts"], 0.004);
     for k in ["omega", "zeta", "delay", "num", "den"] {
-        assert!(v["reference"]["inner"].get(k).is_some(), "reference.inner.{k}");
-        assert!(v["reference"]["outer"].get(k).is_some(), "reference.outer.{k}");
+        assert!(
+            v["reference"]["inner"].get(k).is_some(),
+            "reference.inner.{k}"
+        );
+        assert!(
+            v["reference"]["outer"].get(k).is_some(),
+            "reference.outer.{k}"
+        );
     }
     assert_eq!(v["reference"]["inner"]["omega"], 20.0);
     assert_eq!(v["instrument"]["signal"], "excitation");
@@ -67,12 +81,20 @@ fn tune_json_has_the_documented_shape_and_recovers_cstar() {
     assert!(v["warnings"].is_array());
     let c = cstar_mimo();
     let m = |name: &str, r: usize, col: usize| v["gains"][name][r][col].as_f64().unwrap();
-    for (name, want) in [("inner_p", c.inner_p), ("inner_i", c.inner_i), ("inner_d", c.inner_d), ("outer_p", c.outer_p)] {
+    for (name, want) in [
+        ("inner_p", c.inner_p),
+        ("inner_i", c.inner_i),
+        ("inner_d", c.inner_d),
+        ("outer_p", c.outer_p),
+    ] {
         for r in 0..2 {
             for col in 0..2 {
                 let got = m(name, r, col);
                 let w = want[(r, col)];
-                assert!(((got - w) / w).abs() < 1e-6, "{name}[{r}][{col}] = {got}, want {w}");
+                assert!(
+                    ((got - w) / w).abs() < 1e-6,
+                    "{name}[{r}][{col}] = {got}, want {w}"
+                );
             }
         }
     }
@@ -105,17 +127,41 @@ fn output_file_is_not_overwritten_without_force() {
     let f = exact_csv(&d);
     let out = d.join("gains.json");
     std::fs::write(&out, "precious").unwrap();
-    let o = vrft(&["tune", f.to_str().unwrap(), "--format", "json", "-o", out.to_str().unwrap()]);
+    let o = vrft(&[
+        "tune",
+        f.to_str().unwrap(),
+        "--format",
+        "json",
+        "-o",
+        out.to_str().unwrap(),
+    ]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("already exists; pass --force"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("already exists; pass --force"),
+        "{}",
+        stderr(&o)
+    );
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "precious");
-    let o = vrft(&["tune", f.to_str().unwrap(), "--format", "json", "-o", out.to_str().unwrap(), "--force"]);
+    let o = vrft(&[
+        "tune",
+        f.to_str().unwrap(),
+        "--format",
+        "json",
+        "-o",
+        out.to_str().unwrap(),
+        "--force",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(o.stdout.is_empty(), "result goes to the file, not stdout");
-    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     assert_eq!(v["mode"], "mimo");
     // no temporary files left behind
-    let left: Vec<_> = std::fs::read_dir(&d).unwrap().filter_map(|e| e.ok()).filter(|e| e.file_name().to_string_lossy().ends_with(".tmp")).collect();
+    let left: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
     assert!(left.is_empty());
 }
 
@@ -184,29 +230,69 @@ fn bad_case(name: &str, text: &str, args: &[&str], expect: &[&str]) {
 fn bad_input_gives_a_clear_error_and_exit_code_1() {
     let good = good_text(400);
     let header = good.lines().next().unwrap().to_string();
-    bad_case("missing", &good.replace(",pitch_exc", ""), &[], &["bad.csv", "line 1", "column `pitch_exc` is missing"]);
-    bad_case("dup", &good.replacen(",roll_cmd,", ",roll_rate,", 1), &[], &["column `roll_rate` appears twice", "columns 6 and 10"]);
+    bad_case(
+        "missing",
+        &good.replace(",pitch_exc", ""),
+        &[],
+        &["bad.csv", "line 1", "column `pitch_exc` is missing"],
+    );
+    bad_case(
+        "dup",
+        &good.replacen(",roll_cmd,", ",roll_rate,", 1),
+        &[],
+        &["column `roll_rate` appears twice", "columns 6 and 10"],
+    );
     let mut lines: Vec<String> = good.lines().map(String::from).collect();
     let mut text_field = lines.clone();
     let mut cells: Vec<String> = text_field[3].split(',').map(String::from).collect();
     cells[5] = "abc".into();
     text_field[3] = cells.join(",");
-    bad_case("text", &(text_field.join("\n") + "\n"), &[], &["line 4", "column `roll_rate` (6)", "`abc` is not a number"]);
+    bad_case(
+        "text",
+        &(text_field.join("\n") + "\n"),
+        &[],
+        &["line 4", "column `roll_rate` (6)", "`abc` is not a number"],
+    );
     for (n, bad) in [("nan", "NaN"), ("inf", "inf")] {
         let mut t = lines.clone();
         let mut c: Vec<String> = t[7].split(',').map(String::from).collect();
         c[9] = bad.into();
         t[7] = c.join(",");
-        bad_case(n, &(t.join("\n") + "\n"), &[], &["line 8", "column `roll_cmd` (10)", "not a finite number"]);
+        bad_case(
+            n,
+            &(t.join("\n") + "\n"),
+            &[],
+            &["line 8", "column `roll_cmd` (10)", "not a finite number"],
+        );
     }
     bad_case("empty", "", &[], &["bad.csv", "is empty"]);
-    bad_case("header-only", &(header.clone() + "\n"), &[], &["is empty: header only"]);
+    bad_case(
+        "header-only",
+        &(header.clone() + "\n"),
+        &[],
+        &["is empty: header only"],
+    );
     let mut back = lines.clone();
     back.swap(10, 11);
-    bad_case("backwards", &(back.join("\n") + "\n"), &[], &["line 12", "time goes from", "increasing time order"]);
+    bad_case(
+        "backwards",
+        &(back.join("\n") + "\n"),
+        &[],
+        &["line 12", "time goes from", "increasing time order"],
+    );
     // a gap of 10 samples: too irregular to trust
-    let gap: Vec<String> = lines.iter().enumerate().filter(|(i, _)| !(50..60).contains(i)).map(|(_, l)| l.clone()).collect();
-    bad_case("irregular", &(gap.join("\n") + "\n"), &[], &["line 51", "too irregular"]);
+    let gap: Vec<String> = lines
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| !(50..60).contains(i))
+        .map(|(_, l)| l.clone())
+        .collect();
+    bad_case(
+        "irregular",
+        &(gap.join("\n") + "\n"),
+        &[],
+        &["line 51", "too irregular"],
+    );
     let short_row = {
         let mut t = lines.clone();
         t[5] = "1.0,2.0".into();
@@ -215,7 +301,12 @@ fn bad_input_gives_a_clear_error_and_exit_code_1() {
     bad_case("short-row", &short_row, &[], &["line 6", "fields"]);
     // no excitation at all
     let zero_exc = good.replace("0.1", "0").replace("-0", "0");
-    bad_case("no-excitation", &zero_exc, &[], &["no excitation found", "--window"]);
+    bad_case(
+        "no-excitation",
+        &zero_exc,
+        &[],
+        &["no excitation found", "--window"],
+    );
     // only roll excited: the MIMO fit has no pitch information
     let d = tmpdir("rank");
     let mut setup = ExactSetup::new(cstar_siso(), 0);
@@ -225,19 +316,60 @@ fn bad_input_gives_a_clear_error_and_exit_code_1() {
     csv::write(&s, &mut buf).unwrap();
     let _ = d;
     lines.clear();
-    bad_case("rank", &String::from_utf8(buf).unwrap(), &["--mimo"], &["rank-deficient", "K_P^I[roll<-pitch]", "--siso"]);
+    bad_case(
+        "rank",
+        &String::from_utf8(buf).unwrap(),
+        &["--mimo"],
+        &["rank-deficient", "K_P^I[roll<-pitch]", "--siso"],
+    );
     // the same flight tuned SISO: the pitch axis has no window
-    bad_case("siso-axis", &String::from_utf8({
-        let mut b = Vec::new();
-        csv::write(&s, &mut b).unwrap();
-        b
-    }).unwrap(), &["--siso"], &["no window for the pitch axis"]);
-    bad_case("bad-model", &good, &["--inner", "0,0.4"], &["--inner", "must be positive"]);
-    bad_case("bad-model-zeta", &good, &["--outer", "10,-1"], &["--outer", "damping"]);
-    bad_case("bad-tf", &good, &["--inner-tf", "0,0.5/1,-1.5"], &["unstable"]);
-    bad_case("bad-dc", &good, &["--inner-tf", "0,0.003131,0.003065/1,-1.932,0.938"], &["DC gain", "must be 1"]);
-    bad_case("bad-window", &good, &["--window", "5:x"], &["--window `5:x`"]);
-    bad_case("empty-window", &good, &["--window", "500:600"], &["holds no samples"]);
+    bad_case(
+        "siso-axis",
+        &String::from_utf8({
+            let mut b = Vec::new();
+            csv::write(&s, &mut b).unwrap();
+            b
+        })
+        .unwrap(),
+        &["--siso"],
+        &["no window for the pitch axis"],
+    );
+    bad_case(
+        "bad-model",
+        &good,
+        &["--inner", "0,0.4"],
+        &["--inner", "must be positive"],
+    );
+    bad_case(
+        "bad-model-zeta",
+        &good,
+        &["--outer", "10,-1"],
+        &["--outer", "damping"],
+    );
+    bad_case(
+        "bad-tf",
+        &good,
+        &["--inner-tf", "0,0.5/1,-1.5"],
+        &["unstable"],
+    );
+    bad_case(
+        "bad-dc",
+        &good,
+        &["--inner-tf", "0,0.003131,0.003065/1,-1.932,0.938"],
+        &["DC gain", "must be 1"],
+    );
+    bad_case(
+        "bad-window",
+        &good,
+        &["--window", "5:x"],
+        &["--window `5:x`"],
+    );
+    bad_case(
+        "empty-window",
+        &good,
+        &["--window", "500:600"],
+        &["holds no samples"],
+    );
 }
 
 #[test]
@@ -271,13 +403,21 @@ fn jittered_grid_is_resampled_with_a_warning() {
 fn missing_file_and_unknown_format() {
     let o = vrft(&["tune", "/nonexistent/flight.csv"]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("cannot read `/nonexistent/flight.csv`"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cannot read `/nonexistent/flight.csv`"),
+        "{}",
+        stderr(&o)
+    );
     let d = tmpdir("unknown");
     let f = d.join("notes.txt");
     std::fs::write(&f, "hello").unwrap();
     let o = vrft(&["tune", f.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("cannot tell the format"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("cannot tell the format"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]

@@ -5,14 +5,24 @@
 mod common;
 
 use common::*;
-use vrft::vrft::{tune, ControllerClass, Initial, Instrument, Mode, ReferenceSpec, TuneOptions, Weight};
+use vrft::vrft::{
+    tune, ControllerClass, Initial, Instrument, Mode, ReferenceSpec, TuneOptions, Weight,
+};
 use vrft::window::Window;
 
 fn opts(mode: Mode, d: usize, instrument: Instrument, initial: Initial) -> TuneOptions {
     TuneOptions {
         mode,
-        inner: ReferenceSpec::SecondOrder { omega: 20.0, zeta: 0.4, delay: d },
-        outer: ReferenceSpec::SecondOrder { omega: 10.0, zeta: 0.7, delay: d },
+        inner: ReferenceSpec::SecondOrder {
+            omega: 20.0,
+            zeta: 0.4,
+            delay: d,
+        },
+        outer: ReferenceSpec::SecondOrder {
+            omega: 10.0,
+            zeta: 0.7,
+            delay: d,
+        },
         instrument,
         initial,
         ..TuneOptions::default()
@@ -20,7 +30,11 @@ fn opts(mode: Mode, d: usize, instrument: Instrument, initial: Initial) -> TuneO
 }
 
 fn check(mode: Mode, d: usize, instrument: Instrument, class: ControllerClass) {
-    let cstar = if mode == Mode::Mimo { cstar_mimo() } else { cstar_siso() };
+    let cstar = if mode == Mode::Mimo {
+        cstar_mimo()
+    } else {
+        cstar_siso()
+    };
     let mut setup = ExactSetup::new(cstar, d);
     setup.class = class;
     let s = exact_plant_data(&setup);
@@ -30,9 +44,15 @@ fn check(mode: Mode, d: usize, instrument: Instrument, class: ControllerClass) {
     // (b) a manual window from the first sample (at rest), steady pre-window assumption
     let mut o2 = opts(mode, d, instrument, Initial::Steady);
     o2.controller = class;
-    o2.windows = Some(vec![Window { axis: None, first: 0, last: s.len() - 1, source: "manual".into() }]);
+    o2.windows = Some(vec![Window {
+        axis: None,
+        first: 0,
+        last: s.len() - 1,
+        source: "manual".into(),
+    }]);
     for (label, o) in [("detected/zero", o), ("manual/steady", o2)] {
-        let r = tune(&s, &o).unwrap_or_else(|e| panic!("{mode:?} d={d} {instrument:?} {label}: {e}"));
+        let r =
+            tune(&s, &o).unwrap_or_else(|e| panic!("{mode:?} d={d} {instrument:?} {label}: {e}"));
         let g = r.gains;
         let what = format!("{mode:?} d={d} {instrument:?} {class:?} {label}");
         for (name, got, want) in [
@@ -41,8 +61,15 @@ fn check(mode: Mode, d: usize, instrument: Instrument, class: ControllerClass) {
             ("K_D^I", g.inner_d, cstar.inner_d),
             ("K_P^O", g.outer_p.expect("outer defined"), cstar.outer_p),
         ] {
-            let e = if mode == Mode::Mimo { entry_rel_err(&got, &want) } else { rel_err(&got, &want) };
-            assert!(e < 1e-6, "{what}: {name} relative error {e:.2e}\n got {got}\nwant {want}");
+            let e = if mode == Mode::Mimo {
+                entry_rel_err(&got, &want)
+            } else {
+                rel_err(&got, &want)
+            };
+            assert!(
+                e < 1e-6,
+                "{what}: {name} relative error {e:.2e}\n got {got}\nwant {want}"
+            );
         }
         if mode == Mode::Siso {
             assert_eq!(g.inner_p[(0, 1)], 0.0);
@@ -72,7 +99,12 @@ fn siso_recovers_cstar_for_every_delay_and_instrument() {
 #[test]
 fn ardupilot_class_recovers_cstar() {
     for d in [0, 1] {
-        check(Mode::Mimo, d, Instrument::Excitation, ControllerClass::Ardupilot);
+        check(
+            Mode::Mimo,
+            d,
+            Instrument::Excitation,
+            ControllerClass::Ardupilot,
+        );
         check(Mode::Siso, d, Instrument::Input, ControllerClass::Ardupilot);
     }
 }

@@ -17,7 +17,15 @@ fn fixture() -> Signals {
 }
 
 fn gains(s: &Signals, mode: Mode) -> TunedGains {
-    tune(s, &TuneOptions { mode, ..TuneOptions::default() }).unwrap().gains
+    tune(
+        s,
+        &TuneOptions {
+            mode,
+            ..TuneOptions::default()
+        },
+    )
+    .unwrap()
+    .gains
 }
 
 fn max_rel(a: &TunedGains, b: &TunedGains) -> f64 {
@@ -51,7 +59,8 @@ fn ulog_gives_the_csv_gains() {
     let s = fixture();
     let mut buf = Vec::new();
     vrft::log::ulog::write(&s, &BTreeMap::new(), &mut buf).unwrap();
-    let data = vrft::log::ulog::read_bytes(&buf, Path::new("mem.ulg"), &ReadOptions::default()).unwrap();
+    let data =
+        vrft::log::ulog::read_bytes(&buf, Path::new("mem.ulg"), &ReadOptions::default()).unwrap();
     let g = resample::to_grid(&data.raw, None).unwrap();
     check("ulog", g.signals, &s);
 }
@@ -89,7 +98,16 @@ fn vrft_sim_writes_every_format_and_tune_reads_each_to_the_same_gains() {
     for ext in ["csv", "ulg", "bin", "tlog", "mcap"] {
         let f = dir.join(format!("flight.{ext}"));
         let st = std::process::Command::new(bin)
-            .args(["sim", "--experiment", "prbs", "--duration", "6", "--force", "-q", "-o"])
+            .args([
+                "sim",
+                "--experiment",
+                "prbs",
+                "--duration",
+                "6",
+                "--force",
+                "-q",
+                "-o",
+            ])
             .arg(&f)
             .status()
             .unwrap();
@@ -100,7 +118,11 @@ fn vrft_sim_writes_every_format_and_tune_reads_each_to_the_same_gains() {
             .args(["--controller", "px4", "--format", "json", "-q"])
             .output()
             .unwrap();
-        assert!(out.status.success(), "tune {ext}: {}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "tune {ext}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let flat: Vec<f64> = ["outer_p", "inner_p", "inner_i", "inner_d"]
             .iter()

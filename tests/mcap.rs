@@ -568,5 +568,10 @@ fn mavlink_channels_are_decoded_and_counted() {
     let d = read_bytes(Path::new("mav.mcap"), &bytes, &ReadOptions::default()).unwrap();
     assert_eq!(stream(&d, "/mavlink/from").count, 4);
     // the frames go through the tlog reader's MAVLink mapping: the heartbeats name the autopilot
-    assert_eq!(d.autopilot, vrft::log::Autopilot::Ardupilot, "{:?}", d.warnings);
+    assert_eq!(
+        d.autopilot,
+        vrft::log::Autopilot::Ardupilot,
+        "{:?}",
+        d.warnings
+    );
 }

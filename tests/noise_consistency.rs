@@ -25,7 +25,9 @@ fn error(instrument: Instrument, n: usize, seeds: &[u64]) -> f64 {
         };
         let r = tune(&s, &o).unwrap();
         let diag = |m: &nalgebra::Matrix2<f64>, w: &nalgebra::Matrix2<f64>| {
-            ((m[(0, 0)] - w[(0, 0)]) / w[(0, 0)]).abs().max(((m[(1, 1)] - w[(1, 1)]) / w[(1, 1)]).abs())
+            ((m[(0, 0)] - w[(0, 0)]) / w[(0, 0)])
+                .abs()
+                .max(((m[(1, 1)] - w[(1, 1)]) / w[(1, 1)]).abs())
         };
         total += diag(&r.gains.inner_p, &cstar.inner_p).max(diag(&r.gains.inner_i, &cstar.inner_i));
     }
@@ -40,10 +42,21 @@ fn excitation_instrument_is_consistent_input_instrument_is_biased() {
     let exc_long = error(Instrument::Excitation, long, &seeds);
     let inp_short = error(Instrument::Input, short, &seeds);
     let inp_long = error(Instrument::Input, long, &seeds);
-    eprintln!("excitation: {exc_short:.4} -> {exc_long:.4}; input: {inp_short:.4} -> {inp_long:.4}");
+    eprintln!(
+        "excitation: {exc_short:.4} -> {exc_long:.4}; input: {inp_short:.4} -> {inp_long:.4}"
+    );
     // 16x the data: a consistent estimator's error falls by about 4x
-    assert!(exc_long < 0.5 * exc_short, "excitation: {exc_short} -> {exc_long}");
+    assert!(
+        exc_long < 0.5 * exc_short,
+        "excitation: {exc_short} -> {exc_long}"
+    );
     // the biased one stays where it was
-    assert!(inp_long > 0.6 * inp_short, "input: {inp_short} -> {inp_long}");
-    assert!(inp_long > 3.0 * exc_long, "input {inp_long} vs excitation {exc_long}");
+    assert!(
+        inp_long > 0.6 * inp_short,
+        "input: {inp_short} -> {inp_long}"
+    );
+    assert!(
+        inp_long > 3.0 * exc_long,
+        "input {inp_long} vs excitation {exc_long}"
+    );
 }

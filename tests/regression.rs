@@ -11,7 +11,9 @@ use vrft::sim::Vehicle;
 use vrft::vrft::{tune, ControllerClass, Gains, Mode, ReferenceModel, TuneOptions};
 
 fn fixture(name: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures")
+        .join(name)
 }
 
 fn json(name: &str) -> serde_json::Value {
@@ -35,9 +37,18 @@ fn gains_of(v: &serde_json::Value) -> Gains {
 #[test]
 fn tuning_the_fixtures_gives_the_committed_gains() {
     for f in ["id_prbs", "id_chirp"] {
-        let s = csv::read_path(&fixture(&format!("{f}.csv"))).unwrap().signals;
+        let s = csv::read_path(&fixture(&format!("{f}.csv")))
+            .unwrap()
+            .signals;
         for (mode, tag) in [(Mode::Mimo, "mimo"), (Mode::Siso, "siso")] {
-            let r = tune(&s, &TuneOptions { mode, ..TuneOptions::default() }).unwrap();
+            let r = tune(
+                &s,
+                &TuneOptions {
+                    mode,
+                    ..TuneOptions::default()
+                },
+            )
+            .unwrap();
             let got = r.gains.to_gains().unwrap();
             let want = gains_of(&json(&format!("{f}.{tag}.json")));
             for (name, g, w) in [
@@ -48,7 +59,10 @@ fn tuning_the_fixtures_gives_the_committed_gains() {
             ] {
                 let scale = w.iter().fold(0.0f64, |m, v| m.max(v.abs()));
                 let err = (g - w).iter().fold(0.0f64, |m, v| m.max(v.abs())) / scale;
-                assert!(err < 1e-9, "{f} {tag} {name}: {err:.2e}\n got {g}\nwant {w}");
+                assert!(
+                    err < 1e-9,
+                    "{f} {tag} {name}: {err:.2e}\n got {g}\nwant {w}"
+                );
             }
         }
     }
@@ -59,9 +73,18 @@ fn the_simulator_reproduces_the_fixtures() {
     let dir = std::env::temp_dir().join(format!("vrft-regen-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for (args, name) in [
-        (vec!["--experiment", "prbs", "--seed", "1", "--duration", "10"], "id_prbs.csv"),
-        (vec!["--experiment", "chirp", "--seed", "2", "--duration", "15"], "id_chirp.csv"),
-        (vec!["--experiment", "doublet", "--seed", "3"], "doublet_baseline.csv"),
+        (
+            vec!["--experiment", "prbs", "--seed", "1", "--duration", "10"],
+            "id_prbs.csv",
+        ),
+        (
+            vec!["--experiment", "chirp", "--seed", "2", "--duration", "15"],
+            "id_chirp.csv",
+        ),
+        (
+            vec!["--experiment", "doublet", "--seed", "3"],
+            "doublet_baseline.csv",
+        ),
     ] {
         let out = dir.join(name);
         let st = Command::new(env!("CARGO_BIN_EXE_vrft"))
@@ -84,14 +107,20 @@ fn the_simulator_reproduces_the_fixtures() {
 
 #[test]
 fn eval_of_the_doublet_fixture_gives_the_committed_costs() {
-    let s = csv::read_path(&fixture("doublet_baseline.csv")).unwrap().signals;
+    let s = csv::read_path(&fixture("doublet_baseline.csv"))
+        .unwrap()
+        .signals;
     let mo = ReferenceModel::second_order(10.0, 0.7, 0, s.ts).unwrap();
     let sc = vrft::vrft::eval::evaluate(&s, &mo, 0.0).unwrap();
     let want = json("doublet_baseline.eval.json");
     for (i, a) in sc.iter().enumerate() {
         let w = &want["axes"][i];
         assert_eq!(w["axis"], a.axis.name());
-        for (k, v) in [("j_m", a.j_m), ("j_r", a.j_r), ("coupling_rms", a.coupling_rms)] {
+        for (k, v) in [
+            ("j_m", a.j_m),
+            ("j_r", a.j_r),
+            ("coupling_rms", a.coupling_rms),
+        ] {
             let e = w[k].as_f64().unwrap();
             assert!(((v - e) / e).abs() < 1e-12, "{k}: {v} vs {e}");
         }
@@ -103,17 +132,23 @@ fn mimo_cuts_the_coupling_to_a_fifth_of_siso_and_beats_the_baseline_rate_loop() 
     let vehicle = Vehicle::default();
     let mi = ReferenceModel::second_order(20.0, 0.4, 0, vehicle.ts).unwrap();
     let mo = ReferenceModel::second_order(10.0, 0.7, 0, vehicle.ts).unwrap();
-    let fly = |label: &str, g: &Gains| validate(label, &vehicle, g, ControllerClass::Px4, &mi, &mo, 5).unwrap();
+    let fly = |label: &str, g: &Gains| {
+        validate(label, &vehicle, g, ControllerClass::Px4, &mi, &mo, 5).unwrap()
+    };
     let base = fly("baseline", &Gains::baseline());
     for f in ["id_prbs", "id_chirp"] {
         let mimo = fly("mimo", &gains_of(&json(&format!("{f}.mimo.json"))));
         let siso = fly("siso", &gains_of(&json(&format!("{f}.siso.json"))));
         for ax in Axis::BOTH {
             let (m, s) = (mimo.coupling(ax).unwrap(), siso.coupling(ax).unwrap());
-            assert!(m * 5.0 <= s, "{f} {ax:?}: MIMO coupling {m:.3e} vs SISO {s:.3e}");
+            assert!(
+                m * 5.0 <= s,
+                "{f} {ax:?}: MIMO coupling {m:.3e} vs SISO {s:.3e}"
+            );
             let i = ax.index();
             assert!(
-                mimo.rate_loop_error[i] < base.rate_loop_error[i] && siso.rate_loop_error[i] < base.rate_loop_error[i],
+                mimo.rate_loop_error[i] < base.rate_loop_error[i]
+                    && siso.rate_loop_error[i] < base.rate_loop_error[i],
                 "{f} {ax:?}: rate loop error MIMO {:.3e} SISO {:.3e} baseline {:.3e}",
                 mimo.rate_loop_error[i],
                 siso.rate_loop_error[i],
@@ -136,11 +171,18 @@ fn expect_passes_on_the_reference_and_names_a_drifted_gain() {
             .unwrap()
     };
     let ok = run(&[]);
-    assert!(ok.status.success(), "{}", String::from_utf8_lossy(&ok.stderr));
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
     let drift = run(&["--inner", "18,0.4"]);
     assert_eq!(drift.status.code(), Some(1));
     let e = String::from_utf8_lossy(&drift.stderr);
-    assert!(e.contains("the gains drifted") && e.contains("inner_p[roll<-roll]: expected"), "{e}");
+    assert!(
+        e.contains("the gains drifted") && e.contains("inner_p[roll<-roll]: expected"),
+        "{e}"
+    );
     let loose = run(&["--inner", "18,0.4", "--rtol", "10"]);
     assert!(loose.status.success());
 }

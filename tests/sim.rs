@@ -484,9 +484,9 @@ fn sim_command() {
         "--experiment",
         "doublet",
         "-o",
-        dir.join("x.ulg").to_str().unwrap(),
+        dir.join("x.dat").to_str().unwrap(),
     ]);
-    assert_eq!(r.status.code(), Some(1));
+    assert_eq!(r.status.code(), Some(1), "an unknown extension is refused");
     let r = run(&[
         "sim",
         "--experiment",

@@ -17,7 +17,9 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     let vehicle = Vehicle::default();
     println!("vrft demo: closed-loop VRFT on a simulated ADAM-0-like quadrotor (1.45 kg, 250 Hz)");
     println!("1. identification flight: PRBS (amplitude 0.15) on the roll moment, then on the pitch moment,");
-    println!("   added at the mixer while the Table 1 baseline flies; sensor noise on angles and rates.");
+    println!(
+        "   added at the mixer while the Table 1 baseline flies; sensor noise on angles and rates."
+    );
     let flight = simulate(&vehicle, &Gains::baseline(), &Experiment::prbs(), a.seed)
         .context("simulating the identification flight")?;
     println!(
@@ -47,14 +49,32 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     }
     let mi = results[0].inner.clone();
     let mo = results[0].outer.clone();
-    println!("3. validation: doublets (0.42 s, 22.5°) on roll then pitch, flown with each controller\n");
-    let mut rows = vec![validate("baseline", &vehicle, &Gains::baseline(), ControllerClass::Px4, &mi, &mo, a.seed)?];
+    println!(
+        "3. validation: doublets (0.42 s, 22.5°) on roll then pitch, flown with each controller\n"
+    );
+    let mut rows = vec![validate(
+        "baseline",
+        &vehicle,
+        &Gains::baseline(),
+        ControllerClass::Px4,
+        &mi,
+        &mo,
+        a.seed,
+    )?];
     for (label, r) in ["SISO", "MIMO"].iter().zip(&results) {
         let g = r
             .gains
             .to_gains()
             .with_context(|| format!("the {label} outer loop is undefined"))?;
-        rows.push(validate(label, &vehicle, &g, ControllerClass::Px4, &mi, &mo, a.seed)?);
+        rows.push(validate(
+            label,
+            &vehicle,
+            &g,
+            ControllerClass::Px4,
+            &mi,
+            &mo,
+            a.seed,
+        )?);
     }
     print!("{}", comparison_table(&rows));
     let ratio = |ax: Axis| -> f64 {

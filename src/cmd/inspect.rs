@@ -41,7 +41,10 @@ fn channels(raw: &RawSignals) -> Vec<ChannelInfo> {
             ChannelInfo {
                 name: c.name(),
                 samples: s.map_or(0, Series::len),
-                rate_hz: s.and_then(|s| s.median_interval()).filter(|d| *d > 0.0).map(|d| 1.0 / d),
+                rate_hz: s
+                    .and_then(|s| s.median_interval())
+                    .filter(|d| *d > 0.0)
+                    .map(|d| 1.0 / d),
                 first_s: s.and_then(|s| s.t.first().copied()),
                 last_s: s.and_then(|s| s.t.last().copied()),
             }
@@ -119,12 +122,26 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
 
 fn table(i: &Inspection) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "{}: {} log, autopilot {:?}", i.file, i.format.name(), i.autopilot);
+    let _ = writeln!(
+        s,
+        "{}: {} log, autopilot {:?}",
+        i.file,
+        i.format.name(),
+        i.autopilot
+    );
     if let Some([a, b]) = i.span_s {
-        let _ = writeln!(s, "  time span {a:.3} – {b:.3} s ({:.3} s, vehicle clock)", b - a);
+        let _ = writeln!(
+            s,
+            "  time span {a:.3} – {b:.3} s ({:.3} s, vehicle clock)",
+            b - a
+        );
     }
     if !i.streams.is_empty() {
-        let _ = writeln!(s, "\n  {:<40} {:>9} {:>10} {:>12} {:>12}", "stream", "count", "rate (Hz)", "first (s)", "last (s)");
+        let _ = writeln!(
+            s,
+            "\n  {:<40} {:>9} {:>10} {:>12} {:>12}",
+            "stream", "count", "rate (Hz)", "first (s)", "last (s)"
+        );
         for st in i.streams {
             let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
             let _ = writeln!(
@@ -138,7 +155,11 @@ fn table(i: &Inspection) -> String {
             );
         }
     }
-    let _ = writeln!(s, "\n  {:<16} {:>9} {:>10}", "channel", "samples", "rate (Hz)");
+    let _ = writeln!(
+        s,
+        "\n  {:<16} {:>9} {:>10}",
+        "channel", "samples", "rate (Hz)"
+    );
     for c in &i.channels {
         let _ = writeln!(
             s,

@@ -43,8 +43,12 @@ pub fn load(path: &Path, needed: &[Channel]) -> anyhow::Result<Loaded> {
         });
     }
     let data = log::read(path, format, &ReadOptions::default())?;
-    let g = resample::to_grid(&data.raw, None)
-        .with_context(|| format!("cannot build the canonical signals from `{}`", path.display()))?;
+    let g = resample::to_grid(&data.raw, None).with_context(|| {
+        format!(
+            "cannot build the canonical signals from `{}`",
+            path.display()
+        )
+    })?;
     let missing: Vec<&str> = needed
         .iter()
         .filter(|c| g.missing.contains(c))

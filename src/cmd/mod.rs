@@ -7,11 +7,11 @@ use vrft::vrft::{ReferenceModel, ReferenceSpec};
 
 use crate::cli::{Cli, Command, OutputFormat};
 
+mod demo;
 mod eval;
 mod inspect;
 mod load;
 mod output;
-mod demo;
 mod sim;
 mod tune;
 mod validate;
@@ -44,7 +44,10 @@ pub fn report_format(f: OutputFormat) -> Format {
 pub fn reference_spec(spec: &str, tf: Option<&str>, flag: &str) -> anyhow::Result<ReferenceSpec> {
     if let Some(tf) = tf {
         let m = ReferenceModel::parse_tf(tf, 0.004).with_context(|| format!("{flag}-tf"))?;
-        return Ok(ReferenceSpec::Tf { num: m.num, den: m.den });
+        return Ok(ReferenceSpec::Tf {
+            num: m.num,
+            den: m.den,
+        });
     }
     let m = ReferenceModel::parse_spec(spec, 0.004).with_context(|| flag.to_string())?;
     Ok(ReferenceSpec::SecondOrder {

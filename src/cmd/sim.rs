@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
-use crate::cli::{LogFormatArg, ControllerArg, ExperimentArg, SimArgs};
+use crate::cli::{ControllerArg, ExperimentArg, LogFormatArg, SimArgs};
 use vrft::signals::{Axis, Signals};
 use vrft::sim::{Experiment, ExperimentKind, Noise, Vehicle};
 use vrft::vrft::{ControllerClass, Gains};
@@ -229,11 +229,36 @@ mod tests {
 
     #[test]
     fn extensions() {
-        assert!(check_extension(Path::new("a/b.csv")).is_ok());
-        assert!(check_extension(Path::new("b.CSV")).is_ok());
-        let e = check_extension(Path::new("b.ulg")).unwrap_err();
-        assert!(e.to_string().contains("not supported yet"));
-        assert!(check_extension(Path::new("b")).is_err());
+        assert_eq!(
+            output_format(Path::new("a/b.csv"), None).unwrap(),
+            LogFormatArg::Csv
+        );
+        assert_eq!(
+            output_format(Path::new("b.CSV"), None).unwrap(),
+            LogFormatArg::Csv
+        );
+        assert_eq!(
+            output_format(Path::new("b.ulg"), None).unwrap(),
+            LogFormatArg::Ulg
+        );
+        assert_eq!(
+            output_format(Path::new("b.BIN"), None).unwrap(),
+            LogFormatArg::Bin
+        );
+        assert_eq!(
+            output_format(Path::new("b.tlog"), None).unwrap(),
+            LogFormatArg::Tlog
+        );
+        assert_eq!(
+            output_format(Path::new("b.mcap"), None).unwrap(),
+            LogFormatArg::Mcap
+        );
+        assert_eq!(
+            output_format(Path::new("b.dat"), Some(LogFormatArg::Ulg)).unwrap(),
+            LogFormatArg::Ulg
+        );
+        let e = output_format(Path::new("b"), None).unwrap_err();
+        assert!(e.to_string().contains("--format"));
     }
 
     #[test]

@@ -8,7 +8,7 @@ use vrft::signals::Channel;
 use vrft::vrft::{tune, ControllerClass, Initial, Instrument, Mode, TuneOptions, Weight};
 use vrft::window::{parse_manual, Window};
 
-use super::{load, output, report_format, reference_spec};
+use super::{load, output, reference_spec, report_format};
 use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, WeightArg};
 
 /// Runs `vrft tune`.
@@ -81,7 +81,8 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
         controller,
         windows,
     };
-    let result = tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
+    let result =
+        tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
     let report = TuneReport::new(&result, &loaded.warnings);
     load::warn_all(&report.warnings, quiet);
     let text = render_tune(&report, report_format(a.out.format))?;
@@ -89,7 +90,11 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     if let Some(exp) = &a.expect {
         check_expected(&report, exp, a.rtol)?;
         if !quiet {
-            eprintln!("vrft tune: gains agree with `{}` (rtol {})", exp.display(), a.rtol);
+            eprintln!(
+                "vrft tune: gains agree with `{}` (rtol {})",
+                exp.display(),
+                a.rtol
+            );
         }
     }
     Ok(())
@@ -100,15 +105,23 @@ fn check_expected(report: &TuneReport, path: &std::path::Path, rtol: f64) -> any
     if !(rtol.is_finite() && rtol >= 0.0) {
         anyhow::bail!("--rtol {rtol} must be a number ≥ 0");
     }
-    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read `{}`", path.display()))?;
-    let v: serde_json::Value = serde_json::from_str(&text)
-        .with_context(|| format!("`{}` is not JSON; --expect takes what `vrft tune --format json` wrote", path.display()))?;
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read `{}`", path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| {
+        format!(
+            "`{}` is not JSON; --expect takes what `vrft tune --format json` wrote",
+            path.display()
+        )
+    })?;
     let got = serde_json::to_value(&report.gains)?;
     let axes = ["roll", "pitch"];
     let mut drift = Vec::new();
     for name in ["outer_p", "inner_p", "inner_i", "inner_d"] {
         let want = v.get("gains").and_then(|g| g.get(name)).with_context(|| {
-            format!("`{}` has no gains.{name}; --expect takes what `vrft tune --format json` wrote", path.display())
+            format!(
+                "`{}` has no gains.{name}; --expect takes what `vrft tune --format json` wrote",
+                path.display()
+            )
         })?;
         let g = &got[name];
         match (want.is_null(), g.is_null()) {
@@ -118,23 +131,34 @@ fn check_expected(report: &TuneReport, path: &std::path::Path, rtol: f64) -> any
                 continue;
             }
             (false, true) => {
-                drift.push(format!("{name}: expected a value, got undefined (see the warnings)"));
+                drift.push(format!(
+                    "{name}: expected a value, got undefined (see the warnings)"
+                ));
                 continue;
             }
             _ => {}
         }
-        let cell = |m: &serde_json::Value, i: usize, j: usize| m.get(i).and_then(|r| r.get(j)).and_then(|x| x.as_f64());
+        let cell = |m: &serde_json::Value, i: usize, j: usize| {
+            m.get(i).and_then(|r| r.get(j)).and_then(|x| x.as_f64())
+        };
         let mut scale = 0.0f64;
         for i in 0..2 {
             for j in 0..2 {
-                let w = cell(want, i, j)
-                    .with_context(|| format!("`{}`: gains.{name}[{i}][{j}] is not a number", path.display()))?;
+                let w = cell(want, i, j).with_context(|| {
+                    format!(
+                        "`{}`: gains.{name}[{i}][{j}] is not a number",
+                        path.display()
+                    )
+                })?;
                 scale = scale.max(w.abs());
             }
         }
         for i in 0..2 {
             for j in 0..2 {
-                let (w, x) = (cell(want, i, j).unwrap_or(0.0), cell(g, i, j).unwrap_or(f64::NAN));
+                let (w, x) = (
+                    cell(want, i, j).unwrap_or(0.0),
+                    cell(g, i, j).unwrap_or(f64::NAN),
+                );
                 let tol = rtol * scale;
                 if !((x - w).abs() <= tol) {
                     drift.push(format!(

@@ -230,7 +230,10 @@ fn on_mavlink_message(
     t_s: f64,
 ) {
     let m = mapper.get_or_insert_with(|| crate::log::mavlink_map::MavlinkMapper::new(only));
-    let (Ok(sys), Ok(comp)) = (u8::try_from(header.system_id), u8::try_from(header.component_id)) else {
+    let (Ok(sys), Ok(comp)) = (
+        u8::try_from(header.system_id),
+        u8::try_from(header.component_id),
+    ) else {
         return;
     };
     m.push(sys, comp, msg, t_s);
@@ -715,7 +718,13 @@ impl Reader {
                                 .sysid
                                 .is_none_or(|s| header.system_id == u32::from(s));
                             if keep {
-                                on_mavlink_message(&mut self.mav, self.opts.sysid, &header, &msg, log_s);
+                                on_mavlink_message(
+                                    &mut self.mav,
+                                    self.opts.sysid,
+                                    &header,
+                                    &msg,
+                                    log_s,
+                                );
                             }
                         }
                         Err(mavlink::error::MessageReadError::Io(_)) => break,
@@ -1111,7 +1120,10 @@ impl Reader {
                     Err(e) => self.warnings.push(format!("MAVLink channels: {e}")),
                 }
             } else {
-                self.warnings.push("the file has both PX4 topics and MAVLink channels: the PX4 topics are used".into());
+                self.warnings.push(
+                    "the file has both PX4 topics and MAVLink channels: the PX4 topics are used"
+                        .into(),
+                );
             }
         }
         let has_exc = raw.get(Channel::RollExc).is_some() || raw.get(Channel::PitchExc).is_some();

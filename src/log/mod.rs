@@ -84,7 +84,9 @@ impl StreamInfo {
     /// Mean rate in Hz over the stream's span (None when it has fewer than 2 messages).
     pub fn rate_hz(&self) -> Option<f64> {
         match (self.first_s, self.last_s) {
-            (Some(a), Some(b)) if b > a && self.count >= 2 => Some((self.count - 1) as f64 / (b - a)),
+            (Some(a), Some(b)) if b > a && self.count >= 2 => {
+                Some((self.count - 1) as f64 / (b - a))
+            }
             _ => None,
         }
     }
@@ -248,7 +250,10 @@ mod tests {
 
     #[test]
     fn magic_bytes_win_over_extension() {
-        assert_eq!(detect(Path::new("x.csv"), b"\x89MCAP0\r\n"), Some(Format::Mcap));
+        assert_eq!(
+            detect(Path::new("x.csv"), b"\x89MCAP0\r\n"),
+            Some(Format::Mcap)
+        );
         assert_eq!(
             detect(Path::new("x.bin"), b"ULog\x01\x12\x35\x01"),
             Some(Format::Ulog)

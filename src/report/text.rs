@@ -38,7 +38,10 @@ pub fn tune_table(r: &TuneReport) -> String {
     let _ = writeln!(s, "  inner model M_i: {}", model_line(&r.reference.inner));
     let _ = writeln!(s, "  outer model M_o: {}", model_line(&r.reference.outer));
     let _ = writeln!(s);
-    let _ = writeln!(s, "  gain     unit               roll<-roll   roll<-pitch  pitch<-roll  pitch<-pitch");
+    let _ = writeln!(
+        s,
+        "  gain     unit               roll<-roll   roll<-pitch  pitch<-roll  pitch<-pitch"
+    );
     for (name, unit, m) in gain_list(r) {
         match m {
             Some(m) => {
@@ -86,7 +89,10 @@ pub fn tune_markdown(r: &TuneReport) -> String {
         model_line(&r.reference.inner),
         model_line(&r.reference.outer)
     );
-    let _ = writeln!(s, "| gain | unit | roll←roll | roll←pitch | pitch←roll | pitch←pitch |");
+    let _ = writeln!(
+        s,
+        "| gain | unit | roll←roll | roll←pitch | pitch←roll | pitch←pitch |"
+    );
     let _ = writeln!(s, "|---|---|---:|---:|---:|---:|");
     for (name, unit, m) in gain_list(r) {
         match m {
@@ -102,11 +108,21 @@ pub fn tune_markdown(r: &TuneReport) -> String {
             }
         }
     }
-    let _ = writeln!(s, "\n| window axis | start (s) | end (s) | samples |\n|---|---:|---:|---:|");
+    let _ = writeln!(
+        s,
+        "\n| window axis | start (s) | end (s) | samples |\n|---|---:|---:|---:|"
+    );
     for w in &r.windows {
-        let _ = writeln!(s, "| {} | {:.3} | {:.3} | {} |", w.axis, w.start_s, w.end_s, w.samples);
+        let _ = writeln!(
+            s,
+            "| {} | {:.3} | {:.3} | {} |",
+            w.axis, w.start_s, w.end_s, w.samples
+        );
     }
-    let _ = writeln!(s, "\n| fit | axis | equations | condition | residual RMS |\n|---|---|---:|---:|---:|");
+    let _ = writeln!(
+        s,
+        "\n| fit | axis | equations | condition | residual RMS |\n|---|---|---:|---:|---:|"
+    );
     for l in &r.diagnostics.loops {
         let _ = writeln!(
             s,
@@ -141,7 +157,11 @@ pub fn tune_csv(r: &TuneReport) -> String {
 /// The terminal table of an eval report.
 pub fn eval_table(r: &EvalReport) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "vrft eval: doublet costs against M_o ({})", model_line(&r.reference));
+    let _ = writeln!(
+        s,
+        "vrft eval: doublet costs against M_o ({})",
+        model_line(&r.reference)
+    );
     let _ = writeln!(
         s,
         "  axis    start (s)    end (s)  samples        J_M (rad²)        J_r (rad²)   coupling RMS (rad)"

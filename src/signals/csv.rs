@@ -32,7 +32,9 @@ pub enum CsvError {
         detail: &'static str,
     },
     /// A required column is absent.
-    #[error("`{path}` line 1: column `{column}` is missing; the header must hold all of {expected}")]
+    #[error(
+        "`{path}` line 1: column `{column}` is missing; the header must hold all of {expected}"
+    )]
     MissingColumn {
         /// File.
         path: PathBuf,
@@ -42,7 +44,9 @@ pub enum CsvError {
         expected: String,
     },
     /// A column name appears twice.
-    #[error("`{path}` line 1: column `{column}` appears twice (columns {first} and {second}); keep one")]
+    #[error(
+        "`{path}` line 1: column `{column}` appears twice (columns {first} and {second}); keep one"
+    )]
     DuplicateColumn {
         /// File.
         path: PathBuf,
@@ -183,7 +187,12 @@ pub fn read<R: std::io::Read>(input: R, path: &Path) -> Result<CsvRecord, CsvErr
         },
     };
     let head = match records.next() {
-        None => return Err(CsvError::Empty { path: p(), detail: ": no header" }),
+        None => {
+            return Err(CsvError::Empty {
+                path: p(),
+                detail: ": no header",
+            })
+        }
         Some(r) => r.map_err(malformed)?,
     };
     let mut warnings = Vec::new();
@@ -227,7 +236,11 @@ pub fn read<R: std::io::Read>(input: R, path: &Path) -> Result<CsvRecord, CsvErr
     }
     for (s, c) in pos.iter().enumerate() {
         if c.is_none() {
-            let column = if s == 0 { "time_s" } else { Channel::ALL[s - 1].name() };
+            let column = if s == 0 {
+                "time_s"
+            } else {
+                Channel::ALL[s - 1].name()
+            };
             return Err(CsvError::MissingColumn {
                 path: p(),
                 column,
@@ -302,15 +315,19 @@ pub fn read<R: std::io::Read>(input: R, path: &Path) -> Result<CsvRecord, CsvErr
     if time_s.len() < 2 {
         return Err(CsvError::Empty {
             path: p(),
-            detail: if time_s.is_empty() { ": header only" } else { ": one row only" },
+            detail: if time_s.is_empty() {
+                ": header only"
+            } else {
+                ": one row only"
+            },
         });
     }
     let mut dts: Vec<f64> = time_s.windows(2).map(|w| w[1] - w[0]).collect();
-    let (worst_i, worst_dt) = dts
-        .iter()
-        .copied()
-        .enumerate()
-        .fold((0, 0.0), |(bi, bd), (i, d)| if d > bd { (i, d) } else { (bi, bd) });
+    let (worst_i, worst_dt) =
+        dts.iter().copied().enumerate().fold(
+            (0, 0.0),
+            |(bi, bd), (i, d)| if d > bd { (i, d) } else { (bi, bd) },
+        );
     let min_dt = dts.iter().copied().fold(f64::INFINITY, f64::min);
     dts.sort_by(f64::total_cmp);
     let ts = snap_ts(dts[dts.len() / 2]);

@@ -22,7 +22,10 @@ pub struct Validation {
 impl Validation {
     /// The coupling RMS of the doublet on `axis` (the other axis's angle), rad.
     pub fn coupling(&self, axis: Axis) -> Option<f64> {
-        self.axes.iter().find(|a| a.axis == axis).map(|a| a.coupling_rms)
+        self.axes
+            .iter()
+            .find(|a| a.axis == axis)
+            .map(|a| a.coupling_rms)
     }
 }
 
@@ -64,7 +67,15 @@ pub fn comparison_table(rows: &[Validation]) -> String {
     let _ = writeln!(
         s,
         "  {:<12} {:>11} {:>11} {:>11} {:>11} {:>13} {:>13} {:>11} {:>11}",
-        "controller", "J_M roll", "J_M pitch", "J_r roll", "J_r pitch", "coupling r→p", "coupling p→r", "rate err r", "rate err p"
+        "controller",
+        "J_M roll",
+        "J_M pitch",
+        "J_r roll",
+        "J_r pitch",
+        "coupling r→p",
+        "coupling p→r",
+        "rate err r",
+        "rate err p"
     );
     for v in rows {
         let get = |ax: Axis, f: fn(&AxisScore) -> f64| {

@@ -355,8 +355,17 @@ fn diff2(x: &[f64], prev: f64) -> Vec<f64> {
 }
 
 /// Equations a window of `n` samples gives.
-fn equation_range(n: usize, discard: usize, lag: usize, instrument: Instrument) -> Option<(usize, usize)> {
-    let tail = if instrument == Instrument::None { 0 } else { lag };
+fn equation_range(
+    n: usize,
+    discard: usize,
+    lag: usize,
+    instrument: Instrument,
+) -> Option<(usize, usize)> {
+    let tail = if instrument == Instrument::None {
+        0
+    } else {
+        lag
+    };
     let count = n.checked_sub(discard + tail)?;
     (count > 0).then_some((discard, count))
 }
@@ -395,7 +404,11 @@ impl Ctx<'_> {
             }
         }
         let lag = self.opts.lag;
-        let per = if self.opts.instrument == Instrument::None { 2 } else { 3 };
+        let per = if self.opts.instrument == Instrument::None {
+            2
+        } else {
+            3
+        };
         let mut filtered = mi.filter_many_prefixed(&raw, steady, lag).into_iter();
         for (i, _) in axes.iter().enumerate() {
             let yi = raw[per * i + 1];
@@ -440,9 +453,13 @@ impl Ctx<'_> {
         let mut psi = de;
         psi.extend(ie);
         psi.extend(dd);
-        let (first, count) =
-            equation_range(w.samples(), self.opts.discard, self.opts.lag, self.opts.instrument)
-                .unwrap_or((0, 0));
+        let (first, count) = equation_range(
+            w.samples(),
+            self.opts.discard,
+            self.opts.lag,
+            self.opts.instrument,
+        )
+        .unwrap_or((0, 0));
         Block {
             y,
             psi,
@@ -453,7 +470,13 @@ impl Ctx<'_> {
     }
 
     /// The outer-loop block of one window.
-    fn outer_block(&self, w: &Window, axes: &[Axis], mo: &ReferenceModel, ri: &[Vec<f64>; 2]) -> Block {
+    fn outer_block(
+        &self,
+        w: &Window,
+        axes: &[Axis],
+        mo: &ReferenceModel,
+        ri: &[Vec<f64>; 2],
+    ) -> Block {
         let init = self.opts.initial;
         let steady = init == Initial::Steady;
         let r = w.first..w.last + 1;
@@ -466,7 +489,11 @@ impl Ctx<'_> {
             }
         }
         let lag = self.opts.lag;
-        let per = if self.opts.instrument == Instrument::Excitation { 3 } else { 2 };
+        let per = if self.opts.instrument == Instrument::Excitation {
+            3
+        } else {
+            2
+        };
         let mut filtered = mo.filter_many_prefixed(&raw, steady, lag).into_iter();
         let mut y = Vec::new();
         let mut psi = Vec::new();
@@ -494,9 +521,13 @@ impl Ctx<'_> {
                 Instrument::None => y.push(target[lag..].to_vec()),
             }
         }
-        let (first, count) =
-            equation_range(w.samples(), self.opts.discard, self.opts.lag, self.opts.instrument)
-                .unwrap_or((0, 0));
+        let (first, count) = equation_range(
+            w.samples(),
+            self.opts.discard,
+            self.opts.lag,
+            self.opts.instrument,
+        )
+        .unwrap_or((0, 0));
         Block {
             y,
             psi,
@@ -506,7 +537,13 @@ impl Ctx<'_> {
         }
     }
 
-    fn fit(&self, blocks: &[Block], m: usize, p: usize, names: &dyn Fn(usize) -> String) -> Result<Fit, SolveError> {
+    fn fit(
+        &self,
+        blocks: &[Block],
+        m: usize,
+        p: usize,
+        names: &dyn Fn(usize) -> String,
+    ) -> Result<Fit, SolveError> {
         match self.opts.instrument {
             Instrument::None => solve_ols(blocks, m, p, names),
             _ => solve_iv(blocks, m, p, self.opts.lag, self.opts.weight, names),
@@ -524,11 +561,17 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
     let mi = opts
         .inner
         .build(ts)
-        .map_err(|source| TuneError::Reference { which: "inner", source })?;
+        .map_err(|source| TuneError::Reference {
+            which: "inner",
+            source,
+        })?;
     let mo = opts
         .outer
         .build(ts)
-        .map_err(|source| TuneError::Reference { which: "outer", source })?;
+        .map_err(|source| TuneError::Reference {
+            which: "outer",
+            source,
+        })?;
     for c in Channel::ALL {
         // a sum is NaN or infinite exactly when some term is non-finite (or it overflows)
         let sum: f64 = s.get(c).iter().map(|v| v * 0.0).sum();
@@ -627,13 +670,16 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
                     Axis::BOTH[j % 2].name()
                 )
             };
-            let fit = ctx.fit(&blocks, 2, 6, &names).map_err(|source| TuneError::Solve {
-                loop_name: "inner",
-                axis: "both",
-                source,
-            })?;
+            let fit = ctx
+                .fit(&blocks, 2, 6, &names)
+                .map_err(|source| TuneError::Solve {
+                    loop_name: "inner",
+                    axis: "both",
+                    source,
+                })?;
             let th = &fit.theta;
-            let mat = |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
+            let mat =
+                |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
             inner_p = mat(0);
             inner_i = mat(2);
             inner_d = mat(4);
@@ -646,13 +692,16 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
                 if own.is_empty() {
                     return Err(TuneError::NoWindowForAxis { axis: ax.name() });
                 }
-                let blocks: Vec<Block> = own.iter().map(|w| ctx.inner_block(w, &[ax], &mi)).collect();
+                let blocks: Vec<Block> =
+                    own.iter().map(|w| ctx.inner_block(w, &[ax], &mi)).collect();
                 let names = |k: usize| format!("{}[{}]", MATS_INNER[k], ax.name());
-                let fit = ctx.fit(&blocks, 1, 3, &names).map_err(|source| TuneError::Solve {
-                    loop_name: "inner",
-                    axis: ax.name(),
-                    source,
-                })?;
+                let fit = ctx
+                    .fit(&blocks, 1, 3, &names)
+                    .map_err(|source| TuneError::Solve {
+                        loop_name: "inner",
+                        axis: ax.name(),
+                        source,
+                    })?;
                 for (j, gj) in g[ax.index()].iter_mut().enumerate() {
                     *gj = fit.theta[(0, j)];
                 }
@@ -672,16 +721,19 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
         }
         Ok(ri) => match opts.mode {
             Mode::Mimo => {
-                let blocks: Vec<Block> = par_map(&usable, |w| ctx.outer_block(w, &Axis::BOTH, &mo, &ri));
+                let blocks: Vec<Block> =
+                    par_map(&usable, |w| ctx.outer_block(w, &Axis::BOTH, &mo, &ri));
                 let names = |k: usize| {
                     let (j, a) = (k / 2, k % 2);
                     format!("K_P^O[{}<-{}]", Axis::BOTH[a].name(), Axis::BOTH[j].name())
                 };
-                let fit = ctx.fit(&blocks, 2, 2, &names).map_err(|source| TuneError::Solve {
-                    loop_name: "outer",
-                    axis: "both",
-                    source,
-                })?;
+                let fit = ctx
+                    .fit(&blocks, 2, 2, &names)
+                    .map_err(|source| TuneError::Solve {
+                        loop_name: "outer",
+                        axis: "both",
+                        source,
+                    })?;
                 loops.push(diag("outer", "both", &fit));
                 let th = &fit.theta;
                 Some(Matrix2::new(th[(0, 0)], th[(0, 1)], th[(1, 0)], th[(1, 1)]))
@@ -690,14 +742,18 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
                 let mut k = [0.0; 2];
                 for ax in Axis::BOTH {
                     let own: Vec<&Window> = usable.iter().filter(|w| w.serves(ax)).collect();
-                    let blocks: Vec<Block> =
-                        own.iter().map(|w| ctx.outer_block(w, &[ax], &mo, &ri)).collect();
+                    let blocks: Vec<Block> = own
+                        .iter()
+                        .map(|w| ctx.outer_block(w, &[ax], &mo, &ri))
+                        .collect();
                     let names = |_k: usize| format!("K_P^O[{}]", ax.name());
-                    let fit = ctx.fit(&blocks, 1, 1, &names).map_err(|source| TuneError::Solve {
-                        loop_name: "outer",
-                        axis: ax.name(),
-                        source,
-                    })?;
+                    let fit =
+                        ctx.fit(&blocks, 1, 1, &names)
+                            .map_err(|source| TuneError::Solve {
+                                loop_name: "outer",
+                                axis: ax.name(),
+                                source,
+                            })?;
                     k[ax.index()] = fit.theta[(0, 0)];
                     loops.push(diag("outer", ax.name(), &fit));
                 }
@@ -807,7 +863,13 @@ fn check_window(ctx: &mut Ctx, w: &Window, opts: &TuneOptions) -> Result<(), Tun
 }
 
 /// Why the inverse inner controller cannot be run.
-fn inverse_unstable(kp: &Mat2, ki: &Mat2, kd: &Mat2, ts: f64, class: ControllerClass) -> Option<String> {
+fn inverse_unstable(
+    kp: &Mat2,
+    ki: &Mat2,
+    kd: &Mat2,
+    ts: f64,
+    class: ControllerClass,
+) -> Option<String> {
     match class {
         ControllerClass::Px4 => {
             let a = kp + ki * ts;
@@ -815,7 +877,11 @@ fn inverse_unstable(kp: &Mat2, ki: &Mat2, kd: &Mat2, ts: f64, class: ControllerC
                 return Some("K_P^I + K_I^I Ts is singular".into());
             };
             let m = ainv * kp;
-            let rho = m.complex_eigenvalues().iter().map(|l| l.norm()).fold(0.0, f64::max);
+            let rho = m
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| l.norm())
+                .fold(0.0, f64::max);
             (rho >= 1.0).then(|| {
                 format!("the inverse of the tuned inner controller is unstable (|eig((K_P^I + K_I^I Ts)^-1 K_P^I)| = {rho:.4} ≥ 1, e.g. a negative integral gain), so the virtual rate set-point diverges; choose a slower inner reference model or check the excitation")
             })
@@ -832,7 +898,11 @@ fn inverse_unstable(kp: &Mat2, ki: &Mat2, kd: &Mat2, ts: f64, class: ControllerC
             c.fixed_view_mut::<2, 2>(0, 2).copy_from(&a2);
             c[(2, 0)] = 1.0;
             c[(3, 1)] = 1.0;
-            let rho = c.complex_eigenvalues().iter().map(|l| l.norm()).fold(0.0, f64::max);
+            let rho = c
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| l.norm())
+                .fold(0.0, f64::max);
             (rho >= 1.0).then(|| {
                 format!("the inverse of the tuned inner controller is unstable (spectral radius {rho:.4} ≥ 1), so the virtual rate set-point diverges; choose a slower inner reference model or check the excitation")
             })
@@ -868,9 +938,12 @@ pub fn virtual_rate_setpoint(
         ControllerClass::Px4 => (kp + ki * ts, None),
         ControllerClass::Ardupilot => (kp + ki * ts + kd / ts, Some(kd / ts)),
     };
-    let ainv = a.try_inverse().ok_or_else(|| "the inner gain matrix is singular".to_string())?;
+    let ainv = a
+        .try_inverse()
+        .ok_or_else(|| "the inner gain matrix is singular".to_string())?;
     for k in 0..n as isize {
-        let du = nalgebra::Vector2::new(at(u[0], k) - at(u[0], k - 1), at(u[1], k) - at(u[1], k - 1));
+        let du =
+            nalgebra::Vector2::new(at(u[0], k) - at(u[0], k - 1), at(u[1], k) - at(u[1], k - 1));
         let rhs = match (class, extra) {
             (ControllerClass::Px4, _) | (_, None) => {
                 let d2y = nalgebra::Vector2::new(

@@ -42,7 +42,11 @@ pub enum EvalError {
 ///
 /// # Errors
 /// [`EvalError::NoDoublet`] when neither set-point is non-zero anywhere.
-pub fn evaluate(s: &Signals, mo: &ReferenceModel, tail: Seconds) -> Result<Vec<AxisScore>, EvalError> {
+pub fn evaluate(
+    s: &Signals,
+    mo: &ReferenceModel,
+    tail: Seconds,
+) -> Result<Vec<AxisScore>, EvalError> {
     let mut out = Vec::new();
     for ax in Axis::BOTH {
         for c in [ax.angle(), ax.angle_sp()] {

@@ -8,7 +8,9 @@ pub mod eval;
 pub mod reference;
 pub mod solver;
 
-pub use cascade::{tune, Initial, Instrument, Mode, ReferenceSpec, TuneError, TuneOptions, TuneResult, TunedGains};
+pub use cascade::{
+    tune, Initial, Instrument, Mode, ReferenceSpec, TuneError, TuneOptions, TuneResult, TunedGains,
+};
 pub use controller::{CascadeController, ControllerClass, Gains};
 pub use reference::ReferenceModel;
 pub use solver::Weight;

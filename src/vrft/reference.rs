@@ -106,7 +106,10 @@ impl ReferenceModel {
         let sigma = zeta * omega;
         let (a1, a2) = if zeta < 1.0 {
             let wd = omega * (1.0 - zeta * zeta).sqrt();
-            (-2.0 * (-sigma * ts).exp() * (wd * ts).cos(), (-2.0 * sigma * ts).exp())
+            (
+                -2.0 * (-sigma * ts).exp() * (wd * ts).cos(),
+                (-2.0 * sigma * ts).exp(),
+            )
         } else {
             let r = omega * (zeta * zeta - 1.0).max(0.0).sqrt();
             let (z1, z2) = (((-sigma + r) * ts).exp(), ((-sigma - r) * ts).exp());
@@ -147,7 +150,9 @@ impl ReferenceModel {
             why: why.to_string(),
         };
         if num.is_empty() || den.is_empty() {
-            return Err(bad("numerator and denominator need at least one coefficient"));
+            return Err(bad(
+                "numerator and denominator need at least one coefficient",
+            ));
         }
         if num.iter().chain(den).any(|v| !v.is_finite()) {
             return Err(bad("every coefficient must be a finite number"));
@@ -201,15 +206,18 @@ impl ReferenceModel {
             return Err(syntax("expected W,ZETA or W,ZETA,DELAY (rad/s, damping, samples), e.g. 20,0.4 or 18,0.3,1"));
         }
         let num = |s: &str, what: &str| -> Result<f64, ReferenceError> {
-            s.parse::<f64>().map_err(|_| syntax(&format!("{what} `{s}` is not a number")))
+            s.parse::<f64>()
+                .map_err(|_| syntax(&format!("{what} `{s}` is not a number")))
         };
         let omega = num(parts[0], "W")?;
         let zeta = num(parts[1], "ZETA")?;
         let delay = match parts.get(2) {
             None => 0,
-            Some(d) => d
-                .parse::<usize>()
-                .map_err(|_| syntax(&format!("DELAY `{d}` must be a whole number of samples ≥ 0")))?,
+            Some(d) => d.parse::<usize>().map_err(|_| {
+                syntax(&format!(
+                    "DELAY `{d}` must be a whole number of samples ≥ 0"
+                ))
+            })?,
         };
         if delay > 1000 {
             return Err(syntax("DELAY above 1000 samples cannot be meant"));
@@ -294,7 +302,12 @@ impl ReferenceModel {
 
     /// [`ReferenceModel::filter_many`] with `prefix` extra leading samples in each output holding
     /// the pre-window output value (what an instrument window needs before the first sample).
-    pub fn filter_many_prefixed(&self, xs: &[&[f64]], initial_steady: bool, prefix: usize) -> Vec<Vec<f64>> {
+    pub fn filter_many_prefixed(
+        &self,
+        xs: &[&[f64]],
+        initial_steady: bool,
+        prefix: usize,
+    ) -> Vec<Vec<f64>> {
         match self.num.len() - 1 {
             1 => self.filter_many_n::<1>(xs, initial_steady, prefix),
             2 => self.filter_many_n::<2>(xs, initial_steady, prefix),
@@ -305,7 +318,11 @@ impl ReferenceModel {
             _ => xs
                 .iter()
                 .map(|x| {
-                    let xb = if initial_steady { x.first().copied().unwrap_or(0.0) } else { 0.0 };
+                    let xb = if initial_steady {
+                        x.first().copied().unwrap_or(0.0)
+                    } else {
+                        0.0
+                    };
                     let mut o = vec![self.output_before(xb); prefix];
                     o.extend(self.filter(x, xb));
                     o
@@ -315,7 +332,12 @@ impl ReferenceModel {
     }
 
     /// [`ReferenceModel::filter_many`] for order `N`, the state in registers.
-    fn filter_many_n<const N: usize>(&self, xs: &[&[f64]], initial_steady: bool, prefix: usize) -> Vec<Vec<f64>> {
+    fn filter_many_n<const N: usize>(
+        &self,
+        xs: &[&[f64]],
+        initial_steady: bool,
+        prefix: usize,
+    ) -> Vec<Vec<f64>> {
         let mut b = [0.0; 8];
         let mut a = [0.0; 8];
         b[..=N].copy_from_slice(&self.num[..=N]);
@@ -330,7 +352,11 @@ impl ReferenceModel {
             y
         };
         let start = |x: &[f64]| -> ([f64; N], Vec<f64>) {
-            let xb = if initial_steady { x.first().copied().unwrap_or(0.0) } else { 0.0 };
+            let xb = if initial_steady {
+                x.first().copied().unwrap_or(0.0)
+            } else {
+                0.0
+            };
             let init = self.initial_state(xb);
             let mut st = [0.0; N];
             st.copy_from_slice(&init[..N]);
@@ -458,7 +484,11 @@ mod tests {
             let y = m.filter(&[1.0; 200], 0.0);
             for k in 0..200 {
                 let t = (k as f64 - 2.0) * 0.004;
-                let want = if t <= 0.0 { 0.0 } else { step_response(w, z, t) };
+                let want = if t <= 0.0 {
+                    0.0
+                } else {
+                    step_response(w, z, t)
+                };
                 assert!((y[k] - want).abs() < 1e-9, "w={w} z={z} k={k}");
             }
         }
@@ -498,8 +528,14 @@ mod tests {
 
     #[test]
     fn bad_models_are_refused_with_a_reason() {
-        assert_eq!(ReferenceModel::second_order(0.0, 0.4, 0, 0.004), Err(ReferenceError::Omega(0.0)));
-        assert_eq!(ReferenceModel::second_order(20.0, -0.1, 0, 0.004), Err(ReferenceError::Zeta(-0.1)));
+        assert_eq!(
+            ReferenceModel::second_order(0.0, 0.4, 0, 0.004),
+            Err(ReferenceError::Omega(0.0))
+        );
+        assert_eq!(
+            ReferenceModel::second_order(20.0, -0.1, 0, 0.004),
+            Err(ReferenceError::Zeta(-0.1))
+        );
         assert!(matches!(
             ReferenceModel::parse_tf("0,0.003131,0.003065/1,-1.932,0.938", 0.004),
             Err(ReferenceError::DcGain { .. })

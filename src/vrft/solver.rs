@@ -177,7 +177,12 @@ impl Equations for BlockRef<'_> {
     }
 }
 
-fn moments_seq<E: Equations>(blocks: &[E], lag: usize, m: usize, p: usize) -> (DMatrix<f64>, DMatrix<f64>) {
+fn moments_seq<E: Equations>(
+    blocks: &[E],
+    lag: usize,
+    m: usize,
+    p: usize,
+) -> (DMatrix<f64>, DMatrix<f64>) {
     use faer::linalg::matmul::matmul;
     use faer::{Accum, Mat, MatRef, Par};
     let ms = blocks.first().map_or(0, |b| b.block().s.len());
@@ -202,11 +207,20 @@ fn moments_seq<E: Equations>(blocks: &[E], lag: usize, m: usize, p: usize) -> (D
                 let sc = &b.s[ch];
                 // ζ rows for this channel: element (t, li) = s[t0 + 2l − li + t]
                 let hi = zeta_index(t0, lag, 0) + len;
-                assert!(hi <= sc.len() && zeta_index(t0, lag, 2 * lag) <= sc.len(), "instrument too short");
+                assert!(
+                    hi <= sc.len() && zeta_index(t0, lag, 2 * lag) <= sc.len(),
+                    "instrument too short"
+                );
                 // SAFETY: the view reads s[t0 + 2l − li + t] for li in 0..=2l, t in 0..len, which
                 // lies in s[t0 .. t0 + 2l + len], inside `sc` by the assert above; it is only read.
                 let zeta = unsafe {
-                    MatRef::<f64>::from_raw_parts(sc.as_ptr().add(zeta_index(t0, lag, 0)), len, lags, 1, -1)
+                    MatRef::<f64>::from_raw_parts(
+                        sc.as_ptr().add(zeta_index(t0, lag, 0)),
+                        len,
+                        lags,
+                        1,
+                        -1,
+                    )
                 };
                 matmul(
                     acc_ch.as_mut(),
@@ -311,7 +325,11 @@ fn scaled_lstsq(
     let sv = &svd.singular_values;
     let smax = sv.max();
     let smin = sv.min();
-    let condition = if smin > 0.0 { smax / smin } else { f64::INFINITY };
+    let condition = if smin > 0.0 {
+        smax / smin
+    } else {
+        f64::INFINITY
+    };
     let rank = sv.iter().filter(|&&v| v > smax * 1e-12).count();
     if rank < cols {
         // the least-determined parameter: largest entry of the right singular vector of smin
@@ -403,10 +421,9 @@ pub fn solve_iv(
         Weight::Residual => {
             let w = residual_weight(blocks, &theta1, lag, q) * inv_n;
             let size = q * m;
-            let chol = w.cholesky().ok_or(SolveError::WeightSingular {
-                equations: n,
-                size,
-            })?;
+            let chol = w
+                .cholesky()
+                .ok_or(SolveError::WeightSingular { equations: n, size })?;
             let l = chol.l();
             let rw = l
                 .solve_lower_triangular(&big_r)
@@ -504,30 +521,31 @@ pub fn solve_ols(
     let mut r_acc = DMatrix::<f64>::zeros(0, p);
     let mut c_acc = DMatrix::<f64>::zeros(0, m);
     let mut rows: Vec<(usize, usize)> = Vec::with_capacity(ROWS); // (block, t)
-    let step = |rows: &mut Vec<(usize, usize)>, r_acc: &mut DMatrix<f64>, c_acc: &mut DMatrix<f64>| {
-        let k = r_acc.nrows();
-        let tot = k + rows.len();
-        let mut a = DMatrix::<f64>::zeros(tot, p);
-        let mut y = DMatrix::<f64>::zeros(tot, m);
-        a.rows_mut(0, k).copy_from(r_acc);
-        y.rows_mut(0, k).copy_from(c_acc);
-        for (row, &(bi, t)) in rows.iter().enumerate() {
-            let b = &blocks[bi];
-            for j in 0..p {
-                a[(k + row, j)] = b.psi[j][t];
+    let step =
+        |rows: &mut Vec<(usize, usize)>, r_acc: &mut DMatrix<f64>, c_acc: &mut DMatrix<f64>| {
+            let k = r_acc.nrows();
+            let tot = k + rows.len();
+            let mut a = DMatrix::<f64>::zeros(tot, p);
+            let mut y = DMatrix::<f64>::zeros(tot, m);
+            a.rows_mut(0, k).copy_from(r_acc);
+            y.rows_mut(0, k).copy_from(c_acc);
+            for (row, &(bi, t)) in rows.iter().enumerate() {
+                let b = &blocks[bi];
+                for j in 0..p {
+                    a[(k + row, j)] = b.psi[j][t];
+                }
+                for aa in 0..m {
+                    y[(k + row, aa)] = b.y[aa][t];
+                }
             }
-            for aa in 0..m {
-                y[(k + row, aa)] = b.y[aa][t];
-            }
-        }
-        let keep = tot.min(p);
-        let qr = a.qr();
-        qr.q_tr_mul(&mut y);
-        let r = qr.r();
-        *r_acc = r.rows(0, keep).into_owned();
-        *c_acc = y.rows(0, keep).into_owned();
-        rows.clear();
-    };
+            let keep = tot.min(p);
+            let qr = a.qr();
+            qr.q_tr_mul(&mut y);
+            let r = qr.r();
+            *r_acc = r.rows(0, keep).into_owned();
+            *c_acc = y.rows(0, keep).into_owned();
+            rows.clear();
+        };
     for (bi, b) in blocks.iter().enumerate() {
         for t in b.first..b.first + b.count {
             rows.push((bi, t));
@@ -558,7 +576,9 @@ mod tests {
 
     /// A deterministic pseudo-random sequence in [-1, 1).
     fn noise(seed: u64, n: usize) -> Vec<f64> {
-        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        let mut x = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
         (0..n)
             .map(|_| {
                 x ^= x << 13;
@@ -584,13 +604,19 @@ mod tests {
             .map(|j| {
                 let w = noise(10 + j as u64, n);
                 (0..n)
-                    .map(|t| s0[t + lag - j] * (j as f64 + 1.0) + 0.5 * s1[t + lag + j] + 0.3 * w[t])
+                    .map(|t| {
+                        s0[t + lag - j] * (j as f64 + 1.0) + 0.5 * s1[t + lag + j] + 0.3 * w[t]
+                    })
                     .collect()
             })
             .collect();
         let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, 0.1, 0.7, -0.3]);
         let y: Vec<Vec<f64>> = (0..2)
-            .map(|a| (0..n).map(|t| (0..3).map(|j| theta[(a, j)] * psi[j][t]).sum()).collect())
+            .map(|a| {
+                (0..n)
+                    .map(|t| (0..3).map(|j| theta[(a, j)] * psi[j][t]).sum())
+                    .collect()
+            })
             .collect();
         let b = Block {
             y,

@@ -10,7 +10,11 @@ pub fn find_axis(s: &Signals, axis: Axis, tail: Seconds) -> Option<Window> {
     let sp = s.get(axis.angle_sp());
     let first = sp.iter().position(|v| *v != 0.0)?;
     let last = sp.iter().rposition(|v| *v != 0.0)?;
-    let extra = if tail > 0.0 { (tail / s.ts).round() as usize } else { 0 };
+    let extra = if tail > 0.0 {
+        (tail / s.ts).round() as usize
+    } else {
+        0
+    };
     let last = (last + extra).min(s.len() - 1);
     Some(Window {
         axis: Some(axis),

@@ -36,7 +36,9 @@ impl Window {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum WindowError {
     /// The text is not `[AXIS:]START:END`.
-    #[error("--window `{0}` is not [roll:|pitch:]START:END in seconds (e.g. 12.5:32 or pitch:40:60)")]
+    #[error(
+        "--window `{0}` is not [roll:|pitch:]START:END in seconds (e.g. 12.5:32 or pitch:40:60)"
+    )]
     Syntax(String),
     /// The span holds no samples of the record.
     #[error("--window `{text}` holds no samples: the record spans {t0} s to {t1} s (the log's own clock)")]

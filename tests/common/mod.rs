@@ -74,7 +74,12 @@ pub fn cstar_mimo() -> Gains {
 
 /// The C* of the SISO tests: diagonal, different per axis.
 pub fn cstar_siso() -> Gains {
-    Gains::diagonal([4.66, 4.68], [0.149, 0.130], [0.1765, 0.1807], [0.0012, 0.0009])
+    Gains::diagonal(
+        [4.66, 4.68],
+        [0.149, 0.130],
+        [0.1765, 0.1807],
+        [0.0012, 0.0009],
+    )
 }
 
 /// The flying controller: the Table 1 baseline, which differs from every C*.
@@ -190,7 +195,11 @@ pub fn exact_plant_data(setup: &ExactSetup) -> Signals {
     let lead = |b: &[f64]| b.iter().take_while(|v| **v == 0.0).count();
     let bo_t = &mo.num[lead(&mo.num)..];
     let bi_t = &b_i[lead(b_i)..];
-    assert_eq!(lead(&mo.num), lead(b_i), "the test needs equal delays on both loops");
+    assert_eq!(
+        lead(&mo.num),
+        lead(b_i),
+        "the test needs equal delays on both loops"
+    );
     let ao_bo: Vec<f64> = mo.den.iter().zip(&mo.num).map(|(a, b)| a - b).collect();
     let hn = conv(bo_t, a_i);
     let hd = conv(&ao_bo, bi_t);
@@ -259,8 +268,14 @@ pub fn exact_plant_data(setup: &ExactSetup) -> Signals {
         put(&mut s, Channel::RollExc, exc[0]);
         put(&mut s, Channel::PitchExc, exc[1]);
     }
-    let peak = s.get(Channel::RollRate).iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    assert!(peak.is_finite() && peak < 1e3, "the flying controller does not stabilise the test plant (peak rate {peak})");
+    let peak = s
+        .get(Channel::RollRate)
+        .iter()
+        .fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(
+        peak.is_finite() && peak < 1e3,
+        "the flying controller does not stabilise the test plant (peak rate {peak})"
+    );
     s
 }
 
@@ -274,6 +289,12 @@ pub fn rel_err(got: &Matrix2<f64>, want: &Matrix2<f64>) -> f64 {
 pub fn entry_rel_err(got: &Matrix2<f64>, want: &Matrix2<f64>) -> f64 {
     got.iter()
         .zip(want.iter())
-        .map(|(g, w)| if *w == 0.0 { g.abs() } else { ((g - w) / w).abs() })
+        .map(|(g, w)| {
+            if *w == 0.0 {
+                g.abs()
+            } else {
+                ((g - w) / w).abs()
+            }
+        })
         .fold(0.0, f64::max)
 }
