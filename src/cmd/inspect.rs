@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use anyhow::Context;
 use serde::Serialize;
-use vrft::log::{self, Autopilot, Format, LogData, Marker, ReadOptions, StreamInfo};
+use vrft::log::{self, Autopilot, Format, LogData, Marker, ReadOptions};
 use vrft::signals::{Channel, RawSignals, Series};
 
 use super::output;
@@ -14,6 +14,7 @@ use crate::cli::{InspectArgs, OutputFormat};
 #[derive(Serialize)]
 struct ChannelInfo {
     name: &'static str,
+    source: Option<String>,
     samples: usize,
     rate_hz: Option<f64>,
     first_s: Option<f64>,
@@ -21,30 +22,47 @@ struct ChannelInfo {
 }
 
 #[derive(Serialize)]
+struct MessageInfo<'a> {
+    name: &'a str,
+    count: u64,
+    rate_hz: Option<f64>,
+    first_s: Option<f64>,
+    last_s: Option<f64>,
+    schema: &'a Option<String>,
+}
+
+#[derive(Serialize)]
 struct Inspection<'a> {
     file: String,
     format: Format,
     autopilot: Autopilot,
-    span_s: Option<[f64; 2]>,
-    streams: &'a [StreamInfo],
-    channels: Vec<ChannelInfo>,
-    params: &'a std::collections::BTreeMap<String, f64>,
+    start_s: Option<f64>,
+    end_s: Option<f64>,
+    messages: Vec<MessageInfo<'a>>,
+    signals: Vec<ChannelInfo>,
+    controller: Option<log::LoggedController>,
+    parameters: usize,
     markers: &'a [Marker],
-    warnings: &'a [String],
+    warnings: Vec<String>,
 }
 
-fn channels(raw: &RawSignals) -> Vec<ChannelInfo> {
+/// Rate under which a channel cannot feed the inner (rate) loop (issue 4: about 100 Hz).
+const INNER_MIN_HZ: f64 = 100.0;
+
+fn channels(data: &LogData, format: Format) -> Vec<ChannelInfo> {
     Channel::ALL
         .iter()
         .map(|&c| {
-            let s = raw.get(c);
+            let s = data.raw.get(c);
             ChannelInfo {
                 name: c.name(),
+                source: s.and(
+                    data.sources[c.index()]
+                        .clone()
+                        .or_else(|| log::default_source(data.autopilot, format, c).map(String::from)),
+                ),
                 samples: s.map_or(0, Series::len),
-                rate_hz: s
-                    .and_then(|s| s.median_interval())
-                    .filter(|d| *d > 0.0)
-                    .map(|d| 1.0 / d),
+                rate_hz: s.and_then(|s| s.median_interval()).filter(|d| *d > 0.0).map(|d| 1.0 / d),
                 first_s: s.and_then(|s| s.t.first().copied()),
                 last_s: s.and_then(|s| s.t.last().copied()),
             }
@@ -82,7 +100,7 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
         };
         log::read(path, format, &opts)?
     };
-    let chans = channels(&data.raw);
+    let chans = channels(&data, format);
     let firsts = data
         .streams
         .iter()
@@ -95,22 +113,47 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
         .chain(chans.iter().filter_map(|c| c.last_s));
     let t0 = firsts.fold(f64::INFINITY, f64::min);
     let t1 = lasts.fold(f64::NEG_INFINITY, f64::max);
+    let mut warnings = data.warnings.clone();
+    for c in &chans {
+        let inner = matches!(c.name, "roll_rate" | "pitch_rate" | "roll_cmd" | "pitch_cmd" | "roll_exc" | "pitch_exc");
+        if let (true, Some(r)) = (inner, c.rate_hz) {
+            if r < INNER_MIN_HZ {
+                warnings.push(format!(
+                    "{} comes at {r:.1} Hz, too slow for the inner (rate) loop, which needs about {INNER_MIN_HZ:.0} Hz or more; raise the logging or streaming rate (docs/flying.md)",
+                    c.name
+                ));
+            }
+        }
+    }
     let ins = Inspection {
         file: path.display().to_string(),
         format,
         autopilot: data.autopilot,
-        span_s: (t0.is_finite() && t1.is_finite()).then_some([t0, t1]),
-        streams: &data.streams,
-        channels: chans,
-        params: &data.params,
+        start_s: t0.is_finite().then_some(t0),
+        end_s: t1.is_finite().then_some(t1),
+        messages: data
+            .streams
+            .iter()
+            .map(|st| MessageInfo {
+                name: &st.name,
+                count: st.count,
+                rate_hz: st.rate_hz(),
+                first_s: st.first_s,
+                last_s: st.last_s,
+                schema: &st.schema,
+            })
+            .collect(),
+        signals: chans,
+        controller: log::logged_controller(data.autopilot, &data.params),
+        parameters: data.params.len(),
         markers: &data.markers,
-        warnings: &data.warnings,
+        warnings,
     };
     let text = match a.format {
         OutputFormat::Json => serde_json::to_string_pretty(&ins)? + "\n",
         _ => {
             if !quiet {
-                for w in ins.warnings {
+                for w in &ins.warnings {
                     eprintln!("warning: {w}");
                 }
             }
@@ -122,51 +165,34 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
 
 fn table(i: &Inspection) -> String {
     let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "{}: {} log, autopilot {:?}",
-        i.file,
-        i.format.name(),
-        i.autopilot
-    );
-    if let Some([a, b]) = i.span_s {
-        let _ = writeln!(
-            s,
-            "  time span {a:.3} – {b:.3} s ({:.3} s, vehicle clock)",
-            b - a
-        );
+    let _ = writeln!(s, "{}: {} log, autopilot {:?}", i.file, i.format.name(), i.autopilot);
+    if let (Some(a), Some(b)) = (i.start_s, i.end_s) {
+        let _ = writeln!(s, "  time span {a:.3} – {b:.3} s ({:.3} s, vehicle clock)", b - a);
     }
-    if !i.streams.is_empty() {
-        let _ = writeln!(
-            s,
-            "\n  {:<40} {:>9} {:>10} {:>12} {:>12}",
-            "stream", "count", "rate (Hz)", "first (s)", "last (s)"
-        );
-        for st in i.streams {
-            let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+    let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
+    if !i.messages.is_empty() {
+        let _ = writeln!(s, "\n  {:<40} {:>9} {:>10} {:>12} {:>12}", "message / topic", "count", "rate (Hz)", "first (s)", "last (s)");
+        for st in &i.messages {
             let _ = writeln!(
                 s,
                 "  {:<40} {:>9} {:>10} {:>12} {:>12}",
                 st.name,
                 st.count,
-                st.rate_hz().map_or("-".into(), |r| format!("{r:.1}")),
+                st.rate_hz.map_or("-".into(), |r| format!("{r:.1}")),
                 f(st.first_s),
                 f(st.last_s)
             );
         }
     }
-    let _ = writeln!(
-        s,
-        "\n  {:<16} {:>9} {:>10}",
-        "channel", "samples", "rate (Hz)"
-    );
-    for c in &i.channels {
+    let _ = writeln!(s, "\n  {:<16} {:>9} {:>10}  source", "signal", "samples", "rate (Hz)");
+    for c in &i.signals {
         let _ = writeln!(
             s,
-            "  {:<16} {:>9} {:>10}",
+            "  {:<16} {:>9} {:>10}  {}",
             c.name,
             c.samples,
-            c.rate_hz.map_or("-".into(), |r| format!("{r:.1}"))
+            c.rate_hz.map_or("-".into(), |r| format!("{r:.1}")),
+            c.source.as_deref().unwrap_or("-")
         );
     }
     if !i.markers.is_empty() {
@@ -182,8 +208,14 @@ fn table(i: &Inspection) -> String {
             );
         }
     }
-    if !i.params.is_empty() {
-        let _ = writeln!(s, "\n  {} parameters", i.params.len());
+    if let Some(c) = &i.controller {
+        let _ = writeln!(s, "\n  controller in the log ({:?}):", c.autopilot);
+        for (k, v) in &c.params {
+            let _ = writeln!(s, "    {k:<18} {v}");
+        }
+    }
+    if i.parameters > 0 {
+        let _ = writeln!(s, "\n  {} parameters in all", i.parameters);
     }
     s
 }

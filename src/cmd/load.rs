@@ -19,7 +19,6 @@ pub struct Loaded {
     /// Autopilot, when known.
     pub autopilot: Autopilot,
     /// The log's parameters.
-    #[allow(dead_code)]
     pub params: std::collections::BTreeMap<String, f64>,
 }
 

@@ -83,7 +83,9 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let result =
         tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
-    let report = TuneReport::new(&result, &loaded.warnings);
+    let mut report = TuneReport::new(&result, &loaded.warnings);
+    report.log_controller = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
+        .map(|c| vrft::report::LogControllerReport::new(&c));
     load::warn_all(&report.warnings, quiet);
     let text = render_tune(&report, report_format(a.out.format))?;
     output::emit(a.out.output.as_deref(), a.out.force, &text)?;

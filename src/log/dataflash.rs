@@ -579,6 +579,7 @@ pub fn read_bytes(data: &[u8], path: &Path) -> Result<LogData, LogError> {
     streams.retain(|s| s.count > 0);
     streams.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(LogData {
+        sources: Default::default(),
         autopilot: Autopilot::Ardupilot,
         streams,
         raw: mapped.raw,

@@ -1146,6 +1146,7 @@ impl Reader {
             mav_autopilot.unwrap_or(Autopilot::Unknown)
         };
         LogData {
+            sources: Default::default(),
             autopilot,
             streams: self.streams,
             raw,

@@ -120,6 +120,9 @@ pub struct LogData {
     pub params: BTreeMap<String, f64>,
     /// Things a user should know (truncation, bad CRCs, slow streams...).
     pub warnings: Vec<String>,
+    /// Where each canonical channel came from (message.field), indexed by `Channel::index`,
+    /// where the reader records it.
+    pub sources: [Option<String>; 12],
 }
 
 /// Options a reader may honour.
@@ -162,6 +165,84 @@ pub enum LogError {
         /// What is missing and what to do.
         message: String,
     },
+}
+
+/// The attitude controller a log's parameters describe, in vrft's terms.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct LoggedController {
+    /// `ardupilot` or `px4`.
+    pub autopilot: Autopilot,
+    /// The controller parameters found, by the autopilot's names.
+    pub params: BTreeMap<String, f64>,
+    /// The same as the cascade's gains (METHOD §3), when every needed parameter is there.
+    #[serde(skip)]
+    pub gains: Option<crate::vrft::Gains>,
+}
+
+/// The controller of the log (ArduPilot `ATC_*`, PX4 `MC_*`), if its parameters are there.
+pub fn logged_controller(autopilot: Autopilot, params: &BTreeMap<String, f64>) -> Option<LoggedController> {
+    let (rows, gains): (Vec<(String, f64)>, Option<crate::vrft::Gains>) = match autopilot {
+        Autopilot::Ardupilot => {
+            let c = ardupilot::ArdupilotParams::from_params(params);
+            (
+                c.rows()
+                    .into_iter()
+                    .filter_map(|(n, v)| v.map(|v| (n.to_string(), v)))
+                    .collect(),
+                c.gains(),
+            )
+        }
+        Autopilot::Px4 => {
+            let names = ["MC_ROLLRATE_P", "MC_ROLLRATE_I", "MC_ROLLRATE_D", "MC_ROLLRATE_K", "MC_ROLLRATE_FF",
+                "MC_PITCHRATE_P", "MC_PITCHRATE_I", "MC_PITCHRATE_D", "MC_PITCHRATE_K", "MC_PITCHRATE_FF",
+                "MC_ROLL_P", "MC_PITCH_P", "IMU_GYRO_RATEMAX"];
+            (
+                names
+                    .iter()
+                    .filter_map(|n| params.get(*n).map(|v| (n.to_string(), *v)))
+                    .collect(),
+                px4::Px4ControllerParams::from_params(params).map(|c| c.gains()),
+            )
+        }
+        Autopilot::Unknown => return None,
+    };
+    if rows.is_empty() {
+        return None;
+    }
+    Some(LoggedController {
+        autopilot,
+        params: rows.into_iter().collect(),
+        gains,
+    })
+}
+
+/// The usual source of a canonical channel for an autopilot (for `inspect` when the reader did
+/// not record one).
+pub fn default_source(autopilot: Autopilot, format: Format, c: crate::signals::Channel) -> Option<&'static str> {
+    use crate::signals::Channel as C;
+    let i = c.index();
+    match (format, autopilot) {
+        (Format::Ulog | Format::Mcap, _) | (_, Autopilot::Px4) => Some(
+            [
+                "vehicle_attitude.q", "vehicle_attitude.q",
+                "vehicle_attitude_setpoint.q_d", "vehicle_attitude_setpoint.q_d",
+                "vehicle_angular_velocity.xyz", "vehicle_angular_velocity.xyz",
+                "vehicle_rates_setpoint.roll", "vehicle_rates_setpoint.pitch",
+                "vehicle_torque_setpoint.xyz", "vehicle_torque_setpoint.xyz",
+                "vrft_excitation.roll", "vrft_excitation.pitch",
+            ][i],
+        ),
+        (Format::Dataflash, _) => Some(
+            [
+                "ATT.Roll", "ATT.Pitch", "ATT.DesRoll", "ATT.DesPitch", "RATE.R", "RATE.P", "RATE.RDes",
+                "RATE.PDes", "RATE.ROut", "RATE.POut", "SIDD.Targ (SID_AXIS 10)", "SIDD.Targ (SID_AXIS 11)",
+            ][i],
+        ),
+        _ => {
+            let _ = C::Roll;
+            None
+        }
+    }
 }
 
 /// Detects a file's format from its first bytes, falling back to the extension.

@@ -521,7 +521,11 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, L
             "no canonical channel in the log: it has none of ATTITUDE, ATTITUDE_TARGET, ACTUATOR_CONTROL_TARGET, PID_TUNING, HIGHRES_IMU or VRFT_* NAMED_VALUE_FLOAT from the vehicle (docs/formats/tlog.md)".into(),
         );
     }
+    let sources = std::array::from_fn(|i| {
+        vehicle.sources[i].map(|src| format!("{}.{}", src.message, src.field))
+    });
     Ok(LogData {
+        sources,
         autopilot: vehicle.autopilot,
         streams,
         raw: vehicle.raw,

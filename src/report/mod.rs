@@ -126,6 +126,36 @@ pub struct TuneReport {
     pub discard: usize,
     /// Units of the gains.
     pub units: Units,
+    /// The controller found in the log's parameters, to compare with (absent for a CSV).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub log_controller: Option<LogControllerReport>,
+}
+
+/// The controller found in the log, as the autopilot names it and as cascade gains.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct LogControllerReport {
+    /// `ardupilot` or `px4`.
+    pub autopilot: crate::log::Autopilot,
+    /// The parameters, by the autopilot's names.
+    pub params: std::collections::BTreeMap<String, f64>,
+    /// The same as cascade gains (diagonal), when every needed parameter was logged.
+    pub gains: Option<GainsReport>,
+}
+
+impl LogControllerReport {
+    /// From what the log reader found.
+    pub fn new(c: &crate::log::LoggedController) -> LogControllerReport {
+        LogControllerReport {
+            autopilot: c.autopilot,
+            params: c.params.clone(),
+            gains: c.gains.as_ref().map(|g| GainsReport {
+                outer_p: Some(mat_to_rows(&g.outer_p)),
+                inner_p: mat_to_rows(&g.inner_p),
+                inner_i: mat_to_rows(&g.inner_i),
+                inner_d: mat_to_rows(&g.inner_d),
+            }),
+        }
+    }
 }
 
 /// Units of the gain matrices.
@@ -183,6 +213,7 @@ impl TuneReport {
                 inner_i: "moment/rad",
                 inner_d: "moment/(rad/s^2)",
             },
+            log_controller: None,
         }
     }
 }

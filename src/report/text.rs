@@ -56,6 +56,29 @@ pub fn tune_table(r: &TuneReport) -> String {
             }
         }
     }
+    if let Some(lc) = &r.log_controller {
+        let _ = writeln!(s, "\n  controller in the log ({:?} parameters):", lc.autopilot);
+        if let Some(g) = &lc.gains {
+            let list = [
+                ("K_P^O", g.outer_p, r.gains.outer_p),
+                ("K_P^I", Some(g.inner_p), Some(r.gains.inner_p)),
+                ("K_I^I", Some(g.inner_i), Some(r.gains.inner_i)),
+                ("K_D^I", Some(g.inner_d), Some(r.gains.inner_d)),
+            ];
+            let _ = writeln!(s, "  gain       roll: log → tuned (ratio)            pitch: log → tuned (ratio)");
+            for (name, old, new) in list {
+                if let (Some(o), Some(n)) = (old, new) {
+                    let cell = |i: usize| {
+                        let ratio = if o[i][i] != 0.0 { format!("{:.2}x", n[i][i] / o[i][i]) } else { "-".into() };
+                        format!("{:>10.5} → {:<10.5} ({ratio})", o[i][i], n[i][i])
+                    };
+                    let _ = writeln!(s, "  {name:<8} {}   {}", cell(0), cell(1));
+                }
+            }
+        }
+        let names: Vec<String> = lc.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        let _ = writeln!(s, "  {}", names.join(" "));
+    }
     let _ = writeln!(s);
     let _ = writeln!(s, "  windows:");
     for w in &r.windows {

@@ -871,6 +871,7 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
         })
         .collect();
     LogData {
+        sources: Default::default(),
         autopilot: Autopilot::Px4,
         streams,
         raw,
