@@ -182,9 +182,10 @@ pub struct TuneArgs {
     /// Custom discrete outer reference model, as --inner-tf (overrides --outer).
     #[arg(long, value_name = "NUM/DEN")]
     pub outer_tf: Option<String>,
-    /// Signal the instrument is built from.
-    #[arg(long, value_enum, default_value_t = InstrumentArg::Excitation)]
-    pub instrument: InstrumentArg,
+    /// Signal the instrument is built from [default: excitation; input, with a warning, when the
+    /// log has no excitation signal].
+    #[arg(long, value_enum)]
+    pub instrument: Option<InstrumentArg>,
     /// Half-length l of the instrument window (samples).
     #[arg(long, default_value_t = 10)]
     pub lag: usize,
@@ -310,7 +311,7 @@ mod tests {
         };
         assert_eq!(t.lag, 10);
         assert_eq!(t.discard, 50);
-        assert_eq!(t.instrument, InstrumentArg::Excitation);
+        assert_eq!(t.instrument, None);
         assert_eq!(t.weight, WeightArg::Identity);
         assert_eq!(t.initial, InitialArg::Steady);
         assert_eq!(t.inner, "20,0.4");

@@ -53,6 +53,9 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
             windows = Some(w);
         }
     }
+    let excitation_logged = s.get(Channel::RollExc).iter().any(|v| *v != 0.0)
+        || s.get(Channel::PitchExc).iter().any(|v| *v != 0.0);
+    let mut extra_warnings = loaded.warnings.clone();
     let controller = match a.controller {
         Some(ControllerArg::Px4) => ControllerClass::Px4,
         Some(ControllerArg::Ardupilot) => ControllerClass::Ardupilot,
@@ -64,9 +67,14 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
         inner: reference_spec(&a.inner, a.inner_tf.as_deref(), "--inner")?,
         outer: reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?,
         instrument: match a.instrument {
-            InstrumentArg::Excitation => Instrument::Excitation,
-            InstrumentArg::Input => Instrument::Input,
-            InstrumentArg::None => Instrument::None,
+            Some(InstrumentArg::Excitation) => Instrument::Excitation,
+            Some(InstrumentArg::Input) => Instrument::Input,
+            Some(InstrumentArg::None) => Instrument::None,
+            None if !excitation_logged && windows.is_some() => {
+                extra_warnings.push("the log has no excitation signal, so the instrument is built from the plant input (`input`, the paper's choice), which is biased on closed-loop data; log the injected excitation for the consistent default (docs/flying.md)".to_string());
+                Instrument::Input
+            }
+            None => Instrument::Excitation,
         },
         lag: a.lag,
         discard: a.discard,
@@ -83,7 +91,7 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let result =
         tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
-    let mut report = TuneReport::new(&result, &loaded.warnings);
+    let mut report = TuneReport::new(&result, &extra_warnings);
     report.log_controller = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
         .map(|c| vrft::report::LogControllerReport::new(&c));
     load::warn_all(&report.warnings, quiet);
