@@ -140,3 +140,30 @@ fn vrft_sim_writes_every_format_and_tune_reads_each_to_the_same_gains() {
         }
     }
 }
+
+#[test]
+fn telemetry_too_slow_for_the_inner_loop_is_refused_with_the_reason() {
+    // the fixture flight decimated to 25 Hz, as a telemetry link might stream it
+    let s = fixture();
+    let keep: Vec<usize> = (0..s.len()).step_by(10).collect();
+    let mut slow = Signals::zeros(keep.len(), s.ts * 10.0, s.time_s[0]);
+    for c in vrft::signals::Channel::ALL {
+        let src = s.get(c);
+        *slow.get_mut(c) = keep.iter().map(|&k| src[k]).collect();
+    }
+    let dir = std::env::temp_dir().join(format!("vrft-slow-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let p = dir.join("slow.tlog");
+    let mut buf = Vec::new();
+    vrft::log::tlog::write(&slow, &mut buf).unwrap();
+    std::fs::write(&p, &buf).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_vrft"))
+        .arg("tune")
+        .arg(&p)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{e}");
+    assert!(e.contains("inner"), "{e}");
+    assert!(e.contains("Hz"), "the refusal names the rates: {e}");
+}

@@ -20,10 +20,16 @@ pub struct Loaded {
     pub autopilot: Autopilot,
     /// The log's parameters.
     pub params: std::collections::BTreeMap<String, f64>,
+    /// Whether the log's streams are fast enough for each loop (logs only, not the CSV).
+    pub rates: Option<vrft::log::mavlink_map::RateReport>,
 }
 
 /// Reads any supported file into a uniform record.
-pub fn load(path: &Path, needed: &[Channel]) -> anyhow::Result<Loaded> {
+pub fn load(
+    path: &Path,
+    needed: &[Channel],
+    needs: Option<vrft::log::mavlink_map::RateNeeds>,
+) -> anyhow::Result<Loaded> {
     let head = log::read_head(path)?;
     let format = log::detect(path, &head).with_context(|| {
         format!(
@@ -39,6 +45,7 @@ pub fn load(path: &Path, needed: &[Channel]) -> anyhow::Result<Loaded> {
             warnings: rec.warnings,
             autopilot: Autopilot::Unknown,
             params: Default::default(),
+            rates: None,
         });
     }
     let data = log::read(path, format, &ReadOptions::default())?;
@@ -62,9 +69,11 @@ pub fn load(path: &Path, needed: &[Channel]) -> anyhow::Result<Loaded> {
             path.display()
         );
     }
+    let rates = needs.map(|n| vrft::log::mavlink_map::rate_report(&data.raw, data.autopilot, n, None));
     let mut warnings = data.warnings;
     warnings.extend(g.warnings);
     Ok(Loaded {
+        rates,
         signals: g.signals,
         markers: data.markers,
         warnings,

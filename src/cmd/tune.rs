@@ -9,6 +9,8 @@ use vrft::vrft::{tune, ControllerClass, Initial, Instrument, Mode, TuneOptions, 
 use vrft::window::{parse_manual, Window};
 
 use super::{load, output, reference_spec, report_format};
+use vrft::log::mavlink_map::RateNeeds;
+use vrft::vrft::ReferenceSpec;
 use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, WeightArg};
 
 /// Runs `vrft tune`.
@@ -21,7 +23,17 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
         Channel::RollCmd,
         Channel::PitchCmd,
     ];
-    let loaded = load::load(&a.file, &needed)?;
+    let inner = reference_spec(&a.inner, a.inner_tf.as_deref(), "--inner")?;
+    let outer = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;
+    let omega = |r: &ReferenceSpec, dflt: f64| match r {
+        ReferenceSpec::SecondOrder { omega, .. } => *omega,
+        ReferenceSpec::Tf { .. } => dflt,
+    };
+    let needs = RateNeeds {
+        inner_omega: omega(&inner, 20.0),
+        outer_omega: omega(&outer, 10.0),
+    };
+    let loaded = load::load(&a.file, &needed, Some(needs))?;
     let s = &loaded.signals;
     let mut windows: Option<Vec<Window>> = None;
     if !a.windows.is_empty() {
@@ -53,9 +65,29 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
             windows = Some(w);
         }
     }
+    let mut extra_warnings = loaded.warnings.clone();
     let excitation_logged = s.get(Channel::RollExc).iter().any(|v| *v != 0.0)
         || s.get(Channel::PitchExc).iter().any(|v| *v != 0.0);
-    let mut extra_warnings = loaded.warnings.clone();
+    // streams too slow for the inner loop: refuse it, and tune the outer loop alone with the
+    // log's inner gains where the outer loop's signals suffice
+    let logged = vrft::log::logged_controller(loaded.autopilot, &loaded.params);
+    let mut fixed_inner = None;
+    if let Some(rep) = &loaded.rates {
+        if !rep.inner_ok() {
+            let why = rep.inner_refusal().unwrap_or_else(|| "the rate signals are too slow for the inner loop".into());
+            match (rep.outer_ok(), logged.as_ref().and_then(|c| c.gains)) {
+                (true, Some(g)) => {
+                    extra_warnings.push(format!("{why}; only the outer loop is tuned, with the log's inner gains held"));
+                    fixed_inner = Some([g.inner_p, g.inner_i, g.inner_d]);
+                }
+                (true, None) => anyhow::bail!("{why}; the outer loop alone could be tuned, but the log has no inner-loop parameters to hold"),
+                (false, _) => anyhow::bail!(
+                    "{why}{}",
+                    rep.outer_refusal().map(|o| format!("; {o}")).unwrap_or_default()
+                ),
+            }
+        }
+    }
     let controller = match a.controller {
         Some(ControllerArg::Px4) => ControllerClass::Px4,
         Some(ControllerArg::Ardupilot) => ControllerClass::Ardupilot,
@@ -64,8 +96,8 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let opts = TuneOptions {
         mode: if a.siso { Mode::Siso } else { Mode::Mimo },
-        inner: reference_spec(&a.inner, a.inner_tf.as_deref(), "--inner")?,
-        outer: reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?,
+        inner,
+        outer,
         instrument: match a.instrument {
             Some(InstrumentArg::Excitation) => Instrument::Excitation,
             Some(InstrumentArg::Input) => Instrument::Input,
@@ -88,6 +120,7 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
         },
         controller,
         windows,
+        fixed_inner,
     };
     let result =
         tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;

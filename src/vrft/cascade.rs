@@ -115,6 +115,9 @@ pub struct TuneOptions {
     pub controller: ControllerClass,
     /// Windows to use instead of the detected ones.
     pub windows: Option<Vec<Window>>,
+    /// Inner gains to hold instead of tuning them (K_P^I, K_I^I, K_D^I): only the outer loop is
+    /// tuned (used when the log's rate signals are too slow for the inner loop).
+    pub fixed_inner: Option<[Mat2; 3]>,
 }
 
 impl Default for TuneOptions {
@@ -138,6 +141,7 @@ impl Default for TuneOptions {
             initial: Initial::Steady,
             controller: ControllerClass::Px4,
             windows: None,
+            fixed_inner: None,
         }
     }
 }
@@ -658,8 +662,15 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
     }
     let mut loops = Vec::new();
     let (inner_p, inner_i, inner_d);
-    match opts.mode {
-        Mode::Mimo => {
+    match (opts.mode, opts.fixed_inner) {
+        (_, Some([p, i, d])) => {
+            let dg = |m: Mat2| if opts.mode == Mode::Siso { Matrix2::new(m[(0, 0)], 0.0, 0.0, m[(1, 1)]) } else { m };
+            inner_p = dg(p);
+            inner_i = dg(i);
+            inner_d = dg(d);
+            ctx.warnings.push("the inner loop was not tuned: its gains are held at the given ones and only the outer loop is tuned".into());
+        }
+        (Mode::Mimo, None) => {
             let blocks: Vec<Block> = par_map(&usable, |w| ctx.inner_block(w, &Axis::BOTH, &mi));
             let names = |k: usize| {
                 let (j, a) = (k / 2, k % 2);
@@ -685,7 +696,7 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
             inner_d = mat(4);
             loops.push(diag("inner", "both", &fit));
         }
-        Mode::Siso => {
+        (Mode::Siso, None) => {
             let mut g = [[0.0f64; 3]; 2];
             for ax in Axis::BOTH {
                 let own: Vec<&Window> = usable.iter().filter(|w| w.serves(ax)).collect();
