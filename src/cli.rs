@@ -206,6 +206,12 @@ pub struct TuneArgs {
     /// log's clock; repeatable. A span without an axis serves both axes.
     #[arg(long = "window", value_name = "[AXIS:]START:END")]
     pub windows: Vec<String>,
+    /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels) when a log holds several.
+    #[arg(long)]
+    pub sysid: Option<u8>,
+    /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
+    #[arg(long)]
+    pub instance: Option<u8>,
     /// Regression check: compare the gains with those of this `vrft tune --format json` output
     /// and exit 1, naming each gain that moved, when they differ by more than --rtol.
     #[arg(long, value_name = "EXPECTED.json")]
@@ -229,6 +235,12 @@ pub struct EvalArgs {
     /// Custom discrete outer reference model `NUM/DEN` (overrides --outer).
     #[arg(long, value_name = "NUM/DEN")]
     pub outer_tf: Option<String>,
+    /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels) when a log holds several.
+    #[arg(long)]
+    pub sysid: Option<u8>,
+    /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
+    #[arg(long)]
+    pub instance: Option<u8>,
     /// Seconds added after each doublet segment.
     #[arg(long, default_value_t = 0.0, value_name = "S")]
     pub tail: f64,
@@ -291,6 +303,9 @@ pub struct InspectArgs {
     /// MAVLink system id of the vehicle (when a tlog holds several).
     #[arg(long)]
     pub sysid: Option<u8>,
+    /// Instance of multi-instance topics to read (ULog).
+    #[arg(long)]
+    pub instance: Option<u8>,
     /// Output format: table or json.
     #[arg(long, value_enum, default_value_t = OutputFormat::Table)]
     pub format: OutputFormat,

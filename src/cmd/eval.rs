@@ -19,7 +19,8 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
         Channel::RollSp,
         Channel::PitchSp,
     ];
-    let loaded = load::load(&a.file, &needed, None)?;
+    let ropts = vrft::log::ReadOptions { sysid: a.sysid, instance: a.instance };
+    let loaded = load::load(&a.file, &needed, None, &ropts)?;
     let s = &loaded.signals;
     let spec = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;
     let mo = spec.build(s.ts).context("--outer reference model")?;

@@ -96,7 +96,7 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
     } else {
         let opts = ReadOptions {
             sysid: a.sysid,
-            instance: None,
+            instance: a.instance,
         };
         log::read(path, format, &opts)?
     };

@@ -29,6 +29,7 @@ pub fn load(
     path: &Path,
     needed: &[Channel],
     needs: Option<vrft::log::mavlink_map::RateNeeds>,
+    opts: &ReadOptions,
 ) -> anyhow::Result<Loaded> {
     let head = log::read_head(path)?;
     let format = log::detect(path, &head).with_context(|| {
@@ -48,7 +49,7 @@ pub fn load(
             rates: None,
         });
     }
-    let data = log::read(path, format, &ReadOptions::default())?;
+    let data = log::read(path, format, opts)?;
     let g = resample::to_grid(&data.raw, None).with_context(|| {
         format!(
             "cannot build the canonical signals from `{}`",

@@ -33,7 +33,8 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
         inner_omega: omega(&inner, 20.0),
         outer_omega: omega(&outer, 10.0),
     };
-    let loaded = load::load(&a.file, &needed, Some(needs))?;
+    let ropts = vrft::log::ReadOptions { sysid: a.sysid, instance: a.instance };
+    let loaded = load::load(&a.file, &needed, Some(needs), &ropts)?;
     let s = &loaded.signals;
     let mut windows: Option<Vec<Window>> = None;
     if !a.windows.is_empty() {
