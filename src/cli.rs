@@ -6,10 +6,15 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 /// Tune multirotor attitude controllers from flight logs with closed-loop VRFT.
-///
-/// Exit codes: 0 success, 1 error (bad input, failed fit), 2 usage error.
 #[derive(Debug, Parser)]
-#[command(name = "vrft", version, about, long_about = None, propagate_version = true)]
+#[command(
+    name = "vrft",
+    version,
+    about,
+    long_about = None,
+    propagate_version = true,
+    after_help = "Exit codes: 0 success, 1 error (bad input, failed fit: the message says what, where and what to do), 2 usage error.\nStart with `vrft demo`; docs/ explains the method, the formats and how to fly the experiment."
+)]
 pub struct Cli {
     /// Print no warnings or progress on stderr (errors are still printed).
     #[arg(long, short, global = true)]
