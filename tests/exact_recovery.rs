@@ -118,7 +118,7 @@ fn residual_weighting_keeps_exact_recovery_with_noise_free_data_close() {
     o.weight = Weight::Residual;
     match tune(&s, &o) {
         Ok(r) => assert!(entry_rel_err(&r.gains.inner_p, &cstar_mimo().inner_p) < 1e-5),
-        Err(e) => assert!(e.to_string().contains("weight"), "{e}"),
+        Err(e) => assert!(format!("{:?}", e).contains("Weight"), "{e:?}"),
     }
 }
 

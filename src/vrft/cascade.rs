@@ -150,7 +150,7 @@ impl Default for TuneOptions {
 #[derive(Debug, thiserror::Error)]
 pub enum TuneError {
     /// A reference model was refused.
-    #[error("{which} reference model: {source}")]
+    #[error("{which} reference model")]
     Reference {
         /// `inner` or `outer`.
         which: &'static str,
@@ -195,7 +195,7 @@ pub enum TuneError {
         min: usize,
     },
     /// A fit failed.
-    #[error("{loop_name} loop ({axis}): {source}")]
+    #[error("{loop_name} loop ({axis})")]
     Solve {
         /// `inner` or `outer`.
         loop_name: &'static str,
