@@ -20,8 +20,46 @@ pub struct Loaded {
     pub autopilot: Autopilot,
     /// The log's parameters.
     pub params: std::collections::BTreeMap<String, f64>,
-    /// Whether the log's streams are fast enough for each loop (logs only, not the CSV).
-    pub rates: Option<vrft::log::mavlink_map::RateReport>,
+    /// Why the log's streams are too slow for the inner loop, if they are (logs only).
+    pub inner_refusal: Option<String>,
+    /// Why they are too slow for the outer loop, if they are.
+    pub outer_refusal: Option<String>,
+}
+
+/// Rate check for onboard logs (ULog, DataFlash): the same rule as the telemetry check (20
+/// samples per radian of the loop's reference bandwidth), with logging advice.
+fn onboard_rates(
+    raw: &vrft::signals::RawSignals,
+    needs: vrft::log::mavlink_map::RateNeeds,
+    format: Format,
+) -> (Option<String>, Option<String>) {
+    let hz = |c: Channel| {
+        raw.get(c)
+            .and_then(|s| s.median_interval())
+            .filter(|d| *d > 0.0)
+            .map(|d| 1.0 / d)
+    };
+    let advice = match format {
+        Format::Dataflash => "log at the loop rate: on ArduPilot enable fast attitude (ATTITUDE_FAST) and PID in LOG_BITMASK",
+        _ => "log at the loop rate: on PX4 set SDLOG_PROFILE to include high rate and system identification",
+    };
+    let check = |omega: f64, chans: &[Channel], which: &str| -> Option<String> {
+        let need = 20.0 * omega / (2.0 * std::f64::consts::PI);
+        let slow: Vec<String> = chans
+            .iter()
+            .filter_map(|&c| hz(c).filter(|r| *r < need).map(|r| format!("{} at {r:.1} Hz", c.name())))
+            .collect();
+        (!slow.is_empty()).then(|| {
+            format!(
+                "the {which} loop cannot be tuned from these signals: its reference model (ω = {omega} rad/s) needs every signal it reads at {need:.0} Hz or more (20 samples per radian of bandwidth), and the log has {}; {advice}",
+                slow.join(", ")
+            )
+        })
+    };
+    (
+        check(needs.inner_omega, &[Channel::RollRate, Channel::PitchRate, Channel::RollCmd, Channel::PitchCmd], "inner (rate)"),
+        check(needs.outer_omega, &[Channel::Roll, Channel::Pitch], "outer (attitude)"),
+    )
 }
 
 /// Reads any supported file into a uniform record.
@@ -46,7 +84,8 @@ pub fn load(
             warnings: rec.warnings,
             autopilot: Autopilot::Unknown,
             params: Default::default(),
-            rates: None,
+            inner_refusal: None,
+            outer_refusal: None,
         });
     }
     let data = log::read(path, format, opts)?;
@@ -70,11 +109,19 @@ pub fn load(
             path.display()
         );
     }
-    let rates = needs.map(|n| vrft::log::mavlink_map::rate_report(&data.raw, data.autopilot, n, None));
+    let (inner_refusal, outer_refusal) = match (needs, format) {
+        (None, _) => (None, None),
+        (Some(n), Format::Tlog | Format::Mcap) if data.autopilot != Autopilot::Px4 || format == Format::Tlog => {
+            let r = vrft::log::mavlink_map::rate_report(&data.raw, data.autopilot, n, None);
+            (r.inner_refusal(), r.outer_refusal())
+        }
+        (Some(n), _) => onboard_rates(&data.raw, n, format),
+    };
     let mut warnings = data.warnings;
     warnings.extend(g.warnings);
     Ok(Loaded {
-        rates,
+        inner_refusal,
+        outer_refusal,
         signals: g.signals,
         markers: data.markers,
         warnings,

@@ -73,20 +73,14 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     // log's inner gains where the outer loop's signals suffice
     let logged = vrft::log::logged_controller(loaded.autopilot, &loaded.params);
     let mut fixed_inner = None;
-    if let Some(rep) = &loaded.rates {
-        if !rep.inner_ok() {
-            let why = rep.inner_refusal().unwrap_or_else(|| "the rate signals are too slow for the inner loop".into());
-            match (rep.outer_ok(), logged.as_ref().and_then(|c| c.gains)) {
-                (true, Some(g)) => {
-                    extra_warnings.push(format!("{why}; only the outer loop is tuned, with the log's inner gains held"));
-                    fixed_inner = Some([g.inner_p, g.inner_i, g.inner_d]);
-                }
-                (true, None) => anyhow::bail!("{why}; the outer loop alone could be tuned, but the log has no inner-loop parameters to hold"),
-                (false, _) => anyhow::bail!(
-                    "{why}{}",
-                    rep.outer_refusal().map(|o| format!("; {o}")).unwrap_or_default()
-                ),
+    if let Some(why) = &loaded.inner_refusal {
+        match (&loaded.outer_refusal, logged.as_ref().and_then(|c| c.gains)) {
+            (None, Some(g)) => {
+                extra_warnings.push(format!("{why}; only the outer loop is tuned, with the log's inner gains held"));
+                fixed_inner = Some([g.inner_p, g.inner_i, g.inner_d]);
             }
+            (None, None) => anyhow::bail!("{why}; the outer loop alone could be tuned, but the log has no inner-loop parameters to hold"),
+            (Some(o), _) => anyhow::bail!("{why}; {o}"),
         }
     }
     let controller = match a.controller {

@@ -11,7 +11,7 @@ use crate::units::Seconds;
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ResampleError {
     /// The stream that defines the grid is missing or too short.
-    #[error("the log has no usable moment-command stream ({channel}) to define the time grid: it holds {samples} samples, at least 2 are needed")]
+    #[error("the log has no usable moment-command stream (roll_cmd or pitch_cmd; {channel} holds {samples} samples, at least 2 are needed), and vrft needs the rate controller's output: ArduPilot RATE.ROut/POut, PX4 vehicle_torque_setpoint or actuator_controls_0, MAVLink ACTUATOR_CONTROL_TARGET or PID_TUNING; `vrft inspect` shows what the log holds")]
     NoGridStream {
         /// Channel that defines the grid.
         channel: &'static str,
