@@ -198,7 +198,7 @@ fn check_expected(report: &TuneReport, path: &std::path::Path, rtol: f64) -> any
                     cell(g, i, j).unwrap_or(f64::NAN),
                 );
                 let tol = rtol * scale;
-                if !((x - w).abs() <= tol) {
+                if (x - w).abs() > tol || (x - w).is_nan() {
                     drift.push(format!(
                         "{name}[{}<-{}]: expected {w}, got {x} (moved {:+.3e}, {:.2e} of the matrix's largest entry; tolerance {rtol:.1e})",
                         axes[i],

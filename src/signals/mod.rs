@@ -117,7 +117,7 @@ impl Channel {
 
     /// The axis the channel belongs to.
     pub fn axis(self) -> Axis {
-        if self.index() % 2 == 0 {
+        if self.index().is_multiple_of(2) {
             Axis::Roll
         } else {
             Axis::Pitch

@@ -434,7 +434,7 @@ pub fn schur_stable(den: &[f64]) -> bool {
     while a.len() > 1 {
         let n = a.len() - 1;
         let k = a[n];
-        if !(k.abs() < 1.0) {
+        if k.abs() >= 1.0 || k.is_nan() {
             return false;
         }
         let s = 1.0 - k * k;
