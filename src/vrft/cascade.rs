@@ -176,6 +176,16 @@ pub enum TuneError {
         /// End.
         end_s: f64,
     },
+    /// The moment command does not move where it must carry the excitation.
+    #[error("{channel} is constant over the window {start_s}–{end_s} s, yet it must carry the controller's output plus the excitation: the moment command is not logged or is mapped from the wrong field (see `vrft inspect`)")]
+    DeadCommand {
+        /// Channel.
+        channel: &'static str,
+        /// Start.
+        start_s: f64,
+        /// End.
+        end_s: f64,
+    },
     /// MIMO with the excitation instrument needs excitation on both axes.
     #[error("MIMO tuning needs excitation on both axes, but {axis}_exc is zero in every window: the cross terms cannot be identified; excite {axis} too, or tune with --siso")]
     AxisNotExcited {
@@ -849,6 +859,13 @@ fn check_window(ctx: &mut Ctx, w: &Window, opts: &TuneOptions) -> Result<(), Tun
         }
         let mean = cmd.iter().sum::<f64>() / n;
         let cmd_rms = (cmd.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
+        if cmd_rms == 0.0 && w.axis.is_none_or(|wa| wa == ax) {
+            return Err(TuneError::DeadCommand {
+                channel: ax.cmd().name(),
+                start_s: a,
+                end_s: b,
+            });
+        }
         let clipped = cmd.iter().filter(|v| v.abs() >= 0.999).count();
         if clipped > 0 {
             ctx.warnings.push(format!(
