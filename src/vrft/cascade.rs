@@ -782,6 +782,18 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
             }
         },
     };
+    for (name, m) in [("K_P^I", Some(inner_p)), ("K_I^I", Some(inner_i)), ("K_D^I", Some(inner_d)), ("K_P^O", outer_p)] {
+        let Some(m) = m else { continue };
+        for ax in Axis::BOTH {
+            let v = m[(ax.index(), ax.index())];
+            if v < 0.0 {
+                ctx.warnings.push(format!(
+                    "{name}[{0}<-{0}] is negative ({v:.4e}): PX4 and ArduPilot take no negative gains, and a negative gain usually means the reference model asks more than the vehicle's dynamics (motor lag, delay) allow; try a delay (e.g. --inner 20,0.4,1 --outer 10,0.7,1) or a slower ω",
+                    ax.name()
+                ));
+            }
+        }
+    }
     for l in &loops {
         if l.condition > 1e8 {
             ctx.warnings.push(format!(
