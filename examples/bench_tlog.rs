@@ -1,7 +1,9 @@
 //! Benchmark of the tlog reader (issue 5 item 6): writes a large tlog with `vrft::log::tlog::write`
 //! (the messages `vrft sim --format tlog` writes: ATTITUDE, ATTITUDE_TARGET,
 //! ACTUATOR_CONTROL_TARGET, two NAMED_VALUE_FLOAT and a 1 Hz HEARTBEAT per 4 ms sample), then
-//! times `vrft::log::tlog::read` on it (file in the page cache, best of 3).
+//! times `vrft::log::tlog::read` on it (file in the page cache, best of 3), in wall time and in
+//! CPU time of this process (user + system, from `/proc/self/stat`, Linux only), which is less
+//! disturbed by other work on a shared machine.
 //!
 //! ```text
 //! cargo run --release --example bench_tlog -- [SIZE_MB] [PATH]
@@ -60,11 +62,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         bytes / 1e6 / best_framing
     );
     let mut best = f64::INFINITY;
+    let mut best_cpu = f64::INFINITY;
     let mut frames = 0;
     for _ in 0..3 {
+        let c0 = cpu_s();
         let t = Instant::now();
         let d = tlog::read(&path, &ReadOptions::default())?;
         best = best.min(t.elapsed().as_secs_f64());
+        if let (Some(a), Some(b)) = (c0, cpu_s()) {
+            best_cpu = best_cpu.min(b - a);
+        }
         frames = d.streams.iter().map(|s| s.count).sum::<u64>();
         assert!(d.raw.get(Channel::RollCmd).is_some_and(|c| c.len() == n));
     }
@@ -73,7 +80,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         bytes / 1e6 / best,
         frames as f64 / 1e6 / best
     );
+    if best_cpu.is_finite() {
+        println!(
+            "tlog::read CPU time (user + system): {best_cpu:.2} s = {:.0} MB/s (best of 3, 10 ms ticks)",
+            bytes / 1e6 / best_cpu.max(0.01)
+        );
+    }
     Ok(())
+}
+
+/// User + system CPU time of this process, seconds (Linux `/proc/self/stat`, 100 ticks/s).
+fn cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
+    let rest = stat.get(stat.rfind(')')? + 2..)?;
+    let mut f = rest.split_whitespace().skip(11);
+    let utime: f64 = f.next()?.parse().ok()?;
+    let stime: f64 = f.next()?.parse().ok()?;
+    Some((utime + stime) / 100.0)
 }
 
 /// A record with every channel moving (sines and a ±0.05 square excitation).

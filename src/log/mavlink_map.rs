@@ -190,17 +190,23 @@ const REBOOT_STEP_S: f64 = 2.0;
 /// Half-width of the window over which the clock offset is minimised.
 const CLOCK_WINDOW_S: i64 = 10;
 
+/// A value whose time could not be fixed when it was read: a message without its own time,
+/// from another component than the autopilot's, or read before the autopilot's heartbeat.
 #[derive(Clone, Copy)]
-struct MsgTime {
+struct Pending {
+    pos: u32,
     recv_s: f64,
     own_s: f64, // NaN when the message has no own time
     compid: u8,
 }
 
+/// One source stream. `t` holds the vehicle time of each value where it was known on reading
+/// (the autopilot component's own time) and NaN where `pending` says how to resolve it.
 #[derive(Default)]
 struct Slot {
-    idx: Vec<u32>,
+    t: Vec<f64>,
     y: Vec<f64>,
+    pending: Vec<Pending>,
 }
 
 #[derive(Clone, Copy)]
@@ -246,8 +252,10 @@ impl CompClock {
 #[derive(Default)]
 struct System {
     messages: u64,
-    times: Vec<MsgTime>,
     slots: Vec<Slot>,
+    /// The component of the first heartbeat that names an autopilot: the clock reference,
+    /// fixed once seen (it is what `autopilot_beat` returns at the end).
+    ref_comp: Option<u8>,
     beats: Vec<Beat>,
     /// Per component clock bins (a handful of components: a linear search).
     comps: Vec<CompClock>,
@@ -427,15 +435,29 @@ impl MavlinkMapper {
             }
         }
         sys.messages += 1;
-        let Ok(ti) = u32::try_from(sys.times.len()) else {
-            return;
+        // The vehicle time, when it is final already: the autopilot component's own time.
+        let known = match (sys.ref_comp, own_s) {
+            (Some(r), Some(own)) if r == compid => Some(own),
+            _ => None,
         };
-        let mut pushed = false;
         let mut put = |slot: usize, v: Option<f64>| {
             if let (Some(v), Some(s)) = (v, sys.slots.get_mut(slot)) {
-                s.idx.push(ti);
+                let Ok(pos) = u32::try_from(s.t.len()) else {
+                    return;
+                };
+                match known {
+                    Some(t) => s.t.push(t),
+                    None => {
+                        s.pending.push(Pending {
+                            pos,
+                            recv_s,
+                            own_s: own_s.unwrap_or(f64::NAN),
+                            compid,
+                        });
+                        s.t.push(f64::NAN);
+                    }
+                }
                 s.y.push(v);
-                pushed = true;
             }
         };
         match msg {
@@ -447,6 +469,12 @@ impl MavlinkMapper {
                     mav_type: h.mavtype as u8,
                     custom_mode: h.custom_mode,
                 };
+                if sys.ref_comp.is_none()
+                    && beat.autopilot != MAV_AUTOPILOT_INVALID
+                    && beat.mav_type != MAV_TYPE_GCS
+                {
+                    sys.ref_comp = Some(compid);
+                }
                 sys.beats.push(beat);
             }
             MavMessage::ATTITUDE(a) => {
@@ -512,13 +540,6 @@ impl MavlinkMapper {
                 sys.sw_major = Some((v.flight_sw_version >> 24) as u8);
             }
             _ => {}
-        }
-        if pushed {
-            sys.times.push(MsgTime {
-                recv_s,
-                own_s: own_s.unwrap_or(f64::NAN),
-                compid,
-            });
         }
     }
 
@@ -750,7 +771,7 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
         .and_then(|id| sys.comps.iter_mut().find(|c| c.compid == id))
         .map(|c| std::mem::take(&mut c.bins))
         .unwrap_or_default();
-    if clock.is_empty() && !sys.times.is_empty() {
+    if clock.is_empty() && sys.has_data() {
         notes.push(format!(
             "no message of system {sysid} carries the vehicle clock (time_boot_ms/time_usec): times are the recording computer's clock"
         ));
@@ -760,36 +781,36 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
             "component {c} of system {sysid} rebooted (its clock stepped back) at record time {t:.3} s: only the messages before it are read; split the log to read the rest"
         ));
     }
-    // Resolve every message's time on the vehicle clock.
+    // Resolve the times left open on reading (the offset needs the clock bins on both sides).
     let mut cache: Option<(i64, Option<f64>)> = None;
-    let times: Vec<f64> = sys
-        .times
-        .iter()
-        .map(|m| {
-            if Some(m.compid) == ref_comp && m.own_s.is_finite() {
-                return m.own_s;
-            }
-            let k = m.recv_s.floor() as i64;
-            let off = match cache {
-                Some((ck, off)) if ck == k => off,
-                _ => {
-                    let off = offset_near(&clock, m.recv_s);
-                    cache = Some((k, off));
-                    off
-                }
+    for slot in &mut sys.slots {
+        for p in std::mem::take(&mut slot.pending) {
+            let t = if Some(p.compid) == ref_comp && p.own_s.is_finite() {
+                p.own_s
+            } else {
+                let k = p.recv_s.floor() as i64;
+                let off = match cache {
+                    Some((ck, off)) if ck == k => off,
+                    _ => {
+                        let off = offset_near(&clock, p.recv_s);
+                        cache = Some((k, off));
+                        off
+                    }
+                };
+                p.recv_s - off.unwrap_or(0.0)
             };
-            m.recv_s - off.unwrap_or(0.0)
-        })
-        .collect();
-    let series_of = |slot: &Slot, scale: f64| -> Series {
-        let mut out = Series {
-            t: Vec::with_capacity(slot.y.len()),
-            y: Vec::with_capacity(slot.y.len()),
-        };
-        for (&i, &y) in slot.idx.iter().zip(&slot.y) {
-            if let Some(&t) = times.get(i as usize) {
-                out.push(t, y * scale);
+            if let Some(x) = slot.t.get_mut(p.pos as usize) {
+                *x = t;
             }
+        }
+    }
+    let series_of = |slot: &mut Slot, scale: f64| -> Series {
+        let mut out = Series {
+            t: std::mem::take(&mut slot.t),
+            y: std::mem::take(&mut slot.y),
+        };
+        if scale != 1.0 {
+            out.y.iter_mut().for_each(|y| *y *= scale);
         }
         if !out.t.windows(2).all(|w| w[0] <= w[1]) {
             let mut pairs: Vec<(f64, f64)> =
@@ -815,7 +836,7 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
         let mut order: Vec<usize> = vec![named];
         order.extend_from_slice(candidates(c));
         for slot in order {
-            let Some(s) = sys.slots.get(slot) else {
+            let Some(s) = sys.slots.get_mut(slot) else {
                 continue;
             };
             if s.y.is_empty() {
