@@ -357,6 +357,7 @@ fn sysid_chooses_among_several_vehicles() {
         &ReadOptions {
             sysid: Some(1),
             instance: None,
+            ..Default::default()
         },
     )
     .expect("sysid 1");
@@ -370,6 +371,7 @@ fn sysid_chooses_among_several_vehicles() {
         &ReadOptions {
             sysid: Some(7),
             instance: None,
+            ..Default::default()
         },
     );
     match err {
@@ -656,6 +658,7 @@ fn real_ardusub_log_reads_the_vehicle_not_the_gcs() {
         &ReadOptions {
             sysid: Some(255),
             instance: None,
+            ..Default::default()
         },
     )
     .expect("gcs");
@@ -665,6 +668,7 @@ fn real_ardusub_log_reads_the_vehicle_not_the_gcs() {
         &ReadOptions {
             sysid: Some(42),
             instance: None,
+            ..Default::default()
         },
     ) {
         Err(LogError::Unsupported { message, .. }) => {

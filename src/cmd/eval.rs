@@ -19,7 +19,11 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
         Channel::RollSp,
         Channel::PitchSp,
     ];
-    let ropts = vrft::log::ReadOptions { sysid: a.sysid, instance: a.instance };
+    let ropts = vrft::log::ReadOptions {
+        sysid: a.sysid,
+        instance: a.instance,
+        ..Default::default()
+    };
     let loaded = load::load(&a.file, &needed, None, &ropts)?;
     let s = &loaded.signals;
     let spec = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;

@@ -97,6 +97,7 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
         let opts = ReadOptions {
             sysid: a.sysid,
             instance: a.instance,
+            ..Default::default()
         };
         log::read(path, format, &opts)?
     };

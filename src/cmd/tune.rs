@@ -33,7 +33,11 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
         inner_omega: omega(&inner, 20.0),
         outer_omega: omega(&outer, 10.0),
     };
-    let ropts = vrft::log::ReadOptions { sysid: a.sysid, instance: a.instance };
+    let ropts = vrft::log::ReadOptions {
+        sysid: a.sysid,
+        instance: a.instance,
+        ..Default::default()
+    };
     let loaded = load::load(&a.file, &needed, Some(needs), &ropts)?;
     let s = &loaded.signals;
     let mut windows: Option<Vec<Window>> = None;

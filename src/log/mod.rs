@@ -10,6 +10,7 @@ pub mod ardupilot;
 pub mod dataflash;
 pub mod mavlink_map;
 pub mod mcap;
+pub mod progress;
 pub mod px4;
 pub mod ros2msg;
 pub mod tlog;
@@ -132,6 +133,9 @@ pub struct ReadOptions {
     pub sysid: Option<u8>,
     /// Multi-instance topic instance to use (ULog).
     pub instance: Option<u8>,
+    /// Where the reader reports the bytes it has consumed (for a progress line); None: nothing
+    /// is reported.
+    pub progress: Option<progress::Progress>,
 }
 
 /// Why a log could not be read.
