@@ -41,6 +41,11 @@ pub enum Command {
     /// The one-command demo: simulate an identification flight, tune SISO and MIMO, validate
     /// both, and print the gains and the comparison. No files, no network.
     Demo(DemoArgs),
+    // --- shell completions and man pages (issue 8) ---
+    /// Print a shell completion script on stdout, generated from these definitions.
+    Completions(CompletionsArgs),
+    /// Write the man pages (vrft.1 and one per subcommand), generated from these definitions.
+    Man(ManArgs),
 }
 
 /// The experiment `vrft sim` flies.
@@ -227,6 +232,44 @@ pub struct TuneArgs {
     /// Output options.
     #[command(flatten)]
     pub out: OutputArgs,
+    // --- autopilot parameter files (issue 8) ---
+    /// Write an autopilot parameter file instead of the table: `ardupilot` (`.param`, Mission
+    /// Planner / MAVProxy) or `px4` (QGroundControl `.params`), to -o FILE or stdout
+    /// (docs/parameters.md).
+    #[arg(long, value_enum, value_name = "FIRMWARE", conflicts_with = "format")]
+    pub params: Option<ParamsArg>,
+    /// With --params and a MIMO tune: the simulated vehicle (TOML, docs/sim.md) on which the
+    /// full and the diagonal gains are flown to show what dropping the cross terms costs.
+    #[arg(long, value_name = "FILE", requires = "params")]
+    pub vehicle: Option<PathBuf>,
+}
+
+/// The autopilot a parameter file is written for (`vrft tune --params`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ParamsArg {
+    /// ArduPilot `.param`: `NAME,VALUE` lines (ATC_RAT_*, ATC_ANG_*).
+    Ardupilot,
+    /// PX4 QGroundControl `.params`: tab-separated `1 1 NAME VALUE 9` lines (MC_*RATE_*, MC_*_P).
+    Px4,
+}
+
+/// Arguments of `vrft completions`.
+#[derive(Debug, Args)]
+pub struct CompletionsArgs {
+    /// The shell to complete for.
+    #[arg(value_enum)]
+    pub shell: clap_complete::Shell,
+}
+
+/// Arguments of `vrft man`.
+#[derive(Debug, Args)]
+pub struct ManArgs {
+    /// Write vrft.1 and vrft-SUBCOMMAND.1 into DIR (default: vrft.1 on stdout).
+    #[arg(short = 'o', long = "output", value_name = "DIR")]
+    pub output: Option<PathBuf>,
+    /// Replace pages that already exist in DIR.
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Arguments of `vrft eval`.
@@ -371,6 +414,30 @@ mod tests {
         assert!(parse(&["sim", "--experiment", "doublet"]).is_err()); // -o is required
         let e = parse(&["sim", "--experiment", "sine", "-o", "f"]).unwrap_err();
         assert_eq!(e.exit_code(), 2);
+    }
+
+    #[test]
+    fn params_completions_and_man_parse() {
+        let Command::Tune(t) = parse(&["tune", "f", "--params", "px4", "-o", "x.params"])
+            .unwrap()
+            .command
+        else {
+            panic!("not tune")
+        };
+        assert_eq!(t.params, Some(ParamsArg::Px4));
+        assert!(parse(&["tune", "f", "--params", "px4", "--format", "json"]).is_err());
+        assert!(parse(&["tune", "f", "--vehicle", "v.toml"]).is_err()); // needs --params
+        assert!(parse(&["tune", "f", "--params", "ardupilot", "--vehicle", "v.toml"]).is_ok());
+        assert!(parse(&["tune", "f", "--params", "inav"]).is_err());
+        let Command::Completions(c) = parse(&["completions", "zsh"]).unwrap().command else {
+            panic!("not completions")
+        };
+        assert_eq!(c.shell, clap_complete::Shell::Zsh);
+        assert!(parse(&["completions", "cmd.exe"]).is_err());
+        let Command::Man(m) = parse(&["man", "-o", "d"]).unwrap().command else {
+            panic!("not man")
+        };
+        assert_eq!(m.output.as_deref(), Some(std::path::Path::new("d")));
     }
 
     #[test]

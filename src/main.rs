@@ -17,13 +17,14 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
+    cmd::term::init(args.quiet);
     match cmd::dispatch(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {
             if is_broken_pipe(&err) {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("error: {err:#}");
+            cmd::term::error(&format!("{err:#}"));
             ExitCode::from(1)
         }
     }

@@ -76,8 +76,16 @@ pub fn load(
             path.display()
         )
     })?;
+    // the progress line (drawn only on a terminal, see term.rs) lives until the read ends
+    let progress = vrft::log::progress::Progress::new();
+    if let Ok(m) = std::fs::metadata(path) {
+        progress.set_total(m.len());
+    }
+    let line = super::term::ProgressLine::start(&progress, format!("reading {}", path.display()));
     if format == Format::Csv {
-        let rec = vrft::signals::csv::read_path(path)?;
+        let rec = vrft::signals::csv::read_path_with_progress(path, &|b| progress.set(b));
+        line.finish();
+        let rec = rec?;
         return Ok(Loaded {
             signals: rec.signals,
             markers: Vec::new(),
@@ -88,7 +96,13 @@ pub fn load(
             outer_refusal: None,
         });
     }
-    let data = log::read(path, format, opts)?;
+    let opts = ReadOptions {
+        progress: Some(progress.clone()),
+        ..opts.clone()
+    };
+    let data = log::read(path, format, &opts);
+    line.finish();
+    let data = data?;
     let g = resample::to_grid(&data.raw, None).with_context(|| {
         format!(
             "cannot build the canonical signals from `{}`",
@@ -136,6 +150,6 @@ pub fn warn_all(warnings: &[String], quiet: bool) {
         return;
     }
     for w in warnings {
-        eprintln!("warning: {w}");
+        super::term::warning(w);
     }
 }

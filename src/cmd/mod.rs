@@ -7,12 +7,15 @@ use vrft::vrft::{ReferenceModel, ReferenceSpec};
 
 use crate::cli::{Cli, Command, OutputFormat};
 
+mod completions;
 mod demo;
 mod eval;
 mod inspect;
 mod load;
 mod output;
+mod params;
 mod sim;
+pub mod term;
 mod tune;
 mod validate;
 
@@ -25,6 +28,8 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Sim(a) => sim::run(a, cli.quiet),
         Command::Validate(a) => validate::run(a, cli.quiet),
         Command::Demo(a) => demo::run(a, cli.quiet),
+        Command::Completions(a) => completions::run_completions(a),
+        Command::Man(a) => completions::run_man(a, cli.quiet),
     }
 }
 

@@ -127,8 +127,13 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     report.log_controller = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
         .map(|c| vrft::report::LogControllerReport::new(&c));
     load::warn_all(&report.warnings, quiet);
-    let text = render_tune(&report, report_format(a.out.format))?;
-    output::emit(a.out.output.as_deref(), a.out.force, &text)?;
+    if let Some(firmware) = a.params {
+        // --params: the autopilot's parameter file instead of the table (issue 8)
+        super::params::write(&a, firmware, &result, &loaded.params, quiet)?;
+    } else {
+        let text = render_tune(&report, report_format(a.out.format))?;
+        output::emit(a.out.output.as_deref(), a.out.force, &text)?;
+    }
     if let Some(exp) = &a.expect {
         check_expected(&report, exp, a.rtol)?;
         if !quiet {

@@ -464,6 +464,15 @@ impl Walk {
 /// [`LogError::Corrupt`] when the bytes hold no DataFlash record at all (empty file, another
 /// format). A file that is cut or damaged part-way gives Ok with warnings.
 pub fn read_bytes(data: &[u8], path: &Path) -> Result<LogData, LogError> {
+    read_bytes_with(data, path, None)
+}
+
+/// [`read_bytes`], storing the byte offset in `progress` every few thousand records.
+fn read_bytes_with(
+    data: &[u8],
+    path: &Path,
+    progress: Option<&super::progress::Progress>,
+) -> Result<LogData, LogError> {
     let corrupt = |offset: u64, message: String| LogError::Corrupt {
         path: path.to_path_buf(),
         format: FORMAT,
@@ -479,7 +488,14 @@ pub fn read_bytes(data: &[u8], path: &Path) -> Result<LogData, LogError> {
     let mut w = Walk::new();
     let mut pos = 0usize;
     let mut truncated: Option<String> = None;
+    let mut seen = 0u32;
     while pos < data.len() {
+        seen = seen.wrapping_add(1);
+        if seen % 8192 == 0 {
+            if let Some(p) = progress {
+                p.set(pos as u64);
+            }
+        }
         let head = data.get(pos..pos + HEADER_LEN);
         let Some(&[h1, h2, id]) = head else {
             if data.get(pos) != Some(&HEAD1) {
@@ -597,7 +613,7 @@ pub fn read_bytes(data: &[u8], path: &Path) -> Result<LogData, LogError> {
 /// # Errors
 /// [`LogError::Io`] when the file cannot be opened or mapped; [`LogError::Corrupt`] when it
 /// holds no DataFlash record.
-pub fn read(path: &Path, _opts: &ReadOptions) -> Result<LogData, LogError> {
+pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
     let io = |source| LogError::Io {
         path: path.to_path_buf(),
         source,
@@ -617,7 +633,7 @@ pub fn read(path: &Path, _opts: &ReadOptions) -> Result<LogData, LogError> {
         // One pass front to back: let the kernel read ahead. Failure only costs speed.
         let _ = map.advise(memmap2::Advice::Sequential);
     }
-    read_bytes(&map, path)
+    read_bytes_with(&map, path, opts.progress.as_ref())
 }
 
 #[cfg(test)]

@@ -437,7 +437,12 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, L
     let mut wide: HashMap<u32, Count> = HashMap::new();
     let mut mapper = MavlinkMapper::new(opts.sysid);
     let mut undecodable: BTreeMap<&'static str, u64> = BTreeMap::new();
-    for f in frames.by_ref() {
+    for (n, f) in frames.by_ref().enumerate() {
+        if n % 8192 == 0 {
+            if let Some(p) = &opts.progress {
+                p.set(f.offset as u64);
+            }
+        }
         let fresh = Count {
             n: 0,
             first_us: f.time_us,

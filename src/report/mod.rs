@@ -2,6 +2,7 @@
 //! shape of docs/report-schema.md), and their renderings as JSON, TOML, CSV, Markdown and a
 //! terminal table. Rendering is pure: `render(&Report, format) -> String`; nothing here computes.
 
+pub mod params;
 mod text;
 
 use serde::Serialize;

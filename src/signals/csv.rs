@@ -155,11 +155,20 @@ pub fn header() -> String {
 /// # Errors
 /// A [`CsvError`] naming the file, line and column of the first problem.
 pub fn read_path(path: &Path) -> Result<CsvRecord, CsvError> {
+    read_path_with_progress(path, &|_| {})
+}
+
+/// [`read_path`], calling `progress` with the bytes read so far every few thousand rows (for a
+/// progress line).
+///
+/// # Errors
+/// As [`read_path`].
+pub fn read_path_with_progress(path: &Path, progress: &dyn Fn(u64)) -> Result<CsvRecord, CsvError> {
     let file = std::fs::File::open(path).map_err(|source| CsvError::Io {
         path: path.to_path_buf(),
         source,
     })?;
-    read(std::io::BufReader::new(file), path)
+    read_observed(std::io::BufReader::new(file), path, progress)
 }
 
 /// Reads a canonical CSV from any reader; `path` is used in messages only.
@@ -167,6 +176,14 @@ pub fn read_path(path: &Path) -> Result<CsvRecord, CsvError> {
 /// # Errors
 /// See [`read_path`].
 pub fn read<R: std::io::Read>(input: R, path: &Path) -> Result<CsvRecord, CsvError> {
+    read_observed(input, path, &|_| {})
+}
+
+fn read_observed<R: std::io::Read>(
+    input: R,
+    path: &Path,
+    progress: &dyn Fn(u64),
+) -> Result<CsvRecord, CsvError> {
     let p = || path.to_path_buf();
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(false)
@@ -262,9 +279,12 @@ pub fn read<R: std::io::Read>(input: R, path: &Path) -> Result<CsvRecord, CsvErr
     let mut time_s: Vec<f64> = Vec::new();
     let mut lines: Vec<u64> = Vec::new();
     let mut data: [Vec<f64>; 12] = Default::default();
-    for rec in records {
+    for (n, rec) in records.enumerate() {
         let rec = rec.map_err(malformed)?;
         let line = rec.position().map_or(0, |p| p.line());
+        if n % 4096 == 0 {
+            progress(rec.position().map_or(0, |p| p.byte()));
+        }
         if rec.len() == 1 && rec.get(0) == Some("") {
             continue; // blank line
         }

@@ -669,7 +669,14 @@ pub fn read_from<R: Read + Seek>(
     inp.consume(16);
     let mut segment = 0usize; // index of the next appended offset
     let mut truncated: Option<String> = None;
+    let mut messages = 0u32;
     loop {
+        messages = messages.wrapping_add(1);
+        if messages % 4096 == 0 {
+            if let Some(p) = &opts.progress {
+                p.set(inp.pos);
+            }
+        }
         // appended data: the section before an offset ends at the last message that fits
         // before it (the writer may have stopped mid-message), then reading goes on at it
         if let Some(&limit) = st.appended.get(segment) {

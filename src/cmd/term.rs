@@ -1,0 +1,240 @@
+//! The terminal (issue 8): what goes to stderr and how it looks. Results go to stdout (the
+//! commands write them); warnings, notes and the read-progress line go to stderr here.
+//!
+//! - Colour (`warning:` yellow, `error:` red) only when stderr is a terminal and `NO_COLOR` is
+//!   unset or empty ([`use_colour`], <https://no-color.org>).
+//! - The progress line only when stderr is a terminal and not `--quiet`: a `\r` line with the MB
+//!   read, the total and the percentage, drawn by a thread from
+//!   [`vrft::log::progress::Progress`] and erased when the read ends. Nothing at all otherwise,
+//!   so pipes and tests see none of it.
+//! - `--quiet` silences warnings, notes and progress, never errors.
+//!
+//! [`init`] is called once by `main` after parsing; before it (and in unit tests) the settings
+//! are "not a terminal, not quiet".
+
+use std::ffi::OsStr;
+use std::io::{IsTerminal, Write};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use vrft::log::progress::Progress;
+
+/// How stderr behaves for this run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Settings {
+    /// `--quiet`: no warnings, notes or progress.
+    pub quiet: bool,
+    /// Colour the `warning:` and `error:` prefixes.
+    pub colour: bool,
+    /// Draw the progress line.
+    pub progress: bool,
+}
+
+static SETTINGS: OnceLock<Settings> = OnceLock::new();
+
+/// Whether to colour stderr: only on a terminal, and only while `NO_COLOR` is unset or empty.
+pub fn use_colour(is_tty: bool, no_color: Option<&OsStr>) -> bool {
+    is_tty && no_color.is_none_or(|v| v.is_empty())
+}
+
+/// Decides the settings from `--quiet`, whether stderr is a terminal and `NO_COLOR`.
+pub fn settings(quiet: bool, is_tty: bool, no_color: Option<&OsStr>) -> Settings {
+    Settings {
+        quiet,
+        colour: use_colour(is_tty, no_color),
+        progress: is_tty && !quiet,
+    }
+}
+
+/// Fixes the settings of this run from the real stderr and environment (first call wins).
+pub fn init(quiet: bool) {
+    let no_color = std::env::var_os("NO_COLOR");
+    let s = settings(quiet, std::io::stderr().is_terminal(), no_color.as_deref());
+    let _ = SETTINGS.set(s);
+}
+
+/// The settings of this run.
+pub fn current() -> Settings {
+    SETTINGS.get().copied().unwrap_or(Settings {
+        quiet: false,
+        colour: false,
+        progress: false,
+    })
+}
+
+const YELLOW: &str = "\x1b[33m";
+const RED: &str = "\x1b[31m";
+const BOLD: &str = "\x1b[1m";
+const RESET: &str = "\x1b[0m";
+
+/// `prefix:` coloured (bold + colour) or plain.
+fn label(prefix: &str, colour: &str, on: bool) -> String {
+    if on {
+        format!("{BOLD}{colour}{prefix}:{RESET}")
+    } else {
+        format!("{prefix}:")
+    }
+}
+
+/// The text of a warning line as it is printed.
+pub fn warning_line(msg: &str, colour: bool) -> String {
+    format!("{} {msg}", label("warning", YELLOW, colour))
+}
+
+/// The text of an error line as it is printed.
+pub fn error_line(msg: &str, colour: bool) -> String {
+    format!("{} {msg}", label("error", RED, colour))
+}
+
+/// Prints a warning on stderr unless `--quiet`.
+pub fn warning(msg: &str) {
+    let s = current();
+    if !s.quiet {
+        eprintln!("{}", warning_line(msg, s.colour));
+    }
+}
+
+/// Prints an error on stderr (always, `--quiet` or not).
+pub fn error(msg: &str) {
+    eprintln!("{}", error_line(msg, current().colour));
+}
+
+/// Prints an informational line on stderr unless `--quiet`.
+pub fn note(msg: &str) {
+    if !current().quiet {
+        eprintln!("{msg}");
+    }
+}
+
+/// The progress line's text: `label: 12.3 / 300.0 MB (4%)`, or without a total when it is not
+/// known.
+pub fn progress_text(label: &str, done: u64, total: u64) -> String {
+    let mb = |b: u64| b as f64 / 1e6;
+    if total > 0 {
+        let pct = (done.min(total) as f64 / total as f64 * 100.0).floor();
+        format!("{label}: {:.1} / {:.1} MB ({pct:.0}%)", mb(done), mb(total))
+    } else {
+        format!("{label}: {:.1} MB", mb(done))
+    }
+}
+
+/// A progress line being drawn on stderr by a thread; [`ProgressLine::finish`] (or drop) stops
+/// it and erases the line.
+pub struct ProgressLine {
+    stop: Arc<AtomicBool>,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl ProgressLine {
+    /// Starts drawing `progress` under `label` when this run draws progress (stderr a
+    /// terminal, not `--quiet`); a read that ends within 300 ms never shows a line.
+    pub fn start(progress: &Progress, label: String) -> ProgressLine {
+        let stop = Arc::new(AtomicBool::new(false));
+        if !current().progress {
+            return ProgressLine { stop, handle: None };
+        }
+        let (p, flag) = (progress.clone(), stop.clone());
+        let handle = std::thread::Builder::new()
+            .name("vrft-progress".into())
+            .spawn(move || draw(&p, &label, &flag))
+            .ok();
+        ProgressLine { stop, handle }
+    }
+
+    /// Stops the thread and erases the line.
+    pub fn finish(mut self) {
+        self.stop_now();
+    }
+
+    fn stop_now(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            h.thread().unpark();
+            let _ = h.join();
+        }
+    }
+}
+
+impl Drop for ProgressLine {
+    fn drop(&mut self) {
+        self.stop_now();
+    }
+}
+
+/// The drawing loop: wait 300 ms, then redraw every 100 ms until stopped; erase what was drawn.
+fn draw(p: &Progress, label: &str, stop: &AtomicBool) {
+    let start = Instant::now();
+    let mut width = 0usize;
+    let mut err = std::io::stderr();
+    while !stop.load(Ordering::Relaxed) {
+        std::thread::park_timeout(Duration::from_millis(100));
+        if stop.load(Ordering::Relaxed) {
+            break;
+        }
+        if start.elapsed() < Duration::from_millis(300) {
+            continue;
+        }
+        let (done, total) = p.get();
+        let text = progress_text(label, done, total);
+        width = width.max(text.chars().count());
+        let _ = write!(err, "\r{text:<width$}");
+        let _ = err.flush();
+    }
+    if width > 0 {
+        let _ = write!(err, "\r{:width$}\r", "");
+        let _ = err.flush();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn colour_only_on_a_terminal_without_no_color() {
+        assert!(use_colour(true, None));
+        assert!(use_colour(true, Some(OsStr::new(""))));
+        assert!(!use_colour(true, Some(OsStr::new("1"))));
+        assert!(!use_colour(true, Some(OsStr::new("0")))); // any non-empty value disables
+        assert!(!use_colour(false, None));
+        assert!(!use_colour(false, Some(OsStr::new(""))));
+    }
+
+    #[test]
+    fn quiet_and_pipes_draw_no_progress() {
+        assert!(settings(false, true, None).progress);
+        assert!(!settings(true, true, None).progress);
+        assert!(!settings(false, false, None).progress);
+        let s = settings(true, true, Some(OsStr::new("yes")));
+        assert!(s.quiet && !s.colour);
+    }
+
+    #[test]
+    fn lines_have_escape_codes_only_with_colour() {
+        assert_eq!(warning_line("x", false), "warning: x");
+        assert_eq!(error_line("bad", false), "error: bad");
+        assert_eq!(warning_line("x", true), "\x1b[1m\x1b[33mwarning:\x1b[0m x");
+        assert!(error_line("bad", true).contains("\x1b[31m"));
+    }
+
+    #[test]
+    fn progress_text_shows_mb_and_percent() {
+        assert_eq!(
+            progress_text("reading a.bin", 150_000_000, 300_000_000),
+            "reading a.bin: 150.0 / 300.0 MB (50%)"
+        );
+        assert_eq!(progress_text("r", 5_000_000, 0), "r: 5.0 MB");
+        // a reader past its estimated total never shows more than 100 %
+        assert!(progress_text("r", 20, 10).ends_with("(100%)"));
+    }
+
+    #[test]
+    fn a_line_that_is_not_drawn_stops_at_once() {
+        let p = Progress::new();
+        let l = ProgressLine::start(&p, "x".into());
+        assert!(l.handle.is_none()); // not initialised: not a terminal
+        l.finish();
+    }
+}
