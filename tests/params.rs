@@ -203,48 +203,86 @@ fn ardupilot_file_from_a_simulated_bin_shows_the_change_against_its_parameters()
         "prbs",
         "--duration",
         "10",
-        "--controller",
-        "ardupilot",
         "-o",
         s(&bin),
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
     let out = d.join("tuned.param");
-    let o = vrft(&[
-        "tune",
-        s(&bin),
-        "--siso",
-        "--params",
-        "ardupilot",
-        "-o",
-        s(&out),
-    ]);
+    let tune = ["--siso", "--controller", "px4"];
+    let mut args = vec!["tune", s(&bin), "--params", "ardupilot", "-o", s(&out)];
+    args.extend_from_slice(&tune);
+    let o = vrft(&args);
     let err = text(&o.stderr);
     assert!(o.status.success(), "{err}");
-    // the log's controller is ArduPilot's: no derivative-form warning, no MIMO note
-    assert!(!err.contains("PX4 form"), "{err}");
+    // SISO: no MIMO note; PX4-form gains for ArduPilot: the derivative warning
     assert!(!err.contains("cross terms"), "{err}");
+    assert!(
+        err.contains("warning: the gains were tuned for the PX4 form"),
+        "{err}"
+    );
     let file = std::fs::read_to_string(&out).unwrap();
     let p = parse_ardupilot(&file);
-    let g = json_gains(&bin, &["--siso"]);
+    assert_eq!(p.len(), 8, "{file}");
+    let g = json_gains(&bin, &tune);
     assert!(close(p["ATC_RAT_RLL_P"], cell(&g, "inner_p", 0)));
+    assert!(close(p["ATC_RAT_PIT_I"], cell(&g, "inner_i", 1)));
     assert!(close(p["ATC_RAT_PIT_D"], cell(&g, "inner_d", 1)));
     assert!(close(p["ATC_ANG_PIT_P"], cell(&g, "outer_p", 1)));
-    // the simulator flew (and logged) the Table 1 baseline: old values 0.15, 0.05, 0.003, 6.5
+    // the simulator flew (and logged, as float32 PARM values) the Table 1 baseline
     for (name, old) in [
-        ("ATC_RAT_RLL_P", 0.15),
+        ("ATC_RAT_RLL_P", 0.15f32),
         ("ATC_RAT_PIT_I", 0.05),
         ("ATC_RAT_RLL_D", 0.003),
         ("ATC_ANG_PIT_P", 6.5),
     ] {
         let new = p[name];
-        let line = format!("{name:<16} {old} -> {new} ({:.3}x)", new / old);
+        let ratio = new / f64::from(old);
+        let line = format!("{name:<16} {old} -> {new} ({ratio:.3}x)");
         assert!(err.contains(&line), "stderr lacks {line:?}:\n{err}");
         assert!(
             file.contains(&format!("#   {line}")),
             "file lacks {line:?}:\n{file}"
         );
     }
+}
+
+#[test]
+fn an_undefined_outer_loop_leaves_the_angle_gains_out_and_says_why() {
+    // a flight whose inner fit has an unstable inverse gives no outer loop (METHOD §7); the
+    // ArduPilot-form tune of the simulator's ArduPilot-form flight is one today. Whichever way
+    // the fit goes, the file must agree with the JSON: angle gains exactly when they exist.
+    let d = tmpdir("outer");
+    let bin = d.join("id.bin");
+    let o = vrft(&[
+        "sim",
+        "--experiment",
+        "prbs",
+        "--duration",
+        "10",
+        "--controller",
+        "ardupilot",
+        "-o",
+        s(&bin),
+    ]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let o = vrft(&["tune", s(&bin), "--siso", "--params", "ardupilot"]);
+    let err = text(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let file = text(&o.stdout);
+    let p = parse_ardupilot(&file);
+    let g = json_gains(&bin, &["--siso"]);
+    if g["outer_p"].is_null() {
+        assert_eq!(p.len(), 6, "{file}");
+        assert!(!p.contains_key("ATC_ANG_RLL_P") && !p.contains_key("ATC_ANG_PIT_P"));
+        let why = "ATC_ANG_RLL_P and ATC_ANG_PIT_P are not in the file: the outer (angle) loop is undefined";
+        assert!(err.contains(&format!("warning: {why}")), "{err}");
+        assert!(file.contains(&format!("# WARNING: {why}")), "{file}");
+    } else {
+        eprintln!("note: the outer loop is defined on this flight; checked the 8 gains instead");
+        assert_eq!(p.len(), 8, "{file}");
+        assert!(close(p["ATC_ANG_RLL_P"], cell(&g, "outer_p", 0)));
+    }
+    assert!(close(p["ATC_RAT_RLL_I"], cell(&g, "inner_i", 0)));
 }
 
 #[test]

@@ -141,6 +141,22 @@ pub fn format_value(v: f64) -> String {
     }
 }
 
+/// Formats a value read from a log: autopilots store parameters as float32, so a value that is
+/// exactly a float32 is shown as the float32's shortest form (`0.15`, not `0.15000000596046448`).
+pub fn format_logged(v: f64) -> String {
+    let f = v as f32;
+    if f64::from(f) == v && f.is_finite() {
+        let s = format!("{f}");
+        if s == "-0" {
+            "0".into()
+        } else {
+            s
+        }
+    } else {
+        format_value(v)
+    }
+}
+
 /// The cross-axis terms of a matrix relative to the diagonal of their row:
 /// `(K[roll<-pitch], |K[roll<-pitch] / K[roll<-roll]|, K[pitch<-roll], |K[pitch<-roll] / K[pitch<-pitch]|)`.
 fn off_diagonal(m: &Mat2) -> (f64, f64, f64, f64) {
@@ -415,11 +431,11 @@ fn change_lines(f: &ParamFile) -> Vec<String> {
             Some(o) if o != 0.0 => format!(
                 "  {:<16} {} -> {} ({:.3}x)",
                 e.name,
-                format_value(o),
+                format_logged(o),
                 new,
                 e.value / o
             ),
-            Some(o) => format!("  {:<16} {} -> {} (was 0)", e.name, format_value(o), new),
+            Some(o) => format!("  {:<16} {} -> {} (was 0)", e.name, format_logged(o), new),
             None => format!("  {:<16} not in the log -> {}", e.name, new),
         });
     }
@@ -685,5 +701,8 @@ mod tests {
             assert_eq!(s.parse::<f64>().unwrap(), v);
         }
         assert_eq!(format_value(-0.0), "0");
+        assert_eq!(format_logged(f64::from(0.15f32)), "0.15");
+        assert_eq!(format_logged(0.15), "0.15");
+        assert_eq!(format_logged(0.1234567890123), "0.1234567890123");
     }
 }
