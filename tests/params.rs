@@ -359,6 +359,50 @@ fn px4_file_from_a_ulog_keeps_the_logs_k_and_divides_by_it() {
 }
 
 #[test]
+fn the_mimo_cost_is_flown_on_the_vehicle_given() {
+    let d = tmpdir("vehicle");
+    let v = d.join("heavy.toml");
+    let mut veh = vrft::sim::Vehicle::default();
+    veh.inertia.xx *= 1.5;
+    veh.inertia.yy *= 1.5;
+    std::fs::write(&v, veh.to_toml_string().unwrap()).unwrap();
+    let fixture = "fixtures/id_prbs.csv";
+    let o = vrft(&["tune", fixture, "--params", "px4", "--vehicle", s(&v)]);
+    let err = text(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("simulated doublets on the vehicle of `heavy.toml`"),
+        "{err}"
+    );
+    let other = vrft(&["tune", fixture, "--params", "px4"]);
+    let line = |e: &str| {
+        e.lines()
+            .find(|l| l.trim_start().starts_with("full MIMO"))
+            .map(str::to_string)
+    };
+    assert_ne!(
+        line(&err),
+        line(&text(&other.stderr)),
+        "the vehicle changed nothing"
+    );
+    // a vehicle file that is not there is an error, not a silent default
+    let o = vrft(&[
+        "tune",
+        fixture,
+        "--params",
+        "px4",
+        "--vehicle",
+        "/nonexistent.toml",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        text(&o.stderr).contains("nonexistent.toml"),
+        "{}",
+        text(&o.stderr)
+    );
+}
+
+#[test]
 fn completions_name_the_subcommands_and_flags() {
     let o = vrft(&["completions", "bash"]);
     assert!(o.status.success(), "{}", text(&o.stderr));
