@@ -11,6 +11,9 @@ use super::output;
 use crate::cli::{Cli, CompletionsArgs, ManArgs};
 
 /// Runs `vrft completions`: the script on stdout.
+///
+/// # Errors
+/// When stdout cannot be written (a closed pipe is turned into exit 0 by `main`).
 pub fn run_completions(a: CompletionsArgs) -> anyhow::Result<()> {
     let mut cmd = Cli::command();
     let mut buf = Vec::new();
@@ -50,6 +53,9 @@ pub fn pages() -> anyhow::Result<Vec<(String, Vec<u8>)>> {
 
 /// Runs `vrft man`: `vrft.1` on stdout, or every page into `-o DIR` (created if needed; existing
 /// pages are replaced only with --force).
+///
+/// # Errors
+/// When DIR cannot be created, a page exists without --force, or a page cannot be written.
 pub fn run_man(a: ManArgs, quiet: bool) -> anyhow::Result<()> {
     let pages = pages()?;
     let Some(dir) = a.output else {

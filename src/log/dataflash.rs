@@ -491,7 +491,7 @@ fn read_bytes_with(
     let mut seen = 0u32;
     while pos < data.len() {
         seen = seen.wrapping_add(1);
-        if seen % 8192 == 0 {
+        if seen.is_multiple_of(8192) {
             if let Some(p) = progress {
                 p.set(pos as u64);
             }

@@ -438,7 +438,7 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, L
     let mut mapper = MavlinkMapper::new(opts.sysid);
     let mut undecodable: BTreeMap<&'static str, u64> = BTreeMap::new();
     for (n, f) in frames.by_ref().enumerate() {
-        if n % 8192 == 0 {
+        if n.is_multiple_of(8192) {
             if let Some(p) = &opts.progress {
                 p.set(f.offset as u64);
             }

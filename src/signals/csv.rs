@@ -282,7 +282,7 @@ fn read_observed<R: std::io::Read>(
     for (n, rec) in records.enumerate() {
         let rec = rec.map_err(malformed)?;
         let line = rec.position().map_or(0, |p| p.line());
-        if n % 4096 == 0 {
+        if n.is_multiple_of(4096) {
             progress(rec.position().map_or(0, |p| p.byte()));
         }
         if rec.len() == 1 && rec.get(0) == Some("") {

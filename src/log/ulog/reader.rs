@@ -672,7 +672,7 @@ pub fn read_from<R: Read + Seek>(
     let mut messages = 0u32;
     loop {
         messages = messages.wrapping_add(1);
-        if messages % 4096 == 0 {
+        if messages.is_multiple_of(4096) {
             if let Some(p) = &opts.progress {
                 p.set(inp.pos);
             }
