@@ -324,15 +324,17 @@ fn px4_file_from_a_ulog_keeps_the_logs_k_and_divides_by_it() {
     assert_eq!(lines.next(), Some("# Onboard parameters for Vehicle 1"));
     assert!(file.contains("\n# Vehicle-Id Component-Id Name Value Type\n1\t1\t"));
     let p = parse_qgc(&file);
-    assert_eq!(p.len(), 10, "{file}");
+    // no MC_PITCHRATE_K line: the log's firmware has no pitch K (K = 1 on board)
+    assert_eq!(p.len(), 9, "{file}");
+    assert!(!p.contains_key("MC_PITCHRATE_K"));
     let g = json_gains(&ulg, &[]);
     assert_eq!(p["MC_ROLLRATE_K"], 2.0);
-    assert_eq!(p["MC_PITCHRATE_K"], 1.0);
     for (ax, i, k) in [("ROLL", 0, 2.0), ("PITCH", 1, 1.0)] {
         for (suffix, m) in [("P", "inner_p"), ("I", "inner_i"), ("D", "inner_d")] {
             let name = format!("MC_{ax}RATE_{suffix}");
-            let got = p[&name] * p[&format!("MC_{ax}RATE_K")];
-            assert_eq!(p[&format!("MC_{ax}RATE_K")], k);
+            let got = p[&name] * k;
+            let written_k = p.get(&format!("MC_{ax}RATE_K")).copied().unwrap_or(1.0);
+            assert_eq!(written_k, k);
             assert!(
                 close(got, cell(&g, m, i)),
                 "{name} x K = {got}, JSON {}",
@@ -350,10 +352,7 @@ fn px4_file_from_a_ulog_keeps_the_logs_k_and_divides_by_it() {
         )),
         "{err}"
     );
-    assert!(
-        err.contains("MC_PITCHRATE_K   not in the log -> 1"),
-        "{err}"
-    );
+    assert!(err.contains("MC_PITCHRATE_K is not written"), "{err}");
     // PX4-form gains into a PX4 file: no derivative warning
     assert!(!err.contains("warning: the gains were tuned"), "{err}");
 }

@@ -262,7 +262,16 @@ pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
                 raw.push((names[0], d(&g.inner_p, i) / k));
                 raw.push((names[1], d(&g.inner_i, i) / k));
                 raw.push((names[2], d(&g.inner_d, i) / k));
-                raw.push((names[3], k));
+                if log.contains_key(names[0]) && !log.contains_key(names[3]) {
+                    // the log's firmware has the PID but not K (PX4 before 1.12): a K line would
+                    // only make QGC report an unknown parameter
+                    notes.push(format!(
+                        "{} is not written: the log has {} but no {}, so its firmware predates K (the gain is then P, I, D alone)",
+                        names[3], names[0], names[3]
+                    ));
+                } else {
+                    raw.push((names[3], k));
+                }
                 if let Some(o) = &g.outer_p {
                     raw.push((
                         if axis == "ROLL" {
@@ -628,6 +637,16 @@ mod tests {
         assert!(text.contains("1\t1\tMC_ROLLRATE_K\t2\t9\n"));
         assert!(text.contains("1\t1\tMC_PITCHRATE_P\t0.15\t9\n"));
         assert!(text.contains("1\t1\tMC_PITCHRATE_K\t1\t9\n"));
+        // a log with the PID but no K: a firmware before K, no K line
+        log.remove("MC_PITCHRATE_K");
+        log.insert("MC_PITCHRATE_P".to_string(), 0.2);
+        let f = build(&input(Firmware::Px4, &t, &log, Mode::Siso)).unwrap();
+        assert!(f.entries.iter().all(|e| e.name != "MC_PITCHRATE_K"));
+        assert!(f
+            .notes
+            .iter()
+            .any(|n| n.contains("MC_PITCHRATE_K is not written")));
+        assert!(render(&f).contains("1\t1\tMC_PITCHRATE_P\t0.15\t9\n"));
         assert!(f
             .notes
             .iter()
