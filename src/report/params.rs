@@ -637,6 +637,10 @@ mod tests {
         assert!(text.contains("1\t1\tMC_ROLLRATE_K\t2\t9\n"));
         assert!(text.contains("1\t1\tMC_PITCHRATE_P\t0.15\t9\n"));
         assert!(text.contains("1\t1\tMC_PITCHRATE_K\t1\t9\n"));
+        assert!(f
+            .notes
+            .iter()
+            .any(|n| n.contains("MC_PITCHRATE_K = -1 is not a usable gain")));
         // a log with the PID but no K: a firmware before K, no K line
         log.remove("MC_PITCHRATE_K");
         log.insert("MC_PITCHRATE_P".to_string(), 0.2);
@@ -647,10 +651,6 @@ mod tests {
             .iter()
             .any(|n| n.contains("MC_PITCHRATE_K is not written")));
         assert!(render(&f).contains("1\t1\tMC_PITCHRATE_P\t0.15\t9\n"));
-        assert!(f
-            .notes
-            .iter()
-            .any(|n| n.contains("MC_PITCHRATE_K = -1 is not a usable gain")));
         for l in text.lines().filter(|l| !l.starts_with('#')) {
             assert_eq!(l.split('\t').count(), 5, "{l}");
         }
