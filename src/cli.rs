@@ -41,6 +41,10 @@ pub enum Command {
     /// The one-command demo: simulate an identification flight, tune SISO and MIMO, validate
     /// both, and print the gains and the comparison. No files, no network.
     Demo(DemoArgs),
+    // --- issue 9 (windows engineer): the windows subcommand ---
+    /// List every excitation window, doublet, pulse and 3-2-1-1 found in a log, what was
+    /// rejected and why, and the --window arguments that pin them.
+    Windows(WindowsArgs),
 }
 
 /// The experiment `vrft sim` flies.
@@ -93,6 +97,25 @@ pub struct SimArgs {
     /// Overwrite FILE if it exists (the file is replaced atomically).
     #[arg(long)]
     pub force: bool,
+    // --- issue 9 (windows engineer): the pilot model ---
+    /// Fly the set-points as a pilot would: a trim, slow stick wander and stick noise added to
+    /// both axes' set-points, steps ramped over 0.04 s (docs/windows.md).
+    #[arg(long)]
+    pub pilot: bool,
+    /// The pilot's trim, roll and pitch set-point offsets in degrees (with --pilot).
+    #[arg(
+        long,
+        value_name = "ROLL,PITCH",
+        default_value = "1.5,-2",
+        requires = "pilot"
+    )]
+    pub pilot_trim: String,
+    /// Amplitude of the pilot's slow stick wander, degrees (with --pilot).
+    #[arg(long, value_name = "DEG", default_value_t = 1.0, requires = "pilot")]
+    pub pilot_wander: f64,
+    /// Standard deviation of the pilot's stick noise, degrees (with --pilot).
+    #[arg(long, value_name = "DEG", default_value_t = 0.05, requires = "pilot")]
+    pub pilot_noise: f64,
 }
 
 /// Output formats of results.
@@ -134,6 +157,9 @@ pub enum InstrumentArg {
     Input,
     /// Ordinary least squares (biased under noise; for comparison).
     None,
+    /// The angle set-point r_o: external, so consistent on closed-loop data, when the
+    /// set-point excites the window (a log without an excitation signal; METHOD §6).
+    Setpoint,
 }
 
 /// The weight of the IV criterion (METHOD §6).
@@ -187,8 +213,8 @@ pub struct TuneArgs {
     /// Custom discrete outer reference model, as --inner-tf (overrides --outer).
     #[arg(long, value_name = "NUM/DEN")]
     pub outer_tf: Option<String>,
-    /// Signal the instrument is built from [default: excitation; input, with a warning, when the
-    /// log has no excitation signal].
+    /// Signal the instrument is built from [default: excitation; without a logged excitation,
+    /// setpoint where the set-point excites the detected spans, else input with a warning].
     #[arg(long, value_enum)]
     pub instrument: Option<InstrumentArg>,
     /// Half-length l of the instrument window (samples).
@@ -208,7 +234,9 @@ pub struct TuneArgs {
     #[arg(long, value_enum)]
     pub controller: Option<ControllerArg>,
     /// Use this span instead of the detected windows: `[roll:|pitch:]START:END` in seconds of the
-    /// log's clock; repeatable. A span without an axis serves both axes.
+    /// log's clock; repeatable. A span with an axis serves that axis only (SISO tunes each axis
+    /// from its own spans); a span without an axis serves both axes. `vrft windows` prints the
+    /// spans it finds in this form.
     #[arg(long = "window", value_name = "[AXIS:]START:END")]
     pub windows: Vec<String>,
     /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels) when a log holds several.
@@ -249,6 +277,11 @@ pub struct EvalArgs {
     /// Seconds added after each doublet segment.
     #[arg(long, default_value_t = 0.0, value_name = "S")]
     pub tail: f64,
+    // --- issue 9 (windows engineer) ---
+    /// The controller that was flying, when the log does not say: the JSON `vrft tune --format
+    /// json` writes (recorded in the report).
+    #[arg(long, value_name = "GAINS.json")]
+    pub gains: Option<PathBuf>,
     /// Output options.
     #[command(flatten)]
     pub out: OutputArgs,
@@ -316,6 +349,39 @@ pub struct InspectArgs {
     pub format: OutputFormat,
 }
 
+// --- issue 9 (windows engineer) ---
+/// Output formats of `vrft windows`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
+pub enum WindowsFormat {
+    /// A readable table.
+    #[default]
+    Table,
+    /// JSON (docs/report-schema.md).
+    Json,
+}
+
+/// Arguments of `vrft windows`.
+#[derive(Debug, Args)]
+pub struct WindowsArgs {
+    /// The flight: canonical CSV or a log format vrft reads.
+    pub file: PathBuf,
+    /// Output format.
+    #[arg(long, value_enum, default_value_t = WindowsFormat::Table)]
+    pub format: WindowsFormat,
+    /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels) when a log holds several.
+    #[arg(long)]
+    pub sysid: Option<u8>,
+    /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
+    #[arg(long)]
+    pub instance: Option<u8>,
+    /// Write the result to FILE instead of stdout (`-` for stdout). Never overwrites without --force.
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Overwrite FILE if it exists (the file is replaced atomically).
+    #[arg(long)]
+    pub force: bool,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -371,6 +437,56 @@ mod tests {
         assert!(parse(&["sim", "--experiment", "doublet"]).is_err()); // -o is required
         let e = parse(&["sim", "--experiment", "sine", "-o", "f"]).unwrap_err();
         assert_eq!(e.exit_code(), 2);
+    }
+
+    #[test]
+    fn windows_gains_and_pilot_options() {
+        let Command::Windows(w) = parse(&["windows", "f.ulg", "--format", "json"])
+            .unwrap()
+            .command
+        else {
+            panic!("not windows")
+        };
+        assert_eq!(w.format, WindowsFormat::Json);
+        let Command::Eval(e) = parse(&["eval", "f", "--gains", "g.json"]).unwrap().command else {
+            panic!("not eval")
+        };
+        assert_eq!(e.gains.as_deref(), Some(std::path::Path::new("g.json")));
+        let Command::Sim(s) = parse(&["sim", "--experiment", "doublet", "--pilot", "-o", "f"])
+            .unwrap()
+            .command
+        else {
+            panic!("not sim")
+        };
+        assert!(s.pilot);
+        assert_eq!(s.pilot_trim, "1.5,-2");
+        // pilot options need --pilot
+        assert!(parse(&[
+            "sim",
+            "--experiment",
+            "doublet",
+            "--pilot-noise",
+            "1",
+            "-o",
+            "f"
+        ])
+        .is_err());
+        let Command::Tune(t) = parse(&["tune", "f", "--instrument", "setpoint"])
+            .unwrap()
+            .command
+        else {
+            panic!("not tune")
+        };
+        assert_eq!(t.instrument, Some(InstrumentArg::Setpoint));
+    }
+
+    #[test]
+    fn window_help_says_a_span_without_an_axis_serves_both() {
+        use clap::CommandFactory;
+        let mut c = Cli::command();
+        let tune = c.find_subcommand_mut("tune").unwrap();
+        let help = tune.render_long_help().to_string();
+        assert!(help.contains("without an axis serves both axes"), "{help}");
     }
 
     #[test]

@@ -1,9 +1,11 @@
-//! `vrft eval`: score doublet flights with J_M and J_r (METHOD §8).
+//! `vrft eval`: find the doublets, pulses and 3-2-1-1s of a flight and score each with J_M and
+//! J_r (METHOD §8) on the deviation from its trim, with the mean per axis (the paper's Table 5).
 
 use anyhow::Context;
-use vrft::report::{render_eval, EvalReport};
+use vrft::report::{render_eval, EvalReport, FlyingController};
 use vrft::signals::Channel;
-use vrft::vrft::eval::evaluate;
+use vrft::vrft::eval::evaluate_flight;
+use vrft::window::detect::DetectOptions;
 
 use super::{load, output, reference_spec, report_format};
 use crate::cli::EvalArgs;
@@ -19,6 +21,14 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
         Channel::RollSp,
         Channel::PitchSp,
     ];
+    let spec = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;
+    let given = match &a.gains {
+        Some(p) => Some((
+            format!("--gains {}", p.display()),
+            vrft::sim::read_gains(p)?,
+        )),
+        None => None,
+    };
     let ropts = vrft::log::ReadOptions {
         sysid: a.sysid,
         instance: a.instance,
@@ -26,11 +36,20 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let loaded = load::load(&a.file, &needed, None, &ropts)?;
     let s = &loaded.signals;
-    let spec = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;
     let mo = spec.build(s.ts).context("--outer reference model")?;
-    let scores = evaluate(s, &mo, a.tail)
+    let opts = DetectOptions {
+        tail_s: a.tail,
+        ..DetectOptions::default()
+    };
+    let e = evaluate_flight(s, &mo, &opts)
         .with_context(|| format!("cannot evaluate `{}`", a.file.display()))?;
-    let report = EvalReport::new(&scores, &mo, &loaded.warnings);
+    let mut report = EvalReport::new(&e, s, &mo, &loaded.warnings);
+    let logged = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
+        .and_then(|c| c.gains)
+        .map(|g| ("log".to_string(), g));
+    report.controller = given
+        .or(logged)
+        .map(|(src, g)| FlyingController::new(src, &g));
     load::warn_all(&report.warnings, quiet);
     let text = render_eval(&report, report_format(a.out.format))?;
     output::emit(a.out.output.as_deref(), a.out.force, &text)

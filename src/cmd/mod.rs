@@ -15,6 +15,7 @@ mod output;
 mod sim;
 mod tune;
 mod validate;
+mod windows;
 
 /// Runs the chosen subcommand.
 pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
@@ -25,6 +26,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Sim(a) => sim::run(a, cli.quiet),
         Command::Validate(a) => validate::run(a, cli.quiet),
         Command::Demo(a) => demo::run(a, cli.quiet),
+        Command::Windows(a) => windows::run(a, cli.quiet),
     }
 }
 

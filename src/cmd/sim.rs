@@ -39,8 +39,24 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
         ControllerArg::Px4 => ControllerClass::Px4,
         ControllerArg::Ardupilot => ControllerClass::Ardupilot,
     };
-    let sig = vrft::sim::simulate_with(&vehicle, &gains, class, &experiment, a.seed)
-        .context("the simulation failed")?;
+    let sig = match pilot_of(&a)? {
+        None => vrft::sim::simulate_with(&vehicle, &gains, class, &experiment, a.seed),
+        // issue 9: the pilot model flies the experiment's set-points
+        Some(p) => experiment
+            .inputs(vehicle.ts, &mut vrft::sim::experiment_rng(a.seed))
+            .and_then(|mut inp| {
+                p.apply(&mut inp, vehicle.ts, a.seed)?;
+                vrft::sim::simulate_inputs(
+                    &vehicle,
+                    &gains,
+                    class,
+                    &inp,
+                    experiment.start_time,
+                    a.seed,
+                )
+            }),
+    }
+    .context("the simulation failed")?;
     if to_stdout {
         let stdout = std::io::stdout();
         vrft::signals::csv::write(&sig, stdout.lock()).context("cannot write to stdout")?;
@@ -67,6 +83,32 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// The pilot of `--pilot` (issue 9), or None.
+fn pilot_of(a: &SimArgs) -> anyhow::Result<Option<vrft::sim::pilot::Pilot>> {
+    if !a.pilot {
+        return Ok(None);
+    }
+    let parts: Vec<Option<f64>> = a
+        .pilot_trim
+        .split(',')
+        .map(|p| p.trim().parse::<f64>().ok().filter(|x| x.is_finite()))
+        .collect();
+    let [Some(r), Some(p)] = parts.as_slice() else {
+        bail!(
+            "--pilot-trim `{}` is not ROLL,PITCH in degrees (e.g. 1.5,-2)",
+            a.pilot_trim
+        );
+    };
+    let pilot = vrft::sim::pilot::Pilot {
+        trim: [r.to_radians(), p.to_radians()],
+        wander: a.pilot_wander.to_radians(),
+        noise: a.pilot_noise.to_radians(),
+        ..Default::default()
+    };
+    pilot.validate()?;
+    Ok(Some(pilot))
 }
 
 fn build_experiment(a: &SimArgs) -> anyhow::Result<Experiment> {

@@ -6,12 +6,12 @@ use vrft::log::Autopilot;
 use vrft::report::{render_tune, TuneReport};
 use vrft::signals::Channel;
 use vrft::vrft::{tune, ControllerClass, Initial, Instrument, Mode, TuneOptions, Weight};
-use vrft::window::{parse_manual, Window};
+use vrft::window::{select, InstrumentAdvice, Window};
 
 use super::{load, output, reference_spec, report_format};
+use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, WeightArg};
 use vrft::log::mavlink_map::RateNeeds;
 use vrft::vrft::ReferenceSpec;
-use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, WeightArg};
 
 /// Runs `vrft tune`.
 pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
@@ -40,39 +40,18 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     };
     let loaded = load::load(&a.file, &needed, Some(needs), &ropts)?;
     let s = &loaded.signals;
-    let mut windows: Option<Vec<Window>> = None;
-    if !a.windows.is_empty() {
-        let w = a
-            .windows
-            .iter()
-            .map(|t| parse_manual(t, s))
-            .collect::<Result<Vec<_>, _>>()?;
-        windows = Some(w);
-    } else if s.get(Channel::RollExc).iter().all(|v| *v == 0.0)
-        && s.get(Channel::PitchExc).iter().all(|v| *v == 0.0)
-        && !loaded.markers.is_empty()
-    {
-        let w: Vec<Window> = loaded
-            .markers
-            .iter()
-            .filter_map(|m| {
-                let first = s.index_at_or_after(m.start_s);
-                let end = s.time_s.partition_point(|&t| t <= m.end_s);
-                (end > first).then(|| Window {
-                    axis: m.axis,
-                    first,
-                    last: end - 1,
-                    source: m.source.clone(),
-                })
-            })
-            .collect();
-        if !w.is_empty() {
-            windows = Some(w);
-        }
+    // windows: --window, else the logged excitation, else markers, else broadband spans
+    let sel = select(s, &loaded.markers, &a.windows)?;
+    let windows: Option<Vec<Window>> = (!sel.windows.is_empty()).then(|| sel.windows.clone());
+    if windows.is_none() {
+        anyhow::bail!(
+            "cannot tune from `{}`: no excitation found: roll_exc and pitch_exc are zero throughout, the log marks no excitation, and no span of the moment commands carries broadband content (see `vrft windows {}`); log the injected excitation, or give the spans with --window [AXIS:]START:END",
+            a.file.display(),
+            a.file.display()
+        );
     }
     let mut extra_warnings = loaded.warnings.clone();
-    let excitation_logged = s.get(Channel::RollExc).iter().any(|v| *v != 0.0)
-        || s.get(Channel::PitchExc).iter().any(|v| *v != 0.0);
+    extra_warnings.extend(sel.warnings.iter().cloned());
     // streams too slow for the inner loop: refuse it, and tune the outer loop alone with the
     // log's inner gains where the outer loop's signals suffice
     let logged = vrft::log::logged_controller(loaded.autopilot, &loaded.params);
@@ -101,11 +80,16 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
             Some(InstrumentArg::Excitation) => Instrument::Excitation,
             Some(InstrumentArg::Input) => Instrument::Input,
             Some(InstrumentArg::None) => Instrument::None,
-            None if !excitation_logged && windows.is_some() => {
-                extra_warnings.push("the log has no excitation signal, so the instrument is built from the plant input (`input`, the paper's choice), which is biased on closed-loop data; log the injected excitation for the consistent default (docs/flying.md)".to_string());
-                Instrument::Input
+            Some(InstrumentArg::Setpoint) => Instrument::Setpoint,
+            None if windows.is_none() => Instrument::Excitation,
+            None => {
+                extra_warnings.extend(sel.instrument_warning.iter().cloned());
+                match sel.instrument {
+                    InstrumentAdvice::Excitation => Instrument::Excitation,
+                    InstrumentAdvice::Setpoint => Instrument::Setpoint,
+                    InstrumentAdvice::Input => Instrument::Input,
+                }
             }
-            None => Instrument::Excitation,
         },
         lag: a.lag,
         discard: a.discard,

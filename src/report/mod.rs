@@ -3,14 +3,19 @@
 //! terminal table. Rendering is pure: `render(&Report, format) -> String`; nothing here computes.
 
 mod text;
+mod windows;
+
+pub use windows::{render_windows, FoundReport, WindowsReport};
 
 use serde::Serialize;
 
 use crate::signals::Axis;
+use crate::signals::Signals;
 use crate::vrft::cascade::{LoopDiagnostics, TuneResult, WindowUse};
 use crate::vrft::controller::mat_to_rows;
-use crate::vrft::eval::AxisScore;
+use crate::vrft::eval::{DoubletScore, Evaluation};
 use crate::vrft::ReferenceModel;
+use crate::window::detect::Rejected;
 
 /// Output formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -237,11 +242,80 @@ pub struct EvalAxis {
     pub coupling_rms: f64,
 }
 
+/// One manoeuvre of `vrft eval` (a row of the paper's Table 5).
+pub type EvalDoublet = DoubletScore;
+
+/// A span that was refused, with why.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct RejectedReport {
+    /// `roll`, `pitch`, or null.
+    pub axis: Option<Axis>,
+    /// What kind of span (`doublet`, `pulse`, `3211`, `step`, `manoeuvre`, `broadband`).
+    pub rule: &'static str,
+    /// Start, s (the log's clock).
+    pub start_s: f64,
+    /// End, s.
+    pub end_s: f64,
+    /// First sample.
+    pub first: usize,
+    /// Last sample.
+    pub last: usize,
+    /// Why, and what to do.
+    pub why: String,
+}
+
+impl RejectedReport {
+    /// A refusal on the record's clock.
+    pub fn new(r: &Rejected, s: &Signals) -> RejectedReport {
+        let t = |k: usize| s.time_s.get(k).copied().unwrap_or(f64::NAN);
+        RejectedReport {
+            axis: r.axis,
+            rule: r.rule,
+            start_s: t(r.first),
+            end_s: t(r.last),
+            first: r.first,
+            last: r.last,
+            why: r.why.clone(),
+        }
+    }
+}
+
+/// The controller that was flying during an evaluated flight.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct FlyingController {
+    /// Where it came from: `log` (the log's parameters) or `--gains FILE`.
+    pub source: String,
+    /// Its gains.
+    pub gains: GainsReport,
+}
+
+impl FlyingController {
+    /// From gains and where they came from.
+    pub fn new(source: String, g: &crate::vrft::Gains) -> FlyingController {
+        FlyingController {
+            source,
+            gains: GainsReport {
+                outer_p: Some(mat_to_rows(&g.outer_p)),
+                inner_p: mat_to_rows(&g.inner_p),
+                inner_i: mat_to_rows(&g.inner_i),
+                inner_d: mat_to_rows(&g.inner_d),
+            },
+        }
+    }
+}
+
 /// What `vrft eval` reports.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct EvalReport {
-    /// Per axis.
+    /// Per axis: the mean over its manoeuvres (one manoeuvre: its own scores).
     pub axes: Vec<EvalAxis>,
+    /// Per manoeuvre, roll first, each axis in time order.
+    pub doublets: Vec<EvalDoublet>,
+    /// Spans refused, with why.
+    pub rejected: Vec<RejectedReport>,
+    /// The controller that was flying, when the log or `--gains` says.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub controller: Option<FlyingController>,
     /// The outer model scored against.
     pub reference: ReferenceReport,
     /// Warnings.
@@ -249,21 +323,34 @@ pub struct EvalReport {
 }
 
 impl EvalReport {
-    /// The report of an evaluation.
-    pub fn new(scores: &[AxisScore], mo: &ReferenceModel, warnings: &[String]) -> EvalReport {
+    /// The report of an evaluation of record `s`.
+    pub fn new(
+        e: &Evaluation,
+        s: &Signals,
+        mo: &ReferenceModel,
+        warnings: &[String],
+    ) -> EvalReport {
         EvalReport {
-            axes: scores
+            axes: e
+                .axes
                 .iter()
-                .map(|s| EvalAxis {
-                    axis: s.axis,
-                    start_s: s.start_s,
-                    end_s: s.end_s,
-                    samples: s.samples,
-                    j_m: s.j_m,
-                    j_r: s.j_r,
-                    coupling_rms: s.coupling_rms,
+                .map(|a| EvalAxis {
+                    axis: a.axis,
+                    start_s: a.start_s,
+                    end_s: a.end_s,
+                    samples: a.samples,
+                    j_m: a.j_m,
+                    j_r: a.j_r,
+                    coupling_rms: a.coupling_rms,
                 })
                 .collect(),
+            doublets: e.doublets.clone(),
+            rejected: e
+                .rejected
+                .iter()
+                .map(|r| RejectedReport::new(r, s))
+                .collect(),
+            controller: None,
             reference: mo.into(),
             warnings: warnings.to_vec(),
         }

@@ -57,7 +57,11 @@ pub fn tune_table(r: &TuneReport) -> String {
         }
     }
     if let Some(lc) = &r.log_controller {
-        let _ = writeln!(s, "\n  controller in the log ({:?} parameters):", lc.autopilot);
+        let _ = writeln!(
+            s,
+            "\n  controller in the log ({:?} parameters):",
+            lc.autopilot
+        );
         if let Some(g) = &lc.gains {
             let list = [
                 ("K_P^O", g.outer_p, r.gains.outer_p),
@@ -65,11 +69,18 @@ pub fn tune_table(r: &TuneReport) -> String {
                 ("K_I^I", Some(g.inner_i), Some(r.gains.inner_i)),
                 ("K_D^I", Some(g.inner_d), Some(r.gains.inner_d)),
             ];
-            let _ = writeln!(s, "  gain       roll: log → tuned (ratio)            pitch: log → tuned (ratio)");
+            let _ = writeln!(
+                s,
+                "  gain       roll: log → tuned (ratio)            pitch: log → tuned (ratio)"
+            );
             for (name, old, new) in list {
                 if let (Some(o), Some(n)) = (old, new) {
                     let cell = |i: usize| {
-                        let ratio = if o[i][i] != 0.0 { format!("{:.2}x", n[i][i] / o[i][i]) } else { "-".into() };
+                        let ratio = if o[i][i] != 0.0 {
+                            format!("{:.2}x", n[i][i] / o[i][i])
+                        } else {
+                            "-".into()
+                        };
                         format!("{:>10.5} → {:<10.5} ({ratio})", o[i][i], n[i][i])
                     };
                     let _ = writeln!(s, "  {name:<8} {}   {}", cell(0), cell(1));
@@ -177,7 +188,12 @@ pub fn tune_csv(r: &TuneReport) -> String {
     s
 }
 
-/// The terminal table of an eval report.
+fn deg(rad: f64) -> f64 {
+    rad.to_degrees()
+}
+
+/// The terminal table of an eval report: one row per manoeuvre, then the mean per axis (the
+/// paper's Table 5), then what was refused.
 pub fn eval_table(r: &EvalReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
@@ -185,29 +201,100 @@ pub fn eval_table(r: &EvalReport) -> String {
         "vrft eval: doublet costs against M_o ({})",
         model_line(&r.reference)
     );
-    let _ = writeln!(
-        s,
-        "  axis    start (s)    end (s)  samples        J_M (rad²)        J_r (rad²)   coupling RMS (rad)"
-    );
-    for a in &r.axes {
+    if let Some(c) = &r.controller {
+        let g = &c.gains;
+        let d = |m: &Rows| format!("{:.4}/{:.4}", m[0][0], m[1][1]);
         let _ = writeln!(
             s,
-            "  {:<6} {:>10.3} {:>10.3} {:>8} {:>17.6e} {:>17.6e} {:>20.6e}",
+            "  flying ({}): K_P^O {}  K_P^I {}  K_I^I {}  K_D^I {} (roll/pitch)",
+            c.source,
+            g.outer_p.as_ref().map_or("-".into(), d),
+            d(&g.inner_p),
+            d(&g.inner_i),
+            d(&g.inner_d)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "  axis   rule      start (s)    end (s)  samples  amp (°)  period (s)  trim (°)  conf      J_M (rad²)      J_r (rad²)  coupling (rad)"
+    );
+    for d in &r.doublets {
+        let _ = writeln!(
+            s,
+            "  {:<6} {:<7} {:>10.3} {:>10.3} {:>8} {:>8.2} {:>11.3} {:>9.2} {:>5.2} {:>15.6e} {:>15.6e} {:>15.6e}",
+            d.axis.name(),
+            d.rule,
+            d.start_s,
+            d.end_s,
+            d.samples,
+            deg(d.amplitude),
+            d.period_s,
+            deg(d.trim),
+            d.confidence,
+            d.j_m,
+            d.j_r,
+            d.coupling_rms
+        );
+    }
+    let _ = writeln!(s, "  mean per axis:");
+    for a in &r.axes {
+        let k = r.doublets.iter().filter(|d| d.axis == a.axis).count();
+        let _ = writeln!(
+            s,
+            "  {:<6} {:<7} {:>10.3} {:>10.3} {:>8} {:>8} {:>11} {:>9} {:>5} {:>15.6e} {:>15.6e} {:>15.6e}",
             a.axis.name(),
+            format!("{k}x"),
             a.start_s,
             a.end_s,
             a.samples,
+            "",
+            "",
+            "",
+            "",
             a.j_m,
             a.j_r,
             a.coupling_rms
         );
     }
+    if !r.rejected.is_empty() {
+        let _ = writeln!(s, "  refused:");
+        for x in &r.rejected {
+            let _ = writeln!(
+                s,
+                "  {:<6} {:<9} {:>10.3} {:>10.3}  {}",
+                x.axis.map_or("both", |a| a.name()),
+                x.rule,
+                x.start_s,
+                x.end_s,
+                x.why
+            );
+        }
+    }
     s
 }
 
-/// Markdown of an eval report.
+/// Markdown of an eval report: the manoeuvres, the means per axis, the refusals.
 pub fn eval_markdown(r: &EvalReport) -> String {
-    let mut s = String::from("| axis | start (s) | end (s) | samples | J_M (rad²) | J_r (rad²) | coupling RMS (rad) |\n|---|---:|---:|---:|---:|---:|---:|\n");
+    let mut s = String::from("| axis | rule | start (s) | end (s) | samples | amplitude (°) | period (s) | trim (°) | confidence | J_M (rad²) | J_r (rad²) | coupling RMS (rad) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+    for d in &r.doublets {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {:.3} | {:.3} | {} | {:.2} | {:.3} | {:.2} | {:.2} | {:.6e} | {:.6e} | {:.6e} |",
+            d.axis.name(),
+            d.rule,
+            d.start_s,
+            d.end_s,
+            d.samples,
+            deg(d.amplitude),
+            d.period_s,
+            deg(d.trim),
+            d.confidence,
+            d.j_m,
+            d.j_r,
+            d.coupling_rms
+        );
+    }
+    let _ = writeln!(s, "\n| axis (mean) | start (s) | end (s) | samples | J_M (rad²) | J_r (rad²) | coupling RMS (rad) |\n|---|---:|---:|---:|---:|---:|---:|");
     for a in &r.axes {
         let _ = writeln!(
             s,
@@ -221,16 +308,51 @@ pub fn eval_markdown(r: &EvalReport) -> String {
             a.coupling_rms
         );
     }
+    if !r.rejected.is_empty() {
+        let _ = writeln!(s, "\nRefused:\n");
+        for x in &r.rejected {
+            let _ = writeln!(
+                s,
+                "- {} {} {:.3}–{:.3} s: {}",
+                x.axis.map_or("both", |a| a.name()),
+                x.rule,
+                x.start_s,
+                x.end_s,
+                x.why
+            );
+        }
+    }
     s
 }
 
-/// CSV of an eval report.
+/// CSV of an eval report: one `doublet` row per manoeuvre, then one `mean` row per axis; the
+/// first seven columns are those of the per-axis CSV of earlier versions.
 pub fn eval_csv(r: &EvalReport) -> String {
-    let mut s = String::from("axis,start_s,end_s,samples,j_m,j_r,coupling_rms\n");
+    let mut s = String::from(
+        "axis,start_s,end_s,samples,j_m,j_r,coupling_rms,row,rule,amplitude_rad,period_s,trim_rad,confidence\n",
+    );
+    for d in &r.doublets {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},doublet,{},{},{},{},{}",
+            d.axis.name(),
+            d.start_s,
+            d.end_s,
+            d.samples,
+            d.j_m,
+            d.j_r,
+            d.coupling_rms,
+            d.rule,
+            d.amplitude,
+            d.period_s,
+            d.trim,
+            d.confidence
+        );
+    }
     for a in &r.axes {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},mean,,,,,",
             a.axis.name(),
             a.start_s,
             a.end_s,

@@ -18,6 +18,7 @@
 //! function of the vehicle, gains, experiment and seed.
 
 pub mod experiment;
+pub mod pilot;
 pub mod validation;
 pub mod vehicle;
 
@@ -192,13 +193,65 @@ pub fn simulate_with(
 ) -> Result<Signals, SimError> {
     vehicle.validate()?;
     check_gains(gains)?;
+    let inputs = experiment.inputs(vehicle.ts, &mut experiment_rng(seed))?;
+    simulate_inputs(vehicle, gains, class, &inputs, experiment.start_time, seed)
+}
+
+/// The generator [`simulate_with`] draws an experiment's random sequences from (so a caller that
+/// changes the inputs, e.g. [`pilot::Pilot::apply`], keeps the same PRBS).
+pub fn experiment_rng(seed: u64) -> Rng {
+    Rng::stream(seed, EXPERIMENT_STREAM)
+}
+
+/// Simulates a flight on given per-sample inputs (set-points and mixer excitations), as
+/// [`simulate_with`] does for an experiment's; the record's clock starts at `start_time`.
+///
+/// # Errors
+/// As [`simulate_with`]; [`SimError::InvalidExperiment`] when the inputs are longer than
+/// [`experiment::MAX_SAMPLES`], their four series differ in length or hold non-finite values.
+pub fn simulate_inputs(
+    vehicle: &Vehicle,
+    gains: &Gains,
+    class: ControllerClass,
+    inputs: &Inputs,
+    start_time: f64,
+    seed: u64,
+) -> Result<Signals, SimError> {
+    vehicle.validate()?;
+    check_gains(gains)?;
     let ts = vehicle.ts;
-    let inputs = experiment.inputs(ts, &mut Rng::stream(seed, EXPERIMENT_STREAM))?;
     let n = inputs.len();
+    if n > experiment::MAX_SAMPLES
+        || inputs
+            .att_sp
+            .iter()
+            .chain(inputs.exc.iter())
+            .any(|v| v.len() != n)
+        || !start_time.is_finite()
+    {
+        return Err(SimError::InvalidExperiment(format!(
+            "inputs must be four series of equal length up to {} samples (got {} / {} / {} / {}) and a finite start time",
+            experiment::MAX_SAMPLES,
+            inputs.att_sp[0].len(),
+            inputs.att_sp[1].len(),
+            inputs.exc[0].len(),
+            inputs.exc[1].len()
+        )));
+    }
+    if inputs
+        .att_sp
+        .iter()
+        .chain(inputs.exc.iter())
+        .any(|v| v.iter().any(|x| !x.is_finite()))
+    {
+        return Err(SimError::InvalidExperiment(
+            "the set-points and excitations must be finite".into(),
+        ));
+    }
     let mut noise = Rng::stream(seed, NOISE_STREAM);
     let mut plant = Plant::new(vehicle)?;
     let mut ctl = CascadeController::new(*gains, ts, class);
-    let mut sig = Signals::zeros(n, ts, experiment.start_time);
+    let mut sig = Signals::zeros(n, ts, start_time);
     let lim = vehicle.moment_limit;
     let (sa, sr) = (vehicle.noise.angle, vehicle.noise.rate);
     let yaw = vehicle.yaw_hold;
@@ -256,7 +309,7 @@ pub fn simulate_with(
                 )
             };
             return Err(SimError::Diverged {
-                time: experiment.start_time + (k + 1) as f64 * ts,
+                time: start_time + (k + 1) as f64 * ts,
                 what,
             });
         }

@@ -33,6 +33,9 @@ pub enum Instrument {
     Input,
     /// Ordinary least squares.
     None,
+    /// s = r_o, the logged angle set-point: external to the loop, so uncorrelated with the
+    /// noise; valid when the set-point excites the window (METHOD §6, last line).
+    Setpoint,
 }
 
 impl Instrument {
@@ -42,6 +45,7 @@ impl Instrument {
             Instrument::Excitation => "excitation",
             Instrument::Input => "input",
             Instrument::None => "none",
+            Instrument::Setpoint => "setpoint",
         }
     }
 }
@@ -169,6 +173,16 @@ pub enum TuneError {
     /// The excitation instrument over a window with no excitation.
     #[error("--instrument excitation needs the logged excitation, but {channel} is zero throughout the window {start_s}–{end_s} s; use a window with excitation or --instrument input")]
     NoExcitationInWindow {
+        /// Channel.
+        channel: &'static str,
+        /// Start.
+        start_s: f64,
+        /// End.
+        end_s: f64,
+    },
+    /// The set-point instrument over a window where no set-point moves.
+    #[error("--instrument setpoint needs a moving attitude set-point, but {channel} is constant throughout the window {start_s}–{end_s} s; use a window where the set-point excites the loop, or --instrument input")]
+    StillSetpointInWindow {
         /// Channel.
         channel: &'static str,
         /// Start.
@@ -414,6 +428,7 @@ impl Ctx<'_> {
             match self.opts.instrument {
                 Instrument::Excitation => raw.push(&self.s.get(ax.exc())[r.clone()]),
                 Instrument::Input => raw.push(&self.s.get(ax.cmd())[r.clone()]),
+                Instrument::Setpoint => raw.push(&self.s.get(ax.angle_sp())[r.clone()]),
                 Instrument::None => {}
             }
         }
@@ -498,12 +513,17 @@ impl Ctx<'_> {
         for &ax in axes {
             raw.push(&ri[ax.index()][r.clone()]);
             raw.push(&self.s.get(ax.angle())[r.clone()]);
-            if self.opts.instrument == Instrument::Excitation {
-                raw.push(&self.s.get(ax.exc())[r.clone()]);
+            match self.opts.instrument {
+                Instrument::Excitation => raw.push(&self.s.get(ax.exc())[r.clone()]),
+                Instrument::Setpoint => raw.push(&self.s.get(ax.angle_sp())[r.clone()]),
+                Instrument::Input | Instrument::None => {}
             }
         }
         let lag = self.opts.lag;
-        let per = if self.opts.instrument == Instrument::Excitation {
+        let per = if matches!(
+            self.opts.instrument,
+            Instrument::Excitation | Instrument::Setpoint
+        ) {
             3
         } else {
             2
@@ -522,7 +542,7 @@ impl Ctx<'_> {
             }
             psi.push(yol);
             match self.opts.instrument {
-                Instrument::Excitation => {
+                Instrument::Excitation | Instrument::Setpoint => {
                     inst.push(filtered.next().unwrap_or_default());
                     let mut t = target;
                     t.drain(..lag);
@@ -614,7 +634,7 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
     match opts.instrument {
         Instrument::Input => ctx.warnings.push("instrument `input` (s = u) is the paper's literal choice: on closed-loop data u carries the measurement noise back through the controller, so the estimate is biased and the bias does not shrink with more data; the default `excitation` is consistent".into()),
         Instrument::None => ctx.warnings.push("instrument `none` is ordinary least squares: biased under measurement noise; for comparison only".into()),
-        Instrument::Excitation => {}
+        Instrument::Excitation | Instrument::Setpoint => {}
     }
     let windows = match &opts.windows {
         Some(w) => w.clone(),
@@ -898,6 +918,19 @@ fn check_window(ctx: &mut Ctx, w: &Window, opts: &TuneOptions) -> Result<(), Tun
             start_s: a,
             end_s: b,
         });
+    }
+    if opts.instrument == Instrument::Setpoint {
+        let moves = |ax: Axis| {
+            let sp = &ctx.s.get(ax.angle_sp())[r.clone()];
+            sp.iter().any(|v| *v != sp[0])
+        };
+        if !axes.iter().any(|&ax| moves(ax)) {
+            return Err(TuneError::StillSetpointInWindow {
+                channel: axes[0].angle_sp().name(),
+                start_s: a,
+                end_s: b,
+            });
+        }
     }
     Ok(())
 }

@@ -1,30 +1,82 @@
-//! Doublet evaluation (METHOD §8, paper eqs. 28-29): per axis, over the doublet segment,
-//! `J_M = mean((φ − M_o φ_o)²)` and `J_r = mean((φ − φ_o)²)` (rad²), with `M_o φ_o` filtered
-//! over the whole record from a zero state, and the coupling: the RMS of the other axis's angle
-//! over the same segment (rad).
+//! Doublet evaluation (METHOD §8, paper eqs. 28-29), per manoeuvre the detector finds
+//! ([`crate::window::detect`]): over its segment, on the deviation from its trim φ̄ (the
+//! set-point's median over the quiet span before it),
+//!
+//! ```text
+//! J_M = mean(((φ − φ̄) − M_o (φ_o − φ̄))²)      J_r = mean(((φ − φ̄) − (φ_o − φ̄))²)    (rad²)
+//! ```
+//!
+//! with `M_o (φ_o − φ̄)` filtered over the whole record from a zero state, and the coupling: the
+//! RMS of the other axis's angle, less that axis's set-point trim, over the same segment (rad).
+//! With a zero trim this is exactly METHOD §8's computation. Each axis's row is the mean over
+//! its manoeuvres (the paper's Table 5).
 
 use super::reference::ReferenceModel;
 use crate::signals::{Axis, Signals};
 use crate::units::Seconds;
-use crate::window::doublet;
+use crate::window::detect::{self, DetectOptions, Manoeuvre, Rejected, Shape};
 
-/// Scores of one axis's doublet.
+/// Scores of one axis: the mean over its manoeuvres.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct AxisScore {
     /// Axis whose set-point moved.
     pub axis: Axis,
+    /// Start of the first segment, s.
+    pub start_s: Seconds,
+    /// End of the last segment, s.
+    pub end_s: Seconds,
+    /// Samples in the segments (summed).
+    pub samples: usize,
+    /// Model-matching cost, rad² (mean over the manoeuvres).
+    pub j_m: f64,
+    /// Tracking cost, rad² (mean over the manoeuvres).
+    pub j_r: f64,
+    /// RMS of the other axis's angle over the segments, rad (mean over the manoeuvres).
+    pub coupling_rms: f64,
+}
+
+/// Scores of one manoeuvre.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct DoubletScore {
+    /// Axis whose set-point moved.
+    pub axis: Axis,
+    /// What found it: `doublet`, `pulse` or `3211`.
+    pub rule: &'static str,
     /// Segment start, s.
     pub start_s: Seconds,
     /// Segment end, s.
     pub end_s: Seconds,
+    /// First sample of the segment.
+    pub first: usize,
+    /// Last sample of the segment.
+    pub last: usize,
     /// Samples in the segment.
     pub samples: usize,
+    /// Amplitude, rad (see [`Manoeuvre::amplitude`]).
+    pub amplitude: f64,
+    /// Duration of the manoeuvre, s.
+    pub period_s: Seconds,
+    /// Set-point trim removed, rad.
+    pub trim: f64,
     /// Model-matching cost, rad².
     pub j_m: f64,
     /// Tracking cost, rad².
     pub j_r: f64,
-    /// RMS of the other axis's angle over the segment, rad.
+    /// RMS of the other axis's angle (less its trim) over the segment, rad.
     pub coupling_rms: f64,
+    /// The detector's confidence in [0, 1].
+    pub confidence: f64,
+}
+
+/// A whole evaluation: per axis, per manoeuvre, and what was refused.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Evaluation {
+    /// Per axis, the mean over its manoeuvres (roll first).
+    pub axes: Vec<AxisScore>,
+    /// Per manoeuvre, roll first, each axis in time order.
+    pub doublets: Vec<DoubletScore>,
+    /// Spans refused, with why.
+    pub rejected: Vec<Rejected>,
 }
 
 /// Why a record cannot be scored.
@@ -33,53 +85,145 @@ pub enum EvalError {
     /// Neither set-point moves.
     #[error("no doublet: roll_sp and pitch_sp are zero throughout the record; evaluation scores the response to a non-zero attitude set-point (fly or simulate a doublet)")]
     NoDoublet,
+    /// The set-points move, but no manoeuvre was usable.
+    #[error("no usable doublet, pulse or 3-2-1-1 in the set-points ({count} span(s) refused; first: {first}); see `vrft windows` for every span and why")]
+    NoneUsable {
+        /// Spans refused.
+        count: usize,
+        /// The first refusal's reason.
+        first: String,
+    },
     /// Non-finite data.
     #[error("the record has non-finite values in {0}")]
     NotFinite(&'static str),
 }
 
-/// Scores every axis whose set-point moves.
+/// Per-axis means of every manoeuvre the detector accepts (tail in seconds after each).
 ///
 /// # Errors
-/// [`EvalError::NoDoublet`] when neither set-point is non-zero anywhere.
+/// As [`evaluate_flight`].
 pub fn evaluate(
     s: &Signals,
     mo: &ReferenceModel,
     tail: Seconds,
 ) -> Result<Vec<AxisScore>, EvalError> {
-    let mut out = Vec::new();
+    let opts = DetectOptions {
+        tail_s: tail,
+        ..DetectOptions::default()
+    };
+    Ok(evaluate_flight(s, mo, &opts)?.axes)
+}
+
+/// Scores one manoeuvre (see the module doc).
+pub fn score(s: &Signals, mo: &ReferenceModel, m: &Manoeuvre) -> DoubletScore {
+    let ax = m.axis;
+    let y = s.get(ax.angle());
+    let sp = s.get(ax.angle_sp());
+    let other = s.get(ax.other().angle());
+    let trim = m.trim;
+    let dev: Vec<f64> = sp.iter().map(|v| v - trim).collect();
+    let model = mo.filter(&dev, 0.0);
+    let last = m.last.min(s.len().saturating_sub(1));
+    let r = m.first..last + 1;
+    let n = r.len().max(1) as f64;
+    let (mut sm, mut sr, mut sc) = (0.0, 0.0, 0.0);
+    for k in r.clone() {
+        let (yk, dk, mk, ok) = (y[k] - trim, dev[k], model[k], other[k] - m.other_trim);
+        sm += (yk - mk).powi(2);
+        sr += (yk - dk).powi(2);
+        sc += ok * ok;
+    }
+    DoubletScore {
+        axis: ax,
+        rule: m.shape.name(),
+        start_s: s.time_s.get(m.first).copied().unwrap_or(0.0),
+        end_s: s.time_s.get(last).copied().unwrap_or(0.0),
+        first: m.first,
+        last,
+        samples: r.len(),
+        amplitude: m.amplitude,
+        period_s: m.period_s,
+        trim,
+        j_m: sm / n,
+        j_r: sr / n,
+        coupling_rms: (sc / n).sqrt(),
+        confidence: m.confidence,
+    }
+}
+
+/// Detects the manoeuvres (METHOD §8's segments: on a simulated doublet, exactly the first to
+/// the last non-zero set-point sample) and scores each; the axis rows are the means.
+///
+/// # Errors
+/// [`EvalError::NotFinite`] for non-finite angles or set-points, [`EvalError::NoDoublet`] when
+/// both set-points are zero throughout, [`EvalError::NoneUsable`] when they move but every span
+/// was refused.
+pub fn evaluate_flight(
+    s: &Signals,
+    mo: &ReferenceModel,
+    opts: &DetectOptions,
+) -> Result<Evaluation, EvalError> {
     for ax in Axis::BOTH {
         for c in [ax.angle(), ax.angle_sp()] {
             if s.get(c).iter().any(|v| !v.is_finite()) {
                 return Err(EvalError::NotFinite(c.name()));
             }
         }
-        let Some(w) = doublet::find_axis(s, ax, tail) else {
+    }
+    let det = detect::detect(s, opts);
+    let doublets: Vec<DoubletScore> = det.manoeuvres.iter().map(|m| score(s, mo, m)).collect();
+    let mut axes = Vec::new();
+    for ax in Axis::BOTH {
+        let own: Vec<&DoubletScore> = doublets.iter().filter(|d| d.axis == ax).collect();
+        let (Some(first), Some(last)) = (own.first(), own.last()) else {
             continue;
         };
-        let y = s.get(ax.angle());
-        let sp = s.get(ax.angle_sp());
-        let other = s.get(ax.other().angle());
-        let model = mo.filter(sp, 0.0);
-        let r = w.first..w.last + 1;
-        let n = w.samples() as f64;
-        let j_m = r.clone().map(|k| (y[k] - model[k]).powi(2)).sum::<f64>() / n;
-        let j_r = r.clone().map(|k| (y[k] - sp[k]).powi(2)).sum::<f64>() / n;
-        let coupling_rms = (r.clone().map(|k| other[k] * other[k]).sum::<f64>() / n).sqrt();
-        out.push(AxisScore {
+        let k = own.len() as f64;
+        let mean = |f: fn(&DoubletScore) -> f64| {
+            if own.len() == 1 {
+                f(own[0])
+            } else {
+                own.iter().map(|d| f(d)).sum::<f64>() / k
+            }
+        };
+        axes.push(AxisScore {
             axis: ax,
-            start_s: s.time_s[w.first],
-            end_s: s.time_s[w.last],
-            samples: w.samples(),
-            j_m,
-            j_r,
-            coupling_rms,
+            start_s: first.start_s,
+            end_s: last.end_s,
+            samples: own.iter().map(|d| d.samples).sum(),
+            j_m: mean(|d| d.j_m),
+            j_r: mean(|d| d.j_r),
+            coupling_rms: mean(|d| d.coupling_rms),
         });
     }
-    if out.is_empty() {
-        return Err(EvalError::NoDoublet);
+    if axes.is_empty() {
+        let still = Axis::BOTH
+            .iter()
+            .all(|a| s.get(a.angle_sp()).iter().all(|v| *v == 0.0));
+        return Err(match det.rejected.first() {
+            _ if still => EvalError::NoDoublet,
+            Some(r) => EvalError::NoneUsable {
+                count: det.rejected.len(),
+                first: r.why.clone(),
+            },
+            None => EvalError::NoneUsable {
+                count: 0,
+                first: "the set-points move, but by no step larger than the detector's threshold (0.5° or 6 σ of the noise)".into(),
+            },
+        });
     }
-    Ok(out)
+    Ok(Evaluation {
+        axes,
+        doublets,
+        rejected: det.rejected,
+    })
+}
+
+/// The shape of a scored manoeuvre from its rule name.
+pub fn shape_of(rule: &str) -> Option<Shape> {
+    [Shape::Doublet, Shape::Pulse, Shape::M3211]
+        .into_iter()
+        .find(|s| s.name() == rule)
 }
 
 #[cfg(test)]
@@ -114,6 +258,43 @@ mod tests {
         // a tail extends the segment
         let sc = evaluate(&s, &mo, 0.2).unwrap();
         assert_eq!(sc[0].samples, 150);
-        assert!(evaluate(&Signals::zeros(10, 0.004, 0.0), &mo, 0.0).is_err());
+        assert_eq!(
+            evaluate(&Signals::zeros(10, 0.004, 0.0), &mo, 0.0),
+            Err(EvalError::NoDoublet)
+        );
+    }
+
+    #[test]
+    fn a_trim_is_removed_and_several_doublets_are_averaged() {
+        let mo = ReferenceModel::second_order(10.0, 0.7, 0, 0.004).unwrap();
+        let n = 3000;
+        let trim = 0.04;
+        let mut s = Signals::zeros(n, 0.004, 0.0);
+        let dbl = |k: usize, at: usize, a: f64| match k.wrapping_sub(at) {
+            0..=52 => a,
+            53..=105 => -a,
+            _ => 0.0,
+        };
+        let dev: Vec<f64> = (0..n)
+            .map(|k| dbl(k, 500, 0.3) + dbl(k, 1800, 0.1))
+            .collect();
+        *s.get_mut(Channel::RollSp) = dev.iter().map(|v| v + trim).collect();
+        // the vehicle follows the model on the deviation, with 10 % more on the second doublet
+        let resp = mo.filter(&dev, 0.0);
+        *s.get_mut(Channel::Roll) = resp
+            .iter()
+            .enumerate()
+            .map(|(k, v)| trim + if k >= 1700 { 1.1 * v } else { *v })
+            .collect();
+        let e = evaluate_flight(&s, &mo, &DetectOptions::default()).unwrap();
+        assert_eq!(e.doublets.len(), 2);
+        assert_eq!((e.doublets[0].first, e.doublets[0].last), (500, 605));
+        assert_eq!((e.doublets[1].first, e.doublets[1].last), (1800, 1905));
+        assert!((e.doublets[0].trim - trim).abs() < 1e-15);
+        assert!(e.doublets[0].j_m < 1e-28, "{}", e.doublets[0].j_m);
+        let jm2: f64 = (1800..1906).map(|k| (0.1 * resp[k]).powi(2)).sum::<f64>() / 106.0;
+        assert!((e.doublets[1].j_m - jm2).abs() < 1e-12 * jm2.max(1e-30) + 1e-18);
+        assert!((e.axes[0].j_m - 0.5 * (e.doublets[0].j_m + e.doublets[1].j_m)).abs() < 1e-18);
+        assert_eq!(e.axes[0].samples, 212);
     }
 }

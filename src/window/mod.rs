@@ -1,8 +1,16 @@
 //! Identification windows (METHOD §4) and doublet segments (METHOD §8): which samples of a
-//! record each estimate uses, and why a span was rejected.
+//! record each estimate uses, and why a span was rejected. [`excitation`] finds the logged
+//! excitation, [`broadband`] excitation without a logged signal, [`detect`] the pilot's doublets,
+//! pulses and 3-2-1-1s, [`select`] chooses what a tuning uses, [`doublet`] is METHOD §8's zero
+//! set-point rule.
 
+pub mod broadband;
+pub mod detect;
 pub mod doublet;
 pub mod excitation;
+pub mod select;
+
+pub use select::{select, InstrumentAdvice, Origin, Selection};
 
 use crate::signals::{Axis, Signals};
 use crate::units::Seconds;
@@ -16,7 +24,7 @@ pub struct Window {
     pub first: usize,
     /// Last sample index (inclusive).
     pub last: usize,
-    /// What found it: `excitation`, `manual`, or the log marker's source.
+    /// What found it: `excitation`, `manual`, `broadband`, or the log marker's source.
     pub source: String,
 }
 

@@ -1,0 +1,34 @@
+//! `vrft windows`: every excitation window, marker span, broadband span, doublet, pulse and
+//! 3-2-1-1 found in a flight, what was refused and why, and the `--window` arguments that pin
+//! them (issue 9, item 4).
+
+use vrft::report::{render_windows, WindowsReport};
+use vrft::signals::Channel;
+use vrft::window::select::survey;
+
+use super::{load, output};
+use crate::cli::{WindowsArgs, WindowsFormat};
+
+/// Runs `vrft windows`.
+pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
+    let needed = [
+        Channel::Roll,
+        Channel::Pitch,
+        Channel::RollSp,
+        Channel::PitchSp,
+        Channel::RollCmd,
+        Channel::PitchCmd,
+    ];
+    let ropts = vrft::log::ReadOptions {
+        sysid: a.sysid,
+        instance: a.instance,
+        ..Default::default()
+    };
+    let loaded = load::load(&a.file, &needed, None, &ropts)?;
+    let s = &loaded.signals;
+    let sv = survey(s, &loaded.markers);
+    let report = WindowsReport::new(&sv, s, &loaded.warnings);
+    load::warn_all(&report.warnings, quiet);
+    let text = render_windows(&report, a.format == WindowsFormat::Json)?;
+    output::emit(a.output.as_deref(), a.force, &text)
+}

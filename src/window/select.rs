@@ -1,0 +1,391 @@
+//! Which windows a tuning uses, in one place for `tune`, `windows` and `report`: the user's
+//! `--window` spans first, then the logged excitation (METHOD §4), then the log's markers, then
+//! the broadband spans of the moment command ([`super::broadband`]); with the instrument that is
+//! valid on them (METHOD §6) and the warnings the user must see.
+
+use super::broadband::{self, BroadbandOptions, Span};
+use super::detect::Rejected;
+use super::{excitation, parse_manual, Window, WindowError};
+use crate::log::Marker;
+use crate::signals::{Axis, Signals};
+
+/// Which rule gave the windows of a [`Selection`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Origin {
+    /// The user's `--window` spans.
+    Manual,
+    /// The logged excitation (`*_exc != 0`, METHOD §4).
+    Excitation,
+    /// The log's own markers (ArduPilot SystemID, PX4 autotune).
+    Marker,
+    /// Broadband spans of the moment command (no excitation logged, no markers).
+    Broadband,
+    /// Nothing found.
+    None,
+}
+
+impl Origin {
+    /// The rule's name as `vrft windows` prints it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Origin::Manual => "manual",
+            Origin::Excitation => "excitation",
+            Origin::Marker => "marker",
+            Origin::Broadband => "broadband",
+            Origin::None => "none",
+        }
+    }
+}
+
+/// The instrument the selection calls for (METHOD §6), by its CLI name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InstrumentAdvice {
+    /// The logged excitation (the consistent default).
+    Excitation,
+    /// The angle set-point (external, so uncorrelated with the noise): valid when it excites.
+    Setpoint,
+    /// The plant input, the paper's choice: biased on closed-loop data.
+    Input,
+}
+
+impl InstrumentAdvice {
+    /// `excitation`, `setpoint` or `input`.
+    pub fn name(self) -> &'static str {
+        match self {
+            InstrumentAdvice::Excitation => "excitation",
+            InstrumentAdvice::Setpoint => "setpoint",
+            InstrumentAdvice::Input => "input",
+        }
+    }
+}
+
+/// What [`select`] decided.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Selection {
+    /// The windows to tune on (each with its axis, or none for both).
+    pub windows: Vec<Window>,
+    /// The rule that gave them.
+    pub origin: Origin,
+    /// Every broadband span found (used or not), for `vrft windows` and the report.
+    pub broadband: Vec<Span>,
+    /// Spans seen and refused.
+    pub rejected: Vec<Rejected>,
+    /// The instrument valid on these windows.
+    pub instrument: InstrumentAdvice,
+    /// METHOD §6's warning when the advice is the plant input (shown when the user did not
+    /// choose the instrument).
+    pub instrument_warning: Option<String>,
+    /// What the user must be told about the windows.
+    pub warnings: Vec<String>,
+}
+
+/// Windows from the log's markers (on the record's samples; markers outside it are dropped).
+pub fn from_markers(s: &Signals, markers: &[Marker]) -> Vec<Window> {
+    markers
+        .iter()
+        .filter_map(|m| {
+            let first = s.index_at_or_after(m.start_s);
+            let end = s.time_s.partition_point(|&t| t <= m.end_s);
+            (end > first).then(|| Window {
+                axis: m.axis,
+                first,
+                last: end - 1,
+                source: m.source.clone(),
+            })
+        })
+        .collect()
+}
+
+/// True when either axis's `*_exc` is non-zero somewhere.
+pub fn excitation_logged(s: &Signals) -> bool {
+    Axis::BOTH
+        .iter()
+        .any(|a| s.get(a.exc()).iter().any(|v| *v != 0.0))
+}
+
+/// Chooses the windows: `manual` (`--window [AXIS:]START:END`) if given, else the logged
+/// excitation, else the markers, else the broadband spans. Without a logged excitation the
+/// instrument is the set-point when it excites every chosen broadband span, otherwise the plant
+/// input with METHOD §6's warning.
+///
+/// # Errors
+/// [`WindowError`] when a manual span is malformed or holds no sample.
+pub fn select(
+    s: &Signals,
+    markers: &[Marker],
+    manual: &[String],
+) -> Result<Selection, WindowError> {
+    let (broadband, rejected) = broadband::find(s, &BroadbandOptions::default());
+    let logged = excitation_logged(s);
+    let (windows, origin) = if !manual.is_empty() {
+        let w = manual
+            .iter()
+            .map(|t| parse_manual(t, s))
+            .collect::<Result<Vec<_>, _>>()?;
+        (w, Origin::Manual)
+    } else if logged {
+        (excitation::find(s), Origin::Excitation)
+    } else {
+        let m = from_markers(s, markers);
+        if !m.is_empty() {
+            (m, Origin::Marker)
+        } else if !broadband.is_empty() {
+            let w = broadband
+                .iter()
+                .map(|b| Window {
+                    axis: Some(b.axis),
+                    first: b.first,
+                    last: b.last,
+                    source: "broadband".into(),
+                })
+                .collect();
+            (w, Origin::Broadband)
+        } else {
+            (Vec::new(), Origin::None)
+        }
+    };
+    let mut warnings = Vec::new();
+    let mut instrument_warning = None;
+    let instrument = if logged {
+        InstrumentAdvice::Excitation
+    } else if origin == Origin::Broadband && broadband.iter().all(|b| b.setpoint_exciting) {
+        InstrumentAdvice::Setpoint
+    } else {
+        if origin != Origin::None {
+            instrument_warning = Some("the log has no excitation signal, so the instrument is built from the plant input (`input`, the paper's choice), which is biased on closed-loop data; log the injected excitation for the consistent default (docs/flying.md)".to_string());
+        }
+        InstrumentAdvice::Input
+    };
+    if origin == Origin::Broadband {
+        let spans: Vec<String> = broadband
+            .iter()
+            .map(|b| {
+                format!(
+                    "{}:{:.3}:{:.3}",
+                    b.axis.name(),
+                    s.time_s.get(b.first).copied().unwrap_or(0.0),
+                    s.time_s.get(b.last).copied().unwrap_or(0.0)
+                )
+            })
+            .collect();
+        warnings.push(format!(
+            "no excitation signal and no markers in the log: tuning on the spans where the moment command carries broadband content ({}); check them with `vrft windows` and pin them with --window",
+            spans.join(", ")
+        ));
+    }
+    Ok(Selection {
+        windows,
+        origin,
+        broadband,
+        rejected,
+        instrument,
+        instrument_warning,
+        warnings,
+    })
+}
+
+/// One span `vrft windows` lists.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Found {
+    /// Axis; None serves both (a marker or manual span without one).
+    pub axis: Option<Axis>,
+    /// The rule that found it: `excitation`, `marker`, `broadband`, `manual`, `doublet`,
+    /// `pulse` or `3211`.
+    pub rule: &'static str,
+    /// Where it came from (the marker's source, `*_exc`, the set-point, the command).
+    pub source: String,
+    /// First sample (inclusive).
+    pub first: usize,
+    /// Last sample (inclusive).
+    pub last: usize,
+    /// Amplitude: rad for set-point manoeuvres, normalised moment (peak |exc|, or the RMS of the
+    /// high-passed command for broadband spans) for excitation.
+    pub amplitude: Option<f64>,
+    /// Unit of `amplitude`.
+    pub amplitude_unit: &'static str,
+    /// Duration of a manoeuvre (doublet period, pulse width, 3-2-1-1 total), s.
+    pub period_s: Option<f64>,
+    /// The detector's confidence of a manoeuvre, in [0, 1].
+    pub confidence: Option<f64>,
+    /// The set-point trim of a manoeuvre, rad.
+    pub trim: Option<f64>,
+    /// The instrument valid on a broadband span (`setpoint` or `input`).
+    pub instrument: Option<&'static str>,
+    /// Which command uses it by default: `tune`, `eval`, or None (found, not used).
+    pub used_by: Option<&'static str>,
+}
+
+/// Everything found in a record: the windows, the manoeuvres, the refusals, and what `tune`
+/// would choose.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Survey {
+    /// Every span, tune's candidates first (excitation, markers, broadband), then the
+    /// manoeuvres, each group roll first and in time order.
+    pub found: Vec<Found>,
+    /// Every span refused (broadband and manoeuvre detectors), with why.
+    pub rejected: Vec<Rejected>,
+    /// What `tune` without `--window` would use.
+    pub selection: Selection,
+}
+
+/// Surveys a record for `vrft windows` and the report: every excitation window, marker span,
+/// broadband span and manoeuvre, and every refusal.
+pub fn survey(s: &Signals, markers: &[Marker]) -> Survey {
+    // no manual spans: select cannot fail
+    let selection = select(s, markers, &[]).unwrap_or_else(|_| Selection {
+        windows: Vec::new(),
+        origin: Origin::None,
+        broadband: Vec::new(),
+        rejected: Vec::new(),
+        instrument: InstrumentAdvice::Input,
+        instrument_warning: None,
+        warnings: Vec::new(),
+    });
+    let mut found = Vec::new();
+    let used = |o: Origin| (selection.origin == o).then_some("tune");
+    for w in excitation::find(s) {
+        let peak = w.axis.map(|a| {
+            s.get(a.exc())
+                .get(w.first..=w.last)
+                .unwrap_or(&[])
+                .iter()
+                .fold(0.0f64, |m, v| m.max(v.abs()))
+        });
+        found.push(Found {
+            axis: w.axis,
+            rule: "excitation",
+            source: w
+                .axis
+                .map_or("*_exc".into(), |a| a.exc().name().to_string()),
+            first: w.first,
+            last: w.last,
+            amplitude: peak,
+            amplitude_unit: "normalised moment",
+            period_s: None,
+            confidence: None,
+            trim: None,
+            instrument: Some("excitation"),
+            used_by: used(Origin::Excitation),
+        });
+    }
+    for w in from_markers(s, markers) {
+        found.push(Found {
+            axis: w.axis,
+            rule: "marker",
+            source: w.source.clone(),
+            first: w.first,
+            last: w.last,
+            amplitude: None,
+            amplitude_unit: "",
+            period_s: None,
+            confidence: None,
+            trim: None,
+            instrument: None,
+            used_by: used(Origin::Marker),
+        });
+    }
+    for b in &selection.broadband {
+        found.push(Found {
+            axis: Some(b.axis),
+            rule: "broadband",
+            source: b.axis.cmd().name().to_string(),
+            first: b.first,
+            last: b.last,
+            amplitude: Some(b.rms),
+            amplitude_unit: "normalised moment",
+            period_s: None,
+            confidence: None,
+            trim: None,
+            instrument: Some(b.instrument),
+            used_by: used(Origin::Broadband),
+        });
+    }
+    let det = super::detect::detect(s, &super::detect::DetectOptions::default());
+    for m in &det.manoeuvres {
+        found.push(Found {
+            axis: Some(m.axis),
+            rule: m.shape.name(),
+            source: m.axis.angle_sp().name().to_string(),
+            first: m.first,
+            last: m.last,
+            amplitude: Some(m.amplitude),
+            amplitude_unit: "rad",
+            period_s: Some(m.period_s),
+            confidence: Some(m.confidence),
+            trim: Some(m.trim),
+            instrument: None,
+            used_by: Some("eval"),
+        });
+    }
+    let mut rejected = selection.rejected.clone();
+    rejected.extend(det.rejected);
+    Survey {
+        found,
+        rejected,
+        selection,
+    }
+}
+
+/// The `--window` argument that pins samples `first..=last` of `s` for `axis` (None: both),
+/// with the fewest decimals (3 to 9) that give back exactly those samples.
+pub fn pin_arg(s: &Signals, axis: Option<Axis>, first: usize, last: usize) -> String {
+    let (Some(&a), Some(&b)) = (s.time_s.get(first), s.time_s.get(last)) else {
+        return String::new();
+    };
+    let prefix = axis.map_or(String::new(), |ax| format!("{}:", ax.name()));
+    let mut text = String::new();
+    for d in 3..=9 {
+        text = format!("{prefix}{a:.d$}:{b:.d$}");
+        if parse_manual(&text, s).is_ok_and(|w| w.first == first && w.last == last) {
+            break;
+        }
+    }
+    text
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::signals::Channel;
+
+    #[test]
+    fn the_order_is_manual_excitation_markers_broadband() {
+        let mut s = Signals::zeros(3000, 0.004, 100.0);
+        let marker = Marker {
+            axis: Some(Axis::Pitch),
+            start_s: 102.0,
+            end_s: 104.0,
+            source: "test".into(),
+        };
+        let sel = select(&s, std::slice::from_ref(&marker), &[]).unwrap();
+        assert_eq!(sel.origin, Origin::Marker);
+        assert_eq!((sel.windows[0].first, sel.windows[0].last), (500, 1000));
+        assert_eq!(sel.instrument, InstrumentAdvice::Input);
+        assert!(sel.instrument_warning.is_some());
+        s.get_mut(Channel::RollExc)[700] = 0.1;
+        let sel = select(&s, std::slice::from_ref(&marker), &[]).unwrap();
+        assert_eq!(sel.origin, Origin::Excitation);
+        assert_eq!(sel.instrument, InstrumentAdvice::Excitation);
+        let sel = select(&s, &[marker], &["roll:101:102".into()]).unwrap();
+        assert_eq!(sel.origin, Origin::Manual);
+        assert_eq!(sel.windows[0].axis, Some(Axis::Roll));
+        assert!(select(&s, &[], &["nonsense".into()]).is_err());
+        let none = select(&Signals::zeros(3000, 0.004, 0.0), &[], &[]).unwrap();
+        assert_eq!(none.origin, Origin::None);
+        assert!(none.windows.is_empty() && none.instrument_warning.is_none());
+    }
+
+    #[test]
+    fn pins_round_trip() {
+        let s = Signals::zeros(1000, 0.0025, 7.0);
+        for (f, l) in [(0, 999), (3, 17), (401, 402)] {
+            let p = pin_arg(&s, Some(Axis::Pitch), f, l);
+            let w = parse_manual(&p, &s).unwrap();
+            assert_eq!((w.first, w.last), (f, l), "{p}");
+        }
+        assert_eq!(pin_arg(&s, None, 0, 4), "7.000:7.010");
+        assert_eq!(pin_arg(&s, None, 0, 2000), "");
+    }
+}
