@@ -12,8 +12,8 @@
 //!    (METHOD §4's rule), spans shorter than `min_span_s` are dropped (and reported, unless the
 //!    set-point moved there: those are the pilot's inputs, which the doublet detector reports);
 //! 4. the edges are sharpened to the first and last jump of the command (|Δcmd| above 5 σ of its
-//!    MAD) inside the coarse span, within the reach of the two windows from its edges, where
-//!    there is one (a PRBS or a step starts and stops with a jump; a chirp's faded edges keep
+//!    MAD) within the reach of the two windows from the coarse edges (the moving average leaks
+//!    a burst's mean outside it, so the coarse edges can be early or late), where there is one (a PRBS or a step starts and stops with a jump; a chirp's faded edges keep
 //!    the coarse ones);
 //! 5. the set-point is *exciting* in a span when its own high-passed RMS over the span is above
 //!    `factor ·` its floor (at least 0.1°).
@@ -178,8 +178,10 @@ pub fn find(s: &Signals, opts: &BroadbandOptions) -> (Vec<Span>, Vec<Rejected>) 
             // the moving average spreads a burst's mean over hp_half samples either side, the
             // RMS window over rms_half more: the true edge is within that reach
             let reach = hp_half + rms_half;
-            let first = (a..=(a + reach).min(b)).find(|&j| is_jump(j)).unwrap_or(a);
-            let last = (b.saturating_sub(reach).max(first)..=b.min(s.len() - 1))
+            let first = (a.saturating_sub(rms_half)..=(a + reach).min(b))
+                .find(|&j| is_jump(j))
+                .unwrap_or(a);
+            let last = (b.saturating_sub(reach).max(first)..=(b + rms_half).min(s.len() - 1))
                 .rev()
                 .find(|&j| is_jump(j))
                 .map_or(b, |j| j.saturating_sub(1).max(first));

@@ -32,7 +32,8 @@ pub struct DetectOptions {
     /// Longest a plateau may last inside a manoeuvre, s; a step that stays away longer is a trim
     /// change or a held input. Default 3.
     pub max_plateau_s: Seconds,
-    /// Quiet span before a manoeuvre the trim is taken from, s. Default 0.5.
+    /// Quiet span before a manoeuvre the trim is taken from, and after it the level it
+    /// returns to, s. Default 0.25 (short, so the stick's slow wander barely moves the median).
     pub quiet_s: Seconds,
     /// Seconds added after each segment (METHOD §8's tail). Default 0.
     pub tail_s: Seconds,
@@ -43,7 +44,7 @@ impl Default for DetectOptions {
         DetectOptions {
             min_step: 0.5_f64.to_radians(),
             max_plateau_s: 3.0,
-            quiet_s: 0.5,
+            quiet_s: 0.25,
             tail_s: 0.0,
         }
     }
@@ -289,15 +290,23 @@ fn detect_axis(
         let mut j = i;
         let mut returned = None;
         let mut held = None;
+        let mut after = trim;
         while j < steps.len() {
             let p_lo = (steps[j].b + 1).saturating_sub(lag);
             let next_a = steps.get(j + 1).map(|s| s.a);
             let p_hi = next_a.unwrap_or(n).min(p_lo + max_plateau + 1).min(n);
-            let level = span_median(m, p_lo, p_hi.max(p_lo + 1)) - trim;
-            if level.abs() <= tol {
+            // back at the trim: the level just after the step (over the quiet span, so the
+            // stick's wander does not count) is within tol of the trim, or within a fifth of
+            // the manoeuvre's largest deviation
+            let near_hi = p_hi.min(p_lo + quiet).max(p_lo + 1);
+            let near = span_median(m, p_lo, near_hi) - trim;
+            let biggest = levels.iter().fold(0.0f64, |b, l| b.max(l.0.abs()));
+            if !levels.is_empty() && (near.abs() <= tol || near.abs() <= 0.2 * biggest) {
                 returned = Some(j);
+                after = near + trim;
                 break;
             }
+            let level = span_median(m, p_lo, p_hi.max(p_lo + 1)) - trim;
             let p_len = next_a.map_or(usize::MAX, |a| a.saturating_sub(p_lo));
             if p_len > max_plateau {
                 held = Some((j, level));
@@ -328,7 +337,7 @@ fn detect_axis(
             continue;
         };
         let ret = steps[jr];
-        let last_dev = refine_last(m, trim, tol, ret.a, n);
+        let last_dev = refine_last(m, after, tol, ret.a, n);
         prev_end = (ret.b + 1).min(n);
         i = jr + 1;
         let last_dev = last_dev.max(first);
@@ -480,7 +489,8 @@ fn refine_first(m: &[f64], trim: f64, tol: f64, a: usize, lo: usize) -> usize {
     k
 }
 
-/// Walks forward from the return step to the last sample farther than `tol` from the trim.
+/// Walks forward from the return step to the last sample farther than `tol` from the level it
+/// returns to.
 fn refine_last(m: &[f64], trim: f64, tol: f64, a: usize, n: usize) -> usize {
     let mut k = a.saturating_sub(1);
     while k + 1 < n {
