@@ -587,3 +587,152 @@ fn the_windows_eval_and_tune_commands_on_a_pilot_flown_log() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("vrft windows"));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn a_chirp_without_its_excitation_signal_is_found_from_its_faster_part() {
+    let mut e = Experiment::chirp();
+    if let ExperimentKind::Chirp(c) = &mut e.kind {
+        c.duration = 15.0;
+        c.fade_in = 1.5;
+        c.fade_out = 0.75;
+        c.const_freq = 1.5;
+    }
+    let mut s = vrft::sim::simulate(&Vehicle::default(), &Gains::baseline(), &e, 2).unwrap();
+    let truth: Vec<(Axis, usize, usize)> = vrft::window::excitation::find(&s)
+        .iter()
+        .map(|w| (w.axis.unwrap(), w.first, w.last))
+        .collect();
+    zero_exc(&mut s);
+    let sel = select(&s, &[], &[]).unwrap();
+    assert_eq!(sel.origin, Origin::Broadband);
+    assert_eq!(sel.windows.len(), 2, "{:?}", sel.windows);
+    for (w, &(ax, a, b)) in sel.windows.iter().zip(&truth) {
+        assert_eq!(w.axis, Some(ax));
+        // inside the true span; the end within the fade-out, the start late: at the sweep's low
+        // frequencies the loop cancels the injected moment, so the total command hardly moves
+        assert!(
+            w.first >= a && w.last <= b,
+            "{ax:?} {}..{} vs {a}..{b}",
+            w.first,
+            w.last
+        );
+        assert!(b - w.last <= 190 + 125, "{ax:?} end {} vs {b}", w.last);
+    }
+    let true_windows: Vec<Window> = truth
+        .iter()
+        .map(|&(ax, a, b)| Window {
+            axis: Some(ax),
+            first: a,
+            last: b,
+            source: "truth".into(),
+        })
+        .collect();
+    let run = |w: Vec<Window>| {
+        tune(
+            &s,
+            &TuneOptions {
+                instrument: Instrument::Input,
+                windows: Some(w),
+                ..TuneOptions::default()
+            },
+        )
+        .unwrap()
+    };
+    let found = run(sel.windows.clone());
+    let want = run(true_windows);
+    // the inner loop's information is in the sweep's high end, which is found: within 2 %; the
+    // outer loop's P leans on the low end, which is not: within 15 % (pin a chirp's span with
+    // --window for better)
+    let (f, w) = (found.gains, want.gains);
+    for (name, x, y, tol) in [
+        ("inner_p", f.inner_p, w.inner_p, 0.02),
+        ("inner_i", f.inner_i, w.inner_i, 0.02),
+        ("inner_d", f.inner_d, w.inner_d, 0.02),
+        ("outer_p", f.outer_p.unwrap(), w.outer_p.unwrap(), 0.15),
+    ] {
+        for i in 0..2 {
+            let err = (x[(i, i)] - y[(i, i)]).abs() / y[(i, i)].abs();
+            assert!(
+                err < tol,
+                "{name}[{i}][{i}]: {} vs {} ({err:.2e})",
+                x[(i, i)],
+                y[(i, i)]
+            );
+        }
+    }
+}
+
+#[test]
+fn set_point_steps_flown_for_long_make_the_set_point_the_instrument() {
+    // a pilot flying 3-2-1-1s back to back for 8 s on each axis: broadband command content that
+    // the set-point explains, so the set-point is the valid instrument there
+    let mut moves = Vec::new();
+    for (ax, t0) in [(Axis::Roll, 2.0), (Axis::Pitch, 14.0)] {
+        for i in 0..7 {
+            moves.push(at(
+                ax,
+                t0 + 1.2 * i as f64,
+                Move::M3211 {
+                    unit: 0.12,
+                    amplitude: deg(if i % 2 == 0 { 6.0 } else { -6.0 }),
+                },
+            ));
+        }
+    }
+    let script = Script {
+        moves,
+        duration: 26.0,
+    };
+    let (s, _) = pilot_flight(&script, 9);
+    let sel = select(&s, &[], &[]).unwrap();
+    assert_eq!(sel.origin, Origin::Broadband, "{:?}", sel.rejected);
+    assert_eq!(sel.windows.len(), 2, "{:?}", sel.windows);
+    assert!(sel.broadband.iter().all(|b| b.setpoint_exciting));
+    assert_eq!(sel.instrument.name(), "setpoint");
+    assert!(sel.instrument_warning.is_none());
+    let r = tune(
+        &s,
+        &TuneOptions {
+            mode: Mode::Siso,
+            instrument: Instrument::Setpoint,
+            windows: Some(sel.windows.clone()),
+            ..TuneOptions::default()
+        },
+    )
+    .unwrap();
+    let g = r.gains.to_gains().unwrap();
+    for i in 0..2 {
+        assert!(g.inner_p[(i, i)] > 0.0 && g.outer_p[(i, i)] > 0.0, "{g:?}");
+    }
+}
+
+#[test]
+fn the_detectors_never_panic_on_odd_records() {
+    let mut x = 99u64;
+    let mut rnd = || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        (x >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for n in [0usize, 1, 2, 5, 9, 64, 700, 3000] {
+        let mut s = Signals::zeros(n, TS, 0.0);
+        for c in Channel::ALL {
+            for v in s.get_mut(c).iter_mut() {
+                let u = rnd();
+                *v = match (u * 10.0) as u32 {
+                    0 => f64::NAN,
+                    1 => f64::INFINITY,
+                    2 => 1e300,
+                    3 => 0.0,
+                    _ => u - 0.5,
+                };
+            }
+        }
+        let _ = detect(&s, &DetectOptions::default());
+        let _ = select(&s, &[], &[]);
+        let _ = vrft::window::select::survey(&s, &[]);
+        let mo = ReferenceModel::second_order(10.0, 0.7, 0, TS).unwrap();
+        let _ = evaluate_flight(&s, &mo, &DetectOptions::default());
+    }
+}
