@@ -6,7 +6,8 @@
 //! J_M = mean(((φ − φ̄) − M_o (φ_o − φ̄))²)      J_r = mean(((φ − φ̄) − (φ_o − φ̄))²)    (rad²)
 //! ```
 //!
-//! with `M_o (φ_o − φ̄)` filtered over the whole record from a zero state, and the coupling: the
+//! with `M_o (φ_o − φ̄)` filtered over the whole record from a zero state (computed as
+//! `M_o φ_o − φ̄ · step`, one filter per axis however many manoeuvres), and the coupling: the
 //! RMS of the other axis's angle, less that axis's set-point trim, over the same segment (rad).
 //! With a zero trim this is exactly METHOD §8's computation. Each axis's row is the mean over
 //! its manoeuvres (the paper's Table 5).
@@ -116,19 +117,39 @@ pub fn evaluate(
 
 /// Scores one manoeuvre (see the module doc).
 pub fn score(s: &Signals, mo: &ReferenceModel, m: &Manoeuvre) -> DoubletScore {
+    let sp = s.get(m.axis.angle_sp());
+    let model = mo.filter(sp, 0.0);
+    let step = mo.filter(&vec![1.0; sp.len()], 0.0);
+    score_with(s, m, &model, &step)
+}
+
+/// [`score`] with the set-point's model response `M_o φ_o` and the model's step response, both
+/// from a zero state at the record's start, computed once per axis: by linearity
+/// `M_o (φ_o − φ̄) = M_o φ_o − φ̄ · step` (exactly `M_o φ_o` for a zero trim).
+fn score_with(s: &Signals, m: &Manoeuvre, model_sp: &[f64], step: &[f64]) -> DoubletScore {
     let ax = m.axis;
     let y = s.get(ax.angle());
     let sp = s.get(ax.angle_sp());
     let other = s.get(ax.other().angle());
     let trim = m.trim;
-    let dev: Vec<f64> = sp.iter().map(|v| v - trim).collect();
-    let model = mo.filter(&dev, 0.0);
     let last = m.last.min(s.len().saturating_sub(1));
     let r = m.first..last + 1;
     let n = r.len().max(1) as f64;
     let (mut sm, mut sr, mut sc) = (0.0, 0.0, 0.0);
     for k in r.clone() {
-        let (yk, dk, mk, ok) = (y[k] - trim, dev[k], model[k], other[k] - m.other_trim);
+        let (Some(yk), Some(spk), Some(mk), Some(stk), Some(ok)) = (
+            y.get(k),
+            sp.get(k),
+            model_sp.get(k),
+            step.get(k),
+            other.get(k),
+        ) else {
+            break;
+        };
+        let yk = yk - trim;
+        let dk = spk - trim;
+        let mk = mk - trim * stk;
+        let ok = ok - m.other_trim;
         sm += (yk - mk).powi(2);
         sr += (yk - dk).powi(2);
         sc += ok * ok;
@@ -171,7 +192,22 @@ pub fn evaluate_flight(
         }
     }
     let det = detect::detect(s, opts);
-    let doublets: Vec<DoubletScore> = det.manoeuvres.iter().map(|m| score(s, mo, m)).collect();
+    let step = mo.filter(&vec![1.0; s.len()], 0.0);
+    let models: Vec<Vec<f64>> = Axis::BOTH
+        .iter()
+        .map(|a| {
+            if det.manoeuvres.iter().any(|m| m.axis == *a) {
+                mo.filter(s.get(a.angle_sp()), 0.0)
+            } else {
+                Vec::new()
+            }
+        })
+        .collect();
+    let doublets: Vec<DoubletScore> = det
+        .manoeuvres
+        .iter()
+        .map(|m| score_with(s, m, &models[m.axis.index()], &step))
+        .collect();
     let mut axes = Vec::new();
     for ax in Axis::BOTH {
         let own: Vec<&DoubletScore> = doublets.iter().filter(|d| d.axis == ax).collect();
