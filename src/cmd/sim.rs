@@ -39,7 +39,8 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
         ControllerArg::Px4 => ControllerClass::Px4,
         ControllerArg::Ardupilot => ControllerClass::Ardupilot,
     };
-    let sig = match pilot_of(&a)? {
+    let pilot = pilot_of(&a)?;
+    let sig = match pilot {
         None => vrft::sim::simulate_with(&vehicle, &gains, class, &experiment, a.seed),
         // issue 9: the pilot model flies the experiment's set-points
         Some(p) => experiment
@@ -81,6 +82,16 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
             "{}",
             summary(&sig, &experiment, &vehicle, a.seed, &a.output)
         );
+        if let Some(p) = pilot {
+            eprintln!(
+                "pilot: trim roll {:.2}° pitch {:.2}°, stick wander {:.2}°, stick noise {:.3}°, steps ramped over {} s (the set-point is never exactly 0: `vrft windows` shows what the detector finds)",
+                p.trim[0].to_degrees(),
+                p.trim[1].to_degrees(),
+                p.wander.to_degrees(),
+                p.noise.to_degrees(),
+                p.ramp_s
+            );
+        }
     }
     Ok(())
 }

@@ -9,8 +9,9 @@
 //! 2. `rms(k)` = the RMS of `hp` over a centred 0.5 s window; the flight's quiet floor is its
 //!    10th percentile (at least [`BroadbandOptions::min_floor`]);
 //! 3. samples with `rms > factor · floor` are active; gaps shorter than 0.5 s are bridged
-//!    (METHOD §4's rule), spans shorter than `min_span_s` are dropped (and reported, unless the
-//!    set-point moved there: those are the pilot's inputs, which the doublet detector reports);
+//!    (METHOD §4's rule), spans shorter than `min_span_s` are dropped (and reported when they last
+//!    a second or more, unless the set-point moved there: those are the pilot's inputs, which the
+//!    doublet detector reports);
 //! 4. the edges are sharpened to the first and last jump of the command (|Δcmd| above 5 σ of its
 //!    MAD) within the reach of the two windows from the coarse edges (the moving average leaks
 //!    a burst's mean outside it, so the coarse edges can be early or late), where there is one (a PRBS or a step starts and stops with a jump; a chirp's faded edges keep
@@ -192,7 +193,8 @@ pub fn find(s: &Signals, opts: &BroadbandOptions) -> (Vec<Span>, Vec<Rejected>) 
             };
             let len = last + 1 - first;
             if len < min_len {
-                if !sp_exc {
+                // under a second is ordinary manoeuvring (a gust, a stick flick): not worth a line
+                if !sp_exc && len as f64 * ts >= 1.0 {
                     rejected.push(Rejected {
                         axis: Some(ax),
                         first,
