@@ -736,3 +736,64 @@ fn the_detectors_never_panic_on_odd_records() {
         let _ = evaluate_flight(&s, &mo, &DetectOptions::default());
     }
 }
+
+#[test]
+fn windows_and_eval_on_every_real_log_exit_cleanly() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/real-logs");
+    let Ok(dirs) = std::fs::read_dir(&root) else {
+        eprintln!(
+            "skipped: {} is absent (a user's clone has no ../shared)",
+            root.display()
+        );
+        return;
+    };
+    let mut files: Vec<std::path::PathBuf> = dirs
+        .flatten()
+        .filter(|d| d.path().is_dir())
+        .flat_map(|d| std::fs::read_dir(d.path()).into_iter().flatten().flatten())
+        .map(|e| e.path())
+        .filter(|p| {
+            let ext = p
+                .extension()
+                .and_then(|e| e.to_str())
+                .unwrap_or("")
+                .to_ascii_lowercase();
+            ["ulg", "bin", "tlog", "mcap"].contains(&ext.as_str())
+        })
+        .collect();
+    files.sort();
+    assert!(!files.is_empty());
+    let mut scanned = 0;
+    for f in &files {
+        let p = f.to_str().unwrap();
+        for args in [
+            vec!["windows", p, "--format", "json", "-q"],
+            vec!["eval", p, "--format", "json", "-q"],
+        ] {
+            let o = vrft(&args);
+            let code = o.status.code();
+            assert!(
+                code == Some(0) || code == Some(1),
+                "vrft {} exited {code:?}: {}",
+                args.join(" "),
+                String::from_utf8_lossy(&o.stderr)
+            );
+            if code == Some(1) {
+                // an error says what, once, on stderr
+                assert!(String::from_utf8_lossy(&o.stderr).starts_with("error: "));
+                continue;
+            }
+            let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+            if args[0] == "windows" {
+                scanned += 1;
+                for w in v["windows"].as_array().unwrap() {
+                    assert!(w["first"].as_u64() <= w["last"].as_u64(), "{w}");
+                    assert!(w["pin"].as_str().unwrap().starts_with("--window "), "{w}");
+                }
+            } else {
+                assert!(!v["doublets"].as_array().unwrap().is_empty());
+            }
+        }
+    }
+    eprintln!("{} real logs, {scanned} surveyed", files.len());
+}
