@@ -18,6 +18,7 @@ mod sim;
 pub mod term;
 mod tune;
 mod validate;
+mod windows;
 
 /// Runs the chosen subcommand.
 pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
@@ -30,6 +31,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(a, cli.quiet),
         Command::Completions(a) => completions::run_completions(a),
         Command::Man(a) => completions::run_man(a, cli.quiet),
+        Command::Windows(a) => windows::run(a, cli.quiet),
     }
 }
 
