@@ -41,6 +41,11 @@ pub enum Command {
     /// The one-command demo: simulate an identification flight, tune SISO and MIMO, validate
     /// both, and print the gains and the comparison. No files, no network.
     Demo(DemoArgs),
+    // ---- vrft report (issue 8, item 2) ----
+    /// Write a report with plots (HTML, or Markdown with SVG files): the flight and its windows,
+    /// the excitation and its spectrum, fit diagnostics, SISO and MIMO gains, reference models,
+    /// and doublets.
+    Report(ReportArgs),
 }
 
 /// The experiment `vrft sim` flies.
@@ -316,6 +321,88 @@ pub struct InspectArgs {
     pub format: OutputFormat,
 }
 
+// ---- vrft report (issue 8, item 2) ----
+
+/// Formats `vrft report` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum ReportFormatArg {
+    /// One self-contained HTML page (inline SVG and CSS, no scripts, readable offline).
+    Html,
+    /// Markdown, with the plots as SVG files in `<stem>_plots/` beside it.
+    Markdown,
+}
+
+/// Arguments of `vrft report`.
+#[derive(Debug, Args)]
+pub struct ReportArgs {
+    /// The identification flight: canonical CSV (or a log format vrft reads). It is tuned
+    /// twice, SISO and MIMO, with the options below (as `vrft tune` takes them).
+    pub file: PathBuf,
+    /// Inner (rate) reference model: natural frequency rad/s, damping, extra delay in samples.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "20,0.4")]
+    pub inner: String,
+    /// Outer (angle) reference model: natural frequency rad/s, damping, extra delay in samples.
+    /// The doublets are scored against it too.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,0.7")]
+    pub outer: String,
+    /// Custom discrete inner reference model `NUM/DEN` (overrides --inner), as in `vrft tune`.
+    #[arg(long, value_name = "NUM/DEN")]
+    pub inner_tf: Option<String>,
+    /// Custom discrete outer reference model `NUM/DEN` (overrides --outer).
+    #[arg(long, value_name = "NUM/DEN")]
+    pub outer_tf: Option<String>,
+    /// Signal the instrument is built from [default: excitation; input, with a warning, when the
+    /// log has no excitation signal].
+    #[arg(long, value_enum)]
+    pub instrument: Option<InstrumentArg>,
+    /// Half-length l of the instrument window (samples).
+    #[arg(long, default_value_t = 10)]
+    pub lag: usize,
+    /// Samples left out at the start of each window.
+    #[arg(long, default_value_t = 50)]
+    pub discard: usize,
+    /// Weight of the IV criterion.
+    #[arg(long, value_enum, default_value_t = WeightArg::Identity)]
+    pub weight: WeightArg,
+    /// Signals before each window: constant at the first value, or zero.
+    #[arg(long, value_enum, default_value_t = InitialArg::Steady)]
+    pub initial: InitialArg,
+    /// Derivative form of the inner PID (default: the autopilot the log came from, px4 for a CSV).
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
+    /// Use this span instead of the detected windows: `[roll:|pitch:]START:END` in seconds of the
+    /// log's clock; repeatable. A span without an axis serves both axes.
+    #[arg(long = "window", value_name = "[AXIS:]START:END")]
+    pub windows: Vec<String>,
+    /// MAVLink system id of the vehicle to read when a log holds several.
+    #[arg(long)]
+    pub sysid: Option<u8>,
+    /// Instance of multi-instance topics to read (ULog).
+    #[arg(long)]
+    pub instance: Option<u8>,
+    /// A doublet flight to score and plot against M_o, `FILE[=LABEL]` (label default: the file
+    /// name); repeatable. Label them SISO and MIMO to get the comparison.
+    #[arg(long = "doublets", value_name = "FILE[=LABEL]")]
+    pub doublets: Vec<String>,
+    /// Also fly the simulator's doublets (default vehicle) with the baseline, SISO and MIMO
+    /// gains and plot them, labelled "simulated vehicle".
+    #[arg(long)]
+    pub sim_doublets: bool,
+    /// Seed of the simulated doublets' sensor noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output file: `.html` (one self-contained page) or `.md` (plus the plots as SVG files in
+    /// `<stem>_plots/`). Never overwrites without --force.
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: PathBuf,
+    /// Output format (default: from the extension of FILE).
+    #[arg(long, value_enum)]
+    pub format: Option<ReportFormatArg>,
+    /// Overwrite FILE (and its plot directory) if they exist; replaced atomically.
+    #[arg(long)]
+    pub force: bool,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -371,6 +458,25 @@ mod tests {
         assert!(parse(&["sim", "--experiment", "doublet"]).is_err()); // -o is required
         let e = parse(&["sim", "--experiment", "sine", "-o", "f"]).unwrap_err();
         assert_eq!(e.exit_code(), 2);
+    }
+
+    #[test]
+    fn report_arguments() {
+        let Command::Report(r) = parse(&[
+            "report", "id.csv", "-o", "r.html", "--doublets", "a.csv=SISO", "--doublets", "b.csv",
+            "--sim-doublets", "--window", "roll:1:2",
+        ])
+        .unwrap()
+        .command
+        else {
+            panic!("not report")
+        };
+        assert_eq!(r.doublets, vec!["a.csv=SISO", "b.csv"]);
+        assert!(r.sim_doublets && !r.force);
+        assert_eq!((r.lag, r.discard, r.seed), (10, 50, 1));
+        assert_eq!(r.format, None);
+        assert!(parse(&["report", "id.csv"]).is_err()); // -o is required
+        assert!(parse(&["report", "id.csv", "-o", "r", "--format", "pdf"]).is_err());
     }
 
     #[test]

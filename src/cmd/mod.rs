@@ -12,6 +12,7 @@ mod eval;
 mod inspect;
 mod load;
 mod output;
+mod report;
 mod sim;
 mod tune;
 mod validate;
@@ -25,6 +26,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Sim(a) => sim::run(a, cli.quiet),
         Command::Validate(a) => validate::run(a, cli.quiet),
         Command::Demo(a) => demo::run(a, cli.quiet),
+        Command::Report(a) => report::run(a, cli.quiet),
     }
 }
 

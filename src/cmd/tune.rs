@@ -15,6 +15,46 @@ use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, WeightArg};
 
 /// Runs `vrft tune`.
 pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
+    let Prepared {
+        loaded,
+        opts,
+        warnings: extra_warnings,
+    } = prepare(&a)?;
+    let s = &loaded.signals;
+    let result =
+        tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
+    let mut report = TuneReport::new(&result, &extra_warnings);
+    report.log_controller = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
+        .map(|c| vrft::report::LogControllerReport::new(&c));
+    load::warn_all(&report.warnings, quiet);
+    let text = render_tune(&report, report_format(a.out.format))?;
+    output::emit(a.out.output.as_deref(), a.out.force, &text)?;
+    if let Some(exp) = &a.expect {
+        check_expected(&report, exp, a.rtol)?;
+        if !quiet {
+            eprintln!(
+                "vrft tune: gains agree with `{}` (rtol {})",
+                exp.display(),
+                a.rtol
+            );
+        }
+    }
+    Ok(())
+}
+
+/// A flight read and the tuning options built from the command line: what `vrft tune` and
+/// `vrft report` share.
+pub struct Prepared {
+    /// The flight.
+    pub loaded: load::Loaded,
+    /// The options (mode from --siso/--mimo; windows from --window or the log's markers).
+    pub opts: TuneOptions,
+    /// Warnings from reading and from choosing the options.
+    pub warnings: Vec<String>,
+}
+
+/// Reads the flight and builds the tuning options from `vrft tune`'s arguments.
+pub fn prepare(a: &TuneArgs) -> anyhow::Result<Prepared> {
     let needed = [
         Channel::Roll,
         Channel::Pitch,
@@ -121,25 +161,11 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
         windows,
         fixed_inner,
     };
-    let result =
-        tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
-    let mut report = TuneReport::new(&result, &extra_warnings);
-    report.log_controller = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
-        .map(|c| vrft::report::LogControllerReport::new(&c));
-    load::warn_all(&report.warnings, quiet);
-    let text = render_tune(&report, report_format(a.out.format))?;
-    output::emit(a.out.output.as_deref(), a.out.force, &text)?;
-    if let Some(exp) = &a.expect {
-        check_expected(&report, exp, a.rtol)?;
-        if !quiet {
-            eprintln!(
-                "vrft tune: gains agree with `{}` (rtol {})",
-                exp.display(),
-                a.rtol
-            );
-        }
-    }
-    Ok(())
+    Ok(Prepared {
+        loaded,
+        opts,
+        warnings: extra_warnings,
+    })
 }
 
 /// Compares the report's gains with an expected `vrft tune --format json` output.

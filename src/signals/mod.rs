@@ -8,6 +8,7 @@
 
 pub mod csv;
 pub mod resample;
+pub mod spectrum;
 
 use crate::units::Seconds;
 

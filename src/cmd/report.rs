@@ -1,0 +1,365 @@
+//! `vrft report`: tune an identification flight SISO and MIMO (with `vrft tune`'s reading and
+//! option rules), score the doublet flights given and, on request, the simulator's doublets,
+//! and write it all as one HTML page or as Markdown with the plots in a sibling directory.
+//! Nothing is written until everything is computed; no file is replaced without --force, and
+//! every file goes to a temporary name first and is then renamed.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use vrft::report::document::Document;
+use vrft::report::flight::{build, DoubletFlight, ReportInput, TunedMode};
+use vrft::report::{html, markdown_report, LogControllerReport, TuneReport};
+use vrft::signals::Channel;
+use vrft::sim::{simulate_with, Experiment, Vehicle};
+use vrft::vrft::{tune, Gains, Mode, TuneOptions};
+use vrft::window::excitation;
+
+use super::{load, output, tune as tune_cmd};
+use crate::cli::{OutputArgs, OutputFormat, ReportArgs, ReportFormatArg, TuneArgs};
+
+/// Runs `vrft report`.
+pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
+    let format = output_format(&a.output, a.format)?;
+    let plot_dir = plot_dir(&a.output);
+    // refuse early, before any work, when something would be overwritten
+    if a.output.exists() && !a.force {
+        bail!(
+            "`{}` already exists; pass --force to overwrite it",
+            a.output.display()
+        );
+    }
+    if format == ReportFormatArg::Markdown && plot_dir.exists() && !a.force {
+        bail!(
+            "`{}` already exists (the Markdown report's plot directory); pass --force to replace it",
+            plot_dir.display()
+        );
+    }
+    let targs = tune_args(&a);
+    let prepared = tune_cmd::prepare(&targs)?;
+    let s = &prepared.loaded.signals;
+    let candidates = prepared
+        .opts
+        .windows
+        .clone()
+        .unwrap_or_else(|| excitation::find(s));
+    let log_controller =
+        vrft::log::logged_controller(prepared.loaded.autopilot, &prepared.loaded.params)
+            .map(|c| LogControllerReport::new(&c));
+    let run_mode = |mode: Mode| -> Result<TunedMode, String> {
+        let opts = TuneOptions {
+            mode,
+            ..prepared.opts.clone()
+        };
+        let result = tune(s, &opts).map_err(|e| format!("{:#}", anyhow::Error::new(e)))?;
+        let mut report = TuneReport::new(&result, &prepared.warnings);
+        report.log_controller = log_controller.clone();
+        Ok(TunedMode { result, report })
+    };
+    let siso = run_mode(Mode::Siso);
+    let mimo = run_mode(Mode::Mimo);
+    if let (Err(e1), Err(e2)) = (&siso, &mimo) {
+        bail!(
+            "cannot tune from `{}`: SISO: {e1}; MIMO: {e2}",
+            a.file.display()
+        );
+    }
+    if !quiet {
+        let mut seen = Vec::new();
+        for m in [&siso, &mimo].into_iter().flatten() {
+            for w in &m.report.warnings {
+                if !seen.contains(w) {
+                    eprintln!("warning: {w}");
+                    seen.push(w.clone());
+                }
+            }
+        }
+        for (name, m) in [("SISO", &siso), ("MIMO", &mimo)] {
+            if let Err(e) = m {
+                eprintln!("warning: {name} tuning failed (the report shows why): {e}");
+            }
+        }
+    }
+    let mut doublets = Vec::new();
+    for spec in &a.doublets {
+        let (path, label) = doublet_spec(spec);
+        let ropts = vrft::log::ReadOptions {
+            sysid: a.sysid,
+            instance: a.instance,
+            ..Default::default()
+        };
+        let needed = [
+            Channel::Roll,
+            Channel::Pitch,
+            Channel::RollSp,
+            Channel::PitchSp,
+        ];
+        let loaded = load::load(&path, &needed, None, &ropts)
+            .with_context(|| format!("--doublets `{spec}`"))?;
+        load::warn_all(&loaded.warnings, quiet);
+        let origin = path.display().to_string();
+        let f = DoubletFlight::new(&label, &origin, false, loaded.signals, &prepared.opts.outer);
+        if let Err(e) = &f.data {
+            if !quiet {
+                eprintln!("warning: --doublets `{spec}` is not scored: {e}");
+            }
+        }
+        doublets.push(f);
+    }
+    if a.sim_doublets {
+        doublets.extend(sim_doublets(&a, &prepared.opts, &siso, &mimo));
+    }
+    let command = std::env::args()
+        .map(|x| {
+            if x.contains(|c: char| c.is_whitespace() || c == '"' || c == '\'') {
+                format!("'{}'", x.replace('\'', "'\\''"))
+            } else {
+                x
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ");
+    let input = ReportInput {
+        file: a.file.display().to_string(),
+        command,
+        signals: s,
+        candidates,
+        siso,
+        mimo,
+        read_warnings: prepared.loaded.warnings.clone(),
+        doublets,
+    };
+    let doc = build(&input);
+    write(&doc, format, &a.output, &plot_dir, a.force)?;
+    if !quiet {
+        eprintln!(
+            "vrft report: wrote `{}` ({} plots{})",
+            a.output.display(),
+            doc.figures().count(),
+            if format == ReportFormatArg::Markdown {
+                format!(" in `{}`", plot_dir.display())
+            } else {
+                String::new()
+            }
+        );
+    }
+    Ok(())
+}
+
+/// The simulator's doublets flown with the baseline and each defined tuning.
+fn sim_doublets(
+    a: &ReportArgs,
+    opts: &TuneOptions,
+    siso: &Result<TunedMode, String>,
+    mimo: &Result<TunedMode, String>,
+) -> Vec<DoubletFlight> {
+    let vehicle = Vehicle::default();
+    let origin = format!("simulated vehicle (default, seed {})", a.seed);
+    let mut out = Vec::new();
+    let mut fly = |label: &str, gains: Option<Gains>, why: Option<String>| {
+        let f = match (gains, why) {
+            (Some(g), _) => {
+                match simulate_with(&vehicle, &g, opts.controller, &Experiment::doublet(), a.seed)
+                {
+                    Ok(sig) => DoubletFlight::new(label, &origin, true, sig, &opts.outer),
+                    Err(e) => DoubletFlight::failed(label, &origin, true, e.to_string()),
+                }
+            }
+            (None, why) => DoubletFlight::failed(
+                label,
+                &origin,
+                true,
+                why.unwrap_or_else(|| "no gains".into()),
+            ),
+        };
+        out.push(f);
+    };
+    fly("baseline", Some(Gains::baseline()), None);
+    for (label, m) in [("SISO", siso), ("MIMO", mimo)] {
+        match m {
+            Ok(m) => match m.result.gains.to_gains() {
+                Some(g) => fly(label, Some(g), None),
+                None => fly(
+                    label,
+                    None,
+                    Some("the outer loop is undefined, so the cascade cannot fly".into()),
+                ),
+            },
+            Err(e) => fly(label, None, Some(format!("the tuning failed: {e}"))),
+        }
+    }
+    out
+}
+
+/// `FILE[=LABEL]`: a path that exists is taken whole; otherwise the text after the last `=`
+/// is the label. The label defaults to the file name.
+fn doublet_spec(spec: &str) -> (PathBuf, String) {
+    let whole = PathBuf::from(spec);
+    let (path, label) = match spec.rsplit_once('=') {
+        Some((p, l)) if !whole.exists() && !p.is_empty() && !l.is_empty() => {
+            (PathBuf::from(p), l.to_string())
+        }
+        _ => {
+            let label = whole
+                .file_name()
+                .map_or(spec.to_string(), |n| n.to_string_lossy().into_owned());
+            (whole, label)
+        }
+    };
+    (path, label)
+}
+
+/// `vrft tune`'s arguments for the same options (mode set per run).
+fn tune_args(a: &ReportArgs) -> TuneArgs {
+    TuneArgs {
+        file: a.file.clone(),
+        mimo: false,
+        siso: false,
+        inner: a.inner.clone(),
+        outer: a.outer.clone(),
+        inner_tf: a.inner_tf.clone(),
+        outer_tf: a.outer_tf.clone(),
+        instrument: a.instrument,
+        lag: a.lag,
+        discard: a.discard,
+        weight: a.weight,
+        initial: a.initial,
+        controller: a.controller,
+        windows: a.windows.clone(),
+        sysid: a.sysid,
+        instance: a.instance,
+        expect: None,
+        rtol: 1e-6,
+        out: OutputArgs {
+            format: OutputFormat::Table,
+            output: None,
+            force: false,
+        },
+    }
+}
+
+/// The format from --format or the file's extension.
+fn output_format(path: &Path, given: Option<ReportFormatArg>) -> anyhow::Result<ReportFormatArg> {
+    if let Some(f) = given {
+        return Ok(f);
+    }
+    let ext = path
+        .extension()
+        .map(|e| e.to_string_lossy().to_ascii_lowercase())
+        .unwrap_or_default();
+    match ext.as_str() {
+        "html" | "htm" | "xhtml" => Ok(ReportFormatArg::Html),
+        "md" | "markdown" => Ok(ReportFormatArg::Markdown),
+        _ => bail!(
+            "cannot tell the report format from `{}`: name it .html or .md, or give --format html|markdown",
+            path.display()
+        ),
+    }
+}
+
+/// `<dir>/<stem>_plots` beside the output file.
+fn plot_dir(path: &Path) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map_or("report".into(), |s| s.to_string_lossy().into_owned());
+    path.with_file_name(format!("{stem}_plots"))
+}
+
+fn write(
+    doc: &Document,
+    format: ReportFormatArg,
+    path: &Path,
+    plot_dir: &Path,
+    force: bool,
+) -> anyhow::Result<()> {
+    match format {
+        ReportFormatArg::Html => {
+            output::write_file_atomic(path, force, html::render_html(doc).as_bytes())
+        }
+        ReportFormatArg::Markdown => {
+            let dir_name = plot_dir
+                .file_name()
+                .map_or("report_plots".into(), |n| n.to_string_lossy().into_owned());
+            let md = markdown_report::render_markdown(doc, &dir_name);
+            write_dir_atomic(plot_dir, force, &md.plots)?;
+            output::write_file_atomic(path, force, md.text.as_bytes())
+        }
+    }
+}
+
+/// Writes `files` into a new directory `dir`: into a temporary sibling first, then renamed
+/// into place (an existing `dir` is replaced only with `force`).
+fn write_dir_atomic(dir: &Path, force: bool, files: &[(String, String)]) -> anyhow::Result<()> {
+    if dir.exists() && !force {
+        bail!(
+            "`{}` already exists; pass --force to replace it",
+            dir.display()
+        );
+    }
+    if dir.exists() && !dir.is_dir() {
+        bail!(
+            "`{}` exists and is not a directory; move it away or name the report differently",
+            dir.display()
+        );
+    }
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = dir
+        .file_name()
+        .map_or("plots".into(), |n| n.to_string_lossy().into_owned());
+    let pid = std::process::id();
+    let tmp = parent.join(format!(".{name}.vrft-{pid}.tmp"));
+    let old = parent.join(format!(".{name}.vrft-{pid}.old"));
+    let result = (|| -> std::io::Result<()> {
+        std::fs::create_dir(&tmp)?;
+        for (file, text) in files {
+            std::fs::write(tmp.join(file), text)?;
+        }
+        if dir.exists() {
+            std::fs::rename(dir, &old)?;
+        }
+        if let Err(e) = std::fs::rename(&tmp, dir) {
+            if old.exists() {
+                let _ = std::fs::rename(&old, dir);
+            }
+            return Err(e);
+        }
+        if old.exists() {
+            std::fs::remove_dir_all(&old)?;
+        }
+        Ok(())
+    })();
+    if let Err(e) = result {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(e).with_context(|| format!("cannot write `{}`", dir.display()));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn doublet_labels_and_plot_dirs() {
+        assert_eq!(
+            doublet_spec("flights/a.csv=SISO"),
+            (PathBuf::from("flights/a.csv"), "SISO".to_string())
+        );
+        assert_eq!(
+            doublet_spec("flights/b.csv"),
+            (PathBuf::from("flights/b.csv"), "b.csv".to_string())
+        );
+        assert_eq!(
+            plot_dir(Path::new("out/report.md")),
+            PathBuf::from("out/report_plots")
+        );
+        assert!(output_format(Path::new("r.pdf"), None).is_err());
+        assert_eq!(
+            output_format(Path::new("r.HTML"), None).unwrap(),
+            ReportFormatArg::Html
+        );
+    }
+}

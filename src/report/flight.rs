@@ -1,0 +1,674 @@
+//! What `vrft report` shows, assembled into a [`Document`]: the identification flight with the
+//! windows the fits used, the excitation and its spectrum, the fit diagnostics, the SISO and
+//! MIMO gain tables, the reference models and their step responses, and the doublets (flown and
+//! simulated) scored as in the paper's Figs. 6 and 10. The caller runs the tunings and the
+//! simulations and hands over the results; this module only arranges and plots them.
+
+use super::document::{fmt_sig, Block, Document, Section, Table};
+use super::plot::{Plot, Scale, Span, SpanKind, PALETTE};
+use super::{Rows, TuneReport};
+use crate::signals::{spectrum, Axis, Channel, Signals};
+use crate::vrft::eval::{evaluate, AxisScore};
+use crate::vrft::{ControllerClass, ReferenceModel, ReferenceSpec, TuneResult};
+use crate::window::Window;
+
+/// One tuning mode's outcome: the result and its serialisable report (gains, units, warnings).
+#[derive(Clone, Debug)]
+pub struct TunedMode {
+    /// The library's result (models, gains, windows, fits).
+    pub result: TuneResult,
+    /// The same as `vrft tune --format json` reports it (warnings from reading included).
+    pub report: TuneReport,
+}
+
+/// Everything the report shows.
+#[derive(Clone, Debug)]
+pub struct ReportInput<'a> {
+    /// The identification log as the user named it.
+    pub file: String,
+    /// The command line that made the report (shown so it can be re-run).
+    pub command: String,
+    /// The identification flight on its grid.
+    pub signals: &'a Signals,
+    /// The windows offered to the tuner (given with --window, from the log's markers, or found
+    /// in the excitation), with what found them.
+    pub candidates: Vec<Window>,
+    /// The SISO tuning, or why it failed.
+    pub siso: Result<TunedMode, String>,
+    /// The MIMO tuning, or why it failed.
+    pub mimo: Result<TunedMode, String>,
+    /// Warnings from reading the log.
+    pub read_warnings: Vec<String>,
+    /// Doublet flights: given with --doublets, and the simulated ones.
+    pub doublets: Vec<DoubletFlight>,
+}
+
+/// One doublet flight, scored (METHOD §8).
+#[derive(Clone, Debug)]
+pub struct DoubletFlight {
+    /// What flew (e.g. `SISO`, `MIMO`, `baseline`, a file name).
+    pub label: String,
+    /// Where it came from: the file, or the simulator and its seed.
+    pub origin: String,
+    /// True for a flight of the simulator.
+    pub simulated: bool,
+    /// The record and its scores, or why there are none.
+    pub data: Result<DoubletData, String>,
+}
+
+/// A scored doublet record.
+#[derive(Clone, Debug)]
+pub struct DoubletData {
+    /// The record.
+    pub signals: Signals,
+    /// `M_o` applied to each axis's set-point (roll, pitch), filtered over the whole record from
+    /// a zero state, rad.
+    pub model: [Vec<f64>; 2],
+    /// Per-axis scores.
+    pub scores: Vec<AxisScore>,
+}
+
+impl DoubletFlight {
+    /// Scores a doublet record against the outer model `outer` (built at the record's Ts).
+    pub fn new(
+        label: &str,
+        origin: &str,
+        simulated: bool,
+        signals: Signals,
+        outer: &ReferenceSpec,
+    ) -> DoubletFlight {
+        let data = (|| {
+            let mo = outer
+                .build(signals.ts)
+                .map_err(|e| format!("outer reference model: {e}"))?;
+            let scores = evaluate(&signals, &mo, 0.0).map_err(|e| e.to_string())?;
+            let model = [
+                mo.filter(signals.get(Channel::RollSp), 0.0),
+                mo.filter(signals.get(Channel::PitchSp), 0.0),
+            ];
+            Ok(DoubletData {
+                signals,
+                model,
+                scores,
+            })
+        })();
+        DoubletFlight {
+            label: label.to_string(),
+            origin: origin.to_string(),
+            simulated,
+            data,
+        }
+    }
+
+    /// A flight that could not be flown or read.
+    pub fn failed(label: &str, origin: &str, simulated: bool, why: String) -> DoubletFlight {
+        DoubletFlight {
+            label: label.to_string(),
+            origin: origin.to_string(),
+            simulated,
+            data: Err(why),
+        }
+    }
+}
+
+const DEG: f64 = 180.0 / std::f64::consts::PI;
+const INK: &str = "#222222";
+const MEASURED: &str = "#1f77b4";
+const EXCITATION: &str = "#ff7f0e";
+
+/// Builds the report document.
+pub fn build(input: &ReportInput) -> Document {
+    let s = input.signals;
+    let (t0, t1) = match (s.time_s.first(), s.time_s.last()) {
+        (Some(a), Some(b)) => (*a, *b),
+        _ => (0.0, 0.0),
+    };
+    let mut intro = vec![format!(
+        "Identification flight `{}`: {} samples at Ts = {} s ({:.1} Hz), {:.3} s to {:.3} s on the vehicle's clock. Tuned twice with the same options, SISO (diagonal gains, each axis from its own windows) and MIMO (full 2x2 gains, all windows in one regression), so the two can be compared.",
+        input.file,
+        s.len(),
+        s.ts,
+        1.0 / s.ts,
+        t0,
+        t1
+    )];
+    intro.push(format!("Command: {}", input.command));
+    let mut sections = vec![summary(input)];
+    sections.push(flight_section(input));
+    sections.push(excitation_section(input));
+    sections.push(fit_section(input));
+    sections.push(gains_section(input));
+    if let Some(sec) = models_section(input) {
+        sections.push(sec);
+    }
+    let flown: Vec<&DoubletFlight> = input.doublets.iter().filter(|d| !d.simulated).collect();
+    if !flown.is_empty() {
+        sections.push(doublet_section(
+            "doublets",
+            "Doublets (flown)",
+            "Doublet flights given with --doublets, scored as `vrft eval` scores them (METHOD §8): J_M = mean((φ − M_o φ_o)²) measures how far the response is from the reference model, J_r = mean((φ − φ_o)²) how far from the set-point, both in rad² over the segment where the set-point is non-zero; the coupling is the RMS of the other axis's angle over that segment. Time is counted from the start of each flight's segment, so flights flown at different times overlay.",
+            &flown,
+        ));
+    }
+    let sim: Vec<&DoubletFlight> = input.doublets.iter().filter(|d| d.simulated).collect();
+    if !sim.is_empty() {
+        sections.push(doublet_section(
+            "sim-doublets",
+            "Doublets (simulated vehicle)",
+            "The simulator's doublets (0.42 s, 22.5°, roll then pitch; `vrft::sim`, the default ADAM-0-like vehicle, not your vehicle) flown with the baseline and the tuned gains, scored as above. This checks the gains on a model before they fly; it says nothing about how well the model matches the real airframe.",
+            &sim,
+        ));
+    }
+    Document {
+        title: format!("vrft report: {}", input.file),
+        intro,
+        sections,
+    }
+}
+
+fn modes<'a>(input: &'a ReportInput) -> [(&'static str, &'a Result<TunedMode, String>); 2] {
+    [("SISO", &input.siso), ("MIMO", &input.mimo)]
+}
+
+fn summary(input: &ReportInput) -> Section {
+    let mut sec = Section::new("summary", "Summary");
+    let mut t = Table {
+        caption: "Tunings".into(),
+        header: ["mode", "outcome", "windows", "inner equations", "worst condition", "inner residual RMS", "outer loop"]
+            .map(String::from)
+            .to_vec(),
+        numeric: vec![false, false, true, true, true, true, false],
+        ..Table::default()
+    };
+    for (name, m) in modes(input) {
+        t.rows.push(match m {
+            Ok(m) => {
+                let d = &m.report.diagnostics;
+                vec![
+                    name.into(),
+                    "tuned".into(),
+                    m.report.windows.len().to_string(),
+                    d.equations.to_string(),
+                    format!("{:.3e}", d.condition),
+                    format!("{:.3e}", d.residual_rms),
+                    if m.report.gains.outer_p.is_some() {
+                        "tuned".into()
+                    } else {
+                        "undefined (see warnings)".into()
+                    },
+                ]
+            }
+            Err(e) => vec![name.into(), format!("failed: {e}")],
+        });
+    }
+    sec.blocks.push(Block::Table(t));
+    sec.para("Read the sections in order: the flight and the windows the fits used, the excitation that makes the fit possible, how well-posed the fits were, the gains, the reference models they aim at, and the doublets that check them.");
+    if !input.read_warnings.is_empty() {
+        sec.blocks.push(Block::Heading("Warnings from reading the log".into()));
+        sec.blocks.push(Block::List(input.read_warnings.clone()));
+    }
+    sec
+}
+
+/// The candidate windows as shaded spans, with whether any fit used them.
+fn spans(input: &ReportInput) -> Vec<Span> {
+    let s = input.signals;
+    let used: Vec<(f64, f64)> = modes(input)
+        .iter()
+        .filter_map(|(_, m)| m.as_ref().ok())
+        .flat_map(|m| m.report.windows.iter().map(|w| (w.start_s, w.end_s)))
+        .collect();
+    input
+        .candidates
+        .iter()
+        .filter_map(|w| {
+            let (a, b) = (*s.time_s.get(w.first)?, *s.time_s.get(w.last)?);
+            let kind = if used.iter().any(|u| u.0 == a && u.1 == b) {
+                SpanKind::Used
+            } else {
+                SpanKind::Rejected
+            };
+            Some(Span {
+                x0: a,
+                x1: b,
+                label: format!("{} · {}", w.axis.map_or("both", Axis::name), w.source),
+                kind,
+            })
+        })
+        .collect()
+}
+
+fn scaled(x: &[f64], k: f64) -> Vec<f64> {
+    x.iter().map(|v| v * k).collect()
+}
+
+fn flight_section(input: &ReportInput) -> Section {
+    let s = input.signals;
+    let mut sec = Section::new("flight", "The flight");
+    sec.para("Time series of the identification flight on the vehicle's clock. Shaded: the windows offered to the fits, labelled with their axis and what found them (blue: used by a fit; grey: left out, the fit's warnings say why). Angles and rates are shown in degrees for reading; the fits and the gains use radians.");
+    let spans = spans(input);
+    let mut t = Table {
+        caption: "Windows".into(),
+        header: ["axis", "found by", "start (s)", "end (s)", "samples", "SISO", "MIMO"]
+            .map(String::from)
+            .to_vec(),
+        numeric: vec![false, false, true, true, true, false, false],
+        ..Table::default()
+    };
+    for w in &input.candidates {
+        let (Some(a), Some(b)) = (s.time_s.get(w.first), s.time_s.get(w.last)) else {
+            continue;
+        };
+        let used_by = |m: &Result<TunedMode, String>| match m {
+            Ok(m) if m.report.windows.iter().any(|u| u.start_s == *a && u.end_s == *b) => "used",
+            Ok(_) => "left out",
+            Err(_) => "-",
+        };
+        t.rows.push(vec![
+            w.axis.map_or("both", Axis::name).to_string(),
+            w.source.clone(),
+            format!("{a:.3}"),
+            format!("{b:.3}"),
+            w.samples().to_string(),
+            used_by(&input.siso).into(),
+            used_by(&input.mimo).into(),
+        ]);
+    }
+    sec.blocks.push(Block::Table(t));
+    let time = s.time_s.clone();
+    for ax in Axis::BOTH {
+        let name = ax.name();
+        let sym = if ax == Axis::Roll { "φ" } else { "ϑ" };
+        let rate = if ax == Axis::Roll { "p" } else { "q" };
+        let mut p = Plot::new(&format!("{name}: attitude"), "time (s)", "angle (deg)")
+            .styled_line(&format!("{name}_sp {sym}_o"), time.clone(), scaled(s.get(ax.angle_sp()), DEG), INK, true)
+            .styled_line(&format!("{name} {sym}"), time.clone(), scaled(s.get(ax.angle()), DEG), MEASURED, false);
+        p.spans = spans.clone();
+        sec.figure(&format!("{name}_attitude"), p, format!("Measured {name} angle and its set-point (outer loop: y_o and r_o)."));
+        let mut p = Plot::new(&format!("{name}: body rate"), "time (s)", "rate (deg/s)")
+            .styled_line(&format!("{name}_rate_sp"), time.clone(), scaled(s.get(ax.rate_sp()), DEG), INK, true)
+            .styled_line(&format!("{name}_rate {rate}"), time.clone(), scaled(s.get(ax.rate()), DEG), MEASURED, false);
+        p.spans = spans.clone();
+        sec.figure(&format!("{name}_rate"), p, format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."));
+        let mut p = Plot::new(&format!("{name}: moment command"), "time (s)", "moment (normalised)")
+            .styled_line(&format!("{name}_cmd u"), time.clone(), s.get(ax.cmd()).to_vec(), MEASURED, false)
+            .styled_line(&format!("{name}_exc ū"), time.clone(), s.get(ax.exc()).to_vec(), EXCITATION, false);
+        p.spans = spans.clone();
+        sec.figure(&format!("{name}_moment"), p, format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."));
+    }
+    sec
+}
+
+fn excitation_section(input: &ReportInput) -> Section {
+    let s = input.signals;
+    let mut sec = Section::new("excitation", "The excitation");
+    sec.para("VRFT identifies the controller from how the loop answered the excitation, so the gains are only as good as the band the excitation covered. Left: the injected excitation over each axis's windows; right: its power spectral density and that of the total moment command (Welch: Hann windows, 50 % overlap, mean removed; one-sided, so the area under the curve is the signal's mean square). The gains are trustworthy up to about the frequency where the excitation's spectrum falls into the noise; the reference models' bandwidths (ω in rad/s, divide by 2π for Hz) should sit well inside that band.");
+    let spans = spans(input);
+    let mut t = Table {
+        caption: "Excitation per axis (over the axis's windows)".into(),
+        header: ["axis", "windows", "samples", "excitation RMS", "command RMS", "PSD segments", "resolution (Hz)"]
+            .map(String::from)
+            .to_vec(),
+        numeric: vec![false, true, true, true, true, true, true],
+        ..Table::default()
+    };
+    for ax in Axis::BOTH {
+        let name = ax.name();
+        let mut ranges: Vec<(usize, usize)> = input
+            .candidates
+            .iter()
+            .filter(|w| w.serves(ax))
+            .map(|w| (w.first, w.last))
+            .collect();
+        let whole = ranges.is_empty();
+        if whole {
+            ranges.push((0, s.len().saturating_sub(1)));
+        }
+        let exc = s.get(ax.exc());
+        let cmd = s.get(ax.cmd());
+        let rms = |x: &[f64]| {
+            let (mut ss, mut n) = (0.0, 0usize);
+            for &(a, b) in &ranges {
+                if let Some(v) = x.get(a..=b.min(x.len().saturating_sub(1))) {
+                    ss += v.iter().map(|x| x * x).sum::<f64>();
+                    n += v.len();
+                }
+            }
+            if n > 0 {
+                (ss / n as f64).sqrt()
+            } else {
+                f64::NAN
+            }
+        };
+        let samples: usize = ranges.iter().map(|(a, b)| b + 1 - a).sum();
+        let longest = ranges.iter().map(|(a, b)| b + 1 - a).max().unwrap_or(0);
+        let seg = spectrum::default_segment_len(longest);
+        let pe = spectrum::welch_spans(exc, &ranges, s.ts, seg);
+        let pc = spectrum::welch_spans(cmd, &ranges, s.ts, seg);
+        let (segments, res) = match &pc {
+            Ok(p) => (p.segments.to_string(), format!("{:.3}", p.resolution())),
+            Err(e) => (e.to_string(), "-".into()),
+        };
+        t.rows.push(vec![
+            name.into(),
+            if whole { "none: whole record".into() } else { (ranges.len()).to_string() },
+            samples.to_string(),
+            fmt_sig(rms(exc), 4),
+            fmt_sig(rms(cmd), 4),
+            segments,
+            res,
+        ]);
+        // time series of the excitation, over the span of this axis's windows
+        let (a, b) = ranges.iter().fold((usize::MAX, 0), |acc, r| (acc.0.min(r.0), acc.1.max(r.1)));
+        let b = b.min(s.len().saturating_sub(1));
+        let pad = ((1.0 / s.ts) as usize).min(s.len());
+        let (a, b) = (a.saturating_sub(pad), (b + pad).min(s.len().saturating_sub(1)));
+        let (xs, ys) = match (s.time_s.get(a..=b), exc.get(a..=b)) {
+            (Some(x), Some(y)) => (x.to_vec(), y.to_vec()),
+            _ => (Vec::new(), Vec::new()),
+        };
+        let mut p = Plot::new(&format!("{name}: excitation ū"), "time (s)", "moment (normalised)")
+            .styled_line(&format!("{name}_exc"), xs, ys, EXCITATION, false);
+        p.spans = spans.iter().filter(|sp| sp.label.starts_with(name) || sp.label.starts_with("both")).cloned().collect();
+        sec.figure(&format!("{name}_excitation"), p, format!("The {name} excitation injected at the mixer, around this axis's windows."));
+        let mut p = Plot::new(&format!("{name}: spectrum"), "frequency (Hz)", "PSD (moment²/Hz)");
+        p.x_scale = Scale::Log;
+        p.y_scale = Scale::Log;
+        if let Ok(pc) = &pc {
+            p = p.styled_line(&format!("{name}_cmd u"), pc.freq_hz.clone(), pc.density.clone(), MEASURED, false);
+        }
+        if let Ok(pe) = &pe {
+            p = p.styled_line(&format!("{name}_exc ū"), pe.freq_hz.clone(), pe.density.clone(), EXCITATION, false);
+        }
+        let note = match (&pe, exc.iter().all(|v| *v == 0.0)) {
+            (_, true) => " The log has no excitation signal on this axis, so only the command is shown.".to_string(),
+            (Err(e), _) => format!(" No spectrum: {e}."),
+            _ => String::new(),
+        };
+        sec.figure(&format!("{name}_spectrum"), p, format!("Power spectral density of the {name} excitation and of the total {name} moment command over the same samples.{note}"));
+    }
+    sec.blocks.insert(1, Block::Table(t));
+    sec
+}
+
+fn fit_section(input: &ReportInput) -> Section {
+    let mut sec = Section::new("fit", "Fit diagnostics");
+    let class = modes(input)
+        .iter()
+        .find_map(|(_, m)| m.as_ref().ok().map(|m| m.result.controller))
+        .unwrap_or(ControllerClass::Px4);
+    let deriv = match class {
+        ControllerClass::Px4 => "− K_D^I Δ²y_L(t) / Ts            (derivative on the measured rate, PX4 form)",
+        ControllerClass::Ardupilot => "+ K_D^I Δ²e_L(t) / Ts            (derivative on the rate error, ArduPilot form)",
+    };
+    sec.blocks.push(Block::Code(format!(
+        "inner loop (METHOD §5, velocity form), per window:\n  Δu_L(t) = K_P^I Δe_L(t) + K_I^I Ts e_L(t) {deriv}\n  u_L = M_i u,  y_L = M_i y_i,  e_L = (1 − M_i) y_i\nouter loop (METHOD §7, position form), inner gains held:\n  M_o r_i = K_P^O (1 − M_o) y_o,  r_i = e_i + y_i  (e_i from the inverse inner controller)\nextended instrumental variable (METHOD §6):\n  ζ(t) = [s_L(t+l); …; s_L(t−l)],  θ = (Rᵀ W⁻¹ R)⁻¹ Rᵀ W⁻¹ r,  R = (1/N) Σ ζ φᵀ,  r = (1/N) Σ ζ Δu_L"
+    )));
+    sec.para("How to read: equations N is the number of time instants in the regression; the condition number is that of the column-scaled system (below about 1e4 the gains are well determined; far above, the excitation did not separate the gains); the residual RMS is what the controller class could not explain (normalised moment for the inner loop, rad/s for the outer).");
+    for (name, m) in modes(input) {
+        sec.blocks.push(Block::Heading(name.to_string()));
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                sec.para(format!("{name} tuning failed: {e}"));
+                continue;
+            }
+        };
+        let r = &m.report;
+        sec.para(format!(
+            "Instrument `{}` with l = {}; {} samples left out at the start of each window; {} controller form; {} window(s).",
+            r.instrument.signal,
+            r.instrument.lag,
+            r.discard,
+            match r.controller {
+                ControllerClass::Px4 => "PX4",
+                ControllerClass::Ardupilot => "ArduPilot",
+            },
+            r.windows.len()
+        ));
+        let mut t = Table {
+            caption: format!("{name} fits"),
+            header: ["loop", "axis", "equations", "condition", "residual RMS"].map(String::from).to_vec(),
+            numeric: vec![false, false, true, true, true],
+            ..Table::default()
+        };
+        for l in &r.diagnostics.loops {
+            t.rows.push(vec![
+                l.loop_name.into(),
+                l.axis.into(),
+                l.equations.to_string(),
+                format!("{:.3e}", l.condition),
+                format!("{:.3e}", l.residual_rms),
+            ]);
+        }
+        sec.blocks.push(Block::Table(t));
+        if r.warnings.is_empty() {
+            sec.para(format!("{name}: no warnings."));
+        } else {
+            sec.para(format!("{name} warnings:"));
+            sec.blocks.push(Block::List(r.warnings.clone()));
+        }
+    }
+    sec
+}
+
+fn gain_rows(r: &TuneReport) -> Vec<(&'static str, &'static str, Option<Rows>)> {
+    vec![
+        ("K_P^O", r.units.outer_p, r.gains.outer_p),
+        ("K_P^I", r.units.inner_p, Some(r.gains.inner_p)),
+        ("K_I^I", r.units.inner_i, Some(r.gains.inner_i)),
+        ("K_D^I", r.units.inner_d, Some(r.gains.inner_d)),
+    ]
+}
+
+fn gains_section(input: &ReportInput) -> Section {
+    let mut sec = Section::new("gains", "Gains");
+    sec.para("The tuned cascade (METHOD §3): outer rate_sp = K_P^O (att_sp − att); inner PID on the rate error. Entry row←column: e.g. roll←pitch is the roll moment produced by a pitch error. SISO gains are diagonal; MIMO adds the cross terms, which stock PX4 and ArduPilot firmware cannot fly (a MIMO parameter file keeps the diagonal). Values to six significant digits, as `vrft tune --format json` gives them in full.");
+    for (name, m) in modes(input) {
+        let mut t = Table {
+            caption: format!("{name} gains"),
+            header: ["gain", "unit", "roll←roll", "roll←pitch", "pitch←roll", "pitch←pitch"].map(String::from).to_vec(),
+            numeric: vec![false, false, true, true, true, true],
+            ..Table::default()
+        };
+        match m {
+            Ok(m) => {
+                for (g, unit, rows) in gain_rows(&m.report) {
+                    let mut row = vec![g.to_string(), unit.to_string()];
+                    match rows {
+                        Some(v) => row.extend([v[0][0], v[0][1], v[1][0], v[1][1]].map(|x| fmt_sig(x, 6))),
+                        None => row.push("undefined (see the fit warnings)".into()),
+                    }
+                    t.rows.push(row);
+                }
+            }
+            Err(e) => t.rows.push(vec!["-".into(), format!("{name} tuning failed: {e}")]),
+        }
+        sec.blocks.push(Block::Table(t));
+    }
+    let logged = modes(input)
+        .iter()
+        .find_map(|(_, m)| m.as_ref().ok().and_then(|m| m.report.log_controller.clone()));
+    if let Some(lc) = logged {
+        if let Some(g) = &lc.gains {
+            let mut t = Table {
+                caption: format!("The controller in the log ({:?} parameters), as cascade gains", lc.autopilot),
+                header: ["gain", "roll", "pitch"].map(String::from).to_vec(),
+                numeric: vec![false, true, true],
+                ..Table::default()
+            };
+            for (name, v) in [("K_P^O", g.outer_p), ("K_P^I", Some(g.inner_p)), ("K_I^I", Some(g.inner_i)), ("K_D^I", Some(g.inner_d))] {
+                if let Some(v) = v {
+                    t.rows.push(vec![name.into(), fmt_sig(v[0][0], 6), fmt_sig(v[1][1], 6)]);
+                }
+            }
+            sec.blocks.push(Block::Table(t));
+        }
+    }
+    sec
+}
+
+fn models_section(input: &ReportInput) -> Option<Section> {
+    let m = input.mimo.as_ref().or(input.siso.as_ref()).ok()?;
+    let mut sec = Section::new("models", "Reference models");
+    sec.para("The closed-loop responses the tuning aims at (METHOD §2): M(z) is the zero-order-hold discretisation of ω²/(s² + 2ζωs + ω²) times z^-d, unit DC gain. M_i is the rate loop's target, M_o the attitude loop's. Coefficients are of z^0, z^-1, … .");
+    let mut t = Table {
+        caption: "Models".into(),
+        header: ["model", "ω (rad/s)", "ζ", "delay (samples)", "numerator", "denominator"].map(String::from).to_vec(),
+        numeric: vec![false, true, true, true, false, false],
+        ..Table::default()
+    };
+    let coeffs = |v: &[f64]| v.iter().map(|x| fmt_sig(*x, 7)).collect::<Vec<_>>().join(", ");
+    let models: [(&str, &ReferenceModel); 2] = [("M_i (inner)", &m.result.inner), ("M_o (outer)", &m.result.outer)];
+    for (name, rm) in models {
+        t.rows.push(vec![
+            name.into(),
+            rm.omega.map_or("custom".into(), |w| fmt_sig(w, 6)),
+            rm.zeta.map_or("custom".into(), |z| fmt_sig(z, 6)),
+            rm.delay.to_string(),
+            coeffs(&rm.num),
+            coeffs(&rm.den),
+        ]);
+    }
+    sec.blocks.push(Block::Table(t));
+    let horizon = models
+        .iter()
+        .filter_map(|(_, rm)| Some(8.0 / (rm.omega? * rm.zeta?)))
+        .fold(0.0f64, f64::max);
+    let horizon = if horizon > 0.0 { horizon.clamp(0.2, 10.0) } else { 1.0 };
+    let ts = m.result.ts;
+    let n = ((horizon / ts).ceil() as usize).clamp(2, 100_000);
+    let t_axis: Vec<f64> = (0..n).map(|k| k as f64 * ts).collect();
+    let ones = vec![1.0; n];
+    let mut p = Plot::new("Reference models: unit-step responses", "time since the step (s)", "response");
+    for (i, (name, rm)) in models.iter().enumerate() {
+        p = p.styled_line(name, t_axis.clone(), rm.filter(&ones, 0.0), PALETTE[i], false);
+    }
+    sec.figure("reference_steps", p, "Unit-step responses of M_i and M_o, sampled at Ts: what the rate loop and the attitude loop should do after a set-point step once the tuned gains fly.");
+    Some(sec)
+}
+
+fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlight]) -> Section {
+    let mut sec = Section::new(id, title);
+    sec.para(explain);
+    let mut t = Table {
+        caption: "Doublet scores".into(),
+        header: ["controller", "source", "axis", "segment (s)", "samples", "J_M (rad²)", "J_r (rad²)", "coupling RMS (rad)", "coupling RMS (deg)"]
+            .map(String::from)
+            .to_vec(),
+        numeric: vec![false, false, false, false, true, true, true, true, true],
+        ..Table::default()
+    };
+    for f in flights {
+        match &f.data {
+            Ok(d) => {
+                for sc in &d.scores {
+                    t.rows.push(vec![
+                        f.label.clone(),
+                        f.origin.clone(),
+                        sc.axis.name().into(),
+                        format!("{:.3}–{:.3}", sc.start_s, sc.end_s),
+                        sc.samples.to_string(),
+                        format!("{:.4e}", sc.j_m),
+                        format!("{:.4e}", sc.j_r),
+                        format!("{:.4e}", sc.coupling_rms),
+                        format!("{:.3}", sc.coupling_rms * DEG),
+                    ]);
+                }
+            }
+            Err(e) => t.rows.push(vec![f.label.clone(), f.origin.clone(), "-".into(), format!("not scored: {e}")]),
+        }
+    }
+    sec.blocks.push(Block::Table(t));
+    // SISO against MIMO, when both are there
+    let find = |label: &str| flights.iter().find(|f| f.label.eq_ignore_ascii_case(label)).and_then(|f| f.data.as_ref().ok());
+    if let (Some(si), Some(mi)) = (find("SISO"), find("MIMO")) {
+        let mut lines = Vec::new();
+        for ax in Axis::BOTH {
+            let c = |d: &DoubletData| d.scores.iter().find(|s| s.axis == ax).map(|s| (s.coupling_rms, s.j_m));
+            if let (Some((cs, js)), Some((cm, jm))) = (c(si), c(mi)) {
+                let ratio = |a: f64, b: f64| if b > 0.0 { format!("{:.1}x", a / b) } else { "-".into() };
+                lines.push(format!(
+                    "{} doublet: coupling SISO {:.3}° vs MIMO {:.3}° (MIMO {} lower); J_M SISO {:.3e} vs MIMO {:.3e} rad².",
+                    ax.name(),
+                    cs * DEG,
+                    cm * DEG,
+                    ratio(cs, cm),
+                    js,
+                    jm
+                ));
+            }
+        }
+        if !lines.is_empty() {
+            sec.para("SISO against MIMO: the MIMO gains' cross terms are there to cancel the coupling between the axes, so the other axis should move less during each doublet.");
+            sec.blocks.push(Block::List(lines));
+        }
+    }
+    let prefix = if id == "doublets" { "" } else { "sim_" };
+    let tag = if id == "doublets" { "" } else { " (simulated vehicle)" };
+    for ax in Axis::BOTH {
+        let scored: Vec<(&DoubletFlight, &DoubletData, &AxisScore)> = flights
+            .iter()
+            .filter_map(|f| {
+                let d = f.data.as_ref().ok()?;
+                Some((*f, d, d.scores.iter().find(|s| s.axis == ax)?))
+            })
+            .collect();
+        if scored.is_empty() {
+            continue;
+        }
+        let name = ax.name();
+        let other = ax.other().name();
+        let mut resp = Plot::new(&format!("{name} doublet: response{tag}"), "time from the segment start (s)", &format!("{name} (deg)"));
+        let mut coup = Plot::new(&format!("{name} doublet: coupling, {other} angle{tag}"), "time from the segment start (s)", &format!("{other} (deg)"));
+        let mut first_model: Option<Vec<f64>> = None;
+        let mut models_differ = false;
+        let cut = |d: &DoubletData, sc: &AxisScore| {
+            let s = &d.signals;
+            let seg = (sc.end_s - sc.start_s).max(0.0);
+            let a = s.index_at_or_after(sc.start_s - 0.25 - 1e-9);
+            let end = s.index_at_or_after(sc.end_s + (1.5f64).max(2.0 * seg) + 1e-9);
+            (a, end.min(s.len()))
+        };
+        for (i, (f, d, sc)) in scored.iter().enumerate() {
+            let (a, b) = cut(d, sc);
+            let s = &d.signals;
+            let x: Vec<f64> = s.time_s.get(a..b).unwrap_or(&[]).iter().map(|t| t - sc.start_s).collect();
+            let grab = |v: &[f64]| v.get(a..b).map_or(Vec::new(), |v| scaled(v, DEG));
+            let model = d.model.get(ax.index()).map_or(Vec::new(), |m| grab(m));
+            match &first_model {
+                None => first_model = Some(model.clone()),
+                Some(m0) => {
+                    if m0.len() != model.len() || m0.iter().zip(&model).any(|(p, q)| (p - q).abs() > 1e-6) {
+                        models_differ = true;
+                    }
+                }
+            }
+            if i == 0 {
+                resp = resp.styled_line(&format!("set-point {name}_sp"), x.clone(), grab(s.get(ax.angle_sp())), "#999999", false);
+            }
+            let color = PALETTE[i % PALETTE.len()];
+            resp = resp.styled_line(&format!("{} {name}", f.label), x.clone(), grab(s.get(ax.angle())), color, false);
+            coup = coup.styled_line(&format!("{} {other}", f.label), x.clone(), grab(s.get(ax.other().angle())), color, false);
+            let _ = model;
+        }
+        // the model responses: one line when the set-points were the same, else one per flight
+        for (i, (f, d, sc)) in scored.iter().enumerate() {
+            if i > 0 && !models_differ {
+                break;
+            }
+            let (a, b) = cut(d, sc);
+            let x: Vec<f64> = d.signals.time_s.get(a..b).unwrap_or(&[]).iter().map(|t| t - sc.start_s).collect();
+            let y = d.model.get(ax.index()).and_then(|m| m.get(a..b)).map_or(Vec::new(), |v| scaled(v, DEG));
+            let (label, color) = if models_differ {
+                (format!("M_o {name}_sp ({})", f.label), PALETTE[i % PALETTE.len()])
+            } else {
+                (format!("M_o {name}_sp (reference)"), INK)
+            };
+            resp = resp.styled_line(&label, x, y, color, true);
+        }
+        sec.figure(&format!("{prefix}{name}_doublet"), resp, format!("The measured {name} angle of each flight against M_o applied to the set-point (dashed): the closer, the better the loop matches the reference model (J_M). Grey: the set-point."));
+        sec.figure(&format!("{prefix}{name}_coupling"), coup, format!("The {other} angle during the {name} doublet: ideally flat; its RMS over the segment is the coupling in the table."));
+    }
+    sec
+}
