@@ -65,12 +65,11 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         );
     }
     if !quiet {
-        let mut seen = Vec::new();
-        for m in [&siso, &mimo].into_iter().flatten() {
-            for w in &m.report.warnings {
-                if !seen.contains(w) {
-                    eprintln!("warning: {w}");
-                    seen.push(w.clone());
+        load::warn_all(&prepared.warnings, quiet);
+        for (name, m) in [("SISO", &siso), ("MIMO", &mimo)] {
+            if let Ok(m) = m {
+                for w in m.result.warnings.iter() {
+                    eprintln!("warning: {name}: {w}");
                 }
             }
         }
@@ -159,8 +158,13 @@ fn sim_doublets(
     let mut fly = |label: &str, gains: Option<Gains>, why: Option<String>| {
         let f = match (gains, why) {
             (Some(g), _) => {
-                match simulate_with(&vehicle, &g, opts.controller, &Experiment::doublet(), a.seed)
-                {
+                match simulate_with(
+                    &vehicle,
+                    &g,
+                    opts.controller,
+                    &Experiment::doublet(),
+                    a.seed,
+                ) {
                     Ok(sig) => DoubletFlight::new(label, &origin, true, sig, &opts.outer),
                     Err(e) => DoubletFlight::failed(label, &origin, true, e.to_string()),
                 }

@@ -174,9 +174,17 @@ fn summary(input: &ReportInput) -> Section {
     let mut sec = Section::new("summary", "Summary");
     let mut t = Table {
         caption: "Tunings".into(),
-        header: ["mode", "outcome", "windows", "inner equations", "worst condition", "inner residual RMS", "outer loop"]
-            .map(String::from)
-            .to_vec(),
+        header: [
+            "mode",
+            "outcome",
+            "windows",
+            "inner equations",
+            "worst condition",
+            "inner residual RMS",
+            "outer loop",
+        ]
+        .map(String::from)
+        .to_vec(),
         numeric: vec![false, false, true, true, true, true, false],
         ..Table::default()
     };
@@ -204,7 +212,8 @@ fn summary(input: &ReportInput) -> Section {
     sec.blocks.push(Block::Table(t));
     sec.para("Read the sections in order: the flight and the windows the fits used, the excitation that makes the fit possible, how well-posed the fits were, the gains, the reference models they aim at, and the doublets that check them.");
     if !input.read_warnings.is_empty() {
-        sec.blocks.push(Block::Heading("Warnings from reading the log".into()));
+        sec.blocks
+            .push(Block::Heading("Warnings from reading the log".into()));
         sec.blocks.push(Block::List(input.read_warnings.clone()));
     }
     sec
@@ -249,9 +258,17 @@ fn flight_section(input: &ReportInput) -> Section {
     let spans = spans(input);
     let mut t = Table {
         caption: "Windows".into(),
-        header: ["axis", "found by", "start (s)", "end (s)", "samples", "SISO", "MIMO"]
-            .map(String::from)
-            .to_vec(),
+        header: [
+            "axis",
+            "found by",
+            "start (s)",
+            "end (s)",
+            "samples",
+            "SISO",
+            "MIMO",
+        ]
+        .map(String::from)
+        .to_vec(),
         numeric: vec![false, false, true, true, true, false, false],
         ..Table::default()
     };
@@ -260,7 +277,14 @@ fn flight_section(input: &ReportInput) -> Section {
             continue;
         };
         let used_by = |m: &Result<TunedMode, String>| match m {
-            Ok(m) if m.report.windows.iter().any(|u| u.start_s == *a && u.end_s == *b) => "used",
+            Ok(m)
+                if m.report
+                    .windows
+                    .iter()
+                    .any(|u| u.start_s == *a && u.end_s == *b) =>
+            {
+                "used"
+            }
             Ok(_) => "left out",
             Err(_) => "-",
         };
@@ -281,18 +305,62 @@ fn flight_section(input: &ReportInput) -> Section {
         let sym = if ax == Axis::Roll { "φ" } else { "ϑ" };
         let rate = if ax == Axis::Roll { "p" } else { "q" };
         let mut p = Plot::new(&format!("{name}: attitude"), "time (s)", "angle (deg)")
-            .styled_line(&format!("{name}_sp {sym}_o"), time.clone(), scaled(s.get(ax.angle_sp()), DEG), INK, true)
-            .styled_line(&format!("{name} {sym}"), time.clone(), scaled(s.get(ax.angle()), DEG), MEASURED, false);
+            .styled_line(
+                &format!("{name}_sp {sym}_o"),
+                time.clone(),
+                scaled(s.get(ax.angle_sp()), DEG),
+                INK,
+                true,
+            )
+            .styled_line(
+                &format!("{name} {sym}"),
+                time.clone(),
+                scaled(s.get(ax.angle()), DEG),
+                MEASURED,
+                false,
+            );
         p.spans = spans.clone();
-        sec.figure(&format!("{name}_attitude"), p, format!("Measured {name} angle and its set-point (outer loop: y_o and r_o)."));
+        sec.figure(
+            &format!("{name}_attitude"),
+            p,
+            format!("Measured {name} angle and its set-point (outer loop: y_o and r_o)."),
+        );
         let mut p = Plot::new(&format!("{name}: body rate"), "time (s)", "rate (deg/s)")
-            .styled_line(&format!("{name}_rate_sp"), time.clone(), scaled(s.get(ax.rate_sp()), DEG), INK, true)
-            .styled_line(&format!("{name}_rate {rate}"), time.clone(), scaled(s.get(ax.rate()), DEG), MEASURED, false);
+            .styled_line(
+                &format!("{name}_rate_sp"),
+                time.clone(),
+                scaled(s.get(ax.rate_sp()), DEG),
+                INK,
+                true,
+            )
+            .styled_line(
+                &format!("{name}_rate {rate}"),
+                time.clone(),
+                scaled(s.get(ax.rate()), DEG),
+                MEASURED,
+                false,
+            );
         p.spans = spans.clone();
         sec.figure(&format!("{name}_rate"), p, format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."));
-        let mut p = Plot::new(&format!("{name}: moment command"), "time (s)", "moment (normalised)")
-            .styled_line(&format!("{name}_cmd u"), time.clone(), s.get(ax.cmd()).to_vec(), MEASURED, false)
-            .styled_line(&format!("{name}_exc ū"), time.clone(), s.get(ax.exc()).to_vec(), EXCITATION, false);
+        let mut p = Plot::new(
+            &format!("{name}: moment command"),
+            "time (s)",
+            "moment (normalised)",
+        )
+        .styled_line(
+            &format!("{name}_cmd u"),
+            time.clone(),
+            s.get(ax.cmd()).to_vec(),
+            MEASURED,
+            false,
+        )
+        .styled_line(
+            &format!("{name}_exc ū"),
+            time.clone(),
+            s.get(ax.exc()).to_vec(),
+            EXCITATION,
+            false,
+        );
         p.spans = spans.clone();
         sec.figure(&format!("{name}_moment"), p, format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."));
     }
@@ -306,9 +374,17 @@ fn excitation_section(input: &ReportInput) -> Section {
     let spans = spans(input);
     let mut t = Table {
         caption: "Excitation per axis (over the axis's windows)".into(),
-        header: ["axis", "windows", "samples", "excitation RMS", "command RMS", "PSD segments", "resolution (Hz)"]
-            .map(String::from)
-            .to_vec(),
+        header: [
+            "axis",
+            "windows",
+            "samples",
+            "excitation RMS",
+            "command RMS",
+            "PSD segments",
+            "resolution (Hz)",
+        ]
+        .map(String::from)
+        .to_vec(),
         numeric: vec![false, true, true, true, true, true, true],
         ..Table::default()
     };
@@ -351,7 +427,11 @@ fn excitation_section(input: &ReportInput) -> Section {
         };
         t.rows.push(vec![
             name.into(),
-            if whole { "none: whole record".into() } else { (ranges.len()).to_string() },
+            if whole {
+                "none: whole record".into()
+            } else {
+                (ranges.len()).to_string()
+            },
             samples.to_string(),
             fmt_sig(rms(exc), 4),
             fmt_sig(rms(cmd), 4),
@@ -359,29 +439,65 @@ fn excitation_section(input: &ReportInput) -> Section {
             res,
         ]);
         // time series of the excitation, over the span of this axis's windows
-        let (a, b) = ranges.iter().fold((usize::MAX, 0), |acc, r| (acc.0.min(r.0), acc.1.max(r.1)));
+        let (a, b) = ranges
+            .iter()
+            .fold((usize::MAX, 0), |acc, r| (acc.0.min(r.0), acc.1.max(r.1)));
         let b = b.min(s.len().saturating_sub(1));
         let pad = ((1.0 / s.ts) as usize).min(s.len());
-        let (a, b) = (a.saturating_sub(pad), (b + pad).min(s.len().saturating_sub(1)));
+        let (a, b) = (
+            a.saturating_sub(pad),
+            (b + pad).min(s.len().saturating_sub(1)),
+        );
         let (xs, ys) = match (s.time_s.get(a..=b), exc.get(a..=b)) {
             (Some(x), Some(y)) => (x.to_vec(), y.to_vec()),
             _ => (Vec::new(), Vec::new()),
         };
-        let mut p = Plot::new(&format!("{name}: excitation ū"), "time (s)", "moment (normalised)")
-            .styled_line(&format!("{name}_exc"), xs, ys, EXCITATION, false);
-        p.spans = spans.iter().filter(|sp| sp.label.starts_with(name) || sp.label.starts_with("both")).cloned().collect();
-        sec.figure(&format!("{name}_excitation"), p, format!("The {name} excitation injected at the mixer, around this axis's windows."));
-        let mut p = Plot::new(&format!("{name}: spectrum"), "frequency (Hz)", "PSD (moment²/Hz)");
+        let mut p = Plot::new(
+            &format!("{name}: excitation ū"),
+            "time (s)",
+            "moment (normalised)",
+        )
+        .styled_line(&format!("{name}_exc"), xs, ys, EXCITATION, false);
+        p.spans = spans
+            .iter()
+            .filter(|sp| sp.label.starts_with(name) || sp.label.starts_with("both"))
+            .cloned()
+            .collect();
+        sec.figure(
+            &format!("{name}_excitation"),
+            p,
+            format!("The {name} excitation injected at the mixer, around this axis's windows."),
+        );
+        let mut p = Plot::new(
+            &format!("{name}: spectrum"),
+            "frequency (Hz)",
+            "PSD (moment²/Hz)",
+        );
         p.x_scale = Scale::Log;
         p.y_scale = Scale::Log;
         if let Ok(pc) = &pc {
-            p = p.styled_line(&format!("{name}_cmd u"), pc.freq_hz.clone(), pc.density.clone(), MEASURED, false);
+            p = p.styled_line(
+                &format!("{name}_cmd u"),
+                pc.freq_hz.clone(),
+                pc.density.clone(),
+                MEASURED,
+                false,
+            );
         }
         if let Ok(pe) = &pe {
-            p = p.styled_line(&format!("{name}_exc ū"), pe.freq_hz.clone(), pe.density.clone(), EXCITATION, false);
+            p = p.styled_line(
+                &format!("{name}_exc ū"),
+                pe.freq_hz.clone(),
+                pe.density.clone(),
+                EXCITATION,
+                false,
+            );
         }
         let note = match (&pe, exc.iter().all(|v| *v == 0.0)) {
-            (_, true) => " The log has no excitation signal on this axis, so only the command is shown.".to_string(),
+            (_, true) => {
+                " The log has no excitation signal on this axis, so only the command is shown."
+                    .to_string()
+            }
             (Err(e), _) => format!(" No spectrum: {e}."),
             _ => String::new(),
         };
@@ -398,8 +514,12 @@ fn fit_section(input: &ReportInput) -> Section {
         .find_map(|(_, m)| m.as_ref().ok().map(|m| m.result.controller))
         .unwrap_or(ControllerClass::Px4);
     let deriv = match class {
-        ControllerClass::Px4 => "− K_D^I Δ²y_L(t) / Ts            (derivative on the measured rate, PX4 form)",
-        ControllerClass::Ardupilot => "+ K_D^I Δ²e_L(t) / Ts            (derivative on the rate error, ArduPilot form)",
+        ControllerClass::Px4 => {
+            "− K_D^I Δ²y_L(t) / Ts            (derivative on the measured rate, PX4 form)"
+        }
+        ControllerClass::Ardupilot => {
+            "+ K_D^I Δ²e_L(t) / Ts            (derivative on the rate error, ArduPilot form)"
+        }
     };
     sec.blocks.push(Block::Code(format!(
         "inner loop (METHOD §5, velocity form), per window:\n  Δu_L(t) = K_P^I Δe_L(t) + K_I^I Ts e_L(t) {deriv}\n  u_L = M_i u,  y_L = M_i y_i,  e_L = (1 − M_i) y_i\nouter loop (METHOD §7, position form), inner gains held:\n  M_o r_i = K_P^O (1 − M_o) y_o,  r_i = e_i + y_i  (e_i from the inverse inner controller)\nextended instrumental variable (METHOD §6):\n  ζ(t) = [s_L(t+l); …; s_L(t−l)],  θ = (Rᵀ W⁻¹ R)⁻¹ Rᵀ W⁻¹ r,  R = (1/N) Σ ζ φᵀ,  r = (1/N) Σ ζ Δu_L"
@@ -428,7 +548,9 @@ fn fit_section(input: &ReportInput) -> Section {
         ));
         let mut t = Table {
             caption: format!("{name} fits"),
-            header: ["loop", "axis", "equations", "condition", "residual RMS"].map(String::from).to_vec(),
+            header: ["loop", "axis", "equations", "condition", "residual RMS"]
+                .map(String::from)
+                .to_vec(),
             numeric: vec![false, false, true, true, true],
             ..Table::default()
         };
@@ -467,7 +589,16 @@ fn gains_section(input: &ReportInput) -> Section {
     for (name, m) in modes(input) {
         let mut t = Table {
             caption: format!("{name} gains"),
-            header: ["gain", "unit", "roll←roll", "roll←pitch", "pitch←roll", "pitch←pitch"].map(String::from).to_vec(),
+            header: [
+                "gain",
+                "unit",
+                "roll←roll",
+                "roll←pitch",
+                "pitch←roll",
+                "pitch←pitch",
+            ]
+            .map(String::from)
+            .to_vec(),
             numeric: vec![false, false, true, true, true, true],
             ..Table::default()
         };
@@ -476,30 +607,45 @@ fn gains_section(input: &ReportInput) -> Section {
                 for (g, unit, rows) in gain_rows(&m.report) {
                     let mut row = vec![g.to_string(), unit.to_string()];
                     match rows {
-                        Some(v) => row.extend([v[0][0], v[0][1], v[1][0], v[1][1]].map(|x| fmt_sig(x, 6))),
+                        Some(v) => {
+                            row.extend([v[0][0], v[0][1], v[1][0], v[1][1]].map(|x| fmt_sig(x, 6)))
+                        }
                         None => row.push("undefined (see the fit warnings)".into()),
                     }
                     t.rows.push(row);
                 }
             }
-            Err(e) => t.rows.push(vec!["-".into(), format!("{name} tuning failed: {e}")]),
+            Err(e) => t
+                .rows
+                .push(vec!["-".into(), format!("{name} tuning failed: {e}")]),
         }
         sec.blocks.push(Block::Table(t));
     }
-    let logged = modes(input)
-        .iter()
-        .find_map(|(_, m)| m.as_ref().ok().and_then(|m| m.report.log_controller.clone()));
+    let logged = modes(input).iter().find_map(|(_, m)| {
+        m.as_ref()
+            .ok()
+            .and_then(|m| m.report.log_controller.clone())
+    });
     if let Some(lc) = logged {
         if let Some(g) = &lc.gains {
             let mut t = Table {
-                caption: format!("The controller in the log ({:?} parameters), as cascade gains", lc.autopilot),
+                caption: format!(
+                    "The controller in the log ({:?} parameters), as cascade gains",
+                    lc.autopilot
+                ),
                 header: ["gain", "roll", "pitch"].map(String::from).to_vec(),
                 numeric: vec![false, true, true],
                 ..Table::default()
             };
-            for (name, v) in [("K_P^O", g.outer_p), ("K_P^I", Some(g.inner_p)), ("K_I^I", Some(g.inner_i)), ("K_D^I", Some(g.inner_d))] {
+            for (name, v) in [
+                ("K_P^O", g.outer_p),
+                ("K_P^I", Some(g.inner_p)),
+                ("K_I^I", Some(g.inner_i)),
+                ("K_D^I", Some(g.inner_d)),
+            ] {
                 if let Some(v) = v {
-                    t.rows.push(vec![name.into(), fmt_sig(v[0][0], 6), fmt_sig(v[1][1], 6)]);
+                    t.rows
+                        .push(vec![name.into(), fmt_sig(v[0][0], 6), fmt_sig(v[1][1], 6)]);
                 }
             }
             sec.blocks.push(Block::Table(t));
@@ -514,12 +660,29 @@ fn models_section(input: &ReportInput) -> Option<Section> {
     sec.para("The closed-loop responses the tuning aims at (METHOD §2): M(z) is the zero-order-hold discretisation of ω²/(s² + 2ζωs + ω²) times z^-d, unit DC gain. M_i is the rate loop's target, M_o the attitude loop's. Coefficients are of z^0, z^-1, … .");
     let mut t = Table {
         caption: "Models".into(),
-        header: ["model", "ω (rad/s)", "ζ", "delay (samples)", "numerator", "denominator"].map(String::from).to_vec(),
+        header: [
+            "model",
+            "ω (rad/s)",
+            "ζ",
+            "delay (samples)",
+            "numerator",
+            "denominator",
+        ]
+        .map(String::from)
+        .to_vec(),
         numeric: vec![false, true, true, true, false, false],
         ..Table::default()
     };
-    let coeffs = |v: &[f64]| v.iter().map(|x| fmt_sig(*x, 7)).collect::<Vec<_>>().join(", ");
-    let models: [(&str, &ReferenceModel); 2] = [("M_i (inner)", &m.result.inner), ("M_o (outer)", &m.result.outer)];
+    let coeffs = |v: &[f64]| {
+        v.iter()
+            .map(|x| fmt_sig(*x, 7))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    let models: [(&str, &ReferenceModel); 2] = [
+        ("M_i (inner)", &m.result.inner),
+        ("M_o (outer)", &m.result.outer),
+    ];
     for (name, rm) in models {
         t.rows.push(vec![
             name.into(),
@@ -535,14 +698,28 @@ fn models_section(input: &ReportInput) -> Option<Section> {
         .iter()
         .filter_map(|(_, rm)| Some(8.0 / (rm.omega? * rm.zeta?)))
         .fold(0.0f64, f64::max);
-    let horizon = if horizon > 0.0 { horizon.clamp(0.2, 10.0) } else { 1.0 };
+    let horizon = if horizon > 0.0 {
+        horizon.clamp(0.2, 10.0)
+    } else {
+        1.0
+    };
     let ts = m.result.ts;
     let n = ((horizon / ts).ceil() as usize).clamp(2, 100_000);
     let t_axis: Vec<f64> = (0..n).map(|k| k as f64 * ts).collect();
     let ones = vec![1.0; n];
-    let mut p = Plot::new("Reference models: unit-step responses", "time since the step (s)", "response");
+    let mut p = Plot::new(
+        "Reference models: unit-step responses",
+        "time since the step (s)",
+        "response",
+    );
     for (i, (name, rm)) in models.iter().enumerate() {
-        p = p.styled_line(name, t_axis.clone(), rm.filter(&ones, 0.0), PALETTE[i], false);
+        p = p.styled_line(
+            name,
+            t_axis.clone(),
+            rm.filter(&ones, 0.0),
+            PALETTE[i],
+            false,
+        );
     }
     sec.figure("reference_steps", p, "Unit-step responses of M_i and M_o, sampled at Ts: what the rate loop and the attitude loop should do after a set-point step once the tuned gains fly.");
     Some(sec)
@@ -553,9 +730,19 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
     sec.para(explain);
     let mut t = Table {
         caption: "Doublet scores".into(),
-        header: ["controller", "source", "axis", "segment (s)", "samples", "J_M (rad²)", "J_r (rad²)", "coupling RMS (rad)", "coupling RMS (deg)"]
-            .map(String::from)
-            .to_vec(),
+        header: [
+            "controller",
+            "source",
+            "axis",
+            "segment (s)",
+            "samples",
+            "J_M (rad²)",
+            "J_r (rad²)",
+            "coupling RMS (rad)",
+            "coupling RMS (deg)",
+        ]
+        .map(String::from)
+        .to_vec(),
         numeric: vec![false, false, false, false, true, true, true, true, true],
         ..Table::default()
     };
@@ -576,18 +763,39 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
                     ]);
                 }
             }
-            Err(e) => t.rows.push(vec![f.label.clone(), f.origin.clone(), "-".into(), format!("not scored: {e}")]),
+            Err(e) => t.rows.push(vec![
+                f.label.clone(),
+                f.origin.clone(),
+                "-".into(),
+                format!("not scored: {e}"),
+            ]),
         }
     }
     sec.blocks.push(Block::Table(t));
     // SISO against MIMO, when both are there
-    let find = |label: &str| flights.iter().find(|f| f.label.eq_ignore_ascii_case(label)).and_then(|f| f.data.as_ref().ok());
+    let find = |label: &str| {
+        flights
+            .iter()
+            .find(|f| f.label.eq_ignore_ascii_case(label))
+            .and_then(|f| f.data.as_ref().ok())
+    };
     if let (Some(si), Some(mi)) = (find("SISO"), find("MIMO")) {
         let mut lines = Vec::new();
         for ax in Axis::BOTH {
-            let c = |d: &DoubletData| d.scores.iter().find(|s| s.axis == ax).map(|s| (s.coupling_rms, s.j_m));
+            let c = |d: &DoubletData| {
+                d.scores
+                    .iter()
+                    .find(|s| s.axis == ax)
+                    .map(|s| (s.coupling_rms, s.j_m))
+            };
             if let (Some((cs, js)), Some((cm, jm))) = (c(si), c(mi)) {
-                let ratio = |a: f64, b: f64| if b > 0.0 { format!("{:.1}x", a / b) } else { "-".into() };
+                let ratio = |a: f64, b: f64| {
+                    if b > 0.0 {
+                        format!("{:.1}x", a / b)
+                    } else {
+                        "-".into()
+                    }
+                };
                 lines.push(format!(
                     "{} doublet: coupling SISO {:.3}° vs MIMO {:.3}° (MIMO {} lower); J_M SISO {:.3e} vs MIMO {:.3e} rad².",
                     ax.name(),
@@ -605,7 +813,11 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         }
     }
     let prefix = if id == "doublets" { "" } else { "sim_" };
-    let tag = if id == "doublets" { "" } else { " (simulated vehicle)" };
+    let tag = if id == "doublets" {
+        ""
+    } else {
+        " (simulated vehicle)"
+    };
     for ax in Axis::BOTH {
         let scored: Vec<(&DoubletFlight, &DoubletData, &AxisScore)> = flights
             .iter()
@@ -619,8 +831,16 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         }
         let name = ax.name();
         let other = ax.other().name();
-        let mut resp = Plot::new(&format!("{name} doublet: response{tag}"), "time from the segment start (s)", &format!("{name} (deg)"));
-        let mut coup = Plot::new(&format!("{name} doublet: coupling, {other} angle{tag}"), "time from the segment start (s)", &format!("{other} (deg)"));
+        let mut resp = Plot::new(
+            &format!("{name} doublet: response{tag}"),
+            "time from the segment start (s)",
+            &format!("{name} (deg)"),
+        );
+        let mut coup = Plot::new(
+            &format!("{name} doublet: coupling, {other} angle{tag}"),
+            "time from the segment start (s)",
+            &format!("{other} (deg)"),
+        );
         let mut first_model: Option<Vec<f64>> = None;
         let mut models_differ = false;
         let cut = |d: &DoubletData, sc: &AxisScore| {
@@ -633,23 +853,49 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         for (i, (f, d, sc)) in scored.iter().enumerate() {
             let (a, b) = cut(d, sc);
             let s = &d.signals;
-            let x: Vec<f64> = s.time_s.get(a..b).unwrap_or(&[]).iter().map(|t| t - sc.start_s).collect();
+            let x: Vec<f64> = s
+                .time_s
+                .get(a..b)
+                .unwrap_or(&[])
+                .iter()
+                .map(|t| t - sc.start_s)
+                .collect();
             let grab = |v: &[f64]| v.get(a..b).map_or(Vec::new(), |v| scaled(v, DEG));
             let model = d.model.get(ax.index()).map_or(Vec::new(), |m| grab(m));
             match &first_model {
                 None => first_model = Some(model.clone()),
                 Some(m0) => {
-                    if m0.len() != model.len() || m0.iter().zip(&model).any(|(p, q)| (p - q).abs() > 1e-6) {
+                    if m0.len() != model.len()
+                        || m0.iter().zip(&model).any(|(p, q)| (p - q).abs() > 1e-6)
+                    {
                         models_differ = true;
                     }
                 }
             }
             if i == 0 {
-                resp = resp.styled_line(&format!("set-point {name}_sp"), x.clone(), grab(s.get(ax.angle_sp())), "#999999", false);
+                resp = resp.styled_line(
+                    &format!("set-point {name}_sp"),
+                    x.clone(),
+                    grab(s.get(ax.angle_sp())),
+                    "#999999",
+                    false,
+                );
             }
             let color = PALETTE[i % PALETTE.len()];
-            resp = resp.styled_line(&format!("{} {name}", f.label), x.clone(), grab(s.get(ax.angle())), color, false);
-            coup = coup.styled_line(&format!("{} {other}", f.label), x.clone(), grab(s.get(ax.other().angle())), color, false);
+            resp = resp.styled_line(
+                &format!("{} {name}", f.label),
+                x.clone(),
+                grab(s.get(ax.angle())),
+                color,
+                false,
+            );
+            coup = coup.styled_line(
+                &format!("{} {other}", f.label),
+                x.clone(),
+                grab(s.get(ax.other().angle())),
+                color,
+                false,
+            );
             let _ = model;
         }
         // the model responses: one line when the set-points were the same, else one per flight
@@ -658,10 +904,24 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
                 break;
             }
             let (a, b) = cut(d, sc);
-            let x: Vec<f64> = d.signals.time_s.get(a..b).unwrap_or(&[]).iter().map(|t| t - sc.start_s).collect();
-            let y = d.model.get(ax.index()).and_then(|m| m.get(a..b)).map_or(Vec::new(), |v| scaled(v, DEG));
+            let x: Vec<f64> = d
+                .signals
+                .time_s
+                .get(a..b)
+                .unwrap_or(&[])
+                .iter()
+                .map(|t| t - sc.start_s)
+                .collect();
+            let y = d
+                .model
+                .get(ax.index())
+                .and_then(|m| m.get(a..b))
+                .map_or(Vec::new(), |v| scaled(v, DEG));
             let (label, color) = if models_differ {
-                (format!("M_o {name}_sp ({})", f.label), PALETTE[i % PALETTE.len()])
+                (
+                    format!("M_o {name}_sp ({})", f.label),
+                    PALETTE[i % PALETTE.len()],
+                )
             } else {
                 (format!("M_o {name}_sp (reference)"), INK)
             };

@@ -62,7 +62,9 @@ pub fn render_html(doc: &Document) -> String {
         }
         s.push_str("</section>\n");
     }
-    s.push_str("<footer><p>Written by vrft report. Self-contained: no scripts, no network.</p></footer>\n");
+    s.push_str(
+        "<footer><p>Written by vrft report. Self-contained: no scripts, no network.</p></footer>\n",
+    );
     s.push_str("</main>\n</body>\n</html>\n");
     s
 }
@@ -137,10 +139,17 @@ mod tests {
         sec.blocks.push(Block::Table(Table {
             caption: "t".into(),
             header: vec!["a".into(), "b".into()],
-            rows: vec![vec!["1".into()], vec!["2".into(), "3".into(), "extra".into()]],
+            rows: vec![
+                vec!["1".into()],
+                vec!["2".into(), "3".into(), "extra".into()],
+            ],
             numeric: vec![false, true],
         }));
-        sec.figure("p1", Plot::new("p", "x", "y").line("l", vec![0.0, 1.0], vec![1.0, 2.0]), "cap");
+        sec.figure(
+            "p1",
+            Plot::new("p", "x", "y").line("l", vec![0.0, 1.0], vec![1.0, 2.0]),
+            "cap",
+        );
         sec.blocks.push(Block::List(vec!["w1".into()]));
         sec.blocks.push(Block::Code("a < b".into()));
         let doc = Document {

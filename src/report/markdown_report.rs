@@ -88,7 +88,10 @@ fn table(s: &mut String, t: &Table) {
     if !t.caption.is_empty() {
         let _ = writeln!(s, "**{}**\n", escape_md(&t.caption));
     }
-    let cols = t.header.len().max(t.rows.iter().map(Vec::len).max().unwrap_or(0));
+    let cols = t
+        .header
+        .len()
+        .max(t.rows.iter().map(Vec::len).max().unwrap_or(0));
     if cols == 0 {
         return;
     }
@@ -96,13 +99,20 @@ fn table(s: &mut String, t: &Table) {
     let _ = writeln!(
         s,
         "| {} |",
-        (0..cols).map(|c| cell(&t.header, c)).collect::<Vec<_>>().join(" | ")
+        (0..cols)
+            .map(|c| cell(&t.header, c))
+            .collect::<Vec<_>>()
+            .join(" | ")
     );
     let _ = writeln!(
         s,
         "|{}|",
         (0..cols)
-            .map(|c| if t.numeric.get(c).copied().unwrap_or(false) { "---:" } else { "---" })
+            .map(|c| if t.numeric.get(c).copied().unwrap_or(false) {
+                "---:"
+            } else {
+                "---"
+            })
             .collect::<Vec<_>>()
             .join("|")
     );
@@ -110,7 +120,10 @@ fn table(s: &mut String, t: &Table) {
         let _ = writeln!(
             s,
             "| {} |",
-            (0..cols).map(|c| cell(row, c)).collect::<Vec<_>>().join(" | ")
+            (0..cols)
+                .map(|c| cell(row, c))
+                .collect::<Vec<_>>()
+                .join(" | ")
         );
     }
     s.push('\n');
@@ -126,7 +139,11 @@ mod tests {
     fn plots_become_linked_files() {
         let mut sec = Section::new("flight", "The flight");
         sec.para("K_P^I | *raw*");
-        sec.figure("roll", Plot::new("Roll", "t", "deg").line("a", vec![0.0, 1.0], vec![0.0, 1.0]), "c");
+        sec.figure(
+            "roll",
+            Plot::new("Roll", "t", "deg").line("a", vec![0.0, 1.0], vec![0.0, 1.0]),
+            "c",
+        );
         sec.figure("pitch", Plot::new("Pitch", "t", "deg"), "d");
         sec.blocks.push(Block::Table(Table {
             caption: String::new(),

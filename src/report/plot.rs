@@ -99,28 +99,16 @@ pub struct Ticks {
     pub values: Vec<f64>,
 }
 
-/// A nice number near `x` > 0: 1, 2, 5 or 10 times a power of ten (Heckbert, "Nice numbers
-/// for graph labels", Graphics Gems 1990), rounded to the nearest when `round`, else the next
-/// one up.
-fn nice_number(x: f64, round: bool) -> f64 {
-    let e = x.log10().floor();
-    let p = 10f64.powf(e);
+/// The nice number nearest `x` > 0: 1, 2, 5 or 10 times a power of ten (after Heckbert,
+/// "Nice numbers for graph labels", Graphics Gems 1990).
+fn nice_number(x: f64) -> f64 {
+    let p = 10f64.powf(x.log10().floor());
     let f = x / p;
-    let n = if round {
-        if f < 1.5 {
-            1.0
-        } else if f < 3.0 {
-            2.0
-        } else if f < 7.0 {
-            5.0
-        } else {
-            10.0
-        }
-    } else if f <= 1.0 {
+    let n = if f < 1.5 {
         1.0
-    } else if f <= 2.0 {
+    } else if f < 3.0 {
         2.0
-    } else if f <= 5.0 {
+    } else if f < 7.0 {
         5.0
     } else {
         10.0
@@ -140,8 +128,7 @@ pub fn nice_ticks(min: f64, max: f64, target: usize) -> Ticks {
         (a, b) = (a - d, b + d);
     }
     let target = target.max(2);
-    let range = nice_number(b - a, false);
-    let step = nice_number(range / (target - 1) as f64, true);
+    let step = nice_number((b - a) / (target - 1) as f64);
     let lo = (a / step).floor() * step;
     let hi = (b / step).ceil() * step;
     let count = ((hi - lo) / step).round() as usize;
@@ -738,25 +725,28 @@ impl Plot {
 
 /// An axis over [v0, v1]: its mapping and ticks. `tight` keeps the data range (ticks inside
 /// it) instead of widening it to whole ticks.
-fn axis(v0: f64, v1: f64, scale: Scale, tight: bool, target: usize) -> (AxisMap, Vec<(f64, String, bool)>) {
+fn axis(
+    v0: f64,
+    v1: f64,
+    scale: Scale,
+    tight: bool,
+    target: usize,
+) -> (AxisMap, Vec<(f64, String, bool)>) {
     match scale {
         Scale::Linear => {
             let t = nice_ticks(v0, v1, target);
-            let (lo, hi) = if tight && v1 > v0 { (v0, v1) } else { (t.lo, t.hi) };
+            let (lo, hi) = if tight && v1 > v0 {
+                (v0, v1)
+            } else {
+                (t.lo, t.hi)
+            };
             let ticks = t
                 .values
                 .iter()
                 .filter(|v| **v >= lo - 1e-9 * t.step && **v <= hi + 1e-9 * t.step)
                 .map(|v| (*v, tick_label(*v, t.step), true))
                 .collect();
-            (
-                AxisMap {
-                    lo,
-                    hi,
-                    log: false,
-                },
-                ticks,
-            )
+            (AxisMap { lo, hi, log: false }, ticks)
         }
         Scale::Log => {
             let hi_k = v1.log10().ceil();
@@ -790,14 +780,7 @@ fn axis(v0: f64, v1: f64, scale: Scale, tight: bool, target: usize) -> (AxisMap,
                     }
                 }
             }
-            (
-                AxisMap {
-                    lo,
-                    hi,
-                    log: true,
-                },
-                ticks,
-            )
+            (AxisMap { lo, hi, log: true }, ticks)
         }
     }
 }
@@ -827,7 +810,10 @@ mod tests {
             let t = nice_ticks(a, b, 6);
             assert!(is_nice(t.step), "{a}..{b}: step {}", t.step);
             assert!(t.lo <= a.min(b) && t.hi >= a.max(b), "{a}..{b}: {t:?}");
-            assert!(t.values.len() >= 3 && t.values.len() <= 12, "{a}..{b}: {t:?}");
+            assert!(
+                t.values.len() >= 3 && t.values.len() <= 12,
+                "{a}..{b}: {t:?}"
+            );
             for w in t.values.windows(2) {
                 assert!((w[1] - w[0] - t.step).abs() < 1e-9 * t.step);
             }
@@ -845,7 +831,7 @@ mod tests {
             ["0.0", "0.2", "0.4", "0.6", "0.8", "1.0"]
         );
         let t = nice_ticks(10.0, 58.8, 8);
-        assert_eq!((t.lo, t.hi, t.step), (10.0, 60.0, 10.0));
+        assert_eq!((t.lo, t.hi, t.step), (10.0, 60.0, 5.0));
         assert_eq!(tick_label(-0.0, 0.1), "0.0");
         assert_eq!(tick_label(25.0, 5.0), "25");
         assert_eq!(nice_ticks(f64::NAN, 1.0, 5).lo, 0.0);
@@ -873,7 +859,11 @@ mod tests {
 
     #[test]
     fn log_axes_map_decades_evenly() {
-        let mut p = Plot::new("psd", "Hz", "x").line("a", vec![0.1, 1.0, 10.0, 100.0], vec![1e-6, 1e-4, 1e-2, 1.0]);
+        let mut p = Plot::new("psd", "Hz", "x").line(
+            "a",
+            vec![0.1, 1.0, 10.0, 100.0],
+            vec![1e-6, 1e-4, 1e-2, 1.0],
+        );
         p.x_scale = Scale::Log;
         p.y_scale = Scale::Log;
         let f = p.frame().unwrap();
@@ -881,13 +871,27 @@ mod tests {
         assert!((b - a - (c - b)).abs() < 1e-9);
         assert_eq!(f.px(0.0), None);
         assert_eq!(f.py(-1.0), None);
-        let labels: Vec<&str> = f.y_ticks.iter().filter(|t| t.2).map(|t| t.1.as_str()).collect();
-        assert!(labels.contains(&"1e-6") && labels.contains(&"1") && labels.contains(&"0.01"), "{labels:?}");
+        let labels: Vec<&str> = f
+            .y_ticks
+            .iter()
+            .filter(|t| t.2)
+            .map(|t| t.1.as_str())
+            .collect();
+        assert!(
+            labels.contains(&"1e-6") && labels.contains(&"1") && labels.contains(&"0.01"),
+            "{labels:?}"
+        );
         // a zero in log data is skipped (the path breaks), never drawn
         let mut q = Plot::new("psd", "Hz", "x").line("a", vec![1.0, 2.0, 3.0], vec![1.0, 0.0, 2.0]);
         q.y_scale = Scale::Log;
         let svg = q.to_svg();
-        let d = svg.split("<path d=\"").nth(1).unwrap().split('"').next().unwrap();
+        let d = svg
+            .split("<path d=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
         assert_eq!(d.matches('M').count(), 2, "{d}");
     }
 
@@ -904,9 +908,19 @@ mod tests {
             assert!(roxmltree::Document::parse(&svg).is_ok());
         }
         // a NaN in the middle breaks the line in two
-        let p = Plot::new("gap", "x", "y").line("a", vec![0.0, 1.0, 2.0, 3.0, 4.0], vec![0.0, 1.0, f64::NAN, 1.0, 0.0]);
+        let p = Plot::new("gap", "x", "y").line(
+            "a",
+            vec![0.0, 1.0, 2.0, 3.0, 4.0],
+            vec![0.0, 1.0, f64::NAN, 1.0, 0.0],
+        );
         let svg = p.to_svg();
-        let d = svg.split("<path d=\"").nth(1).unwrap().split('"').next().unwrap();
+        let d = svg
+            .split("<path d=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
         assert_eq!(d.matches('M').count(), 2, "{d}");
     }
 
@@ -917,7 +931,13 @@ mod tests {
         let y: Vec<f64> = (0..n).map(|k| ((k * 7919) % 1000) as f64).collect();
         let p = Plot::new("big", "x", "y").line("a", x, y);
         let svg = p.to_svg();
-        let d = svg.split("<path d=\"").nth(1).unwrap().split('"').next().unwrap();
+        let d = svg
+            .split("<path d=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
         // "Mx y" then "Lx y" then " x y" pairs: two numbers per point
         let points = d.split(' ').count() / 2;
         let f0 = p.frame().unwrap();
@@ -930,7 +950,8 @@ mod tests {
 
     #[test]
     fn spans_labels_and_escaping() {
-        let mut p = Plot::new("a < b & \"c\"", "t (s)", "y").line("x<y", vec![0.0, 100.0], vec![0.0, 1.0]);
+        let mut p =
+            Plot::new("a < b & \"c\"", "t (s)", "y").line("x<y", vec![0.0, 100.0], vec![0.0, 1.0]);
         p.spans.push(Span {
             x0: 10.0,
             x1: 60.0,
@@ -953,7 +974,9 @@ mod tests {
         assert!(texts.contains(&"a < b & \"c\"".to_string()));
         assert!(texts.contains(&"roll · excitation".to_string()));
         assert!(!texts.contains(&"too narrow for its label".to_string()));
-        assert!(texts.contains(&"window used".to_string()) && texts.contains(&"left out".to_string()));
+        assert!(
+            texts.contains(&"window used".to_string()) && texts.contains(&"left out".to_string())
+        );
         let rects = doc.descendants().filter(|n| n.has_tag_name("rect")).count();
         assert!(rects >= 4);
     }

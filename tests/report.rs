@@ -1,0 +1,374 @@
+//! `vrft report` through the binary (issue 8, item 2): the HTML page is well-formed XHTML-style
+//! HTML5 with one SVG per expected plot (each with a viewBox and path data), it carries the
+//! gains `vrft tune --format json` gives for the same file and the windows' times; the Markdown
+//! report links its plots, which are written beside it; nothing is overwritten without --force.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn tmpdir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vrft-report-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn vrft(dir: &Path, args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_vrft"))
+        .current_dir(dir)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn ok(dir: &Path, args: &[&str]) -> Output {
+    let o = vrft(dir, args);
+    assert!(
+        o.status.success(),
+        "vrft {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    o
+}
+
+/// An identification flight, its SISO and MIMO tunings as JSON, and doublets flown with each.
+fn flights(dir: &Path) {
+    ok(dir, &["sim", "--experiment", "prbs", "-o", "id.csv"]);
+    ok(
+        dir,
+        &[
+            "tune",
+            "id.csv",
+            "--siso",
+            "--format",
+            "json",
+            "-o",
+            "siso.json",
+        ],
+    );
+    ok(
+        dir,
+        &["tune", "id.csv", "--format", "json", "-o", "mimo.json"],
+    );
+    ok(
+        dir,
+        &[
+            "sim",
+            "--experiment",
+            "doublet",
+            "--gains",
+            "siso.json",
+            "-o",
+            "d_siso.csv",
+        ],
+    );
+    ok(
+        dir,
+        &[
+            "sim",
+            "--experiment",
+            "doublet",
+            "--gains",
+            "mimo.json",
+            "-o",
+            "d_mimo.csv",
+        ],
+    );
+}
+
+fn parse(text: &str) -> roxmltree::Document<'_> {
+    let opts = roxmltree::ParsingOptions {
+        allow_dtd: true,
+        ..Default::default()
+    };
+    roxmltree::Document::parse_with_options(text, opts)
+        .unwrap_or_else(|e| panic!("not well-formed: {e}"))
+}
+
+fn svg_titles(doc: &roxmltree::Document) -> Vec<String> {
+    doc.descendants()
+        .filter(|n| n.has_tag_name("svg"))
+        .map(|svg| {
+            let vb = svg.attribute("viewBox").unwrap_or("");
+            let nums: Vec<f64> = vb.split(' ').filter_map(|v| v.parse().ok()).collect();
+            assert!(
+                nums.len() == 4 && nums[2] > 0.0 && nums[3] > 0.0,
+                "viewBox `{vb}`"
+            );
+            let title = svg
+                .children()
+                .find(|c| c.has_tag_name("title"))
+                .and_then(|t| t.text())
+                .unwrap_or("")
+                .to_string();
+            let d: usize = svg
+                .descendants()
+                .filter(|n| n.has_tag_name("path"))
+                .map(|p| p.attribute("d").unwrap_or("").len())
+                .sum();
+            assert!(d > 20, "plot `{title}` has no path data");
+            title
+        })
+        .collect()
+}
+
+/// The cells of the table whose caption is `caption`, row by row.
+fn table(doc: &roxmltree::Document, caption: &str) -> Vec<Vec<String>> {
+    let t = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("table"))
+        .find(|t| {
+            t.children()
+                .any(|c| c.has_tag_name("caption") && c.text() == Some(caption))
+        })
+        .unwrap_or_else(|| panic!("no table `{caption}`"));
+    t.descendants()
+        .filter(|n| n.has_tag_name("tbody"))
+        .flat_map(|b| b.children().filter(|r| r.has_tag_name("tr")))
+        .map(|r| {
+            r.children()
+                .filter(|c| c.has_tag_name("td"))
+                .map(|c| c.text().unwrap_or("").to_string())
+                .collect()
+        })
+        .collect()
+}
+
+fn json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn html_report_is_well_formed_and_carries_the_tunings() {
+    let dir = tmpdir("html");
+    flights(&dir);
+    let o = ok(
+        &dir,
+        &[
+            "report",
+            "id.csv",
+            "--doublets",
+            "d_siso.csv=SISO",
+            "--doublets",
+            "d_mimo.csv=MIMO",
+            "--sim-doublets",
+            "-o",
+            "report.html",
+        ],
+    );
+    assert!(
+        o.stdout.is_empty(),
+        "the report goes to the file, not stdout"
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("wrote `report.html` (19 plots)"));
+    let text = std::fs::read_to_string(dir.join("report.html")).unwrap();
+    assert!(text.starts_with("<!DOCTYPE html>\n"));
+    assert!(!text.contains("<script"), "no scripts");
+    // the only URLs are XML namespaces: nothing is fetched
+    for (i, _) in text.match_indices("http") {
+        let near = &text[i..(i + 40).min(text.len())];
+        assert!(
+            near.starts_with("http://www.w3.org/1999/xhtml")
+                || near.starts_with("http://www.w3.org/2000/svg"),
+            "unexpected URL near `{near}`"
+        );
+    }
+    let doc = parse(&text);
+    assert!(doc.root_element().has_tag_name("html"));
+    let titles = svg_titles(&doc);
+    let mut want: Vec<String> = Vec::new();
+    for ax in ["roll", "pitch"] {
+        for p in ["attitude", "body rate", "moment command"] {
+            want.push(format!("{ax}: {p}"));
+        }
+    }
+    for ax in ["roll", "pitch"] {
+        want.push(format!("{ax}: excitation ū"));
+        want.push(format!("{ax}: spectrum"));
+    }
+    want.push("Reference models: unit-step responses".into());
+    for tag in ["", " (simulated vehicle)"] {
+        want.push(format!("roll doublet: response{tag}"));
+        want.push(format!("roll doublet: coupling, pitch angle{tag}"));
+        want.push(format!("pitch doublet: response{tag}"));
+        want.push(format!("pitch doublet: coupling, roll angle{tag}"));
+    }
+    assert_eq!(titles, want);
+
+    // the gains of `vrft tune --format json` on the same file, to the printed 6 digits
+    for (mode, file) in [("SISO", "siso.json"), ("MIMO", "mimo.json")] {
+        let j = json(&dir.join(file));
+        let rows = table(&doc, &format!("{mode} gains"));
+        for (name, key) in [
+            ("K_P^O", "outer_p"),
+            ("K_P^I", "inner_p"),
+            ("K_I^I", "inner_i"),
+            ("K_D^I", "inner_d"),
+        ] {
+            let row = rows
+                .iter()
+                .find(|r| r.first().map(String::as_str) == Some(name))
+                .unwrap_or_else(|| panic!("{mode}: no row {name}"));
+            let m = &j["gains"][key];
+            for (c, (i, k)) in [(0, 0), (0, 1), (1, 0), (1, 1)].into_iter().enumerate() {
+                let want = m[i][k].as_f64().unwrap();
+                let got: f64 = row[2 + c].parse().unwrap();
+                assert!(
+                    (got - want).abs() <= 5e-6 * want.abs() + 1e-300,
+                    "{mode} {name}[{i}][{k}]: html {got}, json {want}"
+                );
+            }
+        }
+        assert_eq!(j["mode"], mode.to_lowercase());
+    }
+    // SISO has no cross terms; MIMO does
+    let siso = json(&dir.join("siso.json"));
+    assert_eq!(siso["gains"]["inner_p"][0][1].as_f64(), Some(0.0));
+
+    // the windows' times, as the tunings report them
+    let windows = table(&doc, "Windows");
+    let mimo = json(&dir.join("mimo.json"));
+    let ws = mimo["windows"].as_array().unwrap();
+    assert_eq!(windows.len(), ws.len());
+    for (row, w) in windows.iter().zip(ws) {
+        assert_eq!(row[0], w["axis"].as_str().unwrap());
+        assert_eq!(row[1], "excitation");
+        assert_eq!(row[2], format!("{:.3}", w["start_s"].as_f64().unwrap()));
+        assert_eq!(row[3], format!("{:.3}", w["end_s"].as_f64().unwrap()));
+        assert_eq!(row[4], w["samples"].to_string());
+        assert_eq!((row[5].as_str(), row[6].as_str()), ("used", "used"));
+    }
+    // the sim's flight: roll PRBS from 12 s, pitch from 35 s (2 s lead-in, 20 s, 3 s rest)
+    assert_eq!(windows[0][2], "12.000");
+    assert_eq!(windows[1][2], "35.000");
+    // the doublet tables: flown and simulated, every controller and both axes
+    let scores: Vec<Vec<String>> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("caption") && n.text() == Some("Doublet scores"))
+        .count()
+        .eq(&2)
+        .then(|| table(&doc, "Doublet scores"))
+        .expect("two doublet tables");
+    assert_eq!(scores.len(), 4);
+    assert_eq!(scores[0][0], "SISO");
+    assert_eq!(scores[2][0], "MIMO");
+    // the flown doublets scored as `vrft eval` scores them
+    let ev = ok(&dir, &["eval", "d_mimo.csv", "--format", "json"]);
+    let ev: serde_json::Value = serde_json::from_slice(&ev.stdout).unwrap();
+    let jm = ev["axes"][0]["j_m"].as_f64().unwrap();
+    assert_eq!(scores[2][5], format!("{jm:.4e}"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn markdown_report_writes_its_plots_beside_it() {
+    let dir = tmpdir("md");
+    ok(&dir, &["sim", "--experiment", "prbs", "-o", "id.csv"]);
+    ok(&dir, &["report", "id.csv", "-o", "r.md"]);
+    let md = std::fs::read_to_string(dir.join("r.md")).unwrap();
+    let mut files: Vec<String> = std::fs::read_dir(dir.join("r_plots"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 11, "{files:?}"); // 6 flight, 4 excitation, 1 models; no doublets
+    for f in &files {
+        assert!(md.contains(&format!("](r_plots/{f})")), "{f} not linked");
+        let svg = std::fs::read_to_string(dir.join("r_plots").join(f)).unwrap();
+        let doc = parse(&svg);
+        assert!(doc.root_element().attribute("viewBox").is_some());
+    }
+    assert!(md.contains("## Gains"));
+    assert!(md.contains("| K\\_P\\^I |"));
+    // no temporary files or directories left behind
+    let left: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".vrft-"))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+
+    // never overwrite without --force; with it, both are replaced
+    let o = vrft(&dir, &["report", "id.csv", "-o", "r.md"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--force"));
+    std::fs::write(dir.join("r_plots").join("stale.svg"), "x").unwrap();
+    ok(&dir, &["report", "id.csv", "-o", "r.md", "--force"]);
+    assert!(!dir.join("r_plots").join("stale.svg").exists());
+    // the plot directory alone also blocks a new report of that name
+    std::fs::remove_file(dir.join("r.md")).unwrap();
+    let o = vrft(&dir, &["report", "id.csv", "-o", "r.md"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(!dir.join("r.md").exists());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_requests_fail_cleanly_and_write_nothing() {
+    let dir = tmpdir("bad");
+    ok(&dir, &["sim", "--experiment", "prbs", "-o", "id.csv"]);
+    // an extension that says no format
+    let o = vrft(&dir, &["report", "id.csv", "-o", "r.pdf"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains(".html or .md"));
+    // a doublet file that is not there
+    let o = vrft(
+        &dir,
+        &[
+            "report",
+            "id.csv",
+            "--doublets",
+            "nope.csv=SISO",
+            "-o",
+            "r.html",
+        ],
+    );
+    assert_eq!(o.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nope.csv"));
+    assert!(!dir.join("r.html").exists());
+    // a flight with no excitation: neither tuning can run
+    ok(&dir, &["sim", "--experiment", "doublet", "-o", "d.csv"]);
+    let o = vrft(&dir, &["report", "d.csv", "-o", "r.html"]);
+    assert_eq!(o.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("SISO") && err.contains("MIMO"), "{err}");
+    assert!(!dir.join("r.html").exists());
+    // a usage error is exit 2
+    assert_eq!(vrft(&dir, &["report", "id.csv"]).status.code(), Some(2));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn spans_and_sources_follow_manual_windows() {
+    let dir = tmpdir("manual");
+    ok(&dir, &["sim", "--experiment", "prbs", "-o", "id.csv"]);
+    // one window per axis, and one too short to use (left out, shaded grey)
+    ok(
+        &dir,
+        &[
+            "report",
+            "id.csv",
+            "--window",
+            "roll:12:32",
+            "--window",
+            "pitch:35:55",
+            "--window",
+            "roll:33:33.1",
+            "-o",
+            "m.html",
+            "-q",
+        ],
+    );
+    let text = std::fs::read_to_string(dir.join("m.html")).unwrap();
+    let doc = parse(&text);
+    let w = table(&doc, "Windows");
+    assert_eq!(w.len(), 3);
+    assert_eq!(w[0][..5], ["roll", "manual", "12.000", "32.000", "5001"]);
+    assert_eq!(w[2][5], "left out");
+    assert!(text.contains("roll · manual"));
+    assert!(
+        text.contains(">left out</text>"),
+        "the legend names the grey spans"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
