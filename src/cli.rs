@@ -463,8 +463,17 @@ mod tests {
     #[test]
     fn report_arguments() {
         let Command::Report(r) = parse(&[
-            "report", "id.csv", "-o", "r.html", "--doublets", "a.csv=SISO", "--doublets", "b.csv",
-            "--sim-doublets", "--window", "roll:1:2",
+            "report",
+            "id.csv",
+            "-o",
+            "r.html",
+            "--doublets",
+            "a.csv=SISO",
+            "--doublets",
+            "b.csv",
+            "--sim-doublets",
+            "--window",
+            "roll:1:2",
         ])
         .unwrap()
         .command

@@ -89,5 +89,6 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
         ratio(Axis::Pitch)
     );
     println!("\nNext: `vrft tune YOUR_LOG --mimo`, `vrft eval DOUBLET_LOG`, `vrft --help`.");
+    println!("See it plotted: `vrft sim --experiment prbs --seed {} -o id.csv && vrft report id.csv --sim-doublets -o report.html`.", a.seed);
     Ok(())
 }

@@ -59,6 +59,12 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
     let siso = run_mode(Mode::Siso);
     let mimo = run_mode(Mode::Mimo);
     if let (Err(e1), Err(e2)) = (&siso, &mimo) {
+        if e1 == e2 {
+            bail!(
+                "cannot tune from `{}` (SISO and MIMO): {e1}",
+                a.file.display()
+            );
+        }
         bail!(
             "cannot tune from `{}`: SISO: {e1}; MIMO: {e2}",
             a.file.display()

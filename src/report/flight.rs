@@ -484,7 +484,7 @@ fn excitation_section(input: &ReportInput) -> Section {
                 false,
             );
         }
-        if let Ok(pe) = &pe {
+        if let (Ok(pe), false) = (&pe, exc.iter().all(|v| *v == 0.0)) {
             p = p.styled_line(
                 &format!("{name}_exc ū"),
                 pe.freq_hz.clone(),
@@ -931,4 +931,72 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         sec.figure(&format!("{prefix}{name}_coupling"), coup, format!("The {other} angle during the {name} doublet: ideally flat; its RMS over the segment is the coupling in the table."));
     }
     sec
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::report::html::render_html;
+    use crate::report::markdown_report::render_markdown;
+
+    fn parse_ok(html: &str) {
+        let opts = roxmltree::ParsingOptions {
+            allow_dtd: true,
+            ..Default::default()
+        };
+        if let Err(e) = roxmltree::Document::parse_with_options(html, opts) {
+            panic!("not well-formed: {e}");
+        }
+    }
+
+    #[test]
+    fn degenerate_inputs_still_give_a_page() {
+        // empty, one-sample and short records; failed tunings; windows past the end; a doublet
+        // record without a doublet
+        for n in [0usize, 1, 5, 300] {
+            let mut s = Signals::zeros(n, 0.004, 100.0);
+            if n > 2 {
+                s.get_mut(Channel::RollExc)[1] = f64::NAN;
+                s.get_mut(Channel::RollCmd)[2] = f64::INFINITY;
+            }
+            let input = ReportInput {
+                file: "x.csv".into(),
+                command: "vrft report x.csv -o r.html".into(),
+                signals: &s,
+                candidates: vec![Window {
+                    axis: Some(Axis::Roll),
+                    first: 3,
+                    last: 10_000,
+                    source: "manual".into(),
+                }],
+                siso: Err("no excitation <found> & \"quoted\"".into()),
+                mimo: Err("no excitation".into()),
+                read_warnings: vec!["a warning".into()],
+                doublets: vec![
+                    DoubletFlight::new(
+                        "SISO",
+                        "d.csv",
+                        false,
+                        Signals::zeros(n, 0.004, 0.0),
+                        &ReferenceSpec::SecondOrder {
+                            omega: 10.0,
+                            zeta: 0.7,
+                            delay: 0,
+                        },
+                    ),
+                    DoubletFlight::failed("MIMO", "sim", true, "diverged".into()),
+                ],
+            };
+            let doc = build(&input);
+            let html = render_html(&doc);
+            parse_ok(&html);
+            assert!(html.contains("no excitation &lt;found&gt; &amp; &quot;quoted&quot;"));
+            assert!(html.contains("not scored"));
+            let md = render_markdown(&doc, "r_plots");
+            assert_eq!(md.plots.len(), doc.figures().count());
+            for (_, svg) in &md.plots {
+                parse_ok(svg);
+            }
+        }
+    }
 }

@@ -372,7 +372,7 @@ impl Plot {
         let mut items: Vec<LegendItem> = self
             .lines
             .iter()
-            .filter(|l| !l.label.is_empty())
+            .filter(|l| !l.label.is_empty() && self.drawable(l).next().is_some())
             .map(|l| LegendItem {
                 label: l.label.clone(),
                 color: l.color.clone(),
