@@ -725,6 +725,17 @@ fn models_section(input: &ReportInput) -> Option<Section> {
     Some(sec)
 }
 
+/// The same colour for the same controller in every plot: SISO blue, MIMO red, the baseline
+/// purple; other labels take the rest of the palette in order.
+fn flight_color(label: &str, i: usize) -> &'static str {
+    match label.to_ascii_lowercase().as_str() {
+        "siso" => PALETTE[0],
+        "mimo" => PALETTE[1],
+        "baseline" => PALETTE[4],
+        _ => [PALETTE[2], PALETTE[3], PALETTE[5], PALETTE[6], PALETTE[7]][i % 5],
+    }
+}
+
 fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlight]) -> Section {
     let mut sec = Section::new(id, title);
     sec.para(explain);
@@ -881,7 +892,7 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
                     false,
                 );
             }
-            let color = PALETTE[i % PALETTE.len()];
+            let color = flight_color(&f.label, i);
             resp = resp.styled_line(
                 &format!("{} {name}", f.label),
                 x.clone(),
@@ -920,7 +931,7 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
             let (label, color) = if models_differ {
                 (
                     format!("M_o {name}_sp ({})", f.label),
-                    PALETTE[i % PALETTE.len()],
+                    flight_color(&f.label, i),
                 )
             } else {
                 (format!("M_o {name}_sp (reference)"), INK)
