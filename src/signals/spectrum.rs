@@ -55,8 +55,24 @@ pub const MIN_SEGMENT: usize = 16;
 /// `re.len()` must equal `im.len()` and be a power of two (checked: other lengths leave the
 /// data untouched and return false).
 pub fn fft_in_place(re: &mut [f64], im: &mut [f64]) -> bool {
+    let tw = twiddles(re.len());
+    fft_with(re, im, &tw)
+}
+
+/// `e^{−2πik/n}` for k < n/2, as (cos, sin) pairs: the factors every butterfly of an n-point
+/// transform uses, computed once.
+fn twiddles(n: usize) -> Vec<(f64, f64)> {
+    (0..n / 2)
+        .map(|k| {
+            let (s, c) = (-2.0 * std::f64::consts::PI * k as f64 / n as f64).sin_cos();
+            (c, s)
+        })
+        .collect()
+}
+
+fn fft_with(re: &mut [f64], im: &mut [f64], tw: &[(f64, f64)]) -> bool {
     let n = re.len();
-    if n != im.len() || !n.is_power_of_two() {
+    if n != im.len() || !n.is_power_of_two() || tw.len() != n / 2 {
         return false;
     }
     if n < 2 {
@@ -72,11 +88,11 @@ pub fn fft_in_place(re: &mut [f64], im: &mut [f64]) -> bool {
     }
     let mut len = 2;
     while len <= n {
-        let ang = -2.0 * std::f64::consts::PI / len as f64;
         let half = len / 2;
+        let stride = n / len;
         for start in (0..n).step_by(len) {
             for k in 0..half {
-                let (s, c) = (ang * k as f64).sin_cos();
+                let (c, s) = tw[k * stride];
                 let (a, b) = (start + k, start + k + half);
                 let tr = re[b] * c - im[b] * s;
                 let ti = re[b] * s + im[b] * c;
@@ -148,6 +164,7 @@ pub fn welch_spans(
     let mut acc = vec![0.0; bins];
     let mut segments = 0usize;
     let (mut re, mut im) = (vec![0.0; n], vec![0.0; n]);
+    let tw = twiddles(n);
     for &(a, b) in spans {
         let Some(span) = x.get(a..=b.min(x.len().saturating_sub(1))) else {
             continue;
@@ -160,7 +177,7 @@ pub fn welch_spans(
                 re[j] = (seg[j] - mean) * w[j];
                 im[j] = 0.0;
             }
-            fft_in_place(&mut re, &mut im);
+            fft_with(&mut re, &mut im, &tw);
             for (k, a) in acc.iter_mut().enumerate() {
                 *a += re[k] * re[k] + im[k] * im[k];
             }
