@@ -874,13 +874,10 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
             let grab = |v: &[f64]| v.get(a..b).map_or(Vec::new(), |v| scaled(v, DEG));
             let model = d.model.get(ax.index()).map_or(Vec::new(), |m| grab(m));
             match &first_model {
-                None => first_model = Some(model.clone()),
+                None => first_model = Some(model),
                 Some(m0) => {
-                    if m0.len() != model.len()
-                        || m0.iter().zip(&model).any(|(p, q)| (p - q).abs() > 1e-6)
-                    {
-                        models_differ = true;
-                    }
+                    models_differ |= m0.len() != model.len()
+                        || m0.iter().zip(&model).any(|(p, q)| (p - q).abs() > 1e-6);
                 }
             }
             if i == 0 {
@@ -907,7 +904,6 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
                 color,
                 false,
             );
-            let _ = model;
         }
         // the model responses: one line when the set-points were the same, else one per flight
         for (i, (f, d, sc)) in scored.iter().enumerate() {
