@@ -105,6 +105,32 @@ impl Section {
     }
 }
 
+/// Splits text at backticks into (is code, text) runs: `` `vrft tune` `` marks inline code in
+/// paragraphs and list items. An unmatched backtick is kept as a literal character.
+pub fn inline_runs(text: &str) -> Vec<(bool, String)> {
+    let parts: Vec<&str> = text.split('`').collect();
+    let mut out: Vec<(bool, String)> = Vec::new();
+    let paired = parts.len() % 2 == 1;
+    for (i, p) in parts.iter().enumerate() {
+        let code = i % 2 == 1;
+        if code && !paired && i == parts.len() - 1 {
+            // the text after an unmatched backtick
+            match out.last_mut() {
+                Some((false, last)) => {
+                    last.push('`');
+                    last.push_str(p);
+                }
+                _ => out.push((false, format!("`{p}"))),
+            }
+            continue;
+        }
+        if !p.is_empty() || code {
+            out.push((code, p.to_string()));
+        }
+    }
+    out
+}
+
 /// `x` with `sig` significant digits, in plain notation for magnitudes 1e-4 … 1e6 and in
 /// exponent notation otherwise (`NaN`, `inf` as Rust prints them). The report's gains use
 /// six, so a reader can type them into a ground station.
@@ -127,6 +153,21 @@ pub fn fmt_sig(x: f64, sig: usize) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn backticks_mark_code() {
+        assert_eq!(
+            inline_runs("run `vrft tune` now"),
+            vec![
+                (false, "run ".to_string()),
+                (true, "vrft tune".to_string()),
+                (false, " now".to_string())
+            ]
+        );
+        assert_eq!(inline_runs("a ` b"), vec![(false, "a ` b".to_string())]);
+        assert_eq!(inline_runs("`x`"), vec![(true, "x".to_string())]);
+        assert_eq!(inline_runs(""), vec![]);
+    }
 
     #[test]
     fn significant_digits() {

@@ -132,7 +132,7 @@ pub fn build(input: &ReportInput) -> Document {
         t0,
         t1
     )];
-    intro.push(format!("Command: {}", input.command));
+    intro.push(format!("Command: `{}`", input.command));
     let mut sections = vec![summary(input)];
     sections.push(flight_section(input));
     sections.push(excitation_section(input));
@@ -515,10 +515,10 @@ fn fit_section(input: &ReportInput) -> Section {
         .unwrap_or(ControllerClass::Px4);
     let deriv = match class {
         ControllerClass::Px4 => {
-            "− K_D^I Δ²y_L(t) / Ts            (derivative on the measured rate, PX4 form)"
+            "− K_D^I Δ²y_L(t) / Ts   (derivative on the measured rate, PX4 form)"
         }
         ControllerClass::Ardupilot => {
-            "+ K_D^I Δ²e_L(t) / Ts            (derivative on the rate error, ArduPilot form)"
+            "+ K_D^I Δ²e_L(t) / Ts   (derivative on the rate error, ArduPilot form)"
         }
     };
     sec.blocks.push(Block::Code(format!(

@@ -5,7 +5,7 @@
 
 use std::fmt::Write;
 
-use super::document::{Block, Document, Table};
+use super::document::{inline_runs, Block, Document, Table};
 use super::plot::escape;
 
 const STYLE: &str = "
@@ -23,6 +23,7 @@ td.num{text-align:right;font-variant-numeric:tabular-nums;white-space:nowrap}
 figure{margin:1.2em 0}
 figure svg{max-width:100%;height:auto;border:1px solid #eee}
 figcaption{font-size:0.9em;color:#444;margin-top:0.3em}
+code{background:#f3f4f6;padding:0 0.25em;border-radius:3px;font-size:0.92em}
 pre{background:#f6f8fa;padding:0.6em 0.8em;overflow-x:auto;font-size:0.88em}
 .warn li{color:#8a4b00}
 footer{margin-top:3em;font-size:0.85em;color:#666}
@@ -40,7 +41,7 @@ pub fn render_html(doc: &Document) -> String {
     let _ = writeln!(s, "<style>{STYLE}</style>\n</head>\n<body>\n<main>");
     let _ = writeln!(s, "<h1>{}</h1>", escape(&doc.title));
     for p in &doc.intro {
-        let _ = writeln!(s, "<p>{}</p>", escape(p));
+        let _ = writeln!(s, "<p>{}</p>", inline(p));
     }
     if !doc.sections.is_empty() {
         s.push_str("<nav><ul>\n");
@@ -75,12 +76,12 @@ fn block(s: &mut String, b: &Block) {
             let _ = writeln!(s, "<h3>{}</h3>", escape(h));
         }
         Block::Paragraph(p) => {
-            let _ = writeln!(s, "<p>{}</p>", escape(p));
+            let _ = writeln!(s, "<p>{}</p>", inline(p));
         }
         Block::List(items) => {
             s.push_str("<ul>\n");
             for i in items {
-                let _ = writeln!(s, "<li>{}</li>", escape(i));
+                let _ = writeln!(s, "<li>{}</li>", inline(i));
             }
             s.push_str("</ul>\n");
         }
@@ -98,6 +99,20 @@ fn block(s: &mut String, b: &Block) {
             );
         }
     }
+}
+
+/// Escaped text with its backtick runs as `<code>`.
+fn inline(text: &str) -> String {
+    inline_runs(text)
+        .iter()
+        .map(|(code, t)| {
+            if *code {
+                format!("<code>{}</code>", escape(t))
+            } else {
+                escape(t)
+            }
+        })
+        .collect()
 }
 
 fn table(s: &mut String, t: &Table) {

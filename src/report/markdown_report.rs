@@ -4,7 +4,7 @@
 
 use std::fmt::Write;
 
-use super::document::{Block, Document, Table};
+use super::document::{inline_runs, Block, Document, Table};
 
 /// A rendered Markdown report: the text and the plot files it links to.
 #[derive(Clone, Debug, PartialEq)]
@@ -41,7 +41,7 @@ pub fn render_markdown(doc: &Document, plot_dir: &str) -> MarkdownReport {
     let mut plots = Vec::new();
     let _ = writeln!(s, "# {}\n", escape_md(&doc.title));
     for p in &doc.intro {
-        let _ = writeln!(s, "{}\n", escape_md(p));
+        let _ = writeln!(s, "{}\n", inline(p));
     }
     for sec in &doc.sections {
         let _ = writeln!(s, "- [{}](#{})", escape_md(&sec.title), sec.id);
@@ -56,11 +56,11 @@ pub fn render_markdown(doc: &Document, plot_dir: &str) -> MarkdownReport {
                     let _ = writeln!(s, "### {}\n", escape_md(h));
                 }
                 Block::Paragraph(p) => {
-                    let _ = writeln!(s, "{}\n", escape_md(p));
+                    let _ = writeln!(s, "{}\n", inline(p));
                 }
                 Block::List(items) => {
                     for i in items {
-                        let _ = writeln!(s, "- {}", escape_md(i));
+                        let _ = writeln!(s, "- {}", inline(i));
                     }
                     s.push('\n');
                 }
@@ -82,6 +82,20 @@ pub fn render_markdown(doc: &Document, plot_dir: &str) -> MarkdownReport {
         }
     }
     MarkdownReport { text: s, plots }
+}
+
+/// Escaped text with its backtick runs kept as Markdown code spans.
+fn inline(text: &str) -> String {
+    inline_runs(text)
+        .iter()
+        .map(|(code, t)| {
+            if *code {
+                format!("`{}`", t.replace('\n', " "))
+            } else {
+                escape_md(t)
+            }
+        })
+        .collect()
 }
 
 fn table(s: &mut String, t: &Table) {
