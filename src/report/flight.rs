@@ -370,7 +370,7 @@ fn flight_section(input: &ReportInput) -> Section {
 fn excitation_section(input: &ReportInput) -> Section {
     let s = input.signals;
     let mut sec = Section::new("excitation", "The excitation");
-    sec.para("VRFT identifies the controller from how the loop answered the excitation, so the gains are only as good as the band the excitation covered. Left: the injected excitation over each axis's windows; right: its power spectral density and that of the total moment command (Welch: Hann windows, 50 % overlap, mean removed; one-sided, so the area under the curve is the signal's mean square). The gains are trustworthy up to about the frequency where the excitation's spectrum falls into the noise; the reference models' bandwidths (ω in rad/s, divide by 2π for Hz) should sit well inside that band.");
+    sec.para("VRFT identifies the controller from how the loop answered the excitation, so the gains are only as good as the band the excitation covered. Per axis: the injected excitation around the axis's windows, then its power spectral density with that of the total moment command (Welch: Hann windows, 50 % overlap, mean removed; one-sided, so the area under the curve is the signal's mean square). The gains are trustworthy up to about the frequency where the excitation's spectrum falls into the noise; the reference models' bandwidths (ω in rad/s, divide by 2π for Hz) should sit well inside that band.");
     let spans = spans(input);
     let mut t = Table {
         caption: "Excitation per axis (over the axis's windows)".into(),
@@ -754,7 +754,7 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         ]
         .map(String::from)
         .to_vec(),
-        numeric: vec![false, false, false, false, true, true, true, true, true],
+        numeric: vec![false, false, false, true, true, true, true, true, true],
         ..Table::default()
     };
     for f in flights {

@@ -402,6 +402,12 @@ impl Plot {
     pub fn frame(&self) -> Option<Frame> {
         let (x0, x1, y0, y1) = self.extent()?;
         let (x, x_ticks) = axis(x0, x1, self.x_scale, true, 8);
+        // a little room above and below the data, so lines never run along the frame and the
+        // span labels at the top stay readable
+        let (y0, y1) = match self.y_scale {
+            Scale::Linear if y1 > y0 => (y0 - 0.04 * (y1 - y0), y1 + 0.04 * (y1 - y0)),
+            _ => (y0, y1),
+        };
         let (y, y_ticks) = axis(y0, y1, self.y_scale, false, 6);
         let label_w = y_ticks
             .iter()
@@ -580,7 +586,7 @@ impl Plot {
             if !sp.label.is_empty() && text_width(&sp.label, size) + 6.0 <= b - a {
                 let _ = write!(
                     s,
-                    r##"<text x="{:.1}" y="{:.1}" font-size="{size}" fill="#294d73">{}</text>"##,
+                    r##"<text x="{:.1}" y="{:.1}" font-size="{size}" fill="#294d73" stroke="#ffffff" stroke-width="3" stroke-opacity="0.8" paint-order="stroke">{}</text>"##,
                     a + 3.0,
                     f.top + 12.0,
                     escape(&sp.label)
@@ -841,17 +847,23 @@ mod tests {
     fn a_known_point_lands_on_its_pixel() {
         let p = Plot::new("t", "x", "y").line("a", vec![0.0, 10.0], vec![0.0, 1.0]);
         let f = p.frame().unwrap();
-        // x is tight on the data, y spans the ticks 0 … 1
+        // x is tight on the data; y is the data ± 4 % widened to whole ticks: −0.04 … 1.04
+        // → −0.2 … 1.2 in steps of 0.2
         assert_eq!((f.x.lo, f.x.hi), (0.0, 10.0));
-        assert_eq!((f.y.lo, f.y.hi), (0.0, 1.0));
+        assert!(
+            (f.y.lo + 0.2).abs() < 1e-12 && (f.y.hi - 1.2).abs() < 1e-12,
+            "{:?}",
+            f.y
+        );
         assert_eq!(f.px(5.0), Some(f.left + f.width / 2.0));
-        assert_eq!(f.py(0.0), Some(f.top + f.height));
-        assert_eq!(f.py(1.0), Some(f.top));
-        assert!((f.py(0.25).unwrap() - (f.top + 0.75 * f.height)).abs() < 1e-9);
-        // the path starts at the bottom-left corner and ends at the top-right one
+        assert!((f.py(0.5).unwrap() - (f.top + f.height / 2.0)).abs() < 1e-9);
+        assert!((f.py(1.2).unwrap() - f.top).abs() < 1e-9);
+        assert!((f.py(-0.2).unwrap() - (f.top + f.height)).abs() < 1e-9);
+        // the path starts at (0, 0) and ends at (10, 1)
         let svg = p.to_svg();
-        let start = format!("M{:.1} {:.1}", f.left, f.top + f.height);
-        let end = format!("L{:.1} {:.1}", f.left + f.width, f.top);
+        let y_at = |v: f64| f.top + f.height * (1.2 - v) / 1.4;
+        let start = format!("M{:.1} {:.1}", f.left, y_at(0.0));
+        let end = format!("L{:.1} {:.1}", f.left + f.width, y_at(1.0));
         assert!(svg.contains(&start), "{svg}");
         assert!(svg.contains(&end), "{svg}");
         assert!(svg.contains(r#"viewBox="0 0 760 300""#));
