@@ -14,6 +14,7 @@ mod inspect;
 mod load;
 mod output;
 mod params;
+mod report;
 mod sim;
 pub mod term;
 mod tune;
@@ -32,6 +33,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Completions(a) => completions::run_completions(a),
         Command::Man(a) => completions::run_man(a, cli.quiet),
         Command::Windows(a) => windows::run(a, cli.quiet),
+        Command::Report(a) => report::run(a, cli.quiet),
     }
 }
 

@@ -3,6 +3,11 @@
 //! terminal table. Rendering is pure: `render(&Report, format) -> String`; nothing here computes.
 
 pub mod params;
+pub mod document;
+pub mod flight;
+pub mod html;
+pub mod markdown_report;
+pub mod plot;
 mod text;
 mod windows;
 
