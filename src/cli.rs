@@ -282,6 +282,11 @@ pub struct EvalArgs {
     /// json` writes (recorded in the report).
     #[arg(long, value_name = "GAINS.json")]
     pub gains: Option<PathBuf>,
+    /// Score this span instead of the detected manoeuvres: `[roll:|pitch:]START:END` in seconds
+    /// of the log's clock, repeatable (the pins `vrft windows` prints). A span without an axis
+    /// is scored on both axes.
+    #[arg(long = "window", value_name = "[AXIS:]START:END")]
+    pub windows: Vec<String>,
     /// Output options.
     #[command(flatten)]
     pub out: OutputArgs,

@@ -553,6 +553,30 @@ fn the_windows_eval_and_tune_commands_on_a_pilot_flown_log() {
         .starts_with("--gains"));
     assert_eq!(v["controller"]["gains"]["inner_p"][0][0], 0.15);
     assert!(v["doublets"][0]["trim"].as_f64().unwrap().abs() > 0.01);
+    // the pins `vrft windows` printed score the same segments by hand
+    let pin = doublets[0]["pin"]
+        .as_str()
+        .unwrap()
+        .trim_start_matches("--window ");
+    let o = vrft(&[
+        "eval",
+        dbl.to_str().unwrap(),
+        "--window",
+        pin,
+        "--format",
+        "json",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let m: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(m["doublets"].as_array().unwrap().len(), 1);
+    assert_eq!(m["doublets"][0]["rule"], "manual");
+    assert_eq!(m["doublets"][0]["first"], v["doublets"][0]["first"]);
+    assert_eq!(m["doublets"][0]["last"], v["doublets"][0]["last"]);
+    let (jm, jd) = (
+        m["doublets"][0]["j_m"].as_f64().unwrap(),
+        v["doublets"][0]["j_m"].as_f64().unwrap(),
+    );
+    assert!((jm - jd).abs() < 0.05 * jd, "{jm} vs {jd}");
     // vrft tune on a PRBS flight with *_exc zeroed (a PX4 log): the broadband spans
     let (mut s, _) = prbs_flight(8);
     zero_exc(&mut s);

@@ -4,7 +4,7 @@
 use anyhow::Context;
 use vrft::report::{render_eval, EvalReport, FlyingController};
 use vrft::signals::Channel;
-use vrft::vrft::eval::evaluate_flight;
+use vrft::vrft::eval::{evaluate_flight, evaluate_spans};
 use vrft::window::detect::DetectOptions;
 
 use super::{load, output, reference_spec, report_format};
@@ -41,8 +41,17 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
         tail_s: a.tail,
         ..DetectOptions::default()
     };
-    let e = evaluate_flight(s, &mo, &opts)
-        .with_context(|| format!("cannot evaluate `{}`", a.file.display()))?;
+    let e = if a.windows.is_empty() {
+        evaluate_flight(s, &mo, &opts)
+    } else {
+        let spans = a
+            .windows
+            .iter()
+            .map(|t| vrft::window::parse_manual(t, s))
+            .collect::<Result<Vec<_>, _>>()?;
+        evaluate_spans(s, &mo, &spans, a.tail)
+    }
+    .with_context(|| format!("cannot evaluate `{}`", a.file.display()))?;
     let mut report = EvalReport::new(&e, s, &mo, &loaded.warnings);
     let logged = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
         .and_then(|c| c.gains)

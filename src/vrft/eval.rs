@@ -41,7 +41,7 @@ pub struct AxisScore {
 pub struct DoubletScore {
     /// Axis whose set-point moved.
     pub axis: Axis,
-    /// What found it: `doublet`, `pulse` or `3211`.
+    /// What found it: `doublet`, `pulse` or `3211`, or `manual` for a `--window` span.
     pub rule: &'static str,
     /// Segment start, s.
     pub start_s: Seconds,
@@ -208,6 +208,111 @@ pub fn evaluate_flight(
         .iter()
         .map(|m| score_with(s, m, &models[m.axis.index()], &step))
         .collect();
+    let axes = means(&doublets);
+    if axes.is_empty() {
+        let still = Axis::BOTH
+            .iter()
+            .all(|a| s.get(a.angle_sp()).iter().all(|v| *v == 0.0));
+        return Err(match det.rejected.first() {
+            _ if still => EvalError::NoDoublet,
+            Some(r) => EvalError::NoneUsable {
+                count: det.rejected.len(),
+                first: r.why.clone(),
+            },
+            None => EvalError::NoneUsable {
+                count: 0,
+                first: "the set-points move, but by no step larger than the detector's threshold (0.5° or 6 σ of the noise)".into(),
+            },
+        });
+    }
+    Ok(Evaluation {
+        axes,
+        doublets,
+        rejected: det.rejected,
+    })
+}
+
+/// Scores the user's spans (`vrft eval --window`) instead of the detected manoeuvres: each span
+/// on each axis it serves, the trim taken as the median set-point over the 0.25 s before it
+/// (the record's first sample when it starts there), rule `manual`, confidence 1.
+///
+/// # Errors
+/// [`EvalError::NotFinite`] for non-finite angles or set-points.
+pub fn evaluate_spans(
+    s: &Signals,
+    mo: &ReferenceModel,
+    spans: &[crate::window::Window],
+    tail: Seconds,
+) -> Result<Evaluation, EvalError> {
+    for ax in Axis::BOTH {
+        for c in [ax.angle(), ax.angle_sp()] {
+            if s.get(c).iter().any(|v| !v.is_finite()) {
+                return Err(EvalError::NotFinite(c.name()));
+            }
+        }
+    }
+    let n = s.len();
+    let quiet = ((0.25 / s.ts).round() as usize).max(1);
+    let extra = if tail > 0.0 {
+        (tail / s.ts).round() as usize
+    } else {
+        0
+    };
+    let step = mo.filter(&vec![1.0; n], 0.0);
+    let models: Vec<Vec<f64>> = Axis::BOTH
+        .iter()
+        .map(|a| mo.filter(s.get(a.angle_sp()), 0.0))
+        .collect();
+    let mut doublets = Vec::new();
+    for ax in Axis::BOTH {
+        for w in spans.iter().filter(|w| w.serves(ax)) {
+            if w.first >= n {
+                continue;
+            }
+            let trim_of = |c: crate::signals::Channel| {
+                let x = s.get(c);
+                let lo = w.first.saturating_sub(quiet);
+                if w.first > lo {
+                    detect::median(x.get(lo..w.first).unwrap_or(&[]))
+                } else {
+                    x.get(w.first).copied().unwrap_or(0.0)
+                }
+            };
+            let trim = trim_of(ax.angle_sp());
+            let seg = s
+                .get(ax.angle_sp())
+                .get(w.first..=w.last.min(n - 1))
+                .unwrap_or(&[]);
+            let (lo, hi) = seg
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                    (a.min(v - trim), b.max(v - trim))
+                });
+            let m = Manoeuvre {
+                axis: ax,
+                shape: Shape::Doublet,
+                first: w.first,
+                last: (w.last + extra).min(n - 1),
+                trim,
+                other_trim: trim_of(ax.other().angle_sp()),
+                amplitude: if hi >= lo { 0.5 * (hi - lo) } else { 0.0 },
+                period_s: (w.last.min(n - 1) + 1 - w.first) as f64 * s.ts,
+                confidence: 1.0,
+            };
+            let mut d = score_with(s, &m, &models[ax.index()], &step);
+            d.rule = "manual";
+            doublets.push(d);
+        }
+    }
+    Ok(Evaluation {
+        axes: means(&doublets),
+        doublets,
+        rejected: Vec::new(),
+    })
+}
+
+/// Per-axis means of scored manoeuvres (one manoeuvre: its own numbers).
+fn means(doublets: &[DoubletScore]) -> Vec<AxisScore> {
     let mut axes = Vec::new();
     for ax in Axis::BOTH {
         let own: Vec<&DoubletScore> = doublets.iter().filter(|d| d.axis == ax).collect();
@@ -232,27 +337,7 @@ pub fn evaluate_flight(
             coupling_rms: mean(|d| d.coupling_rms),
         });
     }
-    if axes.is_empty() {
-        let still = Axis::BOTH
-            .iter()
-            .all(|a| s.get(a.angle_sp()).iter().all(|v| *v == 0.0));
-        return Err(match det.rejected.first() {
-            _ if still => EvalError::NoDoublet,
-            Some(r) => EvalError::NoneUsable {
-                count: det.rejected.len(),
-                first: r.why.clone(),
-            },
-            None => EvalError::NoneUsable {
-                count: 0,
-                first: "the set-points move, but by no step larger than the detector's threshold (0.5° or 6 σ of the noise)".into(),
-            },
-        });
-    }
-    Ok(Evaluation {
-        axes,
-        doublets,
-        rejected: det.rejected,
-    })
+    axes
 }
 
 /// The shape of a scored manoeuvre from its rule name.
@@ -332,5 +417,29 @@ mod tests {
         assert!((e.doublets[1].j_m - jm2).abs() < 1e-12 * jm2.max(1e-30) + 1e-18);
         assert!((e.axes[0].j_m - 0.5 * (e.doublets[0].j_m + e.doublets[1].j_m)).abs() < 1e-18);
         assert_eq!(e.axes[0].samples, 212);
+        // the same spans given by hand score the same
+        let spans: Vec<crate::window::Window> = e
+            .doublets
+            .iter()
+            .map(|d| crate::window::Window {
+                axis: Some(d.axis),
+                first: d.first,
+                last: d.last,
+                source: "manual".into(),
+            })
+            .collect();
+        let m = evaluate_spans(&s, &mo, &spans, 0.0).unwrap();
+        assert_eq!(m.doublets.len(), 2);
+        for (a, b) in m.doublets.iter().zip(&e.doublets) {
+            assert_eq!(a.rule, "manual");
+            assert_eq!((a.first, a.last), (b.first, b.last));
+            assert!(
+                (a.j_m - b.j_m).abs() <= 1e-12 * b.j_m.max(1e-20),
+                "{} vs {}",
+                a.j_m,
+                b.j_m
+            );
+            assert!((a.amplitude - b.amplitude).abs() < 1e-12);
+        }
     }
 }
