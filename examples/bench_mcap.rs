@@ -78,6 +78,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let p = args.next().ok_or("--read needs a path")?;
         return read_once(Path::new(&p));
     }
+    if first.as_deref() == Some("--write") {
+        // `--write PATH SECONDS none|zstd|lz4`: only writes the file (for profiling).
+        let p = args.next().ok_or("--write needs a path")?;
+        let seconds: f64 = args.next().map_or(Ok(2400.0), |a| a.parse())?;
+        let comp = match args.next().as_deref() {
+            Some("zstd") => Some(mcap::Compression::Zstd),
+            Some("lz4") => Some(mcap::Compression::Lz4),
+            _ => None,
+        };
+        let f = std::io::BufWriter::new(std::fs::File::create(&p)?);
+        write_with(&signals(seconds), f, comp)?;
+        return Ok(());
+    }
     let seconds: f64 = first.map_or(Ok(2400.0), |a| a.parse())?;
     let dir = args
         .next()

@@ -29,10 +29,10 @@ use mcap::records::{op, MessageHeader, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, McapError, WriteOptions};
 
-use super::px4::{base_topic, Px4Mapper};
-use super::ros2msg::{FlatPlan, Primitive, Schema, Wire};
+use super::px4::{base_topic, Px4Mapper, Px4Topic};
+use super::ros2msg::{FlatBody, FlatPlan, Primitive, Schema, Wire};
 use super::{Autopilot, LogData, LogError, Marker, ReadOptions, StreamInfo};
-use crate::signals::{Axis, Channel, Series, Signals};
+use crate::signals::{Axis, Channel, Signals};
 
 const FORMAT: &str = "MCAP";
 
@@ -66,10 +66,8 @@ enum Decoder {
 /// What a wanted channel feeds.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Role {
-    /// The PX4 mapper.
+    /// The PX4 mapper (which maps the excitation topic too).
     Px4,
-    /// The excitation channels (and the mapper).
-    Excitation,
     /// The autotune markers (and the mapper).
     Autotune,
 }
@@ -77,9 +75,9 @@ enum Role {
 /// What the reader keeps per channel id.
 struct ChannelState {
     topic: String,
-    /// The topic without prefix and version suffix ([`base_topic`]).
-    base: String,
     role: Role,
+    /// The mapper's handle of the topic, resolved once.
+    px4: Option<Px4Topic>,
     /// The clock this channel's time comes from has been noted.
     clock_noted: bool,
     /// Index into `Reader::streams`.
@@ -138,7 +136,6 @@ struct Reader {
     mapper: Px4Mapper,
     /// MAVLink channels, mapped as the tlog reader maps them.
     mav: Option<crate::log::mavlink_map::MavlinkMapper>,
-    excitation: [Series; 2],
     /// (time, state) of the autotune status messages.
     autotune: Vec<(f64, f64)>,
     autotune_states: (f64, f64),
@@ -352,14 +349,13 @@ impl Reader {
             }
         }
         let role = match base {
-            EXCITATION_TOPIC => Role::Excitation,
             AUTOTUNE_TOPIC => Role::Autotune,
             _ => Role::Px4,
         };
         self.channels.push(ChannelState {
             topic: topic.to_string(),
-            base: base.to_string(),
             role,
+            px4: Px4Mapper::topic(topic),
             clock_noted: false,
             stream,
             decoder,
@@ -552,7 +548,32 @@ impl Reader {
                     t_s = t;
                     used_timestamp = true;
                 }
-                if ch.wanted || first {
+                // Fast path: a flat fixed-layout message whose names are known. The payload is
+                // checked once and each field the mapper asks is read straight from its offset
+                // (nothing decoded that is not used, nothing allocated).
+                let fast = match plan {
+                    Some(plan) if ch.wanted && ch.names_known && !ch.align4 => {
+                        plan.body(payload).map(|b| (plan, b))
+                    }
+                    _ => None,
+                };
+                if let Some((plan, body)) = fast {
+                    if ts.is_none() {
+                        if let Some(v) = ch.index.get("timestamp").and_then(|&i| plan.read(body, i))
+                        {
+                            t_s = v * 1e-6;
+                            used_timestamp = true;
+                        }
+                    }
+                    fast_dispatch(
+                        &mut self.mapper,
+                        &mut self.autotune,
+                        ch,
+                        plan,
+                        body,
+                        t_s,
+                    );
+                } else if ch.wanted || first {
                     let need_names = !ch.names_known || !schema.fixed_names();
                     let cap = ch.align4.then_some(4);
                     let fast = match plan {
@@ -626,33 +647,18 @@ impl Reader {
                                 let index = &ch.index;
                                 let memo = &ch.memo;
                                 let cursor = std::cell::Cell::new(0usize);
-                                // The mapper asks the same names in the same order for every
-                                // message of a topic: remember them by position, so a look-up
-                                // is a short string compare instead of a hash.
                                 let field = |n: &str| {
                                     let k = cursor.get();
                                     cursor.set(k + 1);
-                                    let mut memo = memo.borrow_mut();
-                                    let i = match memo.get(k) {
-                                        Some((name, i)) if name == n => *i,
-                                        _ => {
-                                            let i = index.get(n).copied();
-                                            match memo.get_mut(k) {
-                                                Some(slot) => *slot = (n.to_string(), i),
-                                                None if k < 64 => memo.push((n.to_string(), i)),
-                                                None => {}
-                                            }
-                                            i
-                                        }
-                                    };
-                                    i.and_then(|i| values.get(i)).copied()
+                                    memo_lookup(memo, index, k, n)
+                                        .and_then(|i| values.get(i))
+                                        .copied()
                                 };
                                 dispatch(
                                     &mut self.mapper,
-                                    &mut self.excitation,
                                     &mut self.autotune,
                                     ch.role,
-                                    &ch.base,
+                                    ch.px4,
                                     t_s,
                                     &field,
                                 );
@@ -689,10 +695,9 @@ impl Reader {
                                 let field = |n: &str| map.get(n).copied();
                                 dispatch(
                                     &mut self.mapper,
-                                    &mut self.excitation,
                                     &mut self.autotune,
                                     ch.role,
-                                    &ch.base,
+                                    ch.px4,
                                     t_s,
                                     &field,
                                 );
@@ -759,32 +764,74 @@ impl Reader {
     }
 }
 
+/// [`dispatch`] for the fast path: the fields are read from the checked payload body by the
+/// plan's cell index.
+fn fast_dispatch(
+    mapper: &mut Px4Mapper,
+    autotune: &mut Vec<(f64, f64)>,
+    ch: &ChannelState,
+    plan: &FlatPlan,
+    body: FlatBody<'_>,
+    t_s: f64,
+) {
+    let cursor = std::cell::Cell::new(0usize);
+    let field = |n: &str| {
+        let k = cursor.get();
+        cursor.set(k + 1);
+        memo_lookup(&ch.memo, &ch.index, k, n).and_then(|i| plan.read(body, i))
+    };
+    dispatch(mapper, autotune, ch.role, ch.px4, t_s, &field);
+}
+
 /// Hands one decoded message to whoever uses its topic.
 fn dispatch(
     mapper: &mut Px4Mapper,
-    excitation: &mut [Series; 2],
     autotune: &mut Vec<(f64, f64)>,
     role: Role,
-    base: &str,
+    topic: Option<Px4Topic>,
     t_s: f64,
     field: &dyn Fn(&str) -> Option<f64>,
 ) {
-    match role {
-        Role::Excitation => {
-            if let (Some(r), Some(p)) = (field("roll"), field("pitch")) {
-                excitation[0].push(t_s, r);
-                excitation[1].push(t_s, p);
-            }
+    if role == Role::Autotune {
+        if let Some(s) = field("state") {
+            autotune.push((t_s, s));
         }
-        Role::Autotune => {
-            if let Some(s) = field("state") {
-                autotune.push((t_s, s));
-            }
-        }
-        Role::Px4 => {}
     }
-    // The base name: the mapper strips prefixes again, cheaply on a short name.
-    mapper.push(base, t_s, field);
+    if let Some(t) = topic {
+        mapper.push_topic(t, t_s, field);
+    }
+}
+
+/// Byte-wise equality of two short names, inline (the names the mapper asks are a few bytes
+/// long: a library `memcmp` call costs more than the compare).
+#[inline]
+fn same_name(a: &str, b: &str) -> bool {
+    a.len() == b.len() && a.bytes().zip(b.bytes()).all(|(x, y)| x == y)
+}
+
+/// Index of field `n` in a channel's values, through the channel's memo of the names asked by
+/// call position `k` (the mapper asks the same names in the same order for every message of
+/// a topic, so a look-up is a short compare instead of a hash).
+#[inline]
+fn memo_lookup(
+    memo: &std::cell::RefCell<Vec<(String, Option<usize>)>>,
+    index: &HashMap<String, usize>,
+    k: usize,
+    n: &str,
+) -> Option<usize> {
+    let mut memo = memo.borrow_mut();
+    match memo.get(k) {
+        Some((name, i)) if same_name(name, n) => *i,
+        _ => {
+            let i = index.get(n).copied();
+            match memo.get_mut(k) {
+                Some(slot) => *slot = (n.to_string(), i),
+                None if k < 64 => memo.push((n.to_string(), i)),
+                None => {}
+            }
+            i
+        }
+    }
 }
 
 /// Reads a root `timestamp` (µs) at a known offset without decoding the rest.
@@ -1095,15 +1142,7 @@ impl Reader {
 
         let (mut raw, notes) = self.mapper.finish();
         self.warnings.extend(notes);
-        // Until px4.rs maps `vrft_excitation` itself, the excitation collected here is used.
-        for (axis, s) in Axis::BOTH
-            .into_iter()
-            .zip(std::mem::take(&mut self.excitation))
-        {
-            if raw.get(axis.exc()).is_none() && !s.is_empty() {
-                raw.series[axis.exc().index()] = Some(s);
-            }
-        }
+        // `vrft_excitation` is mapped by the PX4 mapper (Px4Mapper::push_topic).
         let mut markers = autotune_markers(&self.autotune, self.autotune_states);
         let mut mav_autopilot = None;
         let mut mav_params = BTreeMap::new();

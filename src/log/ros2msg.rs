@@ -807,6 +807,36 @@ impl FlatPlan {
     /// returns None without touching `values` when this payload needs the general decoder
     /// (another CDR encapsulation, or too short: the general decoder says why).
     pub fn decode(&self, data: &[u8], values: &mut Vec<f64>) -> Option<()> {
+        let body = self.body(data)?;
+        values.reserve(self.cells.len());
+        let start = values.len();
+        for i in 0..self.cells.len() {
+            match self.read(body, i) {
+                Some(v) => values.push(v),
+                None => {
+                    values.truncate(start);
+                    return None;
+                }
+            }
+        }
+        Some(())
+    }
+
+    /// Numbers one message emits (the length of what [`FlatPlan::decode`] appends).
+    pub fn len(&self) -> usize {
+        self.cells.len()
+    }
+
+    /// True when the plan emits nothing (never, for a plan [`Schema::flat_plan`] returns).
+    pub fn is_empty(&self) -> bool {
+        self.cells.is_empty()
+    }
+
+    /// Checks one payload once for the fast path: the CDR encapsulation is plain XCDR1 (either
+    /// endianness) and the payload holds the whole fixed layout. None when the general decoder
+    /// must take this payload (it says why). The body then feeds [`FlatPlan::read`].
+    #[inline]
+    pub fn body<'a>(&self, data: &'a [u8]) -> Option<FlatBody<'a>> {
         let (body, little) = match self.wire {
             Wire::Ros1 => (data, true),
             Wire::Cdr => match data.get(..4)? {
@@ -815,38 +845,52 @@ impl FlatPlan {
                 _ => return None,
             },
         };
-        let body = body.get(..self.size)?;
-        values.reserve(self.cells.len());
-        for &(off, p) in &self.cells {
-            macro_rules! num {
-                ($t:ty, $n:expr) => {{
-                    let b: [u8; $n] = body.get(off..off + $n)?.try_into().ok()?;
-                    (if little {
-                        <$t>::from_le_bytes(b)
-                    } else {
-                        <$t>::from_be_bytes(b)
-                    }) as f64
-                }};
-            }
-            let v = match p {
-                Primitive::Bool | Primitive::Byte | Primitive::Char | Primitive::UInt8 => {
-                    f64::from(*body.get(off)?)
-                }
-                Primitive::Int8 => num!(i8, 1),
-                Primitive::Int16 => num!(i16, 2),
-                Primitive::UInt16 => num!(u16, 2),
-                Primitive::Int32 => num!(i32, 4),
-                Primitive::UInt32 => num!(u32, 4),
-                Primitive::Float32 => num!(f32, 4),
-                Primitive::Int64 => num!(i64, 8),
-                Primitive::UInt64 => num!(u64, 8),
-                Primitive::Float64 => num!(f64, 8),
-                _ => return None,
-            };
-            values.push(v);
-        }
-        Some(())
+        Some(FlatBody {
+            bytes: body.get(..self.size)?,
+            little,
+        })
     }
+
+    /// Number `i` of the message (the `i`-th value [`FlatPlan::decode`] gives), read straight
+    /// from a checked body; None when `i` is out of range.
+    #[inline]
+    pub fn read(&self, body: FlatBody<'_>, i: usize) -> Option<f64> {
+        let &(off, p) = self.cells.get(i)?;
+        let b = body.bytes;
+        let little = body.little;
+        macro_rules! num {
+            ($t:ty, $n:expr) => {{
+                let a: [u8; $n] = b.get(off..off.checked_add($n)?)?.try_into().ok()?;
+                (if little {
+                    <$t>::from_le_bytes(a)
+                } else {
+                    <$t>::from_be_bytes(a)
+                }) as f64
+            }};
+        }
+        Some(match p {
+            Primitive::Bool | Primitive::Byte | Primitive::Char | Primitive::UInt8 => {
+                f64::from(*b.get(off)?)
+            }
+            Primitive::Int8 => num!(i8, 1),
+            Primitive::Int16 => num!(i16, 2),
+            Primitive::UInt16 => num!(u16, 2),
+            Primitive::Int32 => num!(i32, 4),
+            Primitive::UInt32 => num!(u32, 4),
+            Primitive::Float32 => num!(f32, 4),
+            Primitive::Int64 => num!(i64, 8),
+            Primitive::UInt64 => num!(u64, 8),
+            Primitive::Float64 => num!(f64, 8),
+            _ => return None,
+        })
+    }
+}
+
+/// A payload body that [`FlatPlan::body`] has checked: long enough for every cell of its plan.
+#[derive(Clone, Copy, Debug)]
+pub struct FlatBody<'a> {
+    bytes: &'a [u8],
+    little: bool,
 }
 
 fn align_up(pos: usize, a: usize) -> usize {
