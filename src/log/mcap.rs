@@ -124,6 +124,9 @@ fn decode_into(
 #[derive(Default)]
 struct Reader {
     opts: ReadOptions,
+    /// Decode every CDR payload with the general decoder (no flat-layout fast paths): the
+    /// reference the fast paths are tested against.
+    general_only: bool,
     /// channel id → index into `channels` (u32::MAX when unknown).
     by_id: Vec<u32>,
     channels: Vec<ChannelState>,
@@ -146,6 +149,8 @@ struct Reader {
     chunk_errors: Vec<String>,
     short_messages: u64,
     messages: u64,
+    /// Messages that took the flat-layout fast path (fields read by offset).
+    fast_messages: u64,
     warnings: Vec<String>,
     px4_topics: bool,
     clock_timestamp: Vec<String>,
@@ -552,12 +557,15 @@ impl Reader {
                 // checked once and each field the mapper asks is read straight from its offset
                 // (nothing decoded that is not used, nothing allocated).
                 let fast = match plan {
-                    Some(plan) if ch.wanted && ch.names_known && !ch.align4 => {
+                    Some(plan)
+                        if ch.wanted && ch.names_known && !ch.align4 && !self.general_only =>
+                    {
                         plan.body(payload).map(|b| (plan, b))
                     }
                     _ => None,
                 };
                 if let Some((plan, body)) = fast {
+                    self.fast_messages += 1;
                     if ts.is_none() {
                         if let Some(v) = ch.index.get("timestamp").and_then(|&i| plan.read(body, i))
                         {
@@ -565,19 +573,12 @@ impl Reader {
                             used_timestamp = true;
                         }
                     }
-                    fast_dispatch(
-                        &mut self.mapper,
-                        &mut self.autotune,
-                        ch,
-                        plan,
-                        body,
-                        t_s,
-                    );
+                    fast_dispatch(&mut self.mapper, &mut self.autotune, ch, plan, body, t_s);
                 } else if ch.wanted || first {
                     let need_names = !ch.names_known || !schema.fixed_names();
                     let cap = ch.align4.then_some(4);
                     let fast = match plan {
-                        Some(plan) if !need_names && !ch.align4 => {
+                        Some(plan) if !need_names && !ch.align4 && !self.general_only => {
                             ch.values.clear();
                             plan.decode(payload, &mut ch.values).map(|()| payload.len())
                         }
@@ -949,7 +950,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
         #[cfg(not(unix))]
         let _ = (from, len);
     };
-    read_inner(path, &map, opts, &release)
+    read_inner(path, &map, opts, &release, false).map(|(d, _)| d)
 }
 
 /// [`read`] on bytes already in memory (`path` only names them in messages).
@@ -957,20 +958,22 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
 /// # Errors
 /// As [`read`].
 pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogData, LogError> {
-    read_inner(path, data, opts, &|_, _| {})
+    read_inner(path, data, opts, &|_, _| {}, false).map(|(d, _)| d)
 }
 
 /// Bytes of the map kept resident behind the read position before they are released.
 const RELEASE_STEP: usize = 32 << 20;
 
 /// [`read_bytes`], calling `release(offset, len)` on spans of `data` it has finished with (so a
-/// memory map's pages do not accumulate: memory stays bounded by the signals kept).
+/// memory map's pages do not accumulate: memory stays bounded by the signals kept). Also
+/// returns how many messages took the fast path.
 fn read_inner(
     path: &Path,
     data: &[u8],
     opts: &ReadOptions,
     release: &dyn Fn(usize, usize),
-) -> Result<LogData, LogError> {
+    general_only: bool,
+) -> Result<(LogData, u64), LogError> {
     if !data.starts_with(mcap::MAGIC) {
         return Err(corrupt(
             path,
@@ -979,6 +982,12 @@ fn read_inner(
         ));
     }
     let mut rd = Reader::new(opts);
+    rd.general_only = general_only;
+    let progress = opts.progress.as_ref();
+    if let Some(p) = progress {
+        p.set_total(data.len() as u64);
+        p.set(0);
+    }
     let mut stats_count = None;
     match mcap::Summary::read(data) {
         Ok(Some(summary)) => {
@@ -1019,6 +1028,10 @@ fn read_inner(
                 reader.insert(n).copy_from_slice(src);
                 reader.notify_read(n);
                 fed += n;
+                // Every read request (at least FEED bytes): a relaxed store per 256 KiB.
+                if let Some(p) = progress {
+                    p.set(fed as u64);
+                }
                 if fed - released >= 2 * RELEASE_STEP {
                     let upto = (fed - RELEASE_STEP) & !((1 << 20) - 1);
                     release(released, upto - released);
@@ -1037,6 +1050,9 @@ fn read_inner(
         }
     }
 
+    if let Some(p) = progress {
+        p.set(data.len() as u64);
+    }
     if let Some(e) = failure {
         let at = locate(data, fed);
         if at.cut && at.opcode == Some(op::CHUNK) {
@@ -1083,7 +1099,8 @@ fn read_inner(
             ));
         }
     }
-    Ok(rd.finish())
+    let fast = rd.fast_messages;
+    Ok((rd.finish(), fast))
 }
 
 impl Reader {
@@ -1557,6 +1574,150 @@ mod tests {
             (m[1].axis, m[1].start_s, m[1].end_s),
             (Some(Axis::Pitch), 4.0, 6.0)
         );
+    }
+
+    /// A record with every canonical channel varying (sines of different frequencies plus a
+    /// deterministic jitter), so that swapped or misread fields show.
+    fn varied_signals(n: usize) -> Signals {
+        let mut s = Signals::zeros(n, 0.004, 3.0);
+        for (i, c) in Channel::ALL.into_iter().enumerate() {
+            let v = s.get_mut(c);
+            for (k, x) in v.iter_mut().enumerate() {
+                let t = k as f64 * 0.004;
+                *x = 0.3 * (0.7 * (i + 1) as f64 * t).sin() + ((k * 31 + i * 7) % 17) as f64 * 1e-3;
+            }
+        }
+        s
+    }
+
+    /// The reader with and without the fast paths, compared field by field (every series,
+    /// every stream, marker and warning, through their exact `Debug` text: f64 `Debug` is the
+    /// shortest round-trip form, so equal text is equal bits). Returns the fast-path count.
+    fn fast_equals_general(name: &str, bytes: &[u8]) -> u64 {
+        let path = Path::new(name);
+        let opts = ReadOptions::default();
+        let fast = read_inner(path, bytes, &opts, &|_, _| {}, false);
+        let general = read_inner(path, bytes, &opts, &|_, _| {}, true);
+        match (fast, general) {
+            (Ok((f, n)), Ok((g, m))) => {
+                assert_eq!(m, 0, "{name}: the reference took the fast path");
+                assert_eq!(format!("{:?}", f.raw), format!("{:?}", g.raw), "{name}");
+                assert_eq!(
+                    format!("{:?}", f.streams),
+                    format!("{:?}", g.streams),
+                    "{name}"
+                );
+                assert_eq!(f.markers, g.markers, "{name}");
+                assert_eq!(f.warnings, g.warnings, "{name}");
+                assert_eq!(f.autopilot, g.autopilot, "{name}");
+                n
+            }
+            (Err(a), Err(b)) => {
+                assert_eq!(a.to_string(), b.to_string(), "{name}");
+                0
+            }
+            (a, b) => panic!(
+                "{name}: fast {:?} but general {:?}",
+                a.map(|_| ()),
+                b.map(|_| ())
+            ),
+        }
+    }
+
+    #[test]
+    fn fast_path_equals_the_general_decoder_on_written_files() {
+        let s = varied_signals(3000);
+        for comp in [None, Some(Compression::Zstd), Some(Compression::Lz4)] {
+            let mut out = std::io::Cursor::new(Vec::new());
+            write_with(&s, &mut out, comp).unwrap();
+            let bytes = out.into_inner();
+            let n = fast_equals_general(&format!("write_with {comp:?}"), &bytes);
+            // 6 topics x 3000 samples, all mapped; the first message of each topic takes the
+            // general decoder (it learns the names).
+            assert_eq!(n, 6 * 3000 - 6, "{comp:?}");
+            // Cut mid-file: the messages before the cut agree as well.
+            let cut = &bytes[..bytes.len() * 2 / 3];
+            fast_equals_general(&format!("write_with {comp:?} cut"), cut);
+        }
+    }
+
+    /// Every `.mcap` under `dir`, recursively.
+    fn mcaps(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        let mut entries: Vec<_> = rd.filter_map(|e| e.ok()).map(|e| e.path()).collect();
+        entries.sort();
+        for p in entries {
+            if p.is_dir() {
+                mcaps(&p, out);
+            } else if p.extension().is_some_and(|e| e == "mcap") {
+                out.push(p);
+            }
+        }
+    }
+
+    #[test]
+    fn fast_path_equals_the_general_decoder_on_every_real_mcap() {
+        let root = Path::new("../shared/real-logs");
+        if !root.exists() {
+            eprintln!("skipping: ../shared/real-logs not found (no shared sample logs here)");
+            return;
+        }
+        let mut files = Vec::new();
+        mcaps(root, &mut files);
+        assert!(!files.is_empty(), "no .mcap under {}", root.display());
+        let (mut flat_messages, mut px4_fast) = (0u64, 0u64);
+        for file in &files {
+            let bytes = std::fs::read(file).unwrap();
+            let name = file.display().to_string();
+            px4_fast += fast_equals_general(&name, &bytes);
+            // The flat-layout cells against the general decoder on every CDR message of every
+            // schema that has a flat plan (rosbag2's test_msgs/BasicTypes has every primitive).
+            let mut parsed: HashMap<u16, Option<(Schema, FlatPlan)>> = HashMap::new();
+            for m in mcap::MessageStream::new(&bytes).into_iter().flatten() {
+                let Ok(m) = m else { break };
+                let Some(sch) = m.channel.schema.as_ref() else {
+                    continue;
+                };
+                if m.channel.message_encoding != "cdr" || sch.encoding != "ros2msg" {
+                    continue;
+                }
+                let entry = parsed.entry(sch.id).or_insert_with(|| {
+                    let text = std::str::from_utf8(&sch.data).ok()?;
+                    let schema = Schema::parse(&sch.name, text).ok()?;
+                    let plan = schema.flat_plan(Wire::Cdr)?;
+                    Some((schema, plan))
+                });
+                let Some((schema, plan)) = entry.as_ref() else {
+                    continue;
+                };
+                let mut want = Vec::new();
+                let general = schema.decode(&m.data, Wire::Cdr, &mut want, None);
+                match plan.body(&m.data) {
+                    Some(body) => {
+                        assert!(general.is_ok(), "{name}: the fast path took a bad payload");
+                        let got: Vec<f64> = (0..plan.len())
+                            .map(|i| plan.read(body, i).unwrap())
+                            .collect();
+                        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(bits(&got), bits(&want), "{name}: {}", sch.name);
+                        flat_messages += 1;
+                    }
+                    None => assert!(
+                        general.is_err() || !matches!(m.data.get(..2), Some([0, 0 | 1])),
+                        "{name}: the fast path refused a good XCDR1 payload"
+                    ),
+                }
+            }
+        }
+        // None of the shared sample MCAPs carries px4_msgs channels (MANIFEST.md): the mapped
+        // fast path is covered by the written files above; the flat cells by these.
+        eprintln!(
+            "{} real MCAPs: {flat_messages} flat CDR messages checked cell by cell, {px4_fast} PX4 messages on the fast path",
+            files.len()
+        );
+        assert!(flat_messages > 0, "no flat CDR message in the real MCAPs");
     }
 
     #[test]
