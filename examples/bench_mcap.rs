@@ -3,8 +3,14 @@
 //! extraction of the canonical signals, and reports MB/s and the peak resident memory.
 //!
 //! Run: `cargo run --release --example bench_mcap [-- SECONDS [DIR]]` (default 2400 s of flight
-//! at 250 Hz, about 340 MB uncompressed; files go to DIR, default the system temp dir, and are
+//! at 250 Hz, about 310 MB uncompressed; files go to DIR, default the system temp dir, and are
 //! removed afterwards).
+//!
+//! Side by side: on the same files, in the same run, the Python `mcap` reader is timed by
+//! `benches/python_mcap_side_by_side.py` with the interpreter `VRFT_BENCH_PYTHON` names
+//! (default `python3`; `none` skips it; the script itself skips when the package is missing).
+//! `VRFT_BENCH_ROS2_LIMIT` (default 200000) bounds the messages its CDR-decoding mode decodes
+//! (the time is scaled to the file: that mode is slow).
 
 use std::path::Path;
 use std::time::Instant;
@@ -69,6 +75,53 @@ fn read_once(path: &Path) -> Result<(), Box<dyn std::error::Error>> {
         g.signals.len()
     );
     Ok(())
+}
+
+/// Runs the Python reader on `path` and prints its figures and the ratios to vrft's.
+fn python_side_by_side(path: &Path, wall: f64, cpu: f64) {
+    let python = std::env::var("VRFT_BENCH_PYTHON").unwrap_or_else(|_| "python3".into());
+    if python == "none" {
+        println!("  Python side by side skipped (VRFT_BENCH_PYTHON=none)");
+        return;
+    }
+    let limit = std::env::var("VRFT_BENCH_ROS2_LIMIT").unwrap_or_else(|_| "200000".into());
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("benches/python_mcap_side_by_side.py");
+    let out = match std::process::Command::new(&python)
+        .arg(&script)
+        .arg("--ros2-limit")
+        .arg(&limit)
+        .arg(path)
+        .output()
+    {
+        Ok(o) => o,
+        Err(e) => {
+            println!("  Python side by side skipped: cannot run `{python}`: {e}");
+            return;
+        }
+    };
+    for l in String::from_utf8_lossy(&out.stdout).lines() {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        match f.as_slice() {
+            ["python-mcap", mode, _file, _size, n, pw, pc, mbw, mbc] => {
+                let (pw, pc): (f64, f64) = (
+                    pw.parse().unwrap_or(f64::NAN),
+                    pc.parse().unwrap_or(f64::NAN),
+                );
+                println!(
+                    "  Python mcap {mode}: {n} messages, wall {pw:.1} s = {mbw} MB/s, CPU {pc:.1} s = {mbc} MB/s; vrft is {:.0}x (CPU), {:.0}x (wall)",
+                    pc / cpu,
+                    pw / wall
+                );
+            }
+            _ => println!("  {l}"),
+        }
+    }
+    if !out.status.success() {
+        println!(
+            "  Python side by side failed: {}",
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
 }
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
@@ -142,11 +195,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             rss = rss.max(peak);
         }
         println!(
-            "{label}: read + to_grid best of 3: wall {best:.3} s = {:.0} MB/s, CPU {best_cpu:.2} s = {:.0} MB/s (Python mcap reader: {} MB/s); reader peak RSS {rss:.0} MB",
+            "{label}: read + to_grid best of 3: wall {best:.3} s = {:.0} MB/s, CPU {best_cpu:.2} s = {:.0} MB/s; reader peak RSS {rss:.0} MB",
             size / best,
             size / best_cpu,
-            if comp.is_some() { 20 } else { 120 }
         );
+        python_side_by_side(&path, best, best_cpu);
         std::fs::remove_file(&path)?;
     }
     let kept = s.len() as f64 * 12.0 * 16.0 / 1e6;
