@@ -23,7 +23,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{mpsc, Arc};
 
 use mcap::records::{op, MessageHeader, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
@@ -400,16 +400,6 @@ impl Reader {
     }
 
     /// Decompresses one chunk record (whole, into a reused buffer) and reads its records.
-    fn chunk(&mut self, body: &[u8], approx_offset: u64) {
-        match mcap::parse_record(op::CHUNK, body) {
-            Ok(Record::Chunk { header, data }) => self.chunk_data(&header, &data, approx_offset),
-            Ok(_) => {}
-            Err(e) => self
-                .chunk_errors
-                .push(format!("near byte {approx_offset}: {e}")),
-        }
-    }
-
     /// Reads what is left of a chunk record that the end of the file cuts: its header, then
     /// every complete record in the bytes that are there.
     fn salvage_chunk(&mut self, partial: &[u8], offset: u64) {
@@ -451,43 +441,19 @@ impl Reader {
 
     fn chunk_data(&mut self, header: &mcap::records::ChunkHeader, data: &[u8], approx_offset: u64) {
         let mut buf = std::mem::take(&mut self.chunk_buf);
-        buf.clear();
-        // The records to read, and what went wrong with the chunk (its complete records before
-        // the fault are still read).
-        let (records, fault): (&[u8], Option<String>) = match header.compression.as_str() {
-            "" => (data, None),
-            "zstd" | "lz4" => {
-                use std::io::Read;
-                // Grows with the bytes that really come out, up to the size the header claims
-                // (never allocated from the claim itself).
-                let limit = header.uncompressed_size;
-                let r = if header.compression == "zstd" {
-                    zstd::stream::read::Decoder::with_buffer(data)
-                        .and_then(|d| d.single_frame().take(limit).read_to_end(&mut buf))
-                } else {
-                    lz4::Decoder::new(data).and_then(|d| d.take(limit).read_to_end(&mut buf))
-                };
-                let fault = match r {
-                    Ok(_) if buf.len() as u64 == limit => None,
-                    Ok(n) => Some(format!(
-                        "{} chunk decompresses to {n} bytes, not the {limit} its header gives",
-                        header.compression
-                    )),
-                    Err(e) => Some(format!(
-                        "{} chunk cannot be decompressed past byte {} of its records: {e}",
-                        header.compression,
-                        buf.len()
-                    )),
-                };
-                (&buf[..], fault)
-            }
-            other => (
-                &[][..],
-                Some(format!(
-                    "chunk compression `{other}` is not supported (zstd, lz4 and none are)"
-                )),
-            ),
+        let (where_, fault) = unpack(header, data, &mut buf);
+        let records: &[u8] = match where_ {
+            Unpacked::InPlace => data,
+            Unpacked::Buffer => &buf,
+            Unpacked::Nothing => &[],
         };
+        self.chunk_records(records, fault, approx_offset);
+        self.chunk_buf = buf;
+    }
+
+    /// Reads the records of one chunk (decompressed); `fault` is what went wrong with the chunk
+    /// (its complete records before the fault are still read).
+    fn chunk_records(&mut self, records: &[u8], fault: Option<String>, approx_offset: u64) {
         let mut pos = 0usize;
         let mut fault = fault;
         while pos < records.len() {
@@ -514,7 +480,6 @@ impl Reader {
             self.chunk_errors
                 .push(format!("chunk near byte {approx_offset}: {f}"));
         }
-        self.chunk_buf = buf;
     }
 
     fn message(&mut self, body: &[u8]) {
@@ -765,6 +730,60 @@ impl Reader {
     }
 }
 
+/// Where [`unpack`] left a chunk's records.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Unpacked {
+    /// Uncompressed: the chunk's data are its records.
+    InPlace,
+    /// Decompressed into the buffer.
+    Buffer,
+    /// No records (unsupported compression).
+    Nothing,
+}
+
+/// Decompresses one chunk's data into `buf` (cleared first; it grows with the bytes that
+/// really come out, up to the size the header claims, never allocated from the claim itself).
+/// Returns where the records are and what went wrong (the records before a fault are kept).
+fn unpack(
+    header: &mcap::records::ChunkHeader,
+    data: &[u8],
+    buf: &mut Vec<u8>,
+) -> (Unpacked, Option<String>) {
+    buf.clear();
+    match header.compression.as_str() {
+        "" => (Unpacked::InPlace, None),
+        "zstd" | "lz4" => {
+            use std::io::Read;
+            let limit = header.uncompressed_size;
+            let r = if header.compression == "zstd" {
+                zstd::stream::read::Decoder::with_buffer(data)
+                    .and_then(|d| d.single_frame().take(limit).read_to_end(buf))
+            } else {
+                lz4::Decoder::new(data).and_then(|d| d.take(limit).read_to_end(buf))
+            };
+            let fault = match r {
+                Ok(_) if buf.len() as u64 == limit => None,
+                Ok(n) => Some(format!(
+                    "{} chunk decompresses to {n} bytes, not the {limit} its header gives",
+                    header.compression
+                )),
+                Err(e) => Some(format!(
+                    "{} chunk cannot be decompressed past byte {} of its records: {e}",
+                    header.compression,
+                    buf.len()
+                )),
+            };
+            (Unpacked::Buffer, fault)
+        }
+        other => (
+            Unpacked::Nothing,
+            Some(format!(
+                "chunk compression `{other}` is not supported (zstd, lz4 and none are)"
+            )),
+        ),
+    }
+}
+
 /// [`dispatch`] for the fast path: the fields are read from the checked payload body by the
 /// plan's cell index.
 fn fast_dispatch(
@@ -950,7 +969,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
         #[cfg(not(unix))]
         let _ = (from, len);
     };
-    read_inner(path, &map, opts, &release, false).map(|(d, _)| d)
+    read_inner(path, &map, opts, &release, Mode::default()).map(|(d, _)| d)
 }
 
 /// [`read`] on bytes already in memory (`path` only names them in messages).
@@ -958,7 +977,109 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
 /// # Errors
 /// As [`read`].
 pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogData, LogError> {
-    read_inner(path, data, opts, &|_, _| {}, false).map(|(d, _)| d)
+    read_inner(path, data, opts, &|_, _| {}, Mode::default()).map(|(d, _)| d)
+}
+
+/// How [`read_inner`] reads (the defaults are the fast ones; the others are the references
+/// the tests compare them with).
+#[derive(Clone, Copy, Debug, Default)]
+struct Mode {
+    /// Every CDR payload through the general decoder.
+    general_only: bool,
+    /// Compressed chunks decompressed on the reading thread.
+    serial: bool,
+}
+
+/// Compressed chunks in the decompression pipeline at once (bounds its memory to a few chunk
+/// buffers).
+const IN_FLIGHT: usize = 2;
+
+/// A compressed chunk on its way through the decompression thread.
+struct Job {
+    header: mcap::records::ChunkHeader,
+    compressed: Vec<u8>,
+    out: Vec<u8>,
+    offset: u64,
+    unpacked: Unpacked,
+    fault: Option<String>,
+}
+
+/// The reading thread's end of the decompression pipeline: chunks go out in file order and
+/// come back in the same order (one worker, FIFO channels).
+struct Pipeline {
+    to: mpsc::Sender<Job>,
+    from: mpsc::Receiver<Job>,
+    pending: usize,
+    /// Buffers of finished jobs, reused.
+    spare: Vec<(Vec<u8>, Vec<u8>)>,
+}
+
+impl Pipeline {
+    fn submit(
+        &mut self,
+        rd: &mut Reader,
+        header: mcap::records::ChunkHeader,
+        data: &[u8],
+        offset: u64,
+    ) {
+        while self.pending >= IN_FLIGHT {
+            if !self.finish_one(rd) {
+                break;
+            }
+        }
+        let (mut compressed, out) = self.spare.pop().unwrap_or_default();
+        compressed.clear();
+        compressed.extend_from_slice(data);
+        let job = Job {
+            header,
+            compressed,
+            out,
+            offset,
+            unpacked: Unpacked::Nothing,
+            fault: None,
+        };
+        match self.to.send(job) {
+            Ok(()) => self.pending += 1,
+            // The worker is gone: read this chunk here.
+            Err(mpsc::SendError(job)) => {
+                self.drain(rd);
+                rd.chunk_data(&job.header, &job.compressed, job.offset);
+            }
+        }
+    }
+
+    /// Reads the oldest chunk in flight; false when the worker has stopped.
+    fn finish_one(&mut self, rd: &mut Reader) -> bool {
+        match self.from.recv() {
+            Ok(job) => {
+                self.pending = self.pending.saturating_sub(1);
+                let records: &[u8] = match job.unpacked {
+                    Unpacked::Buffer => &job.out,
+                    Unpacked::InPlace => &job.compressed,
+                    Unpacked::Nothing => &[],
+                };
+                rd.chunk_records(records, job.fault, job.offset);
+                if self.spare.len() <= IN_FLIGHT {
+                    self.spare.push((job.compressed, job.out));
+                }
+                true
+            }
+            Err(_) => {
+                if self.pending > 0 {
+                    rd.chunk_errors.push(format!(
+                        "{} chunks were lost: the decompression thread stopped",
+                        self.pending
+                    ));
+                }
+                self.pending = 0;
+                false
+            }
+        }
+    }
+
+    fn drain(&mut self, rd: &mut Reader) {
+        while self.pending > 0 && self.finish_one(rd) {}
+    }
 }
 
 /// Bytes of the map kept resident behind the read position before they are released.
@@ -972,7 +1093,7 @@ fn read_inner(
     data: &[u8],
     opts: &ReadOptions,
     release: &dyn Fn(usize, usize),
-    general_only: bool,
+    mode: Mode,
 ) -> Result<(LogData, u64), LogError> {
     if !data.starts_with(mcap::MAGIC) {
         return Err(corrupt(
@@ -982,7 +1103,7 @@ fn read_inner(
         ));
     }
     let mut rd = Reader::new(opts);
-    rd.general_only = general_only;
+    rd.general_only = mode.general_only;
     let progress = opts.progress.as_ref();
     if let Some(p) = progress {
         p.set_total(data.len() as u64);
@@ -1020,35 +1141,99 @@ fn read_inner(
     let mut fed = 0usize;
     let mut released = 0usize;
     let mut failure: Option<McapError> = None;
-    while let Some(event) = reader.next_event() {
-        match event {
-            Ok(LinearReadEvent::ReadRequest(need)) => {
-                let n = need.max(FEED).min(data.len() - fed);
-                let src = &data[fed..fed + n];
-                reader.insert(n).copy_from_slice(src);
-                reader.notify_read(n);
-                fed += n;
-                // Every read request (at least FEED bytes): a relaxed store per 256 KiB.
-                if let Some(p) = progress {
-                    p.set(fed as u64);
-                }
-                if fed - released >= 2 * RELEASE_STEP {
-                    let upto = (fed - RELEASE_STEP) & !((1 << 20) - 1);
-                    release(released, upto - released);
-                    released = upto;
-                }
-            }
-            Ok(LinearReadEvent::Record {
-                opcode: op::CHUNK,
-                data: body,
-            }) => rd.chunk(body, fed.saturating_sub(body.len()) as u64),
-            Ok(LinearReadEvent::Record { opcode, data: body }) => rd.record(opcode, body),
-            Err(e) => {
-                failure = Some(e);
-                break;
+    let parallel = !mode.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
+    std::thread::scope(|sc| {
+        // Compressed chunks are decompressed on a second thread while this one decodes the
+        // previous chunk's messages; the records are still read here, in file order, so the
+        // result is the serial one exactly (tested).
+        let mut pipe = None;
+        if parallel {
+            let (to, work) = mpsc::channel::<Job>();
+            let (done, from) = mpsc::channel::<Job>();
+            let spawned = std::thread::Builder::new()
+                .name("mcap-unpack".into())
+                .spawn_scoped(sc, move || {
+                    for mut job in work {
+                        let (unpacked, fault) = unpack(&job.header, &job.compressed, &mut job.out);
+                        job.unpacked = unpacked;
+                        job.fault = fault;
+                        if done.send(job).is_err() {
+                            break;
+                        }
+                    }
+                });
+            if spawned.is_ok() {
+                pipe = Some(Pipeline {
+                    to,
+                    from,
+                    pending: 0,
+                    spare: Vec::new(),
+                });
             }
         }
-    }
+        while let Some(event) = reader.next_event() {
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let n = need.max(FEED).min(data.len() - fed);
+                    let src = &data[fed..fed + n];
+                    reader.insert(n).copy_from_slice(src);
+                    reader.notify_read(n);
+                    fed += n;
+                    // Every read request (at least FEED bytes): a relaxed store per 256 KiB.
+                    if let Some(p) = progress {
+                        p.set(fed as u64);
+                    }
+                    if fed - released >= 2 * RELEASE_STEP {
+                        let upto = (fed - RELEASE_STEP) & !((1 << 20) - 1);
+                        release(released, upto - released);
+                        released = upto;
+                    }
+                }
+                Ok(LinearReadEvent::Record {
+                    opcode: op::CHUNK,
+                    data: body,
+                }) => {
+                    let offset = fed.saturating_sub(body.len()) as u64;
+                    match (&mut pipe, mcap::parse_record(op::CHUNK, body)) {
+                        (Some(p), Ok(Record::Chunk { header, data }))
+                            if matches!(header.compression.as_str(), "zstd" | "lz4") =>
+                        {
+                            p.submit(&mut rd, header, &data, offset)
+                        }
+                        (p, r) => {
+                            if let Some(p) = p {
+                                p.drain(&mut rd);
+                            }
+                            match r {
+                                Ok(Record::Chunk { header, data }) => {
+                                    rd.chunk_data(&header, &data, offset)
+                                }
+                                Ok(_) => {}
+                                Err(e) => rd.chunk_errors.push(format!("near byte {offset}: {e}")),
+                            }
+                        }
+                    }
+                }
+                Ok(LinearReadEvent::Record { opcode, data: body }) => {
+                    // Only these records change what the reader knows (message indexes and
+                    // the like between chunks do not wait for the pipeline).
+                    if matches!(opcode, op::MESSAGE | op::SCHEMA | op::CHANNEL) {
+                        if let Some(p) = &mut pipe {
+                            p.drain(&mut rd);
+                        }
+                        rd.record(opcode, body);
+                    }
+                }
+                Err(e) => {
+                    failure = Some(e);
+                    break;
+                }
+            }
+        }
+        if let Some(p) = &mut pipe {
+            p.drain(&mut rd);
+        }
+    });
 
     if let Some(p) = progress {
         p.set(data.len() as u64);
@@ -1590,17 +1775,16 @@ mod tests {
         s
     }
 
-    /// The reader with and without the fast paths, compared field by field (every series,
+    /// Asserts that two reads of one file gave the same result, field by field (every series,
     /// every stream, marker and warning, through their exact `Debug` text: f64 `Debug` is the
-    /// shortest round-trip form, so equal text is equal bits). Returns the fast-path count.
-    fn fast_equals_general(name: &str, bytes: &[u8]) -> u64 {
-        let path = Path::new(name);
-        let opts = ReadOptions::default();
-        let fast = read_inner(path, bytes, &opts, &|_, _| {}, false);
-        let general = read_inner(path, bytes, &opts, &|_, _| {}, true);
-        match (fast, general) {
-            (Ok((f, n)), Ok((g, m))) => {
-                assert_eq!(m, 0, "{name}: the reference took the fast path");
+    /// shortest round-trip form, so equal text is equal bits).
+    fn assert_same(
+        name: &str,
+        a: &Result<(LogData, u64), LogError>,
+        b: &Result<(LogData, u64), LogError>,
+    ) {
+        match (a, b) {
+            (Ok((f, _)), Ok((g, _))) => {
                 assert_eq!(format!("{:?}", f.raw), format!("{:?}", g.raw), "{name}");
                 assert_eq!(
                     format!("{:?}", f.streams),
@@ -1610,31 +1794,61 @@ mod tests {
                 assert_eq!(f.markers, g.markers, "{name}");
                 assert_eq!(f.warnings, g.warnings, "{name}");
                 assert_eq!(f.autopilot, g.autopilot, "{name}");
-                n
             }
-            (Err(a), Err(b)) => {
-                assert_eq!(a.to_string(), b.to_string(), "{name}");
-                0
-            }
-            (a, b) => panic!(
-                "{name}: fast {:?} but general {:?}",
-                a.map(|_| ()),
-                b.map(|_| ())
+            (Err(x), Err(y)) => assert_eq!(x.to_string(), y.to_string(), "{name}"),
+            (x, y) => panic!(
+                "{name}: one read gave {:?}, the other {:?}",
+                x.as_ref().map(|_| ()),
+                y.as_ref().map(|_| ())
             ),
         }
     }
 
+    /// The default read (fast paths, decompression thread) against the serial read with the
+    /// fast paths, and against the serial general decoder. Returns the fast-path count.
+    fn fast_equals_general(name: &str, bytes: &[u8]) -> u64 {
+        let path = Path::new(name);
+        let opts = ReadOptions::default();
+        let read = |general_only, serial| {
+            read_inner(
+                path,
+                bytes,
+                &opts,
+                &|_, _| {},
+                Mode {
+                    general_only,
+                    serial,
+                },
+            )
+        };
+        let fast = read(false, false);
+        let serial = read(false, true);
+        let general = read(true, true);
+        assert_same(&format!("{name} (parallel vs serial)"), &fast, &serial);
+        assert_same(&format!("{name} (fast vs general)"), &fast, &general);
+        if let Ok((_, m)) = general {
+            assert_eq!(m, 0, "{name}: the reference took the fast path");
+        }
+        fast.map_or(0, |(_, n)| n)
+    }
+
     #[test]
     fn fast_path_equals_the_general_decoder_on_written_files() {
-        let s = varied_signals(3000);
+        let n_samples = 12_000;
+        let s = varied_signals(n_samples);
         for comp in [None, Some(Compression::Zstd), Some(Compression::Lz4)] {
             let mut out = std::io::Cursor::new(Vec::new());
             write_with(&s, &mut out, comp).unwrap();
             let bytes = out.into_inner();
+            // Enough chunks for the decompression pipeline to have several in flight.
+            let chunks = mcap::Summary::read(&bytes)
+                .unwrap()
+                .map_or(0, |s| s.chunk_indexes.len());
+            assert!(chunks >= 4, "{comp:?}: {chunks} chunks");
             let n = fast_equals_general(&format!("write_with {comp:?}"), &bytes);
-            // 6 topics x 3000 samples, all mapped; the first message of each topic takes the
+            // 6 topics x n samples, all mapped; the first message of each topic takes the
             // general decoder (it learns the names).
-            assert_eq!(n, 6 * 3000 - 6, "{comp:?}");
+            assert_eq!(n, 6 * n_samples as u64 - 6, "{comp:?}");
             // Cut mid-file: the messages before the cut agree as well.
             let cut = &bytes[..bytes.len() * 2 / 3];
             fast_equals_general(&format!("write_with {comp:?} cut"), cut);
