@@ -822,11 +822,31 @@ fn dispatch(
     }
 }
 
-/// Byte-wise equality of two short names, inline (the names the mapper asks are a few bytes
-/// long: a library `memcmp` call costs more than the compare).
+/// Equality of two names, inline and word-wise for the short names the mapper asks (a library
+/// `memcmp` call or a byte loop costs more than the compare): two overlapping loads cover
+/// every byte of a 4-16 byte name.
 #[inline]
 fn same_name(a: &str, b: &str) -> bool {
-    a.len() == b.len() && a.bytes().zip(b.bytes()).all(|(x, y)| x == y)
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    let n = a.len();
+    if n != b.len() {
+        return false;
+    }
+    let w4 = |s: &[u8], i: usize| {
+        s.get(i..i + 4)
+            .and_then(|w| w.try_into().ok())
+            .map(u32::from_ne_bytes)
+    };
+    let w8 = |s: &[u8], i: usize| {
+        s.get(i..i + 8)
+            .and_then(|w| w.try_into().ok())
+            .map(u64::from_ne_bytes)
+    };
+    match n {
+        4..=8 => w4(a, 0) == w4(b, 0) && w4(a, n - 4) == w4(b, n - 4),
+        9..=16 => w8(a, 0) == w8(b, 0) && w8(a, n - 8) == w8(b, n - 8),
+        _ => a == b,
+    }
 }
 
 /// Index of field `n` in a channel's values, through the channel's memo of the names asked by
@@ -1124,6 +1144,21 @@ fn read_inner(
                 rd.add_channel(c.id, sid, &c.topic, &c.message_encoding);
             }
             stats_count = summary.stats.as_ref().map(|s| s.message_count);
+            // Room for the mapped series up front, from the summary's per-channel counts; a
+            // count is only a claim, so all of them together are bounded by the messages the
+            // file's bytes could hold (a message record takes at least 31 bytes).
+            if let Some(stats) = &summary.stats {
+                let mut budget = data.len() / 31;
+                for (id, &n) in &stats.channel_message_counts {
+                    let ch = rd.by_id.get(usize::from(*id)).copied().unwrap_or(u32::MAX);
+                    let topic = rd.channels.get(ch as usize).and_then(|c| c.px4);
+                    if let Some(t) = topic {
+                        let n = usize::try_from(n).unwrap_or(usize::MAX).min(budget);
+                        rd.mapper.reserve(t, n);
+                        budget -= n;
+                    }
+                }
+            }
         }
         Ok(None) => rd
             .warnings
@@ -1726,6 +1761,43 @@ pub fn write_json<W: Write + Seek>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn same_name_compares_every_byte() {
+        let names = [
+            "",
+            "a",
+            "ab",
+            "abc",
+            "q[0]",
+            "q[1]",
+            "xyz[0]",
+            "xyz[1]",
+            "q_d[0]",
+            "q_d[3]",
+            "rollspeed",
+            "pitchspeed",
+            "gyro_rad[0]",
+            "gyro_rad[1]",
+            "control[0]",
+            "sixteen_bytes_ab",
+            "sixteen_bytes_ac",
+            "seventeen_bytes_x",
+            "seventeen_bytes_y",
+        ];
+        for a in names {
+            for b in names {
+                assert_eq!(same_name(a, b), a == b, "{a:?} vs {b:?}");
+            }
+            // Every single-byte change at every position is seen.
+            for i in 0..a.len() {
+                let mut c = a.as_bytes().to_vec();
+                c[i] ^= 1;
+                let c = String::from_utf8(c).unwrap();
+                assert!(!same_name(a, &c), "{a:?} vs {c:?}");
+            }
+        }
+    }
 
     #[test]
     fn json_is_flattened_by_name() {

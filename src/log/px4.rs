@@ -233,6 +233,16 @@ impl Px4Mapper {
         self.release = Some(ver_sw_release);
     }
 
+    /// Reserves room for `n` more messages of `topic` in the series it feeds (a reader that
+    /// knows its message counts up front, such as MCAP from its summary, avoids regrowing them).
+    /// The caller bounds `n` by what its input can hold.
+    pub fn reserve(&mut self, topic: Px4Topic, n: usize) {
+        for s in &mut self.topics[topic.0 as usize].pair {
+            s.t.reserve(n);
+            s.y.reserve(n);
+        }
+    }
+
     /// Takes one message. `t_s` is the message's own `timestamp` in seconds; `field` looks a
     /// field up by name, arrays as `name[i]`.
     pub fn push(&mut self, topic: &str, t_s: f64, field: &dyn Fn(&str) -> Option<f64>) {
