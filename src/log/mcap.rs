@@ -851,7 +851,8 @@ fn same_name(a: &str, b: &str) -> bool {
 
 /// Index of field `n` in a channel's values, through the channel's memo of the names asked by
 /// call position `k` (the mapper asks the same names in the same order for every message of
-/// a topic, so a look-up is a short compare instead of a hash).
+/// a topic, so a look-up is a short compare instead of a hash). The hit is inline; a miss
+/// goes through [`memo_miss`].
 #[inline]
 fn memo_lookup(
     memo: &std::cell::RefCell<Vec<(String, Option<usize>)>>,
@@ -859,19 +860,36 @@ fn memo_lookup(
     k: usize,
     n: &str,
 ) -> Option<usize> {
-    let mut memo = memo.borrow_mut();
-    match memo.get(k) {
-        Some((name, i)) if same_name(name, n) => *i,
-        _ => {
-            let i = index.get(n).copied();
-            match memo.get_mut(k) {
-                Some(slot) => *slot = (n.to_string(), i),
-                None if k < 64 => memo.push((n.to_string(), i)),
-                None => {}
+    if let Ok(m) = memo.try_borrow() {
+        if let Some((name, i)) = m.get(k) {
+            if same_name(name, n) {
+                return *i;
             }
-            i
         }
     }
+    memo_miss(memo, index, k, n)
+}
+
+/// [`memo_lookup`] when position `k` asks a name it did not ask before: the hash look-up, and
+/// the memo updated.
+#[cold]
+#[inline(never)]
+fn memo_miss(
+    memo: &std::cell::RefCell<Vec<(String, Option<usize>)>>,
+    index: &HashMap<String, usize>,
+    k: usize,
+    n: &str,
+) -> Option<usize> {
+    let i = index.get(n).copied();
+    if let Ok(mut memo) = memo.try_borrow_mut() {
+        let len = memo.len();
+        match memo.get_mut(k) {
+            Some(slot) => *slot = (n.to_string(), i),
+            None if k < 64 && k == len => memo.push((n.to_string(), i)),
+            None => {}
+        }
+    }
+    i
 }
 
 /// Reads a root `timestamp` (µs) at a known offset without decoding the rest.
