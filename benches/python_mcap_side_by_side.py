@@ -4,7 +4,10 @@
 Times the Python `mcap` package's reader on the same files `examples/bench_mcap.rs` reads:
 
 - `iter`: `make_reader(f).iter_messages()`, every message visited, payloads not decoded
-  (what the Python reader itself costs);
+  (what the Python reader itself costs; by default it yields in log-time order through the
+  chunk and message indexes);
+- `unordered`: the same with `log_time_order=False` (file order: the reader's cheapest way
+  through every message);
 - `ros2`: `make_reader(f, decoder_factories=[mcap_ros2.decoder.DecoderFactory()])
   .iter_decoded_messages()`, every CDR payload decoded to a Python object (the fair counterpart
   of vrft's read, which decodes what it uses), when `mcap-ros2-support` is installed.
@@ -12,6 +15,7 @@ Times the Python `mcap` package's reader on the same files `examples/bench_mcap.
 Usage: python3 benches/python_mcap_side_by_side.py FILE.mcap [FILE.mcap ...]
        [--ros2-limit N]  (decode at most N messages per file in the `ros2` mode and scale;
                           default: all)
+       [--modes iter,unordered,ros2]  (default: all three)
 
 Prints one line per file and mode:
 `python-mcap MODE FILE SIZE_MB MESSAGES WALL_S CPU_S MBPS_WALL MBPS_CPU`
@@ -42,11 +46,14 @@ def line(mode, path, size_mb, n, wall, cpu):
 
 def main(argv):
     limit = None
+    modes = {"iter", "unordered", "ros2"}
     files = []
     it = iter(argv)
     for a in it:
         if a == "--ros2-limit":
             limit = int(next(it))
+        elif a == "--modes":
+            modes = set(next(it).split(","))
         else:
             files.append(a)
     if not files:
@@ -64,13 +71,18 @@ def main(argv):
         print("skip: `mcap-ros2-support` is not installed: the ros2 decoding mode is skipped")
     for path in files:
         size_mb = os.path.getsize(path) / 1e6
-        t, c = time.perf_counter(), cpu_s()
         n = 0
-        with open(path, "rb") as f:
-            for _schema, _channel, _message in make_reader(f).iter_messages():
-                n += 1
-        line("iter", path, size_mb, n, time.perf_counter() - t, cpu_s() - c)
-        if DecoderFactory is None:
+        for mode, ordered in (("iter", True), ("unordered", False)):
+            if mode not in modes:
+                continue
+            t, c = time.perf_counter(), cpu_s()
+            n = 0
+            with open(path, "rb") as f:
+                reader = make_reader(f)
+                for _schema, _channel, _message in reader.iter_messages(log_time_order=ordered):
+                    n += 1
+            line(mode, path, size_mb, n, time.perf_counter() - t, cpu_s() - c)
+        if DecoderFactory is None or "ros2" not in modes:
             continue
         t, c = time.perf_counter(), cpu_s()
         k = 0
@@ -85,6 +97,8 @@ def main(argv):
             # Scaled to the whole file (the messages are alike).
             wall, cpu = wall * n / k, cpu * n / k
             mode = f"ros2(scaled-from-{k})"
+        elif limit is not None and k >= limit:
+            mode = f"ros2(first-{k}-only)"
         else:
             mode = "ros2"
         line(mode, path, size_mb, n, wall, cpu)
