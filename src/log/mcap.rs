@@ -232,13 +232,10 @@ fn on_mavlink_message(
     t_s: f64,
 ) {
     let m = mapper.get_or_insert_with(|| crate::log::mavlink_map::MavlinkMapper::new(only));
-    let (Ok(sys), Ok(comp)) = (
-        u8::try_from(header.system_id),
-        u8::try_from(header.component_id),
-    ) else {
+    let Ok(sys) = u8::try_from(header.system_id) else {
         return;
     };
-    m.push(sys, comp, msg, t_s);
+    m.push(sys, header.component_id, msg, t_s);
 }
 
 impl Reader {
