@@ -1196,11 +1196,16 @@ fn read_inner(
         // Compressed chunks are decompressed on a second thread while this one decodes the
         // previous chunk's messages; the records are still read here, in file order, so the
         // result is the serial one exactly (tested).
-        let mut pipe = None;
-        if parallel {
+        // The thread is started at the first compressed chunk (none for uncompressed files).
+        let mut pipe: Option<Pipeline> = None;
+        let mut may_spawn = parallel;
+        let mut start_pipe = || -> Option<Pipeline> {
+            if !std::mem::take(&mut may_spawn) {
+                return None;
+            }
             let (to, work) = mpsc::channel::<Job>();
             let (done, from) = mpsc::channel::<Job>();
-            let spawned = std::thread::Builder::new()
+            std::thread::Builder::new()
                 .name("mcap-unpack".into())
                 .spawn_scoped(sc, move || {
                     for mut job in work {
@@ -1211,16 +1216,15 @@ fn read_inner(
                             break;
                         }
                     }
-                });
-            if spawned.is_ok() {
-                pipe = Some(Pipeline {
+                })
+                .ok()
+                .map(|_| Pipeline {
                     to,
                     from,
                     pending: 0,
                     spare: Vec::new(),
-                });
-            }
-        }
+                })
+        };
         while let Some(event) = reader.next_event() {
             match event {
                 Ok(LinearReadEvent::ReadRequest(need)) => {
@@ -1244,7 +1248,15 @@ fn read_inner(
                     data: body,
                 }) => {
                     let offset = fed.saturating_sub(body.len()) as u64;
-                    match (&mut pipe, mcap::parse_record(op::CHUNK, body)) {
+                    let chunk = mcap::parse_record(op::CHUNK, body);
+                    if pipe.is_none() {
+                        if let Ok(Record::Chunk { header, .. }) = &chunk {
+                            if matches!(header.compression.as_str(), "zstd" | "lz4") {
+                                pipe = start_pipe();
+                            }
+                        }
+                    }
+                    match (&mut pipe, chunk) {
                         (Some(p), Ok(Record::Chunk { header, data }))
                             if matches!(header.compression.as_str(), "zstd" | "lz4") =>
                         {
