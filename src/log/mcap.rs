@@ -1790,6 +1790,20 @@ mod tests {
     use super::*;
 
     #[test]
+    fn progress_reaches_the_file_size() {
+        let mut out = std::io::Cursor::new(Vec::new());
+        write_with(&varied_signals(2000), &mut out, Some(Compression::Zstd)).unwrap();
+        let bytes = out.into_inner();
+        let p = crate::log::progress::Progress::new();
+        let opts = ReadOptions {
+            progress: Some(p.clone()),
+            ..ReadOptions::default()
+        };
+        read_bytes(Path::new("progress"), &bytes, &opts).unwrap();
+        assert_eq!(p.get(), (bytes.len() as u64, bytes.len() as u64));
+    }
+
+    #[test]
     fn same_name_compares_every_byte() {
         let names = [
             "",
