@@ -23,16 +23,16 @@
 use std::collections::{BTreeMap, HashMap};
 use std::io::{Seek, Write};
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{mpsc, Arc};
 
 use mcap::records::{op, MessageHeader, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, McapError, WriteOptions};
 
-use super::px4::{base_topic, Px4Mapper};
-use super::ros2msg::{FlatPlan, Primitive, Schema, Wire};
+use super::px4::{base_topic, Px4Mapper, Px4Topic};
+use super::ros2msg::{FlatBody, FlatPlan, Primitive, Schema, Wire};
 use super::{Autopilot, LogData, LogError, Marker, ReadOptions, StreamInfo};
-use crate::signals::{Axis, Channel, Series, Signals};
+use crate::signals::{Axis, Channel, Signals};
 
 const FORMAT: &str = "MCAP";
 
@@ -66,10 +66,8 @@ enum Decoder {
 /// What a wanted channel feeds.
 #[derive(Clone, Copy, PartialEq, Eq)]
 enum Role {
-    /// The PX4 mapper.
+    /// The PX4 mapper (which maps the excitation topic too).
     Px4,
-    /// The excitation channels (and the mapper).
-    Excitation,
     /// The autotune markers (and the mapper).
     Autotune,
 }
@@ -77,9 +75,9 @@ enum Role {
 /// What the reader keeps per channel id.
 struct ChannelState {
     topic: String,
-    /// The topic without prefix and version suffix ([`base_topic`]).
-    base: String,
     role: Role,
+    /// The mapper's handle of the topic, resolved once.
+    px4: Option<Px4Topic>,
     /// The clock this channel's time comes from has been noted.
     clock_noted: bool,
     /// Index into `Reader::streams`.
@@ -126,6 +124,9 @@ fn decode_into(
 #[derive(Default)]
 struct Reader {
     opts: ReadOptions,
+    /// Decode every CDR payload with the general decoder (no flat-layout fast paths): the
+    /// reference the fast paths are tested against.
+    general_only: bool,
     /// channel id → index into `channels` (u32::MAX when unknown).
     by_id: Vec<u32>,
     channels: Vec<ChannelState>,
@@ -138,7 +139,6 @@ struct Reader {
     mapper: Px4Mapper,
     /// MAVLink channels, mapped as the tlog reader maps them.
     mav: Option<crate::log::mavlink_map::MavlinkMapper>,
-    excitation: [Series; 2],
     /// (time, state) of the autotune status messages.
     autotune: Vec<(f64, f64)>,
     autotune_states: (f64, f64),
@@ -149,6 +149,8 @@ struct Reader {
     chunk_errors: Vec<String>,
     short_messages: u64,
     messages: u64,
+    /// Messages that took the flat-layout fast path (fields read by offset).
+    fast_messages: u64,
     warnings: Vec<String>,
     px4_topics: bool,
     clock_timestamp: Vec<String>,
@@ -230,13 +232,10 @@ fn on_mavlink_message(
     t_s: f64,
 ) {
     let m = mapper.get_or_insert_with(|| crate::log::mavlink_map::MavlinkMapper::new(only));
-    let (Ok(sys), Ok(comp)) = (
-        u8::try_from(header.system_id),
-        u8::try_from(header.component_id),
-    ) else {
+    let Ok(sys) = u8::try_from(header.system_id) else {
         return;
     };
-    m.push(sys, comp, msg, t_s);
+    m.push(sys, header.component_id, msg, t_s);
 }
 
 impl Reader {
@@ -352,14 +351,13 @@ impl Reader {
             }
         }
         let role = match base {
-            EXCITATION_TOPIC => Role::Excitation,
             AUTOTUNE_TOPIC => Role::Autotune,
             _ => Role::Px4,
         };
         self.channels.push(ChannelState {
             topic: topic.to_string(),
-            base: base.to_string(),
             role,
+            px4: Px4Mapper::topic(topic),
             clock_noted: false,
             stream,
             decoder,
@@ -399,16 +397,6 @@ impl Reader {
     }
 
     /// Decompresses one chunk record (whole, into a reused buffer) and reads its records.
-    fn chunk(&mut self, body: &[u8], approx_offset: u64) {
-        match mcap::parse_record(op::CHUNK, body) {
-            Ok(Record::Chunk { header, data }) => self.chunk_data(&header, &data, approx_offset),
-            Ok(_) => {}
-            Err(e) => self
-                .chunk_errors
-                .push(format!("near byte {approx_offset}: {e}")),
-        }
-    }
-
     /// Reads what is left of a chunk record that the end of the file cuts: its header, then
     /// every complete record in the bytes that are there.
     fn salvage_chunk(&mut self, partial: &[u8], offset: u64) {
@@ -450,43 +438,19 @@ impl Reader {
 
     fn chunk_data(&mut self, header: &mcap::records::ChunkHeader, data: &[u8], approx_offset: u64) {
         let mut buf = std::mem::take(&mut self.chunk_buf);
-        buf.clear();
-        // The records to read, and what went wrong with the chunk (its complete records before
-        // the fault are still read).
-        let (records, fault): (&[u8], Option<String>) = match header.compression.as_str() {
-            "" => (data, None),
-            "zstd" | "lz4" => {
-                use std::io::Read;
-                // Grows with the bytes that really come out, up to the size the header claims
-                // (never allocated from the claim itself).
-                let limit = header.uncompressed_size;
-                let r = if header.compression == "zstd" {
-                    zstd::stream::read::Decoder::with_buffer(data)
-                        .and_then(|d| d.single_frame().take(limit).read_to_end(&mut buf))
-                } else {
-                    lz4::Decoder::new(data).and_then(|d| d.take(limit).read_to_end(&mut buf))
-                };
-                let fault = match r {
-                    Ok(_) if buf.len() as u64 == limit => None,
-                    Ok(n) => Some(format!(
-                        "{} chunk decompresses to {n} bytes, not the {limit} its header gives",
-                        header.compression
-                    )),
-                    Err(e) => Some(format!(
-                        "{} chunk cannot be decompressed past byte {} of its records: {e}",
-                        header.compression,
-                        buf.len()
-                    )),
-                };
-                (&buf[..], fault)
-            }
-            other => (
-                &[][..],
-                Some(format!(
-                    "chunk compression `{other}` is not supported (zstd, lz4 and none are)"
-                )),
-            ),
+        let (where_, fault) = unpack(header, data, &mut buf);
+        let records: &[u8] = match where_ {
+            Unpacked::InPlace => data,
+            Unpacked::Buffer => &buf,
+            Unpacked::Nothing => &[],
         };
+        self.chunk_records(records, fault, approx_offset);
+        self.chunk_buf = buf;
+    }
+
+    /// Reads the records of one chunk (decompressed); `fault` is what went wrong with the chunk
+    /// (its complete records before the fault are still read).
+    fn chunk_records(&mut self, records: &[u8], fault: Option<String>, approx_offset: u64) {
         let mut pos = 0usize;
         let mut fault = fault;
         while pos < records.len() {
@@ -513,7 +477,6 @@ impl Reader {
             self.chunk_errors
                 .push(format!("chunk near byte {approx_offset}: {f}"));
         }
-        self.chunk_buf = buf;
     }
 
     fn message(&mut self, body: &[u8]) {
@@ -552,11 +515,32 @@ impl Reader {
                     t_s = t;
                     used_timestamp = true;
                 }
-                if ch.wanted || first {
+                // Fast path: a flat fixed-layout message whose names are known. The payload is
+                // checked once and each field the mapper asks is read straight from its offset
+                // (nothing decoded that is not used, nothing allocated).
+                let fast = match plan {
+                    Some(plan)
+                        if ch.wanted && ch.names_known && !ch.align4 && !self.general_only =>
+                    {
+                        plan.body(payload).map(|b| (plan, b))
+                    }
+                    _ => None,
+                };
+                if let Some((plan, body)) = fast {
+                    self.fast_messages += 1;
+                    if ts.is_none() {
+                        if let Some(v) = ch.index.get("timestamp").and_then(|&i| plan.read(body, i))
+                        {
+                            t_s = v * 1e-6;
+                            used_timestamp = true;
+                        }
+                    }
+                    fast_dispatch(&mut self.mapper, &mut self.autotune, ch, plan, body, t_s);
+                } else if ch.wanted || first {
                     let need_names = !ch.names_known || !schema.fixed_names();
                     let cap = ch.align4.then_some(4);
                     let fast = match plan {
-                        Some(plan) if !need_names && !ch.align4 => {
+                        Some(plan) if !need_names && !ch.align4 && !self.general_only => {
                             ch.values.clear();
                             plan.decode(payload, &mut ch.values).map(|()| payload.len())
                         }
@@ -626,33 +610,18 @@ impl Reader {
                                 let index = &ch.index;
                                 let memo = &ch.memo;
                                 let cursor = std::cell::Cell::new(0usize);
-                                // The mapper asks the same names in the same order for every
-                                // message of a topic: remember them by position, so a look-up
-                                // is a short string compare instead of a hash.
                                 let field = |n: &str| {
                                     let k = cursor.get();
                                     cursor.set(k + 1);
-                                    let mut memo = memo.borrow_mut();
-                                    let i = match memo.get(k) {
-                                        Some((name, i)) if name == n => *i,
-                                        _ => {
-                                            let i = index.get(n).copied();
-                                            match memo.get_mut(k) {
-                                                Some(slot) => *slot = (n.to_string(), i),
-                                                None if k < 64 => memo.push((n.to_string(), i)),
-                                                None => {}
-                                            }
-                                            i
-                                        }
-                                    };
-                                    i.and_then(|i| values.get(i)).copied()
+                                    memo_lookup(memo, index, k, n)
+                                        .and_then(|i| values.get(i))
+                                        .copied()
                                 };
                                 dispatch(
                                     &mut self.mapper,
-                                    &mut self.excitation,
                                     &mut self.autotune,
                                     ch.role,
-                                    &ch.base,
+                                    ch.px4,
                                     t_s,
                                     &field,
                                 );
@@ -689,10 +658,9 @@ impl Reader {
                                 let field = |n: &str| map.get(n).copied();
                                 dispatch(
                                     &mut self.mapper,
-                                    &mut self.excitation,
                                     &mut self.autotune,
                                     ch.role,
-                                    &ch.base,
+                                    ch.px4,
                                     t_s,
                                     &field,
                                 );
@@ -759,32 +727,166 @@ impl Reader {
     }
 }
 
+/// Where [`unpack`] left a chunk's records.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+enum Unpacked {
+    /// Uncompressed: the chunk's data are its records.
+    InPlace,
+    /// Decompressed into the buffer.
+    Buffer,
+    /// No records (unsupported compression).
+    Nothing,
+}
+
+/// Decompresses one chunk's data into `buf` (cleared first; it grows with the bytes that
+/// really come out, up to the size the header claims, never allocated from the claim itself).
+/// Returns where the records are and what went wrong (the records before a fault are kept).
+fn unpack(
+    header: &mcap::records::ChunkHeader,
+    data: &[u8],
+    buf: &mut Vec<u8>,
+) -> (Unpacked, Option<String>) {
+    buf.clear();
+    match header.compression.as_str() {
+        "" => (Unpacked::InPlace, None),
+        "zstd" | "lz4" => {
+            use std::io::Read;
+            let limit = header.uncompressed_size;
+            let r = if header.compression == "zstd" {
+                zstd::stream::read::Decoder::with_buffer(data)
+                    .and_then(|d| d.single_frame().take(limit).read_to_end(buf))
+            } else {
+                lz4::Decoder::new(data).and_then(|d| d.take(limit).read_to_end(buf))
+            };
+            let fault = match r {
+                Ok(_) if buf.len() as u64 == limit => None,
+                Ok(n) => Some(format!(
+                    "{} chunk decompresses to {n} bytes, not the {limit} its header gives",
+                    header.compression
+                )),
+                Err(e) => Some(format!(
+                    "{} chunk cannot be decompressed past byte {} of its records: {e}",
+                    header.compression,
+                    buf.len()
+                )),
+            };
+            (Unpacked::Buffer, fault)
+        }
+        other => (
+            Unpacked::Nothing,
+            Some(format!(
+                "chunk compression `{other}` is not supported (zstd, lz4 and none are)"
+            )),
+        ),
+    }
+}
+
+/// [`dispatch`] for the fast path: the fields are read from the checked payload body by the
+/// plan's cell index.
+fn fast_dispatch(
+    mapper: &mut Px4Mapper,
+    autotune: &mut Vec<(f64, f64)>,
+    ch: &ChannelState,
+    plan: &FlatPlan,
+    body: FlatBody<'_>,
+    t_s: f64,
+) {
+    let cursor = std::cell::Cell::new(0usize);
+    let field = |n: &str| {
+        let k = cursor.get();
+        cursor.set(k + 1);
+        memo_lookup(&ch.memo, &ch.index, k, n).and_then(|i| plan.read(body, i))
+    };
+    dispatch(mapper, autotune, ch.role, ch.px4, t_s, &field);
+}
+
 /// Hands one decoded message to whoever uses its topic.
 fn dispatch(
     mapper: &mut Px4Mapper,
-    excitation: &mut [Series; 2],
     autotune: &mut Vec<(f64, f64)>,
     role: Role,
-    base: &str,
+    topic: Option<Px4Topic>,
     t_s: f64,
     field: &dyn Fn(&str) -> Option<f64>,
 ) {
-    match role {
-        Role::Excitation => {
-            if let (Some(r), Some(p)) = (field("roll"), field("pitch")) {
-                excitation[0].push(t_s, r);
-                excitation[1].push(t_s, p);
-            }
+    if role == Role::Autotune {
+        if let Some(s) = field("state") {
+            autotune.push((t_s, s));
         }
-        Role::Autotune => {
-            if let Some(s) = field("state") {
-                autotune.push((t_s, s));
-            }
-        }
-        Role::Px4 => {}
     }
-    // The base name: the mapper strips prefixes again, cheaply on a short name.
-    mapper.push(base, t_s, field);
+    if let Some(t) = topic {
+        mapper.push_topic(t, t_s, field);
+    }
+}
+
+/// Equality of two names, inline and word-wise for the short names the mapper asks (a library
+/// `memcmp` call or a byte loop costs more than the compare): two overlapping loads cover
+/// every byte of a 4-16 byte name.
+#[inline]
+fn same_name(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    let n = a.len();
+    if n != b.len() {
+        return false;
+    }
+    let w4 = |s: &[u8], i: usize| {
+        s.get(i..i + 4)
+            .and_then(|w| w.try_into().ok())
+            .map(u32::from_ne_bytes)
+    };
+    let w8 = |s: &[u8], i: usize| {
+        s.get(i..i + 8)
+            .and_then(|w| w.try_into().ok())
+            .map(u64::from_ne_bytes)
+    };
+    match n {
+        4..=8 => w4(a, 0) == w4(b, 0) && w4(a, n - 4) == w4(b, n - 4),
+        9..=16 => w8(a, 0) == w8(b, 0) && w8(a, n - 8) == w8(b, n - 8),
+        _ => a == b,
+    }
+}
+
+/// Index of field `n` in a channel's values, through the channel's memo of the names asked by
+/// call position `k` (the mapper asks the same names in the same order for every message of
+/// a topic, so a look-up is a short compare instead of a hash). The hit is inline; a miss
+/// goes through [`memo_miss`].
+#[inline]
+fn memo_lookup(
+    memo: &std::cell::RefCell<Vec<(String, Option<usize>)>>,
+    index: &HashMap<String, usize>,
+    k: usize,
+    n: &str,
+) -> Option<usize> {
+    if let Ok(m) = memo.try_borrow() {
+        if let Some((name, i)) = m.get(k) {
+            if same_name(name, n) {
+                return *i;
+            }
+        }
+    }
+    memo_miss(memo, index, k, n)
+}
+
+/// [`memo_lookup`] when position `k` asks a name it did not ask before: the hash look-up, and
+/// the memo updated.
+#[cold]
+#[inline(never)]
+fn memo_miss(
+    memo: &std::cell::RefCell<Vec<(String, Option<usize>)>>,
+    index: &HashMap<String, usize>,
+    k: usize,
+    n: &str,
+) -> Option<usize> {
+    let i = index.get(n).copied();
+    if let Ok(mut memo) = memo.try_borrow_mut() {
+        let len = memo.len();
+        match memo.get_mut(k) {
+            Some(slot) => *slot = (n.to_string(), i),
+            None if k < 64 && k == len => memo.push((n.to_string(), i)),
+            None => {}
+        }
+    }
+    i
 }
 
 /// Reads a root `timestamp` (µs) at a known offset without decoding the rest.
@@ -902,7 +1004,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
         #[cfg(not(unix))]
         let _ = (from, len);
     };
-    read_inner(path, &map, opts, &release)
+    read_inner(path, &map, opts, &release, Mode::default()).map(|(d, _)| d)
 }
 
 /// [`read`] on bytes already in memory (`path` only names them in messages).
@@ -910,20 +1012,124 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
 /// # Errors
 /// As [`read`].
 pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogData, LogError> {
-    read_inner(path, data, opts, &|_, _| {})
+    read_inner(path, data, opts, &|_, _| {}, Mode::default()).map(|(d, _)| d)
+}
+
+/// How [`read_inner`] reads (the defaults are the fast ones; the others are the references
+/// the tests compare them with).
+#[derive(Clone, Copy, Debug, Default)]
+struct Mode {
+    /// Every CDR payload through the general decoder.
+    general_only: bool,
+    /// Compressed chunks decompressed on the reading thread.
+    serial: bool,
+}
+
+/// Compressed chunks in the decompression pipeline at once (bounds its memory to a few chunk
+/// buffers).
+const IN_FLIGHT: usize = 2;
+
+/// A compressed chunk on its way through the decompression thread.
+struct Job {
+    header: mcap::records::ChunkHeader,
+    compressed: Vec<u8>,
+    out: Vec<u8>,
+    offset: u64,
+    unpacked: Unpacked,
+    fault: Option<String>,
+}
+
+/// The reading thread's end of the decompression pipeline: chunks go out in file order and
+/// come back in the same order (one worker, FIFO channels).
+struct Pipeline {
+    to: mpsc::Sender<Job>,
+    from: mpsc::Receiver<Job>,
+    pending: usize,
+    /// Buffers of finished jobs, reused.
+    spare: Vec<(Vec<u8>, Vec<u8>)>,
+}
+
+impl Pipeline {
+    fn submit(
+        &mut self,
+        rd: &mut Reader,
+        header: mcap::records::ChunkHeader,
+        data: &[u8],
+        offset: u64,
+    ) {
+        while self.pending >= IN_FLIGHT {
+            if !self.finish_one(rd) {
+                break;
+            }
+        }
+        let (mut compressed, out) = self.spare.pop().unwrap_or_default();
+        compressed.clear();
+        compressed.extend_from_slice(data);
+        let job = Job {
+            header,
+            compressed,
+            out,
+            offset,
+            unpacked: Unpacked::Nothing,
+            fault: None,
+        };
+        match self.to.send(job) {
+            Ok(()) => self.pending += 1,
+            // The worker is gone: read this chunk here.
+            Err(mpsc::SendError(job)) => {
+                self.drain(rd);
+                rd.chunk_data(&job.header, &job.compressed, job.offset);
+            }
+        }
+    }
+
+    /// Reads the oldest chunk in flight; false when the worker has stopped.
+    fn finish_one(&mut self, rd: &mut Reader) -> bool {
+        match self.from.recv() {
+            Ok(job) => {
+                self.pending = self.pending.saturating_sub(1);
+                let records: &[u8] = match job.unpacked {
+                    Unpacked::Buffer => &job.out,
+                    Unpacked::InPlace => &job.compressed,
+                    Unpacked::Nothing => &[],
+                };
+                rd.chunk_records(records, job.fault, job.offset);
+                if self.spare.len() <= IN_FLIGHT {
+                    self.spare.push((job.compressed, job.out));
+                }
+                true
+            }
+            Err(_) => {
+                if self.pending > 0 {
+                    rd.chunk_errors.push(format!(
+                        "{} chunks were lost: the decompression thread stopped",
+                        self.pending
+                    ));
+                }
+                self.pending = 0;
+                false
+            }
+        }
+    }
+
+    fn drain(&mut self, rd: &mut Reader) {
+        while self.pending > 0 && self.finish_one(rd) {}
+    }
 }
 
 /// Bytes of the map kept resident behind the read position before they are released.
 const RELEASE_STEP: usize = 32 << 20;
 
 /// [`read_bytes`], calling `release(offset, len)` on spans of `data` it has finished with (so a
-/// memory map's pages do not accumulate: memory stays bounded by the signals kept).
+/// memory map's pages do not accumulate: memory stays bounded by the signals kept). Also
+/// returns how many messages took the fast path.
 fn read_inner(
     path: &Path,
     data: &[u8],
     opts: &ReadOptions,
     release: &dyn Fn(usize, usize),
-) -> Result<LogData, LogError> {
+    mode: Mode,
+) -> Result<(LogData, u64), LogError> {
     if !data.starts_with(mcap::MAGIC) {
         return Err(corrupt(
             path,
@@ -932,6 +1138,12 @@ fn read_inner(
         ));
     }
     let mut rd = Reader::new(opts);
+    rd.general_only = mode.general_only;
+    let progress = opts.progress.as_ref();
+    if let Some(p) = progress {
+        p.set_total(data.len() as u64);
+        p.set(0);
+    }
     let mut stats_count = None;
     match mcap::Summary::read(data) {
         Ok(Some(summary)) => {
@@ -947,6 +1159,21 @@ fn read_inner(
                 rd.add_channel(c.id, sid, &c.topic, &c.message_encoding);
             }
             stats_count = summary.stats.as_ref().map(|s| s.message_count);
+            // Room for the mapped series up front, from the summary's per-channel counts; a
+            // count is only a claim, so all of them together are bounded by the messages the
+            // file's bytes could hold (a message record takes at least 31 bytes).
+            if let Some(stats) = &summary.stats {
+                let mut budget = data.len() / 31;
+                for (id, &n) in &stats.channel_message_counts {
+                    let ch = rd.by_id.get(usize::from(*id)).copied().unwrap_or(u32::MAX);
+                    let topic = rd.channels.get(ch as usize).and_then(|c| c.px4);
+                    if let Some(t) = topic {
+                        let n = usize::try_from(n).unwrap_or(usize::MAX).min(budget);
+                        rd.mapper.reserve(t, n);
+                        budget -= n;
+                    }
+                }
+            }
         }
         Ok(None) => rd
             .warnings
@@ -964,32 +1191,115 @@ fn read_inner(
     let mut fed = 0usize;
     let mut released = 0usize;
     let mut failure: Option<McapError> = None;
-    while let Some(event) = reader.next_event() {
-        match event {
-            Ok(LinearReadEvent::ReadRequest(need)) => {
-                let n = need.max(FEED).min(data.len() - fed);
-                let src = &data[fed..fed + n];
-                reader.insert(n).copy_from_slice(src);
-                reader.notify_read(n);
-                fed += n;
-                if fed - released >= 2 * RELEASE_STEP {
-                    let upto = (fed - RELEASE_STEP) & !((1 << 20) - 1);
-                    release(released, upto - released);
-                    released = upto;
+    let parallel = !mode.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
+    std::thread::scope(|sc| {
+        // Compressed chunks are decompressed on a second thread while this one decodes the
+        // previous chunk's messages; the records are still read here, in file order, so the
+        // result is the serial one exactly (tested).
+        // The thread is started at the first compressed chunk (none for uncompressed files).
+        let mut pipe: Option<Pipeline> = None;
+        let mut may_spawn = parallel;
+        let mut start_pipe = || -> Option<Pipeline> {
+            if !std::mem::take(&mut may_spawn) {
+                return None;
+            }
+            let (to, work) = mpsc::channel::<Job>();
+            let (done, from) = mpsc::channel::<Job>();
+            std::thread::Builder::new()
+                .name("mcap-unpack".into())
+                .spawn_scoped(sc, move || {
+                    for mut job in work {
+                        let (unpacked, fault) = unpack(&job.header, &job.compressed, &mut job.out);
+                        job.unpacked = unpacked;
+                        job.fault = fault;
+                        if done.send(job).is_err() {
+                            break;
+                        }
+                    }
+                })
+                .ok()
+                .map(|_| Pipeline {
+                    to,
+                    from,
+                    pending: 0,
+                    spare: Vec::new(),
+                })
+        };
+        while let Some(event) = reader.next_event() {
+            match event {
+                Ok(LinearReadEvent::ReadRequest(need)) => {
+                    let n = need.max(FEED).min(data.len() - fed);
+                    let src = &data[fed..fed + n];
+                    reader.insert(n).copy_from_slice(src);
+                    reader.notify_read(n);
+                    fed += n;
+                    // Every read request (at least FEED bytes): a relaxed store per 256 KiB.
+                    if let Some(p) = progress {
+                        p.set(fed as u64);
+                    }
+                    if fed - released >= 2 * RELEASE_STEP {
+                        let upto = (fed - RELEASE_STEP) & !((1 << 20) - 1);
+                        release(released, upto - released);
+                        released = upto;
+                    }
+                }
+                Ok(LinearReadEvent::Record {
+                    opcode: op::CHUNK,
+                    data: body,
+                }) => {
+                    let offset = fed.saturating_sub(body.len()) as u64;
+                    let chunk = mcap::parse_record(op::CHUNK, body);
+                    if pipe.is_none() {
+                        if let Ok(Record::Chunk { header, .. }) = &chunk {
+                            if matches!(header.compression.as_str(), "zstd" | "lz4") {
+                                pipe = start_pipe();
+                            }
+                        }
+                    }
+                    match (&mut pipe, chunk) {
+                        (Some(p), Ok(Record::Chunk { header, data }))
+                            if matches!(header.compression.as_str(), "zstd" | "lz4") =>
+                        {
+                            p.submit(&mut rd, header, &data, offset)
+                        }
+                        (p, r) => {
+                            if let Some(p) = p {
+                                p.drain(&mut rd);
+                            }
+                            match r {
+                                Ok(Record::Chunk { header, data }) => {
+                                    rd.chunk_data(&header, &data, offset)
+                                }
+                                Ok(_) => {}
+                                Err(e) => rd.chunk_errors.push(format!("near byte {offset}: {e}")),
+                            }
+                        }
+                    }
+                }
+                Ok(LinearReadEvent::Record { opcode, data: body }) => {
+                    // Only these records change what the reader knows (message indexes and
+                    // the like between chunks do not wait for the pipeline).
+                    if matches!(opcode, op::MESSAGE | op::SCHEMA | op::CHANNEL) {
+                        if let Some(p) = &mut pipe {
+                            p.drain(&mut rd);
+                        }
+                        rd.record(opcode, body);
+                    }
+                }
+                Err(e) => {
+                    failure = Some(e);
+                    break;
                 }
             }
-            Ok(LinearReadEvent::Record {
-                opcode: op::CHUNK,
-                data: body,
-            }) => rd.chunk(body, fed.saturating_sub(body.len()) as u64),
-            Ok(LinearReadEvent::Record { opcode, data: body }) => rd.record(opcode, body),
-            Err(e) => {
-                failure = Some(e);
-                break;
-            }
         }
-    }
+        if let Some(p) = &mut pipe {
+            p.drain(&mut rd);
+        }
+    });
 
+    if let Some(p) = progress {
+        p.set(data.len() as u64);
+    }
     if let Some(e) = failure {
         let at = locate(data, fed);
         if at.cut && at.opcode == Some(op::CHUNK) {
@@ -1036,7 +1346,8 @@ fn read_inner(
             ));
         }
     }
-    Ok(rd.finish())
+    let fast = rd.fast_messages;
+    Ok((rd.finish(), fast))
 }
 
 impl Reader {
@@ -1095,15 +1406,7 @@ impl Reader {
 
         let (mut raw, notes) = self.mapper.finish();
         self.warnings.extend(notes);
-        // Until px4.rs maps `vrft_excitation` itself, the excitation collected here is used.
-        for (axis, s) in Axis::BOTH
-            .into_iter()
-            .zip(std::mem::take(&mut self.excitation))
-        {
-            if raw.get(axis.exc()).is_none() && !s.is_empty() {
-                raw.series[axis.exc().index()] = Some(s);
-            }
-        }
+        // `vrft_excitation` is mapped by the PX4 mapper (Px4Mapper::push_topic).
         let mut markers = autotune_markers(&self.autotune, self.autotune_states);
         let mut mav_autopilot = None;
         let mut mav_params = BTreeMap::new();
@@ -1487,6 +1790,57 @@ mod tests {
     use super::*;
 
     #[test]
+    fn progress_reaches_the_file_size() {
+        let mut out = std::io::Cursor::new(Vec::new());
+        write_with(&varied_signals(2000), &mut out, Some(Compression::Zstd)).unwrap();
+        let bytes = out.into_inner();
+        let p = crate::log::progress::Progress::new();
+        let opts = ReadOptions {
+            progress: Some(p.clone()),
+            ..ReadOptions::default()
+        };
+        read_bytes(Path::new("progress"), &bytes, &opts).unwrap();
+        assert_eq!(p.get(), (bytes.len() as u64, bytes.len() as u64));
+    }
+
+    #[test]
+    fn same_name_compares_every_byte() {
+        let names = [
+            "",
+            "a",
+            "ab",
+            "abc",
+            "q[0]",
+            "q[1]",
+            "xyz[0]",
+            "xyz[1]",
+            "q_d[0]",
+            "q_d[3]",
+            "rollspeed",
+            "pitchspeed",
+            "gyro_rad[0]",
+            "gyro_rad[1]",
+            "control[0]",
+            "sixteen_bytes_ab",
+            "sixteen_bytes_ac",
+            "seventeen_bytes_x",
+            "seventeen_bytes_y",
+        ];
+        for a in names {
+            for b in names {
+                assert_eq!(same_name(a, b), a == b, "{a:?} vs {b:?}");
+            }
+            // Every single-byte change at every position is seen.
+            for i in 0..a.len() {
+                let mut c = a.as_bytes().to_vec();
+                c[i] ^= 1;
+                let c = String::from_utf8(c).unwrap();
+                assert!(!same_name(a, &c), "{a:?} vs {c:?}");
+            }
+        }
+    }
+
+    #[test]
     fn json_is_flattened_by_name() {
         let f =
             json_fields(br#"{"timestamp": 5, "q": [1, 0.5], "a": {"b": true, "s": "x"}}"#).unwrap();
@@ -1518,6 +1872,179 @@ mod tests {
             (m[1].axis, m[1].start_s, m[1].end_s),
             (Some(Axis::Pitch), 4.0, 6.0)
         );
+    }
+
+    /// A record with every canonical channel varying (sines of different frequencies plus a
+    /// deterministic jitter), so that swapped or misread fields show.
+    fn varied_signals(n: usize) -> Signals {
+        let mut s = Signals::zeros(n, 0.004, 3.0);
+        for (i, c) in Channel::ALL.into_iter().enumerate() {
+            let v = s.get_mut(c);
+            for (k, x) in v.iter_mut().enumerate() {
+                let t = k as f64 * 0.004;
+                *x = 0.3 * (0.7 * (i + 1) as f64 * t).sin() + ((k * 31 + i * 7) % 17) as f64 * 1e-3;
+            }
+        }
+        s
+    }
+
+    /// Asserts that two reads of one file gave the same result, field by field (every series,
+    /// every stream, marker and warning, through their exact `Debug` text: f64 `Debug` is the
+    /// shortest round-trip form, so equal text is equal bits).
+    fn assert_same(
+        name: &str,
+        a: &Result<(LogData, u64), LogError>,
+        b: &Result<(LogData, u64), LogError>,
+    ) {
+        match (a, b) {
+            (Ok((f, _)), Ok((g, _))) => {
+                assert_eq!(format!("{:?}", f.raw), format!("{:?}", g.raw), "{name}");
+                assert_eq!(
+                    format!("{:?}", f.streams),
+                    format!("{:?}", g.streams),
+                    "{name}"
+                );
+                assert_eq!(f.markers, g.markers, "{name}");
+                assert_eq!(f.warnings, g.warnings, "{name}");
+                assert_eq!(f.autopilot, g.autopilot, "{name}");
+            }
+            (Err(x), Err(y)) => assert_eq!(x.to_string(), y.to_string(), "{name}"),
+            (x, y) => panic!(
+                "{name}: one read gave {:?}, the other {:?}",
+                x.as_ref().map(|_| ()),
+                y.as_ref().map(|_| ())
+            ),
+        }
+    }
+
+    /// The default read (fast paths, decompression thread) against the serial read with the
+    /// fast paths, and against the serial general decoder. Returns the fast-path count.
+    fn fast_equals_general(name: &str, bytes: &[u8]) -> u64 {
+        let path = Path::new(name);
+        let opts = ReadOptions::default();
+        let read = |general_only, serial| {
+            read_inner(
+                path,
+                bytes,
+                &opts,
+                &|_, _| {},
+                Mode {
+                    general_only,
+                    serial,
+                },
+            )
+        };
+        let fast = read(false, false);
+        let serial = read(false, true);
+        let general = read(true, true);
+        assert_same(&format!("{name} (parallel vs serial)"), &fast, &serial);
+        assert_same(&format!("{name} (fast vs general)"), &fast, &general);
+        if let Ok((_, m)) = general {
+            assert_eq!(m, 0, "{name}: the reference took the fast path");
+        }
+        fast.map_or(0, |(_, n)| n)
+    }
+
+    #[test]
+    fn fast_path_equals_the_general_decoder_on_written_files() {
+        let n_samples = 12_000;
+        let s = varied_signals(n_samples);
+        for comp in [None, Some(Compression::Zstd), Some(Compression::Lz4)] {
+            let mut out = std::io::Cursor::new(Vec::new());
+            write_with(&s, &mut out, comp).unwrap();
+            let bytes = out.into_inner();
+            // Enough chunks for the decompression pipeline to have several in flight.
+            let chunks = mcap::Summary::read(&bytes)
+                .unwrap()
+                .map_or(0, |s| s.chunk_indexes.len());
+            assert!(chunks >= 4, "{comp:?}: {chunks} chunks");
+            let n = fast_equals_general(&format!("write_with {comp:?}"), &bytes);
+            // 6 topics x n samples, all mapped; the first message of each topic takes the
+            // general decoder (it learns the names).
+            assert_eq!(n, 6 * n_samples as u64 - 6, "{comp:?}");
+            // Cut mid-file: the messages before the cut agree as well.
+            let cut = &bytes[..bytes.len() * 2 / 3];
+            fast_equals_general(&format!("write_with {comp:?} cut"), cut);
+        }
+    }
+
+    /// Every `.mcap` under `dir`, recursively.
+    fn mcaps(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
+        let Ok(rd) = std::fs::read_dir(dir) else {
+            return;
+        };
+        let mut entries: Vec<_> = rd.filter_map(|e| e.ok()).map(|e| e.path()).collect();
+        entries.sort();
+        for p in entries {
+            if p.is_dir() {
+                mcaps(&p, out);
+            } else if p.extension().is_some_and(|e| e == "mcap") {
+                out.push(p);
+            }
+        }
+    }
+
+    #[test]
+    fn fast_path_equals_the_general_decoder_on_every_real_mcap() {
+        let root = Path::new("../shared/real-logs");
+        if !root.exists() {
+            eprintln!("skipping: ../shared/real-logs not found (no shared sample logs here)");
+            return;
+        }
+        let mut files = Vec::new();
+        mcaps(root, &mut files);
+        assert!(!files.is_empty(), "no .mcap under {}", root.display());
+        let (mut flat_messages, mut px4_fast) = (0u64, 0u64);
+        for file in &files {
+            let bytes = std::fs::read(file).unwrap();
+            let name = file.display().to_string();
+            px4_fast += fast_equals_general(&name, &bytes);
+            // The flat-layout cells against the general decoder on every CDR message of every
+            // schema that has a flat plan (rosbag2's test_msgs/BasicTypes has every primitive).
+            let mut parsed: HashMap<u16, Option<(Schema, FlatPlan)>> = HashMap::new();
+            for m in mcap::MessageStream::new(&bytes).into_iter().flatten() {
+                let Ok(m) = m else { break };
+                let Some(sch) = m.channel.schema.as_ref() else {
+                    continue;
+                };
+                if m.channel.message_encoding != "cdr" || sch.encoding != "ros2msg" {
+                    continue;
+                }
+                let entry = parsed.entry(sch.id).or_insert_with(|| {
+                    let text = std::str::from_utf8(&sch.data).ok()?;
+                    let schema = Schema::parse(&sch.name, text).ok()?;
+                    let plan = schema.flat_plan(Wire::Cdr)?;
+                    Some((schema, plan))
+                });
+                let Some((schema, plan)) = entry.as_ref() else {
+                    continue;
+                };
+                let mut want = Vec::new();
+                let general = schema.decode(&m.data, Wire::Cdr, &mut want, None);
+                match plan.body(&m.data) {
+                    Some(body) => {
+                        assert!(general.is_ok(), "{name}: the fast path took a bad payload");
+                        let got: Vec<f64> = (0..plan.len())
+                            .map(|i| plan.read(body, i).unwrap())
+                            .collect();
+                        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                        assert_eq!(bits(&got), bits(&want), "{name}: {}", sch.name);
+                        flat_messages += 1;
+                    }
+                    None => assert!(
+                        general.is_err() || !matches!(m.data.get(..2), Some([0, 0 | 1])),
+                        "{name}: the fast path refused a good XCDR1 payload"
+                    ),
+                }
+            }
+        }
+        // None of the shared sample MCAPs carries px4_msgs channels (MANIFEST.md): the mapped
+        // fast path is covered by the written files above; the flat cells by these.
+        eprintln!(
+            "{} real MCAPs: {flat_messages} flat CDR messages checked cell by cell, {px4_fast} PX4 messages on the fast path",
+            files.len()
+        );
+        assert!(flat_messages > 0, "no flat CDR message in the real MCAPs");
     }
 
     #[test]
