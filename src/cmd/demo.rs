@@ -42,7 +42,7 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
         print!("{}", render_tune(&rep, Format::Table)?);
         if !quiet {
             for w in &rep.warnings {
-                eprintln!("warning: {w}");
+                super::term::warning(w);
             }
         }
         println!();

@@ -155,7 +155,7 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
         _ => {
             if !quiet {
                 for w in &ins.warnings {
-                    eprintln!("warning: {w}");
+                    super::term::warning(w);
                 }
             }
             table(&ins)

@@ -75,13 +75,13 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         for (name, m) in [("SISO", &siso), ("MIMO", &mimo)] {
             if let Ok(m) = m {
                 for w in m.result.warnings.iter() {
-                    eprintln!("warning: {name}: {w}");
+                    super::term::warning(&format!("{name}: {w}"));
                 }
             }
         }
         for (name, m) in [("SISO", &siso), ("MIMO", &mimo)] {
             if let Err(e) = m {
-                eprintln!("warning: {name} tuning failed (the report shows why): {e}");
+                super::term::warning(&format!("{name} tuning failed (the report shows why): {e}"));
             }
         }
     }
@@ -106,7 +106,7 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         let f = DoubletFlight::new(&label, &origin, false, loaded.signals, &prepared.opts.outer);
         if let Err(e) = &f.data {
             if !quiet {
-                eprintln!("warning: --doublets `{spec}` is not scored: {e}");
+                super::term::warning(&format!("--doublets `{spec}` is not scored: {e}"));
             }
         }
         doublets.push(f);
