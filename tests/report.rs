@@ -326,12 +326,12 @@ fn bad_requests_fail_cleanly_and_write_nothing() {
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("nope.csv"));
     assert!(!dir.join("r.html").exists());
-    // a flight with no excitation: neither tuning can run
+    // a flight with no excitation: nothing to tune, and the error says so
     ok(&dir, &["sim", "--experiment", "doublet", "-o", "d.csv"]);
     let o = vrft(&dir, &["report", "d.csv", "-o", "r.html"]);
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("SISO") && err.contains("MIMO"), "{err}");
+    assert!(err.contains("no excitation found"), "{err}");
     assert!(!dir.join("r.html").exists());
     // a usage error is exit 2
     assert_eq!(vrft(&dir, &["report", "id.csv"]).status.code(), Some(2));
