@@ -188,10 +188,10 @@ fn html_report_is_well_formed_and_carries_the_tunings() {
     }
     want.push("Reference models: unit-step responses".into());
     for tag in ["", " (simulated vehicle)"] {
-        want.push(format!("roll doublet: response{tag}"));
-        want.push(format!("roll doublet: coupling, pitch angle{tag}"));
-        want.push(format!("pitch doublet: response{tag}"));
-        want.push(format!("pitch doublet: coupling, roll angle{tag}"));
+        want.push(format!("roll doublets: response less trim{tag}"));
+        want.push(format!("roll doublets: coupling, pitch angle{tag}"));
+        want.push(format!("pitch doublets: response less trim{tag}"));
+        want.push(format!("pitch doublets: coupling, roll angle{tag}"));
     }
     assert_eq!(titles, want);
 
@@ -249,14 +249,33 @@ fn html_report_is_well_formed_and_carries_the_tunings() {
         .eq(&2)
         .then(|| table(&doc, "Doublet scores"))
         .expect("two doublet tables");
-    assert_eq!(scores.len(), 4);
+    // per flight and axis: one row per detected doublet, then the axis mean
+    assert_eq!(scores.len(), 8);
     assert_eq!(scores[0][0], "SISO");
-    assert_eq!(scores[2][0], "MIMO");
-    // the flown doublets scored as `vrft eval` scores them
-    let ev = ok(&dir, &["eval", "d_mimo.csv", "--format", "json"]);
-    let ev: serde_json::Value = serde_json::from_slice(&ev.stdout).unwrap();
-    let jm = ev["axes"][0]["j_m"].as_f64().unwrap();
-    assert_eq!(scores[2][5], format!("{jm:.4e}"));
+    assert_eq!(scores[4][0], "MIMO");
+    // the flown doublets scored as `vrft eval` scores them: its `doublets` rows, then `axes`
+    for (k, (file, label)) in [("d_siso.csv", "SISO"), ("d_mimo.csv", "MIMO")]
+        .into_iter()
+        .enumerate()
+    {
+        let ev = ok(&dir, &["eval", file, "--format", "json"]);
+        let ev: serde_json::Value = serde_json::from_slice(&ev.stdout).unwrap();
+        let ds = ev["doublets"].as_array().unwrap();
+        assert_eq!(ds.len(), 2, "{file}: a roll and a pitch doublet");
+        for (i, ax) in ["roll", "pitch"].into_iter().enumerate() {
+            let row = &scores[4 * k + 2 * i];
+            let mean = &scores[4 * k + 2 * i + 1];
+            let d = &ds[i];
+            assert_eq!(d["axis"], ax);
+            assert_eq!((row[0].as_str(), row[2].as_str()), (label, ax));
+            assert_eq!(row[3], format!("{} 1", d["rule"].as_str().unwrap()));
+            assert_eq!(row[8], format!("{:.4e}", d["j_m"].as_f64().unwrap()));
+            assert_eq!(row[9], format!("{:.4e}", d["j_r"].as_f64().unwrap()));
+            assert_eq!(mean[3], "mean of 1");
+            let a = &ev["axes"][i];
+            assert_eq!(mean[8], format!("{:.4e}", a["j_m"].as_f64().unwrap()));
+        }
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -370,5 +389,65 @@ fn spans_and_sources_follow_manual_windows() {
         text.contains(">left out</text>"),
         "the legend names the grey spans"
     );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// A doublet flight with a two-axis input: the simulator's doublets with the roll doublet's
+/// set-point copied onto pitch 0.05 s later. The detector refuses both halves of that span
+/// ("two-axis"), scores the lone pitch doublet, and the report lists the refusals, hatches
+/// them on the plots, and scores what `vrft eval` scores.
+#[test]
+fn a_refused_span_of_a_doublet_flight_is_listed_with_why() {
+    use vrft::signals::Channel;
+    let dir = tmpdir("refused");
+    ok(&dir, &["sim", "--experiment", "prbs", "-o", "id.csv"]);
+    let mut s = vrft::sim::simulate_with(
+        &vrft::sim::Vehicle::default(),
+        &vrft::vrft::Gains::baseline(),
+        Default::default(),
+        &vrft::sim::Experiment::doublet(),
+        1,
+    )
+    .unwrap();
+    let lag = (0.05 / s.ts).round() as usize;
+    let roll_sp = s.get(Channel::RollSp).to_vec();
+    let pitch_sp = s.get_mut(Channel::PitchSp);
+    for (k, v) in roll_sp.iter().enumerate() {
+        if let Some(p) = pitch_sp.get_mut(k + lag) {
+            *p += *v;
+        }
+    }
+    let f = std::fs::File::create(dir.join("two.csv")).unwrap();
+    vrft::signals::csv::write(&s, std::io::BufWriter::new(f)).unwrap();
+    let ev = ok(&dir, &["eval", "two.csv", "--format", "json"]);
+    let ev: serde_json::Value = serde_json::from_slice(&ev.stdout).unwrap();
+    let ds = ev["doublets"].as_array().unwrap();
+    assert_eq!(ds.len(), 1, "only the pitch doublet is scored: {ev}");
+    assert_eq!(ds[0]["axis"], "pitch");
+    ok(
+        &dir,
+        &["report", "id.csv", "--doublets", "two.csv=two", "-o", "r.html"],
+    );
+    let text = std::fs::read_to_string(dir.join("r.html")).unwrap();
+    let doc = parse(&text);
+    let scores = table(&doc, "Doublet scores");
+    assert_eq!(scores.len(), 2, "{scores:?}");
+    assert_eq!(scores[0][2], "pitch");
+    assert_eq!(
+        scores[0][8],
+        format!("{:.4e}", ds[0]["j_m"].as_f64().unwrap())
+    );
+    let refused = table(
+        &doc,
+        "Spans the detector refused in these flights (not scored; hatched in the plots)",
+    );
+    let two: Vec<_> = refused
+        .iter()
+        .filter(|r| r.get(5).is_some_and(|w| w.contains("two-axis")))
+        .collect();
+    assert_eq!(two.len(), 2, "{refused:?}");
+    assert!(two.iter().all(|r| r[0] == "two"));
+    let axes: Vec<&str> = two.iter().map(|r| r[1].as_str()).collect();
+    assert!(axes.contains(&"roll") && axes.contains(&"pitch"), "{axes:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }

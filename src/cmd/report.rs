@@ -132,6 +132,7 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         siso,
         mimo,
         read_warnings: prepared.loaded.warnings.clone(),
+        survey: vrft::window::select::survey(s, &prepared.loaded.markers),
         doublets,
     };
     let doc = build(&input);

@@ -8,8 +8,10 @@ use super::document::{fmt_sig, Block, Document, Section, Table};
 use super::plot::{Plot, Scale, Span, SpanKind, PALETTE};
 use super::{Rows, TuneReport};
 use crate::signals::{spectrum, Axis, Channel, Signals};
-use crate::vrft::eval::{evaluate, AxisScore};
+use crate::vrft::eval::{evaluate_flight, DoubletScore, Evaluation};
 use crate::vrft::{ControllerClass, ReferenceModel, ReferenceSpec, TuneResult};
+use crate::window::detect::{DetectOptions, Rejected};
+use crate::window::select::Survey;
 use crate::window::Window;
 
 /// One tuning mode's outcome: the result and its serialisable report (gains, units, warnings).
@@ -39,6 +41,9 @@ pub struct ReportInput<'a> {
     pub mimo: Result<TunedMode, String>,
     /// Warnings from reading the log.
     pub read_warnings: Vec<String>,
+    /// What `vrft windows` finds in the identification flight: its manoeuvres and the spans the
+    /// detectors refused, with why.
+    pub survey: Survey,
     /// Doublet flights: given with --doublets, and the simulated ones.
     pub doublets: Vec<DoubletFlight>,
 }
@@ -64,12 +69,16 @@ pub struct DoubletData {
     /// `M_o` applied to each axis's set-point (roll, pitch), filtered over the whole record from
     /// a zero state, rad.
     pub model: [Vec<f64>; 2],
-    /// Per-axis scores.
-    pub scores: Vec<AxisScore>,
+    /// `M_o`'s step response from a zero state over the record: with `model`, `M_o` applied to
+    /// the set-point's deviation from a trim φ̄ is `model − φ̄ · step` (as `vrft eval` scores).
+    pub step: Vec<f64>,
+    /// `vrft eval`'s scores: per doublet (trim removed), per-axis means, and the refused spans.
+    pub evaluation: Evaluation,
 }
 
 impl DoubletFlight {
-    /// Scores a doublet record against the outer model `outer` (built at the record's Ts).
+    /// Scores a doublet record against the outer model `outer` (built at the record's Ts) with
+    /// [`evaluate_flight`] and the detector's defaults: the numbers `vrft eval FILE` prints.
     pub fn new(
         label: &str,
         origin: &str,
@@ -81,15 +90,18 @@ impl DoubletFlight {
             let mo = outer
                 .build(signals.ts)
                 .map_err(|e| format!("outer reference model: {e}"))?;
-            let scores = evaluate(&signals, &mo, 0.0).map_err(|e| e.to_string())?;
+            let evaluation = evaluate_flight(&signals, &mo, &DetectOptions::default())
+                .map_err(|e| e.to_string())?;
             let model = [
                 mo.filter(signals.get(Channel::RollSp), 0.0),
                 mo.filter(signals.get(Channel::PitchSp), 0.0),
             ];
+            let step = mo.filter(&vec![1.0; signals.len()], 0.0);
             Ok(DoubletData {
                 signals,
                 model,
-                scores,
+                step,
+                evaluation,
             })
         })();
         DoubletFlight {
@@ -244,7 +256,70 @@ fn spans(input: &ReportInput) -> Vec<Span> {
                 kind,
             })
         })
+        .chain(refused_spans(s, &input.survey.rejected, 0.0))
+        .chain(input.survey.found.iter().filter(|f| f.used_by == Some("eval")).filter_map(|f| {
+            Some(Span {
+                x0: *s.time_s.get(f.first)?,
+                x1: *s.time_s.get(f.last)?,
+                label: format!("{} · {}", f.axis.map_or("both", Axis::name), f.rule),
+                kind: SpanKind::Detected,
+            })
+        }))
         .collect()
+}
+
+/// The refused spans of `s` as hatched spans, their times less `t0`.
+fn refused_spans<'a>(
+    s: &'a Signals,
+    rejected: &'a [Rejected],
+    t0: f64,
+) -> impl Iterator<Item = Span> + 'a {
+    rejected.iter().filter_map(move |r| {
+        Some(Span {
+            x0: *s.time_s.get(r.first)? - t0,
+            x1: *s.time_s.get(r.last)? - t0,
+            label: format!("refused: {} {}", r.axis.map_or("both", Axis::name), r.rule),
+            kind: SpanKind::Refused,
+        })
+    })
+}
+
+/// The table of refused spans (`flight` names the flight in a first column when given).
+fn refused_table(caption: &str, rows: &[(Option<&str>, &Signals, &Rejected)]) -> Table {
+    let with_flight = rows.iter().any(|r| r.0.is_some());
+    let mut header: Vec<String> = Vec::new();
+    if with_flight {
+        header.push("flight".into());
+    }
+    header.extend(
+        ["axis", "kind", "span (s)", "samples", "why"]
+            .iter()
+            .map(|h| h.to_string()),
+    );
+    let mut numeric = if with_flight { vec![false] } else { Vec::new() };
+    numeric.extend([false, false, true, true, false]);
+    let mut t = Table {
+        caption: caption.into(),
+        header,
+        numeric,
+        ..Table::default()
+    };
+    for (flight, s, r) in rows {
+        let time = |k: usize| s.time_s.get(k).map_or("?".into(), |v| format!("{v:.3}"));
+        let mut row = Vec::new();
+        if with_flight {
+            row.push(flight.unwrap_or("").to_string());
+        }
+        row.extend([
+            r.axis.map_or("both", Axis::name).to_string(),
+            r.rule.to_string(),
+            format!("{}–{}", time(r.first), time(r.last)),
+            (r.last.saturating_sub(r.first) + 1).to_string(),
+            r.why.clone(),
+        ]);
+        t.rows.push(row);
+    }
+    t
 }
 
 fn scaled(x: &[f64], k: f64) -> Vec<f64> {
@@ -254,7 +329,7 @@ fn scaled(x: &[f64], k: f64) -> Vec<f64> {
 fn flight_section(input: &ReportInput) -> Section {
     let s = input.signals;
     let mut sec = Section::new("flight", "The flight");
-    sec.para("Time series of the identification flight on the vehicle's clock. Shaded: the windows offered to the fits, labelled with their axis and what found them (blue: used by a fit; grey: left out, the fit's warnings say why). Angles and rates are shown in degrees for reading; the fits and the gains use radians.");
+    sec.para("Time series of the identification flight on the vehicle's clock. Shaded: the windows offered to the fits, labelled with their axis and what found them (blue: used by a fit; grey: left out, the fit's warnings say why); green: the doublets, pulses and 3-2-1-1s the detector found; hatched grey: the spans the window and doublet detectors refused, listed with why in the table below. Angles and rates are shown in degrees for reading; the fits and the gains use radians.");
     let spans = spans(input);
     let mut t = Table {
         caption: "Windows".into(),
@@ -299,6 +374,56 @@ fn flight_section(input: &ReportInput) -> Section {
         ]);
     }
     sec.blocks.push(Block::Table(t));
+    let detected: Vec<_> = input
+        .survey
+        .found
+        .iter()
+        .filter(|f| f.used_by == Some("eval"))
+        .collect();
+    if !detected.is_empty() {
+        let mut t = Table {
+            caption: "Manoeuvres detected (as `vrft windows` lists them; green in the plots)"
+                .into(),
+            header: [
+                "axis",
+                "shape",
+                "span (s)",
+                "samples",
+                "amplitude (deg)",
+                "period (s)",
+                "trim (deg)",
+                "confidence",
+            ]
+            .map(String::from)
+            .to_vec(),
+            numeric: vec![false, false, true, true, true, true, true, true],
+            ..Table::default()
+        };
+        for f in detected {
+            let time = |k: usize| s.time_s.get(k).map_or("?".into(), |v| format!("{v:.3}"));
+            let opt = |v: Option<f64>, k: f64, p: usize| {
+                v.map_or("-".into(), |v| format!("{:.*}", p, v * k))
+            };
+            t.rows.push(vec![
+                f.axis.map_or("both", Axis::name).to_string(),
+                f.rule.to_string(),
+                format!("{}–{}", time(f.first), time(f.last)),
+                (f.last.saturating_sub(f.first) + 1).to_string(),
+                opt(f.amplitude, DEG, 2),
+                opt(f.period_s, 1.0, 3),
+                opt(f.trim, DEG, 2),
+                opt(f.confidence, 1.0, 2),
+            ]);
+        }
+        sec.blocks.push(Block::Table(t));
+    }
+    if !input.survey.rejected.is_empty() {
+        let rows: Vec<_> = input.survey.rejected.iter().map(|r| (None, s, r)).collect();
+        sec.blocks.push(Block::Table(refused_table(
+            "Spans refused (hatched in the plots), as `vrft windows` reports them",
+            &rows,
+        )));
+    }
     let time = s.time_s.clone();
     for ax in Axis::BOTH {
         let name = ax.name();
@@ -739,14 +864,18 @@ fn flight_color(label: &str, i: usize) -> &'static str {
 fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlight]) -> Section {
     let mut sec = Section::new(id, title);
     sec.para(explain);
+    sec.para("The table has one row per doublet, pulse or 3-2-1-1 the detector found in each flight, scored on the deviation from its trim φ̄ (the set-point's median over the quiet span before it), then each axis's mean over its manoeuvres: the numbers `vrft eval FILE` prints.");
     let mut t = Table {
         caption: "Doublet scores".into(),
         header: [
             "controller",
             "source",
             "axis",
+            "manoeuvre",
             "segment (s)",
             "samples",
+            "amplitude (deg)",
+            "trim (deg)",
             "J_M (rad²)",
             "J_r (rad²)",
             "coupling RMS (rad)",
@@ -754,24 +883,50 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         ]
         .map(String::from)
         .to_vec(),
-        numeric: vec![false, false, false, true, true, true, true, true, true],
+        numeric: vec![
+            false, false, false, false, true, true, true, true, true, true, true, true,
+        ],
         ..Table::default()
     };
     for f in flights {
         match &f.data {
             Ok(d) => {
-                for sc in &d.scores {
-                    t.rows.push(vec![
-                        f.label.clone(),
-                        f.origin.clone(),
-                        sc.axis.name().into(),
-                        format!("{:.3}–{:.3}", sc.start_s, sc.end_s),
-                        sc.samples.to_string(),
-                        format!("{:.4e}", sc.j_m),
-                        format!("{:.4e}", sc.j_r),
-                        format!("{:.4e}", sc.coupling_rms),
-                        format!("{:.3}", sc.coupling_rms * DEG),
-                    ]);
+                let e = &d.evaluation;
+                for ax in Axis::BOTH {
+                    let mine: Vec<&DoubletScore> =
+                        e.doublets.iter().filter(|x| x.axis == ax).collect();
+                    for (k, sc) in mine.iter().enumerate() {
+                        t.rows.push(vec![
+                            f.label.clone(),
+                            f.origin.clone(),
+                            ax.name().into(),
+                            format!("{} {}", sc.rule, k + 1),
+                            format!("{:.3}–{:.3}", sc.start_s, sc.end_s),
+                            sc.samples.to_string(),
+                            format!("{:.2}", sc.amplitude * DEG),
+                            format!("{:.2}", sc.trim * DEG),
+                            format!("{:.4e}", sc.j_m),
+                            format!("{:.4e}", sc.j_r),
+                            format!("{:.4e}", sc.coupling_rms),
+                            format!("{:.3}", sc.coupling_rms * DEG),
+                        ]);
+                    }
+                    if let Some(m) = e.axes.iter().find(|a| a.axis == ax) {
+                        t.rows.push(vec![
+                            f.label.clone(),
+                            f.origin.clone(),
+                            ax.name().into(),
+                            format!("mean of {}", mine.len()),
+                            format!("{:.3}–{:.3}", m.start_s, m.end_s),
+                            m.samples.to_string(),
+                            "-".into(),
+                            "-".into(),
+                            format!("{:.4e}", m.j_m),
+                            format!("{:.4e}", m.j_r),
+                            format!("{:.4e}", m.coupling_rms),
+                            format!("{:.3}", m.coupling_rms * DEG),
+                        ]);
+                    }
                 }
             }
             Err(e) => t.rows.push(vec![
@@ -783,6 +938,22 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         }
     }
     sec.blocks.push(Block::Table(t));
+    let refused: Vec<(Option<&str>, &Signals, &Rejected)> = flights
+        .iter()
+        .filter_map(|f| Some((f, f.data.as_ref().ok()?)))
+        .flat_map(|(f, d)| {
+            d.evaluation
+                .rejected
+                .iter()
+                .map(move |r| (Some(f.label.as_str()), &d.signals, r))
+        })
+        .collect();
+    if !refused.is_empty() {
+        sec.blocks.push(Block::Table(refused_table(
+            "Spans the detector refused in these flights (not scored; hatched in the plots)",
+            &refused,
+        )));
+    }
     // SISO against MIMO, when both are there
     let find = |label: &str| {
         flights
@@ -794,7 +965,8 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         let mut lines = Vec::new();
         for ax in Axis::BOTH {
             let c = |d: &DoubletData| {
-                d.scores
+                d.evaluation
+                    .axes
                     .iter()
                     .find(|s| s.axis == ax)
                     .map(|s| (s.coupling_rms, s.j_m))
@@ -808,7 +980,7 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
                     }
                 };
                 lines.push(format!(
-                    "{} doublet: coupling SISO {:.3}° vs MIMO {:.3}° (MIMO {} lower); J_M SISO {:.3e} vs MIMO {:.3e} rad².",
+                    "{} doublets: coupling SISO {:.3}° vs MIMO {:.3}° (MIMO {} lower); J_M SISO {:.3e} vs MIMO {:.3e} rad² (means over the manoeuvres).",
                     ax.name(),
                     cs * DEG,
                     cm * DEG,
@@ -830,38 +1002,65 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         " (simulated vehicle)"
     };
     for ax in Axis::BOTH {
-        let scored: Vec<(&DoubletFlight, &DoubletData, &AxisScore)> = flights
+        // every manoeuvre of this axis, each flight's in time order
+        let scored: Vec<(&DoubletFlight, &DoubletData, &DoubletScore, usize)> = flights
             .iter()
-            .filter_map(|f| {
-                let d = f.data.as_ref().ok()?;
-                Some((*f, d, d.scores.iter().find(|s| s.axis == ax)?))
+            .filter_map(|f| Some((*f, f.data.as_ref().ok()?)))
+            .flat_map(|(f, d)| {
+                d.evaluation
+                    .doublets
+                    .iter()
+                    .filter(move |x| x.axis == ax)
+                    .enumerate()
+                    .map(move |(k, sc)| (f, d, sc, k + 1))
             })
             .collect();
         if scored.is_empty() {
             continue;
         }
+        let several = |f: &DoubletFlight| {
+            scored
+                .iter()
+                .filter(|x| std::ptr::eq(x.0, f))
+                .count()
+                > 1
+        };
         let name = ax.name();
         let other = ax.other().name();
         let mut resp = Plot::new(
-            &format!("{name} doublet: response{tag}"),
+            &format!("{name} doublets: response less trim{tag}"),
             "time from the segment start (s)",
-            &format!("{name} (deg)"),
+            &format!("{name} − trim (deg)"),
         );
         let mut coup = Plot::new(
-            &format!("{name} doublet: coupling, {other} angle{tag}"),
+            &format!("{name} doublets: coupling, {other} angle{tag}"),
             "time from the segment start (s)",
             &format!("{other} (deg)"),
         );
-        let mut first_model: Option<Vec<f64>> = None;
-        let mut models_differ = false;
-        let cut = |d: &DoubletData, sc: &AxisScore| {
+        let cut = |d: &DoubletData, sc: &DoubletScore| {
             let s = &d.signals;
             let seg = (sc.end_s - sc.start_s).max(0.0);
             let a = s.index_at_or_after(sc.start_s - 0.25 - 1e-9);
             let end = s.index_at_or_after(sc.end_s + (1.5f64).max(2.0 * seg) + 1e-9);
-            (a, end.min(s.len()))
+            (a, end.min(s.len()).max(a))
         };
-        for (i, (f, d, sc)) in scored.iter().enumerate() {
+        // M_o (φ_o − φ̄) over the cut
+        let model_of = |d: &DoubletData, sc: &DoubletScore, a: usize, b: usize| -> Vec<f64> {
+            let (Some(m), Some(st)) = (
+                d.model.get(ax.index()).and_then(|m| m.get(a..b)),
+                d.step.get(a..b),
+            ) else {
+                return Vec::new();
+            };
+            m.iter()
+                .zip(st)
+                .map(|(m, st)| (m - sc.trim * st) * DEG)
+                .collect()
+        };
+        let mut first_model: Option<Vec<f64>> = None;
+        let mut models_differ = false;
+        let mut spans = Vec::new();
+        for (i, (f, d, sc, k)) in scored.iter().enumerate() {
             let (a, b) = cut(d, sc);
             let s = &d.signals;
             let x: Vec<f64> = s
@@ -871,8 +1070,11 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
                 .iter()
                 .map(|t| t - sc.start_s)
                 .collect();
-            let grab = |v: &[f64]| v.get(a..b).map_or(Vec::new(), |v| scaled(v, DEG));
-            let model = d.model.get(ax.index()).map_or(Vec::new(), |m| grab(m));
+            let less = |v: &[f64], off: f64| {
+                v.get(a..b)
+                    .map_or(Vec::new(), |v| v.iter().map(|y| (y - off) * DEG).collect())
+            };
+            let model = model_of(d, sc, a, b);
             match &first_model {
                 None => first_model = Some(model),
                 Some(m0) => {
@@ -880,33 +1082,45 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
                         || m0.iter().zip(&model).any(|(p, q)| (p - q).abs() > 1e-6);
                 }
             }
+            let tagk = if several(f) {
+                format!("{} #{k}", f.label)
+            } else {
+                f.label.clone()
+            };
             if i == 0 {
                 resp = resp.styled_line(
-                    &format!("set-point {name}_sp"),
+                    &format!("set-point {name}_sp − trim"),
                     x.clone(),
-                    grab(s.get(ax.angle_sp())),
+                    less(s.get(ax.angle_sp()), sc.trim),
                     "#999999",
                     false,
                 );
             }
             let color = flight_color(&f.label, i);
             resp = resp.styled_line(
-                &format!("{} {name}", f.label),
+                &format!("{tagk} {name}"),
                 x.clone(),
-                grab(s.get(ax.angle())),
+                less(s.get(ax.angle()), sc.trim),
                 color,
                 false,
             );
             coup = coup.styled_line(
-                &format!("{} {other}", f.label),
+                &format!("{tagk} {other}"),
                 x.clone(),
-                grab(s.get(ax.other().angle())),
+                less(s.get(ax.other().angle()), 0.0),
                 color,
                 false,
             );
+            // refused spans of this flight near the manoeuvre, on its time axis
+            if let (Some(x0), Some(x1)) = (x.first(), x.last()) {
+                spans.extend(
+                    refused_spans(s, &d.evaluation.rejected, sc.start_s)
+                        .filter(|sp| sp.x1 >= *x0 && sp.x0 <= *x1),
+                );
+            }
         }
-        // the model responses: one line when the set-points were the same, else one per flight
-        for (i, (f, d, sc)) in scored.iter().enumerate() {
+        // the model responses: one line when the set-points were the same, else one per manoeuvre
+        for (i, (f, d, sc, k)) in scored.iter().enumerate() {
             if i > 0 && !models_differ {
                 break;
             }
@@ -919,23 +1133,26 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
                 .iter()
                 .map(|t| t - sc.start_s)
                 .collect();
-            let y = d
-                .model
-                .get(ax.index())
-                .and_then(|m| m.get(a..b))
-                .map_or(Vec::new(), |v| scaled(v, DEG));
+            let y = model_of(d, sc, a, b);
             let (label, color) = if models_differ {
+                let tagk = if several(f) {
+                    format!("{} #{k}", f.label)
+                } else {
+                    f.label.clone()
+                };
                 (
-                    format!("M_o {name}_sp ({})", f.label),
+                    format!("M_o ({name}_sp − trim) ({tagk})"),
                     flight_color(&f.label, i),
                 )
             } else {
-                (format!("M_o {name}_sp (reference)"), INK)
+                (format!("M_o ({name}_sp − trim) (reference)"), INK)
             };
             resp = resp.styled_line(&label, x, y, color, true);
         }
-        sec.figure(&format!("{prefix}{name}_doublet"), resp, format!("The measured {name} angle of each flight against M_o applied to the set-point (dashed): the closer, the better the loop matches the reference model (J_M). Grey: the set-point."));
-        sec.figure(&format!("{prefix}{name}_coupling"), coup, format!("The {other} angle during the {name} doublet: ideally flat; its RMS over the segment is the coupling in the table."));
+        resp.spans = spans.clone();
+        coup.spans = spans;
+        sec.figure(&format!("{prefix}{name}_doublet"), resp, format!("Each {name} manoeuvre the detector found (numbered per flight when there are several), less its trim φ̄, against M_o applied to the set-point's deviation from the trim (dashed): the closer, the better the loop matches the reference model (J_M). Grey: the set-point less its trim. Hatched: spans the detector refused."));
+        sec.figure(&format!("{prefix}{name}_coupling"), coup, format!("The {other} angle during each {name} manoeuvre: ideally flat; its RMS (less its trim) over the segment is the coupling in the table."));
     }
     sec
 }
@@ -979,6 +1196,7 @@ mod tests {
                 siso: Err("no excitation <found> & \"quoted\"".into()),
                 mimo: Err("no excitation".into()),
                 read_warnings: vec!["a warning".into()],
+                survey: crate::window::select::survey(&s, &[]),
                 doublets: vec![
                     DoubletFlight::new(
                         "SISO",

@@ -40,6 +40,10 @@ pub enum SpanKind {
     Used,
     /// A span that was found but left out.
     Rejected,
+    /// A span the window/doublet detector refused (hatched grey; the report's table says why).
+    Refused,
+    /// A manoeuvre the detector found (doublet, pulse, 3-2-1-1).
+    Detected,
 }
 
 /// A shaded span of the x axis with a label.
@@ -384,6 +388,8 @@ impl Plot {
         for (kind, label) in [
             (SpanKind::Used, "window used"),
             (SpanKind::Rejected, "left out"),
+            (SpanKind::Refused, "refused (see table)"),
+            (SpanKind::Detected, "manoeuvre detected"),
         ] {
             if self.spans.iter().any(|s| s.kind == kind) {
                 items.push(LegendItem {
@@ -574,6 +580,8 @@ impl Plot {
             let (fill, opacity, stroke) = match sp.kind {
                 SpanKind::Used => ("#4c78a8", 0.16, "#4c78a8"),
                 SpanKind::Rejected => ("#b0b0b0", 0.30, "#888888"),
+                SpanKind::Refused => ("#b0b0b0", 0.18, "#666666"),
+                SpanKind::Detected => ("#59a14f", 0.14, "#59a14f"),
             };
             let _ = write!(
                 s,
@@ -582,6 +590,9 @@ impl Plot {
                 (b - a).max(1.0),
                 f.height
             );
+            if sp.kind == SpanKind::Refused {
+                hatch(s, a, b, f.top, f.height);
+            }
             let size = 10.0;
             if !sp.label.is_empty() && text_width(&sp.label, size) + 6.0 <= b - a {
                 let _ = write!(
@@ -636,12 +647,17 @@ impl Plot {
                         let fill = match kind {
                             SpanKind::Used => r##"fill="#4c78a8" fill-opacity="0.25""##,
                             SpanKind::Rejected => r##"fill="#b0b0b0" fill-opacity="0.45""##,
+                            SpanKind::Refused => r##"fill="#b0b0b0" fill-opacity="0.25""##,
+                            SpanKind::Detected => r##"fill="#59a14f" fill-opacity="0.3""##,
                         };
                         let _ = write!(
                             s,
                             r#"<rect x="{x:.1}" y="{:.1}" width="24" height="10" {fill}/>"#,
                             y - 9.0
                         );
+                        if kind == SpanKind::Refused {
+                            hatch(s, x, x + 24.0, y - 9.0, 10.0);
+                        }
                     }
                 }
                 let _ = write!(
@@ -788,6 +804,40 @@ fn axis(
             }
             (AxisMap { lo, hi, log: true }, ticks)
         }
+    }
+}
+
+/// Diagonal hatching (45°, every 6 px) over the rectangle `x0..x1` × `top..top + h`, clipped
+/// to it, as one path (no `<defs>`, so many SVGs can share a page).
+fn hatch(s: &mut String, x0: f64, x1: f64, top: f64, h: f64) {
+    if !(x1 > x0 && h > 0.0 && x0.is_finite() && x1.is_finite()) {
+        return;
+    }
+    let step = 6.0f64.max((x1 - x0 + h) / 400.0);
+    let bottom = top + h;
+    let mut d = String::new();
+    let mut start = x0 - h;
+    while start < x1 {
+        // the line from (start, bottom) to (start + h, top), clipped to x0..x1
+        let t0 = (x0 - start).max(0.0);
+        let t1 = (x1 - start).min(h);
+        if t1 > t0 {
+            let _ = write!(
+                d,
+                "M{:.1} {:.1}L{:.1} {:.1}",
+                start + t0,
+                bottom - t0,
+                start + t1,
+                bottom - t1
+            );
+        }
+        start += step;
+    }
+    if !d.is_empty() {
+        let _ = write!(
+            s,
+            r##"<path d="{d}" stroke="#777777" stroke-opacity="0.55" stroke-width="1" fill="none"/>"##
+        );
     }
 }
 
