@@ -350,7 +350,11 @@ fn bad_requests_fail_cleanly_and_write_nothing() {
     let o = vrft(&dir, &["report", "d.csv", "-o", "r.html"]);
     assert_eq!(o.status.code(), Some(1));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("SISO") && err.contains("MIMO"), "{err}");
+    // (`vrft tune`'s window selection refuses it before either mode runs)
+    assert!(
+        err.contains("cannot tune from `d.csv`") && err.contains("no excitation"),
+        "{err}"
+    );
     assert!(!dir.join("r.html").exists());
     // a usage error is exit 2
     assert_eq!(vrft(&dir, &["report", "id.csv"]).status.code(), Some(2));
@@ -426,7 +430,14 @@ fn a_refused_span_of_a_doublet_flight_is_listed_with_why() {
     assert_eq!(ds[0]["axis"], "pitch");
     ok(
         &dir,
-        &["report", "id.csv", "--doublets", "two.csv=two", "-o", "r.html"],
+        &[
+            "report",
+            "id.csv",
+            "--doublets",
+            "two.csv=two",
+            "-o",
+            "r.html",
+        ],
     );
     let text = std::fs::read_to_string(dir.join("r.html")).unwrap();
     let doc = parse(&text);
@@ -448,6 +459,9 @@ fn a_refused_span_of_a_doublet_flight_is_listed_with_why() {
     assert_eq!(two.len(), 2, "{refused:?}");
     assert!(two.iter().all(|r| r[0] == "two"));
     let axes: Vec<&str> = two.iter().map(|r| r[1].as_str()).collect();
-    assert!(axes.contains(&"roll") && axes.contains(&"pitch"), "{axes:?}");
+    assert!(
+        axes.contains(&"roll") && axes.contains(&"pitch"),
+        "{axes:?}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -257,14 +257,21 @@ fn spans(input: &ReportInput) -> Vec<Span> {
             })
         })
         .chain(refused_spans(s, &input.survey.rejected, 0.0))
-        .chain(input.survey.found.iter().filter(|f| f.used_by == Some("eval")).filter_map(|f| {
-            Some(Span {
-                x0: *s.time_s.get(f.first)?,
-                x1: *s.time_s.get(f.last)?,
-                label: format!("{} · {}", f.axis.map_or("both", Axis::name), f.rule),
-                kind: SpanKind::Detected,
-            })
-        }))
+        .chain(
+            input
+                .survey
+                .found
+                .iter()
+                .filter(|f| f.used_by == Some("eval"))
+                .filter_map(|f| {
+                    Some(Span {
+                        x0: *s.time_s.get(f.first)?,
+                        x1: *s.time_s.get(f.last)?,
+                        label: format!("{} · {}", f.axis.map_or("both", Axis::name), f.rule),
+                        kind: SpanKind::Detected,
+                    })
+                }),
+        )
         .collect()
 }
 
@@ -1018,13 +1025,8 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
         if scored.is_empty() {
             continue;
         }
-        let several = |f: &DoubletFlight| {
-            scored
-                .iter()
-                .filter(|x| std::ptr::eq(x.0, f))
-                .count()
-                > 1
-        };
+        let several =
+            |f: &DoubletFlight| scored.iter().filter(|x| std::ptr::eq(x.0, f)).count() > 1;
         let name = ax.name();
         let other = ax.other().name();
         let mut resp = Plot::new(
