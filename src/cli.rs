@@ -199,17 +199,34 @@ pub enum ControllerArg {
     Ardupilot,
 }
 
-/// Arguments of `vrft tune`.
-#[derive(Debug, Args)]
-pub struct TuneArgs {
-    /// The identification flight: canonical CSV (or a log format vrft reads).
-    pub file: PathBuf,
-    /// Tune full 2x2 gain matrices with the roll/pitch cross terms (the default).
-    #[arg(long, conflicts_with = "siso")]
-    pub mimo: bool,
-    /// Tune each axis on its own (diagonal gains).
+/// Which vehicle and which topic instance to read from a log that holds several (`vrft tune`,
+/// `eval`, `inspect`, `windows` and `report` take the same two flags).
+#[derive(Clone, Debug, Default, Args)]
+pub struct LogSelectArgs {
+    /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels) when a log holds several.
     #[arg(long)]
-    pub siso: bool,
+    pub sysid: Option<u8>,
+    /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
+    #[arg(long)]
+    pub instance: Option<u8>,
+}
+
+impl LogSelectArgs {
+    /// The reader options these flags ask for (no progress reporting).
+    pub fn read_options(&self) -> vrft::log::ReadOptions {
+        vrft::log::ReadOptions {
+            sysid: self.sysid,
+            instance: self.instance,
+            ..Default::default()
+        }
+    }
+}
+
+/// The tuning options `vrft tune` and `vrft report` share: the reference models, the
+/// estimator, the windows and which vehicle to read. `cmd::tune::prepare` turns them into
+/// `TuneOptions`.
+#[derive(Clone, Debug, Args)]
+pub struct TuningArgs {
     /// Inner (rate) reference model: natural frequency rad/s, damping, extra delay in samples.
     #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "20,0.4")]
     pub inner: String,
@@ -249,12 +266,25 @@ pub struct TuneArgs {
     /// spans it finds in this form.
     #[arg(long = "window", value_name = "[AXIS:]START:END")]
     pub windows: Vec<String>,
-    /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels) when a log holds several.
+    /// Which vehicle and topic instance to read.
+    #[command(flatten)]
+    pub select: LogSelectArgs,
+}
+
+/// Arguments of `vrft tune`.
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    /// The identification flight: canonical CSV (or a log format vrft reads).
+    pub file: PathBuf,
+    /// Tune full 2x2 gain matrices with the roll/pitch cross terms (the default).
+    #[arg(long, conflicts_with = "siso")]
+    pub mimo: bool,
+    /// Tune each axis on its own (diagonal gains).
     #[arg(long)]
-    pub sysid: Option<u8>,
-    /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
-    #[arg(long)]
-    pub instance: Option<u8>,
+    pub siso: bool,
+    /// The reference models, the estimator and the windows.
+    #[command(flatten)]
+    pub tuning: TuningArgs,
     /// Regression check: compare the gains with those of this `vrft tune --format json` output
     /// and exit 1, naming each gain that moved, when they differ by more than --rtol.
     #[arg(long, value_name = "EXPECTED.json")]
@@ -316,12 +346,9 @@ pub struct EvalArgs {
     /// Custom discrete outer reference model `NUM/DEN` (overrides --outer).
     #[arg(long, value_name = "NUM/DEN")]
     pub outer_tf: Option<String>,
-    /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels) when a log holds several.
-    #[arg(long)]
-    pub sysid: Option<u8>,
-    /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
-    #[arg(long)]
-    pub instance: Option<u8>,
+    /// Which vehicle and topic instance to read.
+    #[command(flatten)]
+    pub select: LogSelectArgs,
     /// Seconds added after each doublet segment.
     #[arg(long, default_value_t = 0.0, value_name = "S")]
     pub tail: f64,
@@ -391,12 +418,9 @@ pub struct DemoArgs {
 pub struct InspectArgs {
     /// The log to look at.
     pub file: PathBuf,
-    /// MAVLink system id of the vehicle (when a tlog holds several).
-    #[arg(long)]
-    pub sysid: Option<u8>,
-    /// Instance of multi-instance topics to read (ULog).
-    #[arg(long)]
-    pub instance: Option<u8>,
+    /// Which vehicle and topic instance to read.
+    #[command(flatten)]
+    pub select: LogSelectArgs,
     /// Output format: table or json.
     #[arg(long, value_enum, default_value_t = OutputFormat::Table)]
     pub format: OutputFormat,
@@ -421,12 +445,9 @@ pub struct WindowsArgs {
     /// Output format.
     #[arg(long, value_enum, default_value_t = WindowsFormat::Table)]
     pub format: WindowsFormat,
-    /// MAVLink system id of the vehicle to read (tlog, MCAP MAVLink channels) when a log holds several.
-    #[arg(long)]
-    pub sysid: Option<u8>,
-    /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
-    #[arg(long)]
-    pub instance: Option<u8>,
+    /// Which vehicle and topic instance to read.
+    #[command(flatten)]
+    pub select: LogSelectArgs,
     /// Write the result to FILE instead of stdout (`-` for stdout). Never overwrites without --force.
     #[arg(short = 'o', long = "output", value_name = "FILE")]
     pub output: Option<PathBuf>,
@@ -452,48 +473,10 @@ pub struct ReportArgs {
     /// The identification flight: canonical CSV (or a log format vrft reads). It is tuned
     /// twice, SISO and MIMO, with the options below (as `vrft tune` takes them).
     pub file: PathBuf,
-    /// Inner (rate) reference model: natural frequency rad/s, damping, extra delay in samples.
-    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "20,0.4")]
-    pub inner: String,
-    /// Outer (angle) reference model: natural frequency rad/s, damping, extra delay in samples.
-    /// The doublets are scored against it too.
-    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,0.7")]
-    pub outer: String,
-    /// Custom discrete inner reference model `NUM/DEN` (overrides --inner), as in `vrft tune`.
-    #[arg(long, value_name = "NUM/DEN")]
-    pub inner_tf: Option<String>,
-    /// Custom discrete outer reference model `NUM/DEN` (overrides --outer).
-    #[arg(long, value_name = "NUM/DEN")]
-    pub outer_tf: Option<String>,
-    /// Signal the instrument is built from [default: excitation; input, with a warning, when the
-    /// log has no excitation signal].
-    #[arg(long, value_enum)]
-    pub instrument: Option<InstrumentArg>,
-    /// Half-length l of the instrument window (samples).
-    #[arg(long, default_value_t = 10)]
-    pub lag: usize,
-    /// Samples left out at the start of each window.
-    #[arg(long, default_value_t = 50)]
-    pub discard: usize,
-    /// Weight of the IV criterion.
-    #[arg(long, value_enum, default_value_t = WeightArg::Identity)]
-    pub weight: WeightArg,
-    /// Signals before each window: constant at the first value, or zero.
-    #[arg(long, value_enum, default_value_t = InitialArg::Steady)]
-    pub initial: InitialArg,
-    /// Derivative form of the inner PID (default: the autopilot the log came from, px4 for a CSV).
-    #[arg(long, value_enum)]
-    pub controller: Option<ControllerArg>,
-    /// Use this span instead of the detected windows: `[roll:|pitch:]START:END` in seconds of the
-    /// log's clock; repeatable. A span without an axis serves both axes.
-    #[arg(long = "window", value_name = "[AXIS:]START:END")]
-    pub windows: Vec<String>,
-    /// MAVLink system id of the vehicle to read when a log holds several.
-    #[arg(long)]
-    pub sysid: Option<u8>,
-    /// Instance of multi-instance topics to read (ULog).
-    #[arg(long)]
-    pub instance: Option<u8>,
+    /// The reference models, the estimator and the windows, as `vrft tune` takes them (the
+    /// doublets are scored against --outer too).
+    #[command(flatten)]
+    pub tuning: TuningArgs,
     /// A doublet flight to score and plot against M_o, `FILE[=LABEL]` (label default: the file
     /// name); repeatable. Label them SISO and MIMO to get the comparison.
     #[arg(long = "doublets", value_name = "FILE[=LABEL]")]
@@ -530,13 +513,14 @@ mod tests {
         let Command::Tune(t) = parse(&["tune", "f.csv"]).unwrap().command else {
             panic!("not tune")
         };
-        assert_eq!(t.lag, 10);
-        assert_eq!(t.discard, 50);
-        assert_eq!(t.instrument, None);
-        assert_eq!(t.weight, WeightArg::Identity);
-        assert_eq!(t.initial, InitialArg::Steady);
-        assert_eq!(t.inner, "20,0.4");
-        assert_eq!(t.outer, "10,0.7");
+        let t0 = &t.tuning;
+        assert_eq!(t0.lag, 10);
+        assert_eq!(t0.discard, 50);
+        assert_eq!(t0.instrument, None);
+        assert_eq!(t0.weight, WeightArg::Identity);
+        assert_eq!(t0.initial, InitialArg::Steady);
+        assert_eq!(t0.inner, "20,0.4");
+        assert_eq!(t0.outer, "10,0.7");
         assert!(!t.siso);
     }
 
@@ -554,7 +538,7 @@ mod tests {
         else {
             panic!()
         };
-        assert_eq!(t.windows, vec!["1:2", "roll:3:4"]);
+        assert_eq!(t.tuning.windows, vec!["1:2", "roll:3:4"]);
     }
 
     #[test]
@@ -636,7 +620,7 @@ mod tests {
         else {
             panic!("not tune")
         };
-        assert_eq!(t.instrument, Some(InstrumentArg::Setpoint));
+        assert_eq!(t.tuning.instrument, Some(InstrumentArg::Setpoint));
     }
 
     #[test]
@@ -670,10 +654,59 @@ mod tests {
         };
         assert_eq!(r.doublets, vec!["a.csv=SISO", "b.csv"]);
         assert!(r.sim_doublets && !r.force);
-        assert_eq!((r.lag, r.discard, r.seed), (10, 50, 1));
+        assert_eq!((r.tuning.lag, r.tuning.discard, r.seed), (10, 50, 1));
         assert_eq!(r.format, None);
         assert!(parse(&["report", "id.csv"]).is_err()); // -o is required
         assert!(parse(&["report", "id.csv", "-o", "r", "--format", "pdf"]).is_err());
+    }
+
+    #[test]
+    fn tune_and_report_share_the_tuning_flags() {
+        let flags = [
+            "--inner",
+            "30,0.5",
+            "--outer",
+            "12,0.8,1",
+            "--instrument",
+            "input",
+            "--lag",
+            "7",
+            "--discard",
+            "20",
+            "--weight",
+            "residual",
+            "--initial",
+            "zero",
+            "--controller",
+            "ardupilot",
+            "--window",
+            "roll:1:2",
+            "--sysid",
+            "3",
+            "--instance",
+            "1",
+        ];
+        let tune: Vec<&str> = ["tune", "f"].into_iter().chain(flags).collect();
+        let report: Vec<&str> = ["report", "f", "-o", "r.html"]
+            .into_iter()
+            .chain(flags)
+            .collect();
+        let (Command::Tune(t), Command::Report(r)) = (
+            parse(&tune).unwrap().command,
+            parse(&report).unwrap().command,
+        ) else {
+            panic!("not tune and report")
+        };
+        assert_eq!(format!("{:?}", t.tuning), format!("{:?}", r.tuning));
+        assert_eq!(t.tuning.select.sysid, Some(3));
+        assert_eq!(t.tuning.weight, WeightArg::Residual);
+        let (Command::Tune(t), Command::Report(r)) = (
+            parse(&["tune", "f"]).unwrap().command,
+            parse(&["report", "f", "-o", "r.html"]).unwrap().command,
+        ) else {
+            panic!("not tune and report")
+        };
+        assert_eq!(format!("{:?}", t.tuning), format!("{:?}", r.tuning));
     }
 
     #[test]

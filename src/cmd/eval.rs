@@ -29,11 +29,7 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
         )),
         None => None,
     };
-    let ropts = vrft::log::ReadOptions {
-        sysid: a.sysid,
-        instance: a.instance,
-        ..Default::default()
-    };
+    let ropts = a.select.read_options();
     let loaded = load::load(&a.file, &needed, None, &ropts)?;
     let s = &loaded.signals;
     let mo = spec.build(s.ts).context("--outer reference model")?;

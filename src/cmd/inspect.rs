@@ -5,7 +5,7 @@ use std::fmt::Write as _;
 
 use anyhow::Context;
 use serde::Serialize;
-use vrft::log::{self, Autopilot, Format, LogData, Marker, ReadOptions};
+use vrft::log::{self, Autopilot, Format, LogData, Marker};
 use vrft::signals::{Channel, RawSignals, Series};
 
 use super::output;
@@ -94,12 +94,7 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
             ..LogData::default()
         }
     } else {
-        let opts = ReadOptions {
-            sysid: a.sysid,
-            instance: a.instance,
-            ..Default::default()
-        };
-        log::read(path, format, &opts)?
+        log::read(path, format, &a.select.read_options())?
     };
     let chans = channels(&data, format);
     let firsts = data

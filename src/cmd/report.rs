@@ -16,7 +16,7 @@ use vrft::vrft::{tune, Gains, Mode, TuneOptions};
 use vrft::window::excitation;
 
 use super::{load, output, tune as tune_cmd};
-use crate::cli::{OutputArgs, OutputFormat, ReportArgs, ReportFormatArg, TuneArgs};
+use crate::cli::{ReportArgs, ReportFormatArg};
 
 /// Runs `vrft report`.
 pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
@@ -35,8 +35,7 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
             plot_dir.display()
         );
     }
-    let targs = tune_args(&a);
-    let prepared = tune_cmd::prepare(&targs)?;
+    let prepared = tune_cmd::prepare(&a.file, &a.tuning, Mode::Mimo)?;
     let s = &prepared.loaded.signals;
     let candidates = prepared
         .opts
@@ -88,11 +87,7 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
     let mut doublets = Vec::new();
     for spec in &a.doublets {
         let (path, label) = doublet_spec(spec);
-        let ropts = vrft::log::ReadOptions {
-            sysid: a.sysid,
-            instance: a.instance,
-            ..Default::default()
-        };
+        let ropts = a.tuning.select.read_options();
         let needed = [
             Channel::Roll,
             Channel::Pitch,
@@ -218,37 +213,6 @@ fn doublet_spec(spec: &str) -> (PathBuf, String) {
         }
     };
     (path, label)
-}
-
-/// `vrft tune`'s arguments for the same options (mode set per run).
-fn tune_args(a: &ReportArgs) -> TuneArgs {
-    TuneArgs {
-        file: a.file.clone(),
-        mimo: false,
-        siso: false,
-        inner: a.inner.clone(),
-        outer: a.outer.clone(),
-        inner_tf: a.inner_tf.clone(),
-        outer_tf: a.outer_tf.clone(),
-        instrument: a.instrument,
-        lag: a.lag,
-        discard: a.discard,
-        weight: a.weight,
-        initial: a.initial,
-        controller: a.controller,
-        windows: a.windows.clone(),
-        sysid: a.sysid,
-        instance: a.instance,
-        expect: None,
-        rtol: 1e-6,
-        params: None,
-        vehicle: None,
-        out: OutputArgs {
-            format: OutputFormat::Table,
-            output: None,
-            force: false,
-        },
-    }
 }
 
 /// The format from --format or the file's extension.

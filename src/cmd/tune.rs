@@ -1,6 +1,8 @@
 //! `vrft tune`: read a flight, find (or take) the windows, run the cascade VRFT, and write the
 //! gain tables.
 
+use std::path::Path;
+
 use anyhow::Context;
 use vrft::log::Autopilot;
 use vrft::report::{render_tune, TuneReport};
@@ -9,7 +11,7 @@ use vrft::vrft::{tune, ControllerClass, Initial, Instrument, Mode, TuneOptions, 
 use vrft::window::{select, InstrumentAdvice, Window};
 
 use super::{load, output, reference_spec, report_format};
-use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, WeightArg};
+use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, TuningArgs, WeightArg};
 use vrft::log::mavlink_map::RateNeeds;
 use vrft::vrft::ReferenceSpec;
 
@@ -19,7 +21,11 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
         loaded,
         opts,
         warnings: extra_warnings,
-    } = prepare(&a)?;
+    } = prepare(
+        &a.file,
+        &a.tuning,
+        if a.siso { Mode::Siso } else { Mode::Mimo },
+    )?;
     let s = &loaded.signals;
     let result =
         tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
@@ -58,8 +64,9 @@ pub struct Prepared {
     pub warnings: Vec<String>,
 }
 
-/// Reads the flight and builds the tuning options from `vrft tune`'s arguments.
-pub fn prepare(a: &TuneArgs) -> anyhow::Result<Prepared> {
+/// Reads the flight and builds the tuning options from the shared tuning flags: the one place
+/// `TuneOptions` is made from the command line (`vrft tune` and `vrft report`).
+pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepared> {
     let needed = [
         Channel::Roll,
         Channel::Pitch,
@@ -78,12 +85,7 @@ pub fn prepare(a: &TuneArgs) -> anyhow::Result<Prepared> {
         inner_omega: omega(&inner, 20.0),
         outer_omega: omega(&outer, 10.0),
     };
-    let ropts = vrft::log::ReadOptions {
-        sysid: a.sysid,
-        instance: a.instance,
-        ..Default::default()
-    };
-    let loaded = load::load(&a.file, &needed, Some(needs), &ropts)?;
+    let loaded = load::load(file, &needed, Some(needs), &a.select.read_options())?;
     let s = &loaded.signals;
     // windows: --window, else the logged excitation, else markers, else broadband spans
     let sel = select(s, &loaded.markers, &a.windows)?;
@@ -91,8 +93,8 @@ pub fn prepare(a: &TuneArgs) -> anyhow::Result<Prepared> {
     if windows.is_none() {
         anyhow::bail!(
             "cannot tune from `{}`: no excitation found: roll_exc and pitch_exc are zero throughout, the log marks no excitation, and no span of the moment commands carries broadband content (see `vrft windows {}`); log the injected excitation, or give the spans with --window [AXIS:]START:END",
-            a.file.display(),
-            a.file.display()
+            file.display(),
+            file.display()
         );
     }
     let mut extra_warnings = loaded.warnings.clone();
@@ -118,7 +120,7 @@ pub fn prepare(a: &TuneArgs) -> anyhow::Result<Prepared> {
         None => ControllerClass::Px4,
     };
     let opts = TuneOptions {
-        mode: if a.siso { Mode::Siso } else { Mode::Mimo },
+        mode,
         inner,
         outer,
         instrument: match a.instrument {

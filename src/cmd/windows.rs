@@ -19,11 +19,7 @@ pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
         Channel::RollCmd,
         Channel::PitchCmd,
     ];
-    let ropts = vrft::log::ReadOptions {
-        sysid: a.sysid,
-        instance: a.instance,
-        ..Default::default()
-    };
+    let ropts = a.select.read_options();
     let loaded = load::load(&a.file, &needed, None, &ropts)?;
     let s = &loaded.signals;
     let sv = survey(s, &loaded.markers);
