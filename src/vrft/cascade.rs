@@ -585,27 +585,323 @@ impl Ctx<'_> {
     }
 }
 
-/// Tunes the cascade on a uniform record (METHOD §4-7).
+/// Tunes the cascade on a uniform record (METHOD §4-7): the checked windows, the inner fit, the
+/// virtual rate set-point, the outer fit and the diagnostics, in that order.
 ///
 /// # Errors
 /// [`TuneError`] when a reference model is refused, there is no usable window, a fit is
 /// rank-deficient, or the record holds non-finite values.
 pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
-    let ts = s.ts;
-    let mi = opts
-        .inner
-        .build(ts)
-        .map_err(|source| TuneError::Reference {
-            which: "inner",
-            source,
-        })?;
-    let mo = opts
-        .outer
-        .build(ts)
-        .map_err(|source| TuneError::Reference {
-            which: "outer",
-            source,
-        })?;
+    let (mi, mo) = build_models(opts, s.ts)?;
+    let prepared = Prepared::new(s, opts)?;
+    let inner = prepared.inner(&mi)?;
+    let outer = prepared.outer_loop(&inner, &mo)?;
+    Ok(prepared.finish(inner, outer, mo))
+}
+
+/// Both reference models of the options at sample time `ts`.
+fn build_models(
+    opts: &TuneOptions,
+    ts: Seconds,
+) -> Result<(ReferenceModel, ReferenceModel), TuneError> {
+    let build = |spec: &ReferenceSpec, which: &'static str| {
+        spec.build(ts)
+            .map_err(|source| TuneError::Reference { which, source })
+    };
+    Ok((build(&opts.inner, "inner")?, build(&opts.outer, "outer")?))
+}
+
+/// The inner loop of one inner reference model: gains and the diagnostics of its fits.
+#[derive(Clone, Debug)]
+pub struct InnerFit {
+    /// The inner reference model M_i.
+    pub model: ReferenceModel,
+    /// K_P^I.
+    pub p: Mat2,
+    /// K_I^I.
+    pub i: Mat2,
+    /// K_D^I.
+    pub d: Mat2,
+    /// One entry per fit (none when the gains were held).
+    pub loops: Vec<LoopDiagnostics>,
+    /// Warnings of this fit.
+    pub warnings: Vec<String>,
+}
+
+/// The outer loop of one outer reference model: K_P^O, or why it is undefined (METHOD §7).
+#[derive(Clone, Debug)]
+pub struct OuterFit {
+    /// K_P^O, or the reason it is undefined.
+    pub p: Result<Mat2, String>,
+    /// One entry per fit.
+    pub loops: Vec<LoopDiagnostics>,
+}
+
+/// A record whose windows have been checked: the part of a tuning run that every reference-model
+/// candidate shares (METHOD §13 tunes many pairs on the same windows).
+pub struct Prepared<'a> {
+    ctx: Ctx<'a>,
+    usable: Vec<Window>,
+    uses: Vec<WindowUse>,
+}
+
+impl<'a> Prepared<'a> {
+    /// Checks the record and the options and selects the usable windows (METHOD §4).
+    ///
+    /// # Errors
+    /// [`TuneError`] for non-finite signals, a lag too short, no excitation, or a window that
+    /// cannot carry the chosen instrument.
+    pub fn new(s: &'a Signals, opts: &'a TuneOptions) -> Result<Prepared<'a>, TuneError> {
+        check_record(s, opts)?;
+        let mut ctx = Ctx {
+            s,
+            opts,
+            warnings: Vec::new(),
+        };
+        match opts.instrument {
+            Instrument::Input => ctx.warnings.push("instrument `input` (s = u) is the paper's literal choice: on closed-loop data u carries the measurement noise back through the controller, so the estimate is biased and the bias does not shrink with more data; the default `excitation` is consistent".into()),
+            Instrument::None => ctx.warnings.push("instrument `none` is ordinary least squares: biased under measurement noise; for comparison only".into()),
+            Instrument::Excitation | Instrument::Setpoint => {}
+        }
+        let windows = match &opts.windows {
+            Some(w) => w.clone(),
+            None => {
+                let w = excitation::find(s);
+                if w.is_empty() {
+                    return Err(TuneError::NoExcitation);
+                }
+                w
+            }
+        };
+        let (usable, uses) = usable_windows(&mut ctx, &windows)?;
+        check_axes_excited(s, opts, &usable)?;
+        Ok(Prepared { ctx, usable, uses })
+    }
+
+    /// The record.
+    pub fn signals(&self) -> &'a Signals {
+        self.ctx.s
+    }
+
+    /// The options.
+    pub fn options(&self) -> &'a TuneOptions {
+        self.ctx.opts
+    }
+
+    /// The windows the fits use.
+    pub fn windows(&self) -> &[Window] {
+        &self.usable
+    }
+
+    /// The inner loop for the reference model `mi` (METHOD §5), or the held gains.
+    ///
+    /// # Errors
+    /// [`TuneError::Solve`] when a fit fails, [`TuneError::NoWindowForAxis`] in SISO.
+    pub fn inner(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
+        let opts = self.ctx.opts;
+        if let Some([p, i, d]) = opts.fixed_inner {
+            let dg = |m: Mat2| match opts.mode {
+                Mode::Siso => Matrix2::new(m[(0, 0)], 0.0, 0.0, m[(1, 1)]),
+                Mode::Mimo => m,
+            };
+            return Ok(InnerFit {
+                model: mi.clone(),
+                p: dg(p),
+                i: dg(i),
+                d: dg(d),
+                loops: Vec::new(),
+                warnings: vec!["the inner loop was not tuned: its gains are held at the given ones and only the outer loop is tuned".into()],
+            });
+        }
+        let (p, i, d, loops) = match opts.mode {
+            Mode::Mimo => self.inner_mimo(mi)?,
+            Mode::Siso => self.inner_siso(mi)?,
+        };
+        Ok(InnerFit {
+            model: mi.clone(),
+            p,
+            i,
+            d,
+            loops,
+            warnings: Vec::new(),
+        })
+    }
+
+    fn inner_mimo(&self, mi: &ReferenceModel) -> Result<InnerGains, TuneError> {
+        let ctx = &self.ctx;
+        let blocks: Vec<Block> = par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi));
+        let fit = ctx
+            .fit(&blocks, 2, 6, &inner_mimo_name)
+            .map_err(|source| TuneError::Solve {
+                loop_name: "inner",
+                axis: "both",
+                source,
+            })?;
+        let th = &fit.theta;
+        let mat = |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
+        Ok((mat(0), mat(2), mat(4), vec![diag("inner", "both", &fit)]))
+    }
+
+    fn inner_siso(&self, mi: &ReferenceModel) -> Result<InnerGains, TuneError> {
+        let ctx = &self.ctx;
+        let mut g = [[0.0f64; 3]; 2];
+        let mut loops = Vec::new();
+        for ax in Axis::BOTH {
+            let own: Vec<&Window> = self.usable.iter().filter(|w| w.serves(ax)).collect();
+            if own.is_empty() {
+                return Err(TuneError::NoWindowForAxis { axis: ax.name() });
+            }
+            let blocks: Vec<Block> = own.iter().map(|w| ctx.inner_block(w, &[ax], mi)).collect();
+            let names = |k: usize| format!("{}[{}]", MATS_INNER[k], ax.name());
+            let fit = ctx
+                .fit(&blocks, 1, 3, &names)
+                .map_err(|source| TuneError::Solve {
+                    loop_name: "inner",
+                    axis: ax.name(),
+                    source,
+                })?;
+            for (j, gj) in g[ax.index()].iter_mut().enumerate() {
+                *gj = fit.theta[(0, j)];
+            }
+            loops.push(diag("inner", ax.name(), &fit));
+        }
+        let dg = |j: usize| Matrix2::new(g[0][j], 0.0, 0.0, g[1][j]);
+        Ok((dg(0), dg(1), dg(2), loops))
+    }
+
+    /// The virtual rate set-point of the inner loop `inner` over the whole record (METHOD §7).
+    ///
+    /// # Errors
+    /// The reason when the inverse of the inner controller is unstable.
+    pub fn rate_setpoint(&self, inner: &InnerFit) -> Result<[Vec<f64>; 2], String> {
+        virtual_rate_setpoint(
+            self.ctx.s,
+            &inner.p,
+            &inner.i,
+            &inner.d,
+            self.ctx.opts.controller,
+        )
+    }
+
+    /// The outer loop of `inner` for the reference model `mo`: the virtual rate set-point, then
+    /// the outer fit.
+    ///
+    /// # Errors
+    /// [`TuneError::Solve`] when the outer fit fails.
+    pub fn outer_loop(&self, inner: &InnerFit, mo: &ReferenceModel) -> Result<OuterFit, TuneError> {
+        match self.rate_setpoint(inner) {
+            Err(why) => Ok(OuterFit {
+                p: Err(why),
+                loops: Vec::new(),
+            }),
+            Ok(ri) => self.outer(&ri, mo),
+        }
+    }
+
+    /// The outer fit of METHOD §7 on the virtual rate set-point `ri`.
+    ///
+    /// # Errors
+    /// [`TuneError::Solve`] when the fit fails.
+    pub fn outer(&self, ri: &[Vec<f64>; 2], mo: &ReferenceModel) -> Result<OuterFit, TuneError> {
+        let ctx = &self.ctx;
+        let solve_err = |axis: &'static str| {
+            move |source| TuneError::Solve {
+                loop_name: "outer",
+                axis,
+                source,
+            }
+        };
+        match ctx.opts.mode {
+            Mode::Mimo => {
+                let blocks: Vec<Block> =
+                    par_map(&self.usable, |w| ctx.outer_block(w, &Axis::BOTH, mo, ri));
+                let names = |k: usize| {
+                    let (j, a) = (k / 2, k % 2);
+                    format!("K_P^O[{}<-{}]", Axis::BOTH[a].name(), Axis::BOTH[j].name())
+                };
+                let fit = ctx.fit(&blocks, 2, 2, &names).map_err(solve_err("both"))?;
+                let th = &fit.theta;
+                Ok(OuterFit {
+                    p: Ok(Matrix2::new(th[(0, 0)], th[(0, 1)], th[(1, 0)], th[(1, 1)])),
+                    loops: vec![diag("outer", "both", &fit)],
+                })
+            }
+            Mode::Siso => {
+                let mut k = [0.0; 2];
+                let mut loops = Vec::new();
+                for ax in Axis::BOTH {
+                    let own = self.usable.iter().filter(|w| w.serves(ax));
+                    let blocks: Vec<Block> =
+                        own.map(|w| ctx.outer_block(w, &[ax], mo, ri)).collect();
+                    let names = |_k: usize| format!("K_P^O[{}]", ax.name());
+                    let fit = ctx
+                        .fit(&blocks, 1, 1, &names)
+                        .map_err(solve_err(ax.name()))?;
+                    k[ax.index()] = fit.theta[(0, 0)];
+                    loops.push(diag("outer", ax.name(), &fit));
+                }
+                Ok(OuterFit {
+                    p: Ok(Matrix2::new(k[0], 0.0, 0.0, k[1])),
+                    loops,
+                })
+            }
+        }
+    }
+
+    /// The result of one (inner, outer) pair, with its diagnostics and warnings (METHOD §9).
+    pub fn finish(&self, inner: InnerFit, outer: OuterFit, mo: ReferenceModel) -> TuneResult {
+        let opts = self.ctx.opts;
+        let mut warnings = self.ctx.warnings.clone();
+        warnings.extend(inner.warnings);
+        let mut loops = inner.loops;
+        loops.extend(outer.loops);
+        let outer_p = match outer.p {
+            Ok(k) => Some(k),
+            Err(why) => {
+                warnings.push(format!("outer loop undefined: {why}"));
+                None
+            }
+        };
+        let gains = TunedGains {
+            outer_p,
+            inner_p: inner.p,
+            inner_i: inner.i,
+            inner_d: inner.d,
+        };
+        warnings.extend(gain_warnings(&gains, &loops));
+        TuneResult {
+            mode: opts.mode,
+            ts: self.ctx.s.ts,
+            inner: inner.model,
+            outer: mo,
+            instrument: opts.instrument,
+            lag: opts.lag,
+            discard: opts.discard,
+            controller: opts.controller,
+            gains,
+            windows: self.uses.clone(),
+            loops,
+            warnings,
+        }
+    }
+}
+
+/// K_P^I, K_I^I, K_D^I and the fits' diagnostics.
+type InnerGains = (Mat2, Mat2, Mat2, Vec<LoopDiagnostics>);
+
+/// The name of MIMO inner parameter k (θ = [vec K_P; vec K_I; vec K_D]).
+fn inner_mimo_name(k: usize) -> String {
+    let (j, a) = (k / 2, k % 2);
+    format!(
+        "{}[{}<-{}]",
+        MATS_INNER[j / 2],
+        Axis::BOTH[a].name(),
+        Axis::BOTH[j % 2].name()
+    )
+}
+
+/// Non-finite signals and a lag too short for the unknowns.
+fn check_record(s: &Signals, opts: &TuneOptions) -> Result<(), TuneError> {
     for c in Channel::ALL {
         // a sum is NaN or infinite exactly when some term is non-finite (or it overflows)
         let sum: f64 = s.get(c).iter().map(|v| v * 0.0).sum();
@@ -626,32 +922,21 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
             });
         }
     }
-    let mut ctx = Ctx {
-        s,
-        opts,
-        warnings: Vec::new(),
-    };
-    match opts.instrument {
-        Instrument::Input => ctx.warnings.push("instrument `input` (s = u) is the paper's literal choice: on closed-loop data u carries the measurement noise back through the controller, so the estimate is biased and the bias does not shrink with more data; the default `excitation` is consistent".into()),
-        Instrument::None => ctx.warnings.push("instrument `none` is ordinary least squares: biased under measurement noise; for comparison only".into()),
-        Instrument::Excitation | Instrument::Setpoint => {}
-    }
-    let windows = match &opts.windows {
-        Some(w) => w.clone(),
-        None => {
-            let w = excitation::find(s);
-            if w.is_empty() {
-                return Err(TuneError::NoExcitation);
-            }
-            w
-        }
-    };
+    Ok(())
+}
+
+/// The windows long enough to give equations, each checked (clipping, excitation), with how
+/// each was used.
+fn usable_windows(
+    ctx: &mut Ctx,
+    windows: &[Window],
+) -> Result<(Vec<Window>, Vec<WindowUse>), TuneError> {
+    let opts = ctx.opts;
     let mut uses = Vec::new();
     let mut usable = Vec::new();
-    for w in &windows {
+    for w in windows {
         let (a, b) = ctx.span(w);
-        let eq = equation_range(w.samples(), opts.discard, opts.lag, opts.instrument);
-        match eq {
+        match equation_range(w.samples(), opts.discard, opts.lag, opts.instrument) {
             None => ctx.warnings.push(format!(
                 "window {a:.3}–{b:.3} s ({}) has {} samples, fewer than discard {} + lag {} + 1: left out",
                 axis_label(w.axis),
@@ -666,7 +951,7 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
                         axis_label(w.axis)
                     ));
                 }
-                check_window(&mut ctx, w, opts)?;
+                check_window(ctx, w, opts)?;
                 uses.push(WindowUse {
                     axis: axis_label(w.axis),
                     start_s: a,
@@ -677,170 +962,57 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
             }
         }
     }
-    if opts.mode == Mode::Mimo && opts.instrument == Instrument::Excitation {
-        for ax in Axis::BOTH {
-            let excited = usable
+    Ok((usable, uses))
+}
+
+/// MIMO with the excitation instrument: each axis that moves must be excited somewhere.
+fn check_axes_excited(s: &Signals, opts: &TuneOptions, usable: &[Window]) -> Result<(), TuneError> {
+    if opts.mode != Mode::Mimo || opts.instrument != Instrument::Excitation {
+        return Ok(());
+    }
+    for ax in Axis::BOTH {
+        let any = |c: Channel| {
+            usable
                 .iter()
-                .any(|w| s.get(ax.exc())[w.first..=w.last].iter().any(|v| *v != 0.0));
-            let moving = usable
-                .iter()
-                .any(|w| s.get(ax.rate())[w.first..=w.last].iter().any(|v| *v != 0.0));
-            if !excited && moving {
-                return Err(TuneError::AxisNotExcited { axis: ax.name() });
-            }
+                .any(|w| s.get(c)[w.first..=w.last].iter().any(|v| *v != 0.0))
+        };
+        if !any(ax.exc()) && any(ax.rate()) {
+            return Err(TuneError::AxisNotExcited { axis: ax.name() });
         }
     }
-    let mut loops = Vec::new();
-    let (inner_p, inner_i, inner_d);
-    match (opts.mode, opts.fixed_inner) {
-        (_, Some([p, i, d])) => {
-            let dg = |m: Mat2| if opts.mode == Mode::Siso { Matrix2::new(m[(0, 0)], 0.0, 0.0, m[(1, 1)]) } else { m };
-            inner_p = dg(p);
-            inner_i = dg(i);
-            inner_d = dg(d);
-            ctx.warnings.push("the inner loop was not tuned: its gains are held at the given ones and only the outer loop is tuned".into());
-        }
-        (Mode::Mimo, None) => {
-            let blocks: Vec<Block> = par_map(&usable, |w| ctx.inner_block(w, &Axis::BOTH, &mi));
-            let names = |k: usize| {
-                let (j, a) = (k / 2, k % 2);
-                format!(
-                    "{}[{}<-{}]",
-                    MATS_INNER[j / 2],
-                    Axis::BOTH[a].name(),
-                    Axis::BOTH[j % 2].name()
-                )
-            };
-            let fit = ctx
-                .fit(&blocks, 2, 6, &names)
-                .map_err(|source| TuneError::Solve {
-                    loop_name: "inner",
-                    axis: "both",
-                    source,
-                })?;
-            let th = &fit.theta;
-            let mat =
-                |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
-            inner_p = mat(0);
-            inner_i = mat(2);
-            inner_d = mat(4);
-            loops.push(diag("inner", "both", &fit));
-        }
-        (Mode::Siso, None) => {
-            let mut g = [[0.0f64; 3]; 2];
-            for ax in Axis::BOTH {
-                let own: Vec<&Window> = usable.iter().filter(|w| w.serves(ax)).collect();
-                if own.is_empty() {
-                    return Err(TuneError::NoWindowForAxis { axis: ax.name() });
-                }
-                let blocks: Vec<Block> =
-                    own.iter().map(|w| ctx.inner_block(w, &[ax], &mi)).collect();
-                let names = |k: usize| format!("{}[{}]", MATS_INNER[k], ax.name());
-                let fit = ctx
-                    .fit(&blocks, 1, 3, &names)
-                    .map_err(|source| TuneError::Solve {
-                        loop_name: "inner",
-                        axis: ax.name(),
-                        source,
-                    })?;
-                for (j, gj) in g[ax.index()].iter_mut().enumerate() {
-                    *gj = fit.theta[(0, j)];
-                }
-                loops.push(diag("inner", ax.name(), &fit));
-            }
-            let dg = |j: usize| Matrix2::new(g[0][j], 0.0, 0.0, g[1][j]);
-            inner_p = dg(0);
-            inner_i = dg(1);
-            inner_d = dg(2);
-        }
-    }
-    // outer loop
-    let outer_p = match virtual_rate_setpoint(s, &inner_p, &inner_i, &inner_d, opts.controller) {
-        Err(why) => {
-            ctx.warnings.push(format!("outer loop undefined: {why}"));
-            None
-        }
-        Ok(ri) => match opts.mode {
-            Mode::Mimo => {
-                let blocks: Vec<Block> =
-                    par_map(&usable, |w| ctx.outer_block(w, &Axis::BOTH, &mo, &ri));
-                let names = |k: usize| {
-                    let (j, a) = (k / 2, k % 2);
-                    format!("K_P^O[{}<-{}]", Axis::BOTH[a].name(), Axis::BOTH[j].name())
-                };
-                let fit = ctx
-                    .fit(&blocks, 2, 2, &names)
-                    .map_err(|source| TuneError::Solve {
-                        loop_name: "outer",
-                        axis: "both",
-                        source,
-                    })?;
-                loops.push(diag("outer", "both", &fit));
-                let th = &fit.theta;
-                Some(Matrix2::new(th[(0, 0)], th[(0, 1)], th[(1, 0)], th[(1, 1)]))
-            }
-            Mode::Siso => {
-                let mut k = [0.0; 2];
-                for ax in Axis::BOTH {
-                    let own: Vec<&Window> = usable.iter().filter(|w| w.serves(ax)).collect();
-                    let blocks: Vec<Block> = own
-                        .iter()
-                        .map(|w| ctx.outer_block(w, &[ax], &mo, &ri))
-                        .collect();
-                    let names = |_k: usize| format!("K_P^O[{}]", ax.name());
-                    let fit =
-                        ctx.fit(&blocks, 1, 1, &names)
-                            .map_err(|source| TuneError::Solve {
-                                loop_name: "outer",
-                                axis: ax.name(),
-                                source,
-                            })?;
-                    k[ax.index()] = fit.theta[(0, 0)];
-                    loops.push(diag("outer", ax.name(), &fit));
-                }
-                Some(Matrix2::new(k[0], 0.0, 0.0, k[1]))
-            }
-        },
-    };
-    for (name, m) in [("K_P^I", Some(inner_p)), ("K_I^I", Some(inner_i)), ("K_D^I", Some(inner_d)), ("K_P^O", outer_p)] {
+    Ok(())
+}
+
+/// Warnings on the gains: negative diagonal entries and ill-conditioned fits.
+fn gain_warnings(g: &TunedGains, loops: &[LoopDiagnostics]) -> Vec<String> {
+    let mut out = Vec::new();
+    let mats = [
+        ("K_P^I", Some(g.inner_p)),
+        ("K_I^I", Some(g.inner_i)),
+        ("K_D^I", Some(g.inner_d)),
+        ("K_P^O", g.outer_p),
+    ];
+    for (name, m) in mats {
         let Some(m) = m else { continue };
         for ax in Axis::BOTH {
             let v = m[(ax.index(), ax.index())];
             if v < 0.0 {
-                ctx.warnings.push(format!(
+                out.push(format!(
                     "{name}[{0}<-{0}] is negative ({v:.4e}): PX4 and ArduPilot take no negative gains, and a negative gain usually means the reference model asks more than the vehicle's dynamics (motor lag, delay) allow; try a delay (e.g. --inner 20,0.4,1 --outer 10,0.7,1) or a slower ω",
                     ax.name()
                 ));
             }
         }
     }
-    for l in &loops {
+    for l in loops {
         if l.condition > 1e8 {
-            ctx.warnings.push(format!(
+            out.push(format!(
                 "{} loop ({}) is ill-conditioned (condition {:.2e}): the gains are poorly determined; excite longer or harder",
                 l.loop_name, l.axis, l.condition
             ));
         }
     }
-    Ok(TuneResult {
-        mode: opts.mode,
-        ts,
-        inner: mi,
-        outer: mo,
-        instrument: opts.instrument,
-        lag: opts.lag,
-        discard: opts.discard,
-        controller: opts.controller,
-        gains: TunedGains {
-            outer_p,
-            inner_p,
-            inner_i,
-            inner_d,
-        },
-        windows: uses,
-        loops,
-        warnings: ctx.warnings,
-    })
+    out
 }
 
 /// Maps windows to blocks on two threads (the machine's cores), keeping the order.
