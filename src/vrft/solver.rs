@@ -36,7 +36,7 @@ pub struct Block {
 }
 
 /// Why a fit failed.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Clone, Debug, thiserror::Error, PartialEq)]
 pub enum SolveError {
     /// No equations at all.
     #[error("no equations: every window is shorter than discard + lag + 1 samples")]
@@ -392,6 +392,33 @@ pub fn solve_iv(
     weight: Weight,
     names: &dyn Fn(usize) -> String,
 ) -> Result<Fit, SolveError> {
+    solve_iv_masked(blocks, m, p, lag, weight, names, &[])
+}
+
+/// The extended-IV estimate of Θ (m × p) with the entries marked in `fixed` held at exactly 0:
+/// the same IV problem `min ‖W^-1/2 (R_F θ_F − r)‖` with the columns of R that belong to the
+/// fixed entries removed (column scaling and QR as [`solve_iv`]; with `Weight::Residual` both
+/// steps are masked). `fixed` is indexed like θ = vec Θ, entry (a, j) of Θ at `j * m + a`; it
+/// is empty (nothing fixed, exactly [`solve_iv`]) or m·p long. `names` is called with the full
+/// θ index. With every entry fixed, Θ = 0 and the condition number is 1.
+///
+/// # Errors
+/// As [`solve_iv`], for the reduced problem.
+#[track_caller]
+pub fn solve_iv_masked(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    lag: usize,
+    weight: Weight,
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<Fit, SolveError> {
+    assert!(
+        fixed.is_empty() || fixed.len() == m * p,
+        "mask of {} entries for {m}x{p} gains",
+        fixed.len()
+    );
     let n: usize = blocks.iter().map(|b| b.count).sum();
     if n == 0 {
         return Err(SolveError::NoEquations);
@@ -399,10 +426,45 @@ pub fn solve_iv(
     for b in blocks {
         assert!(b.y.len() == m && b.psi.len() == p, "block shape");
     }
+    let free: Vec<usize> = (0..m * p)
+        .filter(|&k| !fixed.get(k).unwrap_or(&false))
+        .collect();
+    let q = instrument_rows(blocks, lag);
+    let (big_r, r) = iv_moments(blocks, m, p, lag, n);
+    let big_r = keep_columns(big_r, &free);
+    let theta_names = |k: usize| names(free[k]);
+    let (x1, cond1) = masked_lstsq(&big_r, &r, &theta_names)?;
+    let theta1 = unvec(&x1, &free, m, p);
+    let (theta, condition) = match weight {
+        Weight::Identity => (theta1, cond1),
+        Weight::Residual => {
+            let w = residual_weight(blocks, &theta1, lag, q) * (1.0 / n as f64);
+            let (rw, bw) = whiten(&w, &big_r, &r, n)?;
+            let (x2, cond2) = masked_lstsq(&rw, &bw, &theta_names)?;
+            (unvec(&x2, &free, m, p), cond2)
+        }
+    };
+    let residual_rms = residual_rms(blocks, &theta);
+    Ok(Fit {
+        theta,
+        equations: n,
+        condition,
+        residual_rms,
+    })
+}
+
+/// R = (C ⊗ I_m)/N (qm × pm) and r = vec(E)/N (qm × 1) of METHOD §6: rows (i, a) → i·m + a,
+/// columns (j, b) → j·m + b.
+fn iv_moments(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    lag: usize,
+    n: usize,
+) -> (DMatrix<f64>, DMatrix<f64>) {
     let q = instrument_rows(blocks, lag);
     let (c, e) = moments(blocks, lag, m, p);
     let inv_n = 1.0 / n as f64;
-    // R = (C ⊗ I_m)/N, rows (i, a) → i*m + a, cols (j, b) → j*m + b; r = vec(E)/N
     let mut big_r = DMatrix::<f64>::zeros(q * m, p * m);
     let mut r = DMatrix::<f64>::zeros(q * m, 1);
     for i in 0..q {
@@ -413,35 +475,44 @@ pub fn solve_iv(
             r[(i * m + a, 0)] = e[(a, i)] * inv_n;
         }
     }
-    let theta_names = |k: usize| names(k);
-    let (x1, cond1) = scaled_lstsq(&big_r, &r, &theta_names)?;
-    let theta1 = unvec(&x1, m, p);
-    let (theta, condition) = match weight {
-        Weight::Identity => (theta1, cond1),
-        Weight::Residual => {
-            let w = residual_weight(blocks, &theta1, lag, q) * inv_n;
-            let size = q * m;
-            let chol = w
-                .cholesky()
-                .ok_or(SolveError::WeightSingular { equations: n, size })?;
-            let l = chol.l();
-            let rw = l
-                .solve_lower_triangular(&big_r)
-                .ok_or(SolveError::WeightSingular { equations: n, size })?;
-            let bw = l
-                .solve_lower_triangular(&r)
-                .ok_or(SolveError::WeightSingular { equations: n, size })?;
-            let (x2, cond2) = scaled_lstsq(&rw, &bw, &theta_names)?;
-            (unvec(&x2, m, p), cond2)
-        }
-    };
-    let residual_rms = residual_rms(blocks, &theta);
-    Ok(Fit {
-        theta,
-        equations: n,
-        condition,
-        residual_rms,
-    })
+    (big_r, r)
+}
+
+/// The columns `free` of `a` (`a` itself when nothing is removed).
+fn keep_columns(a: DMatrix<f64>, free: &[usize]) -> DMatrix<f64> {
+    if free.len() == a.ncols() {
+        a
+    } else {
+        a.select_columns(free)
+    }
+}
+
+/// [`scaled_lstsq`], or the empty solution when every column was removed.
+fn masked_lstsq(
+    a: &DMatrix<f64>,
+    rhs: &DMatrix<f64>,
+    names: &dyn Fn(usize) -> String,
+) -> Result<(DMatrix<f64>, f64), SolveError> {
+    if a.ncols() == 0 {
+        return Ok((DMatrix::zeros(0, rhs.ncols()), 1.0));
+    }
+    scaled_lstsq(a, rhs, names)
+}
+
+/// `L^-1 R` and `L^-1 r` with `W = L Lᵀ` (the second IV step).
+fn whiten(
+    w: &DMatrix<f64>,
+    big_r: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    n: usize,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), SolveError> {
+    let size = w.nrows();
+    let singular = SolveError::WeightSingular { equations: n, size };
+    let chol = w.clone().cholesky().ok_or(singular.clone())?;
+    let l = chol.l();
+    let rw = l.solve_lower_triangular(big_r).ok_or(singular.clone())?;
+    let bw = l.solve_lower_triangular(r).ok_or(singular)?;
+    Ok((rw, bw))
 }
 
 /// W·N = Σ g g^T with g = ζ ⊗ ε, accumulated in batches by matrix products.
@@ -490,9 +561,14 @@ fn residual_weight(blocks: &[Block], theta: &DMatrix<f64>, lag: usize, q: usize)
     w
 }
 
-/// θ = vec Θ (columns stacked) back to Θ (m × p).
-fn unvec(x: &DMatrix<f64>, m: usize, p: usize) -> DMatrix<f64> {
-    DMatrix::from_fn(m, p, |a, j| x[(j * m + a, 0)])
+/// The free entries `x` of θ = vec Θ (columns stacked; entry k of `x` is θ index `free[k]`)
+/// back to Θ (m × p), the others 0.
+fn unvec(x: &DMatrix<f64>, free: &[usize], m: usize, p: usize) -> DMatrix<f64> {
+    let mut theta = DMatrix::zeros(m, p);
+    for (k, &idx) in free.iter().enumerate() {
+        theta[(idx % m, idx / m)] = x[(k, 0)];
+    }
+    theta
 }
 
 /// Ordinary least squares of Θ (m × p) over the stacked equations, by a tall-skinny QR
@@ -643,6 +719,123 @@ mod tests {
         }
         let ols = solve_ols(&[b], 2, 3, &names).unwrap();
         assert!((&ols.theta - &theta).norm() < 1e-10);
+    }
+
+    /// A 2-output, 3-regressor IV problem with noise on y (the one of the recovery test).
+    fn noisy_problem(n: usize, lag: usize) -> Block {
+        let s0 = noise(1, n + 3 * lag);
+        let s1 = noise(2, n + 3 * lag);
+        let psi: Vec<Vec<f64>> = (0..3)
+            .map(|j| {
+                let w = noise(10 + j as u64, n);
+                (0..n)
+                    .map(|t| {
+                        s0[t + lag - j] * (j as f64 + 1.0) + 0.5 * s1[t + lag + j] + 0.3 * w[t]
+                    })
+                    .collect()
+            })
+            .collect();
+        let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, 0.1, 0.7, -0.3]);
+        let y: Vec<Vec<f64>> = (0..2)
+            .map(|a| {
+                let w = noise(50 + a as u64, n);
+                (0..n)
+                    .map(|t| (0..3).map(|j| theta[(a, j)] * psi[j][t]).sum::<f64>() + 0.05 * w[t])
+                    .collect()
+            })
+            .collect();
+        Block {
+            y,
+            psi,
+            s: vec![s0, s1],
+            first: 0,
+            count: n - lag,
+        }
+    }
+
+    fn bits(m: &DMatrix<f64>) -> Vec<u64> {
+        m.iter().map(|v| v.to_bits()).collect()
+    }
+
+    #[test]
+    fn an_empty_or_all_free_mask_is_the_unmasked_solve_bit_for_bit() {
+        let b = noisy_problem(2000, 3);
+        for weight in [Weight::Identity, Weight::Residual] {
+            let full = solve_iv(&[b.clone()], 2, 3, 3, weight, &names).unwrap();
+            let free = solve_iv_masked(&[b.clone()], 2, 3, 3, weight, &names, &[false; 6]);
+            let free = free.unwrap();
+            assert_eq!(bits(&full.theta), bits(&free.theta), "{weight:?}");
+            assert_eq!(full.condition.to_bits(), free.condition.to_bits());
+            assert_eq!(full.residual_rms.to_bits(), free.residual_rms.to_bits());
+        }
+    }
+
+    #[test]
+    fn fixing_a_whole_column_equals_the_fit_without_that_regressor() {
+        let b = noisy_problem(2000, 3);
+        let mut reduced = b.clone();
+        reduced.psi.remove(1);
+        // Θ column 1 is θ entries 2 and 3 (vec stacks columns)
+        let mask = [false, false, true, true, false, false];
+        for weight in [Weight::Identity, Weight::Residual] {
+            let masked = solve_iv_masked(&[b.clone()], 2, 3, 3, weight, &names, &mask).unwrap();
+            let small = solve_iv(&[reduced.clone()], 2, 2, 3, weight, &names).unwrap();
+            assert_eq!(
+                masked
+                    .theta
+                    .column(1)
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .sum::<u64>(),
+                0
+            );
+            for (a, j, k) in [(0, 0, 0), (1, 0, 0), (0, 2, 1), (1, 2, 1)] {
+                let (x, y) = (masked.theta[(a, j)], small.theta[(a, k)]);
+                assert!(
+                    (x - y).abs() < 1e-12 * y.abs().max(1.0),
+                    "{weight:?} {a},{j}: {x} {y}"
+                );
+            }
+            assert!((masked.residual_rms - small.residual_rms).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_single_fixed_entry_satisfies_the_reduced_normal_equations() {
+        let n = 2000;
+        let lag = 3;
+        let b = noisy_problem(n, lag);
+        // fix Θ(1, 0) (θ index 1) and Θ(0, 2) (θ index 4): cross-term-like single entries
+        let mut mask = [false; 6];
+        mask[1] = true;
+        mask[4] = true;
+        let fit = solve_iv_masked(&[b.clone()], 2, 3, lag, Weight::Identity, &names, &mask);
+        let fit = fit.unwrap();
+        assert_eq!(fit.theta[(1, 0)].to_bits(), 0);
+        assert_eq!(fit.theta[(0, 2)].to_bits(), 0);
+        let (big_r, r) = iv_moments(&[b], 2, 3, lag, n - lag);
+        let theta: Vec<f64> = (0..6).map(|k| fit.theta[(k % 2, k / 2)]).collect();
+        let resid = &r - &big_r * DMatrix::from_column_slice(6, 1, &theta);
+        // R_Fᵀ (r − R θ) = 0 for the free columns only; a fixed column's is not 0
+        for k in 0..6 {
+            let g = (big_r.column(k).transpose() * &resid)[(0, 0)];
+            let scale = big_r.column(k).norm() * r.norm();
+            if mask[k] {
+                assert!(g.abs() > 1e-6 * scale, "fixed column {k}: {g}");
+            } else {
+                assert!(g.abs() < 1e-12 * scale, "free column {k}: {g}");
+            }
+        }
+        let all = solve_iv_masked(
+            &[noisy_problem(n, lag)],
+            2,
+            3,
+            lag,
+            Weight::Residual,
+            &names,
+            &[true; 6],
+        );
+        assert_eq!(bits(&all.unwrap().theta), vec![0; 6]);
     }
 
     #[test]
