@@ -9,10 +9,11 @@ use std::process::Command;
 use nalgebra::{Matrix3, Vector3};
 use vrft::signals::{Axis, Channel, Signals};
 use vrft::sim::{
-    simulate, Experiment, ExperimentKind, Inertia, Noise, Plant, SimError, Step, Vehicle,
+    simulate, simulate_with, Experiment, ExperimentKind, Inertia, Noise, Plant, SimError, Step,
+    Vehicle,
 };
 use vrft::vrft::controller::Mat2;
-use vrft::vrft::Gains;
+use vrft::vrft::{ControllerClass, Gains};
 
 const TS: f64 = 0.004;
 
@@ -351,6 +352,52 @@ fn baseline_doublet_tracks_with_the_right_sign_and_settles() {
         let rms =
             (other[s..s + 2 * half].iter().map(|x| x * x).sum::<f64>() / (2 * half) as f64).sqrt();
         assert!(rms > 0.0 && rms < 0.1 * a, "coupling {}", rms.to_degrees());
+    }
+}
+
+/// Issue 14: a doublet whose P or D kick saturates the command must not corrupt the controller.
+/// Before the fix the ArduPilot-form baseline rolled to −44.9° for a +22.5° doublet, and a 35°
+/// PX4-form doublet left 25 % of its amplitude 1.5 s later.
+#[test]
+fn saturated_doublets_peak_near_the_set_point_and_settle_in_both_forms() {
+    let v = Vehicle::default();
+    for (class, deg) in [
+        (ControllerClass::Ardupilot, 22.5),
+        (ControllerClass::Ardupilot, 10.0),
+        (ControllerClass::Px4, 35.0),
+    ] {
+        let mut e = Experiment::doublet();
+        if let ExperimentKind::Doublet(ref mut d) = e.kind {
+            d.amplitude = f64::to_radians(deg);
+        }
+        let rec = simulate_with(&v, &Gains::baseline(), class, &e, 1).unwrap();
+        let a = f64::to_radians(deg);
+        for axis in Axis::BOTH {
+            let sp = rec.get(axis.angle_sp());
+            let y = rec.get(axis.angle());
+            let s = first_nonzero(sp);
+            let end = s + 106;
+            let cmd = rec.get(axis.cmd());
+            assert!(
+                cmd[s..end].iter().any(|x| x.abs() == 1.0),
+                "{class:?} {deg}°: no saturation to test"
+            );
+            let peak = y[s..end].iter().fold(f64::MIN, |m, &x| m.max(x));
+            let trough = y[s..end + 25].iter().fold(f64::MAX, |m, &x| m.min(x));
+            let what = format!(
+                "{class:?} {deg}° {}: peak {:.2}°, trough {:.2}°",
+                axis.name(),
+                peak.to_degrees(),
+                trough.to_degrees()
+            );
+            assert!((peak - a).abs() < 0.3 * a, "{what}");
+            assert!(trough < -0.4 * a && trough > -1.3 * a, "{what}");
+            // within 5 % of the step from 0.6 s after the doublet to the next segment
+            let late = y[end + 150..end + 700]
+                .iter()
+                .fold(0.0f64, |m, &x| m.max(x.abs()));
+            assert!(late < 0.05 * a, "{what}: {:.2}° late", late.to_degrees());
+        }
     }
 }
 

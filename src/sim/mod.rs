@@ -176,9 +176,10 @@ pub fn simulate(
 /// loop keeps the heading. Returns the canonical record, time starting at the experiment's
 /// `start_time`, sample time `vehicle.ts`.
 ///
-/// Each sample k: measure (state + white noise), run the controller, clamp its remembered output
-/// to the moment limit (anti-windup), add the excitation, saturate, log, then integrate the
-/// plant over one sample with that command held.
+/// Each sample k: measure (state + white noise), run the controller (which remembers its
+/// unclamped output and integrates conditionally while the mixer saturates: the anti-windup of
+/// [`CascadeController`]), add the excitation, saturate, log, then integrate the plant over one
+/// sample with that command held.
 ///
 /// # Errors
 /// [`SimError::InvalidVehicle`], [`SimError::InvalidExperiment`] or [`SimError::InvalidGains`]
@@ -250,7 +251,7 @@ pub fn simulate_inputs(
     }
     let mut noise = Rng::stream(seed, NOISE_STREAM);
     let mut plant = Plant::new(vehicle)?;
-    let mut ctl = CascadeController::new(*gains, ts, class);
+    let mut ctl = CascadeController::new(*gains, ts, class).with_limit(vehicle.moment_limit);
     let mut sig = Signals::zeros(n, ts, start_time);
     let lim = vehicle.moment_limit;
     let (sa, sr) = (vehicle.noise.angle, vehicle.noise.rate);
@@ -261,14 +262,13 @@ pub fn simulate_inputs(
         let rate = st.rates + Vector3::new(noise.normal(), noise.normal(), noise.normal()) * sr;
         let att_sp = Vec2::new(inputs.att_sp[0][k], inputs.att_sp[1][k]);
         let exc = Vec2::new(inputs.exc[0][k], inputs.exc[1][k]);
-        let out = ctl.step(
+        let out = ctl.step_excited(
             att_sp,
             Vec2::new(att[0], att[1]),
             Vec2::new(rate[0], rate[1]),
+            exc,
         );
-        let u = out.u.map(|x| x.clamp(-lim, lim));
-        ctl.set_last_output(u);
-        let cmd = (u + exc).map(|x| x.clamp(-lim, lim));
+        let cmd = out.cmd;
         let yaw_rate_sp = yaw.angle_p * wrap_pi(-att[2]);
         let yaw_cmd = (yaw.rate_p * (yaw_rate_sp - rate[2])).clamp(-lim, lim);
         let row = [

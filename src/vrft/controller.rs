@@ -1,7 +1,8 @@
 //! The controller class of METHOD §3 (paper Fig. 4): an outer P on the attitude error and an
 //! inner PID on the rate error, 2x2 gain matrices (row = output axis, column = error axis), in
 //! velocity form with a backward-Euler integral. Two inner forms: derivative on the measurement
-//! (PX4 and the paper) or on the error (ArduPilot).
+//! (PX4 and the paper) or on the error (ArduPilot). The controller survives saturation: it
+//! remembers its unclamped output and integrates conditionally (docs/sim.md, "Saturation").
 
 use nalgebra::{Matrix2, Vector2};
 use serde::{Deserialize, Serialize};
@@ -80,6 +81,15 @@ pub fn rows_to_mat(r: [[f64; 2]; 2]) -> Mat2 {
 }
 
 /// The cascaded attitude controller running in discrete time.
+///
+/// The inner PID runs in the velocity form of METHOD §3, but remembers its own *unclamped*
+/// output, so a saturated sample does not corrupt its state: the P and D terms of a set-point
+/// step cancel on the next samples exactly as in the position form
+/// `u = u₀ + K_P e + Σ K_I Ts e − K_D Δy / Ts`. Anti-windup is conditional integration: on a
+/// sample where the command the mixer receives (controller output plus excitation) is past the
+/// moment limit, an output axis's integral increment is dropped when it would push that axis
+/// further into saturation (the rule PX4's and ArduPilot's rate controllers apply with their
+/// saturation flags). Without saturation every step is the METHOD §3 recursion, bit for bit.
 #[derive(Clone, Debug)]
 pub struct CascadeController {
     /// Gains.
@@ -88,12 +98,12 @@ pub struct CascadeController {
     pub ts: f64,
     /// Derivative form.
     pub class: ControllerClass,
+    limit: f64,
     u_prev: Vec2,
     e_prev: Vec2,
     e_prev2: Vec2,
     y_prev: Vec2,
     y_prev2: Vec2,
-    started: bool,
 }
 
 /// One step's outputs.
@@ -101,24 +111,37 @@ pub struct CascadeController {
 pub struct ControlOutput {
     /// Rate set-point (outer output), rad/s.
     pub rate_sp: Vec2,
-    /// Inner controller output (moment, before any excitation is added).
+    /// Inner controller output (moment, before any excitation is added), unclamped: the
+    /// position-form value `u₀ + K_P e + I + D` with the anti-windup integral I.
     pub u: Vec2,
+    /// What the mixer receives: `u` plus the excitation, clamped to the moment limit.
+    pub cmd: Vec2,
+    /// Per axis (roll, pitch): `u` plus the excitation was past the moment limit.
+    pub saturated: [bool; 2],
 }
 
 impl CascadeController {
-    /// A controller at rest (all past signals 0, as `--initial zero`).
+    /// A controller at rest (all past signals 0, as `--initial zero`), with no moment limit
+    /// (see [`CascadeController::with_limit`]).
     pub fn new(gains: Gains, ts: f64, class: ControllerClass) -> CascadeController {
         CascadeController {
             gains,
             ts,
             class,
+            limit: f64::INFINITY,
             u_prev: Vec2::zeros(),
             e_prev: Vec2::zeros(),
             e_prev2: Vec2::zeros(),
             y_prev: Vec2::zeros(),
             y_prev2: Vec2::zeros(),
-            started: false,
         }
+    }
+
+    /// The same controller with the mixer's moment limit (normalised, > 0): commands are
+    /// clamped to ±`limit` and the integral is conditional on it (see the type's doc).
+    pub fn with_limit(mut self, limit: f64) -> CascadeController {
+        self.limit = limit;
+        self
     }
 
     /// Starts from a trim: past output `u0`, past rate `y0`, zero past error (a hover).
@@ -126,47 +149,69 @@ impl CascadeController {
         self.u_prev = u0;
         self.y_prev = y0;
         self.y_prev2 = y0;
-        self.started = true;
         self
     }
 
-    /// One control step: attitude set-point, measured attitude, measured rate → rate set-point
-    /// and moment. `u_applied_prev` lets the caller feed back the moment actually applied at the
-    /// previous step (controller output plus excitation, or saturated); pass None to use the
-    /// controller's own last output.
-    ///
-    /// `u(t) = u(t−1) + K_P Δe(t) + K_I Ts e(t) − K_D Δ²y(t)/Ts` (PX4) or `+ K_D Δ²e(t)/Ts` (ArduPilot).
+    /// One control step without excitation: attitude set-point, measured attitude, measured
+    /// rate → rate set-point and moment (see [`CascadeController::step_excited`]).
     pub fn step(&mut self, att_sp: Vec2, att: Vec2, rate: Vec2) -> ControlOutput {
-        let g = &self.gains;
-        let rate_sp = g.outer_p * (att_sp - att);
-        self.step_inner(rate_sp, rate)
+        self.step_excited(att_sp, att, rate, Vec2::zeros())
     }
 
-    /// The inner loop alone, given a rate set-point.
+    /// One control step with `exc` added at the mixer (the command is `u + exc`, clamped).
+    ///
+    /// `u(t) = u(t−1) + K_P Δe(t) + K_I Ts e(t) − K_D Δ²y(t)/Ts` (PX4) or `+ K_D Δ²e(t)/Ts`
+    /// (ArduPilot), with u(t−1) the unclamped last output and the integral term dropped per axis
+    /// as the type's doc says.
+    pub fn step_excited(
+        &mut self,
+        att_sp: Vec2,
+        att: Vec2,
+        rate: Vec2,
+        exc: Vec2,
+    ) -> ControlOutput {
+        let rate_sp = self.gains.outer_p * (att_sp - att);
+        self.step_inner_excited(rate_sp, rate, exc)
+    }
+
+    /// The inner loop alone, given a rate set-point, without excitation.
     pub fn step_inner(&mut self, rate_sp: Vec2, rate: Vec2) -> ControlOutput {
+        self.step_inner_excited(rate_sp, rate, Vec2::zeros())
+    }
+
+    /// The inner loop alone, given a rate set-point, with `exc` added at the mixer.
+    pub fn step_inner_excited(&mut self, rate_sp: Vec2, rate: Vec2, exc: Vec2) -> ControlOutput {
         let g = &self.gains;
         let ts = self.ts;
         let e = rate_sp - rate;
-        if !self.started {
-            self.started = true;
-        }
         let d_term = match self.class {
             ControllerClass::Px4 => -(g.inner_d * (rate - 2.0 * self.y_prev + self.y_prev2)) / ts,
             ControllerClass::Ardupilot => g.inner_d * (e - 2.0 * self.e_prev + self.e_prev2) / ts,
         };
-        let u = self.u_prev + g.inner_p * (e - self.e_prev) + g.inner_i * e * ts + d_term;
+        let p_term = g.inner_p * (e - self.e_prev);
+        let i_term = g.inner_i * e * ts;
+        let mut u = self.u_prev + p_term + i_term + d_term;
+        let mut saturated = [false; 2];
+        for (axis, sat) in saturated.iter_mut().enumerate() {
+            let mixer = u[axis] + exc[axis];
+            *sat = mixer.abs() > self.limit;
+            if *sat && i_term[axis] * mixer > 0.0 {
+                // conditional integration: this increment would wind the axis further
+                u[axis] = self.u_prev[axis] + p_term[axis] + d_term[axis];
+            }
+        }
         self.u_prev = u;
         self.e_prev2 = self.e_prev;
         self.e_prev = e;
         self.y_prev2 = self.y_prev;
         self.y_prev = rate;
-        ControlOutput { rate_sp, u }
-    }
-
-    /// Replaces the remembered last output (anti-windup on saturation, or to include an
-    /// excitation the plant actually received).
-    pub fn set_last_output(&mut self, u: Vec2) {
-        self.u_prev = u;
+        let cmd = (u + exc).map(|x| x.clamp(-self.limit, self.limit));
+        ControlOutput {
+            rate_sp,
+            u,
+            cmd,
+            saturated,
+        }
     }
 }
 
@@ -193,5 +238,147 @@ mod tests {
         let mut c = CascadeController::new(g, 0.01, ControllerClass::Px4);
         let out = c.step_inner(Vec2::new(0.0, 2.0), Vec2::zeros());
         assert!((out.u[0] - 0.5).abs() < 1e-15 && (out.u[1] - 1.0).abs() < 1e-15);
+    }
+
+    /// A full MIMO gain set with every entry non-zero.
+    fn full_gains() -> Gains {
+        Gains {
+            outer_p: Mat2::new(6.0, 0.3, -0.2, 5.5),
+            inner_p: Mat2::new(0.15, 0.01, -0.02, 0.13),
+            inner_i: Mat2::new(0.2, -0.03, 0.02, 0.25),
+            inner_d: Mat2::new(0.003, 0.0004, -0.0003, 0.0025),
+        }
+    }
+
+    /// Deterministic test signals: a sum of sines per axis.
+    fn signal(k: usize, a: f64, w: f64, phase: f64) -> Vec2 {
+        let t = k as f64 * 0.004;
+        Vec2::new(
+            a * (w * t + phase).sin(),
+            0.7 * a * (1.3 * w * t - phase).cos(),
+        )
+    }
+
+    /// The position form `u = u₀ + K_P e + K_I Ts Σe + D` written on its own (D = −K_D Δy/Ts for
+    /// PX4, +K_D Δe/Ts for ArduPilot), with the same zero past.
+    fn position_form(g: &Gains, class: ControllerClass, es: &[Vec2], ys: &[Vec2]) -> Vec<Vec2> {
+        let ts = 0.004;
+        let mut sum = Vec2::zeros();
+        let (mut e1, mut y1) = (Vec2::zeros(), Vec2::zeros());
+        let mut out = Vec::new();
+        for (e, y) in es.iter().zip(ys) {
+            sum += e;
+            let d = match class {
+                ControllerClass::Px4 => -(g.inner_d * (y - y1)) / ts,
+                ControllerClass::Ardupilot => g.inner_d * (e - e1) / ts,
+            };
+            out.push(g.inner_p * e + g.inner_i * sum * ts + d);
+            (e1, y1) = (*e, *y);
+        }
+        out
+    }
+
+    #[test]
+    fn without_saturation_it_is_the_method_velocity_form_and_the_position_form() {
+        let g = full_gains();
+        for class in [ControllerClass::Px4, ControllerClass::Ardupilot] {
+            let n = 2000;
+            let sp: Vec<Vec2> = (0..n).map(|k| signal(k, 0.3, 3.0, 0.2)).collect();
+            let ys: Vec<Vec2> = (0..n).map(|k| signal(k, 0.8, 11.0, 1.0)).collect();
+            let mut c = CascadeController::new(g, 0.004, class).with_limit(1.0);
+            let mut free = CascadeController::new(g, 0.004, class);
+            // METHOD §3 written out: u(t) = u(t−1) + K_P Δe + K_I Ts e ∓ K_D Δ²(y or e)/Ts
+            let (mut u, mut e1, mut e2, mut y1, mut y2) = (
+                Vec2::zeros(),
+                Vec2::zeros(),
+                Vec2::zeros(),
+                Vec2::zeros(),
+                Vec2::zeros(),
+            );
+            let mut es = Vec::new();
+            let mut outs = Vec::new();
+            for k in 0..n {
+                let out = c.step_inner(sp[k], ys[k]);
+                assert!(
+                    out.saturated == [false; 2] && out.u.abs().max() < 1.0,
+                    "saturated at {k}"
+                );
+                assert_eq!(out.u, free.step_inner(sp[k], ys[k]).u);
+                assert_eq!(out.cmd, out.u);
+                let e = sp[k] - ys[k];
+                let d = match class {
+                    ControllerClass::Px4 => -(g.inner_d * (ys[k] - 2.0 * y1 + y2)) / 0.004,
+                    ControllerClass::Ardupilot => g.inner_d * (e - 2.0 * e1 + e2) / 0.004,
+                };
+                u += g.inner_p * (e - e1) + g.inner_i * e * 0.004 + d;
+                assert!(
+                    (out.u - u).abs().max() < 1e-12,
+                    "{class:?} {k}: {} vs {u}",
+                    out.u
+                );
+                (e2, e1, y2, y1) = (e1, e, y1, ys[k]);
+                es.push(e);
+                outs.push(out.u);
+            }
+            let pos = position_form(&g, class, &es, &ys);
+            let worst = outs
+                .iter()
+                .zip(&pos)
+                .map(|(a, b)| (a - b).abs().max())
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-12, "{class:?}: position form differs by {worst}");
+        }
+    }
+
+    #[test]
+    fn a_saturated_kick_leaves_no_residue() {
+        // P and D only: after a clamped set-point kick the output is the unlimited controller's
+        for class in [ControllerClass::Px4, ControllerClass::Ardupilot] {
+            let mut g = full_gains();
+            g.inner_i = Mat2::zeros();
+            let mut lim = CascadeController::new(g, 0.004, class).with_limit(0.5);
+            let mut free = CascadeController::new(g, 0.004, class);
+            let mut seen = false;
+            for k in 0..500 {
+                let sp = if (100..160).contains(&k) {
+                    Vec2::new(8.0, -6.0)
+                } else {
+                    Vec2::zeros()
+                };
+                let y = signal(k, 0.2, 7.0, 0.0);
+                let a = lim.step_inner(sp, y);
+                let b = free.step_inner(sp, y);
+                seen |= a.saturated[0];
+                assert_eq!(a.u, b.u, "{class:?} step {k}");
+                assert_eq!(a.cmd, b.u.map(|x| x.clamp(-0.5, 0.5)));
+            }
+            assert!(seen, "the test must saturate");
+        }
+    }
+
+    #[test]
+    fn conditional_integration_stops_windup() {
+        let g = Gains::diagonal([1.0; 2], [0.1; 2], [5.0; 2], [0.0; 2]);
+        let mut c = CascadeController::new(g, 0.004, ControllerClass::Px4).with_limit(1.0);
+        // a large error held for 2 s saturates the output; then the error reverses
+        let mut last = Vec2::zeros();
+        for _ in 0..500 {
+            last = c.step_inner(Vec2::new(1.0, -1.0), Vec2::zeros()).u;
+        }
+        // the integral stopped at the limit: within one increment below it
+        let inc = 5.0 * 0.004;
+        assert!(last[0] <= 1.0 && last[0] > 1.0 - inc, "{last}");
+        assert!(last[1] >= -1.0 && last[1] < -1.0 + inc, "{last}");
+        // reversing the error leaves saturation at once (a wound-up integral would need ~2 s)
+        let out = c.step_inner(Vec2::new(-1.0, 1.0), Vec2::zeros());
+        assert!(out.cmd[0] < 1.0 && out.cmd[1] > -1.0, "{:?}", out.cmd);
+        // an excitation that saturates the mixer also stops the integral in its direction
+        let mut c = CascadeController::new(g, 0.004, ControllerClass::Px4).with_limit(1.0);
+        for _ in 0..10 {
+            let out = c.step_inner_excited(Vec2::new(0.5, 0.0), Vec2::zeros(), Vec2::new(1.2, 0.0));
+            assert!(out.saturated[0] && !out.saturated[1]);
+            assert_eq!(out.cmd[0], 1.0);
+            assert_eq!(out.u[0], 0.05); // K_P e only: no integral while pushed into the limit
+        }
     }
 }
