@@ -1,0 +1,162 @@
+//! The predicted doublets of METHOD §12: the closed loop of [`super::closed_loop`] flown from rest
+//! through the doublets `vrft validate` flies (same amplitude and timing, roll then pitch), scored
+//! as METHOD §8 does (J_r, J_M against the given M_o), plus J_r over the segment and the 1 s after
+//! it, the coupling RMS and the peak |u| over segment plus tail.
+
+use nalgebra::DVector;
+
+use super::closed_loop::{margins, ClosedLoop, Margins};
+use super::plant::PlantModel;
+use crate::signals::Axis;
+use crate::sim::{experiment_rng, Experiment, Inputs};
+use crate::vrft::{ControllerClass, Gains, ReferenceModel};
+
+/// Seconds after each doublet that J_r_tail and the peak |u| also cover.
+pub const TAIL_S: f64 = 1.0;
+
+/// A predicted doublet on one axis.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct AxisPrediction {
+    /// Axis whose set-point moved.
+    pub axis: Axis,
+    /// Tracking cost over the segment, rad².
+    pub j_r: f64,
+    /// Model-matching cost against M_o, rad².
+    pub j_m: f64,
+    /// J_r over the segment and the 1 s after it, rad².
+    pub j_r_tail: f64,
+    /// RMS of the other axis's angle over the segment, rad.
+    pub coupling_rms: f64,
+    /// Peak |u| (either axis) over the segment and the tail, normalised moment.
+    pub peak_u: f64,
+}
+
+/// What a gain set is predicted to do (METHOD §12).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Prediction {
+    /// ρ, GM, DM.
+    #[serde(flatten)]
+    pub margins: Margins,
+    /// Per-axis doublets (empty when unstable).
+    pub axes: Vec<AxisPrediction>,
+}
+
+impl Prediction {
+    /// Mean J_r over the axes (infinite when unstable).
+    pub fn j_r(&self) -> f64 {
+        mean(self.axes.iter().map(|a| a.j_r))
+    }
+
+    /// Mean J_r_tail over the axes.
+    pub fn j_r_tail(&self) -> f64 {
+        mean(self.axes.iter().map(|a| a.j_r_tail))
+    }
+
+    /// Mean J_M over the axes.
+    pub fn j_m(&self) -> f64 {
+        mean(self.axes.iter().map(|a| a.j_m))
+    }
+
+    /// The largest peak |u|.
+    pub fn peak_u(&self) -> f64 {
+        self.axes.iter().map(|a| a.peak_u).fold(0.0, f64::max)
+    }
+}
+
+fn mean(it: impl Iterator<Item = f64>) -> f64 {
+    let v: Vec<f64> = it.collect();
+    if v.is_empty() {
+        f64::INFINITY
+    } else {
+        v.iter().sum::<f64>() / v.len() as f64
+    }
+}
+
+/// The doublet experiment `vrft validate` flies, sampled at `ts`.
+pub fn doublet_inputs(ts: f64) -> Option<Inputs> {
+    Experiment::doublet()
+        .inputs(ts, &mut experiment_rng(0))
+        .ok()
+}
+
+/// Predicts `g` on `plant` (delay margin searched up to `dm_max`).
+pub fn predict(
+    plant: &PlantModel,
+    g: &Gains,
+    class: ControllerClass,
+    mo: &ReferenceModel,
+    dm_max: usize,
+) -> Prediction {
+    let margins = margins(plant, g, class, dm_max);
+    let axes = match (margins.stable, doublet_inputs(plant.ts)) {
+        (true, Some(inputs)) => fly(
+            &ClosedLoop::new(plant, g, class, 1.0, 0),
+            &inputs,
+            mo,
+            plant.ts,
+        ),
+        _ => Vec::new(),
+    };
+    Prediction { margins, axes }
+}
+
+/// A time response of the closed loop: attitude and controller output per sample.
+pub struct Response {
+    /// `[roll, pitch]` attitude, rad.
+    pub att: [Vec<f64>; 2],
+    /// `[roll, pitch]` controller output.
+    pub u: [Vec<f64>; 2],
+}
+
+/// The response of the closed loop to the set-points `sp`, from rest.
+pub fn response(cl: &ClosedLoop, sp: &[Vec<f64>; 2]) -> Response {
+    let n = sp[0].len();
+    let mut x = DVector::<f64>::zeros(cl.dim());
+    let mut out = Response {
+        att: [Vec::with_capacity(n), Vec::with_capacity(n)],
+        u: [Vec::with_capacity(n), Vec::with_capacity(n)],
+    };
+    for k in 0..n {
+        let r = nalgebra::Vector2::new(sp[0][k], sp[1][k]);
+        let u = &cl.c_u * &x + cl.d_u * r;
+        for i in 0..2 {
+            out.att[i].push(x[6 + i]);
+            out.u[i].push(u[i]);
+        }
+        x = &cl.phi * &x + &cl.gamma * r;
+    }
+    out
+}
+
+fn fly(cl: &ClosedLoop, inputs: &Inputs, mo: &ReferenceModel, ts: f64) -> Vec<AxisPrediction> {
+    let resp = response(cl, &inputs.att_sp);
+    let tail = (TAIL_S / ts).round() as usize;
+    inputs
+        .segments
+        .iter()
+        .map(|seg| {
+            let (a, o) = (seg.axis.index(), seg.axis.other().index());
+            let sp = &inputs.att_sp[a];
+            let model = mo.filter(sp, 0.0);
+            let (y, other) = (&resp.att[a], &resp.att[o]);
+            let r = seg.start..seg.start + seg.len;
+            let rt = seg.start..(seg.start + seg.len + tail).min(sp.len());
+            let mean_sq = |r: std::ops::Range<usize>, f: &dyn Fn(usize) -> f64| {
+                let n = r.len().max(1) as f64;
+                r.map(|k| f(k).powi(2)).sum::<f64>() / n
+            };
+            let peak_u = rt
+                .clone()
+                .map(|k| resp.u[0][k].abs().max(resp.u[1][k].abs()))
+                .fold(0.0, f64::max);
+            AxisPrediction {
+                axis: seg.axis,
+                j_r: mean_sq(r.clone(), &|k| y[k] - sp[k]),
+                j_m: mean_sq(r.clone(), &|k| y[k] - model[k]),
+                j_r_tail: mean_sq(rt, &|k| y[k] - sp[k]),
+                coupling_rms: mean_sq(r, &|k| other[k]).sqrt(),
+                peak_u,
+            }
+        })
+        .collect()
+}

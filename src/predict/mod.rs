@@ -1,0 +1,12 @@
+//! Prediction (METHOD §11-§13): the plant model identified from the tuning's windows, the closed
+//! loop of a gain set on it (stability, margins, predicted doublets), the choice of the reference
+//! models among candidates, and the safety gate a result must pass before it is written.
+//! Data flow: `vrft` (gains) → `predict` → `report`.
+
+pub mod closed_loop;
+pub mod doublets;
+pub mod plant;
+
+pub use closed_loop::{margins, ClosedLoop, Margins};
+pub use doublets::{predict, AxisPrediction, Prediction};
+pub use plant::{PlantModel, PlantReport};
