@@ -125,3 +125,48 @@ fn the_predicted_baseline_doublets_match_the_simulator() {
     }
     eprintln!("{p:?}");
 }
+
+#[test]
+fn scratch_choice() {
+    use vrft::predict::choose::Context;
+    let v = Vehicle::default();
+    let s = prbs(&v, 1);
+    let opts = vrft::vrft::TuneOptions::default();
+    let t0 = std::time::Instant::now();
+    let prepared = vrft::vrft::cascade::Prepared::new(&s, &opts).unwrap();
+    let m = plant::fit(&s, prepared.windows(), 50, Instrument::Excitation).unwrap();
+    let mo = ReferenceModel::second_order(10.0, 0.7, 0, 0.004).unwrap();
+    let base = predict(&m, &Gains::baseline(), ControllerClass::Px4, &mo, 40);
+    let cx = Context {
+        plant: Some(&m),
+        plant_error: None,
+        baseline: Some(&base),
+        logged: Some(&Gains::baseline()),
+    };
+    let c = vrft::predict::choose(&prepared, &vrft::predict::Grid::default(), &cx).unwrap();
+    eprintln!(
+        "time {:?} candidates {} admissible {}",
+        t0.elapsed(),
+        c.candidates.len(),
+        c.admissible()
+    );
+    let ch = &c.candidates[c.chosen.unwrap()];
+    eprintln!(
+        "chosen {} {:?} {:?}",
+        ch.label(),
+        ch.result.gains,
+        ch.prediction
+    );
+    eprintln!("baseline jr {} tail {}", base.j_r(), base.j_r_tail());
+    let g = ch.result.gains.to_gains().unwrap();
+    let mi = ReferenceModel::second_order(20.0, 0.4, 0, 0.004).unwrap();
+    let flown = validate("b", &v, &g, ControllerClass::Px4, &mi, &ch.result.outer, 1).unwrap();
+    eprintln!("flown {:?}", flown.axes);
+    for cc in c.closest(5) {
+        eprintln!(
+            "{} {:?}",
+            cc.label(),
+            cc.failed.iter().map(|f| f.to_string()).collect::<Vec<_>>()
+        );
+    }
+}

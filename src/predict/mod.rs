@@ -3,10 +3,14 @@
 //! models among candidates, and the safety gate a result must pass before it is written.
 //! Data flow: `vrft` (gains) → `predict` → `report`.
 
+pub mod choose;
 pub mod closed_loop;
 pub mod doublets;
+pub mod gate;
 pub mod plant;
 
+pub use choose::{choose, Choice, Grid};
 pub use closed_loop::{margins, ClosedLoop, Margins};
 pub use doublets::{predict, AxisPrediction, Prediction};
+pub use gate::Check;
 pub use plant::{PlantModel, PlantReport};

@@ -1,0 +1,382 @@
+//! The choice of the reference models (METHOD §13): every candidate pair of the grid tuned on the
+//! same checked windows (the inner fit once per inner model, reused across the outer models),
+//! the constrained fit where a diagonal gain comes out negative, each candidate predicted on the
+//! plant model and judged admissible or not; the admissible one with the smallest predicted J_r
+//! is chosen (ties: the slower inner ω).
+
+use super::doublets::{predict, Prediction};
+use super::gate::{gain_checks, plausibility_checks, prediction_checks, Check, MIN_DELAY_MARGIN};
+use super::plant::PlantModel;
+use crate::vrft::cascade::{InnerFit, Prepared};
+use crate::vrft::{Gains, ReferenceModel, ReferenceSpec, TuneError, TuneResult};
+
+/// A second-order model `(ω, ζ, d)`.
+pub type Spec = (f64, f64, usize);
+
+/// The candidate grid.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Grid {
+    /// Inner models.
+    pub inner: Vec<Spec>,
+    /// Outer models.
+    pub outer: Vec<Spec>,
+}
+
+impl Default for Grid {
+    /// METHOD §13: inner ω ∈ {15, 20, 30, 40, 60, 80}, ζ ∈ {0.7, 1}, d ∈ {0, 1}; outer
+    /// ω ∈ {5, 7, 10, 15}, ζ ∈ {0.8, 1}, d = 0 (192 pairs).
+    fn default() -> Grid {
+        Grid::product(
+            &[15.0, 20.0, 30.0, 40.0, 60.0, 80.0],
+            &[0.7, 1.0],
+            &[0, 1],
+            &[5.0, 7.0, 10.0, 15.0],
+            &[0.8, 1.0],
+            &[0],
+        )
+    }
+}
+
+impl Grid {
+    fn product(iw: &[f64], iz: &[f64], id: &[usize], ow: &[f64], oz: &[f64], od: &[usize]) -> Grid {
+        let prod = |w: &[f64], z: &[f64], d: &[usize]| {
+            let mut v = Vec::new();
+            for &a in w {
+                for &b in z {
+                    for &c in d {
+                        v.push((a, b, c));
+                    }
+                }
+            }
+            v
+        };
+        Grid {
+            inner: prod(iw, iz, id),
+            outer: prod(ow, oz, od),
+        }
+    }
+
+    /// The default grid with some of its axes replaced: `KEY=V,V,…` items separated by `;`,
+    /// keys `inner-omega`, `inner-zeta`, `inner-delay`, `outer-omega`, `outer-zeta`,
+    /// `outer-delay` (e.g. `inner-omega=30,40;outer-zeta=1`).
+    ///
+    /// # Errors
+    /// A message naming the item that is not understood.
+    pub fn parse(spec: &str) -> Result<Grid, String> {
+        let mut iw = vec![15.0, 20.0, 30.0, 40.0, 60.0, 80.0];
+        let (mut iz, mut id) = (vec![0.7, 1.0], vec![0usize, 1]);
+        let (mut ow, mut oz, mut od) = (vec![5.0, 7.0, 10.0, 15.0], vec![0.8, 1.0], vec![0usize]);
+        for item in spec.split(';').map(str::trim).filter(|s| !s.is_empty()) {
+            let (key, vals) = item
+                .split_once('=')
+                .ok_or_else(|| format!("`{item}` is not KEY=V,V,… (keys inner-omega, inner-zeta, inner-delay, outer-omega, outer-zeta, outer-delay)"))?;
+            let floats = || -> Result<Vec<f64>, String> {
+                vals.split(',')
+                    .map(|v| {
+                        v.trim()
+                            .parse::<f64>()
+                            .ok()
+                            .filter(|x| x.is_finite() && *x > 0.0)
+                            .ok_or_else(|| format!("`{v}` in `{item}` is not a positive number"))
+                    })
+                    .collect()
+            };
+            let ints = || -> Result<Vec<usize>, String> {
+                vals.split(',')
+                    .map(|v| {
+                        v.trim()
+                            .parse::<usize>()
+                            .ok()
+                            .filter(|d| *d <= 10)
+                            .ok_or_else(|| {
+                                format!("`{v}` in `{item}` is not a delay of 0 to 10 samples")
+                            })
+                    })
+                    .collect()
+            };
+            match key.trim() {
+                "inner-omega" => iw = floats()?,
+                "inner-zeta" => iz = floats()?,
+                "inner-delay" => id = ints()?,
+                "outer-omega" => ow = floats()?,
+                "outer-zeta" => oz = floats()?,
+                "outer-delay" => od = ints()?,
+                other => return Err(format!("unknown key `{other}` in --candidates (keys inner-omega, inner-zeta, inner-delay, outer-omega, outer-zeta, outer-delay)")),
+            }
+        }
+        Ok(Grid::product(&iw, &iz, &id, &ow, &oz, &od))
+    }
+
+    /// Number of (inner, outer) pairs.
+    pub fn pairs(&self) -> usize {
+        self.inner.len() * self.outer.len()
+    }
+}
+
+/// One tuned candidate.
+#[derive(Clone, Debug)]
+pub struct Candidate {
+    /// Inner model.
+    pub inner: Spec,
+    /// Outer model.
+    pub outer: Spec,
+    /// The constrained fit (diagonal gains held ≥ 0).
+    pub constrained: bool,
+    /// The tuning.
+    pub result: TuneResult,
+    /// The prediction (None when a gain check failed first or there is no plant model).
+    pub prediction: Option<Prediction>,
+    /// The checks it failed (empty: admissible).
+    pub failed: Vec<Check>,
+}
+
+impl Candidate {
+    /// Predicted mean J_r (infinite without a prediction).
+    pub fn j_r(&self) -> f64 {
+        self.prediction
+            .as_ref()
+            .map_or(f64::INFINITY, Prediction::j_r)
+    }
+
+    /// `inner ω,ζ,d / outer ω,ζ,d` (and `constrained`).
+    pub fn label(&self) -> String {
+        let f = |s: &Spec| format!("{},{},{}", s.0, s.1, s.2);
+        format!(
+            "--inner {} --outer {}{}",
+            f(&self.inner),
+            f(&self.outer),
+            if self.constrained {
+                " (constrained fit)"
+            } else {
+                ""
+            }
+        )
+    }
+}
+
+/// What the choice found.
+#[derive(Clone, Debug)]
+pub struct Choice {
+    /// Every candidate tuned.
+    pub candidates: Vec<Candidate>,
+    /// Index of the chosen one.
+    pub chosen: Option<usize>,
+    /// Index of the runner-up.
+    pub runner_up: Option<usize>,
+    /// Pairs of the grid.
+    pub pairs: usize,
+}
+
+impl Choice {
+    /// Number of admissible candidates.
+    pub fn admissible(&self) -> usize {
+        self.candidates
+            .iter()
+            .filter(|c| c.failed.is_empty())
+            .count()
+    }
+
+    /// The candidates that failed the fewest checks, best predicted J_r first (at most `n`).
+    pub fn closest(&self, n: usize) -> Vec<&Candidate> {
+        let mut v: Vec<&Candidate> = self.candidates.iter().collect();
+        v.sort_by(|a, b| {
+            a.failed
+                .len()
+                .cmp(&b.failed.len())
+                .then(a.j_r().total_cmp(&b.j_r()))
+        });
+        v.truncate(n);
+        v
+    }
+}
+
+/// What the choice judges a candidate against.
+pub struct Context<'a> {
+    /// The plant model (None: nothing can be predicted, nothing is admissible).
+    pub plant: Option<&'a PlantModel>,
+    /// Why there is no plant model.
+    pub plant_error: Option<String>,
+    /// The log's controller's prediction (for the J_r_tail comparison).
+    pub baseline: Option<&'a Prediction>,
+    /// The log's controller's gains (plausibility).
+    pub logged: Option<&'a Gains>,
+}
+
+/// Judges one result: the gain checks, then (when they pass) its prediction.
+pub fn assess(
+    result: &TuneResult,
+    outer_why: Option<&str>,
+    cx: &Context,
+    dm_max: usize,
+) -> (Option<Prediction>, Vec<Check>) {
+    let mut failed = gain_checks(&result.gains, outer_why);
+    failed.extend(plausibility_checks(&result.gains, cx.logged));
+    let Some(g) = result.gains.to_gains() else {
+        return (None, failed);
+    };
+    let Some(plant) = cx.plant else {
+        failed.push(Check::NoPrediction {
+            reason: cx.plant_error.clone().unwrap_or_default(),
+        });
+        return (None, failed);
+    };
+    if !failed.is_empty() && dm_max <= MIN_DELAY_MARGIN {
+        return (None, failed); // the choice: no need to predict what already failed
+    }
+    let p = predict(plant, &g, result.controller, &result.outer, dm_max);
+    failed.extend(prediction_checks(&p));
+    if let Some(b) = cx.baseline {
+        if p.margins.stable && p.j_r_tail() >= b.j_r_tail() {
+            failed.push(Check::NotBetter {
+                tuned: p.j_r_tail(),
+                baseline: b.j_r_tail(),
+            });
+        }
+    }
+    (Some(p), failed)
+}
+
+fn second_order(s: &Spec, ts: f64) -> Option<ReferenceModel> {
+    ReferenceModel::second_order(s.0, s.1, s.2, ts).ok()
+}
+
+/// The candidates of one inner model: the unconstrained fit and, where it has a negative
+/// diagonal gain, the constrained fit, each with every outer model.
+fn inner_candidates(prepared: &Prepared, spec: Spec, grid: &Grid, cx: &Context) -> Vec<Candidate> {
+    let ts = prepared.signals().ts;
+    let Some(mi) = second_order(&spec, ts) else {
+        return Vec::new();
+    };
+    let Ok(free) = prepared.inner(&mi) else {
+        return Vec::new();
+    };
+    let negative = [free.p, free.i, free.d]
+        .iter()
+        .any(|m| m[(0, 0)] < 0.0 || m[(1, 1)] < 0.0);
+    let mut fits = vec![(free, false)];
+    if negative {
+        if let Ok(c) = prepared.inner_constrained(&mi) {
+            fits.push((c, true));
+        }
+    }
+    let mut out = Vec::new();
+    for (fit, constrained) in fits {
+        out.extend(outer_candidates(
+            prepared,
+            &fit,
+            spec,
+            constrained,
+            grid,
+            cx,
+        ));
+    }
+    out
+}
+
+fn outer_candidates(
+    prepared: &Prepared,
+    fit: &InnerFit,
+    spec: Spec,
+    constrained: bool,
+    grid: &Grid,
+    cx: &Context,
+) -> Vec<Candidate> {
+    let ts = prepared.signals().ts;
+    let ri = prepared.rate_setpoint(fit);
+    let mut out = Vec::new();
+    for o in &grid.outer {
+        let Some(mo) = second_order(o, ts) else {
+            continue;
+        };
+        let outer = match &ri {
+            Ok(ri) => match prepared.outer(ri, &mo) {
+                Ok(x) => x,
+                Err(_) => continue,
+            },
+            Err(why) => crate::vrft::cascade::OuterFit {
+                p: Err(why.clone()),
+                loops: Vec::new(),
+            },
+        };
+        let why = outer.p.as_ref().err().cloned();
+        let result = prepared.finish(fit.clone(), outer, mo);
+        let (prediction, failed) = assess(&result, why.as_deref(), cx, MIN_DELAY_MARGIN);
+        out.push(Candidate {
+            inner: spec,
+            outer: *o,
+            constrained,
+            result,
+            prediction,
+            failed,
+        });
+    }
+    out
+}
+
+/// Tunes every candidate of `grid` and chooses (METHOD §13); the inner specs are shared out over
+/// two threads.
+///
+/// # Errors
+/// [`TuneError`] only when no candidate could be tuned at all (the first inner fit's error).
+pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, TuneError> {
+    let inner: Vec<Spec> = if prepared.options().fixed_inner.is_some() {
+        grid.inner.iter().take(1).copied().collect()
+    } else {
+        grid.inner.clone()
+    };
+    let (a, b) = inner.split_at(inner.len() / 2);
+    let run = |specs: &[Spec]| -> Vec<Candidate> {
+        specs
+            .iter()
+            .flat_map(|s| inner_candidates(prepared, *s, grid, cx))
+            .collect()
+    };
+    let mut candidates = std::thread::scope(|sc| {
+        let h = sc.spawn(|| run(b));
+        let mut v = run(a);
+        v.extend(h.join().unwrap_or_else(|_| run(b)));
+        v
+    });
+    if candidates.is_empty() {
+        // surface the reason with the paper's default models
+        let mi = second_order(&grid.inner[0], prepared.signals().ts);
+        if let Some(mi) = mi {
+            prepared.inner(&mi)?;
+        }
+        return Err(TuneError::NoExcitation);
+    }
+    let mut ranked: Vec<usize> = (0..candidates.len())
+        .filter(|&i| candidates[i].failed.is_empty())
+        .collect();
+    ranked.sort_by(|&x, &y| {
+        let (cx_, cy) = (&candidates[x], &candidates[y]);
+        let (jx, jy) = (cx_.j_r(), cy.j_r());
+        if (jx - jy).abs() <= 1e-9 * jx.abs().max(jy.abs()) {
+            cx_.inner.0.total_cmp(&cy.inner.0)
+        } else {
+            jx.total_cmp(&jy)
+        }
+    });
+    let chosen = ranked.first().copied();
+    // the chosen candidate's full delay margin
+    if let Some(i) = chosen {
+        let c = &mut candidates[i];
+        let (p, _) = assess(&c.result, None, cx, super::closed_loop::DM_MAX);
+        c.prediction = p;
+    }
+    Ok(Choice {
+        pairs: inner.len() * grid.outer.len(),
+        candidates,
+        chosen,
+        runner_up: ranked.get(1).copied(),
+    })
+}
+
+/// The spec of a candidate as tune options spell it.
+pub fn spec_of(s: &Spec) -> ReferenceSpec {
+    ReferenceSpec::SecondOrder {
+        omega: s.0,
+        zeta: s.1,
+        delay: s.2,
+    }
+}
