@@ -5,6 +5,7 @@
 pub mod cascade;
 pub mod controller;
 pub mod eval;
+pub mod intervals;
 pub mod reference;
 pub mod solver;
 

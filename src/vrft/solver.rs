@@ -515,6 +515,204 @@ fn whiten(
     Ok((rw, bw))
 }
 
+/// The influence of every equation on the estimate: rows h(t) (N × |F|, F the free entries of
+/// θ = vec Θ in order) with `θ̂_F − θ_F ≈ (1/N) Σ h(t)`, so that the covariance of θ̂ follows
+/// from the long-run covariance of h ([`super::intervals`]). For the IV estimate
+/// `h(t) = A g(t)`, `g = ζ ⊗ (y − Θ̂ψ)`, `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` (with
+/// `Weight::Residual`, W is rebuilt from the final Θ̂, asymptotically the same); for ordinary
+/// least squares (`ols`) ζ = ψ and `A = (R_FF)⁻¹` on the free rows. Rows follow the blocks'
+/// equations in order.
+///
+/// # Errors
+/// [`SolveError`] when the system is singular (it was not when `theta` was fitted).
+#[track_caller]
+pub fn influence(
+    blocks: &[Block],
+    theta: &DMatrix<f64>,
+    lag: usize,
+    weight: Weight,
+    fixed: &[bool],
+    ols: bool,
+) -> Result<DMatrix<f64>, SolveError> {
+    let (m, p) = theta.shape();
+    let n: usize = blocks.iter().map(|b| b.count).sum();
+    if n == 0 {
+        return Err(SolveError::NoEquations);
+    }
+    let free: Vec<usize> = (0..m * p)
+        .filter(|&k| !fixed.get(k).unwrap_or(&false))
+        .collect();
+    let a = if ols {
+        ols_sensitivity(blocks, m, p, n, &free)?
+    } else {
+        iv_sensitivity(blocks, theta, lag, weight, n, &free)?
+    };
+    Ok(scores(blocks, theta, lag, ols, &a))
+}
+
+/// `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` by the column-scaled QR of `L⁻¹ R_F` (W = L Lᵀ):
+/// `A = D U⁻¹ Qᵀ L⁻¹`.
+fn iv_sensitivity(
+    blocks: &[Block],
+    theta: &DMatrix<f64>,
+    lag: usize,
+    weight: Weight,
+    n: usize,
+    free: &[usize],
+) -> Result<DMatrix<f64>, SolveError> {
+    let (m, p) = theta.shape();
+    let q = instrument_rows(blocks, lag);
+    let (big_r, _) = iv_moments(blocks, m, p, lag, n);
+    let mut rf = keep_columns(big_r, free);
+    let size = q * m;
+    let singular = SolveError::WeightSingular { equations: n, size };
+    let chol = match weight {
+        Weight::Identity => None,
+        Weight::Residual => {
+            let w = residual_weight(blocks, theta, lag, q) * (1.0 / n as f64);
+            let chol = w.cholesky().ok_or(singular.clone())?;
+            rf = chol
+                .l()
+                .solve_lower_triangular(&rf)
+                .ok_or(singular.clone())?;
+            Some(chol)
+        }
+    };
+    let mut x = scaled_pseudo_inverse(rf, free.len())?;
+    if let Some(chol) = chol {
+        // A = X L⁻¹ ⇔ Lᵀ Aᵀ = Xᵀ
+        let at = chol
+            .l()
+            .transpose()
+            .solve_upper_triangular(&x.transpose())
+            .ok_or(singular)?;
+        x = at.transpose();
+    }
+    Ok(x)
+}
+
+/// The pseudo-inverse `D U⁻¹ Qᵀ` of a full-column-rank matrix from the QR of its
+/// column-scaled copy.
+fn scaled_pseudo_inverse(mut a: DMatrix<f64>, cols: usize) -> Result<DMatrix<f64>, SolveError> {
+    let norms: Vec<f64> = (0..cols).map(|j| a.column(j).norm()).collect();
+    for (j, nj) in norms.iter().enumerate() {
+        if *nj > 0.0 {
+            a.column_mut(j).scale_mut(1.0 / nj);
+        }
+    }
+    let qr = a.qr();
+    let singular = || SolveError::RankDeficient {
+        rank: 0,
+        params: cols,
+        condition: f64::INFINITY,
+        hint: "the triangular factor is singular".into(),
+    };
+    let mut x = qr
+        .r()
+        .solve_upper_triangular(&qr.q().transpose())
+        .ok_or_else(singular)?;
+    for (j, nj) in norms.iter().enumerate() {
+        if *nj == 0.0 {
+            return Err(singular());
+        }
+        x.row_mut(j).scale_mut(1.0 / nj);
+    }
+    Ok(x)
+}
+
+/// `A = (R_FF)⁻¹ S_F` for least squares, `R = (Σ ψψᵀ ⊗ I_m)/N`, S_F the free rows.
+fn ols_sensitivity(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    n: usize,
+    free: &[usize],
+) -> Result<DMatrix<f64>, SolveError> {
+    let mut c = DMatrix::<f64>::zeros(p, p);
+    for b in blocks {
+        for t in b.first..b.first + b.count {
+            for i in 0..p {
+                for j in 0..p {
+                    c[(i, j)] += b.psi[i][t] * b.psi[j][t];
+                }
+            }
+        }
+    }
+    let k = free.len();
+    let inv_n = 1.0 / n as f64;
+    // R_FF: entries (a, i) × (b, j) with a = b
+    let rff = DMatrix::from_fn(k, k, |x, y| {
+        let (fx, fy) = (free[x], free[y]);
+        if fx % m == fy % m {
+            c[(fx / m, fy / m)] * inv_n
+        } else {
+            0.0
+        }
+    });
+    let inv = scaled_pseudo_inverse(rff, k)?;
+    let mut a = DMatrix::<f64>::zeros(k, p * m);
+    for (x, &fx) in free.iter().enumerate() {
+        a.set_column(fx, &inv.column(x));
+    }
+    Ok(a)
+}
+
+/// Rows h(t) = A (ζ(t) ⊗ ε(t)) = Σ_a ε_a(t) A_a ζ(t) over all equations, A_a the columns of A
+/// of output a; ζ = ψ for least squares.
+fn scores(
+    blocks: &[Block],
+    theta: &DMatrix<f64>,
+    lag: usize,
+    ols: bool,
+    a: &DMatrix<f64>,
+) -> DMatrix<f64> {
+    let (m, p) = theta.shape();
+    let k = a.nrows();
+    let q = a.ncols() / m;
+    let a_out: Vec<DMatrix<f64>> = (0..m)
+        .map(|o| DMatrix::from_fn(k, q, |x, i| a[(x, i * m + o)]))
+        .collect();
+    let n: usize = blocks.iter().map(|b| b.count).sum();
+    let mut h = DMatrix::<f64>::zeros(n, k);
+    let mut row = 0;
+    let mut z = DMatrix::<f64>::zeros(CHUNK, q);
+    let mut eps = DMatrix::<f64>::zeros(CHUNK, m);
+    for b in blocks {
+        let ms = b.s.len();
+        let mut t0 = b.first;
+        let end = b.first + b.count;
+        while t0 < end {
+            let len = CHUNK.min(end - t0);
+            for r in 0..len {
+                let t = t0 + r;
+                for i in 0..q {
+                    z[(r, i)] = if ols {
+                        b.psi[i][t]
+                    } else {
+                        b.s[i % ms][zeta_index(t, lag, i / ms)]
+                    };
+                }
+                for o in 0..m {
+                    let pred: f64 = (0..p).map(|j| theta[(o, j)] * b.psi[j][t]).sum();
+                    eps[(r, o)] = b.y[o][t] - pred;
+                }
+            }
+            for (o, ao) in a_out.iter().enumerate() {
+                let part = z.rows(0, len) * ao.transpose();
+                for r in 0..len {
+                    let e = eps[(r, o)];
+                    for x in 0..k {
+                        h[(row + r, x)] += e * part[(r, x)];
+                    }
+                }
+            }
+            row += len;
+            t0 += len;
+        }
+    }
+    h
+}
+
 /// W·N = Σ g g^T with g = ζ ⊗ ε, accumulated in batches by matrix products.
 fn residual_weight(blocks: &[Block], theta: &DMatrix<f64>, lag: usize, q: usize) -> DMatrix<f64> {
     let (m, p) = theta.shape();
@@ -723,6 +921,11 @@ mod tests {
 
     /// A 2-output, 3-regressor IV problem with noise on y (the one of the recovery test).
     fn noisy_problem(n: usize, lag: usize) -> Block {
+        noisy_problem_seeded(n, lag, 50, 0.0)
+    }
+
+    /// As [`noisy_problem`] with the noise seed and an AR(1) colouring `a` of the noise.
+    fn noisy_problem_seeded(n: usize, lag: usize, seed: u64, colour: f64) -> Block {
         let s0 = noise(1, n + 3 * lag);
         let s1 = noise(2, n + 3 * lag);
         let psi: Vec<Vec<f64>> = (0..3)
@@ -738,9 +941,13 @@ mod tests {
         let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, 0.1, 0.7, -0.3]);
         let y: Vec<Vec<f64>> = (0..2)
             .map(|a| {
-                let w = noise(50 + a as u64, n);
+                let w = noise(seed + a as u64, n);
+                let mut c = 0.0;
                 (0..n)
-                    .map(|t| (0..3).map(|j| theta[(a, j)] * psi[j][t]).sum::<f64>() + 0.05 * w[t])
+                    .map(|t| {
+                        c = colour * c + w[t];
+                        (0..3).map(|j| theta[(a, j)] * psi[j][t]).sum::<f64>() + 0.05 * c
+                    })
                     .collect()
             })
             .collect();
@@ -836,6 +1043,68 @@ mod tests {
             &[true; 6],
         );
         assert_eq!(bits(&all.unwrap().theta), vec![0; 6]);
+    }
+
+    #[test]
+    fn the_newey_west_interval_matches_the_spread_over_noise_draws() {
+        use super::super::intervals::covariance;
+        let (n, lag, reps) = (4000, 3, 60);
+        // a masked, residual-weighted and a plain fit, with coloured noise
+        let mask = [false, true, false, false, false, false];
+        for (weight, fixed, ols) in [
+            (Weight::Identity, &[][..], false),
+            (Weight::Residual, &mask[..], false),
+            (Weight::Identity, &mask[..], true),
+        ] {
+            let mut est = Vec::new();
+            let mut var = DMatrix::<f64>::zeros(6, 1);
+            for rep in 0..reps {
+                let b = noisy_problem_seeded(n, lag, 1000 + 7 * rep, 0.7);
+                let blocks = [b];
+                let fit = solve_iv_masked(&blocks, 2, 3, lag, weight, &names, fixed).unwrap();
+                let fit = if ols {
+                    solve_ols(&blocks, 2, 3, &names).unwrap()
+                } else {
+                    fit
+                };
+                let fixed_here: &[bool] = if ols { &[] } else { fixed };
+                let h = influence(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
+                // the influence rows sum to 0 for W = I (the normal equations)
+                if weight == Weight::Identity {
+                    let sum: f64 = h.row_sum().iter().map(|v| v.abs()).sum();
+                    assert!(sum < 1e-9 * h.norm(), "{sum}");
+                }
+                let cov = covariance(&h, &[blocks[0].count]);
+                let free: Vec<usize> = (0..6)
+                    .filter(|&k| !fixed_here.get(k).unwrap_or(&false))
+                    .collect();
+                for (x, &k) in free.iter().enumerate() {
+                    var[k] += cov.matrix[(x, x)] / reps as f64;
+                }
+                est.push(fit.theta.clone());
+            }
+            let mean = est.iter().fold(DMatrix::zeros(2, 3), |a, t| a + t) / reps as f64;
+            for k in 0..6 {
+                let (a, j) = (k % 2, k / 2);
+                if var[k] == 0.0 {
+                    continue;
+                }
+                let spread = (est
+                    .iter()
+                    .map(|t| (t[(a, j)] - mean[(a, j)]).powi(2))
+                    .sum::<f64>()
+                    / (reps - 1) as f64)
+                    .sqrt();
+                let ratio = var[k].sqrt() / spread;
+                // the two-step weight is estimated from the same 4000 samples: looser
+                let ok = if weight == Weight::Residual {
+                    0.6..2.0
+                } else {
+                    0.8..1.35
+                };
+                assert!(ok.contains(&ratio), "{weight:?} ols {ols} θ[{k}]: {ratio}");
+            }
+        }
     }
 
     #[test]

@@ -1,0 +1,231 @@
+//! How sure each gain is (METHOD §14): the asymptotic covariance of an IV (or least-squares)
+//! estimate from its per-equation influence rows h(t) ([`super::solver::influence`]), with the
+//! long-run covariance of h by Newey-West (Bartlett kernel, automatic bandwidth of Newey & West
+//! 1994), lags taken only within a window; and the 95 % intervals that follow.
+//!
+//! `θ̂ − θ ≈ (1/N) Σ h(t)`, so `Cov θ̂ = S / N` with
+//! `S = Γ₀ + Σ_{k=1..L} (1 − k/(L+1)) (Γ_k + Γ_kᵀ)`, `Γ_k = (1/N) Σ_t h(t) h(t−k)ᵀ`. It is
+//! computed exactly as `S = (1/(N (L+1))) Σ_t c(t) c(t)ᵀ` with the moving sums
+//! `c(t) = Σ_{j=0..L} h(t−j)` (h = 0 outside its window), which costs O(N k²) whatever L.
+
+use nalgebra::DMatrix;
+
+/// The two-sided 95 % quantile of the standard normal distribution.
+pub const Z95: f64 = 1.959_963_984_540_054;
+
+/// The covariance of an estimate and how it was computed.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Covariance {
+    /// Cov θ̂ (k × k, the order of the influence rows).
+    pub matrix: DMatrix<f64>,
+    /// Newey-West bandwidth L (samples).
+    pub bandwidth: usize,
+    /// Equations N.
+    pub equations: usize,
+}
+
+impl Covariance {
+    /// The 95 % half-width of entry `k`: `1.96 √(Cov_kk)`.
+    pub fn half_width(&self, k: usize) -> f64 {
+        Z95 * self.matrix[(k, k)].max(0.0).sqrt()
+    }
+}
+
+/// The preliminary bandwidth of Newey & West (1994) for the Bartlett kernel:
+/// `n = ⌊4 (N/100)^(2/9)⌋`.
+fn preliminary_lag(n: usize) -> usize {
+    (4.0 * (n as f64 / 100.0).powf(2.0 / 9.0)).floor() as usize
+}
+
+/// Autocovariances σ_j, j = 0..=lags, of z within each segment, divided by the total length.
+fn autocovariances(z: &[f64], segments: &[usize], lags: usize) -> Vec<f64> {
+    let n = z.len() as f64;
+    let mut sigma = vec![0.0; lags + 1];
+    let mut start = 0;
+    for &len in segments {
+        let seg = &z[start..start + len];
+        for (j, s) in sigma.iter_mut().enumerate() {
+            if j < len {
+                *s += seg[j..].iter().zip(seg).map(|(a, b)| a * b).sum::<f64>() / n;
+            }
+        }
+        start += len;
+    }
+    sigma
+}
+
+/// The automatic bandwidth of Newey & West (1994), Bartlett kernel:
+/// `L = ⌊1.1447 (α̂ N)^(1/3)⌋`, `α̂ = (s⁽¹⁾ / s⁽⁰⁾)²`, `s⁽⁰⁾ = σ₀ + 2 Σ_{j=1..n} σ_j`,
+/// `s⁽¹⁾ = 2 Σ_{j=1..n} j σ_j`, from the autocovariances σ_j of the sum of the standardized
+/// columns of h, with the preliminary lag n of [`preliminary_lag`]. Clamped to
+/// `[1, longest segment − 1]`.
+pub fn bandwidth(h: &DMatrix<f64>, segments: &[usize]) -> usize {
+    let (n, k) = h.shape();
+    let longest = segments.iter().copied().max().unwrap_or(0);
+    if n < 2 || longest < 2 {
+        return 0;
+    }
+    let scale: Vec<f64> = (0..k)
+        .map(|j| {
+            let sd = (h.column(j).norm_squared() / n as f64).sqrt();
+            if sd > 0.0 {
+                1.0 / sd
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let z: Vec<f64> = (0..n)
+        .map(|t| (0..k).map(|j| h[(t, j)] * scale[j]).sum())
+        .collect();
+    let lags = preliminary_lag(n).min(longest - 1);
+    let sigma = autocovariances(&z, segments, lags);
+    let s0 = sigma[0] + 2.0 * sigma[1..].iter().sum::<f64>();
+    let s1 = 2.0
+        * sigma[1..]
+            .iter()
+            .enumerate()
+            .map(|(j, s)| (j + 1) as f64 * s)
+            .sum::<f64>();
+    if s0 <= 0.0 || !s1.is_finite() {
+        return 1.min(longest - 1);
+    }
+    let alpha = (s1 / s0).powi(2);
+    let l = (1.1447 * (alpha * n as f64).cbrt()).floor() as usize;
+    l.clamp(1, longest - 1)
+}
+
+/// Cov θ̂ = S / N by Newey-West with bandwidth `lags` (see the module doc), the rows of `h`
+/// split into windows of the lengths `segments` (no lag crosses a window's edge).
+///
+/// Preconditions: `segments` sum to the rows of `h`.
+#[track_caller]
+pub fn newey_west(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> Covariance {
+    let (n, k) = h.shape();
+    assert_eq!(segments.iter().sum::<usize>(), n, "segments and rows");
+    let mut acc = DMatrix::<f64>::zeros(k, k);
+    const BATCH: usize = 512;
+    let mut batch = DMatrix::<f64>::zeros(BATCH, k);
+    let mut rows = 0;
+    let flush = |batch: &DMatrix<f64>, rows: &mut usize, acc: &mut DMatrix<f64>| {
+        if *rows > 0 {
+            let b = batch.rows(0, *rows);
+            acc.gemm_tr(1.0, &b, &b, 1.0);
+            *rows = 0;
+        }
+    };
+    let mut start = 0;
+    let mut c = vec![0.0; k];
+    for &len in segments {
+        c.iter_mut().for_each(|v| *v = 0.0);
+        for t in 0..len + lags {
+            if t < len {
+                for (j, cj) in c.iter_mut().enumerate() {
+                    *cj += h[(start + t, j)];
+                }
+            }
+            if t > lags && t - lags - 1 < len {
+                for (j, cj) in c.iter_mut().enumerate() {
+                    *cj -= h[(start + t - lags - 1, j)];
+                }
+            }
+            for (j, cj) in c.iter().enumerate() {
+                batch[(rows, j)] = *cj;
+            }
+            rows += 1;
+            if rows == BATCH {
+                flush(&batch, &mut rows, &mut acc);
+            }
+        }
+        start += len;
+    }
+    flush(&batch, &mut rows, &mut acc);
+    let nf = n.max(1) as f64;
+    Covariance {
+        matrix: acc / (nf * nf * (lags + 1) as f64),
+        bandwidth: lags,
+        equations: n,
+    }
+}
+
+/// [`newey_west`] with the automatic [`bandwidth`].
+pub fn covariance(h: &DMatrix<f64>, segments: &[usize]) -> Covariance {
+    newey_west(h, segments, bandwidth(h, segments))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        }
+    }
+
+    /// Newey-West by its definition: Γ₀ + Σ (1 − k/(L+1)) (Γ_k + Γ_kᵀ), lags within segments.
+    fn by_definition(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> DMatrix<f64> {
+        let (n, k) = h.shape();
+        let mut s = DMatrix::<f64>::zeros(k, k);
+        let mut start = 0;
+        for &len in segments {
+            for lag in 0..=lags.min(len.saturating_sub(1)) {
+                let w = 1.0 - lag as f64 / (lags + 1) as f64;
+                let mut g = DMatrix::<f64>::zeros(k, k);
+                for t in lag..len {
+                    g += h.row(start + t).transpose() * h.row(start + t - lag);
+                }
+                s += if lag == 0 {
+                    g
+                } else {
+                    (&g + g.transpose()) * w
+                };
+            }
+            start += len;
+        }
+        s / (n as f64 * n as f64)
+    }
+
+    #[test]
+    fn the_moving_sum_form_equals_the_definition() {
+        let mut r = lcg(3);
+        let h = DMatrix::from_fn(300, 3, |_, _| r());
+        let segs = [120, 7, 173];
+        for lags in [0, 1, 5, 40] {
+            let fast = newey_west(&h, &segs, lags).matrix;
+            let slow = by_definition(&h, &segs, lags);
+            assert!((&fast - &slow).norm() < 1e-12 * slow.norm(), "L = {lags}");
+        }
+    }
+
+    /// The mean of an AR(1) series, x(t) = a x(t−1) + e(t): its variance is
+    /// σ_e² / (N (1 − a)²) asymptotically; the interval must come within 15 % of it.
+    #[test]
+    fn an_ar1_mean_gets_its_long_run_variance() {
+        let a = 0.8;
+        let n = 200_000;
+        let mut r = lcg(11);
+        let mut x = 0.0;
+        let h = DMatrix::from_fn(n, 1, |_, _| {
+            x = a * x + r();
+            x
+        });
+        let cov = covariance(&h, &[n]);
+        let truth = (1.0 / 3.0) / (n as f64 * (1.0 - a) * (1.0 - a));
+        let ratio = cov.matrix[(0, 0)] / truth;
+        assert!(
+            (0.85..1.15).contains(&ratio),
+            "ratio {ratio}, L = {}",
+            cov.bandwidth
+        );
+        // white noise needs no lags: the plain variance
+        let w = DMatrix::from_fn(n, 1, |_, _| r());
+        let cw = covariance(&w, &[n]);
+        let ratio = cw.matrix[(0, 0)] * n as f64 / (1.0 / 3.0);
+        assert!((0.95..1.05).contains(&ratio), "white ratio {ratio}");
+    }
+}
