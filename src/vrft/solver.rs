@@ -780,6 +780,23 @@ pub fn solve_ols(
     p: usize,
     names: &dyn Fn(usize) -> String,
 ) -> Result<Fit, SolveError> {
+    solve_ols_masked(blocks, m, p, names, &[])
+}
+
+/// [`solve_ols`] with the entries marked in `fixed` (indexed as in [`solve_iv_masked`]) held at
+/// exactly 0: each output's least-squares problem without the fixed entries' regressors (the
+/// outputs decouple), from the same tall-skinny QR. An empty mask is [`solve_ols`] exactly.
+///
+/// # Errors
+/// As [`solve_ols`].
+pub fn solve_ols_masked(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<Fit, SolveError> {
+    assert!(fixed.is_empty() || fixed.len() == m * p, "mask length");
     let n: usize = blocks.iter().map(|b| b.count).sum();
     if n == 0 {
         return Err(SolveError::NoEquations);
@@ -832,9 +849,13 @@ pub fn solve_ols(
         step(&mut rows, &mut r_acc, &mut c_acc);
     }
     // r_acc is p × p upper triangular with Q^T y in c_acc: solve it column-scaled
-    let names_k = |k: usize| names(k * m);
-    let (z, condition) = scaled_lstsq(&r_acc, &c_acc, &names_k)?;
-    let theta = z.transpose();
+    let (theta, condition) = if fixed.iter().any(|&f| f) {
+        ols_rows_masked(&r_acc, &c_acc, names, fixed)?
+    } else {
+        let names_k = |k: usize| names(k * m);
+        let (z, condition) = scaled_lstsq(&r_acc, &c_acc, &names_k)?;
+        (z.transpose(), condition)
+    };
     let residual_rms = residual_rms(blocks, &theta);
     Ok(Fit {
         theta,
@@ -842,6 +863,30 @@ pub fn solve_ols(
         condition,
         residual_rms,
     })
+}
+
+/// Per output a, `min ‖R_acc[:, F_a] θ_a − (Qᵀy)_a‖` over the free regressors F_a; the largest
+/// condition number of the outputs' problems.
+fn ols_rows_masked(
+    r_acc: &DMatrix<f64>,
+    c_acc: &DMatrix<f64>,
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<(DMatrix<f64>, f64), SolveError> {
+    let (p, m) = (r_acc.ncols(), c_acc.ncols());
+    let mut theta = DMatrix::zeros(m, p);
+    let mut condition = 1.0f64;
+    for a in 0..m {
+        let free: Vec<usize> = (0..p).filter(|&j| !fixed[j * m + a]).collect();
+        let sub = keep_columns(r_acc.clone(), &free);
+        let rhs = c_acc.columns(a, 1).into_owned();
+        let (z, c) = masked_lstsq(&sub, &rhs, &|k| names(free[k] * m + a))?;
+        for (k, &j) in free.iter().enumerate() {
+            theta[(a, j)] = z[(k, 0)];
+        }
+        condition = condition.max(c);
+    }
+    Ok((theta, condition))
 }
 
 #[cfg(test)]
@@ -921,11 +966,12 @@ mod tests {
 
     /// A 2-output, 3-regressor IV problem with noise on y (the one of the recovery test).
     fn noisy_problem(n: usize, lag: usize) -> Block {
-        noisy_problem_seeded(n, lag, 50, 0.0)
+        noisy_problem_seeded(n, lag, 50, 0.0, 0.1)
     }
 
-    /// As [`noisy_problem`] with the noise seed and an AR(1) colouring `a` of the noise.
-    fn noisy_problem_seeded(n: usize, lag: usize, seed: u64, colour: f64) -> Block {
+    /// As [`noisy_problem`] with the noise seed, an AR(1) colouring of the noise and the true
+    /// Θ(1, 0).
+    fn noisy_problem_seeded(n: usize, lag: usize, seed: u64, colour: f64, cross: f64) -> Block {
         let s0 = noise(1, n + 3 * lag);
         let s1 = noise(2, n + 3 * lag);
         let psi: Vec<Vec<f64>> = (0..3)
@@ -938,7 +984,7 @@ mod tests {
                     .collect()
             })
             .collect();
-        let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, 0.1, 0.7, -0.3]);
+        let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, cross, 0.7, -0.3]);
         let y: Vec<Vec<f64>> = (0..2)
             .map(|a| {
                 let w = noise(seed + a as u64, n);
@@ -1049,7 +1095,7 @@ mod tests {
     fn the_newey_west_interval_matches_the_spread_over_noise_draws() {
         use super::super::intervals::covariance;
         let (n, lag, reps) = (4000, 3, 60);
-        // a masked, residual-weighted and a plain fit, with coloured noise
+        // a masked (the fixed entry truly 0), residual-weighted and a plain fit, coloured noise
         let mask = [false, true, false, false, false, false];
         for (weight, fixed, ols) in [
             (Weight::Identity, &[][..], false),
@@ -1059,15 +1105,15 @@ mod tests {
             let mut est = Vec::new();
             let mut var = DMatrix::<f64>::zeros(6, 1);
             for rep in 0..reps {
-                let b = noisy_problem_seeded(n, lag, 1000 + 7 * rep, 0.7);
+                let b = noisy_problem_seeded(n, lag, 1000 + 7 * rep, 0.7, 0.0);
                 let blocks = [b];
                 let fit = solve_iv_masked(&blocks, 2, 3, lag, weight, &names, fixed).unwrap();
                 let fit = if ols {
-                    solve_ols(&blocks, 2, 3, &names).unwrap()
+                    solve_ols_masked(&blocks, 2, 3, &names, fixed).unwrap()
                 } else {
                     fit
                 };
-                let fixed_here: &[bool] = if ols { &[] } else { fixed };
+                let fixed_here = fixed;
                 let h = influence(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
                 // the influence rows sum to 0 for W = I (the normal equations)
                 if weight == Weight::Identity {
@@ -1105,6 +1151,36 @@ mod tests {
                 assert!(ok.contains(&ratio), "{weight:?} ols {ols} θ[{k}]: {ratio}");
             }
         }
+    }
+
+    #[test]
+    fn masked_least_squares_equals_the_fit_without_those_regressors() {
+        let b = noisy_problem(2000, 3);
+        let full = solve_ols(&[b.clone()], 2, 3, &names).unwrap();
+        let free = solve_ols_masked(&[b.clone()], 2, 3, &names, &[false; 6]).unwrap();
+        assert_eq!(bits(&full.theta), bits(&free.theta));
+        let mut reduced = b.clone();
+        reduced.psi.remove(0);
+        let masked = solve_ols_masked(
+            &[b],
+            2,
+            3,
+            &names,
+            &[true, true, false, false, false, false],
+        );
+        let masked = masked.unwrap();
+        let small = solve_ols(&[reduced], 2, 2, &names).unwrap();
+        assert_eq!(
+            masked
+                .theta
+                .column(0)
+                .iter()
+                .map(|v| v.to_bits())
+                .sum::<u64>(),
+            0
+        );
+        let diff = (masked.theta.columns(1, 2) - &small.theta).norm();
+        assert!(diff < 1e-12, "{diff}");
     }
 
     #[test]
