@@ -68,18 +68,14 @@ pub fn run_man(a: ManArgs, quiet: bool) -> anyhow::Result<()> {
     };
     std::fs::create_dir_all(&dir)
         .with_context(|| format!("cannot create the directory `{}`", dir.display()))?;
-    if !a.force {
-        // refuse before writing anything, so a refused run leaves the directory as it was
-        if let Some((name, _)) = pages.iter().find(|(n, _)| dir.join(n).exists()) {
-            anyhow::bail!(
-                "`{}` already exists; pass --force to replace the pages in `{}`",
-                dir.join(name).display(),
-                dir.display()
-            );
-        }
-    }
-    for (name, text) in &pages {
-        output::write_file_atomic(&dir.join(name), a.force, text)?;
+    // check every page before writing any, so a refused run leaves the directory as it was
+    let outs = pages
+        .iter()
+        .map(|(name, _)| output::Output::check(Some(&dir.join(name)), a.force, &[]))
+        .collect::<anyhow::Result<Vec<_>>>()
+        .with_context(|| format!("pass --force to replace the pages in `{}`", dir.display()))?;
+    for (out, (_, text)) in outs.iter().zip(&pages) {
+        out.write(text)?;
     }
     if !quiet {
         eprintln!(

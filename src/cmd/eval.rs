@@ -15,6 +15,11 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
     if !(a.tail.is_finite() && a.tail >= 0.0) {
         anyhow::bail!("--tail {} must be a number of seconds ≥ 0", a.tail);
     }
+    let inputs: Vec<&std::path::Path> = std::iter::once(&a.file)
+        .chain(a.gains.as_ref())
+        .map(|p| p.as_path())
+        .collect();
+    let out = output::Output::check(a.out.output.as_deref(), a.out.force, &inputs)?;
     let needed = [
         Channel::Roll,
         Channel::Pitch,
@@ -61,5 +66,5 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
         .map(|(src, g)| FlyingController::new(src, &g));
     load::warn_all(&report.warnings, quiet);
     let text = render_eval(&report, report_format(a.out.format))?;
-    output::emit(a.out.output.as_deref(), a.out.force, &text)
+    out.write(text.as_bytes())
 }

@@ -47,7 +47,11 @@ fn onboard_rates(
         let need = 20.0 * omega / (2.0 * std::f64::consts::PI);
         let slow: Vec<String> = chans
             .iter()
-            .filter_map(|&c| hz(c).filter(|r| *r < need).map(|r| format!("{} at {r:.1} Hz", c.name())))
+            .filter_map(|&c| {
+                hz(c)
+                    .filter(|r| *r < need)
+                    .map(|r| format!("{} at {r:.1} Hz", c.name()))
+            })
             .collect();
         (!slow.is_empty()).then(|| {
             format!(
@@ -57,8 +61,21 @@ fn onboard_rates(
         })
     };
     (
-        check(needs.inner_omega, &[Channel::RollRate, Channel::PitchRate, Channel::RollCmd, Channel::PitchCmd], "inner (rate)"),
-        check(needs.outer_omega, &[Channel::Roll, Channel::Pitch], "outer (attitude)"),
+        check(
+            needs.inner_omega,
+            &[
+                Channel::RollRate,
+                Channel::PitchRate,
+                Channel::RollCmd,
+                Channel::PitchCmd,
+            ],
+            "inner (rate)",
+        ),
+        check(
+            needs.outer_omega,
+            &[Channel::Roll, Channel::Pitch],
+            "outer (attitude)",
+        ),
     )
 }
 
@@ -125,7 +142,9 @@ pub fn load(
     }
     let (inner_refusal, outer_refusal) = match (needs, format) {
         (None, _) => (None, None),
-        (Some(n), Format::Tlog | Format::Mcap) if data.autopilot != Autopilot::Px4 || format == Format::Tlog => {
+        (Some(n), Format::Tlog | Format::Mcap)
+            if data.autopilot != Autopilot::Px4 || format == Format::Tlog =>
+        {
             let r = vrft::log::mavlink_map::rate_report(&data.raw, data.autopilot, n, None);
             (r.inner_refusal(), r.outer_refusal())
         }

@@ -26,6 +26,7 @@ const SEED: u64 = 1;
 /// cannot be written).
 pub fn write(
     a: &TuneArgs,
+    out: &output::Output,
     firmware: ParamsArg,
     result: &TuneResult,
     log_params: &BTreeMap<String, f64>,
@@ -59,13 +60,13 @@ pub fn write(
     })
     .with_context(|| format!("cannot write {} parameters", firmware.name()))?;
     let text = params::render(&file);
-    output::emit(a.out.output.as_deref(), a.out.force, &text)?;
+    out.write(text.as_bytes())?;
     if !quiet {
         for w in &file.warnings {
             term::warning(w);
         }
         let dest = match a.out.output.as_deref() {
-            Some(p) if p.as_os_str() != "-" => format!("`{}`", p.display()),
+            Some(p) if !out.is_stdout() => format!("`{}`", p.display()),
             _ => "stdout".to_string(),
         };
         term::note(&format!(

@@ -23,17 +23,14 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
     let format = output_format(&a.output, a.format)?;
     let plot_dir = plot_dir(&a.output);
     // refuse early, before any work, when something would be overwritten
-    if a.output.exists() && !a.force {
-        bail!(
-            "`{}` already exists; pass --force to overwrite it",
-            a.output.display()
-        );
-    }
-    if format == ReportFormatArg::Markdown && plot_dir.exists() && !a.force {
-        bail!(
-            "`{}` already exists (the Markdown report's plot directory); pass --force to replace it",
-            plot_dir.display()
-        );
+    let doublet_paths: Vec<PathBuf> = a.doublets.iter().map(|s| doublet_spec(s).0).collect();
+    let inputs: Vec<&Path> = std::iter::once(&a.file)
+        .chain(&doublet_paths)
+        .map(PathBuf::as_path)
+        .collect();
+    let out = output::Output::check(Some(&a.output), a.force, &inputs)?;
+    if format == ReportFormatArg::Markdown {
+        output::check_dir(&plot_dir, a.force).context("the Markdown report's plot directory")?;
     }
     let targs = tune_args(&a);
     let prepared = tune_cmd::prepare(&targs)?;
@@ -136,7 +133,7 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         doublets,
     };
     let doc = build(&input);
-    write(&doc, format, &a.output, &plot_dir, a.force)?;
+    write(&doc, format, &out, &plot_dir, a.force)?;
     if !quiet {
         eprintln!(
             "vrft report: wrote `{}` ({} plots{})",
@@ -281,74 +278,21 @@ fn plot_dir(path: &Path) -> PathBuf {
 fn write(
     doc: &Document,
     format: ReportFormatArg,
-    path: &Path,
+    out: &output::Output,
     plot_dir: &Path,
     force: bool,
 ) -> anyhow::Result<()> {
     match format {
-        ReportFormatArg::Html => {
-            output::write_file_atomic(path, force, html::render_html(doc).as_bytes())
-        }
+        ReportFormatArg::Html => out.write(html::render_html(doc).as_bytes()),
         ReportFormatArg::Markdown => {
             let dir_name = plot_dir
                 .file_name()
                 .map_or("report_plots".into(), |n| n.to_string_lossy().into_owned());
             let md = markdown_report::render_markdown(doc, &dir_name);
-            write_dir_atomic(plot_dir, force, &md.plots)?;
-            output::write_file_atomic(path, force, md.text.as_bytes())
+            output::write_dir(plot_dir, force, &md.plots)?;
+            out.write(md.text.as_bytes())
         }
     }
-}
-
-/// Writes `files` into a new directory `dir`: into a temporary sibling first, then renamed
-/// into place (an existing `dir` is replaced only with `force`).
-fn write_dir_atomic(dir: &Path, force: bool, files: &[(String, String)]) -> anyhow::Result<()> {
-    if dir.exists() && !force {
-        bail!(
-            "`{}` already exists; pass --force to replace it",
-            dir.display()
-        );
-    }
-    if dir.exists() && !dir.is_dir() {
-        bail!(
-            "`{}` exists and is not a directory; move it away or name the report differently",
-            dir.display()
-        );
-    }
-    let parent = match dir.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = dir
-        .file_name()
-        .map_or("plots".into(), |n| n.to_string_lossy().into_owned());
-    let pid = std::process::id();
-    let tmp = parent.join(format!(".{name}.vrft-{pid}.tmp"));
-    let old = parent.join(format!(".{name}.vrft-{pid}.old"));
-    let result = (|| -> std::io::Result<()> {
-        std::fs::create_dir(&tmp)?;
-        for (file, text) in files {
-            std::fs::write(tmp.join(file), text)?;
-        }
-        if dir.exists() {
-            std::fs::rename(dir, &old)?;
-        }
-        if let Err(e) = std::fs::rename(&tmp, dir) {
-            if old.exists() {
-                let _ = std::fs::rename(&old, dir);
-            }
-            return Err(e);
-        }
-        if old.exists() {
-            std::fs::remove_dir_all(&old)?;
-        }
-        Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e).with_context(|| format!("cannot write `{}`", dir.display()));
-    }
-    Ok(())
 }
 
 #[cfg(test)]

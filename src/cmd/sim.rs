@@ -2,11 +2,11 @@
 //! write the canonical CSV (atomically; never over an existing file without --force). A summary
 //! of what was flown goes to stderr.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
+use super::output;
 use crate::cli::{ControllerArg, ExperimentArg, LogFormatArg, SimArgs};
 use vrft::signals::{Axis, Signals};
 use vrft::sim::{Experiment, ExperimentKind, Noise, Vehicle};
@@ -14,7 +14,13 @@ use vrft::vrft::{ControllerClass, Gains};
 
 /// Runs `vrft sim`.
 pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
-    let to_stdout = a.output.as_os_str() == "-";
+    let inputs: Vec<&Path> = [a.vehicle.as_ref(), a.gains.as_ref()]
+        .into_iter()
+        .flatten()
+        .map(PathBuf::as_path)
+        .collect();
+    let out = output::Output::check(Some(&a.output), a.force, &inputs)?;
+    let to_stdout = out.is_stdout();
     let format = if to_stdout {
         LogFormatArg::Csv
     } else {
@@ -58,25 +64,21 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
             }),
     }
     .context("the simulation failed")?;
-    if to_stdout {
-        let stdout = std::io::stdout();
-        vrft::signals::csv::write(&sig, stdout.lock()).context("cannot write to stdout")?;
-    } else {
-        let ap_params = vrft::log::ardupilot::ArdupilotParams::params_for(&gains, sig.ts);
-        let none = std::collections::BTreeMap::new();
-        write_atomic(&a.output, a.force, |f| {
-            let mut bw = std::io::BufWriter::new(f);
-            match format {
-                LogFormatArg::Csv => vrft::signals::csv::write(&sig, &mut bw)?,
-                LogFormatArg::Ulg => vrft::log::ulog::write(&sig, &none, &mut bw)?,
-                LogFormatArg::Bin => vrft::log::dataflash::write(&sig, &ap_params, &mut bw)?,
-                LogFormatArg::Tlog => vrft::log::tlog::write(&sig, &mut bw)?,
-                LogFormatArg::Mcap => vrft::log::mcap::write(&sig, &mut bw)
-                    .map_err(|e| std::io::Error::other(e.to_string()))?,
-            }
-            bw.flush()
-        })?;
-    }
+    let ap_params = vrft::log::ardupilot::ArdupilotParams::params_for(&gains, sig.ts);
+    let none = std::collections::BTreeMap::new();
+    out.write_with(|w| match format {
+        LogFormatArg::Csv => vrft::signals::csv::write(&sig, w),
+        LogFormatArg::Ulg => vrft::log::ulog::write(&sig, &none, w),
+        LogFormatArg::Bin => vrft::log::dataflash::write(&sig, &ap_params, w),
+        LogFormatArg::Tlog => vrft::log::tlog::write(&sig, w),
+        LogFormatArg::Mcap => {
+            // the MCAP writer seeks back to patch its summary: build it in memory
+            let mut buf = std::io::Cursor::new(Vec::new());
+            vrft::log::mcap::write(&sig, &mut buf)
+                .map_err(|e| std::io::Error::other(e.to_string()))?;
+            w.write_all(buf.get_ref())
+        }
+    })?;
     if !quiet {
         eprintln!(
             "{}",
@@ -185,66 +187,6 @@ fn output_format(path: &Path, given: Option<LogFormatArg>) -> anyhow::Result<Log
     })
 }
 
-/// Writes through a temporary file in the destination's directory, then renames it into place,
-/// so a reader never sees a half-written file. Without `force` an existing file is kept (the
-/// final step is a hard link, which fails if the name exists, so a file created meanwhile is not
-/// clobbered either).
-fn write_atomic(
-    path: &Path,
-    force: bool,
-    write: impl FnOnce(&mut std::fs::File) -> std::io::Result<()>,
-) -> anyhow::Result<()> {
-    if !force && path.exists() {
-        bail!("`{}` exists; pass --force to overwrite it", path.display());
-    }
-    let name = path
-        .file_name()
-        .with_context(|| format!("`{}` is not a file name", path.display()))?;
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(name);
-    tmp_name.push(format!(".{}.tmp", std::process::id()));
-    let tmp = dir.join(tmp_name);
-    let result = (|| -> anyhow::Result<()> {
-        let mut f = std::fs::OpenOptions::new()
-            .write(true)
-            .create_new(true)
-            .open(&tmp)
-            .with_context(|| format!("cannot create `{}`", tmp.display()))?;
-        write(&mut f).with_context(|| format!("cannot write `{}`", tmp.display()))?;
-        f.flush()
-            .and_then(|()| f.sync_all())
-            .with_context(|| format!("cannot write `{}`", tmp.display()))?;
-        drop(f);
-        if force {
-            std::fs::rename(&tmp, path).with_context(|| {
-                format!("cannot move `{}` to `{}`", tmp.display(), path.display())
-            })?;
-            return Ok(());
-        }
-        match std::fs::hard_link(&tmp, path) {
-            Ok(()) => Ok(()),
-            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                bail!("`{}` exists; pass --force to overwrite it", path.display())
-            }
-            Err(_) => {
-                // a file system without hard links: check, then rename
-                if path.exists() {
-                    bail!("`{}` exists; pass --force to overwrite it", path.display());
-                }
-                std::fs::rename(&tmp, path).with_context(|| {
-                    format!("cannot move `{}` to `{}`", tmp.display(), path.display())
-                })
-            }
-        }
-    })();
-    let _ = std::fs::remove_file(&tmp);
-    result
-}
-
 fn summary(sig: &Signals, e: &Experiment, v: &Vehicle, seed: u64, out: &Path) -> String {
     let n = sig.len();
     let t0 = sig.time_s.first().copied().unwrap_or(0.0);
@@ -312,26 +254,5 @@ mod tests {
         );
         let e = output_format(Path::new("b"), None).unwrap_err();
         assert!(e.to_string().contains("--format"));
-    }
-
-    #[test]
-    fn atomic_write_refuses_to_clobber() {
-        let dir = std::env::temp_dir().join(format!("vrft-sim-test-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
-        let p = dir.join("x.csv");
-        let _ = std::fs::remove_file(&p);
-        write_atomic(&p, false, |f| f.write_all(b"one")).unwrap();
-        let e = write_atomic(&p, false, |f| f.write_all(b"two")).unwrap_err();
-        assert!(e.to_string().contains("--force"));
-        assert_eq!(std::fs::read(&p).unwrap(), b"one");
-        write_atomic(&p, true, |f| f.write_all(b"three")).unwrap();
-        assert_eq!(std::fs::read(&p).unwrap(), b"three");
-        // a failing writer leaves neither the file nor a temporary behind
-        let q = dir.join("y.csv");
-        assert!(write_atomic(&q, false, |_| Err(std::io::Error::other("disk full"))).is_err());
-        assert!(!q.exists());
-        let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
-        assert_eq!(left.len(), 1);
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

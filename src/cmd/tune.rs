@@ -15,6 +15,12 @@ use vrft::vrft::ReferenceSpec;
 
 /// Runs `vrft tune`.
 pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
+    let inputs: Vec<&std::path::Path> = [Some(&a.file), a.expect.as_ref(), a.vehicle.as_ref()]
+        .into_iter()
+        .flatten()
+        .map(|p| p.as_path())
+        .collect();
+    let out = output::Output::check(a.out.output.as_deref(), a.out.force, &inputs)?;
     let Prepared {
         loaded,
         opts,
@@ -29,10 +35,10 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     load::warn_all(&report.warnings, quiet);
     if let Some(firmware) = a.params {
         // --params: the autopilot's parameter file instead of the table (issue 8)
-        super::params::write(&a, firmware, &result, &loaded.params, quiet)?;
+        super::params::write(&a, &out, firmware, &result, &loaded.params, quiet)?;
     } else {
         let text = render_tune(&report, report_format(a.out.format))?;
-        output::emit(a.out.output.as_deref(), a.out.force, &text)?;
+        out.write(text.as_bytes())?;
     }
     if let Some(exp) = &a.expect {
         check_expected(&report, exp, a.rtol)?;

@@ -11,6 +11,7 @@ use crate::cli::{WindowsArgs, WindowsFormat};
 
 /// Runs `vrft windows`.
 pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
+    let out = output::Output::check(a.output.as_deref(), a.force, &[a.file.as_path()])?;
     let needed = [
         Channel::Roll,
         Channel::Pitch,
@@ -30,5 +31,5 @@ pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
     let report = WindowsReport::new(&sv, s, &loaded.warnings);
     load::warn_all(&report.warnings, quiet);
     let text = render_windows(&report, a.format == WindowsFormat::Json)?;
-    output::emit(a.output.as_deref(), a.force, &text)
+    out.write(text.as_bytes())
 }
