@@ -33,9 +33,7 @@ fn arx_flight(a1: Matrix2<f64>, a2: Matrix2<f64>, b1: Matrix2<f64>, b2: Matrix2<
         if k % 5 == 0 {
             exc = Vector2::new(bit(), bit());
         }
-        let out = ctl.step(Vector2::zeros(), att, y[k]);
-        u[k] = out.u + exc;
-        ctl.set_last_output(u[k]);
+        u[k] = ctl.step_excited(Vector2::zeros(), att, y[k], exc).cmd;
         let at = |j: usize| if k >= j { u[k - j] } else { Vector2::zeros() };
         let y1 = if k >= 1 { y[k - 1] } else { Vector2::zeros() };
         y[k + 1] = a1 * y[k] + a2 * y1 + b1 * at(d) + b2 * at(d + 1);
