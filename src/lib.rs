@@ -17,6 +17,7 @@
 //! ```
 
 pub mod log;
+pub mod pipeline;
 pub mod report;
 pub mod signals;
 pub mod sim;

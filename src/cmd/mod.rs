@@ -1,9 +1,8 @@
 //! One file per subcommand; `dispatch` runs the one the user chose. Commands add file context to
 //! library errors; `main` prints them and picks the exit code.
 
-use anyhow::Context;
 use vrft::report::Format;
-use vrft::vrft::{ReferenceModel, ReferenceSpec};
+use vrft::vrft::ReferenceSpec;
 
 use crate::cli::{Cli, Command, OutputFormat};
 
@@ -48,20 +47,8 @@ pub fn report_format(f: OutputFormat) -> Format {
     }
 }
 
-/// A reference model from `W,ZETA[,DELAY]` or a custom `NUM/DEN` (which wins), checked at a
-/// nominal Ts so that syntax errors show before any file is read.
+/// A reference model from `W,ZETA[,DELAY]` or a custom `NUM/DEN` (which wins), checked before
+/// any file is read ([`vrft::pipeline::reference_spec`]).
 pub fn reference_spec(spec: &str, tf: Option<&str>, flag: &str) -> anyhow::Result<ReferenceSpec> {
-    if let Some(tf) = tf {
-        let m = ReferenceModel::parse_tf(tf, 0.004).with_context(|| format!("{flag}-tf"))?;
-        return Ok(ReferenceSpec::Tf {
-            num: m.num,
-            den: m.den,
-        });
-    }
-    let m = ReferenceModel::parse_spec(spec, 0.004).with_context(|| flag.to_string())?;
-    Ok(ReferenceSpec::SecondOrder {
-        omega: m.omega.unwrap_or(0.0),
-        zeta: m.zeta.unwrap_or(0.0),
-        delay: m.delay,
-    })
+    vrft::pipeline::reference_spec(spec, tf, flag)
 }

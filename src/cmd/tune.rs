@@ -4,34 +4,25 @@
 use std::path::Path;
 
 use anyhow::Context;
-use vrft::log::Autopilot;
+use vrft::pipeline::{self, Prepared, Tuned, TuningRequest};
 use vrft::report::{render_tune, TuneReport};
-use vrft::signals::Channel;
-use vrft::vrft::{tune, ControllerClass, Initial, Instrument, Mode, TuneOptions, Weight};
-use vrft::window::{select, InstrumentAdvice, Window};
+use vrft::vrft::{ControllerClass, Initial, Instrument, Mode, Weight};
 
-use super::{load, output, reference_spec, report_format};
+use super::{load, output, report_format};
 use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, TuningArgs, WeightArg};
-use vrft::log::mavlink_map::RateNeeds;
-use vrft::vrft::ReferenceSpec;
 
 /// Runs `vrft tune`.
 pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
-    let Prepared {
-        loaded,
-        opts,
-        warnings: extra_warnings,
-    } = prepare(
+    let prepared = prepare(
         &a.file,
         &a.tuning,
         if a.siso { Mode::Siso } else { Mode::Mimo },
     )?;
-    let s = &loaded.signals;
-    let result =
-        tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
-    let mut report = TuneReport::new(&result, &extra_warnings);
-    report.log_controller = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
-        .map(|c| vrft::report::LogControllerReport::new(&c));
+    let Tuned {
+        loaded,
+        result,
+        report,
+    } = pipeline::tune_prepared(&a.file, prepared)?;
     load::warn_all(&report.warnings, quiet);
     if let Some(firmware) = a.params {
         // --params: the autopilot's parameter file instead of the table (issue 8)
@@ -53,91 +44,20 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// A flight read and the tuning options built from the command line: what `vrft tune` and
-/// `vrft report` share.
-pub struct Prepared {
-    /// The flight.
-    pub loaded: load::Loaded,
-    /// The options (mode from --siso/--mimo; windows from --window or the log's markers).
-    pub opts: TuneOptions,
-    /// Warnings from reading and from choosing the options.
-    pub warnings: Vec<String>,
-}
-
-/// Reads the flight and builds the tuning options from the shared tuning flags: the one place
-/// `TuneOptions` is made from the command line (`vrft tune` and `vrft report`).
-pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepared> {
-    let needed = [
-        Channel::Roll,
-        Channel::Pitch,
-        Channel::RollRate,
-        Channel::PitchRate,
-        Channel::RollCmd,
-        Channel::PitchCmd,
-    ];
-    let inner = reference_spec(&a.inner, a.inner_tf.as_deref(), "--inner")?;
-    let outer = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;
-    let omega = |r: &ReferenceSpec, dflt: f64| match r {
-        ReferenceSpec::SecondOrder { omega, .. } => *omega,
-        ReferenceSpec::Tf { .. } => dflt,
-    };
-    let needs = RateNeeds {
-        inner_omega: omega(&inner, 20.0),
-        outer_omega: omega(&outer, 10.0),
-    };
-    let loaded = load::load(file, &needed, Some(needs), &a.select.read_options())?;
-    let s = &loaded.signals;
-    // windows: --window, else the logged excitation, else markers, else broadband spans
-    let sel = select(s, &loaded.markers, &a.windows)?;
-    let windows: Option<Vec<Window>> = (!sel.windows.is_empty()).then(|| sel.windows.clone());
-    if windows.is_none() {
-        anyhow::bail!(
-            "cannot tune from `{}`: no excitation found: roll_exc and pitch_exc are zero throughout, the log marks no excitation, and no span of the moment commands carries broadband content (see `vrft windows {}`); log the injected excitation, or give the spans with --window [AXIS:]START:END",
-            file.display(),
-            file.display()
-        );
-    }
-    let mut extra_warnings = loaded.warnings.clone();
-    extra_warnings.extend(sel.warnings.iter().cloned());
-    // streams too slow for the inner loop: refuse it, and tune the outer loop alone with the
-    // log's inner gains where the outer loop's signals suffice
-    let logged = vrft::log::logged_controller(loaded.autopilot, &loaded.params);
-    let mut fixed_inner = None;
-    if let Some(why) = &loaded.inner_refusal {
-        match (&loaded.outer_refusal, logged.as_ref().and_then(|c| c.gains)) {
-            (None, Some(g)) => {
-                extra_warnings.push(format!("{why}; only the outer loop is tuned, with the log's inner gains held"));
-                fixed_inner = Some([g.inner_p, g.inner_i, g.inner_d]);
-            }
-            (None, None) => anyhow::bail!("{why}; the outer loop alone could be tuned, but the log has no inner-loop parameters to hold"),
-            (Some(o), _) => anyhow::bail!("{why}; {o}"),
-        }
-    }
-    let controller = match a.controller {
-        Some(ControllerArg::Px4) => ControllerClass::Px4,
-        Some(ControllerArg::Ardupilot) => ControllerClass::Ardupilot,
-        None if loaded.autopilot == Autopilot::Ardupilot => ControllerClass::Ardupilot,
-        None => ControllerClass::Px4,
-    };
-    let opts = TuneOptions {
+/// The tuning flags as a library request (the one place they become one).
+pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
+    TuningRequest {
         mode,
-        inner,
-        outer,
-        instrument: match a.instrument {
-            Some(InstrumentArg::Excitation) => Instrument::Excitation,
-            Some(InstrumentArg::Input) => Instrument::Input,
-            Some(InstrumentArg::None) => Instrument::None,
-            Some(InstrumentArg::Setpoint) => Instrument::Setpoint,
-            None if windows.is_none() => Instrument::Excitation,
-            None => {
-                extra_warnings.extend(sel.instrument_warning.iter().cloned());
-                match sel.instrument {
-                    InstrumentAdvice::Excitation => Instrument::Excitation,
-                    InstrumentAdvice::Setpoint => Instrument::Setpoint,
-                    InstrumentAdvice::Input => Instrument::Input,
-                }
-            }
-        },
+        inner: a.inner.clone(),
+        outer: a.outer.clone(),
+        inner_tf: a.inner_tf.clone(),
+        outer_tf: a.outer_tf.clone(),
+        instrument: a.instrument.map(|i| match i {
+            InstrumentArg::Excitation => Instrument::Excitation,
+            InstrumentArg::Input => Instrument::Input,
+            InstrumentArg::None => Instrument::None,
+            InstrumentArg::Setpoint => Instrument::Setpoint,
+        }),
         lag: a.lag,
         discard: a.discard,
         weight: match a.weight {
@@ -148,15 +68,26 @@ pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepar
             InitialArg::Steady => Initial::Steady,
             InitialArg::Zero => Initial::Zero,
         },
-        controller,
-        windows,
-        fixed_inner,
-    };
-    Ok(Prepared {
-        loaded,
-        opts,
-        warnings: extra_warnings,
-    })
+        controller: a.controller.map(|c| match c {
+            ControllerArg::Px4 => ControllerClass::Px4,
+            ControllerArg::Ardupilot => ControllerClass::Ardupilot,
+        }),
+        windows: a.windows.clone(),
+        read: a.select.read_options(),
+    }
+}
+
+/// Reads the flight and builds the tuning options from the shared tuning flags
+/// ([`vrft::pipeline::prepare`]), with a progress line while the file is read (`vrft tune` and
+/// `vrft report`).
+pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepared> {
+    let mut req = request(a, mode);
+    let progress = vrft::log::progress::Progress::new();
+    req.read.progress = Some(progress.clone());
+    let line = super::term::ProgressLine::start(&progress, format!("reading {}", file.display()));
+    let prepared = pipeline::prepare(file, &req);
+    line.finish();
+    prepared
 }
 
 /// Compares the report's gains with an expected `vrft tune --format json` output.

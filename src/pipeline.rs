@@ -1,0 +1,388 @@
+//! One flight file to a tune document: detect the format, read it onto the uniform grid,
+//! choose the windows and the options, fit, and assemble the report. The one path that
+//! `vrft tune`, `vrft report`, `vrft batch` and the Python package share, so that each of them
+//! writes the same document for the same file and options.
+//!
+//! Errors are `anyhow` chains whose messages name the file and, for a corrupt log, the byte
+//! offset ([`crate::log::LogError::Corrupt`] is the root cause there); callers add nothing but
+//! their own context.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use anyhow::Context;
+
+use crate::log::mavlink_map::RateNeeds;
+use crate::log::{self, Autopilot, Format, Marker, ReadOptions};
+use crate::report::{LogControllerReport, TuneReport};
+use crate::signals::{resample, Channel, RawSignals, Signals};
+use crate::vrft::{
+    tune, ControllerClass, Initial, Instrument, Mode, ReferenceModel, ReferenceSpec, TuneOptions,
+    TuneResult, Weight,
+};
+use crate::window::{select, InstrumentAdvice, Window};
+
+/// A flight ready for tuning or evaluation.
+pub struct Loaded {
+    /// The record.
+    pub signals: Signals,
+    /// Excitation spans marked by the log.
+    pub markers: Vec<Marker>,
+    /// Warnings from reading.
+    pub warnings: Vec<String>,
+    /// Autopilot, when known.
+    pub autopilot: Autopilot,
+    /// The log's parameters.
+    pub params: BTreeMap<String, f64>,
+    /// Why the log's streams are too slow for the inner loop, if they are (logs only).
+    pub inner_refusal: Option<String>,
+    /// Why they are too slow for the outer loop, if they are.
+    pub outer_refusal: Option<String>,
+}
+
+/// Rate check for onboard logs (ULog, DataFlash): the same rule as the telemetry check (20
+/// samples per radian of the loop's reference bandwidth), with logging advice.
+fn onboard_rates(
+    raw: &RawSignals,
+    needs: RateNeeds,
+    format: Format,
+) -> (Option<String>, Option<String>) {
+    let hz = |c: Channel| {
+        raw.get(c)
+            .and_then(|s| s.median_interval())
+            .filter(|d| *d > 0.0)
+            .map(|d| 1.0 / d)
+    };
+    let advice = match format {
+        Format::Dataflash => "log at the loop rate: on ArduPilot enable fast attitude (ATTITUDE_FAST) and PID in LOG_BITMASK",
+        _ => "log at the loop rate: on PX4 set SDLOG_PROFILE to include high rate and system identification",
+    };
+    let check = |omega: f64, chans: &[Channel], which: &str| -> Option<String> {
+        let need = 20.0 * omega / (2.0 * std::f64::consts::PI);
+        let slow: Vec<String> = chans
+            .iter()
+            .filter_map(|&c| {
+                hz(c)
+                    .filter(|r| *r < need)
+                    .map(|r| format!("{} at {r:.1} Hz", c.name()))
+            })
+            .collect();
+        (!slow.is_empty()).then(|| {
+            format!(
+                "the {which} loop cannot be tuned from these signals: its reference model (ω = {omega} rad/s) needs every signal it reads at {need:.0} Hz or more (20 samples per radian of bandwidth), and the log has {}; {advice}",
+                slow.join(", ")
+            )
+        })
+    };
+    (
+        check(
+            needs.inner_omega,
+            &[
+                Channel::RollRate,
+                Channel::PitchRate,
+                Channel::RollCmd,
+                Channel::PitchCmd,
+            ],
+            "inner (rate)",
+        ),
+        check(
+            needs.outer_omega,
+            &[Channel::Roll, Channel::Pitch],
+            "outer (attitude)",
+        ),
+    )
+}
+
+/// Reads any supported file into a uniform record, reporting the bytes read to
+/// `opts.progress` when it is set (its total is set to the file's size).
+///
+/// # Errors
+/// The file cannot be read, its format is unknown or corrupt, or it lacks a `needed` channel.
+pub fn load(
+    path: &Path,
+    needed: &[Channel],
+    needs: Option<RateNeeds>,
+    opts: &ReadOptions,
+) -> anyhow::Result<Loaded> {
+    let head = log::read_head(path)?;
+    let format = log::detect(path, &head).with_context(|| {
+        format!(
+            "cannot tell the format of `{}` from its first bytes or its extension; vrft reads the canonical .csv, .tlog, .ulg, .bin and .mcap",
+            path.display()
+        )
+    })?;
+    if let (Some(p), Ok(m)) = (&opts.progress, std::fs::metadata(path)) {
+        p.set_total(m.len());
+    }
+    if format == Format::Csv {
+        let rec = match &opts.progress {
+            Some(p) => crate::signals::csv::read_path_with_progress(path, &|b| p.set(b))?,
+            None => crate::signals::csv::read_path(path)?,
+        };
+        return Ok(Loaded {
+            signals: rec.signals,
+            markers: Vec::new(),
+            warnings: rec.warnings,
+            autopilot: Autopilot::Unknown,
+            params: Default::default(),
+            inner_refusal: None,
+            outer_refusal: None,
+        });
+    }
+    let data = log::read(path, format, opts)?;
+    let g = resample::to_grid(&data.raw, None).with_context(|| {
+        format!(
+            "cannot build the canonical signals from `{}`",
+            path.display()
+        )
+    })?;
+    let missing: Vec<&str> = needed
+        .iter()
+        .filter(|c| g.missing.contains(c))
+        .map(|c| c.name())
+        .collect();
+    if !missing.is_empty() {
+        anyhow::bail!(
+            "`{}` ({}) has no data for {}; see `vrft inspect {}` and docs/formats.md for the messages each channel comes from",
+            path.display(),
+            format.name(),
+            missing.join(", "),
+            path.display()
+        );
+    }
+    let (inner_refusal, outer_refusal) = match (needs, format) {
+        (None, _) => (None, None),
+        (Some(n), Format::Tlog | Format::Mcap)
+            if data.autopilot != Autopilot::Px4 || format == Format::Tlog =>
+        {
+            let r = log::mavlink_map::rate_report(&data.raw, data.autopilot, n, None);
+            (r.inner_refusal(), r.outer_refusal())
+        }
+        (Some(n), _) => onboard_rates(&data.raw, n, format),
+    };
+    let mut warnings = data.warnings;
+    warnings.extend(g.warnings);
+    Ok(Loaded {
+        inner_refusal,
+        outer_refusal,
+        signals: g.signals,
+        markers: data.markers,
+        warnings,
+        autopilot: data.autopilot,
+        params: data.params,
+    })
+}
+
+/// A reference model from `W,ZETA[,DELAY]` or a custom `NUM/DEN` (which wins), checked at a
+/// nominal Ts so that syntax errors show before any file is read; `flag` names the option in
+/// the error (`--inner`, `--outer`).
+///
+/// # Errors
+/// The specification does not parse or is not a valid model.
+pub fn reference_spec(spec: &str, tf: Option<&str>, flag: &str) -> anyhow::Result<ReferenceSpec> {
+    if let Some(tf) = tf {
+        let m = ReferenceModel::parse_tf(tf, 0.004).with_context(|| format!("{flag}-tf"))?;
+        return Ok(ReferenceSpec::Tf {
+            num: m.num,
+            den: m.den,
+        });
+    }
+    let m = ReferenceModel::parse_spec(spec, 0.004).with_context(|| flag.to_string())?;
+    Ok(ReferenceSpec::SecondOrder {
+        omega: m.omega.unwrap_or(0.0),
+        zeta: m.zeta.unwrap_or(0.0),
+        delay: m.delay,
+    })
+}
+
+/// What to tune with, as the user gives it (the CLI's tuning flags, the Python keywords); `None`
+/// fields are chosen from the log. [`TuningRequest::default`] is the CLI's defaults.
+#[derive(Clone, Debug)]
+pub struct TuningRequest {
+    /// MIMO or SISO.
+    pub mode: Mode,
+    /// Inner reference model `W,ZETA[,DELAY]`.
+    pub inner: String,
+    /// Outer reference model `W,ZETA[,DELAY]`.
+    pub outer: String,
+    /// Custom discrete inner model `NUM/DEN` (overrides `inner`).
+    pub inner_tf: Option<String>,
+    /// Custom discrete outer model `NUM/DEN` (overrides `outer`).
+    pub outer_tf: Option<String>,
+    /// Instrument; `None`: the logged excitation, else what the window selection advises.
+    pub instrument: Option<Instrument>,
+    /// Instrument half-length l, samples.
+    pub lag: usize,
+    /// Samples left out at the start of each window.
+    pub discard: usize,
+    /// IV weight.
+    pub weight: Weight,
+    /// Filter state before each window.
+    pub initial: Initial,
+    /// Inner PID derivative form; `None`: the log's autopilot, PX4 for a CSV.
+    pub controller: Option<ControllerClass>,
+    /// `[AXIS:]START:END` spans instead of the detected windows.
+    pub windows: Vec<String>,
+    /// Vehicle and topic instance to read (and where to report progress).
+    pub read: ReadOptions,
+}
+
+impl Default for TuningRequest {
+    fn default() -> Self {
+        TuningRequest {
+            mode: Mode::Mimo,
+            inner: "20,0.4".into(),
+            outer: "10,0.7".into(),
+            inner_tf: None,
+            outer_tf: None,
+            instrument: None,
+            lag: 10,
+            discard: 50,
+            weight: Weight::Identity,
+            initial: Initial::Steady,
+            controller: None,
+            windows: Vec::new(),
+            read: ReadOptions::default(),
+        }
+    }
+}
+
+/// A flight read and the tuning options chosen for it.
+pub struct Prepared {
+    /// The flight.
+    pub loaded: Loaded,
+    /// The options (windows from the request or the log).
+    pub opts: TuneOptions,
+    /// Warnings from reading and from choosing the options.
+    pub warnings: Vec<String>,
+}
+
+/// The channels a tune reads.
+const TUNE_CHANNELS: [Channel; 6] = [
+    Channel::Roll,
+    Channel::Pitch,
+    Channel::RollRate,
+    Channel::PitchRate,
+    Channel::RollCmd,
+    Channel::PitchCmd,
+];
+
+/// Reads the flight and builds the tuning options: the one place `TuneOptions` is made from
+/// what a user asked for.
+///
+/// # Errors
+/// A bad reference model, an unreadable file, no excitation, or streams too slow to tune.
+pub fn prepare(file: &Path, a: &TuningRequest) -> anyhow::Result<Prepared> {
+    let inner = reference_spec(&a.inner, a.inner_tf.as_deref(), "--inner")?;
+    let outer = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;
+    let omega = |r: &ReferenceSpec, dflt: f64| match r {
+        ReferenceSpec::SecondOrder { omega, .. } => *omega,
+        ReferenceSpec::Tf { .. } => dflt,
+    };
+    let needs = RateNeeds {
+        inner_omega: omega(&inner, 20.0),
+        outer_omega: omega(&outer, 10.0),
+    };
+    let loaded = load(file, &TUNE_CHANNELS, Some(needs), &a.read)?;
+    let s = &loaded.signals;
+    // windows: --window, else the logged excitation, else markers, else broadband spans
+    let sel = select(s, &loaded.markers, &a.windows)?;
+    let windows: Option<Vec<Window>> = (!sel.windows.is_empty()).then(|| sel.windows.clone());
+    if windows.is_none() {
+        anyhow::bail!(
+            "cannot tune from `{}`: no excitation found: roll_exc and pitch_exc are zero throughout, the log marks no excitation, and no span of the moment commands carries broadband content (see `vrft windows {}`); log the injected excitation, or give the spans with --window [AXIS:]START:END",
+            file.display(),
+            file.display()
+        );
+    }
+    let mut warnings = loaded.warnings.clone();
+    warnings.extend(sel.warnings.iter().cloned());
+    let fixed_inner = held_inner(&loaded, &mut warnings)?;
+    let controller = a.controller.unwrap_or(match loaded.autopilot {
+        Autopilot::Ardupilot => ControllerClass::Ardupilot,
+        _ => ControllerClass::Px4,
+    });
+    let instrument = a.instrument.unwrap_or_else(|| {
+        warnings.extend(sel.instrument_warning.iter().cloned());
+        match sel.instrument {
+            InstrumentAdvice::Excitation => Instrument::Excitation,
+            InstrumentAdvice::Setpoint => Instrument::Setpoint,
+            InstrumentAdvice::Input => Instrument::Input,
+        }
+    });
+    let opts = TuneOptions {
+        mode: a.mode,
+        inner,
+        outer,
+        instrument,
+        lag: a.lag,
+        discard: a.discard,
+        weight: a.weight,
+        initial: a.initial,
+        controller,
+        windows,
+        fixed_inner,
+    };
+    Ok(Prepared {
+        loaded,
+        opts,
+        warnings,
+    })
+}
+
+/// Streams too slow for the inner loop: refuse it, and hold the log's inner gains so that the
+/// outer loop alone is tuned where the outer loop's signals suffice.
+fn held_inner(
+    loaded: &Loaded,
+    warnings: &mut Vec<String>,
+) -> anyhow::Result<Option<[crate::vrft::controller::Mat2; 3]>> {
+    let Some(why) = &loaded.inner_refusal else {
+        return Ok(None);
+    };
+    let logged = log::logged_controller(loaded.autopilot, &loaded.params);
+    match (&loaded.outer_refusal, logged.as_ref().and_then(|c| c.gains)) {
+        (None, Some(g)) => {
+            warnings.push(format!(
+                "{why}; only the outer loop is tuned, with the log's inner gains held"
+            ));
+            Ok(Some([g.inner_p, g.inner_i, g.inner_d]))
+        }
+        (None, None) => anyhow::bail!("{why}; the outer loop alone could be tuned, but the log has no inner-loop parameters to hold"),
+        (Some(o), _) => anyhow::bail!("{why}; {o}"),
+    }
+}
+
+/// A tuned flight: the fit and the document `vrft tune --format json` writes.
+pub struct Tuned {
+    /// The flight that was read.
+    pub loaded: Loaded,
+    /// The fit.
+    pub result: TuneResult,
+    /// The tune document (render it with [`crate::report::render_tune`]).
+    pub report: TuneReport,
+}
+
+/// Fits a prepared flight and assembles its tune document.
+///
+/// # Errors
+/// The fit fails (the message names the file).
+pub fn tune_prepared(file: &Path, p: Prepared) -> anyhow::Result<Tuned> {
+    let result = tune(&p.loaded.signals, &p.opts)
+        .with_context(|| format!("cannot tune from `{}`", file.display()))?;
+    let mut report = TuneReport::new(&result, &p.warnings);
+    report.log_controller = log::logged_controller(p.loaded.autopilot, &p.loaded.params)
+        .map(|c| LogControllerReport::new(&c));
+    Ok(Tuned {
+        loaded: p.loaded,
+        result,
+        report,
+    })
+}
+
+/// Reads, prepares and tunes one flight: [`prepare`] then [`tune_prepared`].
+///
+/// # Errors
+/// As [`prepare`] and [`tune_prepared`].
+pub fn tune_file(file: &Path, request: &TuningRequest) -> anyhow::Result<Tuned> {
+    tune_prepared(file, prepare(file, request)?)
+}
