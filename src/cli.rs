@@ -55,6 +55,10 @@ pub enum Command {
     /// the excitation and its spectrum, fit diagnostics, SISO and MIMO gains, reference models,
     /// and doublets.
     Report(ReportArgs),
+    // ---- vrft batch (issue 21) ----
+    /// Tune many logs in parallel on every core: one JSON line per log on stdout (the tune
+    /// document and the identified plant, or the error), progress and a summary on stderr.
+    Batch(BatchArgs),
 }
 
 /// The experiment `vrft sim` flies.
@@ -271,17 +275,64 @@ pub struct TuningArgs {
     pub select: LogSelectArgs,
 }
 
-/// Arguments of `vrft tune`.
-#[derive(Debug, Args)]
-pub struct TuneArgs {
-    /// The identification flight: canonical CSV (or a log format vrft reads).
-    pub file: PathBuf,
+/// `--mimo` or `--siso` (`vrft tune` and `vrft batch`).
+#[derive(Clone, Copy, Debug, Default, Args)]
+pub struct ModeArgs {
     /// Tune full 2x2 gain matrices with the roll/pitch cross terms (the default).
     #[arg(long, conflicts_with = "siso")]
     pub mimo: bool,
     /// Tune each axis on its own (diagonal gains).
     #[arg(long)]
     pub siso: bool,
+}
+
+impl ModeArgs {
+    /// The mode these flags ask for.
+    pub fn mode(self) -> vrft::vrft::Mode {
+        if self.siso {
+            vrft::vrft::Mode::Siso
+        } else {
+            vrft::vrft::Mode::Mimo
+        }
+    }
+}
+
+/// Arguments of `vrft batch`.
+#[derive(Debug, Args)]
+pub struct BatchArgs {
+    /// Logs to tune: files, directories (every .csv, .tlog, .ulg, .bin and .mcap directly inside)
+    /// and glob patterns whose last component holds `*` or `?` (quote them: `'logs/*.ulg'`).
+    #[arg(required = true, value_name = "LOG|DIR|GLOB")]
+    pub inputs: Vec<PathBuf>,
+    /// SISO or MIMO.
+    #[command(flatten)]
+    pub mode: ModeArgs,
+    /// The reference models, the estimator and the windows (the same for every log).
+    #[command(flatten)]
+    pub tuning: TuningArgs,
+    /// Logs tuned at once [default: every core].
+    #[arg(long, short = 'j', value_name = "N")]
+    pub jobs: Option<usize>,
+    /// Exit 1 when any log failed (by default a batch in which every log got its line exits 0).
+    #[arg(long)]
+    pub strict: bool,
+    /// Write the JSON lines to FILE instead of stdout (`-` for stdout). Never overwrites without
+    /// --force.
+    #[arg(short = 'o', long = "output", value_name = "FILE")]
+    pub output: Option<PathBuf>,
+    /// Overwrite FILE if it exists (the file is replaced atomically).
+    #[arg(long)]
+    pub force: bool,
+}
+
+/// Arguments of `vrft tune`.
+#[derive(Debug, Args)]
+pub struct TuneArgs {
+    /// The identification flight: canonical CSV (or a log format vrft reads).
+    pub file: PathBuf,
+    /// SISO or MIMO.
+    #[command(flatten)]
+    pub mode: ModeArgs,
     /// The reference models, the estimator and the windows.
     #[command(flatten)]
     pub tuning: TuningArgs,
@@ -521,7 +572,7 @@ mod tests {
         assert_eq!(t0.initial, InitialArg::Steady);
         assert_eq!(t0.inner, "20,0.4");
         assert_eq!(t0.outer, "10,0.7");
-        assert!(!t.siso);
+        assert!(!t.mode.siso);
     }
 
     #[test]

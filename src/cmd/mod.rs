@@ -6,6 +6,7 @@ use vrft::vrft::ReferenceSpec;
 
 use crate::cli::{Cli, Command, OutputFormat};
 
+mod batch;
 mod completions;
 mod demo;
 mod eval;
@@ -33,6 +34,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Man(a) => completions::run_man(a, cli.quiet),
         Command::Windows(a) => windows::run(a, cli.quiet),
         Command::Report(a) => report::run(a, cli.quiet),
+        Command::Batch(a) => batch::run(a, cli.quiet),
     }
 }
 

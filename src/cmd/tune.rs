@@ -13,11 +13,7 @@ use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, TuningArgs,
 
 /// Runs `vrft tune`.
 pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
-    let prepared = prepare(
-        &a.file,
-        &a.tuning,
-        if a.siso { Mode::Siso } else { Mode::Mimo },
-    )?;
+    let prepared = prepare(&a.file, &a.tuning, a.mode.mode())?;
     let Tuned {
         loaded,
         result,
@@ -170,4 +166,22 @@ fn check_expected(report: &TuneReport, path: &std::path::Path, rtol: f64) -> any
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser;
+
+    /// The library's default request (what the Python package uses) is what `vrft tune` does
+    /// with no flags.
+    #[test]
+    fn default_request_is_the_cli_defaults() {
+        let cli = crate::cli::Cli::try_parse_from(["vrft", "tune", "f.csv"]).unwrap();
+        let crate::cli::Command::Tune(t) = cli.command else {
+            panic!("not tune")
+        };
+        let got = super::request(&t.tuning, t.mode.mode());
+        let want = vrft::pipeline::TuningRequest::default();
+        assert_eq!(format!("{got:?}"), format!("{want:?}"));
+    }
 }
