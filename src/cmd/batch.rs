@@ -23,15 +23,9 @@ const LOG_EXTENSIONS: [&str; 5] = ["csv", "tlog", "ulg", "bin", "mcap"];
 
 /// Runs `vrft batch`.
 pub fn run(a: BatchArgs, quiet: bool) -> anyhow::Result<()> {
-    if let Some(p) = a.output.as_deref().filter(|p| p.as_os_str() != "-") {
-        if p.exists() && !a.force {
-            bail!(
-                "`{}` already exists; pass --force to overwrite it",
-                p.display()
-            );
-        }
-    }
     let files = resolve_inputs(&a.inputs)?;
+    let inputs: Vec<&Path> = files.iter().map(|p| p.as_path()).collect();
+    let out = output::Output::check(a.output.as_deref(), a.force, &inputs)?;
     // the reference models are checked once, before any file is read
     let req = super::tune::request(&a.tuning, a.mode.mode());
     pipeline::reference_spec(&req.inner, req.inner_tf.as_deref(), "--inner")?;
@@ -42,11 +36,10 @@ pub fn run(a: BatchArgs, quiet: bool) -> anyhow::Result<()> {
     if jobs == 0 {
         bail!("--jobs 0: give at least 1 (or leave it out to use every core)");
     }
-    let to_stdout = a.output.as_deref().is_none_or(|p| p.as_os_str() == "-");
-    let mut sink = Sink::new(to_stdout);
+    let mut sink = Sink::new(out.is_stdout());
     let outcomes = run_parallel(&files, &req, jobs.min(files.len()), quiet, &mut sink)?;
-    if let Some(p) = a.output.as_deref().filter(|_| !to_stdout) {
-        output::write_file_atomic(p, a.force, sink.buffer.as_bytes())?;
+    if !out.is_stdout() {
+        out.write(sink.buffer.as_bytes())?;
     }
     if !quiet {
         eprint!("{}", summary(&outcomes));
@@ -61,7 +54,8 @@ pub fn run(a: BatchArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Where the lines go: stdout as they come, or a buffer written atomically at the end.
+/// Where the lines go: stdout as they come, or a buffer written at the end through
+/// [`output::Output`] (atomically for a file).
 struct Sink {
     to_stdout: bool,
     buffer: String,
