@@ -8,7 +8,7 @@ use nalgebra::{Matrix2, Matrix4};
 
 use super::controller::{ControllerClass, Mat2};
 use super::reference::{ReferenceError, ReferenceModel};
-use super::solver::{solve_iv, solve_ols, Block, Fit, SolveError, Weight};
+use super::solver::{solve_iv, solve_iv_masked, solve_ols, Block, Fit, SolveError, Weight};
 use crate::signals::{Axis, Channel, Signals};
 use crate::units::Seconds;
 use crate::window::{excitation, Window};
@@ -742,66 +742,60 @@ impl<'a> Prepared<'a> {
         Ok((mat(0), mat(2), mat(4), vec![diag("inner", "both", &fit)]))
     }
 
-    /// The inner loop for `mi` with every diagonal gain ≥ 0 (METHOD §13): per output row, an
-    /// active set on the same IV problem, each gain held at 0 dropped from that row's regression.
-    /// With W = I the rows of the MIMO problem decouple (R = C ⊗ I), so this is exact for the
-    /// default weight; with `--weight residual` each row is fitted with W = I.
+    /// The inner loop for `mi` with every diagonal gain ≥ 0 (METHOD §13): an active set on the
+    /// same IV problem, the gains held at 0 fixed by [`solve_iv_masked`]. Not available with
+    /// `--instrument none`.
     ///
     /// # Errors
     /// As [`Prepared::inner`].
     pub fn inner_constrained(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
         let ctx = &self.ctx;
-        let mut rows: Vec<(Vec<Block>, usize, &'static str)> = Vec::new();
-        match ctx.opts.mode {
+        let solve_err = |axis: &'static str| {
+            move |source| TuneError::Solve {
+                loop_name: "inner",
+                axis,
+                source,
+            }
+        };
+        let (p, i, d, loops) = match ctx.opts.mode {
             Mode::Mimo => {
                 let blocks: Vec<Block> =
                     par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi));
-                for ax in Axis::BOTH {
-                    rows.push((output_row(&blocks, ax.index()), ax.index(), ax.name()));
-                }
+                // θ = vec Θ, Θ = [K_P | K_I | K_D] (2 × 6): entry (a, j) at j·2 + a
+                let fit = active_set(ctx, &blocks, 2, 6, &[0, 3, 4, 7, 8, 11], &inner_mimo_name)
+                    .map_err(solve_err("both"))?;
+                let th = &fit.theta;
+                let mat =
+                    |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
+                (mat(0), mat(2), mat(4), vec![diag("inner", "both", &fit)])
             }
             Mode::Siso => {
+                let mut g = [[0.0f64; 3]; 2];
+                let mut loops = Vec::new();
                 for ax in Axis::BOTH {
                     let own: Vec<&Window> = self.usable.iter().filter(|w| w.serves(ax)).collect();
                     if own.is_empty() {
                         return Err(TuneError::NoWindowForAxis { axis: ax.name() });
                     }
-                    let blocks = own.iter().map(|w| ctx.inner_block(w, &[ax], mi)).collect();
-                    rows.push((blocks, ax.index(), ax.name()));
+                    let blocks: Vec<Block> =
+                        own.iter().map(|w| ctx.inner_block(w, &[ax], mi)).collect();
+                    let names = |k: usize| format!("{}[{}]", MATS_INNER[k], ax.name());
+                    let fit = active_set(ctx, &blocks, 1, 3, &[0, 1, 2], &names)
+                        .map_err(solve_err(ax.name()))?;
+                    for (j, gj) in g[ax.index()].iter_mut().enumerate() {
+                        *gj = fit.theta[(0, j)];
+                    }
+                    loops.push(diag("inner", ax.name(), &fit));
                 }
+                let dg = |j: usize| Matrix2::new(g[0][j], 0.0, 0.0, g[1][j]);
+                (dg(0), dg(1), dg(2), loops)
             }
-        }
-        let mut k = [[0.0f64; 6]; 2];
-        let mut loops = Vec::new();
-        for (blocks, a, axis) in &rows {
-            let p = blocks.first().map_or(0, |b| b.psi.len());
-            // the diagonal entries of K_P, K_I, K_D in this row's regressors
-            let diagonal: Vec<usize> = if p == 6 {
-                vec![*a, 2 + a, 4 + a]
-            } else {
-                vec![0, 1, 2]
-            };
-            let names = |j: usize| constrained_name(p, *a, j);
-            let (theta, fit) = active_set(ctx, blocks, p, &diagonal, &names).map_err(|source| {
-                TuneError::Solve {
-                    loop_name: "inner",
-                    axis,
-                    source,
-                }
-            })?;
-            loops.push(diag("inner", axis, &fit));
-            for (j, v) in theta.into_iter().enumerate() {
-                // SISO rows are [P, I, D] of the axis; MIMO rows [P_r, P_p, I_r, I_p, D_r, D_p]
-                let col = if p == 6 { j } else { 2 * j + a };
-                k[*a][col] = v;
-            }
-        }
-        let mat = |c: usize| Matrix2::new(k[0][c], k[0][c + 1], k[1][c], k[1][c + 1]);
+        };
         Ok(InnerFit {
             model: mi.clone(),
-            p: mat(0),
-            i: mat(2),
-            d: mat(4),
+            p,
+            i,
+            d,
             loops,
             warnings: vec!["constrained fit: diagonal gains held at 0 where the unconstrained fit gave them negative (METHOD §13)".into()],
         })
@@ -951,76 +945,45 @@ impl<'a> Prepared<'a> {
     }
 }
 
-/// One output row of MIMO blocks: target `a` alone, every regressor kept.
-fn output_row(blocks: &[Block], a: usize) -> Vec<Block> {
-    blocks
-        .iter()
-        .map(|b| Block {
-            y: vec![b.y[a].clone()],
-            psi: b.psi.clone(),
-            s: b.s.clone(),
-            first: b.first,
-            count: b.count,
-        })
-        .collect()
-}
-
-/// The name of regressor `j` of a constrained row (p = 6: MIMO row `a`; p = 3: SISO axis `a`).
-fn constrained_name(p: usize, a: usize, j: usize) -> String {
-    if p == 6 {
-        inner_mimo_name(j * 2 + a)
-    } else {
-        format!("{}[{}]", MATS_INNER[j], Axis::BOTH[a].name())
-    }
-}
-
-/// `min ‖R θ − r‖` over one output row with `θ_j ≥ 0` for j in `diag`: the gains held at 0 are
-/// left out of the regression; the most negative free one is held next, and a held one is
-/// released when it comes out positive with the others held (Lawson-Hanson's rule).
+/// `min ‖R θ − r‖` with `θ_k ≥ 0` for k in `diag` (θ = vec Θ): the most negative free entry is
+/// held at 0 next, and a held one is released when it comes out positive with the others held
+/// (Lawson and Hanson's rule), each step one [`solve_iv_masked`].
 fn active_set(
     ctx: &Ctx,
     blocks: &[Block],
+    m: usize,
     p: usize,
     diag: &[usize],
     names: &dyn Fn(usize) -> String,
-) -> Result<(Vec<f64>, Fit), SolveError> {
-    let solve = |held: &[usize]| -> Result<(Vec<f64>, Fit), SolveError> {
-        let free: Vec<usize> = (0..p).filter(|j| !held.contains(j)).collect();
-        let sub: Vec<Block> = blocks
-            .iter()
-            .map(|b| Block {
-                y: b.y.clone(),
-                psi: free.iter().map(|&j| b.psi[j].clone()).collect(),
-                s: b.s.clone(),
-                first: b.first,
-                count: b.count,
-            })
-            .collect();
-        let fit = ctx.fit(&sub, 1, free.len(), &|k| names(free[k]))?;
-        let mut theta = vec![0.0; p];
-        for (k, &j) in free.iter().enumerate() {
-            theta[j] = fit.theta[(0, k)];
-        }
-        Ok((theta, fit))
+) -> Result<Fit, SolveError> {
+    if ctx.opts.instrument == Instrument::None {
+        return Err(SolveError::NoEquations);
+    }
+    let o = ctx.opts;
+    let solve = |held: &[usize]| {
+        let mask: Vec<bool> = (0..m * p).map(|k| held.contains(&k)).collect();
+        solve_iv_masked(blocks, m, p, o.lag, o.weight, names, &mask)
     };
+    let value = |f: &Fit, k: usize| f.theta[(k % m, k / m)];
     let mut held: Vec<usize> = Vec::new();
     let mut best = solve(&held)?;
     for _ in 0..4 * diag.len() {
         let worst = diag
             .iter()
-            .filter(|j| !held.contains(j) && best.0[**j] < 0.0)
-            .min_by(|a, b| best.0[**a].total_cmp(&best.0[**b]));
-        if let Some(&j) = worst {
-            held.push(j);
+            .copied()
+            .filter(|k| !held.contains(k) && value(&best, *k) < 0.0)
+            .min_by(|a, b| value(&best, *a).total_cmp(&value(&best, *b)));
+        if let Some(k) = worst {
+            held.push(k);
             best = solve(&held)?;
             continue;
         }
         let mut released = false;
         for idx in 0..held.len() {
             let mut trial_held = held.clone();
-            let j = trial_held.remove(idx);
+            let k = trial_held.remove(idx);
             let trial = solve(&trial_held)?;
-            if trial.0[j] > 0.0 && diag.iter().all(|&d| trial.0[d] >= 0.0) {
+            if value(&trial, k) > 0.0 && diag.iter().all(|&d| value(&trial, d) >= 0.0) {
                 held = trial_held;
                 best = trial;
                 released = true;
