@@ -94,9 +94,10 @@ pub struct SimArgs {
     /// Switch the sensor noise off.
     #[arg(long)]
     pub no_noise: bool,
-    /// Derivative form of the simulated inner PID.
-    #[arg(long, value_enum, default_value_t = ControllerArg::Px4)]
-    pub controller: ControllerArg,
+    /// Derivative form of the simulated inner PID (default: the `controller` the --gains file
+    /// names, else px4).
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
     /// Output file: the format follows the extension (`.csv`, `.ulg`, `.bin`, `.tlog`, `.mcap`)
     /// unless --format says otherwise; `-` writes CSV to stdout. Never overwrites without --force.
     #[arg(short = 'o', long = "output", value_name = "FILE")]
@@ -373,6 +374,13 @@ pub struct ValidateArgs {
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Derivative form of the inner PID to fly every file (and the baseline) in (default: the
+    /// `controller` each file names, else px4; the baseline flies px4).
+    #[arg(long, value_enum)]
+    pub controller: Option<ControllerArg>,
+    /// Seconds after each doublet included in its costs (default 0, the paper's segment).
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    pub tail: f64,
     /// Output format: table or json.
     #[arg(long, value_enum, default_value_t = OutputFormat::Table)]
     pub format: OutputFormat,

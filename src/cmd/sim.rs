@@ -7,10 +7,10 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
-use crate::cli::{ControllerArg, ExperimentArg, LogFormatArg, SimArgs};
+use crate::cli::{ExperimentArg, LogFormatArg, SimArgs};
 use vrft::signals::{Axis, Signals};
 use vrft::sim::{Experiment, ExperimentKind, Noise, Vehicle};
-use vrft::vrft::{ControllerClass, Gains};
+use vrft::vrft::Gains;
 
 /// Runs `vrft sim`.
 pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
@@ -30,15 +30,16 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
             rate: 0.0,
         };
     }
-    let gains = match &a.gains {
-        Some(p) => vrft::sim::read_gains(p)?,
-        None => Gains::baseline(),
+    let set = match &a.gains {
+        Some(p) => vrft::sim::read_gain_set(p)?,
+        None => vrft::sim::GainSet {
+            gains: Gains::baseline(),
+            controller: None,
+        },
     };
+    let gains = set.gains;
     let experiment = build_experiment(&a)?;
-    let class = match a.controller {
-        ControllerArg::Px4 => ControllerClass::Px4,
-        ControllerArg::Ardupilot => ControllerClass::Ardupilot,
-    };
+    let class = set.form(super::validate::class_of(a.controller));
     let pilot = pilot_of(&a)?;
     let sig = match pilot {
         None => vrft::sim::simulate_with(&vehicle, &gains, class, &experiment, a.seed),
@@ -80,7 +81,7 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
     if !quiet {
         eprintln!(
             "{}",
-            summary(&sig, &experiment, &vehicle, a.seed, &a.output)
+            summary(&sig, &experiment, &vehicle, (a.seed, class), &a.output)
         );
         if let Some(p) = pilot {
             eprintln!(
@@ -245,7 +246,13 @@ fn write_atomic(
     result
 }
 
-fn summary(sig: &Signals, e: &Experiment, v: &Vehicle, seed: u64, out: &Path) -> String {
+fn summary(
+    sig: &Signals,
+    e: &Experiment,
+    v: &Vehicle,
+    (seed, class): (u64, vrft::vrft::ControllerClass),
+    out: &Path,
+) -> String {
     let n = sig.len();
     let t0 = sig.time_s.first().copied().unwrap_or(0.0);
     let t1 = sig.time_s.last().copied().unwrap_or(0.0);
@@ -255,9 +262,10 @@ fn summary(sig: &Signals, e: &Experiment, v: &Vehicle, seed: u64, out: &Path) ->
         format!("`{}`", out.display())
     };
     let mut s = format!(
-        "vrft sim: {} flight, {n} samples at {} Hz ({t0:.3}-{t1:.3} s), seed {seed}, written to {dest}",
+        "vrft sim: {} flight, {n} samples at {} Hz ({t0:.3}-{t1:.3} s), seed {seed}, {} controller, written to {dest}",
         e.kind.name(),
         (1.0 / sig.ts).round(),
+        vrft::sim::validation::form_name(class),
     );
     let lim = v.moment_limit;
     for axis in Axis::BOTH {

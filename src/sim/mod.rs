@@ -361,7 +361,7 @@ pub enum GainsFileError {
         error: std::io::Error,
     },
     /// Not the JSON `vrft tune` writes.
-    #[error("`{path}` is not a gains file: {error}; expected the JSON `vrft tune --format json` writes, {{\"gains\": {{\"outer_p\": [[..],[..]], \"inner_p\": .., \"inner_i\": .., \"inner_d\": ..}}}}")]
+    #[error("`{path}` is not a gains file: {error}; expected the JSON `vrft tune --format json` writes, {{\"gains\": {{\"outer_p\": [[..],[..]], \"inner_p\": .., \"inner_i\": .., \"inner_d\": ..}}, \"controller\": \"px4\" or \"ardupilot\" (optional)}}")]
     Json {
         /// File.
         path: PathBuf,
@@ -379,6 +379,26 @@ pub enum GainsFileError {
 #[derive(Deserialize)]
 struct GainsFile {
     gains: GainsJson,
+    #[serde(default)]
+    controller: Option<ControllerClass>,
+}
+
+/// The gains of a file and the controller form it names (`"controller": "px4"` or
+/// `"ardupilot"`, as `vrft tune` writes; None when the file does not say).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct GainSet {
+    /// The four gain matrices.
+    pub gains: Gains,
+    /// The inner PID's derivative form the file names.
+    pub controller: Option<ControllerClass>,
+}
+
+impl GainSet {
+    /// The form to fly: `given` (a `--controller` flag) when set, else the file's, else PX4
+    /// (the paper's).
+    pub fn form(&self, given: Option<ControllerClass>) -> ControllerClass {
+        given.or(self.controller).unwrap_or_default()
+    }
 }
 
 #[derive(Deserialize)]
@@ -393,9 +413,17 @@ struct GainsJson {
 /// row-major 2x2 matrices, SISO or MIMO; other fields are ignored). `path` is used in messages.
 ///
 /// # Errors
-/// [`GainsFileError::Json`] when the text is not that JSON; [`GainsFileError::NoOuterLoop`] when
-/// `outer_p` is null.
+/// As [`gain_set_from_json`].
 pub fn gains_from_json(text: &str, path: &Path) -> Result<Gains, GainsFileError> {
+    gain_set_from_json(text, path).map(|g| g.gains)
+}
+
+/// Parses the gains and the `controller` form of the JSON `vrft tune` writes.
+///
+/// # Errors
+/// [`GainsFileError::Json`] when the text is not that JSON (a `controller` other than `px4` or
+/// `ardupilot` included); [`GainsFileError::NoOuterLoop`] when `outer_p` is null.
+pub fn gain_set_from_json(text: &str, path: &Path) -> Result<GainSet, GainsFileError> {
     let f: GainsFile = serde_json::from_str(text).map_err(|error| GainsFileError::Json {
         path: path.to_path_buf(),
         error,
@@ -404,24 +432,35 @@ pub fn gains_from_json(text: &str, path: &Path) -> Result<Gains, GainsFileError>
     let outer = g.outer_p.ok_or_else(|| GainsFileError::NoOuterLoop {
         path: path.to_path_buf(),
     })?;
-    Ok(Gains {
-        outer_p: rows_to_mat(outer),
-        inner_p: rows_to_mat(g.inner_p),
-        inner_i: rows_to_mat(g.inner_i),
-        inner_d: rows_to_mat(g.inner_d),
+    Ok(GainSet {
+        gains: Gains {
+            outer_p: rows_to_mat(outer),
+            inner_p: rows_to_mat(g.inner_p),
+            inner_i: rows_to_mat(g.inner_i),
+            inner_d: rows_to_mat(g.inner_d),
+        },
+        controller: f.controller,
     })
 }
 
 /// Reads a gains file (see [`gains_from_json`]).
 ///
 /// # Errors
-/// [`GainsFileError::Io`] when it cannot be read, otherwise as [`gains_from_json`].
+/// As [`read_gain_set`].
 pub fn read_gains(path: &Path) -> Result<Gains, GainsFileError> {
+    read_gain_set(path).map(|g| g.gains)
+}
+
+/// Reads a gains file with its controller form (see [`gain_set_from_json`]).
+///
+/// # Errors
+/// [`GainsFileError::Io`] when it cannot be read, otherwise as [`gain_set_from_json`].
+pub fn read_gain_set(path: &Path) -> Result<GainSet, GainsFileError> {
     let text = std::fs::read_to_string(path).map_err(|error| GainsFileError::Io {
         path: path.to_path_buf(),
         error,
     })?;
-    gains_from_json(&text, path)
+    gain_set_from_json(&text, path)
 }
 
 #[cfg(test)]
@@ -475,6 +514,15 @@ mod tests {
             gains_from_json(&null, p),
             Err(GainsFileError::NoOuterLoop { .. })
         ));
+        assert_eq!(gain_set_from_json(text, p).unwrap().controller, None);
+        let ap = text.replace("\"windows\"", "\"controller\": \"ardupilot\", \"windows\"");
+        let set = gain_set_from_json(&ap, p).unwrap();
+        assert_eq!(set.controller, Some(ControllerClass::Ardupilot));
+        assert_eq!(set.form(None), ControllerClass::Ardupilot);
+        assert_eq!(set.form(Some(ControllerClass::Px4)), ControllerClass::Px4);
+        let bad = text.replace("\"windows\"", "\"controller\": \"betaflight\", \"windows\"");
+        let e = gain_set_from_json(&bad, p).unwrap_err().to_string();
+        assert!(e.contains("betaflight") && e.contains("ardupilot"), "{e}");
         let e = gains_from_json("{\"inner_p\": 1}", p).unwrap_err();
         assert!(e.to_string().contains("gains"), "{e}");
     }

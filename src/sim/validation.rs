@@ -1,22 +1,168 @@
-//! Validation in the simulator (issue 3): fly the doublet experiment with a controller and score
-//! it the way the paper's Fig. 6 and Table 5 do: J_M, J_r and the coupling per axis (METHOD §8),
-//! plus how close the rate loop is to the inner reference model.
+//! Validation in the simulator (issues 3 and 14): fly a gain set through the doublet experiment
+//! in the controller form it names ([`fly`]), score it the way the paper's Fig. 6 and Table 5 do
+//! (J_M, J_r and the coupling per axis, METHOD §8, plus how close the rate loop is to M_i), and
+//! judge the flight ([`judge`]): divergence, saturation, a limit cycle in hover, oscillation and
+//! settling after each doublet. [`validate_with`] does all three; a [`Validation`] whose
+//! [`Validation::passed`] is false holds gains that must not be flown.
 
-use super::{simulate_with, Experiment, SimError, Vehicle};
-use crate::signals::Axis;
-use crate::vrft::eval::{evaluate, AxisScore};
+use serde::Serialize;
+
+use super::experiment::Segment;
+use super::{experiment_rng, simulate_inputs, Experiment, SimError, Vehicle};
+use crate::signals::{Axis, Signals};
+use crate::units::Seconds;
+use crate::vrft::eval::{evaluate_spans, AxisScore};
 use crate::vrft::{ControllerClass, Gains, ReferenceModel};
+use crate::window::Window;
 
-/// A controller's scores on the simulated doublets.
-#[derive(Clone, Debug, serde::Serialize)]
+/// The limits a flight is judged against. Every default is documented in docs/sim.md
+/// ("Judging a flight") with the baseline's own figures beside it.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Checks {
+    /// Most of the flight an axis's command may spend at the moment limit, as a share (0.01 =
+    /// 1 %). Default 0.01 (the ArduPilot baseline's doublet kicks: 0.14 %).
+    pub max_saturation_share: f64,
+    /// Largest RMS of the attitude error (angle − set-point) over a hover span, rad. Default
+    /// 1° (the baseline: 0.1°, the sensor noise 0.086°).
+    pub max_hover_angle_rms: f64,
+    /// Largest RMS of the moment command about its mean over a hover span (normalised).
+    /// Default 0.1 (the baseline: 0.012).
+    pub max_hover_cmd_rms: f64,
+    /// The settling band, a share of the doublet's amplitude. Default 0.05 (5 %).
+    pub settle_band: f64,
+    /// Longest time after a doublet's end before the angle stays within the band, s. Default
+    /// 1.5 (the baseline: 0.35 s). A hover span starts this long after each segment.
+    pub max_settling_s: Seconds,
+    /// Most swings across the band (from above +band to below −band or back) after a doublet.
+    /// Default 3 (the baseline: 0 or 1).
+    pub max_swings: usize,
+}
+
+impl Default for Checks {
+    fn default() -> Checks {
+        Checks {
+            max_saturation_share: 0.01,
+            max_hover_angle_rms: 1f64.to_radians(),
+            max_hover_cmd_rms: 0.1,
+            settle_band: 0.05,
+            max_settling_s: 1.5,
+            max_swings: 3,
+        }
+    }
+}
+
+/// How a validation flight is flown and judged.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Options {
+    /// Seconds after each doublet included in its costs (`--tail`). Default 0 (the paper's).
+    pub tail_s: Seconds,
+    /// The limits.
+    pub checks: Checks,
+    /// The experiment (default: the paper's doublets, roll then pitch).
+    pub experiment: Experiment,
+}
+
+impl Default for Options {
+    fn default() -> Options {
+        Options {
+            tail_s: 0.0,
+            checks: Checks::default(),
+            experiment: Experiment::doublet(),
+        }
+    }
+}
+
+/// A simulated flight with the segments of its experiment.
+#[derive(Clone, Debug)]
+pub struct Flight {
+    /// The canonical record.
+    pub signals: Signals,
+    /// Each axis's segment, in flight order.
+    pub segments: Vec<Segment>,
+}
+
+/// What a judgement looks at.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Check {
+    /// The vehicle stayed within ±80° with a finite state.
+    Divergence,
+    /// Share of the flight at the moment limit.
+    Saturation,
+    /// A limit cycle or sustained oscillation while hovering.
+    HoverOscillation,
+    /// Swings across the settling band after a doublet.
+    DoubletOscillation,
+    /// Time to settle within the band after a doublet.
+    Settling,
+    /// Every cost is a finite number.
+    Costs,
+}
+
+impl Check {
+    /// The name printed in a failure line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Check::Divergence => "divergence",
+            Check::Saturation => "saturation",
+            Check::HoverOscillation => "hover oscillation",
+            Check::DoubletOscillation => "oscillation after the doublet",
+            Check::Settling => "settling",
+            Check::Costs => "costs",
+        }
+    }
+}
+
+/// One check of one flight.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Judgement {
+    /// What was checked.
+    pub check: Check,
+    /// The axis, when the check is per axis.
+    pub axis: Option<Axis>,
+    /// True when the flight is within the limit.
+    pub passed: bool,
+    /// The measured figure (share, rad, s or swings; see `message`), when there is one.
+    pub value: Option<f64>,
+    /// The limit it was held to, in the same unit.
+    pub limit: Option<f64>,
+    /// Vehicle clock where it was seen, s (a span's start, a divergence's time).
+    pub at_s: Option<Seconds>,
+    /// What was measured, in words and units.
+    pub message: String,
+}
+
+impl Judgement {
+    /// The one-line account: `roll hover oscillation: …` (for a failure, the line printed).
+    pub fn line(&self) -> String {
+        match self.axis {
+            Some(a) => format!("{} {}: {}", a.name(), self.check.name(), self.message),
+            None => format!("{}: {}", self.check.name(), self.message),
+        }
+    }
+}
+
+/// A controller's scores on the simulated doublets and the judgement of its flight.
+#[derive(Clone, Debug, Serialize)]
 pub struct Validation {
     /// What flew (`baseline`, a file name, `SISO`, `MIMO`).
     pub label: String,
-    /// Per-axis doublet scores.
+    /// The controller form that flew.
+    pub controller: ControllerClass,
+    /// Per-axis doublet scores (empty when the flight diverged).
     pub axes: Vec<AxisScore>,
     /// Per axis (roll, pitch): `Σ (p − M_i p_sp)² / Σ p_sp²` over the flight, the normalised
-    /// distance of the rate loop from M_i.
+    /// distance of the rate loop from M_i (NaN, `null` in JSON, when it could not be computed;
+    /// a failed `costs` judgement then says so).
     pub rate_loop_error: [f64; 2],
+    /// Seconds after each doublet included in the costs.
+    pub tail_s: Seconds,
+    /// Per axis (roll, pitch): samples whose command is at the moment limit.
+    pub saturated_samples: [usize; 2],
+    /// True when every judgement passed.
+    pub passed: bool,
+    /// Every check, passed or not.
+    pub judgements: Vec<Judgement>,
 }
 
 impl Validation {
@@ -27,12 +173,37 @@ impl Validation {
             .find(|a| a.axis == axis)
             .map(|a| a.coupling_rms)
     }
+
+    /// The judgements that failed.
+    pub fn failures(&self) -> impl Iterator<Item = &Judgement> {
+        self.judgements.iter().filter(|j| !j.passed)
+    }
 }
 
-/// Flies the doublets with `gains` and scores them against `mi` and `mo`.
+/// Flies `experiment` with `gains` in form `class`, keeping its segments.
 ///
 /// # Errors
-/// [`SimError`] when the gains do not fly the vehicle (divergence) or a parameter is invalid.
+/// As [`super::simulate_inputs`]: [`SimError::Diverged`] when the gains lose the vehicle.
+pub fn fly(
+    vehicle: &Vehicle,
+    gains: &Gains,
+    class: ControllerClass,
+    experiment: &Experiment,
+    seed: u64,
+) -> Result<Flight, SimError> {
+    let inputs = experiment.inputs(vehicle.ts, &mut experiment_rng(seed))?;
+    let signals = simulate_inputs(vehicle, gains, class, &inputs, experiment.start_time, seed)?;
+    Ok(Flight {
+        signals,
+        segments: inputs.segments,
+    })
+}
+
+/// Flies the doublets with `gains` and scores them against `mi` and `mo` with the default
+/// [`Options`].
+///
+/// # Errors
+/// [`SimError::Diverged`] when the gains lose the vehicle, [`SimError`] for an invalid parameter.
 pub fn validate(
     label: &str,
     vehicle: &Vehicle,
@@ -42,32 +213,396 @@ pub fn validate(
     mo: &ReferenceModel,
     seed: u64,
 ) -> Result<Validation, SimError> {
-    let s = simulate_with(vehicle, gains, class, &Experiment::doublet(), seed)?;
-    let axes = evaluate(&s, mo, 0.0).map_err(|e| SimError::InvalidExperiment(e.to_string()))?;
-    let mut rate_loop_error = [0.0; 2];
-    for ax in Axis::BOTH {
+    let v = validate_with(
+        label,
+        vehicle,
+        gains,
+        class,
+        mi,
+        mo,
+        seed,
+        &Options::default(),
+    )?;
+    match v
+        .judgements
+        .iter()
+        .find(|j| j.check == Check::Divergence && !j.passed)
+    {
+        Some(j) => Err(SimError::Diverged {
+            time: j.at_s.unwrap_or(f64::NAN),
+            what: j.message.clone(),
+        }),
+        None => Ok(v),
+    }
+}
+
+/// Flies `opts.experiment` with `gains` in form `class`, scores it against `mi` and `mo` and
+/// judges it. A divergence is a failed judgement (no costs), not an error.
+///
+/// # Errors
+/// [`SimError`] for an invalid vehicle, gains or experiment.
+#[allow(clippy::too_many_arguments)]
+pub fn validate_with(
+    label: &str,
+    vehicle: &Vehicle,
+    gains: &Gains,
+    class: ControllerClass,
+    mi: &ReferenceModel,
+    mo: &ReferenceModel,
+    seed: u64,
+    opts: &Options,
+) -> Result<Validation, SimError> {
+    let mut v = Validation {
+        label: label.to_string(),
+        controller: class,
+        axes: Vec::new(),
+        rate_loop_error: [f64::NAN; 2],
+        tail_s: opts.tail_s,
+        saturated_samples: [0; 2],
+        passed: false,
+        judgements: Vec::new(),
+    };
+    let flight = match fly(vehicle, gains, class, &opts.experiment, seed) {
+        Ok(f) => f,
+        Err(SimError::Diverged { time, what }) => {
+            v.judgements.push(Judgement {
+                check: Check::Divergence,
+                axis: None,
+                passed: false,
+                value: None,
+                limit: None,
+                at_s: Some(time),
+                message: format!(
+                    "the vehicle was lost at t = {time:.3} s ({what}); no cost can be given"
+                ),
+            });
+            return Ok(v);
+        }
+        Err(e) => return Err(e),
+    };
+    let s = &flight.signals;
+    v.axes = doublet_costs(&flight, mo, opts.tail_s)?;
+    v.rate_loop_error = rate_loop_error(s, mi);
+    v.saturated_samples = Axis::BOTH.map(|a| saturated(s, a, vehicle.moment_limit));
+    v.judgements.push(Judgement {
+        check: Check::Divergence,
+        axis: None,
+        passed: true,
+        value: None,
+        limit: None,
+        at_s: None,
+        message: "within ±80° throughout".into(),
+    });
+    v.judgements.extend(judge(
+        s,
+        &flight.segments,
+        vehicle.moment_limit,
+        &opts.checks,
+    ));
+    v.judgements.extend(cost_judgements(&v));
+    v.passed = v.judgements.iter().all(|j| j.passed);
+    Ok(v)
+}
+
+/// J_M, J_r and the coupling over each doublet segment the experiment flew (plus `tail` s).
+fn doublet_costs(
+    flight: &Flight,
+    mo: &ReferenceModel,
+    tail: Seconds,
+) -> Result<Vec<AxisScore>, SimError> {
+    let s = &flight.signals;
+    let spans: Vec<Window> = flight
+        .segments
+        .iter()
+        .filter(|g| moves(s, g))
+        .map(|g| Window {
+            axis: Some(g.axis),
+            first: g.start,
+            last: g.start + g.len - 1,
+            source: "simulated".into(),
+        })
+        .collect();
+    let e = evaluate_spans(s, mo, &spans, tail)
+        .map_err(|e| SimError::InvalidExperiment(e.to_string()))?;
+    Ok(e.axes)
+}
+
+/// True when the segment's set-point moves (a doublet, not an excitation segment).
+fn moves(s: &Signals, g: &Segment) -> bool {
+    s.get(g.axis.angle_sp())
+        .get(g.start..g.start + g.len)
+        .is_some_and(|sp| sp.iter().any(|x| *x != 0.0))
+}
+
+/// `Σ (p − M_i p_sp)² / Σ p_sp²` per axis (NaN when the rate set-point never moves).
+fn rate_loop_error(s: &Signals, mi: &ReferenceModel) -> [f64; 2] {
+    Axis::BOTH.map(|ax| {
         let sp = s.get(ax.rate_sp());
         let model = mi.filter(sp, 0.0);
         let y = s.get(ax.rate());
         let num: f64 = y.iter().zip(&model).map(|(a, b)| (a - b).powi(2)).sum();
         let den: f64 = sp.iter().map(|v| v * v).sum();
-        rate_loop_error[ax.index()] = if den > 0.0 { num / den } else { f64::NAN };
-    }
-    Ok(Validation {
-        label: label.to_string(),
-        axes,
-        rate_loop_error,
+        if den > 0.0 {
+            num / den
+        } else {
+            f64::NAN
+        }
     })
 }
 
-/// The side-by-side comparison table of several validations.
+/// Samples of `axis`'s command at (or past) the moment limit.
+fn saturated(s: &Signals, axis: Axis, limit: f64) -> usize {
+    s.get(axis.cmd())
+        .iter()
+        .filter(|x| x.abs() >= limit)
+        .count()
+}
+
+/// A failed `costs` judgement for every cost that is not a finite number.
+fn cost_judgements(v: &Validation) -> Vec<Judgement> {
+    let mut out = Vec::new();
+    for ax in Axis::BOTH {
+        let bad = match v.axes.iter().find(|a| a.axis == ax) {
+            None => Some("the doublet was not scored".to_string()),
+            Some(a) if ![a.j_m, a.j_r, a.coupling_rms].iter().all(|x| x.is_finite()) => {
+                Some("J_M, J_r or the coupling is not a finite number".into())
+            }
+            Some(_) if !v.rate_loop_error[ax.index()].is_finite() => Some(
+                "the rate-loop error could not be computed (the rate set-point never moved)".into(),
+            ),
+            Some(_) => None,
+        };
+        if let Some(message) = bad {
+            out.push(Judgement {
+                check: Check::Costs,
+                axis: Some(ax),
+                passed: false,
+                value: None,
+                limit: None,
+                at_s: None,
+                message,
+            });
+        }
+    }
+    out
+}
+
+/// Judges a flight against `checks`: per axis, the share of samples at the moment limit, the
+/// attitude-error and command RMS over each hover span (outside the segments and the
+/// `max_settling_s` after each), and after each doublet segment the swings across and the time
+/// to settle within the band. `segments` are the experiment's (a flight's doublets may be found
+/// with [`crate::window::detect`] instead).
+pub fn judge(
+    s: &Signals,
+    segments: &[Segment],
+    moment_limit: f64,
+    checks: &Checks,
+) -> Vec<Judgement> {
+    let mut out = Vec::new();
+    for ax in Axis::BOTH {
+        out.push(saturation_judgement(s, ax, moment_limit, checks));
+        out.push(hover_judgement(s, ax, segments, checks));
+    }
+    for (i, g) in segments.iter().enumerate() {
+        if !moves(s, g) {
+            continue;
+        }
+        let end = (g.start + g.len).min(s.len());
+        if g.start >= end {
+            continue;
+        }
+        let next = segments
+            .get(i + 1)
+            .map_or(s.len(), |n| n.start.min(s.len()));
+        out.extend(after_doublet(s, g, end, next.max(end), checks));
+    }
+    out
+}
+
+fn saturation_judgement(s: &Signals, ax: Axis, limit: f64, c: &Checks) -> Judgement {
+    let n = saturated(s, ax, limit);
+    let share = n as f64 / s.len().max(1) as f64;
+    Judgement {
+        check: Check::Saturation,
+        axis: Some(ax),
+        passed: share <= c.max_saturation_share,
+        value: Some(share),
+        limit: Some(c.max_saturation_share),
+        at_s: None,
+        message: format!(
+            "the command is at the moment limit (±{limit}) on {n} of {} samples ({:.2} %; limit {:.2} %)",
+            s.len(),
+            100.0 * share,
+            100.0 * c.max_saturation_share
+        ),
+    }
+}
+
+/// The hover spans: the record outside every segment and the `max_settling_s` after it, each at
+/// least 0.5 s long.
+fn hover_spans(s: &Signals, segments: &[Segment], c: &Checks) -> Vec<(usize, usize)> {
+    let n = s.len();
+    let settle = (c.max_settling_s / s.ts).round() as usize;
+    let min_len = (0.5 / s.ts).round() as usize;
+    let mut busy: Vec<(usize, usize)> = segments
+        .iter()
+        .map(|g| (g.start, (g.start + g.len + settle).min(n)))
+        .collect();
+    busy.sort_unstable();
+    let mut spans = Vec::new();
+    let mut from = 0;
+    for (a, b) in busy {
+        if a > from {
+            spans.push((from, a));
+        }
+        from = from.max(b);
+    }
+    spans.push((from, n));
+    spans.retain(|(a, b)| b > a && b - a >= min_len);
+    spans
+}
+
+fn rms_about(x: &[f64], centre: f64) -> f64 {
+    (x.iter().map(|v| (v - centre).powi(2)).sum::<f64>() / x.len().max(1) as f64).sqrt()
+}
+
+fn hover_judgement(s: &Signals, ax: Axis, segments: &[Segment], c: &Checks) -> Judgement {
+    let (y, sp, cmd) = (s.get(ax.angle()), s.get(ax.angle_sp()), s.get(ax.cmd()));
+    let mut worst: Option<(f64, f64, usize, usize)> = None;
+    for (a, b) in hover_spans(s, segments, c) {
+        let err: Vec<f64> = (a..b).map(|k| y[k] - sp[k]).collect();
+        let u = &cmd[a..b];
+        let mean = u.iter().sum::<f64>() / u.len() as f64;
+        let (ang, com) = (rms_about(&err, 0.0), rms_about(u, mean));
+        let score = (ang / c.max_hover_angle_rms).max(com / c.max_hover_cmd_rms);
+        if worst
+            .is_none_or(|w| score > (w.0 / c.max_hover_angle_rms).max(w.1 / c.max_hover_cmd_rms))
+        {
+            worst = Some((ang, com, a, b));
+        }
+    }
+    let t = |k: usize| {
+        s.time_s
+            .get(k.min(s.len().saturating_sub(1)))
+            .copied()
+            .unwrap_or(0.0)
+    };
+    let Some((ang, com, a, b)) = worst else {
+        return Judgement {
+            check: Check::HoverOscillation,
+            axis: Some(ax),
+            passed: true,
+            value: None,
+            limit: Some(c.max_hover_angle_rms),
+            at_s: None,
+            message: "no hover span of 0.5 s or more to judge".into(),
+        };
+    };
+    let passed = ang <= c.max_hover_angle_rms && com <= c.max_hover_cmd_rms;
+    Judgement {
+        check: Check::HoverOscillation,
+        axis: Some(ax),
+        passed,
+        value: Some(ang),
+        limit: Some(c.max_hover_angle_rms),
+        at_s: Some(t(a)),
+        message: format!(
+            "{}attitude error {:.2}° RMS and command {:.3} RMS over the hover at {:.2}-{:.2} s (limits {:.2}° and {:.3})",
+            if passed { "" } else { "a limit cycle or sustained oscillation: " },
+            ang.to_degrees(),
+            com,
+            t(a),
+            t(b - 1),
+            c.max_hover_angle_rms.to_degrees(),
+            c.max_hover_cmd_rms
+        ),
+    }
+}
+
+/// Swings across the band and the settling time over `[end, next)`, after the doublet `g`.
+fn after_doublet(s: &Signals, g: &Segment, end: usize, next: usize, c: &Checks) -> [Judgement; 2] {
+    let ax = g.axis;
+    let (y, sp) = (s.get(ax.angle()), s.get(ax.angle_sp()));
+    let amp = sp[g.start..end].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let band = c.settle_band * amp;
+    let err: Vec<f64> = (end..next).map(|k| y[k] - sp[k]).collect();
+    let mut swings = 0;
+    let mut side = 0i8;
+    for e in &err {
+        let now = if *e > band {
+            1
+        } else if *e < -band {
+            -1
+        } else {
+            0
+        };
+        if now != 0 && now != side {
+            swings += usize::from(side != 0);
+            side = now;
+        }
+    }
+    let outside = err.iter().rposition(|e| e.abs() > band);
+    let span_s = err.len() as f64 * s.ts;
+    let settle_s = outside.map_or(0.0, |k| (k + 1) as f64 * s.ts);
+    let settled = outside.is_none_or(|k| k + 1 < err.len());
+    let t_end = s
+        .time_s
+        .get(end.min(s.len().saturating_sub(1)))
+        .copied()
+        .unwrap_or(0.0);
+    let band_text = format!(
+        "±{:.0} % of the {:.1}° step",
+        100.0 * c.settle_band,
+        amp.to_degrees()
+    );
+    [
+        Judgement {
+            check: Check::DoubletOscillation,
+            axis: Some(ax),
+            passed: swings <= c.max_swings,
+            value: Some(swings as f64),
+            limit: Some(c.max_swings as f64),
+            at_s: Some(t_end),
+            message: format!(
+                "{swings} swings across {band_text} in the {span_s:.2} s after the doublet ending at {t_end:.2} s (limit {})",
+                c.max_swings
+            ),
+        },
+        Judgement {
+            check: Check::Settling,
+            axis: Some(ax),
+            passed: settled && settle_s <= c.max_settling_s,
+            value: Some(settle_s),
+            limit: Some(c.max_settling_s),
+            at_s: Some(t_end),
+            message: if settled {
+                format!("within {band_text} {settle_s:.2} s after the doublet ending at {t_end:.2} s (limit {:.2} s)", c.max_settling_s)
+            } else {
+                format!("never within {band_text} to stay in the {span_s:.2} s after the doublet ending at {t_end:.2} s (limit {:.2} s)", c.max_settling_s)
+            },
+        },
+    ]
+}
+
+/// Formats a cost: `1.234e-4`, or `—` for a value that is not a finite number.
+fn cost(x: f64, width: usize) -> String {
+    if x.is_finite() {
+        format!("{:>width$}", format!("{x:.3e}"))
+    } else {
+        format!("{:>width$}", "—")
+    }
+}
+
+/// The side-by-side comparison table of several validations, then one line per failed
+/// judgement.
 pub fn comparison_table(rows: &[Validation]) -> String {
     use std::fmt::Write;
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "  {:<12} {:>11} {:>11} {:>11} {:>11} {:>13} {:>13} {:>11} {:>11}",
+        "  {:<12} {:<9} {:>11} {:>11} {:>11} {:>11} {:>13} {:>13} {:>11} {:>11}  {}",
         "controller",
+        "form",
         "J_M roll",
         "J_M pitch",
         "J_r roll",
@@ -75,29 +610,52 @@ pub fn comparison_table(rows: &[Validation]) -> String {
         "coupling r→p",
         "coupling p→r",
         "rate err r",
-        "rate err p"
+        "rate err p",
+        "checks"
     );
     for v in rows {
         let get = |ax: Axis, f: fn(&AxisScore) -> f64| {
             v.axes.iter().find(|a| a.axis == ax).map_or(f64::NAN, f)
         };
+        let failed = v.failures().count();
         let _ = writeln!(
             s,
-            "  {:<12} {:>11.3e} {:>11.3e} {:>11.3e} {:>11.3e} {:>13.3e} {:>13.3e} {:>11.3e} {:>11.3e}",
+            "  {:<12} {:<9} {} {} {} {} {} {} {} {}  {}",
             v.label,
-            get(Axis::Roll, |a| a.j_m),
-            get(Axis::Pitch, |a| a.j_m),
-            get(Axis::Roll, |a| a.j_r),
-            get(Axis::Pitch, |a| a.j_r),
-            get(Axis::Roll, |a| a.coupling_rms),
-            get(Axis::Pitch, |a| a.coupling_rms),
-            v.rate_loop_error[0],
-            v.rate_loop_error[1]
+            form_name(v.controller),
+            cost(get(Axis::Roll, |a| a.j_m), 11),
+            cost(get(Axis::Pitch, |a| a.j_m), 11),
+            cost(get(Axis::Roll, |a| a.j_r), 11),
+            cost(get(Axis::Pitch, |a| a.j_r), 11),
+            cost(get(Axis::Roll, |a| a.coupling_rms), 13),
+            cost(get(Axis::Pitch, |a| a.coupling_rms), 13),
+            cost(v.rate_loop_error[0], 11),
+            cost(v.rate_loop_error[1], 11),
+            if failed == 0 {
+                "pass".to_string()
+            } else {
+                format!("FAIL ({failed})")
+            }
         );
     }
+    let tail = rows.first().map_or(0.0, |v| v.tail_s);
     let _ = writeln!(
         s,
-        "  (J in rad²; coupling r→p = pitch RMS during the roll doublet, rad; rate err = Σ(p − M_i p_sp)²/Σ p_sp²)"
+        "  (J in rad² over each doublet{}; coupling r→p = pitch RMS during the roll doublet, rad; rate err = Σ(p − M_i p_sp)²/Σ p_sp²; form = the inner PID's derivative: px4 on the rate, ardupilot on the error)",
+        if tail > 0.0 { format!(" plus {tail} s") } else { String::new() }
     );
+    for v in rows {
+        for j in v.failures() {
+            let _ = writeln!(s, "  FAIL {}: {}", v.label, j.line());
+        }
+    }
     s
+}
+
+/// `px4` or `ardupilot`.
+pub fn form_name(c: ControllerClass) -> &'static str {
+    match c {
+        ControllerClass::Px4 => "px4",
+        ControllerClass::Ardupilot => "ardupilot",
+    }
 }
