@@ -600,7 +600,7 @@ pub fn comparison_table(rows: &[Validation]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "  {:<12} {:<9} {:>11} {:>11} {:>11} {:>11} {:>13} {:>13} {:>11} {:>11}  {}",
+        "  {:<12} {:<9} {:>11} {:>11} {:>11} {:>11} {:>13} {:>13} {:>11} {:>11}  checks",
         "controller",
         "form",
         "J_M roll",
@@ -611,7 +611,6 @@ pub fn comparison_table(rows: &[Validation]) -> String {
         "coupling p→r",
         "rate err r",
         "rate err p",
-        "checks"
     );
     for v in rows {
         let get = |ax: Axis, f: fn(&AxisScore) -> f64| {
@@ -657,5 +656,155 @@ pub fn form_name(c: ControllerClass) -> &'static str {
     match c {
         ControllerClass::Px4 => "px4",
         ControllerClass::Ardupilot => "ardupilot",
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TS: f64 = 0.004;
+
+    /// 8 s at 250 Hz with one roll doublet segment at samples 500..606 (amplitude 0.2 rad), the
+    /// roll angle after it decaying as 0.2·e^(−t/τ) from the segment's end.
+    fn record(tau: f64) -> (Signals, Vec<Segment>) {
+        let n = 2000;
+        let mut s = Signals::zeros(n, TS, 10.0);
+        let g = Segment {
+            axis: Axis::Roll,
+            start: 500,
+            len: 106,
+        };
+        for k in g.start..g.start + g.len {
+            s.get_mut(Axis::Roll.angle_sp())[k] = if k < 553 { 0.2 } else { -0.2 };
+        }
+        for k in 606..n {
+            let t = (k - 606) as f64 * TS;
+            s.get_mut(Axis::Roll.angle())[k] = -0.2 * (-t / tau).exp();
+        }
+        (s, vec![g])
+    }
+
+    fn find(js: &[Judgement], c: Check, ax: Axis) -> &Judgement {
+        js.iter()
+            .find(|j| j.check == c && j.axis == Some(ax))
+            .expect("judgement")
+    }
+
+    #[test]
+    fn settling_time_of_an_exponential_is_tau_ln_20() {
+        for tau in [0.1, 0.3] {
+            let (s, segs) = record(tau);
+            let js = judge(&s, &segs, 1.0, &Checks::default());
+            let st = find(&js, Check::Settling, Axis::Roll);
+            // |e| ≤ 5 % of 0.2 from t = τ ln 20 on: the first sample inside, one sample of rounding
+            let want = tau * 20f64.ln();
+            let got = st.value.unwrap();
+            assert!((got - want).abs() <= TS, "τ {tau}: {got} vs {want}");
+            assert!(st.passed);
+            assert_eq!(
+                find(&js, Check::DoubletOscillation, Axis::Roll).value,
+                Some(0.0)
+            );
+        }
+        // τ = 0.8 s settles after 2.4 s: past the 1.5 s limit
+        let (s, segs) = record(0.8);
+        let js = judge(&s, &segs, 1.0, &Checks::default());
+        assert!(!find(&js, Check::Settling, Axis::Roll).passed);
+    }
+
+    #[test]
+    fn a_sine_in_hover_is_its_rms_and_its_swings_are_counted() {
+        let (mut s, segs) = record(0.1);
+        // 3 Hz sine of 3° on pitch everywhere, and on roll after the doublet: RMS = A/√2
+        let a = 3f64.to_radians();
+        let w = 2.0 * std::f64::consts::PI * 3.0;
+        for k in 0..s.len() {
+            let x = a * (w * k as f64 * TS).sin();
+            s.get_mut(Axis::Pitch.angle())[k] = x;
+            if k >= 606 {
+                s.get_mut(Axis::Roll.angle())[k] += x;
+            }
+            s.get_mut(Axis::Pitch.cmd())[k] = 0.5 + 0.2 * (w * k as f64 * TS).cos();
+        }
+        let js = judge(&s, &segs, 1.0, &Checks::default());
+        let h = find(&js, Check::HoverOscillation, Axis::Pitch);
+        assert!(!h.passed);
+        // whole periods in the 2 s lead-in: exactly A/√2 to the sampling's rounding
+        assert!(
+            (h.value.unwrap() - a / 2f64.sqrt()).abs() < 1e-3 * a,
+            "{h:?}"
+        );
+        assert!(h.message.contains("command 0.141 RMS"), "{}", h.message);
+        // the roll doublet's 5.58 s after it hold 16 periods: 2 swings a period across ±0.01 rad
+        let sw = find(&js, Check::DoubletOscillation, Axis::Roll);
+        assert!(
+            !sw.passed && (31.0..=34.0).contains(&sw.value.unwrap()),
+            "{sw:?}"
+        );
+        assert!(!find(&js, Check::Settling, Axis::Roll).passed);
+        // 4 of 2000 command samples at the limit: 0.2 %, passes; 40 do not
+        for k in 0..4 {
+            s.get_mut(Axis::Roll.cmd())[k] = -1.0;
+        }
+        let js = judge(&s, &segs, 1.0, &Checks::default());
+        let sat = find(&js, Check::Saturation, Axis::Roll);
+        assert!(sat.passed && sat.value == Some(0.002), "{sat:?}");
+        for k in 0..40 {
+            s.get_mut(Axis::Roll.cmd())[k] = 1.0;
+        }
+        let js = judge(&s, &segs, 1.0, &Checks::default());
+        assert!(!find(&js, Check::Saturation, Axis::Roll).passed);
+    }
+
+    #[test]
+    fn the_baseline_passes_in_both_forms_and_destabilising_gains_diverge() {
+        let v = Vehicle::default();
+        let mi = ReferenceModel::second_order(20.0, 0.4, 0, v.ts).unwrap();
+        let mo = ReferenceModel::second_order(10.0, 0.7, 0, v.ts).unwrap();
+        for class in [ControllerClass::Px4, ControllerClass::Ardupilot] {
+            let r = validate_with(
+                "b",
+                &v,
+                &Gains::baseline(),
+                class,
+                &mi,
+                &mo,
+                1,
+                &Options::default(),
+            )
+            .unwrap();
+            assert!(
+                r.passed,
+                "{class:?}: {:?}",
+                r.failures().collect::<Vec<_>>()
+            );
+            assert_eq!(r.controller, class);
+        }
+        let mut g = Gains::baseline();
+        g.inner_p *= -1.0;
+        let r = validate_with(
+            "bad",
+            &v,
+            &g,
+            ControllerClass::Px4,
+            &mi,
+            &mo,
+            1,
+            &Options::default(),
+        )
+        .unwrap();
+        assert!(!r.passed && r.axes.is_empty());
+        assert_eq!(r.judgements.len(), 1);
+        assert_eq!(r.judgements[0].check, Check::Divergence);
+        assert!(matches!(
+            validate("bad", &v, &g, ControllerClass::Px4, &mi, &mo, 1),
+            Err(SimError::Diverged { .. })
+        ));
+        let table = comparison_table(&[r]);
+        assert!(
+            !table.contains("NaN") && table.contains("FAIL bad: divergence"),
+            "{table}"
+        );
     }
 }

@@ -298,3 +298,31 @@ pub fn entry_rel_err(got: &Matrix2<f64>, want: &Matrix2<f64>) -> f64 {
         })
         .fold(0.0, f64::max)
 }
+
+/// Runs the `vrft` binary with `args`.
+pub fn vrft(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_vrft"))
+        .args(args)
+        .output()
+        .expect("run vrft")
+}
+
+/// A fresh, empty temporary directory for one test (`vrft-GROUP-PID-NAME`).
+pub fn tmpdir(group: &str, name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("vrft-{group}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Output bytes as text.
+pub fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+/// Asserts that `haystack` contains every one of `needles`, showing the haystack if not.
+pub fn assert_has(haystack: &str, needles: &[&str]) {
+    for n in needles {
+        assert!(haystack.contains(n), "no `{n}` in:\n{haystack}");
+    }
+}
