@@ -11,6 +11,7 @@ use crate::cli::{WindowsArgs, WindowsFormat};
 
 /// Runs `vrft windows`.
 pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
+    let out = output::Output::check(a.output.as_deref(), a.force, &[a.file.as_path()])?;
     let needed = [
         Channel::Roll,
         Channel::Pitch,
@@ -19,16 +20,12 @@ pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
         Channel::RollCmd,
         Channel::PitchCmd,
     ];
-    let ropts = vrft::log::ReadOptions {
-        sysid: a.sysid,
-        instance: a.instance,
-        ..Default::default()
-    };
+    let ropts = a.select.read_options();
     let loaded = load::load(&a.file, &needed, None, &ropts)?;
     let s = &loaded.signals;
     let sv = survey(s, &loaded.markers);
     let report = WindowsReport::new(&sv, s, &loaded.warnings);
     load::warn_all(&report.warnings, quiet);
     let text = render_windows(&report, a.format == WindowsFormat::Json)?;
-    output::emit(a.output.as_deref(), a.force, &text)
+    out.write(text.as_bytes())
 }

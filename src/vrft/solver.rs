@@ -36,7 +36,7 @@ pub struct Block {
 }
 
 /// Why a fit failed.
-#[derive(Debug, thiserror::Error, PartialEq)]
+#[derive(Clone, Debug, thiserror::Error, PartialEq)]
 pub enum SolveError {
     /// No equations at all.
     #[error("no equations: every window is shorter than discard + lag + 1 samples")]
@@ -392,6 +392,33 @@ pub fn solve_iv(
     weight: Weight,
     names: &dyn Fn(usize) -> String,
 ) -> Result<Fit, SolveError> {
+    solve_iv_masked(blocks, m, p, lag, weight, names, &[])
+}
+
+/// The extended-IV estimate of Θ (m × p) with the entries marked in `fixed` held at exactly 0:
+/// the same IV problem `min ‖W^-1/2 (R_F θ_F − r)‖` with the columns of R that belong to the
+/// fixed entries removed (column scaling and QR as [`solve_iv`]; with `Weight::Residual` both
+/// steps are masked). `fixed` is indexed like θ = vec Θ, entry (a, j) of Θ at `j * m + a`; it
+/// is empty (nothing fixed, exactly [`solve_iv`]) or m·p long. `names` is called with the full
+/// θ index. With every entry fixed, Θ = 0 and the condition number is 1.
+///
+/// # Errors
+/// As [`solve_iv`], for the reduced problem.
+#[track_caller]
+pub fn solve_iv_masked(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    lag: usize,
+    weight: Weight,
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<Fit, SolveError> {
+    assert!(
+        fixed.is_empty() || fixed.len() == m * p,
+        "mask of {} entries for {m}x{p} gains",
+        fixed.len()
+    );
     let n: usize = blocks.iter().map(|b| b.count).sum();
     if n == 0 {
         return Err(SolveError::NoEquations);
@@ -399,10 +426,45 @@ pub fn solve_iv(
     for b in blocks {
         assert!(b.y.len() == m && b.psi.len() == p, "block shape");
     }
+    let free: Vec<usize> = (0..m * p)
+        .filter(|&k| !fixed.get(k).unwrap_or(&false))
+        .collect();
+    let q = instrument_rows(blocks, lag);
+    let (big_r, r) = iv_moments(blocks, m, p, lag, n);
+    let big_r = keep_columns(big_r, &free);
+    let theta_names = |k: usize| names(free[k]);
+    let (x1, cond1) = masked_lstsq(&big_r, &r, &theta_names)?;
+    let theta1 = unvec(&x1, &free, m, p);
+    let (theta, condition) = match weight {
+        Weight::Identity => (theta1, cond1),
+        Weight::Residual => {
+            let w = residual_weight(blocks, &theta1, lag, q) * (1.0 / n as f64);
+            let (rw, bw) = whiten(&w, &big_r, &r, n)?;
+            let (x2, cond2) = masked_lstsq(&rw, &bw, &theta_names)?;
+            (unvec(&x2, &free, m, p), cond2)
+        }
+    };
+    let residual_rms = residual_rms(blocks, &theta);
+    Ok(Fit {
+        theta,
+        equations: n,
+        condition,
+        residual_rms,
+    })
+}
+
+/// R = (C ⊗ I_m)/N (qm × pm) and r = vec(E)/N (qm × 1) of METHOD §6: rows (i, a) → i·m + a,
+/// columns (j, b) → j·m + b.
+fn iv_moments(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    lag: usize,
+    n: usize,
+) -> (DMatrix<f64>, DMatrix<f64>) {
     let q = instrument_rows(blocks, lag);
     let (c, e) = moments(blocks, lag, m, p);
     let inv_n = 1.0 / n as f64;
-    // R = (C ⊗ I_m)/N, rows (i, a) → i*m + a, cols (j, b) → j*m + b; r = vec(E)/N
     let mut big_r = DMatrix::<f64>::zeros(q * m, p * m);
     let mut r = DMatrix::<f64>::zeros(q * m, 1);
     for i in 0..q {
@@ -413,35 +475,242 @@ pub fn solve_iv(
             r[(i * m + a, 0)] = e[(a, i)] * inv_n;
         }
     }
-    let theta_names = |k: usize| names(k);
-    let (x1, cond1) = scaled_lstsq(&big_r, &r, &theta_names)?;
-    let theta1 = unvec(&x1, m, p);
-    let (theta, condition) = match weight {
-        Weight::Identity => (theta1, cond1),
+    (big_r, r)
+}
+
+/// The columns `free` of `a` (`a` itself when nothing is removed).
+fn keep_columns(a: DMatrix<f64>, free: &[usize]) -> DMatrix<f64> {
+    if free.len() == a.ncols() {
+        a
+    } else {
+        a.select_columns(free)
+    }
+}
+
+/// [`scaled_lstsq`], or the empty solution when every column was removed.
+fn masked_lstsq(
+    a: &DMatrix<f64>,
+    rhs: &DMatrix<f64>,
+    names: &dyn Fn(usize) -> String,
+) -> Result<(DMatrix<f64>, f64), SolveError> {
+    if a.ncols() == 0 {
+        return Ok((DMatrix::zeros(0, rhs.ncols()), 1.0));
+    }
+    scaled_lstsq(a, rhs, names)
+}
+
+/// `L^-1 R` and `L^-1 r` with `W = L Lᵀ` (the second IV step).
+fn whiten(
+    w: &DMatrix<f64>,
+    big_r: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+    n: usize,
+) -> Result<(DMatrix<f64>, DMatrix<f64>), SolveError> {
+    let size = w.nrows();
+    let singular = SolveError::WeightSingular { equations: n, size };
+    let chol = w.clone().cholesky().ok_or(singular.clone())?;
+    let l = chol.l();
+    let rw = l.solve_lower_triangular(big_r).ok_or(singular.clone())?;
+    let bw = l.solve_lower_triangular(r).ok_or(singular)?;
+    Ok((rw, bw))
+}
+
+/// The influence of every equation on the estimate: rows h(t) (N × |F|, F the free entries of
+/// θ = vec Θ in order) with `θ̂_F − θ_F ≈ (1/N) Σ h(t)`, so that the covariance of θ̂ follows
+/// from the long-run covariance of h ([`super::intervals`]). For the IV estimate
+/// `h(t) = A g(t)`, `g = ζ ⊗ (y − Θ̂ψ)`, `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` (with
+/// `Weight::Residual`, W is rebuilt from the final Θ̂, asymptotically the same); for ordinary
+/// least squares (`ols`) ζ = ψ and `A = (R_FF)⁻¹` on the free rows. Rows follow the blocks'
+/// equations in order.
+///
+/// # Errors
+/// [`SolveError`] when the system is singular (it was not when `theta` was fitted).
+#[track_caller]
+pub fn influence(
+    blocks: &[Block],
+    theta: &DMatrix<f64>,
+    lag: usize,
+    weight: Weight,
+    fixed: &[bool],
+    ols: bool,
+) -> Result<DMatrix<f64>, SolveError> {
+    let (m, p) = theta.shape();
+    let n: usize = blocks.iter().map(|b| b.count).sum();
+    if n == 0 {
+        return Err(SolveError::NoEquations);
+    }
+    let free: Vec<usize> = (0..m * p)
+        .filter(|&k| !fixed.get(k).unwrap_or(&false))
+        .collect();
+    let a = if ols {
+        ols_sensitivity(blocks, m, p, n, &free)?
+    } else {
+        iv_sensitivity(blocks, theta, lag, weight, n, &free)?
+    };
+    Ok(scores(blocks, theta, lag, ols, &a))
+}
+
+/// `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` by the column-scaled QR of `L⁻¹ R_F` (W = L Lᵀ):
+/// `A = D U⁻¹ Qᵀ L⁻¹`.
+fn iv_sensitivity(
+    blocks: &[Block],
+    theta: &DMatrix<f64>,
+    lag: usize,
+    weight: Weight,
+    n: usize,
+    free: &[usize],
+) -> Result<DMatrix<f64>, SolveError> {
+    let (m, p) = theta.shape();
+    let q = instrument_rows(blocks, lag);
+    let (big_r, _) = iv_moments(blocks, m, p, lag, n);
+    let mut rf = keep_columns(big_r, free);
+    let size = q * m;
+    let singular = SolveError::WeightSingular { equations: n, size };
+    let chol = match weight {
+        Weight::Identity => None,
         Weight::Residual => {
-            let w = residual_weight(blocks, &theta1, lag, q) * inv_n;
-            let size = q * m;
-            let chol = w
-                .cholesky()
-                .ok_or(SolveError::WeightSingular { equations: n, size })?;
-            let l = chol.l();
-            let rw = l
-                .solve_lower_triangular(&big_r)
-                .ok_or(SolveError::WeightSingular { equations: n, size })?;
-            let bw = l
-                .solve_lower_triangular(&r)
-                .ok_or(SolveError::WeightSingular { equations: n, size })?;
-            let (x2, cond2) = scaled_lstsq(&rw, &bw, &theta_names)?;
-            (unvec(&x2, m, p), cond2)
+            let w = residual_weight(blocks, theta, lag, q) * (1.0 / n as f64);
+            let chol = w.cholesky().ok_or(singular.clone())?;
+            rf = chol
+                .l()
+                .solve_lower_triangular(&rf)
+                .ok_or(singular.clone())?;
+            Some(chol)
         }
     };
-    let residual_rms = residual_rms(blocks, &theta);
-    Ok(Fit {
-        theta,
-        equations: n,
-        condition,
-        residual_rms,
-    })
+    let mut x = scaled_pseudo_inverse(rf, free.len())?;
+    if let Some(chol) = chol {
+        // A = X L⁻¹ ⇔ Lᵀ Aᵀ = Xᵀ
+        let at = chol
+            .l()
+            .transpose()
+            .solve_upper_triangular(&x.transpose())
+            .ok_or(singular)?;
+        x = at.transpose();
+    }
+    Ok(x)
+}
+
+/// The pseudo-inverse `D U⁻¹ Qᵀ` of a full-column-rank matrix from the QR of its
+/// column-scaled copy.
+fn scaled_pseudo_inverse(mut a: DMatrix<f64>, cols: usize) -> Result<DMatrix<f64>, SolveError> {
+    let norms: Vec<f64> = (0..cols).map(|j| a.column(j).norm()).collect();
+    for (j, nj) in norms.iter().enumerate() {
+        if *nj > 0.0 {
+            a.column_mut(j).scale_mut(1.0 / nj);
+        }
+    }
+    let qr = a.qr();
+    let singular = || SolveError::RankDeficient {
+        rank: 0,
+        params: cols,
+        condition: f64::INFINITY,
+        hint: "the triangular factor is singular".into(),
+    };
+    let mut x = qr
+        .r()
+        .solve_upper_triangular(&qr.q().transpose())
+        .ok_or_else(singular)?;
+    for (j, nj) in norms.iter().enumerate() {
+        if *nj == 0.0 {
+            return Err(singular());
+        }
+        x.row_mut(j).scale_mut(1.0 / nj);
+    }
+    Ok(x)
+}
+
+/// `A = (R_FF)⁻¹ S_F` for least squares, `R = (Σ ψψᵀ ⊗ I_m)/N`, S_F the free rows.
+fn ols_sensitivity(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    n: usize,
+    free: &[usize],
+) -> Result<DMatrix<f64>, SolveError> {
+    let mut c = DMatrix::<f64>::zeros(p, p);
+    for b in blocks {
+        for t in b.first..b.first + b.count {
+            for i in 0..p {
+                for j in 0..p {
+                    c[(i, j)] += b.psi[i][t] * b.psi[j][t];
+                }
+            }
+        }
+    }
+    let k = free.len();
+    let inv_n = 1.0 / n as f64;
+    // R_FF: entries (a, i) × (b, j) with a = b
+    let rff = DMatrix::from_fn(k, k, |x, y| {
+        let (fx, fy) = (free[x], free[y]);
+        if fx % m == fy % m {
+            c[(fx / m, fy / m)] * inv_n
+        } else {
+            0.0
+        }
+    });
+    let inv = scaled_pseudo_inverse(rff, k)?;
+    let mut a = DMatrix::<f64>::zeros(k, p * m);
+    for (x, &fx) in free.iter().enumerate() {
+        a.set_column(fx, &inv.column(x));
+    }
+    Ok(a)
+}
+
+/// Rows h(t) = A (ζ(t) ⊗ ε(t)) = Σ_a ε_a(t) A_a ζ(t) over all equations, A_a the columns of A
+/// of output a; ζ = ψ for least squares.
+fn scores(
+    blocks: &[Block],
+    theta: &DMatrix<f64>,
+    lag: usize,
+    ols: bool,
+    a: &DMatrix<f64>,
+) -> DMatrix<f64> {
+    let (m, p) = theta.shape();
+    let k = a.nrows();
+    let q = a.ncols() / m;
+    let a_out: Vec<DMatrix<f64>> = (0..m)
+        .map(|o| DMatrix::from_fn(k, q, |x, i| a[(x, i * m + o)]))
+        .collect();
+    let n: usize = blocks.iter().map(|b| b.count).sum();
+    let mut h = DMatrix::<f64>::zeros(n, k);
+    let mut row = 0;
+    let mut z = DMatrix::<f64>::zeros(CHUNK, q);
+    let mut eps = DMatrix::<f64>::zeros(CHUNK, m);
+    for b in blocks {
+        let ms = b.s.len();
+        let mut t0 = b.first;
+        let end = b.first + b.count;
+        while t0 < end {
+            let len = CHUNK.min(end - t0);
+            for r in 0..len {
+                let t = t0 + r;
+                for i in 0..q {
+                    z[(r, i)] = if ols {
+                        b.psi[i][t]
+                    } else {
+                        b.s[i % ms][zeta_index(t, lag, i / ms)]
+                    };
+                }
+                for o in 0..m {
+                    let pred: f64 = (0..p).map(|j| theta[(o, j)] * b.psi[j][t]).sum();
+                    eps[(r, o)] = b.y[o][t] - pred;
+                }
+            }
+            for (o, ao) in a_out.iter().enumerate() {
+                let part = z.rows(0, len) * ao.transpose();
+                for r in 0..len {
+                    let e = eps[(r, o)];
+                    for x in 0..k {
+                        h[(row + r, x)] += e * part[(r, x)];
+                    }
+                }
+            }
+            row += len;
+            t0 += len;
+        }
+    }
+    h
 }
 
 /// W·N = Σ g g^T with g = ζ ⊗ ε, accumulated in batches by matrix products.
@@ -490,9 +759,14 @@ fn residual_weight(blocks: &[Block], theta: &DMatrix<f64>, lag: usize, q: usize)
     w
 }
 
-/// θ = vec Θ (columns stacked) back to Θ (m × p).
-fn unvec(x: &DMatrix<f64>, m: usize, p: usize) -> DMatrix<f64> {
-    DMatrix::from_fn(m, p, |a, j| x[(j * m + a, 0)])
+/// The free entries `x` of θ = vec Θ (columns stacked; entry k of `x` is θ index `free[k]`)
+/// back to Θ (m × p), the others 0.
+fn unvec(x: &DMatrix<f64>, free: &[usize], m: usize, p: usize) -> DMatrix<f64> {
+    let mut theta = DMatrix::zeros(m, p);
+    for (k, &idx) in free.iter().enumerate() {
+        theta[(idx % m, idx / m)] = x[(k, 0)];
+    }
+    theta
 }
 
 /// Ordinary least squares of Θ (m × p) over the stacked equations, by a tall-skinny QR
@@ -506,6 +780,23 @@ pub fn solve_ols(
     p: usize,
     names: &dyn Fn(usize) -> String,
 ) -> Result<Fit, SolveError> {
+    solve_ols_masked(blocks, m, p, names, &[])
+}
+
+/// [`solve_ols`] with the entries marked in `fixed` (indexed as in [`solve_iv_masked`]) held at
+/// exactly 0: each output's least-squares problem without the fixed entries' regressors (the
+/// outputs decouple), from the same tall-skinny QR. An empty mask is [`solve_ols`] exactly.
+///
+/// # Errors
+/// As [`solve_ols`].
+pub fn solve_ols_masked(
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<Fit, SolveError> {
+    assert!(fixed.is_empty() || fixed.len() == m * p, "mask length");
     let n: usize = blocks.iter().map(|b| b.count).sum();
     if n == 0 {
         return Err(SolveError::NoEquations);
@@ -558,9 +849,13 @@ pub fn solve_ols(
         step(&mut rows, &mut r_acc, &mut c_acc);
     }
     // r_acc is p × p upper triangular with Q^T y in c_acc: solve it column-scaled
-    let names_k = |k: usize| names(k * m);
-    let (z, condition) = scaled_lstsq(&r_acc, &c_acc, &names_k)?;
-    let theta = z.transpose();
+    let (theta, condition) = if fixed.iter().any(|&f| f) {
+        ols_rows_masked(&r_acc, &c_acc, names, fixed)?
+    } else {
+        let names_k = |k: usize| names(k * m);
+        let (z, condition) = scaled_lstsq(&r_acc, &c_acc, &names_k)?;
+        (z.transpose(), condition)
+    };
     let residual_rms = residual_rms(blocks, &theta);
     Ok(Fit {
         theta,
@@ -568,6 +863,30 @@ pub fn solve_ols(
         condition,
         residual_rms,
     })
+}
+
+/// Per output a, `min ‖R_acc[:, F_a] θ_a − (Qᵀy)_a‖` over the free regressors F_a; the largest
+/// condition number of the outputs' problems.
+fn ols_rows_masked(
+    r_acc: &DMatrix<f64>,
+    c_acc: &DMatrix<f64>,
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<(DMatrix<f64>, f64), SolveError> {
+    let (p, m) = (r_acc.ncols(), c_acc.ncols());
+    let mut theta = DMatrix::zeros(m, p);
+    let mut condition = 1.0f64;
+    for a in 0..m {
+        let free: Vec<usize> = (0..p).filter(|&j| !fixed[j * m + a]).collect();
+        let sub = keep_columns(r_acc.clone(), &free);
+        let rhs = c_acc.columns(a, 1).into_owned();
+        let (z, c) = masked_lstsq(&sub, &rhs, &|k| names(free[k] * m + a))?;
+        for (k, &j) in free.iter().enumerate() {
+            theta[(a, j)] = z[(k, 0)];
+        }
+        condition = condition.max(c);
+    }
+    Ok((theta, condition))
 }
 
 #[cfg(test)]
@@ -643,6 +962,225 @@ mod tests {
         }
         let ols = solve_ols(&[b], 2, 3, &names).unwrap();
         assert!((&ols.theta - &theta).norm() < 1e-10);
+    }
+
+    /// A 2-output, 3-regressor IV problem with noise on y (the one of the recovery test).
+    fn noisy_problem(n: usize, lag: usize) -> Block {
+        noisy_problem_seeded(n, lag, 50, 0.0, 0.1)
+    }
+
+    /// As [`noisy_problem`] with the noise seed, an AR(1) colouring of the noise and the true
+    /// Θ(1, 0).
+    fn noisy_problem_seeded(n: usize, lag: usize, seed: u64, colour: f64, cross: f64) -> Block {
+        let s0 = noise(1, n + 3 * lag);
+        let s1 = noise(2, n + 3 * lag);
+        let psi: Vec<Vec<f64>> = (0..3)
+            .map(|j| {
+                let w = noise(10 + j as u64, n);
+                (0..n)
+                    .map(|t| {
+                        s0[t + lag - j] * (j as f64 + 1.0) + 0.5 * s1[t + lag + j] + 0.3 * w[t]
+                    })
+                    .collect()
+            })
+            .collect();
+        let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, cross, 0.7, -0.3]);
+        let y: Vec<Vec<f64>> = (0..2)
+            .map(|a| {
+                let w = noise(seed + a as u64, n);
+                let mut c = 0.0;
+                (0..n)
+                    .map(|t| {
+                        c = colour * c + w[t];
+                        (0..3).map(|j| theta[(a, j)] * psi[j][t]).sum::<f64>() + 0.05 * c
+                    })
+                    .collect()
+            })
+            .collect();
+        Block {
+            y,
+            psi,
+            s: vec![s0, s1],
+            first: 0,
+            count: n - lag,
+        }
+    }
+
+    fn bits(m: &DMatrix<f64>) -> Vec<u64> {
+        m.iter().map(|v| v.to_bits()).collect()
+    }
+
+    #[test]
+    fn an_empty_or_all_free_mask_is_the_unmasked_solve_bit_for_bit() {
+        let b = noisy_problem(2000, 3);
+        for weight in [Weight::Identity, Weight::Residual] {
+            let full = solve_iv(&[b.clone()], 2, 3, 3, weight, &names).unwrap();
+            let free = solve_iv_masked(&[b.clone()], 2, 3, 3, weight, &names, &[false; 6]);
+            let free = free.unwrap();
+            assert_eq!(bits(&full.theta), bits(&free.theta), "{weight:?}");
+            assert_eq!(full.condition.to_bits(), free.condition.to_bits());
+            assert_eq!(full.residual_rms.to_bits(), free.residual_rms.to_bits());
+        }
+    }
+
+    #[test]
+    fn fixing_a_whole_column_equals_the_fit_without_that_regressor() {
+        let b = noisy_problem(2000, 3);
+        let mut reduced = b.clone();
+        reduced.psi.remove(1);
+        // Θ column 1 is θ entries 2 and 3 (vec stacks columns)
+        let mask = [false, false, true, true, false, false];
+        for weight in [Weight::Identity, Weight::Residual] {
+            let masked = solve_iv_masked(&[b.clone()], 2, 3, 3, weight, &names, &mask).unwrap();
+            let small = solve_iv(&[reduced.clone()], 2, 2, 3, weight, &names).unwrap();
+            assert_eq!(
+                masked
+                    .theta
+                    .column(1)
+                    .iter()
+                    .map(|v| v.to_bits())
+                    .sum::<u64>(),
+                0
+            );
+            for (a, j, k) in [(0, 0, 0), (1, 0, 0), (0, 2, 1), (1, 2, 1)] {
+                let (x, y) = (masked.theta[(a, j)], small.theta[(a, k)]);
+                assert!(
+                    (x - y).abs() < 1e-12 * y.abs().max(1.0),
+                    "{weight:?} {a},{j}: {x} {y}"
+                );
+            }
+            assert!((masked.residual_rms - small.residual_rms).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn a_single_fixed_entry_satisfies_the_reduced_normal_equations() {
+        let n = 2000;
+        let lag = 3;
+        let b = noisy_problem(n, lag);
+        // fix Θ(1, 0) (θ index 1) and Θ(0, 2) (θ index 4): cross-term-like single entries
+        let mut mask = [false; 6];
+        mask[1] = true;
+        mask[4] = true;
+        let fit = solve_iv_masked(&[b.clone()], 2, 3, lag, Weight::Identity, &names, &mask);
+        let fit = fit.unwrap();
+        assert_eq!(fit.theta[(1, 0)].to_bits(), 0);
+        assert_eq!(fit.theta[(0, 2)].to_bits(), 0);
+        let (big_r, r) = iv_moments(&[b], 2, 3, lag, n - lag);
+        let theta: Vec<f64> = (0..6).map(|k| fit.theta[(k % 2, k / 2)]).collect();
+        let resid = &r - &big_r * DMatrix::from_column_slice(6, 1, &theta);
+        // R_Fᵀ (r − R θ) = 0 for the free columns only; a fixed column's is not 0
+        for k in 0..6 {
+            let g = (big_r.column(k).transpose() * &resid)[(0, 0)];
+            let scale = big_r.column(k).norm() * r.norm();
+            if mask[k] {
+                assert!(g.abs() > 1e-6 * scale, "fixed column {k}: {g}");
+            } else {
+                assert!(g.abs() < 1e-12 * scale, "free column {k}: {g}");
+            }
+        }
+        let all = solve_iv_masked(
+            &[noisy_problem(n, lag)],
+            2,
+            3,
+            lag,
+            Weight::Residual,
+            &names,
+            &[true; 6],
+        );
+        assert_eq!(bits(&all.unwrap().theta), vec![0; 6]);
+    }
+
+    #[test]
+    fn the_newey_west_interval_matches_the_spread_over_noise_draws() {
+        use super::super::intervals::covariance;
+        let (n, lag, reps) = (4000, 3, 60);
+        // a masked (the fixed entry truly 0), residual-weighted and a plain fit, coloured noise
+        let mask = [false, true, false, false, false, false];
+        for (weight, fixed, ols) in [
+            (Weight::Identity, &[][..], false),
+            (Weight::Residual, &mask[..], false),
+            (Weight::Identity, &mask[..], true),
+        ] {
+            let mut est = Vec::new();
+            let mut var = DMatrix::<f64>::zeros(6, 1);
+            for rep in 0..reps {
+                let b = noisy_problem_seeded(n, lag, 1000 + 7 * rep, 0.7, 0.0);
+                let blocks = [b];
+                let fit = solve_iv_masked(&blocks, 2, 3, lag, weight, &names, fixed).unwrap();
+                let fit = if ols {
+                    solve_ols_masked(&blocks, 2, 3, &names, fixed).unwrap()
+                } else {
+                    fit
+                };
+                let fixed_here = fixed;
+                let h = influence(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
+                // the influence rows sum to 0 for W = I (the normal equations)
+                if weight == Weight::Identity {
+                    let sum: f64 = h.row_sum().iter().map(|v| v.abs()).sum();
+                    assert!(sum < 1e-9 * h.norm(), "{sum}");
+                }
+                let cov = covariance(&h, &[blocks[0].count]);
+                let free: Vec<usize> = (0..6)
+                    .filter(|&k| !fixed_here.get(k).unwrap_or(&false))
+                    .collect();
+                for (x, &k) in free.iter().enumerate() {
+                    var[k] += cov.matrix[(x, x)] / reps as f64;
+                }
+                est.push(fit.theta.clone());
+            }
+            let mean = est.iter().fold(DMatrix::zeros(2, 3), |a, t| a + t) / reps as f64;
+            for k in 0..6 {
+                let (a, j) = (k % 2, k / 2);
+                if var[k] == 0.0 {
+                    continue;
+                }
+                let spread = (est
+                    .iter()
+                    .map(|t| (t[(a, j)] - mean[(a, j)]).powi(2))
+                    .sum::<f64>()
+                    / (reps - 1) as f64)
+                    .sqrt();
+                let ratio = var[k].sqrt() / spread;
+                // the two-step weight is estimated from the same 4000 samples: looser
+                let ok = if weight == Weight::Residual {
+                    0.6..2.0
+                } else {
+                    0.8..1.35
+                };
+                assert!(ok.contains(&ratio), "{weight:?} ols {ols} θ[{k}]: {ratio}");
+            }
+        }
+    }
+
+    #[test]
+    fn masked_least_squares_equals_the_fit_without_those_regressors() {
+        let b = noisy_problem(2000, 3);
+        let full = solve_ols(&[b.clone()], 2, 3, &names).unwrap();
+        let free = solve_ols_masked(&[b.clone()], 2, 3, &names, &[false; 6]).unwrap();
+        assert_eq!(bits(&full.theta), bits(&free.theta));
+        let mut reduced = b.clone();
+        reduced.psi.remove(0);
+        let masked = solve_ols_masked(
+            &[b],
+            2,
+            3,
+            &names,
+            &[true, true, false, false, false, false],
+        );
+        let masked = masked.unwrap();
+        let small = solve_ols(&[reduced], 2, 2, &names).unwrap();
+        assert_eq!(
+            masked
+                .theta
+                .column(0)
+                .iter()
+                .map(|v| v.to_bits())
+                .sum::<u64>(),
+            0
+        );
+        let diff = (masked.theta.columns(1, 2) - &small.theta).norm();
+        assert!(diff < 1e-12, "{diff}");
     }
 
     #[test]
