@@ -40,6 +40,22 @@ pub struct Loaded {
     pub outer_refusal: Option<String>,
 }
 
+impl Loaded {
+    /// A flight known only by its signals (a CSV, or arrays in memory): no markers, parameters
+    /// or autopilot.
+    pub fn from_signals(signals: Signals, warnings: Vec<String>) -> Loaded {
+        Loaded {
+            signals,
+            markers: Vec::new(),
+            warnings,
+            autopilot: Autopilot::Unknown,
+            params: Default::default(),
+            inner_refusal: None,
+            outer_refusal: None,
+        }
+    }
+}
+
 /// Rate check for onboard logs (ULog, DataFlash): the same rule as the telemetry check (20
 /// samples per radian of the loop's reference bandwidth), with logging advice.
 fn onboard_rates(
@@ -119,15 +135,7 @@ pub fn load(
             Some(p) => crate::signals::csv::read_path_with_progress(path, &|b| p.set(b))?,
             None => crate::signals::csv::read_path(path)?,
         };
-        return Ok(Loaded {
-            signals: rec.signals,
-            markers: Vec::new(),
-            warnings: rec.warnings,
-            autopilot: Autopilot::Unknown,
-            params: Default::default(),
-            inner_refusal: None,
-            outer_refusal: None,
-        });
+        return Ok(Loaded::from_signals(rec.signals, rec.warnings));
     }
     let data = log::read(path, format, opts)?;
     let g = resample::to_grid(&data.raw, None).with_context(|| {
@@ -273,6 +281,15 @@ const TUNE_CHANNELS: [Channel; 6] = [
 /// # Errors
 /// A bad reference model, an unreadable file, no excitation, or streams too slow to tune.
 pub fn prepare(file: &Path, a: &TuningRequest) -> anyhow::Result<Prepared> {
+    let (_, _, needs) = reference_models(a)?;
+    let loaded = load(file, &TUNE_CHANNELS, Some(needs), &a.read)?;
+    prepare_loaded(file, loaded, a)
+}
+
+/// The two reference models of a request and the stream rates they need.
+fn reference_models(
+    a: &TuningRequest,
+) -> anyhow::Result<(ReferenceSpec, ReferenceSpec, RateNeeds)> {
     let inner = reference_spec(&a.inner, a.inner_tf.as_deref(), "--inner")?;
     let outer = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;
     let omega = |r: &ReferenceSpec, dflt: f64| match r {
@@ -283,7 +300,16 @@ pub fn prepare(file: &Path, a: &TuningRequest) -> anyhow::Result<Prepared> {
         inner_omega: omega(&inner, 20.0),
         outer_omega: omega(&outer, 10.0),
     };
-    let loaded = load(file, &TUNE_CHANNELS, Some(needs), &a.read)?;
+    Ok((inner, outer, needs))
+}
+
+/// Builds the tuning options for a flight already read (`file` names it in messages): what
+/// [`prepare`] does after reading, and what the Python package does with signals in memory.
+///
+/// # Errors
+/// A bad reference model, no excitation, or streams too slow to tune.
+pub fn prepare_loaded(file: &Path, loaded: Loaded, a: &TuningRequest) -> anyhow::Result<Prepared> {
+    let (inner, outer, _) = reference_models(a)?;
     let s = &loaded.signals;
     // windows: --window, else the logged excitation, else markers, else broadband spans
     let sel = select(s, &loaded.markers, &a.windows)?;

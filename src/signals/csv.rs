@@ -342,6 +342,46 @@ fn read_observed<R: std::io::Read>(
             },
         });
     }
+    on_grid(time_s, data, &lines, warnings, path)
+}
+
+/// A record from columns already in memory (the Python package's signals): the same grid rule as
+/// a CSV file (the median interval snapped, resampled when the jitter exceeds 1 %), rows
+/// counted as the lines of a CSV with a header would be (row 0 is line 2). The columns must be
+/// finite, `time_s` increasing, each as long as `time_s` (at least 2 rows).
+///
+/// # Errors
+/// [`CsvError::Empty`] for fewer than 2 rows, [`CsvError::Irregular`] for a gap over 2.5
+/// samples.
+pub fn from_columns(
+    time_s: Vec<f64>,
+    data: [Vec<f64>; 12],
+    label: &Path,
+) -> Result<CsvRecord, CsvError> {
+    assert!(
+        data.iter().all(|c| c.len() == time_s.len()),
+        "every column as long as time_s"
+    );
+    if time_s.len() < 2 {
+        return Err(CsvError::Empty {
+            path: label.to_path_buf(),
+            detail: ": one row only",
+        });
+    }
+    let lines: Vec<u64> = (0..time_s.len() as u64).map(|i| i + 2).collect();
+    on_grid(time_s, data, &lines, Vec::new(), label)
+}
+
+/// The uniform record of checked columns: the median interval snapped to the grid, resampled
+/// when the jitter exceeds 1 %.
+fn on_grid(
+    time_s: Vec<f64>,
+    mut data: [Vec<f64>; 12],
+    lines: &[u64],
+    mut warnings: Vec<String>,
+    path: &Path,
+) -> Result<CsvRecord, CsvError> {
+    let p = || path.to_path_buf();
     let mut dts: Vec<f64> = time_s.windows(2).map(|w| w[1] - w[0]).collect();
     let (worst_i, worst_dt) =
         dts.iter().copied().enumerate().fold(

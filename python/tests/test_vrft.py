@@ -1,0 +1,99 @@
+"""The Python package against the CLI: the same documents to the last digit, the CSV's numbers,
+errors as exceptions with the CLI's message and offset, and threads tuning in parallel."""
+
+import json
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import vrft
+from conftest import ROOT, run_vrft
+
+FIXTURES = ROOT / "fixtures"
+
+
+def cli_tune(path, *flags):
+    p = run_vrft("tune", path, "--format", "json", "-q", *flags)
+    assert p.returncode == 0, p.stderr
+    return json.loads(p.stdout)
+
+
+@pytest.mark.parametrize("ext", ["csv", "ulg", "bin", "tlog", "mcap"])
+def test_tune_equals_the_cli_json(flights, ext):
+    assert vrft.tune(flights[ext]) == cli_tune(flights[ext])
+
+
+@pytest.mark.parametrize("name", ["id_prbs.csv", "id_chirp.csv"])
+def test_tune_equals_the_cli_on_the_committed_fixtures_with_options(name):
+    f = FIXTURES / name
+    assert vrft.tune(f, mode="siso") == cli_tune(f, "--siso")
+    got = vrft.tune(str(f), inner="25,0.5", outer="8,0.8", discard=30, lag=8)
+    assert got == cli_tune(f, "--inner", "25,0.5", "--outer", "8,0.8", "--discard", "30", "--lag", "8")
+
+
+def test_read_returns_the_csv_numbers():
+    f = FIXTURES / "id_prbs.csv"
+    s = vrft.read(f)
+    with open(f) as fh:
+        header = next(l for l in fh if not l.startswith("#")).strip().split(",")
+    table = np.loadtxt(f, delimiter=",", comments="#", skiprows=1)
+    assert list(s) == ["time_s", *vrft.CHANNELS] == header
+    for i, name in enumerate(header):
+        np.testing.assert_array_equal(s[name], table[:, i], err_msg=name)
+
+
+def test_tune_of_signals_in_memory_equals_tune_of_the_file(flights):
+    s = vrft.read(flights["csv"])
+    assert vrft.tune(s) == vrft.tune(flights["csv"])
+    pd = pytest.importorskip("pandas")
+    assert vrft.tune(pd.DataFrame(s)) == vrft.tune(flights["csv"])
+
+
+def test_errors_are_exceptions_with_the_message_and_offset(tmp_path):
+    bad = tmp_path / "cut.ulg"
+    bad.write_bytes(b"ULog\x01\x12\x35\x01junk")
+    with pytest.raises(vrft.VrftError) as e:
+        vrft.tune(bad)
+    p = run_vrft("tune", bad)
+    assert p.returncode == 1
+    assert p.stderr.strip() == "error: " + e.value.message
+    assert e.value.offset == 12 and e.value.path == str(bad)
+    with pytest.raises(vrft.VrftError, match="cannot read"):
+        vrft.read(tmp_path / "absent.csv")
+    with pytest.raises(vrft.VrftError, match="mode=\"both\": expected one of mimo, siso"):
+        vrft.tune(bad, mode="both")
+    s = vrft.read(FIXTURES / "id_prbs.csv")
+    s["roll"][5] = np.nan
+    with pytest.raises(vrft.VrftError, match="column `roll` row 5"):
+        vrft.tune(s)
+
+
+def _tune_n(path, n):
+    for _ in range(n):
+        vrft.tune(path)
+
+
+def test_two_threads_tune_two_logs_faster_than_one_after_the_other(flights):
+    a, b = flights["ulg"], flights["mcap"]
+    t0 = time.perf_counter()
+    _tune_n(a, 1)
+    one = time.perf_counter() - t0
+    n = max(1, int(0.6 / max(one, 1e-3)))  # about 0.6 s of work per log
+    ratios = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        _tune_n(a, n)
+        _tune_n(b, n)
+        serial = time.perf_counter() - t0
+        threads = [threading.Thread(target=_tune_n, args=(p, n)) for p in (a, b)]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        ratios.append((time.perf_counter() - t0) / serial)
+    # two cores: ideal 0.5; a held GIL gives 1.0 or more. Best of three against a generous 0.85.
+    print(f"parallel/serial wall time ratios: {ratios}")
+    assert min(ratios) < 0.85, ratios
