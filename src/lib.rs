@@ -23,3 +23,6 @@ pub mod sim;
 pub mod units;
 pub mod vrft;
 pub mod window;
+pub mod warning;
+
+pub use warning::Warning;

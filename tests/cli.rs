@@ -78,7 +78,13 @@ fn tune_json_has_the_documented_shape_and_recovers_cstar() {
     for k in ["axis", "start_s", "end_s", "samples"] {
         assert!(w.get(k).is_some(), "windows[].{k}");
     }
-    assert!(v["warnings"].is_array());
+    for w in v["warnings"].as_array().unwrap() {
+        let code = w["code"].as_str().unwrap();
+        assert!(
+            code.contains('.') && !w["message"].as_str().unwrap().is_empty(),
+            "{w}"
+        );
+    }
     let c = cstar_mimo();
     let m = |name: &str, r: usize, col: usize| v["gains"][name][r][col].as_f64().unwrap();
     for (name, want) in [
@@ -432,15 +438,32 @@ fn usage_errors_exit_2() {
 fn a_log_without_excitation_falls_back_to_the_input_instrument_with_a_warning() {
     let d = tmpdir("noexc");
     let mut s = exact_plant_data(&ExactSetup::new(cstar_mimo(), 0));
-    s.get_mut(Channel::RollExc).iter_mut().for_each(|v| *v = 0.0);
-    s.get_mut(Channel::PitchExc).iter_mut().for_each(|v| *v = 0.0);
+    s.get_mut(Channel::RollExc)
+        .iter_mut()
+        .for_each(|v| *v = 0.0);
+    s.get_mut(Channel::PitchExc)
+        .iter_mut()
+        .for_each(|v| *v = 0.0);
     let f = d.join("noexc.csv");
     write_csv(&f, &s);
     let t1 = s.time_s[s.len() - 1];
     let span = format!("{}:{}", s.time_s[0], t1);
-    let o = vrft(&["tune", f.to_str().unwrap(), "--window", &span, "--initial", "zero", "--format", "json"]);
+    let o = vrft(&[
+        "tune",
+        f.to_str().unwrap(),
+        "--window",
+        &span,
+        "--initial",
+        "zero",
+        "--format",
+        "json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("no excitation signal"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no excitation signal"),
+        "{}",
+        stderr(&o)
+    );
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["instrument"]["signal"], "input");
     // noise-free data: the input instrument is exact too
@@ -448,7 +471,18 @@ fn a_log_without_excitation_falls_back_to_the_input_instrument_with_a_warning() 
     let want = cstar_mimo().inner_p[(0, 1)];
     assert!(((got - want) / want).abs() < 1e-6, "{got} vs {want}");
     // asking for the excitation instrument explicitly is an error that says why
-    let o = vrft(&["tune", f.to_str().unwrap(), "--window", &span, "--instrument", "excitation"]);
+    let o = vrft(&[
+        "tune",
+        f.to_str().unwrap(),
+        "--window",
+        &span,
+        "--instrument",
+        "excitation",
+    ]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("needs the logged excitation"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("needs the logged excitation"),
+        "{}",
+        stderr(&o)
+    );
 }

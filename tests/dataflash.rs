@@ -80,6 +80,7 @@ fn both_real_logs_end_mid_record_and_say_where() {
     assert!(
         log.warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.contains("ends at byte 81920") && w.contains("record at byte 81918")),
         "{:?}",
         log.warnings
@@ -90,6 +91,7 @@ fn both_real_logs_end_mid_record_and_say_where() {
     assert!(
         log.warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.contains("AHR2 record at byte 65512 needs 45 bytes but only 24 remain")),
         "{:?}",
         log.warnings
@@ -163,7 +165,11 @@ fn a_real_log_cut_anywhere_keeps_what_came_before() {
                 let n = total(&log);
                 assert!(n >= prev && n <= total(&full), "cut {cut}: {n} records");
                 prev = n;
-                let warned = log.warnings.iter().any(|w| w.contains("the file ends"));
+                let warned = log
+                    .warnings
+                    .iter()
+                    .map(ToString::to_string)
+                    .any(|w| w.contains("the file ends"));
                 assert_eq!(
                     warned,
                     !boundaries.contains(&cut),
@@ -366,7 +372,10 @@ fn garbage_inside_a_written_log_is_skipped_and_reading_resumes() {
         count(&clean, "RATE") + count(&clean, "ATT") - count(&log, "RATE") - count(&log, "ATT");
     assert!(lost <= 8, "lost {lost} records to 200 bytes of garbage");
     assert!(
-        log.warnings.iter().any(|w| w.contains("skipped")),
+        log.warnings
+            .iter()
+            .map(ToString::to_string)
+            .any(|w| w.contains("skipped")),
         "{:?}",
         log.warnings
     );

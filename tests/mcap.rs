@@ -101,7 +101,10 @@ fn zstd_chunk_with_padding_says_what_is_wrong() {
     };
     let d = read(&p, &ReadOptions::default()).unwrap();
     assert!(
-        d.warnings.iter().any(|w| w.contains("channel id 0")),
+        d.warnings
+            .iter()
+            .map(ToString::to_string)
+            .any(|w| w.contains("channel id 0")),
         "{:?}",
         d.warnings
     );
@@ -238,6 +241,7 @@ fn bad_schema_keeps_the_good_channel() {
     assert!(
         d.warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.contains("`/bad/data`") && w.contains("schema")),
         "{:?}",
         d.warnings
@@ -254,6 +258,7 @@ fn unsupported_encoding_is_named() {
     assert!(d
         .warnings
         .iter()
+        .map(ToString::to_string)
         .any(|w| w.contains("`/proto/data`") && w.contains("protobuf")));
 }
 
@@ -363,6 +368,7 @@ fn truncated_file_keeps_messages_before_the_cut() {
         assert!(
             d.warnings
                 .iter()
+                .map(ToString::to_string)
                 .any(|w| w.contains("ends inside") && w.contains(&cut.len().to_string())),
             "{:?}",
             d.warnings
@@ -456,7 +462,10 @@ fn embedded_timestamp_payloads_with_4_byte_alignment_decode() {
     assert_eq!(s.count, 50);
     assert_eq!(s.fields, ["header.sec", "header.nanosec", "value"]);
     assert!(
-        d.warnings.iter().any(|w| w.contains("XCDR2")),
+        d.warnings
+            .iter()
+            .map(ToString::to_string)
+            .any(|w| w.contains("XCDR2")),
         "{:?}",
         d.warnings
     );
@@ -516,6 +525,7 @@ fn json_px4_topics_are_mapped_by_field_name() {
     assert!(
         d.warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.contains("no excitation signal") && w.contains("--window")),
         "{:?}",
         d.warnings

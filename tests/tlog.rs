@@ -39,7 +39,10 @@ fn count(d: &LogData, name: &str) -> u64 {
 }
 
 fn has_warning(d: &LogData, needle: &str) -> bool {
-    d.warnings.iter().any(|w| w.contains(needle))
+    d.warnings
+        .iter()
+        .map(ToString::to_string)
+        .any(|w| w.contains(needle))
 }
 
 /// A record: the 8-byte big-endian timestamp, then the frame.
@@ -484,6 +487,7 @@ fn write_read_grid_round_trip_within_float32() {
     assert!(
         d.warnings
             .iter()
+            .map(ToString::to_string)
             .all(|w| !w.contains("skipped") && !w.contains("CRC")),
         "{:?}",
         d.warnings

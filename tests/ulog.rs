@@ -129,15 +129,18 @@ fn real_log_channels_come_from_the_right_topics() {
     assert!(d
         .warnings
         .iter()
+        .map(ToString::to_string)
         .any(|w| w.contains("rates taken from vehicle_attitude")));
     assert!(d
         .warnings
         .iter()
+        .map(ToString::to_string)
         .any(|w| w.contains("moment commands taken from actuator_controls_0")));
     // pyulog: 4 dropouts, 119 ms in all; 6 parameter changes
     assert!(
         d.warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.starts_with("4 logging dropouts (119 ms")),
         "{:?}",
         d.warnings
@@ -145,6 +148,7 @@ fn real_log_channels_come_from_the_right_topics() {
     assert!(d
         .warnings
         .iter()
+        .map(ToString::to_string)
         .any(|w| w.contains("parameter") && w.contains("changed")));
     assert_eq!(d.params.get("MC_ROLLRATE_P"), Some(&0.14));
     assert!(Px4ControllerParams::from_params(&d.params).is_some_and(|c| c.roll_rate.k == 1.0));
@@ -164,9 +168,10 @@ fn real_log_default_params_and_logged_strings() {
     };
     // two logged strings, levels '3' (error) and '4' (warning): both reported
     let d = ulog::read(&p, &ReadOptions::default()).unwrap();
-    let logged: Vec<&String> = d
+    let logged: Vec<String> = d
         .warnings
         .iter()
+        .map(ToString::to_string)
         .filter(|w| w.starts_with("logged "))
         .collect();
     assert_eq!(logged.len(), 2, "{:?}", d.warnings);
@@ -179,7 +184,10 @@ fn real_appended_log_reads_past_the_appended_offset() {
     };
     let d = ulog::read(&p, &ReadOptions::default()).unwrap();
     assert!(
-        d.warnings.iter().any(|w| w.contains("appended data")),
+        d.warnings
+            .iter()
+            .map(ToString::to_string)
+            .any(|w| w.contains("appended data")),
         "{:?}",
         d.warnings
     );
@@ -295,7 +303,7 @@ fn byte_exact_small_log() {
     assert_eq!(d.raw.get(Channel::PitchRate).unwrap().y, vec![-0.25, -0.5]);
     assert_eq!(d.params.get("MC_ROLLRATE_P"), Some(&0.15));
     assert_eq!(d.params.get("SYS_AUTOSTART"), Some(&4001.0));
-    let w = d.warnings.join("\n");
+    let w = vrft::warning::texts(&d.warnings).join("\n");
     assert!(w.contains("1 logging dropout (50 ms"), "{w}");
     assert!(w.contains("logged WARNING at 2.003 s: low battery"), "{w}");
     assert!(w.contains("1 data messages with no subscription"), "{w}");
@@ -324,7 +332,10 @@ fn a_file_cut_mid_message_keeps_what_came_before() {
     cut.truncate(f.len() - 5); // inside the last message
     let d = mem(&cut);
     assert!(
-        d.warnings.iter().any(|w| w.contains("truncated")),
+        d.warnings
+            .iter()
+            .map(ToString::to_string)
+            .any(|w| w.contains("truncated")),
         "{:?}",
         d.warnings
     );
@@ -334,6 +345,7 @@ fn a_file_cut_mid_message_keeps_what_came_before() {
     assert!(d
         .warnings
         .iter()
+        .map(ToString::to_string)
         .any(|w| w.contains("ends inside a message at byte")));
 }
 
@@ -383,6 +395,7 @@ fn appended_data_after_an_unfinished_message() {
     assert!(
         d.warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.contains("10 bytes before the appended data")),
         "{:?}",
         d.warnings
@@ -399,6 +412,7 @@ fn corrupt_bytes_are_skipped_to_the_next_message() {
     assert!(
         d.warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.contains("corrupt data at byte")),
         "{:?}",
         d.warnings
@@ -615,9 +629,10 @@ fn late_subscription_and_tagged_logged_string() {
         d.raw.get(Channel::PitchCmd).unwrap().y,
         vec![0.02f32 as f64]
     );
-    let logged: Vec<&String> = d
+    let logged: Vec<String> = d
         .warnings
         .iter()
+        .map(ToString::to_string)
         .filter(|w| w.starts_with("logged"))
         .collect();
     assert_eq!(logged, ["logged ERROR at 5.005 s: motor failure"]);

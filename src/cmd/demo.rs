@@ -40,11 +40,7 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     for r in &results {
         let rep = TuneReport::new(r, &[]);
         print!("{}", render_tune(&rep, Format::Table)?);
-        if !quiet {
-            for w in &rep.warnings {
-                super::term::warning(w);
-            }
-        }
+        super::load::warn_all(&rep.warnings, quiet);
         println!();
     }
     let mi = results[0].inner.clone();

@@ -43,7 +43,7 @@ struct Inspection<'a> {
     controller: Option<log::LoggedController>,
     parameters: usize,
     markers: &'a [Marker],
-    warnings: Vec<String>,
+    warnings: Vec<vrft::Warning>,
 }
 
 /// Rate under which a channel cannot feed the inner (rate) loop (issue 4: about 100 Hz).
@@ -57,12 +57,15 @@ fn channels(data: &LogData, format: Format) -> Vec<ChannelInfo> {
             ChannelInfo {
                 name: c.name(),
                 source: s.and(
-                    data.sources[c.index()]
-                        .clone()
-                        .or_else(|| log::default_source(data.autopilot, format, c).map(String::from)),
+                    data.sources[c.index()].clone().or_else(|| {
+                        log::default_source(data.autopilot, format, c).map(String::from)
+                    }),
                 ),
                 samples: s.map_or(0, Series::len),
-                rate_hz: s.and_then(|s| s.median_interval()).filter(|d| *d > 0.0).map(|d| 1.0 / d),
+                rate_hz: s
+                    .and_then(|s| s.median_interval())
+                    .filter(|d| *d > 0.0)
+                    .map(|d| 1.0 / d),
                 first_s: s.and_then(|s| s.t.first().copied()),
                 last_s: s.and_then(|s| s.t.last().copied()),
             }
@@ -111,13 +114,17 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
     let t1 = lasts.fold(f64::NEG_INFINITY, f64::max);
     let mut warnings = data.warnings.clone();
     for c in &chans {
-        let inner = matches!(c.name, "roll_rate" | "pitch_rate" | "roll_cmd" | "pitch_cmd" | "roll_exc" | "pitch_exc");
+        let inner = matches!(
+            c.name,
+            "roll_rate" | "pitch_rate" | "roll_cmd" | "pitch_cmd" | "roll_exc" | "pitch_exc"
+        );
         if let (true, Some(r)) = (inner, c.rate_hz) {
             if r < INNER_MIN_HZ {
-                warnings.push(format!(
-                    "{} comes at {r:.1} Hz, too slow for the inner (rate) loop, which needs about {INNER_MIN_HZ:.0} Hz or more; raise the logging or streaming rate (docs/flying.md)",
-                    c.name
-                ));
+                warnings.push(vrft::Warning::SlowChannel {
+                    channel: c.name.to_string(),
+                    rate_hz: r,
+                    needed_hz: INNER_MIN_HZ,
+                });
             }
         }
     }
@@ -148,11 +155,7 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
     let text = match a.format {
         OutputFormat::Json => serde_json::to_string_pretty(&ins)? + "\n",
         _ => {
-            if !quiet {
-                for w in &ins.warnings {
-                    super::term::warning(w);
-                }
-            }
+            super::load::warn_all(&ins.warnings, quiet);
             table(&ins)
         }
     };
@@ -161,13 +164,27 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
 
 fn table(i: &Inspection) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "{}: {} log, autopilot {:?}", i.file, i.format.name(), i.autopilot);
+    let _ = writeln!(
+        s,
+        "{}: {} log, autopilot {:?}",
+        i.file,
+        i.format.name(),
+        i.autopilot
+    );
     if let (Some(a), Some(b)) = (i.start_s, i.end_s) {
-        let _ = writeln!(s, "  time span {a:.3} – {b:.3} s ({:.3} s, vehicle clock)", b - a);
+        let _ = writeln!(
+            s,
+            "  time span {a:.3} – {b:.3} s ({:.3} s, vehicle clock)",
+            b - a
+        );
     }
     let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
     if !i.messages.is_empty() {
-        let _ = writeln!(s, "\n  {:<40} {:>9} {:>10} {:>12} {:>12}", "message / topic", "count", "rate (Hz)", "first (s)", "last (s)");
+        let _ = writeln!(
+            s,
+            "\n  {:<40} {:>9} {:>10} {:>12} {:>12}",
+            "message / topic", "count", "rate (Hz)", "first (s)", "last (s)"
+        );
         for st in &i.messages {
             let _ = writeln!(
                 s,
@@ -180,7 +197,11 @@ fn table(i: &Inspection) -> String {
             );
         }
     }
-    let _ = writeln!(s, "\n  {:<16} {:>9} {:>10}  source", "signal", "samples", "rate (Hz)");
+    let _ = writeln!(
+        s,
+        "\n  {:<16} {:>9} {:>10}  source",
+        "signal", "samples", "rate (Hz)"
+    );
     for c in &i.signals {
         let _ = writeln!(
             s,

@@ -15,7 +15,7 @@ pub struct Loaded {
     /// Excitation spans marked by the log.
     pub markers: Vec<Marker>,
     /// Warnings from reading.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<vrft::Warning>,
     /// Autopilot, when known.
     pub autopilot: Autopilot,
     /// The log's parameters.
@@ -47,7 +47,11 @@ fn onboard_rates(
         let need = 20.0 * omega / (2.0 * std::f64::consts::PI);
         let slow: Vec<String> = chans
             .iter()
-            .filter_map(|&c| hz(c).filter(|r| *r < need).map(|r| format!("{} at {r:.1} Hz", c.name())))
+            .filter_map(|&c| {
+                hz(c)
+                    .filter(|r| *r < need)
+                    .map(|r| format!("{} at {r:.1} Hz", c.name()))
+            })
             .collect();
         (!slow.is_empty()).then(|| {
             format!(
@@ -57,8 +61,21 @@ fn onboard_rates(
         })
     };
     (
-        check(needs.inner_omega, &[Channel::RollRate, Channel::PitchRate, Channel::RollCmd, Channel::PitchCmd], "inner (rate)"),
-        check(needs.outer_omega, &[Channel::Roll, Channel::Pitch], "outer (attitude)"),
+        check(
+            needs.inner_omega,
+            &[
+                Channel::RollRate,
+                Channel::PitchRate,
+                Channel::RollCmd,
+                Channel::PitchCmd,
+            ],
+            "inner (rate)",
+        ),
+        check(
+            needs.outer_omega,
+            &[Channel::Roll, Channel::Pitch],
+            "outer (attitude)",
+        ),
     )
 }
 
@@ -125,7 +142,9 @@ pub fn load(
     }
     let (inner_refusal, outer_refusal) = match (needs, format) {
         (None, _) => (None, None),
-        (Some(n), Format::Tlog | Format::Mcap) if data.autopilot != Autopilot::Px4 || format == Format::Tlog => {
+        (Some(n), Format::Tlog | Format::Mcap)
+            if data.autopilot != Autopilot::Px4 || format == Format::Tlog =>
+        {
             let r = vrft::log::mavlink_map::rate_report(&data.raw, data.autopilot, n, None);
             (r.inner_refusal(), r.outer_refusal())
         }
@@ -145,11 +164,11 @@ pub fn load(
 }
 
 /// Prints warnings on stderr unless quiet.
-pub fn warn_all(warnings: &[String], quiet: bool) {
+pub fn warn_all(warnings: &[vrft::Warning], quiet: bool) {
     if quiet {
         return;
     }
     for w in warnings {
-        super::term::warning(w);
+        super::term::warning(&w.to_string());
     }
 }

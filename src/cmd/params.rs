@@ -35,10 +35,10 @@ pub fn write(
         ParamsArg::Ardupilot => Firmware::Ardupilot,
         ParamsArg::Px4 => Firmware::Px4,
     };
-    let outer_undefined = result
-        .warnings
-        .iter()
-        .find_map(|w| w.strip_prefix("outer loop undefined: "));
+    let outer_undefined = result.warnings.iter().find_map(|w| match w {
+        vrft::Warning::OuterUndefined { why } => Some(why.as_str()),
+        _ => None,
+    });
     let cost = match result.mode {
         Mode::Mimo => Some(mimo_cost(result, a.vehicle.as_deref())?),
         Mode::Siso => None,
@@ -62,7 +62,7 @@ pub fn write(
     output::emit(a.out.output.as_deref(), a.out.force, &text)?;
     if !quiet {
         for w in &file.warnings {
-            term::warning(w);
+            term::warning(&w.to_string());
         }
         let dest = match a.out.output.as_deref() {
             Some(p) if p.as_os_str() != "-" => format!("`{}`", p.display()),

@@ -61,7 +61,7 @@ pub struct Prepared {
     /// The options (mode from --siso/--mimo; windows from --window or the log's markers).
     pub opts: TuneOptions,
     /// Warnings from reading and from choosing the options.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<vrft::Warning>,
 }
 
 /// Reads the flight and builds the tuning options from the shared tuning flags: the one place
@@ -106,7 +106,7 @@ pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepar
     if let Some(why) = &loaded.inner_refusal {
         match (&loaded.outer_refusal, logged.as_ref().and_then(|c| c.gains)) {
             (None, Some(g)) => {
-                extra_warnings.push(format!("{why}; only the outer loop is tuned, with the log's inner gains held"));
+                extra_warnings.push(vrft::Warning::InnerRefused { why: why.clone() });
                 fixed_inner = Some([g.inner_p, g.inner_i, g.inner_d]);
             }
             (None, None) => anyhow::bail!("{why}; the outer loop alone could be tuned, but the log has no inner-loop parameters to hold"),

@@ -28,6 +28,7 @@ use self::format::{
 };
 use super::ardupilot::{ArdupilotMapper, Message};
 use super::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
+use crate::warning::{details, Warning};
 
 const FORMAT: &str = "DataFlash";
 /// At most this many detailed warnings of one kind; the rest are counted.
@@ -76,7 +77,7 @@ struct Walk {
     param_changes: Vec<String>,
     param_changes_more: usize,
     mapper: ArdupilotMapper,
-    warnings: Vec<String>,
+    warnings: Vec<Warning>,
     garbage_regions: usize,
     garbage_bytes: u64,
     first_garbage: Option<(u64, u64)>,
@@ -151,8 +152,10 @@ impl Walk {
         }
         if let Some(problem) = &fmt.problem {
             if self.warnings.len() < 4 * MAX_DETAILED {
-                self.warnings
-                    .push(format!("message type {}: {problem}", fmt.name));
+                self.warnings.push(Warning::LogDetail {
+                    format: FORMAT,
+                    detail: format!("message type {}: {problem}", fmt.name),
+                });
             }
         }
         let id = usize::from(fmt.type_id);
@@ -240,7 +243,10 @@ impl Walk {
         }
         for (key, note) in notes {
             if self.unit_noted.insert(key) {
-                self.warnings.push(note);
+                self.warnings.push(Warning::LogDetail {
+                    format: FORMAT,
+                    detail: note,
+                });
             }
         }
         if let Some(Some(t)) = self.types.get_mut(id) {
@@ -561,36 +567,37 @@ fn read_bytes_with(
     }
     let mut warnings = std::mem::take(&mut w.warnings);
     if let Some((first, len)) = w.first_garbage {
-        warnings.push(format!(
-            "skipped {} byte(s) that are not records in {} place(s) (the first {len} byte(s) at byte {first}); reading resumed at the next valid record header",
-            w.garbage_bytes, w.garbage_regions
-        ));
+        warnings.push(Warning::SkippedBytes {
+            bytes: w.garbage_bytes,
+            regions: w.garbage_regions as u64,
+            first_len: len,
+            first_at: first,
+        });
     }
     if w.bad_fmt > 0 {
-        warnings.push(format!(
-            "ignored {} FMT record(s) with an impossible length or a redefinition of FMT itself",
-            w.bad_fmt
-        ));
+        warnings.push(Warning::BadFormatRecords {
+            count: w.bad_fmt as u64,
+        });
     }
-    warnings.append(&mut w.param_changes);
+    warnings.extend(details(FORMAT, std::mem::take(&mut w.param_changes)));
     if w.param_changes_more > 0 {
-        warnings.push(format!(
-            "{} more controller parameter changes; the last value of each is used",
-            w.param_changes_more
-        ));
+        warnings.push(Warning::MoreParamChanges {
+            count: w.param_changes_more,
+        });
     }
     if !w.untimed.is_empty() {
-        let names: Vec<&str> = w.untimed.iter().map(String::as_str).collect();
-        warnings.push(format!(
-            "{} record(s) have no TimeUS or TimeMS field, so they cannot be placed in time and are not mapped (a log this old needs converting with its GPS time first)",
-            names.join(", ")
-        ));
+        warnings.push(Warning::Untimed {
+            names: w.untimed.iter().cloned().collect(),
+        });
     }
-    if let Some(t) = truncated {
-        warnings.push(t);
+    if let Some(detail) = truncated {
+        warnings.push(Warning::Truncated {
+            format: FORMAT,
+            detail,
+        });
     }
     let mapped = std::mem::take(&mut w.mapper).finish();
-    warnings.extend(mapped.notes);
+    warnings.extend(details(FORMAT, mapped.notes));
     let mut streams = std::mem::take(&mut w.streams);
     streams.retain(|s| s.count > 0);
     streams.sort_by(|a, b| a.name.cmp(&b.name));
@@ -754,6 +761,7 @@ mod tests {
         assert!((other - 1.5f64.to_radians()).abs() < 1e-15);
         assert!(
             w.iter()
+                .map(ToString::to_string)
                 .any(|w| w.contains("RATE.R is logged in `an undefined unit`")),
             "{w:?}"
         );
@@ -777,7 +785,7 @@ mod tests {
         let x = log.streams.iter().find(|s| s.name == "XYZ").unwrap();
         assert_eq!(x.count, 3);
         assert!(
-            log.warnings.iter().any(|w| w.contains("skipped 6 byte(s)")),
+            log.warnings.iter().map(ToString::to_string).any(|w| w.contains("skipped 6 byte(s)")),
             "{:?}",
             log.warnings
         );
@@ -795,6 +803,7 @@ mod tests {
         assert!(log
             .warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.starts_with("ATT record(s) have no TimeUS")));
     }
 

@@ -33,6 +33,7 @@ use super::px4::{base_topic, Px4Mapper, Px4Topic};
 use super::ros2msg::{FlatBody, FlatPlan, Primitive, Schema, Wire};
 use super::{Autopilot, LogData, LogError, Marker, ReadOptions, StreamInfo};
 use crate::signals::{Axis, Channel, Signals};
+use crate::warning::{details, Warning};
 
 const FORMAT: &str = "MCAP";
 
@@ -151,7 +152,7 @@ struct Reader {
     messages: u64,
     /// Messages that took the flat-layout fast path (fields read by offset).
     fast_messages: u64,
-    warnings: Vec<String>,
+    warnings: Vec<Warning>,
     px4_topics: bool,
     clock_timestamp: Vec<String>,
     clock_log_time: Vec<String>,
@@ -298,9 +299,10 @@ impl Reader {
                     "ros1msg"
                 };
                 if schema_enc != expected {
-                    self.warnings.push(format!(
-                        "channel `{topic}`: message encoding `{encoding}` with schema encoding `{schema_enc}` (expected `{expected}`); its messages are counted but not decoded"
-                    ));
+                    self.warnings.push(Warning::ChannelSkipped {
+                        topic: topic.to_string(),
+                        why: format!("channel `{topic}`: message encoding `{encoding}` with schema encoding `{schema_enc}` (expected `{expected}`); its messages are counted but not decoded"),
+                    });
                     Decoder::Skip
                 } else {
                     match self.ros_schema(schema_id) {
@@ -311,9 +313,10 @@ impl Reader {
                             wire,
                         },
                         Err(e) => {
-                            self.warnings.push(format!(
-                                "channel `{topic}` skipped: its schema cannot be parsed ({e}); its messages are counted but not decoded"
-                            ));
+                            self.warnings.push(Warning::ChannelSkipped {
+                                topic: topic.to_string(),
+                                why: format!("channel `{topic}` skipped: its schema cannot be parsed ({e}); its messages are counted but not decoded"),
+                            });
                             Decoder::Skip
                         }
                     }
@@ -322,9 +325,10 @@ impl Reader {
             "json" => Decoder::Json,
             "mavlink" => Decoder::Mavlink,
             other => {
-                self.warnings.push(format!(
-                    "channel `{topic}` skipped: message encoding `{other}` is not supported (cdr, ros1, json and mavlink are); its messages are counted but not decoded"
-                ));
+                self.warnings.push(Warning::ChannelSkipped {
+                    topic: topic.to_string(),
+                    why: format!("channel `{topic}` skipped: message encoding `{other}` is not supported (cdr, ros1, json and mavlink are); its messages are counted but not decoded"),
+                });
                 Decoder::Skip
             }
         };
@@ -388,9 +392,9 @@ impl Reader {
                     self.add_channel(c.id, c.schema_id, &c.topic, &c.message_encoding)
                 }
                 Ok(_) => {}
-                Err(e) => self.warnings.push(format!(
-                    "a schema or channel record could not be parsed ({e}); it is ignored"
-                )),
+                Err(e) => self.warnings.push(Warning::BadRecord {
+                    error: e.to_string(),
+                }),
             },
             _ => {}
         }
@@ -570,10 +574,9 @@ impl Reader {
                         ) {
                             if payload.len().saturating_sub(used) < 4 {
                                 ch.align4 = true;
-                                self.warnings.push(format!(
-                                    "channel `{}`: payloads align 8-byte values to 4 bytes (XCDR2 style) under an XCDR1 header; decoded that way",
-                                    ch.topic
-                                ));
+                                self.warnings.push(Warning::Xcdr2Alignment {
+                                    topic: ch.topic.clone(),
+                                });
                                 r = Ok(used);
                             }
                         }
@@ -1175,12 +1178,10 @@ fn read_inner(
                 }
             }
         }
-        Ok(None) => rd
-            .warnings
-            .push("the file has no summary section: read linearly from the start".to_string()),
-        Err(e) => rd.warnings.push(format!(
-            "the summary section cannot be read ({e}): read linearly from the start"
-        )),
+        Ok(None) => rd.warnings.push(Warning::NoSummary { error: None }),
+        Err(e) => rd.warnings.push(Warning::NoSummary {
+            error: Some(e.to_string()),
+        }),
     }
 
     let mut reader = LinearReader::new_with_options(
@@ -1334,16 +1335,16 @@ fn read_inner(
                 format!("{place}; no message precedes it (was the writer stopped before it closed the file? `mcap recover` from the MCAP CLI may rebuild what is left)"),
             ));
         }
-        rd.warnings.push(format!(
-            "{place}; the {} messages before it are used",
-            rd.messages
-        ));
+        rd.warnings.push(Warning::Truncated {
+            format: FORMAT,
+            detail: format!("{place}; the {} messages before it are used", rd.messages),
+        });
     } else if let Some(n) = stats_count {
         if n != rd.messages {
-            rd.warnings.push(format!(
-                "the summary statistics count {n} messages but {} were read",
-                rd.messages
-            ));
+            rd.warnings.push(Warning::CountMismatch {
+                counted: n,
+                read: rd.messages,
+            });
         }
     }
     let fast = rd.fast_messages;
@@ -1353,21 +1354,21 @@ fn read_inner(
 impl Reader {
     fn finish(mut self) -> LogData {
         if let Some(first) = self.chunk_errors.first() {
-            self.warnings.push(format!(
-                "{} chunks could not be read to their end and the messages after the fault are missing (first: {first})",
-                self.chunk_errors.len()
-            ));
+            self.warnings.push(Warning::BadChunks {
+                count: self.chunk_errors.len(),
+                first: first.clone(),
+            });
         }
         for (id, n) in &self.unknown_channel {
-            self.warnings.push(format!(
-                "{n} messages name channel id {id}, which no channel record defines: they are not counted"
-            ));
+            self.warnings.push(Warning::UnknownChannel {
+                id: *id,
+                messages: *n,
+            });
         }
         if self.short_messages > 0 {
-            self.warnings.push(format!(
-                "{} message records are shorter than their 22-byte header and are ignored",
-                self.short_messages
-            ));
+            self.warnings.push(Warning::ShortMessages {
+                count: self.short_messages,
+            });
         }
         for ch in &self.channels {
             if ch.errors > 0 {
@@ -1378,34 +1379,34 @@ impl Reader {
                         ch.first_error.as_deref().unwrap_or("")
                     ),
                 };
-                self.warnings
-                    .push(format!("channel `{}`: {} {what}", ch.topic, ch.errors));
+                self.warnings.push(Warning::DecodeErrors {
+                    topic: ch.topic.clone(),
+                    count: ch.errors,
+                    what,
+                });
             }
             if ch.wanted && !matches!(ch.decoder, Decoder::Mavlink) {
                 self.px4_topics = true;
             }
         }
-        let empty: Vec<String> = self
+        let empty = self
             .streams
             .iter()
             .filter(|s| s.count == 0)
-            .map(|s| s.name.clone())
-            .collect();
-        for name in &empty {
-            self.warnings
-                .push(format!("channel `{name}` is declared but has no messages"));
-        }
+            .map(|s| Warning::EmptyChannel {
+                topic: s.name.clone(),
+            });
+        self.warnings.extend(empty.collect::<Vec<_>>());
         self.streams.retain(|s| s.count > 0);
         if !self.clock_timestamp.is_empty() && !self.clock_log_time.is_empty() {
-            self.warnings.push(format!(
-                "mixed clocks: {} carry their own `timestamp` (µs since boot) but {} have none and use the record's log_time (ns); their times cannot be compared",
-                self.clock_timestamp.join(", "),
-                self.clock_log_time.join(", ")
-            ));
+            self.warnings.push(Warning::MixedClocks {
+                timestamp: self.clock_timestamp.clone(),
+                log_time: self.clock_log_time.clone(),
+            });
         }
 
         let (mut raw, notes) = self.mapper.finish();
-        self.warnings.extend(notes);
+        self.warnings.extend(details(FORMAT, notes));
         // `vrft_excitation` is mapped by the PX4 mapper (Px4Mapper::push_topic).
         let mut markers = autotune_markers(&self.autotune, self.autotune_states);
         let mut mav_autopilot = None;
@@ -1418,30 +1419,22 @@ impl Reader {
                         markers.extend(v.markers);
                         mav_params = v.params;
                         mav_autopilot = Some(v.autopilot);
-                        self.warnings.extend(v.notes);
+                        self.warnings.extend(details(FORMAT, v.notes));
                     }
-                    Err(e) => self.warnings.push(format!("MAVLink channels: {e}")),
+                    Err(e) => self.warnings.push(Warning::MavlinkChannels {
+                        error: e.to_string(),
+                    }),
                 }
             } else {
-                self.warnings.push(
-                    "the file has both PX4 topics and MAVLink channels: the PX4 topics are used"
-                        .into(),
-                );
+                self.warnings.push(Warning::BothPx4AndMavlink);
             }
         }
         let has_exc = raw.get(Channel::RollExc).is_some() || raw.get(Channel::PitchExc).is_some();
         if self.px4_topics && !has_exc {
-            let windows = if markers.is_empty() {
-                "the log has no autotune_attitude_control_status spans either, so give the identification span with --window START:END (vehicle-clock seconds, as `inspect` prints them)".to_string()
-            } else {
-                format!(
-                    "windows are taken from the {} PX4 autotune spans (autotune_attitude_control_status) unless --window is given",
-                    markers.len()
-                )
-            };
-            self.warnings.push(format!(
-                "no excitation signal (`{EXCITATION_TOPIC}` roll/pitch) in the log: the default instrument (the injected excitation, METHOD §6) cannot be built; {windows}; use --instrument input (the paper's choice, biased on closed-loop data) or the set-point where it is the exciting signal"
-            ));
+            self.warnings.push(Warning::NoExcitationTopic {
+                topic: EXCITATION_TOPIC,
+                autotune_spans: markers.len(),
+            });
         }
         let autopilot = if self.px4_topics {
             Autopilot::Px4

@@ -120,7 +120,7 @@ pub struct LogData {
     /// Autopilot parameters found in the log (name → value).
     pub params: BTreeMap<String, f64>,
     /// Things a user should know (truncation, bad CRCs, slow streams...).
-    pub warnings: Vec<String>,
+    pub warnings: Vec<crate::Warning>,
     /// Where each canonical channel came from (message.field), indexed by `Channel::index`,
     /// where the reader records it.
     pub sources: [Option<String>; 12],

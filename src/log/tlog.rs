@@ -35,6 +35,7 @@ use mavlink::{MavlinkVersion, Message};
 use super::mavlink_map::{self, MavlinkMapper, RateNeeds};
 use super::{LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, Signals};
+use crate::warning::Warning;
 
 /// MAVLink 1 frame start.
 pub const MAGIC_V1: u8 = 0xFE;
@@ -504,14 +505,17 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, L
     streams.sort_by(|a, b| a.name.cmp(&b.name));
 
     let mut warnings = framing_warnings(&stats, &undecodable, &counts);
-    warnings.extend(vehicle.notes.iter().cloned());
+    warnings.extend(crate::warning::details(
+        "tlog",
+        vehicle.notes.iter().cloned(),
+    ));
     if !vehicle.modes.is_empty() {
-        let list: Vec<String> = vehicle
+        let modes = vehicle
             .modes
             .iter()
             .map(|m| format!("{} {:.1}-{:.1} s", m.name, m.start_s, m.end_s))
             .collect();
-        warnings.push(format!("flight modes (HEARTBEAT): {}", list.join(", ")));
+        warnings.push(Warning::FlightModes { modes });
     }
     if Channel::ALL.iter().any(|&c| vehicle.raw.get(c).is_some()) {
         let report = mavlink_map::rate_report(
@@ -520,11 +524,14 @@ pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, L
             RateNeeds::default(),
             Some(&vehicle.sources),
         );
-        warnings.extend(report.warnings());
-    } else {
-        warnings.push(
-            "no canonical channel in the log: it has none of ATTITUDE, ATTITUDE_TARGET, ACTUATOR_CONTROL_TARGET, PID_TUNING, HIGHRES_IMU or VRFT_* NAMED_VALUE_FLOAT from the vehicle (docs/formats/tlog.md)".into(),
+        warnings.extend(
+            report
+                .warnings()
+                .into_iter()
+                .map(|detail| Warning::SlowStreams { detail }),
         );
+    } else {
+        warnings.push(Warning::NoCanonicalChannel);
     }
     let sources = std::array::from_fn(|i| {
         vehicle.sources[i].map(|src| format!("{}.{}", src.message, src.field))
@@ -544,56 +551,51 @@ fn framing_warnings(
     s: &FrameStats,
     undecodable: &BTreeMap<&'static str, u64>,
     counts: &[(u32, Count)],
-) -> Vec<String> {
+) -> Vec<Warning> {
     let mut w = Vec::new();
     if let Some((at, n)) = s.cut {
-        w.push(format!(
-            "the file ends inside a record at byte {at} ({n} bytes of it present): it was cut there; the {} frames before it are read",
-            s.frames
-        ));
+        w.push(Warning::CutFrame {
+            at_byte: at as u64,
+            present: n as u64,
+            frames_read: s.frames,
+        });
     }
     if s.bad_crc > 0 {
-        w.push(format!(
-            "{} frame(s) failed the CRC check (corrupt bytes, or a dialect other than ardupilotmega) and were skipped",
-            s.bad_crc
-        ));
+        w.push(Warning::BadCrc { frames: s.bad_crc });
     }
     if s.skipped_bytes > 0 {
-        w.push(format!(
-            "{} byte(s) in {} run(s) held no valid frame and were skipped (the first at byte {})",
-            s.skipped_bytes,
-            s.skipped_runs,
-            s.first_skip.unwrap_or(0)
-        ));
+        w.push(Warning::UnframedBytes {
+            bytes: s.skipped_bytes,
+            runs: s.skipped_runs,
+            first_at: s.first_skip.unwrap_or(0) as u64,
+        });
     }
     if s.unknown_id_frames > 0 {
-        let ids: Vec<String> = counts
+        let ids = counts
             .iter()
             .filter(|(_, c)| c.name.is_none())
-            .map(|(id, _)| id.to_string())
+            .map(|(id, _)| *id)
             .collect();
-        w.push(format!(
-            "{} frame(s) carry message ids outside the ardupilotmega dialect ({}): counted as UNKNOWN_<id>, not decoded",
-            s.unknown_id_frames,
-            ids.join(", ")
-        ));
+        w.push(Warning::UnknownMessageIds {
+            frames: s.unknown_id_frames,
+            ids,
+        });
     }
     for (name, n) in undecodable {
-        w.push(format!(
-            "{n} {name} frame(s) have a valid CRC but the mavlink crate cannot decode them (an enum value it does not know): counted, not mapped"
-        ));
+        w.push(Warning::Undecodable {
+            message: name,
+            frames: *n,
+        });
     }
     if s.signed_frames > 0 {
-        w.push(format!(
-            "{} frame(s) are signed (MAVLink 2 signing): read without checking the signature",
-            s.signed_frames
-        ));
+        w.push(Warning::SignedFrames {
+            frames: s.signed_frames,
+        });
     }
     if s.unsupported_flags > 0 {
-        w.push(format!(
-            "{} frame(s) have MAVLink 2 incompat flags other than signing: counted, not decoded",
-            s.unsupported_flags
-        ));
+        w.push(Warning::UnsupportedFlags {
+            frames: s.unsupported_flags,
+        });
     }
     w
 }

@@ -10,6 +10,7 @@ use super::{Rows, TuneReport};
 use crate::signals::{spectrum, Axis, Channel, Signals};
 use crate::vrft::eval::{evaluate_flight, DoubletScore, Evaluation};
 use crate::vrft::{ControllerClass, ReferenceModel, ReferenceSpec, TuneResult};
+use crate::warning::texts;
 use crate::window::detect::{DetectOptions, Rejected};
 use crate::window::select::Survey;
 use crate::window::Window;
@@ -40,7 +41,7 @@ pub struct ReportInput<'a> {
     /// The MIMO tuning, or why it failed.
     pub mimo: Result<TunedMode, String>,
     /// Warnings from reading the log.
-    pub read_warnings: Vec<String>,
+    pub read_warnings: Vec<crate::Warning>,
     /// What `vrft windows` finds in the identification flight: its manoeuvres and the spans the
     /// detectors refused, with why.
     pub survey: Survey,
@@ -226,7 +227,7 @@ fn summary(input: &ReportInput) -> Section {
     if !input.read_warnings.is_empty() {
         sec.blocks
             .push(Block::Heading("Warnings from reading the log".into()));
-        sec.blocks.push(Block::List(input.read_warnings.clone()));
+        sec.blocks.push(Block::List(texts(&input.read_warnings)));
     }
     sec
 }
@@ -700,7 +701,7 @@ fn fit_section(input: &ReportInput) -> Section {
             sec.para(format!("{name}: no warnings."));
         } else {
             sec.para(format!("{name} warnings:"));
-            sec.blocks.push(Block::List(r.warnings.clone()));
+            sec.blocks.push(Block::List(texts(&r.warnings)));
         }
     }
     sec
@@ -1197,7 +1198,7 @@ mod tests {
                 }],
                 siso: Err("no excitation <found> & \"quoted\"".into()),
                 mimo: Err("no excitation".into()),
-                read_warnings: vec!["a warning".into()],
+                read_warnings: vec![crate::Warning::NoCanonicalChannel],
                 survey: crate::window::select::survey(&s, &[]),
                 doublets: vec![
                     DoubletFlight::new(

@@ -130,7 +130,7 @@ pub struct TuneReport {
     /// Diagnostics.
     pub diagnostics: Diagnostics,
     /// Warnings.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<crate::Warning>,
     /// Inner PID derivative form: `px4` (on the measurement) or `ardupilot` (on the error).
     pub controller: crate::vrft::ControllerClass,
     /// Samples left out at the start of each window.
@@ -184,7 +184,7 @@ pub struct Units {
 
 impl TuneReport {
     /// The report of a tuning run, with the run's warnings plus `extra` ones (from reading).
-    pub fn new(r: &TuneResult, extra: &[String]) -> TuneReport {
+    pub fn new(r: &TuneResult, extra: &[crate::Warning]) -> TuneReport {
         let (equations, condition, residual_rms) = r.inner_summary();
         let mut warnings = extra.to_vec();
         warnings.extend(r.warnings.iter().cloned());
@@ -325,7 +325,7 @@ pub struct EvalReport {
     /// The outer model scored against.
     pub reference: ReferenceReport,
     /// Warnings.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<crate::Warning>,
 }
 
 impl EvalReport {
@@ -334,7 +334,7 @@ impl EvalReport {
         e: &Evaluation,
         s: &Signals,
         mo: &ReferenceModel,
-        warnings: &[String],
+        warnings: &[crate::Warning],
     ) -> EvalReport {
         EvalReport {
             axes: e

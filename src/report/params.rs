@@ -17,6 +17,7 @@ use std::fmt::Write;
 use crate::vrft::cascade::TunedGains;
 use crate::vrft::controller::Mat2;
 use crate::vrft::{ControllerClass, Mode};
+use crate::Warning;
 
 /// The longest parameter name MAVLink carries (`PARAM_SET.param_id`, 16 characters).
 pub const MAX_NAME_LEN: usize = 16;
@@ -112,7 +113,7 @@ pub struct ParamFile {
     /// comments in the file and lines on the terminal.
     pub notes: Vec<String>,
     /// Notes that are warnings (a mismatch the user should fix), printed as `warning:`.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
     /// True when the log had none of the parameters written.
     pub log_had_none: bool,
 }
@@ -231,7 +232,9 @@ pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
                 }
             }
             if input.controller == ControllerClass::Px4 {
-                warnings.push("the gains were tuned for the PX4 form of the rate PID (derivative on the measured rate, --controller px4), but ArduPilot differentiates the rate error: the D gain acts on set-point changes too; tune again with --controller ardupilot for an ArduPilot file".into());
+                warnings.push(Warning::DerivativeForm {
+                    firmware: "ArduPilot",
+                });
             }
         }
         Firmware::Px4 => {
@@ -284,7 +287,7 @@ pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
                 }
             }
             if input.controller == ControllerClass::Ardupilot {
-                warnings.push("the gains were tuned for the ArduPilot form of the rate PID (derivative on the rate error, --controller ardupilot), but PX4 differentiates the measured rate; tune again with --controller px4 for a PX4 file".into());
+                warnings.push(Warning::DerivativeForm { firmware: "PX4" });
             }
         }
     }
@@ -296,9 +299,10 @@ pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
         let why = input
             .outer_undefined
             .unwrap_or("the outer loop could not be tuned");
-        warnings.push(format!(
-            "{names} not in the file: the outer (angle) loop is undefined ({why}); the vehicle keeps its current angle gains"
-        ));
+        warnings.push(Warning::OuterGainsOmitted {
+            names,
+            why: why.to_string(),
+        });
     }
     if input.mode == Mode::Mimo {
         let mut lines = vec![format!(
@@ -618,7 +622,9 @@ mod tests {
         let f = build(&i).unwrap();
         assert!(f.entries.iter().all(|e| !e.name.starts_with("MC_ROLL_P")));
         assert_eq!(f.entries.len(), 8);
-        assert!(f.warnings[0].contains("MC_ROLL_P and MC_PITCH_P are not in the file"));
+        assert!(f.warnings[0]
+            .to_string()
+            .contains("MC_ROLL_P and MC_PITCH_P are not in the file"));
         assert!(render(&f).contains("# WARNING: MC_ROLL_P and MC_PITCH_P"));
         assert!(f.log_had_none);
     }
@@ -691,6 +697,7 @@ mod tests {
         assert!(f
             .warnings
             .iter()
+            .map(ToString::to_string)
             .any(|w| w.contains("ArduPilot differentiates the rate error")));
         // the diagonal only
         let lines = ardupilot_lines(&render(&f));

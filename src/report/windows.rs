@@ -67,12 +67,12 @@ pub struct WindowsReport {
     /// `--window` arguments that pin what `tune` would use.
     pub pin: Vec<String>,
     /// Warnings.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<crate::Warning>,
 }
 
 impl WindowsReport {
     /// The report of a survey of record `s`, with `extra` warnings (from reading).
-    pub fn new(sv: &Survey, s: &Signals, extra: &[String]) -> WindowsReport {
+    pub fn new(sv: &Survey, s: &Signals, extra: &[crate::Warning]) -> WindowsReport {
         let t = |k: usize| s.time_s.get(k).copied().unwrap_or(f64::NAN);
         let windows = sv
             .found

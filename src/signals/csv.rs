@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use super::resample::{snap_ts, to_grid};
 use super::{Channel, RawSignals, Signals};
+use crate::warning::Warning;
 
 /// Why a canonical CSV could not be read. Every variant names the file; those about a value name
 /// the line (1-based, the header is line 1) and the column.
@@ -139,7 +140,7 @@ pub struct CsvRecord {
     /// The record.
     pub signals: Signals,
     /// Warnings (extra columns ignored, resampling done).
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 /// The canonical header line.
@@ -266,11 +267,10 @@ fn read_observed<R: std::io::Read>(
         }
     }
     if !ignored.is_empty() {
-        warnings.push(format!(
-            "`{}`: columns not in the canonical set are ignored: {}",
-            path.display(),
-            ignored.join(", ")
-        ));
+        warnings.push(Warning::IgnoredColumns {
+            path: path.display().to_string(),
+            columns: std::mem::take(&mut ignored),
+        });
     }
     let pos: Vec<usize> = pos.iter().map(|c| c.unwrap_or(0)).collect();
     let names: Vec<&'static str> = std::iter::once("time_s")
@@ -366,14 +366,12 @@ fn read_observed<R: std::io::Read>(
             ts,
         });
     }
-    warnings.push(format!(
-        "`{}`: the time grid is not uniform (intervals {:.6}..{:.6} s, median {} s); resampled onto a {} s grid (linear for measurements, hold for commands and set-points)",
-        path.display(),
+    warnings.push(Warning::NonUniformGrid {
+        path: path.display().to_string(),
         min_dt,
-        worst_dt,
+        max_dt: worst_dt,
         ts,
-        ts
-    ));
+    });
     let mut raw = RawSignals::default();
     for c in Channel::ALL {
         let s = raw.series_mut(c);

@@ -6,6 +6,7 @@
 
 use super::{Channel, Interpolation, RawSignals, Series, Signals};
 use crate::units::Seconds;
+use crate::warning::Warning;
 
 /// Why a set of series cannot be put on a grid.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -31,7 +32,7 @@ pub struct Gridded {
     /// Channels the log did not have (filled with zeros).
     pub missing: Vec<Channel>,
     /// Human-readable warnings.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 /// Rounds a sample time to the nanosecond, so that `t0 + k * ts` does not drift on long records.
@@ -90,18 +91,16 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
             }
             Some(s) => {
                 if s.t[0] > t0 + 0.5 {
-                    warnings.push(format!(
-                        "{} starts {:.3} s after the grid; its first value is held before that",
-                        c.name(),
-                        s.t[0] - t0
-                    ));
+                    warnings.push(Warning::LateStart {
+                        channel: c.name(),
+                        by_s: s.t[0] - t0,
+                    });
                 }
                 if s.t[s.len() - 1] < t_end - 0.5 {
-                    warnings.push(format!(
-                        "{} ends {:.3} s before the grid; its last value is held after that",
-                        c.name(),
-                        t_end - s.t[s.len() - 1]
-                    ));
+                    warnings.push(Warning::EarlyEnd {
+                        channel: c.name(),
+                        by_s: t_end - s.t[s.len() - 1],
+                    });
                 }
                 sample_series(s, &time_s, ts, c.interpolation())
             }

@@ -11,6 +11,7 @@ use super::reference::{ReferenceError, ReferenceModel};
 use super::solver::{solve_iv, solve_ols, Block, Fit, SolveError, Weight};
 use crate::signals::{Axis, Channel, Signals};
 use crate::units::Seconds;
+use crate::warning::Warning;
 use crate::window::{excitation, Window};
 
 /// MIMO (full 2x2 gains, one regression for both axes) or SISO (each axis on its own).
@@ -313,7 +314,7 @@ pub struct TuneResult {
     /// One entry per fit.
     pub loops: Vec<LoopDiagnostics>,
     /// Warnings.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 impl TuneResult {
@@ -401,7 +402,7 @@ fn equation_range(
 struct Ctx<'a> {
     s: &'a Signals,
     opts: &'a TuneOptions,
-    warnings: Vec<String>,
+    warnings: Vec<Warning>,
 }
 
 impl Ctx<'_> {
@@ -632,8 +633,8 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
         warnings: Vec::new(),
     };
     match opts.instrument {
-        Instrument::Input => ctx.warnings.push("instrument `input` (s = u) is the paper's literal choice: on closed-loop data u carries the measurement noise back through the controller, so the estimate is biased and the bias does not shrink with more data; the default `excitation` is consistent".into()),
-        Instrument::None => ctx.warnings.push("instrument `none` is ordinary least squares: biased under measurement noise; for comparison only".into()),
+        Instrument::Input => ctx.warnings.push(Warning::InputInstrument),
+        Instrument::None => ctx.warnings.push(Warning::OlsInstrument),
         Instrument::Excitation | Instrument::Setpoint => {}
     }
     let windows = match &opts.windows {
@@ -652,19 +653,22 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
         let (a, b) = ctx.span(w);
         let eq = equation_range(w.samples(), opts.discard, opts.lag, opts.instrument);
         match eq {
-            None => ctx.warnings.push(format!(
-                "window {a:.3}–{b:.3} s ({}) has {} samples, fewer than discard {} + lag {} + 1: left out",
-                axis_label(w.axis),
-                w.samples(),
-                opts.discard,
-                opts.lag
-            )),
+            None => ctx.warnings.push(Warning::WindowTooShort {
+                start_s: a,
+                end_s: b,
+                axis: axis_label(w.axis).to_string(),
+                samples: w.samples(),
+                discard: opts.discard,
+                lag: opts.lag,
+            }),
             Some((_, count)) => {
                 if count < 250 {
-                    ctx.warnings.push(format!(
-                        "window {a:.3}–{b:.3} s ({}) gives only {count} equations; a few seconds of excitation per axis give a better-conditioned fit",
-                        axis_label(w.axis)
-                    ));
+                    ctx.warnings.push(Warning::FewEquations {
+                        start_s: a,
+                        end_s: b,
+                        axis: axis_label(w.axis).to_string(),
+                        equations: count,
+                    });
                 }
                 check_window(&mut ctx, w, opts)?;
                 uses.push(WindowUse {
@@ -698,7 +702,7 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
             inner_p = dg(p);
             inner_i = dg(i);
             inner_d = dg(d);
-            ctx.warnings.push("the inner loop was not tuned: its gains are held at the given ones and only the outer loop is tuned".into());
+            ctx.warnings.push(Warning::InnerHeld);
         }
         (Mode::Mimo, None) => {
             let blocks: Vec<Block> = par_map(&usable, |w| ctx.inner_block(w, &Axis::BOTH, &mi));
@@ -757,7 +761,9 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
     // outer loop
     let outer_p = match virtual_rate_setpoint(s, &inner_p, &inner_i, &inner_d, opts.controller) {
         Err(why) => {
-            ctx.warnings.push(format!("outer loop undefined: {why}"));
+            ctx.warnings.push(Warning::OuterUndefined {
+                why: why.to_string(),
+            });
             None
         }
         Ok(ri) => match opts.mode {
@@ -807,19 +813,21 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
         for ax in Axis::BOTH {
             let v = m[(ax.index(), ax.index())];
             if v < 0.0 {
-                ctx.warnings.push(format!(
-                    "{name}[{0}<-{0}] is negative ({v:.4e}): PX4 and ArduPilot take no negative gains, and a negative gain usually means the reference model asks more than the vehicle's dynamics (motor lag, delay) allow; try a delay (e.g. --inner 20,0.4,1 --outer 10,0.7,1) or a slower ω",
-                    ax.name()
-                ));
+                ctx.warnings.push(Warning::NegativeGain {
+                    gain: name,
+                    axis: ax.name(),
+                    value: v,
+                });
             }
         }
     }
     for l in &loops {
         if l.condition > 1e8 {
-            ctx.warnings.push(format!(
-                "{} loop ({}) is ill-conditioned (condition {:.2e}): the gains are poorly determined; excite longer or harder",
-                l.loop_name, l.axis, l.condition
-            ));
+            ctx.warnings.push(Warning::IllConditioned {
+                loop_name: l.loop_name.to_string(),
+                axis: l.axis.to_string(),
+                condition: l.condition,
+            });
         }
     }
     Ok(TuneResult {
@@ -900,16 +908,21 @@ fn check_window(ctx: &mut Ctx, w: &Window, opts: &TuneOptions) -> Result<(), Tun
         }
         let clipped = cmd.iter().filter(|v| v.abs() >= 0.999).count();
         if clipped > 0 {
-            ctx.warnings.push(format!(
-                "window {a:.3}–{b:.3} s: {clipped} {} samples at the moment limit (clipped commands break the linear model); lower the excitation amplitude",
-                ax.cmd().name()
-            ));
+            ctx.warnings.push(Warning::ClippedCommands {
+                start_s: a,
+                end_s: b,
+                samples: clipped,
+                channel: ax.cmd().name(),
+            });
         }
         if w.axis == Some(ax) && exc_rms > 0.0 && exc_rms < 0.02 * cmd_rms {
-            ctx.warnings.push(format!(
-                "window {a:.3}–{b:.3} s: the {} excitation is weak (RMS {exc_rms:.2e} against a command RMS of {cmd_rms:.2e}); the instrument carries little information",
-                ax.name()
-            ));
+            ctx.warnings.push(Warning::WeakExcitation {
+                start_s: a,
+                end_s: b,
+                axis: ax.name(),
+                exc_rms,
+                cmd_rms,
+            });
         }
     }
     if opts.instrument == Instrument::Excitation && !any_exc {

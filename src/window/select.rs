@@ -8,6 +8,7 @@ use super::detect::Rejected;
 use super::{excitation, parse_manual, Window, WindowError};
 use crate::log::Marker;
 use crate::signals::{Axis, Signals};
+use crate::warning::Warning;
 
 /// Which rule gave the windows of a [`Selection`].
 #[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
@@ -76,9 +77,9 @@ pub struct Selection {
     pub instrument: InstrumentAdvice,
     /// METHOD §6's warning when the advice is the plant input (shown when the user did not
     /// choose the instrument).
-    pub instrument_warning: Option<String>,
+    pub instrument_warning: Option<Warning>,
     /// What the user must be told about the windows.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 /// Windows from the log's markers (on the record's samples; markers outside it are dropped).
@@ -154,12 +155,12 @@ pub fn select(
         InstrumentAdvice::Setpoint
     } else {
         if origin != Origin::None {
-            instrument_warning = Some("the log has no excitation signal, so the instrument is built from the plant input (`input`, the paper's choice), which is biased on closed-loop data; log the injected excitation for the consistent default (docs/flying.md)".to_string());
+            instrument_warning = Some(Warning::InstrumentFromInput);
         }
         InstrumentAdvice::Input
     };
     if origin == Origin::Broadband {
-        let spans: Vec<String> = broadband
+        let spans = broadband
             .iter()
             .map(|b| {
                 format!(
@@ -170,10 +171,7 @@ pub fn select(
                 )
             })
             .collect();
-        warnings.push(format!(
-            "no excitation signal and no markers in the log: tuning on the spans where the moment command carries broadband content ({}); check them with `vrft windows` and pin them with --window",
-            spans.join(", ")
-        ));
+        warnings.push(Warning::BroadbandSpans { spans });
     }
     Ok(Selection {
         windows,

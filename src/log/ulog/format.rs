@@ -132,26 +132,91 @@ pub struct Format {
     pub fields: Vec<FieldDef>,
 }
 
+/// Why an `F` message's format, or the layout of a message type, cannot be used. The fields
+/// are clipped to 60 characters of the log's text.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[non_exhaustive]
+pub enum FormatError {
+    /// The text has no `name:` prefix.
+    #[error("format `{text}` has no `:`")]
+    NoColon {
+        /// The format text.
+        text: String,
+    },
+    /// The name before `:` is empty.
+    #[error("format with an empty name")]
+    EmptyName,
+    /// A field without a type.
+    #[error("field `{field}` of `{format}` has no type")]
+    NoType {
+        /// The field's text.
+        field: String,
+        /// The format's name.
+        format: String,
+    },
+    /// An array length that is not a number up to 65535.
+    #[error("field `{field}` of `{format}`: bad array length")]
+    BadArrayLength {
+        /// The field's text.
+        field: String,
+        /// The format's name.
+        format: String,
+    },
+    /// A field with an empty type or name.
+    #[error("field `{field}` of `{format}` is malformed")]
+    Malformed {
+        /// The field's text.
+        field: String,
+        /// The format's name.
+        format: String,
+    },
+    /// Nested formats deeper than the reader follows.
+    #[error("`{name}` is nested more than {MAX_DEPTH} deep")]
+    TooDeep {
+        /// The message type.
+        name: String,
+    },
+    /// A nested type no `F` message defines.
+    #[error("no format defined for `{name}`")]
+    Undefined {
+        /// The type.
+        name: String,
+    },
+    /// More leaves than any valid message can have.
+    #[error("`{name}` has more than {} fields", 4 * MAX_PAYLOAD)]
+    TooManyFields {
+        /// The message type.
+        name: String,
+    },
+    /// A message over 65535 bytes.
+    #[error("`{name}` is larger than 65535 bytes")]
+    TooLarge {
+        /// The message type.
+        name: String,
+    },
+}
+
 /// Parses the text of an `F` message: `name:type field;type[n] field;…`.
 ///
 /// # Errors
-/// A short description of what is malformed.
-pub fn parse_format(text: &str) -> Result<Format, String> {
+/// [`FormatError`] saying what is malformed.
+pub fn parse_format(text: &str) -> Result<Format, FormatError> {
     let text = text.trim_end_matches('\0');
     let (name, rest) = text
         .split_once(':')
-        .ok_or_else(|| format!("format `{}` has no `:`", clip(text)))?;
+        .ok_or_else(|| FormatError::NoColon { text: clip(text) })?;
     if name.is_empty() {
-        return Err("format with an empty name".into());
+        return Err(FormatError::EmptyName);
     }
     let mut fields = Vec::new();
     for part in rest.split(';') {
         if part.is_empty() {
             continue;
         }
-        let (ty, fname) = part
-            .split_once(' ')
-            .ok_or_else(|| format!("field `{}` of `{name}` has no type", clip(part)))?;
+        let (ty, fname) = part.split_once(' ').ok_or_else(|| FormatError::NoType {
+            field: clip(part),
+            format: name.to_string(),
+        })?;
         let fname = fname.trim();
         let (tname, array) = match ty.split_once('[') {
             None => (ty, None),
@@ -160,14 +225,18 @@ pub fn parse_format(text: &str) -> Result<Format, String> {
                     .strip_suffix(']')
                     .and_then(|n| n.parse::<usize>().ok())
                     .filter(|&n| n <= MAX_PAYLOAD)
-                    .ok_or_else(|| {
-                        format!("field `{}` of `{name}`: bad array length", clip(part))
+                    .ok_or_else(|| FormatError::BadArrayLength {
+                        field: clip(part),
+                        format: name.to_string(),
                     })?;
                 (t, Some(n))
             }
         };
         if fname.is_empty() || tname.is_empty() {
-            return Err(format!("field `{}` of `{name}` is malformed", clip(part)));
+            return Err(FormatError::Malformed {
+                field: clip(part),
+                format: name.to_string(),
+            });
         }
         let ty = match BaseType::parse(tname) {
             Some(b) => FieldType::Base(b),
@@ -219,8 +288,8 @@ pub struct Layout {
 /// Flattens `name` with its nested formats.
 ///
 /// # Errors
-/// A short description: an unknown nested type, nesting too deep, a message over 65535 bytes.
-pub fn layout(name: &str, formats: &HashMap<String, Format>) -> Result<Layout, String> {
+/// [`FormatError`]: an unknown nested type, nesting too deep, a message over 65535 bytes.
+pub fn layout(name: &str, formats: &HashMap<String, Format>) -> Result<Layout, FormatError> {
     let mut leaves = Vec::new();
     let mut size = 0usize;
     let mut steps = 0usize;
@@ -253,13 +322,14 @@ fn flatten(
     leaves: &mut Vec<Leaf>,
     size: &mut usize,
     steps: &mut usize,
-) -> Result<(), String> {
+) -> Result<(), FormatError> {
+    let err_name = || name.to_string();
     if depth > MAX_DEPTH {
-        return Err(format!("`{name}` is nested more than {MAX_DEPTH} deep"));
+        return Err(FormatError::TooDeep { name: err_name() });
     }
     let f = formats
         .get(name)
-        .ok_or_else(|| format!("no format defined for `{name}`"))?;
+        .ok_or_else(|| FormatError::Undefined { name: err_name() })?;
     for fd in &f.fields {
         let padding = fd.name.starts_with("_padding");
         let n = fd.array.unwrap_or(1);
@@ -267,7 +337,7 @@ fn flatten(
             // arrays of empty nested types add no bytes but could take forever
             *steps += 1;
             if *steps > 4 * MAX_PAYLOAD {
-                return Err(format!("`{name}` has more than {} fields", 4 * MAX_PAYLOAD));
+                return Err(FormatError::TooManyFields { name: err_name() });
             }
             let fname = match fd.array {
                 Some(_) => format!("{prefix}{}[{i}]", fd.name),
@@ -278,7 +348,7 @@ fn flatten(
                     let offset = *size;
                     *size += b.size();
                     if *size > MAX_PAYLOAD {
-                        return Err(format!("`{name}` is larger than 65535 bytes"));
+                        return Err(FormatError::TooLarge { name: err_name() });
                     }
                     leaves.push(Leaf {
                         name: fname,

@@ -16,6 +16,10 @@ use super::format::{self, Format, Layout};
 use crate::log::px4::{Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
+use crate::warning::{details, Warning};
+
+/// The format name warnings carry.
+const FORMAT: &str = "ULog";
 
 /// The 16-byte file header starts with these 7 bytes, then the version, then a u64 timestamp.
 pub const MAGIC: &[u8; 7] = b"ULog\x01\x12\x35";
@@ -148,13 +152,13 @@ impl Problems {
         }
     }
 
-    fn report(&self, kind: &str, out: &mut Vec<String>) {
-        out.extend(self.first.iter().cloned());
+    fn report(&self, kind: &'static str, out: &mut Vec<Warning>) {
+        out.extend(details(FORMAT, self.first.iter().cloned()));
         if self.count > self.first.len() as u64 {
-            out.push(format!(
-                "{} more {kind} not listed",
-                self.count - self.first.len() as u64
-            ));
+            out.push(Warning::MoreNotListed {
+                count: self.count - self.first.len() as u64,
+                kind,
+            });
         }
     }
 }
@@ -785,7 +789,7 @@ fn resync<R: Read + Seek>(st: &mut State, inp: &mut Input<R>, file_len: u64) -> 
 }
 
 /// Sorts a series by time when a log's messages came out of order (appended sections).
-fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<String>) {
+fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<Warning>) {
     for (i, s) in raw.series.iter_mut().enumerate() {
         let Some(s) = s else { continue };
         if s.t.windows(2).all(|w| w[0] <= w[1]) {
@@ -796,10 +800,7 @@ fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<String>) {
         s.t = idx.iter().map(|&k| s.t[k]).collect();
         s.y = idx.iter().map(|&k| s.y[k]).collect();
         if let Some(c) = Channel::ALL.get(i) {
-            warnings.push(format!(
-                "{}: timestamps out of order in the log; samples sorted by time",
-                c.name()
-            ));
+            warnings.push(Warning::UnsortedTimestamps { channel: c.name() });
         }
     }
 }
@@ -822,33 +823,33 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
         notes,
         ..
     } = st;
-    let mut warnings = notes;
+    let mut warnings = details(FORMAT, notes);
     if let Some(t) = truncated {
-        warnings.push(format!(
-            "{t}: the log is truncated; the messages before it were read"
-        ));
+        warnings.push(Warning::Truncated {
+            format: FORMAT,
+            detail: format!("{t}: the log is truncated; the messages before it were read"),
+        });
     }
     corrupt.report("corrupt regions", &mut warnings);
     bad_defs.report("bad definitions", &mut warnings);
     short_msgs.report("short data messages", &mut warnings);
     if unknown_id_msgs > 0 {
-        warnings.push(format!(
-            "{unknown_id_msgs} data messages with no subscription (msg_id {}) skipped; the file is probably corrupt",
-            unknown_ids.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")
-        ));
+        warnings.push(Warning::Unsubscribed {
+            messages: unknown_id_msgs,
+            ids: unknown_ids.iter().copied().collect(),
+        });
     }
     if zero_ts > 0 {
-        warnings.push(format!(
-            "{zero_ts} messages of the topics vrft reads have no timestamp (or 0) and were left out of the signals"
-        ));
+        warnings.push(Warning::ZeroTimestamps { messages: zero_ts });
     }
     let (n, total, max, at) = dropouts;
     if n > 0 {
-        warnings.push(format!(
-            "{n} logging dropout{} ({total} ms lost in all; the longest, {max} ms, at {:.3} s)",
-            if n == 1 { "" } else { "s" },
-            at as f64 / 1e6
-        ));
+        warnings.push(Warning::Dropouts {
+            count: n,
+            total_ms: total,
+            max_ms: max,
+            at_s: at as f64 / 1e6,
+        });
     }
     changed.report("parameter changes", &mut warnings);
     logged.report("logged warnings or errors", &mut warnings);
@@ -858,8 +859,8 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
     let (mapper, pick_notes) = mapper.select();
     let markers = mapper.markers();
     let (mut raw, map_notes) = mapper.finish();
-    warnings.extend(pick_notes);
-    warnings.extend(map_notes);
+    warnings.extend(details(FORMAT, pick_notes));
+    warnings.extend(details(FORMAT, map_notes));
     sort_raw(&mut raw, &mut warnings);
     streams.sort_by(|a, b| (&a.topic, a.multi_id).cmp(&(&b.topic, b.multi_id)));
     let streams = streams
