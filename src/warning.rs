@@ -313,6 +313,8 @@ pub enum Warning {
     },
     /// The inner loop is held at given gains.
     InnerHeld,
+    /// Negative diagonal gains of the unconstrained fit held at 0 (METHOD §13).
+    ConstrainedFit,
     /// The inner loop cannot be tuned from the log's rates; its logged gains are held.
     InnerRefused {
         /// Why, as the rate check words it.
@@ -443,6 +445,7 @@ impl Warning {
             WindowTooShort { .. } => "tune.window_too_short",
             FewEquations { .. } => "tune.few_equations",
             InnerHeld => "tune.inner_held",
+            ConstrainedFit => "tune.constrained_fit",
             InnerRefused { .. } => "tune.inner_refused",
             OuterUndefined { .. } => "tune.outer_undefined",
             NegativeGain { .. } => "tune.negative_gain",
@@ -512,6 +515,7 @@ impl fmt::Display for Warning {
             WindowTooShort { start_s, end_s, axis, samples, discard, lag } => write!(f, "window {start_s:.3}–{end_s:.3} s ({axis}) has {samples} samples, fewer than discard {discard} + lag {lag} + 1: left out"),
             FewEquations { start_s, end_s, axis, equations } => write!(f, "window {start_s:.3}–{end_s:.3} s ({axis}) gives only {equations} equations; a few seconds of excitation per axis give a better-conditioned fit"),
             InnerHeld => f.write_str("the inner loop was not tuned: its gains are held at the given ones and only the outer loop is tuned"),
+            ConstrainedFit => f.write_str("constrained fit: diagonal gains held at 0 where the unconstrained fit gave them negative (METHOD §13)"),
             InnerRefused { why } => write!(f, "{why}; only the outer loop is tuned, with the log's inner gains held"),
             OuterUndefined { why } => write!(f, "outer loop undefined: {why}"),
             NegativeGain { gain, axis, value } => write!(f, "{gain}[{axis}<-{axis}] is negative ({value:.4e}): PX4 and ArduPilot take no negative gains, and a negative gain usually means the reference model asks more than the vehicle's dynamics (motor lag, delay) allow; try a delay (e.g. --inner 20,0.4,1 --outer 10,0.7,1) or a slower ω"),
