@@ -29,7 +29,7 @@ pub struct Loaded {
     /// Excitation spans marked by the log.
     pub markers: Vec<Marker>,
     /// Warnings from reading.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<crate::Warning>,
     /// Autopilot, when known.
     pub autopilot: Autopilot,
     /// The log's parameters.
@@ -43,7 +43,7 @@ pub struct Loaded {
 impl Loaded {
     /// A flight known only by its signals (a CSV, or arrays in memory): no markers, parameters
     /// or autopilot.
-    pub fn from_signals(signals: Signals, warnings: Vec<String>) -> Loaded {
+    pub fn from_signals(signals: Signals, warnings: Vec<crate::Warning>) -> Loaded {
         Loaded {
             signals,
             markers: Vec::new(),
@@ -262,7 +262,7 @@ pub struct Prepared {
     /// The options (windows from the request or the log).
     pub opts: TuneOptions,
     /// Warnings from reading and from choosing the options.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<crate::Warning>,
 }
 
 /// The channels a tune reads.
@@ -360,7 +360,7 @@ pub fn prepare_loaded(file: &Path, loaded: Loaded, a: &TuningRequest) -> anyhow:
 /// outer loop alone is tuned where the outer loop's signals suffice.
 fn held_inner(
     loaded: &Loaded,
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<crate::Warning>,
 ) -> anyhow::Result<Option<[crate::vrft::controller::Mat2; 3]>> {
     let Some(why) = &loaded.inner_refusal else {
         return Ok(None);
@@ -368,9 +368,7 @@ fn held_inner(
     let logged = log::logged_controller(loaded.autopilot, &loaded.params);
     match (&loaded.outer_refusal, logged.as_ref().and_then(|c| c.gains)) {
         (None, Some(g)) => {
-            warnings.push(format!(
-                "{why}; only the outer loop is tuned, with the log's inner gains held"
-            ));
+            warnings.push(crate::Warning::InnerRefused { why: why.clone() });
             Ok(Some([g.inner_p, g.inner_i, g.inner_d]))
         }
         (None, None) => anyhow::bail!("{why}; the outer loop alone could be tuned, but the log has no inner-loop parameters to hold"),

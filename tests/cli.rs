@@ -78,7 +78,13 @@ fn tune_json_has_the_documented_shape_and_recovers_cstar() {
     for k in ["axis", "start_s", "end_s", "samples"] {
         assert!(w.get(k).is_some(), "windows[].{k}");
     }
-    assert!(v["warnings"].is_array());
+    for w in v["warnings"].as_array().unwrap() {
+        let code = w["code"].as_str().unwrap();
+        assert!(
+            code.contains('.') && !w["message"].as_str().unwrap().is_empty(),
+            "{w}"
+        );
+    }
     let c = cstar_mimo();
     let m = |name: &str, r: usize, col: usize| v["gains"][name][r][col].as_f64().unwrap();
     for (name, want) in [
