@@ -35,8 +35,9 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Simulate a flight of an ADAM-0-like quadrotor and write it as canonical CSV.
     Sim(SimArgs),
-    /// Fly simulated doublets with candidate gains (and the baseline) and compare J_M, J_r,
-    /// coupling and rate-loop matching side by side.
+    /// Fly simulated doublets with candidate gains (and the baseline), each in its file's
+    /// controller form, compare J_M, J_r, coupling and rate-loop matching side by side, and judge
+    /// each flight (divergence, saturation, limit cycle, settling): exit 1 when a file fails.
     Validate(ValidateArgs),
     /// The one-command demo: simulate an identification flight, tune SISO and MIMO, validate
     /// both, and print the gains and the comparison. No files, no network.

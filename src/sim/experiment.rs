@@ -356,7 +356,7 @@ impl Experiment {
     /// than 2 samples or a PRBS bit shorter than one sample.
     pub fn inputs(&self, ts: f64, rng: &mut Rng) -> Result<Inputs, SimError> {
         self.validate()?;
-        if !(ts.is_finite() && ts >= 1e-5 && ts <= 0.1) {
+        if !(1e-5..=0.1).contains(&ts) {
             return Err(SimError::InvalidExperiment(format!(
                 "sample time {ts} s must be in [1e-5, 0.1] s"
             )));
