@@ -24,7 +24,7 @@ pub mod signals;
 pub mod sim;
 pub mod units;
 pub mod vrft;
-pub mod window;
 pub mod warning;
+pub mod window;
 
 pub use warning::Warning;

@@ -785,7 +785,10 @@ mod tests {
         let x = log.streams.iter().find(|s| s.name == "XYZ").unwrap();
         assert_eq!(x.count, 3);
         assert!(
-            log.warnings.iter().map(ToString::to_string).any(|w| w.contains("skipped 6 byte(s)")),
+            log.warnings
+                .iter()
+                .map(ToString::to_string)
+                .any(|w| w.contains("skipped 6 byte(s)")),
             "{:?}",
             log.warnings
         );

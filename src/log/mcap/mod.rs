@@ -46,10 +46,10 @@ mod pipeline;
 mod reader;
 mod writer;
 
+pub use self::json::json_fields;
 use self::mavlink_channels::*;
 use self::pipeline::*;
 use self::reader::*;
-pub use self::json::json_fields;
 pub use self::writer::{write, write_json, write_with};
 
 const FORMAT: &str = "MCAP";
