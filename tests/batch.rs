@@ -83,10 +83,17 @@ fn a_directory_gives_one_line_per_log_and_a_bad_log_does_not_stop_it() {
         assert_eq!(l["exit"], 0);
         let f = PathBuf::from(l["file"].as_str().unwrap());
         assert_eq!(l["tune"], tune_json(&f), "{}", f.display());
-        assert_eq!(
-            l.get("plant"),
-            l["tune"].get("plant").or(Some(&Value::Null))
-        );
+        // the identified plant of the simulated vehicle (METHOD §11): its motor lag near the
+        // simulator's 20 ms motor time constant on both axes
+        let lag = &l["plant"]["motor_lag_s"];
+        for axis in 0..2 {
+            let s = lag[axis].as_f64().unwrap_or_else(|| panic!("{l}"));
+            assert!(
+                (0.015..0.025).contains(&s),
+                "motor lag {s} s: {}",
+                l["plant"]
+            );
+        }
     }
     let bad = &got[5];
     assert_eq!(bad["status"], "error");

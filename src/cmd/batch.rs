@@ -13,6 +13,7 @@ use std::time::Instant;
 use anyhow::{bail, Context};
 use serde_json::{json, Value};
 use vrft::pipeline::{self, TuningRequest};
+use vrft::predict::plant;
 use vrft::report::{render_tune, Format};
 
 use super::output;
@@ -256,13 +257,25 @@ fn one_log(file: &Path, req: &TuningRequest) -> (String, Outcome) {
 }
 
 /// The line of a tuned log: the same document `vrft tune --format json` writes, under `tune`,
-/// with the identified plant lifted beside it.
+/// with the identified plant (METHOD §11) beside it.
 fn tune_line(file: &Path, req: &TuningRequest) -> Result<String, (&'static str, anyhow::Error)> {
     let prepared = pipeline::prepare(file, req).map_err(|e| ("read", e))?;
+    let (windows, discard, instrument) = (
+        prepared.opts.windows.clone().unwrap_or_default(),
+        prepared.opts.discard,
+        prepared.opts.instrument,
+    );
     let tuned = pipeline::tune_prepared(file, prepared).map_err(|e| ("fit", e))?;
     let text = render_tune(&tuned.report, Format::Json).map_err(|e| ("fit", e.into()))?;
     let doc: Value = serde_json::from_str(&text).map_err(|e| ("fit", e.into()))?;
-    let plant = doc.get("plant").cloned().unwrap_or(Value::Null);
+    // the document's plant once it carries one; until then the same model fitted here
+    let plant = match doc.get("plant") {
+        Some(p) => p.clone(),
+        None => plant::fit(&tuned.loaded.signals, &windows, discard, instrument).map_or_else(
+            |e| json!({ "error": e.to_string() }),
+            |m| json!(plant::PlantReport::new(&m)),
+        ),
+    };
     let line = json!({
         "file": file.display().to_string(),
         "status": "ok",
