@@ -228,11 +228,23 @@ impl LogSelectArgs {
 #[derive(Clone, Debug, Args)]
 pub struct TuningArgs {
     /// Inner (rate) reference model: natural frequency rad/s, damping, extra delay in samples.
-    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "20,0.4")]
-    pub inner: String,
+    /// Given (or --outer, --inner-tf, --outer-tf): the paper's manual mode, the other model at
+    /// its paper default (inner 20,0.4; outer 10,0.7). Without: vrft chooses both (METHOD §13).
+    #[arg(long, value_name = "W,ZETA[,DELAY]")]
+    pub inner: Option<String>,
     /// Outer (angle) reference model: natural frequency rad/s, damping, extra delay in samples.
-    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,0.7")]
-    pub outer: String,
+    #[arg(long, value_name = "W,ZETA[,DELAY]")]
+    pub outer: Option<String>,
+    /// Narrow or change the candidate grid of the choice: `KEY=V,V,…` items separated by `;`,
+    /// keys inner-omega, inner-zeta, inner-delay, outer-omega, outer-zeta, outer-delay (e.g.
+    /// `inner-omega=30,40;outer-zeta=1`); unnamed keys keep METHOD §13's values.
+    #[arg(long, value_name = "SPEC", conflicts_with_all = ["inner", "outer", "inner_tf", "outer_tf"])]
+    pub candidates: Option<String>,
+    /// The controller that flew the log, when the log does not carry its parameters: the JSON
+    /// `vrft tune --format json` writes. Predicted next to the tuned gains and used for the
+    /// plausibility check and the choice.
+    #[arg(long, value_name = "GAINS.json")]
+    pub baseline: Option<PathBuf>,
     /// Custom discrete inner reference model: coefficients of z^0, z^-1, … as `NUM/DEN`,
     /// e.g. `0,0.003131,0.003065/1,-1.932,0.938` (overrides --inner; DC gain must be 1).
     #[arg(long, value_name = "NUM/DEN")]
@@ -292,6 +304,10 @@ pub struct TuneArgs {
     /// Tolerance of --expect, relative to the largest entry of each expected matrix.
     #[arg(long, default_value_t = 1e-6, value_name = "R")]
     pub rtol: f64,
+    /// Write the gains (or parameter file) even when a safety check fails; the failed checks are
+    /// recorded in the file's comments and the JSON.
+    #[arg(long)]
+    pub allow_unsafe: bool,
     /// Output options.
     #[command(flatten)]
     pub out: OutputArgs,
@@ -519,8 +535,8 @@ mod tests {
         assert_eq!(t0.instrument, None);
         assert_eq!(t0.weight, WeightArg::Identity);
         assert_eq!(t0.initial, InitialArg::Steady);
-        assert_eq!(t0.inner, "20,0.4");
-        assert_eq!(t0.outer, "10,0.7");
+        assert_eq!(t0.inner, None); // no --inner: the models are chosen (METHOD §13)
+        assert_eq!(t0.outer, None);
         assert!(!t.siso);
     }
 

@@ -49,6 +49,10 @@ fn tune_json_has_the_documented_shape_and_recovers_cstar() {
         "tune",
         f.to_str().unwrap(),
         "--mimo",
+        "--inner",
+        "20,0.4",
+        "--outer",
+        "10,0.7",
         "--initial",
         "zero",
         "--format",
@@ -105,7 +109,17 @@ fn every_output_format_renders() {
     let d = tmpdir("formats");
     let f = exact_csv(&d);
     for fmt in ["table", "toml", "csv", "markdown"] {
-        let o = vrft(&["tune", f.to_str().unwrap(), "--siso", "--format", fmt]);
+        let o = vrft(&[
+            "tune",
+            f.to_str().unwrap(),
+            "--siso",
+            "--inner",
+            "20,0.4",
+            "--outer",
+            "10,0.7",
+            "--format",
+            fmt,
+        ]);
         assert!(o.status.success(), "{fmt}: {}", stderr(&o));
         let out = String::from_utf8(o.stdout).unwrap();
         assert!(!out.is_empty());
@@ -447,6 +461,10 @@ fn a_log_without_excitation_falls_back_to_the_input_instrument_with_a_warning() 
         f.to_str().unwrap(),
         "--window",
         &span,
+        "--inner",
+        "20,0.4",
+        "--outer",
+        "10,0.7",
         "--initial",
         "zero",
         "--format",

@@ -265,12 +265,24 @@ fn an_undefined_outer_loop_leaves_the_angle_gains_out_and_says_why() {
         s(&bin),
     ]);
     assert!(o.status.success(), "{}", text(&o.stderr));
-    let o = vrft(&["tune", s(&bin), "--siso", "--params", "ardupilot"]);
+    // the paper's models (manual mode); an undefined outer loop fails the gate, so the file is
+    // written only with --allow-unsafe (tests/gate.rs checks the refusal)
+    let manual = [
+        "--siso",
+        "--inner",
+        "20,0.4",
+        "--outer",
+        "10,0.7",
+        "--allow-unsafe",
+    ];
+    let mut args = vec!["tune", s(&bin), "--params", "ardupilot"];
+    args.extend_from_slice(&manual);
+    let o = vrft(&args);
     let err = text(&o.stderr);
     assert!(o.status.success(), "{err}");
     let file = text(&o.stdout);
     let p = parse_ardupilot(&file);
-    let g = json_gains(&bin, &["--siso"]);
+    let g = json_gains(&bin, &manual);
     if g["outer_p"].is_null() {
         assert_eq!(p.len(), 6, "{file}");
         assert!(!p.contains_key("ATC_ANG_RLL_P") && !p.contains_key("ATC_ANG_PIT_P"));

@@ -160,11 +160,21 @@ fn mimo_cuts_the_coupling_to_a_fifth_of_siso_and_beats_the_baseline_rate_loop() 
 
 #[test]
 fn expect_passes_on_the_reference_and_names_a_drifted_gain() {
+    // the fixture's command (fixtures/regenerate.sh): the paper's models, named
     let run = |extra: &[&str]| {
+        let inner = if extra.is_empty() { "20,0.4" } else { "18,0.4" };
         Command::new(env!("CARGO_BIN_EXE_vrft"))
             .arg("tune")
             .arg(fixture("id_prbs.csv"))
-            .args(["--mimo", "--format", "json", "--expect"])
+            .args([
+                "--mimo",
+                "--inner",
+                inner,
+                "--outer",
+                "10,0.7",
+                "--allow-unsafe",
+            ])
+            .args(["--format", "json", "--expect"])
             .arg(fixture("id_prbs.mimo.json"))
             .args(extra)
             .output()
@@ -176,14 +186,14 @@ fn expect_passes_on_the_reference_and_names_a_drifted_gain() {
         "{}",
         String::from_utf8_lossy(&ok.stderr)
     );
-    let drift = run(&["--inner", "18,0.4"]);
+    let drift = run(&["--rtol", "1e-6"]);
     assert_eq!(drift.status.code(), Some(1));
     let e = String::from_utf8_lossy(&drift.stderr);
     assert!(
         e.contains("the gains drifted") && e.contains("inner_p[roll<-roll]: expected"),
         "{e}"
     );
-    let loose = run(&["--inner", "18,0.4", "--rtol", "10"]);
+    let loose = run(&["--rtol", "10"]);
     assert!(loose.status.success());
 }
 

@@ -29,6 +29,7 @@ pub fn write(
     firmware: ParamsArg,
     result: &TuneResult,
     log_params: &BTreeMap<String, f64>,
+    failed: &[String],
     quiet: bool,
 ) -> anyhow::Result<()> {
     let firmware = match firmware {
@@ -58,6 +59,12 @@ pub fn write(
         mimo_cost: cost.as_ref(),
     })
     .with_context(|| format!("cannot write {} parameters", firmware.name()))?;
+    let mut file = file;
+    // --allow-unsafe: the failed checks head the file's comments (issue 15)
+    let unsafe_notes = failed
+        .iter()
+        .map(|c| format!("UNSAFE (written with --allow-unsafe): {c}"));
+    file.warnings.splice(0..0, unsafe_notes);
     let text = params::render(&file);
     output::emit(a.out.output.as_deref(), a.out.force, &text)?;
     if !quiet {

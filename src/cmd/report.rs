@@ -12,7 +12,7 @@ use vrft::report::flight::{build, DoubletFlight, ReportInput, TunedMode};
 use vrft::report::{html, markdown_report, LogControllerReport, TuneReport};
 use vrft::signals::Channel;
 use vrft::sim::{simulate_with, Experiment, Vehicle};
-use vrft::vrft::{tune, Gains, Mode, TuneOptions};
+use vrft::vrft::{Gains, Mode, TuneOptions};
 use vrft::window::excitation;
 
 use super::{load, output, tune as tune_cmd};
@@ -50,9 +50,13 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
             mode,
             ..prepared.opts.clone()
         };
-        let result = tune(s, &opts).map_err(|e| format!("{:#}", anyhow::Error::new(e)))?;
-        let mut report = TuneReport::new(&result, &prepared.warnings);
+        let judged =
+            vrft::predict::judge::tune_judged(s, &opts, &prepared.selection, prepared.baseline)
+                .map_err(|e| format!("{:#}", anyhow::Error::new(e)))?;
+        let mut report = TuneReport::new(&judged.result, &prepared.warnings);
         report.log_controller = log_controller.clone();
+        report.judge(&vrft::report::verdict::Judgement::new(&judged, false));
+        let result = judged.result;
         Ok(TunedMode { result, report })
     };
     let siso = run_mode(Mode::Siso);

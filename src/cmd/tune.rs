@@ -5,37 +5,42 @@ use std::path::Path;
 
 use anyhow::Context;
 use vrft::log::Autopilot;
+use vrft::predict::judge::{tune_judged, Baseline, Judged, Selection};
+use vrft::predict::Grid;
+use vrft::report::verdict::Judgement;
 use vrft::report::{render_tune, TuneReport};
 use vrft::signals::Channel;
-use vrft::vrft::{tune, ControllerClass, Initial, Instrument, Mode, TuneOptions, Weight};
+use vrft::vrft::{ControllerClass, Initial, Instrument, Mode, TuneOptions, Weight};
 use vrft::window::{select, InstrumentAdvice, Window};
 
-use super::{load, output, reference_spec, report_format};
+use super::{load, output, reference_spec, report_format, term};
 use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, TuningArgs, WeightArg};
 use vrft::log::mavlink_map::RateNeeds;
 use vrft::vrft::ReferenceSpec;
 
-/// Runs `vrft tune`.
+/// Runs `vrft tune`: prepare, tune (manual pair or the choice), judge, then write only what
+/// passes the gate (or everything with `--allow-unsafe`).
 pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
-    let Prepared {
-        loaded,
-        opts,
-        warnings: extra_warnings,
-    } = prepare(
-        &a.file,
-        &a.tuning,
-        if a.siso { Mode::Siso } else { Mode::Mimo },
-    )?;
-    let s = &loaded.signals;
-    let result =
-        tune(s, &opts).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
-    let mut report = TuneReport::new(&result, &extra_warnings);
-    report.log_controller = vrft::log::logged_controller(loaded.autopilot, &loaded.params)
+    let mode = if a.siso { Mode::Siso } else { Mode::Mimo };
+    let p = prepare(&a.file, &a.tuning, mode)?;
+    let judged = judge(&p).with_context(|| format!("cannot tune from `{}`", a.file.display()))?;
+    let mut report = TuneReport::new(&judged.result, &p.warnings);
+    report.log_controller = vrft::log::logged_controller(p.loaded.autopilot, &p.loaded.params)
         .map(|c| vrft::report::LogControllerReport::new(&c));
+    report.judge(&Judgement::new(&judged, a.allow_unsafe));
     load::warn_all(&report.warnings, quiet);
+    gate(&judged, a.allow_unsafe)?;
     if let Some(firmware) = a.params {
         // --params: the autopilot's parameter file instead of the table (issue 8)
-        super::params::write(&a, firmware, &result, &loaded.params, quiet)?;
+        let failed: Vec<String> = judged.failed.iter().map(ToString::to_string).collect();
+        super::params::write(
+            &a,
+            firmware,
+            &judged.result,
+            &p.loaded.params,
+            &failed,
+            quiet,
+        )?;
     } else {
         let text = render_tune(&report, report_format(a.out.format))?;
         output::emit(a.out.output.as_deref(), a.out.force, &text)?;
@@ -53,6 +58,50 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Tunes as the prepared options say and judges the result (METHOD §11-§13).
+///
+/// # Errors
+/// As [`vrft::vrft::tune`].
+pub fn judge(p: &Prepared) -> Result<Judged, vrft::vrft::TuneError> {
+    tune_judged(&p.loaded.signals, &p.opts, &p.selection, p.baseline)
+}
+
+/// The gate: every failed check is an error unless `--allow-unsafe`; the message names each
+/// check and what to try, from the identified plant.
+///
+/// # Errors
+/// The failed checks, when there are any and `allow_unsafe` is false.
+pub fn gate(j: &Judged, allow_unsafe: bool) -> anyhow::Result<()> {
+    if j.failed.is_empty() {
+        return Ok(());
+    }
+    let list: Vec<String> = j.failed.iter().map(|c| format!("  - {c}")).collect();
+    let closest = j.choice.as_ref().map_or(String::new(), |c| {
+        let mut s = format!(
+            "\nno admissible candidate among {} ({} pairs of reference models); the closest:",
+            c.candidates, c.pairs
+        );
+        for x in &c.closest {
+            s.push_str(&format!("\n  {}: {}", x.label, x.failed.join("; ")));
+        }
+        s
+    });
+    let advice = vrft::predict::gate::advice(&j.failed, j.plant.as_ref().ok());
+    if allow_unsafe {
+        term::warning(&format!(
+            "--allow-unsafe: writing gains that fail {} check(s):\n{}",
+            j.failed.len(),
+            list.join("\n")
+        ));
+        return Ok(());
+    }
+    anyhow::bail!(
+        "the tuned gains fail {} safety check(s), so nothing was written:\n{}{closest}\n{advice}; --allow-unsafe writes them anyway (not for flight)",
+        j.failed.len(),
+        list.join("\n")
+    )
+}
+
 /// A flight read and the tuning options built from the command line: what `vrft tune` and
 /// `vrft report` share.
 pub struct Prepared {
@@ -62,6 +111,10 @@ pub struct Prepared {
     pub opts: TuneOptions,
     /// Warnings from reading and from choosing the options.
     pub warnings: Vec<String>,
+    /// The paper's manual mode (--inner/--outer given) or the choice (METHOD §13).
+    pub selection: Selection,
+    /// The controller that flew the log (--baseline, else the log's parameters).
+    pub baseline: Option<Baseline>,
 }
 
 /// Reads the flight and builds the tuning options from the shared tuning flags: the one place
@@ -75,8 +128,26 @@ pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepar
         Channel::RollCmd,
         Channel::PitchCmd,
     ];
-    let inner = reference_spec(&a.inner, a.inner_tf.as_deref(), "--inner")?;
-    let outer = reference_spec(&a.outer, a.outer_tf.as_deref(), "--outer")?;
+    let inner = reference_spec(
+        a.inner.as_deref().unwrap_or("20,0.4"),
+        a.inner_tf.as_deref(),
+        "--inner",
+    )?;
+    let outer = reference_spec(
+        a.outer.as_deref().unwrap_or("10,0.7"),
+        a.outer_tf.as_deref(),
+        "--outer",
+    )?;
+    let manual =
+        a.inner.is_some() || a.outer.is_some() || a.inner_tf.is_some() || a.outer_tf.is_some();
+    let selection = if manual {
+        Selection::Manual
+    } else {
+        Selection::Choose(
+            Grid::parse(a.candidates.as_deref().unwrap_or(""))
+                .map_err(|e| anyhow::anyhow!("--candidates: {e}"))?,
+        )
+    };
     let omega = |r: &ReferenceSpec, dflt: f64| match r {
         ReferenceSpec::SecondOrder { omega, .. } => *omega,
         ReferenceSpec::Tf { .. } => dflt,
@@ -152,10 +223,20 @@ pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepar
         windows,
         fixed_inner,
     };
+    let baseline = match &a.baseline {
+        Some(path) => Some(vrft::sim::read_gains(path)?),
+        None => logged.as_ref().and_then(|c| c.gains),
+    }
+    .map(|gains| Baseline {
+        gains,
+        class: controller,
+    });
     Ok(Prepared {
         loaded,
         opts,
         warnings: extra_warnings,
+        selection,
+        baseline,
     })
 }
 

@@ -168,6 +168,7 @@ pub struct Margins {
     /// Gain margin in [1, 20] (1 % resolution; 20 means at least 20), 0 when unstable.
     pub gain_margin: f64,
     /// Delay margin, extra whole samples (0..40; 40 means at least 40), None when unstable.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub delay_margin: Option<usize>,
 }
 

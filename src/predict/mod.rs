@@ -7,6 +7,7 @@ pub mod choose;
 pub mod closed_loop;
 pub mod doublets;
 pub mod gate;
+pub mod judge;
 pub mod plant;
 
 pub use choose::{choose, Choice, Grid};

@@ -263,7 +263,7 @@ fn residual_rms(m: &PlantModel, s: &Signals, windows: &[Window], discard: usize)
 }
 
 /// The model as the JSON carries it (`plant`).
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct PlantReport {
     /// A1, row-major.
     pub a1: [[f64; 2]; 2],
@@ -275,10 +275,11 @@ pub struct PlantReport {
     pub b2: [[f64; 2]; 2],
     /// Extra input delay, samples.
     pub delay_samples: usize,
-    /// Per axis, the two time constants (slow, fast), s; null when the poles are complex.
-    pub time_constants_s: [Option<[f64; 2]>; 2],
-    /// Per axis, the motor lag (fast time constant plus delay), s.
-    pub motor_lag_s: [Option<f64>; 2],
+    /// Per axis, the two time constants (slow, fast), s; NaN (JSON null) when the poles are
+    /// complex or outside (0, 1).
+    pub time_constants_s: [[f64; 2]; 2],
+    /// Per axis, the motor lag (fast time constant plus delay), s; NaN (null) when unknown.
+    pub motor_lag_s: [f64; 2],
     /// One-step residual RMS, rad/s.
     pub residual_rms: f64,
     /// Equations of the fit.
@@ -296,8 +297,8 @@ impl PlantReport {
             b1: mat_to_rows(&m.b1),
             b2: mat_to_rows(&m.b2),
             delay_samples: m.delay,
-            time_constants_s: m.time_constants(),
-            motor_lag_s: m.motor_lag(),
+            time_constants_s: m.time_constants().map(|t| t.unwrap_or([f64::NAN; 2])),
+            motor_lag_s: m.motor_lag().map(|t| t.unwrap_or(f64::NAN)),
             residual_rms: m.residual_rms,
             equations: m.equations,
             instrument: m.instrument.name(),

@@ -9,6 +9,7 @@ pub mod markdown_report;
 pub mod params;
 pub mod plot;
 mod text;
+pub mod verdict;
 mod windows;
 
 pub use windows::{render_windows, FoundReport, WindowsReport};
@@ -140,6 +141,41 @@ pub struct TuneReport {
     /// The controller found in the log's parameters, to compare with (absent for a CSV).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub log_controller: Option<LogControllerReport>,
+    /// The identified plant model (METHOD §11), when it could be fitted.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant: Option<crate::predict::PlantReport>,
+    /// The predicted doublets and margins of the tuned gains and the log's controller (§12).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub prediction: Option<verdict::PredictionReport>,
+    /// The choice of the reference models (§13), when they were chosen.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub choice: Option<crate::predict::judge::ChoiceSummary>,
+    /// The verdict: every failed check (§13), and whether `--allow-unsafe` wrote it anyway.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub checks: Option<verdict::Verdict>,
+}
+
+impl TuneReport {
+    /// Attaches the plant model, the prediction, the choice and the verdict.
+    pub fn judge(&mut self, j: &verdict::Judgement) {
+        self.plant = j.plant.clone();
+        self.prediction = Some(j.prediction.clone());
+        self.choice = j.choice.clone();
+        self.checks = Some(j.verdict.clone());
+    }
+
+    /// The verdict section as the table shows it.
+    pub fn verdict_lines(&self) -> Vec<String> {
+        match (&self.checks, &self.prediction) {
+            (Some(v), Some(p)) => verdict::lines(&verdict::Judgement {
+                plant: self.plant.clone(),
+                prediction: p.clone(),
+                choice: self.choice.clone(),
+                verdict: v.clone(),
+            }),
+            _ => Vec::new(),
+        }
+    }
 }
 
 /// The controller found in the log, as the autopilot names it and as cascade gains.
@@ -225,6 +261,10 @@ impl TuneReport {
                 inner_d: "moment/(rad/s^2)",
             },
             log_controller: None,
+            plant: None,
+            prediction: None,
+            choice: None,
+            checks: None,
         }
     }
 }

@@ -37,6 +37,9 @@ pub fn tune_table(r: &TuneReport) -> String {
     );
     let _ = writeln!(s, "  inner model M_i: {}", model_line(&r.reference.inner));
     let _ = writeln!(s, "  outer model M_o: {}", model_line(&r.reference.outer));
+    for l in r.verdict_lines() {
+        let _ = writeln!(s, "  {l}");
+    }
     let _ = writeln!(s);
     let _ = writeln!(
         s,

@@ -600,7 +600,7 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
 }
 
 /// Both reference models of the options at sample time `ts`.
-fn build_models(
+pub(crate) fn build_models(
     opts: &TuneOptions,
     ts: Seconds,
 ) -> Result<(ReferenceModel, ReferenceModel), TuneError> {
@@ -1109,7 +1109,7 @@ fn gain_warnings(g: &TunedGains, loops: &[LoopDiagnostics]) -> Vec<String> {
             let v = m[(ax.index(), ax.index())];
             if v < 0.0 {
                 out.push(format!(
-                    "{name}[{0}<-{0}] is negative ({v:.4e}): PX4 and ArduPilot take no negative gains, and a negative gain usually means the reference model asks more than the vehicle's dynamics (motor lag, delay) allow; try a delay (e.g. --inner 20,0.4,1 --outer 10,0.7,1) or a slower ω",
+                    "{name}[{0}<-{0}] is negative ({v:.4e}): PX4 and ArduPilot take no negative gains; the reference model asks more than the vehicle's dynamics (motor lag, delay) allow (the safety check says what the identified motor lag allows)",
                     ax.name()
                 ));
             }

@@ -1,0 +1,207 @@
+//! A tuning judged before it is written (METHOD §11-§13): the manual pair or the choice among
+//! candidates, the plant model, the prediction of the tuned gains and of the log's controller,
+//! and every check the result fails.
+
+use super::choose::{assess, choose, Choice, Context, Grid};
+use super::doublets::{predict, Prediction};
+use super::gate::Check;
+use super::plant::{self, PlantModel};
+use crate::signals::Signals;
+use crate::vrft::cascade::Prepared;
+use crate::vrft::{ControllerClass, Gains, TuneError, TuneOptions, TuneResult};
+
+/// How the reference models are set.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Selection {
+    /// The paper's manual mode: the options' `inner` and `outer`.
+    Manual,
+    /// METHOD §13: the best admissible candidate of the grid.
+    Choose(Grid),
+}
+
+/// The log's controller, when known.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Baseline {
+    /// Its gains.
+    pub gains: Gains,
+    /// Its derivative form.
+    pub class: ControllerClass,
+}
+
+/// What the choice found, for the report.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct ChoiceSummary {
+    /// Pairs of reference models in the grid.
+    pub pairs: usize,
+    /// Candidates tuned (pairs plus constrained fits).
+    pub candidates: usize,
+    /// Admissible candidates.
+    pub admissible: usize,
+    /// The chosen candidate (`--inner … --outer …`), None when none was admissible.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub chosen: Option<String>,
+    /// The chosen one's constrained fit flag.
+    pub constrained: bool,
+    /// The runner-up and its predicted J_r.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub runner_up: Option<RunnerUp>,
+    /// When none was admissible: the closest candidates and the checks each failed.
+    pub closest: Vec<Closest>,
+}
+
+/// The second-best admissible candidate.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RunnerUp {
+    /// `--inner … --outer …`.
+    pub label: String,
+    /// Its predicted mean J_r, rad².
+    pub j_r: f64,
+}
+
+/// A candidate close to admissible, and what it failed.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Closest {
+    /// `--inner … --outer …`.
+    pub label: String,
+    /// The checks it failed.
+    pub failed: Vec<String>,
+}
+
+/// A tuning with its prediction and checks.
+#[derive(Clone, Debug)]
+pub struct Judged {
+    /// The tuning (the chosen candidate's, or the closest one when none was admissible).
+    pub result: TuneResult,
+    /// The plant model, or why there is none.
+    pub plant: Result<PlantModel, String>,
+    /// The prediction of the tuned gains.
+    pub prediction: Option<Prediction>,
+    /// The prediction of the log's controller, against the same M_o.
+    pub baseline: Option<Prediction>,
+    /// The choice, when the models were chosen.
+    pub choice: Option<ChoiceSummary>,
+    /// Every check the result fails (empty: safe to fly as far as vrft can tell).
+    pub failed: Vec<Check>,
+}
+
+/// Tunes `s` with `opts` as `selection` says, fits the plant model on the same windows and judges
+/// the result.
+///
+/// # Errors
+/// [`TuneError`] as [`crate::vrft::tune`].
+pub fn tune_judged(
+    s: &Signals,
+    opts: &TuneOptions,
+    selection: &Selection,
+    baseline: Option<Baseline>,
+) -> Result<Judged, TuneError> {
+    let prepared = Prepared::new(s, opts)?;
+    let plant =
+        plant::fit(s, prepared.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string());
+    let logged = baseline.map(|b| b.gains);
+    let predict_baseline = |mo: &crate::vrft::ReferenceModel| {
+        let (p, b) = (plant.as_ref().ok()?, baseline?);
+        Some(predict(
+            p,
+            &b.gains,
+            b.class,
+            mo,
+            super::closed_loop::DM_MAX,
+        ))
+    };
+    match selection {
+        Selection::Manual => {
+            let (mi, mo) = crate::vrft::cascade::build_models(opts, s.ts)?;
+            let inner = prepared.inner(&mi)?;
+            let outer = prepared.outer_loop(&inner, &mo)?;
+            let why = outer.p.as_ref().err().cloned();
+            let result = prepared.finish(inner, outer, mo);
+            let cx = Context {
+                plant: plant.as_ref().ok(),
+                plant_error: plant.as_ref().err().cloned(),
+                baseline: None,
+                logged: logged.as_ref(),
+            };
+            let (prediction, failed) =
+                assess(&result, why.as_deref(), &cx, super::closed_loop::DM_MAX);
+            let baseline = predict_baseline(&result.outer);
+            Ok(Judged {
+                result,
+                plant,
+                prediction,
+                baseline,
+                choice: None,
+                failed,
+            })
+        }
+        Selection::Choose(grid) => {
+            let default_mo = crate::vrft::ReferenceModel::second_order(10.0, 0.7, 0, s.ts)
+                .map_err(|source| TuneError::Reference {
+                    which: "outer",
+                    source,
+                })?;
+            let base_for_choice = predict_baseline(&default_mo);
+            let cx = Context {
+                plant: plant.as_ref().ok(),
+                plant_error: plant.as_ref().err().cloned(),
+                baseline: base_for_choice.as_ref(),
+                logged: logged.as_ref(),
+            };
+            let choice = choose(&prepared, grid, &cx)?;
+            let summary = summarise(&choice);
+            let pick = choice.chosen.or_else(|| {
+                let best = choice
+                    .closest(1)
+                    .first()
+                    .map(|c| (c.inner, c.outer, c.constrained));
+                choice
+                    .candidates
+                    .iter()
+                    .position(|c| Some((c.inner, c.outer, c.constrained)) == best)
+            });
+            let Some(i) = pick else {
+                return Err(TuneError::NoExcitation);
+            };
+            let c = choice
+                .candidates
+                .into_iter()
+                .nth(i)
+                .ok_or(TuneError::NoExcitation)?;
+            let baseline = predict_baseline(&c.result.outer);
+            Ok(Judged {
+                result: c.result,
+                plant,
+                prediction: c.prediction,
+                baseline,
+                choice: Some(summary),
+                failed: c.failed,
+            })
+        }
+    }
+}
+
+fn summarise(c: &Choice) -> ChoiceSummary {
+    let chosen = c.chosen.map(|i| &c.candidates[i]);
+    ChoiceSummary {
+        pairs: c.pairs,
+        candidates: c.candidates.len(),
+        admissible: c.admissible(),
+        chosen: chosen.map(|x| x.label()),
+        constrained: chosen.is_some_and(|x| x.constrained),
+        runner_up: c.runner_up.map(|i| RunnerUp {
+            label: c.candidates[i].label(),
+            j_r: c.candidates[i].j_r(),
+        }),
+        closest: if chosen.is_some() {
+            Vec::new()
+        } else {
+            c.closest(3)
+                .iter()
+                .map(|x| Closest {
+                    label: x.label(),
+                    failed: x.failed.iter().map(ToString::to_string).collect(),
+                })
+                .collect()
+        },
+    }
+}
