@@ -832,14 +832,19 @@ impl<'a> Prepared<'a> {
     ///
     /// # Errors
     /// The reason when the inverse of the inner controller is unstable.
+    ///
+    /// ArduPilot form (issue 15 item 5): where the inverse of the tuned inner controller is
+    /// unstable, the set-point the inner loop would need to follow M_i exactly, `r_i = M_i⁻¹ y_i`,
+    /// takes its place (the outer loop is then defined wherever the inner loop is).
     pub fn rate_setpoint(&self, inner: &InnerFit) -> Result<[Vec<f64>; 2], String> {
-        virtual_rate_setpoint(
-            self.ctx.s,
-            &inner.p,
-            &inner.i,
-            &inner.d,
-            self.ctx.opts.controller,
-        )
+        let s = self.ctx.s;
+        let class = self.ctx.opts.controller;
+        match virtual_rate_setpoint(s, &inner.p, &inner.i, &inner.d, class) {
+            Err(why) if class == ControllerClass::Ardupilot => {
+                rate_setpoint_from_model(s, &inner.model).map_err(|e| format!("{why}; {e}"))
+            }
+            other => other,
+        }
     }
 
     /// The outer loop of `inner` for the reference model `mo`: the virtual rate set-point, then
@@ -912,6 +917,11 @@ impl<'a> Prepared<'a> {
         let opts = self.ctx.opts;
         let mut warnings = self.ctx.warnings.clone();
         warnings.extend(inner.warnings);
+        let inverse =
+            inverse_unstable(&inner.p, &inner.i, &inner.d, self.ctx.s.ts, opts.controller);
+        if let (Some(why), Ok(_)) = (inverse, &outer.p) {
+            warnings.push(format!("{why}: the outer loop was tuned on the rate set-point the inner reference model implies, r_i = M_i⁻¹ y_i, instead (ArduPilot form, docs/method.md)"));
+        }
         let mut loops = inner.loops;
         loops.extend(outer.loops);
         let outer_p = match outer.p {
@@ -1318,4 +1328,55 @@ pub fn virtual_rate_setpoint(
         e1 = e;
     }
     Ok(ri)
+}
+
+/// `r_i = M_i⁻¹ y_i` over the whole record, solved backwards through M_i's numerator (offline, so
+/// the samples after t may be used); signals constant before the record and after its end.
+///
+/// # Errors
+/// When M_i's numerator has a zero on or outside the unit circle (the inverse would diverge).
+pub fn rate_setpoint_from_model(s: &Signals, mi: &ReferenceModel) -> Result<[Vec<f64>; 2], String> {
+    let k0 = mi
+        .num
+        .iter()
+        .position(|v| v.abs() > 1e-15)
+        .ok_or("the inner reference model has a zero numerator")?;
+    let b: Vec<f64> = mi.num[k0..].iter().map(|v| v / mi.num[k0]).collect();
+    if b.len() > 1 && companion_radius(&b[1..]) >= 1.0 {
+        return Err("the inner reference model's inverse is unstable too, so the outer loop stays undefined".into());
+    }
+    let n = s.len();
+    let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
+    Ok([0, 1].map(|a| {
+        let ya = y[a];
+        let at = |k: isize| ya[k.clamp(0, n as isize - 1) as usize];
+        let mut r = vec![0.0; n];
+        for t in 0..n {
+            // Σ den_j y(t + k0 − j) = Σ num_j r(t + k0 − j)
+            let lhs: f64 = (0..mi.den.len())
+                .map(|j| mi.den[j] * at(t as isize + k0 as isize - j as isize))
+                .sum();
+            let past: f64 = (1..b.len())
+                .map(|j| b[j] * if t >= j { r[t - j] } else { ya[0] })
+                .sum();
+            r[t] = lhs / mi.num[k0] - past;
+        }
+        r
+    }))
+}
+
+/// Spectral radius of the monic polynomial `z^m + c_1 z^(m−1) + … + c_m`.
+fn companion_radius(c: &[f64]) -> f64 {
+    let m = c.len();
+    let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
+    for (j, v) in c.iter().enumerate() {
+        a[(0, j)] = -v;
+    }
+    for i in 1..m {
+        a[(i, i - 1)] = 1.0;
+    }
+    a.complex_eigenvalues()
+        .iter()
+        .map(|l| l.norm())
+        .fold(0.0, f64::max)
 }
