@@ -38,6 +38,9 @@ pub enum Command {
     /// Fly simulated doublets with candidate gains (and the baseline) and compare J_M, J_r,
     /// coupling and rate-loop matching side by side.
     Validate(ValidateArgs),
+    /// Predict a gain set on the plant model identified from a flight (METHOD §11-§12):
+    /// stability, gain and delay margins, the predicted doublets, next to the log's controller.
+    Predict(PredictArgs),
     /// The one-command demo: simulate an identification flight, tune SISO and MIMO, validate
     /// both, and print the gains and the comparison. No files, no network.
     Demo(DemoArgs),
@@ -321,6 +324,21 @@ pub struct TuneArgs {
     /// full and the diagonal gains are flown to show what dropping the cross terms costs.
     #[arg(long, value_name = "FILE", requires = "params")]
     pub vehicle: Option<PathBuf>,
+}
+
+/// Arguments of `vrft predict`.
+#[derive(Debug, Args)]
+pub struct PredictArgs {
+    /// The identification flight the plant model is fitted on.
+    pub file: PathBuf,
+    /// The gains to predict: the JSON `vrft tune --format json` writes.
+    pub gains: PathBuf,
+    /// Windows, instrument and M_o (the doublets' J_M is scored against --outer).
+    #[command(flatten)]
+    pub tuning: TuningArgs,
+    /// Output options.
+    #[command(flatten)]
+    pub out: OutputArgs,
 }
 
 /// The autopilot a parameter file is written for (`vrft tune --params`).

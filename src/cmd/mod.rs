@@ -14,6 +14,7 @@ mod inspect;
 mod load;
 mod output;
 mod params;
+mod predict;
 mod report;
 mod sim;
 pub mod term;
@@ -29,6 +30,7 @@ pub fn dispatch(cli: Cli) -> anyhow::Result<()> {
         Command::Inspect(a) => inspect::run(a, cli.quiet),
         Command::Sim(a) => sim::run(a, cli.quiet),
         Command::Validate(a) => validate::run(a, cli.quiet),
+        Command::Predict(a) => predict::run(a, cli.quiet),
         Command::Demo(a) => demo::run(a, cli.quiet),
         Command::Completions(a) => completions::run_completions(a),
         Command::Man(a) => completions::run_man(a, cli.quiet),
