@@ -249,7 +249,7 @@ impl Default for TuningRequest {
             controller: None,
             windows: Vec::new(),
             read: ReadOptions::default(),
-            selection: Selection::Manual,
+            selection: Selection::Choose(crate::predict::Grid::default()),
             baseline: None,
         }
     }

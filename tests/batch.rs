@@ -54,7 +54,15 @@ fn lines(o: &Output) -> Vec<Value> {
 }
 
 fn tune_json(f: &Path) -> Value {
-    let o = vrft(&["tune", f.to_str().unwrap(), "--format", "json", "-q"]);
+    // batch does not gate yet (issue 15): compare with what tune writes under --allow-unsafe
+    let o = vrft(&[
+        "tune",
+        f.to_str().unwrap(),
+        "--allow-unsafe",
+        "--format",
+        "json",
+        "-q",
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     serde_json::from_slice(&o.stdout).unwrap()
 }
