@@ -14,10 +14,12 @@ use anyhow::Context;
 
 use crate::log::mavlink_map::RateNeeds;
 use crate::log::{self, Autopilot, Format, Marker, ReadOptions};
+use crate::predict::judge::{tune_judged, Baseline, Judged, Selection};
+use crate::report::verdict::Judgement;
 use crate::report::{LogControllerReport, TuneReport};
 use crate::signals::{resample, Channel, RawSignals, Signals};
 use crate::vrft::{
-    tune, ControllerClass, Initial, Instrument, Mode, ReferenceModel, ReferenceSpec, TuneOptions,
+    ControllerClass, Initial, Instrument, Mode, ReferenceModel, ReferenceSpec, TuneOptions,
     TuneResult, Weight,
 };
 use crate::window::{select, InstrumentAdvice, Window};
@@ -233,6 +235,10 @@ pub struct TuningRequest {
     pub windows: Vec<String>,
     /// Vehicle and topic instance to read (and where to report progress).
     pub read: ReadOptions,
+    /// The paper's manual mode (`inner`/`outer` as given) or the choice of METHOD §13.
+    pub selection: Selection,
+    /// The controller that flew the log, as a gains JSON, when the log carries no parameters.
+    pub baseline: Option<std::path::PathBuf>,
 }
 
 impl Default for TuningRequest {
@@ -251,6 +257,8 @@ impl Default for TuningRequest {
             controller: None,
             windows: Vec::new(),
             read: ReadOptions::default(),
+            selection: Selection::Choose(crate::predict::Grid::default()),
+            baseline: None,
         }
     }
 }
@@ -263,6 +271,10 @@ pub struct Prepared {
     pub opts: TuneOptions,
     /// Warnings from reading and from choosing the options.
     pub warnings: Vec<crate::Warning>,
+    /// Manual models or the choice.
+    pub selection: Selection,
+    /// The log's controller (the request's baseline file, else the log's parameters).
+    pub baseline: Option<Baseline>,
 }
 
 /// The channels a tune reads.
@@ -349,10 +361,21 @@ pub fn prepare_loaded(file: &Path, loaded: Loaded, a: &TuningRequest) -> anyhow:
         windows,
         fixed_inner,
     };
+    let logged = log::logged_controller(loaded.autopilot, &loaded.params).and_then(|c| c.gains);
+    let baseline = match &a.baseline {
+        Some(path) => Some(crate::sim::read_gains(path)?),
+        None => logged,
+    }
+    .map(|gains| Baseline {
+        gains,
+        class: controller,
+    });
     Ok(Prepared {
         loaded,
         opts,
         warnings,
+        selection: a.selection.clone(),
+        baseline,
     })
 }
 
@@ -384,6 +407,8 @@ pub struct Tuned {
     pub result: TuneResult,
     /// The tune document (render it with [`crate::report::render_tune`]).
     pub report: TuneReport,
+    /// The plant model, the prediction, the choice and the failed checks (METHOD §11-§13).
+    pub judged: Judged,
 }
 
 /// Fits a prepared flight and assembles its tune document.
@@ -391,15 +416,18 @@ pub struct Tuned {
 /// # Errors
 /// The fit fails (the message names the file).
 pub fn tune_prepared(file: &Path, p: Prepared) -> anyhow::Result<Tuned> {
-    let result = tune(&p.loaded.signals, &p.opts)
+    let judged = tune_judged(&p.loaded.signals, &p.opts, &p.selection, p.baseline)
         .with_context(|| format!("cannot tune from `{}`", file.display()))?;
+    let result = judged.result.clone();
     let mut report = TuneReport::new(&result, &p.warnings);
     report.log_controller = log::logged_controller(p.loaded.autopilot, &p.loaded.params)
         .map(|c| LogControllerReport::new(&c));
+    report.judge(&Judgement::new(&judged, false));
     Ok(Tuned {
         loaded: p.loaded,
         result,
         report,
+        judged,
     })
 }
 

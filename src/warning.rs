@@ -320,6 +320,17 @@ pub enum Warning {
         /// Why, as the rate check words it.
         why: String,
     },
+    /// ArduPilot form with an unstable inverse of the tuned inner controller: the outer loop was
+    /// tuned on the virtual rate set-point the inner reference model implies.
+    OuterFromReference {
+        /// Why the controller's inverse could not be used.
+        why: String,
+    },
+    /// A safety check failed and the result was written anyway (`--allow-unsafe`).
+    UnsafeWritten {
+        /// The failed check, as the gate words it.
+        check: String,
+    },
     /// The outer loop cannot be defined.
     OuterUndefined {
         /// Why.
@@ -447,6 +458,8 @@ impl Warning {
             InnerHeld => "tune.inner_held",
             ConstrainedFit => "tune.constrained_fit",
             InnerRefused { .. } => "tune.inner_refused",
+            OuterFromReference { .. } => "tune.outer_from_reference",
+            UnsafeWritten { .. } => "tune.unsafe_written",
             OuterUndefined { .. } => "tune.outer_undefined",
             NegativeGain { .. } => "tune.negative_gain",
             IllConditioned { .. } => "tune.ill_conditioned",
@@ -517,8 +530,10 @@ impl fmt::Display for Warning {
             InnerHeld => f.write_str("the inner loop was not tuned: its gains are held at the given ones and only the outer loop is tuned"),
             ConstrainedFit => f.write_str("constrained fit: diagonal gains held at 0 where the unconstrained fit gave them negative (METHOD §13)"),
             InnerRefused { why } => write!(f, "{why}; only the outer loop is tuned, with the log's inner gains held"),
+            OuterFromReference { why } => write!(f, "{why}: the outer loop was tuned on the rate set-point the inner reference model implies, r_i = M_i⁻¹ y_i, instead (ArduPilot form, docs/method.md)"),
+            UnsafeWritten { check } => write!(f, "UNSAFE (written with --allow-unsafe): {check}"),
             OuterUndefined { why } => write!(f, "outer loop undefined: {why}"),
-            NegativeGain { gain, axis, value } => write!(f, "{gain}[{axis}<-{axis}] is negative ({value:.4e}): PX4 and ArduPilot take no negative gains, and a negative gain usually means the reference model asks more than the vehicle's dynamics (motor lag, delay) allow; try a delay (e.g. --inner 20,0.4,1 --outer 10,0.7,1) or a slower ω"),
+            NegativeGain { gain, axis, value } => write!(f, "{gain}[{axis}<-{axis}] is negative ({value:.4e}): PX4 and ArduPilot take no negative gains; the reference model asks more than the vehicle's dynamics (motor lag, delay) allow (the safety check says what the identified motor lag allows)"),
             IllConditioned { loop_name, axis, condition } => write!(f, "{loop_name} loop ({axis}) is ill-conditioned (condition {condition:.2e}): the gains are poorly determined; excite longer or harder"),
             ClippedCommands { start_s, end_s, samples, channel } => write!(f, "window {start_s:.3}–{end_s:.3} s: {samples} {channel} samples at the moment limit (clipped commands break the linear model); lower the excitation amplitude"),
             WeakExcitation { start_s, end_s, axis, exc_rms, cmd_rms } => write!(f, "window {start_s:.3}–{end_s:.3} s: the {axis} excitation is weak (RMS {exc_rms:.2e} against a command RMS of {cmd_rms:.2e}); the instrument carries little information"),

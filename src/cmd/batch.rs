@@ -268,6 +268,7 @@ fn tune_line(file: &Path, req: &TuningRequest) -> Result<String, (&'static str, 
     let tuned = pipeline::tune_prepared(file, prepared).map_err(|e| ("fit", e))?;
     let text = render_tune(&tuned.report, Format::Json).map_err(|e| ("fit", e.into()))?;
     let doc: Value = serde_json::from_str(&text).map_err(|e| ("fit", e.into()))?;
+    refuse_unsafe(&doc).map_err(|e| ("gate", e))?;
     // the document's plant once it carries one; until then the same model fitted here
     let plant = match doc.get("plant") {
         Some(p) => p.clone(),
@@ -284,6 +285,22 @@ fn tune_line(file: &Path, req: &TuningRequest) -> Result<String, (&'static str, 
         "tune": doc,
     });
     Ok(line.to_string())
+}
+
+/// The safety gate (METHOD §13): gains that fail a check are an error line, never a result.
+fn refuse_unsafe(doc: &Value) -> anyhow::Result<()> {
+    let checks = &doc["checks"];
+    if checks["fly"].as_bool() != Some(false) {
+        return Ok(());
+    }
+    let failed: Vec<String> = checks["failed"]
+        .as_array()
+        .map(|a| a.iter().map(|c| c.to_string()).collect())
+        .unwrap_or_default();
+    anyhow::bail!(
+        "the tuned gains fail the safety checks ({}); run `vrft tune` on this log to see each check and what to try",
+        failed.join("; ")
+    )
 }
 
 /// The line of a log that failed: the message `vrft tune` would print and its exit code.

@@ -30,6 +30,7 @@ pub fn write(
     firmware: ParamsArg,
     result: &TuneResult,
     log_params: &BTreeMap<String, f64>,
+    failed: &[String],
     quiet: bool,
 ) -> anyhow::Result<()> {
     let firmware = match firmware {
@@ -59,6 +60,12 @@ pub fn write(
         mimo_cost: cost.as_ref(),
     })
     .with_context(|| format!("cannot write {} parameters", firmware.name()))?;
+    let mut file = file;
+    // --allow-unsafe: the failed checks head the file's comments
+    let unsafe_notes = failed.iter().map(|c| vrft::Warning::UnsafeWritten {
+        check: c.to_string(),
+    });
+    file.warnings.splice(0..0, unsafe_notes);
     let text = params::render(&file);
     out.write(text.as_bytes())?;
     if !quiet {

@@ -5,6 +5,8 @@ use std::path::Path;
 
 use anyhow::Context;
 use vrft::pipeline::{self, Prepared, Tuned, TuningRequest};
+use vrft::predict::judge::{Judged, Selection};
+use vrft::predict::Grid;
 use vrft::report::{render_tune, TuneReport};
 use vrft::vrft::{ControllerClass, Initial, Instrument, Mode, Weight};
 
@@ -23,12 +25,18 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     let Tuned {
         loaded,
         result,
-        report,
+        mut report,
+        judged,
     } = pipeline::tune_prepared(&a.file, prepared)?;
+    if let Some(c) = report.checks.as_mut() {
+        c.allow_unsafe = a.allow_unsafe;
+    }
     load::warn_all(&report.warnings, quiet);
+    gate(&judged, a.allow_unsafe)?;
     if let Some(firmware) = a.params {
         // --params: the autopilot's parameter file instead of the table (issue 8)
-        super::params::write(&a, &out, firmware, &result, &loaded.params, quiet)?;
+        let failed: Vec<String> = judged.failed.iter().map(ToString::to_string).collect();
+        super::params::write(&a, &out, firmware, &result, &loaded.params, &failed, quiet)?;
     } else {
         let text = render_tune(&report, report_format(a.out.format))?;
         out.write(text.as_bytes())?;
@@ -46,12 +54,60 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The tuning flags as a library request (the one place they become one).
+/// The gate: every failed check is an error unless `--allow-unsafe`; the message names each
+/// check and what to try, from the identified plant.
+///
+/// # Errors
+/// The failed checks, when there are any and `allow_unsafe` is false.
+pub fn gate(j: &Judged, allow_unsafe: bool) -> anyhow::Result<()> {
+    if j.failed.is_empty() {
+        return Ok(());
+    }
+    let list: Vec<String> = j.failed.iter().map(|c| format!("  - {c}")).collect();
+    let closest = j.choice.as_ref().map_or(String::new(), |c| {
+        let mut s = format!(
+            "\nno admissible candidate among {} ({} pairs of reference models); the closest:",
+            c.candidates, c.pairs
+        );
+        for x in &c.closest {
+            s.push_str(&format!("\n  {}: {}", x.label, x.failed.join("; ")));
+        }
+        s
+    });
+    let advice = vrft::predict::gate::advice(&j.failed, j.plant.as_ref().ok());
+    if allow_unsafe {
+        super::term::warning(&format!(
+            "--allow-unsafe: writing gains that fail {} check(s):\n{}",
+            j.failed.len(),
+            list.join("\n")
+        ));
+        return Ok(());
+    }
+    anyhow::bail!(
+        "the tuned gains fail {} safety check(s), so nothing was written:\n{}{closest}\n{advice}; --allow-unsafe writes them anyway (not for flight)",
+        j.failed.len(),
+        list.join("\n")
+    )
+}
+
+/// The tuning flags as a library request (the one place they become one). Without
+/// --inner/--outer (or their -tf forms) the models are chosen (METHOD §13).
 pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
+    let manual =
+        a.inner.is_some() || a.outer.is_some() || a.inner_tf.is_some() || a.outer_tf.is_some();
     TuningRequest {
         mode,
-        inner: a.inner.clone(),
-        outer: a.outer.clone(),
+        inner: a.inner.clone().unwrap_or_else(|| "20,0.4".into()),
+        outer: a.outer.clone().unwrap_or_else(|| "10,0.7".into()),
+        selection: if manual {
+            Selection::Manual
+        } else {
+            // a bad --candidates is reported by `candidates` before any file is read
+            Selection::Choose(
+                Grid::parse(a.candidates.as_deref().unwrap_or("")).unwrap_or_default(),
+            )
+        },
+        baseline: a.baseline.clone(),
         inner_tf: a.inner_tf.clone(),
         outer_tf: a.outer_tf.clone(),
         instrument: a.instrument.map(|i| match i {
@@ -83,6 +139,9 @@ pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
 /// ([`vrft::pipeline::prepare`]), with a progress line while the file is read (`vrft tune` and
 /// `vrft report`).
 pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepared> {
+    if let Some(c) = &a.candidates {
+        Grid::parse(c).map_err(|e| anyhow::anyhow!("--candidates: {e}"))?;
+    }
     let mut req = request(a, mode);
     let progress = vrft::log::progress::Progress::new();
     req.read.progress = Some(progress.clone());
