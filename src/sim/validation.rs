@@ -23,18 +23,18 @@ pub struct Checks {
     /// 1 %). Default 0.01 (the ArduPilot baseline's doublet kicks: 0.14 %).
     pub max_saturation_share: f64,
     /// Largest RMS of the attitude error (angle − set-point) over a hover span, rad. Default
-    /// 1° (the baseline: 0.1°, the sensor noise 0.086°).
+    /// 1° (the baseline: 0.08-0.10°, the sensor noise 0.086°).
     pub max_hover_angle_rms: f64,
     /// Largest RMS of the moment command about its mean over a hover span (normalised).
-    /// Default 0.1 (the baseline: 0.012).
+    /// Default 0.1 (the baseline: 0.012-0.018).
     pub max_hover_cmd_rms: f64,
     /// The settling band, a share of the doublet's amplitude. Default 0.05 (5 %).
     pub settle_band: f64,
     /// Longest time after a doublet's end before the angle stays within the band, s. Default
-    /// 1.5 (the baseline: 0.35 s). A hover span starts this long after each segment.
+    /// 1.5 (the baseline: 0.34-0.39 s). A hover span starts this long after each segment.
     pub max_settling_s: Seconds,
     /// Most swings across the band (from above +band to below −band or back) after a doublet.
-    /// Default 3 (the baseline: 0 or 1).
+    /// Default 3 (the baseline: 0).
     pub max_swings: usize,
 }
 
@@ -299,7 +299,11 @@ pub fn validate_with(
         vehicle.moment_limit,
         &opts.checks,
     ));
-    v.judgements.extend(cost_judgements(&v));
+    let flown: Vec<Axis> = Axis::BOTH
+        .into_iter()
+        .filter(|a| flight.segments.iter().any(|g| g.axis == *a && moves(s, g)))
+        .collect();
+    v.judgements.extend(cost_judgements(&v, &flown));
     v.passed = v.judgements.iter().all(|j| j.passed);
     Ok(v)
 }
@@ -358,10 +362,11 @@ fn saturated(s: &Signals, axis: Axis, limit: f64) -> usize {
         .count()
 }
 
-/// A failed `costs` judgement for every cost that is not a finite number.
-fn cost_judgements(v: &Validation) -> Vec<Judgement> {
+/// A failed `costs` judgement for every cost of a doublet axis in `flown` that is not a finite
+/// number.
+fn cost_judgements(v: &Validation, flown: &[Axis]) -> Vec<Judgement> {
     let mut out = Vec::new();
-    for ax in Axis::BOTH {
+    for &ax in flown {
         let bad = match v.axes.iter().find(|a| a.axis == ax) {
             None => Some("the doublet was not scored".to_string()),
             Some(a) if ![a.j_m, a.j_r, a.coupling_rms].iter().all(|x| x.is_finite()) => {
@@ -781,6 +786,33 @@ mod tests {
             );
             assert_eq!(r.controller, class);
         }
+        // a hover flight has no doublet to score: judged, not failed for its missing costs
+        let hover = Options {
+            experiment: Experiment::new(super::super::ExperimentKind::Hover(4.0)),
+            ..Options::default()
+        };
+        let r = validate_with(
+            "h",
+            &v,
+            &Gains::baseline(),
+            ControllerClass::Px4,
+            &mi,
+            &mo,
+            1,
+            &hover,
+        )
+        .unwrap();
+        assert!(
+            r.passed && r.axes.is_empty(),
+            "{:?}",
+            r.failures().collect::<Vec<_>>()
+        );
+        let h = r
+            .judgements
+            .iter()
+            .find(|j| j.check == Check::HoverOscillation)
+            .unwrap();
+        assert!(h.value.unwrap() < 0.3f64.to_radians(), "{h:?}");
         let mut g = Gains::baseline();
         g.inner_p *= -1.0;
         let r = validate_with(
