@@ -17,10 +17,14 @@
 //! ```
 
 pub mod log;
+pub mod pipeline;
 pub mod predict;
 pub mod report;
 pub mod signals;
 pub mod sim;
 pub mod units;
 pub mod vrft;
+pub mod warning;
 pub mod window;
+
+pub use warning::Warning;

@@ -43,7 +43,7 @@ struct Inspection<'a> {
     controller: Option<log::LoggedController>,
     parameters: usize,
     markers: &'a [Marker],
-    warnings: Vec<String>,
+    warnings: Vec<vrft::Warning>,
 }
 
 /// Rate under which a channel cannot feed the inner (rate) loop (issue 4: about 100 Hz).
@@ -120,10 +120,11 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
         );
         if let (true, Some(r)) = (inner, c.rate_hz) {
             if r < INNER_MIN_HZ {
-                warnings.push(format!(
-                    "{} comes at {r:.1} Hz, too slow for the inner (rate) loop, which needs about {INNER_MIN_HZ:.0} Hz or more; raise the logging or streaming rate (docs/flying.md)",
-                    c.name
-                ));
+                warnings.push(vrft::Warning::SlowChannel {
+                    channel: c.name.to_string(),
+                    rate_hz: r,
+                    needed_hz: INNER_MIN_HZ,
+                });
             }
         }
     }
@@ -154,11 +155,7 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
     let text = match a.format {
         OutputFormat::Json => serde_json::to_string_pretty(&ins)? + "\n",
         _ => {
-            if !quiet {
-                for w in &ins.warnings {
-                    super::term::warning(w);
-                }
-            }
+            super::load::warn_all(&ins.warnings, quiet);
             table(&ins)
         }
     };

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 
 use super::resample::{snap_ts, to_grid};
 use super::{Channel, RawSignals, Signals};
+use crate::warning::Warning;
 
 /// Why a canonical CSV could not be read. Every variant names the file; those about a value name
 /// the line (1-based, the header is line 1) and the column.
@@ -139,7 +140,7 @@ pub struct CsvRecord {
     /// The record.
     pub signals: Signals,
     /// Warnings (extra columns ignored, resampling done).
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
 }
 
 /// The canonical header line.
@@ -266,11 +267,10 @@ fn read_observed<R: std::io::Read>(
         }
     }
     if !ignored.is_empty() {
-        warnings.push(format!(
-            "`{}`: columns not in the canonical set are ignored: {}",
-            path.display(),
-            ignored.join(", ")
-        ));
+        warnings.push(Warning::IgnoredColumns {
+            path: path.display().to_string(),
+            columns: std::mem::take(&mut ignored),
+        });
     }
     let pos: Vec<usize> = pos.iter().map(|c| c.unwrap_or(0)).collect();
     let names: Vec<&'static str> = std::iter::once("time_s")
@@ -342,6 +342,46 @@ fn read_observed<R: std::io::Read>(
             },
         });
     }
+    on_grid(time_s, data, &lines, warnings, path)
+}
+
+/// A record from columns already in memory (the Python package's signals): the same grid rule as
+/// a CSV file (the median interval snapped, resampled when the jitter exceeds 1 %), rows
+/// counted as the lines of a CSV with a header would be (row 0 is line 2). The columns must be
+/// finite, `time_s` increasing, each as long as `time_s` (at least 2 rows).
+///
+/// # Errors
+/// [`CsvError::Empty`] for fewer than 2 rows, [`CsvError::Irregular`] for a gap over 2.5
+/// samples.
+pub fn from_columns(
+    time_s: Vec<f64>,
+    data: [Vec<f64>; 12],
+    label: &Path,
+) -> Result<CsvRecord, CsvError> {
+    assert!(
+        data.iter().all(|c| c.len() == time_s.len()),
+        "every column as long as time_s"
+    );
+    if time_s.len() < 2 {
+        return Err(CsvError::Empty {
+            path: label.to_path_buf(),
+            detail: ": one row only",
+        });
+    }
+    let lines: Vec<u64> = (0..time_s.len() as u64).map(|i| i + 2).collect();
+    on_grid(time_s, data, &lines, Vec::new(), label)
+}
+
+/// The uniform record of checked columns: the median interval snapped to the grid, resampled
+/// when the jitter exceeds 1 %.
+fn on_grid(
+    time_s: Vec<f64>,
+    mut data: [Vec<f64>; 12],
+    lines: &[u64],
+    mut warnings: Vec<Warning>,
+    path: &Path,
+) -> Result<CsvRecord, CsvError> {
+    let p = || path.to_path_buf();
     let mut dts: Vec<f64> = time_s.windows(2).map(|w| w[1] - w[0]).collect();
     let (worst_i, worst_dt) =
         dts.iter().copied().enumerate().fold(
@@ -366,14 +406,12 @@ fn read_observed<R: std::io::Read>(
             ts,
         });
     }
-    warnings.push(format!(
-        "`{}`: the time grid is not uniform (intervals {:.6}..{:.6} s, median {} s); resampled onto a {} s grid (linear for measurements, hold for commands and set-points)",
-        path.display(),
+    warnings.push(Warning::NonUniformGrid {
+        path: path.display().to_string(),
         min_dt,
-        worst_dt,
+        max_dt: worst_dt,
         ts,
-        ts
-    ));
+    });
     let mut raw = RawSignals::default();
     for c in Channel::ALL {
         let s = raw.series_mut(c);
