@@ -99,14 +99,24 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
     } else {
         log::read(path, format, &a.select.read_options())?
     };
+    // the grid's rule: stamps out of their stream's rhythm are dropped and reported
+    let mut data = data;
+    let (raw, dropped) = vrft::signals::timebase::clean(&data.raw);
+    data.raw = raw;
+    data.warnings
+        .extend(dropped.iter().map(ToString::to_string));
     let chans = channels(&data, format);
-    let firsts = data
-        .streams
+    // the span of the checked channels; the raw message streams only when no channel is there
+    let streams = if chans.iter().any(|c| c.first_s.is_some()) {
+        &[][..]
+    } else {
+        &data.streams[..]
+    };
+    let firsts = streams
         .iter()
         .filter_map(|s| s.first_s)
         .chain(chans.iter().filter_map(|c| c.first_s));
-    let lasts = data
-        .streams
+    let lasts = streams
         .iter()
         .filter_map(|s| s.last_s)
         .chain(chans.iter().filter_map(|c| c.last_s));

@@ -9,6 +9,7 @@
 pub mod csv;
 pub mod resample;
 pub mod spectrum;
+pub mod timebase;
 
 use crate::units::Seconds;
 

@@ -2,10 +2,19 @@
 //! interpolation for measurements, zero-order hold for commands and set-points. Ts defaults to
 //! the median interval of the rate-controller output stream (the moment commands), and the grid
 //! starts at that stream's first sample, so a log whose messages sit on one grid is reproduced
-//! exactly.
+//! exactly. Stamps that go backwards, repeat or jump far outside their stream's rhythm are
+//! dropped first ([`super::timebase`]), and the grid is never longer than
+//! [`MAX_GRID_PER_SAMPLE`] times the densest stream's samples (plus [`MAX_GRID_EXTRA`]): one bad
+//! stamp cannot make it long.
 
+use super::timebase::{self, Dropped};
 use super::{Channel, Interpolation, RawSignals, Series, Signals};
 use crate::units::Seconds;
+
+/// The grid holds at most this many instants per sample of the densest stream ...
+pub const MAX_GRID_PER_SAMPLE: usize = 4;
+/// ... plus this many.
+pub const MAX_GRID_EXTRA: usize = 1024;
 
 /// Why a set of series cannot be put on a grid.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -21,6 +30,23 @@ pub enum ResampleError {
     /// A sample time given by the user is not usable.
     #[error("sample time {0} s is not a positive finite number")]
     BadSampleTime(f64),
+    /// The grid stream's span would need far more grid instants than the log holds samples,
+    /// and no run of it holding half its samples fits.
+    #[error("{channel} holds {samples} samples spread over {span_s:.3} s at a median interval of {ts} s: a grid over them would need {needed} instants, more than {cap} ({MAX_GRID_PER_SAMPLE} per sample of the densest stream); the log's time stamps are irregular or damaged: see `vrft inspect`")]
+    SparseGrid {
+        /// Channel that defines the grid.
+        channel: &'static str,
+        /// Its samples.
+        samples: usize,
+        /// The span the grid would cover, seconds.
+        span_s: Seconds,
+        /// The step, seconds.
+        ts: Seconds,
+        /// Instants needed.
+        needed: usize,
+        /// The bound.
+        cap: usize,
+    },
 }
 
 /// The uniform record and what was noticed on the way.
@@ -32,6 +58,8 @@ pub struct Gridded {
     pub missing: Vec<Channel>,
     /// Human-readable warnings.
     pub warnings: Vec<String>,
+    /// Stamps dropped per stream (also in `warnings`).
+    pub dropped: Vec<Dropped>,
 }
 
 /// Rounds a sample time to the nanosecond, so that `t0 + k * ts` does not drift on long records.
@@ -46,13 +74,19 @@ pub fn snap_ts(ts: Seconds) -> Seconds {
 
 /// Puts every channel of `raw` on one uniform grid.
 ///
-/// The grid is defined by the roll moment command (or the pitch one when roll is absent): it
-/// starts at that stream's first sample and ends at its last, with `ts` (or the stream's median
-/// interval) as the step. Channels the log lacks are filled with zeros and listed in `missing`.
+/// Every stream's bad stamps are dropped first ([`timebase::clean`]). The grid is defined by
+/// the roll moment command (or the pitch one when roll is absent): it starts at that stream's
+/// first sample and ends at its last, with `ts` (or the stream's median interval) as the step;
+/// when that span would need more than the bound of the module doc, the stream's longest run
+/// (between gaps) is the span. Channels the log lacks are filled with zeros and listed in
+/// `missing`.
 ///
 /// # Errors
-/// [`ResampleError::NoGridStream`] when neither command stream has two samples.
+/// [`ResampleError::NoGridStream`] when neither command stream has two samples;
+/// [`ResampleError::SparseGrid`] when even the longest run is over the bound.
 pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, ResampleError> {
+    let (raw, dropped) = timebase::clean(raw);
+    let raw = &raw;
     let grid_ch = if raw.get(Channel::RollCmd).map_or(0, Series::len) >= 2 {
         Channel::RollCmd
     } else {
@@ -75,11 +109,9 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
     if !(ts.is_finite() && ts > 0.0) {
         return Err(ResampleError::BadSampleTime(ts));
     }
-    let t0 = grid.t[0];
-    let t_end = grid.t[grid.t.len() - 1];
-    let n = ((t_end - t0) / ts + 1e-6).floor() as usize + 1;
+    let mut warnings: Vec<String> = dropped.iter().map(ToString::to_string).collect();
+    let (t0, t_end, n) = span(raw, grid, grid_ch, ts, &mut warnings)?;
     let time_s: Vec<Seconds> = (0..n).map(|k| t0 + k as f64 * ts).collect();
-    let mut warnings = Vec::new();
     let mut missing = Vec::new();
     let data = std::array::from_fn(|i| {
         let c = Channel::ALL[i];
@@ -111,7 +143,59 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
         signals: Signals { ts, time_s, data },
         missing,
         warnings,
+        dropped,
     })
+}
+
+/// The grid's first and last instants and its length: the grid stream's span, or its longest
+/// run (when that holds at least half the stream's samples) when the span is over the bound.
+fn span(
+    raw: &RawSignals,
+    grid: &Series,
+    channel: Channel,
+    ts: Seconds,
+    warnings: &mut Vec<String>,
+) -> Result<(Seconds, Seconds, usize), ResampleError> {
+    let densest = Channel::ALL
+        .iter()
+        .filter_map(|c| raw.get(*c).map(Series::len))
+        .max()
+        .unwrap_or(0);
+    let cap = densest
+        .saturating_mul(MAX_GRID_PER_SAMPLE)
+        .saturating_add(MAX_GRID_EXTRA);
+    let length = |a: f64, b: f64| ((b - a) / ts + 1e-6).floor() + 1.0;
+    let (t0, t1) = (grid.t[0], grid.t[grid.len() - 1]);
+    if length(t0, t1) <= cap as f64 {
+        return Ok((t0, t1, length(t0, t1) as usize));
+    }
+    let runs = timebase::runs(&grid.t, timebase::gap_of(&grid.t));
+    let best = runs
+        .iter()
+        .max_by_key(|r| r.len())
+        .cloned()
+        .unwrap_or(0..grid.len());
+    let (a, b) = (grid.t[best.start], grid.t[best.end - 1]);
+    let needed = length(a, b);
+    // the longest run must hold most of the stream, or the grid would not be the flight
+    if needed > cap as f64 || best.len() < 2 || 2 * best.len() < grid.len() {
+        return Err(ResampleError::SparseGrid {
+            channel: channel.name(),
+            samples: grid.len(),
+            span_s: t1 - t0,
+            ts,
+            needed: needed.min(usize::MAX as f64) as usize,
+            cap,
+        });
+    }
+    warnings.push(format!(
+        "{} spans {:.3} s with gaps, more than {cap} grid instants at Ts = {ts} s; the grid covers its longest run, {a:.3}-{b:.3} s ({} of its {} samples)",
+        channel.name(),
+        t1 - t0,
+        best.len(),
+        grid.len()
+    ));
+    Ok((a, b, needed as usize))
 }
 
 /// Samples one series at the grid instants. Outside its span the nearest value is held.
@@ -186,6 +270,54 @@ mod tests {
             sample_series(&s, &grid, 0.25, Interpolation::Linear),
             vec![0.0, 2.5, 5.0, 10.0, 10.0]
         );
+    }
+
+    /// A clean 250 Hz flight of `n` samples on every channel of the inner loop.
+    fn flight(n: usize) -> RawSignals {
+        let mut raw = RawSignals::default();
+        let t: Vec<f64> = (0..n).map(|k| 5.0 + k as f64 * 0.004).collect();
+        let y: Vec<f64> = (0..n).map(|k| (k as f64 * 0.1).sin()).collect();
+        for c in [Channel::RollCmd, Channel::PitchCmd, Channel::RollRate] {
+            *raw.series_mut(c) = series(&t, &y);
+        }
+        raw
+    }
+
+    #[test]
+    fn one_bad_stamp_cannot_move_the_grid() {
+        let clean = to_grid(&flight(2000), None).unwrap().signals;
+        for (k, bad) in [
+            (1000, 1.8446744073709552e13), // u64::MAX µs
+            (1000, -1.0e5),
+            (1999, 5.0 + 1.0e5), // the last stamp 1e5 s away
+            (0, -1.0e5),         // the first
+            (700, f64::NAN),
+        ] {
+            let mut raw = flight(2000);
+            raw.series_mut(Channel::RollCmd).t[k] = bad;
+            raw.series_mut(Channel::RollRate).t[k] = bad;
+            let g = to_grid(&raw, None).unwrap();
+            assert_eq!(g.signals.ts, clean.ts, "{k} {bad}");
+            assert!(
+                g.signals.len() <= clean.len() && g.signals.len() >= clean.len() - 2,
+                "stamp {bad} at {k}: {} grid instants",
+                g.signals.len()
+            );
+            assert!(!g.warnings.is_empty(), "stamp {bad} at {k} is not reported");
+        }
+    }
+
+    #[test]
+    fn a_grid_stream_too_sparse_for_its_span_is_refused() {
+        // pairs of samples 1 µs apart, a second between pairs: the median step is 1 µs
+        let mut raw = RawSignals::default();
+        let t: Vec<f64> = (0..200)
+            .map(|k| (k / 2) as f64 + (k % 2) as f64 * 1e-6)
+            .collect();
+        *raw.series_mut(Channel::RollCmd) = series(&t, &vec![0.0; 200]);
+        let e = to_grid(&raw, None).unwrap_err();
+        assert!(matches!(e, ResampleError::SparseGrid { .. }), "{e}");
+        assert!(e.to_string().contains("vrft inspect"));
     }
 
     #[test]

@@ -1,0 +1,265 @@
+//! A time base that outliers cannot move: each stream's stamps are checked against the
+//! stream's own rhythm before anything is put on a grid (`resample::to_grid` and `vrft inspect`
+//! use the same rule).
+//!
+//! Per stream, in this order:
+//! 1. a stamp that is not a finite number is dropped;
+//! 2. the stream is cut into runs wherever consecutive stamps are more than
+//!    [`GAP_INTERVALS`] median intervals (and at least [`GAP_MIN_S`]) apart, in either direction;
+//!    a run of fewer than [`MIN_RUN`] samples that does not fit in time order between the runs
+//!    beside it (a flipped bit, a u64::MAX stamp in the middle of a stream) is an outlier and is
+//!    dropped; so is a short run more than the gap outside the span the streams agree on (from
+//!    the first to the last instant of any stream's longest run: a stray first or last stamp,
+//!    or one a reader sorted to the end). A short run that fits (an anchor sample a log mapper
+//!    put at the start) is kept;
+//! 3. a stamp behind the last one kept (it goes backwards) is dropped; of samples with the same
+//!    stamp the last is kept (a later sample supersedes, as the grid's sampling always took it).
+//!
+//! What was dropped is named in one warning per stream with the count and the first sample.
+
+use std::ops::Range;
+
+use super::{Channel, RawSignals, Series};
+use crate::units::Seconds;
+
+/// A gap longer than this many median intervals cuts a stream into runs.
+pub const GAP_INTERVALS: f64 = 50.0;
+/// ... and never a gap shorter than this (seconds).
+pub const GAP_MIN_S: Seconds = 0.5;
+/// Runs shorter than this (samples) between two gaps are outliers.
+pub const MIN_RUN: usize = 3;
+
+/// The stamps dropped from one stream.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Dropped {
+    /// The stream.
+    pub channel: Channel,
+    /// How many stamps were dropped.
+    pub count: usize,
+    /// Index of the first dropped sample in the stream as read.
+    pub first_index: usize,
+    /// Its stamp, seconds (may be non-finite).
+    pub first_t: f64,
+    /// The stream's median interval, seconds.
+    pub interval: Seconds,
+}
+
+impl std::fmt::Display for Dropped {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{}: {} time stamp(s) dropped (not finite, going backwards, repeated, or far outside the stream's rhythm of {:.3} ms); the first is sample {} at t = {} s",
+            self.channel.name(),
+            self.count,
+            self.interval * 1e3,
+            self.first_index,
+            self.first_t
+        )
+    }
+}
+
+/// Every stream of `raw` with its bad stamps dropped, and what was dropped.
+pub fn clean(raw: &RawSignals) -> (RawSignals, Vec<Dropped>) {
+    let mut out = RawSignals::default();
+    let mut dropped = Vec::new();
+    let agreed = agreed_span(raw);
+    for c in Channel::ALL {
+        let Some(s) = raw.get(c) else { continue };
+        let (kept, d) = clean_series(s, agreed);
+        if let Some((count, first_index)) = d {
+            dropped.push(Dropped {
+                channel: c,
+                count,
+                first_index,
+                first_t: s.t[first_index],
+                interval: median_interval(&kept.t).unwrap_or(0.0),
+            });
+        }
+        *out.series_mut(c) = kept;
+    }
+    (out, dropped)
+}
+
+/// From the first to the last instant of any stream's longest run (of at least [`MIN_RUN`]
+/// samples; None when there is none).
+pub fn agreed_span(raw: &RawSignals) -> Option<(Seconds, Seconds)> {
+    Channel::ALL
+        .iter()
+        .filter_map(|c| raw.get(*c))
+        .filter_map(|s| {
+            let t = finite_stamps(s).1;
+            let r = runs(&t, gap_of(&t)).into_iter().max_by_key(|r| r.len())?;
+            (r.len() >= MIN_RUN).then(|| (t[r.start], t[r.end - 1]))
+        })
+        .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)))
+}
+
+fn finite_stamps(s: &Series) -> (Vec<usize>, Vec<f64>) {
+    let finite: Vec<usize> = (0..s.len()).filter(|&i| s.t[i].is_finite()).collect();
+    let t = finite.iter().map(|&i| s.t[i]).collect();
+    (finite, t)
+}
+
+/// One stream with its bad stamps dropped, and (count, first index) of what was dropped;
+/// `agreed` is the span of [`agreed_span`] (None: no such check).
+pub fn clean_series(
+    s: &Series,
+    agreed: Option<(Seconds, Seconds)>,
+) -> (Series, Option<(usize, usize)>) {
+    let (finite, t) = finite_stamps(s);
+    let gap = gap_of(&t);
+    let runs = runs(&t, gap);
+    let outside = |r: &Range<usize>| {
+        agreed.is_some_and(|(lo, hi)| t[r.clone()].iter().all(|x| *x < lo - gap || *x > hi + gap))
+    };
+    let mut keep = vec![false; s.len()];
+    let mut last: Option<usize> = None;
+    for (i, r) in runs.iter().enumerate() {
+        if r.len() < MIN_RUN && (out_of_order(&t, &runs, i) || outside(r)) {
+            continue;
+        }
+        let r = r.clone();
+        for k in r {
+            match last {
+                Some(j) if t[k] < t[j] => continue,
+                // a repeated stamp: the later sample supersedes the earlier one
+                Some(j) if t[k] == t[j] => keep[finite[j]] = false,
+                _ => {}
+            }
+            last = Some(k);
+            keep[finite[k]] = true;
+        }
+    }
+    let first_dropped = keep.iter().position(|k| !k);
+    let count = keep.iter().filter(|k| !**k).count();
+    let kept = Series {
+        t: (0..s.len()).filter(|&i| keep[i]).map(|i| s.t[i]).collect(),
+        y: (0..s.len()).filter(|&i| keep[i]).map(|i| s.y[i]).collect(),
+    };
+    (kept, first_dropped.map(|i| (count, i)))
+}
+
+/// Whether run `i` of `t` lies outside the time between the end of the run before it and the
+/// start of the run after it.
+fn out_of_order(t: &[f64], runs: &[Range<usize>], i: usize) -> bool {
+    let r = &runs[i];
+    let (lo, hi) = t[r.clone()]
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(*x), b.max(*x))
+        });
+    let before = i.checked_sub(1).map(|j| t[runs[j].end - 1]);
+    let after = runs.get(i + 1).map(|n| t[n.start]);
+    before.is_some_and(|p| lo < p) || after.is_some_and(|n| hi > n)
+}
+
+/// The gap that cuts a stream of stamps `t` into runs.
+pub fn gap_of(t: &[f64]) -> Seconds {
+    (GAP_INTERVALS * median_interval(t).unwrap_or(0.0)).max(GAP_MIN_S)
+}
+
+/// The runs of `t` between jumps (forward or back) longer than `gap`.
+pub fn runs(t: &[f64], gap: Seconds) -> Vec<Range<usize>> {
+    let mut out = Vec::new();
+    let mut start = 0;
+    for i in 1..t.len() {
+        if (t[i] - t[i - 1]).abs() > gap {
+            out.push(start..i);
+            start = i;
+        }
+    }
+    if !t.is_empty() {
+        out.push(start..t.len());
+    }
+    out
+}
+
+/// Median of the positive intervals between consecutive stamps (None when there is none).
+pub fn median_interval(t: &[f64]) -> Option<Seconds> {
+    let mut d: Vec<f64> = t
+        .windows(2)
+        .map(|w| w[1] - w[0])
+        .filter(|d| *d > 0.0 && d.is_finite())
+        .collect();
+    if d.is_empty() {
+        return None;
+    }
+    let mid = d.len() / 2;
+    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
+    Some(*m)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stream(t: &[f64]) -> Series {
+        Series {
+            t: t.to_vec(),
+            y: (0..t.len()).map(|i| i as f64).collect(),
+        }
+    }
+
+    fn regular(n: usize) -> Vec<f64> {
+        (0..n).map(|k| 10.0 + k as f64 * 0.004).collect()
+    }
+
+    #[test]
+    fn a_clean_stream_is_kept_whole() {
+        let s = stream(&regular(1000));
+        let (kept, dropped) = clean_series(&s, None);
+        assert_eq!(kept.t, s.t);
+        assert_eq!(dropped, None);
+    }
+
+    #[test]
+    fn spikes_backward_steps_repeats_and_nan_are_dropped() {
+        let mut t = regular(1000);
+        t[100] = 1.8e13; // a u64::MAX µs stamp
+        t[200] = t[200] + 33.554432; // bit 25 of a µs stamp
+        t[300] = 0.0; // far in the past
+        t[400] = t[399]; // a repeat
+        t[500] = t[498]; // a small step back
+        t[600] = f64::NAN;
+        let s = stream(&t);
+        let (kept, dropped) = clean_series(&s, None);
+        assert_eq!(dropped, Some((6, 100)));
+        assert_eq!(kept.len(), 994);
+        assert!(kept.t.windows(2).all(|w| w[1] > w[0]));
+        assert_eq!(kept.t[kept.len() - 1], t[999]);
+        // the values travel with their stamps
+        assert!(kept
+            .t
+            .iter()
+            .zip(&kept.y)
+            .all(|(t, y)| s.t[*y as usize] == *t));
+    }
+
+    #[test]
+    fn a_real_gap_and_an_anchor_sample_are_kept() {
+        let mut t = vec![0.0]; // a mapper's zero at the start of the log
+        t.extend(regular(500));
+        t.extend(regular(500).iter().map(|x| x + 30.0)); // a 28 s logging dropout
+        let (kept, dropped) = clean_series(&stream(&t), None);
+        assert_eq!(kept.t, t);
+        assert_eq!(dropped, None);
+    }
+
+    #[test]
+    fn a_stray_first_or_last_stamp_outside_the_agreed_span_is_dropped() {
+        let mut t = vec![-5.0e3];
+        t.extend(regular(1000));
+        t.push(1.8e13);
+        let agreed = Some((10.0, t[1000]));
+        let (kept, dropped) = clean_series(&stream(&t), agreed);
+        assert_eq!(kept.t, regular(1000));
+        assert_eq!(dropped, Some((2, 0)));
+    }
+
+    #[test]
+    fn tiny_streams_are_not_emptied() {
+        let (kept, dropped) = clean_series(&stream(&[0.0, 100.0]), None);
+        assert_eq!(kept.len(), 2);
+        assert_eq!(dropped, None);
+    }
+}
