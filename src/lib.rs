@@ -17,6 +17,8 @@
 //! ```
 
 pub mod log;
+pub mod pipeline;
+pub mod predict;
 pub mod report;
 pub mod signals;
 pub mod sim;
