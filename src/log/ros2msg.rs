@@ -23,6 +23,10 @@ use std::fmt;
 /// Arrays longer than this emit only their first elements (the rest are still checked).
 pub const MAX_EMITTED_ELEMENTS: usize = 1024;
 
+/// A schema declaring a fixed or bounded array longer than this (`float32[4294967295]`) is
+/// refused: no real message needs it, and walking it would cost seconds per message.
+pub const MAX_DECLARED_ELEMENTS: usize = 1 << 20;
+
 /// A primitive ROS type.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Primitive {
@@ -308,6 +312,17 @@ fn parse_bound(s: &str) -> Option<usize> {
     s.trim().parse::<usize>().ok()
 }
 
+/// An array size or bound within [`MAX_DECLARED_ELEMENTS`].
+fn declared(tok: &str, b: &str, what: &str) -> Result<usize, String> {
+    let n = parse_bound(b).ok_or_else(|| format!("bad array {what} in `{tok}`"))?;
+    if n > MAX_DECLARED_ELEMENTS {
+        return Err(format!(
+            "`{tok}` declares {n} elements, more than vrft's limit of {MAX_DECLARED_ELEMENTS}; the schema is damaged or not a flight message"
+        ));
+    }
+    Ok(n)
+}
+
 /// Splits a type token `T`, `T[N]`, `T[<=N]`, `T[]`, `string<=N`, `string<=N[<=M]`.
 fn parse_type_token(tok: &str) -> Result<(String, ArrayKind, Option<usize>), String> {
     let (base, array) = match tok.find('[') {
@@ -319,13 +334,9 @@ fn parse_type_token(tok: &str) -> Result<(String, ArrayKind, Option<usize>), Str
             let kind = if inner.is_empty() {
                 ArrayKind::Unbounded
             } else if let Some(b) = inner.strip_prefix("<=") {
-                ArrayKind::Bounded(
-                    parse_bound(b).ok_or_else(|| format!("bad array bound in `{tok}`"))?,
-                )
+                ArrayKind::Bounded(declared(tok, b, "bound")?)
             } else {
-                ArrayKind::Fixed(
-                    parse_bound(inner).ok_or_else(|| format!("bad array size in `{tok}`"))?,
-                )
+                ArrayKind::Fixed(declared(tok, inner, "size")?)
             };
             (&tok[..open], kind)
         }
@@ -1191,6 +1202,19 @@ impl fmt::Display for Primitive {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_huge_declared_array_is_refused_with_its_line() {
+        let e = Schema::parse("a/msg/A", "float64 x\nfloat32[4294967295] big\n").unwrap_err();
+        let text = e.to_string();
+        assert!(
+            text.contains("4294967295") && text.contains("limit"),
+            "{text}"
+        );
+        assert!(text.contains('2'), "the line: {text}");
+        assert!(Schema::parse("a/msg/A", "float32[1048576] ok\nuint8[<=1048577] no\n").is_err());
+        assert!(Schema::parse("a/msg/A", "float32[1048576] ok\n").is_ok());
+    }
 
     fn decode_named(s: &Schema, data: &[u8], wire: Wire) -> Vec<(String, f64)> {
         let mut v = Vec::new();
