@@ -27,11 +27,11 @@ pub fn load(
 }
 
 /// Prints warnings on stderr unless quiet.
-pub fn warn_all(warnings: &[String], quiet: bool) {
+pub fn warn_all(warnings: &[vrft::Warning], quiet: bool) {
     if quiet {
         return;
     }
     for w in warnings {
-        super::term::warning(w);
+        super::term::warning(&w.to_string());
     }
 }

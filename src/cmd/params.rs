@@ -36,10 +36,10 @@ pub fn write(
         ParamsArg::Ardupilot => Firmware::Ardupilot,
         ParamsArg::Px4 => Firmware::Px4,
     };
-    let outer_undefined = result
-        .warnings
-        .iter()
-        .find_map(|w| w.strip_prefix("outer loop undefined: "));
+    let outer_undefined = result.warnings.iter().find_map(|w| match w {
+        vrft::Warning::OuterUndefined { why } => Some(why.as_str()),
+        _ => None,
+    });
     let cost = match result.mode {
         Mode::Mimo => Some(mimo_cost(result, a.vehicle.as_deref())?),
         Mode::Siso => None,
@@ -63,7 +63,7 @@ pub fn write(
     out.write(text.as_bytes())?;
     if !quiet {
         for w in &file.warnings {
-            term::warning(w);
+            term::warning(&w.to_string());
         }
         let dest = match a.out.output.as_deref() {
             Some(p) if !out.is_stdout() => format!("`{}`", p.display()),

@@ -10,6 +10,7 @@
 use super::timebase::{self, Dropped};
 use super::{Channel, Interpolation, RawSignals, Series, Signals};
 use crate::units::Seconds;
+use crate::warning::Warning;
 
 /// The grid holds at most this many instants per sample of the densest stream ...
 pub const MAX_GRID_PER_SAMPLE: usize = 4;
@@ -57,7 +58,7 @@ pub struct Gridded {
     /// Channels the log did not have (filled with zeros).
     pub missing: Vec<Channel>,
     /// Human-readable warnings.
-    pub warnings: Vec<String>,
+    pub warnings: Vec<Warning>,
     /// Stamps dropped per stream (also in `warnings`).
     pub dropped: Vec<Dropped>,
 }
@@ -109,7 +110,7 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
     if !(ts.is_finite() && ts > 0.0) {
         return Err(ResampleError::BadSampleTime(ts));
     }
-    let mut warnings: Vec<String> = dropped.iter().map(ToString::to_string).collect();
+    let mut warnings: Vec<Warning> = dropped.iter().cloned().map(Warning::DroppedStamps).collect();
     let (t0, t_end, n) = span(raw, grid, grid_ch, ts, &mut warnings)?;
     let time_s: Vec<Seconds> = (0..n).map(|k| t0 + k as f64 * ts).collect();
     let mut missing = Vec::new();
@@ -122,18 +123,16 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
             }
             Some(s) => {
                 if s.t[0] > t0 + 0.5 {
-                    warnings.push(format!(
-                        "{} starts {:.3} s after the grid; its first value is held before that",
-                        c.name(),
-                        s.t[0] - t0
-                    ));
+                    warnings.push(Warning::LateStart {
+                        channel: c.name(),
+                        by_s: s.t[0] - t0,
+                    });
                 }
                 if s.t[s.len() - 1] < t_end - 0.5 {
-                    warnings.push(format!(
-                        "{} ends {:.3} s before the grid; its last value is held after that",
-                        c.name(),
-                        t_end - s.t[s.len() - 1]
-                    ));
+                    warnings.push(Warning::EarlyEnd {
+                        channel: c.name(),
+                        by_s: t_end - s.t[s.len() - 1],
+                    });
                 }
                 sample_series(s, &time_s, ts, c.interpolation())
             }
@@ -154,7 +153,7 @@ fn span(
     grid: &Series,
     channel: Channel,
     ts: Seconds,
-    warnings: &mut Vec<String>,
+    warnings: &mut Vec<Warning>,
 ) -> Result<(Seconds, Seconds, usize), ResampleError> {
     let densest = Channel::ALL
         .iter()
@@ -188,13 +187,16 @@ fn span(
             cap,
         });
     }
-    warnings.push(format!(
-        "{} spans {:.3} s with gaps, more than {cap} grid instants at Ts = {ts} s; the grid covers its longest run, {a:.3}-{b:.3} s ({} of its {} samples)",
-        channel.name(),
-        t1 - t0,
-        best.len(),
-        grid.len()
-    ));
+    warnings.push(Warning::GridLongestRun {
+        channel: channel.name(),
+        span_s: t1 - t0,
+        cap,
+        ts,
+        from_s: a,
+        to_s: b,
+        kept: best.len(),
+        samples: grid.len(),
+    });
     Ok((a, b, needed as usize))
 }
 
