@@ -245,6 +245,27 @@ pub enum Warning {
         /// By how much, s.
         by_s: f64,
     },
+    /// Stamps of a stream dropped by the time-base rule (`signals::timebase`).
+    DroppedStamps(crate::signals::timebase::Dropped),
+    /// The grid stream's span was over the length bound: the grid covers its longest run.
+    GridLongestRun {
+        /// The grid stream.
+        channel: &'static str,
+        /// Its whole span, s.
+        span_s: f64,
+        /// The bound on grid instants.
+        cap: usize,
+        /// The step, s.
+        ts: f64,
+        /// The run kept, from, s.
+        from_s: f64,
+        /// ... to, s.
+        to_s: f64,
+        /// Samples in the run.
+        kept: usize,
+        /// Samples in the stream.
+        samples: usize,
+    },
     /// A channel ends before the grid.
     EarlyEnd {
         /// The channel.
@@ -447,6 +468,8 @@ impl Warning {
             NoExcitationTopic { .. } => "log.no_excitation_topic",
             LateStart { .. } => "signals.late_start",
             EarlyEnd { .. } => "signals.early_end",
+            DroppedStamps(_) => "signals.dropped_stamps",
+            GridLongestRun { .. } => "signals.grid_longest_run",
             IgnoredColumns { .. } => "signals.ignored_columns",
             NonUniformGrid { .. } => "signals.non_uniform_grid",
             BroadbandSpans { .. } => "window.broadband_spans",
@@ -518,6 +541,8 @@ impl fmt::Display for Warning {
                 write!(f, "no excitation signal (`{topic}` roll/pitch) in the log: the default instrument (the injected excitation, METHOD §6) cannot be built; {windows}; use --instrument input (the paper's choice, biased on closed-loop data) or the set-point where it is the exciting signal")
             }
             LateStart { channel, by_s } => write!(f, "{channel} starts {by_s:.3} s after the grid; its first value is held before that"),
+            DroppedStamps(d) => write!(f, "{d}"),
+            GridLongestRun { channel, span_s, cap, ts, from_s, to_s, kept, samples } => write!(f, "{channel} spans {span_s:.3} s with gaps, more than {cap} grid instants at Ts = {ts} s; the grid covers its longest run, {from_s:.3}-{to_s:.3} s ({kept} of its {samples} samples)"),
             EarlyEnd { channel, by_s } => write!(f, "{channel} ends {by_s:.3} s before the grid; its last value is held after that"),
             IgnoredColumns { path, columns } => write!(f, "`{path}`: columns not in the canonical set are ignored: {}", columns.join(", ")),
             NonUniformGrid { path, min_dt, max_dt, ts } => write!(f, "`{path}`: the time grid is not uniform (intervals {min_dt:.6}..{max_dt:.6} s, median {ts} s); resampled onto a {ts} s grid (linear for measurements, hold for commands and set-points)"),
