@@ -34,7 +34,14 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
         instance: a.instance,
         ..Default::default()
     };
-    let loaded = load::load(&a.file, &needed, None, &ropts)?;
+    let loaded = load::load(&a.file, &needed, load::needs_of(None, Some(&spec)), &ropts)?;
+    if let Some(why) = &loaded.outer_refusal {
+        // the same rule as tune's: M_o cannot be followed on streams too slow for it
+        anyhow::bail!(
+            "cannot evaluate `{}`: the doublets cannot be scored against M_o: {why}",
+            a.file.display()
+        );
+    }
     let s = &loaded.signals;
     let mo = spec.build(s.ts).context("--outer reference model")?;
     let opts = DetectOptions {

@@ -6,6 +6,9 @@ use std::path::Path;
 
 use anyhow::Context;
 use vrft::log::{self, Autopilot, Format, Marker, ReadOptions};
+use vrft::log::mavlink_map::RateNeeds;
+use vrft::vrft::ReferenceSpec;
+use vrft::signals::flight::{FlightState, VehicleClass};
 use vrft::signals::{resample, Channel, Signals};
 
 /// A flight ready for tuning or evaluation.
@@ -26,11 +29,90 @@ pub struct Loaded {
     pub outer_refusal: Option<String>,
 }
 
+/// Why each loop cannot be tuned from the log's streams (inner, outer), if it cannot: the one
+/// rate rule of `tune`, `report`, `eval`, `windows` and `inspect` (20 samples per radian of the
+/// loop's reference bandwidth, METHOD §10), with the telemetry or logging advice of the format.
+pub fn rate_refusals(
+    data: &vrft::log::LogData,
+    format: Format,
+    needs: RateNeeds,
+) -> (Option<String>, Option<String>) {
+    let telemetry =
+        format == Format::Tlog || (format == Format::Mcap && data.autopilot != Autopilot::Px4);
+    if telemetry {
+        let r = vrft::log::mavlink_map::rate_report(&data.raw, data.autopilot, needs, None);
+        (r.inner_refusal(), r.outer_refusal())
+    } else {
+        onboard_rates(&data.raw, needs, format)
+    }
+}
+
+/// The rates a command needs: those of its reference models (the defaults for a model given as a
+/// transfer function, which has no single ω).
+pub fn needs_of(inner: Option<&ReferenceSpec>, outer: Option<&ReferenceSpec>) -> RateNeeds {
+    let d = RateNeeds::default();
+    let omega = |r: Option<&ReferenceSpec>, dflt: f64| match r {
+        Some(ReferenceSpec::SecondOrder { omega, .. }) => *omega,
+        _ => dflt,
+    };
+    RateNeeds {
+        inner_omega: omega(inner, d.inner_omega),
+        outer_omega: omega(outer, d.outer_omega),
+    }
+}
+
+/// Refuses a log whose vehicle cannot be tuned or never flew (METHOD §15), and says what else
+/// the user must know about its flight state.
+pub fn check_flight(path: &Path, flight: &FlightState) -> anyhow::Result<Vec<String>> {
+    let what = |f: &FlightState| {
+        f.vehicle_source
+            .as_deref()
+            .map_or(String::new(), |s| format!(" ({s})"))
+    };
+    if !flight.vehicle.tunable() {
+        anyhow::bail!(
+            "`{}` was written by a {}{}: vrft tunes the attitude loops of multirotors (and of VTOLs in multicopter flight) only",
+            path.display(),
+            flight.vehicle.name(),
+            what(flight)
+        );
+    }
+    if flight.armed.as_ref().is_some_and(|a| a.is_empty()) {
+        anyhow::bail!(
+            "`{}`: the vehicle was never armed in this log ({} never says armed), so it never flew and there is nothing to tune or score; use the log of a flight",
+            path.display(),
+            flight.sources.first().map_or("the log", String::as_str)
+        );
+    }
+    if flight.flying().is_some_and(|f| f.is_empty()) {
+        anyhow::bail!(
+            "`{}`: the vehicle was armed but never airborne{} ({}), so there is nothing to tune or score; use the log of a flight",
+            path.display(),
+            if flight.vehicle == VehicleClass::Vtol { " in multicopter flight" } else { "" },
+            flight.sources.join(", ")
+        );
+    }
+    let mut notes = Vec::new();
+    if flight.vehicle == VehicleClass::Vtol {
+        notes.push(format!(
+            "the vehicle is a VTOL{}: only its multicopter phases are used",
+            what(flight)
+        ));
+    }
+    if flight.unknown() {
+        notes.push(
+            "the log records no arming or landing state: every sample is treated as flying (check the spans with `vrft windows`)"
+                .into(),
+        );
+    }
+    Ok(notes)
+}
+
 /// Rate check for onboard logs (ULog, DataFlash): the same rule as the telemetry check (20
 /// samples per radian of the loop's reference bandwidth), with logging advice.
 fn onboard_rates(
     raw: &vrft::signals::RawSignals,
-    needs: vrft::log::mavlink_map::RateNeeds,
+    needs: RateNeeds,
     format: Format,
 ) -> (Option<String>, Option<String>) {
     let hz = |c: Channel| {
@@ -62,11 +144,12 @@ fn onboard_rates(
     )
 }
 
-/// Reads any supported file into a uniform record.
+/// Reads any supported file into a uniform record. `needs` are the reference models the command
+/// uses (the defaults where it has none), for the one rate rule ([`rate_refusals`]).
 pub fn load(
     path: &Path,
     needed: &[Channel],
-    needs: Option<vrft::log::mavlink_map::RateNeeds>,
+    needs: RateNeeds,
     opts: &ReadOptions,
 ) -> anyhow::Result<Loaded> {
     let head = log::read_head(path)?;
@@ -103,6 +186,7 @@ pub fn load(
     let data = log::read(path, format, &opts);
     line.finish();
     let data = data?;
+    let flight_notes = check_flight(path, &data.raw.flight)?;
     let g = resample::to_grid(&data.raw, None).with_context(|| {
         format!(
             "cannot build the canonical signals from `{}`",
@@ -123,15 +207,9 @@ pub fn load(
             path.display()
         );
     }
-    let (inner_refusal, outer_refusal) = match (needs, format) {
-        (None, _) => (None, None),
-        (Some(n), Format::Tlog | Format::Mcap) if data.autopilot != Autopilot::Px4 || format == Format::Tlog => {
-            let r = vrft::log::mavlink_map::rate_report(&data.raw, data.autopilot, n, None);
-            (r.inner_refusal(), r.outer_refusal())
-        }
-        (Some(n), _) => onboard_rates(&data.raw, n, format),
-    };
+    let (inner_refusal, outer_refusal) = rate_refusals(&data, format, needs);
     let mut warnings = data.warnings;
+    warnings.extend(flight_notes);
     warnings.extend(g.warnings);
     Ok(Loaded {
         inner_refusal,

@@ -99,8 +99,12 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
             Channel::RollSp,
             Channel::PitchSp,
         ];
-        let loaded = load::load(&path, &needed, None, &ropts)
+        let needs = load::needs_of(None, Some(&prepared.opts.outer));
+        let loaded = load::load(&path, &needed, needs, &ropts)
             .with_context(|| format!("--doublets `{spec}`"))?;
+        if let Some(why) = &loaded.outer_refusal {
+            bail!("--doublets `{spec}`: the doublets cannot be scored: {why}");
+        }
         load::warn_all(&loaded.warnings, quiet);
         let origin = path.display().to_string();
         let f = DoubletFlight::new(&label, &origin, false, loaded.signals, &prepared.opts.outer);

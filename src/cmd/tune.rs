@@ -83,7 +83,7 @@ pub fn prepare(a: &TuneArgs) -> anyhow::Result<Prepared> {
         instance: a.instance,
         ..Default::default()
     };
-    let loaded = load::load(&a.file, &needed, Some(needs), &ropts)?;
+    let loaded = load::load(&a.file, &needed, needs, &ropts)?;
     let s = &loaded.signals;
     // windows: --window, else the logged excitation, else markers, else broadband spans
     let sel = select(s, &loaded.markers, &a.windows)?;
@@ -94,6 +94,9 @@ pub fn prepare(a: &TuneArgs) -> anyhow::Result<Prepared> {
             a.file.display(),
             a.file.display()
         );
+    }
+    if let Some(why) = vrft::window::select::missing_axis(s, &sel) {
+        anyhow::bail!("cannot tune from `{}`: {why}", a.file.display());
     }
     let mut extra_warnings = loaded.warnings.clone();
     extra_warnings.extend(sel.warnings.iter().cloned());

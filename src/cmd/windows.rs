@@ -24,7 +24,7 @@ pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
         instance: a.instance,
         ..Default::default()
     };
-    let loaded = load::load(&a.file, &needed, None, &ropts)?;
+    let loaded = load::load(&a.file, &needed, Default::default(), &ropts)?;
     let s = &loaded.signals;
     let sv = survey(s, &loaded.markers);
     let report = WindowsReport::new(&sv, s, &loaded.warnings);

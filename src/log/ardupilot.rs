@@ -21,6 +21,7 @@
 use std::collections::BTreeMap;
 
 use super::Marker;
+use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
 use crate::signals::{Axis, Channel, RawSignals, Series};
 use crate::vrft::controller::{Gains, Mat2};
 
@@ -50,6 +51,19 @@ pub enum Message {
     PidRoll,
     /// `PIDP`: pitch rate PID state.
     PidPitch,
+    /// `EV`: events (armed, disarmed, landed, not landed).
+    Ev,
+    /// `ARM`: arming-state changes (4.0+).
+    Arm,
+}
+
+/// ArduPilot's `LogEvent` ids that tell the flight state (AP_Logger).
+mod event {
+    pub const ARMED: u8 = 10;
+    pub const DISARMED: u8 = 11;
+    pub const AUTO_ARMED: u8 = 15;
+    pub const LAND_COMPLETE: u8 = 18;
+    pub const NOT_LANDED: u8 = 28;
 }
 
 impl Message {
@@ -64,6 +78,8 @@ impl Message {
             "MODE" => Message::Mode,
             "PIDR" => Message::PidRoll,
             "PIDP" => Message::PidPitch,
+            "EV" => Message::Ev,
+            "ARM" => Message::Arm,
             _ => return None,
         })
     }
@@ -77,6 +93,21 @@ impl Message {
             Message::Sids => &["Ax", "Mag", "FSt", "FSp", "TFin", "TC", "TR", "TFout"],
             Message::Mode => &["Mode"],
             Message::PidRoll | Message::PidPitch => &["Tar", "Act", "P", "I", "D", "FF", "DFF"],
+            Message::Ev => &["Id"],
+            Message::Arm => &["ArmState"],
+        }
+    }
+
+    /// The name field `i` of [`Message::fields`] had in ArduCopter 3.3-3.6 logs (`RATE`
+    /// `Rll`, `RllDes`, `RllOut`…; `PIDR`/`PIDP` `Des`), where it differs; a reader tries it
+    /// when the modern name is absent.
+    pub fn older_name(self, i: usize) -> Option<&'static str> {
+        match self {
+            Message::Rate => ["Rll", "Pit", "RllDes", "PitDes", "RllOut", "PitOut"]
+                .get(i)
+                .copied(),
+            Message::PidRoll | Message::PidPitch if i == 0 => Some("Des"),
+            _ => None,
         }
     }
 }
@@ -178,6 +209,12 @@ pub struct ArdupilotMapper {
     last_settings: Option<SystemIdSettings>,
     in_systemid: bool,
     not_copter: Option<String>,
+    /// The vehicle class and the banner that told it.
+    vehicle: Option<(VehicleClass, String)>,
+    /// Armed, from `ARM` and the `EV` arming events.
+    armed: StateTrack,
+    /// Airborne, from the `EV` landing events (on the ground at arming and disarming).
+    airborne: StateTrack,
 }
 
 /// What the mapper found.
@@ -222,6 +259,28 @@ impl ArdupilotMapper {
     /// mode 25 is not SystemID.
     pub fn note_firmware(&mut self, text: &str) {
         let t = text.trim_start();
+        let class = if t.starts_with("ArduCopter") || t.starts_with("APM:Copter") {
+            Some(VehicleClass::Multicopter)
+        } else if t.starts_with("Frame: HELI") {
+            Some(VehicleClass::Helicopter)
+        } else if t.starts_with("ArduPlane") || t.starts_with("APM:Plane") {
+            Some(VehicleClass::Plane)
+        } else if t.starts_with("ArduRover") || t.starts_with("APM:Rover") || t.starts_with("Rover") {
+            Some(VehicleClass::Rover)
+        } else if t.starts_with("ArduSub") {
+            Some(VehicleClass::Sub)
+        } else if t.starts_with("AntennaTracker") || t.starts_with("Blimp") {
+            Some(VehicleClass::Other)
+        } else {
+            None
+        };
+        if let Some(c) = class {
+            // a helicopter frame line refines the Copter banner; the first banner wins otherwise
+            if self.vehicle.is_none() || c == VehicleClass::Helicopter {
+                let banner: String = t.chars().take(40).collect();
+                self.vehicle = Some((c, format!("MSG `{banner}`")));
+            }
+        }
         for other in [
             "ArduPlane",
             "ArduRover",
@@ -333,6 +392,13 @@ impl ArdupilotMapper {
                 }
                 self.in_systemid = sysid;
             }
+            Message::Ev => self.event(t_s, as_u8(f(0))),
+            Message::Arm => {
+                if let Some(a) = f(0) {
+                    self.armed.push(t_s, a != 0.0);
+                    self.airborne.push(t_s, false);
+                }
+            }
             Message::Sidd => {
                 let (Some(time), Some(targ)) = (f(0), f(1)) else {
                     return;
@@ -357,6 +423,45 @@ impl ArdupilotMapper {
         }
     }
 
+    fn event(&mut self, t_s: f64, id: Option<u8>) {
+        match id {
+            Some(event::ARMED | event::AUTO_ARMED) => {
+                self.armed.push(t_s, true);
+                self.airborne.push(t_s, false);
+            }
+            Some(event::DISARMED) => {
+                self.armed.push(t_s, false);
+                self.airborne.push(t_s, false);
+            }
+            Some(event::LAND_COMPLETE) => self.airborne.push(t_s, false),
+            Some(event::NOT_LANDED) => self.airborne.push(t_s, true),
+            _ => {}
+        }
+    }
+
+    /// Flight state (METHOD §15) from the banner, `ARM` and `EV`.
+    fn flight_state(&self) -> FlightState {
+        let mut f = FlightState {
+            armed: self.armed.spans(),
+            airborne: self.airborne.spans(),
+            ..FlightState::default()
+        };
+        if let Some((c, src)) = &self.vehicle {
+            f.vehicle = *c;
+            f.vehicle_source = Some(src.clone());
+        }
+        if f.armed.is_some() {
+            f.sources.push("ARM / EV arming events".into());
+        }
+        if self.airborne.has(true) {
+            f.sources.push("EV landing events (NOT_LANDED, LAND_COMPLETE)".into());
+        } else {
+            // only arming events: the log does not say when the vehicle left the ground
+            f.airborne = None;
+        }
+        f
+    }
+
     fn close(&mut self, run: Option<Run>) {
         if let Some(run) = run {
             if !run.samples.is_empty() || run.mode_start.is_some() {
@@ -370,6 +475,7 @@ impl ArdupilotMapper {
         let cur = self.current.take();
         self.close(cur);
         let mut out = Mapped::default();
+        out.raw.flight = self.flight_state();
         let ArdupilotMapper {
             att,
             ang,

@@ -128,7 +128,12 @@ impl Walk {
             name => Message::from_name(name).map_or(Handler::Plain, Handler::Mapped),
         };
         let picks = match handler {
-            Handler::Mapped(m) => m.fields().iter().map(|n| fmt.field_index(n)).collect(),
+            Handler::Mapped(m) => (m.fields().iter().enumerate())
+                .map(|(i, n)| {
+                    fmt.field_index(n)
+                        .or_else(|| m.older_name(i).and_then(|o| fmt.field_index(o)))
+                })
+                .collect(),
             _ => Vec::new(),
         };
         let stream = match self.stream_index.get(&fmt.name) {

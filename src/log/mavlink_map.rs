@@ -40,6 +40,7 @@ use std::fmt::Write as _;
 use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
 
 use super::{Autopilot, Marker};
+use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
 use crate::signals::{Channel, RawSignals, Series};
 use crate::units::{Hertz, Seconds};
 
@@ -76,7 +77,7 @@ pub fn channel_of_named_value(name: &str) -> Option<Channel> {
 }
 
 /// Message ids the mapper reads; a reader need decode no other.
-pub const WANTED_IDS: [u32; 10] = [
+pub const WANTED_IDS: [u32; 11] = [
     0,   // HEARTBEAT
     2,   // SYSTEM_TIME (clock pairs only)
     22,  // PARAM_VALUE
@@ -86,6 +87,7 @@ pub const WANTED_IDS: [u32; 10] = [
     140, // ACTUATOR_CONTROL_TARGET
     148, // AUTOPILOT_VERSION
     194, // PID_TUNING
+    245, // EXTENDED_SYS_STATE
     251, // NAMED_VALUE_FLOAT
 ];
 
@@ -176,13 +178,8 @@ fn candidates(c: Channel) -> &'static [usize] {
     }
 }
 
-const MAV_AUTOPILOT_ARDUPILOTMEGA: u8 = 3;
-const MAV_AUTOPILOT_INVALID: u8 = 8;
-const MAV_AUTOPILOT_PX4: u8 = 12;
-const MAV_TYPE_GCS: u8 = 6;
-const MAV_TYPE_SUBMARINE: u8 = 12;
 /// ArduCopter's SYSTEMID flight mode (custom_mode).
-const COPTER_MODE_SYSTEMID: u32 = 25;
+const COPTER_MODE_SYSTEMID: u32 = apm::CopterMode::COPTER_MODE_SYSTEMID as u32;
 /// A `time_usec` above this is a Unix time, not time since boot (about 3 years of uptime).
 const UNIX_TIME_THRESHOLD_US: u64 = 100_000_000_000_000;
 /// An own clock that steps back by more than this means the sender rebooted.
@@ -213,9 +210,16 @@ struct Slot {
 struct Beat {
     compid: u8,
     recv_s: f64,
-    autopilot: u8,
-    mav_type: u8,
+    autopilot: apm::MavAutopilot,
+    mav_type: apm::MavType,
     custom_mode: u32,
+    armed: bool,
+}
+
+/// A heartbeat's component is a vehicle's autopilot (not a ground station or a peripheral).
+fn names_autopilot(b: &Beat) -> bool {
+    b.autopilot != apm::MavAutopilot::MAV_AUTOPILOT_INVALID
+        && b.mav_type != apm::MavType::MAV_TYPE_GCS
 }
 
 /// One component's clock: the largest own time seen (reboot detection) and, per 1-s bin of
@@ -262,6 +266,8 @@ struct System {
     frozen_at: Option<(f64, u8)>,
     params: BTreeMap<String, f64>,
     sw_major: Option<u8>,
+    /// EXTENDED_SYS_STATE: (record time, landed state, VTOL state), in order.
+    ext_states: Vec<(f64, apm::MavLandedState, apm::MavVtolState)>,
 }
 
 impl System {
@@ -274,13 +280,13 @@ impl System {
     }
 
     fn is_gcs(&self) -> bool {
-        !self.beats.is_empty() && self.beats.iter().all(|b| b.mav_type == MAV_TYPE_GCS)
+        !self.beats.is_empty() && self.beats.iter().all(|b| b.mav_type == apm::MavType::MAV_TYPE_GCS)
     }
 
     fn autopilot_beat(&self) -> Option<&Beat> {
         self.beats
             .iter()
-            .find(|b| b.autopilot != MAV_AUTOPILOT_INVALID && b.mav_type != MAV_TYPE_GCS)
+            .find(|b| names_autopilot(b))
     }
 
     fn has_data(&self) -> bool {
@@ -298,7 +304,7 @@ pub struct SystemSummary {
     /// Autopilot its heartbeat names.
     pub autopilot: Autopilot,
     /// `MAV_TYPE` of its autopilot heartbeat, if any.
-    pub mav_type: Option<u8>,
+    pub mav_type: Option<apm::MavType>,
     /// True when all its heartbeats say `MAV_TYPE_GCS`.
     pub ground_station: bool,
 }
@@ -324,7 +330,7 @@ pub struct MappedVehicle {
     /// Autopilot from its heartbeat.
     pub autopilot: Autopilot,
     /// `MAV_TYPE` from its heartbeat.
-    pub mav_type: Option<u8>,
+    pub mav_type: Option<apm::MavType>,
     /// The canonical channels, vehicle clock.
     pub raw: RawSignals,
     /// Which message fed each channel.
@@ -465,14 +471,14 @@ impl MavlinkMapper {
                 let beat = Beat {
                     compid,
                     recv_s,
-                    autopilot: h.autopilot as u8,
-                    mav_type: h.mavtype as u8,
+                    autopilot: h.autopilot,
+                    mav_type: h.mavtype,
                     custom_mode: h.custom_mode,
+                    armed: h
+                        .base_mode
+                        .contains(apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
                 };
-                if sys.ref_comp.is_none()
-                    && beat.autopilot != MAV_AUTOPILOT_INVALID
-                    && beat.mav_type != MAV_TYPE_GCS
-                {
+                if sys.ref_comp.is_none() && names_autopilot(&beat) {
                     sys.ref_comp = Some(compid);
                 }
                 sys.beats.push(beat);
@@ -535,6 +541,9 @@ impl MavlinkMapper {
                         sys.params.insert(name.to_string(), v);
                     }
                 }
+            }
+            MavMessage::EXTENDED_SYS_STATE(e) => {
+                sys.ext_states.push((recv_s, e.landed_state, e.vtol_state));
             }
             MavMessage::AUTOPILOT_VERSION(v) => {
                 sys.sw_major = Some((v.flight_sw_version >> 24) as u8);
@@ -649,12 +658,48 @@ fn describe_systems(s: &[SystemSummary]) -> String {
     out
 }
 
-fn autopilot_of(code: u8) -> Autopilot {
+fn autopilot_of(code: apm::MavAutopilot) -> Autopilot {
     match code {
-        MAV_AUTOPILOT_ARDUPILOTMEGA => Autopilot::Ardupilot,
-        MAV_AUTOPILOT_PX4 => Autopilot::Px4,
+        apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA => Autopilot::Ardupilot,
+        apm::MavAutopilot::MAV_AUTOPILOT_PX4 => Autopilot::Px4,
         _ => Autopilot::Unknown,
     }
+}
+
+/// The class of a MAVLink `MAV_TYPE` (also PX4's `vehicle_status.system_type`).
+pub fn vehicle_class(t: apm::MavType) -> VehicleClass {
+    use apm::MavType as T;
+    match t {
+        T::MAV_TYPE_QUADROTOR
+        | T::MAV_TYPE_HEXAROTOR
+        | T::MAV_TYPE_OCTOROTOR
+        | T::MAV_TYPE_TRICOPTER
+        | T::MAV_TYPE_COAXIAL
+        | T::MAV_TYPE_DODECAROTOR
+        | T::MAV_TYPE_DECAROTOR => VehicleClass::Multicopter,
+        T::MAV_TYPE_VTOL_TAILSITTER_DUOROTOR
+        | T::MAV_TYPE_VTOL_TAILSITTER_QUADROTOR
+        | T::MAV_TYPE_VTOL_TILTROTOR
+        | T::MAV_TYPE_VTOL_FIXEDROTOR
+        | T::MAV_TYPE_VTOL_TAILSITTER
+        | T::MAV_TYPE_VTOL_TILTWING
+        | T::MAV_TYPE_VTOL_RESERVED5 => VehicleClass::Vtol,
+        T::MAV_TYPE_FIXED_WING | T::MAV_TYPE_FLAPPING_WING | T::MAV_TYPE_KITE => {
+            VehicleClass::Plane
+        }
+        T::MAV_TYPE_HELICOPTER => VehicleClass::Helicopter,
+        T::MAV_TYPE_GROUND_ROVER | T::MAV_TYPE_SURFACE_BOAT => VehicleClass::Rover,
+        T::MAV_TYPE_SUBMARINE => VehicleClass::Sub,
+        T::MAV_TYPE_GENERIC => VehicleClass::Unknown,
+        _ => VehicleClass::Other,
+    }
+}
+
+/// The class of a raw `MAV_TYPE` number ([`VehicleClass::Unknown`] when the dialect has no such
+/// type).
+pub fn vehicle_class_of_code(code: u8) -> VehicleClass {
+    use num_traits::FromPrimitive;
+    apm::MavType::from_u8(code).map_or(VehicleClass::Unknown, vehicle_class)
 }
 
 fn own_time(msg: &MavMessage) -> Option<f64> {
@@ -670,58 +715,25 @@ fn own_time(msg: &MavMessage) -> Option<f64> {
     }
 }
 
-fn is_copter(mav_type: u8) -> bool {
-    // QUADROTOR, COAXIAL, HELICOPTER, HEXAROTOR, OCTOROTOR, TRICOPTER, DODECAROTOR, DECAROTOR
-    matches!(mav_type, 2 | 3 | 4 | 13 | 14 | 15 | 29 | 35)
+/// ArduCopter's vehicle types (its modes are Copter's): multirotors and helicopters.
+fn is_copter(mav_type: apm::MavType) -> bool {
+    matches!(
+        vehicle_class(mav_type),
+        VehicleClass::Multicopter | VehicleClass::Helicopter
+    )
 }
 
-/// The name of a flight mode from a heartbeat's `custom_mode`.
-pub fn mode_name(autopilot: Autopilot, mav_type: u8, custom_mode: u32) -> String {
-    let copter = [
-        (0, "STABILIZE"),
-        (1, "ACRO"),
-        (2, "ALT_HOLD"),
-        (3, "AUTO"),
-        (4, "GUIDED"),
-        (5, "LOITER"),
-        (6, "RTL"),
-        (7, "CIRCLE"),
-        (9, "LAND"),
-        (11, "DRIFT"),
-        (13, "SPORT"),
-        (14, "FLIP"),
-        (15, "AUTOTUNE"),
-        (16, "POSHOLD"),
-        (17, "BRAKE"),
-        (18, "THROW"),
-        (19, "AVOID_ADSB"),
-        (20, "GUIDED_NOGPS"),
-        (21, "SMART_RTL"),
-        (22, "FLOWHOLD"),
-        (23, "FOLLOW"),
-        (24, "ZIGZAG"),
-        (25, "SYSTEMID"),
-        (26, "AUTOROTATE"),
-        (27, "AUTO_RTL"),
-        (28, "TURTLE"),
-    ];
-    let sub = [
-        (0, "STABILIZE"),
-        (1, "ACRO"),
-        (2, "ALT_HOLD"),
-        (3, "AUTO"),
-        (4, "GUIDED"),
-        (7, "CIRCLE"),
-        (9, "SURFACE"),
-        (16, "POSHOLD"),
-        (19, "MANUAL"),
-        (20, "MOTOR_DETECT"),
-        (21, "SURFTRAK"),
-    ];
-    let find = |t: &[(u32, &'static str)]| t.iter().find(|(k, _)| *k == custom_mode).map(|x| x.1);
+/// The name of a flight mode from a heartbeat's `custom_mode`: ArduPilot's from the dialect's
+/// `CopterMode` / `SubMode`, PX4's from its main and sub mode.
+pub fn mode_name(autopilot: Autopilot, mav_type: apm::MavType, custom_mode: u32) -> String {
+    use num_traits::FromPrimitive;
+    let strip = |name: String, prefix: &str| name.trim_start_matches(prefix).to_string();
     let name = match autopilot {
-        Autopilot::Ardupilot if mav_type == MAV_TYPE_SUBMARINE => find(&sub).map(str::to_string),
-        Autopilot::Ardupilot if is_copter(mav_type) => find(&copter).map(str::to_string),
+        Autopilot::Ardupilot if mav_type == apm::MavType::MAV_TYPE_SUBMARINE => {
+            apm::SubMode::from_u32(custom_mode).map(|m| strip(format!("{m:?}"), "SUB_MODE_"))
+        }
+        Autopilot::Ardupilot if is_copter(mav_type) => apm::CopterMode::from_u32(custom_mode)
+            .map(|m| strip(format!("{m:?}"), "COPTER_MODE_")),
         Autopilot::Px4 => {
             let main = (custom_mode >> 16) & 0xFF;
             let sub_mode = (custom_mode >> 24) & 0xFF;
@@ -822,7 +834,7 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
     };
     // ArduSub and pre-4.0 ArduPilot send PID_TUNING in deg/s with unnormalised terms.
     let legacy_pid = autopilot == Autopilot::Ardupilot
-        && (mav_type == Some(MAV_TYPE_SUBMARINE) || sys.sw_major.is_some_and(|m| m < 4));
+        && (mav_type == Some(apm::MavType::MAV_TYPE_SUBMARINE) || sys.sw_major.is_some_and(|m| m < 4));
     let has_pid = [S_PID_R_OUT, S_PID_P_OUT]
         .iter()
         .any(|&s| sys.slots.get(s).is_some_and(|x| !x.y.is_empty()));
@@ -900,6 +912,7 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
             }
         }
     }
+    raw.flight = flight_state(&sys, beat, &to_vehicle);
     let markers = if autopilot == Autopilot::Ardupilot && mav_type.is_some_and(is_copter) {
         modes
             .iter()
@@ -926,6 +939,44 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
         notes,
         clock,
     }
+}
+
+/// Flight state (METHOD §15) from the autopilot's heartbeats (`base_mode` armed bit, `type`) and
+/// EXTENDED_SYS_STATE (`landed_state`, `vtol_state`).
+fn flight_state(sys: &System, beat: Option<Beat>, to_vehicle: &dyn Fn(f64) -> f64) -> FlightState {
+    use apm::{MavLandedState as L, MavVtolState as V};
+    let mut f = FlightState::default();
+    let Some(b0) = beat else {
+        return f;
+    };
+    f.vehicle = vehicle_class(b0.mav_type);
+    f.vehicle_source = Some(format!("HEARTBEAT type {:?}", b0.mav_type));
+    let mut armed = StateTrack::default();
+    for b in sys.beats.iter().filter(|b| b.compid == b0.compid) {
+        armed.push(to_vehicle(b.recv_s), b.armed);
+    }
+    f.armed = armed.spans();
+    f.sources.push("HEARTBEAT base_mode (armed bit)".into());
+    let (mut air, mut mc) = (StateTrack::default(), StateTrack::default());
+    for &(recv, landed, vtol) in &sys.ext_states {
+        let t = to_vehicle(recv);
+        if landed != L::MAV_LANDED_STATE_UNDEFINED {
+            air.push(t, landed != L::MAV_LANDED_STATE_ON_GROUND);
+        }
+        if vtol != V::MAV_VTOL_STATE_UNDEFINED {
+            mc.push(t, vtol == V::MAV_VTOL_STATE_MC);
+        }
+    }
+    if !air.is_empty() {
+        f.airborne = air.spans();
+        f.sources.push("EXTENDED_SYS_STATE landed_state".into());
+    }
+    if !mc.is_empty() {
+        f.vehicle = VehicleClass::Vtol;
+        f.multicopter = mc.spans();
+        f.sources.push("EXTENDED_SYS_STATE vtol_state".into());
+    }
+    f
 }
 
 /// The value of `s` held at `t` (its first value before it starts).
@@ -1378,13 +1429,29 @@ mod tests {
 
     #[test]
     fn mode_names() {
-        assert_eq!(mode_name(Autopilot::Ardupilot, 2, 25), "SYSTEMID");
-        assert_eq!(mode_name(Autopilot::Ardupilot, 12, 19), "MANUAL");
-        assert_eq!(mode_name(Autopilot::Px4, 2, 3 << 16), "POSCTL");
+        use apm::MavType as T;
         assert_eq!(
-            mode_name(Autopilot::Px4, 2, (4 << 16) | (4 << 24)),
+            mode_name(Autopilot::Ardupilot, T::MAV_TYPE_QUADROTOR, 25),
+            "SYSTEMID"
+        );
+        assert_eq!(
+            mode_name(Autopilot::Ardupilot, T::MAV_TYPE_HEXAROTOR, 21),
+            "SMART_RTL"
+        );
+        assert_eq!(
+            mode_name(Autopilot::Ardupilot, T::MAV_TYPE_SUBMARINE, 19),
+            "MANUAL"
+        );
+        assert_eq!(mode_name(Autopilot::Px4, T::MAV_TYPE_QUADROTOR, 3 << 16), "POSCTL");
+        assert_eq!(
+            mode_name(Autopilot::Px4, T::MAV_TYPE_QUADROTOR, (4 << 16) | (4 << 24)),
             "AUTO.MISSION"
         );
-        assert_eq!(mode_name(Autopilot::Unknown, 2, 7), "mode 7");
+        assert_eq!(mode_name(Autopilot::Unknown, T::MAV_TYPE_QUADROTOR, 7), "mode 7");
+        assert_eq!(vehicle_class_of_code(2), VehicleClass::Multicopter);
+        assert_eq!(vehicle_class_of_code(1), VehicleClass::Plane);
+        assert_eq!(vehicle_class_of_code(12), VehicleClass::Sub);
+        assert_eq!(vehicle_class_of_code(22), VehicleClass::Vtol);
+        assert_eq!(vehicle_class_of_code(250), VehicleClass::Unknown);
     }
 }

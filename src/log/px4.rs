@@ -25,6 +25,8 @@
 use std::collections::BTreeMap;
 
 use super::Marker;
+use super::mavlink_map::vehicle_class_of_code;
+use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
 use crate::signals::{Axis, Channel, RawSignals, Series};
 use crate::units::Hertz;
 use crate::vrft::controller::Gains;
@@ -82,9 +84,11 @@ enum Src {
     SensorCombined,
     Excitation,
     Autotune,
+    Status,
+    LandDetected,
 }
 
-const N_SRC: usize = 9;
+const N_SRC: usize = 11;
 
 impl Src {
     const ALL: [Src; N_SRC] = [
@@ -97,6 +101,8 @@ impl Src {
         Src::SensorCombined,
         Src::Excitation,
         Src::Autotune,
+        Src::Status,
+        Src::LandDetected,
     ];
 
     fn of(topic: &str) -> Option<Src> {
@@ -110,6 +116,8 @@ impl Src {
             "sensor_combined" => Src::SensorCombined,
             VRFT_EXCITATION_TOPIC => Src::Excitation,
             "autotune_attitude_control_status" => Src::Autotune,
+            "vehicle_status" => Src::Status,
+            "vehicle_land_detected" => Src::LandDetected,
             _ => return None,
         })
     }
@@ -125,6 +133,8 @@ impl Src {
             Src::SensorCombined => "sensor_combined",
             Src::Excitation => VRFT_EXCITATION_TOPIC,
             Src::Autotune => "autotune_attitude_control_status",
+            Src::Status => "vehicle_status",
+            Src::LandDetected => "vehicle_land_detected",
         }
     }
 }
@@ -148,14 +158,29 @@ struct TopicData {
     /// `autotune_attitude_control_status` only: (time, state) at each change of state, plus
     /// the last message.
     states: Vec<(f64, u8)>,
+    /// `vehicle_status`: armed; `vehicle_land_detected`: airborne.
+    track: StateTrack,
+    /// `vehicle_status` only: in multicopter flight (rotary wing, not transitioning).
+    rotary: StateTrack,
+    /// `vehicle_status` only: `system_type` (MAV_TYPE), `is_vtol`, `vehicle_type`.
+    kind: Option<(Option<u8>, bool, Option<u8>)>,
     /// Messages taken.
     count: u64,
 }
 
 impl TopicData {
     fn is_empty(&self) -> bool {
-        self.pair[0].is_empty() && self.speed[0].is_empty() && self.states.is_empty()
+        self.pair[0].is_empty()
+            && self.speed[0].is_empty()
+            && self.states.is_empty()
+            && self.track.is_empty()
     }
+}
+
+/// PX4's `vehicle_status.arming_state`: ARMED is 2 in every version (older firmware also has
+/// ARMED_ERROR, 3).
+fn px4_armed(state: f64) -> bool {
+    state == 2.0 || state == 3.0
 }
 
 /// Collects PX4 messages into canonical series.
@@ -203,8 +228,15 @@ impl Px4Mapper {
     }
 
     /// Every field name the mapper may ask a message for: a reader may keep only these.
-    pub const FIELDS: [&'static str; 21] = [
+    pub const FIELDS: [&'static str; 28] = [
         "state",
+        "arming_state",
+        "system_type",
+        "vehicle_type",
+        "is_rotary_wing",
+        "is_vtol",
+        "in_transition_mode",
+        "landed",
         "q[0]",
         "q[1]",
         "q[2]",
@@ -287,6 +319,28 @@ impl Px4Mapper {
             Src::SensorCombined => {
                 push2(&mut d.pair, t_s, field("gyro_rad[0]"), field("gyro_rad[1]"))
             }
+            Src::Status => {
+                if let Some(a) = field("arming_state") {
+                    d.track.push(t_s, px4_armed(a));
+                }
+                // VEHICLE_TYPE_ROTARY_WING = 1 (newer); is_rotary_wing (older)
+                let rotary = field("vehicle_type")
+                    .map(|v| v == 1.0)
+                    .or(field("is_rotary_wing").map(|v| v != 0.0));
+                if let Some(r) = rotary {
+                    let moving = field("in_transition_mode").is_some_and(|v| v != 0.0);
+                    d.rotary.push(t_s, r && !moving);
+                }
+                let code = |n: &str| field(n).filter(|v| (0.0..=255.0).contains(v)).map(|v| v as u8);
+                let vtol = field("is_vtol").is_some_and(|v| v != 0.0);
+                let prev_vtol = d.kind.is_some_and(|k| k.1);
+                d.kind = Some((code("system_type"), vtol || prev_vtol, code("vehicle_type")));
+            }
+            Src::LandDetected => {
+                if let Some(l) = field("landed") {
+                    d.track.push(t_s, l == 0.0);
+                }
+            }
             Src::Autotune => {
                 if let Some(s) = field("state") {
                     if (0.0..=255.0).contains(&s) {
@@ -350,8 +404,12 @@ impl Px4Mapper {
     /// The canonical series, with a note of which source fed the rates and the commands.
     pub fn finish(self) -> (RawSignals, Vec<String>) {
         let Px4Mapper { topics, .. } = self;
-        let [att, att_sp, ang_vel, rates_sp, torque, act, sensor, exc, _autotune] = topics;
-        let mut raw = RawSignals::default();
+        let [att, att_sp, ang_vel, rates_sp, torque, act, sensor, exc, _autotune, status, land] =
+            topics;
+        let mut raw = RawSignals {
+            flight: flight_state(&status, &land),
+            ..RawSignals::default()
+        };
         let mut notes = Vec::new();
         let mut put = |dst: [Channel; 2], [a, b]: [Series; 2]| {
             if !a.is_empty() {
@@ -391,6 +449,49 @@ impl Px4Mapper {
         }
         (raw, notes)
     }
+}
+
+/// Flight state (METHOD §15) from `vehicle_status` (arming, vehicle type, VTOL phase) and
+/// `vehicle_land_detected` (landed).
+fn flight_state(status: &TopicData, land: &TopicData) -> FlightState {
+    let mut f = FlightState {
+        armed: status.track.spans(),
+        airborne: land.track.spans(),
+        ..FlightState::default()
+    };
+    if f.armed.is_some() {
+        f.sources.push("vehicle_status.arming_state".into());
+    }
+    if f.airborne.is_some() {
+        f.sources.push("vehicle_land_detected.landed".into());
+    }
+    if let Some((system_type, vtol, vehicle_type)) = status.kind {
+        let (class, source) = match (vtol, system_type, vehicle_type) {
+            (true, _, _) => (VehicleClass::Vtol, "vehicle_status.is_vtol".to_string()),
+            (false, Some(t), _) if vehicle_class_of_code(t) != VehicleClass::Unknown => (
+                vehicle_class_of_code(t),
+                format!("vehicle_status.system_type {t}"),
+            ),
+            (false, _, Some(v)) => (
+                match v {
+                    1 => VehicleClass::Multicopter,
+                    2 => VehicleClass::Plane,
+                    3 => VehicleClass::Rover,
+                    _ => VehicleClass::Unknown,
+                },
+                format!("vehicle_status.vehicle_type {v}"),
+            ),
+            _ => (VehicleClass::Unknown, "vehicle_status".to_string()),
+        };
+        f.vehicle = class;
+        f.vehicle_source = Some(source);
+        if vtol {
+            f.multicopter = status.rotary.spans();
+            f.sources
+                .push("vehicle_status.vehicle_type / in_transition_mode (VTOL phase)".into());
+        }
+    }
+    f
 }
 
 /// One [`Px4Mapper`] per instance of the multi-instance topics, and the choice of one instance

@@ -354,7 +354,12 @@ fn read_observed<R: std::io::Read>(
     let jitter = (worst_dt - ts).abs().max((min_dt - ts).abs()) / ts;
     if jitter <= 0.01 {
         return Ok(CsvRecord {
-            signals: Signals { ts, time_s, data },
+            signals: Signals {
+            ts,
+            time_s,
+            data,
+            flight: Default::default(),
+        },
             warnings,
         });
     }

@@ -7,6 +7,7 @@
 //! only [`Signals`].
 
 pub mod csv;
+pub mod flight;
 pub mod resample;
 pub mod spectrum;
 
@@ -233,6 +234,8 @@ impl Series {
 pub struct RawSignals {
     /// Indexed by [`Channel::index`].
     pub series: [Option<Series>; 12],
+    /// Where the vehicle flew, as the log's status messages say (METHOD §15).
+    pub flight: flight::FlightState,
 }
 
 impl RawSignals {
@@ -256,6 +259,8 @@ pub struct Signals {
     pub time_s: Vec<Seconds>,
     /// Channel data, indexed by [`Channel::index`], each `time_s.len()` long.
     pub data: [Vec<f64>; 12],
+    /// Where the vehicle flew (METHOD §15): windows use only those samples.
+    pub flight: flight::FlightState,
 }
 
 impl Signals {
@@ -265,6 +270,7 @@ impl Signals {
             ts,
             time_s: (0..n).map(|k| t0 + k as f64 * ts).collect(),
             data: std::array::from_fn(|_| vec![0.0; n]),
+            flight: flight::FlightState::default(),
         }
     }
 

@@ -108,7 +108,12 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
         }
     });
     Ok(Gridded {
-        signals: Signals { ts, time_s, data },
+        signals: Signals {
+            ts,
+            time_s,
+            data,
+            flight: raw.flight.clone(),
+        },
         missing,
         warnings,
     })

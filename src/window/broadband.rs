@@ -130,6 +130,32 @@ pub fn quantile(x: &[f64], p: f64) -> f64 {
     *q
 }
 
+/// True when `axis`'s set-point is exciting over samples `first..=last` (step 5 of the module
+/// doc): the same test [`find`] applies to each span it finds.
+pub fn setpoint_exciting(
+    s: &Signals,
+    axis: Axis,
+    first: usize,
+    last: usize,
+    opts: &BroadbandOptions,
+) -> bool {
+    let ts = s.ts;
+    if s.len() < 4 || !(ts.is_finite() && ts > 0.0) {
+        return false;
+    }
+    let samples = |t: f64| ((t / ts).round() as usize).max(1);
+    let sp_hp = highpass(s.get(axis.angle_sp()), samples(opts.highpass_s / 2.0));
+    let sp_rms = short_rms(&sp_hp, samples(opts.rms_s / 2.0));
+    let sp_floor = quantile(&sp_rms, 0.1).max(opts.min_setpoint_floor);
+    segment_rms(&sp_hp, first, last) > opts.factor * sp_floor
+}
+
+/// RMS of `x[first..=last]` (0 when the range is empty).
+fn segment_rms(x: &[f64], first: usize, last: usize) -> f64 {
+    let seg = x.get(first..=last).unwrap_or(&[]);
+    (seg.iter().map(|v| v * v).sum::<f64>() / seg.len().max(1) as f64).sqrt()
+}
+
 /// Broadband spans of both axes (roll first, each in time order) and the spans dropped.
 pub fn find(s: &Signals, opts: &BroadbandOptions) -> (Vec<Span>, Vec<Rejected>) {
     let mut spans = Vec::new();
@@ -172,6 +198,19 @@ pub fn find(s: &Signals, opts: &BroadbandOptions) -> (Vec<Span>, Vec<Rejected>) 
                 _ => runs.push((a, b)),
             }
         }
+        // METHOD §15: only where the vehicle flew
+        let runs: Vec<(usize, usize)> = runs
+            .into_iter()
+            .flat_map(|(a, b)| {
+                let fr = super::flying_runs(s, a, b);
+                rejected.extend(
+                    fr.refusals(s, Some(ax), "broadband")
+                        .into_iter()
+                        .filter(|r| (r.last + 1 - r.first) as f64 * ts >= 1.0),
+                );
+                fr.flying
+            })
+            .collect();
         for (a, b) in runs {
             // sharpen to the command's first and last jump near the coarse edges
             let is_jump =
@@ -186,11 +225,13 @@ pub fn find(s: &Signals, opts: &BroadbandOptions) -> (Vec<Span>, Vec<Rejected>) 
                 .rev()
                 .find(|&j| is_jump(j))
                 .map_or(b, |j| j.saturating_sub(1).max(first));
-            let sp_exc = {
-                let seg = sp_hp.get(first..=last).unwrap_or(&[]);
-                let r = (seg.iter().map(|v| v * v).sum::<f64>() / seg.len().max(1) as f64).sqrt();
-                r > opts.factor * sp_floor
+            // the sharpened edges stay inside the flying run
+            let (first, last) = if super::flying_runs(s, first, last).grounded.is_empty() {
+                (first, last)
+            } else {
+                (first.max(a), last.min(b))
             };
+            let sp_exc = segment_rms(&sp_hp, first, last) > opts.factor * sp_floor;
             let len = last + 1 - first;
             if len < min_len {
                 // under a second is ordinary manoeuvring (a gust, a stick flick): not worth a line
@@ -210,8 +251,7 @@ pub fn find(s: &Signals, opts: &BroadbandOptions) -> (Vec<Span>, Vec<Rejected>) 
                 }
                 continue;
             }
-            let seg = hp.get(first..=last).unwrap_or(&[]);
-            let r = (seg.iter().map(|v| v * v).sum::<f64>() / seg.len().max(1) as f64).sqrt();
+            let r = segment_rms(&hp, first, last);
             spans.push(Span {
                 axis: ax,
                 first,

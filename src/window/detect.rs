@@ -239,6 +239,17 @@ pub fn detect(s: &Signals, opts: &DetectOptions) -> Detection {
     for ax in Axis::BOTH {
         detect_axis(s, ax, &scans, opts, &mut out);
     }
+    // METHOD §15: a manoeuvre flown while disarmed or on the ground is not scored
+    let (flying, grounded): (Vec<Manoeuvre>, Vec<Manoeuvre>) =
+        out.manoeuvres.into_iter().partition(|m| {
+            super::flying_runs(s, m.first, m.last).grounded.is_empty()
+        });
+    out.manoeuvres = flying;
+    for m in grounded {
+        let runs = super::flying_runs(s, m.first, m.last);
+        out.rejected
+            .extend(runs.refusals(s, Some(m.axis), m.shape.name()));
+    }
     out
 }
 

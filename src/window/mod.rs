@@ -48,6 +48,18 @@ pub enum WindowError {
         "--window `{0}` is not [roll:|pitch:]START:END in seconds (e.g. 12.5:32 or pitch:40:60)"
     )]
     Syntax(String),
+    /// The span reaches where the vehicle was not flying (METHOD §15).
+    #[error("--window `{text}` reaches {at:.3} s, where {why}; the vehicle flew {flying} (see `vrft inspect`)")]
+    NotFlying {
+        /// What the user wrote.
+        text: String,
+        /// First instant of the span outside flight, seconds.
+        at: Seconds,
+        /// Why the vehicle was not flying there.
+        why: &'static str,
+        /// The flying spans, as text.
+        flying: String,
+    },
     /// The span holds no samples of the record.
     #[error("--window `{text}` holds no samples: the record spans {t0} s to {t1} s (the log's own clock)")]
     Empty {
@@ -58,6 +70,84 @@ pub enum WindowError {
         /// Record end.
         t1: Seconds,
     },
+}
+
+/// Splits samples `first..=last` of `s` into the runs where the vehicle flew (METHOD §15) and
+/// the runs where it did not, each of those with why. A record without flight state flew
+/// throughout.
+pub fn flying_runs(s: &Signals, first: usize, last: usize) -> FlyingRuns {
+    let mut out = FlyingRuns::default();
+    let last = last.min(s.len().saturating_sub(1));
+    if first > last || s.is_empty() {
+        return out;
+    }
+    if s.flight.unknown() {
+        out.flying.push((first, last));
+        return out;
+    }
+    let why = |k: usize| s.time_s.get(k).and_then(|&t| s.flight.not_flying_at(t));
+    let mut k = first;
+    while k <= last {
+        let w = why(k);
+        let a = k;
+        while k <= last && why(k) == w {
+            k += 1;
+        }
+        match w {
+            None => out.flying.push((a, k - 1)),
+            Some(reason) => out.grounded.push((a, k - 1, reason)),
+        }
+    }
+    out
+}
+
+/// What [`flying_runs`] found.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FlyingRuns {
+    /// Sample runs (first, last) where the vehicle flew.
+    pub flying: Vec<(usize, usize)>,
+    /// Sample runs (first, last) where it did not, with why.
+    pub grounded: Vec<(usize, usize, &'static str)>,
+}
+
+impl FlyingRuns {
+    /// A refusal for each grounded run of a span found by `rule` on `axis`.
+    pub fn refusals(&self, s: &Signals, axis: Option<Axis>, rule: &'static str) -> Vec<detect::Rejected> {
+        self.grounded
+            .iter()
+            .map(|&(a, b, why)| detect::Rejected {
+                axis,
+                first: a,
+                last: b,
+                rule,
+                why: format!(
+                    "{why} there ({:.3}–{:.3} s): only samples where the vehicle was armed and airborne are used (METHOD §15)",
+                    s.time_s.get(a).copied().unwrap_or(0.0),
+                    s.time_s.get(b).copied().unwrap_or(0.0)
+                ),
+            })
+            .collect()
+    }
+}
+
+/// The flying spans of a record as text for messages (`112.5–181.5 s, …`).
+pub fn flying_text(s: &Signals) -> String {
+    let (Some(&t0), Some(&t1)) = (s.time_s.first(), s.time_s.last()) else {
+        return "never".into();
+    };
+    match s.flight.flying() {
+        None => format!("throughout ({t0:.3}–{t1:.3} s)"),
+        Some(sp) => {
+            let sp = crate::signals::flight::clip(&sp, t0, t1);
+            if sp.is_empty() {
+                return "never in this record".into();
+            }
+            sp.iter()
+                .map(|x| format!("{:.3}–{:.3} s", x.start_s, x.end_s))
+                .collect::<Vec<_>>()
+                .join(", ")
+        }
+    }
 }
 
 /// Parses a `--window [AXIS:]START:END` span and finds its samples (START ≤ t ≤ END).
@@ -96,6 +186,15 @@ pub fn parse_manual(text: &str, s: &Signals) -> Result<Window, WindowError> {
             text: text.to_string(),
             t0,
             t1,
+        });
+    }
+    let runs = flying_runs(s, first, end - 1);
+    if let Some(&(a, _, why)) = runs.grounded.first() {
+        return Err(WindowError::NotFlying {
+            text: text.to_string(),
+            at: s.time_s.get(a).copied().unwrap_or(0.0),
+            why,
+            flying: flying_text(s),
         });
     }
     Ok(Window {

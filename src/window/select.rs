@@ -98,6 +98,41 @@ pub fn from_markers(s: &Signals, markers: &[Marker]) -> Vec<Window> {
         .collect()
 }
 
+/// The parts of `windows` where the vehicle flew (METHOD §15); the parts where it did not go to
+/// `rejected` with why.
+pub fn clip_to_flight(
+    s: &Signals,
+    windows: Vec<Window>,
+    rule: &'static str,
+    rejected: &mut Vec<Rejected>,
+) -> Vec<Window> {
+    let mut out = Vec::new();
+    for w in windows {
+        let runs = super::flying_runs(s, w.first, w.last);
+        rejected.extend(runs.refusals(s, w.axis, rule));
+        out.extend(runs.flying.into_iter().map(|(first, last)| Window {
+            first,
+            last,
+            ..w.clone()
+        }));
+    }
+    out
+}
+
+/// True when the set-point is exciting over every window (METHOD §6: then it is a valid
+/// instrument): per window axis (both for a window without one), the high-passed set-point's
+/// RMS over the window above the broadband rule's threshold.
+fn setpoint_excites(s: &Signals, windows: &[Window]) -> bool {
+    let opts = BroadbandOptions::default();
+    !windows.is_empty()
+        && windows.iter().all(|w| {
+            Axis::BOTH
+                .iter()
+                .filter(|&&a| w.axis.is_none_or(|x| x == a))
+                .all(|&a| broadband::setpoint_exciting(s, a, w.first, w.last, &opts))
+        })
+}
+
 /// True when either axis's `*_exc` is non-zero somewhere.
 pub fn excitation_logged(s: &Signals) -> bool {
     Axis::BOTH
@@ -117,7 +152,7 @@ pub fn select(
     markers: &[Marker],
     manual: &[String],
 ) -> Result<Selection, WindowError> {
-    let (broadband, rejected) = broadband::find(s, &BroadbandOptions::default());
+    let (broadband, mut rejected) = broadband::find(s, &BroadbandOptions::default());
     let logged = excitation_logged(s);
     let (windows, origin) = if !manual.is_empty() {
         let w = manual
@@ -126,9 +161,10 @@ pub fn select(
             .collect::<Result<Vec<_>, _>>()?;
         (w, Origin::Manual)
     } else if logged {
-        (excitation::find(s), Origin::Excitation)
+        let w = clip_to_flight(s, excitation::find(s), "excitation", &mut rejected);
+        (w, Origin::Excitation)
     } else {
-        let m = from_markers(s, markers);
+        let m = clip_to_flight(s, from_markers(s, markers), "marker", &mut rejected);
         if !m.is_empty() {
             (m, Origin::Marker)
         } else if !broadband.is_empty() {
@@ -150,7 +186,8 @@ pub fn select(
     let mut instrument_warning = None;
     let instrument = if logged {
         InstrumentAdvice::Excitation
-    } else if origin == Origin::Broadband && broadband.iter().all(|b| b.setpoint_exciting) {
+    } else if matches!(origin, Origin::Broadband | Origin::Manual) && setpoint_excites(s, &windows) {
+        // one rule for found and pinned spans, so that a pin reproduces the tune
         InstrumentAdvice::Setpoint
     } else {
         if origin != Origin::None {
@@ -184,6 +221,41 @@ pub fn select(
         instrument_warning,
         warnings,
     })
+}
+
+/// Why the selection cannot support a tuning: an axis no window serves. SISO tunes each axis
+/// from its own windows and MIMO fits the full 2x2 coupling, so both need both axes excited.
+/// None when every axis has a window (or when there is no window at all, which the caller
+/// reports on its own).
+pub fn missing_axis(s: &Signals, sel: &Selection) -> Option<String> {
+    if sel.windows.is_empty() {
+        return None;
+    }
+    let missing = Axis::BOTH
+        .into_iter()
+        .find(|&a| !sel.windows.iter().any(|w| w.serves(a)))?;
+    let have: Vec<String> = sel
+        .windows
+        .iter()
+        .map(|w| pin_arg(s, w.axis, w.first, w.last))
+        .collect();
+    let refused = sel
+        .rejected
+        .iter()
+        .find(|r| r.axis == Some(missing))
+        .map_or(String::new(), |r| format!(" (refused: {})", r.why));
+    Some(format!(
+        "only {} was excited ({} window{}: {}); {} has none{refused}. SISO tunes each axis from its own windows and MIMO fits the full 2x2 coupling, so both need both axes excited: fly a {} excitation too (a window of at least {} s), or pin a {} span with --window {}:START:END",
+        missing.other().name(),
+        sel.origin.name(),
+        if have.len() == 1 { "" } else { "s" },
+        have.join(", "),
+        missing.name(),
+        missing.name(),
+        BroadbandOptions::default().min_span_s,
+        missing.name(),
+        missing.name(),
+    ))
 }
 
 /// One span `vrft windows` lists.
@@ -245,7 +317,10 @@ pub fn survey(s: &Signals, markers: &[Marker]) -> Survey {
     });
     let mut found = Vec::new();
     let used = |o: Origin| (selection.origin == o).then_some("tune");
-    for w in excitation::find(s) {
+    let mut grounded = Vec::new();
+    let exc_windows = clip_to_flight(s, excitation::find(s), "excitation", &mut grounded);
+    let marker_windows = clip_to_flight(s, from_markers(s, markers), "marker", &mut grounded);
+    for w in exc_windows {
         let peak = w.axis.map(|a| {
             s.get(a.exc())
                 .get(w.first..=w.last)
@@ -270,7 +345,7 @@ pub fn survey(s: &Signals, markers: &[Marker]) -> Survey {
             used_by: used(Origin::Excitation),
         });
     }
-    for w in from_markers(s, markers) {
+    for w in marker_windows {
         found.push(Found {
             axis: w.axis,
             rule: "marker",
@@ -320,6 +395,11 @@ pub fn survey(s: &Signals, markers: &[Marker]) -> Survey {
         });
     }
     let mut rejected = selection.rejected.clone();
+    for r in grounded {
+        if !rejected.contains(&r) {
+            rejected.push(r);
+        }
+    }
     rejected.extend(det.rejected);
     Survey {
         found,
