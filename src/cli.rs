@@ -397,13 +397,13 @@ pub struct InspectArgs {
     /// Instance of multi-instance topics to read (ULog).
     #[arg(long)]
     pub instance: Option<u8>,
-    /// Output format: table or json.
-    #[arg(long, value_enum, default_value_t = OutputFormat::Table)]
-    pub format: OutputFormat,
+    /// Output format: a table or JSON.
+    #[arg(long, value_enum, default_value_t = WindowsFormat::Table)]
+    pub format: WindowsFormat,
 }
 
 // --- issue 9 (windows engineer) ---
-/// Output formats of `vrft windows`.
+/// Output formats of `vrft windows` and `vrft inspect` (what they render: a table or JSON).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
 pub enum WindowsFormat {
     /// A readable table.

@@ -320,9 +320,14 @@ fn bad_input_gives_a_clear_error_and_exit_code_1() {
         "rank",
         &String::from_utf8(buf).unwrap(),
         &["--mimo"],
-        &["rank-deficient", "K_P^I[roll<-pitch]", "--siso"],
+        &[
+            "only roll was excited",
+            "pitch has none",
+            "--window pitch:START:END",
+        ],
     );
-    // the same flight tuned SISO: the pitch axis has no window
+    // the same flight tuned SISO: refused the same way, and neither refusal advises the other
+    // mode, which the data cannot support either
     bad_case(
         "siso-axis",
         &String::from_utf8({
@@ -332,8 +337,17 @@ fn bad_input_gives_a_clear_error_and_exit_code_1() {
         })
         .unwrap(),
         &["--siso"],
-        &["no window for the pitch axis"],
+        &["only roll was excited", "pitch has none"],
     );
+    for mode in ["--siso", "--mimo"] {
+        let d = tmpdir("one-axis-advice");
+        let f = d.join("one.csv");
+        let mut b = Vec::new();
+        csv::write(&s, &mut b).unwrap();
+        std::fs::write(&f, b).unwrap();
+        let e = stderr(&vrft(&["tune", f.to_str().unwrap(), mode]));
+        assert!(!e.contains("or tune --"), "{mode}: advises a mode: {e}");
+    }
     bad_case(
         "bad-model",
         &good,
@@ -432,15 +446,32 @@ fn usage_errors_exit_2() {
 fn a_log_without_excitation_falls_back_to_the_input_instrument_with_a_warning() {
     let d = tmpdir("noexc");
     let mut s = exact_plant_data(&ExactSetup::new(cstar_mimo(), 0));
-    s.get_mut(Channel::RollExc).iter_mut().for_each(|v| *v = 0.0);
-    s.get_mut(Channel::PitchExc).iter_mut().for_each(|v| *v = 0.0);
+    s.get_mut(Channel::RollExc)
+        .iter_mut()
+        .for_each(|v| *v = 0.0);
+    s.get_mut(Channel::PitchExc)
+        .iter_mut()
+        .for_each(|v| *v = 0.0);
     let f = d.join("noexc.csv");
     write_csv(&f, &s);
     let t1 = s.time_s[s.len() - 1];
     let span = format!("{}:{}", s.time_s[0], t1);
-    let o = vrft(&["tune", f.to_str().unwrap(), "--window", &span, "--initial", "zero", "--format", "json"]);
+    let o = vrft(&[
+        "tune",
+        f.to_str().unwrap(),
+        "--window",
+        &span,
+        "--initial",
+        "zero",
+        "--format",
+        "json",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(stderr(&o).contains("no excitation signal"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no excitation signal"),
+        "{}",
+        stderr(&o)
+    );
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["instrument"]["signal"], "input");
     // noise-free data: the input instrument is exact too
@@ -448,7 +479,18 @@ fn a_log_without_excitation_falls_back_to_the_input_instrument_with_a_warning() 
     let want = cstar_mimo().inner_p[(0, 1)];
     assert!(((got - want) / want).abs() < 1e-6, "{got} vs {want}");
     // asking for the excitation instrument explicitly is an error that says why
-    let o = vrft(&["tune", f.to_str().unwrap(), "--window", &span, "--instrument", "excitation"]);
+    let o = vrft(&[
+        "tune",
+        f.to_str().unwrap(),
+        "--window",
+        &span,
+        "--instrument",
+        "excitation",
+    ]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("needs the logged excitation"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("needs the logged excitation"),
+        "{}",
+        stderr(&o)
+    );
 }

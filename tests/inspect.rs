@@ -27,7 +27,10 @@ fn inspect_counts_match_the_reference_parsers_on_every_real_log() {
             // the reference parser failed: a clear error, or a result with a warning
             if out.status.success() {
                 let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-                assert!(!v["warnings"].as_array().unwrap().is_empty(), "{file}: no warning");
+                assert!(
+                    !v["warnings"].as_array().unwrap().is_empty(),
+                    "{file}: no warning"
+                );
             } else {
                 assert_eq!(out.status.code(), Some(1), "{file}");
                 assert!(stderr.starts_with("error: "), "{file}: {stderr}");
@@ -36,14 +39,21 @@ fn inspect_counts_match_the_reference_parsers_on_every_real_log() {
         }
         assert!(out.status.success(), "{file}: {stderr}");
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        for k in ["format", "start_s", "end_s", "messages", "signals", "warnings"] {
+        for k in [
+            "format", "start_s", "end_s", "messages", "signals", "warnings",
+        ] {
             assert!(v.get(k).is_some(), "{file}: key {k}");
         }
         let got: std::collections::BTreeMap<String, u64> = v["messages"]
             .as_array()
             .unwrap()
             .iter()
-            .map(|m| (m["name"].as_str().unwrap().to_string(), m["count"].as_u64().unwrap()))
+            .map(|m| {
+                (
+                    m["name"].as_str().unwrap().to_string(),
+                    m["count"].as_u64().unwrap(),
+                )
+            })
             .collect();
         for (name, n) in want["counts"].as_object().unwrap() {
             assert_eq!(got.get(name).copied(), n.as_u64(), "{file}: {name}");

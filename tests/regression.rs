@@ -189,11 +189,21 @@ fn expect_passes_on_the_reference_and_names_a_drifted_gain() {
 
 #[test]
 fn the_demo_runs_and_shows_mimo_cutting_the_coupling() {
-    let out = Command::new(env!("CARGO_BIN_EXE_vrft")).arg("demo").output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = Command::new(env!("CARGO_BIN_EXE_vrft"))
+        .arg("demo")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("vrft tune: SISO cascade") && text.contains("vrft tune: MIMO cascade"));
-    let line = text.lines().find(|l| l.contains("cuts the cross-axis coupling")).expect("the comparison line");
+    let line = text
+        .lines()
+        .find(|l| l.contains("cuts the cross-axis coupling"))
+        .expect("the comparison line");
     let ratios: Vec<f64> = line
         .split_whitespace()
         .filter_map(|w| w.strip_suffix('x').and_then(|n| n.parse().ok()))

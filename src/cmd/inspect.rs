@@ -1,15 +1,24 @@
-//! `vrft inspect`: what a log holds (format, span, streams with counts and rates, the canonical
-//! channels found with their rates, parameters, markers, warnings), as a table or JSON.
+//! `vrft inspect`: what a log holds (format, vehicle and flight state, span, streams with counts
+//! and rates, the canonical channels found with their real sources and rates, parameters,
+//! markers, warnings), as a table or JSON.
+//!
+//! The span is the data's: streams stamped 0 and streams far outside the span of the signals
+//! vrft reads (GPS time of week, Unix time, a clock the vehicle does not run on) are left out
+//! and named in a warning. Each stream has one rate: for a stream that feeds a canonical channel
+//! the rule `tune` applies (1 / median interval), for the others count / span. The rate warnings
+//! are `tune`'s own ([`super::load::rate_refusals`]).
 
 use std::fmt::Write as _;
 
 use anyhow::Context;
 use serde::Serialize;
-use vrft::log::{self, Autopilot, Format, LogData, Marker, ReadOptions};
+use vrft::log::mavlink_map::RateNeeds;
+use vrft::log::{self, Autopilot, Format, LogData, Marker, ReadOptions, StreamInfo};
+use vrft::signals::flight::{clip, FlightState, TimeSpan};
 use vrft::signals::{Channel, RawSignals, Series};
 
-use super::output;
-use crate::cli::{InspectArgs, OutputFormat};
+use super::{load, output};
+use crate::cli::{InspectArgs, WindowsFormat};
 
 #[derive(Serialize)]
 struct ChannelInfo {
@@ -26,9 +35,27 @@ struct MessageInfo<'a> {
     name: &'a str,
     count: u64,
     rate_hz: Option<f64>,
+    /// `median` (1 / median interval, tune's rule) or `mean` (count / span).
+    rate_rule: Option<&'static str>,
     first_s: Option<f64>,
     last_s: Option<f64>,
+    /// True when the stream's times are left out of the span (see the warnings).
+    outside_span: bool,
     schema: &'a Option<String>,
+}
+
+/// The flight state as `inspect` shows it: spans clipped to the log's span.
+#[derive(Serialize)]
+struct FlightInfo {
+    vehicle: &'static str,
+    vehicle_source: Option<String>,
+    /// None: the log does not record it.
+    armed: Option<Vec<TimeSpan>>,
+    airborne: Option<Vec<TimeSpan>>,
+    multicopter: Option<Vec<TimeSpan>>,
+    /// Where vrft takes windows from: armed ∩ airborne ∩ multicopter (None: throughout).
+    flying: Option<Vec<TimeSpan>>,
+    sources: Vec<String>,
 }
 
 #[derive(Serialize)]
@@ -38,6 +65,7 @@ struct Inspection<'a> {
     autopilot: Autopilot,
     start_s: Option<f64>,
     end_s: Option<f64>,
+    flight: FlightInfo,
     messages: Vec<MessageInfo<'a>>,
     signals: Vec<ChannelInfo>,
     controller: Option<log::LoggedController>,
@@ -46,8 +74,31 @@ struct Inspection<'a> {
     warnings: Vec<String>,
 }
 
-/// Rate under which a channel cannot feed the inner (rate) loop (issue 4: about 100 Hz).
-const INNER_MIN_HZ: f64 = 100.0;
+/// 1 / median interval: the rate rule `tune` applies to a channel.
+fn median_rate(s: &Series) -> Option<f64> {
+    s.median_interval().filter(|d| *d > 0.0).map(|d| 1.0 / d)
+}
+
+/// The span of a series without the few samples at either end that lie apart from the rest (a
+/// gap over 1 s and over 100 median intervals): stamps from another clock. Returns the span and
+/// the samples left out.
+fn robust_span(s: &Series) -> Option<(f64, f64, usize)> {
+    let (n, m) = (s.len(), s.median_interval().unwrap_or(0.0));
+    if n == 0 {
+        return None;
+    }
+    let gap = (100.0 * m).max(1.0);
+    let most = n / 100 + 1;
+    let mut a = 0;
+    while a + 1 < n && a < most && s.t[a + 1] - s.t[a] > gap {
+        a += 1;
+    }
+    let mut b = n - 1;
+    while b > a && n - 1 - b < most && s.t[b] - s.t[b - 1] > gap {
+        b -= 1;
+    }
+    Some((s.t[a], s.t[b], a + (n - 1 - b)))
+}
 
 fn channels(data: &LogData, format: Format) -> Vec<ChannelInfo> {
     Channel::ALL
@@ -57,21 +108,111 @@ fn channels(data: &LogData, format: Format) -> Vec<ChannelInfo> {
             ChannelInfo {
                 name: c.name(),
                 source: s.and(
-                    data.sources[c.index()]
-                        .clone()
-                        .or_else(|| log::default_source(data.autopilot, format, c).map(String::from)),
+                    data.sources[c.index()].clone().or_else(|| {
+                        log::default_source(data.autopilot, format, c).map(String::from)
+                    }),
                 ),
                 samples: s.map_or(0, Series::len),
-                rate_hz: s.and_then(|s| s.median_interval()).filter(|d| *d > 0.0).map(|d| 1.0 / d),
-                first_s: s.and_then(|s| s.t.first().copied()),
-                last_s: s.and_then(|s| s.t.last().copied()),
+                rate_hz: s.and_then(median_rate),
+                first_s: s.and_then(robust_span).map(|r| r.0),
+                last_s: s.and_then(robust_span).map(|r| r.1),
             }
         })
         .collect()
 }
 
-/// Runs `vrft inspect`.
-pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
+/// The channels with stamps apart from the rest, for the warning.
+fn stray_stamps(raw: &RawSignals) -> Vec<String> {
+    Channel::ALL
+        .iter()
+        .filter_map(|&c| {
+            let (_, _, k) = raw.get(c).and_then(robust_span)?;
+            (k > 0).then(|| {
+                format!(
+                    "{} ({k} sample{} stamped apart from the rest)",
+                    c.name(),
+                    if k == 1 { "" } else { "s" }
+                )
+            })
+        })
+        .collect()
+}
+
+/// Why a stream's times are left out of the span, given the span of the signals (or of the
+/// largest stream).
+fn outside(st: &StreamInfo, reference: Option<(f64, f64)>) -> Option<&'static str> {
+    let (a, b) = (st.first_s?, st.last_s?);
+    if a == 0.0 && b == 0.0 {
+        return Some("stamped 0");
+    }
+    let (r0, r1) = reference?;
+    let slack = (0.25 * (r1 - r0)).max(5.0);
+    (a < r0 - slack || b > r1 + slack).then_some("outside the vehicle clock of the data")
+}
+
+/// The data span and the streams left out of it (name, why).
+fn data_span(
+    data: &LogData,
+    chans: &[ChannelInfo],
+) -> (Option<(f64, f64)>, Vec<(String, &'static str)>) {
+    let fold = |it: &mut dyn Iterator<Item = (f64, f64)>| {
+        it.fold(None, |acc: Option<(f64, f64)>, (a, b)| {
+            Some(acc.map_or((a, b), |(x, y)| (x.min(a), y.max(b))))
+        })
+    };
+    let from_chans = fold(&mut chans.iter().filter_map(|c| Some((c.first_s?, c.last_s?))));
+    let reference = from_chans.or_else(|| {
+        data.streams
+            .iter()
+            .filter(|s| outside(s, None).is_none())
+            .max_by_key(|s| s.count)
+            .and_then(|s| Some((s.first_s?, s.last_s?)))
+    });
+    let mut left_out = Vec::new();
+    let mut kept = Vec::new();
+    for st in &data.streams {
+        match outside(st, reference) {
+            Some(why) => left_out.push((st.name.clone(), why)),
+            None => kept.extend(st.first_s.zip(st.last_s)),
+        }
+    }
+    let span = fold(&mut kept.into_iter().chain(from_chans));
+    (span, left_out)
+}
+
+/// Each stream's one rate: the channel's (tune's rule) where the stream feeds one, else the
+/// mean; none for a stream whose messages all share (about) one instant.
+fn stream_rate(st: &StreamInfo, chans: &[ChannelInfo]) -> (Option<f64>, Option<&'static str>) {
+    let fed = chans.iter().find(|c| {
+        c.source
+            .as_deref()
+            .and_then(|s| s.split('.').next())
+            .is_some_and(|m| m == st.name)
+    });
+    if let Some(r) = fed.and_then(|c| c.rate_hz) {
+        return (Some(r), Some("median"));
+    }
+    match (st.first_s, st.last_s) {
+        (Some(a), Some(b)) if b - a >= 1e-3 => (st.rate_hz(), Some("mean")),
+        _ => (None, None),
+    }
+}
+
+fn flight_info(f: &FlightState, span: Option<(f64, f64)>) -> FlightInfo {
+    let (t0, t1) = span.unwrap_or((f64::NEG_INFINITY, f64::INFINITY));
+    let c = |l: &Option<Vec<TimeSpan>>| l.as_ref().map(|v| clip(v, t0, t1));
+    FlightInfo {
+        vehicle: f.vehicle.name(),
+        vehicle_source: f.vehicle_source.clone(),
+        armed: c(&f.armed),
+        airborne: c(&f.airborne),
+        multicopter: c(&f.multicopter),
+        flying: c(&f.flying()),
+        sources: f.sources.clone(),
+    }
+}
+
+fn read(a: &InspectArgs) -> anyhow::Result<(Format, LogData)> {
     let path = &a.file;
     let head = log::read_head(path)?;
     let format = log::detect(path, &head).with_context(|| {
@@ -80,68 +221,80 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
             path.display()
         )
     })?;
-    let data = if format == Format::Csv {
-        let rec = vrft::signals::csv::read_path(path)?;
-        let mut raw = RawSignals::default();
-        for c in Channel::ALL {
-            let s = raw.series_mut(c);
-            s.t = rec.signals.time_s.clone();
-            s.y = rec.signals.get(c).to_vec();
-        }
-        LogData {
-            raw,
-            warnings: rec.warnings,
-            ..LogData::default()
-        }
-    } else {
+    if format != Format::Csv {
         let opts = ReadOptions {
             sysid: a.sysid,
             instance: a.instance,
             ..Default::default()
         };
-        log::read(path, format, &opts)?
-    };
+        return Ok((format, log::read(path, format, &opts)?));
+    }
+    let rec = vrft::signals::csv::read_path(path)?;
+    let mut raw = RawSignals::default();
+    for c in Channel::ALL {
+        let s = raw.series_mut(c);
+        s.t = rec.signals.time_s.clone();
+        s.y = rec.signals.get(c).to_vec();
+    }
+    Ok((
+        format,
+        LogData {
+            raw,
+            warnings: rec.warnings,
+            ..LogData::default()
+        },
+    ))
+}
+
+/// Runs `vrft inspect`.
+pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
+    let (format, data) = read(&a)?;
     let chans = channels(&data, format);
-    let firsts = data
-        .streams
-        .iter()
-        .filter_map(|s| s.first_s)
-        .chain(chans.iter().filter_map(|c| c.first_s));
-    let lasts = data
-        .streams
-        .iter()
-        .filter_map(|s| s.last_s)
-        .chain(chans.iter().filter_map(|c| c.last_s));
-    let t0 = firsts.fold(f64::INFINITY, f64::min);
-    let t1 = lasts.fold(f64::NEG_INFINITY, f64::max);
+    let (span, left_out) = data_span(&data, &chans);
     let mut warnings = data.warnings.clone();
-    for c in &chans {
-        let inner = matches!(c.name, "roll_rate" | "pitch_rate" | "roll_cmd" | "pitch_cmd" | "roll_exc" | "pitch_exc");
-        if let (true, Some(r)) = (inner, c.rate_hz) {
-            if r < INNER_MIN_HZ {
-                warnings.push(format!(
-                    "{} comes at {r:.1} Hz, too slow for the inner (rate) loop, which needs about {INNER_MIN_HZ:.0} Hz or more; raise the logging or streaming rate (docs/flying.md)",
-                    c.name
-                ));
-            }
+    let stray = stray_stamps(&data.raw);
+    if !left_out.is_empty() || !stray.is_empty() {
+        let mut list: Vec<String> = left_out
+            .iter()
+            .map(|(n, why)| format!("{n} ({why})"))
+            .collect();
+        list.extend(stray);
+        warnings.push(format!("left out of the time span: {}", list.join(", ")));
+    }
+    if format != Format::Csv {
+        // the tlog reader reports the same rule itself, with the fields it read
+        if format != Format::Tlog {
+            let (inner, outer) = load::rate_refusals(&data, format, RateNeeds::default());
+            warnings.extend(inner.into_iter().chain(outer));
+        }
+        match load::check_flight(&a.file, &data.raw.flight) {
+            Ok(notes) => warnings.extend(notes),
+            Err(e) => warnings.push(format!("tune, eval and windows refuse this log: {e:#}")),
         }
     }
+    let out_names: Vec<&str> = left_out.iter().map(|(n, _)| n.as_str()).collect();
     let ins = Inspection {
-        file: path.display().to_string(),
+        file: a.file.display().to_string(),
         format,
         autopilot: data.autopilot,
-        start_s: t0.is_finite().then_some(t0),
-        end_s: t1.is_finite().then_some(t1),
+        start_s: span.map(|s| s.0),
+        end_s: span.map(|s| s.1),
+        flight: flight_info(&data.raw.flight, span),
         messages: data
             .streams
             .iter()
-            .map(|st| MessageInfo {
-                name: &st.name,
-                count: st.count,
-                rate_hz: st.rate_hz(),
-                first_s: st.first_s,
-                last_s: st.last_s,
-                schema: &st.schema,
+            .map(|st| {
+                let (rate_hz, rate_rule) = stream_rate(st, &chans);
+                MessageInfo {
+                    name: &st.name,
+                    count: st.count,
+                    rate_hz,
+                    rate_rule,
+                    first_s: st.first_s,
+                    last_s: st.last_s,
+                    outside_span: out_names.contains(&st.name.as_str()),
+                    schema: &st.schema,
+                }
             })
             .collect(),
         signals: chans,
@@ -151,8 +304,8 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
         warnings,
     };
     let text = match a.format {
-        OutputFormat::Json => serde_json::to_string_pretty(&ins)? + "\n",
-        _ => {
+        WindowsFormat::Json => serde_json::to_string_pretty(&ins)? + "\n",
+        WindowsFormat::Table => {
             if !quiet {
                 for w in &ins.warnings {
                     super::term::warning(w);
@@ -164,28 +317,94 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
     output::emit(None, false, &text)
 }
 
+fn spans_text(l: &Option<Vec<TimeSpan>>) -> String {
+    match l {
+        None => "not recorded".into(),
+        Some(v) if v.is_empty() => "never".into(),
+        Some(v) => v
+            .iter()
+            .map(|s| format!("{:.3} – {:.3} s", s.start_s, s.end_s))
+            .collect::<Vec<_>>()
+            .join(", "),
+    }
+}
+
+fn flight_table(s: &mut String, f: &FlightInfo) {
+    let src = f
+        .vehicle_source
+        .as_deref()
+        .map_or(String::new(), |v| format!(" ({v})"));
+    let _ = writeln!(s, "  vehicle {}{src}", f.vehicle);
+    let _ = writeln!(s, "  armed       {}", spans_text(&f.armed));
+    let _ = writeln!(s, "  airborne    {}", spans_text(&f.airborne));
+    if f.multicopter.is_some() {
+        let _ = writeln!(s, "  multicopter {}", spans_text(&f.multicopter));
+    }
+    let flying = match &f.flying {
+        None => "throughout (the log records no arming or landing state)".to_string(),
+        Some(_) => spans_text(&f.flying),
+    };
+    let _ = writeln!(
+        s,
+        "  flying      {flying}  (windows and doublets come only from here)"
+    );
+}
+
 fn table(i: &Inspection) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "{}: {} log, autopilot {:?}", i.file, i.format.name(), i.autopilot);
+    let _ = writeln!(
+        s,
+        "{}: {} log, autopilot {:?}",
+        i.file,
+        i.format.name(),
+        i.autopilot
+    );
     if let (Some(a), Some(b)) = (i.start_s, i.end_s) {
-        let _ = writeln!(s, "  time span {a:.3} – {b:.3} s ({:.3} s, vehicle clock)", b - a);
+        let _ = writeln!(
+            s,
+            "  time span {a:.3} – {b:.3} s ({:.3} s, vehicle clock)",
+            b - a
+        );
     }
+    flight_table(&mut s, &i.flight);
     let f = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.3}"));
     if !i.messages.is_empty() {
-        let _ = writeln!(s, "\n  {:<40} {:>9} {:>10} {:>12} {:>12}", "message / topic", "count", "rate (Hz)", "first (s)", "last (s)");
+        let _ = writeln!(
+            s,
+            "\n  {:<40} {:>9} {:>10} {:>12} {:>12}",
+            "message / topic", "count", "rate (Hz)", "first (s)", "last (s)"
+        );
         for st in &i.messages {
+            let rate = match (st.rate_hz, st.rate_rule) {
+                (Some(r), Some("median")) => format!("{r:.1}*"),
+                (Some(r), _) => format!("{r:.1}"),
+                _ => "-".into(),
+            };
             let _ = writeln!(
                 s,
-                "  {:<40} {:>9} {:>10} {:>12} {:>12}",
+                "  {:<40} {:>9} {:>10} {:>12} {:>12}{}",
                 st.name,
                 st.count,
-                st.rate_hz.map_or("-".into(), |r| format!("{r:.1}")),
+                rate,
                 f(st.first_s),
-                f(st.last_s)
+                f(st.last_s),
+                if st.outside_span {
+                    "  (left out of the span)"
+                } else {
+                    ""
+                }
             );
         }
+        let _ = writeln!(
+            s,
+            "  * 1 / median interval, the rule tune applies; the others count / span"
+        );
     }
-    let _ = writeln!(s, "\n  {:<16} {:>9} {:>10}  source", "signal", "samples", "rate (Hz)");
+    let _ = writeln!(
+        s,
+        "\n  {:<16} {:>9} {:>10}  source",
+        "signal", "samples", "rate (Hz)"
+    );
     for c in &i.signals {
         let _ = writeln!(
             s,

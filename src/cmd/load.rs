@@ -5,11 +5,11 @@
 use std::path::Path;
 
 use anyhow::Context;
-use vrft::log::{self, Autopilot, Format, Marker, ReadOptions};
 use vrft::log::mavlink_map::RateNeeds;
-use vrft::vrft::ReferenceSpec;
+use vrft::log::{self, Autopilot, Format, Marker, ReadOptions};
 use vrft::signals::flight::{FlightState, VehicleClass};
 use vrft::signals::{resample, Channel, Signals};
+use vrft::vrft::ReferenceSpec;
 
 /// A flight ready for tuning or evaluation.
 pub struct Loaded {
@@ -129,7 +129,11 @@ fn onboard_rates(
         let need = 20.0 * omega / (2.0 * std::f64::consts::PI);
         let slow: Vec<String> = chans
             .iter()
-            .filter_map(|&c| hz(c).filter(|r| *r < need).map(|r| format!("{} at {r:.1} Hz", c.name())))
+            .filter_map(|&c| {
+                hz(c)
+                    .filter(|r| *r < need)
+                    .map(|r| format!("{} at {r:.1} Hz", c.name()))
+            })
             .collect();
         (!slow.is_empty()).then(|| {
             format!(
@@ -139,8 +143,21 @@ fn onboard_rates(
         })
     };
     (
-        check(needs.inner_omega, &[Channel::RollRate, Channel::PitchRate, Channel::RollCmd, Channel::PitchCmd], "inner (rate)"),
-        check(needs.outer_omega, &[Channel::Roll, Channel::Pitch], "outer (attitude)"),
+        check(
+            needs.inner_omega,
+            &[
+                Channel::RollRate,
+                Channel::PitchRate,
+                Channel::RollCmd,
+                Channel::PitchCmd,
+            ],
+            "inner (rate)",
+        ),
+        check(
+            needs.outer_omega,
+            &[Channel::Roll, Channel::Pitch],
+            "outer (attitude)",
+        ),
     )
 }
 

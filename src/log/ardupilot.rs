@@ -226,6 +226,9 @@ pub struct Mapped {
     pub markers: Vec<Marker>,
     /// Which source fed which channel, and the SystemID runs that are not usable (with why).
     pub notes: Vec<String>,
+    /// The message and the index in its [`Message::fields`] each channel came from, indexed by
+    /// [`Channel::index`] (a reader turns it into the field name the log used).
+    pub sources: [Option<(Message, usize)>; 12],
 }
 
 fn push_some(s: &mut Series, t: f64, v: Option<f64>, scale: f64) {
@@ -265,7 +268,8 @@ impl ArdupilotMapper {
             Some(VehicleClass::Helicopter)
         } else if t.starts_with("ArduPlane") || t.starts_with("APM:Plane") {
             Some(VehicleClass::Plane)
-        } else if t.starts_with("ArduRover") || t.starts_with("APM:Rover") || t.starts_with("Rover") {
+        } else if t.starts_with("ArduRover") || t.starts_with("APM:Rover") || t.starts_with("Rover")
+        {
             Some(VehicleClass::Rover)
         } else if t.starts_with("ArduSub") {
             Some(VehicleClass::Sub)
@@ -454,7 +458,8 @@ impl ArdupilotMapper {
             f.sources.push("ARM / EV arming events".into());
         }
         if self.airborne.has(true) {
-            f.sources.push("EV landing events (NOT_LANDED, LAND_COMPLETE)".into());
+            f.sources
+                .push("EV landing events (NOT_LANDED, LAND_COMPLETE)".into());
         } else {
             // only arming events: the log does not say when the vehicle left the ground
             f.airborne = None;
@@ -497,6 +502,24 @@ impl ArdupilotMapper {
                 att_src[0].len()
             ));
         }
+        let att_msg = if att_name == "ANG" {
+            Message::Ang
+        } else {
+            Message::Att
+        };
+        for (i, c) in [
+            Channel::Roll,
+            Channel::Pitch,
+            Channel::RollSp,
+            Channel::PitchSp,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            if !att_src[i].is_empty() {
+                out.sources[c.index()] = Some((att_msg, i));
+            }
+        }
         let [roll, pitch, roll_sp, pitch_sp] = att_src;
         for (c, s) in [
             (Channel::Roll, roll),
@@ -514,6 +537,18 @@ impl ArdupilotMapper {
             out.notes.push(
                 "no RATE in the log: rates from PIDR/PIDP Act and Tar, moment commands from P+I+D+FF+DFF (which leave out any SystemID excitation)".into(),
             );
+            for (msg, a) in [
+                (Message::PidRoll, Axis::Roll),
+                (Message::PidPitch, Axis::Pitch),
+            ] {
+                // (channel, series in `pid`, field slot): Act, Tar, and the P+I+D+FF+DFF sum
+                // (named by its first term)
+                for (c, k, slot) in [(a.rate(), 0, 1), (a.rate_sp(), 1, 0), (a.cmd(), 2, 2)] {
+                    if !pid[a.index()][k].is_empty() {
+                        out.sources[c.index()] = Some((msg, slot));
+                    }
+                }
+            }
             let [[rr, rsp, rc], [pr, psp, pc]] = pid;
             for (c, s) in [
                 (Channel::RollRate, rr),
@@ -528,6 +563,19 @@ impl ArdupilotMapper {
                 }
             }
         } else {
+            let chans = [
+                Channel::RollRate,
+                Channel::PitchRate,
+                Channel::RollRateSp,
+                Channel::PitchRateSp,
+                Channel::RollCmd,
+                Channel::PitchCmd,
+            ];
+            for (i, c) in chans.into_iter().enumerate() {
+                if !rate[i].is_empty() {
+                    out.sources[c.index()] = Some((Message::Rate, i));
+                }
+            }
             let [r, p, rdes, pdes, rout, pout] = rate;
             for (c, s) in [
                 (Channel::RollRate, r),

@@ -390,6 +390,22 @@ impl Walk {
         }
     }
 
+    /// `MSG.Field` of slot `slot` of a mapped message, with the field name the log used (the
+    /// modern one, or the older one it fell back to).
+    fn source_name(&self, msg: Message, slot: usize) -> String {
+        let used = self.types.iter().flatten().find_map(|t| match t.handler {
+            Handler::Mapped(m) if m == msg => t
+                .picks
+                .get(slot)
+                .copied()
+                .flatten()
+                .and_then(|i| t.fmt.fields.get(i))
+                .map(|f| format!("{}.{}", t.fmt.name, f.name)),
+            _ => None,
+        });
+        used.unwrap_or_else(|| format!("{msg:?}"))
+    }
+
     fn number(&self, id: usize, rec: &[u8], field: &str) -> Option<f64> {
         let t = self.types.get(id)?.as_ref()?;
         let f = t.fmt.fields.get(t.fmt.field_index(field)?)?;
@@ -596,11 +612,14 @@ fn read_bytes_with(
     }
     let mapped = std::mem::take(&mut w.mapper).finish();
     warnings.extend(mapped.notes);
+    let sources = mapped
+        .sources
+        .map(|src| src.map(|(msg, slot)| w.source_name(msg, slot)));
     let mut streams = std::mem::take(&mut w.streams);
     streams.retain(|s| s.count > 0);
     streams.sort_by(|a, b| a.name.cmp(&b.name));
     Ok(LogData {
-        sources: Default::default(),
+        sources,
         autopilot: Autopilot::Ardupilot,
         streams,
         raw: mapped.raw,

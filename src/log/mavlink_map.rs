@@ -280,13 +280,15 @@ impl System {
     }
 
     fn is_gcs(&self) -> bool {
-        !self.beats.is_empty() && self.beats.iter().all(|b| b.mav_type == apm::MavType::MAV_TYPE_GCS)
+        !self.beats.is_empty()
+            && self
+                .beats
+                .iter()
+                .all(|b| b.mav_type == apm::MavType::MAV_TYPE_GCS)
     }
 
     fn autopilot_beat(&self) -> Option<&Beat> {
-        self.beats
-            .iter()
-            .find(|b| names_autopilot(b))
+        self.beats.iter().find(|b| names_autopilot(b))
     }
 
     fn has_data(&self) -> bool {
@@ -732,8 +734,9 @@ pub fn mode_name(autopilot: Autopilot, mav_type: apm::MavType, custom_mode: u32)
         Autopilot::Ardupilot if mav_type == apm::MavType::MAV_TYPE_SUBMARINE => {
             apm::SubMode::from_u32(custom_mode).map(|m| strip(format!("{m:?}"), "SUB_MODE_"))
         }
-        Autopilot::Ardupilot if is_copter(mav_type) => apm::CopterMode::from_u32(custom_mode)
-            .map(|m| strip(format!("{m:?}"), "COPTER_MODE_")),
+        Autopilot::Ardupilot if is_copter(mav_type) => {
+            apm::CopterMode::from_u32(custom_mode).map(|m| strip(format!("{m:?}"), "COPTER_MODE_"))
+        }
         Autopilot::Px4 => {
             let main = (custom_mode >> 16) & 0xFF;
             let sub_mode = (custom_mode >> 24) & 0xFF;
@@ -834,7 +837,8 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
     };
     // ArduSub and pre-4.0 ArduPilot send PID_TUNING in deg/s with unnormalised terms.
     let legacy_pid = autopilot == Autopilot::Ardupilot
-        && (mav_type == Some(apm::MavType::MAV_TYPE_SUBMARINE) || sys.sw_major.is_some_and(|m| m < 4));
+        && (mav_type == Some(apm::MavType::MAV_TYPE_SUBMARINE)
+            || sys.sw_major.is_some_and(|m| m < 4));
     let has_pid = [S_PID_R_OUT, S_PID_P_OUT]
         .iter()
         .any(|&s| sys.slots.get(s).is_some_and(|x| !x.y.is_empty()));
@@ -1442,12 +1446,18 @@ mod tests {
             mode_name(Autopilot::Ardupilot, T::MAV_TYPE_SUBMARINE, 19),
             "MANUAL"
         );
-        assert_eq!(mode_name(Autopilot::Px4, T::MAV_TYPE_QUADROTOR, 3 << 16), "POSCTL");
+        assert_eq!(
+            mode_name(Autopilot::Px4, T::MAV_TYPE_QUADROTOR, 3 << 16),
+            "POSCTL"
+        );
         assert_eq!(
             mode_name(Autopilot::Px4, T::MAV_TYPE_QUADROTOR, (4 << 16) | (4 << 24)),
             "AUTO.MISSION"
         );
-        assert_eq!(mode_name(Autopilot::Unknown, T::MAV_TYPE_QUADROTOR, 7), "mode 7");
+        assert_eq!(
+            mode_name(Autopilot::Unknown, T::MAV_TYPE_QUADROTOR, 7),
+            "mode 7"
+        );
         assert_eq!(vehicle_class_of_code(2), VehicleClass::Multicopter);
         assert_eq!(vehicle_class_of_code(1), VehicleClass::Plane);
         assert_eq!(vehicle_class_of_code(12), VehicleClass::Sub);

@@ -184,7 +184,10 @@ pub struct LoggedController {
 }
 
 /// The controller of the log (ArduPilot `ATC_*`, PX4 `MC_*`), if its parameters are there.
-pub fn logged_controller(autopilot: Autopilot, params: &BTreeMap<String, f64>) -> Option<LoggedController> {
+pub fn logged_controller(
+    autopilot: Autopilot,
+    params: &BTreeMap<String, f64>,
+) -> Option<LoggedController> {
     let (rows, gains): (Vec<(String, f64)>, Option<crate::vrft::Gains>) = match autopilot {
         Autopilot::Ardupilot => {
             let c = ardupilot::ArdupilotParams::from_params(params);
@@ -197,9 +200,21 @@ pub fn logged_controller(autopilot: Autopilot, params: &BTreeMap<String, f64>) -
             )
         }
         Autopilot::Px4 => {
-            let names = ["MC_ROLLRATE_P", "MC_ROLLRATE_I", "MC_ROLLRATE_D", "MC_ROLLRATE_K", "MC_ROLLRATE_FF",
-                "MC_PITCHRATE_P", "MC_PITCHRATE_I", "MC_PITCHRATE_D", "MC_PITCHRATE_K", "MC_PITCHRATE_FF",
-                "MC_ROLL_P", "MC_PITCH_P", "IMU_GYRO_RATEMAX"];
+            let names = [
+                "MC_ROLLRATE_P",
+                "MC_ROLLRATE_I",
+                "MC_ROLLRATE_D",
+                "MC_ROLLRATE_K",
+                "MC_ROLLRATE_FF",
+                "MC_PITCHRATE_P",
+                "MC_PITCHRATE_I",
+                "MC_PITCHRATE_D",
+                "MC_PITCHRATE_K",
+                "MC_PITCHRATE_FF",
+                "MC_ROLL_P",
+                "MC_PITCH_P",
+                "IMU_GYRO_RATEMAX",
+            ];
             (
                 names
                     .iter()
@@ -222,24 +237,44 @@ pub fn logged_controller(autopilot: Autopilot, params: &BTreeMap<String, f64>) -
 
 /// The usual source of a canonical channel for an autopilot (for `inspect` when the reader did
 /// not record one).
-pub fn default_source(autopilot: Autopilot, format: Format, c: crate::signals::Channel) -> Option<&'static str> {
+pub fn default_source(
+    autopilot: Autopilot,
+    format: Format,
+    c: crate::signals::Channel,
+) -> Option<&'static str> {
     use crate::signals::Channel as C;
     let i = c.index();
     match (format, autopilot) {
         (Format::Ulog | Format::Mcap, _) | (_, Autopilot::Px4) => Some(
             [
-                "vehicle_attitude.q", "vehicle_attitude.q",
-                "vehicle_attitude_setpoint.q_d", "vehicle_attitude_setpoint.q_d",
-                "vehicle_angular_velocity.xyz", "vehicle_angular_velocity.xyz",
-                "vehicle_rates_setpoint.roll", "vehicle_rates_setpoint.pitch",
-                "vehicle_torque_setpoint.xyz", "vehicle_torque_setpoint.xyz",
-                "vrft_excitation.roll", "vrft_excitation.pitch",
+                "vehicle_attitude.q",
+                "vehicle_attitude.q",
+                "vehicle_attitude_setpoint.q_d",
+                "vehicle_attitude_setpoint.q_d",
+                "vehicle_angular_velocity.xyz",
+                "vehicle_angular_velocity.xyz",
+                "vehicle_rates_setpoint.roll",
+                "vehicle_rates_setpoint.pitch",
+                "vehicle_torque_setpoint.xyz",
+                "vehicle_torque_setpoint.xyz",
+                "vrft_excitation.roll",
+                "vrft_excitation.pitch",
             ][i],
         ),
         (Format::Dataflash, _) => Some(
             [
-                "ATT.Roll", "ATT.Pitch", "ATT.DesRoll", "ATT.DesPitch", "RATE.R", "RATE.P", "RATE.RDes",
-                "RATE.PDes", "RATE.ROut", "RATE.POut", "SIDD.Targ (SID_AXIS 10)", "SIDD.Targ (SID_AXIS 11)",
+                "ATT.Roll",
+                "ATT.Pitch",
+                "ATT.DesRoll",
+                "ATT.DesPitch",
+                "RATE.R",
+                "RATE.P",
+                "RATE.RDes",
+                "RATE.PDes",
+                "RATE.ROut",
+                "RATE.POut",
+                "SIDD.Targ (SID_AXIS 10)",
+                "SIDD.Targ (SID_AXIS 11)",
             ][i],
         ),
         _ => {

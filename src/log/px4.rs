@@ -24,8 +24,8 @@
 
 use std::collections::BTreeMap;
 
-use super::Marker;
 use super::mavlink_map::vehicle_class_of_code;
+use super::Marker;
 use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
 use crate::signals::{Axis, Channel, RawSignals, Series};
 use crate::units::Hertz;
@@ -331,7 +331,11 @@ impl Px4Mapper {
                     let moving = field("in_transition_mode").is_some_and(|v| v != 0.0);
                     d.rotary.push(t_s, r && !moving);
                 }
-                let code = |n: &str| field(n).filter(|v| (0.0..=255.0).contains(v)).map(|v| v as u8);
+                let code = |n: &str| {
+                    field(n)
+                        .filter(|v| (0.0..=255.0).contains(v))
+                        .map(|v| v as u8)
+                };
                 let vtol = field("is_vtol").is_some_and(|v| v != 0.0);
                 let prev_vtol = d.kind.is_some_and(|k| k.1);
                 d.kind = Some((code("system_type"), vtol || prev_vtol, code("vehicle_type")));
@@ -397,6 +401,88 @@ impl Px4Mapper {
                 });
             }
             i = j;
+        }
+        out
+    }
+
+    /// Where each canonical channel comes from (`topic.field`, after the fallbacks of
+    /// [`Px4Mapper::finish`]), indexed by [`Channel::index`]; call it before `finish`.
+    pub fn sources(&self) -> [Option<String>; 12] {
+        let has = |src: Src| !self.topics[src as usize].pair[0].is_empty();
+        let has_speed = !self.topics[Src::Attitude as usize].speed[0].is_empty();
+        let mut out: [Option<String>; 12] = Default::default();
+        let mut set = |chans: [Channel; 2], fields: [&str; 2]| {
+            for (c, f) in chans.into_iter().zip(fields) {
+                out[c.index()] = Some(f.to_string());
+            }
+        };
+        if has(Src::Attitude) {
+            set(
+                [Channel::Roll, Channel::Pitch],
+                ["vehicle_attitude.q", "vehicle_attitude.q"],
+            );
+        }
+        if has(Src::AttitudeSp) {
+            set(
+                [Channel::RollSp, Channel::PitchSp],
+                [
+                    "vehicle_attitude_setpoint.q_d",
+                    "vehicle_attitude_setpoint.q_d",
+                ],
+            );
+        }
+        if has(Src::RatesSp) {
+            set(
+                [Channel::RollRateSp, Channel::PitchRateSp],
+                [
+                    "vehicle_rates_setpoint.roll",
+                    "vehicle_rates_setpoint.pitch",
+                ],
+            );
+        }
+        if has(Src::Excitation) {
+            set(
+                [Channel::RollExc, Channel::PitchExc],
+                ["vrft_excitation.roll", "vrft_excitation.pitch"],
+            );
+        }
+        let rates = [Channel::RollRate, Channel::PitchRate];
+        if has(Src::AngularVelocity) {
+            set(
+                rates,
+                [
+                    "vehicle_angular_velocity.xyz[0]",
+                    "vehicle_angular_velocity.xyz[1]",
+                ],
+            );
+        } else if has_speed {
+            set(
+                rates,
+                ["vehicle_attitude.rollspeed", "vehicle_attitude.pitchspeed"],
+            );
+        } else if has(Src::SensorCombined) {
+            set(
+                rates,
+                ["sensor_combined.gyro_rad[0]", "sensor_combined.gyro_rad[1]"],
+            );
+        }
+        let cmds = [Channel::RollCmd, Channel::PitchCmd];
+        if has(Src::Torque) {
+            set(
+                cmds,
+                [
+                    "vehicle_torque_setpoint.xyz[0]",
+                    "vehicle_torque_setpoint.xyz[1]",
+                ],
+            );
+        } else if has(Src::ActuatorControls) {
+            set(
+                cmds,
+                [
+                    "actuator_controls_0.control[0]",
+                    "actuator_controls_0.control[1]",
+                ],
+            );
         }
         out
     }

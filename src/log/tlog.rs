@@ -700,15 +700,34 @@ pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
             } else {
                 t + 1.0
             };
+            // the record's flight state (METHOD §15): a record without one flew throughout
+            let during = |l: &Option<Vec<crate::signals::flight::TimeSpan>>| {
+                l.as_ref().is_none_or(|v| v.iter().any(|x| x.contains(t)))
+            };
+            let mut base_mode = apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+            if during(&s.flight.armed) {
+                base_mode |= apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+            }
             w.put(
                 t_us,
                 &MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
                     custom_mode: 0,
                     mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
                     autopilot: apm::MavAutopilot::MAV_AUTOPILOT_GENERIC,
-                    base_mode: apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED,
+                    base_mode,
                     system_status: apm::MavState::MAV_STATE_ACTIVE,
                     mavlink_version: 3,
+                }),
+            )?;
+            w.put(
+                t_us,
+                &MavMessage::EXTENDED_SYS_STATE(apm::EXTENDED_SYS_STATE_DATA {
+                    vtol_state: apm::MavVtolState::MAV_VTOL_STATE_UNDEFINED,
+                    landed_state: if during(&s.flight.airborne) {
+                        apm::MavLandedState::MAV_LANDED_STATE_IN_AIR
+                    } else {
+                        apm::MavLandedState::MAV_LANDED_STATE_ON_GROUND
+                    },
                 }),
             )?;
         }

@@ -2,11 +2,11 @@
 //! shape of docs/report-schema.md), and their renderings as JSON, TOML, CSV, Markdown and a
 //! terminal table. Rendering is pure: `render(&Report, format) -> String`; nothing here computes.
 
-pub mod params;
 pub mod document;
 pub mod flight;
 pub mod html;
 pub mod markdown_report;
+pub mod params;
 pub mod plot;
 mod text;
 mod windows;

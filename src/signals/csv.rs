@@ -355,11 +355,11 @@ fn read_observed<R: std::io::Read>(
     if jitter <= 0.01 {
         return Ok(CsvRecord {
             signals: Signals {
-            ts,
-            time_s,
-            data,
-            flight: Default::default(),
-        },
+                ts,
+                time_s,
+                data,
+                flight: Default::default(),
+            },
             warnings,
         });
     }

@@ -184,8 +184,7 @@ impl FlightState {
     /// Why the vehicle was not flying at `t` (None when it was, or when the log does not say).
     pub fn not_flying_at(&self, t: Seconds) -> Option<&'static str> {
         let outside = |l: &Option<Vec<TimeSpan>>| {
-            l.as_ref()
-                .is_some_and(|v| !v.iter().any(|s| s.contains(t)))
+            l.as_ref().is_some_and(|v| !v.iter().any(|s| s.contains(t)))
         };
         if outside(&self.armed) {
             Some("the vehicle was disarmed")
@@ -231,7 +230,13 @@ mod tests {
     fn a_track_gives_spans_with_open_ends() {
         let mut t = StateTrack::default();
         assert_eq!(t.spans(), None);
-        for (s, on) in [(1.0, false), (2.0, true), (3.0, true), (5.0, false), (7.0, true)] {
+        for (s, on) in [
+            (1.0, false),
+            (2.0, true),
+            (3.0, true),
+            (5.0, false),
+            (7.0, true),
+        ] {
             t.push(s, on);
         }
         let sp = t.spans().unwrap();
@@ -255,7 +260,10 @@ mod tests {
             ..FlightState::default()
         };
         assert_eq!(f.flying().unwrap(), vec![span(2.0, 10.0), span(20.0, 25.0)]);
-        assert_eq!(f.mask(&[1.0, 3.0, 15.0, 21.0]), vec![false, true, false, true]);
+        assert_eq!(
+            f.mask(&[1.0, 3.0, 15.0, 21.0]),
+            vec![false, true, false, true]
+        );
         assert_eq!(f.not_flying_at(15.0), Some("the vehicle was disarmed"));
         assert_eq!(f.not_flying_at(1.0), Some("the vehicle was on the ground"));
         assert_eq!(f.not_flying_at(3.0), None);

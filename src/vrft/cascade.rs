@@ -694,7 +694,13 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
     let (inner_p, inner_i, inner_d);
     match (opts.mode, opts.fixed_inner) {
         (_, Some([p, i, d])) => {
-            let dg = |m: Mat2| if opts.mode == Mode::Siso { Matrix2::new(m[(0, 0)], 0.0, 0.0, m[(1, 1)]) } else { m };
+            let dg = |m: Mat2| {
+                if opts.mode == Mode::Siso {
+                    Matrix2::new(m[(0, 0)], 0.0, 0.0, m[(1, 1)])
+                } else {
+                    m
+                }
+            };
             inner_p = dg(p);
             inner_i = dg(i);
             inner_d = dg(d);
@@ -802,7 +808,12 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
             }
         },
     };
-    for (name, m) in [("K_P^I", Some(inner_p)), ("K_I^I", Some(inner_i)), ("K_D^I", Some(inner_d)), ("K_P^O", outer_p)] {
+    for (name, m) in [
+        ("K_P^I", Some(inner_p)),
+        ("K_I^I", Some(inner_i)),
+        ("K_D^I", Some(inner_d)),
+        ("K_P^O", outer_p),
+    ] {
         let Some(m) = m else { continue };
         for ax in Axis::BOTH {
             let v = m[(ax.index(), ax.index())];

@@ -240,10 +240,10 @@ pub fn detect(s: &Signals, opts: &DetectOptions) -> Detection {
         detect_axis(s, ax, &scans, opts, &mut out);
     }
     // METHOD §15: a manoeuvre flown while disarmed or on the ground is not scored
-    let (flying, grounded): (Vec<Manoeuvre>, Vec<Manoeuvre>) =
-        out.manoeuvres.into_iter().partition(|m| {
-            super::flying_runs(s, m.first, m.last).grounded.is_empty()
-        });
+    let (flying, grounded): (Vec<Manoeuvre>, Vec<Manoeuvre>) = out
+        .manoeuvres
+        .into_iter()
+        .partition(|m| super::flying_runs(s, m.first, m.last).grounded.is_empty());
     out.manoeuvres = flying;
     for m in grounded {
         let runs = super::flying_runs(s, m.first, m.last);

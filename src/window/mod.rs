@@ -112,7 +112,12 @@ pub struct FlyingRuns {
 
 impl FlyingRuns {
     /// A refusal for each grounded run of a span found by `rule` on `axis`.
-    pub fn refusals(&self, s: &Signals, axis: Option<Axis>, rule: &'static str) -> Vec<detect::Rejected> {
+    pub fn refusals(
+        &self,
+        s: &Signals,
+        axis: Option<Axis>,
+        rule: &'static str,
+    ) -> Vec<detect::Rejected> {
         self.grounded
             .iter()
             .map(|&(a, b, why)| detect::Rejected {

@@ -186,7 +186,8 @@ pub fn select(
     let mut instrument_warning = None;
     let instrument = if logged {
         InstrumentAdvice::Excitation
-    } else if matches!(origin, Origin::Broadband | Origin::Manual) && setpoint_excites(s, &windows) {
+    } else if matches!(origin, Origin::Broadband | Origin::Manual) && setpoint_excites(s, &windows)
+    {
         // one rule for found and pinned spans, so that a pin reproduces the tune
         InstrumentAdvice::Setpoint
     } else {

@@ -857,6 +857,7 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
     }
     let (mapper, pick_notes) = mapper.select();
     let markers = mapper.markers();
+    let sources = mapper.sources();
     let (mut raw, map_notes) = mapper.finish();
     warnings.extend(pick_notes);
     warnings.extend(map_notes);
@@ -878,7 +879,7 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
         })
         .collect();
     LogData {
-        sources: Default::default(),
+        sources,
         autopilot: Autopilot::Px4,
         streams,
         raw,
