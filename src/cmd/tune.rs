@@ -89,8 +89,21 @@ pub fn prepare(a: &TuneArgs) -> anyhow::Result<Prepared> {
     let sel = select(s, &loaded.markers, &a.windows)?;
     let windows: Option<Vec<Window>> = (!sel.windows.is_empty()).then(|| sel.windows.clone());
     if windows.is_none() {
+        let grounded = sel
+            .rejected
+            .iter()
+            .filter(|r| r.why.contains("METHOD §15"))
+            .count();
+        let flight = if grounded > 0 {
+            format!(
+                "; {grounded} span(s) were found where the vehicle was not flying and are refused (it flew {})",
+                vrft::window::flying_text(s)
+            )
+        } else {
+            String::new()
+        };
         anyhow::bail!(
-            "cannot tune from `{}`: no excitation found: roll_exc and pitch_exc are zero throughout, the log marks no excitation, and no span of the moment commands carries broadband content (see `vrft windows {}`); log the injected excitation, or give the spans with --window [AXIS:]START:END",
+            "cannot tune from `{}`: no excitation found: roll_exc and pitch_exc are zero throughout, the log marks no excitation, and no span of the moment commands carries broadband content{flight} (see `vrft windows {}`); log the injected excitation, or give the spans with --window [AXIS:]START:END",
             a.file.display(),
             a.file.display()
         );

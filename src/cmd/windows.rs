@@ -27,7 +27,15 @@ pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
     let loaded = load::load(&a.file, &needed, Default::default(), &ropts)?;
     let s = &loaded.signals;
     let sv = survey(s, &loaded.markers);
-    let report = WindowsReport::new(&sv, s, &loaded.warnings);
+    // tune's and eval's rate rule, so that what is listed here is what they will do
+    let mut warnings = loaded.warnings.clone();
+    for why in [&loaded.inner_refusal, &loaded.outer_refusal]
+        .into_iter()
+        .flatten()
+    {
+        warnings.push(format!("tune and eval will refuse: {why}"));
+    }
+    let report = WindowsReport::new(&sv, s, &warnings);
     load::warn_all(&report.warnings, quiet);
     let text = render_windows(&report, a.format == WindowsFormat::Json)?;
     output::emit(a.output.as_deref(), a.force, &text)

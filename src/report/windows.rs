@@ -132,10 +132,18 @@ pub fn render_windows(r: &WindowsReport, json: bool) -> Result<String, RenderErr
         return Ok(serde_json::to_string_pretty(r)? + "\n");
     }
     let mut s = String::new();
+    let uses = if r.tune_uses == "none" {
+        "tune finds no window to use".to_string()
+    } else {
+        format!(
+            "tune would use the {} windows with instrument {}",
+            r.tune_uses, r.tune_instrument
+        )
+    };
     let _ = writeln!(
         s,
-        "vrft windows: {:.3}–{:.3} s at Ts = {} s; tune would use the {} windows with instrument {}",
-        r.start_s, r.end_s, r.ts, r.tune_uses, r.tune_instrument
+        "vrft windows: {:.3}–{:.3} s at Ts = {} s; {uses}",
+        r.start_s, r.end_s, r.ts
     );
     let _ = writeln!(
         s,
