@@ -6,18 +6,18 @@
 //! vrft reads (GPS time of week, Unix time, a clock the vehicle does not run on) are left out
 //! and named in a warning. Each stream has one rate: for a stream that feeds a canonical channel
 //! the rule `tune` applies (1 / median interval), for the others count / span. The rate warnings
-//! are `tune`'s own ([`super::load::rate_refusals`]).
+//! are `tune`'s own ([`vrft::pipeline::rate_refusals`]).
 
 use std::fmt::Write as _;
 
 use anyhow::Context;
 use serde::Serialize;
 use vrft::log::mavlink_map::RateNeeds;
-use vrft::log::{self, Autopilot, Format, LogData, Marker, ReadOptions, StreamInfo};
+use vrft::log::{self, Autopilot, Format, LogData, Marker, StreamInfo};
 use vrft::signals::flight::{clip, FlightState, TimeSpan};
 use vrft::signals::{Channel, RawSignals, Series};
 
-use super::{load, output};
+use super::output;
 use crate::cli::{InspectArgs, WindowsFormat};
 
 #[derive(Serialize)]
@@ -222,12 +222,7 @@ fn read(a: &InspectArgs) -> anyhow::Result<(Format, LogData)> {
         )
     })?;
     if format != Format::Csv {
-        let opts = ReadOptions {
-            sysid: a.sysid,
-            instance: a.instance,
-            ..Default::default()
-        };
-        return Ok((format, log::read(path, format, &opts)?));
+        return Ok((format, log::read(path, format, &a.select.read_options())?));
     }
     let rec = vrft::signals::csv::read_path(path)?;
     let mut raw = RawSignals::default();
@@ -264,10 +259,10 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
     if format != Format::Csv {
         // the tlog reader reports the same rule itself, with the fields it read
         if format != Format::Tlog {
-            let (inner, outer) = load::rate_refusals(&data, format, RateNeeds::default());
+            let (inner, outer) = vrft::pipeline::rate_refusals(&data, format, RateNeeds::default());
             warnings.extend(inner.into_iter().chain(outer));
         }
-        match load::check_flight(&a.file, &data.raw.flight) {
+        match vrft::pipeline::check_flight(&a.file, &data.raw.flight) {
             Ok(notes) => warnings.extend(notes),
             Err(e) => warnings.push(format!("tune, eval and windows refuse this log: {e:#}")),
         }

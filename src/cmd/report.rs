@@ -16,27 +16,23 @@ use vrft::vrft::{tune, Gains, Mode, TuneOptions};
 use vrft::window::excitation;
 
 use super::{load, output, tune as tune_cmd};
-use crate::cli::{OutputArgs, OutputFormat, ReportArgs, ReportFormatArg, TuneArgs};
+use crate::cli::{ReportArgs, ReportFormatArg};
 
 /// Runs `vrft report`.
 pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
     let format = output_format(&a.output, a.format)?;
     let plot_dir = plot_dir(&a.output);
     // refuse early, before any work, when something would be overwritten
-    if a.output.exists() && !a.force {
-        bail!(
-            "`{}` already exists; pass --force to overwrite it",
-            a.output.display()
-        );
+    let doublet_paths: Vec<PathBuf> = a.doublets.iter().map(|s| doublet_spec(s).0).collect();
+    let inputs: Vec<&Path> = std::iter::once(&a.file)
+        .chain(&doublet_paths)
+        .map(PathBuf::as_path)
+        .collect();
+    let out = output::Output::check(Some(&a.output), a.force, &inputs)?;
+    if format == ReportFormatArg::Markdown {
+        output::check_dir(&plot_dir, a.force).context("the Markdown report's plot directory")?;
     }
-    if format == ReportFormatArg::Markdown && plot_dir.exists() && !a.force {
-        bail!(
-            "`{}` already exists (the Markdown report's plot directory); pass --force to replace it",
-            plot_dir.display()
-        );
-    }
-    let targs = tune_args(&a);
-    let prepared = tune_cmd::prepare(&targs)?;
+    let prepared = tune_cmd::prepare(&a.file, &a.tuning, Mode::Mimo)?;
     let s = &prepared.loaded.signals;
     let candidates = prepared
         .opts
@@ -88,18 +84,14 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
     let mut doublets = Vec::new();
     for spec in &a.doublets {
         let (path, label) = doublet_spec(spec);
-        let ropts = vrft::log::ReadOptions {
-            sysid: a.sysid,
-            instance: a.instance,
-            ..Default::default()
-        };
+        let ropts = a.tuning.select.read_options();
         let needed = [
             Channel::Roll,
             Channel::Pitch,
             Channel::RollSp,
             Channel::PitchSp,
         ];
-        let needs = load::needs_of(None, Some(&prepared.opts.outer));
+        let needs = Some(vrft::pipeline::needs_of(None, Some(&prepared.opts.outer)));
         let loaded = load::load(&path, &needed, needs, &ropts)
             .with_context(|| format!("--doublets `{spec}`"))?;
         if let Some(why) = &loaded.outer_refusal {
@@ -140,7 +132,7 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         doublets,
     };
     let doc = build(&input);
-    write(&doc, format, &a.output, &plot_dir, a.force)?;
+    write(&doc, format, &out, &plot_dir, a.force)?;
     if !quiet {
         eprintln!(
             "vrft report: wrote `{}` ({} plots{})",
@@ -224,37 +216,6 @@ fn doublet_spec(spec: &str) -> (PathBuf, String) {
     (path, label)
 }
 
-/// `vrft tune`'s arguments for the same options (mode set per run).
-fn tune_args(a: &ReportArgs) -> TuneArgs {
-    TuneArgs {
-        file: a.file.clone(),
-        mimo: false,
-        siso: false,
-        inner: a.inner.clone(),
-        outer: a.outer.clone(),
-        inner_tf: a.inner_tf.clone(),
-        outer_tf: a.outer_tf.clone(),
-        instrument: a.instrument,
-        lag: a.lag,
-        discard: a.discard,
-        weight: a.weight,
-        initial: a.initial,
-        controller: a.controller,
-        windows: a.windows.clone(),
-        sysid: a.sysid,
-        instance: a.instance,
-        expect: None,
-        rtol: 1e-6,
-        params: None,
-        vehicle: None,
-        out: OutputArgs {
-            format: OutputFormat::Table,
-            output: None,
-            force: false,
-        },
-    }
-}
-
 /// The format from --format or the file's extension.
 fn output_format(path: &Path, given: Option<ReportFormatArg>) -> anyhow::Result<ReportFormatArg> {
     if let Some(f) = given {
@@ -285,74 +246,21 @@ fn plot_dir(path: &Path) -> PathBuf {
 fn write(
     doc: &Document,
     format: ReportFormatArg,
-    path: &Path,
+    out: &output::Output,
     plot_dir: &Path,
     force: bool,
 ) -> anyhow::Result<()> {
     match format {
-        ReportFormatArg::Html => {
-            output::write_file_atomic(path, force, html::render_html(doc).as_bytes())
-        }
+        ReportFormatArg::Html => out.write(html::render_html(doc).as_bytes()),
         ReportFormatArg::Markdown => {
             let dir_name = plot_dir
                 .file_name()
                 .map_or("report_plots".into(), |n| n.to_string_lossy().into_owned());
             let md = markdown_report::render_markdown(doc, &dir_name);
-            write_dir_atomic(plot_dir, force, &md.plots)?;
-            output::write_file_atomic(path, force, md.text.as_bytes())
+            output::write_dir(plot_dir, force, &md.plots)?;
+            out.write(md.text.as_bytes())
         }
     }
-}
-
-/// Writes `files` into a new directory `dir`: into a temporary sibling first, then renamed
-/// into place (an existing `dir` is replaced only with `force`).
-fn write_dir_atomic(dir: &Path, force: bool, files: &[(String, String)]) -> anyhow::Result<()> {
-    if dir.exists() && !force {
-        bail!(
-            "`{}` already exists; pass --force to replace it",
-            dir.display()
-        );
-    }
-    if dir.exists() && !dir.is_dir() {
-        bail!(
-            "`{}` exists and is not a directory; move it away or name the report differently",
-            dir.display()
-        );
-    }
-    let parent = match dir.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = dir
-        .file_name()
-        .map_or("plots".into(), |n| n.to_string_lossy().into_owned());
-    let pid = std::process::id();
-    let tmp = parent.join(format!(".{name}.vrft-{pid}.tmp"));
-    let old = parent.join(format!(".{name}.vrft-{pid}.old"));
-    let result = (|| -> std::io::Result<()> {
-        std::fs::create_dir(&tmp)?;
-        for (file, text) in files {
-            std::fs::write(tmp.join(file), text)?;
-        }
-        if dir.exists() {
-            std::fs::rename(dir, &old)?;
-        }
-        if let Err(e) = std::fs::rename(&tmp, dir) {
-            if old.exists() {
-                let _ = std::fs::rename(&old, dir);
-            }
-            return Err(e);
-        }
-        if old.exists() {
-            std::fs::remove_dir_all(&old)?;
-        }
-        Ok(())
-    })();
-    if let Err(e) = result {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(e).with_context(|| format!("cannot write `{}`", dir.display()));
-    }
-    Ok(())
 }
 
 #[cfg(test)]
