@@ -428,6 +428,14 @@ impl ArdupilotMapper {
     }
 
     fn event(&mut self, t_s: f64, id: Option<u8>) {
+        // an event is a change: before the first one the state was the opposite (disarmed
+        // before ARMED, on the ground before NOT_LANDED)
+        if matches!(id, Some(event::ARMED | event::AUTO_ARMED)) && self.armed.is_empty() {
+            self.armed.push(t_s, false);
+        }
+        if id == Some(event::NOT_LANDED) && self.airborne.is_empty() {
+            self.airborne.push(t_s, false);
+        }
         match id {
             Some(event::ARMED | event::AUTO_ARMED) => {
                 self.armed.push(t_s, true);

@@ -740,6 +740,55 @@ mod tests {
         assert_eq!(w.records, 5);
     }
 
+    #[test]
+    fn copter_3_3_rate_names_and_ev_arming_are_read() {
+        // ArduCopter 3.3 RATE: TimeUS,RllDes,Rll,RllOut,PitDes,Pit,PitOut (deg/s, no FMTU);
+        // EV: TimeUS,Id (10 armed, 28 not landed, 18 land complete, 11 disarmed)
+        let mut d = fmt_of_fmt();
+        d.extend(fmt(
+            40,
+            35,
+            "RATE",
+            "Qffffff",
+            "TimeUS,RllDes,Rll,RllOut,PitDes,Pit,PitOut",
+        ));
+        d.extend(fmt(41, 12, "EV", "QB", "TimeUS,Id"));
+        let ev = |d: &mut Vec<u8>, t: u64, id: u8| {
+            d.extend([0xA3, 0x95, 41]);
+            d.extend(t.to_le_bytes());
+            d.push(id);
+        };
+        ev(&mut d, 1_000_000, 10);
+        ev(&mut d, 2_000_000, 28);
+        for k in 0..4u64 {
+            d.extend([0xA3, 0x95, 40]);
+            d.extend((2_500_000 + k * 10_000).to_le_bytes());
+            for v in [10.0f32, 90.0, 0.1, -5.0, 45.0, -0.2] {
+                d.extend(v.to_le_bytes());
+            }
+        }
+        ev(&mut d, 3_000_000, 18);
+        ev(&mut d, 3_500_000, 11);
+        let log = read_bytes(&d, Path::new("c33.bin")).unwrap();
+        use crate::signals::Channel as C;
+        let get = |c: C| log.raw.get(c).map(|s| s.y.clone()).unwrap_or_default();
+        assert_eq!(get(C::RollRate).len(), 4);
+        assert!((get(C::RollRate)[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-6);
+        assert!((get(C::PitchRate)[0] - std::f64::consts::FRAC_PI_4).abs() < 1e-6);
+        assert!((get(C::RollCmd)[0] - 0.1).abs() < 1e-6);
+        assert!((get(C::PitchRateSp)[0] + 5f64.to_radians()).abs() < 1e-6);
+        assert_eq!(
+            log.sources[C::RollRate.index()].as_deref(),
+            Some("RATE.Rll")
+        );
+        let f = &log.raw.flight;
+        let armed = f.armed.as_ref().unwrap();
+        assert_eq!((armed[0].start_s, armed[0].end_s), (1.0, 3.5));
+        let flying = f.flying().unwrap();
+        assert_eq!(flying.len(), 1);
+        assert_eq!((flying[0].start_s, flying[0].end_s), (2.0, 3.0));
+    }
+
     /// FMT + FMTU + one reduced RATE record (`TimeUS,R`) whose R FMTU labels with `unit`.
     fn rate_with_unit(unit: u8) -> Vec<u8> {
         let mut d = fmt_of_fmt();
