@@ -150,11 +150,11 @@ fn outside(st: &StreamInfo, reference: Option<(f64, f64)>) -> Option<&'static st
     (a < r0 - slack || b > r1 + slack).then_some("outside the vehicle clock of the data")
 }
 
-/// The data span and the streams left out of it (name, why).
-fn data_span(
-    data: &LogData,
-    chans: &[ChannelInfo],
-) -> (Option<(f64, f64)>, Vec<(String, &'static str)>) {
+/// Streams left out of the span: (name, why).
+type LeftOut = Vec<(String, &'static str)>;
+
+/// The data span and the streams left out of it.
+fn data_span(data: &LogData, chans: &[ChannelInfo]) -> (Option<(f64, f64)>, LeftOut) {
     let fold = |it: &mut dyn Iterator<Item = (f64, f64)>| {
         it.fold(None, |acc: Option<(f64, f64)>, (a, b)| {
             Some(acc.map_or((a, b), |(x, y)| (x.min(a), y.max(b))))
