@@ -17,6 +17,7 @@ use crate::log::{self, Autopilot, Format, Marker, ReadOptions};
 use crate::predict::judge::{tune_judged, Baseline, Judged, Selection};
 use crate::report::verdict::Judgement;
 use crate::report::{LogControllerReport, TuneReport};
+use crate::signals::flight::{FlightState, VehicleClass};
 use crate::signals::{resample, Channel, RawSignals, Signals};
 use crate::vrft::{
     ControllerClass, Initial, Instrument, Mode, ReferenceModel, ReferenceSpec, TuneOptions,
@@ -111,11 +112,100 @@ fn onboard_rates(
     )
 }
 
-/// Reads any supported file into a uniform record, reporting the bytes read to
-/// `opts.progress` when it is set (its total is set to the file's size).
+/// Why each loop cannot be tuned from the log's streams (inner, outer), if it cannot: the one
+/// rate rule of `tune`, `report`, `eval`, `windows` and `inspect` (20 samples per radian of the
+/// loop's reference bandwidth, METHOD §10), with the telemetry or logging advice of the format.
+pub fn rate_refusals(
+    data: &log::LogData,
+    format: Format,
+    needs: RateNeeds,
+) -> (Option<String>, Option<String>) {
+    let telemetry =
+        format == Format::Tlog || (format == Format::Mcap && data.autopilot != Autopilot::Px4);
+    if telemetry {
+        let r = log::mavlink_map::rate_report(&data.raw, data.autopilot, needs, None);
+        (r.inner_refusal(), r.outer_refusal())
+    } else {
+        onboard_rates(&data.raw, needs, format)
+    }
+}
+
+/// The rates a command needs: those of its reference models (the defaults for a model given as a
+/// transfer function, which has no single ω).
+pub fn needs_of(inner: Option<&ReferenceSpec>, outer: Option<&ReferenceSpec>) -> RateNeeds {
+    let d = RateNeeds::default();
+    let omega = |r: Option<&ReferenceSpec>, dflt: f64| match r {
+        Some(ReferenceSpec::SecondOrder { omega, .. }) => *omega,
+        _ => dflt,
+    };
+    RateNeeds {
+        inner_omega: omega(inner, d.inner_omega),
+        outer_omega: omega(outer, d.outer_omega),
+    }
+}
+
+/// Refuses a log whose vehicle cannot be tuned or never flew (METHOD §15), and says what else
+/// the user must know about its flight state.
 ///
 /// # Errors
-/// The file cannot be read, its format is unknown or corrupt, or it lacks a `needed` channel.
+/// A vehicle that is not a multirotor (or VTOL), or one never armed or never airborne.
+pub fn check_flight(path: &Path, flight: &FlightState) -> anyhow::Result<Vec<String>> {
+    let what = |f: &FlightState| {
+        f.vehicle_source
+            .as_deref()
+            .map_or(String::new(), |s| format!(" ({s})"))
+    };
+    if !flight.vehicle.tunable() {
+        anyhow::bail!(
+            "`{}` was written by a {}{}: vrft tunes the attitude loops of multirotors (and of VTOLs in multicopter flight) only",
+            path.display(),
+            flight.vehicle.name(),
+            what(flight)
+        );
+    }
+    if flight.armed.as_ref().is_some_and(|a| a.is_empty()) {
+        anyhow::bail!(
+            "`{}`: the vehicle was never armed in this log ({} never says armed), so it never flew and there is nothing to tune or score; use the log of a flight",
+            path.display(),
+            flight.sources.first().map_or("the log", String::as_str)
+        );
+    }
+    if flight.flying().is_some_and(|f| f.is_empty()) {
+        anyhow::bail!(
+            "`{}`: the vehicle was armed but never airborne{} ({}), so there is nothing to tune or score; use the log of a flight",
+            path.display(),
+            if flight.vehicle == VehicleClass::Vtol {
+                " in multicopter flight"
+            } else {
+                ""
+            },
+            flight.sources.join(", ")
+        );
+    }
+    let mut notes = Vec::new();
+    if flight.vehicle == VehicleClass::Vtol {
+        notes.push(format!(
+            "the vehicle is a VTOL{}: only its multicopter phases are used",
+            what(flight)
+        ));
+    }
+    if flight.unknown() {
+        notes.push(
+            "the log records no arming or landing state: every sample is treated as flying (check the spans with `vrft windows`)"
+                .into(),
+        );
+    }
+    Ok(notes)
+}
+
+/// Reads any supported file into a uniform record, reporting the bytes read to
+/// `opts.progress` when it is set (its total is set to the file's size). The vehicle must have
+/// flown ([`check_flight`]); `needs` are the reference models the command uses (None: the
+/// defaults), for the one rate rule ([`rate_refusals`]) every command applies.
+///
+/// # Errors
+/// The file cannot be read, its format is unknown or corrupt, the vehicle cannot be tuned or
+/// never flew, or the log lacks a `needed` channel.
 pub fn load(
     path: &Path,
     needed: &[Channel],
@@ -140,6 +230,7 @@ pub fn load(
         return Ok(Loaded::from_signals(rec.signals, rec.warnings));
     }
     let data = log::read(path, format, opts)?;
+    let flight_notes = check_flight(path, &data.raw.flight)?;
     let g = resample::to_grid(&data.raw, None).with_context(|| {
         format!(
             "cannot build the canonical signals from `{}`",
@@ -160,17 +251,13 @@ pub fn load(
             path.display()
         );
     }
-    let (inner_refusal, outer_refusal) = match (needs, format) {
-        (None, _) => (None, None),
-        (Some(n), Format::Tlog | Format::Mcap)
-            if data.autopilot != Autopilot::Px4 || format == Format::Tlog =>
-        {
-            let r = log::mavlink_map::rate_report(&data.raw, data.autopilot, n, None);
-            (r.inner_refusal(), r.outer_refusal())
-        }
-        (Some(n), _) => onboard_rates(&data.raw, n, format),
-    };
+    let (inner_refusal, outer_refusal) = rate_refusals(&data, format, needs.unwrap_or_default());
     let mut warnings = data.warnings;
+    warnings.extend(
+        flight_notes
+            .into_iter()
+            .map(|detail| crate::Warning::FlightNote { detail }),
+    );
     warnings.extend(g.warnings);
     Ok(Loaded {
         inner_refusal,
@@ -327,11 +414,27 @@ pub fn prepare_loaded(file: &Path, loaded: Loaded, a: &TuningRequest) -> anyhow:
     let sel = select(s, &loaded.markers, &a.windows)?;
     let windows: Option<Vec<Window>> = (!sel.windows.is_empty()).then(|| sel.windows.clone());
     if windows.is_none() {
+        let grounded = sel
+            .rejected
+            .iter()
+            .filter(|r| r.why.contains("METHOD §15"))
+            .count();
+        let flight = if grounded > 0 {
+            format!(
+                "; {grounded} span(s) were found where the vehicle was not flying and are refused (it flew {})",
+                crate::window::flying_text(s)
+            )
+        } else {
+            String::new()
+        };
         anyhow::bail!(
-            "cannot tune from `{}`: no excitation found: roll_exc and pitch_exc are zero throughout, the log marks no excitation, and no span of the moment commands carries broadband content (see `vrft windows {}`); log the injected excitation, or give the spans with --window [AXIS:]START:END",
+            "cannot tune from `{}`: no excitation found: roll_exc and pitch_exc are zero throughout, the log marks no excitation, and no span of the moment commands carries broadband content{flight} (see `vrft windows {}`); log the injected excitation, or give the spans with --window [AXIS:]START:END",
             file.display(),
             file.display()
         );
+    }
+    if let Some(why) = crate::window::select::missing_axis(s, &sel) {
+        anyhow::bail!("cannot tune from `{}`: {why}", file.display());
     }
     let mut warnings = loaded.warnings.clone();
     warnings.extend(sel.warnings.iter().cloned());

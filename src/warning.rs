@@ -26,6 +26,23 @@ pub enum Warning {
         /// The text.
         detail: String,
     },
+    /// Samples left out of the time span `inspect` shows (zero stamps, another clock).
+    SpanLeftOut {
+        /// What was left out, and why.
+        list: String,
+    },
+    /// The commands that tune will refuse this log, and why.
+    WillRefuse {
+        /// The commands.
+        commands: &'static str,
+        /// Why.
+        why: String,
+    },
+    /// What the log says of the flight state (METHOD §15): vehicle type, VTOL phases, spans.
+    FlightNote {
+        /// The note.
+        detail: String,
+    },
     /// The file ends inside a record.
     Truncated {
         /// The format's name.
@@ -432,6 +449,9 @@ impl Warning {
         use Warning::*;
         match self {
             LogDetail { .. } => "log.detail",
+            FlightNote { .. } => "flight.note",
+            SpanLeftOut { .. } => "inspect.span_left_out",
+            WillRefuse { .. } => "inspect.will_refuse",
             Truncated { .. } => "log.truncated",
             CutFrame { .. } => "log.cut_frame",
             BadCrc { .. } => "log.bad_crc",
@@ -499,7 +519,7 @@ impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use Warning::*;
         match self {
-            LogDetail { detail, .. } | SlowStreams { detail } | Truncated { detail, .. } => f.write_str(detail),
+            LogDetail { detail, .. } | FlightNote { detail } | SlowStreams { detail } | Truncated { detail, .. } => f.write_str(detail),
             CutFrame { at_byte, present, frames_read } => write!(f, "the file ends inside a record at byte {at_byte} ({present} bytes of it present): it was cut there; the {frames_read} frames before it are read"),
             BadCrc { frames } => write!(f, "{frames} frame(s) failed the CRC check (corrupt bytes, or a dialect other than ardupilotmega) and were skipped"),
             UnframedBytes { bytes, runs, first_at } => write!(f, "{bytes} byte(s) in {runs} run(s) held no valid frame and were skipped (the first at byte {first_at})"),
@@ -556,6 +576,8 @@ impl fmt::Display for Warning {
             ConstrainedFit => f.write_str("constrained fit: diagonal gains held at 0 where the unconstrained fit gave them negative (METHOD §13)"),
             InnerRefused { why } => write!(f, "{why}; only the outer loop is tuned, with the log's inner gains held"),
             OuterFromReference { why } => write!(f, "{why}: the outer loop was tuned on the rate set-point the inner reference model implies, r_i = M_i⁻¹ y_i, instead (ArduPilot form, docs/method.md)"),
+            SpanLeftOut { list } => write!(f, "left out of the time span: {list}"),
+            WillRefuse { commands, why } => write!(f, "{commands} will refuse this log: {why}"),
             UnsafeWritten { check } => write!(f, "UNSAFE (written with --allow-unsafe): {check}"),
             OuterUndefined { why } => write!(f, "outer loop undefined: {why}"),
             NegativeGain { gain, axis, value } => write!(f, "{gain}[{axis}<-{axis}] is negative ({value:.4e}): PX4 and ArduPilot take no negative gains; the reference model asks more than the vehicle's dynamics (motor lag, delay) allow (the safety check says what the identified motor lag allows)"),

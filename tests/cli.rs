@@ -340,9 +340,14 @@ fn bad_input_gives_a_clear_error_and_exit_code_1() {
         "rank",
         &String::from_utf8(buf).unwrap(),
         &["--mimo"],
-        &["rank-deficient", "K_P^I[roll<-pitch]", "--siso"],
+        &[
+            "only roll was excited",
+            "pitch has none",
+            "--window pitch:START:END",
+        ],
     );
-    // the same flight tuned SISO: the pitch axis has no window
+    // the same flight tuned SISO: refused the same way, and neither refusal advises the other
+    // mode, which the data cannot support either
     bad_case(
         "siso-axis",
         &String::from_utf8({
@@ -352,8 +357,17 @@ fn bad_input_gives_a_clear_error_and_exit_code_1() {
         })
         .unwrap(),
         &["--siso"],
-        &["no window for the pitch axis"],
+        &["only roll was excited", "pitch has none"],
     );
+    for mode in ["--siso", "--mimo"] {
+        let d = tmpdir("one-axis-advice");
+        let f = d.join("one.csv");
+        let mut b = Vec::new();
+        csv::write(&s, &mut b).unwrap();
+        std::fs::write(&f, b).unwrap();
+        let e = stderr(&vrft(&["tune", f.to_str().unwrap(), mode]));
+        assert!(!e.contains("or tune --"), "{mode}: advises a mode: {e}");
+    }
     bad_case(
         "bad-model",
         &good,

@@ -24,7 +24,18 @@ pub fn run(a: WindowsArgs, quiet: bool) -> anyhow::Result<()> {
     let loaded = load::load(&a.file, &needed, None, &ropts)?;
     let s = &loaded.signals;
     let sv = survey(s, &loaded.markers);
-    let report = WindowsReport::new(&sv, s, &loaded.warnings);
+    // tune's and eval's rate rule, so that what is listed here is what they will do
+    let mut warnings = loaded.warnings.clone();
+    for why in [&loaded.inner_refusal, &loaded.outer_refusal]
+        .into_iter()
+        .flatten()
+    {
+        warnings.push(vrft::Warning::WillRefuse {
+            commands: "tune and eval",
+            why: why.clone(),
+        });
+    }
+    let report = WindowsReport::new(&sv, s, &warnings);
     load::warn_all(&report.warnings, quiet);
     let text = render_windows(&report, a.format == WindowsFormat::Json)?;
     out.write(text.as_bytes())

@@ -21,6 +21,7 @@
 use std::collections::BTreeMap;
 
 use super::Marker;
+use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
 use crate::signals::{Axis, Channel, RawSignals, Series};
 use crate::vrft::controller::{Gains, Mat2};
 
@@ -50,6 +51,19 @@ pub enum Message {
     PidRoll,
     /// `PIDP`: pitch rate PID state.
     PidPitch,
+    /// `EV`: events (armed, disarmed, landed, not landed).
+    Ev,
+    /// `ARM`: arming-state changes (4.0+).
+    Arm,
+}
+
+/// ArduPilot's `LogEvent` ids that tell the flight state (AP_Logger).
+mod event {
+    pub const ARMED: u8 = 10;
+    pub const DISARMED: u8 = 11;
+    pub const AUTO_ARMED: u8 = 15;
+    pub const LAND_COMPLETE: u8 = 18;
+    pub const NOT_LANDED: u8 = 28;
 }
 
 impl Message {
@@ -64,6 +78,8 @@ impl Message {
             "MODE" => Message::Mode,
             "PIDR" => Message::PidRoll,
             "PIDP" => Message::PidPitch,
+            "EV" => Message::Ev,
+            "ARM" => Message::Arm,
             _ => return None,
         })
     }
@@ -77,6 +93,21 @@ impl Message {
             Message::Sids => &["Ax", "Mag", "FSt", "FSp", "TFin", "TC", "TR", "TFout"],
             Message::Mode => &["Mode"],
             Message::PidRoll | Message::PidPitch => &["Tar", "Act", "P", "I", "D", "FF", "DFF"],
+            Message::Ev => &["Id"],
+            Message::Arm => &["ArmState"],
+        }
+    }
+
+    /// The name field `i` of [`Message::fields`] had in ArduCopter 3.3-3.6 logs (`RATE`
+    /// `Rll`, `RllDes`, `RllOut`…; `PIDR`/`PIDP` `Des`), where it differs; a reader tries it
+    /// when the modern name is absent.
+    pub fn older_name(self, i: usize) -> Option<&'static str> {
+        match self {
+            Message::Rate => ["Rll", "Pit", "RllDes", "PitDes", "RllOut", "PitOut"]
+                .get(i)
+                .copied(),
+            Message::PidRoll | Message::PidPitch if i == 0 => Some("Des"),
+            _ => None,
         }
     }
 }
@@ -178,6 +209,12 @@ pub struct ArdupilotMapper {
     last_settings: Option<SystemIdSettings>,
     in_systemid: bool,
     not_copter: Option<String>,
+    /// The vehicle class and the banner that told it.
+    vehicle: Option<(VehicleClass, String)>,
+    /// Armed, from `ARM` and the `EV` arming events.
+    armed: StateTrack,
+    /// Airborne, from the `EV` landing events (on the ground at arming and disarming).
+    airborne: StateTrack,
 }
 
 /// What the mapper found.
@@ -189,6 +226,9 @@ pub struct Mapped {
     pub markers: Vec<Marker>,
     /// Which source fed which channel, and the SystemID runs that are not usable (with why).
     pub notes: Vec<String>,
+    /// The message and the index in its [`Message::fields`] each channel came from, indexed by
+    /// [`Channel::index`] (a reader turns it into the field name the log used).
+    pub sources: [Option<(Message, usize)>; 12],
 }
 
 fn push_some(s: &mut Series, t: f64, v: Option<f64>, scale: f64) {
@@ -222,6 +262,29 @@ impl ArdupilotMapper {
     /// mode 25 is not SystemID.
     pub fn note_firmware(&mut self, text: &str) {
         let t = text.trim_start();
+        let class = if t.starts_with("ArduCopter") || t.starts_with("APM:Copter") {
+            Some(VehicleClass::Multicopter)
+        } else if t.starts_with("Frame: HELI") {
+            Some(VehicleClass::Helicopter)
+        } else if t.starts_with("ArduPlane") || t.starts_with("APM:Plane") {
+            Some(VehicleClass::Plane)
+        } else if t.starts_with("ArduRover") || t.starts_with("APM:Rover") || t.starts_with("Rover")
+        {
+            Some(VehicleClass::Rover)
+        } else if t.starts_with("ArduSub") {
+            Some(VehicleClass::Sub)
+        } else if t.starts_with("AntennaTracker") || t.starts_with("Blimp") {
+            Some(VehicleClass::Other)
+        } else {
+            None
+        };
+        if let Some(c) = class {
+            // a helicopter frame line refines the Copter banner; the first banner wins otherwise
+            if self.vehicle.is_none() || c == VehicleClass::Helicopter {
+                let banner: String = t.chars().take(40).collect();
+                self.vehicle = Some((c, format!("MSG `{banner}`")));
+            }
+        }
         for other in [
             "ArduPlane",
             "ArduRover",
@@ -333,6 +396,13 @@ impl ArdupilotMapper {
                 }
                 self.in_systemid = sysid;
             }
+            Message::Ev => self.event(t_s, as_u8(f(0))),
+            Message::Arm => {
+                if let Some(a) = f(0) {
+                    self.armed.push(t_s, a != 0.0);
+                    self.airborne.push(t_s, false);
+                }
+            }
             Message::Sidd => {
                 let (Some(time), Some(targ)) = (f(0), f(1)) else {
                     return;
@@ -357,6 +427,54 @@ impl ArdupilotMapper {
         }
     }
 
+    fn event(&mut self, t_s: f64, id: Option<u8>) {
+        // an event is a change: before the first one the state was the opposite (disarmed
+        // before ARMED, on the ground before NOT_LANDED)
+        if matches!(id, Some(event::ARMED | event::AUTO_ARMED)) && self.armed.is_empty() {
+            self.armed.push(t_s, false);
+        }
+        if id == Some(event::NOT_LANDED) && self.airborne.is_empty() {
+            self.airborne.push(t_s, false);
+        }
+        match id {
+            Some(event::ARMED | event::AUTO_ARMED) => {
+                self.armed.push(t_s, true);
+                self.airborne.push(t_s, false);
+            }
+            Some(event::DISARMED) => {
+                self.armed.push(t_s, false);
+                self.airborne.push(t_s, false);
+            }
+            Some(event::LAND_COMPLETE) => self.airborne.push(t_s, false),
+            Some(event::NOT_LANDED) => self.airborne.push(t_s, true),
+            _ => {}
+        }
+    }
+
+    /// Flight state (METHOD §15) from the banner, `ARM` and `EV`.
+    fn flight_state(&self) -> FlightState {
+        let mut f = FlightState {
+            armed: self.armed.spans(),
+            airborne: self.airborne.spans(),
+            ..FlightState::default()
+        };
+        if let Some((c, src)) = &self.vehicle {
+            f.vehicle = *c;
+            f.vehicle_source = Some(src.clone());
+        }
+        if f.armed.is_some() {
+            f.sources.push("ARM / EV arming events".into());
+        }
+        if self.airborne.has(true) {
+            f.sources
+                .push("EV landing events (NOT_LANDED, LAND_COMPLETE)".into());
+        } else {
+            // only arming events: the log does not say when the vehicle left the ground
+            f.airborne = None;
+        }
+        f
+    }
+
     fn close(&mut self, run: Option<Run>) {
         if let Some(run) = run {
             if !run.samples.is_empty() || run.mode_start.is_some() {
@@ -370,6 +488,7 @@ impl ArdupilotMapper {
         let cur = self.current.take();
         self.close(cur);
         let mut out = Mapped::default();
+        out.raw.flight = self.flight_state();
         let ArdupilotMapper {
             att,
             ang,
@@ -391,6 +510,24 @@ impl ArdupilotMapper {
                 att_src[0].len()
             ));
         }
+        let att_msg = if att_name == "ANG" {
+            Message::Ang
+        } else {
+            Message::Att
+        };
+        for (i, c) in [
+            Channel::Roll,
+            Channel::Pitch,
+            Channel::RollSp,
+            Channel::PitchSp,
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            if !att_src[i].is_empty() {
+                out.sources[c.index()] = Some((att_msg, i));
+            }
+        }
         let [roll, pitch, roll_sp, pitch_sp] = att_src;
         for (c, s) in [
             (Channel::Roll, roll),
@@ -408,6 +545,18 @@ impl ArdupilotMapper {
             out.notes.push(
                 "no RATE in the log: rates from PIDR/PIDP Act and Tar, moment commands from P+I+D+FF+DFF (which leave out any SystemID excitation)".into(),
             );
+            for (msg, a) in [
+                (Message::PidRoll, Axis::Roll),
+                (Message::PidPitch, Axis::Pitch),
+            ] {
+                // (channel, series in `pid`, field slot): Act, Tar, and the P+I+D+FF+DFF sum
+                // (named by its first term)
+                for (c, k, slot) in [(a.rate(), 0, 1), (a.rate_sp(), 1, 0), (a.cmd(), 2, 2)] {
+                    if !pid[a.index()][k].is_empty() {
+                        out.sources[c.index()] = Some((msg, slot));
+                    }
+                }
+            }
             let [[rr, rsp, rc], [pr, psp, pc]] = pid;
             for (c, s) in [
                 (Channel::RollRate, rr),
@@ -422,6 +571,19 @@ impl ArdupilotMapper {
                 }
             }
         } else {
+            let chans = [
+                Channel::RollRate,
+                Channel::PitchRate,
+                Channel::RollRateSp,
+                Channel::PitchRateSp,
+                Channel::RollCmd,
+                Channel::PitchCmd,
+            ];
+            for (i, c) in chans.into_iter().enumerate() {
+                if !rate[i].is_empty() {
+                    out.sources[c.index()] = Some((Message::Rate, i));
+                }
+            }
             let [r, p, rdes, pdes, rout, pout] = rate;
             for (c, s) in [
                 (Channel::RollRate, r),

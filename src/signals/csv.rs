@@ -394,7 +394,12 @@ fn on_grid(
     let jitter = (worst_dt - ts).abs().max((min_dt - ts).abs()) / ts;
     if jitter <= 0.01 {
         return Ok(CsvRecord {
-            signals: Signals { ts, time_s, data },
+            signals: Signals {
+                ts,
+                time_s,
+                data,
+                flight: Default::default(),
+            },
             warnings,
         });
     }

@@ -110,7 +110,11 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
     if !(ts.is_finite() && ts > 0.0) {
         return Err(ResampleError::BadSampleTime(ts));
     }
-    let mut warnings: Vec<Warning> = dropped.iter().cloned().map(Warning::DroppedStamps).collect();
+    let mut warnings: Vec<Warning> = dropped
+        .iter()
+        .cloned()
+        .map(Warning::DroppedStamps)
+        .collect();
     let (t0, t_end, n) = span(raw, grid, grid_ch, ts, &mut warnings)?;
     let time_s: Vec<Seconds> = (0..n).map(|k| t0 + k as f64 * ts).collect();
     let mut missing = Vec::new();
@@ -139,7 +143,12 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
         }
     });
     Ok(Gridded {
-        signals: Signals { ts, time_s, data },
+        signals: Signals {
+            ts,
+            time_s,
+            data,
+            flight: raw.flight.clone(),
+        },
         missing,
         warnings,
         dropped,

@@ -60,7 +60,10 @@ impl std::fmt::Display for Dropped {
 
 /// Every stream of `raw` with its bad stamps dropped, and what was dropped.
 pub fn clean(raw: &RawSignals) -> (RawSignals, Vec<Dropped>) {
-    let mut out = RawSignals::default();
+    let mut out = RawSignals {
+        flight: raw.flight.clone(),
+        ..RawSignals::default()
+    };
     let mut dropped = Vec::new();
     let agreed = agreed_span(raw);
     for c in Channel::ALL {

@@ -858,6 +858,7 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
     }
     let (mapper, pick_notes) = mapper.select();
     let markers = mapper.markers();
+    let sources = mapper.sources();
     let (mut raw, map_notes) = mapper.finish();
     warnings.extend(details(FORMAT, pick_notes));
     warnings.extend(details(FORMAT, map_notes));
@@ -879,7 +880,7 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
         })
         .collect();
     LogData {
-        sources: Default::default(),
+        sources,
         autopilot: Autopilot::Px4,
         streams,
         raw,
