@@ -232,7 +232,8 @@ fn read<'py>(
     for c in Channel::ALL {
         d.set_item(c.name(), PyBytes::new(py, &bytes(&s.data[c.index()])))?;
     }
-    Ok((s.ts, d, loaded.warnings))
+    let warnings = loaded.warnings.iter().map(|w| w.to_string()).collect();
+    Ok((s.ts, d, warnings))
 }
 
 /// The canonical channel names, in CSV order after `time_s`.
