@@ -181,6 +181,15 @@ pub enum WeightArg {
     Residual,
 }
 
+/// Which MIMO cross terms to keep (METHOD §14).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+pub enum CrossTermsArg {
+    /// Keep a cross term only when its 95 % interval excludes 0; refit without the others.
+    Significant,
+    /// Every cross term as estimated: the paper's full MIMO estimate.
+    All,
+}
+
 /// The filters' state before each window (METHOD §4).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 pub enum InitialArg {
@@ -256,6 +265,11 @@ pub struct TuningArgs {
     /// Signals before each window: constant at the first value, or zero.
     #[arg(long, value_enum, default_value_t = InitialArg::Steady)]
     pub initial: InitialArg,
+    /// MIMO cross terms: `significant` keeps a cross term only when its 95 % interval excludes
+    /// 0 and refits the loop with the others fixed at 0; `all` is the paper's full estimate.
+    /// No effect with --siso.
+    #[arg(long, value_enum, default_value_t = CrossTermsArg::Significant)]
+    pub cross_terms: CrossTermsArg,
     /// Derivative form of the inner PID: px4 (on the measurement, the paper's) or ardupilot (on
     /// the error). Default: the autopilot the log came from, px4 for a CSV.
     #[arg(long, value_enum)]

@@ -8,7 +8,7 @@ use std::process::Command;
 use vrft::signals::{csv, Axis};
 use vrft::sim::validation::validate;
 use vrft::sim::Vehicle;
-use vrft::vrft::{tune, ControllerClass, Gains, Mode, ReferenceModel, TuneOptions};
+use vrft::vrft::{tune, ControllerClass, CrossTerms, Gains, Mode, ReferenceModel, TuneOptions};
 
 fn fixture(name: &str) -> std::path::PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -45,6 +45,8 @@ fn tuning_the_fixtures_gives_the_committed_gains() {
                 &s,
                 &TuneOptions {
                     mode,
+                    // the committed MIMO numbers are the paper's full estimate
+                    cross_terms: CrossTerms::All,
                     ..TuneOptions::default()
                 },
             )
@@ -164,7 +166,14 @@ fn expect_passes_on_the_reference_and_names_a_drifted_gain() {
         Command::new(env!("CARGO_BIN_EXE_vrft"))
             .arg("tune")
             .arg(fixture("id_prbs.csv"))
-            .args(["--mimo", "--format", "json", "--expect"])
+            .args([
+                "--mimo",
+                "--cross-terms",
+                "all",
+                "--format",
+                "json",
+                "--expect",
+            ])
             .arg(fixture("id_prbs.mimo.json"))
             .args(extra)
             .output()

@@ -7,11 +7,15 @@ use anyhow::Context;
 use vrft::log::Autopilot;
 use vrft::report::{render_tune, TuneReport};
 use vrft::signals::Channel;
-use vrft::vrft::{tune, ControllerClass, Initial, Instrument, Mode, TuneOptions, Weight};
+use vrft::vrft::{
+    tune, ControllerClass, CrossTerms, Initial, Instrument, Mode, TuneOptions, Weight,
+};
 use vrft::window::{select, InstrumentAdvice, Window};
 
 use super::{load, output, reference_spec, report_format};
-use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, TuningArgs, WeightArg};
+use crate::cli::{
+    ControllerArg, CrossTermsArg, InitialArg, InstrumentArg, TuneArgs, TuningArgs, WeightArg,
+};
 use vrft::log::mavlink_map::RateNeeds;
 use vrft::vrft::ReferenceSpec;
 
@@ -151,6 +155,10 @@ pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepar
         controller,
         windows,
         fixed_inner,
+        cross_terms: match a.cross_terms {
+            CrossTermsArg::Significant => CrossTerms::Significant,
+            CrossTermsArg::All => CrossTerms::All,
+        },
     };
     Ok(Prepared {
         loaded,

@@ -99,6 +99,79 @@ pub struct GainsReport {
     pub inner_d: Rows,
 }
 
+/// The 95 % interval of every entry of a gain matrix.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct IntervalRows {
+    /// Lower bounds, rows as the gains'.
+    pub lower: Rows,
+    /// Upper bounds.
+    pub upper: Rows,
+}
+
+impl IntervalRows {
+    fn new(value: &Rows, half: &Rows) -> IntervalRows {
+        let f = |sign: f64| {
+            let e = |a: usize, b: usize| value[a][b] + sign * half[a][b];
+            [[e(0, 0), e(0, 1)], [e(1, 0), e(1, 1)]]
+        };
+        IntervalRows {
+            lower: f(-1.0),
+            upper: f(1.0),
+        }
+    }
+
+    /// The half-widths (upper − lower) / 2.
+    pub fn half_widths(&self) -> Rows {
+        let h = |a: usize, b: usize| 0.5 * (self.upper[a][b] - self.lower[a][b]);
+        [[h(0, 0), h(0, 1)], [h(1, 0), h(1, 1)]]
+    }
+}
+
+/// 95 % intervals of the tuned gains (METHOD §14; docs/method.md says how they are computed).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct IntervalsReport {
+    /// 0.95.
+    pub confidence: f64,
+    /// `newey-west`: the IV estimate's asymptotic covariance with a Bartlett-kernel long-run
+    /// covariance of the moments.
+    pub method: &'static str,
+    /// Outer P; its intervals include the uncertainty of the inner gains it was built on.
+    pub outer_p: Option<IntervalRows>,
+    /// Outer P's intervals with the inner gains taken as exact (what the propagation adds).
+    pub outer_p_given_inner: Option<IntervalRows>,
+    /// Inner P.
+    pub inner_p: IntervalRows,
+    /// Inner I.
+    pub inner_i: IntervalRows,
+    /// Inner D.
+    pub inner_d: IntervalRows,
+    /// Per regression: Newey-West bandwidth (samples) and equations.
+    pub fits: Vec<crate::vrft::intervals::IntervalFit>,
+}
+
+impl IntervalsReport {
+    /// From the intervals of a tuning result and its gains.
+    pub fn new(iv: &crate::vrft::intervals::GainIntervals, g: &GainsReport) -> IntervalsReport {
+        IntervalsReport {
+            confidence: 0.95,
+            method: "newey-west",
+            outer_p: g
+                .outer_p
+                .as_ref()
+                .map(|v| IntervalRows::new(v, &iv.half_widths(3))),
+            outer_p_given_inner: g
+                .outer_p
+                .as_ref()
+                .zip(iv.outer_half_widths_given_inner())
+                .map(|(v, h)| IntervalRows::new(v, &h)),
+            inner_p: IntervalRows::new(&g.inner_p, &iv.half_widths(0)),
+            inner_i: IntervalRows::new(&g.inner_i, &iv.half_widths(1)),
+            inner_d: IntervalRows::new(&g.inner_d, &iv.half_widths(2)),
+            fits: iv.fits.clone(),
+        }
+    }
+}
+
 /// Fit diagnostics: the inner loop pooled, plus every fit.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Diagnostics {
@@ -140,6 +213,13 @@ pub struct TuneReport {
     /// The controller found in the log's parameters, to compare with (absent for a CSV).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub log_controller: Option<LogControllerReport>,
+    /// 95 % intervals on every gain (absent when they could not be computed; a warning says
+    /// why).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub intervals: Option<IntervalsReport>,
+    /// MIMO: the cross terms kept and those fixed at 0 (`--cross-terms`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cross_terms: Option<crate::vrft::intervals::CrossTermChoice>,
 }
 
 /// The controller found in the log, as the autopilot names it and as cascade gains.
@@ -188,7 +268,18 @@ impl TuneReport {
         let (equations, condition, residual_rms) = r.inner_summary();
         let mut warnings = extra.to_vec();
         warnings.extend(r.warnings.iter().cloned());
+        let gains = GainsReport {
+            outer_p: r.gains.outer_p.as_ref().map(mat_to_rows),
+            inner_p: mat_to_rows(&r.gains.inner_p),
+            inner_i: mat_to_rows(&r.gains.inner_i),
+            inner_d: mat_to_rows(&r.gains.inner_d),
+        };
         TuneReport {
+            intervals: r
+                .intervals
+                .as_ref()
+                .map(|iv| IntervalsReport::new(iv, &gains)),
+            cross_terms: r.cross_terms.clone(),
             mode: match r.mode {
                 crate::vrft::Mode::Mimo => "mimo",
                 crate::vrft::Mode::Siso => "siso",
@@ -202,12 +293,7 @@ impl TuneReport {
                 signal: r.instrument.name(),
                 lag: r.lag,
             },
-            gains: GainsReport {
-                outer_p: r.gains.outer_p.as_ref().map(mat_to_rows),
-                inner_p: mat_to_rows(&r.gains.inner_p),
-                inner_i: mat_to_rows(&r.gains.inner_i),
-                inner_d: mat_to_rows(&r.gains.inner_d),
-            },
+            gains,
             windows: r.windows.clone(),
             diagnostics: Diagnostics {
                 equations,

@@ -13,6 +13,63 @@ fn gain_list(r: &TuneReport) -> Vec<(&'static str, &'static str, Option<Rows>)> 
     ]
 }
 
+/// The 95 % half-widths of the gains in [`gain_list`]'s order (None without intervals).
+fn half_widths(r: &TuneReport) -> [Option<Rows>; 4] {
+    let Some(iv) = &r.intervals else {
+        return [None; 4];
+    };
+    [
+        iv.outer_p.as_ref().map(|x| x.half_widths()),
+        Some(iv.inner_p.half_widths()),
+        Some(iv.inner_i.half_widths()),
+        Some(iv.inner_d.half_widths()),
+    ]
+}
+
+/// Whether entry (a, b) of gain `name` was fixed at 0 by `--cross-terms significant`.
+fn dropped(r: &TuneReport, name: &str, a: usize, b: usize) -> bool {
+    let axes = ["roll", "pitch"];
+    let key = format!("{name}[{}<-{}]", axes[a], axes[b]);
+    r.cross_terms
+        .as_ref()
+        .is_some_and(|c| c.dropped.contains(&key))
+}
+
+/// One table cell: `value ± half-width`, `0 (dropped)`, or the value alone.
+fn cell(r: &TuneReport, name: &str, m: &Rows, h: Option<&Rows>, a: usize, b: usize) -> String {
+    if dropped(r, name, a, b) {
+        return "0 (dropped)".into();
+    }
+    match h {
+        Some(h) if h[a][b] > 0.0 => format!("{:.6} ± {:.1e}", m[a][b], h[a][b]),
+        _ => format!("{:.6}", m[a][b]),
+    }
+}
+
+/// The kept and dropped cross terms and how the intervals were made, for the text outputs.
+fn interval_notes(r: &TuneReport) -> Vec<String> {
+    let mut out = Vec::new();
+    if r.intervals.is_some() {
+        out.push("± is the 95 % half-width (Newey-West covariance of the IV estimate; K_P^O's includes the inner gains' uncertainty)".into());
+    }
+    if let Some(c) = &r.cross_terms {
+        let list = |v: &[String]| {
+            if v.is_empty() {
+                "none".to_string()
+            } else {
+                v.join(", ")
+            }
+        };
+        out.push(format!(
+            "cross terms ({}): kept {}; dropped (interval holds 0, fixed at 0 and refitted) {}",
+            c.mode.name(),
+            list(&c.kept),
+            list(&c.dropped)
+        ));
+    }
+    out
+}
+
 fn model_line(m: &super::ReferenceReport) -> String {
     match (m.omega, m.zeta) {
         (Some(w), Some(z)) => format!("ω = {w} rad/s, ζ = {z}, delay {} samples", m.delay),
@@ -40,21 +97,30 @@ pub fn tune_table(r: &TuneReport) -> String {
     let _ = writeln!(s);
     let _ = writeln!(
         s,
-        "  gain     unit               roll<-roll   roll<-pitch  pitch<-roll  pitch<-pitch"
+        "  gain     unit               {:>20} {:>20} {:>20} {:>20}",
+        "roll<-roll", "roll<-pitch", "pitch<-roll", "pitch<-pitch"
     );
-    for (name, unit, m) in gain_list(r) {
+    let hw = half_widths(r);
+    for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
         match m {
             Some(m) => {
+                let c = |a, b| cell(r, name, &m, h.as_ref(), a, b);
                 let _ = writeln!(
                     s,
-                    "  {name:<8} {unit:<18} {:>12.6} {:>12.6} {:>12.6} {:>12.6}",
-                    m[0][0], m[0][1], m[1][0], m[1][1]
+                    "  {name:<8} {unit:<18} {:>20} {:>20} {:>20} {:>20}",
+                    c(0, 0),
+                    c(0, 1),
+                    c(1, 0),
+                    c(1, 1)
                 );
             }
             None => {
                 let _ = writeln!(s, "  {name:<8} {unit:<18} undefined (see warnings)");
             }
         }
+    }
+    for note in interval_notes(r) {
+        let _ = writeln!(s, "  {note}");
     }
     if let Some(lc) = &r.log_controller {
         let _ = writeln!(
@@ -128,19 +194,27 @@ pub fn tune_markdown(r: &TuneReport) -> String {
         "| gain | unit | roll←roll | roll←pitch | pitch←roll | pitch←pitch |"
     );
     let _ = writeln!(s, "|---|---|---:|---:|---:|---:|");
-    for (name, unit, m) in gain_list(r) {
+    let hw = half_widths(r);
+    for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
         match m {
             Some(m) => {
+                let c = |a, b| cell(r, name, &m, h.as_ref(), a, b);
                 let _ = writeln!(
                     s,
-                    "| {name} | {unit} | {:.6} | {:.6} | {:.6} | {:.6} |",
-                    m[0][0], m[0][1], m[1][0], m[1][1]
+                    "| {name} | {unit} | {} | {} | {} | {} |",
+                    c(0, 0),
+                    c(0, 1),
+                    c(1, 0),
+                    c(1, 1)
                 );
             }
             None => {
                 let _ = writeln!(s, "| {name} | {unit} | undefined | | | |");
             }
         }
+    }
+    for note in interval_notes(r) {
+        let _ = writeln!(s, "\n{note}.");
     }
     let _ = writeln!(
         s,
@@ -175,13 +249,20 @@ pub fn tune_markdown(r: &TuneReport) -> String {
 
 /// CSV of a tune report: one row per gain entry.
 pub fn tune_csv(r: &TuneReport) -> String {
-    let mut s = String::from("gain,row,col,value,unit\n");
+    let mut s = String::from("gain,row,col,value,unit,lower,upper\n");
     let axes = ["roll", "pitch"];
-    for (name, unit, m) in gain_list(r) {
+    let hw = half_widths(r);
+    for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
         for (i, row) in axes.iter().enumerate() {
             for (j, col) in axes.iter().enumerate() {
                 let v = m.map_or(String::new(), |m| format!("{}", m[i][j]));
-                let _ = writeln!(s, "{name},{row},{col},{v},{unit}");
+                let bounds = match (m, h) {
+                    (Some(m), Some(h)) => {
+                        format!("{},{}", m[i][j] - h[i][j], m[i][j] + h[i][j])
+                    }
+                    _ => ",".into(),
+                };
+                let _ = writeln!(s, "{name},{row},{col},{v},{unit},{bounds}");
             }
         }
     }

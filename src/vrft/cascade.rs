@@ -7,8 +7,9 @@
 use nalgebra::{Matrix2, Matrix4};
 
 use super::controller::{ControllerClass, Mat2};
+use super::intervals::{CrossTermChoice, GainIntervals};
 use super::reference::{ReferenceError, ReferenceModel};
-use super::solver::{solve_iv, solve_ols, Block, Fit, SolveError, Weight};
+use super::solver::{solve_iv_masked, solve_ols_masked, Block, Fit, SolveError, Weight};
 use crate::signals::{Axis, Channel, Signals};
 use crate::units::Seconds;
 use crate::window::{excitation, Window};
@@ -46,6 +47,27 @@ impl Instrument {
             Instrument::Input => "input",
             Instrument::None => "none",
             Instrument::Setpoint => "setpoint",
+        }
+    }
+}
+
+/// Which MIMO cross terms the fit keeps (METHOD §14).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CrossTerms {
+    /// A cross term is kept only when its 95 % interval excludes 0; the others are fixed at 0
+    /// and the loop is refitted without them.
+    Significant,
+    /// Every cross term as estimated: the paper's full MIMO estimate.
+    All,
+}
+
+impl CrossTerms {
+    /// Name as the CLI and JSON spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            CrossTerms::Significant => "significant",
+            CrossTerms::All => "all",
         }
     }
 }
@@ -122,6 +144,8 @@ pub struct TuneOptions {
     /// Inner gains to hold instead of tuning them (K_P^I, K_I^I, K_D^I): only the outer loop is
     /// tuned (used when the log's rate signals are too slow for the inner loop).
     pub fixed_inner: Option<[Mat2; 3]>,
+    /// Which MIMO cross terms to keep (no effect in SISO).
+    pub cross_terms: CrossTerms,
 }
 
 impl Default for TuneOptions {
@@ -146,6 +170,7 @@ impl Default for TuneOptions {
             controller: ControllerClass::Px4,
             windows: None,
             fixed_inner: None,
+            cross_terms: CrossTerms::Significant,
         }
     }
 }
@@ -314,6 +339,10 @@ pub struct TuneResult {
     pub loops: Vec<LoopDiagnostics>,
     /// Warnings.
     pub warnings: Vec<String>,
+    /// 95 % intervals on every gain (None when they could not be computed; a warning says why).
+    pub intervals: Option<GainIntervals>,
+    /// MIMO: which cross terms were kept and which fixed at 0.
+    pub cross_terms: Option<CrossTermChoice>,
 }
 
 impl TuneResult {
@@ -398,9 +427,9 @@ fn equation_range(
     (count > 0).then_some((discard, count))
 }
 
-struct Ctx<'a> {
-    s: &'a Signals,
-    opts: &'a TuneOptions,
+pub(super) struct Ctx<'a> {
+    pub(super) s: &'a Signals,
+    pub(super) opts: &'a TuneOptions,
     warnings: Vec<String>,
 }
 
@@ -410,7 +439,7 @@ impl Ctx<'_> {
     }
 
     /// The inner-loop block of one window for the given axes.
-    fn inner_block(&self, w: &Window, axes: &[Axis], mi: &ReferenceModel) -> Block {
+    pub(super) fn inner_block(&self, w: &Window, axes: &[Axis], mi: &ReferenceModel) -> Block {
         let ts = self.s.ts;
         let init = self.opts.initial;
         let steady = init == Initial::Steady;
@@ -499,7 +528,7 @@ impl Ctx<'_> {
     }
 
     /// The outer-loop block of one window.
-    fn outer_block(
+    pub(super) fn outer_block(
         &self,
         w: &Window,
         axes: &[Axis],
@@ -578,9 +607,21 @@ impl Ctx<'_> {
         p: usize,
         names: &dyn Fn(usize) -> String,
     ) -> Result<Fit, SolveError> {
+        self.fit_masked(blocks, m, p, names, &[])
+    }
+
+    /// The fit with the θ entries marked in `fixed` held at 0 (empty: none).
+    pub(super) fn fit_masked(
+        &self,
+        blocks: &[Block],
+        m: usize,
+        p: usize,
+        names: &dyn Fn(usize) -> String,
+        fixed: &[bool],
+    ) -> Result<Fit, SolveError> {
         match self.opts.instrument {
-            Instrument::None => solve_ols(blocks, m, p, names),
-            _ => solve_iv(blocks, m, p, self.opts.lag, self.opts.weight, names),
+            Instrument::None => solve_ols_masked(blocks, m, p, names, fixed),
+            _ => solve_iv_masked(blocks, m, p, self.opts.lag, self.opts.weight, names, fixed),
         }
     }
 }
@@ -596,7 +637,10 @@ pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
     let prepared = Prepared::new(s, opts)?;
     let inner = prepared.inner(&mi)?;
     let outer = prepared.outer_loop(&inner, &mo)?;
-    Ok(prepared.finish(inner, outer, mo))
+    let intervals = prepared.intervals(&inner, &outer, &mo);
+    let mut result = prepared.finish(inner, outer, mo);
+    result.attach_intervals(intervals);
+    Ok(result)
 }
 
 /// Both reference models of the options at sample time `ts`.
@@ -626,6 +670,8 @@ pub struct InnerFit {
     pub loops: Vec<LoopDiagnostics>,
     /// Warnings of this fit.
     pub warnings: Vec<String>,
+    /// MIMO: the θ entries (θ = [vec K_P; vec K_I; vec K_D]) held at 0; empty when none.
+    pub fixed: Vec<bool>,
 }
 
 /// The outer loop of one outer reference model: K_P^O, or why it is undefined (METHOD §7).
@@ -635,13 +681,15 @@ pub struct OuterFit {
     pub p: Result<Mat2, String>,
     /// One entry per fit.
     pub loops: Vec<LoopDiagnostics>,
+    /// MIMO: the θ entries (θ = vec K_P^O) held at 0; empty when none.
+    pub fixed: Vec<bool>,
 }
 
 /// A record whose windows have been checked: the part of a tuning run that every reference-model
 /// candidate shares (METHOD §13 tunes many pairs on the same windows).
 pub struct Prepared<'a> {
-    ctx: Ctx<'a>,
-    usable: Vec<Window>,
+    pub(super) ctx: Ctx<'a>,
+    pub(super) usable: Vec<Window>,
     uses: Vec<WindowUse>,
 }
 
@@ -711,27 +759,38 @@ impl<'a> Prepared<'a> {
                 d: dg(d),
                 loops: Vec::new(),
                 warnings: vec!["the inner loop was not tuned: its gains are held at the given ones and only the outer loop is tuned".into()],
+                fixed: Vec::new(),
             });
         }
         let (p, i, d, loops) = match opts.mode {
-            Mode::Mimo => self.inner_mimo(mi)?,
+            Mode::Mimo => self.inner_mimo(mi, &[])?,
             Mode::Siso => self.inner_siso(mi)?,
         };
-        Ok(InnerFit {
+        let full = InnerFit {
             model: mi.clone(),
             p,
             i,
             d,
             loops,
             warnings: Vec::new(),
-        })
+            fixed: Vec::new(),
+        };
+        match (opts.mode, opts.cross_terms) {
+            (Mode::Mimo, CrossTerms::Significant) => self.inner_significant(full),
+            _ => Ok(full),
+        }
     }
 
-    fn inner_mimo(&self, mi: &ReferenceModel) -> Result<InnerGains, TuneError> {
+    /// The MIMO inner fit with the θ entries in `fixed` held at 0.
+    pub(super) fn inner_mimo(
+        &self,
+        mi: &ReferenceModel,
+        fixed: &[bool],
+    ) -> Result<InnerGains, TuneError> {
         let ctx = &self.ctx;
         let blocks: Vec<Block> = par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi));
         let fit = ctx
-            .fit(&blocks, 2, 6, &inner_mimo_name)
+            .fit_masked(&blocks, 2, 6, &inner_mimo_name, fixed)
             .map_err(|source| TuneError::Solve {
                 loop_name: "inner",
                 axis: "both",
@@ -793,8 +852,17 @@ impl<'a> Prepared<'a> {
             Err(why) => Ok(OuterFit {
                 p: Err(why),
                 loops: Vec::new(),
+                fixed: Vec::new(),
             }),
-            Ok(ri) => self.outer(&ri, mo),
+            Ok(ri) => {
+                let full = self.outer(&ri, mo)?;
+                match (self.ctx.opts.mode, self.ctx.opts.cross_terms) {
+                    (Mode::Mimo, CrossTerms::Significant) => {
+                        self.outer_significant(inner, &ri, mo, full)
+                    }
+                    _ => Ok(full),
+                }
+            }
         }
     }
 
@@ -803,6 +871,19 @@ impl<'a> Prepared<'a> {
     /// # Errors
     /// [`TuneError::Solve`] when the fit fails.
     pub fn outer(&self, ri: &[Vec<f64>; 2], mo: &ReferenceModel) -> Result<OuterFit, TuneError> {
+        self.outer_masked(ri, mo, &[])
+    }
+
+    /// [`Prepared::outer`] with the MIMO θ entries in `fixed` held at 0.
+    ///
+    /// # Errors
+    /// [`TuneError::Solve`] when the fit fails.
+    pub fn outer_masked(
+        &self,
+        ri: &[Vec<f64>; 2],
+        mo: &ReferenceModel,
+        fixed: &[bool],
+    ) -> Result<OuterFit, TuneError> {
         let ctx = &self.ctx;
         let solve_err = |axis: &'static str| {
             move |source| TuneError::Solve {
@@ -815,15 +896,14 @@ impl<'a> Prepared<'a> {
             Mode::Mimo => {
                 let blocks: Vec<Block> =
                     par_map(&self.usable, |w| ctx.outer_block(w, &Axis::BOTH, mo, ri));
-                let names = |k: usize| {
-                    let (j, a) = (k / 2, k % 2);
-                    format!("K_P^O[{}<-{}]", Axis::BOTH[a].name(), Axis::BOTH[j].name())
-                };
-                let fit = ctx.fit(&blocks, 2, 2, &names).map_err(solve_err("both"))?;
+                let fit = ctx
+                    .fit_masked(&blocks, 2, 2, &outer_mimo_name, fixed)
+                    .map_err(solve_err("both"))?;
                 let th = &fit.theta;
                 Ok(OuterFit {
                     p: Ok(Matrix2::new(th[(0, 0)], th[(0, 1)], th[(1, 0)], th[(1, 1)])),
                     loops: vec![diag("outer", "both", &fit)],
+                    fixed: fixed.to_vec(),
                 })
             }
             Mode::Siso => {
@@ -843,6 +923,7 @@ impl<'a> Prepared<'a> {
                 Ok(OuterFit {
                     p: Ok(Matrix2::new(k[0], 0.0, 0.0, k[1])),
                     loops,
+                    fixed: Vec::new(),
                 })
             }
         }
@@ -853,6 +934,8 @@ impl<'a> Prepared<'a> {
         let opts = self.ctx.opts;
         let mut warnings = self.ctx.warnings.clone();
         warnings.extend(inner.warnings);
+        let cross_terms = (opts.mode == Mode::Mimo)
+            .then(|| CrossTermChoice::new(opts.cross_terms, &inner.fixed, &outer.fixed));
         let mut loops = inner.loops;
         loops.extend(outer.loops);
         let outer_p = match outer.p {
@@ -882,6 +965,8 @@ impl<'a> Prepared<'a> {
             windows: self.uses.clone(),
             loops,
             warnings,
+            intervals: None,
+            cross_terms,
         }
     }
 }
@@ -889,8 +974,14 @@ impl<'a> Prepared<'a> {
 /// K_P^I, K_I^I, K_D^I and the fits' diagnostics.
 type InnerGains = (Mat2, Mat2, Mat2, Vec<LoopDiagnostics>);
 
+/// The name of MIMO outer parameter k (θ = vec K_P^O).
+pub(super) fn outer_mimo_name(k: usize) -> String {
+    let (j, a) = (k / 2, k % 2);
+    format!("K_P^O[{}<-{}]", Axis::BOTH[a].name(), Axis::BOTH[j].name())
+}
+
 /// The name of MIMO inner parameter k (θ = [vec K_P; vec K_I; vec K_D]).
-fn inner_mimo_name(k: usize) -> String {
+pub(super) fn inner_mimo_name(k: usize) -> String {
     let (j, a) = (k / 2, k % 2);
     format!(
         "{}[{}<-{}]",
@@ -1016,7 +1107,7 @@ fn gain_warnings(g: &TunedGains, loops: &[LoopDiagnostics]) -> Vec<String> {
 }
 
 /// Maps windows to blocks on two threads (the machine's cores), keeping the order.
-fn par_map<F: Fn(&Window) -> Block + Sync>(windows: &[Window], f: F) -> Vec<Block> {
+pub(super) fn par_map<F: Fn(&Window) -> Block + Sync>(windows: &[Window], f: F) -> Vec<Block> {
     if windows.len() < 2 {
         return windows.iter().map(&f).collect();
     }

@@ -153,6 +153,110 @@ pub fn covariance(h: &DMatrix<f64>, segments: &[usize]) -> Covariance {
     newey_west(h, segments, bandwidth(h, segments))
 }
 
+/// Per regression: the Newey-West bandwidth and the equations behind the intervals.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct IntervalFit {
+    /// `both` (MIMO), `roll` or `pitch` (SISO).
+    pub axis: &'static str,
+    /// Newey-West bandwidth L, samples.
+    pub bandwidth: usize,
+    /// Equations N.
+    pub equations: usize,
+}
+
+/// The 95 % intervals of every gain of a tuned cascade, from their joint covariance.
+///
+/// Gains are indexed as g = [vec K_P^I; vec K_I^I; vec K_D^I; vec K_P^O] (vec stacks columns:
+/// [K11, K21, K12, K22]). A held, dropped or (SISO) absent entry has zero variance.
+#[derive(Clone, Debug, PartialEq)]
+pub struct GainIntervals {
+    /// The gains the intervals are centred on.
+    pub gains: [f64; 16],
+    /// Cov g (16 × 16); the outer rows include the inner gains' uncertainty (delta method).
+    pub covariance: DMatrix<f64>,
+    /// Cov g with the inner gains taken as exact (outer block only), to show what the
+    /// propagation adds; None when the outer loop is undefined.
+    pub outer_given_inner: Option<DMatrix<f64>>,
+    /// One entry per regression.
+    pub fits: Vec<IntervalFit>,
+}
+
+/// Names of the four gain matrices in g's order.
+pub const MATRICES: [&str; 4] = ["K_P^I", "K_I^I", "K_D^I", "K_P^O"];
+
+impl GainIntervals {
+    /// The 95 % half-width of gain `k` (0..16).
+    pub fn half_width(&self, k: usize) -> f64 {
+        Z95 * self.covariance[(k, k)].max(0.0).sqrt()
+    }
+
+    /// The half-widths of matrix `c` (0 K_P^I, 1 K_I^I, 2 K_D^I, 3 K_P^O), entry (a, b).
+    pub fn half_widths(&self, c: usize) -> [[f64; 2]; 2] {
+        let h = |a: usize, b: usize| self.half_width(4 * c + 2 * b + a);
+        [[h(0, 0), h(0, 1)], [h(1, 0), h(1, 1)]]
+    }
+
+    /// K_P^O's half-widths with the inner gains taken as exact.
+    pub fn outer_half_widths_given_inner(&self) -> Option<[[f64; 2]; 2]> {
+        let c = self.outer_given_inner.as_ref()?;
+        let h = |a: usize, b: usize| {
+            let k = 12 + 2 * b + a;
+            Z95 * c[(k, k)].max(0.0).sqrt()
+        };
+        Some([[h(0, 0), h(0, 1)], [h(1, 0), h(1, 1)]])
+    }
+
+    /// "Is the flight enough?" (issue 18 item 3): for each axis whose diagonal gains are known
+    /// to worse than ±10 %, how much longer to fly for ±5 % (intervals shrink as 1/√N), or
+    /// what to change. `ts` is the sample time.
+    pub fn advice(&self, ts: f64) -> Vec<String> {
+        let mut out = Vec::new();
+        for (a, axis) in ["roll", "pitch"].iter().enumerate() {
+            let mut worst: Option<(f64, String)> = None;
+            for (c, name) in MATRICES.iter().enumerate() {
+                let k = 4 * c + 3 * a;
+                let (v, h) = (self.gains[k], self.half_width(k));
+                if v == 0.0 || h <= 0.1 * v.abs() {
+                    continue;
+                }
+                let factor = (h / (0.05 * v.abs())).powi(2);
+                let what = format!(
+                    "{name}[{axis}] = {v:.4e} ± {h:.2e} (±{:.0} %)",
+                    100.0 * h / v.abs()
+                );
+                if worst.as_ref().is_none_or(|(f, _)| factor > *f) {
+                    worst = Some((factor, what));
+                }
+            }
+            let Some((factor, what)) = worst else {
+                continue;
+            };
+            let n = self
+                .fits
+                .iter()
+                .find(|f| f.axis == *axis || f.axis == "both")
+                .map_or(0, |f| f.equations);
+            let extra = (factor - 1.0) * n as f64 * ts;
+            out.push(format!(
+                "{what}: the flight is too short to know the {axis} gains to ±5 %; fly about {factor:.1}x as much {axis} excitation (about {extra:.0} s more; intervals shrink as 1/√N), or excite {axis} harder or over a wider band"
+            ));
+        }
+        out
+    }
+}
+
+/// Which MIMO cross terms a result keeps (`--cross-terms`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct CrossTermChoice {
+    /// `significant` or `all`.
+    pub mode: super::cascade::CrossTerms,
+    /// Cross terms kept, e.g. `K_P^O[roll<-pitch]` (the gain from the pitch error to the roll
+    /// command).
+    pub kept: Vec<String>,
+    /// Cross terms fixed at 0 because their interval held 0.
+    pub dropped: Vec<String>,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

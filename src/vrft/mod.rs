@@ -8,9 +8,11 @@ pub mod eval;
 pub mod intervals;
 pub mod reference;
 pub mod solver;
+pub mod uncertainty;
 
 pub use cascade::{
-    tune, Initial, Instrument, Mode, ReferenceSpec, TuneError, TuneOptions, TuneResult, TunedGains,
+    tune, CrossTerms, Initial, Instrument, Mode, ReferenceSpec, TuneError, TuneOptions, TuneResult,
+    TunedGains,
 };
 pub use controller::{CascadeController, ControllerClass, Gains};
 pub use reference::ReferenceModel;

@@ -1,0 +1,440 @@
+//! The 95 % intervals of a tuned cascade and the choice of its MIMO cross terms (METHOD §14):
+//! the influence rows of the inner and outer fits, the outer loop's sensitivity to the inner
+//! gains it was built on (forward differences of the whole outer fit), their joint Newey-West
+//! covariance, and `--cross-terms significant`, which fixes at 0 every cross term whose interval
+//! holds 0 and refits the loop without it.
+//!
+//! Outer-loop propagation (delta method): `θ̂_O − θ_O ≈ (1/N) Σ [h_O(t) + J h_I(t)]` with
+//! `J = ∂θ̂_O/∂θ_I`, so the stacked rows `[h_I, h_O + J h_I]` give the joint covariance of every
+//! gain in one Newey-West sum (the inner and outer equations of a window share their time
+//! instants).
+
+use nalgebra::{DMatrix, Matrix2};
+
+use super::cascade::{
+    inner_mimo_name, outer_mimo_name, par_map, virtual_rate_setpoint, CrossTerms, InnerFit,
+    Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
+};
+use super::controller::Mat2;
+use super::intervals::{covariance, CrossTermChoice, GainIntervals, IntervalFit, Z95};
+use super::reference::ReferenceModel;
+use super::solver::{influence, Block, SolveError};
+use crate::signals::Axis;
+use crate::window::Window;
+
+/// θ indices of the cross terms of the MIMO inner θ = [vec K_P; vec K_I; vec K_D].
+pub const INNER_CROSS: [usize; 6] = [1, 2, 5, 6, 9, 10];
+/// θ indices of the cross terms of the MIMO outer θ = vec K_P^O.
+pub const OUTER_CROSS: [usize; 2] = [1, 2];
+
+/// One regression: MIMO (both axes at once) or one SISO axis, with the gain indices
+/// (g = [vec K_P^I; vec K_I^I; vec K_D^I; vec K_P^O]) of its θ entries.
+struct Group {
+    axes: Vec<Axis>,
+    windows: Vec<Window>,
+    inner_index: Vec<usize>,
+    outer_index: Vec<usize>,
+    label: &'static str,
+}
+
+/// A group's joint covariance over its free gains.
+struct GroupCovariance {
+    /// Covariance over `index` (gain indices).
+    cov: DMatrix<f64>,
+    index: Vec<usize>,
+    /// The outer covariance with the inner gains taken as exact, over `outer_index`.
+    outer_given_inner: Option<(DMatrix<f64>, Vec<usize>)>,
+    bandwidth: usize,
+    equations: usize,
+}
+
+/// The 16 gains as a vector.
+pub fn gain_vector(p: &Mat2, i: &Mat2, d: &Mat2, outer: Option<&Mat2>) -> [f64; 16] {
+    let mut g = [0.0; 16];
+    for (c, m) in [Some(p), Some(i), Some(d), outer].into_iter().enumerate() {
+        if let Some(m) = m {
+            for b in 0..2 {
+                for a in 0..2 {
+                    g[4 * c + 2 * b + a] = m[(a, b)];
+                }
+            }
+        }
+    }
+    g
+}
+
+/// Matrix `c` (0 K_P^I, 1 K_I^I, 2 K_D^I, 3 K_P^O) of a gain vector.
+fn matrix(g: &[f64], c: usize) -> Mat2 {
+    Matrix2::new(g[4 * c], g[4 * c + 2], g[4 * c + 1], g[4 * c + 3])
+}
+
+/// θ (m × k/m) of the gain indices `index`, θ vec index j ↔ entry (j % m, j / m).
+fn theta_of(g: &[f64; 16], index: &[usize], m: usize) -> DMatrix<f64> {
+    let mut th = DMatrix::zeros(m, index.len() / m);
+    for (j, &gi) in index.iter().enumerate() {
+        th[(j % m, j / m)] = g[gi];
+    }
+    th
+}
+
+/// The entries of θ (m × p) at the unmasked positions, in θ order.
+fn free_entries(theta: &DMatrix<f64>, fixed: &[bool]) -> Vec<f64> {
+    let m = theta.nrows();
+    (0..theta.len())
+        .filter(|&k| !fixed.get(k).unwrap_or(&false))
+        .map(|k| theta[(k % m, k / m)])
+        .collect()
+}
+
+fn segments(blocks: &[Block]) -> Vec<usize> {
+    blocks.iter().map(|b| b.count).collect()
+}
+
+impl Prepared<'_> {
+    fn groups(&self) -> Vec<Group> {
+        match self.ctx.opts.mode {
+            Mode::Mimo => vec![Group {
+                axes: Axis::BOTH.to_vec(),
+                windows: self.usable.clone(),
+                inner_index: (0..12).collect(),
+                outer_index: (12..16).collect(),
+                label: "both",
+            }],
+            Mode::Siso => Axis::BOTH
+                .iter()
+                .map(|&ax| {
+                    let a = 3 * ax.index();
+                    Group {
+                        axes: vec![ax],
+                        windows: self
+                            .usable
+                            .iter()
+                            .filter(|w| w.serves(ax))
+                            .cloned()
+                            .collect(),
+                        inner_index: vec![a, 4 + a, 8 + a],
+                        outer_index: vec![12 + a],
+                        label: ax.name(),
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    fn influence_of(
+        &self,
+        blocks: &[Block],
+        theta: &DMatrix<f64>,
+        fixed: &[bool],
+    ) -> Result<DMatrix<f64>, SolveError> {
+        let o = self.ctx.opts;
+        let ols = o.instrument == Instrument::None;
+        influence(blocks, theta, o.lag, o.weight, fixed, ols)
+    }
+
+    /// The outer blocks of a group on the virtual rate set-point of the gains `g`.
+    fn outer_blocks(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        mo: &ReferenceModel,
+    ) -> Result<Vec<Block>, SolveError> {
+        let ctx = &self.ctx;
+        let (p, i, d) = (matrix(g, 0), matrix(g, 1), matrix(g, 2));
+        let ri = virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(|why| {
+            SolveError::RankDeficient {
+                rank: 0,
+                params: 16,
+                condition: f64::INFINITY,
+                hint: format!("a perturbed inner loop: {why}"),
+            }
+        })?;
+        Ok(par_map(&grp.windows, |w| {
+            ctx.outer_block(w, &grp.axes, mo, &ri)
+        }))
+    }
+
+    /// J = ∂θ̂_O,F/∂θ_I,F by forward differences of the whole outer fit (virtual rate
+    /// set-point, filtering, masked fit), one inner gain at a time.
+    fn outer_sensitivity(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        inner_free: &[usize],
+        outer_fixed: &[bool],
+        mo: &ReferenceModel,
+    ) -> Result<DMatrix<f64>, SolveError> {
+        let m = grp.axes.len();
+        let base = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
+        let mut j = DMatrix::zeros(base.len(), inner_free.len());
+        for (x, &k) in inner_free.iter().enumerate() {
+            let gi = grp.inner_index[k];
+            // a step relative to the larger of the gain and its matrix's diagonal
+            let c = gi / 4;
+            let scale = g[gi].abs().max(g[4 * c].abs()).max(g[4 * c + 3].abs());
+            let step = 1e-6 * scale.max(1e-12);
+            let mut gp = *g;
+            gp[gi] += step;
+            let blocks = self.outer_blocks(grp, &gp, mo)?;
+            let names = |k: usize| format!("K_P^O θ[{k}]");
+            let fit = self.ctx.fit_masked(&blocks, m, m, &names, outer_fixed)?;
+            for (y, (a, b)) in free_entries(&fit.theta, outer_fixed)
+                .iter()
+                .zip(&base)
+                .enumerate()
+            {
+                j[(y, x)] = (a - b) / step;
+            }
+        }
+        Ok(j)
+    }
+
+    /// The joint covariance of a group's free gains (inner, and outer when `outer_fixed` is
+    /// given: the outer loop is defined and fitted with that mask).
+    fn group_covariance(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        inner: &InnerFit,
+        outer_fixed: Option<&[bool]>,
+        mo: &ReferenceModel,
+    ) -> Result<GroupCovariance, SolveError> {
+        let ctx = &self.ctx;
+        let m = grp.axes.len();
+        let held = ctx.opts.fixed_inner.is_some();
+        let mi = &inner.model;
+        let inner_blocks: Vec<Block> = par_map(&grp.windows, |w| ctx.inner_block(w, &grp.axes, mi));
+        let segs = segments(&inner_blocks);
+        let n: usize = segs.iter().sum();
+        let inner_free: Vec<usize> = if held {
+            Vec::new()
+        } else {
+            (0..grp.inner_index.len())
+                .filter(|&k| !inner.fixed.get(k).unwrap_or(&false))
+                .collect()
+        };
+        let h_i = if held {
+            DMatrix::zeros(n, 0)
+        } else {
+            let th = theta_of(g, &grp.inner_index, m);
+            self.influence_of(&inner_blocks, &th, &inner.fixed)?
+        };
+        let mut index: Vec<usize> = inner_free.iter().map(|&k| grp.inner_index[k]).collect();
+        let Some(outer_fixed) = outer_fixed else {
+            let cov = covariance(&h_i, &segs);
+            return Ok(GroupCovariance {
+                bandwidth: cov.bandwidth,
+                cov: cov.matrix,
+                index,
+                outer_given_inner: None,
+                equations: n,
+            });
+        };
+        let outer_blocks = self.outer_blocks(grp, g, mo)?;
+        let th_o = theta_of(g, &grp.outer_index, m);
+        let h_o = self.influence_of(&outer_blocks, &th_o, outer_fixed)?;
+        let outer_index: Vec<usize> = (0..grp.outer_index.len())
+            .filter(|&k| !outer_fixed.get(k).unwrap_or(&false))
+            .map(|k| grp.outer_index[k])
+            .collect();
+        let given = covariance(&h_o, &segments(&outer_blocks)).matrix;
+        let total = if h_o.nrows() == h_i.nrows() && !inner_free.is_empty() {
+            let j = self.outer_sensitivity(grp, g, &inner_free, outer_fixed, mo)?;
+            &h_o + &h_i * j.transpose()
+        } else {
+            h_o
+        };
+        let stacked = if total.nrows() == h_i.nrows() {
+            let mut s = DMatrix::zeros(n, h_i.ncols() + total.ncols());
+            s.columns_mut(0, h_i.ncols()).copy_from(&h_i);
+            s.columns_mut(h_i.ncols(), total.ncols()).copy_from(&total);
+            index.extend(&outer_index);
+            s
+        } else {
+            index = outer_index.clone();
+            total
+        };
+        let cov = covariance(&stacked, &segs);
+        Ok(GroupCovariance {
+            bandwidth: cov.bandwidth,
+            cov: cov.matrix,
+            index,
+            outer_given_inner: Some((given, outer_index)),
+            equations: n,
+        })
+    }
+
+    /// The 95 % intervals of a tuned pair (METHOD §14): the joint covariance of every gain,
+    /// the outer loop's including the uncertainty of the inner gains it was built on.
+    ///
+    /// # Errors
+    /// [`SolveError`] when an influence system is singular or a perturbed inner loop has an
+    /// unstable inverse.
+    pub fn intervals(
+        &self,
+        inner: &InnerFit,
+        outer: &OuterFit,
+        mo: &ReferenceModel,
+    ) -> Result<GainIntervals, SolveError> {
+        let outer_p = outer.p.as_ref().ok();
+        let g = gain_vector(&inner.p, &inner.i, &inner.d, outer_p);
+        let mut cov = DMatrix::zeros(16, 16);
+        let mut given = outer_p.map(|_| DMatrix::zeros(16, 16));
+        let mut fits = Vec::new();
+        for grp in self.groups() {
+            let of = outer_p.map(|_| outer.fixed.as_slice());
+            let gc = self.group_covariance(&grp, &g, inner, of, mo)?;
+            scatter(&mut cov, &gc.cov, &gc.index);
+            if let (Some(dst), Some((src, idx))) = (given.as_mut(), &gc.outer_given_inner) {
+                scatter(dst, src, idx);
+            }
+            fits.push(IntervalFit {
+                axis: grp.label,
+                bandwidth: gc.bandwidth,
+                equations: gc.equations,
+            });
+        }
+        Ok(GainIntervals {
+            gains: g,
+            covariance: cov,
+            outer_given_inner: given,
+            fits,
+        })
+    }
+
+    /// `--cross-terms significant` on the inner loop: the full MIMO fit `full`, its intervals,
+    /// then the refit with every cross term whose interval holds 0 fixed at 0.
+    ///
+    /// # Errors
+    /// [`TuneError::Solve`] when the refit fails.
+    pub(super) fn inner_significant(&self, full: InnerFit) -> Result<InnerFit, TuneError> {
+        let g = gain_vector(&full.p, &full.i, &full.d, None);
+        let grp = &self.groups()[0];
+        let gc = match self.group_covariance(grp, &g, &full, None, &full.model) {
+            Ok(gc) => gc,
+            Err(e) => return Ok(kept_all(full, e)),
+        };
+        let fixed = insignificant(&gc, &g, &INNER_CROSS, 12);
+        if !fixed.iter().any(|&f| f) {
+            return Ok(InnerFit { fixed, ..full });
+        }
+        let (p, i, d, loops) = self.inner_mimo(&full.model, &fixed)?;
+        Ok(InnerFit {
+            p,
+            i,
+            d,
+            loops,
+            fixed,
+            ..full
+        })
+    }
+
+    /// `--cross-terms significant` on the outer loop: the intervals of the full outer fit
+    /// `full` (inner uncertainty included), then the refit without the insignificant cross
+    /// terms.
+    ///
+    /// # Errors
+    /// [`TuneError::Solve`] when the refit fails.
+    pub(super) fn outer_significant(
+        &self,
+        inner: &InnerFit,
+        ri: &[Vec<f64>; 2],
+        mo: &ReferenceModel,
+        full: OuterFit,
+    ) -> Result<OuterFit, TuneError> {
+        let Ok(k) = full.p else { return Ok(full) };
+        let g = gain_vector(&inner.p, &inner.i, &inner.d, Some(&k));
+        let grp = &self.groups()[0];
+        let gc = match self.group_covariance(grp, &g, inner, Some(&[]), mo) {
+            Ok(gc) => gc,
+            Err(_) => return Ok(full),
+        };
+        let cross: Vec<usize> = OUTER_CROSS.iter().map(|c| 12 + c).collect();
+        let fixed: Vec<bool> = insignificant(&gc, &g, &cross, 16)[12..].to_vec();
+        if !fixed.iter().any(|&f| f) {
+            return Ok(OuterFit { fixed, ..full });
+        }
+        self.outer_masked(ri, mo, &fixed)
+    }
+}
+
+/// The inner fit with every cross term kept, and why the intervals failed.
+fn kept_all(mut full: InnerFit, e: SolveError) -> InnerFit {
+    full.warnings.push(format!(
+        "the intervals of the inner loop could not be computed ({e}); every cross term is kept"
+    ));
+    full.fixed = vec![false; 12];
+    full
+}
+
+/// A mask over the first `len` gain indices: the entries of `candidates` whose 95 % interval
+/// `g ± 1.96 σ` holds 0.
+fn insignificant(
+    gc: &GroupCovariance,
+    g: &[f64; 16],
+    candidates: &[usize],
+    len: usize,
+) -> Vec<bool> {
+    let mut fixed = vec![false; len];
+    for &c in candidates {
+        if let Some(x) = gc.index.iter().position(|&i| i == c) {
+            let half = Z95 * gc.cov[(x, x)].max(0.0).sqrt();
+            fixed[c] = g[c].abs() <= half;
+        }
+    }
+    fixed
+}
+
+/// `dst[index[x], index[y]] = src[x, y]`.
+fn scatter(dst: &mut DMatrix<f64>, src: &DMatrix<f64>, index: &[usize]) {
+    for (x, &i) in index.iter().enumerate() {
+        for (y, &j) in index.iter().enumerate() {
+            dst[(i, j)] = src[(x, y)];
+        }
+    }
+}
+
+impl TuneResult {
+    /// Stores the intervals (or the warning of why there are none) and adds the "fly longer"
+    /// advice for every diagonal gain known to worse than ±10 %.
+    pub fn attach_intervals(&mut self, intervals: Result<GainIntervals, SolveError>) {
+        match intervals {
+            Ok(iv) => {
+                self.warnings.extend(iv.advice(self.ts));
+                self.intervals = Some(iv);
+            }
+            Err(e) => self
+                .warnings
+                .push(format!("no intervals on the gains: {e}")),
+        }
+    }
+}
+
+/// The kept and dropped cross terms of a MIMO result.
+pub(super) fn cross_term_names(inner: &[bool], outer: &[bool]) -> (Vec<String>, Vec<String>) {
+    let (mut kept, mut dropped) = (Vec::new(), Vec::new());
+    let mut sort = |fixed: &[bool], cross: &[usize], name: &dyn Fn(usize) -> String| {
+        for &c in cross {
+            if fixed.get(c).copied().unwrap_or(false) {
+                dropped.push(name(c));
+            } else {
+                kept.push(name(c));
+            }
+        }
+    };
+    sort(inner, &INNER_CROSS, &inner_mimo_name);
+    sort(outer, &OUTER_CROSS, &outer_mimo_name);
+    (kept, dropped)
+}
+
+impl CrossTermChoice {
+    /// The choice of a MIMO result from the masks of its inner and outer fits.
+    pub fn new(mode: CrossTerms, inner: &[bool], outer: &[bool]) -> CrossTermChoice {
+        let (kept, dropped) = cross_term_names(inner, outer);
+        CrossTermChoice {
+            mode,
+            kept,
+            dropped,
+        }
+    }
+}
