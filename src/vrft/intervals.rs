@@ -207,9 +207,9 @@ impl GainIntervals {
     }
 
     /// "Is the flight enough?" (issue 18 item 3): for each axis whose diagonal gains are known
-    /// to worse than ±10 %, how much longer to fly for ±5 % (intervals shrink as 1/√N), or
-    /// what to change. `ts` is the sample time.
-    pub fn advice(&self, ts: f64) -> Vec<String> {
+    /// to worse than ±10 %, how much more of that axis's excitation gives ±5 % (intervals shrink
+    /// as 1/√N), or what to change. `seconds` is the length of the windows serving each axis.
+    pub fn advice(&self, seconds: [f64; 2]) -> Vec<String> {
         let mut out = Vec::new();
         for (a, axis) in ["roll", "pitch"].iter().enumerate() {
             let mut worst: Option<(f64, String)> = None;
@@ -220,10 +220,8 @@ impl GainIntervals {
                     continue;
                 }
                 let factor = (h / (0.05 * v.abs())).powi(2);
-                let what = format!(
-                    "{name}[{axis}] = {v:.4e} ± {h:.2e} (±{:.0} %)",
-                    100.0 * h / v.abs()
-                );
+                let pct = 100.0 * h / v.abs();
+                let what = format!("{name}[{axis}] = {v:.4e} ± {h:.2e} (±{pct:.0} %)");
                 if worst.as_ref().is_none_or(|(f, _)| factor > *f) {
                     worst = Some((factor, what));
                 }
@@ -231,14 +229,10 @@ impl GainIntervals {
             let Some((factor, what)) = worst else {
                 continue;
             };
-            let n = self
-                .fits
-                .iter()
-                .find(|f| f.axis == *axis || f.axis == "both")
-                .map_or(0, |f| f.equations);
-            let extra = (factor - 1.0) * n as f64 * ts;
+            let extra = (factor - 1.0) * seconds[a];
             out.push(format!(
-                "{what}: the flight is too short to know the {axis} gains to ±5 %; fly about {factor:.1}x as much {axis} excitation (about {extra:.0} s more; intervals shrink as 1/√N), or excite {axis} harder or over a wider band"
+                "{what}: the flight is too short to know the {axis} gains to ±5 %; fly about {factor:.1}x as much {axis} excitation (about {extra:.0} s more than the {:.0} s used; intervals shrink as 1/√N), or excite {axis} harder or over a wider band",
+                seconds[a]
             ));
         }
         out

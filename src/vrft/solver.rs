@@ -317,9 +317,8 @@ fn scaled_lstsq(
         });
     }
     let mut scaled = a.clone();
-    for j in 0..cols {
-        let s = 1.0 / norms[j];
-        scaled.column_mut(j).scale_mut(s);
+    for (j, nj) in norms.iter().enumerate() {
+        scaled.column_mut(j).scale_mut(1.0 / nj);
     }
     let svd = scaled.clone().svd(false, true);
     let sv = &svd.singular_values;
@@ -369,8 +368,8 @@ fn scaled_lstsq(
             hint: "the triangular factor is singular".into(),
         })?;
     let mut x = z;
-    for j in 0..cols {
-        x.row_mut(j).scale_mut(1.0 / norms[j]);
+    for (j, nj) in norms.iter().enumerate() {
+        x.row_mut(j).scale_mut(1.0 / nj);
     }
     Ok((x, condition))
 }
@@ -944,7 +943,15 @@ mod tests {
             first: 0,
             count: n - lag,
         };
-        let fit = solve_iv(&[b.clone()], 2, 3, lag, Weight::Identity, &names).unwrap();
+        let fit = solve_iv(
+            std::slice::from_ref(&b),
+            2,
+            3,
+            lag,
+            Weight::Identity,
+            &names,
+        )
+        .unwrap();
         assert!((&fit.theta - &theta).norm() < 1e-10, "{}", fit.theta);
         assert!(fit.residual_rms < 1e-12);
         // with noise on y (uncorrelated with the instruments) both weights stay close to Θ
@@ -1014,8 +1021,16 @@ mod tests {
     fn an_empty_or_all_free_mask_is_the_unmasked_solve_bit_for_bit() {
         let b = noisy_problem(2000, 3);
         for weight in [Weight::Identity, Weight::Residual] {
-            let full = solve_iv(&[b.clone()], 2, 3, 3, weight, &names).unwrap();
-            let free = solve_iv_masked(&[b.clone()], 2, 3, 3, weight, &names, &[false; 6]);
+            let full = solve_iv(std::slice::from_ref(&b), 2, 3, 3, weight, &names).unwrap();
+            let free = solve_iv_masked(
+                std::slice::from_ref(&b),
+                2,
+                3,
+                3,
+                weight,
+                &names,
+                &[false; 6],
+            );
             let free = free.unwrap();
             assert_eq!(bits(&full.theta), bits(&free.theta), "{weight:?}");
             assert_eq!(full.condition.to_bits(), free.condition.to_bits());
@@ -1031,7 +1046,8 @@ mod tests {
         // Θ column 1 is θ entries 2 and 3 (vec stacks columns)
         let mask = [false, false, true, true, false, false];
         for weight in [Weight::Identity, Weight::Residual] {
-            let masked = solve_iv_masked(&[b.clone()], 2, 3, 3, weight, &names, &mask).unwrap();
+            let masked =
+                solve_iv_masked(std::slice::from_ref(&b), 2, 3, 3, weight, &names, &mask).unwrap();
             let small = solve_iv(&[reduced.clone()], 2, 2, 3, weight, &names).unwrap();
             assert_eq!(
                 masked
@@ -1062,7 +1078,15 @@ mod tests {
         let mut mask = [false; 6];
         mask[1] = true;
         mask[4] = true;
-        let fit = solve_iv_masked(&[b.clone()], 2, 3, lag, Weight::Identity, &names, &mask);
+        let fit = solve_iv_masked(
+            std::slice::from_ref(&b),
+            2,
+            3,
+            lag,
+            Weight::Identity,
+            &names,
+            &mask,
+        );
         let fit = fit.unwrap();
         assert_eq!(fit.theta[(1, 0)].to_bits(), 0);
         assert_eq!(fit.theta[(0, 2)].to_bits(), 0);
@@ -1070,10 +1094,10 @@ mod tests {
         let theta: Vec<f64> = (0..6).map(|k| fit.theta[(k % 2, k / 2)]).collect();
         let resid = &r - &big_r * DMatrix::from_column_slice(6, 1, &theta);
         // R_Fᵀ (r − R θ) = 0 for the free columns only; a fixed column's is not 0
-        for k in 0..6 {
+        for (k, &fixed) in mask.iter().enumerate() {
             let g = (big_r.column(k).transpose() * &resid)[(0, 0)];
             let scale = big_r.column(k).norm() * r.norm();
-            if mask[k] {
+            if fixed {
                 assert!(g.abs() > 1e-6 * scale, "fixed column {k}: {g}");
             } else {
                 assert!(g.abs() < 1e-12 * scale, "free column {k}: {g}");
@@ -1156,8 +1180,8 @@ mod tests {
     #[test]
     fn masked_least_squares_equals_the_fit_without_those_regressors() {
         let b = noisy_problem(2000, 3);
-        let full = solve_ols(&[b.clone()], 2, 3, &names).unwrap();
-        let free = solve_ols_masked(&[b.clone()], 2, 3, &names, &[false; 6]).unwrap();
+        let full = solve_ols(std::slice::from_ref(&b), 2, 3, &names).unwrap();
+        let free = solve_ols_masked(std::slice::from_ref(&b), 2, 3, &names, &[false; 6]).unwrap();
         assert_eq!(bits(&full.theta), bits(&free.theta));
         let mut reduced = b.clone();
         reduced.psi.remove(0);

@@ -396,11 +396,18 @@ fn scatter(dst: &mut DMatrix<f64>, src: &DMatrix<f64>, index: &[usize]) {
 
 impl TuneResult {
     /// Stores the intervals (or the warning of why there are none) and adds the "fly longer"
-    /// advice for every diagonal gain known to worse than ±10 %.
+    /// advice for every axis whose diagonal gains are known to worse than ±10 %.
     pub fn attach_intervals(&mut self, intervals: Result<GainIntervals, SolveError>) {
         match intervals {
             Ok(iv) => {
-                self.warnings.extend(iv.advice(self.ts));
+                let seconds = ["roll", "pitch"].map(|axis| {
+                    self.windows
+                        .iter()
+                        .filter(|w| w.axis == axis || w.axis == "both")
+                        .map(|w| w.end_s - w.start_s + self.ts)
+                        .sum::<f64>()
+                });
+                self.warnings.extend(iv.advice(seconds));
                 self.intervals = Some(iv);
             }
             Err(e) => self
