@@ -634,13 +634,7 @@ impl Ctx<'_> {
 /// rank-deficient, or the record holds non-finite values.
 pub fn tune(s: &Signals, opts: &TuneOptions) -> Result<TuneResult, TuneError> {
     let (mi, mo) = build_models(opts, s.ts)?;
-    let prepared = Prepared::new(s, opts)?;
-    let inner = prepared.inner(&mi)?;
-    let outer = prepared.outer_loop(&inner, &mo)?;
-    let intervals = prepared.intervals(&inner, &outer, &mo);
-    let mut result = prepared.finish(inner, outer, mo);
-    result.attach_intervals(intervals);
-    Ok(result)
+    Prepared::new(s, opts)?.tune_pair(&mi, mo)
 }
 
 /// Both reference models of the options at sample time `ts`.
@@ -670,7 +664,8 @@ pub struct InnerFit {
     pub loops: Vec<LoopDiagnostics>,
     /// Warnings of this fit.
     pub warnings: Vec<String>,
-    /// MIMO: the θ entries (θ = [vec K_P; vec K_I; vec K_D]) held at 0; empty when none.
+    /// The entries of g = [vec K_P; vec K_I; vec K_D] (12, the MIMO θ order) held at exactly 0
+    /// by the fit (dropped cross terms, constrained diagonal gains); empty when none.
     pub fixed: Vec<bool>,
 }
 
@@ -801,6 +796,66 @@ impl<'a> Prepared<'a> {
         Ok((mat(0), mat(2), mat(4), vec![diag("inner", "both", &fit)]))
     }
 
+    /// The inner loop for `mi` with every diagonal gain ≥ 0 (METHOD §13): an active set on the
+    /// same IV problem, the gains held at 0 fixed by [`solve_iv_masked`]. Not available with
+    /// `--instrument none`.
+    ///
+    /// # Errors
+    /// As [`Prepared::inner`].
+    pub fn inner_constrained(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
+        let ctx = &self.ctx;
+        let solve_err = |axis: &'static str| {
+            move |source| TuneError::Solve {
+                loop_name: "inner",
+                axis,
+                source,
+            }
+        };
+        let (p, i, d, loops) = match ctx.opts.mode {
+            Mode::Mimo => {
+                let blocks: Vec<Block> =
+                    par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi));
+                // θ = vec Θ, Θ = [K_P | K_I | K_D] (2 × 6): entry (a, j) at j·2 + a
+                let fit = active_set(ctx, &blocks, 2, 6, &[0, 3, 4, 7, 8, 11], &inner_mimo_name)
+                    .map_err(solve_err("both"))?;
+                let th = &fit.theta;
+                let mat =
+                    |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
+                (mat(0), mat(2), mat(4), vec![diag("inner", "both", &fit)])
+            }
+            Mode::Siso => {
+                let mut g = [[0.0f64; 3]; 2];
+                let mut loops = Vec::new();
+                for ax in Axis::BOTH {
+                    let own: Vec<&Window> = self.usable.iter().filter(|w| w.serves(ax)).collect();
+                    if own.is_empty() {
+                        return Err(TuneError::NoWindowForAxis { axis: ax.name() });
+                    }
+                    let blocks: Vec<Block> =
+                        own.iter().map(|w| ctx.inner_block(w, &[ax], mi)).collect();
+                    let names = |k: usize| format!("{}[{}]", MATS_INNER[k], ax.name());
+                    let fit = active_set(ctx, &blocks, 1, 3, &[0, 1, 2], &names)
+                        .map_err(solve_err(ax.name()))?;
+                    for (j, gj) in g[ax.index()].iter_mut().enumerate() {
+                        *gj = fit.theta[(0, j)];
+                    }
+                    loops.push(diag("inner", ax.name(), &fit));
+                }
+                let dg = |j: usize| Matrix2::new(g[0][j], 0.0, 0.0, g[1][j]);
+                (dg(0), dg(1), dg(2), loops)
+            }
+        };
+        Ok(InnerFit {
+            model: mi.clone(),
+            p,
+            i,
+            d,
+            loops,
+            warnings: vec!["constrained fit: diagonal gains held at 0 where the unconstrained fit gave them negative (METHOD §13)".into()],
+            fixed: super::uncertainty::held_at_zero(&p, &i, &d),
+        })
+    }
+
     fn inner_siso(&self, mi: &ReferenceModel) -> Result<InnerGains, TuneError> {
         let ctx = &self.ctx;
         let mut g = [[0.0f64; 3]; 2];
@@ -929,6 +984,24 @@ impl<'a> Prepared<'a> {
         }
     }
 
+    /// The whole tuning of one (M_i, M_o) pair: inner fit, outer loop (each with the cross-term
+    /// choice of the options), the intervals, and the result (METHOD §5-§9, §14).
+    ///
+    /// # Errors
+    /// As [`Prepared::inner`] and [`Prepared::outer_loop`].
+    pub fn tune_pair(
+        &self,
+        mi: &ReferenceModel,
+        mo: ReferenceModel,
+    ) -> Result<TuneResult, TuneError> {
+        let inner = self.inner(mi)?;
+        let outer = self.outer_loop(&inner, &mo)?;
+        let intervals = self.intervals(&inner, &outer, &mo);
+        let mut result = self.finish(inner, outer, mo);
+        result.attach_intervals(intervals);
+        Ok(result)
+    }
+
     /// The result of one (inner, outer) pair, with its diagnostics and warnings (METHOD §9).
     pub fn finish(&self, inner: InnerFit, outer: OuterFit, mo: ReferenceModel) -> TuneResult {
         let opts = self.ctx.opts;
@@ -969,6 +1042,58 @@ impl<'a> Prepared<'a> {
             cross_terms,
         }
     }
+}
+
+/// `min ‖R θ − r‖` with `θ_k ≥ 0` for k in `diag` (θ = vec Θ): the most negative free entry is
+/// held at 0 next, and a held one is released when it comes out positive with the others held
+/// (Lawson and Hanson's rule), each step one [`solve_iv_masked`].
+fn active_set(
+    ctx: &Ctx,
+    blocks: &[Block],
+    m: usize,
+    p: usize,
+    diag: &[usize],
+    names: &dyn Fn(usize) -> String,
+) -> Result<Fit, SolveError> {
+    if ctx.opts.instrument == Instrument::None {
+        return Err(SolveError::NoEquations);
+    }
+    let o = ctx.opts;
+    let solve = |held: &[usize]| {
+        let mask: Vec<bool> = (0..m * p).map(|k| held.contains(&k)).collect();
+        solve_iv_masked(blocks, m, p, o.lag, o.weight, names, &mask)
+    };
+    let value = |f: &Fit, k: usize| f.theta[(k % m, k / m)];
+    let mut held: Vec<usize> = Vec::new();
+    let mut best = solve(&held)?;
+    for _ in 0..4 * diag.len() {
+        let worst = diag
+            .iter()
+            .copied()
+            .filter(|k| !held.contains(k) && value(&best, *k) < 0.0)
+            .min_by(|a, b| value(&best, *a).total_cmp(&value(&best, *b)));
+        if let Some(k) = worst {
+            held.push(k);
+            best = solve(&held)?;
+            continue;
+        }
+        let mut released = false;
+        for idx in 0..held.len() {
+            let mut trial_held = held.clone();
+            let k = trial_held.remove(idx);
+            let trial = solve(&trial_held)?;
+            if value(&trial, k) > 0.0 && diag.iter().all(|&d| value(&trial, d) >= 0.0) {
+                held = trial_held;
+                best = trial;
+                released = true;
+                break;
+            }
+        }
+        if !released {
+            break;
+        }
+    }
+    Ok(best)
 }
 
 /// K_P^I, K_I^I, K_D^I and the fits' diagnostics.

@@ -206,18 +206,24 @@ impl Prepared<'_> {
         let inner_blocks: Vec<Block> = par_map(&grp.windows, |w| ctx.inner_block(w, &grp.axes, mi));
         let segs = segments(&inner_blocks);
         let n: usize = segs.iter().sum();
+        // the inner mask in this group's θ order
+        let inner_fixed: Vec<bool> = grp
+            .inner_index
+            .iter()
+            .map(|&gi| inner.fixed.get(gi).copied().unwrap_or(false))
+            .collect();
         let inner_free: Vec<usize> = if held {
             Vec::new()
         } else {
             (0..grp.inner_index.len())
-                .filter(|&k| !inner.fixed.get(k).unwrap_or(&false))
+                .filter(|&k| !inner_fixed[k])
                 .collect()
         };
         let h_i = if held {
             DMatrix::zeros(n, 0)
         } else {
             let th = theta_of(g, &grp.inner_index, m);
-            self.influence_of(&inner_blocks, &th, &inner.fixed)?
+            self.influence_of(&inner_blocks, &th, &inner_fixed)?
         };
         let mut index: Vec<usize> = inner_free.iter().map(|&k| grp.inner_index[k]).collect();
         let Some(outer_fixed) = outer_fixed else {
@@ -356,6 +362,15 @@ impl Prepared<'_> {
         }
         self.outer_masked(ri, mo, &fixed)
     }
+}
+
+/// The diagonal entries of K_P, K_I, K_D that are exactly 0 (held by a constrained fit), as a
+/// mask over g's first 12 entries.
+pub fn held_at_zero(p: &Mat2, i: &Mat2, d: &Mat2) -> Vec<bool> {
+    let g = gain_vector(p, i, d, None);
+    (0..12)
+        .map(|k| (k % 4 == 0 || k % 4 == 3) && g[k] == 0.0)
+        .collect()
 }
 
 /// The inner fit with every cross term kept, and why the intervals failed.
