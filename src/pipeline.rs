@@ -20,8 +20,8 @@ use crate::report::{LogControllerReport, TuneReport};
 use crate::signals::flight::{FlightState, VehicleClass};
 use crate::signals::{resample, Channel, RawSignals, Signals};
 use crate::vrft::{
-    ControllerClass, Initial, Instrument, Mode, ReferenceModel, ReferenceSpec, TuneOptions,
-    TuneResult, Weight,
+    ControllerClass, CrossTerms, Initial, Instrument, Mode, ReferenceModel, ReferenceSpec,
+    TuneOptions, TuneResult, Weight,
 };
 use crate::window::{select, InstrumentAdvice, Window};
 
@@ -326,6 +326,8 @@ pub struct TuningRequest {
     pub selection: Selection,
     /// The controller that flew the log, as a gains JSON, when the log carries no parameters.
     pub baseline: Option<std::path::PathBuf>,
+    /// Which MIMO cross terms to keep (METHOD §14).
+    pub cross_terms: CrossTerms,
 }
 
 impl Default for TuningRequest {
@@ -346,6 +348,7 @@ impl Default for TuningRequest {
             read: ReadOptions::default(),
             selection: Selection::Choose(crate::predict::Grid::default()),
             baseline: None,
+            cross_terms: CrossTerms::Significant,
         }
     }
 }
@@ -463,6 +466,7 @@ pub fn prepare_loaded(file: &Path, loaded: Loaded, a: &TuningRequest) -> anyhow:
         controller,
         windows,
         fixed_inner,
+        cross_terms: a.cross_terms,
     };
     let logged = log::logged_controller(loaded.autopilot, &loaded.params).and_then(|c| c.gains);
     let baseline = match &a.baseline {

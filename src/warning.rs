@@ -364,6 +364,21 @@ pub enum Warning {
         /// Why the controller's inverse could not be used.
         why: String,
     },
+    /// A diagonal gain's interval is wide: how much longer to fly, or what to change (§14).
+    FlyLonger {
+        /// The advice, with the gain, its interval and the seconds.
+        advice: String,
+    },
+    /// The intervals could not be computed.
+    NoIntervals {
+        /// Why.
+        why: String,
+    },
+    /// The inner loop's intervals could not be computed, so every cross term was kept.
+    CrossTermsKept {
+        /// Why.
+        why: String,
+    },
     /// A safety check failed and the result was written anyway (`--allow-unsafe`).
     UnsafeWritten {
         /// The failed check, as the gate words it.
@@ -503,6 +518,9 @@ impl Warning {
             InnerRefused { .. } => "tune.inner_refused",
             OuterFromReference { .. } => "tune.outer_from_reference",
             UnsafeWritten { .. } => "tune.unsafe_written",
+            FlyLonger { .. } => "tune.fly_longer",
+            NoIntervals { .. } => "tune.no_intervals",
+            CrossTermsKept { .. } => "tune.cross_terms_kept",
             OuterUndefined { .. } => "tune.outer_undefined",
             NegativeGain { .. } => "tune.negative_gain",
             IllConditioned { .. } => "tune.ill_conditioned",
@@ -578,6 +596,9 @@ impl fmt::Display for Warning {
             OuterFromReference { why } => write!(f, "{why}: the outer loop was tuned on the rate set-point the inner reference model implies, r_i = M_i⁻¹ y_i, instead (ArduPilot form, docs/method.md)"),
             SpanLeftOut { list } => write!(f, "left out of the time span: {list}"),
             WillRefuse { commands, why } => write!(f, "{commands} will refuse this log: {why}"),
+            FlyLonger { advice } => f.write_str(advice),
+            NoIntervals { why } => write!(f, "no intervals on the gains: {why}"),
+            CrossTermsKept { why } => write!(f, "the intervals of the inner loop could not be computed ({why}); every cross term is kept"),
             UnsafeWritten { check } => write!(f, "UNSAFE (written with --allow-unsafe): {check}"),
             OuterUndefined { why } => write!(f, "outer loop undefined: {why}"),
             NegativeGain { gain, axis, value } => write!(f, "{gain}[{axis}<-{axis}] is negative ({value:.4e}): PX4 and ArduPilot take no negative gains; the reference model asks more than the vehicle's dynamics (motor lag, delay) allow (the safety check says what the identified motor lag allows)"),

@@ -160,7 +160,7 @@ fn html_report_is_well_formed_and_carries_the_tunings() {
         o.stdout.is_empty(),
         "the report goes to the file, not stdout"
     );
-    assert!(String::from_utf8_lossy(&o.stderr).contains("wrote `report.html` (19 plots)"));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("wrote `report.html` (21 plots)"));
     let text = std::fs::read_to_string(dir.join("report.html")).unwrap();
     assert!(text.starts_with("<!DOCTYPE html>\n"));
     assert!(!text.contains("<script"), "no scripts");
@@ -185,6 +185,9 @@ fn html_report_is_well_formed_and_carries_the_tunings() {
     for ax in ["roll", "pitch"] {
         want.push(format!("{ax}: excitation ū"));
         want.push(format!("{ax}: spectrum"));
+    }
+    for mode in ["SISO", "MIMO"] {
+        want.push(format!("{mode}: 95 % intervals of the diagonal gains"));
     }
     want.push("Reference models: unit-step responses".into());
     for tag in ["", " (simulated vehicle)"] {
@@ -212,7 +215,8 @@ fn html_report_is_well_formed_and_carries_the_tunings() {
             let m = &j["gains"][key];
             for (c, (i, k)) in [(0, 0), (0, 1), (1, 0), (1, 1)].into_iter().enumerate() {
                 let want = m[i][k].as_f64().unwrap();
-                let got: f64 = row[2 + c].parse().unwrap();
+                // `value ± half-width`: the value before the ±
+                let got: f64 = row[2 + c].split(" ± ").next().unwrap().parse().unwrap();
                 assert!(
                     (got - want).abs() <= 5e-6 * want.abs() + 1e-300,
                     "{mode} {name}[{i}][{k}]: html {got}, json {want}"
@@ -290,7 +294,7 @@ fn markdown_report_writes_its_plots_beside_it() {
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
         .collect();
     files.sort();
-    assert_eq!(files.len(), 11, "{files:?}"); // 6 flight, 4 excitation, 1 models; no doublets
+    assert_eq!(files.len(), 13, "{files:?}"); // 6 flight, 4 excitation, 2 gain intervals, 1 models; no doublets
     for f in &files {
         assert!(md.contains(&format!("](r_plots/{f})")), "{f} not linked");
         let svg = std::fs::read_to_string(dir.join("r_plots").join(f)).unwrap();

@@ -8,10 +8,12 @@ use vrft::pipeline::{self, Prepared, Tuned, TuningRequest};
 use vrft::predict::judge::{Judged, Selection};
 use vrft::predict::Grid;
 use vrft::report::{render_tune, TuneReport};
-use vrft::vrft::{ControllerClass, Initial, Instrument, Mode, Weight};
+use vrft::vrft::{ControllerClass, CrossTerms, Initial, Instrument, Mode, Weight};
 
 use super::{load, output, report_format};
-use crate::cli::{ControllerArg, InitialArg, InstrumentArg, TuneArgs, TuningArgs, WeightArg};
+use crate::cli::{
+    ControllerArg, CrossTermsArg, InitialArg, InstrumentArg, TuneArgs, TuningArgs, WeightArg,
+};
 
 /// Runs `vrft tune`.
 pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
@@ -132,6 +134,10 @@ pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
         }),
         windows: a.windows.clone(),
         read: a.select.read_options(),
+        cross_terms: match a.cross_terms {
+            CrossTermsArg::Significant => CrossTerms::Significant,
+            CrossTermsArg::All => CrossTerms::All,
+        },
     }
 }
 

@@ -296,6 +296,7 @@ fn outer_candidates(
             Err(why) => crate::vrft::cascade::OuterFit {
                 p: Err(why.clone()),
                 loops: Vec::new(),
+                fixed: Vec::new(),
             },
         };
         let why = outer.p.as_ref().err().cloned();

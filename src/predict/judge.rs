@@ -112,10 +112,7 @@ pub fn tune_judged(
     match selection {
         Selection::Manual => {
             let (mi, mo) = crate::vrft::cascade::build_models(opts, s.ts)?;
-            let inner = prepared.inner(&mi)?;
-            let outer = prepared.outer_loop(&inner, &mo)?;
-            let why = outer.p.as_ref().err().cloned();
-            let result = prepared.finish(inner, outer, mo);
+            let (result, why) = tune_pair(&prepared, &mi, mo, false)?;
             let cx = Context {
                 plant: plant.as_ref().ok(),
                 plant_error: plant.as_ref().err().cloned(),
@@ -162,11 +159,20 @@ pub fn tune_judged(
             let Some(i) = pick else {
                 return Err(TuneError::NoExcitation);
             };
-            let c = choice
+            let mut c = choice
                 .candidates
                 .into_iter()
                 .nth(i)
                 .ok_or(TuneError::NoExcitation)?;
+            // the chosen pair tuned in full: the outer cross-term test and the intervals (§14),
+            // then judged again on what is written
+            let (mi, mo) = (c.result.inner.clone(), c.result.outer.clone());
+            let (result, why) = tune_pair(&prepared, &mi, mo, c.constrained)?;
+            let (prediction, failed) =
+                assess(&result, why.as_deref(), &cx, super::closed_loop::DM_MAX);
+            c.result = result;
+            c.prediction = prediction;
+            c.failed = failed;
             let baseline = predict_baseline(&c.result.outer);
             Ok(Judged {
                 result: c.result,
@@ -178,6 +184,27 @@ pub fn tune_judged(
             })
         }
     }
+}
+
+/// One pair tuned in full (inner fit, plain or constrained; outer loop with its cross-term test;
+/// the intervals of METHOD §14), and why the outer loop is undefined when it is.
+fn tune_pair(
+    prepared: &Prepared,
+    mi: &crate::vrft::ReferenceModel,
+    mo: crate::vrft::ReferenceModel,
+    constrained: bool,
+) -> Result<(TuneResult, Option<String>), TuneError> {
+    let inner = if constrained {
+        prepared.inner_constrained(mi)?
+    } else {
+        prepared.inner(mi)?
+    };
+    let outer = prepared.outer_loop(&inner, &mo)?;
+    let why = outer.p.as_ref().err().cloned();
+    let intervals = prepared.intervals(&inner, &outer, &mo);
+    let mut result = prepared.finish(inner, outer, mo);
+    result.attach_intervals(intervals);
+    Ok((result, why))
 }
 
 fn summarise(c: &Choice) -> ChoiceSummary {

@@ -716,6 +716,51 @@ fn gain_rows(r: &TuneReport) -> Vec<(&'static str, &'static str, Option<Rows>)> 
     ]
 }
 
+/// The 95 % half-widths in [`gain_rows`]'s order.
+fn interval_half_widths(r: &TuneReport) -> [Option<Rows>; 4] {
+    let Some(iv) = &r.intervals else {
+        return [None; 4];
+    };
+    [
+        iv.outer_p.as_ref().map(|x| x.half_widths()),
+        Some(iv.inner_p.half_widths()),
+        Some(iv.inner_i.half_widths()),
+        Some(iv.inner_d.half_widths()),
+    ]
+}
+
+/// `value ± half-width` to six significant digits (the value alone without an interval).
+fn interval_cell(v: f64, h: Option<f64>) -> String {
+    match h {
+        Some(h) if h > 0.0 => format!("{} ± {}", fmt_sig(v, 6), fmt_sig(h, 2)),
+        _ => fmt_sig(v, 6),
+    }
+}
+
+/// Error bars of the diagonal gains, in % of each value: one vertical bar per gain.
+fn error_bars(r: &TuneReport, mode: &str) -> Option<Plot> {
+    let hw = interval_half_widths(r);
+    let mut p = Plot::new(
+        &format!("{mode}: 95 % intervals of the diagonal gains"),
+        "gain (K_P^O, K_P^I, K_I^I, K_D^I; roll then pitch)",
+        "half-width (% of the value)",
+    );
+    let mut x = 0.0;
+    for ((name, _, rows), h) in gain_rows(r).into_iter().zip(hw) {
+        let (Some(v), Some(h)) = (rows, h) else {
+            continue;
+        };
+        for (a, axis) in ["roll", "pitch"].iter().enumerate() {
+            x += 1.0;
+            if v[a][a] != 0.0 {
+                let pct = 100.0 * h[a][a] / v[a][a].abs();
+                p = p.line(&format!("{name}[{axis}]"), vec![x, x], vec![-pct, pct]);
+            }
+        }
+    }
+    (x > 0.0).then_some(p)
+}
+
 fn gains_section(input: &ReportInput) -> Section {
     let mut sec = Section::new("gains", "Gains");
     sec.para("The tuned cascade (METHOD §3): outer rate_sp = K_P^O (att_sp − att); inner PID on the rate error. Entry row←column: e.g. roll←pitch is the roll moment produced by a pitch error. SISO gains are diagonal; MIMO adds the cross terms, which stock PX4 and ArduPilot firmware cannot fly (a MIMO parameter file keeps the diagonal). Values to six significant digits, as `vrft tune --format json` gives them in full.");
@@ -737,12 +782,14 @@ fn gains_section(input: &ReportInput) -> Section {
         };
         match m {
             Ok(m) => {
-                for (g, unit, rows) in gain_rows(&m.report) {
+                let hw = interval_half_widths(&m.report);
+                for ((g, unit, rows), h) in gain_rows(&m.report).into_iter().zip(hw) {
                     let mut row = vec![g.to_string(), unit.to_string()];
                     match rows {
-                        Some(v) => {
-                            row.extend([v[0][0], v[0][1], v[1][0], v[1][1]].map(|x| fmt_sig(x, 6)))
-                        }
+                        Some(v) => row.extend(
+                            [(0, 0), (0, 1), (1, 0), (1, 1)]
+                                .map(|(a, b)| interval_cell(v[a][b], h.map(|h| h[a][b]))),
+                        ),
                         None => row.push("undefined (see the fit warnings)".into()),
                     }
                     t.rows.push(row);
@@ -753,6 +800,26 @@ fn gains_section(input: &ReportInput) -> Section {
                 .push(vec!["-".into(), format!("{name} tuning failed: {e}")]),
         }
         sec.blocks.push(Block::Table(t));
+        if let Ok(m) = m {
+            if let Some(c) = &m.report.cross_terms {
+                let list = |v: &[String]| {
+                    if v.is_empty() {
+                        "none".to_string()
+                    } else {
+                        v.join(", ")
+                    }
+                };
+                sec.para(format!(
+                    "{name} cross terms (`--cross-terms {}`): kept {}; fixed at 0 (interval held 0) {}.",
+                    c.mode.name(),
+                    list(&c.kept),
+                    list(&c.dropped)
+                ));
+            }
+            if let Some(p) = error_bars(&m.report, name) {
+                sec.figure(&format!("{}_intervals", name.to_lowercase()), p, format!("{name}: each diagonal gain's 95 % interval relative to its value (value ± half-width, in % of the value; docs/method.md §7c). A bar beyond ±10 % means the flight was too short or too weak for that gain (the warnings say how much longer to fly)."));
+            }
+        }
     }
     let logged = modes(input).iter().find_map(|(_, m)| {
         m.as_ref()
