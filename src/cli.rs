@@ -45,21 +45,21 @@ pub enum Command {
     /// The one-command demo: simulate an identification flight, tune SISO and MIMO, validate
     /// both, and print the gains and the comparison. No files, no network.
     Demo(DemoArgs),
-    // --- shell completions and man pages (issue 8) ---
+    // --- shell completions and man pages ---
     /// Print a shell completion script on stdout, generated from these definitions.
     Completions(CompletionsArgs),
     /// Write the man pages (vrft.1 and one per subcommand), generated from these definitions.
     Man(ManArgs),
-    // --- issue 9 (windows engineer): the windows subcommand ---
+    // --- the windows subcommand ---
     /// List every excitation window, doublet, pulse and 3-2-1-1 found in a log, what was
     /// rejected and why, and the --window arguments that pin them.
     Windows(WindowsArgs),
-    // ---- vrft report (issue 8, item 2) ----
+    // ---- vrft report ----
     /// Write a report with plots (HTML, or Markdown with SVG files): the flight and its windows,
     /// the excitation and its spectrum, fit diagnostics, SISO and MIMO gains, reference models,
     /// and doublets.
     Report(ReportArgs),
-    // ---- vrft batch (issue 21) ----
+    // ---- vrft batch ----
     /// Tune many logs in parallel on every core: one JSON line per log on stdout (the tune
     /// document and the identified plant, or the error), progress and a summary on stderr.
     Batch(BatchArgs),
@@ -116,7 +116,7 @@ pub struct SimArgs {
     /// Overwrite FILE if it exists (the file is replaced atomically).
     #[arg(long)]
     pub force: bool,
-    // --- issue 9 (windows engineer): the pilot model ---
+    // --- the pilot model ---
     /// Fly the set-points as a pilot would: a trim, slow stick wander and stick noise added to
     /// both axes' set-points, steps ramped over 0.04 s (docs/windows.md).
     #[arg(long)]
@@ -381,7 +381,7 @@ pub struct TuneArgs {
     /// Output options.
     #[command(flatten)]
     pub out: OutputArgs,
-    // --- autopilot parameter files (issue 8) ---
+    // --- autopilot parameter files ---
     /// Write an autopilot parameter file instead of the table: `ardupilot` (`.param`, Mission
     /// Planner / MAVProxy) or `px4` (QGroundControl `.params`), to -o FILE or stdout
     /// (docs/parameters.md).
@@ -453,7 +453,7 @@ pub struct EvalArgs {
     /// Seconds added after each doublet segment.
     #[arg(long, default_value_t = 0.0, value_name = "S")]
     pub tail: f64,
-    // --- issue 9 (windows engineer) ---
+    // --- windows, eval and the pilot ---
     /// The controller that was flying, when the log does not say: the JSON `vrft tune --format
     /// json` writes (recorded in the report).
     #[arg(long, value_name = "GAINS.json")]
@@ -534,7 +534,7 @@ pub struct InspectArgs {
     pub format: WindowsFormat,
 }
 
-// --- issue 9 (windows engineer) ---
+// --- windows, eval and the pilot ---
 /// Output formats of `vrft windows` and `vrft inspect` (what they render: a table or JSON).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum, Default)]
 pub enum WindowsFormat {
@@ -564,7 +564,7 @@ pub struct WindowsArgs {
     pub force: bool,
 }
 
-// ---- vrft report (issue 8, item 2) ----
+// ---- vrft report ----
 
 /// Formats `vrft report` writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]

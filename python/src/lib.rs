@@ -11,6 +11,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
 use vrft::log::{LogError, ReadOptions};
 use vrft::pipeline::{self, Loaded, TuningRequest};
+use vrft::predict::judge::Selection;
 use vrft::report::{render_tune, Format};
 use vrft::signals::{Channel, Signals};
 use vrft::vrft::{ControllerClass, Initial, Instrument, Mode, Weight};
@@ -72,7 +73,17 @@ fn request(
     instance: Option<u8>,
 ) -> PyResult<TuningRequest> {
     let d = TuningRequest::default();
+    // as the CLI: without inner/outer (or their -tf forms) the models are chosen (METHOD §13)
+    let manual = inner.is_some() || outer.is_some() || inner_tf.is_some() || outer_tf.is_some();
+    let selection = if manual {
+        Selection::Manual
+    } else {
+        d.selection.clone()
+    };
     Ok(TuningRequest {
+        selection,
+        baseline: None,
+        cross_terms: d.cross_terms,
         mode: pick(
             "mode",
             Some(mode),

@@ -1,4 +1,4 @@
-//! `vrft completions SHELL` and `vrft man [-o DIR]` (issue 8): shell completion scripts and roff
+//! `vrft completions SHELL` and `vrft man [-o DIR]`: shell completion scripts and roff
 //! man pages generated at run time from the clap definitions of `cli.rs`, so they never drift
 //! from the real flags.
 

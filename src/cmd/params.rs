@@ -1,4 +1,4 @@
-//! `vrft tune --params ardupilot|px4`: the command side of the parameter files (issue 8). Flies
+//! `vrft tune --params ardupilot|px4`: the command side of the parameter files. Flies
 //! the MIMO comparison (full against diagonal gains) in the simulator, builds the file with
 //! `vrft::report::params`, writes it (`-o FILE` atomically and never over a file without
 //! --force, else stdout), and tells the terminal what changed and what was left out.

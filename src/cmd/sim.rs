@@ -49,7 +49,7 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
     let pilot = pilot_of(&a)?;
     let sig = match pilot {
         None => vrft::sim::simulate_with(&vehicle, &gains, class, &experiment, a.seed),
-        // issue 9: the pilot model flies the experiment's set-points
+        // the pilot model flies the experiment's set-points
         Some(p) => experiment
             .inputs(vehicle.ts, &mut vrft::sim::experiment_rng(a.seed))
             .and_then(|mut inp| {
@@ -99,7 +99,7 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The pilot of `--pilot` (issue 9), or None.
+/// The pilot of `--pilot`, or None.
 fn pilot_of(a: &SimArgs) -> anyhow::Result<Option<vrft::sim::pilot::Pilot>> {
     if !a.pilot {
         return Ok(None);

@@ -1,4 +1,4 @@
-//! The terminal (issue 8): what goes to stderr and how it looks. Results go to stdout (the
+//! The terminal: what goes to stderr and how it looks. Results go to stdout (the
 //! commands write them); warnings, notes and the read-progress line go to stderr here.
 //!
 //! - Colour (`warning:` yellow, `error:` red) only when stderr is a terminal and `NO_COLOR` is

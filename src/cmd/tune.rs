@@ -36,7 +36,7 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     load::warn_all(&report.warnings, quiet);
     gate(&judged, a.allow_unsafe)?;
     if let Some(firmware) = a.params {
-        // --params: the autopilot's parameter file instead of the table (issue 8)
+        // --params: the autopilot's parameter file instead of the table
         let failed: Vec<String> = judged.failed.iter().map(ToString::to_string).collect();
         super::params::write(&a, &out, firmware, &result, &loaded.params, &failed, quiet)?;
     } else {

@@ -1,6 +1,6 @@
 //! `vrft windows`: every excitation window, marker span, broadband span, doublet, pulse and
 //! 3-2-1-1 found in a flight, what was refused and why, and the `--window` arguments that pin
-//! them (issue 9, item 4).
+//! them.
 
 use vrft::report::{render_windows, WindowsReport};
 use vrft::signals::Channel;

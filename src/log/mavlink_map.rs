@@ -993,7 +993,7 @@ fn hold_at(s: &Series, t: f64) -> f64 {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Rates (issue 5 item 3)
+// Rates
 
 /// Samples per radian of closed-loop bandwidth a loop needs: `f_s >= 20 * omega / (2 pi)`, the
 /// rule of thumb for a sampled loop to follow its continuous design (Franklin, Powell and

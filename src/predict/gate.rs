@@ -1,4 +1,4 @@
-//! The safety gate of METHOD §13 and issue 15 item 4 (with issue 16 item 3): every check a gain
+//! The safety gate of METHOD §13: every check a gain
 //! set must pass before vrft writes it. A failed check is a [`Check`] that says what failed with
 //! the numbers; `tune` refuses to write unless `--allow-unsafe`.
 
@@ -172,7 +172,7 @@ pub fn prediction_checks(p: &Prediction) -> Vec<Check> {
     out
 }
 
-/// Plausibility against the log's own gains (issue 16 item 3): each diagonal gain within
+/// Plausibility against the log's own gains: each diagonal gain within
 /// 1/20..20x of the log's (where the log's is positive), and no cross term larger than its
 /// row's diagonal.
 pub fn plausibility_checks(g: &TunedGains, logged: Option<&Gains>) -> Vec<Check> {

@@ -1,4 +1,4 @@
-//! Autopilot parameter files from tuned gains (issue 8): ArduPilot `.param` (Mission Planner,
+//! Autopilot parameter files from tuned gains: ArduPilot `.param` (Mission Planner,
 //! MAVProxy) and PX4 QGroundControl `.params`. Pure: [`build`] turns the gains, the tune's
 //! settings and the log's parameters into a [`ParamFile`] (the entries, each with the log's old
 //! value, and the notes a user must read), [`render`] writes it as the ground station parses it,

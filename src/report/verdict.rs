@@ -1,4 +1,4 @@
-//! The verdict of a tune (issue 15): fly or not, each check of METHOD §13 passed or failed, and
+//! The verdict of a tune: fly or not, each check of METHOD §13 passed or failed, and
 //! the predicted doublets of the log's controller next to the tuned one's ("log's controller →
 //! tuned"). Data only; the table lines are rendered here for `tune` and `report`.
 

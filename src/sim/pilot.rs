@@ -1,4 +1,4 @@
-//! A pilot in the loop (issue 9, item 6): what makes a simulated flight look like a hand-flown
+//! A pilot in the loop: what makes a simulated flight look like a hand-flown
 //! one. [`Pilot`] turns an experiment's exact set-points into a pilot's: each step ramped over
 //! `ramp_s` (a stick is not a switch), plus a trim, a slow wander of the stick and stick noise.
 //! [`Script`] flies a custom sequence of manoeuvres (several doublets per axis, pulses,

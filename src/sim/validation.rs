@@ -1,4 +1,4 @@
-//! Validation in the simulator (issues 3 and 14): fly a gain set through the doublet experiment
+//! Validation in the simulator: fly a gain set through the doublet experiment
 //! in the controller form it names ([`fly`]), score it the way the paper's Fig. 6 and Table 5 do
 //! (J_M, J_r and the coupling per axis, METHOD §8, plus how close the rate loop is to M_i), and
 //! judge the flight ([`judge`]): divergence, saturation, a limit cycle in hover, oscillation and

@@ -889,7 +889,7 @@ impl<'a> Prepared<'a> {
     /// # Errors
     /// The reason when the inverse of the inner controller is unstable.
     ///
-    /// ArduPilot form (issue 15 item 5): where the inverse of the tuned inner controller is
+    /// ArduPilot form: where the inverse of the tuned inner controller is
     /// unstable, the set-point the inner loop would need to follow M_i exactly, `r_i = M_i⁻¹ y_i`,
     /// takes its place (the outer loop is then defined wherever the inner loop is).
     pub fn rate_setpoint(&self, inner: &InnerFit) -> Result<[Vec<f64>; 2], String> {

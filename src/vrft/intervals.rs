@@ -206,7 +206,7 @@ impl GainIntervals {
         Some([[h(0, 0), h(0, 1)], [h(1, 0), h(1, 1)]])
     }
 
-    /// "Is the flight enough?" (issue 18 item 3): for each axis whose diagonal gains are known
+    /// "Is the flight enough?": for each axis whose diagonal gains are known
     /// to worse than ±10 %, how much more of that axis's excitation gives ±5 % (intervals shrink
     /// as 1/√N), or what to change. `seconds` is the length of the windows serving each axis.
     pub fn advice(&self, seconds: [f64; 2]) -> Vec<String> {

@@ -1,4 +1,4 @@
-//! Excitation windows without a logged excitation or markers (issue 9, item 2): per axis, the
+//! Excitation windows without a logged excitation or markers: per axis, the
 //! spans where the moment command carries broadband content (a PRBS, a chirp, steps injected at
 //! the mixer) that the pilot's set-point does not explain, and which instrument is then valid
 //! (METHOD §6: the set-point when it is exciting in the span, otherwise the plant input, with its

@@ -1,4 +1,4 @@
-//! Set-point manoeuvres flown by a pilot (issue 9, item 1): per axis, the steps of the attitude
+//! Set-point manoeuvres flown by a pilot: per axis, the steps of the attitude
 //! set-point, grouped into manoeuvres that leave the trim and return to it (a single pulse, a
 //! doublet, a 3-2-1-1), with their segment, amplitude, period, trim and a confidence, and every
 //! span that was seen but refused (a two-axis input, a saturated vehicle, a trim change, an
