@@ -15,9 +15,19 @@ FIXTURES = ROOT / "fixtures"
 
 
 def cli_tune(path, *flags):
+    """The CLI's document. Where the safety gate refuses the gains (exit 1, nothing written), the
+    document `--allow-unsafe` writes, with its failed checks; the Python call returns that same
+    document, unmarked by --allow-unsafe, so that the caller sees `checks.fly` false."""
     p = run_vrft("tune", path, "--format", "json", "-q", *flags)
+    if p.returncode == 0:
+        return json.loads(p.stdout)
+    assert p.returncode == 1 and "safety check" in p.stderr, p.stderr
+    p = run_vrft("tune", path, "--format", "json", "-q", "--allow-unsafe", *flags)
     assert p.returncode == 0, p.stderr
-    return json.loads(p.stdout)
+    doc = json.loads(p.stdout)
+    assert doc["checks"]["fly"] is False and doc["checks"]["failed"], doc["checks"]
+    doc["checks"]["allow_unsafe"] = False
+    return doc
 
 
 @pytest.mark.parametrize("ext", ["csv", "ulg", "bin", "tlog", "mcap"])
