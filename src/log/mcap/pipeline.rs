@@ -268,8 +268,8 @@ pub(super) fn read_inner(
         while let Some(event) = reader.next_event() {
             match event {
                 Ok(LinearReadEvent::ReadRequest(need)) => {
-                    let n = need.max(FEED).min(data.len() - fed);
-                    let src = &data[fed..fed + n];
+                    let n = need.max(FEED).min(data.len().saturating_sub(fed));
+                    let src = data.get(fed..fed + n).unwrap_or_default();
                     reader.insert(n).copy_from_slice(src);
                     reader.notify_read(n);
                     fed += n;

@@ -349,10 +349,7 @@ impl Reader {
                 fault.get_or_insert_with(|| "a record header is cut at the chunk's end".into());
                 break;
             };
-            let opcode = head[0];
-            let mut l = [0u8; 8];
-            l.copy_from_slice(&head[1..9]);
-            let len = u64::from_le_bytes(l);
+            let (opcode, len) = record_header(head);
             let start = pos + 9;
             let end = usize::try_from(len).ok().and_then(|n| start.checked_add(n));
             let Some(rec) = end.and_then(|e| records.get(start..e)) else {
@@ -377,10 +374,8 @@ impl Reader {
             return;
         };
         let channel_id = u16::from_le_bytes([head[0], head[1]]);
-        let mut lt = [0u8; 8];
-        lt.copy_from_slice(&head[6..14]);
-        let log_time = u64::from_le_bytes(lt);
-        let payload = &body[22..];
+        let log_time = le_u64(head.get(6..14));
+        let payload = body.get(22..).unwrap_or_default();
         let idx = self
             .by_id
             .get(usize::from(channel_id))
@@ -766,10 +761,7 @@ pub(super) fn locate(data: &[u8], at: usize) -> Located {
                 cut: pos < data.len(),
             };
         };
-        let opcode = head[0];
-        let mut l = [0u8; 8];
-        l.copy_from_slice(&head[1..9]);
-        let len = u64::from_le_bytes(l);
+        let (opcode, len) = record_header(head);
         let end = (pos as u64).saturating_add(9).saturating_add(len);
         if end > data.len() as u64 || end >= at as u64 {
             return Located {
@@ -940,4 +932,16 @@ pub(super) fn autotune_markers(states: &[(f64, f64)], (roll, pitch): (f64, f64))
         });
     }
     out
+}
+
+/// Opcode and length of a record header (`opcode u8, length u64`); a short header reads as zeros
+/// past its end (callers pass 9 bytes).
+fn record_header(head: &[u8]) -> (u8, u64) {
+    (head.first().copied().unwrap_or(0), le_u64(head.get(1..9)))
+}
+
+/// A little-endian u64 from exactly 8 bytes; 0 when they are not there.
+fn le_u64(b: Option<&[u8]>) -> u64 {
+    b.and_then(|b| <[u8; 8]>::try_from(b).ok())
+        .map_or(0, u64::from_le_bytes)
 }
