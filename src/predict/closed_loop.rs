@@ -178,7 +178,7 @@ pub fn margins(plant: &PlantModel, g: &Gains, class: ControllerClass, dm_max: us
     let rho_at =
         |scale: f64, extra: usize| ClosedLoop::new(plant, g, class, scale, extra).spectral_radius();
     let rho = rho_at(1.0, 0);
-    if !(rho < 1.0) {
+    if rho.is_nan() || rho >= 1.0 {
         return Margins {
             rho,
             stable: false,

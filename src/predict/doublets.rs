@@ -116,8 +116,8 @@ pub fn response(cl: &ClosedLoop, sp: &[Vec<f64>; 2]) -> Response {
         att: [Vec::with_capacity(n), Vec::with_capacity(n)],
         u: [Vec::with_capacity(n), Vec::with_capacity(n)],
     };
-    for k in 0..n {
-        let r = nalgebra::Vector2::new(sp[0][k], sp[1][k]);
+    for (&r0, &r1) in sp[0].iter().zip(&sp[1]).take(n) {
+        let r = nalgebra::Vector2::new(r0, r1);
         let u = &cl.c_u * &x + cl.d_u * r;
         for i in 0..2 {
             out.att[i].push(x[6 + i]);

@@ -232,7 +232,7 @@ fn scaled_solve(big_r: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>, 
     } else {
         f64::INFINITY
     };
-    if !condition.is_finite() || condition > 1e12 || norms.iter().any(|&x| x == 0.0) {
+    if !condition.is_finite() || condition > 1e12 || norms.contains(&0.0) {
         return Err(PlantError::Singular { condition });
     }
     let mut x = svd

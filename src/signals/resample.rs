@@ -298,7 +298,7 @@ mod tests {
     fn one_bad_stamp_cannot_move_the_grid() {
         let clean = to_grid(&flight(2000), None).unwrap().signals;
         for (k, bad) in [
-            (1000, 1.8446744073709552e13), // u64::MAX µs
+            (1000, 1.844_674_407_370_955e13), // u64::MAX µs
             (1000, -1.0e5),
             (1999, 5.0 + 1.0e5), // the last stamp 1e5 s away
             (0, -1.0e5),         // the first

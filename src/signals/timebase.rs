@@ -219,7 +219,7 @@ mod tests {
     fn spikes_backward_steps_repeats_and_nan_are_dropped() {
         let mut t = regular(1000);
         t[100] = 1.8e13; // a u64::MAX µs stamp
-        t[200] = t[200] + 33.554432; // bit 25 of a µs stamp
+        t[200] += 33.554432; // bit 25 of a µs stamp
         t[300] = 0.0; // far in the past
         t[400] = t[399]; // a repeat
         t[500] = t[498]; // a small step back

@@ -482,14 +482,14 @@ mod tests {
         for &(w, z) in &[(20.0, 0.4), (10.0, 1.0), (5.0, 2.5), (30.0, 0.999999)] {
             let m = ReferenceModel::second_order(w, z, 2, 0.004).unwrap();
             let y = m.filter(&[1.0; 200], 0.0);
-            for k in 0..200 {
+            for (k, yk) in y.iter().enumerate() {
                 let t = (k as f64 - 2.0) * 0.004;
                 let want = if t <= 0.0 {
                     0.0
                 } else {
                     step_response(w, z, t)
                 };
-                assert!((y[k] - want).abs() < 1e-9, "w={w} z={z} k={k}");
+                assert!((yk - want).abs() < 1e-9, "w={w} z={z} k={k}");
             }
         }
     }

@@ -70,17 +70,11 @@ mod tests {
     fn short_gaps_are_bridged_long_ones_split() {
         let mut s = Signals::zeros(1000, 0.004, 0.0);
         let e = s.get_mut(Channel::RollExc);
-        for k in 100..200 {
-            e[k] = 0.1;
-        }
+        e[100..200].fill(0.1);
         // gap of 100 samples = 0.4 s: bridged
-        for k in 300..400 {
-            e[k] = -0.1;
-        }
+        e[300..400].fill(-0.1);
         // gap of 200 samples = 0.8 s: split
-        for k in 600..650 {
-            e[k] = 0.1;
-        }
+        e[600..650].fill(0.1);
         let w = find_axis(&s, Axis::Roll);
         assert_eq!(w.len(), 2);
         assert_eq!((w[0].first, w[0].last), (100, 399));
