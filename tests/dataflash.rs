@@ -153,14 +153,14 @@ fn old_log_centidegrees_without_fmtu() {
 fn a_real_log_cut_anywhere_keeps_what_came_before() {
     let Some(path) = real(MODERN) else { return };
     let bytes = std::fs::read(&path).unwrap();
-    let full = read_bytes(&bytes, &path).unwrap();
+    let full = read_bytes(&bytes, &path, &ReadOptions::default()).unwrap();
     let total = |l: &vrft::log::LogData| l.streams.iter().map(|s| s.count).sum::<u64>();
     let boundaries = record_ends(&bytes);
     assert_eq!(boundaries.last(), Some(&81918));
     let mut prev = 0;
     let start = Instant::now();
     for cut in (1..bytes.len()).step_by(331) {
-        match read_bytes(&bytes[..cut], &path) {
+        match read_bytes(&bytes[..cut], &path, &ReadOptions::default()) {
             Ok(log) => {
                 let n = total(&log);
                 assert!(n >= prev && n <= total(&full), "cut {cut}: {n} records");
@@ -228,7 +228,7 @@ fn sweep_flips(bytes: &[u8], path: &Path, trials: usize, seed: u64) {
             b.truncate(i);
         }
         // Ok or a clear error: either way no panic.
-        match read_bytes(&b, path) {
+        match read_bytes(&b, path, &ReadOptions::default()) {
             Ok(log) => assert!(log.streams.iter().all(|s| s.count > 0)),
             Err(e) => assert!(!e.to_string().is_empty()),
         }
@@ -306,7 +306,7 @@ fn write_then_read_reproduces_the_record_and_the_parameters() {
     let params = ArdupilotParams::params_for(&vrft::vrft::controller::Gains::baseline(), 0.004);
     let mut bytes = Vec::new();
     write(&s, &params, &mut bytes).unwrap();
-    let log = read_bytes(&bytes, Path::new("sim.bin")).unwrap();
+    let log = read_bytes(&bytes, Path::new("sim.bin"), &ReadOptions::default()).unwrap();
     assert!(log.warnings.is_empty(), "{:?}", log.warnings);
     let g = to_grid(&log.raw, None).unwrap();
     assert!(g.missing.is_empty(), "{:?}", g.missing);
@@ -354,13 +354,13 @@ fn garbage_inside_a_written_log_is_skipped_and_reading_resumes() {
     let s = synthetic(1000, 0.004, 50.0);
     let mut bytes = Vec::new();
     write(&s, &BTreeMap::new(), &mut bytes).unwrap();
-    let clean = read_bytes(&bytes, Path::new("a.bin")).unwrap();
+    let clean = read_bytes(&bytes, Path::new("a.bin"), &ReadOptions::default()).unwrap();
     // Overwrite 200 bytes in the middle with a pattern full of false headers.
     let mid = bytes.len() / 2;
     for (i, b) in bytes[mid..mid + 200].iter_mut().enumerate() {
         *b = [0xA3, 0x95, 75, 0x00][i % 4];
     }
-    let log = read_bytes(&bytes, Path::new("a.bin")).unwrap();
+    let log = read_bytes(&bytes, Path::new("a.bin"), &ReadOptions::default()).unwrap();
     let count = |l: &vrft::log::LogData, n: &str| {
         l.streams
             .iter()
@@ -388,7 +388,7 @@ fn flipped_bytes_in_a_written_log_never_panic() {
     write(&s, &BTreeMap::new(), &mut bytes).unwrap();
     sweep_flips(&bytes, Path::new("sim.bin"), 300, 3);
     for cut in (0..bytes.len()).step_by(173) {
-        let _ = read_bytes(&bytes[..cut], Path::new("sim.bin"));
+        let _ = read_bytes(&bytes[..cut], Path::new("sim.bin"), &ReadOptions::default());
     }
 }
 
@@ -446,7 +446,7 @@ fn a_hand_built_systemid_log_maps_to_pitch_excitation() {
     d.push(2); // Mode 2 = ALT_HOLD: the run ends
     rate(&mut d, 1_007_500, 0.1);
 
-    let log = read_bytes(&d, Path::new("hand.bin")).unwrap();
+    let log = read_bytes(&d, Path::new("hand.bin"), &ReadOptions::default()).unwrap();
     assert!(log.warnings.is_empty(), "{:?}", log.warnings);
     assert_eq!(log.markers.len(), 1);
     let m = &log.markers[0];

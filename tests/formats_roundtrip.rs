@@ -70,7 +70,8 @@ fn dataflash_gives_the_csv_gains() {
     let s = fixture();
     let mut buf = Vec::new();
     vrft::log::dataflash::write(&s, &BTreeMap::new(), &mut buf).unwrap();
-    let data = vrft::log::dataflash::read_bytes(&buf, Path::new("mem.bin")).unwrap();
+    let data =
+        vrft::log::dataflash::read_bytes(&buf, Path::new("mem.bin"), &Default::default()).unwrap();
     let g = resample::to_grid(&data.raw, None).unwrap();
     check("dataflash", g.signals, &s);
 }

@@ -288,7 +288,7 @@ fn round_trip(compression: Option<mcap::Compression>, json: bool) {
         write_with(&s, &mut buf, compression).unwrap();
     }
     let bytes = buf.into_inner();
-    let d = read_bytes(Path::new("memory.mcap"), &bytes, &ReadOptions::default()).unwrap();
+    let d = read_bytes(&bytes, Path::new("memory.mcap"), &ReadOptions::default()).unwrap();
     for s in &d.streams {
         assert_eq!(s.count, 1000, "{}", s.name);
     }
@@ -362,7 +362,7 @@ fn truncated_file_keeps_messages_before_the_cut() {
         write_with(&s, &mut buf, comp).unwrap();
         let bytes = buf.into_inner();
         let cut = &bytes[..bytes.len() / 2];
-        let d = read_bytes(Path::new("cut.mcap"), cut, &ReadOptions::default()).unwrap();
+        let d = read_bytes(cut, Path::new("cut.mcap"), &ReadOptions::default()).unwrap();
         let n = d.streams.iter().map(|s| s.count).sum::<u64>();
         assert!(n > 1000 && n < 6 * 2000, "{comp:?}: {n}");
         assert!(
@@ -381,7 +381,7 @@ fn sweep(name: &str, bytes: &[u8]) {
     let start = Instant::now();
     let step = (bytes.len() / 300).max(1);
     for cut in (0..bytes.len()).step_by(step) {
-        let _ = read_bytes(Path::new(name), &bytes[..cut], &ReadOptions::default());
+        let _ = read_bytes(&bytes[..cut], Path::new(name), &ReadOptions::default());
     }
     let mut state = 0x2545_f491_4f6c_dd1du64;
     for _ in 0..300 {
@@ -393,7 +393,7 @@ fn sweep(name: &str, bytes: &[u8]) {
             let i = (state % b.len() as u64) as usize;
             b[i] ^= 1 << (state % 8);
         }
-        let _ = read_bytes(Path::new(name), &b, &ReadOptions::default());
+        let _ = read_bytes(&b, Path::new(name), &ReadOptions::default());
     }
     assert!(
         start.elapsed() < Duration::from_secs(60),
@@ -438,7 +438,7 @@ fn huge_record_length_is_refused() {
     b.push(0x05); // opcode: message
     b.extend_from_slice(&u64::MAX.to_le_bytes()); // record length: u64::MAX
     b.extend_from_slice(&[0; 16]); // a few bytes of "body"
-    match read_bytes(Path::new("huge.mcap"), &b, &ReadOptions::default()) {
+    match read_bytes(&b, Path::new("huge.mcap"), &ReadOptions::default()) {
         Err(LogError::Corrupt { offset, .. }) => assert_eq!(offset, 25),
         other => panic!("{other:?}"),
     }
@@ -447,7 +447,7 @@ fn huge_record_length_is_refused() {
 #[test]
 fn not_mcap_is_an_error_with_offset_zero() {
     assert!(matches!(
-        read_bytes(Path::new("x.mcap"), b"hello world", &ReadOptions::default()),
+        read_bytes(b"hello world", Path::new("x.mcap"), &ReadOptions::default()),
         Err(LogError::Corrupt { offset: 0, .. })
     ));
 }
@@ -510,7 +510,7 @@ fn json_px4_topics_are_mapped_by_field_name() {
         })
         .collect();
     let bytes = build(&[("/fmu/out/vehicle_torque_setpoint", "json", torque)]);
-    let d = read_bytes(Path::new("json.mcap"), &bytes, &ReadOptions::default()).unwrap();
+    let d = read_bytes(&bytes, Path::new("json.mcap"), &ReadOptions::default()).unwrap();
     let s = stream(&d, "/fmu/out/vehicle_torque_setpoint");
     assert_eq!(s.count, 10);
     // Keys in serde_json order; the string `note` gives no number.
@@ -575,7 +575,7 @@ fn mavlink_channels_are_decoded_and_counted() {
         (4_000, bad),
     ];
     let bytes = build(&[("/mavlink/from", "mavlink", msgs)]);
-    let d = read_bytes(Path::new("mav.mcap"), &bytes, &ReadOptions::default()).unwrap();
+    let d = read_bytes(&bytes, Path::new("mav.mcap"), &ReadOptions::default()).unwrap();
     assert_eq!(stream(&d, "/mavlink/from").count, 4);
     // the frames go through the tlog reader's MAVLink mapping: the heartbeats name the autopilot
     assert_eq!(

@@ -21,7 +21,7 @@ fn p() -> &'static Path {
 }
 
 fn parse(bytes: &[u8]) -> Result<LogData, LogError> {
-    tlog::parse(bytes, p(), &ReadOptions::default())
+    tlog::read_bytes(bytes, p(), &ReadOptions::default())
 }
 
 fn parse_ok(bytes: &[u8]) -> LogData {
@@ -354,7 +354,7 @@ fn sysid_chooses_among_several_vehicles() {
         .y
         .iter()
         .all(|&y| (y - 0.2).abs() < 1e-7));
-    let one = tlog::parse(
+    let one = tlog::read_bytes(
         &b,
         p(),
         &ReadOptions {
@@ -368,7 +368,7 @@ fn sysid_chooses_among_several_vehicles() {
     assert_eq!(roll.len(), 10);
     assert!(roll.y.iter().all(|&y| (y - 0.1).abs() < 1e-7));
     assert!(!has_warning(&one, "several vehicles"));
-    let err = tlog::parse(
+    let err = tlog::read_bytes(
         &b,
         p(),
         &ReadOptions {

@@ -490,8 +490,8 @@ impl Walk {
 /// # Errors
 /// [`LogError::Corrupt`] when the bytes hold no DataFlash record at all (empty file, another
 /// format). A file that is cut or damaged part-way gives Ok with warnings.
-pub fn read_bytes(data: &[u8], path: &Path) -> Result<LogData, LogError> {
-    read_bytes_with(data, path, None)
+pub fn read_bytes(data: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+    read_bytes_with(data, path, opts.progress.as_ref())
 }
 
 /// [`read_bytes`], storing the byte offset in `progress` every few thousand records.
@@ -645,26 +645,8 @@ fn read_bytes_with(
 /// [`LogError::Io`] when the file cannot be opened or mapped; [`LogError::Corrupt`] when it
 /// holds no DataFlash record.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
-    let io = |source| LogError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file = std::fs::File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
-    if len == 0 {
-        return read_bytes(&[], path);
-    }
-    // SAFETY: the map is read-only and private to this call. If another process truncates or
-    // rewrites the file while it is being read the contents may change under us (or the process
-    // may receive SIGBUS); that is the documented limit of reading logs by memory map, and the
-    // parser itself only ever reads through checked slices.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-    #[cfg(unix)]
-    {
-        // One pass front to back: let the kernel read ahead. Failure only costs speed.
-        let _ = map.advise(memmap2::Advice::Sequential);
-    }
-    read_bytes_with(&map, path, opts.progress.as_ref())
+    let map = super::mapped::Mapped::open(path)?;
+    read_bytes(&map, path, opts)
 }
 
 #[cfg(test)]
@@ -709,7 +691,7 @@ mod tests {
         d.extend(2500u32.to_le_bytes()); // TimeMS = 2.5 s
         d.extend(4500i16.to_le_bytes()); // Roll = 45.00 deg
         d.extend((-9000i16).to_le_bytes()); // Pitch = -90.00 deg
-        let log = read_bytes(&d, Path::new("t.bin")).unwrap();
+        let log = read_bytes(&d, Path::new("t.bin"), &ReadOptions::default()).unwrap();
         let roll = log.raw.get(crate::signals::Channel::Roll).unwrap();
         assert_eq!(roll.t, vec![2.5]);
         assert!((roll.y[0] - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
@@ -776,7 +758,7 @@ mod tests {
         }
         ev(&mut d, 3_000_000, 18);
         ev(&mut d, 3_500_000, 11);
-        let log = read_bytes(&d, Path::new("c33.bin")).unwrap();
+        let log = read_bytes(&d, Path::new("c33.bin"), &ReadOptions::default()).unwrap();
         use crate::signals::Channel as C;
         let get = |c: C| log.raw.get(c).map(|s| s.y.clone()).unwrap_or_default();
         assert_eq!(get(C::RollRate).len(), 4);
@@ -820,7 +802,12 @@ mod tests {
     fn the_logged_unit_of_a_mapped_field_is_honoured() {
         use crate::signals::Channel;
         let r = |unit| {
-            let log = read_bytes(&rate_with_unit(unit), Path::new("u.bin")).unwrap();
+            let log = read_bytes(
+                &rate_with_unit(unit),
+                Path::new("u.bin"),
+                &ReadOptions::default(),
+            )
+            .unwrap();
             (log.raw.get(Channel::RollRate).unwrap().y[0], log.warnings)
         };
         let (deg_s, w) = r(b'k'); // deg/s: converted to rad/s
@@ -854,7 +841,7 @@ mod tests {
         d.extend([0xA3, 0x95, 5, 0xA3, 0x00, 0x11]); // a false header, then junk
         d.extend(rec(2));
         d.extend(rec(3));
-        let log = read_bytes(&d, Path::new("t.bin")).unwrap();
+        let log = read_bytes(&d, Path::new("t.bin"), &ReadOptions::default()).unwrap();
         let x = log.streams.iter().find(|s| s.name == "XYZ").unwrap();
         assert_eq!(x.count, 3);
         assert!(
@@ -872,7 +859,7 @@ mod tests {
         let mut d = fmt_of_fmt();
         d.extend(fmt(30, 7, "ATT", "cc", "Roll,Pitch")); // 3 + 2 + 2 bytes, no time field
         d.extend([0xA3, 0x95, 30, 0x10, 0x00, 0x20, 0x00]); // ATT: Roll 16, Pitch 32
-        let log = read_bytes(&d, Path::new("t.bin")).unwrap();
+        let log = read_bytes(&d, Path::new("t.bin"), &ReadOptions::default()).unwrap();
         let att = log.streams.iter().find(|s| s.name == "ATT").unwrap();
         assert_eq!((att.count, att.first_s), (1, None));
         assert!(log.raw.get(crate::signals::Channel::Roll).is_none());
@@ -885,7 +872,12 @@ mod tests {
 
     #[test]
     fn empty_and_foreign_files_are_errors() {
-        assert!(read_bytes(&[], Path::new("e.bin")).is_err());
-        assert!(read_bytes(b"ULog\x01\x12\x35 not dataflash", Path::new("x.bin")).is_err());
+        assert!(read_bytes(&[], Path::new("e.bin"), &ReadOptions::default()).is_err());
+        assert!(read_bytes(
+            b"ULog\x01\x12\x35 not dataflash",
+            Path::new("x.bin"),
+            &ReadOptions::default()
+        )
+        .is_err());
     }
 }

@@ -8,6 +8,7 @@
 
 pub mod ardupilot;
 pub mod dataflash;
+mod mapped;
 pub mod mavlink_map;
 pub mod mcap;
 pub mod progress;
@@ -140,6 +141,7 @@ pub struct ReadOptions {
 
 /// Why a log could not be read.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum LogError {
     /// The file could not be opened or read.
     #[error("cannot read `{path}`")]
@@ -357,6 +359,29 @@ pub fn read(path: &Path, format: Format, opts: &ReadOptions) -> Result<LogData, 
         Format::Ulog => ulog::read(path, opts),
         Format::Dataflash => dataflash::read(path, opts),
         Format::Mcap => mcap::read(path, opts),
+        Format::Csv => Err(LogError::Unsupported {
+            path: path.to_path_buf(),
+            message: "the canonical CSV is read by signals::csv, not as a log".into(),
+        }),
+    }
+}
+
+/// Reads a binary flight log of a known format held in memory; `path` only names it in messages.
+/// Every format's reader has this one signature (`read_bytes(bytes, path, opts)`).
+///
+/// # Errors
+/// As [`read`], without the I/O error.
+pub fn read_bytes(
+    bytes: &[u8],
+    format: Format,
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<LogData, LogError> {
+    match format {
+        Format::Tlog => tlog::read_bytes(bytes, path, opts),
+        Format::Ulog => ulog::read_bytes(bytes, path, opts),
+        Format::Dataflash => dataflash::read_bytes(bytes, path, opts),
+        Format::Mcap => mcap::read_bytes(bytes, path, opts),
         Format::Csv => Err(LogError::Unsupported {
             path: path.to_path_buf(),
             message: "the canonical CSV is read by signals::csv, not as a log".into(),

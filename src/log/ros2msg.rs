@@ -225,6 +225,7 @@ pub enum Wire {
 
 /// Why one payload could not be decoded.
 #[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[non_exhaustive]
 pub enum DecodeError {
     /// The payload ends before the schema says it should.
     #[error("payload ends at byte {len} but field `{field}` needs {need} bytes at byte {offset}")]

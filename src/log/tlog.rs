@@ -412,18 +412,15 @@ struct Count {
 /// [`LogError::Io`] when the file cannot be read; [`LogError::Corrupt`] when it holds no valid
 /// frame at all; [`LogError::Unsupported`] when `opts.sysid` names a system that is not in it.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
-    let bytes = std::fs::read(path).map_err(|source| LogError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    parse(&bytes, path, opts)
+    let map = super::mapped::Mapped::open(path)?;
+    read_bytes(&map, path, opts)
 }
 
 /// Reads a tlog held in memory; `path` is only used in errors.
 ///
 /// # Errors
 /// As [`read`], without the I/O error.
-pub fn parse(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
     let corrupt = |offset: usize, message: String| LogError::Corrupt {
         path: path.to_path_buf(),
         format: "tlog",

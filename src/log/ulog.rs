@@ -47,10 +47,10 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
     read_from(f, path, opts)
 }
 
-/// Reads a ULog held in memory (tests, data from a socket); `name` is used in messages.
+/// Reads a ULog held in memory (tests, data from a socket); `path` only names it in messages.
 ///
 /// # Errors
 /// As [`read`].
-pub fn read_bytes(bytes: &[u8], name: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
-    read_from(std::io::Cursor::new(bytes), name, opts)
+pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+    read_from(std::io::Cursor::new(bytes), path, opts)
 }

@@ -42,6 +42,7 @@ pub struct PlantModel {
 
 /// Why no plant model could be fitted.
 #[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum PlantError {
     /// Too few equations in the windows.
     #[error("the windows give {equations} equations for the plant model's 8 unknowns per axis")]

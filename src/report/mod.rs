@@ -491,6 +491,7 @@ impl EvalReport {
 
 /// Why a report could not be rendered.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum RenderError {
     /// JSON serialisation failed.
     #[error("cannot render JSON: {0}")]

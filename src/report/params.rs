@@ -120,6 +120,7 @@ pub struct ParamFile {
 
 /// Why a parameter file cannot be written.
 #[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum ParamError {
     /// A gain is NaN or infinite.
     #[error("{name} would be {value}: the tune gave a non-finite gain, so no parameter file is written; see the fit diagnostics and warnings")]

@@ -15,6 +15,7 @@ use crate::warning::Warning;
 /// Why a canonical CSV could not be read. Every variant names the file; those about a value name
 /// the line (1-based, the header is line 1) and the column.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum CsvError {
     /// Open/read failure.
     #[error("cannot read `{path}`")]

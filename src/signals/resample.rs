@@ -19,6 +19,7 @@ pub const MAX_GRID_EXTRA: usize = 1024;
 
 /// Why a set of series cannot be put on a grid.
 #[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum ResampleError {
     /// The stream that defines the grid is missing or too short.
     #[error("the log has no usable moment-command stream (roll_cmd or pitch_cmd; {channel} holds {samples} samples, at least 2 are needed), and vrft needs the rate controller's output: ArduPilot RATE.ROut/POut, PX4 vehicle_torque_setpoint or actuator_controls_0, MAVLink ACTUATOR_CONTROL_TARGET or PID_TUNING; `vrft inspect` shows what the log holds")]

@@ -33,6 +33,7 @@ impl Psd {
 
 /// Why a spectrum cannot be computed.
 #[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum SpectrumError {
     /// Fewer samples than the shortest segment.
     #[error("{samples} samples are too few for a spectrum (at least {min} are needed)")]

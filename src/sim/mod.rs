@@ -37,6 +37,7 @@ use crate::vrft::controller::{
 
 /// Why a simulation could not be run or did not finish.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum SimError {
     /// A file could not be read.
     #[error("cannot read `{path}`: {error}")]
@@ -351,6 +352,7 @@ fn check_gains(g: &Gains) -> Result<(), SimError> {
 
 /// Why a gains file could not be used.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum GainsFileError {
     /// The file could not be read.
     #[error("cannot read `{path}`: {error}")]

@@ -178,6 +178,7 @@ impl Default for TuneOptions {
 
 /// Why tuning failed.
 #[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
 pub enum TuneError {
     /// A reference model was refused.
     #[error("{which} reference model")]

@@ -82,6 +82,7 @@ pub struct Evaluation {
 
 /// Why a record cannot be scored.
 #[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum EvalError {
     /// Neither set-point moves.
     #[error("no doublet: roll_sp and pitch_sp are zero throughout the record; evaluation scores the response to a non-zero attitude set-point (fly or simulate a doublet)")]

@@ -6,6 +6,7 @@ use crate::units::Seconds;
 
 /// Why a reference model was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum ReferenceError {
     /// ω must be a positive finite number.
     #[error("natural frequency ω = {0} rad/s must be positive")]

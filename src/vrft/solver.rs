@@ -37,6 +37,7 @@ pub struct Block {
 
 /// Why a fit failed.
 #[derive(Clone, Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum SolveError {
     /// No equations at all.
     #[error("no equations: every window is shorter than discard + lag + 1 samples")]

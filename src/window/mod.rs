@@ -42,6 +42,7 @@ impl Window {
 
 /// Why a manual span is not usable.
 #[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum WindowError {
     /// The text is not `[AXIS:]START:END`.
     #[error(

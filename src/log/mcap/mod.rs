@@ -80,36 +80,18 @@ fn corrupt(path: &Path, offset: u64, message: String) -> LogError {
 /// byte offset) when it is not MCAP or breaks before its first message. A file that breaks
 /// later gives the messages before the break and a warning.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
-    let io = |source| LogError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let file = std::fs::File::open(path).map_err(io)?;
-    let len = file.metadata().map_err(io)?.len();
-    if len < mcap::MAGIC.len() as u64 {
+    let map = crate::log::mapped::Mapped::open(path)?;
+    if map.len() < mcap::MAGIC.len() {
         return Err(corrupt(
             path,
             0,
-            format!("the file has {len} bytes, fewer than the 8-byte MCAP magic"),
+            format!(
+                "the file has {} bytes, fewer than the 8-byte MCAP magic",
+                map.len()
+            ),
         ));
     }
-    // SAFETY: the map is read-only and lives only inside this call. A file truncated by another
-    // process while mapped could fault; flight logs are finished files, and every length read
-    // from the bytes is checked against the map's length before use.
-    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(io)?;
-    #[cfg(unix)]
-    let _ = map.advise(memmap2::Advice::Sequential);
-    let release = |from: usize, len: usize| {
-        #[cfg(unix)]
-        // SAFETY: the map is a read-only shared file mapping, so MADV_DONTNEED only drops pages
-        // that are copies of the file; a later access reads them from the file again. The bytes
-        // released here have already been copied into the linear reader.
-        unsafe {
-            let _ = map.unchecked_advise_range(memmap2::UncheckedAdvice::DontNeed, from, len);
-        }
-        #[cfg(not(unix))]
-        let _ = (from, len);
-    };
+    let release = |from: usize, len: usize| map.release(from, len);
     read_inner(path, &map, opts, &release, Mode::default()).map(|(d, _)| d)
 }
 
@@ -117,7 +99,7 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
 ///
 /// # Errors
 /// As [`read`].
-pub fn read_bytes(path: &Path, data: &[u8], opts: &ReadOptions) -> Result<LogData, LogError> {
+pub fn read_bytes(data: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
     read_inner(path, data, opts, &|_, _| {}, Mode::default()).map(|(d, _)| d)
 }
 
@@ -136,7 +118,7 @@ mod tests {
             progress: Some(p.clone()),
             ..ReadOptions::default()
         };
-        read_bytes(Path::new("progress"), &bytes, &opts).unwrap();
+        read_bytes(&bytes, Path::new("progress"), &opts).unwrap();
         assert_eq!(p.get(), (bytes.len() as u64, bytes.len() as u64));
     }
 
