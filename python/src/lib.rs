@@ -31,6 +31,7 @@ fn to_py(e: anyhow::Error, file: &Path) -> PyErr {
                 LogError::Io { path: p, .. } | LogError::Unsupported { path: p, .. } => {
                     path = Some(p.clone())
                 }
+                _ => {}
             }
         }
     }
