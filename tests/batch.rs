@@ -2,6 +2,8 @@
 //! log: one line each in input order, the tuned lines equal to `vrft tune --format json`, the
 //! corrupt log's line carrying the reader's message, exit 0, and exit 1 with `--strict`.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -14,10 +16,8 @@ fn vrft(args: &[&str]) -> Output {
         .expect("run vrft")
 }
 
-fn fleet_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vrft-batch-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
+fn fleet_dir(name: &str) -> common::Scratch {
+    let d = common::tmpdir("batch", name);
     for (i, ext) in ["csv", "ulg", "bin", "tlog", "mcap"].iter().enumerate() {
         let f = d.join(format!("flight{i}.{ext}"));
         let seed = (i + 1).to_string();
@@ -162,8 +162,7 @@ fn strict_exits_1_on_any_failure_after_writing_every_line() {
 
 #[test]
 fn an_input_that_names_no_log_is_an_error() {
-    let d = std::env::temp_dir().join(format!("vrft-batch-{}-empty", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
+    let d = common::tmpdir("batch", "empty");
     let o = vrft(&["batch", d.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&o.stderr).contains("names no log"));

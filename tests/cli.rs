@@ -17,11 +17,8 @@ fn vrft(args: &[&str]) -> Output {
         .expect("run vrft")
 }
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vrft-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmpdir(name: &str) -> common::Scratch {
+    common::tmpdir("cli", name)
 }
 
 fn write_csv(path: &Path, s: &Signals) {

@@ -3,6 +3,8 @@
 //! SystemID log built byte by byte, write → read → grid round trips, and corruption sweeps.
 //! Tests that need `../shared/real-logs` print a message and return when it is absent.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -13,29 +15,16 @@ use vrft::log::{Autopilot, ReadOptions};
 use vrft::signals::resample::to_grid;
 use vrft::signals::{Axis, Channel, Signals};
 
-const REAL: &str = "../shared/real-logs";
 const MODERN: &str = "MethodicConfigurator/backend_log_80k.bin";
 const OLD: &str = "pymavlink/test.BIN";
 
 fn real(name: &str) -> Option<PathBuf> {
-    let p = Path::new(REAL).join(name);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!(
-            "skipping: {} is absent (a fresh clone has no ../shared)",
-            p.display()
-        );
-        None
-    }
+    common::real_log(name)
 }
 
 fn reference_counts() -> Option<BTreeMap<String, BTreeMap<String, u64>>> {
-    let p = Path::new(REAL).join("counts.json");
-    let Ok(text) = std::fs::read_to_string(&p) else {
-        eprintln!("skipping: {} is absent", p.display());
-        return None;
-    };
+    let p = real("counts.json")?;
+    let text = std::fs::read_to_string(&p).expect("counts.json reads");
     let v: serde_json::Value = serde_json::from_str(&text).expect("counts.json is JSON");
     let mut out = BTreeMap::new();
     for (file, entry) in v.as_object().expect("an object") {

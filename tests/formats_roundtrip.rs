@@ -4,6 +4,8 @@
 //! precision that float32 signals allow (checked at 1e-4 of each matrix's largest entry; the
 //! observed differences are printed).
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -79,8 +81,7 @@ fn dataflash_gives_the_csv_gains() {
 #[test]
 fn tlog_gives_the_csv_gains() {
     let s = fixture();
-    let dir = std::env::temp_dir().join(format!("vrft-rt-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmpdir("rt", "run");
     let p = dir.join("flight.tlog");
     let mut buf = Vec::new();
     vrft::log::tlog::write(&s, &mut buf).unwrap();
@@ -92,8 +93,7 @@ fn tlog_gives_the_csv_gains() {
 
 #[test]
 fn vrft_sim_writes_every_format_and_tune_reads_each_to_the_same_gains() {
-    let dir = std::env::temp_dir().join(format!("vrft-simfmt-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmpdir("simfmt", "run");
     let bin = env!("CARGO_BIN_EXE_vrft");
     let mut reference: Option<Vec<f64>> = None;
     for ext in ["csv", "ulg", "bin", "tlog", "mcap"] {
@@ -152,8 +152,7 @@ fn telemetry_too_slow_for_the_inner_loop_is_refused_with_the_reason() {
         let src = s.get(c);
         *slow.get_mut(c) = keep.iter().map(|&k| src[k]).collect();
     }
-    let dir = std::env::temp_dir().join(format!("vrft-slow-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmpdir("slow", "run");
     let p = dir.join("slow.tlog");
     let mut buf = Vec::new();
     vrft::log::tlog::write(&slow, &mut buf).unwrap();

@@ -2,16 +2,17 @@
 //! issue 4 item 5, and per-message counts equal to what the Python reference parsers report in
 //! `counts.json`; where they failed, a clear error (exit 1) or a warning, never a panic.
 
-use std::path::Path;
+mod common;
+
 use std::process::Command;
 
 #[test]
 fn inspect_counts_match_the_reference_parsers_on_every_real_log() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/real-logs");
-    let Ok(text) = std::fs::read_to_string(root.join("counts.json")) else {
-        eprintln!("skipped: ../shared/real-logs/counts.json is not here (a user's clone has no ../shared)");
+    let Some(root) = common::real_logs() else {
         return;
     };
+    let text = std::fs::read_to_string(root.join("counts.json"))
+        .expect("counts.json, since ../shared/real-logs is present");
     let counts: serde_json::Value = serde_json::from_str(&text).unwrap();
     let mut checked = 0;
     for (file, want) in counts.as_object().unwrap() {

@@ -3,6 +3,8 @@
 //! `cdr_test_0.mcap`, the writer's round trip through `read` and `to_grid`, and corruption
 //! sweeps (truncation at many offsets, flipped bytes, a record claiming a huge length).
 
+mod common;
+
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -13,16 +15,7 @@ use vrft::signals::resample::to_grid;
 use vrft::signals::{Channel, Signals};
 
 fn real(rel: &str) -> Option<PathBuf> {
-    let p = Path::new("../shared/real-logs").join(rel);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!(
-            "skipping: {} not found (the shared sample logs are not in this checkout)",
-            p.display()
-        );
-        None
-    }
+    common::real_log(rel)
 }
 
 fn stream<'a>(d: &'a LogData, name: &str) -> &'a StreamInfo {
@@ -49,7 +42,7 @@ fn counts_match_counts_json_for_every_mcap() {
         if entry["format"] != "mcap" {
             continue;
         }
-        let path = Path::new("../shared/real-logs").join(file);
+        let path = counts.with_file_name(file);
         let got = read(&path, &ReadOptions::default());
         match entry.get("counts") {
             Some(c) => {

@@ -7,8 +7,10 @@
 //! values are checked against the JSON gains of the same tune (`--format json`), the
 //! independent machine interface.
 
+mod common;
+
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn vrft(args: &[&str]) -> Output {
@@ -18,11 +20,8 @@ fn vrft(args: &[&str]) -> Output {
         .expect("run vrft")
 }
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vrft-params-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmpdir(name: &str) -> common::Scratch {
+    common::tmpdir("params", name)
 }
 
 fn text(b: &[u8]) -> String {

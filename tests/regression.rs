@@ -2,6 +2,8 @@
 //! tuner gives the committed gains, MIMO cuts the simulated coupling against SISO, the tuned rate
 //! loop is closer to M_i than the baseline, and `--expect` passes and fails as it should.
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -72,8 +74,7 @@ fn tuning_the_fixtures_gives_the_committed_gains() {
 
 #[test]
 fn the_simulator_reproduces_the_fixtures() {
-    let dir = std::env::temp_dir().join(format!("vrft-regen-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmpdir("regen", "run");
     for (args, name) in [
         (
             vec!["--experiment", "prbs", "--seed", "1", "--duration", "10"],

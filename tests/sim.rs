@@ -3,6 +3,8 @@
 //! angular momentum, rotation matrices for the Euler kinematics, the saturation limit, seeded
 //! reproducibility, the baseline closed loop's doublet response, and the `vrft sim` command.
 
+mod common;
+
 use std::path::Path;
 use std::process::Command;
 
@@ -436,9 +438,7 @@ fn csv_round_trip_is_exact() {
 /// `vrft sim` end to end: exit codes, no clobbering, the gains and vehicle files' errors.
 #[test]
 fn sim_command() {
-    let dir = std::env::temp_dir().join(format!("vrft-tests-sim-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::tmpdir("tests-sim", "run");
     let out = dir.join("d.csv");
     let vrft = env!("CARGO_BIN_EXE_vrft");
     let run = |args: &[&str]| Command::new(vrft).args(args).output().unwrap();

@@ -6,6 +6,8 @@
 //! The pty cases run the binary under util-linux `script` (stdout and stderr on a pseudo
 //! terminal); they skip with a message where `script` is not installed.
 
+mod common;
+
 use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -24,11 +26,8 @@ fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
-fn tmpdir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vrft-term-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmpdir(name: &str) -> common::Scratch {
+    common::tmpdir("term", name)
 }
 
 /// The id_prbs fixture with one extra column, which gives a warning when read.

@@ -3,8 +3,10 @@
 //! the clock mapping, the write → read → grid round trip, corruption sweeps, and the counts of
 //! the real logs in `../shared/real-logs` against `counts.json` (skipped when absent).
 
+mod common;
+
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
@@ -13,8 +15,6 @@ use vrft::log::tlog;
 use vrft::log::{Autopilot, LogData, LogError, ReadOptions};
 use vrft::signals::resample::to_grid;
 use vrft::signals::{Channel, Signals};
-
-const REAL: &str = "../shared/real-logs";
 
 fn p() -> &'static Path {
     Path::new("test.tlog")
@@ -569,14 +569,9 @@ fn corruption_sweep_on_a_written_log() {
 }
 
 fn real_tlogs() -> Option<Vec<(String, BTreeMap<String, u64>)>> {
-    let counts = Path::new(REAL).join("counts.json");
-    let Ok(text) = std::fs::read_to_string(&counts) else {
-        eprintln!(
-            "skipping: {} not found (the real logs live outside the project)",
-            counts.display()
-        );
-        return None;
-    };
+    let counts = common::real_logs()?.join("counts.json");
+    let text = std::fs::read_to_string(&counts)
+        .unwrap_or_else(|e| panic!("{}: {e} (../shared/real-logs is present)", counts.display()));
     let json: serde_json::Value = serde_json::from_str(&text).expect("counts.json parses");
     let mut out = Vec::new();
     for (name, entry) in json.as_object().expect("object") {
@@ -602,11 +597,7 @@ fn real_tlogs_match_counts_json() {
     let Some(logs) = real_tlogs() else { return };
     assert!(!logs.is_empty());
     for (name, want) in logs {
-        let path = PathBuf::from(REAL).join(&name);
-        if !path.exists() {
-            eprintln!("skipping {name}: not found");
-            continue;
-        }
+        let path = common::real_log(&name).expect("the folder is present");
         let d =
             tlog::read(&path, &ReadOptions::default()).unwrap_or_else(|e| panic!("{name}: {e}"));
         let got: BTreeMap<String, u64> = d
@@ -620,11 +611,9 @@ fn real_tlogs_match_counts_json() {
 
 #[test]
 fn real_ardusub_log_reads_the_vehicle_not_the_gcs() {
-    let path = Path::new(REAL).join("rust-mavlink/log.tlog");
-    if !path.exists() {
-        eprintln!("skipping: {} not found", path.display());
+    let Some(path) = common::real_log("rust-mavlink/log.tlog") else {
         return;
-    }
+    };
     let d = tlog::read(&path, &ReadOptions::default()).expect("read");
     // Vehicle: sysid 1, ArduSub (MAV_TYPE_SUBMARINE, MAV_AUTOPILOT_ARDUPILOTMEGA) in MANUAL;
     // the 34 GCS heartbeats from sysid 255 (MAV_AUTOPILOT_INVALID) are counted, not used.
@@ -685,11 +674,9 @@ fn real_ardusub_log_reads_the_vehicle_not_the_gcs() {
 
 #[test]
 fn real_battery_status_capture_reports_its_trailing_bytes() {
-    let path = Path::new(REAL).join("pymavlink/capture.mav2.battery_status.tlog");
-    if !path.exists() {
-        eprintln!("skipping: {} not found", path.display());
+    let Some(path) = common::real_log("pymavlink/capture.mav2.battery_status.tlog") else {
         return;
-    }
+    };
     let d = tlog::read(&path, &ReadOptions::default()).expect("read");
     assert_eq!(count(&d, "BATTERY_STATUS"), 1);
     // 70 bytes = one 56-byte record + 14 bytes pymavlink reports as BAD_DATA.
@@ -702,11 +689,10 @@ fn real_battery_status_capture_reports_its_trailing_bytes() {
 
 #[test]
 fn a_real_log_cut_mid_frame_gives_the_frames_before_the_cut() {
-    let path = Path::new(REAL).join("rust-mavlink/log.tlog");
-    let Ok(bytes) = std::fs::read(&path) else {
-        eprintln!("skipping: {} not found", path.display());
+    let Some(path) = common::real_log("rust-mavlink/log.tlog") else {
         return;
     };
+    let bytes = std::fs::read(&path).expect("the real log reads");
     let whole = parse_ok(&bytes);
     let half = parse_ok(&bytes[..bytes.len() / 2]);
     let total = |d: &LogData| d.streams.iter().map(|s| s.count).sum::<u64>();
@@ -725,10 +711,9 @@ fn a_real_log_cut_mid_frame_gives_the_frames_before_the_cut() {
 
 #[test]
 fn corruption_sweep_on_the_real_log() {
-    let path = Path::new(REAL).join("rust-mavlink/log.tlog");
-    let Ok(bytes) = std::fs::read(&path) else {
-        eprintln!("skipping: {} not found", path.display());
+    let Some(path) = common::real_log("rust-mavlink/log.tlog") else {
         return;
     };
+    let bytes = std::fs::read(&path).expect("the real log reads");
     sweep(&bytes, "log.tlog");
 }

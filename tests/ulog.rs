@@ -3,6 +3,8 @@
 //! write → read → grid round trip, multi-instance selection, appended data, truncation and
 //! corruption sweeps.
 
+mod common;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -13,19 +15,8 @@ use vrft::log::{Autopilot, LogData, ReadOptions};
 use vrft::signals::resample::to_grid;
 use vrft::signals::{Axis, Channel, Signals};
 
-const REAL: &str = "../shared/real-logs";
-
 fn real(name: &str) -> Option<PathBuf> {
-    let p = Path::new(REAL).join(name);
-    if p.exists() {
-        Some(p)
-    } else {
-        eprintln!(
-            "skipping: {} not found (real logs live outside the project)",
-            p.display()
-        );
-        None
-    }
+    common::real_log(name)
 }
 
 fn mem(bytes: &[u8]) -> LogData {

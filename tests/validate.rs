@@ -14,7 +14,7 @@ use vrft::sim::validation::{validate_with, Check, Options};
 use vrft::sim::Vehicle;
 use vrft::vrft::{ControllerClass, Gains, ReferenceModel};
 
-fn tmpdir(name: &str) -> std::path::PathBuf {
+fn tmpdir(name: &str) -> common::Scratch {
     common::tmpdir("validate", name)
 }
 

@@ -492,9 +492,7 @@ fn vrft(args: &[&str]) -> Output {
 
 #[test]
 fn the_windows_eval_and_tune_commands_on_a_pilot_flown_log() {
-    let d = std::env::temp_dir().join(format!("vrft-windows-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
+    let d = common::tmpdir("windows", "run");
     let dbl = d.join("pilot_doublet.csv");
     let o = vrft(&[
         "sim",
@@ -763,14 +761,10 @@ fn the_detectors_never_panic_on_odd_records() {
 
 #[test]
 fn windows_and_eval_on_every_real_log_exit_cleanly() {
-    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/real-logs");
-    let Ok(dirs) = std::fs::read_dir(&root) else {
-        eprintln!(
-            "skipped: {} is absent (a user's clone has no ../shared)",
-            root.display()
-        );
+    let Some(root) = common::real_logs() else {
         return;
     };
+    let dirs = std::fs::read_dir(&root).expect("../shared/real-logs is readable");
     let mut files: Vec<std::path::PathBuf> = dirs
         .flatten()
         .filter(|d| d.path().is_dir())

@@ -307,12 +307,58 @@ pub fn vrft(args: &[&str]) -> std::process::Output {
         .expect("run vrft")
 }
 
-/// A fresh, empty temporary directory for one test (`vrft-GROUP-PID-NAME`).
-pub fn tmpdir(group: &str, name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("vrft-{group}-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A fresh, empty temporary directory for one test, removed when dropped (tempfile's
+/// unpredictable name, created with O_EXCL). Derefs to its path.
+pub struct Scratch(tempfile::TempDir);
+
+impl std::ops::Deref for Scratch {
+    type Target = std::path::Path;
+    fn deref(&self) -> &std::path::Path {
+        self.0.path()
+    }
+}
+
+impl AsRef<std::path::Path> for Scratch {
+    fn as_ref(&self) -> &std::path::Path {
+        self.0.path()
+    }
+}
+
+/// A [`Scratch`] directory whose name starts with `vrft-GROUP-NAME-`.
+pub fn tmpdir(group: &str, name: &str) -> Scratch {
+    Scratch(
+        tempfile::Builder::new()
+            .prefix(&format!("vrft-{group}-{name}-"))
+            .tempdir()
+            .expect("a temporary directory"),
+    )
+}
+
+/// The shared real-log folder beside the project, or None (with a message) where it is absent,
+/// as in a user's clone.
+pub fn real_logs() -> Option<std::path::PathBuf> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/real-logs");
+    if root.is_dir() {
+        Some(root)
+    } else {
+        eprintln!(
+            "skipping: {} is absent (a user's clone has no ../shared); the real-log tests need it",
+            root.display()
+        );
+        None
+    }
+}
+
+/// A real log by its path under `../shared/real-logs`. None (with a message) only where the whole
+/// folder is absent; where the folder is there (as in CI), a missing file is a test failure.
+pub fn real_log(rel: &str) -> Option<std::path::PathBuf> {
+    let p = real_logs()?.join(rel);
+    assert!(
+        p.is_file(),
+        "{} is missing although ../shared/real-logs is present",
+        p.display()
+    );
+    Some(p)
 }
 
 /// Output bytes as text.
