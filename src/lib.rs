@@ -17,6 +17,7 @@
 //! ```
 
 pub mod log;
+mod parallel;
 pub mod pipeline;
 pub mod predict;
 pub mod report;

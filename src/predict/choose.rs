@@ -325,19 +325,11 @@ pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, 
     } else {
         grid.inner.clone()
     };
-    let (a, b) = inner.split_at(inner.len() / 2);
-    let run = |specs: &[Spec]| -> Vec<Candidate> {
-        specs
-            .iter()
-            .flat_map(|s| inner_candidates(prepared, *s, grid, cx))
-            .collect()
-    };
-    let mut candidates = std::thread::scope(|sc| {
-        let h = sc.spawn(|| run(b));
-        let mut v = run(a);
-        v.extend(h.join().unwrap_or_else(|_| run(b)));
-        v
-    });
+    let mut candidates: Vec<Candidate> =
+        crate::parallel::map(&inner, |s| inner_candidates(prepared, *s, grid, cx))
+            .into_iter()
+            .flatten()
+            .collect();
     if candidates.is_empty() {
         // surface the reason with the paper's default models
         let mi = second_order(&grid.inner[0], prepared.signals().ts);

@@ -1248,22 +1248,9 @@ fn gain_warnings(g: &TunedGains, loops: &[LoopDiagnostics]) -> Vec<Warning> {
     out
 }
 
-/// Maps windows to blocks on two threads (the machine's cores), keeping the order.
+/// Maps windows to blocks on the machine's cores, keeping the order.
 pub(super) fn par_map<F: Fn(&Window) -> Block + Sync>(windows: &[Window], f: F) -> Vec<Block> {
-    if windows.len() < 2 {
-        return windows.iter().map(&f).collect();
-    }
-    let mid = windows.len() / 2;
-    let (a, b) = windows.split_at(mid);
-    std::thread::scope(|sc| {
-        let h = sc.spawn(|| b.iter().map(&f).collect::<Vec<Block>>());
-        let mut out: Vec<Block> = a.iter().map(&f).collect();
-        match h.join() {
-            Ok(rest) => out.extend(rest),
-            Err(_) => out.extend(b.iter().map(&f)),
-        }
-        out
-    })
+    crate::parallel::map(windows, f)
 }
 
 fn diag(loop_name: &'static str, axis: &'static str, fit: &Fit) -> LoopDiagnostics {

@@ -104,7 +104,7 @@ const CHUNK: usize = 1024;
 /// Accumulates C = Σ ζ ψ^T (q × p) and E = Σ y ζ^T (m × q), blockwise as matrix products
 /// (`[C | Eᵀ] += Zᵀ [Ψ | Y]` over chunks of rows) in faer's SIMD GEMM kernel.
 fn moments(blocks: &[Block], lag: usize, m: usize, p: usize) -> (DMatrix<f64>, DMatrix<f64>) {
-    // split the equations in two halves and run them on two threads
+    // split the equations in two halves and run them on up to two threads
     let total: usize = blocks.iter().map(|b| b.count).sum();
     if total < 4 * CHUNK {
         return moments_seq(blocks, lag, m, p);
@@ -126,14 +126,11 @@ fn moments(blocks: &[Block], lag: usize, m: usize, p: usize) -> (DMatrix<f64>, D
         }
         seen = hi;
     }
-    let (ra, rb) = std::thread::scope(|sc| {
-        let h = sc.spawn(|| moments_seq(&b, lag, m, p));
-        let ra = moments_seq(&a, lag, m, p);
-        (ra, h.join())
-    });
-    match rb {
-        Ok(rb) => (ra.0 + rb.0, ra.1 + rb.1),
-        Err(_) => moments_seq(blocks, lag, m, p),
+    // always the same two halves, whatever the thread count, so the sums do not depend on it
+    let mut halves = crate::parallel::map(&[a, b], |h| moments_seq(h, lag, m, p)).into_iter();
+    match (halves.next(), halves.next()) {
+        (Some(ra), Some(rb)) => (ra.0 + rb.0, ra.1 + rb.1),
+        _ => moments_seq(blocks, lag, m, p),
     }
 }
 
@@ -241,18 +238,15 @@ fn moments_seq<E: Equations>(
     (c, e)
 }
 
-/// Residual RMS of Θ over the blocks' equations (blocks shared between two threads).
+/// Residual RMS of Θ over the blocks' equations (two fixed halves, on up to two threads).
 fn residual_rms(blocks: &[Block], theta: &DMatrix<f64>) -> f64 {
     if blocks.len() < 2 {
         return residual_rms_seq(blocks, theta);
     }
     let (a, b) = blocks.split_at(blocks.len() / 2);
     let weight = |bl: &[Block]| bl.iter().map(|x| x.count).sum::<usize>() as f64;
-    let (ra, rb) = std::thread::scope(|sc| {
-        let h = sc.spawn(|| residual_rms_seq(b, theta));
-        (residual_rms_seq(a, theta), h.join())
-    });
-    let rb = rb.unwrap_or_else(|_| residual_rms_seq(b, theta));
+    let rms = crate::parallel::map(&[a, b], |h| residual_rms_seq(h, theta));
+    let (ra, rb) = (rms[0], rms[1]);
     let (wa, wb) = (weight(a), weight(b));
     if wa + wb == 0.0 {
         return 0.0;

@@ -1,0 +1,43 @@
+//! Work spread over the machine's cores: how many threads to use (from
+//! `std::thread::available_parallelism`) and an order-keeping parallel map on scoped threads.
+//! Each item's result depends only on the item, so the output does not depend on the thread
+//! count.
+
+/// The number of threads worth running: the machine's available parallelism, at least 1.
+pub(crate) fn threads() -> usize {
+    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+}
+
+/// `items.iter().map(f).collect()`, spread over [`threads`] scoped threads in contiguous
+/// chunks, results in the items' order. A chunk whose thread fails is mapped again on this one.
+pub(crate) fn map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    let n = threads().min(items.len());
+    if n < 2 {
+        return items.iter().map(&f).collect();
+    }
+    let size = items.len().div_ceil(n);
+    let chunks: Vec<&[T]> = items.chunks(size).collect();
+    let run = |c: &[T]| c.iter().map(&f).collect::<Vec<R>>();
+    std::thread::scope(|sc| {
+        let handles: Vec<_> = chunks[1..].iter().map(|c| sc.spawn(|| run(c))).collect();
+        let mut out = run(chunks[0]);
+        for (h, c) in handles.into_iter().zip(&chunks[1..]) {
+            out.extend(h.join().unwrap_or_else(|_| run(c)));
+        }
+        out
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn keeps_the_order_for_any_length() {
+        for n in [0usize, 1, 2, 3, 7, 100] {
+            let v: Vec<usize> = (0..n).collect();
+            assert_eq!(
+                super::map(&v, |x| x * 2),
+                v.iter().map(|x| x * 2).collect::<Vec<_>>()
+            );
+        }
+    }
+}
