@@ -193,3 +193,84 @@ fn cross_terms_all_keeps_every_term_and_significant_refits_without_the_dropped_o
         }
     }
 }
+
+/// The judged manual tune (plant model, prediction with its J_r interval) of `s`.
+fn judged(s: &vrft::signals::Signals, opts: &TuneOptions) -> vrft::predict::judge::Judged {
+    use vrft::predict::judge::{tune_judged, Selection};
+    tune_judged(s, opts, &Selection::Manual, None).unwrap()
+}
+
+fn predicted_j_r(j: &vrft::predict::judge::Judged) -> (f64, [f64; 2]) {
+    eprintln!("DBG {:?} {:?} {:?}", j.result.gains.outer_p, j.result.intervals.as_ref().map(|i| i.half_widths(3)), j.prediction.as_ref().map(|p| p.margins));
+    let p = j.prediction.as_ref().expect("a prediction");
+    (p.j_r(), p.j_r_interval.expect("a J_r interval"))
+}
+
+#[test]
+fn the_predicted_j_r_interval_covers_the_20_seed_mean_in_17_of_20() {
+    // the models the default tune chooses on this vehicle, given by hand so that every seed
+    // predicts the same thing
+    let opts = TuneOptions {
+        inner: vrft::vrft::ReferenceSpec::SecondOrder {
+            omega: 40.0,
+            zeta: 0.7,
+            delay: 0,
+        },
+        outer: vrft::vrft::ReferenceSpec::SecondOrder {
+            omega: 5.0,
+            zeta: 0.8,
+            delay: 0,
+        },
+        ..TuneOptions::default()
+    };
+    let v = Vehicle::default();
+    let runs: Vec<(f64, [f64; 2])> = SEEDS
+        .map(|seed| {
+            let s = simulate(&v, &Gains::baseline(), &Experiment::prbs(), seed).unwrap();
+            predicted_j_r(&judged(&s, &opts))
+        })
+        .collect();
+    let mean = runs.iter().map(|r| r.0).sum::<f64>() / 20.0;
+    let sd = (runs.iter().map(|r| (r.0 - mean).powi(2)).sum::<f64>() / 19.0).sqrt();
+    let covered = runs
+        .iter()
+        .filter(|(_, [lo, hi])| (*lo..=*hi).contains(&mean))
+        .count();
+    let hw = runs
+        .iter()
+        .map(|(_, [lo, hi])| (hi - lo) / 2.0)
+        .sum::<f64>()
+        / 20.0;
+    eprintln!(
+        "predicted J_r: mean {mean:.5}, spread {sd:.2e}, mean half-width/1.96 {:.2e}, covers {covered}/20",
+        hw / 1.96
+    );
+    for (j, [lo, hi]) in &runs {
+        assert!(
+            lo < j && j < hi,
+            "the interval is centred on the prediction"
+        );
+    }
+    assert!((17..=20).contains(&covered), "{covered} of 20");
+    assert!(hw / 1.96 < 2.5 * sd, "not vacuous: {hw} vs spread {sd}");
+}
+
+#[test]
+fn on_a_noise_free_flight_the_predicted_j_r_interval_collapses() {
+    let o = TuneOptions {
+        initial: Initial::Zero,
+        ..TuneOptions::default()
+    };
+    let (j, [lo, hi]) = predicted_j_r(&judged(
+        &exact_plant_data(&ExactSetup::new(cstar_mimo(), 0)),
+        &o,
+    ));
+    assert!(hi - lo <= 1e-6 * j, "{j}: [{lo}, {hi}]");
+    let mut noisy = ExactSetup::new(cstar_mimo(), 0);
+    noisy.noise = (0.05, 0.005);
+    let (j, [lo, hi]) = predicted_j_r(&judged(&exact_plant_data(&noisy), &o));
+    assert!(
+        hi - lo > 1e-4 * j,
+        "with noise the interval is real: {j}: [{lo}, {hi}]"
+    );
+}

@@ -39,6 +39,10 @@ pub struct Prediction {
     pub margins: Margins,
     /// Per-axis doublets (empty when unstable).
     pub axes: Vec<AxisPrediction>,
+    /// 95 % interval `[lower, upper]` of the mean J_r from the gains' covariance (delta
+    /// method, [`j_r_interval`]); None when the gains carry no covariance or the loop is unstable.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub j_r_interval: Option<[f64; 2]>,
 }
 
 impl Prediction {
@@ -97,7 +101,80 @@ pub fn predict(
         ),
         _ => Vec::new(),
     };
-    Prediction { margins, axes }
+    Prediction {
+        margins,
+        axes,
+        j_r_interval: None,
+    }
+}
+
+/// The mean predicted J_r of `g` (infinite when there is no doublet to fly).
+fn mean_j_r(plant: &PlantModel, g: &Gains, class: ControllerClass, mo: &ReferenceModel) -> f64 {
+    match doublet_inputs(plant.ts) {
+        Some(inputs) => mean(
+            fly(
+                &ClosedLoop::new(plant, g, class, 1.0, 0),
+                &inputs,
+                mo,
+                plant.ts,
+            )
+            .iter()
+            .map(|a| a.j_r),
+        ),
+        None => f64::INFINITY,
+    }
+}
+
+/// `g` with entry `k` of g = [vec K_P^I; vec K_I^I; vec K_D^I; vec K_P^O] (vec stacks columns)
+/// moved by `h`.
+fn nudged(g: &Gains, k: usize, h: f64) -> Gains {
+    let mut out = *g;
+    let m = match k / 4 {
+        0 => &mut out.inner_p,
+        1 => &mut out.inner_i,
+        2 => &mut out.inner_d,
+        _ => &mut out.outer_p,
+    };
+    m[((k % 4) % 2, (k % 4) / 2)] += h;
+    out
+}
+
+/// The 95 % interval of the predicted mean J_r of `g` from the gains' 16 × 16 covariance `cov`
+/// (the order of [`crate::vrft::intervals::GainIntervals`]), by the delta method:
+/// `Var J_r ≈ ∇ᵀ Σ ∇`, with ∇ the central-difference gradient of the predicted J_r with respect
+/// to each gain entry that was estimated (non-zero variance; step 1 % of its standard deviation,
+/// at least 1e-6 of its value), half-width `1.96 √Var`. The plant model is taken as exact.
+/// None when `cov` is not 16 × 16 or the predicted J_r is not finite.
+pub fn j_r_interval(
+    plant: &PlantModel,
+    g: &Gains,
+    class: ControllerClass,
+    mo: &ReferenceModel,
+    cov: &nalgebra::DMatrix<f64>,
+) -> Option<[f64; 2]> {
+    if cov.shape() != (16, 16) {
+        return None;
+    }
+    let j = mean_j_r(plant, g, class, mo);
+    if !j.is_finite() {
+        return None;
+    }
+    let mut grad = nalgebra::DVector::<f64>::zeros(16);
+    for k in (0..16).filter(|&k| cov[(k, k)] > 0.0) {
+        let h = (0.01 * cov[(k, k)].sqrt()).max(1e-6 * entry(g, k).abs());
+        let up = mean_j_r(plant, &nudged(g, k, h), class, mo);
+        let down = mean_j_r(plant, &nudged(g, k, -h), class, mo);
+        grad[k] = (up - down) / (2.0 * h);
+    }
+    let var = (grad.transpose() * cov * &grad)[(0, 0)];
+    let half = crate::vrft::intervals::Z95 * var.max(0.0).sqrt();
+    half.is_finite().then_some([j - half, j + half])
+}
+
+/// Entry `k` of g (see [`nudged`]).
+fn entry(g: &Gains, k: usize) -> f64 {
+    let m = [g.inner_p, g.inner_i, g.inner_d, g.outer_p][k / 4];
+    m[((k % 4) % 2, (k % 4) / 2)]
 }
 
 /// A time response of the closed loop: attitude and controller output per sample.

@@ -121,6 +121,7 @@ pub fn tune_judged(
             };
             let (prediction, failed) =
                 assess(&result, why.as_deref(), &cx, super::closed_loop::DM_MAX);
+            let prediction = prediction.map(|p| with_interval(p, cx.plant, &result));
             let baseline = predict_baseline(&result.outer);
             Ok(Judged {
                 result,
@@ -170,8 +171,8 @@ pub fn tune_judged(
             let (result, why) = tune_pair(&prepared, &mi, mo, c.constrained)?;
             let (prediction, failed) =
                 assess(&result, why.as_deref(), &cx, super::closed_loop::DM_MAX);
+            c.prediction = prediction.map(|p| with_interval(p, cx.plant, &result));
             c.result = result;
-            c.prediction = prediction;
             c.failed = failed;
             let baseline = predict_baseline(&c.result.outer);
             Ok(Judged {
@@ -184,6 +185,20 @@ pub fn tune_judged(
             })
         }
     }
+}
+
+/// The prediction with the interval of its J_r from the gains' covariance, when both exist.
+fn with_interval(mut p: Prediction, plant: Option<&PlantModel>, r: &TuneResult) -> Prediction {
+    if let (true, Some(m), Some(iv), Some(g)) = (
+        p.margins.stable,
+        plant,
+        r.intervals.as_ref(),
+        r.gains.to_gains(),
+    ) {
+        p.j_r_interval =
+            super::doublets::j_r_interval(m, &g, r.controller, &r.outer, &iv.covariance);
+    }
+    p
 }
 
 /// One pair tuned in full (inner fit, plain or constrained; outer loop with its cross-term test;

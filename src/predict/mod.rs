@@ -12,6 +12,6 @@ pub mod plant;
 
 pub use choose::{choose, Choice, Grid};
 pub use closed_loop::{margins, ClosedLoop, Margins};
-pub use doublets::{predict, AxisPrediction, Prediction};
+pub use doublets::{j_r_interval, predict, AxisPrediction, Prediction};
 pub use gate::Check;
 pub use plant::{PlantModel, PlantReport};

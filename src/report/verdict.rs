@@ -140,15 +140,20 @@ pub fn side_by_side(base: Option<&Prediction>, t: &Prediction) -> String {
             "-".into()
         }
     };
+    // "0.1550 ± 0.0040" when the tuned J_r carries its interval
+    let jr = |p: &Prediction| match p.j_r_interval {
+        Some([lo, hi]) if p.j_r().is_finite() => format!("{} ± {:.4}", f(p.j_r()), (hi - lo) / 2.0),
+        _ => f(p.j_r()),
+    };
     match base {
         Some(b) => format!(
             "predicted, log's controller → tuned: J_r {} → {}, J_r_tail {} → {}, J_M {} → {}, GM {} → {}, DM {} → {} samples, peak |u| {:.2} → {:.2}",
-            f(b.j_r()), f(t.j_r()), f(b.j_r_tail()), f(t.j_r_tail()), f(b.j_m()), f(t.j_m()),
+            f(b.j_r()), jr(t), f(b.j_r_tail()), f(t.j_r_tail()), f(b.j_m()), f(t.j_m()),
             gm(b), gm(t), dm(b), dm(t), b.peak_u(), t.peak_u()
         ),
         None => format!(
             "predicted (the log's controller is unknown): J_r {}, J_r_tail {}, J_M {}, GM {}, DM {} samples, peak |u| {:.2}",
-            f(t.j_r()), f(t.j_r_tail()), f(t.j_m()), gm(t), dm(t), t.peak_u()
+            jr(t), f(t.j_r_tail()), f(t.j_m()), gm(t), dm(t), t.peak_u()
         ),
     }
 }

@@ -1,0 +1,111 @@
+//! The simulator's own stability verdict and gain margin, independent of the prediction
+//! (METHOD §12 checked against the simulator): the vehicle is released, noise-free and with no
+//! set-point, from a small disturbance (rates and attitude of 1e-4), and flown for
+//! [`FREE_S`] s. By then the slowest mode dominates the response, and the ratio of its energy
+//! over the last 2 s to that over the 2 s before is ρ_sim^(2W) (W samples): the simulator's
+//! dominant |pole|, measured. Stable when ρ_sim < 1; unstable when ρ_sim ≥ 1, when a moment
+//! command reaches half the limit (the disturbance grew 1000-fold) or when the vehicle is lost.
+//! At 1e-4 the response stays far inside the linear range (no saturation, negligible
+//! gyroscopic and Euler-kinematics terms), so this is the small-signal stability the
+//! prediction's spectral radius speaks of. The gain margin scales both moment
+//! effectivenesses (`moment_scale`) by k and bisects, as METHOD §12 does on the model.
+#![allow(dead_code)]
+
+use vrft::signals::Channel;
+use vrft::sim::vehicle::Initial;
+use vrft::sim::{simulate_with, Experiment, ExperimentKind, Noise, Vehicle};
+use vrft::vrft::{ControllerClass, Gains};
+
+/// Seconds of the free response.
+pub const FREE_S: f64 = 24.0;
+
+/// The free response's verdict: stable, and the dominant |pole| measured from the decay of the
+/// energy over the last two seconds (None when the vehicle was lost or the response saturated).
+#[derive(Clone, Copy, Debug)]
+pub struct Free {
+    /// The response decays.
+    pub stable: bool,
+    /// `(E_last / E_before)^(1 / 2W)` over windows of W samples: the slowest mode's |pole|.
+    pub rho: Option<f64>,
+}
+
+/// The free response of `v` with gains `g`, moment effectiveness scaled by `k` on roll and pitch.
+pub fn free_response(v: &Vehicle, g: &Gains, class: ControllerClass, k: f64) -> Free {
+    let mut v = v.clone();
+    v.noise = Noise {
+        angle: 0.0,
+        rate: 0.0,
+    };
+    v.moment_scale[0] *= k;
+    v.moment_scale[1] *= k;
+    v.initial = Initial {
+        attitude: [1e-4, -1e-4, 0.0],
+        rates: [1e-4, 1e-4, 0.0],
+    };
+    let e = Experiment {
+        lead_in: 0.0,
+        rest: 0.0,
+        ..Experiment::new(ExperimentKind::Hover(FREE_S))
+    };
+    let Ok(sig) = simulate_with(&v, g, class, &e, 1) else {
+        return Free {
+            stable: false,
+            rho: None,
+        };
+    };
+    let w = (2.0 / v.ts).round() as usize;
+    let n = sig.len();
+    let energy = |r: std::ops::Range<usize>| {
+        [
+            Channel::Roll,
+            Channel::Pitch,
+            Channel::RollRate,
+            Channel::PitchRate,
+        ]
+        .iter()
+        .map(|c| sig.get(*c)[r.clone()].iter().map(|x| x * x).sum::<f64>())
+        .sum::<f64>()
+    };
+    let saturated = [Channel::RollCmd, Channel::PitchCmd]
+        .iter()
+        .any(|c| sig.get(*c).iter().any(|x| x.abs() >= 0.5 * v.moment_limit));
+    if saturated {
+        return Free {
+            stable: false,
+            rho: None,
+        };
+    }
+    let (before, last) = (energy(n - 2 * w..n - w), energy(n - w..n));
+    // decayed below what a double can hold: stable
+    let rho = if before > 0.0 {
+        (last / before).powf(0.5 / w as f64)
+    } else {
+        0.0
+    };
+    Free {
+        stable: rho < 1.0,
+        rho: Some(rho),
+    }
+}
+
+/// The simulator's gain margin by METHOD §12's definition: the largest k in [1, 20] (1 %
+/// bisection) with every scale in [1, k] stable, 0 when unstable at k = 1.
+pub fn gain_margin(v: &Vehicle, g: &Gains, class: ControllerClass) -> f64 {
+    let stable = |k: f64| free_response(v, g, class, k).stable;
+    if !stable(1.0) {
+        return 0.0;
+    }
+    if stable(20.0) {
+        return 20.0;
+    }
+    let (mut lo, mut hi) = (1.0f64, 20.0f64);
+    while hi / lo > 1.01 {
+        let mid = (lo * hi).sqrt();
+        if stable(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
+}
