@@ -1,91 +1,72 @@
-//! Diagnostic sweep: predicted against flown stability on manual pairs.
+//! Measurement (docs/method.md, "Measured prediction accuracy"): the prediction of METHOD §12
+//! against the simulator on 360 manual reference pairs, tuned on the built-in vehicle's PRBS
+//! flight of each seed given: stable/unstable agreement (the simulator's verdict from its
+//! noise-free free response, `tests/common/flown.rs`), |ρ_pred − ρ_sim|, the gain margin within
+//! 10 % (the simulator's by bisection on the moment effectiveness), and J_r within 10 % on the
+//! doublets where nothing saturates.
+//! Run: `cargo run --release --example predict_accuracy -- 1 2 3` (seeds; default 1).
 #[path = "../tests/common/flown.rs"]
 mod flown;
 
-use vrft::predict::{plant, predict};
+use vrft::signals::Channel;
 use vrft::sim::{simulate, simulate_with, Experiment, Vehicle};
-use vrft::vrft::cascade::Prepared;
-use vrft::vrft::{ControllerClass, Gains, ReferenceSpec, TuneOptions};
+use vrft::vrft::{ControllerClass, Gains};
 
 fn main() {
+    let seeds: Vec<u64> = std::env::args()
+        .skip(1)
+        .filter_map(|a| a.parse().ok())
+        .collect();
     let v = Vehicle::default();
-    let idv = if std::env::var("NOISELESS").is_ok() {
-        Vehicle::noiseless()
-    } else {
-        Vehicle::default()
-    };
-    let seed: u64 = std::env::var("SEED")
-        .ok()
-        .and_then(|x| x.parse().ok())
-        .unwrap_or(2);
-    let only: Option<Vec<f64>> = std::env::var("PAIR")
-        .ok()
-        .map(|x| x.split(',').map(|y| y.parse().unwrap()).collect());
-    let s = simulate(&idv, &Gains::baseline(), &Experiment::prbs(), seed).unwrap();
-    let mut opts = TuneOptions::default();
-    let prepared = Prepared::new(&s, &opts).unwrap();
-    let m = plant::fit(&s, prepared.windows(), 50, opts.instrument).unwrap();
-    let ids = simulate(&v, &Gains::baseline(), &Experiment::prbs(), seed).unwrap();
-    let s = if std::env::var("TUNE_NOISY").is_ok() {
-        ids
-    } else {
-        s
-    };
-    let t0 = std::time::Instant::now();
-    for wi in [10.0, 15.0, 20.0, 30.0, 40.0, 60.0] {
-        for zi in [0.4, 0.7, 1.0] {
-            for di in [0, 1] {
-                for wo in [4.0, 7.0, 10.0, 15.0, 20.0] {
-                    for zo in [0.7, 1.0] {
-                        if let Some(o) = &only {
-                            if o[..] != [wi, zi, di as f64, wo, zo] {
-                                continue;
-                            }
-                        }
-                        opts.inner = ReferenceSpec::SecondOrder {
-                            omega: wi,
-                            zeta: zi,
-                            delay: di,
-                        };
-                        opts.outer = ReferenceSpec::SecondOrder {
-                            omega: wo,
-                            zeta: zo,
-                            delay: 0,
-                        };
-                        let Ok(r) = vrft::vrft::tune(&s, &opts) else {
-                            continue;
-                        };
-                        let Some(g) = r.gains.to_gains() else {
-                            continue;
-                        };
-                        let p = predict(&m, &g, ControllerClass::Px4, &r.outer, 0);
-                        let sim =
-                            simulate_with(&v, &g, ControllerClass::Px4, &Experiment::doublet(), 1);
-                        let old = sim.as_ref().is_ok_and(|x| {
-                            let n = x.len();
-                            let y = x.get(vrft::signals::Channel::Roll);
-                            y[n - 250..].iter().all(|a| a.abs() < 0.2)
-                        });
-                        let f = flown::free_response(&v, &g, ControllerClass::Px4, 1.0);
-                        let flag = if f.stable != p.margins.stable {
-                            "MISS"
-                        } else {
-                            ""
-                        };
-                        let t = std::time::Instant::now();
-                        let gm = if f.stable && std::env::var("GM").is_ok() {
-                            flown::gain_margin(&v, &g, ControllerClass::Px4)
-                        } else {
-                            0.0
-                        };
-                        println!(
-                            "{wi} {zi} {di} {wo} {zo}: rho_pred {:.5} old {old} free {} rho_sim {:?} gm_pred {:.3} gm_sim {gm:.3} {:.3}s {flag}",
-                            p.margins.rho, f.stable, f.rho, p.margins.gain_margin, t.elapsed().as_secs_f64()
-                        );
-                    }
+    for seed in if seeds.is_empty() { vec![1] } else { seeds } {
+        let t0 = std::time::Instant::now();
+        let s = simulate(&v, &Gains::baseline(), &Experiment::prbs(), seed).unwrap();
+        let checks = flown::sweep(&s, &v, &flown::manual_pairs());
+        let (mut agree, mut drho, mut gm_n, mut gm_ok, mut jr_n, mut jr_ok) =
+            (0, 0.0f64, 0, 0, 0, 0);
+        for c in &checks {
+            let p = &c.predicted;
+            if p.margins.stable == c.flown.stable {
+                agree += 1;
+            } else {
+                println!(
+                    "seed {seed} {}: predicted ρ {:.5}, flown ρ {:?}",
+                    c.label, p.margins.rho, c.flown.rho
+                );
+            }
+            if let Some(r) = c.flown.rho.filter(|r| *r > 0.0) {
+                drho = drho.max((r - p.margins.rho).abs());
+            }
+            if !(p.margins.stable && c.flown.stable) {
+                continue;
+            }
+            let gm = flown::gain_margin(&v, &c.gains, ControllerClass::Px4);
+            gm_n += 1;
+            gm_ok += usize::from((p.margins.gain_margin - gm).abs() <= 0.1 * gm);
+            let sig = simulate_with(
+                &v,
+                &c.gains,
+                ControllerClass::Px4,
+                &Experiment::doublet(),
+                1,
+            );
+            if let Ok(sig) = sig {
+                let peak = [Channel::RollCmd, Channel::PitchCmd]
+                    .iter()
+                    .flat_map(|ch| sig.get(*ch).iter())
+                    .fold(0.0f64, |a, x| a.max(x.abs()));
+                if peak < 0.999 {
+                    let ax = vrft::vrft::eval::evaluate(&sig, &c.outer, 0.0).unwrap();
+                    let flown = ax.iter().map(|a| a.j_r).sum::<f64>() / 2.0;
+                    jr_n += 1;
+                    jr_ok += usize::from((p.j_r() - flown).abs() < 0.1 * flown);
                 }
             }
         }
+        println!(
+            "seed {seed}: {} pairs, stable/unstable agree {agree}; max |ρ_pred − ρ_sim| {drho:.1e}; GM within 10 % {gm_ok} of {gm_n}; J_r within 10 % {jr_ok} of {jr_n} (unsaturated); {:.0} s",
+            checks.len(),
+            t0.elapsed().as_secs_f64()
+        );
     }
-    eprintln!("{:.1} s", t0.elapsed().as_secs_f64());
 }

@@ -1,7 +1,7 @@
 //! The safety gate and the choice (issue 15 items 3, 4 and 7): gains that diverge, or with a
 //! negative D, exit 1 and write nothing; `--allow-unsafe` writes them with the failed checks in
 //! the file; the default `tune` chooses admissible models that, flown in the simulator, beat the
-//! baseline; the prediction agrees with the simulator on manual reference pairs.
+//! baseline (the prediction against the simulator on manual pairs is in tests/predict.rs).
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -12,7 +12,7 @@ use vrft::signals::Signals;
 use vrft::sim::validation::validate;
 use vrft::sim::{simulate, simulate_with, Experiment, Vehicle};
 use vrft::vrft::cascade::Prepared;
-use vrft::vrft::{ControllerClass, Gains, ReferenceModel, ReferenceSpec, TuneOptions};
+use vrft::vrft::{ControllerClass, Gains, ReferenceModel, TuneOptions};
 
 fn vrft(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_vrft"))
@@ -207,77 +207,4 @@ fn the_default_tune_beats_the_baseline_on_five_vehicles() {
             "vehicle {i}: predicted {predicted} flown {flown}"
         );
     }
-}
-
-#[test]
-fn the_prediction_agrees_with_the_simulator_on_manual_pairs() {
-    let v = Vehicle::default();
-    let s = prbs(&v, 2);
-    let mut opts = TuneOptions::default();
-    let prepared = Prepared::new(&s, &opts).unwrap();
-    let m = plant::fit(&s, prepared.windows(), 50, opts.instrument).unwrap();
-    let (mut pairs, mut stab_agree, mut gm_ok, mut gm_n, mut jr_ok, mut jr_n) = (0, 0, 0, 0, 0, 0);
-    for wi in [10.0, 15.0, 20.0, 30.0, 40.0, 60.0] {
-        for zi in [0.4, 0.7, 1.0] {
-            for di in [0, 1] {
-                for wo in [4.0, 7.0, 10.0, 15.0, 20.0] {
-                    for zo in [0.7, 1.0] {
-                        opts.inner = ReferenceSpec::SecondOrder {
-                            omega: wi,
-                            zeta: zi,
-                            delay: di,
-                        };
-                        opts.outer = ReferenceSpec::SecondOrder {
-                            omega: wo,
-                            zeta: zo,
-                            delay: 0,
-                        };
-                        let Ok(r) = vrft::vrft::tune(&s, &opts) else {
-                            continue;
-                        };
-                        let Some(g) = r.gains.to_gains() else {
-                            continue;
-                        };
-                        pairs += 1;
-                        let p = predict(&m, &g, ControllerClass::Px4, &r.outer, 0);
-                        let sim =
-                            simulate_with(&v, &g, ControllerClass::Px4, &Experiment::doublet(), 1);
-                        let flown_stable = sim.as_ref().is_ok_and(|x| {
-                            let n = x.len();
-                            // diverging but not yet past 80°: growing at the end of the flight
-                            let y = x.get(vrft::signals::Channel::Roll);
-                            y[n - 250..].iter().all(|a| a.abs() < 0.2)
-                        });
-                        // ρ within 0.5 % of 1: a mode slower than the 8.8 s flight can show (issue 15
-                        // asks 100 %; measured 333 of 340, every miss with |ρ − 1| < 0.0035)
-                        let marginal = (p.margins.rho - 1.0).abs() < 0.005;
-                        stab_agree += usize::from(flown_stable == p.margins.stable || marginal);
-                        if let (true, Ok(sig)) = (flown_stable && p.margins.stable, &sim) {
-                            let peak = [
-                                vrft::signals::Channel::RollCmd,
-                                vrft::signals::Channel::PitchCmd,
-                            ]
-                            .iter()
-                            .flat_map(|c| sig.get(*c).iter())
-                            .fold(0.0f64, |a, x| a.max(x.abs()));
-                            if peak < 0.999 {
-                                let ax = vrft::vrft::eval::evaluate(sig, &r.outer, 0.0).unwrap();
-                                let flown = ax.iter().map(|a| a.j_r).sum::<f64>() / 2.0;
-                                jr_n += 1;
-                                jr_ok += usize::from((p.j_r() - flown).abs() < 0.1 * flown);
-                            }
-                            let _ = (&mut gm_ok, &mut gm_n);
-                        }
-                    }
-                }
-            }
-        }
-    }
-    assert!(pairs >= 200, "{pairs} pairs");
-    assert_eq!(stab_agree, pairs, "stable/unstable agreement");
-    assert!(
-        jr_ok as f64 >= 0.95 * jr_n as f64,
-        "J_r within 10 %: {jr_ok} of {jr_n}"
-    );
-    eprintln!("pairs {pairs}, J_r within 10 %: {jr_ok} of {jr_n}; GM {gm_ok}/{gm_n}");
 }

@@ -201,7 +201,16 @@ fn judged(s: &vrft::signals::Signals, opts: &TuneOptions) -> vrft::predict::judg
 }
 
 fn predicted_j_r(j: &vrft::predict::judge::Judged) -> (f64, [f64; 2]) {
-    eprintln!("DBG {:?} {:?} {:?}", j.result.gains.outer_p, j.result.intervals.as_ref().map(|i| i.half_widths(3)), j.prediction.as_ref().map(|p| p.margins));
+    eprintln!(
+        "DBG {:?} {:?} {:?} {:?}",
+        j.result.gains.outer_p,
+        j.result.intervals.as_ref().map(|i| i.half_widths(3)),
+        j.result
+            .intervals
+            .as_ref()
+            .map(|i| i.outer_half_widths_given_inner()),
+        j.result.intervals.as_ref().map(|i| i.fits.clone())
+    );
     let p = j.prediction.as_ref().expect("a prediction");
     (p.j_r(), p.j_r_interval.expect("a J_r interval"))
 }

@@ -1,12 +1,16 @@
 //! The plant model and the prediction (METHOD §11-§12, issue 15): exact recovery of a known ARX
-//! plant from noise-free closed-loop data, the identified motor lag of simulated vehicles, and
-//! the predicted doublets against the simulator flown with the same gains.
+//! plant from noise-free closed-loop data, the identified motor lag of simulated vehicles, the
+//! predicted doublets against the simulator flown with the same gains, and the prediction's
+//! stability, gain margin and J_r against the simulator's on 360 manual reference pairs.
+
+#[path = "common/flown.rs"]
+mod flown;
 
 use nalgebra::{Matrix2, Vector2};
 use vrft::predict::{plant, predict};
 use vrft::signals::{Channel, Signals};
 use vrft::sim::validation::validate;
-use vrft::sim::{simulate, Experiment, Vehicle};
+use vrft::sim::{simulate, simulate_with, Experiment, Vehicle};
 use vrft::vrft::{CascadeController, ControllerClass, Gains, Instrument, ReferenceModel};
 use vrft::window::excitation;
 
@@ -122,4 +126,97 @@ fn the_predicted_baseline_doublets_match_the_simulator() {
         );
     }
     eprintln!("{p:?}");
+}
+
+/// Peak |moment command| of a flight.
+fn peak_cmd(sig: &Signals) -> f64 {
+    [Channel::RollCmd, Channel::PitchCmd]
+        .iter()
+        .flat_map(|c| sig.get(*c).iter())
+        .fold(0.0f64, |a, x| a.max(x.abs()))
+}
+
+#[test]
+fn the_prediction_agrees_with_the_simulator_on_manual_pairs() {
+    // the identification flight of seed 1; seeds 2 and 3 are measured by
+    // `cargo run --release --example predict_accuracy -- 1 2 3` (docs/method.md)
+    let v = Vehicle::default();
+    let s = prbs(&v, 1);
+    let checks = flown::sweep(&s, &v, &flown::manual_pairs());
+    assert!(checks.len() >= 200, "{} pairs", checks.len());
+    // stable/unstable: every pair, against the simulator's free response (no margin for ρ ≈ 1)
+    let wrong: Vec<String> = checks
+        .iter()
+        .filter(|c| c.predicted.margins.stable != c.flown.stable)
+        .map(|c| {
+            format!(
+                "{}: ρ {} flown {:?}",
+                c.label, c.predicted.margins.rho, c.flown.rho
+            )
+        })
+        .collect();
+    assert!(
+        wrong.is_empty(),
+        "{} of {} disagree: {wrong:?}",
+        wrong.len(),
+        checks.len()
+    );
+    let unstable = checks.iter().filter(|c| !c.flown.stable).count();
+    assert!(
+        unstable >= 20,
+        "the sweep crosses the stability boundary: {unstable} unstable"
+    );
+    // the dominant pole itself near the boundary, where the simulator measures it
+    for c in &checks {
+        if let Some(r) = c.flown.rho.filter(|r| (0.995..1.005).contains(r)) {
+            let d = (r - c.predicted.margins.rho).abs();
+            assert!(
+                d < 1e-3,
+                "{}: ρ predicted {} flown {r}",
+                c.label,
+                c.predicted.margins.rho
+            );
+        }
+    }
+    let both: Vec<&flown::PairCheck> = checks
+        .iter()
+        .filter(|c| c.predicted.margins.stable && c.flown.stable)
+        .collect();
+    // the gain margin on every fourth stable pair (the simulator's bisection costs ~10 flights)
+    let (mut gm_n, mut gm_ok) = (0, 0);
+    for c in both.iter().step_by(4) {
+        let flown_gm = flown::gain_margin(&v, &c.gains, ControllerClass::Px4);
+        gm_n += 1;
+        gm_ok += usize::from((c.predicted.margins.gain_margin - flown_gm).abs() <= 0.1 * flown_gm);
+    }
+    // J_r on the doublets `vrft validate` flies, where nothing saturates
+    let (mut jr_n, mut jr_ok) = (0, 0);
+    for c in &both {
+        let sig = simulate_with(
+            &v,
+            &c.gains,
+            ControllerClass::Px4,
+            &Experiment::doublet(),
+            1,
+        );
+        let Some(sig) = sig.ok().filter(|x| peak_cmd(x) < 0.999) else {
+            continue;
+        };
+        let ax = vrft::vrft::eval::evaluate(&sig, &c.outer, 0.0).unwrap();
+        let flown = ax.iter().map(|a| a.j_r).sum::<f64>() / 2.0;
+        jr_n += 1;
+        jr_ok += usize::from((c.predicted.j_r() - flown).abs() < 0.1 * flown);
+    }
+    eprintln!(
+        "{} pairs ({unstable} unstable) agree; GM within 10 %: {gm_ok} of {gm_n}; J_r within 10 %: {jr_ok} of {jr_n}",
+        checks.len()
+    );
+    assert!(
+        gm_n >= 50 && gm_ok as f64 >= 0.95 * gm_n as f64,
+        "GM within 10 %: {gm_ok} of {gm_n}"
+    );
+    assert!(
+        jr_n >= 100 && jr_ok as f64 >= 0.95 * jr_n as f64,
+        "J_r within 10 %: {jr_ok} of {jr_n}"
+    );
 }

@@ -109,3 +109,73 @@ pub fn gain_margin(v: &Vehicle, g: &Gains, class: ControllerClass) -> f64 {
     }
     lo
 }
+
+/// One manual pair: predicted against flown.
+#[derive(Clone, Debug)]
+pub struct PairCheck {
+    /// `--inner ω,ζ,d --outer ω,ζ,d`.
+    pub label: String,
+    /// The tuned gains.
+    pub gains: Gains,
+    /// The prediction (margins and doublets).
+    pub predicted: vrft::predict::Prediction,
+    /// The simulator's free-response verdict.
+    pub flown: Free,
+    /// The outer reference model (J_M and the doublets' scoring).
+    pub outer: vrft::vrft::ReferenceModel,
+}
+
+/// The manual reference pairs of the accuracy sweep: inner ω 10-60, ζ 0.4-1, delay 0-1;
+/// outer ω 4-20, ζ 0.7-1 (360 pairs).
+pub fn manual_pairs() -> Vec<([f64; 3], [f64; 2])> {
+    let mut out = Vec::new();
+    for wi in [10.0, 15.0, 20.0, 30.0, 40.0, 60.0] {
+        for zi in [0.4, 0.7, 1.0] {
+            for di in [0.0, 1.0] {
+                for wo in [4.0, 7.0, 10.0, 15.0, 20.0] {
+                    for zo in [0.7, 1.0] {
+                        out.push(([wi, zi, di], [wo, zo]));
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Tunes every manual pair on `s` (the options' other settings; the paper's full estimate,
+/// `--cross-terms all`), predicts it on the plant model fitted from the same windows and flies
+/// its free response on `v`. Pairs whose outer loop is undefined are left out.
+pub fn sweep(
+    s: &vrft::signals::Signals,
+    v: &Vehicle,
+    pairs: &[([f64; 3], [f64; 2])],
+) -> Vec<PairCheck> {
+    use vrft::vrft::{CrossTerms, ReferenceModel, TuneOptions};
+    let opts = TuneOptions {
+        cross_terms: CrossTerms::All,
+        ..TuneOptions::default()
+    };
+    let prepared = vrft::vrft::cascade::Prepared::new(s, &opts).unwrap();
+    let m =
+        vrft::predict::plant::fit(s, prepared.windows(), opts.discard, opts.instrument).unwrap();
+    let class = ControllerClass::Px4;
+    pairs
+        .iter()
+        .filter_map(|&([wi, zi, di], [wo, zo])| {
+            let mi = ReferenceModel::second_order(wi, zi, di as usize, s.ts).ok()?;
+            let mo = ReferenceModel::second_order(wo, zo, 0, s.ts).ok()?;
+            let inner = prepared.inner(&mi).ok()?;
+            let outer = prepared.outer_loop(&inner, &mo).ok()?;
+            let r = prepared.finish(inner, outer, mo);
+            let g = r.gains.to_gains()?;
+            Some(PairCheck {
+                label: format!("--inner {wi},{zi},{di} --outer {wo},{zo},0"),
+                gains: g,
+                predicted: vrft::predict::predict(&m, &g, class, &r.outer, 0),
+                flown: free_response(v, &g, class, 1.0),
+                outer: r.outer,
+            })
+        })
+        .collect()
+}
