@@ -220,3 +220,33 @@ fn the_prediction_agrees_with_the_simulator_on_manual_pairs() {
         "J_r within 10 %: {jr_ok} of {jr_n}"
     );
 }
+
+#[test]
+fn tune_carries_the_j_r_interval_in_the_json_and_the_text() {
+    let d = std::env::temp_dir().join(format!("vrft-predict-jr-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    let id = d.join("id.csv");
+    let bin = env!("CARGO_BIN_EXE_vrft");
+    let run = |args: &[&str]| std::process::Command::new(bin).args(args).output().unwrap();
+    let idp = id.to_str().unwrap();
+    assert!(run(&["sim", "--experiment", "prbs", "-o", idp])
+        .status
+        .success());
+    let o = run(&["tune", idp, "--format", "json"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let t = &v["prediction"]["tuned"];
+    let axes = t["axes"].as_array().unwrap();
+    let j_r = axes.iter().map(|a| a["j_r"].as_f64().unwrap()).sum::<f64>() / axes.len() as f64;
+    let lo = t["j_r_interval"][0].as_f64().expect("j_r_interval");
+    let hi = t["j_r_interval"][1].as_f64().unwrap();
+    assert!(
+        lo < j_r && j_r < hi && hi - lo < 0.5 * j_r,
+        "{lo} {j_r} {hi}"
+    );
+    let o = run(&["tune", idp]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    let want = format!("J_r {j_r:.4} ± {:.4}", (hi - lo) / 2.0);
+    assert!(text.contains(&want), "{want} not in {text}");
+    let _ = std::fs::remove_dir_all(&d);
+}
