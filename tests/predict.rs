@@ -250,3 +250,45 @@ fn tune_carries_the_j_r_interval_in_the_json_and_the_text() {
     assert!(text.contains(&want), "{want} not in {text}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn the_j_r_interval_matches_the_spread_of_gains_drawn_from_their_covariance() {
+    // independent route: draw gains from N(g, Σ) and predict each; the delta method's
+    // half-width / 1.96 must match the spread of those predictions
+    let v = Vehicle::default();
+    let s = prbs(&v, 1);
+    let m = plant::fit(&s, &excitation::find(&s), 50, Instrument::Excitation).unwrap();
+    let mo = ReferenceModel::second_order(10.0, 0.7, 0, 0.004).unwrap();
+    let g = Gains::baseline();
+    // K_P^I[roll] ± 3 %, K_I^I[pitch] ± 5 %, K_P^O[roll] ± 5 % (1 sd), the first two correlated
+    let (k, sd) = ([0usize, 7, 12], [0.03 * 0.146, 0.05 * 0.2555, 0.05 * 5.2]);
+    let mut cov = nalgebra::DMatrix::<f64>::zeros(16, 16);
+    for a in 0..3 {
+        cov[(k[a], k[a])] = sd[a] * sd[a];
+    }
+    cov[(0, 7)] = 0.5 * sd[0] * sd[1];
+    cov[(7, 0)] = cov[(0, 7)];
+    let [lo, hi] = vrft::predict::j_r_interval(&m, &g, ControllerClass::Px4, &mo, &cov).unwrap();
+    let j = predict(&m, &g, ControllerClass::Px4, &mo, 0).j_r();
+    assert!(((lo + hi) / 2.0 - j).abs() < 1e-12 * j);
+    let mut rng = vrft::sim::Rng::new(7);
+    let n = 400;
+    let draws: Vec<f64> = (0..n)
+        .map(|_| {
+            let (z0, z1, z2) = (rng.normal(), rng.normal(), rng.normal());
+            let mut gd = g;
+            gd.inner_p[(0, 0)] += sd[0] * z0;
+            gd.inner_i[(1, 1)] += sd[1] * (0.5 * z0 + 0.75f64.sqrt() * z1);
+            gd.outer_p[(0, 0)] += sd[2] * z2;
+            predict(&m, &gd, ControllerClass::Px4, &mo, 0).j_r()
+        })
+        .collect();
+    let mean = draws.iter().sum::<f64>() / n as f64;
+    let spread = (draws.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt();
+    let delta = (hi - lo) / 2.0 / 1.959_964;
+    // the sample SD of 400 draws is within ±10 % of the truth at 2.8 sd
+    assert!(
+        (delta / spread - 1.0).abs() < 0.12,
+        "delta method {delta:.3e}, drawn {spread:.3e}"
+    );
+}

@@ -1,7 +1,8 @@
 //! The predicted doublets of METHOD §12: the closed loop of [`super::closed_loop`] flown from rest
 //! through the doublets `vrft validate` flies (same amplitude and timing, roll then pitch), scored
 //! as METHOD §8 does (J_r, J_M against the given M_o), plus J_r over the segment and the 1 s after
-//! it, the coupling RMS and the peak |u| over segment plus tail.
+//! it, the coupling RMS and the peak |u| over segment plus tail; and the 95 % interval of the
+//! predicted J_r from the gains' covariance (delta method, [`j_r_interval`]).
 
 use nalgebra::DVector;
 
