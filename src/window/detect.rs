@@ -257,137 +257,150 @@ fn span_median(m: &[f64], lo: usize, hi: usize) -> f64 {
     median(m.get(lo..hi.min(m.len())).unwrap_or(&[]))
 }
 
-fn detect_axis(
-    s: &Signals,
+/// What one axis's detection reads: the scans, the sample counts of the options, the tolerances.
+struct AxisCtx<'a> {
+    s: &'a Signals,
     ax: Axis,
-    scans: &[AxisScan; 2],
-    opts: &DetectOptions,
-    out: &mut Detection,
-) {
-    let ts = s.ts;
-    let n = s.len();
-    let sc = &scans[ax.index()];
-    let other = &scans[ax.other().index()];
-    let m = &sc.m;
-    let lag = step_lag(ts);
-    let tol = 0.5 * sc.thr;
-    let quiet = ((opts.quiet_s / ts).round() as usize).max(1);
-    let max_plateau = ((opts.max_plateau_s / ts).round() as usize).max(1);
-    let tail = if opts.tail_s > 0.0 {
-        (opts.tail_s / ts).round() as usize
-    } else {
-        0
-    };
-    let steps = &sc.steps;
-    let mut prev_end = 0usize; // first sample after the previous manoeuvre
-    let mut i = 0;
-    while i < steps.len() {
-        let first_step = steps[i];
-        let q_hi = first_step.a.saturating_sub(lag).max(prev_end);
-        let q_lo = q_hi.saturating_sub(quiet).max(prev_end);
-        let (trim, other_trim) = if q_hi > q_lo {
-            (
-                span_median(m, q_lo, q_hi),
-                span_median(&other.m, q_lo, q_hi),
-            )
+    sc: &'a AxisScan,
+    other: &'a AxisScan,
+    ts: f64,
+    n: usize,
+    lag: usize,
+    tol: f64,
+    quiet: usize,
+    max_plateau: usize,
+    tail: usize,
+    max_plateau_s: f64,
+}
+
+/// How a run of plateaus ended: back at the trim at step `j` (the level there is `after`),
+/// or held at `level` from step `j` longer than `--max-plateau`.
+enum PlateauEnd {
+    Returned { j: usize, after: f64 },
+    Held { j: usize, level: f64 },
+}
+
+/// The plateaus a manoeuvre went through: (deviation from trim, start, end excl.), and its end.
+struct Plateaus {
+    levels: Vec<(f64, usize, usize)>,
+    end: PlateauEnd,
+}
+
+impl<'a> AxisCtx<'a> {
+    fn new(s: &'a Signals, ax: Axis, scans: &'a [AxisScan; 2], opts: &DetectOptions) -> Self {
+        let ts = s.ts;
+        let sc = &scans[ax.index()];
+        let samples = |secs: f64| ((secs / ts).round() as usize).max(1);
+        AxisCtx {
+            s,
+            ax,
+            sc,
+            other: &scans[ax.other().index()],
+            ts,
+            n: s.len(),
+            lag: step_lag(ts),
+            tol: 0.5 * sc.thr,
+            quiet: samples(opts.quiet_s),
+            max_plateau: samples(opts.max_plateau_s),
+            tail: if opts.tail_s > 0.0 {
+                (opts.tail_s / ts).round() as usize
+            } else {
+                0
+            },
+            max_plateau_s: opts.max_plateau_s,
+        }
+    }
+
+    /// The quiet span before the first step (its start), and the trims of both axes over it.
+    fn trims(&self, first_step: Step, prev_end: usize) -> (usize, f64, f64) {
+        let m = &self.sc.m;
+        let q_hi = first_step.a.saturating_sub(self.lag).max(prev_end);
+        let q_lo = q_hi.saturating_sub(self.quiet).max(prev_end);
+        if q_hi > q_lo {
+            let trim = span_median(m, q_lo, q_hi);
+            (q_lo, trim, span_median(&self.other.m, q_lo, q_hi))
         } else {
-            (
-                m.get(q_hi).copied().unwrap_or(0.0),
-                other.m.get(q_hi).copied().unwrap_or(0.0),
-            )
-        };
-        // follow the plateaus until one is back at the trim
-        let mut levels: Vec<(f64, usize, usize)> = Vec::new(); // (deviation, start, end excl.)
-        let mut j = i;
-        let mut returned = None;
-        let mut held = None;
-        let mut after = trim;
-        while j < steps.len() {
-            let p_lo = (steps[j].b + 1).saturating_sub(lag);
+            let at = |x: &[f64]| x.get(q_hi).copied().unwrap_or(0.0);
+            (q_lo, at(m), at(&self.other.m))
+        }
+    }
+
+    /// Follows the plateaus from step `i` until one is back at the trim or one is held.
+    fn follow_plateaus(&self, i: usize, trim: f64) -> Plateaus {
+        let (m, steps, n) = (&self.sc.m, &self.sc.steps, self.n);
+        let mut levels: Vec<(f64, usize, usize)> = Vec::new();
+        for j in i..steps.len() {
+            let p_lo = (steps[j].b + 1).saturating_sub(self.lag);
             let next_a = steps.get(j + 1).map(|s| s.a);
-            let p_hi = next_a.unwrap_or(n).min(p_lo + max_plateau + 1).min(n);
+            let p_hi = next_a.unwrap_or(n).min(p_lo + self.max_plateau + 1).min(n);
             // back at the trim: the level just after the step (over the quiet span, so the
             // stick's wander does not count) is within tol of the trim, or within a fifth of
             // the manoeuvre's largest deviation
-            let near_hi = p_hi.min(p_lo + quiet).max(p_lo + 1);
+            let near_hi = p_hi.min(p_lo + self.quiet).max(p_lo + 1);
             let near = span_median(m, p_lo, near_hi) - trim;
             let biggest = levels.iter().fold(0.0f64, |b, l| b.max(l.0.abs()));
-            if !levels.is_empty() && (near.abs() <= tol || near.abs() <= 0.2 * biggest) {
-                returned = Some(j);
-                after = near + trim;
-                break;
+            if !levels.is_empty() && (near.abs() <= self.tol || near.abs() <= 0.2 * biggest) {
+                let end = PlateauEnd::Returned {
+                    j,
+                    after: near + trim,
+                };
+                return Plateaus { levels, end };
             }
             let level = span_median(m, p_lo, p_hi.max(p_lo + 1)) - trim;
             let p_len = next_a.map_or(usize::MAX, |a| a.saturating_sub(p_lo));
-            if p_len > max_plateau {
-                held = Some((j, level));
-                break;
+            if p_len > self.max_plateau {
+                return Plateaus {
+                    levels,
+                    end: PlateauEnd::Held { j, level },
+                };
             }
             levels.push((level, p_lo, p_hi));
-            j += 1;
         }
-        let first = refine_first(m, trim, tol, first_step.a, q_lo);
-        let Some(jr) = returned else {
-            let (jh, level) = held.unwrap_or((steps.len() - 1, 0.0));
-            let last = (steps[jh].b + 1).saturating_sub(lag).min(n - 1);
-            out.rejected.push(Rejected {
-                axis: Some(ax),
-                first,
-                last: last.max(first),
-                rule: "step",
-                why: format!(
-                    "the {} set-point stepped {:+.2}° from its trim {:.2}° and did not come back within {} s: a trim change or a held input, not a manoeuvre to score",
-                    ax.name(),
-                    level.to_degrees(),
-                    trim.to_degrees(),
-                    opts.max_plateau_s
-                ),
-            });
-            i = jh + 1;
-            prev_end = last + 1;
-            continue;
+        let end = PlateauEnd::Held {
+            j: steps.len() - 1,
+            level: 0.0,
         };
-        let ret = steps[jr];
-        let last_dev = refine_last(m, after, tol, ret.a, n);
-        prev_end = (ret.b + 1).min(n);
-        i = jr + 1;
-        let last_dev = last_dev.max(first);
-        let last = (last_dev + tail).min(n - 1);
-        // transitions: where m crosses half-way between consecutive levels
-        let mut bounds = vec![first];
-        for w in levels.windows(2) {
-            bounds.push(crossing(m, trim, w[0].0, w[1].0, w[0].1, w[1].2));
+        Plateaus { levels, end }
+    }
+
+    fn reject(&self, first: usize, last: usize, rule: &'static str, why: String) -> Rejected {
+        Rejected {
+            axis: Some(self.ax),
+            first,
+            last,
+            rule,
+            why,
         }
-        bounds.push(last_dev + 1);
-        let durations: Vec<f64> = bounds
-            .windows(2)
-            .map(|w| w[1].saturating_sub(w[0]) as f64)
-            .collect();
-        let devs: Vec<f64> = levels.iter().map(|l| l.0).collect();
-        let alternating = devs.windows(2).all(|w| w[0] * w[1] < 0.0);
-        let shape = match devs.len() {
-            1 => Some(Shape::Pulse),
-            2 if alternating => Some(Shape::Doublet),
-            4 if alternating && is_3211(&durations) => Some(Shape::M3211),
-            _ => None,
-        };
-        let Some(shape) = shape else {
-            out.rejected.push(Rejected {
-                axis: Some(ax),
-                first,
-                last,
-                rule: "manoeuvre",
-                why: format!(
-                    "the {} set-point left its trim and came back through {} plateaus ({}) that are not a pulse, a doublet or a 3-2-1-1; pin it with --window if it is an excitation",
-                    ax.name(),
-                    devs.len(),
-                    devs.iter().map(|d| format!("{:+.1}°", d.to_degrees())).collect::<Vec<_>>().join(", ")
-                ),
-            });
-            continue;
-        };
-        let hi = devs.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        let lo = devs.iter().copied().fold(f64::INFINITY, f64::min);
+    }
+
+    /// The refusal of a step that did not come back within `--max-plateau`.
+    fn held_input(&self, first: usize, last: usize, level: f64, trim: f64) -> Rejected {
+        let why = format!(
+            "the {} set-point stepped {:+.2}° from its trim {:.2}° and did not come back within {} s: a trim change or a held input, not a manoeuvre to score",
+            self.ax.name(),
+            level.to_degrees(),
+            trim.to_degrees(),
+            self.max_plateau_s
+        );
+        self.reject(first, last.max(first), "step", why)
+    }
+
+    /// The refusal of plateaus that are not a pulse, a doublet or a 3-2-1-1.
+    fn unknown_shape(&self, first: usize, last: usize, devs: &[f64]) -> Rejected {
+        let why = format!(
+            "the {} set-point left its trim and came back through {} plateaus ({}) that are not a pulse, a doublet or a 3-2-1-1; pin it with --window if it is an excitation",
+            self.ax.name(),
+            devs.len(),
+            devs.iter().map(|d| format!("{:+.1}°", d.to_degrees())).collect::<Vec<_>>().join(", ")
+        );
+        self.reject(first, last, "manoeuvre", why)
+    }
+
+    /// The amplitude and the confidence of a recognised manoeuvre (METHOD's score).
+    fn score(&self, shape: Shape, levels: &[(f64, usize, usize)], durations: &[f64]) -> (f64, f64) {
+        let m = &self.sc.m;
+        let hi = levels.iter().map(|l| l.0).fold(f64::NEG_INFINITY, f64::max);
+        let lo = levels.iter().map(|l| l.0).fold(f64::INFINITY, f64::min);
         let amplitude = match shape {
             Shape::Pulse => hi.abs().max(lo.abs()),
             _ => 0.5 * (hi - lo),
@@ -402,7 +415,7 @@ fn detect_axis(
                 let (t1, t2) = (durations[0], durations[1]);
                 1.0 - ((t1 - t2).abs() / (t1 + t2)).min(1.0)
             }
-            Shape::M3211 => 1.0 - ratio_error_3211(&durations).min(1.0),
+            Shape::M3211 => 1.0 - ratio_error_3211(durations).min(1.0),
         };
         let flat = levels
             .iter()
@@ -411,46 +424,54 @@ fn detect_axis(
                 1.0 - (mad_sigma(&seg) / d.abs()).min(1.0)
             })
             .fold(1.0f64, f64::min);
-        let snr = if sc.sigma_m > 0.0 {
-            1.0 - (-amplitude / (10.0 * sc.sigma_m)).exp()
+        let snr = if self.sc.sigma_m > 0.0 {
+            1.0 - (-amplitude / (10.0 * self.sc.sigma_m)).exp()
         } else {
             1.0
         };
-        let confidence = (symmetry * timing * flat * snr).clamp(0.0, 1.0);
-        let period_s = (last_dev + 1 - first) as f64 * ts;
-        // refusals
+        (amplitude, (symmetry * timing * flat * snr).clamp(0.0, 1.0))
+    }
+
+    /// The refusal of a two-axis input: the other set-point stepped or moved meanwhile.
+    fn two_axis(
+        &self,
+        first: usize,
+        last: usize,
+        shape: Shape,
+        other_trim: f64,
+    ) -> Option<Rejected> {
+        let other = self.other;
         let touched = other
             .steps
             .iter()
-            .any(|o| o.a.saturating_sub(lag) <= last && o.b >= first);
-        let seg = |x: &[f64]| -> (f64, f64) {
-            x.get(first..=last)
-                .unwrap_or(&[])
-                .iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                    (a.min(*v), b.max(*v))
-                })
-        };
-        let (olo, ohi) = seg(&other.m);
-        let moved = (ohi - olo).max((ohi - other_trim).abs().max((olo - other_trim).abs()));
-        if touched || moved > 3.0 * other.thr {
-            out.rejected.push(Rejected {
-                axis: Some(ax),
-                first,
-                last,
-                rule: shape.name(),
-                why: format!(
-                    "the {} set-point moved {:.2}° at the same time (step threshold {:.2}°): a two-axis input, so the coupling and the response are not this axis's alone; fly one axis at a time",
-                    ax.other().name(),
-                    moved.to_degrees(),
-                    other.thr.to_degrees()
-                ),
+            .any(|o| o.a.saturating_sub(self.lag) <= last && o.b >= first);
+        let (olo, ohi) = other
+            .m
+            .get(first..=last)
+            .unwrap_or(&[])
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(*v), b.max(*v))
             });
-            continue;
+        let moved = (ohi - olo).max((ohi - other_trim).abs().max((olo - other_trim).abs()));
+        if !(touched || moved > 3.0 * other.thr) {
+            return None;
         }
+        let why = format!(
+            "the {} set-point moved {:.2}° at the same time (step threshold {:.2}°): a two-axis input, so the coupling and the response are not this axis's alone; fly one axis at a time",
+            self.ax.other().name(),
+            moved.to_degrees(),
+            other.thr.to_degrees()
+        );
+        Some(self.reject(first, last, shape.name(), why))
+    }
+
+    /// The refusal of a manoeuvre during which a command reached the mixer's limit.
+    fn saturated(&self, first: usize, last: usize, shape: Shape) -> Option<Rejected> {
         let mut sat = Vec::new();
-        for c in [ax.cmd(), ax.other().cmd()] {
-            let count = s
+        for c in [self.ax.cmd(), self.ax.other().cmd()] {
+            let count = self
+                .s
                 .get(c)
                 .get(first..=last)
                 .unwrap_or(&[])
@@ -461,17 +482,85 @@ fn detect_axis(
                 sat.push(format!("{} on {count} samples", c.name()));
             }
         }
-        if !sat.is_empty() {
-            out.rejected.push(Rejected {
-                axis: Some(ax),
-                first,
-                last,
-                rule: shape.name(),
-                why: format!(
-                    "the vehicle saturated ({} at ±{SATURATION} of the normalised range or beyond): the response is the mixer's limit, not the controller's; fly a smaller amplitude",
-                    sat.join(", ")
-                ),
-            });
+        if sat.is_empty() {
+            return None;
+        }
+        let why = format!(
+            "the vehicle saturated ({} at ±{SATURATION} of the normalised range or beyond): the response is the mixer's limit, not the controller's; fly a smaller amplitude",
+            sat.join(", ")
+        );
+        Some(self.reject(first, last, shape.name(), why))
+    }
+}
+
+/// The shape the plateaus' deviations and durations make, if any.
+fn classify(devs: &[f64], durations: &[f64]) -> Option<Shape> {
+    let alternating = devs.windows(2).all(|w| w[0] * w[1] < 0.0);
+    match devs.len() {
+        1 => Some(Shape::Pulse),
+        2 if alternating => Some(Shape::Doublet),
+        4 if alternating && is_3211(durations) => Some(Shape::M3211),
+        _ => None,
+    }
+}
+
+/// Walks one axis's steps: each run of plateaus that leaves the trim and comes back is a
+/// manoeuvre, or a refusal saying why it is not scored.
+fn detect_axis(
+    s: &Signals,
+    ax: Axis,
+    scans: &[AxisScan; 2],
+    opts: &DetectOptions,
+    out: &mut Detection,
+) {
+    let cx = AxisCtx::new(s, ax, scans, opts);
+    let (m, steps, n) = (&cx.sc.m, &cx.sc.steps, cx.n);
+    let mut prev_end = 0usize; // first sample after the previous manoeuvre
+    let mut i = 0;
+    while i < steps.len() {
+        let first_step = steps[i];
+        let (q_lo, trim, other_trim) = cx.trims(first_step, prev_end);
+        let plateaus = cx.follow_plateaus(i, trim);
+        let first = refine_first(m, trim, cx.tol, first_step.a, q_lo);
+        let (jr, after) = match plateaus.end {
+            PlateauEnd::Returned { j, after } => (j, after),
+            PlateauEnd::Held { j, level } => {
+                let last = (steps[j].b + 1).saturating_sub(cx.lag).min(n - 1);
+                out.rejected.push(cx.held_input(first, last, level, trim));
+                i = j + 1;
+                prev_end = last + 1;
+                continue;
+            }
+        };
+        let levels = plateaus.levels;
+        let ret = steps[jr];
+        let last_dev = refine_last(m, after, cx.tol, ret.a, n);
+        prev_end = (ret.b + 1).min(n);
+        i = jr + 1;
+        let last_dev = last_dev.max(first);
+        let last = (last_dev + cx.tail).min(n - 1);
+        // transitions: where m crosses half-way between consecutive levels
+        let mut bounds = vec![first];
+        for w in levels.windows(2) {
+            bounds.push(crossing(m, trim, w[0].0, w[1].0, w[0].1, w[1].2));
+        }
+        bounds.push(last_dev + 1);
+        let durations: Vec<f64> = bounds
+            .windows(2)
+            .map(|w| w[1].saturating_sub(w[0]) as f64)
+            .collect();
+        let devs: Vec<f64> = levels.iter().map(|l| l.0).collect();
+        let Some(shape) = classify(&devs, &durations) else {
+            out.rejected.push(cx.unknown_shape(first, last, &devs));
+            continue;
+        };
+        let (amplitude, confidence) = cx.score(shape, &levels, &durations);
+        let period_s = (last_dev + 1 - first) as f64 * cx.ts;
+        let refusal = cx
+            .two_axis(first, last, shape, other_trim)
+            .or_else(|| cx.saturated(first, last, shape));
+        if let Some(r) = refusal {
+            out.rejected.push(r);
             continue;
         }
         out.manoeuvres.push(Manoeuvre {
