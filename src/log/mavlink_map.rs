@@ -294,6 +294,69 @@ impl System {
     fn has_data(&self) -> bool {
         self.slots.iter().any(|s| !s.y.is_empty())
     }
+
+    /// Adds one own-time sample to component `compid`'s clock. Returns false, and freezes
+    /// the system at `recv_s`, when the own time stepped back (a reboot).
+    fn clock_own(&mut self, compid: u8, own: f64, recv_s: f64) -> bool {
+        let i = match self.comps.iter().position(|c| c.compid == compid) {
+            Some(i) => i,
+            None => {
+                self.comps.push(CompClock {
+                    compid,
+                    max_own: own,
+                    bins: BTreeMap::new(),
+                    cur: None,
+                });
+                self.comps.len() - 1
+            }
+        };
+        if let Some(c) = self.comps.get_mut(i) {
+            if own < c.max_own - REBOOT_STEP_S {
+                self.frozen_at = Some((recv_s, compid));
+                return false;
+            }
+            c.max_own = c.max_own.max(own);
+            c.add(recv_s, own);
+        }
+        true
+    }
+
+    /// What the messages that feed no slot say: heartbeats, parameters, landed state,
+    /// software version.
+    fn note(&mut self, compid: u8, recv_s: f64, msg: &MavMessage) {
+        match msg {
+            MavMessage::HEARTBEAT(h) => {
+                let beat = Beat {
+                    compid,
+                    recv_s,
+                    autopilot: h.autopilot,
+                    mav_type: h.mavtype,
+                    custom_mode: h.custom_mode,
+                    armed: h
+                        .base_mode
+                        .contains(apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
+                };
+                if self.ref_comp.is_none() && names_autopilot(&beat) {
+                    self.ref_comp = Some(compid);
+                }
+                self.beats.push(beat);
+            }
+            MavMessage::PARAM_VALUE(p) => {
+                if let (Ok(name), Some(v)) = (p.param_id.to_str(), finite(p.param_value)) {
+                    if !name.is_empty() {
+                        self.params.insert(name.to_string(), v);
+                    }
+                }
+            }
+            MavMessage::EXTENDED_SYS_STATE(e) => {
+                self.ext_states.push((recv_s, e.landed_state, e.vtol_state));
+            }
+            MavMessage::AUTOPILOT_VERSION(v) => {
+                self.sw_major = Some((v.flight_sw_version >> 24) as u8);
+            }
+            _ => {}
+        }
+    }
 }
 
 /// A system seen in the log, for `--sysid` choices and messages.
@@ -391,6 +454,94 @@ fn finite(v: f32) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
+/// When and from where one message came: what its samples are stamped with.
+struct Stamp {
+    /// The vehicle time, when it is final already.
+    known: Option<f64>,
+    recv_s: f64,
+    own_s: Option<f64>,
+    compid: u8,
+}
+
+/// Appends one sample to a source slot, stamped now or pending the clock (module doc).
+fn put(slots: &mut [Slot], stamp: &Stamp, slot: usize, v: Option<f64>) {
+    let (Some(v), Some(s)) = (v, slots.get_mut(slot)) else {
+        return;
+    };
+    let Ok(pos) = u32::try_from(s.t.len()) else {
+        return;
+    };
+    match stamp.known {
+        Some(t) => s.t.push(t),
+        None => {
+            s.pending.push(Pending {
+                pos,
+                recv_s: stamp.recv_s,
+                own_s: stamp.own_s.unwrap_or(f64::NAN),
+                compid: stamp.compid,
+            });
+            s.t.push(f64::NAN);
+        }
+    }
+    s.y.push(v);
+}
+
+/// The samples of the messages that feed source slots (attitude, targets, actuators, PIDs,
+/// gyro, named values).
+fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
+    let mut put = |slot: usize, v: Option<f64>| put(slots, stamp, slot, v);
+    match msg {
+        MavMessage::ATTITUDE(a) => {
+            put(S_ATT_ROLL, finite(a.roll));
+            put(S_ATT_PITCH, finite(a.pitch));
+            put(S_ATT_P, finite(a.rollspeed));
+            put(S_ATT_Q, finite(a.pitchspeed));
+        }
+        MavMessage::ATTITUDE_TARGET(a) => {
+            let mask = a.type_mask.bits();
+            let q = a.q.map(f64::from);
+            let norm2: f64 = q.iter().map(|v| v * v).sum();
+            if mask & 0x80 == 0 && norm2.is_finite() && norm2 > 0.25 {
+                let (r, p) = super::px4::quat_to_roll_pitch(q);
+                put(S_TGT_ROLL, Some(r));
+                put(S_TGT_PITCH, Some(p));
+            }
+            if mask & 0x01 == 0 {
+                put(S_TGT_P, finite(a.body_roll_rate));
+            }
+            if mask & 0x02 == 0 {
+                put(S_TGT_Q, finite(a.body_pitch_rate));
+            }
+        }
+        MavMessage::ACTUATOR_CONTROL_TARGET(a) if a.group_mlx == 0 => {
+            put(S_ACT_ROLL, finite(a.controls[0]));
+            put(S_ACT_PITCH, finite(a.controls[1]));
+        }
+        MavMessage::PID_TUNING(p) => {
+            let out = f64::from(p.FF) + f64::from(p.P) + f64::from(p.I) + f64::from(p.D);
+            let out = out.is_finite().then_some(out);
+            let (des, ach, o) = match p.axis {
+                apm::PidTuningAxis::PID_TUNING_ROLL => (S_PID_R_DES, S_PID_R_ACH, S_PID_R_OUT),
+                apm::PidTuningAxis::PID_TUNING_PITCH => (S_PID_P_DES, S_PID_P_ACH, S_PID_P_OUT),
+                _ => return,
+            };
+            put(des, finite(p.desired));
+            put(ach, finite(p.achieved));
+            put(o, out);
+        }
+        MavMessage::HIGHRES_IMU(m) => {
+            put(S_IMU_X, finite(m.xgyro));
+            put(S_IMU_Y, finite(m.ygyro));
+        }
+        MavMessage::NAMED_VALUE_FLOAT(n) => {
+            if let Some(c) = n.name.to_str().ok().and_then(channel_of_named_value) {
+                put(S_NAMED + c.index(), finite(n.value));
+            }
+        }
+        _ => {}
+    }
+}
+
 impl MavlinkMapper {
     /// A mapper that keeps data from every system (`only = None`) or from one system id
     /// (heartbeats of all systems are still noted, to list them).
@@ -421,25 +572,8 @@ impl MavlinkMapper {
         }
         let own_s = own_time(msg);
         if let Some(own) = own_s {
-            let i = match sys.comps.iter().position(|c| c.compid == compid) {
-                Some(i) => i,
-                None => {
-                    sys.comps.push(CompClock {
-                        compid,
-                        max_own: own,
-                        bins: BTreeMap::new(),
-                        cur: None,
-                    });
-                    sys.comps.len() - 1
-                }
-            };
-            if let Some(c) = sys.comps.get_mut(i) {
-                if own < c.max_own - REBOOT_STEP_S {
-                    sys.frozen_at = Some((recv_s, compid));
-                    return;
-                }
-                c.max_own = c.max_own.max(own);
-                c.add(recv_s, own);
+            if !sys.clock_own(compid, own, recv_s) {
+                return;
             }
         }
         sys.messages += 1;
@@ -448,110 +582,14 @@ impl MavlinkMapper {
             (Some(r), Some(own)) if r == compid => Some(own),
             _ => None,
         };
-        let mut put = |slot: usize, v: Option<f64>| {
-            if let (Some(v), Some(s)) = (v, sys.slots.get_mut(slot)) {
-                let Ok(pos) = u32::try_from(s.t.len()) else {
-                    return;
-                };
-                match known {
-                    Some(t) => s.t.push(t),
-                    None => {
-                        s.pending.push(Pending {
-                            pos,
-                            recv_s,
-                            own_s: own_s.unwrap_or(f64::NAN),
-                            compid,
-                        });
-                        s.t.push(f64::NAN);
-                    }
-                }
-                s.y.push(v);
-            }
+        let stamp = Stamp {
+            known,
+            recv_s,
+            own_s,
+            compid,
         };
-        match msg {
-            MavMessage::HEARTBEAT(h) => {
-                let beat = Beat {
-                    compid,
-                    recv_s,
-                    autopilot: h.autopilot,
-                    mav_type: h.mavtype,
-                    custom_mode: h.custom_mode,
-                    armed: h
-                        .base_mode
-                        .contains(apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED),
-                };
-                if sys.ref_comp.is_none() && names_autopilot(&beat) {
-                    sys.ref_comp = Some(compid);
-                }
-                sys.beats.push(beat);
-            }
-            MavMessage::ATTITUDE(a) => {
-                put(S_ATT_ROLL, finite(a.roll));
-                put(S_ATT_PITCH, finite(a.pitch));
-                put(S_ATT_P, finite(a.rollspeed));
-                put(S_ATT_Q, finite(a.pitchspeed));
-            }
-            MavMessage::ATTITUDE_TARGET(a) => {
-                let mask = a.type_mask.bits();
-                let q = a.q.map(f64::from);
-                let norm2: f64 = q.iter().map(|v| v * v).sum();
-                if mask & 0x80 == 0 && norm2.is_finite() && norm2 > 0.25 {
-                    let (r, p) = super::px4::quat_to_roll_pitch(q);
-                    put(S_TGT_ROLL, Some(r));
-                    put(S_TGT_PITCH, Some(p));
-                }
-                if mask & 0x01 == 0 {
-                    put(S_TGT_P, finite(a.body_roll_rate));
-                }
-                if mask & 0x02 == 0 {
-                    put(S_TGT_Q, finite(a.body_pitch_rate));
-                }
-            }
-            MavMessage::ACTUATOR_CONTROL_TARGET(a) if a.group_mlx == 0 => {
-                put(S_ACT_ROLL, finite(a.controls[0]));
-                put(S_ACT_PITCH, finite(a.controls[1]));
-            }
-            MavMessage::PID_TUNING(p) => {
-                let out = f64::from(p.FF) + f64::from(p.P) + f64::from(p.I) + f64::from(p.D);
-                let out = out.is_finite().then_some(out);
-                match p.axis {
-                    apm::PidTuningAxis::PID_TUNING_ROLL => {
-                        put(S_PID_R_DES, finite(p.desired));
-                        put(S_PID_R_ACH, finite(p.achieved));
-                        put(S_PID_R_OUT, out);
-                    }
-                    apm::PidTuningAxis::PID_TUNING_PITCH => {
-                        put(S_PID_P_DES, finite(p.desired));
-                        put(S_PID_P_ACH, finite(p.achieved));
-                        put(S_PID_P_OUT, out);
-                    }
-                    _ => {}
-                }
-            }
-            MavMessage::HIGHRES_IMU(m) => {
-                put(S_IMU_X, finite(m.xgyro));
-                put(S_IMU_Y, finite(m.ygyro));
-            }
-            MavMessage::NAMED_VALUE_FLOAT(n) => {
-                if let Some(c) = n.name.to_str().ok().and_then(channel_of_named_value) {
-                    put(S_NAMED + c.index(), finite(n.value));
-                }
-            }
-            MavMessage::PARAM_VALUE(p) => {
-                if let (Ok(name), Some(v)) = (p.param_id.to_str(), finite(p.param_value)) {
-                    if !name.is_empty() {
-                        sys.params.insert(name.to_string(), v);
-                    }
-                }
-            }
-            MavMessage::EXTENDED_SYS_STATE(e) => {
-                sys.ext_states.push((recv_s, e.landed_state, e.vtol_state));
-            }
-            MavMessage::AUTOPILOT_VERSION(v) => {
-                sys.sw_major = Some((v.flight_sw_version >> 24) as u8);
-            }
-            _ => {}
-        }
+        put_channels(&mut sys.slots, &stamp, msg);
+        sys.note(compid, recv_s, msg);
     }
 
     /// The systems seen so far.
@@ -775,17 +813,7 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
     let beat = sys.autopilot_beat().copied();
     let autopilot = beat.map_or(Autopilot::Unknown, |b| autopilot_of(b.autopilot));
     let mav_type = beat.map(|b| b.mav_type);
-    // The clock reference: the autopilot component, else the component with most clock bins.
-    let ref_comp = beat.map(|b| b.compid).or_else(|| {
-        sys.comps
-            .iter()
-            .max_by_key(|c| (c.bins.len(), std::cmp::Reverse(c.compid)))
-            .map(|c| c.compid)
-    });
-    let clock = ref_comp
-        .and_then(|id| sys.comps.iter_mut().find(|c| c.compid == id))
-        .map(|c| std::mem::take(&mut c.bins))
-        .unwrap_or_default();
+    let (ref_comp, clock) = reference_clock(&mut sys, beat);
     if clock.is_empty() && sys.has_data() {
         notes.push(format!(
             "no message of system {sysid} carries the vehicle clock (time_boot_ms/time_usec): times are the recording computer's clock"
@@ -796,9 +824,61 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
             "component {c} of system {sysid} rebooted (its clock stepped back) at record time {t:.3} s: only the messages before it are read; split the log to read the rest"
         ));
     }
-    // Resolve the times left open on reading (the offset needs the clock bins on both sides).
+    resolve_pending(&mut sys.slots, ref_comp, &clock);
+    // ArduSub and pre-4.0 ArduPilot send PID_TUNING in deg/s with unnormalised terms.
+    let legacy_pid = autopilot == Autopilot::Ardupilot
+        && (mav_type == Some(apm::MavType::MAV_TYPE_SUBMARINE)
+            || sys.sw_major.is_some_and(|m| m < 4));
+    let has_pid = [S_PID_R_OUT, S_PID_P_OUT]
+        .iter()
+        .any(|&s| sys.slots.get(s).is_some_and(|x| !x.y.is_empty()));
+    if legacy_pid && has_pid {
+        notes.push("PID_TUNING of this firmware (ArduSub or ArduPilot before 4.0) is in deg/s with unnormalised P/I/D terms: rates converted to rad/s, its output not used as the moment command".into());
+    }
+    let (mut raw, sources) = pick_channels(&mut sys.slots, legacy_pid);
+    add_back_excitation(&mut raw, &sources, &mut notes);
+    let to_vehicle = |recv: f64| recv - offset_near(&clock, recv).unwrap_or(0.0);
+    let modes = mode_spans(&sys, beat, autopilot, &to_vehicle);
+    raw.flight = flight_state(&sys, beat, &to_vehicle);
+    let markers = if autopilot == Autopilot::Ardupilot && mav_type.is_some_and(is_copter) {
+        systemid_markers(&modes)
+    } else {
+        Vec::new()
+    };
+    MappedVehicle {
+        sysid: Some(sysid),
+        autopilot,
+        mav_type,
+        raw,
+        sources,
+        modes,
+        markers,
+        params: sys.params,
+        notes,
+        clock,
+    }
+}
+
+/// The clock reference — the autopilot component, else the component with most clock bins —
+/// and its clock bins (taken out of the system).
+fn reference_clock(sys: &mut System, beat: Option<Beat>) -> (Option<u8>, BTreeMap<i64, f64>) {
+    let ref_comp = beat.map(|b| b.compid).or_else(|| {
+        sys.comps
+            .iter()
+            .max_by_key(|c| (c.bins.len(), std::cmp::Reverse(c.compid)))
+            .map(|c| c.compid)
+    });
+    let clock = ref_comp
+        .and_then(|id| sys.comps.iter_mut().find(|c| c.compid == id))
+        .map(|c| std::mem::take(&mut c.bins))
+        .unwrap_or_default();
+    (ref_comp, clock)
+}
+
+/// Resolves the times left open on reading (the offset needs the clock bins on both sides).
+fn resolve_pending(slots: &mut [Slot], ref_comp: Option<u8>, clock: &BTreeMap<i64, f64>) {
     let mut cache: Option<(i64, Option<f64>)> = None;
-    for slot in &mut sys.slots {
+    for slot in slots {
         for p in std::mem::take(&mut slot.pending) {
             let t = if Some(p.compid) == ref_comp && p.own_s.is_finite() {
                 p.own_s
@@ -807,7 +887,7 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
                 let off = match cache {
                     Some((ck, off)) if ck == k => off,
                     _ => {
-                        let off = offset_near(&clock, p.recv_s);
+                        let off = offset_near(clock, p.recv_s);
                         cache = Some((k, off));
                         off
                     }
@@ -819,32 +899,27 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
             }
         }
     }
-    let series_of = |slot: &mut Slot, scale: f64| -> Series {
-        let mut out = Series {
-            t: std::mem::take(&mut slot.t),
-            y: std::mem::take(&mut slot.y),
-        };
-        if scale != 1.0 {
-            out.y.iter_mut().for_each(|y| *y *= scale);
-        }
-        if !out.t.windows(2).all(|w| w[0] <= w[1]) {
-            let mut pairs: Vec<(f64, f64)> =
-                out.t.iter().copied().zip(out.y.iter().copied()).collect();
-            pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-            (out.t, out.y) = pairs.into_iter().unzip();
-        }
-        out
+}
+
+/// Takes a slot's samples as a series, scaled, in time order.
+fn series_of(slot: &mut Slot, scale: f64) -> Series {
+    let mut out = Series {
+        t: std::mem::take(&mut slot.t),
+        y: std::mem::take(&mut slot.y),
     };
-    // ArduSub and pre-4.0 ArduPilot send PID_TUNING in deg/s with unnormalised terms.
-    let legacy_pid = autopilot == Autopilot::Ardupilot
-        && (mav_type == Some(apm::MavType::MAV_TYPE_SUBMARINE)
-            || sys.sw_major.is_some_and(|m| m < 4));
-    let has_pid = [S_PID_R_OUT, S_PID_P_OUT]
-        .iter()
-        .any(|&s| sys.slots.get(s).is_some_and(|x| !x.y.is_empty()));
-    if legacy_pid && has_pid {
-        notes.push("PID_TUNING of this firmware (ArduSub or ArduPilot before 4.0) is in deg/s with unnormalised P/I/D terms: rates converted to rad/s, its output not used as the moment command".into());
+    if scale != 1.0 {
+        out.y.iter_mut().for_each(|y| *y *= scale);
     }
+    if !out.t.windows(2).all(|w| w[0] <= w[1]) {
+        let mut pairs: Vec<(f64, f64)> = out.t.iter().copied().zip(out.y.iter().copied()).collect();
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        (out.t, out.y) = pairs.into_iter().unzip();
+    }
+    out
+}
+
+/// Each channel from the first source slot with data: the named value, then the candidates.
+fn pick_channels(slots: &mut [Slot], legacy_pid: bool) -> (RawSignals, ChannelSources) {
     let mut raw = RawSignals::default();
     let mut sources: ChannelSources = [None; 12];
     for c in Channel::ALL {
@@ -852,7 +927,7 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
         let mut order: Vec<usize> = vec![named];
         order.extend_from_slice(candidates(c));
         for slot in order {
-            let Some(s) = sys.slots.get_mut(slot) else {
+            let Some(s) = slots.get_mut(slot) else {
                 continue;
             };
             if s.y.is_empty() {
@@ -877,7 +952,11 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
             break;
         }
     }
-    // ArduPilot's PID output excludes a mixer-level excitation: add it back, held.
+    (raw, sources)
+}
+
+/// ArduPilot's PID output excludes a mixer-level excitation: adds it back, held.
+fn add_back_excitation(raw: &mut RawSignals, sources: &ChannelSources, notes: &mut Vec<String>) {
     for axis in crate::signals::Axis::BOTH {
         let from_pid = sources[axis.cmd().index()].is_some_and(|s| s.message == "PID_TUNING");
         let exc = raw.get(axis.exc()).cloned();
@@ -894,55 +973,51 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
             }
         }
     }
-    // Flight modes and SYSTEMID markers from the autopilot's heartbeats.
+}
+
+/// Flight modes from the autopilot's heartbeats, vehicle clock.
+fn mode_spans(
+    sys: &System,
+    beat: Option<Beat>,
+    autopilot: Autopilot,
+    to_vehicle: &dyn Fn(f64) -> f64,
+) -> Vec<ModeSpan> {
     let mut modes: Vec<ModeSpan> = Vec::new();
-    let to_vehicle = |recv: f64| recv - offset_near(&clock, recv).unwrap_or(0.0);
-    if let Some(b0) = beat {
-        for b in sys.beats.iter().filter(|b| b.compid == b0.compid) {
-            let t = to_vehicle(b.recv_s);
-            match modes.last_mut() {
-                Some(m) if m.custom_mode == b.custom_mode => m.end_s = t,
-                other => {
-                    if let Some(m) = other {
-                        m.end_s = t;
-                    }
-                    modes.push(ModeSpan {
-                        name: mode_name(autopilot, b0.mav_type, b.custom_mode),
-                        custom_mode: b.custom_mode,
-                        start_s: t,
-                        end_s: t,
-                    });
+    let Some(b0) = beat else {
+        return modes;
+    };
+    for b in sys.beats.iter().filter(|b| b.compid == b0.compid) {
+        let t = to_vehicle(b.recv_s);
+        match modes.last_mut() {
+            Some(m) if m.custom_mode == b.custom_mode => m.end_s = t,
+            other => {
+                if let Some(m) = other {
+                    m.end_s = t;
                 }
+                modes.push(ModeSpan {
+                    name: mode_name(autopilot, b0.mav_type, b.custom_mode),
+                    custom_mode: b.custom_mode,
+                    start_s: t,
+                    end_s: t,
+                });
             }
         }
     }
-    raw.flight = flight_state(&sys, beat, &to_vehicle);
-    let markers = if autopilot == Autopilot::Ardupilot && mav_type.is_some_and(is_copter) {
-        modes
-            .iter()
-            .filter(|m| m.custom_mode == COPTER_MODE_SYSTEMID)
-            .map(|m| Marker {
-                axis: None,
-                start_s: m.start_s,
-                end_s: m.end_s,
-                source: "HEARTBEAT custom_mode 25 (SYSTEMID)".into(),
-            })
-            .collect()
-    } else {
-        Vec::new()
-    };
-    MappedVehicle {
-        sysid: Some(sysid),
-        autopilot,
-        mav_type,
-        raw,
-        sources,
-        modes,
-        markers,
-        params: sys.params,
-        notes,
-        clock,
-    }
+    modes
+}
+
+/// The SYSTEMID-mode spans of an ArduCopter, as markers.
+fn systemid_markers(modes: &[ModeSpan]) -> Vec<Marker> {
+    modes
+        .iter()
+        .filter(|m| m.custom_mode == COPTER_MODE_SYSTEMID)
+        .map(|m| Marker {
+            axis: None,
+            start_s: m.start_s,
+            end_s: m.end_s,
+            source: "HEARTBEAT custom_mode 25 (SYSTEMID)".into(),
+        })
+        .collect()
 }
 
 /// Flight state (METHOD §15) from the autopilot's heartbeats (`base_mode` armed bit, `type`) and
