@@ -232,38 +232,57 @@ impl Vehicle {
     /// # Errors
     /// [`SimError::InvalidVehicle`] naming the first field out of range and what it must be.
     pub fn validate(&self) -> Result<(), SimError> {
-        let bad = |field: &'static str, value: String, need: &'static str| {
-            Err(SimError::InvalidVehicle { field, value, need })
-        };
-        let pos = |x: f64| x.is_finite() && x > 0.0;
-        let nonneg = |x: f64| x.is_finite() && x >= 0.0;
         if !pos(self.ts) || self.ts > 0.1 {
-            return bad("ts", self.ts.to_string(), "a sample time in (0, 0.1] s");
+            return bad("ts", self.ts, "a sample time in (0, 0.1] s");
         }
         if self.substeps == 0 || self.substeps > 1000 {
-            return bad(
-                "substeps",
-                self.substeps.to_string(),
-                "an integer in 1..=1000",
-            );
+            return bad("substeps", self.substeps, "an integer in 1..=1000");
         }
+        self.validate_inertia()?;
+        self.validate_moments()?;
+        let checks = [
+            (
+                "noise.angle",
+                self.noise.angle,
+                "a standard deviation ≥ 0 rad",
+            ),
+            (
+                "noise.rate",
+                self.noise.rate,
+                "a standard deviation ≥ 0 rad/s",
+            ),
+            ("yaw_hold.angle_p", self.yaw_hold.angle_p, "a gain ≥ 0"),
+            ("yaw_hold.rate_p", self.yaw_hold.rate_p, "a gain ≥ 0"),
+        ];
+        for (field, x, need) in checks {
+            if !nonneg(x) {
+                return bad(field, x, need);
+            }
+        }
+        self.validate_initial()
+    }
+
+    /// The inertia tensor: a positive diagonal, finite products, positive definite.
+    fn validate_inertia(&self) -> Result<(), SimError> {
         let j = &self.inertia;
-        for (name, x) in [
+        let diagonal = [
             ("inertia.xx", j.xx),
             ("inertia.yy", j.yy),
             ("inertia.zz", j.zz),
-        ] {
+        ];
+        for (name, x) in diagonal {
             if !pos(x) {
-                return bad(name, x.to_string(), "a positive moment of inertia in kg·m²");
+                return bad(name, x, "a positive moment of inertia in kg·m²");
             }
         }
-        for (name, x) in [
+        let products = [
             ("inertia.xy", j.xy),
             ("inertia.xz", j.xz),
             ("inertia.yz", j.yz),
-        ] {
+        ];
+        for (name, x) in products {
             if !x.is_finite() {
-                return bad(name, x.to_string(), "a finite number in kg·m²");
+                return bad(name, x, "a finite number in kg·m²");
             }
         }
         if j.matrix().cholesky().is_none() {
@@ -273,108 +292,87 @@ impl Vehicle {
                 "a positive-definite tensor (off-diagonal terms too large for the diagonal)",
             );
         }
+        Ok(())
+    }
+
+    /// The moment path: scales, limit, lag, damping and bias.
+    fn validate_moments(&self) -> Result<(), SimError> {
         for (i, x) in self.moment_scale.iter().enumerate() {
             if !pos(*x) {
-                return bad(
-                    ["moment_scale[0]", "moment_scale[1]", "moment_scale[2]"][i],
-                    x.to_string(),
-                    "a positive N·m per unit moment",
-                );
+                let field = ["moment_scale[0]", "moment_scale[1]", "moment_scale[2]"][i];
+                return bad(field, x, "a positive N·m per unit moment");
             }
         }
         if !pos(self.moment_limit) {
             return bad(
                 "moment_limit",
-                self.moment_limit.to_string(),
+                self.moment_limit,
                 "a positive normalised moment (1 = the mixer's maximum)",
             );
         }
         if !nonneg(self.moment_lag) || self.moment_lag > 1.0 {
-            return bad(
-                "moment_lag",
-                self.moment_lag.to_string(),
-                "a time constant in [0, 1] s",
-            );
+            return bad("moment_lag", self.moment_lag, "a time constant in [0, 1] s");
         }
         for (i, x) in self.damping.iter().enumerate() {
             if !nonneg(*x) {
-                return bad(
-                    ["damping[0]", "damping[1]", "damping[2]"][i],
-                    x.to_string(),
-                    "a non-negative N·m per (rad/s)",
-                );
+                let field = ["damping[0]", "damping[1]", "damping[2]"][i];
+                return bad(field, x, "a non-negative N·m per (rad/s)");
             }
         }
         for (i, x) in self.moment_bias.iter().enumerate() {
             if !x.is_finite() {
-                return bad(
-                    ["moment_bias[0]", "moment_bias[1]", "moment_bias[2]"][i],
-                    x.to_string(),
-                    "a finite moment in N·m",
-                );
+                let field = ["moment_bias[0]", "moment_bias[1]", "moment_bias[2]"][i];
+                return bad(field, x, "a finite moment in N·m");
             }
         }
-        if !nonneg(self.noise.angle) {
-            return bad(
-                "noise.angle",
-                self.noise.angle.to_string(),
-                "a standard deviation ≥ 0 rad",
-            );
-        }
-        if !nonneg(self.noise.rate) {
-            return bad(
-                "noise.rate",
-                self.noise.rate.to_string(),
-                "a standard deviation ≥ 0 rad/s",
-            );
-        }
-        if !nonneg(self.yaw_hold.angle_p) {
-            return bad(
-                "yaw_hold.angle_p",
-                self.yaw_hold.angle_p.to_string(),
-                "a gain ≥ 0",
-            );
-        }
-        if !nonneg(self.yaw_hold.rate_p) {
-            return bad(
-                "yaw_hold.rate_p",
-                self.yaw_hold.rate_p.to_string(),
-                "a gain ≥ 0",
-            );
-        }
+        Ok(())
+    }
+
+    /// The initial state: a tilt within ±80°, finite yaw and rates.
+    fn validate_initial(&self) -> Result<(), SimError> {
         let [phi, theta, psi] = self.initial.attitude;
         if !(phi.is_finite() && phi.abs() < MAX_TILT) {
             return bad(
                 "initial.attitude[0]",
-                phi.to_string(),
+                phi,
                 "a roll angle within ±80° (±1.396 rad)",
             );
         }
         if !(theta.is_finite() && theta.abs() < MAX_TILT) {
             return bad(
                 "initial.attitude[1]",
-                theta.to_string(),
+                theta,
                 "a pitch angle within ±80° (±1.396 rad)",
             );
         }
         if !psi.is_finite() {
-            return bad(
-                "initial.attitude[2]",
-                psi.to_string(),
-                "a finite yaw angle in rad",
-            );
+            return bad("initial.attitude[2]", psi, "a finite yaw angle in rad");
         }
         for (i, x) in self.initial.rates.iter().enumerate() {
             if !x.is_finite() {
-                return bad(
-                    ["initial.rates[0]", "initial.rates[1]", "initial.rates[2]"][i],
-                    x.to_string(),
-                    "a finite rate in rad/s",
-                );
+                let field = ["initial.rates[0]", "initial.rates[1]", "initial.rates[2]"][i];
+                return bad(field, x, "a finite rate in rad/s");
             }
         }
         Ok(())
     }
+}
+
+/// The refusal of a vehicle field: its name, its value, what it must be.
+fn bad(field: &'static str, value: impl ToString, need: &'static str) -> Result<(), SimError> {
+    Err(SimError::InvalidVehicle {
+        field,
+        value: value.to_string(),
+        need,
+    })
+}
+
+fn pos(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+fn nonneg(x: f64) -> bool {
+    x.is_finite() && x >= 0.0
 }
 
 /// The integrated state of the plant.

@@ -642,7 +642,43 @@ pub fn read_from<R: Read + Seek>(
     };
     let file_len = inp.r.seek(SeekFrom::End(0)).map_err(io_err)?;
     inp.seek(0).map_err(io_err)?;
-    if !inp.fill(16).map_err(io_err)? {
+    let version = read_header(&mut inp, path)?;
+    let mut st = State::new(path, opts);
+    if let Some(v) = version.filter(|&v| v > 1) {
+        st.notes.push(format!(
+            "ULog version {v}: newer than this reader knows (1); read as version 1"
+        ));
+    }
+    inp.consume(16);
+    let mut segment = 0usize; // index of the next appended offset
+    let mut messages = 0u32;
+    let truncated = loop {
+        messages = messages.wrapping_add(1);
+        if messages.is_multiple_of(4096) {
+            if let Some(p) = &opts.progress {
+                p.set(inp.pos);
+            }
+        }
+        if let Some(&limit) = st.appended.get(segment) {
+            if at_appended_offset(&mut st, &mut inp, limit, file_len).map_err(io_err)? {
+                segment += 1;
+                continue;
+            }
+        }
+        if let Step::End(truncated) = read_message(&mut st, &mut inp, file_len, &io_err)? {
+            break truncated;
+        }
+    };
+    Ok(finish(st, truncated))
+}
+
+/// Checks the 16-byte file header (left in the input); returns its version byte.
+fn read_header<R: Read + Seek>(inp: &mut Input<R>, path: &Path) -> Result<Option<u8>, LogError> {
+    let filled = inp.fill(16).map_err(|source| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    if !filled {
         return Err(LogError::Corrupt {
             path: path.to_path_buf(),
             format: "ULog",
@@ -662,99 +698,95 @@ pub fn read_from<R: Read + Seek>(
             message: "the file does not start with the ULog magic `ULog 01 12 35`; is it a PX4 .ulg file?".into(),
         });
     }
-    let mut st = State::new(path, opts);
-    if let Some(&v) = head.get(7) {
-        if v > 1 {
-            st.notes.push(format!(
-                "ULog version {v}: newer than this reader knows (1); read as version 1"
-            ));
-        }
+    Ok(head.get(7).copied())
+}
+
+/// Appended data: the section before an offset ends at the last message that fits before
+/// it (the writer may have stopped mid-message), then reading goes on at it. Returns true
+/// when the offset `limit` is done with (ignored, or reached).
+fn at_appended_offset<R: Read + Seek>(
+    st: &mut State,
+    inp: &mut Input<R>,
+    limit: u64,
+    file_len: u64,
+) -> io::Result<bool> {
+    if limit < inp.pos || limit > file_len {
+        st.notes.push(format!(
+            "appended-data offset {limit} ignored: it is {}",
+            if limit > file_len {
+                "past the end of the file"
+            } else {
+                "behind data already read"
+            }
+        ));
+        return Ok(true);
     }
-    inp.consume(16);
-    let mut segment = 0usize; // index of the next appended offset
-    let mut truncated: Option<String> = None;
-    let mut messages = 0u32;
-    loop {
-        messages = messages.wrapping_add(1);
-        if messages.is_multiple_of(4096) {
-            if let Some(p) = &opts.progress {
-                p.set(inp.pos);
-            }
+    inp.fill(3)?;
+    let size = u16_at(inp.avail(), 0).map_or(0, |s| s as u64 + 3);
+    let fits = inp.pos + size.max(3) <= limit;
+    if inp.avail().len() >= 3 && fits {
+        return Ok(false);
+    }
+    if inp.pos != limit {
+        st.notes.push(format!(
+            "{} bytes before the appended data at byte {limit} skipped (an unfinished message)",
+            limit - inp.pos
+        ));
+        inp.seek(limit)?;
+    }
+    Ok(true)
+}
+
+/// After one message: go on, or the end of reading (with what cut the file short, if anything).
+enum Step {
+    Next,
+    End(Option<String>),
+}
+
+/// Reads and handles one message.
+fn read_message<R: Read + Seek>(
+    st: &mut State,
+    inp: &mut Input<R>,
+    file_len: u64,
+    io_err: &dyn Fn(io::Error) -> LogError,
+) -> Result<Step, LogError> {
+    if !inp.fill(3).map_err(io_err)? {
+        if inp.avail().is_empty() {
+            return Ok(Step::End(None));
         }
-        // appended data: the section before an offset ends at the last message that fits
-        // before it (the writer may have stopped mid-message), then reading goes on at it
-        if let Some(&limit) = st.appended.get(segment) {
-            let fits = |inp: &Input<R>| {
-                let size = u16_at(inp.avail(), 0).map_or(0, |s| s as u64 + 3);
-                inp.pos + size.max(3) <= limit
-            };
-            if limit < inp.pos || limit > file_len {
-                st.notes.push(format!(
-                    "appended-data offset {limit} ignored: it is {}",
-                    if limit > file_len {
-                        "past the end of the file"
-                    } else {
-                        "behind data already read"
-                    }
-                ));
-                segment += 1;
-                continue;
-            }
-            inp.fill(3).map_err(io_err)?;
-            if inp.avail().len() < 3 || !fits(&inp) {
-                if inp.pos != limit {
-                    st.notes.push(format!(
-                        "{} bytes before the appended data at byte {limit} skipped (an unfinished message)",
-                        limit - inp.pos
-                    ));
-                    inp.seek(limit).map_err(io_err)?;
-                }
-                segment += 1;
-                continue;
-            }
+        let why = format!("the file ends inside a message header at byte {}", inp.pos);
+        return Ok(Step::End(Some(why)));
+    }
+    let a = inp.avail();
+    let (size, ty) = (
+        u16_at(a, 0).unwrap_or(0) as usize,
+        a.get(2).copied().unwrap_or(0),
+    );
+    let total = 3 + size;
+    if !inp.fill(total).map_err(io_err)? {
+        if st.plausible(inp.avail(), false) || min_payload(ty).is_some() {
+            let why = format!(
+                "the file ends inside a message at byte {} ({} of its {total} bytes are there)",
+                inp.pos,
+                inp.avail().len()
+            );
+            return Ok(Step::End(Some(why)));
         }
-        if !inp.fill(3).map_err(io_err)? {
-            if !inp.avail().is_empty() {
-                truncated = Some(format!(
-                    "the file ends inside a message header at byte {}",
-                    inp.pos
-                ));
-            }
-            break;
-        }
-        let a = inp.avail();
-        let (size, ty) = (
-            u16_at(a, 0).unwrap_or(0) as usize,
-            a.get(2).copied().unwrap_or(0),
-        );
-        let total = 3 + size;
-        if !inp.fill(total).map_err(io_err)? {
-            if st.plausible(inp.avail(), false) || min_payload(ty).is_some() {
-                truncated = Some(format!(
-                    "the file ends inside a message at byte {} ({} of its {total} bytes are there)",
-                    inp.pos,
-                    inp.avail().len()
-                ));
-                break;
-            }
-            // garbage at the end: look for a message in it
-            if !resync(&mut st, &mut inp, file_len).map_err(io_err)? {
-                break;
-            }
-            continue;
-        }
-        let off = inp.pos;
-        let payload = inp.avail().get(3..total).unwrap_or(&[]);
-        match st.handle(ty, payload, off)? {
-            Handled::Ok => inp.consume(total),
-            Handled::Corrupt => {
-                if !resync(&mut st, &mut inp, file_len).map_err(io_err)? {
-                    break;
-                }
+        // garbage at the end: look for a message in it
+        let found = resync(st, inp, file_len).map_err(io_err)?;
+        return Ok(if found { Step::Next } else { Step::End(None) });
+    }
+    let off = inp.pos;
+    let payload = inp.avail().get(3..total).unwrap_or(&[]);
+    match st.handle(ty, payload, off)? {
+        Handled::Ok => inp.consume(total),
+        Handled::Corrupt => {
+            if !resync(st, inp, file_len).map_err(io_err)? {
+                return Ok(Step::End(None));
             }
         }
     }
-    Ok(finish(st, truncated))
+    Ok(Step::Next)
 }
 
 /// Skips forward from a corrupt message to the next sync marker or plausible message; false
