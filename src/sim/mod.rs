@@ -223,33 +223,7 @@ pub fn simulate_inputs(
     check_gains(gains)?;
     let ts = vehicle.ts;
     let n = inputs.len();
-    if n > experiment::MAX_SAMPLES
-        || inputs
-            .att_sp
-            .iter()
-            .chain(inputs.exc.iter())
-            .any(|v| v.len() != n)
-        || !start_time.is_finite()
-    {
-        return Err(SimError::InvalidExperiment(format!(
-            "inputs must be four series of equal length up to {} samples (got {} / {} / {} / {}) and a finite start time",
-            experiment::MAX_SAMPLES,
-            inputs.att_sp[0].len(),
-            inputs.att_sp[1].len(),
-            inputs.exc[0].len(),
-            inputs.exc[1].len()
-        )));
-    }
-    if inputs
-        .att_sp
-        .iter()
-        .chain(inputs.exc.iter())
-        .any(|v| v.iter().any(|x| !x.is_finite()))
-    {
-        return Err(SimError::InvalidExperiment(
-            "the set-points and excitations must be finite".into(),
-        ));
-    }
+    check_inputs(inputs, start_time)?;
     let mut noise = Rng::stream(seed, NOISE_STREAM);
     let mut plant = Plant::new(vehicle)?;
     let mut ctl = CascadeController::new(*gains, ts, class).with_limit(vehicle.moment_limit);
@@ -292,30 +266,42 @@ pub fn simulate_inputs(
             }
         }
         plant.step(Vector3::new(cmd[0], cmd[1], yaw_cmd), ts, vehicle.substeps);
-        let s = plant.state;
-        let finite = s
-            .attitude
-            .iter()
-            .chain(s.rates.iter())
-            .all(|x| x.is_finite());
-        let tilt = s.attitude[0].abs().max(s.attitude[1].abs());
-        if !finite || tilt > vehicle::MAX_TILT {
-            let what = if !finite {
-                "the state is no longer finite".to_string()
-            } else {
-                format!(
-                    "roll {:.1}°, pitch {:.1}°, past the ±80° limit",
-                    s.attitude[0].to_degrees(),
-                    s.attitude[1].to_degrees()
-                )
-            };
-            return Err(SimError::Diverged {
-                time: start_time + (k + 1) as f64 * ts,
-                what,
-            });
-        }
+        check_state(&plant.state, start_time + (k + 1) as f64 * ts)?;
     }
     Ok(sig)
+}
+
+/// The inputs' lengths, start time and values, before anything is flown.
+fn check_inputs(inputs: &Inputs, start_time: f64) -> Result<(), SimError> {
+    let n = inputs.len();
+    if n > experiment::MAX_SAMPLES
+        || inputs
+            .att_sp
+            .iter()
+            .chain(inputs.exc.iter())
+            .any(|v| v.len() != n)
+        || !start_time.is_finite()
+    {
+        return Err(SimError::InvalidExperiment(format!(
+            "inputs must be four series of equal length up to {} samples (got {} / {} / {} / {}) and a finite start time",
+            experiment::MAX_SAMPLES,
+            inputs.att_sp[0].len(),
+            inputs.att_sp[1].len(),
+            inputs.exc[0].len(),
+            inputs.exc[1].len()
+        )));
+    }
+    if inputs
+        .att_sp
+        .iter()
+        .chain(inputs.exc.iter())
+        .any(|v| v.iter().any(|x| !x.is_finite()))
+    {
+        return Err(SimError::InvalidExperiment(
+            "the set-points and excitations must be finite".into(),
+        ));
+    }
+    Ok(())
 }
 
 /// Wraps an angle to (−π, π].
@@ -463,6 +449,30 @@ pub fn read_gain_set(path: &Path) -> Result<GainSet, GainsFileError> {
         error,
     })?;
     gain_set_from_json(&text, path)
+}
+
+/// Stops a flight whose state is no longer finite or tilted past ±80°; `time` is the
+/// sample's end.
+fn check_state(s: &State, time: f64) -> Result<(), SimError> {
+    let finite = s
+        .attitude
+        .iter()
+        .chain(s.rates.iter())
+        .all(|x| x.is_finite());
+    let tilt = s.attitude[0].abs().max(s.attitude[1].abs());
+    if finite && tilt <= vehicle::MAX_TILT {
+        return Ok(());
+    }
+    let what = if !finite {
+        "the state is no longer finite".to_string()
+    } else {
+        format!(
+            "roll {:.1}°, pitch {:.1}°, past the ±80° limit",
+            s.attitude[0].to_degrees(),
+            s.attitude[1].to_degrees()
+        )
+    };
+    Err(SimError::Diverged { time, what })
 }
 
 #[cfg(test)]

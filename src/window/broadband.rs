@@ -165,105 +165,165 @@ pub fn find(s: &Signals, opts: &BroadbandOptions) -> (Vec<Span>, Vec<Rejected>) 
         return (spans, rejected);
     }
     let samples = |t: f64| ((t / ts).round() as usize).max(1);
-    let hp_half = samples(opts.highpass_s / 2.0);
-    let rms_half = samples(opts.rms_s / 2.0);
-    let bridge = samples(opts.bridge_s);
-    let min_len = samples(opts.min_span_s);
+    let lens = Lengths {
+        hp_half: samples(opts.highpass_s / 2.0),
+        rms_half: samples(opts.rms_s / 2.0),
+        bridge: samples(opts.bridge_s),
+        min_len: samples(opts.min_span_s),
+    };
     for ax in Axis::BOTH {
-        let cmd = s.get(ax.cmd());
-        let hp = highpass(cmd, hp_half);
-        let rms = short_rms(&hp, rms_half);
-        let floor = quantile(&rms, 0.1).max(opts.min_floor);
-        let sp_hp = highpass(s.get(ax.angle_sp()), hp_half);
-        let sp_rms = short_rms(&sp_hp, rms_half);
-        let sp_floor = quantile(&sp_rms, 0.1).max(opts.min_setpoint_floor);
-        let dcmd: Vec<f64> = cmd.windows(2).map(|w| w[1] - w[0]).collect();
-        let jump = 5.0 * mad_sigma(&dcmd);
-        // active runs, short gaps bridged
-        let mut runs: Vec<(usize, usize)> = Vec::new();
-        let active = |k: usize| rms.get(k).is_some_and(|r| *r > opts.factor * floor);
-        let mut k = 0;
-        while k < rms.len() {
-            if !active(k) {
-                k += 1;
-                continue;
-            }
-            let a = k;
-            while k < rms.len() && active(k) {
-                k += 1;
-            }
-            let b = k - 1;
-            match runs.last_mut() {
-                Some(r) if a - r.1 - 1 < bridge => r.1 = b,
-                _ => runs.push((a, b)),
-            }
-        }
-        // METHOD §15: only where the vehicle flew
-        let runs: Vec<(usize, usize)> = runs
-            .into_iter()
-            .flat_map(|(a, b)| {
-                let fr = super::flying_runs(s, a, b);
-                rejected.extend(
-                    fr.refusals(s, Some(ax), "broadband")
-                        .into_iter()
-                        .filter(|r| (r.last + 1 - r.first) as f64 * ts >= 1.0),
-                );
-                fr.flying
-            })
-            .collect();
-        for (a, b) in runs {
-            // sharpen to the command's first and last jump near the coarse edges
-            let is_jump =
-                |j: usize| jump > 0.0 && j >= 1 && dcmd.get(j - 1).is_some_and(|d| d.abs() > jump);
-            // the moving average spreads a burst's mean over hp_half samples either side, the
-            // RMS window over rms_half more: the true edge is within that reach
-            let reach = hp_half + rms_half;
-            let first = (a.saturating_sub(rms_half)..=(a + reach).min(b))
-                .find(|&j| is_jump(j))
-                .unwrap_or(a);
-            let last = (b.saturating_sub(reach).max(first)..=(b + rms_half).min(s.len() - 1))
-                .rev()
-                .find(|&j| is_jump(j))
-                .map_or(b, |j| j.saturating_sub(1).max(first));
-            // the sharpened edges stay inside the flying run
-            let (first, last) = if super::flying_runs(s, first, last).grounded.is_empty() {
-                (first, last)
-            } else {
-                (first.max(a), last.min(b))
-            };
-            let sp_exc = segment_rms(&sp_hp, first, last) > opts.factor * sp_floor;
-            let len = last + 1 - first;
-            if len < min_len {
-                // under a second is ordinary manoeuvring (a gust, a stick flick): not worth a line
-                if !sp_exc && len as f64 * ts >= 1.0 {
-                    rejected.push(Rejected {
-                        axis: Some(ax),
-                        first,
-                        last,
-                        rule: "broadband",
-                        why: format!(
-                            "broadband {} content for only {:.2} s, under the {} s a window needs to tune from",
-                            ax.cmd().name(),
-                            len as f64 * ts,
-                            opts.min_span_s
-                        ),
-                    });
-                }
-                continue;
-            }
-            let r = segment_rms(&hp, first, last);
-            spans.push(Span {
-                axis: ax,
-                first,
-                last,
-                rms: r,
-                floor,
-                setpoint_exciting: sp_exc,
-                instrument: if sp_exc { "setpoint" } else { "input" },
-            });
-        }
+        find_axis(s, ax, opts, &lens, &mut spans, &mut rejected);
     }
     (spans, rejected)
+}
+
+/// The options' spans in samples.
+struct Lengths {
+    hp_half: usize,
+    rms_half: usize,
+    bridge: usize,
+    min_len: usize,
+}
+
+/// One axis's broadband spans (pushed to `spans`) and refusals.
+fn find_axis(
+    s: &Signals,
+    ax: Axis,
+    opts: &BroadbandOptions,
+    lens: &Lengths,
+    spans: &mut Vec<Span>,
+    rejected: &mut Vec<Rejected>,
+) {
+    let ts = s.ts;
+    let cmd = s.get(ax.cmd());
+    let hp = highpass(cmd, lens.hp_half);
+    let rms = short_rms(&hp, lens.rms_half);
+    let floor = quantile(&rms, 0.1).max(opts.min_floor);
+    let sp_hp = highpass(s.get(ax.angle_sp()), lens.hp_half);
+    let sp_rms = short_rms(&sp_hp, lens.rms_half);
+    let sp_floor = quantile(&sp_rms, 0.1).max(opts.min_setpoint_floor);
+    let edges = Edges::new(cmd, lens);
+    let runs = active_runs(&rms, opts.factor * floor, lens.bridge);
+    for (a, b) in flying_only(s, ax, runs, rejected) {
+        let (first, last) = edges.sharpen(s, a, b);
+        let sp_exc = segment_rms(&sp_hp, first, last) > opts.factor * sp_floor;
+        let len = last + 1 - first;
+        if len < lens.min_len {
+            // under a second is ordinary manoeuvring (a gust, a stick flick): not worth a line
+            if !sp_exc && len as f64 * ts >= 1.0 {
+                rejected.push(Rejected {
+                    axis: Some(ax),
+                    first,
+                    last,
+                    rule: "broadband",
+                    why: format!(
+                        "broadband {} content for only {:.2} s, under the {} s a window needs to tune from",
+                        ax.cmd().name(),
+                        len as f64 * ts,
+                        opts.min_span_s
+                    ),
+                });
+            }
+            continue;
+        }
+        spans.push(Span {
+            axis: ax,
+            first,
+            last,
+            rms: segment_rms(&hp, first, last),
+            floor,
+            setpoint_exciting: sp_exc,
+            instrument: if sp_exc { "setpoint" } else { "input" },
+        });
+    }
+}
+
+/// The runs where `rms` exceeds `threshold`, gaps shorter than `bridge` bridged.
+fn active_runs(rms: &[f64], threshold: f64, bridge: usize) -> Vec<(usize, usize)> {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    let active = |k: usize| rms.get(k).is_some_and(|r| *r > threshold);
+    let mut k = 0;
+    while k < rms.len() {
+        if !active(k) {
+            k += 1;
+            continue;
+        }
+        let a = k;
+        while k < rms.len() && active(k) {
+            k += 1;
+        }
+        let b = k - 1;
+        match runs.last_mut() {
+            Some(r) if a - r.1 - 1 < bridge => r.1 = b,
+            _ => runs.push((a, b)),
+        }
+    }
+    runs
+}
+
+/// METHOD §15: only where the vehicle flew; grounded parts of a second or more are refused.
+fn flying_only(
+    s: &Signals,
+    ax: Axis,
+    runs: Vec<(usize, usize)>,
+    rejected: &mut Vec<Rejected>,
+) -> Vec<(usize, usize)> {
+    runs.into_iter()
+        .flat_map(|(a, b)| {
+            let fr = super::flying_runs(s, a, b);
+            rejected.extend(
+                fr.refusals(s, Some(ax), "broadband")
+                    .into_iter()
+                    .filter(|r| (r.last + 1 - r.first) as f64 * s.ts >= 1.0),
+            );
+            fr.flying
+        })
+        .collect()
+}
+
+/// The command's jumps, to sharpen a run's coarse edges to.
+struct Edges {
+    dcmd: Vec<f64>,
+    jump: f64,
+    hp_half: usize,
+    rms_half: usize,
+}
+
+impl Edges {
+    fn new(cmd: &[f64], lens: &Lengths) -> Edges {
+        let dcmd: Vec<f64> = cmd.windows(2).map(|w| w[1] - w[0]).collect();
+        let jump = 5.0 * mad_sigma(&dcmd);
+        Edges {
+            dcmd,
+            jump,
+            hp_half: lens.hp_half,
+            rms_half: lens.rms_half,
+        }
+    }
+
+    fn is_jump(&self, j: usize) -> bool {
+        self.jump > 0.0 && j >= 1 && self.dcmd.get(j - 1).is_some_and(|d| d.abs() > self.jump)
+    }
+
+    /// Sharpens the run `a..=b` to the command's first and last jump near its edges.
+    fn sharpen(&self, s: &Signals, a: usize, b: usize) -> (usize, usize) {
+        // the moving average spreads a burst's mean over hp_half samples either side, the
+        // RMS window over rms_half more: the true edge is within that reach
+        let (rms_half, reach) = (self.rms_half, self.hp_half + self.rms_half);
+        let first = (a.saturating_sub(rms_half)..=(a + reach).min(b))
+            .find(|&j| self.is_jump(j))
+            .unwrap_or(a);
+        let last = (b.saturating_sub(reach).max(first)..=(b + rms_half).min(s.len() - 1))
+            .rev()
+            .find(|&j| self.is_jump(j))
+            .map_or(b, |j| j.saturating_sub(1).max(first));
+        // the sharpened edges stay inside the flying run
+        if super::flying_runs(s, first, last).grounded.is_empty() {
+            (first, last)
+        } else {
+            (first.max(a), last.min(b))
+        }
+    }
 }
 
 #[cfg(test)]
