@@ -314,85 +314,27 @@ pub fn survey(s: &Signals, markers: &[Marker]) -> Survey {
         instrument_warning: None,
         warnings: Vec::new(),
     });
-    let mut found = Vec::new();
     let used = |o: Origin| (selection.origin == o).then_some("tune");
     let mut grounded = Vec::new();
     let exc_windows = clip_to_flight(s, excitation::find(s), "excitation", &mut grounded);
     let marker_windows = clip_to_flight(s, from_markers(s, markers), "marker", &mut grounded);
-    for w in exc_windows {
-        let peak = w.axis.map(|a| {
-            s.get(a.exc())
-                .get(w.first..=w.last)
-                .unwrap_or(&[])
-                .iter()
-                .fold(0.0f64, |m, v| m.max(v.abs()))
-        });
-        found.push(Found {
-            axis: w.axis,
-            rule: "excitation",
-            source: w
-                .axis
-                .map_or("*_exc".into(), |a| a.exc().name().to_string()),
-            first: w.first,
-            last: w.last,
-            amplitude: peak,
-            amplitude_unit: "normalised moment",
-            period_s: None,
-            confidence: None,
-            trim: None,
-            instrument: Some("excitation"),
-            used_by: used(Origin::Excitation),
-        });
-    }
-    for w in marker_windows {
-        found.push(Found {
-            axis: w.axis,
-            rule: "marker",
-            source: w.source.clone(),
-            first: w.first,
-            last: w.last,
-            amplitude: None,
-            amplitude_unit: "",
-            period_s: None,
-            confidence: None,
-            trim: None,
-            instrument: None,
-            used_by: used(Origin::Marker),
-        });
-    }
-    for b in &selection.broadband {
-        found.push(Found {
-            axis: Some(b.axis),
-            rule: "broadband",
-            source: b.axis.cmd().name().to_string(),
-            first: b.first,
-            last: b.last,
-            amplitude: Some(b.rms),
-            amplitude_unit: "normalised moment",
-            period_s: None,
-            confidence: None,
-            trim: None,
-            instrument: Some(b.instrument),
-            used_by: used(Origin::Broadband),
-        });
-    }
+    let mut found: Vec<Found> = exc_windows
+        .iter()
+        .map(|w| excitation_found(s, w, used(Origin::Excitation)))
+        .collect();
+    found.extend(
+        marker_windows
+            .iter()
+            .map(|w| marker_found(w, used(Origin::Marker))),
+    );
+    found.extend(
+        selection
+            .broadband
+            .iter()
+            .map(|b| broadband_found(b, used(Origin::Broadband))),
+    );
     let det = super::detect::detect(s, &super::detect::DetectOptions::default());
-    for m in &det.manoeuvres {
-        found.push(Found {
-            axis: Some(m.axis),
-            rule: m.shape.name(),
-            source: m.axis.angle_sp().name().to_string(),
-            first: m.first,
-            last: m.last,
-            amplitude: Some(m.amplitude),
-            amplitude_unit: "rad",
-            period_s: Some(m.period_s),
-            confidence: Some(m.confidence),
-            trim: Some(m.trim),
-            instrument: None,
-            used_by: Some("eval"),
-        });
-    }
+    found.extend(det.manoeuvres.iter().map(manoeuvre_found));
     let mut rejected = selection.rejected.clone();
     for r in grounded {
         if !rejected.contains(&r) {
@@ -404,6 +346,87 @@ pub fn survey(s: &Signals, markers: &[Marker]) -> Survey {
         found,
         rejected,
         selection,
+    }
+}
+
+/// An excitation window, with the peak of its excitation.
+fn excitation_found(s: &Signals, w: &Window, used_by: Option<&'static str>) -> Found {
+    let peak = w.axis.map(|a| {
+        s.get(a.exc())
+            .get(w.first..=w.last)
+            .unwrap_or(&[])
+            .iter()
+            .fold(0.0f64, |m, v| m.max(v.abs()))
+    });
+    Found {
+        axis: w.axis,
+        rule: "excitation",
+        source: w
+            .axis
+            .map_or("*_exc".into(), |a| a.exc().name().to_string()),
+        first: w.first,
+        last: w.last,
+        amplitude: peak,
+        amplitude_unit: "normalised moment",
+        period_s: None,
+        confidence: None,
+        trim: None,
+        instrument: Some("excitation"),
+        used_by,
+    }
+}
+
+/// A marker span.
+fn marker_found(w: &Window, used_by: Option<&'static str>) -> Found {
+    Found {
+        axis: w.axis,
+        rule: "marker",
+        source: w.source.clone(),
+        first: w.first,
+        last: w.last,
+        amplitude: None,
+        amplitude_unit: "",
+        period_s: None,
+        confidence: None,
+        trim: None,
+        instrument: None,
+        used_by,
+    }
+}
+
+/// A broadband span, with its command's RMS.
+fn broadband_found(b: &Span, used_by: Option<&'static str>) -> Found {
+    Found {
+        axis: Some(b.axis),
+        rule: "broadband",
+        source: b.axis.cmd().name().to_string(),
+        first: b.first,
+        last: b.last,
+        amplitude: Some(b.rms),
+        amplitude_unit: "normalised moment",
+        period_s: None,
+        confidence: None,
+        trim: None,
+        instrument: Some(b.instrument),
+        used_by,
+    }
+}
+
+/// A pilot's manoeuvre, scored for the evaluation.
+fn manoeuvre_found(m: &super::detect::Manoeuvre) -> Found {
+    Found {
+        axis: Some(m.axis),
+        rule: m.shape.name(),
+        source: m.axis.angle_sp().name().to_string(),
+        first: m.first,
+        last: m.last,
+        amplitude: Some(m.amplitude),
+        amplitude_unit: "rad",
+        period_s: Some(m.period_s),
+        confidence: Some(m.confidence),
+        trim: Some(m.trim),
+        instrument: None,
+        used_by: Some("eval"),
     }
 }
 
