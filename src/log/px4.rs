@@ -830,11 +830,33 @@ mod tests {
         );
     }
 
+    /// The autotune markers of a status stream of (time, state), with the firmware release
+    /// when one is known: (axis, start, end) each.
+    fn autotune_markers(
+        release: Option<u32>,
+        states: &[(f64, f64)],
+    ) -> Vec<(Option<Axis>, f64, f64)> {
+        let mut m = Px4Mapper::new();
+        if let Some(r) = release {
+            m.set_firmware_release(r);
+        }
+        for &(t, s) in states {
+            m.push(
+                "autotune_attitude_control_status",
+                t,
+                &fields(&[("state", s)]),
+            );
+        }
+        m.markers()
+            .iter()
+            .map(|k| (k.axis, k.start_s, k.end_s))
+            .collect()
+    }
+
     #[test]
     fn autotune_states_become_markers_in_both_numberings() {
         // PX4 ≤ 1.16: INIT 1, ROLL 2, ROLL_PAUSE 3, PITCH 4, PITCH_PAUSE 5
-        let mut m = Px4Mapper::new();
-        for (t, s) in [
+        let old = [
             (0.0, 1.0),
             (1.0, 2.0),
             (1.5, 2.0),
@@ -842,42 +864,16 @@ mod tests {
             (3.0, 3.0),
             (4.0, 4.0),
             (5.0, 4.0),
-        ] {
-            m.push(
-                "autotune_attitude_control_status",
-                t,
-                &fields(&[("state", s)]),
-            );
-        }
-        let mk = m.markers();
-        assert_eq!(mk.len(), 2);
+        ];
         assert_eq!(
-            (mk[0].axis, mk[0].start_s, mk[0].end_s),
-            (Some(Axis::Roll), 1.0, 3.0)
-        );
-        assert_eq!(
-            (mk[1].axis, mk[1].start_s, mk[1].end_s),
-            (Some(Axis::Pitch), 4.0, 5.0)
+            autotune_markers(None, &old),
+            [(Some(Axis::Roll), 1.0, 3.0), (Some(Axis::Pitch), 4.0, 5.0)]
         );
         // PX4 ≥ 1.17: ROLL 3, PITCH 6, told by the firmware version
-        let mut m = Px4Mapper::new();
-        m.set_firmware_release(0x0111_00ff);
-        for (t, s) in [(0.0, 1.0), (1.0, 3.0), (2.0, 4.0), (3.0, 6.0), (4.0, 7.0)] {
-            m.push(
-                "autotune_attitude_control_status",
-                t,
-                &fields(&[("state", s)]),
-            );
-        }
-        let mk = m.markers();
-        assert_eq!(mk.len(), 2);
+        let new = [(0.0, 1.0), (1.0, 3.0), (2.0, 4.0), (3.0, 6.0), (4.0, 7.0)];
         assert_eq!(
-            (mk[0].axis, mk[0].start_s, mk[0].end_s),
-            (Some(Axis::Roll), 1.0, 2.0)
-        );
-        assert_eq!(
-            (mk[1].axis, mk[1].start_s, mk[1].end_s),
-            (Some(Axis::Pitch), 3.0, 4.0)
+            autotune_markers(Some(0x0111_00ff), &new),
+            [(Some(Axis::Roll), 1.0, 2.0), (Some(Axis::Pitch), 3.0, 4.0)]
         );
     }
 

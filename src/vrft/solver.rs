@@ -906,13 +906,11 @@ mod tests {
         format!("theta[{k}]")
     }
 
-    #[test]
-    fn iv_recovers_an_exact_linear_model_and_normal_equations_hold() {
-        let n = 3000;
-        let lag = 3;
+    /// Three regressors driven by two instruments (lagged), plus independent parts; and the
+    /// instruments.
+    fn instrumented_regressors(n: usize, lag: usize) -> (Vec<Vec<f64>>, [Vec<f64>; 2]) {
         let s0 = noise(1, n + 3 * lag);
         let s1 = noise(2, n + 3 * lag);
-        // regressors driven by the instruments (lagged), plus independent parts
         let psi: Vec<Vec<f64>> = (0..3)
             .map(|j| {
                 let w = noise(10 + j as u64, n);
@@ -923,6 +921,14 @@ mod tests {
                     .collect()
             })
             .collect();
+        (psi, [s0, s1])
+    }
+
+    #[test]
+    fn iv_recovers_an_exact_linear_model_and_normal_equations_hold() {
+        let n = 3000;
+        let lag = 3;
+        let (psi, [s0, s1]) = instrumented_regressors(n, lag);
         let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, 0.1, 0.7, -0.3]);
         let y: Vec<Vec<f64>> = (0..2)
             .map(|a| {
@@ -974,18 +980,7 @@ mod tests {
     /// As [`noisy_problem`] with the noise seed, an AR(1) colouring of the noise and the true
     /// Θ(1, 0).
     fn noisy_problem_seeded(n: usize, lag: usize, seed: u64, colour: f64, cross: f64) -> Block {
-        let s0 = noise(1, n + 3 * lag);
-        let s1 = noise(2, n + 3 * lag);
-        let psi: Vec<Vec<f64>> = (0..3)
-            .map(|j| {
-                let w = noise(10 + j as u64, n);
-                (0..n)
-                    .map(|t| {
-                        s0[t + lag - j] * (j as f64 + 1.0) + 0.5 * s1[t + lag + j] + 0.3 * w[t]
-                    })
-                    .collect()
-            })
-            .collect();
+        let (psi, [s0, s1]) = instrumented_regressors(n, lag);
         let theta = DMatrix::from_row_slice(2, 3, &[0.5, -1.0, 2.0, cross, 0.7, -0.3]);
         let y: Vec<Vec<f64>> = (0..2)
             .map(|a| {
