@@ -5,16 +5,11 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
+
+use common::vrft;
 
 use serde_json::Value;
-
-fn vrft(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .expect("run vrft")
-}
 
 fn fleet_dir(name: &str) -> common::Scratch {
     let d = common::tmpdir("batch", name);

@@ -5,17 +5,10 @@
 mod common;
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use common::*;
 use vrft::signals::{csv, Channel, Signals};
-
-fn vrft(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .expect("run vrft")
-}
 
 fn tmpdir(name: &str) -> common::Scratch {
     common::tmpdir("cli", name)

@@ -11,21 +11,11 @@ mod common;
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::{Command, Output};
 
-fn vrft(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .expect("run vrft")
-}
+use common::{text, vrft};
 
 fn tmpdir(name: &str) -> common::Scratch {
     common::tmpdir("params", name)
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
 }
 
 fn s(p: &Path) -> &str {

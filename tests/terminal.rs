@@ -12,6 +12,8 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
+use common::text;
+
 const BIN: &str = env!("CARGO_BIN_EXE_vrft");
 
 fn vrft(args: &[&str]) -> Output {
@@ -20,10 +22,6 @@ fn vrft(args: &[&str]) -> Output {
         .env_remove("NO_COLOR")
         .output()
         .expect("run vrft")
-}
-
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
 }
 
 fn tmpdir(name: &str) -> common::Scratch {

@@ -6,8 +6,6 @@
 
 mod common;
 
-use std::process::{Command, Output};
-
 use common::*;
 use vrft::log::Marker;
 use vrft::signals::{csv, Axis, Channel, Signals};
@@ -481,13 +479,6 @@ fn the_setpoint_instrument_recovers_exact_gains() {
     // a window where the set-point never moves is refused, saying why
     let e = tune(&s, &opts(Instrument::Setpoint)).unwrap_err();
     assert!(e.to_string().contains("set-point"), "{e}");
-}
-
-fn vrft(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .expect("run vrft")
 }
 
 #[test]
