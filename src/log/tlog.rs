@@ -85,6 +85,113 @@ const fn crc_tables() -> [[u16; 256]; 4] {
 
 static CRC_TABLES: [[u16; 256]; 4] = crc_tables();
 
+/// Bit `v` is set when `v` is an entry of `CRC_TABLES[0]`: the last CRC step
+/// `(c >> 8) ^ T0[(c as u8) ^ extra]` can give `stored` for some CRC_EXTRA exactly when
+/// `stored ^ (c >> 8)` is an entry (the index runs over all 256 values as the extra does).
+const fn table_image() -> [u64; 1024] {
+    let t = crc_tables();
+    let mut bits = [0u64; 1024];
+    let mut i = 0;
+    while i < 256 {
+        let v = t[0][i] as usize;
+        bits[v / 64] |= 1 << (v % 64);
+        i += 1;
+    }
+    bits
+}
+
+static TABLE_IMAGE: [u64; 1024] = table_image();
+
+/// True when some CRC_EXTRA byte, added to the running CRC `partial`, gives `stored`.
+#[inline]
+fn some_extra_matches(partial: u16, stored: u16) -> bool {
+    let v = usize::from(stored ^ (partial >> 8));
+    TABLE_IMAGE
+        .get(v / 64)
+        .is_some_and(|w| w >> (v % 64) & 1 != 0)
+}
+
+/// The longest span a frame's CRC covers: a MAVLink 2 header after the magic, 255 payload bytes.
+const MAX_CRC_SPAN: usize = V2_HEADER - 1 + 255;
+
+/// `SHIFT[n]` is the CRC register map of `n` zero-state steps, split by byte: the state `x`
+/// after `n` more bytes, with those bytes' own effect left out, is
+/// `SHIFT[n][0][x & 0xFF] ^ SHIFT[n][1][x >> 8]` (the byte step is linear in the state).
+fn shift_tables() -> &'static [[[u16; 256]; 2]] {
+    static SHIFT: std::sync::OnceLock<Vec<[[u16; 256]; 2]>> = std::sync::OnceLock::new();
+    SHIFT.get_or_init(|| {
+        let step = |c: u16| (c >> 8) ^ CRC_TABLES[0][usize::from(c as u8)];
+        let mut out = Vec::with_capacity(MAX_CRC_SPAN + 1);
+        let mut cur = [[0u16; 256]; 2];
+        for i in 0..256u16 {
+            cur[0][usize::from(i)] = i;
+            cur[1][usize::from(i)] = i << 8;
+        }
+        out.push(cur);
+        for _ in 0..MAX_CRC_SPAN {
+            for half in &mut cur {
+                for v in half.iter_mut() {
+                    *v = step(*v);
+                }
+            }
+            out.push(cur);
+        }
+        out
+    })
+}
+
+/// Positions of running CRC states kept by [`WindowCrc`] (a power of two above the longest
+/// frame record).
+const RING: usize = 512;
+
+/// The CRC of any span of the buffer in constant time, for the scan through garbage, where
+/// every byte can start a candidate frame: the CRC step is affine in (state, byte), so with
+/// `S(i)` the state after the bytes from some origin up to `i` starting from zero,
+/// `crc(a..b) = A^(b-a)(0xFFFF ^ S(a)) ^ S(b)` where `A^n` is `n` zero-state steps
+/// ([`shift_tables`]). `S` is kept for the last [`RING`] positions and extended byte by byte,
+/// so each byte of the file is stepped once however many candidates cover it.
+struct WindowCrc {
+    states: Box<[u16; RING]>,
+    /// `S` is known for `lo..=hi`.
+    lo: usize,
+    hi: usize,
+}
+
+impl WindowCrc {
+    fn new() -> WindowCrc {
+        WindowCrc {
+            states: Box::new([0; RING]),
+            lo: 0,
+            hi: 0,
+        }
+    }
+
+    /// The MAVLink CRC (from 0xFFFF) of `buf[a..b]`; `b - a` at most [`MAX_CRC_SPAN`] and `a`
+    /// not before the `a` of an earlier call (else it is recomputed from `a`).
+    fn crc(&mut self, buf: &[u8], a: usize, b: usize) -> Option<u16> {
+        let shift = shift_tables().get(b.checked_sub(a)?)?;
+        if b > buf.len() {
+            return None;
+        }
+        if a > self.hi || a < self.lo.max((self.hi + 1).saturating_sub(RING)) {
+            self.lo = a;
+            self.hi = a;
+            self.states[a % RING] = 0;
+        }
+        if b > self.hi {
+            let mut s = self.states[self.hi % RING];
+            for &byte in buf.get(self.hi..b)? {
+                s = crc_accumulate(s, byte);
+                self.hi += 1;
+                self.states[self.hi % RING] = s;
+            }
+        }
+        // a and b are both within the last RING positions (b - a < RING).
+        let x = 0xFFFF ^ self.states[a % RING];
+        Some(shift[0][usize::from(x as u8)] ^ shift[1][usize::from(x >> 8)] ^ self.states[b % RING])
+    }
+}
+
 /// Adds one byte to a running MAVLink (X.25 / MCRF4XX) CRC.
 #[inline]
 pub fn crc_accumulate(crc: u16, b: u8) -> u16 {
@@ -120,6 +227,8 @@ struct Dialect {
     extra: Vec<u8>,
     name: Vec<&'static str>,
     wide: HashMap<u32, Option<(u8, &'static str)>>,
+    /// The last id looked up in `wide` (the scan through garbage asks for one id again and again).
+    last_wide: Option<(u32, Option<(u8, &'static str)>)>,
 }
 
 const DENSE_IDS: usize = 1 << 16;
@@ -135,6 +244,7 @@ impl Dialect {
             extra: vec![0; DENSE_IDS],
             name: vec![""; DENSE_IDS],
             wide: HashMap::new(),
+            last_wide: None,
         }
     }
 
@@ -162,7 +272,14 @@ impl Dialect {
                 }
                 r
             }
-            None => *self.wide.entry(id).or_insert_with(|| look_up(id)),
+            None => match self.last_wide {
+                Some((last, r)) if last == id => r,
+                _ => {
+                    let r = *self.wide.entry(id).or_insert_with(|| look_up(id));
+                    self.last_wide = Some((id, r));
+                    r
+                }
+            },
         }
     }
 }
@@ -238,7 +355,15 @@ pub struct FrameReader<'a> {
     in_run: bool,
     stats: FrameStats,
     dialect: Dialect,
+    window: WindowCrc,
+    /// The last run of one byte value measured by [`FrameReader::past_run`]: (value, end).
+    run: (u8, usize),
 }
+
+/// Bytes that decide whether a record starts at a position: the longest record (signed
+/// MAVLink 2, 255 payload bytes) and the magic of the next one (which an unknown id needs).
+const DECIDING_SPAN: usize =
+    TIMESTAMP_LEN + V2_HEADER + 255 + CRC_LEN + SIGNATURE_LEN + TIMESTAMP_LEN + 1;
 
 impl<'a> FrameReader<'a> {
     /// A reader over a whole tlog.
@@ -250,12 +375,38 @@ impl<'a> FrameReader<'a> {
             in_run: false,
             stats: FrameStats::default(),
             dialect: Dialect::new(),
+            window: WindowCrc::new(),
+            run: (0, 0),
         }
     }
 
     /// What the framing has noticed so far.
     pub fn stats(&self) -> &FrameStats {
         &self.stats
+    }
+
+    /// The first start after `p` that a failed candidate at `p` does not decide: a candidate is
+    /// decided by the [`DECIDING_SPAN`] bytes from it, so inside a run of one byte value every
+    /// start whose span lies in the run fails as `p` did (all-0xFD or all-0xFE input is one
+    /// such run). Elsewhere `p + 1`.
+    fn past_run(&mut self, p: usize) -> usize {
+        let buf = self.buf;
+        let Some(&v) = buf.get(p) else {
+            return p + 1;
+        };
+        if buf.get(p + DECIDING_SPAN - 1) != Some(&v) {
+            return p + 1;
+        }
+        let end = if self.run.0 == v && p < self.run.1 {
+            self.run.1
+        } else {
+            let rest = buf.get(p..).unwrap_or_default();
+            let end = p + rest.iter().position(|&b| b != v).unwrap_or(rest.len());
+            self.run = (v, end);
+            end
+        };
+        // The candidates p..=end - DECIDING_SPAN see the same bytes.
+        (end + 1).saturating_sub(DECIDING_SPAN).max(p + 1)
     }
 
     fn is_magic(b: u8) -> bool {
@@ -293,7 +444,16 @@ impl<'a> FrameReader<'a> {
             Some(&[lo, hi]) => u16::from_le_bytes([lo, hi]),
             _ => return Err(Miss::Incomplete),
         };
-        let partial = crc16(crc_body);
+        // Where a record is expected, the CRC straight; in a scan, every position is a
+        // candidate, and the window CRC costs one step per byte of the file instead of one per
+        // byte of every candidate.
+        let partial = if self.in_sync {
+            crc16(crc_body)
+        } else {
+            self.window
+                .crc(buf, p + TIMESTAMP_LEN + 1, p + body_end)
+                .ok_or(Miss::Incomplete)?
+        };
         let name = match self.dialect.info(msgid) {
             Some((extra, name)) => {
                 if crc_accumulate(partial, extra) != stored {
@@ -309,8 +469,7 @@ impl<'a> FrameReader<'a> {
                     Some([]) | None => true,
                     Some(rest) => rest.get(TIMESTAMP_LEN).is_some_and(|&m| Self::is_magic(m)),
                 };
-                let some_extra = (0..=255u8).any(|e| crc_accumulate(partial, e) == stored);
-                if !(next_ok && some_extra) {
+                if !(next_ok && some_extra_matches(partial, stored)) {
                     if self.in_sync {
                         self.stats.bad_crc += 1;
                     }
@@ -379,7 +538,7 @@ impl<'a> Iterator for FrameReader<'a> {
                 Err(_) => {
                     self.in_sync = false;
                     // The next place where a magic byte sits right after a timestamp.
-                    let from = p + TIMESTAMP_LEN + 1;
+                    let from = self.past_run(p) + TIMESTAMP_LEN;
                     let q = self
                         .buf
                         .get(from..)
@@ -787,6 +946,36 @@ mod tests {
                 .iter()
                 .fold(0xFFFF, |c, &b| crc_accumulate(c, b));
             assert_eq!(crc16(&data[..len]), one, "length {len}");
+        }
+    }
+
+    #[test]
+    fn window_crc_equals_the_straight_crc_on_every_span() {
+        let data: Vec<u8> = (0..3000u32).map(|i| (i * 2654435761 >> 13) as u8).collect();
+        let mut w = WindowCrc::new();
+        // Candidates in increasing order, with jumps past the ring and back-to-back spans.
+        let mut a = 0;
+        while a + MAX_CRC_SPAN < data.len() {
+            for n in [0, 1, 2, 5, 17, 100, MAX_CRC_SPAN] {
+                assert_eq!(
+                    w.crc(&data, a, a + n),
+                    Some(crc16(&data[a..a + n])),
+                    "{a} {n}"
+                );
+            }
+            a += if a % 7 == 0 { 600 } else { 1 + a % 5 };
+        }
+        assert_eq!(w.crc(&data, 10, 10 + MAX_CRC_SPAN + 1), None);
+        assert_eq!(w.crc(&data, data.len() - 3, data.len() + 1), None);
+    }
+
+    #[test]
+    fn the_extra_image_equals_trying_every_extra() {
+        for partial in (0..=u16::MAX).step_by(97) {
+            for stored in (0..=u16::MAX).step_by(61) {
+                let any = (0..=255u8).any(|e| crc_accumulate(partial, e) == stored);
+                assert_eq!(some_extra_matches(partial, stored), any);
+            }
         }
     }
 
