@@ -227,6 +227,10 @@ pub struct LogSelectArgs {
     /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
     #[arg(long)]
     pub instance: Option<u8>,
+    /// Largest decompressed MCAP chunk accepted, MiB (default 256): a chunk declaring more is
+    /// refused before it is decompressed.
+    #[arg(long, value_name = "MIB", value_parser = clap::value_parser!(u64).range(1..=1 << 24))]
+    pub max_chunk_mib: Option<u64>,
 }
 
 impl LogSelectArgs {
@@ -235,6 +239,7 @@ impl LogSelectArgs {
         vrft::log::ReadOptions {
             sysid: self.sysid,
             instance: self.instance,
+            max_chunk_bytes: self.max_chunk_mib.map(|m| m << 20),
             ..Default::default()
         }
     }

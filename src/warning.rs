@@ -184,6 +184,10 @@ pub enum Warning {
     },
     /// An MCAP schema or channel record that cannot be parsed.
     BadRecord {
+        /// Record kind (`schema`, `channel`).
+        kind: &'static str,
+        /// Where it is (`near byte N`, or its place in a chunk).
+        place: String,
         /// The parse error.
         error: String,
     },
@@ -558,7 +562,7 @@ impl fmt::Display for Warning {
             UnsortedTimestamps { channel } => write!(f, "{channel}: timestamps out of order in the log; samples sorted by time"),
             ChannelSkipped { why, .. } => f.write_str(why),
             Xcdr2Alignment { topic } => write!(f, "channel `{topic}`: payloads align 8-byte values to 4 bytes (XCDR2 style) under an XCDR1 header; decoded that way"),
-            BadRecord { error } => write!(f, "a schema or channel record could not be parsed ({error}); it is ignored"),
+            BadRecord { kind, place, error } => write!(f, "the {kind} record {place} could not be parsed ({error}); it is ignored, so the messages that need it are not decoded (if the recorder crashed, `mcap recover` from the MCAP CLI may rebuild the file)"),
             NoSummary { error: None } => f.write_str("the file has no summary section: read linearly from the start"),
             NoSummary { error: Some(e) } => write!(f, "the summary section cannot be read ({e}): read linearly from the start"),
             CountMismatch { counted, read } => write!(f, "the summary statistics count {counted} messages but {read} were read"),

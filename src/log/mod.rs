@@ -136,6 +136,20 @@ pub struct ReadOptions {
     /// Where the reader reports the bytes it has consumed (for a progress line); None: nothing
     /// is reported.
     pub progress: Option<progress::Progress>,
+    /// The most bytes one compressed MCAP chunk may decompress to; None:
+    /// [`DEFAULT_MAX_CHUNK_MIB`] MiB. A chunk that declares more is refused before it is
+    /// decompressed (`--max-chunk-mib`).
+    pub max_chunk_bytes: Option<u64>,
+}
+
+/// The default cap on one decompressed MCAP chunk, MiB (recorders write chunks of a few MiB).
+pub const DEFAULT_MAX_CHUNK_MIB: u64 = 256;
+
+impl ReadOptions {
+    /// The chunk cap in bytes.
+    pub fn chunk_cap(&self) -> u64 {
+        self.max_chunk_bytes.unwrap_or(DEFAULT_MAX_CHUNK_MIB << 20)
+    }
 }
 
 /// Why a log could not be read.

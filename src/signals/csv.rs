@@ -34,7 +34,7 @@ pub enum CsvError {
     },
     /// A required column is absent.
     #[error(
-        "`{path}` line 1: column `{column}` is missing; the header must hold all of {expected}"
+        "`{path}` line 1: column `{column}` is missing; the header must hold all of {expected}{hint}"
     )]
     MissingColumn {
         /// File.
@@ -43,6 +43,8 @@ pub enum CsvError {
         column: &'static str,
         /// The full expected header.
         expected: String,
+        /// What the header looks like instead (`; ` and a sentence), or empty.
+        hint: String,
     },
     /// A column name appears twice.
     #[error(
@@ -98,6 +100,22 @@ pub enum CsvError {
         /// The text found.
         text: String,
     },
+    /// A value so large that the regression's sums of products would overflow.
+    #[error("`{path}` line {line}, column `{column}` ({col_no}): `{text}` is too large to tune with (magnitude over {limit:e}, where the regression's sums of squares overflow); is the column in its METHOD §1 unit, or the field damaged?")]
+    TooLarge {
+        /// File.
+        path: PathBuf,
+        /// Line.
+        line: u64,
+        /// Column name.
+        column: &'static str,
+        /// 1-based column number.
+        col_no: usize,
+        /// The text found.
+        text: String,
+        /// The largest magnitude accepted.
+        limit: f64,
+    },
     /// time_s does not increase.
     #[error("`{path}` line {line}, column `time_s`: time goes from {prev} s to {t} s; rows must be in increasing time order (sort the file, or remove the repeated rows)")]
     TimeNotIncreasing {
@@ -141,6 +159,35 @@ pub struct CsvRecord {
     pub signals: Signals,
     /// Warnings (extra columns ignored, resampling done).
     pub warnings: Vec<Warning>,
+}
+
+/// The largest magnitude a CSV value may have: far past any physical signal in METHOD §1's
+/// units, and small enough that the products and sums of the regression (squares of filtered
+/// signals over millions of rows) stay finite.
+pub const MAX_MAGNITUDE: f64 = 1e100;
+
+/// Why the header lacks `missing`, when it can be seen: one field holding `;` or tabs (another
+/// separator, likely with decimal commas), or the name in another case. Empty when nothing
+/// explains it.
+fn header_hint(head: &csv::StringRecord, missing: &str) -> String {
+    let fields: Vec<&str> = head
+        .iter()
+        .map(|f| f.trim_start_matches('\u{feff}'))
+        .collect();
+    let one = |sep: char| fields.len() <= 2 && fields.iter().any(|f| f.contains(sep));
+    if one(';') {
+        return "; the header is split by `;`, not `,`: the file looks written with `;` separators (and likely decimal commas, as spreadsheets in many locales write); the canonical CSV uses `,` between fields and `.` in numbers (convert with e.g. `sed 's/,/./g; s/;/,/g'`)".into();
+    }
+    if one('\t') {
+        return "; the header is split by tabs, not `,`: convert the file to `,` separators (e.g. `tr '\\t' ','`)".into();
+    }
+    if let Some(found) = fields
+        .iter()
+        .find(|f| f.eq_ignore_ascii_case(missing) || f.trim().eq_ignore_ascii_case(missing))
+    {
+        return format!("; found `{found}`: headers are lower case (`{missing}`)");
+    }
+    String::new()
 }
 
 /// The canonical header line.
@@ -263,6 +310,7 @@ fn read_observed<R: std::io::Read>(
                 path: p(),
                 column,
                 expected: header(),
+                hint: header_hint(&head, column),
             });
         }
     }
@@ -312,6 +360,16 @@ fn read_observed<R: std::io::Read>(
                     column: names[s],
                     col_no: col + 1,
                     text: text.to_string(),
+                });
+            }
+            if v.abs() > MAX_MAGNITUDE {
+                return Err(CsvError::TooLarge {
+                    path: p(),
+                    line,
+                    column: names[s],
+                    col_no: col + 1,
+                    text: text.to_string(),
+                    limit: MAX_MAGNITUDE,
                 });
             }
             if s == 0 {

@@ -57,6 +57,29 @@ pub(super) fn unpack(
     }
 }
 
+/// The message refusing a compressed chunk whose declared size is over `cap` bytes (None: within
+/// it). The decompression itself is bounded by the declared size ([`unpack`]), so no chunk ever
+/// takes more than the cap, whatever its bytes really hold.
+pub(super) fn over_cap(
+    header: &mcap::records::ChunkHeader,
+    compressed: usize,
+    offset: u64,
+    cap: u64,
+) -> Option<String> {
+    if header.compression.is_empty() || header.uncompressed_size <= cap {
+        return None;
+    }
+    let mib = |b: u64| b.div_ceil(1 << 20);
+    Some(format!(
+        "the {} chunk record near byte {offset} declares {} bytes ({} MiB) of records from {compressed} compressed bytes, more than the limit of {cap} bytes ({} MiB) on one decompressed chunk; if the file is genuine, raise the limit with --max-chunk-mib {}",
+        header.compression,
+        header.uncompressed_size,
+        mib(header.uncompressed_size),
+        mib(cap),
+        mib(header.uncompressed_size)
+    ))
+}
+
 /// How [`read_inner`] reads (the defaults are the fast ones; the others are the references
 /// the tests compare them with).
 #[derive(Clone, Copy, Debug, Default)]
@@ -231,6 +254,7 @@ pub(super) fn read_inner(
     let mut fed = 0usize;
     let mut released = 0usize;
     let mut failure: Option<McapError> = None;
+    let mut refused: Option<String> = None;
     let parallel = !mode.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
     std::thread::scope(|sc| {
         // Compressed chunks are decompressed on a second thread while this one decodes the
@@ -289,6 +313,12 @@ pub(super) fn read_inner(
                 }) => {
                     let offset = fed.saturating_sub(body.len()) as u64;
                     let chunk = mcap::parse_record(op::CHUNK, body);
+                    if let Ok(Record::Chunk { header, data }) = &chunk {
+                        if let Some(m) = over_cap(header, data.len(), offset, opts.chunk_cap()) {
+                            refused = Some(m);
+                            break;
+                        }
+                    }
                     if pipe.is_none() {
                         if let Ok(Record::Chunk { header, .. }) = &chunk {
                             if matches!(header.compression.as_str(), "zstd" | "lz4") {
@@ -323,7 +353,8 @@ pub(super) fn read_inner(
                         if let Some(p) = &mut pipe {
                             p.drain(&mut rd);
                         }
-                        rd.record(opcode, body);
+                        let near = fed.saturating_sub(body.len());
+                        rd.record(opcode, body, &|| format!("near byte {near}"));
                     }
                 }
                 Err(e) => {
@@ -337,6 +368,12 @@ pub(super) fn read_inner(
         }
     });
 
+    if let Some(message) = refused {
+        return Err(LogError::Unsupported {
+            path: path.to_path_buf(),
+            message,
+        });
+    }
     if let Some(p) = progress {
         p.set(data.len() as u64);
     }

@@ -258,7 +258,8 @@ impl Reader {
         }
     }
 
-    pub(super) fn record(&mut self, opcode: u8, body: &[u8]) {
+    /// One record outside the chunks or inside one; `place` says where it is (for messages).
+    pub(super) fn record(&mut self, opcode: u8, body: &[u8], place: &dyn Fn() -> String) {
         match opcode {
             op::MESSAGE => self.message(body),
             op::SCHEMA | op::CHANNEL => match mcap::parse_record(opcode, body) {
@@ -270,6 +271,8 @@ impl Reader {
                 }
                 Ok(_) => {}
                 Err(e) => self.warnings.push(Warning::BadRecord {
+                    kind: opcode_name(opcode),
+                    place: place(),
                     error: e.to_string(),
                 }),
             },
@@ -323,6 +326,10 @@ impl Reader {
         data: &[u8],
         approx_offset: u64,
     ) {
+        if let Some(m) = over_cap(header, data.len(), approx_offset, self.opts.chunk_cap()) {
+            self.chunk_errors.push(m);
+            return;
+        }
         let mut buf = std::mem::take(&mut self.chunk_buf);
         let (where_, fault) = unpack(header, data, &mut buf);
         let records: &[u8] = match where_ {
@@ -358,7 +365,9 @@ impl Reader {
                 });
                 break;
             };
-            self.record(opcode, rec);
+            self.record(opcode, rec, &|| {
+                format!("at byte {pos} of the records of the chunk near byte {approx_offset}")
+            });
             pos = start + rec.len();
         }
         if let Some(f) = fault {
