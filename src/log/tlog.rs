@@ -447,16 +447,18 @@ impl<'a> FrameReader<'a> {
         // Where a record is expected, the CRC straight; in a scan, every position is a
         // candidate, and the window CRC costs one step per byte of the file instead of one per
         // byte of every candidate.
-        let partial = if self.in_sync {
-            crc16(crc_body)
-        } else {
-            self.window
-                .crc(buf, p + TIMESTAMP_LEN + 1, p + body_end)
-                .ok_or(Miss::Incomplete)?
+        let partial = |me: &mut Self| {
+            if me.in_sync {
+                Ok(crc16(crc_body))
+            } else {
+                me.window
+                    .crc(buf, p + TIMESTAMP_LEN + 1, p + body_end)
+                    .ok_or(Miss::Incomplete)
+            }
         };
         let name = match self.dialect.info(msgid) {
             Some((extra, name)) => {
-                if crc_accumulate(partial, extra) != stored {
+                if crc_accumulate(partial(self)?, extra) != stored {
                     if self.in_sync {
                         self.stats.bad_crc += 1;
                     }
@@ -469,7 +471,8 @@ impl<'a> FrameReader<'a> {
                     Some([]) | None => true,
                     Some(rest) => rest.get(TIMESTAMP_LEN).is_some_and(|&m| Self::is_magic(m)),
                 };
-                if !(next_ok && some_extra_matches(partial, stored)) {
+                // the cheap test first: most candidates in garbage have an unknown id
+                if !(next_ok && some_extra_matches(partial(self)?, stored)) {
                     if self.in_sync {
                         self.stats.bad_crc += 1;
                     }
