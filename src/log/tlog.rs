@@ -19,7 +19,9 @@
 //!
 //! Resynchronisation: where a record does not parse (no magic after the timestamp, a bad CRC,
 //! a frame that runs past the end of the file) the reader looks for the next byte that can be
-//! a magic eight bytes into a record and tries again there. Every byte passed over is counted,
+//! a magic eight bytes into a record and tries again there (in constant time per byte: the
+//! scan's CRCs come from a window of running CRC states, and a failed candidate inside a run of
+//! one byte value decides the run; [`WindowCrc`], [`FrameReader::past_run`]). Every byte passed over is counted,
 //! as is every bad CRC seen at a position where a record was expected (a bad CRC on a candidate
 //! found while scanning garbage is just garbage). Frames whose id is outside the dialect have no
 //! known CRC_EXTRA: they are accepted, as `UNKNOWN_<id>`, when one of the 256 possible extras
