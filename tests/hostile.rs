@@ -163,7 +163,7 @@ fn an_honest_zstd_bomb_is_refused_fast_with_the_limit_and_the_option() {
         assert_eq!(o.status.code(), Some(1), "{cmd}: {e}");
         assert!(secs < 5.0, "{cmd}: {secs:.1} s");
         for want in [
-            "zstd chunk record near byte",
+            "zstd chunk record at byte 29 ",
             "declares 4456448000 bytes (4250 MiB)",
             "limit of 268435456 bytes (256 MiB)",
             "--max-chunk-mib 4250",

@@ -385,6 +385,31 @@ mod tests {
     }
 
     #[test]
+    fn a_bad_channel_record_is_named_with_its_kind_and_offset() {
+        let record = |out: &mut Vec<u8>, op: u8, body: &[u8]| {
+            out.push(op);
+            out.extend_from_slice(&(body.len() as u64).to_le_bytes());
+            out.extend_from_slice(body);
+        };
+        let mut f = mcap::MAGIC.to_vec();
+        record(&mut f, op::HEADER, &[0; 8]); // empty profile and library
+        let at = f.len();
+        record(&mut f, op::CHANNEL, &[1, 0, 0]); // cut inside its fields
+        record(&mut f, op::DATA_END, &[0; 4]);
+        record(&mut f, op::FOOTER, &[0; 20]);
+        f.extend_from_slice(mcap::MAGIC);
+        let d = read_bytes(Path::new("bad.mcap"), &f, &ReadOptions::default()).unwrap();
+        let texts = crate::warning::texts(&d.warnings);
+        let want = format!("the channel record at byte {at} could not be parsed");
+        assert!(
+            texts
+                .iter()
+                .any(|t| t.contains(&want) && t.contains("mcap recover")),
+            "{texts:?}"
+        );
+    }
+
+    #[test]
     fn cdr_writer_aligns_after_the_header() {
         let mut m = Cdr::new();
         m.u8(1).u64(2);

@@ -71,7 +71,7 @@ pub(super) fn over_cap(
     }
     let mib = |b: u64| b.div_ceil(1 << 20);
     Some(format!(
-        "the {} chunk record near byte {offset} declares {} bytes ({} MiB) of records from {compressed} compressed bytes, more than the limit of {cap} bytes ({} MiB) on one decompressed chunk; if the file is genuine, raise the limit with --max-chunk-mib {}",
+        "the {} chunk record at byte {offset} declares {} bytes ({} MiB) of records from {compressed} compressed bytes, more than the limit of {cap} bytes ({} MiB) on one decompressed chunk; if the file is genuine, raise the limit with --max-chunk-mib {}",
         header.compression,
         header.uncompressed_size,
         mib(header.uncompressed_size),
@@ -255,6 +255,9 @@ pub(super) fn read_inner(
     let mut released = 0usize;
     let mut failure: Option<McapError> = None;
     let mut refused: Option<String> = None;
+    // Where the next record starts: the linear reader yields every record after the magic, in
+    // file order (header, data end and footer included).
+    let mut at = mcap::MAGIC.len() as u64;
     let parallel = !mode.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
     std::thread::scope(|sc| {
         // Compressed chunks are decompressed on a second thread while this one decodes the
@@ -311,7 +314,8 @@ pub(super) fn read_inner(
                     opcode: op::CHUNK,
                     data: body,
                 }) => {
-                    let offset = fed.saturating_sub(body.len()) as u64;
+                    let offset = at;
+                    at += 9 + body.len() as u64;
                     let chunk = mcap::parse_record(op::CHUNK, body);
                     if let Ok(Record::Chunk { header, data }) = &chunk {
                         if let Some(m) = over_cap(header, data.len(), offset, opts.chunk_cap()) {
@@ -347,14 +351,15 @@ pub(super) fn read_inner(
                     }
                 }
                 Ok(LinearReadEvent::Record { opcode, data: body }) => {
+                    let here = at;
+                    at += 9 + body.len() as u64;
                     // Only these records change what the reader knows (message indexes and
                     // the like between chunks do not wait for the pipeline).
                     if matches!(opcode, op::MESSAGE | op::SCHEMA | op::CHANNEL) {
                         if let Some(p) = &mut pipe {
                             p.drain(&mut rd);
                         }
-                        let near = fed.saturating_sub(body.len());
-                        rd.record(opcode, body, &|| format!("near byte {near}"));
+                        rd.record(opcode, body, &|| format!("at byte {here}"));
                     }
                 }
                 Err(e) => {
