@@ -111,9 +111,9 @@ fn read(ext: &str, bytes: &[u8]) -> Result<Result<vrft::signals::RawSignals, Sig
     let opts = ReadOptions::default();
     let data = match ext {
         "ulg" => vrft::log::ulog::read_bytes(bytes, path, &opts),
-        "bin" => vrft::log::dataflash::read_bytes(bytes, path),
-        "tlog" => vrft::log::tlog::parse(bytes, path, &opts),
-        "mcap" => vrft::log::mcap::read_bytes(path, bytes, &opts),
+        "bin" => vrft::log::dataflash::read_bytes(bytes, path, &opts),
+        "tlog" => vrft::log::tlog::read_bytes(bytes, path, &opts),
+        "mcap" => vrft::log::mcap::read_bytes(bytes, path, &opts),
         "csv" => {
             return csv::read(bytes, path)
                 .map(|r| Err(r.signals))

@@ -10,7 +10,7 @@ use vrft::log::ReadOptions;
 fuzz_target!(|data: &[u8]| {
     let (path, opts) = (Path::new("fuzz"), ReadOptions::default());
     let _ = (path, &opts);
-    if let Ok(d) = vrft::log::mcap::read_bytes(path, data, &opts) {
+    if let Ok(d) = vrft::log::mcap::read_bytes(data, path, &opts) {
         let _ = vrft::signals::resample::to_grid(&d.raw, None);
     }
 });

@@ -380,7 +380,7 @@ mod tests {
         record(&mut f, op::DATA_END, &[0; 4]);
         record(&mut f, op::FOOTER, &[0; 20]);
         f.extend_from_slice(mcap::MAGIC);
-        let d = read_bytes(Path::new("bad.mcap"), &f, &ReadOptions::default()).unwrap();
+        let d = read_bytes(&f, Path::new("bad.mcap"), &ReadOptions::default()).unwrap();
         let texts = crate::warning::texts(&d.warnings);
         let want = format!("the channel record at byte {at} could not be parsed");
         assert!(
