@@ -104,9 +104,15 @@ enum End {
     Gains,
 }
 
+/// What a reader gave: a log's raw series, or a CSV's record (already on its grid).
+enum Read {
+    Raw(Box<vrft::signals::RawSignals>),
+    Gridded(Box<Signals>),
+}
+
 /// Reads `bytes` as format `ext` through the reader entry point the fuzz target uses; the
 /// logs' raw series (None for a CSV, read straight onto its grid) or the CSV's record.
-fn read(ext: &str, bytes: &[u8]) -> Result<Result<vrft::signals::RawSignals, Signals>, String> {
+fn read(ext: &str, bytes: &[u8]) -> Result<Read, String> {
     let path = Path::new("mutant");
     let opts = ReadOptions::default();
     let data = match ext {
@@ -116,20 +122,21 @@ fn read(ext: &str, bytes: &[u8]) -> Result<Result<vrft::signals::RawSignals, Sig
         "mcap" => vrft::log::mcap::read_bytes(bytes, path, &opts),
         "csv" => {
             return csv::read(bytes, path)
-                .map(|r| Err(r.signals))
+                .map(|r| Read::Gridded(Box::new(r.signals)))
                 .map_err(|e| e.to_string())
         }
         _ => unreachable!(),
     };
-    data.map(|d| Ok(d.raw)).map_err(|e| e.to_string())
+    data.map(|d| Read::Raw(Box::new(d.raw)))
+        .map_err(|e| e.to_string())
 }
 
 /// read → grid → windows → tune.
 fn pipeline(ext: &str, bytes: &[u8]) -> End {
     let s = match read(ext, bytes) {
         Err(_) => return End::ReadError,
-        Ok(Err(s)) => s,
-        Ok(Ok(raw)) => match resample::to_grid(&raw, None) {
+        Ok(Read::Gridded(s)) => *s,
+        Ok(Read::Raw(raw)) => match resample::to_grid(&raw, None) {
             Ok(g) => g.signals,
             Err(_) => return End::GridError,
         },

@@ -953,7 +953,9 @@ mod tests {
 
     #[test]
     fn window_crc_equals_the_straight_crc_on_every_span() {
-        let data: Vec<u8> = (0..3000u32).map(|i| (i * 2654435761 >> 13) as u8).collect();
+        let data: Vec<u8> = (0..3000u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect();
         let mut w = WindowCrc::new();
         // Candidates in increasing order, with jumps past the ring and back-to-back spans.
         let mut a = 0;
