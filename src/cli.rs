@@ -19,6 +19,11 @@ pub struct Cli {
     /// Print no warnings or progress on stderr (errors are still printed).
     #[arg(long, short, global = true)]
     pub quiet: bool,
+    /// Print every warning on stderr, the informational ones too (parameter changes, messages
+    /// the firmware logged, flight modes), none grouped; the default prints each warning that
+    /// bears on the result once and groups repeats.
+    #[arg(long, short, global = true, conflicts_with = "quiet")]
+    pub verbose: bool,
     /// The subcommand.
     #[command(subcommand)]
     pub command: Command,

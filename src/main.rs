@@ -17,7 +17,7 @@ fn main() -> ExitCode {
             return ExitCode::from(code);
         }
     };
-    cmd::term::init(args.quiet);
+    cmd::term::init(args.quiet, args.verbose);
     match cmd::dispatch(args) {
         Ok(()) => ExitCode::SUCCESS,
         Err(err) => {

@@ -26,6 +26,28 @@ pub enum Warning {
         /// The text.
         detail: String,
     },
+    /// A parameter that changed during the log (the value at the start is used).
+    ParamChanged {
+        /// The format's name.
+        format: &'static str,
+        /// The parameter.
+        name: String,
+        /// When, s (None: the record has no time).
+        at_s: Option<f64>,
+        /// The value before.
+        from: String,
+        /// The value after.
+        to: String,
+    },
+    /// A message the firmware logged at warning level or above (its own text).
+    LoggedMessage {
+        /// `ERROR`, `WARNING`, …
+        level: &'static str,
+        /// When, s.
+        at_s: f64,
+        /// The firmware's text.
+        text: String,
+    },
     /// Samples left out of the time span `inspect` shows (zero stamps, another clock).
     SpanLeftOut {
         /// What was left out, and why.
@@ -464,6 +486,8 @@ impl Warning {
         use Warning::*;
         match self {
             LogDetail { .. } => "log.detail",
+            ParamChanged { .. } => "log.param_changed",
+            LoggedMessage { .. } => "log.logged_message",
             FlightNote { .. } => "flight.note",
             SpanLeftOut { .. } => "inspect.span_left_out",
             WillRefuse { .. } => "inspect.will_refuse",
@@ -533,11 +557,99 @@ impl Warning {
     }
 }
 
+/// Parameters that bear on the tuning: the rate and angle controllers' gains and filters and
+/// the loop rate (ArduPilot `ATC_RAT_*`, `ATC_ANG_*`, `SCHED_LOOP_RATE`, `INS_GYRO_FILTER`;
+/// PX4 `MC_ROLL*`, `MC_PITCH*`, `IMU_GYRO_*`). A change of any other parameter is informational.
+pub fn is_controller_param(name: &str) -> bool {
+    ["ATC_RAT_", "ATC_ANG_", "MC_ROLL", "MC_PITCH", "IMU_GYRO_"]
+        .iter()
+        .any(|p| name.starts_with(p))
+        || name == "SCHED_LOOP_RATE"
+        || name == "INS_GYRO_FILTER"
+}
+
+impl Warning {
+    /// True for a warning that does not bear on the result: a detail of the log the user may
+    /// want to see but that changes no signal, window or gain (a change of a parameter that is
+    /// not a controller parameter, a message the firmware logged, the flight modes). The
+    /// terminal shows these only with `--verbose`; the JSON documents keep them all.
+    pub fn informational(&self) -> bool {
+        use Warning::*;
+        match self {
+            ParamChanged { name, .. } => !is_controller_param(name),
+            LoggedMessage { .. } | FlightModes { .. } => true,
+            MoreNotListed { kind, .. } => {
+                matches!(*kind, "parameter changes" | "logged warnings or errors")
+            }
+            _ => false,
+        }
+    }
+
+    /// The code of a warning that already says what this one says, when both are raised
+    /// (the terminal then prints only that one).
+    pub fn implied_by(&self) -> Option<&'static str> {
+        match self {
+            // "the log has no excitation signal, so the instrument is built from the plant input"
+            Warning::InputInstrument => Some("window.instrument_from_input"),
+            _ => None,
+        }
+    }
+
+    /// For a kind of warning raised once per instance of the same event (a parameter change,
+    /// a short window), its plural noun: the terminal prints several of them as one line with
+    /// the count and the first. None for warnings that each say something different.
+    pub fn group_noun(&self) -> Option<&'static str> {
+        use Warning::*;
+        Some(match self {
+            ParamChanged { .. } => "parameter changes",
+            LoggedMessage { .. } => "logged messages",
+            UnsortedTimestamps { .. } => "channels with timestamps out of order",
+            DecodeErrors { .. } => "channels with decode errors",
+            EmptyChannel { .. } => "empty channels",
+            ChannelSkipped { .. } => "channels skipped",
+            LateStart { .. } => "channels starting after the grid",
+            EarlyEnd { .. } => "channels ending before the grid",
+            WindowTooShort { .. } => "windows too short",
+            FewEquations { .. } => "windows with few equations",
+            ClippedCommands { .. } => "windows with clipped commands",
+            WeakExcitation { .. } => "windows with weak excitation",
+            SlowChannel { .. } => "streams too slow for the inner loop",
+            _ => return None,
+        })
+    }
+
+    /// The first instance of a group, in short: `ATC_RAT_RLL_P at 12.300 s` for a parameter
+    /// change, else the full text.
+    pub fn brief(&self) -> String {
+        match self {
+            Warning::ParamChanged {
+                name,
+                at_s: Some(t),
+                ..
+            } => format!("{name} at {t:.3} s"),
+            Warning::ParamChanged {
+                name, at_s: None, ..
+            } => name.clone(),
+            Warning::LoggedMessage { level, at_s, text } => {
+                format!("{level} at {at_s:.3} s: {text}")
+            }
+            w => w.to_string(),
+        }
+    }
+}
+
 impl fmt::Display for Warning {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         use Warning::*;
         match self {
             LogDetail { detail, .. } | FlightNote { detail } | SlowStreams { detail } | Truncated { detail, .. } => f.write_str(detail),
+            ParamChanged { format, name, at_s, from, to } => {
+                let at = at_s.map_or(String::new(), |t| format!(" at {t:.3} s"));
+                // the DataFlash reader keeps the last value, the ULog reader the first
+                let used = if *format == "DataFlash" { "last value" } else { "value at the start of the log" };
+                write!(f, "parameter {name} changed{at}: {from} → {to} (the {used} is used)")
+            }
+            LoggedMessage { level, at_s, text } => write!(f, "logged {level} at {at_s:.3} s: {text}"),
             CutFrame { at_byte, present, frames_read } => write!(f, "the file ends inside a record at byte {at_byte} ({present} bytes of it present): it was cut there; the {frames_read} frames before it are read"),
             BadCrc { frames } => write!(f, "{frames} frame(s) failed the CRC check (corrupt bytes, or a dialect other than ardupilotmega) and were skipped"),
             UnframedBytes { bytes, runs, first_at } => write!(f, "{bytes} byte(s) in {runs} run(s) held no valid frame and were skipped (the first at byte {first_at})"),

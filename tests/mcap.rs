@@ -585,3 +585,42 @@ fn mavlink_channels_are_decoded_and_counted() {
         d.warnings
     );
 }
+
+#[test]
+fn sources_name_the_topic_each_signal_came_from_after_the_fallbacks() {
+    // no vehicle_angular_velocity: the rates come from vehicle_attitude rollspeed/pitchspeed,
+    // and the source says so (as `inspect` shows it)
+    let att: Vec<(u64, Vec<u8>)> = (0..20)
+        .map(|k| {
+            let t_us = 1_000_000 + k * 4000;
+            let text = format!(
+                r#"{{"timestamp": {t_us}, "q": [1.0, 0.0, 0.0, 0.0], "rollspeed": {}, "pitchspeed": 0.0, "yawspeed": 0.0}}"#,
+                0.01 * k as f64
+            );
+            (k * 1_000_000, text.into_bytes())
+        })
+        .collect();
+    let bytes = build(&[("/fmu/out/vehicle_attitude", "json", att)]);
+    let d = read_bytes(Path::new("att.mcap"), &bytes, &ReadOptions::default()).unwrap();
+    assert_eq!(d.raw.get(Channel::RollRate).map(|s| s.len()), Some(20));
+    let src = |c: Channel| d.sources[c.index()].as_deref();
+    assert_eq!(src(Channel::RollRate), Some("vehicle_attitude.rollspeed"));
+    assert_eq!(src(Channel::PitchRate), Some("vehicle_attitude.pitchspeed"));
+    assert_eq!(src(Channel::Roll), Some("vehicle_attitude.q"));
+    assert_eq!(src(Channel::RollCmd), None);
+    // every real MCAP: a signal with samples names a source, and a source names a read topic
+    for rel in [
+        "mcap/compressed.mcap",
+        "rosbag2/cdr_test_0.mcap",
+        "rosbag2/multiple_files_0.mcap",
+        "pj-official-plugins/test_embedded_timestamp.mcap",
+        "pj-official-plugins/test_publish_vs_log_time.mcap",
+    ] {
+        let Some(p) = real(rel) else { return };
+        let d = read(&p, &ReadOptions::default()).unwrap();
+        for c in Channel::ALL {
+            let has = d.raw.get(c).is_some_and(|s| s.len() > 0);
+            assert_eq!(has, d.sources[c.index()].is_some(), "{rel}: {}", c.name());
+        }
+    }
+}

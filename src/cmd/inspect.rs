@@ -321,9 +321,7 @@ pub fn run(a: InspectArgs, quiet: bool) -> anyhow::Result<()> {
         WindowsFormat::Json => serde_json::to_string_pretty(&ins)? + "\n",
         WindowsFormat::Table => {
             if !quiet {
-                for w in &ins.warnings {
-                    super::term::warning(&w.to_string());
-                }
+                super::term::warn_all(&ins.warnings);
             }
             table(&ins)
         }

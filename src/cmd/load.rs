@@ -26,12 +26,9 @@ pub fn load(
     loaded
 }
 
-/// Prints warnings on stderr unless quiet.
+/// Prints warnings on stderr unless quiet (de-duplicated and grouped: [`super::term::warn_all`]).
 pub fn warn_all(warnings: &[vrft::Warning], quiet: bool) {
-    if quiet {
-        return;
-    }
-    for w in warnings {
-        super::term::warning(&w.to_string());
+    if !quiet {
+        super::term::warn_all(warnings);
     }
 }

@@ -69,9 +69,7 @@ pub fn write(
     let text = params::render(&file);
     out.write(text.as_bytes())?;
     if !quiet {
-        for w in &file.warnings {
-            term::warning(&w.to_string());
-        }
+        term::warn_all(&file.warnings);
         let dest = match a.out.output.as_deref() {
             Some(p) if !out.is_stdout() => format!("`{}`", p.display()),
             _ => "stdout".to_string(),

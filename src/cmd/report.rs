@@ -71,14 +71,24 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         );
     }
     if !quiet {
-        load::warn_all(&prepared.warnings, quiet);
+        // the run's warnings and each mode's, each printed once
+        let mut all: Vec<super::term::Scoped> = prepared
+            .warnings
+            .iter()
+            .map(|warning| super::term::Scoped {
+                scope: None,
+                warning,
+            })
+            .collect();
         for (name, m) in [("SISO", &siso), ("MIMO", &mimo)] {
             if let Ok(m) = m {
-                for w in m.result.warnings.iter() {
-                    super::term::warning(&format!("{name}: {w}"));
-                }
+                all.extend(m.result.warnings.iter().map(|warning| super::term::Scoped {
+                    scope: Some(name),
+                    warning,
+                }));
             }
         }
+        super::term::warn_scoped(&all);
         for (name, m) in [("SISO", &siso), ("MIMO", &mimo)] {
             if let Err(e) = m {
                 super::term::warning(&format!("{name} tuning failed (the report shows why): {e}"));

@@ -8,6 +8,13 @@
 //!   [`vrft::log::progress::Progress`] and erased when the read ends. Nothing at all otherwise,
 //!   so pipes and tests see none of it.
 //! - `--quiet` silences warnings, notes and progress, never errors.
+//! - Warnings go through [`warn_all`] / [`warn_scoped`], one helper for every subcommand: each
+//!   printed once (the same warning from SISO and MIMO is one line), one implied by another
+//!   left out ([`vrft::Warning::implied_by`]), several of one kind grouped into one line with
+//!   the count and the first ([`vrft::Warning::group_noun`]), and the informational ones
+//!   ([`vrft::Warning::informational`]: parameter changes that are not controller gains,
+//!   messages the firmware logged, flight modes) left out with a one-line count. `--verbose`
+//!   lists every one, still de-duplicated. JSON documents keep every warning.
 //!
 //! [`init`] is called once by `main` after parsing; before it (and in unit tests) the settings
 //! are "not a terminal, not quiet".
@@ -20,12 +27,15 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use vrft::log::progress::Progress;
+use vrft::Warning;
 
 /// How stderr behaves for this run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Settings {
     /// `--quiet`: no warnings, notes or progress.
     pub quiet: bool,
+    /// `--verbose`: every warning, informational ones too, none grouped.
+    pub verbose: bool,
     /// Colour the `warning:` and `error:` prefixes.
     pub colour: bool,
     /// Draw the progress line.
@@ -43,22 +53,24 @@ pub fn use_colour(is_tty: bool, no_color: Option<&OsStr>) -> bool {
 pub fn settings(quiet: bool, is_tty: bool, no_color: Option<&OsStr>) -> Settings {
     Settings {
         quiet,
+        verbose: false,
         colour: use_colour(is_tty, no_color),
         progress: is_tty && !quiet,
     }
 }
 
 /// Fixes the settings of this run from the real stderr and environment (first call wins).
-pub fn init(quiet: bool) {
+pub fn init(quiet: bool, verbose: bool) {
     let no_color = std::env::var_os("NO_COLOR");
     let s = settings(quiet, std::io::stderr().is_terminal(), no_color.as_deref());
-    let _ = SETTINGS.set(s);
+    let _ = SETTINGS.set(Settings { verbose, ..s });
 }
 
 /// The settings of this run.
 pub fn current() -> Settings {
     SETTINGS.get().copied().unwrap_or(Settings {
         quiet: false,
+        verbose: false,
         colour: false,
         progress: false,
     })
@@ -106,6 +118,154 @@ pub fn note(msg: &str) {
     if !current().quiet {
         eprintln!("{msg}");
     }
+}
+
+/// A warning with the part of the run that raised it (`SISO`, `MIMO`, a doublet file), or
+/// none for the run as a whole.
+#[derive(Clone, Copy, Debug)]
+pub struct Scoped<'a> {
+    /// The part, printed before the text.
+    pub scope: Option<&'a str>,
+    /// The warning.
+    pub warning: &'a Warning,
+}
+
+/// What [`warning_lines`] decided to print.
+#[derive(Debug, Default, PartialEq)]
+pub struct Lines {
+    /// The warning texts, each printed once after `warning:`.
+    pub warnings: Vec<String>,
+    /// The count of informational warnings left out, as a note (None: none left out).
+    pub hidden: Option<String>,
+}
+
+/// One warning text with the scopes it came from (None: from the run as a whole).
+struct Entry<'a> {
+    scopes: Vec<Option<&'a str>>,
+    warning: &'a Warning,
+    text: String,
+}
+
+impl Entry<'_> {
+    /// `SISO: `, `SISO and MIMO: `, or nothing when one instance is the run's own.
+    fn prefix(&self) -> String {
+        let mut names: Vec<&str> = Vec::new();
+        for s in &self.scopes {
+            match s {
+                None => return String::new(),
+                Some(n) if !names.contains(n) => names.push(n),
+                Some(_) => {}
+            }
+        }
+        if names.is_empty() {
+            String::new()
+        } else {
+            format!("{}: ", names.join(" and "))
+        }
+    }
+}
+
+/// The lines to print for `ws`: each distinct warning once, those implied by another left
+/// out, and, unless `verbose`, the informational ones counted in `hidden` and several of one
+/// groupable kind as one line (`3 parameter changes (first: ATC_RAT_RLL_P at 12.300 s);
+/// --verbose lists them`).
+pub fn warning_lines(ws: &[Scoped], verbose: bool) -> Lines {
+    let codes: Vec<&str> = ws.iter().map(|w| w.warning.code()).collect();
+    let mut entries: Vec<Entry> = Vec::new();
+    for w in ws {
+        if w.warning.implied_by().is_some_and(|c| codes.contains(&c)) {
+            continue;
+        }
+        let text = w.warning.to_string();
+        let code = w.warning.code();
+        match entries
+            .iter_mut()
+            .find(|e| e.warning.code() == code && e.text == text)
+        {
+            Some(e) => e.scopes.push(w.scope),
+            None => entries.push(Entry {
+                scopes: vec![w.scope],
+                warning: w.warning,
+                text,
+            }),
+        }
+    }
+    let mut out = Lines::default();
+    if verbose {
+        out.warnings = entries.iter().map(|e| e.prefix() + &e.text).collect();
+        return out;
+    }
+    let (info, shown): (Vec<&Entry>, Vec<&Entry>) =
+        entries.iter().partition(|e| e.warning.informational());
+    let mut done: Vec<&str> = Vec::new();
+    for e in &shown {
+        let code = e.warning.code();
+        let same: Vec<&&Entry> = match e.warning.group_noun() {
+            Some(_) => shown.iter().filter(|x| x.warning.code() == code).collect(),
+            None => Vec::new(),
+        };
+        if same.len() > 1 {
+            if !done.contains(&code) {
+                done.push(code);
+                let noun = e.warning.group_noun().unwrap_or(code);
+                out.warnings.push(format!(
+                    "{}{} {noun} (first: {}); --verbose lists them",
+                    e.prefix(),
+                    same.len(),
+                    e.warning.brief()
+                ));
+            }
+        } else {
+            out.warnings.push(e.prefix() + &e.text);
+        }
+    }
+    if !info.is_empty() {
+        let mut kinds: Vec<&str> = Vec::new();
+        for e in &info {
+            let k = match e.warning {
+                Warning::FlightModes { .. } => "flight modes",
+                Warning::MoreNotListed { kind, .. } => kind,
+                w => w.group_noun().unwrap_or("log details"),
+            };
+            if !kinds.contains(&k) {
+                kinds.push(k);
+            }
+        }
+        out.hidden = Some(format!(
+            "{} informational warning{} not shown ({}); --verbose lists them",
+            info.len(),
+            if info.len() == 1 { "" } else { "s" },
+            kinds.join(", ")
+        ));
+    }
+    out
+}
+
+/// Prints `ws` on stderr as [`warning_lines`] decides, unless `--quiet`.
+pub fn warn_scoped(ws: &[Scoped]) {
+    let s = current();
+    if s.quiet {
+        return;
+    }
+    let lines = warning_lines(ws, s.verbose);
+    for l in &lines.warnings {
+        eprintln!("{}", warning_line(l, s.colour));
+    }
+    if let Some(h) = lines.hidden {
+        eprintln!("{h}");
+    }
+}
+
+/// Prints warnings of the run as a whole (see [`warn_scoped`]).
+pub fn warn_all(ws: &[Warning]) {
+    let scoped: Vec<Scoped> = ws
+        .iter()
+        .map(|warning| Scoped {
+            scope: None,
+            warning,
+        })
+        .collect();
+    warn_scoped(&scoped);
 }
 
 /// The progress line's text: `label: 12.3 / 300.0 MB (4%)`, or without a total when it is not

@@ -74,7 +74,7 @@ struct Walk {
     streams: Vec<StreamInfo>,
     stream_index: HashMap<String, usize>,
     params: BTreeMap<String, f64>,
-    param_changes: Vec<String>,
+    param_changes: Vec<Warning>,
     param_changes_more: usize,
     mapper: ArdupilotMapper,
     warnings: Vec<Warning>,
@@ -386,9 +386,13 @@ impl Walk {
         if let Some(old) = self.params.insert(name.clone(), v) {
             if watched && old != v {
                 if self.param_changes.len() < MAX_DETAILED {
-                    let at = time.map_or(String::new(), |t| format!(" at {t:.3} s"));
-                    self.param_changes
-                        .push(format!("{name} changed from {old} to {v}{at}"));
+                    self.param_changes.push(Warning::ParamChanged {
+                        format: FORMAT,
+                        name: name.clone(),
+                        at_s: time,
+                        from: old.to_string(),
+                        to: v.to_string(),
+                    });
                 } else {
                     self.param_changes_more += 1;
                 }
@@ -600,7 +604,7 @@ fn read_bytes_with(
             count: w.bad_fmt as u64,
         });
     }
-    warnings.extend(details(FORMAT, std::mem::take(&mut w.param_changes)));
+    warnings.append(&mut w.param_changes);
     if w.param_changes_more > 0 {
         warnings.push(Warning::MoreParamChanges {
             count: w.param_changes_more,

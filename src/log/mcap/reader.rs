@@ -848,6 +848,8 @@ impl Reader {
             });
         }
 
+        // the real source of each channel after the mapper's fallbacks (as the ULog path)
+        let mut sources = self.mapper.sources();
         let (mut raw, notes) = self.mapper.finish();
         self.warnings.extend(details(FORMAT, notes));
         // `vrft_excitation` is mapped by the PX4 mapper (Px4Mapper::push_topic).
@@ -858,6 +860,9 @@ impl Reader {
             if !self.px4_topics {
                 match mav.finish(self.opts.sysid) {
                     Ok(v) => {
+                        sources = std::array::from_fn(|i| {
+                            v.sources[i].map(|s| format!("{}.{}", s.message, s.field))
+                        });
                         raw = v.raw;
                         markers.extend(v.markers);
                         mav_params = v.params;
@@ -885,7 +890,7 @@ impl Reader {
             mav_autopilot.unwrap_or(Autopilot::Unknown)
         };
         LogData {
-            sources: Default::default(),
+            sources,
             autopilot,
             streams: self.streams,
             raw,

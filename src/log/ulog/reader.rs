@@ -137,29 +137,51 @@ struct StreamAcc {
     fields: Vec<String>,
 }
 
-/// Counts of things that went wrong, with the first few described.
-#[derive(Default)]
-struct Problems {
+/// Counts of things that went wrong, with the first few described (as text, or as typed
+/// warnings).
+struct Problems<T = String> {
     count: u64,
-    first: Vec<String>,
+    first: Vec<T>,
 }
 
-impl Problems {
-    fn add(&mut self, what: impl FnOnce() -> String) {
+impl<T> Default for Problems<T> {
+    fn default() -> Self {
+        Problems {
+            count: 0,
+            first: Vec::new(),
+        }
+    }
+}
+
+impl<T> Problems<T> {
+    fn add(&mut self, what: impl FnOnce() -> T) {
         self.count += 1;
         if self.first.len() < KEEP {
             self.first.push(what());
         }
     }
 
-    fn report(&self, kind: &'static str, out: &mut Vec<Warning>) {
-        out.extend(details(FORMAT, self.first.iter().cloned()));
+    fn more(&self, kind: &'static str, out: &mut Vec<Warning>) {
         if self.count > self.first.len() as u64 {
             out.push(Warning::MoreNotListed {
                 count: self.count - self.first.len() as u64,
                 kind,
             });
         }
+    }
+}
+
+impl Problems<String> {
+    fn report(&self, kind: &'static str, out: &mut Vec<Warning>) {
+        out.extend(details(FORMAT, self.first.iter().cloned()));
+        self.more(kind, out);
+    }
+}
+
+impl Problems<Warning> {
+    fn report_typed(&self, kind: &'static str, out: &mut Vec<Warning>) {
+        out.extend(self.first.iter().cloned());
+        self.more(kind, out);
     }
 }
 
@@ -182,13 +204,13 @@ struct State<'p> {
     mapper: Px4InstanceMapper,
     params: BTreeMap<String, f64>,
     defaults: BTreeMap<String, f64>,
-    changed: Problems,
+    changed: Problems<Warning>,
     current: BTreeMap<String, f64>,
     in_data: bool,
     last_us: u64,
     appended: Vec<u64>,
     dropouts: (u64, u64, u64, u64),
-    logged: Problems,
+    logged: Problems<Warning>,
     bad_defs: Problems,
     unknown_ids: BTreeSet<u16>,
     unknown_id_msgs: u64,
@@ -392,12 +414,10 @@ impl<'p> State<'p> {
                 if let Some(name) = level_name(level) {
                     let t = u64_at(p, ts_off).unwrap_or(0);
                     let msg = text(p.get(ts_off + 8..).unwrap_or(&[]));
-                    self.logged.add(|| {
-                        format!(
-                            "logged {name} at {:.3} s: {}",
-                            t as f64 / 1e6,
-                            short(msg.trim())
-                        )
+                    self.logged.add(|| Warning::LoggedMessage {
+                        level: name,
+                        at_s: t as f64 / 1e6,
+                        text: short(msg.trim()),
                     });
                 }
             }
@@ -575,8 +595,13 @@ impl<'p> State<'p> {
             old => {
                 let at = self.last_us as f64 / 1e6;
                 let was = old.map_or("unset".to_string(), |o| o.to_string());
-                self.changed
-                    .add(|| format!("parameter {k} changed at {at:.3} s: {was} → {v} (the value at the start of the log is used)"));
+                self.changed.add(|| Warning::ParamChanged {
+                    format: FORMAT,
+                    name: k.clone(),
+                    at_s: Some(at),
+                    from: was,
+                    to: v.to_string(),
+                });
                 self.params.entry(k.clone()).or_insert(v);
                 self.current.insert(k, v);
             }
@@ -851,8 +876,8 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
             at_s: at as f64 / 1e6,
         });
     }
-    changed.report("parameter changes", &mut warnings);
-    logged.report("logged warnings or errors", &mut warnings);
+    changed.report_typed("parameter changes", &mut warnings);
+    logged.report_typed("logged warnings or errors", &mut warnings);
     for (k, v) in defaults {
         params.entry(k).or_insert(v);
     }
