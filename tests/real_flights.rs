@@ -374,3 +374,198 @@ fn the_pins_reproduce_a_broadband_tune_exactly() {
         "no tune succeeded to compare"
     );
 }
+
+/// Each line of stderr appears once.
+fn no_line_repeated(e: &str, what: &str) {
+    let mut seen = std::collections::HashSet::new();
+    for l in e.lines() {
+        assert!(seen.insert(l), "{what}: the line `{l}` is repeated:\n{e}");
+    }
+}
+
+#[test]
+fn quiet_by_default_and_verbose_lists_the_informational_lines() {
+    let Some(root) = real_root() else { return };
+    let f = real(&root, "pyulog/sample.ulg");
+    // the lines that do not bear on the result: 4 changes of COM_AUTOS_PAR (not a controller
+    // parameter) and 4 logged "no barometer" errors
+    let irrelevant = ["COM_AUTOS_PAR", "no barometer"];
+    for cmd in ["inspect", "windows", "tune", "eval"] {
+        let quiet = vrft(&[cmd, &f]);
+        let e = stderr(&quiet);
+        for word in irrelevant {
+            assert!(!e.contains(word), "{cmd}: default shows `{word}`:\n{e}");
+        }
+        no_line_repeated(&e, cmd);
+        let loud = vrft(&[cmd, &f, "--verbose"]);
+        let v = stderr(&loud);
+        assert_eq!(quiet.status.code(), loud.status.code(), "{cmd}");
+        no_line_repeated(&v, &format!("{cmd} --verbose"));
+        if cmd == "inspect" {
+            // inspect reads the whole log and prints its warnings: the hidden ones are counted
+            assert!(
+                e.contains("8 informational warnings not shown (parameter changes, logged messages); --verbose lists them"),
+                "{e}"
+            );
+            assert_eq!(
+                v.matches("parameter COM_AUTOS_PAR changed").count(),
+                4,
+                "{v}"
+            );
+            assert_eq!(v.matches("no barometer").count(), 4, "{v}");
+            // what bears on the result is shown either way: the fallback sources
+            for x in [&e, &v] {
+                assert!(x.contains("no vehicle_angular_velocity"), "{x}");
+            }
+            // the JSON document keeps every warning
+            let j = inspect_json(&f);
+            let codes: Vec<&str> = j["warnings"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|w| w["code"].as_str().unwrap())
+                .collect();
+            assert_eq!(
+                codes.iter().filter(|c| **c == "log.param_changed").count(),
+                4
+            );
+            assert_eq!(
+                codes.iter().filter(|c| **c == "log.logged_message").count(),
+                4
+            );
+        }
+    }
+    let o = vrft(&["inspect", &f, "-q", "-v"]);
+    assert_eq!(o.status.code(), Some(2), "--quiet and --verbose together");
+}
+
+/// The simulator's identification flight with the excitation columns zeroed: no excitation
+/// logged, so the instrument is the plant input.
+fn flight_without_excitation(d: &Path) -> String {
+    let sim = d.join("prbs.csv");
+    let o = vrft(&[
+        "sim",
+        "--experiment",
+        "prbs",
+        "-o",
+        sim.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&sim).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let exc: Vec<usize> = header
+        .split(',')
+        .enumerate()
+        .filter(|(_, c)| c.ends_with("_exc"))
+        .map(|(i, _)| i)
+        .collect();
+    assert_eq!(exc.len(), 2, "{header}");
+    let mut out = format!("{header}\n");
+    for l in lines {
+        let row: Vec<&str> = l
+            .split(',')
+            .enumerate()
+            .map(|(i, v)| if exc.contains(&i) { "0" } else { v })
+            .collect();
+        out.push_str(&row.join(","));
+        out.push('\n');
+    }
+    let p = d.join("noexc.csv");
+    std::fs::write(&p, out).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+#[test]
+fn report_and_tune_say_the_instrument_once() {
+    let d = tmpdir("instrument");
+    let f = flight_without_excitation(&d);
+    let html = d.join("r.html");
+    let o = vrft(&["report", &f, "-o", html.to_str().unwrap(), "--force"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(0), "{e}");
+    assert_eq!(e.matches("instrument").count(), 1, "{e}");
+    assert!(
+        e.contains("the instrument is built from the plant input"),
+        "{e}"
+    );
+    no_line_repeated(&e, "report");
+    let o = vrft(&["tune", &f]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(0), "{e}");
+    assert_eq!(e.matches("instrument").count(), 1, "{e}");
+    // the JSON document keeps both warnings (the schema is stable)
+    let o = vrft(&["tune", &f, "--format", "json", "-q"]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let codes: Vec<String> = v["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|w| w["code"].as_str().unwrap().to_string())
+        .collect();
+    for c in ["window.instrument_from_input", "tune.input_instrument"] {
+        assert!(codes.iter().any(|x| x == c), "{codes:?}");
+    }
+}
+
+#[test]
+fn wording_of_windows_eval_and_a_reversed_window() {
+    let d = tmpdir("wording");
+    // a doublet flight: no identification window, and `windows` says so in words
+    let dbl = d.join("dbl.csv");
+    let o = vrft(&[
+        "sim",
+        "--experiment",
+        "doublet",
+        "-o",
+        dbl.to_str().unwrap(),
+        "-q",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let o = vrft(&["windows", dbl.to_str().unwrap()]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    let first = out.lines().next().unwrap();
+    assert!(first.ends_with("; tune finds no window to use"), "{first}");
+    assert!(!out.contains("the none windows"), "{out}");
+    // END before START is a window message, not a syntax error
+    let f = flight_without_excitation(&d);
+    let o = vrft(&["tune", &f, "--window", "pitch:40:35"]);
+    let e = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{e}");
+    assert!(
+        e.contains("--window `pitch:40:35` ends (35 s) before it starts (40 s): give START before END (`pitch:35:40`)"),
+        "{e}"
+    );
+    assert!(!e.contains("is not [roll:|pitch:]START:END"), "{e}");
+    // eval's refusal counts the refused spans in words, and says "first" only of several
+    use vrft::vrft::eval::EvalError;
+    let none = EvalError::NoneUsable {
+        count: 0,
+        first: "the set-points move, but by no step larger than the threshold".into(),
+    }
+    .to_string();
+    assert!(
+        none.contains("set-points (the set-points move, but by no step"),
+        "{none}"
+    );
+    assert!(
+        !none.contains("first") && !none.contains("span(s)"),
+        "{none}"
+    );
+    let one = EvalError::NoneUsable {
+        count: 1,
+        first: "too short".into(),
+    }
+    .to_string();
+    assert!(one.contains("(1 span refused: too short)"), "{one}");
+    let three = EvalError::NoneUsable {
+        count: 3,
+        first: "too short".into(),
+    }
+    .to_string();
+    assert!(
+        three.contains("(3 spans refused; the first: too short)"),
+        "{three}"
+    );
+}

@@ -379,6 +379,107 @@ mod tests {
         assert!(error_line("bad", true).contains("\x1b[31m"));
     }
 
+    fn change(name: &str, at: f64) -> Warning {
+        Warning::ParamChanged {
+            format: "ULog",
+            name: name.into(),
+            at_s: Some(at),
+            from: "0.1".into(),
+            to: "0.2".into(),
+        }
+    }
+
+    fn run(ws: &[Warning]) -> Vec<Scoped<'_>> {
+        ws.iter()
+            .map(|warning| Scoped {
+                scope: None,
+                warning,
+            })
+            .collect()
+    }
+
+    #[test]
+    fn controller_changes_are_grouped_and_others_hidden_unless_verbose() {
+        let ws = vec![
+            change("ATC_RAT_RLL_P", 12.3),
+            change("COM_AUTOS_PAR", 13.0),
+            change("ATC_RAT_RLL_I", 14.0),
+            change("ATC_RAT_PIT_P", 15.0),
+            Warning::LoggedMessage {
+                level: "ERROR",
+                at_s: 1.0,
+                text: "no barometer".into(),
+            },
+        ];
+        let l = warning_lines(&run(&ws), false);
+        assert_eq!(
+            l.warnings,
+            ["3 parameter changes (first: ATC_RAT_RLL_P at 12.300 s); --verbose lists them"]
+        );
+        assert_eq!(
+            l.hidden.as_deref(),
+            Some("2 informational warnings not shown (parameter changes, logged messages); --verbose lists them")
+        );
+        let v = warning_lines(&run(&ws), true);
+        assert_eq!(v.warnings.len(), 5);
+        assert!(v.hidden.is_none());
+        assert!(v.warnings[1].contains("COM_AUTOS_PAR changed at 13.000 s: 0.1 → 0.2"));
+        // one controller change alone is printed in full
+        let one = warning_lines(&run(&ws[..1]), false);
+        assert_eq!(one.warnings, [ws[0].to_string()]);
+    }
+
+    #[test]
+    fn one_warning_from_two_parts_is_printed_once_and_an_implied_one_not_at_all() {
+        let (a, b) = (Warning::InputInstrument, Warning::ConstrainedFit);
+        let ws = [
+            Scoped {
+                scope: Some("SISO"),
+                warning: &a,
+            },
+            Scoped {
+                scope: Some("SISO"),
+                warning: &b,
+            },
+            Scoped {
+                scope: Some("MIMO"),
+                warning: &b,
+            },
+        ];
+        let l = warning_lines(&ws, false);
+        assert_eq!(
+            l.warnings,
+            [format!("SISO: {a}"), format!("SISO and MIMO: {b}")]
+        );
+        let c = Warning::InstrumentFromInput;
+        let mut with = ws.to_vec();
+        with.insert(
+            0,
+            Scoped {
+                scope: None,
+                warning: &c,
+            },
+        );
+        let l = warning_lines(&with, true);
+        assert_eq!(l.warnings, [c.to_string(), format!("SISO and MIMO: {b}")]);
+        // distinct warnings of a kind that is not grouped are each printed
+        let d = [
+            Warning::LogDetail {
+                format: "ULog",
+                detail: "x".into(),
+            },
+            Warning::LogDetail {
+                format: "ULog",
+                detail: "y".into(),
+            },
+            Warning::LogDetail {
+                format: "ULog",
+                detail: "x".into(),
+            },
+        ];
+        assert_eq!(warning_lines(&run(&d), false).warnings, ["x", "y"]);
+    }
+
     #[test]
     fn progress_text_shows_mb_and_percent() {
         assert_eq!(

@@ -488,14 +488,13 @@ pub fn render(f: &ParamFile) -> String {
     }
     let mut s = String::new();
     let comment = |s: &mut String, line: &str| {
-        // one `#` line per line of text, ASCII only (some loaders read the file as Latin-1)
+        // one `#` line per line of text, in UTF-8 as every file vrft writes (`≥`, `±`, `ω`
+        // are kept: the loaders skip `#` lines)
         let clean: String = line
             .chars()
             .map(|c| match c {
-                '→' => '>',
                 '\n' | '\r' => ' ',
-                c if c.is_ascii() => c,
-                _ => '?',
+                c => c,
             })
             .collect();
         if clean.is_empty() {
@@ -627,6 +626,24 @@ mod tests {
             .contains("MC_ROLL_P and MC_PITCH_P are not in the file"));
         assert!(render(&f).contains("# WARNING: MC_ROLL_P and MC_PITCH_P"));
         assert!(f.log_had_none);
+    }
+
+    #[test]
+    fn comments_are_utf8_with_the_signs_kept() {
+        let t = tuned(&Gains::baseline(), false);
+        let log = BTreeMap::new();
+        for fw in [Firmware::Px4, Firmware::Ardupilot] {
+            let mut f = build(&input(fw, &t, &log, Mode::Siso)).unwrap();
+            f.warnings.push(crate::Warning::FlyLonger {
+                advice: "K_P^I[roll] ± 12 %: fly ≥ 30 s more\nat ω = 20 rad/s".into(),
+            });
+            let text = render(&f);
+            assert!(
+                text.contains("# WARNING: K_P^I[roll] ± 12 %: fly ≥ 30 s more at ω = 20 rad/s"),
+                "{text}"
+            );
+            assert!(!text.contains('?'), "{text}");
+        }
     }
 
     #[test]

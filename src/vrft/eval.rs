@@ -80,6 +80,17 @@ pub struct Evaluation {
     pub rejected: Vec<Rejected>,
 }
 
+/// The text of [`EvalError::NoneUsable`]: with no span refused, the reason alone; with one,
+/// that span's; with more, the count and the first.
+fn none_usable(count: usize, first: &str) -> String {
+    let why = match count {
+        0 => first.to_string(),
+        1 => format!("1 span refused: {first}"),
+        n => format!("{n} spans refused; the first: {first}"),
+    };
+    format!("no usable doublet, pulse or 3-2-1-1 in the set-points ({why}); see `vrft windows` for every span and why")
+}
+
 /// Why a record cannot be scored.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum EvalError {
@@ -87,7 +98,7 @@ pub enum EvalError {
     #[error("no doublet: roll_sp and pitch_sp are zero throughout the record; evaluation scores the response to a non-zero attitude set-point (fly or simulate a doublet)")]
     NoDoublet,
     /// The set-points move, but no manoeuvre was usable.
-    #[error("no usable doublet, pulse or 3-2-1-1 in the set-points ({count} span(s) refused; first: {first}); see `vrft windows` for every span and why")]
+    #[error("{}", none_usable(*count, first))]
     NoneUsable {
         /// Spans refused.
         count: usize,

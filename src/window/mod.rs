@@ -48,6 +48,18 @@ pub enum WindowError {
         "--window `{0}` is not [roll:|pitch:]START:END in seconds (e.g. 12.5:32 or pitch:40:60)"
     )]
     Syntax(String),
+    /// END before START: the two ends are swapped.
+    #[error("--window `{text}` ends ({end} s) before it starts ({start} s): give START before END (`{swapped}`)")]
+    Reversed {
+        /// What the user wrote.
+        text: String,
+        /// START, seconds.
+        start: Seconds,
+        /// END, seconds.
+        end: Seconds,
+        /// The span with its ends in order.
+        swapped: String,
+    },
     /// The span reaches where the vehicle was not flying (METHOD §15).
     #[error("--window `{text}` reaches {at:.3} s, where {why}; the vehicle flew {flying} (see `vrft inspect`)")]
     NotFlying {
@@ -178,7 +190,16 @@ pub fn parse_manual(text: &str, s: &Signals) -> Result<Window, WindowError> {
         return Err(WindowError::Syntax(text.to_string()));
     };
     if t_b < t_a {
-        return Err(WindowError::Syntax(text.to_string()));
+        let axis_part = parts
+            .len()
+            .checked_sub(3)
+            .map_or(String::new(), |_| format!("{}:", parts[0]));
+        return Err(WindowError::Reversed {
+            text: text.to_string(),
+            start: t_a,
+            end: t_b,
+            swapped: format!("{axis_part}{b}:{a}"),
+        });
     }
     let first = s.index_at_or_after(t_a - 1e-9);
     let end = s.time_s.partition_point(|&t| t <= t_b + 1e-9);
