@@ -476,3 +476,98 @@ fn a_hand_built_systemid_log_maps_to_pitch_excitation() {
         f64::from(0.1f32 + 0.01)
     );
 }
+
+/// The PRBS fixture written with ArduCopter 3.3-3.6 field names by the project's own writer
+/// (`fixtures/regenerate.sh`: `cargo run --release --example convert -- fixtures/id_prbs.csv
+/// fixtures/id_prbs_copter33.bin --copter33`).
+#[test]
+fn a_copter33_log_reads_with_its_counts_and_tunes_like_the_modern_log() {
+    use vrft::log::dataflash::{write_named, FieldNames};
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let csv = root.join("fixtures/id_prbs.csv");
+    let old = root.join("fixtures/id_prbs_copter33.bin");
+    assert!(
+        old.is_file(),
+        "{} is missing: run fixtures/regenerate.sh",
+        old.display()
+    );
+    let s = vrft::signals::csv::read_path(&csv).unwrap().signals;
+    let n = s.len() as u64;
+    // the committed bytes are what the writer writes today
+    let mut again = Vec::new();
+    write_named(&s, &BTreeMap::new(), &mut again, FieldNames::Copter33).unwrap();
+    let bytes = std::fs::read(&old).unwrap();
+    assert!(
+        bytes == again,
+        "the fixture differs from the writer's output: run fixtures/regenerate.sh"
+    );
+    let log = read(&old, &ReadOptions::default()).unwrap();
+    let stream = |name: &str| log.streams.iter().find(|x| x.name == name);
+    let rate = stream("RATE").expect("RATE");
+    assert_eq!(rate.count, n);
+    for f in ["RllDes", "Rll", "RllOut", "PitDes", "Pit", "PitOut"] {
+        assert!(rate.fields.iter().any(|x| x == f), "{:?}", rate.fields);
+    }
+    assert!(
+        !rate.fields.iter().any(|x| x == "R" || x == "RDes"),
+        "{:?}",
+        rate.fields
+    );
+    assert_eq!(stream("ATT").map(|x| x.count), Some(n));
+    assert!(stream("FMTU").is_none(), "a 3.3-era log has no FMTU");
+    for c in [
+        Channel::RollRate,
+        Channel::PitchRate,
+        Channel::RollRateSp,
+        Channel::PitchRateSp,
+        Channel::RollCmd,
+        Channel::PitchCmd,
+        Channel::Roll,
+        Channel::PitchSp,
+    ] {
+        assert_eq!(
+            log.raw.get(c).map(|x| x.len() as u64),
+            Some(n),
+            "{}",
+            c.name()
+        );
+    }
+    assert_eq!(
+        log.sources[Channel::RollRate.index()].as_deref(),
+        Some("RATE.Rll")
+    );
+    assert_eq!(
+        log.sources[Channel::PitchCmd.index()].as_deref(),
+        Some("RATE.PitOut")
+    );
+    // the same flight with today's names: the same signals, the same gains
+    let dir = std::env::temp_dir().join(format!("vrft-df33-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let modern = dir.join("id_prbs.bin");
+    write(
+        &s,
+        &BTreeMap::new(),
+        std::fs::File::create(&modern).unwrap(),
+    )
+    .unwrap();
+    let new = read(&modern, &ReadOptions::default()).unwrap();
+    for c in Channel::ALL {
+        assert_eq!(log.raw.get(c), new.raw.get(c), "{}", c.name());
+    }
+    let tune = |f: &Path, mode: &str| -> serde_json::Value {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_vrft"))
+            .args(["tune", f.to_str().unwrap(), mode, "--format", "json", "-q"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        v.as_object_mut().unwrap().remove("file");
+        v
+    };
+    for mode in ["--siso", "--mimo"] {
+        let (a, b) = (tune(&old, mode), tune(&modern, mode));
+        assert!(a["gains"].is_object(), "{a}");
+        assert_eq!(a, b, "{mode}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

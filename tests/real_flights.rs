@@ -98,8 +98,24 @@ fn every_real_log_gets_a_decided_exit_and_no_gains_from_unflown_or_one_axis_data
     for (rel, _) in NO_GAINS {
         real(&root, rel);
     }
+    // every log counts.json lists is present (the folder is, so a missing one is a failure)
+    let counts: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(root.join("counts.json")).unwrap()).unwrap();
+    let listed: Vec<&String> = counts.as_object().unwrap().keys().collect();
+    assert!(listed.len() >= 25, "{} logs in counts.json", listed.len());
+    for rel in &listed {
+        real(&root, rel);
+    }
     let d = tmpdir("sweep");
     let files = all_real(&root);
+    // and the sweep runs every one of them (the folder listed, not a hard-coded subset)
+    for rel in &listed {
+        let p = root.join(rel);
+        assert!(
+            files.iter().any(|f| Path::new(f) == p),
+            "{rel} is listed in counts.json but not swept"
+        );
+    }
     assert!(files.len() >= 25, "{} real logs", files.len());
     for f in &files {
         let out = d.join("gains.params");
@@ -479,13 +495,14 @@ fn flight_without_excitation(d: &Path) -> String {
 
 #[test]
 fn report_and_tune_say_the_instrument_once() {
-    let d = tmpdir("instrument");
+    let d = tmpdir("once");
     let f = flight_without_excitation(&d);
     let html = d.join("r.html");
     let o = vrft(&["report", &f, "-o", html.to_str().unwrap(), "--force"]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(0), "{e}");
-    assert_eq!(e.matches("instrument").count(), 1, "{e}");
+    let about = |e: &str| e.lines().filter(|l| l.contains("instrument")).count();
+    assert_eq!(about(&e), 1, "{e}");
     assert!(
         e.contains("the instrument is built from the plant input"),
         "{e}"
@@ -494,7 +511,7 @@ fn report_and_tune_say_the_instrument_once() {
     let o = vrft(&["tune", &f]);
     let e = stderr(&o);
     assert_eq!(o.status.code(), Some(0), "{e}");
-    assert_eq!(e.matches("instrument").count(), 1, "{e}");
+    assert_eq!(about(&e), 1, "{e}");
     // the JSON document keeps both warnings (the schema is stable)
     let o = vrft(&["tune", &f, "--format", "json", "-q"]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();

@@ -16,7 +16,7 @@
 pub mod format;
 pub mod writer;
 
-pub use writer::{write, DfWriter, Value};
+pub use writer::{write, write_named, DfWriter, FieldNames, Value};
 
 use std::collections::BTreeMap;
 use std::collections::HashMap;

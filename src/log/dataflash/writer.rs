@@ -2,6 +2,10 @@
 //! and [`write()`], which writes a canonical record as an ArduCopter 4.6-style SystemID log (FMT,
 //! UNIT, MULT, FMTU, PARM, MODE, ATT, RATE, SIDD, SIDS) that the reader maps back to the same
 //! channels within the precision of the format (f32 values, whole-microsecond times).
+//! [`write_named`] with [`FieldNames::Copter33`] writes the same flight with the RATE field
+//! names of ArduCopter 3.3-3.6 (`RllDes, Rll, RllOut, PitDes, Pit, PitOut`, roll, pitch and yaw only) and
+//! no FMTU/UNIT/MULT, as those logs have; the other records are as in the modern log (the
+//! excitation stays in SIDD/SIDS, so the two logs tune alike).
 
 use std::collections::BTreeMap;
 use std::io::{self, BufWriter, Write};
@@ -208,6 +212,25 @@ const UNIT: u8 = 119;
 const MULT: u8 = 120;
 const MODE: u8 = 122;
 
+/// The RATE layout of ArduCopter 3.3-3.6: floats as today, the older names, roll, pitch and
+/// yaw only (the names fill the 64-byte column list).
+const RATE_COPTER33: (&str, &str) = (
+    "Qfffffffff",
+    "TimeUS,RllDes,Rll,RllOut,PitDes,Pit,PitOut,YawDes,Yaw,YawOut",
+);
+/// Fields of the modern RATE the 3.3 layout leaves out (ADes, A, AOut, AOutSlew).
+const RATE_COPTER33_FEWER: usize = 4;
+
+/// Which generation of field names [`write_named`] writes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum FieldNames {
+    /// ArduCopter 4.x (`RATE` `RDes, R, ROut, …`, with FMTU/UNIT/MULT).
+    #[default]
+    Modern,
+    /// ArduCopter 3.3-3.6 (`RATE` `RllDes, Rll, RllOut, PitDes, Pit, PitOut`, no FMTU).
+    Copter33,
+}
+
 /// The flight mode written around SystemID runs (ALT_HOLD, where SystemID is usually entered).
 const BASE_MODE: u8 = 2;
 /// Zero runs shorter than this inside one excitation are bridged (METHOD §4).
@@ -327,6 +350,31 @@ fn runs_of(s: &Signals, axis: Axis) -> Vec<Run> {
     runs
 }
 
+/// UNIT, MULT and FMTU: the units and multipliers of every field (ArduCopter 3.7 and later).
+fn write_units<W: Write>(w: &mut DfWriter<W>, t0: u64) -> io::Result<()> {
+    for (id, label) in UNITS {
+        w.record(
+            UNIT,
+            &[Value::U(t0), Value::I(i64::from(id)), Value::S(label)],
+        )?;
+    }
+    for (id, m) in MULTS {
+        w.record(MULT, &[Value::U(t0), Value::I(i64::from(id)), Value::F(m)])?;
+    }
+    for (id, _, _, _, units, mults) in TYPES {
+        w.record(
+            FMTU,
+            &[
+                Value::U(t0),
+                Value::U(u64::from(id)),
+                Value::S(units),
+                Value::S(mults),
+            ],
+        )?;
+    }
+    Ok(())
+}
+
 /// Writes a canonical record as a DataFlash SystemID log: FMT, UNIT, MULT, FMTU, the parameters
 /// as PARM, MODE (ALT_HOLD, and SystemID = 25 around each excitation), one RATE and one ATT per
 /// sample, and per excitation span a SIDS (axis 10 for roll, 11 for pitch) and one SIDD per
@@ -338,6 +386,19 @@ fn runs_of(s: &Signals, axis: Axis) -> Vec<Run> {
 /// or roll and pitch excitation overlap (a SystemID run excites one axis; write CSV instead);
 /// otherwise whatever `out` returns.
 pub fn write<W: Write>(s: &Signals, params: &BTreeMap<String, f64>, out: W) -> io::Result<()> {
+    write_named(s, params, out, FieldNames::Modern)
+}
+
+/// [`write()`] with the field names of `names` (see the module doc).
+///
+/// # Errors
+/// As [`write()`].
+pub fn write_named<W: Write>(
+    s: &Signals,
+    params: &BTreeMap<String, f64>,
+    out: W,
+    names: FieldNames,
+) -> io::Result<()> {
     let n = s.len();
     if let Some(c) = s.data.iter().position(|d| d.len() != n) {
         return Err(invalid(format!(
@@ -374,29 +435,17 @@ pub fn write<W: Write>(s: &Signals, params: &BTreeMap<String, f64>, out: W) -> i
     }
 
     let mut w = DfWriter::new(BufWriter::with_capacity(1 << 16, out))?;
+    let old = names == FieldNames::Copter33;
     for (id, name, fmt, cols, _, _) in TYPES {
-        w.define(id, name, fmt, cols)?;
+        match id {
+            RATE if old => w.define(id, name, RATE_COPTER33.0, RATE_COPTER33.1)?,
+            UNIT | MULT | FMTU if old => {}
+            _ => w.define(id, name, fmt, cols)?,
+        }
     }
     let t0 = t_us.first().copied().unwrap_or(0);
-    for (id, label) in UNITS {
-        w.record(
-            UNIT,
-            &[Value::U(t0), Value::I(i64::from(id)), Value::S(label)],
-        )?;
-    }
-    for (id, m) in MULTS {
-        w.record(MULT, &[Value::U(t0), Value::I(i64::from(id)), Value::F(m)])?;
-    }
-    for (id, _, _, _, units, mults) in TYPES {
-        w.record(
-            FMTU,
-            &[
-                Value::U(t0),
-                Value::U(u64::from(id)),
-                Value::S(units),
-                Value::S(mults),
-            ],
-        )?;
+    if !old {
+        write_units(&mut w, t0)?;
     }
     for (name, v) in params {
         w.record(
@@ -458,25 +507,24 @@ pub fn write<W: Write>(s: &Signals, params: &BTreeMap<String, f64>, out: W) -> i
             mode(&mut w, t, MODE_SYSTEMID)?;
             active = Some(*r);
         }
-        w.record(
-            RATE,
-            &[
-                Value::U(t),
-                Value::F(deg(ch(C::RollRateSp, k))),
-                Value::F(deg(ch(C::RollRate, k))),
-                Value::F(ch(C::RollCmd, k)),
-                Value::F(deg(ch(C::PitchRateSp, k))),
-                Value::F(deg(ch(C::PitchRate, k))),
-                Value::F(ch(C::PitchCmd, k)),
-                Value::F(0.0),
-                Value::F(0.0),
-                Value::F(0.0),
-                Value::F(0.0),
-                Value::F(0.0),
-                Value::F(0.0),
-                Value::F(0.0),
-            ],
-        )?;
+        let rate = [
+            Value::U(t),
+            Value::F(deg(ch(C::RollRateSp, k))),
+            Value::F(deg(ch(C::RollRate, k))),
+            Value::F(ch(C::RollCmd, k)),
+            Value::F(deg(ch(C::PitchRateSp, k))),
+            Value::F(deg(ch(C::PitchRate, k))),
+            Value::F(ch(C::PitchCmd, k)),
+            Value::F(0.0),
+            Value::F(0.0),
+            Value::F(0.0),
+            Value::F(0.0),
+            Value::F(0.0),
+            Value::F(0.0),
+            Value::F(0.0),
+        ];
+        let fields = rate.len() - if old { RATE_COPTER33_FEWER } else { 0 };
+        w.record(RATE, &rate[..fields])?;
         w.record(
             ATT,
             &[
