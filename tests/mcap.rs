@@ -619,7 +619,7 @@ fn sources_name_the_topic_each_signal_came_from_after_the_fallbacks() {
         let Some(p) = real(rel) else { return };
         let d = read(&p, &ReadOptions::default()).unwrap();
         for c in Channel::ALL {
-            let has = d.raw.get(c).is_some_and(|s| s.len() > 0);
+            let has = d.raw.get(c).is_some_and(|s| !s.is_empty());
             assert_eq!(has, d.sources[c.index()].is_some(), "{rel}: {}", c.name());
         }
     }
