@@ -601,7 +601,7 @@ fn sources_name_the_topic_each_signal_came_from_after_the_fallbacks() {
         })
         .collect();
     let bytes = build(&[("/fmu/out/vehicle_attitude", "json", att)]);
-    let d = read_bytes(Path::new("att.mcap"), &bytes, &ReadOptions::default()).unwrap();
+    let d = read_bytes(&bytes, Path::new("att.mcap"), &ReadOptions::default()).unwrap();
     assert_eq!(d.raw.get(Channel::RollRate).map(|s| s.len()), Some(20));
     let src = |c: Channel| d.sources[c.index()].as_deref();
     assert_eq!(src(Channel::RollRate), Some("vehicle_attitude.rollspeed"));
