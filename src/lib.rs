@@ -16,6 +16,7 @@
 //! println!("{:?}", result.gains);
 //! ```
 
+pub mod inspect;
 pub mod log;
 pub mod pipeline;
 pub mod predict;
