@@ -16,6 +16,7 @@
 //! println!("{:?}", result.gains);
 //! ```
 
+pub mod evaluate;
 pub mod inspect;
 pub mod log;
 pub mod pipeline;
@@ -24,6 +25,7 @@ pub mod report;
 pub mod signals;
 pub mod sim;
 pub mod units;
+pub mod validate;
 pub mod vrft;
 pub mod warning;
 pub mod window;

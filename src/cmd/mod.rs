@@ -2,7 +2,6 @@
 //! library errors; `main` prints them and picks the exit code.
 
 use vrft::report::Format;
-use vrft::vrft::ReferenceSpec;
 
 use crate::cli::{Cli, Command, OutputFormat};
 
@@ -49,10 +48,4 @@ pub fn report_format(f: OutputFormat) -> Format {
         OutputFormat::Csv => Format::Csv,
         OutputFormat::Markdown => Format::Markdown,
     }
-}
-
-/// A reference model from `W,ZETA[,DELAY]` or a custom `NUM/DEN` (which wins), checked before
-/// any file is read ([`vrft::pipeline::reference_spec`]).
-pub fn reference_spec(spec: &str, tf: Option<&str>, flag: &str) -> anyhow::Result<ReferenceSpec> {
-    vrft::pipeline::reference_spec(spec, tf, flag)
 }
