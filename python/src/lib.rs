@@ -1,26 +1,30 @@
 //! The native module `vrft._native` behind the Python package `vrft` (python/pysrc/vrft): thin
-//! PyO3 wrappers over the library's one pipeline (`vrft::pipeline`), so that a tune document
-//! from Python is the one `vrft tune --format json` writes. The GIL is released while a file
-//! is read and fitted. Errors become `NativeError(message, path, offset)`, which the Python
-//! layer turns into `vrft.VrftError`.
+//! PyO3 wrappers over the library's implementations of the commands (`vrft::pipeline` for tune,
+//! `vrft::inspect`, `vrft::evaluate`, `vrft::validate`), so that a document from Python is the
+//! one the CLI's `--format json` writes. The GIL is released while a file is read, fitted or
+//! flown. Errors become `NativeError(message, path, offset)`, which the Python layer turns into
+//! `vrft.VrftError`; a gated result comes back with the gate's message for `vrft.UnsafeGains`.
 
 use std::path::{Path, PathBuf};
 
 use pyo3::exceptions::PyException;
 use pyo3::prelude::*;
 use pyo3::types::{PyBytes, PyDict};
+use vrft::evaluate::EvalRequest;
 use vrft::log::{LogError, ReadOptions};
 use vrft::pipeline::{self, Loaded, TuningRequest};
 use vrft::predict::judge::Selection;
-use vrft::report::{render_tune, Format};
+use vrft::predict::Grid;
+use vrft::report::{render_eval, render_tune, Format};
 use vrft::signals::{Channel, Signals};
-use vrft::vrft::{ControllerClass, Initial, Instrument, Mode, Weight};
+use vrft::validate::{GainSource, ValidateRequest};
+use vrft::vrft::{ControllerClass, CrossTerms, Initial, Instrument, Mode, Weight};
 
 pyo3::create_exception!(_native, NativeError, PyException);
 
 /// The exception of an error chain: its message, and the file and byte offset it names.
-fn to_py(e: anyhow::Error, file: &Path) -> PyErr {
-    let mut path = Some(file.to_path_buf());
+fn to_py(e: anyhow::Error, file: Option<&Path>) -> PyErr {
+    let mut path = file.map(Path::to_path_buf);
     let mut offset = None;
     for c in e.chain() {
         if let Some(l) = c.downcast_ref::<LogError>() {
@@ -38,65 +42,112 @@ fn to_py(e: anyhow::Error, file: &Path) -> PyErr {
     NativeError::new_err((msg, path.map(|p| p.display().to_string()), offset))
 }
 
-/// Parses a keyword's value against its allowed spellings.
-fn pick<T: Copy>(what: &str, v: Option<&str>, all: &[(&str, T)]) -> PyResult<Option<T>> {
-    let Some(v) = v else { return Ok(None) };
-    all.iter()
-        .find(|(n, _)| *n == v)
-        .map(|(_, t)| Some(*t))
-        .ok_or_else(|| {
-            let names: Vec<&str> = all.iter().map(|(n, _)| *n).collect();
-            NativeError::new_err((
-                format!("{what}={v:?}: expected one of {}", names.join(", ")),
-                None::<String>,
-                None::<u64>,
-            ))
-        })
+/// A `NativeError` with a message and no file.
+fn bad(msg: String) -> PyErr {
+    NativeError::new_err((msg, None::<String>, None::<u64>))
 }
 
-/// The request from the Python keywords (the CLI's flag names, `None` = the CLI's default).
-#[allow(clippy::too_many_arguments)]
-fn request(
-    mode: &str,
-    inner: Option<String>,
-    outer: Option<String>,
-    inner_tf: Option<String>,
-    outer_tf: Option<String>,
-    instrument: Option<&str>,
-    lag: Option<usize>,
-    discard: Option<usize>,
-    weight: Option<&str>,
-    initial: Option<&str>,
-    controller: Option<&str>,
-    windows: Vec<String>,
-    sysid: Option<u8>,
-    instance: Option<u8>,
-) -> PyResult<TuningRequest> {
+/// The keyword arguments of one call, as the Python layer passes them (`None` = the CLI's
+/// default); each is taken once, and a name left over is a bug of the Python layer.
+struct Keywords<'py> {
+    d: Bound<'py, PyDict>,
+}
+
+impl<'py> Keywords<'py> {
+    /// A keyword's value, `None` when absent or `None`.
+    fn get<T: for<'a> FromPyObject<'a, 'py>>(&self, key: &str) -> PyResult<Option<T>> {
+        match self.d.get_item(key)? {
+            Some(v) => {
+                self.d.del_item(key)?;
+                if v.is_none() {
+                    Ok(None)
+                } else {
+                    v.extract::<T>()
+                        .map(Some)
+                        .map_err(|e| bad(format!("{key}: {}", Into::<PyErr>::into(e))))
+                }
+            }
+            None => Ok(None),
+        }
+    }
+
+    /// A keyword given as one of its allowed spellings.
+    fn pick<T: Copy>(&self, key: &str, all: &[(&str, T)]) -> PyResult<Option<T>> {
+        let Some(v) = self.get::<String>(key)? else {
+            return Ok(None);
+        };
+        match all.iter().find(|(n, _)| *n == v) {
+            Some((_, t)) => Ok(Some(*t)),
+            None => {
+                let names: Vec<&str> = all.iter().map(|(n, _)| *n).collect();
+                Err(bad(format!(
+                    "{key}={v:?}: expected one of {}",
+                    names.join(", ")
+                )))
+            }
+        }
+    }
+
+    /// The reader options (`sysid`, `instance`).
+    fn read_options(&self) -> PyResult<ReadOptions> {
+        Ok(ReadOptions {
+            sysid: self.get("sysid")?,
+            instance: self.get("instance")?,
+            ..Default::default()
+        })
+    }
+
+    /// Every keyword was taken.
+    fn done(self) -> PyResult<()> {
+        match self.d.keys().iter().next() {
+            Some(k) => Err(bad(format!("unexpected keyword {k}"))),
+            None => Ok(()),
+        }
+    }
+}
+
+const CONTROLLERS: [(&str, ControllerClass); 2] = [
+    ("px4", ControllerClass::Px4),
+    ("ardupilot", ControllerClass::Ardupilot),
+];
+
+/// The tuning request from the keywords of `vrft.tune` (the CLI's tuning flags), and
+/// `allow_unsafe`: the one place they become one.
+fn request(k: &Keywords<'_>) -> PyResult<(TuningRequest, bool)> {
     let d = TuningRequest::default();
+    let (inner, outer) = (k.get::<String>("inner")?, k.get::<String>("outer")?);
+    let (inner_tf, outer_tf) = (k.get::<String>("inner_tf")?, k.get::<String>("outer_tf")?);
     // as the CLI: without inner/outer (or their -tf forms) the models are chosen (METHOD §13)
     let manual = inner.is_some() || outer.is_some() || inner_tf.is_some() || outer_tf.is_some();
-    let selection = if manual {
-        Selection::Manual
-    } else {
-        d.selection.clone()
+    let candidates = k.get::<String>("candidates")?;
+    let selection = match (manual, candidates) {
+        (true, _) => Selection::Manual,
+        (false, None) => d.selection.clone(),
+        (false, Some(c)) => {
+            Selection::Choose(Grid::parse(&c).map_err(|e| bad(format!("candidates: {e}")))?)
+        }
     };
-    Ok(TuningRequest {
+    let req = TuningRequest {
         selection,
-        baseline: None,
-        cross_terms: d.cross_terms,
-        mode: pick(
-            "mode",
-            Some(mode),
-            &[("mimo", Mode::Mimo), ("siso", Mode::Siso)],
-        )?
-        .unwrap_or(d.mode),
+        baseline: k.get::<PathBuf>("baseline")?,
+        cross_terms: k
+            .pick(
+                "cross_terms",
+                &[
+                    ("significant", CrossTerms::Significant),
+                    ("all", CrossTerms::All),
+                ],
+            )?
+            .unwrap_or(d.cross_terms),
+        mode: k
+            .pick("mode", &[("mimo", Mode::Mimo), ("siso", Mode::Siso)])?
+            .unwrap_or(d.mode),
         inner: inner.unwrap_or(d.inner),
         outer: outer.unwrap_or(d.outer),
         inner_tf,
         outer_tf,
-        instrument: pick(
+        instrument: k.pick(
             "instrument",
-            instrument,
             &[
                 ("excitation", Instrument::Excitation),
                 ("input", Instrument::Input),
@@ -104,111 +155,97 @@ fn request(
                 ("setpoint", Instrument::Setpoint),
             ],
         )?,
-        lag: lag.unwrap_or(d.lag),
-        discard: discard.unwrap_or(d.discard),
-        weight: pick(
-            "weight",
-            weight,
-            &[
-                ("identity", Weight::Identity),
-                ("residual", Weight::Residual),
-            ],
-        )?
-        .unwrap_or(d.weight),
-        initial: pick(
-            "initial",
-            initial,
-            &[("steady", Initial::Steady), ("zero", Initial::Zero)],
-        )?
-        .unwrap_or(d.initial),
-        controller: pick(
-            "controller",
-            controller,
-            &[
-                ("px4", ControllerClass::Px4),
-                ("ardupilot", ControllerClass::Ardupilot),
-            ],
-        )?,
-        windows,
-        read: ReadOptions {
-            sysid,
-            instance,
-            ..Default::default()
-        },
-    })
+        lag: k.get("lag")?.unwrap_or(d.lag),
+        discard: k.get("discard")?.unwrap_or(d.discard),
+        weight: k
+            .pick(
+                "weight",
+                &[
+                    ("identity", Weight::Identity),
+                    ("residual", Weight::Residual),
+                ],
+            )?
+            .unwrap_or(d.weight),
+        initial: k
+            .pick(
+                "initial",
+                &[("steady", Initial::Steady), ("zero", Initial::Zero)],
+            )?
+            .unwrap_or(d.initial),
+        controller: k.pick("controller", &CONTROLLERS)?,
+        windows: k.get("windows")?.unwrap_or_default(),
+        read: k.read_options()?,
+    };
+    let allow_unsafe = k.get("allow_unsafe")?.unwrap_or(false);
+    Ok((req, allow_unsafe))
 }
 
-/// The tune document of a prepared flight as JSON text (what `vrft tune --format json` prints).
-fn document(file: &Path, prepared: anyhow::Result<pipeline::Prepared>) -> anyhow::Result<String> {
-    let tuned = pipeline::tune_prepared(file, prepared?)?;
-    Ok(render_tune(&tuned.report, Format::Json)?)
+/// A tune document as JSON text (what `vrft tune --format json` prints, `--allow-unsafe`
+/// recorded as given), with the gate's refusal when it refuses and `allow_unsafe` is false.
+type Tuned = (String, Vec<String>, Option<String>);
+
+fn document(
+    file: &Path,
+    prepared: anyhow::Result<pipeline::Prepared>,
+    allow_unsafe: bool,
+) -> anyhow::Result<Tuned> {
+    let mut tuned = pipeline::tune_prepared(file, prepared?)?;
+    if let Some(c) = tuned.report.checks.as_mut() {
+        c.allow_unsafe = allow_unsafe;
+    }
+    let failed = tuned
+        .judged
+        .failed
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+    let refusal = tuned.judged.refusal().filter(|_| !allow_unsafe).map(|why| {
+        format!(
+            "the tuned gains fail {} safety check(s), so vrft.tune returns none:\n{why}; allow_unsafe=True returns them anyway (not for flight)",
+            tuned.judged.failed.len()
+        )
+    });
+    Ok((render_tune(&tuned.report, Format::Json)?, failed, refusal))
 }
 
-/// `tune(path, mode, ...)`: the tune document of a log, as JSON text.
+/// `tune(path, keywords)`: the tune document of a log, its failed checks and the refusal.
 #[pyfunction]
-#[pyo3(signature = (path, mode="mimo", inner=None, outer=None, inner_tf=None, outer_tf=None, instrument=None, lag=None, discard=None, weight=None, initial=None, controller=None, windows=Vec::new(), sysid=None, instance=None))]
-#[allow(clippy::too_many_arguments)]
-fn tune(
-    py: Python<'_>,
-    path: PathBuf,
-    mode: &str,
-    inner: Option<String>,
-    outer: Option<String>,
-    inner_tf: Option<String>,
-    outer_tf: Option<String>,
-    instrument: Option<&str>,
-    lag: Option<usize>,
-    discard: Option<usize>,
-    weight: Option<&str>,
-    initial: Option<&str>,
-    controller: Option<&str>,
-    windows: Vec<String>,
-    sysid: Option<u8>,
-    instance: Option<u8>,
-) -> PyResult<String> {
-    let req = request(
-        mode, inner, outer, inner_tf, outer_tf, instrument, lag, discard, weight, initial,
-        controller, windows, sysid, instance,
-    )?;
-    py.detach(|| document(&path, pipeline::prepare(&path, &req)))
-        .map_err(|e| to_py(e, &path))
+fn tune(py: Python<'_>, path: PathBuf, keywords: Bound<'_, PyDict>) -> PyResult<Tuned> {
+    let k = Keywords { d: keywords };
+    let (req, allow_unsafe) = request(&k)?;
+    k.done()?;
+    py.detach(|| document(&path, pipeline::prepare(&path, &req), allow_unsafe))
+        .map_err(|e| to_py(e, Some(&path)))
 }
 
-/// `tune_signals(time_s, columns, label, mode, ...)`: the tune document of signals in memory
+/// `tune_signals(time_s, columns, label, keywords)`: as `tune`, of signals in memory
 /// (`columns`: the twelve canonical channels in order, little-endian f64 bytes each).
 #[pyfunction]
-#[pyo3(signature = (time_s, columns, label, mode="mimo", inner=None, outer=None, inner_tf=None, outer_tf=None, instrument=None, lag=None, discard=None, weight=None, initial=None, controller=None, windows=Vec::new()))]
-#[allow(clippy::too_many_arguments)]
 fn tune_signals(
     py: Python<'_>,
     time_s: Vec<u8>,
     columns: Vec<Vec<u8>>,
     label: PathBuf,
-    mode: &str,
-    inner: Option<String>,
-    outer: Option<String>,
-    inner_tf: Option<String>,
-    outer_tf: Option<String>,
-    instrument: Option<&str>,
-    lag: Option<usize>,
-    discard: Option<usize>,
-    weight: Option<&str>,
-    initial: Option<&str>,
-    controller: Option<&str>,
-    windows: Vec<String>,
-) -> PyResult<String> {
-    let req = request(
-        mode, inner, outer, inner_tf, outer_tf, instrument, lag, discard, weight, initial,
-        controller, windows, None, None,
-    )?;
+    keywords: Bound<'_, PyDict>,
+) -> PyResult<Tuned> {
+    let k = Keywords { d: keywords };
+    let (req, allow_unsafe) = request(&k)?;
+    k.done()?;
+    if columns.len() != Channel::ALL.len() {
+        return Err(bad(format!("{} columns, expected 12", columns.len())));
+    }
     let t = floats(&time_s);
     let data: [Vec<f64>; 12] = std::array::from_fn(|i| floats(&columns[i]));
     py.detach(|| {
         let rec = vrft::signals::csv::from_columns(t, data, &label).map_err(anyhow::Error::from)?;
         let loaded = Loaded::from_signals(rec.signals, rec.warnings);
-        document(&label, pipeline::prepare_loaded(&label, loaded, &req))
+        document(
+            &label,
+            pipeline::prepare_loaded(&label, loaded, &req),
+            allow_unsafe,
+        )
     })
-    .map_err(|e| to_py(e, &label))
+    .map_err(|e| to_py(e, Some(&label)))
 }
 
 /// Little-endian f64 bytes to numbers.
@@ -218,24 +255,97 @@ fn floats(b: &[u8]) -> Vec<f64> {
         .collect()
 }
 
-/// `read(path, sysid, instance)`: `(ts, {"time_s": bytes, channel: bytes, ...}, warnings)`, the
+/// `inspect(path, keywords)`: the `vrft inspect --format json` document, as JSON text.
+#[pyfunction]
+fn inspect(py: Python<'_>, path: PathBuf, keywords: Bound<'_, PyDict>) -> PyResult<String> {
+    let k = Keywords { d: keywords };
+    let opts = k.read_options()?;
+    k.done()?;
+    py.detach(|| {
+        let ins = vrft::inspect::inspect(&path, &opts)?;
+        Ok(serde_json::to_string_pretty(&ins)?)
+    })
+    .map_err(|e| to_py(e, Some(&path)))
+}
+
+/// `eval(path, keywords)`: the `vrft eval --format json` document, as JSON text.
+#[pyfunction]
+fn eval(py: Python<'_>, path: PathBuf, keywords: Bound<'_, PyDict>) -> PyResult<String> {
+    let k = Keywords { d: keywords };
+    let d = EvalRequest::default();
+    let req = EvalRequest {
+        outer: k.get("outer")?.unwrap_or(d.outer),
+        outer_tf: k.get("outer_tf")?,
+        tail: k.get("tail")?.unwrap_or(d.tail),
+        gains: k.get("gains")?,
+        windows: k.get("windows")?.unwrap_or_default(),
+        read: k.read_options()?,
+    };
+    k.done()?;
+    py.detach(|| {
+        let report = vrft::evaluate::evaluate(&path, &req)?;
+        Ok(render_eval(&report, Format::Json)?)
+    })
+    .map_err(|e| to_py(e, Some(&path)))
+}
+
+/// `validate(sets, keywords)`: the `vrft validate --format json` rows as JSON text, the
+/// verdict's message when a set failed, and each failed check of the sets (`label: line`). `sets`: `(path, None)` for a file, `(label, text)` for
+/// gains JSON in memory.
+#[pyfunction]
+fn validate(
+    py: Python<'_>,
+    sets: Vec<(PathBuf, Option<String>)>,
+    keywords: Bound<'_, PyDict>,
+) -> PyResult<(String, Option<String>, Vec<String>)> {
+    let k = Keywords { d: keywords };
+    let d = ValidateRequest::default();
+    let req = ValidateRequest {
+        vehicle: k.get("vehicle")?,
+        inner: k.get("inner")?.unwrap_or(d.inner),
+        outer: k.get("outer")?.unwrap_or(d.outer),
+        seed: k.get("seed")?.unwrap_or(d.seed),
+        controller: k.pick("controller", &CONTROLLERS)?,
+        tail: k.get("tail")?.unwrap_or(d.tail),
+    };
+    k.done()?;
+    let sources: Vec<GainSource> = sets
+        .into_iter()
+        .map(|(p, text)| match text {
+            None => GainSource::File(p),
+            Some(text) => GainSource::Json {
+                label: p.display().to_string(),
+                text,
+            },
+        })
+        .collect();
+    py.detach(|| {
+        let rows = vrft::validate::validate(&sources, &req)?;
+        let failure = vrft::validate::failure(&rows, true);
+        let failed = rows
+            .iter()
+            .skip(1)
+            .flat_map(|v| v.failures().map(|j| format!("{}: {}", v.label, j.line())))
+            .collect();
+        Ok((serde_json::to_string_pretty(&rows)?, failure, failed))
+    })
+    .map_err(|e| to_py(e, None))
+}
+
+/// `read(path, keywords)`: `(ts, {"time_s": bytes, channel: bytes, ...}, warnings)`, the
 /// canonical signals on their uniform grid as little-endian f64 bytes.
 #[pyfunction]
-#[pyo3(signature = (path, sysid=None, instance=None))]
 fn read<'py>(
     py: Python<'py>,
     path: PathBuf,
-    sysid: Option<u8>,
-    instance: Option<u8>,
+    keywords: Bound<'py, PyDict>,
 ) -> PyResult<(f64, Bound<'py, PyDict>, Vec<String>)> {
-    let opts = ReadOptions {
-        sysid,
-        instance,
-        ..Default::default()
-    };
+    let k = Keywords { d: keywords };
+    let opts = k.read_options()?;
+    k.done()?;
     let loaded = py
         .detach(|| pipeline::load(&path, &[], None, &opts))
-        .map_err(|e| to_py(e, &path))?;
+        .map_err(|e| to_py(e, Some(&path)))?;
     let s: &Signals = &loaded.signals;
     let d = PyDict::new(py);
     let bytes = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
@@ -258,6 +368,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NativeError", m.py().get_type::<NativeError>())?;
     m.add_function(wrap_pyfunction!(tune, m)?)?;
     m.add_function(wrap_pyfunction!(tune_signals, m)?)?;
+    m.add_function(wrap_pyfunction!(inspect, m)?)?;
+    m.add_function(wrap_pyfunction!(eval, m)?)?;
+    m.add_function(wrap_pyfunction!(validate, m)?)?;
     m.add_function(wrap_pyfunction!(read, m)?)?;
     m.add_function(wrap_pyfunction!(channels, m)?)?;
     Ok(())

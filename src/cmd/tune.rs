@@ -62,22 +62,11 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
 /// # Errors
 /// The failed checks, when there are any and `allow_unsafe` is false.
 pub fn gate(j: &Judged, allow_unsafe: bool) -> anyhow::Result<()> {
-    if j.failed.is_empty() {
+    let Some(why) = j.refusal() else {
         return Ok(());
-    }
-    let list: Vec<String> = j.failed.iter().map(|c| format!("  - {c}")).collect();
-    let closest = j.choice.as_ref().map_or(String::new(), |c| {
-        let mut s = format!(
-            "\nno admissible candidate among {} ({} pairs of reference models); the closest:",
-            c.candidates, c.pairs
-        );
-        for x in &c.closest {
-            s.push_str(&format!("\n  {}: {}", x.label, x.failed.join("; ")));
-        }
-        s
-    });
-    let advice = vrft::predict::gate::advice(&j.failed, j.plant.as_ref().ok());
+    };
     if allow_unsafe {
+        let list: Vec<String> = j.failed.iter().map(|c| format!("  - {c}")).collect();
         super::term::warning(&format!(
             "--allow-unsafe: writing gains that fail {} check(s):\n{}",
             j.failed.len(),
@@ -86,9 +75,8 @@ pub fn gate(j: &Judged, allow_unsafe: bool) -> anyhow::Result<()> {
         return Ok(());
     }
     anyhow::bail!(
-        "the tuned gains fail {} safety check(s), so nothing was written:\n{}{closest}\n{advice}; --allow-unsafe writes them anyway (not for flight)",
-        j.failed.len(),
-        list.join("\n")
+        "the tuned gains fail {} safety check(s), so nothing was written:\n{why}; --allow-unsafe writes them anyway (not for flight)",
+        j.failed.len()
     )
 }
 

@@ -84,6 +84,30 @@ pub struct Judged {
     pub failed: Vec<Check>,
 }
 
+impl Judged {
+    /// Why the gate refuses the result, for its error message: one line per failed check, the
+    /// closest candidates when none was admissible, and what to try (from the identified plant);
+    /// `None` when every check passed. `vrft tune` and `vrft.tune` wrap it in their own words.
+    pub fn refusal(&self) -> Option<String> {
+        if self.failed.is_empty() {
+            return None;
+        }
+        let list: Vec<String> = self.failed.iter().map(|c| format!("  - {c}")).collect();
+        let closest = self.choice.as_ref().map_or(String::new(), |c| {
+            let mut s = format!(
+                "\nno admissible candidate among {} ({} pairs of reference models); the closest:",
+                c.candidates, c.pairs
+            );
+            for x in &c.closest {
+                s.push_str(&format!("\n  {}: {}", x.label, x.failed.join("; ")));
+            }
+            s
+        });
+        let advice = super::gate::advice(&self.failed, self.plant.as_ref().ok());
+        Some(format!("{}{closest}\n{advice}", list.join("\n")))
+    }
+}
+
 /// Tunes `s` with `opts` as `selection` says, fits the plant model on the same windows and judges
 /// the result.
 ///
