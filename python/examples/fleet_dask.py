@@ -1,5 +1,7 @@
 """A fleet on Dask: ``vrft.tune`` mapped over many logs with ``dask.bag``, one row per log
-(the identified plant, the gains and the diagnostics, or the error) written as Parquet.
+(the identified plant, the gains and the diagnostics, or the error) written as Parquet. A log
+whose gains the safety gate refuses is an ``unsafe`` row: its plant and diagnostics, the gate's
+message, and no gains (as ``vrft batch``, refused gains are never a result).
 
     python fleet_dask.py OUT.parquet LOG [LOG ...]
 
@@ -19,9 +21,14 @@ import vrft
 
 
 def tune_row(path, **options):
-    """One log's row: file, status, the plant and gains as JSON text, or the error."""
+    """One log's row: file, status (``ok``, ``unsafe`` or ``error``), the plant and gains as
+    JSON text, or the error."""
     try:
         doc = vrft.tune(path, **options)
+    except vrft.UnsafeGains as e:
+        return {"file": str(path), "status": "unsafe", "error": e.message, "offset": None,
+                "plant": json.dumps(e.document.get("plant")), "gains": None,
+                "condition": e.document["diagnostics"]["condition"]}
     except vrft.VrftError as e:
         return {"file": str(path), "status": "error", "error": e.message, "offset": e.offset,
                 "plant": None, "gains": None, "condition": None}

@@ -121,7 +121,12 @@ fn request(k: &Keywords<'_>) -> PyResult<(TuningRequest, bool)> {
     let manual = inner.is_some() || outer.is_some() || inner_tf.is_some() || outer_tf.is_some();
     let candidates = k.get::<String>("candidates")?;
     let selection = match (manual, candidates) {
-        (true, _) => Selection::Manual,
+        (true, Some(_)) => {
+            return Err(bad(
+                "candidates: not with inner, outer, inner_tf or outer_tf (those are the manual mode; candidates narrow the choice)".into(),
+            ))
+        }
+        (true, None) => Selection::Manual,
         (false, None) => d.selection.clone(),
         (false, Some(c)) => {
             Selection::Choose(Grid::parse(&c).map_err(|e| bad(format!("candidates: {e}")))?)

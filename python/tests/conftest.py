@@ -19,11 +19,20 @@ def run_vrft(*args):
 @pytest.fixture(scope="session")
 def flights(tmp_path_factory):
     """A PRBS identification flight in every format vrft writes, seeds 1..5."""
-    d = tmp_path_factory.mktemp("flights")
+    return _simulate(tmp_path_factory.mktemp("flights"), "prbs", "--duration", "12")
+
+
+@pytest.fixture(scope="session")
+def doublet_flights(tmp_path_factory):
+    """A doublet flight (the baseline flying) in every format vrft writes, seeds 1..5."""
+    return _simulate(tmp_path_factory.mktemp("doublets"), "doublet")
+
+
+def _simulate(d, experiment, *flags):
     out = {}
     for seed, ext in enumerate(["csv", "ulg", "bin", "tlog", "mcap"], start=1):
         f = d / f"flight{seed}.{ext}"
-        p = run_vrft("sim", "--experiment", "prbs", "--duration", "12", "--seed", seed, "-q", "-o", f)
+        p = run_vrft("sim", "--experiment", experiment, *flags, "--seed", seed, "-q", "-o", f)
         assert p.returncode == 0, p.stderr
         out[ext] = f
     return out

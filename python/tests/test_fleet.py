@@ -1,5 +1,6 @@
 """The Dask fleet example on a local scheduler: one row per log, the good ones equal to
-``vrft.tune``, the corrupt one an error row."""
+``vrft.tune`` (an ``unsafe`` row, without gains, where it raises UnsafeGains), the corrupt one
+an error row."""
 
 import json
 import pathlib
@@ -25,8 +26,15 @@ def test_the_fleet_example_writes_one_row_per_log(flights, tmp_path):
     fleet_dask.fleet(paths, out)
     table = pd.read_parquet(out)
     assert list(table["file"]) == paths
-    assert list(table["status"]) == ["ok"] * 5 + ["error"]
+    assert list(table["status"])[5] == "error"
     for p, row in zip(paths[:5], table.itertuples()):
-        assert json.loads(row.gains) == vrft.tune(p)["gains"]
+        try:
+            doc = vrft.tune(p)
+            assert row.status == "ok" and json.loads(row.gains) == doc["gains"]
+        except vrft.UnsafeGains as e:  # refused gains are never a result: the plant stays
+            assert row.status == "unsafe" and pd.isna(row.gains) and row.error == e.message
+            doc = e.document
+        assert json.loads(row.plant) == doc.get("plant")
+        assert row.condition == doc["diagnostics"]["condition"]
     assert table["offset"].iloc[5] == 12
     assert "at byte 12" in table["error"].iloc[5]

@@ -15,32 +15,62 @@ FIXTURES = ROOT / "fixtures"
 
 
 def cli_tune(path, *flags):
-    """The CLI's document. Where the safety gate refuses the gains (exit 1, nothing written), the
-    document `--allow-unsafe` writes, with its failed checks; the Python call returns that same
-    document, unmarked by --allow-unsafe, so that the caller sees `checks.fly` false."""
+    """The CLI's document, or None where the safety gate refuses (exit 1, nothing written)."""
     p = run_vrft("tune", path, "--format", "json", "-q", *flags)
     if p.returncode == 0:
         return json.loads(p.stdout)
     assert p.returncode == 1 and "safety check" in p.stderr, p.stderr
-    p = run_vrft("tune", path, "--format", "json", "-q", "--allow-unsafe", *flags)
-    assert p.returncode == 0, p.stderr
-    doc = json.loads(p.stdout)
-    assert doc["checks"]["fly"] is False and doc["checks"]["failed"], doc["checks"]
-    doc["checks"]["allow_unsafe"] = False
-    return doc
+    return None
+
+
+def py_tune(path, **kw):
+    """What vrft.tune returns, or None where it raises UnsafeGains (checked against the
+    document allow_unsafe=True returns: the same but for checks.allow_unsafe)."""
+    try:
+        return vrft.tune(path, **kw)
+    except vrft.UnsafeGains as e:
+        allowed = vrft.tune(path, allow_unsafe=True, **kw)
+        assert allowed["checks"]["allow_unsafe"] is True and e.document["checks"]["allow_unsafe"] is False
+        e.document["checks"]["allow_unsafe"] = True
+        assert e.document == allowed
+        return None
 
 
 @pytest.mark.parametrize("ext", ["csv", "ulg", "bin", "tlog", "mcap"])
 def test_tune_equals_the_cli_json(flights, ext):
-    assert vrft.tune(flights[ext]) == cli_tune(flights[ext])
+    assert py_tune(flights[ext]) == cli_tune(flights[ext])
 
 
 @pytest.mark.parametrize("name", ["id_prbs.csv", "id_chirp.csv"])
 def test_tune_equals_the_cli_on_the_committed_fixtures_with_options(name):
     f = FIXTURES / name
-    assert vrft.tune(f, mode="siso") == cli_tune(f, "--siso")
-    got = vrft.tune(str(f), inner="25,0.5", outer="8,0.8", discard=30, lag=8)
+    assert py_tune(f, mode="siso") == cli_tune(f, "--siso")
+    got = py_tune(str(f), inner="25,0.5", outer="8,0.8", discard=30, lag=8)
     assert got == cli_tune(f, "--inner", "25,0.5", "--outer", "8,0.8", "--discard", "30", "--lag", "8")
+    got = py_tune(f, candidates="inner-omega=20,30;outer-zeta=0.7", cross_terms="all", initial="zero")
+    assert got == cli_tune(f, "--candidates", "inner-omega=20,30;outer-zeta=0.7", "--cross-terms", "all", "--initial", "zero")
+
+
+@pytest.mark.parametrize("name", ["id_prbs.csv", "id_chirp.csv"])
+def test_a_refused_tune_raises_with_the_checks_and_allow_unsafe_returns_the_cli_document(name):
+    f = FIXTURES / name
+    flags = ["--inner", "25,0.5", "--outer", "8,0.8"]
+    assert cli_tune(f, *flags) is None  # the CLI refuses these (negative K_D, gain margin)
+    p = run_vrft("tune", f, "--format", "json", "-q", *flags)
+    with pytest.raises(vrft.UnsafeGains) as e:
+        vrft.tune(f, inner="25,0.5", outer="8,0.8")
+    assert isinstance(e.value, vrft.VrftError) and e.value.path == str(f)
+    # the CLI's reasons, in the Python words (no file is written, allow_unsafe instead of the flag)
+    cli_reasons = p.stderr.split("so nothing was written:\n", 1)[1].rsplit("; --allow-unsafe", 1)[0]
+    py_reasons = e.value.message.split("so vrft.tune returns none:\n", 1)[1].rsplit("; allow_unsafe=True", 1)[0]
+    assert py_reasons == cli_reasons
+    doc = e.value.document
+    assert doc["checks"]["fly"] is False and doc["checks"]["allow_unsafe"] is False
+    assert len(e.value.failed) == len(doc["checks"]["failed"]) >= 1
+    assert all(f"  - {c}" in cli_reasons for c in e.value.failed)
+    allowed = vrft.tune(f, inner="25,0.5", outer="8,0.8", allow_unsafe=True)
+    assert allowed == cli_tune(f, *flags, "--allow-unsafe")
+    assert allowed["checks"]["failed"] == doc["checks"]["failed"]
 
 
 def test_read_returns_the_csv_numbers():
