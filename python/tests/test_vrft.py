@@ -110,24 +110,34 @@ def test_errors_are_exceptions_with_the_message_and_offset(tmp_path):
         vrft.tune(s)
 
 
-def _tune_n(path, n):
+def _repeat(call, arg, n):
     for _ in range(n):
-        vrft.tune(path)
+        call(arg)
 
 
-def test_two_threads_tune_two_logs_faster_than_one_after_the_other(flights):
-    a, b = flights["ulg"], flights["mcap"]
+CALLS = {
+    "tune": (lambda f: vrft.tune(f, allow_unsafe=True), "flights", ("ulg", "mcap")),
+    "eval": (vrft.eval, "doublet_flights", ("bin", "tlog")),
+    "inspect": (vrft.inspect, "flights", ("ulg", "bin")),
+    "validate": (vrft.validate, None, (FIXTURES / "id_prbs.mimo.json", FIXTURES / "id_chirp.mimo.json")),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CALLS))
+def test_two_threads_work_on_two_logs_faster_than_one_after_the_other(name, request):
+    call, fixture, (ea, eb) = CALLS[name]
+    a, b = (ea, eb) if fixture is None else [request.getfixturevalue(fixture)[e] for e in (ea, eb)]
     t0 = time.perf_counter()
-    _tune_n(a, 1)
+    _repeat(call, a, 1)
     one = time.perf_counter() - t0
     n = max(1, int(0.6 / max(one, 1e-3)))  # about 0.6 s of work per log
     ratios = []
     for _ in range(3):
         t0 = time.perf_counter()
-        _tune_n(a, n)
-        _tune_n(b, n)
+        _repeat(call, a, n)
+        _repeat(call, b, n)
         serial = time.perf_counter() - t0
-        threads = [threading.Thread(target=_tune_n, args=(p, n)) for p in (a, b)]
+        threads = [threading.Thread(target=_repeat, args=(call, p, n)) for p in (a, b)]
         t0 = time.perf_counter()
         for t in threads:
             t.start()
@@ -135,5 +145,5 @@ def test_two_threads_tune_two_logs_faster_than_one_after_the_other(flights):
             t.join()
         ratios.append((time.perf_counter() - t0) / serial)
     # two cores: ideal 0.5; a held GIL gives 1.0 or more. Best of three against a generous 0.85.
-    print(f"parallel/serial wall time ratios: {ratios}")
+    print(f"{name}: parallel/serial wall time ratios: {ratios}")
     assert min(ratios) < 0.85, ratios
