@@ -35,6 +35,7 @@ fn to_py(e: anyhow::Error, file: Option<&Path>) -> PyErr {
                 LogError::Io { path: p, .. } | LogError::Unsupported { path: p, .. } => {
                     path = Some(p.clone())
                 }
+                _ => {}
             }
         }
     }
