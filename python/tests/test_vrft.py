@@ -115,29 +115,23 @@ def _repeat(call, arg, n):
         call(arg)
 
 
-CALLS = {
-    "tune": (lambda f: vrft.tune(f, allow_unsafe=True), "flights", ("ulg", "mcap")),
-    "eval": (vrft.eval, "doublet_flights", ("bin", "tlog")),
-    "inspect": (vrft.inspect, "flights", ("ulg", "bin")),
-    "validate": (vrft.validate, None, (FIXTURES / "id_prbs.mimo.json", FIXTURES / "id_chirp.mimo.json")),
-}
+def _tune_n(path, n):
+    _repeat(lambda f: vrft.tune(f, allow_unsafe=True), path, n)
 
 
-@pytest.mark.parametrize("name", sorted(CALLS))
-def test_two_threads_work_on_two_logs_faster_than_one_after_the_other(name, request):
-    call, fixture, (ea, eb) = CALLS[name]
-    a, b = (ea, eb) if fixture is None else [request.getfixturevalue(fixture)[e] for e in (ea, eb)]
+def test_two_threads_tune_two_logs_faster_than_one_after_the_other(flights):
+    a, b = flights["ulg"], flights["mcap"]
     t0 = time.perf_counter()
-    _repeat(call, a, 1)
+    _tune_n(a, 1)
     one = time.perf_counter() - t0
     n = max(1, int(0.6 / max(one, 1e-3)))  # about 0.6 s of work per log
     ratios = []
     for _ in range(3):
         t0 = time.perf_counter()
-        _repeat(call, a, n)
-        _repeat(call, b, n)
+        _tune_n(a, n)
+        _tune_n(b, n)
         serial = time.perf_counter() - t0
-        threads = [threading.Thread(target=_repeat, args=(call, p, n)) for p in (a, b)]
+        threads = [threading.Thread(target=_tune_n, args=(p, n)) for p in (a, b)]
         t0 = time.perf_counter()
         for t in threads:
             t.start()
@@ -145,5 +139,52 @@ def test_two_threads_work_on_two_logs_faster_than_one_after_the_other(name, requ
             t.join()
         ratios.append((time.perf_counter() - t0) / serial)
     # two cores: ideal 0.5; a held GIL gives 1.0 or more. Best of three against a generous 0.85.
-    print(f"{name}: parallel/serial wall time ratios: {ratios}")
+    print(f"parallel/serial wall time ratios: {ratios}")
     assert min(ratios) < 0.85, ratios
+
+
+def _spin(done):
+    """Python loop iterations per second until the event ``done`` is set (needs the GIL)."""
+    count, t0 = 0, time.perf_counter()
+    while not done.is_set():
+        count += 1
+    return count / (time.perf_counter() - t0)
+
+
+def _then_set(done, call, arg, n):
+    _repeat(call, arg, n)
+    done.set()
+
+
+CALLS = {
+    "tune": (lambda f: vrft.tune(f, allow_unsafe=True), "flights", "ulg"),
+    "eval": (vrft.eval, "doublet_flights", "bin"),
+    "inspect": (vrft.inspect, "flights", "mcap"),
+    "validate": (vrft.validate, None, FIXTURES / "id_prbs.mimo.json"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CALLS))
+def test_python_runs_while_a_call_works(name, request):
+    """The GIL is released while the call works: a Python loop in this thread keeps most of its
+    pace while another thread runs the call (a held GIL stops it until the call returns). A
+    ratio of paces, so a loaded machine slows both alike."""
+    call, fixture, arg = CALLS[name]
+    arg = arg if fixture is None else request.getfixturevalue(fixture)[arg]
+    t0 = time.perf_counter()
+    call(arg)
+    n = max(1, int(0.5 / max(time.perf_counter() - t0, 1e-3)))  # about 0.5 s of calls
+    shares = []
+    for _ in range(3):
+        alone = threading.Event()
+        threading.Timer(0.3, alone.set).start()
+        pace_alone = _spin(alone)
+        beside = threading.Event()
+        worker = threading.Thread(target=_then_set, args=(beside, call, arg, n))
+        worker.start()
+        pace_beside = _spin(beside)
+        worker.join()
+        shares.append(pace_beside / pace_alone)
+    print(f"{name}: Python's pace beside the call / alone: {shares}")
+    # released: 0.6-1.2 here; a C call holding the GIL (re.match on a catastrophic pattern): 0.2-0.3
+    assert max(shares) > 0.45, shares
