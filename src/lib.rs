@@ -19,6 +19,7 @@
 pub mod evaluate;
 pub mod inspect;
 pub mod log;
+mod parallel;
 pub mod pipeline;
 pub mod predict;
 pub mod report;
