@@ -519,6 +519,13 @@ pub struct DemoArgs {
     /// Seed of the simulated flights.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also write the tuned MIMO result as `vrft tune --format json` writes it (for `vrft
+    /// validate FILE`, `vrft params FILE`).
+    #[arg(long, value_name = "FILE")]
+    pub gains: Option<PathBuf>,
+    /// Overwrite the --gains file if it exists (replaced atomically).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Arguments of `vrft inspect`.

@@ -1,19 +1,37 @@
 //! `vrft demo`: the README's first command. Simulates the paper's identification flight (PRBS on
-//! roll then pitch, Table 1 baseline flying), tunes SISO and MIMO with the paper's reference
-//! models, flies the doublets with both and the baseline, and prints the gains and the
-//! comparison. Needs no file and no network.
+//! roll then pitch, Table 1 baseline flying), tunes SISO and MIMO as `vrft tune` does by default
+//! (the reference models chosen on the identified plant model, METHOD §11-§13, every check of
+//! the gate applied), shows the prediction next to the log's controller, then flies the doublets
+//! in the simulator with the tuned gains and with the baseline and prints the flown numbers next
+//! to the predicted ones; last, one line on what the paper's fixed models give. Needs no file and
+//! no network.
 
 use anyhow::Context;
+use vrft::predict::judge::{tune_judged, Baseline, Judged, Selection};
+use vrft::predict::Grid;
+use vrft::report::verdict::Judgement;
 use vrft::report::{render_tune, Format, TuneReport};
-use vrft::signals::Axis;
-use vrft::sim::validation::{comparison_table, validate};
+use vrft::signals::{Axis, Signals};
+use vrft::sim::validation::{comparison_table, validate, Validation};
 use vrft::sim::{simulate, Experiment, Vehicle};
-use vrft::vrft::{tune, ControllerClass, Gains, Mode, TuneOptions};
+use vrft::vrft::{ControllerClass, Gains, Mode, TuneOptions};
 
+use super::output::Output;
 use crate::cli::DemoArgs;
+
+fn baseline() -> Baseline {
+    Baseline {
+        gains: Gains::baseline(),
+        class: ControllerClass::Px4,
+    }
+}
 
 /// Runs `vrft demo`.
 pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
+    let out = match &a.gains {
+        Some(p) => Some(Output::check(Some(p), a.force, &[])?),
+        None => None,
+    };
     let vehicle = Vehicle::default();
     println!("vrft demo: closed-loop VRFT on a simulated ADAM-0-like quadrotor (1.45 kg, 250 Hz)");
     println!("1. identification flight: PRBS (amplitude 0.15) on the roll moment, then on the pitch moment,");
@@ -27,52 +45,124 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
         flight.len(),
         flight.len() as f64 * flight.ts
     );
-    let mut results = Vec::new();
+    println!("\n2. tuning as `vrft tune` does by default: a plant model of the rate loop fitted on the windows");
+    println!("   (for prediction only), every candidate pair of reference models tuned and predicted, the");
+    println!("   admissible one with the smallest predicted J_r chosen (METHOD §11-§13)\n");
+    let mut tuned = Vec::new();
     for mode in [Mode::Siso, Mode::Mimo] {
-        let o = TuneOptions {
-            mode,
-            ..TuneOptions::default()
-        };
-        let r = tune(&flight, &o).context("tuning the demo flight")?;
-        results.push(r);
-    }
-    println!("\n2. tuning (instrument: the logged excitation, l = 10; M_i: 20 rad/s, 0.4; M_o: 10 rad/s, 0.7)\n");
-    for r in &results {
-        let rep = TuneReport::new(r, &[]);
+        let (j, rep) = judged(&flight, mode, &Selection::Choose(Grid::default()))?;
         print!("{}", render_tune(&rep, Format::Table)?);
         super::load::warn_all(&rep.warnings, quiet);
         println!();
+        tuned.push((j, rep));
     }
-    let mi = results[0].inner.clone();
-    let mo = results[0].outer.clone();
-    println!(
-        "3. validation: doublets (0.42 s, 22.5°) on roll then pitch, flown with each controller\n"
-    );
+    for (j, _) in &tuned {
+        super::tune::gate(j, false).context("the demo's tuned controller")?;
+    }
+    let rows = fly_all(&vehicle, &tuned, a.seed)?;
+    print_flown(&rows, &tuned);
+    manual_line(&flight)?;
+    if let (Some(out), Some((_, rep))) = (out, tuned.last()) {
+        out.write(render_tune(rep, Format::Json)?.as_bytes())?;
+        if let Some(p) = &a.gains {
+            println!(
+                "\n   tuned MIMO result written to `{}` (fly it: `vrft validate {}`)",
+                p.display(),
+                p.display()
+            );
+        }
+    }
+    println!("\nNext: `vrft tune YOUR_LOG --mimo`, `vrft eval DOUBLET_LOG`, `vrft --help`.");
+    println!("See it plotted: `vrft sim --experiment prbs --seed {} -o id.csv && vrft report id.csv --sim-doublets -o report.html`.", a.seed);
+    Ok(())
+}
+
+/// One tuning of the flight in `mode`, judged against the Table 1 baseline, with its report.
+fn judged(
+    flight: &Signals,
+    mode: Mode,
+    selection: &Selection,
+) -> anyhow::Result<(Judged, TuneReport)> {
+    let o = TuneOptions {
+        mode,
+        ..TuneOptions::default()
+    };
+    let j =
+        tune_judged(flight, &o, selection, Some(baseline())).context("tuning the demo flight")?;
+    let mut rep = TuneReport::new(&j.result, &[]);
+    rep.judge(&Judgement::new(&j, false));
+    Ok((j, rep))
+}
+
+/// The doublets flown with the baseline and each tuned controller, scored against the MIMO
+/// tuning's reference models.
+fn fly_all(
+    vehicle: &Vehicle,
+    tuned: &[(Judged, TuneReport)],
+    seed: u64,
+) -> anyhow::Result<Vec<Validation>> {
+    let Some((last, _)) = tuned.last() else {
+        anyhow::bail!("nothing was tuned");
+    };
+    let (mi, mo) = (&last.result.inner, &last.result.outer);
     let mut rows = vec![validate(
         "baseline",
-        &vehicle,
+        vehicle,
         &Gains::baseline(),
         ControllerClass::Px4,
-        &mi,
-        &mo,
-        a.seed,
+        mi,
+        mo,
+        seed,
     )?];
-    for (label, r) in ["SISO", "MIMO"].iter().zip(&results) {
-        let g = r
+    for (label, (j, _)) in ["SISO", "MIMO"].iter().zip(tuned) {
+        let g = j
+            .result
             .gains
             .to_gains()
             .with_context(|| format!("the {label} outer loop is undefined"))?;
         rows.push(validate(
             label,
-            &vehicle,
+            vehicle,
             &g,
             ControllerClass::Px4,
-            &mi,
-            &mo,
-            a.seed,
+            mi,
+            mo,
+            seed,
         )?);
     }
-    print!("{}", comparison_table(&rows));
+    Ok(rows)
+}
+
+fn mean_j_r(v: &Validation) -> f64 {
+    v.axes.iter().map(|a| a.j_r).sum::<f64>() / v.axes.len().max(1) as f64
+}
+
+/// The flown table, the flown J_r next to the predicted one, and the coupling ratio.
+fn print_flown(rows: &[Validation], tuned: &[(Judged, TuneReport)]) {
+    println!("3. the doublets (0.42 s, 22.5°) on roll then pitch, flown in the simulator with each controller\n");
+    print!("{}", comparison_table(rows));
+    println!("\n   J_r (mean of the axes, rad²)   predicted   flown");
+    let base_pred = tuned
+        .last()
+        .and_then(|(j, _)| j.baseline.as_ref())
+        .map_or(f64::NAN, |p| p.j_r());
+    println!(
+        "   {:<30} {:>9.4}   {:.4}",
+        "baseline (log's controller)",
+        base_pred,
+        mean_j_r(&rows[0])
+    );
+    for (row, (j, _)) in rows[1..].iter().zip(tuned) {
+        let pred = j.prediction.as_ref().map_or(f64::NAN, |p| p.j_r());
+        let flown = mean_j_r(row);
+        println!(
+            "   {:<30} {:>9.4}   {:.4}   ({:+.1} % against the baseline flown)",
+            format!("tuned {}", row.label),
+            pred,
+            flown,
+            100.0 * (flown / mean_j_r(&rows[0]) - 1.0)
+        );
+    }
     let ratio = |ax: Axis| -> f64 {
         match (rows[1].coupling(ax), rows[2].coupling(ax)) {
             (Some(s), Some(m)) if m > 0.0 => s / m,
@@ -84,7 +174,33 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
         ratio(Axis::Roll),
         ratio(Axis::Pitch)
     );
-    println!("\nNext: `vrft tune YOUR_LOG --mimo`, `vrft eval DOUBLET_LOG`, `vrft --help`.");
-    println!("See it plotted: `vrft sim --experiment prbs --seed {} -o id.csv && vrft report id.csv --sim-doublets -o report.html`.", a.seed);
+}
+
+/// What the paper's fixed models (M_i 20 rad/s, 0.4; M_o 10 rad/s, 0.7) give on this flight, and
+/// whether the gate passes them.
+fn manual_line(flight: &Signals) -> anyhow::Result<()> {
+    let (j, _) = judged(flight, Mode::Mimo, &Selection::Manual)?;
+    let kd = j.result.gains.inner_d;
+    let verdict = if j.failed.is_empty() {
+        "passes every check".to_string()
+    } else {
+        let names: Vec<&str> = j.failed.iter().map(|c| c.name()).collect();
+        format!(
+            "fails {} check(s) ({}), so `vrft tune --inner 20,0.4 --outer 10,0.7` refuses to write it",
+            j.failed.len(),
+            names.join(", ")
+        )
+    };
+    let jr = j
+        .prediction
+        .as_ref()
+        .map_or("no prediction".to_string(), |p| {
+            format!("predicted J_r {:.4}", p.j_r())
+        });
+    println!(
+        "\n4. the paper's manual mode (MIMO, M_i 20 rad/s ζ 0.4, M_o 10 rad/s ζ 0.7): K_D^I diagonal {:.4e} / {:.4e}, {jr}; it {verdict}.",
+        kd[(0, 0)],
+        kd[(1, 1)]
+    );
     Ok(())
 }

@@ -85,16 +85,10 @@ pub fn lines(j: &Judgement) -> Vec<String> {
     }
     if let Some(c) = &j.choice {
         out.push(match &c.chosen {
+            // the label names a constrained fit itself
             Some(l) => format!(
-                "chosen models: {l}{} — {} of {} candidates admissible ({} pairs)",
-                if c.constrained {
-                    " (constrained fit)"
-                } else {
-                    ""
-                },
-                c.admissible,
-                c.candidates,
-                c.pairs
+                "chosen models: {l} — {} of {} candidates admissible ({} pairs)",
+                c.admissible, c.candidates, c.pairs
             ),
             None => format!(
                 "no admissible candidate among {} ({} pairs); closest:",
