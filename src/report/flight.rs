@@ -146,7 +146,11 @@ pub fn build(input: &ReportInput) -> Document {
         t1
     )];
     intro.push(format!("Command: `{}`", input.command));
-    let mut sections = vec![summary(input)];
+    let modes: Vec<(&str, Result<&TuneReport, &str>)> = modes(input)
+        .into_iter()
+        .map(|(n, m)| (n, m.as_ref().map(|t| &t.report).map_err(String::as_str)))
+        .collect();
+    let mut sections = vec![super::verdict::section(&modes), summary(input)];
     sections.push(flight_section(input));
     sections.push(excitation_section(input));
     sections.push(fit_section(input));
