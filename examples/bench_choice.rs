@@ -1,55 +1,94 @@
-//! Benchmark (issue 15 item 3, issue 19): the cost of the choice of the reference models on the
-//! simulator's 48 s PRBS identification flight (12 000 samples): the whole default `tune`
-//! (windows, plant model, 192 pairs plus constrained fits, prediction of each) and the time per
-//! candidate. Run: `cargo run --release --example bench_choice` (best of 5).
+//! Benchmark of the choice of the reference models (METHOD §13) on the simulator's PRBS
+//! identification flights: the whole default `tune` (windows, plant model, every candidate pair
+//! plus the constrained fits, the prediction of each, the chosen pair tuned in full with its
+//! intervals) and the time per candidate, next to the manual tune of one pair. Wall time and
+//! process CPU time (user + system, both threads; read from /proc/self/stat, 10 ms ticks), best
+//! of the runs, since on a loaded machine the wall time says more about the load than the code.
+//! Run: `cargo run --release --example bench_choice [-- DURATION_S]` (default 48 s, the
+//! identification flight; `1000` for the 502,000-sample flight of `vrft sim --duration 1000`).
 
 use std::time::Instant;
 
 use vrft::predict::judge::{tune_judged, Baseline, Selection};
 use vrft::predict::Grid;
-use vrft::sim::{simulate, Experiment, Vehicle};
+use vrft::sim::{simulate, Experiment, ExperimentKind, Vehicle};
 use vrft::vrft::{tune, ControllerClass, Gains, TuneOptions};
 
+/// Process CPU time (user + system), s.
+fn cpu_s() -> f64 {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // fields after the command name in parentheses: utime and stime
+    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    // after the name: state (0), ppid, …, utime (11), stime (12), in clock ticks (100 Hz)
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok());
+    tick(11)
+        .zip(tick(12))
+        .map_or(f64::NAN, |(u, s)| (u + s) / 100.0)
+}
+
+/// Best wall and best CPU time of `n` runs of `f`.
+fn best(n: usize, f: &dyn Fn()) -> (f64, f64) {
+    (0..n)
+        .map(|_| {
+            let (t, c) = (Instant::now(), cpu_s());
+            f();
+            (t.elapsed().as_secs_f64(), cpu_s() - c)
+        })
+        .fold((f64::INFINITY, f64::INFINITY), |a, b| {
+            (a.0.min(b.0), a.1.min(b.1))
+        })
+}
+
 fn main() {
-    let s = simulate(
-        &Vehicle::default(),
-        &Gains::baseline(),
-        &Experiment::prbs(),
-        1,
-    )
-    .unwrap();
+    let duration: f64 = std::env::args()
+        .nth(1)
+        .map_or(48.0, |d| d.parse().expect("DURATION_S"));
+    let mut exp = Experiment::prbs();
+    if duration != 48.0 {
+        // as `vrft sim --duration`: the PRBS segment of each axis
+        if let ExperimentKind::Prbs(p) = &mut exp.kind {
+            p.duration = duration;
+        }
+    }
+    let s = simulate(&Vehicle::default(), &Gains::baseline(), &exp, 1).unwrap();
+    let runs = if s.len() > 100_000 { 2 } else { 5 };
     let opts = TuneOptions::default();
     let base = Some(Baseline {
         gains: Gains::baseline(),
         class: ControllerClass::Px4,
     });
-    let best = |f: &dyn Fn()| {
-        (0..5)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed().as_secs_f64()
-            })
-            .fold(f64::INFINITY, f64::min)
-    };
-    let manual = best(&|| {
+    let (manual, manual_cpu) = best(runs, &|| {
         tune(&s, &opts).unwrap();
     });
-    let mut candidates = 0;
-    let chosen = best(&|| {
+    let (chosen, chosen_cpu) = best(runs, &|| {
         tune_judged(&s, &opts, &Selection::Choose(Grid::default()), base).unwrap();
     });
-    if let Ok(j) = tune_judged(&s, &opts, &Selection::Choose(Grid::default()), base) {
-        candidates = j.choice.map_or(0, |c| c.candidates);
-    }
-    println!("flight: {} samples at {} s", s.len(), s.ts);
+    let j = tune_judged(&s, &opts, &Selection::Choose(Grid::default()), base).unwrap();
+    let c = j.choice.expect("the choice ran");
     println!(
-        "manual tune (one pair, no prediction): {:.1} ms",
-        manual * 1e3
+        "flight: {} samples at {} s ({:.0} s)",
+        s.len(),
+        s.ts,
+        s.len() as f64 * s.ts
     );
     println!(
-        "default tune (choice of {candidates} candidates, predicted): {:.1} ms, {:.2} ms per candidate",
+        "manual tune (one pair, intervals, no prediction): wall {:.1} ms, CPU {:.0} ms",
+        manual * 1e3,
+        manual_cpu * 1e3
+    );
+    println!(
+        "default tune (choice of {} candidates from {} pairs, each predicted): wall {:.1} ms, CPU {:.0} ms; per candidate wall {:.2} ms, CPU {:.2} ms",
+        c.candidates,
+        c.pairs,
         chosen * 1e3,
-        chosen * 1e3 / candidates.max(1) as f64
+        chosen_cpu * 1e3,
+        chosen * 1e3 / c.candidates.max(1) as f64,
+        chosen_cpu * 1e3 / c.candidates.max(1) as f64
+    );
+    println!(
+        "chosen {} ({} admissible)",
+        c.chosen.unwrap_or_else(|| "none".into()),
+        c.admissible
     );
 }

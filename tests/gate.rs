@@ -281,3 +281,56 @@ fn the_prediction_agrees_with_the_simulator_on_manual_pairs() {
     );
     eprintln!("pairs {pairs}, J_r within 10 %: {jr_ok} of {jr_n}; GM {gm_ok}/{gm_n}");
 }
+
+#[test]
+fn the_default_tune_in_ardupilot_form_is_admissible_and_flies_better() {
+    // the ArduPilot form differentiates the error, so the baseline kicks at each set-point step
+    // (predicted peak |u| 4.6, flown clipped at the limit); its linear prediction is no bar for
+    // J_r_tail, the safety checks still apply (METHOD §13, docs/method.md)
+    let v = Vehicle::default();
+    let ap = ControllerClass::Ardupilot;
+    let s = simulate_with(&v, &Gains::baseline(), ap, &Experiment::prbs(), 1).unwrap();
+    let opts = TuneOptions {
+        controller: ap,
+        ..TuneOptions::default()
+    };
+    let base = vrft::predict::judge::Baseline {
+        gains: Gains::baseline(),
+        class: ap,
+    };
+    let j = vrft::predict::judge::tune_judged(
+        &s,
+        &opts,
+        &vrft::predict::judge::Selection::Choose(Grid::default()),
+        Some(base),
+    )
+    .unwrap();
+    assert!(j.failed.is_empty(), "{:?}", j.failed);
+    let b = j.baseline.as_ref().unwrap();
+    assert!(b.peak_u() > 1.0, "the baseline's kick: {}", b.peak_u());
+    let g = j.result.gains.to_gains().unwrap();
+    for m in [g.outer_p, g.inner_p, g.inner_i, g.inner_d] {
+        assert!(m[(0, 0)] > 0.0 && m[(1, 1)] > 0.0, "{g:?}");
+    }
+    let (mi, mo) = (&j.result.inner, &j.result.outer);
+    let tuned = validate("tuned", &v, &g, ap, mi, mo, 1).unwrap();
+    let baseline = validate("baseline", &v, &Gains::baseline(), ap, mi, mo, 1).unwrap();
+    let jr =
+        |x: &vrft::sim::validation::Validation| x.axes.iter().map(|a| a.j_r).sum::<f64>() / 2.0;
+    assert_eq!(tuned.saturated_samples, [0, 0], "the tuned gains saturate");
+    assert!(baseline.saturated_samples.iter().sum::<usize>() > 0);
+    assert!(
+        jr(&tuned) < 0.97 * jr(&baseline),
+        "flown J_r tuned {} baseline {}",
+        jr(&tuned),
+        jr(&baseline)
+    );
+    let predicted = j.prediction.as_ref().unwrap().j_r();
+    eprintln!(
+        "ArduPilot form: chosen {:?}, flown J_r {} (baseline {}), predicted {predicted}",
+        j.choice.as_ref().and_then(|c| c.chosen.clone()),
+        jr(&tuned),
+        jr(&baseline)
+    );
+    assert!((predicted - jr(&tuned)).abs() < 0.05 * jr(&tuned));
+}

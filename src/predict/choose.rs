@@ -225,7 +225,7 @@ pub fn assess(
     }
     let p = predict(plant, &g, result.controller, &result.outer, dm_max);
     failed.extend(prediction_checks(&p));
-    if let Some(b) = cx.baseline {
+    if let Some(b) = cx.baseline.filter(|b| comparable(b)) {
         if p.margins.stable && p.j_r_tail() >= b.j_r_tail() {
             failed.push(Check::NotBetter {
                 tuned: p.j_r_tail(),
@@ -234,6 +234,15 @@ pub fn assess(
         }
     }
     (Some(p), failed)
+}
+
+/// Whether the log's controller's prediction is what it flies: the plant model is linear, so a
+/// controller predicted past the moment limit (peak |u| > 1; e.g. the derivative on the error of
+/// the ArduPilot form kicking at each set-point step) flies clipped and slower than predicted.
+/// Its predicted J_r_tail is then no bar to hold a candidate to, and the comparison is left out
+/// (the safety checks still apply).
+pub fn comparable(baseline: &Prediction) -> bool {
+    baseline.margins.stable && baseline.peak_u() <= 1.0
 }
 
 fn second_order(s: &Spec, ts: f64) -> Option<ReferenceModel> {

@@ -137,9 +137,14 @@ pub fn side_by_side(base: Option<&Prediction>, t: &Prediction) -> String {
     };
     match base {
         Some(b) => format!(
-            "predicted, log's controller → tuned: J_r {} → {}, J_r_tail {} → {}, J_M {} → {}, GM {} → {}, DM {} → {} samples, peak |u| {:.2} → {:.2}",
+            "predicted, log's controller → tuned: J_r {} → {}, J_r_tail {} → {}, J_M {} → {}, GM {} → {}, DM {} → {} samples, peak |u| {:.2} → {:.2}{}",
             f(b.j_r()), f(t.j_r()), f(b.j_r_tail()), f(t.j_r_tail()), f(b.j_m()), f(t.j_m()),
-            gm(b), gm(t), dm(b), dm(t), b.peak_u(), t.peak_u()
+            gm(b), gm(t), dm(b), dm(t), b.peak_u(), t.peak_u(),
+            if crate::predict::choose::comparable(b) {
+                ""
+            } else {
+                " (the log's controller is predicted past the moment limit: it flies clipped, slower than its linear prediction)"
+            }
         ),
         None => format!(
             "predicted (the log's controller is unknown): J_r {}, J_r_tail {}, J_M {}, GM {}, DM {} samples, peak |u| {:.2}",
@@ -179,18 +184,27 @@ pub fn check_rows(
         value,
         limit: limit.to_string(),
     };
-    let mut diag: Vec<f64> = [Some(gains.inner_p), Some(gains.inner_i), Some(gains.inner_d)]
-        .into_iter()
-        .chain([gains.outer_p])
-        .flatten()
-        .flat_map(|m| [m[0][0], m[1][1]])
-        .collect();
+    let mut diag: Vec<f64> = [
+        Some(gains.inner_p),
+        Some(gains.inner_i),
+        Some(gains.inner_d),
+    ]
+    .into_iter()
+    .chain([gains.outer_p])
+    .flatten()
+    .flat_map(|m| [m[0][0], m[1][1]])
+    .collect();
     diag.sort_by(f64::total_cmp);
     let mut out = vec![
         row(
             "outer loop defined",
             Some(!failed_any(v, &["outer_undefined"])),
-            if gains.outer_p.is_some() { "defined" } else { "undefined" }.into(),
+            if gains.outer_p.is_some() {
+                "defined"
+            } else {
+                "undefined"
+            }
+            .into(),
             "defined",
         ),
         row(
@@ -248,6 +262,16 @@ pub fn check_rows(
         "≤ 0.9",
     ));
     out.push(match &prediction.log_controller {
+        Some(b) if !crate::predict::choose::comparable(b) => row(
+            "better than the log's controller",
+            None,
+            format!(
+                "J_r_tail {:.4}; the log's controller is predicted past the moment limit (peak |u| {:.2}), so it flies clipped, not as predicted, and is no bar",
+                t.j_r_tail(),
+                b.peak_u()
+            ),
+            "below the log's, when its prediction is within the limit",
+        ),
         Some(b) => {
             let better = t.j_r_tail() < b.j_r_tail() && !failed_any(v, &["not_better"]);
             row(
@@ -331,7 +355,8 @@ pub fn section(modes: &[(&str, Result<&super::TuneReport, &str>)]) -> Section {
     if choice.is_empty() {
         sec.para("The reference models were given (`--inner`/`--outer`, the paper's manual mode); the same checks apply.");
     } else {
-        sec.blocks.push(Block::Heading("The chosen reference models".into()));
+        sec.blocks
+            .push(Block::Heading("The chosen reference models".into()));
         sec.blocks.push(Block::List(choice));
     }
     sec.para("vrft writes gains (`vrft tune`) only when every check passed, unless `--allow-unsafe`. The predictions are those of the plant model fitted on the same windows (METHOD §11-§12): the doublets `vrft validate` flies, from rest.");
@@ -373,7 +398,11 @@ fn checks_table(tuned: &[(&str, &super::TuneReport)]) -> Table {
             _ => Vec::new(),
         })
         .collect();
-    let longest = per.iter().max_by_key(|v| v.len()).cloned().unwrap_or_default();
+    let longest = per
+        .iter()
+        .max_by_key(|v| v.len())
+        .cloned()
+        .unwrap_or_default();
     let rows = longest
         .iter()
         .enumerate()
@@ -410,7 +439,9 @@ fn prediction_table(tuned: &[(&str, &super::TuneReport)]) -> Table {
         .collect();
     type Get = fn(&Prediction) -> String;
     let quantities: [(&str, Get); 7] = [
-        ("J_r, rad² (mean of the axes)", |p| format!("{:.4}", p.j_r())),
+        ("J_r, rad² (mean of the axes)", |p| {
+            format!("{:.4}", p.j_r())
+        }),
         ("J_r_tail, rad²", |p| format!("{:.4}", p.j_r_tail())),
         ("J_M, rad²", |p| format!("{:.4}", p.j_m())),
         ("spectral radius ρ", |p| format!("{:.4}", p.margins.rho)),
@@ -430,12 +461,16 @@ fn prediction_table(tuned: &[(&str, &super::TuneReport)]) -> Table {
         .iter()
         .map(|(name, get)| {
             let mut row = vec![name.to_string()];
-            row.extend(cols.iter().map(|c| c.as_ref().map_or("unknown".into(), get)));
+            row.extend(
+                cols.iter()
+                    .map(|c| c.as_ref().map_or("unknown".into(), get)),
+            );
             row
         })
         .collect();
     Table {
-        caption: "Predicted doublets (plant model): the log's controller next to the tuned gains".into(),
+        caption: "Predicted doublets (plant model): the log's controller next to the tuned gains"
+            .into(),
         header,
         rows,
         numeric: vec![false, true, true, true],
