@@ -176,8 +176,9 @@ fn choose_and_fly(v: &Vehicle, seed: u64) -> (f64, f64, f64, f64, Gains) {
 
 #[test]
 fn the_default_tune_beats_the_baseline_on_five_vehicles() {
-    // a representative subset in the suite (seed 1 of each vehicle); the full sweep, seeds 1-3,
-    // is `cargo run --release --example sweep_choice` (docs/benchmarks.md)
+    // a subset in the suite (seed 1 of each vehicle, and seed 3 of the 40 ms motor lag, the
+    // closest to the 10 % bar: 0.894); the full sweep, seeds 1-3 (15 of 15 pass), is `cargo run
+    // --release --example sweep_choice` (docs/benchmarks.md)
     let mut vehicles = vec![Vehicle::default()];
     let mut heavy = Vehicle::default();
     heavy.inertia = vrft::sim::Inertia {
@@ -192,8 +193,10 @@ fn the_default_tune_beats_the_baseline_on_five_vehicles() {
             ..Vehicle::default()
         });
     }
-    for (i, v) in vehicles.iter().enumerate() {
-        let (jr, tail, predicted, flown, _) = choose_and_fly(v, 1);
+    let lag40 = vehicles[3].clone();
+    let runs = vehicles.iter().map(|v| (v, 1)).chain([(&lag40, 3)]);
+    for (i, (v, seed)) in runs.enumerate() {
+        let (jr, tail, predicted, flown, _) = choose_and_fly(v, seed);
         assert!(
             jr <= 0.9,
             "vehicle {i}: flown J_r {jr:.3} of the baseline's"

@@ -469,3 +469,134 @@ fn a_refused_span_of_a_doublet_flight_is_listed_with_why() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The cells of the first row of `t` whose first cell is `first`.
+fn row<'a>(t: &'a [Vec<String>], first: &str) -> &'a [String] {
+    t.iter()
+        .find(|r| r.first().map(String::as_str) == Some(first))
+        .unwrap_or_else(|| panic!("no row `{first}` in {t:?}"))
+}
+
+#[test]
+fn the_report_opens_with_the_verdict_in_every_format() {
+    let dir = tmpdir("verdict");
+    // the controller that flew (Table 1), given as --baseline
+    ok(&dir, &["sim", "--experiment", "prbs", "-o", "id.csv"]);
+    let d = |x: f64| format!("[[{x}, 0], [0, {x}]]");
+    std::fs::write(
+        dir.join("b.json"),
+        format!(
+            r#"{{"gains": {{"outer_p": {}, "inner_p": {}, "inner_i": {}, "inner_d": {}}}, "controller": "px4"}}"#,
+            d(6.5),
+            d(0.15),
+            d(0.05),
+            d(0.003)
+        ),
+    )
+    .unwrap();
+    ok(
+        &dir,
+        &["report", "id.csv", "--baseline", "b.json", "-o", "r.html"],
+    );
+    ok(
+        &dir,
+        &[
+            "tune",
+            "id.csv",
+            "--baseline",
+            "b.json",
+            "--mimo",
+            "--format",
+            "json",
+            "-o",
+            "m.json",
+        ],
+    );
+    let html = std::fs::read_to_string(dir.join("r.html")).unwrap();
+    let doc = parse(&html);
+    let first = doc
+        .descendants()
+        .find(|n| n.has_tag_name("h2"))
+        .and_then(|n| n.text());
+    assert_eq!(first, Some("Verdict"));
+    let items: Vec<String> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("li"))
+        .filter_map(|n| n.text().map(str::to_string))
+        .collect();
+    assert!(
+        items.iter().any(|t| t == "MIMO: fly — every check passed"),
+        "{items:?}"
+    );
+    // each check with its number: the numbers are those `vrft tune --format json` gives
+    let m = json(&dir.join("m.json"));
+    let pt = &m["prediction"]["tuned"];
+    let checks = table(
+        &doc,
+        "Every check of the gate (METHOD §13), passed or failed, with its number",
+    );
+    let mimo = |name: &str| row(&checks, name)[3].clone();
+    assert_eq!(
+        mimo("gain margin"),
+        format!("passed: {:.2}", pt["gain_margin"].as_f64().unwrap())
+    );
+    assert_eq!(
+        mimo("delay margin"),
+        format!("passed: {} samples", pt["delay_margin"])
+    );
+    assert_eq!(
+        mimo("predicted stable"),
+        format!("passed: ρ = {:.4}", pt["rho"].as_f64().unwrap())
+    );
+    for name in [
+        "outer loop defined",
+        "diagonal gains positive",
+        "peak moment command",
+        "better than the log's controller",
+    ] {
+        assert!(mimo(name).starts_with("passed: "), "{name}: {}", mimo(name));
+    }
+    // predicted, the log's controller next to the tuned gains
+    let mean = |p: &serde_json::Value, k: &str| {
+        let a = p["axes"].as_array().unwrap();
+        a.iter().map(|x| x[k].as_f64().unwrap()).sum::<f64>() / a.len() as f64
+    };
+    let pred = table(
+        &doc,
+        "Predicted doublets (plant model): the log's controller next to the tuned gains",
+    );
+    let jr = row(&pred, "J_r, rad² (mean of the axes)");
+    assert_eq!(
+        jr[1],
+        format!("{:.4}", mean(&m["prediction"]["log_controller"], "j_r"))
+    );
+    assert_eq!(jr[3], format!("{:.4}", mean(pt, "j_r")));
+    assert!(mean(pt, "j_r") < mean(&m["prediction"]["log_controller"], "j_r"));
+
+    // the paper's fixed models fail the gate: the Markdown report says so first
+    ok(
+        &dir,
+        &[
+            "report",
+            "id.csv",
+            "--baseline",
+            "b.json",
+            "--inner",
+            "20,0.4",
+            "--outer",
+            "10,0.7",
+            "-o",
+            "p.md",
+        ],
+    );
+    let md = std::fs::read_to_string(dir.join("p.md")).unwrap();
+    let first = md.lines().find(|l| l.starts_with("## "));
+    assert_eq!(first, Some("## Verdict"));
+    let verdict = &md[md.find("## Verdict").unwrap()..md.find("## Summary").unwrap()];
+    assert!(verdict.contains("- MIMO: do not fly — "), "{verdict}");
+    assert!(verdict.contains("negative\\_gain"), "{verdict}");
+    assert!(verdict.contains("| diagonal gains positive |"), "{verdict}");
+    assert!(verdict.contains("FAILED: smallest -"), "{verdict}");
+    assert!(verdict.contains("the same checks apply"), "{verdict}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

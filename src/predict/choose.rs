@@ -13,6 +13,9 @@ use crate::vrft::{Gains, ReferenceModel, ReferenceSpec, TuneError, TuneResult};
 /// A second-order model `(ω, ζ, d)`.
 pub type Spec = (f64, f64, usize);
 
+/// The default grid's inner ω, rad/s.
+pub const INNER_OMEGA: [f64; 8] = [15.0, 20.0, 30.0, 35.0, 40.0, 50.0, 60.0, 80.0];
+
 /// The candidate grid.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Grid {
@@ -23,11 +26,14 @@ pub struct Grid {
 }
 
 impl Default for Grid {
-    /// METHOD §13: inner ω ∈ {15, 20, 30, 40, 60, 80}, ζ ∈ {0.7, 1}, d ∈ {0, 1}; outer
-    /// ω ∈ {5, 7, 10, 15}, ζ ∈ {0.8, 1}, d = 0 (192 pairs).
+    /// METHOD §13's grid with a finer inner ω: inner ω ∈ {15, 20, 30, 35, 40, 50, 60, 80},
+    /// ζ ∈ {0.7, 1}, d ∈ {0, 1}; outer ω ∈ {5, 7, 10, 15}, ζ ∈ {0.8, 1}, d = 0 (256 pairs). The
+    /// 35 and 50 rad/s models are where the peak command binds on slow-motor vehicles (measured:
+    /// motor lag 40 ms, seed 3, flown J_r 0.926 of the baseline's with the 192 pairs of METHOD
+    /// §13, 0.895 with these; docs/benchmarks.md).
     fn default() -> Grid {
         Grid::product(
-            &[15.0, 20.0, 30.0, 40.0, 60.0, 80.0],
+            &INNER_OMEGA,
             &[0.7, 1.0],
             &[0, 1],
             &[5.0, 7.0, 10.0, 15.0],
@@ -63,7 +69,7 @@ impl Grid {
     /// # Errors
     /// A message naming the item that is not understood.
     pub fn parse(spec: &str) -> Result<Grid, String> {
-        let mut iw = vec![15.0, 20.0, 30.0, 40.0, 60.0, 80.0];
+        let mut iw = INNER_OMEGA.to_vec();
         let (mut iz, mut id) = (vec![0.7, 1.0], vec![0usize, 1]);
         let (mut ow, mut oz, mut od) = (vec![5.0, 7.0, 10.0, 15.0], vec![0.8, 1.0], vec![0usize]);
         for item in spec.split(';').map(str::trim).filter(|s| !s.is_empty()) {
