@@ -19,6 +19,7 @@ pub const MAX_GRID_EXTRA: usize = 1024;
 
 /// Why a set of series cannot be put on a grid.
 #[derive(Debug, thiserror::Error, PartialEq)]
+#[non_exhaustive]
 pub enum ResampleError {
     /// The stream that defines the grid is missing or too short.
     #[error("the log has no usable moment-command stream (roll_cmd or pitch_cmd; {channel} holds {samples} samples, at least 2 are needed), and vrft needs the rate controller's output: ArduPilot RATE.ROut/POut, PX4 vehicle_torque_setpoint or actuator_controls_0, MAVLink ACTUATOR_CONTROL_TARGET or PID_TUNING; `vrft inspect` shows what the log holds")]
@@ -298,7 +299,7 @@ mod tests {
     fn one_bad_stamp_cannot_move_the_grid() {
         let clean = to_grid(&flight(2000), None).unwrap().signals;
         for (k, bad) in [
-            (1000, 1.8446744073709552e13), // u64::MAX µs
+            (1000, 1.844_674_407_370_955e13), // u64::MAX µs
             (1000, -1.0e5),
             (1999, 5.0 + 1.0e5), // the last stamp 1e5 s away
             (0, -1.0e5),         // the first
