@@ -261,7 +261,19 @@ pub fn check_rows(
         format!("{:.2} of the limit", t.peak_u()),
         "≤ 0.9",
     ));
-    out.push(match &prediction.log_controller {
+    out.push(better_row(v, t, prediction.log_controller.as_ref(), chosen));
+    out
+}
+
+/// The row comparing the tuned prediction with the log's controller's.
+fn better_row(v: &Verdict, t: &Prediction, log: Option<&Prediction>, chosen: bool) -> CheckRow {
+    let row = |check, passed, value: String, limit: &str| CheckRow {
+        check,
+        passed,
+        value,
+        limit: limit.to_string(),
+    };
+    match log {
         Some(b) if !crate::predict::choose::comparable(b) => row(
             "better than the log's controller",
             None,
@@ -292,8 +304,7 @@ pub fn check_rows(
             format!("J_r_tail {:.4}; the log's controller is unknown", t.j_r_tail()),
             "below the log's, when known",
         ),
-    });
-    out
+    }
 }
 
 /// `passed`, `FAILED` or `not judged`.
