@@ -236,6 +236,10 @@ pub struct LogSelectArgs {
     /// refused before it is decompressed.
     #[arg(long, value_name = "MIB", value_parser = clap::value_parser!(u64).range(1..=1 << 24))]
     pub max_chunk_mib: Option<u64>,
+    /// Largest array a ROS 2 schema in an MCAP may declare, elements (default 1048576): a schema
+    /// declaring more is refused and its channels are not decoded.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1 << 32))]
+    pub max_array_elements: Option<u64>,
 }
 
 impl LogSelectArgs {
@@ -245,6 +249,9 @@ impl LogSelectArgs {
             sysid: self.sysid,
             instance: self.instance,
             max_chunk_bytes: self.max_chunk_mib.map(|m| m << 20),
+            max_array_elements: self
+                .max_array_elements
+                .and_then(|n| usize::try_from(n).ok()),
             ..Default::default()
         }
     }

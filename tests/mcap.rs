@@ -617,3 +617,43 @@ fn sources_name_the_topic_each_signal_came_from_after_the_fallbacks() {
         }
     }
 }
+
+#[test]
+fn the_declared_array_cap_is_configurable() {
+    // one cdr channel whose ros2msg schema declares 2,000,000 floats: above the default cap of
+    // 2^20 elements (refused, named), below a raised one (parsed and decoded)
+    let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
+    let schema = w
+        .add_schema("a/msg/Big", "ros2msg", b"float32[2000000] big\n")
+        .unwrap();
+    let ch = w
+        .add_channel(schema, "/big", "cdr", &std::collections::BTreeMap::new())
+        .unwrap();
+    let mut payload = vec![0u8, 1, 0, 0]; // CDR little-endian encapsulation header
+    payload.extend(std::iter::repeat_n(0u8, 4 * 2_000_000));
+    let header = mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence: 0,
+        log_time: 1_000,
+        publish_time: 1_000,
+    };
+    w.write_to_known_channel(&header, &payload).unwrap();
+    w.finish().unwrap();
+    let bytes = w.into_inner().into_inner();
+    let path = Path::new("big.mcap");
+    let d = read_bytes(&bytes, path, &ReadOptions::default()).unwrap();
+    let said: Vec<String> = d.warnings.iter().map(ToString::to_string).collect();
+    assert!(
+        said.iter()
+            .any(|w| w.contains("declares 2000000 elements") && w.contains("--max-array-elements")),
+        "{said:?}"
+    );
+    assert!(stream(&d, "/big").fields.is_empty());
+    let raised = ReadOptions {
+        max_array_elements: Some(4_000_000),
+        ..ReadOptions::default()
+    };
+    let d = read_bytes(&bytes, path, &raised).unwrap();
+    assert_eq!(stream(&d, "/big").count, 1);
+    assert!(!stream(&d, "/big").fields.is_empty());
+}

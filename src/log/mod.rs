@@ -141,6 +141,10 @@ pub struct ReadOptions {
     /// [`DEFAULT_MAX_CHUNK_MIB`] MiB. A chunk that declares more is refused before it is
     /// decompressed (`--max-chunk-mib`).
     pub max_chunk_bytes: Option<u64>,
+    /// The most elements a ROS 2 schema may declare for one array (size or bound); None:
+    /// [`ros2msg::MAX_DECLARED_ELEMENTS`]. A schema that declares more is refused, and the
+    /// channels that use it are reported as undecodable (`--max-array-elements`).
+    pub max_array_elements: Option<usize>,
 }
 
 /// The default cap on one decompressed MCAP chunk, MiB (recorders write chunks of a few MiB).
@@ -150,6 +154,12 @@ impl ReadOptions {
     /// The chunk cap in bytes.
     pub fn chunk_cap(&self) -> u64 {
         self.max_chunk_bytes.unwrap_or(DEFAULT_MAX_CHUNK_MIB << 20)
+    }
+
+    /// The declared-array cap in elements.
+    pub fn array_cap(&self) -> usize {
+        self.max_array_elements
+            .unwrap_or(ros2msg::MAX_DECLARED_ELEMENTS)
     }
 }
 

@@ -313,19 +313,19 @@ fn parse_bound(s: &str) -> Option<usize> {
     s.trim().parse::<usize>().ok()
 }
 
-/// An array size or bound within [`MAX_DECLARED_ELEMENTS`].
-fn declared(tok: &str, b: &str, what: &str) -> Result<usize, String> {
+/// An array size or bound within `limit` elements.
+fn declared(tok: &str, b: &str, what: &str, limit: usize) -> Result<usize, String> {
     let n = parse_bound(b).ok_or_else(|| format!("bad array {what} in `{tok}`"))?;
-    if n > MAX_DECLARED_ELEMENTS {
+    if n > limit {
         return Err(format!(
-            "`{tok}` declares {n} elements, more than vrft's limit of {MAX_DECLARED_ELEMENTS}; the schema is damaged or not a flight message"
+            "`{tok}` declares {n} elements, more than vrft's limit of {limit}; the schema is damaged or not a flight message (raise the limit with --max-array-elements)"
         ));
     }
     Ok(n)
 }
 
 /// Splits a type token `T`, `T[N]`, `T[<=N]`, `T[]`, `string<=N`, `string<=N[<=M]`.
-fn parse_type_token(tok: &str) -> Result<(String, ArrayKind, Option<usize>), String> {
+fn parse_type_token(tok: &str, limit: usize) -> Result<(String, ArrayKind, Option<usize>), String> {
     let (base, array) = match tok.find('[') {
         Some(open) => {
             let inner = tok
@@ -335,9 +335,9 @@ fn parse_type_token(tok: &str) -> Result<(String, ArrayKind, Option<usize>), Str
             let kind = if inner.is_empty() {
                 ArrayKind::Unbounded
             } else if let Some(b) = inner.strip_prefix("<=") {
-                ArrayKind::Bounded(declared(tok, b, "bound")?)
+                ArrayKind::Bounded(declared(tok, b, "bound", limit)?)
             } else {
-                ArrayKind::Fixed(declared(tok, inner, "size")?)
+                ArrayKind::Fixed(declared(tok, inner, "size", limit)?)
             };
             (&tok[..open], kind)
         }
@@ -367,6 +367,7 @@ fn parse_section(
     schema: &str,
     name: String,
     lines: &[(usize, &str)],
+    limit: usize,
 ) -> Result<RawDef, SchemaError> {
     let err = |line: usize, message: String| SchemaError {
         schema: schema.to_string(),
@@ -398,7 +399,8 @@ fn parse_section(
                 ))
             }
         };
-        let (base, array, string_bound) = parse_type_token(tok).map_err(|m| err(lineno, m))?;
+        let (base, array, string_bound) =
+            parse_type_token(tok, limit).map_err(|m| err(lineno, m))?;
         let name_end = rest
             .find(|c: char| !(c.is_ascii_alphanumeric() || c == '_'))
             .unwrap_or(rest.len());
@@ -459,6 +461,15 @@ impl Schema {
     /// section separator, when a type it names is not defined in the text, or when types
     /// include each other in a cycle.
     pub fn parse(name: &str, text: &str) -> Result<Schema, SchemaError> {
+        Self::parse_with_limit(name, text, MAX_DECLARED_ELEMENTS)
+    }
+
+    /// [`Schema::parse`] refusing any array that declares more than `limit` elements (size or
+    /// bound; `--max-array-elements`, default [`MAX_DECLARED_ELEMENTS`]).
+    ///
+    /// # Errors
+    /// As [`Schema::parse`].
+    pub fn parse_with_limit(name: &str, text: &str, limit: usize) -> Result<Schema, SchemaError> {
         let root_name = normalise(name);
         let err = |line: usize, message: String| SchemaError {
             schema: root_name.clone(),
@@ -495,7 +506,7 @@ impl Schema {
         }
         let mut raws = Vec::with_capacity(sections.len());
         for (n, lines) in sections {
-            raws.push(parse_section(&root_name, n, &lines)?);
+            raws.push(parse_section(&root_name, n, &lines, limit)?);
         }
         // Resolve type names.
         let names: Vec<String> = raws.iter().map(|r| r.name.clone()).collect();

@@ -140,7 +140,7 @@ impl Reader {
             None => Err(format!("its schema id {schema_id} has no schema record")),
             Some((name, _, data)) => match std::str::from_utf8(data) {
                 Err(e) => Err(format!("schema `{name}` is not UTF-8 text: {e}")),
-                Ok(text) => Schema::parse(name, text)
+                Ok(text) => Schema::parse_with_limit(name, text, self.opts.array_cap())
                     .map(Arc::new)
                     .map_err(|e| e.to_string()),
             },
