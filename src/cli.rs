@@ -19,6 +19,11 @@ pub struct Cli {
     /// Print no warnings or progress on stderr (errors are still printed).
     #[arg(long, short, global = true)]
     pub quiet: bool,
+    /// Print every warning on stderr, the informational ones too (parameter changes, messages
+    /// the firmware logged, flight modes), none grouped; the default prints each warning that
+    /// bears on the result once and groups repeats.
+    #[arg(long, short, global = true, conflicts_with = "quiet")]
+    pub verbose: bool,
     /// The subcommand.
     #[command(subcommand)]
     pub command: Command,
@@ -227,6 +232,14 @@ pub struct LogSelectArgs {
     /// Instance of multi-instance topics to read (ULog); default: instance 0, else the busiest.
     #[arg(long)]
     pub instance: Option<u8>,
+    /// Largest decompressed MCAP chunk accepted, MiB (default 256): a chunk declaring more is
+    /// refused before it is decompressed.
+    #[arg(long, value_name = "MIB", value_parser = clap::value_parser!(u64).range(1..=1 << 24))]
+    pub max_chunk_mib: Option<u64>,
+    /// Largest array a ROS 2 schema in an MCAP may declare, elements (default 1048576): a schema
+    /// declaring more is refused and its channels are not decoded.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..=1 << 32))]
+    pub max_array_elements: Option<u64>,
 }
 
 impl LogSelectArgs {
@@ -235,6 +248,10 @@ impl LogSelectArgs {
         vrft::log::ReadOptions {
             sysid: self.sysid,
             instance: self.instance,
+            max_chunk_bytes: self.max_chunk_mib.map(|m| m << 20),
+            max_array_elements: self
+                .max_array_elements
+                .and_then(|n| usize::try_from(n).ok()),
             ..Default::default()
         }
     }
@@ -519,6 +536,13 @@ pub struct DemoArgs {
     /// Seed of the simulated flights.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Also write the tuned MIMO result as `vrft tune --format json` writes it (for `vrft
+    /// validate FILE`, `vrft params FILE`).
+    #[arg(long, value_name = "FILE")]
+    pub gains: Option<PathBuf>,
+    /// Overwrite the --gains file if it exists (replaced atomically).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Arguments of `vrft inspect`.

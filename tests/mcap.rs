@@ -578,3 +578,82 @@ fn mavlink_channels_are_decoded_and_counted() {
         d.warnings
     );
 }
+
+#[test]
+fn sources_name_the_topic_each_signal_came_from_after_the_fallbacks() {
+    // no vehicle_angular_velocity: the rates come from vehicle_attitude rollspeed/pitchspeed,
+    // and the source says so (as `inspect` shows it)
+    let att: Vec<(u64, Vec<u8>)> = (0..20)
+        .map(|k| {
+            let t_us = 1_000_000 + k * 4000;
+            let text = format!(
+                r#"{{"timestamp": {t_us}, "q": [1.0, 0.0, 0.0, 0.0], "rollspeed": {}, "pitchspeed": 0.0, "yawspeed": 0.0}}"#,
+                0.01 * k as f64
+            );
+            (k * 1_000_000, text.into_bytes())
+        })
+        .collect();
+    let bytes = build(&[("/fmu/out/vehicle_attitude", "json", att)]);
+    let d = read_bytes(&bytes, Path::new("att.mcap"), &ReadOptions::default()).unwrap();
+    assert_eq!(d.raw.get(Channel::RollRate).map(|s| s.len()), Some(20));
+    let src = |c: Channel| d.sources[c.index()].as_deref();
+    assert_eq!(src(Channel::RollRate), Some("vehicle_attitude.rollspeed"));
+    assert_eq!(src(Channel::PitchRate), Some("vehicle_attitude.pitchspeed"));
+    assert_eq!(src(Channel::Roll), Some("vehicle_attitude.q"));
+    assert_eq!(src(Channel::RollCmd), None);
+    // every real MCAP: a signal with samples names a source, and a source names a read topic
+    for rel in [
+        "mcap/compressed.mcap",
+        "rosbag2/cdr_test_0.mcap",
+        "rosbag2/multiple_files_0.mcap",
+        "pj-official-plugins/test_embedded_timestamp.mcap",
+        "pj-official-plugins/test_publish_vs_log_time.mcap",
+    ] {
+        let Some(p) = real(rel) else { return };
+        let d = read(&p, &ReadOptions::default()).unwrap();
+        for c in Channel::ALL {
+            let has = d.raw.get(c).is_some_and(|s| !s.is_empty());
+            assert_eq!(has, d.sources[c.index()].is_some(), "{rel}: {}", c.name());
+        }
+    }
+}
+
+#[test]
+fn the_declared_array_cap_is_configurable() {
+    // one cdr channel whose ros2msg schema declares 2,000,000 floats: above the default cap of
+    // 2^20 elements (refused, named), below a raised one (parsed and decoded)
+    let mut w = mcap::Writer::new(Cursor::new(Vec::new())).unwrap();
+    let schema = w
+        .add_schema("a/msg/Big", "ros2msg", b"float32[2000000] big\n")
+        .unwrap();
+    let ch = w
+        .add_channel(schema, "/big", "cdr", &std::collections::BTreeMap::new())
+        .unwrap();
+    let mut payload = vec![0u8, 1, 0, 0]; // CDR little-endian encapsulation header
+    payload.extend(std::iter::repeat_n(0u8, 4 * 2_000_000));
+    let header = mcap::records::MessageHeader {
+        channel_id: ch,
+        sequence: 0,
+        log_time: 1_000,
+        publish_time: 1_000,
+    };
+    w.write_to_known_channel(&header, &payload).unwrap();
+    w.finish().unwrap();
+    let bytes = w.into_inner().into_inner();
+    let path = Path::new("big.mcap");
+    let d = read_bytes(&bytes, path, &ReadOptions::default()).unwrap();
+    let said: Vec<String> = d.warnings.iter().map(ToString::to_string).collect();
+    assert!(
+        said.iter()
+            .any(|w| w.contains("declares 2000000 elements") && w.contains("--max-array-elements")),
+        "{said:?}"
+    );
+    assert!(stream(&d, "/big").fields.is_empty());
+    let raised = ReadOptions {
+        max_array_elements: Some(4_000_000),
+        ..ReadOptions::default()
+    };
+    let d = read_bytes(&bytes, path, &raised).unwrap();
+    assert_eq!(stream(&d, "/big").count, 1);
+    assert!(!stream(&d, "/big").fields.is_empty());
+}

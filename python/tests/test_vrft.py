@@ -15,32 +15,62 @@ FIXTURES = ROOT / "fixtures"
 
 
 def cli_tune(path, *flags):
-    """The CLI's document. Where the safety gate refuses the gains (exit 1, nothing written), the
-    document `--allow-unsafe` writes, with its failed checks; the Python call returns that same
-    document, unmarked by --allow-unsafe, so that the caller sees `checks.fly` false."""
+    """The CLI's document, or None where the safety gate refuses (exit 1, nothing written)."""
     p = run_vrft("tune", path, "--format", "json", "-q", *flags)
     if p.returncode == 0:
         return json.loads(p.stdout)
     assert p.returncode == 1 and "safety check" in p.stderr, p.stderr
-    p = run_vrft("tune", path, "--format", "json", "-q", "--allow-unsafe", *flags)
-    assert p.returncode == 0, p.stderr
-    doc = json.loads(p.stdout)
-    assert doc["checks"]["fly"] is False and doc["checks"]["failed"], doc["checks"]
-    doc["checks"]["allow_unsafe"] = False
-    return doc
+    return None
+
+
+def py_tune(path, **kw):
+    """What vrft.tune returns, or None where it raises UnsafeGains (checked against the
+    document allow_unsafe=True returns: the same but for checks.allow_unsafe)."""
+    try:
+        return vrft.tune(path, **kw)
+    except vrft.UnsafeGains as e:
+        allowed = vrft.tune(path, allow_unsafe=True, **kw)
+        assert allowed["checks"]["allow_unsafe"] is True and e.document["checks"]["allow_unsafe"] is False
+        e.document["checks"]["allow_unsafe"] = True
+        assert e.document == allowed
+        return None
 
 
 @pytest.mark.parametrize("ext", ["csv", "ulg", "bin", "tlog", "mcap"])
 def test_tune_equals_the_cli_json(flights, ext):
-    assert vrft.tune(flights[ext]) == cli_tune(flights[ext])
+    assert py_tune(flights[ext]) == cli_tune(flights[ext])
 
 
 @pytest.mark.parametrize("name", ["id_prbs.csv", "id_chirp.csv"])
 def test_tune_equals_the_cli_on_the_committed_fixtures_with_options(name):
     f = FIXTURES / name
-    assert vrft.tune(f, mode="siso") == cli_tune(f, "--siso")
-    got = vrft.tune(str(f), inner="25,0.5", outer="8,0.8", discard=30, lag=8)
+    assert py_tune(f, mode="siso") == cli_tune(f, "--siso")
+    got = py_tune(str(f), inner="25,0.5", outer="8,0.8", discard=30, lag=8)
     assert got == cli_tune(f, "--inner", "25,0.5", "--outer", "8,0.8", "--discard", "30", "--lag", "8")
+    got = py_tune(f, candidates="inner-omega=20,30;outer-zeta=0.7", cross_terms="all", initial="zero")
+    assert got == cli_tune(f, "--candidates", "inner-omega=20,30;outer-zeta=0.7", "--cross-terms", "all", "--initial", "zero")
+
+
+@pytest.mark.parametrize("name", ["id_prbs.csv", "id_chirp.csv"])
+def test_a_refused_tune_raises_with_the_checks_and_allow_unsafe_returns_the_cli_document(name):
+    f = FIXTURES / name
+    flags = ["--inner", "25,0.5", "--outer", "8,0.8"]
+    assert cli_tune(f, *flags) is None  # the CLI refuses these (negative K_D, gain margin)
+    p = run_vrft("tune", f, "--format", "json", "-q", *flags)
+    with pytest.raises(vrft.UnsafeGains) as e:
+        vrft.tune(f, inner="25,0.5", outer="8,0.8")
+    assert isinstance(e.value, vrft.VrftError) and e.value.path == str(f)
+    # the CLI's reasons, in the Python words (no file is written, allow_unsafe instead of the flag)
+    cli_reasons = p.stderr.split("so nothing was written:\n", 1)[1].rsplit("; --allow-unsafe", 1)[0]
+    py_reasons = e.value.message.split("so vrft.tune returns none:\n", 1)[1].rsplit("; allow_unsafe=True", 1)[0]
+    assert py_reasons == cli_reasons
+    doc = e.value.document
+    assert doc["checks"]["fly"] is False and doc["checks"]["allow_unsafe"] is False
+    assert len(e.value.failed) == len(doc["checks"]["failed"]) >= 1
+    assert all(f"  - {c}" in cli_reasons for c in e.value.failed)
+    allowed = vrft.tune(f, inner="25,0.5", outer="8,0.8", allow_unsafe=True)
+    assert allowed == cli_tune(f, *flags, "--allow-unsafe")
+    assert allowed["checks"]["failed"] == doc["checks"]["failed"]
 
 
 def test_read_returns_the_csv_numbers():
@@ -80,9 +110,13 @@ def test_errors_are_exceptions_with_the_message_and_offset(tmp_path):
         vrft.tune(s)
 
 
-def _tune_n(path, n):
+def _repeat(call, arg, n):
     for _ in range(n):
-        vrft.tune(path)
+        call(arg)
+
+
+def _tune_n(path, n):
+    _repeat(lambda f: vrft.tune(f, allow_unsafe=True), path, n)
 
 
 def test_two_threads_tune_two_logs_faster_than_one_after_the_other(flights):
@@ -107,3 +141,50 @@ def test_two_threads_tune_two_logs_faster_than_one_after_the_other(flights):
     # two cores: ideal 0.5; a held GIL gives 1.0 or more. Best of three against a generous 0.85.
     print(f"parallel/serial wall time ratios: {ratios}")
     assert min(ratios) < 0.85, ratios
+
+
+def _spin(done):
+    """Python loop iterations per second until the event ``done`` is set (needs the GIL)."""
+    count, t0 = 0, time.perf_counter()
+    while not done.is_set():
+        count += 1
+    return count / (time.perf_counter() - t0)
+
+
+def _then_set(done, call, arg, n):
+    _repeat(call, arg, n)
+    done.set()
+
+
+CALLS = {
+    "tune": (lambda f: vrft.tune(f, allow_unsafe=True), "flights", "ulg"),
+    "eval": (vrft.eval, "doublet_flights", "bin"),
+    "inspect": (vrft.inspect, "flights", "mcap"),
+    "validate": (vrft.validate, None, FIXTURES / "id_prbs.mimo.json"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CALLS))
+def test_python_runs_while_a_call_works(name, request):
+    """The GIL is released while the call works: a Python loop in this thread keeps most of its
+    pace while another thread runs the call (a held GIL stops it until the call returns). A
+    ratio of paces, so a loaded machine slows both alike."""
+    call, fixture, arg = CALLS[name]
+    arg = arg if fixture is None else request.getfixturevalue(fixture)[arg]
+    t0 = time.perf_counter()
+    call(arg)
+    n = max(1, int(0.5 / max(time.perf_counter() - t0, 1e-3)))  # about 0.5 s of calls
+    shares = []
+    for _ in range(3):
+        alone = threading.Event()
+        threading.Timer(0.3, alone.set).start()
+        pace_alone = _spin(alone)
+        beside = threading.Event()
+        worker = threading.Thread(target=_then_set, args=(beside, call, arg, n))
+        worker.start()
+        pace_beside = _spin(beside)
+        worker.join()
+        shares.append(pace_beside / pace_alone)
+    print(f"{name}: Python's pace beside the call / alone: {shares}")
+    # released: 0.6-1.2 here; a C call holding the GIL (re.match on a catastrophic pattern): 0.2-0.3
+    assert max(shares) > 0.45, shares

@@ -57,6 +57,29 @@ pub(super) fn unpack(
     }
 }
 
+/// The message refusing a compressed chunk whose declared size is over `cap` bytes (None: within
+/// it). The decompression itself is bounded by the declared size ([`unpack`]), so no chunk ever
+/// takes more than the cap, whatever its bytes really hold.
+pub(super) fn over_cap(
+    header: &mcap::records::ChunkHeader,
+    compressed: usize,
+    offset: u64,
+    cap: u64,
+) -> Option<String> {
+    if header.compression.is_empty() || header.uncompressed_size <= cap {
+        return None;
+    }
+    let mib = |b: u64| b.div_ceil(1 << 20);
+    Some(format!(
+        "the {} chunk record at byte {offset} declares {} bytes ({} MiB) of records from {compressed} compressed bytes, more than the limit of {cap} bytes ({} MiB) on one decompressed chunk; if the file is genuine, raise the limit with --max-chunk-mib {}",
+        header.compression,
+        header.uncompressed_size,
+        mib(header.uncompressed_size),
+        mib(cap),
+        mib(header.uncompressed_size)
+    ))
+}
+
 /// How [`read_inner`] reads (the defaults are the fast ones; the others are the references
 /// the tests compare them with).
 #[derive(Clone, Copy, Debug, Default)]
@@ -231,6 +254,10 @@ pub(super) fn read_inner(
     let mut fed = 0usize;
     let mut released = 0usize;
     let mut failure: Option<McapError> = None;
+    let mut refused: Option<String> = None;
+    // Where the next record starts: the linear reader yields every record after the magic, in
+    // file order (header, data end and footer included).
+    let mut at = mcap::MAGIC.len() as u64;
     let parallel = !mode.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
     std::thread::scope(|sc| {
         // Compressed chunks are decompressed on a second thread while this one decodes the
@@ -287,8 +314,15 @@ pub(super) fn read_inner(
                     opcode: op::CHUNK,
                     data: body,
                 }) => {
-                    let offset = fed.saturating_sub(body.len()) as u64;
+                    let offset = at;
+                    at += 9 + body.len() as u64;
                     let chunk = mcap::parse_record(op::CHUNK, body);
+                    if let Ok(Record::Chunk { header, data }) = &chunk {
+                        if let Some(m) = over_cap(header, data.len(), offset, opts.chunk_cap()) {
+                            refused = Some(m);
+                            break;
+                        }
+                    }
                     if pipe.is_none() {
                         if let Ok(Record::Chunk { header, .. }) = &chunk {
                             if matches!(header.compression.as_str(), "zstd" | "lz4") {
@@ -317,13 +351,15 @@ pub(super) fn read_inner(
                     }
                 }
                 Ok(LinearReadEvent::Record { opcode, data: body }) => {
+                    let here = at;
+                    at += 9 + body.len() as u64;
                     // Only these records change what the reader knows (message indexes and
                     // the like between chunks do not wait for the pipeline).
                     if matches!(opcode, op::MESSAGE | op::SCHEMA | op::CHANNEL) {
                         if let Some(p) = &mut pipe {
                             p.drain(&mut rd);
                         }
-                        rd.record(opcode, body);
+                        rd.record(opcode, body, &|| format!("at byte {here}"));
                     }
                 }
                 Err(e) => {
@@ -337,6 +373,12 @@ pub(super) fn read_inner(
         }
     });
 
+    if let Some(message) = refused {
+        return Err(LogError::Unsupported {
+            path: path.to_path_buf(),
+            message,
+        });
+    }
     if let Some(p) = progress {
         p.set(data.len() as u64);
     }

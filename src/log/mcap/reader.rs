@@ -140,7 +140,7 @@ impl Reader {
             None => Err(format!("its schema id {schema_id} has no schema record")),
             Some((name, _, data)) => match std::str::from_utf8(data) {
                 Err(e) => Err(format!("schema `{name}` is not UTF-8 text: {e}")),
-                Ok(text) => Schema::parse(name, text)
+                Ok(text) => Schema::parse_with_limit(name, text, self.opts.array_cap())
                     .map(Arc::new)
                     .map_err(|e| e.to_string()),
             },
@@ -258,7 +258,8 @@ impl Reader {
         }
     }
 
-    pub(super) fn record(&mut self, opcode: u8, body: &[u8]) {
+    /// One record outside the chunks or inside one; `place` says where it is (for messages).
+    pub(super) fn record(&mut self, opcode: u8, body: &[u8], place: &dyn Fn() -> String) {
         match opcode {
             op::MESSAGE => self.message(body),
             op::SCHEMA | op::CHANNEL => match mcap::parse_record(opcode, body) {
@@ -270,6 +271,8 @@ impl Reader {
                 }
                 Ok(_) => {}
                 Err(e) => self.warnings.push(Warning::BadRecord {
+                    kind: opcode_name(opcode),
+                    place: place(),
                     error: e.to_string(),
                 }),
             },
@@ -323,6 +326,10 @@ impl Reader {
         data: &[u8],
         approx_offset: u64,
     ) {
+        if let Some(m) = over_cap(header, data.len(), approx_offset, self.opts.chunk_cap()) {
+            self.chunk_errors.push(m);
+            return;
+        }
         let mut buf = std::mem::take(&mut self.chunk_buf);
         let (where_, fault) = unpack(header, data, &mut buf);
         let records: &[u8] = match where_ {
@@ -358,7 +365,9 @@ impl Reader {
                 });
                 break;
             };
-            self.record(opcode, rec);
+            self.record(opcode, rec, &|| {
+                format!("at byte {pos} of the records of the chunk near byte {approx_offset}")
+            });
             pos = start + rec.len();
         }
         if let Some(f) = fault {
@@ -848,6 +857,8 @@ impl Reader {
             });
         }
 
+        // the real source of each channel after the mapper's fallbacks (as the ULog path)
+        let mut sources = self.mapper.sources();
         let (mut raw, notes) = self.mapper.finish();
         self.warnings.extend(details(FORMAT, notes));
         // `vrft_excitation` is mapped by the PX4 mapper (Px4Mapper::push_topic).
@@ -858,6 +869,9 @@ impl Reader {
             if !self.px4_topics {
                 match mav.finish(self.opts.sysid) {
                     Ok(v) => {
+                        sources = std::array::from_fn(|i| {
+                            v.sources[i].map(|s| format!("{}.{}", s.message, s.field))
+                        });
                         raw = v.raw;
                         markers.extend(v.markers);
                         mav_params = v.params;
@@ -885,7 +899,7 @@ impl Reader {
             mav_autopilot.unwrap_or(Autopilot::Unknown)
         };
         LogData {
-            sources: Default::default(),
+            sources,
             autopilot,
             streams: self.streams,
             raw,
