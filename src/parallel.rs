@@ -1,11 +1,19 @@
-//! Work spread over the machine's cores: how many threads to use (from
+//! Work spread over the machine's cores: how many threads to use (the environment variable
+//! `VRFT_THREADS` where set to a positive whole number, else
 //! `std::thread::available_parallelism`) and an order-keeping parallel map on scoped threads.
 //! Each item's result depends only on the item, so the output does not depend on the thread
 //! count.
 
-/// The number of threads worth running: the machine's available parallelism, at least 1.
+/// The number of threads one tuning may run: `VRFT_THREADS` where it is a positive whole number
+/// (a fleet that runs one log per core sets it to 1), else the machine's available parallelism.
 pub(crate) fn threads() -> usize {
-    std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    std::env::var("VRFT_THREADS")
+        .ok()
+        .and_then(|v| v.trim().parse::<usize>().ok())
+        .filter(|&n| n > 0)
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+        })
 }
 
 /// `items.iter().map(f).collect()`, spread over [`threads`] scoped threads in contiguous

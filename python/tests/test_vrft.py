@@ -119,7 +119,10 @@ def _tune_n(path, n):
     _repeat(lambda f: vrft.tune(f, allow_unsafe=True), path, n)
 
 
-def test_two_threads_tune_two_logs_faster_than_one_after_the_other(flights):
+def test_two_threads_tune_two_logs_faster_than_one_after_the_other(flights, monkeypatch):
+    # one thread per tune (VRFT_THREADS=1): otherwise each tune already spreads its candidates
+    # over both cores and two Python threads have no core left to gain
+    monkeypatch.setenv("VRFT_THREADS", "1")
     a, b = flights["ulg"], flights["mcap"]
     t0 = time.perf_counter()
     _tune_n(a, 1)
