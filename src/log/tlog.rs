@@ -254,7 +254,7 @@ impl Dialect {
     fn info(&mut self, id: u32) -> Option<(u8, &'static str)> {
         let i = id as usize;
         match self.state.get(i).copied() {
-            Some(2) => Some((self.extra[i], self.name[i])),
+            Some(2) => Some((*self.extra.get(i)?, *self.name.get(i)?)),
             Some(1) => None,
             Some(_) => {
                 let r = look_up(id);
@@ -428,13 +428,17 @@ impl<'a> FrameReader<'a> {
         let h = b
             .get(TIMESTAMP_LEN..TIMESTAMP_LEN + hdr)
             .ok_or(Miss::Incomplete)?;
-        let len = usize::from(h[1]);
-        let (incompat, seq, sysid, compid, msgid) = if v2 {
-            let id = u32::from(h[7]) | u32::from(h[8]) << 8 | u32::from(h[9]) << 16;
-            (h[2], h[4], h[5], h[6], id)
-        } else {
-            (0, h[2], h[3], h[4], u32::from(h[5]))
+        // v2: magic, len, incompat, compat, seq, sysid, compid, msgid (3 bytes); v1: magic, len,
+        // seq, sysid, compid, msgid
+        let (len, incompat, seq, sysid, compid, msgid) = match *h {
+            [_, len, incompat, _, seq, sysid, compid, a, b, c] => {
+                let id = u32::from(a) | u32::from(b) << 8 | u32::from(c) << 16;
+                (len, incompat, seq, sysid, compid, id)
+            }
+            [_, len, seq, sysid, compid, id] => (len, 0, seq, sysid, compid, u32::from(id)),
+            _ => return Err(Miss::NotAFrame),
         };
+        let len = usize::from(len);
         let signed = incompat & INCOMPAT_SIGNED != 0;
         let body_end = TIMESTAMP_LEN + hdr + len;
         let total = body_end + CRC_LEN + if signed { SIGNATURE_LEN } else { 0 };
@@ -694,9 +698,9 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
     } else {
         warnings.push(Warning::NoCanonicalChannel);
     }
-    let sources = std::array::from_fn(|i| {
-        vehicle.sources[i].map(|src| format!("{}.{}", src.message, src.field))
-    });
+    let sources = vehicle
+        .sources
+        .map(|s| s.map(|src| format!("{}.{}", src.message, src.field)));
     Ok(LogData {
         sources,
         autopilot: vehicle.autopilot,

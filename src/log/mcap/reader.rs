@@ -378,11 +378,11 @@ impl Reader {
 
     pub(super) fn message(&mut self, body: &[u8]) {
         // Message record: channel_id u16, sequence u32, log_time u64, publish_time u64, data.
-        let Some(head) = body.get(..22) else {
+        let Some(head @ &[c0, c1, ..]) = body.get(..22) else {
             self.short_messages += 1;
             return;
         };
-        let channel_id = u16::from_le_bytes([head[0], head[1]]);
+        let channel_id = u16::from_le_bytes([c0, c1]);
         let log_time = le_u64(head.get(6..14));
         let payload = body.get(22..).unwrap_or_default();
         let idx = self
@@ -869,9 +869,9 @@ impl Reader {
             if !self.px4_topics {
                 match mav.finish(self.opts.sysid) {
                     Ok(v) => {
-                        sources = std::array::from_fn(|i| {
-                            v.sources[i].map(|s| format!("{}.{}", s.message, s.field))
-                        });
+                        sources = v
+                            .sources
+                            .map(|s| s.map(|s| format!("{}.{}", s.message, s.field)));
                         raw = v.raw;
                         markers.extend(v.markers);
                         mav_params = v.params;
