@@ -107,15 +107,32 @@ pub struct Inspection {
 }
 
 /// 1 / median interval: the rate rule `tune` applies to a channel.
-fn median_rate(s: &Series) -> Option<f64> {
-    s.median_interval().filter(|d| *d > 0.0).map(|d| 1.0 / d)
+fn median_rate(median: Option<f64>) -> Option<f64> {
+    median.filter(|d| *d > 0.0).map(|d| 1.0 / d)
+}
+
+/// Per channel (in [`Channel::ALL`] order): its median interval and its [`robust_span`],
+/// computed once.
+type Spans = Vec<(Option<f64>, Option<(f64, f64, usize)>)>;
+
+fn spans(raw: &RawSignals) -> Spans {
+    Channel::ALL
+        .iter()
+        .map(|&c| {
+            let Some(s) = raw.get(c) else {
+                return (None, None);
+            };
+            let m = s.median_interval();
+            (m, robust_span(s, m))
+        })
+        .collect()
 }
 
 /// The span of a series without the few samples at either end that lie apart from the rest (a
 /// gap over 1 s and over 100 median intervals): stamps from another clock. Returns the span and
 /// the samples left out.
-fn robust_span(s: &Series) -> Option<(f64, f64, usize)> {
-    let (n, m) = (s.len(), s.median_interval().unwrap_or(0.0));
+fn robust_span(s: &Series, median: Option<f64>) -> Option<(f64, f64, usize)> {
+    let (n, m) = (s.len(), median.unwrap_or(0.0));
     if n == 0 {
         return None;
     }
@@ -132,10 +149,11 @@ fn robust_span(s: &Series) -> Option<(f64, f64, usize)> {
     Some((s.t[a], s.t[b], a + (n - 1 - b)))
 }
 
-fn channels(data: &LogData, format: Format) -> Vec<ChannelInfo> {
+fn channels(data: &LogData, format: Format, spans: &Spans) -> Vec<ChannelInfo> {
     Channel::ALL
         .iter()
-        .map(|&c| {
+        .zip(spans)
+        .map(|(&c, &(median, span))| {
             let s = data.raw.get(c);
             ChannelInfo {
                 name: c.name(),
@@ -145,20 +163,21 @@ fn channels(data: &LogData, format: Format) -> Vec<ChannelInfo> {
                     }),
                 ),
                 samples: s.map_or(0, Series::len),
-                rate_hz: s.and_then(median_rate),
-                first_s: s.and_then(robust_span).map(|r| r.0),
-                last_s: s.and_then(robust_span).map(|r| r.1),
+                rate_hz: s.and(median_rate(median)),
+                first_s: span.map(|r| r.0),
+                last_s: span.map(|r| r.1),
             }
         })
         .collect()
 }
 
 /// The channels with stamps apart from the rest, for the warning.
-fn stray_stamps(raw: &RawSignals) -> Vec<String> {
+fn stray_stamps(spans: &Spans) -> Vec<String> {
     Channel::ALL
         .iter()
-        .filter_map(|&c| {
-            let (_, _, k) = raw.get(c).and_then(robust_span)?;
+        .zip(spans)
+        .filter_map(|(&c, &(_, span))| {
+            let (_, _, k) = span?;
             (k > 0).then(|| {
                 format!(
                     "{} ({k} sample{} stamped apart from the rest)",
@@ -279,14 +298,14 @@ fn read(path: &Path, opts: &ReadOptions) -> anyhow::Result<(Format, LogData)> {
 pub fn inspect(path: &Path, opts: &ReadOptions) -> anyhow::Result<Inspection> {
     let (format, mut data) = read(path, opts)?;
     // the grid's rule: stamps out of their stream's rhythm are dropped and reported
-    let (raw, dropped) = crate::signals::timebase::clean(&data.raw);
-    data.raw = raw;
+    let dropped = crate::signals::timebase::clean_in_place(&mut data.raw);
     data.warnings
         .extend(dropped.into_iter().map(crate::Warning::DroppedStamps));
-    let chans = channels(&data, format);
+    let spans = spans(&data.raw);
+    let chans = channels(&data, format, &spans);
     let (span, left_out) = data_span(&data, &chans);
     let mut warnings = data.warnings.clone();
-    let stray = stray_stamps(&data.raw);
+    let stray = stray_stamps(&spans);
     if !left_out.is_empty() || !stray.is_empty() {
         let mut list: Vec<String> = left_out
             .iter()

@@ -224,8 +224,9 @@ impl Series {
             return None;
         }
         let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
-        d.sort_by(f64::total_cmp);
-        Some(d[d.len() / 2])
+        // the middle element of the sorted intervals, found without sorting them all
+        let mid = d.len() / 2;
+        Some(*d.select_nth_unstable_by(mid, f64::total_cmp).1)
     }
 }
 

@@ -87,14 +87,19 @@ pub fn snap_ts(ts: Seconds) -> Seconds {
 /// [`ResampleError::NoGridStream`] when neither command stream has two samples;
 /// [`ResampleError::SparseGrid`] when even the longest run is over the bound.
 pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, ResampleError> {
-    let (raw, dropped) = timebase::clean(raw);
-    let raw = &raw;
-    let grid_ch = if raw.get(Channel::RollCmd).map_or(0, Series::len) >= 2 {
+    // the streams as cleaned: borrowed where no stamp is dropped, so no copy of the log
+    let (view, dropped) = timebase::clean_view(raw);
+    let series: Vec<Option<&Series>> = view
+        .iter()
+        .map(|s| s.as_deref().filter(|s| !s.is_empty()))
+        .collect();
+    let get = |c: Channel| series.get(c.index()).copied().flatten();
+    let grid_ch = if get(Channel::RollCmd).map_or(0, Series::len) >= 2 {
         Channel::RollCmd
     } else {
         Channel::PitchCmd
     };
-    let grid = match raw.get(grid_ch) {
+    let grid = match get(grid_ch) {
         Some(s) if s.len() >= 2 => s,
         other => {
             return Err(ResampleError::NoGridStream {
@@ -116,33 +121,23 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
         .cloned()
         .map(Warning::DroppedStamps)
         .collect();
-    let (t0, t_end, n) = span(raw, grid, grid_ch, ts, &mut warnings)?;
+    let densest = series.iter().flatten().map(|s| s.len()).max().unwrap_or(0);
+    let (t0, t_end, n) = span(densest, grid, grid_ch, ts, &mut warnings)?;
     let time_s: Vec<Seconds> = (0..n).map(|k| t0 + k as f64 * ts).collect();
     let mut missing = Vec::new();
-    let data = std::array::from_fn(|i| {
-        let c = Channel::ALL[i];
-        match raw.get(c) {
-            None => {
-                missing.push(c);
-                vec![0.0; n]
-            }
-            Some(s) => {
-                if s.t[0] > t0 + 0.5 {
-                    warnings.push(Warning::LateStart {
-                        channel: c.name(),
-                        by_s: s.t[0] - t0,
-                    });
-                }
-                if s.t[s.len() - 1] < t_end - 0.5 {
-                    warnings.push(Warning::EarlyEnd {
-                        channel: c.name(),
-                        by_s: t_end - s.t[s.len() - 1],
-                    });
-                }
-                sample_series(s, &time_s, ts, c.interpolation())
-            }
+    for &c in &Channel::ALL {
+        match get(c) {
+            None => missing.push(c),
+            Some(s) => edge_warnings(c, s, t0, t_end, &mut warnings),
         }
-    });
+    }
+    // each channel is one merge pass over its stream and the grid, the channels side by side
+    let mut sampled = crate::parallel::map(&Channel::ALL, |&c| match get(c) {
+        None => vec![0.0; n],
+        Some(s) => sample_series(s, &time_s, ts, c.interpolation()),
+    })
+    .into_iter();
+    let data = std::array::from_fn(|_| sampled.next().unwrap_or_default());
     Ok(Gridded {
         signals: Signals {
             ts,
@@ -156,20 +151,31 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
     })
 }
 
+/// The warnings of a stream that starts late or ends early against the grid's span.
+fn edge_warnings(c: Channel, s: &Series, t0: Seconds, t_end: Seconds, out: &mut Vec<Warning>) {
+    if s.t[0] > t0 + 0.5 {
+        out.push(Warning::LateStart {
+            channel: c.name(),
+            by_s: s.t[0] - t0,
+        });
+    }
+    if s.t[s.len() - 1] < t_end - 0.5 {
+        out.push(Warning::EarlyEnd {
+            channel: c.name(),
+            by_s: t_end - s.t[s.len() - 1],
+        });
+    }
+}
+
 /// The grid's first and last instants and its length: the grid stream's span, or its longest
 /// run (when that holds at least half the stream's samples) when the span is over the bound.
 fn span(
-    raw: &RawSignals,
+    densest: usize,
     grid: &Series,
     channel: Channel,
     ts: Seconds,
     warnings: &mut Vec<Warning>,
 ) -> Result<(Seconds, Seconds, usize), ResampleError> {
-    let densest = Channel::ALL
-        .iter()
-        .filter_map(|c| raw.get(*c).map(Series::len))
-        .max()
-        .unwrap_or(0);
     let cap = densest
         .saturating_mul(MAX_GRID_PER_SAMPLE)
         .saturating_add(MAX_GRID_EXTRA);

@@ -17,6 +17,7 @@
 //!
 //! What was dropped is named in one warning per stream with the count and the first sample.
 
+use std::borrow::Cow;
 use std::ops::Range;
 
 use super::{Channel, RawSignals, Series};
@@ -60,27 +61,74 @@ impl std::fmt::Display for Dropped {
 
 /// Every stream of `raw` with its bad stamps dropped, and what was dropped.
 pub fn clean(raw: &RawSignals) -> (RawSignals, Vec<Dropped>) {
+    let (series, dropped) = clean_view(raw);
     let mut out = RawSignals {
         flight: raw.flight.clone(),
         ..RawSignals::default()
     };
-    let mut dropped = Vec::new();
-    let agreed = agreed_span(raw);
-    for c in Channel::ALL {
-        let Some(s) = raw.get(c) else { continue };
-        let (kept, d) = clean_series(s, agreed);
-        if let Some((count, first_index)) = d {
-            dropped.push(Dropped {
-                channel: c,
-                count,
-                first_index,
-                first_t: s.t[first_index],
-                interval: median_interval(&kept.t).unwrap_or(0.0),
-            });
+    for (&c, s) in Channel::ALL.iter().zip(series) {
+        if let Some(s) = s {
+            *out.series_mut(c) = s.into_owned();
         }
-        *out.series_mut(c) = kept;
     }
     (out, dropped)
+}
+
+/// [`clean`] in place: only the streams that lose stamps are rewritten.
+pub fn clean_in_place(raw: &mut RawSignals) -> Vec<Dropped> {
+    let (series, dropped) = clean_view(raw);
+    let changed: Vec<(Channel, Series)> = Channel::ALL
+        .iter()
+        .zip(series)
+        .filter_map(|(&c, s)| match s? {
+            Cow::Owned(s) => Some((c, s)),
+            Cow::Borrowed(_) => None,
+        })
+        .collect();
+    for (c, s) in changed {
+        *raw.series_mut(c) = s;
+    }
+    dropped
+}
+
+/// [`clean`] without copying: per channel of [`Channel::ALL`] (None where `raw` has none), the
+/// stream itself when it keeps every stamp (the usual case), else its cleaned copy.
+pub fn clean_view(raw: &RawSignals) -> (Vec<Option<Cow<'_, Series>>>, Vec<Dropped>) {
+    let mut dropped = Vec::new();
+    let agreed = agreed_span(raw);
+    let series = Channel::ALL
+        .iter()
+        .map(|&c| {
+            let s = raw.get(c)?;
+            if is_clean(&s.t) {
+                return Some(Cow::Borrowed(s));
+            }
+            let (kept, d) = clean_series(s, agreed);
+            if let Some((count, first_index)) = d {
+                dropped.push(Dropped {
+                    channel: c,
+                    count,
+                    first_index,
+                    first_t: s.t[first_index],
+                    interval: median_interval(&kept.t).unwrap_or(0.0),
+                });
+            }
+            Some(Cow::Owned(kept))
+        })
+        .collect();
+    (series, dropped)
+}
+
+/// True when `t` keeps every stamp whatever the other streams: at least [`MIN_RUN`] finite
+/// stamps, each after the one before by at most [`GAP_MIN_S`] (so one run, in order, no
+/// repeats). One pass, no copy: the usual log takes this path.
+fn is_clean(t: &[f64]) -> bool {
+    t.len() >= MIN_RUN
+        && t[0].is_finite()
+        && t.windows(2).all(|w| {
+            let d = w[1] - w[0];
+            d > 0.0 && d <= GAP_MIN_S
+        })
 }
 
 /// From the first to the last instant of any stream's longest run (of at least [`MIN_RUN`]
@@ -90,6 +138,9 @@ pub fn agreed_span(raw: &RawSignals) -> Option<(Seconds, Seconds)> {
         .iter()
         .filter_map(|c| raw.get(*c))
         .filter_map(|s| {
+            if is_clean(&s.t) {
+                return Some((s.t[0], s.t[s.len() - 1]));
+            }
             let t = finite_stamps(s).1;
             let r = runs(&t, gap_of(&t)).into_iter().max_by_key(|r| r.len())?;
             (r.len() >= MIN_RUN).then(|| (t[r.start], t[r.end - 1]))
