@@ -223,10 +223,7 @@ impl Series {
         if self.t.len() < 2 {
             return None;
         }
-        let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
-        // the middle element of the sorted intervals, found without sorting them all
-        let mid = d.len() / 2;
-        Some(*d.select_nth_unstable_by(mid, f64::total_cmp).1)
+        timebase::middle(self.t.windows(2).map(|w| w[1] - w[0]))
     }
 }
 

@@ -230,17 +230,45 @@ pub fn runs(t: &[f64], gap: Seconds) -> Vec<Range<usize>> {
 
 /// Median of the positive intervals between consecutive stamps (None when there is none).
 pub fn median_interval(t: &[f64]) -> Option<Seconds> {
-    let mut d: Vec<f64> = t
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|d| *d > 0.0 && d.is_finite())
-        .collect();
-    if d.is_empty() {
-        return None;
+    middle(
+        t.windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|d| *d > 0.0 && d.is_finite()),
+    )
+}
+
+/// Distinct values [`middle`] counts before it falls back to a selection.
+const FEW: usize = 32;
+
+/// The element at index `n / 2` of the `n` values sorted by `f64::total_cmp` (None when there
+/// is none). The intervals of a logged stream take few distinct values, so one pass counting
+/// them (at most [`FEW`]) finds it without a copy; otherwise the values are collected and the
+/// element selected.
+pub(crate) fn middle(values: impl Iterator<Item = f64> + Clone) -> Option<f64> {
+    let mut few: Vec<(f64, usize)> = Vec::with_capacity(FEW);
+    let mut n = 0usize;
+    for v in values.clone() {
+        n += 1;
+        let room = few.len() < FEW;
+        match few.iter_mut().find(|(x, _)| x.to_bits() == v.to_bits()) {
+            Some(e) => e.1 += 1,
+            None if room => few.push((v, 1)),
+            None => {
+                let mut d: Vec<f64> = values.collect();
+                let mid = d.len() / 2;
+                return Some(*d.select_nth_unstable_by(mid, f64::total_cmp).1);
+            }
+        }
     }
-    let mid = d.len() / 2;
-    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(*m)
+    few.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut below = 0;
+    for (x, k) in few {
+        below += k;
+        if below > n / 2 {
+            return Some(x);
+        }
+    }
+    None
 }
 
 #[cfg(test)]
@@ -315,5 +343,43 @@ mod tests {
         let (kept, dropped) = clean_series(&stream(&[0.0, 100.0]), None);
         assert_eq!(kept.len(), 2);
         assert_eq!(dropped, None);
+    }
+
+    /// The sorted list's middle element, the independent route.
+    fn sorted_middle(v: &[f64]) -> Option<f64> {
+        let mut d = v.to_vec();
+        d.sort_by(f64::total_cmp);
+        d.get(d.len() / 2).copied()
+    }
+
+    #[test]
+    fn middle_is_the_sorted_middle_for_few_and_many_values() {
+        // a logged clock: µs stamps as seconds give intervals a few ulps apart
+        let t: Vec<f64> = (0..5001).map(|k| (10_000_000 + 4000 * k) as f64 / 1e6).collect();
+        let d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+        assert_eq!(middle(d.iter().copied()), sorted_middle(&d));
+        // many distinct values (the fallback), -0.0 and 0.0 told apart as total_cmp does
+        let mut x = 1u64;
+        let many: Vec<f64> = (0..1001)
+            .map(|_| {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        assert_eq!(middle(many.iter().copied()), sorted_middle(&many));
+        for v in [
+            vec![0.0, -0.0, -0.0],
+            vec![-0.0, 0.0, 0.0, 1.0],
+            vec![3.0],
+            vec![2.0, 1.0],
+            vec![1.0, 1.0, 2.0, 2.0, 2.0, 0.5],
+        ] {
+            assert_eq!(
+                middle(v.iter().copied()).map(f64::to_bits),
+                sorted_middle(&v).map(f64::to_bits),
+                "{v:?}"
+            );
+        }
+        assert_eq!(middle(std::iter::empty()), None);
     }
 }
