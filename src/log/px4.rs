@@ -603,6 +603,30 @@ impl Px4InstanceMapper {
         self.release = Some(ver_sw_release);
     }
 
+    /// Reserves room for `n` more messages of `topic` in instance `instance` (see
+    /// [`Px4Mapper::reserve`]).
+    pub fn reserve(&mut self, topic: Px4Topic, instance: u8, n: usize) {
+        let i = self.instance(instance);
+        if let Some((_, m)) = self.instances.get_mut(i) {
+            m.reserve(topic, n);
+        }
+    }
+
+    /// The index of instance `instance`'s mapper, made when it is new.
+    fn instance(&mut self, instance: u8) -> usize {
+        match self.instances.iter().position(|(k, _)| *k == instance) {
+            Some(i) => i,
+            None => {
+                self.instances.push((instance, Px4Mapper::default()));
+                self.instances.sort_by_key(|(k, _)| *k);
+                self.instances
+                    .iter()
+                    .position(|(k, _)| *k == instance)
+                    .unwrap_or(0)
+            }
+        }
+    }
+
     /// Takes one message of instance `instance` (see [`Px4Mapper::push`]).
     pub fn push(
         &mut self,
@@ -624,17 +648,7 @@ impl Px4InstanceMapper {
         t_s: f64,
         field: &dyn Fn(&str) -> Option<f64>,
     ) {
-        let i = match self.instances.iter().position(|(k, _)| *k == instance) {
-            Some(i) => i,
-            None => {
-                self.instances.push((instance, Px4Mapper::default()));
-                self.instances.sort_by_key(|(k, _)| *k);
-                self.instances
-                    .iter()
-                    .position(|(k, _)| *k == instance)
-                    .unwrap_or(0)
-            }
-        };
+        let i = self.instance(instance);
         if let Some((_, m)) = self.instances.get_mut(i) {
             m.push_topic(topic, t_s, field);
         }

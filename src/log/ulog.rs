@@ -4,7 +4,7 @@
 //! `docs/formats/ulog.md`.
 //!
 //! - [`format`]: `F` message parsing and the flattened byte layout of a message type.
-//! - [`reader`]: the single-pass, fixed-buffer reader.
+//! - [`reader`]: the single-pass reader (memory map or fixed buffer).
 //! - [`writer`]: [`Writer`] (any topics) and [`write`] (a [`crate::signals::Signals`] record).
 //!
 //! ```no_run
@@ -29,7 +29,8 @@ pub use writer::{sample_payloads, write, write_definitions, Writer};
 
 /// Reads a ULog file.
 ///
-/// One pass through a 1 MiB buffer: memory is bounded by the signals kept, not the file size.
+/// One pass over the memory-mapped file, the kept series sized once from a first walk over the
+/// message headers: memory is the signals kept plus the map's pages.
 /// `opts.instance` picks the instance of multi-instance topics (default: instance 0, else the
 /// instance with the most messages).
 ///
@@ -40,11 +41,8 @@ pub use writer::{sample_payloads, write, write_definitions, Writer};
 /// reader skips to the next valid message and says so in `warnings`; a file cut mid-message
 /// gives what came before, with a warning.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
-    let f = std::fs::File::open(path).map_err(|source| LogError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    read_from(f, path, opts)
+    let map = super::mapped::Mapped::open(path)?;
+    reader::read_whole(&map, Some(&map), path, opts)
 }
 
 /// Reads a ULog held in memory (tests, data from a socket); `path` only names it in messages.
@@ -52,5 +50,5 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
 /// # Errors
 /// As [`read`].
 pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
-    read_from(std::io::Cursor::new(bytes), path, opts)
+    reader::read_whole(bytes, None, path, opts)
 }

@@ -355,14 +355,18 @@ mod tests {
     #[test]
     fn middle_is_the_sorted_middle_for_few_and_many_values() {
         // a logged clock: µs stamps as seconds give intervals a few ulps apart
-        let t: Vec<f64> = (0..5001).map(|k| (10_000_000 + 4000 * k) as f64 / 1e6).collect();
+        let t: Vec<f64> = (0..5001)
+            .map(|k| (10_000_000 + 4000 * k) as f64 / 1e6)
+            .collect();
         let d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
         assert_eq!(middle(d.iter().copied()), sorted_middle(&d));
         // many distinct values (the fallback), -0.0 and 0.0 told apart as total_cmp does
         let mut x = 1u64;
         let many: Vec<f64> = (0..1001)
             .map(|_| {
-                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
             })
             .collect();

@@ -1,6 +1,7 @@
-//! The ULog reader: one forward pass over the file through a fixed-size buffer (memory is the
-//! buffer plus the signals kept, whatever the file size), decoding only the topics the PX4
-//! mapping wants and counting the rest. Handles the definitions section (formats, info,
+//! The ULog reader: one forward pass over the file, memory-mapped (its pages handed back behind
+//! the read position) or through a fixed-size buffer (any reader), so memory is the signals
+//! kept whatever the file size, the series sized once from a first walk over the message
+//! headers; it decodes only the topics the PX4 mapping wants and counts the rest. Handles the definitions section (formats, info,
 //! parameters, default parameters, flag bits), subscriptions added and removed at any point,
 //! multi-instance topics, dropouts, logged strings, appended data (`DATA_APPENDED` and its
 //! offsets), corrupt regions (resynchronised on the next sync marker or the next plausible
@@ -13,6 +14,7 @@ use std::rc::Rc;
 
 use super::format::Leaf;
 use super::format::{self, Format, Layout};
+use crate::log::mapped::Mapped;
 use crate::log::px4::{Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
@@ -69,9 +71,65 @@ struct Input<R> {
     eof: bool,
 }
 
-impl<R: Read + Seek> Input<R> {
+/// Where the reader's bytes come from: a buffered reader ([`Input`]) or the whole file in
+/// memory ([`Whole`], a memory map or a slice), which needs no copy.
+trait Source {
     /// Makes at least `need` bytes available; false when the file ends first (what there is
     /// stays available).
+    fn fill(&mut self, need: usize) -> io::Result<bool>;
+    /// The bytes available from the read position on.
+    fn avail(&self) -> &[u8];
+    /// Moves the read position `n` bytes on (at most to the end of what is available).
+    fn consume(&mut self, n: usize);
+    /// Moves the read position to file offset `off`.
+    fn seek(&mut self, off: u64) -> io::Result<()>;
+    /// File offset of the read position.
+    fn pos(&self) -> u64;
+}
+
+/// A file held whole in memory; the pages of a memory map well behind the read position are
+/// handed back as it moves on (nothing reads behind it), so the map does not stay resident.
+struct Whole<'a> {
+    bytes: &'a [u8],
+    pos: usize,
+    map: Option<&'a Mapped>,
+    released: usize,
+}
+
+/// Pages are handed back in steps of this many bytes, this far behind the read position.
+const RELEASE_STEP: usize = 4 << 20;
+
+impl Source for Whole<'_> {
+    fn fill(&mut self, need: usize) -> io::Result<bool> {
+        Ok(self.bytes.len() - self.pos >= need)
+    }
+
+    fn avail(&self) -> &[u8] {
+        self.bytes.get(self.pos..).unwrap_or(&[])
+    }
+
+    fn consume(&mut self, n: usize) {
+        self.pos += n.min(self.bytes.len() - self.pos);
+        if let Some(map) = self.map {
+            if self.pos - self.released >= 2 * RELEASE_STEP {
+                let upto = (self.pos - RELEASE_STEP) & !((1 << 20) - 1);
+                map.release(self.released, upto - self.released);
+                self.released = upto;
+            }
+        }
+    }
+
+    fn seek(&mut self, off: u64) -> io::Result<()> {
+        self.pos = usize::try_from(off).map_or(self.bytes.len(), |o| o.min(self.bytes.len()));
+        Ok(())
+    }
+
+    fn pos(&self) -> u64 {
+        self.pos as u64
+    }
+}
+
+impl<R: Read + Seek> Source for Input<R> {
     fn fill(&mut self, need: usize) -> io::Result<bool> {
         if self.end - self.start >= need {
             return Ok(true);
@@ -113,6 +171,10 @@ impl<R: Read + Seek> Input<R> {
         self.eof = false;
         Ok(())
     }
+
+    fn pos(&self) -> u64 {
+        self.pos
+    }
 }
 
 /// One subscription (`A` message).
@@ -123,8 +185,9 @@ struct Sub {
     multi_id: u8,
     /// The PX4 mapping's handle, for the topics it reads.
     px4: Option<Px4Topic>,
-    /// The leaves the mapping may ask for (empty for other topics).
-    wanted: Vec<Leaf>,
+    /// The leaves the mapping may ask for (empty for other topics), each with its name as the
+    /// mapping's table ([`Px4Mapper::FIELDS`]) spells it.
+    wanted: Vec<(&'static str, Leaf)>,
 }
 
 /// What is counted per topic and instance.
@@ -218,6 +281,10 @@ struct State<'p> {
     zero_ts: u64,
     corrupt: Problems,
     notes: Vec<String>,
+    /// Data messages per message id in the whole file (None: not known), to size the series.
+    counts: Option<&'p [u32]>,
+    /// The (topic, instance) pairs whose series were sized already.
+    reserved: BTreeSet<(usize, u8)>,
 }
 
 fn u16_at(b: &[u8], off: usize) -> Option<u16> {
@@ -307,6 +374,8 @@ impl<'p> State<'p> {
             zero_ts: 0,
             corrupt: Problems::default(),
             notes: Vec::new(),
+            counts: None,
+            reserved: BTreeSet::new(),
         }
     }
 
@@ -473,11 +542,14 @@ impl<'p> State<'p> {
             match ts {
                 Some(t) if t > 0 => {
                     let wanted = &sub.wanted;
+                    // the mapper asks by the names of its own table, so the same text at
+                    // the same address is the usual hit; a compare of the text otherwise
                     let field = |n: &str| {
                         wanted
                             .iter()
-                            .find(|l| l.name == n)
-                            .and_then(|l| l.ty.read_f64(d, l.offset))
+                            .find(|(k, _)| std::ptr::eq(*k, n))
+                            .or_else(|| wanted.iter().find(|(k, _)| *k == n))
+                            .and_then(|(_, l)| l.ty.read_f64(d, l.offset))
                     };
                     self.mapper
                         .push_topic(px4, sub.multi_id, t as f64 / 1e6, &field);
@@ -558,11 +630,16 @@ impl<'p> State<'p> {
             Some(_) => layout
                 .leaves
                 .iter()
-                .filter(|l| Px4Mapper::FIELDS.contains(&l.name.as_str()))
-                .cloned()
+                .filter_map(|l| {
+                    let name = Px4Mapper::FIELDS.iter().find(|f| **f == l.name)?;
+                    Some((*name, l.clone()))
+                })
                 .collect(),
             None => Vec::new(),
         };
+        if let Some(t) = px4 {
+            self.size_series(t, multi_id, msg_id, stream);
+        }
         self.subs_v.push(Sub {
             stream,
             layout,
@@ -573,6 +650,18 @@ impl<'p> State<'p> {
         });
         if let Some(slot) = self.subs.get_mut(msg_id as usize) {
             *slot = (self.subs_v.len() - 1) as u32;
+        }
+    }
+
+    /// Sizes the series of a topic's first subscription for the data messages its id has in
+    /// the file: each series then grows once, not by doubling. The counts are of messages in
+    /// the file, so the room is bounded by the file's size.
+    fn size_series(&mut self, topic: Px4Topic, multi_id: u8, msg_id: u16, stream: usize) {
+        let Some(&n) = self.counts.and_then(|c| c.get(msg_id as usize)) else {
+            return;
+        };
+        if n > 0 && self.reserved.insert((stream, multi_id)) {
+            self.mapper.reserve(topic, multi_id, n as usize);
         }
     }
 
@@ -667,8 +756,64 @@ pub fn read_from<R: Read + Seek>(
     };
     let file_len = inp.r.seek(SeekFrom::End(0)).map_err(io_err)?;
     inp.seek(0).map_err(io_err)?;
-    let version = read_header(&mut inp, path)?;
+    read_source(&mut inp, file_len, path, opts, None)
+}
+
+/// Reads a ULog held whole in memory (a slice, or the memory map `map` whose pages are handed
+/// back behind the read position); `path` is used in messages only.
+///
+/// # Errors
+/// As [`super::read`].
+pub(crate) fn read_whole(
+    bytes: &[u8],
+    map: Option<&Mapped>,
+    path: &Path,
+    opts: &ReadOptions,
+) -> Result<LogData, LogError> {
+    let counts = count_data(bytes);
+    let mut inp = Whole {
+        bytes,
+        pos: 0,
+        map,
+        released: 0,
+    };
+    read_source(&mut inp, bytes.len() as u64, path, opts, Some(&counts))
+}
+
+/// Data messages per message id, from a walk over the message headers (a hint to size the
+/// kept series once; the walk stops at the first header that cannot be a message).
+fn count_data(bytes: &[u8]) -> Vec<u32> {
+    let mut counts = vec![0u32; 1 << 16];
+    let mut at = 16usize;
+    while let Some(h) = bytes.get(at..at + 5) {
+        let (size, ty) = (u16::from_le_bytes([h[0], h[1]]) as usize, h[2]);
+        if min_payload(ty).is_none_or(|m| size < m) {
+            break;
+        }
+        if ty == b'D' {
+            let id = u16::from_le_bytes([h[3], h[4]]) as usize;
+            counts[id] = counts[id].saturating_add(1);
+        }
+        at += 3 + size;
+    }
+    counts
+}
+
+/// The one pass over the messages, from any [`Source`].
+fn read_source<S: Source>(
+    inp: &mut S,
+    file_len: u64,
+    path: &Path,
+    opts: &ReadOptions,
+    counts: Option<&[u32]>,
+) -> Result<LogData, LogError> {
+    let io_err = |source: io::Error| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let version = read_header(inp, path)?;
     let mut st = State::new(path, opts);
+    st.counts = counts;
     if let Some(v) = version.filter(|&v| v > 1) {
         st.notes.push(format!(
             "ULog version {v}: newer than this reader knows (1); read as version 1"
@@ -681,16 +826,16 @@ pub fn read_from<R: Read + Seek>(
         messages = messages.wrapping_add(1);
         if messages.is_multiple_of(4096) {
             if let Some(p) = &opts.progress {
-                p.set(inp.pos);
+                p.set(inp.pos());
             }
         }
         if let Some(&limit) = st.appended.get(segment) {
-            if at_appended_offset(&mut st, &mut inp, limit, file_len).map_err(io_err)? {
+            if at_appended_offset(&mut st, inp, limit, file_len).map_err(io_err)? {
                 segment += 1;
                 continue;
             }
         }
-        if let Step::End(truncated) = read_message(&mut st, &mut inp, file_len, &io_err)? {
+        if let Step::End(truncated) = read_message(&mut st, inp, file_len, &io_err)? {
             break truncated;
         }
     };
@@ -698,7 +843,7 @@ pub fn read_from<R: Read + Seek>(
 }
 
 /// Checks the 16-byte file header (left in the input); returns its version byte.
-fn read_header<R: Read + Seek>(inp: &mut Input<R>, path: &Path) -> Result<Option<u8>, LogError> {
+fn read_header<S: Source>(inp: &mut S, path: &Path) -> Result<Option<u8>, LogError> {
     let filled = inp.fill(16).map_err(|source| LogError::Io {
         path: path.to_path_buf(),
         source,
@@ -729,13 +874,13 @@ fn read_header<R: Read + Seek>(inp: &mut Input<R>, path: &Path) -> Result<Option
 /// Appended data: the section before an offset ends at the last message that fits before
 /// it (the writer may have stopped mid-message), then reading goes on at it. Returns true
 /// when the offset `limit` is done with (ignored, or reached).
-fn at_appended_offset<R: Read + Seek>(
+fn at_appended_offset<S: Source>(
     st: &mut State,
-    inp: &mut Input<R>,
+    inp: &mut S,
     limit: u64,
     file_len: u64,
 ) -> io::Result<bool> {
-    if limit < inp.pos || limit > file_len {
+    if limit < inp.pos() || limit > file_len {
         st.notes.push(format!(
             "appended-data offset {limit} ignored: it is {}",
             if limit > file_len {
@@ -748,14 +893,14 @@ fn at_appended_offset<R: Read + Seek>(
     }
     inp.fill(3)?;
     let size = u16_at(inp.avail(), 0).map_or(0, |s| s as u64 + 3);
-    let fits = inp.pos + size.max(3) <= limit;
+    let fits = inp.pos() + size.max(3) <= limit;
     if inp.avail().len() >= 3 && fits {
         return Ok(false);
     }
-    if inp.pos != limit {
+    if inp.pos() != limit {
         st.notes.push(format!(
             "{} bytes before the appended data at byte {limit} skipped (an unfinished message)",
-            limit - inp.pos
+            limit - inp.pos()
         ));
         inp.seek(limit)?;
     }
@@ -769,9 +914,9 @@ enum Step {
 }
 
 /// Reads and handles one message.
-fn read_message<R: Read + Seek>(
+fn read_message<S: Source>(
     st: &mut State,
-    inp: &mut Input<R>,
+    inp: &mut S,
     file_len: u64,
     io_err: &dyn Fn(io::Error) -> LogError,
 ) -> Result<Step, LogError> {
@@ -779,7 +924,10 @@ fn read_message<R: Read + Seek>(
         if inp.avail().is_empty() {
             return Ok(Step::End(None));
         }
-        let why = format!("the file ends inside a message header at byte {}", inp.pos);
+        let why = format!(
+            "the file ends inside a message header at byte {}",
+            inp.pos()
+        );
         return Ok(Step::End(Some(why)));
     }
     let a = inp.avail();
@@ -792,7 +940,7 @@ fn read_message<R: Read + Seek>(
         if st.plausible(inp.avail(), false) || min_payload(ty).is_some() {
             let why = format!(
                 "the file ends inside a message at byte {} ({} of its {total} bytes are there)",
-                inp.pos,
+                inp.pos(),
                 inp.avail().len()
             );
             return Ok(Step::End(Some(why)));
@@ -801,7 +949,7 @@ fn read_message<R: Read + Seek>(
         let found = resync(st, inp, file_len).map_err(io_err)?;
         return Ok(if found { Step::Next } else { Step::End(None) });
     }
-    let off = inp.pos;
+    let off = inp.pos();
     let payload = inp.avail().get(3..total).unwrap_or(&[]);
     match st.handle(ty, payload, off)? {
         Handled::Ok => inp.consume(total),
@@ -816,8 +964,8 @@ fn read_message<R: Read + Seek>(
 
 /// Skips forward from a corrupt message to the next sync marker or plausible message; false
 /// when the file ends first.
-fn resync<R: Read + Seek>(st: &mut State, inp: &mut Input<R>, file_len: u64) -> io::Result<bool> {
-    let from = inp.pos;
+fn resync<S: Source>(st: &mut State, inp: &mut S, file_len: u64) -> io::Result<bool> {
+    let from = inp.pos();
     inp.consume(1);
     loop {
         let full = inp.fill(2 * (3 + format::MAX_PAYLOAD) + 3)?;
@@ -838,7 +986,7 @@ fn resync<R: Read + Seek>(st: &mut State, inp: &mut Input<R>, file_len: u64) -> 
         }
         inp.consume(1);
     }
-    let (to, skipped) = (inp.pos, inp.pos - from);
+    let (to, skipped) = (inp.pos(), inp.pos() - from);
     st.corrupt.add(|| {
         format!("corrupt data at byte {from}: {skipped} bytes skipped to the next valid message at byte {to}")
     });
