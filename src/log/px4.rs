@@ -283,7 +283,8 @@ impl Px4Mapper {
         }
     }
 
-    /// [`Px4Mapper::push`] with the topic already resolved.
+    /// [`Px4Mapper::push`] with the topic already resolved. The names asked of `field` are
+    /// literals of this code (a reader may remember its answers by their address).
     pub fn push_topic(&mut self, topic: Px4Topic, t_s: f64, field: &dyn Fn(&str) -> Option<f64>) {
         let src = topic.0;
         let d = &mut self.topics[src as usize];

@@ -7,6 +7,7 @@
 //! offsets), corrupt regions (resynchronised on the next sync marker or the next plausible
 //! message) and a file cut mid-message (what came before is kept, with a warning).
 
+use std::cell::{Cell, RefCell};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::io::{self, Read, Seek, SeekFrom};
 use std::path::Path;
@@ -188,6 +189,40 @@ struct Sub {
     /// The leaves the mapping may ask for (empty for other topics), each with its name as the
     /// mapping's table ([`Px4Mapper::FIELDS`]) spells it.
     wanted: Vec<(&'static str, Leaf)>,
+    /// The look-ups of the last message, in the order the mapping made them.
+    memo: Memo,
+}
+
+/// The mapping asks each message of a topic for the same fields in the same order, each name
+/// a text of its own code (one address), so the answer to the i-th look-up of the last
+/// message, kept with the address and length of the name asked, answers the i-th look-up of
+/// the next one without comparing names: (name address, name length, index in `wanted`).
+#[derive(Default)]
+struct Memo(RefCell<Vec<(usize, usize, Option<usize>)>>);
+
+/// Look-ups remembered per message at most.
+const MEMO_MAX: usize = 64;
+
+impl Memo {
+    /// The index in `wanted` of the `i`-th look-up of a message, asking for `n`.
+    fn find(&self, i: usize, n: &str, wanted: &[(&'static str, Leaf)]) -> Option<usize> {
+        let key = (n.as_ptr() as usize, n.len());
+        let mut m = self.0.borrow_mut();
+        if let Some(&(p, l, at)) = m.get(i) {
+            // the same text at the same address: the mapping's names are literals of its code
+            // (`Px4Mapper::push_topic`), never texts built per message
+            if (p, l) == key {
+                return at;
+            }
+        }
+        let at = wanted.iter().position(|(k, _)| *k == n);
+        if i < m.len() {
+            m[i] = (key.0, key.1, at);
+        } else if i == m.len() && i < MEMO_MAX {
+            m.push((key.0, key.1, at));
+        }
+        at
+    }
 }
 
 /// What is counted per topic and instance.
@@ -541,15 +576,11 @@ impl<'p> State<'p> {
         if let Some(px4) = sub.px4 {
             match ts {
                 Some(t) if t > 0 => {
-                    let wanted = &sub.wanted;
-                    // the mapper asks by the names of its own table, so the same text at
-                    // the same address is the usual hit; a compare of the text otherwise
+                    let (wanted, calls) = (&sub.wanted, Cell::new(0));
                     let field = |n: &str| {
-                        wanted
-                            .iter()
-                            .find(|(k, _)| std::ptr::eq(*k, n))
-                            .or_else(|| wanted.iter().find(|(k, _)| *k == n))
-                            .and_then(|(_, l)| l.ty.read_f64(d, l.offset))
+                        let i = calls.replace(calls.get() + 1);
+                        let (_, l) = wanted.get(sub.memo.find(i, n, wanted)?)?;
+                        l.ty.read_f64(d, l.offset)
                     };
                     self.mapper
                         .push_topic(px4, sub.multi_id, t as f64 / 1e6, &field);
@@ -647,6 +678,7 @@ impl<'p> State<'p> {
             multi_id,
             px4,
             wanted,
+            memo: Memo::default(),
         });
         if let Some(slot) = self.subs.get_mut(msg_id as usize) {
             *slot = (self.subs_v.len() - 1) as u32;
