@@ -517,6 +517,19 @@ fn read_bytes_with(
         ));
     }
     let mut w = Walk::new();
+    let truncated = walk(&mut w, data, progress);
+    if w.records == 0 {
+        return Err(corrupt(
+            w.first_garbage.map_or(0, |g| g.0),
+            "no DataFlash record found (a record starts with bytes A3 95 and the first defines its format with FMT); is this a text log or another format?".into(),
+        ));
+    }
+    Ok(w.into_log_data(truncated))
+}
+
+/// Walks the records of `data` once, handing each complete record to `w`; returns why the
+/// file ended early (a record or header cut short), if it did.
+fn walk(w: &mut Walk, data: &[u8], progress: Option<&super::progress::Progress>) -> Option<String> {
     let mut pos = 0usize;
     let mut truncated: Option<String> = None;
     let mut seen = 0u32;
@@ -584,60 +597,62 @@ fn read_bytes_with(
         w.record(usize::from(id), rec);
         pos = end;
     }
-    if w.records == 0 {
-        return Err(corrupt(
-            w.first_garbage.map_or(0, |g| g.0),
-            "no DataFlash record found (a record starts with bytes A3 95 and the first defines its format with FMT); is this a text log or another format?".into(),
-        ));
+    truncated
+}
+
+impl Walk {
+    /// What the walk found, as the reader's result: the warnings in their order, the mapped
+    /// channels with the field names the log used, the streams by name.
+    fn into_log_data(mut self, truncated: Option<String>) -> LogData {
+        let mut warnings = std::mem::take(&mut self.warnings);
+        if let Some((first, len)) = self.first_garbage {
+            warnings.push(Warning::SkippedBytes {
+                bytes: self.garbage_bytes,
+                regions: self.garbage_regions as u64,
+                first_len: len,
+                first_at: first,
+            });
+        }
+        if self.bad_fmt > 0 {
+            warnings.push(Warning::BadFormatRecords {
+                count: self.bad_fmt as u64,
+            });
+        }
+        warnings.append(&mut self.param_changes);
+        if self.param_changes_more > 0 {
+            warnings.push(Warning::MoreParamChanges {
+                count: self.param_changes_more,
+            });
+        }
+        if !self.untimed.is_empty() {
+            warnings.push(Warning::Untimed {
+                names: self.untimed.iter().cloned().collect(),
+            });
+        }
+        if let Some(detail) = truncated {
+            warnings.push(Warning::Truncated {
+                format: FORMAT,
+                detail,
+            });
+        }
+        let mapped = std::mem::take(&mut self.mapper).finish();
+        warnings.extend(details(FORMAT, mapped.notes));
+        let sources = mapped
+            .sources
+            .map(|src| src.map(|(msg, slot)| self.source_name(msg, slot)));
+        let mut streams = std::mem::take(&mut self.streams);
+        streams.retain(|s| s.count > 0);
+        streams.sort_by(|a, b| a.name.cmp(&b.name));
+        LogData {
+            sources,
+            autopilot: Autopilot::Ardupilot,
+            streams,
+            raw: mapped.raw,
+            markers: mapped.markers,
+            params: std::mem::take(&mut self.params),
+            warnings,
+        }
     }
-    let mut warnings = std::mem::take(&mut w.warnings);
-    if let Some((first, len)) = w.first_garbage {
-        warnings.push(Warning::SkippedBytes {
-            bytes: w.garbage_bytes,
-            regions: w.garbage_regions as u64,
-            first_len: len,
-            first_at: first,
-        });
-    }
-    if w.bad_fmt > 0 {
-        warnings.push(Warning::BadFormatRecords {
-            count: w.bad_fmt as u64,
-        });
-    }
-    warnings.append(&mut w.param_changes);
-    if w.param_changes_more > 0 {
-        warnings.push(Warning::MoreParamChanges {
-            count: w.param_changes_more,
-        });
-    }
-    if !w.untimed.is_empty() {
-        warnings.push(Warning::Untimed {
-            names: w.untimed.iter().cloned().collect(),
-        });
-    }
-    if let Some(detail) = truncated {
-        warnings.push(Warning::Truncated {
-            format: FORMAT,
-            detail,
-        });
-    }
-    let mapped = std::mem::take(&mut w.mapper).finish();
-    warnings.extend(details(FORMAT, mapped.notes));
-    let sources = mapped
-        .sources
-        .map(|src| src.map(|(msg, slot)| w.source_name(msg, slot)));
-    let mut streams = std::mem::take(&mut w.streams);
-    streams.retain(|s| s.count > 0);
-    streams.sort_by(|a, b| a.name.cmp(&b.name));
-    Ok(LogData {
-        sources,
-        autopilot: Autopilot::Ardupilot,
-        streams,
-        raw: mapped.raw,
-        markers: mapped.markers,
-        params: std::mem::take(&mut w.params),
-        warnings,
-    })
 }
 
 /// Reads an ArduPilot DataFlash (.bin) log: counts and spans of every message type, the
