@@ -497,191 +497,204 @@ impl ArdupilotMapper {
             runs,
             ..
         } = self;
+        attitude(&mut out, att, ang);
+        rates(&mut out, rate, pid);
+        excitation(&mut out, runs);
+        out
+    }
+}
 
-        // Attitude: the denser of ATT and ANG.
-        let (att_src, att_name) = if ang[0].len() > att[0].len() {
-            (ang, "ANG")
-        } else {
-            (att, "ATT")
-        };
-        if !att_src[0].is_empty() && att_name == "ANG" {
-            out.notes.push(format!(
-                "attitude taken from ANG ({} samples) rather than ATT",
-                att_src[0].len()
-            ));
+/// Attitude: the denser of ATT and ANG.
+fn attitude(out: &mut Mapped, att: [Series; 4], ang: [Series; 4]) {
+    // Attitude: the denser of ATT and ANG.
+    let (att_src, att_name) = if ang[0].len() > att[0].len() {
+        (ang, "ANG")
+    } else {
+        (att, "ATT")
+    };
+    if !att_src[0].is_empty() && att_name == "ANG" {
+        out.notes.push(format!(
+            "attitude taken from ANG ({} samples) rather than ATT",
+            att_src[0].len()
+        ));
+    }
+    let att_msg = if att_name == "ANG" {
+        Message::Ang
+    } else {
+        Message::Att
+    };
+    for (i, c) in [
+        Channel::Roll,
+        Channel::Pitch,
+        Channel::RollSp,
+        Channel::PitchSp,
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        if !att_src[i].is_empty() {
+            out.sources[c.index()] = Some((att_msg, i));
         }
-        let att_msg = if att_name == "ANG" {
-            Message::Ang
-        } else {
-            Message::Att
-        };
-        for (i, c) in [
-            Channel::Roll,
-            Channel::Pitch,
-            Channel::RollSp,
-            Channel::PitchSp,
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            if !att_src[i].is_empty() {
-                out.sources[c.index()] = Some((att_msg, i));
+    }
+    let [roll, pitch, roll_sp, pitch_sp] = att_src;
+    for (c, s) in [
+        (Channel::Roll, roll),
+        (Channel::Pitch, pitch),
+        (Channel::RollSp, roll_sp),
+        (Channel::PitchSp, pitch_sp),
+    ] {
+        if !s.is_empty() {
+            out.raw.series[c.index()] = Some(s);
+        }
+    }
+}
+
+/// Rates and moment commands: RATE, else PIDR/PIDP.
+fn rates(out: &mut Mapped, rate: [Series; 6], pid: [[Series; 3]; 2]) {
+    // Rates and moment commands: RATE, else PIDR/PIDP.
+    if rate[0].is_empty() && rate[4].is_empty() && !pid[0][0].is_empty() {
+        out.notes.push(
+            "no RATE in the log: rates from PIDR/PIDP Act and Tar, moment commands from P+I+D+FF+DFF (which leave out any SystemID excitation)".into(),
+        );
+        for (msg, a) in [
+            (Message::PidRoll, Axis::Roll),
+            (Message::PidPitch, Axis::Pitch),
+        ] {
+            // (channel, series in `pid`, field slot): Act, Tar, and the P+I+D+FF+DFF sum
+            // (named by its first term)
+            for (c, k, slot) in [(a.rate(), 0, 1), (a.rate_sp(), 1, 0), (a.cmd(), 2, 2)] {
+                if !pid[a.index()][k].is_empty() {
+                    out.sources[c.index()] = Some((msg, slot));
+                }
             }
         }
-        let [roll, pitch, roll_sp, pitch_sp] = att_src;
+        let [[rr, rsp, rc], [pr, psp, pc]] = pid;
         for (c, s) in [
-            (Channel::Roll, roll),
-            (Channel::Pitch, pitch),
-            (Channel::RollSp, roll_sp),
-            (Channel::PitchSp, pitch_sp),
+            (Channel::RollRate, rr),
+            (Channel::RollRateSp, rsp),
+            (Channel::RollCmd, rc),
+            (Channel::PitchRate, pr),
+            (Channel::PitchRateSp, psp),
+            (Channel::PitchCmd, pc),
         ] {
             if !s.is_empty() {
                 out.raw.series[c.index()] = Some(s);
             }
         }
+    } else {
+        let chans = [
+            Channel::RollRate,
+            Channel::PitchRate,
+            Channel::RollRateSp,
+            Channel::PitchRateSp,
+            Channel::RollCmd,
+            Channel::PitchCmd,
+        ];
+        for (i, c) in chans.into_iter().enumerate() {
+            if !rate[i].is_empty() {
+                out.sources[c.index()] = Some((Message::Rate, i));
+            }
+        }
+        let [r, p, rdes, pdes, rout, pout] = rate;
+        for (c, s) in [
+            (Channel::RollRate, r),
+            (Channel::PitchRate, p),
+            (Channel::RollRateSp, rdes),
+            (Channel::PitchRateSp, pdes),
+            (Channel::RollCmd, rout),
+            (Channel::PitchCmd, pout),
+        ] {
+            if !s.is_empty() {
+                out.raw.series[c.index()] = Some(s);
+            }
+        }
+    }
+}
 
-        // Rates and moment commands: RATE, else PIDR/PIDP.
-        if rate[0].is_empty() && rate[4].is_empty() && !pid[0][0].is_empty() {
-            out.notes.push(
-                "no RATE in the log: rates from PIDR/PIDP Act and Tar, moment commands from P+I+D+FF+DFF (which leave out any SystemID excitation)".into(),
-            );
-            for (msg, a) in [
-                (Message::PidRoll, Axis::Roll),
-                (Message::PidPitch, Axis::Pitch),
-            ] {
-                // (channel, series in `pid`, field slot): Act, Tar, and the P+I+D+FF+DFF sum
-                // (named by its first term)
-                for (c, k, slot) in [(a.rate(), 0, 1), (a.rate_sp(), 1, 0), (a.cmd(), 2, 2)] {
-                    if !pid[a.index()][k].is_empty() {
-                        out.sources[c.index()] = Some((msg, slot));
-                    }
-                }
+/// SystemID runs → excitation and markers: each usable run (SID_AXIS 10 or 11) is a marker and
+/// its SIDD samples the axis's excitation, zero outside the runs; the others are noted.
+fn excitation(out: &mut Mapped, runs: Vec<Run>) {
+    // SystemID runs → excitation and markers.
+    let cmd_t: Vec<f64> = out
+        .raw
+        .get(Channel::RollCmd)
+        .or(out.raw.get(Channel::PitchCmd))
+        .map(|s| s.t.clone())
+        .unwrap_or_default();
+    let mut exc: [Series; 2] = Default::default();
+    let mut usable = 0usize;
+    for run in runs {
+        let ax = run.settings.and_then(|s| s.axis);
+        let (start, end) = match (run.samples.t.first(), run.samples.t.last()) {
+            (Some(&a), Some(&b)) => (a, b),
+            _ => match run.mode_start {
+                Some(a) => (a, run.mode_end.unwrap_or(a)),
+                None => continue,
+            },
+        };
+        let span = format!("{start:.3}–{end:.3} s");
+        let Some(ax) = ax else {
+            out.notes.push(format!(
+                "SystemID run {span}: no SIDS record says which axis it excites, so it is not used as an excitation window"
+            ));
+            continue;
+        };
+        let Some(axis) = axis_of(ax) else {
+            out.notes.push(format!(
+                "SystemID run {span} on SID_AXIS {ax} ({}) is not usable for this method: {}; use SID_AXIS 10 (mixer roll) or 11 (mixer pitch), which add the chirp to the moment command",
+                sid_axis_name(ax),
+                why_not_usable(ax)
+            ));
+            continue;
+        };
+        usable += 1;
+        out.markers.push(Marker {
+            axis: Some(axis),
+            start_s: start,
+            end_s: end,
+            source: format!("SIDS axis {ax} ({}), MODE 25, SIDD", sid_axis_name(ax)),
+        });
+        if run.samples.is_empty() {
+            out.notes.push(format!(
+                "SystemID run {span} on SID_AXIS {ax} has no SIDD records: the excitation signal is missing (use the command as instrument)"
+            ));
+            continue;
+        }
+        let dst = &mut exc[axis.index()];
+        let first = run.samples.t.first().copied().unwrap_or(start);
+        if dst.t.last().is_some_and(|&l| l >= first) {
+            out.notes.push(format!(
+                "SystemID run {span} overlaps the previous {} run; its samples are skipped",
+                axis.name()
+            ));
+            continue;
+        }
+        dst.t.extend_from_slice(&run.samples.t);
+        dst.y.extend_from_slice(&run.samples.y);
+        // The chirp ends with the run: zero from the mode change, or from the first command
+        // sample after the last SIDD.
+        let next_cmd = cmd_t.get(cmd_t.partition_point(|&x| x <= end)).copied();
+        let zero_at = run.mode_end.filter(|&m| m > end).or(next_cmd);
+        if let Some(z) = zero_at {
+            dst.push(z, 0.0);
+        }
+    }
+    if usable > 0 {
+        let t0 = cmd_t.first().copied();
+        for (axis, s) in Axis::BOTH.into_iter().zip(exc) {
+            let mut series = Series::default();
+            let first = s.t.first().copied();
+            match (t0, first) {
+                (Some(t0), Some(f)) if t0 < f => series.push(t0, 0.0),
+                (Some(t0), None) => series.push(t0, 0.0),
+                _ => {}
             }
-            let [[rr, rsp, rc], [pr, psp, pc]] = pid;
-            for (c, s) in [
-                (Channel::RollRate, rr),
-                (Channel::RollRateSp, rsp),
-                (Channel::RollCmd, rc),
-                (Channel::PitchRate, pr),
-                (Channel::PitchRateSp, psp),
-                (Channel::PitchCmd, pc),
-            ] {
-                if !s.is_empty() {
-                    out.raw.series[c.index()] = Some(s);
-                }
-            }
-        } else {
-            let chans = [
-                Channel::RollRate,
-                Channel::PitchRate,
-                Channel::RollRateSp,
-                Channel::PitchRateSp,
-                Channel::RollCmd,
-                Channel::PitchCmd,
-            ];
-            for (i, c) in chans.into_iter().enumerate() {
-                if !rate[i].is_empty() {
-                    out.sources[c.index()] = Some((Message::Rate, i));
-                }
-            }
-            let [r, p, rdes, pdes, rout, pout] = rate;
-            for (c, s) in [
-                (Channel::RollRate, r),
-                (Channel::PitchRate, p),
-                (Channel::RollRateSp, rdes),
-                (Channel::PitchRateSp, pdes),
-                (Channel::RollCmd, rout),
-                (Channel::PitchCmd, pout),
-            ] {
-                if !s.is_empty() {
-                    out.raw.series[c.index()] = Some(s);
-                }
+            series.t.extend_from_slice(&s.t);
+            series.y.extend_from_slice(&s.y);
+            if !series.is_empty() {
+                out.raw.series[axis.exc().index()] = Some(series);
             }
         }
-
-        // SystemID runs → excitation and markers.
-        let cmd_t: Vec<f64> = out
-            .raw
-            .get(Channel::RollCmd)
-            .or(out.raw.get(Channel::PitchCmd))
-            .map(|s| s.t.clone())
-            .unwrap_or_default();
-        let mut exc: [Series; 2] = Default::default();
-        let mut usable = 0usize;
-        for run in runs {
-            let ax = run.settings.and_then(|s| s.axis);
-            let (start, end) = match (run.samples.t.first(), run.samples.t.last()) {
-                (Some(&a), Some(&b)) => (a, b),
-                _ => match run.mode_start {
-                    Some(a) => (a, run.mode_end.unwrap_or(a)),
-                    None => continue,
-                },
-            };
-            let span = format!("{start:.3}–{end:.3} s");
-            let Some(ax) = ax else {
-                out.notes.push(format!(
-                    "SystemID run {span}: no SIDS record says which axis it excites, so it is not used as an excitation window"
-                ));
-                continue;
-            };
-            let Some(axis) = axis_of(ax) else {
-                out.notes.push(format!(
-                    "SystemID run {span} on SID_AXIS {ax} ({}) is not usable for this method: {}; use SID_AXIS 10 (mixer roll) or 11 (mixer pitch), which add the chirp to the moment command",
-                    sid_axis_name(ax),
-                    why_not_usable(ax)
-                ));
-                continue;
-            };
-            usable += 1;
-            out.markers.push(Marker {
-                axis: Some(axis),
-                start_s: start,
-                end_s: end,
-                source: format!("SIDS axis {ax} ({}), MODE 25, SIDD", sid_axis_name(ax)),
-            });
-            if run.samples.is_empty() {
-                out.notes.push(format!(
-                    "SystemID run {span} on SID_AXIS {ax} has no SIDD records: the excitation signal is missing (use the command as instrument)"
-                ));
-                continue;
-            }
-            let dst = &mut exc[axis.index()];
-            let first = run.samples.t.first().copied().unwrap_or(start);
-            if dst.t.last().is_some_and(|&l| l >= first) {
-                out.notes.push(format!(
-                    "SystemID run {span} overlaps the previous {} run; its samples are skipped",
-                    axis.name()
-                ));
-                continue;
-            }
-            dst.t.extend_from_slice(&run.samples.t);
-            dst.y.extend_from_slice(&run.samples.y);
-            // The chirp ends with the run: zero from the mode change, or from the first command
-            // sample after the last SIDD.
-            let next_cmd = cmd_t.get(cmd_t.partition_point(|&x| x <= end)).copied();
-            let zero_at = run.mode_end.filter(|&m| m > end).or(next_cmd);
-            if let Some(z) = zero_at {
-                dst.push(z, 0.0);
-            }
-        }
-        if usable > 0 {
-            let t0 = cmd_t.first().copied();
-            for (axis, s) in Axis::BOTH.into_iter().zip(exc) {
-                let mut series = Series::default();
-                let first = s.t.first().copied();
-                match (t0, first) {
-                    (Some(t0), Some(f)) if t0 < f => series.push(t0, 0.0),
-                    (Some(t0), None) => series.push(t0, 0.0),
-                    _ => {}
-                }
-                series.t.extend_from_slice(&s.t);
-                series.y.extend_from_slice(&s.y);
-                if !series.is_empty() {
-                    out.raw.series[axis.exc().index()] = Some(series);
-                }
-            }
-        }
-        out
     }
 }
 
