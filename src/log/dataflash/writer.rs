@@ -399,6 +399,31 @@ pub fn write_named<W: Write>(
     out: W,
     names: FieldNames,
 ) -> io::Result<()> {
+    let t_us = checked_times(s)?;
+    let runs = excitation_runs(s)?;
+    let mut w = DfWriter::new(BufWriter::with_capacity(1 << 16, out))?;
+    let old = names == FieldNames::Copter33;
+    write_head(&mut w, &t_us, params, old)?;
+    let mut next_run = runs.iter().peekable();
+    let mut active: Option<Run> = None;
+    for (k, &t) in t_us.iter().enumerate() {
+        if let Some(r) = active {
+            if k > r.last {
+                write_mode(&mut w, t, BASE_MODE)?;
+                active = None;
+            }
+        }
+        if let Some(r) = next_run.next_if(|r| r.first == k) {
+            write_run_start(&mut w, s, r, t)?;
+            active = Some(*r);
+        }
+        write_sample(&mut w, s, k, t, old, active)?;
+    }
+    w.into_inner().flush()
+}
+
+/// The times of `s` as whole microseconds, once every channel is checked to be as long.
+fn checked_times(s: &Signals) -> io::Result<Vec<u64>> {
     let n = s.len();
     if let Some(c) = s.data.iter().position(|d| d.len() != n) {
         return Err(invalid(format!(
@@ -415,6 +440,11 @@ pub fn write_named<W: Write>(
         }
         t_us.push((t * 1e6).round() as u64);
     }
+    Ok(t_us)
+}
+
+/// The excitation runs of both axes in time order; an error when two overlap.
+fn excitation_runs(s: &Signals) -> io::Result<Vec<Run>> {
     let mut runs = runs_of(s, Axis::Roll);
     runs.extend(runs_of(s, Axis::Pitch));
     runs.sort_by_key(|r| r.first);
@@ -433,9 +463,16 @@ pub fn write_named<W: Write>(
             }
         }
     }
+    Ok(runs)
+}
 
-    let mut w = DfWriter::new(BufWriter::with_capacity(1 << 16, out))?;
-    let old = names == FieldNames::Copter33;
+/// FMT of every type, the units (not in the old layout), the parameters and the first MODE.
+fn write_head<W: Write>(
+    w: &mut DfWriter<W>,
+    t_us: &[u64],
+    params: &BTreeMap<String, f64>,
+    old: bool,
+) -> io::Result<()> {
     for (id, name, fmt, cols, _, _) in TYPES {
         match id {
             RATE if old => w.define(id, name, RATE_COPTER33.0, RATE_COPTER33.1)?,
@@ -445,7 +482,7 @@ pub fn write_named<W: Write>(
     }
     let t0 = t_us.first().copied().unwrap_or(0);
     if !old {
-        write_units(&mut w, t0)?;
+        write_units(w, t0)?;
     }
     for (name, v) in params {
         w.record(
@@ -453,112 +490,115 @@ pub fn write_named<W: Write>(
             &[Value::U(t0), Value::S(name), Value::F(*v), Value::F(*v)],
         )?;
     }
-    let mode = |w: &mut DfWriter<_>, t: u64, m: u8| {
-        w.record(
-            MODE,
-            &[
-                Value::U(t),
-                Value::U(u64::from(m)),
-                Value::U(u64::from(m)),
-                Value::U(1),
-            ],
-        )
-    };
-    mode(&mut w, t0, BASE_MODE)?;
+    write_mode(w, t0, BASE_MODE)
+}
 
+/// A MODE record: mode `m` at `t` µs.
+fn write_mode<W: Write>(w: &mut DfWriter<W>, t: u64, m: u8) -> io::Result<()> {
+    w.record(
+        MODE,
+        &[
+            Value::U(t),
+            Value::U(u64::from(m)),
+            Value::U(u64::from(m)),
+            Value::U(1),
+        ],
+    )
+}
+
+/// The start of a SystemID run at `t` µs: its SIDS (axis, magnitude, duration) and MODE 25.
+fn write_run_start<W: Write>(w: &mut DfWriter<W>, s: &Signals, r: &Run, t: u64) -> io::Result<()> {
+    let ax = match r.axis {
+        Axis::Roll => SID_AXIS_MIX_ROLL,
+        Axis::Pitch => SID_AXIS_MIX_PITCH,
+    };
+    let span = r.first..=r.last;
+    let mag = s
+        .get(r.axis.exc())
+        .get(span.clone())
+        .map_or(0.0, |x| x.iter().fold(0.0f64, |m, v| m.max(v.abs())));
+    let dur = s.time_s.get(r.last).copied().unwrap_or(0.0)
+        - s.time_s.get(r.first).copied().unwrap_or(0.0);
+    w.record(
+        SIDS,
+        &[
+            Value::U(t),
+            Value::U(u64::from(ax)),
+            Value::F(mag),
+            Value::F(0.0),
+            Value::F(0.0),
+            Value::F(0.0),
+            Value::F(0.0),
+            Value::F(dur),
+            Value::F(0.0),
+        ],
+    )?;
+    write_mode(w, t, MODE_SYSTEMID)
+}
+
+/// Sample `k` at `t` µs: RATE and ATT, and SIDD inside the run `active`.
+fn write_sample<W: Write>(
+    w: &mut DfWriter<W>,
+    s: &Signals,
+    k: usize,
+    t: u64,
+    old: bool,
+    active: Option<Run>,
+) -> io::Result<()> {
     let deg = |x: f64| x.to_degrees();
     let ch = |c: crate::signals::Channel, k: usize| s.get(c).get(k).copied().unwrap_or(0.0);
     use crate::signals::Channel as C;
-    let mut next_run = runs.iter().peekable();
-    let mut active: Option<Run> = None;
-    for (k, &t) in t_us.iter().enumerate() {
-        if let Some(r) = active {
-            if k > r.last {
-                mode(&mut w, t, BASE_MODE)?;
-                active = None;
-            }
-        }
-        if let Some(r) = next_run.next_if(|r| r.first == k) {
-            let ax = match r.axis {
-                Axis::Roll => SID_AXIS_MIX_ROLL,
-                Axis::Pitch => SID_AXIS_MIX_PITCH,
-            };
-            let span = r.first..=r.last;
-            let mag = s
-                .get(r.axis.exc())
-                .get(span.clone())
-                .map_or(0.0, |x| x.iter().fold(0.0f64, |m, v| m.max(v.abs())));
-            let dur = s.time_s.get(r.last).copied().unwrap_or(0.0)
-                - s.time_s.get(r.first).copied().unwrap_or(0.0);
-            w.record(
-                SIDS,
-                &[
-                    Value::U(t),
-                    Value::U(u64::from(ax)),
-                    Value::F(mag),
-                    Value::F(0.0),
-                    Value::F(0.0),
-                    Value::F(0.0),
-                    Value::F(0.0),
-                    Value::F(dur),
-                    Value::F(0.0),
-                ],
-            )?;
-            mode(&mut w, t, MODE_SYSTEMID)?;
-            active = Some(*r);
-        }
-        let rate = [
+    let rate = [
+        Value::U(t),
+        Value::F(deg(ch(C::RollRateSp, k))),
+        Value::F(deg(ch(C::RollRate, k))),
+        Value::F(ch(C::RollCmd, k)),
+        Value::F(deg(ch(C::PitchRateSp, k))),
+        Value::F(deg(ch(C::PitchRate, k))),
+        Value::F(ch(C::PitchCmd, k)),
+        Value::F(0.0),
+        Value::F(0.0),
+        Value::F(0.0),
+        Value::F(0.0),
+        Value::F(0.0),
+        Value::F(0.0),
+        Value::F(0.0),
+    ];
+    let fields = rate.len() - if old { RATE_COPTER33_FEWER } else { 0 };
+    w.record(RATE, &rate[..fields])?;
+    w.record(
+        ATT,
+        &[
             Value::U(t),
-            Value::F(deg(ch(C::RollRateSp, k))),
-            Value::F(deg(ch(C::RollRate, k))),
-            Value::F(ch(C::RollCmd, k)),
-            Value::F(deg(ch(C::PitchRateSp, k))),
-            Value::F(deg(ch(C::PitchRate, k))),
-            Value::F(ch(C::PitchCmd, k)),
+            Value::F(deg(ch(C::RollSp, k))),
+            Value::F(deg(ch(C::Roll, k))),
+            Value::F(deg(ch(C::PitchSp, k))),
+            Value::F(deg(ch(C::Pitch, k))),
             Value::F(0.0),
             Value::F(0.0),
-            Value::F(0.0),
-            Value::F(0.0),
-            Value::F(0.0),
-            Value::F(0.0),
-            Value::F(0.0),
-        ];
-        let fields = rate.len() - if old { RATE_COPTER33_FEWER } else { 0 };
-        w.record(RATE, &rate[..fields])?;
+            Value::U(3),
+        ],
+    )?;
+    if let Some(r) = active {
+        let since =
+            s.time_s.get(k).copied().unwrap_or(0.0) - s.time_s.get(r.first).copied().unwrap_or(0.0);
         w.record(
-            ATT,
+            SIDD,
             &[
                 Value::U(t),
-                Value::F(deg(ch(C::RollSp, k))),
-                Value::F(deg(ch(C::Roll, k))),
-                Value::F(deg(ch(C::PitchSp, k))),
-                Value::F(deg(ch(C::Pitch, k))),
+                Value::F(since),
+                Value::F(ch(r.axis.exc(), k)),
+                Value::F(0.0),
+                Value::F(deg(ch(C::RollRate, k))),
+                Value::F(deg(ch(C::PitchRate, k))),
                 Value::F(0.0),
                 Value::F(0.0),
-                Value::U(3),
+                Value::F(0.0),
+                Value::F(0.0),
             ],
         )?;
-        if let Some(r) = active {
-            let since = s.time_s.get(k).copied().unwrap_or(0.0)
-                - s.time_s.get(r.first).copied().unwrap_or(0.0);
-            w.record(
-                SIDD,
-                &[
-                    Value::U(t),
-                    Value::F(since),
-                    Value::F(ch(r.axis.exc(), k)),
-                    Value::F(0.0),
-                    Value::F(deg(ch(C::RollRate, k))),
-                    Value::F(deg(ch(C::PitchRate, k))),
-                    Value::F(0.0),
-                    Value::F(0.0),
-                    Value::F(0.0),
-                    Value::F(0.0),
-                ],
-            )?;
-        }
     }
-    w.into_inner().flush()
+    Ok(())
 }
 
 #[cfg(test)]
