@@ -135,6 +135,7 @@ fn robust_span(s: &Series) -> Option<(f64, f64, usize)> {
 fn channels(data: &LogData, format: Format) -> Vec<ChannelInfo> {
     Channel::ALL
         .iter()
+        .filter(|c| !c.is_yaw() || data.raw.get(**c).is_some())
         .map(|&c| {
             let s = data.raw.get(c);
             ChannelInfo {
@@ -257,7 +258,7 @@ fn read(path: &Path, opts: &ReadOptions) -> anyhow::Result<(Format, LogData)> {
     }
     let rec = crate::signals::csv::read_path(path)?;
     let mut raw = RawSignals::default();
-    for c in Channel::ALL {
+    for c in rec.signals.channels() {
         let s = raw.series_mut(c);
         s.t = rec.signals.time_s.clone();
         s.y = rec.signals.get(c).to_vec();

@@ -148,7 +148,7 @@ fn telemetry_too_slow_for_the_inner_loop_is_refused_with_the_reason() {
     let s = fixture();
     let keep: Vec<usize> = (0..s.len()).step_by(10).collect();
     let mut slow = Signals::zeros(keep.len(), s.ts * 10.0, s.time_s[0]);
-    for c in vrft::signals::Channel::ALL {
+    for c in s.channels() {
         let src = s.get(c);
         *slow.get_mut(c) = keep.iter().map(|&k| src[k]).collect();
     }

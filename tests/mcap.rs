@@ -260,7 +260,7 @@ fn demo_signals(n: usize) -> Signals {
     let mut s = Signals::zeros(n, ts, 12.5);
     for k in 0..n {
         let t = k as f64 * ts;
-        for (i, c) in Channel::ALL.into_iter().enumerate() {
+        for (i, c) in Channel::PAIR.into_iter().enumerate() {
             let amp = match c.unit() {
                 "rad" => 0.3,
                 "rad/s" => 2.0,

@@ -477,7 +477,7 @@ fn flight_without_excitation(d: &Path) -> String {
         .filter(|(_, c)| c.ends_with("_exc"))
         .map(|(i, _)| i)
         .collect();
-    assert_eq!(exc.len(), 2, "{header}");
+    assert_eq!(exc.len(), 3, "roll_exc, pitch_exc, yaw_exc: {header}");
     let mut out = format!("{header}\n");
     for l in lines {
         let row: Vec<&str> = l

@@ -225,7 +225,8 @@ fn tune(py: Python<'_>, path: PathBuf, keywords: Bound<'_, PyDict>) -> PyResult<
 }
 
 /// `tune_signals(time_s, columns, label, keywords)`: as `tune`, of signals in memory
-/// (`columns`: the twelve canonical channels in order, little-endian f64 bytes each).
+/// (`columns`: the twelve required canonical channels in order, then optionally the six yaw
+/// channels, each empty when absent; little-endian f64 bytes each).
 #[pyfunction]
 fn tune_signals(
     py: Python<'_>,
@@ -237,11 +238,28 @@ fn tune_signals(
     let k = Keywords { d: keywords };
     let (req, allow_unsafe) = request(&k)?;
     k.done()?;
-    if columns.len() != Channel::ALL.len() {
-        return Err(bad(format!("{} columns, expected 12", columns.len())));
+    if columns.len() != Channel::PAIR.len() && columns.len() != Channel::COUNT {
+        return Err(bad(format!(
+            "{} columns, expected {} (or {} with the yaw channels)",
+            columns.len(),
+            Channel::PAIR.len(),
+            Channel::COUNT
+        )));
     }
     let t = floats(&time_s);
-    let data: [Vec<f64>; 12] = std::array::from_fn(|i| floats(&columns[i]));
+    let data: [Vec<f64>; Channel::COUNT] =
+        std::array::from_fn(|i| columns.get(i).map_or_else(Vec::new, |c| floats(c)));
+    if let Some(c) = Channel::YAW
+        .into_iter()
+        .find(|c| !data[c.index()].is_empty() && data[c.index()].len() != t.len())
+    {
+        return Err(bad(format!(
+            "column {} has {} values, time_s {}",
+            c.name(),
+            data[c.index()].len(),
+            t.len()
+        )));
+    }
     py.detach(|| {
         let rec = vrft::signals::csv::from_columns(t, data, &label).map_err(anyhow::Error::from)?;
         let loaded = Loaded::from_signals(rec.signals, rec.warnings);
@@ -356,17 +374,18 @@ fn read<'py>(
     let d = PyDict::new(py);
     let bytes = |v: &[f64]| v.iter().flat_map(|x| x.to_le_bytes()).collect::<Vec<u8>>();
     d.set_item("time_s", PyBytes::new(py, &bytes(&s.time_s)))?;
-    for c in Channel::ALL {
+    for c in s.channels() {
         d.set_item(c.name(), PyBytes::new(py, &bytes(&s.data[c.index()])))?;
     }
     let warnings = loaded.warnings.iter().map(|w| w.to_string()).collect();
     Ok((s.ts, d, warnings))
 }
 
-/// The canonical channel names, in CSV order after `time_s`.
+/// The required canonical channel names, in CSV order after `time_s` (the optional yaw
+/// channels follow them in a record that has them).
 #[pyfunction]
 fn channels() -> Vec<&'static str> {
-    Channel::ALL.iter().map(|c| c.name()).collect()
+    Channel::PAIR.iter().map(|c| c.name()).collect()
 }
 
 #[pymodule]

@@ -228,7 +228,7 @@ pub struct Mapped {
     pub notes: Vec<String>,
     /// The message and the index in its [`Message::fields`] each channel came from, indexed by
     /// [`Channel::index`] (a reader turns it into the field name the log used).
-    pub sources: [Option<(Message, usize)>; 12],
+    pub sources: [Option<(Message, usize)>; Channel::COUNT],
 }
 
 fn push_some(s: &mut Series, t: f64, v: Option<f64>, scale: f64) {

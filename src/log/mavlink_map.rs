@@ -48,7 +48,7 @@ use crate::units::{Hertz, Seconds};
 /// who streams a channel under its name (10 characters at most, case-sensitive) gets it used in
 /// preference to every standard message: `VRFT_EXR` / `VRFT_EXP` carry the injected roll /
 /// pitch excitation (normalised moment), `VRFT_CMR` / `VRFT_CMP` the total moment command.
-pub const NAMED_VALUES: [(&str, Channel); 12] = [
+pub const NAMED_VALUES: [(&str, Channel); Channel::COUNT] = [
     ("VRFT_ANR", Channel::Roll),
     ("VRFT_ANP", Channel::Pitch),
     ("VRFT_ASR", Channel::RollSp),
@@ -61,6 +61,12 @@ pub const NAMED_VALUES: [(&str, Channel); 12] = [
     ("VRFT_CMP", Channel::PitchCmd),
     ("VRFT_EXR", Channel::RollExc),
     ("VRFT_EXP", Channel::PitchExc),
+    ("VRFT_ANY", Channel::Yaw),
+    ("VRFT_ASY", Channel::YawSp),
+    ("VRFT_RTY", Channel::YawRate),
+    ("VRFT_RSY", Channel::YawRateSp),
+    ("VRFT_CMY", Channel::YawCmd),
+    ("VRFT_EXY", Channel::YawExc),
 ];
 
 /// The `NAMED_VALUE_FLOAT` name of a channel (see [`NAMED_VALUES`]).
@@ -108,7 +114,7 @@ pub struct ChannelSource {
 }
 
 /// The source of every canonical channel, indexed by [`Channel::index`].
-pub type ChannelSources = [Option<ChannelSource>; 12];
+pub type ChannelSources = [Option<ChannelSource>; Channel::COUNT];
 
 const fn cs(message: &'static str, msgid: u32, field: &'static str) -> ChannelSource {
     ChannelSource {
@@ -138,7 +144,7 @@ const S_PID_P_OUT: usize = 15;
 const S_IMU_X: usize = 16;
 const S_IMU_Y: usize = 17;
 const S_NAMED: usize = 18; // + channel index
-const N_SRC: usize = S_NAMED + 12;
+const N_SRC: usize = S_NAMED + Channel::COUNT;
 
 const SOURCE_INFO: [ChannelSource; S_NAMED] = [
     cs("ATTITUDE", 30, "roll"),
@@ -175,6 +181,12 @@ fn candidates(c: Channel) -> &'static [usize] {
         Channel::RollCmd => &[S_ACT_ROLL, S_PID_R_OUT],
         Channel::PitchCmd => &[S_ACT_PITCH, S_PID_P_OUT],
         Channel::RollExc | Channel::PitchExc => &[],
+        Channel::Yaw
+        | Channel::YawSp
+        | Channel::YawRate
+        | Channel::YawRateSp
+        | Channel::YawCmd
+        | Channel::YawExc => &[],
     }
 }
 
@@ -921,7 +933,7 @@ fn series_of(slot: &mut Slot, scale: f64) -> Series {
 /// Each channel from the first source slot with data: the named value, then the candidates.
 fn pick_channels(slots: &mut [Slot], legacy_pid: bool) -> (RawSignals, ChannelSources) {
     let mut raw = RawSignals::default();
-    let mut sources: ChannelSources = [None; 12];
+    let mut sources: ChannelSources = [None; Channel::COUNT];
     for c in Channel::ALL {
         let named = S_NAMED + c.index();
         let mut order: Vec<usize> = vec![named];
@@ -1167,7 +1179,11 @@ fn default_source(c: Channel, ap: Autopilot) -> ChannelSource {
             cs("PID_TUNING", 194, "")
         }
         Channel::RollCmd | Channel::PitchCmd => cs("ACTUATOR_CONTROL_TARGET", 140, ""),
-        Channel::RollExc | Channel::PitchExc => cs("NAMED_VALUE_FLOAT", 251, ""),
+        Channel::RollExc | Channel::PitchExc | Channel::YawExc => cs("NAMED_VALUE_FLOAT", 251, ""),
+        Channel::Yaw | Channel::YawRate => cs("ATTITUDE", 30, ""),
+        Channel::YawSp | Channel::YawRateSp => cs("ATTITUDE_TARGET", 83, ""),
+        Channel::YawCmd if ap == Autopilot::Ardupilot => cs("PID_TUNING", 194, ""),
+        Channel::YawCmd => cs("ACTUATOR_CONTROL_TARGET", 140, ""),
     }
 }
 

@@ -124,7 +124,7 @@ pub struct LogData {
     pub warnings: Vec<crate::Warning>,
     /// Where each canonical channel came from (message.field), indexed by `Channel::index`,
     /// where the reader records it.
-    pub sources: [Option<String>; 12],
+    pub sources: [Option<String>; crate::signals::Channel::COUNT],
 }
 
 /// Options a reader may honour.

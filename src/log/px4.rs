@@ -407,10 +407,10 @@ impl Px4Mapper {
 
     /// Where each canonical channel comes from (`topic.field`, after the fallbacks of
     /// [`Px4Mapper::finish`]), indexed by [`Channel::index`]; call it before `finish`.
-    pub fn sources(&self) -> [Option<String>; 12] {
+    pub fn sources(&self) -> [Option<String>; Channel::COUNT] {
         let has = |src: Src| !self.topics[src as usize].pair[0].is_empty();
         let has_speed = !self.topics[Src::Attitude as usize].speed[0].is_empty();
-        let mut out: [Option<String>; 12] = Default::default();
+        let mut out: [Option<String>; Channel::COUNT] = Default::default();
         let mut set = |chans: [Channel; 2], fields: [&str; 2]| {
             for (c, f) in chans.into_iter().zip(fields) {
                 out[c.index()] = Some(f.to_string());

@@ -191,10 +191,19 @@ fn header_hint(head: &csv::StringRecord, missing: &str) -> String {
     String::new()
 }
 
-/// The canonical header line.
+/// The canonical header line of the required columns (the optional yaw columns follow it when a
+/// record has them).
 pub fn header() -> String {
     std::iter::once("time_s")
-        .chain(Channel::ALL.iter().map(|c| c.name()))
+        .chain(Channel::PAIR.iter().map(|c| c.name()))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+/// The header line of a record: the required columns and the yaw columns it holds.
+pub fn header_of(s: &Signals) -> String {
+    std::iter::once("time_s")
+        .chain(s.channels().map(|c| c.name()))
         .collect::<Vec<_>>()
         .join(",")
 }
@@ -263,7 +272,7 @@ fn read_observed<R: std::io::Read>(
     };
     let mut warnings = Vec::new();
     // column index in the file for time and each channel
-    let mut pos: [Option<usize>; 13] = [None; 13];
+    let mut pos: [Option<usize>; Channel::COUNT + 1] = [None; Channel::COUNT + 1];
     let mut ignored = Vec::new();
     for (i, name) in head.iter().enumerate() {
         let name = name.trim_start_matches('\u{feff}');
@@ -301,7 +310,7 @@ fn read_observed<R: std::io::Read>(
         }
     }
     for (s, c) in pos.iter().enumerate() {
-        if c.is_none() {
+        if c.is_none() && (s == 0 || !Channel::ALL[s - 1].is_yaw()) {
             let column = if s == 0 {
                 "time_s"
             } else {
@@ -321,13 +330,18 @@ fn read_observed<R: std::io::Read>(
             columns: std::mem::take(&mut ignored),
         });
     }
-    let pos: Vec<usize> = pos.iter().map(|c| c.unwrap_or(0)).collect();
+    // (slot, file column) of time and each channel the file holds
+    let pos: Vec<(usize, usize)> = pos
+        .iter()
+        .enumerate()
+        .filter_map(|(s, c)| Some((s, (*c)?)))
+        .collect();
     let names: Vec<&'static str> = std::iter::once("time_s")
         .chain(Channel::ALL.iter().map(|c| c.name()))
         .collect();
     let mut time_s: Vec<f64> = Vec::new();
     let mut lines: Vec<u64> = Vec::new();
-    let mut data: [Vec<f64>; 12] = Default::default();
+    let mut data: [Vec<f64>; Channel::COUNT] = Default::default();
     for (n, rec) in records.enumerate() {
         let rec = rec.map_err(malformed)?;
         let line = rec.position().map_or(0, |p| p.line());
@@ -345,7 +359,7 @@ fn read_observed<R: std::io::Read>(
                 expected: head.len(),
             });
         }
-        for (s, &col) in pos.iter().enumerate() {
+        for &(s, col) in &pos {
             let text = rec.get(col).unwrap_or("");
             let v: f64 = text.parse().map_err(|_| CsvError::BadNumber {
                 path: p(),
@@ -407,18 +421,22 @@ fn read_observed<R: std::io::Read>(
 /// A record from columns already in memory (the Python package's signals): the same grid rule as
 /// a CSV file (the median interval snapped, resampled when the jitter exceeds 1 %), rows
 /// counted as the lines of a CSV with a header would be (row 0 is line 2). The columns must be
-/// finite, `time_s` increasing, each as long as `time_s` (at least 2 rows).
+/// finite, `time_s` increasing, each as long as `time_s` (at least 2 rows); a yaw column may be
+/// empty (absent).
 ///
 /// # Errors
 /// [`CsvError::Empty`] for fewer than 2 rows, [`CsvError::Irregular`] for a gap over 2.5
 /// samples.
 pub fn from_columns(
     time_s: Vec<f64>,
-    data: [Vec<f64>; 12],
+    data: [Vec<f64>; Channel::COUNT],
     label: &Path,
 ) -> Result<CsvRecord, CsvError> {
     assert!(
-        data.iter().all(|c| c.len() == time_s.len()),
+        Channel::ALL.iter().all(|c| {
+            let len = data[c.index()].len();
+            len == time_s.len() || (c.is_yaw() && len == 0)
+        }),
         "every column as long as time_s"
     );
     if time_s.len() < 2 {
@@ -435,7 +453,7 @@ pub fn from_columns(
 /// when the jitter exceeds 1 %.
 fn on_grid(
     time_s: Vec<f64>,
-    mut data: [Vec<f64>; 12],
+    mut data: [Vec<f64>; Channel::COUNT],
     lines: &[u64],
     mut warnings: Vec<Warning>,
     path: &Path,
@@ -478,6 +496,9 @@ fn on_grid(
     });
     let mut raw = RawSignals::default();
     for c in Channel::ALL {
+        if data[c.index()].is_empty() {
+            continue;
+        }
         let s = raw.series_mut(c);
         s.t = time_s.clone();
         s.y = std::mem::take(&mut data[c.index()]);
@@ -494,16 +515,18 @@ fn on_grid(
     })
 }
 
-/// Writes a record as canonical CSV, every value at full (round-trip) precision.
+/// Writes a record as canonical CSV, every value at full (round-trip) precision; the yaw
+/// columns only when the record has them.
 ///
 /// # Errors
 /// The writer's I/O error.
 pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
     let mut out = std::io::BufWriter::new(out);
-    writeln!(out, "{}", header())?;
+    writeln!(out, "{}", header_of(s))?;
+    let channels: Vec<Channel> = s.channels().collect();
     for k in 0..s.len() {
         write!(out, "{}", s.time_s[k])?;
-        for c in Channel::ALL {
+        for &c in &channels {
             write!(out, ",{}", s.get(c)[k])?;
         }
         writeln!(out)?;
@@ -516,7 +539,7 @@ mod tests {
     use super::*;
 
     fn sample(n: usize) -> Signals {
-        let mut s = Signals::zeros(n, 0.004, 100.0);
+        let mut s = Signals::zeros_with_yaw(n, 0.004, 100.0);
         for c in Channel::ALL {
             for (k, v) in s.get_mut(c).iter_mut().enumerate() {
                 *v = ((k * (c.index() + 1)) as f64 * 0.013).sin() / 3.0;
@@ -555,5 +578,38 @@ mod tests {
         let r = read(moved.as_bytes(), Path::new("m.csv")).unwrap();
         assert_eq!(r.signals.data, s.data);
         assert_eq!(r.warnings.len(), 1);
+    }
+
+    #[test]
+    fn yaw_columns_are_optional() {
+        let mut s = sample(6);
+        let mut buf = Vec::new();
+        write(&s, &mut buf).unwrap();
+        assert!(String::from_utf8_lossy(&buf).starts_with(&format!(
+            "{},yaw,yaw_sp,yaw_rate,yaw_rate_sp,yaw_cmd,yaw_exc\n",
+            header()
+        )));
+        for c in Channel::YAW {
+            s.get_mut(c).clear();
+        }
+        *s.get_mut(Channel::YawRate) = vec![0.5; 6];
+        let mut buf = Vec::new();
+        write(&s, &mut buf).unwrap();
+        let text = String::from_utf8(buf).unwrap();
+        assert_eq!(
+            text.lines().next(),
+            Some(&*format!("{},yaw_rate", header()))
+        );
+        let r = read(text.as_bytes(), Path::new("m.csv")).unwrap();
+        assert_eq!(r.signals.data, s.data);
+        assert!(r.signals.has(Channel::YawRate) && !r.signals.has_yaw());
+        // without any yaw column: the yaw channels are absent
+        let plain: String = text
+            .lines()
+            .map(|l| format!("{}\n", l.rsplit_once(',').unwrap().0))
+            .collect();
+        let r = read(plain.as_bytes(), Path::new("p.csv")).unwrap();
+        assert!(Channel::YAW.iter().all(|&c| !r.signals.has(c)));
+        assert!(r.warnings.is_empty());
     }
 }

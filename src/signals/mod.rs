@@ -1,6 +1,9 @@
-//! The canonical signal set of METHOD §1: the twelve channels every log format is mapped to, the
-//! irregular per-channel time series a log reader produces ([`RawSignals`]), and the uniform-grid
-//! record the tuner works on ([`Signals`]).
+//! The canonical signal set of METHOD §1: the twelve roll/pitch channels every log format is
+//! mapped to and the six optional yaw channels, the irregular per-channel time series a log reader
+//! produces ([`RawSignals`]), and the uniform-grid record the tuner works on ([`Signals`]).
+//!
+//! Yaw angles are in rad, wrapped to (−π, π] ([`wrap_pi`]); every heading error is the wrapped
+//! difference ([`angle_error`]).
 //!
 //! Data flows one way: `log` readers fill a [`RawSignals`], [`resample::to_grid`] turns it into a
 //! [`Signals`] on one uniform grid, and everything downstream (windows, VRFT, evaluation) reads
@@ -14,7 +17,8 @@ pub mod timebase;
 
 use crate::units::Seconds;
 
-/// One of the twelve canonical channels (METHOD §1), in CSV column order after `time_s`.
+/// One of the canonical channels (METHOD §1), in CSV column order after `time_s`: the twelve
+/// roll/pitch channels every record holds, then the six optional yaw channels.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Channel {
     /// Measured roll angle φ, rad.
@@ -41,6 +45,38 @@ pub enum Channel {
     RollExc,
     /// Injected pitch excitation alone (0 when none), normalised.
     PitchExc,
+    /// Measured heading ψ, rad, wrapped to (−π, π] (optional).
+    Yaw,
+    /// Heading set-point ψ_o, rad, wrapped to (−π, π] (optional).
+    YawSp,
+    /// Measured yaw rate r, rad/s (optional).
+    YawRate,
+    /// Yaw-rate set-point (outer-loop output), rad/s (optional).
+    YawRateSp,
+    /// Total yaw moment command to the mixer (controller output + excitation), normalised
+    /// (optional).
+    YawCmd,
+    /// Injected yaw excitation alone (0 when none), normalised (optional).
+    YawExc,
+}
+
+/// Wraps an angle to (−π, π] (a non-finite angle is returned as it is).
+pub fn wrap_pi(a: f64) -> f64 {
+    use std::f64::consts::PI;
+    let two_pi = 2.0 * PI;
+    let w = a - two_pi * ((a + PI) / two_pi).floor();
+    if w <= -PI {
+        w + two_pi
+    } else if w > PI {
+        w - two_pi
+    } else {
+        w
+    }
+}
+
+/// The heading error `sp − y` as the shorter way round: `wrap_pi(sp − y)`, in (−π, π].
+pub fn angle_error(sp: f64, y: f64) -> f64 {
+    wrap_pi(sp - y)
 }
 
 /// How a channel is carried onto the uniform grid (METHOD §1).
@@ -53,8 +89,43 @@ pub enum Interpolation {
 }
 
 impl Channel {
-    /// All channels, in canonical CSV order.
-    pub const ALL: [Channel; 12] = [
+    /// How many channels there are (roll/pitch and yaw).
+    pub const COUNT: usize = 18;
+
+    /// All channels, in canonical CSV order: [`Channel::PAIR`] then [`Channel::YAW`].
+    pub const ALL: [Channel; Channel::COUNT] = [
+        Channel::Roll,
+        Channel::Pitch,
+        Channel::RollSp,
+        Channel::PitchSp,
+        Channel::RollRate,
+        Channel::PitchRate,
+        Channel::RollRateSp,
+        Channel::PitchRateSp,
+        Channel::RollCmd,
+        Channel::PitchCmd,
+        Channel::RollExc,
+        Channel::PitchExc,
+        Channel::Yaw,
+        Channel::YawSp,
+        Channel::YawRate,
+        Channel::YawRateSp,
+        Channel::YawCmd,
+        Channel::YawExc,
+    ];
+
+    /// The six yaw channels, optional in every record.
+    pub const YAW: [Channel; 6] = [
+        Channel::Yaw,
+        Channel::YawSp,
+        Channel::YawRate,
+        Channel::YawRateSp,
+        Channel::YawCmd,
+        Channel::YawExc,
+    ];
+
+    /// The twelve roll/pitch channels, required in every record.
+    pub const PAIR: [Channel; 12] = [
         Channel::Roll,
         Channel::Pitch,
         Channel::RollSp,
@@ -74,6 +145,16 @@ impl Channel {
         self as usize
     }
 
+    /// True for the six optional yaw channels.
+    pub fn is_yaw(self) -> bool {
+        self.index() >= Channel::PAIR.len()
+    }
+
+    /// True for the two heading channels (`yaw`, `yaw_sp`), which are wrapped to (−π, π].
+    pub fn is_heading(self) -> bool {
+        matches!(self, Channel::Yaw | Channel::YawSp)
+    }
+
     /// The CSV column name.
     pub fn name(self) -> &'static str {
         match self {
@@ -89,6 +170,12 @@ impl Channel {
             Channel::PitchCmd => "pitch_cmd",
             Channel::RollExc => "roll_exc",
             Channel::PitchExc => "pitch_exc",
+            Channel::Yaw => "yaw",
+            Channel::YawSp => "yaw_sp",
+            Channel::YawRate => "yaw_rate",
+            Channel::YawRateSp => "yaw_rate_sp",
+            Channel::YawCmd => "yaw_cmd",
+            Channel::YawExc => "yaw_exc",
         }
     }
 
@@ -100,10 +187,18 @@ impl Channel {
     /// SI unit of the channel, for tables and docs.
     pub fn unit(self) -> &'static str {
         match self {
-            Channel::Roll | Channel::Pitch | Channel::RollSp | Channel::PitchSp => "rad",
-            Channel::RollRate | Channel::PitchRate | Channel::RollRateSp | Channel::PitchRateSp => {
-                "rad/s"
-            }
+            Channel::Roll
+            | Channel::Pitch
+            | Channel::RollSp
+            | Channel::PitchSp
+            | Channel::Yaw
+            | Channel::YawSp => "rad",
+            Channel::RollRate
+            | Channel::PitchRate
+            | Channel::RollRateSp
+            | Channel::PitchRateSp
+            | Channel::YawRate
+            | Channel::YawRateSp => "rad/s",
             _ => "normalised moment",
         }
     }
@@ -111,14 +206,23 @@ impl Channel {
     /// Linear for measurements, hold for commands and set-points.
     pub fn interpolation(self) -> Interpolation {
         match self {
-            Channel::Roll | Channel::Pitch | Channel::RollRate | Channel::PitchRate => {
-                Interpolation::Linear
-            }
+            Channel::Roll
+            | Channel::Pitch
+            | Channel::RollRate
+            | Channel::PitchRate
+            | Channel::Yaw
+            | Channel::YawRate => Interpolation::Linear,
             _ => Interpolation::Hold,
         }
     }
 
-    /// The axis the channel belongs to.
+    /// The roll/pitch axis the channel belongs to (a yaw channel has none: `None`).
+    pub fn pair_axis(self) -> Option<Axis> {
+        (!self.is_yaw()).then(|| self.axis())
+    }
+
+    /// The axis the channel belongs to (roll/pitch channels; a yaw channel answers by its index
+    /// parity, use [`Channel::pair_axis`] where yaw channels can occur).
     pub fn axis(self) -> Axis {
         if self.index().is_multiple_of(2) {
             Axis::Roll
@@ -234,7 +338,7 @@ impl Series {
 #[derive(Clone, Debug, Default)]
 pub struct RawSignals {
     /// Indexed by [`Channel::index`].
-    pub series: [Option<Series>; 12],
+    pub series: [Option<Series>; Channel::COUNT],
     /// Where the vehicle flew, as the log's status messages say (METHOD §15).
     pub flight: flight::FlightState,
 }
@@ -258,21 +362,57 @@ pub struct Signals {
     pub ts: Seconds,
     /// Sample instants (vehicle clock), seconds.
     pub time_s: Vec<Seconds>,
-    /// Channel data, indexed by [`Channel::index`], each `time_s.len()` long.
-    pub data: [Vec<f64>; 12],
+    /// Channel data, indexed by [`Channel::index`]: each roll/pitch channel `time_s.len()` long,
+    /// each yaw channel that long or empty (absent).
+    pub data: [Vec<f64>; Channel::COUNT],
     /// Where the vehicle flew (METHOD §15): windows use only those samples.
     pub flight: flight::FlightState,
 }
 
 impl Signals {
-    /// An all-zero record of `n` samples at `ts`, starting at `t0`.
+    /// An all-zero record of `n` samples at `ts`, starting at `t0`, without yaw channels.
     pub fn zeros(n: usize, ts: Seconds, t0: Seconds) -> Signals {
         Signals {
             ts,
             time_s: (0..n).map(|k| t0 + k as f64 * ts).collect(),
-            data: std::array::from_fn(|_| vec![0.0; n]),
+            data: std::array::from_fn(|i| {
+                if Channel::ALL[i].is_yaw() {
+                    Vec::new()
+                } else {
+                    vec![0.0; n]
+                }
+            }),
             flight: flight::FlightState::default(),
         }
+    }
+
+    /// [`Signals::zeros`] with the six yaw channels present (all zero) too.
+    pub fn zeros_with_yaw(n: usize, ts: Seconds, t0: Seconds) -> Signals {
+        let mut s = Signals::zeros(n, ts, t0);
+        for c in Channel::YAW {
+            *s.get_mut(c) = vec![0.0; n];
+        }
+        s
+    }
+
+    /// True when the record holds channel `c` (every roll/pitch channel; a yaw channel when the
+    /// log had it).
+    pub fn has(&self, c: Channel) -> bool {
+        !c.is_yaw() || !self.data[c.index()].is_empty()
+    }
+
+    /// True when the record holds the yaw channels a yaw tuning needs: `yaw`, `yaw_rate` and
+    /// `yaw_cmd`.
+    pub fn has_yaw(&self) -> bool {
+        !self.is_empty()
+            && [Channel::Yaw, Channel::YawRate, Channel::YawCmd]
+                .into_iter()
+                .all(|c| self.has(c))
+    }
+
+    /// The channels the record holds, in canonical order.
+    pub fn channels(&self) -> impl Iterator<Item = Channel> + '_ {
+        Channel::ALL.into_iter().filter(|&c| self.has(c))
     }
 
     /// Number of samples.
@@ -298,5 +438,49 @@ impl Signals {
     /// The index of the first sample at or after `t` (len() when none).
     pub fn index_at_or_after(&self, t: Seconds) -> usize {
         self.time_s.partition_point(|&x| x < t)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::f64::consts::PI;
+
+    #[test]
+    fn wrap_pi_range() {
+        for i in -2000..2000 {
+            let a = i as f64 * 0.0137;
+            let w = wrap_pi(a);
+            assert!(w > -PI && w <= PI, "{a} -> {w}");
+            let turns = (a - w) / (2.0 * PI);
+            assert!((turns - turns.round()).abs() < 1e-9, "{a} -> {w}");
+        }
+        assert_eq!(wrap_pi(-PI), PI);
+        assert_eq!(wrap_pi(PI), PI);
+        assert_eq!(wrap_pi(3.0 * PI), PI);
+        assert_eq!(wrap_pi(0.25), 0.25);
+    }
+
+    #[test]
+    fn angle_error_takes_the_short_way() {
+        // from 179° to -179° is +2°, not -358°
+        let e = angle_error((-179.0f64).to_radians(), 179.0f64.to_radians());
+        assert!((e - 2.0f64.to_radians()).abs() < 1e-12, "{e}");
+        let e = angle_error(179.0f64.to_radians(), (-179.0f64).to_radians());
+        assert!((e + 2.0f64.to_radians()).abs() < 1e-12, "{e}");
+    }
+
+    #[test]
+    fn channel_sets() {
+        assert_eq!(Channel::ALL.len(), Channel::COUNT);
+        for (i, c) in Channel::ALL.iter().enumerate() {
+            assert_eq!(c.index(), i);
+            assert_eq!(Channel::from_name(c.name()), Some(*c));
+            assert_eq!(c.is_yaw(), Channel::YAW.contains(c));
+            assert_eq!(!c.is_yaw(), Channel::PAIR.contains(c));
+        }
+        let s = Signals::zeros(4, 0.004, 0.0);
+        assert!(!s.has_yaw() && s.has(Channel::RollCmd) && !s.has(Channel::Yaw));
+        assert!(Signals::zeros_with_yaw(4, 0.004, 0.0).has_yaw());
     }
 }

@@ -80,14 +80,17 @@ pub fn snap_ts(ts: Seconds) -> Seconds {
 /// the roll moment command (or the pitch one when roll is absent): it starts at that stream's
 /// first sample and ends at its last, with `ts` (or the stream's median interval) as the step;
 /// when that span would need more than the bound of the module doc, the stream's longest run
-/// (between gaps) is the span. Channels the log lacks are filled with zeros and listed in
-/// `missing`.
+/// (between gaps) is the span. Roll/pitch channels the log lacks are filled with zeros and listed
+/// in `missing`; yaw channels it lacks stay absent (empty). The heading channels are
+/// interpolated on their unwrapped series and wrapped to (−π, π] after ([`unwrap_headings`],
+/// [`wrap_headings`]).
 ///
 /// # Errors
 /// [`ResampleError::NoGridStream`] when neither command stream has two samples;
 /// [`ResampleError::SparseGrid`] when even the longest run is over the bound.
 pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, ResampleError> {
-    let (raw, dropped) = timebase::clean(raw);
+    let (mut raw, dropped) = timebase::clean(raw);
+    unwrap_headings(&mut raw);
     let raw = &raw;
     let grid_ch = if raw.get(Channel::RollCmd).map_or(0, Series::len) >= 2 {
         Channel::RollCmd
@@ -143,7 +146,7 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
             }
         }
     });
-    Ok(Gridded {
+    let mut g = Gridded {
         signals: Signals {
             ts,
             time_s,
@@ -153,7 +156,47 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
         missing,
         warnings,
         dropped,
-    })
+    };
+    wrap_headings(&mut g);
+    Ok(g)
+}
+
+/// Before gridding: each heading series (`yaw`, `yaw_sp`) made continuous, every step between
+/// samples taken the short way round, so that interpolation across ±π does not sweep through 0.
+pub fn unwrap_headings(raw: &mut RawSignals) {
+    for c in [Channel::Yaw, Channel::YawSp] {
+        let Some(s) = raw.series[c.index()].as_mut() else {
+            continue;
+        };
+        let mut prev: Option<(f64, f64)> = None; // (raw, unwrapped)
+        for y in s.y.iter_mut() {
+            if !y.is_finite() {
+                continue;
+            }
+            let u = match prev {
+                Some((r, u)) => u + super::angle_error(*y, r),
+                None => *y,
+            };
+            prev = Some((*y, u));
+            *y = u;
+        }
+    }
+}
+
+/// After gridding: the heading channels wrapped back to (−π, π], and the yaw channels the log
+/// lacks left absent (empty) rather than zero-filled and reported missing.
+pub fn wrap_headings(g: &mut Gridded) {
+    for c in [Channel::Yaw, Channel::YawSp] {
+        for y in g.signals.get_mut(c).iter_mut() {
+            *y = super::wrap_pi(*y);
+        }
+    }
+    for c in Channel::YAW {
+        if g.missing.contains(&c) {
+            g.signals.get_mut(c).clear();
+        }
+    }
+    g.missing.retain(|c| !c.is_yaw());
 }
 
 /// The grid's first and last instants and its length: the grid stream's span, or its longest
@@ -268,6 +311,45 @@ mod tests {
             assert!((a - b).abs() < 1e-12);
         }
         assert!(g.missing.contains(&Channel::PitchExc));
+        assert!(!g.missing.contains(&Channel::Yaw) && !g.signals.has(Channel::Yaw));
+    }
+
+    #[test]
+    fn heading_interpolates_across_pi_the_short_way() {
+        let mut raw = RawSignals::default();
+        let t: Vec<f64> = (0..50).map(|k| k as f64 * 0.008).collect();
+        let cmd: Vec<f64> = (0..100).map(|k| k as f64 * 0.004).collect();
+        *raw.series_mut(Channel::RollCmd) = series(&cmd, &vec![0.0; 100]);
+        // the heading turns at 1 rad/s through +π into -π
+        let y: Vec<f64> = t
+            .iter()
+            .map(|&t| crate::signals::wrap_pi(3.0 + t))
+            .collect();
+        *raw.series_mut(Channel::Yaw) = series(&t, &y);
+        *raw.series_mut(Channel::YawSp) = series(&t, &y);
+        let g = to_grid(&raw, None).unwrap().signals;
+        for (k, (&v, &sp)) in g
+            .get(Channel::Yaw)
+            .iter()
+            .zip(g.get(Channel::YawSp))
+            .enumerate()
+        {
+            let t = g.time_s[k].min(t[49]);
+            let want = crate::signals::wrap_pi(3.0 + t);
+            assert!(
+                crate::signals::angle_error(v, want).abs() < 1e-9,
+                "{k}: {v} vs {want}"
+            );
+            assert!(v > -std::f64::consts::PI && v <= std::f64::consts::PI);
+            // held: the last sample at or before the instant
+            let held = crate::signals::wrap_pi(3.0 + (t / 0.008 + 1e-6).floor() * 0.008);
+            assert!(
+                crate::signals::angle_error(sp, held).abs() < 1e-9,
+                "{k}: {sp} vs {held}"
+            );
+        }
+        assert!(g.get(Channel::Yaw).iter().any(|&v| v < -3.0));
+        assert!(!g.has(Channel::YawRate));
     }
 
     #[test]

@@ -30,7 +30,7 @@ use serde::Deserialize;
 pub use experiment::{Chirp, Doublet, Experiment, ExperimentKind, Inputs, Prbs, Segment, Step};
 pub use vehicle::{Inertia, Noise, Plant, State, Vehicle, YawHold};
 
-use crate::signals::{Channel, Signals};
+use crate::signals::{angle_error, wrap_pi, Channel, Signals};
 use crate::vrft::controller::{
     mat_to_rows, rows_to_mat, CascadeController, ControllerClass, Gains, Vec2,
 };
@@ -227,7 +227,7 @@ pub fn simulate_inputs(
     let mut noise = Rng::stream(seed, NOISE_STREAM);
     let mut plant = Plant::new(vehicle)?;
     let mut ctl = CascadeController::new(*gains, ts, class).with_limit(vehicle.moment_limit);
-    let mut sig = Signals::zeros(n, ts, start_time);
+    let mut sig = Signals::zeros_with_yaw(n, ts, start_time);
     let lim = vehicle.moment_limit;
     let (sa, sr) = (vehicle.noise.angle, vehicle.noise.rate);
     let yaw = vehicle.yaw_hold;
@@ -244,7 +244,8 @@ pub fn simulate_inputs(
             exc,
         );
         let cmd = out.cmd;
-        let yaw_rate_sp = yaw.angle_p * wrap_pi(-att[2]);
+        let (heading, heading_sp) = (wrap_pi(att[2]), 0.0);
+        let yaw_rate_sp = yaw.angle_p * angle_error(heading_sp, heading);
         let yaw_cmd = (yaw.rate_p * (yaw_rate_sp - rate[2])).clamp(-lim, lim);
         let row = [
             att[0],
@@ -259,6 +260,12 @@ pub fn simulate_inputs(
             cmd[1],
             exc[0],
             exc[1],
+            heading,
+            heading_sp,
+            rate[2],
+            yaw_rate_sp,
+            yaw_cmd,
+            0.0,
         ];
         for (c, v) in Channel::ALL.iter().zip(row) {
             if let Some(slot) = sig.data[c.index()].get_mut(k) {
@@ -302,17 +309,6 @@ fn check_inputs(inputs: &Inputs, start_time: f64) -> Result<(), SimError> {
         ));
     }
     Ok(())
-}
-
-/// Wraps an angle to (−π, π].
-fn wrap_pi(a: f64) -> f64 {
-    let two_pi = 2.0 * std::f64::consts::PI;
-    let w = a - two_pi * ((a + std::f64::consts::PI) / two_pi).floor();
-    if w <= -std::f64::consts::PI {
-        w + two_pi
-    } else {
-        w
-    }
 }
 
 fn check_gains(g: &Gains) -> Result<(), SimError> {
@@ -500,15 +496,6 @@ mod tests {
         assert!((var - 1.0).abs() < 0.015, "{var}");
         let u: Vec<f64> = (0..1000).map(|_| r.uniform()).collect();
         assert!(u.iter().all(|&x| (0.0..1.0).contains(&x)));
-    }
-
-    #[test]
-    fn wrap_pi_range() {
-        for a in [-10.0, -std::f64::consts::PI, -1.0, 0.0, 3.0, 7.0, 100.0] {
-            let w = wrap_pi(a);
-            assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
-            assert!(((a - w) / (2.0 * std::f64::consts::PI)).fract().abs() < 1e-9);
-        }
     }
 
     #[test]

@@ -400,10 +400,11 @@ pub fn write_named<W: Write>(
     names: FieldNames,
 ) -> io::Result<()> {
     let n = s.len();
-    if let Some(c) = s.data.iter().position(|d| d.len() != n) {
+    if let Some(c) = s.channels().find(|&c| s.get(c).len() != n) {
         return Err(invalid(format!(
-            "channel {c} has {} samples but time_s has {n}",
-            s.data.get(c).map_or(0, Vec::len)
+            "channel {} has {} samples but time_s has {n}",
+            c.name(),
+            s.get(c).len()
         )));
     }
     let mut t_us = Vec::with_capacity(n);
