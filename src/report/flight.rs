@@ -343,6 +343,24 @@ fn flight_section(input: &ReportInput) -> Section {
     let mut sec = Section::new("flight", "The flight");
     sec.para("Time series of the identification flight on the vehicle's clock. Shaded: the windows offered to the fits, labelled with their axis and what found them (blue: used by a fit; grey: left out, the fit's warnings say why); green: the doublets, pulses and 3-2-1-1s the detector found; hatched grey: the spans the window and doublet detectors refused, listed with why in the table below. Angles and rates are shown in degrees for reading; the fits and the gains use radians.");
     let spans = spans(input);
+    sec.blocks.push(Block::Table(windows_table(input)));
+    if let Some(t) = detected_table(input) {
+        sec.blocks.push(Block::Table(t));
+    }
+    if !input.survey.rejected.is_empty() {
+        let rows: Vec<_> = input.survey.rejected.iter().map(|r| (None, s, r)).collect();
+        sec.blocks.push(Block::Table(refused_table(
+            "Spans refused (hatched in the plots), as `vrft windows` reports them",
+            &rows,
+        )));
+    }
+    series_figures(&mut sec, s, &spans);
+    sec
+}
+
+/// The candidate windows, with which fits used them.
+fn windows_table(input: &ReportInput) -> Table {
+    let s = input.signals;
     let mut t = Table {
         caption: "Windows".into(),
         header: [
@@ -385,57 +403,58 @@ fn flight_section(input: &ReportInput) -> Section {
             used_by(&input.mimo).into(),
         ]);
     }
-    sec.blocks.push(Block::Table(t));
+    t
+}
+
+/// The manoeuvres the detector found, as `vrft windows` lists them (none: `None`).
+fn detected_table(input: &ReportInput) -> Option<Table> {
+    let s = input.signals;
     let detected: Vec<_> = input
         .survey
         .found
         .iter()
         .filter(|f| f.used_by == Some("eval"))
         .collect();
-    if !detected.is_empty() {
-        let mut t = Table {
-            caption: "Manoeuvres detected (as `vrft windows` lists them; green in the plots)"
-                .into(),
-            header: [
-                "axis",
-                "shape",
-                "span (s)",
-                "samples",
-                "amplitude (deg)",
-                "period (s)",
-                "trim (deg)",
-                "confidence",
-            ]
-            .map(String::from)
-            .to_vec(),
-            numeric: vec![false, false, true, true, true, true, true, true],
-            ..Table::default()
-        };
-        for f in detected {
-            let time = |k: usize| s.time_s.get(k).map_or("?".into(), |v| format!("{v:.3}"));
-            let opt = |v: Option<f64>, k: f64, p: usize| {
-                v.map_or("-".into(), |v| format!("{:.*}", p, v * k))
-            };
-            t.rows.push(vec![
-                f.axis.map_or("both", Axis::name).to_string(),
-                f.rule.to_string(),
-                format!("{}–{}", time(f.first), time(f.last)),
-                (f.last.saturating_sub(f.first) + 1).to_string(),
-                opt(f.amplitude, DEG, 2),
-                opt(f.period_s, 1.0, 3),
-                opt(f.trim, DEG, 2),
-                opt(f.confidence, 1.0, 2),
-            ]);
-        }
-        sec.blocks.push(Block::Table(t));
+    if detected.is_empty() {
+        return None;
     }
-    if !input.survey.rejected.is_empty() {
-        let rows: Vec<_> = input.survey.rejected.iter().map(|r| (None, s, r)).collect();
-        sec.blocks.push(Block::Table(refused_table(
-            "Spans refused (hatched in the plots), as `vrft windows` reports them",
-            &rows,
-        )));
+    let mut t = Table {
+        caption: "Manoeuvres detected (as `vrft windows` lists them; green in the plots)".into(),
+        header: [
+            "axis",
+            "shape",
+            "span (s)",
+            "samples",
+            "amplitude (deg)",
+            "period (s)",
+            "trim (deg)",
+            "confidence",
+        ]
+        .map(String::from)
+        .to_vec(),
+        numeric: vec![false, false, true, true, true, true, true, true],
+        ..Table::default()
+    };
+    for f in detected {
+        let time = |k: usize| s.time_s.get(k).map_or("?".into(), |v| format!("{v:.3}"));
+        let opt =
+            |v: Option<f64>, k: f64, p: usize| v.map_or("-".into(), |v| format!("{:.*}", p, v * k));
+        t.rows.push(vec![
+            f.axis.map_or("both", Axis::name).to_string(),
+            f.rule.to_string(),
+            format!("{}–{}", time(f.first), time(f.last)),
+            (f.last.saturating_sub(f.first) + 1).to_string(),
+            opt(f.amplitude, DEG, 2),
+            opt(f.period_s, 1.0, 3),
+            opt(f.trim, DEG, 2),
+            opt(f.confidence, 1.0, 2),
+        ]);
     }
+    Some(t)
+}
+
+/// The attitude, rate and moment plots of each axis, with the windows shaded.
+fn series_figures(sec: &mut Section, s: &Signals, spans: &[Span]) {
     let time = s.time_s.clone();
     for ax in Axis::BOTH {
         let name = ax.name();
@@ -456,7 +475,7 @@ fn flight_section(input: &ReportInput) -> Section {
                 MEASURED,
                 false,
             );
-        p.spans = spans.clone();
+        p.spans = spans.to_vec();
         sec.figure(
             &format!("{name}_attitude"),
             p,
@@ -477,7 +496,7 @@ fn flight_section(input: &ReportInput) -> Section {
                 MEASURED,
                 false,
             );
-        p.spans = spans.clone();
+        p.spans = spans.to_vec();
         sec.figure(&format!("{name}_rate"), p, format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."));
         let mut p = Plot::new(
             &format!("{name}: moment command"),
@@ -498,10 +517,9 @@ fn flight_section(input: &ReportInput) -> Section {
             EXCITATION,
             false,
         );
-        p.spans = spans.clone();
+        p.spans = spans.to_vec();
         sec.figure(&format!("{name}_moment"), p, format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."));
     }
-    sec
 }
 
 fn excitation_section(input: &ReportInput) -> Section {
@@ -526,34 +544,8 @@ fn excitation_section(input: &ReportInput) -> Section {
         ..Table::default()
     };
     for ax in Axis::BOTH {
-        let name = ax.name();
-        let mut ranges: Vec<(usize, usize)> = input
-            .candidates
-            .iter()
-            .filter(|w| w.serves(ax))
-            .map(|w| (w.first, w.last))
-            .collect();
-        let whole = ranges.is_empty();
-        if whole {
-            ranges.push((0, s.len().saturating_sub(1)));
-        }
-        let exc = s.get(ax.exc());
-        let cmd = s.get(ax.cmd());
-        let rms = |x: &[f64]| {
-            let (mut ss, mut n) = (0.0, 0usize);
-            for &(a, b) in &ranges {
-                if let Some(v) = x.get(a..=b.min(x.len().saturating_sub(1))) {
-                    ss += v.iter().map(|x| x * x).sum::<f64>();
-                    n += v.len();
-                }
-            }
-            if n > 0 {
-                (ss / n as f64).sqrt()
-            } else {
-                f64::NAN
-            }
-        };
-        let samples: usize = ranges.iter().map(|(a, b)| b + 1 - a).sum();
+        let (ranges, whole) = axis_ranges(input, ax);
+        let (exc, cmd) = (s.get(ax.exc()), s.get(ax.cmd()));
         let longest = ranges.iter().map(|(a, b)| b + 1 - a).max().unwrap_or(0);
         let seg = spectrum::default_segment_len(longest);
         let pe = spectrum::welch_spans(exc, &ranges, s.ts, seg);
@@ -563,85 +555,145 @@ fn excitation_section(input: &ReportInput) -> Section {
             Err(e) => (e.to_string(), "-".into()),
         };
         t.rows.push(vec![
-            name.into(),
+            ax.name().into(),
             if whole {
                 "none: whole record".into()
             } else {
                 (ranges.len()).to_string()
             },
-            samples.to_string(),
-            fmt_sig(rms(exc), 4),
-            fmt_sig(rms(cmd), 4),
+            ranges
+                .iter()
+                .map(|(a, b)| b + 1 - a)
+                .sum::<usize>()
+                .to_string(),
+            fmt_sig(rms_over(exc, &ranges), 4),
+            fmt_sig(rms_over(cmd, &ranges), 4),
             segments,
             res,
         ]);
-        // time series of the excitation, over the span of this axis's windows
-        let (a, b) = ranges
-            .iter()
-            .fold((usize::MAX, 0), |acc, r| (acc.0.min(r.0), acc.1.max(r.1)));
-        let b = b.min(s.len().saturating_sub(1));
-        let pad = ((1.0 / s.ts) as usize).min(s.len());
-        let (a, b) = (
-            a.saturating_sub(pad),
-            (b + pad).min(s.len().saturating_sub(1)),
-        );
-        let (xs, ys) = match (s.time_s.get(a..=b), exc.get(a..=b)) {
-            (Some(x), Some(y)) => (x.to_vec(), y.to_vec()),
-            _ => (Vec::new(), Vec::new()),
-        };
-        let mut p = Plot::new(
-            &format!("{name}: excitation ū"),
-            "time (s)",
-            "moment (normalised)",
-        )
-        .styled_line(&format!("{name}_exc"), xs, ys, EXCITATION, false);
-        p.spans = spans
-            .iter()
-            .filter(|sp| sp.label.starts_with(name) || sp.label.starts_with("both"))
-            .cloned()
-            .collect();
-        sec.figure(
-            &format!("{name}_excitation"),
-            p,
-            format!("The {name} excitation injected at the mixer, around this axis's windows."),
-        );
-        let mut p = Plot::new(
-            &format!("{name}: spectrum"),
-            "frequency (Hz)",
-            "PSD (moment²/Hz)",
-        );
-        p.x_scale = Scale::Log;
-        p.y_scale = Scale::Log;
-        if let Ok(pc) = &pc {
-            p = p.styled_line(
-                &format!("{name}_cmd u"),
-                pc.freq_hz.clone(),
-                pc.density.clone(),
-                MEASURED,
-                false,
-            );
-        }
-        if let (Ok(pe), false) = (&pe, exc.iter().all(|v| *v == 0.0)) {
-            p = p.styled_line(
-                &format!("{name}_exc ū"),
-                pe.freq_hz.clone(),
-                pe.density.clone(),
-                EXCITATION,
-                false,
-            );
-        }
-        let note = match (&pe, exc.iter().all(|v| *v == 0.0)) {
-            (_, true) => {
-                " The log has no excitation signal on this axis, so only the command is shown."
-                    .to_string()
-            }
-            (Err(e), _) => format!(" No spectrum: {e}."),
-            _ => String::new(),
-        };
-        sec.figure(&format!("{name}_spectrum"), p, format!("Power spectral density of the {name} excitation and of the total {name} moment command over the same samples.{note}"));
+        excitation_figure(&mut sec, s, ax, &ranges, &spans);
+        spectrum_figure(&mut sec, ax, exc, &pe, &pc);
     }
     sec.blocks.insert(1, Block::Table(t));
     sec
+}
+
+/// The sample ranges of the windows serving `ax`, or the whole record (then `true`) when none do.
+fn axis_ranges(input: &ReportInput, ax: Axis) -> (Vec<(usize, usize)>, bool) {
+    let mut ranges: Vec<(usize, usize)> = input
+        .candidates
+        .iter()
+        .filter(|w| w.serves(ax))
+        .map(|w| (w.first, w.last))
+        .collect();
+    let whole = ranges.is_empty();
+    if whole {
+        ranges.push((0, input.signals.len().saturating_sub(1)));
+    }
+    (ranges, whole)
+}
+
+/// The RMS of `x` over the sample ranges (NaN when they hold no sample).
+fn rms_over(x: &[f64], ranges: &[(usize, usize)]) -> f64 {
+    let (mut ss, mut n) = (0.0, 0usize);
+    for &(a, b) in ranges {
+        if let Some(v) = x.get(a..=b.min(x.len().saturating_sub(1))) {
+            ss += v.iter().map(|x| x * x).sum::<f64>();
+            n += v.len();
+        }
+    }
+    if n > 0 {
+        (ss / n as f64).sqrt()
+    } else {
+        f64::NAN
+    }
+}
+
+/// The time series of `ax`'s excitation over the span of its windows, a second either side.
+fn excitation_figure(
+    sec: &mut Section,
+    s: &Signals,
+    ax: Axis,
+    ranges: &[(usize, usize)],
+    spans: &[Span],
+) {
+    let name = ax.name();
+    let exc = s.get(ax.exc());
+    let (a, b) = ranges
+        .iter()
+        .fold((usize::MAX, 0), |acc, r| (acc.0.min(r.0), acc.1.max(r.1)));
+    let b = b.min(s.len().saturating_sub(1));
+    let pad = ((1.0 / s.ts) as usize).min(s.len());
+    let (a, b) = (
+        a.saturating_sub(pad),
+        (b + pad).min(s.len().saturating_sub(1)),
+    );
+    let (xs, ys) = match (s.time_s.get(a..=b), exc.get(a..=b)) {
+        (Some(x), Some(y)) => (x.to_vec(), y.to_vec()),
+        _ => (Vec::new(), Vec::new()),
+    };
+    let mut p = Plot::new(
+        &format!("{name}: excitation ū"),
+        "time (s)",
+        "moment (normalised)",
+    )
+    .styled_line(&format!("{name}_exc"), xs, ys, EXCITATION, false);
+    p.spans = spans
+        .iter()
+        .filter(|sp| sp.label.starts_with(name) || sp.label.starts_with("both"))
+        .cloned()
+        .collect();
+    sec.figure(
+        &format!("{name}_excitation"),
+        p,
+        format!("The {name} excitation injected at the mixer, around this axis's windows."),
+    );
+}
+
+/// The spectra of `ax`'s excitation (`pe`) and moment command (`pc`) on log-log axes.
+fn spectrum_figure(
+    sec: &mut Section,
+    ax: Axis,
+    exc: &[f64],
+    pe: &Result<spectrum::Psd, spectrum::SpectrumError>,
+    pc: &Result<spectrum::Psd, spectrum::SpectrumError>,
+) {
+    let name = ax.name();
+    let mut p = Plot::new(
+        &format!("{name}: spectrum"),
+        "frequency (Hz)",
+        "PSD (moment²/Hz)",
+    );
+    p.x_scale = Scale::Log;
+    p.y_scale = Scale::Log;
+    if let Ok(pc) = pc {
+        p = p.styled_line(
+            &format!("{name}_cmd u"),
+            pc.freq_hz.clone(),
+            pc.density.clone(),
+            MEASURED,
+            false,
+        );
+    }
+    let silent = exc.iter().all(|v| *v == 0.0);
+    if let (Ok(pe), false) = (pe, silent) {
+        p = p.styled_line(
+            &format!("{name}_exc ū"),
+            pe.freq_hz.clone(),
+            pe.density.clone(),
+            EXCITATION,
+            false,
+        );
+    }
+    let note = match (pe, silent) {
+        (_, true) => {
+            " The log has no excitation signal on this axis, so only the command is shown."
+                .to_string()
+        }
+        (Err(e), _) => format!(" No spectrum: {e}."),
+        _ => String::new(),
+    };
+    sec.figure(&format!("{name}_spectrum"), p, format!("Power spectral density of the {name} excitation and of the total {name} moment command over the same samples.{note}"));
 }
 
 fn fit_section(input: &ReportInput) -> Section {
@@ -944,6 +996,40 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
     let mut sec = Section::new(id, title);
     sec.para(explain);
     sec.para("The table has one row per doublet, pulse or 3-2-1-1 the detector found in each flight, scored on the deviation from its trim φ̄ (the set-point's median over the quiet span before it), then each axis's mean over its manoeuvres: the numbers `vrft eval FILE` prints.");
+    sec.blocks.push(Block::Table(doublet_table(flights)));
+    let refused: Vec<(Option<&str>, &Signals, &Rejected)> = flights
+        .iter()
+        .filter_map(|f| Some((f, f.data.as_ref().ok()?)))
+        .flat_map(|(f, d)| {
+            d.evaluation
+                .rejected
+                .iter()
+                .map(move |r| (Some(f.label.as_str()), &d.signals, r))
+        })
+        .collect();
+    if !refused.is_empty() {
+        sec.blocks.push(Block::Table(refused_table(
+            "Spans the detector refused in these flights (not scored; hatched in the plots)",
+            &refused,
+        )));
+    }
+    if let Some(lines) = siso_against_mimo(flights) {
+        sec.para("SISO against MIMO: the MIMO gains' cross terms are there to cancel the coupling between the axes, so the other axis should move less during each doublet.");
+        sec.blocks.push(Block::List(lines));
+    }
+    let (prefix, tag) = if id == "doublets" {
+        ("", "")
+    } else {
+        ("sim_", " (simulated vehicle)")
+    };
+    for ax in Axis::BOTH {
+        doublet_figures(&mut sec, ax, flights, prefix, tag);
+    }
+    sec
+}
+
+/// The doublet scores: one row per manoeuvre and one per axis mean, for every flight.
+fn doublet_table(flights: &[&DoubletFlight]) -> Table {
     let mut t = Table {
         caption: "Doublet scores".into(),
         header: [
@@ -969,45 +1055,7 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
     };
     for f in flights {
         match &f.data {
-            Ok(d) => {
-                let e = &d.evaluation;
-                for ax in Axis::BOTH {
-                    let mine: Vec<&DoubletScore> =
-                        e.doublets.iter().filter(|x| x.axis == ax).collect();
-                    for (k, sc) in mine.iter().enumerate() {
-                        t.rows.push(vec![
-                            f.label.clone(),
-                            f.origin.clone(),
-                            ax.name().into(),
-                            format!("{} {}", sc.rule, k + 1),
-                            format!("{:.3}–{:.3}", sc.start_s, sc.end_s),
-                            sc.samples.to_string(),
-                            format!("{:.2}", sc.amplitude * DEG),
-                            format!("{:.2}", sc.trim * DEG),
-                            format!("{:.4e}", sc.j_m),
-                            format!("{:.4e}", sc.j_r),
-                            format!("{:.4e}", sc.coupling_rms),
-                            format!("{:.3}", sc.coupling_rms * DEG),
-                        ]);
-                    }
-                    if let Some(m) = e.axes.iter().find(|a| a.axis == ax) {
-                        t.rows.push(vec![
-                            f.label.clone(),
-                            f.origin.clone(),
-                            ax.name().into(),
-                            format!("mean of {}", mine.len()),
-                            format!("{:.3}–{:.3}", m.start_s, m.end_s),
-                            m.samples.to_string(),
-                            "-".into(),
-                            "-".into(),
-                            format!("{:.4e}", m.j_m),
-                            format!("{:.4e}", m.j_r),
-                            format!("{:.4e}", m.coupling_rms),
-                            format!("{:.3}", m.coupling_rms * DEG),
-                        ]);
-                    }
-                }
-            }
+            Ok(d) => score_rows(&mut t.rows, f, &d.evaluation),
             Err(e) => t.rows.push(vec![
                 f.label.clone(),
                 f.origin.clone(),
@@ -1016,219 +1064,272 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
             ]),
         }
     }
-    sec.blocks.push(Block::Table(t));
-    let refused: Vec<(Option<&str>, &Signals, &Rejected)> = flights
-        .iter()
-        .filter_map(|f| Some((f, f.data.as_ref().ok()?)))
-        .flat_map(|(f, d)| {
-            d.evaluation
-                .rejected
-                .iter()
-                .map(move |r| (Some(f.label.as_str()), &d.signals, r))
-        })
-        .collect();
-    if !refused.is_empty() {
-        sec.blocks.push(Block::Table(refused_table(
-            "Spans the detector refused in these flights (not scored; hatched in the plots)",
-            &refused,
-        )));
+    t
+}
+
+/// The rows of one scored flight: each manoeuvre per axis, then the axis's mean.
+fn score_rows(rows: &mut Vec<Vec<String>>, f: &DoubletFlight, e: &Evaluation) {
+    for ax in Axis::BOTH {
+        let mine: Vec<&DoubletScore> = e.doublets.iter().filter(|x| x.axis == ax).collect();
+        for (k, sc) in mine.iter().enumerate() {
+            rows.push(vec![
+                f.label.clone(),
+                f.origin.clone(),
+                ax.name().into(),
+                format!("{} {}", sc.rule, k + 1),
+                format!("{:.3}–{:.3}", sc.start_s, sc.end_s),
+                sc.samples.to_string(),
+                format!("{:.2}", sc.amplitude * DEG),
+                format!("{:.2}", sc.trim * DEG),
+                format!("{:.4e}", sc.j_m),
+                format!("{:.4e}", sc.j_r),
+                format!("{:.4e}", sc.coupling_rms),
+                format!("{:.3}", sc.coupling_rms * DEG),
+            ]);
+        }
+        if let Some(m) = e.axes.iter().find(|a| a.axis == ax) {
+            rows.push(vec![
+                f.label.clone(),
+                f.origin.clone(),
+                ax.name().into(),
+                format!("mean of {}", mine.len()),
+                format!("{:.3}–{:.3}", m.start_s, m.end_s),
+                m.samples.to_string(),
+                "-".into(),
+                "-".into(),
+                format!("{:.4e}", m.j_m),
+                format!("{:.4e}", m.j_r),
+                format!("{:.4e}", m.coupling_rms),
+                format!("{:.3}", m.coupling_rms * DEG),
+            ]);
+        }
     }
-    // SISO against MIMO, when both are there
+}
+
+/// SISO's coupling and J_M against MIMO's, per axis, when both flights were scored.
+fn siso_against_mimo(flights: &[&DoubletFlight]) -> Option<Vec<String>> {
     let find = |label: &str| {
         flights
             .iter()
             .find(|f| f.label.eq_ignore_ascii_case(label))
             .and_then(|f| f.data.as_ref().ok())
     };
-    if let (Some(si), Some(mi)) = (find("SISO"), find("MIMO")) {
-        let mut lines = Vec::new();
-        for ax in Axis::BOTH {
-            let c = |d: &DoubletData| {
-                d.evaluation
-                    .axes
-                    .iter()
-                    .find(|s| s.axis == ax)
-                    .map(|s| (s.coupling_rms, s.j_m))
-            };
-            if let (Some((cs, js)), Some((cm, jm))) = (c(si), c(mi)) {
-                let ratio = |a: f64, b: f64| {
-                    if b > 0.0 {
-                        format!("{:.1}x", a / b)
-                    } else {
-                        "-".into()
-                    }
-                };
-                lines.push(format!(
-                    "{} doublets: coupling SISO {:.3}° vs MIMO {:.3}° (MIMO {} lower); J_M SISO {:.3e} vs MIMO {:.3e} rad² (means over the manoeuvres).",
-                    ax.name(),
-                    cs * DEG,
-                    cm * DEG,
-                    ratio(cs, cm),
-                    js,
-                    jm
-                ));
-            }
-        }
-        if !lines.is_empty() {
-            sec.para("SISO against MIMO: the MIMO gains' cross terms are there to cancel the coupling between the axes, so the other axis should move less during each doublet.");
-            sec.blocks.push(Block::List(lines));
-        }
-    }
-    let prefix = if id == "doublets" { "" } else { "sim_" };
-    let tag = if id == "doublets" {
-        ""
-    } else {
-        " (simulated vehicle)"
-    };
+    let (si, mi) = (find("SISO")?, find("MIMO")?);
+    let mut lines = Vec::new();
     for ax in Axis::BOTH {
-        // every manoeuvre of this axis, each flight's in time order
-        let scored: Vec<(&DoubletFlight, &DoubletData, &DoubletScore, usize)> = flights
-            .iter()
-            .filter_map(|f| Some((*f, f.data.as_ref().ok()?)))
-            .flat_map(|(f, d)| {
-                d.evaluation
-                    .doublets
-                    .iter()
-                    .filter(move |x| x.axis == ax)
-                    .enumerate()
-                    .map(move |(k, sc)| (f, d, sc, k + 1))
-            })
-            .collect();
-        if scored.is_empty() {
-            continue;
-        }
-        let several =
-            |f: &DoubletFlight| scored.iter().filter(|x| std::ptr::eq(x.0, f)).count() > 1;
-        let name = ax.name();
-        let other = ax.other().name();
-        let mut resp = Plot::new(
-            &format!("{name} doublets: response less trim{tag}"),
-            "time from the segment start (s)",
-            &format!("{name} − trim (deg)"),
-        );
-        let mut coup = Plot::new(
-            &format!("{name} doublets: coupling, {other} angle{tag}"),
-            "time from the segment start (s)",
-            &format!("{other} (deg)"),
-        );
-        let cut = |d: &DoubletData, sc: &DoubletScore| {
-            let s = &d.signals;
-            let seg = (sc.end_s - sc.start_s).max(0.0);
-            let a = s.index_at_or_after(sc.start_s - 0.25 - 1e-9);
-            let end = s.index_at_or_after(sc.end_s + (1.5f64).max(2.0 * seg) + 1e-9);
-            (a, end.min(s.len()).max(a))
-        };
-        // M_o (φ_o − φ̄) over the cut
-        let model_of = |d: &DoubletData, sc: &DoubletScore, a: usize, b: usize| -> Vec<f64> {
-            let (Some(m), Some(st)) = (
-                d.model.get(ax.index()).and_then(|m| m.get(a..b)),
-                d.step.get(a..b),
-            ) else {
-                return Vec::new();
-            };
-            m.iter()
-                .zip(st)
-                .map(|(m, st)| (m - sc.trim * st) * DEG)
-                .collect()
-        };
-        let mut first_model: Option<Vec<f64>> = None;
-        let mut models_differ = false;
-        let mut spans = Vec::new();
-        for (i, (f, d, sc, k)) in scored.iter().enumerate() {
-            let (a, b) = cut(d, sc);
-            let s = &d.signals;
-            let x: Vec<f64> = s
-                .time_s
-                .get(a..b)
-                .unwrap_or(&[])
+        let c = |d: &DoubletData| {
+            d.evaluation
+                .axes
                 .iter()
-                .map(|t| t - sc.start_s)
-                .collect();
-            let less = |v: &[f64], off: f64| {
-                v.get(a..b)
-                    .map_or(Vec::new(), |v| v.iter().map(|y| (y - off) * DEG).collect())
-            };
-            let model = model_of(d, sc, a, b);
-            match &first_model {
-                None => first_model = Some(model),
-                Some(m0) => {
-                    models_differ |= m0.len() != model.len()
-                        || m0.iter().zip(&model).any(|(p, q)| (p - q).abs() > 1e-6);
-                }
-            }
-            let tagk = if several(f) {
-                format!("{} #{k}", f.label)
-            } else {
-                f.label.clone()
-            };
-            if i == 0 {
-                resp = resp.styled_line(
-                    &format!("set-point {name}_sp − trim"),
-                    x.clone(),
-                    less(s.get(ax.angle_sp()), sc.trim),
-                    "#999999",
-                    false,
-                );
-            }
-            let color = flight_color(&f.label, i);
-            resp = resp.styled_line(
-                &format!("{tagk} {name}"),
-                x.clone(),
-                less(s.get(ax.angle()), sc.trim),
-                color,
-                false,
-            );
-            coup = coup.styled_line(
-                &format!("{tagk} {other}"),
-                x.clone(),
-                less(s.get(ax.other().angle()), 0.0),
-                color,
-                false,
-            );
-            // refused spans of this flight near the manoeuvre, on its time axis
-            if let (Some(x0), Some(x1)) = (x.first(), x.last()) {
-                spans.extend(
-                    refused_spans(s, &d.evaluation.rejected, sc.start_s)
-                        .filter(|sp| sp.x1 >= *x0 && sp.x0 <= *x1),
-                );
-            }
-        }
-        // the model responses: one line when the set-points were the same, else one per manoeuvre
-        for (i, (f, d, sc, k)) in scored.iter().enumerate() {
-            if i > 0 && !models_differ {
-                break;
-            }
-            let (a, b) = cut(d, sc);
-            let x: Vec<f64> = d
-                .signals
-                .time_s
-                .get(a..b)
-                .unwrap_or(&[])
-                .iter()
-                .map(|t| t - sc.start_s)
-                .collect();
-            let y = model_of(d, sc, a, b);
-            let (label, color) = if models_differ {
-                let tagk = if several(f) {
-                    format!("{} #{k}", f.label)
+                .find(|s| s.axis == ax)
+                .map(|s| (s.coupling_rms, s.j_m))
+        };
+        if let (Some((cs, js)), Some((cm, jm))) = (c(si), c(mi)) {
+            let ratio = |a: f64, b: f64| {
+                if b > 0.0 {
+                    format!("{:.1}x", a / b)
                 } else {
-                    f.label.clone()
-                };
-                (
-                    format!("M_o ({name}_sp − trim) ({tagk})"),
-                    flight_color(&f.label, i),
-                )
-            } else {
-                (format!("M_o ({name}_sp − trim) (reference)"), INK)
+                    "-".into()
+                }
             };
-            resp = resp.styled_line(&label, x, y, color, true);
+            lines.push(format!(
+                "{} doublets: coupling SISO {:.3}° vs MIMO {:.3}° (MIMO {} lower); J_M SISO {:.3e} vs MIMO {:.3e} rad² (means over the manoeuvres).",
+                ax.name(),
+                cs * DEG,
+                cm * DEG,
+                ratio(cs, cm),
+                js,
+                jm
+            ));
         }
-        resp.spans = spans.clone();
-        coup.spans = spans;
-        sec.figure(&format!("{prefix}{name}_doublet"), resp, format!("Each {name} manoeuvre the detector found (numbered per flight when there are several), less its trim φ̄, against M_o applied to the set-point's deviation from the trim (dashed): the closer, the better the loop matches the reference model (J_M). Grey: the set-point less its trim. Hatched: spans the detector refused."));
-        sec.figure(&format!("{prefix}{name}_coupling"), coup, format!("The {other} angle during each {name} manoeuvre: ideally flat; its RMS (less its trim) over the segment is the coupling in the table."));
     }
-    sec
+    (!lines.is_empty()).then_some(lines)
+}
+
+/// One manoeuvre of one flight: the flight, its record, the score, and its number in the flight.
+type Scored<'a> = (&'a DoubletFlight, &'a DoubletData, &'a DoubletScore, usize);
+
+/// Every manoeuvre of axis `ax`, each flight's in time order.
+fn scored_manoeuvres<'a>(flights: &[&'a DoubletFlight], ax: Axis) -> Vec<Scored<'a>> {
+    flights
+        .iter()
+        .filter_map(|f| Some((*f, f.data.as_ref().ok()?)))
+        .flat_map(|(f, d)| {
+            d.evaluation
+                .doublets
+                .iter()
+                .filter(move |x| x.axis == ax)
+                .enumerate()
+                .map(move |(k, sc)| (f, d, sc, k + 1))
+        })
+        .collect()
+}
+
+/// The samples plotted around a manoeuvre: from 0.25 s before its segment to 1.5 s (or twice
+/// the segment) after it.
+fn cut(d: &DoubletData, sc: &DoubletScore) -> (usize, usize) {
+    let s = &d.signals;
+    let seg = (sc.end_s - sc.start_s).max(0.0);
+    let a = s.index_at_or_after(sc.start_s - 0.25 - 1e-9);
+    let end = s.index_at_or_after(sc.end_s + (1.5f64).max(2.0 * seg) + 1e-9);
+    (a, end.min(s.len()).max(a))
+}
+
+/// The times of samples `a..b` from the manoeuvre's segment start.
+fn cut_time(d: &DoubletData, sc: &DoubletScore, a: usize, b: usize) -> Vec<f64> {
+    d.signals
+        .time_s
+        .get(a..b)
+        .unwrap_or(&[])
+        .iter()
+        .map(|t| t - sc.start_s)
+        .collect()
+}
+
+/// M_o (φ_o − φ̄) over samples `a..b`, in degrees.
+fn model_of(ax: Axis, d: &DoubletData, sc: &DoubletScore, a: usize, b: usize) -> Vec<f64> {
+    let (Some(m), Some(st)) = (
+        d.model.get(ax.index()).and_then(|m| m.get(a..b)),
+        d.step.get(a..b),
+    ) else {
+        return Vec::new();
+    };
+    m.iter()
+        .zip(st)
+        .map(|(m, st)| (m - sc.trim * st) * DEG)
+        .collect()
+}
+
+/// The label of a manoeuvre: the flight's, numbered when the flight has several.
+fn manoeuvre_tag(scored: &[Scored], (f, _, _, k): &Scored) -> String {
+    if scored.iter().filter(|x| std::ptr::eq(x.0, *f)).count() > 1 {
+        format!("{} #{k}", f.label)
+    } else {
+        f.label.clone()
+    }
+}
+
+/// The response and coupling plots of axis `ax`'s manoeuvres in these flights, if any.
+fn doublet_figures(
+    sec: &mut Section,
+    ax: Axis,
+    flights: &[&DoubletFlight],
+    prefix: &str,
+    tag: &str,
+) {
+    let scored = scored_manoeuvres(flights, ax);
+    if scored.is_empty() {
+        return;
+    }
+    let name = ax.name();
+    let other = ax.other().name();
+    let resp = Plot::new(
+        &format!("{name} doublets: response less trim{tag}"),
+        "time from the segment start (s)",
+        &format!("{name} − trim (deg)"),
+    );
+    let coup = Plot::new(
+        &format!("{name} doublets: coupling, {other} angle{tag}"),
+        "time from the segment start (s)",
+        &format!("{other} (deg)"),
+    );
+    let (resp, mut coup, spans, models_differ) = flown_lines(resp, coup, ax, &scored);
+    let mut resp = model_lines(resp, ax, &scored, models_differ);
+    resp.spans = spans.clone();
+    coup.spans = spans;
+    sec.figure(&format!("{prefix}{name}_doublet"), resp, format!("Each {name} manoeuvre the detector found (numbered per flight when there are several), less its trim φ̄, against M_o applied to the set-point's deviation from the trim (dashed): the closer, the better the loop matches the reference model (J_M). Grey: the set-point less its trim. Hatched: spans the detector refused."));
+    sec.figure(&format!("{prefix}{name}_coupling"), coup, format!("The {other} angle during each {name} manoeuvre: ideally flat; its RMS (less its trim) over the segment is the coupling in the table."));
+}
+
+/// Adds each manoeuvre's response (less trim) and the other axis's angle to the plots, the
+/// first one's set-point too; gives back the refused spans near the manoeuvres and whether the
+/// model responses differ between manoeuvres.
+fn flown_lines(
+    mut resp: Plot,
+    mut coup: Plot,
+    ax: Axis,
+    scored: &[Scored],
+) -> (Plot, Plot, Vec<Span>, bool) {
+    let name = ax.name();
+    let other = ax.other().name();
+    let mut first_model: Option<Vec<f64>> = None;
+    let mut models_differ = false;
+    let mut spans = Vec::new();
+    for (i, m) in scored.iter().enumerate() {
+        let (f, d, sc, _) = *m;
+        let (a, b) = cut(d, sc);
+        let s = &d.signals;
+        let x = cut_time(d, sc, a, b);
+        let less = |v: &[f64], off: f64| {
+            v.get(a..b)
+                .map_or(Vec::new(), |v| v.iter().map(|y| (y - off) * DEG).collect())
+        };
+        let model = model_of(ax, d, sc, a, b);
+        match &first_model {
+            None => first_model = Some(model),
+            Some(m0) => {
+                models_differ |= m0.len() != model.len()
+                    || m0.iter().zip(&model).any(|(p, q)| (p - q).abs() > 1e-6);
+            }
+        }
+        let tagk = manoeuvre_tag(scored, m);
+        if i == 0 {
+            resp = resp.styled_line(
+                &format!("set-point {name}_sp − trim"),
+                x.clone(),
+                less(s.get(ax.angle_sp()), sc.trim),
+                "#999999",
+                false,
+            );
+        }
+        let color = flight_color(&f.label, i);
+        resp = resp.styled_line(
+            &format!("{tagk} {name}"),
+            x.clone(),
+            less(s.get(ax.angle()), sc.trim),
+            color,
+            false,
+        );
+        coup = coup.styled_line(
+            &format!("{tagk} {other}"),
+            x.clone(),
+            less(s.get(ax.other().angle()), 0.0),
+            color,
+            false,
+        );
+        // refused spans of this flight near the manoeuvre, on its time axis
+        if let (Some(x0), Some(x1)) = (x.first(), x.last()) {
+            spans.extend(
+                refused_spans(s, &d.evaluation.rejected, sc.start_s)
+                    .filter(|sp| sp.x1 >= *x0 && sp.x0 <= *x1),
+            );
+        }
+    }
+    (resp, coup, spans, models_differ)
+}
+
+/// Adds the model responses: one line when the set-points were the same, else one per manoeuvre.
+fn model_lines(mut resp: Plot, ax: Axis, scored: &[Scored], models_differ: bool) -> Plot {
+    let name = ax.name();
+    for (i, m) in scored.iter().enumerate() {
+        if i > 0 && !models_differ {
+            break;
+        }
+        let (f, d, sc, _) = *m;
+        let (a, b) = cut(d, sc);
+        let x = cut_time(d, sc, a, b);
+        let y = model_of(ax, d, sc, a, b);
+        let (label, color) = if models_differ {
+            (
+                format!("M_o ({name}_sp − trim) ({})", manoeuvre_tag(scored, m)),
+                flight_color(&f.label, i),
+            )
+        } else {
+            (format!("M_o ({name}_sp − trim) (reference)"), INK)
+        };
+        resp = resp.styled_line(&label, x, y, color, true);
+    }
+    resp
 }
 
 #[cfg(test)]

@@ -206,92 +206,12 @@ fn px4_k(log: &BTreeMap<String, f64>, name: &str, notes: &mut Vec<String>) -> f6
 /// [`ParamError::NotFinite`] when a value to write is NaN or infinite.
 pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
     let g = input.gains;
-    let log = input.log_params;
     let mut notes = Vec::new();
     let mut warnings = Vec::new();
-    let mut raw: Vec<(&'static str, f64)> = Vec::new();
-    let d = |m: &Mat2, i: usize| m[(i, i)];
-    match input.firmware {
-        Firmware::Ardupilot => {
-            for (i, ax) in [(0, "RLL"), (1, "PIT")] {
-                let (p, ii, dd) = match ax {
-                    "RLL" => ("ATC_RAT_RLL_P", "ATC_RAT_RLL_I", "ATC_RAT_RLL_D"),
-                    _ => ("ATC_RAT_PIT_P", "ATC_RAT_PIT_I", "ATC_RAT_PIT_D"),
-                };
-                raw.push((p, d(&g.inner_p, i)));
-                raw.push((ii, d(&g.inner_i, i)));
-                raw.push((dd, d(&g.inner_d, i)));
-                if let Some(o) = &g.outer_p {
-                    raw.push((
-                        if i == 0 {
-                            "ATC_ANG_RLL_P"
-                        } else {
-                            "ATC_ANG_PIT_P"
-                        },
-                        d(o, i),
-                    ));
-                }
-            }
-            if input.controller == ControllerClass::Px4 {
-                warnings.push(Warning::DerivativeForm {
-                    firmware: "ArduPilot",
-                });
-            }
-        }
-        Firmware::Px4 => {
-            for (i, axis) in ["ROLL", "PITCH"].into_iter().enumerate() {
-                let names: [&'static str; 4] = if i == 0 {
-                    [
-                        "MC_ROLLRATE_P",
-                        "MC_ROLLRATE_I",
-                        "MC_ROLLRATE_D",
-                        "MC_ROLLRATE_K",
-                    ]
-                } else {
-                    [
-                        "MC_PITCHRATE_P",
-                        "MC_PITCHRATE_I",
-                        "MC_PITCHRATE_D",
-                        "MC_PITCHRATE_K",
-                    ]
-                };
-                let k = px4_k(log, names[3], &mut notes);
-                if k != 1.0 {
-                    notes.push(format!(
-                        "{} = {} kept from the log: PX4 multiplies P, I and D by it, so they are written divided by it",
-                        names[3],
-                        format_value(k)
-                    ));
-                }
-                raw.push((names[0], d(&g.inner_p, i) / k));
-                raw.push((names[1], d(&g.inner_i, i) / k));
-                raw.push((names[2], d(&g.inner_d, i) / k));
-                if log.contains_key(names[0]) && !log.contains_key(names[3]) {
-                    // the log's firmware has the PID but not K (PX4 before 1.12): a K line would
-                    // only make QGC report an unknown parameter
-                    notes.push(format!(
-                        "{} is not written: the log has {} but no {}, so its firmware predates K (the gain is then P, I, D alone)",
-                        names[3], names[0], names[3]
-                    ));
-                } else {
-                    raw.push((names[3], k));
-                }
-                if let Some(o) = &g.outer_p {
-                    raw.push((
-                        if axis == "ROLL" {
-                            "MC_ROLL_P"
-                        } else {
-                            "MC_PITCH_P"
-                        },
-                        d(o, i),
-                    ));
-                }
-            }
-            if input.controller == ControllerClass::Ardupilot {
-                warnings.push(Warning::DerivativeForm { firmware: "PX4" });
-            }
-        }
-    }
+    let raw = match input.firmware {
+        Firmware::Ardupilot => ardupilot_values(input, &mut warnings),
+        Firmware::Px4 => px4_values(input, &mut notes, &mut warnings),
+    };
     if g.outer_p.is_none() {
         let names = match input.firmware {
             Firmware::Ardupilot => "ATC_ANG_RLL_P and ATC_ANG_PIT_P are",
@@ -306,67 +226,200 @@ pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
         });
     }
     if input.mode == Mode::Mimo {
-        let mut lines = vec![format!(
-            "MIMO tune: stock {} has no cross-axis gains, so the file sets the diagonal and drops the cross terms:",
-            input.firmware.name()
-        )];
-        let mats: [(&str, Option<&Mat2>); 4] = [
-            ("K_P^O", g.outer_p.as_ref()),
-            ("K_P^I", Some(&g.inner_p)),
-            ("K_I^I", Some(&g.inner_i)),
-            ("K_D^I", Some(&g.inner_d)),
-        ];
-        for (label, m) in mats {
-            if let Some(m) = m {
-                let (rp, rpr, pr, prr) = off_diagonal(m);
-                lines.push(format!(
-                    "  {label}: roll<-pitch {} ({} of roll<-roll), pitch<-roll {} ({} of pitch<-pitch)",
-                    format_value(rp),
-                    pct(rpr),
-                    format_value(pr),
-                    pct(prr)
-                ));
-            }
-        }
-        match input.mimo_cost {
-            Some(MimoCost::Flown {
-                vehicle,
-                full,
-                diagonal,
-            }) => {
-                lines.push(format!(
-                    "  simulated doublets on {vehicle} (J_M in rad^2, coupling = RMS of the other axis's angle, rad):"
-                ));
-                lines.push(format!(
-                    "  {:<10} {:>11} {:>11} {:>13} {:>13}",
-                    "", "J_M roll", "J_M pitch", "roll->pitch", "pitch->roll"
-                ));
-                for c in [full, diagonal] {
-                    lines.push(format!(
-                        "  {:<10} {:>11.3e} {:>11.3e} {:>13.3e} {:>13.3e}",
-                        c.label, c.j_m[0], c.j_m[1], c.coupling[0], c.coupling[1]
-                    ));
-                }
-                let ratio = |a: f64, b: f64| {
-                    if a > 0.0 && b.is_finite() {
-                        format!("{:.2}x", b / a)
-                    } else {
-                        "-".into()
-                    }
-                };
-                lines.push(format!(
-                    "  dropping the cross terms multiplies the coupling by {} (roll->pitch) and {} (pitch->roll)",
-                    ratio(full.coupling[0], diagonal.coupling[0]),
-                    ratio(full.coupling[1], diagonal.coupling[1])
-                ));
-            }
-            Some(MimoCost::NotFlown(why)) => {
-                lines.push(format!("  the cost of dropping them was not flown: {why}"))
-            }
-            None => {}
-        }
-        notes.push(lines.join("\n"));
+        notes.push(mimo_note(input));
     }
+    let entries = entries(raw, input.log_params)?;
+    let log_had_none = entries.iter().all(|e| e.old.is_none());
+    Ok(ParamFile {
+        firmware: input.firmware,
+        entries,
+        header: header(input),
+        notes,
+        warnings,
+        log_had_none,
+    })
+}
+
+/// The diagonal of a gain matrix, axis `i` (0 roll, 1 pitch).
+fn diag(m: &Mat2, i: usize) -> f64 {
+    m[(i, i)]
+}
+
+/// ArduPilot's names and values: `ATC_RAT_*_P/I/D` and, when the outer loop is tuned,
+/// `ATC_ANG_*_P`; a warning when the gains were tuned for PX4's derivative form.
+fn ardupilot_values(input: &ParamInput, warnings: &mut Vec<Warning>) -> Vec<(&'static str, f64)> {
+    let g = input.gains;
+    let mut raw = Vec::new();
+    let axes = [
+        [
+            "ATC_RAT_RLL_P",
+            "ATC_RAT_RLL_I",
+            "ATC_RAT_RLL_D",
+            "ATC_ANG_RLL_P",
+        ],
+        [
+            "ATC_RAT_PIT_P",
+            "ATC_RAT_PIT_I",
+            "ATC_RAT_PIT_D",
+            "ATC_ANG_PIT_P",
+        ],
+    ];
+    for (i, [p, ii, dd, ang]) in axes.into_iter().enumerate() {
+        raw.push((p, diag(&g.inner_p, i)));
+        raw.push((ii, diag(&g.inner_i, i)));
+        raw.push((dd, diag(&g.inner_d, i)));
+        if let Some(o) = &g.outer_p {
+            raw.push((ang, diag(o, i)));
+        }
+    }
+    if input.controller == ControllerClass::Px4 {
+        warnings.push(Warning::DerivativeForm {
+            firmware: "ArduPilot",
+        });
+    }
+    raw
+}
+
+/// PX4's names and values: `MC_*RATE_P/I/D` divided by the log's `MC_*RATE_K` (written too,
+/// unless the log's firmware predates it) and, when the outer loop is tuned, `MC_*_P`; a
+/// warning when the gains were tuned for ArduPilot's derivative form.
+fn px4_values(
+    input: &ParamInput,
+    notes: &mut Vec<String>,
+    warnings: &mut Vec<Warning>,
+) -> Vec<(&'static str, f64)> {
+    let (g, log) = (input.gains, input.log_params);
+    let mut raw = Vec::new();
+    let axes = [
+        [
+            "MC_ROLLRATE_P",
+            "MC_ROLLRATE_I",
+            "MC_ROLLRATE_D",
+            "MC_ROLLRATE_K",
+            "MC_ROLL_P",
+        ],
+        [
+            "MC_PITCHRATE_P",
+            "MC_PITCHRATE_I",
+            "MC_PITCHRATE_D",
+            "MC_PITCHRATE_K",
+            "MC_PITCH_P",
+        ],
+    ];
+    for (i, names) in axes.into_iter().enumerate() {
+        let k = px4_k(log, names[3], notes);
+        if k != 1.0 {
+            notes.push(format!(
+                "{} = {} kept from the log: PX4 multiplies P, I and D by it, so they are written divided by it",
+                names[3],
+                format_value(k)
+            ));
+        }
+        raw.push((names[0], diag(&g.inner_p, i) / k));
+        raw.push((names[1], diag(&g.inner_i, i) / k));
+        raw.push((names[2], diag(&g.inner_d, i) / k));
+        if log.contains_key(names[0]) && !log.contains_key(names[3]) {
+            // the log's firmware has the PID but not K (PX4 before 1.12): a K line would
+            // only make QGC report an unknown parameter
+            notes.push(format!(
+                "{} is not written: the log has {} but no {}, so its firmware predates K (the gain is then P, I, D alone)",
+                names[3], names[0], names[3]
+            ));
+        } else {
+            raw.push((names[3], k));
+        }
+        if let Some(o) = &g.outer_p {
+            raw.push((names[4], diag(o, i)));
+        }
+    }
+    if input.controller == ControllerClass::Ardupilot {
+        warnings.push(Warning::DerivativeForm { firmware: "PX4" });
+    }
+    raw
+}
+
+/// The MIMO note: the cross terms the file drops, relative to the diagonal, and what dropping
+/// them costs in the simulator when that was flown.
+fn mimo_note(input: &ParamInput) -> String {
+    let g = input.gains;
+    let mut lines = vec![format!(
+        "MIMO tune: stock {} has no cross-axis gains, so the file sets the diagonal and drops the cross terms:",
+        input.firmware.name()
+    )];
+    let mats: [(&str, Option<&Mat2>); 4] = [
+        ("K_P^O", g.outer_p.as_ref()),
+        ("K_P^I", Some(&g.inner_p)),
+        ("K_I^I", Some(&g.inner_i)),
+        ("K_D^I", Some(&g.inner_d)),
+    ];
+    for (label, m) in mats {
+        if let Some(m) = m {
+            let (rp, rpr, pr, prr) = off_diagonal(m);
+            lines.push(format!(
+                "  {label}: roll<-pitch {} ({} of roll<-roll), pitch<-roll {} ({} of pitch<-pitch)",
+                format_value(rp),
+                pct(rpr),
+                format_value(pr),
+                pct(prr)
+            ));
+        }
+    }
+    match input.mimo_cost {
+        Some(MimoCost::Flown {
+            vehicle,
+            full,
+            diagonal,
+        }) => flown_cost_lines(&mut lines, vehicle, full, diagonal),
+        Some(MimoCost::NotFlown(why)) => {
+            lines.push(format!("  the cost of dropping them was not flown: {why}"))
+        }
+        None => {}
+    }
+    lines.join("\n")
+}
+
+/// The simulated doublets of the full and the diagonal gains, side by side.
+fn flown_cost_lines(
+    lines: &mut Vec<String>,
+    vehicle: &str,
+    full: &FlownCost,
+    diagonal: &FlownCost,
+) {
+    lines.push(format!(
+        "  simulated doublets on {vehicle} (J_M in rad^2, coupling = RMS of the other axis's angle, rad):"
+    ));
+    lines.push(format!(
+        "  {:<10} {:>11} {:>11} {:>13} {:>13}",
+        "", "J_M roll", "J_M pitch", "roll->pitch", "pitch->roll"
+    ));
+    for c in [full, diagonal] {
+        lines.push(format!(
+            "  {:<10} {:>11.3e} {:>11.3e} {:>13.3e} {:>13.3e}",
+            c.label, c.j_m[0], c.j_m[1], c.coupling[0], c.coupling[1]
+        ));
+    }
+    let ratio = |a: f64, b: f64| {
+        if a > 0.0 && b.is_finite() {
+            format!("{:.2}x", b / a)
+        } else {
+            "-".into()
+        }
+    };
+    lines.push(format!(
+        "  dropping the cross terms multiplies the coupling by {} (roll->pitch) and {} (pitch->roll)",
+        ratio(full.coupling[0], diagonal.coupling[0]),
+        ratio(full.coupling[1], diagonal.coupling[1])
+    ));
+}
+
+/// The entries sorted by name, each with the log's old value.
+///
+/// # Errors
+/// [`ParamError::NotFinite`] when a value is NaN or infinite.
+fn entries(
+    mut raw: Vec<(&'static str, f64)>,
+    log: &BTreeMap<String, f64>,
+) -> Result<Vec<ParamEntry>, ParamError> {
     raw.sort_by(|a, b| a.0.cmp(b.0));
     let mut entries = Vec::with_capacity(raw.len());
     for (name, value) in raw {
@@ -383,7 +436,11 @@ pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
             old: log.get(name).copied(),
         });
     }
-    let log_had_none = entries.iter().all(|e| e.old.is_none());
+    Ok(entries)
+}
+
+/// The file's header comments: what wrote it, from what, how to load it and the units.
+fn header(input: &ParamInput) -> Vec<String> {
     let form = match input.controller {
         ControllerClass::Px4 => "PX4 form (derivative on the measured rate)",
         ControllerClass::Ardupilot => "ArduPilot form (derivative on the rate error)",
@@ -420,14 +477,7 @@ pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
             "only these parameters are set: FF, integrator limits, filters, yaw keep their values".to_string(),
         ]),
     }
-    Ok(ParamFile {
-        firmware: input.firmware,
-        entries,
-        header,
-        notes,
-        warnings,
-        log_had_none,
-    })
+    header
 }
 
 /// The change against the log, one line per parameter: `NAME  old -> new (ratio)`.
