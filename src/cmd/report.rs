@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
+use vrft::pipeline::Prepared;
 use vrft::report::document::Document;
 use vrft::report::flight::{build, DoubletFlight, ReportInput, TunedMode};
 use vrft::report::{html, markdown_report, LogControllerReport, TuneReport};
@@ -15,7 +16,7 @@ use vrft::sim::{simulate_with, Experiment, Vehicle};
 use vrft::vrft::{Gains, Mode, TuneOptions};
 use vrft::window::excitation;
 
-use super::{load, output, tune as tune_cmd};
+use super::{load, output, term, tune as tune_cmd};
 use crate::cli::{ReportArgs, ReportFormatArg};
 
 /// Runs `vrft report`.
@@ -39,25 +40,8 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         .windows
         .clone()
         .unwrap_or_else(|| excitation::find(s));
-    let log_controller =
-        vrft::log::logged_controller(prepared.loaded.autopilot, &prepared.loaded.params)
-            .map(|c| LogControllerReport::new(&c));
-    let run_mode = |mode: Mode| -> Result<TunedMode, String> {
-        let opts = TuneOptions {
-            mode,
-            ..prepared.opts.clone()
-        };
-        let judged =
-            vrft::predict::judge::tune_judged(s, &opts, &prepared.selection, prepared.baseline)
-                .map_err(|e| format!("{:#}", anyhow::Error::new(e)))?;
-        let mut report = TuneReport::new(&judged.result, &prepared.warnings);
-        report.log_controller = log_controller.clone();
-        report.judge(&vrft::report::verdict::Judgement::new(&judged, false));
-        let result = judged.result;
-        Ok(TunedMode { result, report })
-    };
-    let siso = run_mode(Mode::Siso);
-    let mimo = run_mode(Mode::Mimo);
+    let siso = tune_mode(&prepared, Mode::Siso);
+    let mimo = tune_mode(&prepared, Mode::Mimo);
     if let (Err(e1), Err(e2)) = (&siso, &mimo) {
         if e1 == e2 {
             bail!(
@@ -71,72 +55,15 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         );
     }
     if !quiet {
-        // the run's warnings and each mode's, each printed once
-        let mut all: Vec<super::term::Scoped> = prepared
-            .warnings
-            .iter()
-            .map(|warning| super::term::Scoped {
-                scope: None,
-                warning,
-            })
-            .collect();
-        for (name, m) in [("SISO", &siso), ("MIMO", &mimo)] {
-            if let Ok(m) = m {
-                all.extend(m.result.warnings.iter().map(|warning| super::term::Scoped {
-                    scope: Some(name),
-                    warning,
-                }));
-            }
-        }
-        super::term::warn_scoped(&all);
-        for (name, m) in [("SISO", &siso), ("MIMO", &mimo)] {
-            if let Err(e) = m {
-                super::term::warning(&format!("{name} tuning failed (the report shows why): {e}"));
-            }
-        }
+        print_warnings(&prepared, &siso, &mimo);
     }
-    let mut doublets = Vec::new();
-    for spec in &a.doublets {
-        let (path, label) = doublet_spec(spec);
-        let ropts = a.tuning.select.read_options();
-        let needed = [
-            Channel::Roll,
-            Channel::Pitch,
-            Channel::RollSp,
-            Channel::PitchSp,
-        ];
-        let needs = Some(vrft::pipeline::needs_of(None, Some(&prepared.opts.outer)));
-        let loaded = load::load(&path, &needed, needs, &ropts)
-            .with_context(|| format!("--doublets `{spec}`"))?;
-        if let Some(why) = &loaded.outer_refusal {
-            bail!("--doublets `{spec}`: the doublets cannot be scored: {why}");
-        }
-        load::warn_all(&loaded.warnings, quiet);
-        let origin = path.display().to_string();
-        let f = DoubletFlight::new(&label, &origin, false, loaded.signals, &prepared.opts.outer);
-        if let Err(e) = &f.data {
-            if !quiet {
-                super::term::warning(&format!("--doublets `{spec}` is not scored: {e}"));
-            }
-        }
-        doublets.push(f);
-    }
+    let mut doublets = read_doublets(&a, &prepared, quiet)?;
     if a.sim_doublets {
         doublets.extend(sim_doublets(&a, &prepared.opts, &siso, &mimo));
     }
-    let command = std::env::args()
-        .map(|x| {
-            if x.contains(|c: char| c.is_whitespace() || c == '"' || c == '\'') {
-                format!("'{}'", x.replace('\'', "'\\''"))
-            } else {
-                x
-            }
-        })
-        .collect::<Vec<_>>()
-        .join(" ");
     let input = ReportInput {
         file: a.file.display().to_string(),
-        command,
+        command: command_line(),
         signals: s,
         candidates,
         siso,
@@ -160,6 +87,104 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// One tuning mode, judged as `vrft tune` judges it, or why it failed.
+fn tune_mode(prepared: &Prepared, mode: Mode) -> Result<TunedMode, String> {
+    let opts = TuneOptions {
+        mode,
+        ..prepared.opts.clone()
+    };
+    let s = &prepared.loaded.signals;
+    let judged =
+        vrft::predict::judge::tune_judged(s, &opts, &prepared.selection, prepared.baseline)
+            .map_err(|e| format!("{:#}", anyhow::Error::new(e)))?;
+    let mut report = TuneReport::new(&judged.result, &prepared.warnings);
+    report.log_controller =
+        vrft::log::logged_controller(prepared.loaded.autopilot, &prepared.loaded.params)
+            .map(|c| LogControllerReport::new(&c));
+    report.judge(&vrft::report::verdict::Judgement::new(&judged, false));
+    let result = judged.result;
+    Ok(TunedMode { result, report })
+}
+
+/// The run's warnings and each mode's, each printed once, then the modes that failed.
+fn print_warnings(
+    prepared: &Prepared,
+    siso: &Result<TunedMode, String>,
+    mimo: &Result<TunedMode, String>,
+) {
+    let mut all: Vec<term::Scoped> = prepared
+        .warnings
+        .iter()
+        .map(|warning| term::Scoped {
+            scope: None,
+            warning,
+        })
+        .collect();
+    for (name, m) in [("SISO", siso), ("MIMO", mimo)] {
+        if let Ok(m) = m {
+            all.extend(m.result.warnings.iter().map(|warning| term::Scoped {
+                scope: Some(name),
+                warning,
+            }));
+        }
+    }
+    term::warn_scoped(&all);
+    for (name, m) in [("SISO", siso), ("MIMO", mimo)] {
+        if let Err(e) = m {
+            term::warning(&format!("{name} tuning failed (the report shows why): {e}"));
+        }
+    }
+}
+
+/// The doublet flights given with --doublets, read and scored against the outer model.
+fn read_doublets(
+    a: &ReportArgs,
+    prepared: &Prepared,
+    quiet: bool,
+) -> anyhow::Result<Vec<DoubletFlight>> {
+    let mut doublets = Vec::new();
+    for spec in &a.doublets {
+        let (path, label) = doublet_spec(spec);
+        let ropts = a.tuning.select.read_options();
+        let needed = [
+            Channel::Roll,
+            Channel::Pitch,
+            Channel::RollSp,
+            Channel::PitchSp,
+        ];
+        let needs = Some(vrft::pipeline::needs_of(None, Some(&prepared.opts.outer)));
+        let loaded = load::load(&path, &needed, needs, &ropts)
+            .with_context(|| format!("--doublets `{spec}`"))?;
+        if let Some(why) = &loaded.outer_refusal {
+            bail!("--doublets `{spec}`: the doublets cannot be scored: {why}");
+        }
+        load::warn_all(&loaded.warnings, quiet);
+        let origin = path.display().to_string();
+        let f = DoubletFlight::new(&label, &origin, false, loaded.signals, &prepared.opts.outer);
+        if let Err(e) = &f.data {
+            if !quiet {
+                term::warning(&format!("--doublets `{spec}` is not scored: {e}"));
+            }
+        }
+        doublets.push(f);
+    }
+    Ok(doublets)
+}
+
+/// The command line as typed, each argument quoted when the shell would split or unquote it.
+fn command_line() -> String {
+    std::env::args()
+        .map(|x| {
+            if x.contains(|c: char| c.is_whitespace() || c == '"' || c == '\'') {
+                format!("'{}'", x.replace('\'', "'\\''"))
+            } else {
+                x
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// The simulator's doublets flown with the baseline and each defined tuning.
