@@ -102,45 +102,46 @@ fn table(s: &mut String, t: &Table) {
     if !t.caption.is_empty() {
         let _ = writeln!(s, "**{}**\n", escape_md(&t.caption));
     }
+    let body = markdown_table(t, escape_md);
+    if !body.is_empty() {
+        s.push_str(&body);
+        s.push('\n');
+    }
+}
+
+/// A Markdown table without its caption: the header, the alignment row (`---:` for numeric
+/// columns) and the rows, each cell through `cell` (the report escapes them; the tune and eval
+/// outputs show them as they are). Short rows are padded with empty cells; no columns, no text.
+pub(crate) fn markdown_table(t: &Table, cell: impl Fn(&str) -> String) -> String {
+    let mut s = String::new();
     let cols = t
         .header
         .len()
         .max(t.rows.iter().map(Vec::len).max().unwrap_or(0));
     if cols == 0 {
-        return;
+        return s;
     }
-    let cell = |row: &[String], c: usize| row.get(c).map_or(String::new(), |v| escape_md(v));
-    let _ = writeln!(
-        s,
-        "| {} |",
-        (0..cols)
-            .map(|c| cell(&t.header, c))
-            .collect::<Vec<_>>()
-            .join(" | ")
-    );
-    let _ = writeln!(
-        s,
-        "|{}|",
-        (0..cols)
-            .map(|c| if t.numeric.get(c).copied().unwrap_or(false) {
+    let line = |row: &[String]| {
+        let cells: Vec<String> = (0..cols)
+            .map(|c| row.get(c).map_or(String::new(), |v| cell(v)))
+            .collect();
+        format!("| {} |\n", cells.join(" | "))
+    };
+    s.push_str(&line(&t.header));
+    let align: Vec<&str> = (0..cols)
+        .map(|c| {
+            if t.numeric.get(c).copied().unwrap_or(false) {
                 "---:"
             } else {
                 "---"
-            })
-            .collect::<Vec<_>>()
-            .join("|")
-    );
+            }
+        })
+        .collect();
+    let _ = writeln!(s, "|{}|", align.join("|"));
     for row in &t.rows {
-        let _ = writeln!(
-            s,
-            "| {} |",
-            (0..cols)
-                .map(|c| cell(row, c))
-                .collect::<Vec<_>>()
-                .join(" | ")
-        );
+        s.push_str(&line(row));
     }
-    s.push('\n');
+    s
 }
 
 #[cfg(test)]

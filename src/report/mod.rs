@@ -410,6 +410,18 @@ impl RejectedReport {
             why: r.why.clone(),
         }
     }
+
+    /// The refusal as a terminal line: axis, rule (padded to `rule_width`), span and why.
+    pub(crate) fn line(&self, rule_width: usize) -> String {
+        format!(
+            "  {:<6} {:<rule_width$} {:>10.3} {:>10.3}  {}",
+            self.axis.map_or("both", |a| a.name()),
+            self.rule,
+            self.start_s,
+            self.end_s,
+            self.why
+        )
+    }
 }
 
 /// The controller that was flying during an evaluated flight.

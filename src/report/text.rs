@@ -1,8 +1,66 @@
-//! Text renderings of reports: the terminal table, Markdown and CSV.
+//! Text renderings of reports: the terminal table, Markdown and CSV. Each table is built once
+//! as a [`Table`] of formatted cells and rendered per format: as padded columns on the terminal
+//! ([`columns`]), as a Markdown table ([`markdown_table`]) and as CSV (the `csv` crate).
 
 use std::fmt::Write;
 
+use super::document::Table;
+use super::markdown_report::markdown_table;
 use super::{EvalReport, Rows, TuneReport};
+
+/// Renders `t` as fixed-width columns: each line starts with `indent`, each cell is padded to
+/// its column's width in `widths` (right-aligned in the table's numeric columns, left-aligned
+/// in the others; a longer cell is kept whole), cells are separated by one space, and trailing
+/// spaces are dropped. The header line is left out when the table has no header.
+pub(crate) fn columns(t: &Table, indent: &str, widths: &[usize]) -> String {
+    let line = |cells: &[String]| {
+        let mut l = indent.to_string();
+        for (c, v) in cells.iter().enumerate() {
+            if c > 0 {
+                l.push(' ');
+            }
+            let w = widths.get(c).copied().unwrap_or(0);
+            if t.numeric.get(c).copied().unwrap_or(false) {
+                let _ = write!(l, "{v:>w$}");
+            } else {
+                let _ = write!(l, "{v:<w$}");
+            }
+        }
+        l.truncate(l.trim_end().len());
+        l.push('\n');
+        l
+    };
+    let mut s = String::new();
+    if !t.header.is_empty() {
+        s.push_str(&line(&t.header));
+    }
+    for row in &t.rows {
+        s.push_str(&line(row));
+    }
+    s
+}
+
+/// Renders `t` as CSV: the header, then the rows, quoted where a cell needs it.
+fn csv_text(t: &Table) -> String {
+    let mut w = csv::WriterBuilder::new()
+        .flexible(true)
+        .from_writer(Vec::new());
+    // writing to memory cannot fail; a record that could not be written is left out
+    for row in std::iter::once(&t.header).chain(&t.rows) {
+        let _ = w.write_record(row);
+    }
+    let bytes = w.into_inner().unwrap_or_default();
+    String::from_utf8_lossy(&bytes).into_owned()
+}
+
+/// A table with these column headings, numeric where `numeric` says.
+fn table(header: &[&str], numeric: &[bool]) -> Table {
+    Table {
+        header: header.iter().map(|h| h.to_string()).collect(),
+        numeric: numeric.to_vec(),
+        ..Table::default()
+    }
+}
 
 fn gain_list(r: &TuneReport) -> Vec<(&'static str, &'static str, Option<Rows>)> {
     vec![
@@ -77,6 +135,58 @@ fn model_line(m: &super::ReferenceReport) -> String {
     }
 }
 
+/// The gain matrices, one row each: `header` names the columns (the terminal spells the
+/// arrows `<-`, Markdown `←`), `undefined` fills the row of a gain that is not defined.
+fn gains_table(r: &TuneReport, header: [&str; 6], undefined: &str) -> Table {
+    let mut t = table(&header, &[false, false, true, true, true, true]);
+    let hw = half_widths(r);
+    for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
+        t.rows.push(match m {
+            Some(m) => {
+                let c = |a, b| cell(r, name, &m, h.as_ref(), a, b);
+                vec![name.into(), unit.into(), c(0, 0), c(0, 1), c(1, 0), c(1, 1)]
+            }
+            None => vec![name.into(), unit.into(), undefined.into()],
+        });
+    }
+    t
+}
+
+/// The windows the fits used.
+fn windows_table(r: &TuneReport) -> Table {
+    let mut t = table(
+        &["window axis", "start (s)", "end (s)", "samples"],
+        &[false, true, true, true],
+    );
+    for w in &r.windows {
+        t.rows.push(vec![
+            w.axis.to_string(),
+            format!("{:.3}", w.start_s),
+            format!("{:.3}", w.end_s),
+            w.samples.to_string(),
+        ]);
+    }
+    t
+}
+
+/// The fits: equations, condition number and residual of each loop.
+fn fits_table(r: &TuneReport) -> Table {
+    let mut t = table(
+        &["fit", "axis", "equations", "condition", "residual RMS"],
+        &[false, false, true, true, true],
+    );
+    for l in &r.diagnostics.loops {
+        t.rows.push(vec![
+            l.loop_name.to_string(),
+            l.axis.to_string(),
+            l.equations.to_string(),
+            format!("{:.3e}", l.condition),
+            format!("{:.3e}", l.residual_rms),
+        ]);
+    }
+    t
+}
+
 /// The terminal table of a tune report.
 pub fn tune_table(r: &TuneReport) -> String {
     let mut s = String::new();
@@ -98,85 +208,76 @@ pub fn tune_table(r: &TuneReport) -> String {
         let _ = writeln!(s, "  {l}");
     }
     let _ = writeln!(s);
-    let _ = writeln!(
-        s,
-        "  gain     unit               {:>20} {:>20} {:>20} {:>20}",
-        "roll<-roll", "roll<-pitch", "pitch<-roll", "pitch<-pitch"
-    );
-    let hw = half_widths(r);
-    for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
-        match m {
-            Some(m) => {
-                let c = |a, b| cell(r, name, &m, h.as_ref(), a, b);
-                let _ = writeln!(
-                    s,
-                    "  {name:<8} {unit:<18} {:>20} {:>20} {:>20} {:>20}",
-                    c(0, 0),
-                    c(0, 1),
-                    c(1, 0),
-                    c(1, 1)
-                );
-            }
-            None => {
-                let _ = writeln!(s, "  {name:<8} {unit:<18} undefined (see warnings)");
-            }
-        }
-    }
+    let header = [
+        "gain",
+        "unit",
+        "roll<-roll",
+        "roll<-pitch",
+        "pitch<-roll",
+        "pitch<-pitch",
+    ];
+    let gains = gains_table(r, header, "undefined (see warnings)");
+    s.push_str(&columns(&gains, "  ", &[8, 18, 20, 20, 20, 20]));
     for note in interval_notes(r) {
         let _ = writeln!(s, "  {note}");
     }
-    if let Some(lc) = &r.log_controller {
-        let _ = writeln!(
-            s,
-            "\n  controller in the log ({:?} parameters):",
-            lc.autopilot
-        );
-        if let Some(g) = &lc.gains {
-            let list = [
-                ("K_P^O", g.outer_p, r.gains.outer_p),
-                ("K_P^I", Some(g.inner_p), Some(r.gains.inner_p)),
-                ("K_I^I", Some(g.inner_i), Some(r.gains.inner_i)),
-                ("K_D^I", Some(g.inner_d), Some(r.gains.inner_d)),
-            ];
-            let _ = writeln!(
-                s,
-                "  gain       roll: log → tuned (ratio)            pitch: log → tuned (ratio)"
-            );
-            for (name, old, new) in list {
-                if let (Some(o), Some(n)) = (old, new) {
-                    let cell = |i: usize| {
-                        let ratio = if o[i][i] != 0.0 {
-                            format!("{:.2}x", n[i][i] / o[i][i])
-                        } else {
-                            "-".into()
-                        };
-                        format!("{:>10.5} → {:<10.5} ({ratio})", o[i][i], n[i][i])
-                    };
-                    let _ = writeln!(s, "  {name:<8} {}   {}", cell(0), cell(1));
-                }
-            }
-        }
-        let names: Vec<String> = lc.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
-        let _ = writeln!(s, "  {}", names.join(" "));
-    }
+    log_controller_lines(&mut s, r);
     let _ = writeln!(s);
     let _ = writeln!(s, "  windows:");
-    for w in &r.windows {
-        let _ = writeln!(
-            s,
-            "    {:<6} {:>10.3} – {:<10.3} s  {:>7} samples",
-            w.axis, w.start_s, w.end_s, w.samples
-        );
+    for row in &windows_table(r).rows {
+        if let [axis, a, b, n] = row.as_slice() {
+            let _ = writeln!(s, "    {axis:<6} {a:>10} – {b:<10} s  {n:>7} samples");
+        }
     }
     let _ = writeln!(s, "  fits:");
-    for l in &r.diagnostics.loops {
-        let _ = writeln!(
-            s,
-            "    {:<5} {:<6} {:>8} equations  condition {:>10.3e}  residual RMS {:.3e}",
-            l.loop_name, l.axis, l.equations, l.condition, l.residual_rms
-        );
+    for row in &fits_table(r).rows {
+        if let [fit, axis, n, cond, res] = row.as_slice() {
+            let _ = writeln!(
+                s,
+                "    {fit:<5} {axis:<6} {n:>8} equations  condition {cond:>10}  residual RMS {res}"
+            );
+        }
     }
     s
+}
+
+/// The log's controller against the tuned one, diagonal by diagonal, for the terminal.
+fn log_controller_lines(s: &mut String, r: &TuneReport) {
+    let Some(lc) = &r.log_controller else {
+        return;
+    };
+    let _ = writeln!(
+        s,
+        "\n  controller in the log ({:?} parameters):",
+        lc.autopilot
+    );
+    if let Some(g) = &lc.gains {
+        let list = [
+            ("K_P^O", g.outer_p, r.gains.outer_p),
+            ("K_P^I", Some(g.inner_p), Some(r.gains.inner_p)),
+            ("K_I^I", Some(g.inner_i), Some(r.gains.inner_i)),
+            ("K_D^I", Some(g.inner_d), Some(r.gains.inner_d)),
+        ];
+        let _ = writeln!(
+            s,
+            "  gain       roll: log → tuned (ratio)            pitch: log → tuned (ratio)"
+        );
+        for (name, old, new) in list {
+            if let (Some(o), Some(n)) = (old, new) {
+                let cell = |i: usize| {
+                    let ratio = if o[i][i] != 0.0 {
+                        format!("{:.2}x", n[i][i] / o[i][i])
+                    } else {
+                        "-".into()
+                    };
+                    format!("{:>10.5} → {:<10.5} ({ratio})", o[i][i], n[i][i])
+                };
+                let _ = writeln!(s, "  {name:<8} {}   {}", cell(0), cell(1));
+            }
+        }
+    }
+    let names: Vec<String> = lc.params.iter().map(|(k, v)| format!("{k}={v}")).collect();
+    let _ = writeln!(s, "  {}", names.join(" "));
 }
 
 /// Markdown tables of a tune report.
@@ -192,55 +293,23 @@ pub fn tune_markdown(r: &TuneReport) -> String {
         model_line(&r.reference.inner),
         model_line(&r.reference.outer)
     );
-    let _ = writeln!(
-        s,
-        "| gain | unit | roll←roll | roll←pitch | pitch←roll | pitch←pitch |"
-    );
-    let _ = writeln!(s, "|---|---|---:|---:|---:|---:|");
-    let hw = half_widths(r);
-    for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
-        match m {
-            Some(m) => {
-                let c = |a, b| cell(r, name, &m, h.as_ref(), a, b);
-                let _ = writeln!(
-                    s,
-                    "| {name} | {unit} | {} | {} | {} | {} |",
-                    c(0, 0),
-                    c(0, 1),
-                    c(1, 0),
-                    c(1, 1)
-                );
-            }
-            None => {
-                let _ = writeln!(s, "| {name} | {unit} | undefined | | | |");
-            }
-        }
-    }
+    let header = [
+        "gain",
+        "unit",
+        "roll←roll",
+        "roll←pitch",
+        "pitch←roll",
+        "pitch←pitch",
+    ];
+    let plain = |c: &str| c.to_string();
+    s.push_str(&markdown_table(&gains_table(r, header, "undefined"), plain));
     for note in interval_notes(r) {
         let _ = writeln!(s, "\n{note}.");
     }
-    let _ = writeln!(
-        s,
-        "\n| window axis | start (s) | end (s) | samples |\n|---|---:|---:|---:|"
-    );
-    for w in &r.windows {
-        let _ = writeln!(
-            s,
-            "| {} | {:.3} | {:.3} | {} |",
-            w.axis, w.start_s, w.end_s, w.samples
-        );
-    }
-    let _ = writeln!(
-        s,
-        "\n| fit | axis | equations | condition | residual RMS |\n|---|---|---:|---:|---:|"
-    );
-    for l in &r.diagnostics.loops {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {:.3e} | {:.3e} |",
-            l.loop_name, l.axis, l.equations, l.condition, l.residual_rms
-        );
-    }
+    s.push('\n');
+    s.push_str(&markdown_table(&windows_table(r), plain));
+    s.push('\n');
+    s.push_str(&markdown_table(&fits_table(r), plain));
     if !r.warnings.is_empty() {
         let _ = writeln!(s, "\nWarnings:\n");
         for w in &r.warnings {
@@ -252,28 +321,92 @@ pub fn tune_markdown(r: &TuneReport) -> String {
 
 /// CSV of a tune report: one row per gain entry.
 pub fn tune_csv(r: &TuneReport) -> String {
-    let mut s = String::from("gain,row,col,value,unit,lower,upper\n");
+    let mut t = table(
+        &["gain", "row", "col", "value", "unit", "lower", "upper"],
+        &[],
+    );
     let axes = ["roll", "pitch"];
     let hw = half_widths(r);
     for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
         for (i, row) in axes.iter().enumerate() {
             for (j, col) in axes.iter().enumerate() {
                 let v = m.map_or(String::new(), |m| format!("{}", m[i][j]));
-                let bounds = match (m, h) {
-                    (Some(m), Some(h)) => {
-                        format!("{},{}", m[i][j] - h[i][j], m[i][j] + h[i][j])
-                    }
-                    _ => ",".into(),
+                let (lower, upper) = match (m, h) {
+                    (Some(m), Some(h)) => (
+                        format!("{}", m[i][j] - h[i][j]),
+                        format!("{}", m[i][j] + h[i][j]),
+                    ),
+                    _ => (String::new(), String::new()),
                 };
-                let _ = writeln!(s, "{name},{row},{col},{v},{unit},{bounds}");
+                t.rows.push(vec![
+                    name.into(),
+                    row.to_string(),
+                    col.to_string(),
+                    v,
+                    unit.into(),
+                    lower,
+                    upper,
+                ]);
             }
         }
     }
-    s
+    csv_text(&t)
 }
 
 fn deg(rad: f64) -> f64 {
     rad.to_degrees()
+}
+
+/// The manoeuvres, one row each: `header` names the columns (the terminal's are shorter).
+fn doublets_table(r: &EvalReport, header: [&str; 12]) -> Table {
+    let mut numeric = vec![true; 12];
+    numeric[..2].fill(false);
+    let mut t = table(&header, &numeric);
+    for d in &r.doublets {
+        t.rows.push(vec![
+            d.axis.name().into(),
+            d.rule.to_string(),
+            format!("{:.3}", d.start_s),
+            format!("{:.3}", d.end_s),
+            d.samples.to_string(),
+            format!("{:.2}", deg(d.amplitude)),
+            format!("{:.3}", d.period_s),
+            format!("{:.2}", deg(d.trim)),
+            format!("{:.2}", d.confidence),
+            format!("{:.6e}", d.j_m),
+            format!("{:.6e}", d.j_r),
+            format!("{:.6e}", d.coupling_rms),
+        ]);
+    }
+    t
+}
+
+/// The mean per axis over its manoeuvres.
+fn means_table(r: &EvalReport) -> Table {
+    let mut t = table(
+        &[
+            "axis (mean)",
+            "start (s)",
+            "end (s)",
+            "samples",
+            "J_M (rad²)",
+            "J_r (rad²)",
+            "coupling RMS (rad)",
+        ],
+        &[false, true, true, true, true, true, true],
+    );
+    for a in &r.axes {
+        t.rows.push(vec![
+            a.axis.name().into(),
+            format!("{:.3}", a.start_s),
+            format!("{:.3}", a.end_s),
+            a.samples.to_string(),
+            format!("{:.6e}", a.j_m),
+            format!("{:.6e}", a.j_r),
+            format!("{:.6e}", a.coupling_rms),
+        ]);
+    }
+    t
 }
 
 /// The terminal table of an eval report: one row per manoeuvre, then the mean per axis (the
@@ -298,60 +431,44 @@ pub fn eval_table(r: &EvalReport) -> String {
             d(&g.inner_d)
         );
     }
-    let _ = writeln!(
-        s,
-        "  axis   rule      start (s)    end (s)  samples  amp (°)  period (s)  trim (°)  conf      J_M (rad²)      J_r (rad²)  coupling (rad)"
-    );
-    for d in &r.doublets {
-        let _ = writeln!(
-            s,
-            "  {:<6} {:<7} {:>10.3} {:>10.3} {:>8} {:>8.2} {:>11.3} {:>9.2} {:>5.2} {:>15.6e} {:>15.6e} {:>15.6e}",
-            d.axis.name(),
-            d.rule,
-            d.start_s,
-            d.end_s,
-            d.samples,
-            deg(d.amplitude),
-            d.period_s,
-            deg(d.trim),
-            d.confidence,
-            d.j_m,
-            d.j_r,
-            d.coupling_rms
-        );
-    }
+    let header = [
+        "axis",
+        "rule",
+        "start (s)",
+        "end (s)",
+        "samples",
+        "amp (°)",
+        "period (s)",
+        "trim (°)",
+        "conf",
+        "J_M (rad²)",
+        "J_r (rad²)",
+        "coupling (rad)",
+    ];
+    let widths = [6, 7, 10, 10, 8, 8, 11, 9, 5, 15, 15, 15];
+    let mut t = doublets_table(r, header);
+    s.push_str(&columns(&t, "  ", &widths));
     let _ = writeln!(s, "  mean per axis:");
-    for a in &r.axes {
-        let k = r.doublets.iter().filter(|d| d.axis == a.axis).count();
-        let _ = writeln!(
-            s,
-            "  {:<6} {:<7} {:>10.3} {:>10.3} {:>8} {:>8} {:>11} {:>9} {:>5} {:>15.6e} {:>15.6e} {:>15.6e}",
-            a.axis.name(),
-            format!("{k}x"),
-            a.start_s,
-            a.end_s,
-            a.samples,
-            "",
-            "",
-            "",
-            "",
-            a.j_m,
-            a.j_r,
-            a.coupling_rms
-        );
-    }
+    // the means in the manoeuvres' columns, the count where the rule stands
+    t.header.clear();
+    t.rows = means_table(r)
+        .rows
+        .into_iter()
+        .zip(&r.axes)
+        .map(|(m, a)| {
+            let k = r.doublets.iter().filter(|d| d.axis == a.axis).count();
+            let mut row = vec![m[0].clone(), format!("{k}x")];
+            row.extend(m[1..4].iter().cloned());
+            row.extend(std::iter::repeat_n(String::new(), 4));
+            row.extend(m[4..].iter().cloned());
+            row
+        })
+        .collect();
+    s.push_str(&columns(&t, "  ", &widths));
     if !r.rejected.is_empty() {
         let _ = writeln!(s, "  refused:");
         for x in &r.rejected {
-            let _ = writeln!(
-                s,
-                "  {:<6} {:<9} {:>10.3} {:>10.3}  {}",
-                x.axis.map_or("both", |a| a.name()),
-                x.rule,
-                x.start_s,
-                x.end_s,
-                x.why
-            );
+            let _ = writeln!(s, "{}", x.line(9));
         }
     }
     s
@@ -359,39 +476,24 @@ pub fn eval_table(r: &EvalReport) -> String {
 
 /// Markdown of an eval report: the manoeuvres, the means per axis, the refusals.
 pub fn eval_markdown(r: &EvalReport) -> String {
-    let mut s = String::from("| axis | rule | start (s) | end (s) | samples | amplitude (°) | period (s) | trim (°) | confidence | J_M (rad²) | J_r (rad²) | coupling RMS (rad) |\n|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
-    for d in &r.doublets {
-        let _ = writeln!(
-            s,
-            "| {} | {} | {:.3} | {:.3} | {} | {:.2} | {:.3} | {:.2} | {:.2} | {:.6e} | {:.6e} | {:.6e} |",
-            d.axis.name(),
-            d.rule,
-            d.start_s,
-            d.end_s,
-            d.samples,
-            deg(d.amplitude),
-            d.period_s,
-            deg(d.trim),
-            d.confidence,
-            d.j_m,
-            d.j_r,
-            d.coupling_rms
-        );
-    }
-    let _ = writeln!(s, "\n| axis (mean) | start (s) | end (s) | samples | J_M (rad²) | J_r (rad²) | coupling RMS (rad) |\n|---|---:|---:|---:|---:|---:|---:|");
-    for a in &r.axes {
-        let _ = writeln!(
-            s,
-            "| {} | {:.3} | {:.3} | {} | {:.6e} | {:.6e} | {:.6e} |",
-            a.axis.name(),
-            a.start_s,
-            a.end_s,
-            a.samples,
-            a.j_m,
-            a.j_r,
-            a.coupling_rms
-        );
-    }
+    let header = [
+        "axis",
+        "rule",
+        "start (s)",
+        "end (s)",
+        "samples",
+        "amplitude (°)",
+        "period (s)",
+        "trim (°)",
+        "confidence",
+        "J_M (rad²)",
+        "J_r (rad²)",
+        "coupling RMS (rad)",
+    ];
+    let plain = |c: &str| c.to_string();
+    let mut s = markdown_table(&doublets_table(r, header), plain);
+    s.push('\n');
+    s.push_str(&markdown_table(&means_table(r), plain));
     if !r.rejected.is_empty() {
         let _ = writeln!(s, "\nRefused:\n");
         for x in &r.rejected {
@@ -412,39 +514,57 @@ pub fn eval_markdown(r: &EvalReport) -> String {
 /// CSV of an eval report: one `doublet` row per manoeuvre, then one `mean` row per axis; the
 /// first seven columns are those of the per-axis CSV of earlier versions.
 pub fn eval_csv(r: &EvalReport) -> String {
-    let mut s = String::from(
-        "axis,start_s,end_s,samples,j_m,j_r,coupling_rms,row,rule,amplitude_rad,period_s,trim_rad,confidence\n",
+    let mut t = table(
+        &[
+            "axis",
+            "start_s",
+            "end_s",
+            "samples",
+            "j_m",
+            "j_r",
+            "coupling_rms",
+            "row",
+            "rule",
+            "amplitude_rad",
+            "period_s",
+            "trim_rad",
+            "confidence",
+        ],
+        &[],
     );
     for d in &r.doublets {
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},doublet,{},{},{},{},{}",
-            d.axis.name(),
-            d.start_s,
-            d.end_s,
-            d.samples,
-            d.j_m,
-            d.j_r,
-            d.coupling_rms,
-            d.rule,
-            d.amplitude,
-            d.period_s,
-            d.trim,
-            d.confidence
+        t.rows.push(
+            [
+                d.axis.name().to_string(),
+                d.start_s.to_string(),
+                d.end_s.to_string(),
+                d.samples.to_string(),
+                d.j_m.to_string(),
+                d.j_r.to_string(),
+                d.coupling_rms.to_string(),
+                "doublet".into(),
+                d.rule.to_string(),
+                d.amplitude.to_string(),
+                d.period_s.to_string(),
+                d.trim.to_string(),
+                d.confidence.to_string(),
+            ]
+            .to_vec(),
         );
     }
     for a in &r.axes {
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},mean,,,,,",
-            a.axis.name(),
-            a.start_s,
-            a.end_s,
-            a.samples,
-            a.j_m,
-            a.j_r,
-            a.coupling_rms
-        );
+        let mut row = vec![
+            a.axis.name().to_string(),
+            a.start_s.to_string(),
+            a.end_s.to_string(),
+            a.samples.to_string(),
+            a.j_m.to_string(),
+            a.j_r.to_string(),
+            a.coupling_rms.to_string(),
+            "mean".into(),
+        ];
+        row.extend(std::iter::repeat_n(String::new(), 5));
+        t.rows.push(row);
     }
-    s
+    csv_text(&t)
 }

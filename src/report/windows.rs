@@ -176,15 +176,7 @@ pub fn render_windows(r: &WindowsReport, json: bool) -> Result<String, RenderErr
     if !r.rejected.is_empty() {
         let _ = writeln!(s, "  refused:");
         for x in &r.rejected {
-            let _ = writeln!(
-                s,
-                "  {:<6} {:<10} {:>10.3} {:>10.3}  {}",
-                x.axis.map_or("both", |a| a.name()),
-                x.rule,
-                x.start_s,
-                x.end_s,
-                x.why
-            );
+            let _ = writeln!(s, "{}", x.line(10));
         }
     }
     if !r.pin.is_empty() {
