@@ -31,14 +31,11 @@ fn exact_csv(dir: &Path) -> PathBuf {
     p
 }
 
-#[test]
-fn tune_json_has_the_documented_shape_and_recovers_cstar() {
-    let d = tmpdir("json");
-    let f = exact_csv(&d);
-    let o = vrft(&[
-        "tune",
-        f.to_str().unwrap(),
-        "--mimo",
+/// `vrft tune FILE EXTRA… --inner 20,0.4 --outer 10,0.7 --initial zero --format json`: the
+/// paper's models, the exact regression.
+fn tune_json(f: &Path, extra: &[&str]) -> Output {
+    let file = f.to_str().unwrap();
+    let models = [
         "--inner",
         "20,0.4",
         "--outer",
@@ -47,7 +44,15 @@ fn tune_json_has_the_documented_shape_and_recovers_cstar() {
         "zero",
         "--format",
         "json",
-    ]);
+    ];
+    vrft(&[&["tune", file], extra, &models].concat())
+}
+
+#[test]
+fn tune_json_has_the_documented_shape_and_recovers_cstar() {
+    let d = tmpdir("json");
+    let f = exact_csv(&d);
+    let o = tune_json(&f, &["--mimo"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["mode"], "mimo");
@@ -466,20 +471,7 @@ fn a_log_without_excitation_falls_back_to_the_input_instrument_with_a_warning() 
     write_csv(&f, &s);
     let t1 = s.time_s[s.len() - 1];
     let span = format!("{}:{}", s.time_s[0], t1);
-    let o = vrft(&[
-        "tune",
-        f.to_str().unwrap(),
-        "--window",
-        &span,
-        "--inner",
-        "20,0.4",
-        "--outer",
-        "10,0.7",
-        "--initial",
-        "zero",
-        "--format",
-        "json",
-    ]);
+    let o = tune_json(&f, &["--window", &span]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
         stderr(&o).contains("no excitation signal"),

@@ -3,8 +3,10 @@
 //! the file; the default `tune` chooses admissible models that, flown in the simulator, beat the
 //! baseline (the prediction against the simulator on manual pairs is in tests/predict.rs).
 
+mod common;
+
+use common::{sim_prbs, text, vrft};
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 use vrft::predict::choose::Context;
 use vrft::predict::{choose, plant, predict, Grid};
@@ -13,13 +15,6 @@ use vrft::sim::validation::validate;
 use vrft::sim::{simulate, simulate_with, Experiment, Vehicle};
 use vrft::vrft::cascade::Prepared;
 use vrft::vrft::{ControllerClass, Gains, ReferenceModel, TuneOptions};
-
-fn vrft(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .unwrap()
-}
 
 fn tmpdir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("vrft-gate-{tag}-{}", std::process::id()));
@@ -32,24 +27,9 @@ fn s(p: &Path) -> &str {
     p.to_str().unwrap()
 }
 
-fn text(b: &[u8]) -> String {
-    String::from_utf8_lossy(b).into_owned()
-}
-
 fn sim(d: &Path, name: &str, extra: &[&str]) -> PathBuf {
     let f = d.join(name);
-    let mut args = vec![
-        "sim",
-        "--experiment",
-        "prbs",
-        "--duration",
-        "10",
-        "-o",
-        s(&f),
-    ];
-    args.extend_from_slice(extra);
-    let o = vrft(&args);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    sim_prbs(&f, extra);
     f
 }
 

@@ -3,19 +3,11 @@
 //! MCAP chunk that decompresses to gigabytes is refused before it is decompressed; CSV files
 //! with another separator, upper-case headers or overflowing values get messages that say so.
 
+mod common;
+
+use common::{sim_prbs, stderr, vrft};
 use std::path::Path;
 use std::process::{Command, Output};
-
-fn vrft(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .expect("run vrft")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// Offsets of the timestamps of the ULog data messages ('D': u16 msg_id, then the u64
 /// timestamp) of `bytes`, walking the ULog framing (16-byte header, then u16 size, u8 type).
@@ -53,17 +45,7 @@ fn a_u64_max_or_far_stamp_in_a_ulog_is_dropped_and_reported() {
     let dir = tempfile::tempdir().unwrap();
     let clean = dir.path().join("clean.ulg");
     let c = |p: &Path| p.to_str().unwrap().to_string();
-    let o = vrft(&[
-        "sim",
-        "--experiment",
-        "prbs",
-        "--duration",
-        "10",
-        "-q",
-        "-o",
-        &c(&clean),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    sim_prbs(&clean, &["-q"]);
     let bytes = std::fs::read(&clean).unwrap();
     let stamps = ulog_data_stamps(&bytes);
     assert!(stamps.len() > 40_000, "{} data messages", stamps.len());

@@ -2,21 +2,13 @@
 //! FIFOs written through and never replaced, symbolic links followed, dangling ones refused, and
 //! no temporary file left behind by an error or by SIGTERM/SIGINT in the middle of a write.
 
+mod common;
+
+use common::{stderr, vrft};
 use std::os::unix::fs::FileTypeExt;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-fn vrft(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .expect("run vrft")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn s(p: &Path) -> &str {
     p.to_str().unwrap()

@@ -12,7 +12,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::{text, vrft};
+use common::{sim_prbs, text, vrft};
 
 fn tmpdir(name: &str) -> common::Scratch {
     common::tmpdir("params", name)
@@ -186,16 +186,7 @@ fn ardupilot_file_from_the_csv_fixture_loads_as_the_ground_stations_read_it() {
 fn ardupilot_file_from_a_simulated_bin_shows_the_change_against_its_parameters() {
     let d = tmpdir("ap-bin");
     let bin = d.join("id.bin");
-    let o = vrft(&[
-        "sim",
-        "--experiment",
-        "prbs",
-        "--duration",
-        "10",
-        "-o",
-        s(&bin),
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    sim_prbs(&bin, &[]);
     let out = d.join("tuned.param");
     let tune = ["--siso", "--controller", "px4"];
     let mut args = vec!["tune", s(&bin), "--params", "ardupilot", "-o", s(&out)];
@@ -242,18 +233,7 @@ fn an_undefined_outer_loop_leaves_the_angle_gains_out_and_says_why() {
     // the fit goes, the file must agree with the JSON: angle gains exactly when they exist.
     let d = tmpdir("outer");
     let bin = d.join("id.bin");
-    let o = vrft(&[
-        "sim",
-        "--experiment",
-        "prbs",
-        "--duration",
-        "10",
-        "--controller",
-        "ardupilot",
-        "-o",
-        s(&bin),
-    ]);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    sim_prbs(&bin, &["--controller", "ardupilot"]);
     // the paper's models (manual mode); an undefined outer loop fails the gate, so the file is
     // written only with --allow-unsafe (tests/gate.rs checks the refusal)
     let manual = [

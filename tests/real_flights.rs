@@ -6,21 +6,13 @@
 //! Where `../shared/real-logs` is absent the real-log tests skip and say so; where it is present
 //! a missing file is a failure.
 
+mod common;
+
+use common::{stderr, vrft};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use vrft::signals::{csv, Channel};
-
-fn vrft(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .expect("run vrft")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("vrft-real-{}-{name}", std::process::id()));

@@ -443,6 +443,16 @@ fn sim_command() {
     let vrft = env!("CARGO_BIN_EXE_vrft");
     let run = |args: &[&str]| Command::new(vrft).args(args).output().unwrap();
     let o = out.to_str().unwrap();
+    // a doublet flight over `o` with these options
+    let doublet = |extra: &[&str]| {
+        let args = [
+            &["sim", "--experiment", "doublet"],
+            extra,
+            &["--force", "-o", o],
+        ]
+        .concat();
+        run(&args)
+    };
 
     let r = run(&["sim", "--experiment", "doublet", "--seed", "4", "-o", o]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
@@ -483,46 +493,19 @@ fn sim_command() {
            "inner_i": [[0.05, 0], [0, 0.05]], "inner_d": [[0.003, 0], [0, 0.003]]}, "units": {}}"#,
     )
     .unwrap();
-    let r = run(&[
-        "sim",
-        "--experiment",
-        "doublet",
-        "--gains",
-        g.to_str().unwrap(),
-        "--force",
-        "-o",
-        o,
-    ]);
+    let r = doublet(&["--gains", g.to_str().unwrap()]);
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let std::result::Result::Ok(text) = std::fs::read_to_string(&g) else {
         panic!()
     };
     std::fs::write(&g, text.replace("[[6.0, 0.1], [0.1, 6.0]]", "null")).unwrap();
-    let r = run(&[
-        "sim",
-        "--experiment",
-        "doublet",
-        "--gains",
-        g.to_str().unwrap(),
-        "--force",
-        "-o",
-        o,
-    ]);
+    let r = doublet(&["--gains", g.to_str().unwrap()]);
     assert_eq!(r.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&r.stderr).contains("no outer loop"));
 
     let vf = dir.join("v.toml");
     std::fs::write(&vf, "moment_lag = 0.02\n[inertia]\nxx = -1.0\n").unwrap();
-    let r = run(&[
-        "sim",
-        "--experiment",
-        "doublet",
-        "--vehicle",
-        vf.to_str().unwrap(),
-        "--force",
-        "-o",
-        o,
-    ]);
+    let r = doublet(&["--vehicle", vf.to_str().unwrap()]);
     assert_eq!(r.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&r.stderr).contains("inertia.xx"));
 

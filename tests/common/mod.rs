@@ -307,6 +307,25 @@ pub fn vrft(args: &[&str]) -> std::process::Output {
         .expect("run vrft")
 }
 
+/// The standard error of a run, as text.
+pub fn stderr(o: &std::process::Output) -> String {
+    text(&o.stderr)
+}
+
+/// Flies `vrft sim --experiment prbs --duration 10 EXTRA… -o OUT` (the identification flight,
+/// 10 s per axis) and asserts that it succeeded.
+pub fn sim_prbs(out: &std::path::Path, extra: &[&str]) {
+    let out = out.to_str().expect("a UTF-8 path");
+    let args = [
+        &["sim", "--experiment", "prbs", "--duration", "10"],
+        extra,
+        &["-o", out],
+    ]
+    .concat();
+    let o = vrft(&args);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+}
+
 /// A fresh, empty temporary directory for one test, removed when dropped (tempfile's
 /// unpredictable name, created with O_EXCL). Derefs to its path.
 pub struct Scratch(tempfile::TempDir);
