@@ -10,14 +10,10 @@ use nalgebra::Matrix2;
 use vrft::signals::{Channel, Signals};
 use vrft::vrft::{tune, CascadeController, ControllerClass, Gains, Mode, TuneOptions};
 
-fn xorshift(seed: u64) -> impl FnMut() -> f64 {
-    let mut x = seed | 1;
-    move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    }
+/// Uniform on [-0.5, 0.5), from the simulator's generator seeded with `seed`.
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut rng = vrft::sim::Rng::new(seed);
+    move || rng.uniform() - 0.5
 }
 
 /// A damped 2x2 rate plant with cross-coupling, flown by the baseline cascade plus PRBS.
@@ -25,8 +21,8 @@ fn flight(n: usize) -> Signals {
     let ts = 0.004;
     let mut s = Signals::zeros(n, ts, 50.0);
     let mut ctl = CascadeController::new(Gains::baseline(), ts, ControllerClass::Px4);
-    let mut rnd = xorshift(42);
-    let mut noise = xorshift(7);
+    let mut rnd = uniform(42);
+    let mut noise = uniform(7);
     let b = Matrix2::new(60.0, 6.0, -4.0, 55.0);
     let (mut rate, mut att) = (nalgebra::Vector2::zeros(), nalgebra::Vector2::zeros());
     let mut u = nalgebra::Vector2::zeros();

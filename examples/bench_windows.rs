@@ -16,20 +16,16 @@ use vrft::window::broadband::{self, BroadbandOptions};
 use vrft::window::detect::{detect, DetectOptions};
 use vrft::window::select::survey;
 
-fn xorshift(seed: u64) -> impl FnMut() -> f64 {
-    let mut x = seed | 1;
-    move || {
-        x ^= x << 13;
-        x ^= x >> 7;
-        x ^= x << 17;
-        (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    }
+/// Uniform on [-0.5, 0.5), from the simulator's generator seeded with `seed`.
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut rng = vrft::sim::Rng::new(seed);
+    move || rng.uniform() - 0.5
 }
 
 fn flight(n: usize) -> Signals {
     let ts = 0.004;
     let mut s = Signals::zeros(n, ts, 0.0);
-    let mut rnd = xorshift(3);
+    let mut rnd = uniform(3);
     for ax in Axis::BOTH {
         let a = ax.index() as f64;
         let trim = (1.5 - 3.5 * a).to_radians();

@@ -265,6 +265,30 @@ fn a_two_axis_input_and_a_saturated_doublet_are_refused() {
 
 /// The paper's PRBS flight (10 s per axis) with the pilot holding the sticks, and the true
 /// excitation segments.
+/// The flown spans as windows.
+fn truth_windows(truth: &[(Axis, usize, usize)]) -> Vec<Window> {
+    truth
+        .iter()
+        .map(|&(ax, a, b)| Window {
+            axis: Some(ax),
+            first: a,
+            last: b,
+            source: "truth".into(),
+        })
+        .collect()
+}
+
+/// Tunes `s` on these windows with the plant input as the instrument.
+fn tune_input(s: &Signals, mode: Mode, w: Vec<Window>) -> vrft::vrft::TuneResult {
+    let opts = TuneOptions {
+        mode,
+        instrument: Instrument::Input,
+        windows: Some(w),
+        ..TuneOptions::default()
+    };
+    tune(s, &opts).unwrap()
+}
+
 fn prbs_flight(seed: u64) -> (Signals, Vec<(Axis, usize, usize)>) {
     let mut e = Experiment::prbs();
     e.kind = ExperimentKind::Prbs(Prbs {
@@ -372,30 +396,10 @@ fn excitation_windows_with_and_without_markers() {
     assert_eq!(sel.instrument.name(), "input");
     assert!(sel.instrument_warning.is_some());
     // tuning from the detected spans matches tuning from the true spans
-    let true_windows: Vec<Window> = truth
-        .iter()
-        .map(|&(ax, a, b)| Window {
-            axis: Some(ax),
-            first: a,
-            last: b,
-            source: "truth".into(),
-        })
-        .collect();
+    let true_windows = truth_windows(&truth);
     for mode in [Mode::Mimo, Mode::Siso] {
-        let run = |w: Vec<Window>| {
-            tune(
-                &s,
-                &TuneOptions {
-                    mode,
-                    instrument: Instrument::Input,
-                    windows: Some(w),
-                    ..TuneOptions::default()
-                },
-            )
-            .unwrap()
-        };
-        let found = run(sel.windows.clone());
-        let want = run(true_windows.clone());
+        let found = tune_input(&s, mode, sel.windows.clone());
+        let want = tune_input(&s, mode, true_windows.clone());
         gains_close(&found.gains, &want.gains, 0.01).unwrap_or_else(|e| panic!("{mode:?}: {e}"));
     }
 }
@@ -631,28 +635,8 @@ fn a_chirp_without_its_excitation_signal_is_found_from_its_faster_part() {
         );
         assert!(b - w.last <= 190 + 125, "{ax:?} end {} vs {b}", w.last);
     }
-    let true_windows: Vec<Window> = truth
-        .iter()
-        .map(|&(ax, a, b)| Window {
-            axis: Some(ax),
-            first: a,
-            last: b,
-            source: "truth".into(),
-        })
-        .collect();
-    let run = |w: Vec<Window>| {
-        tune(
-            &s,
-            &TuneOptions {
-                instrument: Instrument::Input,
-                windows: Some(w),
-                ..TuneOptions::default()
-            },
-        )
-        .unwrap()
-    };
-    let found = run(sel.windows.clone());
-    let want = run(true_windows);
+    let found = tune_input(&s, Mode::Mimo, sel.windows.clone());
+    let want = tune_input(&s, Mode::Mimo, truth_windows(&truth));
     // the inner loop's information is in the sweep's high end, which is found: within 2 %; the
     // outer loop's P leans on the low end, which is not: within 15 % (pin a chirp's span with
     // --window for better)
