@@ -142,14 +142,15 @@ fn output_file_is_not_overwritten_without_force() {
     let f = exact_csv(&d);
     let out = d.join("gains.json");
     std::fs::write(&out, "precious").unwrap();
-    let o = vrft(&[
+    let to_out = [
         "tune",
         f.to_str().unwrap(),
         "--format",
         "json",
         "-o",
         out.to_str().unwrap(),
-    ]);
+    ];
+    let o = vrft(&to_out);
     assert_eq!(o.status.code(), Some(1));
     assert!(
         stderr(&o).contains("already exists; pass --force"),
@@ -157,15 +158,7 @@ fn output_file_is_not_overwritten_without_force() {
         stderr(&o)
     );
     assert_eq!(std::fs::read_to_string(&out).unwrap(), "precious");
-    let o = vrft(&[
-        "tune",
-        f.to_str().unwrap(),
-        "--format",
-        "json",
-        "-o",
-        out.to_str().unwrap(),
-        "--force",
-    ]);
+    let o = vrft(&[&to_out[..], &["--force"]].concat());
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(o.stdout.is_empty(), "result goes to the file, not stdout");
     let v: serde_json::Value =

@@ -72,7 +72,7 @@ fn negative_d_and_an_undefined_outer_loop_exit_1_in_ardupilot_form() {
     let d = tmpdir("ap");
     let bin = sim(&d, "id.bin", &["--controller", "ardupilot"]);
     let out = d.join("ap.param");
-    let mut args = vec![
+    let manual = [
         "tune",
         s(&bin),
         "--siso",
@@ -81,7 +81,7 @@ fn negative_d_and_an_undefined_outer_loop_exit_1_in_ardupilot_form() {
         "--outer",
         "10,0.7",
     ];
-    args.extend_from_slice(&["--params", "ardupilot", "-o", s(&out)]);
+    let mut args = [&manual[..], &["--params", "ardupilot", "-o", s(&out)]].concat();
     let o = vrft(&args);
     let err = text(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
@@ -92,16 +92,7 @@ fn negative_d_and_an_undefined_outer_loop_exit_1_in_ardupilot_form() {
     assert!(o.status.success(), "{}", text(&o.stderr));
     assert!(std::fs::read_to_string(&out).unwrap().contains("UNSAFE"));
     // the JSON records the failed checks too
-    let mut args = vec![
-        "tune",
-        s(&bin),
-        "--siso",
-        "--inner",
-        "20,0.4",
-        "--outer",
-        "10,0.7",
-    ];
-    args.extend_from_slice(&["--allow-unsafe", "--format", "json"]);
+    let args = [&manual[..], &["--allow-unsafe", "--format", "json"]].concat();
     let o = vrft(&args);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert_eq!(v["checks"]["fly"], false);

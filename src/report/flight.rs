@@ -6,7 +6,7 @@
 
 use super::document::{fmt_sig, Block, Document, Section, Table};
 use super::plot::{Plot, Scale, Span, SpanKind, PALETTE};
-use super::{Rows, TuneReport};
+use super::TuneReport;
 use crate::signals::{spectrum, Axis, Channel, Signals};
 use crate::vrft::eval::{evaluate_flight, DoubletScore, Evaluation};
 use crate::vrft::{ControllerClass, ReferenceModel, ReferenceSpec, TuneResult};
@@ -763,28 +763,6 @@ fn fit_section(input: &ReportInput) -> Section {
     sec
 }
 
-fn gain_rows(r: &TuneReport) -> Vec<(&'static str, &'static str, Option<Rows>)> {
-    vec![
-        ("K_P^O", r.units.outer_p, r.gains.outer_p),
-        ("K_P^I", r.units.inner_p, Some(r.gains.inner_p)),
-        ("K_I^I", r.units.inner_i, Some(r.gains.inner_i)),
-        ("K_D^I", r.units.inner_d, Some(r.gains.inner_d)),
-    ]
-}
-
-/// The 95 % half-widths in [`gain_rows`]'s order.
-fn interval_half_widths(r: &TuneReport) -> [Option<Rows>; 4] {
-    let Some(iv) = &r.intervals else {
-        return [None; 4];
-    };
-    [
-        iv.outer_p.as_ref().map(|x| x.half_widths()),
-        Some(iv.inner_p.half_widths()),
-        Some(iv.inner_i.half_widths()),
-        Some(iv.inner_d.half_widths()),
-    ]
-}
-
 /// `value ± half-width` to six significant digits (the value alone without an interval).
 fn interval_cell(v: f64, h: Option<f64>) -> String {
     match h {
@@ -795,14 +773,14 @@ fn interval_cell(v: f64, h: Option<f64>) -> String {
 
 /// Error bars of the diagonal gains, in % of each value: one vertical bar per gain.
 fn error_bars(r: &TuneReport, mode: &str) -> Option<Plot> {
-    let hw = interval_half_widths(r);
+    let hw = r.half_widths();
     let mut p = Plot::new(
         &format!("{mode}: 95 % intervals of the diagonal gains"),
         "gain (K_P^O, K_P^I, K_I^I, K_D^I; roll then pitch)",
         "half-width (% of the value)",
     );
     let mut x = 0.0;
-    for ((name, _, rows), h) in gain_rows(r).into_iter().zip(hw) {
+    for ((name, _, rows), h) in r.gain_list().into_iter().zip(hw) {
         let (Some(v), Some(h)) = (rows, h) else {
             continue;
         };
@@ -838,8 +816,8 @@ fn gains_section(input: &ReportInput) -> Section {
         };
         match m {
             Ok(m) => {
-                let hw = interval_half_widths(&m.report);
-                for ((g, unit, rows), h) in gain_rows(&m.report).into_iter().zip(hw) {
+                let hw = m.report.half_widths();
+                for ((g, unit, rows), h) in m.report.gain_list().into_iter().zip(hw) {
                     let mut row = vec![g.to_string(), unit.to_string()];
                     match rows {
                         Some(v) => row.extend(

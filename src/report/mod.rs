@@ -236,6 +236,31 @@ pub struct TuneReport {
 }
 
 impl TuneReport {
+    /// The gain matrices with their names and units, outer first: `(name, unit, gains)`,
+    /// the gains None where the outer loop is undefined.
+    pub(crate) fn gain_list(&self) -> [(&'static str, &'static str, Option<Rows>); 4] {
+        [
+            ("K_P^O", self.units.outer_p, self.gains.outer_p),
+            ("K_P^I", self.units.inner_p, Some(self.gains.inner_p)),
+            ("K_I^I", self.units.inner_i, Some(self.gains.inner_i)),
+            ("K_D^I", self.units.inner_d, Some(self.gains.inner_d)),
+        ]
+    }
+
+    /// The 95 % half-widths of the gains in [`TuneReport::gain_list`]'s order (None without
+    /// intervals).
+    pub(crate) fn half_widths(&self) -> [Option<Rows>; 4] {
+        let Some(iv) = &self.intervals else {
+            return [None; 4];
+        };
+        [
+            iv.outer_p.as_ref().map(|x| x.half_widths()),
+            Some(iv.inner_p.half_widths()),
+            Some(iv.inner_i.half_widths()),
+            Some(iv.inner_d.half_widths()),
+        ]
+    }
+
     /// Attaches the plant model, the prediction, the choice and the verdict.
     pub fn judge(&mut self, j: &verdict::Judgement) {
         self.plant = j.plant.clone();

@@ -845,6 +845,14 @@ fn hatch(s: &mut String, x0: f64, x1: f64, top: f64, h: f64) {
 mod tests {
     use super::*;
 
+    /// The `d` attribute of the first `<path>` of an SVG.
+    fn first_path(svg: &str) -> &str {
+        svg.split("<path d=\"")
+            .nth(1)
+            .and_then(|p| p.split('"').next())
+            .expect("a path")
+    }
+
     fn is_nice(step: f64) -> bool {
         let p = 10f64.powf(step.log10().floor());
         let m = step / p;
@@ -947,13 +955,7 @@ mod tests {
         let mut q = Plot::new("psd", "Hz", "x").line("a", vec![1.0, 2.0, 3.0], vec![1.0, 0.0, 2.0]);
         q.y_scale = Scale::Log;
         let svg = q.to_svg();
-        let d = svg
-            .split("<path d=\"")
-            .nth(1)
-            .unwrap()
-            .split('"')
-            .next()
-            .unwrap();
+        let d = first_path(&svg);
         assert_eq!(d.matches('M').count(), 2, "{d}");
     }
 
@@ -976,13 +978,7 @@ mod tests {
             vec![0.0, 1.0, f64::NAN, 1.0, 0.0],
         );
         let svg = p.to_svg();
-        let d = svg
-            .split("<path d=\"")
-            .nth(1)
-            .unwrap()
-            .split('"')
-            .next()
-            .unwrap();
+        let d = first_path(&svg);
         assert_eq!(d.matches('M').count(), 2, "{d}");
     }
 
@@ -993,13 +989,7 @@ mod tests {
         let y: Vec<f64> = (0..n).map(|k| ((k * 7919) % 1000) as f64).collect();
         let p = Plot::new("big", "x", "y").line("a", x, y);
         let svg = p.to_svg();
-        let d = svg
-            .split("<path d=\"")
-            .nth(1)
-            .unwrap()
-            .split('"')
-            .next()
-            .unwrap();
+        let d = first_path(&svg);
         // "Mx y" then "Lx y" then " x y" pairs: two numbers per point
         let points = d.split(' ').count() / 2;
         let f0 = p.frame().unwrap();

@@ -62,28 +62,6 @@ fn table(header: &[&str], numeric: &[bool]) -> Table {
     }
 }
 
-fn gain_list(r: &TuneReport) -> Vec<(&'static str, &'static str, Option<Rows>)> {
-    vec![
-        ("K_P^O", r.units.outer_p, r.gains.outer_p),
-        ("K_P^I", r.units.inner_p, Some(r.gains.inner_p)),
-        ("K_I^I", r.units.inner_i, Some(r.gains.inner_i)),
-        ("K_D^I", r.units.inner_d, Some(r.gains.inner_d)),
-    ]
-}
-
-/// The 95 % half-widths of the gains in [`gain_list`]'s order (None without intervals).
-fn half_widths(r: &TuneReport) -> [Option<Rows>; 4] {
-    let Some(iv) = &r.intervals else {
-        return [None; 4];
-    };
-    [
-        iv.outer_p.as_ref().map(|x| x.half_widths()),
-        Some(iv.inner_p.half_widths()),
-        Some(iv.inner_i.half_widths()),
-        Some(iv.inner_d.half_widths()),
-    ]
-}
-
 /// Whether entry (a, b) of gain `name` was fixed at 0 by `--cross-terms significant`.
 fn dropped(r: &TuneReport, name: &str, a: usize, b: usize) -> bool {
     let axes = ["roll", "pitch"];
@@ -139,8 +117,8 @@ fn model_line(m: &super::ReferenceReport) -> String {
 /// arrows `<-`, Markdown `←`), `undefined` fills the row of a gain that is not defined.
 fn gains_table(r: &TuneReport, header: [&str; 6], undefined: &str) -> Table {
     let mut t = table(&header, &[false, false, true, true, true, true]);
-    let hw = half_widths(r);
-    for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
+    let hw = r.half_widths();
+    for ((name, unit, m), h) in r.gain_list().into_iter().zip(&hw) {
         t.rows.push(match m {
             Some(m) => {
                 let c = |a, b| cell(r, name, &m, h.as_ref(), a, b);
@@ -326,8 +304,8 @@ pub fn tune_csv(r: &TuneReport) -> String {
         &[],
     );
     let axes = ["roll", "pitch"];
-    let hw = half_widths(r);
-    for ((name, unit, m), h) in gain_list(r).into_iter().zip(&hw) {
+    let hw = r.half_widths();
+    for ((name, unit, m), h) in r.gain_list().into_iter().zip(&hw) {
         for (i, row) in axes.iter().enumerate() {
             for (j, col) in axes.iter().enumerate() {
                 let v = m.map_or(String::new(), |m| format!("{}", m[i][j]));
