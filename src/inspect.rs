@@ -153,6 +153,7 @@ fn channels(data: &LogData, format: Format, spans: &Spans) -> Vec<ChannelInfo> {
     Channel::ALL
         .iter()
         .zip(spans)
+        .filter(|(c, _)| !c.is_yaw() || data.raw.get(**c).is_some())
         .map(|(&c, &(median, span))| {
             let s = data.raw.get(c);
             ChannelInfo {
@@ -276,7 +277,7 @@ fn read(path: &Path, opts: &ReadOptions) -> anyhow::Result<(Format, LogData)> {
     }
     let rec = crate::signals::csv::read_path(path)?;
     let mut raw = RawSignals::default();
-    for c in Channel::ALL {
+    for c in rec.signals.channels() {
         let s = raw.series_mut(c);
         s.t = rec.signals.time_s.clone();
         s.y = rec.signals.get(c).to_vec();
