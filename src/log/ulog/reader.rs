@@ -1,11 +1,12 @@
 //! The ULog reader: one forward pass over the file, memory-mapped (its pages handed back behind
 //! the read position) or through a fixed-size buffer (any reader), so memory is the signals
 //! kept whatever the file size, the series sized once from a first walk over the message
-//! headers; it decodes only the topics the PX4 mapping wants and counts the rest. Handles the definitions section (formats, info,
-//! parameters, default parameters, flag bits), subscriptions added and removed at any point,
-//! multi-instance topics, dropouts, logged strings, appended data (`DATA_APPENDED` and its
-//! offsets), corrupt regions (resynchronised on the next sync marker or the next plausible
-//! message) and a file cut mid-message (what came before is kept, with a warning).
+//! headers; it decodes only the topics the PX4 mapping wants and counts the rest. Handles the
+//! definitions section (formats, info, parameters, default parameters, flag bits),
+//! subscriptions added and removed at any point, multi-instance topics, dropouts, logged
+//! strings, appended data (`DATA_APPENDED` and its offsets), corrupt regions (resynchronised on
+//! the next sync marker or the next plausible message) and a file cut mid-message (what came
+//! before is kept, with a warning).
 
 use std::cell::{Cell, RefCell};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
