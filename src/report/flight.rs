@@ -836,18 +836,11 @@ fn gains_section(input: &ReportInput) -> Section {
         sec.blocks.push(Block::Table(t));
         if let Ok(m) = m {
             if let Some(c) = &m.report.cross_terms {
-                let list = |v: &[String]| {
-                    if v.is_empty() {
-                        "none".to_string()
-                    } else {
-                        v.join(", ")
-                    }
-                };
                 sec.para(format!(
                     "{name} cross terms (`--cross-terms {}`): kept {}; fixed at 0 (interval held 0) {}.",
                     c.mode.name(),
-                    list(&c.kept),
-                    list(&c.dropped)
+                    super::listed(&c.kept),
+                    super::listed(&c.dropped)
                 ));
             }
             if let Some(p) = error_bars(&m.report, name) {

@@ -24,6 +24,15 @@ use crate::vrft::eval::{DoubletScore, Evaluation};
 use crate::vrft::ReferenceModel;
 use crate::window::detect::Rejected;
 
+/// A list of names as text: `none`, or the names separated by commas.
+pub(crate) fn listed(v: &[String]) -> String {
+    if v.is_empty() {
+        "none".to_string()
+    } else {
+        v.join(", ")
+    }
+}
+
 /// Output formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {

@@ -89,18 +89,11 @@ fn interval_notes(r: &TuneReport) -> Vec<String> {
         out.push("± is the 95 % half-width (Newey-West covariance of the IV estimate; K_P^O's includes the inner gains' uncertainty)".into());
     }
     if let Some(c) = &r.cross_terms {
-        let list = |v: &[String]| {
-            if v.is_empty() {
-                "none".to_string()
-            } else {
-                v.join(", ")
-            }
-        };
         out.push(format!(
             "cross terms ({}): kept {}; dropped (interval holds 0, fixed at 0 and refitted) {}",
             c.mode.name(),
-            list(&c.kept),
-            list(&c.dropped)
+            super::listed(&c.kept),
+            super::listed(&c.dropped)
         ));
     }
     out
@@ -390,12 +383,8 @@ fn means_table(r: &EvalReport) -> Table {
 /// The terminal table of an eval report: one row per manoeuvre, then the mean per axis (the
 /// paper's Table 5), then what was refused.
 pub fn eval_table(r: &EvalReport) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "vrft eval: doublet costs against M_o ({})",
-        model_line(&r.reference)
-    );
+    let model = model_line(&r.reference);
+    let mut s = format!("vrft eval: doublet costs against M_o ({model})\n");
     if let Some(c) = &r.controller {
         let g = &c.gains;
         let d = |m: &Rows| format!("{:.4}/{:.4}", m[0][0], m[1][1]);
