@@ -91,12 +91,12 @@ impl Section {
     }
 
     /// Appends a paragraph.
-    pub fn para(&mut self, text: impl Into<String>) {
+    pub(crate) fn para(&mut self, text: impl Into<String>) {
         self.blocks.push(Block::Paragraph(text.into()));
     }
 
     /// Appends a figure.
-    pub fn figure(&mut self, name: &str, plot: Plot, caption: impl Into<String>) {
+    pub(crate) fn figure(&mut self, name: &str, plot: Plot, caption: impl Into<String>) {
         self.blocks.push(Block::Figure(Figure {
             name: name.to_string(),
             plot,
@@ -107,7 +107,7 @@ impl Section {
 
 /// Splits text at backticks into (is code, text) runs: `` `vrft tune` `` marks inline code in
 /// paragraphs and list items. An unmatched backtick is kept as a literal character.
-pub fn inline_runs(text: &str) -> Vec<(bool, String)> {
+pub(crate) fn inline_runs(text: &str) -> Vec<(bool, String)> {
     let parts: Vec<&str> = text.split('`').collect();
     let mut out: Vec<(bool, String)> = Vec::new();
     let paired = parts.len() % 2 == 1;
@@ -134,7 +134,7 @@ pub fn inline_runs(text: &str) -> Vec<(bool, String)> {
 /// `x` with `sig` significant digits, in plain notation for magnitudes 1e-4 … 1e6 and in
 /// exponent notation otherwise (`NaN`, `inf` as Rust prints them). The report's gains use
 /// six, so a reader can type them into a ground station.
-pub fn fmt_sig(x: f64, sig: usize) -> String {
+pub(crate) fn fmt_sig(x: f64, sig: usize) -> String {
     if !x.is_finite() {
         return format!("{x}");
     }

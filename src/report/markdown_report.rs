@@ -16,7 +16,7 @@ pub struct MarkdownReport {
 }
 
 /// Escapes text so Markdown shows it literally (emphasis, code, HTML and link characters).
-pub fn escape_md(text: &str) -> String {
+pub(crate) fn escape_md(text: &str) -> String {
     let mut s = String::with_capacity(text.len());
     for c in text.chars() {
         if matches!(

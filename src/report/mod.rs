@@ -131,7 +131,7 @@ impl IntervalRows {
     }
 
     /// The half-widths (upper − lower) / 2.
-    pub fn half_widths(&self) -> Rows {
+    pub(crate) fn half_widths(&self) -> Rows {
         let h = |a: usize, b: usize| 0.5 * (self.upper[a][b] - self.lower[a][b]);
         [[h(0, 0), h(0, 1)], [h(1, 0), h(1, 1)]]
     }
@@ -279,7 +279,7 @@ impl TuneReport {
     }
 
     /// The verdict section as the table shows it.
-    pub fn verdict_lines(&self) -> Vec<String> {
+    pub(crate) fn verdict_lines(&self) -> Vec<String> {
         match (&self.checks, &self.prediction) {
             (Some(v), Some(p)) => verdict::lines(&verdict::Judgement {
                 plant: self.plant.clone(),

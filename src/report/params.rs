@@ -20,7 +20,7 @@ use crate::vrft::{ControllerClass, Mode};
 use crate::Warning;
 
 /// The longest parameter name MAVLink carries (`PARAM_SET.param_id`, 16 characters).
-pub const MAX_NAME_LEN: usize = 16;
+pub(crate) const MAX_NAME_LEN: usize = 16;
 
 /// The autopilot a file is written for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -134,7 +134,7 @@ pub enum ParamError {
 
 /// Formats a value so that it parses back to the same f64 (Rust's shortest round-trip form,
 /// never in exponent notation, which every ground station reads).
-pub fn format_value(v: f64) -> String {
+pub(crate) fn format_value(v: f64) -> String {
     let s = format!("{v}");
     if s == "-0" {
         "0".into()
@@ -145,7 +145,7 @@ pub fn format_value(v: f64) -> String {
 
 /// Formats a value read from a log: autopilots store parameters as float32, so a value that is
 /// exactly a float32 is shown as the float32's shortest form (`0.15`, not `0.15000000596046448`).
-pub fn format_logged(v: f64) -> String {
+pub(crate) fn format_logged(v: f64) -> String {
     let f = v as f32;
     if f64::from(f) == v && f.is_finite() {
         let s = format!("{f}");

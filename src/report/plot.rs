@@ -85,14 +85,14 @@ pub struct Plot {
 }
 
 /// Colours of successive series (colour-blind-safe Tableau 10 order).
-pub const PALETTE: [&str; 8] = [
+pub(crate) const PALETTE: [&str; 8] = [
     "#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#17becf",
 ];
 
 /// Ticks of a linear axis: the axis runs from `lo` to `hi`, both multiples of `step`, which is
 /// 1, 2 or 5 times a power of ten.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Ticks {
+pub(crate) struct Ticks {
     /// Axis start (≤ the data minimum).
     pub lo: f64,
     /// Axis end (≥ the data maximum).
@@ -122,7 +122,7 @@ fn nice_number(x: f64) -> f64 {
 
 /// About `target` nice ticks covering `[min, max]` (swapped when reversed; a zero-width range
 /// is widened around its value; non-finite input gives the ticks of [0, 1]).
-pub fn nice_ticks(min: f64, max: f64, target: usize) -> Ticks {
+pub(crate) fn nice_ticks(min: f64, max: f64, target: usize) -> Ticks {
     let (mut a, mut b) = if min <= max { (min, max) } else { (max, min) };
     if !(a.is_finite() && b.is_finite()) {
         (a, b) = (0.0, 1.0);
@@ -155,7 +155,7 @@ pub fn nice_ticks(min: f64, max: f64, target: usize) -> Ticks {
 }
 
 /// The label of a linear tick, with as many decimals as the step needs.
-pub fn tick_label(v: f64, step: f64) -> String {
+pub(crate) fn tick_label(v: f64, step: f64) -> String {
     let big = v.abs().max(step);
     if big >= 1e6 || (step < 1e-4 && v != 0.0) {
         return format!("{v:.1e}");
@@ -182,7 +182,7 @@ fn decade_label(k: i32) -> String {
 
 /// How data values map to one pixel axis.
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct AxisMap {
+pub(crate) struct AxisMap {
     /// Value at the start of the axis.
     pub lo: f64,
     /// Value at the end.
@@ -194,7 +194,7 @@ pub struct AxisMap {
 impl AxisMap {
     /// Position along the axis, 0 at `lo` and 1 at `hi` (None for a non-positive value on a
     /// log axis or a non-finite value).
-    pub fn fraction(&self, v: f64) -> Option<f64> {
+    pub(crate) fn fraction(&self, v: f64) -> Option<f64> {
         if !v.is_finite() {
             return None;
         }
@@ -212,7 +212,7 @@ impl AxisMap {
 
 /// The plot area in SVG pixels and the data-to-pixel mapping.
 #[derive(Clone, Debug, PartialEq)]
-pub struct Frame {
+pub(crate) struct Frame {
     /// Left edge, px.
     pub left: f64,
     /// Top edge, px.
@@ -244,12 +244,12 @@ struct LegendItem {
 
 impl Frame {
     /// Pixel x of a data x (None when it cannot be drawn).
-    pub fn px(&self, x: f64) -> Option<f64> {
+    pub(crate) fn px(&self, x: f64) -> Option<f64> {
         self.x.fraction(x).map(|f| self.left + f * self.width)
     }
 
     /// Pixel y of a data y (None when it cannot be drawn).
-    pub fn py(&self, y: f64) -> Option<f64> {
+    pub(crate) fn py(&self, y: f64) -> Option<f64> {
         self.y
             .fraction(y)
             .map(|f| self.top + self.height - f * self.height)
@@ -263,7 +263,7 @@ fn text_width(text: &str, size: f64) -> f64 {
 }
 
 /// Escapes text for XML (element content and quoted attributes).
-pub fn escape(text: &str) -> String {
+pub(crate) fn escape(text: &str) -> String {
     let mut s = String::with_capacity(text.len());
     for c in text.chars() {
         match c {
@@ -304,7 +304,7 @@ impl Plot {
     }
 
     /// Adds a series in the next palette colour.
-    pub fn line(mut self, label: &str, x: Vec<f64>, y: Vec<f64>) -> Plot {
+    pub(crate) fn line(mut self, label: &str, x: Vec<f64>, y: Vec<f64>) -> Plot {
         let color = PALETTE[self.lines.len() % PALETTE.len()].to_string();
         self.lines.push(Line {
             label: label.to_string(),
@@ -317,7 +317,7 @@ impl Plot {
     }
 
     /// Adds a series with its own colour and stroke.
-    pub fn styled_line(
+    pub(crate) fn styled_line(
         mut self,
         label: &str,
         x: Vec<f64>,
@@ -405,7 +405,7 @@ impl Plot {
     }
 
     /// The layout: frame position, mappings and ticks (None when there is nothing to draw).
-    pub fn frame(&self) -> Option<Frame> {
+    pub(crate) fn frame(&self) -> Option<Frame> {
         let (x0, x1, y0, y1) = self.extent()?;
         let (x, x_ticks) = axis(x0, x1, self.x_scale, true, 8);
         // a little room above and below the data, so lines never run along the frame and the
@@ -452,7 +452,7 @@ impl Plot {
     }
 
     /// Renders the plot as one `<svg>` element (XML-valid, with `viewBox`).
-    pub fn to_svg(&self) -> String {
+    pub(crate) fn to_svg(&self) -> String {
         let mut s = String::new();
         let (w, h) = (self.width, self.height);
         let _ = write!(

@@ -159,7 +159,7 @@ fn fits_table(r: &TuneReport) -> Table {
 }
 
 /// The terminal table of a tune report.
-pub fn tune_table(r: &TuneReport) -> String {
+pub(crate) fn tune_table(r: &TuneReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -252,7 +252,7 @@ fn log_controller_lines(s: &mut String, r: &TuneReport) {
 }
 
 /// Markdown tables of a tune report.
-pub fn tune_markdown(r: &TuneReport) -> String {
+pub(crate) fn tune_markdown(r: &TuneReport) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "## vrft tune ({})\n", r.mode.to_uppercase());
     let _ = writeln!(
@@ -291,7 +291,7 @@ pub fn tune_markdown(r: &TuneReport) -> String {
 }
 
 /// CSV of a tune report: one row per gain entry.
-pub fn tune_csv(r: &TuneReport) -> String {
+pub(crate) fn tune_csv(r: &TuneReport) -> String {
     let mut t = table(
         &["gain", "row", "col", "value", "unit", "lower", "upper"],
         &[],
@@ -382,7 +382,7 @@ fn means_table(r: &EvalReport) -> Table {
 
 /// The terminal table of an eval report: one row per manoeuvre, then the mean per axis (the
 /// paper's Table 5), then what was refused.
-pub fn eval_table(r: &EvalReport) -> String {
+pub(crate) fn eval_table(r: &EvalReport) -> String {
     let model = model_line(&r.reference);
     let mut s = format!("vrft eval: doublet costs against M_o ({model})\n");
     if let Some(c) = &r.controller {
@@ -442,7 +442,7 @@ pub fn eval_table(r: &EvalReport) -> String {
 }
 
 /// Markdown of an eval report: the manoeuvres, the means per axis, the refusals.
-pub fn eval_markdown(r: &EvalReport) -> String {
+pub(crate) fn eval_markdown(r: &EvalReport) -> String {
     let header = [
         "axis",
         "rule",
@@ -480,7 +480,7 @@ pub fn eval_markdown(r: &EvalReport) -> String {
 
 /// CSV of an eval report: one `doublet` row per manoeuvre, then one `mean` row per axis; the
 /// first seven columns are those of the per-axis CSV of earlier versions.
-pub fn eval_csv(r: &EvalReport) -> String {
+pub(crate) fn eval_csv(r: &EvalReport) -> String {
     let mut t = table(
         &[
             "axis",

@@ -160,7 +160,7 @@ pub fn side_by_side(base: Option<&Prediction>, t: &Prediction) -> String {
 
 /// One check of METHOD §13 as the verdict lists it: passed or failed, with its number.
 #[derive(Clone, Debug, PartialEq)]
-pub struct CheckRow {
+pub(crate) struct CheckRow {
     /// What is checked (`outer loop defined`, `gain margin`, …).
     pub check: &'static str,
     /// None when it could not be evaluated (no prediction, or no log's controller to compare).
@@ -177,7 +177,7 @@ fn failed_any(v: &Verdict, names: &[&str]) -> bool {
 
 /// Every check of the gate, passed or failed, with its number: the verdict's table in `report`
 /// and the `checks:` lines of `tune`. `gains` are the tuned gains the checks were applied to.
-pub fn check_rows(
+pub(crate) fn check_rows(
     v: &Verdict,
     prediction: &PredictionReport,
     gains: &super::GainsReport,
@@ -322,7 +322,7 @@ pub fn outcome(passed: Option<bool>) -> &'static str {
 }
 
 /// The one-line verdict of a tune report: `fly — every check passed` or `do not fly — …`.
-pub fn headline(r: &super::TuneReport) -> String {
+pub(crate) fn headline(r: &super::TuneReport) -> String {
     match &r.checks {
         Some(v) if v.fly => "fly — every check passed".into(),
         Some(v) => {
