@@ -735,23 +735,8 @@ fn fit_section(input: &ReportInput) -> Section {
             },
             r.windows.len()
         ));
-        let mut t = Table {
-            caption: format!("{name} fits"),
-            header: ["loop", "axis", "equations", "condition", "residual RMS"]
-                .map(String::from)
-                .to_vec(),
-            numeric: vec![false, false, true, true, true],
-            ..Table::default()
-        };
-        for l in &r.diagnostics.loops {
-            t.rows.push(vec![
-                l.loop_name.into(),
-                l.axis.into(),
-                l.equations.to_string(),
-                format!("{:.3e}", l.condition),
-                format!("{:.3e}", l.residual_rms),
-            ]);
-        }
+        let mut t = super::text::fits_table(r, "loop");
+        t.caption = format!("{name} fits");
         sec.blocks.push(Block::Table(t));
         if r.warnings.is_empty() {
             sec.para(format!("{name}: no warnings."));

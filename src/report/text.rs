@@ -7,6 +7,7 @@ use std::fmt::Write;
 use super::document::Table;
 use super::markdown_report::markdown_table;
 use super::{EvalReport, Rows, TuneReport};
+use crate::signals::Axis;
 
 /// Renders `t` as fixed-width columns: each line starts with `indent`, each cell is padded to
 /// its column's width in `widths` (right-aligned in the table's numeric columns, left-aligned
@@ -140,10 +141,11 @@ fn windows_table(r: &TuneReport) -> Table {
     t
 }
 
-/// The fits: equations, condition number and residual of each loop.
-fn fits_table(r: &TuneReport) -> Table {
+/// The fits: equations, condition number and residual of each loop (`first` heads the loop's
+/// column).
+pub(crate) fn fits_table(r: &TuneReport, first: &str) -> Table {
     let mut t = table(
-        &["fit", "axis", "equations", "condition", "residual RMS"],
+        &[first, "axis", "equations", "condition", "residual RMS"],
         &[false, false, true, true, true],
     );
     for l in &r.diagnostics.loops {
@@ -201,7 +203,7 @@ pub(crate) fn tune_table(r: &TuneReport) -> String {
         }
     }
     let _ = writeln!(s, "  fits:");
-    for row in &fits_table(r).rows {
+    for row in &fits_table(r, "fit").rows {
         if let [fit, axis, n, cond, res] = row.as_slice() {
             let _ = writeln!(
                 s,
@@ -280,7 +282,7 @@ pub(crate) fn tune_markdown(r: &TuneReport) -> String {
     s.push('\n');
     s.push_str(&markdown_table(&windows_table(r), plain));
     s.push('\n');
-    s.push_str(&markdown_table(&fits_table(r), plain));
+    s.push_str(&markdown_table(&fits_table(r, "fit"), plain));
     if !r.warnings.is_empty() {
         let _ = writeln!(s, "\nWarnings:\n");
         for w in &r.warnings {
@@ -499,37 +501,38 @@ pub(crate) fn eval_csv(r: &EvalReport) -> String {
         ],
         &[],
     );
+    let costs = |axis: Axis, start: f64, end: f64, n: usize, j_m: f64, j_r: f64, c: f64| {
+        let mut row = vec![axis.name().to_string()];
+        row.extend([start, end].map(|x| x.to_string()));
+        row.push(n.to_string());
+        row.extend([j_m, j_r, c].map(|x| x.to_string()));
+        row
+    };
     for d in &r.doublets {
-        t.rows.push(
-            [
-                d.axis.name().to_string(),
-                d.start_s.to_string(),
-                d.end_s.to_string(),
-                d.samples.to_string(),
-                d.j_m.to_string(),
-                d.j_r.to_string(),
-                d.coupling_rms.to_string(),
-                "doublet".into(),
-                d.rule.to_string(),
-                d.amplitude.to_string(),
-                d.period_s.to_string(),
-                d.trim.to_string(),
-                d.confidence.to_string(),
-            ]
-            .to_vec(),
+        let mut row = costs(
+            d.axis,
+            d.start_s,
+            d.end_s,
+            d.samples,
+            d.j_m,
+            d.j_r,
+            d.coupling_rms,
         );
+        row.extend(["doublet".to_string(), d.rule.to_string()]);
+        row.extend([d.amplitude, d.period_s, d.trim, d.confidence].map(|x| x.to_string()));
+        t.rows.push(row);
     }
     for a in &r.axes {
-        let mut row = vec![
-            a.axis.name().to_string(),
-            a.start_s.to_string(),
-            a.end_s.to_string(),
-            a.samples.to_string(),
-            a.j_m.to_string(),
-            a.j_r.to_string(),
-            a.coupling_rms.to_string(),
-            "mean".into(),
-        ];
+        let mut row = costs(
+            a.axis,
+            a.start_s,
+            a.end_s,
+            a.samples,
+            a.j_m,
+            a.j_r,
+            a.coupling_rms,
+        );
+        row.push("mean".into());
         row.extend(std::iter::repeat_n(String::new(), 5));
         t.rows.push(row);
     }
