@@ -24,6 +24,15 @@ use crate::vrft::eval::{DoubletScore, Evaluation};
 use crate::vrft::ReferenceModel;
 use crate::window::detect::Rejected;
 
+/// A list of names as text: `none`, or the names separated by commas.
+pub(crate) fn listed(v: &[String]) -> String {
+    if v.is_empty() {
+        "none".to_string()
+    } else {
+        v.join(", ")
+    }
+}
+
 /// Output formats.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Format {
@@ -122,7 +131,7 @@ impl IntervalRows {
     }
 
     /// The half-widths (upper − lower) / 2.
-    pub fn half_widths(&self) -> Rows {
+    pub(crate) fn half_widths(&self) -> Rows {
         let h = |a: usize, b: usize| 0.5 * (self.upper[a][b] - self.lower[a][b]);
         [[h(0, 0), h(0, 1)], [h(1, 0), h(1, 1)]]
     }
@@ -270,7 +279,7 @@ impl TuneReport {
     }
 
     /// The verdict section as the table shows it.
-    pub fn verdict_lines(&self) -> Vec<String> {
+    pub(crate) fn verdict_lines(&self) -> Vec<String> {
         match (&self.checks, &self.prediction) {
             (Some(v), Some(p)) => verdict::lines(&verdict::Judgement {
                 plant: self.plant.clone(),

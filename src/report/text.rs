@@ -7,6 +7,7 @@ use std::fmt::Write;
 use super::document::Table;
 use super::markdown_report::markdown_table;
 use super::{EvalReport, Rows, TuneReport};
+use crate::signals::Axis;
 
 /// Renders `t` as fixed-width columns: each line starts with `indent`, each cell is padded to
 /// its column's width in `widths` (right-aligned in the table's numeric columns, left-aligned
@@ -89,18 +90,11 @@ fn interval_notes(r: &TuneReport) -> Vec<String> {
         out.push("± is the 95 % half-width (Newey-West covariance of the IV estimate; K_P^O's includes the inner gains' uncertainty)".into());
     }
     if let Some(c) = &r.cross_terms {
-        let list = |v: &[String]| {
-            if v.is_empty() {
-                "none".to_string()
-            } else {
-                v.join(", ")
-            }
-        };
         out.push(format!(
             "cross terms ({}): kept {}; dropped (interval holds 0, fixed at 0 and refitted) {}",
             c.mode.name(),
-            list(&c.kept),
-            list(&c.dropped)
+            super::listed(&c.kept),
+            super::listed(&c.dropped)
         ));
     }
     out
@@ -147,10 +141,11 @@ fn windows_table(r: &TuneReport) -> Table {
     t
 }
 
-/// The fits: equations, condition number and residual of each loop.
-fn fits_table(r: &TuneReport) -> Table {
+/// The fits: equations, condition number and residual of each loop (`first` heads the loop's
+/// column).
+pub(crate) fn fits_table(r: &TuneReport, first: &str) -> Table {
     let mut t = table(
-        &["fit", "axis", "equations", "condition", "residual RMS"],
+        &[first, "axis", "equations", "condition", "residual RMS"],
         &[false, false, true, true, true],
     );
     for l in &r.diagnostics.loops {
@@ -166,7 +161,7 @@ fn fits_table(r: &TuneReport) -> Table {
 }
 
 /// The terminal table of a tune report.
-pub fn tune_table(r: &TuneReport) -> String {
+pub(crate) fn tune_table(r: &TuneReport) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
@@ -208,7 +203,7 @@ pub fn tune_table(r: &TuneReport) -> String {
         }
     }
     let _ = writeln!(s, "  fits:");
-    for row in &fits_table(r).rows {
+    for row in &fits_table(r, "fit").rows {
         if let [fit, axis, n, cond, res] = row.as_slice() {
             let _ = writeln!(
                 s,
@@ -259,7 +254,7 @@ fn log_controller_lines(s: &mut String, r: &TuneReport) {
 }
 
 /// Markdown tables of a tune report.
-pub fn tune_markdown(r: &TuneReport) -> String {
+pub(crate) fn tune_markdown(r: &TuneReport) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "## vrft tune ({})\n", r.mode.to_uppercase());
     let _ = writeln!(
@@ -287,7 +282,7 @@ pub fn tune_markdown(r: &TuneReport) -> String {
     s.push('\n');
     s.push_str(&markdown_table(&windows_table(r), plain));
     s.push('\n');
-    s.push_str(&markdown_table(&fits_table(r), plain));
+    s.push_str(&markdown_table(&fits_table(r, "fit"), plain));
     if !r.warnings.is_empty() {
         let _ = writeln!(s, "\nWarnings:\n");
         for w in &r.warnings {
@@ -298,7 +293,7 @@ pub fn tune_markdown(r: &TuneReport) -> String {
 }
 
 /// CSV of a tune report: one row per gain entry.
-pub fn tune_csv(r: &TuneReport) -> String {
+pub(crate) fn tune_csv(r: &TuneReport) -> String {
     let mut t = table(
         &["gain", "row", "col", "value", "unit", "lower", "upper"],
         &[],
@@ -389,13 +384,9 @@ fn means_table(r: &EvalReport) -> Table {
 
 /// The terminal table of an eval report: one row per manoeuvre, then the mean per axis (the
 /// paper's Table 5), then what was refused.
-pub fn eval_table(r: &EvalReport) -> String {
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "vrft eval: doublet costs against M_o ({})",
-        model_line(&r.reference)
-    );
+pub(crate) fn eval_table(r: &EvalReport) -> String {
+    let model = model_line(&r.reference);
+    let mut s = format!("vrft eval: doublet costs against M_o ({model})\n");
     if let Some(c) = &r.controller {
         let g = &c.gains;
         let d = |m: &Rows| format!("{:.4}/{:.4}", m[0][0], m[1][1]);
@@ -453,7 +444,7 @@ pub fn eval_table(r: &EvalReport) -> String {
 }
 
 /// Markdown of an eval report: the manoeuvres, the means per axis, the refusals.
-pub fn eval_markdown(r: &EvalReport) -> String {
+pub(crate) fn eval_markdown(r: &EvalReport) -> String {
     let header = [
         "axis",
         "rule",
@@ -491,7 +482,7 @@ pub fn eval_markdown(r: &EvalReport) -> String {
 
 /// CSV of an eval report: one `doublet` row per manoeuvre, then one `mean` row per axis; the
 /// first seven columns are those of the per-axis CSV of earlier versions.
-pub fn eval_csv(r: &EvalReport) -> String {
+pub(crate) fn eval_csv(r: &EvalReport) -> String {
     let mut t = table(
         &[
             "axis",
@@ -510,37 +501,38 @@ pub fn eval_csv(r: &EvalReport) -> String {
         ],
         &[],
     );
+    let costs = |axis: Axis, start: f64, end: f64, n: usize, j_m: f64, j_r: f64, c: f64| {
+        let mut row = vec![axis.name().to_string()];
+        row.extend([start, end].map(|x| x.to_string()));
+        row.push(n.to_string());
+        row.extend([j_m, j_r, c].map(|x| x.to_string()));
+        row
+    };
     for d in &r.doublets {
-        t.rows.push(
-            [
-                d.axis.name().to_string(),
-                d.start_s.to_string(),
-                d.end_s.to_string(),
-                d.samples.to_string(),
-                d.j_m.to_string(),
-                d.j_r.to_string(),
-                d.coupling_rms.to_string(),
-                "doublet".into(),
-                d.rule.to_string(),
-                d.amplitude.to_string(),
-                d.period_s.to_string(),
-                d.trim.to_string(),
-                d.confidence.to_string(),
-            ]
-            .to_vec(),
+        let mut row = costs(
+            d.axis,
+            d.start_s,
+            d.end_s,
+            d.samples,
+            d.j_m,
+            d.j_r,
+            d.coupling_rms,
         );
+        row.extend(["doublet".to_string(), d.rule.to_string()]);
+        row.extend([d.amplitude, d.period_s, d.trim, d.confidence].map(|x| x.to_string()));
+        t.rows.push(row);
     }
     for a in &r.axes {
-        let mut row = vec![
-            a.axis.name().to_string(),
-            a.start_s.to_string(),
-            a.end_s.to_string(),
-            a.samples.to_string(),
-            a.j_m.to_string(),
-            a.j_r.to_string(),
-            a.coupling_rms.to_string(),
-            "mean".into(),
-        ];
+        let mut row = costs(
+            a.axis,
+            a.start_s,
+            a.end_s,
+            a.samples,
+            a.j_m,
+            a.j_r,
+            a.coupling_rms,
+        );
+        row.push("mean".into());
         row.extend(std::iter::repeat_n(String::new(), 5));
         t.rows.push(row);
     }
