@@ -81,6 +81,85 @@ pub enum ExperimentArg {
     Doublet,
 }
 
+/// A set of attitude axes, `--axes roll,pitch,yaw`: comma-separated names, each at most once, in
+/// any order (flown and reported roll, pitch, yaw).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AxesArg {
+    /// Roll named.
+    pub roll: bool,
+    /// Pitch named.
+    pub pitch: bool,
+    /// Yaw named.
+    pub yaw: bool,
+}
+
+impl AxesArg {
+    /// Roll and pitch (the default of `vrft sim`, the paper's pair).
+    pub const PAIR: AxesArg = AxesArg {
+        roll: true,
+        pitch: true,
+        yaw: false,
+    };
+}
+
+impl Default for AxesArg {
+    fn default() -> AxesArg {
+        AxesArg::PAIR
+    }
+}
+
+impl std::fmt::Display for AxesArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = [
+            (self.roll, "roll"),
+            (self.pitch, "pitch"),
+            (self.yaw, "yaw"),
+        ]
+        .into_iter()
+        .filter_map(|(on, n)| on.then_some(n))
+        .collect();
+        f.write_str(&names.join(","))
+    }
+}
+
+impl std::str::FromStr for AxesArg {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<AxesArg, String> {
+        let mut a = AxesArg {
+            roll: false,
+            pitch: false,
+            yaw: false,
+        };
+        for name in s.split(',').map(str::trim) {
+            let slot = match name.to_ascii_lowercase().as_str() {
+                "roll" => &mut a.roll,
+                "pitch" => &mut a.pitch,
+                "yaw" => &mut a.yaw,
+                _ => {
+                    return Err(format!(
+                        "unknown axis `{name}`: give a comma-separated list of roll, pitch, yaw (e.g. roll,pitch,yaw)"
+                    ))
+                }
+            };
+            if std::mem::replace(slot, true) {
+                return Err(format!("axis `{name}` is given twice"));
+            }
+        }
+        Ok(a)
+    }
+}
+
+/// The one `--axes` flag (flattened into `vrft sim`, `vrft tune` and `vrft report`).
+#[derive(Debug, Args, Clone, Copy, Default)]
+pub struct AxesFlag {
+    /// Attitude axes, comma-separated from roll, pitch, yaw: for `sim` the axes excited, one
+    /// segment each in that order (default roll,pitch); for `tune` and `report` the axes tuned
+    /// (default: the axes excited in the log).
+    #[arg(long, value_name = "AXES")]
+    pub axes: Option<AxesArg>,
+}
+
 /// Arguments of `vrft sim`.
 #[derive(Debug, Args)]
 pub struct SimArgs {
@@ -671,6 +750,22 @@ mod tests {
             panic!()
         };
         assert_eq!(t.tuning.windows, vec!["1:2", "roll:3:4"]);
+    }
+
+    #[test]
+    fn axes_parse_once_each() {
+        let a: AxesArg = "roll,pitch,yaw".parse().unwrap();
+        assert!(a.roll && a.pitch && a.yaw);
+        assert_eq!(a.to_string(), "roll,pitch,yaw");
+        let y: AxesArg = " yaw ".parse().unwrap();
+        assert_eq!((y.roll, y.pitch, y.yaw), (false, false, true));
+        assert_eq!("pitch,roll".parse::<AxesArg>(), Ok(AxesArg::PAIR));
+        assert!("roll,roll"
+            .parse::<AxesArg>()
+            .unwrap_err()
+            .contains("twice"));
+        assert!("heave".parse::<AxesArg>().unwrap_err().contains("heave"));
+        assert!("".parse::<AxesArg>().is_err());
     }
 
     #[test]

@@ -10,7 +10,6 @@ use super::output;
 use crate::cli::{ExperimentArg, LogFormatArg, SimArgs};
 use vrft::signals::{Axis, Signals};
 use vrft::sim::{Experiment, ExperimentKind, Noise, Vehicle};
-use vrft::vrft::Gains;
 
 /// Runs `vrft sim`.
 pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
@@ -38,10 +37,7 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
     }
     let set = match &a.gains {
         Some(p) => vrft::sim::read_gain_set(p)?,
-        None => vrft::sim::GainSet {
-            gains: Gains::baseline(),
-            controller: None,
-        },
+        None => vrft::sim::GainSet::baseline(),
     };
     let gains = set.gains;
     let experiment = build_experiment(&a)?;

@@ -32,7 +32,7 @@ pub use vehicle::{Inertia, Noise, Plant, State, Vehicle, YawHold};
 
 use crate::signals::{Channel, Signals};
 use crate::vrft::controller::{
-    mat_to_rows, rows_to_mat, CascadeController, ControllerClass, Gains, Vec2,
+    mat_to_rows, rows_to_mat, CascadeController, ControllerClass, Gains, Vec2, YawGains,
 };
 
 /// Why a simulation could not be run or did not finish.
@@ -336,6 +336,20 @@ fn check_gains(g: &Gains) -> Result<(), SimError> {
     Ok(())
 }
 
+/// Checks that every yaw gain is finite.
+///
+/// # Errors
+/// [`SimError::InvalidGains`] naming the first one that is not (`yaw.inner_p`, …).
+pub fn check_yaw_gains(g: &YawGains) -> Result<(), SimError> {
+    match g.named().into_iter().find(|(_, v)| !v.is_finite()) {
+        Some((name, value)) => Err(SimError::InvalidGains {
+            name: format!("yaw.{name}"),
+            value,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Why a gains file could not be used.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -349,7 +363,7 @@ pub enum GainsFileError {
         error: std::io::Error,
     },
     /// Not the JSON `vrft tune` writes.
-    #[error("`{path}` is not a gains file: {error}; expected the JSON `vrft tune --format json` writes, {{\"gains\": {{\"outer_p\": [[..],[..]], \"inner_p\": .., \"inner_i\": .., \"inner_d\": ..}}, \"controller\": \"px4\" or \"ardupilot\" (optional)}}")]
+    #[error("`{path}` is not a gains file: {error}; expected the JSON `vrft tune --format json` writes, {{\"gains\": {{\"outer_p\": [[..],[..]], \"inner_p\": .., \"inner_i\": .., \"inner_d\": .., \"yaw\": {{\"outer_p\": .., \"inner_p\": .., \"inner_i\": .., \"inner_d\": ..}} (optional)}}, \"controller\": \"px4\" or \"ardupilot\" (optional)}}")]
     Json {
         /// File.
         path: PathBuf,
@@ -377,6 +391,9 @@ struct GainsFile {
 pub struct GainSet {
     /// The four gain matrices.
     pub gains: Gains,
+    /// The yaw cascade's gains (`gains.yaw`), None when the file has none: the simulator then
+    /// flies [`YawGains::baseline`].
+    pub yaw: Option<YawGains>,
     /// The inner PID's derivative form the file names.
     pub controller: Option<ControllerClass>,
 }
@@ -387,6 +404,20 @@ impl GainSet {
     pub fn form(&self, given: Option<ControllerClass>) -> ControllerClass {
         given.or(self.controller).unwrap_or_default()
     }
+
+    /// The yaw gains to fly: the file's, else the untuned baseline.
+    pub fn yaw_or_baseline(&self) -> YawGains {
+        self.yaw.unwrap_or_else(YawGains::baseline)
+    }
+
+    /// The Table 1 baseline with the yaw baseline and no named form.
+    pub fn baseline() -> GainSet {
+        GainSet {
+            gains: Gains::baseline(),
+            yaw: None,
+            controller: None,
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -395,10 +426,14 @@ struct GainsJson {
     inner_p: [[f64; 2]; 2],
     inner_i: [[f64; 2]; 2],
     inner_d: [[f64; 2]; 2],
+    #[serde(default)]
+    yaw: Option<YawGains>,
 }
 
 /// Parses the gains of the JSON `vrft tune` writes (`{"gains": {"outer_p": [[..],[..]], …}}`,
-/// row-major 2x2 matrices, SISO or MIMO; other fields are ignored). `path` is used in messages.
+/// row-major 2x2 matrices, SISO or MIMO, and an optional `"yaw": {"outer_p": .., "inner_p": ..,
+/// "inner_i": .., "inner_d": ..}` inside `gains`; other fields are ignored). `path` is used in
+/// messages.
 ///
 /// # Errors
 /// As [`gain_set_from_json`].
@@ -427,6 +462,7 @@ pub fn gain_set_from_json(text: &str, path: &Path) -> Result<GainSet, GainsFileE
             inner_i: rows_to_mat(g.inner_i),
             inner_d: rows_to_mat(g.inner_d),
         },
+        yaw: g.yaw,
         controller: f.controller,
     })
 }
@@ -512,6 +548,43 @@ mod tests {
     }
 
     #[test]
+    fn gains_json_with_and_without_yaw() {
+        let p = Path::new("g.json");
+        let pair = r#""outer_p": [[5.2, 0.0], [0.0, 5.18]], "inner_p": [[0.146, 0], [0, 0.1275]],
+            "inner_i": [[0.26, 0], [0, 0.2555]], "inner_d": [[0.0005, 0], [0, 0.0004]]"#;
+        let without = format!("{{\"gains\": {{{pair}}}}}");
+        let plain = gain_set_from_json(&without, p).unwrap();
+        assert_eq!(plain.yaw, None);
+        assert_eq!(plain.yaw_or_baseline(), YawGains::baseline());
+        let yaw = YawGains {
+            outer_p: 3.5,
+            inner_p: 0.9,
+            inner_i: 0.4,
+            inner_d: 0.002,
+        };
+        let with = format!(
+            "{{\"gains\": {{{pair}, \"yaw\": {}}}, \"controller\": \"px4\"}}",
+            serde_json::to_string(&yaw).unwrap()
+        );
+        let set = gain_set_from_json(&with, p).unwrap();
+        assert_eq!(set.yaw, Some(yaw));
+        assert_eq!(set.gains, plain.gains); // yaw does not touch roll/pitch
+        assert_eq!(set.yaw_or_baseline(), yaw);
+        // a yaw object missing a key is an error that names it
+        let short = with.replace("\"inner_d\":0.002", "\"inner_dd\":0.002");
+        assert_ne!(short, with);
+        let e = gain_set_from_json(&short, p).unwrap_err().to_string();
+        assert!(e.contains("inner_d"), "{e}");
+        assert!(check_yaw_gains(&yaw).is_ok());
+        let bad = YawGains {
+            inner_i: f64::NAN,
+            ..yaw
+        };
+        let e = check_yaw_gains(&bad).unwrap_err().to_string();
+        assert!(e.contains("yaw.inner_i"), "{e}");
+    }
+
+    #[test]
     fn gains_json_siso_mimo_and_null_outer() {
         let p = Path::new("g.json");
         let text = r#"{"gains": {"outer_p": [[5.2, 0.01], [0.011, 5.18]],
@@ -535,6 +608,7 @@ mod tests {
         let bad = text.replace("\"windows\"", "\"controller\": \"betaflight\", \"windows\"");
         let e = gain_set_from_json(&bad, p).unwrap_err().to_string();
         assert!(e.contains("betaflight") && e.contains("ardupilot"), "{e}");
+        assert_eq!(gain_set_from_json(text, p).unwrap().yaw, None);
         let e = gains_from_json("{\"inner_p\": 1}", p).unwrap_err();
         assert!(e.to_string().contains("gains"), "{e}");
     }

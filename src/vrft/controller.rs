@@ -70,6 +70,57 @@ impl Gains {
     }
 }
 
+/// The yaw cascade's gains: an outer P on the wrapped heading error and an inner PID on the yaw
+/// rate, scalars in the same units and controller forms as one axis of [`Gains`] (the yaw loop is
+/// SISO). In a gains file they are the optional `gains.yaw` object with these four keys.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct YawGains {
+    /// Outer P, (rad/s) per rad of heading error.
+    pub outer_p: f64,
+    /// Inner P, yaw moment per (rad/s).
+    pub inner_p: f64,
+    /// Inner I, yaw moment per rad.
+    pub inner_i: f64,
+    /// Inner D, yaw moment per (rad/s²).
+    pub inner_d: f64,
+}
+
+impl YawGains {
+    /// The simulator's yaw baseline, deliberately untuned: a soft rate loop (K_P^I = 0.3 on a
+    /// yaw-rate gain of about 10 rad/s² per unit moment gives a rate loop near 3 rad/s) under a
+    /// heading P of 2, so the heading follows a set-point step slowly and with overshoot; a
+    /// tuning has room to do clearly better (docs/sim.md, "Yaw").
+    pub fn baseline() -> YawGains {
+        YawGains {
+            outer_p: 2.0,
+            inner_p: 0.3,
+            inner_i: 0.1,
+            inner_d: 0.0,
+        }
+    }
+
+    /// The four gains as `(name, value)`, in the file's key order.
+    pub fn named(&self) -> [(&'static str, f64); 4] {
+        [
+            ("outer_p", self.outer_p),
+            ("inner_p", self.inner_p),
+            ("inner_i", self.inner_i),
+            ("inner_d", self.inner_d),
+        ]
+    }
+
+    /// The same gains as a diagonal [`Gains`] with yaw in the roll slot (and 0 elsewhere), so
+    /// that code written for one axis of the cascade runs the yaw loop.
+    pub fn as_axis_gains(&self) -> Gains {
+        Gains::diagonal(
+            [self.outer_p, 0.0],
+            [self.inner_p, 0.0],
+            [self.inner_i, 0.0],
+            [self.inner_d, 0.0],
+        )
+    }
+}
+
 /// A 2x2 matrix as the row-major nested array of the JSON interface.
 pub fn mat_to_rows(m: &Mat2) -> [[f64; 2]; 2] {
     [[m[(0, 0)], m[(0, 1)]], [m[(1, 0)], m[(1, 1)]]]
@@ -218,6 +269,23 @@ impl CascadeController {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn yaw_gains_json_keys_and_baseline() {
+        let b = YawGains::baseline();
+        let v = serde_json::to_value(b).unwrap();
+        let keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+        assert_eq!(keys.len(), 4);
+        for (name, value) in b.named() {
+            assert_eq!(v[name].as_f64(), Some(value), "{name}");
+        }
+        let back: YawGains = serde_json::from_value(v).unwrap();
+        assert_eq!(back, b);
+        assert!(b.outer_p > 0.0 && b.inner_p > 0.0 && b.inner_i > 0.0 && b.inner_d >= 0.0);
+        let g = b.as_axis_gains();
+        assert_eq!((g.outer_p[(0, 0)], g.inner_p[(0, 0)]), (2.0, 0.3));
+        assert_eq!((g.inner_i[(1, 1)], g.inner_p[(0, 1)]), (0.0, 0.0));
+    }
 
     #[test]
     fn constant_error_integrates() {

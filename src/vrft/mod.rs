@@ -14,6 +14,6 @@ pub use cascade::{
     tune, CrossTerms, Initial, Instrument, Mode, ReferenceSpec, TuneError, TuneOptions, TuneResult,
     TunedGains,
 };
-pub use controller::{CascadeController, ControllerClass, Gains};
+pub use controller::{CascadeController, ControllerClass, Gains, YawGains};
 pub use reference::ReferenceModel;
 pub use solver::Weight;
