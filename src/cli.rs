@@ -100,6 +100,18 @@ impl AxesArg {
         pitch: true,
         yaw: false,
     };
+
+    /// The roll/pitch axes named, in order.
+    pub fn pair_axes(&self) -> Vec<vrft::signals::Axis> {
+        let mut v = Vec::new();
+        if self.roll {
+            v.push(vrft::signals::Axis::Roll);
+        }
+        if self.pitch {
+            v.push(vrft::signals::Axis::Pitch);
+        }
+        v
+    }
 }
 
 impl Default for AxesArg {
@@ -183,6 +195,14 @@ pub struct SimArgs {
     /// (default 22.5).
     #[arg(long, value_name = "A")]
     pub amplitude: Option<f64>,
+    /// Yaw level (with --axes naming yaw): normalised yaw moment for prbs and chirp (default 0.3:
+    /// yaw responds about 16 times less to a unit of moment than roll), degrees for the yaw
+    /// doublet (default 10; its period is 2 s).
+    #[arg(long, value_name = "A")]
+    pub yaw_amplitude: Option<f64>,
+    /// The axes excited.
+    #[command(flatten)]
+    pub axes: AxesFlag,
     /// Switch the sensor noise off.
     #[arg(long)]
     pub no_noise: bool,

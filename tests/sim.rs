@@ -205,8 +205,6 @@ fn euler_kinematics_match_a_body_axis_rotation() {
     // Spin about the principal z axis (no gyroscopic moment): the attitude after t is
     // R0 · Rz(r t) in body axes. Compare the integrated ZYX angles' rotation with it.
     let mut v = decoupled(0.0, 0.0);
-    v.yaw_hold.angle_p = 0.0;
-    v.yaw_hold.rate_p = 0.0;
     let r = 2.0;
     v.initial.rates = [0.0, 0.0, r];
     v.initial.attitude = [0.3, 0.2, -0.1];

@@ -42,25 +42,18 @@ pub fn run(a: SimArgs, quiet: bool) -> anyhow::Result<()> {
     let gains = set.gains;
     let experiment = build_experiment(&a)?;
     let class = set.form(super::validate::class_of(a.controller));
+    let ap = vrft::sim::Autopilot::new(gains, class).with_yaw(set.yaw_or_baseline());
     let pilot = pilot_of(&a)?;
-    let sig = match pilot {
-        None => vrft::sim::simulate_with(&vehicle, &gains, class, &experiment, a.seed),
-        // the pilot model flies the experiment's set-points
-        Some(p) => experiment
-            .inputs(vehicle.ts, &mut vrft::sim::experiment_rng(a.seed))
-            .and_then(|mut inp| {
+    let sig = experiment
+        .inputs(vehicle.ts, &mut vrft::sim::experiment_rng(a.seed))
+        .and_then(|mut inp| {
+            if let Some(p) = &pilot {
+                // the pilot model flies the experiment's set-points
                 p.apply(&mut inp, vehicle.ts, a.seed)?;
-                vrft::sim::simulate_inputs(
-                    &vehicle,
-                    &gains,
-                    class,
-                    &inp,
-                    experiment.start_time,
-                    a.seed,
-                )
-            }),
-    }
-    .context("the simulation failed")?;
+            }
+            vrft::sim::simulate_autopilot(&vehicle, &ap, &inp, experiment.start_time, a.seed)
+        })
+        .context("the simulation failed")?;
     let ap_params = vrft::log::ardupilot::ArdupilotParams::params_for(&gains, sig.ts);
     let none = std::collections::BTreeMap::new();
     out.write_with(|w| match format {
@@ -159,8 +152,34 @@ fn build_experiment(a: &SimArgs) -> anyhow::Result<Experiment> {
         }
         ExperimentKind::Step(_) | ExperimentKind::Hover(_) => {}
     }
+    let axes = a.axes.axes.unwrap_or_default();
+    e.axes = axes.pair_axes();
+    if axes.yaw {
+        e = e.with_yaw();
+        if let Some(x) = a.yaw_amplitude {
+            e.yaw = e.yaw.map(|k| yaw_level(k, x));
+        }
+    } else if a.yaw_amplitude.is_some() {
+        bail!(
+            "--yaw-amplitude sets the yaw segment: add yaw to --axes (e.g. --axes roll,pitch,yaw)"
+        );
+    }
     e.validate()?;
     Ok(e)
+}
+
+/// The yaw segment `kind` at level `x` (normalised moment; degrees for a doublet). The duration
+/// (`--duration`) is the roll/pitch segments' own, which `with_yaw` copied.
+fn yaw_level(kind: ExperimentKind, x: f64) -> ExperimentKind {
+    match kind {
+        ExperimentKind::Prbs(p) => ExperimentKind::Prbs(vrft::sim::Prbs { amplitude: x, ..p }),
+        ExperimentKind::Chirp(c) => ExperimentKind::Chirp(vrft::sim::Chirp { amplitude: x, ..c }),
+        ExperimentKind::Doublet(d) => ExperimentKind::Doublet(vrft::sim::Doublet {
+            amplitude: x.to_radians(),
+            ..d
+        }),
+        other => other,
+    }
 }
 
 fn output_format(path: &Path, given: Option<LogFormatArg>) -> anyhow::Result<LogFormatArg> {
@@ -207,19 +226,19 @@ fn summary(
     );
     let lim = v.moment_limit;
     for axis in Axis::BOTH {
-        let sat = sig
-            .get(axis.cmd())
-            .iter()
-            .filter(|x| x.abs() >= lim)
-            .count();
-        if sat > 0 {
-            s.push_str(&format!(
-                "\nwarning: the {} moment command saturated on {sat} samples (limit {lim})",
-                axis.name()
-            ));
-        }
+        saturation_line(&mut s, sig.get(axis.cmd()), axis.name(), lim);
     }
     s
+}
+
+/// Appends a warning line when `cmd` reaches the moment limit.
+fn saturation_line(s: &mut String, cmd: &[f64], axis: &str, lim: f64) {
+    let sat = cmd.iter().filter(|x| x.abs() >= lim).count();
+    if sat > 0 {
+        s.push_str(&format!(
+            "\nwarning: the {axis} moment command saturated on {sat} samples (limit {lim})"
+        ));
+    }
 }
 
 #[cfg(test)]

@@ -358,8 +358,8 @@ impl TuneReport {
 /// One axis of `vrft eval`.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct EvalAxis {
-    /// `roll` or `pitch`.
-    pub axis: Axis,
+    /// `roll`, `pitch` or `yaw`.
+    pub axis: crate::vrft::eval::ScoredAxis,
     /// Segment start, s.
     pub start_s: f64,
     /// Segment end, s.

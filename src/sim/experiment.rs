@@ -4,9 +4,10 @@
 //! ([`Inputs`]) on the control grid.
 //!
 //! Every experiment has the same timeline: `lead_in` seconds of hover, then for each axis in
-//! `axes` one segment of the experiment followed by `rest` seconds of hover. Outside its segments
-//! an axis's excitation and set-point are exactly 0, so METHOD §4 finds the excitation windows by
-//! `*_exc != 0` and METHOD §8 the doublet segments by a non-zero set-point.
+//! `axes` one segment of the experiment followed by `rest` seconds of hover, then (when
+//! `yaw_amplitude` is set) one yaw segment in its own slot, also followed by `rest`. Outside its
+//! segments an axis's excitation and set-point are exactly 0, so METHOD §4 finds the excitation
+//! windows by `*_exc != 0` and METHOD §8 the doublet segments by a non-zero set-point.
 
 use crate::signals::Axis;
 
@@ -112,6 +113,19 @@ pub struct Doublet {
     pub amplitude: f64,
 }
 
+impl Doublet {
+    /// The yaw doublet: 2 s period, 10°. Yaw is driven by the rotors' drag torque (about 10
+    /// rad/s² per unit moment against 170 on roll), so a 0.42 s doublet is over before any yaw
+    /// loop can follow it (standing still would score the best J_r); over 1 s halves a tuned
+    /// loop tracks the heading, and 10° keeps the yaw moment within its limit.
+    pub fn yaw() -> Doublet {
+        Doublet {
+            period: 2.0,
+            amplitude: 10f64.to_radians(),
+        }
+    }
+}
+
 impl Default for Doublet {
     fn default() -> Doublet {
         Doublet {
@@ -172,6 +186,24 @@ pub struct Experiment {
     pub rest: f64,
     /// Vehicle clock at the first sample, s (logs are never re-based to 0). Default 10.
     pub start_time: f64,
+    /// The yaw segment, flown after the roll/pitch segments when set, with its own parameters:
+    /// a PRBS, chirp or step on the yaw moment (normalised), or a doublet on the heading
+    /// set-point ([`Doublet::yaw`]). None (the default): yaw only holds the heading.
+    pub yaw: Option<ExperimentKind>,
+}
+
+/// The default level of a yaw PRBS or chirp, normalised yaw moment: the yaw moment scale (0.35
+/// N·m per unit against 3.1 for roll and pitch) and the larger J_zz make yaw about 16 times less
+/// responsive to a unit of moment, so its excitation is larger than the 0.15 of roll and pitch.
+pub const YAW_MOMENT_AMPLITUDE: f64 = 0.3;
+
+/// The yaw segment on the grid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct YawSegment {
+    /// First sample.
+    pub start: usize,
+    /// Number of samples.
+    pub len: usize,
 }
 
 /// One axis's segment on the grid.
@@ -194,9 +226,37 @@ pub struct Inputs {
     pub exc: [Vec<f64>; 2],
     /// Each axis's segment, in flight order.
     pub segments: Vec<Segment>,
+    /// Heading set-point offsets, rad, one per sample (empty: 0 throughout). The heading held is
+    /// the initial one plus this offset.
+    pub yaw_sp: Vec<f64>,
+    /// Yaw-moment excitation at the mixer, normalised, one per sample (empty: 0 throughout).
+    pub yaw_exc: Vec<f64>,
+    /// The yaw segment, when yaw is flown.
+    pub yaw_segment: Option<YawSegment>,
 }
 
 impl Inputs {
+    /// Inputs without yaw: set-points and excitations on roll and pitch only.
+    pub fn pair(att_sp: [Vec<f64>; 2], exc: [Vec<f64>; 2], segments: Vec<Segment>) -> Inputs {
+        Inputs {
+            att_sp,
+            exc,
+            segments,
+            yaw_sp: Vec::new(),
+            yaw_exc: Vec::new(),
+            yaw_segment: None,
+        }
+    }
+
+    /// The heading set-point offset and the yaw excitation at sample `k` (0 past an empty
+    /// series).
+    pub fn yaw_at(&self, k: usize) -> (f64, f64) {
+        (
+            self.yaw_sp.get(k).copied().unwrap_or(0.0),
+            self.yaw_exc.get(k).copied().unwrap_or(0.0),
+        )
+    }
+
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.att_sp[0].len()
@@ -224,7 +284,28 @@ impl Experiment {
             lead_in: 2.0,
             rest: 3.0,
             start_time: 10.0,
+            yaw: None,
         }
+    }
+
+    /// The same experiment with a yaw segment after the roll/pitch ones: the roll/pitch
+    /// segment's parameters at the yaw level [`YAW_MOMENT_AMPLITUDE`] for a PRBS or chirp,
+    /// [`Doublet::yaw`] for a doublet, the same step for a step.
+    pub fn with_yaw(mut self) -> Experiment {
+        self.yaw = match self.kind {
+            ExperimentKind::Prbs(p) => Some(ExperimentKind::Prbs(Prbs {
+                amplitude: YAW_MOMENT_AMPLITUDE,
+                ..p
+            })),
+            ExperimentKind::Chirp(c) => Some(ExperimentKind::Chirp(Chirp {
+                amplitude: YAW_MOMENT_AMPLITUDE,
+                ..c
+            })),
+            ExperimentKind::Doublet(_) => Some(ExperimentKind::Doublet(Doublet::yaw())),
+            ExperimentKind::Step(s) => Some(ExperimentKind::Step(s)),
+            ExperimentKind::Hover(_) => None,
+        };
+        self
     }
 
     /// The paper's PRBS identification flight (48 s at the defaults).
@@ -242,26 +323,36 @@ impl Experiment {
         Experiment::new(ExperimentKind::Doublet(Doublet::default()))
     }
 
-    /// Seconds of one segment (excitation or doublet), before rounding to samples.
+    /// Seconds of one roll/pitch segment (excitation or doublet), before rounding to samples.
     pub fn segment_seconds(&self) -> f64 {
-        match self.kind {
-            ExperimentKind::Prbs(p) => p.duration,
-            ExperimentKind::Chirp(c) => c.duration,
-            ExperimentKind::Doublet(d) => d.period,
-            ExperimentKind::Step(s) => s.duration,
-            ExperimentKind::Hover(t) => t,
-        }
+        kind_seconds(self.kind)
     }
 
     /// Total flight time, s.
     pub fn flight_seconds(&self) -> f64 {
-        let segments = match self.kind {
-            ExperimentKind::Hover(_) => 1,
-            _ => self.axes.len(),
+        let (segments, yaw) = match self.kind {
+            ExperimentKind::Hover(_) => (1, 0.0),
+            _ => (
+                self.axes.len(),
+                self.yaw.map_or(0.0, |k| kind_seconds(k) + self.rest),
+            ),
         };
-        self.lead_in + segments as f64 * (self.segment_seconds() + self.rest)
+        self.lead_in + segments as f64 * (self.segment_seconds() + self.rest) + yaw
     }
+}
 
+/// Seconds of one segment of `kind`.
+fn kind_seconds(kind: ExperimentKind) -> f64 {
+    match kind {
+        ExperimentKind::Prbs(p) => p.duration,
+        ExperimentKind::Chirp(c) => c.duration,
+        ExperimentKind::Doublet(d) => d.period,
+        ExperimentKind::Step(s) => s.duration,
+        ExperimentKind::Hover(t) => t,
+    }
+}
+
+impl Experiment {
     /// Checks the parameters.
     ///
     /// # Errors
@@ -281,24 +372,45 @@ impl Experiment {
                 self.start_time
             ));
         }
-        let seg = self.segment_seconds();
-        if !(seg.is_finite() && seg > 0.0) {
-            return bad(format!(
-                "the {} segment length {seg} s must be positive",
-                self.kind.name()
-            ));
-        }
         let total = self.flight_seconds();
         if !total.is_finite() || total > MAX_FLIGHT {
             return bad(format!(
                 "the flight would last {total:.1} s; vrft simulates at most {MAX_FLIGHT} s"
             ));
         }
-        if self.axes.is_empty() && !matches!(self.kind, ExperimentKind::Hover(_)) {
+        if self.axes.is_empty()
+            && self.yaw.is_none()
+            && !matches!(self.kind, ExperimentKind::Hover(_))
+        {
             return bad("no axis to fly the experiment on".to_string());
         }
+        validate_kind(self.kind)?;
+        match (self.yaw, self.kind) {
+            (None, _) | (_, ExperimentKind::Hover(_)) => Ok(()),
+            (Some(ExperimentKind::Hover(_)), _) => {
+                bad("the yaw segment must be a prbs, chirp, doublet or step".into())
+            }
+            (Some(kind), _) => validate_kind(kind).map_err(|e| {
+                let text = e.to_string().replace("invalid experiment: ", "");
+                SimError::InvalidExperiment(format!("yaw: {text}"))
+            }),
+        }
+    }
+}
+
+/// Checks one segment's parameters.
+fn validate_kind(kind: ExperimentKind) -> Result<(), SimError> {
+    let bad = |m: String| Err(SimError::InvalidExperiment(m));
+    let seg = kind_seconds(kind);
+    if !(seg.is_finite() && seg > 0.0) {
+        return bad(format!(
+            "the {} segment length {seg} s must be positive",
+            kind.name()
+        ));
+    }
+    {
         let amp_ok = |a: f64| a.is_finite() && a > 0.0;
-        match self.kind {
+        match kind {
             ExperimentKind::Prbs(p) => {
                 if !amp_ok(p.amplitude) {
                     return bad(format!("PRBS amplitude {} must be positive", p.amplitude));
@@ -347,7 +459,9 @@ impl Experiment {
         }
         Ok(())
     }
+}
 
+impl Experiment {
     /// Samples the experiment on a grid of step `ts`. The PRBS sequences start from states drawn
     /// from `rng` (so roll and pitch get different sequences with the same parameters).
     ///
@@ -370,24 +484,17 @@ impl Experiment {
         let samples = |s: f64| (s / ts).round() as usize;
         let lead = samples(self.lead_in);
         let rest = samples(self.rest);
-        let seg = match self.kind {
-            // two equal halves keep the doublet's mean exactly 0
-            ExperimentKind::Doublet(d) => 2 * samples(d.period / 2.0),
-            _ => samples(self.segment_seconds()),
-        };
-        if seg < 2 {
-            return Err(SimError::InvalidExperiment(format!(
-                "the {} segment ({} s) is shorter than 2 samples of {ts} s",
-                self.kind.name(),
-                self.segment_seconds()
-            )));
-        }
+        let seg = segment_samples(self.kind, ts)?;
         let axes: &[Axis] = match self.kind {
             ExperimentKind::Hover(_) => &[],
             _ => &self.axes,
         };
-        let n_seg = axes.len().max(1);
-        let n = lead + n_seg * (seg + rest);
+        let yaw = match (self.kind, self.yaw) {
+            (ExperimentKind::Hover(_), _) | (_, None) => None,
+            (_, Some(kind)) => Some((kind, segment_samples(kind, ts)?)),
+        };
+        let yaw_slot = yaw.map_or(0, |(_, len)| len + rest);
+        let n = lead + axes.len().max(usize::from(yaw.is_none())) * (seg + rest) + yaw_slot;
         let mut att_sp = [vec![0.0; n], vec![0.0; n]];
         let mut exc = [vec![0.0; n], vec![0.0; n]];
         let mut segments = Vec::with_capacity(axes.len());
@@ -399,58 +506,94 @@ impl Experiment {
                 len: seg,
             });
             let a = axis.index();
-            let (sp_out, exc_out) = (&mut att_sp[a], &mut exc[a]);
-            let (Some(sp_out), Some(exc_out)) = (
-                sp_out.get_mut(start..start + seg),
-                exc_out.get_mut(start..start + seg),
-            ) else {
-                continue; // unreachable: n covers every segment
-            };
-            match self.kind {
-                ExperimentKind::Prbs(p) => {
-                    let bit = samples(p.clock);
-                    if bit < 1 {
-                        return Err(SimError::InvalidExperiment(format!(
-                            "PRBS clock {} s is shorter than one sample of {ts} s",
-                            p.clock
-                        )));
-                    }
-                    let mut lfsr = Lfsr::new(rng);
-                    let mut level = 0.0;
-                    for (j, x) in exc_out.iter_mut().enumerate() {
-                        if j % bit == 0 {
-                            level = if lfsr.next_bit() {
-                                p.amplitude
-                            } else {
-                                -p.amplitude
-                            };
-                        }
-                        *x = level;
-                    }
+            let r = start..start + seg;
+            fill(
+                self.kind,
+                &mut att_sp[a][r.clone()],
+                &mut exc[a][r],
+                ts,
+                rng,
+            )?;
+        }
+        let mut inputs = Inputs::pair(att_sp, exc, segments);
+        if let Some((kind, len)) = yaw {
+            let start = lead + axes.len() * (seg + rest);
+            let (mut sp, mut ex) = (vec![0.0; n], vec![0.0; n]);
+            let r = start..start + len;
+            fill(kind, &mut sp[r.clone()], &mut ex[r], ts, rng)?;
+            inputs.yaw_sp = sp;
+            inputs.yaw_exc = ex;
+            inputs.yaw_segment = Some(YawSegment { start, len });
+        }
+        Ok(inputs)
+    }
+}
+
+/// Samples of one segment of `kind` at `ts` (a doublet: two equal halves, so its mean is
+/// exactly 0).
+fn segment_samples(kind: ExperimentKind, ts: f64) -> Result<usize, SimError> {
+    let samples = |s: f64| (s / ts).round() as usize;
+    let seg = match kind {
+        ExperimentKind::Doublet(d) => 2 * samples(d.period / 2.0),
+        _ => samples(kind_seconds(kind)),
+    };
+    if seg < 2 {
+        return Err(SimError::InvalidExperiment(format!(
+            "the {} segment ({} s) is shorter than 2 samples of {ts} s",
+            kind.name(),
+            kind_seconds(kind)
+        )));
+    }
+    Ok(seg)
+}
+
+/// Writes one segment of `kind` into its set-point and excitation slices (equal lengths).
+fn fill(
+    kind: ExperimentKind,
+    sp_out: &mut [f64],
+    exc_out: &mut [f64],
+    ts: f64,
+    rng: &mut Rng,
+) -> Result<(), SimError> {
+    match kind {
+        ExperimentKind::Prbs(p) => {
+            let bit = (p.clock / ts).round() as usize;
+            if bit < 1 {
+                return Err(SimError::InvalidExperiment(format!(
+                    "PRBS clock {} s is shorter than one sample of {ts} s",
+                    p.clock
+                )));
+            }
+            let mut lfsr = Lfsr::new(rng);
+            let mut level = 0.0;
+            for (j, x) in exc_out.iter_mut().enumerate() {
+                if j % bit == 0 {
+                    level = if lfsr.next_bit() {
+                        p.amplitude
+                    } else {
+                        -p.amplitude
+                    };
                 }
-                ExperimentKind::Chirp(c) => {
-                    // sample j of the segment is the waveform at (j + ½) Ts: every sample of the
-                    // segment is inside the record (the window is 0 at both ends)
-                    for (j, x) in exc_out.iter_mut().enumerate() {
-                        *x = c.value((j as f64 + 0.5) * ts);
-                    }
-                }
-                ExperimentKind::Doublet(d) => {
-                    let half = seg / 2;
-                    for (j, x) in sp_out.iter_mut().enumerate() {
-                        *x = if j < half { d.amplitude } else { -d.amplitude };
-                    }
-                }
-                ExperimentKind::Step(s) => exc_out.fill(s.amplitude),
-                ExperimentKind::Hover(_) => {}
+                *x = level;
             }
         }
-        Ok(Inputs {
-            att_sp,
-            exc,
-            segments,
-        })
+        ExperimentKind::Chirp(c) => {
+            // sample j of the segment is the waveform at (j + ½) Ts: every sample of the
+            // segment is inside the record (the window is 0 at both ends)
+            for (j, x) in exc_out.iter_mut().enumerate() {
+                *x = c.value((j as f64 + 0.5) * ts);
+            }
+        }
+        ExperimentKind::Doublet(d) => {
+            let half = sp_out.len() / 2;
+            for (j, x) in sp_out.iter_mut().enumerate() {
+                *x = if j < half { d.amplitude } else { -d.amplitude };
+            }
+        }
+        ExperimentKind::Step(s) => exc_out.fill(s.amplitude),
+        ExperimentKind::Hover(_) => {}
     }
+    Ok(())
 }
 
 /// A 10-bit Fibonacci LFSR with the primitive polynomial x¹⁰ + x⁷ + 1: a maximal-length

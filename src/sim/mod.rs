@@ -27,8 +27,10 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector3;
 use serde::Deserialize;
 
-pub use experiment::{Chirp, Doublet, Experiment, ExperimentKind, Inputs, Prbs, Segment, Step};
-pub use vehicle::{Inertia, Noise, Plant, State, Vehicle, YawHold};
+pub use experiment::{
+    Chirp, Doublet, Experiment, ExperimentKind, Inputs, Prbs, Segment, Step, YawSegment,
+};
+pub use vehicle::{Inertia, Noise, Plant, State, Vehicle};
 
 use crate::signals::{Channel, Signals};
 use crate::vrft::controller::{
@@ -205,12 +207,40 @@ pub fn experiment_rng(seed: u64) -> Rng {
     Rng::stream(seed, EXPERIMENT_STREAM)
 }
 
+/// What flies: the roll/pitch cascade, the yaw cascade and the inner PIDs' derivative form.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Autopilot {
+    /// Roll/pitch gains (2x2).
+    pub gains: Gains,
+    /// Yaw gains: outer P on the wrapped heading error, inner PID on the yaw rate.
+    pub yaw: YawGains,
+    /// The inner PIDs' form (roll, pitch and yaw alike).
+    pub class: ControllerClass,
+}
+
+impl Autopilot {
+    /// `gains` on roll and pitch with the yaw baseline, in form `class`.
+    pub fn new(gains: Gains, class: ControllerClass) -> Autopilot {
+        Autopilot {
+            gains,
+            yaw: YawGains::baseline(),
+            class,
+        }
+    }
+
+    /// The same with these yaw gains.
+    pub fn with_yaw(mut self, yaw: YawGains) -> Autopilot {
+        self.yaw = yaw;
+        self
+    }
+}
+
 /// Simulates a flight on given per-sample inputs (set-points and mixer excitations), as
-/// [`simulate_with`] does for an experiment's; the record's clock starts at `start_time`.
+/// [`simulate_with`] does for an experiment's, with the yaw baseline; the record's clock starts
+/// at `start_time`.
 ///
 /// # Errors
-/// As [`simulate_with`]; [`SimError::InvalidExperiment`] when the inputs are longer than
-/// [`experiment::MAX_SAMPLES`], their four series differ in length or hold non-finite values.
+/// As [`simulate_autopilot`].
 pub fn simulate_inputs(
     vehicle: &Vehicle,
     gains: &Gains,
@@ -219,18 +249,41 @@ pub fn simulate_inputs(
     start_time: f64,
     seed: u64,
 ) -> Result<Signals, SimError> {
+    let ap = Autopilot::new(*gains, class);
+    simulate_autopilot(vehicle, &ap, inputs, start_time, seed)
+}
+
+/// Simulates a flight of `ap` on given inputs. Each sample: measure (state + white noise); the
+/// roll/pitch cascade runs on the attitude set-points; the yaw cascade, the same class with one
+/// axis, runs `r_sp = K_P^O · angle_error(ψ_sp, ψ)` (the heading set-point is the initial
+/// heading plus `inputs.yaw_sp`, wrapped) and its PID on the yaw rate; each excitation is added
+/// at the mixer, the sums saturated (each controller integrating conditionally), the row logged
+/// and the plant integrated over one sample.
+///
+/// # Errors
+/// As [`simulate_with`]; [`SimError::InvalidExperiment`] when the inputs are longer than
+/// [`experiment::MAX_SAMPLES`], their series differ in length or hold non-finite values.
+pub fn simulate_autopilot(
+    vehicle: &Vehicle,
+    ap: &Autopilot,
+    inputs: &Inputs,
+    start_time: f64,
+    seed: u64,
+) -> Result<Signals, SimError> {
     vehicle.validate()?;
-    check_gains(gains)?;
+    check_gains(&ap.gains)?;
+    check_yaw_gains(&ap.yaw)?;
     let ts = vehicle.ts;
     let n = inputs.len();
     check_inputs(inputs, start_time)?;
     let mut noise = Rng::stream(seed, NOISE_STREAM);
     let mut plant = Plant::new(vehicle)?;
-    let mut ctl = CascadeController::new(*gains, ts, class).with_limit(vehicle.moment_limit);
-    let mut sig = Signals::zeros(n, ts, start_time);
     let lim = vehicle.moment_limit;
+    let mut ctl = CascadeController::new(ap.gains, ts, ap.class).with_limit(lim);
+    let mut yaw_ctl = CascadeController::new(ap.yaw.as_axis_gains(), ts, ap.class).with_limit(lim);
+    let mut sig = Signals::zeros(n, ts, start_time);
     let (sa, sr) = (vehicle.noise.angle, vehicle.noise.rate);
-    let yaw = vehicle.yaw_hold;
+    let heading0 = vehicle.initial.attitude[2];
     for k in 0..n {
         let st = plant.state;
         let att = st.attitude + Vector3::new(noise.normal(), noise.normal(), noise.normal()) * sa;
@@ -244,8 +297,15 @@ pub fn simulate_inputs(
             exc,
         );
         let cmd = out.cmd;
-        let yaw_rate_sp = yaw.angle_p * wrap_pi(-att[2]);
-        let yaw_cmd = (yaw.rate_p * (yaw_rate_sp - rate[2])).clamp(-lim, lim);
+        let (yaw_offset, yaw_exc) = inputs.yaw_at(k);
+        let (heading, heading_sp) = (wrap_pi(att[2]), wrap_pi(heading0 + yaw_offset));
+        let yaw_rate_sp = ap.yaw.outer_p * wrap_pi(heading_sp - heading);
+        let yaw_out = yaw_ctl.step_inner_excited(
+            Vec2::new(yaw_rate_sp, 0.0),
+            Vec2::new(rate[2], 0.0),
+            Vec2::new(yaw_exc, 0.0),
+        );
+        let yaw_cmd = yaw_out.cmd[0];
         let row = [
             att[0],
             att[1],
@@ -265,6 +325,7 @@ pub fn simulate_inputs(
                 *slot = v;
             }
         }
+        let _ = (heading, heading_sp, yaw_exc);
         plant.step(Vector3::new(cmd[0], cmd[1], yaw_cmd), ts, vehicle.substeps);
         check_state(&plant.state, start_time + (k + 1) as f64 * ts)?;
     }
@@ -280,10 +341,13 @@ fn check_inputs(inputs: &Inputs, start_time: f64) -> Result<(), SimError> {
             .iter()
             .chain(inputs.exc.iter())
             .any(|v| v.len() != n)
+        || [&inputs.yaw_sp, &inputs.yaw_exc]
+            .iter()
+            .any(|v| !v.is_empty() && v.len() != n)
         || !start_time.is_finite()
     {
         return Err(SimError::InvalidExperiment(format!(
-            "inputs must be four series of equal length up to {} samples (got {} / {} / {} / {}) and a finite start time",
+            "inputs must be four series of equal length up to {} samples (got {} / {} / {} / {}; the yaw series empty or of that length) and a finite start time",
             experiment::MAX_SAMPLES,
             inputs.att_sp[0].len(),
             inputs.att_sp[1].len(),
@@ -295,6 +359,7 @@ fn check_inputs(inputs: &Inputs, start_time: f64) -> Result<(), SimError> {
         .att_sp
         .iter()
         .chain(inputs.exc.iter())
+        .chain([&inputs.yaw_sp, &inputs.yaw_exc])
         .any(|v| v.iter().any(|x| !x.is_finite()))
     {
         return Err(SimError::InvalidExperiment(

@@ -258,11 +258,7 @@ impl Script {
                 len: values.len(),
             });
         }
-        Ok(Inputs {
-            att_sp,
-            exc,
-            segments,
-        })
+        Ok(Inputs::pair(att_sp, exc, segments))
     }
 }
 

@@ -89,26 +89,6 @@ impl Default for Noise {
     }
 }
 
-/// The yaw hold loop: a P on the yaw angle (set-point 0) cascaded with a P on the yaw rate, run
-/// at the control rate. It only keeps the vehicle pointing; VRFT does not see it.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct YawHold {
-    /// Yaw-rate set-point per rad of yaw error, (rad/s)/rad. Default 2.0.
-    pub angle_p: f64,
-    /// Normalised yaw moment per (rad/s) of yaw-rate error. Default 1.0.
-    pub rate_p: f64,
-}
-
-impl Default for YawHold {
-    fn default() -> YawHold {
-        YawHold {
-            angle_p: 2.0,
-            rate_p: 1.0,
-        }
-    }
-}
-
 /// The state at the start of the flight.
 #[derive(Clone, Copy, Debug, PartialEq, Default, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -151,8 +131,6 @@ pub struct Vehicle {
     pub moment_bias: [f64; 3],
     /// Sensor noise.
     pub noise: Noise,
-    /// Yaw hold loop.
-    pub yaw_hold: YawHold,
     /// Initial state.
     pub initial: Initial,
 }
@@ -170,7 +148,6 @@ impl Default for Vehicle {
             damping: [0.03, 0.03, 0.02],
             moment_bias: [0.0; 3],
             noise: Noise::default(),
-            yaw_hold: YawHold::default(),
             initial: Initial::default(),
         }
     }
@@ -251,8 +228,6 @@ impl Vehicle {
                 self.noise.rate,
                 "a standard deviation ≥ 0 rad/s",
             ),
-            ("yaw_hold.angle_p", self.yaw_hold.angle_p, "a gain ≥ 0"),
-            ("yaw_hold.rate_p", self.yaw_hold.rate_p, "a gain ≥ 0"),
         ];
         for (field, x, need) in checks {
             if !nonneg(x) {

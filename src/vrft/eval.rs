@@ -17,11 +17,65 @@ use crate::signals::{Axis, Signals};
 use crate::units::Seconds;
 use crate::window::detect::{self, DetectOptions, Manoeuvre, Rejected, Shape};
 
+/// The axis a score is for: roll or pitch (the [`Axis`] pair) or yaw (scored on the wrapped
+/// heading error). Serialised `"roll"`, `"pitch"`, `"yaw"`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ScoredAxis {
+    /// Roll.
+    Roll,
+    /// Pitch.
+    Pitch,
+    /// Yaw (heading).
+    Yaw,
+}
+
+impl ScoredAxis {
+    /// `"roll"`, `"pitch"` or `"yaw"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ScoredAxis::Roll => "roll",
+            ScoredAxis::Pitch => "pitch",
+            ScoredAxis::Yaw => "yaw",
+        }
+    }
+
+    /// The roll/pitch axis, None for yaw.
+    pub fn pair(self) -> Option<Axis> {
+        match self {
+            ScoredAxis::Roll => Some(Axis::Roll),
+            ScoredAxis::Pitch => Some(Axis::Pitch),
+            ScoredAxis::Yaw => None,
+        }
+    }
+}
+
+impl From<Axis> for ScoredAxis {
+    fn from(a: Axis) -> ScoredAxis {
+        match a {
+            Axis::Roll => ScoredAxis::Roll,
+            Axis::Pitch => ScoredAxis::Pitch,
+        }
+    }
+}
+
+impl PartialEq<Axis> for ScoredAxis {
+    fn eq(&self, a: &Axis) -> bool {
+        self.pair() == Some(*a)
+    }
+}
+
+impl PartialEq<ScoredAxis> for Axis {
+    fn eq(&self, a: &ScoredAxis) -> bool {
+        a == self
+    }
+}
+
 /// Scores of one axis: the mean over its manoeuvres.
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct AxisScore {
     /// Axis whose set-point moved.
-    pub axis: Axis,
+    pub axis: ScoredAxis,
     /// Start of the first segment, s.
     pub start_s: Seconds,
     /// End of the last segment, s.
@@ -40,7 +94,7 @@ pub struct AxisScore {
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct DoubletScore {
     /// Axis whose set-point moved.
-    pub axis: Axis,
+    pub axis: ScoredAxis,
     /// What found it: `doublet`, `pulse` or `3211`, or `manual` for a `--window` span.
     pub rule: &'static str,
     /// Segment start, s.
@@ -167,7 +221,7 @@ fn score_with(s: &Signals, m: &Manoeuvre, model_sp: &[f64], step: &[f64]) -> Dou
         sc += ok * ok;
     }
     DoubletScore {
-        axis: ax,
+        axis: ax.into(),
         rule: m.shape.name(),
         start_s: s.time_s.get(m.first).copied().unwrap_or(0.0),
         end_s: s.time_s.get(last).copied().unwrap_or(0.0),
@@ -326,7 +380,7 @@ pub fn evaluate_spans(
 /// Per-axis means of scored manoeuvres (one manoeuvre: its own numbers).
 fn means(doublets: &[DoubletScore]) -> Vec<AxisScore> {
     let mut axes = Vec::new();
-    for ax in Axis::BOTH {
+    for ax in [ScoredAxis::Roll, ScoredAxis::Pitch, ScoredAxis::Yaw] {
         let own: Vec<&DoubletScore> = doublets.iter().filter(|d| d.axis == ax).collect();
         let (Some(first), Some(last)) = (own.first(), own.last()) else {
             continue;
@@ -434,7 +488,7 @@ mod tests {
             .doublets
             .iter()
             .map(|d| crate::window::Window {
-                axis: Some(d.axis),
+                axis: d.axis.pair(),
                 first: d.first,
                 last: d.last,
                 source: "manual".into(),
