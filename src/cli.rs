@@ -563,6 +563,10 @@ pub struct EvalArgs {
     /// Custom discrete outer reference model `NUM/DEN` (overrides --outer).
     #[arg(long, value_name = "NUM/DEN")]
     pub outer_tf: Option<String>,
+    /// The yaw loop's outer (heading) reference model its manoeuvres are scored against (yaw
+    /// set-point doublets are scored when the log has yaw and yaw_sp).
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "2,0.8")]
+    pub yaw_outer: String,
     /// Which vehicle and topic instance to read.
     #[command(flatten)]
     pub select: LogSelectArgs,
@@ -614,6 +618,16 @@ pub struct ValidateArgs {
     /// Outer reference model J_M is computed against.
     #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,0.7")]
     pub outer: String,
+    /// The yaw loop's inner (yaw-rate) reference model its rate loop is compared with.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,1.0")]
+    pub yaw_inner: String,
+    /// The yaw loop's outer (heading) reference model its J_M is computed against.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "2,0.8")]
+    pub yaw_outer: String,
+    /// Fly roll and pitch doublets only (by default a yaw doublet, 2 s and 10°, follows them,
+    /// flown with each file's `gains.yaw`, else the yaw baseline).
+    #[arg(long)]
+    pub no_yaw: bool,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,

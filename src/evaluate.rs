@@ -1,6 +1,8 @@
 //! Scoring a flight's manoeuvres, the document `vrft eval` prints and `vrft.eval` returns: the
 //! doublets, pulses and 3-2-1-1s of a log (or the spans given), each scored with J_M and J_r
 //! (METHOD §8) on the deviation from its trim, with the mean per axis (the paper's Table 5).
+//! Yaw set-point manoeuvres are scored too, on the wrapped heading error, when the log has the
+//! heading and its set-point.
 
 use std::path::{Path, PathBuf};
 
@@ -9,7 +11,8 @@ use anyhow::Context;
 use crate::log::ReadOptions;
 use crate::report::{EvalReport, FlyingController};
 use crate::signals::Channel;
-use crate::vrft::eval::{evaluate_flight, evaluate_spans};
+use crate::vrft::eval::{evaluate_spans, evaluate_with_yaw};
+use crate::vrft::ReferenceModel;
 use crate::window::detect::DetectOptions;
 
 /// What to score, as the user gives it (the flags of `vrft eval`, the keywords of `vrft.eval`).
@@ -20,6 +23,9 @@ pub struct EvalRequest {
     pub outer: String,
     /// Custom discrete outer model `NUM/DEN` (overrides `outer`).
     pub outer_tf: Option<String>,
+    /// The yaw loop's outer model `W,ZETA[,DELAY]` (yaw set-point manoeuvres are scored against
+    /// it when the log has `yaw` and `yaw_sp`).
+    pub yaw_outer: String,
     /// Seconds added after each manoeuvre.
     pub tail: f64,
     /// The controller that was flying, when the log does not say: a `vrft tune` JSON.
@@ -35,6 +41,7 @@ impl Default for EvalRequest {
         EvalRequest {
             outer: "10,0.7".into(),
             outer_tf: None,
+            yaw_outer: "2,0.8".into(),
             tail: 0.0,
             gains: None,
             windows: Vec::new(),
@@ -82,8 +89,12 @@ pub fn evaluate(file: &Path, r: &EvalRequest) -> anyhow::Result<EvalReport> {
         tail_s: r.tail,
         ..DetectOptions::default()
     };
+    let yaw_mo = match s.has_yaw() && s.has(Channel::YawSp) {
+        true => Some(ReferenceModel::parse_spec(&r.yaw_outer, s.ts).context("--yaw-outer")?),
+        false => None,
+    };
     let e = if r.windows.is_empty() {
-        evaluate_flight(s, &mo, &opts)
+        evaluate_with_yaw(s, &mo, yaw_mo.as_ref(), &opts)
     } else {
         let spans = r
             .windows

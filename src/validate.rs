@@ -1,15 +1,16 @@
 //! Validation of gain sets in the simulator, the document `vrft validate` prints and
 //! `vrft.validate` returns: the baseline and each gain set flown through the simulated doublets
-//! in the controller form it names ([`crate::sim::validation::validate_with`]), one
-//! [`Validation`] each, and the verdict ([`failure`]) that makes the CLI exit 1.
+//! (roll, pitch, then yaw with the set's yaw gains or the yaw baseline) in the controller form it
+//! names ([`crate::sim::validation::validate_autopilot`]), one [`Validation`] each, and the
+//! verdict ([`failure`]) that makes the CLI exit 1.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 
-use crate::sim::validation::{validate_with, Options, Validation};
-use crate::sim::{GainSet, Vehicle};
-use crate::vrft::{ControllerClass, Gains, ReferenceModel};
+use crate::sim::validation::{validate_autopilot, Options, Validation};
+use crate::sim::{Autopilot, Experiment, GainSet, Vehicle};
+use crate::vrft::{ControllerClass, ReferenceModel};
 
 /// How the flights are flown and judged (the flags of `vrft validate`, the keywords of
 /// `vrft.validate`). [`ValidateRequest::default`] is the CLI's defaults.
@@ -27,6 +28,13 @@ pub struct ValidateRequest {
     pub controller: Option<ControllerClass>,
     /// Seconds after each doublet included in its costs.
     pub tail: f64,
+    /// Fly the yaw doublet too (after roll and pitch): each set's `gains.yaw`, else the yaw
+    /// baseline.
+    pub yaw: bool,
+    /// The yaw loop's inner reference model `W,ZETA[,DELAY]` (its rate loop is compared with).
+    pub yaw_inner: String,
+    /// The yaw loop's outer reference model `W,ZETA[,DELAY]` (its J_M).
+    pub yaw_outer: String,
 }
 
 impl Default for ValidateRequest {
@@ -38,6 +46,9 @@ impl Default for ValidateRequest {
             seed: 1,
             controller: None,
             tail: 0.0,
+            yaw: true,
+            yaw_inner: "10,1.0".into(),
+            yaw_outer: "2,0.8".into(),
         }
     }
 }
@@ -87,8 +98,16 @@ pub fn validate(sets: &[GainSource], r: &ValidateRequest) -> anyhow::Result<Vec<
     };
     let mi = ReferenceModel::parse_spec(&r.inner, vehicle.ts).context("--inner")?;
     let mo = ReferenceModel::parse_spec(&r.outer, vehicle.ts).context("--outer")?;
+    let yaw_mi = ReferenceModel::parse_spec(&r.yaw_inner, vehicle.ts).context("--yaw-inner")?;
+    let yaw_mo = ReferenceModel::parse_spec(&r.yaw_outer, vehicle.ts).context("--yaw-outer")?;
+    let experiment = match r.yaw {
+        true => Experiment::doublet().with_yaw(),
+        false => Experiment::doublet(),
+    };
     let opts = Options {
         tail_s: r.tail,
+        experiment,
+        yaw_models: Some((yaw_mi, yaw_mo)),
         ..Options::default()
     };
     if !(r.tail.is_finite() && (0.0..=opts.experiment.rest).contains(&r.tail)) {
@@ -98,19 +117,20 @@ pub fn validate(sets: &[GainSource], r: &ValidateRequest) -> anyhow::Result<Vec<
             opts.experiment.rest
         );
     }
-    let fly = |label: &str, g: &Gains, class| {
-        validate_with(label, &vehicle, g, class, &mi, &mo, r.seed, &opts)
+    let fly = |label: &str, set: &GainSet, class| {
+        let ap = Autopilot::new(set.gains, class).with_yaw(set.yaw_or_baseline());
+        validate_autopilot(label, &vehicle, &ap, (&mi, &mo), r.seed, &opts)
     };
     let mut rows = vec![fly(
         "baseline",
-        &Gains::baseline(),
+        &GainSet::baseline(),
         r.controller.unwrap_or_default(),
     )
     .context("flying the baseline")?];
     for src in sets {
         let (label, set, name) = src.read()?;
         rows.push(
-            fly(&label, &set.gains, set.form(r.controller))
+            fly(&label, &set, set.form(r.controller))
                 .with_context(|| format!("flying the gains of {name}"))?,
         );
     }

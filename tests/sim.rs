@@ -610,3 +610,168 @@ fn chirp_windows_are_found_by_nonzero_excitation() {
             .all(|&x| x == 0.0));
     }
 }
+
+/// The spans of `v` where it is not 0, as (first, last) index pairs.
+fn nonzero_runs(v: &[f64]) -> Vec<(usize, usize)> {
+    let mut runs: Vec<(usize, usize)> = Vec::new();
+    for (k, x) in v.iter().enumerate() {
+        if *x == 0.0 {
+            continue;
+        }
+        match runs.last_mut() {
+            Some(r) if r.1 + 1 == k => r.1 = k,
+            _ => runs.push((k, k)),
+        }
+    }
+    runs
+}
+
+#[test]
+fn axes_put_each_excitation_in_its_own_slot_and_yaw_alone_only_in_yaw_exc() {
+    let dir = common::tmpdir("tests-sim", "axes");
+    let out = dir.join("y.csv");
+    let o = out.to_str().unwrap();
+    let run = |args: &[&str]| {
+        let mut a = vec!["sim", "--experiment", "prbs", "--duration", "4", "--force", "-o", o];
+        a.extend_from_slice(args);
+        let r = Command::new(env!("CARGO_BIN_EXE_vrft")).args(&a).output().unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        vrft::signals::csv::read_path(&out).unwrap().signals
+    };
+    let yaw = run(&["--axes", "yaw"]);
+    assert!(yaw.has_yaw());
+    assert!(yaw.get(Channel::RollExc).iter().all(|x| *x == 0.0));
+    assert!(yaw.get(Channel::PitchExc).iter().all(|x| *x == 0.0));
+    // one 4 s segment after the 2 s lead-in, at the yaw level ±0.3, then the 3 s rest
+    assert_eq!(nonzero_runs(yaw.get(Channel::YawExc)), vec![(500, 1499)]);
+    assert!(yaw.get(Channel::YawExc)[500..1500].iter().all(|x| x.abs() == 0.3));
+    assert_eq!(yaw.len(), 500 + 1000 + 750);
+    // the heading set-point stays put: yaw is excited at the mixer, as roll and pitch are
+    assert!(yaw.get(Channel::YawSp).iter().all(|x| *x == 0.0));
+    // the heading moved with the excitation and the yaw command follows it
+    let moved = yaw.get(Channel::Yaw)[500..1500].iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    assert!(moved > 2f64.to_radians(), "{moved}");
+    // roll, pitch, yaw in that order, each in its own slot; the default is roll, pitch only
+    let all = run(&["--axes", "yaw,roll,pitch", "--yaw-amplitude", "0.2"]);
+    let slot = 1000 + 750;
+    assert_eq!(nonzero_runs(all.get(Channel::RollExc)), vec![(500, 1499)]);
+    assert_eq!(nonzero_runs(all.get(Channel::PitchExc)), vec![(500 + slot, 1499 + slot)]);
+    assert_eq!(
+        nonzero_runs(all.get(Channel::YawExc)),
+        vec![(500 + 2 * slot, 1499 + 2 * slot)]
+    );
+    assert!(all.get(Channel::YawExc).iter().all(|x| x.abs() == 0.2 || *x == 0.0));
+    let pair = run(&[]);
+    assert!(pair.get(Channel::YawExc).iter().all(|x| *x == 0.0));
+    assert_eq!(pair.len(), 500 + 2 * slot);
+    // the roll and pitch segments fly the same with and without the yaw slot after them
+    assert_eq!(pair.get(Channel::Roll), &all.get(Channel::Roll)[..pair.len()]);
+    let r = Command::new(env!("CARGO_BIN_EXE_vrft"))
+        .args(["sim", "--experiment", "prbs", "--yaw-amplitude", "0.2", "-o", o, "--force"])
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&r.stderr).contains("--axes"));
+    for bad in ["heave", "roll,roll", ""] {
+        let r = Command::new(env!("CARGO_BIN_EXE_vrft"))
+            .args(["sim", "--experiment", "prbs", "--axes", bad, "-o", o, "--force"])
+            .output()
+            .unwrap();
+        assert_eq!(r.status.code(), Some(2), "--axes `{bad}`");
+    }
+}
+
+/// The yaw loop the simulator flies is the file's, in the autopilot's position form: every
+/// recorded yaw command is recomputed here from the recorded heading, set-point and yaw rate
+/// (outer P on the wrapped heading error, PID on the rate, derivative on the measurement).
+#[test]
+fn the_yaw_command_is_the_files_yaw_cascade_on_the_recorded_signals() {
+    let dir = common::tmpdir("tests-sim", "yaw-cascade");
+    let gains = dir.join("g.json");
+    let yaw = vrft::vrft::YawGains {
+        outer_p: 3.0,
+        inner_p: 0.6,
+        inner_i: 0.2,
+        inner_d: 0.004,
+    };
+    let m = |x: f64| serde_json::json!([[x, 0.0], [0.0, x]]);
+    let doc = serde_json::json!({"gains": {"outer_p": m(6.5), "inner_p": m(0.15),
+        "inner_i": m(0.05), "inner_d": m(0.003), "yaw": yaw}});
+    std::fs::write(&gains, doc.to_string()).unwrap();
+    let out = dir.join("d.csv");
+    let args = ["sim", "--experiment", "doublet", "--axes", "roll,pitch,yaw", "--gains"];
+    let r = Command::new(env!("CARGO_BIN_EXE_vrft"))
+        .args(args)
+        .args([gains.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let s = vrft::signals::csv::read_path(&out).unwrap().signals;
+    let (y, sp, rate) = (s.get(Channel::Yaw), s.get(Channel::YawSp), s.get(Channel::YawRate));
+    let (rate_sp, cmd) = (s.get(Channel::YawRateSp), s.get(Channel::YawCmd));
+    // the yaw doublet: ±10° for 1 s each after the roll and pitch slots
+    let runs = nonzero_runs(sp);
+    assert_eq!(runs.len(), 1);
+    assert_eq!(runs[0].1 + 1 - runs[0].0, 500);
+    let (mut sum, mut r1) = (0.0, 0.0);
+    let mut worst: f64 = 0.0;
+    for k in 0..s.len() {
+        let want_sp = yaw.outer_p * vrft::signals::angle_error(sp[k], y[k]);
+        assert!((rate_sp[k] - want_sp).abs() < 1e-12, "rate set-point at {k}");
+        let e = rate_sp[k] - rate[k];
+        sum += e;
+        let u = yaw.inner_p * e + yaw.inner_i * TS * sum - yaw.inner_d * (rate[k] - r1) / TS;
+        r1 = rate[k];
+        assert!(u.abs() < 1.0, "the yaw command saturated at {k}: the test needs the linear form");
+        worst = worst.max((cmd[k] - u).abs());
+    }
+    assert!(worst < 1e-9, "{worst}");
+}
+
+/// A heading that crosses ±π flies and scores as one that does not: the same yaw doublet from a
+/// heading of 179° (the +10° step crosses π) and from 0° gives the same J_r in `vrft eval`,
+/// which is the mean squared wrapped heading error over the doublet.
+#[test]
+fn eval_scores_a_simulated_yaw_doublet_across_the_wrap() {
+    let dir = common::tmpdir("tests-sim", "yaw-eval");
+    let score = |heading_deg: f64| {
+        let veh = dir.join(format!("v{heading_deg}.toml"));
+        let toml = format!("[initial]\nattitude = [0.0, 0.0, {}]\n", heading_deg.to_radians());
+        std::fs::write(&veh, toml).unwrap();
+        let out = dir.join(format!("d{heading_deg}.csv"));
+        let o = out.to_str().unwrap();
+        let vrft = env!("CARGO_BIN_EXE_vrft");
+        let sim = ["sim", "--experiment", "doublet", "--axes", "yaw", "--vehicle"];
+        let r = Command::new(vrft).args(sim).args([veh.to_str().unwrap(), "-o", o]).output().unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let r = Command::new(vrft).args(["eval", o, "--format", "json"]).output().unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+        let doc: serde_json::Value = serde_json::from_slice(&r.stdout).unwrap();
+        let s = vrft::signals::csv::read_path(&out).unwrap().signals;
+        (doc, s)
+    };
+    let (d0, s0) = score(0.0);
+    let (d1, s1) = score(179.0);
+    let y1 = s1.get(Channel::Yaw);
+    assert!(y1.iter().any(|x| *x < -3.0) && y1.iter().any(|x| *x > 3.0), "the heading crosses ±π");
+    for (doc, s) in [(&d0, &s0), (&d1, &s1)] {
+        let axes = doc["axes"].as_array().unwrap();
+        assert_eq!(axes.len(), 1, "{doc}");
+        assert_eq!(axes[0]["axis"], "yaw");
+        let dbl = &doc["doublets"][0];
+        let (first, last) = (dbl["first"].as_u64().unwrap() as usize, dbl["last"].as_u64().unwrap() as usize);
+        // the detector's segment is the set-point's: 2 s of the doublet
+        assert_eq!(last + 1 - first, 500);
+        let (y, sp) = (s.get(Channel::Yaw), s.get(Channel::YawSp));
+        let want = (first..=last)
+            .map(|k| vrft::signals::angle_error(sp[k], y[k]).powi(2))
+            .sum::<f64>()
+            / 500.0;
+        let got = axes[0]["j_r"].as_f64().unwrap();
+        assert!((got - want).abs() < 1e-12 * want, "{got} vs {want}");
+        assert!((dbl["amplitude"].as_f64().unwrap() - 10f64.to_radians()).abs() < 1e-9);
+    }
+    let j = |d: &serde_json::Value, k: &str| d["axes"][0][k].as_f64().unwrap();
+    assert!((j(&d0, "j_r") - j(&d1, "j_r")).abs() < 1e-9 * j(&d0, "j_r"));
+    assert!((j(&d0, "j_m") - j(&d1, "j_m")).abs() < 1e-9 * j(&d0, "j_m"));
+}

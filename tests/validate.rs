@@ -265,3 +265,66 @@ fn tail_extends_the_scored_segment() {
         assert_has(&text(&o.stderr), &["--tail"]);
     }
 }
+
+/// A hand-tuned yaw loop: twice the heading P of the baseline, the rate P doubled and a larger
+/// integral (the linearised yaw axis puts its rate loop near 6 rad/s against the baseline's 3).
+fn hand_tuned_yaw() -> vrft::vrft::YawGains {
+    vrft::vrft::YawGains {
+        outer_p: 3.0,
+        inner_p: 0.6,
+        inner_i: 0.2,
+        inner_d: 0.0,
+    }
+}
+
+#[test]
+fn yaw_doublets_fly_the_files_yaw_gains_and_a_tuned_yaw_loop_tracks_better() {
+    let d = tmpdir("yaw");
+    let with = d.join("with.json");
+    let without = d.join("without.json");
+    let mut doc: serde_json::Value =
+        serde_json::from_str(&gains_json(&Gains::baseline(), None)).unwrap();
+    std::fs::write(&without, doc.to_string()).unwrap();
+    doc["gains"]["yaw"] = serde_json::to_value(hand_tuned_yaw()).unwrap();
+    std::fs::write(&with, doc.to_string()).unwrap();
+    let o = vrft(&["validate", s(&with), s(&without), "--format", "json"]);
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let yaw = |r: &serde_json::Value, key: &str| {
+        let a = r["axes"].as_array().unwrap();
+        let y = a.iter().find(|a| a["axis"] == "yaw").expect("a yaw row");
+        y[key].as_f64().unwrap()
+    };
+    for r in rows.as_array().unwrap() {
+        assert_eq!(r["passed"], true, "{}", r["judgements"]);
+        assert!(r["yaw_rate_loop_error"].as_f64().unwrap().is_finite());
+    }
+    let (base, tuned, plain) = (yaw(&rows[0], "j_r"), yaw(&rows[1], "j_r"), yaw(&rows[2], "j_r"));
+    // measured: 0.0330 (baseline) against 0.0203 (tuned): 38 % lower
+    assert!(tuned < 0.9 * base, "tuned {tuned} baseline {base}");
+    assert_eq!(plain, base, "a file without yaw flies the yaw baseline");
+    // the roll/pitch doublets come first: the same flight as without the yaw segment
+    let (mi, mo) = models();
+    let v = Vehicle::default();
+    let pair = validate_with("x", &v, &Gains::baseline(), ControllerClass::Px4, &mi, &mo, 1, &Options::default()).unwrap();
+    assert_eq!(j_m(&rows[0], 0), pair.axes[0].j_m);
+    assert_eq!(j_m(&rows[0], 1), pair.axes[1].j_m);
+    // the yaw J_r is the mean squared wrapped heading error over the yaw segment of the flight
+    let ap = vrft::sim::Autopilot::new(Gains::baseline(), ControllerClass::Px4)
+        .with_yaw(hand_tuned_yaw());
+    let f = vrft::sim::validation::fly_autopilot(&v, &ap, &vrft::sim::Experiment::doublet().with_yaw(), 1).unwrap();
+    let g = f.yaw_segment.unwrap();
+    let (y, sp) = (f.signals.get(vrft::signals::Channel::Yaw), f.signals.get(vrft::signals::Channel::YawSp));
+    let want = (g.start..g.start + g.len)
+        .map(|k| vrft::signals::angle_error(sp[k], y[k]).powi(2))
+        .sum::<f64>()
+        / g.len as f64;
+    assert!((tuned - want).abs() < 1e-12 * want, "{tuned} vs {want}");
+    // the table shows the yaw columns; --no-yaw flies roll and pitch only
+    let o = vrft(&["validate", s(&with)]);
+    assert_has(&text(&o.stdout), &["J_r yaw", "then yaw (2 s, 10°)"]);
+    let o = vrft(&["validate", s(&with), "--no-yaw", "--format", "json"]);
+    let rows: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(rows[1]["axes"].as_array().unwrap().len(), 2);
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -180,6 +180,7 @@ fn request(k: &Keywords<'_>) -> PyResult<(TuningRequest, bool)> {
             .unwrap_or(d.initial),
         controller: k.pick("controller", &CONTROLLERS)?,
         windows: k.get("windows")?.unwrap_or_default(),
+        yaw_outer: k.get("yaw_outer")?.unwrap_or(d.yaw_outer),
         read: k.read_options()?,
     };
     let allow_unsafe = k.get("allow_unsafe")?.unwrap_or(false);
@@ -285,6 +286,7 @@ fn eval(py: Python<'_>, path: PathBuf, keywords: Bound<'_, PyDict>) -> PyResult<
         tail: k.get("tail")?.unwrap_or(d.tail),
         gains: k.get("gains")?,
         windows: k.get("windows")?.unwrap_or_default(),
+        yaw_outer: k.get("yaw_outer")?.unwrap_or(d.yaw_outer),
         read: k.read_options()?,
     };
     k.done()?;
@@ -313,6 +315,9 @@ fn validate(
         seed: k.get("seed")?.unwrap_or(d.seed),
         controller: k.pick("controller", &CONTROLLERS)?,
         tail: k.get("tail")?.unwrap_or(d.tail),
+        yaw: k.get("yaw")?.unwrap_or(d.yaw),
+        yaw_inner: k.get("yaw_inner")?.unwrap_or(d.yaw_inner),
+        yaw_outer: k.get("yaw_outer")?.unwrap_or(d.yaw_outer),
     };
     k.done()?;
     let sources: Vec<GainSource> = sets

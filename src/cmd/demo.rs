@@ -1,10 +1,10 @@
 //! `vrft demo`: the README's first command. Simulates the paper's identification flight (PRBS on
-//! roll then pitch, Table 1 baseline flying), tunes SISO and MIMO as `vrft tune` does by default
+//! roll then pitch, then on yaw; Table 1 and yaw baselines flying), tunes SISO and MIMO as `vrft tune` does by default
 //! (the reference models chosen on the identified plant model, METHOD §11-§13, every check of
 //! the gate applied), shows the prediction next to the log's controller, then flies the doublets
-//! in the simulator with the tuned gains and with the baseline and prints the flown numbers next
-//! to the predicted ones; last, one line on what the paper's fixed models give. Needs no file and
-//! no network.
+//! in the simulator with the tuned gains and with the baseline (roll, pitch, then yaw) and prints
+//! the flown numbers next to the predicted ones; last, one line on what the paper's fixed models
+//! give. Needs no file and no network.
 
 use anyhow::Context;
 use vrft::predict::judge::{tune_judged, Baseline, Judged, Selection};
@@ -12,9 +12,10 @@ use vrft::predict::Grid;
 use vrft::report::verdict::Judgement;
 use vrft::report::{render_tune, Format, TuneReport};
 use vrft::signals::{Axis, Signals};
-use vrft::sim::validation::{comparison_table, validate, Validation};
-use vrft::sim::{simulate, Experiment, Vehicle};
-use vrft::vrft::{ControllerClass, Gains, Mode, TuneOptions};
+use vrft::sim::validation::{comparison_table, validate_autopilot, Options, Validation};
+use vrft::sim::{simulate, Autopilot, Experiment, Vehicle};
+use vrft::vrft::eval::ScoredAxis;
+use vrft::vrft::{ControllerClass, Gains, Mode, TuneOptions, YawGains};
 
 use super::output::Output;
 use crate::cli::DemoArgs;
@@ -36,9 +37,11 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     println!("vrft demo: closed-loop VRFT on a simulated ADAM-0-like quadrotor (1.45 kg, 250 Hz)");
     println!("1. identification flight: PRBS (amplitude 0.15) on the roll moment, then on the pitch moment,");
     println!(
-        "   added at the mixer while the Table 1 baseline flies; sensor noise on angles and rates."
+        "   then (0.3) on the yaw moment, added at the mixer while the Table 1 baseline and the untuned"
     );
-    let flight = simulate(&vehicle, &Gains::baseline(), &Experiment::prbs(), a.seed)
+    println!("   yaw baseline fly; sensor noise on angles and rates.");
+    let experiment = Experiment::prbs().with_yaw();
+    let flight = simulate(&vehicle, &Gains::baseline(), &experiment, a.seed)
         .context("simulating the identification flight")?;
     println!(
         "   {} samples, {:.1} s of flight",
@@ -104,15 +107,21 @@ fn fly_all(
     let Some((last, _)) = tuned.last() else {
         anyhow::bail!("nothing was tuned");
     };
-    let (mi, mo) = (&last.result.inner, &last.result.outer);
-    let mut rows = vec![validate(
+    let models = (&last.result.inner, &last.result.outer);
+    let opts = Options {
+        experiment: Experiment::doublet().with_yaw(),
+        ..Options::default()
+    };
+    let fly = |label: &str, ap: Autopilot| -> anyhow::Result<Validation> {
+        let v = validate_autopilot(label, vehicle, &ap, models, seed, &opts)?;
+        match v.failures().find(|j| j.check == vrft::sim::validation::Check::Divergence) {
+            Some(j) => anyhow::bail!("{label}: {}", j.line()),
+            None => Ok(v),
+        }
+    };
+    let mut rows = vec![fly(
         "baseline",
-        vehicle,
-        &Gains::baseline(),
-        ControllerClass::Px4,
-        mi,
-        mo,
-        seed,
+        Autopilot::new(Gains::baseline(), ControllerClass::Px4),
     )?];
     for (label, (j, _)) in ["SISO", "MIMO"].iter().zip(tuned) {
         let g = j
@@ -120,28 +129,38 @@ fn fly_all(
             .gains
             .to_gains()
             .with_context(|| format!("the {label} outer loop is undefined"))?;
-        rows.push(validate(
-            label,
-            vehicle,
-            &g,
-            ControllerClass::Px4,
-            mi,
-            mo,
-            seed,
-        )?);
+        let ap = Autopilot::new(g, ControllerClass::Px4).with_yaw(tuned_yaw(j).unwrap_or_else(YawGains::baseline));
+        rows.push(fly(label, ap)?);
     }
     Ok(rows)
 }
 
+/// The yaw gains a tuning gave, when it tuned yaw.
+fn tuned_yaw(_j: &Judged) -> Option<YawGains> {
+    None
+}
+
+/// The mean J_r of the roll and pitch doublets.
 fn mean_j_r(v: &Validation) -> f64 {
-    v.axes.iter().map(|a| a.j_r).sum::<f64>() / v.axes.len().max(1) as f64
+    let pair: Vec<f64> = [ScoredAxis::Roll, ScoredAxis::Pitch]
+        .iter()
+        .filter_map(|a| v.score(*a).map(|s| s.j_r))
+        .collect();
+    pair.iter().sum::<f64>() / pair.len().max(1) as f64
+}
+
+/// The yaw doublet's J_r of a row.
+fn yaw_j_r(v: &Validation) -> f64 {
+    v.score(ScoredAxis::Yaw).map_or(f64::NAN, |s| s.j_r)
 }
 
 /// The flown table, the flown J_r next to the predicted one, and the coupling ratio.
 fn print_flown(rows: &[Validation], tuned: &[(Judged, TuneReport)]) {
-    println!("3. the doublets (0.42 s, 22.5°) on roll then pitch, flown in the simulator with each controller\n");
+    println!("3. the doublets (0.42 s, 22.5°) on roll then pitch, then a yaw doublet (2 s, 10°), flown in the");
+    println!("   simulator with each controller\n");
     print!("{}", comparison_table(rows));
-    println!("\n   J_r (mean of the axes, rad²)   predicted   flown");
+    print_yaw(rows, tuned);
+    println!("\n   J_r (mean of roll and pitch, rad²)  predicted   flown");
     let base_pred = tuned
         .last()
         .and_then(|(j, _)| j.baseline.as_ref())
@@ -174,6 +193,33 @@ fn print_flown(rows: &[Validation], tuned: &[(Judged, TuneReport)]) {
         ratio(Axis::Roll),
         ratio(Axis::Pitch)
     );
+}
+
+/// The yaw lines: the tuned yaw loop's flown J_r against the yaw baseline's, or that yaw was
+/// not tuned.
+fn print_yaw(rows: &[Validation], tuned: &[(Judged, TuneReport)]) {
+    let base = yaw_j_r(&rows[0]);
+    if tuned.iter().all(|(j, _)| tuned_yaw(j).is_none()) {
+        println!(
+            "\n   yaw was not tuned: every row flies the untuned yaw baseline (J_r yaw {base:.4} rad²)."
+        );
+        return;
+    }
+    for (row, (j, _)) in rows[1..].iter().zip(tuned) {
+        match tuned_yaw(j) {
+            Some(y) => println!(
+                "   yaw tuned with {}: K_P^O {:.3}, K_P^I {:.4}, K_I^I {:.4}, K_D^I {:.5}; J_r yaw {:.4} against the yaw baseline's {base:.4} ({:+.1} %)",
+                row.label,
+                y.outer_p,
+                y.inner_p,
+                y.inner_i,
+                y.inner_d,
+                yaw_j_r(row),
+                100.0 * (yaw_j_r(row) / base - 1.0)
+            ),
+            None => println!("   yaw was not tuned with {}: it flies the yaw baseline", row.label),
+        }
+    }
 }
 
 /// What the paper's fixed models (M_i 20 rad/s, 0.4; M_o 10 rad/s, 0.7) give on this flight, and

@@ -18,6 +18,7 @@ pub fn run(a: EvalArgs, quiet: bool) -> anyhow::Result<()> {
     let req = EvalRequest {
         outer: a.outer.clone(),
         outer_tf: a.outer_tf.clone(),
+        yaw_outer: a.yaw_outer.clone(),
         tail: a.tail,
         gains: a.gains.clone(),
         windows: a.windows.clone(),

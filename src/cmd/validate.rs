@@ -26,6 +26,9 @@ pub fn run(a: ValidateArgs, quiet: bool) -> anyhow::Result<()> {
         seed: a.seed,
         controller: class_of(a.controller),
         tail: a.tail,
+        yaw: !a.no_yaw,
+        yaw_inner: a.yaw_inner.clone(),
+        yaw_outer: a.yaw_outer.clone(),
     };
     let sets: Vec<GainSource> = a.gains.iter().cloned().map(GainSource::File).collect();
     let rows = validate(&sets, &req)?;
@@ -34,7 +37,12 @@ pub fn run(a: ValidateArgs, quiet: bool) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&rows)? + "\n"
     } else {
         format!(
-            "vrft validate: simulated doublets (0.42 s, 22.5°), roll then pitch\n{}",
+            "vrft validate: simulated doublets (0.42 s, 22.5°), roll then pitch{}\n{}",
+            if req.yaw {
+                ", then yaw (2 s, 10°)"
+            } else {
+                ""
+            },
             comparison_table(&rows)
         )
     };

@@ -4,16 +4,27 @@
 //! judge the flight ([`judge`]): divergence, saturation, a limit cycle in hover, oscillation and
 //! settling after each doublet. [`validate_with`] does all three; a [`Validation`] whose
 //! [`Validation::passed`] is false holds gains that must not be flown.
+//!
+//! With a yaw segment in the experiment ([`Experiment::with_yaw`]) the yaw doublet is scored
+//! and judged the same way on the wrapped heading error ([`crate::vrft::eval::yaw_view`]), against
+//! the yaw loop's own reference models ([`Options::yaw_models`]).
 
 use serde::Serialize;
 
-use super::experiment::Segment;
-use super::{experiment_rng, simulate_inputs, Experiment, SimError, Vehicle};
-use crate::signals::{Axis, Signals};
+use super::experiment::{Segment, YawSegment};
+use super::{experiment_rng, simulate_autopilot, Autopilot, Experiment, SimError, Vehicle};
+use crate::signals::{Axis, Channel, Signals};
 use crate::units::Seconds;
-use crate::vrft::eval::{evaluate_spans, AxisScore};
+use crate::vrft::eval::{evaluate_spans, evaluate_yaw_spans, yaw_view, AxisScore, ScoredAxis};
 use crate::vrft::{ControllerClass, Gains, ReferenceModel};
 use crate::window::Window;
+
+/// The yaw loop's default inner reference model (ω rad/s, ζ): yaw is about 16 times less
+/// responsive to a unit of moment than roll, so its models are slower than roll's 20, 0.4
+/// (the yaw tuning's manual-mode default, docs/method.md).
+pub const YAW_INNER: (f64, f64) = (10.0, 1.0);
+/// The yaw loop's default outer reference model (ω rad/s, ζ).
+pub const YAW_OUTER: (f64, f64) = (2.0, 0.8);
 
 /// The limits a flight is judged against. Every default is documented in docs/sim.md
 /// ("Judging a flight") with the baseline's own figures beside it.
@@ -60,6 +71,9 @@ pub struct Options {
     pub checks: Checks,
     /// The experiment (default: the paper's doublets, roll then pitch).
     pub experiment: Experiment,
+    /// The yaw loop's reference models (M_i, M_o) its doublet is scored against; None:
+    /// [`YAW_INNER`] and [`YAW_OUTER`] at the vehicle's sample time.
+    pub yaw_models: Option<(ReferenceModel, ReferenceModel)>,
 }
 
 impl Default for Options {
@@ -68,7 +82,25 @@ impl Default for Options {
             tail_s: 0.0,
             checks: Checks::default(),
             experiment: Experiment::doublet(),
+            yaw_models: None,
         }
+    }
+}
+
+impl Options {
+    /// The yaw models to score with at sample time `ts`.
+    ///
+    /// # Errors
+    /// [`SimError::InvalidExperiment`] when the defaults cannot be built at `ts`.
+    pub fn yaw_models_at(&self, ts: f64) -> Result<(ReferenceModel, ReferenceModel), SimError> {
+        if let Some(m) = &self.yaw_models {
+            return Ok(m.clone());
+        }
+        let build = |(w, z): (f64, f64)| {
+            ReferenceModel::second_order(w, z, 0, ts)
+                .map_err(|e| SimError::InvalidExperiment(format!("yaw reference model: {e}")))
+        };
+        Ok((build(YAW_INNER)?, build(YAW_OUTER)?))
     }
 }
 
@@ -79,6 +111,8 @@ pub struct Flight {
     pub signals: Signals,
     /// Each axis's segment, in flight order.
     pub segments: Vec<Segment>,
+    /// The yaw segment, when yaw flew one.
+    pub yaw_segment: Option<YawSegment>,
 }
 
 /// What a judgement looks at.
@@ -119,7 +153,7 @@ pub struct Judgement {
     /// What was checked.
     pub check: Check,
     /// The axis, when the check is per axis.
-    pub axis: Option<Axis>,
+    pub axis: Option<ScoredAxis>,
     /// True when the flight is within the limit.
     pub passed: bool,
     /// The measured figure (share, rad, s or swings; see `message`), when there is one.
@@ -159,6 +193,10 @@ pub struct Validation {
     pub tail_s: Seconds,
     /// Per axis (roll, pitch): samples whose command is at the moment limit.
     pub saturated_samples: [usize; 2],
+    /// The yaw loop's `Σ (r − M_i r_sp)² / Σ r_sp²` (NaN, `null`, when yaw flew no doublet).
+    pub yaw_rate_loop_error: f64,
+    /// Samples whose yaw command is at the moment limit.
+    pub yaw_saturated_samples: usize,
     /// True when every judgement passed.
     pub passed: bool,
     /// Every check, passed or not.
@@ -166,6 +204,11 @@ pub struct Validation {
 }
 
 impl Validation {
+    /// The scores of `axis`'s doublet (roll, pitch or yaw).
+    pub fn score(&self, axis: ScoredAxis) -> Option<&AxisScore> {
+        self.axes.iter().find(|a| a.axis == axis)
+    }
+
     /// The coupling RMS of the doublet on `axis` (the other axis's angle), rad.
     pub fn coupling(&self, axis: Axis) -> Option<f64> {
         self.axes
@@ -180,7 +223,7 @@ impl Validation {
     }
 }
 
-/// Flies `experiment` with `gains` in form `class`, keeping its segments.
+/// Flies `experiment` with `gains` in form `class` (and the yaw baseline), keeping its segments.
 ///
 /// # Errors
 /// As [`super::simulate_inputs`]: [`SimError::Diverged`] when the gains lose the vehicle.
@@ -191,11 +234,25 @@ pub fn fly(
     experiment: &Experiment,
     seed: u64,
 ) -> Result<Flight, SimError> {
+    fly_autopilot(vehicle, &Autopilot::new(*gains, class), experiment, seed)
+}
+
+/// Flies `experiment` with the autopilot `ap` (roll/pitch and yaw gains), keeping its segments.
+///
+/// # Errors
+/// As [`super::simulate_autopilot`].
+pub fn fly_autopilot(
+    vehicle: &Vehicle,
+    ap: &Autopilot,
+    experiment: &Experiment,
+    seed: u64,
+) -> Result<Flight, SimError> {
     let inputs = experiment.inputs(vehicle.ts, &mut experiment_rng(seed))?;
-    let signals = simulate_inputs(vehicle, gains, class, &inputs, experiment.start_time, seed)?;
+    let signals = simulate_autopilot(vehicle, ap, &inputs, experiment.start_time, seed)?;
     Ok(Flight {
         signals,
         segments: inputs.segments,
+        yaw_segment: inputs.yaw_segment,
     })
 }
 
@@ -236,8 +293,9 @@ pub fn validate(
     }
 }
 
-/// Flies `opts.experiment` with `gains` in form `class`, scores it against `mi` and `mo` and
-/// judges it. A divergence is a failed judgement (no costs), not an error.
+/// Flies `opts.experiment` with `gains` in form `class` (and the yaw baseline), scores it
+/// against `mi` and `mo` and judges it. A divergence is a failed judgement (no costs), not an
+/// error.
 ///
 /// # Errors
 /// [`SimError`] for an invalid vehicle, gains or experiment.
@@ -252,17 +310,38 @@ pub fn validate_with(
     seed: u64,
     opts: &Options,
 ) -> Result<Validation, SimError> {
+    let ap = Autopilot::new(*gains, class);
+    validate_autopilot(label, vehicle, &ap, (mi, mo), seed, opts)
+}
+
+/// Flies `opts.experiment` with the autopilot `ap`, scores roll and pitch against `models`
+/// (M_i, M_o) and yaw against `opts`' yaw models, and judges the flight. A divergence is a
+/// failed judgement (no costs), not an error.
+///
+/// # Errors
+/// [`SimError`] for an invalid vehicle, gains or experiment.
+pub fn validate_autopilot(
+    label: &str,
+    vehicle: &Vehicle,
+    ap: &Autopilot,
+    (mi, mo): (&ReferenceModel, &ReferenceModel),
+    seed: u64,
+    opts: &Options,
+) -> Result<Validation, SimError> {
+    let (yaw_mi, yaw_mo) = opts.yaw_models_at(vehicle.ts)?;
     let mut v = Validation {
         label: label.to_string(),
-        controller: class,
+        controller: ap.class,
         axes: Vec::new(),
         rate_loop_error: [f64::NAN; 2],
         tail_s: opts.tail_s,
         saturated_samples: [0; 2],
+        yaw_rate_loop_error: f64::NAN,
+        yaw_saturated_samples: 0,
         passed: false,
         judgements: Vec::new(),
     };
-    let flight = match fly(vehicle, gains, class, &opts.experiment, seed) {
+    let flight = match fly_autopilot(vehicle, ap, &opts.experiment, seed) {
         Ok(f) => f,
         Err(SimError::Diverged { time, what }) => {
             v.judgements.push(Judgement {
@@ -281,9 +360,11 @@ pub fn validate_with(
         Err(e) => return Err(e),
     };
     let s = &flight.signals;
+    let lim = vehicle.moment_limit;
     v.axes = doublet_costs(&flight, mo, opts.tail_s)?;
     v.rate_loop_error = rate_loop_error(s, mi);
-    v.saturated_samples = Axis::BOTH.map(|a| saturated(s, a, vehicle.moment_limit));
+    v.saturated_samples = Axis::BOTH.map(|a| saturated(s.get(a.cmd()), lim));
+    v.yaw_saturated_samples = saturated(s.get(Channel::YawCmd), lim);
     v.judgements.push(Judgement {
         check: Check::Divergence,
         axis: None,
@@ -293,19 +374,55 @@ pub fn validate_with(
         at_s: None,
         message: "within ±80° throughout".into(),
     });
-    v.judgements.extend(judge(
-        s,
-        &flight.segments,
-        vehicle.moment_limit,
-        &opts.checks,
-    ));
-    let flown: Vec<Axis> = Axis::BOTH
+    let busy = busy_segments(&flight);
+    v.judgements.extend(judge(s, &busy, lim, &opts.checks));
+    let mut flown: Vec<ScoredAxis> = Axis::BOTH
         .into_iter()
         .filter(|a| flight.segments.iter().any(|g| g.axis == *a && moves(s, g)))
+        .map(ScoredAxis::from)
         .collect();
+    if let Some(y) = flight.yaw_segment.filter(|y| yaw_moves(s, y)) {
+        let span = (y.start, y.start + y.len - 1);
+        v.axes
+            .extend(yaw_costs(s, &yaw_mo, span, opts.tail_s)?);
+        v.yaw_rate_loop_error = loop_error(s.get(Channel::YawRateSp), s.get(Channel::YawRate), &yaw_mi);
+        v.judgements.extend(judge_yaw(s, &busy, y, lim, &opts.checks));
+        flown.push(ScoredAxis::Yaw);
+    }
     v.judgements.extend(cost_judgements(&v, &flown));
     v.passed = v.judgements.iter().all(|j| j.passed);
     Ok(v)
+}
+
+/// Every segment of the flight as a [`Segment`] (the yaw one in the roll slot): what the hover
+/// spans leave out.
+fn busy_segments(f: &Flight) -> Vec<Segment> {
+    let mut all = f.segments.clone();
+    all.extend(f.yaw_segment.map(|y| Segment {
+        axis: Axis::Roll,
+        start: y.start,
+        len: y.len,
+    }));
+    all
+}
+
+/// True when the yaw segment's heading set-point moves (a doublet).
+fn yaw_moves(s: &Signals, y: &YawSegment) -> bool {
+    let sp = s.get(Channel::YawSp);
+    sp.get(y.start..y.start + y.len)
+        .is_some_and(|seg| seg.iter().any(|x| Some(x) != sp.first()))
+}
+
+/// J_M, J_r and the coupling (the tilt error) of the yaw doublet on `span` (plus `tail` s).
+fn yaw_costs(
+    s: &Signals,
+    mo: &ReferenceModel,
+    span: (usize, usize),
+    tail: Seconds,
+) -> Result<Vec<AxisScore>, SimError> {
+    let d = evaluate_yaw_spans(s, mo, &[span], tail)
+        .map_err(|e| SimError::InvalidExperiment(e.to_string()))?;
+    Ok(crate::vrft::eval::axis_means(&d))
 }
 
 /// J_M, J_r and the coupling over each doublet segment the experiment flew (plus `tail` s).
@@ -340,39 +457,41 @@ fn moves(s: &Signals, g: &Segment) -> bool {
 
 /// `Σ (p − M_i p_sp)² / Σ p_sp²` per axis (NaN when the rate set-point never moves).
 fn rate_loop_error(s: &Signals, mi: &ReferenceModel) -> [f64; 2] {
-    Axis::BOTH.map(|ax| {
-        let sp = s.get(ax.rate_sp());
-        let model = mi.filter(sp, 0.0);
-        let y = s.get(ax.rate());
-        let num: f64 = y.iter().zip(&model).map(|(a, b)| (a - b).powi(2)).sum();
-        let den: f64 = sp.iter().map(|v| v * v).sum();
-        if den > 0.0 {
-            num / den
-        } else {
-            f64::NAN
-        }
-    })
+    Axis::BOTH.map(|ax| loop_error(s.get(ax.rate_sp()), s.get(ax.rate()), mi))
 }
 
-/// Samples of `axis`'s command at (or past) the moment limit.
-fn saturated(s: &Signals, axis: Axis, limit: f64) -> usize {
-    s.get(axis.cmd())
-        .iter()
-        .filter(|x| x.abs() >= limit)
-        .count()
+/// `Σ (y − M_i sp)² / Σ sp²` (NaN when `sp` never moves).
+fn loop_error(sp: &[f64], y: &[f64], mi: &ReferenceModel) -> f64 {
+    let model = mi.filter(sp, 0.0);
+    let num: f64 = y.iter().zip(&model).map(|(a, b)| (a - b).powi(2)).sum();
+    let den: f64 = sp.iter().map(|v| v * v).sum();
+    if den > 0.0 {
+        num / den
+    } else {
+        f64::NAN
+    }
+}
+
+/// Samples of a command at (or past) the moment limit.
+fn saturated(cmd: &[f64], limit: f64) -> usize {
+    cmd.iter().filter(|x| x.abs() >= limit).count()
 }
 
 /// A failed `costs` judgement for every cost of a doublet axis in `flown` that is not a finite
 /// number.
-fn cost_judgements(v: &Validation, flown: &[Axis]) -> Vec<Judgement> {
+fn cost_judgements(v: &Validation, flown: &[ScoredAxis]) -> Vec<Judgement> {
     let mut out = Vec::new();
     for &ax in flown {
-        let bad = match v.axes.iter().find(|a| a.axis == ax) {
+        let rate_error = match ax.pair() {
+            Some(a) => v.rate_loop_error[a.index()],
+            None => v.yaw_rate_loop_error,
+        };
+        let bad = match v.score(ax) {
             None => Some("the doublet was not scored".to_string()),
             Some(a) if ![a.j_m, a.j_r, a.coupling_rms].iter().all(|x| x.is_finite()) => {
                 Some("J_M, J_r or the coupling is not a finite number".into())
             }
-            Some(_) if !v.rate_loop_error[ax.index()].is_finite() => Some(
+            Some(_) if !rate_error.is_finite() => Some(
                 "the rate-loop error could not be computed (the rate set-point never moved)".into(),
             ),
             Some(_) => None,
@@ -380,7 +499,7 @@ fn cost_judgements(v: &Validation, flown: &[Axis]) -> Vec<Judgement> {
         if let Some(message) = bad {
             out.push(Judgement {
                 check: Check::Costs,
-                axis: Some(ax),
+                axis: Some(ax.into()),
                 passed: false,
                 value: None,
                 limit: None,
@@ -408,6 +527,51 @@ pub fn judge(
         out.push(saturation_judgement(s, ax, moment_limit, checks));
         out.push(hover_judgement(s, ax, segments, checks));
     }
+    judge_doublets(s, segments, checks, &mut out);
+    out
+}
+
+/// Judges the yaw loop of a flight as [`judge`] does roll and pitch, on the wrapped heading
+/// error ([`yaw_view`]): the yaw command's saturation, the hover outside `segments` (every
+/// segment, the yaw one included), and swings and settling after the yaw doublet `yaw`.
+/// Empty when the record has no heading or heading set-point.
+pub fn judge_yaw(
+    s: &Signals,
+    segments: &[Segment],
+    yaw: YawSegment,
+    moment_limit: f64,
+    checks: &Checks,
+) -> Vec<Judgement> {
+    let Some(view) = yaw_view(s) else {
+        return Vec::new();
+    };
+    let mut out = vec![
+        saturation_judgement(&view, Axis::Roll, moment_limit, checks),
+        hover_judgement(&view, Axis::Roll, segments, checks),
+    ];
+    let g = Segment {
+        axis: Axis::Roll,
+        start: yaw.start,
+        len: yaw.len,
+    };
+    if moves(&view, &g) {
+        let end = (g.start + g.len).min(view.len());
+        let next = segments
+            .iter()
+            .map(|x| x.start)
+            .filter(|&st| st >= end)
+            .min()
+            .unwrap_or(view.len());
+        out.extend(after_doublet(&view, &g, end, next, checks));
+    }
+    for j in &mut out {
+        j.axis = Some(ScoredAxis::Yaw);
+    }
+    out
+}
+
+/// Swings and settling after each doublet segment, up to the next segment.
+fn judge_doublets(s: &Signals, segments: &[Segment], checks: &Checks, out: &mut Vec<Judgement>) {
     for (i, g) in segments.iter().enumerate() {
         if !moves(s, g) {
             continue;
@@ -421,15 +585,14 @@ pub fn judge(
             .map_or(s.len(), |n| n.start.min(s.len()));
         out.extend(after_doublet(s, g, end, next.max(end), checks));
     }
-    out
 }
 
 fn saturation_judgement(s: &Signals, ax: Axis, limit: f64, c: &Checks) -> Judgement {
-    let n = saturated(s, ax, limit);
+    let n = saturated(s.get(ax.cmd()), limit);
     let share = n as f64 / s.len().max(1) as f64;
     Judgement {
         check: Check::Saturation,
-        axis: Some(ax),
+        axis: Some(ax.into()),
         passed: share <= c.max_saturation_share,
         value: Some(share),
         limit: Some(c.max_saturation_share),
@@ -495,7 +658,7 @@ fn hover_judgement(s: &Signals, ax: Axis, segments: &[Segment], c: &Checks) -> J
     let Some((ang, com, a, b)) = worst else {
         return Judgement {
             check: Check::HoverOscillation,
-            axis: Some(ax),
+            axis: Some(ax.into()),
             passed: true,
             value: None,
             limit: Some(c.max_hover_angle_rms),
@@ -506,7 +669,7 @@ fn hover_judgement(s: &Signals, ax: Axis, segments: &[Segment], c: &Checks) -> J
     let passed = ang <= c.max_hover_angle_rms && com <= c.max_hover_cmd_rms;
     Judgement {
         check: Check::HoverOscillation,
-        axis: Some(ax),
+        axis: Some(ax.into()),
         passed,
         value: Some(ang),
         limit: Some(c.max_hover_angle_rms),
@@ -563,7 +726,7 @@ fn after_doublet(s: &Signals, g: &Segment, end: usize, next: usize, c: &Checks) 
     [
         Judgement {
             check: Check::DoubletOscillation,
-            axis: Some(ax),
+            axis: Some(ax.into()),
             passed: swings <= c.max_swings,
             value: Some(swings as f64),
             limit: Some(c.max_swings as f64),
@@ -575,7 +738,7 @@ fn after_doublet(s: &Signals, g: &Segment, end: usize, next: usize, c: &Checks) 
         },
         Judgement {
             check: Check::Settling,
-            axis: Some(ax),
+            axis: Some(ax.into()),
             passed: settled && settle_s <= c.max_settling_s,
             value: Some(settle_s),
             limit: Some(c.max_settling_s),
@@ -599,13 +762,14 @@ fn cost(x: f64, width: usize) -> String {
 }
 
 /// The side-by-side comparison table of several validations, then one line per failed
-/// judgement.
+/// judgement. The yaw columns appear when a row flew a yaw doublet.
 pub fn comparison_table(rows: &[Validation]) -> String {
     use std::fmt::Write;
+    let yaw = rows.iter().any(|v| v.score(ScoredAxis::Yaw).is_some());
     let mut s = String::new();
-    let _ = writeln!(
+    let _ = write!(
         s,
-        "  {:<12} {:<9} {:>11} {:>11} {:>11} {:>11} {:>13} {:>13} {:>11} {:>11}  checks",
+        "  {:<12} {:<9} {:>11} {:>11} {:>11} {:>11} {:>13} {:>13} {:>11} {:>11}",
         "controller",
         "form",
         "J_M roll",
@@ -617,36 +781,49 @@ pub fn comparison_table(rows: &[Validation]) -> String {
         "rate err r",
         "rate err p",
     );
+    if yaw {
+        let _ = write!(s, " {:>11} {:>11} {:>11}", "J_M yaw", "J_r yaw", "rate err y");
+    }
+    let _ = writeln!(s, "  checks");
     for v in rows {
-        let get = |ax: Axis, f: fn(&AxisScore) -> f64| {
-            v.axes.iter().find(|a| a.axis == ax).map_or(f64::NAN, f)
-        };
+        let get = |ax: ScoredAxis, f: fn(&AxisScore) -> f64| v.score(ax).map_or(f64::NAN, f);
         let failed = v.failures().count();
-        let _ = writeln!(
+        let _ = write!(
             s,
-            "  {:<12} {:<9} {} {} {} {} {} {} {} {}  {}",
+            "  {:<12} {:<9} {} {} {} {} {} {} {} {}",
             v.label,
             form_name(v.controller),
-            cost(get(Axis::Roll, |a| a.j_m), 11),
-            cost(get(Axis::Pitch, |a| a.j_m), 11),
-            cost(get(Axis::Roll, |a| a.j_r), 11),
-            cost(get(Axis::Pitch, |a| a.j_r), 11),
-            cost(get(Axis::Roll, |a| a.coupling_rms), 13),
-            cost(get(Axis::Pitch, |a| a.coupling_rms), 13),
+            cost(get(ScoredAxis::Roll, |a| a.j_m), 11),
+            cost(get(ScoredAxis::Pitch, |a| a.j_m), 11),
+            cost(get(ScoredAxis::Roll, |a| a.j_r), 11),
+            cost(get(ScoredAxis::Pitch, |a| a.j_r), 11),
+            cost(get(ScoredAxis::Roll, |a| a.coupling_rms), 13),
+            cost(get(ScoredAxis::Pitch, |a| a.coupling_rms), 13),
             cost(v.rate_loop_error[0], 11),
             cost(v.rate_loop_error[1], 11),
-            if failed == 0 {
-                "pass".to_string()
-            } else {
-                format!("FAIL ({failed})")
-            }
         );
+        if yaw {
+            let _ = write!(
+                s,
+                " {} {} {}",
+                cost(get(ScoredAxis::Yaw, |a| a.j_m), 11),
+                cost(get(ScoredAxis::Yaw, |a| a.j_r), 11),
+                cost(v.yaw_rate_loop_error, 11),
+            );
+        }
+        let verdict = if failed == 0 {
+            "pass".to_string()
+        } else {
+            format!("FAIL ({failed})")
+        };
+        let _ = writeln!(s, "  {verdict}");
     }
     let tail = rows.first().map_or(0.0, |v| v.tail_s);
     let _ = writeln!(
         s,
-        "  (J in rad² over each doublet{}; coupling r→p = pitch RMS during the roll doublet, rad; rate err = Σ(p − M_i p_sp)²/Σ p_sp²; form = the inner PID's derivative: px4 on the rate, ardupilot on the error)",
-        if tail > 0.0 { format!(" plus {tail} s") } else { String::new() }
+        "  (J in rad² over each doublet{}; coupling r→p = pitch RMS during the roll doublet, rad; rate err = Σ(p − M_i p_sp)²/Σ p_sp²{}; form = the inner PID's derivative: px4 on the rate, ardupilot on the error)",
+        if tail > 0.0 { format!(" plus {tail} s") } else { String::new() },
+        if yaw { "; yaw on the wrapped heading error, against the yaw loop's M_i and M_o" } else { "" }
     );
     for v in rows {
         for j in v.failures() {

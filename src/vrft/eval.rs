@@ -11,9 +11,15 @@
 //! RMS of the other axis's angle, less that axis's set-point trim, over the same segment (rad).
 //! With a zero trim this is exactly METHOD §8's computation. Each axis's row is the mean over
 //! its manoeuvres (the paper's Table 5).
+//!
+//! Yaw is scored the same way on the heading ([`yaw_view`]): the heading set-point made
+//! continuous (each sample the last plus the wrapped difference) and the heading that
+//! set-point less the wrapped error `angle_error(yaw_sp, yaw)`, so every cost is computed on
+//! the wrapped heading error and a heading that crosses ±π scores as one that does not. The
+//! coupling of a yaw manoeuvre is the RMS tilt error `√((φ − φ_o)² + (ϑ − ϑ_o)²)` over it.
 
 use super::reference::ReferenceModel;
-use crate::signals::{Axis, Signals};
+use crate::signals::{angle_error, Axis, Channel, Signals};
 use crate::units::Seconds;
 use crate::window::detect::{self, DetectOptions, Manoeuvre, Rejected, Shape};
 
@@ -239,7 +245,8 @@ fn score_with(s: &Signals, m: &Manoeuvre, model_sp: &[f64], step: &[f64]) -> Dou
 }
 
 /// Detects the manoeuvres (METHOD §8's segments: on a simulated doublet, exactly the first to
-/// the last non-zero set-point sample) and scores each; the axis rows are the means.
+/// the last non-zero set-point sample) and scores each; the axis rows are the means. Roll and
+/// pitch only: [`evaluate_with_yaw`] scores yaw too.
 ///
 /// # Errors
 /// [`EvalError::NotFinite`] for non-finite angles or set-points, [`EvalError::NoDoublet`] when
@@ -250,39 +257,48 @@ pub fn evaluate_flight(
     mo: &ReferenceModel,
     opts: &DetectOptions,
 ) -> Result<Evaluation, EvalError> {
-    for ax in Axis::BOTH {
-        for c in [ax.angle(), ax.angle_sp()] {
-            if s.get(c).iter().any(|v| !v.is_finite()) {
-                return Err(EvalError::NotFinite(c.name()));
-            }
-        }
-    }
+    evaluate_with_yaw(s, mo, None, opts)
+}
+
+/// [`evaluate_flight`], and with `yaw_mo` (the yaw loop's M_o) the heading set-point's
+/// manoeuvres too, when the record has `yaw` and `yaw_sp` (rows `"yaw"`, refusals prefixed
+/// `yaw:`).
+///
+/// # Errors
+/// As [`evaluate_flight`]; a record whose only manoeuvres are yaw ones is scored, not refused.
+pub fn evaluate_with_yaw(
+    s: &Signals,
+    mo: &ReferenceModel,
+    yaw_mo: Option<&ReferenceModel>,
+    opts: &DetectOptions,
+) -> Result<Evaluation, EvalError> {
+    check_finite(s)?;
     let det = detect::detect(s, opts);
-    let step = mo.filter(&vec![1.0; s.len()], 0.0);
-    let models: Vec<Vec<f64>> = Axis::BOTH
-        .iter()
-        .map(|a| {
-            if det.manoeuvres.iter().any(|m| m.axis == *a) {
-                mo.filter(s.get(a.angle_sp()), 0.0)
-            } else {
-                Vec::new()
-            }
-        })
-        .collect();
-    let doublets: Vec<DoubletScore> = det
-        .manoeuvres
-        .iter()
-        .map(|m| score_with(s, m, &models[m.axis.index()], &step))
-        .collect();
+    let mut doublets = score_detected(s, mo, &det.manoeuvres);
+    let mut rejected = det.rejected;
+    let (mut yaw_moves, mut yaw_refused) = (false, false);
+    if let (Some(ymo), Some(view)) = (yaw_mo, yaw_view(s)) {
+        let yd = detect::detect(&view, opts);
+        yaw_moves = !yd.manoeuvres.is_empty();
+        yaw_refused = !yd.rejected.is_empty();
+        doublets.extend(score_detected(&view, ymo, &yd.manoeuvres).into_iter().map(as_yaw));
+        rejected.extend(yd.rejected.into_iter().map(|mut r| {
+            r.axis = None;
+            r.why = format!("yaw: {}", r.why);
+            r
+        }));
+    }
     let axes = means(&doublets);
     if axes.is_empty() {
-        let still = Axis::BOTH
-            .iter()
-            .all(|a| s.get(a.angle_sp()).iter().all(|v| *v == 0.0));
-        return Err(match det.rejected.first() {
+        let still = !yaw_moves
+            && !yaw_refused
+            && Axis::BOTH
+                .iter()
+                .all(|a| s.get(a.angle_sp()).iter().all(|v| *v == 0.0));
+        return Err(match rejected.first() {
             _ if still => EvalError::NoDoublet,
             Some(r) => EvalError::NoneUsable {
-                count: det.rejected.len(),
+                count: rejected.len(),
                 first: r.why.clone(),
             },
             None => EvalError::NoneUsable {
@@ -294,8 +310,118 @@ pub fn evaluate_flight(
     Ok(Evaluation {
         axes,
         doublets,
-        rejected: det.rejected,
+        rejected,
     })
+}
+
+/// Every angle and set-point the scores read is finite (yaw's when present).
+fn check_finite(s: &Signals) -> Result<(), EvalError> {
+    let pair = Axis::BOTH.into_iter().flat_map(|a| [a.angle(), a.angle_sp()]);
+    for c in pair.chain([Channel::Yaw, Channel::YawSp]) {
+        if s.get(c).iter().any(|v| !v.is_finite()) {
+            return Err(EvalError::NotFinite(c.name()));
+        }
+    }
+    Ok(())
+}
+
+/// Scores detected manoeuvres, each axis's M_o response filtered once.
+fn score_detected(s: &Signals, mo: &ReferenceModel, ms: &[Manoeuvre]) -> Vec<DoubletScore> {
+    if ms.is_empty() {
+        return Vec::new();
+    }
+    let step = mo.filter(&vec![1.0; s.len()], 0.0);
+    let models: Vec<Vec<f64>> = Axis::BOTH
+        .iter()
+        .map(|a| {
+            if ms.iter().any(|m| m.axis == *a) {
+                mo.filter(s.get(a.angle_sp()), 0.0)
+            } else {
+                Vec::new()
+            }
+        })
+        .collect();
+    ms.iter()
+        .map(|m| score_with(s, m, &models[m.axis.index()], &step))
+        .collect()
+}
+
+/// A score of the [`yaw_view`]'s roll slot relabelled as yaw.
+fn as_yaw(mut d: DoubletScore) -> DoubletScore {
+    d.axis = ScoredAxis::Yaw;
+    d
+}
+
+/// The record with yaw in the roll slots, for the detector and the scorer: `roll_sp` the heading
+/// set-point made continuous (each sample the last plus the wrapped difference), `roll` that
+/// set-point less `angle_error(yaw_sp, yaw)`, `roll_cmd` the yaw command; `pitch` the tilt error
+/// `√((φ − φ_o)² + (ϑ − ϑ_o)²)` (the coupling of a yaw manoeuvre) with `pitch_sp` and
+/// `pitch_cmd` 0. None when the record has no `yaw` or no `yaw_sp`.
+pub fn yaw_view(s: &Signals) -> Option<Signals> {
+    let (y, sp) = (s.get(Channel::Yaw), s.get(Channel::YawSp));
+    let n = s.len();
+    if y.len() != n || sp.len() != n || n == 0 {
+        return None;
+    }
+    let mut sp_c = Vec::with_capacity(n);
+    for (k, &x) in sp.iter().enumerate() {
+        let next = match k.checked_sub(1) {
+            Some(j) => sp_c[j] + angle_error(x, sp[j]),
+            None => x,
+        };
+        sp_c.push(next);
+    }
+    let y_c: Vec<f64> = (0..n).map(|k| sp_c[k] - angle_error(sp[k], y[k])).collect();
+    let err = |a: Axis, k: usize| s.get(a.angle())[k] - s.get(a.angle_sp())[k];
+    let tilt: Vec<f64> = (0..n)
+        .map(|k| err(Axis::Roll, k).hypot(err(Axis::Pitch, k)))
+        .collect();
+    let cmd = match s.get(Channel::YawCmd) {
+        c if c.len() == n => c.to_vec(),
+        _ => vec![0.0; n],
+    };
+    let mut v = s.clone();
+    *v.get_mut(Channel::Roll) = y_c;
+    *v.get_mut(Channel::RollSp) = sp_c;
+    *v.get_mut(Channel::RollCmd) = cmd;
+    *v.get_mut(Channel::Pitch) = tilt;
+    *v.get_mut(Channel::PitchSp) = vec![0.0; n];
+    *v.get_mut(Channel::PitchCmd) = vec![0.0; n];
+    Some(v)
+}
+
+/// Scores the yaw spans `(first, last)` of `s` (sample indices, plus `tail` s) against the yaw
+/// M_o `mo`, as [`evaluate_spans`] scores roll and pitch ones, on the wrapped heading error.
+/// Empty when the record has no `yaw` or `yaw_sp`.
+///
+/// # Errors
+/// [`EvalError::NotFinite`] for a non-finite heading or set-point.
+pub fn evaluate_yaw_spans(
+    s: &Signals,
+    mo: &ReferenceModel,
+    spans: &[(usize, usize)],
+    tail: Seconds,
+) -> Result<Vec<DoubletScore>, EvalError> {
+    check_finite(s)?;
+    let Some(view) = yaw_view(s) else {
+        return Ok(Vec::new());
+    };
+    let windows: Vec<crate::window::Window> = spans
+        .iter()
+        .map(|&(first, last)| crate::window::Window {
+            axis: Some(Axis::Roll),
+            first,
+            last,
+            source: "yaw".into(),
+        })
+        .collect();
+    let e = evaluate_spans(&view, mo, &windows, tail)?;
+    Ok(e.doublets.into_iter().map(as_yaw).collect())
+}
+
+/// Per-axis means of scored manoeuvres, roll, pitch then yaw (one manoeuvre: its own numbers).
+pub fn axis_means(doublets: &[DoubletScore]) -> Vec<AxisScore> {
+    means(doublets)
 }
 
 /// Scores the user's spans (`vrft eval --window`) instead of the detected manoeuvres: each span
