@@ -299,22 +299,45 @@ fn yaw_doublets_fly_the_files_yaw_gains_and_a_tuned_yaw_loop_tracks_better() {
         assert_eq!(r["passed"], true, "{}", r["judgements"]);
         assert!(r["yaw_rate_loop_error"].as_f64().unwrap().is_finite());
     }
-    let (base, tuned, plain) = (yaw(&rows[0], "j_r"), yaw(&rows[1], "j_r"), yaw(&rows[2], "j_r"));
+    let (base, tuned, plain) = (
+        yaw(&rows[0], "j_r"),
+        yaw(&rows[1], "j_r"),
+        yaw(&rows[2], "j_r"),
+    );
     // measured: 0.0330 (baseline) against 0.0203 (tuned): 38 % lower
     assert!(tuned < 0.9 * base, "tuned {tuned} baseline {base}");
     assert_eq!(plain, base, "a file without yaw flies the yaw baseline");
     // the roll/pitch doublets come first: the same flight as without the yaw segment
     let (mi, mo) = models();
     let v = Vehicle::default();
-    let pair = validate_with("x", &v, &Gains::baseline(), ControllerClass::Px4, &mi, &mo, 1, &Options::default()).unwrap();
+    let pair = validate_with(
+        "x",
+        &v,
+        &Gains::baseline(),
+        ControllerClass::Px4,
+        &mi,
+        &mo,
+        1,
+        &Options::default(),
+    )
+    .unwrap();
     assert_eq!(j_m(&rows[0], 0), pair.axes[0].j_m);
     assert_eq!(j_m(&rows[0], 1), pair.axes[1].j_m);
     // the yaw J_r is the mean squared wrapped heading error over the yaw segment of the flight
     let ap = vrft::sim::Autopilot::new(Gains::baseline(), ControllerClass::Px4)
         .with_yaw(hand_tuned_yaw());
-    let f = vrft::sim::validation::fly_autopilot(&v, &ap, &vrft::sim::Experiment::doublet().with_yaw(), 1).unwrap();
+    let f = vrft::sim::validation::fly_autopilot(
+        &v,
+        &ap,
+        &vrft::sim::Experiment::doublet().with_yaw(),
+        1,
+    )
+    .unwrap();
     let g = f.yaw_segment.unwrap();
-    let (y, sp) = (f.signals.get(vrft::signals::Channel::Yaw), f.signals.get(vrft::signals::Channel::YawSp));
+    let (y, sp) = (
+        f.signals.get(vrft::signals::Channel::Yaw),
+        f.signals.get(vrft::signals::Channel::YawSp),
+    );
     let want = (g.start..g.start + g.len)
         .map(|k| vrft::signals::angle_error(sp[k], y[k]).powi(2))
         .sum::<f64>()

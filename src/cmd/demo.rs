@@ -114,8 +114,12 @@ fn fly_all(
     };
     let fly = |label: &str, ap: Autopilot| -> anyhow::Result<Validation> {
         let v = validate_autopilot(label, vehicle, &ap, models, seed, &opts)?;
-        match v.failures().find(|j| j.check == vrft::sim::validation::Check::Divergence) {
-            Some(j) => anyhow::bail!("{label}: {}", j.line()),
+        let lost = v
+            .failures()
+            .find(|j| j.check == vrft::sim::validation::Check::Divergence)
+            .map(|j| j.line());
+        match lost {
+            Some(line) => anyhow::bail!("{label}: {line}"),
             None => Ok(v),
         }
     };
@@ -129,7 +133,8 @@ fn fly_all(
             .gains
             .to_gains()
             .with_context(|| format!("the {label} outer loop is undefined"))?;
-        let ap = Autopilot::new(g, ControllerClass::Px4).with_yaw(tuned_yaw(j).unwrap_or_else(YawGains::baseline));
+        let ap = Autopilot::new(g, ControllerClass::Px4)
+            .with_yaw(tuned_yaw(j).unwrap_or_else(YawGains::baseline));
         rows.push(fly(label, ap)?);
     }
     Ok(rows)

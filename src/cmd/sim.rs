@@ -8,7 +8,7 @@ use anyhow::{bail, Context};
 
 use super::output;
 use crate::cli::{ExperimentArg, LogFormatArg, SimArgs};
-use vrft::signals::{Axis, Signals};
+use vrft::signals::{Axis, Channel, Signals};
 use vrft::sim::{Experiment, ExperimentKind, Noise, Vehicle};
 
 /// Runs `vrft sim`.
@@ -228,6 +228,7 @@ fn summary(
     for axis in Axis::BOTH {
         saturation_line(&mut s, sig.get(axis.cmd()), axis.name(), lim);
     }
+    saturation_line(&mut s, sig.get(Channel::YawCmd), "yaw", lim);
     s
 }
 

@@ -32,7 +32,7 @@ pub use experiment::{
 };
 pub use vehicle::{Inertia, Noise, Plant, State, Vehicle};
 
-use crate::signals::{Channel, Signals};
+use crate::signals::{angle_error, wrap_pi, Channel, Signals};
 use crate::vrft::controller::{
     mat_to_rows, rows_to_mat, CascadeController, ControllerClass, Gains, Vec2, YawGains,
 };
@@ -281,7 +281,7 @@ pub fn simulate_autopilot(
     let lim = vehicle.moment_limit;
     let mut ctl = CascadeController::new(ap.gains, ts, ap.class).with_limit(lim);
     let mut yaw_ctl = CascadeController::new(ap.yaw.as_axis_gains(), ts, ap.class).with_limit(lim);
-    let mut sig = Signals::zeros(n, ts, start_time);
+    let mut sig = Signals::zeros_with_yaw(n, ts, start_time);
     let (sa, sr) = (vehicle.noise.angle, vehicle.noise.rate);
     let heading0 = vehicle.initial.attitude[2];
     for k in 0..n {
@@ -299,7 +299,7 @@ pub fn simulate_autopilot(
         let cmd = out.cmd;
         let (yaw_offset, yaw_exc) = inputs.yaw_at(k);
         let (heading, heading_sp) = (wrap_pi(att[2]), wrap_pi(heading0 + yaw_offset));
-        let yaw_rate_sp = ap.yaw.outer_p * wrap_pi(heading_sp - heading);
+        let yaw_rate_sp = ap.yaw.outer_p * angle_error(heading_sp, heading);
         let yaw_out = yaw_ctl.step_inner_excited(
             Vec2::new(yaw_rate_sp, 0.0),
             Vec2::new(rate[2], 0.0),
@@ -319,13 +319,18 @@ pub fn simulate_autopilot(
             cmd[1],
             exc[0],
             exc[1],
+            heading,
+            heading_sp,
+            rate[2],
+            yaw_rate_sp,
+            yaw_cmd,
+            yaw_exc,
         ];
         for (c, v) in Channel::ALL.iter().zip(row) {
             if let Some(slot) = sig.data[c.index()].get_mut(k) {
                 *slot = v;
             }
         }
-        let _ = (heading, heading_sp, yaw_exc);
         plant.step(Vector3::new(cmd[0], cmd[1], yaw_cmd), ts, vehicle.substeps);
         check_state(&plant.state, start_time + (k + 1) as f64 * ts)?;
     }
@@ -367,17 +372,6 @@ fn check_inputs(inputs: &Inputs, start_time: f64) -> Result<(), SimError> {
         ));
     }
     Ok(())
-}
-
-/// Wraps an angle to (−π, π].
-fn wrap_pi(a: f64) -> f64 {
-    let two_pi = 2.0 * std::f64::consts::PI;
-    let w = a - two_pi * ((a + std::f64::consts::PI) / two_pi).floor();
-    if w <= -std::f64::consts::PI {
-        w + two_pi
-    } else {
-        w
-    }
 }
 
 fn check_gains(g: &Gains) -> Result<(), SimError> {
@@ -601,15 +595,6 @@ mod tests {
         assert!((var - 1.0).abs() < 0.015, "{var}");
         let u: Vec<f64> = (0..1000).map(|_| r.uniform()).collect();
         assert!(u.iter().all(|&x| (0.0..1.0).contains(&x)));
-    }
-
-    #[test]
-    fn wrap_pi_range() {
-        for a in [-10.0, -std::f64::consts::PI, -1.0, 0.0, 3.0, 7.0, 100.0] {
-            let w = wrap_pi(a);
-            assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
-            assert!(((a - w) / (2.0 * std::f64::consts::PI)).fract().abs() < 1e-9);
-        }
     }
 
     #[test]

@@ -383,10 +383,11 @@ pub fn validate_autopilot(
         .collect();
     if let Some(y) = flight.yaw_segment.filter(|y| yaw_moves(s, y)) {
         let span = (y.start, y.start + y.len - 1);
-        v.axes
-            .extend(yaw_costs(s, &yaw_mo, span, opts.tail_s)?);
-        v.yaw_rate_loop_error = loop_error(s.get(Channel::YawRateSp), s.get(Channel::YawRate), &yaw_mi);
-        v.judgements.extend(judge_yaw(s, &busy, y, lim, &opts.checks));
+        v.axes.extend(yaw_costs(s, &yaw_mo, span, opts.tail_s)?);
+        v.yaw_rate_loop_error =
+            loop_error(s.get(Channel::YawRateSp), s.get(Channel::YawRate), &yaw_mi);
+        v.judgements
+            .extend(judge_yaw(s, &busy, y, lim, &opts.checks));
         flown.push(ScoredAxis::Yaw);
     }
     v.judgements.extend(cost_judgements(&v, &flown));
@@ -782,7 +783,11 @@ pub fn comparison_table(rows: &[Validation]) -> String {
         "rate err p",
     );
     if yaw {
-        let _ = write!(s, " {:>11} {:>11} {:>11}", "J_M yaw", "J_r yaw", "rate err y");
+        let _ = write!(
+            s,
+            " {:>11} {:>11} {:>11}",
+            "J_M yaw", "J_r yaw", "rate err y"
+        );
     }
     let _ = writeln!(s, "  checks");
     for v in rows {
@@ -869,7 +874,7 @@ mod tests {
 
     fn find(js: &[Judgement], c: Check, ax: Axis) -> &Judgement {
         js.iter()
-            .find(|j| j.check == c && j.axis == Some(ax))
+            .find(|j| j.check == c && j.axis == Some(ax.into()))
             .expect("judgement")
     }
 

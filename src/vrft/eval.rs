@@ -281,7 +281,11 @@ pub fn evaluate_with_yaw(
         let yd = detect::detect(&view, opts);
         yaw_moves = !yd.manoeuvres.is_empty();
         yaw_refused = !yd.rejected.is_empty();
-        doublets.extend(score_detected(&view, ymo, &yd.manoeuvres).into_iter().map(as_yaw));
+        doublets.extend(
+            score_detected(&view, ymo, &yd.manoeuvres)
+                .into_iter()
+                .map(as_yaw),
+        );
         rejected.extend(yd.rejected.into_iter().map(|mut r| {
             r.axis = None;
             r.why = format!("yaw: {}", r.why);
@@ -316,7 +320,9 @@ pub fn evaluate_with_yaw(
 
 /// Every angle and set-point the scores read is finite (yaw's when present).
 fn check_finite(s: &Signals) -> Result<(), EvalError> {
-    let pair = Axis::BOTH.into_iter().flat_map(|a| [a.angle(), a.angle_sp()]);
+    let pair = Axis::BOTH
+        .into_iter()
+        .flat_map(|a| [a.angle(), a.angle_sp()]);
     for c in pair.chain([Channel::Yaw, Channel::YawSp]) {
         if s.get(c).iter().any(|v| !v.is_finite()) {
             return Err(EvalError::NotFinite(c.name()));
