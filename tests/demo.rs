@@ -5,18 +5,30 @@
 
 use std::process::Command;
 
-use vrft::sim::{read_gain_set, simulate_with, Experiment, Vehicle};
+use vrft::signals::Channel;
+use vrft::sim::{read_gain_set, Autopilot, Experiment, Vehicle};
 use vrft::vrft::eval::evaluate;
-use vrft::vrft::{ControllerClass, Gains, ReferenceModel};
+use vrft::vrft::{ControllerClass, Gains, ReferenceModel, YawGains};
 
-/// Mean over the axes of J_r of the simulator's doublets flown with `g`.
-fn flown_j_r(g: &Gains, class: ControllerClass) -> f64 {
+/// The simulator's doublets (roll, pitch, then yaw) flown with `g` and `yaw`: the mean over roll
+/// and pitch of J_r, and the yaw doublet's J_r (the mean squared wrapped heading error over it).
+fn flown_j_r(g: &Gains, yaw: YawGains, class: ControllerClass) -> (f64, f64) {
     let v = Vehicle::default();
-    let sig = simulate_with(&v, g, class, &Experiment::doublet(), 1).unwrap();
+    let e = Experiment::doublet().with_yaw();
+    let inputs = e.inputs(v.ts, &mut vrft::sim::experiment_rng(1)).unwrap();
+    let ap = Autopilot::new(*g, class).with_yaw(yaw);
+    let sig = vrft::sim::simulate_autopilot(&v, &ap, &inputs, e.start_time, 1).unwrap();
     // J_r does not depend on M_o; any model serves the evaluation
     let mo = ReferenceModel::second_order(10.0, 0.7, 0, v.ts).unwrap();
     let ax = evaluate(&sig, &mo, 0.0).unwrap();
-    ax.iter().map(|a| a.j_r).sum::<f64>() / ax.len() as f64
+    let pair = ax.iter().map(|a| a.j_r).sum::<f64>() / ax.len() as f64;
+    let seg = inputs.yaw_segment.unwrap();
+    let (y, sp) = (sig.get(Channel::Yaw), sig.get(Channel::YawSp));
+    let yaw_j_r = (seg.start..seg.start + seg.len)
+        .map(|k| vrft::signals::angle_error(sp[k], y[k]).powi(2))
+        .sum::<f64>()
+        / seg.len as f64;
+    (pair, yaw_j_r)
 }
 
 /// The number in the column `col` (0-based, after the label) of the line starting with `label`.
@@ -73,9 +85,37 @@ fn the_demo_tunes_a_positive_controller_that_flies_better_than_the_baseline() {
     let set = read_gain_set(&gains).unwrap();
     let class = set.form(None);
     assert_eq!(class, ControllerClass::Px4);
-    let tuned = flown_j_r(&set.gains, class);
-    let base = flown_j_r(&Gains::baseline(), ControllerClass::Px4);
+    let (tuned, tuned_yaw) = flown_j_r(&set.gains, set.yaw_or_baseline(), class);
+    let (base, base_yaw) = flown_j_r(
+        &Gains::baseline(),
+        YawGains::baseline(),
+        ControllerClass::Px4,
+    );
     assert!(tuned < 0.95 * base, "tuned J_r {tuned} baseline {base}");
+    // yaw: excited in the identification flight; tuned, its gains are positive and fly the yaw
+    // doublet better than the yaw baseline, else the demo says it flew the baseline
+    match set.yaw {
+        Some(y) => {
+            assert!(
+                y.outer_p > 0.0 && y.inner_p > 0.0 && y.inner_i > 0.0,
+                "{y:?}"
+            );
+            assert!(
+                tuned_yaw < 0.9 * base_yaw,
+                "yaw J_r {tuned_yaw} baseline {base_yaw}"
+            );
+            assert!(text.contains(&format!("{tuned_yaw:.4}")), "{text}");
+        }
+        None => {
+            // the same yaw baseline under other roll/pitch gains: the same to the coupling
+            assert!(
+                (tuned_yaw - base_yaw).abs() < 0.01 * base_yaw,
+                "{tuned_yaw} {base_yaw}"
+            );
+            assert!(text.contains("yaw was not tuned"), "{text}");
+        }
+    }
+    assert!(text.contains(&format!("{base_yaw:.4}")), "{text}");
     // the demo's printed numbers are these: flown (column 1) and predicted (column 0)
     assert!(
         (column(&text, "tuned MIMO", 1) - tuned).abs() < 1e-4,

@@ -137,14 +137,15 @@ def tune(path_or_signals, mode="mimo", inner=None, outer=None, *, inner_tf=None,
     return doc
 
 
-def eval(path, *, outer=None, outer_tf=None, tail=None, gains=None, windows=(), sysid=None,
-         instance=None):
+def eval(path, *, outer=None, outer_tf=None, yaw_outer=None, tail=None, gains=None, windows=(),
+         sysid=None, instance=None):
     """Score the doublets, pulses and 3-2-1-1s of a flight (or the ``windows`` given,
     ``[roll:|pitch:]START:END``) with J_M and J_r against the outer model (``outer="10,0.7"``
-    or ``outer_tf``), ``tail`` seconds added after each; ``gains``: the ``vrft tune`` JSON of
-    the controller that flew, when the log does not say. Returns the ``vrft eval --format
-    json`` document as a dict."""
-    kw = dict(outer=outer, outer_tf=outer_tf, tail=None if tail is None else float(tail),
+    or ``outer_tf``; yaw set-point manoeuvres against ``yaw_outer="2,0.8"``), ``tail`` seconds
+    added after each; ``gains``: the ``vrft tune`` JSON of the controller that flew, when the
+    log does not say. Returns the ``vrft eval --format json`` document as a dict."""
+    kw = dict(outer=outer, outer_tf=outer_tf, yaw_outer=yaw_outer,
+              tail=None if tail is None else float(tail),
               gains=None if gains is None else _path(gains), windows=list(windows),
               sysid=sysid, instance=instance)
     return json.loads(_call(_native.eval, _path(path), kw))
@@ -164,16 +165,19 @@ def _gain_sets(gains):
     return sets
 
 
-def validate(gains, *, vehicle=None, inner=None, outer=None, seed=None, controller=None,
-             tail=None):
+def validate(gains, *, vehicle=None, inner=None, outer=None, yaw_inner=None, yaw_outer=None,
+             yaw=None, seed=None, controller=None, tail=None):
     """Fly the simulated doublets with the baseline and each gain set (a path to the JSON
     ``vrft tune`` writes, a tune document as a dict, or a list of them; a file's row is
     labelled by its stem, a dict's ``gainsN`` by its place), each in its controller form (or
     ``controller``), and judge each flight. Returns the ``vrft validate --format json`` rows
     (the baseline first) as a list of dicts; raises :class:`UnsafeGains` (``document``: the
-    rows) when a gain set fails a check, where the CLI exits 1."""
+    rows) when a gain set fails a check, where the CLI exits 1. The yaw doublet follows roll
+    and pitch (``yaw=False``: ``--no-yaw``), scored against ``yaw_inner`` and ``yaw_outer``."""
     kw = dict(vehicle=None if vehicle is None else _path(vehicle), inner=inner, outer=outer,
-              seed=seed, controller=controller, tail=None if tail is None else float(tail))
+              yaw_inner=yaw_inner, yaw_outer=yaw_outer,
+              yaw=None if yaw is None else bool(yaw), seed=seed, controller=controller,
+              tail=None if tail is None else float(tail))
     text, failure, failed = _call(_native.validate, _gain_sets(gains), kw)
     rows = json.loads(text)
     if failure is not None:
