@@ -366,7 +366,7 @@ fn summary<'a>(it: impl Iterator<Item = &'a LoopDiagnostics>) -> (usize, f64, f6
     (n, c, if w > 0.0 { (ss / w).sqrt() } else { 0.0 })
 }
 
-const MATS_INNER: [&str; 3] = ["K_P^I", "K_I^I", "K_D^I"];
+pub(super) const MATS_INNER: [&str; 3] = ["K_P^I", "K_I^I", "K_D^I"];
 
 fn axis_label(axis: Option<Axis>) -> &'static str {
     axis.map_or("both", Axis::name)
@@ -414,7 +414,7 @@ fn diff2(x: &[f64], prev: f64) -> Vec<f64> {
 }
 
 /// Equations a window of `n` samples gives.
-fn equation_range(
+pub(super) fn equation_range(
     n: usize,
     discard: usize,
     lag: usize,
@@ -429,10 +429,41 @@ fn equation_range(
     (count > 0).then_some((discard, count))
 }
 
+/// The channels one SISO regression reads: a roll or pitch axis, or yaw (which is no [`Axis`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Lane {
+    /// Name in diagnostics and warnings (`roll`, `pitch`, `yaw`).
+    pub name: &'static str,
+    /// Total moment command u.
+    pub cmd: Channel,
+    /// Measured rate y_i.
+    pub rate: Channel,
+    /// Injected excitation ū.
+    pub exc: Channel,
+    /// Measured angle y_o (continuous: yaw unwrapped).
+    pub angle: Channel,
+    /// Angle set-point r_o.
+    pub angle_sp: Channel,
+}
+
+impl Lane {
+    /// The channels of a roll or pitch axis.
+    pub fn of(ax: Axis) -> Lane {
+        Lane {
+            name: ax.name(),
+            cmd: ax.cmd(),
+            rate: ax.rate(),
+            exc: ax.exc(),
+            angle: ax.angle(),
+            angle_sp: ax.angle_sp(),
+        }
+    }
+}
+
 pub(super) struct Ctx<'a> {
     pub(super) s: &'a Signals,
     pub(super) opts: &'a TuneOptions,
-    warnings: Vec<Warning>,
+    pub(super) warnings: Vec<Warning>,
 }
 
 impl Ctx<'_> {
@@ -442,6 +473,12 @@ impl Ctx<'_> {
 
     /// The inner-loop block of one window for the given axes.
     pub(super) fn inner_block(&self, w: &Window, axes: &[Axis], mi: &ReferenceModel) -> Block {
+        let lanes: Vec<Lane> = axes.iter().map(|&a| Lane::of(a)).collect();
+        self.inner_lanes(w, &lanes, mi)
+    }
+
+    /// The inner-loop block of one window for the given lanes (axes, or yaw).
+    pub(super) fn inner_lanes(&self, w: &Window, axes: &[Lane], mi: &ReferenceModel) -> Block {
         let ts = self.s.ts;
         let init = self.opts.initial;
         let steady = init == Initial::Steady;
@@ -454,12 +491,12 @@ impl Ctx<'_> {
         // every signal to filter by M_i, filtered together: u, y_i (and s) per axis
         let mut raw: Vec<&[f64]> = Vec::new();
         for &ax in axes {
-            raw.push(&self.s.get(ax.cmd())[r.clone()]);
-            raw.push(&self.s.get(ax.rate())[r.clone()]);
+            raw.push(&self.s.get(ax.cmd)[r.clone()]);
+            raw.push(&self.s.get(ax.rate)[r.clone()]);
             match self.opts.instrument {
-                Instrument::Excitation => raw.push(&self.s.get(ax.exc())[r.clone()]),
-                Instrument::Input => raw.push(&self.s.get(ax.cmd())[r.clone()]),
-                Instrument::Setpoint => raw.push(&self.s.get(ax.angle_sp())[r.clone()]),
+                Instrument::Excitation => raw.push(&self.s.get(ax.exc)[r.clone()]),
+                Instrument::Input => raw.push(&self.s.get(ax.cmd)[r.clone()]),
+                Instrument::Setpoint => raw.push(&self.s.get(ax.angle_sp)[r.clone()]),
                 Instrument::None => {}
             }
         }
@@ -537,16 +574,30 @@ impl Ctx<'_> {
         mo: &ReferenceModel,
         ri: &[Vec<f64>; 2],
     ) -> Block {
+        let lanes: Vec<Lane> = axes.iter().map(|&a| Lane::of(a)).collect();
+        let ris: Vec<&[f64]> = axes.iter().map(|a| ri[a.index()].as_slice()).collect();
+        self.outer_lanes(w, &lanes, mo, &ris)
+    }
+
+    /// The outer-loop block of one window for the given lanes, `ri[j]` the virtual rate
+    /// set-point of lane j.
+    pub(super) fn outer_lanes(
+        &self,
+        w: &Window,
+        axes: &[Lane],
+        mo: &ReferenceModel,
+        ri: &[&[f64]],
+    ) -> Block {
         let init = self.opts.initial;
         let steady = init == Initial::Steady;
         let r = w.first..w.last + 1;
         let mut raw: Vec<&[f64]> = Vec::new();
-        for &ax in axes {
-            raw.push(&ri[ax.index()][r.clone()]);
-            raw.push(&self.s.get(ax.angle())[r.clone()]);
+        for (&ax, ri) in axes.iter().zip(ri) {
+            raw.push(&ri[r.clone()]);
+            raw.push(&self.s.get(ax.angle)[r.clone()]);
             match self.opts.instrument {
-                Instrument::Excitation => raw.push(&self.s.get(ax.exc())[r.clone()]),
-                Instrument::Setpoint => raw.push(&self.s.get(ax.angle_sp())[r.clone()]),
+                Instrument::Excitation => raw.push(&self.s.get(ax.exc)[r.clone()]),
+                Instrument::Setpoint => raw.push(&self.s.get(ax.angle_sp)[r.clone()]),
                 Instrument::Input | Instrument::None => {}
             }
         }
@@ -602,7 +653,7 @@ impl Ctx<'_> {
         }
     }
 
-    fn fit(
+    pub(super) fn fit(
         &self,
         blocks: &[Block],
         m: usize,
@@ -1059,7 +1110,7 @@ impl<'a> Prepared<'a> {
 /// `min ‖R θ − r‖` with `θ_k ≥ 0` for k in `diag` (θ = vec Θ): the most negative free entry is
 /// held at 0 next, and a held one is released when it comes out positive with the others held
 /// (Lawson and Hanson's rule), each step one [`solve_iv_masked`].
-fn active_set(
+pub(super) fn active_set(
     ctx: &Ctx,
     blocks: &[Block],
     m: usize,
@@ -1253,7 +1304,7 @@ pub(super) fn par_map<F: Fn(&Window) -> Block + Sync>(windows: &[Window], f: F) 
     crate::parallel::map(windows, f)
 }
 
-fn diag(loop_name: &'static str, axis: &'static str, fit: &Fit) -> LoopDiagnostics {
+pub(super) fn diag(loop_name: &'static str, axis: &'static str, fit: &Fit) -> LoopDiagnostics {
     LoopDiagnostics {
         loop_name,
         axis,
@@ -1333,7 +1384,7 @@ fn check_window(ctx: &mut Ctx, w: &Window, opts: &TuneOptions) -> Result<(), Tun
 }
 
 /// Why the inverse inner controller cannot be run.
-fn inverse_unstable(
+pub(super) fn inverse_unstable(
     kp: &Mat2,
     ki: &Mat2,
     kd: &Mat2,
@@ -1393,13 +1444,29 @@ pub fn virtual_rate_setpoint(
     kd: &Mat2,
     class: ControllerClass,
 ) -> Result<[Vec<f64>; 2], String> {
-    let ts = s.ts;
+    let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
+    let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
+    virtual_rate_setpoint_of(u, y, s.ts, kp, ki, kd, class)
+}
+
+/// [`virtual_rate_setpoint`] on the commands `u` and rates `y` of two lanes (yaw uses one lane
+/// twice, with diagonal gains).
+///
+/// # Errors
+/// The reason when the inverse inner controller is unstable.
+pub(super) fn virtual_rate_setpoint_of(
+    u: [&[f64]; 2],
+    y: [&[f64]; 2],
+    ts: f64,
+    kp: &Mat2,
+    ki: &Mat2,
+    kd: &Mat2,
+    class: ControllerClass,
+) -> Result<[Vec<f64>; 2], String> {
     if let Some(why) = inverse_unstable(kp, ki, kd, ts, class) {
         return Err(why);
     }
-    let n = s.len();
-    let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
-    let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
+    let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
     let at = |x: &[f64], k: isize| -> f64 { x[k.max(0) as usize] };
     let mut ri = [vec![0.0; n], vec![0.0; n]];
     let mut e1 = nalgebra::Vector2::<f64>::zeros();
@@ -1440,6 +1507,20 @@ pub fn virtual_rate_setpoint(
 /// # Errors
 /// When M_i's numerator has a zero on or outside the unit circle (the inverse would diverge).
 pub fn rate_setpoint_from_model(s: &Signals, mi: &ReferenceModel) -> Result<[Vec<f64>; 2], String> {
+    Ok([
+        rate_setpoint_from_model_of(s.get(Channel::RollRate), mi)?,
+        rate_setpoint_from_model_of(s.get(Channel::PitchRate), mi)?,
+    ])
+}
+
+/// [`rate_setpoint_from_model`] for one rate series `ya` (a roll/pitch axis, or yaw).
+///
+/// # Errors
+/// As [`rate_setpoint_from_model`].
+pub(super) fn rate_setpoint_from_model_of(
+    ya: &[f64],
+    mi: &ReferenceModel,
+) -> Result<Vec<f64>, String> {
     let k0 = mi
         .num
         .iter()
@@ -1449,24 +1530,20 @@ pub fn rate_setpoint_from_model(s: &Signals, mi: &ReferenceModel) -> Result<[Vec
     if b.len() > 1 && companion_radius(&b[1..]) >= 1.0 {
         return Err("the inner reference model's inverse is unstable too, so the outer loop stays undefined".into());
     }
-    let n = s.len();
-    let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
-    Ok([0, 1].map(|a| {
-        let ya = y[a];
-        let at = |k: isize| ya[k.clamp(0, n as isize - 1) as usize];
-        let mut r = vec![0.0; n];
-        for t in 0..n {
-            // Σ den_j y(t + k0 − j) = Σ num_j r(t + k0 − j)
-            let lhs: f64 = (0..mi.den.len())
-                .map(|j| mi.den[j] * at(t as isize + k0 as isize - j as isize))
-                .sum();
-            let past: f64 = (1..b.len())
-                .map(|j| b[j] * if t >= j { r[t - j] } else { ya[0] })
-                .sum();
-            r[t] = lhs / mi.num[k0] - past;
-        }
-        r
-    }))
+    let n = ya.len();
+    let at = |k: isize| ya[k.clamp(0, n as isize - 1) as usize];
+    let mut r = vec![0.0; n];
+    for t in 0..n {
+        // Σ den_j y(t + k0 − j) = Σ num_j r(t + k0 − j)
+        let lhs: f64 = (0..mi.den.len())
+            .map(|j| mi.den[j] * at(t as isize + k0 as isize - j as isize))
+            .sum();
+        let past: f64 = (1..b.len())
+            .map(|j| b[j] * if t >= j { r[t - j] } else { ya[0] })
+            .sum();
+        r[t] = lhs / mi.num[k0] - past;
+    }
+    Ok(r)
 }
 
 /// Spectral radius of the monic polynomial `z^m + c_1 z^(m−1) + … + c_m`.
