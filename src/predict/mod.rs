@@ -9,6 +9,7 @@ pub mod doublets;
 pub mod gate;
 pub mod judge;
 pub mod plant;
+pub mod yaw;
 
 pub use choose::{choose, Choice, Grid};
 pub use closed_loop::{margins, ClosedLoop, Margins};

@@ -9,6 +9,7 @@ pub mod intervals;
 pub mod reference;
 pub mod solver;
 pub mod uncertainty;
+pub mod yaw;
 
 pub use cascade::{
     tune, CrossTerms, Initial, Instrument, Mode, ReferenceSpec, TuneError, TuneOptions, TuneResult,

@@ -1,0 +1,643 @@
+//! The yaw loop judged before it is written (METHOD §11-§14 for the yaw cascade): a SISO ARX
+//! model of the yaw-rate loop fitted on the yaw windows by IV (the roll/pitch model's form with
+//! one axis), the closed loop of a yaw gain set on it (the 2x2 closed loop of
+//! [`super::closed_loop`] with the same yaw loop on both axes, so its spectral radius, margins
+//! and responses are the yaw loop's), the predicted yaw doublet, the same safety checks as roll
+//! and pitch, and the choice of the yaw reference models on the yaw grid ([`yaw_grid`]).
+
+use nalgebra::DMatrix;
+
+use super::choose::{Grid, Spec};
+use super::closed_loop::{margins, ClosedLoop, Margins, DM_MAX};
+use super::doublets::{response, TAIL_S};
+use super::gate::{Check, MAX_PEAK_U, MIN_DELAY_MARGIN, MIN_GAIN_MARGIN, PLAUSIBLE_RATIO};
+use super::judge::{ChoiceSummary, Closest, RunnerUp, Selection};
+use super::plant::{scaled_solve, PlantError, PlantModel, INSTRUMENT_LAGS, MAX_DELAY};
+use crate::signals::{Axis, Channel, Signals};
+use crate::sim::{experiment_rng, Experiment};
+use crate::units::Seconds;
+use crate::vrft::controller::{ControllerClass, Gains, Mat2, YawGains};
+use crate::vrft::yaw::{continuous_view, YawPrepared, YawResult};
+use crate::vrft::{Instrument, ReferenceModel, TuneError, TuneOptions};
+use crate::window::Window;
+
+/// The yaw grid's inner ω, rad/s: yaw is driven by the rotors' drag torque, an order of
+/// magnitude weaker than the roll/pitch moment, so its loops are slower.
+pub const YAW_INNER_OMEGA: [f64; 7] = [4.0, 6.0, 8.0, 10.0, 15.0, 20.0, 30.0];
+/// The yaw grid's outer ω, rad/s.
+pub const YAW_OUTER_OMEGA: [f64; 5] = [1.0, 1.5, 2.0, 3.0, 5.0];
+
+/// The default yaw grid: inner ω ∈ [`YAW_INNER_OMEGA`], ζ ∈ {0.7, 1}, d ∈ {0, 1}; outer
+/// ω ∈ [`YAW_OUTER_OMEGA`], ζ ∈ {0.8, 1}, d = 0 (280 pairs; docs/method.md, "Yaw").
+pub fn yaw_grid() -> Grid {
+    let mut inner = Vec::new();
+    for &w in &YAW_INNER_OMEGA {
+        for z in [0.7, 1.0] {
+            for d in [0, 1] {
+                inner.push((w, z, d));
+            }
+        }
+    }
+    let mut outer = Vec::new();
+    for &w in &YAW_OUTER_OMEGA {
+        for z in [0.8, 1.0] {
+            outer.push((w, z, 0));
+        }
+    }
+    Grid { inner, outer }
+}
+
+/// The identified yaw-rate model `r(k+1) = a1 r(k) + a2 r(k−1) + b1 u(k−d) + b2 u(k−1−d)`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct YawPlant {
+    /// Sample time, s.
+    pub ts: Seconds,
+    /// a1.
+    pub a1: f64,
+    /// a2.
+    pub a2: f64,
+    /// b1 (rad/s per normalised yaw moment).
+    pub b1: f64,
+    /// b2.
+    pub b2: f64,
+    /// Extra input delay d, samples.
+    pub delay: usize,
+    /// One-step residual RMS, rad/s.
+    pub residual_rms: f64,
+    /// Equations of the fit.
+    pub equations: usize,
+}
+
+impl YawPlant {
+    /// The model as a 2x2 plant with the yaw loop on both axes (the closed loop of
+    /// [`super::closed_loop`] then has the yaw loop's eigenvalues, each twice).
+    pub fn embedded(&self, instrument: Instrument) -> PlantModel {
+        let d = |v: f64| Mat2::new(v, 0.0, 0.0, v);
+        PlantModel {
+            ts: self.ts,
+            a1: d(self.a1),
+            a2: d(self.a2),
+            b1: d(self.b1),
+            b2: d(self.b2),
+            delay: self.delay,
+            residual_rms: self.residual_rms,
+            equations: self.equations,
+            instrument,
+        }
+    }
+
+    /// The motor lag (fast time constant plus delay), s, when the poles are real in (0, 1).
+    pub fn motor_lag(&self) -> Option<f64> {
+        self.embedded(Instrument::Excitation).motor_lag()[0]
+    }
+}
+
+/// Fits the yaw-rate model on the yaw windows of `view` for d = 0..3 and keeps the smallest
+/// one-step residual (METHOD §11 with one axis: instrument ū(k) … ū(k−11) of the yaw lane).
+///
+/// # Errors
+/// [`PlantError`] when the windows are too short or the data do not determine the model.
+pub fn fit_plant(
+    view: &Signals,
+    windows: &[Window],
+    discard: usize,
+    instrument: Instrument,
+) -> Result<YawPlant, PlantError> {
+    let mut best: Option<YawPlant> = None;
+    let mut last = None;
+    for d in 0..=MAX_DELAY {
+        match fit_delay(view, windows, discard, instrument, d) {
+            Ok(m) if best.as_ref().is_none_or(|b| m.residual_rms < b.residual_rms) => {
+                best = Some(m)
+            }
+            Ok(_) => {}
+            Err(e) => last = Some(e),
+        }
+    }
+    best.ok_or(last.unwrap_or(PlantError::TooFewEquations { equations: 0 }))
+}
+
+fn fit_delay(
+    s: &Signals,
+    windows: &[Window],
+    discard: usize,
+    instrument: Instrument,
+    d: usize,
+) -> Result<YawPlant, PlantError> {
+    let (y, u) = (s.get(Channel::YawRate), s.get(Channel::YawCmd));
+    let src = match instrument {
+        Instrument::Excitation => Some(s.get(Channel::YawExc)),
+        Instrument::Setpoint => Some(s.get(Channel::YawSp)),
+        Instrument::Input => Some(u),
+        Instrument::None => None,
+    };
+    let q = if src.is_some() { INSTRUMENT_LAGS } else { 4 };
+    let mut big_r = DMatrix::<f64>::zeros(q, 4);
+    let mut r = DMatrix::<f64>::zeros(q, 1);
+    let mut zeta = vec![0.0; q];
+    let mut n = 0usize;
+    let instants = instants(windows, discard);
+    for &k in &instants {
+        let psi = [y[k], y[k - 1], u[k - d], u[k - 1 - d]];
+        match src {
+            Some(sv) => (0..q).for_each(|j| zeta[j] = sv[k - j]),
+            None => zeta.copy_from_slice(&psi),
+        }
+        for (i, &z) in zeta.iter().enumerate() {
+            for (j, &p) in psi.iter().enumerate() {
+                big_r[(i, j)] += z * p;
+            }
+            r[(i, 0)] += z * y[k + 1];
+        }
+        n += 1;
+    }
+    if n < 4 * 8 {
+        return Err(PlantError::TooFewEquations { equations: n });
+    }
+    let th = scaled_solve(&big_r, &r)?;
+    let (a1, a2, b1, b2) = (th[(0, 0)], th[(1, 0)], th[(2, 0)], th[(3, 0)]);
+    let ss: f64 = instants
+        .iter()
+        .map(|&k| (a1 * y[k] + a2 * y[k - 1] + b1 * u[k - d] + b2 * u[k - 1 - d] - y[k + 1]).powi(2))
+        .sum();
+    Ok(YawPlant {
+        ts: s.ts,
+        a1,
+        a2,
+        b1,
+        b2,
+        delay: d,
+        residual_rms: (ss / n as f64).sqrt(),
+        equations: n,
+    })
+}
+
+/// The equation instants: k with k+1 in the window, after the discard.
+fn instants(windows: &[Window], discard: usize) -> Vec<usize> {
+    windows
+        .iter()
+        .flat_map(|w| (w.first + discard..w.last).filter(|&k| k >= MAX_DELAY + INSTRUMENT_LAGS))
+        .collect()
+}
+
+/// The predicted yaw doublet.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
+pub struct YawDoublet {
+    /// Tracking cost over the segment, rad².
+    pub j_r: f64,
+    /// Model-matching cost against M_o, rad².
+    pub j_m: f64,
+    /// J_r over the segment and the 1 s after it, rad².
+    pub j_r_tail: f64,
+    /// Peak |u| over the segment and the tail, normalised moment.
+    pub peak_u: f64,
+}
+
+/// What a yaw gain set is predicted to do.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct YawPrediction {
+    /// ρ, GM, DM of the yaw loop.
+    #[serde(flatten)]
+    pub margins: Margins,
+    /// The yaw doublet (None when unstable).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub doublet: Option<YawDoublet>,
+    /// 95 % interval of J_r from the gains' covariance (delta method).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub j_r_interval: Option<[f64; 2]>,
+}
+
+impl YawPrediction {
+    /// Predicted J_r (infinite when unstable).
+    pub fn j_r(&self) -> f64 {
+        self.doublet.map_or(f64::INFINITY, |d| d.j_r)
+    }
+
+    /// Predicted J_r_tail (infinite when unstable).
+    pub fn j_r_tail(&self) -> f64 {
+        self.doublet.map_or(f64::INFINITY, |d| d.j_r_tail)
+    }
+
+    /// Predicted peak |u| (0 when unstable).
+    pub fn peak_u(&self) -> f64 {
+        self.doublet.map_or(0.0, |d| d.peak_u)
+    }
+}
+
+/// The yaw doublet `vrft validate` flies, at `ts`: the heading set-point and its segment
+/// (first sample, length).
+pub fn yaw_doublet(ts: f64) -> Option<(Vec<f64>, usize, usize)> {
+    let mut e = Experiment::doublet();
+    e.axes = vec![Axis::Roll];
+    let inp = e.inputs(ts, &mut experiment_rng(0)).ok()?;
+    let seg = *inp.segments.first()?;
+    let [sp, _] = inp.att_sp;
+    Some((sp, seg.start, seg.len))
+}
+
+fn as_gains(g: &YawGains) -> Gains {
+    Gains::diagonal(
+        [g.outer_p; 2],
+        [g.inner_p; 2],
+        [g.inner_i; 2],
+        [g.inner_d; 2],
+    )
+}
+
+fn fly(plant: &PlantModel, g: &YawGains, class: ControllerClass, mo: &ReferenceModel) -> Option<YawDoublet> {
+    let (sp, start, len) = yaw_doublet(plant.ts)?;
+    let cl = ClosedLoop::new(plant, &as_gains(g), class, 1.0, 0);
+    let zeros = vec![0.0; sp.len()];
+    let resp = response(&cl, &[sp.clone(), zeros]);
+    let model = mo.filter(&sp, 0.0);
+    let tail = (TAIL_S / plant.ts).round() as usize;
+    let y = &resp.att[0];
+    let ms = |r: std::ops::Range<usize>, f: &dyn Fn(usize) -> f64| {
+        let n = r.len().max(1) as f64;
+        r.map(|k| f(k).powi(2)).sum::<f64>() / n
+    };
+    let r = start..start + len;
+    let rt = start..(start + len + tail).min(sp.len());
+    Some(YawDoublet {
+        j_r: ms(r.clone(), &|k| y[k] - sp[k]),
+        j_m: ms(r, &|k| y[k] - model[k]),
+        j_r_tail: ms(rt.clone(), &|k| y[k] - sp[k]),
+        peak_u: rt.map(|k| resp.u[0][k].abs()).fold(0.0, f64::max),
+    })
+}
+
+/// Predicts the yaw gains `g` on `plant` (delay margin searched up to `dm_max`).
+pub fn predict_yaw(
+    plant: &YawPlant,
+    g: &YawGains,
+    class: ControllerClass,
+    mo: &ReferenceModel,
+    dm_max: usize,
+) -> YawPrediction {
+    let m = plant.embedded(Instrument::Excitation);
+    let margins = margins(&m, &as_gains(g), class, dm_max);
+    YawPrediction {
+        margins,
+        doublet: if margins.stable {
+            fly(&m, g, class, mo)
+        } else {
+            None
+        },
+        j_r_interval: None,
+    }
+}
+
+/// The 95 % interval of the predicted J_r from the 4 × 4 covariance of (K_P^I, K_I^I, K_D^I,
+/// K_P^O), by the delta method as for roll and pitch (central differences, step 1 % of each
+/// gain's standard deviation).
+pub fn yaw_j_r_interval(
+    plant: &YawPlant,
+    g: &YawGains,
+    class: ControllerClass,
+    mo: &ReferenceModel,
+    cov: &DMatrix<f64>,
+) -> Option<[f64; 2]> {
+    let m = plant.embedded(Instrument::Excitation);
+    let j_r = |g: &YawGains| fly(&m, g, class, mo).map_or(f64::INFINITY, |d| d.j_r);
+    let j = j_r(g);
+    if !j.is_finite() || cov.shape() != (4, 4) {
+        return None;
+    }
+    let get = |g: &YawGains, k: usize| [g.inner_p, g.inner_i, g.inner_d, g.outer_p][k];
+    let set = |g: &mut YawGains, k: usize, v: f64| match k {
+        0 => g.inner_p = v,
+        1 => g.inner_i = v,
+        2 => g.inner_d = v,
+        _ => g.outer_p = v,
+    };
+    let mut grad = nalgebra::DVector::<f64>::zeros(4);
+    for k in (0..4).filter(|&k| cov[(k, k)] > 0.0) {
+        let h = (0.01 * cov[(k, k)].sqrt()).max(1e-6 * get(g, k).abs());
+        let (mut up, mut down) = (*g, *g);
+        set(&mut up, k, get(g, k) + h);
+        set(&mut down, k, get(g, k) - h);
+        grad[k] = (j_r(&up) - j_r(&down)) / (2.0 * h);
+    }
+    let var = (grad.transpose() * cov * &grad)[(0, 0)];
+    let half = crate::vrft::intervals::Z95 * var.max(0.0).sqrt();
+    half.is_finite().then_some([j - half, j + half])
+}
+
+/// What a yaw result is judged against.
+pub struct YawContext<'a> {
+    /// The yaw plant model.
+    pub plant: Option<&'a YawPlant>,
+    /// Why there is none.
+    pub plant_error: Option<String>,
+    /// The log's yaw controller's prediction.
+    pub baseline: Option<&'a YawPrediction>,
+    /// The log's yaw gains (plausibility).
+    pub logged: Option<&'a YawGains>,
+}
+
+/// The checks of roll and pitch (METHOD §13) on a yaw result: no negative gain, the outer loop
+/// defined, plausible against the log's yaw gains, predicted stable with GM ≥ 2.5, DM ≥ 5 and
+/// peak |u| ≤ 0.9, and (against a comparable baseline) J_r_tail below the baseline's.
+pub fn assess_yaw(
+    r: &YawResult,
+    outer_why: Option<&str>,
+    cx: &YawContext,
+    dm_max: usize,
+) -> (Option<YawPrediction>, Vec<Check>) {
+    let g = &r.gains;
+    let vals = [
+        ("K_P^O[yaw]", g.outer_p),
+        ("K_P^I[yaw]", Some(g.inner_p)),
+        ("K_I^I[yaw]", Some(g.inner_i)),
+        ("K_D^I[yaw]", Some(g.inner_d)),
+    ];
+    let mut failed = Vec::new();
+    for (k, (name, v)) in vals.iter().enumerate() {
+        let Some(v) = *v else { continue };
+        if v < 0.0 {
+            failed.push(Check::NegativeGain {
+                gain: name.to_string(),
+                value: v,
+            });
+        }
+        let logged = cx.logged.map(|l| [l.outer_p, l.inner_p, l.inner_i, l.inner_d][k]);
+        if let Some(l) = logged.filter(|l| *l > 0.0 && v > 0.0) {
+            if !(1.0 / PLAUSIBLE_RATIO..=PLAUSIBLE_RATIO).contains(&(v / l)) {
+                failed.push(Check::Implausible {
+                    gain: name.to_string(),
+                    tuned: v,
+                    logged: l,
+                });
+            }
+        }
+    }
+    let Some(gains) = g.to_gains() else {
+        failed.push(Check::OuterUndefined {
+            reason: outer_why.unwrap_or("see the warnings").to_string(),
+        });
+        return (None, failed);
+    };
+    let Some(plant) = cx.plant else {
+        failed.push(Check::NoPrediction {
+            reason: cx.plant_error.clone().unwrap_or_default(),
+        });
+        return (None, failed);
+    };
+    if !failed.is_empty() && dm_max <= MIN_DELAY_MARGIN {
+        return (None, failed);
+    }
+    let p = predict_yaw(plant, &gains, r.controller, &r.outer, dm_max);
+    failed.extend(prediction_checks(&p));
+    if let Some(b) = cx.baseline.filter(|b| b.margins.stable && b.peak_u() <= 1.0) {
+        if p.margins.stable && p.j_r_tail() >= b.j_r_tail() {
+            failed.push(Check::NotBetter {
+                tuned: p.j_r_tail(),
+                baseline: b.j_r_tail(),
+            });
+        }
+    }
+    (Some(p), failed)
+}
+
+fn prediction_checks(p: &YawPrediction) -> Vec<Check> {
+    let m = &p.margins;
+    if !m.stable {
+        return vec![Check::Unstable { rho: m.rho }];
+    }
+    let mut out = Vec::new();
+    if m.gain_margin < MIN_GAIN_MARGIN {
+        out.push(Check::GainMargin {
+            gain_margin: m.gain_margin,
+        });
+    }
+    if let Some(dm) = m.delay_margin.filter(|&d| d < MIN_DELAY_MARGIN) {
+        out.push(Check::DelayMargin { delay_margin: dm });
+    }
+    if p.peak_u() > MAX_PEAK_U {
+        out.push(Check::Saturation { peak_u: p.peak_u() });
+    }
+    out
+}
+
+/// A yaw tuning with its prediction and checks.
+#[derive(Clone, Debug)]
+pub struct YawJudged {
+    /// The tuning (the chosen candidate's, or the closest one when none was admissible).
+    pub result: YawResult,
+    /// The yaw plant model, or why there is none.
+    pub plant: Result<YawPlant, String>,
+    /// The prediction of the tuned yaw gains.
+    pub prediction: Option<YawPrediction>,
+    /// The prediction of the log's yaw controller, against the same M_o.
+    pub baseline: Option<YawPrediction>,
+    /// The choice, when the yaw models were chosen.
+    pub choice: Option<ChoiceSummary>,
+    /// Every check the yaw result fails (empty: safe as far as vrft can tell).
+    pub failed: Vec<Check>,
+}
+
+struct Candidate {
+    inner: Spec,
+    outer: Spec,
+    constrained: bool,
+    j_r: f64,
+    failed: Vec<Check>,
+}
+
+impl Candidate {
+    fn label(&self) -> String {
+        let f = |s: &Spec| format!("{},{},{}", s.0, s.1, s.2);
+        format!(
+            "--yaw-inner {} --yaw-outer {}{}",
+            f(&self.inner),
+            f(&self.outer),
+            if self.constrained {
+                " (constrained fit)"
+            } else {
+                ""
+            }
+        )
+    }
+}
+
+/// The candidates of one inner yaw model (plain fit, and constrained where a gain is negative),
+/// each with every outer model.
+fn inner_candidates(p: &YawPrepared, spec: Spec, grid: &Grid, cx: &YawContext) -> Vec<Candidate> {
+    let ts = p.signals().ts;
+    let Ok(mi) = ReferenceModel::second_order(spec.0, spec.1, spec.2, ts) else {
+        return Vec::new();
+    };
+    let Ok(free) = p.inner(&mi) else {
+        return Vec::new();
+    };
+    let mut fits = vec![(free.clone(), false)];
+    if free.gains.iter().any(|g| *g < 0.0) {
+        if let Ok(c) = p.inner_constrained(&mi) {
+            fits.push((c, true));
+        }
+    }
+    let mut out = Vec::new();
+    for (fit, constrained) in fits {
+        let ri = p.rate_setpoint(fit.gains, &fit.model);
+        for o in &grid.outer {
+            let Ok(mo) = ReferenceModel::second_order(o.0, o.1, o.2, ts) else {
+                continue;
+            };
+            let outer = match &ri {
+                Ok(ri) => match p.outer(ri, &mo) {
+                    Ok(x) => x,
+                    Err(_) => continue,
+                },
+                Err(why) => crate::vrft::yaw::YawOuter {
+                    p: Err(why.clone()),
+                    loops: Vec::new(),
+                },
+            };
+            let why = outer.p.as_ref().err().cloned();
+            let result = p.finish(fit.clone(), outer, mo);
+            let (pred, failed) = assess_yaw(&result, why.as_deref(), cx, MIN_DELAY_MARGIN);
+            out.push(Candidate {
+                inner: spec,
+                outer: *o,
+                constrained,
+                j_r: pred.map_or(f64::INFINITY, |p| p.j_r()),
+                failed,
+            });
+        }
+    }
+    out
+}
+
+/// The chosen candidate (smallest J_r among the admissible, ties to the slower inner ω), the
+/// runner-up, and the closest ones when none is admissible.
+fn summarise(c: &[Candidate], pairs: usize) -> (Option<usize>, ChoiceSummary) {
+    let mut ranked: Vec<usize> = (0..c.len()).filter(|&i| c[i].failed.is_empty()).collect();
+    ranked.sort_by(|&x, &y| {
+        let (jx, jy) = (c[x].j_r, c[y].j_r);
+        if (jx - jy).abs() <= 1e-9 * jx.abs().max(jy.abs()) {
+            c[x].inner.0.total_cmp(&c[y].inner.0)
+        } else {
+            jx.total_cmp(&jy)
+        }
+    });
+    let mut closest: Vec<usize> = (0..c.len()).collect();
+    closest.sort_by(|&a, &b| {
+        c[a].failed
+            .len()
+            .cmp(&c[b].failed.len())
+            .then(c[a].j_r.total_cmp(&c[b].j_r))
+    });
+    let chosen = ranked.first().copied();
+    let summary = ChoiceSummary {
+        pairs,
+        candidates: c.len(),
+        admissible: ranked.len(),
+        chosen: chosen.map(|i| c[i].label()),
+        constrained: chosen.is_some_and(|i| c[i].constrained),
+        runner_up: ranked.get(1).map(|&i| RunnerUp {
+            label: c[i].label(),
+            j_r: c[i].j_r,
+        }),
+        closest: if chosen.is_some() {
+            Vec::new()
+        } else {
+            closest
+                .iter()
+                .take(3)
+                .map(|&i| Closest {
+                    label: c[i].label(),
+                    failed: c[i].failed.iter().map(ToString::to_string).collect(),
+                })
+                .collect()
+        },
+    };
+    (chosen.or(closest.first().copied()), summary)
+}
+
+/// Tunes the yaw loop of `s` on the yaw `windows` with `opts` (its `inner`/`outer` the yaw
+/// models in manual mode) as `selection` says, fits the yaw plant model and judges the result.
+///
+/// # Errors
+/// [`TuneError`] when the windows are unusable or no candidate could be tuned.
+pub fn tune_yaw(
+    s: &Signals,
+    opts: &TuneOptions,
+    windows: &[Window],
+    selection: &Selection,
+    baseline: Option<YawGains>,
+) -> Result<YawJudged, TuneError> {
+    let view = continuous_view(s);
+    let p = YawPrepared::new(&view, opts, windows)?;
+    let plant = fit_plant(&view, p.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string());
+    let predict_base = |mo: &ReferenceModel| {
+        let (m, b) = (plant.as_ref().ok()?, baseline?);
+        Some(predict_yaw(m, &b, opts.controller, mo, DM_MAX))
+    };
+    let (mi, mo, constrained, choice, base_for_choice) = match selection {
+        Selection::Manual => {
+            let (mi, mo) = crate::vrft::cascade::build_models(opts, s.ts)?;
+            (mi, mo, false, None, None)
+        }
+        Selection::Choose(grid) => {
+            let default_mo = ReferenceModel::second_order(2.0, 0.8, 0, s.ts).map_err(|source| {
+                TuneError::Reference {
+                    which: "yaw outer",
+                    source,
+                }
+            })?;
+            let base = predict_base(&default_mo);
+            let cx = YawContext {
+                plant: plant.as_ref().ok(),
+                plant_error: plant.as_ref().err().cloned(),
+                baseline: base.as_ref(),
+                logged: baseline.as_ref(),
+            };
+            let cands: Vec<Candidate> =
+                crate::parallel::map(&grid.inner, |sp| inner_candidates(&p, *sp, grid, &cx))
+                    .into_iter()
+                    .flatten()
+                    .collect();
+            if cands.is_empty() {
+                let mi = ReferenceModel::second_order(4.0, 1.0, 0, s.ts).ok();
+                if let Some(mi) = mi {
+                    p.inner(&mi)?;
+                }
+                return Err(TuneError::NoWindowForAxis { axis: "yaw" });
+            }
+            let (pick, summary) = summarise(&cands, grid.pairs());
+            let c = &cands[pick.unwrap_or(0)];
+            let m = |x: &Spec| ReferenceModel::second_order(x.0, x.1, x.2, s.ts);
+            let (Ok(mi), Ok(mo)) = (m(&c.inner), m(&c.outer)) else {
+                return Err(TuneError::NoWindowForAxis { axis: "yaw" });
+            };
+            (mi, mo, c.constrained, Some(summary), base)
+        }
+    };
+    let (result, why) = p.tune_pair(&mi, mo, constrained)?;
+    let cx = YawContext {
+        plant: plant.as_ref().ok(),
+        plant_error: plant.as_ref().err().cloned(),
+        baseline: base_for_choice.as_ref(),
+        logged: baseline.as_ref(),
+    };
+    let (mut prediction, failed) = assess_yaw(&result, why.as_deref(), &cx, DM_MAX);
+    if let (Some(pr), Some(m), Some(iv), Some(g)) = (
+        prediction.as_mut(),
+        plant.as_ref().ok(),
+        result.intervals.as_ref(),
+        result.gains.to_gains(),
+    ) {
+        if pr.margins.stable {
+            pr.j_r_interval = yaw_j_r_interval(m, &g, result.controller, &result.outer, &iv.covariance);
+        }
+    }
+    let baseline_pred = predict_base(&result.outer);
+    Ok(YawJudged {
+        result,
+        plant,
+        prediction,
+        baseline: baseline_pred,
+        choice,
+        failed,
+    })
+}
