@@ -270,6 +270,14 @@ pub struct TuningArgs {
     /// Outer (angle) reference model: natural frequency rad/s, damping, extra delay in samples.
     #[arg(long, value_name = "W,ZETA[,DELAY]")]
     pub outer: Option<String>,
+    /// Yaw inner (yaw-rate) reference model. Given (or --yaw-outer): yaw's manual mode, the
+    /// other yaw model at its default (inner 10,1.0; outer 2,0.8). Without: vrft chooses both on
+    /// the yaw grid (docs/method.md, "Yaw").
+    #[arg(long, value_name = "W,ZETA[,DELAY]")]
+    pub yaw_inner: Option<String>,
+    /// Yaw outer (heading) reference model.
+    #[arg(long, value_name = "W,ZETA[,DELAY]")]
+    pub yaw_outer: Option<String>,
     /// Narrow or change the candidate grid of the choice: `KEY=V,V,…` items separated by `;`,
     /// keys inner-omega, inner-zeta, inner-delay, outer-omega, outer-zeta, outer-delay (e.g.
     /// `inner-omega=30,40;outer-zeta=1`); unnamed keys keep METHOD §13's values.

@@ -328,7 +328,21 @@ pub struct TuningRequest {
     pub baseline: Option<std::path::PathBuf>,
     /// Which MIMO cross terms to keep (METHOD §14).
     pub cross_terms: CrossTerms,
+    /// Tune the yaw loop: `Some(true)` required (refused when the log has no yaw excitation),
+    /// `Some(false)` never, `None` when the log excites yaw (`--axes`).
+    pub yaw: Option<bool>,
+    /// Yaw inner reference model `W,ZETA[,DELAY]`; with `yaw_outer`, the yaw loop's manual
+    /// mode (either one given: the other is [`YAW_INNER`]/[`YAW_OUTER`]); neither: chosen on
+    /// the yaw grid.
+    pub yaw_inner: Option<String>,
+    /// Yaw outer reference model `W,ZETA[,DELAY]`.
+    pub yaw_outer: Option<String>,
 }
+
+/// The yaw inner model of the manual mode when only `--yaw-outer` is given.
+pub const YAW_INNER: &str = "10,1.0";
+/// The yaw outer model of the manual mode when only `--yaw-inner` is given.
+pub const YAW_OUTER: &str = "2,0.8";
 
 impl Default for TuningRequest {
     fn default() -> Self {
@@ -349,6 +363,9 @@ impl Default for TuningRequest {
             selection: Selection::Choose(crate::predict::Grid::default()),
             baseline: None,
             cross_terms: CrossTerms::Significant,
+            yaw: None,
+            yaw_inner: None,
+            yaw_outer: None,
         }
     }
 }
@@ -365,6 +382,21 @@ pub struct Prepared {
     pub selection: Selection,
     /// The log's controller (the request's baseline file, else the log's parameters).
     pub baseline: Option<Baseline>,
+    /// The yaw loop, when it is tuned.
+    pub yaw: Option<YawPlan>,
+}
+
+/// How the yaw loop of a flight is tuned: its windows, options, models and baseline.
+#[derive(Clone, Debug)]
+pub struct YawPlan {
+    /// The yaw excitation windows (flying samples only).
+    pub windows: Vec<Window>,
+    /// The options (`inner`/`outer`: the yaw models of the manual mode).
+    pub opts: TuneOptions,
+    /// Manual yaw models or the choice on the yaw grid.
+    pub selection: Selection,
+    /// The log's yaw controller, when known.
+    pub baseline: Option<crate::vrft::controller::YawGains>,
 }
 
 /// The channels a tune reads.
@@ -477,13 +509,85 @@ pub fn prepare_loaded(file: &Path, loaded: Loaded, a: &TuningRequest) -> anyhow:
         gains,
         class: controller,
     });
+    let yaw = yaw_plan(file, &loaded, a, &opts)?;
     Ok(Prepared {
         loaded,
         opts,
         warnings,
         selection: a.selection.clone(),
         baseline,
+        yaw,
     })
+}
+
+/// The yaw loop of a request, or None when it is not tuned (not asked for, or not excited
+/// when `yaw` is left to the log).
+///
+/// # Errors
+/// Yaw asked for (`--axes …,yaw`) and not excited in the log, or a bad yaw model.
+fn yaw_plan(
+    file: &Path,
+    loaded: &Loaded,
+    a: &TuningRequest,
+    pair: &TuneOptions,
+) -> anyhow::Result<Option<YawPlan>> {
+    if a.yaw == Some(false) {
+        return Ok(None);
+    }
+    let s = &loaded.signals;
+    let mut rejected = Vec::new();
+    let windows = if s.has_yaw() {
+        crate::window::select::clip_to_flight(
+            s,
+            crate::window::excitation::find_yaw(s),
+            "excitation",
+            &mut rejected,
+        )
+    } else {
+        Vec::new()
+    };
+    if windows.is_empty() {
+        if a.yaw != Some(true) {
+            return Ok(None);
+        }
+        let why = if !s.has_yaw() {
+            "the log has no yaw channels (yaw, yaw_rate and yaw_cmd are needed; see `vrft inspect` and docs/formats.md)".to_string()
+        } else if !rejected.is_empty() {
+            format!("yaw_exc is non-zero only where the vehicle was not flying (it flew {})", crate::window::flying_text(s))
+        } else {
+            "yaw_exc is zero throughout: the yaw loop was not excited".to_string()
+        };
+        anyhow::bail!(
+            "cannot tune yaw from `{}`: {why}; fly a yaw excitation (`vrft sim --axes roll,pitch,yaw` shows one), or leave yaw out of --axes",
+            file.display()
+        );
+    }
+    let manual = a.yaw_inner.is_some() || a.yaw_outer.is_some();
+    let inner = reference_spec(a.yaw_inner.as_deref().unwrap_or(YAW_INNER), None, "--yaw-inner")?;
+    let outer = reference_spec(a.yaw_outer.as_deref().unwrap_or(YAW_OUTER), None, "--yaw-outer")?;
+    let opts = TuneOptions {
+        mode: Mode::Siso,
+        inner,
+        outer,
+        instrument: a.instrument.unwrap_or(Instrument::Excitation),
+        windows: Some(windows.clone()),
+        fixed_inner: None,
+        ..pair.clone()
+    };
+    let baseline = match &a.baseline {
+        Some(path) => crate::sim::read_yaw_gains(path)?,
+        None => log::logged_yaw_controller(loaded.autopilot, &loaded.params),
+    };
+    Ok(Some(YawPlan {
+        windows,
+        opts,
+        selection: if manual {
+            Selection::Manual
+        } else {
+            Selection::Choose(crate::predict::yaw::yaw_grid())
+        },
+        baseline,
+    }))
 }
 
 /// Streams too slow for the inner loop: refuse it, and hold the log's inner gains so that the
@@ -523,19 +627,42 @@ pub struct Tuned {
 /// # Errors
 /// The fit fails (the message names the file).
 pub fn tune_prepared(file: &Path, p: Prepared) -> anyhow::Result<Tuned> {
-    let judged = tune_judged(&p.loaded.signals, &p.opts, &p.selection, p.baseline)
+    let mut judged = tune_judged(&p.loaded.signals, &p.opts, &p.selection, p.baseline)
         .with_context(|| format!("cannot tune from `{}`", file.display()))?;
-    let result = judged.result.clone();
+    judged.yaw = tune_yaw_plan(file, &p.loaded.signals, p.yaw.as_ref())?;
+    let mut result = judged.result.clone();
+    result.yaw = judged.yaw.as_ref().and_then(|y| y.result.gains.to_gains());
     let mut report = TuneReport::new(&result, &p.warnings);
     report.log_controller = log::logged_controller(p.loaded.autopilot, &p.loaded.params)
         .map(|c| LogControllerReport::new(&c));
     report.judge(&Judgement::new(&judged, false));
+    report.yaw = judged
+        .yaw
+        .as_ref()
+        .map(|y| crate::report::yaw::YawReport::new(y, false));
     Ok(Tuned {
         loaded: p.loaded,
         result,
         report,
         judged,
     })
+}
+
+/// Tunes and judges the yaw loop of `plan` on `s` (None: yaw is not tuned).
+///
+/// # Errors
+/// The yaw fit fails (the message names the file).
+pub fn tune_yaw_plan(
+    file: &Path,
+    s: &Signals,
+    plan: Option<&YawPlan>,
+) -> anyhow::Result<Option<crate::predict::yaw::YawJudged>> {
+    let Some(y) = plan else {
+        return Ok(None);
+    };
+    crate::predict::yaw::tune_yaw(s, &y.opts, &y.windows, &y.selection, y.baseline)
+        .map(Some)
+        .with_context(|| format!("cannot tune yaw from `{}`", file.display()))
 }
 
 /// Reads, prepares and tunes one flight: [`prepare`] then [`tune_prepared`].

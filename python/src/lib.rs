@@ -199,16 +199,14 @@ fn document(
     if let Some(c) = tuned.report.checks.as_mut() {
         c.allow_unsafe = allow_unsafe;
     }
-    let failed = tuned
-        .judged
-        .failed
-        .iter()
-        .map(ToString::to_string)
-        .collect();
+    if let Some(y) = tuned.report.yaw.as_mut() {
+        y.checks.allow_unsafe = allow_unsafe;
+    }
+    let failed: Vec<String> = tuned.judged.all_failed();
     let refusal = tuned.judged.refusal().filter(|_| !allow_unsafe).map(|why| {
         format!(
             "the tuned gains fail {} safety check(s), so vrft.tune returns none:\n{why}; allow_unsafe=True returns them anyway (not for flight)",
-            tuned.judged.failed.len()
+            failed.len()
         )
     });
     Ok((render_tune(&tuned.report, Format::Json)?, failed, refusal))

@@ -33,11 +33,14 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     if let Some(c) = report.checks.as_mut() {
         c.allow_unsafe = a.allow_unsafe;
     }
+    if let Some(y) = report.yaw.as_mut() {
+        y.checks.allow_unsafe = a.allow_unsafe;
+    }
     load::warn_all(&report.warnings, quiet);
     gate(&judged, a.allow_unsafe)?;
     if let Some(firmware) = a.params {
         // --params: the autopilot's parameter file instead of the table
-        let failed: Vec<String> = judged.failed.iter().map(ToString::to_string).collect();
+        let failed = judged.all_failed();
         super::params::write(&a, &out, firmware, &result, &loaded.params, &failed, quiet)?;
     } else {
         let text = render_tune(&report, report_format(a.out.format))?;
@@ -65,18 +68,19 @@ pub fn gate(j: &Judged, allow_unsafe: bool) -> anyhow::Result<()> {
     let Some(why) = j.refusal() else {
         return Ok(());
     };
+    let failed = j.all_failed();
     if allow_unsafe {
-        let list: Vec<String> = j.failed.iter().map(|c| format!("  - {c}")).collect();
+        let list: Vec<String> = failed.iter().map(|c| format!("  - {c}")).collect();
         super::term::warning(&format!(
             "--allow-unsafe: writing gains that fail {} check(s):\n{}",
-            j.failed.len(),
+            failed.len(),
             list.join("\n")
         ));
         return Ok(());
     }
     anyhow::bail!(
         "the tuned gains fail {} safety check(s), so nothing was written:\n{why}; --allow-unsafe writes them anyway (not for flight)",
-        j.failed.len()
+        failed.len()
     )
 }
 
@@ -126,6 +130,9 @@ pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
             CrossTermsArg::Significant => CrossTerms::Significant,
             CrossTermsArg::All => CrossTerms::All,
         },
+        yaw: a.axes.map(|x| x.yaw),
+        yaw_inner: a.yaw_inner.clone(),
+        yaw_outer: a.yaw_outer.clone(),
     }
 }
 

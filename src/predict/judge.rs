@@ -82,6 +82,8 @@ pub struct Judged {
     pub choice: Option<ChoiceSummary>,
     /// Every check the result fails (empty: safe to fly as far as vrft can tell).
     pub failed: Vec<Check>,
+    /// The yaw loop, when it was tuned (its checks are in its own `failed`).
+    pub yaw: Option<super::yaw::YawJudged>,
 }
 
 impl Judged {
@@ -89,10 +91,12 @@ impl Judged {
     /// closest candidates when none was admissible, and what to try (from the identified plant);
     /// `None` when every check passed. `vrft tune` and `vrft.tune` wrap it in their own words.
     pub fn refusal(&self) -> Option<String> {
+        let yaw_failed = self.yaw.as_ref().map_or(&[][..], |y| y.failed.as_slice());
         if self.failed.is_empty() {
-            return None;
+            return self.yaw.as_ref().and_then(super::yaw::YawJudged::refusal);
         }
-        let list: Vec<String> = self.failed.iter().map(|c| format!("  - {c}")).collect();
+        let mut list: Vec<String> = self.failed.iter().map(|c| format!("  - {c}")).collect();
+        list.extend(yaw_failed.iter().map(|c| format!("  - yaw: {c}")));
         let closest = self.choice.as_ref().map_or(String::new(), |c| {
             let mut s = format!(
                 "\nno admissible candidate among {} ({} pairs of reference models); the closest:",
@@ -105,6 +109,15 @@ impl Judged {
         });
         let advice = super::gate::advice(&self.failed, self.plant.as_ref().ok());
         Some(format!("{}{closest}\n{advice}", list.join("\n")))
+    }
+
+    /// Every failed check, roll/pitch then yaw (`yaw: …`), as the gate counts and prints them.
+    pub fn all_failed(&self) -> Vec<String> {
+        let mut out: Vec<String> = self.failed.iter().map(ToString::to_string).collect();
+        if let Some(y) = &self.yaw {
+            out.extend(y.failed.iter().map(|c| format!("yaw: {c}")));
+        }
+        out
     }
 }
 
@@ -154,6 +167,7 @@ pub fn tune_judged(
                 baseline,
                 choice: None,
                 failed,
+                yaw: None,
             })
         }
         Selection::Choose(grid) => {
@@ -206,6 +220,7 @@ pub fn tune_judged(
                 baseline,
                 choice: Some(summary),
                 failed: c.failed,
+                yaw: None,
             })
         }
     }

@@ -436,6 +436,32 @@ pub struct YawJudged {
     pub failed: Vec<Check>,
 }
 
+impl YawJudged {
+    /// Why the gate refuses the yaw result (one line per failed check, the closest yaw
+    /// candidates when none was admissible, what to try); None when every check passed.
+    pub fn refusal(&self) -> Option<String> {
+        if self.failed.is_empty() {
+            return None;
+        }
+        let mut s: Vec<String> = self.failed.iter().map(|c| format!("  - yaw: {c}")).collect();
+        if let Some(c) = &self.choice {
+            if c.chosen.is_none() {
+                s.push(format!(
+                    "no admissible yaw candidate among {} ({} pairs of yaw reference models); the closest:",
+                    c.candidates, c.pairs
+                ));
+                s.extend(c.closest.iter().map(|x| format!("  {}: {}", x.label, x.failed.join("; "))));
+            }
+        }
+        let lag = self.plant.as_ref().ok().and_then(YawPlant::motor_lag);
+        s.push(match lag {
+            Some(t) => format!("try slower yaw models (--yaw-inner, --yaw-outer; the identified yaw motor lag is {:.0} ms), or more yaw excitation", t * 1e3),
+            None => "try slower yaw models (--yaw-inner, --yaw-outer), or more yaw excitation".into(),
+        });
+        Some(s.join("\n"))
+    }
+}
+
 struct Candidate {
     inner: Spec,
     outer: Spec,

@@ -11,6 +11,7 @@ pub mod plot;
 mod text;
 pub mod verdict;
 mod windows;
+pub mod yaw;
 
 pub use windows::{render_windows, FoundReport, WindowsReport};
 
@@ -233,6 +234,9 @@ pub struct TuneReport {
     /// MIMO: the cross terms kept and those fixed at 0 (`--cross-terms`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cross_terms: Option<crate::vrft::intervals::CrossTermChoice>,
+    /// The yaw cascade (`--axes …,yaw`, or yaw excited in the log), when it was tuned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub yaw: Option<yaw::YawReport>,
 }
 
 impl TuneReport {
@@ -351,6 +355,7 @@ impl TuneReport {
             prediction: None,
             choice: None,
             checks: None,
+            yaw: None,
         }
     }
 }

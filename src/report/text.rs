@@ -125,6 +125,12 @@ pub fn tune_table(r: &TuneReport) -> String {
     for note in interval_notes(r) {
         let _ = writeln!(s, "  {note}");
     }
+    if let Some(y) = &r.yaw {
+        let _ = writeln!(s);
+        for l in y.lines() {
+            let _ = writeln!(s, "  {l}");
+        }
+    }
     if let Some(lc) = &r.log_controller {
         let _ = writeln!(
             s,

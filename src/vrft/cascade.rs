@@ -345,6 +345,9 @@ pub struct TuneResult {
     pub intervals: Option<GainIntervals>,
     /// MIMO: which cross terms were kept and which fixed at 0.
     pub cross_terms: Option<CrossTermChoice>,
+    /// The yaw loop's gains, when yaw was tuned and its outer loop is defined (the whole yaw
+    /// result is [`crate::predict::yaw::YawJudged`]).
+    pub yaw: Option<super::controller::YawGains>,
 }
 
 impl TuneResult {
@@ -1103,6 +1106,7 @@ impl<'a> Prepared<'a> {
             warnings,
             intervals: None,
             cross_terms,
+            yaw: None,
         }
     }
 }

@@ -11,7 +11,16 @@ pub const BRIDGE_S: Seconds = 0.5;
 
 /// The excitation windows of one axis, in time order.
 pub fn find_axis(s: &Signals, axis: Axis) -> Vec<Window> {
-    let exc = s.get(axis.exc());
+    find_in(s.get(axis.exc()), s.ts, Some(axis))
+}
+
+/// The yaw excitation windows (`yaw_exc != 0`, the same rules), in time order; a window's
+/// `axis` is None (yaw is no roll/pitch [`Axis`]). Empty when the record has no yaw channels.
+pub fn find_yaw(s: &Signals) -> Vec<Window> {
+    find_in(s.get(crate::signals::Channel::YawExc), s.ts, None)
+}
+
+fn find_in(exc: &[f64], ts: Seconds, axis: Option<Axis>) -> Vec<Window> {
     let mut out = Vec::new();
     let mut k = 0;
     let n = exc.len();
@@ -34,7 +43,7 @@ pub fn find_axis(s: &Signals, axis: Axis) -> Vec<Window> {
             while z < n && exc[z] == 0.0 {
                 z += 1;
             }
-            let gap = (z - j) as f64 * s.ts;
+            let gap = (z - j) as f64 * ts;
             if z < n && gap < BRIDGE_S - 1e-9 {
                 last = z;
                 j = z + 1;
@@ -44,7 +53,7 @@ pub fn find_axis(s: &Signals, axis: Axis) -> Vec<Window> {
             }
         }
         out.push(Window {
-            axis: Some(axis),
+            axis,
             first,
             last,
             source: "excitation".into(),
