@@ -130,3 +130,67 @@ fn a_transposed_gain_layout_would_be_caught() {
         assert!(entry_rel_err(&m.transpose(), &m) > 0.1);
     }
 }
+
+/// The roll channels of `s` as the yaw channels of a record (roll and pitch left at 0), the
+/// heading turned by `offset` and wrapped to (−π, π] as a log holds it.
+fn as_yaw(s: &vrft::signals::Signals, offset: f64) -> vrft::signals::Signals {
+    use vrft::signals::{wrap_pi, Channel as C};
+    let mut y = vrft::signals::Signals::zeros_with_yaw(s.len(), s.ts, s.time_s[0]);
+    for (from, to) in [
+        (C::Roll, C::Yaw),
+        (C::RollSp, C::YawSp),
+        (C::RollRate, C::YawRate),
+        (C::RollRateSp, C::YawRateSp),
+        (C::RollCmd, C::YawCmd),
+        (C::RollExc, C::YawExc),
+    ] {
+        *y.get_mut(to) = s.get(from).to_vec();
+    }
+    for c in [C::Yaw, C::YawSp] {
+        y.get_mut(c).iter_mut().for_each(|v| *v = wrap_pi(*v + offset));
+    }
+    y
+}
+
+/// Yaw: noise-free data from a plant for which C* is exactly ideal, flown on the yaw channels
+/// with a heading that crosses ±π; the yaw cascade returns C*'s gains to 1e-6 relative, for
+/// every delay and instrument and both controller classes.
+#[test]
+fn yaw_recovers_cstar_through_the_wrapped_heading() {
+    use vrft::predict::judge::Selection;
+    use vrft::signals::Channel as C;
+    let cstar = cstar_siso();
+    for (d, inst, class) in [
+        (0, Instrument::Excitation, ControllerClass::Px4),
+        (1, Instrument::Input, ControllerClass::Px4),
+        (3, Instrument::None, ControllerClass::Px4),
+        (3, Instrument::Excitation, ControllerClass::Px4),
+        (1, Instrument::Excitation, ControllerClass::Ardupilot),
+    ] {
+        let mut setup = ExactSetup::new(cstar, d);
+        setup.class = class;
+        let s = as_yaw(&exact_plant_data(&setup), std::f64::consts::PI - 0.005);
+        // the wrapped heading jumps by about 2π somewhere: the test crosses ±π
+        let jumps = s.get(C::Yaw).windows(2).filter(|w| (w[1] - w[0]).abs() > 3.0);
+        assert!(jumps.count() > 0, "the heading never crosses ±π");
+        let windows = vrft::window::excitation::find_yaw(&s);
+        assert_eq!(windows.len(), 1, "one yaw window");
+        let mut o = opts(Mode::Siso, d, inst, Initial::Zero);
+        o.controller = class;
+        let j = vrft::predict::yaw::tune_yaw(&s, &o, &windows, &Selection::Manual, None)
+            .unwrap_or_else(|e| panic!("d={d} {inst:?} {class:?}: {e}"));
+        let g = j.result.gains;
+        for (name, got, want) in [
+            ("K_P^I", g.inner_p, cstar.inner_p[(0, 0)]),
+            ("K_I^I", g.inner_i, cstar.inner_i[(0, 0)]),
+            ("K_D^I", g.inner_d, cstar.inner_d[(0, 0)]),
+            ("K_P^O", g.outer_p.expect("outer defined"), cstar.outer_p[(0, 0)]),
+        ] {
+            let e = ((got - want) / want).abs();
+            assert!(
+                e < 1e-6,
+                "yaw d={d} {inst:?} {class:?}: {name} = {got}, want {want} (relative error {e:.2e})"
+            );
+        }
+    }
+}
