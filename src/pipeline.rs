@@ -575,7 +575,7 @@ fn yaw_plan(
         ..pair.clone()
     };
     let baseline = match &a.baseline {
-        Some(path) => crate::sim::read_yaw_gains(path)?,
+        Some(path) => crate::sim::read_gain_set(path)?.yaw,
         None => log::logged_yaw_controller(loaded.autopilot, &loaded.params),
     };
     Ok(Some(YawPlan {

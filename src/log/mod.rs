@@ -261,6 +261,39 @@ pub fn logged_controller(
     })
 }
 
+/// The yaw controller of the log, when its parameters are all there: PX4 `MC_YAW_P` and
+/// `MC_YAWRATE_P/I/D` (times `MC_YAWRATE_K`, default 1, as for roll and pitch); ArduPilot
+/// `ATC_ANG_YAW_P` and `ATC_RAT_YAW_P/I/D`.
+pub fn logged_yaw_controller(
+    autopilot: Autopilot,
+    params: &BTreeMap<String, f64>,
+) -> Option<crate::vrft::controller::YawGains> {
+    let get = |n: &str| params.get(n).copied().filter(|v| v.is_finite());
+    let (outer, p, i, d, k) = match autopilot {
+        Autopilot::Px4 => (
+            get("MC_YAW_P")?,
+            get("MC_YAWRATE_P")?,
+            get("MC_YAWRATE_I")?,
+            get("MC_YAWRATE_D")?,
+            get("MC_YAWRATE_K").unwrap_or(1.0),
+        ),
+        Autopilot::Ardupilot => (
+            get("ATC_ANG_YAW_P")?,
+            get("ATC_RAT_YAW_P")?,
+            get("ATC_RAT_YAW_I")?,
+            get("ATC_RAT_YAW_D")?,
+            1.0,
+        ),
+        Autopilot::Unknown => return None,
+    };
+    Some(crate::vrft::controller::YawGains {
+        outer_p: outer,
+        inner_p: k * p,
+        inner_i: k * i,
+        inner_d: k * d,
+    })
+}
+
 /// The usual source of a canonical channel for an autopilot (for `inspect` when the reader did
 /// not record one).
 pub fn default_source(

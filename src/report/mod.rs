@@ -99,6 +99,10 @@ pub struct GainsReport {
     pub inner_i: Rows,
     /// Inner D, moment/(rad/s²).
     pub inner_d: Rows,
+    /// The yaw loop's gains (scalars, same units), when yaw was tuned and its outer loop is
+    /// defined: the gains file's `gains.yaw`, so `vrft validate --gains` flies them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub yaw: Option<crate::vrft::controller::YawGains>,
 }
 
 /// The 95 % interval of every entry of a gain matrix.
@@ -284,6 +288,7 @@ impl LogControllerReport {
                 inner_p: mat_to_rows(&g.inner_p),
                 inner_i: mat_to_rows(&g.inner_i),
                 inner_d: mat_to_rows(&g.inner_d),
+                yaw: None,
             }),
         }
     }
@@ -313,6 +318,7 @@ impl TuneReport {
             inner_p: mat_to_rows(&r.gains.inner_p),
             inner_i: mat_to_rows(&r.gains.inner_i),
             inner_d: mat_to_rows(&r.gains.inner_d),
+            yaw: r.yaw,
         };
         TuneReport {
             intervals: r
@@ -436,6 +442,7 @@ impl FlyingController {
                 inner_p: mat_to_rows(&g.inner_p),
                 inner_i: mat_to_rows(&g.inner_i),
                 inner_d: mat_to_rows(&g.inner_d),
+                yaw: None,
             },
         }
     }
