@@ -173,9 +173,16 @@ fn yaw_recovers_cstar_through_the_wrapped_heading() {
         // the wrapped heading jumps by about 2π somewhere: the test crosses ±π
         let jumps = s.get(C::Yaw).windows(2).filter(|w| (w[1] - w[0]).abs() > 3.0);
         assert!(jumps.count() > 0, "the heading never crosses ±π");
-        let windows = vrft::window::excitation::find_yaw(&s);
-        assert_eq!(windows.len(), 1, "one yaw window");
-        let mut o = opts(Mode::Siso, d, inst, Initial::Zero);
+        let found = vrft::window::excitation::find_yaw(&s);
+        assert_eq!(found.len(), 1, "one yaw window");
+        assert_eq!((found[0].first, found[0].last), (setup.rest, s.len() - 1));
+        // the heading starts at rest near π, not at 0: the steady pre-window assumption over a
+        // window from the first sample (at rest), as for roll and pitch
+        let windows = [Window {
+            first: 0,
+            ..found[0].clone()
+        }];
+        let mut o = opts(Mode::Siso, d, inst, Initial::Steady);
         o.controller = class;
         let j = vrft::predict::yaw::tune_yaw(&s, &o, &windows, &Selection::Manual, None)
             .unwrap_or_else(|e| panic!("d={d} {inst:?} {class:?}: {e}"));

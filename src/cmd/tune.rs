@@ -130,7 +130,7 @@ pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
             CrossTermsArg::Significant => CrossTerms::Significant,
             CrossTermsArg::All => CrossTerms::All,
         },
-        yaw: a.axes.map(|x| x.yaw),
+        yaw: a.axes.axes.map(|x| x.yaw),
         yaw_inner: a.yaw_inner.clone(),
         yaw_outer: a.yaw_outer.clone(),
     }
@@ -142,6 +142,11 @@ pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
 pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepared> {
     if let Some(c) = &a.candidates {
         Grid::parse(c).map_err(|e| anyhow::anyhow!("--candidates: {e}"))?;
+    }
+    if let Some(x) = a.axes.axes.filter(|x| !(x.roll && x.pitch)) {
+        anyhow::bail!(
+            "--axes {x}: roll and pitch are tuned together (one 2x2 cascade, or --siso), so --axes names both; give --axes roll,pitch,yaw to tune yaw too, or --axes roll,pitch to leave it out"
+        );
     }
     let mut req = request(a, mode);
     let progress = vrft::log::progress::Progress::new();
