@@ -349,6 +349,9 @@ pub struct TuningArgs {
     /// Outer (angle) reference model: natural frequency rad/s, damping, extra delay in samples.
     #[arg(long, value_name = "W,ZETA[,DELAY]")]
     pub outer: Option<String>,
+    /// The axes tuned.
+    #[command(flatten)]
+    pub axes: AxesFlag,
     /// Yaw inner (yaw-rate) reference model. Given (or --yaw-outer): yaw's manual mode, the
     /// other yaw model at its default (inner 10,1.0; outer 2,0.8). Without: vrft chooses both on
     /// the yaw grid (docs/method.md, "Yaw").
