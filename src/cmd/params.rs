@@ -58,6 +58,7 @@ pub fn write(
         outer_undefined,
         source: &source,
         mimo_cost: cost.as_ref(),
+        yaw: result.yaw.as_ref(),
     })
     .with_context(|| format!("cannot write {} parameters", firmware.name()))?;
     let mut file = file;

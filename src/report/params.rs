@@ -87,6 +87,8 @@ pub struct ParamInput<'a> {
     pub source: &'a str,
     /// The MIMO comparison (None for SISO).
     pub mimo_cost: Option<&'a MimoCost>,
+    /// The yaw loop's gains, when yaw was tuned and its outer loop is defined.
+    pub yaw: Option<&'a crate::vrft::controller::YawGains>,
 }
 
 /// One parameter of the file.
@@ -199,6 +201,45 @@ fn px4_k(log: &BTreeMap<String, f64>, name: &str, notes: &mut Vec<String>) -> f6
     }
 }
 
+/// The yaw rows, when yaw was tuned: ArduPilot `ATC_RAT_YAW_P/I/D` and `ATC_ANG_YAW_P`; PX4
+/// `MC_YAWRATE_P/I/D/K` (divided by the log's `MC_YAWRATE_K`, as for roll and pitch) and
+/// `MC_YAW_P`.
+fn yaw_values(input: &ParamInput, notes: &mut Vec<String>) -> Vec<(&'static str, f64)> {
+    let Some(y) = input.yaw else {
+        return Vec::new();
+    };
+    match input.firmware {
+        Firmware::Ardupilot => vec![
+            ("ATC_RAT_YAW_P", y.inner_p),
+            ("ATC_RAT_YAW_I", y.inner_i),
+            ("ATC_RAT_YAW_D", y.inner_d),
+            ("ATC_ANG_YAW_P", y.outer_p),
+        ],
+        Firmware::Px4 => {
+            let log = input.log_params;
+            let k = px4_k(log, "MC_YAWRATE_K", notes);
+            if k != 1.0 {
+                notes.push(format!(
+                    "MC_YAWRATE_K = {} kept from the log: PX4 multiplies P, I and D by it, so they are written divided by it",
+                    format_value(k)
+                ));
+            }
+            let mut v = vec![
+                ("MC_YAWRATE_P", y.inner_p / k),
+                ("MC_YAWRATE_I", y.inner_i / k),
+                ("MC_YAWRATE_D", y.inner_d / k),
+            ];
+            if log.contains_key("MC_YAWRATE_P") && !log.contains_key("MC_YAWRATE_K") {
+                notes.push("MC_YAWRATE_K is not written: the log has MC_YAWRATE_P but no MC_YAWRATE_K, so its firmware predates K (the gain is then P, I, D alone)".into());
+            } else {
+                v.push(("MC_YAWRATE_K", k));
+            }
+            v.push(("MC_YAW_P", y.outer_p));
+            v
+        }
+    }
+}
+
 /// Builds the parameter file: the diagonal of the tuned gains under the autopilot's names, the
 /// log's old values, and the notes (outer loop omitted, derivative form, dropped cross terms, K).
 ///
@@ -292,6 +333,7 @@ pub fn build(input: &ParamInput) -> Result<ParamFile, ParamError> {
             }
         }
     }
+    raw.extend(yaw_values(input, &mut notes));
     if g.outer_p.is_none() {
         let names = match input.firmware {
             Firmware::Ardupilot => "ATC_ANG_RLL_P and ATC_ANG_PIT_P are",
@@ -571,6 +613,7 @@ mod tests {
             outer_undefined: None,
             source: "f.bin",
             mimo_cost: None,
+            yaw: None,
         }
     }
 
@@ -748,5 +791,50 @@ mod tests {
         assert_eq!(format_logged(f64::from(0.15f32)), "0.15");
         assert_eq!(format_logged(0.15), "0.15");
         assert_eq!(format_logged(0.1234567890123), "0.1234567890123");
+    }
+    #[test]
+    fn yaw_rows_in_both_files_with_px4_k_divided_out() {
+        let y = crate::vrft::controller::YawGains {
+            outer_p: 2.8,
+            inner_p: 0.6,
+            inner_i: 0.2,
+            inner_d: 0.01,
+        };
+        let g = Gains::baseline();
+        let t = tuned(&g, true);
+        let mut log = BTreeMap::new();
+        log.insert("MC_YAWRATE_K".to_string(), 2.0);
+        log.insert("MC_YAWRATE_P".to_string(), 0.2);
+        let mut px4 = input(Firmware::Px4, &t, &log, Mode::Siso);
+        px4.yaw = Some(&y);
+        let f = build(&px4).unwrap();
+        let get = |n: &str| {
+            f.entries
+                .iter()
+                .find(|e| e.name == n)
+                .map(|e| (e.value, e.old))
+        };
+        assert_eq!(get("MC_YAWRATE_P"), Some((0.3, Some(0.2))));
+        assert_eq!(get("MC_YAWRATE_I"), Some((0.1, None)));
+        assert_eq!(get("MC_YAWRATE_D"), Some((0.005, None)));
+        assert_eq!(get("MC_YAWRATE_K"), Some((2.0, Some(2.0))));
+        assert_eq!(get("MC_YAW_P"), Some((2.8, None)));
+        assert!(render(&f).contains("1\t1\tMC_YAW_P\t2.8\t9\n"));
+        let empty = BTreeMap::new();
+        let mut ap = input(Firmware::Ardupilot, &t, &empty, Mode::Siso);
+        ap.yaw = Some(&y);
+        let text = render(&build(&ap).unwrap());
+        let lines = ardupilot_lines(&text);
+        for (n, v) in [
+            ("ATC_RAT_YAW_P", 0.6),
+            ("ATC_RAT_YAW_I", 0.2),
+            ("ATC_RAT_YAW_D", 0.01),
+            ("ATC_ANG_YAW_P", 2.8),
+        ] {
+            assert!(lines.contains(&(n.to_string(), v)), "{n} in\n{text}");
+        }
+        // without yaw, no yaw row
+        let plain = render(&build(&input(Firmware::Ardupilot, &t, &empty, Mode::Siso)).unwrap());
+        assert!(!plain.contains("YAW"), "{plain}");
     }
 }
