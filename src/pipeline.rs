@@ -553,7 +553,10 @@ fn yaw_plan(
         let why = if !s.has_yaw() {
             "the log has no yaw channels (yaw, yaw_rate and yaw_cmd are needed; see `vrft inspect` and docs/formats.md)".to_string()
         } else if !rejected.is_empty() {
-            format!("yaw_exc is non-zero only where the vehicle was not flying (it flew {})", crate::window::flying_text(s))
+            format!(
+                "yaw_exc is non-zero only where the vehicle was not flying (it flew {})",
+                crate::window::flying_text(s)
+            )
         } else {
             "yaw_exc is zero throughout: the yaw loop was not excited".to_string()
         };
@@ -563,8 +566,16 @@ fn yaw_plan(
         );
     }
     let manual = a.yaw_inner.is_some() || a.yaw_outer.is_some();
-    let inner = reference_spec(a.yaw_inner.as_deref().unwrap_or(YAW_INNER), None, "--yaw-inner")?;
-    let outer = reference_spec(a.yaw_outer.as_deref().unwrap_or(YAW_OUTER), None, "--yaw-outer")?;
+    let inner = reference_spec(
+        a.yaw_inner.as_deref().unwrap_or(YAW_INNER),
+        None,
+        "--yaw-inner",
+    )?;
+    let outer = reference_spec(
+        a.yaw_outer.as_deref().unwrap_or(YAW_OUTER),
+        None,
+        "--yaw-outer",
+    )?;
     let opts = TuneOptions {
         mode: Mode::Siso,
         inner,

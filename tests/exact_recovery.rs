@@ -147,7 +147,9 @@ fn as_yaw(s: &vrft::signals::Signals, offset: f64) -> vrft::signals::Signals {
         *y.get_mut(to) = s.get(from).to_vec();
     }
     for c in [C::Yaw, C::YawSp] {
-        y.get_mut(c).iter_mut().for_each(|v| *v = wrap_pi(*v + offset));
+        y.get_mut(c)
+            .iter_mut()
+            .for_each(|v| *v = wrap_pi(*v + offset));
     }
     y
 }
@@ -171,7 +173,10 @@ fn yaw_recovers_cstar_through_the_wrapped_heading() {
         setup.class = class;
         let s = as_yaw(&exact_plant_data(&setup), std::f64::consts::PI - 0.005);
         // the wrapped heading jumps by about 2π somewhere: the test crosses ±π
-        let jumps = s.get(C::Yaw).windows(2).filter(|w| (w[1] - w[0]).abs() > 3.0);
+        let jumps = s
+            .get(C::Yaw)
+            .windows(2)
+            .filter(|w| (w[1] - w[0]).abs() > 3.0);
         assert!(jumps.count() > 0, "the heading never crosses ±π");
         let found = vrft::window::excitation::find_yaw(&s);
         assert_eq!(found.len(), 1, "one yaw window");
@@ -191,7 +196,11 @@ fn yaw_recovers_cstar_through_the_wrapped_heading() {
             ("K_P^I", g.inner_p, cstar.inner_p[(0, 0)]),
             ("K_I^I", g.inner_i, cstar.inner_i[(0, 0)]),
             ("K_D^I", g.inner_d, cstar.inner_d[(0, 0)]),
-            ("K_P^O", g.outer_p.expect("outer defined"), cstar.outer_p[(0, 0)]),
+            (
+                "K_P^O",
+                g.outer_p.expect("outer defined"),
+                cstar.outer_p[(0, 0)],
+            ),
         ] {
             let e = ((got - want) / want).abs();
             assert!(

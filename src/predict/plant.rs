@@ -218,7 +218,10 @@ fn fit_delay(
 }
 
 /// `min ‖R x − r‖` with R's columns scaled to unit norm, by SVD (R is q × 8, small).
-pub(super) fn scaled_solve(big_r: &DMatrix<f64>, r: &DMatrix<f64>) -> Result<DMatrix<f64>, PlantError> {
+pub(super) fn scaled_solve(
+    big_r: &DMatrix<f64>,
+    r: &DMatrix<f64>,
+) -> Result<DMatrix<f64>, PlantError> {
     let norms: Vec<f64> = big_r.column_iter().map(|c| c.norm()).collect();
     let mut scaled = big_r.clone();
     for (j, &nj) in norms.iter().enumerate() {

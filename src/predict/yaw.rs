@@ -107,7 +107,11 @@ pub fn fit_plant(
     let mut last = None;
     for d in 0..=MAX_DELAY {
         match fit_delay(view, windows, discard, instrument, d) {
-            Ok(m) if best.as_ref().is_none_or(|b| m.residual_rms < b.residual_rms) => {
+            Ok(m)
+                if best
+                    .as_ref()
+                    .is_none_or(|b| m.residual_rms < b.residual_rms) =>
+            {
                 best = Some(m)
             }
             Ok(_) => {}
@@ -158,7 +162,9 @@ fn fit_delay(
     let (a1, a2, b1, b2) = (th[(0, 0)], th[(1, 0)], th[(2, 0)], th[(3, 0)]);
     let ss: f64 = instants
         .iter()
-        .map(|&k| (a1 * y[k] + a2 * y[k - 1] + b1 * u[k - d] + b2 * u[k - 1 - d] - y[k + 1]).powi(2))
+        .map(|&k| {
+            (a1 * y[k] + a2 * y[k - 1] + b1 * u[k - d] + b2 * u[k - 1 - d] - y[k + 1]).powi(2)
+        })
         .sum();
     Ok(YawPlant {
         ts: s.ts,
@@ -244,7 +250,12 @@ fn as_gains(g: &YawGains) -> Gains {
     )
 }
 
-fn fly(plant: &PlantModel, g: &YawGains, class: ControllerClass, mo: &ReferenceModel) -> Option<YawDoublet> {
+fn fly(
+    plant: &PlantModel,
+    g: &YawGains,
+    class: ControllerClass,
+    mo: &ReferenceModel,
+) -> Option<YawDoublet> {
     let (sp, start, len) = yaw_doublet(plant.ts)?;
     let cl = ClosedLoop::new(plant, &as_gains(g), class, 1.0, 0);
     let zeros = vec![0.0; sp.len()];
@@ -360,7 +371,9 @@ pub fn assess_yaw(
                 value: v,
             });
         }
-        let logged = cx.logged.map(|l| [l.outer_p, l.inner_p, l.inner_i, l.inner_d][k]);
+        let logged = cx
+            .logged
+            .map(|l| [l.outer_p, l.inner_p, l.inner_i, l.inner_d][k]);
         if let Some(l) = logged.filter(|l| *l > 0.0 && v > 0.0) {
             if !(1.0 / PLAUSIBLE_RATIO..=PLAUSIBLE_RATIO).contains(&(v / l)) {
                 failed.push(Check::Implausible {
@@ -388,7 +401,10 @@ pub fn assess_yaw(
     }
     let p = predict_yaw(plant, &gains, r.controller, &r.outer, dm_max);
     failed.extend(prediction_checks(&p));
-    if let Some(b) = cx.baseline.filter(|b| b.margins.stable && b.peak_u() <= 1.0) {
+    if let Some(b) = cx
+        .baseline
+        .filter(|b| b.margins.stable && b.peak_u() <= 1.0)
+    {
         if p.margins.stable && p.j_r_tail() >= b.j_r_tail() {
             failed.push(Check::NotBetter {
                 tuned: p.j_r_tail(),
@@ -443,14 +459,22 @@ impl YawJudged {
         if self.failed.is_empty() {
             return None;
         }
-        let mut s: Vec<String> = self.failed.iter().map(|c| format!("  - yaw: {c}")).collect();
+        let mut s: Vec<String> = self
+            .failed
+            .iter()
+            .map(|c| format!("  - yaw: {c}"))
+            .collect();
         if let Some(c) = &self.choice {
             if c.chosen.is_none() {
                 s.push(format!(
                     "no admissible yaw candidate among {} ({} pairs of yaw reference models); the closest:",
                     c.candidates, c.pairs
                 ));
-                s.extend(c.closest.iter().map(|x| format!("  {}: {}", x.label, x.failed.join("; "))));
+                s.extend(
+                    c.closest
+                        .iter()
+                        .map(|x| format!("  {}: {}", x.label, x.failed.join("; "))),
+                );
             }
         }
         let lag = self.plant.as_ref().ok().and_then(YawPlant::motor_lag);
@@ -594,7 +618,8 @@ pub fn tune_yaw(
 ) -> Result<YawJudged, TuneError> {
     let view = continuous_view(s);
     let p = YawPrepared::new(&view, opts, windows)?;
-    let plant = fit_plant(&view, p.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string());
+    let plant =
+        fit_plant(&view, p.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string());
     let predict_base = |mo: &ReferenceModel| {
         let (m, b) = (plant.as_ref().ok()?, baseline?);
         Some(predict_yaw(m, &b, opts.controller, mo, DM_MAX))
@@ -654,7 +679,8 @@ pub fn tune_yaw(
         result.gains.to_gains(),
     ) {
         if pr.margins.stable {
-            pr.j_r_interval = yaw_j_r_interval(m, &g, result.controller, &result.outer, &iv.covariance);
+            pr.j_r_interval =
+                yaw_j_r_interval(m, &g, result.controller, &result.outer, &iv.covariance);
         }
     }
     let baseline_pred = predict_base(&result.outer);

@@ -5,7 +5,7 @@
 use serde::Serialize;
 
 use super::verdict::Verdict;
-use super::{References, ReferenceReport};
+use super::{ReferenceReport, References};
 use crate::predict::judge::ChoiceSummary;
 use crate::predict::yaw::{YawJudged, YawPlant, YawPrediction};
 use crate::vrft::cascade::{LoopDiagnostics, WindowUse};
@@ -125,8 +125,14 @@ impl YawReport {
         let mut out = vec![
             format!(
                 "yaw (SISO cascade, inner ω {} rad/s, outer ω {} rad/s):",
-                self.reference.inner.omega.map_or("custom".into(), |w| w.to_string()),
-                self.reference.outer.omega.map_or("custom".into(), |w| w.to_string())
+                self.reference
+                    .inner
+                    .omega
+                    .map_or("custom".into(), |w| w.to_string()),
+                self.reference
+                    .outer
+                    .omega
+                    .map_or("custom".into(), |w| w.to_string())
             ),
             match g.outer_p {
                 Some(k) => format!("  K_P^O[yaw] = {}", pm(k, iv.and_then(|i| i.outer_p))),
@@ -150,7 +156,10 @@ impl YawReport {
             });
         }
         if let Some(b) = self.baseline.as_ref().and_then(|b| b.doublet) {
-            out.push(format!("  the log's yaw controller: J_r {:.3e} rad²", b.j_r));
+            out.push(format!(
+                "  the log's yaw controller: J_r {:.3e} rad²",
+                b.j_r
+            ));
         }
         if self.checks.failed.is_empty() {
             out.push("  yaw checks: all passed".into());

@@ -316,9 +316,7 @@ impl<'a> YawPrepared<'a> {
 
     fn outer_blocks(&self, ri: &[f64], mo: &ReferenceModel) -> Vec<Block> {
         let ctx = &self.ctx;
-        super::cascade::par_map(&self.usable, |w| {
-            ctx.outer_lanes(w, &[YAW_LANE], mo, &[ri])
-        })
+        super::cascade::par_map(&self.usable, |w| ctx.outer_lanes(w, &[YAW_LANE], mo, &[ri]))
     }
 
     /// The outer yaw fit (METHOD §7) on the virtual rate set-point `ri`.
@@ -477,7 +475,14 @@ impl<'a> YawPrepared<'a> {
                     .rate_setpoint(inner.gains, &inner.model)
                     .map_err(unstable)?;
                 let ob = self.outer_blocks(&ri, mo);
-                let h_o = influence(&ob, &DMatrix::from_element(1, 1, kp), o.lag, o.weight, &[], ols)?;
+                let h_o = influence(
+                    &ob,
+                    &DMatrix::from_element(1, 1, kp),
+                    o.lag,
+                    o.weight,
+                    &[],
+                    ols,
+                )?;
                 let mut j = DMatrix::zeros(1, free.len());
                 let names = |_: usize| "K_P^O[yaw]".to_string();
                 for (x, &k) in free.iter().enumerate() {
