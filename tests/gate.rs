@@ -3,6 +3,8 @@
 //! the file; the default `tune` chooses admissible models that, flown in the simulator, beat the
 //! baseline (the prediction against the simulator on manual pairs is in tests/predict.rs).
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -263,4 +265,102 @@ fn the_default_tune_in_ardupilot_form_is_admissible_and_flies_better() {
         jr(&baseline)
     );
     assert!((predicted - jr(&tuned)).abs() < 0.05 * jr(&tuned));
+}
+
+/// The roll loop of a noise-free record from a plant for which C* (SISO) is exactly ideal for
+/// M_i = (20, 0.4), M_o = (10, 0.7), moved onto the yaw channels (heading wrapped, starting near π).
+fn yaw_record() -> Signals {
+    use vrft::signals::{wrap_pi, Channel as C};
+    let setup = common::ExactSetup::new(common::cstar_siso(), 0);
+    let s = common::exact_plant_data(&setup);
+    let mut y = Signals::zeros_with_yaw(s.len(), s.ts, s.time_s[0]);
+    for (from, to) in [
+        (C::Roll, C::Yaw),
+        (C::RollSp, C::YawSp),
+        (C::RollRate, C::YawRate),
+        (C::RollRateSp, C::YawRateSp),
+        (C::RollCmd, C::YawCmd),
+        (C::RollExc, C::YawExc),
+    ] {
+        *y.get_mut(to) = s.get(from).to_vec();
+    }
+    for c in [C::Yaw, C::YawSp] {
+        y.get_mut(c).iter_mut().for_each(|v| *v = wrap_pi(*v + 3.0));
+    }
+    y
+}
+
+fn yaw_opts(inner: (f64, f64), outer: (f64, f64)) -> TuneOptions {
+    use vrft::vrft::ReferenceSpec::SecondOrder;
+    TuneOptions {
+        mode: vrft::vrft::Mode::Siso,
+        inner: SecondOrder {
+            omega: inner.0,
+            zeta: inner.1,
+            delay: 0,
+        },
+        outer: SecondOrder {
+            omega: outer.0,
+            zeta: outer.1,
+            delay: 0,
+        },
+        ..TuneOptions::default()
+    }
+}
+
+/// The yaw gate: the achieved loop as the yaw models gives C* and passes every check; a yaw
+/// model far faster than the plant allows fails checks, and its refusal names them as yaw's.
+#[test]
+fn an_unsafe_yaw_result_is_refused_and_a_safe_one_passes() {
+    use vrft::predict::judge::Selection;
+    use vrft::predict::yaw::tune_yaw;
+    let s = yaw_record();
+    let w = vrft::window::excitation::find_yaw(&s);
+    let safe = tune_yaw(
+        &s,
+        &yaw_opts((20.0, 0.4), (10.0, 0.7)),
+        &w,
+        &Selection::Manual,
+        None,
+    )
+    .unwrap();
+    assert!(safe.failed.is_empty(), "{:?}", safe.failed);
+    assert!(safe.refusal().is_none());
+    let p = safe.prediction.as_ref().expect("a prediction");
+    assert!(p.margins.stable && p.margins.gain_margin >= 2.5, "{p:?}");
+    let ci = p.j_r_interval.expect("a J_r interval");
+    assert!(
+        ci[0] <= p.j_r() && p.j_r() <= ci[1],
+        "{ci:?} around {}",
+        p.j_r()
+    );
+    let iv = safe.result.intervals.as_ref().expect("intervals");
+    assert!((0..4).all(|k| iv.half_width(k).is_finite()));
+    // noise-free data from the ideal plant: on the identified (second-order) yaw plant the
+    // predicted heading follows M_o closely (measured J_M / J_r = 0.006)
+    let d = p.doublet.expect("a doublet");
+    assert!(d.j_m < 0.02 * d.j_r, "J_M {} against J_r {}", d.j_m, d.j_r);
+    let unsafe_ = tune_yaw(
+        &s,
+        &yaw_opts((150.0, 0.3), (60.0, 0.3)),
+        &w,
+        &Selection::Manual,
+        None,
+    )
+    .unwrap();
+    assert!(!unsafe_.failed.is_empty(), "the fast yaw models pass");
+    let why = unsafe_.refusal().expect("a refusal");
+    assert!(why.contains("  - yaw: "), "{why}");
+    // the choice on the yaw grid picks an admissible candidate on the same data
+    let chosen = tune_yaw(
+        &s,
+        &yaw_opts((20.0, 0.4), (10.0, 0.7)),
+        &w,
+        &Selection::Choose(vrft::predict::yaw::yaw_grid()),
+        None,
+    )
+    .unwrap();
+    let c = chosen.choice.as_ref().expect("a choice");
+    assert!(c.admissible > 0 && c.chosen.is_some(), "{c:?}");
+    assert!(chosen.failed.is_empty(), "{:?}", chosen.failed);
 }
