@@ -13,7 +13,7 @@ use super::doublets::{response, TAIL_S};
 use super::gate::{Check, MAX_PEAK_U, MIN_DELAY_MARGIN, MIN_GAIN_MARGIN, PLAUSIBLE_RATIO};
 use super::judge::{ChoiceSummary, Closest, RunnerUp, Selection};
 use super::plant::{scaled_solve, PlantError, PlantModel, INSTRUMENT_LAGS, MAX_DELAY};
-use crate::signals::{Axis, Channel, Signals};
+use crate::signals::{Channel, Signals};
 use crate::sim::{experiment_rng, Experiment};
 use crate::units::Seconds;
 use crate::vrft::controller::{ControllerClass, Gains, Mat2, YawGains};
@@ -230,15 +230,16 @@ impl YawPrediction {
     }
 }
 
-/// The yaw doublet `vrft validate` flies, at `ts`: the heading set-point and its segment
-/// (first sample, length).
+/// The yaw doublet `vrft validate` flies (the doublet experiment with yaw, its heading
+/// set-point offset and the yaw segment), at `ts`: the set-point and the segment (first sample,
+/// length).
 pub fn yaw_doublet(ts: f64) -> Option<(Vec<f64>, usize, usize)> {
-    let mut e = Experiment::doublet();
-    e.axes = vec![Axis::Roll];
-    let inp = e.inputs(ts, &mut experiment_rng(0)).ok()?;
-    let seg = *inp.segments.first()?;
-    let [sp, _] = inp.att_sp;
-    Some((sp, seg.start, seg.len))
+    let inp = Experiment::doublet()
+        .with_yaw()
+        .inputs(ts, &mut experiment_rng(0))
+        .ok()?;
+    let seg = inp.yaw_segment?;
+    Some((inp.yaw_sp, seg.start, seg.len))
 }
 
 fn as_gains(g: &YawGains) -> Gains {
