@@ -42,6 +42,7 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
     let log_controller =
         vrft::log::logged_controller(prepared.loaded.autopilot, &prepared.loaded.params)
             .map(|c| LogControllerReport::new(&c));
+    let yaw = vrft::pipeline::tune_yaw_plan(&a.file, s, prepared.yaw.as_ref())?;
     let run_mode = |mode: Mode| -> Result<TunedMode, String> {
         let opts = TuneOptions {
             mode,
@@ -53,6 +54,10 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         let mut report = TuneReport::new(&judged.result, &prepared.warnings);
         report.log_controller = log_controller.clone();
         report.judge(&vrft::report::verdict::Judgement::new(&judged, false));
+        report.yaw = yaw
+            .as_ref()
+            .map(|y| vrft::report::yaw::YawReport::new(y, false));
+        report.gains.yaw = yaw.as_ref().and_then(|y| y.result.gains.to_gains());
         let result = judged.result;
         Ok(TunedMode { result, report })
     };

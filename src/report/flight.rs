@@ -158,6 +158,8 @@ pub fn build(input: &ReportInput) -> Document {
     if let Some(sec) = models_section(input) {
         sections.push(sec);
     }
+    let yaw = modes.iter().find_map(|(_, m)| m.ok()?.yaw.as_ref());
+    sections.extend(super::yaw::section(s, yaw));
     let flown: Vec<&DoubletFlight> = input.doublets.iter().filter(|d| !d.simulated).collect();
     if !flown.is_empty() {
         sections.push(doublet_section(

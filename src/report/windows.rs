@@ -68,6 +68,50 @@ pub struct WindowsReport {
     pub pin: Vec<String>,
     /// Warnings.
     pub warnings: Vec<crate::Warning>,
+    /// The yaw excitation windows (`yaw_exc != 0`, the rules of METHOD §4, flying samples only),
+    /// which `tune` uses for the yaw loop; absent when there are none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub yaw: Vec<YawWindowReport>,
+}
+
+/// A yaw excitation window.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct YawWindowReport {
+    /// Start, s (the log's clock).
+    pub start_s: f64,
+    /// End, s.
+    pub end_s: f64,
+    /// First sample.
+    pub first: usize,
+    /// Last sample.
+    pub last: usize,
+    /// Samples.
+    pub samples: usize,
+    /// Peak |yaw_exc|, normalised moment.
+    pub amplitude: f64,
+}
+
+/// The yaw windows of `s`, as `tune` finds them.
+fn yaw_windows(s: &Signals) -> Vec<YawWindowReport> {
+    if !s.has_yaw() {
+        return Vec::new();
+    }
+    let exc = s.get(crate::signals::Channel::YawExc);
+    let found = crate::window::excitation::find_yaw(s);
+    let w = crate::window::select::clip_to_flight(s, found, "excitation", &mut Vec::new());
+    let t = |k: usize| s.time_s.get(k).copied().unwrap_or(f64::NAN);
+    w.iter()
+        .map(|w| YawWindowReport {
+            start_s: t(w.first),
+            end_s: t(w.last),
+            first: w.first,
+            last: w.last,
+            samples: w.samples(),
+            amplitude: exc[w.first..=w.last]
+                .iter()
+                .fold(0.0, |m, v| m.max(v.abs())),
+        })
+        .collect()
 }
 
 impl WindowsReport {
@@ -119,6 +163,7 @@ impl WindowsReport {
                 .collect(),
             pin,
             warnings,
+            yaw: yaw_windows(s),
         }
     }
 }
@@ -172,6 +217,22 @@ pub fn render_windows(r: &WindowsReport, json: bool) -> Result<String, RenderErr
     }
     if r.windows.is_empty() {
         let _ = writeln!(s, "  (nothing found)");
+    }
+    for w in &r.yaw {
+        let _ = writeln!(
+            s,
+            "  {:<6} {:<10} {:>10.3} {:>10.3} {:>8} {:>15} {:>11} {:>5} {:<6} {}",
+            "yaw",
+            "excitation",
+            w.start_s,
+            w.end_s,
+            w.samples,
+            format!("{:.3}", w.amplitude),
+            "-",
+            "-",
+            "tune",
+            "-"
+        );
     }
     if !r.rejected.is_empty() {
         let _ = writeln!(s, "  refused:");

@@ -171,3 +171,47 @@ impl YawReport {
         out
     }
 }
+
+/// The report document's yaw section: the yaw gains and their checks, and the heading, yaw rate
+/// and yaw moment of the identification flight with the yaw windows shaded; None when yaw was
+/// not tuned.
+pub fn section(
+    s: &crate::signals::Signals,
+    yaw: Option<&YawReport>,
+) -> Option<super::document::Section> {
+    use super::plot::{Plot, Span, SpanKind};
+    use crate::signals::Channel as C;
+    let y = yaw?;
+    let deg = 180.0 / std::f64::consts::PI;
+    let mut sec = super::document::Section::new("yaw", "Yaw");
+    sec.para("The yaw loop, tuned as a SISO cascade (outer P on the wrapped heading error, inner PID on the yaw rate; docs/method.md §7e) with its own reference models, from the yaw excitation windows (shaded). The same checks as roll and pitch apply; roll and pitch are tuned apart, so SISO and MIMO share this yaw result.");
+    for l in y.lines() {
+        sec.para(format!("`{}`", l.trim()));
+    }
+    let spans: Vec<Span> = y
+        .windows
+        .iter()
+        .map(|w| Span {
+            x0: w.start_s,
+            x1: w.end_s,
+            label: "yaw · excitation".into(),
+            kind: SpanKind::Used,
+        })
+        .collect();
+    let t = s.time_s.clone();
+    let sc = |c: C, k: f64| s.get(c).iter().map(|v| v * k).collect::<Vec<f64>>();
+    let plots = [
+        ("yaw_heading", "yaw: heading", "angle (deg)", [(C::YawSp, "yaw_sp ψ_o", deg), (C::Yaw, "yaw ψ", deg)], "Measured heading and its set-point, wrapped to (−180°, 180°] as the log holds them (the fits read the continuous heading)."),
+        ("yaw_rate", "yaw: rate", "rate (deg/s)", [(C::YawRateSp, "yaw_rate_sp", deg), (C::YawRate, "yaw_rate r", deg)], "Measured yaw rate and the yaw-rate set-point the heading loop sent."),
+        ("yaw_moment", "yaw: moment command", "moment (normalised)", [(C::YawCmd, "yaw_cmd u", 1.0), (C::YawExc, "yaw_exc ū", 1.0)], "Total yaw moment command (controller output plus excitation) and the injected excitation alone."),
+    ];
+    for (name, title, unit, lines, caption) in plots {
+        let mut p = Plot::new(title, "time (s)", unit);
+        for (c, label, k) in lines {
+            p = p.line(label, t.clone(), sc(c, k));
+        }
+        p.spans = spans.clone();
+        sec.figure(name, p, caption);
+    }
+    Some(sec)
+}
