@@ -399,3 +399,56 @@ fn the_default_yaw_tune_flies_the_yaw_doublet_better_than_the_baseline() {
     );
     eprintln!("yaw doublet J_r: tuned {tuned:.4e}, baseline {base:.4e}, gains {g:?}");
 }
+
+/// Through the binary: a yaw model far faster than the yaw plant allows refuses the whole tune
+/// (exit 1, no file, the yaw checks named); `--allow-unsafe` writes it with them; `--axes`
+/// naming yaw on a flight without yaw excitation, or leaving out roll or pitch, is refused.
+#[test]
+fn an_unsafe_yaw_model_refuses_the_tune_unless_allow_unsafe() {
+    let d = common::tmpdir("gate", "yaw");
+    let id = d.join("id.csv");
+    sim_prbs(&id, &["--axes", "roll,pitch,yaw"]);
+    let out = d.join("yaw.params");
+    let fast = [
+        "tune",
+        id.to_str().unwrap(),
+        "--axes",
+        "roll,pitch,yaw",
+        "--yaw-inner",
+        "150,0.3",
+        "--yaw-outer",
+        "60,0.3",
+        "--params",
+        "px4",
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    let o = vrft(&fast);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(!out.exists(), "a refused tune wrote {}", out.display());
+    assert!(
+        err.contains("  - yaw: ") && err.contains("--yaw-inner"),
+        "{err}"
+    );
+    let o = vrft(&[&fast[..], &["--allow-unsafe"]].concat());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let file = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        file.contains("MC_YAWRATE_P") && file.contains("yaw: "),
+        "{file}"
+    );
+    // yaw asked for where it was not excited; roll or pitch left out
+    let pair = d.join("pair.csv");
+    sim_prbs(&pair, &[]);
+    let o = vrft(&["tune", pair.to_str().unwrap(), "--axes", "roll,pitch,yaw"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("cannot tune yaw") && err.contains("yaw_exc"),
+        "{err}"
+    );
+    let o = vrft(&["tune", id.to_str().unwrap(), "--axes", "yaw"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o.stderr).contains("roll and pitch are tuned together"));
+}

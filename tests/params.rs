@@ -454,3 +454,83 @@ fn man_pages_are_roff_with_one_per_subcommand() {
         .status
         .success());
 }
+
+/// Yaw tuned from a simulated flight with yaw excitation: both files carry the yaw rows, equal
+/// to the JSON's `gains.yaw` (PX4 with K = 1: the CSV has no parameters), and a tune with yaw left
+/// out (`--axes roll,pitch`) writes none.
+#[test]
+fn yaw_rows_in_both_files_equal_the_json_yaw_gains() {
+    let d = tmpdir("yaw");
+    let csv = d.join("id.csv");
+    sim_prbs(&csv, &["--axes", "roll,pitch,yaw"]);
+    let g = json_gains(&csv, &["--axes", "roll,pitch,yaw"]);
+    let y = |k: &str| {
+        g["yaw"][k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("gains.yaw.{k}"))
+    };
+    for (fw, rows) in [
+        (
+            "px4",
+            [
+                ("MC_YAWRATE_P", "inner_p"),
+                ("MC_YAWRATE_I", "inner_i"),
+                ("MC_YAWRATE_D", "inner_d"),
+                ("MC_YAW_P", "outer_p"),
+            ],
+        ),
+        (
+            "ardupilot",
+            [
+                ("ATC_RAT_YAW_P", "inner_p"),
+                ("ATC_RAT_YAW_I", "inner_i"),
+                ("ATC_RAT_YAW_D", "inner_d"),
+                ("ATC_ANG_YAW_P", "outer_p"),
+            ],
+        ),
+    ] {
+        let out = d.join(format!("{fw}.params"));
+        let o = vrft(&[
+            "tune",
+            s(&csv),
+            "--axes",
+            "roll,pitch,yaw",
+            "--params",
+            fw,
+            "-o",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let file = std::fs::read_to_string(&out).unwrap();
+        let p = if fw == "px4" {
+            parse_qgc(&file)
+        } else {
+            parse_ardupilot(&file)
+        };
+        for (name, key) in rows {
+            assert!(
+                close(p[name], y(key)),
+                "{name} = {} against gains.yaw.{key} = {}",
+                p[name],
+                y(key)
+            );
+        }
+        if fw == "px4" {
+            assert_eq!(p["MC_YAWRATE_K"], 1.0);
+        }
+        let none = d.join(format!("{fw}-pair.params"));
+        let o = vrft(&[
+            "tune",
+            s(&csv),
+            "--axes",
+            "roll,pitch",
+            "--params",
+            fw,
+            "-o",
+            s(&none),
+        ]);
+        assert!(o.status.success(), "{}", text(&o.stderr));
+        let file = std::fs::read_to_string(&none).unwrap();
+        assert!(!file.contains("YAW"), "{file}");
+    }
+}

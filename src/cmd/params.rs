@@ -30,9 +30,12 @@ pub fn write(
     firmware: ParamsArg,
     result: &TuneResult,
     log_params: &BTreeMap<String, f64>,
-    failed: &[String],
+    judged: &vrft::predict::judge::Judged,
     quiet: bool,
 ) -> anyhow::Result<()> {
+    let failed = judged.all_failed();
+    let yaw = judged.yaw.as_ref().map(|y| y.result.gains);
+    let yaw = yaw.as_ref();
     let firmware = match firmware {
         ParamsArg::Ardupilot => Firmware::Ardupilot,
         ParamsArg::Px4 => Firmware::Px4,
@@ -58,7 +61,7 @@ pub fn write(
         outer_undefined,
         source: &source,
         mimo_cost: cost.as_ref(),
-        yaw: result.yaw.as_ref(),
+        yaw,
     })
     .with_context(|| format!("cannot write {} parameters", firmware.name()))?;
     let mut file = file;

@@ -40,8 +40,7 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     gate(&judged, a.allow_unsafe)?;
     if let Some(firmware) = a.params {
         // --params: the autopilot's parameter file instead of the table
-        let failed = judged.all_failed();
-        super::params::write(&a, &out, firmware, &result, &loaded.params, &failed, quiet)?;
+        super::params::write(&a, &out, firmware, &result, &loaded.params, &judged, quiet)?;
     } else {
         let text = render_tune(&report, report_format(a.out.format))?;
         out.write(text.as_bytes())?;

@@ -87,8 +87,8 @@ pub struct ParamInput<'a> {
     pub source: &'a str,
     /// The MIMO comparison (None for SISO).
     pub mimo_cost: Option<&'a MimoCost>,
-    /// The yaw loop's gains, when yaw was tuned and its outer loop is defined.
-    pub yaw: Option<&'a crate::vrft::controller::YawGains>,
+    /// The yaw loop's gains, when yaw was tuned (its outer P None when undefined).
+    pub yaw: Option<&'a crate::vrft::yaw::YawTuned>,
 }
 
 /// One parameter of the file.
@@ -208,13 +208,23 @@ fn yaw_values(input: &ParamInput, notes: &mut Vec<String>) -> Vec<(&'static str,
     let Some(y) = input.yaw else {
         return Vec::new();
     };
+    let angle = match input.firmware {
+        Firmware::Ardupilot => "ATC_ANG_YAW_P",
+        Firmware::Px4 => "MC_YAW_P",
+    };
+    if y.outer_p.is_none() {
+        notes.push(format!("{angle} is not in the file: the yaw outer loop is undefined (see the tune's warnings), so the log's value stays"));
+    }
+    let outer = y.outer_p.map(|k| (angle, k));
     match input.firmware {
-        Firmware::Ardupilot => vec![
+        Firmware::Ardupilot => [
             ("ATC_RAT_YAW_P", y.inner_p),
             ("ATC_RAT_YAW_I", y.inner_i),
             ("ATC_RAT_YAW_D", y.inner_d),
-            ("ATC_ANG_YAW_P", y.outer_p),
-        ],
+        ]
+        .into_iter()
+        .chain(outer)
+        .collect(),
         Firmware::Px4 => {
             let log = input.log_params;
             let k = px4_k(log, "MC_YAWRATE_K", notes);
@@ -234,7 +244,7 @@ fn yaw_values(input: &ParamInput, notes: &mut Vec<String>) -> Vec<(&'static str,
             } else {
                 v.push(("MC_YAWRATE_K", k));
             }
-            v.push(("MC_YAW_P", y.outer_p));
+            v.extend(outer);
             v
         }
     }
@@ -509,14 +519,24 @@ fn header(input: &ParamInput) -> Vec<String> {
             "units: ATC_RAT_*_P moment per rad/s, _I moment per rad, _D moment per rad/s^2".to_string(),
             "       (moment normalised: 1 = the full moment the mixer gives; errors in rad/s),".to_string(),
             "       ATC_ANG_*_P (rad/s) per rad; continuous-time: ArduPilot applies its loop time".to_string(),
-            "only these parameters are set: filters, FF, IMAX, yaw and the rest keep their values".to_string(),
+            if input.yaw.is_some() {
+                "only these parameters are set (yaw included): filters, FF, IMAX and the rest keep their values"
+            } else {
+                "only these parameters are set: filters, FF, IMAX, yaw and the rest keep their values"
+            }
+            .to_string(),
         ]),
         Firmware::Px4 => header.extend([
             "load: QGroundControl > Vehicle Setup > Parameters > Tools > Load from file".to_string(),
             "units: MC_*RATE_P moment per rad/s, _I moment per rad, _D moment per rad/s^2 (moment".to_string(),
             "       normalised: 1 = the full torque set-point), each multiplied by MC_*RATE_K on board:".to_string(),
             "       u = K (P e + I int(e) - D d(rate)/dt) + FF rate_sp; MC_ROLL_P/MC_PITCH_P (rad/s) per rad".to_string(),
-            "only these parameters are set: FF, integrator limits, filters, yaw keep their values".to_string(),
+            if input.yaw.is_some() {
+                "only these parameters are set (yaw included): FF, integrator limits, filters keep their values"
+            } else {
+                "only these parameters are set: FF, integrator limits, filters, yaw keep their values"
+            }
+            .to_string(),
         ]),
     }
     header
@@ -844,8 +864,8 @@ mod tests {
     }
     #[test]
     fn yaw_rows_in_both_files_with_px4_k_divided_out() {
-        let y = crate::vrft::controller::YawGains {
-            outer_p: 2.8,
+        let y = crate::vrft::yaw::YawTuned {
+            outer_p: Some(2.8),
             inner_p: 0.6,
             inner_i: 0.2,
             inner_d: 0.01,
