@@ -221,7 +221,7 @@ pub fn render_windows(r: &WindowsReport, json: bool) -> Result<String, RenderErr
     for w in &r.yaw {
         let _ = writeln!(
             s,
-            "  {:<6} {:<10} {:>10.3} {:>10.3} {:>8} {:>15} {:>11} {:>5} {:<6} {}",
+            "  {:<6} {:<10} {:>10.3} {:>10.3} {:>8} {:>15} {:>11} {:>5} {:<6} -",
             "yaw",
             "excitation",
             w.start_s,
@@ -230,8 +230,7 @@ pub fn render_windows(r: &WindowsReport, json: bool) -> Result<String, RenderErr
             format!("{:.3}", w.amplitude),
             "-",
             "-",
-            "tune",
-            "-"
+            "tune"
         );
     }
     if !r.rejected.is_empty() {
