@@ -140,9 +140,10 @@ fn fly_all(
     Ok(rows)
 }
 
-/// The yaw gains a tuning gave, when it tuned yaw.
-fn tuned_yaw(_j: &Judged) -> Option<YawGains> {
-    None
+/// The yaw gains a tuning gave, when it tuned yaw (the identification flight excites it, so
+/// the default tuning does).
+fn tuned_yaw(j: &Judged) -> Option<YawGains> {
+    j.result.yaw
 }
 
 /// The mean J_r of the roll and pitch doublets.

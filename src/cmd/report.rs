@@ -40,8 +40,9 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         .windows
         .clone()
         .unwrap_or_else(|| excitation::find(s));
-    let siso = tune_mode(&prepared, Mode::Siso);
-    let mimo = tune_mode(&prepared, Mode::Mimo);
+    let yaw = vrft::pipeline::tune_yaw_plan(&a.file, s, prepared.yaw.as_ref())?;
+    let siso = tune_mode(&prepared, Mode::Siso, yaw.as_ref());
+    let mimo = tune_mode(&prepared, Mode::Mimo, yaw.as_ref());
     if let (Err(e1), Err(e2)) = (&siso, &mimo) {
         if e1 == e2 {
             bail!(
@@ -90,7 +91,11 @@ pub fn run(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
 }
 
 /// One tuning mode, judged as `vrft tune` judges it, or why it failed.
-fn tune_mode(prepared: &Prepared, mode: Mode) -> Result<TunedMode, String> {
+fn tune_mode(
+    prepared: &Prepared,
+    mode: Mode,
+    yaw: Option<&vrft::predict::yaw::YawJudged>,
+) -> Result<TunedMode, String> {
     let opts = TuneOptions {
         mode,
         ..prepared.opts.clone()
@@ -104,6 +109,9 @@ fn tune_mode(prepared: &Prepared, mode: Mode) -> Result<TunedMode, String> {
         vrft::log::logged_controller(prepared.loaded.autopilot, &prepared.loaded.params)
             .map(|c| LogControllerReport::new(&c));
     report.judge(&vrft::report::verdict::Judgement::new(&judged, false));
+    // yaw is tuned once, apart from roll and pitch: both modes carry the same yaw result
+    report.yaw = yaw.map(|y| vrft::report::yaw::YawReport::new(y, false));
+    report.gains.yaw = yaw.and_then(|y| y.result.gains.to_gains());
     let result = judged.result;
     Ok(TunedMode { result, report })
 }
