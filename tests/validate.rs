@@ -267,7 +267,7 @@ fn tail_extends_the_scored_segment() {
 }
 
 /// A hand-tuned yaw loop: 1.5 times the heading P of the baseline, a stiffer rate loop (K_P^I
-/// 0.6 against 0.4: near 6 rad/s against 4) and a larger integral.
+/// 0.6 against 0.5) and twice its integral.
 fn hand_tuned_yaw() -> vrft::vrft::YawGains {
     vrft::vrft::YawGains {
         outer_p: 3.0,
@@ -304,7 +304,7 @@ fn yaw_doublets_fly_the_files_yaw_gains_and_a_tuned_yaw_loop_tracks_better() {
         yaw(&rows[1], "j_r"),
         yaw(&rows[2], "j_r"),
     );
-    // measured: 0.0291 (baseline) against 0.0201 (tuned): 31 % lower
+    // measured: 0.0267 (baseline) against 0.0201 (tuned): 25 % lower
     assert!(tuned < 0.9 * base, "tuned {tuned} baseline {base}");
     assert_eq!(plain, base, "a file without yaw flies the yaw baseline");
     // the roll/pitch doublets come first: the same flight as without the yaw segment

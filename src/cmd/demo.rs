@@ -7,9 +7,12 @@
 //! give. Needs no file and no network.
 
 use anyhow::Context;
+use vrft::pipeline::TuningRequest;
 use vrft::predict::judge::{tune_judged, Baseline, Judged, Selection};
+use vrft::predict::yaw::YawJudged;
 use vrft::predict::Grid;
 use vrft::report::verdict::Judgement;
+use vrft::report::yaw::YawReport;
 use vrft::report::{render_tune, Format, TuneReport};
 use vrft::signals::{Axis, Signals};
 use vrft::sim::validation::{comparison_table, validate_autopilot, Options, Validation};
@@ -51,9 +54,15 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     println!("\n2. tuning as `vrft tune` does by default: a plant model of the rate loop fitted on the windows");
     println!("   (for prediction only), every candidate pair of reference models tuned and predicted, the");
     println!("   admissible one with the smallest predicted J_r chosen (METHOD §11-§13)\n");
+    let yaw = tune_yaw(&flight)?;
     let mut tuned = Vec::new();
     for mode in [Mode::Siso, Mode::Mimo] {
-        let (j, rep) = judged(&flight, mode, &Selection::Choose(Grid::default()))?;
+        let (j, rep) = judged(
+            &flight,
+            mode,
+            &Selection::Choose(Grid::default()),
+            yaw.as_ref(),
+        )?;
         print!("{}", render_tune(&rep, Format::Table)?);
         super::load::warn_all(&rep.warnings, quiet);
         println!();
@@ -80,21 +89,46 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One tuning of the flight in `mode`, judged against the Table 1 baseline, with its report.
+/// One tuning of the flight in `mode`, judged against the Table 1 baseline, with its report;
+/// with the yaw tuning `yaw` (the same for both modes: yaw is SISO) when there is one.
 fn judged(
     flight: &Signals,
     mode: Mode,
     selection: &Selection,
+    yaw: Option<&YawJudged>,
 ) -> anyhow::Result<(Judged, TuneReport)> {
     let o = TuneOptions {
         mode,
         ..TuneOptions::default()
     };
-    let j =
+    let mut j =
         tune_judged(flight, &o, selection, Some(baseline())).context("tuning the demo flight")?;
+    j.yaw = yaw.cloned();
+    j.result.yaw = yaw.and_then(|y| y.result.gains.to_gains());
     let mut rep = TuneReport::new(&j.result, &[]);
     rep.judge(&Judgement::new(&j, false));
+    rep.yaw = j.yaw.as_ref().map(|y| YawReport::new(y, false));
     Ok((j, rep))
+}
+
+/// The yaw loop tuned as `vrft tune` tunes it by default on a flight whose yaw was excited (its
+/// models chosen on the yaw grid), judged against the yaw baseline that flew.
+fn tune_yaw(flight: &Signals) -> anyhow::Result<Option<YawJudged>> {
+    let name = std::path::Path::new("the demo flight");
+    let loaded = vrft::pipeline::Loaded::from_signals(flight.clone(), Vec::new());
+    let prepared = vrft::pipeline::prepare_loaded(name, loaded, &TuningRequest::default())?;
+    let plan = prepared.yaw.map(|p| vrft::pipeline::YawPlan {
+        baseline: Some(YawGains::baseline()),
+        ..p
+    });
+    let yaw = vrft::pipeline::tune_yaw_plan(name, flight, plan.as_ref())?;
+    match yaw.as_ref().and_then(YawJudged::refusal) {
+        Some(why) => {
+            println!("   the yaw tuning was refused, so yaw flies its baseline below:\n{why}\n");
+            Ok(None)
+        }
+        None => Ok(yaw),
+    }
 }
 
 /// The doublets flown with the baseline and each tuned controller, scored against the MIMO
@@ -231,7 +265,7 @@ fn print_yaw(rows: &[Validation], tuned: &[(Judged, TuneReport)]) {
 /// What the paper's fixed models (M_i 20 rad/s, 0.4; M_o 10 rad/s, 0.7) give on this flight, and
 /// whether the gate passes them.
 fn manual_line(flight: &Signals) -> anyhow::Result<()> {
-    let (j, _) = judged(flight, Mode::Mimo, &Selection::Manual)?;
+    let (j, _) = judged(flight, Mode::Mimo, &Selection::Manual, None)?;
     let kd = j.result.gains.inner_d;
     let verdict = if j.failed.is_empty() {
         "passes every check".to_string()

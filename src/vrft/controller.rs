@@ -86,15 +86,15 @@ pub struct YawGains {
 }
 
 impl YawGains {
-    /// The simulator's yaw baseline, deliberately untuned: a soft rate loop (K_P^I = 0.4 on a
-    /// yaw-rate gain of about 10.5 rad/s² per unit moment gives a rate loop near 4 rad/s) with a
+    /// The simulator's yaw baseline, deliberately untuned: a soft rate loop (K_P^I = 0.5 on a
+    /// yaw-rate gain of about 10.5 rad/s² per unit moment gives a rate loop near 5 rad/s) with a
     /// small integral under a heading P of 2, so the heading follows a set-point step slowly; a
     /// tuning has room to do clearly better (docs/sim.md, "Yaw").
     pub fn baseline() -> YawGains {
         YawGains {
             outer_p: 2.0,
-            inner_p: 0.4,
-            inner_i: 0.05,
+            inner_p: 0.5,
+            inner_i: 0.1,
             inner_d: 0.0,
         }
     }
@@ -283,7 +283,7 @@ mod tests {
         assert_eq!(back, b);
         assert!(b.outer_p > 0.0 && b.inner_p > 0.0 && b.inner_i > 0.0 && b.inner_d >= 0.0);
         let g = b.as_axis_gains();
-        assert_eq!((g.outer_p[(0, 0)], g.inner_p[(0, 0)]), (2.0, 0.4));
+        assert_eq!((g.outer_p[(0, 0)], g.inner_p[(0, 0)]), (2.0, 0.5));
         assert_eq!((g.inner_i[(1, 1)], g.inner_p[(0, 1)]), (0.0, 0.0));
     }
 
