@@ -236,6 +236,7 @@ fn tail_extends_the_scored_segment() {
     let set = vrft::sim::read_gain_set(Path::new(&g)).unwrap();
     let opts = Options {
         tail_s: 1.0,
+        experiment: vrft::sim::Experiment::doublet().with_yaw(),
         ..Options::default()
     };
     let lib = validate_with(
@@ -321,8 +322,10 @@ fn yaw_doublets_fly_the_files_yaw_gains_and_a_tuned_yaw_loop_tracks_better() {
         &Options::default(),
     )
     .unwrap();
-    assert_eq!(j_m(&rows[0], 0), pair.axes[0].j_m);
-    assert_eq!(j_m(&rows[0], 1), pair.axes[1].j_m);
+    for i in 0..2 {
+        // the same to rounding (M_o filters a longer record)
+        assert!((j_m(&rows[0], i) - pair.axes[i].j_m).abs() < 1e-12 * pair.axes[i].j_m);
+    }
     // the yaw J_r is the mean squared wrapped heading error over the yaw segment of the flight
     let ap = vrft::sim::Autopilot::new(Gains::baseline(), ControllerClass::Px4)
         .with_yaw(hand_tuned_yaw());

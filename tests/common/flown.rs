@@ -13,7 +13,7 @@
 
 use vrft::signals::Channel;
 use vrft::sim::vehicle::Initial;
-use vrft::sim::{simulate_with, Experiment, ExperimentKind, Noise, Vehicle};
+use vrft::sim::{Experiment, ExperimentKind, Noise, Vehicle};
 use vrft::vrft::{ControllerClass, Gains};
 
 /// Seconds of the free response.
@@ -47,7 +47,19 @@ pub fn free_response(v: &Vehicle, g: &Gains, class: ControllerClass, k: f64) -> 
         rest: 0.0,
         ..Experiment::new(ExperimentKind::Hover(FREE_S))
     };
-    let Ok(sig) = simulate_with(&v, g, class, &e, 1) else {
+    // a stiff P-only yaw loop: the roll/pitch prediction is of the roll/pitch loop, and the
+    // slower poles of the untuned yaw baseline would otherwise dominate the late free response
+    let stiff_yaw = vrft::vrft::YawGains {
+        outer_p: 2.0,
+        inner_p: 1.0,
+        inner_i: 0.0,
+        inner_d: 0.0,
+    };
+    let ap = vrft::sim::Autopilot::new(*g, class).with_yaw(stiff_yaw);
+    let flight = e
+        .inputs(v.ts, &mut vrft::sim::experiment_rng(1))
+        .and_then(|inp| vrft::sim::simulate_autopilot(&v, &ap, &inp, e.start_time, 1));
+    let Ok(sig) = flight else {
         return Free {
             stable: false,
             rho: None,
