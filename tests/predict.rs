@@ -10,7 +10,7 @@ use nalgebra::{Matrix2, Vector2};
 use vrft::predict::{plant, predict};
 use vrft::signals::{Channel, Signals};
 use vrft::sim::validation::validate;
-use vrft::sim::{simulate, simulate_with, Experiment, Vehicle};
+use vrft::sim::{simulate_with, Experiment, Vehicle};
 use vrft::vrft::{CascadeController, ControllerClass, Gains, Instrument, ReferenceModel};
 use vrft::window::excitation;
 
@@ -79,8 +79,15 @@ fn a_known_arx_plant_is_recovered_exactly_from_noise_free_closed_loop_data() {
     assert!(m.residual_rms < 1e-10);
 }
 
+/// The identification flight, with the stiff yaw loop the free responses fly.
 fn prbs(vehicle: &Vehicle, seed: u64) -> Signals {
-    simulate(vehicle, &Gains::baseline(), &Experiment::prbs(), seed).unwrap()
+    let e = Experiment::prbs();
+    let inputs = e
+        .inputs(vehicle.ts, &mut vrft::sim::experiment_rng(seed))
+        .unwrap();
+    let ap = vrft::sim::Autopilot::new(Gains::baseline(), ControllerClass::Px4)
+        .with_yaw(flown::stiff_yaw());
+    vrft::sim::simulate_autopilot(vehicle, &ap, &inputs, e.start_time, seed).unwrap()
 }
 
 fn vehicle_with_lag(lag: f64) -> Vehicle {

@@ -251,7 +251,8 @@ fn tail_extends_the_scored_segment() {
     )
     .unwrap();
     for i in 0..2 {
-        assert_eq!(j_m(&t1[1], i), lib.axes[i].j_m);
+        // the same to rounding (the CLI's yaw models and file gains take another route)
+        assert!((j_m(&t1[1], i) - lib.axes[i].j_m).abs() < 1e-12 * lib.axes[i].j_m);
         let n0 = t0[1]["axes"][i]["samples"].as_u64().unwrap();
         assert_eq!(t1[1]["axes"][i]["samples"].as_u64().unwrap(), n0 + 250);
         assert_ne!(j_m(&t1[1], i), j_m(&t0[1], i));

@@ -29,6 +29,18 @@ pub struct Free {
     pub rho: Option<f64>,
 }
 
+/// A stiff P-only yaw loop (the simulator's yaw hold before yaw was tuned) for the roll/pitch
+/// prediction checks: the prediction is of the roll/pitch loop, and the slower poles of the
+/// untuned yaw baseline would otherwise dominate the late free response.
+pub fn stiff_yaw() -> vrft::vrft::YawGains {
+    vrft::vrft::YawGains {
+        outer_p: 2.0,
+        inner_p: 1.0,
+        inner_i: 0.0,
+        inner_d: 0.0,
+    }
+}
+
 /// The free response of `v` with gains `g`, moment effectiveness scaled by `k` on roll and pitch.
 pub fn free_response(v: &Vehicle, g: &Gains, class: ControllerClass, k: f64) -> Free {
     let mut v = v.clone();
@@ -47,15 +59,7 @@ pub fn free_response(v: &Vehicle, g: &Gains, class: ControllerClass, k: f64) -> 
         rest: 0.0,
         ..Experiment::new(ExperimentKind::Hover(FREE_S))
     };
-    // a stiff P-only yaw loop: the roll/pitch prediction is of the roll/pitch loop, and the
-    // slower poles of the untuned yaw baseline would otherwise dominate the late free response
-    let stiff_yaw = vrft::vrft::YawGains {
-        outer_p: 2.0,
-        inner_p: 1.0,
-        inner_i: 0.0,
-        inner_d: 0.0,
-    };
-    let ap = vrft::sim::Autopilot::new(*g, class).with_yaw(stiff_yaw);
+    let ap = vrft::sim::Autopilot::new(*g, class).with_yaw(stiff_yaw());
     let flight = e
         .inputs(v.ts, &mut vrft::sim::experiment_rng(1))
         .and_then(|inp| vrft::sim::simulate_autopilot(&v, &ap, &inp, e.start_time, 1));
