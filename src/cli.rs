@@ -81,6 +81,97 @@ pub enum ExperimentArg {
     Doublet,
 }
 
+/// A set of attitude axes, `--axes roll,pitch,yaw`: comma-separated names, each at most once, in
+/// any order (flown and reported roll, pitch, yaw).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AxesArg {
+    /// Roll named.
+    pub roll: bool,
+    /// Pitch named.
+    pub pitch: bool,
+    /// Yaw named.
+    pub yaw: bool,
+}
+
+impl AxesArg {
+    /// Roll and pitch (the default of `vrft sim`, the paper's pair).
+    pub const PAIR: AxesArg = AxesArg {
+        roll: true,
+        pitch: true,
+        yaw: false,
+    };
+
+    /// The roll/pitch axes named, in order.
+    pub fn pair_axes(&self) -> Vec<vrft::signals::Axis> {
+        let mut v = Vec::new();
+        if self.roll {
+            v.push(vrft::signals::Axis::Roll);
+        }
+        if self.pitch {
+            v.push(vrft::signals::Axis::Pitch);
+        }
+        v
+    }
+}
+
+impl Default for AxesArg {
+    fn default() -> AxesArg {
+        AxesArg::PAIR
+    }
+}
+
+impl std::fmt::Display for AxesArg {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let names: Vec<&str> = [
+            (self.roll, "roll"),
+            (self.pitch, "pitch"),
+            (self.yaw, "yaw"),
+        ]
+        .into_iter()
+        .filter_map(|(on, n)| on.then_some(n))
+        .collect();
+        f.write_str(&names.join(","))
+    }
+}
+
+impl std::str::FromStr for AxesArg {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<AxesArg, String> {
+        let mut a = AxesArg {
+            roll: false,
+            pitch: false,
+            yaw: false,
+        };
+        for name in s.split(',').map(str::trim) {
+            let slot = match name.to_ascii_lowercase().as_str() {
+                "roll" => &mut a.roll,
+                "pitch" => &mut a.pitch,
+                "yaw" => &mut a.yaw,
+                _ => {
+                    return Err(format!(
+                        "unknown axis `{name}`: give a comma-separated list of roll, pitch, yaw (e.g. roll,pitch,yaw)"
+                    ))
+                }
+            };
+            if std::mem::replace(slot, true) {
+                return Err(format!("axis `{name}` is given twice"));
+            }
+        }
+        Ok(a)
+    }
+}
+
+/// The one `--axes` flag (flattened into `vrft sim`, `vrft tune` and `vrft report`).
+#[derive(Debug, Args, Clone, Copy, Default)]
+pub struct AxesFlag {
+    /// Attitude axes, comma-separated from roll, pitch, yaw: for `sim` the axes excited, one
+    /// segment each in that order (default roll,pitch); for `tune` and `report` the axes tuned
+    /// (default: the axes excited in the log).
+    #[arg(long, value_name = "AXES")]
+    pub axes: Option<AxesArg>,
+}
+
 /// Arguments of `vrft sim`.
 #[derive(Debug, Args)]
 pub struct SimArgs {
@@ -104,6 +195,14 @@ pub struct SimArgs {
     /// (default 22.5).
     #[arg(long, value_name = "A")]
     pub amplitude: Option<f64>,
+    /// Yaw level (with --axes naming yaw): normalised yaw moment for prbs and chirp (default 0.3:
+    /// yaw responds about 16 times less to a unit of moment than roll), degrees for the yaw
+    /// doublet (default 10; its period is 2 s).
+    #[arg(long, value_name = "A")]
+    pub yaw_amplitude: Option<f64>,
+    /// The axes excited.
+    #[command(flatten)]
+    pub axes: AxesFlag,
     /// Switch the sensor noise off.
     #[arg(long)]
     pub no_noise: bool,
@@ -270,6 +369,17 @@ pub struct TuningArgs {
     /// Outer (angle) reference model: natural frequency rad/s, damping, extra delay in samples.
     #[arg(long, value_name = "W,ZETA[,DELAY]")]
     pub outer: Option<String>,
+    /// The axes tuned.
+    #[command(flatten)]
+    pub axes: AxesFlag,
+    /// Yaw inner (yaw-rate) reference model. Given (or --yaw-outer): yaw's manual mode, the
+    /// other yaw model at its default (inner 10,1.0; outer 2,0.8). Without: vrft chooses both on
+    /// the yaw grid (docs/method.md, "Yaw").
+    #[arg(long, value_name = "W,ZETA[,DELAY]")]
+    pub yaw_inner: Option<String>,
+    /// Yaw outer (heading) reference model.
+    #[arg(long, value_name = "W,ZETA[,DELAY]")]
+    pub yaw_outer: Option<String>,
     /// Narrow or change the candidate grid of the choice: `KEY=V,V,…` items separated by `;`,
     /// keys inner-omega, inner-zeta, inner-delay, outer-omega, outer-zeta, outer-delay (e.g.
     /// `inner-omega=30,40;outer-zeta=1`); unnamed keys keep METHOD §13's values.
@@ -464,6 +574,10 @@ pub struct EvalArgs {
     /// Custom discrete outer reference model `NUM/DEN` (overrides --outer).
     #[arg(long, value_name = "NUM/DEN")]
     pub outer_tf: Option<String>,
+    /// The yaw loop's outer (heading) reference model its manoeuvres are scored against (yaw
+    /// set-point doublets are scored when the log has yaw and yaw_sp).
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "2,0.8")]
+    pub yaw_outer: String,
     /// Which vehicle and topic instance to read.
     #[command(flatten)]
     pub select: LogSelectArgs,
@@ -515,6 +629,16 @@ pub struct ValidateArgs {
     /// Outer reference model J_M is computed against.
     #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,0.7")]
     pub outer: String,
+    /// The yaw loop's inner (yaw-rate) reference model its rate loop is compared with.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "10,1.0")]
+    pub yaw_inner: String,
+    /// The yaw loop's outer (heading) reference model its J_M is computed against.
+    #[arg(long, value_name = "W,ZETA[,DELAY]", default_value = "2,0.8")]
+    pub yaw_outer: String,
+    /// Fly roll and pitch doublets only (by default a yaw doublet, 2 s and 10°, follows them,
+    /// flown with each file's `gains.yaw`, else the yaw baseline).
+    #[arg(long)]
+    pub no_yaw: bool,
     /// Seed of the sensor noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -671,6 +795,22 @@ mod tests {
             panic!()
         };
         assert_eq!(t.tuning.windows, vec!["1:2", "roll:3:4"]);
+    }
+
+    #[test]
+    fn axes_parse_once_each() {
+        let a: AxesArg = "roll,pitch,yaw".parse().unwrap();
+        assert!(a.roll && a.pitch && a.yaw);
+        assert_eq!(a.to_string(), "roll,pitch,yaw");
+        let y: AxesArg = " yaw ".parse().unwrap();
+        assert_eq!((y.roll, y.pitch, y.yaw), (false, false, true));
+        assert_eq!("pitch,roll".parse::<AxesArg>(), Ok(AxesArg::PAIR));
+        assert!("roll,roll"
+            .parse::<AxesArg>()
+            .unwrap_err()
+            .contains("twice"));
+        assert!("heave".parse::<AxesArg>().unwrap_err().contains("heave"));
+        assert!("".parse::<AxesArg>().is_err());
     }
 
     #[test]

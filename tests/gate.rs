@@ -235,3 +235,220 @@ fn the_default_tune_in_ardupilot_form_is_admissible_and_flies_better() {
     );
     assert!((predicted - jr(&tuned)).abs() < 0.05 * jr(&tuned));
 }
+
+/// The roll loop of a noise-free record from a plant for which C* (SISO) is exactly ideal for
+/// M_i = (20, 0.4), M_o = (10, 0.7), moved onto the yaw channels (heading wrapped, starting near π).
+fn yaw_record() -> Signals {
+    use vrft::signals::{wrap_pi, Channel as C};
+    let setup = common::ExactSetup::new(common::cstar_siso(), 0);
+    let s = common::exact_plant_data(&setup);
+    let mut y = Signals::zeros_with_yaw(s.len(), s.ts, s.time_s[0]);
+    for (from, to) in [
+        (C::Roll, C::Yaw),
+        (C::RollSp, C::YawSp),
+        (C::RollRate, C::YawRate),
+        (C::RollRateSp, C::YawRateSp),
+        (C::RollCmd, C::YawCmd),
+        (C::RollExc, C::YawExc),
+    ] {
+        *y.get_mut(to) = s.get(from).to_vec();
+    }
+    for c in [C::Yaw, C::YawSp] {
+        y.get_mut(c).iter_mut().for_each(|v| *v = wrap_pi(*v + 3.0));
+    }
+    y
+}
+
+fn yaw_opts(inner: (f64, f64), outer: (f64, f64)) -> TuneOptions {
+    use vrft::vrft::ReferenceSpec::SecondOrder;
+    TuneOptions {
+        mode: vrft::vrft::Mode::Siso,
+        inner: SecondOrder {
+            omega: inner.0,
+            zeta: inner.1,
+            delay: 0,
+        },
+        outer: SecondOrder {
+            omega: outer.0,
+            zeta: outer.1,
+            delay: 0,
+        },
+        ..TuneOptions::default()
+    }
+}
+
+/// The yaw gate: the achieved loop as the yaw models gives C* and passes every check; a yaw
+/// model far faster than the plant allows fails checks, and its refusal names them as yaw's.
+#[test]
+fn an_unsafe_yaw_result_is_refused_and_a_safe_one_passes() {
+    use vrft::predict::judge::Selection;
+    use vrft::predict::yaw::tune_yaw;
+    let s = yaw_record();
+    let w = vrft::window::excitation::find_yaw(&s);
+    let safe = tune_yaw(
+        &s,
+        &yaw_opts((20.0, 0.4), (10.0, 0.7)),
+        &w,
+        &Selection::Manual,
+        None,
+    )
+    .unwrap();
+    assert!(safe.failed.is_empty(), "{:?}", safe.failed);
+    assert!(safe.refusal().is_none());
+    let p = safe.prediction.as_ref().expect("a prediction");
+    assert!(p.margins.stable && p.margins.gain_margin >= 2.5, "{p:?}");
+    let ci = p.j_r_interval.expect("a J_r interval");
+    assert!(
+        ci[0] <= p.j_r() && p.j_r() <= ci[1],
+        "{ci:?} around {}",
+        p.j_r()
+    );
+    let iv = safe.result.intervals.as_ref().expect("intervals");
+    assert!((0..4).all(|k| iv.half_width(k).is_finite()));
+    // noise-free data from the ideal plant: on the identified (second-order) yaw plant the
+    // predicted heading follows M_o far more closely than the set-point's steps (measured on
+    // the yaw doublet: J_M / J_r = 0.06)
+    let d = p.doublet.expect("a doublet");
+    assert!(d.j_m < 0.1 * d.j_r, "J_M {} against J_r {}", d.j_m, d.j_r);
+    let unsafe_ = tune_yaw(
+        &s,
+        &yaw_opts((150.0, 0.3), (60.0, 0.3)),
+        &w,
+        &Selection::Manual,
+        None,
+    )
+    .unwrap();
+    assert!(!unsafe_.failed.is_empty(), "the fast yaw models pass");
+    let why = unsafe_.refusal().expect("a refusal");
+    assert!(why.contains("  - yaw: "), "{why}");
+    // the choice on the yaw grid picks an admissible candidate on the same data
+    let chosen = tune_yaw(
+        &s,
+        &yaw_opts((20.0, 0.4), (10.0, 0.7)),
+        &w,
+        &Selection::Choose(vrft::predict::yaw::yaw_grid()),
+        None,
+    )
+    .unwrap();
+    let c = chosen.choice.as_ref().expect("a choice");
+    assert!(c.admissible > 0 && c.chosen.is_some(), "{c:?}");
+    assert!(chosen.failed.is_empty(), "{:?}", chosen.failed);
+}
+
+/// J_r of the yaw doublet flown with `yaw` on `v` (roll and pitch on the baseline): the mean of
+/// the squared wrapped heading error over the yaw segment, rad².
+fn yaw_doublet_j_r(v: &Vehicle, yaw: vrft::vrft::controller::YawGains) -> f64 {
+    use vrft::signals::{angle_error, Channel as C};
+    use vrft::sim::{experiment_rng, simulate_autopilot, Autopilot};
+    let exp = Experiment::doublet().with_yaw();
+    let inputs = exp.inputs(v.ts, &mut experiment_rng(1)).unwrap();
+    let ap = Autopilot {
+        yaw,
+        ..Autopilot::new(Gains::baseline(), ControllerClass::Px4)
+    };
+    let s = simulate_autopilot(v, &ap, &inputs, exp.start_time, 1).unwrap();
+    let seg = inputs.yaw_segment.expect("a yaw segment");
+    let (y, sp) = (s.get(C::Yaw), s.get(C::YawSp));
+    let r = seg.start..seg.start + seg.len;
+    r.clone()
+        .map(|k| angle_error(sp[k], y[k]).powi(2))
+        .sum::<f64>()
+        / r.len() as f64
+}
+
+/// A PRBS flight with yaw excitation on the untuned yaw baseline; the default yaw tune (the
+/// choice on the yaw grid, judged against that baseline) passes every check with positive
+/// gains, and its gains, flown in the simulator's yaw doublet, track the heading better than
+/// the baseline (J_r).
+#[test]
+fn the_default_yaw_tune_flies_the_yaw_doublet_better_than_the_baseline() {
+    use vrft::predict::judge::Selection;
+    use vrft::predict::yaw::{tune_yaw, yaw_grid};
+    use vrft::sim::{experiment_rng, simulate_autopilot, Autopilot};
+    use vrft::vrft::controller::YawGains;
+    let v = Vehicle::default();
+    let exp = Experiment::prbs().with_yaw();
+    let inputs = exp.inputs(v.ts, &mut experiment_rng(3)).unwrap();
+    let ap = Autopilot::new(Gains::baseline(), ControllerClass::Px4);
+    assert_eq!(ap.yaw, YawGains::baseline());
+    let s = simulate_autopilot(&v, &ap, &inputs, exp.start_time, 3).unwrap();
+    let w = vrft::window::excitation::find_yaw(&s);
+    assert_eq!(w.len(), 1, "one yaw window");
+    let opts = TuneOptions {
+        mode: vrft::vrft::Mode::Siso,
+        ..TuneOptions::default()
+    };
+    let j = tune_yaw(&s, &opts, &w, &Selection::Choose(yaw_grid()), Some(ap.yaw)).unwrap();
+    assert!(j.failed.is_empty(), "{:?}", j.failed);
+    let g = j
+        .result
+        .gains
+        .to_gains()
+        .expect("the yaw outer loop is defined");
+    assert!(
+        g.outer_p > 0.0 && g.inner_p > 0.0 && g.inner_i > 0.0 && g.inner_d >= 0.0,
+        "{g:?}"
+    );
+    let (tuned, base) = (
+        yaw_doublet_j_r(&v, g),
+        yaw_doublet_j_r(&v, YawGains::baseline()),
+    );
+    assert!(
+        tuned < base,
+        "tuned yaw J_r {tuned:.4e} not below the baseline's {base:.4e} ({g:?})"
+    );
+    eprintln!("yaw doublet J_r: tuned {tuned:.4e}, baseline {base:.4e}, gains {g:?}");
+}
+
+/// Through the binary: a yaw model far faster than the yaw plant allows refuses the whole tune
+/// (exit 1, no file, the yaw checks named); `--allow-unsafe` writes it with them; `--axes`
+/// naming yaw on a flight without yaw excitation, or leaving out roll or pitch, is refused.
+#[test]
+fn an_unsafe_yaw_model_refuses_the_tune_unless_allow_unsafe() {
+    let d = common::tmpdir("gate", "yaw");
+    let id = d.join("id.csv");
+    sim_prbs(&id, &["--axes", "roll,pitch,yaw"]);
+    let out = d.join("yaw.params");
+    let fast = [
+        "tune",
+        id.to_str().unwrap(),
+        "--axes",
+        "roll,pitch,yaw",
+        "--yaw-inner",
+        "150,0.3",
+        "--yaw-outer",
+        "60,0.3",
+        "--params",
+        "px4",
+        "-o",
+        out.to_str().unwrap(),
+    ];
+    let o = vrft(&fast);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(!out.exists(), "a refused tune wrote {}", out.display());
+    assert!(
+        err.contains("  - yaw: ") && err.contains("--yaw-inner"),
+        "{err}"
+    );
+    let o = vrft(&[&fast[..], &["--allow-unsafe"]].concat());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+    let file = std::fs::read_to_string(&out).unwrap();
+    assert!(
+        file.contains("MC_YAWRATE_P") && file.contains("yaw: "),
+        "{file}"
+    );
+    // yaw asked for where it was not excited; roll or pitch left out
+    let pair = d.join("pair.csv");
+    sim_prbs(&pair, &[]);
+    let o = vrft(&["tune", pair.to_str().unwrap(), "--axes", "roll,pitch,yaw"]);
+    let err = text(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("cannot tune yaw") && err.contains("yaw_exc"),
+        "{err}"
+    );
+    let o = vrft(&["tune", id.to_str().unwrap(), "--axes", "yaw"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(text(&o.stderr).contains("roll and pitch are tuned together"));
+}

@@ -180,6 +180,7 @@ fn request(k: &Keywords<'_>) -> PyResult<(TuningRequest, bool)> {
             .unwrap_or(d.initial),
         controller: k.pick("controller", &CONTROLLERS)?,
         windows: k.get("windows")?.unwrap_or_default(),
+        yaw_outer: k.get("yaw_outer")?.unwrap_or(d.yaw_outer),
         read: k.read_options()?,
     };
     let allow_unsafe = k.get("allow_unsafe")?.unwrap_or(false);
@@ -199,16 +200,14 @@ fn document(
     if let Some(c) = tuned.report.checks.as_mut() {
         c.allow_unsafe = allow_unsafe;
     }
-    let failed = tuned
-        .judged
-        .failed
-        .iter()
-        .map(ToString::to_string)
-        .collect();
+    if let Some(y) = tuned.report.yaw.as_mut() {
+        y.checks.allow_unsafe = allow_unsafe;
+    }
+    let failed: Vec<String> = tuned.judged.all_failed();
     let refusal = tuned.judged.refusal().filter(|_| !allow_unsafe).map(|why| {
         format!(
             "the tuned gains fail {} safety check(s), so vrft.tune returns none:\n{why}; allow_unsafe=True returns them anyway (not for flight)",
-            tuned.judged.failed.len()
+            failed.len()
         )
     });
     Ok((render_tune(&tuned.report, Format::Json)?, failed, refusal))
@@ -303,6 +302,7 @@ fn eval(py: Python<'_>, path: PathBuf, keywords: Bound<'_, PyDict>) -> PyResult<
         tail: k.get("tail")?.unwrap_or(d.tail),
         gains: k.get("gains")?,
         windows: k.get("windows")?.unwrap_or_default(),
+        yaw_outer: k.get("yaw_outer")?.unwrap_or(d.yaw_outer),
         read: k.read_options()?,
     };
     k.done()?;
@@ -331,6 +331,9 @@ fn validate(
         seed: k.get("seed")?.unwrap_or(d.seed),
         controller: k.pick("controller", &CONTROLLERS)?,
         tail: k.get("tail")?.unwrap_or(d.tail),
+        yaw: k.get("yaw")?.unwrap_or(d.yaw),
+        yaw_inner: k.get("yaw_inner")?.unwrap_or(d.yaw_inner),
+        yaw_outer: k.get("yaw_outer")?.unwrap_or(d.yaw_outer),
     };
     k.done()?;
     let sources: Vec<GainSource> = sets

@@ -1,20 +1,24 @@
 //! `vrft demo`: the README's first command. Simulates the paper's identification flight (PRBS on
-//! roll then pitch, Table 1 baseline flying), tunes SISO and MIMO as `vrft tune` does by default
+//! roll then pitch, then on yaw; Table 1 and yaw baselines flying), tunes SISO and MIMO as `vrft tune` does by default
 //! (the reference models chosen on the identified plant model, METHOD §11-§13, every check of
 //! the gate applied), shows the prediction next to the log's controller, then flies the doublets
-//! in the simulator with the tuned gains and with the baseline and prints the flown numbers next
-//! to the predicted ones; last, one line on what the paper's fixed models give. Needs no file and
-//! no network.
+//! in the simulator with the tuned gains and with the baseline (roll, pitch, then yaw) and prints
+//! the flown numbers next to the predicted ones; last, one line on what the paper's fixed models
+//! give. Needs no file and no network.
 
 use anyhow::Context;
+use vrft::pipeline::TuningRequest;
 use vrft::predict::judge::{tune_judged, Baseline, Judged, Selection};
+use vrft::predict::yaw::YawJudged;
 use vrft::predict::Grid;
 use vrft::report::verdict::Judgement;
+use vrft::report::yaw::YawReport;
 use vrft::report::{render_tune, Format, TuneReport};
 use vrft::signals::{Axis, Signals};
-use vrft::sim::validation::{comparison_table, validate, Validation};
-use vrft::sim::{simulate, Experiment, Vehicle};
-use vrft::vrft::{ControllerClass, Gains, Mode, TuneOptions};
+use vrft::sim::validation::{comparison_table, validate_autopilot, Options, Validation};
+use vrft::sim::{simulate, Autopilot, Experiment, Vehicle};
+use vrft::vrft::eval::ScoredAxis;
+use vrft::vrft::{ControllerClass, Gains, Mode, TuneOptions, YawGains};
 
 use super::output::Output;
 use crate::cli::DemoArgs;
@@ -36,9 +40,11 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     println!("vrft demo: closed-loop VRFT on a simulated ADAM-0-like quadrotor (1.45 kg, 250 Hz)");
     println!("1. identification flight: PRBS (amplitude 0.15) on the roll moment, then on the pitch moment,");
     println!(
-        "   added at the mixer while the Table 1 baseline flies; sensor noise on angles and rates."
+        "   then (0.3) on the yaw moment, added at the mixer while the Table 1 baseline and the untuned"
     );
-    let flight = simulate(&vehicle, &Gains::baseline(), &Experiment::prbs(), a.seed)
+    println!("   yaw baseline fly; sensor noise on angles and rates.");
+    let experiment = Experiment::prbs().with_yaw();
+    let flight = simulate(&vehicle, &Gains::baseline(), &experiment, a.seed)
         .context("simulating the identification flight")?;
     println!(
         "   {} samples, {:.1} s of flight",
@@ -48,9 +54,15 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     println!("\n2. tuning as `vrft tune` does by default: a plant model of the rate loop fitted on the windows");
     println!("   (for prediction only), every candidate pair of reference models tuned and predicted, the");
     println!("   admissible one with the smallest predicted J_r chosen (METHOD §11-§13)\n");
+    let yaw = tune_yaw(&flight)?;
     let mut tuned = Vec::new();
     for mode in [Mode::Siso, Mode::Mimo] {
-        let (j, rep) = judged(&flight, mode, &Selection::Choose(Grid::default()))?;
+        let (j, rep) = judged(
+            &flight,
+            mode,
+            &Selection::Choose(Grid::default()),
+            yaw.as_ref(),
+        )?;
         print!("{}", render_tune(&rep, Format::Table)?);
         super::load::warn_all(&rep.warnings, quiet);
         println!();
@@ -77,21 +89,46 @@ pub fn run(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// One tuning of the flight in `mode`, judged against the Table 1 baseline, with its report.
+/// One tuning of the flight in `mode`, judged against the Table 1 baseline, with its report;
+/// with the yaw tuning `yaw` (the same for both modes: yaw is SISO) when there is one.
 fn judged(
     flight: &Signals,
     mode: Mode,
     selection: &Selection,
+    yaw: Option<&YawJudged>,
 ) -> anyhow::Result<(Judged, TuneReport)> {
     let o = TuneOptions {
         mode,
         ..TuneOptions::default()
     };
-    let j =
+    let mut j =
         tune_judged(flight, &o, selection, Some(baseline())).context("tuning the demo flight")?;
+    j.yaw = yaw.cloned();
+    j.result.yaw = yaw.and_then(|y| y.result.gains.to_gains());
     let mut rep = TuneReport::new(&j.result, &[]);
     rep.judge(&Judgement::new(&j, false));
+    rep.yaw = j.yaw.as_ref().map(|y| YawReport::new(y, false));
     Ok((j, rep))
+}
+
+/// The yaw loop tuned as `vrft tune` tunes it by default on a flight whose yaw was excited (its
+/// models chosen on the yaw grid), judged against the yaw baseline that flew.
+fn tune_yaw(flight: &Signals) -> anyhow::Result<Option<YawJudged>> {
+    let name = std::path::Path::new("the demo flight");
+    let loaded = vrft::pipeline::Loaded::from_signals(flight.clone(), Vec::new());
+    let prepared = vrft::pipeline::prepare_loaded(name, loaded, &TuningRequest::default())?;
+    let plan = prepared.yaw.map(|p| vrft::pipeline::YawPlan {
+        baseline: Some(YawGains::baseline()),
+        ..p
+    });
+    let yaw = vrft::pipeline::tune_yaw_plan(name, flight, plan.as_ref())?;
+    match yaw.as_ref().and_then(YawJudged::refusal) {
+        Some(why) => {
+            println!("   the yaw tuning was refused, so yaw flies its baseline below:\n{why}\n");
+            Ok(None)
+        }
+        None => Ok(yaw),
+    }
 }
 
 /// The doublets flown with the baseline and each tuned controller, scored against the MIMO
@@ -104,15 +141,25 @@ fn fly_all(
     let Some((last, _)) = tuned.last() else {
         anyhow::bail!("nothing was tuned");
     };
-    let (mi, mo) = (&last.result.inner, &last.result.outer);
-    let mut rows = vec![validate(
+    let models = (&last.result.inner, &last.result.outer);
+    let opts = Options {
+        experiment: Experiment::doublet().with_yaw(),
+        ..Options::default()
+    };
+    let fly = |label: &str, ap: Autopilot| -> anyhow::Result<Validation> {
+        let v = validate_autopilot(label, vehicle, &ap, models, seed, &opts)?;
+        let lost = v
+            .failures()
+            .find(|j| j.check == vrft::sim::validation::Check::Divergence)
+            .map(|j| j.line());
+        match lost {
+            Some(line) => anyhow::bail!("{label}: {line}"),
+            None => Ok(v),
+        }
+    };
+    let mut rows = vec![fly(
         "baseline",
-        vehicle,
-        &Gains::baseline(),
-        ControllerClass::Px4,
-        mi,
-        mo,
-        seed,
+        Autopilot::new(Gains::baseline(), ControllerClass::Px4),
     )?];
     for (label, (j, _)) in ["SISO", "MIMO"].iter().zip(tuned) {
         let g = j
@@ -120,28 +167,40 @@ fn fly_all(
             .gains
             .to_gains()
             .with_context(|| format!("the {label} outer loop is undefined"))?;
-        rows.push(validate(
-            label,
-            vehicle,
-            &g,
-            ControllerClass::Px4,
-            mi,
-            mo,
-            seed,
-        )?);
+        let ap = Autopilot::new(g, ControllerClass::Px4)
+            .with_yaw(tuned_yaw(j).unwrap_or_else(YawGains::baseline));
+        rows.push(fly(label, ap)?);
     }
     Ok(rows)
 }
 
+/// The yaw gains a tuning gave, when it tuned yaw (the identification flight excites it, so
+/// the default tuning does).
+fn tuned_yaw(j: &Judged) -> Option<YawGains> {
+    j.result.yaw
+}
+
+/// The mean J_r of the roll and pitch doublets.
 fn mean_j_r(v: &Validation) -> f64 {
-    v.axes.iter().map(|a| a.j_r).sum::<f64>() / v.axes.len().max(1) as f64
+    let pair: Vec<f64> = [ScoredAxis::Roll, ScoredAxis::Pitch]
+        .iter()
+        .filter_map(|a| v.score(*a).map(|s| s.j_r))
+        .collect();
+    pair.iter().sum::<f64>() / pair.len().max(1) as f64
+}
+
+/// The yaw doublet's J_r of a row.
+fn yaw_j_r(v: &Validation) -> f64 {
+    v.score(ScoredAxis::Yaw).map_or(f64::NAN, |s| s.j_r)
 }
 
 /// The flown table, the flown J_r next to the predicted one, and the coupling ratio.
 fn print_flown(rows: &[Validation], tuned: &[(Judged, TuneReport)]) {
-    println!("3. the doublets (0.42 s, 22.5°) on roll then pitch, flown in the simulator with each controller\n");
+    println!("3. the doublets (0.42 s, 22.5°) on roll then pitch, then a yaw doublet (2 s, 10°), flown in the");
+    println!("   simulator with each controller\n");
     print!("{}", comparison_table(rows));
-    println!("\n   J_r (mean of the axes, rad²)   predicted   flown");
+    print_yaw(rows, tuned);
+    println!("\n   J_r (mean of roll and pitch, rad²)  predicted   flown");
     let base_pred = tuned
         .last()
         .and_then(|(j, _)| j.baseline.as_ref())
@@ -176,10 +235,37 @@ fn print_flown(rows: &[Validation], tuned: &[(Judged, TuneReport)]) {
     );
 }
 
+/// The yaw lines: the tuned yaw loop's flown J_r against the yaw baseline's, or that yaw was
+/// not tuned.
+fn print_yaw(rows: &[Validation], tuned: &[(Judged, TuneReport)]) {
+    let base = yaw_j_r(&rows[0]);
+    if tuned.iter().all(|(j, _)| tuned_yaw(j).is_none()) {
+        println!(
+            "\n   yaw was not tuned: every row flies the untuned yaw baseline (J_r yaw {base:.4} rad²)."
+        );
+        return;
+    }
+    for (row, (j, _)) in rows[1..].iter().zip(tuned) {
+        match tuned_yaw(j) {
+            Some(y) => println!(
+                "   yaw tuned with {}: K_P^O {:.3}, K_P^I {:.4}, K_I^I {:.4}, K_D^I {:.5}; J_r yaw {:.4} against the yaw baseline's {base:.4} ({:+.1} %)",
+                row.label,
+                y.outer_p,
+                y.inner_p,
+                y.inner_i,
+                y.inner_d,
+                yaw_j_r(row),
+                100.0 * (yaw_j_r(row) / base - 1.0)
+            ),
+            None => println!("   yaw was not tuned with {}: it flies the yaw baseline", row.label),
+        }
+    }
+}
+
 /// What the paper's fixed models (M_i 20 rad/s, 0.4; M_o 10 rad/s, 0.7) give on this flight, and
 /// whether the gate passes them.
 fn manual_line(flight: &Signals) -> anyhow::Result<()> {
-    let (j, _) = judged(flight, Mode::Mimo, &Selection::Manual)?;
+    let (j, _) = judged(flight, Mode::Mimo, &Selection::Manual, None)?;
     let kd = j.result.gains.inner_d;
     let verdict = if j.failed.is_empty() {
         "passes every check".to_string()

@@ -33,12 +33,14 @@ pub fn run(a: TuneArgs, quiet: bool) -> anyhow::Result<()> {
     if let Some(c) = report.checks.as_mut() {
         c.allow_unsafe = a.allow_unsafe;
     }
+    if let Some(y) = report.yaw.as_mut() {
+        y.checks.allow_unsafe = a.allow_unsafe;
+    }
     load::warn_all(&report.warnings, quiet);
     gate(&judged, a.allow_unsafe)?;
     if let Some(firmware) = a.params {
         // --params: the autopilot's parameter file instead of the table
-        let failed: Vec<String> = judged.failed.iter().map(ToString::to_string).collect();
-        super::params::write(&a, &out, firmware, &result, &loaded.params, &failed, quiet)?;
+        super::params::write(&a, &out, firmware, &result, &loaded.params, &judged, quiet)?;
     } else {
         let text = render_tune(&report, report_format(a.out.format))?;
         out.write(text.as_bytes())?;
@@ -65,18 +67,19 @@ pub fn gate(j: &Judged, allow_unsafe: bool) -> anyhow::Result<()> {
     let Some(why) = j.refusal() else {
         return Ok(());
     };
+    let failed = j.all_failed();
     if allow_unsafe {
-        let list: Vec<String> = j.failed.iter().map(|c| format!("  - {c}")).collect();
+        let list: Vec<String> = failed.iter().map(|c| format!("  - {c}")).collect();
         super::term::warning(&format!(
             "--allow-unsafe: writing gains that fail {} check(s):\n{}",
-            j.failed.len(),
+            failed.len(),
             list.join("\n")
         ));
         return Ok(());
     }
     anyhow::bail!(
         "the tuned gains fail {} safety check(s), so nothing was written:\n{why}; --allow-unsafe writes them anyway (not for flight)",
-        j.failed.len()
+        failed.len()
     )
 }
 
@@ -126,6 +129,9 @@ pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
             CrossTermsArg::Significant => CrossTerms::Significant,
             CrossTermsArg::All => CrossTerms::All,
         },
+        yaw: a.axes.axes.map(|x| x.yaw),
+        yaw_inner: a.yaw_inner.clone(),
+        yaw_outer: a.yaw_outer.clone(),
     }
 }
 
@@ -135,6 +141,11 @@ pub fn request(a: &TuningArgs, mode: Mode) -> TuningRequest {
 pub fn prepare(file: &Path, a: &TuningArgs, mode: Mode) -> anyhow::Result<Prepared> {
     if let Some(c) = &a.candidates {
         Grid::parse(c).map_err(|e| anyhow::anyhow!("--candidates: {e}"))?;
+    }
+    if let Some(x) = a.axes.axes.filter(|x| !(x.roll && x.pitch)) {
+        anyhow::bail!(
+            "--axes {x}: roll and pitch are tuned together (one 2x2 cascade, or --siso), so --axes names both; give --axes roll,pitch,yaw to tune yaw too, or --axes roll,pitch to leave it out"
+        );
     }
     let mut req = request(a, mode);
     let progress = vrft::log::progress::Progress::new();

@@ -11,6 +11,7 @@ pub mod plot;
 mod text;
 pub mod verdict;
 mod windows;
+pub mod yaw;
 
 pub use windows::{render_windows, FoundReport, WindowsReport};
 
@@ -107,6 +108,10 @@ pub struct GainsReport {
     pub inner_i: Rows,
     /// Inner D, moment/(rad/s²).
     pub inner_d: Rows,
+    /// The yaw loop's gains (scalars, same units), when yaw was tuned and its outer loop is
+    /// defined: the gains file's `gains.yaw`, so `vrft validate --gains` flies them.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub yaw: Option<crate::vrft::controller::YawGains>,
 }
 
 /// The 95 % interval of every entry of a gain matrix.
@@ -242,6 +247,9 @@ pub struct TuneReport {
     /// MIMO: the cross terms kept and those fixed at 0 (`--cross-terms`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cross_terms: Option<crate::vrft::intervals::CrossTermChoice>,
+    /// The yaw cascade (`--axes …,yaw`, or yaw excited in the log), when it was tuned.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub yaw: Option<yaw::YawReport>,
 }
 
 impl TuneReport {
@@ -314,6 +322,7 @@ impl LogControllerReport {
                 inner_p: mat_to_rows(&g.inner_p),
                 inner_i: mat_to_rows(&g.inner_i),
                 inner_d: mat_to_rows(&g.inner_d),
+                yaw: None,
             }),
         }
     }
@@ -343,6 +352,7 @@ impl TuneReport {
             inner_p: mat_to_rows(&r.gains.inner_p),
             inner_i: mat_to_rows(&r.gains.inner_i),
             inner_d: mat_to_rows(&r.gains.inner_d),
+            yaw: r.yaw,
         };
         TuneReport {
             intervals: r
@@ -385,6 +395,7 @@ impl TuneReport {
             prediction: None,
             choice: None,
             checks: None,
+            yaw: None,
         }
     }
 }
@@ -392,8 +403,8 @@ impl TuneReport {
 /// One axis of `vrft eval`.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct EvalAxis {
-    /// `roll` or `pitch`.
-    pub axis: Axis,
+    /// `roll`, `pitch` or `yaw`.
+    pub axis: crate::vrft::eval::ScoredAxis,
     /// Segment start, s.
     pub start_s: f64,
     /// Segment end, s.
@@ -477,6 +488,7 @@ impl FlyingController {
                 inner_p: mat_to_rows(&g.inner_p),
                 inner_i: mat_to_rows(&g.inner_i),
                 inner_d: mat_to_rows(&g.inner_d),
+                yaw: None,
             },
         }
     }

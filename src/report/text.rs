@@ -194,6 +194,12 @@ pub(crate) fn tune_table(r: &TuneReport) -> String {
     for note in interval_notes(r) {
         let _ = writeln!(s, "  {note}");
     }
+    if let Some(y) = &r.yaw {
+        let _ = writeln!(s);
+        for l in y.lines() {
+            let _ = writeln!(s, "  {l}");
+        }
+    }
     log_controller_lines(&mut s, r);
     let _ = writeln!(s);
     let _ = writeln!(s, "  windows:");

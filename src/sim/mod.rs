@@ -27,12 +27,14 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector3;
 use serde::Deserialize;
 
-pub use experiment::{Chirp, Doublet, Experiment, ExperimentKind, Inputs, Prbs, Segment, Step};
-pub use vehicle::{Inertia, Noise, Plant, State, Vehicle, YawHold};
+pub use experiment::{
+    Chirp, Doublet, Experiment, ExperimentKind, Inputs, Prbs, Segment, Step, YawSegment,
+};
+pub use vehicle::{Inertia, Noise, Plant, State, Vehicle};
 
 use crate::signals::{angle_error, wrap_pi, Channel, Signals};
 use crate::vrft::controller::{
-    mat_to_rows, rows_to_mat, CascadeController, ControllerClass, Gains, Vec2,
+    mat_to_rows, rows_to_mat, CascadeController, ControllerClass, Gains, Vec2, YawGains,
 };
 
 /// Why a simulation could not be run or did not finish.
@@ -205,12 +207,40 @@ pub fn experiment_rng(seed: u64) -> Rng {
     Rng::stream(seed, EXPERIMENT_STREAM)
 }
 
+/// What flies: the roll/pitch cascade, the yaw cascade and the inner PIDs' derivative form.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Autopilot {
+    /// Roll/pitch gains (2x2).
+    pub gains: Gains,
+    /// Yaw gains: outer P on the wrapped heading error, inner PID on the yaw rate.
+    pub yaw: YawGains,
+    /// The inner PIDs' form (roll, pitch and yaw alike).
+    pub class: ControllerClass,
+}
+
+impl Autopilot {
+    /// `gains` on roll and pitch with the yaw baseline, in form `class`.
+    pub fn new(gains: Gains, class: ControllerClass) -> Autopilot {
+        Autopilot {
+            gains,
+            yaw: YawGains::baseline(),
+            class,
+        }
+    }
+
+    /// The same with these yaw gains.
+    pub fn with_yaw(mut self, yaw: YawGains) -> Autopilot {
+        self.yaw = yaw;
+        self
+    }
+}
+
 /// Simulates a flight on given per-sample inputs (set-points and mixer excitations), as
-/// [`simulate_with`] does for an experiment's; the record's clock starts at `start_time`.
+/// [`simulate_with`] does for an experiment's, with the yaw baseline; the record's clock starts
+/// at `start_time`.
 ///
 /// # Errors
-/// As [`simulate_with`]; [`SimError::InvalidExperiment`] when the inputs are longer than
-/// [`experiment::MAX_SAMPLES`], their four series differ in length or hold non-finite values.
+/// As [`simulate_autopilot`].
 pub fn simulate_inputs(
     vehicle: &Vehicle,
     gains: &Gains,
@@ -219,18 +249,41 @@ pub fn simulate_inputs(
     start_time: f64,
     seed: u64,
 ) -> Result<Signals, SimError> {
+    let ap = Autopilot::new(*gains, class);
+    simulate_autopilot(vehicle, &ap, inputs, start_time, seed)
+}
+
+/// Simulates a flight of `ap` on given inputs. Each sample: measure (state + white noise); the
+/// roll/pitch cascade runs on the attitude set-points; the yaw cascade, the same class with one
+/// axis, runs `r_sp = K_P^O · angle_error(ψ_sp, ψ)` (the heading set-point is the initial
+/// heading plus `inputs.yaw_sp`, wrapped) and its PID on the yaw rate; each excitation is added
+/// at the mixer, the sums saturated (each controller integrating conditionally), the row logged
+/// and the plant integrated over one sample.
+///
+/// # Errors
+/// As [`simulate_with`]; [`SimError::InvalidExperiment`] when the inputs are longer than
+/// [`experiment::MAX_SAMPLES`], their series differ in length or hold non-finite values.
+pub fn simulate_autopilot(
+    vehicle: &Vehicle,
+    ap: &Autopilot,
+    inputs: &Inputs,
+    start_time: f64,
+    seed: u64,
+) -> Result<Signals, SimError> {
     vehicle.validate()?;
-    check_gains(gains)?;
+    check_gains(&ap.gains)?;
+    check_yaw_gains(&ap.yaw)?;
     let ts = vehicle.ts;
     let n = inputs.len();
     check_inputs(inputs, start_time)?;
     let mut noise = Rng::stream(seed, NOISE_STREAM);
     let mut plant = Plant::new(vehicle)?;
-    let mut ctl = CascadeController::new(*gains, ts, class).with_limit(vehicle.moment_limit);
-    let mut sig = Signals::zeros_with_yaw(n, ts, start_time);
     let lim = vehicle.moment_limit;
+    let mut ctl = CascadeController::new(ap.gains, ts, ap.class).with_limit(lim);
+    let mut yaw_ctl = CascadeController::new(ap.yaw.as_axis_gains(), ts, ap.class).with_limit(lim);
+    let mut sig = Signals::zeros_with_yaw(n, ts, start_time);
     let (sa, sr) = (vehicle.noise.angle, vehicle.noise.rate);
-    let yaw = vehicle.yaw_hold;
+    let heading0 = vehicle.initial.attitude[2];
     for k in 0..n {
         let st = plant.state;
         let att = st.attitude + Vector3::new(noise.normal(), noise.normal(), noise.normal()) * sa;
@@ -244,9 +297,15 @@ pub fn simulate_inputs(
             exc,
         );
         let cmd = out.cmd;
-        let (heading, heading_sp) = (wrap_pi(att[2]), 0.0);
-        let yaw_rate_sp = yaw.angle_p * angle_error(heading_sp, heading);
-        let yaw_cmd = (yaw.rate_p * (yaw_rate_sp - rate[2])).clamp(-lim, lim);
+        let (yaw_offset, yaw_exc) = inputs.yaw_at(k);
+        let (heading, heading_sp) = (wrap_pi(att[2]), wrap_pi(heading0 + yaw_offset));
+        let yaw_rate_sp = ap.yaw.outer_p * angle_error(heading_sp, heading);
+        let yaw_out = yaw_ctl.step_inner_excited(
+            Vec2::new(yaw_rate_sp, 0.0),
+            Vec2::new(rate[2], 0.0),
+            Vec2::new(yaw_exc, 0.0),
+        );
+        let yaw_cmd = yaw_out.cmd[0];
         let row = [
             att[0],
             att[1],
@@ -265,7 +324,7 @@ pub fn simulate_inputs(
             rate[2],
             yaw_rate_sp,
             yaw_cmd,
-            0.0,
+            yaw_exc,
         ];
         for (c, v) in Channel::ALL.iter().zip(row) {
             if let Some(slot) = sig.data[c.index()].get_mut(k) {
@@ -287,10 +346,13 @@ fn check_inputs(inputs: &Inputs, start_time: f64) -> Result<(), SimError> {
             .iter()
             .chain(inputs.exc.iter())
             .any(|v| v.len() != n)
+        || [&inputs.yaw_sp, &inputs.yaw_exc]
+            .iter()
+            .any(|v| !v.is_empty() && v.len() != n)
         || !start_time.is_finite()
     {
         return Err(SimError::InvalidExperiment(format!(
-            "inputs must be four series of equal length up to {} samples (got {} / {} / {} / {}) and a finite start time",
+            "inputs must be four series of equal length up to {} samples (got {} / {} / {} / {}; the yaw series empty or of that length) and a finite start time",
             experiment::MAX_SAMPLES,
             inputs.att_sp[0].len(),
             inputs.att_sp[1].len(),
@@ -302,6 +364,7 @@ fn check_inputs(inputs: &Inputs, start_time: f64) -> Result<(), SimError> {
         .att_sp
         .iter()
         .chain(inputs.exc.iter())
+        .chain([&inputs.yaw_sp, &inputs.yaw_exc])
         .any(|v| v.iter().any(|x| !x.is_finite()))
     {
         return Err(SimError::InvalidExperiment(
@@ -332,6 +395,20 @@ fn check_gains(g: &Gains) -> Result<(), SimError> {
     Ok(())
 }
 
+/// Checks that every yaw gain is finite.
+///
+/// # Errors
+/// [`SimError::InvalidGains`] naming the first one that is not (`yaw.inner_p`, …).
+pub fn check_yaw_gains(g: &YawGains) -> Result<(), SimError> {
+    match g.named().into_iter().find(|(_, v)| !v.is_finite()) {
+        Some((name, value)) => Err(SimError::InvalidGains {
+            name: format!("yaw.{name}"),
+            value,
+        }),
+        None => Ok(()),
+    }
+}
+
 /// Why a gains file could not be used.
 #[derive(Debug, thiserror::Error)]
 #[non_exhaustive]
@@ -345,7 +422,7 @@ pub enum GainsFileError {
         error: std::io::Error,
     },
     /// Not the JSON `vrft tune` writes.
-    #[error("`{path}` is not a gains file: {error}; expected the JSON `vrft tune --format json` writes, {{\"gains\": {{\"outer_p\": [[..],[..]], \"inner_p\": .., \"inner_i\": .., \"inner_d\": ..}}, \"controller\": \"px4\" or \"ardupilot\" (optional)}}")]
+    #[error("`{path}` is not a gains file: {error}; expected the JSON `vrft tune --format json` writes, {{\"gains\": {{\"outer_p\": [[..],[..]], \"inner_p\": .., \"inner_i\": .., \"inner_d\": .., \"yaw\": {{\"outer_p\": .., \"inner_p\": .., \"inner_i\": .., \"inner_d\": ..}} (optional)}}, \"controller\": \"px4\" or \"ardupilot\" (optional)}}")]
     Json {
         /// File.
         path: PathBuf,
@@ -373,6 +450,9 @@ struct GainsFile {
 pub struct GainSet {
     /// The four gain matrices.
     pub gains: Gains,
+    /// The yaw cascade's gains (`gains.yaw`), None when the file has none: the simulator then
+    /// flies [`YawGains::baseline`].
+    pub yaw: Option<YawGains>,
     /// The inner PID's derivative form the file names.
     pub controller: Option<ControllerClass>,
 }
@@ -383,6 +463,20 @@ impl GainSet {
     pub fn form(&self, given: Option<ControllerClass>) -> ControllerClass {
         given.or(self.controller).unwrap_or_default()
     }
+
+    /// The yaw gains to fly: the file's, else the untuned baseline.
+    pub fn yaw_or_baseline(&self) -> YawGains {
+        self.yaw.unwrap_or_else(YawGains::baseline)
+    }
+
+    /// The Table 1 baseline with the yaw baseline and no named form.
+    pub fn baseline() -> GainSet {
+        GainSet {
+            gains: Gains::baseline(),
+            yaw: None,
+            controller: None,
+        }
+    }
 }
 
 #[derive(Deserialize)]
@@ -391,10 +485,14 @@ struct GainsJson {
     inner_p: [[f64; 2]; 2],
     inner_i: [[f64; 2]; 2],
     inner_d: [[f64; 2]; 2],
+    #[serde(default)]
+    yaw: Option<YawGains>,
 }
 
 /// Parses the gains of the JSON `vrft tune` writes (`{"gains": {"outer_p": [[..],[..]], …}}`,
-/// row-major 2x2 matrices, SISO or MIMO; other fields are ignored). `path` is used in messages.
+/// row-major 2x2 matrices, SISO or MIMO, and an optional `"yaw": {"outer_p": .., "inner_p": ..,
+/// "inner_i": .., "inner_d": ..}` inside `gains`; other fields are ignored). `path` is used in
+/// messages.
 ///
 /// # Errors
 /// As [`gain_set_from_json`].
@@ -423,6 +521,7 @@ pub fn gain_set_from_json(text: &str, path: &Path) -> Result<GainSet, GainsFileE
             inner_i: rows_to_mat(g.inner_i),
             inner_d: rows_to_mat(g.inner_d),
         },
+        yaw: g.yaw,
         controller: f.controller,
     })
 }
@@ -499,6 +598,43 @@ mod tests {
     }
 
     #[test]
+    fn gains_json_with_and_without_yaw() {
+        let p = Path::new("g.json");
+        let pair = r#""outer_p": [[5.2, 0.0], [0.0, 5.18]], "inner_p": [[0.146, 0], [0, 0.1275]],
+            "inner_i": [[0.26, 0], [0, 0.2555]], "inner_d": [[0.0005, 0], [0, 0.0004]]"#;
+        let without = format!("{{\"gains\": {{{pair}}}}}");
+        let plain = gain_set_from_json(&without, p).unwrap();
+        assert_eq!(plain.yaw, None);
+        assert_eq!(plain.yaw_or_baseline(), YawGains::baseline());
+        let yaw = YawGains {
+            outer_p: 3.5,
+            inner_p: 0.9,
+            inner_i: 0.4,
+            inner_d: 0.002,
+        };
+        let with = format!(
+            "{{\"gains\": {{{pair}, \"yaw\": {}}}, \"controller\": \"px4\"}}",
+            serde_json::to_string(&yaw).unwrap()
+        );
+        let set = gain_set_from_json(&with, p).unwrap();
+        assert_eq!(set.yaw, Some(yaw));
+        assert_eq!(set.gains, plain.gains); // yaw does not touch roll/pitch
+        assert_eq!(set.yaw_or_baseline(), yaw);
+        // a yaw object missing a key is an error that names it
+        let short = with.replace("\"inner_d\":0.002", "\"inner_dd\":0.002");
+        assert_ne!(short, with);
+        let e = gain_set_from_json(&short, p).unwrap_err().to_string();
+        assert!(e.contains("inner_d"), "{e}");
+        assert!(check_yaw_gains(&yaw).is_ok());
+        let bad = YawGains {
+            inner_i: f64::NAN,
+            ..yaw
+        };
+        let e = check_yaw_gains(&bad).unwrap_err().to_string();
+        assert!(e.contains("yaw.inner_i"), "{e}");
+    }
+
+    #[test]
     fn gains_json_siso_mimo_and_null_outer() {
         let p = Path::new("g.json");
         let text = r#"{"gains": {"outer_p": [[5.2, 0.01], [0.011, 5.18]],
@@ -522,6 +658,7 @@ mod tests {
         let bad = text.replace("\"windows\"", "\"controller\": \"betaflight\", \"windows\"");
         let e = gain_set_from_json(&bad, p).unwrap_err().to_string();
         assert!(e.contains("betaflight") && e.contains("ardupilot"), "{e}");
+        assert_eq!(gain_set_from_json(text, p).unwrap().yaw, None);
         let e = gains_from_json("{\"inner_p\": 1}", p).unwrap_err();
         assert!(e.to_string().contains("gains"), "{e}");
     }

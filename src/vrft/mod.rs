@@ -9,11 +9,12 @@ pub mod intervals;
 pub mod reference;
 pub mod solver;
 pub mod uncertainty;
+pub mod yaw;
 
 pub use cascade::{
     tune, CrossTerms, Initial, Instrument, Mode, ReferenceSpec, TuneError, TuneOptions, TuneResult,
     TunedGains,
 };
-pub use controller::{CascadeController, ControllerClass, Gains};
+pub use controller::{CascadeController, ControllerClass, Gains, YawGains};
 pub use reference::ReferenceModel;
 pub use solver::Weight;
