@@ -7,7 +7,7 @@ use std::fmt::Write;
 use super::document::Table;
 use super::markdown_report::markdown_table;
 use super::{EvalReport, Rows, TuneReport};
-use crate::signals::Axis;
+use crate::vrft::eval::ScoredAxis;
 
 /// Renders `t` as fixed-width columns: each line starts with `indent`, each cell is padded to
 /// its column's width in `widths` (right-aligned in the table's numeric columns, left-aligned
@@ -507,7 +507,7 @@ pub(crate) fn eval_csv(r: &EvalReport) -> String {
         ],
         &[],
     );
-    let costs = |axis: Axis, start: f64, end: f64, n: usize, j_m: f64, j_r: f64, c: f64| {
+    let costs = |axis: ScoredAxis, start: f64, end: f64, n: usize, j_m: f64, j_r: f64, c: f64| {
         let mut row = vec![axis.name().to_string()];
         row.extend([start, end].map(|x| x.to_string()));
         row.push(n.to_string());

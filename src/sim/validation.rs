@@ -500,7 +500,7 @@ fn cost_judgements(v: &Validation, flown: &[ScoredAxis]) -> Vec<Judgement> {
         if let Some(message) = bad {
             out.push(Judgement {
                 check: Check::Costs,
-                axis: Some(ax.into()),
+                axis: Some(ax),
                 passed: false,
                 value: None,
                 limit: None,
