@@ -167,3 +167,97 @@ fn telemetry_too_slow_for_the_inner_loop_is_refused_with_the_reason() {
     assert!(e.contains("inner"), "{e}");
     assert!(e.contains("Hz"), "the refusal names the rates: {e}");
 }
+
+/// The fixture's first 2500 samples (10 s) with yaw channels that vary: the heading turns at
+/// 0.8 rad/s from 3.0 rad, so it crosses +π into −π after 0.18 s and again later; the others are
+/// sines of different frequencies, the excitation a square wave.
+fn yaw_flight() -> Signals {
+    use vrft::signals::{wrap_pi, Channel};
+    let full = fixture();
+    let n = 2500;
+    let mut s = Signals::zeros_with_yaw(n, full.ts, full.time_s[0]);
+    s.time_s = full.time_s[..n].to_vec();
+    for c in Channel::PAIR {
+        *s.get_mut(c) = full.get(c)[..n].to_vec();
+    }
+    for k in 0..n {
+        let t = k as f64 * s.ts;
+        let heading = wrap_pi(3.0 + 0.8 * t + 0.05 * (7.0 * t).sin());
+        s.get_mut(Channel::Yaw)[k] = heading;
+        s.get_mut(Channel::YawSp)[k] = wrap_pi(heading + 0.1 * (1.3 * t).sin());
+        s.get_mut(Channel::YawRate)[k] = 0.8 + 0.35 * (7.0 * t).cos();
+        s.get_mut(Channel::YawRateSp)[k] = 0.8 + 0.2 * (2.1 * t).sin();
+        let exc = if (k / 9) % 2 == 0 { 0.04 } else { -0.04 };
+        s.get_mut(Channel::YawExc)[k] = exc;
+        s.get_mut(Channel::YawCmd)[k] = 0.05 * (3.3 * t).sin() + exc;
+    }
+    s
+}
+
+/// Every yaw channel of `back` equals `s`'s to `tol` (relative above 1), headings compared on
+/// the wrapped difference and checked inside (−π, π].
+fn assert_yaw_equal(name: &str, back: &Signals, s: &Signals, tol: f64) {
+    use vrft::signals::{angle_error, Channel};
+    assert_eq!(back.len(), s.len(), "{name}: samples");
+    assert!(back.has_yaw(), "{name}: yaw channels lost");
+    for c in Channel::YAW {
+        assert!(back.has(c), "{name}: {} lost", c.name());
+        for (k, (a, b)) in back.get(c).iter().zip(s.get(c)).enumerate() {
+            let d = if c.is_heading() {
+                assert!(*a > -std::f64::consts::PI && *a <= std::f64::consts::PI);
+                angle_error(*a, *b).abs()
+            } else {
+                (a - b).abs()
+            };
+            assert!(
+                d <= tol * b.abs().max(1.0),
+                "{name} {} [{k}]: {a} vs {b}",
+                c.name()
+            );
+        }
+    }
+    let crossings = s
+        .get(Channel::Yaw)
+        .windows(2)
+        .filter(|w| (w[1] - w[0]).abs() > 3.0)
+        .count();
+    assert!(crossings >= 1, "the heading crosses ±π");
+}
+
+/// The yaw channels through every format and back: float32 formats to 2e-6 (headings through
+/// a float32 quaternion or float32 degrees), the CSV and JSON MCAP exactly or nearly.
+#[test]
+fn yaw_channels_round_trip_through_every_format() {
+    let s = yaw_flight();
+    let grid = |d: vrft::log::LogData| resample::to_grid(&d.raw, None).unwrap().signals;
+    let opts = ReadOptions::default();
+    let mut buf = Vec::new();
+    csv::write(&s, &mut buf).unwrap();
+    let back = csv::read(&buf[..], Path::new("mem.csv")).unwrap().signals;
+    assert_eq!(back, s, "csv");
+
+    let mut buf = Vec::new();
+    vrft::log::ulog::write(&s, &BTreeMap::new(), &mut buf).unwrap();
+    let d = vrft::log::ulog::read_bytes(&buf, Path::new("mem.ulg"), &opts).unwrap();
+    assert_yaw_equal("ulog", &grid(d), &s, 2e-6);
+
+    let mut cur = std::io::Cursor::new(Vec::new());
+    vrft::log::mcap::write(&s, &mut cur).unwrap();
+    let d = vrft::log::mcap::read_bytes(cur.get_ref(), Path::new("mem.mcap"), &opts).unwrap();
+    assert_yaw_equal("mcap", &grid(d), &s, 2e-6);
+
+    let mut cur = std::io::Cursor::new(Vec::new());
+    vrft::log::mcap::write_json(&s, &mut cur, None).unwrap();
+    let d = vrft::log::mcap::read_bytes(cur.get_ref(), Path::new("json.mcap"), &opts).unwrap();
+    assert_yaw_equal("mcap json", &grid(d), &s, 1e-9);
+
+    let mut buf = Vec::new();
+    vrft::log::dataflash::write(&s, &BTreeMap::new(), &mut buf).unwrap();
+    let d = vrft::log::dataflash::read_bytes(&buf, Path::new("mem.bin"), &opts).unwrap();
+    assert_yaw_equal("dataflash", &grid(d), &s, 2e-6);
+
+    let mut buf = Vec::new();
+    vrft::log::tlog::write(&s, &mut buf).unwrap();
+    let d = vrft::log::tlog::read_bytes(&buf, Path::new("mem.tlog"), &opts).unwrap();
+    assert_yaw_equal("tlog", &grid(d), &s, 2e-6);
+}

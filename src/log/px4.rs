@@ -4,17 +4,18 @@
 //!
 //! | topic | fields | channels |
 //! |---|---|---|
-//! | `vehicle_attitude` | `q[0..4]` (w, x, y, z) | roll, pitch (ZYX Euler) |
-//! | `vehicle_attitude_setpoint` | `q_d[0..4]` (older: `roll_body`, `pitch_body`) | roll_sp, pitch_sp |
-//! | `vehicle_angular_velocity` | `xyz[0..3]` | roll_rate, pitch_rate |
-//! | `vehicle_rates_setpoint` | `roll`, `pitch` | roll_rate_sp, pitch_rate_sp |
-//! | `vehicle_torque_setpoint` | `xyz[0..3]` | roll_cmd, pitch_cmd |
-//! | `actuator_controls_0` (older) | `control[0..2]` | roll_cmd, pitch_cmd |
-//! | `vrft_excitation` (written by `vrft sim`) | `roll`, `pitch` | roll_exc, pitch_exc |
-//! | `autotune_attitude_control_status` | `state` | [`Marker`]s (roll / pitch excitation spans) |
+//! | `vehicle_attitude` | `q[0..4]` (w, x, y, z) | roll, pitch, yaw (ZYX Euler) |
+//! | `vehicle_attitude_setpoint` | `q_d[0..4]` (older: `roll_body`, `pitch_body`, `yaw_body`) | roll_sp, pitch_sp, yaw_sp |
+//! | `vehicle_angular_velocity` | `xyz[0..3]` | roll_rate, pitch_rate, yaw_rate |
+//! | `vehicle_rates_setpoint` | `roll`, `pitch`, `yaw` | roll_rate_sp, pitch_rate_sp, yaw_rate_sp |
+//! | `vehicle_torque_setpoint` | `xyz[0..3]` | roll_cmd, pitch_cmd, yaw_cmd |
+//! | `actuator_controls_0` (older) | `control[0..3]` | roll_cmd, pitch_cmd, yaw_cmd |
+//! | `vrft_excitation` (written by `vrft sim`) | `roll`, `pitch`, `yaw` | roll_exc, pitch_exc, yaw_exc |
+//! | `autotune_attitude_control_status` | `state` | [`Marker`]s (roll / pitch excitation spans; yaw spans apart) |
 //!
 //! Older logs without `vehicle_angular_velocity` take the rates from `vehicle_attitude`
-//! (`rollspeed`, `pitchspeed`) or `sensor_combined` (`gyro_rad[0..2]`), in that order.
+//! (`rollspeed`, `pitchspeed`, `yawspeed`) or `sensor_combined` (`gyro_rad[0..3]`), in that
+//! order. The yaw channels are optional: each is taken where its field is present and finite.
 //!
 //! Multi-instance topics: a format that knows instances ([`Px4InstanceMapper`]) keeps one
 //! collection per instance and picks one instance per topic at the end: the one asked for when
@@ -42,6 +43,12 @@ pub fn base_topic(topic: &str) -> &str {
         }
     }
     t
+}
+
+/// Yaw (heading, ZYX Euler, PX4's convention) of a quaternion (w, x, y, z), in (−π, π].
+pub fn quat_to_yaw(q: [f64; 4]) -> f64 {
+    let [w, x, y, z] = q;
+    crate::signals::wrap_pi((2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z)))
 }
 
 /// Roll and pitch (ZYX Euler, PX4's convention) of a unit quaternion (w, x, y, z).
@@ -153,8 +160,12 @@ pub const VRFT_EXCITATION_TOPIC: &str = "vrft_excitation";
 struct TopicData {
     /// The topic's (roll, pitch) pair.
     pair: [Series; 2],
+    /// The topic's yaw component (heading, yaw rate, yaw moment, yaw excitation).
+    yaw: Series,
     /// `vehicle_attitude` only: `rollspeed`, `pitchspeed` (older logs).
     speed: [Series; 2],
+    /// `vehicle_attitude` only: `yawspeed` (older logs).
+    yaw_speed: Series,
     /// `autotune_attitude_control_status` only: (time, state) at each change of state, plus
     /// the last message.
     states: Vec<(f64, u8)>,
@@ -203,6 +214,12 @@ fn get4(field: &dyn Fn(&str) -> Option<f64>, names: &[&str; 4]) -> Option<[f64; 
     ])
 }
 
+fn push_yaw(dst: &mut Series, t: f64, v: Option<f64>) {
+    if let Some(v) = v.filter(|v| v.is_finite()) {
+        dst.push(t, v);
+    }
+}
+
 fn push2(dst: &mut [Series; 2], t: f64, a: Option<f64>, b: Option<f64>) {
     if let (Some(a), Some(b)) = (a, b) {
         dst[0].push(t, a);
@@ -228,7 +245,7 @@ impl Px4Mapper {
     }
 
     /// Every field name the mapper may ask a message for: a reader may keep only these.
-    pub const FIELDS: [&'static str; 28] = [
+    pub const FIELDS: [&'static str; 34] = [
         "state",
         "arming_state",
         "system_type",
@@ -257,6 +274,12 @@ impl Px4Mapper {
         "control[1]",
         "gyro_rad[0]",
         "gyro_rad[1]",
+        "yaw_body",
+        "yawspeed",
+        "xyz[2]",
+        "yaw",
+        "control[2]",
+        "gyro_rad[2]",
     ];
 
     /// Tells the mapper the firmware's `ver_sw_release` (ULog info message): PX4 1.17 renumbered
@@ -294,30 +317,41 @@ impl Px4Mapper {
                     let (r, p) = quat_to_roll_pitch(q);
                     d.pair[0].push(t_s, r);
                     d.pair[1].push(t_s, p);
+                    push_yaw(&mut d.yaw, t_s, Some(quat_to_yaw(q)));
                 }
                 push2(&mut d.speed, t_s, field("rollspeed"), field("pitchspeed"));
+                push_yaw(&mut d.yaw_speed, t_s, field("yawspeed"));
             }
             Src::AttitudeSp => {
-                let (r, p) = match get4(field, &Q_D) {
+                let (r, p, y) = match get4(field, &Q_D) {
                     Some(q) => {
                         let (r, p) = quat_to_roll_pitch(q);
-                        (Some(r), Some(p))
+                        (Some(r), Some(p), Some(quat_to_yaw(q)))
                     }
-                    None => (field("roll_body"), field("pitch_body")),
+                    None => (
+                        field("roll_body"),
+                        field("pitch_body"),
+                        field("yaw_body").map(crate::signals::wrap_pi),
+                    ),
                 };
                 push2(&mut d.pair, t_s, r, p);
+                push_yaw(&mut d.yaw, t_s, y);
             }
             Src::AngularVelocity | Src::Torque => {
-                push2(&mut d.pair, t_s, field("xyz[0]"), field("xyz[1]"))
+                push2(&mut d.pair, t_s, field("xyz[0]"), field("xyz[1]"));
+                push_yaw(&mut d.yaw, t_s, field("xyz[2]"));
             }
             Src::RatesSp | Src::Excitation => {
-                push2(&mut d.pair, t_s, field("roll"), field("pitch"))
+                push2(&mut d.pair, t_s, field("roll"), field("pitch"));
+                push_yaw(&mut d.yaw, t_s, field("yaw"));
             }
             Src::ActuatorControls => {
-                push2(&mut d.pair, t_s, field("control[0]"), field("control[1]"))
+                push2(&mut d.pair, t_s, field("control[0]"), field("control[1]"));
+                push_yaw(&mut d.yaw, t_s, field("control[2]"));
             }
             Src::SensorCombined => {
-                push2(&mut d.pair, t_s, field("gyro_rad[0]"), field("gyro_rad[1]"))
+                push2(&mut d.pair, t_s, field("gyro_rad[0]"), field("gyro_rad[1]"));
+                push_yaw(&mut d.yaw, t_s, field("gyro_rad[2]"));
             }
             Src::Status => {
                 if let Some(a) = field("arming_state") {
@@ -422,6 +456,7 @@ impl Px4Mapper {
                 ["vehicle_attitude.q", "vehicle_attitude.q"],
             );
         }
+
         if has(Src::AttitudeSp) {
             set(
                 [Channel::RollSp, Channel::PitchSp],
@@ -484,6 +519,57 @@ impl Px4Mapper {
                 ],
             );
         }
+        for (c, f) in self.yaw_sources() {
+            out[c.index()] = Some(f);
+        }
+        out
+    }
+
+    /// Where each yaw channel comes from (`topic.field`), the same topic as the roll/pitch pair
+    /// of its kind (with the same fallbacks), where that topic carries the yaw component.
+    fn yaw_sources(&self) -> Vec<(Channel, String)> {
+        let t = |src: Src| &self.topics[src as usize];
+        let has = |src: Src| !t(src).pair[0].is_empty();
+        let mut out = Vec::new();
+        let mut add = |c: Channel, s: &Series, name: &str| {
+            if !s.is_empty() {
+                out.push((c, name.to_string()));
+            }
+        };
+        let att = t(Src::Attitude);
+        add(Channel::Yaw, &att.yaw, "vehicle_attitude.q");
+        let sp = t(Src::AttitudeSp);
+        add(Channel::YawSp, &sp.yaw, "vehicle_attitude_setpoint.q_d");
+        add(
+            Channel::YawRateSp,
+            &t(Src::RatesSp).yaw,
+            "vehicle_rates_setpoint.yaw",
+        );
+        add(
+            Channel::YawExc,
+            &t(Src::Excitation).yaw,
+            "vrft_excitation.yaw",
+        );
+        if has(Src::AngularVelocity) {
+            let s = &t(Src::AngularVelocity).yaw;
+            add(Channel::YawRate, s, "vehicle_angular_velocity.xyz[2]");
+        } else if !att.speed[0].is_empty() {
+            add(
+                Channel::YawRate,
+                &att.yaw_speed,
+                "vehicle_attitude.yawspeed",
+            );
+        } else if has(Src::SensorCombined) {
+            let s = &t(Src::SensorCombined).yaw;
+            add(Channel::YawRate, s, "sensor_combined.gyro_rad[2]");
+        }
+        if has(Src::Torque) {
+            let s = &t(Src::Torque).yaw;
+            add(Channel::YawCmd, s, "vehicle_torque_setpoint.xyz[2]");
+        } else if has(Src::ActuatorControls) {
+            let s = &t(Src::ActuatorControls).yaw;
+            add(Channel::YawCmd, s, "actuator_controls_0.control[2]");
+        }
         out
     }
 
@@ -497,6 +583,30 @@ impl Px4Mapper {
             ..RawSignals::default()
         };
         let mut notes = Vec::new();
+        let mut put_yaw = |c: Channel, s: Series| {
+            if !s.is_empty() {
+                raw.series[c.index()] = Some(s);
+            }
+        };
+        put_yaw(Channel::Yaw, att.yaw);
+        put_yaw(Channel::YawSp, att_sp.yaw);
+        put_yaw(Channel::YawRateSp, rates_sp.yaw);
+        put_yaw(Channel::YawExc, exc.yaw);
+        // the yaw rate and moment from the same source as roll and pitch
+        let rate_yaw = [ang_vel.yaw, att.yaw_speed, sensor.yaw];
+        let cmd_yaw = [torque.yaw, act.yaw];
+        let rate_i = [&ang_vel.pair, &att.speed, &sensor.pair]
+            .iter()
+            .position(|p| !p[0].is_empty());
+        let cmd_i = [&torque.pair, &act.pair]
+            .iter()
+            .position(|p| !p[0].is_empty());
+        if let Some(s) = rate_i.and_then(|i| rate_yaw.into_iter().nth(i)) {
+            put_yaw(Channel::YawRate, s);
+        }
+        if let Some(s) = cmd_i.and_then(|i| cmd_yaw.into_iter().nth(i)) {
+            put_yaw(Channel::YawCmd, s);
+        }
         let mut put = |dst: [Channel; 2], [a, b]: [Series; 2]| {
             if !a.is_empty() {
                 raw.series[dst[0].index()] = Some(a);

@@ -47,6 +47,7 @@ pub(super) const EXCITATION: &str = "\
 uint64 timestamp # time since system start (microseconds)
 float32 roll # roll moment excitation
 float32 pitch # pitch moment excitation
+float32 yaw # yaw moment excitation
 ";
 
 /// Little-endian CDR (XCDR1) serialiser for the flat messages [`write`] emits.
@@ -83,11 +84,9 @@ impl Cdr {
     }
 }
 
-/// Quaternion (w, x, y, z) of roll and pitch with zero yaw (ZYX, PX4's convention).
-pub(super) fn quat(roll: f64, pitch: f64) -> [f64; 4] {
-    let (sr, cr) = (roll / 2.0).sin_cos();
-    let (sp, cp) = (pitch / 2.0).sin_cos();
-    [cr * cp, sr * cp, cr * sp, -sr * sp]
+/// Quaternion (w, x, y, z) of roll, pitch and yaw (ZYX, PX4's convention).
+pub(super) fn quat(roll: f64, pitch: f64, yaw: f64) -> [f64; 4] {
+    crate::log::px4::roll_pitch_yaw_to_quat(roll, pitch, yaw)
 }
 
 /// Writes `s` as a ROS 2 MCAP with zstd chunks (see [`write_with`]).
@@ -168,8 +167,8 @@ pub fn write_with<W: Write + Seek>(
         }
         let us = (t * 1e6).round() as u64;
         let g = |c: Channel| s.data[c.index()].get(k).copied().unwrap_or(0.0);
-        let q = quat(g(Channel::Roll), g(Channel::Pitch));
-        let qd = quat(g(Channel::RollSp), g(Channel::PitchSp));
+        let q = quat(g(Channel::Roll), g(Channel::Pitch), g(Channel::Yaw));
+        let qd = quat(g(Channel::RollSp), g(Channel::PitchSp), g(Channel::YawSp));
         let mut msgs: Vec<(u16, Cdr)> = Vec::with_capacity(6);
         let mut m = Cdr::new();
         m.u64(us).u64(us).f32s(&q).f32s(&[1.0, 0.0, 0.0, 0.0]).u8(0);
@@ -185,24 +184,33 @@ pub fn write_with<W: Write + Seek>(
         let mut m = Cdr::new();
         m.u64(us)
             .u64(us)
-            .f32s(&[g(Channel::RollRate), g(Channel::PitchRate), 0.0])
+            .f32s(&[
+                g(Channel::RollRate),
+                g(Channel::PitchRate),
+                g(Channel::YawRate),
+            ])
             .f32s(&[0.0; 3]);
         msgs.push((c_rate, m));
         let mut m = Cdr::new();
         m.u64(us)
             .f32(g(Channel::RollRateSp))
             .f32(g(Channel::PitchRateSp))
-            .f32(0.0)
+            .f32(g(Channel::YawRateSp))
             .f32s(&[0.0, 0.0, -0.5])
             .u8(0);
         msgs.push((c_rsp, m));
         let mut m = Cdr::new();
-        m.u64(us)
-            .u64(us)
-            .f32s(&[g(Channel::RollCmd), g(Channel::PitchCmd), 0.0]);
+        m.u64(us).u64(us).f32s(&[
+            g(Channel::RollCmd),
+            g(Channel::PitchCmd),
+            g(Channel::YawCmd),
+        ]);
         msgs.push((c_tq, m));
         let mut m = Cdr::new();
-        m.u64(us).f32(g(Channel::RollExc)).f32(g(Channel::PitchExc));
+        m.u64(us)
+            .f32(g(Channel::RollExc))
+            .f32(g(Channel::PitchExc))
+            .f32(g(Channel::YawExc));
         msgs.push((c_exc, m));
         for (channel_id, m) in msgs {
             seq = seq.wrapping_add(1);
@@ -258,19 +266,19 @@ pub fn write_json<W: Write + Seek>(
         }
         let us = (t * 1e6).round() as u64;
         let g = |c: Channel| s.data[c.index()].get(k).copied().unwrap_or(0.0);
-        let q = quat(g(Channel::Roll), g(Channel::Pitch));
-        let qd = quat(g(Channel::RollSp), g(Channel::PitchSp));
+        let q = quat(g(Channel::Roll), g(Channel::Pitch), g(Channel::Yaw));
+        let qd = quat(g(Channel::RollSp), g(Channel::PitchSp), g(Channel::YawSp));
         let msgs = [
             serde_json::json!({"timestamp": us, "timestamp_sample": us, "q": q}),
             serde_json::json!({"timestamp": us, "q_d": qd}),
             serde_json::json!({"timestamp": us, "timestamp_sample": us,
-                "xyz": [g(Channel::RollRate), g(Channel::PitchRate), 0.0]}),
+                "xyz": [g(Channel::RollRate), g(Channel::PitchRate), g(Channel::YawRate)]}),
             serde_json::json!({"timestamp": us, "roll": g(Channel::RollRateSp),
-                "pitch": g(Channel::PitchRateSp), "yaw": 0.0}),
+                "pitch": g(Channel::PitchRateSp), "yaw": g(Channel::YawRateSp)}),
             serde_json::json!({"timestamp": us, "timestamp_sample": us,
-                "xyz": [g(Channel::RollCmd), g(Channel::PitchCmd), 0.0]}),
+                "xyz": [g(Channel::RollCmd), g(Channel::PitchCmd), g(Channel::YawCmd)]}),
             serde_json::json!({"timestamp": us, "roll": g(Channel::RollExc),
-                "pitch": g(Channel::PitchExc)}),
+                "pitch": g(Channel::PitchExc), "yaw": g(Channel::YawExc)}),
         ];
         for (&channel_id, m) in ids.iter().zip(msgs) {
             seq = seq.wrapping_add(1);

@@ -211,7 +211,7 @@ pub const FORMATS: [(&str, &str); 6] = [
     ),
     (
         VRFT_EXCITATION_TOPIC,
-        "uint64_t timestamp;float roll;float pitch;",
+        "uint64_t timestamp;float roll;float pitch;float yaw;",
     ),
 ];
 
@@ -250,12 +250,13 @@ impl Msg {
 }
 
 /// The data payloads [`write`] writes for sample `k` of `s` at time `t_us`, in [`FORMATS`]
-/// order (without msg_id and trailing padding). A sample index past the end gives zeros.
+/// order (without msg_id and trailing padding). A sample index past the end, or a yaw channel
+/// the record lacks, gives zeros.
 pub fn sample_payloads(s: &Signals, k: usize, t_us: u64) -> [Vec<u8>; 6] {
     let g = |c: Channel| s.get(c).get(k).copied().unwrap_or(0.0);
     let t = t_us;
-    let q = roll_pitch_yaw_to_quat(g(Channel::Roll), g(Channel::Pitch), 0.0);
-    let q_d = roll_pitch_yaw_to_quat(g(Channel::RollSp), g(Channel::PitchSp), 0.0);
+    let q = roll_pitch_yaw_to_quat(g(Channel::Roll), g(Channel::Pitch), g(Channel::Yaw));
+    let q_d = roll_pitch_yaw_to_quat(g(Channel::RollSp), g(Channel::PitchSp), g(Channel::YawSp));
     [
         // timestamp, timestamp_sample, q, delta_q_reset, quat_reset_counter
         Msg::new(t).u64(t).f32s(&q).f32s(&[0.0; 4]).bytes(&[0]).0,
@@ -269,23 +270,39 @@ pub fn sample_payloads(s: &Signals, k: usize, t_us: u64) -> [Vec<u8>; 6] {
         // timestamp, timestamp_sample, xyz, xyz_derivative
         Msg::new(t)
             .u64(t)
-            .f32s(&[g(Channel::RollRate), g(Channel::PitchRate), 0.0])
+            .f32s(&[
+                g(Channel::RollRate),
+                g(Channel::PitchRate),
+                g(Channel::YawRate),
+            ])
             .f32s(&[0.0; 3])
             .0,
         // timestamp, roll, pitch, yaw, thrust_body, reset_integral
         Msg::new(t)
-            .f32s(&[g(Channel::RollRateSp), g(Channel::PitchRateSp), 0.0])
+            .f32s(&[
+                g(Channel::RollRateSp),
+                g(Channel::PitchRateSp),
+                g(Channel::YawRateSp),
+            ])
             .f32s(&[0.0, 0.0, -0.5])
             .bytes(&[0])
             .0,
         // timestamp, timestamp_sample, xyz
         Msg::new(t)
             .u64(t)
-            .f32s(&[g(Channel::RollCmd), g(Channel::PitchCmd), 0.0])
+            .f32s(&[
+                g(Channel::RollCmd),
+                g(Channel::PitchCmd),
+                g(Channel::YawCmd),
+            ])
             .0,
-        // timestamp, roll, pitch
+        // timestamp, roll, pitch, yaw
         Msg::new(t)
-            .f32s(&[g(Channel::RollExc), g(Channel::PitchExc)])
+            .f32s(&[
+                g(Channel::RollExc),
+                g(Channel::PitchExc),
+                g(Channel::YawExc),
+            ])
             .0,
     ]
 }
