@@ -170,7 +170,7 @@ fn telemetry_too_slow_for_the_inner_loop_is_refused_with_the_reason() {
 
 /// The fixture's first 2500 samples (10 s) with yaw channels that vary: the heading turns at
 /// 0.8 rad/s from 3.0 rad, so it crosses +π into −π after 0.18 s and again later; the others are
-/// sines of different frequencies, the excitation a square wave.
+/// sines of different frequencies, the excitation a square wave over the first 1.8 s.
 fn yaw_flight() -> Signals {
     use vrft::signals::{wrap_pi, Channel};
     let full = fixture();
@@ -187,7 +187,13 @@ fn yaw_flight() -> Signals {
         s.get_mut(Channel::YawSp)[k] = wrap_pi(heading + 0.1 * (1.3 * t).sin());
         s.get_mut(Channel::YawRate)[k] = 0.8 + 0.35 * (7.0 * t).cos();
         s.get_mut(Channel::YawRateSp)[k] = 0.8 + 0.2 * (2.1 * t).sin();
-        let exc = if (k / 9) % 2 == 0 { 0.04 } else { -0.04 };
+        // before the fixture's roll excitation starts at 2 s (DataFlash: one SystemID run at a
+        // time)
+        let exc = match k {
+            0..450 if (k / 9) % 2 == 0 => 0.04,
+            0..450 => -0.04,
+            _ => 0.0,
+        };
         s.get_mut(Channel::YawExc)[k] = exc;
         s.get_mut(Channel::YawCmd)[k] = 0.05 * (3.3 * t).sin() + exc;
     }

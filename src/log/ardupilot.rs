@@ -7,16 +7,18 @@
 //! | message | fields (log unit) | channels (SI) |
 //! |---|---|---|
 //! | `ATT` or `ANG` (the denser) | `Roll`, `Pitch`, `DesRoll`, `DesPitch` (deg) | roll, pitch, roll_sp, pitch_sp (rad) |
-//! | `RATE` | `R`, `P`, `RDes`, `PDes` (deg/s) | roll_rate, pitch_rate, roll_rate_sp, pitch_rate_sp (rad/s) |
-//! | `RATE` | `ROut`, `POut` (normalised, excitation included) | roll_cmd, pitch_cmd |
-//! | `SIDD` | `Targ` (normalised, SID_AXIS 10/11 only) | roll_exc or pitch_exc |
+//! | `ATT` or `ANG` | `Yaw`, `DesYaw` (deg heading, 0-360) | yaw, yaw_sp (rad, wrapped to (−π, π]) |
+//! | `RATE` | `R`, `P`, `Y`, `RDes`, `PDes`, `YDes` (deg/s) | roll_rate, pitch_rate, yaw_rate, roll_rate_sp, pitch_rate_sp, yaw_rate_sp (rad/s) |
+//! | `RATE` | `ROut`, `POut`, `YOut` (normalised, excitation included) | roll_cmd, pitch_cmd, yaw_cmd |
+//! | `SIDD` | `Targ` (normalised, SID_AXIS 10/11/12 only) | roll_exc, pitch_exc or yaw_exc |
 //! | `SIDS` | `Ax`, `Mag`, `FSt`, `FSp`, `TFin`, `TC`, `TR`, `TFout` | which axis a run excites |
 //! | `MODE` | `Mode` (25 = SystemID on Copter) | SystemID spans → markers |
-//! | `PIDR`, `PIDP` | `Tar`, `Act` (rad/s), `P+I+D+FF+DFF` | rates and commands when `RATE` is absent |
+//! | `PIDR`, `PIDP`, `PIDY` | `Tar`, `Act` (rad/s), `P+I+D+FF+DFF` | rates and commands when `RATE` is absent |
 //!
-//! Only a SystemID run on SID_AXIS 10 (mixer roll) or 11 (mixer pitch) adds its chirp to the
-//! moment command as the paper's experiment does; runs on other axes are reported as not usable,
-//! with the reason, and give no excitation.
+//! Only a SystemID run on SID_AXIS 10 (mixer roll), 11 (mixer pitch) or 12 (mixer yaw) adds its
+//! chirp to the moment command as the paper's experiment does; runs on other axes are reported
+//! as not usable, with the reason, and give no excitation. Yaw runs give `yaw_exc` and their
+//! spans in [`Mapped::yaw_markers`].
 
 use std::collections::BTreeMap;
 
@@ -31,6 +33,8 @@ pub const MODE_SYSTEMID: u8 = 25;
 pub const SID_AXIS_MIX_ROLL: u8 = 10;
 /// SID_AXIS of the mixer pitch excitation.
 pub const SID_AXIS_MIX_PITCH: u8 = 11;
+/// SID_AXIS of the mixer yaw excitation.
+pub const SID_AXIS_MIX_YAW: u8 = 12;
 
 /// The ArduPilot messages the mapper reads.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -51,6 +55,8 @@ pub enum Message {
     PidRoll,
     /// `PIDP`: pitch rate PID state.
     PidPitch,
+    /// `PIDY`: yaw rate PID state.
+    PidYaw,
     /// `EV`: events (armed, disarmed, landed, not landed).
     Ev,
     /// `ARM`: arming-state changes (4.0+).
@@ -78,6 +84,7 @@ impl Message {
             "MODE" => Message::Mode,
             "PIDR" => Message::PidRoll,
             "PIDP" => Message::PidPitch,
+            "PIDY" => Message::PidYaw,
             "EV" => Message::Ev,
             "ARM" => Message::Arm,
             _ => return None,
@@ -87,12 +94,18 @@ impl Message {
     /// The fields the mapper reads, in the order [`ArdupilotMapper::push`] takes them.
     pub fn fields(self) -> &'static [&'static str] {
         match self {
-            Message::Att | Message::Ang => &["Roll", "Pitch", "DesRoll", "DesPitch"],
-            Message::Rate => &["R", "P", "RDes", "PDes", "ROut", "POut"],
+            Message::Att | Message::Ang => {
+                &["Roll", "Pitch", "DesRoll", "DesPitch", "Yaw", "DesYaw"]
+            }
+            Message::Rate => &[
+                "R", "P", "RDes", "PDes", "ROut", "POut", "Y", "YDes", "YOut",
+            ],
             Message::Sidd => &["Time", "Targ"],
             Message::Sids => &["Ax", "Mag", "FSt", "FSp", "TFin", "TC", "TR", "TFout"],
             Message::Mode => &["Mode"],
-            Message::PidRoll | Message::PidPitch => &["Tar", "Act", "P", "I", "D", "FF", "DFF"],
+            Message::PidRoll | Message::PidPitch | Message::PidYaw => {
+                &["Tar", "Act", "P", "I", "D", "FF", "DFF"]
+            }
             Message::Ev => &["Id"],
             Message::Arm => &["ArmState"],
         }
@@ -103,10 +116,12 @@ impl Message {
     /// when the modern name is absent.
     pub fn older_name(self, i: usize) -> Option<&'static str> {
         match self {
-            Message::Rate => ["Rll", "Pit", "RllDes", "PitDes", "RllOut", "PitOut"]
-                .get(i)
-                .copied(),
-            Message::PidRoll | Message::PidPitch if i == 0 => Some("Des"),
+            Message::Rate => [
+                "Rll", "Pit", "RllDes", "PitDes", "RllOut", "PitOut", "Yaw", "YawDes", "YawOut",
+            ]
+            .get(i)
+            .copied(),
+            Message::PidRoll | Message::PidPitch | Message::PidYaw if i == 0 => Some("Des"),
             _ => None,
         }
     }
@@ -118,7 +133,8 @@ impl Message {
     pub fn unit(self, i: usize) -> Option<&'static str> {
         match self {
             Message::Att | Message::Ang if i < 4 => Some("deg"),
-            Message::Rate if i < 4 => Some("deg/s"),
+            Message::Att | Message::Ang if i < 6 => Some("degheading"),
+            Message::Rate if i < 4 || i == 6 || i == 7 => Some("deg/s"),
             Message::Sidd if i == 0 => Some("s"),
             _ => None,
         }
@@ -161,7 +177,7 @@ fn why_not_usable(ax: u8) -> &'static str {
     match ax {
         1..=6 => "the chirp is added to the attitude target, so it reaches the moment only through the controllers being tuned",
         7..=9 => "the chirp is added to the rate target, so the moment command carries it only through the rate controller being tuned",
-        12 | 13 => "the chirp excites yaw or thrust, which this roll/pitch method does not tune",
+        13 => "the chirp excites thrust, which this attitude method does not tune",
         14..=19 => "the chirp disturbs the position/velocity loops, far from the attitude loops",
         20..=23 => "this is a fixed-wing axis",
         _ => "it is not a moment excitation",
@@ -199,10 +215,10 @@ struct Run {
 /// Collects ArduPilot messages into canonical series, markers and notes.
 #[derive(Debug, Default)]
 pub struct ArdupilotMapper {
-    att: [Series; 4],
-    ang: [Series; 4],
-    rate: [Series; 6],
-    pid: [[Series; 3]; 2],
+    att: [Series; 6],
+    ang: [Series; 6],
+    rate: [Series; 9],
+    pid: [[Series; 3]; 3],
     rate_seen: bool,
     current: Option<Run>,
     runs: Vec<Run>,
@@ -224,6 +240,8 @@ pub struct Mapped {
     pub raw: RawSignals,
     /// One marker per usable SystemID run (SID_AXIS 10 or 11).
     pub markers: Vec<Marker>,
+    /// One marker (axis None) per usable yaw SystemID run (SID_AXIS 12).
+    pub yaw_markers: Vec<Marker>,
     /// Which source fed which channel, and the SystemID runs that are not usable (with why).
     pub notes: Vec<String>,
     /// The message and the index in its [`Message::fields`] each channel came from, indexed by
@@ -302,7 +320,7 @@ impl ArdupilotMapper {
     /// False for messages the mapper would drop unread (PIDR/PIDP once RATE has been seen), so
     /// that a reader can skip decoding them.
     pub fn wants(&self, msg: Message) -> bool {
-        !(self.rate_seen && matches!(msg, Message::PidRoll | Message::PidPitch))
+        !(self.rate_seen && matches!(msg, Message::PidRoll | Message::PidPitch | Message::PidYaw))
     }
 
     /// Takes one message: `t_s` its TimeUS in seconds, `v` the values of
@@ -328,14 +346,19 @@ impl ArdupilotMapper {
                     self.pid = Default::default();
                 }
                 for (i, s) in self.rate.iter_mut().enumerate() {
-                    push_some(s, t_s, f(i), if i < 4 { deg } else { 1.0 });
+                    let deg_field = i < 4 || i == 6 || i == 7;
+                    push_some(s, t_s, f(i), if deg_field { deg } else { 1.0 });
                 }
             }
-            Message::PidRoll | Message::PidPitch => {
+            Message::PidRoll | Message::PidPitch | Message::PidYaw => {
                 if self.rate_seen {
                     return;
                 }
-                let a = usize::from(msg == Message::PidPitch);
+                let a = match msg {
+                    Message::PidRoll => 0,
+                    Message::PidPitch => 1,
+                    _ => 2,
+                };
                 let (Some(tar), Some(act)) = (f(0), f(1)) else {
                     return;
                 };
@@ -520,6 +543,8 @@ impl ArdupilotMapper {
             Channel::Pitch,
             Channel::RollSp,
             Channel::PitchSp,
+            Channel::Yaw,
+            Channel::YawSp,
         ]
         .into_iter()
         .enumerate()
@@ -528,12 +553,19 @@ impl ArdupilotMapper {
                 out.sources[c.index()] = Some((att_msg, i));
             }
         }
-        let [roll, pitch, roll_sp, pitch_sp] = att_src;
+        let [roll, pitch, roll_sp, pitch_sp, mut yaw, mut yaw_sp] = att_src;
+        // ArduPilot logs headings in 0-360 degrees
+        for h in [&mut yaw, &mut yaw_sp] {
+            h.y.iter_mut()
+                .for_each(|y| *y = crate::signals::wrap_pi(*y));
+        }
         for (c, s) in [
             (Channel::Roll, roll),
             (Channel::Pitch, pitch),
             (Channel::RollSp, roll_sp),
             (Channel::PitchSp, pitch_sp),
+            (Channel::Yaw, yaw),
+            (Channel::YawSp, yaw_sp),
         ] {
             if !s.is_empty() {
                 out.raw.series[c.index()] = Some(s);
@@ -545,19 +577,29 @@ impl ArdupilotMapper {
             out.notes.push(
                 "no RATE in the log: rates from PIDR/PIDP Act and Tar, moment commands from P+I+D+FF+DFF (which leave out any SystemID excitation)".into(),
             );
-            for (msg, a) in [
-                (Message::PidRoll, Axis::Roll),
-                (Message::PidPitch, Axis::Pitch),
+            let yaw = [Channel::YawRate, Channel::YawRateSp, Channel::YawCmd];
+            for (msg, a, [rate, rate_sp, cmd]) in [
+                (
+                    Message::PidRoll,
+                    0,
+                    [Channel::RollRate, Channel::RollRateSp, Channel::RollCmd],
+                ),
+                (
+                    Message::PidPitch,
+                    1,
+                    [Channel::PitchRate, Channel::PitchRateSp, Channel::PitchCmd],
+                ),
+                (Message::PidYaw, 2, yaw),
             ] {
                 // (channel, series in `pid`, field slot): Act, Tar, and the P+I+D+FF+DFF sum
                 // (named by its first term)
-                for (c, k, slot) in [(a.rate(), 0, 1), (a.rate_sp(), 1, 0), (a.cmd(), 2, 2)] {
-                    if !pid[a.index()][k].is_empty() {
+                for (c, k, slot) in [(rate, 0, 1), (rate_sp, 1, 0), (cmd, 2, 2)] {
+                    if !pid[a][k].is_empty() {
                         out.sources[c.index()] = Some((msg, slot));
                     }
                 }
             }
-            let [[rr, rsp, rc], [pr, psp, pc]] = pid;
+            let [[rr, rsp, rc], [pr, psp, pc], [yr, ysp, yc]] = pid;
             for (c, s) in [
                 (Channel::RollRate, rr),
                 (Channel::RollRateSp, rsp),
@@ -565,6 +607,9 @@ impl ArdupilotMapper {
                 (Channel::PitchRate, pr),
                 (Channel::PitchRateSp, psp),
                 (Channel::PitchCmd, pc),
+                (Channel::YawRate, yr),
+                (Channel::YawRateSp, ysp),
+                (Channel::YawCmd, yc),
             ] {
                 if !s.is_empty() {
                     out.raw.series[c.index()] = Some(s);
@@ -578,13 +623,16 @@ impl ArdupilotMapper {
                 Channel::PitchRateSp,
                 Channel::RollCmd,
                 Channel::PitchCmd,
+                Channel::YawRate,
+                Channel::YawRateSp,
+                Channel::YawCmd,
             ];
             for (i, c) in chans.into_iter().enumerate() {
                 if !rate[i].is_empty() {
                     out.sources[c.index()] = Some((Message::Rate, i));
                 }
             }
-            let [r, p, rdes, pdes, rout, pout] = rate;
+            let [r, p, rdes, pdes, rout, pout, y, ydes, yout] = rate;
             for (c, s) in [
                 (Channel::RollRate, r),
                 (Channel::PitchRate, p),
@@ -592,6 +640,9 @@ impl ArdupilotMapper {
                 (Channel::PitchRateSp, pdes),
                 (Channel::RollCmd, rout),
                 (Channel::PitchCmd, pout),
+                (Channel::YawRate, y),
+                (Channel::YawRateSp, ydes),
+                (Channel::YawCmd, yout),
             ] {
                 if !s.is_empty() {
                     out.raw.series[c.index()] = Some(s);
@@ -606,7 +657,8 @@ impl ArdupilotMapper {
             .or(out.raw.get(Channel::PitchCmd))
             .map(|s| s.t.clone())
             .unwrap_or_default();
-        let mut exc: [Series; 2] = Default::default();
+        // roll, pitch, yaw
+        let mut exc: [Series; 3] = Default::default();
         let mut usable = 0usize;
         for run in runs {
             let ax = run.settings.and_then(|s| s.axis);
@@ -624,33 +676,43 @@ impl ArdupilotMapper {
                 ));
                 continue;
             };
-            let Some(axis) = axis_of(ax) else {
+            let slot = match (axis_of(ax), ax) {
+                (Some(axis), _) => Some((axis.index(), Some(axis))),
+                (None, SID_AXIS_MIX_YAW) => Some((2, None)),
+                _ => None,
+            };
+            let Some((slot, axis)) = slot else {
                 out.notes.push(format!(
-                    "SystemID run {span} on SID_AXIS {ax} ({}) is not usable for this method: {}; use SID_AXIS 10 (mixer roll) or 11 (mixer pitch), which add the chirp to the moment command",
+                    "SystemID run {span} on SID_AXIS {ax} ({}) is not usable for this method: {}; use SID_AXIS 10 (mixer roll), 11 (mixer pitch) or 12 (mixer yaw), which add the chirp to the moment command",
                     sid_axis_name(ax),
                     why_not_usable(ax)
                 ));
                 continue;
             };
             usable += 1;
-            out.markers.push(Marker {
-                axis: Some(axis),
+            let marker = Marker {
+                axis,
                 start_s: start,
                 end_s: end,
                 source: format!("SIDS axis {ax} ({}), MODE 25, SIDD", sid_axis_name(ax)),
-            });
+            };
+            if axis.is_some() {
+                out.markers.push(marker);
+            } else {
+                out.yaw_markers.push(marker);
+            }
             if run.samples.is_empty() {
                 out.notes.push(format!(
                     "SystemID run {span} on SID_AXIS {ax} has no SIDD records: the excitation signal is missing (use the command as instrument)"
                 ));
                 continue;
             }
-            let dst = &mut exc[axis.index()];
+            let dst = &mut exc[slot];
             let first = run.samples.t.first().copied().unwrap_or(start);
             if dst.t.last().is_some_and(|&l| l >= first) {
                 out.notes.push(format!(
                     "SystemID run {span} overlaps the previous {} run; its samples are skipped",
-                    axis.name()
+                    axis.map_or("yaw", Axis::name)
                 ));
                 continue;
             }
@@ -666,7 +728,12 @@ impl ArdupilotMapper {
         }
         if usable > 0 {
             let t0 = cmd_t.first().copied();
-            for (axis, s) in Axis::BOTH.into_iter().zip(exc) {
+            let chans = [Channel::RollExc, Channel::PitchExc, Channel::YawExc];
+            for (c, s) in chans.into_iter().zip(exc) {
+                // a yaw excitation only when a yaw run gave samples (roll/pitch as before)
+                if (c.is_yaw() && s.is_empty()) || (!c.is_yaw() && out.markers.is_empty()) {
+                    continue;
+                }
                 let mut series = Series::default();
                 let first = s.t.first().copied();
                 match (t0, first) {
@@ -677,7 +744,7 @@ impl ArdupilotMapper {
                 series.t.extend_from_slice(&s.t);
                 series.y.extend_from_slice(&s.y);
                 if !series.is_empty() {
-                    out.raw.series[axis.exc().index()] = Some(series);
+                    out.raw.series[c.index()] = Some(series);
                 }
             }
         }

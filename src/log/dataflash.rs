@@ -225,7 +225,10 @@ impl Walk {
                     .or_else(|| builtin_unit(uid));
                 let factor = match label {
                     Some(l) if l == want || l.is_empty() => 1.0,
-                    Some("rad") if want == "deg" => 180.0 / std::f64::consts::PI,
+                    Some("rad") if want == "deg" || want == "degheading" => {
+                        180.0 / std::f64::consts::PI
+                    }
+                    Some("deg") if want == "degheading" => 1.0,
                     Some("rad/s") if want == "deg/s" => 180.0 / std::f64::consts::PI,
                     other => {
                         let field = t.fmt.fields.get(i).map_or("?", |f| f.name.as_str());
@@ -635,6 +638,7 @@ fn read_bytes_with(
         streams,
         raw: mapped.raw,
         markers: mapped.markers,
+        yaw_markers: mapped.yaw_markers,
         params: std::mem::take(&mut w.params),
         warnings,
     })

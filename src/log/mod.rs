@@ -118,6 +118,9 @@ pub struct LogData {
     pub raw: RawSignals,
     /// Excitation spans marked by the log.
     pub markers: Vec<Marker>,
+    /// Yaw excitation spans marked by the log (ArduPilot SystemID on mixer yaw, PX4 autotune's
+    /// yaw state); `axis` is None in each.
+    pub yaw_markers: Vec<Marker>,
     /// Autopilot parameters found in the log (name → value).
     pub params: BTreeMap<String, f64>,
     /// Things a user should know (truncation, bad CRCs, slow streams...).

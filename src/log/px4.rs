@@ -439,6 +439,37 @@ impl Px4Mapper {
         out
     }
 
+    /// The spans where PX4's autotune excited yaw (state YAW: 6, or 9 from PX4 1.17), as
+    /// [`Px4Mapper::markers`] finds roll and pitch; each marker's axis is None.
+    pub fn yaw_markers(&self) -> Vec<Marker> {
+        let states = &self.topics[Src::Autotune as usize].states;
+        let new_numbering = match self.release {
+            Some(r) if r != 0 => r >= 0x0111_0000,
+            _ => states.windows(2).any(|w| w[0].1 == 1 && w[1].1 == 3),
+        };
+        let yaw = if new_numbering { 9 } else { 6 };
+        let mut out = Vec::new();
+        let mut i = 0;
+        while i < states.len() {
+            let (t0, s) = states[i];
+            let mut j = i + 1;
+            while j < states.len() && states[j].1 == s {
+                j += 1;
+            }
+            if s == yaw {
+                let end = states.get(j).or(states.get(j - 1)).map_or(t0, |e| e.0);
+                out.push(Marker {
+                    axis: None,
+                    start_s: t0,
+                    end_s: end,
+                    source: format!("autotune_attitude_control_status state {s} (yaw)"),
+                });
+            }
+            i = j;
+        }
+        out
+    }
+
     /// Where each canonical channel comes from (`topic.field`, after the fallbacks of
     /// [`Px4Mapper::finish`]), indexed by [`Channel::index`]; call it before `finish`.
     pub fn sources(&self) -> [Option<String>; Channel::COUNT] {

@@ -707,6 +707,7 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
         streams,
         raw: vehicle.raw,
         markers: vehicle.markers,
+        yaw_markers: Vec::new(),
         params: vehicle.params,
         warnings,
     })

@@ -11,8 +11,10 @@ use std::collections::BTreeMap;
 use std::io::{self, BufWriter, Write};
 
 use super::format::{FieldType, FMT_LEN, FMT_TYPE, HEAD1, HEAD2, HEADER_LEN};
-use crate::log::ardupilot::{MODE_SYSTEMID, SID_AXIS_MIX_PITCH, SID_AXIS_MIX_ROLL};
-use crate::signals::{Axis, Signals};
+use crate::log::ardupilot::{
+    MODE_SYSTEMID, SID_AXIS_MIX_PITCH, SID_AXIS_MIX_ROLL, SID_AXIS_MIX_YAW,
+};
+use crate::signals::{Channel, Signals};
 
 /// One field value for [`DfWriter::record`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -316,18 +318,34 @@ const MULTS: [(u8, f64); 5] = [
     (b'F', 1e-6),
 ];
 
-/// One SystemID run: sample indices `first..=last` on `axis`.
+/// One SystemID run: sample indices `first..=last` of excitation channel `exc`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Run {
-    axis: Axis,
+    exc: Channel,
     first: usize,
     last: usize,
 }
 
-/// The excitation spans of one axis: first to last non-zero sample, zero runs under 0.5 s
-/// bridged.
-fn runs_of(s: &Signals, axis: Axis) -> Vec<Run> {
-    let x = s.get(axis.exc());
+impl Run {
+    /// The SID_AXIS of the run (mixer roll, pitch or yaw).
+    fn sid_axis(self) -> u8 {
+        match self.exc {
+            Channel::RollExc => SID_AXIS_MIX_ROLL,
+            Channel::PitchExc => SID_AXIS_MIX_PITCH,
+            _ => SID_AXIS_MIX_YAW,
+        }
+    }
+
+    /// `roll`, `pitch` or `yaw`.
+    fn axis_name(self) -> &'static str {
+        self.exc.name().trim_end_matches("_exc")
+    }
+}
+
+/// The excitation spans of one excitation channel: first to last non-zero sample, zero runs
+/// under 0.5 s bridged (none when the record lacks the channel).
+fn runs_of(s: &Signals, axis: Channel) -> Vec<Run> {
+    let x = s.get(axis);
     let mut runs: Vec<Run> = Vec::new();
     for (k, v) in x.iter().enumerate() {
         if *v == 0.0 {
@@ -341,7 +359,7 @@ fn runs_of(s: &Signals, axis: Axis) -> Vec<Run> {
                 r.last = k
             }
             _ => runs.push(Run {
-                axis,
+                exc: axis,
                 first: k,
                 last: k,
             }),
@@ -416,18 +434,19 @@ pub fn write_named<W: Write>(
         }
         t_us.push((t * 1e6).round() as u64);
     }
-    let mut runs = runs_of(s, Axis::Roll);
-    runs.extend(runs_of(s, Axis::Pitch));
+    let mut runs = runs_of(s, Channel::RollExc);
+    runs.extend(runs_of(s, Channel::PitchExc));
+    runs.extend(runs_of(s, Channel::YawExc));
     runs.sort_by_key(|r| r.first);
     for w in runs.windows(2) {
         if let [a, b] = w {
             if b.first <= a.last {
                 return Err(invalid(format!(
                     "{} excitation ({:.3}–{:.3} s) overlaps {} excitation ({:.3}–{:.3} s); a DataFlash SystemID run excites one axis at a time, so write this record as CSV",
-                    a.axis.name(),
+                    a.axis_name(),
                     s.time_s.get(a.first).copied().unwrap_or(0.0),
                     s.time_s.get(a.last).copied().unwrap_or(0.0),
-                    b.axis.name(),
+                    b.axis_name(),
                     s.time_s.get(b.first).copied().unwrap_or(0.0),
                     s.time_s.get(b.last).copied().unwrap_or(0.0),
                 )));
@@ -468,8 +487,10 @@ pub fn write_named<W: Write>(
     mode(&mut w, t0, BASE_MODE)?;
 
     let deg = |x: f64| x.to_degrees();
-    let ch = |c: crate::signals::Channel, k: usize| s.get(c).get(k).copied().unwrap_or(0.0);
-    use crate::signals::Channel as C;
+    let ch = |c: Channel, k: usize| s.get(c).get(k).copied().unwrap_or(0.0);
+    // ArduPilot logs headings in degrees, 0-360
+    let heading = |c: Channel, k: usize| deg(ch(c, k)).rem_euclid(360.0);
+    use Channel as C;
     let mut next_run = runs.iter().peekable();
     let mut active: Option<Run> = None;
     for (k, &t) in t_us.iter().enumerate() {
@@ -480,13 +501,10 @@ pub fn write_named<W: Write>(
             }
         }
         if let Some(r) = next_run.next_if(|r| r.first == k) {
-            let ax = match r.axis {
-                Axis::Roll => SID_AXIS_MIX_ROLL,
-                Axis::Pitch => SID_AXIS_MIX_PITCH,
-            };
+            let ax = r.sid_axis();
             let span = r.first..=r.last;
             let mag = s
-                .get(r.axis.exc())
+                .get(r.exc)
                 .get(span.clone())
                 .map_or(0.0, |x| x.iter().fold(0.0f64, |m, v| m.max(v.abs())));
             let dur = s.time_s.get(r.last).copied().unwrap_or(0.0)
@@ -516,9 +534,9 @@ pub fn write_named<W: Write>(
             Value::F(deg(ch(C::PitchRateSp, k))),
             Value::F(deg(ch(C::PitchRate, k))),
             Value::F(ch(C::PitchCmd, k)),
-            Value::F(0.0),
-            Value::F(0.0),
-            Value::F(0.0),
+            Value::F(deg(ch(C::YawRateSp, k))),
+            Value::F(deg(ch(C::YawRate, k))),
+            Value::F(ch(C::YawCmd, k)),
             Value::F(0.0),
             Value::F(0.0),
             Value::F(0.0),
@@ -534,8 +552,8 @@ pub fn write_named<W: Write>(
                 Value::F(deg(ch(C::Roll, k))),
                 Value::F(deg(ch(C::PitchSp, k))),
                 Value::F(deg(ch(C::Pitch, k))),
-                Value::F(0.0),
-                Value::F(0.0),
+                Value::F(heading(C::YawSp, k)),
+                Value::F(heading(C::Yaw, k)),
                 Value::U(3),
             ],
         )?;
@@ -547,11 +565,11 @@ pub fn write_named<W: Write>(
                 &[
                     Value::U(t),
                     Value::F(since),
-                    Value::F(ch(r.axis.exc(), k)),
+                    Value::F(ch(r.exc, k)),
                     Value::F(0.0),
                     Value::F(deg(ch(C::RollRate, k))),
                     Value::F(deg(ch(C::PitchRate, k))),
-                    Value::F(0.0),
+                    Value::F(deg(ch(C::YawRate, k))),
                     Value::F(0.0),
                     Value::F(0.0),
                     Value::F(0.0),

@@ -101,6 +101,8 @@ pub(super) struct Reader {
     /// (time, state) of the autotune status messages.
     pub(super) autotune: Vec<(f64, f64)>,
     pub(super) autotune_states: (f64, f64),
+    /// The autotune state number of the yaw excitation (`STATE_YAW`).
+    pub(super) autotune_yaw_state: f64,
     pub(super) unknown_channel: BTreeMap<u16, u64>,
     /// Decompressed records of the current chunk (reused).
     pub(super) chunk_buf: Vec<u8>,
@@ -122,6 +124,7 @@ impl Reader {
             opts: opts.clone(),
             by_id: vec![u32::MAX; 1 << 16],
             autotune_states: (2.0, 4.0),
+            autotune_yaw_state: 6.0,
             ..Reader::default()
         }
     }
@@ -229,6 +232,8 @@ impl Reader {
                 let roll = schema.constant("STATE_ROLL").and_then(|c| c.number());
                 let pitch = schema.constant("STATE_PITCH").and_then(|c| c.number());
                 self.autotune_states = (roll.unwrap_or(2.0), pitch.unwrap_or(4.0));
+                let yaw = schema.constant("STATE_YAW").and_then(|c| c.number());
+                self.autotune_yaw_state = yaw.unwrap_or(6.0);
             }
         }
         let role = match base {
@@ -863,6 +868,7 @@ impl Reader {
         self.warnings.extend(details(FORMAT, notes));
         // `vrft_excitation` is mapped by the PX4 mapper (Px4Mapper::push_topic).
         let mut markers = autotune_markers(&self.autotune, self.autotune_states);
+        let yaw_markers = autotune_yaw_markers(&self.autotune, self.autotune_yaw_state);
         let mut mav_autopilot = None;
         let mut mav_params = BTreeMap::new();
         if let Some(mav) = self.mav.take() {
@@ -904,10 +910,42 @@ impl Reader {
             streams: self.streams,
             raw,
             markers,
+            yaw_markers,
             params: mav_params,
             warnings: self.warnings,
         }
     }
+}
+
+/// Spans where PX4's autotune was exciting yaw (state `yaw`), each with axis None.
+pub(super) fn autotune_yaw_markers(states: &[(f64, f64)], yaw: f64) -> Vec<Marker> {
+    let mut out: Vec<Marker> = Vec::new();
+    let mut open: Option<(f64, f64)> = None;
+    for &(t, s) in states {
+        match (open, s == yaw) {
+            (Some((t0, _)), true) => open = Some((t0, t)),
+            (None, true) => open = Some((t, t)),
+            (Some((t0, t1)), false) => {
+                out.push(Marker {
+                    axis: None,
+                    start_s: t0,
+                    end_s: t.max(t1),
+                    source: format!("{AUTOTUNE_TOPIC} state yaw"),
+                });
+                open = None;
+            }
+            (None, false) => {}
+        }
+    }
+    if let Some((t0, t1)) = open {
+        out.push(Marker {
+            axis: None,
+            start_s: t0,
+            end_s: t1,
+            source: format!("{AUTOTUNE_TOPIC} state yaw"),
+        });
+    }
+    out
 }
 
 /// Spans where PX4's autotune was exciting roll or pitch.

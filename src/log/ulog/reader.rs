@@ -915,6 +915,7 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
     }
     let (mapper, pick_notes) = mapper.select();
     let markers = mapper.markers();
+    let yaw_markers = mapper.yaw_markers();
     let sources = mapper.sources();
     let (mut raw, map_notes) = mapper.finish();
     warnings.extend(details(FORMAT, pick_notes));
@@ -942,6 +943,7 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
         streams,
         raw,
         markers,
+        yaw_markers,
         params,
         warnings,
     }
