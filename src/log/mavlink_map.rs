@@ -144,7 +144,30 @@ const S_PID_P_OUT: usize = 15;
 const S_IMU_X: usize = 16;
 const S_IMU_Y: usize = 17;
 const S_NAMED: usize = 18; // + channel index
-const N_SRC: usize = S_NAMED + Channel::COUNT;
+                           // the yaw slots, after the named values
+const S_YAW: usize = S_NAMED + Channel::COUNT;
+const S_ATT_YAW: usize = S_YAW;
+const S_ATT_R: usize = S_YAW + 1;
+const S_TGT_YAW: usize = S_YAW + 2;
+const S_TGT_R: usize = S_YAW + 3;
+const S_ACT_YAW: usize = S_YAW + 4;
+const S_PID_Y_DES: usize = S_YAW + 5;
+const S_PID_Y_ACH: usize = S_YAW + 6;
+const S_PID_Y_OUT: usize = S_YAW + 7;
+const S_IMU_Z: usize = S_YAW + 8;
+const N_SRC: usize = S_YAW + YAW_SOURCE_INFO.len();
+
+const YAW_SOURCE_INFO: [ChannelSource; 9] = [
+    cs("ATTITUDE", 30, "yaw"),
+    cs("ATTITUDE", 30, "yawspeed"),
+    cs("ATTITUDE_TARGET", 83, "q"),
+    cs("ATTITUDE_TARGET", 83, "body_yaw_rate"),
+    cs("ACTUATOR_CONTROL_TARGET", 140, "controls[2]"),
+    cs("PID_TUNING", 194, "desired (axis 3)"),
+    cs("PID_TUNING", 194, "achieved (axis 3)"),
+    cs("PID_TUNING", 194, "FF+P+I+D (axis 3)"),
+    cs("HIGHRES_IMU", 105, "zgyro"),
+];
 
 const SOURCE_INFO: [ChannelSource; S_NAMED] = [
     cs("ATTITUDE", 30, "roll"),
@@ -181,12 +204,12 @@ fn candidates(c: Channel) -> &'static [usize] {
         Channel::RollCmd => &[S_ACT_ROLL, S_PID_R_OUT],
         Channel::PitchCmd => &[S_ACT_PITCH, S_PID_P_OUT],
         Channel::RollExc | Channel::PitchExc => &[],
-        Channel::Yaw
-        | Channel::YawSp
-        | Channel::YawRate
-        | Channel::YawRateSp
-        | Channel::YawCmd
-        | Channel::YawExc => &[],
+        Channel::Yaw => &[S_ATT_YAW],
+        Channel::YawSp => &[S_TGT_YAW],
+        Channel::YawRate => &[S_PID_Y_ACH, S_ATT_R, S_IMU_Z],
+        Channel::YawRateSp => &[S_PID_Y_DES, S_TGT_R],
+        Channel::YawCmd => &[S_ACT_YAW, S_PID_Y_OUT],
+        Channel::YawExc => &[],
     }
 }
 
@@ -508,6 +531,8 @@ fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
             put(S_ATT_PITCH, finite(a.pitch));
             put(S_ATT_P, finite(a.rollspeed));
             put(S_ATT_Q, finite(a.pitchspeed));
+            put(S_ATT_YAW, finite(a.yaw).map(crate::signals::wrap_pi));
+            put(S_ATT_R, finite(a.yawspeed));
         }
         MavMessage::ATTITUDE_TARGET(a) => {
             let mask = a.type_mask.bits();
@@ -517,6 +542,7 @@ fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
                 let (r, p) = super::px4::quat_to_roll_pitch(q);
                 put(S_TGT_ROLL, Some(r));
                 put(S_TGT_PITCH, Some(p));
+                put(S_TGT_YAW, Some(super::px4::quat_to_yaw(q)));
             }
             if mask & 0x01 == 0 {
                 put(S_TGT_P, finite(a.body_roll_rate));
@@ -524,10 +550,14 @@ fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
             if mask & 0x02 == 0 {
                 put(S_TGT_Q, finite(a.body_pitch_rate));
             }
+            if mask & 0x04 == 0 {
+                put(S_TGT_R, finite(a.body_yaw_rate));
+            }
         }
         MavMessage::ACTUATOR_CONTROL_TARGET(a) if a.group_mlx == 0 => {
             put(S_ACT_ROLL, finite(a.controls[0]));
             put(S_ACT_PITCH, finite(a.controls[1]));
+            put(S_ACT_YAW, finite(a.controls[2]));
         }
         MavMessage::PID_TUNING(p) => {
             let out = f64::from(p.FF) + f64::from(p.P) + f64::from(p.I) + f64::from(p.D);
@@ -535,6 +565,7 @@ fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
             let (des, ach, o) = match p.axis {
                 apm::PidTuningAxis::PID_TUNING_ROLL => (S_PID_R_DES, S_PID_R_ACH, S_PID_R_OUT),
                 apm::PidTuningAxis::PID_TUNING_PITCH => (S_PID_P_DES, S_PID_P_ACH, S_PID_P_OUT),
+                apm::PidTuningAxis::PID_TUNING_YAW => (S_PID_Y_DES, S_PID_Y_ACH, S_PID_Y_OUT),
                 _ => return,
             };
             put(des, finite(p.desired));
@@ -544,6 +575,7 @@ fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
         MavMessage::HIGHRES_IMU(m) => {
             put(S_IMU_X, finite(m.xgyro));
             put(S_IMU_Y, finite(m.ygyro));
+            put(S_IMU_Z, finite(m.zgyro));
         }
         MavMessage::NAMED_VALUE_FLOAT(n) => {
             if let Some(c) = n.name.to_str().ok().and_then(channel_of_named_value) {
@@ -945,8 +977,11 @@ fn pick_channels(slots: &mut [Slot], legacy_pid: bool) -> (RawSignals, ChannelSo
             if s.y.is_empty() {
                 continue;
             }
-            let is_pid_rate = matches!(slot, S_PID_R_DES | S_PID_R_ACH | S_PID_P_DES | S_PID_P_ACH);
-            let is_pid_out = matches!(slot, S_PID_R_OUT | S_PID_P_OUT);
+            let is_pid_rate = matches!(
+                slot,
+                S_PID_R_DES | S_PID_R_ACH | S_PID_P_DES | S_PID_P_ACH | S_PID_Y_DES | S_PID_Y_ACH
+            );
+            let is_pid_out = matches!(slot, S_PID_R_OUT | S_PID_P_OUT | S_PID_Y_OUT);
             if is_pid_out && legacy_pid {
                 continue;
             }
@@ -956,7 +991,9 @@ fn pick_channels(slots: &mut [Slot], legacy_pid: bool) -> (RawSignals, ChannelSo
                 1.0
             };
             raw.series[c.index()] = Some(series_of(s, scale));
-            sources[c.index()] = Some(if slot >= S_NAMED {
+            sources[c.index()] = Some(if slot >= S_YAW {
+                YAW_SOURCE_INFO[slot - S_YAW]
+            } else if slot >= S_NAMED {
                 cs("NAMED_VALUE_FLOAT", 251, named_value_name(c))
             } else {
                 SOURCE_INFO[slot]
@@ -969,18 +1006,22 @@ fn pick_channels(slots: &mut [Slot], legacy_pid: bool) -> (RawSignals, ChannelSo
 
 /// ArduPilot's PID output excludes a mixer-level excitation: adds it back, held.
 fn add_back_excitation(raw: &mut RawSignals, sources: &ChannelSources, notes: &mut Vec<String>) {
-    for axis in crate::signals::Axis::BOTH {
-        let from_pid = sources[axis.cmd().index()].is_some_and(|s| s.message == "PID_TUNING");
-        let exc = raw.get(axis.exc()).cloned();
+    for (cmd_c, exc_c) in [
+        (Channel::RollCmd, Channel::RollExc),
+        (Channel::PitchCmd, Channel::PitchExc),
+        (Channel::YawCmd, Channel::YawExc),
+    ] {
+        let from_pid = sources[cmd_c.index()].is_some_and(|s| s.message == "PID_TUNING");
+        let exc = raw.get(exc_c).cloned();
         if let (true, Some(exc)) = (from_pid, exc) {
-            if let Some(cmd) = raw.series[axis.cmd().index()].as_mut() {
+            if let Some(cmd) = raw.series[cmd_c.index()].as_mut() {
                 for (t, y) in cmd.t.iter().zip(cmd.y.iter_mut()) {
                     *y += hold_at(&exc, *t);
                 }
                 notes.push(format!(
                     "{} = PID_TUNING FF+P+I+D + {} (held): the PID output does not contain a mixer-level excitation",
-                    axis.cmd().name(),
-                    named_value_name(axis.exc())
+                    cmd_c.name(),
+                    named_value_name(exc_c)
                 ));
             }
         }

@@ -821,16 +821,9 @@ fn named(t_ms: u32, c: Channel, v: f64) -> MavMessage {
     })
 }
 
-/// Quaternion (w, x, y, z) of a roll and pitch with zero yaw (ZYX Euler).
-fn quat_of(roll: f64, pitch: f64) -> [f32; 4] {
-    let (sr, cr) = (roll / 2.0).sin_cos();
-    let (sp, cp) = (pitch / 2.0).sin_cos();
-    [
-        (cr * cp) as f32,
-        (sr * cp) as f32,
-        (cr * sp) as f32,
-        (-sr * sp) as f32,
-    ]
+/// Quaternion (w, x, y, z) of a roll, pitch and yaw (ZYX Euler).
+fn quat_of(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
+    super::px4::roll_pitch_yaw_to_quat(roll, pitch, yaw).map(|x| x as f32)
 }
 
 /// Writes a record as a tlog, one set of messages per sample: `ATTITUDE` (angles and rates),
@@ -905,24 +898,30 @@ pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
                 time_boot_ms: t_ms,
                 roll: v(Channel::Roll) as f32,
                 pitch: v(Channel::Pitch) as f32,
-                yaw: 0.0,
+                yaw: v(Channel::Yaw) as f32,
                 rollspeed: v(Channel::RollRate) as f32,
                 pitchspeed: v(Channel::PitchRate) as f32,
-                yawspeed: 0.0,
+                yawspeed: v(Channel::YawRate) as f32,
             }),
         )?;
         let target = apm::ATTITUDE_TARGET_DATA {
             time_boot_ms: t_ms,
-            q: quat_of(v(Channel::RollSp), v(Channel::PitchSp)),
+            q: quat_of(v(Channel::RollSp), v(Channel::PitchSp), v(Channel::YawSp)),
             body_roll_rate: v(Channel::RollRateSp) as f32,
             body_pitch_rate: v(Channel::PitchRateSp) as f32,
-            type_mask: apm::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE,
+            body_yaw_rate: v(Channel::YawRateSp) as f32,
+            type_mask: if s.has(Channel::YawRateSp) {
+                apm::AttitudeTargetTypemask::empty()
+            } else {
+                apm::AttitudeTargetTypemask::ATTITUDE_TARGET_TYPEMASK_BODY_YAW_RATE_IGNORE
+            },
             ..apm::ATTITUDE_TARGET_DATA::default()
         };
         w.put(t_us, &MavMessage::ATTITUDE_TARGET(target))?;
         let mut controls = [0f32; 8];
         controls[0] = v(Channel::RollCmd) as f32;
         controls[1] = v(Channel::PitchCmd) as f32;
+        controls[2] = v(Channel::YawCmd) as f32;
         w.put(
             t_us,
             &MavMessage::ACTUATOR_CONTROL_TARGET(apm::ACTUATOR_CONTROL_TARGET_DATA {
@@ -933,6 +932,9 @@ pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
         )?;
         w.put(t_us, &named(t_ms, Channel::RollExc, v(Channel::RollExc)))?;
         w.put(t_us, &named(t_ms, Channel::PitchExc, v(Channel::PitchExc)))?;
+        if s.has(Channel::YawExc) {
+            w.put(t_us, &named(t_ms, Channel::YawExc, v(Channel::YawExc)))?;
+        }
     }
     w.out.flush()
 }
