@@ -267,3 +267,73 @@ fn yaw_channels_round_trip_through_every_format() {
     let d = vrft::log::tlog::read_bytes(&buf, Path::new("mem.tlog"), &opts).unwrap();
     assert_yaw_equal("tlog", &grid(d), &s, 2e-6);
 }
+
+/// `vrft inspect` lists the yaw channels with their sources when the log has them, and not at
+/// all when it does not.
+#[test]
+fn inspect_lists_the_yaw_channels_when_present() {
+    use vrft::signals::Channel;
+    let dir = common::tmpdir("inspect_yaw", "run");
+    let s = yaw_flight();
+    let ulg = dir.join("yaw.ulg");
+    let mut buf = Vec::new();
+    vrft::log::ulog::write(&s, &BTreeMap::new(), &mut buf).unwrap();
+    std::fs::write(&ulg, &buf).unwrap();
+    let bin = dir.join("yaw.bin");
+    let mut buf = Vec::new();
+    vrft::log::dataflash::write(&s, &BTreeMap::new(), &mut buf).unwrap();
+    std::fs::write(&bin, &buf).unwrap();
+    let mut plain = s.clone();
+    for c in Channel::YAW {
+        plain.get_mut(c).clear();
+    }
+    let csv_path = dir.join("plain.csv");
+    let mut buf = Vec::new();
+    csv::write(&plain, &mut buf).unwrap();
+    std::fs::write(&csv_path, &buf).unwrap();
+    let signals = |p: &Path| -> Vec<(String, Option<String>, u64)> {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_vrft"))
+            .args(["inspect", p.to_str().unwrap(), "--format", "json"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        v["signals"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| {
+                (
+                    c["name"].as_str().unwrap().to_string(),
+                    c["source"].as_str().map(String::from),
+                    c["samples"].as_u64().unwrap(),
+                )
+            })
+            .collect()
+    };
+    let find = |list: &[(String, Option<String>, u64)], name: &str| {
+        list.iter().find(|c| c.0 == name).cloned()
+    };
+    let u = signals(&ulg);
+    assert_eq!(
+        find(&u, "yaw"),
+        Some(("yaw".into(), Some("vehicle_attitude.q".into()), 2500))
+    );
+    assert_eq!(
+        find(&u, "yaw_cmd").and_then(|c| c.1),
+        Some("vehicle_torque_setpoint.xyz[2]".into())
+    );
+    assert_eq!(find(&u, "yaw_exc").map(|c| c.2), Some(2500));
+    let b = signals(&bin);
+    assert_eq!(find(&b, "yaw_rate").map(|c| c.2), Some(2500));
+    assert!(find(&b, "yaw_sp")
+        .and_then(|c| c.1)
+        .is_some_and(|s| s.contains("DesYaw")));
+    let c = signals(&csv_path);
+    assert_eq!(c.len(), Channel::PAIR.len(), "{c:?}");
+    assert!(c.iter().all(|x| !x.0.starts_with("yaw")));
+}

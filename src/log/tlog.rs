@@ -826,10 +826,12 @@ fn quat_of(roll: f64, pitch: f64, yaw: f64) -> [f32; 4] {
     super::px4::roll_pitch_yaw_to_quat(roll, pitch, yaw).map(|x| x as f32)
 }
 
-/// Writes a record as a tlog, one set of messages per sample: `ATTITUDE` (angles and rates),
+/// Writes a record as a tlog, one set of messages per sample: `ATTITUDE` (angles and rates, yaw
+/// included; 0 where the record has no yaw),
 /// `ATTITUDE_TARGET` (attitude and rate set-points), `ACTUATOR_CONTROL_TARGET` group 0 (the
 /// moment commands, µs timestamps: the grid), `NAMED_VALUE_FLOAT` `VRFT_EXR` / `VRFT_EXP` (the
-/// excitation, for which no standard message exists) and a `HEARTBEAT` (quadrotor, generic
+/// excitation, for which no standard message exists; `VRFT_EXY` too when the record has
+/// `yaw_exc`) and a `HEARTBEAT` (quadrotor, generic
 /// autopilot, sysid 1) every second. Record timestamps are [`WRITER_EPOCH_US`] plus the vehicle
 /// time; `time_boot_ms` fields round the vehicle time to the millisecond.
 ///
@@ -1000,9 +1002,16 @@ mod tests {
     }
 
     #[test]
-    fn quaternion_round_trips_roll_and_pitch() {
-        let q = quat_of(0.3, -0.2).map(f64::from);
-        let (r, p) = crate::log::px4::quat_to_roll_pitch(q);
-        assert!((r - 0.3).abs() < 1e-6 && (p + 0.2).abs() < 1e-6);
+    fn quaternion_round_trips_roll_pitch_and_yaw() {
+        for yaw in [0.0, 1.2, -3.1, std::f64::consts::PI] {
+            let q = quat_of(0.3, -0.2, yaw).map(f64::from);
+            let (r, p) = crate::log::px4::quat_to_roll_pitch(q);
+            assert!((r - 0.3).abs() < 1e-6 && (p + 0.2).abs() < 1e-6);
+            let y = crate::log::px4::quat_to_yaw(q);
+            assert!(
+                crate::signals::angle_error(y, yaw).abs() < 1e-6,
+                "{yaw} -> {y}"
+            );
+        }
     }
 }

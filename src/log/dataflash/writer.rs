@@ -395,13 +395,14 @@ fn write_units<W: Write>(w: &mut DfWriter<W>, t0: u64) -> io::Result<()> {
 
 /// Writes a canonical record as a DataFlash SystemID log: FMT, UNIT, MULT, FMTU, the parameters
 /// as PARM, MODE (ALT_HOLD, and SystemID = 25 around each excitation), one RATE and one ATT per
-/// sample, and per excitation span a SIDS (axis 10 for roll, 11 for pitch) and one SIDD per
-/// sample with `Targ` = the excitation. Angles are written in degrees and rates in deg/s as
-/// ArduPilot logs them, values as f32, times as whole microseconds.
+/// sample, and per excitation span a SIDS (axis 10 for roll, 11 for pitch, 12 for yaw) and one
+/// SIDD per sample with `Targ` = the excitation. Angles are written in degrees (headings 0-360)
+/// and rates in deg/s as ArduPilot logs them, values as f32, times as whole microseconds; yaw
+/// channels the record lacks are written as 0.
 ///
 /// # Errors
 /// `InvalidInput` when a time is negative or not finite, channel lengths differ from `time_s`,
-/// or roll and pitch excitation overlap (a SystemID run excites one axis; write CSV instead);
+/// or two axes' excitations overlap (a SystemID run excites one axis; write CSV instead);
 /// otherwise whatever `out` returns.
 pub fn write<W: Write>(s: &Signals, params: &BTreeMap<String, f64>, out: W) -> io::Result<()> {
     write_named(s, params, out, FieldNames::Modern)
