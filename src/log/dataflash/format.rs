@@ -192,6 +192,7 @@ pub fn builtin_unit(id: u8) -> Option<&'static str> {
     Some(match id {
         b'-' => "",
         b'd' => "deg",
+        b'h' => "degheading",
         b'k' => "deg/s",
         b'r' => "rad",
         b'E' => "rad/s",
