@@ -118,6 +118,9 @@ pub struct LogData {
     pub raw: RawSignals,
     /// Excitation spans marked by the log.
     pub markers: Vec<Marker>,
+    /// Yaw excitation spans marked by the log (ArduPilot SystemID on mixer yaw, PX4 autotune's
+    /// yaw state); `axis` is None in each.
+    pub yaw_markers: Vec<Marker>,
     /// Autopilot parameters found in the log (name → value).
     pub params: BTreeMap<String, f64>,
     /// Things a user should know (truncation, bad CRCs, slow streams...).
@@ -318,6 +321,12 @@ pub fn default_source(
                 "vehicle_torque_setpoint.xyz",
                 "vrft_excitation.roll",
                 "vrft_excitation.pitch",
+                "vehicle_attitude.q",
+                "vehicle_attitude_setpoint.q_d",
+                "vehicle_angular_velocity.xyz",
+                "vehicle_rates_setpoint.yaw",
+                "vehicle_torque_setpoint.xyz",
+                "vrft_excitation.yaw",
             ][i],
         ),
         (Format::Dataflash, _) => Some(
@@ -334,6 +343,12 @@ pub fn default_source(
                 "RATE.POut",
                 "SIDD.Targ (SID_AXIS 10)",
                 "SIDD.Targ (SID_AXIS 11)",
+                "ATT.Yaw",
+                "ATT.DesYaw",
+                "RATE.Y",
+                "RATE.YDes",
+                "RATE.YOut",
+                "SIDD.Targ (SID_AXIS 12)",
             ][i],
         ),
         _ => {

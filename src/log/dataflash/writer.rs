@@ -11,8 +11,10 @@ use std::collections::BTreeMap;
 use std::io::{self, BufWriter, Write};
 
 use super::format::{FieldType, FMT_LEN, FMT_TYPE, HEAD1, HEAD2, HEADER_LEN};
-use crate::log::ardupilot::{MODE_SYSTEMID, SID_AXIS_MIX_PITCH, SID_AXIS_MIX_ROLL};
-use crate::signals::{Axis, Signals};
+use crate::log::ardupilot::{
+    MODE_SYSTEMID, SID_AXIS_MIX_PITCH, SID_AXIS_MIX_ROLL, SID_AXIS_MIX_YAW,
+};
+use crate::signals::{Channel, Signals};
 
 /// One field value for [`DfWriter::record`].
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -316,18 +318,34 @@ const MULTS: [(u8, f64); 5] = [
     (b'F', 1e-6),
 ];
 
-/// One SystemID run: sample indices `first..=last` on `axis`.
+/// One SystemID run: sample indices `first..=last` of excitation channel `exc`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 struct Run {
-    axis: Axis,
+    exc: Channel,
     first: usize,
     last: usize,
 }
 
-/// The excitation spans of one axis: first to last non-zero sample, zero runs under 0.5 s
-/// bridged.
-fn runs_of(s: &Signals, axis: Axis) -> Vec<Run> {
-    let x = s.get(axis.exc());
+impl Run {
+    /// The SID_AXIS of the run (mixer roll, pitch or yaw).
+    fn sid_axis(self) -> u8 {
+        match self.exc {
+            Channel::RollExc => SID_AXIS_MIX_ROLL,
+            Channel::PitchExc => SID_AXIS_MIX_PITCH,
+            _ => SID_AXIS_MIX_YAW,
+        }
+    }
+
+    /// `roll`, `pitch` or `yaw`.
+    fn axis_name(self) -> &'static str {
+        self.exc.name().trim_end_matches("_exc")
+    }
+}
+
+/// The excitation spans of one excitation channel: first to last non-zero sample, zero runs
+/// under 0.5 s bridged (none when the record lacks the channel).
+fn runs_of(s: &Signals, axis: Channel) -> Vec<Run> {
+    let x = s.get(axis);
     let mut runs: Vec<Run> = Vec::new();
     for (k, v) in x.iter().enumerate() {
         if *v == 0.0 {
@@ -341,7 +359,7 @@ fn runs_of(s: &Signals, axis: Axis) -> Vec<Run> {
                 r.last = k
             }
             _ => runs.push(Run {
-                axis,
+                exc: axis,
                 first: k,
                 last: k,
             }),
@@ -377,13 +395,13 @@ fn write_units<W: Write>(w: &mut DfWriter<W>, t0: u64) -> io::Result<()> {
 
 /// Writes a canonical record as a DataFlash SystemID log: FMT, UNIT, MULT, FMTU, the parameters
 /// as PARM, MODE (ALT_HOLD, and SystemID = 25 around each excitation), one RATE and one ATT per
-/// sample, and per excitation span a SIDS (axis 10 for roll, 11 for pitch) and one SIDD per
+/// sample, and per excitation span a SIDS (axis 10 for roll, 11 for pitch, 12 for yaw) and one SIDD per
 /// sample with `Targ` = the excitation. Angles are written in degrees and rates in deg/s as
 /// ArduPilot logs them, values as f32, times as whole microseconds.
 ///
 /// # Errors
 /// `InvalidInput` when a time is negative or not finite, channel lengths differ from `time_s`,
-/// or roll and pitch excitation overlap (a SystemID run excites one axis; write CSV instead);
+/// or two axes' excitations overlap (a SystemID run excites one axis; write CSV instead);
 /// otherwise whatever `out` returns.
 pub fn write<W: Write>(s: &Signals, params: &BTreeMap<String, f64>, out: W) -> io::Result<()> {
     write_named(s, params, out, FieldNames::Modern)
@@ -446,18 +464,19 @@ fn checked_times(s: &Signals) -> io::Result<Vec<u64>> {
 
 /// The excitation runs of both axes in time order; an error when two overlap.
 fn excitation_runs(s: &Signals) -> io::Result<Vec<Run>> {
-    let mut runs = runs_of(s, Axis::Roll);
-    runs.extend(runs_of(s, Axis::Pitch));
+    let mut runs = runs_of(s, Channel::RollExc);
+    runs.extend(runs_of(s, Channel::PitchExc));
+    runs.extend(runs_of(s, Channel::YawExc));
     runs.sort_by_key(|r| r.first);
     for w in runs.windows(2) {
         if let [a, b] = w {
             if b.first <= a.last {
                 return Err(invalid(format!(
                     "{} excitation ({:.3}–{:.3} s) overlaps {} excitation ({:.3}–{:.3} s); a DataFlash SystemID run excites one axis at a time, so write this record as CSV",
-                    a.axis.name(),
+                    a.axis_name(),
                     s.time_s.get(a.first).copied().unwrap_or(0.0),
                     s.time_s.get(a.last).copied().unwrap_or(0.0),
-                    b.axis.name(),
+                    b.axis_name(),
                     s.time_s.get(b.first).copied().unwrap_or(0.0),
                     s.time_s.get(b.last).copied().unwrap_or(0.0),
                 )));
@@ -509,13 +528,10 @@ fn write_mode<W: Write>(w: &mut DfWriter<W>, t: u64, m: u8) -> io::Result<()> {
 
 /// The start of a SystemID run at `t` µs: its SIDS (axis, magnitude, duration) and MODE 25.
 fn write_run_start<W: Write>(w: &mut DfWriter<W>, s: &Signals, r: &Run, t: u64) -> io::Result<()> {
-    let ax = match r.axis {
-        Axis::Roll => SID_AXIS_MIX_ROLL,
-        Axis::Pitch => SID_AXIS_MIX_PITCH,
-    };
+    let ax = r.sid_axis();
     let span = r.first..=r.last;
     let mag = s
-        .get(r.axis.exc())
+        .get(r.exc)
         .get(span.clone())
         .map_or(0.0, |x| x.iter().fold(0.0f64, |m, v| m.max(v.abs())));
     let dur = s.time_s.get(r.last).copied().unwrap_or(0.0)
@@ -547,8 +563,10 @@ fn write_sample<W: Write>(
     active: Option<Run>,
 ) -> io::Result<()> {
     let deg = |x: f64| x.to_degrees();
-    let ch = |c: crate::signals::Channel, k: usize| s.get(c).get(k).copied().unwrap_or(0.0);
-    use crate::signals::Channel as C;
+    let ch = |c: Channel, k: usize| s.get(c).get(k).copied().unwrap_or(0.0);
+    // ArduPilot logs headings in degrees, 0-360
+    let heading = |c: Channel, k: usize| deg(ch(c, k)).rem_euclid(360.0);
+    use Channel as C;
     let rate = [
         Value::U(t),
         Value::F(deg(ch(C::RollRateSp, k))),
@@ -557,9 +575,9 @@ fn write_sample<W: Write>(
         Value::F(deg(ch(C::PitchRateSp, k))),
         Value::F(deg(ch(C::PitchRate, k))),
         Value::F(ch(C::PitchCmd, k)),
-        Value::F(0.0),
-        Value::F(0.0),
-        Value::F(0.0),
+        Value::F(deg(ch(C::YawRateSp, k))),
+        Value::F(deg(ch(C::YawRate, k))),
+        Value::F(ch(C::YawCmd, k)),
         Value::F(0.0),
         Value::F(0.0),
         Value::F(0.0),
@@ -575,8 +593,8 @@ fn write_sample<W: Write>(
             Value::F(deg(ch(C::Roll, k))),
             Value::F(deg(ch(C::PitchSp, k))),
             Value::F(deg(ch(C::Pitch, k))),
-            Value::F(0.0),
-            Value::F(0.0),
+            Value::F(heading(C::YawSp, k)),
+            Value::F(heading(C::Yaw, k)),
             Value::U(3),
         ],
     )?;
@@ -588,11 +606,11 @@ fn write_sample<W: Write>(
             &[
                 Value::U(t),
                 Value::F(since),
-                Value::F(ch(r.axis.exc(), k)),
+                Value::F(ch(r.exc, k)),
                 Value::F(0.0),
                 Value::F(deg(ch(C::RollRate, k))),
                 Value::F(deg(ch(C::PitchRate, k))),
-                Value::F(0.0),
+                Value::F(deg(ch(C::YawRate, k))),
                 Value::F(0.0),
                 Value::F(0.0),
                 Value::F(0.0),
