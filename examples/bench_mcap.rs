@@ -124,6 +124,15 @@ fn python_side_by_side(path: &Path, wall: f64, cpu: f64) {
     }
 }
 
+/// The chunk compression named on the command line (`none` or absent: uncompressed).
+fn compression(name: Option<&str>) -> Option<mcap::Compression> {
+    match name {
+        Some("zstd") => Some(mcap::Compression::Zstd),
+        Some("lz4") => Some(mcap::Compression::Lz4),
+        _ => None,
+    }
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let first = args.next();
@@ -135,13 +144,24 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         // `--write PATH SECONDS none|zstd|lz4`: only writes the file (for profiling).
         let p = args.next().ok_or("--write needs a path")?;
         let seconds: f64 = args.next().map_or(Ok(2400.0), |a| a.parse())?;
-        let comp = match args.next().as_deref() {
-            Some("zstd") => Some(mcap::Compression::Zstd),
-            Some("lz4") => Some(mcap::Compression::Lz4),
-            _ => None,
-        };
+        let comp = compression(args.next().as_deref());
         let f = std::io::BufWriter::new(std::fs::File::create(&p)?);
         write_with(&signals(seconds), f, comp)?;
+        return Ok(());
+    }
+    if first.as_deref() == Some("--convert") {
+        // `--convert IN OUT none|zstd|lz4`: rewrites a log (e.g. one `vrft sim` wrote) as MCAP
+        // with the chunk compression asked, through the canonical grid.
+        let from = args.next().ok_or("--convert needs an input path")?;
+        let to = args.next().ok_or("--convert needs an output path")?;
+        let comp = compression(args.next().as_deref());
+        let from = Path::new(&from);
+        let head = vrft::log::read_head(from)?;
+        let format = vrft::log::detect(from, &head).ok_or("--convert: unknown input format")?;
+        let d = vrft::log::read(from, format, &ReadOptions::default())?;
+        let g = to_grid(&d.raw, None)?;
+        let f = std::io::BufWriter::new(std::fs::File::create(&to)?);
+        write_with(&g.signals, f, comp)?;
         return Ok(());
     }
     let seconds: f64 = first.map_or(Ok(2400.0), |a| a.parse())?;

@@ -31,7 +31,6 @@ use std::path::Path;
 use std::sync::{mpsc, Arc};
 
 use mcap::records::{op, MessageHeader, Record};
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, McapError, WriteOptions};
 
 use super::px4::{base_topic, Px4Mapper, Px4Topic};
@@ -54,7 +53,7 @@ pub use self::writer::{write, write_json, write_with};
 
 const FORMAT: &str = "MCAP";
 
-/// Bytes handed to the linear reader per read request, at least.
+/// Bytes read between two progress reports, at least.
 const FEED: usize = 1 << 18;
 
 /// The topic (after [`base_topic`]) that carries the injected excitation.

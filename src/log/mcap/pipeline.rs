@@ -1,5 +1,11 @@
-//! The walk over the file: the linear reader fed from the memory map, with compressed chunks
-//! unpacked on a worker thread (a bounded pipeline) while the main thread dispatches messages.
+//! The walk over the file: its top-level records read in place from the memory map (nothing
+//! copied), with compressed chunks unpacked on a worker thread (a bounded pipeline) while the
+//! main thread dispatches messages.
+//!
+//! The walk checks what the `mcap` crate's linear reader checks at the top level: the start
+//! magic, every record length against the bytes that are there, the data-end and footer
+//! records, and the end magic after the footer; a failure stops the walk and is located at the
+//! record it happened in.
 
 use super::*;
 
@@ -94,10 +100,10 @@ pub(super) struct Mode {
 /// buffers).
 pub(super) const IN_FLIGHT: usize = 2;
 
-/// A compressed chunk on its way through the decompression thread.
-pub(super) struct Job {
+/// A compressed chunk on its way through the decompression thread (its bytes stay in the map).
+pub(super) struct Job<'a> {
     pub(super) header: mcap::records::ChunkHeader,
-    pub(super) compressed: Vec<u8>,
+    pub(super) compressed: &'a [u8],
     pub(super) out: Vec<u8>,
     pub(super) offset: u64,
     pub(super) unpacked: Unpacked,
@@ -106,20 +112,45 @@ pub(super) struct Job {
 
 /// The reading thread's end of the decompression pipeline: chunks go out in file order and
 /// come back in the same order (one worker, FIFO channels).
-pub(super) struct Pipeline {
-    pub(super) to: mpsc::Sender<Job>,
-    pub(super) from: mpsc::Receiver<Job>,
+pub(super) struct Pipeline<'a> {
+    pub(super) to: mpsc::Sender<Job<'a>>,
+    pub(super) from: mpsc::Receiver<Job<'a>>,
     pub(super) pending: usize,
-    /// Buffers of finished jobs, reused.
-    pub(super) spare: Vec<(Vec<u8>, Vec<u8>)>,
+    /// Output buffers of finished jobs, reused.
+    pub(super) spare: Vec<Vec<u8>>,
 }
 
-impl Pipeline {
+impl<'a> Pipeline<'a> {
+    /// Starts the decompression thread in `sc` (None when it cannot be started).
+    fn start<'scope>(sc: &'scope std::thread::Scope<'scope, 'a>) -> Option<Pipeline<'a>> {
+        let (to, work) = mpsc::channel::<Job<'a>>();
+        let (done, from) = mpsc::channel::<Job<'a>>();
+        std::thread::Builder::new()
+            .name("mcap-unpack".into())
+            .spawn_scoped(sc, move || {
+                for mut job in work {
+                    let (unpacked, fault) = unpack(&job.header, job.compressed, &mut job.out);
+                    job.unpacked = unpacked;
+                    job.fault = fault;
+                    if done.send(job).is_err() {
+                        break;
+                    }
+                }
+            })
+            .ok()
+            .map(|_| Pipeline {
+                to,
+                from,
+                pending: 0,
+                spare: Vec::new(),
+            })
+    }
+
     pub(super) fn submit(
         &mut self,
         rd: &mut Reader,
         header: mcap::records::ChunkHeader,
-        data: &[u8],
+        data: &'a [u8],
         offset: u64,
     ) {
         while self.pending >= IN_FLIGHT {
@@ -127,13 +158,10 @@ impl Pipeline {
                 break;
             }
         }
-        let (mut compressed, out) = self.spare.pop().unwrap_or_default();
-        compressed.clear();
-        compressed.extend_from_slice(data);
         let job = Job {
             header,
-            compressed,
-            out,
+            compressed: data,
+            out: self.spare.pop().unwrap_or_default(),
             offset,
             unpacked: Unpacked::Nothing,
             fault: None,
@@ -143,7 +171,7 @@ impl Pipeline {
             // The worker is gone: read this chunk here.
             Err(mpsc::SendError(job)) => {
                 self.drain(rd);
-                rd.chunk_data(&job.header, &job.compressed, job.offset);
+                rd.chunk_data(&job.header, job.compressed, job.offset);
             }
         }
     }
@@ -155,12 +183,12 @@ impl Pipeline {
                 self.pending = self.pending.saturating_sub(1);
                 let records: &[u8] = match job.unpacked {
                     Unpacked::Buffer => &job.out,
-                    Unpacked::InPlace => &job.compressed,
+                    Unpacked::InPlace => job.compressed,
                     Unpacked::Nothing => &[],
                 };
                 rd.chunk_records(records, job.fault, job.offset);
                 if self.spare.len() <= IN_FLIGHT {
-                    self.spare.push((job.compressed, job.out));
+                    self.spare.push(job.out);
                 }
                 true
             }
@@ -185,6 +213,277 @@ impl Pipeline {
 /// Bytes of the map kept resident behind the read position before they are released.
 pub(super) const RELEASE_STEP: usize = 32 << 20;
 
+/// Where the walk stopped: the record (or the end magic) it stopped in.
+pub(super) struct Located {
+    pub(super) start: u64,
+    /// The record's opcode; None at the end magic or where the file ends between records.
+    pub(super) opcode: Option<u8>,
+    pub(super) claimed: Option<u64>,
+    /// The record runs past the end of the file.
+    pub(super) cut: bool,
+}
+
+/// Why the walk stopped early: the error, and the record it happened in.
+pub(super) struct Failure {
+    pub(super) error: McapError,
+    pub(super) at: Located,
+}
+
+/// How the walk ended.
+enum WalkEnd {
+    /// The footer and the end magic were read (or the walk stopped where the file says it
+    /// ends): no failure.
+    Done,
+    /// The walk stopped at a record that is cut, too long or does not parse.
+    Failed(Failure),
+    /// A chunk was refused before decompression (the message says why).
+    Refused(String),
+}
+
+/// The top-level record at `pos`: its opcode and body, or why there is none.
+fn record_at(data: &[u8], pos: usize) -> Result<(u8, &[u8]), Failure> {
+    let Some(head) = data.get(pos..pos.saturating_add(9)) else {
+        // The file ends at or inside a record header.
+        return Err(Failure {
+            error: McapError::UnexpectedEof,
+            at: Located {
+                start: pos as u64,
+                opcode: data.get(pos).copied(),
+                claimed: None,
+                cut: pos < data.len(),
+            },
+        });
+    };
+    let (opcode, len) = record_header(head);
+    let at = Located {
+        start: pos as u64,
+        opcode: Some(opcode),
+        claimed: Some(len),
+        cut: true,
+    };
+    let body = usize::try_from(len)
+        .ok()
+        .and_then(|n| (pos + 9).checked_add(n))
+        .and_then(|end| data.get(pos + 9..end));
+    match body {
+        Some(body) => Ok((opcode, body)),
+        None if len > data.len() as u64 => Err(Failure {
+            error: McapError::RecordTooLarge { opcode, len },
+            at,
+        }),
+        None => Err(Failure {
+            error: McapError::UnexpectedEof,
+            at,
+        }),
+    }
+}
+
+/// The end of the file after the footer record at `pos` (`body` its body): the footer must
+/// parse and the end magic follow it.
+fn after_footer(data: &[u8], pos: usize, body: &[u8]) -> WalkEnd {
+    let here = |cut| Located {
+        start: pos as u64,
+        opcode: Some(op::FOOTER),
+        claimed: Some(body.len() as u64),
+        cut,
+    };
+    if let Err(error) = mcap::parse_record(op::FOOTER, body) {
+        return WalkEnd::Failed(Failure {
+            error,
+            at: here(false),
+        });
+    }
+    let end = pos + 9 + body.len();
+    match data.get(end..end + mcap::MAGIC.len()) {
+        Some(m) if m == mcap::MAGIC => WalkEnd::Done,
+        Some(_) => WalkEnd::Failed(Failure {
+            error: McapError::BadMagic,
+            at: Located {
+                start: end as u64,
+                opcode: None,
+                claimed: None,
+                cut: false,
+            },
+        }),
+        None => WalkEnd::Failed(Failure {
+            error: McapError::UnexpectedEof,
+            at: Located {
+                start: end as u64,
+                opcode: data.get(end).copied(),
+                claimed: None,
+                cut: end < data.len(),
+            },
+        }),
+    }
+}
+
+/// The chunk record at `offset` (`body` its body): refused when it declares more than the cap,
+/// else decompressed on the pipeline (started at the first compressed chunk) or read here.
+fn on_chunk<'a, 'scope>(
+    rd: &mut Reader,
+    pipe: &mut LazyPipe<'a, 'scope>,
+    body: &'a [u8],
+    offset: u64,
+) -> Result<(), String> {
+    let chunk = mcap::parse_record(op::CHUNK, body);
+    let (header, data) = match chunk {
+        Ok(Record::Chunk {
+            header,
+            data: std::borrow::Cow::Borrowed(data),
+        }) => (header, data),
+        Ok(_) => return Ok(()),
+        Err(e) => {
+            pipe.drain(rd);
+            rd.chunk_errors.push(format!("near byte {offset}: {e}"));
+            return Ok(());
+        }
+    };
+    if let Some(m) = over_cap(&header, data.len(), offset, rd.opts.chunk_cap()) {
+        return Err(m);
+    }
+    match pipe.get(matches!(header.compression.as_str(), "zstd" | "lz4")) {
+        Some(p) => p.submit(rd, header, data, offset),
+        None => {
+            pipe.drain(rd);
+            rd.chunk_data(&header, data, offset);
+        }
+    }
+    Ok(())
+}
+
+/// The decompression pipeline, started at the first compressed chunk (none for uncompressed
+/// files or a serial read).
+struct LazyPipe<'a, 'scope> {
+    scope: &'scope std::thread::Scope<'scope, 'a>,
+    pipe: Option<Pipeline<'a>>,
+    may_spawn: bool,
+}
+
+impl<'a, 'scope> LazyPipe<'a, 'scope> {
+    /// The pipeline, when `compressed` asks for it and it runs.
+    fn get(&mut self, compressed: bool) -> Option<&mut Pipeline<'a>> {
+        if compressed && std::mem::take(&mut self.may_spawn) {
+            self.pipe = Pipeline::start(self.scope);
+        }
+        self.pipe.as_mut().filter(|_| compressed)
+    }
+
+    fn drain(&mut self, rd: &mut Reader) {
+        if let Some(p) = &mut self.pipe {
+            p.drain(rd);
+        }
+    }
+}
+
+/// Walks the top-level records of `data` from after the magic to the footer, feeding `rd`
+/// (messages outside chunks, chunks through the pipeline), reporting progress and releasing the
+/// map behind the read position.
+fn walk(rd: &mut Reader, data: &[u8], release: &dyn Fn(usize, usize), mode: Mode) -> WalkEnd {
+    let progress = rd.opts.progress.clone();
+    let parallel = !mode.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
+    std::thread::scope(|sc| {
+        // Compressed chunks are decompressed on a second thread while this one decodes the
+        // previous chunk's messages; the records are still read here, in file order, so the
+        // result is the serial one exactly (tested).
+        let mut pipe = LazyPipe {
+            scope: sc,
+            pipe: None,
+            may_spawn: parallel,
+        };
+        let (mut pos, mut released, mut shown) = (mcap::MAGIC.len(), 0usize, 0usize);
+        let end = loop {
+            if pos - shown >= FEED {
+                shown = pos;
+                if let Some(p) = &progress {
+                    p.set(pos as u64);
+                }
+            }
+            if pos - released >= 2 * RELEASE_STEP {
+                let upto = (pos - RELEASE_STEP) & !((1 << 20) - 1);
+                release(released, upto - released);
+                released = upto;
+            }
+            let (opcode, body) = match record_at(data, pos) {
+                Ok(r) => r,
+                Err(f) => break WalkEnd::Failed(f),
+            };
+            let offset = pos as u64;
+            match opcode {
+                op::CHUNK => {
+                    if let Err(m) = on_chunk(rd, &mut pipe, body, offset) {
+                        break WalkEnd::Refused(m);
+                    }
+                }
+                op::FOOTER => break after_footer(data, pos, body),
+                op::DATA_END => {
+                    if let Err(error) = mcap::parse_record(op::DATA_END, body) {
+                        let at = Located {
+                            start: offset,
+                            opcode: Some(opcode),
+                            claimed: Some(body.len() as u64),
+                            cut: false,
+                        };
+                        break WalkEnd::Failed(Failure { error, at });
+                    }
+                }
+                // Only these records change what the reader knows (message indexes and the
+                // like between chunks do not wait for the pipeline).
+                op::MESSAGE | op::SCHEMA | op::CHANNEL => {
+                    pipe.drain(rd);
+                    rd.record(opcode, body, &|| format!("at byte {offset}"));
+                }
+                _ => {}
+            }
+            pos += 9 + body.len();
+        };
+        pipe.drain(rd);
+        end
+    })
+}
+
+/// Takes the summary section's schemas and channels, reserves room for the mapped series from
+/// its per-channel counts and returns its message count (None without statistics); without a
+/// readable summary, a warning.
+fn read_summary(rd: &mut Reader, data: &[u8]) -> Option<u64> {
+    let summary = match mcap::Summary::read(data) {
+        Ok(Some(summary)) => summary,
+        Ok(None) => {
+            rd.warnings.push(Warning::NoSummary { error: None });
+            return None;
+        }
+        Err(e) => {
+            rd.warnings.push(Warning::NoSummary {
+                error: Some(e.to_string()),
+            });
+            return None;
+        }
+    };
+    let mut schemas: Vec<_> = summary.schemas.values().collect();
+    schemas.sort_by_key(|s| s.id);
+    for s in schemas {
+        rd.add_schema(s.id, &s.name, &s.encoding, &s.data);
+    }
+    let mut channels: Vec<_> = summary.channels.values().collect();
+    channels.sort_by_key(|c| c.id);
+    for c in channels {
+        let sid = c.schema.as_ref().map_or(0, |s| s.id);
+        rd.add_channel(c.id, sid, &c.topic, &c.message_encoding);
+    }
+    let stats = summary.stats.as_ref()?;
+    // A count is only a claim, so all of them together are bounded by the messages the file's
+    // bytes could hold (a message record takes at least 31 bytes).
+    let mut budget = data.len() / 31;
+    for (id, &n) in &stats.channel_message_counts {
+        let ch = rd.by_id.get(usize::from(*id)).copied().unwrap_or(u32::MAX);
+        if let Some(t) = rd.channels.get(ch as usize).and_then(|c| c.px4) {
+            let n = usize::try_from(n).unwrap_or(usize::MAX).min(budget);
+            rd.mapper.reserve(t, n);
+            budget -= n;
+        }
+    }
+    Some(stats.message_count)
+}
+
 /// [`read_bytes`], calling `release(offset, len)` on spans of `data` it has finished with (so a
 /// memory map's pages do not accumulate: memory stays bounded by the signals kept). Also
 /// returns how many messages took the fast path.
@@ -204,230 +503,80 @@ pub(super) fn read_inner(
     }
     let mut rd = Reader::new(opts);
     rd.general_only = mode.general_only;
-    let progress = opts.progress.as_ref();
-    if let Some(p) = progress {
+    if let Some(p) = &opts.progress {
         p.set_total(data.len() as u64);
         p.set(0);
     }
-    let mut stats_count = None;
-    match mcap::Summary::read(data) {
-        Ok(Some(summary)) => {
-            let mut schemas: Vec<_> = summary.schemas.values().collect();
-            schemas.sort_by_key(|s| s.id);
-            for s in schemas {
-                rd.add_schema(s.id, &s.name, &s.encoding, &s.data);
-            }
-            let mut channels: Vec<_> = summary.channels.values().collect();
-            channels.sort_by_key(|c| c.id);
-            for c in channels {
-                let sid = c.schema.as_ref().map_or(0, |s| s.id);
-                rd.add_channel(c.id, sid, &c.topic, &c.message_encoding);
-            }
-            stats_count = summary.stats.as_ref().map(|s| s.message_count);
-            // Room for the mapped series up front, from the summary's per-channel counts; a
-            // count is only a claim, so all of them together are bounded by the messages the
-            // file's bytes could hold (a message record takes at least 31 bytes).
-            if let Some(stats) = &summary.stats {
-                let mut budget = data.len() / 31;
-                for (id, &n) in &stats.channel_message_counts {
-                    let ch = rd.by_id.get(usize::from(*id)).copied().unwrap_or(u32::MAX);
-                    let topic = rd.channels.get(ch as usize).and_then(|c| c.px4);
-                    if let Some(t) = topic {
-                        let n = usize::try_from(n).unwrap_or(usize::MAX).min(budget);
-                        rd.mapper.reserve(t, n);
-                        budget -= n;
-                    }
-                }
-            }
-        }
-        Ok(None) => rd.warnings.push(Warning::NoSummary { error: None }),
-        Err(e) => rd.warnings.push(Warning::NoSummary {
-            error: Some(e.to_string()),
-        }),
-    }
-
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_record_length_limit(data.len())
-            .with_emit_chunks(true),
-    );
-    let mut fed = 0usize;
-    let mut released = 0usize;
-    let mut failure: Option<McapError> = None;
-    let mut refused: Option<String> = None;
-    // Where the next record starts: the linear reader yields every record after the magic, in
-    // file order (header, data end and footer included).
-    let mut at = mcap::MAGIC.len() as u64;
-    let parallel = !mode.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
-    std::thread::scope(|sc| {
-        // Compressed chunks are decompressed on a second thread while this one decodes the
-        // previous chunk's messages; the records are still read here, in file order, so the
-        // result is the serial one exactly (tested).
-        // The thread is started at the first compressed chunk (none for uncompressed files).
-        let mut pipe: Option<Pipeline> = None;
-        let mut may_spawn = parallel;
-        let mut start_pipe = || -> Option<Pipeline> {
-            if !std::mem::take(&mut may_spawn) {
-                return None;
-            }
-            let (to, work) = mpsc::channel::<Job>();
-            let (done, from) = mpsc::channel::<Job>();
-            std::thread::Builder::new()
-                .name("mcap-unpack".into())
-                .spawn_scoped(sc, move || {
-                    for mut job in work {
-                        let (unpacked, fault) = unpack(&job.header, &job.compressed, &mut job.out);
-                        job.unpacked = unpacked;
-                        job.fault = fault;
-                        if done.send(job).is_err() {
-                            break;
-                        }
-                    }
-                })
-                .ok()
-                .map(|_| Pipeline {
-                    to,
-                    from,
-                    pending: 0,
-                    spare: Vec::new(),
-                })
-        };
-        while let Some(event) = reader.next_event() {
-            match event {
-                Ok(LinearReadEvent::ReadRequest(need)) => {
-                    let n = need.max(FEED).min(data.len().saturating_sub(fed));
-                    let src = data.get(fed..fed + n).unwrap_or_default();
-                    reader.insert(n).copy_from_slice(src);
-                    reader.notify_read(n);
-                    fed += n;
-                    // Every read request (at least FEED bytes): a relaxed store per 256 KiB.
-                    if let Some(p) = progress {
-                        p.set(fed as u64);
-                    }
-                    if fed - released >= 2 * RELEASE_STEP {
-                        let upto = (fed - RELEASE_STEP) & !((1 << 20) - 1);
-                        release(released, upto - released);
-                        released = upto;
-                    }
-                }
-                Ok(LinearReadEvent::Record {
-                    opcode: op::CHUNK,
-                    data: body,
-                }) => {
-                    let offset = at;
-                    at += 9 + body.len() as u64;
-                    let chunk = mcap::parse_record(op::CHUNK, body);
-                    if let Ok(Record::Chunk { header, data }) = &chunk {
-                        if let Some(m) = over_cap(header, data.len(), offset, opts.chunk_cap()) {
-                            refused = Some(m);
-                            break;
-                        }
-                    }
-                    if pipe.is_none() {
-                        if let Ok(Record::Chunk { header, .. }) = &chunk {
-                            if matches!(header.compression.as_str(), "zstd" | "lz4") {
-                                pipe = start_pipe();
-                            }
-                        }
-                    }
-                    match (&mut pipe, chunk) {
-                        (Some(p), Ok(Record::Chunk { header, data }))
-                            if matches!(header.compression.as_str(), "zstd" | "lz4") =>
-                        {
-                            p.submit(&mut rd, header, &data, offset)
-                        }
-                        (p, r) => {
-                            if let Some(p) = p {
-                                p.drain(&mut rd);
-                            }
-                            match r {
-                                Ok(Record::Chunk { header, data }) => {
-                                    rd.chunk_data(&header, &data, offset)
-                                }
-                                Ok(_) => {}
-                                Err(e) => rd.chunk_errors.push(format!("near byte {offset}: {e}")),
-                            }
-                        }
-                    }
-                }
-                Ok(LinearReadEvent::Record { opcode, data: body }) => {
-                    let here = at;
-                    at += 9 + body.len() as u64;
-                    // Only these records change what the reader knows (message indexes and
-                    // the like between chunks do not wait for the pipeline).
-                    if matches!(opcode, op::MESSAGE | op::SCHEMA | op::CHANNEL) {
-                        if let Some(p) = &mut pipe {
-                            p.drain(&mut rd);
-                        }
-                        rd.record(opcode, body, &|| format!("at byte {here}"));
-                    }
-                }
-                Err(e) => {
-                    failure = Some(e);
-                    break;
-                }
-            }
-        }
-        if let Some(p) = &mut pipe {
-            p.drain(&mut rd);
-        }
-    });
-
-    if let Some(message) = refused {
-        return Err(LogError::Unsupported {
-            path: path.to_path_buf(),
-            message,
-        });
-    }
-    if let Some(p) = progress {
+    let stats_count = read_summary(&mut rd, data);
+    let end = walk(&mut rd, data, release, mode);
+    if let Some(p) = &opts.progress {
         p.set(data.len() as u64);
     }
-    if let Some(e) = failure {
-        let at = locate(data, fed);
-        if at.cut && at.opcode == Some(op::CHUNK) {
-            let from = usize::try_from(at.start)
-                .unwrap_or(usize::MAX)
-                .saturating_add(9);
-            if let Some(partial) = data.get(from..) {
-                rd.salvage_chunk(partial, at.start);
+    match end {
+        WalkEnd::Refused(message) => Err(LogError::Unsupported {
+            path: path.to_path_buf(),
+            message,
+        }),
+        WalkEnd::Failed(f) => {
+            stopped_at(&mut rd, path, data, f)?;
+            let fast = rd.fast_messages;
+            Ok((rd.finish(), fast))
+        }
+        WalkEnd::Done => {
+            if let Some(n) = stats_count.filter(|&n| n != rd.messages) {
+                rd.warnings.push(Warning::CountMismatch {
+                    counted: n,
+                    read: rd.messages,
+                });
             }
-        }
-        let what = at.opcode.map_or("record", opcode_name);
-        let claim = at
-            .claimed
-            .map(|c| format!(", claiming {c} bytes"))
-            .unwrap_or_default();
-        let place = if at.cut {
-            format!(
-                "the file ({} bytes) ends inside the {what} record at byte {}{claim}",
-                data.len(),
-                at.start
-            )
-        } else {
-            format!(
-                "reading stopped in the {what} record at byte {}{claim}: {e}",
-                at.start
-            )
-        };
-        if rd.messages == 0 {
-            return Err(corrupt(
-                path,
-                at.start,
-                format!("{place}; no message precedes it (was the writer stopped before it closed the file? `mcap recover` from the MCAP CLI may rebuild what is left)"),
-            ));
-        }
-        rd.warnings.push(Warning::Truncated {
-            format: FORMAT,
-            detail: format!("{place}; the {} messages before it are used", rd.messages),
-        });
-    } else if let Some(n) = stats_count {
-        if n != rd.messages {
-            rd.warnings.push(Warning::CountMismatch {
-                counted: n,
-                read: rd.messages,
-            });
+            let fast = rd.fast_messages;
+            Ok((rd.finish(), fast))
         }
     }
-    let fast = rd.fast_messages;
-    Ok((rd.finish(), fast))
+}
+
+/// A walk that stopped early: the complete records of a cut chunk are read, and the stop is
+/// an error when no message precedes it, else a warning.
+fn stopped_at(rd: &mut Reader, path: &Path, data: &[u8], f: Failure) -> Result<(), LogError> {
+    let Failure { error, at } = f;
+    if at.cut && at.opcode == Some(op::CHUNK) {
+        let from = usize::try_from(at.start)
+            .unwrap_or(usize::MAX)
+            .saturating_add(9);
+        if let Some(partial) = data.get(from..) {
+            rd.salvage_chunk(partial, at.start);
+        }
+    }
+    let (len, start) = (data.len(), at.start);
+    let claim = at
+        .claimed
+        .map(|c| format!(", claiming {c} bytes"))
+        .unwrap_or_default();
+    let place = match (at.opcode.map(opcode_name), at.cut) {
+        (None, _) if start >= len as u64 => {
+            format!(
+                "the file ({len} bytes) ends between two records, without a footer and end magic"
+            )
+        }
+        (None, true) => format!("the file ({len} bytes) ends inside the end magic at byte {start}"),
+        (None, false) => format!("the end magic at byte {start} is wrong: {error}"),
+        (Some(what), true) => {
+            format!("the file ({len} bytes) ends inside the {what} record at byte {start}{claim}")
+        }
+        (Some(what), false) => {
+            format!("reading stopped in the {what} record at byte {start}{claim}: {error}")
+        }
+    };
+    if rd.messages == 0 {
+        return Err(corrupt(
+            path,
+            at.start,
+            format!("{place}; no message precedes it (was the writer stopped before it closed the file? `mcap recover` from the MCAP CLI may rebuild what is left)"),
+        ));
+    }
+    rd.warnings.push(Warning::Truncated {
+        format: FORMAT,
+        detail: format!("{place}; the {} messages before it are used", rd.messages),
+    });
+    Ok(())
 }

@@ -750,40 +750,6 @@ pub(super) fn read_timestamp(payload: &[u8], wire: Wire, off: usize, p: Primitiv
     Some(v * 1e-6)
 }
 
-/// Where the top-level record around byte `at` starts, and what it is.
-pub(super) struct Located {
-    pub(super) start: u64,
-    pub(super) opcode: Option<u8>,
-    pub(super) claimed: Option<u64>,
-    /// The record runs past the end of the file.
-    pub(super) cut: bool,
-}
-
-pub(super) fn locate(data: &[u8], at: usize) -> Located {
-    let mut pos = mcap::MAGIC.len();
-    loop {
-        let Some(head) = data.get(pos..pos.saturating_add(9)) else {
-            return Located {
-                start: pos as u64,
-                opcode: data.get(pos).copied(),
-                claimed: None,
-                cut: pos < data.len(),
-            };
-        };
-        let (opcode, len) = record_header(head);
-        let end = (pos as u64).saturating_add(9).saturating_add(len);
-        if end > data.len() as u64 || end >= at as u64 {
-            return Located {
-                start: pos as u64,
-                opcode: Some(opcode),
-                claimed: Some(len),
-                cut: end > data.len() as u64,
-            };
-        }
-        pos = end as usize;
-    }
-}
-
 pub(super) fn opcode_name(op: u8) -> &'static str {
     match op {
         op::HEADER => "header",
@@ -950,7 +916,7 @@ pub(super) fn autotune_markers(states: &[(f64, f64)], (roll, pitch): (f64, f64))
 
 /// Opcode and length of a record header (`opcode u8, length u64`); a short header reads as zeros
 /// past its end (callers pass 9 bytes).
-fn record_header(head: &[u8]) -> (u8, u64) {
+pub(super) fn record_header(head: &[u8]) -> (u8, u64) {
     (head.first().copied().unwrap_or(0), le_u64(head.get(1..9)))
 }
 
