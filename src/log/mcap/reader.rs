@@ -390,217 +390,49 @@ impl Reader {
             .get(usize::from(channel_id))
             .copied()
             .unwrap_or(u32::MAX);
-        let Some(ch) = self.channels.get_mut(idx as usize) else {
-            *self.unknown_channel.entry(channel_id).or_insert(0) += 1;
-            return;
-        };
+        // The channel is taken out of the list for the message (three words moved), so that
+        // the steps below can borrow it and the rest of the reader apart.
+        let mut channels = std::mem::take(&mut self.channels);
+        match channels.get_mut(idx as usize) {
+            Some(ch) => self.channel_message(ch, log_time as f64 * 1e-9, payload),
+            None => *self.unknown_channel.entry(channel_id).or_insert(0) += 1,
+        }
+        self.channels = channels;
+    }
+
+    /// One message of a known channel: decoded by the channel's decoder, its time noted in
+    /// the channel's stream.
+    fn channel_message(&mut self, ch: &mut ChannelState, log_s: f64, payload: &[u8]) {
         self.messages += 1;
-        let log_s = log_time as f64 * 1e-9;
-        let mut t_s = log_s;
-        let mut used_timestamp = false;
-        let first = !ch.names_known;
-        match &ch.decoder {
+        // The decoder is moved out for the message too (the steps borrow it and `ch`).
+        let decoder = std::mem::replace(&mut ch.decoder, Decoder::Skip);
+        let stamp = match &decoder {
             Decoder::Ros {
                 schema,
                 wire,
                 ts,
                 plan,
             } => {
-                if let Some(t) = ts.and_then(|(off, p)| read_timestamp(payload, *wire, off, p)) {
-                    t_s = t;
-                    used_timestamp = true;
-                }
-                // Fast path: a flat fixed-layout message whose names are known. The payload is
-                // checked once and each field the mapper asks is read straight from its offset
-                // (nothing decoded that is not used, nothing allocated).
-                let fast = match plan {
-                    Some(plan)
-                        if ch.wanted && ch.names_known && !ch.align4 && !self.general_only =>
-                    {
-                        plan.body(payload).map(|b| (plan, b))
-                    }
-                    _ => None,
+                let ros = RosDecoder {
+                    schema,
+                    wire: *wire,
+                    ts: *ts,
+                    plan: plan.as_ref(),
                 };
-                if let Some((plan, body)) = fast {
-                    self.fast_messages += 1;
-                    if ts.is_none() {
-                        if let Some(v) = ch.index.get("timestamp").and_then(|&i| plan.read(body, i))
-                        {
-                            t_s = v * 1e-6;
-                            used_timestamp = true;
-                        }
-                    }
-                    fast_dispatch(&mut self.mapper, &mut self.autotune, ch, plan, body, t_s);
-                } else if ch.wanted || first {
-                    let need_names = !ch.names_known || !schema.fixed_names();
-                    let cap = ch.align4.then_some(4);
-                    let fast = match plan {
-                        Some(plan) if !need_names && !ch.align4 && !self.general_only => {
-                            ch.values.clear();
-                            plan.decode(payload, &mut ch.values).map(|()| payload.len())
-                        }
-                        _ => None,
-                    };
-                    let mut r = match fast {
-                        Some(n) => Ok(n),
-                        None => decode_into(
-                            schema,
-                            payload,
-                            *wire,
-                            cap,
-                            &mut ch.values,
-                            need_names.then_some(&mut ch.names),
-                        ),
-                    };
-                    if r.is_err() && !ch.align4 && *wire == Wire::Cdr {
-                        // Some writers align 8-byte values to 4 under an XCDR1 header; accept
-                        // that reading only when it consumes the payload exactly.
-                        if let Ok(used) = decode_into(
-                            schema,
-                            payload,
-                            *wire,
-                            Some(4),
-                            &mut ch.values,
-                            need_names.then_some(&mut ch.names),
-                        ) {
-                            if payload.len().saturating_sub(used) < 4 {
-                                ch.align4 = true;
-                                self.warnings.push(Warning::Xcdr2Alignment {
-                                    topic: ch.topic.clone(),
-                                });
-                                r = Ok(used);
-                            }
-                        }
-                    }
-                    match r {
-                        Ok(_) => {
-                            if need_names {
-                                ch.index = ch
-                                    .names
-                                    .iter()
-                                    .enumerate()
-                                    .map(|(i, n)| (n.clone(), i))
-                                    .collect();
-                                ch.memo.get_mut().clear();
-                                if !ch.names_known {
-                                    if let Some(s) = self.streams.get_mut(ch.stream) {
-                                        if s.fields.is_empty() {
-                                            s.fields = ch.names.clone();
-                                        }
-                                    }
-                                }
-                                ch.names_known = true;
-                            }
-                            if ts.is_none() {
-                                if let Some(&i) = ch.index.get("timestamp") {
-                                    if let Some(&v) = ch.values.get(i) {
-                                        t_s = v * 1e-6;
-                                        used_timestamp = true;
-                                    }
-                                }
-                            }
-                            if ch.wanted {
-                                let values = &ch.values;
-                                let index = &ch.index;
-                                let memo = &ch.memo;
-                                let cursor = std::cell::Cell::new(0usize);
-                                let field = |n: &str| {
-                                    let k = cursor.get();
-                                    cursor.set(k + 1);
-                                    memo_lookup(memo, index, k, n)
-                                        .and_then(|i| values.get(i))
-                                        .copied()
-                                };
-                                dispatch(
-                                    &mut self.mapper,
-                                    &mut self.autotune,
-                                    ch.role,
-                                    ch.px4,
-                                    t_s,
-                                    &field,
-                                );
-                            }
-                        }
-                        Err(e) => {
-                            ch.errors += 1;
-                            if ch.first_error.is_none() {
-                                ch.first_error = Some(e.to_string());
-                            }
-                        }
-                    }
-                }
+                self.ros_message(ch, &ros, log_s, payload)
             }
-            Decoder::Json => {
-                if ch.wanted || first {
-                    match json_fields(payload) {
-                        Ok(fields) => {
-                            let map: HashMap<&str, f64> =
-                                fields.iter().map(|(n, v)| (n.as_str(), *v)).collect();
-                            if let Some(&t) = map.get("timestamp") {
-                                t_s = t * 1e-6;
-                                used_timestamp = true;
-                            }
-                            if first {
-                                if let Some(s) = self.streams.get_mut(ch.stream) {
-                                    if s.fields.is_empty() {
-                                        s.fields = fields.iter().map(|(n, _)| n.clone()).collect();
-                                    }
-                                }
-                                ch.names_known = true;
-                            }
-                            if ch.wanted {
-                                let field = |n: &str| map.get(n).copied();
-                                dispatch(
-                                    &mut self.mapper,
-                                    &mut self.autotune,
-                                    ch.role,
-                                    ch.px4,
-                                    t_s,
-                                    &field,
-                                );
-                            }
-                        }
-                        Err(e) => {
-                            ch.errors += 1;
-                            if ch.first_error.is_none() {
-                                ch.first_error = Some(format!("not JSON: {e}"));
-                            }
-                        }
-                    }
-                }
-            }
+            Decoder::Json => self.json_message(ch, payload, log_s),
             Decoder::Mavlink => {
-                let mut r = mavlink::MavlinkReader::new(payload);
-                loop {
-                    match r.read_any_message::<mavlink::dialects::ardupilotmega::MavMessage>() {
-                        Ok((header, msg)) => {
-                            ch.frames += 1;
-                            let keep = self
-                                .opts
-                                .sysid
-                                .is_none_or(|s| header.system_id == u32::from(s));
-                            if keep {
-                                on_mavlink_message(
-                                    &mut self.mav,
-                                    self.opts.sysid,
-                                    &header,
-                                    &msg,
-                                    log_s,
-                                );
-                            }
-                        }
-                        Err(mavlink::error::MessageReadError::Io(_)) => break,
-                        Err(mavlink::error::MessageReadError::Parse(_)) => {
-                            ch.errors += 1;
-                        }
-                    }
-                }
+                self.mavlink_message(ch, payload, log_s);
+                None
             }
-            Decoder::Skip => {}
-        }
+            Decoder::Skip => None,
+        };
+        ch.decoder = decoder;
+        let t_s = stamp.unwrap_or(log_s);
         if ch.wanted && !ch.clock_noted {
             ch.clock_noted = true;
-            let list = if used_timestamp {
+            let list = if stamp.is_some() {
                 &mut self.clock_timestamp
             } else {
                 &mut self.clock_log_time
@@ -619,6 +451,218 @@ impl Reader {
             }
         }
     }
+
+    /// A ROS (CDR or ROS 1) message: the flat-layout fast path where it applies, else the
+    /// general decoder (wanted channels, and the first message of the others, for their field
+    /// names). Returns the message's own `timestamp` in seconds, when it has one.
+    fn ros_message(
+        &mut self,
+        ch: &mut ChannelState,
+        ros: &RosDecoder<'_>,
+        log_s: f64,
+        payload: &[u8],
+    ) -> Option<f64> {
+        let stamp = ros
+            .ts
+            .and_then(|(off, p)| read_timestamp(payload, ros.wire, off, p));
+        // Fast path: a flat fixed-layout message whose names are known. The payload is checked
+        // once and each field the mapper asks is read straight from its offset (nothing
+        // decoded that is not used, nothing allocated).
+        let fast = match ros.plan {
+            Some(plan) if ch.wanted && ch.names_known && !ch.align4 && !self.general_only => {
+                plan.body(payload).map(|b| (plan, b))
+            }
+            _ => None,
+        };
+        if let Some((plan, body)) = fast {
+            self.fast_messages += 1;
+            let stamp = match ros.ts {
+                Some(_) => stamp,
+                None => ch
+                    .index
+                    .get("timestamp")
+                    .and_then(|&i| plan.read(body, i))
+                    .map(|v| v * 1e-6),
+            };
+            let t_s = stamp.unwrap_or(log_s);
+            fast_dispatch(&mut self.mapper, &mut self.autotune, ch, plan, body, t_s);
+            return stamp;
+        }
+        if !(ch.wanted || !ch.names_known) {
+            return stamp;
+        }
+        let need_names = !ch.names_known || !ros.schema.fixed_names();
+        if let Err(e) = self.decode_payload(ch, ros, payload, need_names) {
+            ch.errors += 1;
+            if ch.first_error.is_none() {
+                ch.first_error = Some(e.to_string());
+            }
+            return stamp;
+        }
+        if need_names {
+            self.learn_names(ch);
+        }
+        let stamp = match ros.ts {
+            Some(_) => stamp,
+            None => ch
+                .index
+                .get("timestamp")
+                .and_then(|&i| ch.values.get(i))
+                .map(|v| v * 1e-6),
+        };
+        if ch.wanted {
+            let (values, index, memo) = (&ch.values, &ch.index, &ch.memo);
+            let cursor = std::cell::Cell::new(0usize);
+            let field = |n: &str| {
+                let k = cursor.get();
+                cursor.set(k + 1);
+                memo_lookup(memo, index, k, n)
+                    .and_then(|i| values.get(i))
+                    .copied()
+            };
+            let t_s = stamp.unwrap_or(log_s);
+            dispatch(
+                &mut self.mapper,
+                &mut self.autotune,
+                ch.role,
+                ch.px4,
+                t_s,
+                &field,
+            );
+        }
+        stamp
+    }
+
+    /// Decodes one ROS payload into the channel's values (and names when `need_names`): the
+    /// flat plan where it applies, else the general decoder, with a second reading that caps
+    /// alignment at 4 for writers that do so under an XCDR1 header (accepted only when it
+    /// consumes the payload exactly; the channel then keeps that reading, with a warning).
+    fn decode_payload(
+        &mut self,
+        ch: &mut ChannelState,
+        ros: &RosDecoder<'_>,
+        payload: &[u8],
+        need_names: bool,
+    ) -> Result<usize, crate::log::ros2msg::DecodeError> {
+        let (schema, wire) = (ros.schema, ros.wire);
+        if let Some(plan) = ros.plan {
+            if !need_names && !ch.align4 && !self.general_only {
+                ch.values.clear();
+                if plan.decode(payload, &mut ch.values).is_some() {
+                    return Ok(payload.len());
+                }
+            }
+        }
+        let cap = ch.align4.then_some(4);
+        let names = need_names.then_some(&mut ch.names);
+        let r = decode_into(schema, payload, wire, cap, &mut ch.values, names);
+        if r.is_ok() || ch.align4 || wire != Wire::Cdr {
+            return r;
+        }
+        let names = need_names.then_some(&mut ch.names);
+        match decode_into(schema, payload, wire, Some(4), &mut ch.values, names) {
+            Ok(used) if payload.len().saturating_sub(used) < 4 => {
+                ch.align4 = true;
+                self.warnings.push(Warning::Xcdr2Alignment {
+                    topic: ch.topic.clone(),
+                });
+                Ok(used)
+            }
+            _ => r,
+        }
+    }
+
+    /// After a decode that gave names: the name index rebuilt, and the stream's field list
+    /// set from the channel's first decoded message.
+    fn learn_names(&mut self, ch: &mut ChannelState) {
+        ch.index = ch
+            .names
+            .iter()
+            .enumerate()
+            .map(|(i, n)| (n.clone(), i))
+            .collect();
+        ch.memo.get_mut().clear();
+        if !ch.names_known {
+            if let Some(s) = self.streams.get_mut(ch.stream) {
+                if s.fields.is_empty() {
+                    s.fields = ch.names.clone();
+                }
+            }
+        }
+        ch.names_known = true;
+    }
+
+    /// A JSON message (wanted channels, and the first message of the others, for their field
+    /// names); returns its `timestamp` in seconds, when it has one.
+    fn json_message(&mut self, ch: &mut ChannelState, payload: &[u8], log_s: f64) -> Option<f64> {
+        let first = !ch.names_known;
+        if !(ch.wanted || first) {
+            return None;
+        }
+        let fields = match json_fields(payload) {
+            Ok(fields) => fields,
+            Err(e) => {
+                ch.errors += 1;
+                if ch.first_error.is_none() {
+                    ch.first_error = Some(format!("not JSON: {e}"));
+                }
+                return None;
+            }
+        };
+        let map: HashMap<&str, f64> = fields.iter().map(|(n, v)| (n.as_str(), *v)).collect();
+        let stamp = map.get("timestamp").map(|t| t * 1e-6);
+        if first {
+            if let Some(s) = self.streams.get_mut(ch.stream) {
+                if s.fields.is_empty() {
+                    s.fields = fields.iter().map(|(n, _)| n.clone()).collect();
+                }
+            }
+            ch.names_known = true;
+        }
+        if ch.wanted {
+            let field = |n: &str| map.get(n).copied();
+            let t_s = stamp.unwrap_or(log_s);
+            dispatch(
+                &mut self.mapper,
+                &mut self.autotune,
+                ch.role,
+                ch.px4,
+                t_s,
+                &field,
+            );
+        }
+        stamp
+    }
+
+    /// A MAVLink message: every frame in the payload decoded and mapped (of the system asked
+    /// for, when one is).
+    fn mavlink_message(&mut self, ch: &mut ChannelState, payload: &[u8], log_s: f64) {
+        let mut r = mavlink::MavlinkReader::new(payload);
+        loop {
+            match r.read_any_message::<mavlink::dialects::ardupilotmega::MavMessage>() {
+                Ok((header, msg)) => {
+                    ch.frames += 1;
+                    let keep = self
+                        .opts
+                        .sysid
+                        .is_none_or(|s| header.system_id == u32::from(s));
+                    if keep {
+                        on_mavlink_message(&mut self.mav, self.opts.sysid, &header, &msg, log_s);
+                    }
+                }
+                Err(mavlink::error::MessageReadError::Io(_)) => break,
+                Err(mavlink::error::MessageReadError::Parse(_)) => ch.errors += 1,
+            }
+        }
+    }
+}
+
+/// The parts of a [`Decoder::Ros`] one message needs, borrowed.
+struct RosDecoder<'d> {
+    schema: &'d Schema,
+    wire: Wire,
+    ts: Option<(usize, Primitive)>,
+    plan: Option<&'d FlatPlan>,
 }
 
 /// [`dispatch`] for the fast path: the fields are read from the checked payload body by the
