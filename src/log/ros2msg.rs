@@ -658,70 +658,74 @@ impl Schema {
         self.root().constants.iter().find(|c| c.name == name)
     }
 
-    /// Byte offset, within the payload after the CDR header (or the whole ROS 1 payload), of a
-    /// root-level primitive field that every message has at the same place: the fields before it
-    /// are fixed-size primitives or fixed arrays of them. Lets a reader take a message's
-    /// `timestamp` without decoding the rest.
-    pub fn fixed_offset(&self, field: &str, wire: Wire) -> Option<(usize, Primitive)> {
+    /// The root fields that every message has at the same place, from the first up to the
+    /// first that is not a fixed-size primitive or a fixed array of them: each with its
+    /// primitive, element count and byte offset (within the payload after the CDR header, or the
+    /// whole ROS 1 payload). Also the size of the layout when it covers every root field.
+    fn fixed_prefix(&self, wire: Wire) -> (Vec<FixedField<'_>>, Option<usize>) {
+        let mut out = Vec::new();
         let mut pos = 0usize;
         for f in &self.root().fields {
             let FieldType::Primitive(p) = f.ty else {
-                return None;
+                return (out, None);
             };
-            let size = p.size()?;
             let count = match f.array {
                 ArrayKind::Single => 1,
                 ArrayKind::Fixed(n) => n,
-                _ => return None,
+                _ => return (out, None),
+            };
+            let Some(size) = p.size() else {
+                return (out, None);
             };
             if wire == Wire::Cdr {
                 pos = align_up(pos, p.align().min(8));
             }
-            if f.name == field && f.array == ArrayKind::Single {
-                return Some((pos, p));
-            }
-            pos = pos.checked_add(size.checked_mul(count)?)?;
+            let Some(end) = size.checked_mul(count).and_then(|n| pos.checked_add(n)) else {
+                return (out, None);
+            };
+            out.push(FixedField {
+                field: f,
+                primitive: p,
+                size,
+                count,
+                offset: pos,
+            });
+            pos = end;
         }
-        None
+        (out, Some(pos))
+    }
+
+    /// Byte offset (as [`Schema::fixed_prefix`] counts) of a root-level primitive field that
+    /// every message has at the same place: the fields before it are fixed-size primitives or
+    /// fixed arrays of them. Lets a reader take a message's `timestamp` without decoding the
+    /// rest.
+    pub fn fixed_offset(&self, field: &str, wire: Wire) -> Option<(usize, Primitive)> {
+        self.fixed_prefix(wire)
+            .0
+            .iter()
+            .find(|f| f.field.name == field && f.field.array == ArrayKind::Single)
+            .map(|f| (f.offset, f.primitive))
     }
 
     /// A precomputed layout for a root message made only of fixed-size numeric primitives and
     /// fixed arrays of them (most px4_msgs): each number at a known offset. None for any other
     /// schema.
     pub fn flat_plan(&self, wire: Wire) -> Option<FlatPlan> {
+        let (fields, size) = self.fixed_prefix(wire);
+        let size = size?;
         let mut cells = Vec::new();
-        let mut pos = 0usize;
-        for f in &self.root().fields {
-            let FieldType::Primitive(p) = f.ty else {
-                return None;
-            };
-            if matches!(p, Primitive::Time | Primitive::Duration) {
+        for f in &fields {
+            if matches!(f.primitive, Primitive::Time | Primitive::Duration) {
                 return None;
             }
-            let size = p.size()?;
-            let count = match f.array {
-                ArrayKind::Single => 1,
-                ArrayKind::Fixed(n) => n,
-                _ => return None,
-            };
-            if wire == Wire::Cdr {
-                pos = align_up(pos, p.align().min(8));
+            for i in 0..f.count.min(MAX_EMITTED_ELEMENTS) {
+                cells.push((f.offset.checked_add(i.checked_mul(f.size)?)?, f.primitive));
             }
-            for i in 0..count {
-                if i < MAX_EMITTED_ELEMENTS {
-                    cells.push((pos.checked_add(i.checked_mul(size)?)?, p));
-                }
-            }
-            pos = pos.checked_add(size.checked_mul(count)?)?;
         }
         if cells.is_empty() {
             return None;
         }
-        Some(FlatPlan {
-            cells,
-            size: pos,
-            wire,
-        })
+        Some(FlatPlan { cells, size, wire })
     }
 
     /// Decodes one payload. Appends the numbers to `values`; when `names` is given, appends
@@ -815,6 +819,16 @@ impl Schema {
             Err(e) => Err(e),
         }
     }
+}
+
+/// A root field at a fixed place ([`Schema::fixed_prefix`]).
+struct FixedField<'s> {
+    field: &'s Field,
+    primitive: Primitive,
+    /// Bytes of one element.
+    size: usize,
+    count: usize,
+    offset: usize,
 }
 
 /// See [`Schema::flat_plan`].
