@@ -363,6 +363,190 @@ fn parse_type_token(tok: &str, limit: usize) -> Result<(String, ArrayKind, Optio
     Ok((base.to_string(), array, string_bound))
 }
 
+/// A schema error at a line (0: not tied to one).
+type ErrAt<'e> = dyn Fn(usize, String) -> SchemaError + 'e;
+
+/// The sections of a schema text: the root's lines, then each `MSG: pkg/Type` after a
+/// separator line, with their 1-based line numbers.
+#[allow(clippy::type_complexity)]
+fn split_sections<'t>(
+    root_name: &str,
+    text: &'t str,
+    err: &ErrAt<'_>,
+) -> Result<Vec<(String, Vec<(usize, &'t str)>)>, SchemaError> {
+    let mut sections: Vec<(String, Vec<(usize, &str)>)> = vec![(root_name.to_string(), Vec::new())];
+    let mut expect_header = false;
+    for (i, line) in text.lines().enumerate() {
+        let lineno = i + 1;
+        if is_separator(line) {
+            expect_header = true;
+            continue;
+        }
+        if expect_header {
+            let t = line.trim();
+            if t.is_empty() {
+                continue;
+            }
+            let n = t.strip_prefix("MSG:").ok_or_else(|| {
+                err(
+                    lineno,
+                    format!("expected `MSG: pkg/Type` after a separator, found `{t}`"),
+                )
+            })?;
+            sections.push((normalise(n), Vec::new()));
+            expect_header = false;
+            continue;
+        }
+        if let Some(last) = sections.last_mut() {
+            last.1.push((lineno, line));
+        }
+    }
+    Ok(sections)
+}
+
+/// The section a type name used in section `owner` refers to: its full name, the owner's
+/// package, `Header` as `std_msgs/Header`, or a short name that only one section has.
+fn resolve(names: &[String], base: &str, owner: &str) -> Option<usize> {
+    let full = normalise(base);
+    if let Some(i) = names.iter().position(|n| *n == full) {
+        return Some(i);
+    }
+    if full.contains('/') {
+        return None;
+    }
+    let candidate = format!("{}/{}", package_of(owner), full);
+    if let Some(i) = names.iter().position(|n| *n == candidate) {
+        return Some(i);
+    }
+    if full == "Header" {
+        if let Some(i) = names.iter().position(|n| n == "std_msgs/Header") {
+            return Some(i);
+        }
+    }
+    let mut short = names
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| n.rsplit('/').next() == Some(full.as_str()))
+        .map(|(i, _)| i);
+    match (short.next(), short.next()) {
+        (Some(i), None) => Some(i),
+        _ => None,
+    }
+}
+
+/// The parsed sections with every field's type resolved (a primitive or a section index).
+fn resolve_types(raws: &[RawDef], err: &ErrAt<'_>) -> Result<Vec<MessageDef>, SchemaError> {
+    let names: Vec<String> = raws.iter().map(|r| r.name.clone()).collect();
+    let mut types = Vec::with_capacity(raws.len());
+    for raw in raws {
+        let mut fields = Vec::with_capacity(raw.fields.len());
+        for f in &raw.fields {
+            let ty = match Primitive::from_name(&f.base) {
+                Some(p) => FieldType::Primitive(p),
+                None => FieldType::Message(resolve(&names, &f.base, &raw.name).ok_or_else(|| {
+                    err(
+                        f.line,
+                        format!(
+                            "type `{}` of field `{}` is neither a primitive nor defined in the schema text",
+                            f.base, f.name
+                        ),
+                    )
+                })?),
+            };
+            fields.push(Field {
+                name: f.name.clone(),
+                ty,
+                array: f.array,
+                string_bound: f.string_bound,
+                default: f.default.clone(),
+            });
+        }
+        types.push(MessageDef {
+            name: raw.name.clone(),
+            fields,
+            constants: raw.constants.clone(),
+        });
+    }
+    Ok(types)
+}
+
+/// Refuses types that include themselves (depth-first, colour marking).
+fn reject_cycles(types: &[MessageDef], err: &ErrAt<'_>) -> Result<(), SchemaError> {
+    // 0 new, 1 on stack, 2 done
+    fn visit(i: usize, types: &[MessageDef], state: &mut [u8]) -> Result<(), usize> {
+        match state.get(i) {
+            Some(1) => return Err(i),
+            Some(2) | None => return Ok(()),
+            _ => {}
+        }
+        if let Some(s) = state.get_mut(i) {
+            *s = 1;
+        }
+        if let Some(t) = types.get(i) {
+            for f in &t.fields {
+                if let FieldType::Message(j) = f.ty {
+                    visit(j, types, state)?;
+                }
+            }
+        }
+        if let Some(s) = state.get_mut(i) {
+            *s = 2;
+        }
+        Ok(())
+    }
+    let mut state = vec![0u8; types.len()];
+    for i in 0..types.len() {
+        visit(i, types, &mut state).map_err(|j| {
+            err(
+                0,
+                format!(
+                    "type `{}` includes itself; recursive messages are not supported",
+                    types.get(j).map_or("?", |t| t.name.as_str())
+                ),
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// True when type `i` emits a variable list of numbers (a sequence of something that emits,
+/// or a field of such a type); memoised in `memo`. The types have no cycles.
+fn var_of(i: usize, types: &[MessageDef], memo: &mut [Option<bool>]) -> bool {
+    if let Some(Some(v)) = memo.get(i) {
+        return *v;
+    }
+    let mut v = false;
+    if let Some(t) = types.get(i) {
+        for f in &t.fields {
+            let (elem_var, elem_emits) = match f.ty {
+                FieldType::Primitive(p) => (false, p.emits() > 0),
+                FieldType::Message(j) => (var_of(j, types, memo), emits_any(j, types)),
+            };
+            let seq = matches!(f.array, ArrayKind::Bounded(_) | ArrayKind::Unbounded);
+            if elem_var || (seq && elem_emits) {
+                v = true;
+            }
+        }
+    }
+    if let Some(m) = memo.get_mut(i) {
+        *m = Some(v);
+    }
+    v
+}
+
+/// True when type `i` emits any number at all.
+fn emits_any(i: usize, types: &[MessageDef]) -> bool {
+    types.get(i).is_some_and(|t| {
+        t.fields.iter().any(|f| {
+            f.array != ArrayKind::Fixed(0)
+                && match f.ty {
+                    FieldType::Primitive(p) => p.emits() > 0,
+                    FieldType::Message(j) => emits_any(j, types),
+                }
+        })
+    })
+}
+
 fn parse_section(
     schema: &str,
     name: String,
@@ -476,168 +660,17 @@ impl Schema {
             line,
             message,
         };
-        // Split into sections.
-        let mut sections: Vec<(String, Vec<(usize, &str)>)> = vec![(root_name.clone(), Vec::new())];
-        let mut expect_header = false;
-        for (i, line) in text.lines().enumerate() {
-            let lineno = i + 1;
-            if is_separator(line) {
-                expect_header = true;
-                continue;
-            }
-            if expect_header {
-                let t = line.trim();
-                if t.is_empty() {
-                    continue;
-                }
-                let n = t.strip_prefix("MSG:").ok_or_else(|| {
-                    err(
-                        lineno,
-                        format!("expected `MSG: pkg/Type` after a separator, found `{t}`"),
-                    )
-                })?;
-                sections.push((normalise(n), Vec::new()));
-                expect_header = false;
-                continue;
-            }
-            if let Some(last) = sections.last_mut() {
-                last.1.push((lineno, line));
-            }
-        }
-        let mut raws = Vec::with_capacity(sections.len());
-        for (n, lines) in sections {
+        let mut raws = Vec::new();
+        for (n, lines) in split_sections(&root_name, text, &err)? {
             raws.push(parse_section(&root_name, n, &lines, limit)?);
         }
-        // Resolve type names.
-        let names: Vec<String> = raws.iter().map(|r| r.name.clone()).collect();
-        let resolve = |base: &str, owner: &str| -> Option<usize> {
-            let full = normalise(base);
-            if let Some(i) = names.iter().position(|n| *n == full) {
-                return Some(i);
-            }
-            if !full.contains('/') {
-                let candidate = format!("{}/{}", package_of(owner), full);
-                if let Some(i) = names.iter().position(|n| *n == candidate) {
-                    return Some(i);
-                }
-                if full == "Header" {
-                    if let Some(i) = names.iter().position(|n| n == "std_msgs/Header") {
-                        return Some(i);
-                    }
-                }
-                let short: Vec<usize> = names
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, n)| n.rsplit('/').next() == Some(full.as_str()))
-                    .map(|(i, _)| i)
-                    .collect();
-                if short.len() == 1 {
-                    return short.first().copied();
-                }
-            }
-            None
-        };
-        let mut types = Vec::with_capacity(raws.len());
-        for raw in &raws {
-            let mut fields = Vec::with_capacity(raw.fields.len());
-            for f in &raw.fields {
-                let ty = match Primitive::from_name(&f.base) {
-                    Some(p) => FieldType::Primitive(p),
-                    None => FieldType::Message(resolve(&f.base, &raw.name).ok_or_else(|| {
-                        err(
-                            f.line,
-                            format!(
-                                "type `{}` of field `{}` is neither a primitive nor defined in the schema text",
-                                f.base, f.name
-                            ),
-                        )
-                    })?),
-                };
-                fields.push(Field {
-                    name: f.name.clone(),
-                    ty,
-                    array: f.array,
-                    string_bound: f.string_bound,
-                    default: f.default.clone(),
-                });
-            }
-            types.push(MessageDef {
-                name: raw.name.clone(),
-                fields,
-                constants: raw.constants.clone(),
-            });
-        }
-        // Reject cycles (depth-first, colour marking).
-        let n = types.len();
-        let mut state = vec![0u8; n]; // 0 new, 1 on stack, 2 done
-        fn visit(i: usize, types: &[MessageDef], state: &mut [u8]) -> Result<(), usize> {
-            match state.get(i) {
-                Some(1) => return Err(i),
-                Some(2) | None => return Ok(()),
-                _ => {}
-            }
-            if let Some(s) = state.get_mut(i) {
-                *s = 1;
-            }
-            if let Some(t) = types.get(i) {
-                for f in &t.fields {
-                    if let FieldType::Message(j) = f.ty {
-                        visit(j, types, state)?;
-                    }
-                }
-            }
-            if let Some(s) = state.get_mut(i) {
-                *s = 2;
-            }
-            Ok(())
-        }
-        for i in 0..n {
-            visit(i, &types, &mut state).map_err(|j| {
-                err(
-                    0,
-                    format!(
-                        "type `{}` includes itself; recursive messages are not supported",
-                        types.get(j).map_or("?", |t| t.name.as_str())
-                    ),
-                )
-            })?;
-        }
+        let types = resolve_types(&raws, &err)?;
+        reject_cycles(&types, &err)?;
         // Which types emit a variable list of numbers (memoised; no cycles now).
-        let mut variable = vec![None; n];
-        fn var_of(i: usize, types: &[MessageDef], memo: &mut [Option<bool>]) -> bool {
-            if let Some(Some(v)) = memo.get(i) {
-                return *v;
-            }
-            let mut v = false;
-            if let Some(t) = types.get(i) {
-                for f in &t.fields {
-                    let (elem_var, elem_emits) = match f.ty {
-                        FieldType::Primitive(p) => (false, p.emits() > 0),
-                        FieldType::Message(j) => (var_of(j, types, memo), emits_any(j, types)),
-                    };
-                    let seq = matches!(f.array, ArrayKind::Bounded(_) | ArrayKind::Unbounded);
-                    if elem_var || (seq && elem_emits) {
-                        v = true;
-                    }
-                }
-            }
-            if let Some(m) = memo.get_mut(i) {
-                *m = Some(v);
-            }
-            v
-        }
-        fn emits_any(i: usize, types: &[MessageDef]) -> bool {
-            types.get(i).is_some_and(|t| {
-                t.fields.iter().any(|f| {
-                    f.array != ArrayKind::Fixed(0)
-                        && match f.ty {
-                            FieldType::Primitive(p) => p.emits() > 0,
-                            FieldType::Message(j) => emits_any(j, types),
-                        }
-                })
-            })
-        }
-        let variable = (0..n).map(|i| var_of(i, &types, &mut variable)).collect();
+        let mut memo = vec![None; types.len()];
+        let variable = (0..types.len())
+            .map(|i| var_of(i, &types, &mut memo))
+            .collect();
         Ok(Schema { types, variable })
     }
 
