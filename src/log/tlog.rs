@@ -599,6 +599,53 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
         return Err(corrupt(0, "the file is empty".into()));
     }
     let mut frames = FrameReader::new(bytes);
+    let Taken {
+        counts,
+        mapper,
+        undecodable,
+    } = take_frames(&mut frames, opts);
+    let stats = frames.stats().clone();
+    if stats.frames == 0 {
+        return Err(corrupt(
+            stats.first_skip.unwrap_or(0),
+            format!(
+                "no valid MAVLink frame in {} bytes (records are an 8-byte big-endian timestamp then a 0xFE or 0xFD frame); is this a tlog?",
+                bytes.len()
+            ),
+        ));
+    }
+    let vehicle = mapper
+        .finish(opts.sysid)
+        .map_err(|message| LogError::Unsupported {
+            path: path.to_path_buf(),
+            message,
+        })?;
+    let streams = streams_of(&counts, &vehicle);
+    let warnings = read_warnings(&stats, &undecodable, &counts, &vehicle);
+    let sources = vehicle
+        .sources
+        .map(|s| s.map(|src| format!("{}.{}", src.message, src.field)));
+    Ok(LogData {
+        sources,
+        autopilot: vehicle.autopilot,
+        streams,
+        raw: vehicle.raw,
+        markers: vehicle.markers,
+        params: vehicle.params,
+        warnings,
+    })
+}
+
+/// What one pass over the frames gave: the count and time span of every message id (sorted by
+/// id), the mapper fed with the wanted messages, and the wanted frames that did not decode.
+struct Taken {
+    counts: Vec<(u32, Count)>,
+    mapper: MavlinkMapper,
+    undecodable: BTreeMap<&'static str, u64>,
+}
+
+/// Counts every frame by id and hands the wanted ones (of the system asked for) to the mapper.
+fn take_frames(frames: &mut FrameReader<'_>, opts: &ReadOptions) -> Taken {
     let mut dense: Vec<Option<Count>> = vec![None; 1024];
     let mut wide: HashMap<u32, Count> = HashMap::new();
     let mut mapper = MavlinkMapper::new(opts.sysid);
@@ -631,22 +678,6 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
             }
         }
     }
-    let stats = frames.stats().clone();
-    if stats.frames == 0 {
-        return Err(corrupt(
-            stats.first_skip.unwrap_or(0),
-            format!(
-                "no valid MAVLink frame in {} bytes (records are an 8-byte big-endian timestamp then a 0xFE or 0xFD frame); is this a tlog?",
-                bytes.len()
-            ),
-        ));
-    }
-    let vehicle = mapper
-        .finish(opts.sysid)
-        .map_err(|message| LogError::Unsupported {
-            path: path.to_path_buf(),
-            message,
-        })?;
     let mut counts: Vec<(u32, Count)> = dense
         .iter()
         .enumerate()
@@ -654,6 +685,15 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
         .chain(wide)
         .collect();
     counts.sort_by_key(|(id, _)| *id);
+    Taken {
+        counts,
+        mapper,
+        undecodable,
+    }
+}
+
+/// One stream per message id, by name, with its span on the vehicle's clock.
+fn streams_of(counts: &[(u32, Count)], vehicle: &mavlink_map::MappedVehicle) -> Vec<StreamInfo> {
     let mut streams: Vec<StreamInfo> = counts
         .iter()
         .map(|(id, c)| StreamInfo {
@@ -668,8 +708,18 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
         })
         .collect();
     streams.sort_by(|a, b| a.name.cmp(&b.name));
+    streams
+}
 
-    let mut warnings = framing_warnings(&stats, &undecodable, &counts);
+/// The framing warnings, the mapper's notes, the flight modes and the rate report (or that no
+/// canonical channel was found).
+fn read_warnings(
+    stats: &FrameStats,
+    undecodable: &BTreeMap<&'static str, u64>,
+    counts: &[(u32, Count)],
+    vehicle: &mavlink_map::MappedVehicle,
+) -> Vec<Warning> {
+    let mut warnings = framing_warnings(stats, undecodable, counts);
     warnings.extend(crate::warning::details(
         "tlog",
         vehicle.notes.iter().cloned(),
@@ -698,18 +748,7 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
     } else {
         warnings.push(Warning::NoCanonicalChannel);
     }
-    let sources = vehicle
-        .sources
-        .map(|s| s.map(|src| format!("{}.{}", src.message, src.field)));
-    Ok(LogData {
-        sources,
-        autopilot: vehicle.autopilot,
-        streams,
-        raw: vehicle.raw,
-        markers: vehicle.markers,
-        params: vehicle.params,
-        warnings,
-    })
+    warnings
 }
 
 fn framing_warnings(
