@@ -6,21 +6,13 @@
 //! Where `../shared/real-logs` is absent the real-log tests skip and say so; where it is present
 //! a missing file is a failure.
 
+mod common;
+
+use common::{stderr, vrft};
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 use vrft::signals::{csv, Channel};
-
-fn vrft(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .args(args)
-        .output()
-        .expect("run vrft")
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 fn tmpdir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("vrft-real-{}-{name}", std::process::id()));
@@ -477,7 +469,7 @@ fn flight_without_excitation(d: &Path) -> String {
         .filter(|(_, c)| c.ends_with("_exc"))
         .map(|(i, _)| i)
         .collect();
-    assert_eq!(exc.len(), 2, "{header}");
+    assert_eq!(exc.len(), 3, "roll_exc, pitch_exc, yaw_exc: {header}");
     let mut out = format!("{header}\n");
     for l in lines {
         let row: Vec<&str> = l
