@@ -485,7 +485,8 @@ impl Reader {
                     .map(|v| v * 1e-6),
             };
             let t_s = stamp.unwrap_or(log_s);
-            fast_dispatch(&mut self.mapper, &mut self.autotune, ch, plan, body, t_s);
+            let value = |i| plan.read(body, i);
+            memo_dispatch(&mut self.mapper, &mut self.autotune, ch, t_s, value);
             return stamp;
         }
         if !(ch.wanted || !ch.names_known) {
@@ -511,24 +512,9 @@ impl Reader {
                 .map(|v| v * 1e-6),
         };
         if ch.wanted {
-            let (values, index, memo) = (&ch.values, &ch.index, &ch.memo);
-            let cursor = std::cell::Cell::new(0usize);
-            let field = |n: &str| {
-                let k = cursor.get();
-                cursor.set(k + 1);
-                memo_lookup(memo, index, k, n)
-                    .and_then(|i| values.get(i))
-                    .copied()
-            };
             let t_s = stamp.unwrap_or(log_s);
-            dispatch(
-                &mut self.mapper,
-                &mut self.autotune,
-                ch.role,
-                ch.px4,
-                t_s,
-                &field,
-            );
+            let value = |i| ch.values.get(i).copied();
+            memo_dispatch(&mut self.mapper, &mut self.autotune, ch, t_s, value);
         }
         stamp
     }
@@ -665,21 +651,21 @@ struct RosDecoder<'d> {
     plan: Option<&'d FlatPlan>,
 }
 
-/// [`dispatch`] for the fast path: the fields are read from the checked payload body by the
-/// plan's cell index.
-pub(super) fn fast_dispatch(
+/// [`dispatch`] through the channel's memo of field names: `value(i)` gives the message's
+/// number `i` (read from the checked payload body by the plan's cell index on the fast path,
+/// from the decoded values otherwise).
+pub(super) fn memo_dispatch(
     mapper: &mut Px4Mapper,
     autotune: &mut Vec<(f64, f64)>,
     ch: &ChannelState,
-    plan: &FlatPlan,
-    body: FlatBody<'_>,
     t_s: f64,
+    value: impl Fn(usize) -> Option<f64>,
 ) {
     let cursor = std::cell::Cell::new(0usize);
     let field = |n: &str| {
         let k = cursor.get();
         cursor.set(k + 1);
-        memo_lookup(&ch.memo, &ch.index, k, n).and_then(|i| plan.read(body, i))
+        memo_lookup(&ch.memo, &ch.index, k, n).and_then(&value)
     };
     dispatch(mapper, autotune, ch.role, ch.px4, t_s, &field);
 }
