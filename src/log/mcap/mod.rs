@@ -1,8 +1,8 @@
 //! The MCAP reader and writer (docs/formats/mcap.md).
 //!
-//! Reading maps the file into memory (memmap2) and walks its records once with the `mcap`
-//! crate's sans-io linear reader (zstd and lz4 chunks, every record length checked against the
-//! file size before anything is allocated). The summary section, when the file has a readable
+//! Reading maps the file into memory (memmap2) and walks its top-level records once, in place
+//! (zstd and lz4 chunks, every record length checked against the file size before anything is
+//! allocated). The summary section, when the file has a readable
 //! one, supplies the channels and schemas up front and its statistics are checked against what
 //! the walk counted; when it is missing or the file is truncated the walk alone is used, every
 //! message before the cut is kept and a warning says where the file ended.
