@@ -327,9 +327,7 @@ impl Series {
         if self.t.len() < 2 {
             return None;
         }
-        let mut d: Vec<f64> = self.t.windows(2).map(|w| w[1] - w[0]).collect();
-        d.sort_by(f64::total_cmp);
-        Some(d[d.len() / 2])
+        timebase::middle(self.t.windows(2).map(|w| w[1] - w[0]))
     }
 }
 

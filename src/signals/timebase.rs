@@ -17,6 +17,7 @@
 //!
 //! What was dropped is named in one warning per stream with the count and the first sample.
 
+use std::borrow::Cow;
 use std::ops::Range;
 
 use super::{Channel, RawSignals, Series};
@@ -60,27 +61,74 @@ impl std::fmt::Display for Dropped {
 
 /// Every stream of `raw` with its bad stamps dropped, and what was dropped.
 pub fn clean(raw: &RawSignals) -> (RawSignals, Vec<Dropped>) {
+    let (series, dropped) = clean_view(raw);
     let mut out = RawSignals {
         flight: raw.flight.clone(),
         ..RawSignals::default()
     };
-    let mut dropped = Vec::new();
-    let agreed = agreed_span(raw);
-    for c in Channel::ALL {
-        let Some(s) = raw.get(c) else { continue };
-        let (kept, d) = clean_series(s, agreed);
-        if let Some((count, first_index)) = d {
-            dropped.push(Dropped {
-                channel: c,
-                count,
-                first_index,
-                first_t: s.t[first_index],
-                interval: median_interval(&kept.t).unwrap_or(0.0),
-            });
+    for (&c, s) in Channel::ALL.iter().zip(series) {
+        if let Some(s) = s {
+            *out.series_mut(c) = s.into_owned();
         }
-        *out.series_mut(c) = kept;
     }
     (out, dropped)
+}
+
+/// [`clean`] in place: only the streams that lose stamps are rewritten.
+pub fn clean_in_place(raw: &mut RawSignals) -> Vec<Dropped> {
+    let (series, dropped) = clean_view(raw);
+    let changed: Vec<(Channel, Series)> = Channel::ALL
+        .iter()
+        .zip(series)
+        .filter_map(|(&c, s)| match s? {
+            Cow::Owned(s) => Some((c, s)),
+            Cow::Borrowed(_) => None,
+        })
+        .collect();
+    for (c, s) in changed {
+        *raw.series_mut(c) = s;
+    }
+    dropped
+}
+
+/// [`clean`] without copying: per channel of [`Channel::ALL`] (None where `raw` has none), the
+/// stream itself when it keeps every stamp (the usual case), else its cleaned copy.
+pub fn clean_view(raw: &RawSignals) -> (Vec<Option<Cow<'_, Series>>>, Vec<Dropped>) {
+    let mut dropped = Vec::new();
+    let agreed = agreed_span(raw);
+    let series = Channel::ALL
+        .iter()
+        .map(|&c| {
+            let s = raw.get(c)?;
+            if is_clean(&s.t) {
+                return Some(Cow::Borrowed(s));
+            }
+            let (kept, d) = clean_series(s, agreed);
+            if let Some((count, first_index)) = d {
+                dropped.push(Dropped {
+                    channel: c,
+                    count,
+                    first_index,
+                    first_t: s.t[first_index],
+                    interval: median_interval(&kept.t).unwrap_or(0.0),
+                });
+            }
+            Some(Cow::Owned(kept))
+        })
+        .collect();
+    (series, dropped)
+}
+
+/// True when `t` keeps every stamp whatever the other streams: at least [`MIN_RUN`] finite
+/// stamps, each after the one before by at most [`GAP_MIN_S`] (so one run, in order, no
+/// repeats). One pass, no copy: the usual log takes this path.
+fn is_clean(t: &[f64]) -> bool {
+    t.len() >= MIN_RUN
+        && t[0].is_finite()
+        && t.windows(2).all(|w| {
+            let d = w[1] - w[0];
+            d > 0.0 && d <= GAP_MIN_S
+        })
 }
 
 /// From the first to the last instant of any stream's longest run (of at least [`MIN_RUN`]
@@ -90,6 +138,9 @@ pub fn agreed_span(raw: &RawSignals) -> Option<(Seconds, Seconds)> {
         .iter()
         .filter_map(|c| raw.get(*c))
         .filter_map(|s| {
+            if is_clean(&s.t) {
+                return Some((s.t[0], s.t[s.len() - 1]));
+            }
             let t = finite_stamps(s).1;
             let r = runs(&t, gap_of(&t)).into_iter().max_by_key(|r| r.len())?;
             (r.len() >= MIN_RUN).then(|| (t[r.start], t[r.end - 1]))
@@ -179,17 +230,45 @@ pub fn runs(t: &[f64], gap: Seconds) -> Vec<Range<usize>> {
 
 /// Median of the positive intervals between consecutive stamps (None when there is none).
 pub fn median_interval(t: &[f64]) -> Option<Seconds> {
-    let mut d: Vec<f64> = t
-        .windows(2)
-        .map(|w| w[1] - w[0])
-        .filter(|d| *d > 0.0 && d.is_finite())
-        .collect();
-    if d.is_empty() {
-        return None;
+    middle(
+        t.windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|d| *d > 0.0 && d.is_finite()),
+    )
+}
+
+/// Distinct values [`middle`] counts before it falls back to a selection.
+const FEW: usize = 32;
+
+/// The element at index `n / 2` of the `n` values sorted by `f64::total_cmp` (None when there
+/// is none). The intervals of a logged stream take few distinct values, so one pass counting
+/// them (at most [`FEW`]) finds it without a copy; otherwise the values are collected and the
+/// element selected.
+pub(crate) fn middle(values: impl Iterator<Item = f64> + Clone) -> Option<f64> {
+    let mut few: Vec<(f64, usize)> = Vec::with_capacity(FEW);
+    let mut n = 0usize;
+    for v in values.clone() {
+        n += 1;
+        let room = few.len() < FEW;
+        match few.iter_mut().find(|(x, _)| x.to_bits() == v.to_bits()) {
+            Some(e) => e.1 += 1,
+            None if room => few.push((v, 1)),
+            None => {
+                let mut d: Vec<f64> = values.collect();
+                let mid = d.len() / 2;
+                return Some(*d.select_nth_unstable_by(mid, f64::total_cmp).1);
+            }
+        }
     }
-    let mid = d.len() / 2;
-    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(*m)
+    few.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let mut below = 0;
+    for (x, k) in few {
+        below += k;
+        if below > n / 2 {
+            return Some(x);
+        }
+    }
+    None
 }
 
 #[cfg(test)]
@@ -264,5 +343,47 @@ mod tests {
         let (kept, dropped) = clean_series(&stream(&[0.0, 100.0]), None);
         assert_eq!(kept.len(), 2);
         assert_eq!(dropped, None);
+    }
+
+    /// The sorted list's middle element, the independent route.
+    fn sorted_middle(v: &[f64]) -> Option<f64> {
+        let mut d = v.to_vec();
+        d.sort_by(f64::total_cmp);
+        d.get(d.len() / 2).copied()
+    }
+
+    #[test]
+    fn middle_is_the_sorted_middle_for_few_and_many_values() {
+        // a logged clock: µs stamps as seconds give intervals a few ulps apart
+        let t: Vec<f64> = (0..5001)
+            .map(|k| (10_000_000 + 4000 * k) as f64 / 1e6)
+            .collect();
+        let d: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+        assert_eq!(middle(d.iter().copied()), sorted_middle(&d));
+        // many distinct values (the fallback), -0.0 and 0.0 told apart as total_cmp does
+        let mut x = 1u64;
+        let many: Vec<f64> = (0..1001)
+            .map(|_| {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+            })
+            .collect();
+        assert_eq!(middle(many.iter().copied()), sorted_middle(&many));
+        for v in [
+            vec![0.0, -0.0, -0.0],
+            vec![-0.0, 0.0, 0.0, 1.0],
+            vec![3.0],
+            vec![2.0, 1.0],
+            vec![1.0, 1.0, 2.0, 2.0, 2.0, 0.5],
+        ] {
+            assert_eq!(
+                middle(v.iter().copied()).map(f64::to_bits),
+                sorted_middle(&v).map(f64::to_bits),
+                "{v:?}"
+            );
+        }
+        assert_eq!(middle(std::iter::empty()), None);
     }
 }
