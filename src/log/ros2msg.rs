@@ -363,6 +363,190 @@ fn parse_type_token(tok: &str, limit: usize) -> Result<(String, ArrayKind, Optio
     Ok((base.to_string(), array, string_bound))
 }
 
+/// A schema error at a line (0: not tied to one).
+type ErrAt<'e> = dyn Fn(usize, String) -> SchemaError + 'e;
+
+/// The sections of a schema text: the root's lines, then each `MSG: pkg/Type` after a
+/// separator line, with their 1-based line numbers.
+#[allow(clippy::type_complexity)]
+fn split_sections<'t>(
+    root_name: &str,
+    text: &'t str,
+    err: &ErrAt<'_>,
+) -> Result<Vec<(String, Vec<(usize, &'t str)>)>, SchemaError> {
+    let mut sections: Vec<(String, Vec<(usize, &str)>)> = vec![(root_name.to_string(), Vec::new())];
+    let mut expect_header = false;
+    for (i, line) in text.lines().enumerate() {
+        let lineno = i + 1;
+        if is_separator(line) {
+            expect_header = true;
+            continue;
+        }
+        if expect_header {
+            let t = line.trim();
+            if t.is_empty() {
+                continue;
+            }
+            let n = t.strip_prefix("MSG:").ok_or_else(|| {
+                err(
+                    lineno,
+                    format!("expected `MSG: pkg/Type` after a separator, found `{t}`"),
+                )
+            })?;
+            sections.push((normalise(n), Vec::new()));
+            expect_header = false;
+            continue;
+        }
+        if let Some(last) = sections.last_mut() {
+            last.1.push((lineno, line));
+        }
+    }
+    Ok(sections)
+}
+
+/// The section a type name used in section `owner` refers to: its full name, the owner's
+/// package, `Header` as `std_msgs/Header`, or a short name that only one section has.
+fn resolve(names: &[String], base: &str, owner: &str) -> Option<usize> {
+    let full = normalise(base);
+    if let Some(i) = names.iter().position(|n| *n == full) {
+        return Some(i);
+    }
+    if full.contains('/') {
+        return None;
+    }
+    let candidate = format!("{}/{}", package_of(owner), full);
+    if let Some(i) = names.iter().position(|n| *n == candidate) {
+        return Some(i);
+    }
+    if full == "Header" {
+        if let Some(i) = names.iter().position(|n| n == "std_msgs/Header") {
+            return Some(i);
+        }
+    }
+    let mut short = names
+        .iter()
+        .enumerate()
+        .filter(|(_, n)| n.rsplit('/').next() == Some(full.as_str()))
+        .map(|(i, _)| i);
+    match (short.next(), short.next()) {
+        (Some(i), None) => Some(i),
+        _ => None,
+    }
+}
+
+/// The parsed sections with every field's type resolved (a primitive or a section index).
+fn resolve_types(raws: &[RawDef], err: &ErrAt<'_>) -> Result<Vec<MessageDef>, SchemaError> {
+    let names: Vec<String> = raws.iter().map(|r| r.name.clone()).collect();
+    let mut types = Vec::with_capacity(raws.len());
+    for raw in raws {
+        let mut fields = Vec::with_capacity(raw.fields.len());
+        for f in &raw.fields {
+            let ty = match Primitive::from_name(&f.base) {
+                Some(p) => FieldType::Primitive(p),
+                None => FieldType::Message(resolve(&names, &f.base, &raw.name).ok_or_else(|| {
+                    err(
+                        f.line,
+                        format!(
+                            "type `{}` of field `{}` is neither a primitive nor defined in the schema text",
+                            f.base, f.name
+                        ),
+                    )
+                })?),
+            };
+            fields.push(Field {
+                name: f.name.clone(),
+                ty,
+                array: f.array,
+                string_bound: f.string_bound,
+                default: f.default.clone(),
+            });
+        }
+        types.push(MessageDef {
+            name: raw.name.clone(),
+            fields,
+            constants: raw.constants.clone(),
+        });
+    }
+    Ok(types)
+}
+
+/// Refuses types that include themselves (depth-first, colour marking).
+fn reject_cycles(types: &[MessageDef], err: &ErrAt<'_>) -> Result<(), SchemaError> {
+    // 0 new, 1 on stack, 2 done
+    fn visit(i: usize, types: &[MessageDef], state: &mut [u8]) -> Result<(), usize> {
+        match state.get(i) {
+            Some(1) => return Err(i),
+            Some(2) | None => return Ok(()),
+            _ => {}
+        }
+        if let Some(s) = state.get_mut(i) {
+            *s = 1;
+        }
+        if let Some(t) = types.get(i) {
+            for f in &t.fields {
+                if let FieldType::Message(j) = f.ty {
+                    visit(j, types, state)?;
+                }
+            }
+        }
+        if let Some(s) = state.get_mut(i) {
+            *s = 2;
+        }
+        Ok(())
+    }
+    let mut state = vec![0u8; types.len()];
+    for i in 0..types.len() {
+        visit(i, types, &mut state).map_err(|j| {
+            err(
+                0,
+                format!(
+                    "type `{}` includes itself; recursive messages are not supported",
+                    types.get(j).map_or("?", |t| t.name.as_str())
+                ),
+            )
+        })?;
+    }
+    Ok(())
+}
+
+/// True when type `i` emits a variable list of numbers (a sequence of something that emits,
+/// or a field of such a type); memoised in `memo`. The types have no cycles.
+fn var_of(i: usize, types: &[MessageDef], memo: &mut [Option<bool>]) -> bool {
+    if let Some(Some(v)) = memo.get(i) {
+        return *v;
+    }
+    let mut v = false;
+    if let Some(t) = types.get(i) {
+        for f in &t.fields {
+            let (elem_var, elem_emits) = match f.ty {
+                FieldType::Primitive(p) => (false, p.emits() > 0),
+                FieldType::Message(j) => (var_of(j, types, memo), emits_any(j, types)),
+            };
+            let seq = matches!(f.array, ArrayKind::Bounded(_) | ArrayKind::Unbounded);
+            if elem_var || (seq && elem_emits) {
+                v = true;
+            }
+        }
+    }
+    if let Some(m) = memo.get_mut(i) {
+        *m = Some(v);
+    }
+    v
+}
+
+/// True when type `i` emits any number at all.
+fn emits_any(i: usize, types: &[MessageDef]) -> bool {
+    types.get(i).is_some_and(|t| {
+        t.fields.iter().any(|f| {
+            f.array != ArrayKind::Fixed(0)
+                && match f.ty {
+                    FieldType::Primitive(p) => p.emits() > 0,
+                    FieldType::Message(j) => emits_any(j, types),
+                }
+        })
+    })
+}
+
 fn parse_section(
     schema: &str,
     name: String,
@@ -476,168 +660,17 @@ impl Schema {
             line,
             message,
         };
-        // Split into sections.
-        let mut sections: Vec<(String, Vec<(usize, &str)>)> = vec![(root_name.clone(), Vec::new())];
-        let mut expect_header = false;
-        for (i, line) in text.lines().enumerate() {
-            let lineno = i + 1;
-            if is_separator(line) {
-                expect_header = true;
-                continue;
-            }
-            if expect_header {
-                let t = line.trim();
-                if t.is_empty() {
-                    continue;
-                }
-                let n = t.strip_prefix("MSG:").ok_or_else(|| {
-                    err(
-                        lineno,
-                        format!("expected `MSG: pkg/Type` after a separator, found `{t}`"),
-                    )
-                })?;
-                sections.push((normalise(n), Vec::new()));
-                expect_header = false;
-                continue;
-            }
-            if let Some(last) = sections.last_mut() {
-                last.1.push((lineno, line));
-            }
-        }
-        let mut raws = Vec::with_capacity(sections.len());
-        for (n, lines) in sections {
+        let mut raws = Vec::new();
+        for (n, lines) in split_sections(&root_name, text, &err)? {
             raws.push(parse_section(&root_name, n, &lines, limit)?);
         }
-        // Resolve type names.
-        let names: Vec<String> = raws.iter().map(|r| r.name.clone()).collect();
-        let resolve = |base: &str, owner: &str| -> Option<usize> {
-            let full = normalise(base);
-            if let Some(i) = names.iter().position(|n| *n == full) {
-                return Some(i);
-            }
-            if !full.contains('/') {
-                let candidate = format!("{}/{}", package_of(owner), full);
-                if let Some(i) = names.iter().position(|n| *n == candidate) {
-                    return Some(i);
-                }
-                if full == "Header" {
-                    if let Some(i) = names.iter().position(|n| n == "std_msgs/Header") {
-                        return Some(i);
-                    }
-                }
-                let short: Vec<usize> = names
-                    .iter()
-                    .enumerate()
-                    .filter(|(_, n)| n.rsplit('/').next() == Some(full.as_str()))
-                    .map(|(i, _)| i)
-                    .collect();
-                if short.len() == 1 {
-                    return short.first().copied();
-                }
-            }
-            None
-        };
-        let mut types = Vec::with_capacity(raws.len());
-        for raw in &raws {
-            let mut fields = Vec::with_capacity(raw.fields.len());
-            for f in &raw.fields {
-                let ty = match Primitive::from_name(&f.base) {
-                    Some(p) => FieldType::Primitive(p),
-                    None => FieldType::Message(resolve(&f.base, &raw.name).ok_or_else(|| {
-                        err(
-                            f.line,
-                            format!(
-                                "type `{}` of field `{}` is neither a primitive nor defined in the schema text",
-                                f.base, f.name
-                            ),
-                        )
-                    })?),
-                };
-                fields.push(Field {
-                    name: f.name.clone(),
-                    ty,
-                    array: f.array,
-                    string_bound: f.string_bound,
-                    default: f.default.clone(),
-                });
-            }
-            types.push(MessageDef {
-                name: raw.name.clone(),
-                fields,
-                constants: raw.constants.clone(),
-            });
-        }
-        // Reject cycles (depth-first, colour marking).
-        let n = types.len();
-        let mut state = vec![0u8; n]; // 0 new, 1 on stack, 2 done
-        fn visit(i: usize, types: &[MessageDef], state: &mut [u8]) -> Result<(), usize> {
-            match state.get(i) {
-                Some(1) => return Err(i),
-                Some(2) | None => return Ok(()),
-                _ => {}
-            }
-            if let Some(s) = state.get_mut(i) {
-                *s = 1;
-            }
-            if let Some(t) = types.get(i) {
-                for f in &t.fields {
-                    if let FieldType::Message(j) = f.ty {
-                        visit(j, types, state)?;
-                    }
-                }
-            }
-            if let Some(s) = state.get_mut(i) {
-                *s = 2;
-            }
-            Ok(())
-        }
-        for i in 0..n {
-            visit(i, &types, &mut state).map_err(|j| {
-                err(
-                    0,
-                    format!(
-                        "type `{}` includes itself; recursive messages are not supported",
-                        types.get(j).map_or("?", |t| t.name.as_str())
-                    ),
-                )
-            })?;
-        }
+        let types = resolve_types(&raws, &err)?;
+        reject_cycles(&types, &err)?;
         // Which types emit a variable list of numbers (memoised; no cycles now).
-        let mut variable = vec![None; n];
-        fn var_of(i: usize, types: &[MessageDef], memo: &mut [Option<bool>]) -> bool {
-            if let Some(Some(v)) = memo.get(i) {
-                return *v;
-            }
-            let mut v = false;
-            if let Some(t) = types.get(i) {
-                for f in &t.fields {
-                    let (elem_var, elem_emits) = match f.ty {
-                        FieldType::Primitive(p) => (false, p.emits() > 0),
-                        FieldType::Message(j) => (var_of(j, types, memo), emits_any(j, types)),
-                    };
-                    let seq = matches!(f.array, ArrayKind::Bounded(_) | ArrayKind::Unbounded);
-                    if elem_var || (seq && elem_emits) {
-                        v = true;
-                    }
-                }
-            }
-            if let Some(m) = memo.get_mut(i) {
-                *m = Some(v);
-            }
-            v
-        }
-        fn emits_any(i: usize, types: &[MessageDef]) -> bool {
-            types.get(i).is_some_and(|t| {
-                t.fields.iter().any(|f| {
-                    f.array != ArrayKind::Fixed(0)
-                        && match f.ty {
-                            FieldType::Primitive(p) => p.emits() > 0,
-                            FieldType::Message(j) => emits_any(j, types),
-                        }
-                })
-            })
-        }
-        let variable = (0..n).map(|i| var_of(i, &types, &mut variable)).collect();
+        let mut memo = vec![None; types.len()];
+        let variable = (0..types.len())
+            .map(|i| var_of(i, &types, &mut memo))
+            .collect();
         Ok(Schema { types, variable })
     }
 
@@ -658,70 +691,74 @@ impl Schema {
         self.root().constants.iter().find(|c| c.name == name)
     }
 
-    /// Byte offset, within the payload after the CDR header (or the whole ROS 1 payload), of a
-    /// root-level primitive field that every message has at the same place: the fields before it
-    /// are fixed-size primitives or fixed arrays of them. Lets a reader take a message's
-    /// `timestamp` without decoding the rest.
-    pub fn fixed_offset(&self, field: &str, wire: Wire) -> Option<(usize, Primitive)> {
+    /// The root fields that every message has at the same place, from the first up to the
+    /// first that is not a fixed-size primitive or a fixed array of them: each with its
+    /// primitive, element count and byte offset (within the payload after the CDR header, or the
+    /// whole ROS 1 payload). Also the size of the layout when it covers every root field.
+    fn fixed_prefix(&self, wire: Wire) -> (Vec<FixedField<'_>>, Option<usize>) {
+        let mut out = Vec::new();
         let mut pos = 0usize;
         for f in &self.root().fields {
             let FieldType::Primitive(p) = f.ty else {
-                return None;
+                return (out, None);
             };
-            let size = p.size()?;
             let count = match f.array {
                 ArrayKind::Single => 1,
                 ArrayKind::Fixed(n) => n,
-                _ => return None,
+                _ => return (out, None),
+            };
+            let Some(size) = p.size() else {
+                return (out, None);
             };
             if wire == Wire::Cdr {
                 pos = align_up(pos, p.align().min(8));
             }
-            if f.name == field && f.array == ArrayKind::Single {
-                return Some((pos, p));
-            }
-            pos = pos.checked_add(size.checked_mul(count)?)?;
+            let Some(end) = size.checked_mul(count).and_then(|n| pos.checked_add(n)) else {
+                return (out, None);
+            };
+            out.push(FixedField {
+                field: f,
+                primitive: p,
+                size,
+                count,
+                offset: pos,
+            });
+            pos = end;
         }
-        None
+        (out, Some(pos))
+    }
+
+    /// Byte offset (as [`Schema::fixed_prefix`] counts) of a root-level primitive field that
+    /// every message has at the same place: the fields before it are fixed-size primitives or
+    /// fixed arrays of them. Lets a reader take a message's `timestamp` without decoding the
+    /// rest.
+    pub fn fixed_offset(&self, field: &str, wire: Wire) -> Option<(usize, Primitive)> {
+        self.fixed_prefix(wire)
+            .0
+            .iter()
+            .find(|f| f.field.name == field && f.field.array == ArrayKind::Single)
+            .map(|f| (f.offset, f.primitive))
     }
 
     /// A precomputed layout for a root message made only of fixed-size numeric primitives and
     /// fixed arrays of them (most px4_msgs): each number at a known offset. None for any other
     /// schema.
     pub fn flat_plan(&self, wire: Wire) -> Option<FlatPlan> {
+        let (fields, size) = self.fixed_prefix(wire);
+        let size = size?;
         let mut cells = Vec::new();
-        let mut pos = 0usize;
-        for f in &self.root().fields {
-            let FieldType::Primitive(p) = f.ty else {
-                return None;
-            };
-            if matches!(p, Primitive::Time | Primitive::Duration) {
+        for f in &fields {
+            if matches!(f.primitive, Primitive::Time | Primitive::Duration) {
                 return None;
             }
-            let size = p.size()?;
-            let count = match f.array {
-                ArrayKind::Single => 1,
-                ArrayKind::Fixed(n) => n,
-                _ => return None,
-            };
-            if wire == Wire::Cdr {
-                pos = align_up(pos, p.align().min(8));
+            for i in 0..f.count.min(MAX_EMITTED_ELEMENTS) {
+                cells.push((f.offset.checked_add(i.checked_mul(f.size)?)?, f.primitive));
             }
-            for i in 0..count {
-                if i < MAX_EMITTED_ELEMENTS {
-                    cells.push((pos.checked_add(i.checked_mul(size)?)?, p));
-                }
-            }
-            pos = pos.checked_add(size.checked_mul(count)?)?;
         }
         if cells.is_empty() {
             return None;
         }
-        Some(FlatPlan {
-            cells,
-            size: pos,
-            wire,
-        })
+        Some(FlatPlan { cells, size, wire })
     }
 
     /// Decodes one payload. Appends the numbers to `values`; when `names` is given, appends
@@ -815,6 +852,16 @@ impl Schema {
             Err(e) => Err(e),
         }
     }
+}
+
+/// A root field at a fixed place ([`Schema::fixed_prefix`]).
+struct FixedField<'s> {
+    field: &'s Field,
+    primitive: Primitive,
+    /// Bytes of one element.
+    size: usize,
+    count: usize,
+    offset: usize,
 }
 
 /// See [`Schema::flat_plan`].

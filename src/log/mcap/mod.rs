@@ -1,8 +1,8 @@
 //! The MCAP reader and writer (docs/formats/mcap.md).
 //!
-//! Reading maps the file into memory (memmap2) and walks its records once with the `mcap`
-//! crate's sans-io linear reader (zstd and lz4 chunks, every record length checked against the
-//! file size before anything is allocated). The summary section, when the file has a readable
+//! Reading maps the file into memory (memmap2) and walks its top-level records once, in place
+//! (zstd and lz4 chunks, every record length checked against the file size before anything is
+//! allocated). The summary section, when the file has a readable
 //! one, supplies the channels and schemas up front and its statistics are checked against what
 //! the walk counted; when it is missing or the file is truncated the walk alone is used, every
 //! message before the cut is kept and a warning says where the file ended.
@@ -31,11 +31,10 @@ use std::path::Path;
 use std::sync::{mpsc, Arc};
 
 use mcap::records::{op, MessageHeader, Record};
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
 use mcap::{Compression, McapError, WriteOptions};
 
 use super::px4::{base_topic, Px4Mapper, Px4Topic};
-use super::ros2msg::{FlatBody, FlatPlan, Primitive, Schema, Wire};
+use super::ros2msg::{FlatPlan, Primitive, Schema, Wire};
 use super::{Autopilot, LogData, LogError, Marker, ReadOptions, StreamInfo};
 use crate::signals::{Axis, Channel, Signals};
 use crate::warning::{details, Warning};
@@ -54,7 +53,7 @@ pub use self::writer::{write, write_json, write_with};
 
 const FORMAT: &str = "MCAP";
 
-/// Bytes handed to the linear reader per read request, at least.
+/// Bytes read between two progress reports, at least.
 const FEED: usize = 1 << 18;
 
 /// The topic (after [`base_topic`]) that carries the injected excitation.
