@@ -1,8 +1,9 @@
 //! The choice of the reference models (METHOD §13): every candidate pair of the grid tuned on the
-//! same checked windows (the inner fit once per inner model, reused across the outer models),
-//! the constrained fit where a diagonal gain comes out negative, each candidate predicted on the
-//! plant model and judged admissible or not; the admissible one with the smallest predicted J_r
-//! is chosen (ties: the slower inner ω).
+//! same checked windows (the inner fit once per inner model, reused across the outer models,
+//! every MIMO cross term kept), the constrained fit where a diagonal gain comes out negative,
+//! each candidate predicted on the plant model and judged admissible or not; the admissible ones
+//! ranked by predicted J_r (ties: the slower inner ω). The judge then tunes the first of them in
+//! full (the cross-term test, the intervals) and falls back to the next when that one fails.
 
 use super::doublets::{predict, Prediction};
 use super::gate::{gain_checks, plausibility_checks, prediction_checks, Check, MIN_DELAY_MARGIN};
@@ -169,6 +170,8 @@ pub struct Choice {
     pub chosen: Option<usize>,
     /// Index of the runner-up.
     pub runner_up: Option<usize>,
+    /// The admissible candidates, best first (`chosen` and `runner_up` are its first two).
+    pub ranked: Vec<usize>,
     /// Pairs of the grid.
     pub pairs: usize,
 }
@@ -262,7 +265,7 @@ fn inner_candidates(prepared: &Prepared, spec: Spec, grid: &Grid, cx: &Context) 
     let Some(mi) = second_order(&spec, ts) else {
         return Vec::new();
     };
-    let Ok(free) = prepared.inner(&mi) else {
+    let Ok(free) = prepared.inner_all(&mi) else {
         return Vec::new();
     };
     let negative = [free.p, free.i, free.d]
@@ -329,8 +332,8 @@ fn outer_candidates(
     out
 }
 
-/// Tunes every candidate of `grid` and chooses (METHOD §13); the inner specs are shared out over
-/// two threads.
+/// Tunes every candidate of `grid` and ranks the admissible ones (METHOD §13), each with every
+/// MIMO cross term kept; the inner specs are shared out over the threads.
 ///
 /// # Errors
 /// [`TuneError`] only when no candidate could be tuned at all (the first inner fit's error).
@@ -340,7 +343,7 @@ pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, 
     } else {
         grid.inner.clone()
     };
-    let mut candidates: Vec<Candidate> =
+    let candidates: Vec<Candidate> =
         crate::parallel::map(&inner, |s| inner_candidates(prepared, *s, grid, cx))
             .into_iter()
             .flatten()
@@ -365,18 +368,12 @@ pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, 
             jx.total_cmp(&jy)
         }
     });
-    let chosen = ranked.first().copied();
-    // the chosen candidate's full delay margin
-    if let Some(i) = chosen {
-        let c = &mut candidates[i];
-        let (p, _) = assess(&c.result, None, cx, super::closed_loop::DM_MAX);
-        c.prediction = p;
-    }
     Ok(Choice {
         pairs: inner.len() * grid.outer.len(),
         candidates,
-        chosen,
+        chosen: ranked.first().copied(),
         runner_up: ranked.get(1).copied(),
+        ranked,
     })
 }
 

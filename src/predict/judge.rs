@@ -2,7 +2,7 @@
 //! candidates, the plant model, the prediction of the tuned gains and of the log's controller,
 //! and every check the result fails.
 
-use super::choose::{assess, choose, Choice, Context, Grid};
+use super::choose::{assess, choose, Candidate, Choice, Context, Grid};
 use super::doublets::{predict, Prediction};
 use super::gate::Check;
 use super::plant::{self, PlantModel};
@@ -170,45 +170,73 @@ pub fn tune_judged(
                 logged: logged.as_ref(),
             };
             let choice = choose(&prepared, grid, &cx)?;
-            let summary = summarise(&choice);
-            let pick = choice.chosen.or_else(|| {
-                let best = choice
-                    .closest(1)
-                    .first()
-                    .map(|c| (c.inner, c.outer, c.constrained));
-                choice
-                    .candidates
-                    .iter()
-                    .position(|c| Some((c.inner, c.outer, c.constrained)) == best)
-            });
-            let Some(i) = pick else {
-                return Err(TuneError::NoExcitation);
-            };
-            let mut c = choice
-                .candidates
-                .into_iter()
-                .nth(i)
-                .ok_or(TuneError::NoExcitation)?;
-            // the chosen pair tuned in full: the outer cross-term test and the intervals (§14),
-            // then judged again on what is written
-            let (mi, mo) = (c.result.inner.clone(), c.result.outer.clone());
-            let (result, why) = tune_pair(&prepared, &mi, mo, c.constrained)?;
-            let (prediction, failed) =
-                assess(&result, why.as_deref(), &cx, super::closed_loop::DM_MAX);
-            c.prediction = prediction.map(|p| with_interval(p, cx.plant, &result));
-            c.result = result;
-            c.failed = failed;
+            let (choice, c) = settle(&prepared, choice, &cx)?;
             let baseline = predict_baseline(&c.result.outer);
             Ok(Judged {
                 result: c.result,
                 plant,
                 prediction: c.prediction,
                 baseline,
-                choice: Some(summary),
+                choice: Some(summarise(&choice)),
                 failed: c.failed,
             })
         }
     }
+}
+
+/// At most this many of the ranked candidates are tuned in full before the choice gives up on
+/// the admissible ones failing their full tuning.
+pub const MAX_FULL_TUNES: usize = 4;
+
+/// The chosen pair tuned in full (the cross-term test and the intervals of METHOD §14) and
+/// judged again on what is written; when that fails, the next ranked candidate (at most
+/// [`MAX_FULL_TUNES`]), each failed one marked with the checks it failed. None admissible: the
+/// closest candidate, tuned in full, with what it fails.
+fn settle(
+    prepared: &Prepared,
+    mut choice: Choice,
+    cx: &Context,
+) -> Result<(Choice, Candidate), TuneError> {
+    let full = |c: &Candidate| -> Result<Candidate, TuneError> {
+        let (mi, mo) = (c.result.inner.clone(), c.result.outer.clone());
+        let (result, why) = tune_pair(prepared, &mi, mo, c.constrained)?;
+        let (prediction, failed) = assess(&result, why.as_deref(), cx, super::closed_loop::DM_MAX);
+        Ok(Candidate {
+            prediction: prediction.map(|p| with_interval(p, cx.plant, &result)),
+            result,
+            failed,
+            ..c.clone()
+        })
+    };
+    let ranked = std::mem::take(&mut choice.ranked);
+    let mut first_failure = None;
+    for (k, &i) in ranked.iter().take(MAX_FULL_TUNES).enumerate() {
+        let c = full(&choice.candidates[i])?;
+        if c.failed.is_empty() {
+            choice.chosen = Some(i);
+            choice.runner_up = ranked.get(k + 1).copied();
+            choice.ranked = ranked[k..].to_vec();
+            return Ok((choice, c));
+        }
+        choice.candidates[i].failed.clone_from(&c.failed);
+        first_failure.get_or_insert(c);
+    }
+    choice.chosen = None;
+    choice.runner_up = None;
+    if let Some(c) = first_failure {
+        return Ok((choice, c));
+    }
+    let best = choice
+        .closest(1)
+        .first()
+        .map(|c| (c.inner, c.outer, c.constrained));
+    let i = choice
+        .candidates
+        .iter()
+        .position(|c| Some((c.inner, c.outer, c.constrained)) == best)
+        .ok_or(TuneError::NoExcitation)?;
+    let c = full(&choice.candidates[i])?;
+    Ok((choice, c))
 }
 
 /// The prediction with the interval of its J_r from the gains' covariance, when both exist.

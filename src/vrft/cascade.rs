@@ -744,6 +744,21 @@ impl<'a> Prepared<'a> {
     /// [`TuneError::Solve`] when a fit fails, [`TuneError::NoWindowForAxis`] in SISO.
     pub fn inner(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
         let opts = self.ctx.opts;
+        let full = self.inner_all(mi)?;
+        match (opts.mode, opts.cross_terms, &opts.fixed_inner) {
+            (Mode::Mimo, CrossTerms::Significant, None) => self.inner_significant(full),
+            _ => Ok(full),
+        }
+    }
+
+    /// [`Prepared::inner`] with every MIMO cross term kept whatever `--cross-terms` says (the
+    /// fit the choice of METHOD §13 ranks the candidates on; the chosen pair is then tuned with
+    /// the cross-term test).
+    ///
+    /// # Errors
+    /// As [`Prepared::inner`].
+    pub fn inner_all(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
+        let opts = self.ctx.opts;
         if let Some([p, i, d]) = opts.fixed_inner {
             let dg = |m: Mat2| match opts.mode {
                 Mode::Siso => Matrix2::new(m[(0, 0)], 0.0, 0.0, m[(1, 1)]),
@@ -763,7 +778,7 @@ impl<'a> Prepared<'a> {
             Mode::Mimo => self.inner_mimo(mi, &[])?,
             Mode::Siso => self.inner_siso(mi)?,
         };
-        let full = InnerFit {
+        Ok(InnerFit {
             model: mi.clone(),
             p,
             i,
@@ -771,11 +786,7 @@ impl<'a> Prepared<'a> {
             loops,
             warnings: Vec::new(),
             fixed: Vec::new(),
-        };
-        match (opts.mode, opts.cross_terms) {
-            (Mode::Mimo, CrossTerms::Significant) => self.inner_significant(full),
-            _ => Ok(full),
-        }
+        })
     }
 
     /// The MIMO inner fit with the θ entries in `fixed` held at 0.
