@@ -12,6 +12,8 @@ use super::resample::{snap_ts, to_grid};
 use super::{Channel, RawSignals, Signals};
 use crate::warning::Warning;
 
+mod fast;
+
 /// Why a canonical CSV could not be read. Every variant names the file; those about a value name
 /// the line (1-based, the header is line 1) and the column.
 #[derive(Debug, thiserror::Error)]
@@ -207,8 +209,10 @@ pub fn read_path(path: &Path) -> Result<CsvRecord, CsvError> {
     read_path_with_progress(path, &|_| {})
 }
 
-/// [`read_path`], calling `progress` with the bytes read so far every few thousand rows (for a
-/// progress line).
+/// [`read_path`], calling `progress` with the bytes read so far (for a progress line).
+///
+/// The file is memory-mapped and, in the plain case (module `fast`), parsed in parallel; a file
+/// that cannot be mapped (a pipe) or is not plain is read by the general path.
 ///
 /// # Errors
 /// As [`read_path`].
@@ -217,7 +221,17 @@ pub fn read_path_with_progress(path: &Path, progress: &dyn Fn(u64)) -> Result<Cs
         path: path.to_path_buf(),
         source,
     })?;
-    read_observed(std::io::BufReader::new(file), path, progress)
+    let len = file.metadata().map(|m| m.len()).unwrap_or(0);
+    // SAFETY: a read-only private map; if another process truncates the file while it is read
+    // the bytes may change under us (or a page fault raise SIGBUS), the documented limit of
+    // reading by memory map, as for the logs (`log::mapped`).
+    let map = (len > 0 && file.metadata().is_ok_and(|m| m.is_file()))
+        .then(|| unsafe { memmap2::Mmap::map(&file) }.ok())
+        .flatten();
+    match map {
+        Some(map) => read_bytes(&map, path, progress),
+        None => read_observed(std::io::BufReader::new(file), path, progress),
+    }
 }
 
 /// Reads a canonical CSV from any reader; `path` is used in messages only.
@@ -228,18 +242,161 @@ pub fn read<R: std::io::Read>(input: R, path: &Path) -> Result<CsvRecord, CsvErr
     read_observed(input, path, &|_| {})
 }
 
+/// Reads a canonical CSV held in memory: the plain case in parallel, else the general path.
+///
+/// # Errors
+/// See [`read_path`].
+pub fn read_bytes(
+    bytes: &[u8],
+    path: &Path,
+    progress: &dyn Fn(u64),
+) -> Result<CsvRecord, CsvError> {
+    progress(0);
+    let plain_start = !matches!(
+        bytes.first(),
+        None | Some(b'#' | b'\n' | b'\r' | b' ' | b'\t')
+    );
+    let header_end = bytes.iter().position(|&b| b == b'\n');
+    if let (true, Some(end)) = (plain_start, header_end) {
+        let head_line = &bytes[..end];
+        let plain_head = !head_line.contains(&b'"')
+            && head_line.iter().filter(|&&b| b == b'\r').count()
+                == usize::from(head_line.last() == Some(&b'\r'));
+        if plain_head {
+            let mut rdr = reader(head_line);
+            if let Some(Ok(head)) = rdr.records().next() {
+                let (pos, warnings) = columns(&head, path)?;
+                if let Some(rows) = fast::parse(&bytes[end + 1..], 2, &pos, head.len()) {
+                    progress(bytes.len() as u64);
+                    if rows.time_s.len() >= 2 {
+                        return on_grid(rows.time_s, rows.data, &rows.lines, warnings, path);
+                    }
+                }
+            }
+        }
+    }
+    read_observed(bytes, path, progress)
+}
+
+/// The `csv` reader of the general path.
+fn reader<R: std::io::Read>(input: R) -> csv::Reader<R> {
+    csv::ReaderBuilder::new()
+        .has_headers(false)
+        .flexible(true)
+        .trim(csv::Trim::All)
+        .comment(Some(b'#'))
+        .from_reader(input)
+}
+
+/// The file's column of time and of each channel (slot 0 time, 1.. the channels), from the
+/// header, and the warning for the columns it ignores.
+fn columns(head: &csv::StringRecord, path: &Path) -> Result<(Vec<usize>, Vec<Warning>), CsvError> {
+    let p = || path.to_path_buf();
+    let mut pos: [Option<usize>; 13] = [None; 13];
+    let mut ignored = Vec::new();
+    for (i, name) in head.iter().enumerate() {
+        let name = name.trim_start_matches('\u{feff}');
+        let slot = if name == "time_s" {
+            Some(0)
+        } else {
+            Channel::from_name(name).map(|c| c.index() + 1)
+        };
+        let first = match slot {
+            Some(s) => pos[s].replace(i),
+            None => {
+                ignored.push(name.to_string());
+                let twice = head.iter().filter(|h| *h == name).count() > 1;
+                let first = head.iter().position(|h| h == name).unwrap_or(0);
+                (twice && first != i).then_some(first)
+            }
+        };
+        if let Some(first) = first {
+            return Err(CsvError::DuplicateColumn {
+                path: p(),
+                column: name.to_string(),
+                first: first + 1,
+                second: i + 1,
+            });
+        }
+    }
+    for (s, c) in pos.iter().enumerate() {
+        if c.is_none() {
+            let column = if s == 0 {
+                "time_s"
+            } else {
+                Channel::ALL[s - 1].name()
+            };
+            return Err(CsvError::MissingColumn {
+                path: p(),
+                column,
+                expected: header(),
+                hint: header_hint(head, column),
+            });
+        }
+    }
+    let mut warnings = Vec::new();
+    if !ignored.is_empty() {
+        warnings.push(Warning::IgnoredColumns {
+            path: path.display().to_string(),
+            columns: ignored,
+        });
+    }
+    Ok((pos.iter().map(|c| c.unwrap_or(0)).collect(), warnings))
+}
+
+/// The names of the slots: `time_s`, then the channels.
+fn slot_names() -> Vec<&'static str> {
+    std::iter::once("time_s")
+        .chain(Channel::ALL.iter().map(|c| c.name()))
+        .collect()
+}
+
+/// A field's value, checked: a number, finite, not too large.
+fn value(
+    text: &str,
+    line: u64,
+    column: &'static str,
+    col: usize,
+    path: &Path,
+) -> Result<f64, CsvError> {
+    let (p, text_) = (|| path.to_path_buf(), || text.to_string());
+    let v: f64 = text.parse().map_err(|_| CsvError::BadNumber {
+        path: p(),
+        line,
+        column,
+        col_no: col + 1,
+        text: text_(),
+    })?;
+    if !v.is_finite() {
+        return Err(CsvError::NotFinite {
+            path: p(),
+            line,
+            column,
+            col_no: col + 1,
+            text: text_(),
+        });
+    }
+    if v.abs() > MAX_MAGNITUDE {
+        return Err(CsvError::TooLarge {
+            path: p(),
+            line,
+            column,
+            col_no: col + 1,
+            text: text_(),
+            limit: MAX_MAGNITUDE,
+        });
+    }
+    Ok(v)
+}
+
+/// The general path: every record through the `csv` reader, each field checked.
 fn read_observed<R: std::io::Read>(
     input: R,
     path: &Path,
     progress: &dyn Fn(u64),
 ) -> Result<CsvRecord, CsvError> {
     let p = || path.to_path_buf();
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(input);
+    let mut rdr = reader(input);
     let mut records = rdr.records();
     let malformed = |e: csv::Error| match e.kind() {
         csv::ErrorKind::Io(_) => CsvError::Io {
@@ -261,70 +418,8 @@ fn read_observed<R: std::io::Read>(
         }
         Some(r) => r.map_err(malformed)?,
     };
-    let mut warnings = Vec::new();
-    // column index in the file for time and each channel
-    let mut pos: [Option<usize>; 13] = [None; 13];
-    let mut ignored = Vec::new();
-    for (i, name) in head.iter().enumerate() {
-        let name = name.trim_start_matches('\u{feff}');
-        let slot = if name == "time_s" {
-            Some(0)
-        } else {
-            Channel::from_name(name).map(|c| c.index() + 1)
-        };
-        match slot {
-            Some(s) => {
-                if let Some(first) = pos[s] {
-                    return Err(CsvError::DuplicateColumn {
-                        path: p(),
-                        column: name.to_string(),
-                        first: first + 1,
-                        second: i + 1,
-                    });
-                }
-                pos[s] = Some(i);
-            }
-            None => {
-                if head.iter().filter(|h| *h == name).count() > 1 {
-                    let first = head.iter().position(|h| h == name).unwrap_or(0);
-                    if first != i {
-                        return Err(CsvError::DuplicateColumn {
-                            path: p(),
-                            column: name.to_string(),
-                            first: first + 1,
-                            second: i + 1,
-                        });
-                    }
-                }
-                ignored.push(name.to_string())
-            }
-        }
-    }
-    for (s, c) in pos.iter().enumerate() {
-        if c.is_none() {
-            let column = if s == 0 {
-                "time_s"
-            } else {
-                Channel::ALL[s - 1].name()
-            };
-            return Err(CsvError::MissingColumn {
-                path: p(),
-                column,
-                expected: header(),
-                hint: header_hint(&head, column),
-            });
-        }
-    }
-    if !ignored.is_empty() {
-        warnings.push(Warning::IgnoredColumns {
-            path: path.display().to_string(),
-            columns: std::mem::take(&mut ignored),
-        });
-    }
-    let pos: Vec<usize> = pos.iter().map(|c| c.unwrap_or(0)).collect();
-    let names: Vec<&'static str> = std::iter::once("time_s")
-        .chain(Channel::ALL.iter().map(|c| c.name()))
-        .collect();
+    let (pos, warnings) = columns(&head, path)?;
+    let names = slot_names();
     let mut time_s: Vec<f64> = Vec::new();
     let mut lines: Vec<u64> = Vec::new();
     let mut data: [Vec<f64>; 12] = Default::default();
@@ -346,49 +441,23 @@ fn read_observed<R: std::io::Read>(
             });
         }
         for (s, &col) in pos.iter().enumerate() {
-            let text = rec.get(col).unwrap_or("");
-            let v: f64 = text.parse().map_err(|_| CsvError::BadNumber {
-                path: p(),
-                line,
-                column: names[s],
-                col_no: col + 1,
-                text: text.to_string(),
-            })?;
-            if !v.is_finite() {
-                return Err(CsvError::NotFinite {
-                    path: p(),
-                    line,
-                    column: names[s],
-                    col_no: col + 1,
-                    text: text.to_string(),
-                });
-            }
-            if v.abs() > MAX_MAGNITUDE {
-                return Err(CsvError::TooLarge {
-                    path: p(),
-                    line,
-                    column: names[s],
-                    col_no: col + 1,
-                    text: text.to_string(),
-                    limit: MAX_MAGNITUDE,
-                });
-            }
-            if s == 0 {
-                if let Some(&prev) = time_s.last() {
-                    if v <= prev {
-                        return Err(CsvError::TimeNotIncreasing {
-                            path: p(),
-                            line,
-                            prev,
-                            t: v,
-                        });
-                    }
-                }
-                time_s.push(v);
-                lines.push(line);
-            } else {
+            let v = value(rec.get(col).unwrap_or(""), line, names[s], col, path)?;
+            if s > 0 {
                 data[s - 1].push(v);
+                continue;
             }
+            if let Some(&prev) = time_s.last() {
+                if v <= prev {
+                    return Err(CsvError::TimeNotIncreasing {
+                        path: p(),
+                        line,
+                        prev,
+                        t: v,
+                    });
+                }
+            }
+            time_s.push(v);
+            lines.push(line);
         }
     }
     if time_s.len() < 2 {
@@ -555,5 +624,84 @@ mod tests {
         let r = read(moved.as_bytes(), Path::new("m.csv")).unwrap();
         assert_eq!(r.signals.data, s.data);
         assert_eq!(r.warnings.len(), 1);
+    }
+
+    /// Both paths on the same bytes: the same record, or the same error message.
+    fn same_as_general(bytes: &[u8]) {
+        let path = Path::new("f.csv");
+        let fast = read_bytes(bytes, path, &|_| {});
+        let general = read(bytes, path);
+        match (fast, general) {
+            (Ok(a), Ok(b)) => {
+                assert_eq!(a.signals.time_s, b.signals.time_s);
+                assert_eq!(a.signals.data, b.signals.data);
+                assert_eq!(a.signals.ts, b.signals.ts);
+                assert_eq!(format!("{:?}", a.warnings), format!("{:?}", b.warnings));
+            }
+            (Err(a), Err(b)) => assert_eq!(a.to_string(), b.to_string()),
+            (a, b) => panic!("fast {:?} general {:?}", a.map(|_| ()), b.map(|_| ())),
+        }
+    }
+
+    #[test]
+    fn the_parallel_path_reads_what_the_general_path_reads() {
+        let s = sample(3000); // about 600 kB: several pieces
+        let mut buf = Vec::new();
+        write(&s, &mut buf).unwrap();
+        let text = String::from_utf8(buf).unwrap();
+        let r = read_bytes(text.as_bytes(), Path::new("f.csv"), &|_| {}).unwrap();
+        assert_eq!(r.signals.data, s.data);
+        let lines: Vec<&str> = text.lines().collect();
+        // the plain file goes by the parallel path, a quoted field by the general one
+        let body = &text.as_bytes()[lines[0].len() + 1..];
+        let pos: Vec<usize> = (0..13).collect();
+        assert_eq!(fast::parse(body, 2, &pos, 13).unwrap().lines[1], 3);
+        assert!(fast::parse(text.replacen(",0", ",\"0\"", 1).as_bytes(), 2, &pos, 13).is_none());
+        let with = |k: usize, f: &dyn Fn(&str) -> String| {
+            let mut v: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+            v[k] = f(&v[k]);
+            v.join("\n") + "\n"
+        };
+        let cases: Vec<String> = vec![
+            text.clone(),
+            text.replace('\n', "\r\n"),
+            with(1500, &|l| format!("# a comment\n{l}")),
+            with(1500, &|l| format!("\n{l}")),
+            with(1500, &|l| format!("   \n{l}")),
+            with(2999, &|l| l.replacen(',', ", ", 3)),
+            with(2000, &|l| l.replacen(',', ",\"1\",", 1)),
+            with(2000, &|l| l.replacen(',', ",x,", 1)),
+            with(2000, &|l| l.rsplit_once(',').unwrap().0.to_string()),
+            with(2000, &|l| l.replacen(',', ",NaN,", 1).replacen(",", "", 1)),
+            with(2000, &|l| format!("{l},extra")),
+            with(2000, &|l| {
+                l.replacen(',', ",1e200,", 1).replacen(",", "", 1)
+            }),
+            with(2000, &|l| {
+                l.replacen(',', ",1e-400,", 1).replacen(",", "", 1)
+            }),
+            with(2000, &|l| {
+                l.replacen(',', ",\u{e9},", 1).replacen(",", "", 1)
+            }),
+            with(2001, &|_| lines[2000].to_string()),
+            with(1, &|l| format!("{l}\r")),
+            with(0, &|l| format!("{l},extra")),
+            with(0, &|l| format!("\u{feff}{l}")),
+            with(0, &|l| l.replace("roll,", "roll_x,")),
+            format!("# head comment\n{text}"),
+            lines[..2].join("\n"),
+            lines[0].to_string(),
+        ];
+        for (i, c) in cases.iter().enumerate() {
+            eprintln!("case {i}");
+            same_as_general(c.as_bytes());
+        }
+        // time going back across a piece edge (pieces are at least 64 KiB)
+        let v: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
+        for k in [400, 800, 1600, 2400] {
+            let mut w = v.clone();
+            w.swap(k, k + 1);
+            same_as_general((w.join("\n") + "\n").as_bytes());
+        }
     }
 }

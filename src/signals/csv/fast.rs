@@ -1,0 +1,323 @@
+//! The plain case of a canonical CSV body, parsed in parallel: ASCII fields separated by `,`,
+//! rows ended by `\n` or `\r\n`, `#` comment lines and empty lines, numbers in the decimal form
+//! `[+-]digits[.digits][e[+-]digits]`, every value finite, at most `MAX_MAGNITUDE` and time
+//! increasing. The body is split at line boundaries into one piece per thread share and each
+//! piece parsed on its own. Anything outside the plain case (a quote, a non-ASCII byte, a short
+//! row, a field that is not such a number, a value the checks refuse) gives `None`, and the
+//! caller reads the file by the general path, which finds the first problem and names its line
+//! and column; so this path never decides an error and returns exactly what the general path
+//! returns for the files it accepts (the same values: a decimal number is converted exactly as
+//! `str::parse::<f64>` does, correctly rounded).
+
+use super::MAX_MAGNITUDE;
+
+/// Slot of a field that is not read.
+const SKIP: u8 = u8::MAX;
+
+/// The rows of a body: time, the 12 channels, and each row's 1-based line number.
+pub(super) struct Rows {
+    pub(super) time_s: Vec<f64>,
+    pub(super) data: [Vec<f64>; 12],
+    pub(super) lines: Vec<u64>,
+}
+
+/// One piece's rows, with its line numbers counted from the piece's start.
+struct Piece {
+    cols: [Vec<f64>; 13],
+    lines: Vec<u64>,
+    newlines: u64,
+}
+
+/// Parses `body` (what follows the header line; its first line is line `first_line`) with the
+/// file's column `pos[s]` read into slot `s` (0 time, 1.. the channels) and rows of at least
+/// `width` fields. `None` outside the plain case (see the module doc).
+pub(super) fn parse(body: &[u8], first_line: u64, pos: &[usize], width: usize) -> Option<Rows> {
+    let mut slots = vec![SKIP; width];
+    for (s, &c) in pos.iter().enumerate() {
+        *slots.get_mut(c)? = u8::try_from(s).ok()?;
+    }
+    let pieces = split(body, 4 * crate::parallel::threads());
+    let parsed = crate::parallel::map(&pieces, |p| piece(p, &slots, width));
+    let parsed: Vec<Piece> = parsed.into_iter().collect::<Option<_>>()?;
+    let total: usize = parsed.iter().map(|p| p.lines.len()).sum();
+    let mut cols: [Vec<f64>; 13] = std::array::from_fn(|_| Vec::with_capacity(total));
+    let mut lines = Vec::with_capacity(total);
+    let mut offset = first_line;
+    for p in &parsed {
+        // time increases across the pieces' edges too
+        if let (Some(&prev), Some(&next)) = (cols[0].last(), p.cols[0].first()) {
+            if next <= prev {
+                return None;
+            }
+        }
+        for (c, v) in cols.iter_mut().zip(&p.cols) {
+            c.extend_from_slice(v);
+        }
+        lines.extend(p.lines.iter().map(|l| l + offset));
+        offset += p.newlines;
+    }
+    let [time_s, data @ ..] = cols;
+    Some(Rows {
+        time_s,
+        data,
+        lines,
+    })
+}
+
+/// `body` cut into about `n` pieces, each ending just after a `\n` (the last at the end).
+fn split(body: &[u8], n: usize) -> Vec<&[u8]> {
+    let size = body.len().div_ceil(n.max(1)).max(1 << 16);
+    let mut out = Vec::new();
+    let mut rest = body;
+    while !rest.is_empty() {
+        let cut = if rest.len() <= size {
+            rest.len()
+        } else {
+            rest[size..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .map_or(rest.len(), |i| size + i + 1)
+        };
+        let (a, b) = rest.split_at(cut);
+        out.push(a);
+        rest = b;
+    }
+    out
+}
+
+/// The rows of one piece, `None` outside the plain case.
+fn piece(b: &[u8], slots: &[u8], width: usize) -> Option<Piece> {
+    let guess = b
+        .iter()
+        .position(|&c| c == b'\n')
+        .map_or(1, |l| b.len() / (l + 1) + 1);
+    let mut cols: [Vec<f64>; 13] = std::array::from_fn(|_| Vec::with_capacity(guess));
+    let mut lines = Vec::with_capacity(guess);
+    let (mut k, mut newlines) = (0usize, 0u64);
+    let mut row = [0.0f64; 13];
+    while k < b.len() {
+        match b[k] {
+            b'\n' => {
+                newlines += 1;
+                k += 1;
+                continue;
+            }
+            b'#' => {
+                k += comment(&b[k..])?;
+                newlines += 1;
+                continue;
+            }
+            _ => {}
+        }
+        let line = newlines;
+        let mut field = 0usize;
+        loop {
+            k += blanks(&b[k..]);
+            match slots.get(field) {
+                Some(&s) if s != SKIP => {
+                    let (v, len) = number(&b[k..])?;
+                    row[usize::from(s)] = v;
+                    k += len;
+                }
+                _ => k += other(&b[k..])?,
+            }
+            k += blanks(&b[k..]);
+            field += 1;
+            match b.get(k) {
+                Some(b',') => k += 1,
+                Some(b'\n') => {
+                    k += 1;
+                    newlines += 1;
+                    break;
+                }
+                Some(b'\r') if b.get(k + 1) == Some(&b'\n') => {
+                    k += 2;
+                    newlines += 1;
+                    break;
+                }
+                None => break,
+                Some(_) => return None,
+            }
+        }
+        if field < width || row.iter().any(|v| v.abs() > MAX_MAGNITUDE) {
+            return None;
+        }
+        if cols[0].last().is_some_and(|&prev| row[0] <= prev) {
+            return None;
+        }
+        for (c, v) in cols.iter_mut().zip(row) {
+            c.push(v);
+        }
+        lines.push(line);
+    }
+    Some(Piece {
+        cols,
+        lines,
+        newlines,
+    })
+}
+
+/// Length of a comment line with its `\n` (ASCII, no lone `\r`).
+fn comment(b: &[u8]) -> Option<usize> {
+    let end = b.iter().position(|&c| c == b'\n').unwrap_or(b.len());
+    let text = &b[..end];
+    let lone_cr = text
+        .iter()
+        .enumerate()
+        .any(|(i, &c)| c == b'\r' && i + 1 != text.len());
+    if lone_cr || !text.is_ascii() {
+        return None;
+    }
+    Some((end + 1).min(b.len()))
+}
+
+/// Leading spaces and tabs.
+fn blanks(b: &[u8]) -> usize {
+    b.iter().take_while(|&&c| c == b' ' || c == b'\t').count()
+}
+
+/// Length of a field that is not read: up to the next `,` or line end; printable ASCII only,
+/// no quote.
+fn other(b: &[u8]) -> Option<usize> {
+    let n = b
+        .iter()
+        .take_while(|&&c| c != b',' && c != b'\n' && c != b'\r')
+        .count();
+    let plain = b[..n]
+        .iter()
+        .all(|&c| (c == b'\t' || (b' '..=b'~').contains(&c)) && c != b'"');
+    plain.then_some(n)
+}
+
+/// Appends the leading decimal digits of `b` to `mant` (eight at a time where it can), `None`
+/// on overflow; returns how many there were.
+fn digits_into(b: &[u8], mant: &mut Option<u64>) -> usize {
+    let mut i = 0;
+    while let Some(chunk) = b.get(i..i + 8) {
+        let mut w = [0u8; 8];
+        w.copy_from_slice(chunk);
+        let v = u64::from_le_bytes(w);
+        // all eight bytes in b'0'..=b'9'
+        let low = v.wrapping_sub(0x3030_3030_3030_3030);
+        let high = v.wrapping_add(0x4646_4646_4646_4646);
+        if (low | high) & 0x8080_8080_8080_8080 != 0 {
+            break;
+        }
+        // pairs, then fours, then all eight (most significant digit first in memory)
+        let v = low.wrapping_mul(10).wrapping_add(low >> 8) & 0x00FF_00FF_00FF_00FF;
+        let v = v.wrapping_mul(100).wrapping_add(v >> 16) & 0x0000_FFFF_0000_FFFF;
+        let v = v.wrapping_mul(10_000).wrapping_add(v >> 32) & 0xFFFF_FFFF;
+        *mant = mant.and_then(|m| m.checked_mul(100_000_000)?.checked_add(v));
+        i += 8;
+    }
+    while let Some(d) = b.get(i).map(|c| c.wrapping_sub(b'0')).filter(|&d| d < 10) {
+        *mant = mant.and_then(|m| m.checked_mul(10)?.checked_add(u64::from(d)));
+        i += 1;
+    }
+    i
+}
+
+/// Exact powers of ten 10^0..=10^22 (each a double).
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// A decimal number at the start of `b` and its length: `[+-](d+[.d*]|.d+)[(e|E)[+-]d+]`.
+/// With at most 2^53 as the digits' integer and a power of ten within ±22, both operands are
+/// exact and the one product or quotient is the correctly rounded value (Clinger's fast path);
+/// otherwise the text goes to `str::parse`. Either way the value is `str::parse`'s.
+fn number(b: &[u8]) -> Option<(f64, usize)> {
+    let mut i = usize::from(matches!(b.first(), Some(b'+' | b'-')));
+    // the digits as one integer (`None` once it overflows), and the power of ten
+    let mut mant = Some(0u64);
+    let start = i;
+    i += digits_into(&b[i..], &mut mant);
+    let mut digits = i - start;
+    let mut exp = 0i64;
+    if b.get(i) == Some(&b'.') {
+        i += 1;
+        let frac = digits_into(&b[i..], &mut mant);
+        i += frac;
+        digits += frac;
+        exp = -(frac as i64);
+    }
+    let digit = |i: usize| b.get(i).map(|c| c.wrapping_sub(b'0')).filter(|&d| d < 10);
+    if digits == 0 {
+        return None;
+    }
+    if matches!(b.get(i), Some(b'e' | b'E')) {
+        let negative = b.get(i + 1) == Some(&b'-');
+        let mut j = i + 1 + usize::from(matches!(b.get(i + 1), Some(b'+' | b'-')));
+        let first = j;
+        let mut e = 0i64;
+        while let Some(d) = digit(j) {
+            e = (e * 10 + i64::from(d)).min(100_000);
+            j += 1;
+        }
+        if j == first {
+            return None;
+        }
+        exp += if negative { -e } else { e };
+        i = j;
+    }
+    let mant = mant.filter(|&m| m <= 1 << 53 && (-22..=22).contains(&exp));
+    if let Some(mant) = mant {
+        let m = mant as f64;
+        let v = if exp < 0 {
+            m / POW10[exp.unsigned_abs() as usize]
+        } else {
+            m * POW10[exp as usize]
+        };
+        return Some((if b[0] == b'-' { -v } else { v }, i));
+    }
+    let v: f64 = std::str::from_utf8(&b[..i]).ok()?.parse().ok()?;
+    v.is_finite().then_some((v, i))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::number;
+
+    #[test]
+    fn numbers_are_those_of_str_parse() {
+        let cases = [
+            "0",
+            "-0",
+            "+1",
+            "1.",
+            ".5",
+            "-.5",
+            "10",
+            "10.004",
+            "0.0007560223684054951",
+            "-0.00006938442488565869",
+            "1e5",
+            "1E-5",
+            "2.5e+3",
+            "123456789012345678901234",
+            "9007199254740993",
+            "0.1",
+            "0.30000000000000004",
+            "1e22",
+            "1e23",
+            "4.9e-324",
+            "1.7976931348623157e308",
+            "00012.50",
+            "3.14159265358979323846",
+        ];
+        for c in cases {
+            let want: f64 = c.parse().unwrap();
+            let (got, len) = number(c.as_bytes()).unwrap();
+            assert_eq!(len, c.len(), "{c}");
+            assert_eq!(got.to_bits(), want.to_bits(), "{c}");
+        }
+        for c in ["", "-", ".", "e5", "inf", "NaN", "+.e1"] {
+            assert!(number(c.as_bytes()).is_none(), "{c}");
+        }
+        // stops at what is not part of the number; an exponent needs digits
+        assert_eq!(number(b"1.5,2").unwrap().1, 3);
+        assert!(number(b"1e").is_none());
+        assert!(number(b"1e+").is_none());
+    }
+}
