@@ -8,7 +8,7 @@
 use super::doublets::{predict, Prediction};
 use super::gate::{gain_checks, plausibility_checks, prediction_checks, Check, MIN_DELAY_MARGIN};
 use super::plant::PlantModel;
-use crate::vrft::cascade::{InnerFit, Prepared};
+use crate::vrft::cascade::{InnerFit, OuterParts, Prepared};
 use crate::vrft::{Gains, ReferenceModel, ReferenceSpec, TuneError, TuneResult};
 
 /// A second-order model `(ω, ζ, d)`.
@@ -260,7 +260,12 @@ fn second_order(s: &Spec, ts: f64) -> Option<ReferenceModel> {
 
 /// The candidates of one inner model: the unconstrained fit and, where it has a negative
 /// diagonal gain, the constrained fit, each with every outer model.
-fn inner_candidates(prepared: &Prepared, spec: Spec, grid: &Grid, cx: &Context) -> Vec<Candidate> {
+fn inner_candidates(
+    prepared: &Prepared,
+    spec: Spec,
+    outer: &Outer,
+    cx: &Context,
+) -> Vec<Candidate> {
     let ts = prepared.signals().ts;
     let Some(mi) = second_order(&spec, ts) else {
         return Vec::new();
@@ -284,30 +289,31 @@ fn inner_candidates(prepared: &Prepared, spec: Spec, grid: &Grid, cx: &Context) 
             &fit,
             spec,
             constrained,
-            grid,
+            outer,
             cx,
         ));
     }
     out
 }
 
+/// The outer models of the grid with the parts of their outer blocks that every inner fit
+/// shares.
+type Outer = Vec<(Spec, ReferenceModel, OuterParts)>;
+
 fn outer_candidates(
     prepared: &Prepared,
     fit: &InnerFit,
     spec: Spec,
     constrained: bool,
-    grid: &Grid,
+    outer_models: &Outer,
     cx: &Context,
 ) -> Vec<Candidate> {
-    let ts = prepared.signals().ts;
     let ri = prepared.rate_setpoint(fit);
     let mut out = Vec::new();
-    for o in &grid.outer {
-        let Some(mo) = second_order(o, ts) else {
-            continue;
-        };
+    for (o, mo, parts) in outer_models {
+        let mo = mo.clone();
         let outer = match &ri {
-            Ok(ri) => match prepared.outer(ri, &mo) {
+            Ok(ri) => match prepared.outer_with(ri, parts) {
                 Ok(x) => x,
                 Err(_) => continue,
             },
@@ -343,8 +349,14 @@ pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, 
     } else {
         grid.inner.clone()
     };
+    let ts = prepared.signals().ts;
+    let outer: Outer = grid
+        .outer
+        .iter()
+        .filter_map(|o| second_order(o, ts).map(|mo| (*o, mo.clone(), prepared.outer_parts(&mo))))
+        .collect();
     let candidates: Vec<Candidate> =
-        crate::parallel::map(&inner, |s| inner_candidates(prepared, *s, grid, cx))
+        crate::parallel::map(&inner, |s| inner_candidates(prepared, *s, &outer, cx))
             .into_iter()
             .flatten()
             .collect();

@@ -529,6 +529,36 @@ impl Ctx<'_> {
         }
     }
 
+    /// Filtered signals per axis held per instrument: angle and instrument (`Excitation`,
+    /// `Setpoint`), or the angle alone.
+    fn outer_per(&self) -> usize {
+        match self.opts.instrument {
+            Instrument::Excitation | Instrument::Setpoint => 2,
+            Instrument::Input | Instrument::None => 1,
+        }
+    }
+
+    /// The M_o outputs of an outer block that do not depend on the rate set-point: per axis the
+    /// angle's and, for the excitation or set-point instrument, the instrument's.
+    pub(super) fn outer_parts(
+        &self,
+        w: &Window,
+        axes: &[Axis],
+        mo: &ReferenceModel,
+    ) -> Vec<Vec<f64>> {
+        let r = w.first..w.last + 1;
+        let mut raw: Vec<&[f64]> = Vec::new();
+        for &ax in axes {
+            raw.push(&self.s.get(ax.angle())[r.clone()]);
+            match self.opts.instrument {
+                Instrument::Excitation => raw.push(&self.s.get(ax.exc())[r.clone()]),
+                Instrument::Setpoint => raw.push(&self.s.get(ax.angle_sp())[r.clone()]),
+                Instrument::Input | Instrument::None => {}
+            }
+        }
+        mo.filter_many_prefixed(&raw, self.opts.initial == Initial::Steady, self.opts.lag)
+    }
+
     /// The outer-loop block of one window.
     pub(super) fn outer_block(
         &self,
@@ -537,47 +567,40 @@ impl Ctx<'_> {
         mo: &ReferenceModel,
         ri: &[Vec<f64>; 2],
     ) -> Block {
-        let init = self.opts.initial;
-        let steady = init == Initial::Steady;
+        let parts = self.outer_parts(w, axes, mo);
+        self.outer_block_with(w, axes, mo, ri, &parts)
+    }
+
+    /// [`Ctx::outer_block`] with the parts of [`Ctx::outer_parts`] already filtered (each
+    /// signal is filtered on its own, so the block is the same bit for bit).
+    pub(super) fn outer_block_with(
+        &self,
+        w: &Window,
+        axes: &[Axis],
+        mo: &ReferenceModel,
+        ri: &[Vec<f64>; 2],
+        parts: &[Vec<f64>],
+    ) -> Block {
+        let steady = self.opts.initial == Initial::Steady;
         let r = w.first..w.last + 1;
-        let mut raw: Vec<&[f64]> = Vec::new();
-        for &ax in axes {
-            raw.push(&ri[ax.index()][r.clone()]);
-            raw.push(&self.s.get(ax.angle())[r.clone()]);
-            match self.opts.instrument {
-                Instrument::Excitation => raw.push(&self.s.get(ax.exc())[r.clone()]),
-                Instrument::Setpoint => raw.push(&self.s.get(ax.angle_sp())[r.clone()]),
-                Instrument::Input | Instrument::None => {}
-            }
-        }
+        let raw: Vec<&[f64]> = axes.iter().map(|ax| &ri[ax.index()][r.clone()]).collect();
         let lag = self.opts.lag;
-        let per = if matches!(
-            self.opts.instrument,
-            Instrument::Excitation | Instrument::Setpoint
-        ) {
-            3
-        } else {
-            2
-        };
-        let mut filtered = mo.filter_many_prefixed(&raw, steady, lag).into_iter();
+        let per = self.outer_per();
+        let targets = mo.filter_many_prefixed(&raw, steady, lag);
         let mut y = Vec::new();
         let mut psi = Vec::new();
         let mut inst = Vec::new();
-        for (i, _) in axes.iter().enumerate() {
-            let yo = raw[per * i + 1];
-            let target = filtered.next().unwrap_or_default();
-            let mut yol = filtered.next().unwrap_or_default();
-            yol.drain(..lag);
+        for ((i, ax), target) in axes.iter().enumerate().zip(targets) {
+            let yo = &self.s.get(ax.angle())[r.clone()];
+            let mut yol = parts[per * i][lag..].to_vec();
             for (v, o) in yol.iter_mut().zip(yo) {
                 *v = o - *v;
             }
             psi.push(yol);
             match self.opts.instrument {
                 Instrument::Excitation | Instrument::Setpoint => {
-                    inst.push(filtered.next().unwrap_or_default());
-                    let mut t = target;
-                    t.drain(..lag);
-                    y.push(t);
+                    inst.push(parts[per * i + 1].clone());
+                    y.push(target[lag..].to_vec());
                 }
                 Instrument::Input => {
                     y.push(target[lag..].to_vec());
@@ -680,6 +703,13 @@ pub struct OuterFit {
     pub loops: Vec<LoopDiagnostics>,
     /// MIMO: the θ entries (θ = vec K_P^O) held at 0; empty when none.
     pub fixed: Vec<bool>,
+}
+
+/// The M_o outputs of the outer blocks that do not depend on the inner loop, one entry per
+/// block in fit order ([`Prepared::outer_parts`]).
+pub struct OuterParts {
+    model: ReferenceModel,
+    per_window: Vec<Vec<Vec<f64>>>,
 }
 
 /// A record whose windows have been checked: the part of a tuning run that every reference-model
@@ -957,6 +987,51 @@ impl<'a> Prepared<'a> {
         mo: &ReferenceModel,
         fixed: &[bool],
     ) -> Result<OuterFit, TuneError> {
+        self.outer_fit(ri, mo, fixed, None)
+    }
+
+    /// The M_o outputs of the outer blocks that do not depend on the inner loop (the angles and
+    /// the instrument), for every inner fit tuned against `mo` (the choice of METHOD §13).
+    pub fn outer_parts(&self, mo: &ReferenceModel) -> OuterParts {
+        let ctx = &self.ctx;
+        let per_window = match ctx.opts.mode {
+            Mode::Mimo => {
+                crate::parallel::map(&self.usable, |w| ctx.outer_parts(w, &Axis::BOTH, mo))
+            }
+            Mode::Siso => Axis::BOTH
+                .iter()
+                .flat_map(|&ax| {
+                    let own = self.usable.iter().filter(move |w| w.serves(ax));
+                    own.map(move |w| ctx.outer_parts(w, &[ax], mo))
+                })
+                .collect(),
+        };
+        OuterParts {
+            model: mo.clone(),
+            per_window,
+        }
+    }
+
+    /// [`Prepared::outer`] from the parts of [`Prepared::outer_parts`] for the same `mo`: the
+    /// same fit, with only the rate set-point filtered.
+    ///
+    /// # Errors
+    /// [`TuneError::Solve`] when the fit fails.
+    pub fn outer_with(
+        &self,
+        ri: &[Vec<f64>; 2],
+        parts: &OuterParts,
+    ) -> Result<OuterFit, TuneError> {
+        self.outer_fit(ri, &parts.model, &[], Some(parts))
+    }
+
+    fn outer_fit(
+        &self,
+        ri: &[Vec<f64>; 2],
+        mo: &ReferenceModel,
+        fixed: &[bool],
+        parts: Option<&OuterParts>,
+    ) -> Result<OuterFit, TuneError> {
         let ctx = &self.ctx;
         let solve_err = |axis: &'static str| {
             move |source| TuneError::Solve {
@@ -965,10 +1040,15 @@ impl<'a> Prepared<'a> {
                 source,
             }
         };
+        let block = |k: usize, w: &Window, axes: &[Axis]| match parts {
+            Some(p) => ctx.outer_block_with(w, axes, mo, ri, &p.per_window[k]),
+            None => ctx.outer_block(w, axes, mo, ri),
+        };
         match ctx.opts.mode {
             Mode::Mimo => {
+                let index: Vec<(usize, &Window)> = self.usable.iter().enumerate().collect();
                 let blocks: Vec<Block> =
-                    par_map(&self.usable, |w| ctx.outer_block(w, &Axis::BOTH, mo, ri));
+                    crate::parallel::map(&index, |(k, w)| block(*k, w, &Axis::BOTH));
                 let fit = ctx
                     .fit_masked(&blocks, 2, 2, &outer_mimo_name, fixed)
                     .map_err(solve_err("both"))?;
@@ -982,10 +1062,15 @@ impl<'a> Prepared<'a> {
             Mode::Siso => {
                 let mut k = [0.0; 2];
                 let mut loops = Vec::new();
+                let mut seen = 0;
                 for ax in Axis::BOTH {
-                    let own = self.usable.iter().filter(|w| w.serves(ax));
-                    let blocks: Vec<Block> =
-                        own.map(|w| ctx.outer_block(w, &[ax], mo, ri)).collect();
+                    let own: Vec<&Window> = self.usable.iter().filter(|w| w.serves(ax)).collect();
+                    let blocks: Vec<Block> = own
+                        .iter()
+                        .enumerate()
+                        .map(|(j, w)| block(seen + j, w, &[ax]))
+                        .collect();
+                    seen += own.len();
                     let names = |_k: usize| format!("K_P^O[{}]", ax.name());
                     let fit = ctx
                         .fit(&blocks, 1, 1, &names)

@@ -258,19 +258,21 @@ fn residual_rms_seq(blocks: &[Block], theta: &DMatrix<f64>) -> f64 {
     let (m, p) = theta.shape();
     let mut ss = 0.0;
     let mut n = 0usize;
-    let mut pred = Vec::new();
     for b in blocks {
         let r = b.first..b.first + b.count;
+        let psi: Vec<&[f64]> = b.psi.iter().map(|x| &x[r.clone()]).collect();
         for a in 0..m {
-            pred.clear();
-            pred.extend_from_slice(&b.y[a][r.clone()]);
-            for j in 0..p {
-                let th = theta[(a, j)];
-                for (e, x) in pred.iter_mut().zip(&b.psi[j][r.clone()]) {
-                    *e -= th * x;
+            let th: Vec<f64> = (0..p).map(|j| theta[(a, j)]).collect();
+            // one pass: each residual as y − θ₀ψ₀ − θ₁ψ₁ − …, in that order, then squared
+            let mut part = 0.0;
+            for (t, &y) in b.y[a][r.clone()].iter().enumerate() {
+                let mut e = y;
+                for (x, th) in psi.iter().zip(&th) {
+                    e -= th * x[t];
                 }
+                part += e * e;
             }
-            ss += pred.iter().map(|e| e * e).sum::<f64>();
+            ss += part;
             n += b.count;
         }
     }
