@@ -10,37 +10,52 @@
 //! `str::parse::<f64>` does, correctly rounded).
 
 use super::MAX_MAGNITUDE;
+use crate::signals::Channel;
+
+/// Slots: time, then every channel.
+const SLOTS: usize = Channel::COUNT + 1;
 
 /// Slot of a field that is not read.
 const SKIP: u8 = u8::MAX;
 
-/// The rows of a body: time, the 12 channels, and each row's 1-based line number.
+/// The rows of a body: time, the channels (empty where the file has no column), and each row's
+/// 1-based line number.
 pub(super) struct Rows {
     pub(super) time_s: Vec<f64>,
-    pub(super) data: [Vec<f64>; 12],
+    pub(super) data: [Vec<f64>; Channel::COUNT],
     pub(super) lines: Vec<u64>,
 }
 
 /// One piece's rows, with its line numbers counted from the piece's start.
 struct Piece {
-    cols: [Vec<f64>; 13],
+    cols: [Vec<f64>; SLOTS],
     lines: Vec<u64>,
     newlines: u64,
 }
 
 /// Parses `body` (what follows the header line; its first line is line `first_line`) with the
-/// file's column `pos[s]` read into slot `s` (0 time, 1.. the channels) and rows of at least
-/// `width` fields. `None` outside the plain case (see the module doc).
-pub(super) fn parse(body: &[u8], first_line: u64, pos: &[usize], width: usize) -> Option<Rows> {
+/// file's column `c` read into slot `s` for each `(s, c)` of `pos` (slot 0 time, 1.. the
+/// channels) and rows of at least `width` fields. `None` outside the plain case (see the
+/// module doc).
+pub(super) fn parse(
+    body: &[u8],
+    first_line: u64,
+    pos: &[(usize, usize)],
+    width: usize,
+) -> Option<Rows> {
     let mut slots = vec![SKIP; width];
-    for (s, &c) in pos.iter().enumerate() {
-        *slots.get_mut(c)? = u8::try_from(s).ok()?;
+    for &(s, c) in pos {
+        *slots.get_mut(c)? = u8::try_from(s).ok().filter(|&s| usize::from(s) < SLOTS)?;
     }
+    let present: Vec<usize> = pos.iter().map(|p| p.0).collect();
     let pieces = split(body, 4 * crate::parallel::threads());
-    let parsed = crate::parallel::map(&pieces, |p| piece(p, &slots, width));
+    let parsed = crate::parallel::map(&pieces, |p| piece(p, &slots, &present, width));
     let parsed: Vec<Piece> = parsed.into_iter().collect::<Option<_>>()?;
     let total: usize = parsed.iter().map(|p| p.lines.len()).sum();
-    let mut cols: [Vec<f64>; 13] = std::array::from_fn(|_| Vec::with_capacity(total));
+    let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|_| Vec::new());
+    for &s in &present {
+        cols[s].reserve_exact(total);
+    }
     let mut lines = Vec::with_capacity(total);
     let mut offset = first_line;
     for p in &parsed {
@@ -86,15 +101,18 @@ fn split(body: &[u8], n: usize) -> Vec<&[u8]> {
 }
 
 /// The rows of one piece, `None` outside the plain case.
-fn piece(b: &[u8], slots: &[u8], width: usize) -> Option<Piece> {
+fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piece> {
     let guess = b
         .iter()
         .position(|&c| c == b'\n')
         .map_or(1, |l| b.len() / (l + 1) + 1);
-    let mut cols: [Vec<f64>; 13] = std::array::from_fn(|_| Vec::with_capacity(guess));
+    let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|_| Vec::new());
+    for &s in present {
+        cols[s].reserve_exact(guess);
+    }
     let mut lines = Vec::with_capacity(guess);
     let (mut k, mut newlines) = (0usize, 0u64);
-    let mut row = [0.0f64; 13];
+    let mut row = [0.0f64; SLOTS];
     while k < b.len() {
         match b[k] {
             b'\n' => {
@@ -145,8 +163,8 @@ fn piece(b: &[u8], slots: &[u8], width: usize) -> Option<Piece> {
         if cols[0].last().is_some_and(|&prev| row[0] <= prev) {
             return None;
         }
-        for (c, v) in cols.iter_mut().zip(row) {
-            c.push(v);
+        for &s in present {
+            cols[s].push(row[s]);
         }
         lines.push(line);
     }
