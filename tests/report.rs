@@ -600,3 +600,90 @@ fn the_report_opens_with_the_verdict_in_every_format() {
     assert!(verdict.contains("the same checks apply"), "{verdict}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A flight with a yaw excitation: the report carries the yaw section, its three plots with data,
+/// and the yaw gains `vrft tune --format json` gives for the same file; a flight without yaw
+/// excitation has no yaw section.
+#[test]
+fn a_yaw_flight_reports_its_yaw_plots_and_gains() {
+    let dir = tmpdir("yaw");
+    ok(
+        &dir,
+        &[
+            "sim",
+            "--experiment",
+            "prbs",
+            "--axes",
+            "roll,pitch,yaw",
+            "-o",
+            "yaw.csv",
+        ],
+    );
+    ok(
+        &dir,
+        &["tune", "yaw.csv", "--format", "json", "-o", "yaw.json"],
+    );
+    let tuned = json(&dir.join("yaw.json"));
+    let inner_p = tuned["gains"]["yaw"]["inner_p"]
+        .as_f64()
+        .expect("the tune has yaw gains");
+    assert!(inner_p > 0.0);
+    // the CSV and Markdown outputs carry the same yaw gains as the JSON, to the last digit
+    let csv = ok(&dir, &["tune", "yaw.csv", "--format", "csv"]);
+    let csv = String::from_utf8_lossy(&csv.stdout).to_string();
+    for (name, key) in [
+        ("K_P^O", "outer_p"),
+        ("K_P^I", "inner_p"),
+        ("K_I^I", "inner_i"),
+    ] {
+        let want = tuned["gains"]["yaw"][key].as_f64().unwrap();
+        let row = csv
+            .lines()
+            .find(|l| l.starts_with(&format!("{name},yaw,yaw,")))
+            .unwrap_or_else(|| panic!("no yaw {name} row in\n{csv}"));
+        let got: f64 = row.split(',').nth(3).unwrap().parse().unwrap();
+        assert_eq!(got, want, "{name}");
+    }
+    let md = ok(&dir, &["tune", "yaw.csv", "--format", "markdown"]);
+    let md = String::from_utf8_lossy(&md.stdout).to_string();
+    assert!(
+        md.contains(&format!("| K_P^I | moment/(rad/s) | {inner_p} |")),
+        "{md}"
+    );
+    ok(&dir, &["report", "yaw.csv", "-o", "yaw.html"]);
+    let text = std::fs::read_to_string(dir.join("yaw.html")).unwrap();
+    let doc = parse(&text);
+    let titles = svg_titles(&doc);
+    for t in ["yaw: heading", "yaw: rate", "yaw: moment command"] {
+        assert!(titles.iter().any(|x| x == t), "no plot `{t}` in {titles:?}");
+    }
+    // each yaw plot draws data: a path with many points
+    for svg in doc.descendants().filter(|n| n.has_tag_name("svg")) {
+        let title = svg
+            .descendants()
+            .find(|n| n.has_tag_name("title"))
+            .and_then(|n| n.text())
+            .unwrap_or("");
+        if title.starts_with("yaw: ") {
+            let longest = svg
+                .descendants()
+                .filter_map(|n| n.attribute("d"))
+                .map(|d| d.split([' ', 'M', 'L']).filter(|v| !v.is_empty()).count() / 2)
+                .max()
+                .unwrap_or(0);
+            assert!(longest > 50, "plot `{title}` draws {longest} points");
+        }
+    }
+    // the report writes gains with five significant digits, as `{:.4e}` does
+    let shown = format!("{inner_p:.4e}");
+    assert!(
+        text.contains(&shown),
+        "the report shows the yaw K_P^I {shown} of the tune"
+    );
+    flights(&dir);
+    ok(&dir, &["report", "id.csv", "-o", "plain.html"]);
+    let plain = std::fs::read_to_string(dir.join("plain.html")).unwrap();
+    assert!(!svg_titles(&parse(&plain))
+        .iter()
+        .any(|t| t.starts_with("yaw")));
+}

@@ -285,6 +285,10 @@ pub(crate) fn tune_markdown(r: &TuneReport) -> String {
     for note in interval_notes(r) {
         let _ = writeln!(s, "\n{note}.");
     }
+    if let Some(y) = &r.yaw {
+        let _ = writeln!(s, "\nYaw (SISO cascade; 95 % intervals):\n");
+        s.push_str(&markdown_table(&yaw_table(r, y), plain));
+    }
     s.push('\n');
     s.push_str(&markdown_table(&windows_table(r), plain));
     s.push('\n');
@@ -329,7 +333,35 @@ pub(crate) fn tune_csv(r: &TuneReport) -> String {
             }
         }
     }
+    if let Some(y) = &r.yaw {
+        for row in yaw_table(r, y).rows {
+            if let [name, unit, value, lower, upper] = row.as_slice() {
+                let cells = [name, "yaw", "yaw", value, unit, lower, upper];
+                t.rows.push(cells.map(|c| c.to_string()).to_vec());
+            }
+        }
+    }
     csv_text(&t)
+}
+
+/// The yaw gains: name, unit (one axis's), value and the 95 % interval's ends (empty when
+/// undefined or without intervals).
+fn yaw_table(r: &TuneReport, y: &super::yaw::YawReport) -> Table {
+    let mut t = table(
+        &["gain", "unit", "yaw", "lower", "upper"],
+        &[false, false, true, true, true],
+    );
+    let units = r.gain_list().map(|(_, unit, _)| unit);
+    for ((name, v, h), unit) in y.gain_list().into_iter().zip(units) {
+        let show = |x: Option<f64>| x.map_or(String::new(), |x| format!("{x}"));
+        let (lower, upper) = match (v, h) {
+            (Some(v), Some(h)) => (show(Some(v - h)), show(Some(v + h))),
+            _ => (String::new(), String::new()),
+        };
+        t.rows
+            .push(vec![name.into(), unit.into(), show(v), lower, upper]);
+    }
+    t
 }
 
 fn deg(rad: f64) -> f64 {

@@ -114,6 +114,18 @@ impl YawReport {
         }
     }
 
+    /// The yaw gains as (name, value, 95 % half-width), outer P first (value None: undefined).
+    pub(crate) fn gain_list(&self) -> [(&'static str, Option<f64>, Option<f64>); 4] {
+        let g = &self.gains;
+        let iv = self.intervals.as_ref();
+        [
+            ("K_P^O", g.outer_p, iv.and_then(|i| i.outer_p)),
+            ("K_P^I", Some(g.inner_p), iv.map(|i| i.inner_p)),
+            ("K_I^I", Some(g.inner_i), iv.map(|i| i.inner_i)),
+            ("K_D^I", Some(g.inner_d), iv.map(|i| i.inner_d)),
+        ]
+    }
+
     /// The lines the terminal table shows under `yaw`.
     pub fn lines(&self) -> Vec<String> {
         let g = &self.gains;

@@ -297,12 +297,12 @@ fn reader<R: std::io::Read>(input: R) -> csv::Reader<R> {
         .from_reader(input)
 }
 
-/// The file's column of time and of each channel it holds (slot 0 time, 1.. the channels), as
-/// (slot, column) pairs, from the header, and the warning for the columns it ignores.
-fn columns(
-    head: &csv::StringRecord,
-    path: &Path,
-) -> Result<(Vec<(usize, usize)>, Vec<Warning>), CsvError> {
+/// (slot, column) pairs: slot 0 time, 1.. the channels.
+type SlotColumns = Vec<(usize, usize)>;
+
+/// The file's column of time and of each channel it holds, as [`SlotColumns`], from the header,
+/// and the warning for the columns it ignores.
+fn columns(head: &csv::StringRecord, path: &Path) -> Result<(SlotColumns, Vec<Warning>), CsvError> {
     let p = || path.to_path_buf();
     let mut pos: [Option<usize>; Channel::COUNT + 1] = [None; Channel::COUNT + 1];
     let mut ignored = Vec::new();

@@ -494,7 +494,7 @@ impl Reader {
             memo_dispatch(&mut self.mapper, &mut self.autotune, ch, t_s, value);
             return stamp;
         }
-        if !(ch.wanted || !ch.names_known) {
+        if !ch.wanted && ch.names_known {
             return stamp;
         }
         let need_names = !ch.names_known || !ros.schema.fixed_names();
