@@ -180,7 +180,9 @@ fn request(k: &Keywords<'_>) -> PyResult<(TuningRequest, bool)> {
             .unwrap_or(d.initial),
         controller: k.pick("controller", &CONTROLLERS)?,
         windows: k.get("windows")?.unwrap_or_default(),
-        yaw_outer: k.get("yaw_outer")?.unwrap_or(d.yaw_outer),
+        yaw: k.get("yaw")?,
+        yaw_inner: k.get("yaw_inner")?,
+        yaw_outer: k.get("yaw_outer")?,
         read: k.read_options()?,
     };
     let allow_unsafe = k.get("allow_unsafe")?.unwrap_or(false);
@@ -391,10 +393,17 @@ fn channels() -> Vec<&'static str> {
     Channel::PAIR.iter().map(|c| c.name()).collect()
 }
 
+/// The optional yaw channels, in canonical column order after the required ones.
+#[pyfunction]
+fn yaw_channels() -> Vec<&'static str> {
+    Channel::YAW.iter().map(|c| c.name()).collect()
+}
+
 #[pymodule]
 fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NativeError", m.py().get_type::<NativeError>())?;
     m.add_function(wrap_pyfunction!(tune, m)?)?;
+    m.add_function(wrap_pyfunction!(yaw_channels, m)?)?;
     m.add_function(wrap_pyfunction!(tune_signals, m)?)?;
     m.add_function(wrap_pyfunction!(inspect, m)?)?;
     m.add_function(wrap_pyfunction!(eval, m)?)?;

@@ -31,7 +31,8 @@ def test_inspect_equals_the_cli_json(flights, doublet_flights, ext):
 def test_inspect_equals_the_cli_on_the_committed_fixtures(name):
     doc = vrft.inspect(FIXTURES / name)
     assert doc == cli_json("inspect", FIXTURES / name)
-    assert doc["format"] == "csv" and [s["name"] for s in doc["signals"]] == list(vrft.CHANNELS)
+    assert doc["format"] == "csv" and [s["name"] for s in doc["signals"]] == list(
+        vrft.CHANNELS + vrft.YAW_CHANNELS)
 
 
 @pytest.mark.parametrize("ext", FORMATS)

@@ -79,7 +79,7 @@ def test_read_returns_the_csv_numbers():
     with open(f) as fh:
         header = next(l for l in fh if not l.startswith("#")).strip().split(",")
     table = np.loadtxt(f, delimiter=",", comments="#", skiprows=1)
-    assert list(s) == ["time_s", *vrft.CHANNELS] == header
+    assert list(s) == ["time_s", *vrft.CHANNELS, *vrft.YAW_CHANNELS] == header
     for i, name in enumerate(header):
         np.testing.assert_array_equal(s[name], table[:, i], err_msg=name)
 

@@ -24,10 +24,12 @@ import numpy as np
 
 from . import _native
 
-__all__ = ["VrftError", "UnsafeGains", "inspect", "read", "tune", "eval", "validate", "CHANNELS"]
+__all__ = ["VrftError", "UnsafeGains", "inspect", "read", "tune", "eval", "validate", "CHANNELS", "YAW_CHANNELS"]
 
 #: The twelve canonical channels, in CSV order after ``time_s`` (docs/formats.md).
 CHANNELS = tuple(_native.channels())
+# the optional yaw columns, read and written when a log has them
+YAW_CHANNELS = tuple(_native.yaw_channels())
 
 
 class VrftError(Exception):
@@ -105,11 +107,13 @@ def _columns(signals):
 def tune(path_or_signals, mode="mimo", inner=None, outer=None, *, inner_tf=None, outer_tf=None,
          instrument=None, lag=None, discard=None, weight=None, initial=None, controller=None,
          windows=(), candidates=None, baseline=None, cross_terms=None, sysid=None,
-         instance=None, allow_unsafe=False):
+         instance=None, yaw=None, yaw_inner=None, yaw_outer=None, allow_unsafe=False):
     """Tune the cascade from an identification flight: a log path, or a signals mapping (what
     :func:`read` returns, or a DataFrame with those columns). Keywords are the CLI's flags
     (``inner="20,0.4"``, ``windows=["roll:2:12"]``, ``instrument="setpoint"``,
-    ``baseline=path``; ``None`` = the CLI's default). Returns the ``vrft tune --format json``
+    ``baseline=path``; ``None`` = the CLI's default; ``yaw=True`` tunes yaw or fails,
+    ``yaw=False`` never, ``None`` when the log excites it, as ``--axes``; ``yaw_inner`` /
+    ``yaw_outer`` as ``--yaw-inner`` / ``--yaw-outer``). Returns the ``vrft tune --format json``
     document as a dict. When the gains fail a safety check, raises :class:`UnsafeGains` (with
     the document and the checks), unless ``allow_unsafe=True`` (as ``--allow-unsafe``: the
     document is returned, ``checks.allow_unsafe`` true)."""
@@ -117,7 +121,7 @@ def tune(path_or_signals, mode="mimo", inner=None, outer=None, *, inner_tf=None,
               instrument=instrument, lag=lag, discard=discard, weight=weight, initial=initial,
               controller=controller, windows=list(windows), candidates=candidates,
               baseline=None if baseline is None else _path(baseline), cross_terms=cross_terms,
-              allow_unsafe=bool(allow_unsafe))
+              yaw=yaw, yaw_inner=yaw_inner, yaw_outer=yaw_outer, allow_unsafe=bool(allow_unsafe))
     if isinstance(path_or_signals, (str, bytes)) or hasattr(path_or_signals, "__fspath__"):
         label = fspath(path_or_signals)
         if isinstance(label, bytes):
