@@ -79,6 +79,22 @@ pub fn angle_error(sp: f64, y: f64) -> f64 {
     wrap_pi(sp - y)
 }
 
+/// `pair` then `yaw`: [`Channel::ALL`] from the two sets, so each channel is listed once.
+const fn concat(pair: [Channel; 12], yaw: [Channel; 6]) -> [Channel; Channel::COUNT] {
+    let mut out = [Channel::Roll; Channel::COUNT];
+    let mut i = 0;
+    while i < pair.len() {
+        out[i] = pair[i];
+        i += 1;
+    }
+    let mut j = 0;
+    while j < yaw.len() {
+        out[pair.len() + j] = yaw[j];
+        j += 1;
+    }
+    out
+}
+
 /// How a channel is carried onto the uniform grid (METHOD §1).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Interpolation {
@@ -93,26 +109,7 @@ impl Channel {
     pub const COUNT: usize = 18;
 
     /// All channels, in canonical CSV order: [`Channel::PAIR`] then [`Channel::YAW`].
-    pub const ALL: [Channel; Channel::COUNT] = [
-        Channel::Roll,
-        Channel::Pitch,
-        Channel::RollSp,
-        Channel::PitchSp,
-        Channel::RollRate,
-        Channel::PitchRate,
-        Channel::RollRateSp,
-        Channel::PitchRateSp,
-        Channel::RollCmd,
-        Channel::PitchCmd,
-        Channel::RollExc,
-        Channel::PitchExc,
-        Channel::Yaw,
-        Channel::YawSp,
-        Channel::YawRate,
-        Channel::YawRateSp,
-        Channel::YawCmd,
-        Channel::YawExc,
-    ];
+    pub const ALL: [Channel; Channel::COUNT] = concat(Channel::PAIR, Channel::YAW);
 
     /// The six yaw channels, optional in every record.
     pub const YAW: [Channel; 6] = [
