@@ -75,9 +75,13 @@ pub fn bandwidth(h: &DMatrix<f64>, segments: &[usize]) -> usize {
             }
         })
         .collect();
-    let z: Vec<f64> = (0..n)
-        .map(|t| (0..k).map(|j| h[(t, j)] * scale[j]).sum())
-        .collect();
+    // Σ_j h(t, j) scale_j, the columns added in order (each a contiguous run)
+    let mut z = vec![0.0; n];
+    for (j, sj) in scale.iter().enumerate() {
+        for (zt, hv) in z.iter_mut().zip(h.column(j).iter()) {
+            *zt += hv * sj;
+        }
+    }
     let lags = preliminary_lag(n).min(longest - 1);
     let sigma = autocovariances(&z, segments, lags);
     let s0 = sigma[0] + 2.0 * sigma[1..].iter().sum::<f64>();
@@ -106,45 +110,63 @@ pub fn newey_west(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> Covarian
     let mut acc = DMatrix::<f64>::zeros(k, k);
     const BATCH: usize = 512;
     let mut batch = DMatrix::<f64>::zeros(BATCH, k);
-    let mut rows = 0;
-    let flush = |batch: &DMatrix<f64>, rows: &mut usize, acc: &mut DMatrix<f64>| {
-        if *rows > 0 {
-            let b = batch.rows(0, *rows);
+    let mut c = vec![0.0; k];
+    // the moving sums c(t), t = 0..len + L of each window, in batches of BATCH rows across the
+    // windows; each batch is filled column by column (contiguous runs of h and of the batch)
+    let mut steps: Vec<(usize, usize, usize)> = Vec::with_capacity(BATCH); // (start, len, t)
+    let mut start = 0;
+    let mut flush = |steps: &mut Vec<(usize, usize, usize)>, acc: &mut DMatrix<f64>| {
+        if !steps.is_empty() {
+            moving_sums(h, steps, lags, &mut c, &mut batch);
+            let b = batch.rows(0, steps.len());
             acc.gemm_tr(1.0, &b, &b, 1.0);
-            *rows = 0;
+            steps.clear();
         }
     };
-    let mut start = 0;
-    let mut c = vec![0.0; k];
     for &len in segments {
-        c.iter_mut().for_each(|v| *v = 0.0);
         for t in 0..len + lags {
-            if t < len {
-                for (j, cj) in c.iter_mut().enumerate() {
-                    *cj += h[(start + t, j)];
-                }
-            }
-            if t > lags && t - lags - 1 < len {
-                for (j, cj) in c.iter_mut().enumerate() {
-                    *cj -= h[(start + t - lags - 1, j)];
-                }
-            }
-            for (j, cj) in c.iter().enumerate() {
-                batch[(rows, j)] = *cj;
-            }
-            rows += 1;
-            if rows == BATCH {
-                flush(&batch, &mut rows, &mut acc);
+            steps.push((start, len, t));
+            if steps.len() == BATCH {
+                flush(&mut steps, &mut acc);
             }
         }
         start += len;
     }
-    flush(&batch, &mut rows, &mut acc);
+    flush(&mut steps, &mut acc);
     let nf = n.max(1) as f64;
     Covariance {
         matrix: acc / (nf * nf * (lags + 1) as f64),
         bandwidth: lags,
         equations: n,
+    }
+}
+
+/// Rows of `batch`: c(t) after each step (window start, window length, t) in order, `c`
+/// carrying the running sums from the batch before (reset where a window starts).
+fn moving_sums(
+    h: &DMatrix<f64>,
+    steps: &[(usize, usize, usize)],
+    lags: usize,
+    c: &mut [f64],
+    batch: &mut DMatrix<f64>,
+) {
+    for (j, cj) in c.iter_mut().enumerate() {
+        let hj = h.column(j);
+        let hj = hj.as_slice();
+        let mut out = batch.column_mut(j);
+        let out = out.as_mut_slice();
+        for (row, &(start, len, t)) in steps.iter().enumerate() {
+            if t == 0 {
+                *cj = 0.0;
+            }
+            if t < len {
+                *cj += hj[start + t];
+            }
+            if t > lags && t - lags - 1 < len {
+                *cj -= hj[start + t - lags - 1];
+            }
+            out[row] = *cj;
+        }
     }
 }
 

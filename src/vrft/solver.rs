@@ -654,7 +654,8 @@ fn ols_sensitivity(
 }
 
 /// Rows h(t) = A (ζ(t) ⊗ ε(t)) = Σ_a ε_a(t) A_a ζ(t) over all equations, A_a the columns of A
-/// of output a; ζ = ψ for least squares.
+/// of output a; ζ = ψ for least squares. Chunk by chunk: ζ's columns copied as contiguous runs,
+/// `Z A_aᵀ` as one product per output, and each column of h updated as one contiguous run.
 fn scores(
     blocks: &[Block],
     theta: &DMatrix<f64>,
@@ -662,7 +663,7 @@ fn scores(
     ols: bool,
     a: &DMatrix<f64>,
 ) -> DMatrix<f64> {
-    let (m, p) = theta.shape();
+    let m = theta.nrows();
     let k = a.nrows();
     let q = a.ncols() / m;
     let a_out: Vec<DMatrix<f64>> = (0..m)
@@ -672,33 +673,32 @@ fn scores(
     let mut h = DMatrix::<f64>::zeros(n, k);
     let mut row = 0;
     let mut z = DMatrix::<f64>::zeros(CHUNK, q);
-    let mut eps = DMatrix::<f64>::zeros(CHUNK, m);
+    let mut eps = vec![0.0; CHUNK * m];
     for b in blocks {
         let ms = b.s.len();
         let mut t0 = b.first;
         let end = b.first + b.count;
         while t0 < end {
             let len = CHUNK.min(end - t0);
-            for r in 0..len {
-                let t = t0 + r;
-                for i in 0..q {
-                    z[(r, i)] = if ols {
-                        b.psi[i][t]
-                    } else {
-                        b.s[i % ms][zeta_index(t, lag, i / ms)]
-                    };
-                }
-                for o in 0..m {
-                    let pred: f64 = (0..p).map(|j| theta[(o, j)] * b.psi[j][t]).sum();
-                    eps[(r, o)] = b.y[o][t] - pred;
-                }
+            for i in 0..q {
+                let src = if ols {
+                    &b.psi[i][t0..t0 + len]
+                } else {
+                    let off = zeta_index(t0, lag, i / ms);
+                    &b.s[i % ms][off..off + len]
+                };
+                z.column_mut(i).as_mut_slice()[..len].copy_from_slice(src);
             }
+            chunk_residuals(b, theta, t0, len, &mut eps);
             for (o, ao) in a_out.iter().enumerate() {
                 let part = z.rows(0, len) * ao.transpose();
-                for r in 0..len {
-                    let e = eps[(r, o)];
-                    for x in 0..k {
-                        h[(row + r, x)] += e * part[(r, x)];
+                let e = &eps[o * CHUNK..o * CHUNK + len];
+                for x in 0..k {
+                    let mut hcol = h.column_mut(x);
+                    let hx = &mut hcol.as_mut_slice()[row..row + len];
+                    let px = part.column(x);
+                    for ((hv, pv), ev) in hx.iter_mut().zip(px.iter()).zip(e) {
+                        *hv += ev * pv;
                     }
                 }
             }
@@ -707,6 +707,19 @@ fn scores(
         }
     }
     h
+}
+
+/// ε_o(t) = y_o(t) − Σ_j Θ_oj ψ_j(t) for t in t0..t0 + len, output o at `eps[o * CHUNK..]`.
+fn chunk_residuals(b: &Block, theta: &DMatrix<f64>, t0: usize, len: usize, eps: &mut [f64]) {
+    let (m, p) = theta.shape();
+    for o in 0..m {
+        let out = &mut eps[o * CHUNK..o * CHUNK + len];
+        for (r, e) in out.iter_mut().enumerate() {
+            let t = t0 + r;
+            let pred: f64 = (0..p).map(|j| theta[(o, j)] * b.psi[j][t]).sum();
+            *e = b.y[o][t] - pred;
+        }
+    }
 }
 
 /// W·N = Σ g g^T with g = ζ ⊗ ε, accumulated in batches by matrix products.

@@ -132,12 +132,23 @@ impl Prepared<'_> {
         influence(blocks, theta, o.lag, o.weight, fixed, ols)
     }
 
-    /// The outer blocks of a group on the virtual rate set-point of the gains `g`.
+    /// The M_o outputs of a group's outer blocks that do not depend on the inner gains (angles
+    /// and instrument), one entry per window: filtered once, shared by every perturbed fit.
+    fn outer_parts_of(&self, grp: &Group, mo: &ReferenceModel) -> Vec<Vec<Vec<f64>>> {
+        let ctx = &self.ctx;
+        crate::parallel::map(&grp.windows, |w| ctx.outer_parts(w, &grp.axes, mo))
+    }
+
+    /// The outer blocks of a group on the virtual rate set-point of the gains `g`, from the
+    /// group's shared `parts` (the same blocks bit for bit as filtering every signal anew);
+    /// the windows on up to `threads` threads.
     fn outer_blocks(
         &self,
         grp: &Group,
         g: &[f64; 16],
         mo: &ReferenceModel,
+        parts: &[Vec<Vec<f64>>],
+        threads: bool,
     ) -> Result<Vec<Block>, SolveError> {
         let ctx = &self.ctx;
         let (p, i, d) = (matrix(g, 0), matrix(g, 1), matrix(g, 2));
@@ -149,25 +160,30 @@ impl Prepared<'_> {
                 hint: format!("a perturbed inner loop: {why}"),
             }
         })?;
-        Ok(par_map(&grp.windows, |w| {
-            ctx.outer_block(w, &grp.axes, mo, &ri)
-        }))
+        let index: Vec<usize> = (0..grp.windows.len()).collect();
+        let block =
+            |&x: &usize| ctx.outer_block_with(&grp.windows[x], &grp.axes, mo, &ri, &parts[x]);
+        Ok(if threads {
+            crate::parallel::map(&index, block)
+        } else {
+            index.iter().map(block).collect()
+        })
     }
 
     /// J = ∂θ̂_O,F/∂θ_I,F by forward differences of the whole outer fit (virtual rate
-    /// set-point, filtering, masked fit), one inner gain at a time.
+    /// set-point, filtering, masked fit), one inner gain at a time; the gains on up to
+    /// [`crate::parallel::threads`] threads (each column depends only on its gain).
     fn outer_sensitivity(
         &self,
         grp: &Group,
         g: &[f64; 16],
         inner_free: &[usize],
         outer_fixed: &[bool],
-        mo: &ReferenceModel,
+        (mo, parts): (&ReferenceModel, &[Vec<Vec<f64>>]),
     ) -> Result<DMatrix<f64>, SolveError> {
         let m = grp.axes.len();
         let base = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
-        let mut j = DMatrix::zeros(base.len(), inner_free.len());
-        for (x, &k) in inner_free.iter().enumerate() {
+        let column = |&k: &usize| -> Result<Vec<f64>, SolveError> {
             let gi = grp.inner_index[k];
             // a step relative to the larger of the gain and its matrix's diagonal
             let c = gi / 4;
@@ -175,15 +191,17 @@ impl Prepared<'_> {
             let step = 1e-6 * scale.max(1e-12);
             let mut gp = *g;
             gp[gi] += step;
-            let blocks = self.outer_blocks(grp, &gp, mo)?;
+            let blocks = self.outer_blocks(grp, &gp, mo, parts, false)?;
             let names = |k: usize| format!("K_P^O θ[{k}]");
             let fit = self.ctx.fit_masked(&blocks, m, m, &names, outer_fixed)?;
-            for (y, (a, b)) in free_entries(&fit.theta, outer_fixed)
-                .iter()
-                .zip(&base)
-                .enumerate()
-            {
-                j[(y, x)] = (a - b) / step;
+            let col = free_entries(&fit.theta, outer_fixed);
+            Ok(col.iter().zip(&base).map(|(a, b)| (a - b) / step).collect())
+        };
+        let columns = crate::parallel::map(inner_free, column);
+        let mut j = DMatrix::zeros(base.len(), inner_free.len());
+        for (x, col) in columns.into_iter().enumerate() {
+            for (y, v) in col?.into_iter().enumerate() {
+                j[(y, x)] = v;
             }
         }
         Ok(j)
@@ -236,7 +254,8 @@ impl Prepared<'_> {
                 equations: n,
             });
         };
-        let outer_blocks = self.outer_blocks(grp, g, mo)?;
+        let parts = self.outer_parts_of(grp, mo);
+        let outer_blocks = self.outer_blocks(grp, g, mo, &parts, true)?;
         let th_o = theta_of(g, &grp.outer_index, m);
         let h_o = self.influence_of(&outer_blocks, &th_o, outer_fixed)?;
         let outer_index: Vec<usize> = (0..grp.outer_index.len())
@@ -245,7 +264,7 @@ impl Prepared<'_> {
             .collect();
         let given = covariance(&h_o, &segments(&outer_blocks)).matrix;
         let total = if h_o.nrows() == h_i.nrows() && !inner_free.is_empty() {
-            let j = self.outer_sensitivity(grp, g, &inner_free, outer_fixed, mo)?;
+            let j = self.outer_sensitivity(grp, g, &inner_free, outer_fixed, (mo, &parts))?;
             &h_o + &h_i * j.transpose()
         } else {
             h_o
