@@ -108,8 +108,11 @@ pub fn fit(
 ) -> Result<PlantModel, PlantError> {
     let mut best: Option<PlantModel> = None;
     let mut last_err = None;
-    for d in 0..=MAX_DELAY {
-        match fit_delay(s, windows, discard, instrument, d) {
+    // the delays are independent fits: on up to four threads, judged in the order of d
+    let delays: Vec<usize> = (0..=MAX_DELAY).collect();
+    let fits = crate::parallel::map(&delays, |&d| fit_delay(s, windows, discard, instrument, d));
+    for fitted in fits {
+        match fitted {
             Ok(m) => {
                 if best
                     .as_ref()
@@ -165,10 +168,9 @@ fn fit_delay(
     } else {
         8
     };
-    // R = Σ ζ ψᵀ (q × 8), r = Σ ζ y(k+1)ᵀ (q × 2)
-    let mut big_r = DMatrix::<f64>::zeros(q, 8);
-    let mut r = DMatrix::<f64>::zeros(q, 2);
-    let mut zeta = vec![0.0; q];
+    // R = Σ ζ ψᵀ (q × 8) and r = Σ ζ y(k+1)ᵀ (q × 2), row i of `acc` = [R_i | r_i]
+    let mut acc = [[0.0f64; 10]; 2 * INSTRUMENT_LAGS];
+    let mut zeta = [0.0f64; 2 * INSTRUMENT_LAGS];
     let mut n = 0usize;
     for k in instants(windows, discard) {
         let psi = regressor(y, u, k, d);
@@ -179,20 +181,23 @@ fn fit_delay(
                     zeta[2 * j + 1] = sv[1][k - j];
                 }
             }
-            None => zeta.copy_from_slice(&psi),
+            None => zeta[..8].copy_from_slice(&psi),
         }
-        for (i, &z) in zeta.iter().enumerate() {
-            for (j, &p) in psi.iter().enumerate() {
-                big_r[(i, j)] += z * p;
+        let next = [y[0][k + 1], y[1][k + 1]];
+        for (row, &z) in acc[..q].iter_mut().zip(&zeta[..q]) {
+            for (a, &p) in row.iter_mut().zip(&psi) {
+                *a += z * p;
             }
-            r[(i, 0)] += z * y[0][k + 1];
-            r[(i, 1)] += z * y[1][k + 1];
+            row[8] += z * next[0];
+            row[9] += z * next[1];
         }
         n += 1;
     }
     if n < 8 * 4 {
         return Err(PlantError::TooFewEquations { equations: n });
     }
+    let big_r = DMatrix::<f64>::from_fn(q, 8, |i, j| acc[i][j]);
+    let r = DMatrix::<f64>::from_fn(q, 2, |i, j| acc[i][8 + j]);
     let theta_t = scaled_solve(&big_r, &r)?;
     let m = |c: usize| {
         Matrix2::new(

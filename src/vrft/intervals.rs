@@ -112,27 +112,34 @@ pub fn newey_west(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> Covarian
     let mut batch = DMatrix::<f64>::zeros(BATCH, k);
     let mut c = vec![0.0; k];
     // the moving sums c(t), t = 0..len + L of each window, in batches of BATCH rows across the
-    // windows; each batch is filled column by column (contiguous runs of h and of the batch)
-    let mut steps: Vec<(usize, usize, usize)> = Vec::with_capacity(BATCH); // (start, len, t)
+    // windows; a batch is runs (window start, window length, t from, t to), filled column by
+    // column (contiguous runs of h and of the batch)
+    let mut runs: Vec<(usize, usize, usize, usize)> = Vec::new();
+    let mut filled = 0;
+    let mut flush =
+        |runs: &mut Vec<(usize, usize, usize, usize)>, rows: usize, acc: &mut DMatrix<f64>| {
+            if rows > 0 {
+                moving_sums(h, runs, lags, &mut c, &mut batch);
+                let b = batch.rows(0, rows);
+                acc.gemm_tr(1.0, &b, &b, 1.0);
+            }
+            runs.clear();
+        };
     let mut start = 0;
-    let mut flush = |steps: &mut Vec<(usize, usize, usize)>, acc: &mut DMatrix<f64>| {
-        if !steps.is_empty() {
-            moving_sums(h, steps, lags, &mut c, &mut batch);
-            let b = batch.rows(0, steps.len());
-            acc.gemm_tr(1.0, &b, &b, 1.0);
-            steps.clear();
-        }
-    };
     for &len in segments {
-        for t in 0..len + lags {
-            steps.push((start, len, t));
-            if steps.len() == BATCH {
-                flush(&mut steps, &mut acc);
+        let mut t = 0;
+        while t < len + lags {
+            let take = (BATCH - filled).min(len + lags - t);
+            runs.push((start, len, t, t + take));
+            (filled, t) = (filled + take, t + take);
+            if filled == BATCH {
+                flush(&mut runs, filled, &mut acc);
+                filled = 0;
             }
         }
         start += len;
     }
-    flush(&mut steps, &mut acc);
+    flush(&mut runs, filled, &mut acc);
     let nf = n.max(1) as f64;
     Covariance {
         matrix: acc / (nf * nf * (lags + 1) as f64),
@@ -141,11 +148,11 @@ pub fn newey_west(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> Covarian
     }
 }
 
-/// Rows of `batch`: c(t) after each step (window start, window length, t) in order, `c`
-/// carrying the running sums from the batch before (reset where a window starts).
+/// Rows of `batch`: c(t) for each run (window start, window length, t from, t to) in order,
+/// `c` carrying the running sums from the batch before (reset where a window starts).
 fn moving_sums(
     h: &DMatrix<f64>,
-    steps: &[(usize, usize, usize)],
+    runs: &[(usize, usize, usize, usize)],
     lags: usize,
     c: &mut [f64],
     batch: &mut DMatrix<f64>,
@@ -155,17 +162,22 @@ fn moving_sums(
         let hj = hj.as_slice();
         let mut out = batch.column_mut(j);
         let out = out.as_mut_slice();
-        for (row, &(start, len, t)) in steps.iter().enumerate() {
-            if t == 0 {
+        let mut row = 0;
+        for &(start, len, from, to) in runs {
+            let w = &hj[start..start + len];
+            if from == 0 {
                 *cj = 0.0;
             }
-            if t < len {
-                *cj += hj[start + t];
+            for t in from..to {
+                if t < len {
+                    *cj += w[t];
+                }
+                if t > lags && t - lags - 1 < len {
+                    *cj -= w[t - lags - 1];
+                }
+                out[row] = *cj;
+                row += 1;
             }
-            if t > lags && t - lags - 1 < len {
-                *cj -= hj[start + t - lags - 1];
-            }
-            out[row] = *cj;
         }
     }
 }

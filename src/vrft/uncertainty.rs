@@ -12,8 +12,8 @@
 use nalgebra::{DMatrix, Matrix2};
 
 use super::cascade::{
-    inner_mimo_name, outer_mimo_name, par_map, virtual_rate_setpoint, CrossTerms, InnerFit,
-    Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
+    inner_mimo_name, outer_mimo_name, par_map, virtual_rate_setpoint, CrossTerms, Initial,
+    InnerFit, Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
 };
 use super::controller::Mat2;
 use super::intervals::{covariance, CrossTermChoice, GainIntervals, IntervalFit, Z95};
@@ -132,58 +132,78 @@ impl Prepared<'_> {
         influence(blocks, theta, o.lag, o.weight, fixed, ols)
     }
 
-    /// The M_o outputs of a group's outer blocks that do not depend on the inner gains (angles
-    /// and instrument), one entry per window: filtered once, shared by every perturbed fit.
-    fn outer_parts_of(&self, grp: &Group, mo: &ReferenceModel) -> Vec<Vec<Vec<f64>>> {
-        let ctx = &self.ctx;
-        crate::parallel::map(&grp.windows, |w| ctx.outer_parts(w, &grp.axes, mo))
-    }
-
-    /// The outer blocks of a group on the virtual rate set-point of the gains `g`, from the
-    /// group's shared `parts` (the same blocks bit for bit as filtering every signal anew);
-    /// the windows on up to `threads` threads.
+    /// The outer blocks of a group on the virtual rate set-point of the gains `g`.
     fn outer_blocks(
         &self,
         grp: &Group,
         g: &[f64; 16],
         mo: &ReferenceModel,
-        parts: &[Vec<Vec<f64>>],
-        threads: bool,
     ) -> Result<Vec<Block>, SolveError> {
         let ctx = &self.ctx;
+        let ri = self.perturbed_setpoint(g)?;
+        Ok(par_map(&grp.windows, |w| {
+            ctx.outer_block(w, &grp.axes, mo, &ri)
+        }))
+    }
+
+    /// The virtual rate set-point of the inner gains in `g`.
+    fn perturbed_setpoint(&self, g: &[f64; 16]) -> Result<[Vec<f64>; 2], SolveError> {
+        let ctx = &self.ctx;
         let (p, i, d) = (matrix(g, 0), matrix(g, 1), matrix(g, 2));
-        let ri = virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(|why| {
+        virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(|why| {
             SolveError::RankDeficient {
                 rank: 0,
                 params: 16,
                 condition: f64::INFINITY,
                 hint: format!("a perturbed inner loop: {why}"),
             }
-        })?;
-        let index: Vec<usize> = (0..grp.windows.len()).collect();
-        let block =
-            |&x: &usize| ctx.outer_block_with(&grp.windows[x], &grp.axes, mo, &ri, &parts[x]);
-        Ok(if threads {
-            crate::parallel::map(&index, block)
-        } else {
-            index.iter().map(block).collect()
         })
     }
 
+    /// `blocks` (a group's outer blocks) moved onto the virtual rate set-point of the gains `g`:
+    /// only what depends on it is filtered again, the target M_o r_i (and, for the `input`
+    /// instrument, the instrument); the angle terms and any other instrument are left as they
+    /// are, so the blocks are those [`Prepared::outer_blocks`] builds, bit for bit.
+    fn move_outer_blocks(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        mo: &ReferenceModel,
+        blocks: &mut [Block],
+    ) -> Result<(), SolveError> {
+        let ctx = &self.ctx;
+        let ri = self.perturbed_setpoint(g)?;
+        let (steady, lag) = (ctx.opts.initial == Initial::Steady, ctx.opts.lag);
+        for (w, b) in grp.windows.iter().zip(blocks.iter_mut()) {
+            let r = w.first..w.last + 1;
+            let raw: Vec<&[f64]> = grp.axes.iter().map(|a| &ri[a.index()][r.clone()]).collect();
+            let targets = mo.filter_many_prefixed(&raw, steady, lag);
+            for (i, mut target) in targets.into_iter().enumerate() {
+                if ctx.opts.instrument == Instrument::Input {
+                    b.s[i].copy_from_slice(&target);
+                }
+                target.drain(..lag);
+                b.y[i] = target;
+            }
+        }
+        Ok(())
+    }
+
     /// J = ∂θ̂_O,F/∂θ_I,F by forward differences of the whole outer fit (virtual rate
-    /// set-point, filtering, masked fit), one inner gain at a time; the gains on up to
-    /// [`crate::parallel::threads`] threads (each column depends only on its gain).
+    /// set-point, filtering, masked fit), one inner gain at a time, from the unperturbed outer
+    /// blocks `base`; the gains in contiguous shares over [`crate::parallel::threads`] threads,
+    /// each share on its own copy of the blocks (each column depends only on its gain).
     fn outer_sensitivity(
         &self,
         grp: &Group,
         g: &[f64; 16],
         inner_free: &[usize],
         outer_fixed: &[bool],
-        (mo, parts): (&ReferenceModel, &[Vec<Vec<f64>>]),
+        (mo, base): (&ReferenceModel, &[Block]),
     ) -> Result<DMatrix<f64>, SolveError> {
         let m = grp.axes.len();
-        let base = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
-        let column = |&k: &usize| -> Result<Vec<f64>, SolveError> {
+        let theta0 = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
+        let column = |k: usize, blocks: &mut Vec<Block>| -> Result<Vec<f64>, SolveError> {
             let gi = grp.inner_index[k];
             // a step relative to the larger of the gain and its matrix's diagonal
             let c = gi / 4;
@@ -191,15 +211,29 @@ impl Prepared<'_> {
             let step = 1e-6 * scale.max(1e-12);
             let mut gp = *g;
             gp[gi] += step;
-            let blocks = self.outer_blocks(grp, &gp, mo, parts, false)?;
+            self.move_outer_blocks(grp, &gp, mo, blocks)?;
             let names = |k: usize| format!("K_P^O θ[{k}]");
-            let fit = self.ctx.fit_masked(&blocks, m, m, &names, outer_fixed)?;
+            let fit = self.ctx.fit_masked(blocks, m, m, &names, outer_fixed)?;
             let col = free_entries(&fit.theta, outer_fixed);
-            Ok(col.iter().zip(&base).map(|(a, b)| (a - b) / step).collect())
+            Ok(col
+                .iter()
+                .zip(&theta0)
+                .map(|(a, b)| (a - b) / step)
+                .collect())
         };
-        let columns = crate::parallel::map(inner_free, column);
-        let mut j = DMatrix::zeros(base.len(), inner_free.len());
-        for (x, col) in columns.into_iter().enumerate() {
+        let share = inner_free
+            .len()
+            .div_ceil(crate::parallel::threads().max(1))
+            .max(1);
+        let shares: Vec<&[usize]> = inner_free.chunks(share).collect();
+        let columns = crate::parallel::map(&shares, |ks| {
+            let mut blocks = base.to_vec();
+            ks.iter()
+                .map(|&k| column(k, &mut blocks))
+                .collect::<Vec<_>>()
+        });
+        let mut j = DMatrix::zeros(theta0.len(), inner_free.len());
+        for (x, col) in columns.into_iter().flatten().enumerate() {
             for (y, v) in col?.into_iter().enumerate() {
                 j[(y, x)] = v;
             }
@@ -254,8 +288,7 @@ impl Prepared<'_> {
                 equations: n,
             });
         };
-        let parts = self.outer_parts_of(grp, mo);
-        let outer_blocks = self.outer_blocks(grp, g, mo, &parts, true)?;
+        let outer_blocks = self.outer_blocks(grp, g, mo)?;
         let th_o = theta_of(g, &grp.outer_index, m);
         let h_o = self.influence_of(&outer_blocks, &th_o, outer_fixed)?;
         let outer_index: Vec<usize> = (0..grp.outer_index.len())
@@ -264,7 +297,8 @@ impl Prepared<'_> {
             .collect();
         let given = covariance(&h_o, &segments(&outer_blocks)).matrix;
         let total = if h_o.nrows() == h_i.nrows() && !inner_free.is_empty() {
-            let j = self.outer_sensitivity(grp, g, &inner_free, outer_fixed, (mo, &parts))?;
+            let j =
+                self.outer_sensitivity(grp, g, &inner_free, outer_fixed, (mo, &outer_blocks))?;
             &h_o + &h_i * j.transpose()
         } else {
             h_o
