@@ -38,6 +38,7 @@ struct Group {
 }
 
 /// A group's joint covariance over its free gains.
+#[derive(Clone)]
 struct GroupCovariance {
     /// Covariance over `index` (gain indices).
     cov: DMatrix<f64>,
@@ -84,6 +85,23 @@ fn free_entries(theta: &DMatrix<f64>, fixed: &[bool]) -> Vec<f64> {
         .filter(|&k| !fixed.get(k).unwrap_or(&false))
         .map(|k| theta[(k % m, k / m)])
         .collect()
+}
+
+/// A 64-bit fingerprint of a record's content: its sample time, sample instants, every
+/// channel's samples (bit patterns) and flight state, mixed word by word.
+fn fingerprint(s: &crate::signals::Signals) -> u64 {
+    let mix = |h: u64, x: u64| (h ^ x).wrapping_mul(0x0000_0100_0000_01b3).rotate_left(29);
+    let mut h = mix(0xcbf2_9ce4_8422_2325, s.ts.to_bits());
+    for col in std::iter::once(&s.time_s).chain(s.data.iter()) {
+        h = mix(h, col.len() as u64);
+        h = col.iter().fold(h, |h, v| mix(h, v.to_bits()));
+    }
+    mix(h, {
+        use std::hash::{Hash, Hasher};
+        let mut d = std::collections::hash_map::DefaultHasher::new();
+        format!("{:?}", s.flight).hash(&mut d);
+        d.finish()
+    })
 }
 
 fn segments(blocks: &[Block]) -> Vec<usize> {
@@ -242,8 +260,63 @@ impl Prepared<'_> {
     }
 
     /// The joint covariance of a group's free gains (inner, and outer when `outer_fixed` is
-    /// given: the outer loop is defined and fitted with that mask).
+    /// given: the outer loop is defined and fitted with that mask). A tuning asks for the same
+    /// one twice (the outer cross-term test, then the intervals of the pair it keeps): the last
+    /// one computed on this thread is kept with everything it was computed from (the record's
+    /// content, the options, windows, gains, masks and models) and handed back when all of it
+    /// is the same.
     fn group_covariance(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        inner: &InnerFit,
+        outer_fixed: Option<&[bool]>,
+        mo: &ReferenceModel,
+    ) -> Result<GroupCovariance, SolveError> {
+        thread_local! {
+            static LAST: std::cell::RefCell<Option<(u64, String, GroupCovariance)>> =
+                const { std::cell::RefCell::new(None) };
+        }
+        // an empty mask and an all-free one are the same fit
+        let of = outer_fixed.map(|f| {
+            (0..grp.outer_index.len())
+                .map(|k| f.get(k).copied().unwrap_or(false))
+                .collect::<Vec<bool>>()
+        });
+        let inner_fixed: Vec<bool> = (0..12)
+            .map(|k| inner.fixed.get(k).copied().unwrap_or(false))
+            .collect();
+        let g_bits: Vec<u64> = g.iter().map(|v| v.to_bits()).collect();
+        let what = format!(
+            "{:?}",
+            (
+                self.ctx.opts,
+                &grp.axes,
+                &grp.windows,
+                g_bits,
+                inner_fixed,
+                of,
+                &inner.model,
+                mo
+            )
+        );
+        let record = fingerprint(self.ctx.s);
+        let hit = LAST.with(|last| {
+            last.borrow()
+                .as_ref()
+                .filter(|(r, w, _)| *r == record && *w == what)
+                .map(|(_, _, gc)| gc.clone())
+        });
+        if let Some(gc) = hit {
+            return Ok(gc);
+        }
+        let gc = self.group_covariance_of(grp, g, inner, outer_fixed, mo)?;
+        LAST.with(|last| *last.borrow_mut() = Some((record, what, gc.clone())));
+        Ok(gc)
+    }
+
+    /// [`Prepared::group_covariance`], computed.
+    fn group_covariance_of(
         &self,
         grp: &Group,
         g: &[f64; 16],
