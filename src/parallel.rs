@@ -5,14 +5,19 @@
 //! count.
 
 /// The number of threads one tuning may run: `VRFT_THREADS` where it is a positive whole number
-/// (a fleet that runs one log per core sets it to 1), else the machine's available parallelism.
+/// (a fleet that runs one log per core sets it to 1; read at every call, so a process may change
+/// it between tunes), else the machine's available parallelism (asked once per process: on
+/// Linux it reads the cgroup files, which cost more than a small parallel map).
 pub(crate) fn threads() -> usize {
+    static CORES: std::sync::OnceLock<usize> = std::sync::OnceLock::new();
     std::env::var("VRFT_THREADS")
         .ok()
         .and_then(|v| v.trim().parse::<usize>().ok())
         .filter(|&n| n > 0)
         .unwrap_or_else(|| {
-            std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+            *CORES.get_or_init(|| {
+                std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+            })
         })
 }
 
