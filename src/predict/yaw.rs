@@ -680,8 +680,7 @@ pub fn tune_yaw(
         result.gains.to_gains(),
     ) {
         if pr.margins.stable {
-            pr.j_r_interval =
-                yaw_j_r_interval(m, &g, result.controller, &result.outer, &iv.covariance);
+            pr.j_r_interval = yaw_j_r_interval(m, &g, result.controller, &result.outer, &iv.matrix);
         }
     }
     let baseline_pred = predict_base(&result.outer);

@@ -314,10 +314,11 @@ impl TunedGains {
     }
 }
 
-/// Everything a tuning run produced (METHOD §9).
+/// Everything a tuning run produced (METHOD §9): of the roll/pitch cascade ([`TuneResult`]) or
+/// of the yaw cascade ([`super::yaw::YawResult`]), `G` its gains and `I` their intervals.
 #[derive(Clone, Debug)]
-pub struct TuneResult {
-    /// Mode.
+pub struct CascadeResult<G, I> {
+    /// Mode (the yaw cascade is SISO).
     pub mode: Mode,
     /// Sample time, s.
     pub ts: Seconds,
@@ -334,7 +335,7 @@ pub struct TuneResult {
     /// Controller class.
     pub controller: ControllerClass,
     /// Gains.
-    pub gains: TunedGains,
+    pub gains: G,
     /// Windows used.
     pub windows: Vec<WindowUse>,
     /// One entry per fit.
@@ -342,15 +343,20 @@ pub struct TuneResult {
     /// Warnings.
     pub warnings: Vec<Warning>,
     /// 95 % intervals on every gain (None when they could not be computed; a warning says why).
-    pub intervals: Option<GainIntervals>,
+    pub intervals: Option<I>,
     /// MIMO: which cross terms were kept and which fixed at 0.
     pub cross_terms: Option<CrossTermChoice>,
-    /// The yaw loop's gains, when yaw was tuned and its outer loop is defined (the whole yaw
-    /// result is [`crate::predict::yaw::YawJudged`]).
+    /// The inner fit was constrained (every diagonal gain held ≥ 0, METHOD §13).
+    pub constrained: bool,
+    /// The yaw loop's gains beside a roll/pitch result, when yaw was tuned and its outer loop is
+    /// defined (the whole yaw result is [`crate::predict::yaw::YawJudged`]); None in a yaw result.
     pub yaw: Option<super::controller::YawGains>,
 }
 
-impl TuneResult {
+/// The roll/pitch cascade's result (the yaw loop's is [`crate::predict::yaw::YawJudged`]).
+pub type TuneResult = CascadeResult<TunedGains, GainIntervals>;
+
+impl<G, I> CascadeResult<G, I> {
     /// The inner-loop diagnostics summed over fits: equations added, the worst condition, the
     /// pooled residual RMS.
     pub fn inner_summary(&self) -> (usize, f64, f64) {
@@ -704,22 +710,12 @@ impl Ctx<'_> {
         }
     }
 
+    /// The fit of the `m` outputs on `p` regressors each, with the θ entries marked in `fixed`
+    /// held at 0 (empty: none): IV, or least squares with `--instrument none`.
     pub(super) fn fit(
         &self,
         blocks: &[Block],
-        m: usize,
-        p: usize,
-        names: &dyn Fn(usize) -> String,
-    ) -> Result<Fit, SolveError> {
-        self.fit_masked(blocks, m, p, names, &[])
-    }
-
-    /// The fit with the θ entries marked in `fixed` held at 0 (empty: none).
-    pub(super) fn fit_masked(
-        &self,
-        blocks: &[Block],
-        m: usize,
-        p: usize,
+        (m, p): (usize, usize),
         names: &dyn Fn(usize) -> String,
         fixed: &[bool],
     ) -> Result<Fit, SolveError> {
@@ -727,6 +723,45 @@ impl Ctx<'_> {
             Instrument::None => solve_ols_masked(blocks, m, p, names, fixed),
             _ => solve_iv_masked(blocks, m, p, self.opts.lag, self.opts.weight, names, fixed),
         }
+    }
+
+    /// The SISO inner fit of the lane `lane` on its `blocks` (`constrained`: every gain ≥ 0,
+    /// METHOD §13): K_P^I, K_I^I, K_D^I and the fit's diagnostics.
+    pub(super) fn inner_lane(
+        &self,
+        blocks: &[Block],
+        lane: &'static str,
+        constrained: bool,
+    ) -> Result<([f64; 3], LoopDiagnostics), TuneError> {
+        let names = |k: usize| format!("{}[{}]", MATS_INNER[k], lane);
+        let fit = if constrained {
+            active_set(self, blocks, 1, 3, &[0, 1, 2], &names)
+        } else {
+            self.fit(blocks, (1, 3), &names, &[])
+        }
+        .map_err(solve_err("inner", lane))?;
+        Ok((
+            [0, 1, 2].map(|j| fit.theta[(0, j)]),
+            diag("inner", lane, &fit),
+        ))
+    }
+
+    /// The SISO outer fit of the lane `lane` on its `blocks`: K_P^O and the fit's diagnostics.
+    pub(super) fn outer_lane(
+        &self,
+        blocks: &[Block],
+        lane: &'static str,
+    ) -> Result<(f64, LoopDiagnostics), TuneError> {
+        let fit = self
+            .outer_lane_fit(blocks, lane)
+            .map_err(solve_err("outer", lane))?;
+        Ok((fit.theta[(0, 0)], diag("outer", lane, &fit)))
+    }
+
+    /// The SISO outer fit of the lane `lane`.
+    pub(super) fn outer_lane_fit(&self, blocks: &[Block], lane: &str) -> Result<Fit, SolveError> {
+        let names = |_: usize| format!("K_P^O[{lane}]");
+        self.fit(blocks, (1, 1), &names, &[])
     }
 }
 
@@ -796,7 +831,7 @@ pub struct OuterParts {
 pub struct Prepared<'a> {
     pub(super) ctx: Ctx<'a>,
     pub(super) usable: Vec<Window>,
-    uses: Vec<WindowUse>,
+    pub(super) uses: Vec<WindowUse>,
 }
 
 impl<'a> Prepared<'a> {
@@ -807,16 +842,7 @@ impl<'a> Prepared<'a> {
     /// cannot carry the chosen instrument.
     pub fn new(s: &'a Signals, opts: &'a TuneOptions) -> Result<Prepared<'a>, TuneError> {
         check_record(s, opts)?;
-        let mut ctx = Ctx {
-            s,
-            opts,
-            warnings: Vec::new(),
-        };
-        match opts.instrument {
-            Instrument::Input => ctx.warnings.push(Warning::InputInstrument),
-            Instrument::None => ctx.warnings.push(Warning::OlsInstrument),
-            Instrument::Excitation | Instrument::Setpoint => {}
-        }
+        let warnings = instrument_warning(opts.instrument).into_iter().collect();
         let windows = match &opts.windows {
             Some(w) => w.clone(),
             None => {
@@ -827,8 +853,26 @@ impl<'a> Prepared<'a> {
                 w
             }
         };
-        let (usable, uses) = usable_windows(&mut ctx, &windows)?;
-        check_axes_excited(s, opts, &usable)?;
+        let lanes_of = |w: &Window| pair_lanes(opts.mode, w);
+        let prepared = Prepared::checked(s, opts, &windows, warnings, &lanes_of)?;
+        check_axes_excited(s, opts, &prepared.usable)?;
+        Ok(prepared)
+    }
+
+    /// The usable windows of `windows`, each checked on the lanes `lanes_of` gives it, after
+    /// the run's first `warnings`.
+    ///
+    /// # Errors
+    /// [`TuneError`] for a window that cannot carry the chosen instrument.
+    pub(super) fn checked(
+        s: &'a Signals,
+        opts: &'a TuneOptions,
+        windows: &[Window],
+        warnings: Vec<Warning>,
+        lanes_of: &dyn Fn(&Window) -> WindowLanes,
+    ) -> Result<Prepared<'a>, TuneError> {
+        let mut ctx = Ctx { s, opts, warnings };
+        let (usable, uses) = usable_windows(&mut ctx, windows, lanes_of)?;
         Ok(Prepared { ctx, usable, uses })
     }
 
@@ -885,7 +929,7 @@ impl<'a> Prepared<'a> {
         }
         let (p, i, d, loops) = match opts.mode {
             Mode::Mimo => self.inner_mimo(mi, &[])?,
-            Mode::Siso => self.inner_siso(mi)?,
+            Mode::Siso => self.inner_siso(mi, false)?,
         };
         Ok(InnerFit {
             model: mi.clone(),
@@ -904,18 +948,17 @@ impl<'a> Prepared<'a> {
         mi: &ReferenceModel,
         fixed: &[bool],
     ) -> Result<InnerGains, TuneError> {
+        let blocks = self.inner_mimo_blocks(mi);
+        let fit = self
+            .ctx
+            .fit(&blocks, (2, 6), &inner_mimo_name, fixed)
+            .map_err(solve_err("inner", "both"))?;
+        Ok(mimo_inner_gains(&fit))
+    }
+
+    fn inner_mimo_blocks(&self, mi: &ReferenceModel) -> Vec<Block> {
         let ctx = &self.ctx;
-        let blocks: Vec<Block> = par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi));
-        let fit = ctx
-            .fit_masked(&blocks, 2, 6, &inner_mimo_name, fixed)
-            .map_err(|source| TuneError::Solve {
-                loop_name: "inner",
-                axis: "both",
-                source,
-            })?;
-        let th = &fit.theta;
-        let mat = |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
-        Ok((mat(0), mat(2), mat(4), vec![diag("inner", "both", &fit)]))
+        par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi))
     }
 
     /// The inner loop for `mi` with every diagonal gain ≥ 0 (METHOD §13): an active set on the
@@ -925,47 +968,16 @@ impl<'a> Prepared<'a> {
     /// # Errors
     /// As [`Prepared::inner`].
     pub fn inner_constrained(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
-        let ctx = &self.ctx;
-        let solve_err = |axis: &'static str| {
-            move |source| TuneError::Solve {
-                loop_name: "inner",
-                axis,
-                source,
-            }
-        };
-        let (p, i, d, loops) = match ctx.opts.mode {
+        let (p, i, d, loops) = match self.ctx.opts.mode {
             Mode::Mimo => {
-                let blocks: Vec<Block> =
-                    par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi));
+                let blocks = self.inner_mimo_blocks(mi);
                 // θ = vec Θ, Θ = [K_P | K_I | K_D] (2 × 6): entry (a, j) at j·2 + a
-                let fit = active_set(ctx, &blocks, 2, 6, &[0, 3, 4, 7, 8, 11], &inner_mimo_name)
-                    .map_err(solve_err("both"))?;
-                let th = &fit.theta;
-                let mat =
-                    |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
-                (mat(0), mat(2), mat(4), vec![diag("inner", "both", &fit)])
+                let diag = [0, 3, 4, 7, 8, 11];
+                let fit = active_set(&self.ctx, &blocks, 2, 6, &diag, &inner_mimo_name)
+                    .map_err(solve_err("inner", "both"))?;
+                mimo_inner_gains(&fit)
             }
-            Mode::Siso => {
-                let mut g = [[0.0f64; 3]; 2];
-                let mut loops = Vec::new();
-                for ax in Axis::BOTH {
-                    let own: Vec<&Window> = self.usable.iter().filter(|w| w.serves(ax)).collect();
-                    if own.is_empty() {
-                        return Err(TuneError::NoWindowForAxis { axis: ax.name() });
-                    }
-                    let blocks: Vec<Block> =
-                        own.iter().map(|w| ctx.inner_block(w, &[ax], mi)).collect();
-                    let names = |k: usize| format!("{}[{}]", MATS_INNER[k], ax.name());
-                    let fit = active_set(ctx, &blocks, 1, 3, &[0, 1, 2], &names)
-                        .map_err(solve_err(ax.name()))?;
-                    for (j, gj) in g[ax.index()].iter_mut().enumerate() {
-                        *gj = fit.theta[(0, j)];
-                    }
-                    loops.push(diag("inner", ax.name(), &fit));
-                }
-                let dg = |j: usize| Matrix2::new(g[0][j], 0.0, 0.0, g[1][j]);
-                (dg(0), dg(1), dg(2), loops)
-            }
+            Mode::Siso => self.inner_siso(mi, true)?,
         };
         Ok(InnerFit {
             model: mi.clone(),
@@ -978,7 +990,8 @@ impl<'a> Prepared<'a> {
         })
     }
 
-    fn inner_siso(&self, mi: &ReferenceModel) -> Result<InnerGains, TuneError> {
+    /// The SISO inner fits, each axis on its own windows (`constrained`: every gain ≥ 0).
+    fn inner_siso(&self, mi: &ReferenceModel, constrained: bool) -> Result<InnerGains, TuneError> {
         let ctx = &self.ctx;
         let mut g = [[0.0f64; 3]; 2];
         let mut loops = Vec::new();
@@ -988,18 +1001,9 @@ impl<'a> Prepared<'a> {
                 return Err(TuneError::NoWindowForAxis { axis: ax.name() });
             }
             let blocks: Vec<Block> = own.iter().map(|w| ctx.inner_block(w, &[ax], mi)).collect();
-            let names = |k: usize| format!("{}[{}]", MATS_INNER[k], ax.name());
-            let fit = ctx
-                .fit(&blocks, 1, 3, &names)
-                .map_err(|source| TuneError::Solve {
-                    loop_name: "inner",
-                    axis: ax.name(),
-                    source,
-                })?;
-            for (j, gj) in g[ax.index()].iter_mut().enumerate() {
-                *gj = fit.theta[(0, j)];
-            }
-            loops.push(diag("inner", ax.name(), &fit));
+            let (gains, diag) = ctx.inner_lane(&blocks, ax.name(), constrained)?;
+            g[ax.index()] = gains;
+            loops.push(diag);
         }
         let dg = |j: usize| Matrix2::new(g[0][j], 0.0, 0.0, g[1][j]);
         Ok((dg(0), dg(1), dg(2), loops))
@@ -1016,12 +1020,11 @@ impl<'a> Prepared<'a> {
     pub fn rate_setpoint(&self, inner: &InnerFit) -> Result<[Vec<f64>; 2], String> {
         let s = self.ctx.s;
         let class = self.ctx.opts.controller;
-        match virtual_rate_setpoint(s, &inner.p, &inner.i, &inner.d, class) {
-            Err(why) if class == ControllerClass::Ardupilot => {
-                rate_setpoint_from_model(s, &inner.model).map_err(|e| format!("{why}; {e}"))
-            }
-            other => other,
-        }
+        or_from_model(
+            class,
+            virtual_rate_setpoint(s, &inner.p, &inner.i, &inner.d, class),
+            || rate_setpoint_from_model(s, &inner.model),
+        )
     }
 
     /// The outer loop of `inner` for the reference model `mo`: the virtual rate set-point, then
@@ -1112,13 +1115,6 @@ impl<'a> Prepared<'a> {
         parts: Option<&OuterParts>,
     ) -> Result<OuterFit, TuneError> {
         let ctx = &self.ctx;
-        let solve_err = |axis: &'static str| {
-            move |source| TuneError::Solve {
-                loop_name: "outer",
-                axis,
-                source,
-            }
-        };
         let block = |k: usize, w: &Window, axes: &[Axis]| match parts {
             Some(p) => ctx.outer_block_with(w, axes, mo, ri, &p.per_window[k]),
             None => ctx.outer_block(w, axes, mo, ri),
@@ -1129,8 +1125,8 @@ impl<'a> Prepared<'a> {
                 let blocks: Vec<Block> =
                     crate::parallel::map(&index, |(k, w)| block(*k, w, &Axis::BOTH));
                 let fit = ctx
-                    .fit_masked(&blocks, 2, 2, &outer_mimo_name, fixed)
-                    .map_err(solve_err("both"))?;
+                    .fit(&blocks, (2, 2), &outer_mimo_name, fixed)
+                    .map_err(solve_err("outer", "both"))?;
                 let th = &fit.theta;
                 Ok(OuterFit {
                     p: Ok(Matrix2::new(th[(0, 0)], th[(0, 1)], th[(1, 0)], th[(1, 1)])),
@@ -1150,12 +1146,9 @@ impl<'a> Prepared<'a> {
                         .map(|(j, w)| block(seen + j, w, &[ax]))
                         .collect();
                     seen += own.len();
-                    let names = |_k: usize| format!("K_P^O[{}]", ax.name());
-                    let fit = ctx
-                        .fit(&blocks, 1, 1, &names)
-                        .map_err(solve_err(ax.name()))?;
-                    k[ax.index()] = fit.theta[(0, 0)];
-                    loops.push(diag("outer", ax.name(), &fit));
+                    let (gain, diag) = ctx.outer_lane(&blocks, ax.name())?;
+                    k[ax.index()] = gain;
+                    loops.push(diag);
                 }
                 Ok(OuterFit {
                     p: Ok(Matrix2::new(k[0], 0.0, 0.0, k[1])),
@@ -1186,15 +1179,33 @@ impl<'a> Prepared<'a> {
 
     /// The result of one (inner, outer) pair, with its diagnostics and warnings (METHOD §9).
     pub fn finish(&self, inner: InnerFit, outer: OuterFit, mo: ReferenceModel) -> TuneResult {
+        let lanes = Axis::BOTH.map(|ax| (ax.index(), ax.name()));
+        self.finish_lanes(self.ctx.opts.mode, &lanes, inner, outer, mo, |g| g)
+    }
+
+    /// [`Prepared::finish`] in `mode`, the gains of the lanes `lanes` (diagonal entry, name)
+    /// checked for sign and given as `gains` makes them: the run's warnings, the inner fit's,
+    /// why the outer loop came from the reference model or is undefined, then the negative
+    /// gains and the ill-conditioned fits.
+    pub(super) fn finish_lanes<G, I>(
+        &self,
+        mode: Mode,
+        lanes: &[(usize, &'static str)],
+        inner: InnerFit,
+        outer: OuterFit,
+        mo: ReferenceModel,
+        gains: impl FnOnce(TunedGains) -> G,
+    ) -> CascadeResult<G, I> {
         let opts = self.ctx.opts;
         let mut warnings = self.ctx.warnings.clone();
+        let constrained = inner.warnings.contains(&Warning::ConstrainedFit);
         warnings.extend(inner.warnings);
         let inverse =
             inverse_unstable(&inner.p, &inner.i, &inner.d, self.ctx.s.ts, opts.controller);
         if let (Some(why), Ok(_)) = (inverse, &outer.p) {
             warnings.push(Warning::OuterFromReference { why });
         }
-        let cross_terms = (opts.mode == Mode::Mimo)
+        let cross_terms = (mode == Mode::Mimo)
             .then(|| CrossTermChoice::new(opts.cross_terms, &inner.fixed, &outer.fixed));
         let mut loops = inner.loops;
         loops.extend(outer.loops);
@@ -1205,15 +1216,15 @@ impl<'a> Prepared<'a> {
                 None
             }
         };
-        let gains = TunedGains {
+        let tuned = TunedGains {
             outer_p,
             inner_p: inner.p,
             inner_i: inner.i,
             inner_d: inner.d,
         };
-        warnings.extend(gain_warnings(&gains, &loops));
-        TuneResult {
-            mode: opts.mode,
+        warnings.extend(gain_warnings(&tuned, lanes, &loops));
+        CascadeResult {
+            mode,
             ts: self.ctx.s.ts,
             inner: inner.model,
             outer: mo,
@@ -1221,12 +1232,13 @@ impl<'a> Prepared<'a> {
             lag: opts.lag,
             discard: opts.discard,
             controller: opts.controller,
-            gains,
+            gains: gains(tuned),
             windows: self.uses.clone(),
             loops,
             warnings,
             intervals: None,
             cross_terms,
+            constrained,
             yaw: None,
         }
     }
@@ -1306,13 +1318,7 @@ pub(super) fn inner_mimo_name(k: usize) -> String {
 
 /// Non-finite signals and a lag too short for the unknowns.
 fn check_record(s: &Signals, opts: &TuneOptions) -> Result<(), TuneError> {
-    for c in Channel::ALL {
-        // a sum is NaN or infinite exactly when some term is non-finite (or it overflows)
-        let sum: f64 = s.get(c).iter().map(|v| v * 0.0).sum();
-        if !sum.is_finite() {
-            return Err(TuneError::NotFinite(c.name()));
-        }
-    }
+    check_finite(s, &Channel::ALL)?;
     let m_total = if opts.mode == Mode::Mimo { 2 } else { 1 };
     if opts.instrument != Instrument::None {
         // inner loop: q = ms (2l+1) rows per output, p = 3 ms regressors
@@ -1329,22 +1335,68 @@ fn check_record(s: &Signals, opts: &TuneOptions) -> Result<(), TuneError> {
     Ok(())
 }
 
-/// The windows long enough to give equations, each checked (clipping, excitation), with how
-/// each was used.
+/// The lanes a window is checked on, and the name its warnings give it.
+pub(super) struct WindowLanes {
+    /// `roll`, `pitch`, `both` or `yaw`.
+    pub(super) label: &'static str,
+    /// The lanes the window's regressions read.
+    pub(super) lanes: Vec<Lane>,
+    /// The lane the window excites (None: a window of both axes).
+    pub(super) own: Option<Lane>,
+}
+
+/// The lanes of a roll/pitch window: both axes in MIMO or for a window of both, else its own.
+fn pair_lanes(mode: Mode, w: &Window) -> WindowLanes {
+    let axes: Vec<Axis> = match (mode, w.axis) {
+        (Mode::Mimo, _) | (_, None) => Axis::BOTH.to_vec(),
+        (Mode::Siso, Some(ax)) => vec![ax],
+    };
+    WindowLanes {
+        label: axis_label(w.axis),
+        lanes: axes.into_iter().map(Lane::of).collect(),
+        own: w.axis.map(Lane::of),
+    }
+}
+
+/// The first of `channels` that holds a non-finite value.
+pub(super) fn check_finite(s: &Signals, channels: &[Channel]) -> Result<(), TuneError> {
+    for &c in channels {
+        // a sum is NaN or infinite exactly when some term is non-finite (or it overflows)
+        let sum: f64 = s.get(c).iter().map(|v| v * 0.0).sum();
+        if !sum.is_finite() {
+            return Err(TuneError::NotFinite(c.name()));
+        }
+    }
+    Ok(())
+}
+
+/// The warning of an instrument that is biased on closed-loop data.
+pub(super) fn instrument_warning(instrument: Instrument) -> Option<Warning> {
+    match instrument {
+        Instrument::Input => Some(Warning::InputInstrument),
+        Instrument::None => Some(Warning::OlsInstrument),
+        Instrument::Excitation | Instrument::Setpoint => None,
+    }
+}
+
+/// The windows long enough to give equations, each checked (clipping, excitation) on the lanes
+/// `lanes_of` gives it, with how each was used.
 fn usable_windows(
     ctx: &mut Ctx,
     windows: &[Window],
+    lanes_of: &dyn Fn(&Window) -> WindowLanes,
 ) -> Result<(Vec<Window>, Vec<WindowUse>), TuneError> {
     let opts = ctx.opts;
     let mut uses = Vec::new();
     let mut usable = Vec::new();
     for w in windows {
         let (a, b) = ctx.span(w);
+        let lanes = lanes_of(w);
         match equation_range(w.samples(), opts.discard, opts.lag, opts.instrument) {
             None => ctx.warnings.push(Warning::WindowTooShort {
                 start_s: a,
                 end_s: b,
-                axis: axis_label(w.axis).to_string(),
+                axis: lanes.label.to_string(),
                 samples: w.samples(),
                 discard: opts.discard,
                 lag: opts.lag,
@@ -1354,13 +1406,13 @@ fn usable_windows(
                     ctx.warnings.push(Warning::FewEquations {
                         start_s: a,
                         end_s: b,
-                        axis: axis_label(w.axis).to_string(),
+                        axis: lanes.label.to_string(),
                         equations: count,
                     });
                 }
-                check_window(ctx, w, opts)?;
+                check_window(ctx, w, &lanes)?;
                 uses.push(WindowUse {
-                    axis: axis_label(w.axis),
+                    axis: lanes.label,
                     start_s: a,
                     end_s: b,
                     samples: w.samples(),
@@ -1390,8 +1442,13 @@ fn check_axes_excited(s: &Signals, opts: &TuneOptions, usable: &[Window]) -> Res
     Ok(())
 }
 
-/// Warnings on the gains: negative diagonal entries and ill-conditioned fits.
-fn gain_warnings(g: &TunedGains, loops: &[LoopDiagnostics]) -> Vec<Warning> {
+/// Warnings on the gains: negative diagonal entries (of the lanes `lanes`: diagonal entry,
+/// name) and ill-conditioned fits.
+fn gain_warnings(
+    g: &TunedGains,
+    lanes: &[(usize, &'static str)],
+    loops: &[LoopDiagnostics],
+) -> Vec<Warning> {
     let mut out = Vec::new();
     let mats = [
         ("K_P^I", Some(g.inner_p)),
@@ -1401,12 +1458,12 @@ fn gain_warnings(g: &TunedGains, loops: &[LoopDiagnostics]) -> Vec<Warning> {
     ];
     for (name, m) in mats {
         let Some(m) = m else { continue };
-        for ax in Axis::BOTH {
-            let v = m[(ax.index(), ax.index())];
+        for &(k, axis) in lanes {
+            let v = m[(k, k)];
             if v < 0.0 {
                 out.push(Warning::NegativeGain {
                     gain: name,
-                    axis: ax.name(),
+                    axis,
                     value: v,
                 });
             }
@@ -1429,6 +1486,41 @@ pub(super) fn par_map<F: Fn(&Window) -> Block + Sync>(windows: &[Window], f: F) 
     crate::parallel::map(windows, f)
 }
 
+/// The error of a failed fit of the `loop_name` loop on `axis`.
+pub(super) fn solve_err(
+    loop_name: &'static str,
+    axis: &'static str,
+) -> impl Fn(SolveError) -> TuneError {
+    move |source| TuneError::Solve {
+        loop_name,
+        axis,
+        source,
+    }
+}
+
+/// K_P^I, K_I^I, K_D^I of a MIMO inner fit (θ = [K_P | K_I | K_D], 2 × 6).
+fn mimo_inner_gains(fit: &Fit) -> InnerGains {
+    let th = &fit.theta;
+    let mat = |c: usize| Matrix2::new(th[(0, c)], th[(0, c + 1)], th[(1, c)], th[(1, c + 1)]);
+    (mat(0), mat(2), mat(4), vec![diag("inner", "both", fit)])
+}
+
+/// The ArduPilot form's fallback: where the inverse of the tuned inner controller is unstable
+/// (`virtual_sp` failed), the set-point `from_model` the inner loop would need to follow M_i
+/// exactly.
+pub(super) fn or_from_model<T>(
+    class: ControllerClass,
+    virtual_sp: Result<T, String>,
+    from_model: impl FnOnce() -> Result<T, String>,
+) -> Result<T, String> {
+    match virtual_sp {
+        Err(why) if class == ControllerClass::Ardupilot => {
+            from_model().map_err(|e| format!("{why}; {e}"))
+        }
+        other => other,
+    }
+}
+
 pub(super) fn diag(loop_name: &'static str, axis: &'static str, fit: &Fit) -> LoopDiagnostics {
     LoopDiagnostics {
         loop_name,
@@ -1439,19 +1531,16 @@ pub(super) fn diag(loop_name: &'static str, axis: &'static str, fit: &Fit) -> Lo
     }
 }
 
-/// Per-window checks that give warnings (clipping, weak excitation) or errors (no excitation
-/// for the excitation instrument).
-fn check_window(ctx: &mut Ctx, w: &Window, opts: &TuneOptions) -> Result<(), TuneError> {
+/// Per-window checks on the window's lanes that give warnings (clipping, weak excitation on
+/// its own lane) or errors (a dead command on a lane it excites, no excitation for the
+/// excitation instrument, a still set-point for the set-point instrument).
+fn check_window(ctx: &mut Ctx, w: &Window, wl: &WindowLanes) -> Result<(), TuneError> {
     let (a, b) = ctx.span(w);
     let r = w.first..w.last + 1;
-    let axes: Vec<Axis> = match (opts.mode, w.axis) {
-        (Mode::Mimo, _) | (_, None) => Axis::BOTH.to_vec(),
-        (Mode::Siso, Some(ax)) => vec![ax],
-    };
     let mut any_exc = false;
-    for &ax in &axes {
-        let exc = &ctx.s.get(ax.exc())[r.clone()];
-        let cmd = &ctx.s.get(ax.cmd())[r.clone()];
+    for &lane in &wl.lanes {
+        let exc = &ctx.s.get(lane.exc)[r.clone()];
+        let cmd = &ctx.s.get(lane.cmd)[r.clone()];
         let n = cmd.len() as f64;
         let exc_rms = (exc.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
         if exc_rms > 0.0 {
@@ -1459,9 +1548,9 @@ fn check_window(ctx: &mut Ctx, w: &Window, opts: &TuneOptions) -> Result<(), Tun
         }
         let mean = cmd.iter().sum::<f64>() / n;
         let cmd_rms = (cmd.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
-        if cmd_rms == 0.0 && w.axis.is_none_or(|wa| wa == ax) {
+        if cmd_rms == 0.0 && wl.own.is_none_or(|own| own == lane) {
             return Err(TuneError::DeadCommand {
-                channel: ax.cmd().name(),
+                channel: lane.cmd.name(),
                 start_s: a,
                 end_s: b,
             });
@@ -1472,34 +1561,34 @@ fn check_window(ctx: &mut Ctx, w: &Window, opts: &TuneOptions) -> Result<(), Tun
                 start_s: a,
                 end_s: b,
                 samples: clipped,
-                channel: ax.cmd().name(),
+                channel: lane.cmd.name(),
             });
         }
-        if w.axis == Some(ax) && exc_rms > 0.0 && exc_rms < 0.02 * cmd_rms {
+        if wl.own == Some(lane) && exc_rms > 0.0 && exc_rms < 0.02 * cmd_rms {
             ctx.warnings.push(Warning::WeakExcitation {
                 start_s: a,
                 end_s: b,
-                axis: ax.name(),
+                axis: lane.name,
                 exc_rms,
                 cmd_rms,
             });
         }
     }
-    if opts.instrument == Instrument::Excitation && !any_exc {
+    if ctx.opts.instrument == Instrument::Excitation && !any_exc {
         return Err(TuneError::NoExcitationInWindow {
-            channel: axes[0].exc().name(),
+            channel: wl.lanes[0].exc.name(),
             start_s: a,
             end_s: b,
         });
     }
-    if opts.instrument == Instrument::Setpoint {
-        let moves = |ax: Axis| {
-            let sp = &ctx.s.get(ax.angle_sp())[r.clone()];
+    if ctx.opts.instrument == Instrument::Setpoint {
+        let moves = |lane: &Lane| {
+            let sp = &ctx.s.get(lane.angle_sp)[r.clone()];
             sp.iter().any(|v| *v != sp[0])
         };
-        if !axes.iter().any(|&ax| moves(ax)) {
+        if !wl.lanes.iter().any(moves) {
             return Err(TuneError::StillSetpointInWindow {
-                channel: axes[0].angle_sp().name(),
+                channel: wl.lanes[0].angle_sp.name(),
                 start_s: a,
                 end_s: b,
             });

@@ -177,7 +177,7 @@ impl Prepared<'_> {
             gp[gi] += step;
             let blocks = self.outer_blocks(grp, &gp, mo)?;
             let names = |k: usize| format!("K_P^O θ[{k}]");
-            let fit = self.ctx.fit_masked(&blocks, m, m, &names, outer_fixed)?;
+            let fit = self.ctx.fit(&blocks, (m, m), &names, outer_fixed)?;
             for (y, (a, b)) in free_entries(&fit.theta, outer_fixed)
                 .iter()
                 .zip(&base)

@@ -9,16 +9,15 @@
 use nalgebra::{DMatrix, Matrix2};
 
 use super::cascade::{
-    active_set, diag, equation_range, inverse_unstable, rate_setpoint_from_model_of,
-    virtual_rate_setpoint_of, Ctx, Instrument, Lane, LoopDiagnostics, TuneError, TuneOptions,
-    WindowUse, MATS_INNER,
+    check_finite, instrument_warning, or_from_model, par_map, rate_setpoint_from_model_of,
+    virtual_rate_setpoint_of, CascadeResult, InnerFit, Instrument, Lane, LoopDiagnostics, Mode,
+    OuterFit, Prepared, TuneError, TuneOptions, WindowLanes,
 };
-use super::controller::{ControllerClass, YawGains};
-use super::intervals::{covariance, Z95};
+use super::controller::YawGains;
+use super::intervals::{covariance, Covariance};
 use super::reference::ReferenceModel;
-use super::solver::{influence, Block, Fit, SolveError};
+use super::solver::{influence, Block, SolveError};
 use crate::signals::{angle_error, Channel, Signals};
-use crate::units::Seconds;
 use crate::warning::Warning;
 use crate::window::Window;
 
@@ -107,72 +106,33 @@ pub struct YawOuter {
 }
 
 /// The 95 % intervals of the yaw gains (METHOD §14: Newey-West on the influence rows of the
-/// inner and outer fits, the outer one including the inner gains' uncertainty).
-#[derive(Clone, Debug, PartialEq)]
-pub struct YawIntervals {
-    /// Covariance of (K_P^I, K_I^I, K_D^I, K_P^O); a held or undefined gain has 0 variance.
-    pub covariance: DMatrix<f64>,
-    /// Newey-West bandwidth, samples.
-    pub bandwidth: usize,
-    /// Equations.
-    pub equations: usize,
-}
+/// inner and outer fits, the outer one including the inner gains' uncertainty): the covariance
+/// of (K_P^I, K_I^I, K_D^I, K_P^O), a held or undefined gain with 0 variance, so
+/// [`Covariance::half_width`] of 0 K_P^I, 1 K_I^I, 2 K_D^I, 3 K_P^O.
+pub type YawIntervals = Covariance;
 
-impl YawIntervals {
-    /// The 95 % half-width of gain `k` (0 K_P^I, 1 K_I^I, 2 K_D^I, 3 K_P^O).
-    pub fn half_width(&self, k: usize) -> f64 {
-        Z95 * self.covariance[(k, k)].max(0.0).sqrt()
-    }
-}
+/// A tuned yaw loop (METHOD §9 for the yaw cascade): the roll/pitch result's fields with the
+/// yaw gains, in SISO mode.
+pub type YawResult = CascadeResult<YawTuned, YawIntervals>;
 
-/// A tuned yaw loop (METHOD §9 for the yaw cascade).
-#[derive(Clone, Debug)]
-pub struct YawResult {
-    /// Sample time, s.
-    pub ts: Seconds,
-    /// Inner model.
-    pub inner: ReferenceModel,
-    /// Outer model.
-    pub outer: ReferenceModel,
-    /// Instrument.
-    pub instrument: Instrument,
-    /// l.
-    pub lag: usize,
-    /// Discard.
-    pub discard: usize,
-    /// Controller class.
-    pub controller: ControllerClass,
-    /// Gains.
-    pub gains: YawTuned,
-    /// Windows used.
-    pub windows: Vec<WindowUse>,
-    /// One entry per fit.
-    pub loops: Vec<LoopDiagnostics>,
-    /// Warnings.
-    pub warnings: Vec<Warning>,
-    /// The constrained fit (gains held ≥ 0).
-    pub constrained: bool,
-    /// 95 % intervals, when they could be computed.
-    pub intervals: Option<YawIntervals>,
-}
-
-/// A record whose yaw windows have been checked: what every yaw candidate shares.
+/// A record whose yaw windows have been checked: what every yaw candidate shares (the
+/// roll/pitch preparation on the yaw lane).
 pub struct YawPrepared<'a> {
-    ctx: Ctx<'a>,
-    usable: Vec<Window>,
-    uses: Vec<WindowUse>,
+    p: Prepared<'a>,
 }
 
-fn solve_err(loop_name: &'static str) -> impl Fn(SolveError) -> TuneError {
-    move |source| TuneError::Solve {
-        loop_name,
-        axis: "yaw",
-        source,
+/// A yaw window's lanes: the yaw lane, its own.
+fn yaw_lanes(_: &Window) -> WindowLanes {
+    WindowLanes {
+        label: "yaw",
+        lanes: vec![YAW_LANE],
+        own: Some(YAW_LANE),
     }
 }
 
-fn inner_name(k: usize) -> String {
-    format!("{}[yaw]", MATS_INNER[k])
+/// A yaw gain as the diagonal of the 2x2 roll/pitch form.
+fn dg(k: f64) -> Matrix2<f64> {
+    Matrix2::new(k, 0.0, 0.0, k)
 }
 
 impl<'a> YawPrepared<'a> {
@@ -187,84 +147,44 @@ impl<'a> YawPrepared<'a> {
         opts: &'a TuneOptions,
         windows: &[Window],
     ) -> Result<YawPrepared<'a>, TuneError> {
-        for c in Channel::YAW {
-            if view.get(c).iter().any(|v| !v.is_finite()) {
-                return Err(TuneError::NotFinite(c.name()));
-            }
-        }
-        let mut ctx = Ctx {
-            s: view,
-            opts,
-            warnings: Vec::new(),
-        };
-        let mut usable = Vec::new();
-        let mut uses = Vec::new();
-        for w in windows {
-            let (a, b) = (view.time_s[w.first], view.time_s[w.last]);
-            match equation_range(w.samples(), opts.discard, opts.lag, opts.instrument) {
-                None => ctx.warnings.push(Warning::WindowTooShort {
-                    start_s: a,
-                    end_s: b,
-                    axis: "yaw".into(),
-                    samples: w.samples(),
-                    discard: opts.discard,
-                    lag: opts.lag,
-                }),
-                Some((_, count)) => {
-                    if count < 250 {
-                        ctx.warnings.push(Warning::FewEquations {
-                            start_s: a,
-                            end_s: b,
-                            axis: "yaw".into(),
-                            equations: count,
-                        });
-                    }
-                    check_window(&mut ctx, w)?;
-                    uses.push(WindowUse {
-                        axis: "yaw",
-                        start_s: a,
-                        end_s: b,
-                        samples: w.samples(),
-                    });
-                    usable.push(w.clone());
-                }
-            }
-        }
-        if usable.is_empty() {
+        check_finite(view, &Channel::YAW)?;
+        let mut p = Prepared::checked(view, opts, windows, Vec::new(), &yaw_lanes)?;
+        if p.usable.is_empty() {
             return Err(TuneError::NoWindowForAxis { axis: "yaw" });
         }
-        match opts.instrument {
-            Instrument::Input => ctx.warnings.push(Warning::InputInstrument),
-            Instrument::None => ctx.warnings.push(Warning::OlsInstrument),
-            Instrument::Excitation | Instrument::Setpoint => {}
-        }
-        Ok(YawPrepared { ctx, usable, uses })
+        p.ctx.warnings.extend(instrument_warning(opts.instrument));
+        Ok(YawPrepared { p })
     }
 
     /// The record (continuous heading).
     pub fn signals(&self) -> &'a Signals {
-        self.ctx.s
+        self.p.signals()
     }
 
     /// The windows the fits use.
     pub fn windows(&self) -> &[Window] {
-        &self.usable
+        self.p.windows()
     }
 
     fn inner_blocks(&self, mi: &ReferenceModel) -> Vec<Block> {
-        let ctx = &self.ctx;
-        super::cascade::par_map(&self.usable, |w| ctx.inner_lanes(w, &[YAW_LANE], mi))
+        let ctx = &self.p.ctx;
+        par_map(&self.p.usable, |w| ctx.inner_lanes(w, &[YAW_LANE], mi))
     }
 
-    fn inner_of(&self, mi: &ReferenceModel, fit: &Fit, warnings: Vec<Warning>) -> YawInner {
-        let g = [0, 1, 2].map(|j| fit.theta[(0, j)]);
-        YawInner {
+    fn inner_fit(&self, mi: &ReferenceModel, constrained: bool) -> Result<YawInner, TuneError> {
+        let blocks = self.inner_blocks(mi);
+        let (gains, diag) = self.p.ctx.inner_lane(&blocks, "yaw", constrained)?;
+        Ok(YawInner {
             model: mi.clone(),
-            gains: g,
-            loops: vec![diag("inner", "yaw", fit)],
-            warnings,
-            fixed: [false; 3],
-        }
+            gains,
+            loops: vec![diag],
+            warnings: if constrained {
+                vec![Warning::ConstrainedFit]
+            } else {
+                Vec::new()
+            },
+            fixed: gains.map(|g| constrained && g == 0.0),
+        })
     }
 
     /// The inner yaw loop for `mi` (METHOD §5 on the yaw lane).
@@ -272,12 +192,7 @@ impl<'a> YawPrepared<'a> {
     /// # Errors
     /// [`TuneError::Solve`] when the fit fails.
     pub fn inner(&self, mi: &ReferenceModel) -> Result<YawInner, TuneError> {
-        let blocks = self.inner_blocks(mi);
-        let fit = self
-            .ctx
-            .fit(&blocks, 1, 3, &inner_name)
-            .map_err(solve_err("inner"))?;
-        Ok(self.inner_of(mi, &fit, Vec::new()))
+        self.inner_fit(mi, false)
     }
 
     /// The inner yaw loop for `mi` with every gain ≥ 0 (METHOD §13, the active set of
@@ -286,12 +201,7 @@ impl<'a> YawPrepared<'a> {
     /// # Errors
     /// As [`YawPrepared::inner`].
     pub fn inner_constrained(&self, mi: &ReferenceModel) -> Result<YawInner, TuneError> {
-        let blocks = self.inner_blocks(mi);
-        let fit = active_set(&self.ctx, &blocks, 1, 3, &[0, 1, 2], &inner_name)
-            .map_err(solve_err("inner"))?;
-        let mut inner = self.inner_of(mi, &fit, vec![Warning::ConstrainedFit]);
-        inner.fixed = inner.gains.map(|g| g == 0.0);
-        Ok(inner)
+        self.inner_fit(mi, true)
     }
 
     /// The virtual yaw-rate set-point of `g` = (K_P^I, K_I^I, K_D^I) over the whole record
@@ -300,23 +210,21 @@ impl<'a> YawPrepared<'a> {
     /// # Errors
     /// The reason when the inverse inner controller is unstable.
     pub fn rate_setpoint(&self, g: [f64; 3], mi: &ReferenceModel) -> Result<Vec<f64>, String> {
-        let s = self.ctx.s;
-        let class = self.ctx.opts.controller;
-        let d = |k: f64| Matrix2::new(k, 0.0, 0.0, k);
+        let s = self.p.ctx.s;
+        let class = self.p.ctx.opts.controller;
         let (u, y) = (s.get(Channel::YawCmd), s.get(Channel::YawRate));
-        let r = virtual_rate_setpoint_of([u, u], [y, y], s.ts, &d(g[0]), &d(g[1]), &d(g[2]), class);
-        match r {
-            Ok([ri, _]) => Ok(ri),
-            Err(why) if class == ControllerClass::Ardupilot => {
-                rate_setpoint_from_model_of(y, mi).map_err(|e| format!("{why}; {e}"))
-            }
-            Err(why) => Err(why),
-        }
+        let r =
+            virtual_rate_setpoint_of([u, u], [y, y], s.ts, &dg(g[0]), &dg(g[1]), &dg(g[2]), class);
+        or_from_model(class, r.map(|[ri, _]| ri), || {
+            rate_setpoint_from_model_of(y, mi)
+        })
     }
 
     fn outer_blocks(&self, ri: &[f64], mo: &ReferenceModel) -> Vec<Block> {
-        let ctx = &self.ctx;
-        super::cascade::par_map(&self.usable, |w| ctx.outer_lanes(w, &[YAW_LANE], mo, &[ri]))
+        let ctx = &self.p.ctx;
+        par_map(&self.p.usable, |w| {
+            ctx.outer_lanes(w, &[YAW_LANE], mo, &[ri])
+        })
     }
 
     /// The outer yaw fit (METHOD §7) on the virtual rate set-point `ri`.
@@ -325,14 +233,10 @@ impl<'a> YawPrepared<'a> {
     /// [`TuneError::Solve`] when the fit fails.
     pub fn outer(&self, ri: &[f64], mo: &ReferenceModel) -> Result<YawOuter, TuneError> {
         let blocks = self.outer_blocks(ri, mo);
-        let names = |_: usize| "K_P^O[yaw]".to_string();
-        let fit = self
-            .ctx
-            .fit(&blocks, 1, 1, &names)
-            .map_err(solve_err("outer"))?;
+        let (k, diag) = self.p.ctx.outer_lane(&blocks, "yaw")?;
         Ok(YawOuter {
-            p: Ok(fit.theta[(0, 0)]),
-            loops: vec![diag("outer", "yaw", &fit)],
+            p: Ok(k),
+            loops: vec![diag],
         })
     }
 
@@ -350,66 +254,32 @@ impl<'a> YawPrepared<'a> {
         }
     }
 
-    /// The result of one (inner, outer) pair, with its warnings.
+    /// The result of one (inner, outer) pair, with its warnings: [`Prepared::finish`] on the
+    /// yaw lane.
     pub fn finish(&self, inner: YawInner, outer: YawOuter, mo: ReferenceModel) -> YawResult {
-        let opts = self.ctx.opts;
-        let mut warnings = self.ctx.warnings.clone();
-        let constrained = inner.warnings.contains(&Warning::ConstrainedFit);
-        warnings.extend(inner.warnings);
-        let [p, i, d] = inner.gains;
-        let dg = |k: f64| Matrix2::new(k, 0.0, 0.0, k);
-        if let (Some(why), Ok(_)) = (
-            inverse_unstable(&dg(p), &dg(i), &dg(d), self.ctx.s.ts, opts.controller),
-            &outer.p,
-        ) {
-            warnings.push(Warning::OuterFromReference { why });
-        }
-        let mut loops = inner.loops;
-        loops.extend(outer.loops);
-        let outer_p = match outer.p {
-            Ok(k) => Some(k),
-            Err(why) => {
-                warnings.push(Warning::OuterUndefined { why });
-                None
-            }
+        let [p, i, d] = inner.gains.map(dg);
+        let inner = InnerFit {
+            model: inner.model,
+            p,
+            i,
+            d,
+            loops: inner.loops,
+            warnings: inner.warnings,
+            fixed: Vec::new(),
         };
-        let named = [("K_P^I", Some(p)), ("K_I^I", Some(i)), ("K_D^I", Some(d))];
-        for (gain, v) in named.into_iter().chain([("K_P^O", outer_p)]) {
-            if let Some(value) = v.filter(|v| *v < 0.0) {
-                warnings.push(Warning::NegativeGain {
-                    gain,
-                    axis: "yaw",
-                    value,
-                });
-            }
-        }
-        for l in loops.iter().filter(|l| l.condition > 1e8) {
-            warnings.push(Warning::IllConditioned {
-                loop_name: l.loop_name.to_string(),
-                axis: l.axis.to_string(),
-                condition: l.condition,
-            });
-        }
-        YawResult {
-            ts: self.ctx.s.ts,
-            inner: inner.model,
-            outer: mo,
-            instrument: opts.instrument,
-            lag: opts.lag,
-            discard: opts.discard,
-            controller: opts.controller,
-            gains: YawTuned {
-                outer_p,
-                inner_p: p,
-                inner_i: i,
-                inner_d: d,
-            },
-            windows: self.uses.clone(),
-            loops,
-            warnings,
-            constrained,
-            intervals: None,
-        }
+        let outer = OuterFit {
+            p: outer.p.map(dg),
+            loops: outer.loops,
+            fixed: Vec::new(),
+        };
+        let yaw = |g: super::cascade::TunedGains| YawTuned {
+            outer_p: g.outer_p.map(|m| m[(0, 0)]),
+            inner_p: g.inner_p[(0, 0)],
+            inner_i: g.inner_i[(0, 0)],
+            inner_d: g.inner_d[(0, 0)],
+        };
+        self.p
+            .finish_lanes(Mode::Siso, &[(0, "yaw")], inner, outer, mo, yaw)
     }
 
     /// One pair tuned in full: inner fit (plain or constrained), outer loop, intervals; and why
@@ -453,7 +323,7 @@ impl<'a> YawPrepared<'a> {
         outer_p: Option<f64>,
         mo: &ReferenceModel,
     ) -> Result<YawIntervals, SolveError> {
-        let o = self.ctx.opts;
+        let o = self.p.ctx.opts;
         let ols = o.instrument == Instrument::None;
         let blocks = self.inner_blocks(&inner.model);
         let segs: Vec<usize> = blocks.iter().map(|b| b.count).collect();
@@ -484,13 +354,15 @@ impl<'a> YawPrepared<'a> {
                     ols,
                 )?;
                 let mut j = DMatrix::zeros(1, free.len());
-                let names = |_: usize| "K_P^O[yaw]".to_string();
                 for (x, &k) in free.iter().enumerate() {
                     let mut g = inner.gains;
                     let step = 1e-6 * g[k].abs().max(g[0].abs()).max(1e-12);
                     g[k] += step;
                     let ri = self.rate_setpoint(g, &inner.model).map_err(unstable)?;
-                    let fit = self.ctx.fit(&self.outer_blocks(&ri, mo), 1, 1, &names)?;
+                    let fit = self
+                        .p
+                        .ctx
+                        .outer_lane_fit(&self.outer_blocks(&ri, mo), "yaw")?;
                     j[(0, x)] = (fit.theta[(0, 0)] - kp) / step;
                 }
                 if h_o.nrows() != n {
@@ -511,68 +383,10 @@ impl<'a> YawPrepared<'a> {
                 full[(ia, ib)] = cov.matrix[(a, b)];
             }
         }
-        Ok(YawIntervals {
-            covariance: full,
+        Ok(Covariance {
+            matrix: full,
             bandwidth: cov.bandwidth,
             equations: n,
         })
-    }
-}
-
-/// Per-window checks of a yaw window: a dead command is an error, clipped commands and weak
-/// excitation are warnings, and the instrument must be there.
-fn check_window(ctx: &mut Ctx, w: &Window) -> Result<(), TuneError> {
-    let (a, b) = (ctx.s.time_s[w.first], ctx.s.time_s[w.last]);
-    let r = w.first..w.last + 1;
-    let exc = &ctx.s.get(Channel::YawExc)[r.clone()];
-    let cmd = &ctx.s.get(Channel::YawCmd)[r.clone()];
-    let n = cmd.len() as f64;
-    let exc_rms = (exc.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
-    let mean = cmd.iter().sum::<f64>() / n;
-    let cmd_rms = (cmd.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
-    if cmd_rms == 0.0 {
-        return Err(TuneError::DeadCommand {
-            channel: "yaw_cmd",
-            start_s: a,
-            end_s: b,
-        });
-    }
-    let clipped = cmd.iter().filter(|v| v.abs() >= 0.999).count();
-    if clipped > 0 {
-        ctx.warnings.push(Warning::ClippedCommands {
-            start_s: a,
-            end_s: b,
-            samples: clipped,
-            channel: "yaw_cmd",
-        });
-    }
-    if exc_rms > 0.0 && exc_rms < 0.02 * cmd_rms {
-        ctx.warnings.push(Warning::WeakExcitation {
-            start_s: a,
-            end_s: b,
-            axis: "yaw",
-            exc_rms,
-            cmd_rms,
-        });
-    }
-    match ctx.opts.instrument {
-        Instrument::Excitation if exc_rms == 0.0 => Err(TuneError::NoExcitationInWindow {
-            channel: "yaw_exc",
-            start_s: a,
-            end_s: b,
-        }),
-        Instrument::Setpoint => {
-            let sp = &ctx.s.get(Channel::YawSp)[r];
-            if sp.iter().any(|v| *v != sp[0]) {
-                Ok(())
-            } else {
-                Err(TuneError::StillSetpointInWindow {
-                    channel: "yaw_sp",
-                    start_s: a,
-                    end_s: b,
-                })
-            }
-        }
-        _ => Ok(()),
     }
 }
