@@ -480,6 +480,21 @@ impl Ctx<'_> {
         (self.s.time_s[w.first], self.s.time_s[w.last])
     }
 
+    /// The block of window `w` from its outputs `y`, regressors `psi` and instruments `s`: its
+    /// equations are those of [`equation_range`].
+    fn block(&self, w: &Window, y: Vec<Vec<f64>>, psi: Vec<Vec<f64>>, s: Vec<Vec<f64>>) -> Block {
+        let o = self.opts;
+        let (first, count) =
+            equation_range(w.samples(), o.discard, o.lag, o.instrument).unwrap_or((0, 0));
+        Block {
+            y,
+            psi,
+            s,
+            first,
+            count,
+        }
+    }
+
     /// The inner-loop block of one window for the given axes.
     pub(super) fn inner_block(&self, w: &Window, axes: &[Axis], mi: &ReferenceModel) -> Block {
         let lanes: Vec<Lane> = axes.iter().map(|&a| Lane::of(a)).collect();
@@ -559,20 +574,7 @@ impl Ctx<'_> {
         let mut psi = de;
         psi.extend(ie);
         psi.extend(dd);
-        let (first, count) = equation_range(
-            w.samples(),
-            self.opts.discard,
-            self.opts.lag,
-            self.opts.instrument,
-        )
-        .unwrap_or((0, 0));
-        Block {
-            y,
-            psi,
-            s: inst,
-            first,
-            count,
-        }
+        self.block(w, y, psi, inst)
     }
 
     /// Filtered signals per axis held per instrument: angle and instrument (`Excitation`,
@@ -694,20 +696,7 @@ impl Ctx<'_> {
                 Instrument::None => y.push(target[lag..].to_vec()),
             }
         }
-        let (first, count) = equation_range(
-            w.samples(),
-            self.opts.discard,
-            self.opts.lag,
-            self.opts.instrument,
-        )
-        .unwrap_or((0, 0));
-        Block {
-            y,
-            psi,
-            s: inst,
-            first,
-            count,
-        }
+        self.block(w, y, psi, inst)
     }
 
     /// The fit of the `m` outputs on `p` regressors each, with the θ entries marked in `fixed`

@@ -293,11 +293,7 @@ impl<'a> YawPrepared<'a> {
         mo: ReferenceModel,
         constrained: bool,
     ) -> Result<(YawResult, Option<String>), TuneError> {
-        let inner = if constrained {
-            self.inner_constrained(mi)?
-        } else {
-            self.inner(mi)?
-        };
+        let inner = self.inner_fit(mi, constrained)?;
         let outer = self.outer_loop(&inner, &mo)?;
         let why = outer.p.as_ref().err().cloned();
         let intervals = self.intervals(&inner, outer.p.as_ref().ok().copied(), &mo);
