@@ -1,16 +1,7 @@
-//! Fuzz target: `vrft::log::ulog::read_bytes`, then the grid (the entry point tests/mutants.rs reads the seed corpus with). Any panic,
-//! abort or allocation past libFuzzer's -rss_limit_mb is a finding.
+//! Fuzz target: the ulog reader, then the grid (`vrft_fuzz::read_then_grid`; tests/mutants.rs reads
+//! the same seed corpus).
 #![no_main]
 
-use std::path::Path;
-
 use libfuzzer_sys::fuzz_target;
-use vrft::log::ReadOptions;
 
-fuzz_target!(|data: &[u8]| {
-    let (path, opts) = (Path::new("fuzz"), ReadOptions::default());
-    let _ = (path, &opts);
-    if let Ok(d) = vrft::log::ulog::read_bytes(data, path, &opts) {
-        let _ = vrft::signals::resample::to_grid(&d.raw, None);
-    }
-});
+fuzz_target!(|data: &[u8]| vrft_fuzz::read_then_grid(data, vrft::log::Format::Ulog));
