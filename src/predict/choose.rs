@@ -5,11 +5,73 @@
 //! ranked by predicted J_r (ties: the slower inner ω). The judge then tunes the first of them in
 //! full (the cross-term test, the intervals) and falls back to the next when that one fails.
 
+use std::fmt::Debug;
+
 use super::doublets::{predict, Prediction};
-use super::gate::{gain_checks, plausibility_checks, prediction_checks, Check, MIN_DELAY_MARGIN};
+use super::gate::{
+    gain_checks, plausibility_checks, prediction_checks, Check, Predicted, MIN_DELAY_MARGIN,
+};
 use super::plant::PlantModel;
 use crate::vrft::cascade::{InnerFit, OuterParts, Prepared};
 use crate::vrft::{Gains, ReferenceModel, ReferenceSpec, TuneError, TuneResult};
+
+/// A loop the gate judges and the choice tunes: roll/pitch ([`RollPitch`], the 2x2 cascade) or
+/// yaw ([`super::yaw::Yaw`]). The checks, the ranking and the summary are the same for both;
+/// a lane says what its tuning, plant model, gains and prediction are.
+pub trait Lane {
+    /// The identified plant model.
+    type Plant: Clone + Debug;
+    /// A flyable gain set (the log's, or a tuning's with its outer loop).
+    type Gains: Clone + Debug;
+    /// A tuning.
+    type Result: Clone + Debug;
+    /// What a gain set is predicted to do.
+    type Prediction: Predicted + Clone + Debug;
+    /// The options that spell a candidate's inner and outer model.
+    const FLAGS: [&'static str; 2];
+    /// The checks on the tuned gains alone (sign, outer loop defined, plausibility against the
+    /// log's gains), in the order the lane reports them.
+    fn gain_checks(
+        r: &Self::Result,
+        outer_why: Option<&str>,
+        logged: Option<&Self::Gains>,
+    ) -> Vec<Check>;
+    /// The tuning's gains, None when its outer loop is undefined.
+    fn gains(r: &Self::Result) -> Option<Self::Gains>;
+    /// The prediction of `g` (the gains of `r`) on `plant`, delay margin searched to `dm_max`.
+    fn predict(
+        plant: &Self::Plant,
+        g: &Self::Gains,
+        r: &Self::Result,
+        dm_max: usize,
+    ) -> Self::Prediction;
+}
+
+/// The roll/pitch lane: the 2x2 cascade, its plant model of METHOD §11.
+#[derive(Clone, Copy, Debug)]
+pub struct RollPitch;
+
+impl Lane for RollPitch {
+    type Plant = PlantModel;
+    type Gains = Gains;
+    type Result = TuneResult;
+    type Prediction = Prediction;
+    const FLAGS: [&'static str; 2] = ["--inner", "--outer"];
+
+    fn gain_checks(r: &TuneResult, outer_why: Option<&str>, logged: Option<&Gains>) -> Vec<Check> {
+        let mut failed = gain_checks(&r.gains, outer_why);
+        failed.extend(plausibility_checks(&r.gains, logged));
+        failed
+    }
+
+    fn gains(r: &TuneResult) -> Option<Gains> {
+        r.gains.to_gains()
+    }
+
+    fn predict(plant: &PlantModel, g: &Gains, r: &TuneResult, dm_max: usize) -> Prediction {
+        predict(plant, g, r.controller, &r.outer, dm_max)
+    }
+}
 
 /// A second-order model `(ω, ζ, d)`.
 pub type Spec = (f64, f64, usize);
@@ -45,7 +107,15 @@ impl Default for Grid {
 }
 
 impl Grid {
-    fn product(iw: &[f64], iz: &[f64], id: &[usize], ow: &[f64], oz: &[f64], od: &[usize]) -> Grid {
+    /// Every `(ω, ζ, d)` of the given inner axes, and of the outer ones, ω slowest-varying.
+    pub(super) fn product(
+        iw: &[f64],
+        iz: &[f64],
+        id: &[usize],
+        ow: &[f64],
+        oz: &[f64],
+        od: &[usize],
+    ) -> Grid {
         let prod = |w: &[f64], z: &[f64], d: &[usize]| {
             let mut v = Vec::new();
             for &a in w {
@@ -122,7 +192,7 @@ impl Grid {
 
 /// One tuned candidate.
 #[derive(Clone, Debug)]
-pub struct Candidate {
+pub struct Candidate<L: Lane = RollPitch> {
     /// Inner model.
     pub inner: Spec,
     /// Outer model.
@@ -130,27 +200,29 @@ pub struct Candidate {
     /// The constrained fit (diagonal gains held ≥ 0).
     pub constrained: bool,
     /// The tuning.
-    pub result: TuneResult,
+    pub result: L::Result,
     /// The prediction (None when a gain check failed first or there is no plant model).
-    pub prediction: Option<Prediction>,
+    pub prediction: Option<L::Prediction>,
     /// The checks it failed (empty: admissible).
     pub failed: Vec<Check>,
 }
 
-impl Candidate {
+impl<L: Lane> Candidate<L> {
     /// Predicted mean J_r (infinite without a prediction).
     pub fn j_r(&self) -> f64 {
         self.prediction
             .as_ref()
-            .map_or(f64::INFINITY, Prediction::j_r)
+            .map_or(f64::INFINITY, Predicted::j_r)
     }
 
-    /// `inner ω,ζ,d / outer ω,ζ,d` (and `constrained`).
+    /// `--inner ω,ζ,d --outer ω,ζ,d` (the lane's options; and `constrained`).
     pub fn label(&self) -> String {
         let f = |s: &Spec| format!("{},{},{}", s.0, s.1, s.2);
         format!(
-            "--inner {} --outer {}{}",
+            "{} {} {} {}{}",
+            L::FLAGS[0],
             f(&self.inner),
+            L::FLAGS[1],
             f(&self.outer),
             if self.constrained {
                 " (constrained fit)"
@@ -163,9 +235,9 @@ impl Candidate {
 
 /// What the choice found.
 #[derive(Clone, Debug)]
-pub struct Choice {
+pub struct Choice<L: Lane = RollPitch> {
     /// Every candidate tuned.
-    pub candidates: Vec<Candidate>,
+    pub candidates: Vec<Candidate<L>>,
     /// Index of the chosen one.
     pub chosen: Option<usize>,
     /// Index of the runner-up.
@@ -176,7 +248,31 @@ pub struct Choice {
     pub pairs: usize,
 }
 
-impl Choice {
+impl<L: Lane> Choice<L> {
+    /// The candidates ranked (METHOD §13): the admissible ones by predicted J_r, ties (within
+    /// 1e-9 relative) to the slower inner ω; the first two chosen and runner-up.
+    pub fn ranked(candidates: Vec<Candidate<L>>, pairs: usize) -> Choice<L> {
+        let mut ranked: Vec<usize> = (0..candidates.len())
+            .filter(|&i| candidates[i].failed.is_empty())
+            .collect();
+        ranked.sort_by(|&x, &y| {
+            let (cx_, cy) = (&candidates[x], &candidates[y]);
+            let (jx, jy) = (cx_.j_r(), cy.j_r());
+            if (jx - jy).abs() <= 1e-9 * jx.abs().max(jy.abs()) {
+                cx_.inner.0.total_cmp(&cy.inner.0)
+            } else {
+                jx.total_cmp(&jy)
+            }
+        });
+        Choice {
+            pairs,
+            candidates,
+            chosen: ranked.first().copied(),
+            runner_up: ranked.get(1).copied(),
+            ranked,
+        }
+    }
+
     /// Number of admissible candidates.
     pub fn admissible(&self) -> usize {
         self.candidates
@@ -186,13 +282,22 @@ impl Choice {
     }
 
     /// The candidates that failed the fewest checks, best predicted J_r first (at most `n`).
-    pub fn closest(&self, n: usize) -> Vec<&Candidate> {
-        let mut v: Vec<&Candidate> = self.candidates.iter().collect();
-        v.sort_by(|a, b| {
-            a.failed
+    pub fn closest(&self, n: usize) -> Vec<&Candidate<L>> {
+        self.closest_indices(n)
+            .into_iter()
+            .map(|i| &self.candidates[i])
+            .collect()
+    }
+
+    /// The indices of [`Choice::closest`].
+    pub fn closest_indices(&self, n: usize) -> Vec<usize> {
+        let c = &self.candidates;
+        let mut v: Vec<usize> = (0..c.len()).collect();
+        v.sort_by(|&a, &b| {
+            c[a].failed
                 .len()
-                .cmp(&b.failed.len())
-                .then(a.j_r().total_cmp(&b.j_r()))
+                .cmp(&c[b].failed.len())
+                .then(c[a].j_r().total_cmp(&c[b].j_r()))
         });
         v.truncate(n);
         v
@@ -200,27 +305,26 @@ impl Choice {
 }
 
 /// What the choice judges a candidate against.
-pub struct Context<'a> {
+pub struct Context<'a, L: Lane = RollPitch> {
     /// The plant model (None: nothing can be predicted, nothing is admissible).
-    pub plant: Option<&'a PlantModel>,
+    pub plant: Option<&'a L::Plant>,
     /// Why there is no plant model.
     pub plant_error: Option<String>,
     /// The log's controller's prediction (for the J_r_tail comparison).
-    pub baseline: Option<&'a Prediction>,
+    pub baseline: Option<&'a L::Prediction>,
     /// The log's controller's gains (plausibility).
-    pub logged: Option<&'a Gains>,
+    pub logged: Option<&'a L::Gains>,
 }
 
 /// Judges one result: the gain checks, then (when they pass) its prediction.
-pub fn assess(
-    result: &TuneResult,
+pub fn assess<L: Lane>(
+    result: &L::Result,
     outer_why: Option<&str>,
-    cx: &Context,
+    cx: &Context<L>,
     dm_max: usize,
-) -> (Option<Prediction>, Vec<Check>) {
-    let mut failed = gain_checks(&result.gains, outer_why);
-    failed.extend(plausibility_checks(&result.gains, cx.logged));
-    let Some(g) = result.gains.to_gains() else {
+) -> (Option<L::Prediction>, Vec<Check>) {
+    let mut failed = L::gain_checks(result, outer_why, cx.logged);
+    let Some(g) = L::gains(result) else {
         return (None, failed);
     };
     let Some(plant) = cx.plant else {
@@ -232,10 +336,10 @@ pub fn assess(
     if !failed.is_empty() && dm_max <= MIN_DELAY_MARGIN {
         return (None, failed); // the choice: no need to predict what already failed
     }
-    let p = predict(plant, &g, result.controller, &result.outer, dm_max);
+    let p = L::predict(plant, &g, result, dm_max);
     failed.extend(prediction_checks(&p));
-    if let Some(b) = cx.baseline.filter(|b| comparable(b)) {
-        if p.margins.stable && p.j_r_tail() >= b.j_r_tail() {
+    if let Some(b) = cx.baseline.filter(|b| comparable(*b)) {
+        if p.margins().stable && p.j_r_tail() >= b.j_r_tail() {
             failed.push(Check::NotBetter {
                 tuned: p.j_r_tail(),
                 baseline: b.j_r_tail(),
@@ -250,8 +354,8 @@ pub fn assess(
 /// the ArduPilot form kicking at each set-point step) flies clipped and slower than predicted.
 /// Its predicted J_r_tail is then no bar to hold a candidate to, and the comparison is left out
 /// (the safety checks still apply).
-pub fn comparable(baseline: &Prediction) -> bool {
-    baseline.margins.stable && baseline.peak_u() <= 1.0
+pub fn comparable<P: Predicted>(baseline: &P) -> bool {
+    baseline.margins().stable && baseline.peak_u() <= 1.0
 }
 
 fn second_order(s: &Spec, ts: f64) -> Option<ReferenceModel> {
@@ -368,25 +472,7 @@ pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, 
         }
         return Err(TuneError::NoExcitation);
     }
-    let mut ranked: Vec<usize> = (0..candidates.len())
-        .filter(|&i| candidates[i].failed.is_empty())
-        .collect();
-    ranked.sort_by(|&x, &y| {
-        let (cx_, cy) = (&candidates[x], &candidates[y]);
-        let (jx, jy) = (cx_.j_r(), cy.j_r());
-        if (jx - jy).abs() <= 1e-9 * jx.abs().max(jy.abs()) {
-            cx_.inner.0.total_cmp(&cy.inner.0)
-        } else {
-            jx.total_cmp(&jy)
-        }
-    });
-    Ok(Choice {
-        pairs: inner.len() * grid.outer.len(),
-        candidates,
-        chosen: ranked.first().copied(),
-        runner_up: ranked.get(1).copied(),
-        ranked,
-    })
+    Ok(Choice::ranked(candidates, inner.len() * grid.outer.len()))
 }
 
 /// The spec of a candidate as tune options spell it.

@@ -4,6 +4,7 @@
 
 use std::fmt;
 
+use super::closed_loop::Margins;
 use super::doublets::Prediction;
 use super::plant::PlantModel;
 use crate::signals::Axis;
@@ -122,6 +123,51 @@ impl fmt::Display for Check {
     }
 }
 
+/// What the gate reads of a prediction, the same for the roll/pitch and the yaw loop.
+pub trait Predicted {
+    /// ρ, GM, DM.
+    fn margins(&self) -> &Margins;
+    /// Predicted J_r, rad² (infinite when unstable).
+    fn j_r(&self) -> f64;
+    /// Predicted J_r_tail, rad² (infinite when unstable).
+    fn j_r_tail(&self) -> f64;
+    /// Predicted peak |u| (0 when unstable).
+    fn peak_u(&self) -> f64;
+}
+
+impl Predicted for Prediction {
+    fn margins(&self) -> &Margins {
+        &self.margins
+    }
+    fn j_r(&self) -> f64 {
+        Prediction::j_r(self)
+    }
+    fn j_r_tail(&self) -> f64 {
+        Prediction::j_r_tail(self)
+    }
+    fn peak_u(&self) -> f64 {
+        Prediction::peak_u(self)
+    }
+}
+
+/// The failed check of a negative diagonal gain `value` (named by `gain`), if it is.
+pub fn negative(gain: impl FnOnce() -> String, value: f64) -> Option<Check> {
+    (value < 0.0).then(|| Check::NegativeGain {
+        gain: gain(),
+        value,
+    })
+}
+
+/// The failed check of a gain `tuned` outside 1/20..20x of the log's `logged` (both positive).
+pub fn implausible(gain: impl FnOnce() -> String, tuned: f64, logged: f64) -> Option<Check> {
+    let plausible = (1.0 / PLAUSIBLE_RATIO..=PLAUSIBLE_RATIO).contains(&(tuned / logged));
+    (logged > 0.0 && tuned > 0.0 && !plausible).then(|| Check::Implausible {
+        gain: gain(),
+        tuned,
+        logged,
+    })
+}
+
 const NAMES: [&str; 4] = ["K_P^O", "K_P^I", "K_I^I", "K_D^I"];
 
 fn matrices(g: &TunedGains) -> [Option<Mat2>; 4] {
@@ -135,25 +181,23 @@ pub fn gain_checks(g: &TunedGains, outer_why: Option<&str>) -> Vec<Check> {
         let Some(m) = m else { continue };
         for ax in Axis::BOTH {
             let value = m[(ax.index(), ax.index())];
-            if value < 0.0 {
-                out.push(Check::NegativeGain {
-                    gain: format!("{name}[{0}<-{0}]", ax.name()),
-                    value,
-                });
-            }
+            out.extend(negative(|| format!("{name}[{0}<-{0}]", ax.name()), value));
         }
     }
-    if g.outer_p.is_none() {
-        out.push(Check::OuterUndefined {
-            reason: outer_why.unwrap_or("see the warnings").to_string(),
-        });
-    }
+    out.extend(outer_undefined(g.outer_p.is_some(), outer_why));
     out
 }
 
-/// Checks on a prediction: stable, GM ≥ 2.5, DM ≥ 5, peak |u| ≤ 0.9.
-pub fn prediction_checks(p: &Prediction) -> Vec<Check> {
-    let m = &p.margins;
+/// The failed check of an undefined outer loop (`defined` false), with why (`outer_why`).
+pub fn outer_undefined(defined: bool, outer_why: Option<&str>) -> Option<Check> {
+    (!defined).then(|| Check::OuterUndefined {
+        reason: outer_why.unwrap_or("see the warnings").to_string(),
+    })
+}
+
+/// Checks on a prediction (roll/pitch or yaw): stable, GM ≥ 2.5, DM ≥ 5, peak |u| ≤ 0.9.
+pub fn prediction_checks<P: Predicted>(p: &P) -> Vec<Check> {
+    let m = p.margins();
     if !m.stable {
         return vec![Check::Unstable { rho: m.rho }];
     }
@@ -191,17 +235,11 @@ pub fn plausibility_checks(g: &TunedGains, logged: Option<&Gains>) -> Vec<Check>
             let (i, o) = (ax.index(), ax.other().index());
             let tuned = m[(i, i)];
             if let Some(l) = log_m.and_then(|l| l[k]).map(|l| l[(i, i)]) {
-                let ratio = tuned / l;
-                if l > 0.0
-                    && tuned > 0.0
-                    && !(1.0 / PLAUSIBLE_RATIO..=PLAUSIBLE_RATIO).contains(&ratio)
-                {
-                    out.push(Check::Implausible {
-                        gain: format!("{name}[{0}<-{0}]", ax.name()),
-                        tuned,
-                        logged: l,
-                    });
-                }
+                out.extend(implausible(
+                    || format!("{name}[{0}<-{0}]", ax.name()),
+                    tuned,
+                    l,
+                ));
             }
             let cross = m[(i, o)];
             if cross.abs() > tuned.abs() {

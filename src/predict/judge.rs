@@ -2,7 +2,7 @@
 //! candidates, the plant model, the prediction of the tuned gains and of the log's controller,
 //! and every check the result fails.
 
-use super::choose::{assess, choose, Candidate, Choice, Context, Grid};
+use super::choose::{assess, choose, Candidate, Choice, Context, Grid, Lane};
 use super::doublets::{predict, Prediction};
 use super::gate::Check;
 use super::plant::{self, PlantModel};
@@ -150,7 +150,7 @@ pub fn tune_judged(
         Selection::Manual => {
             let (mi, mo) = crate::vrft::cascade::build_models(opts, s.ts)?;
             let (result, why) = tune_pair(&prepared, &mi, mo, false)?;
-            let cx = Context {
+            let cx: Context = Context {
                 plant: plant.as_ref().ok(),
                 plant_error: plant.as_ref().err().cloned(),
                 baseline: None,
@@ -289,7 +289,8 @@ fn tune_pair(
     Ok((result, why))
 }
 
-fn summarise(c: &Choice) -> ChoiceSummary {
+/// What the choice found, for the report (either lane).
+pub(super) fn summarise<L: Lane>(c: &Choice<L>) -> ChoiceSummary {
     let chosen = c.chosen.map(|i| &c.candidates[i]);
     ChoiceSummary {
         pairs: c.pairs,

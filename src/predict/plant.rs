@@ -106,15 +106,24 @@ pub fn fit(
     discard: usize,
     instrument: Instrument,
 ) -> Result<PlantModel, PlantError> {
-    let mut best: Option<PlantModel> = None;
+    best_delay(
+        |d| fit_delay(s, windows, discard, instrument, d),
+        |m| m.residual_rms,
+    )
+}
+
+/// The fit of `fit(d)` with the smallest one-step residual `rms` over d = 0..=[`MAX_DELAY`] (the
+/// first on a tie); without any, the last error.
+pub(super) fn best_delay<M>(
+    fit: impl Fn(usize) -> Result<M, PlantError>,
+    rms: impl Fn(&M) -> f64,
+) -> Result<M, PlantError> {
+    let mut best: Option<M> = None;
     let mut last_err = None;
     for d in 0..=MAX_DELAY {
-        match fit_delay(s, windows, discard, instrument, d) {
+        match fit(d) {
             Ok(m) => {
-                if best
-                    .as_ref()
-                    .is_none_or(|b| m.residual_rms < b.residual_rms)
-                {
+                if best.as_ref().is_none_or(|b| rms(&m) < rms(b)) {
                     best = Some(m);
                 }
             }
@@ -125,7 +134,7 @@ pub fn fit(
 }
 
 /// The equation instants of the windows: k with k+1 in the window, after the discard.
-fn instants(windows: &[Window], discard: usize) -> impl Iterator<Item = usize> + '_ {
+pub(super) fn instants(windows: &[Window], discard: usize) -> impl Iterator<Item = usize> + '_ {
     windows.iter().flat_map(move |w| {
         (w.first + discard..w.last).filter(|&k| k >= MAX_DELAY + INSTRUMENT_LAGS)
     })

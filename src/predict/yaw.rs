@@ -7,12 +7,12 @@
 
 use nalgebra::DMatrix;
 
-use super::choose::{Grid, Spec};
+use super::choose::{assess, Candidate, Choice, Context, Grid, Lane, Spec};
 use super::closed_loop::{margins, ClosedLoop, Margins, DM_MAX};
 use super::doublets::{response, TAIL_S};
-use super::gate::{Check, MAX_PEAK_U, MIN_DELAY_MARGIN, MIN_GAIN_MARGIN, PLAUSIBLE_RATIO};
-use super::judge::{ChoiceSummary, Closest, RunnerUp, Selection};
-use super::plant::{scaled_solve, PlantError, PlantModel, INSTRUMENT_LAGS, MAX_DELAY};
+use super::gate::{implausible, negative, outer_undefined, Check, Predicted, MIN_DELAY_MARGIN};
+use super::judge::{summarise, ChoiceSummary, Selection};
+use super::plant::{best_delay, instants, scaled_solve, PlantError, PlantModel, INSTRUMENT_LAGS};
 use crate::signals::{Channel, Signals};
 use crate::sim::{experiment_rng, Experiment};
 use crate::units::Seconds;
@@ -30,21 +30,14 @@ pub const YAW_OUTER_OMEGA: [f64; 5] = [1.0, 1.5, 2.0, 3.0, 5.0];
 /// The default yaw grid: inner ω ∈ [`YAW_INNER_OMEGA`], ζ ∈ {0.7, 1}, d ∈ {0, 1}; outer
 /// ω ∈ [`YAW_OUTER_OMEGA`], ζ ∈ {0.8, 1}, d = 0 (280 pairs; docs/method.md, "Yaw").
 pub fn yaw_grid() -> Grid {
-    let mut inner = Vec::new();
-    for &w in &YAW_INNER_OMEGA {
-        for z in [0.7, 1.0] {
-            for d in [0, 1] {
-                inner.push((w, z, d));
-            }
-        }
-    }
-    let mut outer = Vec::new();
-    for &w in &YAW_OUTER_OMEGA {
-        for z in [0.8, 1.0] {
-            outer.push((w, z, 0));
-        }
-    }
-    Grid { inner, outer }
+    Grid::product(
+        &YAW_INNER_OMEGA,
+        &[0.7, 1.0],
+        &[0, 1],
+        &YAW_OUTER_OMEGA,
+        &[0.8, 1.0],
+        &[0],
+    )
 }
 
 /// The identified yaw-rate model `r(k+1) = a1 r(k) + a2 r(k−1) + b1 u(k−d) + b2 u(k−1−d)`.
@@ -103,22 +96,10 @@ pub fn fit_plant(
     discard: usize,
     instrument: Instrument,
 ) -> Result<YawPlant, PlantError> {
-    let mut best: Option<YawPlant> = None;
-    let mut last = None;
-    for d in 0..=MAX_DELAY {
-        match fit_delay(view, windows, discard, instrument, d) {
-            Ok(m)
-                if best
-                    .as_ref()
-                    .is_none_or(|b| m.residual_rms < b.residual_rms) =>
-            {
-                best = Some(m)
-            }
-            Ok(_) => {}
-            Err(e) => last = Some(e),
-        }
-    }
-    best.ok_or(last.unwrap_or(PlantError::TooFewEquations { equations: 0 }))
+    best_delay(
+        |d| fit_delay(view, windows, discard, instrument, d),
+        |m| m.residual_rms,
+    )
 }
 
 fn fit_delay(
@@ -140,7 +121,7 @@ fn fit_delay(
     let mut r = DMatrix::<f64>::zeros(q, 1);
     let mut zeta = vec![0.0; q];
     let mut n = 0usize;
-    let instants = instants(windows, discard);
+    let instants: Vec<usize> = instants(windows, discard).collect();
     for &k in &instants {
         let psi = [y[k], y[k - 1], u[k - d], u[k - 1 - d]];
         match src {
@@ -178,14 +159,6 @@ fn fit_delay(
     })
 }
 
-/// The equation instants: k with k+1 in the window, after the discard.
-fn instants(windows: &[Window], discard: usize) -> Vec<usize> {
-    windows
-        .iter()
-        .flat_map(|w| (w.first + discard..w.last).filter(|&k| k >= MAX_DELAY + INSTRUMENT_LAGS))
-        .collect()
-}
-
 /// The predicted yaw doublet.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
 pub struct YawDoublet {
@@ -213,19 +186,17 @@ pub struct YawPrediction {
     pub j_r_interval: Option<[f64; 2]>,
 }
 
-impl YawPrediction {
-    /// Predicted J_r (infinite when unstable).
-    pub fn j_r(&self) -> f64 {
+impl Predicted for YawPrediction {
+    fn margins(&self) -> &Margins {
+        &self.margins
+    }
+    fn j_r(&self) -> f64 {
         self.doublet.map_or(f64::INFINITY, |d| d.j_r)
     }
-
-    /// Predicted J_r_tail (infinite when unstable).
-    pub fn j_r_tail(&self) -> f64 {
+    fn j_r_tail(&self) -> f64 {
         self.doublet.map_or(f64::INFINITY, |d| d.j_r_tail)
     }
-
-    /// Predicted peak |u| (0 when unstable).
-    pub fn peak_u(&self) -> f64 {
+    fn peak_u(&self) -> f64 {
         self.doublet.map_or(0.0, |d| d.peak_u)
     }
 }
@@ -335,17 +306,57 @@ pub fn yaw_j_r_interval(
     half.is_finite().then_some([j - half, j + half])
 }
 
-/// What a yaw result is judged against.
-pub struct YawContext<'a> {
-    /// The yaw plant model.
-    pub plant: Option<&'a YawPlant>,
-    /// Why there is none.
-    pub plant_error: Option<String>,
-    /// The log's yaw controller's prediction.
-    pub baseline: Option<&'a YawPrediction>,
-    /// The log's yaw gains (plausibility).
-    pub logged: Option<&'a YawGains>,
+/// The yaw lane of the gate and the choice (METHOD §13 on the yaw cascade): its SISO plant
+/// model, gains, tuning and prediction.
+#[derive(Clone, Copy, Debug)]
+pub struct Yaw;
+
+impl Lane for Yaw {
+    type Plant = YawPlant;
+    type Gains = YawGains;
+    type Result = YawResult;
+    type Prediction = YawPrediction;
+    const FLAGS: [&'static str; 2] = ["--yaw-inner", "--yaw-outer"];
+
+    /// The checks of roll and pitch on the yaw gains: none negative, each plausible against the
+    /// log's yaw gains, then the outer loop defined.
+    fn gain_checks(
+        r: &YawResult,
+        outer_why: Option<&str>,
+        logged: Option<&YawGains>,
+    ) -> Vec<Check> {
+        let g = &r.gains;
+        let vals = [
+            ("K_P^O[yaw]", g.outer_p),
+            ("K_P^I[yaw]", Some(g.inner_p)),
+            ("K_I^I[yaw]", Some(g.inner_i)),
+            ("K_D^I[yaw]", Some(g.inner_d)),
+        ];
+        let mut failed = Vec::new();
+        for (k, (name, v)) in vals.iter().enumerate() {
+            let Some(v) = *v else { continue };
+            failed.extend(negative(|| name.to_string(), v));
+            let logged = logged.map(|l| [l.outer_p, l.inner_p, l.inner_i, l.inner_d][k]);
+            if let Some(l) = logged {
+                failed.extend(implausible(|| name.to_string(), v, l));
+            }
+        }
+        failed.extend(outer_undefined(g.outer_p.is_some(), outer_why));
+        failed
+    }
+
+    fn gains(r: &YawResult) -> Option<YawGains> {
+        r.gains.to_gains()
+    }
+
+    fn predict(plant: &YawPlant, g: &YawGains, r: &YawResult, dm_max: usize) -> YawPrediction {
+        predict_yaw(plant, g, r.controller, &r.outer, dm_max)
+    }
 }
+
+/// What a yaw result is judged against: the yaw plant model, the log's yaw controller's
+/// prediction and its yaw gains.
+pub type YawContext<'a> = Context<'a, Yaw>;
 
 /// The checks of roll and pitch (METHOD §13) on a yaw result: no negative gain, the outer loop
 /// defined, plausible against the log's yaw gains, predicted stable with GM ≥ 2.5, DM ≥ 5 and
@@ -356,84 +367,7 @@ pub fn assess_yaw(
     cx: &YawContext,
     dm_max: usize,
 ) -> (Option<YawPrediction>, Vec<Check>) {
-    let g = &r.gains;
-    let vals = [
-        ("K_P^O[yaw]", g.outer_p),
-        ("K_P^I[yaw]", Some(g.inner_p)),
-        ("K_I^I[yaw]", Some(g.inner_i)),
-        ("K_D^I[yaw]", Some(g.inner_d)),
-    ];
-    let mut failed = Vec::new();
-    for (k, (name, v)) in vals.iter().enumerate() {
-        let Some(v) = *v else { continue };
-        if v < 0.0 {
-            failed.push(Check::NegativeGain {
-                gain: name.to_string(),
-                value: v,
-            });
-        }
-        let logged = cx
-            .logged
-            .map(|l| [l.outer_p, l.inner_p, l.inner_i, l.inner_d][k]);
-        if let Some(l) = logged.filter(|l| *l > 0.0 && v > 0.0) {
-            if !(1.0 / PLAUSIBLE_RATIO..=PLAUSIBLE_RATIO).contains(&(v / l)) {
-                failed.push(Check::Implausible {
-                    gain: name.to_string(),
-                    tuned: v,
-                    logged: l,
-                });
-            }
-        }
-    }
-    let Some(gains) = g.to_gains() else {
-        failed.push(Check::OuterUndefined {
-            reason: outer_why.unwrap_or("see the warnings").to_string(),
-        });
-        return (None, failed);
-    };
-    let Some(plant) = cx.plant else {
-        failed.push(Check::NoPrediction {
-            reason: cx.plant_error.clone().unwrap_or_default(),
-        });
-        return (None, failed);
-    };
-    if !failed.is_empty() && dm_max <= MIN_DELAY_MARGIN {
-        return (None, failed);
-    }
-    let p = predict_yaw(plant, &gains, r.controller, &r.outer, dm_max);
-    failed.extend(prediction_checks(&p));
-    if let Some(b) = cx
-        .baseline
-        .filter(|b| b.margins.stable && b.peak_u() <= 1.0)
-    {
-        if p.margins.stable && p.j_r_tail() >= b.j_r_tail() {
-            failed.push(Check::NotBetter {
-                tuned: p.j_r_tail(),
-                baseline: b.j_r_tail(),
-            });
-        }
-    }
-    (Some(p), failed)
-}
-
-fn prediction_checks(p: &YawPrediction) -> Vec<Check> {
-    let m = &p.margins;
-    if !m.stable {
-        return vec![Check::Unstable { rho: m.rho }];
-    }
-    let mut out = Vec::new();
-    if m.gain_margin < MIN_GAIN_MARGIN {
-        out.push(Check::GainMargin {
-            gain_margin: m.gain_margin,
-        });
-    }
-    if let Some(dm) = m.delay_margin.filter(|&d| d < MIN_DELAY_MARGIN) {
-        out.push(Check::DelayMargin { delay_margin: dm });
-    }
-    if p.peak_u() > MAX_PEAK_U {
-        out.push(Check::Saturation { peak_u: p.peak_u() });
-    }
-    out
+    assess(r, outer_why, cx, dm_max)
 }
 
 /// A yaw tuning with its prediction and checks.
@@ -487,33 +421,14 @@ impl YawJudged {
     }
 }
 
-struct Candidate {
-    inner: Spec,
-    outer: Spec,
-    constrained: bool,
-    j_r: f64,
-    failed: Vec<Check>,
-}
-
-impl Candidate {
-    fn label(&self) -> String {
-        let f = |s: &Spec| format!("{},{},{}", s.0, s.1, s.2);
-        format!(
-            "--yaw-inner {} --yaw-outer {}{}",
-            f(&self.inner),
-            f(&self.outer),
-            if self.constrained {
-                " (constrained fit)"
-            } else {
-                ""
-            }
-        )
-    }
-}
-
 /// The candidates of one inner yaw model (plain fit, and constrained where a gain is negative),
 /// each with every outer model.
-fn inner_candidates(p: &YawPrepared, spec: Spec, grid: &Grid, cx: &YawContext) -> Vec<Candidate> {
+fn inner_candidates(
+    p: &YawPrepared,
+    spec: Spec,
+    grid: &Grid,
+    cx: &YawContext,
+) -> Vec<Candidate<Yaw>> {
     let ts = p.signals().ts;
     let Ok(mi) = ReferenceModel::second_order(spec.0, spec.1, spec.2, ts) else {
         return Vec::new();
@@ -546,63 +461,18 @@ fn inner_candidates(p: &YawPrepared, spec: Spec, grid: &Grid, cx: &YawContext) -
             };
             let why = outer.p.as_ref().err().cloned();
             let result = p.finish(fit.clone(), outer, mo);
-            let (pred, failed) = assess_yaw(&result, why.as_deref(), cx, MIN_DELAY_MARGIN);
+            let (prediction, failed) = assess_yaw(&result, why.as_deref(), cx, MIN_DELAY_MARGIN);
             out.push(Candidate {
                 inner: spec,
                 outer: *o,
                 constrained,
-                j_r: pred.map_or(f64::INFINITY, |p| p.j_r()),
+                result,
+                prediction,
                 failed,
             });
         }
     }
     out
-}
-
-/// The chosen candidate (smallest J_r among the admissible, ties to the slower inner ω), the
-/// runner-up, and the closest ones when none is admissible.
-fn summarise(c: &[Candidate], pairs: usize) -> (Option<usize>, ChoiceSummary) {
-    let mut ranked: Vec<usize> = (0..c.len()).filter(|&i| c[i].failed.is_empty()).collect();
-    ranked.sort_by(|&x, &y| {
-        let (jx, jy) = (c[x].j_r, c[y].j_r);
-        if (jx - jy).abs() <= 1e-9 * jx.abs().max(jy.abs()) {
-            c[x].inner.0.total_cmp(&c[y].inner.0)
-        } else {
-            jx.total_cmp(&jy)
-        }
-    });
-    let mut closest: Vec<usize> = (0..c.len()).collect();
-    closest.sort_by(|&a, &b| {
-        c[a].failed
-            .len()
-            .cmp(&c[b].failed.len())
-            .then(c[a].j_r.total_cmp(&c[b].j_r))
-    });
-    let chosen = ranked.first().copied();
-    let summary = ChoiceSummary {
-        pairs,
-        candidates: c.len(),
-        admissible: ranked.len(),
-        chosen: chosen.map(|i| c[i].label()),
-        constrained: chosen.is_some_and(|i| c[i].constrained),
-        runner_up: ranked.get(1).map(|&i| RunnerUp {
-            label: c[i].label(),
-            j_r: c[i].j_r,
-        }),
-        closest: if chosen.is_some() {
-            Vec::new()
-        } else {
-            closest
-                .iter()
-                .take(3)
-                .map(|&i| Closest {
-                    label: c[i].label(),
-                    failed: c[i].failed.iter().map(ToString::to_string).collect(),
-                })
-                .collect()
-        },
-    };
-    (chosen.or(closest.first().copied()), summary)
 }
 
 /// Tunes the yaw loop of `s` on the yaw `windows` with `opts` (its `inner`/`outer` the yaw
@@ -644,7 +514,7 @@ pub fn tune_yaw(
                 baseline: base.as_ref(),
                 logged: baseline.as_ref(),
             };
-            let cands: Vec<Candidate> =
+            let cands: Vec<Candidate<Yaw>> =
                 crate::parallel::map(&grid.inner, |sp| inner_candidates(&p, *sp, grid, &cx))
                     .into_iter()
                     .flatten()
@@ -656,8 +526,10 @@ pub fn tune_yaw(
                 }
                 return Err(TuneError::NoWindowForAxis { axis: "yaw" });
             }
-            let (pick, summary) = summarise(&cands, grid.pairs());
-            let c = &cands[pick.unwrap_or(0)];
+            let choice = Choice::ranked(cands, grid.pairs());
+            let pick = choice.chosen.or(choice.closest_indices(1).first().copied());
+            let summary = summarise(&choice);
+            let c = &choice.candidates[pick.unwrap_or(0)];
             let m = |x: &Spec| ReferenceModel::second_order(x.0, x.1, x.2, s.ts);
             let (Ok(mi), Ok(mo)) = (m(&c.inner), m(&c.outer)) else {
                 return Err(TuneError::NoWindowForAxis { axis: "yaw" });
