@@ -135,20 +135,27 @@ pub trait Predicted {
     fn peak_u(&self) -> f64;
 }
 
-impl Predicted for Prediction {
-    fn margins(&self) -> &Margins {
-        &self.margins
-    }
-    fn j_r(&self) -> f64 {
-        Prediction::j_r(self)
-    }
-    fn j_r_tail(&self) -> f64 {
-        Prediction::j_r_tail(self)
-    }
-    fn peak_u(&self) -> f64 {
-        Prediction::peak_u(self)
-    }
+/// [`Predicted`] by the predictions' own methods of the same names.
+macro_rules! predicted_by_inherent {
+    ($($t:ty),*) => {$(
+        impl Predicted for $t {
+            fn margins(&self) -> &Margins {
+                &self.margins
+            }
+            fn j_r(&self) -> f64 {
+                <$t>::j_r(self)
+            }
+            fn j_r_tail(&self) -> f64 {
+                <$t>::j_r_tail(self)
+            }
+            fn peak_u(&self) -> f64 {
+                <$t>::peak_u(self)
+            }
+        }
+    )*};
 }
+
+predicted_by_inherent!(Prediction, super::yaw::YawPrediction);
 
 /// The failed check of a negative diagonal gain `value` (named by `gain`), if it is.
 pub fn negative(gain: impl FnOnce() -> String, value: f64) -> Option<Check> {

@@ -10,7 +10,7 @@ use nalgebra::DMatrix;
 use super::choose::{assess, Candidate, Choice, Context, Grid, Lane, Spec};
 use super::closed_loop::{margins, ClosedLoop, Margins, DM_MAX};
 use super::doublets::{response, TAIL_S};
-use super::gate::{implausible, negative, outer_undefined, Check, Predicted, MIN_DELAY_MARGIN};
+use super::gate::{implausible, negative, outer_undefined, Check, MIN_DELAY_MARGIN};
 use super::judge::{summarise, ChoiceSummary, Selection};
 use super::plant::{best_delay, instants, scaled_solve, PlantError, PlantModel, INSTRUMENT_LAGS};
 use crate::signals::{Channel, Signals};
@@ -186,17 +186,19 @@ pub struct YawPrediction {
     pub j_r_interval: Option<[f64; 2]>,
 }
 
-impl Predicted for YawPrediction {
-    fn margins(&self) -> &Margins {
-        &self.margins
-    }
-    fn j_r(&self) -> f64 {
+impl YawPrediction {
+    /// Predicted J_r (infinite when unstable).
+    pub fn j_r(&self) -> f64 {
         self.doublet.map_or(f64::INFINITY, |d| d.j_r)
     }
-    fn j_r_tail(&self) -> f64 {
+
+    /// Predicted J_r_tail (infinite when unstable).
+    pub fn j_r_tail(&self) -> f64 {
         self.doublet.map_or(f64::INFINITY, |d| d.j_r_tail)
     }
-    fn peak_u(&self) -> f64 {
+
+    /// Predicted peak |u| (0 when unstable).
+    pub fn peak_u(&self) -> f64 {
         self.doublet.map_or(0.0, |d| d.peak_u)
     }
 }
