@@ -12,7 +12,7 @@ use super::gate::{
     gain_checks, plausibility_checks, prediction_checks, Check, Predicted, MIN_DELAY_MARGIN,
 };
 use super::plant::PlantModel;
-use crate::vrft::cascade::{InnerFit, OuterParts, Prepared};
+use crate::vrft::cascade::{InnerFit, OuterFit, OuterParts, Prepared};
 use crate::vrft::{Gains, ReferenceModel, ReferenceSpec, TuneError, TuneResult};
 
 /// A loop the gate judges and the choice tunes: roll/pitch ([`RollPitch`], the 2x2 cascade) or
@@ -20,13 +20,15 @@ use crate::vrft::{Gains, ReferenceModel, ReferenceSpec, TuneError, TuneResult};
 /// a lane says what its tuning, plant model, gains and prediction are.
 pub trait Lane {
     /// The identified plant model.
-    type Plant: Clone + Debug;
+    type Plant: Clone + Debug + Sync;
     /// A flyable gain set (the log's, or a tuning's with its outer loop).
-    type Gains: Clone + Debug;
+    type Gains: Clone + Debug + Sync;
     /// A tuning.
-    type Result: Clone + Debug;
+    type Result: Clone + Debug + Send;
     /// What a gain set is predicted to do.
-    type Prediction: Predicted + Clone + Debug;
+    type Prediction: Predicted + Clone + Debug + Send + Sync;
+    /// The judged loops tuned alongside this one ([`super::judge::Judged::yaw`]).
+    type Alongside: Clone + Debug;
     /// The options that spell a candidate's inner and outer model.
     const FLAGS: [&'static str; 2];
     /// The checks on the tuned gains alone (sign, outer loop defined, plausibility against the
@@ -56,6 +58,8 @@ impl Lane for RollPitch {
     type Gains = Gains;
     type Result = TuneResult;
     type Prediction = Prediction;
+    /// The yaw loop, when the axes tuned name yaw.
+    type Alongside = Option<super::yaw::YawJudged>;
     const FLAGS: [&'static str; 2] = ["--inner", "--outer"];
 
     fn gain_checks(r: &TuneResult, outer_why: Option<&str>, logged: Option<&Gains>) -> Vec<Check> {
@@ -147,29 +151,21 @@ impl Grid {
             let (key, vals) = item
                 .split_once('=')
                 .ok_or_else(|| format!("`{item}` is not KEY=V,V,… (keys inner-omega, inner-zeta, inner-delay, outer-omega, outer-zeta, outer-delay)"))?;
-            let floats = || -> Result<Vec<f64>, String> {
-                vals.split(',')
-                    .map(|v| {
-                        v.trim()
-                            .parse::<f64>()
-                            .ok()
-                            .filter(|x| x.is_finite() && *x > 0.0)
-                            .ok_or_else(|| format!("`{v}` in `{item}` is not a positive number"))
-                    })
-                    .collect()
+            let floats = || {
+                values(
+                    vals,
+                    item,
+                    |x: &f64| x.is_finite() && *x > 0.0,
+                    "a positive number",
+                )
             };
-            let ints = || -> Result<Vec<usize>, String> {
-                vals.split(',')
-                    .map(|v| {
-                        v.trim()
-                            .parse::<usize>()
-                            .ok()
-                            .filter(|d| *d <= 10)
-                            .ok_or_else(|| {
-                                format!("`{v}` in `{item}` is not a delay of 0 to 10 samples")
-                            })
-                    })
-                    .collect()
+            let ints = || {
+                values(
+                    vals,
+                    item,
+                    |d: &usize| *d <= 10,
+                    "a delay of 0 to 10 samples",
+                )
             };
             match key.trim() {
                 "inner-omega" => iw = floats()?,
@@ -188,6 +184,25 @@ impl Grid {
     pub fn pairs(&self) -> usize {
         self.inner.len() * self.outer.len()
     }
+}
+
+/// The comma-separated values `vals` of the `--candidates` item `item`, each one that `ok`
+/// accepts, or which is not `what`.
+fn values<T: std::str::FromStr>(
+    vals: &str,
+    item: &str,
+    ok: impl Fn(&T) -> bool,
+    what: &str,
+) -> Result<Vec<T>, String> {
+    vals.split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<T>()
+                .ok()
+                .filter(&ok)
+                .ok_or_else(|| format!("`{v}` in `{item}` is not {what}"))
+        })
+        .collect()
 }
 
 /// One tuned candidate.
@@ -316,6 +331,23 @@ pub struct Context<'a, L: Lane = RollPitch> {
     pub logged: Option<&'a L::Gains>,
 }
 
+impl<'a, L: Lane> Context<'a, L> {
+    /// The context of the plant model fitted (or why not), the log's controller's prediction
+    /// and its gains.
+    pub fn new(
+        plant: &'a Result<L::Plant, String>,
+        baseline: Option<&'a L::Prediction>,
+        logged: Option<&'a L::Gains>,
+    ) -> Context<'a, L> {
+        Context {
+            plant: plant.as_ref().ok(),
+            plant_error: plant.as_ref().err().cloned(),
+            baseline,
+            logged,
+        }
+    }
+}
+
 /// Judges one result: the gain checks, then (when they pass) its prediction.
 pub fn assess<L: Lane>(
     result: &L::Result,
@@ -362,73 +394,173 @@ fn second_order(s: &Spec, ts: f64) -> Option<ReferenceModel> {
     ReferenceModel::second_order(s.0, s.1, s.2, ts).ok()
 }
 
+/// A lane's tuning prepared for the choice (the windows checked, the signals filtered once):
+/// the inner fits of an inner model, plain and constrained, and the outer fit of each outer model
+/// on an inner fit's virtual rate set-point.
+pub trait Tuner: Sync {
+    /// The lane tuned.
+    type Lane: Lane;
+    /// An inner fit.
+    type Inner: Clone + Send;
+    /// An outer fit (K_P^O, or why it is undefined).
+    type Outer;
+    /// What the outer fits of one outer model share across the inner fits.
+    type Parts: Sync;
+    /// The virtual rate set-point of an inner fit.
+    type RateSetpoint;
+    /// Sample time, s.
+    fn ts(&self) -> f64;
+    /// The unconstrained inner fit, every cross term kept.
+    fn inner_free(&self, mi: &ReferenceModel) -> Result<Self::Inner, TuneError>;
+    /// Whether an inner fit has a negative diagonal gain.
+    fn has_negative(fit: &Self::Inner) -> bool;
+    /// The inner fit with each diagonal gain held ≥ 0.
+    fn inner_constrained(&self, mi: &ReferenceModel) -> Result<Self::Inner, TuneError>;
+    /// What the outer fits of `mo` share.
+    fn outer_parts(&self, mo: &ReferenceModel) -> Self::Parts;
+    /// The virtual rate set-point of `fit`, or why there is none.
+    fn rate_setpoint(&self, fit: &Self::Inner) -> Result<Self::RateSetpoint, String>;
+    /// The outer fit of `mo` (with its `parts`) on `ri`.
+    fn outer(
+        &self,
+        ri: &Self::RateSetpoint,
+        mo: &ReferenceModel,
+        parts: &Self::Parts,
+    ) -> Result<Self::Outer, TuneError>;
+    /// The outer loop left undefined, and why.
+    fn undefined_outer(why: String) -> Self::Outer;
+    /// Why the outer loop is undefined, when it is.
+    fn outer_why(outer: &Self::Outer) -> Option<String>;
+    /// The tuning of the inner and the outer fit.
+    fn finish(
+        &self,
+        fit: Self::Inner,
+        outer: Self::Outer,
+        mo: ReferenceModel,
+    ) -> <Self::Lane as Lane>::Result;
+}
+
+impl Tuner for Prepared<'_> {
+    type Lane = RollPitch;
+    type Inner = InnerFit;
+    type Outer = OuterFit;
+    type Parts = OuterParts;
+    type RateSetpoint = [Vec<f64>; 2];
+
+    fn ts(&self) -> f64 {
+        self.signals().ts
+    }
+    fn inner_free(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
+        self.inner_all(mi)
+    }
+    fn has_negative(fit: &InnerFit) -> bool {
+        [fit.p, fit.i, fit.d]
+            .iter()
+            .any(|m| m[(0, 0)] < 0.0 || m[(1, 1)] < 0.0)
+    }
+    fn inner_constrained(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
+        Prepared::inner_constrained(self, mi)
+    }
+    fn outer_parts(&self, mo: &ReferenceModel) -> OuterParts {
+        Prepared::outer_parts(self, mo)
+    }
+    fn rate_setpoint(&self, fit: &InnerFit) -> Result<[Vec<f64>; 2], String> {
+        Prepared::rate_setpoint(self, fit)
+    }
+    fn outer(
+        &self,
+        ri: &[Vec<f64>; 2],
+        _: &ReferenceModel,
+        parts: &OuterParts,
+    ) -> Result<OuterFit, TuneError> {
+        self.outer_with(ri, parts)
+    }
+    fn undefined_outer(why: String) -> OuterFit {
+        OuterFit {
+            p: Err(why),
+            loops: Vec::new(),
+            fixed: Vec::new(),
+        }
+    }
+    fn outer_why(outer: &OuterFit) -> Option<String> {
+        outer.p.as_ref().err().cloned()
+    }
+    fn finish(&self, fit: InnerFit, outer: OuterFit, mo: ReferenceModel) -> TuneResult {
+        Prepared::finish(self, fit, outer, mo)
+    }
+}
+
+/// Every candidate of the inner models `inner` with the outer models `outer` (those that make a
+/// reference model at the tuning's sample time), each judged against `cx`; the inner models
+/// shared out over the threads.
+pub fn candidates<T: Tuner>(
+    t: &T,
+    inner: &[Spec],
+    outer: &[Spec],
+    cx: &Context<T::Lane>,
+) -> Vec<Candidate<T::Lane>> {
+    let ts = t.ts();
+    let outer: Vec<OuterModel<T>> = outer
+        .iter()
+        .filter_map(|o| second_order(o, ts).map(|mo| (*o, mo.clone(), t.outer_parts(&mo))))
+        .collect();
+    crate::parallel::map(inner, |s| inner_candidates(t, *s, &outer, cx))
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// An outer model of the grid with the parts of its outer blocks that every inner fit shares.
+type OuterModel<T> = (Spec, ReferenceModel, <T as Tuner>::Parts);
+
 /// The candidates of one inner model: the unconstrained fit and, where it has a negative
 /// diagonal gain, the constrained fit, each with every outer model.
-fn inner_candidates(
-    prepared: &Prepared,
+fn inner_candidates<T: Tuner>(
+    t: &T,
     spec: Spec,
-    outer: &Outer,
-    cx: &Context,
-) -> Vec<Candidate> {
-    let ts = prepared.signals().ts;
-    let Some(mi) = second_order(&spec, ts) else {
+    outer: &[OuterModel<T>],
+    cx: &Context<T::Lane>,
+) -> Vec<Candidate<T::Lane>> {
+    let Some(mi) = second_order(&spec, t.ts()) else {
         return Vec::new();
     };
-    let Ok(free) = prepared.inner_all(&mi) else {
+    let Ok(free) = t.inner_free(&mi) else {
         return Vec::new();
     };
-    let negative = [free.p, free.i, free.d]
-        .iter()
-        .any(|m| m[(0, 0)] < 0.0 || m[(1, 1)] < 0.0);
+    let negative = T::has_negative(&free);
     let mut fits = vec![(free, false)];
     if negative {
-        if let Ok(c) = prepared.inner_constrained(&mi) {
+        if let Ok(c) = t.inner_constrained(&mi) {
             fits.push((c, true));
         }
     }
     let mut out = Vec::new();
     for (fit, constrained) in fits {
-        out.extend(outer_candidates(
-            prepared,
-            &fit,
-            spec,
-            constrained,
-            outer,
-            cx,
-        ));
+        out.extend(outer_candidates(t, &fit, spec, constrained, outer, cx));
     }
     out
 }
 
-/// The outer models of the grid with the parts of their outer blocks that every inner fit
-/// shares.
-type Outer = Vec<(Spec, ReferenceModel, OuterParts)>;
-
-fn outer_candidates(
-    prepared: &Prepared,
-    fit: &InnerFit,
+fn outer_candidates<T: Tuner>(
+    t: &T,
+    fit: &T::Inner,
     spec: Spec,
     constrained: bool,
-    outer_models: &Outer,
-    cx: &Context,
-) -> Vec<Candidate> {
-    let ri = prepared.rate_setpoint(fit);
+    outer_models: &[OuterModel<T>],
+    cx: &Context<T::Lane>,
+) -> Vec<Candidate<T::Lane>> {
+    let ri = t.rate_setpoint(fit);
     let mut out = Vec::new();
     for (o, mo, parts) in outer_models {
-        let mo = mo.clone();
         let outer = match &ri {
-            Ok(ri) => match prepared.outer_with(ri, parts) {
+            Ok(ri) => match t.outer(ri, mo, parts) {
                 Ok(x) => x,
                 Err(_) => continue,
             },
-            Err(why) => crate::vrft::cascade::OuterFit {
-                p: Err(why.clone()),
-                loops: Vec::new(),
-                fixed: Vec::new(),
-            },
+            Err(why) => T::undefined_outer(why.clone()),
         };
-        let why = outer.p.as_ref().err().cloned();
-        let result = prepared.finish(fit.clone(), outer, mo);
+        let why = T::outer_why(&outer);
+        let result = t.finish(fit.clone(), outer, mo.clone());
         let (prediction, failed) = assess(&result, why.as_deref(), cx, MIN_DELAY_MARGIN);
         out.push(Candidate {
             inner: spec,
@@ -453,17 +585,7 @@ pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, 
     } else {
         grid.inner.clone()
     };
-    let ts = prepared.signals().ts;
-    let outer: Outer = grid
-        .outer
-        .iter()
-        .filter_map(|o| second_order(o, ts).map(|mo| (*o, mo.clone(), prepared.outer_parts(&mo))))
-        .collect();
-    let candidates: Vec<Candidate> =
-        crate::parallel::map(&inner, |s| inner_candidates(prepared, *s, &outer, cx))
-            .into_iter()
-            .flatten()
-            .collect();
+    let candidates = candidates(prepared, &inner, &grid.outer, cx);
     if candidates.is_empty() {
         // surface the reason with the paper's default models
         let mi = second_order(&grid.inner[0], prepared.signals().ts);

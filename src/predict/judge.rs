@@ -2,7 +2,7 @@
 //! candidates, the plant model, the prediction of the tuned gains and of the log's controller,
 //! and every check the result fails.
 
-use super::choose::{assess, choose, Candidate, Choice, Context, Grid, Lane};
+use super::choose::{assess, choose, Candidate, Choice, Context, Grid, Lane, RollPitch};
 use super::doublets::{predict, Prediction};
 use super::gate::Check;
 use super::plant::{self, PlantModel};
@@ -67,23 +67,25 @@ pub struct Closest {
     pub failed: Vec<String>,
 }
 
-/// A tuning with its prediction and checks.
+/// A tuning of one lane (roll/pitch, or yaw: [`super::yaw::YawJudged`]) with its prediction
+/// and checks.
 #[derive(Clone, Debug)]
-pub struct Judged {
+pub struct Judged<L: Lane = RollPitch> {
     /// The tuning (the chosen candidate's, or the closest one when none was admissible).
-    pub result: TuneResult,
+    pub result: L::Result,
     /// The plant model, or why there is none.
-    pub plant: Result<PlantModel, String>,
+    pub plant: Result<L::Plant, String>,
     /// The prediction of the tuned gains.
-    pub prediction: Option<Prediction>,
+    pub prediction: Option<L::Prediction>,
     /// The prediction of the log's controller, against the same M_o.
-    pub baseline: Option<Prediction>,
+    pub baseline: Option<L::Prediction>,
     /// The choice, when the models were chosen.
     pub choice: Option<ChoiceSummary>,
     /// Every check the result fails (empty: safe to fly as far as vrft can tell).
     pub failed: Vec<Check>,
-    /// The yaw loop, when it was tuned (its checks are in its own `failed`).
-    pub yaw: Option<super::yaw::YawJudged>,
+    /// For roll/pitch, the yaw loop when it was tuned (its checks are in its own `failed`);
+    /// nothing for yaw.
+    pub yaw: L::Alongside,
 }
 
 impl Judged {
@@ -150,12 +152,7 @@ pub fn tune_judged(
         Selection::Manual => {
             let (mi, mo) = crate::vrft::cascade::build_models(opts, s.ts)?;
             let (result, why) = tune_pair(&prepared, &mi, mo, false)?;
-            let cx: Context = Context {
-                plant: plant.as_ref().ok(),
-                plant_error: plant.as_ref().err().cloned(),
-                baseline: None,
-                logged: logged.as_ref(),
-            };
+            let cx: Context = Context::new(&plant, None, logged.as_ref());
             let (prediction, failed) =
                 assess(&result, why.as_deref(), &cx, super::closed_loop::DM_MAX);
             let prediction = prediction.map(|p| with_interval(p, cx.plant, &result));
@@ -177,12 +174,7 @@ pub fn tune_judged(
                     source,
                 })?;
             let base_for_choice = predict_baseline(&default_mo);
-            let cx = Context {
-                plant: plant.as_ref().ok(),
-                plant_error: plant.as_ref().err().cloned(),
-                baseline: base_for_choice.as_ref(),
-                logged: logged.as_ref(),
-            };
+            let cx = Context::new(&plant, base_for_choice.as_ref(), logged.as_ref());
             let choice = choose(&prepared, grid, &cx)?;
             let (choice, c) = settle(&prepared, choice, &cx)?;
             let baseline = predict_baseline(&c.result.outer);

@@ -7,17 +7,17 @@
 
 use nalgebra::DMatrix;
 
-use super::choose::{assess, Candidate, Choice, Context, Grid, Lane, Spec};
+use super::choose::{assess, candidates, Choice, Context, Grid, Lane, Spec, Tuner};
 use super::closed_loop::{margins, ClosedLoop, Margins, DM_MAX};
 use super::doublets::{response, TAIL_S};
-use super::gate::{implausible, negative, outer_undefined, Check, MIN_DELAY_MARGIN};
-use super::judge::{summarise, ChoiceSummary, Selection};
+use super::gate::{implausible, negative, outer_undefined, Check};
+use super::judge::{summarise, Judged, Selection};
 use super::plant::{best_delay, instants, scaled_solve, PlantError, PlantModel, INSTRUMENT_LAGS};
 use crate::signals::{Channel, Signals};
 use crate::sim::{experiment_rng, Experiment};
 use crate::units::Seconds;
 use crate::vrft::controller::{ControllerClass, Gains, Mat2, YawGains};
-use crate::vrft::yaw::{continuous_view, YawPrepared, YawResult};
+use crate::vrft::yaw::{continuous_view, YawInner, YawOuter, YawPrepared, YawResult};
 use crate::vrft::{Instrument, ReferenceModel, TuneError, TuneOptions};
 use crate::window::Window;
 
@@ -318,6 +318,7 @@ impl Lane for Yaw {
     type Gains = YawGains;
     type Result = YawResult;
     type Prediction = YawPrediction;
+    type Alongside = ();
     const FLAGS: [&'static str; 2] = ["--yaw-inner", "--yaw-outer"];
 
     /// The checks of roll and pitch on the yaw gains: none negative, each plausible against the
@@ -373,23 +374,9 @@ pub fn assess_yaw(
 }
 
 /// A yaw tuning with its prediction and checks.
-#[derive(Clone, Debug)]
-pub struct YawJudged {
-    /// The tuning (the chosen candidate's, or the closest one when none was admissible).
-    pub result: YawResult,
-    /// The yaw plant model, or why there is none.
-    pub plant: Result<YawPlant, String>,
-    /// The prediction of the tuned yaw gains.
-    pub prediction: Option<YawPrediction>,
-    /// The prediction of the log's yaw controller, against the same M_o.
-    pub baseline: Option<YawPrediction>,
-    /// The choice, when the yaw models were chosen.
-    pub choice: Option<ChoiceSummary>,
-    /// Every check the yaw result fails (empty: safe as far as vrft can tell).
-    pub failed: Vec<Check>,
-}
+pub type YawJudged = Judged<Yaw>;
 
-impl YawJudged {
+impl Judged<Yaw> {
     /// Why the gate refuses the yaw result (one line per failed check, the closest yaw
     /// candidates when none was admissible, what to try); None when every check passed.
     pub fn refusal(&self) -> Option<String> {
@@ -423,58 +410,44 @@ impl YawJudged {
     }
 }
 
-/// The candidates of one inner yaw model (plain fit, and constrained where a gain is negative),
-/// each with every outer model.
-fn inner_candidates(
-    p: &YawPrepared,
-    spec: Spec,
-    grid: &Grid,
-    cx: &YawContext,
-) -> Vec<Candidate<Yaw>> {
-    let ts = p.signals().ts;
-    let Ok(mi) = ReferenceModel::second_order(spec.0, spec.1, spec.2, ts) else {
-        return Vec::new();
-    };
-    let Ok(free) = p.inner(&mi) else {
-        return Vec::new();
-    };
-    let mut fits = vec![(free.clone(), false)];
-    if free.gains.iter().any(|g| *g < 0.0) {
-        if let Ok(c) = p.inner_constrained(&mi) {
-            fits.push((c, true));
+impl Tuner for YawPrepared<'_> {
+    type Lane = Yaw;
+    type Inner = YawInner;
+    type Outer = YawOuter;
+    type Parts = ();
+    type RateSetpoint = Vec<f64>;
+
+    fn ts(&self) -> f64 {
+        self.signals().ts
+    }
+    fn inner_free(&self, mi: &ReferenceModel) -> Result<YawInner, TuneError> {
+        self.inner(mi)
+    }
+    fn has_negative(fit: &YawInner) -> bool {
+        fit.gains.iter().any(|g| *g < 0.0)
+    }
+    fn inner_constrained(&self, mi: &ReferenceModel) -> Result<YawInner, TuneError> {
+        YawPrepared::inner_constrained(self, mi)
+    }
+    fn outer_parts(&self, _: &ReferenceModel) {}
+    fn rate_setpoint(&self, fit: &YawInner) -> Result<Vec<f64>, String> {
+        YawPrepared::rate_setpoint(self, fit.gains, &fit.model)
+    }
+    fn outer(&self, ri: &Vec<f64>, mo: &ReferenceModel, _: &()) -> Result<YawOuter, TuneError> {
+        YawPrepared::outer(self, ri, mo)
+    }
+    fn undefined_outer(why: String) -> YawOuter {
+        YawOuter {
+            p: Err(why),
+            loops: Vec::new(),
         }
     }
-    let mut out = Vec::new();
-    for (fit, constrained) in fits {
-        let ri = p.rate_setpoint(fit.gains, &fit.model);
-        for o in &grid.outer {
-            let Ok(mo) = ReferenceModel::second_order(o.0, o.1, o.2, ts) else {
-                continue;
-            };
-            let outer = match &ri {
-                Ok(ri) => match p.outer(ri, &mo) {
-                    Ok(x) => x,
-                    Err(_) => continue,
-                },
-                Err(why) => crate::vrft::yaw::YawOuter {
-                    p: Err(why.clone()),
-                    loops: Vec::new(),
-                },
-            };
-            let why = outer.p.as_ref().err().cloned();
-            let result = p.finish(fit.clone(), outer, mo);
-            let (prediction, failed) = assess_yaw(&result, why.as_deref(), cx, MIN_DELAY_MARGIN);
-            out.push(Candidate {
-                inner: spec,
-                outer: *o,
-                constrained,
-                result,
-                prediction,
-                failed,
-            });
-        }
+    fn outer_why(outer: &YawOuter) -> Option<String> {
+        outer.p.as_ref().err().cloned()
     }
-    out
+    fn finish(&self, fit: YawInner, outer: YawOuter, mo: ReferenceModel) -> YawResult {
+        YawPrepared::finish(self, fit, outer, mo)
+    }
 }
 
 /// Tunes the yaw loop of `s` on the yaw `windows` with `opts` (its `inner`/`outer` the yaw
@@ -510,17 +483,8 @@ pub fn tune_yaw(
                 }
             })?;
             let base = predict_base(&default_mo);
-            let cx = YawContext {
-                plant: plant.as_ref().ok(),
-                plant_error: plant.as_ref().err().cloned(),
-                baseline: base.as_ref(),
-                logged: baseline.as_ref(),
-            };
-            let cands: Vec<Candidate<Yaw>> =
-                crate::parallel::map(&grid.inner, |sp| inner_candidates(&p, *sp, grid, &cx))
-                    .into_iter()
-                    .flatten()
-                    .collect();
+            let cx = YawContext::new(&plant, base.as_ref(), baseline.as_ref());
+            let cands = candidates(&p, &grid.inner, &grid.outer, &cx);
             if cands.is_empty() {
                 let mi = ReferenceModel::second_order(4.0, 1.0, 0, s.ts).ok();
                 if let Some(mi) = mi {
@@ -540,12 +504,7 @@ pub fn tune_yaw(
         }
     };
     let (result, why) = p.tune_pair(&mi, mo, constrained)?;
-    let cx = YawContext {
-        plant: plant.as_ref().ok(),
-        plant_error: plant.as_ref().err().cloned(),
-        baseline: base_for_choice.as_ref(),
-        logged: baseline.as_ref(),
-    };
+    let cx = YawContext::new(&plant, base_for_choice.as_ref(), baseline.as_ref());
     let (mut prediction, failed) = assess_yaw(&result, why.as_deref(), &cx, DM_MAX);
     if let (Some(pr), Some(m), Some(iv), Some(g)) = (
         prediction.as_mut(),
@@ -566,5 +525,6 @@ pub fn tune_yaw(
         baseline: baseline_pred,
         choice,
         failed,
+        yaw: (),
     })
 }
