@@ -53,6 +53,11 @@ pub trait Lane {
 #[derive(Clone, Copy, Debug)]
 pub struct RollPitch;
 
+/// The yaw lane (METHOD §13 on the yaw cascade): its SISO plant model, gains, tuning and
+/// prediction ([`super::yaw`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Yaw;
+
 impl Lane for RollPitch {
     type Plant = PlantModel;
     type Gains = Gains;

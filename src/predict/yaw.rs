@@ -7,6 +7,7 @@
 
 use nalgebra::DMatrix;
 
+pub use super::choose::Yaw;
 use super::choose::{assess, candidates, Choice, Context, Grid, Lane, Spec, Tuner};
 use super::closed_loop::{margins, ClosedLoop, Margins, DM_MAX};
 use super::doublets::{response, TAIL_S};
@@ -307,11 +308,6 @@ pub fn yaw_j_r_interval(
     let half = crate::vrft::intervals::Z95 * var.max(0.0).sqrt();
     half.is_finite().then_some([j - half, j + half])
 }
-
-/// The yaw lane of the gate and the choice (METHOD §13 on the yaw cascade): its SISO plant
-/// model, gains, tuning and prediction.
-#[derive(Clone, Copy, Debug)]
-pub struct Yaw;
 
 impl Lane for Yaw {
     type Plant = YawPlant;
