@@ -160,12 +160,29 @@ pub fn j_r_interval(
     if !j.is_finite() {
         return None;
     }
-    let mut grad = nalgebra::DVector::<f64>::zeros(16);
-    for k in (0..16).filter(|&k| cov[(k, k)] > 0.0) {
-        let h = (0.01 * cov[(k, k)].sqrt()).max(1e-6 * entry(g, k).abs());
-        let up = mean_j_r(plant, &nudged(g, k, h), class, mo);
-        let down = mean_j_r(plant, &nudged(g, k, -h), class, mo);
-        grad[k] = (up - down) / (2.0 * h);
+    delta_interval(
+        j,
+        cov,
+        |k| entry(g, k),
+        |k, h| mean_j_r(plant, &nudged(g, k, h), class, mo),
+    )
+}
+
+/// The 95 % interval `j ± 1.96 √(∇ᵀ Σ ∇)` of a predicted cost `j` from the covariance `cov` of
+/// the gain entries (each entry `value(k)`), ∇ by central differences of `moved(k, h)` (the cost
+/// with entry k moved by h) over the entries that were estimated (non-zero variance; step 1 % of
+/// the standard deviation, at least 1e-6 of the value). None when the half-width is not finite.
+pub(super) fn delta_interval(
+    j: f64,
+    cov: &nalgebra::DMatrix<f64>,
+    value: impl Fn(usize) -> f64,
+    moved: impl Fn(usize, f64) -> f64,
+) -> Option<[f64; 2]> {
+    let n = cov.nrows();
+    let mut grad = nalgebra::DVector::<f64>::zeros(n);
+    for k in (0..n).filter(|&k| cov[(k, k)] > 0.0) {
+        let h = (0.01 * cov[(k, k)].sqrt()).max(1e-6 * value(k).abs());
+        grad[k] = (moved(k, h) - moved(k, -h)) / (2.0 * h);
     }
     let var = (grad.transpose() * cov * &grad)[(0, 0)];
     let half = crate::vrft::intervals::Z95 * var.max(0.0).sqrt();

@@ -10,7 +10,7 @@ use nalgebra::DMatrix;
 pub use super::choose::Yaw;
 use super::choose::{assess, candidates, Choice, Context, Grid, Lane, Spec, Tuner};
 use super::closed_loop::{margins, ClosedLoop, Margins, DM_MAX};
-use super::doublets::{response, TAIL_S};
+use super::doublets::{delta_interval, response, TAIL_S};
 use super::gate::{implausible, negative, outer_undefined, Check};
 use super::judge::{summarise, Judged, Selection};
 use super::plant::{best_delay, instants, scaled_solve, PlantError, PlantModel, INSTRUMENT_LAGS};
@@ -289,24 +289,18 @@ pub fn yaw_j_r_interval(
     if !j.is_finite() || cov.shape() != (4, 4) {
         return None;
     }
-    let get = |g: &YawGains, k: usize| [g.inner_p, g.inner_i, g.inner_d, g.outer_p][k];
-    let set = |g: &mut YawGains, k: usize, v: f64| match k {
-        0 => g.inner_p = v,
-        1 => g.inner_i = v,
-        2 => g.inner_d = v,
-        _ => g.outer_p = v,
+    let moved = |k: usize, h: f64| {
+        let mut m = *g;
+        *[
+            &mut m.inner_p,
+            &mut m.inner_i,
+            &mut m.inner_d,
+            &mut m.outer_p,
+        ][k] += h;
+        j_r(&m)
     };
-    let mut grad = nalgebra::DVector::<f64>::zeros(4);
-    for k in (0..4).filter(|&k| cov[(k, k)] > 0.0) {
-        let h = (0.01 * cov[(k, k)].sqrt()).max(1e-6 * get(g, k).abs());
-        let (mut up, mut down) = (*g, *g);
-        set(&mut up, k, get(g, k) + h);
-        set(&mut down, k, get(g, k) - h);
-        grad[k] = (j_r(&up) - j_r(&down)) / (2.0 * h);
-    }
-    let var = (grad.transpose() * cov * &grad)[(0, 0)];
-    let half = crate::vrft::intervals::Z95 * var.max(0.0).sqrt();
-    half.is_finite().then_some([j - half, j + half])
+    let entry = |k: usize| [g.inner_p, g.inner_i, g.inner_d, g.outer_p][k];
+    delta_interval(j, cov, entry, moved)
 }
 
 impl Lane for Yaw {
