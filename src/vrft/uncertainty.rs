@@ -231,7 +231,7 @@ impl Prepared<'_> {
             gp[gi] += step;
             self.move_outer_blocks(grp, &gp, mo, blocks)?;
             let names = |k: usize| format!("K_P^O θ[{k}]");
-            let fit = self.ctx.fit_masked(blocks, m, m, &names, outer_fixed)?;
+            let fit = self.ctx.fit(blocks, (m, m), &names, outer_fixed)?;
             let col = free_entries(&fit.theta, outer_fixed);
             Ok(col
                 .iter()
