@@ -310,7 +310,7 @@ impl Prepared<'_> {
         if let Some(gc) = hit {
             return Ok(gc);
         }
-        let gc = self.group_covariance_of(grp, g, inner, outer_fixed, mo)?;
+        let gc = self.group_covariance_of(grp, g, (inner, outer_fixed), mo)?;
         LAST.with(|last| *last.borrow_mut() = Some((record, what, gc.clone())));
         Ok(gc)
     }
@@ -320,8 +320,7 @@ impl Prepared<'_> {
         &self,
         grp: &Group,
         g: &[f64; 16],
-        inner: &InnerFit,
-        outer_fixed: Option<&[bool]>,
+        (inner, outer_fixed): (&InnerFit, Option<&[bool]>),
         mo: &ReferenceModel,
     ) -> Result<GroupCovariance, SolveError> {
         let ctx = &self.ctx;
