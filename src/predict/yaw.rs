@@ -86,27 +86,25 @@ impl YawPlant {
     }
 }
 
-/// Fits the yaw-rate model on the yaw windows of `view` for d = 0..3 and keeps the smallest
-/// one-step residual (METHOD §11 with one axis: instrument ū(k) … ū(k−11) of the yaw lane).
+/// Fits the yaw-rate model on the windows of the yaw tuning `p` (its continuous heading view,
+/// each window's first `opts.discard` samples left out) for d = 0..3 and keeps the smallest
+/// one-step residual (METHOD §11 with one axis: instrument ū(k) … ū(k−11) of the yaw lane, or as
+/// `opts.instrument` says).
 ///
 /// # Errors
 /// [`PlantError`] when the windows are too short or the data do not determine the model.
-pub fn fit_plant(
-    view: &Signals,
-    windows: &[Window],
-    discard: usize,
-    instrument: Instrument,
-) -> Result<YawPlant, PlantError> {
+pub fn fit_plant(p: &YawPrepared, opts: &TuneOptions) -> Result<YawPlant, PlantError> {
+    let instants: Vec<usize> = instants(p.windows(), opts.discard).collect();
     best_delay(
-        |d| fit_delay(view, windows, discard, instrument, d),
+        |d| fit_delay(p.signals(), &instants, opts.instrument, d),
         |m| m.residual_rms,
     )
 }
 
+/// The fit of one extra input delay `d` on the equation `instants`.
 fn fit_delay(
     s: &Signals,
-    windows: &[Window],
-    discard: usize,
+    instants: &[usize],
     instrument: Instrument,
     d: usize,
 ) -> Result<YawPlant, PlantError> {
@@ -122,8 +120,7 @@ fn fit_delay(
     let mut r = DMatrix::<f64>::zeros(q, 1);
     let mut zeta = vec![0.0; q];
     let mut n = 0usize;
-    let instants: Vec<usize> = instants(windows, discard).collect();
-    for &k in &instants {
+    for &k in instants {
         let psi = [y[k], y[k - 1], u[k - d], u[k - 1 - d]];
         match src {
             Some(sv) => (0..q).for_each(|j| zeta[j] = sv[k - j]),
@@ -454,8 +451,7 @@ pub fn tune_yaw(
 ) -> Result<YawJudged, TuneError> {
     let view = continuous_view(s);
     let p = YawPrepared::new(&view, opts, windows)?;
-    let plant =
-        fit_plant(&view, p.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string());
+    let plant = fit_plant(&p, opts).map_err(|e| e.to_string());
     let predict_base = |mo: &ReferenceModel| {
         let (m, b) = (plant.as_ref().ok()?, baseline?);
         Some(predict_yaw(m, &b, opts.controller, mo, DM_MAX))
