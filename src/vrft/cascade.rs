@@ -1600,12 +1600,7 @@ pub(super) fn inverse_unstable(
             let Some(ainv) = a.try_inverse() else {
                 return Some("K_P^I + K_I^I Ts is singular".into());
             };
-            let m = ainv * kp;
-            let rho = m
-                .complex_eigenvalues()
-                .iter()
-                .map(|l| l.norm())
-                .fold(0.0, f64::max);
+            let rho = largest_modulus((ainv * kp).complex_eigenvalues().as_slice());
             (rho >= 1.0).then(|| {
                 format!("the inverse of the tuned inner controller is unstable (|eig((K_P^I + K_I^I Ts)^-1 K_P^I)| = {rho:.4} ≥ 1, e.g. a negative integral gain), so the virtual rate set-point diverges; choose a slower inner reference model or check the excitation")
             })
@@ -1622,11 +1617,7 @@ pub(super) fn inverse_unstable(
             c.fixed_view_mut::<2, 2>(0, 2).copy_from(&a2);
             c[(2, 0)] = 1.0;
             c[(3, 1)] = 1.0;
-            let rho = c
-                .complex_eigenvalues()
-                .iter()
-                .map(|l| l.norm())
-                .fold(0.0, f64::max);
+            let rho = largest_modulus(c.complex_eigenvalues().as_slice());
             (rho >= 1.0).then(|| {
                 format!("the inverse of the tuned inner controller is unstable (spectral radius {rho:.4} ≥ 1), so the virtual rate set-point diverges; choose a slower inner reference model or check the excitation")
             })
@@ -1759,8 +1750,10 @@ fn companion_radius(c: &[f64]) -> f64 {
     for i in 1..m {
         a[(i, i - 1)] = 1.0;
     }
-    a.complex_eigenvalues()
-        .iter()
-        .map(|l| l.norm())
-        .fold(0.0, f64::max)
+    largest_modulus(a.complex_eigenvalues().as_slice())
+}
+
+/// The largest modulus of the eigenvalues `eigs` (the spectral radius; 0 for none).
+fn largest_modulus(eigs: &[nalgebra::Complex<f64>]) -> f64 {
+    eigs.iter().map(|l| l.norm()).fold(0.0, f64::max)
 }
