@@ -67,25 +67,69 @@ pub enum Primitive {
 }
 
 impl Primitive {
+    /// Every primitive with its name in schema text (one list for parsing and printing).
+    const NAMES: [(Primitive, &'static str); 17] = [
+        (Primitive::Bool, "bool"),
+        (Primitive::Byte, "byte"),
+        (Primitive::Char, "char"),
+        (Primitive::Float32, "float32"),
+        (Primitive::Float64, "float64"),
+        (Primitive::Int8, "int8"),
+        (Primitive::UInt8, "uint8"),
+        (Primitive::Int16, "int16"),
+        (Primitive::UInt16, "uint16"),
+        (Primitive::Int32, "int32"),
+        (Primitive::UInt32, "uint32"),
+        (Primitive::Int64, "int64"),
+        (Primitive::UInt64, "uint64"),
+        (Primitive::String, "string"),
+        (Primitive::WString, "wstring"),
+        (Primitive::Time, "time"),
+        (Primitive::Duration, "duration"),
+    ];
+
     fn from_name(s: &str) -> Option<Primitive> {
-        Some(match s {
-            "bool" => Primitive::Bool,
-            "byte" => Primitive::Byte,
-            "char" => Primitive::Char,
-            "float32" => Primitive::Float32,
-            "float64" => Primitive::Float64,
-            "int8" => Primitive::Int8,
-            "uint8" => Primitive::UInt8,
-            "int16" => Primitive::Int16,
-            "uint16" => Primitive::UInt16,
-            "int32" => Primitive::Int32,
-            "uint32" => Primitive::UInt32,
-            "int64" => Primitive::Int64,
-            "uint64" => Primitive::UInt64,
-            "string" => Primitive::String,
-            "wstring" => Primitive::WString,
-            "time" => Primitive::Time,
-            "duration" => Primitive::Duration,
+        Primitive::NAMES
+            .iter()
+            .find(|(_, n)| *n == s)
+            .map(|&(p, _)| p)
+    }
+
+    /// The name in schema text.
+    fn name(self) -> &'static str {
+        Primitive::NAMES
+            .iter()
+            .find(|(p, _)| *p == self)
+            .map_or("?", |&(_, n)| n)
+    }
+
+    /// The value of a fixed-size numeric primitive from its bytes (`b` at least
+    /// [`Primitive::size`] long; booleans 0/1); None for strings, `time` and `duration`.
+    #[inline]
+    fn number(self, b: &[u8], little: bool) -> Option<f64> {
+        macro_rules! num {
+            ($t:ty, $n:expr) => {{
+                let a: [u8; $n] = b.get(..$n)?.try_into().ok()?;
+                (if little {
+                    <$t>::from_le_bytes(a)
+                } else {
+                    <$t>::from_be_bytes(a)
+                }) as f64
+            }};
+        }
+        Some(match self {
+            Primitive::Bool | Primitive::Byte | Primitive::Char | Primitive::UInt8 => {
+                f64::from(*b.first()?)
+            }
+            Primitive::Int8 => num!(i8, 1),
+            Primitive::Int16 => num!(i16, 2),
+            Primitive::UInt16 => num!(u16, 2),
+            Primitive::Int32 => num!(i32, 4),
+            Primitive::UInt32 => num!(u32, 4),
+            Primitive::Float32 => num!(f32, 4),
+            Primitive::Int64 => num!(i64, 8),
+            Primitive::UInt64 => num!(u64, 8),
+            Primitive::Float64 => num!(f64, 8),
             _ => return None,
         })
     }
@@ -814,33 +858,14 @@ impl Schema {
         };
         let start = values.len();
         let track = names.is_some();
-        let mut d = Cursor {
-            data: body,
-            pos: 0,
-            little,
-            max_align: cap,
-            ros2_empty: wire == Wire::Cdr,
-            track,
-            values,
-            names,
-            path: String::new(),
-        };
+        let mut d = Cursor::new(body, little, cap, wire, values, names);
+        d.track = track;
         match d.message(self, 0, true) {
             Ok(()) => Ok(header + d.pos),
             Err(_) if !track => {
                 // The fast pass keeps no field path; decode again with it for the message.
                 let mut scratch = Vec::new();
-                let mut d = Cursor {
-                    data: body,
-                    pos: 0,
-                    little,
-                    max_align: cap,
-                    ros2_empty: wire == Wire::Cdr,
-                    track: true,
-                    values: &mut scratch,
-                    names: None,
-                    path: String::new(),
-                };
+                let mut d = Cursor::new(body, little, cap, wire, &mut scratch, None);
                 let e = d.message(self, 0, true);
                 values.truncate(start);
                 Err(e.err().unwrap_or_else(|| DecodeError::Bad {
@@ -926,33 +951,7 @@ impl FlatPlan {
     #[inline]
     pub fn read(&self, body: FlatBody<'_>, i: usize) -> Option<f64> {
         let &(off, p) = self.cells.get(i)?;
-        let b = body.bytes;
-        let little = body.little;
-        macro_rules! num {
-            ($t:ty, $n:expr) => {{
-                let a: [u8; $n] = b.get(off..off.checked_add($n)?)?.try_into().ok()?;
-                (if little {
-                    <$t>::from_le_bytes(a)
-                } else {
-                    <$t>::from_be_bytes(a)
-                }) as f64
-            }};
-        }
-        Some(match p {
-            Primitive::Bool | Primitive::Byte | Primitive::Char | Primitive::UInt8 => {
-                f64::from(*b.get(off)?)
-            }
-            Primitive::Int8 => num!(i8, 1),
-            Primitive::Int16 => num!(i16, 2),
-            Primitive::UInt16 => num!(u16, 2),
-            Primitive::Int32 => num!(i32, 4),
-            Primitive::UInt32 => num!(u32, 4),
-            Primitive::Float32 => num!(f32, 4),
-            Primitive::Int64 => num!(i64, 8),
-            Primitive::UInt64 => num!(u64, 8),
-            Primitive::Float64 => num!(f64, 8),
-            _ => return None,
-        })
+        p.number(body.bytes.get(off..)?, body.little)
     }
 }
 
@@ -989,7 +988,36 @@ struct Cursor<'a, 'o> {
     path: String,
 }
 
-impl Cursor<'_, '_> {
+impl<'a, 'o> Cursor<'a, 'o> {
+    /// A cursor at the start of `data` that keeps field paths (`track`).
+    fn new(
+        data: &'a [u8],
+        little: bool,
+        max_align: usize,
+        wire: Wire,
+        values: &'o mut Vec<f64>,
+        names: Option<&'o mut Vec<String>>,
+    ) -> Self {
+        Cursor {
+            data,
+            pos: 0,
+            little,
+            max_align,
+            ros2_empty: wire == Wire::Cdr,
+            track: true,
+            values,
+            names,
+            path: String::new(),
+        }
+    }
+
+    /// Sets the path to `base_len` bytes of itself followed by the element index `[i]`.
+    fn index_path(&mut self, base_len: usize, i: usize) {
+        use std::fmt::Write;
+        self.path.truncate(base_len);
+        let _ = write!(self.path, "[{i}]");
+    }
+
     fn short(&self, need: usize) -> DecodeError {
         DecodeError::Short {
             field: self.path.clone(),
@@ -1052,36 +1080,7 @@ impl Cursor<'_, '_> {
         bound: Option<usize>,
         emit: bool,
     ) -> Result<(), DecodeError> {
-        macro_rules! num {
-            ($t:ty, $n:expr) => {{
-                self.align($n);
-                let b = self.arr::<$n>()?;
-                let v = if self.little {
-                    <$t>::from_le_bytes(b)
-                } else {
-                    <$t>::from_be_bytes(b)
-                };
-                if emit {
-                    self.emit(None, v as f64);
-                }
-            }};
-        }
         match p {
-            Primitive::Bool | Primitive::Byte | Primitive::Char | Primitive::UInt8 => {
-                let b = self.arr::<1>()?;
-                if emit {
-                    self.emit(None, f64::from(b[0]));
-                }
-            }
-            Primitive::Int8 => num!(i8, 1),
-            Primitive::Int16 => num!(i16, 2),
-            Primitive::UInt16 => num!(u16, 2),
-            Primitive::Int32 => num!(i32, 4),
-            Primitive::UInt32 => num!(u32, 4),
-            Primitive::Float32 => num!(f32, 4),
-            Primitive::Int64 => num!(i64, 8),
-            Primitive::UInt64 => num!(u64, 8),
-            Primitive::Float64 => num!(f64, 8),
             Primitive::Time | Primitive::Duration => {
                 let a = self.u32()?;
                 let b = self.u32()?;
@@ -1120,6 +1119,16 @@ impl Cursor<'_, '_> {
                     }
                 }
                 self.take(bytes)?;
+            }
+            _ => {
+                let size = p.size().unwrap_or(1);
+                self.align(size);
+                let little = self.little;
+                let b = self.take(size)?;
+                let v = p.number(b, little).unwrap_or(f64::NAN);
+                if emit {
+                    self.emit(None, v);
+                }
             }
         }
         Ok(())
@@ -1199,9 +1208,7 @@ impl Cursor<'_, '_> {
                 let base_len = self.path.len();
                 for i in 0..shown {
                     if self.track {
-                        self.path.truncate(base_len);
-                        use std::fmt::Write;
-                        let _ = write!(self.path, "[{i}]");
+                        self.index_path(base_len, i);
                     }
                     self.primitive(p, None, true)?;
                 }
@@ -1221,9 +1228,7 @@ impl Cursor<'_, '_> {
         for i in 0..count {
             let show = emit && i < MAX_EMITTED_ELEMENTS;
             if show && self.track {
-                self.path.truncate(base_len);
-                use std::fmt::Write;
-                let _ = write!(self.path, "[{i}]");
+                self.index_path(base_len, i);
             }
             let r = self.value(schema, f, show);
             self.path.truncate(base_len);
@@ -1235,26 +1240,7 @@ impl Cursor<'_, '_> {
 
 impl fmt::Display for Primitive {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        let s = match self {
-            Primitive::Bool => "bool",
-            Primitive::Byte => "byte",
-            Primitive::Char => "char",
-            Primitive::Float32 => "float32",
-            Primitive::Float64 => "float64",
-            Primitive::Int8 => "int8",
-            Primitive::UInt8 => "uint8",
-            Primitive::Int16 => "int16",
-            Primitive::UInt16 => "uint16",
-            Primitive::Int32 => "int32",
-            Primitive::UInt32 => "uint32",
-            Primitive::Int64 => "int64",
-            Primitive::UInt64 => "uint64",
-            Primitive::String => "string",
-            Primitive::WString => "wstring",
-            Primitive::Time => "time",
-            Primitive::Duration => "duration",
-        };
-        f.write_str(s)
+        f.write_str(self.name())
     }
 }
 
