@@ -97,6 +97,148 @@ pub fn write<W: Write + Seek>(s: &Signals, out: W) -> Result<(), McapError> {
     write_with(s, out, Some(Compression::Zstd))
 }
 
+/// The six topics both writers fill, in channel order: schema name, px4_msgs schema text, topic.
+const TOPICS: [(&str, &str, &str); 6] = [
+    (
+        "px4_msgs/msg/VehicleAttitude",
+        VEHICLE_ATTITUDE,
+        "/fmu/out/vehicle_attitude",
+    ),
+    (
+        "px4_msgs/msg/VehicleAttitudeSetpoint",
+        VEHICLE_ATTITUDE_SETPOINT,
+        "/fmu/out/vehicle_attitude_setpoint",
+    ),
+    (
+        "px4_msgs/msg/VehicleAngularVelocity",
+        VEHICLE_ANGULAR_VELOCITY,
+        "/fmu/out/vehicle_angular_velocity",
+    ),
+    (
+        "px4_msgs/msg/VehicleRatesSetpoint",
+        VEHICLE_RATES_SETPOINT,
+        "/fmu/out/vehicle_rates_setpoint",
+    ),
+    (
+        "px4_msgs/msg/VehicleTorqueSetpoint",
+        VEHICLE_TORQUE_SETPOINT,
+        "/fmu/out/vehicle_torque_setpoint",
+    ),
+    (
+        "vrft_msgs/msg/Excitation",
+        EXCITATION,
+        "/vrft/vrft_excitation",
+    ),
+];
+
+/// A writer with vrft's library string, the given compression and (when given) profile.
+fn create<W: Write + Seek>(
+    out: W,
+    compression: Option<Compression>,
+    profile: Option<&str>,
+) -> Result<mcap::Writer<W>, McapError> {
+    let mut o = WriteOptions::new().compression(compression);
+    if let Some(p) = profile {
+        o = o.profile(p);
+    }
+    o.library(concat!("vrft/", env!("CARGO_PKG_VERSION")))
+        .create(out)
+}
+
+/// Sample `k`'s time `t` (s) in µs; an error for a negative or non-finite time.
+fn sample_us(k: usize, t: f64) -> Result<u64, McapError> {
+    if !(t.is_finite() && t >= 0.0) {
+        return Err(McapError::Io(std::io::Error::new(
+            std::io::ErrorKind::InvalidInput,
+            format!("sample {k} has time {t} s; MCAP needs non-negative times"),
+        )));
+    }
+    Ok((t * 1e6).round() as u64)
+}
+
+/// Writes one message of the sample at `us` µs (log and publish time the same instant in ns),
+/// numbering it after `seq`.
+fn put<W: Write + Seek>(
+    w: &mut mcap::Writer<W>,
+    channel_id: u16,
+    seq: &mut u32,
+    us: u64,
+    data: &[u8],
+) -> Result<(), McapError> {
+    *seq = seq.wrapping_add(1);
+    w.write_to_known_channel(
+        &MessageHeader {
+            channel_id,
+            sequence: *seq,
+            log_time: us.saturating_mul(1000),
+            publish_time: us.saturating_mul(1000),
+        },
+        data,
+    )
+}
+
+/// Sample `k` of `s` at `us` µs as the six CDR messages of [`TOPICS`], in order.
+fn cdr_messages(s: &Signals, k: usize, us: u64) -> [Cdr; 6] {
+    let g = |c: Channel| s.data[c.index()].get(k).copied().unwrap_or(0.0);
+    let q = quat(g(Channel::Roll), g(Channel::Pitch), g(Channel::Yaw));
+    let qd = quat(g(Channel::RollSp), g(Channel::PitchSp), g(Channel::YawSp));
+    let mut m = [(); 6].map(|_| Cdr::new());
+    m[0].u64(us)
+        .u64(us)
+        .f32s(&q)
+        .f32s(&[1.0, 0.0, 0.0, 0.0])
+        .u8(0);
+    m[1].u64(us)
+        .f32(0.0)
+        .f32s(&qd)
+        .f32s(&[0.0, 0.0, -0.5])
+        .u8(0)
+        .u8(0);
+    m[2].u64(us)
+        .u64(us)
+        .f32s(&[
+            g(Channel::RollRate),
+            g(Channel::PitchRate),
+            g(Channel::YawRate),
+        ])
+        .f32s(&[0.0; 3]);
+    m[3].u64(us)
+        .f32(g(Channel::RollRateSp))
+        .f32(g(Channel::PitchRateSp))
+        .f32(g(Channel::YawRateSp))
+        .f32s(&[0.0, 0.0, -0.5])
+        .u8(0);
+    m[4].u64(us).u64(us).f32s(&[
+        g(Channel::RollCmd),
+        g(Channel::PitchCmd),
+        g(Channel::YawCmd),
+    ]);
+    m[5].u64(us)
+        .f32(g(Channel::RollExc))
+        .f32(g(Channel::PitchExc))
+        .f32(g(Channel::YawExc));
+    m
+}
+
+/// Sample `k` of `s` at `us` µs as the six JSON messages of [`TOPICS`], in order.
+fn json_messages(s: &Signals, k: usize, us: u64) -> [serde_json::Value; 6] {
+    let g = |c: Channel| s.data[c.index()].get(k).copied().unwrap_or(0.0);
+    let q = quat(g(Channel::Roll), g(Channel::Pitch), g(Channel::Yaw));
+    let qd = quat(g(Channel::RollSp), g(Channel::PitchSp), g(Channel::YawSp));
+    [
+        serde_json::json!({"timestamp": us, "timestamp_sample": us, "q": q}),
+        serde_json::json!({"timestamp": us, "q_d": qd}),
+        serde_json::json!({"timestamp": us, "timestamp_sample": us,
+            "xyz": [g(Channel::RollRate), g(Channel::PitchRate), g(Channel::YawRate)]}),
+        serde_json::json!({"timestamp": us, "roll": g(Channel::RollRateSp),
+            "pitch": g(Channel::PitchRateSp), "yaw": g(Channel::YawRateSp)}),
+        serde_json::json!({"timestamp": us, "timestamp_sample": us,
+            "xyz": [g(Channel::RollCmd), g(Channel::PitchCmd), g(Channel::YawCmd)]}),
+        serde_json::json!({"timestamp": us, "roll": g(Channel::RollExc),
+            "pitch": g(Channel::PitchExc), "yaw": g(Channel::YawExc)}),
+    ]
+}
+
 /// Writes `s` as a ROS 2 MCAP: profile `ros2`, CDR messages with embedded px4_msgs schema text
 /// on `/fmu/out/vehicle_attitude`, `vehicle_attitude_setpoint`, `vehicle_angular_velocity`,
 /// `vehicle_rates_setpoint`, `vehicle_torque_setpoint`, plus `/vrft/vrft_excitation`
@@ -111,118 +253,18 @@ pub fn write_with<W: Write + Seek>(
     out: W,
     compression: Option<Compression>,
 ) -> Result<(), McapError> {
-    let mut w = WriteOptions::new()
-        .compression(compression)
-        .profile("ros2")
-        .library(concat!("vrft/", env!("CARGO_PKG_VERSION")))
-        .create(out)?;
+    let mut w = create(out, compression, Some("ros2"))?;
     let meta = BTreeMap::new();
-    let chan = |w: &mut mcap::Writer<W>, schema: &str, text: &str, topic: &str| {
+    let mut ids = [0u16; 6];
+    for (id, (schema, text, topic)) in ids.iter_mut().zip(TOPICS) {
         let sid = w.add_schema(schema, "ros2msg", text.as_bytes())?;
-        w.add_channel(sid, topic, "cdr", &meta)
-    };
-    let c_att = chan(
-        &mut w,
-        "px4_msgs/msg/VehicleAttitude",
-        VEHICLE_ATTITUDE,
-        "/fmu/out/vehicle_attitude",
-    )?;
-    let c_sp = chan(
-        &mut w,
-        "px4_msgs/msg/VehicleAttitudeSetpoint",
-        VEHICLE_ATTITUDE_SETPOINT,
-        "/fmu/out/vehicle_attitude_setpoint",
-    )?;
-    let c_rate = chan(
-        &mut w,
-        "px4_msgs/msg/VehicleAngularVelocity",
-        VEHICLE_ANGULAR_VELOCITY,
-        "/fmu/out/vehicle_angular_velocity",
-    )?;
-    let c_rsp = chan(
-        &mut w,
-        "px4_msgs/msg/VehicleRatesSetpoint",
-        VEHICLE_RATES_SETPOINT,
-        "/fmu/out/vehicle_rates_setpoint",
-    )?;
-    let c_tq = chan(
-        &mut w,
-        "px4_msgs/msg/VehicleTorqueSetpoint",
-        VEHICLE_TORQUE_SETPOINT,
-        "/fmu/out/vehicle_torque_setpoint",
-    )?;
-    let c_exc = chan(
-        &mut w,
-        "vrft_msgs/msg/Excitation",
-        EXCITATION,
-        "/vrft/vrft_excitation",
-    )?;
+        *id = w.add_channel(sid, topic, "cdr", &meta)?;
+    }
     let mut seq = 0u32;
     for (k, &t) in s.time_s.iter().enumerate() {
-        if !(t.is_finite() && t >= 0.0) {
-            return Err(McapError::Io(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                format!("sample {k} has time {t} s; MCAP needs non-negative times"),
-            )));
-        }
-        let us = (t * 1e6).round() as u64;
-        let g = |c: Channel| s.data[c.index()].get(k).copied().unwrap_or(0.0);
-        let q = quat(g(Channel::Roll), g(Channel::Pitch), g(Channel::Yaw));
-        let qd = quat(g(Channel::RollSp), g(Channel::PitchSp), g(Channel::YawSp));
-        let mut msgs: Vec<(u16, Cdr)> = Vec::with_capacity(6);
-        let mut m = Cdr::new();
-        m.u64(us).u64(us).f32s(&q).f32s(&[1.0, 0.0, 0.0, 0.0]).u8(0);
-        msgs.push((c_att, m));
-        let mut m = Cdr::new();
-        m.u64(us)
-            .f32(0.0)
-            .f32s(&qd)
-            .f32s(&[0.0, 0.0, -0.5])
-            .u8(0)
-            .u8(0);
-        msgs.push((c_sp, m));
-        let mut m = Cdr::new();
-        m.u64(us)
-            .u64(us)
-            .f32s(&[
-                g(Channel::RollRate),
-                g(Channel::PitchRate),
-                g(Channel::YawRate),
-            ])
-            .f32s(&[0.0; 3]);
-        msgs.push((c_rate, m));
-        let mut m = Cdr::new();
-        m.u64(us)
-            .f32(g(Channel::RollRateSp))
-            .f32(g(Channel::PitchRateSp))
-            .f32(g(Channel::YawRateSp))
-            .f32s(&[0.0, 0.0, -0.5])
-            .u8(0);
-        msgs.push((c_rsp, m));
-        let mut m = Cdr::new();
-        m.u64(us).u64(us).f32s(&[
-            g(Channel::RollCmd),
-            g(Channel::PitchCmd),
-            g(Channel::YawCmd),
-        ]);
-        msgs.push((c_tq, m));
-        let mut m = Cdr::new();
-        m.u64(us)
-            .f32(g(Channel::RollExc))
-            .f32(g(Channel::PitchExc))
-            .f32(g(Channel::YawExc));
-        msgs.push((c_exc, m));
-        for (channel_id, m) in msgs {
-            seq = seq.wrapping_add(1);
-            w.write_to_known_channel(
-                &MessageHeader {
-                    channel_id,
-                    sequence: seq,
-                    log_time: us.saturating_mul(1000),
-                    publish_time: us.saturating_mul(1000),
-                },
-                &m.0,
-            )?;
+        let us = sample_us(k, t)?;
+        for (&channel_id, m) in ids.iter().zip(cdr_messages(s, k, us)) {
+            put(&mut w, channel_id, &mut seq, us, &m.0)?;
         }
     }
     w.finish()?;
@@ -239,59 +281,18 @@ pub fn write_json<W: Write + Seek>(
     out: W,
     compression: Option<Compression>,
 ) -> Result<(), McapError> {
-    let mut w = WriteOptions::new()
-        .compression(compression)
-        .library(concat!("vrft/", env!("CARGO_PKG_VERSION")))
-        .create(out)?;
+    let mut w = create(out, compression, None)?;
     let meta = BTreeMap::new();
-    let topics = [
-        "/fmu/out/vehicle_attitude",
-        "/fmu/out/vehicle_attitude_setpoint",
-        "/fmu/out/vehicle_angular_velocity",
-        "/fmu/out/vehicle_rates_setpoint",
-        "/fmu/out/vehicle_torque_setpoint",
-        "/vrft/vrft_excitation",
-    ];
     let mut ids = [0u16; 6];
-    for (id, topic) in ids.iter_mut().zip(topics) {
+    for (id, (_, _, topic)) in ids.iter_mut().zip(TOPICS) {
         *id = w.add_channel(0, topic, "json", &meta)?;
     }
     let mut seq = 0u32;
     for (k, &t) in s.time_s.iter().enumerate() {
-        if !(t.is_finite() && t >= 0.0) {
-            return Err(McapError::Io(std::io::Error::new(
-                std::io::ErrorKind::InvalidInput,
-                format!("sample {k} has time {t} s; MCAP needs non-negative times"),
-            )));
-        }
-        let us = (t * 1e6).round() as u64;
-        let g = |c: Channel| s.data[c.index()].get(k).copied().unwrap_or(0.0);
-        let q = quat(g(Channel::Roll), g(Channel::Pitch), g(Channel::Yaw));
-        let qd = quat(g(Channel::RollSp), g(Channel::PitchSp), g(Channel::YawSp));
-        let msgs = [
-            serde_json::json!({"timestamp": us, "timestamp_sample": us, "q": q}),
-            serde_json::json!({"timestamp": us, "q_d": qd}),
-            serde_json::json!({"timestamp": us, "timestamp_sample": us,
-                "xyz": [g(Channel::RollRate), g(Channel::PitchRate), g(Channel::YawRate)]}),
-            serde_json::json!({"timestamp": us, "roll": g(Channel::RollRateSp),
-                "pitch": g(Channel::PitchRateSp), "yaw": g(Channel::YawRateSp)}),
-            serde_json::json!({"timestamp": us, "timestamp_sample": us,
-                "xyz": [g(Channel::RollCmd), g(Channel::PitchCmd), g(Channel::YawCmd)]}),
-            serde_json::json!({"timestamp": us, "roll": g(Channel::RollExc),
-                "pitch": g(Channel::PitchExc), "yaw": g(Channel::YawExc)}),
-        ];
-        for (&channel_id, m) in ids.iter().zip(msgs) {
-            seq = seq.wrapping_add(1);
+        let us = sample_us(k, t)?;
+        for (&channel_id, m) in ids.iter().zip(json_messages(s, k, us)) {
             let bytes = serde_json::to_vec(&m).map_err(|e| McapError::Io(e.into()))?;
-            w.write_to_known_channel(
-                &MessageHeader {
-                    channel_id,
-                    sequence: seq,
-                    log_time: us.saturating_mul(1000),
-                    publish_time: us.saturating_mul(1000),
-                },
-                &bytes,
-            )?;
+            put(&mut w, channel_id, &mut seq, us, &bytes)?;
         }
     }
     w.finish()?;
