@@ -400,14 +400,7 @@ pub struct YawPlan {
 }
 
 /// The channels a tune reads.
-const TUNE_CHANNELS: [Channel; 6] = [
-    Channel::Roll,
-    Channel::Pitch,
-    Channel::RollRate,
-    Channel::PitchRate,
-    Channel::RollCmd,
-    Channel::PitchCmd,
-];
+const TUNE_CHANNELS: [Channel; 6] = Channel::TUNED;
 
 /// Reads the flight and builds the tuning options: the one place `TuneOptions` is made from
 /// what a user asked for.

@@ -1508,14 +1508,7 @@ mod tests {
     #[test]
     fn fifty_hz_telemetry_tunes_the_outer_loop_only() {
         let mut raw = RawSignals::default();
-        for c in [
-            Channel::Roll,
-            Channel::Pitch,
-            Channel::RollRate,
-            Channel::PitchRate,
-            Channel::RollCmd,
-            Channel::PitchCmd,
-        ] {
+        for c in Channel::TUNED {
             *raw.series_mut(c) = series_at(50.0, 200);
         }
         let r = rate_report(&raw, Autopilot::Ardupilot, RateNeeds::default(), None);

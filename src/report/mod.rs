@@ -114,6 +114,19 @@ pub struct GainsReport {
     pub yaw: Option<crate::vrft::controller::YawGains>,
 }
 
+impl GainsReport {
+    /// Cascade gains (the outer loop defined, no yaw) as rows.
+    pub fn of(g: &crate::vrft::Gains) -> GainsReport {
+        GainsReport {
+            outer_p: Some(mat_to_rows(&g.outer_p)),
+            inner_p: mat_to_rows(&g.inner_p),
+            inner_i: mat_to_rows(&g.inner_i),
+            inner_d: mat_to_rows(&g.inner_d),
+            yaw: None,
+        }
+    }
+}
+
 /// The 95 % interval of every entry of a gain matrix.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct IntervalRows {
@@ -317,13 +330,7 @@ impl LogControllerReport {
         LogControllerReport {
             autopilot: c.autopilot,
             params: c.params.clone(),
-            gains: c.gains.as_ref().map(|g| GainsReport {
-                outer_p: Some(mat_to_rows(&g.outer_p)),
-                inner_p: mat_to_rows(&g.inner_p),
-                inner_i: mat_to_rows(&g.inner_i),
-                inner_d: mat_to_rows(&g.inner_d),
-                yaw: None,
-            }),
+            gains: c.gains.as_ref().map(GainsReport::of),
         }
     }
 }
@@ -483,13 +490,7 @@ impl FlyingController {
     pub fn new(source: String, g: &crate::vrft::Gains) -> FlyingController {
         FlyingController {
             source,
-            gains: GainsReport {
-                outer_p: Some(mat_to_rows(&g.outer_p)),
-                inner_p: mat_to_rows(&g.inner_p),
-                inner_i: mat_to_rows(&g.inner_i),
-                inner_d: mat_to_rows(&g.inner_d),
-                yaw: None,
-            },
+            gains: GainsReport::of(g),
         }
     }
 }

@@ -137,6 +137,16 @@ impl Channel {
         Channel::PitchExc,
     ];
 
+    /// The six roll/pitch channels every tune reads: angles, rates and moment commands.
+    pub const TUNED: [Channel; 6] = [
+        Channel::Roll,
+        Channel::Pitch,
+        Channel::RollRate,
+        Channel::PitchRate,
+        Channel::RollCmd,
+        Channel::PitchCmd,
+    ];
+
     /// Position of the channel in [`Channel::ALL`].
     pub fn index(self) -> usize {
         self as usize
