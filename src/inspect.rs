@@ -18,7 +18,7 @@ use std::path::Path;
 use crate::log::mavlink_map::RateNeeds;
 use crate::log::{self, Autopilot, Format, LogData, Marker, ReadOptions, StreamInfo};
 use crate::signals::flight::{clip, FlightState, TimeSpan};
-use crate::signals::{Channel, RawSignals, Series};
+use crate::signals::{Axis, Channel, RawSignals, Series};
 
 /// A canonical channel as the log holds it.
 #[derive(Clone, Debug, Serialize)]
@@ -486,7 +486,7 @@ pub fn table(i: &Inspection) -> String {
             let _ = writeln!(
                 s,
                 "    {:<6} {:.3} – {:.3} s  ({})",
-                m.axis.map_or("both", |a| a.name()),
+                Axis::label(m.axis),
                 m.start_s,
                 m.end_s,
                 m.source

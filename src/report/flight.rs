@@ -259,7 +259,7 @@ fn spans(input: &ReportInput) -> Vec<Span> {
             Some(Span {
                 x0: a,
                 x1: b,
-                label: format!("{} · {}", w.axis.map_or("both", Axis::name), w.source),
+                label: format!("{} · {}", Axis::label(w.axis), w.source),
                 kind,
             })
         })
@@ -274,7 +274,7 @@ fn spans(input: &ReportInput) -> Vec<Span> {
                     Some(Span {
                         x0: *s.time_s.get(f.first)?,
                         x1: *s.time_s.get(f.last)?,
-                        label: format!("{} · {}", f.axis.map_or("both", Axis::name), f.rule),
+                        label: format!("{} · {}", Axis::label(f.axis), f.rule),
                         kind: SpanKind::Detected,
                     })
                 }),
@@ -292,7 +292,7 @@ fn refused_spans<'a>(
         Some(Span {
             x0: *s.time_s.get(r.first)? - t0,
             x1: *s.time_s.get(r.last)? - t0,
-            label: format!("refused: {} {}", r.axis.map_or("both", Axis::name), r.rule),
+            label: format!("refused: {} {}", Axis::label(r.axis), r.rule),
             kind: SpanKind::Refused,
         })
     })
@@ -325,7 +325,7 @@ fn refused_table(caption: &str, rows: &[(Option<&str>, &Signals, &Rejected)]) ->
             row.push(flight.unwrap_or("").to_string());
         }
         row.extend([
-            r.axis.map_or("both", Axis::name).to_string(),
+            Axis::label(r.axis).to_string(),
             r.rule.to_string(),
             format!("{}–{}", time(r.first), time(r.last)),
             (r.last.saturating_sub(r.first) + 1).to_string(),
@@ -396,7 +396,7 @@ fn windows_table(input: &ReportInput) -> Table {
             Err(_) => "-",
         };
         t.rows.push(vec![
-            w.axis.map_or("both", Axis::name).to_string(),
+            Axis::label(w.axis).to_string(),
             w.source.clone(),
             format!("{a:.3}"),
             format!("{b:.3}"),
@@ -442,7 +442,7 @@ fn detected_table(input: &ReportInput) -> Option<Table> {
         let opt =
             |v: Option<f64>, k: f64, p: usize| v.map_or("-".into(), |v| format!("{:.*}", p, v * k));
         t.rows.push(vec![
-            f.axis.map_or("both", Axis::name).to_string(),
+            Axis::label(f.axis).to_string(),
             f.rule.to_string(),
             format!("{}–{}", time(f.first), time(f.last)),
             (f.last.saturating_sub(f.first) + 1).to_string(),
@@ -788,16 +788,7 @@ fn gains_section(input: &ReportInput) -> Section {
     for (name, m) in modes(input) {
         let mut t = Table {
             caption: format!("{name} gains"),
-            header: [
-                "gain",
-                "unit",
-                "roll←roll",
-                "roll←pitch",
-                "pitch←roll",
-                "pitch←pitch",
-            ]
-            .map(String::from)
-            .to_vec(),
+            header: super::text::GAINS_HEADER.map(String::from).to_vec(),
             numeric: vec![false, false, true, true, true, true],
             ..Table::default()
         };

@@ -463,11 +463,22 @@ impl RejectedReport {
         }
     }
 
+    /// Axis, rule and span, as a list item names the refusal: `roll doublet 1.000–2.000 s`.
+    pub(crate) fn span(&self) -> String {
+        format!(
+            "{} {} {:.3}–{:.3} s",
+            Axis::label(self.axis),
+            self.rule,
+            self.start_s,
+            self.end_s
+        )
+    }
+
     /// The refusal as a terminal line: axis, rule (padded to `rule_width`), span and why.
     pub(crate) fn line(&self, rule_width: usize) -> String {
         format!(
             "  {:<6} {:<rule_width$} {:>10.3} {:>10.3}  {}",
-            self.axis.map_or("both", |a| a.name()),
+            Axis::label(self.axis),
             self.rule,
             self.start_s,
             self.end_s,

@@ -7,7 +7,6 @@ use std::fmt::Write;
 use super::document::Table;
 use super::markdown_report::markdown_table;
 use super::{EvalReport, Rows, TuneReport};
-use crate::vrft::eval::ScoredAxis;
 
 /// Renders `t` as fixed-width columns: each line starts with `indent`, each cell is padded to
 /// its column's width in `widths` (right-aligned in the table's numeric columns, left-aligned
@@ -181,15 +180,12 @@ pub(crate) fn tune_table(r: &TuneReport) -> String {
         let _ = writeln!(s, "  {l}");
     }
     let _ = writeln!(s);
-    let header = [
-        "gain",
-        "unit",
-        "roll<-roll",
-        "roll<-pitch",
-        "pitch<-roll",
-        "pitch<-pitch",
-    ];
-    let gains = gains_table(r, header, "undefined (see warnings)");
+    let arrows = GAINS_HEADER.map(|h| h.replace('←', "<-"));
+    let gains = gains_table(
+        r,
+        arrows.each_ref().map(String::as_str),
+        "undefined (see warnings)",
+    );
     s.push_str(&columns(&gains, "  ", &[8, 18, 20, 20, 20, 20]));
     for note in interval_notes(r) {
         let _ = writeln!(s, "  {note}");
@@ -272,16 +268,11 @@ pub(crate) fn tune_markdown(r: &TuneReport) -> String {
         model_line(&r.reference.inner),
         model_line(&r.reference.outer)
     );
-    let header = [
-        "gain",
-        "unit",
-        "roll←roll",
-        "roll←pitch",
-        "pitch←roll",
-        "pitch←pitch",
-    ];
     let plain = |c: &str| c.to_string();
-    s.push_str(&markdown_table(&gains_table(r, header, "undefined"), plain));
+    s.push_str(&markdown_table(
+        &gains_table(r, GAINS_HEADER, "undefined"),
+        plain,
+    ));
     for note in interval_notes(r) {
         let _ = writeln!(s, "\n{note}.");
     }
@@ -420,6 +411,32 @@ fn means_table(r: &EvalReport) -> Table {
     t
 }
 
+/// The columns of a gains table: the gain, its unit, then the matrix entries row←column.
+pub(crate) const GAINS_HEADER: [&str; 6] = [
+    "gain",
+    "unit",
+    "roll←roll",
+    "roll←pitch",
+    "pitch←roll",
+    "pitch←pitch",
+];
+
+/// The columns of the evaluated manoeuvres (Markdown's; the terminal shortens three).
+const EVAL_HEADER: [&str; 12] = [
+    "axis",
+    "rule",
+    "start (s)",
+    "end (s)",
+    "samples",
+    "amplitude (°)",
+    "period (s)",
+    "trim (°)",
+    "confidence",
+    "J_M (rad²)",
+    "J_r (rad²)",
+    "coupling RMS (rad)",
+];
+
 /// The terminal table of an eval report: one row per manoeuvre, then the mean per axis (the
 /// paper's Table 5), then what was refused.
 pub(crate) fn eval_table(r: &EvalReport) -> String {
@@ -438,20 +455,11 @@ pub(crate) fn eval_table(r: &EvalReport) -> String {
             d(&g.inner_d)
         );
     }
-    let header = [
-        "axis",
-        "rule",
-        "start (s)",
-        "end (s)",
-        "samples",
-        "amp (°)",
-        "period (s)",
-        "trim (°)",
-        "conf",
-        "J_M (rad²)",
-        "J_r (rad²)",
-        "coupling (rad)",
-    ];
+    let mut header = EVAL_HEADER;
+    // the terminal's narrow columns
+    header[5] = "amp (°)";
+    header[8] = "conf";
+    header[11] = "coupling (rad)";
     let widths = [6, 7, 10, 10, 8, 8, 11, 9, 5, 15, 15, 15];
     let mut t = doublets_table(r, header);
     s.push_str(&columns(&t, "  ", &widths));
@@ -483,36 +491,14 @@ pub(crate) fn eval_table(r: &EvalReport) -> String {
 
 /// Markdown of an eval report: the manoeuvres, the means per axis, the refusals.
 pub(crate) fn eval_markdown(r: &EvalReport) -> String {
-    let header = [
-        "axis",
-        "rule",
-        "start (s)",
-        "end (s)",
-        "samples",
-        "amplitude (°)",
-        "period (s)",
-        "trim (°)",
-        "confidence",
-        "J_M (rad²)",
-        "J_r (rad²)",
-        "coupling RMS (rad)",
-    ];
     let plain = |c: &str| c.to_string();
-    let mut s = markdown_table(&doublets_table(r, header), plain);
+    let mut s = markdown_table(&doublets_table(r, EVAL_HEADER), plain);
     s.push('\n');
     s.push_str(&markdown_table(&means_table(r), plain));
     if !r.rejected.is_empty() {
         let _ = writeln!(s, "\nRefused:\n");
         for x in &r.rejected {
-            let _ = writeln!(
-                s,
-                "- {} {} {:.3}–{:.3} s: {}",
-                x.axis.map_or("both", |a| a.name()),
-                x.rule,
-                x.start_s,
-                x.end_s,
-                x.why
-            );
+            let _ = writeln!(s, "- {}: {}", x.span(), x.why);
         }
     }
     s
@@ -539,37 +525,25 @@ pub(crate) fn eval_csv(r: &EvalReport) -> String {
         ],
         &[],
     );
-    let costs = |axis: ScoredAxis, start: f64, end: f64, n: usize, j_m: f64, j_r: f64, c: f64| {
-        let mut row = vec![axis.name().to_string()];
-        row.extend([start, end].map(|x| x.to_string()));
-        row.push(n.to_string());
-        row.extend([j_m, j_r, c].map(|x| x.to_string()));
-        row
-    };
+    // the seven cost columns, from a manoeuvre or an axis mean (same field names)
+    macro_rules! costs {
+        ($x:expr) => {{
+            let x = $x;
+            let mut row = vec![x.axis.name().to_string()];
+            row.extend([x.start_s, x.end_s].map(|v| v.to_string()));
+            row.push(x.samples.to_string());
+            row.extend([x.j_m, x.j_r, x.coupling_rms].map(|v| v.to_string()));
+            row
+        }};
+    }
     for d in &r.doublets {
-        let mut row = costs(
-            d.axis,
-            d.start_s,
-            d.end_s,
-            d.samples,
-            d.j_m,
-            d.j_r,
-            d.coupling_rms,
-        );
+        let mut row = costs!(d);
         row.extend(["doublet".to_string(), d.rule.to_string()]);
         row.extend([d.amplitude, d.period_s, d.trim, d.confidence].map(|x| x.to_string()));
         t.rows.push(row);
     }
     for a in &r.axes {
-        let mut row = costs(
-            a.axis,
-            a.start_s,
-            a.end_s,
-            a.samples,
-            a.j_m,
-            a.j_r,
-            a.coupling_rms,
-        );
+        let mut row = costs!(a);
         row.push("mean".into());
         row.extend(std::iter::repeat_n(String::new(), 5));
         t.rows.push(row);

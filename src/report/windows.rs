@@ -203,7 +203,7 @@ pub fn render_windows(r: &WindowsReport, json: bool) -> Result<String, RenderErr
         let _ = writeln!(
             s,
             "  {:<6} {:<10} {:>10.3} {:>10.3} {:>8} {:>15} {:>11} {:>5} {:<6} {}",
-            w.axis.map_or("both", |a| a.name()),
+            Axis::label(w.axis),
             w.rule,
             w.start_s,
             w.end_s,

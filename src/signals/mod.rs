@@ -269,6 +269,11 @@ impl Axis {
         }
     }
 
+    /// The axis's name, or `"both"` for something on no one axis.
+    pub fn label(axis: Option<Axis>) -> &'static str {
+        axis.map_or("both", Axis::name)
+    }
+
     /// `"roll"` or `"pitch"`.
     pub fn name(self) -> &'static str {
         match self {
