@@ -6,7 +6,6 @@
 //!
 //! `cargo run --release --example bench_ulog -- [--mb 300] [--out /tmp/vrft_bench.ulg] [--keep]`
 
-use std::collections::BTreeMap;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -102,19 +101,7 @@ fn generate(path: &Path, mb: u64) -> std::io::Result<(u64, usize)> {
     let seconds = (mb * 1_000_000) as usize / per_s;
     let n = seconds * 250;
     let s = signals(n);
-    let mut params = BTreeMap::new();
-    for (k, v) in [
-        ("MC_ROLLRATE_P", 0.15),
-        ("MC_ROLLRATE_I", 0.05),
-        ("MC_ROLLRATE_D", 0.003),
-        ("MC_PITCHRATE_P", 0.15),
-        ("MC_PITCHRATE_I", 0.05),
-        ("MC_PITCHRATE_D", 0.003),
-        ("MC_ROLL_P", 6.5),
-        ("MC_PITCH_P", 6.5),
-    ] {
-        params.insert(k.to_string(), v);
-    }
+    let params = vrft::log::px4_params(&vrft::vrft::Gains::baseline());
     let file = std::fs::File::create(path)?;
     let mut w = Writer::new(BufWriter::with_capacity(1 << 20, file), 30_000_000)?;
     ulog::write_definitions(&mut w, &params)?;

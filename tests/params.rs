@@ -277,17 +277,12 @@ fn px4_file_from_a_ulog_keeps_the_logs_k_and_divides_by_it() {
     let g0 = vrft::vrft::Gains::baseline();
     let sig = simulate(&Vehicle::default(), &g0, &e, 1).unwrap();
     // the log's controller: roll with K = 2 (P, I, D halved), pitch without K (firmware < 1.12)
-    let mut params = BTreeMap::new();
+    let mut params = vrft::log::px4_params(&g0);
     for (k, v) in [
         ("MC_ROLLRATE_K", 2.0),
         ("MC_ROLLRATE_P", 0.075),
         ("MC_ROLLRATE_I", 0.025),
         ("MC_ROLLRATE_D", 0.0015),
-        ("MC_PITCHRATE_P", 0.15),
-        ("MC_PITCHRATE_I", 0.05),
-        ("MC_PITCHRATE_D", 0.003),
-        ("MC_ROLL_P", 6.5),
-        ("MC_PITCH_P", 6.5),
     ] {
         params.insert(k.to_string(), v);
     }

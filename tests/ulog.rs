@@ -446,20 +446,8 @@ fn test_signals(n: usize) -> Signals {
 #[test]
 fn write_then_read_gives_the_signals_back_to_float32_precision() {
     let s = test_signals(5000);
-    let mut params = BTreeMap::new();
-    for (k, v) in [
-        ("MC_ROLLRATE_P", 0.15),
-        ("MC_ROLLRATE_I", 0.05),
-        ("MC_ROLLRATE_D", 0.003),
-        ("MC_PITCHRATE_P", 0.15),
-        ("MC_PITCHRATE_I", 0.05),
-        ("MC_PITCHRATE_D", 0.003),
-        ("MC_ROLL_P", 6.5),
-        ("MC_PITCH_P", 6.5),
-        ("IMU_GYRO_RATEMAX", 250.0),
-    ] {
-        params.insert(k.to_string(), v);
-    }
+    let mut params = vrft::log::px4_params(&vrft::vrft::Gains::baseline());
+    params.insert("IMU_GYRO_RATEMAX".into(), 250.0);
     let mut bytes = Vec::new();
     ulog::write(&s, &params, &mut bytes).unwrap();
     let d = mem(&bytes);

@@ -264,6 +264,20 @@ pub fn logged_controller(
     })
 }
 
+/// The PX4 parameters that fly the diagonal of `g` (no `MC_*RATE_K`, so K = 1): `MC_ROLLRATE_P/I/D`,
+/// `MC_PITCHRATE_P/I/D`, `MC_ROLL_P`, `MC_PITCH_P`, as a log carries them; [`logged_controller`]
+/// reads them back as the diagonal of `g`.
+pub fn px4_params(g: &crate::vrft::Gains) -> BTreeMap<String, f64> {
+    let mut p = BTreeMap::new();
+    for (i, axis) in ["ROLL", "PITCH"].into_iter().enumerate() {
+        p.insert(format!("MC_{axis}RATE_P"), g.inner_p[(i, i)]);
+        p.insert(format!("MC_{axis}RATE_I"), g.inner_i[(i, i)]);
+        p.insert(format!("MC_{axis}RATE_D"), g.inner_d[(i, i)]);
+        p.insert(format!("MC_{axis}_P"), g.outer_p[(i, i)]);
+    }
+    p
+}
+
 /// The yaw controller of the log, when its parameters are all there: PX4 `MC_YAW_P` and
 /// `MC_YAWRATE_P/I/D` (times `MC_YAWRATE_K`, default 1, as for roll and pitch); ArduPilot
 /// `ATC_ANG_YAW_P` and `ATC_RAT_YAW_P/I/D`.
@@ -464,6 +478,16 @@ pub fn read_bytes(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn px4_params_read_back_as_the_diagonal() {
+        let g = crate::vrft::Gains::diagonal([6.5, 6.0], [0.15, 0.1], [0.2, 0.3], [0.003, 0.004]);
+        let p = px4_params(&g);
+        assert_eq!(p.len(), 8);
+        assert_eq!(p.get("MC_PITCHRATE_I"), Some(&0.3));
+        let back = logged_controller(Autopilot::Px4, &p).and_then(|c| c.gains);
+        assert_eq!(back, Some(g));
+    }
 
     #[test]
     fn magic_bytes_win_over_extension() {
