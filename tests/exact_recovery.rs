@@ -131,29 +131,6 @@ fn a_transposed_gain_layout_would_be_caught() {
     }
 }
 
-/// The roll channels of `s` as the yaw channels of a record (roll and pitch left at 0), the
-/// heading turned by `offset` and wrapped to (−π, π] as a log holds it.
-fn as_yaw(s: &vrft::signals::Signals, offset: f64) -> vrft::signals::Signals {
-    use vrft::signals::{wrap_pi, Channel as C};
-    let mut y = vrft::signals::Signals::zeros_with_yaw(s.len(), s.ts, s.time_s[0]);
-    for (from, to) in [
-        (C::Roll, C::Yaw),
-        (C::RollSp, C::YawSp),
-        (C::RollRate, C::YawRate),
-        (C::RollRateSp, C::YawRateSp),
-        (C::RollCmd, C::YawCmd),
-        (C::RollExc, C::YawExc),
-    ] {
-        *y.get_mut(to) = s.get(from).to_vec();
-    }
-    for c in [C::Yaw, C::YawSp] {
-        y.get_mut(c)
-            .iter_mut()
-            .for_each(|v| *v = wrap_pi(*v + offset));
-    }
-    y
-}
-
 /// Yaw: noise-free data from a plant for which C* is exactly ideal, flown on the yaw channels
 /// with a heading that crosses ±π; the yaw cascade returns C*'s gains to 1e-6 relative, for
 /// every delay and instrument and both controller classes.

@@ -113,17 +113,8 @@ fn vrft_sim_writes_every_format_and_tune_reads_each_to_the_same_gains() {
             .status()
             .unwrap();
         assert!(st.success(), "sim {ext}");
-        let out = std::process::Command::new(bin)
-            .arg("tune")
-            .arg(&f)
-            .args(["--controller", "px4", "--format", "json", "-q"])
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "tune {ext}: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let f = f.to_str().unwrap();
+        let out = common::vrft_ok(&["tune", f, "--controller", "px4", "--format", "json", "-q"]);
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let flat: Vec<f64> = ["outer_p", "inner_p", "inner_i", "inner_d"]
             .iter()
@@ -292,15 +283,7 @@ fn inspect_lists_the_yaw_channels_when_present() {
     csv::write(&plain, &mut buf).unwrap();
     std::fs::write(&csv_path, &buf).unwrap();
     let signals = |p: &Path| -> Vec<(String, Option<String>, u64)> {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_vrft"))
-            .args(["inspect", p.to_str().unwrap(), "--format", "json"])
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let out = common::vrft_ok(&["inspect", p.to_str().unwrap(), "--format", "json"]);
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         v["signals"]
             .as_array()

@@ -239,24 +239,9 @@ fn the_default_tune_in_ardupilot_form_is_admissible_and_flies_better() {
 /// The roll loop of a noise-free record from a plant for which C* (SISO) is exactly ideal for
 /// M_i = (20, 0.4), M_o = (10, 0.7), moved onto the yaw channels (heading wrapped, starting near π).
 fn yaw_record() -> Signals {
-    use vrft::signals::{wrap_pi, Channel as C};
     let setup = common::ExactSetup::new(common::cstar_siso(), 0);
     let s = common::exact_plant_data(&setup);
-    let mut y = Signals::zeros_with_yaw(s.len(), s.ts, s.time_s[0]);
-    for (from, to) in [
-        (C::Roll, C::Yaw),
-        (C::RollSp, C::YawSp),
-        (C::RollRate, C::YawRate),
-        (C::RollRateSp, C::YawRateSp),
-        (C::RollCmd, C::YawCmd),
-        (C::RollExc, C::YawExc),
-    ] {
-        *y.get_mut(to) = s.get(from).to_vec();
-    }
-    for c in [C::Yaw, C::YawSp] {
-        y.get_mut(c).iter_mut().for_each(|v| *v = wrap_pi(*v + 3.0));
-    }
-    y
+    common::as_yaw(&s, 3.0)
 }
 
 fn yaw_opts(inner: (f64, f64), outer: (f64, f64)) -> TuneOptions {

@@ -354,20 +354,8 @@ fn the_pins_reproduce_a_broadband_tune_exactly() {
     // broadband spans, with the set-point or input instrument; the pins must give the same
     let d = tmpdir("pins");
     let f = d.join("prbs.csv");
-    let o = vrft(&[
-        "sim",
-        "--experiment",
-        "prbs",
-        "--seed",
-        "4",
-        "--duration",
-        "12",
-        "-o",
-        f.to_str().unwrap(),
-        "--force",
-        "-q",
-    ]);
-    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let prbs = ["--experiment", "prbs", "--seed", "4", "--duration", "12"];
+    common::sim(&f, &[&prbs[..], &["--force", "-q"]].concat());
     let mut rec = csv::read_path(&f).unwrap().signals;
     for c in [Channel::RollExc, Channel::PitchExc] {
         rec.get_mut(c).iter_mut().for_each(|v| *v = 0.0);

@@ -204,15 +204,7 @@ fn expect_passes_on_the_reference_and_names_a_drifted_gain() {
 
 #[test]
 fn the_demo_runs_and_shows_mimo_cutting_the_coupling() {
-    let out = Command::new(env!("CARGO_BIN_EXE_vrft"))
-        .arg("demo")
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = common::vrft_ok(&["demo"]);
     let text = String::from_utf8(out.stdout).unwrap();
     assert!(text.contains("vrft tune: SISO cascade") && text.contains("vrft tune: MIMO cascade"));
     let line = text

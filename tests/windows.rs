@@ -489,16 +489,7 @@ fn the_setpoint_instrument_recovers_exact_gains() {
 fn the_windows_eval_and_tune_commands_on_a_pilot_flown_log() {
     let d = common::tmpdir("windows", "run");
     let dbl = d.join("pilot_doublet.csv");
-    let o = vrft(&[
-        "sim",
-        "--experiment",
-        "doublet",
-        "--pilot",
-        "-q",
-        "-o",
-        dbl.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    sim(&dbl, &["--experiment", "doublet", "--pilot", "-q"]);
     let rec = csv::read_path(&dbl).unwrap().signals;
     assert!(rec.get(Channel::RollSp).iter().all(|v| *v != 0.0));
     // vrft windows: the two doublets, their pins

@@ -129,6 +129,16 @@ impl ExactSetup {
     }
 }
 
+/// Adds `sign` times coefficient `k` of the product of the matrix polynomial `a` and the scalar
+/// polynomial `p` to `m`, term by term (j ascending).
+fn add_product_at(m: &mut Matrix2<f64>, a: &[Matrix2<f64>], p: &[f64], k: usize, sign: f64) {
+    for (j, aj) in a.iter().enumerate() {
+        if k >= j && k - j < p.len() {
+            *m += aj * (sign * p[k - j]);
+        }
+    }
+}
+
 fn mat_poly_apply(q: &[Matrix2<f64>], w: &[Vector2<f64>], t: usize, from: usize) -> Vector2<f64> {
     let mut acc = Vector2::zeros();
     for (k, qk) in q.iter().enumerate().skip(from) {
@@ -156,16 +166,8 @@ pub fn exact_plant_data(setup: &ExactSetup) -> Signals {
             (0..len)
                 .map(|k| {
                     let mut m = Matrix2::zeros();
-                    for (j, ej) in e_part.iter().enumerate() {
-                        if k >= j && k - j < c.len() {
-                            m += ej * c[k - j];
-                        }
-                    }
-                    for (j, yj) in y_part.iter().enumerate() {
-                        if k >= j && k - j < b_i.len() {
-                            m -= yj * b_i[k - j];
-                        }
-                    }
+                    add_product_at(&mut m, &e_part, &c, k, 1.0);
+                    add_product_at(&mut m, &y_part, b_i, k, -1.0);
                     m
                 })
                 .collect()
@@ -180,11 +182,7 @@ pub fn exact_plant_data(setup: &ExactSetup) -> Signals {
             (0..len)
                 .map(|k| {
                     let mut m = Matrix2::zeros();
-                    for (j, ej) in e_part.iter().enumerate() {
-                        if k >= j && k - j < c.len() {
-                            m += ej * c[k - j];
-                        }
-                    }
+                    add_product_at(&mut m, &e_part, &c, k, 1.0);
                     m
                 })
                 .collect()
@@ -307,23 +305,32 @@ pub fn vrft(args: &[&str]) -> std::process::Output {
         .expect("run vrft")
 }
 
+/// Runs the `vrft` binary with `args` and asserts that it succeeded (showing its stderr if not).
+pub fn vrft_ok(args: &[&str]) -> std::process::Output {
+    let o = vrft(args);
+    assert!(o.status.success(), "vrft {args:?}: {}", text(&o.stderr));
+    o
+}
+
 /// The standard error of a run, as text.
 pub fn stderr(o: &std::process::Output) -> String {
     text(&o.stderr)
 }
 
+/// Flies `vrft sim ARGS… -o OUT` and asserts that it succeeded.
+pub fn sim(out: &std::path::Path, args: &[&str]) {
+    let out = out.to_str().expect("a UTF-8 path");
+    let o = vrft(&[&["sim"], args, &["-o", out]].concat());
+    assert!(o.status.success(), "{}", text(&o.stderr));
+}
+
 /// Flies `vrft sim --experiment prbs --duration 10 EXTRA… -o OUT` (the identification flight,
 /// 10 s per axis) and asserts that it succeeded.
 pub fn sim_prbs(out: &std::path::Path, extra: &[&str]) {
-    let out = out.to_str().expect("a UTF-8 path");
-    let args = [
-        &["sim", "--experiment", "prbs", "--duration", "10"],
-        extra,
-        &["-o", out],
-    ]
-    .concat();
-    let o = vrft(&args);
-    assert!(o.status.success(), "{}", text(&o.stderr));
+    sim(
+        out,
+        &[&["--experiment", "prbs", "--duration", "10"], extra].concat(),
+    );
 }
 
 /// A fresh, empty temporary directory for one test, removed when dropped (tempfile's
@@ -390,4 +397,27 @@ pub fn assert_has(haystack: &str, needles: &[&str]) {
     for n in needles {
         assert!(haystack.contains(n), "no `{n}` in:\n{haystack}");
     }
+}
+
+/// The roll channels of `s` as the yaw channels of a record (roll and pitch left at 0), the
+/// heading turned by `offset` and wrapped to (−π, π] as a log holds it.
+pub fn as_yaw(s: &vrft::signals::Signals, offset: f64) -> vrft::signals::Signals {
+    use vrft::signals::{wrap_pi, Channel as C};
+    let mut y = vrft::signals::Signals::zeros_with_yaw(s.len(), s.ts, s.time_s[0]);
+    for (from, to) in [
+        (C::Roll, C::Yaw),
+        (C::RollSp, C::YawSp),
+        (C::RollRate, C::YawRate),
+        (C::RollRateSp, C::YawRateSp),
+        (C::RollCmd, C::YawCmd),
+        (C::RollExc, C::YawExc),
+    ] {
+        *y.get_mut(to) = s.get(from).to_vec();
+    }
+    for c in [C::Yaw, C::YawSp] {
+        y.get_mut(c)
+            .iter_mut()
+            .for_each(|v| *v = wrap_pi(*v + offset));
+    }
+    y
 }
