@@ -31,6 +31,12 @@ fn ok(dir: &Path, args: &[&str]) -> Output {
     o
 }
 
+/// Runs `vrft report ARGS… -o OUT` in `dir` (asserting success) and returns the report's text.
+fn report(dir: &Path, out: &str, args: &[&str]) -> String {
+    ok(dir, &[&["report"], args, &["-o", out]].concat());
+    std::fs::read_to_string(dir.join(out)).unwrap()
+}
+
 /// An identification flight, its SISO and MIMO tunings as JSON, and doublets flown with each.
 fn flights(dir: &Path) {
     ok(dir, &["sim", "--experiment", "prbs", "-o", "id.csv"]);
@@ -50,30 +56,21 @@ fn flights(dir: &Path) {
         dir,
         &["tune", "id.csv", "--format", "json", "-o", "mimo.json"],
     );
-    ok(
-        dir,
-        &[
-            "sim",
-            "--experiment",
-            "doublet",
-            "--gains",
-            "siso.json",
-            "-o",
-            "d_siso.csv",
-        ],
-    );
-    ok(
-        dir,
-        &[
-            "sim",
-            "--experiment",
-            "doublet",
-            "--gains",
-            "mimo.json",
-            "-o",
-            "d_mimo.csv",
-        ],
-    );
+    for mode in ["siso", "mimo"] {
+        let (gains, out) = (format!("{mode}.json"), format!("d_{mode}.csv"));
+        ok(
+            dir,
+            &[
+                "sim",
+                "--experiment",
+                "doublet",
+                "--gains",
+                &gains,
+                "-o",
+                &out,
+            ],
+        );
+    }
 }
 
 fn parse(text: &str) -> roxmltree::Document<'_> {
@@ -370,23 +367,9 @@ fn spans_and_sources_follow_manual_windows() {
     let dir = tmpdir("manual");
     ok(&dir, &["sim", "--experiment", "prbs", "-o", "id.csv"]);
     // one window per axis, and one too short to use (left out, shaded grey)
-    ok(
-        &dir,
-        &[
-            "report",
-            "id.csv",
-            "--window",
-            "roll:12:32",
-            "--window",
-            "pitch:35:55",
-            "--window",
-            "roll:33:33.1",
-            "-o",
-            "m.html",
-            "-q",
-        ],
-    );
-    let text = std::fs::read_to_string(dir.join("m.html")).unwrap();
+    let pins = ["--window", "roll:12:32", "--window", "pitch:35:55"];
+    let short = ["--window", "roll:33:33.1", "-q"];
+    let text = report(&dir, "m.html", &[&["id.csv"], &pins[..], &short].concat());
     let doc = parse(&text);
     let w = table(&doc, "Windows");
     assert_eq!(w.len(), 3);
@@ -432,18 +415,7 @@ fn a_refused_span_of_a_doublet_flight_is_listed_with_why() {
     let ds = ev["doublets"].as_array().unwrap();
     assert_eq!(ds.len(), 1, "only the pitch doublet is scored: {ev}");
     assert_eq!(ds[0]["axis"], "pitch");
-    ok(
-        &dir,
-        &[
-            "report",
-            "id.csv",
-            "--doublets",
-            "two.csv=two",
-            "-o",
-            "r.html",
-        ],
-    );
-    let text = std::fs::read_to_string(dir.join("r.html")).unwrap();
+    let text = report(&dir, "r.html", &["id.csv", "--doublets", "two.csv=two"]);
     let doc = parse(&text);
     let scores = table(&doc, "Doublet scores");
     assert_eq!(scores.len(), 2, "{scores:?}");
@@ -650,8 +622,7 @@ fn a_yaw_flight_reports_its_yaw_plots_and_gains() {
         md.contains(&format!("| K_P^I | moment/(rad/s) | {inner_p} |")),
         "{md}"
     );
-    ok(&dir, &["report", "yaw.csv", "-o", "yaw.html"]);
-    let text = std::fs::read_to_string(dir.join("yaw.html")).unwrap();
+    let text = report(&dir, "yaw.html", &["yaw.csv"]);
     let doc = parse(&text);
     let titles = svg_titles(&doc);
     for t in ["yaw: heading", "yaw: rate", "yaw: moment command"] {
