@@ -504,16 +504,12 @@ fn a_copter33_log_reads_with_its_counts_and_tunes_like_the_modern_log() {
     );
     assert_eq!(stream("ATT").map(|x| x.count), Some(n));
     assert!(stream("FMTU").is_none(), "a 3.3-era log has no FMTU");
-    for c in [
-        Channel::RollRate,
-        Channel::PitchRate,
-        Channel::RollRateSp,
-        Channel::PitchRateSp,
-        Channel::RollCmd,
-        Channel::PitchCmd,
-        Channel::Roll,
-        Channel::PitchSp,
-    ] {
+    let (rates, sp) = (
+        Channel::TUNED[2..].iter(),
+        [Channel::Roll, Channel::PitchSp],
+    );
+    let rate_sp = [Channel::RollRateSp, Channel::PitchRateSp];
+    for &c in rates.chain(&rate_sp).chain(&sp) {
         assert_eq!(
             log.raw.get(c).map(|x| x.len() as u64),
             Some(n),

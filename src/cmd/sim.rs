@@ -248,30 +248,21 @@ mod tests {
 
     #[test]
     fn extensions() {
-        assert_eq!(
-            output_format(Path::new("a/b.csv"), None).unwrap(),
-            LogFormatArg::Csv
-        );
-        assert_eq!(
-            output_format(Path::new("b.CSV"), None).unwrap(),
-            LogFormatArg::Csv
-        );
-        assert_eq!(
-            output_format(Path::new("b.ulg"), None).unwrap(),
-            LogFormatArg::Ulg
-        );
-        assert_eq!(
-            output_format(Path::new("b.BIN"), None).unwrap(),
-            LogFormatArg::Bin
-        );
-        assert_eq!(
-            output_format(Path::new("b.tlog"), None).unwrap(),
-            LogFormatArg::Tlog
-        );
-        assert_eq!(
-            output_format(Path::new("b.mcap"), None).unwrap(),
-            LogFormatArg::Mcap
-        );
+        use LogFormatArg::*;
+        for (path, want) in [
+            ("a/b.csv", Csv),
+            ("b.CSV", Csv),
+            ("b.ulg", Ulg),
+            ("b.BIN", Bin),
+            ("b.tlog", Tlog),
+            ("b.mcap", Mcap),
+        ] {
+            assert_eq!(
+                output_format(Path::new(path), None).unwrap(),
+                want,
+                "{path}"
+            );
+        }
         assert_eq!(
             output_format(Path::new("b.dat"), Some(LogFormatArg::Ulg)).unwrap(),
             LogFormatArg::Ulg

@@ -57,6 +57,19 @@ pub struct Table {
     pub numeric: Vec<bool>,
 }
 
+impl Table {
+    /// A table with `caption` (empty for none), column headings and right-aligned columns, no rows
+    /// yet.
+    pub fn new(caption: impl Into<String>, header: &[&str], numeric: &[bool]) -> Table {
+        Table {
+            caption: caption.into(),
+            header: header.iter().map(|h| h.to_string()).collect(),
+            numeric: numeric.to_vec(),
+            rows: Vec::new(),
+        }
+    }
+}
+
 /// A plot with a caption and a file stem for renderers that write plots to files.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Figure {

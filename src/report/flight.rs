@@ -191,9 +191,9 @@ fn modes<'a>(input: &'a ReportInput) -> [(&'static str, &'a Result<TunedMode, St
 
 fn summary(input: &ReportInput) -> Section {
     let mut sec = Section::new("summary", "Summary");
-    let mut t = Table {
-        caption: "Tunings".into(),
-        header: [
+    let mut t = Table::new(
+        "Tunings",
+        &[
             "mode",
             "outcome",
             "windows",
@@ -201,12 +201,9 @@ fn summary(input: &ReportInput) -> Section {
             "worst condition",
             "inner residual RMS",
             "outer loop",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, false, true, true, true, true, false],
-        ..Table::default()
-    };
+        ],
+        &[false, false, true, true, true, true, false],
+    );
     for (name, m) in modes(input) {
         t.rows.push(match m {
             Ok(m) => {
@@ -363,9 +360,9 @@ fn flight_section(input: &ReportInput) -> Section {
 /// The candidate windows, with which fits used them.
 fn windows_table(input: &ReportInput) -> Table {
     let s = input.signals;
-    let mut t = Table {
-        caption: "Windows".into(),
-        header: [
+    let mut t = Table::new(
+        "Windows",
+        &[
             "axis",
             "found by",
             "start (s)",
@@ -373,12 +370,9 @@ fn windows_table(input: &ReportInput) -> Table {
             "samples",
             "SISO",
             "MIMO",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, false, true, true, true, false, false],
-        ..Table::default()
-    };
+        ],
+        &[false, false, true, true, true, false, false],
+    );
     for w in &input.candidates {
         let (Some(a), Some(b)) = (s.time_s.get(w.first), s.time_s.get(w.last)) else {
             continue;
@@ -420,9 +414,9 @@ fn detected_table(input: &ReportInput) -> Option<Table> {
     if detected.is_empty() {
         return None;
     }
-    let mut t = Table {
-        caption: "Manoeuvres detected (as `vrft windows` lists them; green in the plots)".into(),
-        header: [
+    let mut t = Table::new(
+        "Manoeuvres detected (as `vrft windows` lists them; green in the plots)",
+        &[
             "axis",
             "shape",
             "span (s)",
@@ -431,12 +425,9 @@ fn detected_table(input: &ReportInput) -> Option<Table> {
             "period (s)",
             "trim (deg)",
             "confidence",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, false, true, true, true, true, true, true],
-        ..Table::default()
-    };
+        ],
+        &[false, false, true, true, true, true, true, true],
+    );
     for f in detected {
         let time = |k: usize| s.time_s.get(k).map_or("?".into(), |v| format!("{v:.3}"));
         let opt =
@@ -529,9 +520,9 @@ fn excitation_section(input: &ReportInput) -> Section {
     let mut sec = Section::new("excitation", "The excitation");
     sec.para("VRFT identifies the controller from how the loop answered the excitation, so the gains are only as good as the band the excitation covered. Per axis: the injected excitation around the axis's windows, then its power spectral density with that of the total moment command (Welch: Hann windows, 50 % overlap, mean removed; one-sided, so the area under the curve is the signal's mean square). The gains are trustworthy up to about the frequency where the excitation's spectrum falls into the noise; the reference models' bandwidths (ω in rad/s, divide by 2π for Hz) should sit well inside that band.");
     let spans = spans(input);
-    let mut t = Table {
-        caption: "Excitation per axis (over the axis's windows)".into(),
-        header: [
+    let mut t = Table::new(
+        "Excitation per axis (over the axis's windows)",
+        &[
             "axis",
             "windows",
             "samples",
@@ -539,12 +530,9 @@ fn excitation_section(input: &ReportInput) -> Section {
             "command RMS",
             "PSD segments",
             "resolution (Hz)",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, true, true, true, true, true, true],
-        ..Table::default()
-    };
+        ],
+        &[false, true, true, true, true, true, true],
+    );
     for ax in Axis::BOTH {
         let (ranges, whole) = axis_ranges(input, ax);
         let (exc, cmd) = (s.get(ax.exc()), s.get(ax.cmd()));
@@ -786,12 +774,11 @@ fn gains_section(input: &ReportInput) -> Section {
     let mut sec = Section::new("gains", "Gains");
     sec.para("The tuned cascade (METHOD §3): outer rate_sp = K_P^O (att_sp − att); inner PID on the rate error. Entry row←column: e.g. roll←pitch is the roll moment produced by a pitch error. SISO gains are diagonal; MIMO adds the cross terms, which stock PX4 and ArduPilot firmware cannot fly (a MIMO parameter file keeps the diagonal). Values to six significant digits, as `vrft tune --format json` gives them in full.");
     for (name, m) in modes(input) {
-        let mut t = Table {
-            caption: format!("{name} gains"),
-            header: super::text::GAINS_HEADER.map(String::from).to_vec(),
-            numeric: vec![false, false, true, true, true, true],
-            ..Table::default()
-        };
+        let mut t = Table::new(
+            format!("{name} gains"),
+            &super::text::GAINS_HEADER,
+            &[false, false, true, true, true, true],
+        );
         match m {
             Ok(m) => {
                 let hw = m.report.half_widths();
@@ -833,15 +820,14 @@ fn gains_section(input: &ReportInput) -> Section {
     });
     if let Some(lc) = logged {
         if let Some(g) = &lc.gains {
-            let mut t = Table {
-                caption: format!(
+            let mut t = Table::new(
+                format!(
                     "The controller in the log ({:?} parameters), as cascade gains",
                     lc.autopilot
                 ),
-                header: ["gain", "roll", "pitch"].map(String::from).to_vec(),
-                numeric: vec![false, true, true],
-                ..Table::default()
-            };
+                &["gain", "roll", "pitch"],
+                &[false, true, true],
+            );
             for (name, v) in [
                 ("K_P^O", g.outer_p),
                 ("K_P^I", Some(g.inner_p)),
@@ -863,21 +849,18 @@ fn models_section(input: &ReportInput) -> Option<Section> {
     let m = input.mimo.as_ref().or(input.siso.as_ref()).ok()?;
     let mut sec = Section::new("models", "Reference models");
     sec.para("The closed-loop responses the tuning aims at (METHOD §2): M(z) is the zero-order-hold discretisation of ω²/(s² + 2ζωs + ω²) times z^-d, unit DC gain. M_i is the rate loop's target, M_o the attitude loop's. Coefficients are of z^0, z^-1, … .");
-    let mut t = Table {
-        caption: "Models".into(),
-        header: [
+    let mut t = Table::new(
+        "Models",
+        &[
             "model",
             "ω (rad/s)",
             "ζ",
             "delay (samples)",
             "numerator",
             "denominator",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, true, true, true, false, false],
-        ..Table::default()
-    };
+        ],
+        &[false, true, true, true, false, false],
+    );
     let coeffs = |v: &[f64]| {
         v.iter()
             .map(|x| fmt_sig(*x, 7))
@@ -979,9 +962,11 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
 
 /// The doublet scores: one row per manoeuvre and one per axis mean, for every flight.
 fn doublet_table(flights: &[&DoubletFlight]) -> Table {
-    let mut t = Table {
-        caption: "Doublet scores".into(),
-        header: [
+    let mut numeric = [true; 12];
+    numeric[..4].fill(false);
+    let mut t = Table::new(
+        "Doublet scores",
+        &[
             "controller",
             "source",
             "axis",
@@ -994,14 +979,9 @@ fn doublet_table(flights: &[&DoubletFlight]) -> Table {
             "J_r (rad²)",
             "coupling RMS (rad)",
             "coupling RMS (deg)",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![
-            false, false, false, false, true, true, true, true, true, true, true, true,
         ],
-        ..Table::default()
-    };
+        &numeric,
+    );
     for f in flights {
         match &f.data {
             Ok(d) => score_rows(&mut t.rows, f, &d.evaluation),

@@ -53,15 +53,6 @@ fn csv_text(t: &Table) -> String {
     String::from_utf8_lossy(&bytes).into_owned()
 }
 
-/// A table with these column headings, numeric where `numeric` says.
-fn table(header: &[&str], numeric: &[bool]) -> Table {
-    Table {
-        header: header.iter().map(|h| h.to_string()).collect(),
-        numeric: numeric.to_vec(),
-        ..Table::default()
-    }
-}
-
 /// Whether entry (a, b) of gain `name` was fixed at 0 by `--cross-terms significant`.
 fn dropped(r: &TuneReport, name: &str, a: usize, b: usize) -> bool {
     let axes = ["roll", "pitch"];
@@ -109,7 +100,7 @@ fn model_line(m: &super::ReferenceReport) -> String {
 /// The gain matrices, one row each: `header` names the columns (the terminal spells the
 /// arrows `<-`, Markdown `←`), `undefined` fills the row of a gain that is not defined.
 fn gains_table(r: &TuneReport, header: [&str; 6], undefined: &str) -> Table {
-    let mut t = table(&header, &[false, false, true, true, true, true]);
+    let mut t = Table::new("", &header, &[false, false, true, true, true, true]);
     let hw = r.half_widths();
     for ((name, unit, m), h) in r.gain_list().into_iter().zip(&hw) {
         t.rows.push(match m {
@@ -125,7 +116,8 @@ fn gains_table(r: &TuneReport, header: [&str; 6], undefined: &str) -> Table {
 
 /// The windows the fits used.
 fn windows_table(r: &TuneReport) -> Table {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &["window axis", "start (s)", "end (s)", "samples"],
         &[false, true, true, true],
     );
@@ -143,7 +135,8 @@ fn windows_table(r: &TuneReport) -> Table {
 /// The fits: equations, condition number and residual of each loop (`first` heads the loop's
 /// column).
 pub(crate) fn fits_table(r: &TuneReport, first: &str) -> Table {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &[first, "axis", "equations", "condition", "residual RMS"],
         &[false, false, true, true, true],
     );
@@ -295,7 +288,8 @@ pub(crate) fn tune_markdown(r: &TuneReport) -> String {
 
 /// CSV of a tune report: one row per gain entry.
 pub(crate) fn tune_csv(r: &TuneReport) -> String {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &["gain", "row", "col", "value", "unit", "lower", "upper"],
         &[],
     );
@@ -338,7 +332,8 @@ pub(crate) fn tune_csv(r: &TuneReport) -> String {
 /// The yaw gains: name, unit (one axis's), value and the 95 % interval's ends (empty when
 /// undefined or without intervals).
 fn yaw_table(r: &TuneReport, y: &super::yaw::YawReport) -> Table {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &["gain", "unit", "yaw", "lower", "upper"],
         &[false, false, true, true, true],
     );
@@ -363,7 +358,7 @@ fn deg(rad: f64) -> f64 {
 fn doublets_table(r: &EvalReport, header: [&str; 12]) -> Table {
     let mut numeric = vec![true; 12];
     numeric[..2].fill(false);
-    let mut t = table(&header, &numeric);
+    let mut t = Table::new("", &header, &numeric);
     for d in &r.doublets {
         t.rows.push(vec![
             d.axis.name().into(),
@@ -385,7 +380,8 @@ fn doublets_table(r: &EvalReport, header: [&str; 12]) -> Table {
 
 /// The mean per axis over its manoeuvres.
 fn means_table(r: &EvalReport) -> Table {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &[
             "axis (mean)",
             "start (s)",
@@ -507,7 +503,8 @@ pub(crate) fn eval_markdown(r: &EvalReport) -> String {
 /// CSV of an eval report: one `doublet` row per manoeuvre, then one `mean` row per axis; the
 /// first seven columns are those of the per-axis CSV of earlier versions.
 pub(crate) fn eval_csv(r: &EvalReport) -> String {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &[
             "axis",
             "start_s",
