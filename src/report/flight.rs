@@ -446,6 +446,9 @@ fn detected_table(input: &ReportInput) -> Option<Table> {
     Some(t)
 }
 
+/// One series of a time plot: label, values, colour, dashed.
+type Trace = (String, Vec<f64>, &'static str, bool);
+
 /// The attitude, rate and moment plots of each axis, with the windows shaded.
 fn series_figures(sec: &mut Section, s: &Signals, spans: &[Span]) {
     let time = s.time_s.clone();
@@ -453,65 +456,47 @@ fn series_figures(sec: &mut Section, s: &Signals, spans: &[Span]) {
         let name = ax.name();
         let sym = if ax == Axis::Roll { "φ" } else { "ϑ" };
         let rate = if ax == Axis::Roll { "p" } else { "q" };
-        let mut p = Plot::new(&format!("{name}: attitude"), "time (s)", "angle (deg)")
-            .styled_line(
-                &format!("{name}_sp {sym}_o"),
-                time.clone(),
-                scaled(s.get(ax.angle_sp()), DEG),
-                INK,
-                true,
-            )
-            .styled_line(
-                &format!("{name} {sym}"),
-                time.clone(),
-                scaled(s.get(ax.angle()), DEG),
-                MEASURED,
-                false,
-            );
-        p.spans = spans.to_vec();
-        sec.figure(
-            &format!("{name}_attitude"),
-            p,
-            format!("Measured {name} angle and its set-point (outer loop: y_o and r_o)."),
-        );
-        let mut p = Plot::new(&format!("{name}: body rate"), "time (s)", "rate (deg/s)")
-            .styled_line(
-                &format!("{name}_rate_sp"),
-                time.clone(),
-                scaled(s.get(ax.rate_sp()), DEG),
-                INK,
-                true,
-            )
-            .styled_line(
-                &format!("{name}_rate {rate}"),
-                time.clone(),
-                scaled(s.get(ax.rate()), DEG),
-                MEASURED,
-                false,
-            );
-        p.spans = spans.to_vec();
-        sec.figure(&format!("{name}_rate"), p, format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."));
-        let mut p = Plot::new(
-            &format!("{name}: moment command"),
-            "time (s)",
-            "moment (normalised)",
-        )
-        .styled_line(
-            &format!("{name}_cmd u"),
-            time.clone(),
-            s.get(ax.cmd()).to_vec(),
-            MEASURED,
-            false,
-        )
-        .styled_line(
-            &format!("{name}_exc ū"),
-            time.clone(),
-            s.get(ax.exc()).to_vec(),
-            EXCITATION,
-            false,
-        );
-        p.spans = spans.to_vec();
-        sec.figure(&format!("{name}_moment"), p, format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."));
+        let deg = |c: Channel| scaled(s.get(c), DEG);
+        let figures: [(&str, &str, &str, [Trace; 2], String); 3] = [
+            (
+                "attitude",
+                "attitude",
+                "angle (deg)",
+                [
+                    (format!("{name}_sp {sym}_o"), deg(ax.angle_sp()), INK, true),
+                    (format!("{name} {sym}"), deg(ax.angle()), MEASURED, false),
+                ],
+                format!("Measured {name} angle and its set-point (outer loop: y_o and r_o)."),
+            ),
+            (
+                "rate",
+                "body rate",
+                "rate (deg/s)",
+                [
+                    (format!("{name}_rate_sp"), deg(ax.rate_sp()), INK, true),
+                    (format!("{name}_rate {rate}"), deg(ax.rate()), MEASURED, false),
+                ],
+                format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."),
+            ),
+            (
+                "moment",
+                "moment command",
+                "moment (normalised)",
+                [
+                    (format!("{name}_cmd u"), s.get(ax.cmd()).to_vec(), MEASURED, false),
+                    (format!("{name}_exc ū"), s.get(ax.exc()).to_vec(), EXCITATION, false),
+                ],
+                format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."),
+            ),
+        ];
+        for (stem, what, unit, traces, caption) in figures {
+            let mut p = Plot::new(&format!("{name}: {what}"), "time (s)", unit);
+            for (label, y, color, dashed) in traces {
+                p = p.styled_line(&label, time.clone(), y, color, dashed);
+            }
+            p.spans = spans.to_vec();
+            sec.figure(&format!("{name}_{stem}"), p, caption);
+        }
     }
 }
 
