@@ -576,12 +576,26 @@ pub enum RenderError {
 /// # Errors
 /// [`RenderError`] when serialisation fails (it does not for finite reports).
 pub fn render_tune(r: &TuneReport, f: Format) -> Result<String, RenderError> {
+    render(
+        r,
+        f,
+        [text::tune_csv, text::tune_markdown, text::tune_table],
+    )
+}
+
+/// `r` in format `f`: JSON and TOML by serde, CSV, Markdown and the terminal table by `text`'s
+/// three renderers (in that order).
+fn render<T: Serialize>(
+    r: &T,
+    f: Format,
+    text: [fn(&T) -> String; 3],
+) -> Result<String, RenderError> {
     Ok(match f {
         Format::Json => serde_json::to_string_pretty(r)? + "\n",
         Format::Toml => toml::to_string(r)?,
-        Format::Csv => text::tune_csv(r),
-        Format::Markdown => text::tune_markdown(r),
-        Format::Table => text::tune_table(r),
+        Format::Csv => text[0](r),
+        Format::Markdown => text[1](r),
+        Format::Table => text[2](r),
     })
 }
 
@@ -590,11 +604,9 @@ pub fn render_tune(r: &TuneReport, f: Format) -> Result<String, RenderError> {
 /// # Errors
 /// [`RenderError`] when serialisation fails.
 pub fn render_eval(r: &EvalReport, f: Format) -> Result<String, RenderError> {
-    Ok(match f {
-        Format::Json => serde_json::to_string_pretty(r)? + "\n",
-        Format::Toml => toml::to_string(r)?,
-        Format::Csv => text::eval_csv(r),
-        Format::Markdown => text::eval_markdown(r),
-        Format::Table => text::eval_table(r),
-    })
+    render(
+        r,
+        f,
+        [text::eval_csv, text::eval_markdown, text::eval_table],
+    )
 }
