@@ -519,27 +519,28 @@ fn header(input: &ParamInput) -> Vec<String> {
             "units: ATC_RAT_*_P moment per rad/s, _I moment per rad, _D moment per rad/s^2".to_string(),
             "       (moment normalised: 1 = the full moment the mixer gives; errors in rad/s),".to_string(),
             "       ATC_ANG_*_P (rad/s) per rad; continuous-time: ArduPilot applies its loop time".to_string(),
-            if input.yaw.is_some() {
-                "only these parameters are set (yaw included): filters, FF, IMAX and the rest keep their values"
-            } else {
-                "only these parameters are set: filters, FF, IMAX, yaw and the rest keep their values"
-            }
-            .to_string(),
+            kept_line(input.yaw.is_some(), "filters, FF, IMAX", " and the rest"),
         ]),
         Firmware::Px4 => header.extend([
             "load: QGroundControl > Vehicle Setup > Parameters > Tools > Load from file".to_string(),
             "units: MC_*RATE_P moment per rad/s, _I moment per rad, _D moment per rad/s^2 (moment".to_string(),
             "       normalised: 1 = the full torque set-point), each multiplied by MC_*RATE_K on board:".to_string(),
             "       u = K (P e + I int(e) - D d(rate)/dt) + FF rate_sp; MC_ROLL_P/MC_PITCH_P (rad/s) per rad".to_string(),
-            if input.yaw.is_some() {
-                "only these parameters are set (yaw included): FF, integrator limits, filters keep their values"
-            } else {
-                "only these parameters are set: FF, integrator limits, filters, yaw keep their values"
-            }
-            .to_string(),
+            kept_line(input.yaw.is_some(), "FF, integrator limits, filters", ""),
         ]),
     }
     header
+}
+
+/// The header line that says what the file leaves alone: `kept` then `tail`, with yaw among them
+/// unless `yaw_set`.
+fn kept_line(yaw_set: bool, kept: &str, tail: &str) -> String {
+    let (set, yaw) = if yaw_set {
+        (" (yaw included)", "")
+    } else {
+        ("", ", yaw")
+    };
+    format!("only these parameters are set{set}: {kept}{yaw}{tail} keep their values")
 }
 
 /// The change against the log, one line per parameter: `NAME  old -> new (ratio)`.
