@@ -7,6 +7,10 @@
 //! Run: `cargo run --release --example bench_choice [-- DURATION_S]` (default 48 s, the
 //! identification flight; `1000` for the 502,000-sample flight of `vrft sim --duration 1000`).
 
+mod common;
+
+use common::process_cpu_s;
+
 use std::time::Instant;
 
 use vrft::predict::judge::{tune_judged, Baseline, Selection};
@@ -14,26 +18,16 @@ use vrft::predict::Grid;
 use vrft::sim::{simulate, Experiment, ExperimentKind, Vehicle};
 use vrft::vrft::{tune, ControllerClass, Gains, TuneOptions};
 
-/// Process CPU time (user + system), s.
-fn cpu_s() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // fields after the command name in parentheses: utime and stime
-    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    // after the name: state (0), ppid, …, utime (11), stime (12), in clock ticks (100 Hz)
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok());
-    tick(11)
-        .zip(tick(12))
-        .map_or(f64::NAN, |(u, s)| (u + s) / 100.0)
-}
-
 /// Best wall and best CPU time of `n` runs of `f`.
 fn best(n: usize, f: &dyn Fn()) -> (f64, f64) {
     (0..n)
         .map(|_| {
-            let (t, c) = (Instant::now(), cpu_s());
+            let (t, c) = (Instant::now(), process_cpu_s().unwrap_or(f64::NAN));
             f();
-            (t.elapsed().as_secs_f64(), cpu_s() - c)
+            (
+                t.elapsed().as_secs_f64(),
+                process_cpu_s().unwrap_or(f64::NAN) - c,
+            )
         })
         .fold((f64::INFINITY, f64::INFINITY), |a, b| {
             (a.0.min(b.0), a.1.min(b.1))

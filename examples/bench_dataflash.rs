@@ -7,6 +7,10 @@
 //! minute. It then reads it with `vrft::log::dataflash::read` five times and puts it on the grid,
 //! printing MB/s for each step. Figures are recorded in docs/formats/dataflash.md.
 
+mod common;
+
+use common::thread_cpu_s;
+
 use std::io::BufWriter;
 use std::path::PathBuf;
 use std::time::Instant;
@@ -320,14 +324,6 @@ fn generate(path: &PathBuf, mb: u64) -> std::io::Result<()> {
     }
     use std::io::Write;
     w.into_inner().flush()
-}
-
-/// CPU time of this thread so far, seconds (Linux: /proc/thread-self/schedstat), so that the
-/// figure does not depend on what else the shared machine runs.
-fn thread_cpu_s() -> Option<f64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = s.split_whitespace().next()?.parse().ok()?;
-    Some(ns / 1e9)
 }
 
 fn main() -> std::io::Result<()> {

@@ -12,6 +12,10 @@
 //! `VRFT_BENCH_ROS2_LIMIT` (default 200000) bounds the messages its CDR-decoding mode decodes
 //! (the time is scaled to the file: that mode is slow).
 
+mod common;
+
+use common::{peak_rss_kb, process_cpu_s};
+
 use std::path::Path;
 use std::time::Instant;
 
@@ -36,42 +40,17 @@ fn signals(seconds: f64) -> Signals {
     s
 }
 
-fn peak_rss_mb() -> f64 {
-    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
-    status
-        .lines()
-        .find(|l| l.starts_with("VmHWM:"))
-        .and_then(|l| l.split_whitespace().nth(1))
-        .and_then(|v| v.parse::<f64>().ok())
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
-
-/// CPU time (user + system) of this process so far, seconds (the machine is shared, so wall
-/// time overstates the cost).
-fn cpu_s() -> f64 {
-    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    // Fields after the `(comm)`: state is field 3; utime, stime are fields 14, 15.
-    let rest = stat.rsplit_once(')').map_or("", |(_, r)| r);
-    let f: Vec<&str> = rest.split_whitespace().collect();
-    let tick = |i: usize| {
-        f.get(i)
-            .and_then(|v| v.parse::<f64>().ok())
-            .unwrap_or(f64::NAN)
-    };
-    (tick(11) + tick(12)) / 100.0
-}
-
 /// `--read PATH`: one read + to_grid in this process; prints wall s, CPU s, peak RSS MB.
 fn read_once(path: &Path) -> Result<(), Box<dyn std::error::Error>> {
     let t = Instant::now();
-    let c = cpu_s();
+    let c = process_cpu_s().unwrap_or(f64::NAN);
     let d = read(path, &ReadOptions::default())?;
     let g = to_grid(&d.raw, None)?;
     println!(
         "{} {} {} {}",
         t.elapsed().as_secs_f64(),
-        cpu_s() - c,
-        peak_rss_mb(),
+        process_cpu_s().unwrap_or(f64::NAN) - c,
+        peak_rss_kb().map_or(f64::NAN, |kb| kb as f64 / 1024.0),
         g.signals.len()
     );
     Ok(())

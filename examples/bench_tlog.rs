@@ -11,6 +11,10 @@
 //! SIZE_MB defaults to 300, PATH to `$TMPDIR/vrft-bench.tlog` (kept, so pymavlink can be timed
 //! on the same file: see docs/formats/tlog.md).
 
+mod common;
+
+use common::process_cpu_s;
+
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -65,11 +69,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut best_cpu = f64::INFINITY;
     let mut frames = 0;
     for _ in 0..3 {
-        let c0 = cpu_s();
+        let c0 = process_cpu_s();
         let t = Instant::now();
         let d = tlog::read(&path, &ReadOptions::default())?;
         best = best.min(t.elapsed().as_secs_f64());
-        if let (Some(a), Some(b)) = (c0, cpu_s()) {
+        if let (Some(a), Some(b)) = (c0, process_cpu_s()) {
             best_cpu = best_cpu.min(b - a);
         }
         frames = d.streams.iter().map(|s| s.count).sum::<u64>();
@@ -87,17 +91,6 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     Ok(())
-}
-
-/// User + system CPU time of this process, seconds (Linux `/proc/self/stat`, 100 ticks/s).
-fn cpu_s() -> Option<f64> {
-    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
-    // Fields after the parenthesised command name; utime and stime are fields 14 and 15.
-    let rest = stat.get(stat.rfind(')')? + 2..)?;
-    let mut f = rest.split_whitespace().skip(11);
-    let utime: f64 = f.next()?.parse().ok()?;
-    let stime: f64 = f.next()?.parse().ok()?;
-    Some((utime + stime) / 100.0)
 }
 
 /// A record with every channel moving (sines and a ±0.05 square excitation).

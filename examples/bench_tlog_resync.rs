@@ -9,6 +9,10 @@
 //! ```
 //! SIZE_MB defaults to 50.
 
+mod common;
+
+use common::thread_cpu_s;
+
 use std::time::Instant;
 
 use vrft::log::tlog::FrameReader;
@@ -42,12 +46,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let (mut wall, mut cpu) = (f64::INFINITY, f64::INFINITY);
         let mut frames = 0;
         for _ in 0..3 {
-            let (t, c) = (Instant::now(), cpu_s());
+            let (t, c) = (Instant::now(), thread_cpu_s());
             let mut r = FrameReader::new(bytes);
             frames = r.by_ref().count();
             std::hint::black_box(r.stats());
             wall = wall.min(t.elapsed().as_secs_f64());
-            cpu = cpu.min(cpu_s().map_or(f64::NAN, |e| e - c.unwrap_or(0.0)));
+            cpu = cpu.min(thread_cpu_s().map_or(f64::NAN, |e| e - c.unwrap_or(0.0)));
         }
         println!(
             "{name:>15}: {size_mb} MB, wall {wall:.3} s = {:.0} MB/s, CPU {cpu:.3} s = {:.0} MB/s ({frames} frames)",
@@ -56,11 +60,4 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         );
     }
     Ok(())
-}
-
-/// Time this thread has run on a CPU, s (None off Linux).
-fn cpu_s() -> Option<f64> {
-    let text = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    let ns: f64 = text.split_whitespace().next()?.parse().ok()?;
-    Some(ns / 1e9)
 }

@@ -4,17 +4,15 @@
 //! The record is a closed-loop flight of a linear 2x2 test plant with PRBS on both axes and
 //! measurement noise, built in memory; only `vrft::vrft::tune` is timed (best of 5 runs).
 
+mod common;
+
+use common::uniform;
+
 use std::time::Instant;
 
 use nalgebra::Matrix2;
 use vrft::signals::{Channel, Signals};
 use vrft::vrft::{tune, CascadeController, ControllerClass, Gains, Mode, TuneOptions};
-
-/// Uniform on [-0.5, 0.5), from the simulator's generator seeded with `seed`.
-fn uniform(seed: u64) -> impl FnMut() -> f64 {
-    let mut rng = vrft::sim::Rng::new(seed);
-    move || rng.uniform() - 0.5
-}
 
 /// A damped 2x2 rate plant with cross-coupling, flown by the baseline cascade plus PRBS.
 fn flight(n: usize) -> Signals {

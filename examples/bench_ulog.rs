@@ -6,6 +6,10 @@
 //!
 //! `cargo run --release --example bench_ulog -- [--mb 300] [--out /tmp/vrft_bench.ulg] [--keep]`
 
+mod common;
+
+use common::{cpu_model, peak_rss_kb, process_cpu_s};
+
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -145,43 +149,6 @@ fn generate(path: &Path, mb: u64) -> std::io::Result<(u64, usize)> {
     Ok((std::fs::metadata(path)?.len(), n))
 }
 
-fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("model name"))
-                .and_then(|l| l.split_once(':'))
-                .map(|(_, m)| m.trim().to_string())
-        })
-        .unwrap_or_default()
-}
-
-fn peak_rss_kb() -> u64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find(|l| l.starts_with("VmHWM:"))
-                .and_then(|l| l.split_whitespace().nth(1)?.parse().ok())
-        })
-        .unwrap_or(0)
-}
-
-/// CPU seconds (user + system) this process has used, from /proc/self/stat (10 ms ticks).
-fn cpu_s() -> f64 {
-    std::fs::read_to_string("/proc/self/stat")
-        .ok()
-        .and_then(|s| {
-            let rest = s.rsplit_once(')')?.1;
-            let f: Vec<&str> = rest.split_whitespace().collect();
-            let u: f64 = f.get(11)?.parse().ok()?;
-            let k: f64 = f.get(12)?.parse().ok()?;
-            Some((u + k) / 100.0)
-        })
-        .unwrap_or(f64::NAN)
-}
-
 /// Child mode: read once, print wall seconds, peak RSS, samples, CPU seconds.
 fn read_once(path: &Path) {
     let t = Instant::now();
@@ -195,7 +162,11 @@ fn read_once(path: &Path) {
     let g = vrft::signals::resample::to_grid(&d.raw, None);
     let secs = t.elapsed().as_secs_f64();
     let samples = g.map(|g| g.signals.len()).unwrap_or(0);
-    println!("{secs} {} {samples} {}", peak_rss_kb(), cpu_s());
+    println!(
+        "{secs} {} {samples} {}",
+        peak_rss_kb().unwrap_or(0),
+        process_cpu_s().unwrap_or(f64::NAN)
+    );
 }
 
 const PY: &str = r#"

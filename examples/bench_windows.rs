@@ -7,6 +7,10 @@
 //! the broadband detector, `vrft windows`' survey (both plus the logged-excitation windows) and
 //! `vrft eval`'s detection plus scoring of every doublet.
 
+mod common;
+
+use common::uniform;
+
 use std::time::Instant;
 
 use vrft::signals::{Axis, Signals};
@@ -15,12 +19,6 @@ use vrft::vrft::ReferenceModel;
 use vrft::window::broadband::{self, BroadbandOptions};
 use vrft::window::detect::{detect, DetectOptions};
 use vrft::window::select::survey;
-
-/// Uniform on [-0.5, 0.5), from the simulator's generator seeded with `seed`.
-fn uniform(seed: u64) -> impl FnMut() -> f64 {
-    let mut rng = vrft::sim::Rng::new(seed);
-    move || rng.uniform() - 0.5
-}
 
 fn flight(n: usize) -> Signals {
     let ts = 0.004;
