@@ -457,41 +457,35 @@ fn series_figures(sec: &mut Section, s: &Signals, spans: &[Span]) {
         let sym = if ax == Axis::Roll { "φ" } else { "ϑ" };
         let rate = if ax == Axis::Roll { "p" } else { "q" };
         let deg = |c: Channel| scaled(s.get(c), DEG);
-        let figures: [(&str, &str, &str, [Trace; 2], String); 3] = [
+        let raw = |c: Channel| s.get(c).to_vec();
+        // two traces per figure, in figure order
+        let traces: [Trace; 6] = [
+            (format!("{name}_sp {sym}_o"), deg(ax.angle_sp()), INK, true),
+            (format!("{name} {sym}"), deg(ax.angle()), MEASURED, false),
+            (format!("{name}_rate_sp"), deg(ax.rate_sp()), INK, true),
             (
-                "attitude",
-                "attitude",
-                "angle (deg)",
-                [
-                    (format!("{name}_sp {sym}_o"), deg(ax.angle_sp()), INK, true),
-                    (format!("{name} {sym}"), deg(ax.angle()), MEASURED, false),
-                ],
-                format!("Measured {name} angle and its set-point (outer loop: y_o and r_o)."),
+                format!("{name}_rate {rate}"),
+                deg(ax.rate()),
+                MEASURED,
+                false,
             ),
-            (
-                "rate",
-                "body rate",
-                "rate (deg/s)",
-                [
-                    (format!("{name}_rate_sp"), deg(ax.rate_sp()), INK, true),
-                    (format!("{name}_rate {rate}"), deg(ax.rate()), MEASURED, false),
-                ],
-                format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."),
-            ),
-            (
-                "moment",
-                "moment command",
-                "moment (normalised)",
-                [
-                    (format!("{name}_cmd u"), s.get(ax.cmd()).to_vec(), MEASURED, false),
-                    (format!("{name}_exc ū"), s.get(ax.exc()).to_vec(), EXCITATION, false),
-                ],
-                format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."),
-            ),
+            (format!("{name}_cmd u"), raw(ax.cmd()), MEASURED, false),
+            (format!("{name}_exc ū"), raw(ax.exc()), EXCITATION, false),
         ];
-        for (stem, what, unit, traces, caption) in figures {
+        let figures = [
+            ("attitude", "attitude", "angle (deg)"),
+            ("rate", "body rate", "rate (deg/s)"),
+            ("moment", "moment command", "moment (normalised)"),
+        ];
+        let captions = [
+            format!("Measured {name} angle and its set-point (outer loop: y_o and r_o)."),
+            format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."),
+            format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."),
+        ];
+        let mut traces = traces.into_iter();
+        for ((stem, what, unit), caption) in figures.into_iter().zip(captions) {
             let mut p = Plot::new(&format!("{name}: {what}"), "time (s)", unit);
-            for (label, y, color, dashed) in traces {
+            for (label, y, color, dashed) in traces.by_ref().take(2) {
                 p = p.styled_line(&label, time.clone(), y, color, dashed);
             }
             p.spans = spans.to_vec();
