@@ -66,24 +66,16 @@ fn both_real_logs_end_mid_record_and_say_where() {
     let Some(modern) = real(MODERN) else { return };
     let log = read(&modern, &ReadOptions::default()).unwrap();
     // 81,920 bytes; the last complete record ends at 81,918.
-    assert!(
-        log.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("ends at byte 81920") && w.contains("record at byte 81918")),
-        "{:?}",
-        log.warnings
+    common::assert_warned(
+        &log.warnings,
+        &["ends at byte 81920", "record at byte 81918"],
     );
     let Some(old) = real(OLD) else { return };
     let log = read(&old, &ReadOptions::default()).unwrap();
     // 65,536 bytes; an AHR2 record (45 bytes) starts at 65,512 and is cut after 24.
-    assert!(
-        log.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("AHR2 record at byte 65512 needs 45 bytes but only 24 remain")),
-        "{:?}",
-        log.warnings
+    common::assert_warned(
+        &log.warnings,
+        &["AHR2 record at byte 65512 needs 45 bytes but only 24 remain"],
     );
 }
 
@@ -360,14 +352,7 @@ fn garbage_inside_a_written_log_is_skipped_and_reading_resumes() {
     let lost =
         count(&clean, "RATE") + count(&clean, "ATT") - count(&log, "RATE") - count(&log, "ATT");
     assert!(lost <= 8, "lost {lost} records to 200 bytes of garbage");
-    assert!(
-        log.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("skipped")),
-        "{:?}",
-        log.warnings
-    );
+    common::assert_warned(&log.warnings, &["skipped"]);
 }
 
 #[test]

@@ -93,14 +93,7 @@ fn zstd_chunk_with_padding_says_what_is_wrong() {
         return;
     };
     let d = read(&p, &ReadOptions::default()).unwrap();
-    assert!(
-        d.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("channel id 0")),
-        "{:?}",
-        d.warnings
-    );
+    common::assert_warned(&d.warnings, &["channel id 0"]);
 }
 
 #[test]
@@ -231,14 +224,7 @@ fn bad_schema_keeps_the_good_channel() {
     assert_eq!(stream(&d, "/good/data").fields, vec!["data".to_string()]);
     assert_eq!(stream(&d, "/bad/data").count, 10);
     assert!(stream(&d, "/bad/data").fields.is_empty());
-    assert!(
-        d.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("`/bad/data`") && w.contains("schema")),
-        "{:?}",
-        d.warnings
-    );
+    common::assert_warned(&d.warnings, &["`/bad/data`", "schema"]);
 }
 
 #[test]
@@ -454,14 +440,7 @@ fn embedded_timestamp_payloads_with_4_byte_alignment_decode() {
     let s = stream(&d, "/stamped/value");
     assert_eq!(s.count, 50);
     assert_eq!(s.fields, ["header.sec", "header.nanosec", "value"]);
-    assert!(
-        d.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("XCDR2")),
-        "{:?}",
-        d.warnings
-    );
+    common::assert_warned(&d.warnings, &["XCDR2"]);
 }
 
 /// One channel for [`build`]: topic, message encoding, (log_time ns, payload) messages.
@@ -515,14 +494,7 @@ fn json_px4_topics_are_mapped_by_field_name() {
     let pitch = d.raw.get(Channel::PitchCmd).unwrap();
     assert!((pitch.y[9] + 0.18).abs() < 1e-12);
     // A PX4 log with no excitation channel: the instrument choice is explained.
-    assert!(
-        d.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("no excitation signal") && w.contains("--window")),
-        "{:?}",
-        d.warnings
-    );
+    common::assert_warned(&d.warnings, &["no excitation signal", "--window"]);
 }
 
 /// CRC-16/MCRF4XX as MAVLink defines it, written here independently of the mavlink crate.

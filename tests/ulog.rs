@@ -174,14 +174,7 @@ fn real_appended_log_reads_past_the_appended_offset() {
         return;
     };
     let d = ulog::read(&p, &ReadOptions::default()).unwrap();
-    assert!(
-        d.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("appended data")),
-        "{:?}",
-        d.warnings
-    );
+    common::assert_warned(&d.warnings, &["appended data"]);
     assert_eq!(count(&d, "actuator_outputs#1"), 96);
 }
 
@@ -322,14 +315,7 @@ fn a_file_cut_mid_message_keeps_what_came_before() {
     let last_av_len = 3 + 2 + 8 + 12;
     cut.truncate(f.len() - 5); // inside the last message
     let d = mem(&cut);
-    assert!(
-        d.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("truncated")),
-        "{:?}",
-        d.warnings
-    );
+    common::assert_warned(&d.warnings, &["truncated"]);
     assert_eq!(count(&d, "vehicle_angular_velocity"), 2);
     cut.truncate(f.len() - last_av_len - 2); // inside the R message's payload
     let d = mem(&cut);
@@ -383,14 +369,7 @@ fn appended_data_after_an_unfinished_message() {
     let d = mem(&f);
     assert_eq!(count(&d, "vehicle_angular_velocity"), 3);
     assert_eq!(d.raw.get(Channel::RollRate).unwrap().y, vec![1.0, 3.0, 4.0]);
-    assert!(
-        d.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("10 bytes before the appended data")),
-        "{:?}",
-        d.warnings
-    );
+    common::assert_warned(&d.warnings, &["10 bytes before the appended data"]);
 }
 
 #[test]
@@ -400,14 +379,7 @@ fn corrupt_bytes_are_skipped_to_the_next_message() {
     let pos = f.windows(3).position(|w| w == [22, 0, b'D']).unwrap();
     f[pos + 2] = 0;
     let d = mem(&f);
-    assert!(
-        d.warnings
-            .iter()
-            .map(ToString::to_string)
-            .any(|w| w.contains("corrupt data at byte")),
-        "{:?}",
-        d.warnings
-    );
+    common::assert_warned(&d.warnings, &["corrupt data at byte"]);
     assert_eq!(count(&d, "vehicle_angular_velocity"), 1); // the damaged one is lost
     assert_eq!(count(&d, "pair_topic"), 1);
 }

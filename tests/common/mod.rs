@@ -392,6 +392,18 @@ pub fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
+/// Asserts that the text of some warning in `warnings` contains every one of `needles`, showing
+/// them all if none does.
+pub fn assert_warned(warnings: &[vrft::Warning], needles: &[&str]) {
+    assert!(
+        warnings
+            .iter()
+            .map(ToString::to_string)
+            .any(|w| needles.iter().all(|n| w.contains(n))),
+        "no warning with {needles:?} in {warnings:?}"
+    );
+}
+
 /// Asserts that `haystack` contains every one of `needles`, showing the haystack if not.
 pub fn assert_has(haystack: &str, needles: &[&str]) {
     for n in needles {
