@@ -70,7 +70,7 @@ fn ardupilot_form_gains_are_scored_in_their_form() {
     let (mi, mo) = models();
     let v = Vehicle::default();
     let lib =
-        |class| validate_with("x", &v, &soft(), class, &mi, &mo, 1, &Options::default()).unwrap();
+        |class| validate_with("x", &v, &soft(), class, (&mi, &mo), 1, &Options::default()).unwrap();
     let (a, p) = (lib(ControllerClass::Ardupilot), lib(ControllerClass::Px4));
     for ax in Axis::BOTH {
         let i = ax.index();
@@ -244,8 +244,7 @@ fn tail_extends_the_scored_segment() {
         &Vehicle::default(),
         &set.gains,
         set.form(None),
-        &mi,
-        &mo,
+        (&mi, &mo),
         1,
         &opts,
     )
@@ -317,8 +316,7 @@ fn yaw_doublets_fly_the_files_yaw_gains_and_a_tuned_yaw_loop_tracks_better() {
         &v,
         &Gains::baseline(),
         ControllerClass::Px4,
-        &mi,
-        &mo,
+        (&mi, &mo),
         1,
         &Options::default(),
     )

@@ -275,8 +275,7 @@ pub fn validate(
         vehicle,
         gains,
         class,
-        mi,
-        mo,
+        (mi, mo),
         seed,
         &Options::default(),
     )?;
@@ -299,19 +298,17 @@ pub fn validate(
 ///
 /// # Errors
 /// [`SimError`] for an invalid vehicle, gains or experiment.
-#[allow(clippy::too_many_arguments)]
 pub fn validate_with(
     label: &str,
     vehicle: &Vehicle,
     gains: &Gains,
     class: ControllerClass,
-    mi: &ReferenceModel,
-    mo: &ReferenceModel,
+    models: (&ReferenceModel, &ReferenceModel),
     seed: u64,
     opts: &Options,
 ) -> Result<Validation, SimError> {
     let ap = Autopilot::new(*gains, class);
-    validate_autopilot(label, vehicle, &ap, (mi, mo), seed, opts)
+    validate_autopilot(label, vehicle, &ap, models, seed, opts)
 }
 
 /// Flies `opts.experiment` with the autopilot `ap`, scores roll and pitch against `models`
@@ -955,8 +952,7 @@ mod tests {
                 &v,
                 &Gains::baseline(),
                 class,
-                &mi,
-                &mo,
+                (&mi, &mo),
                 1,
                 &Options::default(),
             )
@@ -978,8 +974,7 @@ mod tests {
             &v,
             &Gains::baseline(),
             ControllerClass::Px4,
-            &mi,
-            &mo,
+            (&mi, &mo),
             1,
             &hover,
         )
@@ -1002,8 +997,7 @@ mod tests {
             &v,
             &g,
             ControllerClass::Px4,
-            &mi,
-            &mo,
+            (&mi, &mo),
             1,
             &Options::default(),
         )
