@@ -191,9 +191,9 @@ fn modes<'a>(input: &'a ReportInput) -> [(&'static str, &'a Result<TunedMode, St
 
 fn summary(input: &ReportInput) -> Section {
     let mut sec = Section::new("summary", "Summary");
-    let mut t = Table {
-        caption: "Tunings".into(),
-        header: [
+    let mut t = Table::new(
+        "Tunings",
+        &[
             "mode",
             "outcome",
             "windows",
@@ -201,12 +201,9 @@ fn summary(input: &ReportInput) -> Section {
             "worst condition",
             "inner residual RMS",
             "outer loop",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, false, true, true, true, true, false],
-        ..Table::default()
-    };
+        ],
+        &[false, false, true, true, true, true, false],
+    );
     for (name, m) in modes(input) {
         t.rows.push(match m {
             Ok(m) => {
@@ -259,7 +256,7 @@ fn spans(input: &ReportInput) -> Vec<Span> {
             Some(Span {
                 x0: a,
                 x1: b,
-                label: format!("{} · {}", w.axis.map_or("both", Axis::name), w.source),
+                label: format!("{} · {}", Axis::label(w.axis), w.source),
                 kind,
             })
         })
@@ -274,7 +271,7 @@ fn spans(input: &ReportInput) -> Vec<Span> {
                     Some(Span {
                         x0: *s.time_s.get(f.first)?,
                         x1: *s.time_s.get(f.last)?,
-                        label: format!("{} · {}", f.axis.map_or("both", Axis::name), f.rule),
+                        label: format!("{} · {}", Axis::label(f.axis), f.rule),
                         kind: SpanKind::Detected,
                     })
                 }),
@@ -292,7 +289,7 @@ fn refused_spans<'a>(
         Some(Span {
             x0: *s.time_s.get(r.first)? - t0,
             x1: *s.time_s.get(r.last)? - t0,
-            label: format!("refused: {} {}", r.axis.map_or("both", Axis::name), r.rule),
+            label: format!("refused: {} {}", Axis::label(r.axis), r.rule),
             kind: SpanKind::Refused,
         })
     })
@@ -325,7 +322,7 @@ fn refused_table(caption: &str, rows: &[(Option<&str>, &Signals, &Rejected)]) ->
             row.push(flight.unwrap_or("").to_string());
         }
         row.extend([
-            r.axis.map_or("both", Axis::name).to_string(),
+            Axis::label(r.axis).to_string(),
             r.rule.to_string(),
             format!("{}–{}", time(r.first), time(r.last)),
             (r.last.saturating_sub(r.first) + 1).to_string(),
@@ -363,9 +360,9 @@ fn flight_section(input: &ReportInput) -> Section {
 /// The candidate windows, with which fits used them.
 fn windows_table(input: &ReportInput) -> Table {
     let s = input.signals;
-    let mut t = Table {
-        caption: "Windows".into(),
-        header: [
+    let mut t = Table::new(
+        "Windows",
+        &[
             "axis",
             "found by",
             "start (s)",
@@ -373,12 +370,9 @@ fn windows_table(input: &ReportInput) -> Table {
             "samples",
             "SISO",
             "MIMO",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, false, true, true, true, false, false],
-        ..Table::default()
-    };
+        ],
+        &[false, false, true, true, true, false, false],
+    );
     for w in &input.candidates {
         let (Some(a), Some(b)) = (s.time_s.get(w.first), s.time_s.get(w.last)) else {
             continue;
@@ -396,7 +390,7 @@ fn windows_table(input: &ReportInput) -> Table {
             Err(_) => "-",
         };
         t.rows.push(vec![
-            w.axis.map_or("both", Axis::name).to_string(),
+            Axis::label(w.axis).to_string(),
             w.source.clone(),
             format!("{a:.3}"),
             format!("{b:.3}"),
@@ -420,9 +414,9 @@ fn detected_table(input: &ReportInput) -> Option<Table> {
     if detected.is_empty() {
         return None;
     }
-    let mut t = Table {
-        caption: "Manoeuvres detected (as `vrft windows` lists them; green in the plots)".into(),
-        header: [
+    let mut t = Table::new(
+        "Manoeuvres detected (as `vrft windows` lists them; green in the plots)",
+        &[
             "axis",
             "shape",
             "span (s)",
@@ -431,18 +425,15 @@ fn detected_table(input: &ReportInput) -> Option<Table> {
             "period (s)",
             "trim (deg)",
             "confidence",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, false, true, true, true, true, true, true],
-        ..Table::default()
-    };
+        ],
+        &[false, false, true, true, true, true, true, true],
+    );
     for f in detected {
         let time = |k: usize| s.time_s.get(k).map_or("?".into(), |v| format!("{v:.3}"));
         let opt =
             |v: Option<f64>, k: f64, p: usize| v.map_or("-".into(), |v| format!("{:.*}", p, v * k));
         t.rows.push(vec![
-            f.axis.map_or("both", Axis::name).to_string(),
+            Axis::label(f.axis).to_string(),
             f.rule.to_string(),
             format!("{}–{}", time(f.first), time(f.last)),
             (f.last.saturating_sub(f.first) + 1).to_string(),
@@ -455,6 +446,9 @@ fn detected_table(input: &ReportInput) -> Option<Table> {
     Some(t)
 }
 
+/// One series of a time plot: label, values, colour, dashed.
+type Trace = (String, Vec<f64>, &'static str, bool);
+
 /// The attitude, rate and moment plots of each axis, with the windows shaded.
 fn series_figures(sec: &mut Section, s: &Signals, spans: &[Span]) {
     let time = s.time_s.clone();
@@ -462,65 +456,41 @@ fn series_figures(sec: &mut Section, s: &Signals, spans: &[Span]) {
         let name = ax.name();
         let sym = if ax == Axis::Roll { "φ" } else { "ϑ" };
         let rate = if ax == Axis::Roll { "p" } else { "q" };
-        let mut p = Plot::new(&format!("{name}: attitude"), "time (s)", "angle (deg)")
-            .styled_line(
-                &format!("{name}_sp {sym}_o"),
-                time.clone(),
-                scaled(s.get(ax.angle_sp()), DEG),
-                INK,
-                true,
-            )
-            .styled_line(
-                &format!("{name} {sym}"),
-                time.clone(),
-                scaled(s.get(ax.angle()), DEG),
+        let deg = |c: Channel| scaled(s.get(c), DEG);
+        let raw = |c: Channel| s.get(c).to_vec();
+        // two traces per figure, in figure order
+        let traces: [Trace; 6] = [
+            (format!("{name}_sp {sym}_o"), deg(ax.angle_sp()), INK, true),
+            (format!("{name} {sym}"), deg(ax.angle()), MEASURED, false),
+            (format!("{name}_rate_sp"), deg(ax.rate_sp()), INK, true),
+            (
+                format!("{name}_rate {rate}"),
+                deg(ax.rate()),
                 MEASURED,
                 false,
-            );
-        p.spans = spans.to_vec();
-        sec.figure(
-            &format!("{name}_attitude"),
-            p,
+            ),
+            (format!("{name}_cmd u"), raw(ax.cmd()), MEASURED, false),
+            (format!("{name}_exc ū"), raw(ax.exc()), EXCITATION, false),
+        ];
+        let figures = [
+            ("attitude", "attitude", "angle (deg)"),
+            ("rate", "body rate", "rate (deg/s)"),
+            ("moment", "moment command", "moment (normalised)"),
+        ];
+        let captions = [
             format!("Measured {name} angle and its set-point (outer loop: y_o and r_o)."),
-        );
-        let mut p = Plot::new(&format!("{name}: body rate"), "time (s)", "rate (deg/s)")
-            .styled_line(
-                &format!("{name}_rate_sp"),
-                time.clone(),
-                scaled(s.get(ax.rate_sp()), DEG),
-                INK,
-                true,
-            )
-            .styled_line(
-                &format!("{name}_rate {rate}"),
-                time.clone(),
-                scaled(s.get(ax.rate()), DEG),
-                MEASURED,
-                false,
-            );
-        p.spans = spans.to_vec();
-        sec.figure(&format!("{name}_rate"), p, format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."));
-        let mut p = Plot::new(
-            &format!("{name}: moment command"),
-            "time (s)",
-            "moment (normalised)",
-        )
-        .styled_line(
-            &format!("{name}_cmd u"),
-            time.clone(),
-            s.get(ax.cmd()).to_vec(),
-            MEASURED,
-            false,
-        )
-        .styled_line(
-            &format!("{name}_exc ū"),
-            time.clone(),
-            s.get(ax.exc()).to_vec(),
-            EXCITATION,
-            false,
-        );
-        p.spans = spans.to_vec();
-        sec.figure(&format!("{name}_moment"), p, format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."));
+            format!("Measured {name} rate and the rate set-point the outer loop sent (inner loop: y_i and r_i)."),
+            format!("Total {name} moment command to the mixer (controller output plus excitation; 1 = the largest moment the mixer gives) and the injected excitation alone."),
+        ];
+        let mut traces = traces.into_iter();
+        for ((stem, what, unit), caption) in figures.into_iter().zip(captions) {
+            let mut p = Plot::new(&format!("{name}: {what}"), "time (s)", unit);
+            for (label, y, color, dashed) in traces.by_ref().take(2) {
+                p = p.styled_line(&label, time.clone(), y, color, dashed);
+            }
+            p.spans = spans.to_vec();
+            sec.figure(&format!("{name}_{stem}"), p, caption);
+        }
     }
 }
 
@@ -529,9 +499,9 @@ fn excitation_section(input: &ReportInput) -> Section {
     let mut sec = Section::new("excitation", "The excitation");
     sec.para("VRFT identifies the controller from how the loop answered the excitation, so the gains are only as good as the band the excitation covered. Per axis: the injected excitation around the axis's windows, then its power spectral density with that of the total moment command (Welch: Hann windows, 50 % overlap, mean removed; one-sided, so the area under the curve is the signal's mean square). The gains are trustworthy up to about the frequency where the excitation's spectrum falls into the noise; the reference models' bandwidths (ω in rad/s, divide by 2π for Hz) should sit well inside that band.");
     let spans = spans(input);
-    let mut t = Table {
-        caption: "Excitation per axis (over the axis's windows)".into(),
-        header: [
+    let mut t = Table::new(
+        "Excitation per axis (over the axis's windows)",
+        &[
             "axis",
             "windows",
             "samples",
@@ -539,12 +509,9 @@ fn excitation_section(input: &ReportInput) -> Section {
             "command RMS",
             "PSD segments",
             "resolution (Hz)",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, true, true, true, true, true, true],
-        ..Table::default()
-    };
+        ],
+        &[false, true, true, true, true, true, true],
+    );
     for ax in Axis::BOTH {
         let (ranges, whole) = axis_ranges(input, ax);
         let (exc, cmd) = (s.get(ax.exc()), s.get(ax.cmd()));
@@ -786,21 +753,11 @@ fn gains_section(input: &ReportInput) -> Section {
     let mut sec = Section::new("gains", "Gains");
     sec.para("The tuned cascade (METHOD §3): outer rate_sp = K_P^O (att_sp − att); inner PID on the rate error. Entry row←column: e.g. roll←pitch is the roll moment produced by a pitch error. SISO gains are diagonal; MIMO adds the cross terms, which stock PX4 and ArduPilot firmware cannot fly (a MIMO parameter file keeps the diagonal). Values to six significant digits, as `vrft tune --format json` gives them in full.");
     for (name, m) in modes(input) {
-        let mut t = Table {
-            caption: format!("{name} gains"),
-            header: [
-                "gain",
-                "unit",
-                "roll←roll",
-                "roll←pitch",
-                "pitch←roll",
-                "pitch←pitch",
-            ]
-            .map(String::from)
-            .to_vec(),
-            numeric: vec![false, false, true, true, true, true],
-            ..Table::default()
-        };
+        let mut t = Table::new(
+            format!("{name} gains"),
+            &super::text::GAINS_HEADER,
+            &[false, false, true, true, true, true],
+        );
         match m {
             Ok(m) => {
                 let hw = m.report.half_widths();
@@ -842,15 +799,14 @@ fn gains_section(input: &ReportInput) -> Section {
     });
     if let Some(lc) = logged {
         if let Some(g) = &lc.gains {
-            let mut t = Table {
-                caption: format!(
+            let mut t = Table::new(
+                format!(
                     "The controller in the log ({:?} parameters), as cascade gains",
                     lc.autopilot
                 ),
-                header: ["gain", "roll", "pitch"].map(String::from).to_vec(),
-                numeric: vec![false, true, true],
-                ..Table::default()
-            };
+                &["gain", "roll", "pitch"],
+                &[false, true, true],
+            );
             for (name, v) in [
                 ("K_P^O", g.outer_p),
                 ("K_P^I", Some(g.inner_p)),
@@ -872,21 +828,18 @@ fn models_section(input: &ReportInput) -> Option<Section> {
     let m = input.mimo.as_ref().or(input.siso.as_ref()).ok()?;
     let mut sec = Section::new("models", "Reference models");
     sec.para("The closed-loop responses the tuning aims at (METHOD §2): M(z) is the zero-order-hold discretisation of ω²/(s² + 2ζωs + ω²) times z^-d, unit DC gain. M_i is the rate loop's target, M_o the attitude loop's. Coefficients are of z^0, z^-1, … .");
-    let mut t = Table {
-        caption: "Models".into(),
-        header: [
+    let mut t = Table::new(
+        "Models",
+        &[
             "model",
             "ω (rad/s)",
             "ζ",
             "delay (samples)",
             "numerator",
             "denominator",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![false, true, true, true, false, false],
-        ..Table::default()
-    };
+        ],
+        &[false, true, true, true, false, false],
+    );
     let coeffs = |v: &[f64]| {
         v.iter()
             .map(|x| fmt_sig(*x, 7))
@@ -988,9 +941,11 @@ fn doublet_section(id: &str, title: &str, explain: &str, flights: &[&DoubletFlig
 
 /// The doublet scores: one row per manoeuvre and one per axis mean, for every flight.
 fn doublet_table(flights: &[&DoubletFlight]) -> Table {
-    let mut t = Table {
-        caption: "Doublet scores".into(),
-        header: [
+    let mut numeric = [true; 12];
+    numeric[..4].fill(false);
+    let mut t = Table::new(
+        "Doublet scores",
+        &[
             "controller",
             "source",
             "axis",
@@ -1003,14 +958,9 @@ fn doublet_table(flights: &[&DoubletFlight]) -> Table {
             "J_r (rad²)",
             "coupling RMS (rad)",
             "coupling RMS (deg)",
-        ]
-        .map(String::from)
-        .to_vec(),
-        numeric: vec![
-            false, false, false, false, true, true, true, true, true, true, true, true,
         ],
-        ..Table::default()
-    };
+        &numeric,
+    );
     for f in flights {
         match &f.data {
             Ok(d) => score_rows(&mut t.rows, f, &d.evaluation),

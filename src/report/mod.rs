@@ -114,6 +114,19 @@ pub struct GainsReport {
     pub yaw: Option<crate::vrft::controller::YawGains>,
 }
 
+impl GainsReport {
+    /// Cascade gains (the outer loop defined, no yaw) as rows.
+    pub fn of(g: &crate::vrft::Gains) -> GainsReport {
+        GainsReport {
+            outer_p: Some(mat_to_rows(&g.outer_p)),
+            inner_p: mat_to_rows(&g.inner_p),
+            inner_i: mat_to_rows(&g.inner_i),
+            inner_d: mat_to_rows(&g.inner_d),
+            yaw: None,
+        }
+    }
+}
+
 /// The 95 % interval of every entry of a gain matrix.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct IntervalRows {
@@ -317,13 +330,7 @@ impl LogControllerReport {
         LogControllerReport {
             autopilot: c.autopilot,
             params: c.params.clone(),
-            gains: c.gains.as_ref().map(|g| GainsReport {
-                outer_p: Some(mat_to_rows(&g.outer_p)),
-                inner_p: mat_to_rows(&g.inner_p),
-                inner_i: mat_to_rows(&g.inner_i),
-                inner_d: mat_to_rows(&g.inner_d),
-                yaw: None,
-            }),
+            gains: c.gains.as_ref().map(GainsReport::of),
         }
     }
 }
@@ -456,11 +463,22 @@ impl RejectedReport {
         }
     }
 
+    /// Axis, rule and span, as a list item names the refusal: `roll doublet 1.000–2.000 s`.
+    pub(crate) fn span(&self) -> String {
+        format!(
+            "{} {} {:.3}–{:.3} s",
+            Axis::label(self.axis),
+            self.rule,
+            self.start_s,
+            self.end_s
+        )
+    }
+
     /// The refusal as a terminal line: axis, rule (padded to `rule_width`), span and why.
     pub(crate) fn line(&self, rule_width: usize) -> String {
         format!(
             "  {:<6} {:<rule_width$} {:>10.3} {:>10.3}  {}",
-            self.axis.map_or("both", |a| a.name()),
+            Axis::label(self.axis),
             self.rule,
             self.start_s,
             self.end_s,
@@ -483,13 +501,7 @@ impl FlyingController {
     pub fn new(source: String, g: &crate::vrft::Gains) -> FlyingController {
         FlyingController {
             source,
-            gains: GainsReport {
-                outer_p: Some(mat_to_rows(&g.outer_p)),
-                inner_p: mat_to_rows(&g.inner_p),
-                inner_i: mat_to_rows(&g.inner_i),
-                inner_d: mat_to_rows(&g.inner_d),
-                yaw: None,
-            },
+            gains: GainsReport::of(g),
         }
     }
 }
@@ -564,12 +576,26 @@ pub enum RenderError {
 /// # Errors
 /// [`RenderError`] when serialisation fails (it does not for finite reports).
 pub fn render_tune(r: &TuneReport, f: Format) -> Result<String, RenderError> {
+    render(
+        r,
+        f,
+        [text::tune_csv, text::tune_markdown, text::tune_table],
+    )
+}
+
+/// `r` in format `f`: JSON and TOML by serde, CSV, Markdown and the terminal table by `text`'s
+/// three renderers (in that order).
+fn render<T: Serialize>(
+    r: &T,
+    f: Format,
+    text: [fn(&T) -> String; 3],
+) -> Result<String, RenderError> {
     Ok(match f {
         Format::Json => serde_json::to_string_pretty(r)? + "\n",
         Format::Toml => toml::to_string(r)?,
-        Format::Csv => text::tune_csv(r),
-        Format::Markdown => text::tune_markdown(r),
-        Format::Table => text::tune_table(r),
+        Format::Csv => text[0](r),
+        Format::Markdown => text[1](r),
+        Format::Table => text[2](r),
     })
 }
 
@@ -578,11 +604,9 @@ pub fn render_tune(r: &TuneReport, f: Format) -> Result<String, RenderError> {
 /// # Errors
 /// [`RenderError`] when serialisation fails.
 pub fn render_eval(r: &EvalReport, f: Format) -> Result<String, RenderError> {
-    Ok(match f {
-        Format::Json => serde_json::to_string_pretty(r)? + "\n",
-        Format::Toml => toml::to_string(r)?,
-        Format::Csv => text::eval_csv(r),
-        Format::Markdown => text::eval_markdown(r),
-        Format::Table => text::eval_table(r),
-    })
+    render(
+        r,
+        f,
+        [text::eval_csv, text::eval_markdown, text::eval_table],
+    )
 }
