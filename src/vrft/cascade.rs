@@ -9,7 +9,7 @@ use nalgebra::{Matrix2, Matrix4};
 use super::controller::{ControllerClass, Mat2};
 use super::intervals::{CrossTermChoice, GainIntervals};
 use super::reference::{ReferenceError, ReferenceModel};
-use super::solver::{solve_iv_masked, solve_ols_masked, Block, Fit, SolveError, Weight};
+use super::solver::{solve_iv, solve_ols, Block, Fit, SolveError, Weight};
 use crate::signals::{Axis, Channel, Signals};
 use crate::units::Seconds;
 use crate::warning::Warning;
@@ -709,8 +709,8 @@ impl Ctx<'_> {
         fixed: &[bool],
     ) -> Result<Fit, SolveError> {
         match self.opts.instrument {
-            Instrument::None => solve_ols_masked(blocks, m, p, names, fixed),
-            _ => solve_iv_masked(blocks, m, p, self.opts.lag, self.opts.weight, names, fixed),
+            Instrument::None => solve_ols(blocks, m, p, names, fixed),
+            _ => solve_iv(blocks, m, p, self.opts.lag, self.opts.weight, names, fixed),
         }
     }
 
@@ -951,7 +951,7 @@ impl<'a> Prepared<'a> {
     }
 
     /// The inner loop for `mi` with every diagonal gain ≥ 0 (METHOD §13): an active set on the
-    /// same IV problem, the gains held at 0 fixed by [`solve_iv_masked`]. Not available with
+    /// same IV problem, the gains held at 0 fixed by [`solve_iv`]. Not available with
     /// `--instrument none`.
     ///
     /// # Errors
@@ -1235,7 +1235,7 @@ impl<'a> Prepared<'a> {
 
 /// `min ‖R θ − r‖` with `θ_k ≥ 0` for k in `diag` (θ = vec Θ): the most negative free entry is
 /// held at 0 next, and a held one is released when it comes out positive with the others held
-/// (Lawson and Hanson's rule), each step one [`solve_iv_masked`].
+/// (Lawson and Hanson's rule), each step one [`solve_iv`].
 pub(super) fn active_set(
     ctx: &Ctx,
     blocks: &[Block],
@@ -1250,7 +1250,7 @@ pub(super) fn active_set(
     let o = ctx.opts;
     let solve = |held: &[usize]| {
         let mask: Vec<bool> = (0..m * p).map(|k| held.contains(&k)).collect();
-        solve_iv_masked(blocks, m, p, o.lag, o.weight, names, &mask)
+        solve_iv(blocks, m, p, o.lag, o.weight, names, &mask)
     };
     let value = |f: &Fit, k: usize| f.theta[(k % m, k / m)];
     let mut held: Vec<usize> = Vec::new();

@@ -371,7 +371,12 @@ fn scaled_lstsq(
     Ok((x, condition))
 }
 
-/// The extended-IV estimate of Θ (m × p) from the blocks (METHOD §6).
+/// The extended-IV estimate of Θ (m × p) from the blocks (METHOD §6), with the entries marked in
+/// `fixed` held at exactly 0: the IV problem `min ‖W^-1/2 (R_F θ_F − r)‖` with the columns of R
+/// that belong to the fixed entries removed (column scaling and QR on what is left; with
+/// `Weight::Residual` both steps are masked). `fixed` is indexed like θ = vec Θ, entry (a, j) of
+/// Θ at `j * m + a`; it is empty (nothing fixed: the full problem) or m·p long. `names` is called
+/// with the full θ index. With every entry fixed, Θ = 0 and the condition number is 1.
 ///
 /// Preconditions: every block has m target and p regressor channels, ms instrument channels with
 /// `lag` prepended samples, and `first ≥ 0`, `first + count + lag ≤ n`.
@@ -381,27 +386,6 @@ fn scaled_lstsq(
 /// is singular.
 #[track_caller]
 pub fn solve_iv(
-    blocks: &[Block],
-    m: usize,
-    p: usize,
-    lag: usize,
-    weight: Weight,
-    names: &dyn Fn(usize) -> String,
-) -> Result<Fit, SolveError> {
-    solve_iv_masked(blocks, m, p, lag, weight, names, &[])
-}
-
-/// The extended-IV estimate of Θ (m × p) with the entries marked in `fixed` held at exactly 0:
-/// the same IV problem `min ‖W^-1/2 (R_F θ_F − r)‖` with the columns of R that belong to the
-/// fixed entries removed (column scaling and QR as [`solve_iv`]; with `Weight::Residual` both
-/// steps are masked). `fixed` is indexed like θ = vec Θ, entry (a, j) of Θ at `j * m + a`; it
-/// is empty (nothing fixed, exactly [`solve_iv`]) or m·p long. `names` is called with the full
-/// θ index. With every entry fixed, Θ = 0 and the condition number is 1.
-///
-/// # Errors
-/// As [`solve_iv`], for the reduced problem.
-#[track_caller]
-pub fn solve_iv_masked(
     blocks: &[Block],
     m: usize,
     p: usize,
@@ -779,26 +763,13 @@ fn unvec(x: &DMatrix<f64>, free: &[usize], m: usize, p: usize) -> DMatrix<f64> {
 }
 
 /// Ordinary least squares of Θ (m × p) over the stacked equations, by a tall-skinny QR
-/// (`--instrument none`).
+/// (`--instrument none`), with the entries marked in `fixed` (indexed as in [`solve_iv`]; empty:
+/// nothing fixed) held at exactly 0: each output's least-squares problem without the fixed
+/// entries' regressors (the outputs decouple), from the same QR.
 ///
 /// # Errors
 /// [`SolveError`] when there are too few equations or the scaled regressor is rank-deficient.
 pub fn solve_ols(
-    blocks: &[Block],
-    m: usize,
-    p: usize,
-    names: &dyn Fn(usize) -> String,
-) -> Result<Fit, SolveError> {
-    solve_ols_masked(blocks, m, p, names, &[])
-}
-
-/// [`solve_ols`] with the entries marked in `fixed` (indexed as in [`solve_iv_masked`]) held at
-/// exactly 0: each output's least-squares problem without the fixed entries' regressors (the
-/// outputs decouple), from the same tall-skinny QR. An empty mask is [`solve_ols`] exactly.
-///
-/// # Errors
-/// As [`solve_ols`].
-pub fn solve_ols_masked(
     blocks: &[Block],
     m: usize,
     p: usize,
@@ -966,6 +937,7 @@ mod tests {
             lag,
             Weight::Identity,
             &names,
+            &[],
         )
         .unwrap();
         assert!((&fit.theta - &theta).norm() < 1e-10, "{}", fit.theta);
@@ -979,11 +951,11 @@ mod tests {
             }
         }
         for weight in [Weight::Identity, Weight::Residual] {
-            let f = solve_iv(&[noisy.clone()], 2, 3, lag, weight, &names).unwrap();
+            let f = solve_iv(&[noisy.clone()], 2, 3, lag, weight, &names, &[]).unwrap();
             assert!((&f.theta - &theta).norm() < 0.05, "{weight:?}: {}", f.theta);
             assert!((f.residual_rms - 0.05 / 3f64.sqrt()).abs() < 0.005);
         }
-        let ols = solve_ols(&[b], 2, 3, &names).unwrap();
+        let ols = solve_ols(&[b], 2, 3, &names, &[]).unwrap();
         assert!((&ols.theta - &theta).norm() < 1e-10);
     }
 
@@ -1026,8 +998,8 @@ mod tests {
     fn an_empty_or_all_free_mask_is_the_unmasked_solve_bit_for_bit() {
         let b = noisy_problem(2000, 3);
         for weight in [Weight::Identity, Weight::Residual] {
-            let full = solve_iv(std::slice::from_ref(&b), 2, 3, 3, weight, &names).unwrap();
-            let free = solve_iv_masked(
+            let full = solve_iv(std::slice::from_ref(&b), 2, 3, 3, weight, &names, &[]).unwrap();
+            let free = solve_iv(
                 std::slice::from_ref(&b),
                 2,
                 3,
@@ -1052,8 +1024,8 @@ mod tests {
         let mask = [false, false, true, true, false, false];
         for weight in [Weight::Identity, Weight::Residual] {
             let masked =
-                solve_iv_masked(std::slice::from_ref(&b), 2, 3, 3, weight, &names, &mask).unwrap();
-            let small = solve_iv(&[reduced.clone()], 2, 2, 3, weight, &names).unwrap();
+                solve_iv(std::slice::from_ref(&b), 2, 3, 3, weight, &names, &mask).unwrap();
+            let small = solve_iv(&[reduced.clone()], 2, 2, 3, weight, &names, &[]).unwrap();
             assert_eq!(
                 masked
                     .theta
@@ -1083,7 +1055,7 @@ mod tests {
         let mut mask = [false; 6];
         mask[1] = true;
         mask[4] = true;
-        let fit = solve_iv_masked(
+        let fit = solve_iv(
             std::slice::from_ref(&b),
             2,
             3,
@@ -1108,7 +1080,7 @@ mod tests {
                 assert!(g.abs() < 1e-12 * scale, "free column {k}: {g}");
             }
         }
-        let all = solve_iv_masked(
+        let all = solve_iv(
             &[noisy_problem(n, lag)],
             2,
             3,
@@ -1136,9 +1108,9 @@ mod tests {
             for rep in 0..reps {
                 let b = noisy_problem_seeded(n, lag, 1000 + 7 * rep, 0.7, 0.0);
                 let blocks = [b];
-                let fit = solve_iv_masked(&blocks, 2, 3, lag, weight, &names, fixed).unwrap();
+                let fit = solve_iv(&blocks, 2, 3, lag, weight, &names, fixed).unwrap();
                 let fit = if ols {
-                    solve_ols_masked(&blocks, 2, 3, &names, fixed).unwrap()
+                    solve_ols(&blocks, 2, 3, &names, fixed).unwrap()
                 } else {
                     fit
                 };
@@ -1185,12 +1157,12 @@ mod tests {
     #[test]
     fn masked_least_squares_equals_the_fit_without_those_regressors() {
         let b = noisy_problem(2000, 3);
-        let full = solve_ols(std::slice::from_ref(&b), 2, 3, &names).unwrap();
-        let free = solve_ols_masked(std::slice::from_ref(&b), 2, 3, &names, &[false; 6]).unwrap();
+        let full = solve_ols(std::slice::from_ref(&b), 2, 3, &names, &[]).unwrap();
+        let free = solve_ols(std::slice::from_ref(&b), 2, 3, &names, &[false; 6]).unwrap();
         assert_eq!(bits(&full.theta), bits(&free.theta));
         let mut reduced = b.clone();
         reduced.psi.remove(0);
-        let masked = solve_ols_masked(
+        let masked = solve_ols(
             &[b],
             2,
             3,
@@ -1198,7 +1170,7 @@ mod tests {
             &[true, true, false, false, false, false],
         );
         let masked = masked.unwrap();
-        let small = solve_ols(&[reduced], 2, 2, &names).unwrap();
+        let small = solve_ols(&[reduced], 2, 2, &names, &[]).unwrap();
         assert_eq!(
             masked
                 .theta
@@ -1224,7 +1196,7 @@ mod tests {
             first: 0,
             count: n,
         };
-        let fit = solve_ols(&[b], 1, 4, &names).unwrap();
+        let fit = solve_ols(&[b], 1, 4, &names, &[]).unwrap();
         // Ψ^T (y − Ψ θ) = 0
         for j in 0..4 {
             let g: f64 = (0..n)
@@ -1247,7 +1219,7 @@ mod tests {
             first: 0,
             count: n - 2,
         };
-        let e = solve_iv(&[b], 1, 2, 2, Weight::Identity, &names).unwrap_err();
+        let e = solve_iv(&[b], 1, 2, 2, Weight::Identity, &names, &[]).unwrap_err();
         match e {
             SolveError::RankDeficient { hint, .. } => assert!(hint.contains("theta[1]"), "{hint}"),
             other => panic!("{other:?}"),
