@@ -399,16 +399,11 @@ pub fn solve_iv(
         "mask of {} entries for {m}x{p} gains",
         fixed.len()
     );
-    let n: usize = blocks.iter().map(|b| b.count).sum();
-    if n == 0 {
-        return Err(SolveError::NoEquations);
-    }
+    let n = equations(blocks)?;
     for b in blocks {
         assert!(b.y.len() == m && b.psi.len() == p, "block shape");
     }
-    let free: Vec<usize> = (0..m * p)
-        .filter(|&k| !fixed.get(k).unwrap_or(&false))
-        .collect();
+    let free = free_entries(m * p, fixed);
     let q = instrument_rows(blocks, lag);
     let (big_r, r) = iv_moments(blocks, m, p, lag, n);
     let big_r = keep_columns(big_r, &free);
@@ -424,13 +419,35 @@ pub fn solve_iv(
             (unvec(&x2, &free, m, p), cond2)
         }
     };
-    let residual_rms = residual_rms(blocks, &theta);
-    Ok(Fit {
-        theta,
-        equations: n,
-        condition,
-        residual_rms,
-    })
+    Ok(Fit::of(blocks, theta, n, condition))
+}
+
+/// The number of equations the blocks give; none at all is an error.
+fn equations(blocks: &[Block]) -> Result<usize, SolveError> {
+    match blocks.iter().map(|b| b.count).sum() {
+        0 => Err(SolveError::NoEquations),
+        n => Ok(n),
+    }
+}
+
+/// The indices of θ = vec Θ (of `len` entries) that `fixed` does not hold at 0.
+fn free_entries(len: usize, fixed: &[bool]) -> Vec<usize> {
+    (0..len)
+        .filter(|&k| !fixed.get(k).unwrap_or(&false))
+        .collect()
+}
+
+impl Fit {
+    /// The fit of Θ from `equations` equations of the blocks, with its residual RMS.
+    fn of(blocks: &[Block], theta: DMatrix<f64>, equations: usize, condition: f64) -> Fit {
+        let residual_rms = residual_rms(blocks, &theta);
+        Fit {
+            theta,
+            equations,
+            condition,
+            residual_rms,
+        }
+    }
 }
 
 /// R = (C ⊗ I_m)/N (qm × pm) and r = vec(E)/N (qm × 1) of METHOD §6: rows (i, a) → i·m + a,
@@ -515,13 +532,8 @@ pub fn influence(
     ols: bool,
 ) -> Result<DMatrix<f64>, SolveError> {
     let (m, p) = theta.shape();
-    let n: usize = blocks.iter().map(|b| b.count).sum();
-    if n == 0 {
-        return Err(SolveError::NoEquations);
-    }
-    let free: Vec<usize> = (0..m * p)
-        .filter(|&k| !fixed.get(k).unwrap_or(&false))
-        .collect();
+    let n = equations(blocks)?;
+    let free = free_entries(m * p, fixed);
     let a = if ols {
         ols_sensitivity(blocks, m, p, n, &free)?
     } else {
@@ -777,10 +789,7 @@ pub fn solve_ols(
     fixed: &[bool],
 ) -> Result<Fit, SolveError> {
     assert!(fixed.is_empty() || fixed.len() == m * p, "mask length");
-    let n: usize = blocks.iter().map(|b| b.count).sum();
-    if n == 0 {
-        return Err(SolveError::NoEquations);
-    }
+    let n = equations(blocks)?;
     if n < p {
         return Err(SolveError::TooFewEquations {
             equations: n * m,
@@ -836,13 +845,7 @@ pub fn solve_ols(
         let (z, condition) = scaled_lstsq(&r_acc, &c_acc, &names_k)?;
         (z.transpose(), condition)
     };
-    let residual_rms = residual_rms(blocks, &theta);
-    Ok(Fit {
-        theta,
-        equations: n,
-        condition,
-        residual_rms,
-    })
+    Ok(Fit::of(blocks, theta, n, condition))
 }
 
 /// Per output a, `min ‖R_acc[:, F_a] θ_a − (Qᵀy)_a‖` over the free regressors F_a; the largest
