@@ -116,16 +116,33 @@ fn median_rate(median: Option<f64>) -> Option<f64> {
 type Spans = Vec<(Option<f64>, Option<(f64, f64, usize)>)>;
 
 fn spans(raw: &RawSignals) -> Spans {
-    Channel::ALL
+    let series: Vec<Option<&Series>> = Channel::ALL.iter().map(|&c| raw.get(c)).collect();
+    // the channels of one message share its stamps: each distinct stamp vector is measured
+    // once, the distinct ones side by side on the machine's cores
+    let mut distinct: Vec<&Series> = Vec::new();
+    let slot: Vec<Option<usize>> = series
         .iter()
-        .map(|&c| {
-            let Some(s) = raw.get(c) else {
-                return (None, None);
-            };
-            let m = s.median_interval();
-            (m, robust_span(s, m))
+        .map(|s| {
+            let s = (*s)?;
+            let at = distinct.iter().position(|d| same_stamps(&d.t, &s.t));
+            Some(at.unwrap_or_else(|| {
+                distinct.push(s);
+                distinct.len() - 1
+            }))
         })
+        .collect();
+    let measured = crate::parallel::map(&distinct, |s| {
+        let m = s.median_interval();
+        (m, robust_span(s, m))
+    });
+    slot.iter()
+        .map(|k| k.map_or((None, None), |k| measured[k]))
         .collect()
+}
+
+/// True when two stamp vectors hold the same values bit for bit.
+fn same_stamps(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
 }
 
 /// The span of a series without the few samples at either end that lie apart from the rest (a

@@ -249,6 +249,9 @@ pub struct Mapped {
     pub sources: [Option<(Message, usize)>; Channel::COUNT],
 }
 
+/// Degrees to radians.
+const DEG: f64 = std::f64::consts::PI / 180.0;
+
 fn push_some(s: &mut Series, t: f64, v: Option<f64>, scale: f64) {
     if let Some(v) = v {
         if v.is_finite() {
@@ -320,7 +323,14 @@ impl ArdupilotMapper {
     /// False for messages the mapper would drop unread (PIDR/PIDP once RATE has been seen), so
     /// that a reader can skip decoding them.
     pub fn wants(&self, msg: Message) -> bool {
-        !(self.rate_seen && matches!(msg, Message::PidRoll | Message::PidPitch | Message::PidYaw))
+        ArdupilotMapper::takes(self.rate_seen, msg)
+    }
+
+    /// [`ArdupilotMapper::wants`] for a reader that hands the mapper its records elsewhere (on
+    /// another thread) and keeps `rate_seen` itself: true until a `RATE` record has been pushed,
+    /// then false for PIDR/PIDP/PIDY.
+    pub fn takes(rate_seen: bool, msg: Message) -> bool {
+        !(rate_seen && matches!(msg, Message::PidRoll | Message::PidPitch | Message::PidYaw))
     }
 
     /// Takes one message: `t_s` its TimeUS in seconds, `v` the values of
@@ -328,7 +338,6 @@ impl ArdupilotMapper {
     /// units after FMTU/MULT scaling.
     pub fn push(&mut self, msg: Message, t_s: f64, v: &[Option<f64>]) {
         let f = |i: usize| v.get(i).copied().flatten();
-        let deg = std::f64::consts::PI / 180.0;
         match msg {
             Message::Att | Message::Ang => {
                 let dst = if msg == Message::Att {
@@ -337,87 +346,18 @@ impl ArdupilotMapper {
                     &mut self.ang
                 };
                 for (i, s) in dst.iter_mut().enumerate() {
-                    push_some(s, t_s, f(i), deg);
+                    push_some(s, t_s, f(i), DEG);
                 }
             }
-            Message::Rate => {
-                if !self.rate_seen {
-                    self.rate_seen = true;
-                    self.pid = Default::default();
-                }
-                for (i, s) in self.rate.iter_mut().enumerate() {
-                    let deg_field = i < 4 || i == 6 || i == 7;
-                    push_some(s, t_s, f(i), if deg_field { deg } else { 1.0 });
-                }
-            }
-            Message::PidRoll | Message::PidPitch | Message::PidYaw => {
-                if self.rate_seen {
-                    return;
-                }
-                let a = match msg {
-                    Message::PidRoll => 0,
-                    Message::PidPitch => 1,
-                    _ => 2,
-                };
-                let (Some(tar), Some(act)) = (f(0), f(1)) else {
-                    return;
-                };
-                let out: f64 = (2..7).filter_map(f).sum();
-                let dst = &mut self.pid[a];
-                push_some(&mut dst[0], t_s, Some(act), 1.0);
-                push_some(&mut dst[1], t_s, Some(tar), 1.0);
-                push_some(&mut dst[2], t_s, Some(out), 1.0);
-            }
-            Message::Sids => {
-                let s = SystemIdSettings {
-                    axis: as_u8(f(0)),
-                    magnitude: f(1),
-                    f_start_hz: f(2),
-                    f_stop_hz: f(3),
-                    t_fade_in: f(4),
-                    t_record: f(6),
-                    t_fade_out: f(7),
-                };
-                self.last_settings = Some(s);
-                let mode_start = if self.in_systemid { Some(t_s) } else { None };
-                match self.current.take() {
-                    Some(mut run) if run.samples.is_empty() => {
-                        run.settings = Some(s);
-                        self.current = Some(run);
-                    }
-                    other => {
-                        self.close(other);
-                        self.current = Some(Run {
-                            settings: Some(s),
-                            mode_start,
-                            ..Run::default()
-                        });
-                    }
-                }
-            }
+            Message::Rate => self.rate(t_s, &f),
+            Message::PidRoll => self.pid(0, t_s, &f),
+            Message::PidPitch => self.pid(1, t_s, &f),
+            Message::PidYaw => self.pid(2, t_s, &f),
+            Message::Sids => self.sids(t_s, &f),
             Message::Mode => {
-                let Some(m) = as_u8(f(0)) else { return };
-                let sysid = m == MODE_SYSTEMID && self.not_copter.is_none();
-                if sysid {
-                    match self.current.as_mut() {
-                        Some(run) if run.samples.is_empty() && run.mode_start.is_none() => {
-                            run.mode_start = Some(t_s);
-                        }
-                        _ => {
-                            let prev = self.current.take();
-                            self.close(prev);
-                            self.current = Some(Run {
-                                settings: self.last_settings,
-                                mode_start: Some(t_s),
-                                ..Run::default()
-                            });
-                        }
-                    }
-                } else if let Some(mut run) = self.current.take() {
-                    run.mode_end = Some(t_s);
-                    self.close(Some(run));
+                if let Some(m) = as_u8(f(0)) {
+                    self.mode(t_s, m);
                 }
-                self.in_systemid = sysid;
             }
             Message::Ev => self.event(t_s, as_u8(f(0))),
             Message::Arm => {
@@ -427,26 +367,116 @@ impl ArdupilotMapper {
                 }
             }
             Message::Sidd => {
-                let (Some(time), Some(targ)) = (f(0), f(1)) else {
-                    return;
-                };
-                if !(targ.is_finite() && time.is_finite()) {
-                    return;
+                if let (Some(time), Some(targ)) = (f(0), f(1)) {
+                    self.sidd(t_s, time, targ);
                 }
-                let restart = matches!(&self.current, Some(r) if !r.samples.is_empty() && time + 1e-6 < r.last_time);
-                if restart || self.current.is_none() {
+            }
+        }
+    }
+
+    /// A `RATE` record: the rates, their targets and the outputs; from the first one on the
+    /// PIDR/PIDP/PIDY series are dropped.
+    fn rate(&mut self, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+        if !self.rate_seen {
+            self.rate_seen = true;
+            self.pid = Default::default();
+        }
+        for (i, s) in self.rate.iter_mut().enumerate() {
+            let deg_field = i < 4 || i == 6 || i == 7;
+            push_some(s, t_s, f(i), if deg_field { DEG } else { 1.0 });
+        }
+    }
+
+    /// A `PIDR`/`PIDP`/`PIDY` record of axis `a` (0 roll, 1 pitch, 2 yaw), unless `RATE` is in
+    /// the log: Act, Tar, and the P+I+D+FF+DFF sum.
+    fn pid(&mut self, a: usize, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+        if self.rate_seen {
+            return;
+        }
+        let (Some(tar), Some(act)) = (f(0), f(1)) else {
+            return;
+        };
+        let out: f64 = (2..7).filter_map(f).sum();
+        let dst = &mut self.pid[a];
+        push_some(&mut dst[0], t_s, Some(act), 1.0);
+        push_some(&mut dst[1], t_s, Some(tar), 1.0);
+        push_some(&mut dst[2], t_s, Some(out), 1.0);
+    }
+
+    /// A `SIDS` record: the SystemID settings, for the run open (before its first sample) or
+    /// a new one.
+    fn sids(&mut self, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+        let s = SystemIdSettings {
+            axis: as_u8(f(0)),
+            magnitude: f(1),
+            f_start_hz: f(2),
+            f_stop_hz: f(3),
+            t_fade_in: f(4),
+            t_record: f(6),
+            t_fade_out: f(7),
+        };
+        self.last_settings = Some(s);
+        let mode_start = if self.in_systemid { Some(t_s) } else { None };
+        match self.current.take() {
+            Some(mut run) if run.samples.is_empty() => {
+                run.settings = Some(s);
+                self.current = Some(run);
+            }
+            other => {
+                self.close(other);
+                self.current = Some(Run {
+                    settings: Some(s),
+                    mode_start,
+                    ..Run::default()
+                });
+            }
+        }
+    }
+
+    /// A `MODE` record (mode number `m`): entering SystemID opens a run, leaving it closes one.
+    fn mode(&mut self, t_s: f64, m: u8) {
+        let sysid = m == MODE_SYSTEMID && self.not_copter.is_none();
+        if sysid {
+            match self.current.as_mut() {
+                Some(run) if run.samples.is_empty() && run.mode_start.is_none() => {
+                    run.mode_start = Some(t_s);
+                }
+                _ => {
                     let prev = self.current.take();
                     self.close(prev);
                     self.current = Some(Run {
                         settings: self.last_settings,
+                        mode_start: Some(t_s),
                         ..Run::default()
                     });
                 }
-                if let Some(run) = self.current.as_mut() {
-                    run.samples.push(t_s, targ);
-                    run.last_time = time;
-                }
             }
+        } else if let Some(mut run) = self.current.take() {
+            run.mode_end = Some(t_s);
+            self.close(Some(run));
+        }
+        self.in_systemid = sysid;
+    }
+
+    /// A `SIDD` sample (`time` the chirp's own clock, `targ` its target): a clock that runs
+    /// back starts a new run.
+    fn sidd(&mut self, t_s: f64, time: f64, targ: f64) {
+        if !(targ.is_finite() && time.is_finite()) {
+            return;
+        }
+        let restart =
+            matches!(&self.current, Some(r) if !r.samples.is_empty() && time + 1e-6 < r.last_time);
+        if restart || self.current.is_none() {
+            let prev = self.current.take();
+            self.close(prev);
+            self.current = Some(Run {
+                settings: self.last_settings,
+                ..Run::default()
+            });
+        }
+        if let Some(run) = self.current.as_mut() {
+            run.samples.push(t_s, targ);
+            run.last_time = time;
         }
     }
 
@@ -546,36 +576,33 @@ fn attitude(out: &mut Mapped, att: [Series; 6], ang: [Series; 6]) {
     } else {
         Message::Att
     };
-    for (i, c) in [
-        Channel::Roll,
-        Channel::Pitch,
-        Channel::RollSp,
-        Channel::PitchSp,
-        Channel::Yaw,
-        Channel::YawSp,
-    ]
-    .into_iter()
-    .enumerate()
-    {
-        if !att_src[i].is_empty() {
-            out.sources[c.index()] = Some((att_msg, i));
-        }
-    }
     let [roll, pitch, roll_sp, pitch_sp, mut yaw, mut yaw_sp] = att_src;
     // ArduPilot logs headings in 0-360 degrees
     for h in [&mut yaw, &mut yaw_sp] {
         h.y.iter_mut()
             .for_each(|y| *y = crate::signals::wrap_pi(*y));
     }
-    for (c, s) in [
-        (Channel::Roll, roll),
-        (Channel::Pitch, pitch),
-        (Channel::RollSp, roll_sp),
-        (Channel::PitchSp, pitch_sp),
-        (Channel::Yaw, yaw),
-        (Channel::YawSp, yaw_sp),
-    ] {
+    // the fields in the order of `Message::fields`: the roll/pitch angles and targets, then
+    // the heading and its target
+    let chans = Channel::PAIR[..4].iter().chain(&Channel::YAW[..2]);
+    let series = [roll, pitch, roll_sp, pitch_sp, yaw, yaw_sp];
+    put_series(
+        out,
+        chans
+            .zip(series)
+            .enumerate()
+            .map(|(i, (&c, s))| (c, att_msg, i, s)),
+    );
+}
+
+/// Puts each non-empty series in its channel, with the message and field slot it came from.
+fn put_series(
+    out: &mut Mapped,
+    items: impl IntoIterator<Item = (Channel, Message, usize, Series)>,
+) {
+    for (c, msg, slot, s) in items {
         if !s.is_empty() {
+            out.sources[c.index()] = Some((msg, slot));
             out.raw.series[c.index()] = Some(s);
         }
     }
@@ -588,77 +615,38 @@ fn rates(out: &mut Mapped, rate: [Series; 9], pid: [[Series; 3]; 3]) {
         out.notes.push(
             "no RATE in the log: rates from PIDR/PIDP Act and Tar, moment commands from P+I+D+FF+DFF (which leave out any SystemID excitation)".into(),
         );
-        let yaw = [Channel::YawRate, Channel::YawRateSp, Channel::YawCmd];
-        for (msg, a, [rate, rate_sp, cmd]) in [
-            (
-                Message::PidRoll,
-                0,
-                [Channel::RollRate, Channel::RollRateSp, Channel::RollCmd],
-            ),
+        let [roll, pitch, yaw] = pid;
+        let axes = [
+            (Message::PidRoll, roll, [4, 6, 8].map(|i| Channel::PAIR[i])),
             (
                 Message::PidPitch,
-                1,
-                [Channel::PitchRate, Channel::PitchRateSp, Channel::PitchCmd],
+                pitch,
+                [5, 7, 9].map(|i| Channel::PAIR[i]),
             ),
-            (Message::PidYaw, 2, yaw),
-        ] {
-            // (channel, series in `pid`, field slot): Act, Tar, and the P+I+D+FF+DFF sum
-            // (named by its first term)
-            for (c, k, slot) in [(rate, 0, 1), (rate_sp, 1, 0), (cmd, 2, 2)] {
-                if !pid[a][k].is_empty() {
-                    out.sources[c.index()] = Some((msg, slot));
-                }
-            }
-        }
-        let [[rr, rsp, rc], [pr, psp, pc], [yr, ysp, yc]] = pid;
-        for (c, s) in [
-            (Channel::RollRate, rr),
-            (Channel::RollRateSp, rsp),
-            (Channel::RollCmd, rc),
-            (Channel::PitchRate, pr),
-            (Channel::PitchRateSp, psp),
-            (Channel::PitchCmd, pc),
-            (Channel::YawRate, yr),
-            (Channel::YawRateSp, ysp),
-            (Channel::YawCmd, yc),
-        ] {
-            if !s.is_empty() {
-                out.raw.series[c.index()] = Some(s);
-            }
+            (Message::PidYaw, yaw, [2, 3, 4].map(|i| Channel::YAW[i])),
+        ];
+        for (msg, [act, tar, sum], [rate, rate_sp, cmd]) in axes {
+            // Act, Tar, and the P+I+D+FF+DFF sum (named by its first term)
+            put_series(
+                out,
+                [
+                    (rate, msg, 1, act),
+                    (rate_sp, msg, 0, tar),
+                    (cmd, msg, 2, sum),
+                ],
+            );
         }
     } else {
-        let chans = [
-            Channel::RollRate,
-            Channel::PitchRate,
-            Channel::RollRateSp,
-            Channel::PitchRateSp,
-            Channel::RollCmd,
-            Channel::PitchCmd,
-            Channel::YawRate,
-            Channel::YawRateSp,
-            Channel::YawCmd,
-        ];
-        for (i, c) in chans.into_iter().enumerate() {
-            if !rate[i].is_empty() {
-                out.sources[c.index()] = Some((Message::Rate, i));
-            }
-        }
-        let [r, p, rdes, pdes, rout, pout, y, ydes, yout] = rate;
-        for (c, s) in [
-            (Channel::RollRate, r),
-            (Channel::PitchRate, p),
-            (Channel::RollRateSp, rdes),
-            (Channel::PitchRateSp, pdes),
-            (Channel::RollCmd, rout),
-            (Channel::PitchCmd, pout),
-            (Channel::YawRate, y),
-            (Channel::YawRateSp, ydes),
-            (Channel::YawCmd, yout),
-        ] {
-            if !s.is_empty() {
-                out.raw.series[c.index()] = Some(s);
-            }
-        }
+        // the fields in the order of `Message::fields`: the roll/pitch rates, targets and
+        // outputs, then yaw's
+        let chans = Channel::PAIR[4..10].iter().chain(&Channel::YAW[2..5]);
+        put_series(
+            out,
+            chans
+                .zip(rate)
+                .enumerate()
+                .map(|(i, (&c, s))| (c, Message::Rate, i, s)),
+        );
     }
 }
 

@@ -227,6 +227,68 @@ fn push2(dst: &mut [Series; 2], t: f64, a: Option<f64>, b: Option<f64>) {
     }
 }
 
+/// Each kind of channel (its roll, pitch and yaw channels) and the topics it may come from, in
+/// the order [`Px4Mapper::finish`] prefers them: the topic, whether it is `vehicle_attitude`'s
+/// older `rollspeed`/`pitchspeed`/`yawspeed`, and the roll, pitch and yaw fields.
+type SourceList = &'static [(Src, bool, [&'static str; 3])];
+const SOURCES: [([Channel; 3], SourceList); 6] = [
+    (
+        [Channel::Roll, Channel::Pitch, Channel::Yaw],
+        &[(Src::Attitude, false, ["q", "q", "q"])],
+    ),
+    (
+        [Channel::RollSp, Channel::PitchSp, Channel::YawSp],
+        &[(Src::AttitudeSp, false, ["q_d", "q_d", "q_d"])],
+    ),
+    (
+        [
+            Channel::RollRateSp,
+            Channel::PitchRateSp,
+            Channel::YawRateSp,
+        ],
+        &[(Src::RatesSp, false, ["roll", "pitch", "yaw"])],
+    ),
+    (
+        [Channel::RollExc, Channel::PitchExc, Channel::YawExc],
+        &[(Src::Excitation, false, ["roll", "pitch", "yaw"])],
+    ),
+    (
+        [Channel::RollRate, Channel::PitchRate, Channel::YawRate],
+        &[
+            (Src::AngularVelocity, false, ["xyz[0]", "xyz[1]", "xyz[2]"]),
+            (Src::Attitude, true, ["rollspeed", "pitchspeed", "yawspeed"]),
+            (
+                Src::SensorCombined,
+                false,
+                ["gyro_rad[0]", "gyro_rad[1]", "gyro_rad[2]"],
+            ),
+        ],
+    ),
+    (
+        [Channel::RollCmd, Channel::PitchCmd, Channel::YawCmd],
+        &[
+            (Src::Torque, false, ["xyz[0]", "xyz[1]", "xyz[2]"]),
+            (
+                Src::ActuatorControls,
+                false,
+                ["control[0]", "control[1]", "control[2]"],
+            ),
+        ],
+    ),
+];
+
+/// The axis an autotune state excites, given the (roll, pitch) states of the numbering in
+/// use; None for the other states.
+pub(crate) fn roll_or_pitch<T: PartialEq>(s: T, (roll, pitch): (T, T)) -> Option<Axis> {
+    if s == roll {
+        Some(Axis::Roll)
+    } else if s == pitch {
+        Some(Axis::Pitch)
+    } else {
+        None
+    }
+}
+
 impl Px4Mapper {
     /// A mapper with nothing collected.
     pub fn new() -> Px4Mapper {
@@ -397,17 +459,21 @@ impl Px4Mapper {
         }
     }
 
-    /// The spans where PX4's autotune excited roll or pitch (`autotune_attitude_control_status`
-    /// in state ROLL or PITCH): from the first message in the state to the first message in the
-    /// next state (or the last message when the log ends in it).
-    pub fn markers(&self) -> Vec<Marker> {
+    /// True when the autotune states are numbered as from PX4 1.17 (the release the log
+    /// names, else guessed from the states seen).
+    fn new_numbering(&self) -> bool {
         let states = &self.topics[Src::Autotune as usize].states;
-        let new_numbering = match self.release {
+        match self.release {
             // 1.17.0 = 0x01110000: amplitude-detection states inserted (PX4 PR #25508)
             Some(r) if r != 0 => r >= 0x0111_0000,
             _ => states.windows(2).any(|w| w[0].1 == 1 && w[1].1 == 3),
-        };
-        let (roll, pitch) = if new_numbering { (3, 6) } else { (2, 4) };
+        }
+    }
+
+    /// Each run of one autotune state: the state, its first message and the first message of
+    /// the next state (or the run's last message when the log ends in it).
+    fn state_runs(&self) -> Vec<(u8, f64, f64)> {
+        let states = &self.topics[Src::Autotune as usize].states;
         let mut out = Vec::new();
         let mut i = 0;
         while i < states.len() {
@@ -416,16 +482,23 @@ impl Px4Mapper {
             while j < states.len() && states[j].1 == s {
                 j += 1;
             }
-            let axis = if s == roll {
-                Some(Axis::Roll)
-            } else if s == pitch {
-                Some(Axis::Pitch)
-            } else {
-                None
-            };
-            if let Some(axis) = axis {
-                let end = states.get(j).or(states.get(j - 1)).map_or(t0, |e| e.0);
-                out.push(Marker {
+            let end = states.get(j).or(states.get(j - 1)).map_or(t0, |e| e.0);
+            out.push((s, t0, end));
+            i = j;
+        }
+        out
+    }
+
+    /// The spans where PX4's autotune excited roll or pitch (`autotune_attitude_control_status`
+    /// in state ROLL or PITCH): from the first message in the state to the first message in the
+    /// next state (or the last message when the log ends in it).
+    pub fn markers(&self) -> Vec<Marker> {
+        let states = if self.new_numbering() { (3, 6) } else { (2, 4) };
+        self.state_runs()
+            .into_iter()
+            .filter_map(|(s, t0, end)| {
+                let axis = roll_or_pitch(s, states)?;
+                Some(Marker {
                     axis: Some(axis),
                     start_s: t0,
                     end_s: end,
@@ -433,174 +506,53 @@ impl Px4Mapper {
                         "autotune_attitude_control_status state {s} ({})",
                         axis.name()
                     ),
-                });
-            }
-            i = j;
-        }
-        out
+                })
+            })
+            .collect()
     }
 
     /// The spans where PX4's autotune excited yaw (state YAW: 6, or 9 from PX4 1.17), as
     /// [`Px4Mapper::markers`] finds roll and pitch; each marker's axis is None.
     pub fn yaw_markers(&self) -> Vec<Marker> {
-        let states = &self.topics[Src::Autotune as usize].states;
-        let new_numbering = match self.release {
-            Some(r) if r != 0 => r >= 0x0111_0000,
-            _ => states.windows(2).any(|w| w[0].1 == 1 && w[1].1 == 3),
-        };
-        let yaw = if new_numbering { 9 } else { 6 };
-        let mut out = Vec::new();
-        let mut i = 0;
-        while i < states.len() {
-            let (t0, s) = states[i];
-            let mut j = i + 1;
-            while j < states.len() && states[j].1 == s {
-                j += 1;
-            }
-            if s == yaw {
-                let end = states.get(j).or(states.get(j - 1)).map_or(t0, |e| e.0);
-                out.push(Marker {
-                    axis: None,
-                    start_s: t0,
-                    end_s: end,
-                    source: format!("autotune_attitude_control_status state {s} (yaw)"),
-                });
-            }
-            i = j;
-        }
-        out
+        let yaw = if self.new_numbering() { 9 } else { 6 };
+        self.state_runs()
+            .into_iter()
+            .filter(|r| r.0 == yaw)
+            .map(|(s, t0, end)| Marker {
+                axis: None,
+                start_s: t0,
+                end_s: end,
+                source: format!("autotune_attitude_control_status state {s} (yaw)"),
+            })
+            .collect()
     }
 
     /// Where each canonical channel comes from (`topic.field`, after the fallbacks of
     /// [`Px4Mapper::finish`]), indexed by [`Channel::index`]; call it before `finish`.
     pub fn sources(&self) -> [Option<String>; Channel::COUNT] {
-        let has = |src: Src| !self.topics[src as usize].pair[0].is_empty();
-        let has_speed = !self.topics[Src::Attitude as usize].speed[0].is_empty();
         let mut out: [Option<String>; Channel::COUNT] = Default::default();
-        let mut set = |chans: [Channel; 2], fields: [&str; 2]| {
-            for (c, f) in chans.into_iter().zip(fields) {
-                out[c.index()] = Some(f.to_string());
+        for (chans, from) in SOURCES {
+            // the roll/pitch pair from the first source that has it; the yaw channel from the
+            // same source (a kind with one source: that one), where it carries yaw
+            let has = |&(src, speed, _): &(Src, bool, _)| {
+                let d = &self.topics[src as usize];
+                let pair = if speed { &d.speed } else { &d.pair };
+                !pair[0].is_empty()
+            };
+            let found = from.iter().find(|f| has(f));
+            if let Some((src, _, fields)) = found {
+                for (c, f) in chans[..2].iter().zip(fields) {
+                    out[c.index()] = Some(format!("{}.{f}", src.topic()));
+                }
             }
-        };
-        if has(Src::Attitude) {
-            set(
-                [Channel::Roll, Channel::Pitch],
-                ["vehicle_attitude.q", "vehicle_attitude.q"],
-            );
-        }
-
-        if has(Src::AttitudeSp) {
-            set(
-                [Channel::RollSp, Channel::PitchSp],
-                [
-                    "vehicle_attitude_setpoint.q_d",
-                    "vehicle_attitude_setpoint.q_d",
-                ],
-            );
-        }
-        if has(Src::RatesSp) {
-            set(
-                [Channel::RollRateSp, Channel::PitchRateSp],
-                [
-                    "vehicle_rates_setpoint.roll",
-                    "vehicle_rates_setpoint.pitch",
-                ],
-            );
-        }
-        if has(Src::Excitation) {
-            set(
-                [Channel::RollExc, Channel::PitchExc],
-                ["vrft_excitation.roll", "vrft_excitation.pitch"],
-            );
-        }
-        let rates = [Channel::RollRate, Channel::PitchRate];
-        if has(Src::AngularVelocity) {
-            set(
-                rates,
-                [
-                    "vehicle_angular_velocity.xyz[0]",
-                    "vehicle_angular_velocity.xyz[1]",
-                ],
-            );
-        } else if has_speed {
-            set(
-                rates,
-                ["vehicle_attitude.rollspeed", "vehicle_attitude.pitchspeed"],
-            );
-        } else if has(Src::SensorCombined) {
-            set(
-                rates,
-                ["sensor_combined.gyro_rad[0]", "sensor_combined.gyro_rad[1]"],
-            );
-        }
-        let cmds = [Channel::RollCmd, Channel::PitchCmd];
-        if has(Src::Torque) {
-            set(
-                cmds,
-                [
-                    "vehicle_torque_setpoint.xyz[0]",
-                    "vehicle_torque_setpoint.xyz[1]",
-                ],
-            );
-        } else if has(Src::ActuatorControls) {
-            set(
-                cmds,
-                [
-                    "actuator_controls_0.control[0]",
-                    "actuator_controls_0.control[1]",
-                ],
-            );
-        }
-        for (c, f) in self.yaw_sources() {
-            out[c.index()] = Some(f);
-        }
-        out
-    }
-
-    /// Where each yaw channel comes from (`topic.field`), the same topic as the roll/pitch pair
-    /// of its kind (with the same fallbacks), where that topic carries the yaw component.
-    fn yaw_sources(&self) -> Vec<(Channel, String)> {
-        let t = |src: Src| &self.topics[src as usize];
-        let has = |src: Src| !t(src).pair[0].is_empty();
-        let mut out = Vec::new();
-        let mut add = |c: Channel, s: &Series, name: &str| {
-            if !s.is_empty() {
-                out.push((c, name.to_string()));
+            if let Some(&(src, speed, fields)) = found.or(from.first().filter(|_| from.len() == 1))
+            {
+                let d = &self.topics[src as usize];
+                let yaw = if speed { &d.yaw_speed } else { &d.yaw };
+                if !yaw.is_empty() {
+                    out[chans[2].index()] = Some(format!("{}.{}", src.topic(), fields[2]));
+                }
             }
-        };
-        let att = t(Src::Attitude);
-        add(Channel::Yaw, &att.yaw, "vehicle_attitude.q");
-        let sp = t(Src::AttitudeSp);
-        add(Channel::YawSp, &sp.yaw, "vehicle_attitude_setpoint.q_d");
-        add(
-            Channel::YawRateSp,
-            &t(Src::RatesSp).yaw,
-            "vehicle_rates_setpoint.yaw",
-        );
-        add(
-            Channel::YawExc,
-            &t(Src::Excitation).yaw,
-            "vrft_excitation.yaw",
-        );
-        if has(Src::AngularVelocity) {
-            let s = &t(Src::AngularVelocity).yaw;
-            add(Channel::YawRate, s, "vehicle_angular_velocity.xyz[2]");
-        } else if !att.speed[0].is_empty() {
-            add(
-                Channel::YawRate,
-                &att.yaw_speed,
-                "vehicle_attitude.yawspeed",
-            );
-        } else if has(Src::SensorCombined) {
-            let s = &t(Src::SensorCombined).yaw;
-            add(Channel::YawRate, s, "sensor_combined.gyro_rad[2]");
-        }
-        if has(Src::Torque) {
-            let s = &t(Src::Torque).yaw;
-            add(Channel::YawCmd, s, "vehicle_torque_setpoint.xyz[2]");
-        } else if has(Src::ActuatorControls) {
-            let s = &t(Src::ActuatorControls).yaw;
-            add(Channel::YawCmd, s, "actuator_controls_0.control[2]");
         }
         out
     }

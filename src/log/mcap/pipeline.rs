@@ -244,15 +244,7 @@ enum WalkEnd {
 fn record_at(data: &[u8], pos: usize) -> Result<(u8, &[u8]), Failure> {
     let Some(head) = data.get(pos..pos.saturating_add(9)) else {
         // The file ends at or inside a record header.
-        return Err(Failure {
-            error: McapError::UnexpectedEof,
-            at: Located {
-                start: pos as u64,
-                opcode: data.get(pos).copied(),
-                claimed: None,
-                cut: pos < data.len(),
-            },
-        });
+        return Err(ends_at(data, pos));
     };
     let (opcode, len) = record_header(head);
     let at = Located {
@@ -305,15 +297,20 @@ fn after_footer(data: &[u8], pos: usize, body: &[u8]) -> WalkEnd {
                 cut: false,
             },
         }),
-        None => WalkEnd::Failed(Failure {
-            error: McapError::UnexpectedEof,
-            at: Located {
-                start: end as u64,
-                opcode: data.get(end).copied(),
-                claimed: None,
-                cut: end < data.len(),
-            },
-        }),
+        None => WalkEnd::Failed(ends_at(data, end)),
+    }
+}
+
+/// The file ends at `pos`, or inside what starts there: no whole record header is left.
+fn ends_at(data: &[u8], pos: usize) -> Failure {
+    Failure {
+        error: McapError::UnexpectedEof,
+        at: Located {
+            start: pos as u64,
+            opcode: data.get(pos).copied(),
+            claimed: None,
+            cut: pos < data.len(),
+        },
     }
 }
 

@@ -949,13 +949,7 @@ pub(super) fn autotune_markers(states: &[(f64, f64)], (roll, pitch): (f64, f64))
     let mut out = Vec::new();
     let mut open: Option<(Axis, f64, f64)> = None;
     for &(t, s) in states {
-        let axis = if s == roll {
-            Some(Axis::Roll)
-        } else if s == pitch {
-            Some(Axis::Pitch)
-        } else {
-            None
-        };
+        let axis = crate::log::px4::roll_or_pitch(s, (roll, pitch));
         match (open, axis) {
             (Some((a, t0, _)), Some(b)) if a == b => open = Some((a, t0, t)),
             (cur, next) => {
