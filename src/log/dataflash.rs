@@ -76,53 +76,14 @@ struct Walk {
     params: BTreeMap<String, f64>,
     param_changes: Vec<Warning>,
     param_changes_more: usize,
-    /// What the ArduPilot mapping is to do, handed on every few records ([`ApOp`]).
-    ops: ApBatch,
-    /// A RATE record has gone to the mapping (which from then on drops PIDR/PIDP/PIDY).
-    rate_seen: bool,
+    mapper: ArdupilotMapper,
     warnings: Vec<Warning>,
     garbage_regions: usize,
     garbage_bytes: u64,
     first_garbage: Option<(u64, u64)>,
     records: u64,
     bad_fmt: usize,
-}
-
-/// What the walk hands the ArduPilot mapping, in record order; the mapping applies them on a
-/// second thread where there is one ([`crate::parallel::pipeline`]), so the mapper sees the
-/// same calls in the same order as on one thread.
-enum ApOp {
-    /// A firmware banner (`MSG`).
-    Firmware(String),
-    /// A mapped record at this time (s), its values (those of [`Message::fields`], in that
-    /// order) next in the batch's values.
-    Push(Message, f64),
-}
-
-/// Operations handed to the mapping at a time.
-const BATCH: usize = 4096;
-
-/// Operations in record order and the values of their records, one after the other.
-#[derive(Default)]
-struct ApBatch {
-    ops: Vec<ApOp>,
-    vals: Vec<Option<f64>>,
-}
-
-/// Runs the mapping's operations on the mapper.
-fn apply(mapper: &mut ArdupilotMapper, batch: &mut ApBatch) {
-    let mut vals = batch.vals.as_slice();
-    for op in batch.ops.drain(..) {
-        match op {
-            ApOp::Firmware(text) => mapper.note_firmware(&text),
-            ApOp::Push(msg, t_s) => {
-                let (these, rest) = vals.split_at(msg.fields().len().min(vals.len()));
-                vals = rest;
-                mapper.push(msg, t_s, these);
-            }
-        }
-    }
-    batch.vals.clear();
+    values: Vec<Option<f64>>,
 }
 
 fn fmtu_applies(ids: &[u8], i: usize) -> Option<u8> {
@@ -144,14 +105,14 @@ impl Walk {
             params: BTreeMap::new(),
             param_changes: Vec::new(),
             param_changes_more: 0,
-            ops: ApBatch::default(),
-            rate_seen: false,
+            mapper: ArdupilotMapper::new(),
             warnings: Vec::new(),
             garbage_regions: 0,
             garbage_bytes: 0,
             first_garbage: None,
             records: 0,
             bad_fmt: 0,
+            values: Vec::new(),
         };
         w.define(MessageFormat::fmt());
         w
@@ -384,7 +345,7 @@ impl Walk {
             }
             Handler::Msg => {
                 if let Some(text) = self.text(id, rec, "Message") {
-                    self.ops.ops.push(ApOp::Firmware(text));
+                    self.mapper.note_firmware(&text);
                 }
             }
             Handler::Mapped(msg) => {
@@ -396,15 +357,15 @@ impl Walk {
                     }
                     return;
                 };
-                if !ArdupilotMapper::takes(self.rate_seen, msg) {
+                if !self.mapper.wants(msg) {
                     return;
                 }
-                self.rate_seen |= msg == Message::Rate;
                 self.ensure_scales(id);
                 let Some(Some(t)) = self.types.get(id) else {
                     return;
                 };
                 let scales = t.scales.as_deref().unwrap_or(&[]);
+                self.values.clear();
                 for pick in &t.picks {
                     let v = pick.and_then(|i| {
                         let f = t.fmt.fields.get(i)?;
@@ -413,9 +374,9 @@ impl Walk {
                                 * scales.get(i).copied().unwrap_or(1.0),
                         )
                     });
-                    self.ops.vals.push(v);
+                    self.values.push(v);
                 }
-                self.ops.ops.push(ApOp::Push(msg, ts));
+                self.mapper.push(msg, ts, &self.values);
             }
         }
     }
@@ -559,36 +520,24 @@ fn read_bytes_with(
         ));
     }
     let mut w = Walk::new();
-    let (truncated, mapper) = crate::parallel::pipeline(ArdupilotMapper::new(), apply, |sink| {
-        let truncated = walk(&mut w, data, progress, sink);
-        sink(std::mem::take(&mut w.ops));
-        truncated
-    });
+    let truncated = walk(&mut w, data, progress);
     if w.records == 0 {
         return Err(corrupt(
             w.first_garbage.map_or(0, |g| g.0),
             "no DataFlash record found (a record starts with bytes A3 95 and the first defines its format with FMT); is this a text log or another format?".into(),
         ));
     }
-    Ok(w.into_log_data(mapper, truncated))
+    Ok(w.into_log_data(truncated))
 }
 
 /// Walks the records of `data` once, handing each complete record to `w`; returns why the
 /// file ended early (a record or header cut short), if it did.
-fn walk(
-    w: &mut Walk,
-    data: &[u8],
-    progress: Option<&super::progress::Progress>,
-    sink: &mut dyn FnMut(ApBatch) -> ApBatch,
-) -> Option<String> {
+fn walk(w: &mut Walk, data: &[u8], progress: Option<&super::progress::Progress>) -> Option<String> {
     let mut pos = 0usize;
     let mut truncated: Option<String> = None;
     let mut seen = 0u32;
     while pos < data.len() {
         seen = seen.wrapping_add(1);
-        if w.ops.ops.len() >= BATCH {
-            w.ops = sink(std::mem::take(&mut w.ops));
-        }
         if seen.is_multiple_of(8192) {
             if let Some(p) = progress {
                 p.set(pos as u64);
@@ -657,7 +606,7 @@ fn walk(
 impl Walk {
     /// What the walk found, as the reader's result: the warnings in their order, the mapped
     /// channels with the field names the log used, the streams by name.
-    fn into_log_data(mut self, mapper: ArdupilotMapper, truncated: Option<String>) -> LogData {
+    fn into_log_data(mut self, truncated: Option<String>) -> LogData {
         let mut warnings = std::mem::take(&mut self.warnings);
         if let Some((first, len)) = self.first_garbage {
             warnings.push(Warning::SkippedBytes {
@@ -689,7 +638,7 @@ impl Walk {
                 detail,
             });
         }
-        let mapped = mapper.finish();
+        let mapped = std::mem::take(&mut self.mapper).finish();
         warnings.extend(details(FORMAT, mapped.notes));
         let sources = mapped
             .sources

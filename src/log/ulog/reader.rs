@@ -6,8 +6,7 @@
 //! subscriptions added and removed at any point, multi-instance topics, dropouts, logged
 //! strings, appended data (`DATA_APPENDED` and its offsets), corrupt regions (resynchronised on
 //! the next sync marker or the next plausible message) and a file cut mid-message (what came
-//! before is kept, with a warning). The PX4 mapping of the decoded values runs on a second
-//! thread where there is one, fed in message order (`MapOp`), so the result is the same.
+//! before is kept, with a warning).
 
 use std::cell::{Cell, RefCell};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
@@ -189,78 +188,10 @@ struct Sub {
     /// The PX4 mapping's handle, for the topics it reads.
     px4: Option<Px4Topic>,
     /// The leaves the mapping may ask for (empty for other topics), each with its name as the
-    /// mapping's table ([`Px4Mapper::FIELDS`]) spells it: their values go to the mapping with
-    /// each message ([`MapOp`]).
+    /// mapping's table ([`Px4Mapper::FIELDS`]) spells it.
     wanted: Vec<(&'static str, Leaf)>,
-}
-
-/// What the pass hands the PX4 mapping, in the order the messages come; the mapping applies
-/// them on a second thread where there is one ([`crate::parallel::pipeline`]), so decoding
-/// and mapping overlap and the mapper sees the same calls in the same order as on one thread.
-enum MapOp {
-    /// `ver_sw_release` of the firmware.
-    Release(u32),
-    /// Room for a topic instance's messages.
-    Reserve(Px4Topic, u8, usize),
-    /// A new subscription (numbered in the order they come): the names of the values each of
-    /// its messages sends.
-    Sub(Vec<&'static str>),
-    /// A message of subscription `sub`, its values (one per name) next in the batch's values.
-    Push {
-        sub: u32,
-        topic: Px4Topic,
-        multi_id: u8,
-        t_s: f64,
-    },
-}
-
-/// Operations handed to the mapping at a time.
-const BATCH: usize = 4096;
-
-/// Operations in message order and the values of their messages, one after the other.
-#[derive(Default)]
-struct MapBatch {
-    ops: Vec<MapOp>,
-    vals: Vec<Option<f64>>,
-}
-
-/// The mapping stage: the mapper, and each subscription's names with the memo of the look-ups
-/// of its last message.
-struct Mapping {
-    mapper: Px4InstanceMapper,
-    subs: Vec<(Vec<&'static str>, Memo)>,
-}
-
-impl Mapping {
-    fn apply(&mut self, batch: &mut MapBatch) {
-        let mut vals = batch.vals.as_slice();
-        for op in batch.ops.drain(..) {
-            match op {
-                MapOp::Release(r) => self.mapper.set_firmware_release(r),
-                MapOp::Reserve(topic, multi_id, n) => self.mapper.reserve(topic, multi_id, n),
-                MapOp::Sub(names) => self.subs.push((names, Memo::default())),
-                MapOp::Push {
-                    sub,
-                    topic,
-                    multi_id,
-                    t_s,
-                } => {
-                    let Some((names, memo)) = self.subs.get(sub as usize) else {
-                        continue;
-                    };
-                    let (these, rest) = vals.split_at(names.len().min(vals.len()));
-                    vals = rest;
-                    let calls = Cell::new(0);
-                    let field = |n: &str| {
-                        let i = calls.replace(calls.get() + 1);
-                        *these.get(memo.find(i, n, names)?)?
-                    };
-                    self.mapper.push_topic(topic, multi_id, t_s, &field);
-                }
-            }
-        }
-        batch.vals.clear();
-    }
+    /// The look-ups of the last message, in the order the mapping made them.
+    memo: Memo,
 }
 
 /// The mapping asks each message of a topic for the same fields in the same order, each name
@@ -274,8 +205,8 @@ struct Memo(RefCell<Vec<(usize, usize, Option<usize>)>>);
 const MEMO_MAX: usize = 64;
 
 impl Memo {
-    /// The index in `names` of the `i`-th look-up of a message, asking for `n`.
-    fn find(&self, i: usize, n: &str, names: &[&'static str]) -> Option<usize> {
+    /// The index in `wanted` of the `i`-th look-up of a message, asking for `n`.
+    fn find(&self, i: usize, n: &str, wanted: &[(&'static str, Leaf)]) -> Option<usize> {
         let key = (n.as_ptr() as usize, n.len());
         let mut m = self.0.borrow_mut();
         if let Some(&(p, l, at)) = m.get(i) {
@@ -285,7 +216,7 @@ impl Memo {
                 return at;
             }
         }
-        let at = names.iter().position(|k| *k == n);
+        let at = wanted.iter().position(|(k, _)| *k == n);
         if i < m.len() {
             m[i] = (key.0, key.1, at);
         } else if i == m.len() && i < MEMO_MAX {
@@ -369,8 +300,7 @@ struct State<'p> {
     subs_v: Vec<Sub>,
     streams: Vec<StreamAcc>,
     stream_index: HashMap<(String, u8), usize>,
-    /// What the mapping is to do, handed on every few messages.
-    ops: MapBatch,
+    mapper: Px4InstanceMapper,
     params: BTreeMap<String, f64>,
     defaults: BTreeMap<String, f64>,
     changed: Problems<Warning>,
@@ -453,7 +383,7 @@ fn level_name(level: u8) -> Option<&'static str> {
 }
 
 impl<'p> State<'p> {
-    fn new(path: &'p Path) -> State<'p> {
+    fn new(path: &'p Path, opts: &ReadOptions) -> State<'p> {
         State {
             path,
             formats: HashMap::new(),
@@ -463,7 +393,7 @@ impl<'p> State<'p> {
             subs_v: Vec::new(),
             streams: Vec::new(),
             stream_index: HashMap::new(),
-            ops: MapBatch::default(),
+            mapper: Px4InstanceMapper::new(opts.instance),
             params: BTreeMap::new(),
             defaults: BTreeMap::new(),
             changed: Problems::default(),
@@ -561,8 +491,7 @@ impl<'p> State<'p> {
                 if let Some((t, k, v)) = key_value(p) {
                     if t == "uint32_t" && k == "ver_sw_release" {
                         if let Some(r) = v.get(..4).and_then(|b| b.try_into().ok()) {
-                            let r = u32::from_le_bytes(r);
-                            self.ops.ops.push(MapOp::Release(r));
+                            self.mapper.set_firmware_release(u32::from_le_bytes(r));
                         }
                     }
                 }
@@ -648,14 +577,14 @@ impl<'p> State<'p> {
         if let Some(px4) = sub.px4 {
             match ts {
                 Some(t) if t > 0 => {
-                    let vals = (sub.wanted.iter()).map(|(_, l)| l.ty.read_f64(d, l.offset));
-                    self.ops.vals.extend(vals);
-                    self.ops.ops.push(MapOp::Push {
-                        sub: idx,
-                        topic: px4,
-                        multi_id: sub.multi_id,
-                        t_s: t as f64 / 1e6,
-                    });
+                    let (wanted, calls) = (&sub.wanted, Cell::new(0));
+                    let field = |n: &str| {
+                        let i = calls.replace(calls.get() + 1);
+                        let (_, l) = wanted.get(sub.memo.find(i, n, wanted)?)?;
+                        l.ty.read_f64(d, l.offset)
+                    };
+                    self.mapper
+                        .push_topic(px4, sub.multi_id, t as f64 / 1e6, &field);
                 }
                 _ => self.zero_ts += 1,
             }
@@ -743,8 +672,6 @@ impl<'p> State<'p> {
         if let Some(t) = px4 {
             self.size_series(t, multi_id, msg_id, stream);
         }
-        let names = wanted.iter().map(|(n, _)| *n).collect();
-        self.ops.ops.push(MapOp::Sub(names));
         self.subs_v.push(Sub {
             stream,
             layout,
@@ -752,6 +679,7 @@ impl<'p> State<'p> {
             multi_id,
             px4,
             wanted,
+            memo: Memo::default(),
         });
         if let Some(slot) = self.subs.get_mut(msg_id as usize) {
             *slot = (self.subs_v.len() - 1) as u32;
@@ -766,8 +694,7 @@ impl<'p> State<'p> {
             return;
         };
         if n > 0 && self.reserved.insert((stream, multi_id)) {
-            let op = MapOp::Reserve(topic, multi_id, n as usize);
-            self.ops.ops.push(op);
+            self.mapper.reserve(topic, multi_id, n as usize);
         }
     }
 
@@ -913,8 +840,12 @@ fn read_source<S: Source>(
     opts: &ReadOptions,
     counts: Option<&[u32]>,
 ) -> Result<LogData, LogError> {
+    let io_err = |source: io::Error| LogError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
     let version = read_header(inp, path)?;
-    let mut st = State::new(path);
+    let mut st = State::new(path, opts);
     st.counts = counts;
     if let Some(v) = version.filter(|&v| v > 1) {
         st.notes.push(format!(
@@ -922,53 +853,26 @@ fn read_source<S: Source>(
         ));
     }
     inp.consume(16);
-    let mapping = Mapping {
-        mapper: Px4InstanceMapper::new(opts.instance),
-        subs: Vec::new(),
-    };
-    let (walked, mapping) = crate::parallel::pipeline(mapping, Mapping::apply, |sink| {
-        let truncated = walk(&mut st, inp, file_len, opts, sink);
-        sink(std::mem::take(&mut st.ops));
-        truncated
-    });
-    Ok(finish(st, mapping.mapper, walked?))
-}
-
-/// The messages from the one after the file header to the end, their mapping handed to
-/// `sink`; returns what cut the file short, if anything.
-fn walk<S: Source>(
-    st: &mut State,
-    inp: &mut S,
-    file_len: u64,
-    opts: &ReadOptions,
-    sink: &mut dyn FnMut(MapBatch) -> MapBatch,
-) -> Result<Option<String>, LogError> {
-    let io_err = |source: io::Error| LogError::Io {
-        path: st.path.to_path_buf(),
-        source,
-    };
     let mut segment = 0usize; // index of the next appended offset
     let mut messages = 0u32;
-    loop {
+    let truncated = loop {
         messages = messages.wrapping_add(1);
         if messages.is_multiple_of(4096) {
             if let Some(p) = &opts.progress {
                 p.set(inp.pos());
             }
         }
-        if st.ops.ops.len() >= BATCH {
-            st.ops = sink(std::mem::take(&mut st.ops));
-        }
         if let Some(&limit) = st.appended.get(segment) {
-            if at_appended_offset(st, inp, limit, file_len).map_err(io_err)? {
+            if at_appended_offset(&mut st, inp, limit, file_len).map_err(io_err)? {
                 segment += 1;
                 continue;
             }
         }
-        if let Step::End(truncated) = read_message(st, inp, file_len, &io_err)? {
-            return Ok(truncated);
+        if let Step::End(truncated) = read_message(&mut st, inp, file_len, &io_err)? {
+            break truncated;
         }
-    }
+    };
+    Ok(finish(st, truncated))
 }
 
 /// Checks the 16-byte file header (left in the input); returns its version byte.
@@ -1139,9 +1043,10 @@ fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<Warning>) {
     }
 }
 
-fn finish(st: State, mapper: Px4InstanceMapper, truncated: Option<String>) -> LogData {
+fn finish(st: State, truncated: Option<String>) -> LogData {
     let State {
         mut streams,
+        mapper,
         mut params,
         defaults,
         changed,
