@@ -5,11 +5,82 @@
 //! ranked by predicted J_r (ties: the slower inner ω). The judge then tunes the first of them in
 //! full (the cross-term test, the intervals) and falls back to the next when that one fails.
 
+use std::fmt::Debug;
+
 use super::doublets::{predict, Prediction};
-use super::gate::{gain_checks, plausibility_checks, prediction_checks, Check, MIN_DELAY_MARGIN};
+use super::gate::{
+    gain_checks, plausibility_checks, prediction_checks, Check, Predicted, MIN_DELAY_MARGIN,
+};
 use super::plant::PlantModel;
-use crate::vrft::cascade::{InnerFit, OuterParts, Prepared};
+use crate::vrft::cascade::{InnerFit, OuterFit, OuterParts, Prepared};
 use crate::vrft::{Gains, ReferenceModel, ReferenceSpec, TuneError, TuneResult};
+
+/// A loop the gate judges and the choice tunes: roll/pitch ([`RollPitch`], the 2x2 cascade) or
+/// yaw ([`super::yaw::Yaw`]). The checks, the ranking and the summary are the same for both;
+/// a lane says what its tuning, plant model, gains and prediction are.
+pub trait Lane {
+    /// The identified plant model.
+    type Plant: Clone + Debug + Sync;
+    /// A flyable gain set (the log's, or a tuning's with its outer loop).
+    type Gains: Clone + Debug + Sync;
+    /// A tuning.
+    type Result: Clone + Debug + Send;
+    /// What a gain set is predicted to do.
+    type Prediction: Predicted + Clone + Debug + Send + Sync;
+    /// The judged loops tuned alongside this one ([`super::judge::Judged::yaw`]).
+    type Alongside: Clone + Debug;
+    /// The options that spell a candidate's inner and outer model.
+    const FLAGS: [&'static str; 2];
+    /// The checks on the tuned gains alone (sign, outer loop defined, plausibility against the
+    /// log's gains), in the order the lane reports them.
+    fn gain_checks(
+        r: &Self::Result,
+        outer_why: Option<&str>,
+        logged: Option<&Self::Gains>,
+    ) -> Vec<Check>;
+    /// The tuning's gains, None when its outer loop is undefined.
+    fn gains(r: &Self::Result) -> Option<Self::Gains>;
+    /// The prediction of `g` (the gains of `r`) on `plant`, delay margin searched to `dm_max`.
+    fn predict(
+        plant: &Self::Plant,
+        g: &Self::Gains,
+        r: &Self::Result,
+        dm_max: usize,
+    ) -> Self::Prediction;
+}
+
+/// The roll/pitch lane: the 2x2 cascade, its plant model of METHOD §11.
+#[derive(Clone, Copy, Debug)]
+pub struct RollPitch;
+
+/// The yaw lane (METHOD §13 on the yaw cascade): its SISO plant model, gains, tuning and
+/// prediction ([`super::yaw`]).
+#[derive(Clone, Copy, Debug)]
+pub struct Yaw;
+
+impl Lane for RollPitch {
+    type Plant = PlantModel;
+    type Gains = Gains;
+    type Result = TuneResult;
+    type Prediction = Prediction;
+    /// The yaw loop, when the axes tuned name yaw.
+    type Alongside = Option<super::yaw::YawJudged>;
+    const FLAGS: [&'static str; 2] = ["--inner", "--outer"];
+
+    fn gain_checks(r: &TuneResult, outer_why: Option<&str>, logged: Option<&Gains>) -> Vec<Check> {
+        let mut failed = gain_checks(&r.gains, outer_why);
+        failed.extend(plausibility_checks(&r.gains, logged));
+        failed
+    }
+
+    fn gains(r: &TuneResult) -> Option<Gains> {
+        r.gains.to_gains()
+    }
+
+    fn predict(plant: &PlantModel, g: &Gains, r: &TuneResult, dm_max: usize) -> Prediction {
+        predict(plant, g, r.controller, &r.outer, dm_max)
+    }
+}
 
 /// A second-order model `(ω, ζ, d)`.
 pub type Spec = (f64, f64, usize);
@@ -45,7 +116,15 @@ impl Default for Grid {
 }
 
 impl Grid {
-    fn product(iw: &[f64], iz: &[f64], id: &[usize], ow: &[f64], oz: &[f64], od: &[usize]) -> Grid {
+    /// Every `(ω, ζ, d)` of the given inner axes, and of the outer ones, ω slowest-varying.
+    pub(super) fn product(
+        iw: &[f64],
+        iz: &[f64],
+        id: &[usize],
+        ow: &[f64],
+        oz: &[f64],
+        od: &[usize],
+    ) -> Grid {
         let prod = |w: &[f64], z: &[f64], d: &[usize]| {
             let mut v = Vec::new();
             for &a in w {
@@ -77,29 +156,21 @@ impl Grid {
             let (key, vals) = item
                 .split_once('=')
                 .ok_or_else(|| format!("`{item}` is not KEY=V,V,… (keys inner-omega, inner-zeta, inner-delay, outer-omega, outer-zeta, outer-delay)"))?;
-            let floats = || -> Result<Vec<f64>, String> {
-                vals.split(',')
-                    .map(|v| {
-                        v.trim()
-                            .parse::<f64>()
-                            .ok()
-                            .filter(|x| x.is_finite() && *x > 0.0)
-                            .ok_or_else(|| format!("`{v}` in `{item}` is not a positive number"))
-                    })
-                    .collect()
+            let floats = || {
+                values(
+                    vals,
+                    item,
+                    |x: &f64| x.is_finite() && *x > 0.0,
+                    "a positive number",
+                )
             };
-            let ints = || -> Result<Vec<usize>, String> {
-                vals.split(',')
-                    .map(|v| {
-                        v.trim()
-                            .parse::<usize>()
-                            .ok()
-                            .filter(|d| *d <= 10)
-                            .ok_or_else(|| {
-                                format!("`{v}` in `{item}` is not a delay of 0 to 10 samples")
-                            })
-                    })
-                    .collect()
+            let ints = || {
+                values(
+                    vals,
+                    item,
+                    |d: &usize| *d <= 10,
+                    "a delay of 0 to 10 samples",
+                )
             };
             match key.trim() {
                 "inner-omega" => iw = floats()?,
@@ -120,9 +191,28 @@ impl Grid {
     }
 }
 
+/// The comma-separated values `vals` of the `--candidates` item `item`, each one that `ok`
+/// accepts, or which is not `what`.
+fn values<T: std::str::FromStr>(
+    vals: &str,
+    item: &str,
+    ok: impl Fn(&T) -> bool,
+    what: &str,
+) -> Result<Vec<T>, String> {
+    vals.split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<T>()
+                .ok()
+                .filter(&ok)
+                .ok_or_else(|| format!("`{v}` in `{item}` is not {what}"))
+        })
+        .collect()
+}
+
 /// One tuned candidate.
 #[derive(Clone, Debug)]
-pub struct Candidate {
+pub struct Candidate<L: Lane = RollPitch> {
     /// Inner model.
     pub inner: Spec,
     /// Outer model.
@@ -130,27 +220,29 @@ pub struct Candidate {
     /// The constrained fit (diagonal gains held ≥ 0).
     pub constrained: bool,
     /// The tuning.
-    pub result: TuneResult,
+    pub result: L::Result,
     /// The prediction (None when a gain check failed first or there is no plant model).
-    pub prediction: Option<Prediction>,
+    pub prediction: Option<L::Prediction>,
     /// The checks it failed (empty: admissible).
     pub failed: Vec<Check>,
 }
 
-impl Candidate {
+impl<L: Lane> Candidate<L> {
     /// Predicted mean J_r (infinite without a prediction).
     pub fn j_r(&self) -> f64 {
         self.prediction
             .as_ref()
-            .map_or(f64::INFINITY, Prediction::j_r)
+            .map_or(f64::INFINITY, Predicted::j_r)
     }
 
-    /// `inner ω,ζ,d / outer ω,ζ,d` (and `constrained`).
+    /// `--inner ω,ζ,d --outer ω,ζ,d` (the lane's options; and `constrained`).
     pub fn label(&self) -> String {
         let f = |s: &Spec| format!("{},{},{}", s.0, s.1, s.2);
         format!(
-            "--inner {} --outer {}{}",
+            "{} {} {} {}{}",
+            L::FLAGS[0],
             f(&self.inner),
+            L::FLAGS[1],
             f(&self.outer),
             if self.constrained {
                 " (constrained fit)"
@@ -163,9 +255,9 @@ impl Candidate {
 
 /// What the choice found.
 #[derive(Clone, Debug)]
-pub struct Choice {
+pub struct Choice<L: Lane = RollPitch> {
     /// Every candidate tuned.
-    pub candidates: Vec<Candidate>,
+    pub candidates: Vec<Candidate<L>>,
     /// Index of the chosen one.
     pub chosen: Option<usize>,
     /// Index of the runner-up.
@@ -176,7 +268,31 @@ pub struct Choice {
     pub pairs: usize,
 }
 
-impl Choice {
+impl<L: Lane> Choice<L> {
+    /// The candidates ranked (METHOD §13): the admissible ones by predicted J_r, ties (within
+    /// 1e-9 relative) to the slower inner ω; the first two chosen and runner-up.
+    pub fn ranked(candidates: Vec<Candidate<L>>, pairs: usize) -> Choice<L> {
+        let mut ranked: Vec<usize> = (0..candidates.len())
+            .filter(|&i| candidates[i].failed.is_empty())
+            .collect();
+        ranked.sort_by(|&x, &y| {
+            let (cx_, cy) = (&candidates[x], &candidates[y]);
+            let (jx, jy) = (cx_.j_r(), cy.j_r());
+            if (jx - jy).abs() <= 1e-9 * jx.abs().max(jy.abs()) {
+                cx_.inner.0.total_cmp(&cy.inner.0)
+            } else {
+                jx.total_cmp(&jy)
+            }
+        });
+        Choice {
+            pairs,
+            candidates,
+            chosen: ranked.first().copied(),
+            runner_up: ranked.get(1).copied(),
+            ranked,
+        }
+    }
+
     /// Number of admissible candidates.
     pub fn admissible(&self) -> usize {
         self.candidates
@@ -186,13 +302,22 @@ impl Choice {
     }
 
     /// The candidates that failed the fewest checks, best predicted J_r first (at most `n`).
-    pub fn closest(&self, n: usize) -> Vec<&Candidate> {
-        let mut v: Vec<&Candidate> = self.candidates.iter().collect();
-        v.sort_by(|a, b| {
-            a.failed
+    pub fn closest(&self, n: usize) -> Vec<&Candidate<L>> {
+        self.closest_indices(n)
+            .into_iter()
+            .map(|i| &self.candidates[i])
+            .collect()
+    }
+
+    /// The indices of [`Choice::closest`].
+    pub fn closest_indices(&self, n: usize) -> Vec<usize> {
+        let c = &self.candidates;
+        let mut v: Vec<usize> = (0..c.len()).collect();
+        v.sort_by(|&a, &b| {
+            c[a].failed
                 .len()
-                .cmp(&b.failed.len())
-                .then(a.j_r().total_cmp(&b.j_r()))
+                .cmp(&c[b].failed.len())
+                .then(c[a].j_r().total_cmp(&c[b].j_r()))
         });
         v.truncate(n);
         v
@@ -200,27 +325,43 @@ impl Choice {
 }
 
 /// What the choice judges a candidate against.
-pub struct Context<'a> {
+pub struct Context<'a, L: Lane = RollPitch> {
     /// The plant model (None: nothing can be predicted, nothing is admissible).
-    pub plant: Option<&'a PlantModel>,
+    pub plant: Option<&'a L::Plant>,
     /// Why there is no plant model.
     pub plant_error: Option<String>,
     /// The log's controller's prediction (for the J_r_tail comparison).
-    pub baseline: Option<&'a Prediction>,
+    pub baseline: Option<&'a L::Prediction>,
     /// The log's controller's gains (plausibility).
-    pub logged: Option<&'a Gains>,
+    pub logged: Option<&'a L::Gains>,
+}
+
+impl<'a, L: Lane> Context<'a, L> {
+    /// The context of the plant model fitted (or why not), the log's controller's prediction
+    /// and its gains.
+    pub fn new(
+        plant: &'a Result<L::Plant, String>,
+        baseline: Option<&'a L::Prediction>,
+        logged: Option<&'a L::Gains>,
+    ) -> Context<'a, L> {
+        Context {
+            plant: plant.as_ref().ok(),
+            plant_error: plant.as_ref().err().cloned(),
+            baseline,
+            logged,
+        }
+    }
 }
 
 /// Judges one result: the gain checks, then (when they pass) its prediction.
-pub fn assess(
-    result: &TuneResult,
+pub fn assess<L: Lane>(
+    result: &L::Result,
     outer_why: Option<&str>,
-    cx: &Context,
+    cx: &Context<L>,
     dm_max: usize,
-) -> (Option<Prediction>, Vec<Check>) {
-    let mut failed = gain_checks(&result.gains, outer_why);
-    failed.extend(plausibility_checks(&result.gains, cx.logged));
-    let Some(g) = result.gains.to_gains() else {
+) -> (Option<L::Prediction>, Vec<Check>) {
+    let mut failed = L::gain_checks(result, outer_why, cx.logged);
+    let Some(g) = L::gains(result) else {
         return (None, failed);
     };
     let Some(plant) = cx.plant else {
@@ -232,10 +373,10 @@ pub fn assess(
     if !failed.is_empty() && dm_max <= MIN_DELAY_MARGIN {
         return (None, failed); // the choice: no need to predict what already failed
     }
-    let p = predict(plant, &g, result.controller, &result.outer, dm_max);
+    let p = L::predict(plant, &g, result, dm_max);
     failed.extend(prediction_checks(&p));
-    if let Some(b) = cx.baseline.filter(|b| comparable(b)) {
-        if p.margins.stable && p.j_r_tail() >= b.j_r_tail() {
+    if let Some(b) = cx.baseline.filter(|b| comparable(*b)) {
+        if p.margins().stable && p.j_r_tail() >= b.j_r_tail() {
             failed.push(Check::NotBetter {
                 tuned: p.j_r_tail(),
                 baseline: b.j_r_tail(),
@@ -250,81 +391,181 @@ pub fn assess(
 /// the ArduPilot form kicking at each set-point step) flies clipped and slower than predicted.
 /// Its predicted J_r_tail is then no bar to hold a candidate to, and the comparison is left out
 /// (the safety checks still apply).
-pub fn comparable(baseline: &Prediction) -> bool {
-    baseline.margins.stable && baseline.peak_u() <= 1.0
+pub fn comparable<P: Predicted>(baseline: &P) -> bool {
+    baseline.margins().stable && baseline.peak_u() <= 1.0
 }
 
 fn second_order(s: &Spec, ts: f64) -> Option<ReferenceModel> {
     ReferenceModel::second_order(s.0, s.1, s.2, ts).ok()
 }
 
+/// A lane's tuning prepared for the choice (the windows checked, the signals filtered once):
+/// the inner fits of an inner model, plain and constrained, and the outer fit of each outer model
+/// on an inner fit's virtual rate set-point.
+pub trait Tuner: Sync {
+    /// The lane tuned.
+    type Lane: Lane;
+    /// An inner fit.
+    type Inner: Clone + Send;
+    /// An outer fit (K_P^O, or why it is undefined).
+    type Outer;
+    /// What the outer fits of one outer model share across the inner fits.
+    type Parts: Sync;
+    /// The virtual rate set-point of an inner fit.
+    type RateSetpoint;
+    /// Sample time, s.
+    fn ts(&self) -> f64;
+    /// The unconstrained inner fit, every cross term kept.
+    fn inner_free(&self, mi: &ReferenceModel) -> Result<Self::Inner, TuneError>;
+    /// Whether an inner fit has a negative diagonal gain.
+    fn has_negative(fit: &Self::Inner) -> bool;
+    /// The inner fit with each diagonal gain held ≥ 0.
+    fn inner_constrained(&self, mi: &ReferenceModel) -> Result<Self::Inner, TuneError>;
+    /// What the outer fits of `mo` share.
+    fn outer_parts(&self, mo: &ReferenceModel) -> Self::Parts;
+    /// The virtual rate set-point of `fit`, or why there is none.
+    fn rate_setpoint(&self, fit: &Self::Inner) -> Result<Self::RateSetpoint, String>;
+    /// The outer fit of `mo` (with its `parts`) on `ri`.
+    fn outer(
+        &self,
+        ri: &Self::RateSetpoint,
+        mo: &ReferenceModel,
+        parts: &Self::Parts,
+    ) -> Result<Self::Outer, TuneError>;
+    /// The outer loop left undefined, and why.
+    fn undefined_outer(why: String) -> Self::Outer;
+    /// Why the outer loop is undefined, when it is.
+    fn outer_why(outer: &Self::Outer) -> Option<String>;
+    /// The tuning of the inner and the outer fit.
+    fn finish(
+        &self,
+        fit: Self::Inner,
+        outer: Self::Outer,
+        mo: ReferenceModel,
+    ) -> <Self::Lane as Lane>::Result;
+}
+
+impl Tuner for Prepared<'_> {
+    type Lane = RollPitch;
+    type Inner = InnerFit;
+    type Outer = OuterFit;
+    type Parts = OuterParts;
+    type RateSetpoint = [Vec<f64>; 2];
+
+    fn ts(&self) -> f64 {
+        self.signals().ts
+    }
+    fn inner_free(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
+        self.inner_all(mi)
+    }
+    fn has_negative(fit: &InnerFit) -> bool {
+        [fit.p, fit.i, fit.d]
+            .iter()
+            .any(|m| m[(0, 0)] < 0.0 || m[(1, 1)] < 0.0)
+    }
+    fn inner_constrained(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
+        Prepared::inner_constrained(self, mi)
+    }
+    fn outer_parts(&self, mo: &ReferenceModel) -> OuterParts {
+        Prepared::outer_parts(self, mo)
+    }
+    fn rate_setpoint(&self, fit: &InnerFit) -> Result<[Vec<f64>; 2], String> {
+        Prepared::rate_setpoint(self, fit)
+    }
+    fn outer(
+        &self,
+        ri: &[Vec<f64>; 2],
+        _: &ReferenceModel,
+        parts: &OuterParts,
+    ) -> Result<OuterFit, TuneError> {
+        self.outer_with(ri, parts)
+    }
+    fn undefined_outer(why: String) -> OuterFit {
+        OuterFit {
+            p: Err(why),
+            loops: Vec::new(),
+            fixed: Vec::new(),
+        }
+    }
+    fn outer_why(outer: &OuterFit) -> Option<String> {
+        outer.p.as_ref().err().cloned()
+    }
+    fn finish(&self, fit: InnerFit, outer: OuterFit, mo: ReferenceModel) -> TuneResult {
+        Prepared::finish(self, fit, outer, mo)
+    }
+}
+
+/// Every candidate of the inner models `inner` with the outer models `outer` (those that make a
+/// reference model at the tuning's sample time), each judged against `cx`; the inner models
+/// shared out over the threads.
+pub fn candidates<T: Tuner>(
+    t: &T,
+    inner: &[Spec],
+    outer: &[Spec],
+    cx: &Context<T::Lane>,
+) -> Vec<Candidate<T::Lane>> {
+    let ts = t.ts();
+    let outer: Vec<OuterModel<T>> = outer
+        .iter()
+        .filter_map(|o| second_order(o, ts).map(|mo| (*o, mo.clone(), t.outer_parts(&mo))))
+        .collect();
+    crate::parallel::map(inner, |s| inner_candidates(t, *s, &outer, cx))
+        .into_iter()
+        .flatten()
+        .collect()
+}
+
+/// An outer model of the grid with the parts of its outer blocks that every inner fit shares.
+type OuterModel<T> = (Spec, ReferenceModel, <T as Tuner>::Parts);
+
 /// The candidates of one inner model: the unconstrained fit and, where it has a negative
 /// diagonal gain, the constrained fit, each with every outer model.
-fn inner_candidates(
-    prepared: &Prepared,
+fn inner_candidates<T: Tuner>(
+    t: &T,
     spec: Spec,
-    outer: &Outer,
-    cx: &Context,
-) -> Vec<Candidate> {
-    let ts = prepared.signals().ts;
-    let Some(mi) = second_order(&spec, ts) else {
+    outer: &[OuterModel<T>],
+    cx: &Context<T::Lane>,
+) -> Vec<Candidate<T::Lane>> {
+    let Some(mi) = second_order(&spec, t.ts()) else {
         return Vec::new();
     };
-    let Ok(free) = prepared.inner_all(&mi) else {
+    let Ok(free) = t.inner_free(&mi) else {
         return Vec::new();
     };
-    let negative = [free.p, free.i, free.d]
-        .iter()
-        .any(|m| m[(0, 0)] < 0.0 || m[(1, 1)] < 0.0);
+    let negative = T::has_negative(&free);
     let mut fits = vec![(free, false)];
     if negative {
-        if let Ok(c) = prepared.inner_constrained(&mi) {
+        if let Ok(c) = t.inner_constrained(&mi) {
             fits.push((c, true));
         }
     }
     let mut out = Vec::new();
     for (fit, constrained) in fits {
-        out.extend(outer_candidates(
-            prepared,
-            &fit,
-            spec,
-            constrained,
-            outer,
-            cx,
-        ));
+        out.extend(outer_candidates(t, &fit, spec, constrained, outer, cx));
     }
     out
 }
 
-/// The outer models of the grid with the parts of their outer blocks that every inner fit
-/// shares.
-type Outer = Vec<(Spec, ReferenceModel, OuterParts)>;
-
-fn outer_candidates(
-    prepared: &Prepared,
-    fit: &InnerFit,
+fn outer_candidates<T: Tuner>(
+    t: &T,
+    fit: &T::Inner,
     spec: Spec,
     constrained: bool,
-    outer_models: &Outer,
-    cx: &Context,
-) -> Vec<Candidate> {
-    let ri = prepared.rate_setpoint(fit);
+    outer_models: &[OuterModel<T>],
+    cx: &Context<T::Lane>,
+) -> Vec<Candidate<T::Lane>> {
+    let ri = t.rate_setpoint(fit);
     let mut out = Vec::new();
     for (o, mo, parts) in outer_models {
-        let mo = mo.clone();
         let outer = match &ri {
-            Ok(ri) => match prepared.outer_with(ri, parts) {
+            Ok(ri) => match t.outer(ri, mo, parts) {
                 Ok(x) => x,
                 Err(_) => continue,
             },
-            Err(why) => crate::vrft::cascade::OuterFit {
-                p: Err(why.clone()),
-                loops: Vec::new(),
-                fixed: Vec::new(),
-            },
+            Err(why) => T::undefined_outer(why.clone()),
         };
-        let why = outer.p.as_ref().err().cloned();
-        let result = prepared.finish(fit.clone(), outer, mo);
+        let why = T::outer_why(&outer);
+        let result = t.finish(fit.clone(), outer, mo.clone());
         let (prediction, failed) = assess(&result, why.as_deref(), cx, MIN_DELAY_MARGIN);
         out.push(Candidate {
             inner: spec,
@@ -349,17 +590,7 @@ pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, 
     } else {
         grid.inner.clone()
     };
-    let ts = prepared.signals().ts;
-    let outer: Outer = grid
-        .outer
-        .iter()
-        .filter_map(|o| second_order(o, ts).map(|mo| (*o, mo.clone(), prepared.outer_parts(&mo))))
-        .collect();
-    let candidates: Vec<Candidate> =
-        crate::parallel::map(&inner, |s| inner_candidates(prepared, *s, &outer, cx))
-            .into_iter()
-            .flatten()
-            .collect();
+    let candidates = candidates(prepared, &inner, &grid.outer, cx);
     if candidates.is_empty() {
         // surface the reason with the paper's default models
         let mi = second_order(&grid.inner[0], prepared.signals().ts);
@@ -368,25 +599,7 @@ pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, 
         }
         return Err(TuneError::NoExcitation);
     }
-    let mut ranked: Vec<usize> = (0..candidates.len())
-        .filter(|&i| candidates[i].failed.is_empty())
-        .collect();
-    ranked.sort_by(|&x, &y| {
-        let (cx_, cy) = (&candidates[x], &candidates[y]);
-        let (jx, jy) = (cx_.j_r(), cy.j_r());
-        if (jx - jy).abs() <= 1e-9 * jx.abs().max(jy.abs()) {
-            cx_.inner.0.total_cmp(&cy.inner.0)
-        } else {
-            jx.total_cmp(&jy)
-        }
-    });
-    Ok(Choice {
-        pairs: inner.len() * grid.outer.len(),
-        candidates,
-        chosen: ranked.first().copied(),
-        runner_up: ranked.get(1).copied(),
-        ranked,
-    })
+    Ok(Choice::ranked(candidates, inner.len() * grid.outer.len()))
 }
 
 /// The spec of a candidate as tune options spell it.
