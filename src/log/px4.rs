@@ -601,31 +601,31 @@ impl Px4Mapper {
         put([Channel::RollSp, Channel::PitchSp], att_sp.pair);
         put([Channel::RollRateSp, Channel::PitchRateSp], rates_sp.pair);
         put([Channel::RollExc, Channel::PitchExc], exc.pair);
-        let pick = |cands: Vec<(&'static str, [Series; 2])>| {
-            cands.into_iter().find(|(_, s)| !s[0].is_empty())
-        };
-        if let Some((name, s)) = pick(vec![
+        // rates and moment commands: the first source that has them, noted when not the first
+        let rates = vec![
             ("vehicle_angular_velocity", ang_vel.pair),
             ("vehicle_attitude rollspeed/pitchspeed", att.speed),
             ("sensor_combined gyro_rad", sensor.pair),
-        ]) {
-            if name != "vehicle_angular_velocity" {
-                notes.push(format!(
-                    "no vehicle_angular_velocity in the log: rates taken from {name}"
-                ));
-            }
-            put([Channel::RollRate, Channel::PitchRate], s);
-        }
-        if let Some((name, s)) = pick(vec![
+        ];
+        let cmds = vec![
             ("vehicle_torque_setpoint", torque.pair),
             ("actuator_controls_0", act.pair),
-        ]) {
-            if name != "vehicle_torque_setpoint" {
-                notes.push(format!(
-                    "no vehicle_torque_setpoint in the log: moment commands taken from {name}"
-                ));
+        ];
+        for (cands, chans, what) in [
+            (rates, [Channel::RollRate, Channel::PitchRate], "rates"),
+            (
+                cmds,
+                [Channel::RollCmd, Channel::PitchCmd],
+                "moment commands",
+            ),
+        ] {
+            let first = cands.first().map_or("", |c| c.0);
+            if let Some((name, s)) = cands.into_iter().find(|(_, s)| !s[0].is_empty()) {
+                if name != first {
+                    notes.push(format!("no {first} in the log: {what} taken from {name}"));
+                }
+                put(chans, s);
             }
-            put([Channel::RollCmd, Channel::PitchCmd], s);
         }
         (raw, notes)
     }
