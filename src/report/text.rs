@@ -7,7 +7,6 @@ use std::fmt::Write;
 use super::document::Table;
 use super::markdown_report::markdown_table;
 use super::{EvalReport, Rows, TuneReport};
-use crate::vrft::eval::ScoredAxis;
 
 /// Renders `t` as fixed-width columns: each line starts with `indent`, each cell is padded to
 /// its column's width in `widths` (right-aligned in the table's numeric columns, left-aligned
@@ -52,15 +51,6 @@ fn csv_text(t: &Table) -> String {
     }
     let bytes = w.into_inner().unwrap_or_default();
     String::from_utf8_lossy(&bytes).into_owned()
-}
-
-/// A table with these column headings, numeric where `numeric` says.
-fn table(header: &[&str], numeric: &[bool]) -> Table {
-    Table {
-        header: header.iter().map(|h| h.to_string()).collect(),
-        numeric: numeric.to_vec(),
-        ..Table::default()
-    }
 }
 
 /// Whether entry (a, b) of gain `name` was fixed at 0 by `--cross-terms significant`.
@@ -110,7 +100,7 @@ fn model_line(m: &super::ReferenceReport) -> String {
 /// The gain matrices, one row each: `header` names the columns (the terminal spells the
 /// arrows `<-`, Markdown `←`), `undefined` fills the row of a gain that is not defined.
 fn gains_table(r: &TuneReport, header: [&str; 6], undefined: &str) -> Table {
-    let mut t = table(&header, &[false, false, true, true, true, true]);
+    let mut t = Table::new("", &header, &[false, false, true, true, true, true]);
     let hw = r.half_widths();
     for ((name, unit, m), h) in r.gain_list().into_iter().zip(&hw) {
         t.rows.push(match m {
@@ -126,7 +116,8 @@ fn gains_table(r: &TuneReport, header: [&str; 6], undefined: &str) -> Table {
 
 /// The windows the fits used.
 fn windows_table(r: &TuneReport) -> Table {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &["window axis", "start (s)", "end (s)", "samples"],
         &[false, true, true, true],
     );
@@ -144,7 +135,8 @@ fn windows_table(r: &TuneReport) -> Table {
 /// The fits: equations, condition number and residual of each loop (`first` heads the loop's
 /// column).
 pub(crate) fn fits_table(r: &TuneReport, first: &str) -> Table {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &[first, "axis", "equations", "condition", "residual RMS"],
         &[false, false, true, true, true],
     );
@@ -181,15 +173,12 @@ pub(crate) fn tune_table(r: &TuneReport) -> String {
         let _ = writeln!(s, "  {l}");
     }
     let _ = writeln!(s);
-    let header = [
-        "gain",
-        "unit",
-        "roll<-roll",
-        "roll<-pitch",
-        "pitch<-roll",
-        "pitch<-pitch",
-    ];
-    let gains = gains_table(r, header, "undefined (see warnings)");
+    let arrows = GAINS_HEADER.map(|h| h.replace('←', "<-"));
+    let gains = gains_table(
+        r,
+        arrows.each_ref().map(String::as_str),
+        "undefined (see warnings)",
+    );
     s.push_str(&columns(&gains, "  ", &[8, 18, 20, 20, 20, 20]));
     for note in interval_notes(r) {
         let _ = writeln!(s, "  {note}");
@@ -272,16 +261,11 @@ pub(crate) fn tune_markdown(r: &TuneReport) -> String {
         model_line(&r.reference.inner),
         model_line(&r.reference.outer)
     );
-    let header = [
-        "gain",
-        "unit",
-        "roll←roll",
-        "roll←pitch",
-        "pitch←roll",
-        "pitch←pitch",
-    ];
     let plain = |c: &str| c.to_string();
-    s.push_str(&markdown_table(&gains_table(r, header, "undefined"), plain));
+    s.push_str(&markdown_table(
+        &gains_table(r, GAINS_HEADER, "undefined"),
+        plain,
+    ));
     for note in interval_notes(r) {
         let _ = writeln!(s, "\n{note}.");
     }
@@ -304,7 +288,8 @@ pub(crate) fn tune_markdown(r: &TuneReport) -> String {
 
 /// CSV of a tune report: one row per gain entry.
 pub(crate) fn tune_csv(r: &TuneReport) -> String {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &["gain", "row", "col", "value", "unit", "lower", "upper"],
         &[],
     );
@@ -347,7 +332,8 @@ pub(crate) fn tune_csv(r: &TuneReport) -> String {
 /// The yaw gains: name, unit (one axis's), value and the 95 % interval's ends (empty when
 /// undefined or without intervals).
 fn yaw_table(r: &TuneReport, y: &super::yaw::YawReport) -> Table {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &["gain", "unit", "yaw", "lower", "upper"],
         &[false, false, true, true, true],
     );
@@ -372,7 +358,7 @@ fn deg(rad: f64) -> f64 {
 fn doublets_table(r: &EvalReport, header: [&str; 12]) -> Table {
     let mut numeric = vec![true; 12];
     numeric[..2].fill(false);
-    let mut t = table(&header, &numeric);
+    let mut t = Table::new("", &header, &numeric);
     for d in &r.doublets {
         t.rows.push(vec![
             d.axis.name().into(),
@@ -394,7 +380,8 @@ fn doublets_table(r: &EvalReport, header: [&str; 12]) -> Table {
 
 /// The mean per axis over its manoeuvres.
 fn means_table(r: &EvalReport) -> Table {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &[
             "axis (mean)",
             "start (s)",
@@ -420,6 +407,32 @@ fn means_table(r: &EvalReport) -> Table {
     t
 }
 
+/// The columns of a gains table: the gain, its unit, then the matrix entries row←column.
+pub(crate) const GAINS_HEADER: [&str; 6] = [
+    "gain",
+    "unit",
+    "roll←roll",
+    "roll←pitch",
+    "pitch←roll",
+    "pitch←pitch",
+];
+
+/// The columns of the evaluated manoeuvres (Markdown's; the terminal shortens three).
+const EVAL_HEADER: [&str; 12] = [
+    "axis",
+    "rule",
+    "start (s)",
+    "end (s)",
+    "samples",
+    "amplitude (°)",
+    "period (s)",
+    "trim (°)",
+    "confidence",
+    "J_M (rad²)",
+    "J_r (rad²)",
+    "coupling RMS (rad)",
+];
+
 /// The terminal table of an eval report: one row per manoeuvre, then the mean per axis (the
 /// paper's Table 5), then what was refused.
 pub(crate) fn eval_table(r: &EvalReport) -> String {
@@ -438,20 +451,11 @@ pub(crate) fn eval_table(r: &EvalReport) -> String {
             d(&g.inner_d)
         );
     }
-    let header = [
-        "axis",
-        "rule",
-        "start (s)",
-        "end (s)",
-        "samples",
-        "amp (°)",
-        "period (s)",
-        "trim (°)",
-        "conf",
-        "J_M (rad²)",
-        "J_r (rad²)",
-        "coupling (rad)",
-    ];
+    let mut header = EVAL_HEADER;
+    // the terminal's narrow columns
+    header[5] = "amp (°)";
+    header[8] = "conf";
+    header[11] = "coupling (rad)";
     let widths = [6, 7, 10, 10, 8, 8, 11, 9, 5, 15, 15, 15];
     let mut t = doublets_table(r, header);
     s.push_str(&columns(&t, "  ", &widths));
@@ -483,36 +487,14 @@ pub(crate) fn eval_table(r: &EvalReport) -> String {
 
 /// Markdown of an eval report: the manoeuvres, the means per axis, the refusals.
 pub(crate) fn eval_markdown(r: &EvalReport) -> String {
-    let header = [
-        "axis",
-        "rule",
-        "start (s)",
-        "end (s)",
-        "samples",
-        "amplitude (°)",
-        "period (s)",
-        "trim (°)",
-        "confidence",
-        "J_M (rad²)",
-        "J_r (rad²)",
-        "coupling RMS (rad)",
-    ];
     let plain = |c: &str| c.to_string();
-    let mut s = markdown_table(&doublets_table(r, header), plain);
+    let mut s = markdown_table(&doublets_table(r, EVAL_HEADER), plain);
     s.push('\n');
     s.push_str(&markdown_table(&means_table(r), plain));
     if !r.rejected.is_empty() {
         let _ = writeln!(s, "\nRefused:\n");
         for x in &r.rejected {
-            let _ = writeln!(
-                s,
-                "- {} {} {:.3}–{:.3} s: {}",
-                x.axis.map_or("both", |a| a.name()),
-                x.rule,
-                x.start_s,
-                x.end_s,
-                x.why
-            );
+            let _ = writeln!(s, "- {}: {}", x.span(), x.why);
         }
     }
     s
@@ -521,7 +503,8 @@ pub(crate) fn eval_markdown(r: &EvalReport) -> String {
 /// CSV of an eval report: one `doublet` row per manoeuvre, then one `mean` row per axis; the
 /// first seven columns are those of the per-axis CSV of earlier versions.
 pub(crate) fn eval_csv(r: &EvalReport) -> String {
-    let mut t = table(
+    let mut t = Table::new(
+        "",
         &[
             "axis",
             "start_s",
@@ -539,37 +522,25 @@ pub(crate) fn eval_csv(r: &EvalReport) -> String {
         ],
         &[],
     );
-    let costs = |axis: ScoredAxis, start: f64, end: f64, n: usize, j_m: f64, j_r: f64, c: f64| {
-        let mut row = vec![axis.name().to_string()];
-        row.extend([start, end].map(|x| x.to_string()));
-        row.push(n.to_string());
-        row.extend([j_m, j_r, c].map(|x| x.to_string()));
-        row
-    };
+    // the seven cost columns, from a manoeuvre or an axis mean (same field names)
+    macro_rules! costs {
+        ($x:expr) => {{
+            let x = $x;
+            let mut row = vec![x.axis.name().to_string()];
+            row.extend([x.start_s, x.end_s].map(|v| v.to_string()));
+            row.push(x.samples.to_string());
+            row.extend([x.j_m, x.j_r, x.coupling_rms].map(|v| v.to_string()));
+            row
+        }};
+    }
     for d in &r.doublets {
-        let mut row = costs(
-            d.axis,
-            d.start_s,
-            d.end_s,
-            d.samples,
-            d.j_m,
-            d.j_r,
-            d.coupling_rms,
-        );
+        let mut row = costs!(d);
         row.extend(["doublet".to_string(), d.rule.to_string()]);
         row.extend([d.amplitude, d.period_s, d.trim, d.confidence].map(|x| x.to_string()));
         t.rows.push(row);
     }
     for a in &r.axes {
-        let mut row = costs(
-            a.axis,
-            a.start_s,
-            a.end_s,
-            a.samples,
-            a.j_m,
-            a.j_r,
-            a.coupling_rms,
-        );
+        let mut row = costs!(a);
         row.push("mean".into());
         row.extend(std::iter::repeat_n(String::new(), 5));
         t.rows.push(row);

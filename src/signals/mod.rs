@@ -137,6 +137,16 @@ impl Channel {
         Channel::PitchExc,
     ];
 
+    /// The six roll/pitch channels every tune reads: angles, rates and moment commands.
+    pub const TUNED: [Channel; 6] = [
+        Channel::Roll,
+        Channel::Pitch,
+        Channel::RollRate,
+        Channel::PitchRate,
+        Channel::RollCmd,
+        Channel::PitchCmd,
+    ];
+
     /// Position of the channel in [`Channel::ALL`].
     pub fn index(self) -> usize {
         self as usize
@@ -257,6 +267,11 @@ impl Axis {
             Axis::Roll => Axis::Pitch,
             Axis::Pitch => Axis::Roll,
         }
+    }
+
+    /// The axis's name, or `"both"` for something on no one axis.
+    pub fn label(axis: Option<Axis>) -> &'static str {
+        axis.map_or("both", Axis::name)
     }
 
     /// `"roll"` or `"pitch"`.

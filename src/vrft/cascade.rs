@@ -9,7 +9,7 @@ use nalgebra::{Matrix2, Matrix4};
 use super::controller::{ControllerClass, Mat2};
 use super::intervals::{CrossTermChoice, GainIntervals};
 use super::reference::{ReferenceError, ReferenceModel};
-use super::solver::{solve_iv_masked, solve_ols_masked, Block, Fit, SolveError, Weight};
+use super::solver::{solve_iv, solve_ols, Block, Fit, SolveError, Weight};
 use crate::signals::{Axis, Channel, Signals};
 use crate::units::Seconds;
 use crate::warning::Warning;
@@ -709,8 +709,8 @@ impl Ctx<'_> {
         fixed: &[bool],
     ) -> Result<Fit, SolveError> {
         match self.opts.instrument {
-            Instrument::None => solve_ols_masked(blocks, m, p, names, fixed),
-            _ => solve_iv_masked(blocks, m, p, self.opts.lag, self.opts.weight, names, fixed),
+            Instrument::None => solve_ols(blocks, m, p, names, fixed),
+            _ => solve_iv(blocks, m, p, self.opts.lag, self.opts.weight, names, fixed),
         }
     }
 
@@ -951,7 +951,7 @@ impl<'a> Prepared<'a> {
     }
 
     /// The inner loop for `mi` with every diagonal gain ≥ 0 (METHOD §13): an active set on the
-    /// same IV problem, the gains held at 0 fixed by [`solve_iv_masked`]. Not available with
+    /// same IV problem, the gains held at 0 fixed by [`solve_iv`]. Not available with
     /// `--instrument none`.
     ///
     /// # Errors
@@ -1235,7 +1235,7 @@ impl<'a> Prepared<'a> {
 
 /// `min ‖R θ − r‖` with `θ_k ≥ 0` for k in `diag` (θ = vec Θ): the most negative free entry is
 /// held at 0 next, and a held one is released when it comes out positive with the others held
-/// (Lawson and Hanson's rule), each step one [`solve_iv_masked`].
+/// (Lawson and Hanson's rule), each step one [`solve_iv`].
 pub(super) fn active_set(
     ctx: &Ctx,
     blocks: &[Block],
@@ -1250,7 +1250,7 @@ pub(super) fn active_set(
     let o = ctx.opts;
     let solve = |held: &[usize]| {
         let mask: Vec<bool> = (0..m * p).map(|k| held.contains(&k)).collect();
-        solve_iv_masked(blocks, m, p, o.lag, o.weight, names, &mask)
+        solve_iv(blocks, m, p, o.lag, o.weight, names, &mask)
     };
     let value = |f: &Fit, k: usize| f.theta[(k % m, k / m)];
     let mut held: Vec<usize> = Vec::new();
@@ -1600,12 +1600,7 @@ pub(super) fn inverse_unstable(
             let Some(ainv) = a.try_inverse() else {
                 return Some("K_P^I + K_I^I Ts is singular".into());
             };
-            let m = ainv * kp;
-            let rho = m
-                .complex_eigenvalues()
-                .iter()
-                .map(|l| l.norm())
-                .fold(0.0, f64::max);
+            let rho = largest_modulus((ainv * kp).complex_eigenvalues().as_slice());
             (rho >= 1.0).then(|| {
                 format!("the inverse of the tuned inner controller is unstable (|eig((K_P^I + K_I^I Ts)^-1 K_P^I)| = {rho:.4} ≥ 1, e.g. a negative integral gain), so the virtual rate set-point diverges; choose a slower inner reference model or check the excitation")
             })
@@ -1622,11 +1617,7 @@ pub(super) fn inverse_unstable(
             c.fixed_view_mut::<2, 2>(0, 2).copy_from(&a2);
             c[(2, 0)] = 1.0;
             c[(3, 1)] = 1.0;
-            let rho = c
-                .complex_eigenvalues()
-                .iter()
-                .map(|l| l.norm())
-                .fold(0.0, f64::max);
+            let rho = largest_modulus(c.complex_eigenvalues().as_slice());
             (rho >= 1.0).then(|| {
                 format!("the inverse of the tuned inner controller is unstable (spectral radius {rho:.4} ≥ 1), so the virtual rate set-point diverges; choose a slower inner reference model or check the excitation")
             })
@@ -1759,8 +1750,10 @@ fn companion_radius(c: &[f64]) -> f64 {
     for i in 1..m {
         a[(i, i - 1)] = 1.0;
     }
-    a.complex_eigenvalues()
-        .iter()
-        .map(|l| l.norm())
-        .fold(0.0, f64::max)
+    largest_modulus(a.complex_eigenvalues().as_slice())
+}
+
+/// The largest modulus of the eigenvalues `eigs` (the spectral radius; 0 for none).
+fn largest_modulus(eigs: &[nalgebra::Complex<f64>]) -> f64 {
+    eigs.iter().map(|l| l.norm()).fold(0.0, f64::max)
 }

@@ -75,9 +75,13 @@ pub fn bandwidth(h: &DMatrix<f64>, segments: &[usize]) -> usize {
             }
         })
         .collect();
-    let z: Vec<f64> = (0..n)
-        .map(|t| (0..k).map(|j| h[(t, j)] * scale[j]).sum())
-        .collect();
+    // Σ_j h(t, j) scale_j, the columns added in order (each a contiguous run)
+    let mut z = vec![0.0; n];
+    for (j, sj) in scale.iter().enumerate() {
+        for (zt, hv) in z.iter_mut().zip(h.column(j).iter()) {
+            *zt += hv * sj;
+        }
+    }
     let lags = preliminary_lag(n).min(longest - 1);
     let sigma = autocovariances(&z, segments, lags);
     let s0 = sigma[0] + 2.0 * sigma[1..].iter().sum::<f64>();
@@ -106,45 +110,75 @@ pub fn newey_west(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> Covarian
     let mut acc = DMatrix::<f64>::zeros(k, k);
     const BATCH: usize = 512;
     let mut batch = DMatrix::<f64>::zeros(BATCH, k);
-    let mut rows = 0;
-    let flush = |batch: &DMatrix<f64>, rows: &mut usize, acc: &mut DMatrix<f64>| {
-        if *rows > 0 {
-            let b = batch.rows(0, *rows);
-            acc.gemm_tr(1.0, &b, &b, 1.0);
-            *rows = 0;
-        }
-    };
-    let mut start = 0;
     let mut c = vec![0.0; k];
+    // the moving sums c(t), t = 0..len + L of each window, in batches of BATCH rows across the
+    // windows; a batch is runs (window start, window length, t from, t to), filled column by
+    // column (contiguous runs of h and of the batch)
+    let mut runs: Vec<(usize, usize, usize, usize)> = Vec::new();
+    let mut filled = 0;
+    let mut flush =
+        |runs: &mut Vec<(usize, usize, usize, usize)>, rows: usize, acc: &mut DMatrix<f64>| {
+            if rows > 0 {
+                moving_sums(h, runs, lags, &mut c, &mut batch);
+                let b = batch.rows(0, rows);
+                acc.gemm_tr(1.0, &b, &b, 1.0);
+            }
+            runs.clear();
+        };
+    let mut start = 0;
     for &len in segments {
-        c.iter_mut().for_each(|v| *v = 0.0);
-        for t in 0..len + lags {
-            if t < len {
-                for (j, cj) in c.iter_mut().enumerate() {
-                    *cj += h[(start + t, j)];
-                }
-            }
-            if t > lags && t - lags - 1 < len {
-                for (j, cj) in c.iter_mut().enumerate() {
-                    *cj -= h[(start + t - lags - 1, j)];
-                }
-            }
-            for (j, cj) in c.iter().enumerate() {
-                batch[(rows, j)] = *cj;
-            }
-            rows += 1;
-            if rows == BATCH {
-                flush(&batch, &mut rows, &mut acc);
+        let mut t = 0;
+        while t < len + lags {
+            let take = (BATCH - filled).min(len + lags - t);
+            runs.push((start, len, t, t + take));
+            (filled, t) = (filled + take, t + take);
+            if filled == BATCH {
+                flush(&mut runs, filled, &mut acc);
+                filled = 0;
             }
         }
         start += len;
     }
-    flush(&batch, &mut rows, &mut acc);
+    flush(&mut runs, filled, &mut acc);
     let nf = n.max(1) as f64;
     Covariance {
         matrix: acc / (nf * nf * (lags + 1) as f64),
         bandwidth: lags,
         equations: n,
+    }
+}
+
+/// Rows of `batch`: c(t) for each run (window start, window length, t from, t to) in order,
+/// `c` carrying the running sums from the batch before (reset where a window starts).
+fn moving_sums(
+    h: &DMatrix<f64>,
+    runs: &[(usize, usize, usize, usize)],
+    lags: usize,
+    c: &mut [f64],
+    batch: &mut DMatrix<f64>,
+) {
+    for (j, cj) in c.iter_mut().enumerate() {
+        let hj = h.column(j);
+        let hj = hj.as_slice();
+        let mut out = batch.column_mut(j);
+        let out = out.as_mut_slice();
+        let mut row = 0;
+        for &(start, len, from, to) in runs {
+            let w = &hj[start..start + len];
+            if from == 0 {
+                *cj = 0.0;
+            }
+            for t in from..to {
+                if t < len {
+                    *cj += w[t];
+                }
+                if t > lags && t - lags - 1 < len {
+                    *cj -= w[t - lags - 1];
+                }
+                out[row] = *cj;
+                row += 1;
+            }
+        }
     }
 }
 

@@ -371,7 +371,12 @@ fn scaled_lstsq(
     Ok((x, condition))
 }
 
-/// The extended-IV estimate of Θ (m × p) from the blocks (METHOD §6).
+/// The extended-IV estimate of Θ (m × p) from the blocks (METHOD §6), with the entries marked in
+/// `fixed` held at exactly 0: the IV problem `min ‖W^-1/2 (R_F θ_F − r)‖` with the columns of R
+/// that belong to the fixed entries removed (column scaling and QR on what is left; with
+/// `Weight::Residual` both steps are masked). `fixed` is indexed like θ = vec Θ, entry (a, j) of
+/// Θ at `j * m + a`; it is empty (nothing fixed: the full problem) or m·p long. `names` is called
+/// with the full θ index. With every entry fixed, Θ = 0 and the condition number is 1.
 ///
 /// Preconditions: every block has m target and p regressor channels, ms instrument channels with
 /// `lag` prepended samples, and `first ≥ 0`, `first + count + lag ≤ n`.
@@ -381,27 +386,6 @@ fn scaled_lstsq(
 /// is singular.
 #[track_caller]
 pub fn solve_iv(
-    blocks: &[Block],
-    m: usize,
-    p: usize,
-    lag: usize,
-    weight: Weight,
-    names: &dyn Fn(usize) -> String,
-) -> Result<Fit, SolveError> {
-    solve_iv_masked(blocks, m, p, lag, weight, names, &[])
-}
-
-/// The extended-IV estimate of Θ (m × p) with the entries marked in `fixed` held at exactly 0:
-/// the same IV problem `min ‖W^-1/2 (R_F θ_F − r)‖` with the columns of R that belong to the
-/// fixed entries removed (column scaling and QR as [`solve_iv`]; with `Weight::Residual` both
-/// steps are masked). `fixed` is indexed like θ = vec Θ, entry (a, j) of Θ at `j * m + a`; it
-/// is empty (nothing fixed, exactly [`solve_iv`]) or m·p long. `names` is called with the full
-/// θ index. With every entry fixed, Θ = 0 and the condition number is 1.
-///
-/// # Errors
-/// As [`solve_iv`], for the reduced problem.
-#[track_caller]
-pub fn solve_iv_masked(
     blocks: &[Block],
     m: usize,
     p: usize,
@@ -654,7 +638,8 @@ fn ols_sensitivity(
 }
 
 /// Rows h(t) = A (ζ(t) ⊗ ε(t)) = Σ_a ε_a(t) A_a ζ(t) over all equations, A_a the columns of A
-/// of output a; ζ = ψ for least squares.
+/// of output a; ζ = ψ for least squares. Chunk by chunk: ζ's columns copied as contiguous runs,
+/// `Z A_aᵀ` as one product per output, and each column of h updated as one contiguous run.
 fn scores(
     blocks: &[Block],
     theta: &DMatrix<f64>,
@@ -662,7 +647,7 @@ fn scores(
     ols: bool,
     a: &DMatrix<f64>,
 ) -> DMatrix<f64> {
-    let (m, p) = theta.shape();
+    let m = theta.nrows();
     let k = a.nrows();
     let q = a.ncols() / m;
     let a_out: Vec<DMatrix<f64>> = (0..m)
@@ -672,33 +657,32 @@ fn scores(
     let mut h = DMatrix::<f64>::zeros(n, k);
     let mut row = 0;
     let mut z = DMatrix::<f64>::zeros(CHUNK, q);
-    let mut eps = DMatrix::<f64>::zeros(CHUNK, m);
+    let mut eps = vec![0.0; CHUNK * m];
     for b in blocks {
         let ms = b.s.len();
         let mut t0 = b.first;
         let end = b.first + b.count;
         while t0 < end {
             let len = CHUNK.min(end - t0);
-            for r in 0..len {
-                let t = t0 + r;
-                for i in 0..q {
-                    z[(r, i)] = if ols {
-                        b.psi[i][t]
-                    } else {
-                        b.s[i % ms][zeta_index(t, lag, i / ms)]
-                    };
-                }
-                for o in 0..m {
-                    let pred: f64 = (0..p).map(|j| theta[(o, j)] * b.psi[j][t]).sum();
-                    eps[(r, o)] = b.y[o][t] - pred;
-                }
+            for i in 0..q {
+                let src = if ols {
+                    &b.psi[i][t0..t0 + len]
+                } else {
+                    let off = zeta_index(t0, lag, i / ms);
+                    &b.s[i % ms][off..off + len]
+                };
+                z.column_mut(i).as_mut_slice()[..len].copy_from_slice(src);
             }
+            chunk_residuals(b, theta, t0, len, &mut eps);
             for (o, ao) in a_out.iter().enumerate() {
                 let part = z.rows(0, len) * ao.transpose();
-                for r in 0..len {
-                    let e = eps[(r, o)];
-                    for x in 0..k {
-                        h[(row + r, x)] += e * part[(r, x)];
+                let e = &eps[o * CHUNK..o * CHUNK + len];
+                for x in 0..k {
+                    let mut hcol = h.column_mut(x);
+                    let hx = &mut hcol.as_mut_slice()[row..row + len];
+                    let px = part.column(x);
+                    for ((hv, pv), ev) in hx.iter_mut().zip(px.iter()).zip(e) {
+                        *hv += ev * pv;
                     }
                 }
             }
@@ -707,6 +691,19 @@ fn scores(
         }
     }
     h
+}
+
+/// ε_o(t) = y_o(t) − Σ_j Θ_oj ψ_j(t) for t in t0..t0 + len, output o at `eps[o * CHUNK..]`.
+fn chunk_residuals(b: &Block, theta: &DMatrix<f64>, t0: usize, len: usize, eps: &mut [f64]) {
+    let (m, p) = theta.shape();
+    for o in 0..m {
+        let out = &mut eps[o * CHUNK..o * CHUNK + len];
+        for (r, e) in out.iter_mut().enumerate() {
+            let t = t0 + r;
+            let pred: f64 = (0..p).map(|j| theta[(o, j)] * b.psi[j][t]).sum();
+            *e = b.y[o][t] - pred;
+        }
+    }
 }
 
 /// W·N = Σ g g^T with g = ζ ⊗ ε, accumulated in batches by matrix products.
@@ -766,26 +763,13 @@ fn unvec(x: &DMatrix<f64>, free: &[usize], m: usize, p: usize) -> DMatrix<f64> {
 }
 
 /// Ordinary least squares of Θ (m × p) over the stacked equations, by a tall-skinny QR
-/// (`--instrument none`).
+/// (`--instrument none`), with the entries marked in `fixed` (indexed as in [`solve_iv`]; empty:
+/// nothing fixed) held at exactly 0: each output's least-squares problem without the fixed
+/// entries' regressors (the outputs decouple), from the same QR.
 ///
 /// # Errors
 /// [`SolveError`] when there are too few equations or the scaled regressor is rank-deficient.
 pub fn solve_ols(
-    blocks: &[Block],
-    m: usize,
-    p: usize,
-    names: &dyn Fn(usize) -> String,
-) -> Result<Fit, SolveError> {
-    solve_ols_masked(blocks, m, p, names, &[])
-}
-
-/// [`solve_ols`] with the entries marked in `fixed` (indexed as in [`solve_iv_masked`]) held at
-/// exactly 0: each output's least-squares problem without the fixed entries' regressors (the
-/// outputs decouple), from the same tall-skinny QR. An empty mask is [`solve_ols`] exactly.
-///
-/// # Errors
-/// As [`solve_ols`].
-pub fn solve_ols_masked(
     blocks: &[Block],
     m: usize,
     p: usize,
@@ -953,6 +937,7 @@ mod tests {
             lag,
             Weight::Identity,
             &names,
+            &[],
         )
         .unwrap();
         assert!((&fit.theta - &theta).norm() < 1e-10, "{}", fit.theta);
@@ -966,11 +951,11 @@ mod tests {
             }
         }
         for weight in [Weight::Identity, Weight::Residual] {
-            let f = solve_iv(&[noisy.clone()], 2, 3, lag, weight, &names).unwrap();
+            let f = solve_iv(&[noisy.clone()], 2, 3, lag, weight, &names, &[]).unwrap();
             assert!((&f.theta - &theta).norm() < 0.05, "{weight:?}: {}", f.theta);
             assert!((f.residual_rms - 0.05 / 3f64.sqrt()).abs() < 0.005);
         }
-        let ols = solve_ols(&[b], 2, 3, &names).unwrap();
+        let ols = solve_ols(&[b], 2, 3, &names, &[]).unwrap();
         assert!((&ols.theta - &theta).norm() < 1e-10);
     }
 
@@ -1013,8 +998,8 @@ mod tests {
     fn an_empty_or_all_free_mask_is_the_unmasked_solve_bit_for_bit() {
         let b = noisy_problem(2000, 3);
         for weight in [Weight::Identity, Weight::Residual] {
-            let full = solve_iv(std::slice::from_ref(&b), 2, 3, 3, weight, &names).unwrap();
-            let free = solve_iv_masked(
+            let full = solve_iv(std::slice::from_ref(&b), 2, 3, 3, weight, &names, &[]).unwrap();
+            let free = solve_iv(
                 std::slice::from_ref(&b),
                 2,
                 3,
@@ -1039,8 +1024,8 @@ mod tests {
         let mask = [false, false, true, true, false, false];
         for weight in [Weight::Identity, Weight::Residual] {
             let masked =
-                solve_iv_masked(std::slice::from_ref(&b), 2, 3, 3, weight, &names, &mask).unwrap();
-            let small = solve_iv(&[reduced.clone()], 2, 2, 3, weight, &names).unwrap();
+                solve_iv(std::slice::from_ref(&b), 2, 3, 3, weight, &names, &mask).unwrap();
+            let small = solve_iv(&[reduced.clone()], 2, 2, 3, weight, &names, &[]).unwrap();
             assert_eq!(
                 masked
                     .theta
@@ -1070,7 +1055,7 @@ mod tests {
         let mut mask = [false; 6];
         mask[1] = true;
         mask[4] = true;
-        let fit = solve_iv_masked(
+        let fit = solve_iv(
             std::slice::from_ref(&b),
             2,
             3,
@@ -1095,7 +1080,7 @@ mod tests {
                 assert!(g.abs() < 1e-12 * scale, "free column {k}: {g}");
             }
         }
-        let all = solve_iv_masked(
+        let all = solve_iv(
             &[noisy_problem(n, lag)],
             2,
             3,
@@ -1123,9 +1108,9 @@ mod tests {
             for rep in 0..reps {
                 let b = noisy_problem_seeded(n, lag, 1000 + 7 * rep, 0.7, 0.0);
                 let blocks = [b];
-                let fit = solve_iv_masked(&blocks, 2, 3, lag, weight, &names, fixed).unwrap();
+                let fit = solve_iv(&blocks, 2, 3, lag, weight, &names, fixed).unwrap();
                 let fit = if ols {
-                    solve_ols_masked(&blocks, 2, 3, &names, fixed).unwrap()
+                    solve_ols(&blocks, 2, 3, &names, fixed).unwrap()
                 } else {
                     fit
                 };
@@ -1172,12 +1157,12 @@ mod tests {
     #[test]
     fn masked_least_squares_equals_the_fit_without_those_regressors() {
         let b = noisy_problem(2000, 3);
-        let full = solve_ols(std::slice::from_ref(&b), 2, 3, &names).unwrap();
-        let free = solve_ols_masked(std::slice::from_ref(&b), 2, 3, &names, &[false; 6]).unwrap();
+        let full = solve_ols(std::slice::from_ref(&b), 2, 3, &names, &[]).unwrap();
+        let free = solve_ols(std::slice::from_ref(&b), 2, 3, &names, &[false; 6]).unwrap();
         assert_eq!(bits(&full.theta), bits(&free.theta));
         let mut reduced = b.clone();
         reduced.psi.remove(0);
-        let masked = solve_ols_masked(
+        let masked = solve_ols(
             &[b],
             2,
             3,
@@ -1185,7 +1170,7 @@ mod tests {
             &[true, true, false, false, false, false],
         );
         let masked = masked.unwrap();
-        let small = solve_ols(&[reduced], 2, 2, &names).unwrap();
+        let small = solve_ols(&[reduced], 2, 2, &names, &[]).unwrap();
         assert_eq!(
             masked
                 .theta
@@ -1211,7 +1196,7 @@ mod tests {
             first: 0,
             count: n,
         };
-        let fit = solve_ols(&[b], 1, 4, &names).unwrap();
+        let fit = solve_ols(&[b], 1, 4, &names, &[]).unwrap();
         // Ψ^T (y − Ψ θ) = 0
         for j in 0..4 {
             let g: f64 = (0..n)
@@ -1234,7 +1219,7 @@ mod tests {
             first: 0,
             count: n - 2,
         };
-        let e = solve_iv(&[b], 1, 2, 2, Weight::Identity, &names).unwrap_err();
+        let e = solve_iv(&[b], 1, 2, 2, Weight::Identity, &names, &[]).unwrap_err();
         match e {
             SolveError::RankDeficient { hint, .. } => assert!(hint.contains("theta[1]"), "{hint}"),
             other => panic!("{other:?}"),

@@ -12,8 +12,8 @@
 use nalgebra::{DMatrix, Matrix2};
 
 use super::cascade::{
-    inner_mimo_name, outer_mimo_name, par_map, virtual_rate_setpoint, CrossTerms, InnerFit,
-    Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
+    inner_mimo_name, outer_mimo_name, par_map, virtual_rate_setpoint, CrossTerms, Initial,
+    InnerFit, Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
 };
 use super::controller::Mat2;
 use super::intervals::{covariance, CrossTermChoice, GainIntervals, IntervalFit, Z95};
@@ -38,6 +38,7 @@ struct Group {
 }
 
 /// A group's joint covariance over its free gains.
+#[derive(Clone)]
 struct GroupCovariance {
     /// Covariance over `index` (gain indices).
     cov: DMatrix<f64>,
@@ -84,6 +85,23 @@ fn free_entries(theta: &DMatrix<f64>, fixed: &[bool]) -> Vec<f64> {
         .filter(|&k| !fixed.get(k).unwrap_or(&false))
         .map(|k| theta[(k % m, k / m)])
         .collect()
+}
+
+/// A 64-bit fingerprint of a record's content: its sample time, sample instants, every
+/// channel's samples (bit patterns) and flight state, mixed word by word.
+fn fingerprint(s: &crate::signals::Signals) -> u64 {
+    let mix = |h: u64, x: u64| (h ^ x).wrapping_mul(0x0000_0100_0000_01b3).rotate_left(29);
+    let mut h = mix(0xcbf2_9ce4_8422_2325, s.ts.to_bits());
+    for col in std::iter::once(&s.time_s).chain(s.data.iter()) {
+        h = mix(h, col.len() as u64);
+        h = col.iter().fold(h, |h, v| mix(h, v.to_bits()));
+    }
+    mix(h, {
+        use std::hash::{Hash, Hasher};
+        let mut d = std::collections::hash_map::DefaultHasher::new();
+        format!("{:?}", s.flight).hash(&mut d);
+        d.finish()
+    })
 }
 
 fn segments(blocks: &[Block]) -> Vec<usize> {
@@ -140,34 +158,70 @@ impl Prepared<'_> {
         mo: &ReferenceModel,
     ) -> Result<Vec<Block>, SolveError> {
         let ctx = &self.ctx;
+        let ri = self.perturbed_setpoint(g)?;
+        Ok(par_map(&grp.windows, |w| {
+            ctx.outer_block(w, &grp.axes, mo, &ri)
+        }))
+    }
+
+    /// The virtual rate set-point of the inner gains in `g`.
+    fn perturbed_setpoint(&self, g: &[f64; 16]) -> Result<[Vec<f64>; 2], SolveError> {
+        let ctx = &self.ctx;
         let (p, i, d) = (matrix(g, 0), matrix(g, 1), matrix(g, 2));
-        let ri = virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(|why| {
+        virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(|why| {
             SolveError::RankDeficient {
                 rank: 0,
                 params: 16,
                 condition: f64::INFINITY,
                 hint: format!("a perturbed inner loop: {why}"),
             }
-        })?;
-        Ok(par_map(&grp.windows, |w| {
-            ctx.outer_block(w, &grp.axes, mo, &ri)
-        }))
+        })
+    }
+
+    /// `blocks` (a group's outer blocks) moved onto the virtual rate set-point of the gains `g`:
+    /// only what depends on it is filtered again, the target M_o r_i (and, for the `input`
+    /// instrument, the instrument); the angle terms and any other instrument are left as they
+    /// are, so the blocks are those [`Prepared::outer_blocks`] builds, bit for bit.
+    fn move_outer_blocks(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        mo: &ReferenceModel,
+        blocks: &mut [Block],
+    ) -> Result<(), SolveError> {
+        let ctx = &self.ctx;
+        let ri = self.perturbed_setpoint(g)?;
+        let (steady, lag) = (ctx.opts.initial == Initial::Steady, ctx.opts.lag);
+        for (w, b) in grp.windows.iter().zip(blocks.iter_mut()) {
+            let r = w.first..w.last + 1;
+            let raw: Vec<&[f64]> = grp.axes.iter().map(|a| &ri[a.index()][r.clone()]).collect();
+            let targets = mo.filter_many_prefixed(&raw, steady, lag);
+            for (i, mut target) in targets.into_iter().enumerate() {
+                if ctx.opts.instrument == Instrument::Input {
+                    b.s[i].copy_from_slice(&target);
+                }
+                target.drain(..lag);
+                b.y[i] = target;
+            }
+        }
+        Ok(())
     }
 
     /// J = ∂θ̂_O,F/∂θ_I,F by forward differences of the whole outer fit (virtual rate
-    /// set-point, filtering, masked fit), one inner gain at a time.
+    /// set-point, filtering, masked fit), one inner gain at a time, from the unperturbed outer
+    /// blocks `base`; the gains in contiguous shares over [`crate::parallel::threads`] threads,
+    /// each share on its own copy of the blocks (each column depends only on its gain).
     fn outer_sensitivity(
         &self,
         grp: &Group,
         g: &[f64; 16],
         inner_free: &[usize],
         outer_fixed: &[bool],
-        mo: &ReferenceModel,
+        (mo, base): (&ReferenceModel, &[Block]),
     ) -> Result<DMatrix<f64>, SolveError> {
         let m = grp.axes.len();
-        let base = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
-        let mut j = DMatrix::zeros(base.len(), inner_free.len());
-        for (x, &k) in inner_free.iter().enumerate() {
+        let theta0 = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
+        let column = |k: usize, blocks: &mut Vec<Block>| -> Result<Vec<f64>, SolveError> {
             let gi = grp.inner_index[k];
             // a step relative to the larger of the gain and its matrix's diagonal
             let c = gi / 4;
@@ -175,28 +229,98 @@ impl Prepared<'_> {
             let step = 1e-6 * scale.max(1e-12);
             let mut gp = *g;
             gp[gi] += step;
-            let blocks = self.outer_blocks(grp, &gp, mo)?;
+            self.move_outer_blocks(grp, &gp, mo, blocks)?;
             let names = |k: usize| format!("K_P^O θ[{k}]");
-            let fit = self.ctx.fit(&blocks, (m, m), &names, outer_fixed)?;
-            for (y, (a, b)) in free_entries(&fit.theta, outer_fixed)
+            let fit = self.ctx.fit(blocks, (m, m), &names, outer_fixed)?;
+            let col = free_entries(&fit.theta, outer_fixed);
+            Ok(col
                 .iter()
-                .zip(&base)
-                .enumerate()
-            {
-                j[(y, x)] = (a - b) / step;
+                .zip(&theta0)
+                .map(|(a, b)| (a - b) / step)
+                .collect())
+        };
+        let share = inner_free
+            .len()
+            .div_ceil(crate::parallel::threads().max(1))
+            .max(1);
+        let shares: Vec<&[usize]> = inner_free.chunks(share).collect();
+        let columns = crate::parallel::map(&shares, |ks| {
+            let mut blocks = base.to_vec();
+            ks.iter()
+                .map(|&k| column(k, &mut blocks))
+                .collect::<Vec<_>>()
+        });
+        let mut j = DMatrix::zeros(theta0.len(), inner_free.len());
+        for (x, col) in columns.into_iter().flatten().enumerate() {
+            for (y, v) in col?.into_iter().enumerate() {
+                j[(y, x)] = v;
             }
         }
         Ok(j)
     }
 
     /// The joint covariance of a group's free gains (inner, and outer when `outer_fixed` is
-    /// given: the outer loop is defined and fitted with that mask).
+    /// given: the outer loop is defined and fitted with that mask). A tuning asks for the same
+    /// one twice (the outer cross-term test, then the intervals of the pair it keeps): the last
+    /// one computed on this thread is kept with everything it was computed from (the record's
+    /// content, the options, windows, gains, masks and models) and handed back when all of it
+    /// is the same.
     fn group_covariance(
         &self,
         grp: &Group,
         g: &[f64; 16],
         inner: &InnerFit,
         outer_fixed: Option<&[bool]>,
+        mo: &ReferenceModel,
+    ) -> Result<GroupCovariance, SolveError> {
+        thread_local! {
+            static LAST: std::cell::RefCell<Option<(u64, String, GroupCovariance)>> =
+                const { std::cell::RefCell::new(None) };
+        }
+        // an empty mask and an all-free one are the same fit
+        let of = outer_fixed.map(|f| {
+            (0..grp.outer_index.len())
+                .map(|k| f.get(k).copied().unwrap_or(false))
+                .collect::<Vec<bool>>()
+        });
+        let inner_fixed: Vec<bool> = (0..12)
+            .map(|k| inner.fixed.get(k).copied().unwrap_or(false))
+            .collect();
+        let g_bits: Vec<u64> = g.iter().map(|v| v.to_bits()).collect();
+        let what = format!(
+            "{:?}",
+            (
+                self.ctx.opts,
+                &grp.axes,
+                &grp.windows,
+                g_bits,
+                inner_fixed,
+                of,
+                &inner.model,
+                mo
+            )
+        );
+        let record = fingerprint(self.ctx.s);
+        let hit = LAST.with(|last| {
+            last.borrow()
+                .as_ref()
+                .filter(|(r, w, _)| *r == record && *w == what)
+                .map(|(_, _, gc)| gc.clone())
+        });
+        if let Some(gc) = hit {
+            return Ok(gc);
+        }
+        let gc = self.group_covariance_of(grp, g, (inner, outer_fixed), mo)?;
+        LAST.with(|last| *last.borrow_mut() = Some((record, what, gc.clone())));
+        Ok(gc)
+    }
+
+    /// [`Prepared::group_covariance`], computed.
+    fn group_covariance_of(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        (inner, outer_fixed): (&InnerFit, Option<&[bool]>),
         mo: &ReferenceModel,
     ) -> Result<GroupCovariance, SolveError> {
         let ctx = &self.ctx;
@@ -245,7 +369,8 @@ impl Prepared<'_> {
             .collect();
         let given = covariance(&h_o, &segments(&outer_blocks)).matrix;
         let total = if h_o.nrows() == h_i.nrows() && !inner_free.is_empty() {
-            let j = self.outer_sensitivity(grp, g, &inner_free, outer_fixed, mo)?;
+            let j =
+                self.outer_sensitivity(grp, g, &inner_free, outer_fixed, (mo, &outer_blocks))?;
             &h_o + &h_i * j.transpose()
         } else {
             h_o
