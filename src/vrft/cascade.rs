@@ -821,6 +821,7 @@ pub struct Prepared<'a> {
     pub(super) ctx: Ctx<'a>,
     pub(super) usable: Vec<Window>,
     pub(super) uses: Vec<WindowUse>,
+    pub(super) memo: super::uncertainty::CovarianceMemo,
 }
 
 impl<'a> Prepared<'a> {
@@ -862,7 +863,12 @@ impl<'a> Prepared<'a> {
     ) -> Result<Prepared<'a>, TuneError> {
         let mut ctx = Ctx { s, opts, warnings };
         let (usable, uses) = usable_windows(&mut ctx, windows, lanes_of)?;
-        Ok(Prepared { ctx, usable, uses })
+        Ok(Prepared {
+            ctx,
+            usable,
+            uses,
+            memo: Default::default(),
+        })
     }
 
     /// The record.

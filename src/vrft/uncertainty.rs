@@ -87,21 +87,27 @@ fn free_entries(theta: &DMatrix<f64>, fixed: &[bool]) -> Vec<f64> {
         .collect()
 }
 
-/// A 64-bit fingerprint of a record's content: its sample time, sample instants, every
-/// channel's samples (bit patterns) and flight state, mixed word by word.
-fn fingerprint(s: &crate::signals::Signals) -> u64 {
-    let mix = |h: u64, x: u64| (h ^ x).wrapping_mul(0x0000_0100_0000_01b3).rotate_left(29);
-    let mut h = mix(0xcbf2_9ce4_8422_2325, s.ts.to_bits());
-    for col in std::iter::once(&s.time_s).chain(s.data.iter()) {
-        h = mix(h, col.len() as u64);
-        h = col.iter().fold(h, |h, v| mix(h, v.to_bits()));
+/// The last group covariance a [`Prepared`] computed, with the description of everything it
+/// was computed from besides the record and options the `Prepared` holds (a tuning asks for the
+/// same one twice: the outer cross-term test, then the intervals of the pair it keeps).
+#[derive(Default)]
+pub(super) struct CovarianceMemo(std::sync::Mutex<Option<(String, GroupCovariance)>>);
+
+impl CovarianceMemo {
+    /// The kept covariance, if it was computed from `what`.
+    fn get(&self, what: &str) -> Option<GroupCovariance> {
+        let last = self.0.lock().ok()?;
+        last.as_ref()
+            .filter(|(w, _)| w == what)
+            .map(|(_, gc)| gc.clone())
     }
-    mix(h, {
-        use std::hash::{Hash, Hasher};
-        let mut d = std::collections::hash_map::DefaultHasher::new();
-        format!("{:?}", s.flight).hash(&mut d);
-        d.finish()
-    })
+
+    /// Keeps `gc`, computed from `what`, in place of the one before.
+    fn put(&self, what: String, gc: GroupCovariance) {
+        if let Ok(mut last) = self.0.lock() {
+            *last = Some((what, gc));
+        }
+    }
 }
 
 fn segments(blocks: &[Block]) -> Vec<usize> {
@@ -262,9 +268,9 @@ impl Prepared<'_> {
     /// The joint covariance of a group's free gains (inner, and outer when `outer_fixed` is
     /// given: the outer loop is defined and fitted with that mask). A tuning asks for the same
     /// one twice (the outer cross-term test, then the intervals of the pair it keeps): the last
-    /// one computed on this thread is kept with everything it was computed from (the record's
-    /// content, the options, windows, gains, masks and models) and handed back when all of it
-    /// is the same.
+    /// one computed is kept in the `Prepared` (whose record and options it shares) with the
+    /// windows, gains, masks and models it was computed from, and handed back when all of them
+    /// are the same.
     fn group_covariance(
         &self,
         grp: &Group,
@@ -273,10 +279,6 @@ impl Prepared<'_> {
         outer_fixed: Option<&[bool]>,
         mo: &ReferenceModel,
     ) -> Result<GroupCovariance, SolveError> {
-        thread_local! {
-            static LAST: std::cell::RefCell<Option<(u64, String, GroupCovariance)>> =
-                const { std::cell::RefCell::new(None) };
-        }
         // an empty mask and an all-free one are the same fit
         let of = outer_fixed.map(|f| {
             (0..grp.outer_index.len())
@@ -300,18 +302,11 @@ impl Prepared<'_> {
                 mo
             )
         );
-        let record = fingerprint(self.ctx.s);
-        let hit = LAST.with(|last| {
-            last.borrow()
-                .as_ref()
-                .filter(|(r, w, _)| *r == record && *w == what)
-                .map(|(_, _, gc)| gc.clone())
-        });
-        if let Some(gc) = hit {
+        if let Some(gc) = self.memo.get(&what) {
             return Ok(gc);
         }
         let gc = self.group_covariance_of(grp, g, (inner, outer_fixed), mo)?;
-        LAST.with(|last| *last.borrow_mut() = Some((record, what, gc.clone())));
+        self.memo.put(what, gc.clone());
         Ok(gc)
     }
 
