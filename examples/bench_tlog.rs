@@ -10,6 +10,10 @@
 //! ```
 //! SIZE_MB defaults to 300, PATH to `$TMPDIR/vrft-bench.tlog` (kept, so pymavlink can be timed
 //! on the same file: see docs/formats/tlog.md).
+//!
+//! `-- --file PATH [ROUNDS]` times an existing tlog instead (e.g. one `vrft sim --output F.tlog`
+//! wrote): the framing alone, `tlog::read` and the whole `vrft::inspect::inspect`, each the
+//! median of ROUNDS (default 5) in this process.
 
 mod common;
 
@@ -22,7 +26,12 @@ use vrft::log::{tlog, ReadOptions};
 use vrft::signals::{Channel, Signals};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut args = std::env::args().skip(1);
+    let mut args = std::env::args().skip(1).peekable();
+    if args.peek().map(String::as_str) == Some("--file") {
+        let path = PathBuf::from(args.nth(1).ok_or("--file needs a path")?);
+        let rounds = args.next().map(|s| s.parse()).transpose()?.unwrap_or(5);
+        return time_file(&path, rounds);
+    }
     let size_mb: f64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(300.0);
     let path = args
         .next()
@@ -89,6 +98,39 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             "tlog::read CPU time (user + system): {best_cpu:.2} s = {:.0} MB/s (best of 3, 10 ms ticks)",
             bytes / 1e6 / best_cpu.max(0.01)
         );
+    }
+    Ok(())
+}
+
+/// Median wall seconds of `rounds` calls of `f`.
+fn median_s(rounds: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..rounds.max(1))
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_secs_f64()
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+/// The framing, the read and the whole inspect of an existing tlog, median of `rounds` each.
+fn time_file(path: &std::path::Path, rounds: usize) -> Result<(), Box<dyn std::error::Error>> {
+    let data = std::fs::read(path)?;
+    let mb = data.len() as f64 / 1e6;
+    let framing = median_s(rounds, || {
+        std::hint::black_box(tlog::FrameReader::new(&data).count());
+    });
+    let opts = ReadOptions::default();
+    let read = median_s(rounds, || {
+        std::hint::black_box(tlog::read(path, &opts).map(|d| d.streams.len()).ok());
+    });
+    let inspect = median_s(rounds, || {
+        std::hint::black_box(vrft::inspect::inspect(path, &opts).map(|i| i.warnings.len()).ok());
+    });
+    for (what, s) in [("framing + CRC", framing), ("tlog::read", read), ("inspect", inspect)] {
+        println!("{what:>14}: {s:.3} s = {:.0} MB/s (median of {rounds})", mb / s);
     }
     Ok(())
 }

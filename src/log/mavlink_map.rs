@@ -82,6 +82,29 @@ pub fn channel_of_named_value(name: &str) -> Option<Channel> {
         .map(|&(_, c)| c)
 }
 
+/// [`channel_of_named_value`] of a `NAMED_VALUE_FLOAT` name as sent (the bytes before the
+/// first NUL), without making it a string: every name of [`NAMED_VALUES`] is 8 ASCII bytes, so
+/// the name is one of them exactly when its first 8 bytes are and a NUL (or the end) follows.
+fn channel_of_named_bytes(name: &[u8]) -> Option<Channel> {
+    const KEYS: [u64; Channel::COUNT] = {
+        let mut k = [0u64; Channel::COUNT];
+        let mut i = 0;
+        while i < Channel::COUNT {
+            let b = NAMED_VALUES[i].0.as_bytes();
+            assert!(b.len() == 8);
+            k[i] = u64::from_le_bytes([b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7]]);
+            i += 1;
+        }
+        k
+    };
+    let head = u64::from_le_bytes(name.get(..8)?.try_into().ok()?);
+    if !name.get(8).is_none_or(|&b| b == 0) {
+        return None;
+    }
+    let i = KEYS.iter().position(|&k| k == head)?;
+    NAMED_VALUES.get(i).map(|&(_, c)| c)
+}
+
 /// Message ids the mapper reads; a reader need decode no other.
 pub const WANTED_IDS: [u32; 11] = [
     0,   // HEARTBEAT
@@ -578,7 +601,7 @@ fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
             put(S_IMU_Z, finite(m.zgyro));
         }
         MavMessage::NAMED_VALUE_FLOAT(n) => {
-            if let Some(c) = n.name.to_str().ok().and_then(channel_of_named_value) {
+            if let Some(c) = channel_of_named_bytes(&n.name[..]) {
                 put(S_NAMED + c.index(), finite(n.value));
             }
         }
@@ -1228,15 +1251,20 @@ fn default_source(c: Channel, ap: Autopilot) -> ChannelSource {
     }
 }
 
-/// Median sample interval (as [`Series::median_interval`], by selection instead of a sort).
-fn median_interval(s: &Series) -> Option<f64> {
-    if s.t.len() < 2 {
-        return None;
+/// Median sample interval (as [`Series::median_interval`]: the element at index `n / 2` of the
+/// `n` intervals sorted), counted in one pass by `timebase::middle`; the channels of one message
+/// share their stamps, so a result is reused for stamps bit for bit the same as an earlier
+/// channel's (`seen`).
+fn median_interval<'a>(s: &'a Series, seen: &mut Vec<(&'a [f64], Option<f64>)>) -> Option<f64> {
+    let same = |a: &[f64], b: &[f64]| {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+    };
+    if let Some(&(_, m)) = seen.iter().find(|(t, _)| same(t, &s.t)) {
+        return m;
     }
-    let mut d: Vec<f64> = s.t.windows(2).map(|w| w[1] - w[0]).collect();
-    let mid = d.len() / 2;
-    let (_, m, _) = d.select_nth_unstable_by(mid, f64::total_cmp);
-    Some(*m)
+    let m = crate::signals::timebase::middle(s.t.windows(2).map(|w| w[1] - w[0]));
+    seen.push((&s.t, m));
+    m
 }
 
 /// Judges every channel's stream rate against what each loop needs.
@@ -1254,6 +1282,7 @@ pub fn rate_report(
 ) -> RateReport {
     let (inner_hz, outer_hz) = (needs.inner_hz(), needs.outer_hz());
     let mut channels = Vec::new();
+    let mut seen = Vec::new();
     for c in Channel::ALL {
         let s = raw.get(c);
         let is_exc = matches!(c, Channel::RollExc | Channel::PitchExc);
@@ -1262,7 +1291,7 @@ pub fn rate_report(
             continue;
         }
         let rate_hz = s
-            .and_then(median_interval)
+            .and_then(|s| median_interval(s, &mut seen))
             .filter(|d| *d > 0.0)
             .map(|d| 1.0 / d);
         let r = rate_hz.unwrap_or(0.0);
@@ -1477,6 +1506,32 @@ mod tests {
     use super::*;
 
     #[test]
+    fn median_interval_is_the_middle_of_the_sorted_intervals() {
+        let mut rng = crate::sim::Rng::new(7);
+        let mut seen = Vec::new();
+        let mut series = Vec::new();
+        for n in [0usize, 1, 2, 3, 10, 101, 1000] {
+            let mut t = 0.0;
+            let s = Series {
+                t: (0..n)
+                    .map(|_| {
+                        t += 0.004 + 0.001 * (rng.uniform() * 40.0).floor();
+                        t
+                    })
+                    .collect(),
+                y: vec![0.0; n],
+            };
+            series.push(s);
+        }
+        for s in series.iter().chain(series.iter()) {
+            let mut d: Vec<f64> = s.t.windows(2).map(|w| w[1] - w[0]).collect();
+            d.sort_by(f64::total_cmp);
+            let want = d.get(d.len() / 2).copied();
+            assert_eq!(median_interval(s, &mut seen), want);
+        }
+    }
+
+    #[test]
     fn named_values_fit_mavlink_and_round_trip() {
         for (name, c) in NAMED_VALUES {
             assert!(
@@ -1487,6 +1542,19 @@ mod tests {
             assert_eq!(named_value_name(c), name);
         }
         assert_eq!(channel_of_named_value("RollPitch"), None);
+        // the bytes as sent: up to the first NUL, what follows it ignored
+        for (name, c) in NAMED_VALUES {
+            let mut b = [0u8; 10];
+            b[..8].copy_from_slice(name.as_bytes());
+            assert_eq!(channel_of_named_bytes(&b), Some(c));
+            b[9] = 0xFF;
+            assert_eq!(channel_of_named_bytes(&b), Some(c));
+            b[8] = b'X';
+            assert_eq!(channel_of_named_bytes(&b), None);
+            assert_eq!(channel_of_named_bytes(&b[..7]), None);
+            assert_eq!(channel_of_named_bytes(&b[..8]), Some(c));
+        }
+        assert_eq!(channel_of_named_bytes(b"VRFT_EX\0R\0"), None);
     }
 
     #[test]

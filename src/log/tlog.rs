@@ -360,6 +360,9 @@ pub struct FrameReader<'a> {
     window: WindowCrc,
     /// The last run of one byte value measured by [`FrameReader::past_run`]: (value, end).
     run: (u8, usize),
+    /// Accept a frame of a known id at an expected position without its CRC: only for a file
+    /// another reader has found to be one unbroken chain of valid frames ([`read_bytes`]).
+    trust_crc: bool,
 }
 
 /// Bytes that decide whether a record starts at a position: the longest record (signed
@@ -379,7 +382,24 @@ impl<'a> FrameReader<'a> {
             dialect: Dialect::new(),
             window: WindowCrc::new(),
             run: (0, 0),
+            trust_crc: false,
         }
+    }
+
+    /// A reader that takes the CRC of every frame of a known id at an expected position as
+    /// right (see `trust_crc`): the frames of [`FrameReader::new`] on a clean file.
+    fn trusting(buf: &'a [u8]) -> FrameReader<'a> {
+        FrameReader {
+            trust_crc: true,
+            ..FrameReader::new(buf)
+        }
+    }
+
+    /// True when the frames are one unbroken chain from the first byte to the last: no bad
+    /// CRC, no byte passed over, no cut record (so a trusting reader gives the same frames).
+    fn clean(&self) -> bool {
+        let s = &self.stats;
+        s.bad_crc == 0 && s.skipped_bytes == 0 && s.cut.is_none() && self.pos >= self.buf.len()
     }
 
     /// What the framing has noticed so far.
@@ -463,6 +483,7 @@ impl<'a> FrameReader<'a> {
             }
         };
         let name = match self.dialect.info(msgid) {
+            Some((_, name)) if self.trust_crc && self.in_sync => Some(name),
             Some((extra, name)) => {
                 if crc_accumulate(partial(self)?, extra) != stored {
                     if self.in_sync {
@@ -598,13 +619,18 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
     if bytes.is_empty() {
         return Err(corrupt(0, "the file is empty".into()));
     }
-    let mut frames = FrameReader::new(bytes);
-    let Taken {
-        counts,
-        mapper,
-        undecodable,
-    } = take_frames(&mut frames, opts);
-    let stats = frames.stats().clone();
+    let (
+        Taken {
+            counts,
+            mapper,
+            undecodable,
+        },
+        stats,
+    ) = take_checked(bytes, opts).unwrap_or_else(|| {
+        let mut frames = FrameReader::new(bytes);
+        let taken = take_frames(&mut frames, opts, None);
+        (taken, frames.stats().clone())
+    });
     if stats.frames == 0 {
         return Err(corrupt(
             stats.first_skip.unwrap_or(0),
@@ -645,8 +671,41 @@ struct Taken {
     undecodable: BTreeMap<&'static str, u64>,
 }
 
-/// Counts every frame by id and hands the wanted ones (of the system asked for) to the mapper.
-fn take_frames(frames: &mut FrameReader<'_>, opts: &ReadOptions) -> Taken {
+/// Files smaller than this are read on one thread (a second one costs more than it saves).
+const CHECKED_MIN_BYTES: usize = 1 << 20;
+
+/// The frames taken on this thread without their CRCs while a second thread checks them all:
+/// when the check finds the file one unbroken chain of valid frames, what was taken is what
+/// [`FrameReader::new`] gives, and it is returned; otherwise (or on one thread, or for a small
+/// file) `None`, and the caller reads the file again with the CRCs. The check stops the
+/// taking early when it fails.
+fn take_checked(bytes: &[u8], opts: &ReadOptions) -> Option<(Taken, FrameStats)> {
+    if crate::parallel::threads() < 2 || bytes.len() < CHECKED_MIN_BYTES {
+        return None;
+    }
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|sc| {
+        let check = sc.spawn(|| {
+            let mut r = FrameReader::new(bytes);
+            r.by_ref().for_each(drop);
+            let clean = r.clean();
+            failed.store(!clean, std::sync::atomic::Ordering::Relaxed);
+            clean
+        });
+        let mut frames = FrameReader::trusting(bytes);
+        let taken = take_frames(&mut frames, opts, Some(&failed));
+        let clean = check.join().unwrap_or(false) && frames.clean();
+        clean.then(|| (taken, frames.stats().clone()))
+    })
+}
+
+/// Counts every frame by id and hands the wanted ones (of the system asked for) to the mapper;
+/// stops early once `stop` is set.
+fn take_frames(
+    frames: &mut FrameReader<'_>,
+    opts: &ReadOptions,
+    stop: Option<&std::sync::atomic::AtomicBool>,
+) -> Taken {
     let mut dense: Vec<Option<Count>> = vec![None; 1024];
     let mut wide: HashMap<u32, Count> = HashMap::new();
     let mut mapper = MavlinkMapper::new(opts.sysid);
@@ -655,6 +714,9 @@ fn take_frames(frames: &mut FrameReader<'_>, opts: &ReadOptions) -> Taken {
         if n.is_multiple_of(8192) {
             if let Some(p) = &opts.progress {
                 p.set(f.offset as u64);
+            }
+            if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+                break;
             }
         }
         let fresh = Count {
