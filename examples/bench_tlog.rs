@@ -127,10 +127,21 @@ fn time_file(path: &std::path::Path, rounds: usize) -> Result<(), Box<dyn std::e
         std::hint::black_box(tlog::read(path, &opts).map(|d| d.streams.len()).ok());
     });
     let inspect = median_s(rounds, || {
-        std::hint::black_box(vrft::inspect::inspect(path, &opts).map(|i| i.warnings.len()).ok());
+        std::hint::black_box(
+            vrft::inspect::inspect(path, &opts)
+                .map(|i| i.warnings.len())
+                .ok(),
+        );
     });
-    for (what, s) in [("framing + CRC", framing), ("tlog::read", read), ("inspect", inspect)] {
-        println!("{what:>14}: {s:.3} s = {:.0} MB/s (median of {rounds})", mb / s);
+    for (what, s) in [
+        ("framing + CRC", framing),
+        ("tlog::read", read),
+        ("inspect", inspect),
+    ] {
+        println!(
+            "{what:>14}: {s:.3} s = {:.0} MB/s (median of {rounds})",
+            mb / s
+        );
     }
     Ok(())
 }

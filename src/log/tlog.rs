@@ -619,18 +619,36 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
     if bytes.is_empty() {
         return Err(corrupt(0, "the file is empty".into()));
     }
-    let (
-        Taken {
-            counts,
-            mapper,
-            undecodable,
-        },
-        stats,
-    ) = take_checked(bytes, opts).unwrap_or_else(|| {
-        let mut frames = FrameReader::new(bytes);
-        let taken = take_frames(&mut frames, opts, None);
-        (taken, frames.stats().clone())
-    });
+    let (taken, stats) = take_checked(bytes, opts).unwrap_or_else(|| take_one_thread(bytes, opts));
+    log_data(bytes, path, opts, taken, &stats)
+}
+
+/// Every frame taken on this thread, each CRC checked.
+fn take_one_thread(bytes: &[u8], opts: &ReadOptions) -> (Taken, FrameStats) {
+    let mut frames = FrameReader::new(bytes);
+    let taken = take_frames(&mut frames, opts, None);
+    (taken, frames.stats().clone())
+}
+
+/// The read's result from what the pass over the frames gave.
+fn log_data(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+    taken: Taken,
+    stats: &FrameStats,
+) -> Result<LogData, LogError> {
+    let corrupt = |offset: usize, message: String| LogError::Corrupt {
+        path: path.to_path_buf(),
+        format: "tlog",
+        offset: offset as u64,
+        message,
+    };
+    let Taken {
+        counts,
+        mapper,
+        undecodable,
+    } = taken;
     if stats.frames == 0 {
         return Err(corrupt(
             stats.first_skip.unwrap_or(0),
@@ -647,7 +665,7 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
             message,
         })?;
     let streams = streams_of(&counts, &vehicle);
-    let warnings = read_warnings(&stats, &undecodable, &counts, &vehicle);
+    let warnings = read_warnings(stats, &undecodable, &counts, &vehicle);
     let sources = vehicle
         .sources
         .map(|s| s.map(|src| format!("{}.{}", src.message, src.field)));
@@ -683,6 +701,11 @@ fn take_checked(bytes: &[u8], opts: &ReadOptions) -> Option<(Taken, FrameStats)>
     if crate::parallel::threads() < 2 || bytes.len() < CHECKED_MIN_BYTES {
         return None;
     }
+    take_checked_now(bytes, opts)
+}
+
+/// [`take_checked`] whatever the file's size and the thread count.
+fn take_checked_now(bytes: &[u8], opts: &ReadOptions) -> Option<(Taken, FrameStats)> {
     let failed = std::sync::atomic::AtomicBool::new(false);
     std::thread::scope(|sc| {
         let check = sc.spawn(|| {
@@ -1045,6 +1068,49 @@ pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The read as one thread makes it, and as the checked pass makes it (None when the check
+    /// refuses the file), both as their Debug text.
+    fn both_reads(bytes: &[u8]) -> (String, Option<String>) {
+        let (path, opts) = (Path::new("t.tlog"), ReadOptions::default());
+        let (taken, stats) = take_one_thread(bytes, &opts);
+        let one = format!("{:?}", log_data(bytes, path, &opts, taken, &stats));
+        let checked = take_checked_now(bytes, &opts)
+            .map(|(taken, stats)| format!("{:?}", log_data(bytes, path, &opts, taken, &stats)));
+        (one, checked)
+    }
+
+    #[test]
+    fn the_checked_pass_gives_the_one_thread_read_or_refuses() {
+        let mut s = Signals::zeros(6000, 0.004, 30.0);
+        for c in Channel::ALL {
+            for (k, y) in s.get_mut(c).iter_mut().enumerate() {
+                *y = 0.1 * (k as f64 * 0.01 * (1.0 + c.index() as f64)).sin();
+            }
+        }
+        let mut clean = Vec::new();
+        write(&s, &mut clean).unwrap();
+        assert!(clean.len() > CHECKED_MIN_BYTES);
+        let (one, checked) = both_reads(&clean);
+        assert_eq!(checked.as_deref(), Some(one.as_str()));
+        // a payload byte changed (a bad CRC), a byte inserted (a skip), the end cut, a length
+        // byte changed: refused, so the file is read again with the CRCs
+        let mid = clean.len() / 2;
+        let frame = FrameReader::new(&clean).find(|f| f.offset > mid).unwrap();
+        let at = frame.offset + TIMESTAMP_LEN; // its magic
+        let mut bad_crc = clean.clone();
+        bad_crc[at + 12] ^= 0x40;
+        let mut inserted = clean.clone();
+        inserted.insert(at - TIMESTAMP_LEN, 0x55);
+        let cut = clean[..clean.len() - 3].to_vec();
+        let mut length = clean.clone();
+        length[at + 1] = length[at + 1].wrapping_add(3);
+        for bad in [bad_crc, inserted, cut, length] {
+            let (one, checked) = both_reads(&bad);
+            assert_eq!(checked, None);
+            assert_ne!(Some(one), both_reads(&clean).1);
+        }
+    }
 
     #[test]
     fn crc_matches_the_mavlink_check_value() {
