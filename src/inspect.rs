@@ -292,12 +292,14 @@ fn read(path: &Path, opts: &ReadOptions) -> anyhow::Result<(Format, LogData)> {
     if format != Format::Csv {
         return Ok((format, log::read(path, format, opts)?));
     }
-    let rec = crate::signals::csv::read_path(path)?;
+    let mut rec = crate::signals::csv::read_path(path)?;
     let mut raw = RawSignals::default();
-    for c in rec.signals.channels() {
+    let present: Vec<Channel> = rec.signals.channels().collect();
+    for c in present {
         let s = raw.series_mut(c);
         s.t = rec.signals.time_s.clone();
-        s.y = rec.signals.get(c).to_vec();
+        // the record is not used again: its columns are moved, not copied
+        s.y = std::mem::take(&mut rec.signals.data[c.index()]);
     }
     Ok((
         format,

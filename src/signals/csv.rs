@@ -532,15 +532,21 @@ fn on_grid(
     path: &Path,
 ) -> Result<CsvRecord, CsvError> {
     let p = || path.to_path_buf();
-    let mut dts: Vec<f64> = time_s.windows(2).map(|w| w[1] - w[0]).collect();
+    let dts = time_s.windows(2).map(|w| w[1] - w[0]);
     let (worst_i, worst_dt) =
-        dts.iter().copied().enumerate().fold(
+        dts.clone().enumerate().fold(
             (0, 0.0),
             |(bi, bd), (i, d)| if d > bd { (i, d) } else { (bi, bd) },
         );
-    let min_dt = dts.iter().copied().fold(f64::INFINITY, f64::min);
-    dts.sort_by(f64::total_cmp);
-    let ts = snap_ts(dts[dts.len() / 2]);
+    let min_dt = dts.clone().fold(f64::INFINITY, f64::min);
+    // the middle of the sorted intervals, counted in one pass (no copy, no sort)
+    let Some(mid) = crate::signals::timebase::middle(dts) else {
+        return Err(CsvError::Empty {
+            path: p(),
+            detail: ": one row only",
+        });
+    };
+    let ts = snap_ts(mid);
     let jitter = (worst_dt - ts).abs().max((min_dt - ts).abs()) / ts;
     if jitter <= 0.01 {
         return Ok(CsvRecord {

@@ -241,6 +241,48 @@ const POW10: [f64; 23] = [
     1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
 ];
 
+/// 10^0..=10^38, every power of ten a `u128` holds.
+const POW10_U128: [u128; 39] = {
+    let mut t = [1u128; 39];
+    let mut i = 1;
+    while i < 39 {
+        t[i] = t[i - 1] * 10;
+        i += 1;
+    }
+    t
+};
+
+/// `m · 10^exp` correctly rounded (as `str::parse` rounds: to nearest, ties to even) by exact
+/// integer arithmetic, for the digits' integers Clinger's path cannot take (above 2^53): a
+/// product that fits a `u128` is converted by the cast, which rounds correctly; a quotient by
+/// 10^k (k ≤ 21, so that the shifted dividend fits) is taken with at least 55 bits, and a
+/// nonzero remainder sets its lowest bit ("round to odd": with two bits or more below the 53
+/// kept, that bit stands for every part below it), so the cast rounds it as the exact quotient.
+/// None outside these cases (the caller falls back on `str::parse`).
+fn exact(m: u64, exp: i64) -> Option<f64> {
+    if m == 0 {
+        return Some(0.0);
+    }
+    if exp >= 0 {
+        let p = u128::from(m).checked_mul(*POW10_U128.get(usize::try_from(exp).ok()?)?)?;
+        return Some(p as f64);
+    }
+    let k = usize::try_from(exp.unsigned_abs())
+        .ok()
+        .filter(|&k| k <= 21)?;
+    let d = POW10_U128[k];
+    let d_bits = 128 - d.leading_zeros();
+    let m_bits = 64 - m.leading_zeros();
+    // the quotient's bits: at least 55 (the dividend has 55 more bits than the divisor)
+    let shift = (55 + d_bits).saturating_sub(m_bits);
+    let n = u128::from(m) << shift;
+    let (q, r) = (n / d, n % d);
+    let q = q | u128::from(r != 0);
+    // 2^-shift, exact (shift is at most 55 + 70 - 54)
+    let scale = f64::from_bits(u64::from(1023 - shift) << 52);
+    Some(q as f64 * scale)
+}
+
 /// A decimal number at the start of `b` and its length: `[+-](d+[.d*]|.d+)[(e|E)[+-]d+]`.
 /// With at most 2^53 as the digits' integer and a power of ten within ±22, both operands are
 /// exact and the one product or quotient is the correctly rounded value (Clinger's fast path);
@@ -279,14 +321,19 @@ fn number(b: &[u8]) -> Option<(f64, usize)> {
         exp += if negative { -e } else { e };
         i = j;
     }
-    let mant = mant.filter(|&m| m <= 1 << 53 && (-22..=22).contains(&exp));
-    if let Some(mant) = mant {
-        let m = mant as f64;
-        let v = if exp < 0 {
-            m / POW10[exp.unsigned_abs() as usize]
+    let fast = mant.and_then(|m| {
+        if m <= 1 << 53 && (-22..=22).contains(&exp) {
+            let m = m as f64;
+            Some(if exp < 0 {
+                m / POW10[exp.unsigned_abs() as usize]
+            } else {
+                m * POW10[exp as usize]
+            })
         } else {
-            m * POW10[exp as usize]
-        };
+            exact(m, exp)
+        }
+    });
+    if let Some(v) = fast {
         return Some((if b[0] == b'-' { -v } else { v }, i));
     }
     let v: f64 = std::str::from_utf8(&b[..i]).ok()?.parse().ok()?;
@@ -332,6 +379,35 @@ mod tests {
         }
         for c in ["", "-", ".", "e5", "inf", "NaN", "+.e1"] {
             assert!(number(c.as_bytes()).is_none(), "{c}");
+        }
+        // the exact path on every kind of digits it takes, against str::parse: shortest
+        // round-trip forms, 17 and 19-20 significant digits, exact ties between two doubles
+        let mut rng = crate::sim::Rng::new(11);
+        let mut texts = Vec::new();
+        for _ in 0..40_000 {
+            let mag = 10f64.powf(rng.uniform() * 30.0 - 22.0);
+            let v = (rng.uniform() - 0.5) * mag;
+            texts.push(format!("{v}"));
+            texts.push(format!("{v:.17e}"));
+            texts.push(format!("{v:.19}"));
+            texts.push(format!("{:.20}", v.abs()));
+        }
+        for k in 0..8u32 {
+            for j in [1u64, 3, 5, 7, 12_345, 99_999] {
+                // (2^53 + odd) / 2^k: halfway between two doubles, written as T·5^k / 10^k
+                let t = (1u64 << 53) + 2 * j + 1;
+                if let Some(n) = u128::from(t).checked_mul(5u128.pow(k)) {
+                    texts.push(format!("{n}e-{k}"));
+                    texts.push(format!("{}e-{k}", n + 1));
+                    texts.push(format!("{}e-{k}", n - 1));
+                }
+            }
+        }
+        for c in &texts {
+            let want: f64 = c.parse().unwrap();
+            let (got, len) = number(c.as_bytes()).unwrap();
+            assert_eq!(len, c.len(), "{c}");
+            assert_eq!(got.to_bits(), want.to_bits(), "{c}");
         }
         // stops at what is not part of the number; an exponent needs digits
         assert_eq!(number(b"1.5,2").unwrap().1, 3);
