@@ -48,17 +48,23 @@ pub(super) fn parse(
         *slots.get_mut(c)? = u8::try_from(s).ok().filter(|&s| usize::from(s) < SLOTS)?;
     }
     let present: Vec<usize> = pos.iter().map(|p| p.0).collect();
-    let pieces = split(body, 4 * crate::parallel::threads());
+    // one piece per thread (`parallel::map` gives each thread one contiguous run of pieces,
+    // so more pieces would balance nothing and only add copies)
+    let pieces = split(body, crate::parallel::threads());
     let parsed = crate::parallel::map(&pieces, |p| piece(p, &slots, &present, width));
-    let parsed: Vec<Piece> = parsed.into_iter().collect::<Option<_>>()?;
+    let mut parsed: Vec<Piece> = parsed.into_iter().collect::<Option<_>>()?;
     let total: usize = parsed.iter().map(|p| p.lines.len()).sum();
-    let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|_| Vec::new());
+    // the first piece's columns grow into the whole ones (a large block grows without a copy)
+    let first = parsed.first_mut()?;
+    let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|i| std::mem::take(&mut first.cols[i]));
+    let mut lines = std::mem::take(&mut first.lines);
+    lines.iter_mut().for_each(|l| *l += first_line);
+    let mut offset = first_line + first.newlines;
     for &s in &present {
-        cols[s].reserve_exact(total);
+        cols[s].reserve_exact(total - cols[s].len());
     }
-    let mut lines = Vec::with_capacity(total);
-    let mut offset = first_line;
-    for p in &parsed {
+    lines.reserve_exact(total - lines.len());
+    for p in parsed.iter().skip(1) {
         // time increases across the pieces' edges too
         if let (Some(&prev), Some(&next)) = (cols[0].last(), p.cols[0].first()) {
             if next <= prev {
@@ -277,7 +283,8 @@ fn exact(m: u64, exp: i64) -> Option<f64> {
     let shift = (55 + d_bits).saturating_sub(m_bits);
     let n = u128::from(m) << shift;
     let (q, r) = (n / d, n % d);
-    let q = q | u128::from(r != 0);
+    // below 2^64 (below 2^56 when shifted), so the cheaper u64 cast, which rounds alike
+    let q = u64::try_from(q | u128::from(r != 0)).ok()?;
     // 2^-shift, exact (shift is at most 55 + 70 - 54)
     let scale = f64::from_bits(u64::from(1023 - shift) << 52);
     Some(q as f64 * scale)
