@@ -71,6 +71,22 @@ fn the_demo_tunes_a_positive_controller_that_flies_better_than_the_baseline() {
     ] {
         assert!(text.contains(want), "`{want}` missing from\n{text}");
     }
+    // the manual mode's failed checks: each name once, counted where it fails on both axes
+    let manual = text
+        .lines()
+        .find(|l| l.contains("the paper's manual mode"))
+        .unwrap();
+    if let Some(list) = manual.split(" check(s) (").nth(1) {
+        let list = list.split(')').next().unwrap();
+        let names: Vec<&str> = list
+            .split(", ")
+            .map(|n| n.split(' ').next().unwrap())
+            .collect();
+        let mut unique = names.clone();
+        unique.sort_unstable();
+        unique.dedup();
+        assert_eq!(names.len(), unique.len(), "{manual}");
+    }
     let doc: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&gains).unwrap()).unwrap();
     assert_eq!(doc["checks"]["fly"], true, "{}", doc["checks"]);

@@ -270,7 +270,21 @@ fn manual_line(flight: &Signals) -> anyhow::Result<()> {
     let verdict = if j.failed.is_empty() {
         "passes every check".to_string()
     } else {
-        let names: Vec<&str> = j.failed.iter().map(|c| c.name()).collect();
+        // one entry per check name, counted: the two diagonal K_D^I fail as one name twice
+        let mut names: Vec<(&str, usize)> = Vec::new();
+        for c in &j.failed {
+            match names.iter_mut().find(|(n, _)| *n == c.name()) {
+                Some((_, count)) => *count += 1,
+                None => names.push((c.name(), 1)),
+            }
+        }
+        let names: Vec<String> = names
+            .iter()
+            .map(|&(n, count)| match count {
+                1 => n.to_string(),
+                _ => format!("{n} x{count}"),
+            })
+            .collect();
         format!(
             "fails {} check(s) ({}), so `vrft tune --inner 20,0.4 --outer 10,0.7` refuses to write it",
             j.failed.len(),
