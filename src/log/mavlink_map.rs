@@ -98,7 +98,7 @@ fn channel_of_named_bytes(name: &[u8]) -> Option<Channel> {
         k
     };
     let head = u64::from_le_bytes(name.get(..8)?.try_into().ok()?);
-    if !name.get(8).is_none_or(|&b| b == 0) {
+    if name.get(8).is_some_and(|&b| b != 0) {
         return None;
     }
     let i = KEYS.iter().position(|&k| k == head)?;
