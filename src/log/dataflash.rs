@@ -23,7 +23,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use self::format::{
-    builtin_multiplier, builtin_unit, clean_multiplier, raw_number, raw_text, MessageFormat,
+    builtin_multiplier, builtin_unit, clean_multiplier, raw_number, raw_text, MessageFormat, Step,
     FMT_TYPE, HEAD1, HEAD2, HEADER_LEN,
 };
 use super::ardupilot::{ArdupilotMapper, Message};
@@ -54,8 +54,9 @@ struct TypeState {
     handler: Handler,
     /// For mapped types: field index of each of `Message::fields()`.
     picks: Vec<Option<usize>>,
-    /// Cached scale of every field (None: to be recomputed).
-    scales: Option<Vec<f64>>,
+    /// For mapped types: how to decode each of `picks`, with its scale, resolved once the
+    /// record's units and multipliers are known (None: to be resolved again).
+    steps: Option<Vec<Option<Step>>>,
 }
 
 /// Everything gathered while walking the records.
@@ -170,7 +171,7 @@ impl Walk {
                 stream,
                 handler,
                 picks,
-                scales: None,
+                steps: None,
             });
         }
     }
@@ -179,25 +180,22 @@ impl Walk {
         for (i, t) in self.types.iter_mut().enumerate() {
             if only.is_none_or(|o| o == i) {
                 if let Some(t) = t.as_mut() {
-                    t.scales = None;
+                    t.steps = None;
                 }
             }
         }
     }
 
-    /// Makes sure the scales of type `id` are computed: MULT where FMTU exists, else the format
+    /// The scale of every field of type `id`: MULT where FMTU exists, else the format
     /// characters; for the fields the mapping reads, also the unit: a field FMTU labels in rad
     /// or rad/s where the mapping takes deg or deg/s is converted, any other unexpected label
     /// is reported once.
-    fn ensure_scales(&mut self, id: usize) {
+    fn scales(&mut self, id: usize) -> Vec<f64> {
         let Some(Some(t)) = self.types.get(id) else {
-            return;
+            return Vec::new();
         };
-        if t.scales.is_some() {
-            return;
-        }
         let fmtu = self.fmtu_mults.get(id).and_then(|m| m.as_ref());
-        let s: Vec<f64> = t
+        let mut s: Vec<f64> = t
             .fmt
             .fields
             .iter()
@@ -210,7 +208,6 @@ impl Walk {
                 None => f.ty.fixed_scale(),
             })
             .collect();
-        let mut s = s;
         let mut notes = Vec::new();
         if let (Handler::Mapped(msg), Some(Some(unit_ids))) = (t.handler, self.fmtu_units.get(id)) {
             for (j, pick) in t.picks.iter().enumerate() {
@@ -257,19 +254,28 @@ impl Walk {
                 });
             }
         }
-        if let Some(Some(t)) = self.types.get_mut(id) {
-            t.scales = Some(s);
-        }
+        s
     }
 
-    #[cfg(test)]
-    fn scales(&mut self, id: usize) -> Vec<f64> {
-        self.ensure_scales(id);
-        self.types
-            .get(id)
-            .and_then(|t| t.as_ref())
-            .and_then(|t| t.scales.clone())
-            .unwrap_or_default()
+    /// Makes sure the decode steps of mapped type `id` are resolved from its fields and
+    /// [`Walk::scales`].
+    fn ensure_steps(&mut self, id: usize) {
+        if !matches!(self.types.get(id), Some(Some(t)) if t.steps.is_none()) {
+            return;
+        }
+        let scales = self.scales(id);
+        if let Some(Some(t)) = self.types.get_mut(id) {
+            let fields = &t.fmt.fields;
+            let step = |i: usize| {
+                let f = fields.get(i)?;
+                Some(Step {
+                    offset: f.offset,
+                    read: f.ty.read()?,
+                    scale: scales.get(i).copied().unwrap_or(1.0),
+                })
+            };
+            t.steps = Some(t.picks.iter().map(|p| p.and_then(step)).collect());
+        }
     }
 
     /// Handles one complete record of known type `id`.
@@ -360,22 +366,15 @@ impl Walk {
                 if !self.mapper.wants(msg) {
                     return;
                 }
-                self.ensure_scales(id);
-                let Some(Some(t)) = self.types.get(id) else {
+                self.ensure_steps(id);
+                let Some(Some(TypeState {
+                    steps: Some(steps), ..
+                })) = self.types.get(id)
+                else {
                     return;
                 };
-                let scales = t.scales.as_deref().unwrap_or(&[]);
                 self.values.clear();
-                for pick in &t.picks {
-                    let v = pick.and_then(|i| {
-                        let f = t.fmt.fields.get(i)?;
-                        Some(
-                            raw_number(f.ty, rec, f.offset)?
-                                * scales.get(i).copied().unwrap_or(1.0),
-                        )
-                    });
-                    self.values.push(v);
-                }
+                (self.values).extend(steps.iter().map(|s| s.and_then(|s| s.value(rec))));
                 self.mapper.push(msg, ts, &self.values);
             }
         }

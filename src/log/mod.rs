@@ -11,6 +11,7 @@ pub mod dataflash;
 mod mapped;
 pub mod mavlink_map;
 pub mod mcap;
+pub mod number;
 pub mod progress;
 pub mod px4;
 pub mod ros2msg;

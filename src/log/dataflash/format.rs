@@ -5,6 +5,8 @@
 
 use std::fmt;
 
+use crate::log::number::Number;
+
 /// First byte of every record header.
 pub const HEAD1: u8 = 0xA3;
 /// Second byte of every record header.
@@ -20,28 +22,11 @@ pub const FMT_LEN: usize = 89;
 /// The C type behind one format character (ArduPilot `LogStructure.h`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum FieldType {
-    /// `b`: int8.
-    I8,
-    /// `B`: uint8.
-    U8,
-    /// `h`: int16.
-    I16,
-    /// `H`: uint16.
-    U16,
-    /// `i`: int32.
-    I32,
-    /// `I`: uint32.
-    U32,
-    /// `q`: int64.
-    I64,
-    /// `Q`: uint64.
-    U64,
+    /// `b` int8, `B` uint8, `h` int16, `H` uint16, `i` int32, `I` uint32, `q` int64,
+    /// `Q` uint64, `f` float, `d` double.
+    Number(Number),
     /// `g`: IEEE half-precision float.
     F16,
-    /// `f`: float.
-    F32,
-    /// `d`: double.
-    F64,
     /// `n`: `char[4]`.
     Char4,
     /// `N`: `char[16]`.
@@ -64,74 +49,71 @@ pub enum FieldType {
     Mode,
 }
 
+/// The format characters, each with its type.
+const CHARS: [(u8, FieldType); 21] = [
+    (b'b', FieldType::Number(Number::I8)),
+    (b'B', FieldType::Number(Number::U8)),
+    (b'h', FieldType::Number(Number::I16)),
+    (b'H', FieldType::Number(Number::U16)),
+    (b'i', FieldType::Number(Number::I32)),
+    (b'I', FieldType::Number(Number::U32)),
+    (b'q', FieldType::Number(Number::I64)),
+    (b'Q', FieldType::Number(Number::U64)),
+    (b'f', FieldType::Number(Number::F32)),
+    (b'd', FieldType::Number(Number::F64)),
+    (b'g', FieldType::F16),
+    (b'n', FieldType::Char4),
+    (b'N', FieldType::Char16),
+    (b'Z', FieldType::Char64),
+    (b'a', FieldType::I16Array32),
+    (b'c', FieldType::Centi16),
+    (b'C', FieldType::CentiU16),
+    (b'e', FieldType::Centi32),
+    (b'E', FieldType::CentiU32),
+    (b'L', FieldType::LatLon),
+    (b'M', FieldType::Mode),
+];
+
 impl FieldType {
     /// The type of a format character, None for a character ArduPilot does not define.
     pub fn from_char(c: u8) -> Option<FieldType> {
-        Some(match c {
-            b'b' => FieldType::I8,
-            b'B' => FieldType::U8,
-            b'h' => FieldType::I16,
-            b'H' => FieldType::U16,
-            b'i' => FieldType::I32,
-            b'I' => FieldType::U32,
-            b'q' => FieldType::I64,
-            b'Q' => FieldType::U64,
-            b'g' => FieldType::F16,
-            b'f' => FieldType::F32,
-            b'd' => FieldType::F64,
-            b'n' => FieldType::Char4,
-            b'N' => FieldType::Char16,
-            b'Z' => FieldType::Char64,
-            b'a' => FieldType::I16Array32,
-            b'c' => FieldType::Centi16,
-            b'C' => FieldType::CentiU16,
-            b'e' => FieldType::Centi32,
-            b'E' => FieldType::CentiU32,
-            b'L' => FieldType::LatLon,
-            b'M' => FieldType::Mode,
-            _ => return None,
-        })
+        CHARS.iter().find(|(k, _)| *k == c).map(|&(_, t)| t)
     }
 
     /// The format character of the type.
     pub fn to_char(self) -> u8 {
-        match self {
-            FieldType::I8 => b'b',
-            FieldType::U8 => b'B',
-            FieldType::I16 => b'h',
-            FieldType::U16 => b'H',
-            FieldType::I32 => b'i',
-            FieldType::U32 => b'I',
-            FieldType::I64 => b'q',
-            FieldType::U64 => b'Q',
-            FieldType::F16 => b'g',
-            FieldType::F32 => b'f',
-            FieldType::F64 => b'd',
-            FieldType::Char4 => b'n',
-            FieldType::Char16 => b'N',
-            FieldType::Char64 => b'Z',
-            FieldType::I16Array32 => b'a',
-            FieldType::Centi16 => b'c',
-            FieldType::CentiU16 => b'C',
-            FieldType::Centi32 => b'e',
-            FieldType::CentiU32 => b'E',
-            FieldType::LatLon => b'L',
-            FieldType::Mode => b'M',
-        }
+        CHARS
+            .iter()
+            .find(|(_, t)| *t == self)
+            .map_or(b'?', |&(c, _)| c)
+    }
+
+    /// The integer or float the field is stored as (the scaled and mode types are their C
+    /// integer); None for half floats, text and `a`.
+    pub fn stored(self) -> Option<Number> {
+        Some(match self {
+            FieldType::Number(n) => n,
+            FieldType::Centi16 => Number::I16,
+            FieldType::CentiU16 => Number::U16,
+            FieldType::Centi32 | FieldType::LatLon => Number::I32,
+            FieldType::CentiU32 => Number::U32,
+            FieldType::Mode => Number::U8,
+            FieldType::F16
+            | FieldType::Char4
+            | FieldType::Char16
+            | FieldType::Char64
+            | FieldType::I16Array32 => return None,
+        })
     }
 
     /// Bytes the field takes in a record.
     pub fn size(self) -> usize {
         match self {
-            FieldType::I8 | FieldType::U8 | FieldType::Mode => 1,
-            FieldType::I16 | FieldType::U16 | FieldType::F16 => 2,
-            FieldType::Centi16 | FieldType::CentiU16 => 2,
-            FieldType::I32 | FieldType::U32 | FieldType::F32 => 4,
-            FieldType::Centi32 | FieldType::CentiU32 | FieldType::LatLon => 4,
-            FieldType::I64 | FieldType::U64 | FieldType::F64 => 8,
+            FieldType::F16 => 2,
             FieldType::Char4 => 4,
             FieldType::Char16 => 16,
             FieldType::Char64 | FieldType::I16Array32 => 64,
+            _ => self.stored().map_or(0, Number::size),
         }
     }
 
@@ -159,6 +141,54 @@ impl FieldType {
     /// True for types that decode to one number (everything but text and `a`).
     pub fn is_number(self) -> bool {
         !self.is_text() && self != FieldType::I16Array32
+    }
+
+    /// How the field's bytes become a number, None for text and `a`.
+    pub fn read(self) -> Option<Read> {
+        match self {
+            FieldType::F16 => Some(Read::Half),
+            _ => self.stored().map(Read::Number),
+        }
+    }
+}
+
+/// How one field's bytes become a number: a C number, or a half float.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Read {
+    /// An integer or float as stored.
+    Number(Number),
+    /// An IEEE half-precision float.
+    Half,
+}
+
+impl Read {
+    /// The number at `offset` in `rec`, None for bytes past the end.
+    #[inline]
+    pub fn at(self, rec: &[u8], offset: usize) -> Option<f64> {
+        match self {
+            Read::Number(n) => n.read_f64(rec, offset),
+            Read::Half => Some(f16_to_f64(u16::from_le_bytes(array(rec, offset)?))),
+        }
+    }
+}
+
+/// One field resolved for decoding: where it is, how to read it and the scale to apply, so that
+/// decoding a record does no format-character dispatch.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Step {
+    /// Byte offset from the start of the record (header included).
+    pub offset: usize,
+    /// How its bytes become a number.
+    pub read: Read,
+    /// Factor applied to the number (MULT or the format's fixed scale, and any unit conversion).
+    pub scale: f64,
+}
+
+impl Step {
+    /// The field's scaled value in `rec`, None for bytes past the end.
+    #[inline]
+    pub fn value(&self, rec: &[u8]) -> Option<f64> {
+        Some(self.read.at(rec, self.offset)? * self.scale)
     }
 }
 
@@ -227,6 +257,10 @@ pub struct Field {
 pub struct TimeField {
     /// Index into [`MessageFormat::fields`].
     pub index: usize,
+    /// Byte offset of the field in the record.
+    pub offset: usize,
+    /// The integer type it is stored as.
+    pub number: Number,
     /// Ticks per second: 1e6 for `TimeUS`, 1e3 for `TimeMS`.
     pub ticks_per_s: f64,
 }
@@ -321,23 +355,26 @@ impl MessageFormat {
             fields.push(Field { name, ty, offset });
             offset = end;
         }
-        let time = fields.iter().enumerate().find_map(|(index, f)| {
-            let integer = matches!(
-                f.ty,
-                FieldType::U64 | FieldType::I64 | FieldType::U32 | FieldType::I32
-            );
-            match f.name.as_str() {
-                "TimeUS" if integer => Some(TimeField {
+        let time =
+            fields.iter().enumerate().find_map(|(index, f)| {
+                let FieldType::Number(
+                    number @ (Number::U64 | Number::I64 | Number::U32 | Number::I32),
+                ) = f.ty
+                else {
+                    return None;
+                };
+                let ticks_per_s = match f.name.as_str() {
+                    "TimeUS" => 1e6,
+                    "TimeMS" => 1e3,
+                    _ => return None,
+                };
+                Some(TimeField {
                     index,
-                    ticks_per_s: 1e6,
-                }),
-                "TimeMS" if integer => Some(TimeField {
-                    index,
-                    ticks_per_s: 1e3,
-                }),
-                _ => None,
-            }
-        });
+                    offset: f.offset,
+                    number,
+                    ticks_per_s,
+                })
+            });
         MessageFormat {
             type_id,
             name: name.to_string(),
@@ -370,10 +407,8 @@ impl MessageFormat {
     /// The record's timestamp in seconds (vehicle clock), if the type has one.
     #[inline]
     pub fn time_s(&self, rec: &[u8]) -> Option<f64> {
-        let tf = self.time?;
-        let f = self.fields.get(tf.index)?;
-        let ticks = raw_number(f.ty, rec, f.offset)?;
-        Some(ticks / tf.ticks_per_s)
+        let tf = self.time.as_ref()?;
+        Some(tf.number.read_f64(rec, tf.offset)? / tf.ticks_per_s)
     }
 }
 
@@ -408,24 +443,7 @@ pub fn f16_to_f64(bits: u16) -> f64 {
 /// The number a field holds, before any scaling (None for text, arrays, or bytes past the end).
 #[inline]
 pub fn raw_number(ty: FieldType, rec: &[u8], offset: usize) -> Option<f64> {
-    Some(match ty {
-        FieldType::I8 => f64::from(i8::from_le_bytes(array::<1>(rec, offset)?)),
-        FieldType::U8 | FieldType::Mode => f64::from(*rec.get(offset)?),
-        FieldType::I16 | FieldType::Centi16 => f64::from(i16::from_le_bytes(array(rec, offset)?)),
-        FieldType::U16 | FieldType::CentiU16 => f64::from(u16::from_le_bytes(array(rec, offset)?)),
-        FieldType::I32 | FieldType::Centi32 | FieldType::LatLon => {
-            f64::from(i32::from_le_bytes(array(rec, offset)?))
-        }
-        FieldType::U32 | FieldType::CentiU32 => f64::from(u32::from_le_bytes(array(rec, offset)?)),
-        FieldType::I64 => i64::from_le_bytes(array(rec, offset)?) as f64,
-        FieldType::U64 => u64::from_le_bytes(array(rec, offset)?) as f64,
-        FieldType::F16 => f16_to_f64(u16::from_le_bytes(array(rec, offset)?)),
-        FieldType::F32 => f64::from(f32::from_le_bytes(array(rec, offset)?)),
-        FieldType::F64 => f64::from_le_bytes(array(rec, offset)?),
-        FieldType::Char4 | FieldType::Char16 | FieldType::Char64 | FieldType::I16Array32 => {
-            return None
-        }
-    })
+    ty.read()?.at(rec, offset)
 }
 
 /// The text a character-array field holds (None for other types or bytes past the end).
@@ -485,9 +503,18 @@ mod tests {
 
     #[test]
     fn reads_past_the_end_are_none() {
-        assert_eq!(raw_number(FieldType::F32, &[0, 0, 0], 0), None);
-        assert_eq!(raw_number(FieldType::U64, &[0; 8], usize::MAX), None);
+        assert_eq!(
+            raw_number(FieldType::Number(Number::F32), &[0, 0, 0], 0),
+            None
+        );
+        assert_eq!(
+            raw_number(FieldType::Number(Number::U64), &[0; 8], usize::MAX),
+            None
+        );
         assert_eq!(raw_text(FieldType::Char16, &[b'a'; 10], 0), None);
-        assert_eq!(raw_number(FieldType::U8, &[7], 0), Some(7.0));
+        assert_eq!(
+            raw_number(FieldType::Number(Number::U8), &[7], 0),
+            Some(7.0)
+        );
     }
 }

@@ -14,6 +14,7 @@ use super::format::{FieldType, FMT_LEN, FMT_TYPE, HEAD1, HEAD2, HEADER_LEN};
 use crate::log::ardupilot::{
     MODE_SYSTEMID, SID_AXIS_MIX_PITCH, SID_AXIS_MIX_ROLL, SID_AXIS_MIX_YAW,
 };
+use crate::log::number::Number;
 use crate::signals::{Channel, Signals};
 
 /// One field value for [`DfWriter::record`].
@@ -175,25 +176,25 @@ fn encode(buf: &mut Vec<u8>, ty: FieldType, v: Value<'_>) -> Result<(), String> 
             buf.extend(x.to_le_bytes());
         }};
     }
-    match ty {
-        FieldType::I8 => int!(i8),
-        FieldType::U8 | FieldType::Mode => int!(u8),
-        FieldType::I16 | FieldType::Centi16 => int!(i16),
-        FieldType::U16 | FieldType::CentiU16 => int!(u16),
-        FieldType::I32 | FieldType::Centi32 | FieldType::LatLon => int!(i32),
-        FieldType::U32 | FieldType::CentiU32 => int!(u32),
-        FieldType::I64 => int!(i64),
-        FieldType::U64 => int!(u64),
-        FieldType::F16 => return Err("writing half floats is not supported".into()),
-        FieldType::F32 => buf.extend((float_of(v)? as f32).to_le_bytes()),
-        FieldType::F64 => buf.extend(float_of(v)?.to_le_bytes()),
-        FieldType::Char4 | FieldType::Char16 | FieldType::Char64 => {
+    match (ty, ty.stored()) {
+        (_, Some(Number::I8)) => int!(i8),
+        (_, Some(Number::U8)) => int!(u8),
+        (_, Some(Number::I16)) => int!(i16),
+        (_, Some(Number::U16)) => int!(u16),
+        (_, Some(Number::I32)) => int!(i32),
+        (_, Some(Number::U32)) => int!(u32),
+        (_, Some(Number::I64)) => int!(i64),
+        (_, Some(Number::U64)) => int!(u64),
+        (_, Some(Number::F32)) => buf.extend((float_of(v)? as f32).to_le_bytes()),
+        (_, Some(Number::F64)) => buf.extend(float_of(v)?.to_le_bytes()),
+        (FieldType::F16, None) => return Err("writing half floats is not supported".into()),
+        (FieldType::Char4 | FieldType::Char16 | FieldType::Char64, None) => {
             let Value::S(s) = v else {
                 return Err(format!("a number for a text field: {v:?}"));
             };
             buf.extend(pad(s, ty.size()).map_err(|e| e.to_string())?);
         }
-        FieldType::I16Array32 => {
+        (_, None) => {
             let Value::S(s) = v else {
                 return Err("int16[32] arrays are written as 64 raw bytes of text".into());
             };

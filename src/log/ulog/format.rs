@@ -4,35 +4,20 @@
 
 use std::collections::HashMap;
 
+use crate::log::number::Number;
+
 /// Largest payload a ULog message can have (the size field is a u16).
 pub const MAX_PAYLOAD: usize = u16::MAX as usize;
 
 /// Nesting deeper than this is refused (a format that contains itself would recurse forever).
 const MAX_DEPTH: usize = 16;
 
-/// The base types of ULog fields.
+/// The base types of ULog fields: the C numbers, and `bool` and `char` (one byte each, read as
+/// an unsigned byte).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BaseType {
-    /// `int8_t`
-    I8,
-    /// `uint8_t`
-    U8,
-    /// `int16_t`
-    I16,
-    /// `uint16_t`
-    U16,
-    /// `int32_t`
-    I32,
-    /// `uint32_t`
-    U32,
-    /// `int64_t`
-    I64,
-    /// `uint64_t`
-    U64,
-    /// `float`
-    F32,
-    /// `double`
-    F64,
+    /// `int8_t` … `uint64_t`, `float`, `double`.
+    Number(Number),
     /// `bool`
     Bool,
     /// `char`
@@ -42,64 +27,49 @@ pub enum BaseType {
 impl BaseType {
     /// The type of a ULog type name, None for a nested (message) type.
     pub fn parse(name: &str) -> Option<BaseType> {
-        Some(match name {
-            "int8_t" => BaseType::I8,
-            "uint8_t" => BaseType::U8,
-            "int16_t" => BaseType::I16,
-            "uint16_t" => BaseType::U16,
-            "int32_t" => BaseType::I32,
-            "uint32_t" => BaseType::U32,
-            "int64_t" => BaseType::I64,
-            "uint64_t" => BaseType::U64,
-            "float" => BaseType::F32,
-            "double" => BaseType::F64,
-            "bool" => BaseType::Bool,
-            "char" => BaseType::Char,
+        Some(BaseType::Number(match name {
+            "int8_t" => Number::I8,
+            "uint8_t" => Number::U8,
+            "int16_t" => Number::I16,
+            "uint16_t" => Number::U16,
+            "int32_t" => Number::I32,
+            "uint32_t" => Number::U32,
+            "int64_t" => Number::I64,
+            "uint64_t" => Number::U64,
+            "float" => Number::F32,
+            "double" => Number::F64,
+            "bool" => return Some(BaseType::Bool),
+            "char" => return Some(BaseType::Char),
             _ => return None,
-        })
+        }))
     }
 
     /// Size in bytes.
     pub fn size(self) -> usize {
         match self {
-            BaseType::I8 | BaseType::U8 | BaseType::Bool | BaseType::Char => 1,
-            BaseType::I16 | BaseType::U16 => 2,
-            BaseType::I32 | BaseType::U32 | BaseType::F32 => 4,
-            BaseType::I64 | BaseType::U64 | BaseType::F64 => 8,
+            BaseType::Number(n) => n.size(),
+            BaseType::Bool | BaseType::Char => 1,
         }
     }
 
-    /// The value at `off` in `b` as f64 (64-bit integers lose precision above 2^53); None when
-    /// `b` is too short.
+    /// The value at `off` in `b` as f64 (64-bit integers lose precision above 2^53; `bool` and
+    /// `char` are their byte); None when `b` is too short.
     #[inline]
     pub fn read_f64(self, b: &[u8], off: usize) -> Option<f64> {
-        let get = |n: usize| b.get(off..off.checked_add(n)?);
-        Some(match self {
-            BaseType::I8 => *b.get(off)? as i8 as f64,
-            BaseType::U8 | BaseType::Bool | BaseType::Char => *b.get(off)? as f64,
-            BaseType::I16 => i16::from_le_bytes(get(2)?.try_into().ok()?) as f64,
-            BaseType::U16 => u16::from_le_bytes(get(2)?.try_into().ok()?) as f64,
-            BaseType::I32 => i32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
-            BaseType::U32 => u32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
-            BaseType::I64 => i64::from_le_bytes(get(8)?.try_into().ok()?) as f64,
-            BaseType::U64 => u64::from_le_bytes(get(8)?.try_into().ok()?) as f64,
-            BaseType::F32 => f32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
-            BaseType::F64 => f64::from_le_bytes(get(8)?.try_into().ok()?),
-        })
+        match self {
+            BaseType::Number(n) => n.read_f64(b, off),
+            BaseType::Bool | BaseType::Char => b.get(off).map(|&x| f64::from(x)),
+        }
     }
 
-    /// The value at `off` as an unsigned integer (for timestamps); None for floats or when `b`
-    /// is too short.
+    /// The value at `off` as an unsigned integer (for timestamps); None for floats, `bool`,
+    /// `char`, or when `b` is too short.
     #[inline]
     pub fn read_u64(self, b: &[u8], off: usize) -> Option<u64> {
-        let get = |n: usize| b.get(off..off.checked_add(n)?);
-        Some(match self {
-            BaseType::U64 | BaseType::I64 => u64::from_le_bytes(get(8)?.try_into().ok()?),
-            BaseType::U32 | BaseType::I32 => u32::from_le_bytes(get(4)?.try_into().ok()?) as u64,
-            BaseType::U16 | BaseType::I16 => u16::from_le_bytes(get(2)?.try_into().ok()?) as u64,
-            BaseType::U8 | BaseType::I8 => *b.get(off)? as u64,
-            _ => return None,
-        })
+        match self {
+            BaseType::Number(n) => n.read_u64(b, off),
+            BaseType::Bool | BaseType::Char => None,
+        }
     }
 }
 
@@ -392,7 +362,7 @@ mod tests {
         // 8 + 2 + 1 + 5 + 2 * 8 + 3
         assert_eq!(l.size, 35);
         assert_eq!(l.min_size, 32);
-        assert_eq!(l.timestamp, Some((0, BaseType::U64)));
+        assert_eq!(l.timestamp, Some((0, BaseType::Number(Number::U64))));
         let names: Vec<&str> = l
             .leaves
             .iter()
