@@ -320,6 +320,23 @@ impl ArdupilotMapper {
         }
     }
 
+    /// Makes room for `n` records of `msg` in the series it feeds, so that they grow once.
+    pub fn reserve(&mut self, msg: Message, n: usize) {
+        let series: &mut [Series] = match msg {
+            Message::Att => &mut self.att,
+            Message::Ang => &mut self.ang,
+            Message::Rate => &mut self.rate,
+            Message::PidRoll => &mut self.pid[0],
+            Message::PidPitch => &mut self.pid[1],
+            Message::PidYaw => &mut self.pid[2],
+            _ => &mut [],
+        };
+        for s in series {
+            s.t.reserve_exact(n.saturating_sub(s.t.len()));
+            s.y.reserve_exact(n.saturating_sub(s.y.len()));
+        }
+    }
+
     /// False for messages the mapper would drop unread (PIDR/PIDP once RATE has been seen), so
     /// that a reader can skip decoding them.
     pub fn wants(&self, msg: Message) -> bool {
@@ -337,7 +354,13 @@ impl ArdupilotMapper {
     /// [`Message::fields`] in that order (None where the log lacks the field), in the log's
     /// units after FMTU/MULT scaling.
     pub fn push(&mut self, msg: Message, t_s: f64, v: &[Option<f64>]) {
-        let f = |i: usize| v.get(i).copied().flatten();
+        self.push_with(msg, t_s, |i| v.get(i).copied().flatten());
+    }
+
+    /// [`ArdupilotMapper::push`] with the values given by `f` (field `i` of
+    /// [`Message::fields`]), so that a reader can decode each field as the mapper asks for it.
+    #[inline]
+    pub fn push_with(&mut self, msg: Message, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         match msg {
             Message::Att | Message::Ang => {
                 let dst = if msg == Message::Att {
@@ -349,11 +372,11 @@ impl ArdupilotMapper {
                     push_some(s, t_s, f(i), DEG);
                 }
             }
-            Message::Rate => self.rate(t_s, &f),
-            Message::PidRoll => self.pid(0, t_s, &f),
-            Message::PidPitch => self.pid(1, t_s, &f),
-            Message::PidYaw => self.pid(2, t_s, &f),
-            Message::Sids => self.sids(t_s, &f),
+            Message::Rate => self.rate(t_s, f),
+            Message::PidRoll => self.pid(0, t_s, f),
+            Message::PidPitch => self.pid(1, t_s, f),
+            Message::PidYaw => self.pid(2, t_s, f),
+            Message::Sids => self.sids(t_s, f),
             Message::Mode => {
                 if let Some(m) = as_u8(f(0)) {
                     self.mode(t_s, m);
@@ -376,7 +399,7 @@ impl ArdupilotMapper {
 
     /// A `RATE` record: the rates, their targets and the outputs; from the first one on the
     /// PIDR/PIDP/PIDY series are dropped.
-    fn rate(&mut self, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+    fn rate(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         if !self.rate_seen {
             self.rate_seen = true;
             self.pid = Default::default();
@@ -389,14 +412,14 @@ impl ArdupilotMapper {
 
     /// A `PIDR`/`PIDP`/`PIDY` record of axis `a` (0 roll, 1 pitch, 2 yaw), unless `RATE` is in
     /// the log: Act, Tar, and the P+I+D+FF+DFF sum.
-    fn pid(&mut self, a: usize, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+    fn pid(&mut self, a: usize, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         if self.rate_seen {
             return;
         }
         let (Some(tar), Some(act)) = (f(0), f(1)) else {
             return;
         };
-        let out: f64 = (2..7).filter_map(f).sum();
+        let out: f64 = (2..7).filter_map(&f).sum();
         let dst = &mut self.pid[a];
         push_some(&mut dst[0], t_s, Some(act), 1.0);
         push_some(&mut dst[1], t_s, Some(tar), 1.0);
@@ -405,7 +428,7 @@ impl ArdupilotMapper {
 
     /// A `SIDS` record: the SystemID settings, for the run open (before its first sample) or
     /// a new one.
-    fn sids(&mut self, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+    fn sids(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         let s = SystemIdSettings {
             axis: as_u8(f(0)),
             magnitude: f(1),
@@ -654,12 +677,17 @@ fn rates(out: &mut Mapped, rate: [Series; 9], pid: [[Series; 3]; 3]) {
 /// its SIDD samples the axis's excitation, zero outside the runs; the others are noted.
 fn excitation(out: &mut Mapped, runs: Vec<Run>) {
     // SystemID runs → excitation and markers.
-    let cmd_t: Vec<f64> = out
-        .raw
+    let Mapped {
+        raw,
+        markers,
+        yaw_markers,
+        notes,
+        ..
+    } = out;
+    let cmd_t: &[f64] = raw
         .get(Channel::RollCmd)
-        .or(out.raw.get(Channel::PitchCmd))
-        .map(|s| s.t.clone())
-        .unwrap_or_default();
+        .or(raw.get(Channel::PitchCmd))
+        .map_or(&[], |s| &s.t);
     // roll, pitch, yaw
     let mut exc: [Series; 3] = Default::default();
     let mut usable = 0usize;
@@ -674,7 +702,7 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
         };
         let span = format!("{start:.3}–{end:.3} s");
         let Some(ax) = ax else {
-            out.notes.push(format!(
+            notes.push(format!(
                 "SystemID run {span}: no SIDS record says which axis it excites, so it is not used as an excitation window"
             ));
             continue;
@@ -685,7 +713,7 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
             _ => None,
         };
         let Some((slot, axis)) = slot else {
-            out.notes.push(format!(
+            notes.push(format!(
                 "SystemID run {span} on SID_AXIS {ax} ({}) is not usable for this method: {}; use SID_AXIS 10 (mixer roll), 11 (mixer pitch) or 12 (mixer yaw), which add the chirp to the moment command",
                 sid_axis_name(ax),
                 why_not_usable(ax)
@@ -700,12 +728,12 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
             source: format!("SIDS axis {ax} ({}), MODE 25, SIDD", sid_axis_name(ax)),
         };
         if axis.is_some() {
-            out.markers.push(marker);
+            markers.push(marker);
         } else {
-            out.yaw_markers.push(marker);
+            yaw_markers.push(marker);
         }
         if run.samples.is_empty() {
-            out.notes.push(format!(
+            notes.push(format!(
                 "SystemID run {span} on SID_AXIS {ax} has no SIDD records: the excitation signal is missing (use the command as instrument)"
             ));
             continue;
@@ -713,14 +741,18 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
         let dst = &mut exc[slot];
         let first = run.samples.t.first().copied().unwrap_or(start);
         if dst.t.last().is_some_and(|&l| l >= first) {
-            out.notes.push(format!(
+            notes.push(format!(
                 "SystemID run {span} overlaps the previous {} run; its samples are skipped",
                 axis.map_or("yaw", Axis::name)
             ));
             continue;
         }
-        dst.t.extend_from_slice(&run.samples.t);
-        dst.y.extend_from_slice(&run.samples.y);
+        if dst.is_empty() {
+            *dst = run.samples;
+        } else {
+            dst.t.extend_from_slice(&run.samples.t);
+            dst.y.extend_from_slice(&run.samples.y);
+        }
         // The chirp ends with the run: zero from the mode change, or from the first command
         // sample after the last SIDD.
         let next_cmd = cmd_t.get(cmd_t.partition_point(|&x| x <= end)).copied();
@@ -729,26 +761,35 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
             dst.push(z, 0.0);
         }
     }
+    let t0 = cmd_t.first().copied();
     if usable > 0 {
-        let t0 = cmd_t.first().copied();
         let chans = [Channel::RollExc, Channel::PitchExc, Channel::YawExc];
         for (c, s) in chans.into_iter().zip(exc) {
             // a yaw excitation only when a yaw run gave samples; roll/pitch only when one of
             // theirs was usable
-            if (c.is_yaw() && s.is_empty()) || (!c.is_yaw() && out.markers.is_empty()) {
+            if (c.is_yaw() && s.is_empty()) || (!c.is_yaw() && markers.is_empty()) {
                 continue;
             }
-            let mut series = Series::default();
-            let first = s.t.first().copied();
-            match (t0, first) {
-                (Some(t0), Some(f)) if t0 < f => series.push(t0, 0.0),
-                (Some(t0), None) => series.push(t0, 0.0),
-                _ => {}
-            }
-            series.t.extend_from_slice(&s.t);
-            series.y.extend_from_slice(&s.y);
+            let lead = match (t0, s.t.first()) {
+                (Some(t0), Some(&f)) if t0 < f => Some(t0),
+                (Some(t0), None) => Some(t0),
+                _ => None,
+            };
+            let series = match lead {
+                None => s,
+                Some(t0) => {
+                    let mut series = Series {
+                        t: Vec::with_capacity(s.len() + 1),
+                        y: Vec::with_capacity(s.len() + 1),
+                    };
+                    series.push(t0, 0.0);
+                    series.t.extend_from_slice(&s.t);
+                    series.y.extend_from_slice(&s.y);
+                    series
+                }
+            };
             if !series.is_empty() {
-                out.raw.series[c.index()] = Some(series);
+                raw.series[c.index()] = Some(series);
             }
         }
     }

@@ -62,6 +62,8 @@ struct TypeState {
 /// Everything gathered while walking the records.
 struct Walk {
     types: Vec<Option<TypeState>>,
+    /// Record length of each type id, 0 where the type is not defined.
+    lengths: [usize; 256],
     /// FMTU MultIds per type id.
     fmtu_mults: Vec<Option<Vec<u8>>>,
     /// FMTU UnitIds per type id.
@@ -84,7 +86,6 @@ struct Walk {
     first_garbage: Option<(u64, u64)>,
     records: u64,
     bad_fmt: usize,
-    values: Vec<Option<f64>>,
 }
 
 fn fmtu_applies(ids: &[u8], i: usize) -> Option<u8> {
@@ -95,6 +96,7 @@ impl Walk {
     fn new() -> Walk {
         let mut w = Walk {
             types: (0..256).map(|_| None).collect(),
+            lengths: [0; 256],
             fmtu_mults: vec![None; 256],
             fmtu_units: vec![None; 256],
             mults: [None; 256],
@@ -113,7 +115,6 @@ impl Walk {
             first_garbage: None,
             records: 0,
             bad_fmt: 0,
-            values: Vec::new(),
         };
         w.define(MessageFormat::fmt());
         w
@@ -165,6 +166,9 @@ impl Walk {
             }
         }
         let id = usize::from(fmt.type_id);
+        if let Some(l) = self.lengths.get_mut(id) {
+            *l = fmt.length;
+        }
         if let Some(slot) = self.types.get_mut(id) {
             *slot = Some(TypeState {
                 fmt,
@@ -373,9 +377,8 @@ impl Walk {
                 else {
                     return;
                 };
-                self.values.clear();
-                (self.values).extend(steps.iter().map(|s| s.and_then(|s| s.value(rec))));
-                self.mapper.push(msg, ts, &self.values);
+                let value = |i: usize| steps.get(i).copied().flatten()?.value(rec);
+                self.mapper.push_with(msg, ts, value);
             }
         }
     }
@@ -441,11 +444,9 @@ impl Walk {
         }
     }
 
+    #[inline]
     fn length_of(&self, id: u8) -> Option<usize> {
-        self.types
-            .get(usize::from(id))?
-            .as_ref()
-            .map(|t| t.fmt.length)
+        Some(self.lengths[usize::from(id)]).filter(|&l| l > 0)
     }
 
     /// True when a record of a known type starts at `pos` and is followed by another record
@@ -519,6 +520,9 @@ fn read_bytes_with(
         ));
     }
     let mut w = Walk::new();
+    for (msg, n) in count_mapped(data) {
+        w.mapper.reserve(msg, n);
+    }
     let truncated = walk(&mut w, data, progress);
     if w.records == 0 {
         return Err(corrupt(
@@ -527,6 +531,47 @@ fn read_bytes_with(
         ));
     }
     Ok(w.into_log_data(truncated))
+}
+
+/// A first walk over the record headers only: how many records of each mapped message the
+/// file holds, so that the series they feed are sized once. It follows the lengths the FMT
+/// records give and stops at the first header that does not match (the real walk resyncs
+/// there; a short count only means the series grow past it).
+fn count_mapped(data: &[u8]) -> Vec<(Message, usize)> {
+    let mut len = [0usize; 256];
+    let mut msg: [Option<Message>; 256] = [None; 256];
+    let mut count = [0usize; 256];
+    len[usize::from(FMT_TYPE)] = format::FMT_LEN;
+    let mut pos = 0usize;
+    while let Some(&[h1, h2, id]) = data.get(pos..pos + HEADER_LEN) {
+        let l = len[usize::from(id)];
+        if h1 != HEAD1 || h2 != HEAD2 || l == 0 || data.len() - pos < l {
+            break;
+        }
+        if id == FMT_TYPE {
+            if let (Some(&t), Some(&tl), Some(name)) = (
+                data.get(pos + 3),
+                data.get(pos + 4),
+                data.get(pos + 5..pos + 9),
+            ) {
+                if t != FMT_TYPE && usize::from(tl) >= HEADER_LEN {
+                    len[usize::from(t)] = usize::from(tl);
+                    msg[usize::from(t)] = Message::from_name(&format::text(name));
+                }
+            }
+        }
+        count[usize::from(id)] += 1;
+        pos += l;
+    }
+    let mut out: Vec<(Message, usize)> = Vec::new();
+    for (m, n) in msg.into_iter().zip(count) {
+        let Some(m) = m else { continue };
+        match out.iter_mut().find(|(o, _)| *o == m) {
+            Some(e) => e.1 += n,
+            None => out.push((m, n)),
+        }
+    }
+    out
 }
 
 /// Walks the records of `data` once, handing each complete record to `w`; returns why the

@@ -50,7 +50,7 @@ impl Number {
 
     /// The value at `off` in `b` as f64 (64-bit integers lose precision above 2^53); None when
     /// `b` is too short.
-    #[inline]
+    #[inline(always)]
     pub fn read_f64(self, b: &[u8], off: usize) -> Option<f64> {
         Some(match self {
             Number::I8 => f64::from(i8::from_le_bytes(array(b, off)?)),
@@ -68,7 +68,7 @@ impl Number {
 
     /// The bits at `off` as an unsigned integer of the type's width (a signed value's bits,
     /// zero-extended), for timestamps; None for floats or when `b` is too short.
-    #[inline]
+    #[inline(always)]
     pub fn read_u64(self, b: &[u8], off: usize) -> Option<u64> {
         Some(match self {
             Number::U64 | Number::I64 => u64::from_le_bytes(array(b, off)?),

@@ -163,7 +163,7 @@ pub enum Read {
 
 impl Read {
     /// The number at `offset` in `rec`, None for bytes past the end.
-    #[inline]
+    #[inline(always)]
     pub fn at(self, rec: &[u8], offset: usize) -> Option<f64> {
         match self {
             Read::Number(n) => n.read_f64(rec, offset),
@@ -186,7 +186,7 @@ pub struct Step {
 
 impl Step {
     /// The field's scaled value in `rec`, None for bytes past the end.
-    #[inline]
+    #[inline(always)]
     pub fn value(&self, rec: &[u8]) -> Option<f64> {
         Some(self.read.at(rec, self.offset)? * self.scale)
     }

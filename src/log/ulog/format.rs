@@ -52,23 +52,11 @@ impl BaseType {
         }
     }
 
-    /// The value at `off` in `b` as f64 (64-bit integers lose precision above 2^53; `bool` and
-    /// `char` are their byte); None when `b` is too short.
-    #[inline]
-    pub fn read_f64(self, b: &[u8], off: usize) -> Option<f64> {
+    /// The number its bytes are read as (`bool` and `char` as their unsigned byte).
+    pub fn number(self) -> Number {
         match self {
-            BaseType::Number(n) => n.read_f64(b, off),
-            BaseType::Bool | BaseType::Char => b.get(off).map(|&x| f64::from(x)),
-        }
-    }
-
-    /// The value at `off` as an unsigned integer (for timestamps); None for floats, `bool`,
-    /// `char`, or when `b` is too short.
-    #[inline]
-    pub fn read_u64(self, b: &[u8], off: usize) -> Option<u64> {
-        match self {
-            BaseType::Number(n) => n.read_u64(b, off),
-            BaseType::Bool | BaseType::Char => None,
+            BaseType::Number(n) => n,
+            BaseType::Bool | BaseType::Char => Number::U8,
         }
     }
 }
@@ -233,8 +221,8 @@ fn clip(s: &str) -> String {
 pub struct Leaf {
     /// Flattened name (`q[0]`, `esc[1].esc_rpm`).
     pub name: String,
-    /// Base type.
-    pub ty: BaseType,
+    /// The number its bytes are read as (a `bool` or `char` as its byte).
+    pub ty: Number,
     /// Byte offset in the payload (after the 2-byte msg_id).
     pub offset: usize,
     /// True for `_padding*` fields.
@@ -251,8 +239,8 @@ pub struct Layout {
     /// Size without the trailing padding, which PX4 does not write: the least a data message
     /// must hold.
     pub min_size: usize,
-    /// Offset and type of the top-level `timestamp` field.
-    pub timestamp: Option<(usize, BaseType)>,
+    /// Offset and integer type of the top-level `timestamp` field.
+    pub timestamp: Option<(usize, Number)>,
 }
 
 /// Flattens `name` with its nested formats.
@@ -271,11 +259,21 @@ pub fn layout(name: &str, formats: &HashMap<String, Format>) -> Result<Layout, F
         }
         min_size = l.offset;
     }
+    // the leaf named `timestamp` is the first top-level scalar of that name
+    let declared = formats.get(name).and_then(|f| {
+        f.fields.iter().find_map(|d| match d.ty {
+            FieldType::Base(b) if d.name == "timestamp" && d.array.is_none() => Some(b),
+            _ => None,
+        })
+    });
     let timestamp = leaves
         .iter()
         .find(|l| l.name == "timestamp")
-        .filter(|l| l.ty.read_u64(&[0; 8], 0).is_some())
-        .map(|l| (l.offset, l.ty));
+        .zip(declared)
+        .and_then(|(l, b)| match b {
+            BaseType::Number(n) if n.is_integer() => Some((l.offset, n)),
+            _ => None,
+        });
     Ok(Layout {
         leaves,
         size,
@@ -322,7 +320,7 @@ fn flatten(
                     }
                     leaves.push(Leaf {
                         name: fname,
-                        ty: *b,
+                        ty: b.number(),
                         offset,
                         padding,
                     });
@@ -362,7 +360,7 @@ mod tests {
         // 8 + 2 + 1 + 5 + 2 * 8 + 3
         assert_eq!(l.size, 35);
         assert_eq!(l.min_size, 32);
-        assert_eq!(l.timestamp, Some((0, BaseType::Number(Number::U64))));
+        assert_eq!(l.timestamp, Some((0, Number::U64)));
         let names: Vec<&str> = l
             .leaves
             .iter()
