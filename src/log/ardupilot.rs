@@ -215,9 +215,9 @@ struct Run {
 /// Collects ArduPilot messages into canonical series, markers and notes.
 #[derive(Debug, Default)]
 pub struct ArdupilotMapper {
-    att: [Series; 6],
-    ang: [Series; 6],
-    rate: [Series; 9],
+    att: Columns<6>,
+    ang: Columns<6>,
+    rate: Columns<9>,
     pid: [[Series; 3]; 3],
     rate_seen: bool,
     current: Option<Run>,
@@ -251,6 +251,60 @@ pub struct Mapped {
 
 /// Degrees to radians.
 const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// The samples of one message with one time vector: `y[k]` holds field k of every record, NaN
+/// where the record gave none or a non-finite one (a finite value times a finite scale is never
+/// NaN), so a record costs one time and N values; [`Columns::into_series`] makes the series.
+#[derive(Debug)]
+struct Columns<const N: usize> {
+    t: Vec<f64>,
+    y: [Vec<f64>; N],
+}
+
+impl<const N: usize> Default for Columns<N> {
+    fn default() -> Self {
+        Columns {
+            t: Vec::new(),
+            y: std::array::from_fn(|_| Vec::new()),
+        }
+    }
+}
+
+impl<const N: usize> Columns<N> {
+    fn reserve(&mut self, n: usize) {
+        self.t.reserve_exact(n.saturating_sub(self.t.len()));
+        for y in &mut self.y {
+            y.reserve_exact(n.saturating_sub(y.len()));
+        }
+    }
+
+    /// One record at `t`: field k is `f(k)` times `scale(k)` where it is finite.
+    #[inline]
+    fn push(&mut self, t: f64, f: impl Fn(usize) -> Option<f64>, scale: impl Fn(usize) -> f64) {
+        self.t.push(t);
+        for (k, y) in self.y.iter_mut().enumerate() {
+            y.push(match f(k) {
+                Some(v) if v.is_finite() => v * scale(k),
+                _ => f64::NAN,
+            });
+        }
+    }
+
+    /// One series per field, the records without a value left out.
+    fn into_series(self) -> [Series; N] {
+        let Columns { t, y } = self;
+        let mut out: [Series; N] = std::array::from_fn(|_| Series::default());
+        for (s, y) in out.iter_mut().zip(y) {
+            *s = if y.iter().any(|v| v.is_nan()) {
+                let (t, y) = t.iter().zip(&y).filter(|(_, v)| !v.is_nan()).unzip();
+                Series { t, y }
+            } else {
+                Series { t: t.clone(), y }
+            };
+        }
+        out
+    }
+}
 
 fn push_some(s: &mut Series, t: f64, v: Option<f64>, scale: f64) {
     if let Some(v) = v {
@@ -323,9 +377,9 @@ impl ArdupilotMapper {
     /// Makes room for `n` records of `msg` in the series it feeds, so that they grow once.
     pub fn reserve(&mut self, msg: Message, n: usize) {
         let series: &mut [Series] = match msg {
-            Message::Att => &mut self.att,
-            Message::Ang => &mut self.ang,
-            Message::Rate => &mut self.rate,
+            Message::Att => return self.att.reserve(n),
+            Message::Ang => return self.ang.reserve(n),
+            Message::Rate => return self.rate.reserve(n),
             Message::PidRoll => &mut self.pid[0],
             Message::PidPitch => &mut self.pid[1],
             Message::PidYaw => &mut self.pid[2],
@@ -368,9 +422,7 @@ impl ArdupilotMapper {
                 } else {
                     &mut self.ang
                 };
-                for (i, s) in dst.iter_mut().enumerate() {
-                    push_some(s, t_s, f(i), DEG);
-                }
+                dst.push(t_s, f, |_| DEG);
             }
             Message::Rate => self.rate(t_s, f),
             Message::PidRoll => self.pid(0, t_s, f),
@@ -404,10 +456,8 @@ impl ArdupilotMapper {
             self.rate_seen = true;
             self.pid = Default::default();
         }
-        for (i, s) in self.rate.iter_mut().enumerate() {
-            let deg_field = i < 4 || i == 6 || i == 7;
-            push_some(s, t_s, f(i), if deg_field { DEG } else { 1.0 });
-        }
+        let deg_field = |i: usize| i < 4 || i == 6 || i == 7;
+        (self.rate).push(t_s, f, |i| if deg_field(i) { DEG } else { 1.0 });
     }
 
     /// A `PIDR`/`PIDP`/`PIDY` record of axis `a` (0 roll, 1 pitch, 2 yaw), unless `RATE` is in
@@ -573,8 +623,8 @@ impl ArdupilotMapper {
             runs,
             ..
         } = self;
-        attitude(&mut out, att, ang);
-        rates(&mut out, rate, pid);
+        attitude(&mut out, att.into_series(), ang.into_series());
+        rates(&mut out, rate.into_series(), pid);
         excitation(&mut out, runs);
         out
     }
