@@ -33,6 +33,8 @@ use crate::warning::{details, Warning};
 const FORMAT: &str = "DataFlash";
 /// At most this many detailed warnings of one kind; the rest are counted.
 const MAX_DETAILED: usize = 8;
+/// The most fields the mapping reads from one message (`RATE`'s nine).
+const MAX_FIELDS: usize = 9;
 
 /// What the reader does with a message type beyond counting it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -377,8 +379,12 @@ impl Walk {
                 else {
                     return;
                 };
-                let value = |i: usize| steps.get(i).copied().flatten()?.value(rec);
-                self.mapper.push_with(msg, ts, value);
+                // decoded in one tight loop, then handed over by index
+                let mut values = [None; MAX_FIELDS];
+                for (v, s) in values.iter_mut().zip(steps) {
+                    *v = s.and_then(|s| s.value(rec));
+                }
+                (self.mapper).push_with(msg, ts, |i| values.get(i).copied().flatten());
             }
         }
     }
@@ -935,6 +941,17 @@ mod tests {
             .iter()
             .map(ToString::to_string)
             .any(|w| w.starts_with("ATT record(s) have no TimeUS")));
+    }
+
+    #[test]
+    fn every_mapped_message_fits_the_decode_buffer() {
+        let names = [
+            "ATT", "ANG", "RATE", "SIDD", "SIDS", "MODE", "PIDR", "PIDP", "PIDY", "EV", "ARM",
+        ];
+        for name in names {
+            let m = Message::from_name(name).unwrap();
+            assert!(m.fields().len() <= MAX_FIELDS, "{name}");
+        }
     }
 
     #[test]
