@@ -272,9 +272,9 @@ impl<const N: usize> Default for Columns<N> {
 
 impl<const N: usize> Columns<N> {
     fn reserve(&mut self, n: usize) {
-        self.t.reserve_exact(n.saturating_sub(self.t.len()));
+        let _ = self.t.try_reserve_exact(n.saturating_sub(self.t.len()));
         for y in &mut self.y {
-            y.reserve_exact(n.saturating_sub(y.len()));
+            let _ = y.try_reserve_exact(n.saturating_sub(y.len()));
         }
     }
 
@@ -374,7 +374,8 @@ impl ArdupilotMapper {
         }
     }
 
-    /// Makes room for `n` records of `msg` in the series it feeds, so that they grow once.
+    /// Makes room for `n` records of `msg` in the series it feeds, so that they grow once. A
+    /// reservation the allocator refuses is skipped (the series then grow as they fill).
     pub fn reserve(&mut self, msg: Message, n: usize) {
         let series: &mut [Series] = match msg {
             Message::Att => return self.att.reserve(n),
@@ -386,8 +387,8 @@ impl ArdupilotMapper {
             _ => &mut [],
         };
         for s in series {
-            s.t.reserve_exact(n.saturating_sub(s.t.len()));
-            s.y.reserve_exact(n.saturating_sub(s.y.len()));
+            let _ = s.t.try_reserve_exact(n.saturating_sub(s.t.len()));
+            let _ = s.y.try_reserve_exact(n.saturating_sub(s.y.len()));
         }
     }
 
