@@ -4,35 +4,20 @@
 
 use std::collections::HashMap;
 
+use crate::log::number::Number;
+
 /// Largest payload a ULog message can have (the size field is a u16).
 pub const MAX_PAYLOAD: usize = u16::MAX as usize;
 
 /// Nesting deeper than this is refused (a format that contains itself would recurse forever).
 const MAX_DEPTH: usize = 16;
 
-/// The base types of ULog fields.
+/// The base types of ULog fields: the C numbers, and `bool` and `char` (one byte each, read as
+/// an unsigned byte).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BaseType {
-    /// `int8_t`
-    I8,
-    /// `uint8_t`
-    U8,
-    /// `int16_t`
-    I16,
-    /// `uint16_t`
-    U16,
-    /// `int32_t`
-    I32,
-    /// `uint32_t`
-    U32,
-    /// `int64_t`
-    I64,
-    /// `uint64_t`
-    U64,
-    /// `float`
-    F32,
-    /// `double`
-    F64,
+    /// `int8_t` … `uint64_t`, `float`, `double`.
+    Number(Number),
     /// `bool`
     Bool,
     /// `char`
@@ -42,64 +27,37 @@ pub enum BaseType {
 impl BaseType {
     /// The type of a ULog type name, None for a nested (message) type.
     pub fn parse(name: &str) -> Option<BaseType> {
-        Some(match name {
-            "int8_t" => BaseType::I8,
-            "uint8_t" => BaseType::U8,
-            "int16_t" => BaseType::I16,
-            "uint16_t" => BaseType::U16,
-            "int32_t" => BaseType::I32,
-            "uint32_t" => BaseType::U32,
-            "int64_t" => BaseType::I64,
-            "uint64_t" => BaseType::U64,
-            "float" => BaseType::F32,
-            "double" => BaseType::F64,
-            "bool" => BaseType::Bool,
-            "char" => BaseType::Char,
+        Some(BaseType::Number(match name {
+            "int8_t" => Number::I8,
+            "uint8_t" => Number::U8,
+            "int16_t" => Number::I16,
+            "uint16_t" => Number::U16,
+            "int32_t" => Number::I32,
+            "uint32_t" => Number::U32,
+            "int64_t" => Number::I64,
+            "uint64_t" => Number::U64,
+            "float" => Number::F32,
+            "double" => Number::F64,
+            "bool" => return Some(BaseType::Bool),
+            "char" => return Some(BaseType::Char),
             _ => return None,
-        })
+        }))
     }
 
     /// Size in bytes.
     pub fn size(self) -> usize {
         match self {
-            BaseType::I8 | BaseType::U8 | BaseType::Bool | BaseType::Char => 1,
-            BaseType::I16 | BaseType::U16 => 2,
-            BaseType::I32 | BaseType::U32 | BaseType::F32 => 4,
-            BaseType::I64 | BaseType::U64 | BaseType::F64 => 8,
+            BaseType::Number(n) => n.size(),
+            BaseType::Bool | BaseType::Char => 1,
         }
     }
 
-    /// The value at `off` in `b` as f64 (64-bit integers lose precision above 2^53); None when
-    /// `b` is too short.
-    #[inline]
-    pub fn read_f64(self, b: &[u8], off: usize) -> Option<f64> {
-        let get = |n: usize| b.get(off..off.checked_add(n)?);
-        Some(match self {
-            BaseType::I8 => *b.get(off)? as i8 as f64,
-            BaseType::U8 | BaseType::Bool | BaseType::Char => *b.get(off)? as f64,
-            BaseType::I16 => i16::from_le_bytes(get(2)?.try_into().ok()?) as f64,
-            BaseType::U16 => u16::from_le_bytes(get(2)?.try_into().ok()?) as f64,
-            BaseType::I32 => i32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
-            BaseType::U32 => u32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
-            BaseType::I64 => i64::from_le_bytes(get(8)?.try_into().ok()?) as f64,
-            BaseType::U64 => u64::from_le_bytes(get(8)?.try_into().ok()?) as f64,
-            BaseType::F32 => f32::from_le_bytes(get(4)?.try_into().ok()?) as f64,
-            BaseType::F64 => f64::from_le_bytes(get(8)?.try_into().ok()?),
-        })
-    }
-
-    /// The value at `off` as an unsigned integer (for timestamps); None for floats or when `b`
-    /// is too short.
-    #[inline]
-    pub fn read_u64(self, b: &[u8], off: usize) -> Option<u64> {
-        let get = |n: usize| b.get(off..off.checked_add(n)?);
-        Some(match self {
-            BaseType::U64 | BaseType::I64 => u64::from_le_bytes(get(8)?.try_into().ok()?),
-            BaseType::U32 | BaseType::I32 => u32::from_le_bytes(get(4)?.try_into().ok()?) as u64,
-            BaseType::U16 | BaseType::I16 => u16::from_le_bytes(get(2)?.try_into().ok()?) as u64,
-            BaseType::U8 | BaseType::I8 => *b.get(off)? as u64,
-            _ => return None,
-        })
+    /// The number its bytes are read as (`bool` and `char` as their unsigned byte).
+    pub fn number(self) -> Number {
+        match self {
+            BaseType::Number(n) => n,
+            BaseType::Bool | BaseType::Char => Number::U8,
+        }
     }
 }
 
@@ -263,8 +221,8 @@ fn clip(s: &str) -> String {
 pub struct Leaf {
     /// Flattened name (`q[0]`, `esc[1].esc_rpm`).
     pub name: String,
-    /// Base type.
-    pub ty: BaseType,
+    /// The number its bytes are read as (a `bool` or `char` as its byte).
+    pub ty: Number,
     /// Byte offset in the payload (after the 2-byte msg_id).
     pub offset: usize,
     /// True for `_padding*` fields.
@@ -281,8 +239,8 @@ pub struct Layout {
     /// Size without the trailing padding, which PX4 does not write: the least a data message
     /// must hold.
     pub min_size: usize,
-    /// Offset and type of the top-level `timestamp` field.
-    pub timestamp: Option<(usize, BaseType)>,
+    /// Offset and integer type of the top-level `timestamp` field.
+    pub timestamp: Option<(usize, Number)>,
 }
 
 /// Flattens `name` with its nested formats.
@@ -301,11 +259,21 @@ pub fn layout(name: &str, formats: &HashMap<String, Format>) -> Result<Layout, F
         }
         min_size = l.offset;
     }
+    // the leaf named `timestamp` is the first top-level scalar of that name
+    let declared = formats.get(name).and_then(|f| {
+        f.fields.iter().find_map(|d| match d.ty {
+            FieldType::Base(b) if d.name == "timestamp" && d.array.is_none() => Some(b),
+            _ => None,
+        })
+    });
     let timestamp = leaves
         .iter()
         .find(|l| l.name == "timestamp")
-        .filter(|l| l.ty.read_u64(&[0; 8], 0).is_some())
-        .map(|l| (l.offset, l.ty));
+        .zip(declared)
+        .and_then(|(l, b)| match b {
+            BaseType::Number(n) if n.is_integer() => Some((l.offset, n)),
+            _ => None,
+        });
     Ok(Layout {
         leaves,
         size,
@@ -352,7 +320,7 @@ fn flatten(
                     }
                     leaves.push(Leaf {
                         name: fname,
-                        ty: *b,
+                        ty: b.number(),
                         offset,
                         padding,
                     });
@@ -392,7 +360,7 @@ mod tests {
         // 8 + 2 + 1 + 5 + 2 * 8 + 3
         assert_eq!(l.size, 35);
         assert_eq!(l.min_size, 32);
-        assert_eq!(l.timestamp, Some((0, BaseType::U64)));
+        assert_eq!(l.timestamp, Some((0, Number::U64)));
         let names: Vec<&str> = l
             .leaves
             .iter()
