@@ -41,16 +41,58 @@ pub(crate) fn map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> 
     })
 }
 
+/// [`map`] for items of uneven cost: each thread takes the next item not yet taken, so none
+/// waits while another still has a long chunk; the results in the items' order. An item whose
+/// thread fails is mapped again on this one.
+pub(crate) fn map_each<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync) -> Vec<R> {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    let n = threads().min(items.len());
+    if n < 2 {
+        return items.iter().map(&f).collect();
+    }
+    let next = AtomicUsize::new(0);
+    let run = || {
+        let mut done = Vec::new();
+        loop {
+            let k = next.fetch_add(1, Ordering::Relaxed);
+            let Some(item) = items.get(k) else {
+                return done;
+            };
+            done.push((k, f(item)));
+        }
+    };
+    let mut slots: Vec<Option<R>> = items.iter().map(|_| None).collect();
+    std::thread::scope(|sc| {
+        let handles: Vec<_> = (1..n).map(|_| sc.spawn(run)).collect();
+        let mut all = run();
+        for h in handles {
+            all.extend(h.join().unwrap_or_default());
+        }
+        for (k, r) in all {
+            slots[k] = Some(r);
+        }
+    });
+    items
+        .iter()
+        .zip(slots)
+        .map(|(item, r)| r.unwrap_or_else(|| f(item)))
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
     fn keeps_the_order_for_any_length() {
         for n in [0usize, 1, 2, 3, 7, 100] {
             let v: Vec<usize> = (0..n).collect();
-            assert_eq!(
-                super::map(&v, |x| x * 2),
-                v.iter().map(|x| x * 2).collect::<Vec<_>>()
-            );
+            let want: Vec<usize> = v.iter().map(|x| x * 2).collect();
+            assert_eq!(super::map(&v, |x| x * 2), want);
+            // uneven costs: the late items finish first, the order is kept
+            let slow = |x: &usize| {
+                std::thread::sleep(std::time::Duration::from_micros(((n - x) * 50) as u64));
+                x * 2
+            };
+            assert_eq!(super::map_each(&v, slow), want);
         }
     }
 }

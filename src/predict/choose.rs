@@ -509,7 +509,7 @@ pub fn candidates<T: Tuner>(
         .iter()
         .filter_map(|o| second_order(o, ts).map(|mo| (*o, mo.clone(), t.outer_parts(&mo))))
         .collect();
-    crate::parallel::map(inner, |s| inner_candidates(t, *s, &outer, cx))
+    crate::parallel::map_each(inner, |s| inner_candidates(t, *s, &outer, cx))
         .into_iter()
         .flatten()
         .collect()

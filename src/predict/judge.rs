@@ -4,10 +4,10 @@
 
 use super::choose::{assess, choose, Candidate, Choice, Context, Grid, Lane, RollPitch};
 use super::doublets::{predict, Prediction};
-use super::gate::Check;
+use super::gate::{Check, MIN_DELAY_MARGIN};
 use super::plant::{self, PlantModel};
 use crate::signals::Signals;
-use crate::vrft::cascade::Prepared;
+use crate::vrft::cascade::{InnerFit, Prepared};
 use crate::vrft::{ControllerClass, Gains, TuneError, TuneOptions, TuneResult};
 
 /// How the reference models are set.
@@ -223,6 +223,9 @@ fn settle(
             choice.chosen = Some(i);
             choice.runner_up = ranked.get(k + 1).copied();
             choice.ranked = ranked[k..].to_vec();
+            if let Some(j) = choice.runner_up {
+                exact_outer(prepared, &mut choice.candidates[j], cx);
+            }
             return Ok((choice, c));
         }
         choice.candidates[i].failed.clone_from(&c.failed);
@@ -244,6 +247,36 @@ fn settle(
         .ok_or(TuneError::NoExcitation)?;
     let c = full(&choice.candidates[i])?;
     Ok((choice, c))
+}
+
+/// The candidate's outer gain fitted again on the blocks of its virtual rate set-point (the
+/// choice's shared outer fits sum Σ y ζᵀ in another order) and its prediction made again, so that
+/// the runner-up's J_r in the report is that of [`Prepared::outer`] to the last digit. Left as it
+/// is when the refit changes what it fails (it cannot, but for rounding at a threshold).
+fn exact_outer(prepared: &Prepared, c: &mut Candidate, cx: &Context) {
+    let g = &c.result.gains;
+    let fit = InnerFit {
+        model: c.result.inner.clone(),
+        p: g.inner_p,
+        i: g.inner_i,
+        d: g.inner_d,
+        loops: Vec::new(),
+        warnings: Vec::new(),
+        fixed: Vec::new(),
+    };
+    let Ok(ri) = prepared.rate_setpoint(&fit) else {
+        return;
+    };
+    let Ok(Ok(k)) = prepared.outer(&ri, &c.result.outer).map(|o| o.p) else {
+        return;
+    };
+    let mut result = c.result.clone();
+    result.gains.outer_p = Some(k);
+    let (prediction, failed) = assess(&result, None, cx, MIN_DELAY_MARGIN);
+    if failed == c.failed {
+        c.result = result;
+        c.prediction = prediction;
+    }
 }
 
 /// The prediction with the interval of its J_r from the gains' covariance, when both exist.

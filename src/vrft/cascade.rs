@@ -9,7 +9,8 @@ use nalgebra::{Matrix2, Matrix4};
 use super::controller::{ControllerClass, Mat2};
 use super::intervals::{CrossTermChoice, GainIntervals};
 use super::reference::{ReferenceError, ReferenceModel};
-use super::solver::{solve_iv, solve_ols, Block, Fit, SolveError, Weight};
+use super::solver::{solve_iv, solve_ols, Block, Fit, IvMoments, SolveError, Weight};
+use super::targets::SharedOuter;
 use crate::signals::{Axis, Channel, Signals};
 use crate::units::Seconds;
 use crate::warning::Warning;
@@ -813,6 +814,9 @@ pub struct OuterFit {
 pub struct OuterParts {
     model: ReferenceModel,
     per_window: Vec<Vec<Vec<f64>>>,
+    /// Each regression's shared moments and QR, where the options allow them (`per_window` is
+    /// then empty).
+    shared: Option<Vec<Result<SharedOuter, SolveError>>>,
 }
 
 /// A record whose windows have been checked: the part of a tuning run that every reference-model
@@ -1068,7 +1072,9 @@ impl<'a> Prepared<'a> {
     }
 
     /// The M_o outputs of the outer blocks that do not depend on the inner loop (the angles and
-    /// the instrument), for every inner fit tuned against `mo` (the choice of METHOD §13).
+    /// the instrument), for every inner fit tuned against `mo` (the choice of METHOD §13); with
+    /// the identity weight and an instrument that does not depend on r_i, also the moments and
+    /// the QR of each regression ([`SharedOuter`]).
     pub fn outer_parts(&self, mo: &ReferenceModel) -> OuterParts {
         let ctx = &self.ctx;
         let per_window = match ctx.opts.mode {
@@ -1083,14 +1089,76 @@ impl<'a> Prepared<'a> {
                 })
                 .collect(),
         };
-        OuterParts {
+        let mut parts = OuterParts {
             model: mo.clone(),
             per_window,
+            shared: None,
+        };
+        let o = ctx.opts;
+        let fixed_instrument =
+            matches!(o.instrument, Instrument::Excitation | Instrument::Setpoint);
+        if fixed_instrument && o.weight == Weight::Identity && SharedOuter::takes(mo) {
+            parts.shared = Some(self.shared_outer(mo, &parts));
+            parts.per_window = Vec::new();
+        }
+        parts
+    }
+
+    /// The shared parts of each outer regression of `mo` (MIMO: one; SISO: roll, pitch), from
+    /// the blocks of a zero rate set-point (their targets are placeholders).
+    fn shared_outer(
+        &self,
+        mo: &ReferenceModel,
+        parts: &OuterParts,
+    ) -> Vec<Result<SharedOuter, SolveError>> {
+        let ctx = &self.ctx;
+        let zero = vec![0.0; ctx.s.len()];
+        let ri = [zero.clone(), zero];
+        let steady = ctx.opts.initial == Initial::Steady;
+        let lag = ctx.opts.lag;
+        self.outer_regressions()
+            .iter()
+            .map(|(axes, windows)| {
+                let blocks: Vec<Block> = windows
+                    .iter()
+                    .map(|&(k, w)| ctx.outer_block_with(w, axes, mo, &ri, &parts.per_window[k]))
+                    .collect();
+                let starts = windows.iter().map(|(_, w)| w.first).collect();
+                let lanes = axes.iter().map(|a| a.index()).collect();
+                let (p, names) = outer_shape(axes);
+                SharedOuter::new(blocks, starts, lanes, mo, steady, lag, p, &names)
+            })
+            .collect()
+    }
+
+    /// The outer regressions in fit order: MIMO both axes on every window; SISO each axis on
+    /// its own windows, each window with its index in the blocks of [`Prepared::outer_parts`].
+    fn outer_regressions(&self) -> Vec<(Vec<Axis>, Vec<(usize, &Window)>)> {
+        match self.ctx.opts.mode {
+            Mode::Mimo => vec![(
+                Axis::BOTH.to_vec(),
+                self.usable.iter().enumerate().collect(),
+            )],
+            Mode::Siso => {
+                let mut seen = 0;
+                Axis::BOTH
+                    .iter()
+                    .map(|&ax| {
+                        let own: Vec<&Window> =
+                            self.usable.iter().filter(|w| w.serves(ax)).collect();
+                        let indexed = own.into_iter().enumerate().map(|(j, w)| (seen + j, w));
+                        let indexed: Vec<(usize, &Window)> = indexed.collect();
+                        seen += indexed.len();
+                        (vec![ax], indexed)
+                    })
+                    .collect()
+            }
         }
     }
 
     /// [`Prepared::outer`] from the parts of [`Prepared::outer_parts`] for the same `mo`: the
-    /// same fit, with only the rate set-point filtered.
+    /// same fit, with only the rate set-point filtered (and, with [`SharedOuter`], only its
+    /// moments summed).
     ///
     /// # Errors
     /// [`TuneError::Solve`] when the fit fails.
@@ -1110,18 +1178,25 @@ impl<'a> Prepared<'a> {
         parts: Option<&OuterParts>,
     ) -> Result<OuterFit, TuneError> {
         let ctx = &self.ctx;
-        let block = |k: usize, w: &Window, axes: &[Axis]| match parts {
-            Some(p) => ctx.outer_block_with(w, axes, mo, ri, &p.per_window[k]),
-            None => ctx.outer_block(w, axes, mo, ri),
+        let regressions = self.outer_regressions();
+        let fit = |r: usize| -> Result<Fit, SolveError> {
+            if let Some(sh) = parts.and_then(|p| p.shared.as_ref()) {
+                return sh[r].as_ref().map_err(Clone::clone)?.fit(ri);
+            }
+            let (axes, windows) = &regressions[r];
+            let block = |k: usize, w: &Window| match parts {
+                Some(p) => ctx.outer_block_with(w, axes, mo, ri, &p.per_window[k]),
+                None => ctx.outer_block(w, axes, mo, ri),
+            };
+            let blocks: Vec<Block> = crate::parallel::map(windows, |(k, w)| block(*k, w));
+            let (p, names) = outer_shape(axes);
+            // SISO fits hold nothing at 0
+            let fixed = if axes.len() == 1 { &[] } else { fixed };
+            ctx.fit(&blocks, (axes.len(), p), &names, fixed)
         };
         match ctx.opts.mode {
             Mode::Mimo => {
-                let index: Vec<(usize, &Window)> = self.usable.iter().enumerate().collect();
-                let blocks: Vec<Block> =
-                    crate::parallel::map(&index, |(k, w)| block(*k, w, &Axis::BOTH));
-                let fit = ctx
-                    .fit(&blocks, (2, 2), &outer_mimo_name, fixed)
-                    .map_err(solve_err("outer", "both"))?;
+                let fit = fit(0).map_err(solve_err("outer", "both"))?;
                 let th = &fit.theta;
                 Ok(OuterFit {
                     p: Ok(Matrix2::new(th[(0, 0)], th[(0, 1)], th[(1, 0)], th[(1, 1)])),
@@ -1132,18 +1207,10 @@ impl<'a> Prepared<'a> {
             Mode::Siso => {
                 let mut k = [0.0; 2];
                 let mut loops = Vec::new();
-                let mut seen = 0;
-                for ax in Axis::BOTH {
-                    let own: Vec<&Window> = self.usable.iter().filter(|w| w.serves(ax)).collect();
-                    let blocks: Vec<Block> = own
-                        .iter()
-                        .enumerate()
-                        .map(|(j, w)| block(seen + j, w, &[ax]))
-                        .collect();
-                    seen += own.len();
-                    let (gain, diag) = ctx.outer_lane(&blocks, ax.name())?;
-                    k[ax.index()] = gain;
-                    loops.push(diag);
+                for (r, ax) in Axis::BOTH.iter().enumerate() {
+                    let fit = fit(r).map_err(solve_err("outer", ax.name()))?;
+                    k[ax.index()] = fit.theta[(0, 0)];
+                    loops.push(diag("outer", ax.name(), &fit));
                 }
                 Ok(OuterFit {
                     p: Ok(Matrix2::new(k[0], 0.0, 0.0, k[1])),
@@ -1254,11 +1321,13 @@ pub(super) fn active_set(
         return Err(SolveError::NoEquations);
     }
     let o = ctx.opts;
+    // the moments once; each step the solve of its mask (the estimate solve_iv gives)
+    let moments = IvMoments::new(blocks, m, p, o.lag, o.weight)?;
     let solve = |held: &[usize]| {
         let mask: Vec<bool> = (0..m * p).map(|k| held.contains(&k)).collect();
-        solve_iv(blocks, m, p, o.lag, o.weight, names, &mask)
+        moments.theta(names, &mask)
     };
-    let value = |f: &Fit, k: usize| f.theta[(k % m, k / m)];
+    let value = |f: &(nalgebra::DMatrix<f64>, f64), k: usize| f.0[(k % m, k / m)];
     let mut held: Vec<usize> = Vec::new();
     let mut best = solve(&held)?;
     for _ in 0..4 * diag.len() {
@@ -1288,11 +1357,23 @@ pub(super) fn active_set(
             break;
         }
     }
-    Ok(best)
+    Ok(moments.fit(best.0, best.1))
 }
 
 /// K_P^I, K_I^I, K_D^I and the fits' diagnostics.
 type InnerGains = (Mat2, Mat2, Mat2, Vec<LoopDiagnostics>);
+
+/// The regressors per output of the outer regression of `axes` (MIMO: both angles; SISO: the
+/// axis's own) and the names of its parameters.
+fn outer_shape(axes: &[Axis]) -> (usize, Box<dyn Fn(usize) -> String>) {
+    match axes {
+        [ax] => {
+            let lane = ax.name();
+            (1, Box::new(move |_| format!("K_P^O[{lane}]")))
+        }
+        _ => (2, Box::new(outer_mimo_name)),
+    }
+}
 
 /// The name of MIMO outer parameter k (θ = vec K_P^O).
 pub(super) fn outer_mimo_name(k: usize) -> String {

@@ -8,6 +8,7 @@ pub mod eval;
 pub mod intervals;
 pub mod reference;
 pub mod solver;
+mod targets;
 pub mod uncertainty;
 pub mod yaw;
 

@@ -89,7 +89,7 @@ pub struct Fit {
 }
 
 /// Rows of the instrument vector ζ: q = ms (2l + 1).
-fn instrument_rows(blocks: &[Block], lag: usize) -> usize {
+pub(super) fn instrument_rows(blocks: &[Block], lag: usize) -> usize {
     blocks.first().map_or(0, |b| b.s.len()) * (2 * lag + 1)
 }
 
@@ -290,85 +290,120 @@ fn scaled_lstsq(
     rhs: &DMatrix<f64>,
     names: &dyn Fn(usize) -> String,
 ) -> Result<(DMatrix<f64>, f64), SolveError> {
-    let (rows, cols) = a.shape();
-    if a.iter().chain(rhs.iter()).any(|v| !v.is_finite()) {
+    if rhs.iter().any(|v| !v.is_finite()) {
         return Err(SolveError::NotFinite);
     }
-    if rows < cols {
-        return Err(SolveError::TooFewEquations {
-            equations: rows,
-            params: cols,
-        });
-    }
-    let norms: Vec<f64> = (0..cols).map(|j| a.column(j).norm()).collect();
-    let max_norm = norms.iter().copied().fold(0.0, f64::max);
-    if let Some(j) = norms.iter().position(|&n| n <= max_norm * 1e-14) {
-        return Err(SolveError::RankDeficient {
-            rank: norms.iter().filter(|&&n| n > max_norm * 1e-14).count(),
-            params: cols,
-            condition: f64::INFINITY,
-            hint: format!(
-                "{} has no data behind it (its regressor is zero); excite that axis or tune with --siso",
-                names(j)
-            ),
-        });
-    }
-    let mut scaled = a.clone();
-    for (j, nj) in norms.iter().enumerate() {
-        scaled.column_mut(j).scale_mut(1.0 / nj);
-    }
-    let svd = scaled.clone().svd(false, true);
-    let sv = &svd.singular_values;
-    let smax = sv.max();
-    let smin = sv.min();
-    let condition = if smin > 0.0 {
-        smax / smin
-    } else {
-        f64::INFINITY
-    };
-    let rank = sv.iter().filter(|&&v| v > smax * 1e-12).count();
-    if rank < cols {
-        // the least-determined parameter: largest entry of the right singular vector of smin
-        let hint = svd
-            .v_t
-            .as_ref()
-            .map(|vt| {
-                let kmin = sv.imin();
-                let row = vt.row(kmin);
-                let j = (0..row.len())
-                    .max_by(|&x, &y| row[x].abs().total_cmp(&row[y].abs()))
-                    .unwrap_or(0);
-                format!(
-                    "{} cannot be told apart from the others; excite both axes independently, lengthen the record, or tune with --siso",
+    let qr = ScaledQr::new(a, names)?;
+    Ok((qr.solve(rhs)?, qr.condition))
+}
+
+/// The column-scaled QR of a matrix A, checked for rank ([`scaled_lstsq`] in two steps: the
+/// checks and the factorisation once, then [`ScaledQr::solve`] for each right-hand side, with
+/// the same arithmetic).
+pub(super) struct ScaledQr {
+    norms: Vec<f64>,
+    qr: nalgebra::linalg::QR<f64, nalgebra::Dyn, nalgebra::Dyn>,
+    /// Condition number of the scaled A.
+    pub(super) condition: f64,
+    rank: usize,
+}
+
+impl ScaledQr {
+    /// The factorisation of `a`, or why it cannot give a unique solution.
+    pub(super) fn new(
+        a: &DMatrix<f64>,
+        names: &dyn Fn(usize) -> String,
+    ) -> Result<ScaledQr, SolveError> {
+        let (rows, cols) = a.shape();
+        if a.iter().any(|v| !v.is_finite()) {
+            return Err(SolveError::NotFinite);
+        }
+        if rows < cols {
+            return Err(SolveError::TooFewEquations {
+                equations: rows,
+                params: cols,
+            });
+        }
+        let norms: Vec<f64> = (0..cols).map(|j| a.column(j).norm()).collect();
+        let max_norm = norms.iter().copied().fold(0.0, f64::max);
+        if let Some(j) = norms.iter().position(|&n| n <= max_norm * 1e-14) {
+            return Err(SolveError::RankDeficient {
+                rank: norms.iter().filter(|&&n| n > max_norm * 1e-14).count(),
+                params: cols,
+                condition: f64::INFINITY,
+                hint: format!(
+                    "{} has no data behind it (its regressor is zero); excite that axis or tune with --siso",
                     names(j)
-                )
-            })
-            .unwrap_or_default();
-        return Err(SolveError::RankDeficient {
-            rank,
-            params: cols,
+                ),
+            });
+        }
+        let mut scaled = a.clone();
+        for (j, nj) in norms.iter().enumerate() {
+            scaled.column_mut(j).scale_mut(1.0 / nj);
+        }
+        let svd = scaled.clone().svd(false, true);
+        let sv = &svd.singular_values;
+        let smax = sv.max();
+        let smin = sv.min();
+        let condition = if smin > 0.0 {
+            smax / smin
+        } else {
+            f64::INFINITY
+        };
+        let rank = sv.iter().filter(|&&v| v > smax * 1e-12).count();
+        if rank < cols {
+            // the least-determined parameter: largest entry of the right singular vector of smin
+            let hint = svd
+                .v_t
+                .as_ref()
+                .map(|vt| {
+                    let kmin = sv.imin();
+                    let row = vt.row(kmin);
+                    let j = (0..row.len())
+                        .max_by(|&x, &y| row[x].abs().total_cmp(&row[y].abs()))
+                        .unwrap_or(0);
+                    format!(
+                        "{} cannot be told apart from the others; excite both axes independently, lengthen the record, or tune with --siso",
+                        names(j)
+                    )
+                })
+                .unwrap_or_default();
+            return Err(SolveError::RankDeficient {
+                rank,
+                params: cols,
+                condition,
+                hint,
+            });
+        }
+        Ok(ScaledQr {
+            norms,
+            qr: scaled.qr(),
             condition,
-            hint,
-        });
-    }
-    let qr = scaled.qr();
-    let mut qtb = rhs.clone();
-    qr.q_tr_mul(&mut qtb);
-    let r = qr.r();
-    let top = qtb.rows(0, cols).into_owned();
-    let z = r
-        .solve_upper_triangular(&top)
-        .ok_or(SolveError::RankDeficient {
             rank,
-            params: cols,
-            condition,
-            hint: "the triangular factor is singular".into(),
-        })?;
-    let mut x = z;
-    for (j, nj) in norms.iter().enumerate() {
-        x.row_mut(j).scale_mut(1.0 / nj);
+        })
     }
-    Ok((x, condition))
+
+    /// x of `min ‖A x − rhs‖`.
+    pub(super) fn solve(&self, rhs: &DMatrix<f64>) -> Result<DMatrix<f64>, SolveError> {
+        let cols = self.norms.len();
+        let mut qtb = rhs.clone();
+        self.qr.q_tr_mul(&mut qtb);
+        let r = self.qr.r();
+        let top = qtb.rows(0, cols).into_owned();
+        let z = r
+            .solve_upper_triangular(&top)
+            .ok_or(SolveError::RankDeficient {
+                rank: self.rank,
+                params: cols,
+                condition: self.condition,
+                hint: "the triangular factor is singular".into(),
+            })?;
+        let mut x = z;
+        for (j, nj) in self.norms.iter().enumerate() {
+            x.row_mut(j).scale_mut(1.0 / nj);
+        }
+        Ok(x)
+    }
 }
 
 /// The extended-IV estimate of Θ (m × p) from the blocks (METHOD §6), with the entries marked in
@@ -394,36 +429,99 @@ pub fn solve_iv(
     names: &dyn Fn(usize) -> String,
     fixed: &[bool],
 ) -> Result<Fit, SolveError> {
-    assert!(
-        fixed.is_empty() || fixed.len() == m * p,
-        "mask of {} entries for {m}x{p} gains",
-        fixed.len()
-    );
-    let n = equations(blocks)?;
-    for b in blocks {
-        assert!(b.y.len() == m && b.psi.len() == p, "block shape");
-    }
-    let free = free_entries(m * p, fixed);
-    let q = instrument_rows(blocks, lag);
-    let (big_r, r) = iv_moments(blocks, m, p, lag, n);
-    let big_r = keep_columns(big_r, &free);
-    let theta_names = |k: usize| names(free[k]);
-    let (x1, cond1) = masked_lstsq(&big_r, &r, &theta_names)?;
-    let theta1 = unvec(&x1, &free, m, p);
-    let (theta, condition) = match weight {
-        Weight::Identity => (theta1, cond1),
-        Weight::Residual => {
-            let w = residual_weight(blocks, &theta1, lag, q) * (1.0 / n as f64);
-            let (rw, bw) = whiten(&w, &big_r, &r, n)?;
-            let (x2, cond2) = masked_lstsq(&rw, &bw, &theta_names)?;
-            (unvec(&x2, &free, m, p), cond2)
+    let moments = IvMoments::new(blocks, m, p, lag, weight)?;
+    let (theta, condition) = moments.theta(names, fixed)?;
+    Ok(moments.fit(theta, condition))
+}
+
+/// The moments R and r of the IV problem of some blocks (METHOD §6), kept for several fits that
+/// hold different entries of Θ at 0 (the active set of a constrained fit): each
+/// [`IvMoments::theta`] is the estimate [`solve_iv`] gives for that mask, bit for bit, without
+/// accumulating the moments again; [`IvMoments::fit`] adds the residual of the one kept.
+pub struct IvMoments<'a> {
+    blocks: &'a [Block],
+    m: usize,
+    p: usize,
+    lag: usize,
+    weight: Weight,
+    n: usize,
+    big_r: DMatrix<f64>,
+    r: DMatrix<f64>,
+}
+
+impl<'a> IvMoments<'a> {
+    /// The moments of `blocks` for Θ m × p (preconditions as [`solve_iv`]).
+    ///
+    /// # Errors
+    /// [`SolveError::NoEquations`] when the blocks give none.
+    #[track_caller]
+    pub fn new(
+        blocks: &'a [Block],
+        m: usize,
+        p: usize,
+        lag: usize,
+        weight: Weight,
+    ) -> Result<IvMoments<'a>, SolveError> {
+        let n = equations(blocks)?;
+        for b in blocks {
+            assert!(b.y.len() == m && b.psi.len() == p, "block shape");
         }
-    };
-    Ok(Fit::of(blocks, theta, n, condition))
+        let (big_r, r) = iv_moments(blocks, m, p, lag, n);
+        Ok(IvMoments {
+            blocks,
+            m,
+            p,
+            lag,
+            weight,
+            n,
+            big_r,
+            r,
+        })
+    }
+
+    /// Θ with the entries marked in `fixed` held at exactly 0 (as [`solve_iv`]), and the
+    /// condition number of its (whitened) system.
+    ///
+    /// # Errors
+    /// As [`solve_iv`].
+    #[track_caller]
+    pub fn theta(
+        &self,
+        names: &dyn Fn(usize) -> String,
+        fixed: &[bool],
+    ) -> Result<(DMatrix<f64>, f64), SolveError> {
+        let (m, p, n) = (self.m, self.p, self.n);
+        assert!(
+            fixed.is_empty() || fixed.len() == m * p,
+            "mask of {} entries for {m}x{p} gains",
+            fixed.len()
+        );
+        let free = free_entries(m * p, fixed);
+        let q = instrument_rows(self.blocks, self.lag);
+        let big_r = keep_columns(self.big_r.clone(), &free);
+        let r = &self.r;
+        let theta_names = |k: usize| names(free[k]);
+        let (x1, cond1) = masked_lstsq(&big_r, r, &theta_names)?;
+        let theta1 = unvec(&x1, &free, m, p);
+        Ok(match self.weight {
+            Weight::Identity => (theta1, cond1),
+            Weight::Residual => {
+                let w = residual_weight(self.blocks, &theta1, self.lag, q) * (1.0 / n as f64);
+                let (rw, bw) = whiten(&w, &big_r, r, n)?;
+                let (x2, cond2) = masked_lstsq(&rw, &bw, &theta_names)?;
+                (unvec(&x2, &free, m, p), cond2)
+            }
+        })
+    }
+
+    /// The fit of `theta` (from [`IvMoments::theta`]) with its residual RMS.
+    pub fn fit(&self, theta: DMatrix<f64>, condition: f64) -> Fit {
+        Fit::of(self.blocks, theta, self.n, condition)
+    }
 }
 
 /// The number of equations the blocks give; none at all is an error.
-fn equations(blocks: &[Block]) -> Result<usize, SolveError> {
+pub(super) fn equations(blocks: &[Block]) -> Result<usize, SolveError> {
     match blocks.iter().map(|b| b.count).sum() {
         0 => Err(SolveError::NoEquations),
         n => Ok(n),
@@ -452,7 +550,7 @@ impl Fit {
 
 /// R = (C ⊗ I_m)/N (qm × pm) and r = vec(E)/N (qm × 1) of METHOD §6: rows (i, a) → i·m + a,
 /// columns (j, b) → j·m + b.
-fn iv_moments(
+pub(super) fn iv_moments(
     blocks: &[Block],
     m: usize,
     p: usize,
@@ -766,7 +864,7 @@ fn residual_weight(blocks: &[Block], theta: &DMatrix<f64>, lag: usize, q: usize)
 
 /// The free entries `x` of θ = vec Θ (columns stacked; entry k of `x` is θ index `free[k]`)
 /// back to Θ (m × p), the others 0.
-fn unvec(x: &DMatrix<f64>, free: &[usize], m: usize, p: usize) -> DMatrix<f64> {
+pub(super) fn unvec(x: &DMatrix<f64>, free: &[usize], m: usize, p: usize) -> DMatrix<f64> {
     let mut theta = DMatrix::zeros(m, p);
     for (k, &idx) in free.iter().enumerate() {
         theta[(idx % m, idx / m)] = x[(k, 0)];
