@@ -421,6 +421,20 @@ pub trait Tuner: Sync {
     fn has_negative(fit: &Self::Inner) -> bool;
     /// The inner fit with each diagonal gain held ≥ 0.
     fn inner_constrained(&self, mi: &ReferenceModel) -> Result<Self::Inner, TuneError>;
+    /// The unconstrained inner fit and, where it has a negative diagonal gain, the constrained
+    /// one (by default each on its own).
+    ///
+    /// # Errors
+    /// The unconstrained fit's; the constrained fit's is returned beside it.
+    #[allow(clippy::type_complexity)]
+    fn inner_fits(
+        &self,
+        mi: &ReferenceModel,
+    ) -> Result<(Self::Inner, Option<Result<Self::Inner, TuneError>>), TuneError> {
+        let free = self.inner_free(mi)?;
+        let constrained = Self::has_negative(&free).then(|| self.inner_constrained(mi));
+        Ok((free, constrained))
+    }
     /// What the outer fits of `mo` share.
     fn outer_parts(&self, mo: &ReferenceModel) -> Self::Parts;
     /// The virtual rate set-point of `fit`, or why there is none.
@@ -432,6 +446,20 @@ pub trait Tuner: Sync {
         mo: &ReferenceModel,
         parts: &Self::Parts,
     ) -> Result<Self::Outer, TuneError>;
+    /// The outer fits of each of `models` on `ri` (by default one at a time).
+    fn outers(
+        &self,
+        ri: &Self::RateSetpoint,
+        models: &[OuterModel<Self>],
+    ) -> Vec<Result<Self::Outer, TuneError>>
+    where
+        Self: Sized,
+    {
+        models
+            .iter()
+            .map(|(_, mo, parts)| self.outer(ri, mo, parts))
+            .collect()
+    }
     /// The outer loop left undefined, and why.
     fn undefined_outer(why: String) -> Self::Outer;
     /// Why the outer loop is undefined, when it is.
@@ -466,6 +494,12 @@ impl Tuner for Prepared<'_> {
     fn inner_constrained(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
         Prepared::inner_constrained(self, mi)
     }
+    fn inner_fits(
+        &self,
+        mi: &ReferenceModel,
+    ) -> Result<(InnerFit, Option<Result<InnerFit, TuneError>>), TuneError> {
+        self.inner_free_and_constrained(mi, &<Self as Tuner>::has_negative)
+    }
     fn outer_parts(&self, mo: &ReferenceModel) -> OuterParts {
         Prepared::outer_parts(self, mo)
     }
@@ -479,6 +513,14 @@ impl Tuner for Prepared<'_> {
         parts: &OuterParts,
     ) -> Result<OuterFit, TuneError> {
         self.outer_with(ri, parts)
+    }
+    fn outers(
+        &self,
+        ri: &[Vec<f64>; 2],
+        models: &[OuterModel<Self>],
+    ) -> Vec<Result<OuterFit, TuneError>> {
+        let parts: Vec<&OuterParts> = models.iter().map(|(_, _, p)| p).collect();
+        self.outer_with_many(ri, &parts)
     }
     fn undefined_outer(why: String) -> OuterFit {
         OuterFit {
@@ -529,15 +571,12 @@ fn inner_candidates<T: Tuner>(
     let Some(mi) = second_order(&spec, t.ts()) else {
         return Vec::new();
     };
-    let Ok(free) = t.inner_free(&mi) else {
+    let Ok((free, constrained)) = t.inner_fits(&mi) else {
         return Vec::new();
     };
-    let negative = T::has_negative(&free);
     let mut fits = vec![(free, false)];
-    if negative {
-        if let Ok(c) = t.inner_constrained(&mi) {
-            fits.push((c, true));
-        }
+    if let Some(Ok(c)) = constrained {
+        fits.push((c, true));
     }
     let mut out = Vec::new();
     for (fit, constrained) in fits {
@@ -554,15 +593,21 @@ fn outer_candidates<T: Tuner>(
     outer_models: &[OuterModel<T>],
     cx: &Context<T::Lane>,
 ) -> Vec<Candidate<T::Lane>> {
-    let ri = t.rate_setpoint(fit);
+    let outers: Vec<Option<T::Outer>> = match t.rate_setpoint(fit) {
+        Ok(ri) => t
+            .outers(&ri, outer_models)
+            .into_iter()
+            .map(Result::ok)
+            .collect(),
+        Err(why) => outer_models
+            .iter()
+            .map(|_| Some(T::undefined_outer(why.clone())))
+            .collect(),
+    };
     let mut out = Vec::new();
-    for (o, mo, parts) in outer_models {
-        let outer = match &ri {
-            Ok(ri) => match t.outer(ri, mo, parts) {
-                Ok(x) => x,
-                Err(_) => continue,
-            },
-            Err(why) => T::undefined_outer(why.clone()),
+    for ((o, mo, _), outer) in outer_models.iter().zip(outers) {
+        let Some(outer) = outer else {
+            continue;
         };
         let why = T::outer_why(&outer);
         let result = t.finish(fit.clone(), outer, mo.clone());

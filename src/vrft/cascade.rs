@@ -967,26 +967,56 @@ impl<'a> Prepared<'a> {
     /// # Errors
     /// As [`Prepared::inner`].
     pub fn inner_constrained(&self, mi: &ReferenceModel) -> Result<InnerFit, TuneError> {
-        let (p, i, d, loops) = match self.ctx.opts.mode {
+        let gains = match self.ctx.opts.mode {
             Mode::Mimo => {
                 let blocks = self.inner_mimo_blocks(mi);
-                // θ = vec Θ, Θ = [K_P | K_I | K_D] (2 × 6): entry (a, j) at j·2 + a
-                let diag = [0, 3, 4, 7, 8, 11];
-                let fit = active_set(&self.ctx, &blocks, 2, 6, &diag, &inner_mimo_name)
+                let fit = active_set(&self.ctx, &blocks, 2, 6, &MIMO_INNER_DIAG, &inner_mimo_name)
                     .map_err(solve_err("inner", "both"))?;
                 mimo_inner_gains(&fit)
             }
             Mode::Siso => self.inner_siso(mi, true)?,
         };
-        Ok(InnerFit {
+        Ok(constrained_inner(mi, gains))
+    }
+
+    /// [`Prepared::inner_all`] and, where `negative` says it has a negative diagonal gain,
+    /// [`Prepared::inner_constrained`] of the same model (the choice of METHOD §13): in MIMO
+    /// with an instrument, both from one set of blocks and IV moments (the same fits bit for
+    /// bit).
+    ///
+    /// # Errors
+    /// As [`Prepared::inner_all`]; the constrained fit's error is returned beside the free fit.
+    pub fn inner_free_and_constrained(
+        &self,
+        mi: &ReferenceModel,
+        negative: &dyn Fn(&InnerFit) -> bool,
+    ) -> Result<(InnerFit, Option<Result<InnerFit, TuneError>>), TuneError> {
+        let o = self.ctx.opts;
+        if o.mode != Mode::Mimo || o.fixed_inner.is_some() || o.instrument == Instrument::None {
+            let free = self.inner_all(mi)?;
+            let constrained = negative(&free).then(|| self.inner_constrained(mi));
+            return Ok((free, constrained));
+        }
+        let err = solve_err("inner", "both");
+        let blocks = self.inner_mimo_blocks(mi);
+        let moments = IvMoments::new(&blocks, 2, 6, o.lag, o.weight).map_err(&err)?;
+        let (theta, condition) = moments.theta(&inner_mimo_name, &[]).map_err(&err)?;
+        let (p, i, d, loops) = mimo_inner_gains(&moments.fit(theta, condition));
+        let free = InnerFit {
             model: mi.clone(),
             p,
             i,
             d,
             loops,
-            warnings: vec![Warning::ConstrainedFit],
-            fixed: super::uncertainty::held_at_zero(&p, &i, &d),
-        })
+            warnings: Vec::new(),
+            fixed: Vec::new(),
+        };
+        let constrained = negative(&free).then(|| {
+            active_set_on(&moments, 2, 6, &MIMO_INNER_DIAG, &inner_mimo_name)
+                .map(|fit| constrained_inner(mi, mimo_inner_gains(&fit)))
+                .map_err(&err)
+        });
+        Ok((free, constrained))
     }
 
     /// The SISO inner fits, each axis on its own windows (`constrained`: every gain ≥ 0).
@@ -1194,7 +1224,48 @@ impl<'a> Prepared<'a> {
             let fixed = if axes.len() == 1 { &[] } else { fixed };
             ctx.fit(&blocks, (axes.len(), p), &names, fixed)
         };
-        match ctx.opts.mode {
+        self.outer_from(&fit, fixed)
+    }
+
+    /// [`Prepared::outer_with`] of each of `parts` (the outer models of a grid), the shared fits
+    /// of each regression in one pass ([`SharedOuter::fit_many`]).
+    pub fn outer_with_many(
+        &self,
+        ri: &[Vec<f64>; 2],
+        parts: &[&OuterParts],
+    ) -> Vec<Result<OuterFit, TuneError>> {
+        let shared: Option<Vec<&Vec<Result<SharedOuter, SolveError>>>> =
+            parts.iter().map(|p| p.shared.as_ref()).collect();
+        let Some(shared) = shared else {
+            return parts.iter().map(|p| self.outer_with(ri, p)).collect();
+        };
+        let regressions = shared.first().map_or(0, |s| s.len());
+        // fits[j][r]: model j's fit of regression r
+        let mut fits: Vec<Vec<Result<Fit, SolveError>>> = vec![Vec::new(); shared.len()];
+        for r in 0..regressions {
+            let ok: Vec<&SharedOuter> = shared.iter().filter_map(|s| s[r].as_ref().ok()).collect();
+            let mut done = SharedOuter::fit_many(&ok, ri).into_iter();
+            for (j, s) in shared.iter().enumerate() {
+                let f = match &s[r] {
+                    Ok(_) => done.next().unwrap_or(Err(SolveError::NoEquations)),
+                    Err(e) => Err(e.clone()),
+                };
+                fits[j].push(f);
+            }
+        }
+        fits.iter()
+            .map(|f| self.outer_from(&|r| f[r].clone(), &[]))
+            .collect()
+    }
+
+    /// The outer loop from the fit of each regression (`fit(r)`, r as in
+    /// [`Prepared::outer_regressions`]), the MIMO θ entries in `fixed` held at 0.
+    fn outer_from(
+        &self,
+        fit: &dyn Fn(usize) -> Result<Fit, SolveError>,
+        fixed: &[bool],
+    ) -> Result<OuterFit, TuneError> {
+        match self.ctx.opts.mode {
             Mode::Mimo => {
                 let fit = fit(0).map_err(solve_err("outer", "both"))?;
                 let th = &fit.theta;
@@ -1321,8 +1392,24 @@ pub(super) fn active_set(
         return Err(SolveError::NoEquations);
     }
     let o = ctx.opts;
-    // the moments once; each step the solve of its mask (the estimate solve_iv gives)
-    let moments = IvMoments::new(blocks, m, p, o.lag, o.weight)?;
+    active_set_on(
+        &IvMoments::new(blocks, m, p, o.lag, o.weight)?,
+        m,
+        p,
+        diag,
+        names,
+    )
+}
+
+/// [`active_set`] on the moments of its blocks: each step the solve of its mask (the estimate
+/// [`solve_iv`] gives), the moments summed once.
+fn active_set_on(
+    moments: &IvMoments,
+    m: usize,
+    p: usize,
+    diag: &[usize],
+    names: &dyn Fn(usize) -> String,
+) -> Result<Fit, SolveError> {
     let solve = |held: &[usize]| {
         let mask: Vec<bool> = (0..m * p).map(|k| held.contains(&k)).collect();
         moments.theta(names, &mask)
@@ -1362,6 +1449,23 @@ pub(super) fn active_set(
 
 /// K_P^I, K_I^I, K_D^I and the fits' diagnostics.
 type InnerGains = (Mat2, Mat2, Mat2, Vec<LoopDiagnostics>);
+
+/// The diagonal entries of the MIMO inner θ = vec Θ, Θ = [K_P | K_I | K_D] (2 × 6): entry
+/// (a, j) at j·2 + a.
+const MIMO_INNER_DIAG: [usize; 6] = [0, 3, 4, 7, 8, 11];
+
+/// The inner loop of `mi` from a constrained fit's gains.
+fn constrained_inner(mi: &ReferenceModel, (p, i, d, loops): InnerGains) -> InnerFit {
+    InnerFit {
+        model: mi.clone(),
+        p,
+        i,
+        d,
+        loops,
+        warnings: vec![Warning::ConstrainedFit],
+        fixed: super::uncertainty::held_at_zero(&p, &i, &d),
+    }
+}
 
 /// The regressors per output of the outer regression of `axes` (MIMO: both angles; SISO: the
 /// axis's own) and the names of its parameters.

@@ -36,6 +36,9 @@ pub(super) struct SharedOuter {
     p: usize,
     /// Σ ψ_j ψ_k over every equation.
     pp: Vec<Vec<f64>>,
+    /// Per block, whether each instrument channel is nonzero somewhere in its equations' ζ
+    /// (a flight that excites one axis at a time leaves the other's zero).
+    live: Vec<Vec<bool>>,
     qr: ScaledQr,
 }
 
@@ -67,6 +70,15 @@ impl SharedOuter {
         let (big_r, _) = iv_moments(&blocks, m, p, lag, n);
         let qr = ScaledQr::new(&big_r, names)?;
         let mut pp = vec![vec![0.0f64; p]; p];
+        let live = blocks
+            .iter()
+            .map(|b| {
+                let r = b.first..b.first + b.count + 2 * lag;
+                b.s.iter()
+                    .map(|s| s[r.clone()].iter().any(|v| *v != 0.0))
+                    .collect()
+            })
+            .collect();
         for b in &mut blocks {
             b.y = Vec::new();
             let r = b.first..b.first + b.count;
@@ -88,6 +100,7 @@ impl SharedOuter {
             n,
             p,
             pp,
+            live,
             qr,
         })
     }
@@ -98,46 +111,110 @@ impl SharedOuter {
     /// # Errors
     /// [`SolveError::NotFinite`] for a non-finite r_i, or the triangular solve's failure.
     pub(super) fn fit(&self, ri: &[Vec<f64>; 2]) -> Result<Fit, SolveError> {
+        let mut fits = SharedOuter::fit_many(&[self], ri);
+        fits.pop().unwrap_or(Err(SolveError::NoEquations))
+    }
+
+    /// [`SharedOuter::fit`] of each of `shared` on `ri`, in one pass over each window when they
+    /// share their windows and model order (the outer models of one grid: their recursions are
+    /// then interleaved, which hides the latency of each).
+    pub(super) fn fit_many(
+        shared: &[&SharedOuter],
+        ri: &[Vec<f64>; 2],
+    ) -> Vec<Result<Fit, SolveError>> {
+        let Some(first) = shared.first() else {
+            return Vec::new();
+        };
+        let same = |o: &&SharedOuter| {
+            o.starts == first.starts
+                && o.lanes == first.lanes
+                && o.steady == first.steady
+                && o.order() == first.order()
+                && o.blocks.len() == first.blocks.len()
+                && o.blocks
+                    .iter()
+                    .zip(&first.blocks)
+                    .all(|(x, y)| (x.first, x.count) == (y.first, y.count))
+        };
+        if !shared.iter().all(same) {
+            return shared
+                .iter()
+                .map(|o| SharedOuter::fit_many(&[o], ri).remove(0))
+                .collect();
+        }
+        let m = first.lanes.len();
+        let mut sums: Vec<Sums> = shared.iter().map(|o| Sums::new(o)).collect();
+        let models: Vec<&ReferenceModel> = shared.iter().map(|o| &o.model).collect();
+        for (k, b) in first.blocks.iter().enumerate() {
+            let (start, hi) = (first.starts[k], b.first + b.count);
+            let xs: Vec<&[f64]> = first
+                .lanes
+                .iter()
+                .map(|&l| &ri[l][start..start + hi])
+                .collect();
+            let mut each = |t0: usize, ys: &[&[f64]]| {
+                for ((o, sum), y) in shared.iter().zip(sums.iter_mut()).zip(ys.chunks(m)) {
+                    o.add_chunk(k, t0, y, sum);
+                }
+            };
+            filtered(&models, first.order(), &xs, first.steady, &mut each);
+        }
+        shared
+            .iter()
+            .zip(sums)
+            .map(|(o, sum)| o.solved(sum))
+            .collect()
+    }
+
+    fn order(&self) -> usize {
+        self.model.coefficients().0.len() - 1
+    }
+
+    /// The sums of block `k`'s equations among samples t0..t0 + ys[a].len() (ys: M_o r_i of
+    /// each output there).
+    fn add_chunk(&self, k: usize, t0: usize, ys: &[&[f64]], sums: &mut Sums) {
+        let b = &self.blocks[k];
+        let (lo, hi) = (b.first, b.first + b.count);
+        let (a0, a1) = (lo.max(t0), hi.min(t0 + ys[0].len()));
+        if a0 >= a1 {
+            return;
+        }
+        let x: Vec<&[f64]> = ys.iter().map(|y| &y[a0 - t0..a1 - t0]).collect();
+        for (ch, s) in b.s.iter().enumerate() {
+            if !self.live[k][ch] {
+                continue; // Σ y ζᵀ of a zero instrument is 0 (a non-finite y shows in yy)
+            }
+            let mut outs: Vec<&mut [f64]> =
+                sums.acc.iter_mut().map(|o| o[ch].as_mut_slice()).collect();
+            correlate(&x, &s[a0..a1 + 2 * self.lag], &mut outs);
+        }
+        for (psi, pyj) in b.psi.iter().zip(sums.py.iter_mut()) {
+            let mut outs: Vec<&mut [f64]> = pyj.iter_mut().map(|v| &mut v[..]).collect();
+            correlate(&x, &psi[a0..a1], &mut outs);
+        }
+        for (xa, yya) in x.iter().zip(sums.yy.iter_mut()) {
+            correlate(&[xa], xa, &mut [&mut yya[..]]);
+        }
+    }
+
+    /// Θ, the condition number and the residual RMS from the sums of every block.
+    fn solved(&self, sums: Sums) -> Result<Fit, SolveError> {
         let (m, p, lag) = (self.lanes.len(), self.p, self.lag);
         let lags = 2 * lag + 1;
-        let ms = self.blocks.first().map_or(0, |b| b.s.len());
-        // acc[a][ch][k] = Σ y_a(t) s_ch(t + k) (ζ lag index 2l − k); yy[a] = Σ y_a²;
-        // py[j][a] = Σ ψ_j y_a
-        let mut acc = vec![vec![vec![0.0f64; lags]; ms]; m];
-        let mut yy = vec![vec![0.0f64; 1]; m];
-        let mut py = vec![vec![vec![0.0f64; 1]; m]; p];
-        for (b, &start) in self.blocks.iter().zip(&self.starts) {
-            let (lo, hi) = (b.first, b.first + b.count);
-            self.filtered(ri, start, hi, &mut |t0, ys| {
-                let (a0, a1) = (lo.max(t0), hi.min(t0 + ys[0].len()));
-                if a0 >= a1 {
-                    return;
-                }
-                let x: Vec<&[f64]> = ys.iter().map(|y| &y[a0 - t0..a1 - t0]).collect();
-                for (ch, s) in b.s.iter().enumerate() {
-                    let mut outs: Vec<&mut [f64]> =
-                        acc.iter_mut().map(|o| o[ch].as_mut_slice()).collect();
-                    correlate(&x, &s[a0..a1 + 2 * lag], &mut outs);
-                }
-                for (psi, pyj) in b.psi.iter().zip(py.iter_mut()) {
-                    let mut outs: Vec<&mut [f64]> = pyj.iter_mut().map(|v| &mut v[..]).collect();
-                    correlate(&x, &psi[a0..a1], &mut outs);
-                }
-                for (xa, yya) in x.iter().zip(yy.iter_mut()) {
-                    correlate(&[xa], xa, &mut [&mut yya[..]]);
-                }
-            });
-        }
+        let ms = sums.acc.first().map_or(0, Vec::len);
         let inv_n = 1.0 / self.n as f64;
         let mut r = DMatrix::<f64>::zeros(ms * lags * m, 1);
         for li in 0..lags {
             for ch in 0..ms {
-                for (a, acc_a) in acc.iter().enumerate() {
+                for (a, acc_a) in sums.acc.iter().enumerate() {
                     r[((li * ms + ch) * m + a, 0)] = acc_a[ch][2 * lag - li] * inv_n;
                 }
             }
         }
-        if r.iter().any(|v| !v.is_finite()) {
+        if r.iter()
+            .chain(sums.yy.iter().flatten())
+            .any(|v| !v.is_finite())
+        {
             return Err(SolveError::NotFinite);
         }
         let x = self.qr.solve(&r)?;
@@ -146,9 +223,9 @@ impl SharedOuter {
         // Σ (y_a − Σ_j θ_aj ψ_j)² = Σ y_a² − 2 Σ_j θ_aj Σ ψ_j y_a + Σ_jk θ_aj θ_ak Σ ψ_j ψ_k
         let mut ss = 0.0;
         for a in 0..m {
-            let mut sa = yy[a][0];
+            let mut sa = sums.yy[a][0];
             for j in 0..p {
-                sa -= 2.0 * theta[(a, j)] * py[j][a][0];
+                sa -= 2.0 * theta[(a, j)] * sums.py[j][a][0];
                 for k in 0..p {
                     sa += theta[(a, j)] * theta[(a, k)] * self.pp[j][k];
                 }
@@ -162,56 +239,79 @@ impl SharedOuter {
             residual_rms: (ss / (self.n * m) as f64).sqrt(),
         })
     }
+}
 
-    /// M_o r_i[lane] over samples start..start + len of the record, the outputs side by side,
-    /// handed to `each` chunk by chunk with the chunk's first block-local sample.
-    fn filtered(
-        &self,
-        ri: &[Vec<f64>; 2],
-        start: usize,
-        len: usize,
-        each: &mut dyn FnMut(usize, &[&[f64]]),
-    ) {
-        let xs: Vec<&[f64]> = self
-            .lanes
-            .iter()
-            .map(|&l| &ri[l][start..start + len])
-            .collect();
-        match self.model.coefficients().0.len() - 1 {
-            1 => chunked::<1>(&self.model, &xs, self.steady, each),
-            2 => chunked::<2>(&self.model, &xs, self.steady, each),
-            3 => chunked::<3>(&self.model, &xs, self.steady, each),
-            4 => chunked::<4>(&self.model, &xs, self.steady, each),
-            5 => chunked::<5>(&self.model, &xs, self.steady, each),
-            _ => chunked::<MAX_ORDER>(&self.model, &xs, self.steady, each),
+/// What one candidate's outer fit sums over the equations.
+struct Sums {
+    /// acc[a][ch][k] = Σ y_a(t) s_ch(t + k) (ζ lag index 2l − k).
+    acc: Vec<Vec<Vec<f64>>>,
+    /// yy[a] = Σ y_a².
+    yy: Vec<Vec<f64>>,
+    /// py[j][a] = Σ ψ_j y_a.
+    py: Vec<Vec<Vec<f64>>>,
+}
+
+impl Sums {
+    fn new(o: &SharedOuter) -> Sums {
+        let m = o.lanes.len();
+        let ms = o.blocks.first().map_or(0, |b| b.s.len());
+        Sums {
+            acc: vec![vec![vec![0.0; 2 * o.lag + 1]; ms]; m],
+            yy: vec![vec![0.0; 1]; m],
+            py: vec![vec![vec![0.0; 1]; m]; o.p],
         }
     }
 }
 
-/// The transposed direct-form II filter of order N of [`ReferenceModel::filter_many`] (the same
-/// arithmetic, so the same outputs), run over `xs` side by side in chunks of [`CHUNK`] samples.
-fn chunked<const N: usize>(
-    mo: &ReferenceModel,
+/// Each of `models` (all of order `order`) applied to each of `xs`, the outputs side by side
+/// (model j's of x a at j·xs.len() + a), handed to `each` chunk by chunk with the chunk's
+/// first sample.
+fn filtered(
+    models: &[&ReferenceModel],
+    order: usize,
     xs: &[&[f64]],
     steady: bool,
     each: &mut dyn FnMut(usize, &[&[f64]]),
 ) {
-    let (num, den) = mo.coefficients();
-    let mut b = [0.0; 8];
-    let mut a = [0.0; 8];
-    b[..=N].copy_from_slice(&num[..=N]);
-    a[..=N].copy_from_slice(&den[..=N]);
-    let step = |st: &mut [f64; N], x: f64| -> f64 {
-        let y = b[0] * x + st[0];
-        for i in 0..N - 1 {
-            st[i] = st[i + 1] + b[i + 1] * x - a[i + 1] * y;
-        }
-        st[N - 1] = b[N] * x - a[N] * y;
-        y
-    };
-    let mut states: Vec<[f64; N]> = xs
-        .iter()
-        .map(|x| {
+    match order {
+        1 => chunked::<1>(models, xs, steady, each),
+        2 => chunked::<2>(models, xs, steady, each),
+        3 => chunked::<3>(models, xs, steady, each),
+        4 => chunked::<4>(models, xs, steady, each),
+        5 => chunked::<5>(models, xs, steady, each),
+        _ => chunked::<MAX_ORDER>(models, xs, steady, each),
+    }
+}
+
+/// One recursion of [`chunked`]: its coefficients, state and input.
+struct Chain<const N: usize> {
+    b: [f64; 8],
+    a: [f64; 8],
+    st: [f64; N],
+    x: usize,
+}
+
+/// The transposed direct-form II filter of order N of [`ReferenceModel::filter_many`] (the same
+/// arithmetic, so the same outputs) of each model on each of `xs`, the recursions interleaved,
+/// in chunks of [`CHUNK`] samples.
+fn chunked<const N: usize>(
+    models: &[&ReferenceModel],
+    xs: &[&[f64]],
+    steady: bool,
+    each: &mut dyn FnMut(usize, &[&[f64]]),
+) {
+    let mut chains: Vec<Chain<N>> = Vec::new();
+    for mo in models {
+        let (num, den) = mo.coefficients();
+        for (k, x) in xs.iter().enumerate() {
+            let mut c = Chain {
+                b: [0.0; 8],
+                a: [0.0; 8],
+                st: [0.0; N],
+                x: k,
+            };
+            c.b[..=N].copy_from_slice(&num[..=N]);
+            c.a[..=N].copy_from_slice(&den[..=N]);
             let xb = if steady {
                 x.first().copied().unwrap_or(0.0)
             } else {
@@ -219,33 +319,27 @@ fn chunked<const N: usize>(
             };
             let yb = mo.output_before(xb);
             // the state of an input constant at xb forever before, as ReferenceModel's
-            std::array::from_fn(|i| (i + 1..=N).map(|j| num[j] * xb - den[j] * yb).sum())
-        })
-        .collect();
+            c.st = std::array::from_fn(|i| (i + 1..=N).map(|j| num[j] * xb - den[j] * yb).sum());
+            chains.push(c);
+        }
+    }
+    let step = |c: &mut Chain<N>, x: f64| -> f64 {
+        let (b, a, st) = (&c.b, &c.a, &mut c.st);
+        let y = b[0] * x + st[0];
+        for i in 0..N - 1 {
+            st[i] = st[i + 1] + b[i + 1] * x - a[i + 1] * y;
+        }
+        st[N - 1] = b[N] * x - a[N] * y;
+        y
+    };
     let len = xs.first().map_or(0, |x| x.len());
-    let mut bufs = vec![vec![0.0f64; CHUNK]; xs.len()];
+    let mut bufs = vec![vec![0.0f64; CHUNK]; chains.len()];
     let mut t0 = 0;
     while t0 < len {
         let l = CHUNK.min(len - t0);
-        match (xs, states.as_mut_slice(), bufs.as_mut_slice()) {
-            ([x0, x1], [s0, s1], [o0, o1]) => {
-                // two independent recursions per loop hide each other's latency
-                for (((v0, v1), y0), y1) in x0[t0..t0 + l]
-                    .iter()
-                    .zip(&x1[t0..t0 + l])
-                    .zip(o0.iter_mut())
-                    .zip(o1.iter_mut())
-                {
-                    *y0 = step(s0, *v0);
-                    *y1 = step(s1, *v1);
-                }
-            }
-            _ => {
-                for ((x, st), o) in xs.iter().zip(states.iter_mut()).zip(bufs.iter_mut()) {
-                    for (v, y) in x[t0..t0 + l].iter().zip(o.iter_mut()) {
-                        *y = step(st, *v);
-                    }
-                }
+        for r in 0..l {
+            for (c, o) in chains.iter_mut().zip(bufs.iter_mut()) {
+                o[r] = step(c, xs[c.x][t0 + r]);
             }
         }
         let views: Vec<&[f64]> = bufs.iter().map(|o| &o[..l]).collect();
@@ -472,16 +566,16 @@ mod tests {
                     }
                 };
                 match num.len() - 1 {
-                    2 => chunked::<2>(&mo, &[&x0, &x1], steady, &mut each),
-                    _ => chunked::<3>(&mo, &[&x0, &x1], steady, &mut each),
+                    2 => chunked::<2>(&[&mo], &[&x0, &x1], steady, &mut each),
+                    _ => chunked::<3>(&[&mo], &[&x0, &x1], steady, &mut each),
                 }
                 assert_eq!(got, want);
                 let want1 = mo.filter_many(&[&x1], steady);
                 let mut got1 = Vec::new();
                 let mut each1 = |_: usize, ys: &[&[f64]]| got1.extend_from_slice(ys[0]);
                 match num.len() - 1 {
-                    2 => chunked::<2>(&mo, &[&x1], steady, &mut each1),
-                    _ => chunked::<3>(&mo, &[&x1], steady, &mut each1),
+                    2 => chunked::<2>(&[&mo], &[&x1], steady, &mut each1),
+                    _ => chunked::<3>(&[&mo], &[&x1], steady, &mut each1),
                 }
                 assert_eq!(got1, want1[0]);
             }
