@@ -550,34 +550,29 @@ mod tests {
 
     #[test]
     fn the_chunked_filter_is_filter_many() {
-        for (num, den) in [
-            (vec![0.0, 0.02, 0.019], vec![1.0, -1.9, 0.94]),
-            (vec![0.0, 0.0, 0.3, 0.2], vec![1.0, -0.7, 0.2, 0.0]),
-        ] {
-            let mo = ReferenceModel::custom(&num, &den, 0.004).unwrap();
-            let x0: Vec<f64> = (0..1300).map(|i| (i as f64 * 0.05).sin() + 0.3).collect();
-            let x1: Vec<f64> = (0..1300).map(|i| (i as f64 * 0.013).cos()).collect();
+        let ts = 0.004;
+        let x0: Vec<f64> = (0..1300).map(|i| (i as f64 * 0.05).sin() + 0.3).collect();
+        let x1: Vec<f64> = (0..1300).map(|i| (i as f64 * 0.013).cos()).collect();
+        for (delay, omegas) in [(0, [10.0, 5.0]), (1, [7.0, 15.0])] {
+            let models: Vec<ReferenceModel> = omegas
+                .iter()
+                .map(|&w| ReferenceModel::second_order(w, 0.8, delay, ts).unwrap())
+                .collect();
+            let refs: Vec<&ReferenceModel> = models.iter().collect();
             for steady in [true, false] {
-                let want = mo.filter_many(&[&x0, &x1], steady);
-                let mut got = vec![Vec::new(), Vec::new()];
+                // both models on both signals at once, model-major
+                let mut got = vec![Vec::new(); 4];
                 let mut each = |_: usize, ys: &[&[f64]]| {
                     for (g, y) in got.iter_mut().zip(ys) {
                         g.extend_from_slice(y);
                     }
                 };
-                match num.len() - 1 {
-                    2 => chunked::<2>(&[&mo], &[&x0, &x1], steady, &mut each),
-                    _ => chunked::<3>(&[&mo], &[&x0, &x1], steady, &mut each),
-                }
-                assert_eq!(got, want);
-                let want1 = mo.filter_many(&[&x1], steady);
-                let mut got1 = Vec::new();
-                let mut each1 = |_: usize, ys: &[&[f64]]| got1.extend_from_slice(ys[0]);
-                match num.len() - 1 {
-                    2 => chunked::<2>(&[&mo], &[&x1], steady, &mut each1),
-                    _ => chunked::<3>(&[&mo], &[&x1], steady, &mut each1),
-                }
-                assert_eq!(got1, want1[0]);
+                filtered(&refs, 2 + delay, &[&x0, &x1], steady, &mut each);
+                let want: Vec<Vec<f64>> = models
+                    .iter()
+                    .flat_map(|mo| mo.filter_many(&[&x0, &x1], steady))
+                    .collect();
+                assert_eq!(got, want, "delay {delay}, steady {steady}");
             }
         }
     }

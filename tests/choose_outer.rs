@@ -1,0 +1,83 @@
+//! The choice's shared outer fits (each outer model's moments and QR once, per candidate only
+//! Σ y ζᵀ and the residual moments) against the outer fit built from the candidate's own blocks
+//! (`Prepared::outer`): the same K_P^O to rounding, the same equation count and condition number,
+//! every outer model of the default grid, MIMO and SISO, each initial condition; and all outer
+//! models of a candidate in one pass the same as one at a time.
+
+use vrft::predict::Grid;
+use vrft::signals::Signals;
+use vrft::sim::{simulate, Experiment, Vehicle};
+use vrft::vrft::cascade::{Initial, Mode, OuterFit, Prepared};
+use vrft::vrft::{Gains, ReferenceModel, TuneOptions};
+
+fn flight() -> Signals {
+    simulate(
+        &Vehicle::default(),
+        &Gains::baseline(),
+        &Experiment::prbs(),
+        3,
+    )
+    .unwrap()
+}
+
+fn gains(o: &OuterFit) -> [f64; 4] {
+    let k = o.p.as_ref().expect("outer loop defined");
+    [k[(0, 0)], k[(0, 1)], k[(1, 0)], k[(1, 1)]]
+}
+
+fn close(a: f64, b: f64, tol: f64) -> bool {
+    (a - b).abs() <= tol * a.abs().max(b.abs()).max(1e-300)
+}
+
+#[test]
+fn shared_outer_fits_are_the_outer_fit_of_each_candidate() {
+    let s = flight();
+    for (mode, initial) in [
+        (Mode::Mimo, Initial::Steady),
+        (Mode::Siso, Initial::Steady),
+        (Mode::Mimo, Initial::Zero),
+    ] {
+        let opts = TuneOptions {
+            mode,
+            initial,
+            ..TuneOptions::default()
+        };
+        let prepared = Prepared::new(&s, &opts).unwrap();
+        let grid = Grid::default();
+        let models: Vec<ReferenceModel> = grid
+            .outer
+            .iter()
+            .map(|o| ReferenceModel::second_order(o.0, o.1, o.2, s.ts).unwrap())
+            .collect();
+        let parts: Vec<_> = models.iter().map(|mo| prepared.outer_parts(mo)).collect();
+        let refs: Vec<_> = parts.iter().collect();
+        let mut compared = 0;
+        for spec in [(20.0, 0.7, 0), (50.0, 0.7, 1), (80.0, 1.0, 1)] {
+            let mi = ReferenceModel::second_order(spec.0, spec.1, spec.2, s.ts).unwrap();
+            let inner = prepared.inner_all(&mi).unwrap();
+            let ri = prepared.rate_setpoint(&inner).unwrap();
+            let many = prepared.outer_with_many(&ri, &refs);
+            for ((mo, p), together) in models.iter().zip(&parts).zip(many) {
+                let exact = prepared.outer(&ri, mo).unwrap();
+                let shared = prepared.outer_with(&ri, p).unwrap();
+                let together = together.unwrap();
+                // one pass for every outer model sums exactly what one model's pass sums
+                assert_eq!(gains(&shared), gains(&together), "{mode:?} {initial:?}");
+                for (a, b) in gains(&exact).iter().zip(gains(&shared)) {
+                    assert!(
+                        close(*a, b, 1e-12),
+                        "{mode:?} {initial:?} {spec:?}: {a} {b}"
+                    );
+                }
+                for (e, f) in exact.loops.iter().zip(&shared.loops) {
+                    assert_eq!(e.equations, f.equations);
+                    assert_eq!(e.condition, f.condition, "R and its QR are the same");
+                    assert!(close(e.residual_rms, f.residual_rms, 1e-9));
+                }
+                assert_eq!(exact.loops.len(), shared.loops.len());
+                compared += 1;
+            }
+        }
+        assert_eq!(compared, 3 * grid.outer.len());
+    }
+}
