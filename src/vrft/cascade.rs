@@ -1163,7 +1163,7 @@ impl<'a> Prepared<'a> {
 
     /// The outer regressions in fit order: MIMO both axes on every window; SISO each axis on
     /// its own windows, each window with its index in the blocks of [`Prepared::outer_parts`].
-    fn outer_regressions(&self) -> Vec<(Vec<Axis>, Vec<(usize, &Window)>)> {
+    fn outer_regressions(&self) -> Vec<Regression<'_>> {
         match self.ctx.opts.mode {
             Mode::Mimo => vec![(
                 Axis::BOTH.to_vec(),
@@ -1446,6 +1446,10 @@ fn active_set_on(
     }
     Ok(moments.fit(best.0, best.1))
 }
+
+/// The axes of one outer regression and its windows, each with its index in the blocks of
+/// [`Prepared::outer_parts`].
+type Regression<'w> = (Vec<Axis>, Vec<(usize, &'w Window)>);
 
 /// K_P^I, K_I^I, K_D^I and the fits' diagnostics.
 type InnerGains = (Mat2, Mat2, Mat2, Vec<LoopDiagnostics>);

@@ -440,6 +440,7 @@ fn add_sums<const M: usize, const G: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
+#[allow(clippy::needless_range_loop)] // the lanes of several arrays by one index
 unsafe fn lag_block<const M: usize, const G: usize>(
     xs: [&[f64]; M],
     w: &[f64],
@@ -488,6 +489,7 @@ unsafe fn lag_block<const M: usize, const G: usize>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
 #[inline]
+#[allow(clippy::needless_range_loop)] // the lanes of several arrays by one index
 unsafe fn lag_dot<const M: usize>(xs: [&[f64]; M], w: &[f64], k: usize) -> [[f64; 1]; M] {
     use std::arch::x86_64::{
         _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_setzero_pd, _mm256_storeu_pd,
