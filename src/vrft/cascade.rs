@@ -1667,8 +1667,30 @@ pub(super) fn virtual_rate_setpoint_of(
         return Err(why);
     }
     let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
-    let at = |x: &[f64], k: isize| -> f64 { x[k.max(0) as usize] };
     let mut ri = [vec![0.0; n], vec![0.0; n]];
+    virtual_rate_setpoint_into(u, y, ts, [kp, ki, kd], class, &mut ri)?;
+    Ok(ri)
+}
+
+/// [`virtual_rate_setpoint_of`] into the caller's buffers `ri` (resized to the shortest of
+/// `u` and `y`), without the stability check: the same numbers, no allocation once the
+/// buffers are large enough.
+///
+/// # Errors
+/// When the inner gain matrix is singular.
+pub(super) fn virtual_rate_setpoint_into(
+    u: [&[f64]; 2],
+    y: [&[f64]; 2],
+    ts: f64,
+    [kp, ki, kd]: [&Mat2; 3],
+    class: ControllerClass,
+    ri: &mut [Vec<f64>; 2],
+) -> Result<(), String> {
+    let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
+    let at = |x: &[f64], k: isize| -> f64 { x[k.max(0) as usize] };
+    for r in ri.iter_mut() {
+        r.resize(n, 0.0);
+    }
     let mut e1 = nalgebra::Vector2::<f64>::zeros();
     let mut e2 = nalgebra::Vector2::<f64>::zeros();
     let (a, extra) = match class {
@@ -1698,7 +1720,7 @@ pub(super) fn virtual_rate_setpoint_of(
         e2 = e1;
         e1 = e;
     }
-    Ok(ri)
+    Ok(())
 }
 
 /// `r_i = M_i⁻¹ y_i` over the whole record, solved backwards through M_i's numerator (offline, so

@@ -309,41 +309,53 @@ impl ReferenceModel {
         initial_steady: bool,
         prefix: usize,
     ) -> Vec<Vec<f64>> {
+        let mut outs: Vec<Vec<f64>> = xs.iter().map(|x| vec![0.0; x.len() + prefix]).collect();
+        let mut views: Vec<&mut [f64]> = outs.iter_mut().map(|o| o.as_mut_slice()).collect();
+        self.filter_many_into(xs, initial_steady, &mut views);
+        outs
+    }
+
+    /// [`ReferenceModel::filter_many_prefixed`] into the caller's buffers: `outs[j]` holds
+    /// `outs[j].len() − xs[j].len()` leading pre-window values, then M applied to `xs[j]` (the
+    /// same arithmetic, so the same numbers; buffers are reused instead of allocated).
+    ///
+    /// Preconditions: `outs.len() == xs.len()` and every `outs[j]` at least as long as `xs[j]`.
+    #[track_caller]
+    pub fn filter_many_into(&self, xs: &[&[f64]], initial_steady: bool, outs: &mut [&mut [f64]]) {
+        assert_eq!(xs.len(), outs.len(), "one output buffer per signal");
         match self.num.len() - 1 {
-            1 => self.filter_many_n::<1>(xs, initial_steady, prefix),
-            2 => self.filter_many_n::<2>(xs, initial_steady, prefix),
-            3 => self.filter_many_n::<3>(xs, initial_steady, prefix),
-            4 => self.filter_many_n::<4>(xs, initial_steady, prefix),
-            5 => self.filter_many_n::<5>(xs, initial_steady, prefix),
-            6 => self.filter_many_n::<6>(xs, initial_steady, prefix),
-            _ => xs
-                .iter()
-                .map(|x| {
+            1 => self.filter_many_n::<1>(xs, initial_steady, outs),
+            2 => self.filter_many_n::<2>(xs, initial_steady, outs),
+            3 => self.filter_many_n::<3>(xs, initial_steady, outs),
+            4 => self.filter_many_n::<4>(xs, initial_steady, outs),
+            5 => self.filter_many_n::<5>(xs, initial_steady, outs),
+            6 => self.filter_many_n::<6>(xs, initial_steady, outs),
+            _ => {
+                for (x, o) in xs.iter().zip(outs.iter_mut()) {
                     let xb = if initial_steady {
                         x.first().copied().unwrap_or(0.0)
                     } else {
                         0.0
                     };
-                    let mut o = vec![self.output_before(xb); prefix];
-                    o.extend(self.filter(x, xb));
-                    o
-                })
-                .collect(),
+                    let prefix = o.len() - x.len();
+                    o[..prefix].fill(self.output_before(xb));
+                    self.filter_into(x, xb, &mut o[prefix..]);
+                }
+            }
         }
     }
 
-    /// [`ReferenceModel::filter_many`] for order `N`, the state in registers.
+    /// [`ReferenceModel::filter_many_into`] for order `N`, the state in registers.
     fn filter_many_n<const N: usize>(
         &self,
         xs: &[&[f64]],
         initial_steady: bool,
-        prefix: usize,
-    ) -> Vec<Vec<f64>> {
+        outs: &mut [&mut [f64]],
+    ) {
         let mut b = [0.0; 8];
         let mut a = [0.0; 8];
         b[..=N].copy_from_slice(&self.num[..=N]);
         a[..=N].copy_from_slice(&self.den[..=N]);
-        let mut outs: Vec<Vec<f64>> = Vec::with_capacity(xs.len());
         let step = |st: &mut [f64; N], x: f64| -> f64 {
             let y = b[0] * x + st[0];
             for i in 0..N - 1 {
@@ -352,7 +364,8 @@ impl ReferenceModel {
             st[N - 1] = b[N] * x - a[N] * y;
             y
         };
-        let start = |x: &[f64]| -> ([f64; N], Vec<f64>) {
+        // the steady state before the window, the prefix filled, and the window's part of `o`
+        let start = |x: &[f64], o: &mut [f64]| -> [f64; N] {
             let xb = if initial_steady {
                 x.first().copied().unwrap_or(0.0)
             } else {
@@ -361,38 +374,37 @@ impl ReferenceModel {
             let init = self.initial_state(xb);
             let mut st = [0.0; N];
             st.copy_from_slice(&init[..N]);
-            (st, vec![self.output_before(xb); x.len() + prefix])
+            let prefix = o.len() - x.len();
+            o[..prefix].fill(self.output_before(xb));
+            st
         };
         // channels in pairs: two independent recursions per loop hide each other's latency
-        for pair in xs.chunks(2) {
-            match pair {
-                [x0, x1] if x0.len() == x1.len() => {
-                    let (mut s0, mut o0) = start(x0);
-                    let (mut s1, mut o1) = start(x1);
+        for (pair, out) in xs.chunks(2).zip(outs.chunks_mut(2)) {
+            match (pair, out) {
+                ([x0, x1], [o0, o1]) if x0.len() == x1.len() => {
+                    let (mut s0, mut s1) = (start(x0, o0), start(x1, o1));
+                    let (p0, p1) = (o0.len() - x0.len(), o1.len() - x1.len());
                     for (((a0, a1), y0), y1) in x0
                         .iter()
                         .zip(x1.iter())
-                        .zip(o0[prefix..].iter_mut())
-                        .zip(o1[prefix..].iter_mut())
+                        .zip(o0[p0..].iter_mut())
+                        .zip(o1[p1..].iter_mut())
                     {
                         *y0 = step(&mut s0, *a0);
                         *y1 = step(&mut s1, *a1);
                     }
-                    outs.push(o0);
-                    outs.push(o1);
                 }
-                _ => {
-                    for x in pair {
-                        let (mut s0, mut o0) = start(x);
-                        for (a0, y0) in x.iter().zip(o0[prefix..].iter_mut()) {
+                (pair, out) => {
+                    for (x, o) in pair.iter().zip(out.iter_mut()) {
+                        let mut s0 = start(x, o);
+                        let p0 = o.len() - x.len();
+                        for (a0, y0) in x.iter().zip(o[p0..].iter_mut()) {
                             *y0 = step(&mut s0, *a0);
                         }
-                        outs.push(o0);
                     }
                 }
             }
         }
-        outs
     }
 
     /// The value the filter output holds before a window whose input is `x_before` before it.

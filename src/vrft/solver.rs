@@ -394,6 +394,36 @@ pub fn solve_iv(
     names: &dyn Fn(usize) -> String,
     fixed: &[bool],
 ) -> Result<Fit, SolveError> {
+    let (theta, n, condition) = iv_estimate(blocks, (m, p), lag, weight, names, fixed)?;
+    Ok(Fit::of(blocks, theta, n, condition))
+}
+
+/// Θ of [`solve_iv`] alone, bit for bit, without the residual RMS (the forward differences of
+/// the intervals need only Θ).
+///
+/// # Errors
+/// As [`solve_iv`].
+#[track_caller]
+pub fn solve_iv_theta(
+    blocks: &[Block],
+    (m, p): (usize, usize),
+    (lag, weight): (usize, Weight),
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<DMatrix<f64>, SolveError> {
+    iv_estimate(blocks, (m, p), lag, weight, names, fixed).map(|(theta, _, _)| theta)
+}
+
+/// Θ, the equations and the condition number of [`solve_iv`].
+#[track_caller]
+fn iv_estimate(
+    blocks: &[Block],
+    (m, p): (usize, usize),
+    lag: usize,
+    weight: Weight,
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<(DMatrix<f64>, usize, f64), SolveError> {
     assert!(
         fixed.is_empty() || fixed.len() == m * p,
         "mask of {} entries for {m}x{p} gains",
@@ -419,7 +449,7 @@ pub fn solve_iv(
             (unvec(&x2, &free, m, p), cond2)
         }
     };
-    Ok(Fit::of(blocks, theta, n, condition))
+    Ok((theta, n, condition))
 }
 
 /// The number of equations the blocks give; none at all is an error.
@@ -788,6 +818,30 @@ pub fn solve_ols(
     names: &dyn Fn(usize) -> String,
     fixed: &[bool],
 ) -> Result<Fit, SolveError> {
+    let (theta, n, condition) = ols_estimate(blocks, (m, p), names, fixed)?;
+    Ok(Fit::of(blocks, theta, n, condition))
+}
+
+/// Θ of [`solve_ols`] alone, bit for bit, without the residual RMS.
+///
+/// # Errors
+/// As [`solve_ols`].
+pub fn solve_ols_theta(
+    blocks: &[Block],
+    (m, p): (usize, usize),
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<DMatrix<f64>, SolveError> {
+    ols_estimate(blocks, (m, p), names, fixed).map(|(theta, _, _)| theta)
+}
+
+/// Θ, the equations and the condition number of [`solve_ols`].
+fn ols_estimate(
+    blocks: &[Block],
+    (m, p): (usize, usize),
+    names: &dyn Fn(usize) -> String,
+    fixed: &[bool],
+) -> Result<(DMatrix<f64>, usize, f64), SolveError> {
     assert!(fixed.is_empty() || fixed.len() == m * p, "mask length");
     let n = equations(blocks)?;
     if n < p {
@@ -845,7 +899,7 @@ pub fn solve_ols(
         let (z, condition) = scaled_lstsq(&r_acc, &c_acc, &names_k)?;
         (z.transpose(), condition)
     };
-    Ok(Fit::of(blocks, theta, n, condition))
+    Ok((theta, n, condition))
 }
 
 /// Per output a, `min ‖R_acc[:, F_a] θ_a − (Qᵀy)_a‖` over the free regressors F_a; the largest

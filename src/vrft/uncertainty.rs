@@ -12,14 +12,15 @@
 use nalgebra::{DMatrix, Matrix2};
 
 use super::cascade::{
-    inner_mimo_name, outer_mimo_name, par_map, virtual_rate_setpoint, CrossTerms, Initial,
-    InnerFit, Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
+    inner_mimo_name, inverse_unstable, outer_mimo_name, par_map, virtual_rate_setpoint,
+    virtual_rate_setpoint_into, CrossTerms, Initial, InnerFit, Instrument, Mode, OuterFit,
+    Prepared, TuneError, TuneResult,
 };
 use super::controller::Mat2;
 use super::intervals::{covariance, CrossTermChoice, GainIntervals, IntervalFit, Z95};
 use super::reference::ReferenceModel;
-use super::solver::{influence, Block, SolveError};
-use crate::signals::Axis;
+use super::solver::{influence, solve_iv_theta, solve_ols_theta, Block, SolveError};
+use crate::signals::{Axis, Channel};
 use crate::window::Window;
 
 /// θ indices of the cross terms of the MIMO inner θ = [vec K_P; vec K_I; vec K_D].
@@ -47,6 +48,16 @@ struct GroupCovariance {
     outer_given_inner: Option<(DMatrix<f64>, Vec<usize>)>,
     bandwidth: usize,
     equations: usize,
+}
+
+/// Why a perturbed inner loop gives no outer fit.
+fn perturbed(why: String) -> SolveError {
+    SolveError::RankDeficient {
+        rank: 0,
+        params: 16,
+        condition: f64::INFINITY,
+        hint: format!("a perturbed inner loop: {why}"),
+    }
 }
 
 /// The 16 gains as a vector.
@@ -174,49 +185,78 @@ impl Prepared<'_> {
     fn perturbed_setpoint(&self, g: &[f64; 16]) -> Result<[Vec<f64>; 2], SolveError> {
         let ctx = &self.ctx;
         let (p, i, d) = (matrix(g, 0), matrix(g, 1), matrix(g, 2));
-        virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(|why| {
-            SolveError::RankDeficient {
-                rank: 0,
-                params: 16,
-                condition: f64::INFINITY,
-                hint: format!("a perturbed inner loop: {why}"),
-            }
-        })
+        virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(perturbed)
     }
 
-    /// `blocks` (a group's outer blocks) moved onto the virtual rate set-point of the gains `g`:
-    /// only what depends on it is filtered again, the target M_o r_i (and, for the `input`
+    /// [`Prepared::perturbed_setpoint`] into `ri`, up to the last sample of the group's windows
+    /// (the recursion runs forward from the first sample, so those samples are the same).
+    fn perturbed_setpoint_into(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        ri: &mut [Vec<f64>; 2],
+    ) -> Result<(), SolveError> {
+        let (s, class) = (self.ctx.s, self.ctx.opts.controller);
+        let (p, i, d) = (matrix(g, 0), matrix(g, 1), matrix(g, 2));
+        if let Some(why) = inverse_unstable(&p, &i, &d, s.ts, class) {
+            return Err(perturbed(why));
+        }
+        let end = grp.windows.iter().map(|w| w.last + 1).max().unwrap_or(0);
+        let u = [Channel::RollCmd, Channel::PitchCmd].map(|c| &s.get(c)[..end]);
+        let y = [Channel::RollRate, Channel::PitchRate].map(|c| &s.get(c)[..end]);
+        virtual_rate_setpoint_into(u, y, s.ts, [&p, &i, &d], class, ri).map_err(perturbed)
+    }
+
+    /// `blocks` (a group's outer blocks) moved onto the virtual rate set-point `ri`: only what
+    /// depends on it is filtered again, in place, the target M_o r_i (and, for the `input`
     /// instrument, the instrument); the angle terms and any other instrument are left as they
     /// are, so the blocks are those [`Prepared::outer_blocks`] builds, bit for bit.
     fn move_outer_blocks(
         &self,
         grp: &Group,
-        g: &[f64; 16],
+        ri: &[Vec<f64>; 2],
         mo: &ReferenceModel,
         blocks: &mut [Block],
-    ) -> Result<(), SolveError> {
+    ) {
         let ctx = &self.ctx;
-        let ri = self.perturbed_setpoint(g)?;
         let (steady, lag) = (ctx.opts.initial == Initial::Steady, ctx.opts.lag);
         for (w, b) in grp.windows.iter().zip(blocks.iter_mut()) {
             let r = w.first..w.last + 1;
             let raw: Vec<&[f64]> = grp.axes.iter().map(|a| &ri[a.index()][r.clone()]).collect();
-            let targets = mo.filter_many_prefixed(&raw, steady, lag);
-            for (i, mut target) in targets.into_iter().enumerate() {
-                if ctx.opts.instrument == Instrument::Input {
-                    b.s[i].copy_from_slice(&target);
+            if ctx.opts.instrument == Instrument::Input {
+                let mut outs: Vec<&mut [f64]> = b.s.iter_mut().map(|v| v.as_mut_slice()).collect();
+                mo.filter_many_into(&raw, steady, &mut outs);
+                for (y, s) in b.y.iter_mut().zip(&b.s) {
+                    y.copy_from_slice(&s[lag..]);
                 }
-                target.drain(..lag);
-                b.y[i] = target;
+            } else {
+                let mut outs: Vec<&mut [f64]> = b.y.iter_mut().map(|v| v.as_mut_slice()).collect();
+                mo.filter_many_into(&raw, steady, &mut outs);
             }
         }
-        Ok(())
+    }
+
+    /// Θ of the outer fit on `blocks` with the mask `fixed` ([`Ctx::fit`]'s Θ, bit for bit,
+    /// without its residual RMS).
+    fn outer_theta(
+        &self,
+        blocks: &[Block],
+        m: usize,
+        fixed: &[bool],
+    ) -> Result<DMatrix<f64>, SolveError> {
+        let o = self.ctx.opts;
+        let names = |k: usize| format!("K_P^O θ[{k}]");
+        match o.instrument {
+            Instrument::None => solve_ols_theta(blocks, (m, m), &names, fixed),
+            _ => solve_iv_theta(blocks, (m, m), (o.lag, o.weight), &names, fixed),
+        }
     }
 
     /// J = ∂θ̂_O,F/∂θ_I,F by forward differences of the whole outer fit (virtual rate
     /// set-point, filtering, masked fit), one inner gain at a time, from the unperturbed outer
     /// blocks `base`; the gains in contiguous shares over [`crate::parallel::threads`] threads,
-    /// each share on its own copy of the blocks (each column depends only on its gain).
+    /// each share on its own copy of the blocks and set-point buffers (each column depends only
+    /// on its gain).
     fn outer_sensitivity(
         &self,
         grp: &Group,
@@ -227,7 +267,8 @@ impl Prepared<'_> {
     ) -> Result<DMatrix<f64>, SolveError> {
         let m = grp.axes.len();
         let theta0 = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
-        let column = |k: usize, blocks: &mut Vec<Block>| -> Result<Vec<f64>, SolveError> {
+        type Scratch = (Vec<Block>, [Vec<f64>; 2]);
+        let column = |k: usize, (blocks, ri): &mut Scratch| -> Result<Vec<f64>, SolveError> {
             let gi = grp.inner_index[k];
             // a step relative to the larger of the gain and its matrix's diagonal
             let c = gi / 4;
@@ -235,10 +276,10 @@ impl Prepared<'_> {
             let step = 1e-6 * scale.max(1e-12);
             let mut gp = *g;
             gp[gi] += step;
-            self.move_outer_blocks(grp, &gp, mo, blocks)?;
-            let names = |k: usize| format!("K_P^O θ[{k}]");
-            let fit = self.ctx.fit(blocks, (m, m), &names, outer_fixed)?;
-            let col = free_entries(&fit.theta, outer_fixed);
+            self.perturbed_setpoint_into(grp, &gp, ri)?;
+            self.move_outer_blocks(grp, ri, mo, blocks);
+            let theta = self.outer_theta(blocks, m, outer_fixed)?;
+            let col = free_entries(&theta, outer_fixed);
             Ok(col
                 .iter()
                 .zip(&theta0)
@@ -251,9 +292,9 @@ impl Prepared<'_> {
             .max(1);
         let shares: Vec<&[usize]> = inner_free.chunks(share).collect();
         let columns = crate::parallel::map(&shares, |ks| {
-            let mut blocks = base.to_vec();
+            let mut scratch: Scratch = (base.to_vec(), [Vec::new(), Vec::new()]);
             ks.iter()
-                .map(|&k| column(k, &mut blocks))
+                .map(|&k| column(k, &mut scratch))
                 .collect::<Vec<_>>()
         });
         let mut j = DMatrix::zeros(theta0.len(), inner_free.len());
