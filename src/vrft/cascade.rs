@@ -821,7 +821,7 @@ pub struct Prepared<'a> {
     pub(super) ctx: Ctx<'a>,
     pub(super) usable: Vec<Window>,
     pub(super) uses: Vec<WindowUse>,
-    pub(super) memo: super::uncertainty::CovarianceMemo,
+    pub(super) memo: super::uncertainty::Memo,
 }
 
 impl<'a> Prepared<'a> {
@@ -951,9 +951,8 @@ impl<'a> Prepared<'a> {
         Ok(mimo_inner_gains(&fit))
     }
 
-    fn inner_mimo_blocks(&self, mi: &ReferenceModel) -> Vec<Block> {
-        let ctx = &self.ctx;
-        par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi))
+    fn inner_mimo_blocks(&self, mi: &ReferenceModel) -> std::sync::Arc<Vec<Block>> {
+        self.inner_blocks(mi, &Axis::BOTH)
     }
 
     /// The inner loop for `mi` with every diagonal gain ≥ 0 (METHOD §13): an active set on the
@@ -991,11 +990,10 @@ impl<'a> Prepared<'a> {
         let mut g = [[0.0f64; 3]; 2];
         let mut loops = Vec::new();
         for ax in Axis::BOTH {
-            let own: Vec<&Window> = self.usable.iter().filter(|w| w.serves(ax)).collect();
-            if own.is_empty() {
+            if !self.usable.iter().any(|w| w.serves(ax)) {
                 return Err(TuneError::NoWindowForAxis { axis: ax.name() });
             }
-            let blocks: Vec<Block> = own.iter().map(|w| ctx.inner_block(w, &[ax], mi)).collect();
+            let blocks = self.inner_blocks(mi, &[ax]);
             let (gains, diag) = ctx.inner_lane(&blocks, ax.name(), constrained)?;
             g[ax.index()] = gains;
             loops.push(diag);

@@ -54,20 +54,32 @@ fn autocovariances(z: &[f64], segments: &[usize], lags: usize) -> Vec<f64> {
     sigma
 }
 
+/// The columns of `h`, each a contiguous run.
+pub fn columns(h: &DMatrix<f64>) -> Vec<&[f64]> {
+    let n = h.nrows();
+    h.as_slice().chunks(n.max(1)).take(h.ncols()).collect()
+}
+
 /// The automatic bandwidth of Newey & West (1994), Bartlett kernel:
 /// `L = ⌊1.1447 (α̂ N)^(1/3)⌋`, `α̂ = (s⁽¹⁾ / s⁽⁰⁾)²`, `s⁽⁰⁾ = σ₀ + 2 Σ_{j=1..n} σ_j`,
 /// `s⁽¹⁾ = 2 Σ_{j=1..n} j σ_j`, from the autocovariances σ_j of the sum of the standardized
 /// columns of h, with the preliminary lag n of [`preliminary_lag`]. Clamped to
 /// `[1, longest segment − 1]`.
 pub fn bandwidth(h: &DMatrix<f64>, segments: &[usize]) -> usize {
-    let (n, k) = h.shape();
+    bandwidth_of(&columns(h), h.nrows(), segments)
+}
+
+/// [`bandwidth`] of the N × k matrix whose columns are `h` (k of them, each N long).
+pub fn bandwidth_of(h: &[&[f64]], n: usize, segments: &[usize]) -> usize {
     let longest = segments.iter().copied().max().unwrap_or(0);
     if n < 2 || longest < 2 {
         return 0;
     }
-    let scale: Vec<f64> = (0..k)
-        .map(|j| {
-            let sd = (h.column(j).norm_squared() / n as f64).sqrt();
+    let scale: Vec<f64> = h
+        .iter()
+        .map(|col| {
+            let norm2 = nalgebra::DVectorView::from_slice(col, n).norm_squared();
+            let sd = (norm2 / n as f64).sqrt();
             if sd > 0.0 {
                 1.0 / sd
             } else {
@@ -77,8 +89,8 @@ pub fn bandwidth(h: &DMatrix<f64>, segments: &[usize]) -> usize {
         .collect();
     // Σ_j h(t, j) scale_j, the columns added in order (each a contiguous run)
     let mut z = vec![0.0; n];
-    for (j, sj) in scale.iter().enumerate() {
-        for (zt, hv) in z.iter_mut().zip(h.column(j).iter()) {
+    for (col, sj) in h.iter().zip(&scale) {
+        for (zt, hv) in z.iter_mut().zip(col.iter()) {
             *zt += hv * sj;
         }
     }
@@ -105,8 +117,17 @@ pub fn bandwidth(h: &DMatrix<f64>, segments: &[usize]) -> usize {
 /// Preconditions: `segments` sum to the rows of `h`.
 #[track_caller]
 pub fn newey_west(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> Covariance {
-    let (n, k) = h.shape();
+    newey_west_of(&columns(h), h.nrows(), segments, lags)
+}
+
+/// [`newey_west`] of the N × k matrix whose columns are `h` (k of them, each N long).
+///
+/// Preconditions: `segments` sum to N, every column is N long.
+#[track_caller]
+pub fn newey_west_of(h: &[&[f64]], n: usize, segments: &[usize], lags: usize) -> Covariance {
+    let k = h.len();
     assert_eq!(segments.iter().sum::<usize>(), n, "segments and rows");
+    assert!(h.iter().all(|c| c.len() == n), "columns of N rows");
     let mut acc = DMatrix::<f64>::zeros(k, k);
     const BATCH: usize = 512;
     let mut batch = DMatrix::<f64>::zeros(BATCH, k);
@@ -151,15 +172,14 @@ pub fn newey_west(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> Covarian
 /// Rows of `batch`: c(t) for each run (window start, window length, t from, t to) in order,
 /// `c` carrying the running sums from the batch before (reset where a window starts).
 fn moving_sums(
-    h: &DMatrix<f64>,
+    h: &[&[f64]],
     runs: &[(usize, usize, usize, usize)],
     lags: usize,
     c: &mut [f64],
     batch: &mut DMatrix<f64>,
 ) {
     for (j, cj) in c.iter_mut().enumerate() {
-        let hj = h.column(j);
-        let hj = hj.as_slice();
+        let hj = h[j];
         let mut out = batch.column_mut(j);
         let out = out.as_mut_slice();
         let mut row = 0;
@@ -184,7 +204,12 @@ fn moving_sums(
 
 /// [`newey_west`] with the automatic [`bandwidth`].
 pub fn covariance(h: &DMatrix<f64>, segments: &[usize]) -> Covariance {
-    newey_west(h, segments, bandwidth(h, segments))
+    covariance_of(&columns(h), h.nrows(), segments)
+}
+
+/// [`covariance`] of the N × k matrix whose columns are `h`.
+pub fn covariance_of(h: &[&[f64]], n: usize, segments: &[usize]) -> Covariance {
+    newey_west_of(h, n, segments, bandwidth_of(h, n, segments))
 }
 
 /// Per regression: the Newey-West bandwidth and the equations behind the intervals.

@@ -9,6 +9,8 @@
 //! gain in one Newey-West sum (the inner and outer equations of a window share their time
 //! instants).
 
+use std::sync::Arc;
+
 use nalgebra::{DMatrix, Matrix2};
 
 use super::cascade::{
@@ -17,7 +19,9 @@ use super::cascade::{
     Prepared, TuneError, TuneResult,
 };
 use super::controller::Mat2;
-use super::intervals::{covariance, CrossTermChoice, GainIntervals, IntervalFit, Z95};
+use super::intervals::{
+    columns, covariance, covariance_of, CrossTermChoice, GainIntervals, IntervalFit, Z95,
+};
 use super::reference::ReferenceModel;
 use super::solver::{influence, solve_iv_theta, solve_ols_theta, Block, SolveError};
 use crate::signals::{Axis, Channel};
@@ -98,26 +102,87 @@ fn free_entries(theta: &DMatrix<f64>, fixed: &[bool]) -> Vec<f64> {
         .collect()
 }
 
-/// The last group covariance a [`Prepared`] computed, with the description of everything it
-/// was computed from besides the record and options the `Prepared` holds (a tuning asks for the
-/// same one twice: the outer cross-term test, then the intervals of the pair it keeps).
+/// What a [`Prepared`] keeps of the work one tuning asks for more than once, each with the
+/// description of everything it was computed from besides the record and options the
+/// `Prepared` holds: the inner blocks of the last reference models (the fit, the cross-term
+/// test and the intervals filter the same windows by the same M_i), the last inner influence
+/// rows (the inner cross-term test and the outer intervals of the pair it keeps), and the last
+/// group covariance (the outer cross-term test, then the intervals of the pair it keeps).
 #[derive(Default)]
-pub(super) struct CovarianceMemo(std::sync::Mutex<Option<(String, GroupCovariance)>>);
+pub(super) struct Memo {
+    covariance: Kept<String, GroupCovariance>,
+    inner_blocks: Kept<(ReferenceModel, Vec<Axis>), Arc<Vec<Block>>>,
+    influence: Kept<String, Arc<DMatrix<f64>>>,
+}
 
-impl CovarianceMemo {
-    /// The kept covariance, if it was computed from `what`.
-    fn get(&self, what: &str) -> Option<GroupCovariance> {
-        let last = self.0.lock().ok()?;
-        last.as_ref()
-            .filter(|(w, _)| w == what)
-            .map(|(_, gc)| gc.clone())
+/// The last [`KEPT`] values computed, each with its key, behind a lock (a `Prepared` is shared
+/// by the threads of the choice); a value is cloned out (an `Arc` or a small matrix).
+struct Kept<K, V>(std::sync::Mutex<Vec<(K, V)>>);
+
+/// Values a [`Kept`] holds: SISO asks for roll's and pitch's in turn.
+const KEPT: usize = 2;
+
+impl<K, V> Default for Kept<K, V> {
+    fn default() -> Self {
+        Kept(std::sync::Mutex::new(Vec::new()))
+    }
+}
+
+impl<K: PartialEq, V: Clone> Kept<K, V> {
+    /// The kept value of `key`, or `make()` (then kept in place of the oldest).
+    fn get_or(&self, key: K, make: impl FnOnce() -> V) -> V {
+        if let Some(v) = self.find(&key) {
+            return v;
+        }
+        let v = make();
+        self.put(key, v.clone());
+        v
     }
 
-    /// Keeps `gc`, computed from `what`, in place of the one before.
-    fn put(&self, what: String, gc: GroupCovariance) {
-        if let Ok(mut last) = self.0.lock() {
-            *last = Some((what, gc));
+    /// [`Kept::get_or`] for a computation that may fail (a failure is not kept).
+    fn get_or_try<E>(&self, key: K, make: impl FnOnce() -> Result<V, E>) -> Result<V, E> {
+        if let Some(v) = self.find(&key) {
+            return Ok(v);
         }
+        let v = make()?;
+        self.put(key, v.clone());
+        Ok(v)
+    }
+
+    fn find(&self, key: &K) -> Option<V> {
+        let kept = self.0.lock().ok()?;
+        kept.iter().find(|(k, _)| k == key).map(|(_, v)| v.clone())
+    }
+
+    fn put(&self, key: K, v: V) {
+        if let Ok(mut kept) = self.0.lock() {
+            if kept.len() >= KEPT {
+                kept.remove(0);
+            }
+            kept.push((key, v));
+        }
+    }
+}
+
+impl Prepared<'_> {
+    /// The inner blocks of the windows serving `axes` (all the usable ones for both axes) for
+    /// the reference model `mi`, built once and kept.
+    pub(super) fn inner_blocks(&self, mi: &ReferenceModel, axes: &[Axis]) -> Arc<Vec<Block>> {
+        let ctx = &self.ctx;
+        self.memo
+            .inner_blocks
+            .get_or((mi.clone(), axes.to_vec()), || {
+                let own: Vec<Window> = match axes {
+                    [ax] => self
+                        .usable
+                        .iter()
+                        .filter(|w| w.serves(*ax))
+                        .cloned()
+                        .collect(),
+                    _ => self.usable.clone(),
+                };
+                Arc::new(par_map(&own, |w| ctx.inner_block(w, axes, mi)))
+            })
     }
 }
 
@@ -343,12 +408,9 @@ impl Prepared<'_> {
                 mo
             )
         );
-        if let Some(gc) = self.memo.get(&what) {
-            return Ok(gc);
-        }
-        let gc = self.group_covariance_of(grp, g, (inner, outer_fixed), mo)?;
-        self.memo.put(what, gc.clone());
-        Ok(gc)
+        self.memo.covariance.get_or_try(what, || {
+            self.group_covariance_of(grp, g, (inner, outer_fixed), mo)
+        })
     }
 
     /// [`Prepared::group_covariance`], computed.
@@ -363,7 +425,7 @@ impl Prepared<'_> {
         let m = grp.axes.len();
         let held = ctx.opts.fixed_inner.is_some();
         let mi = &inner.model;
-        let inner_blocks: Vec<Block> = par_map(&grp.windows, |w| ctx.inner_block(w, &grp.axes, mi));
+        let inner_blocks = self.inner_blocks(mi, &grp.axes);
         let segs = segments(&inner_blocks);
         let n: usize = segs.iter().sum();
         // the inner mask in this group's θ order
@@ -380,10 +442,15 @@ impl Prepared<'_> {
                 .collect()
         };
         let h_i = if held {
-            DMatrix::zeros(n, 0)
+            Arc::new(DMatrix::zeros(n, 0))
         } else {
             let th = theta_of(g, &grp.inner_index, m);
-            self.influence_of(&inner_blocks, &th, &inner_fixed)?
+            let bits: Vec<u64> = th.iter().map(|v| v.to_bits()).collect();
+            let what = format!("{:?}", (mi, &grp.axes, bits, &inner_fixed));
+            self.memo.influence.get_or_try(what, || {
+                self.influence_of(&inner_blocks, &th, &inner_fixed)
+                    .map(Arc::new)
+            })?
         };
         let mut index: Vec<usize> = inner_free.iter().map(|&k| grp.inner_index[k]).collect();
         let Some(outer_fixed) = outer_fixed else {
@@ -407,21 +474,19 @@ impl Prepared<'_> {
         let total = if h_o.nrows() == h_i.nrows() && !inner_free.is_empty() {
             let j =
                 self.outer_sensitivity(grp, g, &inner_free, outer_fixed, (mo, &outer_blocks))?;
-            &h_o + &h_i * j.transpose()
+            &h_o + &*h_i * j.transpose()
         } else {
             h_o
         };
-        let stacked = if total.nrows() == h_i.nrows() {
-            let mut s = DMatrix::zeros(n, h_i.ncols() + total.ncols());
-            s.columns_mut(0, h_i.ncols()).copy_from(&h_i);
-            s.columns_mut(h_i.ncols(), total.ncols()).copy_from(&total);
+        // the stacked rows [h_i, total] as the columns of both, not copied
+        let mut stacked = columns(&total);
+        if total.nrows() == h_i.nrows() {
+            stacked.splice(0..0, columns(&h_i));
             index.extend(&outer_index);
-            s
         } else {
             index = outer_index.clone();
-            total
-        };
-        let cov = covariance(&stacked, &segs);
+        }
+        let cov = covariance_of(&stacked, total.nrows(), &segs);
         Ok(GroupCovariance {
             bandwidth: cov.bandwidth,
             cov: cov.matrix,
