@@ -681,7 +681,10 @@ fn ols_sensitivity(
 
 /// Rows h(t) = A (ζ(t) ⊗ ε(t)) = Σ_a ε_a(t) A_a ζ(t) over all equations, A_a the columns of A
 /// of output a; ζ = ψ for least squares. Chunk by chunk: ζ's columns copied as contiguous runs,
-/// `Z A_aᵀ` as one product per output, and each column of h updated as one contiguous run.
+/// `Z A_aᵀ` as one product per output into a buffer kept across chunks, and each column of h
+/// updated as one contiguous run. The rows of A_a that are exactly 0 (with W = I and for least
+/// squares, A is block-diagonal by output: the unknowns of output b see only ε_b) are left out
+/// of the product and of the update, which would only add zeros.
 fn scores(
     blocks: &[Block],
     theta: &DMatrix<f64>,
@@ -692,13 +695,29 @@ fn scores(
     let m = theta.nrows();
     let k = a.nrows();
     let q = a.ncols() / m;
-    let a_out: Vec<DMatrix<f64>> = (0..m)
-        .map(|o| DMatrix::from_fn(k, q, |x, i| a[(x, i * m + o)]))
+    // per output: the rows of A_a with a nonzero entry, and those rows of A_a, transposed (q × k_a)
+    let a_out: Vec<(Vec<usize>, DMatrix<f64>)> = (0..m)
+        .map(|o| {
+            let rows: Vec<usize> = (0..k)
+                .filter(|&x| (0..q).any(|i| a[(x, i * m + o)] != 0.0))
+                .collect();
+            // nalgebra multiplies by its GEMM kernel only when every dimension exceeds 5 (else
+            // column by column); zero columns keep the kernel of the full product, so the bits
+            let width = if k > 5 { rows.len().max(6) } else { rows.len() };
+            let at = DMatrix::from_fn(q, width, |i, y| {
+                rows.get(y).map_or(0.0, |&x| a[(x, i * m + o)])
+            });
+            (rows, at)
+        })
         .collect();
     let n: usize = blocks.iter().map(|b| b.count).sum();
     let mut h = DMatrix::<f64>::zeros(n, k);
     let mut row = 0;
     let mut z = DMatrix::<f64>::zeros(CHUNK, q);
+    let mut parts: Vec<DMatrix<f64>> = a_out
+        .iter()
+        .map(|(_, at)| DMatrix::zeros(CHUNK, at.ncols()))
+        .collect();
     let mut eps = vec![0.0; CHUNK * m];
     for b in blocks {
         let ms = b.s.len();
@@ -716,13 +735,14 @@ fn scores(
                 z.column_mut(i).as_mut_slice()[..len].copy_from_slice(src);
             }
             chunk_residuals(b, theta, t0, len, &mut eps);
-            for (o, ao) in a_out.iter().enumerate() {
-                let part = z.rows(0, len) * ao.transpose();
+            for (o, ((rows, at), part)) in a_out.iter().zip(parts.iter_mut()).enumerate() {
+                let mut part = part.rows_mut(0, len);
+                part.gemm(1.0, &z.rows(0, len), at, 0.0);
                 let e = &eps[o * CHUNK..o * CHUNK + len];
-                for x in 0..k {
+                for (y, &x) in rows.iter().enumerate() {
                     let mut hcol = h.column_mut(x);
                     let hx = &mut hcol.as_mut_slice()[row..row + len];
-                    let px = part.column(x);
+                    let px = part.column(y);
                     for ((hv, pv), ev) in hx.iter_mut().zip(px.iter()).zip(e) {
                         *hv += ev * pv;
                     }
