@@ -106,10 +106,82 @@ pub fn fit(
     discard: usize,
     instrument: Instrument,
 ) -> Result<PlantModel, PlantError> {
+    // with an instrument other than ψ itself, the moments of every delay are columns of one
+    // set of moments over the shared instrument: accumulated once
+    let shared =
+        instrument_of(s, instrument).map(|src| SharedMoments::new(s, windows, discard, src));
     best_delay(
-        |d| fit_delay(s, windows, discard, instrument, d),
+        |d| match &shared {
+            Some(m) => {
+                let (big_r, r, n) = m.of_delay(d);
+                model_of(s, windows, discard, instrument, d, (big_r, r, n))
+            }
+            None => fit_delay(s, windows, discard, instrument, d),
+        },
         |m| m.residual_rms,
     )
+}
+
+/// The instrument's two channels (ū, the attitude set-point or u), or None for least squares.
+fn instrument_of(s: &Signals, instrument: Instrument) -> Option<[&[f64]; 2]> {
+    let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
+    match instrument {
+        Instrument::Excitation => Some([s.get(Channel::RollExc), s.get(Channel::PitchExc)]),
+        Instrument::Setpoint => Some([s.get(Channel::RollSp), s.get(Channel::PitchSp)]),
+        Instrument::Input => Some(u),
+        Instrument::None => None,
+    }
+}
+
+/// Columns of [`SharedMoments`]: y(k), y(k−1), u(k−j) for j = 0..=MAX_DELAY + 1, y(k+1).
+const SHARED: usize = 4 + 2 * (MAX_DELAY + 2) + 2;
+
+/// `Σ ζ vᵀ` over the equation instants with `v = [y(k); y(k−1); u(k); …; u(k−1−MAX_DELAY);
+/// y(k+1)]`: every delay's `R = Σ ζ ψᵀ` and `r = Σ ζ y(k+1)ᵀ` are columns of it, each entry
+/// the same sum in the same order as [`fit_delay`] forms it, so the same numbers.
+struct SharedMoments {
+    acc: Vec<[f64; SHARED]>,
+    equations: usize,
+}
+
+impl SharedMoments {
+    fn new(s: &Signals, windows: &[Window], discard: usize, src: [&[f64]; 2]) -> SharedMoments {
+        let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
+        let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
+        let mut acc = vec![[0.0f64; SHARED]; 2 * INSTRUMENT_LAGS];
+        let mut zeta = [0.0f64; 2 * INSTRUMENT_LAGS];
+        let mut v = [0.0f64; SHARED];
+        let mut n = 0usize;
+        for k in instants(windows, discard) {
+            v[..4].copy_from_slice(&[y[0][k], y[1][k], y[0][k - 1], y[1][k - 1]]);
+            for j in 0..MAX_DELAY + 2 {
+                v[4 + 2 * j] = u[0][k - j];
+                v[5 + 2 * j] = u[1][k - j];
+            }
+            v[SHARED - 2] = y[0][k + 1];
+            v[SHARED - 1] = y[1][k + 1];
+            for j in 0..INSTRUMENT_LAGS {
+                zeta[2 * j] = src[0][k - j];
+                zeta[2 * j + 1] = src[1][k - j];
+            }
+            for (row, &z) in acc.iter_mut().zip(&zeta) {
+                for (a, &p) in row.iter_mut().zip(&v) {
+                    *a += z * p;
+                }
+            }
+            n += 1;
+        }
+        SharedMoments { acc, equations: n }
+    }
+
+    /// R (q × 8), r (q × 2) and the equations of delay `d`.
+    fn of_delay(&self, d: usize) -> (DMatrix<f64>, DMatrix<f64>, usize) {
+        let cols = [0, 1, 2, 3, 4 + 2 * d, 5 + 2 * d, 6 + 2 * d, 7 + 2 * d];
+        let q = self.acc.len();
+        let big_r = DMatrix::<f64>::from_fn(q, 8, |i, j| self.acc[i][cols[j]]);
+        let r = DMatrix::<f64>::from_fn(q, 2, |i, j| self.acc[i][SHARED - 2 + j]);
+        (big_r, r, self.equations)
+    }
 }
 
 /// The fit of `fit(d)` with the smallest one-step residual `rms` over d = 0..=[`MAX_DELAY`] (the
@@ -165,12 +237,7 @@ fn fit_delay(
 ) -> Result<PlantModel, PlantError> {
     let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
     let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
-    let src = match instrument {
-        Instrument::Excitation => Some([s.get(Channel::RollExc), s.get(Channel::PitchExc)]),
-        Instrument::Setpoint => Some([s.get(Channel::RollSp), s.get(Channel::PitchSp)]),
-        Instrument::Input => Some(u),
-        Instrument::None => None,
-    };
+    let src = instrument_of(s, instrument);
     let q = if src.is_some() {
         2 * INSTRUMENT_LAGS
     } else {
@@ -201,11 +268,23 @@ fn fit_delay(
         }
         n += 1;
     }
+    let big_r = DMatrix::<f64>::from_fn(q, 8, |i, j| acc[i][j]);
+    let r = DMatrix::<f64>::from_fn(q, 2, |i, j| acc[i][8 + j]);
+    model_of(s, windows, discard, instrument, d, (big_r, r, n))
+}
+
+/// The model of delay `d` from its moments `R`, `r` over `n` equations, with its residual.
+fn model_of(
+    s: &Signals,
+    windows: &[Window],
+    discard: usize,
+    instrument: Instrument,
+    d: usize,
+    (big_r, r, n): (DMatrix<f64>, DMatrix<f64>, usize),
+) -> Result<PlantModel, PlantError> {
     if n < 8 * 4 {
         return Err(PlantError::TooFewEquations { equations: n });
     }
-    let big_r = DMatrix::<f64>::from_fn(q, 8, |i, j| acc[i][j]);
-    let r = DMatrix::<f64>::from_fn(q, 2, |i, j| acc[i][8 + j]);
     let theta_t = scaled_solve(&big_r, &r)?;
     let m = |c: usize| {
         Matrix2::new(
