@@ -215,9 +215,9 @@ struct Run {
 /// Collects ArduPilot messages into canonical series, markers and notes.
 #[derive(Debug, Default)]
 pub struct ArdupilotMapper {
-    att: [Series; 6],
-    ang: [Series; 6],
-    rate: [Series; 9],
+    att: Columns<6>,
+    ang: Columns<6>,
+    rate: Columns<9>,
     pid: [[Series; 3]; 3],
     rate_seen: bool,
     current: Option<Run>,
@@ -251,6 +251,60 @@ pub struct Mapped {
 
 /// Degrees to radians.
 const DEG: f64 = std::f64::consts::PI / 180.0;
+
+/// The samples of one message with one time vector: `y[k]` holds field k of every record, NaN
+/// where the record gave none or a non-finite one (a finite value times a finite scale is never
+/// NaN), so a record costs one time and N values; [`Columns::into_series`] makes the series.
+#[derive(Debug)]
+struct Columns<const N: usize> {
+    t: Vec<f64>,
+    y: [Vec<f64>; N],
+}
+
+impl<const N: usize> Default for Columns<N> {
+    fn default() -> Self {
+        Columns {
+            t: Vec::new(),
+            y: std::array::from_fn(|_| Vec::new()),
+        }
+    }
+}
+
+impl<const N: usize> Columns<N> {
+    fn reserve(&mut self, n: usize) {
+        let _ = self.t.try_reserve_exact(n.saturating_sub(self.t.len()));
+        for y in &mut self.y {
+            let _ = y.try_reserve_exact(n.saturating_sub(y.len()));
+        }
+    }
+
+    /// One record at `t`: field k is `f(k)` times `scale(k)` where it is finite.
+    #[inline]
+    fn push(&mut self, t: f64, f: impl Fn(usize) -> Option<f64>, scale: impl Fn(usize) -> f64) {
+        self.t.push(t);
+        for (k, y) in self.y.iter_mut().enumerate() {
+            y.push(match f(k) {
+                Some(v) if v.is_finite() => v * scale(k),
+                _ => f64::NAN,
+            });
+        }
+    }
+
+    /// One series per field, the records without a value left out.
+    fn into_series(self) -> [Series; N] {
+        let Columns { t, y } = self;
+        let mut out: [Series; N] = std::array::from_fn(|_| Series::default());
+        for (s, y) in out.iter_mut().zip(y) {
+            *s = if y.iter().any(|v| v.is_nan()) {
+                let (t, y) = t.iter().zip(&y).filter(|(_, v)| !v.is_nan()).unzip();
+                Series { t, y }
+            } else {
+                Series { t: t.clone(), y }
+            };
+        }
+        out
+    }
+}
 
 fn push_some(s: &mut Series, t: f64, v: Option<f64>, scale: f64) {
     if let Some(v) = v {
@@ -320,6 +374,24 @@ impl ArdupilotMapper {
         }
     }
 
+    /// Makes room for `n` records of `msg` in the series it feeds, so that they grow once. A
+    /// reservation the allocator refuses is skipped (the series then grow as they fill).
+    pub fn reserve(&mut self, msg: Message, n: usize) {
+        let series: &mut [Series] = match msg {
+            Message::Att => return self.att.reserve(n),
+            Message::Ang => return self.ang.reserve(n),
+            Message::Rate => return self.rate.reserve(n),
+            Message::PidRoll => &mut self.pid[0],
+            Message::PidPitch => &mut self.pid[1],
+            Message::PidYaw => &mut self.pid[2],
+            _ => &mut [],
+        };
+        for s in series {
+            let _ = s.t.try_reserve_exact(n.saturating_sub(s.t.len()));
+            let _ = s.y.try_reserve_exact(n.saturating_sub(s.y.len()));
+        }
+    }
+
     /// False for messages the mapper would drop unread (PIDR/PIDP once RATE has been seen), so
     /// that a reader can skip decoding them.
     pub fn wants(&self, msg: Message) -> bool {
@@ -337,7 +409,13 @@ impl ArdupilotMapper {
     /// [`Message::fields`] in that order (None where the log lacks the field), in the log's
     /// units after FMTU/MULT scaling.
     pub fn push(&mut self, msg: Message, t_s: f64, v: &[Option<f64>]) {
-        let f = |i: usize| v.get(i).copied().flatten();
+        self.push_with(msg, t_s, |i| v.get(i).copied().flatten());
+    }
+
+    /// [`ArdupilotMapper::push`] with the values given by `f` (field `i` of
+    /// [`Message::fields`]), so that a reader can decode each field as the mapper asks for it.
+    #[inline]
+    pub fn push_with(&mut self, msg: Message, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         match msg {
             Message::Att | Message::Ang => {
                 let dst = if msg == Message::Att {
@@ -345,15 +423,13 @@ impl ArdupilotMapper {
                 } else {
                     &mut self.ang
                 };
-                for (i, s) in dst.iter_mut().enumerate() {
-                    push_some(s, t_s, f(i), DEG);
-                }
+                dst.push(t_s, f, |_| DEG);
             }
-            Message::Rate => self.rate(t_s, &f),
-            Message::PidRoll => self.pid(0, t_s, &f),
-            Message::PidPitch => self.pid(1, t_s, &f),
-            Message::PidYaw => self.pid(2, t_s, &f),
-            Message::Sids => self.sids(t_s, &f),
+            Message::Rate => self.rate(t_s, f),
+            Message::PidRoll => self.pid(0, t_s, f),
+            Message::PidPitch => self.pid(1, t_s, f),
+            Message::PidYaw => self.pid(2, t_s, f),
+            Message::Sids => self.sids(t_s, f),
             Message::Mode => {
                 if let Some(m) = as_u8(f(0)) {
                     self.mode(t_s, m);
@@ -376,27 +452,25 @@ impl ArdupilotMapper {
 
     /// A `RATE` record: the rates, their targets and the outputs; from the first one on the
     /// PIDR/PIDP/PIDY series are dropped.
-    fn rate(&mut self, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+    fn rate(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         if !self.rate_seen {
             self.rate_seen = true;
             self.pid = Default::default();
         }
-        for (i, s) in self.rate.iter_mut().enumerate() {
-            let deg_field = i < 4 || i == 6 || i == 7;
-            push_some(s, t_s, f(i), if deg_field { DEG } else { 1.0 });
-        }
+        let deg_field = |i: usize| i < 4 || i == 6 || i == 7;
+        (self.rate).push(t_s, f, |i| if deg_field(i) { DEG } else { 1.0 });
     }
 
     /// A `PIDR`/`PIDP`/`PIDY` record of axis `a` (0 roll, 1 pitch, 2 yaw), unless `RATE` is in
     /// the log: Act, Tar, and the P+I+D+FF+DFF sum.
-    fn pid(&mut self, a: usize, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+    fn pid(&mut self, a: usize, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         if self.rate_seen {
             return;
         }
         let (Some(tar), Some(act)) = (f(0), f(1)) else {
             return;
         };
-        let out: f64 = (2..7).filter_map(f).sum();
+        let out: f64 = (2..7).filter_map(&f).sum();
         let dst = &mut self.pid[a];
         push_some(&mut dst[0], t_s, Some(act), 1.0);
         push_some(&mut dst[1], t_s, Some(tar), 1.0);
@@ -405,7 +479,7 @@ impl ArdupilotMapper {
 
     /// A `SIDS` record: the SystemID settings, for the run open (before its first sample) or
     /// a new one.
-    fn sids(&mut self, t_s: f64, f: &dyn Fn(usize) -> Option<f64>) {
+    fn sids(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         let s = SystemIdSettings {
             axis: as_u8(f(0)),
             magnitude: f(1),
@@ -550,8 +624,8 @@ impl ArdupilotMapper {
             runs,
             ..
         } = self;
-        attitude(&mut out, att, ang);
-        rates(&mut out, rate, pid);
+        attitude(&mut out, att.into_series(), ang.into_series());
+        rates(&mut out, rate.into_series(), pid);
         excitation(&mut out, runs);
         out
     }
@@ -654,12 +728,17 @@ fn rates(out: &mut Mapped, rate: [Series; 9], pid: [[Series; 3]; 3]) {
 /// its SIDD samples the axis's excitation, zero outside the runs; the others are noted.
 fn excitation(out: &mut Mapped, runs: Vec<Run>) {
     // SystemID runs → excitation and markers.
-    let cmd_t: Vec<f64> = out
-        .raw
+    let Mapped {
+        raw,
+        markers,
+        yaw_markers,
+        notes,
+        ..
+    } = out;
+    let cmd_t: &[f64] = raw
         .get(Channel::RollCmd)
-        .or(out.raw.get(Channel::PitchCmd))
-        .map(|s| s.t.clone())
-        .unwrap_or_default();
+        .or(raw.get(Channel::PitchCmd))
+        .map_or(&[], |s| &s.t);
     // roll, pitch, yaw
     let mut exc: [Series; 3] = Default::default();
     let mut usable = 0usize;
@@ -674,7 +753,7 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
         };
         let span = format!("{start:.3}–{end:.3} s");
         let Some(ax) = ax else {
-            out.notes.push(format!(
+            notes.push(format!(
                 "SystemID run {span}: no SIDS record says which axis it excites, so it is not used as an excitation window"
             ));
             continue;
@@ -685,7 +764,7 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
             _ => None,
         };
         let Some((slot, axis)) = slot else {
-            out.notes.push(format!(
+            notes.push(format!(
                 "SystemID run {span} on SID_AXIS {ax} ({}) is not usable for this method: {}; use SID_AXIS 10 (mixer roll), 11 (mixer pitch) or 12 (mixer yaw), which add the chirp to the moment command",
                 sid_axis_name(ax),
                 why_not_usable(ax)
@@ -700,12 +779,12 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
             source: format!("SIDS axis {ax} ({}), MODE 25, SIDD", sid_axis_name(ax)),
         };
         if axis.is_some() {
-            out.markers.push(marker);
+            markers.push(marker);
         } else {
-            out.yaw_markers.push(marker);
+            yaw_markers.push(marker);
         }
         if run.samples.is_empty() {
-            out.notes.push(format!(
+            notes.push(format!(
                 "SystemID run {span} on SID_AXIS {ax} has no SIDD records: the excitation signal is missing (use the command as instrument)"
             ));
             continue;
@@ -713,14 +792,18 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
         let dst = &mut exc[slot];
         let first = run.samples.t.first().copied().unwrap_or(start);
         if dst.t.last().is_some_and(|&l| l >= first) {
-            out.notes.push(format!(
+            notes.push(format!(
                 "SystemID run {span} overlaps the previous {} run; its samples are skipped",
                 axis.map_or("yaw", Axis::name)
             ));
             continue;
         }
-        dst.t.extend_from_slice(&run.samples.t);
-        dst.y.extend_from_slice(&run.samples.y);
+        if dst.is_empty() {
+            *dst = run.samples;
+        } else {
+            dst.t.extend_from_slice(&run.samples.t);
+            dst.y.extend_from_slice(&run.samples.y);
+        }
         // The chirp ends with the run: zero from the mode change, or from the first command
         // sample after the last SIDD.
         let next_cmd = cmd_t.get(cmd_t.partition_point(|&x| x <= end)).copied();
@@ -729,26 +812,35 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
             dst.push(z, 0.0);
         }
     }
+    let t0 = cmd_t.first().copied();
     if usable > 0 {
-        let t0 = cmd_t.first().copied();
         let chans = [Channel::RollExc, Channel::PitchExc, Channel::YawExc];
         for (c, s) in chans.into_iter().zip(exc) {
             // a yaw excitation only when a yaw run gave samples; roll/pitch only when one of
             // theirs was usable
-            if (c.is_yaw() && s.is_empty()) || (!c.is_yaw() && out.markers.is_empty()) {
+            if (c.is_yaw() && s.is_empty()) || (!c.is_yaw() && markers.is_empty()) {
                 continue;
             }
-            let mut series = Series::default();
-            let first = s.t.first().copied();
-            match (t0, first) {
-                (Some(t0), Some(f)) if t0 < f => series.push(t0, 0.0),
-                (Some(t0), None) => series.push(t0, 0.0),
-                _ => {}
-            }
-            series.t.extend_from_slice(&s.t);
-            series.y.extend_from_slice(&s.y);
+            let lead = match (t0, s.t.first()) {
+                (Some(t0), Some(&f)) if t0 < f => Some(t0),
+                (Some(t0), None) => Some(t0),
+                _ => None,
+            };
+            let series = match lead {
+                None => s,
+                Some(t0) => {
+                    let mut series = Series {
+                        t: Vec::with_capacity(s.len() + 1),
+                        y: Vec::with_capacity(s.len() + 1),
+                    };
+                    series.push(t0, 0.0);
+                    series.t.extend_from_slice(&s.t);
+                    series.y.extend_from_slice(&s.y);
+                    series
+                }
+            };
             if !series.is_empty() {
-                out.raw.series[c.index()] = Some(series);
+                raw.series[c.index()] = Some(series);
             }
         }
     }

@@ -23,7 +23,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use self::format::{
-    builtin_multiplier, builtin_unit, clean_multiplier, raw_number, raw_text, MessageFormat,
+    builtin_multiplier, builtin_unit, clean_multiplier, raw_number, raw_text, MessageFormat, Step,
     FMT_TYPE, HEAD1, HEAD2, HEADER_LEN,
 };
 use super::ardupilot::{ArdupilotMapper, Message};
@@ -33,6 +33,8 @@ use crate::warning::{details, Warning};
 const FORMAT: &str = "DataFlash";
 /// At most this many detailed warnings of one kind; the rest are counted.
 const MAX_DETAILED: usize = 8;
+/// The most fields the mapping reads from one message (`RATE`'s nine).
+const MAX_FIELDS: usize = 9;
 
 /// What the reader does with a message type beyond counting it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -54,13 +56,16 @@ struct TypeState {
     handler: Handler,
     /// For mapped types: field index of each of `Message::fields()`.
     picks: Vec<Option<usize>>,
-    /// Cached scale of every field (None: to be recomputed).
-    scales: Option<Vec<f64>>,
+    /// For mapped types: how to decode each of `picks`, with its scale, resolved once the
+    /// record's units and multipliers are known (None: to be resolved again).
+    steps: Option<Vec<Option<Step>>>,
 }
 
 /// Everything gathered while walking the records.
 struct Walk {
     types: Vec<Option<TypeState>>,
+    /// Record length of each type id, 0 where the type is not defined.
+    lengths: [usize; 256],
     /// FMTU MultIds per type id.
     fmtu_mults: Vec<Option<Vec<u8>>>,
     /// FMTU UnitIds per type id.
@@ -83,7 +88,6 @@ struct Walk {
     first_garbage: Option<(u64, u64)>,
     records: u64,
     bad_fmt: usize,
-    values: Vec<Option<f64>>,
 }
 
 fn fmtu_applies(ids: &[u8], i: usize) -> Option<u8> {
@@ -94,6 +98,7 @@ impl Walk {
     fn new() -> Walk {
         let mut w = Walk {
             types: (0..256).map(|_| None).collect(),
+            lengths: [0; 256],
             fmtu_mults: vec![None; 256],
             fmtu_units: vec![None; 256],
             mults: [None; 256],
@@ -112,7 +117,6 @@ impl Walk {
             first_garbage: None,
             records: 0,
             bad_fmt: 0,
-            values: Vec::new(),
         };
         w.define(MessageFormat::fmt());
         w
@@ -164,13 +168,16 @@ impl Walk {
             }
         }
         let id = usize::from(fmt.type_id);
+        if let Some(l) = self.lengths.get_mut(id) {
+            *l = fmt.length;
+        }
         if let Some(slot) = self.types.get_mut(id) {
             *slot = Some(TypeState {
                 fmt,
                 stream,
                 handler,
                 picks,
-                scales: None,
+                steps: None,
             });
         }
     }
@@ -179,25 +186,22 @@ impl Walk {
         for (i, t) in self.types.iter_mut().enumerate() {
             if only.is_none_or(|o| o == i) {
                 if let Some(t) = t.as_mut() {
-                    t.scales = None;
+                    t.steps = None;
                 }
             }
         }
     }
 
-    /// Makes sure the scales of type `id` are computed: MULT where FMTU exists, else the format
+    /// The scale of every field of type `id`: MULT where FMTU exists, else the format
     /// characters; for the fields the mapping reads, also the unit: a field FMTU labels in rad
     /// or rad/s where the mapping takes deg or deg/s is converted, any other unexpected label
     /// is reported once.
-    fn ensure_scales(&mut self, id: usize) {
+    fn scales(&mut self, id: usize) -> Vec<f64> {
         let Some(Some(t)) = self.types.get(id) else {
-            return;
+            return Vec::new();
         };
-        if t.scales.is_some() {
-            return;
-        }
         let fmtu = self.fmtu_mults.get(id).and_then(|m| m.as_ref());
-        let s: Vec<f64> = t
+        let mut s: Vec<f64> = t
             .fmt
             .fields
             .iter()
@@ -210,7 +214,6 @@ impl Walk {
                 None => f.ty.fixed_scale(),
             })
             .collect();
-        let mut s = s;
         let mut notes = Vec::new();
         if let (Handler::Mapped(msg), Some(Some(unit_ids))) = (t.handler, self.fmtu_units.get(id)) {
             for (j, pick) in t.picks.iter().enumerate() {
@@ -257,19 +260,28 @@ impl Walk {
                 });
             }
         }
-        if let Some(Some(t)) = self.types.get_mut(id) {
-            t.scales = Some(s);
-        }
+        s
     }
 
-    #[cfg(test)]
-    fn scales(&mut self, id: usize) -> Vec<f64> {
-        self.ensure_scales(id);
-        self.types
-            .get(id)
-            .and_then(|t| t.as_ref())
-            .and_then(|t| t.scales.clone())
-            .unwrap_or_default()
+    /// Makes sure the decode steps of mapped type `id` are resolved from its fields and
+    /// [`Walk::scales`].
+    fn ensure_steps(&mut self, id: usize) {
+        if !matches!(self.types.get(id), Some(Some(t)) if t.steps.is_none()) {
+            return;
+        }
+        let scales = self.scales(id);
+        if let Some(Some(t)) = self.types.get_mut(id) {
+            let fields = &t.fmt.fields;
+            let step = |i: usize| {
+                let f = fields.get(i)?;
+                Some(Step {
+                    offset: f.offset,
+                    read: f.ty.read()?,
+                    scale: scales.get(i).copied().unwrap_or(1.0),
+                })
+            };
+            t.steps = Some(t.picks.iter().map(|p| p.and_then(step)).collect());
+        }
     }
 
     /// Handles one complete record of known type `id`.
@@ -360,23 +372,19 @@ impl Walk {
                 if !self.mapper.wants(msg) {
                     return;
                 }
-                self.ensure_scales(id);
-                let Some(Some(t)) = self.types.get(id) else {
+                self.ensure_steps(id);
+                let Some(Some(TypeState {
+                    steps: Some(steps), ..
+                })) = self.types.get(id)
+                else {
                     return;
                 };
-                let scales = t.scales.as_deref().unwrap_or(&[]);
-                self.values.clear();
-                for pick in &t.picks {
-                    let v = pick.and_then(|i| {
-                        let f = t.fmt.fields.get(i)?;
-                        Some(
-                            raw_number(f.ty, rec, f.offset)?
-                                * scales.get(i).copied().unwrap_or(1.0),
-                        )
-                    });
-                    self.values.push(v);
+                // decoded in one tight loop, then handed over by index
+                let mut values = [None; MAX_FIELDS];
+                for (v, s) in values.iter_mut().zip(steps) {
+                    *v = s.and_then(|s| s.value(rec));
                 }
-                self.mapper.push(msg, ts, &self.values);
+                (self.mapper).push_with(msg, ts, |i| values.get(i).copied().flatten());
             }
         }
     }
@@ -442,11 +450,9 @@ impl Walk {
         }
     }
 
+    #[inline]
     fn length_of(&self, id: u8) -> Option<usize> {
-        self.types
-            .get(usize::from(id))?
-            .as_ref()
-            .map(|t| t.fmt.length)
+        Some(self.lengths[usize::from(id)]).filter(|&l| l > 0)
     }
 
     /// True when a record of a known type starts at `pos` and is followed by another record
@@ -520,6 +526,9 @@ fn read_bytes_with(
         ));
     }
     let mut w = Walk::new();
+    for (msg, n) in count_mapped(data) {
+        w.mapper.reserve(msg, n);
+    }
     let truncated = walk(&mut w, data, progress);
     if w.records == 0 {
         return Err(corrupt(
@@ -528,6 +537,47 @@ fn read_bytes_with(
         ));
     }
     Ok(w.into_log_data(truncated))
+}
+
+/// A first walk over the record headers only: how many records of each mapped message the
+/// file holds, so that the series they feed are sized once. It follows the lengths the FMT
+/// records give and stops at the first header that does not match (the real walk resyncs
+/// there; a short count only means the series grow past it).
+fn count_mapped(data: &[u8]) -> Vec<(Message, usize)> {
+    let mut len = [0usize; 256];
+    let mut msg: [Option<Message>; 256] = [None; 256];
+    let mut count = [0usize; 256];
+    len[usize::from(FMT_TYPE)] = format::FMT_LEN;
+    let mut pos = 0usize;
+    while let Some(&[h1, h2, id]) = data.get(pos..pos + HEADER_LEN) {
+        let l = len[usize::from(id)];
+        if h1 != HEAD1 || h2 != HEAD2 || l == 0 || data.len() - pos < l {
+            break;
+        }
+        if id == FMT_TYPE {
+            if let (Some(&t), Some(&tl), Some(name)) = (
+                data.get(pos + 3),
+                data.get(pos + 4),
+                data.get(pos + 5..pos + 9),
+            ) {
+                if t != FMT_TYPE && usize::from(tl) >= HEADER_LEN {
+                    len[usize::from(t)] = usize::from(tl);
+                    msg[usize::from(t)] = Message::from_name(&format::text(name));
+                }
+            }
+        }
+        count[usize::from(id)] += 1;
+        pos += l;
+    }
+    let mut out: Vec<(Message, usize)> = Vec::new();
+    for (m, n) in msg.into_iter().zip(count) {
+        let Some(m) = m else { continue };
+        match out.iter_mut().find(|(o, _)| *o == m) {
+            Some(e) => e.1 += n,
+            None => out.push((m, n)),
+        }
+    }
+    out
 }
 
 /// Walks the records of `data` once, handing each complete record to `w`; returns why the
@@ -891,6 +941,17 @@ mod tests {
             .iter()
             .map(ToString::to_string)
             .any(|w| w.starts_with("ATT record(s) have no TimeUS")));
+    }
+
+    #[test]
+    fn every_mapped_message_fits_the_decode_buffer() {
+        let names = [
+            "ATT", "ANG", "RATE", "SIDD", "SIDS", "MODE", "PIDR", "PIDP", "PIDY", "EV", "ARM",
+        ];
+        for name in names {
+            let m = Message::from_name(name).unwrap();
+            assert!(m.fields().len() <= MAX_FIELDS, "{name}");
+        }
     }
 
     #[test]

@@ -360,6 +360,9 @@ pub struct FrameReader<'a> {
     window: WindowCrc,
     /// The last run of one byte value measured by [`FrameReader::past_run`]: (value, end).
     run: (u8, usize),
+    /// Accept a frame of a known id at an expected position without its CRC: only for a file
+    /// another reader has found to be one unbroken chain of valid frames ([`read_bytes`]).
+    trust_crc: bool,
 }
 
 /// Bytes that decide whether a record starts at a position: the longest record (signed
@@ -379,7 +382,24 @@ impl<'a> FrameReader<'a> {
             dialect: Dialect::new(),
             window: WindowCrc::new(),
             run: (0, 0),
+            trust_crc: false,
         }
+    }
+
+    /// A reader that takes the CRC of every frame of a known id at an expected position as
+    /// right (see `trust_crc`): the frames of [`FrameReader::new`] on a clean file.
+    fn trusting(buf: &'a [u8]) -> FrameReader<'a> {
+        FrameReader {
+            trust_crc: true,
+            ..FrameReader::new(buf)
+        }
+    }
+
+    /// True when the frames are one unbroken chain from the first byte to the last: no bad
+    /// CRC, no byte passed over, no cut record (so a trusting reader gives the same frames).
+    fn clean(&self) -> bool {
+        let s = &self.stats;
+        s.bad_crc == 0 && s.skipped_bytes == 0 && s.cut.is_none() && self.pos >= self.buf.len()
     }
 
     /// What the framing has noticed so far.
@@ -463,6 +483,7 @@ impl<'a> FrameReader<'a> {
             }
         };
         let name = match self.dialect.info(msgid) {
+            Some((_, name)) if self.trust_crc && self.in_sync => Some(name),
             Some((extra, name)) => {
                 if crc_accumulate(partial(self)?, extra) != stored {
                     if self.in_sync {
@@ -598,13 +619,36 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
     if bytes.is_empty() {
         return Err(corrupt(0, "the file is empty".into()));
     }
+    let (taken, stats) = take_checked(bytes, opts).unwrap_or_else(|| take_one_thread(bytes, opts));
+    log_data(bytes, path, opts, taken, &stats)
+}
+
+/// Every frame taken on this thread, each CRC checked.
+fn take_one_thread(bytes: &[u8], opts: &ReadOptions) -> (Taken, FrameStats) {
     let mut frames = FrameReader::new(bytes);
+    let taken = take_frames(&mut frames, opts, None);
+    (taken, frames.stats().clone())
+}
+
+/// The read's result from what the pass over the frames gave.
+fn log_data(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+    taken: Taken,
+    stats: &FrameStats,
+) -> Result<LogData, LogError> {
+    let corrupt = |offset: usize, message: String| LogError::Corrupt {
+        path: path.to_path_buf(),
+        format: "tlog",
+        offset: offset as u64,
+        message,
+    };
     let Taken {
         counts,
         mapper,
         undecodable,
-    } = take_frames(&mut frames, opts);
-    let stats = frames.stats().clone();
+    } = taken;
     if stats.frames == 0 {
         return Err(corrupt(
             stats.first_skip.unwrap_or(0),
@@ -621,7 +665,7 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
             message,
         })?;
     let streams = streams_of(&counts, &vehicle);
-    let warnings = read_warnings(&stats, &undecodable, &counts, &vehicle);
+    let warnings = read_warnings(stats, &undecodable, &counts, &vehicle);
     let sources = vehicle
         .sources
         .map(|s| s.map(|src| format!("{}.{}", src.message, src.field)));
@@ -645,8 +689,46 @@ struct Taken {
     undecodable: BTreeMap<&'static str, u64>,
 }
 
-/// Counts every frame by id and hands the wanted ones (of the system asked for) to the mapper.
-fn take_frames(frames: &mut FrameReader<'_>, opts: &ReadOptions) -> Taken {
+/// Files smaller than this are read on one thread (a second one costs more than it saves).
+const CHECKED_MIN_BYTES: usize = 1 << 20;
+
+/// The frames taken on this thread without their CRCs while a second thread checks them all:
+/// when the check finds the file one unbroken chain of valid frames, what was taken is what
+/// [`FrameReader::new`] gives, and it is returned; otherwise (or on one thread, or for a small
+/// file) `None`, and the caller reads the file again with the CRCs. The check stops the
+/// taking early when it fails.
+fn take_checked(bytes: &[u8], opts: &ReadOptions) -> Option<(Taken, FrameStats)> {
+    if crate::parallel::threads() < 2 || bytes.len() < CHECKED_MIN_BYTES {
+        return None;
+    }
+    take_checked_now(bytes, opts)
+}
+
+/// [`take_checked`] whatever the file's size and the thread count.
+fn take_checked_now(bytes: &[u8], opts: &ReadOptions) -> Option<(Taken, FrameStats)> {
+    let failed = std::sync::atomic::AtomicBool::new(false);
+    std::thread::scope(|sc| {
+        let check = sc.spawn(|| {
+            let mut r = FrameReader::new(bytes);
+            r.by_ref().for_each(drop);
+            let clean = r.clean();
+            failed.store(!clean, std::sync::atomic::Ordering::Relaxed);
+            clean
+        });
+        let mut frames = FrameReader::trusting(bytes);
+        let taken = take_frames(&mut frames, opts, Some(&failed));
+        let clean = check.join().unwrap_or(false) && frames.clean();
+        clean.then(|| (taken, frames.stats().clone()))
+    })
+}
+
+/// Counts every frame by id and hands the wanted ones (of the system asked for) to the mapper;
+/// stops early once `stop` is set.
+fn take_frames(
+    frames: &mut FrameReader<'_>,
+    opts: &ReadOptions,
+    stop: Option<&std::sync::atomic::AtomicBool>,
+) -> Taken {
     let mut dense: Vec<Option<Count>> = vec![None; 1024];
     let mut wide: HashMap<u32, Count> = HashMap::new();
     let mut mapper = MavlinkMapper::new(opts.sysid);
@@ -655,6 +737,9 @@ fn take_frames(frames: &mut FrameReader<'_>, opts: &ReadOptions) -> Taken {
         if n.is_multiple_of(8192) {
             if let Some(p) = &opts.progress {
                 p.set(f.offset as u64);
+            }
+            if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed)) {
+                break;
             }
         }
         let fresh = Count {
@@ -983,6 +1068,49 @@ pub fn write<W: Write>(s: &Signals, out: W) -> std::io::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The read as one thread makes it, and as the checked pass makes it (None when the check
+    /// refuses the file), both as their Debug text.
+    fn both_reads(bytes: &[u8]) -> (String, Option<String>) {
+        let (path, opts) = (Path::new("t.tlog"), ReadOptions::default());
+        let (taken, stats) = take_one_thread(bytes, &opts);
+        let one = format!("{:?}", log_data(bytes, path, &opts, taken, &stats));
+        let checked = take_checked_now(bytes, &opts)
+            .map(|(taken, stats)| format!("{:?}", log_data(bytes, path, &opts, taken, &stats)));
+        (one, checked)
+    }
+
+    #[test]
+    fn the_checked_pass_gives_the_one_thread_read_or_refuses() {
+        let mut s = Signals::zeros(6000, 0.004, 30.0);
+        for c in Channel::ALL {
+            for (k, y) in s.get_mut(c).iter_mut().enumerate() {
+                *y = 0.1 * (k as f64 * 0.01 * (1.0 + c.index() as f64)).sin();
+            }
+        }
+        let mut clean = Vec::new();
+        write(&s, &mut clean).unwrap();
+        assert!(clean.len() > CHECKED_MIN_BYTES);
+        let (one, checked) = both_reads(&clean);
+        assert_eq!(checked.as_deref(), Some(one.as_str()));
+        // a payload byte changed (a bad CRC), a byte inserted (a skip), the end cut, a length
+        // byte changed: refused, so the file is read again with the CRCs
+        let mid = clean.len() / 2;
+        let frame = FrameReader::new(&clean).find(|f| f.offset > mid).unwrap();
+        let at = frame.offset + TIMESTAMP_LEN; // its magic
+        let mut bad_crc = clean.clone();
+        bad_crc[at + 12] ^= 0x40;
+        let mut inserted = clean.clone();
+        inserted.insert(at - TIMESTAMP_LEN, 0x55);
+        let cut = clean[..clean.len() - 3].to_vec();
+        let mut length = clean.clone();
+        length[at + 1] = length[at + 1].wrapping_add(3);
+        for bad in [bad_crc, inserted, cut, length] {
+            let (one, checked) = both_reads(&bad);
+            assert_eq!(checked, None);
+            assert_ne!(Some(one), both_reads(&clean).1);
+        }
+    }
 
     #[test]
     fn crc_matches_the_mavlink_check_value() {
