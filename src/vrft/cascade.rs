@@ -825,7 +825,7 @@ pub struct Prepared<'a> {
     pub(super) ctx: Ctx<'a>,
     pub(super) usable: Vec<Window>,
     pub(super) uses: Vec<WindowUse>,
-    pub(super) memo: super::uncertainty::CovarianceMemo,
+    pub(super) memo: super::uncertainty::Memo,
 }
 
 impl<'a> Prepared<'a> {
@@ -955,9 +955,8 @@ impl<'a> Prepared<'a> {
         Ok(mimo_inner_gains(&fit))
     }
 
-    fn inner_mimo_blocks(&self, mi: &ReferenceModel) -> Vec<Block> {
-        let ctx = &self.ctx;
-        par_map(&self.usable, |w| ctx.inner_block(w, &Axis::BOTH, mi))
+    fn inner_mimo_blocks(&self, mi: &ReferenceModel) -> std::sync::Arc<Vec<Block>> {
+        self.inner_blocks(mi, &Axis::BOTH)
     }
 
     /// The inner loop for `mi` with every diagonal gain ≥ 0 (METHOD §13): an active set on the
@@ -1025,11 +1024,10 @@ impl<'a> Prepared<'a> {
         let mut g = [[0.0f64; 3]; 2];
         let mut loops = Vec::new();
         for ax in Axis::BOTH {
-            let own: Vec<&Window> = self.usable.iter().filter(|w| w.serves(ax)).collect();
-            if own.is_empty() {
+            if !self.usable.iter().any(|w| w.serves(ax)) {
                 return Err(TuneError::NoWindowForAxis { axis: ax.name() });
             }
-            let blocks: Vec<Block> = own.iter().map(|w| ctx.inner_block(w, &[ax], mi)).collect();
+            let blocks = self.inner_blocks(mi, &[ax]);
             let (gains, diag) = ctx.inner_lane(&blocks, ax.name(), constrained)?;
             g[ax.index()] = gains;
             loops.push(diag);
@@ -1856,8 +1854,30 @@ pub(super) fn virtual_rate_setpoint_of(
         return Err(why);
     }
     let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
-    let at = |x: &[f64], k: isize| -> f64 { x[k.max(0) as usize] };
     let mut ri = [vec![0.0; n], vec![0.0; n]];
+    virtual_rate_setpoint_into(u, y, ts, [kp, ki, kd], class, &mut ri)?;
+    Ok(ri)
+}
+
+/// [`virtual_rate_setpoint_of`] into the caller's buffers `ri` (resized to the shortest of
+/// `u` and `y`), without the stability check: the same numbers, no allocation once the
+/// buffers are large enough.
+///
+/// # Errors
+/// When the inner gain matrix is singular.
+pub(super) fn virtual_rate_setpoint_into(
+    u: [&[f64]; 2],
+    y: [&[f64]; 2],
+    ts: f64,
+    [kp, ki, kd]: [&Mat2; 3],
+    class: ControllerClass,
+    ri: &mut [Vec<f64>; 2],
+) -> Result<(), String> {
+    let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
+    let at = |x: &[f64], k: isize| -> f64 { x[k.max(0) as usize] };
+    for r in ri.iter_mut() {
+        r.resize(n, 0.0);
+    }
     let mut e1 = nalgebra::Vector2::<f64>::zeros();
     let mut e2 = nalgebra::Vector2::<f64>::zeros();
     let (a, extra) = match class {
@@ -1887,7 +1907,7 @@ pub(super) fn virtual_rate_setpoint_of(
         e2 = e1;
         e1 = e;
     }
-    Ok(ri)
+    Ok(())
 }
 
 /// `r_i = M_i⁻¹ y_i` over the whole record, solved backwards through M_i's numerator (offline, so

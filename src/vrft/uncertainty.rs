@@ -9,17 +9,22 @@
 //! gain in one Newey-West sum (the inner and outer equations of a window share their time
 //! instants).
 
+use std::sync::Arc;
+
 use nalgebra::{DMatrix, Matrix2};
 
 use super::cascade::{
-    inner_mimo_name, outer_mimo_name, par_map, virtual_rate_setpoint, CrossTerms, Initial,
-    InnerFit, Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
+    inner_mimo_name, inverse_unstable, outer_mimo_name, par_map, virtual_rate_setpoint,
+    virtual_rate_setpoint_into, CrossTerms, Initial, InnerFit, Instrument, Mode, OuterFit,
+    Prepared, TuneError, TuneResult,
 };
 use super::controller::Mat2;
-use super::intervals::{covariance, CrossTermChoice, GainIntervals, IntervalFit, Z95};
+use super::intervals::{
+    columns, covariance, covariance_of, CrossTermChoice, GainIntervals, IntervalFit, Z95,
+};
 use super::reference::ReferenceModel;
-use super::solver::{influence, Block, SolveError};
-use crate::signals::Axis;
+use super::solver::{influence, solve_iv_theta, solve_ols_theta, Block, SolveError};
+use crate::signals::{Axis, Channel};
 use crate::window::Window;
 
 /// θ indices of the cross terms of the MIMO inner θ = [vec K_P; vec K_I; vec K_D].
@@ -47,6 +52,16 @@ struct GroupCovariance {
     outer_given_inner: Option<(DMatrix<f64>, Vec<usize>)>,
     bandwidth: usize,
     equations: usize,
+}
+
+/// Why a perturbed inner loop gives no outer fit.
+fn perturbed(why: String) -> SolveError {
+    SolveError::RankDeficient {
+        rank: 0,
+        params: 16,
+        condition: f64::INFINITY,
+        hint: format!("a perturbed inner loop: {why}"),
+    }
 }
 
 /// The 16 gains as a vector.
@@ -87,26 +102,87 @@ fn free_entries(theta: &DMatrix<f64>, fixed: &[bool]) -> Vec<f64> {
         .collect()
 }
 
-/// The last group covariance a [`Prepared`] computed, with the description of everything it
-/// was computed from besides the record and options the `Prepared` holds (a tuning asks for the
-/// same one twice: the outer cross-term test, then the intervals of the pair it keeps).
+/// What a [`Prepared`] keeps of the work one tuning asks for more than once, each with the
+/// description of everything it was computed from besides the record and options the
+/// `Prepared` holds: the inner blocks of the last reference models (the fit, the cross-term
+/// test and the intervals filter the same windows by the same M_i), the last inner influence
+/// rows (the inner cross-term test and the outer intervals of the pair it keeps), and the last
+/// group covariance (the outer cross-term test, then the intervals of the pair it keeps).
 #[derive(Default)]
-pub(super) struct CovarianceMemo(std::sync::Mutex<Option<(String, GroupCovariance)>>);
+pub(super) struct Memo {
+    covariance: Kept<String, GroupCovariance>,
+    inner_blocks: Kept<(ReferenceModel, Vec<Axis>), Arc<Vec<Block>>>,
+    influence: Kept<String, Arc<DMatrix<f64>>>,
+}
 
-impl CovarianceMemo {
-    /// The kept covariance, if it was computed from `what`.
-    fn get(&self, what: &str) -> Option<GroupCovariance> {
-        let last = self.0.lock().ok()?;
-        last.as_ref()
-            .filter(|(w, _)| w == what)
-            .map(|(_, gc)| gc.clone())
+/// The last [`KEPT`] values computed, each with its key, behind a lock (a `Prepared` is shared
+/// by the threads of the choice); a value is cloned out (an `Arc` or a small matrix).
+struct Kept<K, V>(std::sync::Mutex<Vec<(K, V)>>);
+
+/// Values a [`Kept`] holds: SISO asks for roll's and pitch's in turn.
+const KEPT: usize = 2;
+
+impl<K, V> Default for Kept<K, V> {
+    fn default() -> Self {
+        Kept(std::sync::Mutex::new(Vec::new()))
+    }
+}
+
+impl<K: PartialEq, V: Clone> Kept<K, V> {
+    /// The kept value of `key`, or `make()` (then kept in place of the oldest).
+    fn get_or(&self, key: K, make: impl FnOnce() -> V) -> V {
+        if let Some(v) = self.find(&key) {
+            return v;
+        }
+        let v = make();
+        self.put(key, v.clone());
+        v
     }
 
-    /// Keeps `gc`, computed from `what`, in place of the one before.
-    fn put(&self, what: String, gc: GroupCovariance) {
-        if let Ok(mut last) = self.0.lock() {
-            *last = Some((what, gc));
+    /// [`Kept::get_or`] for a computation that may fail (a failure is not kept).
+    fn get_or_try<E>(&self, key: K, make: impl FnOnce() -> Result<V, E>) -> Result<V, E> {
+        if let Some(v) = self.find(&key) {
+            return Ok(v);
         }
+        let v = make()?;
+        self.put(key, v.clone());
+        Ok(v)
+    }
+
+    fn find(&self, key: &K) -> Option<V> {
+        let kept = self.0.lock().ok()?;
+        kept.iter().find(|(k, _)| k == key).map(|(_, v)| v.clone())
+    }
+
+    fn put(&self, key: K, v: V) {
+        if let Ok(mut kept) = self.0.lock() {
+            if kept.len() >= KEPT {
+                kept.remove(0);
+            }
+            kept.push((key, v));
+        }
+    }
+}
+
+impl Prepared<'_> {
+    /// The inner blocks of the windows serving `axes` (all the usable ones for both axes) for
+    /// the reference model `mi`, built once and kept.
+    pub(super) fn inner_blocks(&self, mi: &ReferenceModel, axes: &[Axis]) -> Arc<Vec<Block>> {
+        let ctx = &self.ctx;
+        self.memo
+            .inner_blocks
+            .get_or((mi.clone(), axes.to_vec()), || {
+                let own: Vec<Window> = match axes {
+                    [ax] => self
+                        .usable
+                        .iter()
+                        .filter(|w| w.serves(*ax))
+                        .cloned()
+                        .collect(),
+                    _ => self.usable.clone(),
+                };
+                Arc::new(par_map(&own, |w| ctx.inner_block(w, axes, mi)))
+            })
     }
 }
 
@@ -174,49 +250,78 @@ impl Prepared<'_> {
     fn perturbed_setpoint(&self, g: &[f64; 16]) -> Result<[Vec<f64>; 2], SolveError> {
         let ctx = &self.ctx;
         let (p, i, d) = (matrix(g, 0), matrix(g, 1), matrix(g, 2));
-        virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(|why| {
-            SolveError::RankDeficient {
-                rank: 0,
-                params: 16,
-                condition: f64::INFINITY,
-                hint: format!("a perturbed inner loop: {why}"),
-            }
-        })
+        virtual_rate_setpoint(ctx.s, &p, &i, &d, ctx.opts.controller).map_err(perturbed)
     }
 
-    /// `blocks` (a group's outer blocks) moved onto the virtual rate set-point of the gains `g`:
-    /// only what depends on it is filtered again, the target M_o r_i (and, for the `input`
+    /// [`Prepared::perturbed_setpoint`] into `ri`, up to the last sample of the group's windows
+    /// (the recursion runs forward from the first sample, so those samples are the same).
+    fn perturbed_setpoint_into(
+        &self,
+        grp: &Group,
+        g: &[f64; 16],
+        ri: &mut [Vec<f64>; 2],
+    ) -> Result<(), SolveError> {
+        let (s, class) = (self.ctx.s, self.ctx.opts.controller);
+        let (p, i, d) = (matrix(g, 0), matrix(g, 1), matrix(g, 2));
+        if let Some(why) = inverse_unstable(&p, &i, &d, s.ts, class) {
+            return Err(perturbed(why));
+        }
+        let end = grp.windows.iter().map(|w| w.last + 1).max().unwrap_or(0);
+        let u = [Channel::RollCmd, Channel::PitchCmd].map(|c| &s.get(c)[..end]);
+        let y = [Channel::RollRate, Channel::PitchRate].map(|c| &s.get(c)[..end]);
+        virtual_rate_setpoint_into(u, y, s.ts, [&p, &i, &d], class, ri).map_err(perturbed)
+    }
+
+    /// `blocks` (a group's outer blocks) moved onto the virtual rate set-point `ri`: only what
+    /// depends on it is filtered again, in place, the target M_o r_i (and, for the `input`
     /// instrument, the instrument); the angle terms and any other instrument are left as they
     /// are, so the blocks are those [`Prepared::outer_blocks`] builds, bit for bit.
     fn move_outer_blocks(
         &self,
         grp: &Group,
-        g: &[f64; 16],
+        ri: &[Vec<f64>; 2],
         mo: &ReferenceModel,
         blocks: &mut [Block],
-    ) -> Result<(), SolveError> {
+    ) {
         let ctx = &self.ctx;
-        let ri = self.perturbed_setpoint(g)?;
         let (steady, lag) = (ctx.opts.initial == Initial::Steady, ctx.opts.lag);
         for (w, b) in grp.windows.iter().zip(blocks.iter_mut()) {
             let r = w.first..w.last + 1;
             let raw: Vec<&[f64]> = grp.axes.iter().map(|a| &ri[a.index()][r.clone()]).collect();
-            let targets = mo.filter_many_prefixed(&raw, steady, lag);
-            for (i, mut target) in targets.into_iter().enumerate() {
-                if ctx.opts.instrument == Instrument::Input {
-                    b.s[i].copy_from_slice(&target);
+            if ctx.opts.instrument == Instrument::Input {
+                let mut outs: Vec<&mut [f64]> = b.s.iter_mut().map(|v| v.as_mut_slice()).collect();
+                mo.filter_many_into(&raw, steady, &mut outs);
+                for (y, s) in b.y.iter_mut().zip(&b.s) {
+                    y.copy_from_slice(&s[lag..]);
                 }
-                target.drain(..lag);
-                b.y[i] = target;
+            } else {
+                let mut outs: Vec<&mut [f64]> = b.y.iter_mut().map(|v| v.as_mut_slice()).collect();
+                mo.filter_many_into(&raw, steady, &mut outs);
             }
         }
-        Ok(())
+    }
+
+    /// Θ of the outer fit on `blocks` with the mask `fixed` ([`Ctx::fit`]'s Θ, bit for bit,
+    /// without its residual RMS).
+    fn outer_theta(
+        &self,
+        blocks: &[Block],
+        m: usize,
+        fixed: &[bool],
+    ) -> Result<DMatrix<f64>, SolveError> {
+        let o = self.ctx.opts;
+        let names = |k: usize| format!("K_P^O θ[{k}]");
+        match o.instrument {
+            Instrument::None => solve_ols_theta(blocks, (m, m), &names, fixed),
+            _ => solve_iv_theta(blocks, (m, m), (o.lag, o.weight), &names, fixed),
+        }
     }
 
     /// J = ∂θ̂_O,F/∂θ_I,F by forward differences of the whole outer fit (virtual rate
     /// set-point, filtering, masked fit), one inner gain at a time, from the unperturbed outer
     /// blocks `base`; the gains in contiguous shares over [`crate::parallel::threads`] threads,
-    /// each share on its own copy of the blocks (each column depends only on its gain).
+    /// each share on its own copy of the blocks and set-point buffers (each column depends only
+    /// on its gain).
     fn outer_sensitivity(
         &self,
         grp: &Group,
@@ -227,7 +332,8 @@ impl Prepared<'_> {
     ) -> Result<DMatrix<f64>, SolveError> {
         let m = grp.axes.len();
         let theta0 = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
-        let column = |k: usize, blocks: &mut Vec<Block>| -> Result<Vec<f64>, SolveError> {
+        type Scratch = (Vec<Block>, [Vec<f64>; 2]);
+        let column = |k: usize, (blocks, ri): &mut Scratch| -> Result<Vec<f64>, SolveError> {
             let gi = grp.inner_index[k];
             // a step relative to the larger of the gain and its matrix's diagonal
             let c = gi / 4;
@@ -235,10 +341,10 @@ impl Prepared<'_> {
             let step = 1e-6 * scale.max(1e-12);
             let mut gp = *g;
             gp[gi] += step;
-            self.move_outer_blocks(grp, &gp, mo, blocks)?;
-            let names = |k: usize| format!("K_P^O θ[{k}]");
-            let fit = self.ctx.fit(blocks, (m, m), &names, outer_fixed)?;
-            let col = free_entries(&fit.theta, outer_fixed);
+            self.perturbed_setpoint_into(grp, &gp, ri)?;
+            self.move_outer_blocks(grp, ri, mo, blocks);
+            let theta = self.outer_theta(blocks, m, outer_fixed)?;
+            let col = free_entries(&theta, outer_fixed);
             Ok(col
                 .iter()
                 .zip(&theta0)
@@ -251,9 +357,9 @@ impl Prepared<'_> {
             .max(1);
         let shares: Vec<&[usize]> = inner_free.chunks(share).collect();
         let columns = crate::parallel::map(&shares, |ks| {
-            let mut blocks = base.to_vec();
+            let mut scratch: Scratch = (base.to_vec(), [Vec::new(), Vec::new()]);
             ks.iter()
-                .map(|&k| column(k, &mut blocks))
+                .map(|&k| column(k, &mut scratch))
                 .collect::<Vec<_>>()
         });
         let mut j = DMatrix::zeros(theta0.len(), inner_free.len());
@@ -302,12 +408,9 @@ impl Prepared<'_> {
                 mo
             )
         );
-        if let Some(gc) = self.memo.get(&what) {
-            return Ok(gc);
-        }
-        let gc = self.group_covariance_of(grp, g, (inner, outer_fixed), mo)?;
-        self.memo.put(what, gc.clone());
-        Ok(gc)
+        self.memo.covariance.get_or_try(what, || {
+            self.group_covariance_of(grp, g, (inner, outer_fixed), mo)
+        })
     }
 
     /// [`Prepared::group_covariance`], computed.
@@ -322,7 +425,7 @@ impl Prepared<'_> {
         let m = grp.axes.len();
         let held = ctx.opts.fixed_inner.is_some();
         let mi = &inner.model;
-        let inner_blocks: Vec<Block> = par_map(&grp.windows, |w| ctx.inner_block(w, &grp.axes, mi));
+        let inner_blocks = self.inner_blocks(mi, &grp.axes);
         let segs = segments(&inner_blocks);
         let n: usize = segs.iter().sum();
         // the inner mask in this group's θ order
@@ -339,10 +442,15 @@ impl Prepared<'_> {
                 .collect()
         };
         let h_i = if held {
-            DMatrix::zeros(n, 0)
+            Arc::new(DMatrix::zeros(n, 0))
         } else {
             let th = theta_of(g, &grp.inner_index, m);
-            self.influence_of(&inner_blocks, &th, &inner_fixed)?
+            let bits: Vec<u64> = th.iter().map(|v| v.to_bits()).collect();
+            let what = format!("{:?}", (mi, &grp.axes, bits, &inner_fixed));
+            self.memo.influence.get_or_try(what, || {
+                self.influence_of(&inner_blocks, &th, &inner_fixed)
+                    .map(Arc::new)
+            })?
         };
         let mut index: Vec<usize> = inner_free.iter().map(|&k| grp.inner_index[k]).collect();
         let Some(outer_fixed) = outer_fixed else {
@@ -366,21 +474,19 @@ impl Prepared<'_> {
         let total = if h_o.nrows() == h_i.nrows() && !inner_free.is_empty() {
             let j =
                 self.outer_sensitivity(grp, g, &inner_free, outer_fixed, (mo, &outer_blocks))?;
-            &h_o + &h_i * j.transpose()
+            &h_o + &*h_i * j.transpose()
         } else {
             h_o
         };
-        let stacked = if total.nrows() == h_i.nrows() {
-            let mut s = DMatrix::zeros(n, h_i.ncols() + total.ncols());
-            s.columns_mut(0, h_i.ncols()).copy_from(&h_i);
-            s.columns_mut(h_i.ncols(), total.ncols()).copy_from(&total);
+        // the stacked rows [h_i, total] as the columns of both, not copied
+        let mut stacked = columns(&total);
+        if total.nrows() == h_i.nrows() {
+            stacked.splice(0..0, columns(&h_i));
             index.extend(&outer_index);
-            s
         } else {
             index = outer_index.clone();
-            total
-        };
-        let cov = covariance(&stacked, &segs);
+        }
+        let cov = covariance_of(&stacked, total.nrows(), &segs);
         Ok(GroupCovariance {
             bandwidth: cov.bandwidth,
             cov: cov.matrix,
