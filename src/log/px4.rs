@@ -202,10 +202,85 @@ pub struct Px4Mapper {
     release: Option<u32>,
 }
 
-const Q: [&str; 4] = ["q[0]", "q[1]", "q[2]", "q[3]"];
-const Q_D: [&str; 4] = ["q_d[0]", "q_d[1]", "q_d[2]", "q_d[3]"];
+/// The field names of [`Px4Mapper::FIELDS`].
+const N_FIELDS: usize = 34;
+const FIELDS: [&str; N_FIELDS] = [
+    "state",
+    "arming_state",
+    "system_type",
+    "vehicle_type",
+    "is_rotary_wing",
+    "is_vtol",
+    "in_transition_mode",
+    "landed",
+    "q[0]",
+    "q[1]",
+    "q[2]",
+    "q[3]",
+    "q_d[0]",
+    "q_d[1]",
+    "q_d[2]",
+    "q_d[3]",
+    "roll_body",
+    "pitch_body",
+    "rollspeed",
+    "pitchspeed",
+    "xyz[0]",
+    "xyz[1]",
+    "roll",
+    "pitch",
+    "control[0]",
+    "control[1]",
+    "gyro_rad[0]",
+    "gyro_rad[1]",
+    "yaw_body",
+    "yawspeed",
+    "xyz[2]",
+    "yaw",
+    "control[2]",
+    "gyro_rad[2]",
+];
 
-fn get4(field: &dyn Fn(&str) -> Option<f64>, names: &[&str; 4]) -> Option<[f64; 4]> {
+/// Equality of two texts, at compile time.
+const fn same(a: &str, b: &str) -> bool {
+    let (a, b) = (a.as_bytes(), b.as_bytes());
+    if a.len() != b.len() {
+        return false;
+    }
+    let mut i = 0;
+    while i < a.len() {
+        if a[i] != b[i] {
+            return false;
+        }
+        i += 1;
+    }
+    true
+}
+
+/// Index of `name` in [`FIELDS`]; a name not in it fails the build.
+const fn field_index(name: &str) -> usize {
+    let mut i = 0;
+    while i < N_FIELDS {
+        if same(FIELDS[i], name) {
+            return i;
+        }
+        i += 1;
+    }
+    panic!("a field the mapping asks for is missing from FIELDS")
+}
+
+/// The index in [`FIELDS`] of a field name, resolved when the code is built.
+macro_rules! at {
+    ($name:literal) => {
+        const { field_index($name) }
+    };
+}
+
+const Q: [usize; 4] = [at!("q[0]"), at!("q[1]"), at!("q[2]"), at!("q[3]")];
+const Q_D: [usize; 4] = [at!("q_d[0]"), at!("q_d[1]"), at!("q_d[2]"), at!("q_d[3]")];
+
+#[inline(always)]
+fn get4(field: &impl Fn(usize) -> Option<f64>, names: &[usize; 4]) -> Option<[f64; 4]> {
     Some([
         field(names[0])?,
         field(names[1])?,
@@ -306,43 +381,10 @@ impl Px4Mapper {
         Src::of(topic).map(Px4Topic)
     }
 
-    /// Every field name the mapper may ask a message for: a reader may keep only these.
-    pub const FIELDS: [&'static str; 34] = [
-        "state",
-        "arming_state",
-        "system_type",
-        "vehicle_type",
-        "is_rotary_wing",
-        "is_vtol",
-        "in_transition_mode",
-        "landed",
-        "q[0]",
-        "q[1]",
-        "q[2]",
-        "q[3]",
-        "q_d[0]",
-        "q_d[1]",
-        "q_d[2]",
-        "q_d[3]",
-        "roll_body",
-        "pitch_body",
-        "rollspeed",
-        "pitchspeed",
-        "xyz[0]",
-        "xyz[1]",
-        "roll",
-        "pitch",
-        "control[0]",
-        "control[1]",
-        "gyro_rad[0]",
-        "gyro_rad[1]",
-        "yaw_body",
-        "yawspeed",
-        "xyz[2]",
-        "yaw",
-        "control[2]",
-        "gyro_rad[2]",
-    ];
+    /// Every field name the mapper may ask a message for: a reader may keep only these. A
+    /// reader that resolves them once per topic hands [`Px4InstanceMapper::push_fields`] a
+    /// look-up by index into this table.
+    pub const FIELDS: [&'static str; N_FIELDS] = FIELDS;
 
     /// Tells the mapper the firmware's `ver_sw_release` (ULog info message): PX4 1.17 renumbered
     /// the autotune states. Without it the numbering is guessed from the states seen.
@@ -354,7 +396,8 @@ impl Px4Mapper {
     /// knows its message counts up front, such as MCAP from its summary, avoids regrowing them).
     /// The caller bounds `n` by what its input can hold.
     pub fn reserve(&mut self, topic: Px4Topic, n: usize) {
-        for s in &mut self.topics[topic.0 as usize].pair {
+        let d = &mut self.topics[topic.0 as usize];
+        for s in d.pair.iter_mut().chain([&mut d.yaw]) {
             s.t.reserve(n);
             s.y.reserve(n);
         }
@@ -368,82 +411,108 @@ impl Px4Mapper {
         }
     }
 
-    /// [`Px4Mapper::push`] with the topic already resolved. The names asked of `field` are
-    /// literals of this code (a reader may remember its answers by their address).
+    /// [`Px4Mapper::push`] with the topic already resolved. Each message of a topic asks the
+    /// same names in the same order (a reader may remember its answers by call position).
     pub fn push_topic(&mut self, topic: Px4Topic, t_s: f64, field: &dyn Fn(&str) -> Option<f64>) {
+        self.push_fields(topic, t_s, |i| FIELDS.get(i).and_then(|n| field(n)));
+    }
+
+    /// [`Px4Mapper::push_topic`] with each field asked by its index in [`Px4Mapper::FIELDS`]
+    /// (a reader that resolved the fields once reads each straight from its place).
+    #[inline]
+    pub fn push_fields(&mut self, topic: Px4Topic, t_s: f64, field: impl Fn(usize) -> Option<f64>) {
         let src = topic.0;
         let d = &mut self.topics[src as usize];
         d.count += 1;
         match src {
             Src::Attitude => {
-                if let Some(q) = get4(field, &Q) {
+                if let Some(q) = get4(&field, &Q) {
                     let (r, p) = quat_to_roll_pitch(q);
                     d.pair[0].push(t_s, r);
                     d.pair[1].push(t_s, p);
                     push_yaw(&mut d.yaw, t_s, Some(quat_to_yaw(q)));
                 }
-                push2(&mut d.speed, t_s, field("rollspeed"), field("pitchspeed"));
-                push_yaw(&mut d.yaw_speed, t_s, field("yawspeed"));
+                push2(
+                    &mut d.speed,
+                    t_s,
+                    field(at!("rollspeed")),
+                    field(at!("pitchspeed")),
+                );
+                push_yaw(&mut d.yaw_speed, t_s, field(at!("yawspeed")));
             }
             Src::AttitudeSp => {
-                let (r, p, y) = match get4(field, &Q_D) {
+                let (r, p, y) = match get4(&field, &Q_D) {
                     Some(q) => {
                         let (r, p) = quat_to_roll_pitch(q);
                         (Some(r), Some(p), Some(quat_to_yaw(q)))
                     }
                     None => (
-                        field("roll_body"),
-                        field("pitch_body"),
-                        field("yaw_body").map(crate::signals::wrap_pi),
+                        field(at!("roll_body")),
+                        field(at!("pitch_body")),
+                        field(at!("yaw_body")).map(crate::signals::wrap_pi),
                     ),
                 };
                 push2(&mut d.pair, t_s, r, p);
                 push_yaw(&mut d.yaw, t_s, y);
             }
             Src::AngularVelocity | Src::Torque => {
-                push2(&mut d.pair, t_s, field("xyz[0]"), field("xyz[1]"));
-                push_yaw(&mut d.yaw, t_s, field("xyz[2]"));
+                push2(&mut d.pair, t_s, field(at!("xyz[0]")), field(at!("xyz[1]")));
+                push_yaw(&mut d.yaw, t_s, field(at!("xyz[2]")));
             }
             Src::RatesSp | Src::Excitation => {
-                push2(&mut d.pair, t_s, field("roll"), field("pitch"));
-                push_yaw(&mut d.yaw, t_s, field("yaw"));
+                push2(&mut d.pair, t_s, field(at!("roll")), field(at!("pitch")));
+                push_yaw(&mut d.yaw, t_s, field(at!("yaw")));
             }
             Src::ActuatorControls => {
-                push2(&mut d.pair, t_s, field("control[0]"), field("control[1]"));
-                push_yaw(&mut d.yaw, t_s, field("control[2]"));
+                push2(
+                    &mut d.pair,
+                    t_s,
+                    field(at!("control[0]")),
+                    field(at!("control[1]")),
+                );
+                push_yaw(&mut d.yaw, t_s, field(at!("control[2]")));
             }
             Src::SensorCombined => {
-                push2(&mut d.pair, t_s, field("gyro_rad[0]"), field("gyro_rad[1]"));
-                push_yaw(&mut d.yaw, t_s, field("gyro_rad[2]"));
+                push2(
+                    &mut d.pair,
+                    t_s,
+                    field(at!("gyro_rad[0]")),
+                    field(at!("gyro_rad[1]")),
+                );
+                push_yaw(&mut d.yaw, t_s, field(at!("gyro_rad[2]")));
             }
             Src::Status => {
-                if let Some(a) = field("arming_state") {
+                if let Some(a) = field(at!("arming_state")) {
                     d.track.push(t_s, px4_armed(a));
                 }
                 // VEHICLE_TYPE_ROTARY_WING = 1 (newer); is_rotary_wing (older)
-                let rotary = field("vehicle_type")
+                let rotary = field(at!("vehicle_type"))
                     .map(|v| v == 1.0)
-                    .or(field("is_rotary_wing").map(|v| v != 0.0));
+                    .or(field(at!("is_rotary_wing")).map(|v| v != 0.0));
                 if let Some(r) = rotary {
-                    let moving = field("in_transition_mode").is_some_and(|v| v != 0.0);
+                    let moving = field(at!("in_transition_mode")).is_some_and(|v| v != 0.0);
                     d.rotary.push(t_s, r && !moving);
                 }
-                let code = |n: &str| {
+                let code = |n: usize| {
                     field(n)
                         .filter(|v| (0.0..=255.0).contains(v))
                         .map(|v| v as u8)
                 };
-                let vtol = field("is_vtol").is_some_and(|v| v != 0.0);
+                let vtol = field(at!("is_vtol")).is_some_and(|v| v != 0.0);
                 let prev_vtol = d.kind.is_some_and(|k| k.1);
-                d.kind = Some((code("system_type"), vtol || prev_vtol, code("vehicle_type")));
+                d.kind = Some((
+                    code(at!("system_type")),
+                    vtol || prev_vtol,
+                    code(at!("vehicle_type")),
+                ));
             }
             Src::LandDetected => {
-                if let Some(l) = field("landed") {
+                if let Some(l) = field(at!("landed")) {
                     d.track.push(t_s, l == 0.0);
                 }
             }
             Src::Autotune => {
-                if let Some(s) = field("state") {
+                if let Some(s) = field(at!("state")) {
                     if (0.0..=255.0).contains(&s) {
                         let s = s as u8;
                         // keep changes of state only, plus the latest message of the current one
@@ -706,17 +775,15 @@ impl Px4InstanceMapper {
         }
     }
 
-    /// The index of instance `instance`'s mapper, made when it is new.
-    fn instance(&mut self, instance: u8) -> usize {
+    /// The index of instance `instance`'s mapper, made when it is new; it stays the same for
+    /// the mapper's life (a reader may resolve it once per subscription, for
+    /// [`Px4InstanceMapper::push_fields`]).
+    pub fn instance(&mut self, instance: u8) -> usize {
         match self.instances.iter().position(|(k, _)| *k == instance) {
             Some(i) => i,
             None => {
                 self.instances.push((instance, Px4Mapper::default()));
-                self.instances.sort_by_key(|(k, _)| *k);
-                self.instances
-                    .iter()
-                    .position(|(k, _)| *k == instance)
-                    .unwrap_or(0)
+                self.instances.len() - 1
             }
         }
     }
@@ -748,6 +815,20 @@ impl Px4InstanceMapper {
         }
     }
 
+    /// [`Px4Mapper::push_fields`] for the mapper at `index` ([`Px4InstanceMapper::instance`]).
+    #[inline]
+    pub fn push_fields(
+        &mut self,
+        index: usize,
+        topic: Px4Topic,
+        t_s: f64,
+        field: impl Fn(usize) -> Option<f64>,
+    ) {
+        if let Some((_, m)) = self.instances.get_mut(index) {
+            m.push_fields(topic, t_s, field);
+        }
+    }
+
     /// One mapper holding, for each topic, the instance chosen, and a note for each topic that
     /// had several instances or lacked the one asked for.
     pub fn select(self) -> (Px4Mapper, Vec<String>) {
@@ -757,6 +838,7 @@ impl Px4InstanceMapper {
         };
         let mut notes = Vec::new();
         let mut instances = self.instances;
+        instances.sort_by_key(|(k, _)| *k);
         for src in Src::ALL {
             let i = src as usize;
             let have: Vec<(u8, u64)> = instances

@@ -8,14 +8,12 @@
 //! the next sync marker or the next plausible message) and a file cut mid-message (what came
 //! before is kept, with a warning).
 
-use std::cell::{Cell, RefCell};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::io::{self, Read, Seek, SeekFrom};
 use std::path::Path;
 use std::rc::Rc;
 
-use super::format::Leaf;
-use super::format::{self, Format, Layout};
+use super::format::{self, BaseType, Format, Layout};
 use crate::log::mapped::Mapped;
 use crate::log::px4::{Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
@@ -187,43 +185,23 @@ struct Sub {
     multi_id: u8,
     /// The PX4 mapping's handle, for the topics it reads.
     px4: Option<Px4Topic>,
-    /// The leaves the mapping may ask for (empty for other topics), each with its name as the
-    /// mapping's table ([`Px4Mapper::FIELDS`]) spells it.
-    wanted: Vec<(&'static str, Leaf)>,
-    /// The look-ups of the last message, in the order the mapping made them.
-    memo: Memo,
+    /// The index of the mapping's instance ([`Px4InstanceMapper::instance`]).
+    instance: usize,
+    /// Where each field of [`Px4Mapper::FIELDS`] is in the message (type, offset), resolved
+    /// once per subscription: a data message is then a few typed loads, no name looked up.
+    plan: Plan,
 }
 
-/// The mapping asks each message of a topic for the same fields in the same order, each name
-/// a text of its own code (one address), so the answer to the i-th look-up of the last
-/// message, kept with the address and length of the name asked, answers the i-th look-up of
-/// the next one without comparing names: (name address, name length, index in `wanted`).
-#[derive(Default)]
-struct Memo(RefCell<Vec<(usize, usize, Option<usize>)>>);
+/// Type and offset of each field of [`Px4Mapper::FIELDS`] in a layout (None: not in it).
+type Plan = [Option<(BaseType, usize)>; Px4Mapper::FIELDS.len()];
 
-/// Look-ups remembered per message at most.
-const MEMO_MAX: usize = 64;
-
-impl Memo {
-    /// The index in `wanted` of the `i`-th look-up of a message, asking for `n`.
-    fn find(&self, i: usize, n: &str, wanted: &[(&'static str, Leaf)]) -> Option<usize> {
-        let key = (n.as_ptr() as usize, n.len());
-        let mut m = self.0.borrow_mut();
-        if let Some(&(p, l, at)) = m.get(i) {
-            // the same text at the same address: the mapping's names are literals of its code
-            // (`Px4Mapper::push_topic`), never texts built per message
-            if (p, l) == key {
-                return at;
-            }
-        }
-        let at = wanted.iter().position(|(k, _)| *k == n);
-        if i < m.len() {
-            m[i] = (key.0, key.1, at);
-        } else if i == m.len() && i < MEMO_MAX {
-            m.push((key.0, key.1, at));
-        }
-        at
-    }
+/// The [`Plan`] of a layout: each field at its first leaf of that name.
+fn plan_of(layout: &Layout) -> Plan {
+    std::array::from_fn(|i| {
+        let name = Px4Mapper::FIELDS[i];
+        let l = layout.leaves.iter().find(|l| l.name == name)?;
+        Some((l.ty, l.offset))
+    })
 }
 
 /// What is counted per topic and instance.
@@ -577,14 +555,13 @@ impl<'p> State<'p> {
         if let Some(px4) = sub.px4 {
             match ts {
                 Some(t) if t > 0 => {
-                    let (wanted, calls) = (&sub.wanted, Cell::new(0));
-                    let field = |n: &str| {
-                        let i = calls.replace(calls.get() + 1);
-                        let (_, l) = wanted.get(sub.memo.find(i, n, wanted)?)?;
-                        l.ty.read_f64(d, l.offset)
+                    let plan = &sub.plan;
+                    let field = |i: usize| {
+                        let (ty, off) = (*plan.get(i)?)?;
+                        ty.read_f64(d, off)
                     };
                     self.mapper
-                        .push_topic(px4, sub.multi_id, t as f64 / 1e6, &field);
+                        .push_fields(sub.instance, px4, t as f64 / 1e6, field);
                 }
                 _ => self.zero_ts += 1,
             }
@@ -658,28 +635,25 @@ impl<'p> State<'p> {
             }
         };
         let px4 = Px4Mapper::topic(&topic);
-        let wanted = match px4 {
-            Some(_) => layout
-                .leaves
-                .iter()
-                .filter_map(|l| {
-                    let name = Px4Mapper::FIELDS.iter().find(|f| **f == l.name)?;
-                    Some((*name, l.clone()))
-                })
-                .collect(),
-            None => Vec::new(),
+        let plan = match px4 {
+            Some(_) => plan_of(&layout),
+            None => [None; Px4Mapper::FIELDS.len()],
         };
         if let Some(t) = px4 {
             self.size_series(t, multi_id, msg_id, stream);
         }
+        let instance = match px4 {
+            Some(_) => self.mapper.instance(multi_id),
+            None => 0,
+        };
         self.subs_v.push(Sub {
             stream,
             layout,
             topic: Rc::from(topic.as_str()),
             multi_id,
             px4,
-            wanted,
-            memo: Memo::default(),
+            instance,
+            plan,
         });
         if let Some(slot) = self.subs.get_mut(msg_id as usize) {
             *slot = (self.subs_v.len() - 1) as u32;
