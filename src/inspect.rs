@@ -142,7 +142,7 @@ fn spans(raw: &RawSignals) -> Spans {
 
 /// True when two stamp vectors hold the same values bit for bit.
 fn same_stamps(a: &[f64], b: &[f64]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+    crate::signals::same_bits(a, b)
 }
 
 /// The span of a series without the few samples at either end that lie apart from the rest (a

@@ -289,12 +289,14 @@ fn get4(field: &impl Fn(usize) -> Option<f64>, names: &[usize; 4]) -> Option<[f6
     ])
 }
 
+#[inline]
 fn push_yaw(dst: &mut Series, t: f64, v: Option<f64>) {
     if let Some(v) = v.filter(|v| v.is_finite()) {
         dst.push(t, v);
     }
 }
 
+#[inline]
 fn push2(dst: &mut [Series; 2], t: f64, a: Option<f64>, b: Option<f64>) {
     if let (Some(a), Some(b)) = (a, b) {
         dst[0].push(t, a);

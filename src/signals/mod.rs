@@ -317,8 +317,34 @@ pub struct Series {
     pub y: Vec<f64>,
 }
 
+/// True when `ok(t[i], t[i + 1])` holds for every step of `t`: checked a block at a time with
+/// no exit inside a block, so that the compiler can use vector instructions on the long
+/// streams of a log.
+#[inline]
+pub(crate) fn all_steps(t: &[f64], ok: impl Fn(f64, f64) -> bool) -> bool {
+    let (Some(a), Some(b)) = (t.get(..t.len().saturating_sub(1)), t.get(1..)) else {
+        return true;
+    };
+    a.chunks(256)
+        .zip(b.chunks(256))
+        .all(|(x, y)| x.iter().zip(y).fold(true, |all, (&p, &q)| all & ok(p, q)))
+}
+
+/// True when two stamp vectors hold the same values bit for bit (compared a block at a time,
+/// as [`all_steps`]).
+#[inline]
+pub(crate) fn same_bits(a: &[f64], b: &[f64]) -> bool {
+    a.len() == b.len()
+        && a.chunks(256).zip(b.chunks(256)).all(|(x, y)| {
+            x.iter()
+                .zip(y)
+                .fold(true, |all, (p, q)| all & (p.to_bits() == q.to_bits()))
+        })
+}
+
 impl Series {
     /// Appends one sample.
+    #[inline]
     pub fn push(&mut self, t: Seconds, y: f64) {
         self.t.push(t);
         self.y.push(y);

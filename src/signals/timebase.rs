@@ -95,12 +95,18 @@ pub fn clean_in_place(raw: &mut RawSignals) -> Vec<Dropped> {
 /// stream itself when it keeps every stamp (the usual case), else its cleaned copy.
 pub fn clean_view(raw: &RawSignals) -> (Vec<Option<Cow<'_, Series>>>, Vec<Dropped>) {
     let mut dropped = Vec::new();
-    let agreed = agreed_span(raw);
+    // each stream's one-pass check, made once for the agreed span and the choice below
+    let clean: Vec<bool> = Channel::ALL
+        .iter()
+        .map(|&c| raw.get(c).is_some_and(|s| is_clean(&s.t)))
+        .collect();
+    let agreed = agreed_span_of(raw, &clean);
     let series = Channel::ALL
         .iter()
-        .map(|&c| {
+        .zip(&clean)
+        .map(|(&c, &clean)| {
             let s = raw.get(c)?;
-            if is_clean(&s.t) {
+            if clean {
                 return Some(Cow::Borrowed(s));
             }
             let (kept, d) = clean_series(s, agreed);
@@ -125,20 +131,30 @@ pub fn clean_view(raw: &RawSignals) -> (Vec<Option<Cow<'_, Series>>>, Vec<Droppe
 fn is_clean(t: &[f64]) -> bool {
     t.len() >= MIN_RUN
         && t[0].is_finite()
-        && t.windows(2).all(|w| {
-            let d = w[1] - w[0];
-            d > 0.0 && d <= GAP_MIN_S
+        && super::all_steps(t, |a, b| {
+            let d = b - a;
+            (d > 0.0) & (d <= GAP_MIN_S)
         })
 }
 
 /// From the first to the last instant of any stream's longest run (of at least [`MIN_RUN`]
 /// samples; None when there is none).
 pub fn agreed_span(raw: &RawSignals) -> Option<(Seconds, Seconds)> {
+    let clean: Vec<bool> = Channel::ALL
+        .iter()
+        .map(|&c| raw.get(c).is_some_and(|s| is_clean(&s.t)))
+        .collect();
+    agreed_span_of(raw, &clean)
+}
+
+/// [`agreed_span`] with each stream's [`is_clean`] (in [`Channel::ALL`] order) known.
+fn agreed_span_of(raw: &RawSignals, clean: &[bool]) -> Option<(Seconds, Seconds)> {
     Channel::ALL
         .iter()
-        .filter_map(|c| raw.get(*c))
-        .filter_map(|s| {
-            if is_clean(&s.t) {
+        .zip(clean)
+        .filter_map(|(c, &clean)| Some((raw.get(*c)?, clean)))
+        .filter_map(|(s, clean)| {
+            if clean {
                 return Some((s.t[0], s.t[s.len() - 1]));
             }
             let t = finite_stamps(s).1;
@@ -245,14 +261,19 @@ const FEW: usize = 32;
 /// them (at most [`FEW`]) finds it without a copy; otherwise the values are collected and the
 /// element selected.
 pub(crate) fn middle(values: impl Iterator<Item = f64> + Clone) -> Option<f64> {
-    let mut few: Vec<(f64, usize)> = Vec::with_capacity(FEW);
+    let mut few: Vec<(u64, usize)> = Vec::with_capacity(FEW);
     let mut n = 0usize;
     for v in values.clone() {
         n += 1;
-        let room = few.len() < FEW;
-        match few.iter_mut().find(|(x, _)| x.to_bits() == v.to_bits()) {
-            Some(e) => e.1 += 1,
-            None if room => few.push((v, 1)),
+        let (bits, room) = (v.to_bits(), few.len() < FEW);
+        match few.iter().position(|(x, _)| *x == bits) {
+            Some(0) => few[0].1 += 1,
+            // one step to the front: the common intervals are then found first
+            Some(j) => {
+                few[j].1 += 1;
+                few.swap(j, j - 1);
+            }
+            None if room => few.push((bits, 1)),
             None => {
                 let mut d: Vec<f64> = values.collect();
                 let mid = d.len() / 2;
@@ -260,12 +281,12 @@ pub(crate) fn middle(values: impl Iterator<Item = f64> + Clone) -> Option<f64> {
             }
         }
     }
-    few.sort_by(|a, b| a.0.total_cmp(&b.0));
+    few.sort_by(|a, b| f64::from_bits(a.0).total_cmp(&f64::from_bits(b.0)));
     let mut below = 0;
     for (x, k) in few {
         below += k;
         if below > n / 2 {
-            return Some(x);
+            return Some(f64::from_bits(x));
         }
     }
     None

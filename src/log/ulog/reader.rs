@@ -1004,7 +1004,7 @@ fn resync<S: Source>(st: &mut State, inp: &mut S, file_len: u64) -> io::Result<b
 fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<Warning>) {
     for (i, s) in raw.series.iter_mut().enumerate() {
         let Some(s) = s else { continue };
-        if s.t.windows(2).all(|w| w[0] <= w[1]) {
+        if crate::signals::all_steps(&s.t, |a, b| a <= b) {
             continue;
         }
         let mut idx: Vec<usize> = (0..s.t.len()).collect();
