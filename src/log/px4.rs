@@ -46,12 +46,14 @@ pub fn base_topic(topic: &str) -> &str {
 }
 
 /// Yaw (heading, ZYX Euler, PX4's convention) of a quaternion (w, x, y, z), in (−π, π].
+#[inline]
 pub fn quat_to_yaw(q: [f64; 4]) -> f64 {
     let [w, x, y, z] = q;
     crate::signals::wrap_pi((2.0 * (w * z + x * y)).atan2(1.0 - 2.0 * (y * y + z * z)))
 }
 
 /// Roll and pitch (ZYX Euler, PX4's convention) of a unit quaternion (w, x, y, z).
+#[inline]
 pub fn quat_to_roll_pitch(q: [f64; 4]) -> (f64, f64) {
     let [w, x, y, z] = q;
     let n = (w * w + x * x + y * y + z * z).sqrt();
@@ -279,13 +281,28 @@ macro_rules! at {
 const Q: [usize; 4] = [at!("q[0]"), at!("q[1]"), at!("q[2]"), at!("q[3]")];
 const Q_D: [usize; 4] = [at!("q_d[0]"), at!("q_d[1]"), at!("q_d[2]"), at!("q_d[3]")];
 
+/// One message's fields, each asked by its index in [`Px4Mapper::FIELDS`] (None: the message
+/// has no such field). A closure `Fn(usize) -> Option<f64>` is one; a reader's own type with
+/// an `#[inline(always)]` method has each read put in place in the mapping.
+pub trait Fields {
+    /// The value of field `i`.
+    fn field(&self, i: usize) -> Option<f64>;
+}
+
+impl<F: Fn(usize) -> Option<f64>> Fields for F {
+    #[inline(always)]
+    fn field(&self, i: usize) -> Option<f64> {
+        self(i)
+    }
+}
+
 #[inline(always)]
-fn get4(field: &impl Fn(usize) -> Option<f64>, names: &[usize; 4]) -> Option<[f64; 4]> {
+fn get4(msg: &impl Fields, names: &[usize; 4]) -> Option<[f64; 4]> {
     Some([
-        field(names[0])?,
-        field(names[1])?,
-        field(names[2])?,
-        field(names[3])?,
+        msg.field(names[0])?,
+        msg.field(names[1])?,
+        msg.field(names[2])?,
+        msg.field(names[3])?,
     ])
 }
 
@@ -416,19 +433,19 @@ impl Px4Mapper {
     /// [`Px4Mapper::push`] with the topic already resolved. Each message of a topic asks the
     /// same names in the same order (a reader may remember its answers by call position).
     pub fn push_topic(&mut self, topic: Px4Topic, t_s: f64, field: &dyn Fn(&str) -> Option<f64>) {
-        self.push_fields(topic, t_s, |i| FIELDS.get(i).and_then(|n| field(n)));
+        self.push_fields(topic, t_s, |i: usize| FIELDS.get(i).and_then(|n| field(n)));
     }
 
     /// [`Px4Mapper::push_topic`] with each field asked by its index in [`Px4Mapper::FIELDS`]
     /// (a reader that resolved the fields once reads each straight from its place).
     #[inline]
-    pub fn push_fields(&mut self, topic: Px4Topic, t_s: f64, field: impl Fn(usize) -> Option<f64>) {
+    pub fn push_fields(&mut self, topic: Px4Topic, t_s: f64, msg: impl Fields) {
         let src = topic.0;
         let d = &mut self.topics[src as usize];
         d.count += 1;
         match src {
             Src::Attitude => {
-                if let Some(q) = get4(&field, &Q) {
+                if let Some(q) = get4(&msg, &Q) {
                     let (r, p) = quat_to_roll_pitch(q);
                     d.pair[0].push(t_s, r);
                     d.pair[1].push(t_s, p);
@@ -437,70 +454,83 @@ impl Px4Mapper {
                 push2(
                     &mut d.speed,
                     t_s,
-                    field(at!("rollspeed")),
-                    field(at!("pitchspeed")),
+                    msg.field(at!("rollspeed")),
+                    msg.field(at!("pitchspeed")),
                 );
-                push_yaw(&mut d.yaw_speed, t_s, field(at!("yawspeed")));
+                push_yaw(&mut d.yaw_speed, t_s, msg.field(at!("yawspeed")));
             }
             Src::AttitudeSp => {
-                let (r, p, y) = match get4(&field, &Q_D) {
+                let (r, p, y) = match get4(&msg, &Q_D) {
                     Some(q) => {
                         let (r, p) = quat_to_roll_pitch(q);
                         (Some(r), Some(p), Some(quat_to_yaw(q)))
                     }
                     None => (
-                        field(at!("roll_body")),
-                        field(at!("pitch_body")),
-                        field(at!("yaw_body")).map(crate::signals::wrap_pi),
+                        msg.field(at!("roll_body")),
+                        msg.field(at!("pitch_body")),
+                        msg.field(at!("yaw_body")).map(crate::signals::wrap_pi),
                     ),
                 };
                 push2(&mut d.pair, t_s, r, p);
                 push_yaw(&mut d.yaw, t_s, y);
             }
             Src::AngularVelocity | Src::Torque => {
-                push2(&mut d.pair, t_s, field(at!("xyz[0]")), field(at!("xyz[1]")));
-                push_yaw(&mut d.yaw, t_s, field(at!("xyz[2]")));
+                push2(
+                    &mut d.pair,
+                    t_s,
+                    msg.field(at!("xyz[0]")),
+                    msg.field(at!("xyz[1]")),
+                );
+                push_yaw(&mut d.yaw, t_s, msg.field(at!("xyz[2]")));
             }
             Src::RatesSp | Src::Excitation => {
-                push2(&mut d.pair, t_s, field(at!("roll")), field(at!("pitch")));
-                push_yaw(&mut d.yaw, t_s, field(at!("yaw")));
+                push2(
+                    &mut d.pair,
+                    t_s,
+                    msg.field(at!("roll")),
+                    msg.field(at!("pitch")),
+                );
+                push_yaw(&mut d.yaw, t_s, msg.field(at!("yaw")));
             }
             Src::ActuatorControls => {
                 push2(
                     &mut d.pair,
                     t_s,
-                    field(at!("control[0]")),
-                    field(at!("control[1]")),
+                    msg.field(at!("control[0]")),
+                    msg.field(at!("control[1]")),
                 );
-                push_yaw(&mut d.yaw, t_s, field(at!("control[2]")));
+                push_yaw(&mut d.yaw, t_s, msg.field(at!("control[2]")));
             }
             Src::SensorCombined => {
                 push2(
                     &mut d.pair,
                     t_s,
-                    field(at!("gyro_rad[0]")),
-                    field(at!("gyro_rad[1]")),
+                    msg.field(at!("gyro_rad[0]")),
+                    msg.field(at!("gyro_rad[1]")),
                 );
-                push_yaw(&mut d.yaw, t_s, field(at!("gyro_rad[2]")));
+                push_yaw(&mut d.yaw, t_s, msg.field(at!("gyro_rad[2]")));
             }
             Src::Status => {
-                if let Some(a) = field(at!("arming_state")) {
+                if let Some(a) = msg.field(at!("arming_state")) {
                     d.track.push(t_s, px4_armed(a));
                 }
                 // VEHICLE_TYPE_ROTARY_WING = 1 (newer); is_rotary_wing (older)
-                let rotary = field(at!("vehicle_type"))
+                let rotary = msg
+                    .field(at!("vehicle_type"))
                     .map(|v| v == 1.0)
-                    .or(field(at!("is_rotary_wing")).map(|v| v != 0.0));
+                    .or(msg.field(at!("is_rotary_wing")).map(|v| v != 0.0));
                 if let Some(r) = rotary {
-                    let moving = field(at!("in_transition_mode")).is_some_and(|v| v != 0.0);
+                    let moving = msg
+                        .field(at!("in_transition_mode"))
+                        .is_some_and(|v| v != 0.0);
                     d.rotary.push(t_s, r && !moving);
                 }
                 let code = |n: usize| {
-                    field(n)
+                    msg.field(n)
                         .filter(|v| (0.0..=255.0).contains(v))
                         .map(|v| v as u8)
                 };
-                let vtol = field(at!("is_vtol")).is_some_and(|v| v != 0.0);
+                let vtol = msg.field(at!("is_vtol")).is_some_and(|v| v != 0.0);
                 let prev_vtol = d.kind.is_some_and(|k| k.1);
                 d.kind = Some((
                     code(at!("system_type")),
@@ -509,12 +539,12 @@ impl Px4Mapper {
                 ));
             }
             Src::LandDetected => {
-                if let Some(l) = field(at!("landed")) {
+                if let Some(l) = msg.field(at!("landed")) {
                     d.track.push(t_s, l == 0.0);
                 }
             }
             Src::Autotune => {
-                if let Some(s) = field(at!("state")) {
+                if let Some(s) = msg.field(at!("state")) {
                     if (0.0..=255.0).contains(&s) {
                         let s = s as u8;
                         // keep changes of state only, plus the latest message of the current one
@@ -819,15 +849,9 @@ impl Px4InstanceMapper {
 
     /// [`Px4Mapper::push_fields`] for the mapper at `index` ([`Px4InstanceMapper::instance`]).
     #[inline]
-    pub fn push_fields(
-        &mut self,
-        index: usize,
-        topic: Px4Topic,
-        t_s: f64,
-        field: impl Fn(usize) -> Option<f64>,
-    ) {
+    pub fn push_fields(&mut self, index: usize, topic: Px4Topic, t_s: f64, msg: impl Fields) {
         if let Some((_, m)) = self.instances.get_mut(index) {
-            m.push_fields(topic, t_s, field);
+            m.push_fields(topic, t_s, msg);
         }
     }
 

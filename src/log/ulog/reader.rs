@@ -15,7 +15,7 @@ use std::rc::Rc;
 
 use super::format::{self, BaseType, Format, Layout};
 use crate::log::mapped::Mapped;
-use crate::log::px4::{Px4InstanceMapper, Px4Mapper, Px4Topic};
+use crate::log::px4::{Fields, Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
 use crate::warning::{details, Warning};
@@ -35,6 +35,9 @@ const BUF: usize = 1 << 20;
 const LEAF_BUDGET: usize = 1 << 21;
 /// Formats and subscriptions kept at most (real logs: a few hundred of each).
 const MAX_DEFS: usize = 1 << 16;
+/// Data messages handled in one run of [`State::data_run`] at most (the progress is told
+/// between runs).
+const RUN: usize = 4096;
 /// Individual warnings kept per kind before they are only counted.
 const KEEP: usize = 5;
 
@@ -185,6 +188,9 @@ struct Sub {
     multi_id: u8,
     /// The PX4 mapping's handle, for the topics it reads.
     px4: Option<Px4Topic>,
+    /// The layout's least size, and where its timestamp is (copies of `layout`'s, kept at hand).
+    min_size: usize,
+    stamp: Option<Stamp>,
     /// The index of the mapping's instance ([`Px4InstanceMapper::instance`]).
     instance: usize,
     /// Where each field of [`Px4Mapper::FIELDS`] is in the message (type, offset), resolved
@@ -192,15 +198,65 @@ struct Sub {
     plan: Plan,
 }
 
-/// Type and offset of each field of [`Px4Mapper::FIELDS`] in a layout (None: not in it).
-type Plan = [Option<(BaseType, usize)>; Px4Mapper::FIELDS.len()];
+/// Where each field of [`Px4Mapper::FIELDS`] is in a layout (None: not in it).
+type Plan = [Option<Slot>; Px4Mapper::FIELDS.len()];
+
+/// One field's offset and type: `float` (nearly every field the mapping reads) read in place,
+/// any other type through [`BaseType::read_f64`].
+#[derive(Clone, Copy)]
+enum Slot {
+    F32(usize),
+    Other(BaseType, usize),
+}
+
+/// One data message read through its subscription's [`Plan`].
+struct Planned<'a> {
+    plan: &'a Plan,
+    /// The message after its msg_id.
+    d: &'a [u8],
+}
+
+impl Fields for Planned<'_> {
+    #[inline(always)]
+    fn field(&self, i: usize) -> Option<f64> {
+        match (*self.plan.get(i)?)? {
+            Slot::F32(off) => {
+                let b = self.d.get(off..off.checked_add(4)?)?;
+                Some(f32::from_le_bytes(b.try_into().ok()?) as f64)
+            }
+            Slot::Other(ty, off) => ty.read_f64(self.d, off),
+        }
+    }
+}
+
+/// Where a message's timestamp is: a `uint64_t` (PX4's) read in place, another type through
+/// [`BaseType::read_u64`].
+#[derive(Clone, Copy)]
+enum Stamp {
+    U64(usize),
+    Other(BaseType, usize),
+}
+
+impl Stamp {
+    fn of(layout: &Layout) -> Option<Stamp> {
+        let (off, ty) = layout.timestamp?;
+        Some(match Some(ty) == BaseType::parse("uint64_t") {
+            true => Stamp::U64(off),
+            false => Stamp::Other(ty, off),
+        })
+    }
+}
 
 /// The [`Plan`] of a layout: each field at its first leaf of that name.
 fn plan_of(layout: &Layout) -> Plan {
+    let float = BaseType::parse("float");
     std::array::from_fn(|i| {
         let name = Px4Mapper::FIELDS[i];
         let l = layout.leaves.iter().find(|l| l.name == name)?;
-        Some((l.ty, l.offset))
+        Some(match Some(l.ty) == float {
+            true => Slot::F32(l.offset),
+            false => Slot::Other(l.ty, l.offset),
+        })
     })
 }
 
@@ -519,6 +575,26 @@ impl<'p> State<'p> {
         Ok(Handled::Ok)
     }
 
+    /// Handles the data messages at the start of `a` that are there whole (at most [`RUN`]),
+    /// as [`State::handle`] would one by one; returns the bytes they take. Stops at the first
+    /// other message, a data message too short to hold its id, or one cut by the end of `a`:
+    /// those go through [`read_message`].
+    fn data_run(&mut self, a: &[u8]) -> usize {
+        let mut at = 0usize;
+        for _ in 0..RUN {
+            let Some(&[s0, s1, ty]) = a.get(at..at + 3) else {
+                break;
+            };
+            let end = at + 3 + u16::from_le_bytes([s0, s1]) as usize;
+            let Some(p) = a.get(at + 3..end).filter(|p| ty == b'D' && p.len() >= 2) else {
+                break;
+            };
+            self.data(p);
+            at = end;
+        }
+        at
+    }
+
     #[inline]
     fn data(&mut self, p: &[u8]) {
         let Some(id) = u16_at(p, 0) else {
@@ -533,15 +609,20 @@ impl<'p> State<'p> {
             return;
         };
         let d = p.get(2..).unwrap_or(&[]);
-        let layout = &sub.layout;
-        if d.len() < layout.min_size {
-            let (topic, need, got) = (&sub.topic, layout.min_size, d.len());
+        if d.len() < sub.min_size {
+            let (topic, need, got) = (&sub.topic, sub.min_size, d.len());
             self.short_msgs.add(|| {
                 format!("a `{topic}` message of {got} bytes (its format needs {need}) was skipped")
             });
             return;
         }
-        let ts = layout.timestamp.and_then(|(o, t)| t.read_u64(d, o));
+        let ts = match sub.stamp {
+            Some(Stamp::U64(o)) => d
+                .get(o..o.saturating_add(8))
+                .and_then(|b| Some(u64::from_le_bytes(b.try_into().ok()?))),
+            Some(Stamp::Other(t, o)) => t.read_u64(d, o),
+            None => None,
+        };
         if let Some(acc) = self.streams.get_mut(sub.stream) {
             acc.count += 1;
             if let Some(t) = ts {
@@ -555,13 +636,9 @@ impl<'p> State<'p> {
         if let Some(px4) = sub.px4 {
             match ts {
                 Some(t) if t > 0 => {
-                    let plan = &sub.plan;
-                    let field = |i: usize| {
-                        let (ty, off) = (*plan.get(i)?)?;
-                        ty.read_f64(d, off)
-                    };
+                    let msg = Planned { plan: &sub.plan, d };
                     self.mapper
-                        .push_fields(sub.instance, px4, t as f64 / 1e6, field);
+                        .push_fields(sub.instance, px4, t as f64 / 1e6, msg);
                 }
                 _ => self.zero_ts += 1,
             }
@@ -648,6 +725,8 @@ impl<'p> State<'p> {
         };
         self.subs_v.push(Sub {
             stream,
+            min_size: layout.min_size,
+            stamp: Stamp::of(&layout),
             layout,
             topic: Rc::from(topic.as_str()),
             multi_id,
@@ -839,6 +918,16 @@ fn read_source<S: Source>(
         if let Some(&limit) = st.appended.get(segment) {
             if at_appended_offset(&mut st, inp, limit, file_len).map_err(io_err)? {
                 segment += 1;
+                continue;
+            }
+        } else {
+            // no appended offset ahead: the data messages that are there whole, in one run
+            let n = st.data_run(inp.avail());
+            if n > 0 {
+                inp.consume(n);
+                if let Some(p) = &opts.progress {
+                    p.set(inp.pos());
+                }
                 continue;
             }
         }
