@@ -417,8 +417,8 @@ impl Px4Mapper {
     pub fn reserve(&mut self, topic: Px4Topic, n: usize) {
         let d = &mut self.topics[topic.0 as usize];
         for s in d.pair.iter_mut().chain([&mut d.yaw]) {
-            s.t.reserve(n);
-            s.y.reserve(n);
+            crate::signals::reserve_column(&mut s.t, n);
+            crate::signals::reserve_column(&mut s.y, n);
         }
     }
 

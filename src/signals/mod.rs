@@ -330,6 +330,31 @@ pub(crate) fn all_steps(t: &[f64], ok: impl Fn(f64, f64) -> bool) -> bool {
         .all(|(x, y)| x.iter().zip(y).fold(true, |all, (&p, &q)| all & ok(p, q)))
 }
 
+/// Room for `n` more values in a column that is then filled front to back (a log's kept
+/// series, the grid's columns): reserved once, and on Linux the kernel asked to back the whole
+/// 2 MiB stretches of it with huge pages, so that filling a 4 MB column takes a few page
+/// faults instead of a thousand. The advice changes how the memory is mapped, never what it
+/// holds; where the kernel does not follow it nothing changes.
+pub(crate) fn reserve_column(v: &mut Vec<f64>, n: usize) {
+    v.reserve(n);
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let start = v.as_ptr() as usize;
+        let end = start.saturating_add(v.capacity().saturating_mul(std::mem::size_of::<f64>()));
+        let lo = start.div_ceil(HUGE).saturating_mul(HUGE);
+        let hi = end / HUGE * HUGE;
+        if hi > lo {
+            // SAFETY: [lo, hi) lies inside the buffer `v` owns, and MADV_HUGEPAGE is advice on
+            // how its pages are backed: it neither reads, writes nor frees them, and an error
+            // (a kernel without transparent huge pages) leaves the memory as it was.
+            unsafe {
+                let _ = libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE);
+            }
+        }
+    }
+}
+
 /// True when two stamp vectors hold the same values bit for bit (compared a block at a time,
 /// as [`all_steps`]).
 #[inline]

@@ -275,7 +275,8 @@ fn span(
 /// Samples one series at the grid instants. Outside its span the nearest value is held.
 pub fn sample_series(s: &Series, grid: &[Seconds], ts: Seconds, how: Interpolation) -> Vec<f64> {
     let tol = 1e-3 * ts;
-    let mut out = Vec::with_capacity(grid.len());
+    let mut out = Vec::new();
+    super::reserve_column(&mut out, grid.len());
     let mut i = 0usize; // s.t[i] <= g (+tol) once past the start
     let last = s.len() - 1;
     for &g in grid {
