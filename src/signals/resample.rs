@@ -272,30 +272,40 @@ fn span(
     Ok((a, b, needed as usize))
 }
 
-/// Samples one series at the grid instants. Outside its span the nearest value is held.
+/// Samples one series at the grid instants. Outside its span the nearest value is held. The
+/// series is in time order and the grid increasing (as [`to_grid`] hands them, after the
+/// time-base check).
 pub fn sample_series(s: &Series, grid: &[Seconds], ts: Seconds, how: Interpolation) -> Vec<f64> {
     let tol = 1e-3 * ts;
     let mut out = Vec::new();
     super::reserve_column(&mut out, grid.len());
-    let mut i = 0usize; // s.t[i] <= g (+tol) once past the start
-    let last = s.len() - 1;
-    for &g in grid {
-        while i < last && s.t[i + 1] <= g + tol {
+    // one length for both (a reader keeps them equal), so the indexing below is checked once
+    let n = s.t.len().min(s.y.len());
+    let (t, y) = (&s.t[..n], &s.y[..n]);
+    let (Some(&t_first), Some(&y_first)) = (t.first(), y.first()) else {
+        return out;
+    };
+    // before the series: its first value held
+    let before = grid.iter().take_while(|&&g| g + tol < t_first).count();
+    out.resize(before, y_first);
+    let mut i = 0usize; // t[i] <= g + tol
+    let last = n - 1;
+    for &g in &grid[before..] {
+        let gt = g + tol;
+        while i < last && t[i + 1] <= gt {
             i += 1;
         }
-        let v = if g + tol < s.t[0] {
-            s.y[0]
-        } else if i == last || (s.t[i] - g).abs() <= tol {
-            s.y[i]
+        let v = if i == last || (t[i] - g).abs() <= tol {
+            y[i]
         } else {
             match how {
-                Interpolation::Hold => s.y[i],
+                Interpolation::Hold => y[i],
                 Interpolation::Linear => {
-                    let (ta, tb) = (s.t[i], s.t[i + 1]);
+                    let (ta, tb) = (t[i], t[i + 1]);
                     if tb > ta {
-                        s.y[i] + (s.y[i + 1] - s.y[i]) * (g - ta) / (tb - ta)
+                        y[i] + (y[i + 1] - y[i]) * (g - ta) / (tb - ta)
                     } else {
-                        s.y[i + 1]
+                        y[i + 1]
                     }
                 }
             }
