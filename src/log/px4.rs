@@ -296,6 +296,12 @@ impl<F: Fn(usize) -> Option<f64>> Fields for F {
     }
 }
 
+const XYZ: [usize; 3] = [at!("xyz[0]"), at!("xyz[1]"), at!("xyz[2]")];
+const RPY: [usize; 3] = [at!("roll"), at!("pitch"), at!("yaw")];
+const CONTROL: [usize; 3] = [at!("control[0]"), at!("control[1]"), at!("control[2]")];
+const GYRO: [usize; 3] = [at!("gyro_rad[0]"), at!("gyro_rad[1]"), at!("gyro_rad[2]")];
+const SPEED: [usize; 3] = [at!("rollspeed"), at!("pitchspeed"), at!("yawspeed")];
+
 #[inline(always)]
 fn get4(msg: &impl Fields, names: &[usize; 4]) -> Option<[f64; 4]> {
     Some([
@@ -311,6 +317,13 @@ fn push_yaw(dst: &mut Series, t: f64, v: Option<f64>) {
     if let Some(v) = v.filter(|v| v.is_finite()) {
         dst.push(t, v);
     }
+}
+
+/// A (roll, pitch) pair and its yaw series from three fields of a message, asked in order.
+#[inline(always)]
+fn push3(pair: &mut [Series; 2], yaw: &mut Series, t: f64, msg: &impl Fields, f: [usize; 3]) {
+    push2(pair, t, msg.field(f[0]), msg.field(f[1]));
+    push_yaw(yaw, t, msg.field(f[2]));
 }
 
 #[inline]
@@ -451,13 +464,7 @@ impl Px4Mapper {
                     d.pair[1].push(t_s, p);
                     push_yaw(&mut d.yaw, t_s, Some(quat_to_yaw(q)));
                 }
-                push2(
-                    &mut d.speed,
-                    t_s,
-                    msg.field(at!("rollspeed")),
-                    msg.field(at!("pitchspeed")),
-                );
-                push_yaw(&mut d.yaw_speed, t_s, msg.field(at!("yawspeed")));
+                push3(&mut d.speed, &mut d.yaw_speed, t_s, &msg, SPEED);
             }
             Src::AttitudeSp => {
                 let (r, p, y) = match get4(&msg, &Q_D) {
@@ -475,40 +482,16 @@ impl Px4Mapper {
                 push_yaw(&mut d.yaw, t_s, y);
             }
             Src::AngularVelocity | Src::Torque => {
-                push2(
-                    &mut d.pair,
-                    t_s,
-                    msg.field(at!("xyz[0]")),
-                    msg.field(at!("xyz[1]")),
-                );
-                push_yaw(&mut d.yaw, t_s, msg.field(at!("xyz[2]")));
+                push3(&mut d.pair, &mut d.yaw, t_s, &msg, XYZ);
             }
             Src::RatesSp | Src::Excitation => {
-                push2(
-                    &mut d.pair,
-                    t_s,
-                    msg.field(at!("roll")),
-                    msg.field(at!("pitch")),
-                );
-                push_yaw(&mut d.yaw, t_s, msg.field(at!("yaw")));
+                push3(&mut d.pair, &mut d.yaw, t_s, &msg, RPY);
             }
             Src::ActuatorControls => {
-                push2(
-                    &mut d.pair,
-                    t_s,
-                    msg.field(at!("control[0]")),
-                    msg.field(at!("control[1]")),
-                );
-                push_yaw(&mut d.yaw, t_s, msg.field(at!("control[2]")));
+                push3(&mut d.pair, &mut d.yaw, t_s, &msg, CONTROL);
             }
             Src::SensorCombined => {
-                push2(
-                    &mut d.pair,
-                    t_s,
-                    msg.field(at!("gyro_rad[0]")),
-                    msg.field(at!("gyro_rad[1]")),
-                );
-                push_yaw(&mut d.yaw, t_s, msg.field(at!("gyro_rad[2]")));
+                push3(&mut d.pair, &mut d.yaw, t_s, &msg, GYRO);
             }
             Src::Status => {
                 if let Some(a) = msg.field(at!("arming_state")) {
