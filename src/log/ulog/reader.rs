@@ -8,16 +8,14 @@
 //! the next sync marker or the next plausible message) and a file cut mid-message (what came
 //! before is kept, with a warning).
 
-use std::cell::{Cell, RefCell};
 use std::collections::{BTreeMap, BTreeSet, HashMap};
 use std::io::{self, Read, Seek, SeekFrom};
 use std::path::Path;
 use std::rc::Rc;
 
-use super::format::Leaf;
-use super::format::{self, Format, Layout};
+use super::format::{self, BaseType, Format, Layout};
 use crate::log::mapped::Mapped;
-use crate::log::px4::{Px4InstanceMapper, Px4Mapper, Px4Topic};
+use crate::log::px4::{Fields, Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
 use crate::warning::{details, Warning};
@@ -37,6 +35,9 @@ const BUF: usize = 1 << 20;
 const LEAF_BUDGET: usize = 1 << 21;
 /// Formats and subscriptions kept at most (real logs: a few hundred of each).
 const MAX_DEFS: usize = 1 << 16;
+/// Data messages handled in one run of [`State::data_run`] at most (the progress is told
+/// between runs).
+const RUN: usize = 4096;
 /// Individual warnings kept per kind before they are only counted.
 const KEEP: usize = 5;
 
@@ -187,43 +188,76 @@ struct Sub {
     multi_id: u8,
     /// The PX4 mapping's handle, for the topics it reads.
     px4: Option<Px4Topic>,
-    /// The leaves the mapping may ask for (empty for other topics), each with its name as the
-    /// mapping's table ([`Px4Mapper::FIELDS`]) spells it.
-    wanted: Vec<(&'static str, Leaf)>,
-    /// The look-ups of the last message, in the order the mapping made them.
-    memo: Memo,
+    /// The layout's least size, and where its timestamp is (copies of `layout`'s, kept at hand).
+    min_size: usize,
+    stamp: Option<Stamp>,
+    /// The index of the mapping's instance ([`Px4InstanceMapper::instance`]).
+    instance: usize,
+    /// Where each field of [`Px4Mapper::FIELDS`] is in the message (type, offset), resolved
+    /// once per subscription: a data message is then a few typed loads, no name looked up.
+    plan: Plan,
 }
 
-/// The mapping asks each message of a topic for the same fields in the same order, each name
-/// a text of its own code (one address), so the answer to the i-th look-up of the last
-/// message, kept with the address and length of the name asked, answers the i-th look-up of
-/// the next one without comparing names: (name address, name length, index in `wanted`).
-#[derive(Default)]
-struct Memo(RefCell<Vec<(usize, usize, Option<usize>)>>);
+/// Where each field of [`Px4Mapper::FIELDS`] is in a layout (None: not in it).
+type Plan = [Option<Slot>; Px4Mapper::FIELDS.len()];
 
-/// Look-ups remembered per message at most.
-const MEMO_MAX: usize = 64;
+/// One field's offset and type: `float` (nearly every field the mapping reads) read in place,
+/// any other type through [`BaseType::read_f64`].
+#[derive(Clone, Copy)]
+enum Slot {
+    F32(usize),
+    Other(BaseType, usize),
+}
 
-impl Memo {
-    /// The index in `wanted` of the `i`-th look-up of a message, asking for `n`.
-    fn find(&self, i: usize, n: &str, wanted: &[(&'static str, Leaf)]) -> Option<usize> {
-        let key = (n.as_ptr() as usize, n.len());
-        let mut m = self.0.borrow_mut();
-        if let Some(&(p, l, at)) = m.get(i) {
-            // the same text at the same address: the mapping's names are literals of its code
-            // (`Px4Mapper::push_topic`), never texts built per message
-            if (p, l) == key {
-                return at;
+/// One data message read through its subscription's [`Plan`].
+struct Planned<'a> {
+    plan: &'a Plan,
+    /// The message after its msg_id.
+    d: &'a [u8],
+}
+
+impl Fields for Planned<'_> {
+    #[inline(always)]
+    fn field(&self, i: usize) -> Option<f64> {
+        match (*self.plan.get(i)?)? {
+            Slot::F32(off) => {
+                let b = self.d.get(off..off.checked_add(4)?)?;
+                Some(f32::from_le_bytes(b.try_into().ok()?) as f64)
             }
+            Slot::Other(ty, off) => ty.read_f64(self.d, off),
         }
-        let at = wanted.iter().position(|(k, _)| *k == n);
-        if i < m.len() {
-            m[i] = (key.0, key.1, at);
-        } else if i == m.len() && i < MEMO_MAX {
-            m.push((key.0, key.1, at));
-        }
-        at
     }
+}
+
+/// Where a message's timestamp is: a `uint64_t` (PX4's) read in place, another type through
+/// [`BaseType::read_u64`].
+#[derive(Clone, Copy)]
+enum Stamp {
+    U64(usize),
+    Other(BaseType, usize),
+}
+
+impl Stamp {
+    fn of(layout: &Layout) -> Option<Stamp> {
+        let (off, ty) = layout.timestamp?;
+        Some(match Some(ty) == BaseType::parse("uint64_t") {
+            true => Stamp::U64(off),
+            false => Stamp::Other(ty, off),
+        })
+    }
+}
+
+/// The [`Plan`] of a layout: each field at its first leaf of that name.
+fn plan_of(layout: &Layout) -> Plan {
+    let float = BaseType::parse("float");
+    std::array::from_fn(|i| {
+        let name = Px4Mapper::FIELDS[i];
+        let l = layout.leaves.iter().find(|l| l.name == name)?;
+        Some(match Some(l.ty) == float {
+            true => Slot::F32(l.offset),
+            false => Slot::Other(l.ty, l.offset),
+        })
+    })
 }
 
 /// What is counted per topic and instance.
@@ -541,6 +575,26 @@ impl<'p> State<'p> {
         Ok(Handled::Ok)
     }
 
+    /// Handles the data messages at the start of `a` that are there whole (at most [`RUN`]),
+    /// as [`State::handle`] would one by one; returns the bytes they take. Stops at the first
+    /// other message, a data message too short to hold its id, or one cut by the end of `a`:
+    /// those go through [`read_message`].
+    fn data_run(&mut self, a: &[u8]) -> usize {
+        let mut at = 0usize;
+        for _ in 0..RUN {
+            let Some(&[s0, s1, ty]) = a.get(at..at + 3) else {
+                break;
+            };
+            let end = at + 3 + u16::from_le_bytes([s0, s1]) as usize;
+            let Some(p) = a.get(at + 3..end).filter(|p| ty == b'D' && p.len() >= 2) else {
+                break;
+            };
+            self.data(p);
+            at = end;
+        }
+        at
+    }
+
     #[inline]
     fn data(&mut self, p: &[u8]) {
         let Some(id) = u16_at(p, 0) else {
@@ -555,15 +609,20 @@ impl<'p> State<'p> {
             return;
         };
         let d = p.get(2..).unwrap_or(&[]);
-        let layout = &sub.layout;
-        if d.len() < layout.min_size {
-            let (topic, need, got) = (&sub.topic, layout.min_size, d.len());
+        if d.len() < sub.min_size {
+            let (topic, need, got) = (&sub.topic, sub.min_size, d.len());
             self.short_msgs.add(|| {
                 format!("a `{topic}` message of {got} bytes (its format needs {need}) was skipped")
             });
             return;
         }
-        let ts = layout.timestamp.and_then(|(o, t)| t.read_u64(d, o));
+        let ts = match sub.stamp {
+            Some(Stamp::U64(o)) => d
+                .get(o..o.saturating_add(8))
+                .and_then(|b| Some(u64::from_le_bytes(b.try_into().ok()?))),
+            Some(Stamp::Other(t, o)) => t.read_u64(d, o),
+            None => None,
+        };
         if let Some(acc) = self.streams.get_mut(sub.stream) {
             acc.count += 1;
             if let Some(t) = ts {
@@ -577,14 +636,9 @@ impl<'p> State<'p> {
         if let Some(px4) = sub.px4 {
             match ts {
                 Some(t) if t > 0 => {
-                    let (wanted, calls) = (&sub.wanted, Cell::new(0));
-                    let field = |n: &str| {
-                        let i = calls.replace(calls.get() + 1);
-                        let (_, l) = wanted.get(sub.memo.find(i, n, wanted)?)?;
-                        l.ty.read_f64(d, l.offset)
-                    };
+                    let msg = Planned { plan: &sub.plan, d };
                     self.mapper
-                        .push_topic(px4, sub.multi_id, t as f64 / 1e6, &field);
+                        .push_fields(sub.instance, px4, t as f64 / 1e6, msg);
                 }
                 _ => self.zero_ts += 1,
             }
@@ -658,28 +712,27 @@ impl<'p> State<'p> {
             }
         };
         let px4 = Px4Mapper::topic(&topic);
-        let wanted = match px4 {
-            Some(_) => layout
-                .leaves
-                .iter()
-                .filter_map(|l| {
-                    let name = Px4Mapper::FIELDS.iter().find(|f| **f == l.name)?;
-                    Some((*name, l.clone()))
-                })
-                .collect(),
-            None => Vec::new(),
+        let plan = match px4 {
+            Some(_) => plan_of(&layout),
+            None => [None; Px4Mapper::FIELDS.len()],
         };
         if let Some(t) = px4 {
             self.size_series(t, multi_id, msg_id, stream);
         }
+        let instance = match px4 {
+            Some(_) => self.mapper.instance(multi_id),
+            None => 0,
+        };
         self.subs_v.push(Sub {
             stream,
+            min_size: layout.min_size,
+            stamp: Stamp::of(&layout),
             layout,
             topic: Rc::from(topic.as_str()),
             multi_id,
             px4,
-            wanted,
-            memo: Memo::default(),
+            instance,
+            plan,
         });
         if let Some(slot) = self.subs.get_mut(msg_id as usize) {
             *slot = (self.subs_v.len() - 1) as u32;
@@ -867,6 +920,16 @@ fn read_source<S: Source>(
                 segment += 1;
                 continue;
             }
+        } else {
+            // no appended offset ahead: the data messages that are there whole, in one run
+            let n = st.data_run(inp.avail());
+            if n > 0 {
+                inp.consume(n);
+                if let Some(p) = &opts.progress {
+                    p.set(inp.pos());
+                }
+                continue;
+            }
         }
         if let Step::End(truncated) = read_message(&mut st, inp, file_len, &io_err)? {
             break truncated;
@@ -1030,7 +1093,7 @@ fn resync<S: Source>(st: &mut State, inp: &mut S, file_len: u64) -> io::Result<b
 fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<Warning>) {
     for (i, s) in raw.series.iter_mut().enumerate() {
         let Some(s) = s else { continue };
-        if s.t.windows(2).all(|w| w[0] <= w[1]) {
+        if crate::signals::all_steps(&s.t, |a, b| a <= b) {
             continue;
         }
         let mut idx: Vec<usize> = (0..s.t.len()).collect();
