@@ -13,8 +13,9 @@ use std::io::{self, Read, Seek, SeekFrom};
 use std::path::Path;
 use std::rc::Rc;
 
-use super::format::{self, BaseType, Format, Layout};
+use super::format::{self, Format, Layout};
 use crate::log::mapped::Mapped;
+use crate::log::number::Number;
 use crate::log::px4::{Fields, Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
@@ -202,11 +203,11 @@ struct Sub {
 type Plan = [Option<Slot>; Px4Mapper::FIELDS.len()];
 
 /// One field's offset and type: `float` (nearly every field the mapping reads) read in place,
-/// any other type through [`BaseType::read_f64`].
+/// any other type through [`Number::read_f64`].
 #[derive(Clone, Copy)]
 enum Slot {
     F32(usize),
-    Other(BaseType, usize),
+    Other(Number, usize),
 }
 
 /// One data message read through its subscription's [`Plan`].
@@ -230,17 +231,17 @@ impl Fields for Planned<'_> {
 }
 
 /// Where a message's timestamp is: a `uint64_t` (PX4's) read in place, another type through
-/// [`BaseType::read_u64`].
+/// [`Number::read_u64`].
 #[derive(Clone, Copy)]
 enum Stamp {
     U64(usize),
-    Other(BaseType, usize),
+    Other(Number, usize),
 }
 
 impl Stamp {
     fn of(layout: &Layout) -> Option<Stamp> {
         let (off, ty) = layout.timestamp?;
-        Some(match Some(ty) == BaseType::parse("uint64_t") {
+        Some(match ty == Number::U64 {
             true => Stamp::U64(off),
             false => Stamp::Other(ty, off),
         })
@@ -249,11 +250,10 @@ impl Stamp {
 
 /// The [`Plan`] of a layout: each field at its first leaf of that name.
 fn plan_of(layout: &Layout) -> Plan {
-    let float = BaseType::parse("float");
     std::array::from_fn(|i| {
         let name = Px4Mapper::FIELDS[i];
         let l = layout.leaves.iter().find(|l| l.name == name)?;
-        Some(match Some(l.ty) == float {
+        Some(match l.ty == Number::F32 {
             true => Slot::F32(l.offset),
             false => Slot::Other(l.ty, l.offset),
         })
