@@ -9,6 +9,7 @@ mod cli;
 mod cmd;
 
 fn main() -> ExitCode {
+    cmd::memory::configure();
     let args = match cli::Cli::try_parse() {
         Ok(a) => a,
         Err(e) => {

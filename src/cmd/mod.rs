@@ -11,6 +11,7 @@ mod demo;
 mod eval;
 mod inspect;
 mod load;
+pub mod memory;
 mod output;
 mod params;
 mod predict;
