@@ -59,6 +59,33 @@ impl Loaded {
     }
 }
 
+/// The rate (Hz) of each of `chans` in `raw`, from its median interval (None: missing, fewer
+/// than 2 samples or no positive interval). The channels of one message share their stamps, so
+/// each distinct stamp vector (compared bit for bit) has its median taken once.
+fn channel_rates(raw: &RawSignals, chans: &[Channel]) -> Vec<(Channel, Option<f64>)> {
+    let same = |a: &[f64], b: &[f64]| {
+        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
+    };
+    let mut seen: Vec<(&[f64], Option<f64>)> = Vec::new();
+    chans
+        .iter()
+        .map(|&c| {
+            let rate = raw.get(c).and_then(|s| {
+                let median = match seen.iter().find(|(t, _)| same(t, &s.t)) {
+                    Some((_, m)) => *m,
+                    None => {
+                        let m = s.median_interval();
+                        seen.push((&s.t, m));
+                        m
+                    }
+                };
+                median.filter(|d| *d > 0.0).map(|d| 1.0 / d)
+            });
+            (c, rate)
+        })
+        .collect()
+}
+
 /// Rate check for onboard logs (ULog, DataFlash): the same rule as the telemetry check (20
 /// samples per radian of the loop's reference bandwidth), with logging advice.
 fn onboard_rates(
@@ -66,12 +93,8 @@ fn onboard_rates(
     needs: RateNeeds,
     format: Format,
 ) -> (Option<String>, Option<String>) {
-    let hz = |c: Channel| {
-        raw.get(c)
-            .and_then(|s| s.median_interval())
-            .filter(|d| *d > 0.0)
-            .map(|d| 1.0 / d)
-    };
+    let rates = channel_rates(raw, &Channel::TUNED);
+    let hz = |c: Channel| rates.iter().find(|(k, _)| *k == c).and_then(|(_, r)| *r);
     let advice = match format {
         Format::Dataflash => "log at the loop rate: on ArduPilot enable fast attitude (ATTITUDE_FAST) and PID in LOG_BITMASK",
         _ => "log at the loop rate: on PX4 set SDLOG_PROFILE to include high rate and system identification",
@@ -675,4 +698,43 @@ pub fn tune_yaw_plan(
 /// As [`prepare`] and [`tune_prepared`].
 pub fn tune_file(file: &Path, request: &TuningRequest) -> anyhow::Result<Tuned> {
     tune_prepared(file, prepare(file, request)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::signals::Series;
+
+    fn series(t: Vec<f64>) -> Series {
+        let y = vec![0.0; t.len()];
+        Series { t, y }
+    }
+
+    #[test]
+    fn channel_rates_take_each_channels_own_median_whether_or_not_stamps_are_shared() {
+        // roll and pitch on one 250 Hz clock, the roll rate at 500 Hz, the pitch rate on a clock
+        // of the same length as roll's but 100 Hz, the roll command with one sample
+        let at = |hz: f64, n: usize| (0..n).map(|k| 1.0 + k as f64 / hz).collect::<Vec<f64>>();
+        let mut raw = RawSignals::default();
+        *raw.series_mut(Channel::Roll) = series(at(250.0, 1000));
+        *raw.series_mut(Channel::Pitch) = series(at(250.0, 1000));
+        *raw.series_mut(Channel::RollRate) = series(at(500.0, 1000));
+        *raw.series_mut(Channel::PitchRate) = series(at(100.0, 1000));
+        *raw.series_mut(Channel::RollCmd) = series(vec![1.0]);
+        let rates = channel_rates(&raw, &Channel::TUNED);
+        for (c, r) in &rates {
+            let own = raw
+                .get(*c)
+                .and_then(|s| s.median_interval())
+                .filter(|d| *d > 0.0)
+                .map(|d| 1.0 / d);
+            assert_eq!(r.map(f64::to_bits), own.map(f64::to_bits), "{c:?}");
+        }
+        let hz = |c: Channel| rates.iter().find(|(k, _)| *k == c).unwrap().1;
+        assert!((hz(Channel::Roll).unwrap() - 250.0).abs() < 1e-6);
+        assert!((hz(Channel::RollRate).unwrap() - 500.0).abs() < 1e-6);
+        assert!((hz(Channel::PitchRate).unwrap() - 100.0).abs() < 1e-6);
+        assert_eq!(hz(Channel::RollCmd), None);
+        assert_eq!(hz(Channel::PitchCmd), None);
+    }
 }
