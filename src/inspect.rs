@@ -124,7 +124,9 @@ fn spans(raw: &RawSignals) -> Spans {
         .iter()
         .map(|s| {
             let s = (*s)?;
-            let at = distinct.iter().position(|d| same_stamps(&d.t, &s.t));
+            let at = distinct
+                .iter()
+                .position(|d| crate::signals::same_bits(&d.t, &s.t));
             Some(at.unwrap_or_else(|| {
                 distinct.push(s);
                 distinct.len() - 1
@@ -138,11 +140,6 @@ fn spans(raw: &RawSignals) -> Spans {
     slot.iter()
         .map(|k| k.map_or((None, None), |k| measured[k]))
         .collect()
-}
-
-/// True when two stamp vectors hold the same values bit for bit.
-fn same_stamps(a: &[f64], b: &[f64]) -> bool {
-    crate::signals::same_bits(a, b)
 }
 
 /// The span of a series without the few samples at either end that lie apart from the rest (a

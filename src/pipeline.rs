@@ -60,34 +60,18 @@ impl Loaded {
 }
 
 /// The rate (Hz) of each of `chans` in `raw`, from its median interval (None: missing, fewer
-/// than 2 samples or no positive interval). The channels of one message share their stamps, so
-/// each distinct stamp vector (compared bit for bit) has its median taken once.
+/// than 2 samples or no positive interval), each distinct stamp vector measured once.
 fn channel_rates(raw: &RawSignals, chans: &[Channel]) -> Vec<(Channel, Option<f64>)> {
-    let same = |a: &[f64], b: &[f64]| {
-        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
-    };
-    let mut seen: Vec<(&[f64], Option<f64>)> = Vec::new();
+    let mut medians = crate::signals::Medians::default();
     chans
         .iter()
         .map(|&c| {
-            let rate = raw.get(c).and_then(|s| {
-                let median = match seen.iter().find(|(t, _)| same(t, &s.t)) {
-                    Some((_, m)) => *m,
-                    None => {
-                        let m = s.median_interval();
-                        seen.push((&s.t, m));
-                        m
-                    }
-                };
-                median.filter(|d| *d > 0.0).map(|d| 1.0 / d)
-            });
-            (c, rate)
+            let median = raw.get(c).and_then(|s| medians.of(s));
+            (c, median.filter(|d| *d > 0.0).map(|d| 1.0 / d))
         })
         .collect()
 }
 
-/// Rate check for onboard logs (ULog, DataFlash): the same rule as the telemetry check (20
-/// samples per radian of the loop's reference bandwidth), with logging advice.
 fn onboard_rates(
     raw: &RawSignals,
     needs: RateNeeds,

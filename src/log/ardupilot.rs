@@ -658,14 +658,22 @@ fn attitude(out: &mut Mapped, att: [Series; 6], ang: [Series; 6]) {
     }
     // the fields in the order of `Message::fields`: the roll/pitch angles and targets, then
     // the heading and its target
-    let chans = Channel::PAIR[..4].iter().chain(&Channel::YAW[..2]);
+    let chans = [
+        Channel::Roll,
+        Channel::Pitch,
+        Channel::RollSp,
+        Channel::PitchSp,
+        Channel::Yaw,
+        Channel::YawSp,
+    ];
     let series = [roll, pitch, roll_sp, pitch_sp, yaw, yaw_sp];
     put_series(
         out,
         chans
+            .into_iter()
             .zip(series)
             .enumerate()
-            .map(|(i, (&c, s))| (c, att_msg, i, s)),
+            .map(|(i, (c, s))| (c, att_msg, i, s)),
     );
 }
 
@@ -713,13 +721,24 @@ fn rates(out: &mut Mapped, rate: [Series; 9], pid: [[Series; 3]; 3]) {
     } else {
         // the fields in the order of `Message::fields`: the roll/pitch rates, targets and
         // outputs, then yaw's
-        let chans = Channel::PAIR[4..10].iter().chain(&Channel::YAW[2..5]);
+        let chans = [
+            Channel::RollRate,
+            Channel::PitchRate,
+            Channel::RollRateSp,
+            Channel::PitchRateSp,
+            Channel::RollCmd,
+            Channel::PitchCmd,
+            Channel::YawRate,
+            Channel::YawRateSp,
+            Channel::YawCmd,
+        ];
         put_series(
             out,
             chans
+                .into_iter()
                 .zip(rate)
                 .enumerate()
-                .map(|(i, (&c, s))| (c, Message::Rate, i, s)),
+                .map(|(i, (c, s))| (c, Message::Rate, i, s)),
         );
     }
 }

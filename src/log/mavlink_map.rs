@@ -601,7 +601,7 @@ fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
             put(S_IMU_Z, finite(m.zgyro));
         }
         MavMessage::NAMED_VALUE_FLOAT(n) => {
-            if let Some(c) = channel_of_named_bytes(&n.name[..]) {
+            if let Some(c) = channel_of_named_bytes(&*n.name) {
                 put(S_NAMED + c.index(), finite(n.value));
             }
         }
@@ -1251,22 +1251,6 @@ fn default_source(c: Channel, ap: Autopilot) -> ChannelSource {
     }
 }
 
-/// Median sample interval (as [`Series::median_interval`]: the element at index `n / 2` of the
-/// `n` intervals sorted), counted in one pass by `timebase::middle`; the channels of one message
-/// share their stamps, so a result is reused for stamps bit for bit the same as an earlier
-/// channel's (`seen`).
-fn median_interval<'a>(s: &'a Series, seen: &mut Vec<(&'a [f64], Option<f64>)>) -> Option<f64> {
-    let same = |a: &[f64], b: &[f64]| {
-        a.len() == b.len() && a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits())
-    };
-    if let Some(&(_, m)) = seen.iter().find(|(t, _)| same(t, &s.t)) {
-        return m;
-    }
-    let m = crate::signals::timebase::middle(s.t.windows(2).map(|w| w[1] - w[0]));
-    seen.push((&s.t, m));
-    m
-}
-
 /// Judges every channel's stream rate against what each loop needs.
 ///
 /// A channel is fast enough for a loop when `1 / median interval >= RateNeeds::*_hz()`. The
@@ -1282,7 +1266,7 @@ pub fn rate_report(
 ) -> RateReport {
     let (inner_hz, outer_hz) = (needs.inner_hz(), needs.outer_hz());
     let mut channels = Vec::new();
-    let mut seen = Vec::new();
+    let mut medians = crate::signals::Medians::default();
     for c in Channel::ALL {
         let s = raw.get(c);
         let is_exc = matches!(c, Channel::RollExc | Channel::PitchExc);
@@ -1291,7 +1275,7 @@ pub fn rate_report(
             continue;
         }
         let rate_hz = s
-            .and_then(|s| median_interval(s, &mut seen))
+            .and_then(|s| medians.of(s))
             .filter(|d| *d > 0.0)
             .map(|d| 1.0 / d);
         let r = rate_hz.unwrap_or(0.0);
@@ -1504,32 +1488,6 @@ impl RateReport {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn median_interval_is_the_middle_of_the_sorted_intervals() {
-        let mut rng = crate::sim::Rng::new(7);
-        let mut seen = Vec::new();
-        let mut series = Vec::new();
-        for n in [0usize, 1, 2, 3, 10, 101, 1000] {
-            let mut t = 0.0;
-            let s = Series {
-                t: (0..n)
-                    .map(|_| {
-                        t += 0.004 + 0.001 * (rng.uniform() * 40.0).floor();
-                        t
-                    })
-                    .collect(),
-                y: vec![0.0; n],
-            };
-            series.push(s);
-        }
-        for s in series.iter().chain(series.iter()) {
-            let mut d: Vec<f64> = s.t.windows(2).map(|w| w[1] - w[0]).collect();
-            d.sort_by(f64::total_cmp);
-            let want = d.get(d.len() / 2).copied();
-            assert_eq!(median_interval(s, &mut seen), want);
-        }
-    }
 
     #[test]
     fn named_values_fit_mavlink_and_round_trip() {

@@ -259,7 +259,8 @@ const fn same(a: &str, b: &str) -> bool {
     true
 }
 
-/// Index of `name` in [`FIELDS`]; a name not in it fails the build.
+/// Index of `name` in [`FIELDS`]; a name not in it fails the build. Called only inside
+/// `const` blocks ([`at!`]), so the `panic!` is a compile error, never a run-time one.
 const fn field_index(name: &str) -> usize {
     let mut i = 0;
     while i < N_FIELDS {
@@ -625,7 +626,7 @@ impl Px4Mapper {
             };
             let found = from.iter().find(|f| has(f));
             if let Some((src, _, fields)) = found {
-                for (c, f) in chans[..2].iter().zip(fields) {
+                for (c, f) in chans.iter().take(2).zip(fields) {
                     out[c.index()] = Some(format!("{}.{f}", src.topic()));
                 }
             }

@@ -367,6 +367,26 @@ pub(crate) fn same_bits(a: &[f64], b: &[f64]) -> bool {
         })
 }
 
+/// Median intervals of series ([`Series::median_interval`]), each distinct stamp vector
+/// measured once: the channels of one message share their stamps, compared bit for bit
+/// ([`same_bits`]).
+#[derive(Default)]
+pub(crate) struct Medians<'a> {
+    seen: Vec<(&'a [f64], Option<Seconds>)>,
+}
+
+impl<'a> Medians<'a> {
+    /// The median interval of `s`, taken from an earlier series with the same stamps if any.
+    pub(crate) fn of(&mut self, s: &'a Series) -> Option<Seconds> {
+        if let Some(&(_, m)) = self.seen.iter().find(|(t, _)| same_bits(t, &s.t)) {
+            return m;
+        }
+        let m = s.median_interval();
+        self.seen.push((&s.t, m));
+        m
+    }
+}
+
 impl Series {
     /// Appends one sample.
     #[inline]
@@ -505,6 +525,32 @@ impl Signals {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn medians_are_the_middle_of_the_sorted_intervals_for_new_and_seen_stamps() {
+        let mut rng = crate::sim::Rng::new(7);
+        let mut medians = Medians::default();
+        let mut series = Vec::new();
+        for n in [0usize, 1, 2, 3, 10, 101, 1000] {
+            let mut t = 0.0;
+            let s = Series {
+                t: (0..n)
+                    .map(|_| {
+                        t += 0.004 + 0.001 * (rng.uniform() * 40.0).floor();
+                        t
+                    })
+                    .collect(),
+                y: vec![0.0; n],
+            };
+            series.push(s);
+        }
+        for s in series.iter().chain(series.iter()) {
+            let mut d: Vec<f64> = s.t.windows(2).map(|w| w[1] - w[0]).collect();
+            d.sort_by(f64::total_cmp);
+            let want = d.get(d.len() / 2).copied();
+            assert_eq!(medians.of(s), want);
+        }
+    }
     use std::f64::consts::PI;
 
     #[test]
