@@ -3,6 +3,7 @@
 //! and the doublet costs.
 
 pub mod cascade;
+mod chunked;
 pub mod controller;
 pub mod eval;
 pub mod intervals;
