@@ -531,7 +531,16 @@ impl Ctx<'_> {
         } else {
             3
         };
-        let mut filtered = mi.filter_many_prefixed(&raw, steady, lag).into_iter();
+        // u_L and y_L without the instrument's prefix of `lag` pre-window values (the same
+        // numbers as the prefixed filter's after it)
+        let mut outs: Vec<Vec<f64>> = raw
+            .iter()
+            .enumerate()
+            .map(|(j, x)| vec![0.0; x.len() + if j % per < 2 { 0 } else { lag }])
+            .collect();
+        let mut views: Vec<&mut [f64]> = outs.iter_mut().map(|o| o.as_mut_slice()).collect();
+        mi.filter_many_into(&raw, steady, &mut views);
+        let mut filtered = outs.into_iter();
         for (i, _) in axes.iter().enumerate() {
             let yi = raw[per * i + 1];
             let (ub, yb) = (before(raw[per * i], init), before(yi, init));
@@ -539,15 +548,14 @@ impl Ctx<'_> {
             let elb = yb - ylb;
             let mut ul = filtered.next().unwrap_or_default();
             let mut yl = filtered.next().unwrap_or_default();
-            // Δu_L in place, then drop the prefix
-            diff_in_place(&mut ul, lag, ulb);
-            ul.drain(..lag);
+            // Δu_L in place
+            diff_in_place(&mut ul, 0, ulb);
             // e_L = y_i − y_L, its difference and Ts e_L
             let mut d_e = Vec::with_capacity(yi.len());
             let mut i_e = Vec::with_capacity(yi.len());
             let mut prev = elb;
-            for (k, &v) in yi.iter().enumerate() {
-                let el = v - yl[lag + k];
+            for (&v, &l) in yi.iter().zip(&yl) {
+                let el = v - l;
                 d_e.push(el - prev);
                 i_e.push(ts * el);
                 prev = el;
@@ -555,8 +563,7 @@ impl Ctx<'_> {
             // the derivative regressor in place of y_L
             match self.opts.controller {
                 ControllerClass::Px4 => {
-                    diff2_in_place(&mut yl, lag, ylb);
-                    yl.drain(..lag);
+                    diff2_in_place(&mut yl, 0, ylb);
                     yl.iter_mut().for_each(|v| *v = -*v / ts);
                 }
                 ControllerClass::Ardupilot => {
