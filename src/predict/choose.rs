@@ -410,7 +410,7 @@ pub trait Tuner: Sync {
     /// An outer fit (K_P^O, or why it is undefined).
     type Outer;
     /// What the outer fits of one outer model share across the inner fits.
-    type Parts: Sync;
+    type Parts: Sync + Send;
     /// The virtual rate set-point of an inner fit.
     type RateSetpoint;
     /// Sample time, s.
@@ -546,19 +546,37 @@ pub fn candidates<T: Tuner>(
     outer: &[Spec],
     cx: &Context<T::Lane>,
 ) -> Vec<Candidate<T::Lane>> {
+    candidates_with(t, inner, &outer_models(t, outer), cx)
+}
+
+/// The outer models of `outer` that make a reference model at the tuning's sample time, each
+/// with what its outer fits share ([`Tuner::outer_parts`]), the models shared out over the
+/// threads.
+pub fn outer_models<T: Tuner>(t: &T, outer: &[Spec]) -> Vec<OuterModel<T>> {
     let ts = t.ts();
-    let outer: Vec<OuterModel<T>> = outer
-        .iter()
-        .filter_map(|o| second_order(o, ts).map(|mo| (*o, mo.clone(), t.outer_parts(&mo))))
-        .collect();
-    crate::parallel::map_each(inner, |s| inner_candidates(t, *s, &outer, cx))
+    crate::parallel::map_each(outer, |o| {
+        second_order(o, ts).map(|mo| (*o, mo.clone(), t.outer_parts(&mo)))
+    })
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+/// [`candidates`] with the outer models of [`outer_models`].
+pub fn candidates_with<T: Tuner>(
+    t: &T,
+    inner: &[Spec],
+    outer: &[OuterModel<T>],
+    cx: &Context<T::Lane>,
+) -> Vec<Candidate<T::Lane>> {
+    crate::parallel::map_each(inner, |s| inner_candidates(t, *s, outer, cx))
         .into_iter()
         .flatten()
         .collect()
 }
 
 /// An outer model of the grid with the parts of its outer blocks that every inner fit shares.
-type OuterModel<T> = (Spec, ReferenceModel, <T as Tuner>::Parts);
+pub type OuterModel<T> = (Spec, ReferenceModel, <T as Tuner>::Parts);
 
 /// The candidates of one inner model: the unconstrained fit and, where it has a negative
 /// diagonal gain, the constrained fit, each with every outer model.
@@ -630,12 +648,26 @@ fn outer_candidates<T: Tuner>(
 /// # Errors
 /// [`TuneError`] only when no candidate could be tuned at all (the first inner fit's error).
 pub fn choose(prepared: &Prepared, grid: &Grid, cx: &Context) -> Result<Choice, TuneError> {
+    choose_with(prepared, grid, &outer_models(prepared, &grid.outer), cx)
+}
+
+/// [`choose`] with the grid's outer models from [`outer_models`] (computed while something else
+/// runs, e.g. the plant model's fit).
+///
+/// # Errors
+/// As [`choose`].
+pub fn choose_with(
+    prepared: &Prepared,
+    grid: &Grid,
+    outer: &[OuterModel<Prepared>],
+    cx: &Context,
+) -> Result<Choice, TuneError> {
     let inner: Vec<Spec> = if prepared.options().fixed_inner.is_some() {
         grid.inner.iter().take(1).copied().collect()
     } else {
         grid.inner.clone()
     };
-    let candidates = candidates(prepared, &inner, &grid.outer, cx);
+    let candidates = candidates_with(prepared, &inner, outer, cx);
     if candidates.is_empty() {
         // surface the reason with the paper's default models
         let mi = second_order(&grid.inner[0], prepared.signals().ts);

@@ -2,7 +2,9 @@
 //! candidates, the plant model, the prediction of the tuned gains and of the log's controller,
 //! and every check the result fails.
 
-use super::choose::{assess, choose, Candidate, Choice, Context, Grid, Lane, RollPitch};
+use super::choose::{
+    assess, choose_with, outer_models, Candidate, Choice, Context, Grid, Lane, RollPitch,
+};
 use super::doublets::{predict, Prediction};
 use super::gate::{Check, MIN_DELAY_MARGIN};
 use super::plant::{self, PlantModel};
@@ -135,8 +137,18 @@ pub fn tune_judged(
     baseline: Option<Baseline>,
 ) -> Result<Judged, TuneError> {
     let prepared = Prepared::new(s, opts)?;
-    let plant =
-        plant::fit(s, prepared.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string());
+    let fit_plant = || {
+        plant::fit(s, prepared.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string())
+    };
+    // the choice's outer models (their shared moments) while the plant model is fitted
+    let (plant, outer) = match selection {
+        Selection::Manual => (fit_plant(), Vec::new()),
+        Selection::Choose(grid) => std::thread::scope(|sc| {
+            let h = sc.spawn(fit_plant);
+            let outer = outer_models(&prepared, &grid.outer);
+            (h.join().unwrap_or_else(|_| fit_plant()), outer)
+        }),
+    };
     let logged = baseline.map(|b| b.gains);
     let predict_baseline = |mo: &crate::vrft::ReferenceModel| {
         let (p, b) = (plant.as_ref().ok()?, baseline?);
@@ -175,7 +187,7 @@ pub fn tune_judged(
                 })?;
             let base_for_choice = predict_baseline(&default_mo);
             let cx = Context::new(&plant, base_for_choice.as_ref(), logged.as_ref());
-            let choice = choose(&prepared, grid, &cx)?;
+            let choice = choose_with(&prepared, grid, &outer, &cx)?;
             let (choice, c) = settle(&prepared, choice, &cx)?;
             let baseline = predict_baseline(&c.result.outer);
             Ok(Judged {
