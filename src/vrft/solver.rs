@@ -209,6 +209,11 @@ fn moments_seq<E: Equations>(
                     hi <= sc.len() && zeta_index(t0, lag, 2 * lag) <= sc.len(),
                     "instrument too short"
                 );
+                if sc[zeta_index(t0, lag, 2 * lag)..hi].iter().all(|v| *v == 0.0) {
+                    // every product is ±0, which leaves the sums as they are: skipped (the
+                    // other axis's excitation over a window that excites one axis)
+                    continue;
+                }
                 // SAFETY: the view reads s[t0 + 2l − li + t] for li in 0..=2l, t in 0..len, which
                 // lies in s[t0 .. t0 + 2l + len], inside `sc` by the assert above; it is only read.
                 let zeta = unsafe {
