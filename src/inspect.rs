@@ -292,9 +292,10 @@ fn read(path: &Path, opts: &ReadOptions) -> anyhow::Result<(Format, LogData)> {
     let mut rec = crate::signals::csv::read_path(path)?;
     let mut raw = RawSignals::default();
     let present: Vec<Channel> = rec.signals.channels().collect();
+    let t = crate::signals::Stamps::from(std::mem::take(&mut rec.signals.time_s));
     for c in present {
         let s = raw.series_mut(c);
-        s.t = rec.signals.time_s.clone();
+        s.t = t.clone();
         // the record is not used again: its columns are moved, not copied
         s.y = std::mem::take(&mut rec.signals.data[c.index()]);
     }

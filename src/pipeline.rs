@@ -691,7 +691,7 @@ mod tests {
 
     fn series(t: Vec<f64>) -> Series {
         let y = vec![0.0; t.len()];
-        Series { t, y }
+        Series { t: t.into(), y }
     }
 
     #[test]

@@ -436,7 +436,7 @@ fn a_hand_built_systemid_log_maps_to_pitch_excitation() {
     );
     let roll_exc = log.raw.get(Channel::RollExc).unwrap();
     assert_eq!(
-        (roll_exc.t.clone(), roll_exc.y.clone()),
+        (roll_exc.t.to_vec(), roll_exc.y.clone()),
         (vec![1.0], vec![0.0])
     );
     let g = to_grid(&log.raw, None).unwrap();

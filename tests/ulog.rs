@@ -281,7 +281,7 @@ fn byte_exact_small_log() {
     assert_eq!((s.first_s, s.last_s), (Some(2.002), Some(2.002)));
     let r = d.raw.get(Channel::RollRate).unwrap();
     assert_eq!(
-        (r.t.clone(), r.y.clone()),
+        (r.t.to_vec(), r.y.clone()),
         (vec![2.0, 2.004], vec![0.5, 0.75])
     );
     assert_eq!(d.raw.get(Channel::PitchRate).unwrap().y, vec![-0.25, -0.5]);

@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 
 use super::Marker;
 use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
-use crate::signals::{Axis, Channel, RawSignals, Series};
+use crate::signals::{Axis, Channel, RawSignals, Series, Stamps};
 use crate::vrft::controller::{Gains, Mat2};
 
 /// The Copter flight-mode number of SystemID.
@@ -293,11 +293,12 @@ impl<const N: usize> Columns<N> {
     /// One series per field, the records without a value left out.
     fn into_series(self) -> [Series; N] {
         let Columns { t, y } = self;
+        let t = Stamps::from(t);
         let mut out: [Series; N] = std::array::from_fn(|_| Series::default());
         for (s, y) in out.iter_mut().zip(y) {
             *s = if y.iter().any(|v| v.is_nan()) {
-                let (t, y) = t.iter().zip(&y).filter(|(_, v)| !v.is_nan()).unzip();
-                Series { t, y }
+                let (t, y): (Vec<f64>, _) = t.iter().zip(&y).filter(|(_, v)| !v.is_nan()).unzip();
+                Series { t: t.into(), y }
             } else {
                 Series { t: t.clone(), y }
             };
@@ -387,7 +388,8 @@ impl ArdupilotMapper {
             _ => &mut [],
         };
         for s in series {
-            let _ = s.t.try_reserve_exact(n.saturating_sub(s.t.len()));
+            let t = s.t.make_mut();
+            let _ = t.try_reserve_exact(n.saturating_sub(t.len()));
             let _ = s.y.try_reserve_exact(n.saturating_sub(s.y.len()));
         }
     }
@@ -820,7 +822,7 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
         if dst.is_empty() {
             *dst = run.samples;
         } else {
-            dst.t.extend_from_slice(&run.samples.t);
+            dst.t.make_mut().extend_from_slice(&run.samples.t);
             dst.y.extend_from_slice(&run.samples.y);
         }
         // The chirp ends with the run: zero from the mode change, or from the first command
@@ -848,14 +850,13 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
             let series = match lead {
                 None => s,
                 Some(t0) => {
-                    let mut series = Series {
-                        t: Vec::with_capacity(s.len() + 1),
-                        y: Vec::with_capacity(s.len() + 1),
-                    };
-                    series.push(t0, 0.0);
-                    series.t.extend_from_slice(&s.t);
-                    series.y.extend_from_slice(&s.y);
-                    series
+                    let mut t = Vec::with_capacity(s.len() + 1);
+                    let mut y = Vec::with_capacity(s.len() + 1);
+                    t.push(t0);
+                    y.push(0.0);
+                    t.extend_from_slice(&s.t);
+                    y.extend_from_slice(&s.y);
+                    Series { t: t.into(), y }
                 }
             };
             if !series.is_empty() {
@@ -1062,10 +1063,10 @@ mod tests {
         assert_eq!(out.markers[0].axis, Some(Axis::Roll));
         assert_eq!((out.markers[0].start_s, out.markers[0].end_s), (1.2, 1.3));
         let e = out.raw.get(Channel::RollExc).unwrap();
-        assert_eq!(e.t, vec![1.0, 1.2, 1.3, 1.45]);
+        assert_eq!(e.t[..], [1.0, 1.2, 1.3, 1.45]);
         assert_eq!(e.y, vec![0.0, 0.05, -0.05, 0.0]);
         let p = out.raw.get(Channel::PitchExc).unwrap();
-        assert_eq!((p.t.clone(), p.y.clone()), (vec![1.0], vec![0.0]));
+        assert_eq!((p.t.to_vec(), p.y.clone()), (vec![1.0], vec![0.0]));
     }
 
     #[test]

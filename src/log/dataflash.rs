@@ -766,7 +766,7 @@ mod tests {
         d.extend((-9000i16).to_le_bytes()); // Pitch = -90.00 deg
         let log = read_bytes(&d, Path::new("t.bin"), &ReadOptions::default()).unwrap();
         let roll = log.raw.get(crate::signals::Channel::Roll).unwrap();
-        assert_eq!(roll.t, vec![2.5]);
+        assert_eq!(roll.t[..], [2.5]);
         assert!((roll.y[0] - std::f64::consts::FRAC_PI_4).abs() < 1e-12);
         let att = log.streams.iter().find(|s| s.name == "ATT").unwrap();
         assert_eq!((att.count, att.first_s), (1, Some(2.5)));

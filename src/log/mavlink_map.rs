@@ -971,7 +971,7 @@ fn resolve_pending(slots: &mut [Slot], ref_comp: Option<u8>, clock: &BTreeMap<i6
 /// Takes a slot's samples as a series, scaled, in time order.
 fn series_of(slot: &mut Slot, scale: f64) -> Series {
     let mut out = Series {
-        t: std::mem::take(&mut slot.t),
+        t: std::mem::take(&mut slot.t).into(),
         y: std::mem::take(&mut slot.y),
     };
     if scale != 1.0 {
@@ -980,7 +980,9 @@ fn series_of(slot: &mut Slot, scale: f64) -> Series {
     if !out.t.windows(2).all(|w| w[0] <= w[1]) {
         let mut pairs: Vec<(f64, f64)> = out.t.iter().copied().zip(out.y.iter().copied()).collect();
         pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
-        (out.t, out.y) = pairs.into_iter().unzip();
+        let t: Vec<f64>;
+        (t, out.y) = pairs.into_iter().unzip();
+        out.t = t.into();
     }
     out
 }

@@ -441,7 +441,7 @@ pub fn read_head(path: &Path) -> Result<Vec<u8>, LogError> {
 /// Whatever the format's reader returns; [`LogError::Unsupported`] for CSV (read it with
 /// `crate::signals::csv`).
 pub fn read(path: &Path, format: Format, opts: &ReadOptions) -> Result<LogData, LogError> {
-    match format {
+    let mut data = match format {
         Format::Tlog => tlog::read(path, opts),
         Format::Ulog => ulog::read(path, opts),
         Format::Dataflash => dataflash::read(path, opts),
@@ -450,7 +450,9 @@ pub fn read(path: &Path, format: Format, opts: &ReadOptions) -> Result<LogData, 
             path: path.to_path_buf(),
             message: "the canonical CSV is read by signals::csv, not as a log".into(),
         }),
-    }
+    }?;
+    data.raw.share_stamps();
+    Ok(data)
 }
 
 /// Reads a binary flight log of a known format held in memory; `path` only names it in messages.
@@ -464,7 +466,7 @@ pub fn read_bytes(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<LogData, LogError> {
-    match format {
+    let mut data = match format {
         Format::Tlog => tlog::read_bytes(bytes, path, opts),
         Format::Ulog => ulog::read_bytes(bytes, path, opts),
         Format::Dataflash => dataflash::read_bytes(bytes, path, opts),
@@ -473,7 +475,9 @@ pub fn read_bytes(
             path: path.to_path_buf(),
             message: "the canonical CSV is read by signals::csv, not as a log".into(),
         }),
-    }
+    }?;
+    data.raw.share_stamps();
+    Ok(data)
 }
 
 #[cfg(test)]

@@ -28,7 +28,7 @@ use std::collections::BTreeMap;
 use super::mavlink_map::vehicle_class_of_code;
 use super::Marker;
 use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
-use crate::signals::{Axis, Channel, RawSignals, Series};
+use crate::signals::{Axis, Channel, RawSignals, Samples};
 use crate::units::Hertz;
 use crate::vrft::controller::Gains;
 
@@ -161,13 +161,13 @@ pub const VRFT_EXCITATION_TOPIC: &str = "vrft_excitation";
 #[derive(Clone, Debug, Default)]
 struct TopicData {
     /// The topic's (roll, pitch) pair.
-    pair: [Series; 2],
+    pair: Samples<2>,
     /// The topic's yaw component (heading, yaw rate, yaw moment, yaw excitation).
-    yaw: Series,
+    yaw: Samples<1>,
     /// `vehicle_attitude` only: `rollspeed`, `pitchspeed` (older logs).
-    speed: [Series; 2],
+    speed: Samples<2>,
     /// `vehicle_attitude` only: `yawspeed` (older logs).
-    yaw_speed: Series,
+    yaw_speed: Samples<1>,
     /// `autotune_attitude_control_status` only: (time, state) at each change of state, plus
     /// the last message.
     states: Vec<(f64, u8)>,
@@ -183,8 +183,8 @@ struct TopicData {
 
 impl TopicData {
     fn is_empty(&self) -> bool {
-        self.pair[0].is_empty()
-            && self.speed[0].is_empty()
+        self.pair.is_empty()
+            && self.speed.is_empty()
             && self.states.is_empty()
             && self.track.is_empty()
     }
@@ -314,24 +314,23 @@ fn get4(msg: &impl Fields, names: &[usize; 4]) -> Option<[f64; 4]> {
 }
 
 #[inline]
-fn push_yaw(dst: &mut Series, t: f64, v: Option<f64>) {
+fn push_yaw(dst: &mut Samples<1>, t: f64, v: Option<f64>) {
     if let Some(v) = v.filter(|v| v.is_finite()) {
-        dst.push(t, v);
+        dst.push(t, [v]);
     }
 }
 
 /// A (roll, pitch) pair and its yaw series from three fields of a message, asked in order.
 #[inline(always)]
-fn push3(pair: &mut [Series; 2], yaw: &mut Series, t: f64, msg: &impl Fields, f: [usize; 3]) {
+fn push3(pair: &mut Samples<2>, yaw: &mut Samples<1>, t: f64, msg: &impl Fields, f: [usize; 3]) {
     push2(pair, t, msg.field(f[0]), msg.field(f[1]));
     push_yaw(yaw, t, msg.field(f[2]));
 }
 
 #[inline]
-fn push2(dst: &mut [Series; 2], t: f64, a: Option<f64>, b: Option<f64>) {
+fn push2(dst: &mut Samples<2>, t: f64, a: Option<f64>, b: Option<f64>) {
     if let (Some(a), Some(b)) = (a, b) {
-        dst[0].push(t, a);
-        dst[1].push(t, b);
+        dst.push(t, [a, b]);
     }
 }
 
@@ -430,10 +429,8 @@ impl Px4Mapper {
     /// The caller bounds `n` by what its input can hold.
     pub fn reserve(&mut self, topic: Px4Topic, n: usize) {
         let d = &mut self.topics[topic.0 as usize];
-        for s in d.pair.iter_mut().chain([&mut d.yaw]) {
-            crate::signals::reserve_column(&mut s.t, n);
-            crate::signals::reserve_column(&mut s.y, n);
-        }
+        d.pair.reserve(n);
+        d.yaw.reserve(n);
     }
 
     /// Takes one message. `t_s` is the message's own `timestamp` in seconds; `field` looks a
@@ -461,8 +458,7 @@ impl Px4Mapper {
             Src::Attitude => {
                 if let Some(q) = get4(&msg, &Q) {
                     let (r, p) = quat_to_roll_pitch(q);
-                    d.pair[0].push(t_s, r);
-                    d.pair[1].push(t_s, p);
+                    d.pair.push(t_s, [r, p]);
                     push_yaw(&mut d.yaw, t_s, Some(quat_to_yaw(q)));
                 }
                 push3(&mut d.speed, &mut d.yaw_speed, t_s, &msg, SPEED);
@@ -622,7 +618,7 @@ impl Px4Mapper {
             let has = |&(src, speed, _): &(Src, bool, _)| {
                 let d = &self.topics[src as usize];
                 let pair = if speed { &d.speed } else { &d.pair };
-                !pair[0].is_empty()
+                !pair.is_empty()
             };
             let found = from.iter().find(|f| has(f));
             if let Some((src, _, fields)) = found {
@@ -652,7 +648,8 @@ impl Px4Mapper {
             ..RawSignals::default()
         };
         let mut notes = Vec::new();
-        let mut put_yaw = |c: Channel, s: Series| {
+        let mut put_yaw = |c: Channel, s: Samples<1>| {
+            let [s] = s.into_series();
             if !s.is_empty() {
                 raw.series[c.index()] = Some(s);
             }
@@ -666,17 +663,16 @@ impl Px4Mapper {
         let cmd_yaw = [torque.yaw, act.yaw];
         let rate_i = [&ang_vel.pair, &att.speed, &sensor.pair]
             .iter()
-            .position(|p| !p[0].is_empty());
-        let cmd_i = [&torque.pair, &act.pair]
-            .iter()
-            .position(|p| !p[0].is_empty());
+            .position(|p| !p.is_empty());
+        let cmd_i = [&torque.pair, &act.pair].iter().position(|p| !p.is_empty());
         if let Some(s) = rate_i.and_then(|i| rate_yaw.into_iter().nth(i)) {
             put_yaw(Channel::YawRate, s);
         }
         if let Some(s) = cmd_i.and_then(|i| cmd_yaw.into_iter().nth(i)) {
             put_yaw(Channel::YawCmd, s);
         }
-        let mut put = |dst: [Channel; 2], [a, b]: [Series; 2]| {
+        let mut put = |dst: [Channel; 2], s: Samples<2>| {
+            let [a, b] = s.into_series();
             if !a.is_empty() {
                 raw.series[dst[0].index()] = Some(a);
                 raw.series[dst[1].index()] = Some(b);
@@ -705,7 +701,7 @@ impl Px4Mapper {
             ),
         ] {
             let first = cands.first().map_or("", |c| c.0);
-            if let Some((name, s)) = cands.into_iter().find(|(_, s)| !s[0].is_empty()) {
+            if let Some((name, s)) = cands.into_iter().find(|(_, s)| !s.is_empty()) {
                 if name != first {
                     notes.push(format!("no {first} in the log: {what} taken from {name}"));
                 }

@@ -574,12 +574,13 @@ fn on_grid(
         ts,
     });
     let mut raw = RawSignals::default();
+    let t = super::Stamps::from(time_s);
     for c in Channel::ALL {
         if data[c.index()].is_empty() {
             continue;
         }
         let s = raw.series_mut(c);
-        s.t = time_s.clone();
+        s.t = t.clone();
         s.y = std::mem::take(&mut data[c.index()]);
     }
     let g = to_grid(&raw, Some(ts)).map_err(|e| CsvError::Malformed {

@@ -15,6 +15,8 @@ pub mod resample;
 pub mod spectrum;
 pub mod timebase;
 
+use std::sync::Arc;
+
 use crate::units::Seconds;
 
 /// One of the canonical channels (METHOD §1), in CSV column order after `time_s`: the twelve
@@ -308,11 +310,62 @@ impl Axis {
     }
 }
 
+/// The sample instants of one message, shared by every channel read from it: a log reader
+/// builds the vector once and each [`Series`] of that message holds a handle to it, so that a
+/// message with six kept fields keeps its stamps once, not six times. Reads go through `Deref`
+/// to a slice; [`Stamps::make_mut`] copies the vector first when another series shares it.
+#[derive(Clone, Debug, Default)]
+pub struct Stamps(Arc<Vec<Seconds>>);
+
+impl Stamps {
+    /// The vector to change, copied first if another series shares it.
+    pub fn make_mut(&mut self) -> &mut Vec<Seconds> {
+        Arc::make_mut(&mut self.0)
+    }
+
+    /// True when both handles hold the one same vector (not merely equal values).
+    pub fn same(&self, other: &Stamps) -> bool {
+        Arc::ptr_eq(&self.0, &other.0)
+    }
+}
+
+impl std::ops::Deref for Stamps {
+    type Target = [Seconds];
+    fn deref(&self) -> &[Seconds] {
+        &self.0
+    }
+}
+
+impl From<Vec<Seconds>> for Stamps {
+    fn from(t: Vec<Seconds>) -> Stamps {
+        Stamps(Arc::new(t))
+    }
+}
+
+impl FromIterator<Seconds> for Stamps {
+    fn from_iter<I: IntoIterator<Item = Seconds>>(it: I) -> Stamps {
+        Stamps::from(it.into_iter().collect::<Vec<_>>())
+    }
+}
+
+impl PartialEq for Stamps {
+    fn eq(&self, other: &Stamps) -> bool {
+        self.same(other) || self[..] == other[..]
+    }
+}
+
+impl PartialEq<Vec<Seconds>> for Stamps {
+    fn eq(&self, other: &Vec<Seconds>) -> bool {
+        self[..] == other[..]
+    }
+}
+
 /// One channel sampled at irregular instants, as a log reader produces it.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Series {
-    /// Sample instants, vehicle clock, seconds, non-decreasing.
-    pub t: Vec<Seconds>,
+    /// Sample instants, vehicle clock, seconds, non-decreasing; shared with the other
+    /// channels of the same message.
+    pub t: Stamps,
     /// Values in the channel's SI unit.
     pub y: Vec<f64>,
 }
@@ -378,7 +431,8 @@ pub(crate) struct Medians<'a> {
 impl<'a> Medians<'a> {
     /// The median interval of `s`, taken from an earlier series with the same stamps if any.
     pub(crate) fn of(&mut self, s: &'a Series) -> Option<Seconds> {
-        if let Some(&(_, m)) = self.seen.iter().find(|(t, _)| same_bits(t, &s.t)) {
+        let same = |t: &[f64]| std::ptr::eq(t, &s.t[..]) || same_bits(t, &s.t);
+        if let Some(&(_, m)) = self.seen.iter().find(|(t, _)| same(t)) {
             return m;
         }
         let m = s.median_interval();
@@ -387,11 +441,74 @@ impl<'a> Medians<'a> {
     }
 }
 
+/// Samples a log reader is collecting: one time vector and `N` value vectors filled side by
+/// side, made into `N` series sharing one [`Stamps`] when the reader is done.
+#[derive(Clone, Debug)]
+pub struct Samples<const N: usize> {
+    /// Sample instants, seconds.
+    pub t: Vec<Seconds>,
+    /// Values, `y[k][i]` of field k at `t[i]`.
+    pub y: [Vec<f64>; N],
+}
+
+impl<const N: usize> Default for Samples<N> {
+    fn default() -> Self {
+        Samples {
+            t: Vec::new(),
+            y: std::array::from_fn(|_| Vec::new()),
+        }
+    }
+}
+
+impl<const N: usize> Samples<N> {
+    /// Appends one sample of each field.
+    #[inline]
+    pub fn push(&mut self, t: Seconds, y: [f64; N]) {
+        self.t.push(t);
+        for (c, v) in self.y.iter_mut().zip(y) {
+            c.push(v);
+        }
+    }
+
+    /// True when no sample was collected.
+    pub fn is_empty(&self) -> bool {
+        self.t.is_empty()
+    }
+
+    /// Room for `n` more samples ([`reserve_column`]).
+    pub fn reserve(&mut self, n: usize) {
+        reserve_column(&mut self.t, n);
+        for c in &mut self.y {
+            reserve_column(c, n);
+        }
+    }
+
+    /// The `N` series, all holding the one time vector.
+    pub fn into_series(self) -> [Series; N] {
+        let t = Stamps::from(self.t);
+        self.y.map(|y| Series { t: t.clone(), y })
+    }
+}
+
+impl RawSignals {
+    /// Makes every series whose stamps equal an earlier series' stamps (bit for bit) hold that
+    /// series' vector, so that each distinct stamp vector is kept once.
+    pub fn share_stamps(&mut self) {
+        let mut kept: Vec<Stamps> = Vec::new();
+        for s in self.series.iter_mut().flatten() {
+            match kept.iter().find(|k| k.same(&s.t) || same_bits(k, &s.t)) {
+                Some(k) => s.t = k.clone(),
+                None => kept.push(s.t.clone()),
+            }
+        }
+    }
+}
+
 impl Series {
     /// Appends one sample.
     #[inline]
     pub fn push(&mut self, t: Seconds, y: f64) {
-        self.t.push(t);
+        self.t.make_mut().push(t);
         self.y.push(y);
     }
 
@@ -551,6 +668,38 @@ mod tests {
             assert_eq!(medians.of(s), want);
         }
     }
+    #[test]
+    fn samples_share_one_time_vector_and_share_stamps_keeps_each_distinct_vector_once() {
+        let mut s = Samples::<2>::default();
+        for k in 0..5 {
+            s.push(k as f64 * 0.004, [k as f64, -(k as f64)]);
+        }
+        let [a, b] = s.into_series();
+        assert!(a.t.same(&b.t));
+        assert_eq!((a.y.clone(), b.y[4]), (vec![0.0, 1.0, 2.0, 3.0, 4.0], -4.0));
+        let mut raw = RawSignals::default();
+        let own: Stamps = (0..5).map(|k| k as f64 * 0.004).collect();
+        let other: Stamps = (0..5).map(|k| k as f64 * 0.005).collect();
+        raw.series[Channel::Roll.index()] = Some(a.clone());
+        raw.series[Channel::RollRate.index()] = Some(Series {
+            t: own,
+            y: a.y.clone(),
+        });
+        raw.series[Channel::RollCmd.index()] = Some(Series {
+            t: other,
+            y: b.y.clone(),
+        });
+        raw.share_stamps();
+        let t = |c: Channel| raw.get(c).map(|s| s.t.clone()).unwrap_or_default();
+        assert!(t(Channel::Roll).same(&t(Channel::RollRate)));
+        assert!(!t(Channel::Roll).same(&t(Channel::RollCmd)));
+        assert_eq!(t(Channel::RollCmd)[4], 0.02);
+        // a change to one series copies its stamps first: the other keeps its own
+        let mut c = raw.get(Channel::Roll).cloned().unwrap_or_default();
+        c.push(1.0, 9.0);
+        assert_eq!((c.len(), t(Channel::RollRate).len()), (6, 5));
+    }
+
     use std::f64::consts::PI;
 
     #[test]

@@ -321,7 +321,7 @@ mod tests {
 
     fn series(t: &[f64], y: &[f64]) -> Series {
         Series {
-            t: t.to_vec(),
+            t: t.to_vec().into(),
             y: y.to_vec(),
         }
     }
@@ -418,8 +418,8 @@ mod tests {
             (700, f64::NAN),
         ] {
             let mut raw = flight(2000);
-            raw.series_mut(Channel::RollCmd).t[k] = bad;
-            raw.series_mut(Channel::RollRate).t[k] = bad;
+            raw.series_mut(Channel::RollCmd).t.make_mut()[k] = bad;
+            raw.series_mut(Channel::RollRate).t.make_mut()[k] = bad;
             let g = to_grid(&raw, None).unwrap();
             assert_eq!(g.signals.ts, clean.ts, "{k} {bad}");
             assert!(

@@ -298,7 +298,7 @@ mod tests {
 
     fn stream(t: &[f64]) -> Series {
         Series {
-            t: t.to_vec(),
+            t: t.to_vec().into(),
             y: (0..t.len()).map(|i| i as f64).collect(),
         }
     }
@@ -344,7 +344,7 @@ mod tests {
         t.extend(regular(500));
         t.extend(regular(500).iter().map(|x| x + 30.0)); // a 28 s logging dropout
         let (kept, dropped) = clean_series(&stream(&t), None);
-        assert_eq!(kept.t, t);
+        assert_eq!(kept.t[..], t[..]);
         assert_eq!(dropped, None);
     }
 
@@ -355,7 +355,7 @@ mod tests {
         t.push(1.8e13);
         let agreed = Some((10.0, t[1000]));
         let (kept, dropped) = clean_series(&stream(&t), agreed);
-        assert_eq!(kept.t, regular(1000));
+        assert_eq!(kept.t[..], regular(1000)[..]);
         assert_eq!(dropped, Some((2, 0)));
     }
 
