@@ -209,7 +209,10 @@ fn moments_seq<E: Equations>(
                     hi <= sc.len() && zeta_index(t0, lag, 2 * lag) <= sc.len(),
                     "instrument too short"
                 );
-                if sc[zeta_index(t0, lag, 2 * lag)..hi].iter().all(|v| *v == 0.0) {
+                if sc[zeta_index(t0, lag, 2 * lag)..hi]
+                    .iter()
+                    .all(|v| *v == 0.0)
+                {
                     // every product is ±0, which leaves the sums as they are: skipped (the
                     // other axis's excitation over a window that excites one axis)
                     continue;
