@@ -101,7 +101,7 @@ fn chunked<const N: usize>(
     {
         if m > 0 && 4 % m == 0 && std::arch::is_x86_feature_detected!("avx2") {
             // pad to whole groups of four with recursions that hold 0 (their outputs unused)
-            while chains.len() % 4 != 0 {
+            while !chains.len().is_multiple_of(4) {
                 let x = chains.len() % m;
                 chains.push(Chain {
                     b: [0.0; 8],
