@@ -37,21 +37,65 @@ fn preliminary_lag(n: usize) -> usize {
     (4.0 * (n as f64 / 100.0).powf(2.0 / 9.0)).floor() as usize
 }
 
-/// Autocovariances σ_j, j = 0..=lags, of z within each segment, divided by the total length.
+/// Autocovariances σ_j, j = 0..=lags, of z within each segment, divided by the total length:
+/// `σ_j = Σ_segments (Σ_t z(t + j) z(t)) / N`, each inner sum taken in t order. The lags are
+/// summed four at a time (four independent running sums) and spread over the threads, which
+/// leaves every σ_j's own order of additions as it is.
 fn autocovariances(z: &[f64], segments: &[usize], lags: usize) -> Vec<f64> {
     let n = z.len() as f64;
-    let mut sigma = vec![0.0; lags + 1];
-    let mut start = 0;
-    for &len in segments {
-        let seg = &z[start..start + len];
-        for (j, s) in sigma.iter_mut().enumerate() {
-            if j < len {
-                *s += seg[j..].iter().zip(seg).map(|(a, b)| a * b).sum::<f64>() / n;
+    let groups: Vec<usize> = (0..=lags).step_by(LANES).collect();
+    let per_group = crate::parallel::map(&groups, |&j0| {
+        let width = LANES.min(lags + 1 - j0);
+        let mut sigma = [0.0; LANES];
+        let mut start = 0;
+        for &len in segments {
+            let seg = &z[start..start + len];
+            let sums = lagged_sums(seg, j0, width);
+            for (l, s) in sigma.iter_mut().enumerate().take(width) {
+                if j0 + l < len {
+                    *s += sums[l] / n;
+                }
+            }
+            start += len;
+        }
+        sigma
+    });
+    let mut sigma: Vec<f64> = per_group.iter().flatten().copied().collect();
+    sigma.truncate(lags + 1);
+    sigma
+}
+
+/// Lanes of the interleaved sums (independent running sums kept side by side).
+const LANES: usize = 4;
+
+/// `Σ_t seg[j + t] seg[t]` for j = j0..j0 + width (width ≤ [`LANES`]), each added in t order
+/// from −0.0 as `Iterator::sum` does; the lags past the segment give −0.0.
+fn lagged_sums(seg: &[f64], j0: usize, width: usize) -> [f64; LANES] {
+    let len = seg.len();
+    let mut acc = [-0.0f64; LANES];
+    // t < len − (j0 + width − 1): every lane has its term
+    let common = len.saturating_sub(j0 + width - 1);
+    if width == LANES && common > 0 {
+        let lanes: [&[f64]; LANES] = std::array::from_fn(|l| &seg[j0 + l..j0 + l + common]);
+        for (t, &x) in seg[..common].iter().enumerate() {
+            for (a, lane) in acc.iter_mut().zip(&lanes) {
+                *a += lane[t] * x;
             }
         }
-        start += len;
+    } else {
+        for t in 0..common {
+            for (l, a) in acc.iter_mut().enumerate().take(width) {
+                *a += seg[j0 + l + t] * seg[t];
+            }
+        }
     }
-    sigma
+    for (l, a) in acc.iter_mut().enumerate().take(width) {
+        let j = j0 + l;
+        for t in common..len.saturating_sub(j) {
+            *a += seg[j + t] * seg[t];
+        }
+    }
+    acc
 }
 
 /// The columns of `h`, each a contiguous run.
@@ -75,25 +119,16 @@ pub fn bandwidth_of(h: &[&[f64]], n: usize, segments: &[usize]) -> usize {
     if n < 2 || longest < 2 {
         return 0;
     }
-    let scale: Vec<f64> = h
-        .iter()
-        .map(|col| {
-            let norm2 = nalgebra::DVectorView::from_slice(col, n).norm_squared();
-            let sd = (norm2 / n as f64).sqrt();
-            if sd > 0.0 {
-                1.0 / sd
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    // Σ_j h(t, j) scale_j, the columns added in order (each a contiguous run)
-    let mut z = vec![0.0; n];
-    for (col, sj) in h.iter().zip(&scale) {
-        for (zt, hv) in z.iter_mut().zip(col.iter()) {
-            *zt += hv * sj;
+    let scale: Vec<f64> = crate::parallel::map(h, |col| {
+        let norm2 = nalgebra::DVectorView::from_slice(col, n).norm_squared();
+        let sd = (norm2 / n as f64).sqrt();
+        if sd > 0.0 {
+            1.0 / sd
+        } else {
+            0.0
         }
-    }
+    });
+    let z = standardized_sum(h, &scale, n);
     let lags = preliminary_lag(n).min(longest - 1);
     let sigma = autocovariances(&z, segments, lags);
     let s0 = sigma[0] + 2.0 * sigma[1..].iter().sum::<f64>();
@@ -111,6 +146,31 @@ pub fn bandwidth_of(h: &[&[f64]], n: usize, segments: &[usize]) -> usize {
     l.clamp(1, longest - 1)
 }
 
+/// `z(t) = Σ_j h(t, j) scale_j`, the columns added in order for each t (each a contiguous run),
+/// the rows in contiguous shares over the threads.
+fn standardized_sum(h: &[&[f64]], scale: &[f64], n: usize) -> Vec<f64> {
+    let shares = row_shares(n, crate::parallel::threads());
+    let parts = crate::parallel::map(&shares, |r| {
+        let mut z = vec![0.0; r.len()];
+        for (col, sj) in h.iter().zip(scale) {
+            for (zt, hv) in z.iter_mut().zip(&col[r.clone()]) {
+                *zt += hv * sj;
+            }
+        }
+        z
+    });
+    parts.concat()
+}
+
+/// `0..n` in `parts` contiguous ranges (at least one).
+fn row_shares(n: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
+    let size = n.div_ceil(parts.max(1)).max(1);
+    (0..n.max(1))
+        .step_by(size)
+        .map(|a| a..(a + size).min(n))
+        .collect()
+}
+
 /// Cov θ̂ = S / N by Newey-West with bandwidth `lags` (see the module doc), the rows of `h`
 /// split into windows of the lengths `segments` (no lag crosses a window's edge).
 ///
@@ -122,45 +182,33 @@ pub fn newey_west(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> Covarian
 
 /// [`newey_west`] of the N × k matrix whose columns are `h` (k of them, each N long).
 ///
+/// The moving sums c(t), t = 0..len + L of each window, go in batches of [`BATCH`] rows across
+/// the windows, and each batch adds `Cᵀ C` to the sum: entry (i, j) gets the dot product of
+/// columns i and j (nalgebra's `dot`, the kernel of its `gemm_tr`), so only the lower triangle
+/// is formed and mirrored (the two dot products are the same bits). The columns j of the
+/// triangle are split in contiguous shares over the threads ([`triangle_shares`]); each share
+/// forms the moving sums of the columns it reads. Every entry is summed in the same order
+/// whatever the split.
+///
 /// Preconditions: `segments` sum to N, every column is N long.
 #[track_caller]
 pub fn newey_west_of(h: &[&[f64]], n: usize, segments: &[usize], lags: usize) -> Covariance {
     let k = h.len();
     assert_eq!(segments.iter().sum::<usize>(), n, "segments and rows");
     assert!(h.iter().all(|c| c.len() == n), "columns of N rows");
+    let batches = batches(segments, lags);
+    let shares = triangle_shares(k, crate::parallel::threads());
+    let parts = crate::parallel::map(&shares, |cols| lower_sums(h, &batches, lags, cols.clone()));
     let mut acc = DMatrix::<f64>::zeros(k, k);
-    const BATCH: usize = 512;
-    let mut batch = DMatrix::<f64>::zeros(BATCH, k);
-    let mut c = vec![0.0; k];
-    // the moving sums c(t), t = 0..len + L of each window, in batches of BATCH rows across the
-    // windows; a batch is runs (window start, window length, t from, t to), filled column by
-    // column (contiguous runs of h and of the batch)
-    let mut runs: Vec<(usize, usize, usize, usize)> = Vec::new();
-    let mut filled = 0;
-    let mut flush =
-        |runs: &mut Vec<(usize, usize, usize, usize)>, rows: usize, acc: &mut DMatrix<f64>| {
-            if rows > 0 {
-                moving_sums(h, runs, lags, &mut c, &mut batch);
-                let b = batch.rows(0, rows);
-                acc.gemm_tr(1.0, &b, &b, 1.0);
-            }
-            runs.clear();
-        };
-    let mut start = 0;
-    for &len in segments {
-        let mut t = 0;
-        while t < len + lags {
-            let take = (BATCH - filled).min(len + lags - t);
-            runs.push((start, len, t, t + take));
-            (filled, t) = (filled + take, t + take);
-            if filled == BATCH {
-                flush(&mut runs, filled, &mut acc);
-                filled = 0;
+    for (cols, part) in shares.iter().zip(&parts) {
+        for j in cols.clone() {
+            for i in j..k {
+                let v = part[(i - cols.start, j - cols.start)];
+                acc[(i, j)] = v;
+                acc[(j, i)] = v;
             }
         }
-        start += len;
     }
-    flush(&mut runs, filled, &mut acc);
     let nf = n.max(1) as f64;
     Covariance {
         matrix: acc / (nf * nf * (lags + 1) as f64),
@@ -169,37 +217,143 @@ pub fn newey_west_of(h: &[&[f64]], n: usize, segments: &[usize], lags: usize) ->
     }
 }
 
-/// Rows of `batch`: c(t) for each run (window start, window length, t from, t to) in order,
-/// `c` carrying the running sums from the batch before (reset where a window starts).
-fn moving_sums(
-    h: &[&[f64]],
-    runs: &[(usize, usize, usize, usize)],
-    lags: usize,
-    c: &mut [f64],
-    batch: &mut DMatrix<f64>,
-) {
-    for (j, cj) in c.iter_mut().enumerate() {
-        let hj = h[j];
-        let mut out = batch.column_mut(j);
-        let out = out.as_mut_slice();
-        let mut row = 0;
-        for &(start, len, from, to) in runs {
-            let w = &hj[start..start + len];
-            if from == 0 {
-                *cj = 0.0;
+/// Rows of one batch of moving sums.
+const BATCH: usize = 512;
+
+/// A stretch of one window's moving sums: (window start, window length, t from, t to).
+type Run = (usize, usize, usize, usize);
+
+/// The batches of [`BATCH`] rows (the last one shorter) of the moving sums c(t), t = 0..len + L
+/// of each window in turn, each batch as its runs.
+fn batches(segments: &[usize], lags: usize) -> Vec<Vec<Run>> {
+    let mut out = Vec::new();
+    let mut runs = Vec::new();
+    let (mut filled, mut start) = (0, 0);
+    for &len in segments {
+        let mut t = 0;
+        while t < len + lags {
+            let take = (BATCH - filled).min(len + lags - t);
+            runs.push((start, len, t, t + take));
+            (filled, t) = (filled + take, t + take);
+            if filled == BATCH {
+                out.push(std::mem::take(&mut runs));
+                filled = 0;
             }
-            for t in from..to {
-                if t < len {
-                    *cj += w[t];
-                }
-                if t > lags && t - lags - 1 < len {
-                    *cj -= w[t - lags - 1];
-                }
-                out[row] = *cj;
-                row += 1;
+        }
+        start += len;
+    }
+    if filled > 0 {
+        out.push(runs);
+    }
+    out
+}
+
+/// The columns j of the lower triangle of a k × k sum in `parts` contiguous shares of about
+/// equal cost: column j costs k − j dot products, and a share starting at column a forms the
+/// moving sums of columns a..k (weighted as two dot products each).
+fn triangle_shares(k: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
+    if parts < 2 || k < 8 {
+        return vec![0..k];
+    }
+    let cost = |a: usize, b: usize| 2 * (k - a) + (a..b).map(|j| k - j).sum::<usize>();
+    let split = (1..k)
+        .min_by_key(|&s| cost(0, s).max(cost(s, k)))
+        .unwrap_or(k / 2);
+    vec![0..split, split..k]
+}
+
+/// The sum over the batches of `Cᵀ C` for the columns j in `cols` and rows i ≥ j: a
+/// (k − a) × (k − a) matrix (a = cols.start) of which the entries (i − a, j − a) are set.
+fn lower_sums(
+    h: &[&[f64]],
+    batches: &[Vec<Run>],
+    lags: usize,
+    cols: std::ops::Range<usize>,
+) -> DMatrix<f64> {
+    let (a, k) = (cols.start, h.len());
+    let mut acc = DMatrix::<f64>::zeros(k - a, k - a);
+    let mut batch = DMatrix::<f64>::zeros(BATCH, k - a);
+    let mut c = vec![0.0; k - a];
+    for runs in batches {
+        let rows: usize = runs.iter().map(|r| r.3 - r.2).sum();
+        moving_sums(&h[a..], runs, lags, &mut c, &mut batch);
+        let b = batch.rows(0, rows);
+        for j in 0..cols.len() {
+            let bj = b.column(j);
+            for i in j..k - a {
+                // nalgebra's gemm_tr entry: 1 · dot + 1 · acc
+                acc[(i, j)] += b.column(i).dot(&bj);
             }
         }
     }
+    acc
+}
+
+/// Rows of `batch`: c(t) for each run in order, `c` carrying the running sums from the batch
+/// before (reset where a window starts); the columns four at a time (independent running
+/// sums), each column's additions in t order.
+fn moving_sums(h: &[&[f64]], runs: &[Run], lags: usize, c: &mut [f64], batch: &mut DMatrix<f64>) {
+    let mut outs: Vec<&mut [f64]> = batch.as_mut_slice().chunks_mut(BATCH).collect();
+    let mut j = 0;
+    while j < h.len() {
+        if j + LANES <= h.len() {
+            lane_sums::<LANES>(&h[j..j + LANES], runs, lags, &mut c[j..], &mut outs[j..]);
+            j += LANES;
+        } else {
+            lane_sums::<1>(&h[j..j + 1], runs, lags, &mut c[j..], &mut outs[j..]);
+            j += 1;
+        }
+    }
+}
+
+/// [`moving_sums`] of W columns side by side: at step t of a window of length len, c += h(t)
+/// while t < len, then c −= h(t − L − 1) from t = L + 1.
+fn lane_sums<const W: usize>(
+    h: &[&[f64]],
+    runs: &[Run],
+    lags: usize,
+    c: &mut [f64],
+    outs: &mut [&mut [f64]],
+) {
+    let mut cv: [f64; W] = std::array::from_fn(|l| c[l]);
+    let mut row = 0;
+    for &(start, len, from, to) in runs {
+        let w: [&[f64]; W] = std::array::from_fn(|l| &h[l][start..start + len]);
+        if from == 0 {
+            cv = [0.0; W];
+        }
+        let (lo, hi) = (len.min(lags + 1), len.max(lags + 1));
+        let add_only = from..to.min(lo);
+        let both = from.max(lo)..to.min(hi);
+        let sub_only = from.max(hi)..to;
+        for t in add_only {
+            for l in 0..W {
+                cv[l] += w[l][t];
+                outs[l][row] = cv[l];
+            }
+            row += 1;
+        }
+        // between lo and hi: add and subtract when len > L + 1, neither when len ≤ L + 1
+        let adds = len > lags + 1;
+        for t in both {
+            for l in 0..W {
+                if adds {
+                    cv[l] += w[l][t];
+                    cv[l] -= w[l][t - lags - 1];
+                }
+                outs[l][row] = cv[l];
+            }
+            row += 1;
+        }
+        for t in sub_only {
+            for l in 0..W {
+                cv[l] -= w[l][t - lags - 1];
+                outs[l][row] = cv[l];
+            }
+            row += 1;
+        }
+    }
+    c[..W].copy_from_slice(&cv);
 }
 
 /// [`newey_west`] with the automatic [`bandwidth`].
@@ -356,6 +510,110 @@ mod tests {
             let fast = newey_west(&h, &segs, lags).matrix;
             let slow = by_definition(&h, &segs, lags);
             assert!((&fast - &slow).norm() < 1e-12 * slow.norm(), "L = {lags}");
+        }
+    }
+
+    /// The moving-sum form as one nalgebra `gemm_tr` per batch of the branchy per-t recursion
+    /// (the form before the triangle, the lanes and the threads).
+    fn by_batches(h: &DMatrix<f64>, segments: &[usize], lags: usize) -> DMatrix<f64> {
+        let k = h.ncols();
+        let mut acc = DMatrix::<f64>::zeros(k, k);
+        for runs in batches(segments, lags) {
+            let rows: usize = runs.iter().map(|r| r.3 - r.2).sum();
+            let mut b = DMatrix::<f64>::zeros(rows, k);
+            for j in 0..k {
+                let (mut c, mut row) = (0.0, 0);
+                for &(start, len, from, to) in &runs {
+                    if from > 0 {
+                        // carry: the sum up to `from`, recomputed
+                        c = (0..from).fold(0.0, |c, t| {
+                            let mut c = if t == 0 { 0.0 } else { c };
+                            if t < len {
+                                c += h[(start + t, j)];
+                            }
+                            if t > lags && t - lags - 1 < len {
+                                c -= h[(start + t - lags - 1, j)];
+                            }
+                            c
+                        });
+                    }
+                    for t in from..to {
+                        if t == 0 {
+                            c = 0.0;
+                        }
+                        if t < len {
+                            c += h[(start + t, j)];
+                        }
+                        if t > lags && t - lags - 1 < len {
+                            c -= h[(start + t - lags - 1, j)];
+                        }
+                        b[(row, j)] = c;
+                        row += 1;
+                    }
+                }
+            }
+            acc.gemm_tr(1.0, &b, &b, 1.0);
+        }
+        let n = h.nrows() as f64;
+        acc / (n * n * (lags + 1) as f64)
+    }
+
+    #[test]
+    fn the_triangle_lanes_and_threads_keep_every_bit() {
+        let mut r = lcg(5);
+        // windows shorter than, equal to and longer than L + 1, across batch edges
+        let segs = [700, 3, 41, 42, 43, 1200, 1];
+        let n: usize = segs.iter().sum();
+        for k in [1, 3, 4, 9, 16] {
+            let h = DMatrix::from_fn(n, k, |_, _| r());
+            for lags in [0, 1, 41, 42, 300] {
+                let want = by_batches(&h, &segs, lags);
+                let got = newey_west(&h, &segs, lags).matrix;
+                let same = want
+                    .iter()
+                    .zip(got.iter())
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "k = {k}, L = {lags}");
+                let cols = columns(&h);
+                for parts in [1, 2] {
+                    for cols_of in triangle_shares(k, parts) {
+                        let part = lower_sums(&cols, &batches(&segs, lags), lags, cols_of.clone());
+                        let a = cols_of.start;
+                        for j in cols_of {
+                            for i in j..k {
+                                let scale = (n * n * (lags + 1)) as f64;
+                                assert_eq!(
+                                    (part[(i - a, j - a)] / scale).to_bits(),
+                                    want[(i, j)].to_bits()
+                                );
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lagged_sums_are_iterator_sums() {
+        let mut r = lcg(9);
+        let z: Vec<f64> = (0..1000).map(|_| r()).collect();
+        for len in [0, 1, 2, 5, 999] {
+            let seg = &z[..len];
+            for j0 in [0, 1, 3, 4, 997] {
+                for width in 1..=LANES {
+                    let got = lagged_sums(seg, j0, width);
+                    for (l, g) in got.iter().enumerate().take(width) {
+                        let j = j0 + l;
+                        let want: f64 = if j < len {
+                            seg[j..].iter().zip(seg).map(|(a, b)| a * b).sum()
+                        } else {
+                            -0.0
+                        };
+                        assert_eq!(g.to_bits(), want.to_bits(), "len {len} j {j}");
+                    }
+                }
+            }
         }
     }
 
