@@ -1,8 +1,9 @@
 //! Work spread over the machine's cores: how many threads to use (the environment variable
 //! `VRFT_THREADS` where set to a positive whole number, else
-//! `std::thread::available_parallelism`) and an order-keeping parallel map on scoped threads.
-//! Each item's result depends only on the item, so the output does not depend on the thread
-//! count.
+//! `std::thread::available_parallelism`) and an order-keeping parallel map on scoped threads,
+//! two independent computations side by side ([`join`]) and a one-shot answer one thread waits
+//! for ([`Latch`]). Each item's result depends only on the item, so the output does not depend
+//! on the thread count.
 
 /// The number of threads one tuning may run: `VRFT_THREADS` where it is a positive whole number
 /// (a fleet that runs one log per core sets it to 1; read at every call, so a process may change
@@ -79,6 +80,82 @@ pub(crate) fn map_each<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync
         .collect()
 }
 
+/// `(a(), b())`, `b` on a second scoped thread when [`threads`] allows two (else one after the
+/// other). A panic in either is raised again here once both have ended.
+pub(crate) fn join<A: Send, B: Send>(
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    if threads() < 2 {
+        let ra = a();
+        return (ra, b());
+    }
+    std::thread::scope(|sc| {
+        let hb = sc.spawn(b);
+        let ra = a();
+        let rb = hb.join().unwrap_or_else(|e| std::panic::resume_unwind(e));
+        (ra, rb)
+    })
+}
+
+/// A yes-or-no answer given once by one thread and waited for by another. Dropping the
+/// [`Answer`] that gives it without giving it answers no, so a waiter is never left waiting
+/// (e.g. when the answering thread fails).
+#[derive(Default)]
+pub(crate) struct Latch {
+    value: std::sync::Mutex<Option<bool>>,
+    ready: std::sync::Condvar,
+}
+
+impl Latch {
+    /// The answer, once given.
+    pub(crate) fn wait(&self) -> bool {
+        let mut v = self
+            .value
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        loop {
+            if let Some(x) = *v {
+                return x;
+            }
+            v = self
+                .ready
+                .wait(v)
+                .unwrap_or_else(std::sync::PoisonError::into_inner);
+        }
+    }
+
+    /// The one handle that gives the answer.
+    pub(crate) fn answer(&self) -> Answer<'_> {
+        Answer(self)
+    }
+
+    fn set(&self, x: bool) {
+        let mut v = self
+            .value
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        v.get_or_insert(x);
+        self.ready.notify_all();
+    }
+}
+
+/// Gives a [`Latch`] its answer ([`Answer::give`]), or no when dropped first.
+pub(crate) struct Answer<'a>(&'a Latch);
+
+impl Answer<'_> {
+    /// Gives the answer `x`.
+    pub(crate) fn give(self, x: bool) {
+        self.0.set(x);
+    }
+}
+
+impl Drop for Answer<'_> {
+    fn drop(&mut self) {
+        self.0.set(false);
+    }
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -94,5 +171,16 @@ mod tests {
             };
             assert_eq!(super::map_each(&v, slow), want);
         }
+    }
+
+    #[test]
+    fn join_returns_both_and_a_dropped_answer_says_no() {
+        assert_eq!(super::join(|| 1, || "two"), (1, "two"));
+        let latch = super::Latch::default();
+        let (said, ()) = super::join(|| latch.wait(), || drop(latch.answer()));
+        assert!(!said);
+        let latch = super::Latch::default();
+        let (said, ()) = super::join(|| latch.wait(), || latch.answer().give(true));
+        assert!(said);
     }
 }

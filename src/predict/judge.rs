@@ -135,8 +135,20 @@ pub fn tune_judged(
     baseline: Option<Baseline>,
 ) -> Result<Judged, TuneError> {
     let prepared = Prepared::new(s, opts)?;
-    let plant =
-        plant::fit(s, prepared.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string());
+    let fit_plant = || {
+        plant::fit(s, prepared.windows(), opts.discard, opts.instrument).map_err(|e| e.to_string())
+    };
+    // the manual pair is tuned beside the plant model's fit (neither reads the other)
+    let mut manual = None;
+    let plant = match selection {
+        Selection::Manual => {
+            let (plant, pair) =
+                crate::parallel::join(fit_plant, || tune_manual(&prepared, opts, s.ts));
+            manual = Some(pair);
+            plant
+        }
+        Selection::Choose(_) => fit_plant(),
+    };
     let logged = baseline.map(|b| b.gains);
     let predict_baseline = |mo: &crate::vrft::ReferenceModel| {
         let (p, b) = (plant.as_ref().ok()?, baseline?);
@@ -150,8 +162,7 @@ pub fn tune_judged(
     };
     match selection {
         Selection::Manual => {
-            let (mi, mo) = crate::vrft::cascade::build_models(opts, s.ts)?;
-            let (result, why) = tune_pair(&prepared, &mi, mo, false)?;
+            let (result, why) = manual.unwrap_or_else(|| tune_manual(&prepared, opts, s.ts))?;
             let cx: Context = Context::new(&plant, None, logged.as_ref());
             let (prediction, failed) =
                 assess(&result, why.as_deref(), &cx, super::closed_loop::DM_MAX);
@@ -293,6 +304,16 @@ fn with_interval(mut p: Prediction, plant: Option<&PlantModel>, r: &TuneResult) 
     p
 }
 
+/// The options' pair of reference models tuned in full ([`tune_pair`]).
+fn tune_manual(
+    prepared: &Prepared,
+    opts: &TuneOptions,
+    ts: f64,
+) -> Result<(TuneResult, Option<String>), TuneError> {
+    let (mi, mo) = crate::vrft::cascade::build_models(opts, ts)?;
+    tune_pair(prepared, &mi, mo, false)
+}
+
 /// One pair tuned in full (inner fit, plain or constrained; outer loop with its cross-term test;
 /// the intervals of METHOD §14), and why the outer loop is undefined when it is.
 fn tune_pair(
@@ -301,12 +322,7 @@ fn tune_pair(
     mo: crate::vrft::ReferenceModel,
     constrained: bool,
 ) -> Result<(TuneResult, Option<String>), TuneError> {
-    let inner = if constrained {
-        prepared.inner_constrained(mi)?
-    } else {
-        prepared.inner(mi)?
-    };
-    let outer = prepared.outer_loop(&inner, &mo)?;
+    let (inner, outer) = prepared.inner_and_outer(mi, &mo, constrained)?;
     let why = outer.p.as_ref().err().cloned();
     let intervals = prepared.intervals(&inner, &outer, &mo);
     let mut result = prepared.finish(inner, outer, mo);

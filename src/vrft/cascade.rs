@@ -1060,6 +1060,20 @@ impl<'a> Prepared<'a> {
     /// # Errors
     /// [`TuneError::Solve`] when the outer fit fails.
     pub fn outer_loop(&self, inner: &InnerFit, mo: &ReferenceModel) -> Result<OuterFit, TuneError> {
+        self.outer_loop_until(inner, mo, &|| true)
+    }
+
+    /// [`Prepared::outer_loop`], `go_on` asked before the cross-term test's outer sensitivity
+    /// (where it says no, the full outer fit is returned untested).
+    ///
+    /// # Errors
+    /// As [`Prepared::outer_loop`].
+    pub(super) fn outer_loop_until(
+        &self,
+        inner: &InnerFit,
+        mo: &ReferenceModel,
+        go_on: &dyn Fn() -> bool,
+    ) -> Result<OuterFit, TuneError> {
         match self.rate_setpoint(inner) {
             Err(why) => Ok(OuterFit {
                 p: Err(why),
@@ -1070,7 +1084,7 @@ impl<'a> Prepared<'a> {
                 let full = self.outer(&ri, mo)?;
                 match (self.ctx.opts.mode, self.ctx.opts.cross_terms) {
                     (Mode::Mimo, CrossTerms::Significant) => {
-                        self.outer_significant(inner, &ri, mo, full)
+                        self.outer_significant((inner, &ri), mo, full, go_on)
                     }
                     _ => Ok(full),
                 }
@@ -1300,8 +1314,7 @@ impl<'a> Prepared<'a> {
         mi: &ReferenceModel,
         mo: ReferenceModel,
     ) -> Result<TuneResult, TuneError> {
-        let inner = self.inner(mi)?;
-        let outer = self.outer_loop(&inner, &mo)?;
+        let (inner, outer) = self.inner_and_outer(mi, &mo, false)?;
         let intervals = self.intervals(&inner, &outer, &mo);
         let mut result = self.finish(inner, outer, mo);
         result.attach_intervals(intervals);

@@ -116,8 +116,13 @@ pub(super) struct Memo {
 }
 
 /// The last [`KEPT`] values computed, each with its key, behind a lock (a `Prepared` is shared
-/// by the threads of the choice); a value is cloned out (an `Arc` or a small matrix).
-struct Kept<K, V>(std::sync::Mutex<Vec<(K, V)>>);
+/// by the threads of the choice, and the cross-term test runs beside the outer loop); a value
+/// is cloned out (an `Arc` or a small matrix). Each key has its own cell: a thread that asks
+/// for a value another thread is computing waits for it instead of computing it again.
+struct Kept<K, V>(std::sync::Mutex<Vec<(K, Cell<V>)>>);
+
+/// One kept value, or the place it is being computed in.
+type Cell<V> = Arc<std::sync::Mutex<Option<V>>>;
 
 /// Values a [`Kept`] holds: SISO asks for roll's and pitch's in turn.
 const KEPT: usize = 2;
@@ -131,36 +136,41 @@ impl<K, V> Default for Kept<K, V> {
 impl<K: PartialEq, V: Clone> Kept<K, V> {
     /// The kept value of `key`, or `make()` (then kept in place of the oldest).
     fn get_or(&self, key: K, make: impl FnOnce() -> V) -> V {
-        if let Some(v) = self.find(&key) {
-            return v;
+        match self.get_or_try(key, || Ok::<V, std::convert::Infallible>(make())) {
+            Ok(v) => v,
+            Err(never) => match never {},
         }
-        let v = make();
-        self.put(key, v.clone());
-        v
     }
 
     /// [`Kept::get_or`] for a computation that may fail (a failure is not kept).
     fn get_or_try<E>(&self, key: K, make: impl FnOnce() -> Result<V, E>) -> Result<V, E> {
-        if let Some(v) = self.find(&key) {
-            return Ok(v);
+        let Some(cell) = self.cell(key) else {
+            return make();
+        };
+        let mut slot = cell
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some(v) = slot.as_ref() {
+            return Ok(v.clone());
         }
         let v = make()?;
-        self.put(key, v.clone());
+        *slot = Some(v.clone());
         Ok(v)
     }
 
-    fn find(&self, key: &K) -> Option<V> {
-        let kept = self.0.lock().ok()?;
-        kept.iter().find(|(k, _)| k == key).map(|(_, v)| v.clone())
-    }
-
-    fn put(&self, key: K, v: V) {
-        if let Ok(mut kept) = self.0.lock() {
-            if kept.len() >= KEPT {
-                kept.remove(0);
-            }
-            kept.push((key, v));
+    /// The cell of `key`, made (in place of the oldest) when there is none; None when the lock
+    /// is poisoned.
+    fn cell(&self, key: K) -> Option<Cell<V>> {
+        let mut kept = self.0.lock().ok()?;
+        if let Some((_, c)) = kept.iter().find(|(k, _)| *k == key) {
+            return Some(c.clone());
         }
+        if kept.len() >= KEPT {
+            kept.remove(0);
+        }
+        let c = Cell::default();
+        kept.push((key, c.clone()));
+        Some(c)
     }
 }
 
@@ -381,9 +391,9 @@ impl Prepared<'_> {
         &self,
         grp: &Group,
         g: &[f64; 16],
-        inner: &InnerFit,
-        outer_fixed: Option<&[bool]>,
+        (inner, outer_fixed): (&InnerFit, Option<&[bool]>),
         mo: &ReferenceModel,
+        go_on: &dyn Fn() -> bool,
     ) -> Result<GroupCovariance, SolveError> {
         // an empty mask and an all-free one are the same fit
         let of = outer_fixed.map(|f| {
@@ -409,17 +419,19 @@ impl Prepared<'_> {
             )
         );
         self.memo.covariance.get_or_try(what, || {
-            self.group_covariance_of(grp, g, (inner, outer_fixed), mo)
+            self.group_covariance_of(grp, g, (inner, outer_fixed), mo, go_on)
         })
     }
 
-    /// [`Prepared::group_covariance`], computed.
+    /// [`Prepared::group_covariance`], computed; abandoned (an error) where `go_on` says no
+    /// before the outer sensitivity.
     fn group_covariance_of(
         &self,
         grp: &Group,
         g: &[f64; 16],
         (inner, outer_fixed): (&InnerFit, Option<&[bool]>),
         mo: &ReferenceModel,
+        go_on: &dyn Fn() -> bool,
     ) -> Result<GroupCovariance, SolveError> {
         let ctx = &self.ctx;
         let m = grp.axes.len();
@@ -441,20 +453,23 @@ impl Prepared<'_> {
                 .filter(|&k| !inner_fixed[k])
                 .collect()
         };
-        let h_i = if held {
-            Arc::new(DMatrix::zeros(n, 0))
-        } else {
+        // the inner rows, asked for last on the outer path: the cross-term test beside it
+        // computes them meanwhile
+        let inner_rows = || -> Result<Arc<DMatrix<f64>>, SolveError> {
+            if held {
+                return Ok(Arc::new(DMatrix::zeros(n, 0)));
+            }
             let th = theta_of(g, &grp.inner_index, m);
             let bits: Vec<u64> = th.iter().map(|v| v.to_bits()).collect();
             let what = format!("{:?}", (mi, &grp.axes, bits, &inner_fixed));
             self.memo.influence.get_or_try(what, || {
                 self.influence_of(&inner_blocks, &th, &inner_fixed)
                     .map(Arc::new)
-            })?
+            })
         };
         let mut index: Vec<usize> = inner_free.iter().map(|&k| grp.inner_index[k]).collect();
         let Some(outer_fixed) = outer_fixed else {
-            let cov = covariance(&h_i, &segs);
+            let cov = covariance(&*inner_rows()?, &segs);
             return Ok(GroupCovariance {
                 bandwidth: cov.bandwidth,
                 cov: cov.matrix,
@@ -470,13 +485,31 @@ impl Prepared<'_> {
             .filter(|&k| !outer_fixed.get(k).unwrap_or(&false))
             .map(|k| grp.outer_index[k])
             .collect();
-        let given = covariance(&h_o, &segments(&outer_blocks)).matrix;
-        let total = if h_o.nrows() == h_i.nrows() && !inner_free.is_empty() {
-            let j =
-                self.outer_sensitivity(grp, g, &inner_free, outer_fixed, (mo, &outer_blocks))?;
-            &h_o + &*h_i * j.transpose()
-        } else {
-            h_o
+        if !go_on() {
+            return Err(perturbed("abandoned".into()));
+        }
+        // the outer rows' own covariance beside the outer sensitivity
+        let propagated = h_o.nrows() == n && !inner_free.is_empty();
+        let (given, j) = crate::parallel::join(
+            || covariance(&h_o, &segments(&outer_blocks)).matrix,
+            || {
+                propagated
+                    .then(|| {
+                        self.outer_sensitivity(
+                            grp,
+                            g,
+                            &inner_free,
+                            outer_fixed,
+                            (mo, &outer_blocks),
+                        )
+                    })
+                    .transpose()
+            },
+        );
+        let h_i = inner_rows()?;
+        let total = match j? {
+            Some(j) => &h_o + &*h_i * j.transpose(),
+            None => h_o,
         };
         // the stacked rows [h_i, total] as the columns of both, not copied
         let mut stacked = columns(&total);
@@ -515,7 +548,7 @@ impl Prepared<'_> {
         let mut fits = Vec::new();
         for grp in self.groups() {
             let of = outer_p.map(|_| outer.fixed.as_slice());
-            let gc = self.group_covariance(&grp, &g, inner, of, mo)?;
+            let gc = self.group_covariance(&grp, &g, (inner, of), mo, &|| true)?;
             scatter(&mut cov, &gc.cov, &gc.index);
             if let (Some(dst), Some((src, idx))) = (given.as_mut(), &gc.outer_given_inner) {
                 scatter(dst, src, idx);
@@ -542,7 +575,7 @@ impl Prepared<'_> {
     pub(super) fn inner_significant(&self, full: InnerFit) -> Result<InnerFit, TuneError> {
         let g = gain_vector(&full.p, &full.i, &full.d, None);
         let grp = &self.groups()[0];
-        let gc = match self.group_covariance(grp, &g, &full, None, &full.model) {
+        let gc = match self.group_covariance(grp, &g, (&full, None), &full.model, &|| true) {
             Ok(gc) => gc,
             Err(e) => return Ok(kept_all(full, e)),
         };
@@ -563,21 +596,22 @@ impl Prepared<'_> {
 
     /// `--cross-terms significant` on the outer loop: the intervals of the full outer fit
     /// `full` (inner uncertainty included), then the refit without the insignificant cross
-    /// terms.
+    /// terms. `go_on` is asked before the intervals' outer sensitivity; where it says no, the
+    /// full fit is returned as it is.
     ///
     /// # Errors
     /// [`TuneError::Solve`] when the refit fails.
     pub(super) fn outer_significant(
         &self,
-        inner: &InnerFit,
-        ri: &[Vec<f64>; 2],
+        (inner, ri): (&InnerFit, &[Vec<f64>; 2]),
         mo: &ReferenceModel,
         full: OuterFit,
+        go_on: &dyn Fn() -> bool,
     ) -> Result<OuterFit, TuneError> {
         let Ok(k) = full.p else { return Ok(full) };
         let g = gain_vector(&inner.p, &inner.i, &inner.d, Some(&k));
         let grp = &self.groups()[0];
-        let gc = match self.group_covariance(grp, &g, inner, Some(&[]), mo) {
+        let gc = match self.group_covariance(grp, &g, (inner, Some(&[])), mo, go_on) {
             Ok(gc) => gc,
             Err(_) => return Ok(full),
         };
@@ -587,6 +621,63 @@ impl Prepared<'_> {
             return Ok(OuterFit { fixed, ..full });
         }
         self.outer_masked(ri, mo, &fixed)
+    }
+}
+
+impl Prepared<'_> {
+    /// The inner loop for `mi` ([`Prepared::inner`], or with `constrained`
+    /// [`Prepared::inner_constrained`]) and the outer loop on it for `mo`
+    /// ([`Prepared::outer_loop`]). Where the inner loop has the MIMO cross-term test, the test
+    /// runs beside the outer loop of the full fit, which is the outer loop of the tested fit
+    /// when the test holds no cross term at 0 (the same gains and mask); that outer loop waits
+    /// for the test's answer before its dearest part (the sensitivity to the inner gains) and
+    /// is abandoned, then made again on the tested fit, when the test held a term at 0. The
+    /// fits are those of one after the other, bit for bit.
+    ///
+    /// # Errors
+    /// As [`Prepared::inner`] and [`Prepared::outer_loop`].
+    pub fn inner_and_outer(
+        &self,
+        mi: &ReferenceModel,
+        mo: &ReferenceModel,
+        constrained: bool,
+    ) -> Result<(InnerFit, OuterFit), TuneError> {
+        let o = self.ctx.opts;
+        let tested = o.mode == Mode::Mimo
+            && o.cross_terms == CrossTerms::Significant
+            && o.fixed_inner.is_none();
+        if constrained || !tested {
+            let inner = if constrained {
+                self.inner_constrained(mi)?
+            } else {
+                self.inner(mi)?
+            };
+            let outer = self.outer_loop(&inner, mo)?;
+            return Ok((inner, outer));
+        }
+        let full = self.inner_all(mi)?;
+        let kept = InnerFit {
+            fixed: vec![false; 12],
+            ..full.clone()
+        };
+        let keeps_all = |f: &InnerFit| !f.fixed.iter().any(|&x| x);
+        let latch = crate::parallel::Latch::default();
+        let answer = latch.answer();
+        let (inner, guess) = crate::parallel::join(
+            || {
+                let r = self.inner_significant(full);
+                answer.give(r.as_ref().is_ok_and(keeps_all));
+                r
+            },
+            || self.outer_loop_until(&kept, mo, &|| latch.wait()),
+        );
+        let inner = inner?;
+        let outer = if keeps_all(&inner) {
+            guess?
+        } else {
+            self.outer_loop(&inner, mo)?
+        };
+        Ok((inner, outer))
     }
 }
 
