@@ -275,3 +275,49 @@ fn on_a_noise_free_flight_the_predicted_j_r_interval_collapses() {
         "with noise the interval is real: {j}: [{lo}, {hi}]"
     );
 }
+
+#[test]
+fn the_cross_term_test_beside_the_outer_loop_gives_the_fits_of_one_after_the_other() {
+    use vrft::sim::experiment::{ExperimentKind, Prbs};
+    use vrft::vrft::cascade::Prepared;
+    let bits = |m: &nalgebra::Matrix2<f64>| m.map(f64::to_bits);
+    let mut dropped_inner = Vec::new();
+    let long = Experiment::new(ExperimentKind::Prbs(Prbs {
+        duration: 60.0,
+        ..Prbs::default()
+    }));
+    for (v, seed, e) in [
+        (Vehicle::default(), 1, &long),
+        (uncoupled(), 1, &Experiment::prbs()),
+    ] {
+        let s = simulate(&v, &Gains::baseline(), e, seed).unwrap();
+        let opts = TuneOptions::default();
+        let mi = ReferenceModel::second_order(20.0, 0.4, 0, s.ts).unwrap();
+        let mo = ReferenceModel::second_order(10.0, 0.7, 0, s.ts).unwrap();
+        // one after the other, then side by side on a fresh Prepared (nothing kept)
+        let p = Prepared::new(&s, &opts).unwrap();
+        let inner = p.inner(&mi).unwrap();
+        let outer = p.outer_loop(&inner, &mo).unwrap();
+        let q = Prepared::new(&s, &opts).unwrap();
+        let (inner2, outer2) = q.inner_and_outer(&mi, &mo, false).unwrap();
+        for (a, b) in [
+            (&inner.p, &inner2.p),
+            (&inner.i, &inner2.i),
+            (&inner.d, &inner2.d),
+        ] {
+            assert_eq!(bits(a), bits(b), "seed {seed}");
+        }
+        assert_eq!(inner.fixed, inner2.fixed, "seed {seed}");
+        assert_eq!(
+            bits(outer.p.as_ref().unwrap()),
+            bits(outer2.p.as_ref().unwrap()),
+            "seed {seed}"
+        );
+        assert_eq!(outer.fixed, outer2.fixed, "seed {seed}");
+        dropped_inner.push(inner.fixed.iter().filter(|&&f| f).count());
+    }
+    eprintln!("inner cross terms dropped: {dropped_inner:?}");
+    // both paths: the outer loop of the full fit kept, and made again on the tested fit
+    assert_eq!(dropped_inner[0], 0);
+    assert!(dropped_inner.iter().any(|&d| d > 0), "{dropped_inner:?}");
+}
