@@ -139,11 +139,23 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
             Some(s) => edge_warnings(c, s, t0, t_end, &mut warnings),
         }
     }
-    // each channel is one merge pass over its stream and the grid, the channels side by side
+    // one merge pass of each distinct stamp vector with the grid (the channels of one message
+    // share theirs), then each channel read through its vector's plan, side by side
+    let shared: Vec<&Series> = stamp_groups(&series);
+    let plans = crate::parallel::map(&shared, |s| Plan::new(&s.t, &time_s, ts));
+    let plan_of = |s: &Series| {
+        let k = shared
+            .iter()
+            .position(|g| g.t.same(&s.t) && s.y.len() == s.t.len())?;
+        plans[k].as_ref()
+    };
     let mut sampled = crate::parallel::map(&Channel::ALL, |&c| match get(c) {
         None if c.is_yaw() => Vec::new(), // absent, not zero-filled ([`wrap_headings`])
         None => vec![0.0; n],
-        Some(s) => sample_series(s, &time_s, ts, c.interpolation()),
+        Some(s) => match plan_of(s) {
+            Some(p) => p.sample(s, &time_s, c.interpolation()),
+            None => sample_series(s, &time_s, ts, c.interpolation()),
+        },
     })
     .into_iter();
     let data = std::array::from_fn(|_| sampled.next().unwrap_or_default());
@@ -272,6 +284,91 @@ fn span(
     Ok((a, b, needed as usize))
 }
 
+/// The series of `series` with distinct stamp vectors (the first of each, by identity), each
+/// with as many values as stamps.
+fn stamp_groups<'a>(series: &[Option<&'a Series>]) -> Vec<&'a Series> {
+    let mut out: Vec<&Series> = Vec::new();
+    for s in series.iter().flatten() {
+        if s.y.len() == s.t.len() && !out.iter().any(|g| g.t.same(&s.t)) {
+            out.push(s);
+        }
+    }
+    out
+}
+
+/// Where each grid instant reads a stream with stamps `t`: the index i of [`sample_series`]'s
+/// merge and what it takes there, the same for every channel on those stamps.
+struct Plan {
+    /// i per grid instant (0 before the stream's first stamp).
+    index: Vec<u32>,
+    /// [`AT`], [`BETWEEN`] or [`NEXT`] per grid instant.
+    how: Vec<u8>,
+}
+
+/// The value at i (on a stamp, before the first or after the last).
+const AT: u8 = 0;
+/// Between stamps i and i + 1: interpolated (linear) or the value at i (hold).
+const BETWEEN: u8 = 1;
+/// Between two equal stamps: the value at i + 1 (linear) or at i (hold).
+const NEXT: u8 = 2;
+
+impl Plan {
+    /// [`sample_series`]'s merge of `t` with `grid`, once; None for an empty or over-long `t`.
+    fn new(t: &[f64], grid: &[Seconds], ts: Seconds) -> Option<Plan> {
+        let (&t_first, n) = (t.first()?, t.len());
+        if n > u32::MAX as usize {
+            return None;
+        }
+        let tol = 1e-3 * ts;
+        let before = grid.iter().take_while(|&&g| g + tol < t_first).count();
+        let mut plan = Plan {
+            index: vec![0; before],
+            how: vec![AT; before],
+        };
+        plan.index.reserve(grid.len() - before);
+        plan.how.reserve(grid.len() - before);
+        let (mut i, last) = (0usize, n - 1);
+        for &g in &grid[before..] {
+            let gt = g + tol;
+            while i < last && t[i + 1] <= gt {
+                i += 1;
+            }
+            let how = if i == last || (t[i] - g).abs() <= tol {
+                AT
+            } else if t[i + 1] > t[i] {
+                BETWEEN
+            } else {
+                NEXT
+            };
+            plan.index.push(i as u32);
+            plan.how.push(how);
+        }
+        Some(plan)
+    }
+
+    /// `s` (on the plan's stamps) at the grid instants: [`sample_series`], bit for bit.
+    fn sample(&self, s: &Series, grid: &[Seconds], how: Interpolation) -> Vec<f64> {
+        let (t, y) = (&s.t[..], &s.y[..]);
+        let mut out = Vec::new();
+        super::reserve_column(&mut out, grid.len());
+        match how {
+            Interpolation::Hold => out.extend(self.index.iter().map(|&i| y[i as usize])),
+            Interpolation::Linear => {
+                let at = self.index.iter().zip(&self.how).zip(grid);
+                out.extend(at.map(|((&i, &h), &g)| {
+                    let i = i as usize;
+                    match h {
+                        AT => y[i],
+                        BETWEEN => y[i] + (y[i + 1] - y[i]) * (g - t[i]) / (t[i + 1] - t[i]),
+                        _ => y[i + 1],
+                    }
+                }));
+            }
+        }
+        out
+    }
+}
+
 /// Samples one series at the grid instants. Outside its span the nearest value is held. The
 /// series is in time order and the grid increasing (as [`to_grid`] hands them, after the
 /// time-base check).
@@ -324,6 +421,34 @@ mod tests {
             t: t.to_vec().into(),
             y: y.to_vec(),
         }
+    }
+
+    #[test]
+    fn a_plan_samples_every_channel_on_its_stamps_as_sample_series_does() {
+        // irregular stamps with a repeat, starting after and ending before the grid
+        let t = [0.013, 0.02, 0.02, 0.031, 0.0405, 0.05, 0.071, 0.08];
+        let ts = 0.004;
+        let grid: Vec<f64> = (0..30).map(|k| k as f64 * ts).collect();
+        let plan = Plan::new(&t, &grid, ts).unwrap();
+        for y in [
+            [1.0, -2.0, 3.5, 0.25, 7.0, -1.0, 2.0, 0.5],
+            [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8],
+        ] {
+            let s = series(&t, &y);
+            for how in [Interpolation::Linear, Interpolation::Hold] {
+                let want = sample_series(&s, &grid, ts, how);
+                let got = plan.sample(&s, &grid, how);
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&got), bits(&want), "{how:?}");
+            }
+        }
+        // one stamp: its value everywhere
+        let one = series(&[0.05], &[4.0]);
+        let p = Plan::new(&one.t, &grid, ts).unwrap();
+        assert!(p
+            .sample(&one, &grid, Interpolation::Linear)
+            .iter()
+            .all(|&v| v == 4.0));
     }
 
     #[test]
