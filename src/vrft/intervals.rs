@@ -253,7 +253,7 @@ fn batches(segments: &[usize], lags: usize) -> Vec<Vec<Run>> {
 /// moving sums of columns a..k (weighted as two dot products each).
 fn triangle_shares(k: usize, parts: usize) -> Vec<std::ops::Range<usize>> {
     if parts < 2 || k < 8 {
-        return vec![0..k];
+        return std::iter::once(0..k).collect();
     }
     let cost = |a: usize, b: usize| 2 * (k - a) + (a..b).map(|j| k - j).sum::<usize>();
     let split = (1..k)
