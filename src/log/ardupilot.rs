@@ -290,6 +290,15 @@ impl<const N: usize> Columns<N> {
         }
     }
 
+    /// The records of `later` after this one's.
+    fn append(&mut self, later: Columns<N>) {
+        let Columns { t, y } = later;
+        self.t.extend_from_slice(&t);
+        for (a, b) in self.y.iter_mut().zip(y) {
+            a.extend_from_slice(&b);
+        }
+    }
+
     /// One series per field, the records without a value left out.
     fn into_series(self) -> [Series; N] {
         let Columns { t, y } = self;
@@ -407,6 +416,31 @@ impl ArdupilotMapper {
         !(rate_seen && matches!(msg, Message::PidRoll | Message::PidPitch | Message::PidYaw))
     }
 
+    /// True once a `RATE` record has been pushed (or [`ArdupilotMapper::saw_rate`] called).
+    pub fn rate_seen(&self) -> bool {
+        self.rate_seen
+    }
+
+    /// What the first `RATE` record does besides its samples: from here on the PIDR/PIDP/PIDY
+    /// series are dropped. A reader that reads the later part of a log on another thread calls
+    /// it where that part's first `RATE` record falls.
+    pub fn saw_rate(&mut self) {
+        if !self.rate_seen {
+            self.rate_seen = true;
+            self.pid = Default::default();
+        }
+    }
+
+    /// Appends the `ATT`, `ANG` and `RATE` samples `later` collected from the part of the log
+    /// after the records this mapper took; every other message of that part must have been
+    /// pushed to this mapper, in order (a mapper's other state is not merged).
+    pub fn append(&mut self, later: ArdupilotMapper) {
+        let ArdupilotMapper { att, ang, rate, .. } = later;
+        self.att.append(att);
+        self.ang.append(ang);
+        self.rate.append(rate);
+    }
+
     /// Takes one message: `t_s` its TimeUS in seconds, `v` the values of
     /// [`Message::fields`] in that order (None where the log lacks the field), in the log's
     /// units after FMTU/MULT scaling.
@@ -455,10 +489,7 @@ impl ArdupilotMapper {
     /// A `RATE` record: the rates, their targets and the outputs; from the first one on the
     /// PIDR/PIDP/PIDY series are dropped.
     fn rate(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
-        if !self.rate_seen {
-            self.rate_seen = true;
-            self.pid = Default::default();
-        }
+        self.saw_rate();
         let deg_field = |i: usize| i < 4 || i == 6 || i == 7;
         (self.rate).push(t_s, f, |i| if deg_field(i) { DEG } else { 1.0 });
     }

@@ -14,6 +14,7 @@
 //! See `docs/formats/dataflash.md`.
 
 pub mod format;
+mod split;
 pub mod writer;
 
 pub use writer::{write, write_named, DfWriter, FieldNames, Value};
@@ -50,6 +51,7 @@ enum Handler {
 }
 
 /// Reader state for one type id.
+#[derive(Clone)]
 struct TypeState {
     fmt: MessageFormat,
     stream: usize,
@@ -88,6 +90,9 @@ struct Walk {
     first_garbage: Option<(u64, u64)>,
     records: u64,
     bad_fmt: usize,
+    /// On the walk over the later part of a split file: what it leaves for the first part's
+    /// walk, in file order (None on every other walk).
+    defer: Option<Vec<split::Event>>,
 }
 
 fn fmtu_applies(ids: &[u8], i: usize) -> Option<u8> {
@@ -117,6 +122,7 @@ impl Walk {
             first_garbage: None,
             records: 0,
             bad_fmt: 0,
+            defer: None,
         };
         w.define(MessageFormat::fmt());
         w
@@ -284,15 +290,29 @@ impl Walk {
         }
     }
 
-    /// Handles one complete record of known type `id`.
-    fn record(&mut self, id: usize, rec: &[u8]) {
+    /// Handles one complete record of known type `id` that starts at byte `pos`. A walk over
+    /// the later part of a file on its own thread ([`split`]) keeps only the records it can take
+    /// whatever came before and leaves the others, in order, for the first part's walk.
+    fn record(&mut self, id: usize, pos: usize, rec: &[u8]) {
         let Some(Some(t)) = self.types.get(id) else {
             return;
         };
-        self.records += 1;
         let time = t.fmt.time_s(rec);
-        let handler = t.handler;
-        if let Some(s) = self.streams.get_mut(t.stream) {
+        let (handler, stream) = (t.handler, t.stream);
+        if let Some(events) = self.defer.as_mut() {
+            if !split::own(handler, time) {
+                events.push(split::Event::Record {
+                    pos,
+                    len: rec.len(),
+                });
+                if split::defines(handler) {
+                    self.handle(id, handler, rec, time);
+                }
+                return;
+            }
+        }
+        self.records += 1;
+        if let Some(s) = self.streams.get_mut(stream) {
             s.count += 1;
             if let Some(ts) = time {
                 if s.first_s.is_none() {
@@ -301,6 +321,11 @@ impl Walk {
                 s.last_s = Some(ts);
             }
         }
+        self.handle(id, handler, rec, time);
+    }
+
+    /// What record `rec` of type `id` means beyond its count.
+    fn handle(&mut self, id: usize, handler: Handler, rec: &[u8], time: Option<f64>) {
         match handler {
             Handler::Plain => {}
             Handler::Fmt => match MessageFormat::from_fmt_record(rec) {
@@ -372,6 +397,7 @@ impl Walk {
                 if !self.mapper.wants(msg) {
                     return;
                 }
+                let fresh = matches!(self.types.get(id), Some(Some(t)) if t.steps.is_none());
                 self.ensure_steps(id);
                 let Some(Some(TypeState {
                     steps: Some(steps), ..
@@ -383,6 +409,11 @@ impl Walk {
                 let mut values = [None; MAX_FIELDS];
                 for (v, s) in values.iter_mut().zip(steps) {
                     *v = s.and_then(|s| s.value(rec));
+                }
+                if let Some(events) = self.defer.as_mut() {
+                    if split::later(events, &self.mapper, id, fresh, msg, ts, &values) {
+                        return;
+                    }
                 }
                 (self.mapper).push_with(msg, ts, |i| values.get(i).copied().flatten());
             }
@@ -507,12 +538,40 @@ pub fn read_bytes(data: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDat
     read_bytes_with(data, path, opts.progress.as_ref())
 }
 
-/// [`read_bytes`], storing the byte offset in `progress` every few thousand records.
+/// [`read_bytes`], storing the byte offset in `progress` every few thousand records; a file of
+/// [`split::MIN_BYTES`] or more is read on two threads where the machine has them.
 fn read_bytes_with(
     data: &[u8],
     path: &Path,
     progress: Option<&super::progress::Progress>,
 ) -> Result<LogData, LogError> {
+    let split_at = (crate::parallel::threads() > 1 && data.len() >= split::MIN_BYTES)
+        .then_some(data.len() / 2);
+    read_split(data, path, progress, split_at).map(|(log, _)| log)
+}
+
+/// [`read_bytes`] on two threads, the second from the first record at or after byte `split_at`
+/// (one thread when it is None, or when the file's records cannot be followed up to there);
+/// the result is the one-thread read's, whatever `split_at`, with the byte the second thread
+/// started at (None: one thread read it all). For tests and benchmarks.
+///
+/// # Errors
+/// As [`read_bytes`].
+#[doc(hidden)]
+pub fn read_bytes_split(
+    data: &[u8],
+    path: &Path,
+    split_at: Option<usize>,
+) -> Result<(LogData, Option<usize>), LogError> {
+    read_split(data, path, None, split_at)
+}
+
+fn read_split(
+    data: &[u8],
+    path: &Path,
+    progress: Option<&super::progress::Progress>,
+    split_at: Option<usize>,
+) -> Result<(LogData, Option<usize>), LogError> {
     let corrupt = |offset: u64, message: String| LogError::Corrupt {
         path: path.to_path_buf(),
         format: FORMAT,
@@ -525,66 +584,51 @@ fn read_bytes_with(
             "the file is empty; download the log from the vehicle again".into(),
         ));
     }
-    let mut w = Walk::new();
-    for (msg, n) in count_mapped(data) {
-        w.mapper.reserve(msg, n);
-    }
-    let truncated = walk(&mut w, data, progress);
+    let (w, cut, split) = split::read(data, progress, split_at);
     if w.records == 0 {
         return Err(corrupt(
             w.first_garbage.map_or(0, |g| g.0),
             "no DataFlash record found (a record starts with bytes A3 95 and the first defines its format with FMT); is this a text log or another format?".into(),
         ));
     }
-    Ok(w.into_log_data(truncated))
+    let truncated = cut.map(|c| c.detail(data.len(), w.records));
+    Ok((w.into_log_data(truncated), split))
 }
 
-/// A first walk over the record headers only: how many records of each mapped message the
-/// file holds, so that the series they feed are sized once. It follows the lengths the FMT
-/// records give and stops at the first header that does not match (the real walk resyncs
-/// there; a short count only means the series grow past it).
-fn count_mapped(data: &[u8]) -> Vec<(Message, usize)> {
-    let mut len = [0usize; 256];
-    let mut msg: [Option<Message>; 256] = [None; 256];
-    let mut count = [0usize; 256];
-    len[usize::from(FMT_TYPE)] = format::FMT_LEN;
-    let mut pos = 0usize;
-    while let Some(&[h1, h2, id]) = data.get(pos..pos + HEADER_LEN) {
-        let l = len[usize::from(id)];
-        if h1 != HEAD1 || h2 != HEAD2 || l == 0 || data.len() - pos < l {
-            break;
-        }
-        if id == FMT_TYPE {
-            if let (Some(&t), Some(&tl), Some(name)) = (
-                data.get(pos + 3),
-                data.get(pos + 4),
-                data.get(pos + 5..pos + 9),
-            ) {
-                if t != FMT_TYPE && usize::from(tl) >= HEADER_LEN {
-                    len[usize::from(t)] = usize::from(tl);
-                    msg[usize::from(t)] = Message::from_name(&format::text(name));
-                }
-            }
-        }
-        count[usize::from(id)] += 1;
-        pos += l;
-    }
-    let mut out: Vec<(Message, usize)> = Vec::new();
-    for (m, n) in msg.into_iter().zip(count) {
-        let Some(m) = m else { continue };
-        match out.iter_mut().find(|(o, _)| *o == m) {
-            Some(e) => e.1 += n,
-            None => out.push((m, n)),
-        }
-    }
-    out
+/// Where a file cut short ends: inside a record header, or inside a record of the named type
+/// that needs `len` bytes, at byte `pos`.
+enum Cut {
+    Header { pos: usize },
+    Record { pos: usize, name: String, len: usize },
 }
 
-/// Walks the records of `data` once, handing each complete record to `w`; returns why the
-/// file ended early (a record or header cut short), if it did.
-fn walk(w: &mut Walk, data: &[u8], progress: Option<&super::progress::Progress>) -> Option<String> {
-    let mut pos = 0usize;
-    let mut truncated: Option<String> = None;
+impl Cut {
+    /// The warning's words for a file of `size` bytes whose `records` records before the cut
+    /// are used.
+    fn detail(&self, size: usize, records: u64) -> String {
+        match self {
+            Cut::Header { pos } => format!(
+                "the file ends at byte {size} inside a record header ({} byte(s) after the last complete record at byte {pos}); the {records} records before it are used",
+                size.saturating_sub(*pos)
+            ),
+            Cut::Record { pos, name, len } => format!(
+                "the file ends mid-record: a {name} record at byte {pos} needs {len} bytes but only {} remain; the {records} records before it are used",
+                size.saturating_sub(*pos)
+            ),
+        }
+    }
+}
+
+/// Walks the records of `data` from byte `from` (a record start) once, handing each complete
+/// record to `w`; returns where the file ended early (a record or header cut short), if it did.
+fn walk(
+    w: &mut Walk,
+    data: &[u8],
+    from: usize,
+    progress: Option<&super::progress::Progress>,
+) -> Option<Cut> {
+    let mut pos = from;
+    let mut truncated: Option<Cut> = None;
     let mut seen = 0u32;
     while pos < data.len() {
         seen = seen.wrapping_add(1);
@@ -599,12 +643,7 @@ fn walk(w: &mut Walk, data: &[u8], progress: Option<&super::progress::Progress>)
                 w.garbage(pos, data.len());
                 break;
             }
-            truncated = Some(format!(
-                "the file ends at byte {} inside a record header ({} byte(s) after the last complete record at byte {pos}); the {} records before it are used",
-                data.len(),
-                data.len() - pos,
-                w.records
-            ));
+            truncated = Some(Cut::Header { pos });
             break;
         };
         let len = if h1 == HEAD1 && h2 == HEAD2 {
@@ -624,11 +663,7 @@ fn walk(w: &mut Walk, data: &[u8], progress: Option<&super::progress::Progress>)
                 .get(usize::from(id))
                 .and_then(|t| t.as_ref())
                 .map_or(String::new(), |t| t.fmt.name.clone());
-            truncated = Some(format!(
-                "the file ends mid-record: a {name} record at byte {pos} needs {len} bytes but only {} remain; the {} records before it are used",
-                data.len() - pos,
-                w.records
-            ));
+            truncated = Some(Cut::Record { pos, name, len });
             break;
         };
         // A record must be followed by another header (or the end of the file). When it is not,
@@ -647,7 +682,7 @@ fn walk(w: &mut Walk, data: &[u8], progress: Option<&super::progress::Progress>)
                 continue;
             }
         }
-        w.record(usize::from(id), rec);
+        w.record(usize::from(id), pos, rec);
         pos = end;
     }
     truncated
@@ -795,7 +830,7 @@ mod tests {
         let mut pos = 0;
         while let Some(&id) = d.get(pos + 2) {
             let len = w.length_of(id).unwrap();
-            w.record(usize::from(id), &d[pos..pos + len]);
+            w.record(usize::from(id), pos, &d[pos..pos + len]);
             pos += len;
         }
         assert_eq!(w.scales(2), vec![1e-6, 1.0]);

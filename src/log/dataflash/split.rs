@@ -1,0 +1,302 @@
+//! The DataFlash read on two threads, with the one-thread read's result exactly.
+//!
+//! A first walk over the record headers sizes the series and finds the split: the first record
+//! at or after the chosen byte, provided every record up to there is framed as the one-thread
+//! walk would frame it (header, known length, followed by another header), so that both walks
+//! see the same records. That walk applies the FMT, FMTU, UNIT and MULT records it passes and
+//! hands their state at the split to the second part's walk.
+//!
+//! The second part's walk takes only what does not depend on what came before: the records it
+//! merely counts, and the `ATT`, `ANG`, `RATE` samples (appended after the first part's) and
+//! the `SIDD` values (decoded there, handed over). Everything else (FMT and the unit records,
+//! PARM, MSG, MODE, SIDS, EV, ARM, PIDR/PIDP/PIDY, untimed records) it leaves, with the
+//! points where the first `RATE` record and each resolution of a type's scales fall, as events
+//! in file order; the first part's walk takes them after its own records, so its state
+//! (SystemID runs, modes, arming, parameters and their changes, warnings in order) is the one
+//! pass's. Counts, skipped bytes and the truncation are then added up.
+
+use super::format::{HEAD1, HEAD2, HEADER_LEN};
+use super::{walk, Cut, Handler, Walk};
+use crate::log::ardupilot::Message;
+use crate::log::progress::Progress;
+
+/// Files shorter than this are read on one thread.
+pub(super) const MIN_BYTES: usize = 1 << 20;
+
+/// What the second part's walk leaves for the first part's, in file order.
+pub(super) enum Event {
+    /// The record at byte `pos`, `len` bytes long, to be taken as the one-thread walk takes it.
+    Record { pos: usize, len: usize },
+    /// The decode steps of type id (and the unit notes their resolution gives) are resolved
+    /// here.
+    Steps(usize),
+    /// The second part's first `RATE` record.
+    RateSeen,
+    /// A `SIDD` record's time (s) and its `Time` and `Targ` fields (NaN where absent, which the
+    /// mapper treats alike).
+    Sidd { t: f64, time: f64, targ: f64 },
+}
+
+/// True for the records the second part's walk takes itself (`time` is the record's stamp).
+pub(super) fn own(handler: Handler, time: Option<f64>) -> bool {
+    match handler {
+        Handler::Plain => true,
+        Handler::Mapped(Message::Att | Message::Ang | Message::Rate | Message::Sidd) => {
+            time.is_some()
+        }
+        _ => false,
+    }
+}
+
+/// True for the records that change how later records are framed or scaled: every walk
+/// applies them.
+pub(super) fn defines(handler: Handler) -> bool {
+    matches!(
+        handler,
+        Handler::Fmt | Handler::Fmtu | Handler::Unit | Handler::Mult
+    )
+}
+
+/// On the second part's walk, a mapped record of type `id` decoded into `values` (its steps
+/// resolved just now when `fresh`): records the events it gives; true when it is handed over
+/// whole (`SIDD`), false when the walk pushes it to its own mapper.
+pub(super) fn later(
+    events: &mut Vec<Event>,
+    mapper: &crate::log::ardupilot::ArdupilotMapper,
+    id: usize,
+    fresh: bool,
+    msg: Message,
+    t: f64,
+    values: &[Option<f64>],
+) -> bool {
+    if fresh {
+        events.push(Event::Steps(id));
+    }
+    let value = |i: usize| values.get(i).copied().flatten().unwrap_or(f64::NAN);
+    match msg {
+        Message::Sidd => {
+            events.push(Event::Sidd {
+                t,
+                time: value(0),
+                targ: value(1),
+            });
+            true
+        }
+        Message::Rate if !mapper.rate_seen() => {
+            events.push(Event::RateSeen);
+            false
+        }
+        _ => false,
+    }
+}
+
+/// What the first walk found: the mapped records before and after the split (all of them
+/// before, when there is no split), and the split with the definitions in force there.
+struct Plan {
+    before: Vec<(Message, usize)>,
+    after: Vec<(Message, usize)>,
+    split: Option<(usize, Walk)>,
+}
+
+/// Adds `n` records of `m` to `tally`.
+fn add(tally: &mut Vec<(Message, usize)>, m: Option<Message>, n: usize) {
+    let Some(m) = m.filter(|_| n > 0) else {
+        return;
+    };
+    match tally.iter_mut().find(|(o, _)| *o == m) {
+        Some(e) => e.1 += n,
+        None => tally.push((m, n)),
+    }
+}
+
+/// The handler of each type id `w` knows.
+fn handlers(w: &Walk) -> [Option<Handler>; 256] {
+    let mut h = [None; 256];
+    for (slot, t) in h.iter_mut().zip(&w.types) {
+        *slot = t.as_ref().map(|t| t.handler);
+    }
+    h
+}
+
+/// Moves the counts of every type id into `tally`, by the message each id now maps to.
+fn flush(tally: &mut Vec<(Message, usize)>, count: &mut [usize; 256], h: &[Option<Handler>; 256]) {
+    for (n, h) in count.iter_mut().zip(h) {
+        if let Some(Handler::Mapped(m)) = h {
+            add(tally, Some(*m), *n);
+        }
+        *n = 0;
+    }
+}
+
+/// The first walk: follows the records while each is framed as the one-thread walk frames it
+/// (it stops at the first that is not; a short count only means the series grow past it),
+/// applying the records that define formats and units, counting the mapped ones; the split is
+/// the first record at or after `split_at`.
+fn plan(data: &[u8], split_at: Option<usize>) -> Plan {
+    let mut w = Walk::new();
+    let mut h = handlers(&w);
+    let mut count = [0usize; 256];
+    let mut tally = [Vec::new(), Vec::new()];
+    let mut split = None;
+    let mut pos = 0usize;
+    loop {
+        if split.is_none() && split_at.is_some_and(|a| pos >= a) && pos < data.len() {
+            flush(&mut tally[0], &mut count, &h);
+            split = Some((pos, fork(&w)));
+        }
+        let Some(&[h1, h2, id]) = data.get(pos..pos + HEADER_LEN) else {
+            break;
+        };
+        let Some(len) = w.length_of(id).filter(|_| h1 == HEAD1 && h2 == HEAD2) else {
+            break;
+        };
+        let Some(rec) = data.get(pos..pos + len) else {
+            break;
+        };
+        let end = pos + len;
+        let followed = match (data.get(end), data.get(end + 1)) {
+            (None, _) => true,
+            (Some(&a), None) => a == HEAD1,
+            (Some(&a), Some(&b)) => a == HEAD1 && b == HEAD2,
+        };
+        if !followed {
+            break;
+        }
+        let i = usize::from(id);
+        match h.get(i).copied().flatten() {
+            Some(Handler::Mapped(_)) => {
+                if let Some(n) = count.get_mut(i) {
+                    *n += 1;
+                }
+            }
+            Some(d) if defines(d) => {
+                let part = usize::from(split.is_some());
+                if let Some(t) = tally.get_mut(part) {
+                    // a FMT record may give an id another message: its records so far count
+                    // as the one it had
+                    flush(t, &mut count, &h);
+                }
+                w.handle(i, d, rec, None);
+                h = handlers(&w);
+            }
+            _ => {}
+        }
+        pos = end;
+    }
+    let part = usize::from(split.is_some());
+    if let Some(t) = tally.get_mut(part) {
+        flush(t, &mut count, &h);
+    }
+    let [before, after] = tally;
+    Plan {
+        before,
+        after,
+        split,
+    }
+}
+
+/// A walk for the second part that starts with `w`'s definitions.
+fn fork(w: &Walk) -> Walk {
+    let mut f = Walk::new();
+    f.types.clone_from(&w.types);
+    f.lengths = w.lengths;
+    f.fmtu_mults.clone_from(&w.fmtu_mults);
+    f.fmtu_units.clone_from(&w.fmtu_units);
+    f.mults = w.mults;
+    f.units.clone_from(&w.units);
+    f.streams.clone_from(&w.streams);
+    f.stream_index.clone_from(&w.stream_index);
+    for t in f.types.iter_mut().flatten() {
+        t.steps = None;
+    }
+    f.defer = Some(Vec::new());
+    f
+}
+
+/// Walks `data`, on two threads when `split_at` gives a split (see the module comment):
+/// the walk with everything the one-thread walk gathers, where the file was cut short, and
+/// the byte the second thread started at (None: one thread).
+pub(super) fn read(
+    data: &[u8],
+    progress: Option<&Progress>,
+    split_at: Option<usize>,
+) -> (Walk, Option<Cut>, Option<usize>) {
+    let Plan {
+        before,
+        after,
+        split,
+    } = plan(data, split_at);
+    let all = || before.iter().chain(&after);
+    let one = || {
+        let mut w = Walk::new();
+        for &(m, n) in all() {
+            w.mapper.reserve(m, n);
+        }
+        let cut = walk(&mut w, data, 0, progress);
+        (w, cut, None)
+    };
+    let Some((split, mut later)) = split else {
+        return one();
+    };
+    for &(m, n) in &after {
+        later.mapper.reserve(m, n);
+    }
+    let mut first = Walk::new();
+    for &(m, n) in all() {
+        first.mapper.reserve(m, n);
+    }
+    let head = data.get(..split).unwrap_or(data);
+    let (cut, done) = std::thread::scope(|s| {
+        let other = s.spawn(move || {
+            let cut = walk(&mut later, data, split, None);
+            (later, cut)
+        });
+        let cut = walk(&mut first, head, 0, progress);
+        (cut, other.join())
+    });
+    match (cut, done) {
+        (None, Ok((later, cut))) => {
+            take(&mut first, data, later);
+            (first, cut, Some(split))
+        }
+        // the first part ends mid-record (it cannot: the first walk framed it) or the other
+        // thread failed: read on this one
+        _ => one(),
+    }
+}
+
+/// Takes the second part's walk `later` into `first`, which has walked the records before it:
+/// the events in order, then the counts, skipped bytes and samples.
+fn take(first: &mut Walk, data: &[u8], later: Walk) {
+    for event in later.defer.iter().flatten() {
+        match *event {
+            Event::Record { pos, len } => {
+                let id = data.get(pos + 2).copied();
+                if let (Some(id), Some(rec)) = (id, data.get(pos..pos + len)) {
+                    first.record(usize::from(id), pos, rec);
+                }
+            }
+            Event::Steps(id) => first.ensure_steps(id),
+            Event::RateSeen => first.mapper.saw_rate(),
+            Event::Sidd { t, time, targ } => {
+                (first.mapper).push(Message::Sidd, t, &[Some(time), Some(targ)]);
+            }
+        }
+    }
+    first.records += later.records;
+    for s in later.streams.into_iter().filter(|s| s.count > 0) {
+        let Some(o) = (first.stream_index.get(&s.name)).and_then(|&i| first.streams.get_mut(i))
+        else {
+            first.stream_index.insert(s.name.clone(), first.streams.len());
+            first.streams.push(s);
+            continue;
+        };
+        o.count += s.count;
+        o.first_s = o.first_s.or(s.first_s);
+        o.last_s = s.last_s.or(o.last_s);
+    }
+    first.garbage_regions += later.garbage_regions;
+    first.garbage_bytes += later.garbage_bytes;
+    first.first_garbage = first.first_garbage.or(later.first_garbage);
+    first.mapper.append(later.mapper);
+}
