@@ -316,6 +316,23 @@ impl<const N: usize> Columns<N> {
     }
 }
 
+/// The samples of the messages kept in columns (`ATT`, `ANG`, `RATE`).
+#[derive(Debug, Default)]
+pub(crate) struct MessageColumns {
+    att: Columns<6>,
+    ang: Columns<6>,
+    rate: Columns<9>,
+}
+
+impl MessageColumns {
+    /// Appends the samples of `later`, read from the part of the log after these.
+    pub(crate) fn append(&mut self, later: MessageColumns) {
+        self.att.append(later.att);
+        self.ang.append(later.ang);
+        self.rate.append(later.rate);
+    }
+}
+
 fn push_some(s: &mut Series, t: f64, v: Option<f64>, scale: f64) {
     if let Some(v) = v {
         if v.is_finite() {
@@ -431,14 +448,22 @@ impl ArdupilotMapper {
         }
     }
 
-    /// Appends the `ATT`, `ANG` and `RATE` samples `later` collected from the part of the log
-    /// after the records this mapper took; every other message of that part must have been
-    /// pushed to this mapper, in order (a mapper's other state is not merged).
-    pub fn append(&mut self, later: ArdupilotMapper) {
-        let ArdupilotMapper { att, ang, rate, .. } = later;
-        self.att.append(att);
-        self.ang.append(ang);
-        self.rate.append(rate);
+    /// Takes out the `ATT`, `ANG` and `RATE` samples collected so far (a reader that read a
+    /// later part of the log on another thread appends that part's to them, and puts them back
+    /// with [`ArdupilotMapper::put_columns`]; no other message touches them).
+    pub(crate) fn take_columns(&mut self) -> MessageColumns {
+        MessageColumns {
+            att: std::mem::take(&mut self.att),
+            ang: std::mem::take(&mut self.ang),
+            rate: std::mem::take(&mut self.rate),
+        }
+    }
+
+    /// Puts back the samples [`ArdupilotMapper::take_columns`] took.
+    pub(crate) fn put_columns(&mut self, c: MessageColumns) {
+        self.att = c.att;
+        self.ang = c.ang;
+        self.rate = c.rate;
     }
 
     /// Takes one message: `t_s` its TimeUS in seconds, `v` the values of
@@ -488,6 +513,7 @@ impl ArdupilotMapper {
 
     /// A `RATE` record: the rates, their targets and the outputs; from the first one on the
     /// PIDR/PIDP/PIDY series are dropped.
+    #[inline]
     fn rate(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         self.saw_rate();
         let deg_field = |i: usize| i < 4 || i == 6 || i == 7;

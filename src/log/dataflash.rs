@@ -293,6 +293,7 @@ impl Walk {
     /// Handles one complete record of known type `id` that starts at byte `pos`. A walk over
     /// the later part of a file on its own thread ([`split`]) keeps only the records it can take
     /// whatever came before and leaves the others, in order, for the first part's walk.
+    #[inline]
     fn record(&mut self, id: usize, pos: usize, rec: &[u8]) {
         let Some(Some(t)) = self.types.get(id) else {
             return;
@@ -325,9 +326,20 @@ impl Walk {
     }
 
     /// What record `rec` of type `id` means beyond its count.
+    #[inline]
     fn handle(&mut self, id: usize, handler: Handler, rec: &[u8], time: Option<f64>) {
         match handler {
             Handler::Plain => {}
+            Handler::Mapped(msg) => self.mapped(id, msg, rec, time),
+            other => self.meta(id, other, rec, time),
+        }
+    }
+
+    /// A record of the log's own bookkeeping: formats, units, parameters, messages.
+    #[inline(never)]
+    fn meta(&mut self, id: usize, handler: Handler, rec: &[u8], time: Option<f64>) {
+        match handler {
+            Handler::Plain | Handler::Mapped(_) => {}
             Handler::Fmt => match MessageFormat::from_fmt_record(rec) {
                 Some(f) if f.length >= HEADER_LEN && f.type_id != FMT_TYPE => {
                     let tid = usize::from(f.type_id);
@@ -385,39 +397,44 @@ impl Walk {
                     self.mapper.note_firmware(&text);
                 }
             }
-            Handler::Mapped(msg) => {
-                let Some(ts) = time else {
-                    if let Some(Some(t)) = self.types.get(id) {
-                        if !self.untimed.contains(&t.fmt.name) {
-                            self.untimed.insert(t.fmt.name.clone());
-                        }
-                    }
-                    return;
-                };
-                if !self.mapper.wants(msg) {
-                    return;
+        }
+    }
+
+    /// A record of a message the mapping reads: decoded and handed to the mapper.
+    #[inline]
+    fn mapped(&mut self, id: usize, msg: Message, rec: &[u8], time: Option<f64>) {
+        let Some(ts) = time else {
+            if let Some(Some(t)) = self.types.get(id) {
+                if !self.untimed.contains(&t.fmt.name) {
+                    self.untimed.insert(t.fmt.name.clone());
                 }
-                let fresh = matches!(self.types.get(id), Some(Some(t)) if t.steps.is_none());
-                self.ensure_steps(id);
-                let Some(Some(TypeState {
-                    steps: Some(steps), ..
-                })) = self.types.get(id)
-                else {
-                    return;
-                };
-                // decoded in one tight loop, then handed over by index
-                let mut values = [None; MAX_FIELDS];
-                for (v, s) in values.iter_mut().zip(steps) {
-                    *v = s.and_then(|s| s.value(rec));
-                }
-                if let Some(events) = self.defer.as_mut() {
-                    if split::later(events, &self.mapper, id, fresh, msg, ts, &values) {
-                        return;
-                    }
-                }
-                (self.mapper).push_with(msg, ts, |i| values.get(i).copied().flatten());
+            }
+            return;
+        };
+        if !self.mapper.wants(msg) {
+            return;
+        }
+        let fresh = matches!(self.types.get(id), Some(Some(t)) if t.steps.is_none());
+        if fresh {
+            self.ensure_steps(id);
+        }
+        let Some(Some(TypeState {
+            steps: Some(steps), ..
+        })) = self.types.get(id)
+        else {
+            return;
+        };
+        // decoded in one tight loop, then handed over by index
+        let mut values = [None; MAX_FIELDS];
+        for (v, s) in values.iter_mut().zip(steps) {
+            *v = s.and_then(|s| s.value(rec));
+        }
+        if let Some(events) = self.defer.as_mut() {
+            if split::later(events, &self.mapper, id, fresh, msg, ts, &values) {
+                return;
             }
         }
+        (self.mapper).push_with(msg, ts, |i| values.get(i).copied().flatten());
     }
 
     fn parm(&mut self, name: String, v: f64, time: Option<f64>) {
@@ -598,8 +615,14 @@ fn read_split(
 /// Where a file cut short ends: inside a record header, or inside a record of the named type
 /// that needs `len` bytes, at byte `pos`.
 enum Cut {
-    Header { pos: usize },
-    Record { pos: usize, name: String, len: usize },
+    Header {
+        pos: usize,
+    },
+    Record {
+        pos: usize,
+        name: String,
+        len: usize,
+    },
 }
 
 impl Cut {

@@ -254,20 +254,55 @@ pub(super) fn read(
         let cut = walk(&mut first, head, 0, progress);
         (cut, other.join())
     });
-    match (cut, done) {
-        (None, Ok((later, cut))) => {
-            take(&mut first, data, later);
-            (first, cut, Some(split))
+    if let (None, Ok((later, cut))) = (cut, done) {
+        if take(&mut first, data, later) {
+            return (first, cut, Some(split));
         }
-        // the first part ends mid-record (it cannot: the first walk framed it) or the other
-        // thread failed: read on this one
-        _ => one(),
     }
+    // the first part ends mid-record (it cannot: the first walk framed it) or another thread
+    // failed: read on this one
+    one()
 }
 
 /// Takes the second part's walk `later` into `first`, which has walked the records before it:
-/// the events in order, then the counts, skipped bytes and samples.
-fn take(first: &mut Walk, data: &[u8], later: Walk) {
+/// the events in order (while another thread appends the second part's samples), then the
+/// counts and skipped bytes. False when the appending thread failed (`first` is then not
+/// usable).
+fn take(first: &mut Walk, data: &[u8], mut later: Walk) -> bool {
+    let mut cols = first.mapper.take_columns();
+    let more = later.mapper.take_columns();
+    let appended = std::thread::scope(|s| {
+        let other = s.spawn(move || {
+            cols.append(more);
+            cols
+        });
+        replay(first, data, &later);
+        other.join()
+    });
+    let Ok(cols) = appended else {
+        return false;
+    };
+    first.mapper.put_columns(cols);
+    first.records += later.records;
+    for s in later.streams.into_iter().filter(|s| s.count > 0) {
+        let Some(o) = (first.stream_index.get(&s.name)).and_then(|&i| first.streams.get_mut(i))
+        else {
+            (first.stream_index).insert(s.name.clone(), first.streams.len());
+            first.streams.push(s);
+            continue;
+        };
+        o.count += s.count;
+        o.first_s = o.first_s.or(s.first_s);
+        o.last_s = s.last_s.or(o.last_s);
+    }
+    first.garbage_regions += later.garbage_regions;
+    first.garbage_bytes += later.garbage_bytes;
+    first.first_garbage = first.first_garbage.or(later.first_garbage);
+    true
+}
+
+/// The events of `later` taken by `first`, in order.
+fn replay(first: &mut Walk, data: &[u8], later: &Walk) {
     for event in later.defer.iter().flatten() {
         match *event {
             Event::Record { pos, len } => {
@@ -283,20 +318,4 @@ fn take(first: &mut Walk, data: &[u8], later: Walk) {
             }
         }
     }
-    first.records += later.records;
-    for s in later.streams.into_iter().filter(|s| s.count > 0) {
-        let Some(o) = (first.stream_index.get(&s.name)).and_then(|&i| first.streams.get_mut(i))
-        else {
-            first.stream_index.insert(s.name.clone(), first.streams.len());
-            first.streams.push(s);
-            continue;
-        };
-        o.count += s.count;
-        o.first_s = o.first_s.or(s.first_s);
-        o.last_s = s.last_s.or(o.last_s);
-    }
-    first.garbage_regions += later.garbage_regions;
-    first.garbage_bytes += later.garbage_bytes;
-    first.first_garbage = first.first_garbage.or(later.first_garbage);
-    first.mapper.append(later.mapper);
 }

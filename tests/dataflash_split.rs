@@ -1,0 +1,209 @@
+//! The DataFlash read on two threads gives the one-thread read exactly: every field of the
+//! result (series, streams and their counts, SystemID markers, flight state, parameters,
+//! warnings in their order) compared through its `Debug` text, for splits at many points of a
+//! `vrft sim` log, of a hand-written log with parameter changes, late definitions, unit
+//! records, garbage and a cut end, and of the real DataFlash logs.
+
+mod common;
+
+use std::path::Path;
+
+use vrft::log::dataflash::{read_bytes_split, DfWriter, Value};
+
+/// The one-thread read of `d` as text (or its error).
+fn one(d: &[u8]) -> String {
+    match read_bytes_split(d, Path::new("x.bin"), None) {
+        Ok((log, split)) => {
+            assert_eq!(split, None);
+            format!("{log:?}")
+        }
+        Err(e) => format!("error {e}"),
+    }
+}
+
+/// Reads `d` split at every one of `points` and compares with the one-thread read; returns how
+/// many of the reads did run on two threads.
+fn same_at(d: &[u8], points: impl IntoIterator<Item = usize>) -> usize {
+    let want = one(d);
+    let mut split = 0;
+    for at in points {
+        let got = match read_bytes_split(d, Path::new("x.bin"), Some(at)) {
+            Ok((log, s)) => {
+                if let Some(s) = s {
+                    assert!(s >= at && s < d.len(), "split at {s} for {at}");
+                    split += 1;
+                }
+                format!("{log:?}")
+            }
+            Err(e) => format!("error {e}"),
+        };
+        assert!(got == want, "split at byte {at} of {} differs", d.len());
+    }
+    split
+}
+
+/// `n` points spread over `d`, plus its first and last bytes.
+fn spread(d: &[u8], n: usize) -> Vec<usize> {
+    let mut p: Vec<usize> = (0..n).map(|k| k * d.len() / n).collect();
+    p.extend([1, d.len().saturating_sub(1)]);
+    p
+}
+
+#[test]
+fn a_sim_log_reads_the_same_split_anywhere() {
+    let dir = common::tmpdir("dfsplit", "sim");
+    let path = dir.join("sim.bin");
+    // two SystemID runs (roll, then pitch): many of the splits fall inside one
+    common::sim_prbs(&path, &[]);
+    let d = std::fs::read(&path).unwrap();
+    let splits = same_at(&d, spread(&d, 37));
+    assert!(splits >= 35, "only {splits} of the reads were split");
+    let (log, _) = read_bytes_split(&d, &path, Some(d.len() / 2)).unwrap();
+    assert_eq!(log.markers.len(), 2);
+}
+
+/// Field values of one record.
+fn f(v: &[f64]) -> Vec<Value<'static>> {
+    v.iter().map(|&x| Value::F(x)).collect()
+}
+
+/// A log with what the second thread must leave to the first: parameter changes (more than
+/// are detailed), a firmware banner, arming events, SystemID runs on roll and on a rate axis,
+/// a FMTU that changes the unit of ATT.Roll part-way, a type defined late, a late PIDR (dropped,
+/// RATE is there), a mapped type without time, and garbage.
+fn hand_log(n: u64) -> Vec<u8> {
+    let mut w = DfWriter::new(Vec::new()).unwrap();
+    w.define(
+        1,
+        "ATT",
+        "Qffffff",
+        "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw",
+    )
+    .unwrap();
+    w.define(
+        2,
+        "RATE",
+        "Qfffffffff",
+        "TimeUS,RDes,R,ROut,PDes,P,POut,YDes,Y,YOut",
+    )
+    .unwrap();
+    w.define(3, "PARM", "QNf", "TimeUS,Name,Value").unwrap();
+    w.define(4, "MSG", "QZ", "TimeUS,Message").unwrap();
+    w.define(5, "EV", "QB", "TimeUS,Id").unwrap();
+    w.define(6, "MODE", "QB", "TimeUS,Mode").unwrap();
+    w.define(7, "SIDS", "QBf", "TimeUS,Ax,Mag").unwrap();
+    w.define(8, "SIDD", "Qff", "TimeUS,Time,Targ").unwrap();
+    w.define(9, "FMTU", "QBNN", "TimeUS,FmtType,UnitIds,MultIds")
+        .unwrap();
+    let us = |k: u64| Value::U(1_000_000 + 2500 * k);
+    w.record(4, &[us(0), Value::S("ArduCopter V4.5.1")])
+        .unwrap();
+    w.record(3, &[us(0), Value::S("ATC_RAT_RLL_P"), Value::F(0.1)])
+        .unwrap();
+    w.record(5, &[us(0), Value::U(10)]).unwrap();
+    w.record(5, &[us(1), Value::U(28)]).unwrap();
+    for k in 0..n {
+        let x = (k as f64 * 0.01).sin();
+        w.record(1, &[vec![us(k)], f(&[x, x, -x, -x, 10.0, 12.0])].concat())
+            .unwrap();
+        w.record(2, &[vec![us(k)], f(&[x; 9])].concat()).unwrap();
+        // SystemID on roll from n/5 to 2n/5, on rate roll (not usable) from 3n/5 to 4n/5
+        for (start, ax) in [(n / 5, 10u64), (3 * n / 5, 7)] {
+            if k == start {
+                w.record(7, &[us(k), Value::U(ax), Value::F(0.1)]).unwrap();
+                w.record(6, &[us(k), Value::U(25)]).unwrap();
+            }
+            if k >= start && k < start + n / 5 {
+                let time = (k - start) as f64 * 0.0025;
+                w.record(8, &[us(k), Value::F(time), Value::F(0.05 * x)])
+                    .unwrap();
+            }
+            if k == start + n / 5 {
+                w.record(6, &[us(k), Value::U(2)]).unwrap();
+            }
+        }
+        if k % (n / 20) == n / 40 {
+            let p = 0.1 + k as f64 * 1e-4;
+            w.record(3, &[us(k), Value::S("ATC_RAT_RLL_P"), Value::F(p)])
+                .unwrap();
+        }
+        if k == n / 2 {
+            // ATT.Roll in rad from here; a new type; PIDR after RATE; ANG without time
+            let fmtu = [us(k), Value::U(1), Value::S("s-r"), Value::S("F00")];
+            w.record(9, &fmtu).unwrap();
+            w.define(20, "XYZ", "Qh", "TimeUS,V").unwrap();
+            w.define(21, "PIDR", "Qfffffff", "TimeUS,Tar,Act,P,I,D,FF,DFF")
+                .unwrap();
+            w.define(22, "ANG", "ff", "Roll,Pitch").unwrap();
+        }
+        if k > n / 2 && k % 7 == 0 {
+            w.record(20, &[us(k), Value::I(-3)]).unwrap();
+            w.record(21, &[vec![us(k)], f(&[0.1; 7])].concat()).unwrap();
+            w.record(22, &f(&[1.0, 2.0])).unwrap();
+        }
+        if k == 3 * n / 4 {
+            w.get_mut().extend([0xA3, 0x95, 1, 0xA3, 0x00, 0x11, 0x42]);
+        }
+    }
+    w.record(5, &[us(n), Value::U(18)]).unwrap();
+    w.record(5, &[us(n + 1), Value::U(11)]).unwrap();
+    w.into_inner()
+}
+
+#[test]
+fn a_log_with_state_in_both_parts_reads_the_same_split_anywhere() {
+    let d = hand_log(4000);
+    let log = read_bytes_split(&d, Path::new("h.bin"), None).unwrap().0;
+    let text: Vec<String> = log.warnings.iter().map(ToString::to_string).collect();
+    // the log holds what the test is about
+    assert!(text.iter().any(|w| w.contains("ATC_RAT_RLL_P")), "{text:?}");
+    assert!(
+        text.iter().any(|w| w.contains("skipped 7 byte(s)")),
+        "{text:?}"
+    );
+    assert_eq!(log.markers.len(), 1);
+    assert!(log.raw.flight.armed.is_some());
+    let splits = same_at(&d, spread(&d, 61));
+    assert!(splits >= 58, "only {splits} of the reads were split");
+}
+
+#[test]
+fn a_cut_or_damaged_log_reads_the_same_split_anywhere() {
+    let d = hand_log(2000);
+    for cut in [d.len() - 1, d.len() - 30, 2 * d.len() / 3 + 5] {
+        let c = &d[..cut];
+        assert!(one(c).contains("Truncated"), "cut at {cut}");
+        assert!(same_at(c, spread(c, 23)) >= 15);
+    }
+    // flipped bytes in either part: a damaged first part is read on one thread
+    let mut x = 7u64;
+    for _ in 0..6 {
+        let mut c = d.clone();
+        for _ in 0..4 {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let i = (x >> 33) as usize % c.len();
+            c[i] ^= 0x5A;
+        }
+        same_at(&c, spread(&c, 11));
+    }
+}
+
+#[test]
+fn the_real_logs_read_the_same_split_anywhere() {
+    for name in [
+        "MethodicConfigurator/backend_log_80k.bin",
+        "pymavlink/test.BIN",
+    ] {
+        let Some(path) = common::real_log(name) else {
+            return;
+        };
+        let d = std::fs::read(&path).unwrap();
+        let splits = same_at(&d, spread(&d, 97));
+        assert!(
+            splits >= 90,
+            "{name}: only {splits} of the reads were split"
+        );
+    }
+}
