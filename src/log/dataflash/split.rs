@@ -240,6 +240,10 @@ pub(super) fn read(
     };
     for &(m, n) in &after {
         later.mapper.reserve(m, n);
+        // one event per SIDD record, room made once (a refusal only means it grows)
+        if let (Message::Sidd, Some(events)) = (m, later.defer.as_mut()) {
+            let _ = events.try_reserve_exact(n.saturating_add(64));
+        }
     }
     let mut first = Walk::new();
     for &(m, n) in all() {
