@@ -642,6 +642,17 @@ impl Cut {
     }
 }
 
+/// True when byte `end` of `data` starts another record header (or the file ends there, or
+/// with the first header byte).
+#[inline]
+fn followed(data: &[u8], end: usize) -> bool {
+    match (data.get(end), data.get(end + 1)) {
+        (None, _) => true,
+        (Some(&a), None) => a == HEAD1,
+        (Some(&a), Some(&b)) => a == HEAD1 && b == HEAD2,
+    }
+}
+
 /// Walks the records of `data` from byte `from` (a record start) once, handing each complete
 /// record to `w`; returns where the file ended early (a record or header cut short), if it did.
 fn walk(
@@ -692,12 +703,7 @@ fn walk(
         // A record must be followed by another header (or the end of the file). When it is not,
         // it may be a false header inside garbage: prefer a plausible record starting inside it.
         let end = pos + len;
-        let followed = match (data.get(end), data.get(end + 1)) {
-            (None, _) => true,
-            (Some(&a), None) => a == HEAD1,
-            (Some(&a), Some(&b)) => a == HEAD1 && b == HEAD2,
-        };
-        if !followed {
+        if !followed(data, end) {
             let next = w.resync(data, pos + 1);
             if next < end {
                 w.garbage(pos, next);

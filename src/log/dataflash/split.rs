@@ -16,7 +16,7 @@
 //! pass's. Counts, skipped bytes and the truncation are then added up.
 
 use super::format::{HEAD1, HEAD2, HEADER_LEN};
-use super::{walk, Cut, Handler, Walk};
+use super::{followed, walk, Cut, Handler, Walk};
 use crate::log::ardupilot::Message;
 use crate::log::progress::Progress;
 
@@ -154,12 +154,7 @@ fn plan(data: &[u8], split_at: Option<usize>) -> Plan {
             break;
         };
         let end = pos + len;
-        let followed = match (data.get(end), data.get(end + 1)) {
-            (None, _) => true,
-            (Some(&a), None) => a == HEAD1,
-            (Some(&a), Some(&b)) => a == HEAD1 && b == HEAD2,
-        };
-        if !followed {
+        if !followed(data, end) {
             break;
         }
         let i = usize::from(id);
