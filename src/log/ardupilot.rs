@@ -290,6 +290,15 @@ impl<const N: usize> Columns<N> {
         }
     }
 
+    /// The records of `later` after this one's.
+    fn append(&mut self, later: Columns<N>) {
+        let Columns { t, y } = later;
+        self.t.extend_from_slice(&t);
+        for (a, b) in self.y.iter_mut().zip(y) {
+            a.extend_from_slice(&b);
+        }
+    }
+
     /// One series per field, the records without a value left out.
     fn into_series(self) -> [Series; N] {
         let Columns { t, y } = self;
@@ -304,6 +313,23 @@ impl<const N: usize> Columns<N> {
             };
         }
         out
+    }
+}
+
+/// The samples of the messages kept in columns (`ATT`, `ANG`, `RATE`).
+#[derive(Debug, Default)]
+pub(crate) struct MessageColumns {
+    att: Columns<6>,
+    ang: Columns<6>,
+    rate: Columns<9>,
+}
+
+impl MessageColumns {
+    /// Appends the samples of `later`, read from the part of the log after these.
+    pub(crate) fn append(&mut self, later: MessageColumns) {
+        self.att.append(later.att);
+        self.ang.append(later.ang);
+        self.rate.append(later.rate);
     }
 }
 
@@ -407,6 +433,39 @@ impl ArdupilotMapper {
         !(rate_seen && matches!(msg, Message::PidRoll | Message::PidPitch | Message::PidYaw))
     }
 
+    /// True once a `RATE` record has been pushed (or [`ArdupilotMapper::saw_rate`] called).
+    pub fn rate_seen(&self) -> bool {
+        self.rate_seen
+    }
+
+    /// What the first `RATE` record does besides its samples: from here on the PIDR/PIDP/PIDY
+    /// series are dropped. A reader that reads the later part of a log on another thread calls
+    /// it where that part's first `RATE` record falls.
+    pub fn saw_rate(&mut self) {
+        if !self.rate_seen {
+            self.rate_seen = true;
+            self.pid = Default::default();
+        }
+    }
+
+    /// Takes out the `ATT`, `ANG` and `RATE` samples collected so far (a reader that read a
+    /// later part of the log on another thread appends that part's to them, and puts them back
+    /// with [`ArdupilotMapper::put_columns`]; no other message touches them).
+    pub(crate) fn take_columns(&mut self) -> MessageColumns {
+        MessageColumns {
+            att: std::mem::take(&mut self.att),
+            ang: std::mem::take(&mut self.ang),
+            rate: std::mem::take(&mut self.rate),
+        }
+    }
+
+    /// Puts back the samples [`ArdupilotMapper::take_columns`] took.
+    pub(crate) fn put_columns(&mut self, c: MessageColumns) {
+        self.att = c.att;
+        self.ang = c.ang;
+        self.rate = c.rate;
+    }
+
     /// Takes one message: `t_s` its TimeUS in seconds, `v` the values of
     /// [`Message::fields`] in that order (None where the log lacks the field), in the log's
     /// units after FMTU/MULT scaling.
@@ -454,11 +513,9 @@ impl ArdupilotMapper {
 
     /// A `RATE` record: the rates, their targets and the outputs; from the first one on the
     /// PIDR/PIDP/PIDY series are dropped.
+    #[inline]
     fn rate(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
-        if !self.rate_seen {
-            self.rate_seen = true;
-            self.pid = Default::default();
-        }
+        self.saw_rate();
         let deg_field = |i: usize| i < 4 || i == 6 || i == 7;
         (self.rate).push(t_s, f, |i| if deg_field(i) { DEG } else { 1.0 });
     }
