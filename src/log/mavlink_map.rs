@@ -41,7 +41,7 @@ use mavlink::dialects::ardupilotmega::{self as apm, MavMessage};
 
 use super::{Autopilot, Marker};
 use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
-use crate::signals::{Channel, RawSignals, Series};
+use crate::signals::{Channel, RawSignals, Series, Stamps};
 use crate::units::{Hertz, Seconds};
 
 /// `NAMED_VALUE_FLOAT` names vrft reads, one per canonical channel, in channel order. A user
@@ -255,13 +255,50 @@ struct Pending {
     compid: u8,
 }
 
-/// One source stream. `t` holds the vehicle time of each value where it was known on reading
-/// (the autopilot component's own time) and NaN where `pending` says how to resolve it.
+/// One message's stamps, shared by every source slot it feeds (the six kept fields of an
+/// `ATTITUDE` take one time vector, not six): `t` holds the vehicle time of each message where
+/// it was known on reading (the autopilot component's own time) and NaN where `pending` says
+/// how to resolve it.
+#[derive(Default)]
+struct Group {
+    t: Vec<f64>,
+    pending: Vec<Pending>,
+}
+
+/// One source stream: its values and, once a message of its group carried no value for it (a
+/// non-finite field, a masked target), the row of the group's stamps of each value; without
+/// `rows`, value `i` is at row `i`.
 #[derive(Default)]
 struct Slot {
-    t: Vec<f64>,
     y: Vec<f64>,
-    pending: Vec<Pending>,
+    rows: Option<Vec<u32>>,
+}
+
+// Message groups: one stamp vector per message (per axis for PID_TUNING, per name for the
+// named values).
+const G_ATT: usize = 0;
+const G_TGT: usize = 1;
+const G_ACT: usize = 2;
+const G_PID_R: usize = 3;
+const G_PID_P: usize = 4;
+const G_PID_Y: usize = 5;
+const G_IMU: usize = 6;
+const G_NAMED: usize = 7; // + channel index
+const N_GROUPS: usize = G_NAMED + Channel::COUNT;
+
+/// The group of a source slot (`N_GROUPS`, no group, for an index that is no slot).
+fn group_of(slot: usize) -> usize {
+    match slot {
+        S_ATT_ROLL | S_ATT_PITCH | S_ATT_P | S_ATT_Q | S_ATT_YAW | S_ATT_R => G_ATT,
+        S_TGT_ROLL | S_TGT_PITCH | S_TGT_P | S_TGT_Q | S_TGT_YAW | S_TGT_R => G_TGT,
+        S_ACT_ROLL | S_ACT_PITCH | S_ACT_YAW => G_ACT,
+        S_PID_R_DES | S_PID_R_ACH | S_PID_R_OUT => G_PID_R,
+        S_PID_P_DES | S_PID_P_ACH | S_PID_P_OUT => G_PID_P,
+        S_PID_Y_DES | S_PID_Y_ACH | S_PID_Y_OUT => G_PID_Y,
+        S_IMU_X | S_IMU_Y | S_IMU_Z => G_IMU,
+        s if (S_NAMED..S_YAW).contains(&s) => G_NAMED + (s - S_NAMED),
+        _ => N_GROUPS,
+    }
 }
 
 #[derive(Clone, Copy)]
@@ -314,6 +351,7 @@ impl CompClock {
 #[derive(Default)]
 struct System {
     messages: u64,
+    groups: Vec<Group>,
     slots: Vec<Slot>,
     /// The component of the first heartbeat that names an autopilot: the clock reference,
     /// fixed once seen (it is what `autopilot_beat` returns at the end).
@@ -329,9 +367,10 @@ struct System {
 }
 
 impl System {
-    /// A system with one empty slot per source (`Default` has none).
+    /// A system with one empty group per message and slot per source (`Default` has none).
     fn with_slots() -> System {
         System {
+            groups: (0..N_GROUPS).map(|_| Group::default()).collect(),
             slots: (0..N_SRC).map(|_| Slot::default()).collect(),
             ..System::default()
         }
@@ -521,88 +560,137 @@ struct Stamp {
     compid: u8,
 }
 
-/// Appends one sample to a source slot, stamped now or pending the clock (module doc).
-fn put(slots: &mut [Slot], stamp: &Stamp, slot: usize, v: Option<f64>) {
-    let (Some(v), Some(s)) = (v, slots.get_mut(slot)) else {
-        return;
-    };
-    let Ok(pos) = u32::try_from(s.t.len()) else {
-        return;
-    };
-    match stamp.known {
-        Some(t) => s.t.push(t),
-        None => {
-            s.pending.push(Pending {
-                pos,
-                recv_s: stamp.recv_s,
-                own_s: stamp.own_s.unwrap_or(f64::NAN),
-                compid: stamp.compid,
-            });
-            s.t.push(f64::NAN);
+/// One message's row of its group's stamps, into which its fields' values are put.
+struct Row<'a> {
+    slots: &'a mut [Slot],
+    row: u32,
+}
+
+impl<'a> Row<'a> {
+    /// Stamps a new row of group `g`, now or pending the clock (module doc); None when the
+    /// group holds 2^32 rows already.
+    fn open(groups: &mut [Group], slots: &'a mut [Slot], g: usize, stamp: &Stamp) -> Option<Self> {
+        let group = groups.get_mut(g)?;
+        let row = u32::try_from(group.t.len()).ok()?;
+        match stamp.known {
+            Some(t) => group.t.push(t),
+            None => {
+                group.pending.push(Pending {
+                    pos: row,
+                    recv_s: stamp.recv_s,
+                    own_s: stamp.own_s.unwrap_or(f64::NAN),
+                    compid: stamp.compid,
+                });
+                group.t.push(f64::NAN);
+            }
         }
+        Some(Row { slots, row })
     }
-    s.y.push(v);
+
+    /// Appends one value to a source slot of the row's group, if there is one.
+    fn put(&mut self, slot: usize, v: Option<f64>) {
+        let (Some(v), Some(s)) = (v, self.slots.get_mut(slot)) else {
+            return;
+        };
+        match &mut s.rows {
+            Some(rows) => rows.push(self.row),
+            // every row so far holds a value: the value's index is its row
+            None if s.y.len() == self.row as usize => {}
+            None => {
+                // below `row`, so it fits
+                let n = u32::try_from(s.y.len()).unwrap_or(self.row);
+                let mut rows: Vec<u32> = (0..n).collect();
+                rows.push(self.row);
+                s.rows = Some(rows);
+            }
+        }
+        s.y.push(v);
+    }
 }
 
 /// The samples of the messages that feed source slots (attitude, targets, actuators, PIDs,
-/// gyro, named values).
-fn put_channels(slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
-    let mut put = |slot: usize, v: Option<f64>| put(slots, stamp, slot, v);
+/// gyro, named values), one row of the message's group each.
+fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
     match msg {
         MavMessage::ATTITUDE(a) => {
-            put(S_ATT_ROLL, finite(a.roll));
-            put(S_ATT_PITCH, finite(a.pitch));
-            put(S_ATT_P, finite(a.rollspeed));
-            put(S_ATT_Q, finite(a.pitchspeed));
-            put(S_ATT_YAW, finite(a.yaw).map(crate::signals::wrap_pi));
-            put(S_ATT_R, finite(a.yawspeed));
+            let Some(mut r) = Row::open(groups, slots, G_ATT, stamp) else {
+                return;
+            };
+            r.put(S_ATT_ROLL, finite(a.roll));
+            r.put(S_ATT_PITCH, finite(a.pitch));
+            r.put(S_ATT_P, finite(a.rollspeed));
+            r.put(S_ATT_Q, finite(a.pitchspeed));
+            r.put(S_ATT_YAW, finite(a.yaw).map(crate::signals::wrap_pi));
+            r.put(S_ATT_R, finite(a.yawspeed));
         }
         MavMessage::ATTITUDE_TARGET(a) => {
+            let Some(mut r) = Row::open(groups, slots, G_TGT, stamp) else {
+                return;
+            };
             let mask = a.type_mask.bits();
             let q = a.q.map(f64::from);
             let norm2: f64 = q.iter().map(|v| v * v).sum();
             if mask & 0x80 == 0 && norm2.is_finite() && norm2 > 0.25 {
-                let (r, p) = super::px4::quat_to_roll_pitch(q);
-                put(S_TGT_ROLL, Some(r));
-                put(S_TGT_PITCH, Some(p));
-                put(S_TGT_YAW, Some(super::px4::quat_to_yaw(q)));
+                let (roll, pitch) = super::px4::quat_to_roll_pitch(q);
+                r.put(S_TGT_ROLL, Some(roll));
+                r.put(S_TGT_PITCH, Some(pitch));
+                r.put(S_TGT_YAW, Some(super::px4::quat_to_yaw(q)));
             }
             if mask & 0x01 == 0 {
-                put(S_TGT_P, finite(a.body_roll_rate));
+                r.put(S_TGT_P, finite(a.body_roll_rate));
             }
             if mask & 0x02 == 0 {
-                put(S_TGT_Q, finite(a.body_pitch_rate));
+                r.put(S_TGT_Q, finite(a.body_pitch_rate));
             }
             if mask & 0x04 == 0 {
-                put(S_TGT_R, finite(a.body_yaw_rate));
+                r.put(S_TGT_R, finite(a.body_yaw_rate));
             }
         }
         MavMessage::ACTUATOR_CONTROL_TARGET(a) if a.group_mlx == 0 => {
-            put(S_ACT_ROLL, finite(a.controls[0]));
-            put(S_ACT_PITCH, finite(a.controls[1]));
-            put(S_ACT_YAW, finite(a.controls[2]));
+            let Some(mut r) = Row::open(groups, slots, G_ACT, stamp) else {
+                return;
+            };
+            r.put(S_ACT_ROLL, finite(a.controls[0]));
+            r.put(S_ACT_PITCH, finite(a.controls[1]));
+            r.put(S_ACT_YAW, finite(a.controls[2]));
         }
         MavMessage::PID_TUNING(p) => {
             let out = f64::from(p.FF) + f64::from(p.P) + f64::from(p.I) + f64::from(p.D);
             let out = out.is_finite().then_some(out);
-            let (des, ach, o) = match p.axis {
-                apm::PidTuningAxis::PID_TUNING_ROLL => (S_PID_R_DES, S_PID_R_ACH, S_PID_R_OUT),
-                apm::PidTuningAxis::PID_TUNING_PITCH => (S_PID_P_DES, S_PID_P_ACH, S_PID_P_OUT),
-                apm::PidTuningAxis::PID_TUNING_YAW => (S_PID_Y_DES, S_PID_Y_ACH, S_PID_Y_OUT),
+            let (g, des, ach, o) = match p.axis {
+                apm::PidTuningAxis::PID_TUNING_ROLL => {
+                    (G_PID_R, S_PID_R_DES, S_PID_R_ACH, S_PID_R_OUT)
+                }
+                apm::PidTuningAxis::PID_TUNING_PITCH => {
+                    (G_PID_P, S_PID_P_DES, S_PID_P_ACH, S_PID_P_OUT)
+                }
+                apm::PidTuningAxis::PID_TUNING_YAW => {
+                    (G_PID_Y, S_PID_Y_DES, S_PID_Y_ACH, S_PID_Y_OUT)
+                }
                 _ => return,
             };
-            put(des, finite(p.desired));
-            put(ach, finite(p.achieved));
-            put(o, out);
+            let Some(mut r) = Row::open(groups, slots, g, stamp) else {
+                return;
+            };
+            r.put(des, finite(p.desired));
+            r.put(ach, finite(p.achieved));
+            r.put(o, out);
         }
         MavMessage::HIGHRES_IMU(m) => {
-            put(S_IMU_X, finite(m.xgyro));
-            put(S_IMU_Y, finite(m.ygyro));
-            put(S_IMU_Z, finite(m.zgyro));
+            let Some(mut r) = Row::open(groups, slots, G_IMU, stamp) else {
+                return;
+            };
+            r.put(S_IMU_X, finite(m.xgyro));
+            r.put(S_IMU_Y, finite(m.ygyro));
+            r.put(S_IMU_Z, finite(m.zgyro));
         }
         MavMessage::NAMED_VALUE_FLOAT(n) => {
-            if let Some(c) = channel_of_named_bytes(&*n.name) {
-                put(S_NAMED + c.index(), finite(n.value));
+            let Some(c) = channel_of_named_bytes(&*n.name) else {
+                return;
+            };
+            let (slot, v) = (S_NAMED + c.index(), finite(n.value));
+            if let (Some(_), Some(mut r)) = (v, Row::open(groups, slots, group_of(slot), stamp)) {
+                r.put(slot, v);
             }
         }
         _ => {}
@@ -655,7 +743,7 @@ impl MavlinkMapper {
             own_s,
             compid,
         };
-        put_channels(&mut sys.slots, &stamp, msg);
+        put_channels(&mut sys.groups, &mut sys.slots, &stamp, msg);
         sys.note(compid, recv_s, msg);
     }
 
@@ -891,7 +979,7 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
             "component {c} of system {sysid} rebooted (its clock stepped back) at record time {t:.3} s: only the messages before it are read; split the log to read the rest"
         ));
     }
-    resolve_pending(&mut sys.slots, ref_comp, &clock);
+    resolve_pending(&mut sys.groups, ref_comp, &clock);
     // ArduSub and pre-4.0 ArduPilot send PID_TUNING in deg/s with unnormalised terms.
     let legacy_pid = autopilot == Autopilot::Ardupilot
         && (mav_type == Some(apm::MavType::MAV_TYPE_SUBMARINE)
@@ -902,7 +990,11 @@ fn build_vehicle(sysid: u8, mut sys: System, mut notes: Vec<String>) -> MappedVe
     if legacy_pid && has_pid {
         notes.push("PID_TUNING of this firmware (ArduSub or ArduPilot before 4.0) is in deg/s with unnormalised P/I/D terms: rates converted to rad/s, its output not used as the moment command".into());
     }
-    let (mut raw, sources) = pick_channels(&mut sys.slots, legacy_pid);
+    let stamps: Vec<Stamps> = std::mem::take(&mut sys.groups)
+        .into_iter()
+        .map(|g| Stamps::from(g.t))
+        .collect();
+    let (mut raw, sources) = pick_channels(&mut sys.slots, &stamps, legacy_pid);
     add_back_excitation(&mut raw, &sources, &mut notes);
     let to_vehicle = |recv: f64| recv - offset_near(&clock, recv).unwrap_or(0.0);
     let modes = mode_spans(&sys, beat, autopilot, &to_vehicle);
@@ -943,10 +1035,10 @@ fn reference_clock(sys: &mut System, beat: Option<Beat>) -> (Option<u8>, BTreeMa
 }
 
 /// Resolves the times left open on reading (the offset needs the clock bins on both sides).
-fn resolve_pending(slots: &mut [Slot], ref_comp: Option<u8>, clock: &BTreeMap<i64, f64>) {
+fn resolve_pending(groups: &mut [Group], ref_comp: Option<u8>, clock: &BTreeMap<i64, f64>) {
     let mut cache: Option<(i64, Option<f64>)> = None;
-    for slot in slots {
-        for p in std::mem::take(&mut slot.pending) {
+    for group in groups {
+        for p in std::mem::take(&mut group.pending) {
             let t = if Some(p.compid) == ref_comp && p.own_s.is_finite() {
                 p.own_s
             } else {
@@ -961,23 +1053,31 @@ fn resolve_pending(slots: &mut [Slot], ref_comp: Option<u8>, clock: &BTreeMap<i6
                 };
                 p.recv_s - off.unwrap_or(0.0)
             };
-            if let Some(x) = slot.t.get_mut(p.pos as usize) {
+            if let Some(x) = group.t.get_mut(p.pos as usize) {
                 *x = t;
             }
         }
     }
 }
 
-/// Takes a slot's samples as a series, scaled, in time order.
-fn series_of(slot: &mut Slot, scale: f64) -> Series {
-    let mut out = Series {
-        t: std::mem::take(&mut slot.t).into(),
-        y: std::mem::take(&mut slot.y),
+/// Takes a slot's samples as a series, scaled, in time order. `stamps` are its group's: a slot
+/// with a value in every row holds them (shared with the group's other such slots), another
+/// takes the rows of its values.
+fn series_of(slot: &mut Slot, stamps: &Stamps, scale: f64) -> Series {
+    let y = std::mem::take(&mut slot.y);
+    let t = match slot.rows.take() {
+        None if y.len() == stamps.len() => stamps.clone(),
+        None => Stamps::from(stamps.get(..y.len()).unwrap_or(&[]).to_vec()),
+        Some(rows) => rows
+            .iter()
+            .map(|&r| stamps.get(r as usize).copied().unwrap_or(f64::NAN))
+            .collect(),
     };
+    let mut out = Series { t, y };
     if scale != 1.0 {
         out.y.iter_mut().for_each(|y| *y *= scale);
     }
-    if !out.t.windows(2).all(|w| w[0] <= w[1]) {
+    if !crate::signals::all_steps(&out.t, |a, b| a <= b) {
         let mut pairs: Vec<(f64, f64)> = out.t.iter().copied().zip(out.y.iter().copied()).collect();
         pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
         let t: Vec<f64>;
@@ -988,7 +1088,11 @@ fn series_of(slot: &mut Slot, scale: f64) -> Series {
 }
 
 /// Each channel from the first source slot with data: the named value, then the candidates.
-fn pick_channels(slots: &mut [Slot], legacy_pid: bool) -> (RawSignals, ChannelSources) {
+fn pick_channels(
+    slots: &mut [Slot],
+    stamps: &[Stamps],
+    legacy_pid: bool,
+) -> (RawSignals, ChannelSources) {
     let mut raw = RawSignals::default();
     let mut sources: ChannelSources = [None; Channel::COUNT];
     for c in Channel::ALL {
@@ -1015,7 +1119,9 @@ fn pick_channels(slots: &mut [Slot], legacy_pid: bool) -> (RawSignals, ChannelSo
             } else {
                 1.0
             };
-            raw.series[c.index()] = Some(series_of(s, scale));
+            let none = Stamps::default();
+            let group = stamps.get(group_of(slot)).unwrap_or(&none);
+            raw.series[c.index()] = Some(series_of(s, group, scale));
             sources[c.index()] = Some(if slot >= S_YAW {
                 YAW_SOURCE_INFO[slot - S_YAW]
             } else if slot >= S_NAMED {
@@ -1515,6 +1621,82 @@ mod tests {
             assert_eq!(channel_of_named_bytes(&b[..8]), Some(c));
         }
         assert_eq!(channel_of_named_bytes(b"VRFT_EX\0R\0"), None);
+    }
+
+    fn beat(autopilot: apm::MavAutopilot) -> MavMessage {
+        MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
+            custom_mode: 0,
+            mavtype: apm::MavType::MAV_TYPE_QUADROTOR,
+            autopilot,
+            base_mode: apm::MavModeFlag::empty(),
+            system_status: apm::MavState::MAV_STATE_ACTIVE,
+            mavlink_version: 3,
+        })
+    }
+
+    fn attitude(time_boot_ms: u32, roll: f32) -> MavMessage {
+        let v = time_boot_ms as f32 * 1e-4;
+        MavMessage::ATTITUDE(apm::ATTITUDE_DATA {
+            time_boot_ms,
+            roll,
+            pitch: v,
+            yaw: 2.0 * v,
+            rollspeed: 3.0 * v,
+            pitchspeed: 4.0 * v,
+            yawspeed: 5.0 * v,
+        })
+    }
+
+    #[test]
+    fn the_channels_of_one_message_hold_one_time_vector_and_are_retimed_exactly() {
+        let mut m = MavlinkMapper::new(None);
+        // before the autopilot's heartbeat: stamped on resolution, by its own time
+        m.push(1, 1, &attitude(0, 0.5), 1000.25);
+        m.push(
+            1,
+            1,
+            &beat(apm::MavAutopilot::MAV_AUTOPILOT_ARDUPILOTMEGA),
+            1000.5,
+        );
+        let mut offsets = vec![1000.25 - 0.0];
+        for k in 1..10u32 {
+            let r = 1000.25 + f64::from(k) * 0.004 + [0.03, 0.01, 0.02][k as usize % 3];
+            let roll = if k == 5 { f32::NAN } else { 0.5 };
+            m.push(1, 1, &attitude(4 * k, roll), r);
+            offsets.push(r - f64::from(4 * k) / 1e3);
+        }
+        // another component's message (a companion computer): record time less the
+        // autopilot's smallest offset
+        let late = 1000.25 + 0.07;
+        m.push(1, 191, &attitude(999_000, 0.5), late);
+        let v = m.finish(None).unwrap();
+        let get = |c: Channel| v.raw.get(c).unwrap();
+        let own: Vec<f64> = (0..10).map(|k| f64::from(4 * k) / 1e3).collect();
+        let min_off = offsets.iter().copied().fold(f64::INFINITY, f64::min);
+        let mut all = own.clone();
+        all.push(late - min_off);
+        let pitch = get(Channel::Pitch);
+        assert_eq!(pitch.t, all);
+        for c in [
+            Channel::PitchRate,
+            Channel::Yaw,
+            Channel::RollRate,
+            Channel::YawRate,
+        ] {
+            assert!(get(c).t.same(&pitch.t), "{c:?} has its own time vector");
+            assert_eq!(get(c).y.len(), 11);
+        }
+        // the roll missing at row 5 has the other rows' stamps, its own vector
+        let roll = get(Channel::Roll);
+        assert!(!roll.t.same(&pitch.t));
+        let mut want = all.clone();
+        want.remove(5);
+        assert_eq!(roll.t, want);
+        assert_eq!(roll.y, vec![0.5; 10]);
+        assert_eq!(
+            get(Channel::RollRate).y[3],
+            f64::from(3.0 * (12.0f32 * 1e-4))
+        );
     }
 
     #[test]
