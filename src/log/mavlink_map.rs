@@ -573,7 +573,7 @@ impl<'a> Row<'a> {
         let group = groups.get_mut(g)?;
         let row = u32::try_from(group.t.len()).ok()?;
         match stamp.known {
-            Some(t) => group.t.push(t),
+            Some(t) => push_column(&mut group.t, t),
             None => {
                 group.pending.push(Pending {
                     pos: row,
@@ -581,7 +581,7 @@ impl<'a> Row<'a> {
                     own_s: stamp.own_s.unwrap_or(f64::NAN),
                     compid: stamp.compid,
                 });
-                group.t.push(f64::NAN);
+                push_column(&mut group.t, f64::NAN);
             }
         }
         Some(Row { slots, row })
@@ -604,8 +604,19 @@ impl<'a> Row<'a> {
                 s.rows = Some(rows);
             }
         }
-        s.y.push(v);
+        push_column(&mut s.y, v);
     }
+}
+
+/// Appends to a column of a slot or group, growing it by doubling through
+/// [`crate::signals::reserve_column`], so that its large stretches are backed by huge pages
+/// (fewer page faults while it fills).
+#[inline]
+fn push_column(v: &mut Vec<f64>, x: f64) {
+    if v.len() == v.capacity() {
+        crate::signals::reserve_column(v, v.len().max(1024));
+    }
+    v.push(x);
 }
 
 /// The samples of the messages that feed source slots (attitude, targets, actuators, PIDs,

@@ -275,10 +275,12 @@ pub fn read_bytes(
             let mut rdr = reader(head_line);
             if let Some(Ok(head)) = rdr.records().next() {
                 let (pos, warnings) = columns(&head, path)?;
-                if let Some(rows) = fast::parse(&bytes[end + 1..], 2, &pos, head.len()) {
+                let body = &bytes[end + 1..];
+                if let Some(rows) = fast::parse(body, &pos, head.len()) {
                     progress(bytes.len() as u64);
                     if rows.time_s.len() >= 2 {
-                        return on_grid(rows.time_s, rows.data, &rows.lines, warnings, path);
+                        let line = |row| fast::line_of_row(body, 2, row);
+                        return on_grid(rows.time_s, rows.data, &line, warnings, path);
                     }
                 }
             }
@@ -488,7 +490,13 @@ fn read_observed<R: std::io::Read>(
             },
         });
     }
-    on_grid(time_s, data, &lines, warnings, path)
+    on_grid(
+        time_s,
+        data,
+        &|row| lines.get(row).copied().unwrap_or(0),
+        warnings,
+        path,
+    )
 }
 
 /// A record from columns already in memory (the Python package's signals): the same grid rule as
@@ -518,8 +526,7 @@ pub fn from_columns(
             detail: ": one row only",
         });
     }
-    let lines: Vec<u64> = (0..time_s.len() as u64).map(|i| i + 2).collect();
-    on_grid(time_s, data, &lines, Vec::new(), label)
+    on_grid(time_s, data, &|row| row as u64 + 2, Vec::new(), label)
 }
 
 /// The uniform record of checked columns: the median interval snapped to the grid, resampled
@@ -527,7 +534,7 @@ pub fn from_columns(
 fn on_grid(
     time_s: Vec<f64>,
     mut data: [Vec<f64>; Channel::COUNT],
-    lines: &[u64],
+    line_of_row: &dyn Fn(usize) -> u64,
     mut warnings: Vec<Warning>,
     path: &Path,
 ) -> Result<CsvRecord, CsvError> {
@@ -562,7 +569,7 @@ fn on_grid(
     if worst_dt > 2.5 * ts {
         return Err(CsvError::Irregular {
             path: p(),
-            line: lines[worst_i + 1],
+            line: line_of_row(worst_i + 1),
             dt: worst_dt,
             ts,
         });
@@ -723,13 +730,25 @@ mod tests {
         let body = &text.as_bytes()[lines[0].len() + 1..];
         let w = Channel::COUNT + 1;
         let pos: Vec<(usize, usize)> = (0..w).map(|c| (c, c)).collect();
-        assert_eq!(fast::parse(body, 2, &pos, w).unwrap().lines[1], 3);
-        assert!(fast::parse(text.replacen(",0", ",\"0\"", 1).as_bytes(), 2, &pos, w).is_none());
+        assert!(fast::parse(body, &pos, w).is_some());
+        assert!(fast::parse(text.replacen(",0", ",\"0\"", 1).as_bytes(), &pos, w).is_none());
         let with = |k: usize, f: &dyn Fn(&str) -> String| {
             let mut v: Vec<String> = lines.iter().map(|l| l.to_string()).collect();
             v[k] = f(&v[k]);
             v.join("\n") + "\n"
         };
+        // a gap of 11 samples after a comment and an empty line: the error names the line of
+        // the row after the gap (line 1001 of the file: 1012 before the 11 lines were cut)
+        let gap: String = with(900, &|l| format!("# c\n\n{l}"))
+            .lines()
+            .enumerate()
+            .filter(|(i, _)| !(1000..1011).contains(i))
+            .map(|(_, l)| l.to_string() + "\n")
+            .collect();
+        let e = read_bytes(gap.as_bytes(), Path::new("f.csv"), &|_| {})
+            .err()
+            .unwrap();
+        assert!(e.to_string().contains("line 1001, column `time_s`"), "{e}");
         let cases: Vec<String> = vec![
             text.clone(),
             text.replace('\n', "\r\n"),
@@ -757,6 +776,7 @@ mod tests {
             with(0, &|l| format!("\u{feff}{l}")),
             with(0, &|l| l.replace("roll,", "roll_x,")),
             format!("# head comment\n{text}"),
+            gap.clone(),
             lines[..2].join("\n"),
             lines[0].to_string(),
         ];

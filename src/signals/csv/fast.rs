@@ -18,31 +18,22 @@ const SLOTS: usize = Channel::COUNT + 1;
 /// Slot of a field that is not read.
 const SKIP: u8 = u8::MAX;
 
-/// The rows of a body: time, the channels (empty where the file has no column), and each row's
-/// 1-based line number.
+/// The rows of a body: time and the channels (empty where the file has no column). The line
+/// of a row, wanted only for a message, is found again by [`line_of_row`].
 pub(super) struct Rows {
     pub(super) time_s: Vec<f64>,
     pub(super) data: [Vec<f64>; Channel::COUNT],
-    pub(super) lines: Vec<u64>,
 }
 
-/// One piece's rows, with its line numbers counted from the piece's start.
+/// One piece's rows.
 struct Piece {
     cols: [Vec<f64>; SLOTS],
-    lines: Vec<u64>,
-    newlines: u64,
 }
 
-/// Parses `body` (what follows the header line; its first line is line `first_line`) with the
-/// file's column `c` read into slot `s` for each `(s, c)` of `pos` (slot 0 time, 1.. the
-/// channels) and rows of at least `width` fields. `None` outside the plain case (see the
-/// module doc).
-pub(super) fn parse(
-    body: &[u8],
-    first_line: u64,
-    pos: &[(usize, usize)],
-    width: usize,
-) -> Option<Rows> {
+/// Parses `body` (what follows the header line) with the file's column `c` read into slot `s`
+/// for each `(s, c)` of `pos` (slot 0 time, 1.. the channels) and rows of at least `width`
+/// fields. `None` outside the plain case (see the module doc).
+pub(super) fn parse(body: &[u8], pos: &[(usize, usize)], width: usize) -> Option<Rows> {
     let mut slots = vec![SKIP; width];
     for &(s, c) in pos {
         *slots.get_mut(c)? = u8::try_from(s).ok().filter(|&s| usize::from(s) < SLOTS)?;
@@ -53,17 +44,13 @@ pub(super) fn parse(
     let pieces = split(body, crate::parallel::threads());
     let parsed = crate::parallel::map(&pieces, |p| piece(p, &slots, &present, width));
     let mut parsed: Vec<Piece> = parsed.into_iter().collect::<Option<_>>()?;
-    let total: usize = parsed.iter().map(|p| p.lines.len()).sum();
+    let total: usize = parsed.iter().map(|p| p.cols[0].len()).sum();
     // the first piece's columns grow into the whole ones (a large block grows without a copy)
     let first = parsed.first_mut()?;
     let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|i| std::mem::take(&mut first.cols[i]));
-    let mut lines = std::mem::take(&mut first.lines);
-    lines.iter_mut().for_each(|l| *l += first_line);
-    let mut offset = first_line + first.newlines;
     for &s in &present {
-        cols[s].reserve_exact(total - cols[s].len());
+        cols[s].reserve_exact(total.saturating_sub(cols[s].len()));
     }
-    lines.reserve_exact(total - lines.len());
     for p in parsed.iter().skip(1) {
         // time increases across the pieces' edges too
         if let (Some(&prev), Some(&next)) = (cols[0].last(), p.cols[0].first()) {
@@ -74,15 +61,20 @@ pub(super) fn parse(
         for (c, v) in cols.iter_mut().zip(&p.cols) {
             c.extend_from_slice(v);
         }
-        lines.extend(p.lines.iter().map(|l| l + offset));
-        offset += p.newlines;
     }
     let [time_s, data @ ..] = cols;
-    Some(Rows {
-        time_s,
-        data,
-        lines,
-    })
+    Some(Rows { time_s, data })
+}
+
+/// The line of row `row` (0-based, data rows only) of a body [`parse`] accepted whose first
+/// line is line `first_line`: every line of such a body is empty, a comment or a row.
+pub(super) fn line_of_row(body: &[u8], first_line: u64, row: usize) -> u64 {
+    let mut rows = body
+        .split(|&b| b == b'\n')
+        .enumerate()
+        .filter(|(_, l)| !matches!(l.first(), None | Some(b'#')));
+    rows.nth(row)
+        .map_or(first_line, |(n, _)| first_line + n as u64)
 }
 
 /// `body` cut into about `n` pieces, each ending just after a `\n` (the last at the end).
@@ -114,26 +106,22 @@ fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piec
         .map_or(1, |l| b.len() / (l + 1) + 1);
     let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|_| Vec::new());
     for &s in present {
-        cols[s].reserve_exact(guess);
+        crate::signals::reserve_column(&mut cols[s], guess);
     }
-    let mut lines = Vec::with_capacity(guess);
-    let (mut k, mut newlines) = (0usize, 0u64);
+    let mut k = 0usize;
     let mut row = [0.0f64; SLOTS];
     while k < b.len() {
         match b[k] {
             b'\n' => {
-                newlines += 1;
                 k += 1;
                 continue;
             }
             b'#' => {
                 k += comment(&b[k..])?;
-                newlines += 1;
                 continue;
             }
             _ => {}
         }
-        let line = newlines;
         let mut field = 0usize;
         loop {
             k += blanks(&b[k..]);
@@ -151,12 +139,10 @@ fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piec
                 Some(b',') => k += 1,
                 Some(b'\n') => {
                     k += 1;
-                    newlines += 1;
                     break;
                 }
                 Some(b'\r') if b.get(k + 1) == Some(&b'\n') => {
                     k += 2;
-                    newlines += 1;
                     break;
                 }
                 None => break,
@@ -172,13 +158,8 @@ fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piec
         for &s in present {
             cols[s].push(row[s]);
         }
-        lines.push(line);
     }
-    Some(Piece {
-        cols,
-        lines,
-        newlines,
-    })
+    Some(Piece { cols })
 }
 
 /// Length of a comment line with its `\n` (ASCII, no lone `\r`).
