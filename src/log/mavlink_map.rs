@@ -573,7 +573,7 @@ impl<'a> Row<'a> {
         let group = groups.get_mut(g)?;
         let row = u32::try_from(group.t.len()).ok()?;
         match stamp.known {
-            Some(t) => push_column(&mut group.t, t),
+            Some(t) => group.t.push(t),
             None => {
                 group.pending.push(Pending {
                     pos: row,
@@ -581,7 +581,7 @@ impl<'a> Row<'a> {
                     own_s: stamp.own_s.unwrap_or(f64::NAN),
                     compid: stamp.compid,
                 });
-                push_column(&mut group.t, f64::NAN);
+                group.t.push(f64::NAN);
             }
         }
         Some(Row { slots, row })
@@ -604,19 +604,8 @@ impl<'a> Row<'a> {
                 s.rows = Some(rows);
             }
         }
-        push_column(&mut s.y, v);
+        s.y.push(v);
     }
-}
-
-/// Appends to a column of a slot or group, growing it by doubling through
-/// [`crate::signals::reserve_column`], so that its large stretches are backed by huge pages
-/// (fewer page faults while it fills).
-#[inline]
-fn push_column(v: &mut Vec<f64>, x: f64) {
-    if v.len() == v.capacity() {
-        crate::signals::reserve_column(v, v.len().max(1024));
-    }
-    v.push(x);
 }
 
 /// The samples of the messages that feed source slots (attitude, targets, actuators, PIDs,

@@ -106,7 +106,7 @@ fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piec
         .map_or(1, |l| b.len() / (l + 1) + 1);
     let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|_| Vec::new());
     for &s in present {
-        crate::signals::reserve_column(&mut cols[s], guess);
+        cols[s].reserve_exact(guess);
     }
     let mut k = 0usize;
     let mut row = [0.0f64; SLOTS];
