@@ -274,28 +274,31 @@ struct Slot {
     rows: Option<Vec<u32>>,
 }
 
-// Message groups: one stamp vector per message (per axis for PID_TUNING, per name for the
-// named values).
-const G_ATT: usize = 0;
-const G_TGT: usize = 1;
-const G_ACT: usize = 2;
-const G_PID_R: usize = 3;
-const G_PID_P: usize = 4;
-const G_PID_Y: usize = 5;
-const G_IMU: usize = 6;
-const G_NAMED: usize = 7; // + channel index
+/// Message groups: one stamp vector per message (per axis for PID_TUNING); the named values
+/// follow, one group per name (`G_NAMED` + channel index).
+#[derive(Clone, Copy)]
+enum Msg {
+    Att,
+    Tgt,
+    Act,
+    PidR,
+    PidP,
+    PidY,
+    Imu,
+}
+const G_NAMED: usize = Msg::Imu as usize + 1;
 const N_GROUPS: usize = G_NAMED + Channel::COUNT;
 
 /// The group of a source slot (`N_GROUPS`, no group, for an index that is no slot).
 fn group_of(slot: usize) -> usize {
     match slot {
-        S_ATT_ROLL | S_ATT_PITCH | S_ATT_P | S_ATT_Q | S_ATT_YAW | S_ATT_R => G_ATT,
-        S_TGT_ROLL | S_TGT_PITCH | S_TGT_P | S_TGT_Q | S_TGT_YAW | S_TGT_R => G_TGT,
-        S_ACT_ROLL | S_ACT_PITCH | S_ACT_YAW => G_ACT,
-        S_PID_R_DES | S_PID_R_ACH | S_PID_R_OUT => G_PID_R,
-        S_PID_P_DES | S_PID_P_ACH | S_PID_P_OUT => G_PID_P,
-        S_PID_Y_DES | S_PID_Y_ACH | S_PID_Y_OUT => G_PID_Y,
-        S_IMU_X | S_IMU_Y | S_IMU_Z => G_IMU,
+        S_ATT_ROLL | S_ATT_PITCH | S_ATT_P | S_ATT_Q | S_ATT_YAW | S_ATT_R => Msg::Att as usize,
+        S_TGT_ROLL | S_TGT_PITCH | S_TGT_P | S_TGT_Q | S_TGT_YAW | S_TGT_R => Msg::Tgt as usize,
+        S_ACT_ROLL | S_ACT_PITCH | S_ACT_YAW => Msg::Act as usize,
+        S_PID_R_DES | S_PID_R_ACH | S_PID_R_OUT => Msg::PidR as usize,
+        S_PID_P_DES | S_PID_P_ACH | S_PID_P_OUT => Msg::PidP as usize,
+        S_PID_Y_DES | S_PID_Y_ACH | S_PID_Y_OUT => Msg::PidY as usize,
+        S_IMU_X | S_IMU_Y | S_IMU_Z => Msg::Imu as usize,
         s if (S_NAMED..S_YAW).contains(&s) => G_NAMED + (s - S_NAMED),
         _ => N_GROUPS,
     }
@@ -613,7 +616,7 @@ impl<'a> Row<'a> {
 fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
     match msg {
         MavMessage::ATTITUDE(a) => {
-            let Some(mut r) = Row::open(groups, slots, G_ATT, stamp) else {
+            let Some(mut r) = Row::open(groups, slots, Msg::Att as usize, stamp) else {
                 return;
             };
             r.put(S_ATT_ROLL, finite(a.roll));
@@ -624,7 +627,7 @@ fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &M
             r.put(S_ATT_R, finite(a.yawspeed));
         }
         MavMessage::ATTITUDE_TARGET(a) => {
-            let Some(mut r) = Row::open(groups, slots, G_TGT, stamp) else {
+            let Some(mut r) = Row::open(groups, slots, Msg::Tgt as usize, stamp) else {
                 return;
             };
             let mask = a.type_mask.bits();
@@ -647,7 +650,7 @@ fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &M
             }
         }
         MavMessage::ACTUATOR_CONTROL_TARGET(a) if a.group_mlx == 0 => {
-            let Some(mut r) = Row::open(groups, slots, G_ACT, stamp) else {
+            let Some(mut r) = Row::open(groups, slots, Msg::Act as usize, stamp) else {
                 return;
             };
             r.put(S_ACT_ROLL, finite(a.controls[0]));
@@ -659,13 +662,13 @@ fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &M
             let out = out.is_finite().then_some(out);
             let (g, des, ach, o) = match p.axis {
                 apm::PidTuningAxis::PID_TUNING_ROLL => {
-                    (G_PID_R, S_PID_R_DES, S_PID_R_ACH, S_PID_R_OUT)
+                    (Msg::PidR as usize, S_PID_R_DES, S_PID_R_ACH, S_PID_R_OUT)
                 }
                 apm::PidTuningAxis::PID_TUNING_PITCH => {
-                    (G_PID_P, S_PID_P_DES, S_PID_P_ACH, S_PID_P_OUT)
+                    (Msg::PidP as usize, S_PID_P_DES, S_PID_P_ACH, S_PID_P_OUT)
                 }
                 apm::PidTuningAxis::PID_TUNING_YAW => {
-                    (G_PID_Y, S_PID_Y_DES, S_PID_Y_ACH, S_PID_Y_OUT)
+                    (Msg::PidY as usize, S_PID_Y_DES, S_PID_Y_ACH, S_PID_Y_OUT)
                 }
                 _ => return,
             };
@@ -677,7 +680,7 @@ fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &M
             r.put(o, out);
         }
         MavMessage::HIGHRES_IMU(m) => {
-            let Some(mut r) = Row::open(groups, slots, G_IMU, stamp) else {
+            let Some(mut r) = Row::open(groups, slots, Msg::Imu as usize, stamp) else {
                 return;
             };
             r.put(S_IMU_X, finite(m.xgyro));
