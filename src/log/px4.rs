@@ -153,6 +153,33 @@ impl Src {
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct Px4Topic(Src);
 
+impl Px4Topic {
+    /// True for the topics that feed series (every one but the status, landing and autotune
+    /// topics, which feed state tracks and markers): a reader that splits a log over threads
+    /// maps these in parts and joins them with [`Px4InstanceMapper::prepend_series`].
+    pub(crate) fn is_series(self) -> bool {
+        !matches!(self.0, Src::Autotune | Src::Status | Src::LandDetected)
+    }
+}
+
+/// `head`'s samples followed by `tail`'s, in `head`'s room where it has it; None when the
+/// memory for both cannot be had.
+fn joined<const N: usize>(mut head: Samples<N>, tail: Samples<N>) -> Option<Samples<N>> {
+    if head.is_empty() {
+        return Some(tail);
+    }
+    if tail.is_empty() {
+        return Some(head);
+    }
+    head.t.try_reserve(tail.t.len()).ok()?;
+    head.t.extend_from_slice(&tail.t);
+    for (h, t) in head.y.iter_mut().zip(&tail.y) {
+        h.try_reserve(t.len()).ok()?;
+        h.extend_from_slice(t);
+    }
+    Some(head)
+}
+
 /// The topic `vrft sim` writes its injected excitation to (fields `roll`, `pitch`, normalised
 /// moment), read back as `roll_exc`, `pitch_exc`.
 pub const VRFT_EXCITATION_TOPIC: &str = "vrft_excitation";
@@ -540,6 +567,27 @@ impl Px4Mapper {
         }
     }
 
+    /// Puts the series topics' samples of `head` (the messages before those this mapper took)
+    /// in front of this mapper's; the other topics are left as they are. False when the memory
+    /// cannot be had (this mapper is then incomplete).
+    fn prepend_series(&mut self, mut head: Px4Mapper) -> bool {
+        for src in Src::ALL.into_iter().filter(|&s| Px4Topic(s).is_series()) {
+            let h = std::mem::take(&mut head.topics[src as usize]);
+            let d = &mut self.topics[src as usize];
+            let (Some(pair), Some(yaw), Some(speed), Some(yaw_speed)) = (
+                joined(h.pair, std::mem::take(&mut d.pair)),
+                joined(h.yaw, std::mem::take(&mut d.yaw)),
+                joined(h.speed, std::mem::take(&mut d.speed)),
+                joined(h.yaw_speed, std::mem::take(&mut d.yaw_speed)),
+            ) else {
+                return false;
+            };
+            (d.pair, d.yaw, d.speed, d.yaw_speed) = (pair, yaw, speed, yaw_speed);
+            d.count += h.count;
+        }
+        true
+    }
+
     /// True when the autotune states are numbered as from PX4 1.17 (the release the log
     /// names, else guessed from the states seen).
     fn new_numbering(&self) -> bool {
@@ -833,6 +881,22 @@ impl Px4InstanceMapper {
         if let Some((_, m)) = self.instances.get_mut(index) {
             m.push_fields(topic, t_s, msg);
         }
+    }
+
+    /// Joins a read split in two at a message: `head` mapped the series topics' messages
+    /// before the split (and nothing else), this mapper every other message. Its series are
+    /// then what one pass over all the messages gives. False when `head` has an instance this
+    /// mapper lacks (the two did not see the same subscriptions) or the memory cannot be had.
+    pub(crate) fn prepend_series(&mut self, head: Px4InstanceMapper) -> bool {
+        for (k, m) in head.instances {
+            let Some((_, mine)) = self.instances.iter_mut().find(|(j, _)| *j == k) else {
+                return false;
+            };
+            if !mine.prepend_series(m) {
+                return false;
+            }
+        }
+        true
     }
 
     /// One mapper holding, for each topic, the instance chosen, and a note for each topic that

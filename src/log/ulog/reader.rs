@@ -115,7 +115,7 @@ impl Source for Whole<'_> {
     fn consume(&mut self, n: usize) {
         self.pos += n.min(self.bytes.len() - self.pos);
         if let Some(map) = self.map {
-            if self.pos - self.released >= 2 * RELEASE_STEP {
+            if self.pos.saturating_sub(self.released) >= 2 * RELEASE_STEP {
                 let upto = (self.pos - RELEASE_STEP) & !((1 << 20) - 1);
                 map.release(self.released, upto - self.released);
                 self.released = upto;
@@ -194,6 +194,8 @@ struct Sub {
     stamp: Option<Stamp>,
     /// The index of the mapping's instance ([`Px4InstanceMapper::instance`]).
     instance: usize,
+    /// The topic feeds series ([`Px4Topic::is_series`]).
+    series: bool,
     /// Where each field of [`Px4Mapper::FIELDS`] is in the message (type, offset), resolved
     /// once per subscription: a data message is then a few typed loads, no name looked up.
     plan: Plan,
@@ -355,6 +357,27 @@ struct State<'p> {
     counts: Option<&'p [u32]>,
     /// The (topic, instance) pairs whose series were sized already.
     reserved: BTreeSet<(usize, u8)>,
+    /// Whether the series topics' messages are mapped now (see [`Part`]).
+    map_series: bool,
+    /// Whether the other mapped topics' messages (state tracks, markers) are mapped.
+    map_tracks: bool,
+    /// A tail pass whose read position stepped over the split without stopping at it.
+    split_missed: bool,
+}
+
+/// Which messages one pass maps. A read split over two threads at a message boundary runs a
+/// head pass over the bytes before the split, mapping only the series topics, and a tail pass
+/// over the whole file that does everything else (every count, warning, parameter and state
+/// track, as one pass does) and maps the series topics from the split on; the head's series
+/// are then put in front of the tail's ([`Px4InstanceMapper::prepend_series`]).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Part {
+    /// One pass over everything.
+    Whole,
+    /// The series topics' messages only (of bytes that end at the split).
+    Head,
+    /// Everything but the series topics' messages before this file offset.
+    Tail(u64),
 }
 
 fn u16_at(b: &[u8], off: usize) -> Option<u16> {
@@ -417,8 +440,11 @@ fn level_name(level: u8) -> Option<&'static str> {
 }
 
 impl<'p> State<'p> {
-    fn new(path: &'p Path, opts: &ReadOptions) -> State<'p> {
+    fn new(path: &'p Path, opts: &ReadOptions, part: Part) -> State<'p> {
         State {
+            map_series: !matches!(part, Part::Tail(_)),
+            map_tracks: part != Part::Head,
+            split_missed: false,
             path,
             formats: HashMap::new(),
             layouts: HashMap::new(),
@@ -636,9 +662,14 @@ impl<'p> State<'p> {
         if let Some(px4) = sub.px4 {
             match ts {
                 Some(t) if t > 0 => {
-                    let msg = Planned { plan: &sub.plan, d };
-                    self.mapper
-                        .push_fields(sub.instance, px4, t as f64 / 1e6, msg);
+                    if match sub.series {
+                        true => self.map_series,
+                        false => self.map_tracks,
+                    } {
+                        let msg = Planned { plan: &sub.plan, d };
+                        self.mapper
+                            .push_fields(sub.instance, px4, t as f64 / 1e6, msg);
+                    }
                 }
                 _ => self.zero_ts += 1,
             }
@@ -732,6 +763,7 @@ impl<'p> State<'p> {
             multi_id,
             px4,
             instance,
+            series: px4.is_some_and(Px4Topic::is_series),
             plan,
         });
         if let Some(slot) = self.subs.get_mut(msg_id as usize) {
@@ -746,7 +778,7 @@ impl<'p> State<'p> {
         let Some(&n) = self.counts.and_then(|c| c.get(msg_id as usize)) else {
             return;
         };
-        if n > 0 && self.reserved.insert((stream, multi_id)) {
+        if n > 0 && topic.is_series() && self.reserved.insert((stream, multi_id)) {
             self.mapper.reserve(topic, multi_id, n as usize);
         }
     }
@@ -846,7 +878,8 @@ pub fn read_from<R: Read + Seek>(
 }
 
 /// Reads a ULog held whole in memory (a slice, or the memory map `map` whose pages are handed
-/// back behind the read position); `path` is used in messages only.
+/// back behind the read position); `path` is used in messages only. A file of at least
+/// [`SPLIT_MIN`] bytes is read on two threads where there are two ([`read_split`]).
 ///
 /// # Errors
 /// As [`super::read`].
@@ -856,33 +889,157 @@ pub(crate) fn read_whole(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<LogData, LogError> {
-    let counts = count_data(bytes);
+    let target = (bytes.len() >= SPLIT_MIN && crate::parallel::threads() >= 2)
+        .then(|| 16 + (bytes.len() - 16) / SPLIT_DEN * SPLIT_NUM);
+    let mut w = walk(bytes, target);
+    if let Some(at) = w.split {
+        if let Some(data) = read_split(bytes, map, path, opts, &w.counts, at)? {
+            return Ok(data);
+        }
+        w = walk(bytes, None);
+    }
     let mut inp = Whole {
         bytes,
         pos: 0,
         map,
         released: 0,
     };
-    read_source(&mut inp, bytes.len() as u64, path, opts, Some(&counts))
+    let len = bytes.len() as u64;
+    read_source(&mut inp, len, path, opts, Some(&w.counts))
 }
 
-/// Data messages per message id, from a walk over the message headers (a hint to size the
-/// kept series once; the walk stops at the first header that cannot be a message).
-fn count_data(bytes: &[u8]) -> Vec<u32> {
+/// Files below this size are read on one thread (a second one would not pay for itself).
+const SPLIT_MIN: usize = 8 << 20;
+/// Where a two-thread read is split, as a fraction of the file (the tail thread does the light
+/// part of the head's messages too, the head faults in the pages of the whole series).
+const SPLIT_NUM: usize = 1;
+const SPLIT_DEN: usize = 2;
+
+/// Reads `bytes` split at the message boundary `at`: the head pass on a second thread, the
+/// tail pass on this one (see [`Part`]); `before` are the data messages per id before `at`
+/// (the head sizes its series from them for the whole file, the tail counts its own part).
+/// `Ok(None)` when the two passes do not fit together (the read
+/// position stepped over `at`, the head was cut short, appended data, a failed thread or
+/// allocation): the caller then reads in one pass. An error is the tail's, which is the one
+/// pass's.
+fn read_split(
+    bytes: &[u8],
+    map: Option<&Mapped>,
+    path: &Path,
+    opts: &ReadOptions,
+    before: &[u32],
+    at: usize,
+) -> Result<Option<LogData>, LogError> {
+    let Some(head_bytes) = bytes.get(..at) else {
+        return Ok(None);
+    };
+    let counts = whole_file_counts(before, at, bytes.len());
+    let counts = &counts[..];
+    let instance = opts.instance;
+    let mut after = vec![0u32; 1 << 16];
+    let (head, tail) = std::thread::scope(|sc| {
+        let head = sc.spawn(move || {
+            let opts = ReadOptions {
+                instance,
+                ..ReadOptions::default()
+            };
+            let mut inp = Whole {
+                bytes: head_bytes,
+                pos: 0,
+                map,
+                released: 0,
+            };
+            let (st, cut) =
+                pass(&mut inp, at as u64, path, &opts, Some(counts), Part::Head).ok()?;
+            (cut.is_none() && inp.pos == at).then_some(st.mapper)
+        });
+        let mut inp = Whole {
+            bytes,
+            pos: 0,
+            map,
+            // the head hands back the pages before the split
+            released: at.div_ceil(1 << 20) << 20,
+        };
+        count_span(bytes, at, usize::MAX, &mut after);
+        let len = bytes.len() as u64;
+        let tail = pass(
+            &mut inp,
+            len,
+            path,
+            opts,
+            Some(&after),
+            Part::Tail(at as u64),
+        );
+        (head.join().ok().flatten(), tail)
+    });
+    let (mut st, cut) = tail?;
+    let Some(head) = head else {
+        return Ok(None);
+    };
+    if st.split_missed || !st.appended.is_empty() || !st.mapper.prepend_series(head) {
+        return Ok(None);
+    }
+    Ok(Some(finish(st, cut)))
+}
+
+/// The header walk's result: data messages per message id, in the whole file or, for a
+/// split, before it, and the split's offset.
+struct Walk {
+    counts: Vec<u32>,
+    split: Option<usize>,
+}
+
+/// Walks the message headers (a hint to size the kept series once; the walk stops at the
+/// first header that cannot be a message): to the end, or to the first message boundary at
+/// or after `target` when there is a message after it.
+fn walk(bytes: &[u8], target: Option<usize>) -> Walk {
     let mut counts = vec![0u32; 1 << 16];
-    let mut at = 16usize;
-    while let Some(h) = bytes.get(at..at + 5) {
+    let at = count_span(bytes, 16, target.unwrap_or(usize::MAX), &mut counts);
+    match target {
+        Some(t) if at >= t && at < bytes.len() => Walk {
+            counts,
+            split: Some(at),
+        },
+        _ => {
+            count_span(bytes, at, usize::MAX, &mut counts);
+            Walk {
+                counts,
+                split: None,
+            }
+        }
+    }
+}
+
+/// The data messages per id in a whole file of `len` bytes guessed from those in its first
+/// `at` bytes, a little over in proportion (room only: a short guess costs a regrowth, a long
+/// one address space). Bounded by the file: a data message takes at least 5 bytes.
+fn whole_file_counts(before: &[u32], at: usize, len: usize) -> Vec<u32> {
+    let (done, all) = (at.saturating_sub(16).max(1) as u64, len as u64);
+    before
+        .iter()
+        .map(|&b| {
+            let n = b as u64 * all / done;
+            u32::try_from(n + n / 64).unwrap_or(u32::MAX)
+        })
+        .collect()
+}
+
+/// Counts the data messages per id from the message at `at` on, until the first header at or
+/// after `stop` or the first that cannot be a message; returns where it stopped.
+fn count_span(bytes: &[u8], mut at: usize, stop: usize, counts: &mut [u32]) -> usize {
+    while let Some(h) = bytes.get(at..at + 5).filter(|_| at < stop) {
         let (size, ty) = (u16::from_le_bytes([h[0], h[1]]) as usize, h[2]);
         if min_payload(ty).is_none_or(|m| size < m) {
             break;
         }
         if ty == b'D' {
-            let id = u16::from_le_bytes([h[3], h[4]]) as usize;
-            counts[id] = counts[id].saturating_add(1);
+            if let Some(c) = counts.get_mut(u16::from_le_bytes([h[3], h[4]]) as usize) {
+                *c = c.saturating_add(1);
+            }
         }
         at += 3 + size;
     }
-    counts
+    at
 }
 
 /// The one pass over the messages, from any [`Source`].
@@ -893,12 +1050,26 @@ fn read_source<S: Source>(
     opts: &ReadOptions,
     counts: Option<&[u32]>,
 ) -> Result<LogData, LogError> {
+    let (st, truncated) = pass(inp, file_len, path, opts, counts, Part::Whole)?;
+    Ok(finish(st, truncated))
+}
+
+/// One pass over the messages of `inp` mapping those `part` says; the state at the end and
+/// what cut the file short, if anything.
+fn pass<'p, S: Source>(
+    inp: &mut S,
+    file_len: u64,
+    path: &'p Path,
+    opts: &ReadOptions,
+    counts: Option<&'p [u32]>,
+    part: Part,
+) -> Result<(State<'p>, Option<String>), LogError> {
     let io_err = |source: io::Error| LogError::Io {
         path: path.to_path_buf(),
         source,
     };
     let version = read_header(inp, path)?;
-    let mut st = State::new(path, opts);
+    let mut st = State::new(path, opts, part);
     st.counts = counts;
     if let Some(v) = version.filter(|&v| v > 1) {
         st.notes.push(format!(
@@ -906,6 +1077,10 @@ fn read_source<S: Source>(
         ));
     }
     inp.consume(16);
+    let mut switch = match part {
+        Part::Tail(at) => Some(at),
+        _ => None,
+    };
     let mut segment = 0usize; // index of the next appended offset
     let mut messages = 0u32;
     let truncated = loop {
@@ -915,6 +1090,12 @@ fn read_source<S: Source>(
                 p.set(inp.pos());
             }
         }
+        if let Some(at) = switch.filter(|&at| inp.pos() >= at) {
+            // the tail maps the series topics from the split on
+            st.split_missed = inp.pos() != at;
+            st.map_series = true;
+            switch = None;
+        }
         if let Some(&limit) = st.appended.get(segment) {
             if at_appended_offset(&mut st, inp, limit, file_len).map_err(io_err)? {
                 segment += 1;
@@ -922,7 +1103,14 @@ fn read_source<S: Source>(
             }
         } else {
             // no appended offset ahead: the data messages that are there whole, in one run
-            let n = st.data_run(inp.avail());
+            // (a tail's run stops at the split)
+            let a = inp.avail();
+            let a = match switch {
+                Some(at) => a.get(..usize::try_from(at - inp.pos()).unwrap_or(usize::MAX)),
+                None => None,
+            }
+            .unwrap_or(a);
+            let n = st.data_run(a);
             if n > 0 {
                 inp.consume(n);
                 if let Some(p) = &opts.progress {
@@ -935,7 +1123,7 @@ fn read_source<S: Source>(
             break truncated;
         }
     };
-    Ok(finish(st, truncated))
+    Ok((st, truncated))
 }
 
 /// Checks the 16-byte file header (left in the input); returns its version byte.
@@ -1192,3 +1380,6 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
         warnings,
     }
 }
+
+#[cfg(test)]
+mod split_tests;

@@ -141,6 +141,15 @@ impl<W: Write> Writer<W> {
         Ok(id)
     }
 
+    /// Ends the subscription `msg_id` (a remove message, `R`): later data with that id is not
+    /// the topic's any more.
+    ///
+    /// # Errors
+    /// Whatever `out` returns.
+    pub fn unsubscribe(&mut self, msg_id: u16) -> io::Result<()> {
+        self.message(b'R', &[&msg_id.to_le_bytes()])
+    }
+
     /// Writes one data message: `payload` is the message's bytes without the msg_id (and
     /// without the format's trailing padding).
     ///
