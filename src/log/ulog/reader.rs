@@ -361,8 +361,9 @@ struct State<'p> {
     map_series: bool,
     /// Whether the other mapped topics' messages (state tracks, markers) are mapped.
     map_tracks: bool,
-    /// A tail pass whose read position stepped over the split without stopping at it.
-    split_missed: bool,
+    /// Where a tail pass began to map the series topics (the first message boundary at or
+    /// after its split target).
+    split_at: Option<u64>,
 }
 
 /// Which messages one pass maps. A read split over two threads at a message boundary runs a
@@ -376,7 +377,7 @@ enum Part {
     Whole,
     /// The series topics' messages only (of bytes that end at the split).
     Head,
-    /// Everything but the series topics' messages before this file offset.
+    /// Everything but the series topics' messages that start before this file offset.
     Tail(u64),
 }
 
@@ -444,7 +445,7 @@ impl<'p> State<'p> {
         State {
             map_series: !matches!(part, Part::Tail(_)),
             map_tracks: part != Part::Head,
-            split_missed: false,
+            split_at: None,
             path,
             formats: HashMap::new(),
             layouts: HashMap::new(),
@@ -783,6 +784,19 @@ impl<'p> State<'p> {
         }
     }
 
+    /// At a tail's split (byte `at` of `len`): room for the rest of each series topic's
+    /// messages, guessed from its count before the split as [`whole_file_counts`] guesses.
+    fn reserve_rest(&mut self, at: u64, len: u64) {
+        let (done, rest) = (at.saturating_sub(16).max(1), len.saturating_sub(at));
+        for acc in &self.streams {
+            if let Some(t) = Px4Mapper::topic(&acc.topic).filter(|t| t.is_series()) {
+                let n = acc.count.saturating_mul(rest) / done;
+                let n = usize::try_from(n + n / 64).unwrap_or(0);
+                self.mapper.reserve(t, acc.multi_id, n);
+            }
+        }
+    }
+
     fn param(&mut self, p: &[u8], off: u64) {
         let Some((t, k, v)) = key_value(p) else {
             self.bad_defs
@@ -889,15 +903,14 @@ pub(crate) fn read_whole(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<LogData, LogError> {
-    let target = (bytes.len() >= SPLIT_MIN && crate::parallel::threads() >= 2)
-        .then(|| 16 + (bytes.len() - 16) / SPLIT_DEN * SPLIT_NUM);
-    let mut w = walk(bytes, target);
-    if let Some(at) = w.split {
-        if let Some(data) = read_split(bytes, map, path, opts, &w.counts, at)? {
+    if bytes.len() >= SPLIT_MIN && crate::parallel::threads() >= 2 {
+        let target = 16 + (bytes.len() - 16) / SPLIT_DEN * SPLIT_NUM;
+        if let Some(data) = read_split(bytes, map, path, opts, target)? {
             return Ok(data);
         }
-        w = walk(bytes, None);
     }
+    let mut counts = vec![0u32; 1 << 16];
+    count_span(bytes, 16, usize::MAX, &mut counts);
     let mut inp = Whole {
         bytes,
         pos: 0,
@@ -905,40 +918,36 @@ pub(crate) fn read_whole(
         released: 0,
     };
     let len = bytes.len() as u64;
-    read_source(&mut inp, len, path, opts, Some(&w.counts))
+    read_source(&mut inp, len, path, opts, Some(&counts))
 }
 
 /// Files below this size are read on one thread (a second one would not pay for itself).
-const SPLIT_MIN: usize = 8 << 20;
+const SPLIT_MIN: usize = 4 << 20;
 /// Where a two-thread read is split, as a fraction of the file (the tail thread does the light
-/// part of the head's messages too, the head faults in the pages of the whole series).
+/// part of the head's messages too, the head walks its part's headers first).
 const SPLIT_NUM: usize = 1;
 const SPLIT_DEN: usize = 2;
 
-/// Reads `bytes` split at the message boundary `at`: the head pass on a second thread, the
-/// tail pass on this one (see [`Part`]); `before` are the data messages per id before `at`
-/// (the head sizes its series from them for the whole file, the tail counts its own part).
-/// `Ok(None)` when the two passes do not fit together (the read
-/// position stepped over `at`, the head was cut short, appended data, a failed thread or
-/// allocation): the caller then reads in one pass. An error is the tail's, which is the one
-/// pass's.
+/// Reads `bytes` split at the first message boundary at or after `target`: the head pass on a
+/// second thread (its headers walked first, to size the series for the whole file), the tail
+/// pass on this one (see [`Part`]; it sizes the rest of the series at the split from the
+/// counts before it). `Ok(None)` when the two passes do not fit together (they split at
+/// different places, the head was cut short, appended data, a failed thread or allocation):
+/// the caller then reads in one pass. An error is the tail's, which is the one pass's.
 fn read_split(
     bytes: &[u8],
     map: Option<&Mapped>,
     path: &Path,
     opts: &ReadOptions,
-    before: &[u32],
-    at: usize,
+    target: usize,
 ) -> Result<Option<LogData>, LogError> {
-    let Some(head_bytes) = bytes.get(..at) else {
-        return Ok(None);
-    };
-    let counts = whole_file_counts(before, at, bytes.len());
-    let counts = &counts[..];
     let instance = opts.instance;
-    let mut after = vec![0u32; 1 << 16];
     let (head, tail) = std::thread::scope(|sc| {
         let head = sc.spawn(move || {
+            let mut before = vec![0u32; 1 << 16];
+            let at = count_span(bytes, 16, target, &mut before);
+            let head_bytes = bytes.get(..at).filter(|_| at >= target)?;
+            let counts = whole_file_counts(&before, at, bytes.len());
             let opts = ReadOptions {
                 instance,
                 ..ReadOptions::default()
@@ -949,65 +958,29 @@ fn read_split(
                 map,
                 released: 0,
             };
-            let (st, cut) =
-                pass(&mut inp, at as u64, path, &opts, Some(counts), Part::Head).ok()?;
-            (cut.is_none() && inp.pos == at).then_some(st.mapper)
+            let len = at as u64;
+            let (st, cut) = pass(&mut inp, len, path, &opts, Some(&counts), Part::Head).ok()?;
+            (cut.is_none() && inp.pos == at).then_some((st.mapper, at as u64))
         });
         let mut inp = Whole {
             bytes,
             pos: 0,
             map,
             // the head hands back the pages before the split
-            released: at.div_ceil(1 << 20) << 20,
+            released: target.div_ceil(1 << 20) << 20,
         };
-        count_span(bytes, at, usize::MAX, &mut after);
         let len = bytes.len() as u64;
-        let tail = pass(
-            &mut inp,
-            len,
-            path,
-            opts,
-            Some(&after),
-            Part::Tail(at as u64),
-        );
+        let tail = pass(&mut inp, len, path, opts, None, Part::Tail(target as u64));
         (head.join().ok().flatten(), tail)
     });
     let (mut st, cut) = tail?;
-    let Some(head) = head else {
+    let Some((head, at)) = head else {
         return Ok(None);
     };
-    if st.split_missed || !st.appended.is_empty() || !st.mapper.prepend_series(head) {
+    if st.split_at != Some(at) || !st.appended.is_empty() || !st.mapper.prepend_series(head) {
         return Ok(None);
     }
     Ok(Some(finish(st, cut)))
-}
-
-/// The header walk's result: data messages per message id, in the whole file or, for a
-/// split, before it, and the split's offset.
-struct Walk {
-    counts: Vec<u32>,
-    split: Option<usize>,
-}
-
-/// Walks the message headers (a hint to size the kept series once; the walk stops at the
-/// first header that cannot be a message): to the end, or to the first message boundary at
-/// or after `target` when there is a message after it.
-fn walk(bytes: &[u8], target: Option<usize>) -> Walk {
-    let mut counts = vec![0u32; 1 << 16];
-    let at = count_span(bytes, 16, target.unwrap_or(usize::MAX), &mut counts);
-    match target {
-        Some(t) if at >= t && at < bytes.len() => Walk {
-            counts,
-            split: Some(at),
-        },
-        _ => {
-            count_span(bytes, at, usize::MAX, &mut counts);
-            Walk {
-                counts,
-                split: None,
-            }
-        }
-    }
 }
 
 /// The data messages per id in a whole file of `len` bytes guessed from those in its first
@@ -1090,10 +1063,11 @@ fn pass<'p, S: Source>(
                 p.set(inp.pos());
             }
         }
-        if let Some(at) = switch.filter(|&at| inp.pos() >= at) {
-            // the tail maps the series topics from the split on
-            st.split_missed = inp.pos() != at;
+        if switch.is_some_and(|at| inp.pos() >= at) {
+            // the tail maps the series topics from the first message at or after the target on
+            st.split_at = Some(inp.pos());
             st.map_series = true;
+            st.reserve_rest(inp.pos(), file_len);
             switch = None;
         }
         if let Some(&limit) = st.appended.get(segment) {
@@ -1279,9 +1253,15 @@ fn resync<S: Source>(st: &mut State, inp: &mut S, file_len: u64) -> io::Result<b
 
 /// Sorts a series by time when a log's messages came out of order (appended sections).
 fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<Warning>) {
+    // the channels of one message share their stamps: each vector checked once
+    let mut in_order: Vec<crate::signals::Stamps> = Vec::new();
     for (i, s) in raw.series.iter_mut().enumerate() {
         let Some(s) = s else { continue };
+        if in_order.iter().any(|k| k.same(&s.t)) {
+            continue;
+        }
         if crate::signals::all_steps(&s.t, |a, b| a <= b) {
+            in_order.push(s.t.clone());
             continue;
         }
         let mut idx: Vec<usize> = (0..s.t.len()).collect();

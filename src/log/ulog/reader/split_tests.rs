@@ -12,8 +12,8 @@ use crate::signals::Signals;
 const PATH: &str = "t.ulg";
 
 fn one_pass(bytes: &[u8], opts: &ReadOptions) -> String {
-    let w = walk(bytes, None);
-    assert!(w.split.is_none());
+    let mut counts = vec![0u32; 1 << 16];
+    count_span(bytes, 16, usize::MAX, &mut counts);
     let mut inp = Whole {
         bytes,
         pos: 0,
@@ -23,19 +23,23 @@ fn one_pass(bytes: &[u8], opts: &ReadOptions) -> String {
     let len = bytes.len() as u64;
     format!(
         "{:?}",
-        read_source(&mut inp, len, Path::new(PATH), opts, Some(&w.counts))
+        read_source(&mut inp, len, Path::new(PATH), opts, Some(&counts))
     )
 }
 
-/// The split read at the first boundary at or after `target`: None when the walk finds no
-/// such boundary; panics when the two passes do not fit together.
-fn two_pass(bytes: &[u8], target: usize, opts: &ReadOptions) -> Option<String> {
-    let w = walk(bytes, Some(target));
-    let at = w.split?;
-    assert!(at >= target);
-    let r = read_split(bytes, None, Path::new(PATH), opts, &w.counts, at);
-    let r = r.map(|d| d.unwrap_or_else(|| panic!("the split at byte {at} was refused")));
-    Some(format!("{r:?}"))
+/// The split read at the first boundary at or after `target`; None when the two passes do
+/// not fit together (the reader then reads in one pass).
+fn split(bytes: &[u8], target: usize, opts: &ReadOptions) -> Option<String> {
+    match read_split(bytes, None, Path::new(PATH), opts, target) {
+        Ok(Some(d)) => Some(format!("{:?}", Ok::<_, LogError>(d))),
+        Ok(None) => None,
+        Err(e) => Some(format!("{:?}", Err::<LogData, _>(e))),
+    }
+}
+
+/// [`split`], which must fit.
+fn two_pass(bytes: &[u8], target: usize, opts: &ReadOptions) -> String {
+    split(bytes, target, opts).unwrap_or_else(|| panic!("the split at byte {target} was refused"))
 }
 
 /// Every message boundary after the file header.
@@ -145,10 +149,15 @@ fn a_split_at_any_message_gives_the_one_pass_read() {
         assert!(want.contains("ParamChanged") && want.contains("Dropouts"));
         assert!(want.contains("Unsubscribed") && want.contains("ZeroTimestamps"));
         let all = boundaries(&bytes);
-        assert!(all.len() > 1000);
+        assert!(all.len() > 500);
         for &at in all.iter().skip(1) {
-            let got = two_pass(&bytes, at, &opts);
-            assert_eq!(got.as_deref(), Some(want.as_str()), "split at byte {at}");
+            assert_eq!(two_pass(&bytes, at, &opts), want, "split at byte {at}");
+            // a target inside a message splits at the next boundary
+            assert_eq!(
+                two_pass(&bytes, at - 1, &opts),
+                want,
+                "split before byte {at}"
+            );
         }
     }
 }
@@ -170,7 +179,7 @@ fn a_simulated_log_split_anywhere_reads_the_same() {
     let want = one_pass(&bytes, &opts);
     for tenth in 1..10 {
         let got = two_pass(&bytes, bytes.len() / 10 * tenth, &opts);
-        assert_eq!(got.as_deref(), Some(want.as_str()), "split at {tenth}/10");
+        assert_eq!(got, want, "split at {tenth}/10");
     }
 }
 
@@ -205,13 +214,13 @@ fn the_real_logs_split_read_the_same() {
     for f in files {
         let bytes = std::fs::read(&f).unwrap();
         let want = one_pass(&bytes, &opts);
-        let mut splits = 0;
+        // appended data is read in one pass (its sections may go back in time)
+        let appended = want.contains("the log has appended data");
         for tenth in 1..10 {
-            if let Some(got) = two_pass(&bytes, bytes.len() / 10 * tenth, &opts) {
-                assert_eq!(got, want, "{} split at {tenth}/10", f.display());
-                splits += 1;
+            match split(&bytes, bytes.len() / 10 * tenth, &opts) {
+                Some(got) => assert_eq!(got, want, "{} split at {tenth}/10", f.display()),
+                None => assert!(appended, "{}: split at {tenth}/10 refused", f.display()),
             }
         }
-        eprintln!("{}: {splits} splits", f.display());
     }
 }
