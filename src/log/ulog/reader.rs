@@ -903,7 +903,10 @@ pub(crate) fn read_whole(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<LogData, LogError> {
-    if bytes.len() >= SPLIT_MIN && crate::parallel::threads() >= 2 {
+    // appended data (the flag bits, first message) is read in one pass: its sections may go
+    // back in time
+    let appended = bytes.get(18) == Some(&b'B') && bytes.get(27).is_some_and(|b| b & 1 != 0);
+    if bytes.len() >= SPLIT_MIN && !appended && crate::parallel::threads() >= 2 {
         let target = 16 + (bytes.len() - 16) / SPLIT_DEN * SPLIT_NUM;
         if let Some(data) = read_split(bytes, map, path, opts, target)? {
             return Ok(data);
