@@ -1003,13 +1003,13 @@ fn whole_file_counts(before: &[u32], at: usize, len: usize) -> Vec<u32> {
 /// Counts the data messages per id from the message at `at` on, until the first header at or
 /// after `stop` or the first that cannot be a message; returns where it stopped.
 fn count_span(bytes: &[u8], mut at: usize, stop: usize, counts: &mut [u32]) -> usize {
-    while let Some(h) = bytes.get(at..at + 5).filter(|_| at < stop) {
-        let (size, ty) = (u16::from_le_bytes([h[0], h[1]]) as usize, h[2]);
-        if min_payload(ty).is_none_or(|m| size < m) {
+    while let Some(&[s0, s1, ty, i0, i1]) = bytes.get(at..at.saturating_add(5)) {
+        let size = u16::from_le_bytes([s0, s1]) as usize;
+        if at >= stop || min_payload(ty).is_none_or(|m| size < m) {
             break;
         }
         if ty == b'D' {
-            if let Some(c) = counts.get_mut(u16::from_le_bytes([h[3], h[4]]) as usize) {
+            if let Some(c) = counts.get_mut(u16::from_le_bytes([i0, i1]) as usize) {
                 *c = c.saturating_add(1);
             }
         }
@@ -1083,7 +1083,9 @@ fn pass<'p, S: Source>(
             // (a tail's run stops at the split)
             let a = inp.avail();
             let a = match switch {
-                Some(at) => a.get(..usize::try_from(at - inp.pos()).unwrap_or(usize::MAX)),
+                Some(at) => {
+                    a.get(..usize::try_from(at.saturating_sub(inp.pos())).unwrap_or(usize::MAX))
+                }
                 None => None,
             }
             .unwrap_or(a);
