@@ -115,7 +115,7 @@ impl Source for Whole<'_> {
     fn consume(&mut self, n: usize) {
         self.pos += n.min(self.bytes.len() - self.pos);
         if let Some(map) = self.map {
-            if self.pos - self.released >= 2 * RELEASE_STEP {
+            if self.pos.saturating_sub(self.released) >= 2 * RELEASE_STEP {
                 let upto = (self.pos - RELEASE_STEP) & !((1 << 20) - 1);
                 map.release(self.released, upto - self.released);
                 self.released = upto;
@@ -194,6 +194,8 @@ struct Sub {
     stamp: Option<Stamp>,
     /// The index of the mapping's instance ([`Px4InstanceMapper::instance`]).
     instance: usize,
+    /// The topic feeds series ([`Px4Topic::is_series`]).
+    series: bool,
     /// Where each field of [`Px4Mapper::FIELDS`] is in the message (type, offset), resolved
     /// once per subscription: a data message is then a few typed loads, no name looked up.
     plan: Plan,
@@ -355,6 +357,28 @@ struct State<'p> {
     counts: Option<&'p [u32]>,
     /// The (topic, instance) pairs whose series were sized already.
     reserved: BTreeSet<(usize, u8)>,
+    /// Whether the series topics' messages are mapped now (see [`Part`]).
+    map_series: bool,
+    /// Whether the other mapped topics' messages (state tracks, markers) are mapped.
+    map_tracks: bool,
+    /// Where a tail pass began to map the series topics (the first message boundary at or
+    /// after its split target).
+    split_at: Option<u64>,
+}
+
+/// Which messages one pass maps. A read split over two threads at a message boundary runs a
+/// head pass over the bytes before the split, mapping only the series topics, and a tail pass
+/// over the whole file that does everything else (every count, warning, parameter and state
+/// track, as one pass does) and maps the series topics from the split on; the head's series
+/// are then put in front of the tail's ([`Px4InstanceMapper::prepend_series`]).
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Part {
+    /// One pass over everything.
+    Whole,
+    /// The series topics' messages only (of bytes that end at the split).
+    Head,
+    /// Everything but the series topics' messages that start before this file offset.
+    Tail(u64),
 }
 
 fn u16_at(b: &[u8], off: usize) -> Option<u16> {
@@ -417,8 +441,11 @@ fn level_name(level: u8) -> Option<&'static str> {
 }
 
 impl<'p> State<'p> {
-    fn new(path: &'p Path, opts: &ReadOptions) -> State<'p> {
+    fn new(path: &'p Path, opts: &ReadOptions, part: Part) -> State<'p> {
         State {
+            map_series: !matches!(part, Part::Tail(_)),
+            map_tracks: part != Part::Head,
+            split_at: None,
             path,
             formats: HashMap::new(),
             layouts: HashMap::new(),
@@ -636,9 +663,14 @@ impl<'p> State<'p> {
         if let Some(px4) = sub.px4 {
             match ts {
                 Some(t) if t > 0 => {
-                    let msg = Planned { plan: &sub.plan, d };
-                    self.mapper
-                        .push_fields(sub.instance, px4, t as f64 / 1e6, msg);
+                    if match sub.series {
+                        true => self.map_series,
+                        false => self.map_tracks,
+                    } {
+                        let msg = Planned { plan: &sub.plan, d };
+                        self.mapper
+                            .push_fields(sub.instance, px4, t as f64 / 1e6, msg);
+                    }
                 }
                 _ => self.zero_ts += 1,
             }
@@ -732,6 +764,7 @@ impl<'p> State<'p> {
             multi_id,
             px4,
             instance,
+            series: px4.is_some_and(Px4Topic::is_series),
             plan,
         });
         if let Some(slot) = self.subs.get_mut(msg_id as usize) {
@@ -746,8 +779,21 @@ impl<'p> State<'p> {
         let Some(&n) = self.counts.and_then(|c| c.get(msg_id as usize)) else {
             return;
         };
-        if n > 0 && self.reserved.insert((stream, multi_id)) {
+        if n > 0 && topic.is_series() && self.reserved.insert((stream, multi_id)) {
             self.mapper.reserve(topic, multi_id, n as usize);
+        }
+    }
+
+    /// At a tail's split (byte `at` of `len`): room for the rest of each series topic's
+    /// messages, guessed from its count before the split as [`whole_file_counts`] guesses.
+    fn reserve_rest(&mut self, at: u64, len: u64) {
+        let (done, rest) = (at.saturating_sub(16).max(1), len.saturating_sub(at));
+        for acc in &self.streams {
+            if let Some(t) = Px4Mapper::topic(&acc.topic).filter(|t| t.is_series()) {
+                let n = acc.count.saturating_mul(rest) / done;
+                let n = usize::try_from(n + n / 64).unwrap_or(0);
+                self.mapper.reserve(t, acc.multi_id, n);
+            }
         }
     }
 
@@ -846,7 +892,8 @@ pub fn read_from<R: Read + Seek>(
 }
 
 /// Reads a ULog held whole in memory (a slice, or the memory map `map` whose pages are handed
-/// back behind the read position); `path` is used in messages only.
+/// back behind the read position); `path` is used in messages only. A file of at least
+/// [`SPLIT_MIN`] bytes is read on two threads where there are two ([`read_split`]).
 ///
 /// # Errors
 /// As [`super::read`].
@@ -856,33 +903,119 @@ pub(crate) fn read_whole(
     path: &Path,
     opts: &ReadOptions,
 ) -> Result<LogData, LogError> {
-    let counts = count_data(bytes);
+    // appended data (the flag bits, first message) is read in one pass: its sections may go
+    // back in time
+    let appended = bytes.get(18) == Some(&b'B') && bytes.get(27).is_some_and(|b| b & 1 != 0);
+    if bytes.len() >= SPLIT_MIN && !appended && crate::parallel::threads() >= 2 {
+        let target = 16 + (bytes.len() - 16) / SPLIT_DEN * SPLIT_NUM;
+        if let Some(data) = read_split(bytes, map, path, opts, target)? {
+            return Ok(data);
+        }
+    }
+    let mut counts = vec![0u32; 1 << 16];
+    count_span(bytes, 16, usize::MAX, &mut counts);
     let mut inp = Whole {
         bytes,
         pos: 0,
         map,
         released: 0,
     };
-    read_source(&mut inp, bytes.len() as u64, path, opts, Some(&counts))
+    let len = bytes.len() as u64;
+    read_source(&mut inp, len, path, opts, Some(&counts))
 }
 
-/// Data messages per message id, from a walk over the message headers (a hint to size the
-/// kept series once; the walk stops at the first header that cannot be a message).
-fn count_data(bytes: &[u8]) -> Vec<u32> {
-    let mut counts = vec![0u32; 1 << 16];
-    let mut at = 16usize;
-    while let Some(h) = bytes.get(at..at + 5) {
-        let (size, ty) = (u16::from_le_bytes([h[0], h[1]]) as usize, h[2]);
-        if min_payload(ty).is_none_or(|m| size < m) {
+/// Files below this size are read on one thread (a second one would not pay for itself).
+const SPLIT_MIN: usize = 4 << 20;
+/// Where a two-thread read is split, as a fraction of the file (the tail thread does the light
+/// part of the head's messages too, the head walks its part's headers first).
+const SPLIT_NUM: usize = 1;
+const SPLIT_DEN: usize = 2;
+
+/// Reads `bytes` split at the first message boundary at or after `target`: the head pass on a
+/// second thread (its headers walked first, to size the series for the whole file), the tail
+/// pass on this one (see [`Part`]; it sizes the rest of the series at the split from the
+/// counts before it). `Ok(None)` when the two passes do not fit together (they split at
+/// different places, the head was cut short, appended data, a failed thread or allocation):
+/// the caller then reads in one pass. An error is the tail's, which is the one pass's.
+fn read_split(
+    bytes: &[u8],
+    map: Option<&Mapped>,
+    path: &Path,
+    opts: &ReadOptions,
+    target: usize,
+) -> Result<Option<LogData>, LogError> {
+    let instance = opts.instance;
+    let (head, tail) = std::thread::scope(|sc| {
+        let head = sc.spawn(move || {
+            let mut before = vec![0u32; 1 << 16];
+            let at = count_span(bytes, 16, target, &mut before);
+            let head_bytes = bytes.get(..at).filter(|_| at >= target)?;
+            let counts = whole_file_counts(&before, at, bytes.len());
+            let opts = ReadOptions {
+                instance,
+                ..ReadOptions::default()
+            };
+            let mut inp = Whole {
+                bytes: head_bytes,
+                pos: 0,
+                map,
+                released: 0,
+            };
+            let len = at as u64;
+            let (st, cut) = pass(&mut inp, len, path, &opts, Some(&counts), Part::Head).ok()?;
+            (cut.is_none() && inp.pos == at).then_some((st.mapper, at as u64))
+        });
+        let mut inp = Whole {
+            bytes,
+            pos: 0,
+            map,
+            // the head hands back the pages before the split
+            released: target.div_ceil(1 << 20) << 20,
+        };
+        let len = bytes.len() as u64;
+        let tail = pass(&mut inp, len, path, opts, None, Part::Tail(target as u64));
+        (head.join().ok().flatten(), tail)
+    });
+    let (mut st, cut) = tail?;
+    let Some((head, at)) = head else {
+        return Ok(None);
+    };
+    if st.split_at != Some(at) || !st.appended.is_empty() || !st.mapper.prepend_series(head) {
+        return Ok(None);
+    }
+    Ok(Some(finish(st, cut)))
+}
+
+/// The data messages per id in a whole file of `len` bytes guessed from those in its first
+/// `at` bytes, a little over in proportion (room only: a short guess costs a regrowth, a long
+/// one address space). Bounded by the file: a data message takes at least 5 bytes.
+fn whole_file_counts(before: &[u32], at: usize, len: usize) -> Vec<u32> {
+    let (done, all) = (at.saturating_sub(16).max(1) as u64, len as u64);
+    before
+        .iter()
+        .map(|&b| {
+            let n = b as u64 * all / done;
+            u32::try_from(n + n / 64).unwrap_or(u32::MAX)
+        })
+        .collect()
+}
+
+/// Counts the data messages per id from the message at `at` on, until the first header at or
+/// after `stop` or the first that cannot be a message; returns where it stopped.
+fn count_span(bytes: &[u8], mut at: usize, stop: usize, counts: &mut [u32]) -> usize {
+    while let Some(&[s0, s1, ty, i0, i1]) = bytes.get(at..at.saturating_add(5)) {
+        let size = u16::from_le_bytes([s0, s1]) as usize;
+        if at >= stop || min_payload(ty).is_none_or(|m| size < m) {
             break;
         }
         if ty == b'D' {
-            let id = u16::from_le_bytes([h[3], h[4]]) as usize;
-            counts[id] = counts[id].saturating_add(1);
+            if let Some(c) = counts.get_mut(u16::from_le_bytes([i0, i1]) as usize) {
+                *c = c.saturating_add(1);
+            }
         }
         at += 3 + size;
     }
-    counts
+    at
 }
 
 /// The one pass over the messages, from any [`Source`].
@@ -893,12 +1026,26 @@ fn read_source<S: Source>(
     opts: &ReadOptions,
     counts: Option<&[u32]>,
 ) -> Result<LogData, LogError> {
+    let (st, truncated) = pass(inp, file_len, path, opts, counts, Part::Whole)?;
+    Ok(finish(st, truncated))
+}
+
+/// One pass over the messages of `inp` mapping those `part` says; the state at the end and
+/// what cut the file short, if anything.
+fn pass<'p, S: Source>(
+    inp: &mut S,
+    file_len: u64,
+    path: &'p Path,
+    opts: &ReadOptions,
+    counts: Option<&'p [u32]>,
+    part: Part,
+) -> Result<(State<'p>, Option<String>), LogError> {
     let io_err = |source: io::Error| LogError::Io {
         path: path.to_path_buf(),
         source,
     };
     let version = read_header(inp, path)?;
-    let mut st = State::new(path, opts);
+    let mut st = State::new(path, opts, part);
     st.counts = counts;
     if let Some(v) = version.filter(|&v| v > 1) {
         st.notes.push(format!(
@@ -906,6 +1053,10 @@ fn read_source<S: Source>(
         ));
     }
     inp.consume(16);
+    let mut switch = match part {
+        Part::Tail(at) => Some(at),
+        _ => None,
+    };
     let mut segment = 0usize; // index of the next appended offset
     let mut messages = 0u32;
     let truncated = loop {
@@ -915,6 +1066,13 @@ fn read_source<S: Source>(
                 p.set(inp.pos());
             }
         }
+        if switch.is_some_and(|at| inp.pos() >= at) {
+            // the tail maps the series topics from the first message at or after the target on
+            st.split_at = Some(inp.pos());
+            st.map_series = true;
+            st.reserve_rest(inp.pos(), file_len);
+            switch = None;
+        }
         if let Some(&limit) = st.appended.get(segment) {
             if at_appended_offset(&mut st, inp, limit, file_len).map_err(io_err)? {
                 segment += 1;
@@ -922,7 +1080,16 @@ fn read_source<S: Source>(
             }
         } else {
             // no appended offset ahead: the data messages that are there whole, in one run
-            let n = st.data_run(inp.avail());
+            // (a tail's run stops at the split)
+            let a = inp.avail();
+            let a = match switch {
+                Some(at) => {
+                    a.get(..usize::try_from(at.saturating_sub(inp.pos())).unwrap_or(usize::MAX))
+                }
+                None => None,
+            }
+            .unwrap_or(a);
+            let n = st.data_run(a);
             if n > 0 {
                 inp.consume(n);
                 if let Some(p) = &opts.progress {
@@ -935,7 +1102,7 @@ fn read_source<S: Source>(
             break truncated;
         }
     };
-    Ok(finish(st, truncated))
+    Ok((st, truncated))
 }
 
 /// Checks the 16-byte file header (left in the input); returns its version byte.
@@ -1091,9 +1258,15 @@ fn resync<S: Source>(st: &mut State, inp: &mut S, file_len: u64) -> io::Result<b
 
 /// Sorts a series by time when a log's messages came out of order (appended sections).
 fn sort_raw(raw: &mut RawSignals, warnings: &mut Vec<Warning>) {
+    // the channels of one message share their stamps: each vector checked once
+    let mut in_order: Vec<crate::signals::Stamps> = Vec::new();
     for (i, s) in raw.series.iter_mut().enumerate() {
         let Some(s) = s else { continue };
+        if in_order.iter().any(|k| k.same(&s.t)) {
+            continue;
+        }
         if crate::signals::all_steps(&s.t, |a, b| a <= b) {
+            in_order.push(s.t.clone());
             continue;
         }
         let mut idx: Vec<usize> = (0..s.t.len()).collect();
@@ -1192,3 +1365,6 @@ fn finish(st: State, truncated: Option<String>) -> LogData {
         warnings,
     }
 }
+
+#[cfg(test)]
+mod split_tests;
