@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 
 use super::Marker;
 use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
-use crate::signals::{Axis, Channel, RawSignals, Series, Stamps};
+use crate::signals::{Axis, Channel, RawSignals, Samples, Series, Stamps};
 use crate::vrft::controller::{Gains, Mat2};
 
 /// The Copter flight-mode number of SystemID.
@@ -255,25 +255,14 @@ const DEG: f64 = std::f64::consts::PI / 180.0;
 /// The samples of one message with one time vector: `y[k]` holds field k of every record, NaN
 /// where the record gave none or a non-finite one (a finite value times a finite scale is never
 /// NaN), so a record costs one time and N values; [`Columns::into_series`] makes the series.
-#[derive(Debug)]
-struct Columns<const N: usize> {
-    t: Vec<f64>,
-    y: [Vec<f64>; N],
-}
-
-impl<const N: usize> Default for Columns<N> {
-    fn default() -> Self {
-        Columns {
-            t: Vec::new(),
-            y: std::array::from_fn(|_| Vec::new()),
-        }
-    }
-}
+#[derive(Debug, Default)]
+struct Columns<const N: usize>(Samples<N>);
 
 impl<const N: usize> Columns<N> {
     fn reserve(&mut self, n: usize) {
-        let _ = self.t.try_reserve_exact(n.saturating_sub(self.t.len()));
-        for y in &mut self.y {
+        let Samples { t, y } = &mut self.0;
+        let _ = t.try_reserve_exact(n.saturating_sub(t.len()));
+        for y in y {
             let _ = y.try_reserve_exact(n.saturating_sub(y.len()));
         }
     }
@@ -281,27 +270,27 @@ impl<const N: usize> Columns<N> {
     /// One record at `t`: field k is `f(k)` times `scale(k)` where it is finite.
     #[inline]
     fn push(&mut self, t: f64, f: impl Fn(usize) -> Option<f64>, scale: impl Fn(usize) -> f64) {
-        self.t.push(t);
-        for (k, y) in self.y.iter_mut().enumerate() {
-            y.push(match f(k) {
+        self.0.push(
+            t,
+            std::array::from_fn(|k| match f(k) {
                 Some(v) if v.is_finite() => v * scale(k),
                 _ => f64::NAN,
-            });
-        }
+            }),
+        );
     }
 
     /// The records of `later` after this one's.
     fn append(&mut self, later: Columns<N>) {
-        let Columns { t, y } = later;
-        self.t.extend_from_slice(&t);
-        for (a, b) in self.y.iter_mut().zip(y) {
+        let Samples { t, y } = later.0;
+        self.0.t.extend_from_slice(&t);
+        for (a, b) in self.0.y.iter_mut().zip(y) {
             a.extend_from_slice(&b);
         }
     }
 
     /// One series per field, the records without a value left out.
     fn into_series(self) -> [Series; N] {
-        let Columns { t, y } = self;
+        let Samples { t, y } = self.0;
         let t = Stamps::from(t);
         let mut out: [Series; N] = std::array::from_fn(|_| Series::default());
         for (s, y) in out.iter_mut().zip(y) {
