@@ -275,7 +275,7 @@ pub fn read_bytes(
             let mut rdr = reader(head_line);
             if let Some(Ok(head)) = rdr.records().next() {
                 let (pos, warnings) = columns(&head, path)?;
-                let body = &bytes[end + 1..];
+                let body = bytes.get(end + 1..).unwrap_or_default();
                 if let Some(rows) = fast::parse(body, &pos, head.len()) {
                     progress(bytes.len() as u64);
                     if rows.time_s.len() >= 2 {

@@ -328,7 +328,7 @@ impl Plan {
         plan.index.reserve(grid.len() - before);
         plan.how.reserve(grid.len() - before);
         let (mut i, last) = (0usize, n - 1);
-        for &g in &grid[before..] {
+        for &g in grid.get(before..).unwrap_or_default() {
             let gt = g + tol;
             while i < last && t[i + 1] <= gt {
                 i += 1;
@@ -378,7 +378,10 @@ pub fn sample_series(s: &Series, grid: &[Seconds], ts: Seconds, how: Interpolati
     super::reserve_column(&mut out, grid.len());
     // one length for both (a reader keeps them equal), so the indexing below is checked once
     let n = s.t.len().min(s.y.len());
-    let (t, y) = (&s.t[..n], &s.y[..n]);
+    let (t, y) = (
+        s.t.get(..n).unwrap_or_default(),
+        s.y.get(..n).unwrap_or_default(),
+    );
     let (Some(&t_first), Some(&y_first)) = (t.first(), y.first()) else {
         return out;
     };
@@ -387,7 +390,7 @@ pub fn sample_series(s: &Series, grid: &[Seconds], ts: Seconds, how: Interpolati
     out.resize(before, y_first);
     let mut i = 0usize; // t[i] <= g + tol
     let last = n - 1;
-    for &g in &grid[before..] {
+    for &g in grid.get(before..).unwrap_or_default() {
         let gt = g + tol;
         while i < last && t[i + 1] <= gt {
             i += 1;
