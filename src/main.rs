@@ -8,6 +8,9 @@ use clap::Parser;
 mod cli;
 mod cmd;
 
+#[global_allocator]
+static ALLOCATOR: cmd::memory::HugePages = cmd::memory::HugePages;
+
 fn main() -> ExitCode {
     cmd::memory::configure();
     let args = match cli::Cli::try_parse() {
