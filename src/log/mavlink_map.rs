@@ -320,19 +320,35 @@ fn names_autopilot(b: &Beat) -> bool {
         && b.mav_type != apm::MavType::MAV_TYPE_GCS
 }
 
+/// `x.floor() as i64` without the library call (the same for every `x`, NaN and the
+/// infinities included: the cast saturates, and truncation is one above the floor exactly when
+/// it is above `x`).
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
+}
+
 /// One component's clock: the largest own time seen (reboot detection) and, per 1-s bin of
 /// record time, the smallest `record − own` offset. The current bin is kept aside and folded
 /// into the map when the bin changes, so most messages touch no map.
 struct CompClock {
     compid: u8,
     max_own: f64,
+    /// The smallest own time seen (whether a later part of the log, read apart, would have
+    /// found a reboot: [`System::can_join`]).
+    min_own: f64,
     bins: BTreeMap<i64, f64>,
     cur: Option<(i64, f64)>,
 }
 
 impl CompClock {
     fn add(&mut self, recv_s: f64, own_s: f64) {
-        let k = recv_s.floor() as i64;
+        let k = floor_i64(recv_s);
         let off = recv_s - own_s;
         match &mut self.cur {
             Some((ck, m)) if *ck == k => *m = m.min(off),
@@ -404,6 +420,7 @@ impl System {
                 self.comps.push(CompClock {
                     compid,
                     max_own: own,
+                    min_own: own,
                     bins: BTreeMap::new(),
                     cur: None,
                 });
@@ -416,6 +433,7 @@ impl System {
                 return false;
             }
             c.max_own = c.max_own.max(own);
+            c.min_own = c.min_own.min(own);
             c.add(recv_s, own);
         }
         true
@@ -457,6 +475,100 @@ impl System {
             _ => {}
         }
     }
+}
+
+impl System {
+    /// True when one pass over this system's messages and then `later`'s would give what
+    /// [`System::join`] gives: neither part froze, no later own time steps back more than
+    /// [`REBOOT_STEP_S`] below an earlier one of its component, both parts' clock references
+    /// agree, and the rows fit the `u32` row numbers.
+    fn can_join(&self, later: &System) -> bool {
+        let no_reboot = later.comps.iter().all(|b| {
+            self.comps
+                .iter()
+                .find(|a| a.compid == b.compid)
+                .is_none_or(|a| b.min_own >= a.max_own - REBOOT_STEP_S)
+        });
+        let refs_agree = match (self.ref_comp, later.ref_comp) {
+            (Some(a), Some(b)) => a == b,
+            _ => true,
+        };
+        let rows_fit = self
+            .groups
+            .iter()
+            .zip(&later.groups)
+            .all(|(a, b)| a.t.len() + b.t.len() <= u32::MAX as usize);
+        self.frozen_at.is_none()
+            && later.frozen_at.is_none()
+            && no_reboot
+            && refs_agree
+            && rows_fit
+            && self.groups.len() == later.groups.len()
+            && self.slots.len() == later.slots.len()
+    }
+
+    /// Appends a later part's messages (see [`System::can_join`]): the state one pass over
+    /// both would have left. A message the later part stamped as pending because it had not
+    /// yet seen the autopilot's heartbeat resolves, at the end, to what one pass stamped it
+    /// with on reading (its own time when it came from the reference component).
+    fn join(&mut self, later: System) {
+        self.messages += later.messages;
+        for (i, (slot, b)) in self.slots.iter_mut().zip(later.slots).enumerate() {
+            let rows = self.groups.get(group_of(i)).map_or(0, |g| g.t.len());
+            join_slot(slot, b, rows);
+        }
+        for (a, b) in self.groups.iter_mut().zip(later.groups) {
+            let base = u32::try_from(a.t.len()).unwrap_or(u32::MAX);
+            a.pending.extend(b.pending.into_iter().map(|p| Pending {
+                pos: p.pos.saturating_add(base),
+                ..p
+            }));
+            a.t.extend_from_slice(&b.t);
+        }
+        self.ref_comp = self.ref_comp.or(later.ref_comp);
+        self.beats.extend(later.beats);
+        for mut b in later.comps {
+            b.flush();
+            match self.comps.iter_mut().find(|a| a.compid == b.compid) {
+                Some(a) => {
+                    a.flush();
+                    a.max_own = a.max_own.max(b.max_own);
+                    a.min_own = a.min_own.min(b.min_own);
+                    for (k, v) in b.bins {
+                        let e = a.bins.entry(k).or_insert(f64::INFINITY);
+                        *e = e.min(v);
+                    }
+                }
+                None => self.comps.push(b),
+            }
+        }
+        self.params.extend(later.params);
+        self.sw_major = later.sw_major.or(self.sw_major);
+        self.ext_states.extend(later.ext_states);
+    }
+}
+
+/// Appends a later part's slot to `a`, whose group held `rows` rows: the row numbers one pass
+/// would have kept (none while every row so far has a value).
+fn join_slot(a: &mut Slot, b: Slot, rows: usize) {
+    if b.y.is_empty() {
+        return;
+    }
+    let contiguous = a.rows.is_none() && b.rows.is_none() && a.y.len() == rows;
+    if !contiguous {
+        let base = u32::try_from(rows).unwrap_or(u32::MAX);
+        let n = u32::try_from(a.y.len()).unwrap_or(u32::MAX);
+        let mut r = a.rows.take().unwrap_or_else(|| (0..n).collect());
+        match b.rows {
+            Some(br) => r.extend(br.iter().map(|&x| x.saturating_add(base))),
+            None => {
+                let m = u32::try_from(b.y.len()).unwrap_or(u32::MAX);
+                r.extend((0..m).map(|x| x.saturating_add(base)));
+            }
+        }
+        a.rows = Some(r);
+    }
+    a.y.extend_from_slice(&b.y);
 }
 
 /// A system seen in the log, for `--sysid` choices and messages.
@@ -546,12 +658,192 @@ fn offset_near(bins: &BTreeMap<i64, f64>, recv_s: f64) -> Option<f64> {
 /// the vehicle and builds its canonical channels.
 pub struct MavlinkMapper {
     only: Option<u8>,
-    systems: BTreeMap<u8, System>,
+    /// Indexed by system id.
+    systems: Vec<Option<System>>,
 }
 
 fn finite(v: f32) -> Option<f64> {
     let v = f64::from(v);
     v.is_finite().then_some(v)
+}
+
+/// The fields the mapping reads of one message: the messages that feed source slots, field by
+/// field, and every other wanted message as the `mavlink` crate decoded it. A reader fills it
+/// from a decoded message ([`Fields::of`]) or straight from a frame's payload
+/// ([`Fields::from_payload`]); both give the same fields for the same payload.
+#[derive(Clone, Copy, Debug)]
+pub enum Fields<'a> {
+    /// `ATTITUDE` (30).
+    Attitude {
+        /// `time_boot_ms`.
+        time_boot_ms: u32,
+        /// `roll`, `pitch`, `yaw`, rad.
+        angles: [f32; 3],
+        /// `rollspeed`, `pitchspeed`, `yawspeed`, rad/s.
+        rates: [f32; 3],
+    },
+    /// `ATTITUDE_TARGET` (83).
+    AttitudeTarget {
+        /// `time_boot_ms`.
+        time_boot_ms: u32,
+        /// `q` (w, x, y, z).
+        q: [f32; 4],
+        /// `body_roll_rate`, `body_pitch_rate`, `body_yaw_rate`, rad/s.
+        rates: [f32; 3],
+        /// `type_mask`.
+        type_mask: u8,
+    },
+    /// `ACTUATOR_CONTROL_TARGET` (140).
+    ActuatorControlTarget {
+        /// `time_usec`.
+        time_usec: u64,
+        /// `controls[0..3]`.
+        controls: [f32; 3],
+        /// `group_mlx`.
+        group_mlx: u8,
+    },
+    /// `PID_TUNING` (194).
+    PidTuning {
+        /// `axis`.
+        axis: apm::PidTuningAxis,
+        /// `desired`, `achieved`.
+        desired_achieved: [f32; 2],
+        /// `FF`, `P`, `I`, `D`.
+        terms: [f32; 4],
+    },
+    /// `HIGHRES_IMU` (105).
+    HighresImu {
+        /// `time_usec`.
+        time_usec: u64,
+        /// `xgyro`, `ygyro`, `zgyro`, rad/s.
+        gyro: [f32; 3],
+    },
+    /// `NAMED_VALUE_FLOAT` (251).
+    NamedValueFloat {
+        /// `time_boot_ms`.
+        time_boot_ms: u32,
+        /// `value`.
+        value: f32,
+        /// `name`, as sent.
+        name: [u8; 10],
+    },
+    /// Any other message (heartbeats, parameters, states, versions), as the crate decoded it.
+    Other(&'a MavMessage),
+}
+
+/// `N` bytes of a payload from `offset`, the bytes past its end read as zeros: MAVLink 2 senders
+/// trim a payload's trailing zero bytes, and a receiver puts them back.
+#[inline]
+fn bytes_at<const N: usize>(payload: &[u8], offset: usize) -> [u8; N] {
+    let mut out = [0u8; N];
+    if let Some(b) = payload.get(offset..offset + N) {
+        out.copy_from_slice(b);
+    } else {
+        for (o, b) in out.iter_mut().zip(payload.iter().skip(offset)) {
+            *o = *b;
+        }
+    }
+    out
+}
+
+#[inline]
+fn f32_at(payload: &[u8], offset: usize) -> f32 {
+    f32::from_le_bytes(bytes_at(payload, offset))
+}
+
+#[inline]
+fn f32s_at<const N: usize>(payload: &[u8], offset: usize) -> [f32; N] {
+    std::array::from_fn(|i| f32_at(payload, offset + 4 * i))
+}
+
+#[inline]
+fn u8_at(payload: &[u8], offset: usize) -> u8 {
+    payload.get(offset).copied().unwrap_or(0)
+}
+
+impl<'a> Fields<'a> {
+    /// The fields of a decoded message.
+    pub fn of(msg: &'a MavMessage) -> Fields<'a> {
+        match msg {
+            MavMessage::ATTITUDE(a) => Fields::Attitude {
+                time_boot_ms: a.time_boot_ms,
+                angles: [a.roll, a.pitch, a.yaw],
+                rates: [a.rollspeed, a.pitchspeed, a.yawspeed],
+            },
+            MavMessage::ATTITUDE_TARGET(a) => Fields::AttitudeTarget {
+                time_boot_ms: a.time_boot_ms,
+                q: a.q,
+                rates: [a.body_roll_rate, a.body_pitch_rate, a.body_yaw_rate],
+                type_mask: a.type_mask.bits(),
+            },
+            MavMessage::ACTUATOR_CONTROL_TARGET(a) => Fields::ActuatorControlTarget {
+                time_usec: a.time_usec,
+                controls: [a.controls[0], a.controls[1], a.controls[2]],
+                group_mlx: a.group_mlx,
+            },
+            MavMessage::PID_TUNING(p) => Fields::PidTuning {
+                axis: p.axis,
+                desired_achieved: [p.desired, p.achieved],
+                terms: [p.FF, p.P, p.I, p.D],
+            },
+            MavMessage::HIGHRES_IMU(m) => Fields::HighresImu {
+                time_usec: m.time_usec,
+                gyro: [m.xgyro, m.ygyro, m.zgyro],
+            },
+            MavMessage::NAMED_VALUE_FLOAT(n) => Fields::NamedValueFloat {
+                time_boot_ms: n.time_boot_ms,
+                value: n.value,
+                name: *n.name,
+            },
+            other => Fields::Other(other),
+        }
+    }
+
+    /// The fields of a message that feeds source slots, read from its payload (as sent, MAVLink 1
+    /// or 2) at the offsets of the MAVLink definition (fields in wire order: sorted by size,
+    /// largest first); None for every other id, and for a `PID_TUNING` whose axis is not one of
+    /// the dialect's (the crate refuses it too). Bytes past the payload's end are zeros.
+    #[inline]
+    pub fn from_payload(msgid: u32, p: &[u8]) -> Option<Fields<'static>> {
+        let u32_at = |o: usize| u32::from_le_bytes(bytes_at(p, o));
+        let u64_at = |o: usize| u64::from_le_bytes(bytes_at(p, o));
+        Some(match msgid {
+            30 => Fields::Attitude {
+                time_boot_ms: u32_at(0),
+                angles: f32s_at(p, 4),
+                rates: f32s_at(p, 16),
+            },
+            83 => Fields::AttitudeTarget {
+                time_boot_ms: u32_at(0),
+                q: f32s_at(p, 4),
+                rates: f32s_at(p, 20),
+                type_mask: u8_at(p, 36),
+            },
+            140 => Fields::ActuatorControlTarget {
+                time_usec: u64_at(0),
+                controls: f32s_at(p, 8),
+                group_mlx: u8_at(p, 40),
+            },
+            194 => {
+                use num_traits::FromPrimitive;
+                Fields::PidTuning {
+                    axis: apm::PidTuningAxis::from_u8(u8_at(p, 24))?,
+                    desired_achieved: f32s_at(p, 0),
+                    terms: f32s_at(p, 8),
+                }
+            }
+            105 => Fields::HighresImu {
+                time_usec: u64_at(0),
+                gyro: f32s_at(p, 20),
+            },
+            251 => Fields::NamedValueFloat {
+                time_boot_ms: u32_at(0),
+                value: f32_at(p, 4),
+                name: bytes_at(p, 8),
+            },
+            _ => return None,
+        })
+    }
 }
 
 /// When and from where one message came: what its samples are stamped with.
@@ -613,25 +905,31 @@ impl<'a> Row<'a> {
 
 /// The samples of the messages that feed source slots (attitude, targets, actuators, PIDs,
 /// gyro, named values), one row of the message's group each.
-fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &MavMessage) {
-    match msg {
-        MavMessage::ATTITUDE(a) => {
+fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &Fields<'_>) {
+    match *msg {
+        Fields::Attitude { angles, rates, .. } => {
             let Some(mut r) = Row::open(groups, slots, Msg::Att as usize, stamp) else {
                 return;
             };
-            r.put(S_ATT_ROLL, finite(a.roll));
-            r.put(S_ATT_PITCH, finite(a.pitch));
-            r.put(S_ATT_P, finite(a.rollspeed));
-            r.put(S_ATT_Q, finite(a.pitchspeed));
-            r.put(S_ATT_YAW, finite(a.yaw).map(crate::signals::wrap_pi));
-            r.put(S_ATT_R, finite(a.yawspeed));
+            let [roll, pitch, yaw] = angles;
+            let [p, q, yr] = rates;
+            r.put(S_ATT_ROLL, finite(roll));
+            r.put(S_ATT_PITCH, finite(pitch));
+            r.put(S_ATT_P, finite(p));
+            r.put(S_ATT_Q, finite(q));
+            r.put(S_ATT_YAW, finite(yaw).map(crate::signals::wrap_pi));
+            r.put(S_ATT_R, finite(yr));
         }
-        MavMessage::ATTITUDE_TARGET(a) => {
+        Fields::AttitudeTarget {
+            q,
+            rates,
+            type_mask: mask,
+            ..
+        } => {
             let Some(mut r) = Row::open(groups, slots, Msg::Tgt as usize, stamp) else {
                 return;
             };
-            let mask = a.type_mask.bits();
-            let q = a.q.map(f64::from);
+            let q = q.map(f64::from);
             let norm2: f64 = q.iter().map(|v| v * v).sum();
             if mask & 0x80 == 0 && norm2.is_finite() && norm2 > 0.25 {
                 let (roll, pitch) = super::px4::quat_to_roll_pitch(q);
@@ -639,28 +937,37 @@ fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &M
                 r.put(S_TGT_PITCH, Some(pitch));
                 r.put(S_TGT_YAW, Some(super::px4::quat_to_yaw(q)));
             }
+            let [p, qr, yr] = rates;
             if mask & 0x01 == 0 {
-                r.put(S_TGT_P, finite(a.body_roll_rate));
+                r.put(S_TGT_P, finite(p));
             }
             if mask & 0x02 == 0 {
-                r.put(S_TGT_Q, finite(a.body_pitch_rate));
+                r.put(S_TGT_Q, finite(qr));
             }
             if mask & 0x04 == 0 {
-                r.put(S_TGT_R, finite(a.body_yaw_rate));
+                r.put(S_TGT_R, finite(yr));
             }
         }
-        MavMessage::ACTUATOR_CONTROL_TARGET(a) if a.group_mlx == 0 => {
+        Fields::ActuatorControlTarget {
+            controls: [c0, c1, c2],
+            group_mlx: 0,
+            ..
+        } => {
             let Some(mut r) = Row::open(groups, slots, Msg::Act as usize, stamp) else {
                 return;
             };
-            r.put(S_ACT_ROLL, finite(a.controls[0]));
-            r.put(S_ACT_PITCH, finite(a.controls[1]));
-            r.put(S_ACT_YAW, finite(a.controls[2]));
+            r.put(S_ACT_ROLL, finite(c0));
+            r.put(S_ACT_PITCH, finite(c1));
+            r.put(S_ACT_YAW, finite(c2));
         }
-        MavMessage::PID_TUNING(p) => {
-            let out = f64::from(p.FF) + f64::from(p.P) + f64::from(p.I) + f64::from(p.D);
+        Fields::PidTuning {
+            axis,
+            desired_achieved: [desired, achieved],
+            terms: [ff, p, i, d],
+        } => {
+            let out = f64::from(ff) + f64::from(p) + f64::from(i) + f64::from(d);
             let out = out.is_finite().then_some(out);
-            let (g, des, ach, o) = match p.axis {
+            let (g, des, ach, o) = match axis {
                 apm::PidTuningAxis::PID_TUNING_ROLL => {
                     (Msg::PidR as usize, S_PID_R_DES, S_PID_R_ACH, S_PID_R_OUT)
                 }
@@ -675,23 +982,25 @@ fn put_channels(groups: &mut [Group], slots: &mut [Slot], stamp: &Stamp, msg: &M
             let Some(mut r) = Row::open(groups, slots, g, stamp) else {
                 return;
             };
-            r.put(des, finite(p.desired));
-            r.put(ach, finite(p.achieved));
+            r.put(des, finite(desired));
+            r.put(ach, finite(achieved));
             r.put(o, out);
         }
-        MavMessage::HIGHRES_IMU(m) => {
+        Fields::HighresImu {
+            gyro: [x, y, z], ..
+        } => {
             let Some(mut r) = Row::open(groups, slots, Msg::Imu as usize, stamp) else {
                 return;
             };
-            r.put(S_IMU_X, finite(m.xgyro));
-            r.put(S_IMU_Y, finite(m.ygyro));
-            r.put(S_IMU_Z, finite(m.zgyro));
+            r.put(S_IMU_X, finite(x));
+            r.put(S_IMU_Y, finite(y));
+            r.put(S_IMU_Z, finite(z));
         }
-        MavMessage::NAMED_VALUE_FLOAT(n) => {
-            let Some(c) = channel_of_named_bytes(&*n.name) else {
+        Fields::NamedValueFloat { value, name, .. } => {
+            let Some(c) = channel_of_named_bytes(&name) else {
                 return;
             };
-            let (slot, v) = (S_NAMED + c.index(), finite(n.value));
+            let (slot, v) = (S_NAMED + c.index(), finite(value));
             if let (Some(_), Some(mut r)) = (v, Row::open(groups, slots, group_of(slot), stamp)) {
                 r.put(slot, v);
             }
@@ -706,23 +1015,31 @@ impl MavlinkMapper {
     pub fn new(only: Option<u8>) -> MavlinkMapper {
         MavlinkMapper {
             only,
-            systems: BTreeMap::new(),
+            systems: (0..=u8::MAX).map(|_| None).collect(),
         }
     }
 
     /// Takes one message. `recv_s` is the record time in seconds (tlog header, MCAP
     /// log_time); the message's own time field is used where it has one (module doc).
     pub fn push(&mut self, sysid: u8, compid: u8, msg: &MavMessage, recv_s: f64) {
+        self.push_fields(sysid, compid, &Fields::of(msg), recv_s);
+    }
+
+    /// [`MavlinkMapper::push`] of a message's fields.
+    pub fn push_fields(&mut self, sysid: u8, compid: u8, msg: &Fields<'_>, recv_s: f64) {
         if !recv_s.is_finite() {
             return;
         }
-        let is_beat = matches!(msg, MavMessage::HEARTBEAT(_));
+        let is_beat = matches!(msg, Fields::Other(MavMessage::HEARTBEAT(_)));
         if let Some(only) = self.only {
             if sysid != only && !is_beat {
                 return;
             }
         }
-        let sys = self.systems.entry(sysid).or_insert_with(System::with_slots);
+        let Some(entry) = self.systems.get_mut(usize::from(sysid)) else {
+            return;
+        };
+        let sys = entry.get_or_insert_with(System::with_slots);
         if let Some((t, _)) = sys.frozen_at {
             if recv_s >= t {
                 return;
@@ -747,14 +1064,50 @@ impl MavlinkMapper {
             compid,
         };
         put_channels(&mut sys.groups, &mut sys.slots, &stamp, msg);
-        sys.note(compid, recv_s, msg);
+        if let Fields::Other(m) = msg {
+            sys.note(compid, recv_s, m);
+        }
+    }
+
+    /// The mapper one pass over this mapper's messages and then `later`'s would have left, for
+    /// a log read in two parts side by side; None when that cannot be told from the two parts
+    /// (a reboot in either part or across the join, two autopilot components as the clock
+    /// reference; the caller then reads the log in one pass).
+    pub fn join(mut self, later: MavlinkMapper) -> Option<MavlinkMapper> {
+        if self.only != later.only {
+            return None;
+        }
+        let ok = self
+            .systems
+            .iter()
+            .zip(&later.systems)
+            .all(|(a, b)| match (a, b) {
+                (Some(a), Some(b)) => a.can_join(b),
+                _ => true,
+            });
+        if !ok {
+            return None;
+        }
+        for (a, b) in self.systems.iter_mut().zip(later.systems) {
+            match (a.as_mut(), b) {
+                (Some(a), Some(b)) => a.join(b),
+                (None, Some(b)) => *a = Some(b),
+                (_, None) => {}
+            }
+        }
+        Some(self)
+    }
+
+    fn system(&self, sysid: u8) -> Option<&System> {
+        self.systems.get(usize::from(sysid))?.as_ref()
     }
 
     /// The systems seen so far.
     pub fn systems(&self) -> Vec<SystemSummary> {
-        self.systems
-            .iter()
-            .map(|(&sysid, s)| {
+        (0..=u8::MAX)
+            .zip(&self.systems)
+            .filter_map(|(sysid, s)| s.as_ref().map(|s| (sysid, s)))
+            .map(|(sysid, s)| {
                 let beat = s.autopilot_beat();
                 SystemSummary {
                     sysid,
@@ -780,8 +1133,7 @@ impl MavlinkMapper {
         let chosen = match sysid.or(self.only) {
             Some(id) => {
                 let found = self
-                    .systems
-                    .get(&id)
+                    .system(id)
                     .is_some_and(|s| s.messages > 0 && (s.has_data() || !s.beats.is_empty()));
                 if !found {
                     return Err(format!(
@@ -799,8 +1151,7 @@ impl MavlinkMapper {
                     cands = summaries
                         .iter()
                         .filter(|s| {
-                            !s.ground_station
-                                && self.systems.get(&s.sysid).is_some_and(System::has_data)
+                            !s.ground_station && self.system(s.sysid).is_some_and(System::has_data)
                         })
                         .collect();
                 }
@@ -826,7 +1177,11 @@ impl MavlinkMapper {
                 }
             }
         };
-        let Some(sys) = self.systems.remove(&chosen) else {
+        let Some(sys) = self
+            .systems
+            .get_mut(usize::from(chosen))
+            .and_then(Option::take)
+        else {
             return Err(format!("system id {chosen} vanished from the mapper"));
         };
         Ok(build_vehicle(chosen, sys, notes))
@@ -900,15 +1255,16 @@ pub fn vehicle_class_of_code(code: u8) -> VehicleClass {
     apm::MavType::from_u8(code).map_or(VehicleClass::Unknown, vehicle_class)
 }
 
-fn own_time(msg: &MavMessage) -> Option<f64> {
+fn own_time(msg: &Fields<'_>) -> Option<f64> {
     let usec = |t: u64| (t < UNIX_TIME_THRESHOLD_US).then(|| t as f64 / 1e6);
-    match msg {
-        MavMessage::ATTITUDE(m) => Some(f64::from(m.time_boot_ms) / 1e3),
-        MavMessage::ATTITUDE_TARGET(m) => Some(f64::from(m.time_boot_ms) / 1e3),
-        MavMessage::NAMED_VALUE_FLOAT(m) => Some(f64::from(m.time_boot_ms) / 1e3),
-        MavMessage::SYSTEM_TIME(m) => Some(f64::from(m.time_boot_ms) / 1e3),
-        MavMessage::ACTUATOR_CONTROL_TARGET(m) => usec(m.time_usec),
-        MavMessage::HIGHRES_IMU(m) => usec(m.time_usec),
+    match *msg {
+        Fields::Attitude { time_boot_ms, .. }
+        | Fields::AttitudeTarget { time_boot_ms, .. }
+        | Fields::NamedValueFloat { time_boot_ms, .. } => Some(f64::from(time_boot_ms) / 1e3),
+        Fields::Other(MavMessage::SYSTEM_TIME(m)) => Some(f64::from(m.time_boot_ms) / 1e3),
+        Fields::ActuatorControlTarget { time_usec, .. } | Fields::HighresImu { time_usec, .. } => {
+            usec(time_usec)
+        }
         _ => None,
     }
 }

@@ -610,6 +610,34 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
 /// # Errors
 /// As [`read`], without the I/O error.
 pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
+    let split = (crate::parallel::threads() > 1 && bytes.len() >= CHECKED_MIN_BYTES)
+        .then_some(bytes.len() / 2);
+    read_split(bytes, path, opts, split).map(|(log, _)| log)
+}
+
+/// [`read_bytes`] in two parts side by side, the second from a record found at or after byte
+/// `split_at` (one pass when it is None, or when the parts cannot be joined); the result is the
+/// one-pass read's, whatever `split_at`, with the byte the second part started at (None: one
+/// pass read it all). For tests and benchmarks.
+///
+/// # Errors
+/// As [`read_bytes`].
+#[doc(hidden)]
+pub fn read_bytes_split(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+    split_at: Option<usize>,
+) -> Result<(LogData, Option<usize>), LogError> {
+    read_split(bytes, path, opts, split_at)
+}
+
+fn read_split(
+    bytes: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+    split_at: Option<usize>,
+) -> Result<(LogData, Option<usize>), LogError> {
     let corrupt = |offset: usize, message: String| LogError::Corrupt {
         path: path.to_path_buf(),
         format: "tlog",
@@ -619,8 +647,148 @@ pub fn read_bytes(bytes: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogDa
     if bytes.is_empty() {
         return Err(corrupt(0, "the file is empty".into()));
     }
-    let (taken, stats) = take_checked(bytes, opts).unwrap_or_else(|| take_one_thread(bytes, opts));
-    log_data(bytes, path, opts, taken, &stats)
+    let mut second = None;
+    let split = split_at.map_or(Split::NotSplit, |from| take_split(bytes, from, opts));
+    let (taken, stats) = match split {
+        Split::Read(taken, stats, at) => {
+            second = Some(at);
+            (taken, stats)
+        }
+        Split::Clean => {
+            let mut frames = FrameReader::trusting(bytes);
+            let taken = take_frames(&mut frames, opts, None);
+            (taken, frames.stats().clone())
+        }
+        Split::Unclean => take_one_thread(bytes, opts),
+        Split::NotSplit => {
+            take_checked(bytes, opts).unwrap_or_else(|| take_one_thread(bytes, opts))
+        }
+    };
+    Ok((log_data(bytes, path, opts, taken, &stats)?, second))
+}
+
+/// What reading a file in two parts side by side gave.
+enum Split {
+    /// The frames taken, as one pass gives them, and where the second part started.
+    Read(Taken, FrameStats, usize),
+    /// Both parts are unbroken chains of valid frames, one after the other, but the mappers'
+    /// parts could not be joined: one pass without the CRCs gives the frames of a checked one.
+    Clean,
+    /// A part holds a bad CRC, skipped bytes or a cut record (or its thread failed): the file
+    /// is read again in one checked pass.
+    Unclean,
+    /// Not split (one thread, a small file, no frame found near the middle).
+    NotSplit,
+}
+
+/// Bytes past the middle searched for the frame the second part starts at.
+const SPLIT_SEARCH: usize = 1 << 20;
+/// Frames in an unbroken chain that make a found frame the second part's start.
+const SPLIT_CHAIN: usize = 4;
+
+/// The offset of a record at or after `from` (within [`SPLIT_SEARCH`] bytes) that starts a
+/// chain of [`SPLIT_CHAIN`] valid frames, each right after the one before. Whether it is where
+/// one pass finds a record is known only when the first part's frames end exactly there.
+fn split_point(bytes: &[u8], mid: usize) -> Option<usize> {
+    let end = bytes.len().min(mid.saturating_add(SPLIT_SEARCH));
+    let mut r = FrameReader {
+        pos: mid,
+        in_sync: false,
+        ..FrameReader::new(bytes.get(..end)?)
+    };
+    let first = r.next()?;
+    let bad = r.stats.bad_crc;
+    let mut next = first.offset + first.record_len;
+    for _ in 1..SPLIT_CHAIN {
+        let f = r.next()?;
+        if f.offset != next || r.stats.bad_crc != bad {
+            return None;
+        }
+        next = f.offset + f.record_len;
+    }
+    Some(first.offset)
+}
+
+/// The frames of the file's two parts taken side by side, each on its own thread with every
+/// CRC checked, the second from a record found at or after `from` ([`split_point`]); the result
+/// is the one pass's when the first part's frames end exactly where the second's begin, both
+/// are unbroken chains and the two mappers join ([`MavlinkMapper::join`]).
+fn take_split(bytes: &[u8], from: usize, opts: &ReadOptions) -> Split {
+    let Some((at, head)) = split_point(bytes, from).and_then(|at| Some((at, bytes.get(..at)?)))
+    else {
+        return Split::NotSplit;
+    };
+    take_split_at(bytes, head, at, opts)
+}
+
+/// [`take_split`] with the second part from `at` (`head` = the bytes before it).
+fn take_split_at(bytes: &[u8], head: &[u8], at: usize, opts: &ReadOptions) -> Split {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let failed = AtomicBool::new(false);
+    let tail_opts = ReadOptions {
+        progress: None,
+        ..opts.clone()
+    };
+    let (first, second) = std::thread::scope(|sc| {
+        let tail = sc.spawn(|| {
+            let mut r = FrameReader {
+                pos: at,
+                ..FrameReader::new(bytes)
+            };
+            let taken = take_frames(&mut r, &tail_opts, Some(&failed));
+            if !r.clean() {
+                failed.store(true, Ordering::Relaxed);
+            }
+            (taken, r.clean(), r.stats)
+        });
+        let mut r = FrameReader::new(head);
+        let taken = take_frames(&mut r, opts, Some(&failed));
+        if !r.clean() {
+            failed.store(true, Ordering::Relaxed);
+        }
+        ((taken, r.clean(), r.stats), tail.join().ok())
+    });
+    let (Some((b, true, sb)), (a, true, sa)) = (second, first) else {
+        return Split::Unclean;
+    };
+    match join_taken(a, b) {
+        Some(taken) => {
+            let stats = FrameStats {
+                frames: sa.frames + sb.frames,
+                unknown_id_frames: sa.unknown_id_frames + sb.unknown_id_frames,
+                signed_frames: sa.signed_frames + sb.signed_frames,
+                unsupported_flags: sa.unsupported_flags + sb.unsupported_flags,
+                ..sa
+            };
+            Split::Read(taken, stats, at)
+        }
+        None => Split::Clean,
+    }
+}
+
+/// What one pass over the frames of `a` and then those of `b` would have taken; None when the
+/// mappers cannot be joined.
+fn join_taken(a: Taken, b: Taken) -> Option<Taken> {
+    let mapper = a.mapper.join(b.mapper)?;
+    let mut counts: BTreeMap<u32, Count> = a.counts.into_iter().collect();
+    for (id, c) in b.counts {
+        counts
+            .entry(id)
+            .and_modify(|x| {
+                x.n += c.n;
+                x.last_us = c.last_us;
+            })
+            .or_insert(c);
+    }
+    let mut undecodable = a.undecodable;
+    for (name, n) in b.undecodable {
+        *undecodable.entry(name).or_insert(0) += n;
+    }
+    Some(Taken {
+        counts: counts.into_iter().collect(),
+        mapper,
+        undecodable,
+    })
 }
 
 /// Every frame taken on this thread, each CRC checked.
@@ -758,9 +926,15 @@ fn take_frames(
             && f.incompat_flags & !INCOMPAT_SIGNED == 0
             && (f.msgid == 0 || opts.sysid.is_none_or(|s| s == f.sysid));
         if let (true, Some(name)) = (wanted, f.name) {
-            match MavMessage::parse(f.version, f.msgid, f.payload) {
-                Ok(m) => mapper.push(f.sysid, f.compid, &m, f.time_us as f64 / 1e6),
-                Err(_) => *undecodable.entry(name).or_insert(0) += 1,
+            let t = f.time_us as f64 / 1e6;
+            // the frequent messages straight from their bytes, the rest through the crate
+            if let Some(fields) = mavlink_map::Fields::from_payload(f.msgid, f.payload) {
+                mapper.push_fields(f.sysid, f.compid, &fields, t);
+            } else {
+                match MavMessage::parse(f.version, f.msgid, f.payload) {
+                    Ok(m) => mapper.push(f.sysid, f.compid, &m, t),
+                    Err(_) => *undecodable.entry(name).or_insert(0) += 1,
+                }
             }
         }
     }
