@@ -23,7 +23,7 @@ use crate::vrft::{
     ControllerClass, CrossTerms, Initial, Instrument, Mode, ReferenceModel, ReferenceSpec,
     TuneOptions, TuneResult, Weight,
 };
-use crate::window::{select, InstrumentAdvice, Window};
+use crate::window::{select::select_for_tune, InstrumentAdvice, Window};
 
 /// A flight ready for tuning or evaluation.
 pub struct Loaded {
@@ -446,7 +446,7 @@ pub fn prepare_loaded(file: &Path, loaded: Loaded, a: &TuningRequest) -> anyhow:
     let (inner, outer, _) = reference_models(a)?;
     let s = &loaded.signals;
     // windows: --window, else the logged excitation, else markers, else broadband spans
-    let sel = select(s, &loaded.markers, &a.windows)?;
+    let sel = select_for_tune(s, &loaded.markers, &a.windows)?;
     let windows: Option<Vec<Window>> = (!sel.windows.is_empty()).then(|| sel.windows.clone());
     if windows.is_none() {
         let grounded = sel

@@ -153,17 +153,63 @@ pub fn select(
     markers: &[Marker],
     manual: &[String],
 ) -> Result<Selection, WindowError> {
-    let (broadband, mut rejected) = broadband::find(s, &BroadbandOptions::default());
+    select_with(s, markers, manual, true)
+}
+
+/// [`select`] for a tuning: the same windows, origin, instrument and warnings, but the
+/// broadband search (the dearest part on a long flight) runs only where its spans or refusals
+/// are read: no `--window` spans and no logged excitation, or windows that leave an axis
+/// unserved (whose refusal [`missing_axis`] names) or none at all. Otherwise
+/// [`Selection::broadband`] is empty and [`Selection::rejected`] holds only the spans refused
+/// for not flying.
+///
+/// # Errors
+/// As [`select`].
+pub fn select_for_tune(
+    s: &Signals,
+    markers: &[Marker],
+    manual: &[String],
+) -> Result<Selection, WindowError> {
+    select_with(s, markers, manual, false)
+}
+
+/// True when some axis is served by none of `windows`.
+fn leaves_an_axis(windows: &[Window]) -> bool {
+    Axis::BOTH
+        .into_iter()
+        .any(|a| !windows.iter().any(|w| w.serves(a)))
+}
+
+/// [`select`], with the broadband search always (`survey`) or only where it is read.
+fn select_with(
+    s: &Signals,
+    markers: &[Marker],
+    manual: &[String],
+    survey: bool,
+) -> Result<Selection, WindowError> {
     let logged = excitation_logged(s);
-    let (windows, origin) = if !manual.is_empty() {
+    let mut clipped = Vec::new();
+    let early = if !manual.is_empty() {
         let w = manual
             .iter()
             .map(|t| parse_manual(t, s))
             .collect::<Result<Vec<_>, _>>()?;
-        (w, Origin::Manual)
+        Some((w, Origin::Manual))
     } else if logged {
-        let w = clip_to_flight(s, excitation::find(s), "excitation", &mut rejected);
-        (w, Origin::Excitation)
+        let w = clip_to_flight(s, excitation::find(s), "excitation", &mut clipped);
+        Some((w, Origin::Excitation))
+    } else {
+        None
+    };
+    let searched = survey || early.as_ref().is_none_or(|(w, _)| leaves_an_axis(w));
+    let (broadband, mut rejected) = if searched {
+        broadband::find(s, &BroadbandOptions::default())
+    } else {
+        (Vec::new(), Vec::new())
+    };
+    rejected.extend(clipped);
+    let (windows, origin) = if let Some(early) = early {
+        early
     } else {
         let m = clip_to_flight(s, from_markers(s, markers), "marker", &mut rejected);
         if !m.is_empty() {
@@ -477,6 +523,50 @@ mod tests {
         let none = select(&Signals::zeros(3000, 0.004, 0.0), &[], &[]).unwrap();
         assert_eq!(none.origin, Origin::None);
         assert!(none.windows.is_empty() && none.instrument_warning.is_none());
+    }
+
+    /// The tune's selection skips the broadband search only where nothing reads it: with both
+    /// axes served by the logged excitation it agrees with [`select`] in all but the broadband
+    /// spans; with an axis unserved it is [`select`]'s whole.
+    #[test]
+    fn the_tunes_selection_is_selects_where_it_is_read() {
+        let n = 10_000;
+        let mut s = Signals::zeros(n, 0.004, 0.0);
+        for (k, c) in s.get_mut(Channel::PitchCmd).iter_mut().enumerate() {
+            if (3000..6000).contains(&k) {
+                *c = if (k / 14) % 3 == 0 { 0.15 } else { -0.15 };
+            }
+        }
+        s.get_mut(Channel::RollExc)[700..1500].fill(0.1);
+        let full = select(&s, &[], &[]).unwrap();
+        assert_eq!(full.broadband.len(), 1, "{:?}", full.broadband);
+        assert_eq!(select_for_tune(&s, &[], &[]).unwrap(), full);
+        s.get_mut(Channel::PitchExc)[3000..6000].fill(0.1);
+        let full = select(&s, &[], &[]).unwrap();
+        let tune = select_for_tune(&s, &[], &[]).unwrap();
+        assert_eq!(full.broadband.len(), 1);
+        assert!(tune.broadband.is_empty());
+        assert_eq!(
+            Selection {
+                broadband: Vec::new(),
+                ..full
+            },
+            tune
+        );
+        let pins = ["roll:1:2".to_string(), "pitch:13:20".to_string()];
+        let full = select(&s, &[], &pins).unwrap();
+        assert_eq!(full.origin, Origin::Manual);
+        assert_eq!(
+            Selection {
+                broadband: Vec::new(),
+                ..full.clone()
+            },
+            select_for_tune(&s, &[], &pins).unwrap()
+        );
+        assert_eq!(
+            select_for_tune(&s, &[], &pins[..1]).unwrap(),
+            select(&s, &[], &pins[..1]).unwrap()
+        );
     }
 
     #[test]
