@@ -81,3 +81,53 @@ fn shared_outer_fits_are_the_outer_fit_of_each_candidate() {
         assert_eq!(compared, 3 * grid.outer.len());
     }
 }
+
+/// Several virtual rate set-points in one pass over the shared columns (three: a pass of two
+/// and one of one in MIMO, one of three in SISO) give each set-point's fits of its own pass,
+/// bit for bit.
+#[test]
+fn set_points_fitted_together_are_each_fitted_alone() {
+    let s = flight();
+    for mode in [Mode::Mimo, Mode::Siso] {
+        let opts = TuneOptions {
+            mode,
+            ..TuneOptions::default()
+        };
+        let prepared = Prepared::new(&s, &opts).unwrap();
+        let parts: Vec<_> = Grid::default()
+            .outer
+            .iter()
+            .map(|o| ReferenceModel::second_order(o.0, o.1, o.2, s.ts).unwrap())
+            .map(|mo| prepared.outer_parts(&mo))
+            .collect();
+        let refs: Vec<_> = parts.iter().collect();
+        let ris: Vec<[Vec<f64>; 2]> = [(20.0, 0.7, 0), (50.0, 0.7, 1), (80.0, 1.0, 1)]
+            .iter()
+            .map(|spec| {
+                let mi = ReferenceModel::second_order(spec.0, spec.1, spec.2, s.ts).unwrap();
+                prepared
+                    .rate_setpoint(&prepared.inner_all(&mi).unwrap())
+                    .unwrap()
+            })
+            .collect();
+        let together = prepared.outer_with_many_on(&ris.iter().collect::<Vec<_>>(), &refs);
+        assert_eq!(together.len(), ris.len());
+        for (ri, got) in ris.iter().zip(together) {
+            let alone = prepared.outer_with_many(ri, &refs);
+            assert_eq!(got.len(), refs.len());
+            for (a, b) in alone.iter().zip(&got) {
+                let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+                assert_eq!(
+                    gains(a).map(f64::to_bits),
+                    gains(b).map(f64::to_bits),
+                    "{mode:?}"
+                );
+                assert_eq!(a.loops.len(), b.loops.len());
+                for (x, y) in a.loops.iter().zip(&b.loops) {
+                    assert_eq!(x.residual_rms.to_bits(), y.residual_rms.to_bits());
+                    assert_eq!((x.equations, x.condition), (y.equations, y.condition));
+                }
+            }
+        }
+    }
+}

@@ -460,6 +460,18 @@ pub trait Tuner: Sync {
             .map(|(_, mo, parts)| self.outer(ri, mo, parts))
             .collect()
     }
+    /// [`Tuner::outers`] on each of `ris` (`[set-point][model]`; by default one set-point at a
+    /// time).
+    fn outers_on(
+        &self,
+        ris: &[&Self::RateSetpoint],
+        models: &[OuterModel<Self>],
+    ) -> Vec<Vec<Result<Self::Outer, TuneError>>>
+    where
+        Self: Sized,
+    {
+        ris.iter().map(|ri| self.outers(ri, models)).collect()
+    }
     /// The outer loop left undefined, and why.
     fn undefined_outer(why: String) -> Self::Outer;
     /// Why the outer loop is undefined, when it is.
@@ -522,6 +534,14 @@ impl Tuner for Prepared<'_> {
         let parts: Vec<&OuterParts> = models.iter().map(|(_, _, p)| p).collect();
         self.outer_with_many(ri, &parts)
     }
+    fn outers_on(
+        &self,
+        ris: &[&[Vec<f64>; 2]],
+        models: &[OuterModel<Self>],
+    ) -> Vec<Vec<Result<OuterFit, TuneError>>> {
+        let parts: Vec<&OuterParts> = models.iter().map(|(_, _, p)| p).collect();
+        self.outer_with_many_on(ris, &parts)
+    }
     fn undefined_outer(why: String) -> OuterFit {
         OuterFit {
             p: Err(why),
@@ -569,59 +589,82 @@ pub fn candidates_with<T: Tuner>(
     outer: &[OuterModel<T>],
     cx: &Context<T::Lane>,
 ) -> Vec<Candidate<T::Lane>> {
-    crate::parallel::map_each(inner, |s| inner_candidates(t, *s, outer, cx))
+    let groups: Vec<&[Spec]> = inner.chunks(SPECS_PER_TASK).collect();
+    crate::parallel::map_each(&groups, |g| inner_candidates(t, g, outer, cx))
         .into_iter()
         .flatten()
         .collect()
 }
 
+/// Inner models taken together by one thread: their inner fits' outer fits share the passes
+/// over the outer models' columns ([`Tuner::outers_on`]).
+const SPECS_PER_TASK: usize = 2;
+
 /// An outer model of the grid with the parts of its outer blocks that every inner fit shares.
 pub type OuterModel<T> = (Spec, ReferenceModel, <T as Tuner>::Parts);
 
-/// The candidates of one inner model: the unconstrained fit and, where it has a negative
-/// diagonal gain, the constrained fit, each with every outer model.
+/// The candidates of the inner models `specs`, in their order: for each, the unconstrained fit
+/// and, where it has a negative diagonal gain, the constrained fit, each with every outer model.
 fn inner_candidates<T: Tuner>(
     t: &T,
-    spec: Spec,
+    specs: &[Spec],
     outer: &[OuterModel<T>],
     cx: &Context<T::Lane>,
 ) -> Vec<Candidate<T::Lane>> {
-    let Some(mi) = second_order(&spec, t.ts()) else {
-        return Vec::new();
-    };
-    let Ok((free, constrained)) = t.inner_fits(&mi) else {
-        return Vec::new();
-    };
-    let mut fits = vec![(free, false)];
-    if let Some(Ok(c)) = constrained {
-        fits.push((c, true));
+    let mut fits = Vec::new();
+    for spec in specs {
+        let Some(mi) = second_order(spec, t.ts()) else {
+            continue;
+        };
+        let Ok((free, constrained)) = t.inner_fits(&mi) else {
+            continue;
+        };
+        fits.push((*spec, free, false));
+        if let Some(Ok(c)) = constrained {
+            fits.push((*spec, c, true));
+        }
     }
+    let ris: Vec<Result<T::RateSetpoint, String>> =
+        fits.iter().map(|(_, f, _)| t.rate_setpoint(f)).collect();
+    let ok: Vec<&T::RateSetpoint> = ris.iter().filter_map(|r| r.as_ref().ok()).collect();
+    let mut fitted = t.outers_on(&ok, outer).into_iter();
+    // the set-points are done with: only whether each was made is read on
+    let made: Vec<Result<(), String>> = ris.into_iter().map(|r| r.map(|_| ())).collect();
     let mut out = Vec::new();
-    for (fit, constrained) in fits {
-        out.extend(outer_candidates(t, &fit, spec, constrained, outer, cx));
+    for ((spec, fit, constrained), ri) in fits.iter().zip(&made) {
+        let outers: Vec<Option<T::Outer>> = match ri {
+            Ok(_) => fitted
+                .next()
+                .unwrap_or_default()
+                .into_iter()
+                .map(Result::ok)
+                .collect(),
+            Err(why) => outer
+                .iter()
+                .map(|_| Some(T::undefined_outer(why.clone())))
+                .collect(),
+        };
+        out.extend(outer_candidates(
+            t,
+            fit,
+            (*spec, *constrained),
+            outer,
+            outers,
+            cx,
+        ));
     }
     out
 }
 
+/// The candidates of one inner fit with each outer model and its fit (None: none to judge).
 fn outer_candidates<T: Tuner>(
     t: &T,
     fit: &T::Inner,
-    spec: Spec,
-    constrained: bool,
+    (spec, constrained): (Spec, bool),
     outer_models: &[OuterModel<T>],
+    outers: Vec<Option<T::Outer>>,
     cx: &Context<T::Lane>,
 ) -> Vec<Candidate<T::Lane>> {
-    let outers: Vec<Option<T::Outer>> = match t.rate_setpoint(fit) {
-        Ok(ri) => t
-            .outers(&ri, outer_models)
-            .into_iter()
-            .map(Result::ok)
-            .collect(),
-        Err(why) => outer_models
-            .iter()
-            .map(|_| Some(T::undefined_outer(why.clone())))
-            .collect(),
-    };
     let mut out = Vec::new();
     for ((o, mo, _), outer) in outer_models.iter().zip(outers) {
         let Some(outer) = outer else {

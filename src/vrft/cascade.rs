@@ -1253,27 +1253,51 @@ impl<'a> Prepared<'a> {
         ri: &[Vec<f64>; 2],
         parts: &[&OuterParts],
     ) -> Vec<Result<OuterFit, TuneError>> {
+        self.outer_with_many_on(&[ri], parts)
+            .pop()
+            .unwrap_or_default()
+    }
+
+    /// [`Prepared::outer_with_many`] on each of the virtual rate set-points `ris`
+    /// (`[set-point][model]`), several set-points to a pass over the shared columns
+    /// ([`SharedOuter::fit_many_on`]); the same fits as one set-point at a time.
+    pub fn outer_with_many_on(
+        &self,
+        ris: &[&[Vec<f64>; 2]],
+        parts: &[&OuterParts],
+    ) -> Vec<Vec<Result<OuterFit, TuneError>>> {
         let shared: Option<Vec<&Vec<Result<SharedOuter, SolveError>>>> =
             parts.iter().map(|p| p.shared.as_ref()).collect();
         let Some(shared) = shared else {
-            return parts.iter().map(|p| self.outer_with(ri, p)).collect();
+            return ris
+                .iter()
+                .map(|ri| parts.iter().map(|p| self.outer_with(ri, p)).collect())
+                .collect();
         };
         let regressions = shared.first().map_or(0, |s| s.len());
-        // fits[j][r]: model j's fit of regression r
-        let mut fits: Vec<Vec<Result<Fit, SolveError>>> = vec![Vec::new(); shared.len()];
+        // fits[b][j][r]: set-point b's fit of model j's regression r
+        let mut fits: Vec<Vec<Vec<Result<Fit, SolveError>>>> =
+            vec![vec![Vec::new(); shared.len()]; ris.len()];
         for r in 0..regressions {
             let ok: Vec<&SharedOuter> = shared.iter().filter_map(|s| s[r].as_ref().ok()).collect();
-            let mut done = SharedOuter::fit_many(&ok, ri).into_iter();
-            for (j, s) in shared.iter().enumerate() {
-                let f = match &s[r] {
-                    Ok(_) => done.next().unwrap_or(Err(SolveError::NoEquations)),
-                    Err(e) => Err(e.clone()),
-                };
-                fits[j].push(f);
+            let done = SharedOuter::fit_many_on(&ok, ris);
+            for (fb, d) in fits.iter_mut().zip(done) {
+                let mut d = d.into_iter();
+                for (j, s) in shared.iter().enumerate() {
+                    let f = match &s[r] {
+                        Ok(_) => d.next().unwrap_or(Err(SolveError::NoEquations)),
+                        Err(e) => Err(e.clone()),
+                    };
+                    fb[j].push(f);
+                }
             }
         }
         fits.iter()
-            .map(|f| self.outer_from(&|r| f[r].clone(), &[]))
+            .map(|fb| {
+                fb.iter()
+                    .map(|f| self.outer_from(&|r| f[r].clone(), &[]))
+                    .collect()
+            })
             .collect()
     }
 

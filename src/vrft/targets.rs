@@ -136,8 +136,22 @@ impl SharedOuter {
         shared: &[&SharedOuter],
         ri: &[Vec<f64>; 2],
     ) -> Vec<Result<Fit, SolveError>> {
+        SharedOuter::fit_many_on(shared, &[ri])
+            .pop()
+            .unwrap_or_default()
+    }
+
+    /// [`SharedOuter::fit_many`] on each of the virtual rate set-points `ris` (`[set-point][model]`):
+    /// as many set-points in one pass as fill the four lanes of a group of recursions (two in
+    /// MIMO, four in SISO), so that each chunk of the shared columns, read from memory once, serves
+    /// all of them from the cache. Each set-point's sums are added chunk by chunk as in its own
+    /// pass, so the fits are those of one set-point at a time, bit for bit.
+    pub(super) fn fit_many_on(
+        shared: &[&SharedOuter],
+        ris: &[&[Vec<f64>; 2]],
+    ) -> Vec<Vec<Result<Fit, SolveError>>> {
         let Some(first) = shared.first() else {
-            return Vec::new();
+            return ris.iter().map(|_| Vec::new()).collect();
         };
         let same = |o: &&SharedOuter| {
             o.starts == first.starts
@@ -151,32 +165,49 @@ impl SharedOuter {
                     .all(|(x, y)| (x.first, x.count) == (y.first, y.count))
         };
         if !shared.iter().all(same) {
-            return shared
-                .iter()
-                .map(|o| SharedOuter::fit_many(&[o], ri).remove(0))
-                .collect();
+            let mut out: Vec<Vec<Result<Fit, SolveError>>> =
+                ris.iter().map(|_| Vec::new()).collect();
+            for o in shared {
+                for (fits, mut f) in out.iter_mut().zip(SharedOuter::fit_many_on(&[o], ris)) {
+                    fits.push(f.pop().unwrap_or(Err(SolveError::NoEquations)));
+                }
+            }
+            return out;
         }
         let m = first.lanes.len();
-        let mut sums: Vec<Sums> = shared.iter().map(|o| Sums::new(o)).collect();
+        let per = if m > 0 && 4 % m == 0 { 4 / m } else { 1 };
+        ris.chunks(per)
+            .flat_map(|group| SharedOuter::pass(shared, group))
+            .collect()
+    }
+
+    /// The fits of every model of `shared` (which share windows, lanes and order) on each of
+    /// `ris`, in one pass over each window.
+    fn pass(shared: &[&SharedOuter], ris: &[&[Vec<f64>; 2]]) -> Vec<Vec<Result<Fit, SolveError>>> {
+        let first = shared[0];
+        let m = first.lanes.len();
+        let mut sums: Vec<Vec<Sums>> = ris
+            .iter()
+            .map(|_| shared.iter().map(|o| Sums::new(o)).collect())
+            .collect();
         let models: Vec<&ReferenceModel> = shared.iter().map(|o| &o.model).collect();
         for (k, b) in first.blocks.iter().enumerate() {
             let (start, hi) = (first.starts[k], b.first + b.count);
-            let xs: Vec<&[f64]> = first
-                .lanes
+            let xs: Vec<&[f64]> = ris
                 .iter()
-                .map(|&l| &ri[l][start..start + hi])
+                .flat_map(|ri| first.lanes.iter().map(move |&l| &ri[l][start..start + hi]))
                 .collect();
             let mut each = |t0: usize, ys: &[&[f64]]| {
-                for ((o, sum), y) in shared.iter().zip(sums.iter_mut()).zip(ys.chunks(m)) {
-                    o.add_chunk(k, t0, y, sum);
+                for (j, (o, y)) in shared.iter().zip(ys.chunks(xs.len())).enumerate() {
+                    for (own, sum) in y.chunks(m).zip(sums.iter_mut()) {
+                        o.add_chunk(k, t0, own, &mut sum[j]);
+                    }
                 }
             };
             filtered(&models, first.order(), &xs, first.steady, &mut each);
         }
-        shared
-            .iter()
-            .zip(sums)
-            .map(|(o, sum)| o.solved(sum))
+        sums.into_iter()
+            .map(|s| shared.iter().zip(s).map(|(o, sum)| o.solved(sum)).collect())
             .collect()
     }
 
