@@ -8,7 +8,7 @@ use vrft::predict::Grid;
 use vrft::signals::Signals;
 use vrft::sim::{simulate, Experiment, Vehicle};
 use vrft::vrft::cascade::{Initial, Mode, OuterFit, Prepared};
-use vrft::vrft::{Gains, ReferenceModel, TuneOptions};
+use vrft::vrft::{ControllerClass, Gains, ReferenceModel, TuneOptions};
 
 fn flight() -> Signals {
     simulate(
@@ -88,9 +88,14 @@ fn shared_outer_fits_are_the_outer_fit_of_each_candidate() {
 #[test]
 fn set_points_fitted_together_are_each_fitted_alone() {
     let s = flight();
-    for mode in [Mode::Mimo, Mode::Siso] {
+    for (mode, controller) in [
+        (Mode::Mimo, ControllerClass::Px4),
+        (Mode::Siso, ControllerClass::Px4),
+        (Mode::Mimo, ControllerClass::Ardupilot),
+    ] {
         let opts = TuneOptions {
             mode,
+            controller,
             ..TuneOptions::default()
         };
         let prepared = Prepared::new(&s, &opts).unwrap();
@@ -110,6 +115,19 @@ fn set_points_fitted_together_are_each_fitted_alone() {
                     .unwrap()
             })
             .collect();
+        // the set-points two to a pass are those of one at a time
+        let fits: Vec<_> = [(20.0, 0.7, 0), (50.0, 0.7, 1), (80.0, 1.0, 1)]
+            .iter()
+            .map(|spec| {
+                let mi = ReferenceModel::second_order(spec.0, spec.1, spec.2, s.ts).unwrap();
+                prepared.inner_all(&mi).unwrap()
+            })
+            .collect();
+        let paired = prepared.rate_setpoints(&fits.iter().collect::<Vec<_>>());
+        assert_eq!(paired.len(), 3);
+        for (p, ri) in paired.iter().zip(&ris) {
+            assert_eq!(p.as_ref().unwrap(), ri, "{mode:?}");
+        }
         let together = prepared.outer_with_many_on(&ris.iter().collect::<Vec<_>>(), &refs);
         assert_eq!(together.len(), ris.len());
         for (ri, got) in ris.iter().zip(together) {

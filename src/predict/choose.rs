@@ -439,6 +439,10 @@ pub trait Tuner: Sync {
     fn outer_parts(&self, mo: &ReferenceModel) -> Self::Parts;
     /// The virtual rate set-point of `fit`, or why there is none.
     fn rate_setpoint(&self, fit: &Self::Inner) -> Result<Self::RateSetpoint, String>;
+    /// [`Tuner::rate_setpoint`] of each of `fits` (by default one at a time).
+    fn rate_setpoints(&self, fits: &[&Self::Inner]) -> Vec<Result<Self::RateSetpoint, String>> {
+        fits.iter().map(|f| self.rate_setpoint(f)).collect()
+    }
     /// The outer fit of `mo` (with its `parts`) on `ri`.
     fn outer(
         &self,
@@ -517,6 +521,9 @@ impl Tuner for Prepared<'_> {
     }
     fn rate_setpoint(&self, fit: &InnerFit) -> Result<[Vec<f64>; 2], String> {
         Prepared::rate_setpoint(self, fit)
+    }
+    fn rate_setpoints(&self, fits: &[&InnerFit]) -> Vec<Result<[Vec<f64>; 2], String>> {
+        Prepared::rate_setpoints(self, fits)
     }
     fn outer(
         &self,
@@ -624,8 +631,7 @@ fn inner_candidates<T: Tuner>(
             fits.push((*spec, c, true));
         }
     }
-    let ris: Vec<Result<T::RateSetpoint, String>> =
-        fits.iter().map(|(_, f, _)| t.rate_setpoint(f)).collect();
+    let ris = t.rate_setpoints(&fits.iter().map(|(_, f, _)| f).collect::<Vec<_>>());
     let ok: Vec<&T::RateSetpoint> = ris.iter().filter_map(|r| r.as_ref().ok()).collect();
     let mut fitted = t.outers_on(&ok, outer).into_iter();
     // the set-points are done with: only whether each was made is read on

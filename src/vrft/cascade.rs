@@ -1061,6 +1061,33 @@ impl<'a> Prepared<'a> {
         )
     }
 
+    /// [`Prepared::rate_setpoint`] of each of `inners`, two recursions to a pass where both
+    /// inverses are stable ([`virtual_rate_setpoints_into`]; the same numbers).
+    pub fn rate_setpoints(&self, inners: &[&InnerFit]) -> Vec<Result<[Vec<f64>; 2], String>> {
+        let (s, class) = (self.ctx.s, self.ctx.opts.controller);
+        let stable = |f: &InnerFit| inverse_unstable(&f.p, &f.i, &f.d, s.ts, class).is_none();
+        let mut out = Vec::new();
+        for pair in inners.chunks(2) {
+            if let [a, b] = pair {
+                if stable(a) && stable(b) {
+                    let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
+                    let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
+                    let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
+                    let mut ra = [vec![0.0; n], vec![0.0; n]];
+                    let mut rb = [vec![0.0; n], vec![0.0; n]];
+                    let gains = [[&a.p, &a.i, &a.d], [&b.p, &b.i, &b.d]];
+                    let both = [&mut ra, &mut rb];
+                    if virtual_rate_setpoints_into(u, y, s.ts, gains, class, both).is_ok() {
+                        out.extend([Ok(ra), Ok(rb)]);
+                        continue;
+                    }
+                }
+            }
+            out.extend(pair.iter().map(|f| self.rate_setpoint(f)));
+        }
+        out
+    }
+
     /// The outer loop of `inner` for the reference model `mo`: the virtual rate set-point, then
     /// the outer fit.
     ///
@@ -1913,43 +1940,70 @@ pub(super) fn virtual_rate_setpoint_into(
     u: [&[f64]; 2],
     y: [&[f64]; 2],
     ts: f64,
-    [kp, ki, kd]: [&Mat2; 3],
+    gains: [&Mat2; 3],
     class: ControllerClass,
     ri: &mut [Vec<f64>; 2],
 ) -> Result<(), String> {
+    virtual_rate_setpoints_into(u, y, ts, [gains], class, [ri])
+}
+
+/// [`virtual_rate_setpoint_into`] of L gain sets on the same `u` and `y` in one pass: the L
+/// recursions (each a serial chain of 2x2 products) side by side, so that each hides the
+/// others' latency; lane l's set-point into `ri[l]`, each the numbers of its own pass.
+///
+/// # Errors
+/// When an inner gain matrix is singular (then no buffer is written).
+pub(super) fn virtual_rate_setpoints_into<const L: usize>(
+    u: [&[f64]; 2],
+    y: [&[f64]; 2],
+    ts: f64,
+    gains: [[&Mat2; 3]; L],
+    class: ControllerClass,
+    mut ri: [&mut [Vec<f64>; 2]; L],
+) -> Result<(), String> {
     let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
     let at = |x: &[f64], k: isize| -> f64 { x[k.max(0) as usize] };
-    for r in ri.iter_mut() {
-        r.resize(n, 0.0);
+    let mut ainv = [Mat2::zeros(); L];
+    let mut extra = [None; L];
+    for (l, [kp, ki, kd]) in gains.iter().enumerate() {
+        let (a, x) = match class {
+            ControllerClass::Px4 => (*kp + *ki * ts, None),
+            ControllerClass::Ardupilot => (*kp + *ki * ts + *kd / ts, Some(*kd / ts)),
+        };
+        ainv[l] = a
+            .try_inverse()
+            .ok_or_else(|| "the inner gain matrix is singular".to_string())?;
+        extra[l] = x;
     }
-    let mut e1 = nalgebra::Vector2::<f64>::zeros();
-    let mut e2 = nalgebra::Vector2::<f64>::zeros();
-    let (a, extra) = match class {
-        ControllerClass::Px4 => (kp + ki * ts, None),
-        ControllerClass::Ardupilot => (kp + ki * ts + kd / ts, Some(kd / ts)),
-    };
-    let ainv = a
-        .try_inverse()
-        .ok_or_else(|| "the inner gain matrix is singular".to_string())?;
+    for r in ri.iter_mut() {
+        for v in r.iter_mut() {
+            v.resize(n, 0.0);
+        }
+    }
+    let mut e1 = [nalgebra::Vector2::<f64>::zeros(); L];
+    let mut e2 = [nalgebra::Vector2::<f64>::zeros(); L];
     for k in 0..n as isize {
         let du =
             nalgebra::Vector2::new(at(u[0], k) - at(u[0], k - 1), at(u[1], k) - at(u[1], k - 1));
-        let rhs = match (class, extra) {
-            (ControllerClass::Px4, _) | (_, None) => {
-                let d2y = nalgebra::Vector2::new(
-                    at(y[0], k) - 2.0 * at(y[0], k - 1) + at(y[0], k - 2),
-                    at(y[1], k) - 2.0 * at(y[1], k - 1) + at(y[1], k - 2),
-                );
-                kp * e1 + du + kd * d2y / ts
-            }
-            (ControllerClass::Ardupilot, Some(kdt)) => kp * e1 + du + kdt * (2.0 * e1 - e2),
-        };
-        let e = ainv * rhs;
+        let d2y = nalgebra::Vector2::new(
+            at(y[0], k) - 2.0 * at(y[0], k - 1) + at(y[0], k - 2),
+            at(y[1], k) - 2.0 * at(y[1], k - 1) + at(y[1], k - 2),
+        );
         let ku = k as usize;
-        ri[0][ku] = e[0] + y[0][ku];
-        ri[1][ku] = e[1] + y[1][ku];
-        e2 = e1;
-        e1 = e;
+        for l in 0..L {
+            let [kp, _, kd] = gains[l];
+            let rhs = match (class, extra[l]) {
+                (ControllerClass::Px4, _) | (_, None) => kp * e1[l] + du + kd * d2y / ts,
+                (ControllerClass::Ardupilot, Some(kdt)) => {
+                    kp * e1[l] + du + kdt * (2.0 * e1[l] - e2[l])
+                }
+            };
+            let e = ainv[l] * rhs;
+            ri[l][0][ku] = e[0] + y[0][ku];
+            ri[l][1][ku] = e[1] + y[1][ku];
+            e2[l] = e1[l];
+            e1[l] = e;
+        }
     }
     Ok(())
 }
