@@ -15,8 +15,8 @@ use nalgebra::{DMatrix, Matrix2};
 
 use super::cascade::{
     inner_mimo_name, inverse_unstable, outer_mimo_name, par_map, virtual_rate_setpoint,
-    virtual_rate_setpoint_into, CrossTerms, Initial, InnerFit, Instrument, Mode, OuterFit,
-    Prepared, TuneError, TuneResult,
+    virtual_rate_setpoint_into, virtual_rate_setpoints_into, CrossTerms, Initial, InnerFit,
+    Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
 };
 use super::controller::Mat2;
 use super::intervals::{
@@ -282,6 +282,37 @@ impl Prepared<'_> {
         virtual_rate_setpoint_into(u, y, s.ts, [&p, &i, &d], class, ri).map_err(perturbed)
     }
 
+    /// [`Prepared::perturbed_setpoint_into`] of each of `gs` into `ris` (as many), two
+    /// recursions in one pass where there are two and both inverses are stable
+    /// ([`virtual_rate_setpoints_into`]; the same numbers).
+    fn perturbed_setpoints_into(
+        &self,
+        grp: &Group,
+        gs: &[[f64; 16]],
+        ris: &mut [[Vec<f64>; 2]],
+    ) -> Vec<Result<(), SolveError>> {
+        let (s, class) = (self.ctx.s, self.ctx.opts.controller);
+        let pid = |g: &[f64; 16]| (matrix(g, 0), matrix(g, 1), matrix(g, 2));
+        if let ([ga, gb], [ra, rb]) = (gs, &mut *ris) {
+            let ((pa, ia, da), (pb, ib, db)) = (pid(ga), pid(gb));
+            if inverse_unstable(&pa, &ia, &da, s.ts, class).is_none()
+                && inverse_unstable(&pb, &ib, &db, s.ts, class).is_none()
+            {
+                let end = grp.windows.iter().map(|w| w.last + 1).max().unwrap_or(0);
+                let u = [Channel::RollCmd, Channel::PitchCmd].map(|c| &s.get(c)[..end]);
+                let y = [Channel::RollRate, Channel::PitchRate].map(|c| &s.get(c)[..end]);
+                let gains = [[&pa, &ia, &da], [&pb, &ib, &db]];
+                if virtual_rate_setpoints_into(u, y, s.ts, gains, class, [ra, rb]).is_ok() {
+                    return vec![Ok(()), Ok(())];
+                }
+            }
+        }
+        gs.iter()
+            .zip(ris.iter_mut())
+            .map(|(g, ri)| self.perturbed_setpoint_into(grp, g, ri))
+            .collect()
+    }
+
     /// `blocks` (a group's outer blocks) moved onto the virtual rate set-point `ri`: only what
     /// depends on it is filtered again, in place, the target M_o r_i (and, for the `input`
     /// instrument, the instrument); the angle terms and any other instrument are left as they
@@ -342,16 +373,18 @@ impl Prepared<'_> {
     ) -> Result<DMatrix<f64>, SolveError> {
         let m = grp.axes.len();
         let theta0 = free_entries(&theta_of(g, &grp.outer_index, m), outer_fixed);
-        type Scratch = (Vec<Block>, [Vec<f64>; 2]);
-        let column = |k: usize, (blocks, ri): &mut Scratch| -> Result<Vec<f64>, SolveError> {
+        // the gains with inner gain k stepped, relative to the larger of the gain and its
+        // matrix's diagonal, and the step
+        let stepped = |k: usize| -> ([f64; 16], f64) {
             let gi = grp.inner_index[k];
-            // a step relative to the larger of the gain and its matrix's diagonal
             let c = gi / 4;
             let scale = g[gi].abs().max(g[4 * c].abs()).max(g[4 * c + 3].abs());
             let step = 1e-6 * scale.max(1e-12);
             let mut gp = *g;
             gp[gi] += step;
-            self.perturbed_setpoint_into(grp, &gp, ri)?;
+            (gp, step)
+        };
+        let column = |step: f64, ri: &[Vec<f64>; 2], blocks: &mut Vec<Block>| {
             self.move_outer_blocks(grp, ri, mo, blocks);
             let theta = self.outer_theta(blocks, m, outer_fixed)?;
             let col = free_entries(&theta, outer_fixed);
@@ -359,7 +392,7 @@ impl Prepared<'_> {
                 .iter()
                 .zip(&theta0)
                 .map(|(a, b)| (a - b) / step)
-                .collect())
+                .collect::<Vec<f64>>())
         };
         let share = inner_free
             .len()
@@ -367,10 +400,19 @@ impl Prepared<'_> {
             .max(1);
         let shares: Vec<&[usize]> = inner_free.chunks(share).collect();
         let columns = crate::parallel::map(&shares, |ks| {
-            let mut scratch: Scratch = (base.to_vec(), [Vec::new(), Vec::new()]);
-            ks.iter()
-                .map(|&k| column(k, &mut scratch))
-                .collect::<Vec<_>>()
+            let mut blocks = base.to_vec();
+            let mut ris: [[Vec<f64>; 2]; 2] = Default::default();
+            let mut out: Vec<Result<Vec<f64>, SolveError>> = Vec::new();
+            // the set-points of two gains in one pass, then each one's outer fit
+            for pair in ks.chunks(2) {
+                let (gs, steps): (Vec<[f64; 16]>, Vec<f64>) =
+                    pair.iter().map(|&k| stepped(k)).unzip();
+                let made = self.perturbed_setpoints_into(grp, &gs, &mut ris[..pair.len()]);
+                for ((r, step), ri) in made.into_iter().zip(steps).zip(&ris) {
+                    out.push(r.and_then(|()| column(step, ri, &mut blocks)));
+                }
+            }
+            out
         });
         let mut j = DMatrix::zeros(theta0.len(), inner_free.len());
         for (x, col) in columns.into_iter().flatten().enumerate() {
