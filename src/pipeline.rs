@@ -23,7 +23,7 @@ use crate::vrft::{
     ControllerClass, CrossTerms, Initial, Instrument, Mode, ReferenceModel, ReferenceSpec,
     TuneOptions, TuneResult, Weight,
 };
-use crate::window::{select::select_for_tune, InstrumentAdvice, Window};
+use crate::window::{select::select_with, InstrumentAdvice, Window};
 
 /// A flight ready for tuning or evaluation.
 pub struct Loaded {
@@ -446,7 +446,8 @@ pub fn prepare_loaded(file: &Path, loaded: Loaded, a: &TuningRequest) -> anyhow:
     let (inner, outer, _) = reference_models(a)?;
     let s = &loaded.signals;
     // windows: --window, else the logged excitation, else markers, else broadband spans
-    let sel = select_for_tune(s, &loaded.markers, &a.windows)?;
+    // the broadband search only where the tuning reads it
+    let sel = select_with(s, &loaded.markers, &a.windows, false)?;
     let windows: Option<Vec<Window>> = (!sel.windows.is_empty()).then(|| sel.windows.clone());
     if windows.is_none() {
         let grounded = sel

@@ -88,16 +88,19 @@ fn shared_outer_fits_are_the_outer_fit_of_each_candidate() {
 #[test]
 fn set_points_fitted_together_are_each_fitted_alone() {
     let s = flight();
-    for (mode, controller) in [
-        (Mode::Mimo, ControllerClass::Px4),
-        (Mode::Siso, ControllerClass::Px4),
-        (Mode::Mimo, ControllerClass::Ardupilot),
-    ] {
-        let opts = TuneOptions {
-            mode,
-            controller,
+    let cases = [
+        TuneOptions::default(),
+        TuneOptions {
+            mode: Mode::Siso,
             ..TuneOptions::default()
-        };
+        },
+        TuneOptions {
+            controller: ControllerClass::Ardupilot,
+            ..TuneOptions::default()
+        },
+    ];
+    for opts in cases {
+        let mode = opts.mode;
         let prepared = Prepared::new(&s, &opts).unwrap();
         let parts: Vec<_> = Grid::default()
             .outer

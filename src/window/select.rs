@@ -156,23 +156,6 @@ pub fn select(
     select_with(s, markers, manual, true)
 }
 
-/// [`select`] for a tuning: the same windows, origin, instrument and warnings, but the
-/// broadband search (the dearest part on a long flight) runs only where its spans or refusals
-/// are read: no `--window` spans and no logged excitation, or windows that leave an axis
-/// unserved (whose refusal [`missing_axis`] names) or none at all. Otherwise
-/// [`Selection::broadband`] is empty and [`Selection::rejected`] holds only the spans refused
-/// for not flying.
-///
-/// # Errors
-/// As [`select`].
-pub fn select_for_tune(
-    s: &Signals,
-    markers: &[Marker],
-    manual: &[String],
-) -> Result<Selection, WindowError> {
-    select_with(s, markers, manual, false)
-}
-
 /// True when some axis is served by none of `windows`.
 fn leaves_an_axis(windows: &[Window]) -> bool {
     Axis::BOTH
@@ -180,8 +163,16 @@ fn leaves_an_axis(windows: &[Window]) -> bool {
         .any(|a| !windows.iter().any(|w| w.serves(a)))
 }
 
-/// [`select`], with the broadband search always (`survey`) or only where it is read.
-fn select_with(
+/// [`select`] with the broadband search always (`survey`, what `vrft windows` lists) or, for a
+/// tuning, only where its spans or refusals are read: no `--window` spans and no logged
+/// excitation, or windows that leave an axis unserved (whose refusal [`missing_axis`] names) or
+/// none at all. Without the search the windows, origin, instrument and warnings are the same;
+/// [`Selection::broadband`] is then empty and [`Selection::rejected`] holds only the spans
+/// refused for not flying.
+///
+/// # Errors
+/// As [`select`].
+pub fn select_with(
     s: &Signals,
     markers: &[Marker],
     manual: &[String],
@@ -540,10 +531,10 @@ mod tests {
         s.get_mut(Channel::RollExc)[700..1500].fill(0.1);
         let full = select(&s, &[], &[]).unwrap();
         assert_eq!(full.broadband.len(), 1, "{:?}", full.broadband);
-        assert_eq!(select_for_tune(&s, &[], &[]).unwrap(), full);
+        assert_eq!(select_with(&s, &[], &[], false).unwrap(), full);
         s.get_mut(Channel::PitchExc)[3000..6000].fill(0.1);
         let full = select(&s, &[], &[]).unwrap();
-        let tune = select_for_tune(&s, &[], &[]).unwrap();
+        let tune = select_with(&s, &[], &[], false).unwrap();
         assert_eq!(full.broadband.len(), 1);
         assert!(tune.broadband.is_empty());
         assert_eq!(
@@ -561,10 +552,10 @@ mod tests {
                 broadband: Vec::new(),
                 ..full.clone()
             },
-            select_for_tune(&s, &[], &pins).unwrap()
+            select_with(&s, &[], &pins, false).unwrap()
         );
         assert_eq!(
-            select_for_tune(&s, &[], &pins[..1]).unwrap(),
+            select_with(&s, &[], &pins[..1], false).unwrap(),
             select(&s, &[], &pins[..1]).unwrap()
         );
     }
