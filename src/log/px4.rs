@@ -180,6 +180,32 @@ fn joined<const N: usize>(mut head: Samples<N>, tail: Samples<N>) -> Option<Samp
     Some(head)
 }
 
+/// `other`'s series put in front of `d`'s (`other_first`) or behind them, `d`'s other fields
+/// kept and the counts added; false when the memory cannot be had.
+fn join_series(d: &mut TopicData, other: TopicData, other_first: bool) -> bool {
+    fn pick<T>(mine: T, other: T, other_first: bool) -> (T, T) {
+        if other_first {
+            (other, mine)
+        } else {
+            (mine, other)
+        }
+    }
+    let join2 = |mine: &mut Samples<2>, other: Samples<2>| {
+        let (h, t) = pick(std::mem::take(mine), other, other_first);
+        joined(h, t).map(|j| *mine = j).is_some()
+    };
+    let join1 = |mine: &mut Samples<1>, other: Samples<1>| {
+        let (h, t) = pick(std::mem::take(mine), other, other_first);
+        joined(h, t).map(|j| *mine = j).is_some()
+    };
+    let ok = join2(&mut d.pair, other.pair)
+        && join1(&mut d.yaw, other.yaw)
+        && join2(&mut d.speed, other.speed)
+        && join1(&mut d.yaw_speed, other.yaw_speed);
+    d.count += other.count;
+    ok
+}
+
 /// The topic `vrft sim` writes its injected excitation to (fields `roll`, `pitch`, normalised
 /// moment), read back as `roll_exc`, `pitch_exc`.
 pub const VRFT_EXCITATION_TOPIC: &str = "vrft_excitation";
@@ -571,21 +597,26 @@ impl Px4Mapper {
     /// in front of this mapper's; the other topics are left as they are. False when the memory
     /// cannot be had (this mapper is then incomplete).
     fn prepend_series(&mut self, mut head: Px4Mapper) -> bool {
-        for src in Src::ALL.into_iter().filter(|&s| Px4Topic(s).is_series()) {
-            let h = std::mem::take(&mut head.topics[src as usize]);
-            let d = &mut self.topics[src as usize];
-            let (Some(pair), Some(yaw), Some(speed), Some(yaw_speed)) = (
-                joined(h.pair, std::mem::take(&mut d.pair)),
-                joined(h.yaw, std::mem::take(&mut d.yaw)),
-                joined(h.speed, std::mem::take(&mut d.speed)),
-                joined(h.yaw_speed, std::mem::take(&mut d.yaw_speed)),
-            ) else {
-                return false;
-            };
-            (d.pair, d.yaw, d.speed, d.yaw_speed) = (pair, yaw, speed, yaw_speed);
-            d.count += h.count;
-        }
-        true
+        Src::ALL
+            .into_iter()
+            .filter(|&s| Px4Topic(s).is_series())
+            .all(|src| {
+                let h = std::mem::take(&mut head.topics[src as usize]);
+                join_series(&mut self.topics[src as usize], h, true)
+            })
+    }
+
+    /// Puts the series topics' samples of `tail` (the messages after those this mapper took)
+    /// behind this mapper's, in this mapper's room where it has it; the other topics are left
+    /// as they are. False when the memory cannot be had (this mapper is then incomplete).
+    pub(crate) fn append_series(&mut self, mut tail: Px4Mapper) -> bool {
+        Src::ALL
+            .into_iter()
+            .filter(|&s| Px4Topic(s).is_series())
+            .all(|src| {
+                let t = std::mem::take(&mut tail.topics[src as usize]);
+                join_series(&mut self.topics[src as usize], t, false)
+            })
     }
 
     /// True when the autotune states are numbered as from PX4 1.17 (the release the log

@@ -22,7 +22,7 @@
 //!
 //! Files: this one holds the entry points ([`read`], [`read_bytes`]) and the tests;
 //! `reader.rs` the reader's state and per-message dispatch, `pipeline.rs` the walk and the
-//! chunk-decompression thread, `json.rs` JSON payloads, `mavlink_channels.rs` MAVLink channels,
+//! chunk-decompression thread, `split.rs` the two-thread read (the chunks in two halves), `json.rs` JSON payloads, `mavlink_channels.rs` MAVLink channels,
 //! `writer.rs` the writer.
 
 use std::collections::{BTreeMap, HashMap};
@@ -43,6 +43,9 @@ mod json;
 mod mavlink_channels;
 mod pipeline;
 mod reader;
+mod split;
+#[cfg(test)]
+mod split_tests;
 mod writer;
 
 pub use self::json::json_fields;

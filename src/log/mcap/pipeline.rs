@@ -94,6 +94,11 @@ pub(super) struct Mode {
     pub(super) general_only: bool,
     /// Compressed chunks decompressed on the reading thread.
     pub(super) serial: bool,
+    /// One pass only (no two-thread read, whatever the file's size).
+    pub(super) one_pass: bool,
+    /// Split the read before this chunk (its number in the summary's chunk index), whatever
+    /// the file's size and the thread count (the tests' way to split small files).
+    pub(super) split_at: Option<usize>,
 }
 
 /// Compressed chunks in the decompression pipeline at once (bounds its memory to a few chunk
@@ -230,7 +235,7 @@ pub(super) struct Failure {
 }
 
 /// How the walk ended.
-enum WalkEnd {
+pub(super) enum WalkEnd {
     /// The footer and the end magic were read (or the walk stopped where the file says it
     /// ends): no failure.
     Done,
@@ -372,10 +377,32 @@ impl<'a, 'scope> LazyPipe<'a, 'scope> {
     }
 }
 
-/// Walks the top-level records of `data` from after the magic to the footer, feeding `rd`
-/// (messages outside chunks, chunks through the pipeline), reporting progress and releasing the
-/// map behind the read position.
-fn walk(rd: &mut Reader, data: &[u8], release: &dyn Fn(usize, usize), mode: Mode) -> WalkEnd {
+/// The part of the file one walk reads: from the record at `from` to the footer, or to the
+/// record at `stop` (the split of a two-thread read: the walk then ends there).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Span {
+    pub(super) from: usize,
+    pub(super) stop: usize,
+}
+
+impl Span {
+    /// The whole file: from after the magic to the footer.
+    pub(super) const WHOLE: Span = Span {
+        from: 8,
+        stop: usize::MAX,
+    };
+}
+
+/// Walks the top-level records of `data` in `span`, feeding `rd` (messages outside chunks,
+/// chunks through the pipeline), reporting progress and releasing the map behind the read
+/// position (from the first whole MiB of the span on).
+pub(super) fn walk(
+    rd: &mut Reader,
+    data: &[u8],
+    span: Span,
+    release: &(dyn Fn(usize, usize) + Sync),
+    mode: Mode,
+) -> WalkEnd {
     let progress = rd.opts.progress.clone();
     let parallel = !mode.serial && std::thread::available_parallelism().is_ok_and(|n| n.get() > 1);
     std::thread::scope(|sc| {
@@ -387,15 +414,24 @@ fn walk(rd: &mut Reader, data: &[u8], release: &dyn Fn(usize, usize), mode: Mode
             pipe: None,
             may_spawn: parallel,
         };
-        let (mut pos, mut released, mut shown) = (mcap::MAGIC.len(), 0usize, 0usize);
+        let mut pos = span.from;
+        let mut shown = pos;
+        let mut released = if pos <= mcap::MAGIC.len() {
+            0
+        } else {
+            pos.div_ceil(1 << 20) << 20
+        };
         let end = loop {
+            if pos == span.stop {
+                break WalkEnd::Done;
+            }
             if pos - shown >= FEED {
                 shown = pos;
                 if let Some(p) = &progress {
                     p.set(pos as u64);
                 }
             }
-            if pos - released >= 2 * RELEASE_STEP {
+            if pos.saturating_sub(released) >= 2 * RELEASE_STEP {
                 let upto = (pos - RELEASE_STEP) & !((1 << 20) - 1);
                 release(released, upto - released);
                 released = upto;
@@ -438,11 +474,14 @@ fn walk(rd: &mut Reader, data: &[u8], release: &dyn Fn(usize, usize), mode: Mode
     })
 }
 
+/// The file's summary section, as [`mcap::Summary::read`] gives it.
+pub(super) type SummaryRead = Result<Option<mcap::Summary>, McapError>;
+
 /// Takes the summary section's schemas and channels, reserves room for the mapped series from
 /// its per-channel counts and returns its message count (None without statistics); without a
 /// readable summary, a warning.
-fn read_summary(rd: &mut Reader, data: &[u8]) -> Option<u64> {
-    let summary = match mcap::Summary::read(data) {
+pub(super) fn read_summary(rd: &mut Reader, data: &[u8], summary: &SummaryRead) -> Option<u64> {
+    let summary = match summary {
         Ok(Some(summary)) => summary,
         Ok(None) => {
             rd.warnings.push(Warning::NoSummary { error: None });
@@ -488,7 +527,7 @@ pub(super) fn read_inner(
     path: &Path,
     data: &[u8],
     opts: &ReadOptions,
-    release: &dyn Fn(usize, usize),
+    release: &(dyn Fn(usize, usize) + Sync),
     mode: Mode,
 ) -> Result<(LogData, u64), LogError> {
     if !data.starts_with(mcap::MAGIC) {
@@ -498,17 +537,35 @@ pub(super) fn read_inner(
             "the file does not start with the MCAP magic `\\x89MCAP0\\r\\n`".into(),
         ));
     }
-    let mut rd = Reader::new(opts);
-    rd.general_only = mode.general_only;
     if let Some(p) = &opts.progress {
         p.set_total(data.len() as u64);
         p.set(0);
     }
-    let stats_count = read_summary(&mut rd, data);
-    let end = walk(&mut rd, data, release, mode);
+    let summary = mcap::Summary::read(data);
+    if let Some(done) = super::split::read_split(path, data, opts, release, mode, &summary) {
+        return Ok(done);
+    }
+    let mut rd = Reader::new(opts);
+    rd.general_only = mode.general_only;
+    let stats_count = read_summary(&mut rd, data, &summary);
+    let end = walk(&mut rd, data, Span::WHOLE, release, mode);
     if let Some(p) = &opts.progress {
         p.set(data.len() as u64);
     }
+    let fast = rd.fast_messages;
+    finish_walk(rd, path, data, end, stats_count).map(|d| (d, fast))
+}
+
+/// The result of a walk that ended with `end`: the reader's summary, with the warnings of how
+/// the walk ended (a count that differs from the statistics' `stats_count`, a cut), or the
+/// error that ended it.
+pub(super) fn finish_walk(
+    mut rd: Reader,
+    path: &Path,
+    data: &[u8],
+    end: WalkEnd,
+    stats_count: Option<u64>,
+) -> Result<LogData, LogError> {
     match end {
         WalkEnd::Refused(message) => Err(LogError::Unsupported {
             path: path.to_path_buf(),
@@ -516,8 +573,7 @@ pub(super) fn read_inner(
         }),
         WalkEnd::Failed(f) => {
             stopped_at(&mut rd, path, data, f)?;
-            let fast = rd.fast_messages;
-            Ok((rd.finish(), fast))
+            Ok(rd.finish())
         }
         WalkEnd::Done => {
             if let Some(n) = stats_count.filter(|&n| n != rd.messages) {
@@ -526,8 +582,7 @@ pub(super) fn read_inner(
                     read: rd.messages,
                 });
             }
-            let fast = rd.fast_messages;
-            Ok((rd.finish(), fast))
+            Ok(rd.finish())
         }
     }
 }

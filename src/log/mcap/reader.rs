@@ -59,6 +59,19 @@ pub(super) struct ChannelState {
     pub(super) frames: u64,
     /// CDR payloads of this channel cap alignment at 4 although their header says XCDR1.
     pub(super) align4: bool,
+    /// A message of this unwanted channel, read before its names were known, gave another
+    /// time or an error than it would have once they were (a two-thread read whose head
+    /// learnt them cannot then be joined).
+    pub(super) unnamed_diverged: bool,
+}
+
+/// A message of a topic that feeds no series (status, landing, autotune), as the tail of a
+/// two-thread read keeps it: the answers the mapper had to the fields it asked, by index into
+/// [`Px4Mapper::FIELDS`], to be given again to the head's mapper in order.
+pub(super) struct Deferred {
+    pub(super) topic: Px4Topic,
+    pub(super) t_s: f64,
+    pub(super) answers: Vec<(usize, Option<f64>)>,
 }
 
 /// Decodes one ROS payload into the channel's buffers (names too when `names`).
@@ -116,6 +129,12 @@ pub(super) struct Reader {
     pub(super) px4_topics: bool,
     pub(super) clock_timestamp: Vec<String>,
     pub(super) clock_log_time: Vec<String>,
+    /// Each channel's clock as noted, in order: (index into `channels`, own `timestamp`).
+    pub(super) notings: Vec<(u32, bool)>,
+    /// Schemas and channels added (by the summary or by records in the walk).
+    pub(super) defs: usize,
+    /// Some in the tail of a two-thread read: the messages of the topics that feed no series.
+    pub(super) deferred: Option<Vec<Deferred>>,
 }
 
 impl Reader {
@@ -130,9 +149,10 @@ impl Reader {
     }
 
     pub(super) fn add_schema(&mut self, id: u16, name: &str, encoding: &str, data: &[u8]) {
-        self.schemas
-            .entry(id)
-            .or_insert_with(|| (name.to_string(), encoding.to_string(), data.to_vec()));
+        if let std::collections::hash_map::Entry::Vacant(e) = self.schemas.entry(id) {
+            e.insert((name.to_string(), encoding.to_string(), data.to_vec()));
+            self.defs += 1;
+        }
     }
 
     pub(super) fn ros_schema(&mut self, schema_id: u16) -> Result<Arc<Schema>, String> {
@@ -160,6 +180,7 @@ impl Reader {
         {
             return;
         }
+        self.defs += 1;
         let schema_meta = self.schemas.get(&schema_id).cloned();
         let schema_name = schema_meta.as_ref().map(|s| s.0.clone());
         let schema_enc = schema_meta
@@ -257,6 +278,7 @@ impl Reader {
             first_error: None,
             frames: 0,
             align4: false,
+            unnamed_diverged: false,
         });
         if let Some(slot) = self.by_id.get_mut(usize::from(id)) {
             *slot = (self.channels.len() - 1) as u32;
@@ -399,7 +421,7 @@ impl Reader {
         // the steps below can borrow it and the rest of the reader apart.
         let mut channels = std::mem::take(&mut self.channels);
         match channels.get_mut(idx as usize) {
-            Some(ch) => self.channel_message(ch, log_time as f64 * 1e-9, payload),
+            Some(ch) => self.channel_message(ch, idx, log_time as f64 * 1e-9, payload),
             None => *self.unknown_channel.entry(channel_id).or_insert(0) += 1,
         }
         self.channels = channels;
@@ -407,10 +429,11 @@ impl Reader {
 
     /// One message of a known channel: decoded by the channel's decoder, its time noted in
     /// the channel's stream.
-    fn channel_message(&mut self, ch: &mut ChannelState, log_s: f64, payload: &[u8]) {
+    fn channel_message(&mut self, ch: &mut ChannelState, idx: u32, log_s: f64, payload: &[u8]) {
         self.messages += 1;
         // The decoder is moved out for the message too (the steps borrow it and `ch`).
         let decoder = std::mem::replace(&mut ch.decoder, Decoder::Skip);
+        let unnamed = (!ch.wanted && !ch.names_known).then_some(ch.errors);
         let stamp = match &decoder {
             Decoder::Ros {
                 schema,
@@ -433,10 +456,21 @@ impl Reader {
             }
             Decoder::Skip => None,
         };
+        if let Some(errors) = unnamed {
+            let named = match &decoder {
+                Decoder::Ros { wire, ts, .. } => {
+                    ts.and_then(|(off, p)| read_timestamp(payload, *wire, off, p))
+                }
+                _ => None,
+            };
+            let same = named.map(f64::to_bits) == stamp.map(f64::to_bits);
+            ch.unnamed_diverged |= !same || ch.errors != errors;
+        }
         ch.decoder = decoder;
         let t_s = stamp.unwrap_or(log_s);
         if ch.wanted && !ch.clock_noted {
             ch.clock_noted = true;
+            self.notings.push((idx, stamp.is_some()));
             let list = if stamp.is_some() {
                 &mut self.clock_timestamp
             } else {
@@ -491,7 +525,8 @@ impl Reader {
             };
             let t_s = stamp.unwrap_or(log_s);
             let value = |i| plan.read(body, i);
-            memo_dispatch(&mut self.mapper, &mut self.autotune, ch, t_s, value);
+            let sink = self.sink();
+            memo_dispatch(sink, ch, t_s, value);
             return stamp;
         }
         if !ch.wanted && ch.names_known {
@@ -519,7 +554,7 @@ impl Reader {
         if ch.wanted {
             let t_s = stamp.unwrap_or(log_s);
             let value = |i| ch.values.get(i).copied();
-            memo_dispatch(&mut self.mapper, &mut self.autotune, ch, t_s, value);
+            memo_dispatch(self.sink(), ch, t_s, value);
         }
         stamp
     }
@@ -613,14 +648,7 @@ impl Reader {
         if ch.wanted {
             let field = |n: &str| map.get(n).copied();
             let t_s = stamp.unwrap_or(log_s);
-            dispatch(
-                &mut self.mapper,
-                &mut self.autotune,
-                ch.role,
-                ch.px4,
-                t_s,
-                &field,
-            );
+            dispatch(self.sink(), ch.role, ch.px4, t_s, &field);
         }
         stamp
     }
@@ -660,8 +688,7 @@ struct RosDecoder<'d> {
 /// number `i` (read from the checked payload body by the plan's cell index on the fast path,
 /// from the decoded values otherwise).
 pub(super) fn memo_dispatch(
-    mapper: &mut Px4Mapper,
-    autotune: &mut Vec<(f64, f64)>,
+    sink: Sink<'_>,
     ch: &ChannelState,
     t_s: f64,
     value: impl Fn(usize) -> Option<f64>,
@@ -672,13 +699,31 @@ pub(super) fn memo_dispatch(
         cursor.set(k + 1);
         memo_lookup(&ch.memo, &ch.index, k, n).and_then(&value)
     };
-    dispatch(mapper, autotune, ch.role, ch.px4, t_s, &field);
+    dispatch(sink, ch.role, ch.px4, t_s, &field);
+}
+
+/// Where decoded messages go: the mapper, the autotune states, and (in the tail of a
+/// two-thread read) the list of messages that feed no series.
+pub(super) struct Sink<'r> {
+    pub(super) mapper: &'r mut Px4Mapper,
+    pub(super) autotune: &'r mut Vec<(f64, f64)>,
+    pub(super) deferred: Option<&'r mut Vec<Deferred>>,
+}
+
+impl Reader {
+    /// The reader's [`Sink`].
+    pub(super) fn sink(&mut self) -> Sink<'_> {
+        Sink {
+            mapper: &mut self.mapper,
+            autotune: &mut self.autotune,
+            deferred: self.deferred.as_mut(),
+        }
+    }
 }
 
 /// Hands one decoded message to whoever uses its topic.
 pub(super) fn dispatch(
-    mapper: &mut Px4Mapper,
-    autotune: &mut Vec<(f64, f64)>,
+    sink: Sink<'_>,
     role: Role,
     topic: Option<Px4Topic>,
     t_s: f64,
@@ -686,11 +731,30 @@ pub(super) fn dispatch(
 ) {
     if role == Role::Autotune {
         if let Some(s) = field("state") {
-            autotune.push((t_s, s));
+            sink.autotune.push((t_s, s));
         }
     }
-    if let Some(t) = topic {
-        mapper.push_topic(t, t_s, field);
+    let Some(t) = topic else {
+        return;
+    };
+    match sink.deferred {
+        Some(list) if !t.is_series() => {
+            let answers = std::cell::RefCell::new(Vec::new());
+            let asked = |i: usize| {
+                let v = Px4Mapper::FIELDS.get(i).and_then(|n| field(n));
+                if let Ok(mut a) = answers.try_borrow_mut() {
+                    a.push((i, v));
+                }
+                v
+            };
+            sink.mapper.push_fields(t, t_s, asked);
+            list.push(Deferred {
+                topic: t,
+                t_s,
+                answers: answers.into_inner(),
+            });
+        }
+        _ => sink.mapper.push_topic(t, t_s, field),
     }
 }
 
