@@ -44,8 +44,6 @@ mod mavlink_channels;
 mod pipeline;
 mod reader;
 mod split;
-#[cfg(test)]
-mod split_tests;
 mod writer;
 
 pub use self::json::json_fields;
@@ -103,6 +101,37 @@ pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
 /// As [`read`].
 pub fn read_bytes(data: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
     read_inner(path, data, opts, &|_, _| {}, Mode::default()).map(|(d, _)| d)
+}
+
+/// [`read_bytes`] on two threads split before chunk `chunk` (its number in the summary's chunk
+/// index), whatever the file's size; None: in one pass. Also returns the byte offset of the
+/// split, None when the read was not split (asked, or the file does not allow it: it was then
+/// read in one pass). For tests and benchmarks.
+///
+/// # Errors
+/// As [`read`].
+#[doc(hidden)]
+pub fn read_bytes_split(
+    data: &[u8],
+    path: &Path,
+    opts: &ReadOptions,
+    chunk: Option<usize>,
+) -> Result<(LogData, Option<usize>), LogError> {
+    let one = Mode {
+        one_pass: true,
+        ..Mode::default()
+    };
+    if chunk.is_some() && data.starts_with(mcap::MAGIC) {
+        let mode = Mode {
+            split_at: chunk,
+            ..Mode::default()
+        };
+        let summary = mcap::Summary::read(data);
+        if let Some((d, _, at)) = split::read_split(path, data, opts, &|_, _| {}, mode, &summary) {
+            return Ok((d, Some(at)));
+        }
+    }
+    read_inner(path, data, opts, &|_, _| {}, one).map(|(d, _)| (d, None))
 }
 
 #[cfg(test)]
@@ -252,6 +281,8 @@ mod tests {
                 Mode {
                     general_only,
                     serial,
+                    one_pass: true,
+                    split_at: None,
                 },
             )
         };

@@ -383,6 +383,9 @@ impl<'a, 'scope> LazyPipe<'a, 'scope> {
 pub(super) struct Span {
     pub(super) from: usize,
     pub(super) stop: usize,
+    /// Bytes of the map kept resident behind the read position before they are released
+    /// (two walks at once keep half as much each).
+    pub(super) keep: usize,
 }
 
 impl Span {
@@ -390,6 +393,7 @@ impl Span {
     pub(super) const WHOLE: Span = Span {
         from: 8,
         stop: usize::MAX,
+        keep: RELEASE_STEP,
     };
 }
 
@@ -431,8 +435,8 @@ pub(super) fn walk(
                     p.set(pos as u64);
                 }
             }
-            if pos.saturating_sub(released) >= 2 * RELEASE_STEP {
-                let upto = (pos - RELEASE_STEP) & !((1 << 20) - 1);
+            if pos.saturating_sub(released) >= 2 * span.keep {
+                let upto = (pos - span.keep) & !((1 << 20) - 1);
                 release(released, upto - released);
                 released = upto;
             }
@@ -542,8 +546,9 @@ pub(super) fn read_inner(
         p.set(0);
     }
     let summary = mcap::Summary::read(data);
-    if let Some(done) = super::split::read_split(path, data, opts, release, mode, &summary) {
-        return Ok(done);
+    if let Some((d, fast, _)) = super::split::read_split(path, data, opts, release, mode, &summary)
+    {
+        return Ok((d, fast));
     }
     let mut rd = Reader::new(opts);
     rd.general_only = mode.general_only;

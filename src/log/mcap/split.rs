@@ -73,7 +73,8 @@ struct Start {
 }
 
 /// Reads `data` in two halves on two threads where the file allows it (see the module doc);
-/// None: the caller reads it in one pass. Also returns how many messages took the fast path.
+/// None: the caller reads it in one pass. Also returns how many messages took the fast path
+/// and the offset of the chunk record the read was split before.
 pub(super) fn read_split(
     path: &Path,
     data: &[u8],
@@ -81,7 +82,7 @@ pub(super) fn read_split(
     release: &(dyn Fn(usize, usize) + Sync),
     mode: Mode,
     summary: &SummaryRead,
-) -> Option<(LogData, u64)> {
+) -> Option<(LogData, u64, usize)> {
     let at = split_offset(data, summary, mode)?;
     let reader = |progress| {
         let mut rd = Reader::new(&ReadOptions {
@@ -109,11 +110,20 @@ pub(super) fn read_split(
         let head_walk = std::thread::Builder::new()
             .name("mcap-head".into())
             .spawn_scoped(sc, || {
-                walk(&mut head, data, Span { from: 8, stop: at }, release, mode)
+                let span = Span {
+                    from: 8,
+                    stop: at,
+                    keep: RELEASE_STEP / 2,
+                };
+                walk(&mut head, data, span, release, mode)
             })
             .ok();
-        let stop = usize::MAX;
-        let tail_end = walk(&mut tail, data, Span { from: at, stop }, release, mode);
+        let span = Span {
+            from: at,
+            stop: usize::MAX,
+            keep: RELEASE_STEP / 2,
+        };
+        let tail_end = walk(&mut tail, data, span, release, mode);
         (head_walk.and_then(|h| h.join().ok()), tail_end)
     });
     let (Some(WalkEnd::Done), WalkEnd::Done) = (head_end, tail_end) else {
@@ -125,7 +135,7 @@ pub(super) fn read_split(
     }
     let fast = joined.fast_messages;
     let done = finish_walk(joined, path, data, WalkEnd::Done, stats_count).ok()?;
-    Some((done, fast))
+    Some((done, fast, at))
 }
 
 /// True when the tail's fresh start read its messages as the one pass, continuing from the
@@ -146,10 +156,7 @@ fn joinable(head: &Reader, tail: &Reader, start: &Start) -> bool {
     let fields_fit = head.streams.iter().enumerate().all(|(i, h)| {
         !h.fields.is_empty()
             || tail.streams.get(i).is_none_or(|t| t.fields.is_empty())
-            || !head
-                .channels
-                .iter()
-                .any(|c| c.stream == i && c.names_known)
+            || !head.channels.iter().any(|c| c.stream == i && c.names_known)
     });
     let times_fit = tail
         .streams
@@ -171,7 +178,11 @@ fn join(mut head: Reader, mut tail: Reader, start: &Start) -> Option<Reader> {
         return None;
     }
     for &(i, own_stamp) in &tail.notings {
-        let Some((h, t)) = head.channels.get(i as usize).zip(tail.channels.get(i as usize)) else {
+        let Some((h, t)) = head
+            .channels
+            .get(i as usize)
+            .zip(tail.channels.get(i as usize))
+        else {
             continue;
         };
         if h.clock_noted {
@@ -196,8 +207,11 @@ fn join(mut head: Reader, mut tail: Reader, start: &Start) -> Option<Reader> {
         h.names_known |= t.names_known;
     }
     join_streams(&mut head.streams, std::mem::take(&mut tail.streams));
-    head.warnings
-        .extend(std::mem::take(&mut tail.warnings).into_iter().skip(start.warnings));
+    head.warnings.extend(
+        std::mem::take(&mut tail.warnings)
+            .into_iter()
+            .skip(start.warnings),
+    );
     for (id, n) in &tail.unknown_channel {
         *head.unknown_channel.entry(*id).or_insert(0) += n;
     }
