@@ -481,10 +481,36 @@ pub(super) fn walk(
 /// The file's summary section, as [`mcap::Summary::read`] gives it.
 pub(super) type SummaryRead = Result<Option<mcap::Summary>, McapError>;
 
+/// The part of a file's messages one walk reads, as a fraction `num / den` of the chunks'
+/// bytes (the room reserved for its series: a little over that part of the counts).
+#[derive(Clone, Copy, Debug)]
+pub(super) struct Share {
+    pub(super) num: u64,
+    pub(super) den: u64,
+}
+
+impl Share {
+    pub(super) const ALL: Share = Share { num: 1, den: 1 };
+
+    /// `n` messages of the whole file scaled to this share (1/64 over, when a part).
+    fn of(self, n: usize) -> usize {
+        if self.num >= self.den {
+            return n;
+        }
+        let part = (n as u128 * u128::from(self.num) / u128::from(self.den.max(1))) as usize;
+        part.saturating_add(n / 64).min(n)
+    }
+}
+
 /// Takes the summary section's schemas and channels, reserves room for the mapped series from
-/// its per-channel counts and returns its message count (None without statistics); without a
-/// readable summary, a warning.
-pub(super) fn read_summary(rd: &mut Reader, data: &[u8], summary: &SummaryRead) -> Option<u64> {
+/// its per-channel counts (the `share` of them this walk reads) and returns its message count
+/// (None without statistics); without a readable summary, a warning.
+pub(super) fn read_summary(
+    rd: &mut Reader,
+    data: &[u8],
+    summary: &SummaryRead,
+    share: Share,
+) -> Option<u64> {
     let summary = match summary {
         Ok(Some(summary)) => summary,
         Ok(None) => {
@@ -517,7 +543,7 @@ pub(super) fn read_summary(rd: &mut Reader, data: &[u8], summary: &SummaryRead) 
         let ch = rd.by_id.get(usize::from(*id)).copied().unwrap_or(u32::MAX);
         if let Some(t) = rd.channels.get(ch as usize).and_then(|c| c.px4) {
             let n = usize::try_from(n).unwrap_or(usize::MAX).min(budget);
-            rd.mapper.reserve(t, n);
+            rd.mapper.reserve(t, share.of(n));
             budget -= n;
         }
     }
@@ -552,7 +578,7 @@ pub(super) fn read_inner(
     }
     let mut rd = Reader::new(opts);
     rd.general_only = mode.general_only;
-    let stats_count = read_summary(&mut rd, data, &summary);
+    let stats_count = read_summary(&mut rd, data, &summary, Share::ALL);
     let end = walk(&mut rd, data, Span::WHOLE, release, mode);
     if let Some(p) = &opts.progress {
         p.set(data.len() as u64);

@@ -23,9 +23,9 @@ use super::*;
 /// Files below this size are read in one pass (a second thread would not pay for itself).
 const SPLIT_MIN: usize = 4 << 20;
 
-/// The byte offset of the chunk record a two-thread read splits before, or None when the file
-/// is read in one pass (see the module doc).
-fn split_offset(data: &[u8], summary: &SummaryRead, mode: Mode) -> Option<usize> {
+/// The byte offset of the chunk record a two-thread read splits before and the share of the
+/// chunks' bytes after it, or None when the file is read in one pass (see the module doc).
+fn split_offset(data: &[u8], summary: &SummaryRead, mode: Mode) -> Option<(usize, Share)> {
     if mode.one_pass {
         return None;
     }
@@ -62,7 +62,12 @@ fn split_offset(data: &[u8], summary: &SummaryRead, mode: Mode) -> Option<usize>
     };
     let at = usize::try_from(chunks.get(k)?.chunk_start_offset).ok()?;
     let (opcode, _) = record_header(data.get(at..at.checked_add(9)?)?);
-    (opcode == op::CHUNK).then_some(at)
+    let first = chunks.first()?.chunk_start_offset;
+    let share = Share {
+        num: end.saturating_sub(at as u64),
+        den: end.saturating_sub(first),
+    };
+    (opcode == op::CHUNK).then_some((at, share))
 }
 
 /// What the tail's reader held before its walk: its warnings (the summary's, which the head
@@ -83,19 +88,20 @@ pub(super) fn read_split(
     mode: Mode,
     summary: &SummaryRead,
 ) -> Option<(LogData, u64, usize)> {
-    let at = split_offset(data, summary, mode)?;
-    let reader = |progress| {
+    let (at, tail_share) = split_offset(data, summary, mode)?;
+    let reader = |progress, share| {
         let mut rd = Reader::new(&ReadOptions {
             progress,
             ..opts.clone()
         });
         rd.general_only = mode.general_only;
-        let stats = read_summary(&mut rd, data, summary);
+        let stats = read_summary(&mut rd, data, summary, share);
         (rd, stats)
     };
-    // The head reports the progress (its half goes at the pace of the tail's).
-    let (mut head, stats_count) = reader(opts.progress.clone());
-    let (mut tail, _) = reader(None);
+    // The head reports the progress (its half goes at the pace of the tail's). It has room for
+    // every message, the tail's series are put behind its own in place.
+    let (mut head, stats_count) = reader(opts.progress.clone(), Share::ALL);
+    let (mut tail, _) = reader(None, tail_share);
     let start = Start {
         warnings: tail.warnings.len(),
         defs: tail.defs,
