@@ -471,6 +471,9 @@ impl Px4Mapper {
     /// look-up by index into this table.
     pub const FIELDS: [&'static str; N_FIELDS] = FIELDS;
 
+    /// The index in [`Px4Mapper::FIELDS`] of `state` (the autotune status's state).
+    pub const STATE: usize = at!("state");
+
     /// Tells the mapper the firmware's `ver_sw_release` (ULog info message): PX4 1.17 renumbered
     /// the autotune states. Without it the numbering is guessed from the states seen.
     pub fn set_firmware_release(&mut self, ver_sw_release: u32) {

@@ -52,6 +52,9 @@ pub(super) struct ChannelState {
     pub(super) index: HashMap<String, usize>,
     /// The names looked up, by call position within a message, with their index.
     pub(super) memo: std::cell::RefCell<Vec<(String, Option<usize>)>>,
+    /// For a schema that gives the same names for every message, once they are known: the
+    /// index into `values` of each of [`Px4Mapper::FIELDS`] (empty otherwise).
+    pub(super) by_field: Vec<Option<usize>>,
     pub(super) names_known: bool,
     pub(super) errors: u64,
     pub(super) first_error: Option<String>,
@@ -273,6 +276,7 @@ impl Reader {
             names: Vec::new(),
             index: HashMap::new(),
             memo: std::cell::RefCell::new(Vec::new()),
+            by_field: Vec::new(),
             names_known: false,
             errors: 0,
             first_error: None,
@@ -542,6 +546,11 @@ impl Reader {
         }
         if need_names {
             self.learn_names(ch);
+            ch.by_field.clear();
+            if ros.schema.fixed_names() {
+                let at = |n: &&str| ch.index.get(*n).copied();
+                ch.by_field.extend(Px4Mapper::FIELDS.iter().map(at));
+            }
         }
         let stamp = match ros.ts {
             Some(_) => stamp,
@@ -648,7 +657,8 @@ impl Reader {
         if ch.wanted {
             let field = |n: &str| map.get(n).copied();
             let t_s = stamp.unwrap_or(log_s);
-            dispatch(self.sink(), ch.role, ch.px4, t_s, &field);
+            let field = |i: usize| Px4Mapper::FIELDS.get(i).and_then(|n| field(n));
+            dispatch(self.sink(), ch.role, ch.px4, t_s, field);
         }
         stamp
     }
@@ -684,22 +694,27 @@ struct RosDecoder<'d> {
     plan: Option<&'d FlatPlan>,
 }
 
-/// [`dispatch`] through the channel's memo of field names: `value(i)` gives the message's
-/// number `i` (read from the checked payload body by the plan's cell index on the fast path,
-/// from the decoded values otherwise).
+/// [`dispatch`] through the channel's table of the mapper's fields where it has one, else its
+/// memo of field names: `value(i)` gives the message's number `i` (read from the checked
+/// payload body by the plan's cell index on the fast path, from the decoded values otherwise).
 pub(super) fn memo_dispatch(
     sink: Sink<'_>,
     ch: &ChannelState,
     t_s: f64,
     value: impl Fn(usize) -> Option<f64>,
 ) {
+    if !ch.by_field.is_empty() {
+        let field = |i: usize| ch.by_field.get(i).copied().flatten().and_then(&value);
+        return dispatch(sink, ch.role, ch.px4, t_s, field);
+    }
     let cursor = std::cell::Cell::new(0usize);
     let field = |n: &str| {
         let k = cursor.get();
         cursor.set(k + 1);
         memo_lookup(&ch.memo, &ch.index, k, n).and_then(&value)
     };
-    dispatch(sink, ch.role, ch.px4, t_s, &field);
+    let field = |i: usize| Px4Mapper::FIELDS.get(i).and_then(|n| field(n));
+    dispatch(sink, ch.role, ch.px4, t_s, field);
 }
 
 /// Where decoded messages go: the mapper, the autotune states, and (in the tail of a
@@ -721,16 +736,18 @@ impl Reader {
     }
 }
 
-/// Hands one decoded message to whoever uses its topic.
+/// Hands one decoded message to whoever uses its topic; `field(i)` gives its field
+/// [`Px4Mapper::FIELDS`]`[i]`.
+#[inline]
 pub(super) fn dispatch(
     sink: Sink<'_>,
     role: Role,
     topic: Option<Px4Topic>,
     t_s: f64,
-    field: &dyn Fn(&str) -> Option<f64>,
+    field: impl Fn(usize) -> Option<f64>,
 ) {
     if role == Role::Autotune {
-        if let Some(s) = field("state") {
+        if let Some(s) = field(Px4Mapper::STATE) {
             sink.autotune.push((t_s, s));
         }
     }
@@ -741,7 +758,7 @@ pub(super) fn dispatch(
         Some(list) if !t.is_series() => {
             let answers = std::cell::RefCell::new(Vec::new());
             let asked = |i: usize| {
-                let v = Px4Mapper::FIELDS.get(i).and_then(|n| field(n));
+                let v = field(i);
                 if let Ok(mut a) = answers.try_borrow_mut() {
                     a.push((i, v));
                 }
@@ -754,7 +771,7 @@ pub(super) fn dispatch(
                 answers: answers.into_inner(),
             });
         }
-        _ => sink.mapper.push_topic(t, t_s, field),
+        _ => sink.mapper.push_fields(t, t_s, field),
     }
 }
 
