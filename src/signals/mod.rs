@@ -524,10 +524,7 @@ impl Series {
 
     /// Median interval between samples, seconds (None with fewer than 2 samples).
     pub fn median_interval(&self) -> Option<Seconds> {
-        if self.t.len() < 2 {
-            return None;
-        }
-        timebase::middle(self.t.windows(2).map(|w| w[1] - w[0]))
+        timebase::median_step(&self.t, timebase::Steps::All)
     }
 }
 

@@ -246,11 +246,191 @@ pub fn runs(t: &[f64], gap: Seconds) -> Vec<Range<usize>> {
 
 /// Median of the positive intervals between consecutive stamps (None when there is none).
 pub fn median_interval(t: &[f64]) -> Option<Seconds> {
-    middle(
-        t.windows(2)
-            .map(|w| w[1] - w[0])
-            .filter(|d| *d > 0.0 && d.is_finite()),
-    )
+    median_step(t, Steps::Positive)
+}
+
+/// Which steps `t[i + 1] - t[i]` between consecutive stamps [`median_step`] takes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Steps {
+    /// Every step, whatever its sign or value.
+    All,
+    /// The positive finite steps only.
+    Positive,
+}
+
+/// The key of `x` in the order of `f64::total_cmp`, as an integer (its own inverse).
+#[inline(always)]
+fn order_key(bits: i64) -> i64 {
+    bits ^ ((((bits >> 63) as u64) >> 1) as i64)
+}
+
+/// The key of step `b - a` ([`order_key`]), or `i64::MAX` when `steps` leaves it out (no step
+/// [`Steps::Positive`] takes has that key: it is above +∞'s).
+#[inline(always)]
+fn step_key(a: f64, b: f64, steps: Steps) -> i64 {
+    let d = b - a;
+    let key = order_key(d.to_bits() as i64);
+    match steps {
+        Steps::All => key,
+        Steps::Positive => {
+            if (d > 0.0) & (d < f64::INFINITY) {
+                key
+            } else {
+                i64::MAX
+            }
+        }
+    }
+}
+
+/// Distinct steps [`median_step`] counts exactly in its pass.
+const CANDIDATES: usize = 6;
+/// Steps sampled, evenly over the stamps, to choose the candidates.
+const SAMPLED: usize = 63;
+/// Slots of [`count_slots`]: each candidate, and the open ranges around them.
+const SLOTS: usize = 2 * CANDIDATES + 1;
+
+/// The element at index `n / 2` of the `n` steps of `t` that `steps` takes, sorted by
+/// `f64::total_cmp` (None when there is none): the value [`middle`] gives for them, found
+/// without a copy. A few candidate values, the distinct steps around the middle of an even
+/// sample, split the steps into the candidates and the open ranges between them; one pass
+/// without branches counts each (a logged clock's steps take few values, so the middle is
+/// usually a candidate); when the middle lies in a range, only that range's steps are
+/// collected and the element selected.
+pub(crate) fn median_step(t: &[f64], steps: Steps) -> Option<Seconds> {
+    let taken = move |k: &i64| steps == Steps::All || *k != i64::MAX;
+    let keys = || {
+        t.iter()
+            .zip(t.iter().skip(1))
+            .map(move |(&a, &b)| step_key(a, b, steps))
+    };
+    let m = t.len().saturating_sub(1);
+    let mut sample: Vec<i64> = if m < 4 * SAMPLED {
+        Vec::new()
+    } else {
+        (0..SAMPLED)
+            .filter_map(|j| {
+                let i = j * (m - 1) / (SAMPLED - 1);
+                Some(step_key(*t.get(i)?, *t.get(i + 1)?, steps))
+            })
+            .filter(taken)
+            .collect()
+    };
+    sample.sort_unstable();
+    let Some(&mid) = sample.get(sample.len() / 2) else {
+        return select_keys(keys().filter(taken), m, None);
+    };
+    sample.dedup();
+    // the distinct sampled steps around the middle, the last repeated if there are fewer
+    let at = sample.partition_point(|&k| k < mid);
+    let lo = at
+        .saturating_sub(CANDIDATES / 2)
+        .min(sample.len().saturating_sub(CANDIDATES));
+    let mut cand = [mid; CANDIDATES];
+    let mut last = mid;
+    for (j, c) in cand.iter_mut().enumerate() {
+        last = sample.get(lo + j).copied().unwrap_or(last);
+        *c = last;
+    }
+    let (slots, left_out) = count_slots(t, steps, &cand);
+    let rank = (m - left_out) / 2;
+    let mut below = 0;
+    for (slot, &count) in slots.iter().enumerate() {
+        if rank < below + count {
+            let j = slot / 2;
+            if slot % 2 == 1 {
+                return cand.get(j).map(|&k| f64::from_bits(order_key(k) as u64));
+            }
+            // strictly between candidates j - 1 and j (below the first, above the last)
+            let after = j.checked_sub(1).and_then(|i| cand.get(i)).copied();
+            let before = cand.get(j).copied();
+            let inside = move |k: &i64| {
+                after.is_none_or(|a| *k > a) && before.is_none_or(|b| *k < b) && taken(k)
+            };
+            return select_keys(keys().filter(inside), count, Some(rank - below));
+        }
+        below += count;
+    }
+    None
+}
+
+/// Per slot, the steps of `t` counted: slot `2j + 1` holds those equal to candidate `j`
+/// (`cand` is sorted; a repeated candidate's second slot stays empty), slot `2j` those between
+/// candidates `j - 1` and `j`, slot `2 CANDIDATES` those above the last; with the number of
+/// steps `steps` leaves out, which are not in any slot.
+fn count_slots(t: &[f64], steps: Steps, cand: &[i64; CANDIDATES]) -> ([usize; SLOTS], usize) {
+    // four tallies side by side, so that consecutive equal steps do not wait on each other
+    let mut tally = [[0usize; SLOTS]; 4];
+    let mut left_out = 0usize;
+    let mut count = |tl: &mut [usize; SLOTS], k: i64| {
+        let mut above = 0usize;
+        let mut equal = 0usize;
+        for c in cand {
+            above += usize::from(k > *c);
+            equal |= usize::from(k == *c);
+        }
+        // a left-out step (i64::MAX) is above every candidate: counted apart, not in a slot
+        let out = usize::from(steps == Steps::Positive && k == i64::MAX);
+        left_out += out;
+        if let Some(c) = tl.get_mut(2 * above + equal) {
+            *c += 1 - out;
+        }
+    };
+    let (Some(a), Some(b)) = (t.get(..t.len().saturating_sub(1)), t.get(1..)) else {
+        return ([0; SLOTS], 0);
+    };
+    let mut blocks = a.chunks_exact(4).zip(b.chunks_exact(4));
+    for (x, y) in blocks.by_ref() {
+        for ((tl, &p), &q) in tally.iter_mut().zip(x).zip(y) {
+            count(tl, step_key(p, q, steps));
+        }
+    }
+    let done = a.len() / 4 * 4;
+    for (&p, &q) in a.iter().zip(b).skip(done) {
+        count(&mut tally[0], step_key(p, q, steps));
+    }
+    let mut slots = [0usize; SLOTS];
+    for tl in &tally {
+        for (s, c) in slots.iter_mut().zip(tl) {
+            *s += c;
+        }
+    }
+    (slots, left_out)
+}
+
+/// The key at index `rank` (None: the middle, `n / 2`) of `keys` sorted, as its f64; `n` is
+/// at most `hint`. The keys are collected and the element selected, or, where the memory for
+/// them is refused, found by halving the key range (one pass per halving, nothing kept).
+fn select_keys(
+    keys: impl Iterator<Item = i64> + Clone,
+    hint: usize,
+    rank: Option<usize>,
+) -> Option<Seconds> {
+    let value = |k: i64| f64::from_bits(order_key(k) as u64);
+    let mut v: Vec<i64> = Vec::new();
+    if v.try_reserve_exact(hint).is_err() {
+        let n = keys.clone().count();
+        let rank = rank.unwrap_or(n / 2);
+        if rank >= n {
+            return None;
+        }
+        // the least key with more than `rank` keys at or below it
+        let (mut lo, mut hi) = (i64::MIN, i64::MAX);
+        while lo < hi {
+            let mid = lo + ((hi as i128 - lo as i128) / 2) as i64;
+            if keys.clone().filter(|&k| k <= mid).count() > rank {
+                hi = mid;
+            } else {
+                lo = mid + 1;
+            }
+        }
+        return Some(value(lo));
+    }
+    v.extend(keys);
+    let rank = rank.unwrap_or(v.len() / 2);
+    if rank >= v.len() {
+        return None;
+    }
+    Some(value(*v.select_nth_unstable(rank).1))
 }
 
 /// Distinct values [`middle`] counts before it falls back to a selection.
@@ -371,6 +551,89 @@ mod tests {
         let mut d = v.to_vec();
         d.sort_by(f64::total_cmp);
         d.get(d.len() / 2).copied()
+    }
+
+    /// The sorted steps' middle element, by the definition: every step (`All`) or the positive
+    /// finite ones, sorted by `total_cmp`, the element at index n / 2.
+    fn sorted_step_middle(t: &[f64], steps: Steps) -> Option<u64> {
+        let d: Vec<f64> = t
+            .windows(2)
+            .map(|w| w[1] - w[0])
+            .filter(|d| steps == Steps::All || (*d > 0.0 && d.is_finite()))
+            .collect();
+        sorted_middle(&d).map(f64::to_bits)
+    }
+
+    #[test]
+    fn the_median_step_is_the_sorted_middle_on_random_repeated_unsorted_and_odd_stamps() {
+        let mut rng = crate::sim::Rng::new(19);
+        let mut cases: Vec<Vec<f64>> = Vec::new();
+        for n in [0usize, 1, 2, 3, 251, 252, 253, 254, 1000, 4099, 20_000] {
+            // a logged µs clock as seconds (steps a few ulps apart), with jitter, repeats
+            // and a few steps back
+            let mut us = 10_000_000u64;
+            let mut clock = Vec::new();
+            for k in 0..n {
+                us += 4000 + u64::from(rng.uniform() < 0.1) * (rng.uniform() * 9.0) as u64;
+                clock.push(us as f64 / 1e6);
+                if k % 97 == 5 {
+                    clock.push(us as f64 / 1e6); // a repeated stamp
+                }
+                if k % 501 == 7 {
+                    clock.push((us - 9000) as f64 / 1e6); // one behind
+                }
+            }
+            cases.push(clock);
+            // uniform random stamps, not sorted: every step distinct (the selection)
+            cases.push((0..n).map(|_| rng.uniform() * 100.0 - 50.0).collect());
+            // a handful of values, repeated, in random order
+            cases.push((0..n).map(|_| (rng.uniform() * 7.0).floor() * 0.5).collect());
+            // two clocks interleaved: the middle falls between sampled values
+            cases.push(
+                (0..n)
+                    .map(|k| k as f64 * 0.004 + if k % 3 == 0 { 1e-9 * k as f64 } else { 0.0 })
+                    .collect(),
+            );
+        }
+        let mut odd: Vec<f64> = (0..2000).map(|k| k as f64 * 0.01).collect();
+        odd[10] = f64::NAN;
+        odd[500] = f64::INFINITY;
+        odd[501] = f64::NEG_INFINITY;
+        odd[900] = -0.0;
+        odd[901] = 0.0;
+        cases.push(odd);
+        cases.push(vec![1.0; 5000]);
+        for (i, t) in cases.iter().enumerate() {
+            for steps in [Steps::All, Steps::Positive] {
+                assert_eq!(
+                    median_step(t, steps).map(f64::to_bits),
+                    sorted_step_middle(t, steps),
+                    "case {i} ({} stamps), {steps:?}",
+                    t.len()
+                );
+            }
+            let all: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
+            assert_eq!(
+                median_step(t, Steps::All).map(f64::to_bits),
+                middle(all.iter().copied()).map(f64::to_bits),
+                "case {i}: the same value as the counting route"
+            );
+        }
+    }
+
+    #[test]
+    fn selecting_by_halving_the_key_range_gives_the_collected_selection() {
+        let keys: Vec<i64> = [3.5, -1.0, 0.0, -0.0, 2.0, 2.0, 7.25, f64::NAN, 1e-300]
+            .iter()
+            .map(|x: &f64| order_key(x.to_bits() as i64))
+            .collect();
+        for rank in 0..keys.len() + 1 {
+            // a hint no allocator grants takes the halving route
+            let halved = select_keys(keys.iter().copied(), usize::MAX, Some(rank));
+            let collected = select_keys(keys.iter().copied(), keys.len(), Some(rank));
+            assert_eq!(halved.map(f64::to_bits), collected.map(f64::to_bits), "{rank}");
+            assert_eq!(halved.is_some(), rank < keys.len());
+        }
     }
 
     #[test]
