@@ -314,13 +314,39 @@ impl Axis {
 /// builds the vector once and each [`Series`] of that message holds a handle to it, so that a
 /// message with six kept fields keeps its stamps once, not six times. Reads go through `Deref`
 /// to a slice; [`Stamps::make_mut`] copies the vector first when another series shares it.
-#[derive(Clone, Debug, Default)]
-pub struct Stamps(Arc<Vec<Seconds>>);
+/// The vector's median step is measured once and kept with it ([`Stamps::median_step`]).
+#[derive(Clone, Default)]
+pub struct Stamps(Arc<StampVec>);
+
+/// The stamps and, once asked for, their median step.
+#[derive(Clone, Default)]
+struct StampVec {
+    t: Vec<Seconds>,
+    median: std::sync::OnceLock<Option<Seconds>>,
+}
+
+impl std::fmt::Debug for Stamps {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_tuple("Stamps").field(&self.0.t).finish()
+    }
+}
 
 impl Stamps {
-    /// The vector to change, copied first if another series shares it.
+    /// The vector to change, copied first if another series shares it (its median step is
+    /// then measured again when asked for).
     pub fn make_mut(&mut self) -> &mut Vec<Seconds> {
-        Arc::make_mut(&mut self.0)
+        let v = Arc::make_mut(&mut self.0);
+        if v.median.get().is_some() {
+            v.median = std::sync::OnceLock::new();
+        }
+        &mut v.t
+    }
+
+    /// The median of the steps between consecutive stamps, every step counted, sorted by
+    /// `f64::total_cmp` (None with fewer than 2 stamps): measured on the first call, kept for
+    /// every series that shares the vector.
+    pub fn median_step(&self) -> Option<Seconds> {
+        *(self.0.median).get_or_init(|| timebase::median_step(&self.0.t, timebase::Steps::All))
     }
 
     /// True when both handles hold the one same vector (not merely equal values).
@@ -332,13 +358,16 @@ impl Stamps {
 impl std::ops::Deref for Stamps {
     type Target = [Seconds];
     fn deref(&self) -> &[Seconds] {
-        &self.0
+        &self.0.t
     }
 }
 
 impl From<Vec<Seconds>> for Stamps {
     fn from(t: Vec<Seconds>) -> Stamps {
-        Stamps(Arc::new(t))
+        Stamps(Arc::new(StampVec {
+            t,
+            median: std::sync::OnceLock::new(),
+        }))
     }
 }
 
@@ -524,7 +553,7 @@ impl Series {
 
     /// Median interval between samples, seconds (None with fewer than 2 samples).
     pub fn median_interval(&self) -> Option<Seconds> {
-        timebase::median_step(&self.t, timebase::Steps::All)
+        self.t.median_step()
     }
 }
 
@@ -665,6 +694,28 @@ mod tests {
             assert_eq!(medians.of(s), want);
         }
     }
+    #[test]
+    fn a_kept_median_step_is_measured_again_after_the_stamps_change() {
+        let mut a = Series {
+            t: vec![0.0, 1.0, 2.0, 3.0].into(),
+            y: vec![0.0; 4],
+        };
+        let b = a.clone();
+        assert_eq!(
+            (a.median_interval(), b.median_interval()),
+            (Some(1.0), Some(1.0))
+        );
+        for k in 0..4 {
+            a.push(3.5 + 0.5 * f64::from(k), 0.0);
+        }
+        // a's vector was copied when it changed: b keeps its own stamps and median
+        assert_eq!(
+            (a.median_interval(), b.median_interval()),
+            (Some(0.5), Some(1.0))
+        );
+        assert!(!a.t.same(&b.t));
+    }
+
     #[test]
     fn samples_share_one_time_vector_and_share_stamps_keeps_each_distinct_vector_once() {
         let mut s = Samples::<2>::default();

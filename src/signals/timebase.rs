@@ -95,30 +95,31 @@ pub fn clean_in_place(raw: &mut RawSignals) -> Vec<Dropped> {
 /// stream itself when it keeps every stamp (the usual case), else its cleaned copy.
 pub fn clean_view(raw: &RawSignals) -> (Vec<Option<Cow<'_, Series>>>, Vec<Dropped>) {
     let mut dropped = Vec::new();
-    // each stream's one-pass check, made once for the agreed span and the choice below
-    let clean: Vec<bool> = Channel::ALL
+    // each stream's one-pass check, and for the others their runs, made once for the agreed
+    // span and the cleaning below
+    let runs: Vec<Option<Runs>> = Channel::ALL
         .iter()
-        .map(|&c| raw.get(c).is_some_and(|s| is_clean(&s.t)))
+        .map(|&c| raw.get(c).filter(|s| !is_clean(&s.t)).map(Runs::of))
         .collect();
-    let agreed = agreed_span_of(raw, &clean);
+    let agreed = agreed_span_of(raw, &runs);
     let series = Channel::ALL
         .iter()
-        .zip(&clean)
-        .map(|(&c, &clean)| {
+        .zip(&runs)
+        .map(|(&c, runs)| {
             let s = raw.get(c)?;
-            if clean {
+            let Some(runs) = runs else {
                 return Some(Cow::Borrowed(s));
-            }
-            let (kept, d) = clean_series(s, agreed);
-            if let Some((count, first_index)) = d {
-                dropped.push(Dropped {
-                    channel: c,
-                    count,
-                    first_index,
-                    first_t: s.t[first_index],
-                    interval: median_interval(&kept.t).unwrap_or(0.0),
-                });
-            }
+            };
+            let Some((kept, (count, first_index))) = clean_runs(s, runs, agreed) else {
+                return Some(Cow::Borrowed(s));
+            };
+            dropped.push(Dropped {
+                channel: c,
+                count,
+                first_index,
+                first_t: s.t[first_index],
+                interval: median_interval(&kept.t).unwrap_or(0.0),
+            });
             Some(Cow::Owned(kept))
         })
         .collect();
@@ -140,25 +141,48 @@ fn is_clean(t: &[f64]) -> bool {
 /// From the first to the last instant of any stream's longest run (of at least [`MIN_RUN`]
 /// samples; None when there is none).
 pub fn agreed_span(raw: &RawSignals) -> Option<(Seconds, Seconds)> {
-    let clean: Vec<bool> = Channel::ALL
+    let runs: Vec<Option<Runs>> = Channel::ALL
         .iter()
-        .map(|&c| raw.get(c).is_some_and(|s| is_clean(&s.t)))
+        .map(|&c| raw.get(c).filter(|s| !is_clean(&s.t)).map(Runs::of))
         .collect();
-    agreed_span_of(raw, &clean)
+    agreed_span_of(raw, &runs)
 }
 
-/// [`agreed_span`] with each stream's [`is_clean`] (in [`Channel::ALL`] order) known.
-fn agreed_span_of(raw: &RawSignals, clean: &[bool]) -> Option<(Seconds, Seconds)> {
+/// A stream that is not [`is_clean`]: its finite stamps (with their indices in the stream),
+/// the gap that cuts them and the runs it cuts.
+struct Runs {
+    finite: Vec<usize>,
+    t: Vec<f64>,
+    gap: Seconds,
+    runs: Vec<Range<usize>>,
+}
+
+impl Runs {
+    fn of(s: &Series) -> Runs {
+        let (finite, t) = finite_stamps(s);
+        let gap = gap_of(&t);
+        let runs = runs(&t, gap);
+        Runs {
+            finite,
+            t,
+            gap,
+            runs,
+        }
+    }
+}
+
+/// [`agreed_span`] with each stream's [`Runs`] (in [`Channel::ALL`] order; None for a stream
+/// that [`is_clean`]) known.
+fn agreed_span_of(raw: &RawSignals, runs: &[Option<Runs>]) -> Option<(Seconds, Seconds)> {
     Channel::ALL
         .iter()
-        .zip(clean)
-        .filter_map(|(c, &clean)| Some((raw.get(*c)?, clean)))
-        .filter_map(|(s, clean)| {
-            if clean {
+        .zip(runs)
+        .filter_map(|(c, runs)| Some((raw.get(*c)?, runs)))
+        .filter_map(|(s, runs)| {
+            let Some(Runs { t, runs, .. }) = runs else {
                 return Some((s.t[0], s.t[s.len() - 1]));
-            }
-            let t = finite_stamps(s).1;
-            let r = runs(&t, gap_of(&t)).into_iter().max_by_key(|r| r.len())?;
+            };
+            let r = runs.iter().max_by_key(|r| r.len())?;
             (r.len() >= MIN_RUN).then(|| (t[r.start], t[r.end - 1]))
         })
         .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)))
@@ -176,16 +200,32 @@ pub fn clean_series(
     s: &Series,
     agreed: Option<(Seconds, Seconds)>,
 ) -> (Series, Option<(usize, usize)>) {
-    let (finite, t) = finite_stamps(s);
-    let gap = gap_of(&t);
-    let runs = runs(&t, gap);
+    match clean_runs(s, &Runs::of(s), agreed) {
+        Some((kept, d)) => (kept, Some(d)),
+        None => (s.clone(), None),
+    }
+}
+
+/// [`clean_series`] with the stream's [`Runs`] known: None when it keeps every stamp.
+fn clean_runs(
+    s: &Series,
+    runs: &Runs,
+    agreed: Option<(Seconds, Seconds)>,
+) -> Option<(Series, (usize, usize))> {
+    let Runs {
+        finite,
+        t,
+        gap,
+        runs,
+    } = runs;
+    let gap = *gap;
     let outside = |r: &Range<usize>| {
         agreed.is_some_and(|(lo, hi)| t[r.clone()].iter().all(|x| *x < lo - gap || *x > hi + gap))
     };
     let mut keep = vec![false; s.len()];
     let mut last: Option<usize> = None;
     for (i, r) in runs.iter().enumerate() {
-        if r.len() < MIN_RUN && (out_of_order(&t, &runs, i) || outside(r)) {
+        if r.len() < MIN_RUN && (out_of_order(t, runs, i) || outside(r)) {
             continue;
         }
         let r = r.clone();
@@ -200,13 +240,13 @@ pub fn clean_series(
             keep[finite[k]] = true;
         }
     }
-    let first_dropped = keep.iter().position(|k| !k);
+    let first_dropped = keep.iter().position(|k| !k)?;
     let count = keep.iter().filter(|k| !**k).count();
     let kept = Series {
         t: (0..s.len()).filter(|&i| keep[i]).map(|i| s.t[i]).collect(),
         y: (0..s.len()).filter(|&i| keep[i]).map(|i| s.y[i]).collect(),
     };
-    (kept, first_dropped.map(|i| (count, i)))
+    Some((kept, (count, first_dropped)))
 }
 
 /// Whether run `i` of `t` lies outside the time between the end of the run before it and the
@@ -319,6 +359,9 @@ pub(crate) fn median_step(t: &[f64], steps: Steps) -> Option<Seconds> {
     let Some(&mid) = sample.get(sample.len() / 2) else {
         return select_keys(keys().filter(taken), m, None);
     };
+    if let Some(v) = confirm(t, steps, mid) {
+        return Some(v);
+    }
     sample.dedup();
     // the distinct sampled steps around the middle, the last repeated if there are fewer
     let at = sample.partition_point(|&k| k < mid);
@@ -351,6 +394,39 @@ pub(crate) fn median_step(t: &[f64], steps: Steps) -> Option<Seconds> {
         below += count;
     }
     None
+}
+
+/// The step of key `mid` when it is the middle of the steps of `t` that `steps` takes, found
+/// by counting the steps below and equal to it in one pass of float comparisons (the compiler
+/// makes them vector instructions); None when it is not, or is not a positive finite step
+/// (whose float order is then not `total_cmp`'s).
+fn confirm(t: &[f64], steps: Steps, mid: i64) -> Option<Seconds> {
+    let c = f64::from_bits(order_key(mid) as u64);
+    if !((c > 0.0) & (c < f64::INFINITY)) {
+        return None;
+    }
+    let (a, b) = (t.get(..t.len().checked_sub(1)?)?, t.get(1..)?);
+    let (mut below, mut equal, mut out) = (0u64, 0u64, 0u64);
+    match steps {
+        Steps::Positive => {
+            for (&p, &q) in a.iter().zip(b) {
+                let d = q - p;
+                below += u64::from((d > 0.0) & (d < c));
+                equal += u64::from(d == c);
+                out += u64::from(!((d > 0.0) & (d < f64::INFINITY)));
+            }
+        }
+        Steps::All => {
+            for (&p, &q) in a.iter().zip(b) {
+                let d = q - p;
+                // below `c` in `total_cmp`'s order: smaller, or a NaN with its sign bit set
+                below += u64::from(d < c) | (u64::from(d.is_nan()) & (d.to_bits() >> 63));
+                equal += u64::from(d == c);
+            }
+        }
+    }
+    let rank = (a.len() as u64 - out) / 2;
+    (below <= rank && rank < below + equal).then_some(c)
 }
 
 /// Per slot, the steps of `t` counted: slot `2j + 1` holds those equal to candidate `j`
@@ -587,7 +663,11 @@ mod tests {
             // uniform random stamps, not sorted: every step distinct (the selection)
             cases.push((0..n).map(|_| rng.uniform() * 100.0 - 50.0).collect());
             // a handful of values, repeated, in random order
-            cases.push((0..n).map(|_| (rng.uniform() * 7.0).floor() * 0.5).collect());
+            cases.push(
+                (0..n)
+                    .map(|_| (rng.uniform() * 7.0).floor() * 0.5)
+                    .collect(),
+            );
             // two clocks interleaved: the middle falls between sampled values
             cases.push(
                 (0..n)
@@ -631,7 +711,11 @@ mod tests {
             // a hint no allocator grants takes the halving route
             let halved = select_keys(keys.iter().copied(), usize::MAX, Some(rank));
             let collected = select_keys(keys.iter().copied(), keys.len(), Some(rank));
-            assert_eq!(halved.map(f64::to_bits), collected.map(f64::to_bits), "{rank}");
+            assert_eq!(
+                halved.map(f64::to_bits),
+                collected.map(f64::to_bits),
+                "{rank}"
+            );
             assert_eq!(halved.is_some(), rank < keys.len());
         }
     }
