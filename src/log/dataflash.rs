@@ -63,9 +63,56 @@ struct TypeState {
     steps: Option<Vec<Option<Step>>>,
 }
 
+/// A kept message type (`ATT`, `ANG`, `RATE`) whose decoding is resolved: where its stamp and
+/// fields lie and how they are scaled, so that a record of it is read straight from its bytes
+/// into the mapper's columns ([`Walk::kept`]).
+#[derive(Clone, Copy)]
+struct Kept {
+    msg: Message,
+    stream: usize,
+    time: format::TimeField,
+    /// The decode steps of the first `n` fields of `msg`, as [`TypeState::steps`].
+    steps: [Option<Step>; MAX_FIELDS],
+    n: usize,
+    /// When every field present is an f32 (ArduPilot's own layout): each field's offset
+    /// (`usize::MAX` where the log lacks it) and scale, read without dispatch.
+    f32s: Option<([usize; MAX_FIELDS], [f64; MAX_FIELDS])>,
+}
+
+impl Kept {
+    /// The scaled fields of `rec`, NaN where the log lacks one (the mapper treats a missing
+    /// and a NaN value alike).
+    #[inline(always)]
+    fn row(&self, rec: &[u8]) -> [f64; MAX_FIELDS] {
+        let mut row = [f64::NAN; MAX_FIELDS];
+        match &self.f32s {
+            Some((offsets, scales)) => {
+                for ((r, &at), &scale) in row.iter_mut().zip(offsets).zip(scales).take(self.n) {
+                    let bytes = rec
+                        .get(at..at.wrapping_add(4))
+                        .and_then(|b| b.try_into().ok());
+                    if let Some(b) = bytes {
+                        *r = f64::from(f32::from_le_bytes(b)) * scale;
+                    }
+                }
+            }
+            None => {
+                for (r, st) in row.iter_mut().zip(&self.steps).take(self.n) {
+                    if let Some(v) = st.and_then(|st| st.value(rec)) {
+                        *r = v;
+                    }
+                }
+            }
+        }
+        row
+    }
+}
+
 /// Everything gathered while walking the records.
 struct Walk {
     types: Vec<Option<TypeState>>,
+    /// Per type id, the record's fast path when it has one (see [`Kept`]).
+    kept: Vec<Option<Kept>>,
     /// Record length of each type id, 0 where the type is not defined.
     lengths: [usize; 256],
     /// FMTU MultIds per type id.
@@ -103,6 +150,7 @@ impl Walk {
     fn new() -> Walk {
         let mut w = Walk {
             types: (0..256).map(|_| None).collect(),
+            kept: vec![None; 256],
             lengths: [0; 256],
             fmtu_mults: vec![None; 256],
             fmtu_units: vec![None; 256],
@@ -177,6 +225,9 @@ impl Walk {
         if let Some(l) = self.lengths.get_mut(id) {
             *l = fmt.length;
         }
+        if let Some(k) = self.kept.get_mut(id) {
+            *k = None;
+        }
         if let Some(slot) = self.types.get_mut(id) {
             *slot = Some(TypeState {
                 fmt,
@@ -189,11 +240,12 @@ impl Walk {
     }
 
     fn invalidate_scales(&mut self, only: Option<usize>) {
-        for (i, t) in self.types.iter_mut().enumerate() {
+        for (i, (t, k)) in self.types.iter_mut().zip(&mut self.kept).enumerate() {
             if only.is_none_or(|o| o == i) {
                 if let Some(t) = t.as_mut() {
                     t.steps = None;
                 }
+                *k = None;
             }
         }
     }
@@ -295,6 +347,9 @@ impl Walk {
     /// whatever came before and leaves the others, in order, for the first part's walk.
     #[inline]
     fn record(&mut self, id: usize, pos: usize, rec: &[u8]) {
+        if self.kept_record(id, rec) {
+            return;
+        }
         let Some(Some(t)) = self.types.get(id) else {
             return;
         };
@@ -400,6 +455,75 @@ impl Walk {
         }
     }
 
+    /// A record of type `id` taken on its fast path ([`Kept`]), exactly as [`Walk::record`]
+    /// takes it: counted, its stamp placed, its fields decoded into the mapper's columns. False
+    /// when the type has none, or the record must take the full path (the first `RATE`, which
+    /// does more than add a sample; a stamp that cannot be read).
+    #[inline(always)]
+    fn kept_record(&mut self, id: usize, rec: &[u8]) -> bool {
+        let Some(Some(k)) = self.kept.get(id) else {
+            return false;
+        };
+        if k.msg == Message::Rate && !self.mapper.rate_seen() {
+            return false;
+        }
+        let Some(raw) = k.time.number.read_f64(rec, k.time.offset) else {
+            return false;
+        };
+        let ts = raw / k.time.ticks_per_s;
+        let Some(s) = self.streams.get_mut(k.stream) else {
+            return false;
+        };
+        s.count += 1;
+        if s.first_s.is_none() {
+            s.first_s = Some(ts);
+        }
+        s.last_s = Some(ts);
+        self.records += 1;
+        let row = k.row(rec);
+        (self.mapper).push_with(k.msg, ts, |i| row.get(i).copied());
+        true
+    }
+
+    /// Sets up the fast path of type `id` ([`Kept`]) once its steps are resolved, for the
+    /// messages that only add samples.
+    fn keep(&mut self, id: usize, msg: Message) {
+        let Some(Some(t)) = self.types.get(id) else {
+            return;
+        };
+        let (Some(time), Some(steps)) = (t.fmt.time, t.steps.as_ref()) else {
+            return;
+        };
+        if !matches!(msg, Message::Att | Message::Ang | Message::Rate) || steps.len() > MAX_FIELDS {
+            return;
+        }
+        let mut k = Kept {
+            msg,
+            stream: t.stream,
+            time,
+            steps: [None; MAX_FIELDS],
+            n: steps.len(),
+            f32s: None,
+        };
+        for (a, b) in k.steps.iter_mut().zip(steps) {
+            *a = *b;
+        }
+        let f32 = format::Read::Number(crate::log::number::Number::F32);
+        if steps.iter().flatten().all(|st| st.read == f32) {
+            let mut offsets = [usize::MAX; MAX_FIELDS];
+            let mut scales = [1.0; MAX_FIELDS];
+            for ((o, sc), st) in offsets.iter_mut().zip(&mut scales).zip(steps) {
+                if let Some(st) = st {
+                    (*o, *sc) = (st.offset, st.scale);
+                }
+            }
+            k.f32s = Some((offsets, scales));
+        }
+        if let Some(slot) = self.kept.get_mut(id) {
+            *slot = Some(k);
+        }
+    }
+
     /// A record of a message the mapping reads: decoded and handed to the mapper.
     #[inline]
     fn mapped(&mut self, id: usize, msg: Message, rec: &[u8], time: Option<f64>) {
@@ -417,6 +541,7 @@ impl Walk {
         let fresh = matches!(self.types.get(id), Some(Some(t)) if t.steps.is_none());
         if fresh {
             self.ensure_steps(id);
+            self.keep(id, msg);
         }
         let Some(Some(TypeState {
             steps: Some(steps), ..
