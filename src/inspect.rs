@@ -126,7 +126,7 @@ fn spans(raw: &RawSignals) -> Spans {
             let s = (*s)?;
             let at = distinct
                 .iter()
-                .position(|d| crate::signals::same_bits(&d.t, &s.t));
+                .position(|d| d.t.same(&s.t) || crate::signals::same_bits(&d.t, &s.t));
             Some(at.unwrap_or_else(|| {
                 distinct.push(s);
                 distinct.len() - 1

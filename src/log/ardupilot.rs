@@ -209,7 +209,7 @@ struct Run {
     mode_start: Option<f64>,
     mode_end: Option<f64>,
     last_time: f64,
-    samples: Series,
+    samples: Samples<1>,
 }
 
 /// Collects ArduPilot messages into canonical series, markers and notes.
@@ -597,7 +597,7 @@ impl ArdupilotMapper {
             });
         }
         if let Some(run) = self.current.as_mut() {
-            run.samples.push(t_s, targ);
+            run.samples.push(t_s, [targ]);
             run.last_time = time;
         }
     }
@@ -866,10 +866,12 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
             continue;
         }
         if dst.is_empty() {
-            *dst = run.samples;
+            let [s] = run.samples.into_series();
+            *dst = s;
         } else {
+            let [y] = &run.samples.y;
             dst.t.make_mut().extend_from_slice(&run.samples.t);
-            dst.y.extend_from_slice(&run.samples.y);
+            dst.y.extend_from_slice(y);
         }
         // The chirp ends with the run: zero from the mode change, or from the first command
         // sample after the last SIDD.

@@ -524,11 +524,22 @@ impl RawSignals {
     /// series' vector, so that each distinct stamp vector is kept once.
     pub fn share_stamps(&mut self) {
         let mut kept: Vec<Stamps> = Vec::new();
+        // each vector met, with the kept one it became: the channels of one message hold one
+        // vector, compared once
+        let mut met: Vec<(Stamps, Stamps)> = Vec::new();
         for s in self.series.iter_mut().flatten() {
-            match kept.iter().find(|k| k.same(&s.t) || same_bits(k, &s.t)) {
-                Some(k) => s.t = k.clone(),
-                None => kept.push(s.t.clone()),
+            if let Some((_, k)) = met.iter().find(|(m, _)| m.same(&s.t)) {
+                s.t = k.clone();
+                continue;
             }
+            let k = match kept.iter().find(|k| k.same(&s.t) || same_bits(k, &s.t)) {
+                Some(k) => k.clone(),
+                None => {
+                    kept.push(s.t.clone());
+                    s.t.clone()
+                }
+            };
+            met.push((std::mem::replace(&mut s.t, k.clone()), k));
         }
     }
 }

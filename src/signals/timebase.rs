@@ -97,10 +97,7 @@ pub fn clean_view(raw: &RawSignals) -> (Vec<Option<Cow<'_, Series>>>, Vec<Droppe
     let mut dropped = Vec::new();
     // each stream's one-pass check, and for the others their runs, made once for the agreed
     // span and the cleaning below
-    let runs: Vec<Option<Runs>> = Channel::ALL
-        .iter()
-        .map(|&c| raw.get(c).filter(|s| !is_clean(&s.t)).map(Runs::of))
-        .collect();
+    let runs = unclean_runs(raw);
     let agreed = agreed_span_of(raw, &runs);
     let series = Channel::ALL
         .iter()
@@ -141,11 +138,28 @@ fn is_clean(t: &[f64]) -> bool {
 /// From the first to the last instant of any stream's longest run (of at least [`MIN_RUN`]
 /// samples; None when there is none).
 pub fn agreed_span(raw: &RawSignals) -> Option<(Seconds, Seconds)> {
-    let runs: Vec<Option<Runs>> = Channel::ALL
+    agreed_span_of(raw, &unclean_runs(raw))
+}
+
+/// Per channel of [`Channel::ALL`], the [`Runs`] of a stream that is not [`is_clean`] (None for
+/// the others and where `raw` has none); each stamp vector the channels share is checked once.
+fn unclean_runs(raw: &RawSignals) -> Vec<Option<Runs>> {
+    let mut checked: Vec<(&super::Stamps, bool)> = Vec::new();
+    Channel::ALL
         .iter()
-        .map(|&c| raw.get(c).filter(|s| !is_clean(&s.t)).map(Runs::of))
-        .collect();
-    agreed_span_of(raw, &runs)
+        .map(|&c| {
+            let s = raw.get(c)?;
+            let clean = match checked.iter().find(|(t, _)| t.same(&s.t)) {
+                Some(&(_, clean)) => clean,
+                None => {
+                    let clean = is_clean(&s.t);
+                    checked.push((&s.t, clean));
+                    clean
+                }
+            };
+            (!clean).then(|| Runs::of(s))
+        })
+        .collect()
 }
 
 /// A stream that is not [`is_clean`]: its finite stamps (with their indices in the stream),

@@ -90,8 +90,10 @@ pub(super) fn later(
     }
 }
 
-/// What the first walk found: the mapped records before and after the split (all of them
-/// before, when there is no split), and the split with the definitions in force there.
+/// What the first walk found: the mapped records before the split (all of them, when there is
+/// no split) and an estimate of those after it (from the records before and the bytes on
+/// either side: the walk stops at the split), and the split with the definitions in force
+/// there.
 struct Plan {
     before: Vec<(Message, usize)>,
     after: Vec<(Message, usize)>,
@@ -131,7 +133,7 @@ fn flush(tally: &mut Vec<(Message, usize)>, count: &mut [usize; 256], h: &[Optio
 /// The first walk: follows the records while each is framed as the one-thread walk frames it
 /// (it stops at the first that is not; a short count only means the series grow past it),
 /// applying the records that define formats and units, counting the mapped ones; the split is
-/// the first record at or after `split_at`.
+/// the first record at or after `split_at`, where the walk ends.
 fn plan(data: &[u8], split_at: Option<usize>) -> Plan {
     let mut w = Walk::new();
     let mut h = handlers(&w);
@@ -140,9 +142,11 @@ fn plan(data: &[u8], split_at: Option<usize>) -> Plan {
     let mut split = None;
     let mut pos = 0usize;
     loop {
-        if split.is_none() && split_at.is_some_and(|a| pos >= a) && pos < data.len() {
+        if split_at.is_some_and(|a| pos >= a) && pos < data.len() {
             flush(&mut tally[0], &mut count, &h);
             split = Some((pos, fork(&w)));
+            tally[1] = estimate(&tally[0], pos, data.len() - pos);
+            break;
         }
         let Some(&[h1, h2, id]) = data.get(pos..pos + HEADER_LEN) else {
             break;
@@ -188,6 +192,17 @@ fn plan(data: &[u8], split_at: Option<usize>) -> Plan {
         after,
         split,
     }
+}
+
+/// The records after the split, estimated from `before` (read in `head` bytes) for the `rest`
+/// bytes after it, with a margin: room reserved and not filled is only address space, and a
+/// short estimate only means the series grow.
+fn estimate(before: &[(Message, usize)], head: usize, rest: usize) -> Vec<(Message, usize)> {
+    let scale = |n: usize| {
+        let n = (n as u128 * rest as u128 / head.max(1) as u128).min(usize::MAX as u128) as usize;
+        n.saturating_add(n / 16).saturating_add(256)
+    };
+    before.iter().map(|&(m, n)| (m, scale(n))).collect()
 }
 
 /// A walk for the second part that starts with `w`'s definitions.
