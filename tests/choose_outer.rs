@@ -8,7 +8,7 @@ use vrft::predict::Grid;
 use vrft::signals::Signals;
 use vrft::sim::{simulate, Experiment, Vehicle};
 use vrft::vrft::cascade::{Initial, Mode, OuterFit, Prepared};
-use vrft::vrft::{Gains, ReferenceModel, TuneOptions};
+use vrft::vrft::{ControllerClass, Gains, ReferenceModel, TuneOptions};
 
 fn flight() -> Signals {
     simulate(
@@ -79,5 +79,73 @@ fn shared_outer_fits_are_the_outer_fit_of_each_candidate() {
             }
         }
         assert_eq!(compared, 3 * grid.outer.len());
+    }
+}
+
+/// Several virtual rate set-points in one pass over the shared columns (three: a pass of two
+/// and one of one in MIMO, one of three in SISO) give each set-point's fits of its own pass,
+/// bit for bit.
+#[test]
+fn set_points_fitted_together_are_each_fitted_alone() {
+    let s = flight();
+    for (mode, controller) in [
+        (Mode::Mimo, ControllerClass::Px4),
+        (Mode::Siso, ControllerClass::Px4),
+        (Mode::Mimo, ControllerClass::Ardupilot),
+    ] {
+        let opts = TuneOptions {
+            mode,
+            controller,
+            ..TuneOptions::default()
+        };
+        let prepared = Prepared::new(&s, &opts).unwrap();
+        let parts: Vec<_> = Grid::default()
+            .outer
+            .iter()
+            .map(|o| ReferenceModel::second_order(o.0, o.1, o.2, s.ts).unwrap())
+            .map(|mo| prepared.outer_parts(&mo))
+            .collect();
+        let refs: Vec<_> = parts.iter().collect();
+        let ris: Vec<[Vec<f64>; 2]> = [(20.0, 0.7, 0), (50.0, 0.7, 1), (80.0, 1.0, 1)]
+            .iter()
+            .map(|spec| {
+                let mi = ReferenceModel::second_order(spec.0, spec.1, spec.2, s.ts).unwrap();
+                prepared
+                    .rate_setpoint(&prepared.inner_all(&mi).unwrap())
+                    .unwrap()
+            })
+            .collect();
+        // the set-points two to a pass are those of one at a time
+        let fits: Vec<_> = [(20.0, 0.7, 0), (50.0, 0.7, 1), (80.0, 1.0, 1)]
+            .iter()
+            .map(|spec| {
+                let mi = ReferenceModel::second_order(spec.0, spec.1, spec.2, s.ts).unwrap();
+                prepared.inner_all(&mi).unwrap()
+            })
+            .collect();
+        let paired = prepared.rate_setpoints(&fits.iter().collect::<Vec<_>>());
+        assert_eq!(paired.len(), 3);
+        for (p, ri) in paired.iter().zip(&ris) {
+            assert_eq!(p.as_ref().unwrap(), ri, "{mode:?}");
+        }
+        let together = prepared.outer_with_many_on(&ris.iter().collect::<Vec<_>>(), &refs);
+        assert_eq!(together.len(), ris.len());
+        for (ri, got) in ris.iter().zip(together) {
+            let alone = prepared.outer_with_many(ri, &refs);
+            assert_eq!(got.len(), refs.len());
+            for (a, b) in alone.iter().zip(&got) {
+                let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+                assert_eq!(
+                    gains(a).map(f64::to_bits),
+                    gains(b).map(f64::to_bits),
+                    "{mode:?}"
+                );
+                assert_eq!(a.loops.len(), b.loops.len());
+                for (x, y) in a.loops.iter().zip(&b.loops) {
+                    assert_eq!(x.residual_rms.to_bits(), y.residual_rms.to_bits());
+                    assert_eq!((x.equations, x.condition), (y.equations, y.condition));
+                }
+            }
+        }
     }
 }
