@@ -16,34 +16,28 @@ use vrft::log::mavlink_map::Fields;
 use vrft::log::tlog::{self, FrameReader};
 use vrft::log::ReadOptions;
 
-/// The one-pass read of `d` as text (or its error).
-fn one(d: &[u8], opts: &ReadOptions) -> String {
-    match tlog::read_bytes_split(d, Path::new("x.tlog"), opts, None) {
-        Ok((log, split)) => {
-            assert_eq!(split, None);
-            format!("{log:?}")
-        }
-        Err(e) => format!("error {e}"),
-    }
+/// The read of `d` split at `at` (one pass for None) as text, or its error, and where the
+/// second part started.
+fn read_at(d: &[u8], opts: &ReadOptions, at: Option<usize>) -> (String, Option<usize>) {
+    tlog::read_bytes_split(d, Path::new("x.tlog"), opts, at).map_or_else(
+        |e| (format!("error {e}"), None),
+        |(log, s)| (format!("{log:?}"), s),
+    )
 }
 
 /// Reads `d` split at every one of `points` and compares with the one-pass read; returns how
 /// many of the reads did run in two parts.
 fn same_at(d: &[u8], opts: &ReadOptions, points: &[usize]) -> usize {
-    let want = one(d, opts);
+    let (want, none) = read_at(d, opts, None);
+    assert_eq!(none, None);
+    let reads = points.iter().map(|&at| (at, read_at(d, opts, Some(at))));
     let mut split = 0;
-    for &at in points {
-        let got = match tlog::read_bytes_split(d, Path::new("x.tlog"), opts, Some(at)) {
-            Ok((log, s)) => {
-                if let Some(s) = s {
-                    assert!(s >= at && s < d.len(), "split at {s} for {at}");
-                    split += 1;
-                }
-                format!("{log:?}")
-            }
-            Err(e) => format!("error {e}"),
-        };
+    for (at, (got, second)) in reads {
         assert!(got == want, "split at byte {at} of {} differs", d.len());
+        if let Some(s) = second {
+            assert!(s >= at && s < d.len(), "split at {s} for {at}");
+            split += 1;
+        }
     }
     split
 }
@@ -126,17 +120,18 @@ fn rec(t_us: u64, sysid: u8, compid: u8, m: &MavMessage) -> Vec<u8> {
 }
 
 fn beat(autopilot: apm::MavAutopilot, mavtype: apm::MavType, mode: u32, armed: bool) -> MavMessage {
-    let mut base_mode = apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
-    if armed {
-        base_mode |= apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
-    }
+    let flags = apm::MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits()
+        | if armed {
+            apm::MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED.bits()
+        } else {
+            0
+        };
     MavMessage::HEARTBEAT(apm::HEARTBEAT_DATA {
         custom_mode: mode,
         mavtype,
         autopilot,
-        base_mode,
-        system_status: apm::MavState::MAV_STATE_ACTIVE,
-        mavlink_version: 3,
+        base_mode: apm::MavModeFlag::from_bits_retain(flags),
+        ..apm::HEARTBEAT_DATA::default()
     })
 }
 
@@ -383,12 +378,13 @@ fn check_payload(version: MavlinkVersion, id: u32, payload: &[u8]) -> bool {
 
 #[test]
 fn payload_decoding_equals_the_crates_on_random_and_truncated_payloads() {
+    // a 64-bit linear congruential generator's high bytes (Knuth's MMIX constants)
     let mut state = 0x9E37_79B9_7F4A_7C15u64;
     let mut byte = || {
-        state ^= state << 13;
-        state ^= state >> 7;
-        state ^= state << 17;
-        (state >> 24) as u8
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (state >> 56) as u8
     };
     let ids = [30u32, 83, 140, 194, 105, 251];
     let mut taken = 0;

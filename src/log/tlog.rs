@@ -648,7 +648,7 @@ fn read_split(
         return Err(corrupt(0, "the file is empty".into()));
     }
     let mut second = None;
-    let split = split_at.map_or(Split::NotSplit, |from| take_split(bytes, from, opts));
+    let split = split_at.map_or(Split::Whole, |from| take_split(bytes, from, opts));
     let (taken, stats) = match split {
         Split::Read(taken, stats, at) => {
             second = Some(at);
@@ -660,9 +660,7 @@ fn read_split(
             (taken, frames.stats().clone())
         }
         Split::Unclean => take_one_thread(bytes, opts),
-        Split::NotSplit => {
-            take_checked(bytes, opts).unwrap_or_else(|| take_one_thread(bytes, opts))
-        }
+        Split::Whole => take_checked(bytes, opts).unwrap_or_else(|| take_one_thread(bytes, opts)),
     };
     Ok((log_data(bytes, path, opts, taken, &stats)?, second))
 }
@@ -678,7 +676,7 @@ enum Split {
     /// is read again in one checked pass.
     Unclean,
     /// Not split (one thread, a small file, no frame found near the middle).
-    NotSplit,
+    Whole,
 }
 
 /// Bytes past the middle searched for the frame the second part starts at.
@@ -716,7 +714,7 @@ fn split_point(bytes: &[u8], mid: usize) -> Option<usize> {
 fn take_split(bytes: &[u8], from: usize, opts: &ReadOptions) -> Split {
     let Some((at, head)) = split_point(bytes, from).and_then(|at| Some((at, bytes.get(..at)?)))
     else {
-        return Split::NotSplit;
+        return Split::Whole;
     };
     take_split_at(bytes, head, at, opts)
 }
