@@ -536,6 +536,21 @@ impl Reader {
         if !ch.wanted && ch.names_known {
             return stamp;
         }
+        self.ros_general(ch, ros, log_s, payload, stamp)
+    }
+
+    /// [`Reader::ros_message`] off the fast path: the payload through the decoder (names
+    /// learnt where needed), the message dispatched when its channel is wanted (out of line,
+    /// so that the fast path stays small).
+    #[inline(never)]
+    fn ros_general(
+        &mut self,
+        ch: &mut ChannelState,
+        ros: &RosDecoder<'_>,
+        log_s: f64,
+        payload: &[u8],
+        stamp: Option<f64>,
+    ) -> Option<f64> {
         let need_names = !ch.names_known || !ros.schema.fixed_names();
         if let Err(e) = self.decode_payload(ch, ros, payload, need_names) {
             ch.errors += 1;
@@ -629,6 +644,7 @@ impl Reader {
 
     /// A JSON message (wanted channels, and the first message of the others, for their field
     /// names); returns its `timestamp` in seconds, when it has one.
+    #[inline(never)]
     fn json_message(&mut self, ch: &mut ChannelState, payload: &[u8], log_s: f64) -> Option<f64> {
         let first = !ch.names_known;
         if !(ch.wanted || first) {
@@ -665,6 +681,7 @@ impl Reader {
 
     /// A MAVLink message: every frame in the payload decoded and mapped (of the system asked
     /// for, when one is).
+    #[inline(never)]
     fn mavlink_message(&mut self, ch: &mut ChannelState, payload: &[u8], log_s: f64) {
         let mut r = mavlink::MavlinkReader::new(payload);
         loop {
