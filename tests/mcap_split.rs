@@ -276,3 +276,33 @@ fn the_binary_reports_the_same_on_one_thread_and_two() {
     };
     assert_eq!(run("1"), run("2"));
 }
+
+#[test]
+fn a_chunk_index_that_points_inside_a_record_is_read_in_one_pass() {
+    let d = handmade(None);
+    let summary = mcap::Summary::read(&d).unwrap().unwrap();
+    let k = summary.chunk_indexes.len() / 2;
+    let real = summary.chunk_indexes[k].chunk_start_offset;
+    // A byte inside the chunk before that reads as a chunk opcode (0x06), not a record start.
+    let prev = &summary.chunk_indexes[k - 1];
+    let fake = (prev.chunk_start_offset + 40..real)
+        .find(|&p| d[p as usize] == 0x06)
+        .expect("a 0x06 byte inside the chunk");
+    let mut bad = d.clone();
+    let want = real.to_le_bytes();
+    let summary_start = summary.chunk_indexes.last().unwrap().chunk_start_offset as usize;
+    let at = (summary_start..bad.len() - 8)
+        .find(|&i| bad[i..i + 8] == want)
+        .expect("the chunk index's offset");
+    bad[at..at + 8].copy_from_slice(&fake.to_le_bytes());
+    // No summary CRC, so that the summary is still read.
+    let crc = bad.len() - 8 - 4;
+    bad[crc..crc + 4].copy_from_slice(&[0; 4]);
+    let read = mcap::Summary::read(&bad).unwrap().unwrap();
+    assert_eq!(read.chunk_indexes[k].chunk_start_offset, fake);
+    let (log, split) =
+        read_bytes_split(&bad, Path::new("x.mcap"), &ReadOptions::default(), Some(k)).unwrap();
+    assert_eq!(split, None, "split at a byte that starts no record");
+    assert_eq!(format!("{log:?}"), one(&bad));
+    assert_eq!(format!("{log:?}"), one(&d));
+}

@@ -243,6 +243,8 @@ pub(super) enum WalkEnd {
     Failed(Failure),
     /// A chunk was refused before decompression (the message says why).
     Refused(String),
+    /// The walk reached the record its span stops at (the head of a two-thread read).
+    Stopped,
 }
 
 /// The top-level record at `pos`: its opcode and body, or why there is none.
@@ -426,8 +428,13 @@ pub(super) fn walk(
             pos.div_ceil(1 << 20) << 20
         };
         let end = loop {
-            if pos == span.stop {
-                break WalkEnd::Done;
+            if pos >= span.stop {
+                // The stop must be a record's start: a walk that steps over it is not the
+                // part it was asked for.
+                break match pos == span.stop {
+                    true => WalkEnd::Stopped,
+                    false => WalkEnd::Refused(format!("no record starts at byte {}", span.stop)),
+                };
             }
             if pos - shown >= FEED {
                 shown = pos;
@@ -606,7 +613,7 @@ pub(super) fn finish_walk(
             stopped_at(&mut rd, path, data, f)?;
             Ok(rd.finish())
         }
-        WalkEnd::Done => {
+        WalkEnd::Done | WalkEnd::Stopped => {
             if let Some(n) = stats_count.filter(|&n| n != rd.messages) {
                 rd.warnings.push(Warning::CountMismatch {
                     counted: n,

@@ -132,7 +132,7 @@ pub(super) fn read_split(
         let tail_end = walk(&mut tail, data, span, release, mode);
         (head_walk.and_then(|h| h.join().ok()), tail_end)
     });
-    let (Some(WalkEnd::Done), WalkEnd::Done) = (head_end, tail_end) else {
+    let (Some(WalkEnd::Stopped), WalkEnd::Done) = (head_end, tail_end) else {
         return None;
     };
     let joined = join(head, tail, &start)?;
