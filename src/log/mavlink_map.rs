@@ -4,7 +4,10 @@
 //!
 //! A reader decodes each frame with the `mavlink` crate (ardupilotmega dialect) and hands
 //! [`MavlinkMapper::push`] the sender's system and component ids, the message and the time the
-//! record carries (the tlog record header, an MCAP `log_time`). The mapper keeps every system
+//! record carries (the tlog record header, an MCAP `log_time`); or it reads the frequent
+//! messages' fields straight from the payload ([`Fields::from_payload`]) and hands them to
+//! [`MavlinkMapper::push_fields`]. Two mappers fed with the two parts of one log join into the
+//! one a single pass gives ([`MavlinkMapper::join`]), or refuse. The mapper keeps every system
 //! apart; [`MavlinkMapper::finish`] picks one vehicle (`--sysid`, or the one autopilot in the log)
 //! and ignores the rest, ground stations included.
 //!
