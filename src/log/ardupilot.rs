@@ -294,7 +294,11 @@ impl<const N: usize> Columns<N> {
         let t = Stamps::from(t);
         let mut out: [Series; N] = std::array::from_fn(|_| Series::default());
         for (s, y) in out.iter_mut().zip(y) {
-            *s = if y.iter().any(|v| v.is_nan()) {
+            // one pass without an exit, which the compiler turns into vector instructions
+            let gaps = y
+                .chunks(1024)
+                .any(|c| c.iter().fold(false, |a, v| a | v.is_nan()));
+            *s = if gaps {
                 let (t, y): (Vec<f64>, _) = t.iter().zip(&y).filter(|(_, v)| !v.is_nan()).unzip();
                 Series { t: t.into(), y }
             } else {

@@ -63,9 +63,9 @@ struct TypeState {
     steps: Option<Vec<Option<Step>>>,
 }
 
-/// A kept message type (`ATT`, `ANG`, `RATE`) whose decoding is resolved: where its stamp and
-/// fields lie and how they are scaled, so that a record of it is read straight from its bytes
-/// into the mapper's columns ([`Walk::kept`]).
+/// A kept message type (`ATT`, `ANG`, `RATE`, `SIDD`) whose decoding is resolved: where its
+/// stamp and fields lie and how they are scaled, so that a record of it is read straight from
+/// its bytes into the mapper ([`Walk::kept`]).
 #[derive(Clone, Copy)]
 struct Kept {
     msg: Message,
@@ -481,12 +481,21 @@ impl Walk {
         s.last_s = Some(ts);
         self.records += 1;
         let row = k.row(rec);
+        if k.msg == Message::Sidd {
+            // the SystemID run a sample belongs to depends on what came before: a walk over the
+            // later part hands it over (split::later)
+            if let Some(events) = self.defer.as_mut() {
+                let (time, targ) = (row[0], row[1]);
+                events.push(split::Event::Sidd { t: ts, time, targ });
+                return true;
+            }
+        }
         (self.mapper).push_with(k.msg, ts, |i| row.get(i).copied());
         true
     }
 
     /// Sets up the fast path of type `id` ([`Kept`]) once its steps are resolved, for the
-    /// messages that only add samples.
+    /// messages that only add samples (and `SIDD`, whose samples the mapper places in runs).
     fn keep(&mut self, id: usize, msg: Message) {
         let Some(Some(t)) = self.types.get(id) else {
             return;
@@ -494,7 +503,10 @@ impl Walk {
         let (Some(time), Some(steps)) = (t.fmt.time, t.steps.as_ref()) else {
             return;
         };
-        if !matches!(msg, Message::Att | Message::Ang | Message::Rate) || steps.len() > MAX_FIELDS {
+        let sidd = msg == Message::Sidd && steps.len() == 2;
+        if !(sidd || matches!(msg, Message::Att | Message::Ang | Message::Rate))
+            || steps.len() > MAX_FIELDS
+        {
             return;
         }
         let mut k = Kept {

@@ -491,7 +491,7 @@ impl<const N: usize> Default for Samples<N> {
 
 impl<const N: usize> Samples<N> {
     /// Appends one sample of each field.
-    #[inline]
+    #[inline(always)]
     pub fn push(&mut self, t: Seconds, y: [f64; N]) {
         self.t.push(t);
         for (c, v) in self.y.iter_mut().zip(y) {
