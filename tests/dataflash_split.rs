@@ -2,23 +2,35 @@
 //! result (series, streams and their counts, SystemID markers, flight state, parameters,
 //! warnings in their order) compared through its `Debug` text, for splits at many points of a
 //! `vrft sim` log, of a hand-written log with parameter changes, late definitions, unit
-//! records, garbage and a cut end, and of the real DataFlash logs.
+//! records, garbage and a cut end, and of the real DataFlash logs; and the one-thread read
+//! gives the read with every record on the full path (no fast path for the kept messages).
 
 mod common;
 
 use std::path::Path;
 
-use vrft::log::dataflash::{read_bytes_split, DfWriter, Value};
+use vrft::log::dataflash::{read_bytes_plain, read_bytes_split, DfWriter, Value};
 
-/// The one-thread read of `d` as text (or its error).
+/// The one-thread read of `d` as text (or its error); it is also the read with every record on
+/// the full path (no fast path for the kept messages, no sizing walk), exactly.
 fn one(d: &[u8]) -> String {
-    match read_bytes_split(d, Path::new("x.bin"), None) {
+    let text = match read_bytes_split(d, Path::new("x.bin"), None) {
         Ok((log, split)) => {
             assert_eq!(split, None);
             format!("{log:?}")
         }
         Err(e) => format!("error {e}"),
-    }
+    };
+    let plain = match read_bytes_plain(d, Path::new("x.bin")) {
+        Ok(log) => format!("{log:?}"),
+        Err(e) => format!("error {e}"),
+    };
+    assert!(
+        text == plain,
+        "the fast path differs from the full path on {} bytes",
+        d.len()
+    );
+    text
 }
 
 /// Reads `d` split at every one of `points` and compares with the one-thread read; returns how

@@ -113,6 +113,9 @@ struct Walk {
     types: Vec<Option<TypeState>>,
     /// Per type id, the record's fast path when it has one (see [`Kept`]).
     kept: Vec<Option<Kept>>,
+    /// True for the reference walk that takes every record on the full path
+    /// ([`read_bytes_plain`]).
+    plain: bool,
     /// Record length of each type id, 0 where the type is not defined.
     lengths: [usize; 256],
     /// FMTU MultIds per type id.
@@ -151,6 +154,7 @@ impl Walk {
         let mut w = Walk {
             types: (0..256).map(|_| None).collect(),
             kept: vec![None; 256],
+            plain: false,
             lengths: [0; 256],
             fmtu_mults: vec![None; 256],
             fmtu_units: vec![None; 256],
@@ -504,7 +508,8 @@ impl Walk {
             return;
         };
         let sidd = msg == Message::Sidd && steps.len() == 2;
-        if !(sidd || matches!(msg, Message::Att | Message::Ang | Message::Rate))
+        if self.plain
+            || !(sidd || matches!(msg, Message::Att | Message::Ang | Message::Rate))
             || steps.len() > MAX_FIELDS
         {
             return;
@@ -739,14 +744,37 @@ fn read_split(
         ));
     }
     let (w, cut, split) = split::read(data, progress, split_at);
+    finish_read(data, path, w, cut).map(|log| (log, split))
+}
+
+/// [`read_bytes`] on one thread with every record on the full path: no fast path for the kept
+/// messages and no sizing walk. The reference the fast path is tested against.
+///
+/// # Errors
+/// As [`read_bytes`].
+#[doc(hidden)]
+pub fn read_bytes_plain(data: &[u8], path: &Path) -> Result<LogData, LogError> {
+    if data.is_empty() {
+        return read_split(data, path, None, None).map(|(log, _)| log);
+    }
+    let mut w = Walk::new();
+    w.plain = true;
+    let cut = walk(&mut w, data, 0, None);
+    finish_read(data, path, w, cut)
+}
+
+/// The result of walk `w` over `data`, which ended early at `cut` if it did.
+fn finish_read(data: &[u8], path: &Path, w: Walk, cut: Option<Cut>) -> Result<LogData, LogError> {
     if w.records == 0 {
-        return Err(corrupt(
-            w.first_garbage.map_or(0, |g| g.0),
-            "no DataFlash record found (a record starts with bytes A3 95 and the first defines its format with FMT); is this a text log or another format?".into(),
-        ));
+        return Err(LogError::Corrupt {
+            path: path.to_path_buf(),
+            format: FORMAT,
+            offset: w.first_garbage.map_or(0, |g| g.0),
+            message: "no DataFlash record found (a record starts with bytes A3 95 and the first defines its format with FMT); is this a text log or another format?".into(),
+        });
     }
     let truncated = cut.map(|c| c.detail(data.len(), w.records));
-    Ok((w.into_log_data(truncated), split))
+    Ok(w.into_log_data(truncated))
 }
 
 /// Where a file cut short ends: inside a record header, or inside a record of the named type
