@@ -28,7 +28,11 @@ use std::collections::BTreeMap;
 use super::mavlink_map::vehicle_class_of_code;
 use super::Marker;
 use crate::signals::flight::{FlightState, StateTrack, VehicleClass};
-use crate::signals::{Axis, Channel, RawSignals, Samples};
+use crate::signals::{Axis, Channel, RawSignals, Series};
+
+use axes::Axes;
+
+mod axes;
 use crate::units::Hertz;
 use crate::vrft::controller::Gains;
 
@@ -162,24 +166,6 @@ impl Px4Topic {
     }
 }
 
-/// `head`'s samples followed by `tail`'s, in `head`'s room where it has it; None when the
-/// memory for both cannot be had.
-fn joined<const N: usize>(mut head: Samples<N>, tail: Samples<N>) -> Option<Samples<N>> {
-    if head.is_empty() {
-        return Some(tail);
-    }
-    if tail.is_empty() {
-        return Some(head);
-    }
-    head.t.try_reserve(tail.t.len()).ok()?;
-    head.t.extend_from_slice(&tail.t);
-    for (h, t) in head.y.iter_mut().zip(&tail.y) {
-        h.try_reserve(t.len()).ok()?;
-        h.extend_from_slice(t);
-    }
-    Some(head)
-}
-
 /// `other`'s series put in front of `d`'s (`other_first`) or behind them, `d`'s other fields
 /// kept and the counts added; false when the memory cannot be had.
 fn join_series(d: &mut TopicData, other: TopicData, other_first: bool) -> bool {
@@ -190,18 +176,11 @@ fn join_series(d: &mut TopicData, other: TopicData, other_first: bool) -> bool {
             (mine, other)
         }
     }
-    let join2 = |mine: &mut Samples<2>, other: Samples<2>| {
+    let join = |mine: &mut Axes, other: Axes| {
         let (h, t) = pick(std::mem::take(mine), other, other_first);
-        joined(h, t).map(|j| *mine = j).is_some()
+        Axes::joined(h, t).map(|j| *mine = j).is_some()
     };
-    let join1 = |mine: &mut Samples<1>, other: Samples<1>| {
-        let (h, t) = pick(std::mem::take(mine), other, other_first);
-        joined(h, t).map(|j| *mine = j).is_some()
-    };
-    let ok = join2(&mut d.pair, other.pair)
-        && join1(&mut d.yaw, other.yaw)
-        && join2(&mut d.speed, other.speed)
-        && join1(&mut d.yaw_speed, other.yaw_speed);
+    let ok = join(&mut d.axes, other.axes) && join(&mut d.speed, other.speed);
     d.count += other.count;
     ok
 }
@@ -213,14 +192,11 @@ pub const VRFT_EXCITATION_TOPIC: &str = "vrft_excitation";
 /// What one topic (of one instance) gave.
 #[derive(Clone, Debug, Default)]
 struct TopicData {
-    /// The topic's (roll, pitch) pair.
-    pair: Samples<2>,
-    /// The topic's yaw component (heading, yaw rate, yaw moment, yaw excitation).
-    yaw: Samples<1>,
-    /// `vehicle_attitude` only: `rollspeed`, `pitchspeed` (older logs).
-    speed: Samples<2>,
-    /// `vehicle_attitude` only: `yawspeed` (older logs).
-    yaw_speed: Samples<1>,
+    /// The topic's (roll, pitch) pair and its yaw component (heading, yaw rate, yaw moment,
+    /// yaw excitation).
+    axes: Axes,
+    /// `vehicle_attitude` only: `rollspeed`, `pitchspeed` and `yawspeed` (older logs).
+    speed: Axes,
     /// `autotune_attitude_control_status` only: (time, state) at each change of state, plus
     /// the last message.
     states: Vec<(f64, u8)>,
@@ -236,8 +212,8 @@ struct TopicData {
 
 impl TopicData {
     fn is_empty(&self) -> bool {
-        self.pair.is_empty()
-            && self.speed.is_empty()
+        self.axes.pair_is_empty()
+            && self.speed.pair_is_empty()
             && self.states.is_empty()
             && self.track.is_empty()
     }
@@ -366,25 +342,23 @@ fn get4(msg: &impl Fields, names: &[usize; 4]) -> Option<[f64; 4]> {
     ])
 }
 
+/// A finite value, or None.
 #[inline]
-fn push_yaw(dst: &mut Samples<1>, t: f64, v: Option<f64>) {
-    if let Some(v) = v.filter(|v| v.is_finite()) {
-        dst.push(t, [v]);
-    }
+fn finite(v: Option<f64>) -> Option<f64> {
+    v.filter(|v| v.is_finite())
 }
 
-/// A (roll, pitch) pair and its yaw series from three fields of a message, asked in order.
+/// The pair when both values are there.
+#[inline]
+fn both(a: Option<f64>, b: Option<f64>) -> Option<[f64; 2]> {
+    Some([a?, b?])
+}
+
+/// A (roll, pitch) pair and its yaw from three fields of a message, asked in order.
 #[inline(always)]
-fn push3(pair: &mut Samples<2>, yaw: &mut Samples<1>, t: f64, msg: &impl Fields, f: [usize; 3]) {
-    push2(pair, t, msg.field(f[0]), msg.field(f[1]));
-    push_yaw(yaw, t, msg.field(f[2]));
-}
-
-#[inline]
-fn push2(dst: &mut Samples<2>, t: f64, a: Option<f64>, b: Option<f64>) {
-    if let (Some(a), Some(b)) = (a, b) {
-        dst.push(t, [a, b]);
-    }
+fn push3(axes: &mut Axes, t: f64, msg: &impl Fields, f: [usize; 3]) {
+    let pair = both(msg.field(f[0]), msg.field(f[1]));
+    axes.push(t, pair, finite(msg.field(f[2])));
 }
 
 /// Each kind of channel (its roll, pitch and yaw channels) and the topics it may come from, in
@@ -485,8 +459,7 @@ impl Px4Mapper {
     /// The caller bounds `n` by what its input can hold.
     pub fn reserve(&mut self, topic: Px4Topic, n: usize) {
         let d = &mut self.topics[topic.0 as usize];
-        d.pair.reserve(n);
-        d.yaw.reserve(n);
+        d.axes.reserve(n);
     }
 
     /// Takes one message. `t_s` is the message's own `timestamp` in seconds; `field` looks a
@@ -514,10 +487,9 @@ impl Px4Mapper {
             Src::Attitude => {
                 if let Some(q) = get4(&msg, &Q) {
                     let (r, p) = quat_to_roll_pitch(q);
-                    d.pair.push(t_s, [r, p]);
-                    push_yaw(&mut d.yaw, t_s, Some(quat_to_yaw(q)));
+                    d.axes.push(t_s, Some([r, p]), finite(Some(quat_to_yaw(q))));
                 }
-                push3(&mut d.speed, &mut d.yaw_speed, t_s, &msg, SPEED);
+                push3(&mut d.speed, t_s, &msg, SPEED);
             }
             Src::AttitudeSp => {
                 let (r, p, y) = match get4(&msg, &Q_D) {
@@ -531,20 +503,19 @@ impl Px4Mapper {
                         msg.field(at!("yaw_body")).map(crate::signals::wrap_pi),
                     ),
                 };
-                push2(&mut d.pair, t_s, r, p);
-                push_yaw(&mut d.yaw, t_s, y);
+                d.axes.push(t_s, both(r, p), finite(y));
             }
             Src::AngularVelocity | Src::Torque => {
-                push3(&mut d.pair, &mut d.yaw, t_s, &msg, XYZ);
+                push3(&mut d.axes, t_s, &msg, XYZ);
             }
             Src::RatesSp | Src::Excitation => {
-                push3(&mut d.pair, &mut d.yaw, t_s, &msg, RPY);
+                push3(&mut d.axes, t_s, &msg, RPY);
             }
             Src::ActuatorControls => {
-                push3(&mut d.pair, &mut d.yaw, t_s, &msg, CONTROL);
+                push3(&mut d.axes, t_s, &msg, CONTROL);
             }
             Src::SensorCombined => {
-                push3(&mut d.pair, &mut d.yaw, t_s, &msg, GYRO);
+                push3(&mut d.axes, t_s, &msg, GYRO);
             }
             Src::Status => {
                 if let Some(a) = msg.field(at!("arming_state")) {
@@ -699,8 +670,8 @@ impl Px4Mapper {
             // same source (a kind with one source: that one), where it carries yaw
             let has = |&(src, speed, _): &(Src, bool, _)| {
                 let d = &self.topics[src as usize];
-                let pair = if speed { &d.speed } else { &d.pair };
-                !pair.is_empty()
+                let axes = if speed { &d.speed } else { &d.axes };
+                !axes.pair_is_empty()
             };
             let found = from.iter().find(|f| has(f));
             if let Some((src, _, fields)) = found {
@@ -711,8 +682,8 @@ impl Px4Mapper {
             if let Some(&(src, speed, fields)) = found.or(from.first().filter(|_| from.len() == 1))
             {
                 let d = &self.topics[src as usize];
-                let yaw = if speed { &d.yaw_speed } else { &d.yaw };
-                if !yaw.is_empty() {
+                let axes = if speed { &d.speed } else { &d.axes };
+                if !axes.yaw_is_empty() {
                     out[chans[2].index()] = Some(format!("{}.{}", src.topic(), fields[2]));
                 }
             }
@@ -723,56 +694,58 @@ impl Px4Mapper {
     /// The canonical series, with a note of which source fed the rates and the commands.
     pub fn finish(self) -> (RawSignals, Vec<String>) {
         let Px4Mapper { topics, .. } = self;
-        let [att, att_sp, ang_vel, rates_sp, torque, act, sensor, exc, _autotune, status, land] =
+        let [mut att, att_sp, ang_vel, rates_sp, torque, act, sensor, exc, _autotune, status, land] =
             topics;
         let mut raw = RawSignals {
             flight: flight_state(&status, &land),
             ..RawSignals::default()
         };
         let mut notes = Vec::new();
-        let mut put_yaw = |c: Channel, s: Samples<1>| {
-            let [s] = s.into_series();
+        let att_speed = std::mem::take(&mut att.speed).into_series();
+        let [att, att_sp, ang_vel, rates_sp, torque, act, sensor, exc] =
+            [att, att_sp, ang_vel, rates_sp, torque, act, sensor, exc]
+                .map(|d| d.axes.into_series());
+        let mut put_yaw = |c: Channel, s: Series| {
             if !s.is_empty() {
                 raw.series[c.index()] = Some(s);
             }
         };
-        put_yaw(Channel::Yaw, att.yaw);
-        put_yaw(Channel::YawSp, att_sp.yaw);
-        put_yaw(Channel::YawRateSp, rates_sp.yaw);
-        put_yaw(Channel::YawExc, exc.yaw);
+        put_yaw(Channel::Yaw, att.1);
+        put_yaw(Channel::YawSp, att_sp.1);
+        put_yaw(Channel::YawRateSp, rates_sp.1);
+        put_yaw(Channel::YawExc, exc.1);
         // the yaw rate and moment from the same source as roll and pitch
-        let rate_yaw = [ang_vel.yaw, att.yaw_speed, sensor.yaw];
-        let cmd_yaw = [torque.yaw, act.yaw];
-        let rate_i = [&ang_vel.pair, &att.speed, &sensor.pair]
+        let rate_yaw = [ang_vel.1, att_speed.1, sensor.1];
+        let cmd_yaw = [torque.1, act.1];
+        let rate_i = [&ang_vel.0, &att_speed.0, &sensor.0]
             .iter()
-            .position(|p| !p.is_empty());
-        let cmd_i = [&torque.pair, &act.pair].iter().position(|p| !p.is_empty());
+            .position(|p| !p[0].is_empty());
+        let cmd_i = [&torque.0, &act.0].iter().position(|p| !p[0].is_empty());
         if let Some(s) = rate_i.and_then(|i| rate_yaw.into_iter().nth(i)) {
             put_yaw(Channel::YawRate, s);
         }
         if let Some(s) = cmd_i.and_then(|i| cmd_yaw.into_iter().nth(i)) {
             put_yaw(Channel::YawCmd, s);
         }
-        let mut put = |dst: [Channel; 2], s: Samples<2>| {
-            let [a, b] = s.into_series();
+        let mut put = |dst: [Channel; 2], [a, b]: [Series; 2]| {
             if !a.is_empty() {
                 raw.series[dst[0].index()] = Some(a);
                 raw.series[dst[1].index()] = Some(b);
             }
         };
-        put([Channel::Roll, Channel::Pitch], att.pair);
-        put([Channel::RollSp, Channel::PitchSp], att_sp.pair);
-        put([Channel::RollRateSp, Channel::PitchRateSp], rates_sp.pair);
-        put([Channel::RollExc, Channel::PitchExc], exc.pair);
+        put([Channel::Roll, Channel::Pitch], att.0);
+        put([Channel::RollSp, Channel::PitchSp], att_sp.0);
+        put([Channel::RollRateSp, Channel::PitchRateSp], rates_sp.0);
+        put([Channel::RollExc, Channel::PitchExc], exc.0);
         // rates and moment commands: the first source that has them, noted when not the first
         let rates = vec![
-            ("vehicle_angular_velocity", ang_vel.pair),
-            ("vehicle_attitude rollspeed/pitchspeed", att.speed),
-            ("sensor_combined gyro_rad", sensor.pair),
+            ("vehicle_angular_velocity", ang_vel.0),
+            ("vehicle_attitude rollspeed/pitchspeed", att_speed.0),
+            ("sensor_combined gyro_rad", sensor.0),
         ];
         let cmds = vec![
-            ("vehicle_torque_setpoint", torque.pair),
-            ("actuator_controls_0", act.pair),
+            ("vehicle_torque_setpoint", torque.0),
+            ("actuator_controls_0", act.0),
         ];
         for (cands, chans, what) in [
             (rates, [Channel::RollRate, Channel::PitchRate], "rates"),
@@ -783,7 +756,7 @@ impl Px4Mapper {
             ),
         ] {
             let first = cands.first().map_or("", |c| c.0);
-            if let Some((name, s)) = cands.into_iter().find(|(_, s)| !s.is_empty()) {
+            if let Some((name, s)) = cands.into_iter().find(|(_, s)| !s[0].is_empty()) {
                 if name != first {
                     notes.push(format!("no {first} in the log: {what} taken from {name}"));
                 }
