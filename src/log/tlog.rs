@@ -727,6 +727,10 @@ fn take_split_at(bytes: &[u8], head: &[u8], at: usize, opts: &ReadOptions) -> Sp
         progress: None,
         ..opts.clone()
     };
+    let head_opts = ReadOptions {
+        progress: opts.progress.as_ref().map(|p| p.head(at as u64)),
+        ..opts.clone()
+    };
     let (first, second) = std::thread::scope(|sc| {
         let tail = sc.spawn(|| {
             let mut r = FrameReader {
@@ -740,7 +744,7 @@ fn take_split_at(bytes: &[u8], head: &[u8], at: usize, opts: &ReadOptions) -> Sp
             (taken, r.clean(), r.stats)
         });
         let mut r = FrameReader::new(head);
-        let taken = take_frames(&mut r, opts, Some(&failed));
+        let taken = take_frames(&mut r, &head_opts, Some(&failed));
         if !r.clean() {
             failed.store(true, Ordering::Relaxed);
         }

@@ -260,12 +260,13 @@ pub(super) fn read(
         first.mapper.reserve(m, n);
     }
     let head = data.get(..split).unwrap_or(data);
+    let head_progress = progress.map(|p| p.head(split as u64));
     let (cut, done) = std::thread::scope(|s| {
         let other = s.spawn(move || {
             let cut = walk(&mut later, data, split, None);
             (later, cut)
         });
-        let cut = walk(&mut first, head, 0, progress);
+        let cut = walk(&mut first, head, 0, head_progress.as_ref());
         (cut, other.join())
     });
     if let (None, Ok((later, cut))) = (cut, done) {

@@ -98,9 +98,12 @@ pub(super) fn read_split(
         let stats = read_summary(&mut rd, data, summary, share);
         (rd, stats)
     };
-    // The head reports the progress (its half goes at the pace of the tail's). It has room for
-    // every message, the tail's series are put behind its own in place.
-    let (mut head, stats_count) = reader(opts.progress.clone(), Share::ALL);
+    // The head reports the progress, scaled to the whole (its half goes at the pace of the
+    // tail's). It has room for every message, the tail's series are put behind its own in place.
+    let (mut head, stats_count) = reader(
+        opts.progress.as_ref().map(|p| p.head(at as u64)),
+        Share::ALL,
+    );
     let (mut tail, _) = reader(None, tail_share);
     let start = Start {
         warnings: tail.warnings.len(),
