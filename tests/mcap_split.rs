@@ -213,29 +213,12 @@ fn a_handmade_log_reads_the_same_split_before_every_chunk() {
     }
 }
 
-/// Every `.mcap` under `dir`, recursively, sorted.
-fn mcaps(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
-    let Ok(rd) = std::fs::read_dir(dir) else {
-        return;
-    };
-    let mut entries: Vec<_> = rd.filter_map(|e| e.ok()).map(|e| e.path()).collect();
-    entries.sort();
-    for p in entries {
-        if p.is_dir() {
-            mcaps(&p, out);
-        } else if p.extension().is_some_and(|e| e == "mcap") {
-            out.push(p);
-        }
-    }
-}
-
 #[test]
 fn the_real_mcaps_read_the_same_split() {
     let Some(root) = common::real_logs() else {
         return;
     };
-    let mut files = Vec::new();
-    mcaps(&root, &mut files);
+    let files = common::files_with(&root, "mcap");
     let (mut split, mut tried) = (0, 0);
     for f in &files {
         let d = std::fs::read(f).unwrap();

@@ -288,29 +288,12 @@ fn the_real_tlogs_read_the_same_split_anywhere() {
         return;
     };
     let mut n = 0;
-    for entry in walk(&root) {
-        if entry.extension().and_then(|e| e.to_str()) != Some("tlog") {
-            continue;
-        }
+    for entry in common::files_with(&root, "tlog") {
         let d = std::fs::read(&entry).unwrap();
         same_at(&d, &ReadOptions::default(), &spread(&d, 29));
         n += 1;
     }
     assert!(n >= 2, "{n} real tlogs");
-}
-
-fn walk(dir: &Path) -> Vec<std::path::PathBuf> {
-    let mut out = Vec::new();
-    for e in std::fs::read_dir(dir).unwrap().flatten() {
-        let p = e.path();
-        if p.is_dir() {
-            out.extend(walk(&p));
-        } else {
-            out.push(p);
-        }
-    }
-    out.sort();
-    out
 }
 
 /// The fields as bit patterns, so that NaNs compare by their bits.
@@ -412,10 +395,8 @@ fn payload_decoding_equals_the_crates_on_random_and_truncated_payloads() {
 fn payload_decoding_equals_the_crates_on_every_frame_of_real_and_simulated_logs() {
     let mut files = vec![sim_tlog("frames")];
     if let Some(root) = common::real_logs() {
-        for p in walk(&root) {
-            if p.extension().and_then(|e| e.to_str()) == Some("tlog") {
-                files.push(std::fs::read(&p).unwrap());
-            }
+        for p in common::files_with(&root, "tlog") {
+            files.push(std::fs::read(&p).unwrap());
         }
     }
     let mut taken = 0;

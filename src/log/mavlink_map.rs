@@ -1483,7 +1483,9 @@ fn pick_channels(
             };
             let none = Stamps::default();
             let group = stamps.get(group_of(slot)).unwrap_or(&none);
-            raw.series[c.index()] = Some(series_of(s, group, scale));
+            if let Some(slot) = raw.series.get_mut(c.index()) {
+                *slot = Some(series_of(s, group, scale));
+            }
             sources[c.index()] = Some(if slot >= S_YAW {
                 YAW_SOURCE_INFO[slot - S_YAW]
             } else if slot >= S_NAMED {

@@ -570,27 +570,25 @@ impl Px4Mapper {
     /// Puts the series topics' samples of `head` (the messages before those this mapper took)
     /// in front of this mapper's; the other topics are left as they are. False when the memory
     /// cannot be had (this mapper is then incomplete).
-    fn prepend_series(&mut self, mut head: Px4Mapper) -> bool {
-        Src::ALL
-            .into_iter()
-            .filter(|&s| Px4Topic(s).is_series())
-            .all(|src| {
-                let h = std::mem::take(&mut head.topics[src as usize]);
-                join_series(&mut self.topics[src as usize], h, true)
-            })
+    fn prepend_series(&mut self, head: Px4Mapper) -> bool {
+        self.join_series_of(head, true)
     }
 
     /// Puts the series topics' samples of `tail` (the messages after those this mapper took)
     /// behind this mapper's, in this mapper's room where it has it; the other topics are left
     /// as they are. False when the memory cannot be had (this mapper is then incomplete).
-    pub(crate) fn append_series(&mut self, mut tail: Px4Mapper) -> bool {
-        Src::ALL
-            .into_iter()
-            .filter(|&s| Px4Topic(s).is_series())
-            .all(|src| {
-                let t = std::mem::take(&mut tail.topics[src as usize]);
-                join_series(&mut self.topics[src as usize], t, false)
-            })
+    pub(crate) fn append_series(&mut self, tail: Px4Mapper) -> bool {
+        self.join_series_of(tail, false)
+    }
+
+    /// [`join_series`] for each series topic of `other` and this mapper, side by side.
+    fn join_series_of(&mut self, other: Px4Mapper, other_first: bool) -> bool {
+        self.topics
+            .iter_mut()
+            .zip(other.topics)
+            .zip(Src::ALL)
+            .filter(|(_, s)| Px4Topic(*s).is_series())
+            .all(|((mine, theirs), _)| join_series(mine, theirs, other_first))
     }
 
     /// True when the autotune states are numbered as from PX4 1.17 (the release the log

@@ -387,6 +387,23 @@ pub fn real_log(rel: &str) -> Option<std::path::PathBuf> {
     Some(p)
 }
 
+/// Every file under `dir` whose extension is `ext`, recursively, sorted by path.
+pub fn files_with(dir: &std::path::Path, ext: &str) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return out;
+    };
+    for p in rd.flatten().map(|e| e.path()) {
+        if p.is_dir() {
+            out.extend(files_with(&p, ext));
+        } else if p.extension().is_some_and(|e| e == ext) {
+            out.push(p);
+        }
+    }
+    out.sort();
+    out
+}
+
 /// Output bytes as text.
 pub fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
