@@ -4,6 +4,8 @@
 //! closed-loop data), d = 0..3 chosen by the smallest one-step residual. It is used only to
 //! predict a gain set (§12), never to tune.
 
+use std::ops::Range;
+
 use nalgebra::{DMatrix, Matrix2};
 
 use crate::signals::{Axis, Channel, Signals};
@@ -107,19 +109,28 @@ pub fn fit(
     instrument: Instrument,
 ) -> Result<PlantModel, PlantError> {
     // with an instrument other than ψ itself, the moments of every delay are columns of one
-    // set of moments over the shared instrument: accumulated once
-    let shared =
-        instrument_of(s, instrument).map(|src| SharedMoments::new(s, windows, discard, src));
-    best_delay(
-        |d| match &shared {
-            Some(m) => {
-                let (big_r, r, n) = m.of_delay(d);
-                model_of(s, windows, discard, instrument, d, (big_r, r, n))
-            }
-            None => fit_delay(s, windows, discard, instrument, d),
-        },
-        |m| m.residual_rms,
-    )
+    // set of moments over the shared instrument: accumulated once, the four models solved from
+    // them and their residuals summed in one pass
+    match instrument_of(s, instrument) {
+        Some(src) => {
+            let m = SharedMoments::new(s, windows, discard, src);
+            let fits: Vec<Result<PlantModel, PlantError>> = (0..=MAX_DELAY)
+                .map(|d| solve_model(s.ts, instrument, d, m.of_delay(d)))
+                .collect();
+            let rms = residual_rms_all(&fits, s, windows, discard);
+            let fits = fits.into_iter().zip(rms).map(|(f, rms)| {
+                f.map(|mut model| {
+                    model.residual_rms = rms;
+                    model
+                })
+            });
+            pick_best(fits, |m| m.residual_rms)
+        }
+        None => best_delay(
+            |d| fit_delay(s, windows, discard, instrument, d),
+            |m| m.residual_rms,
+        ),
+    }
 }
 
 /// The instrument's two channels (ū, the attitude set-point or u), or None for least squares.
@@ -144,32 +155,30 @@ struct SharedMoments {
     equations: usize,
 }
 
+/// Instants of a run gathered at a time for [`SharedMoments`] (their rows stay in the L1 cache
+/// while each pair of instrument rows is added over them).
+const GATHER: usize = 128;
+
 impl SharedMoments {
     fn new(s: &Signals, windows: &[Window], discard: usize, src: [&[f64]; 2]) -> SharedMoments {
         let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
         let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
         let mut acc = vec![[0.0f64; SHARED]; 2 * INSTRUMENT_LAGS];
-        let mut zeta = [0.0f64; 2 * INSTRUMENT_LAGS];
-        let mut v = [0.0f64; SHARED];
+        let mut v = vec![[0.0f64; SHARED]; GATHER];
         let mut n = 0usize;
-        for k in instants(windows, discard) {
-            v[..4].copy_from_slice(&[y[0][k], y[1][k], y[0][k - 1], y[1][k - 1]]);
-            for j in 0..MAX_DELAY + 2 {
-                v[4 + 2 * j] = u[0][k - j];
-                v[5 + 2 * j] = u[1][k - j];
-            }
-            v[SHARED - 2] = y[0][k + 1];
-            v[SHARED - 1] = y[1][k + 1];
-            for j in 0..INSTRUMENT_LAGS {
-                zeta[2 * j] = src[0][k - j];
-                zeta[2 * j + 1] = src[1][k - j];
-            }
-            for (row, &z) in acc.iter_mut().zip(&zeta) {
-                for (a, &p) in row.iter_mut().zip(&v) {
-                    *a += z * p;
+        for run in instant_runs(windows, discard) {
+            let mut k0 = run.start;
+            while k0 < run.end {
+                let l = GATHER.min(run.end - k0);
+                for (r, row) in v[..l].iter_mut().enumerate() {
+                    *row = shared_row(y, u, k0 + r);
                 }
+                // ζ(k) row 2j + a is src[a][k − j]: over the gathered instants, a slice of src
+                let zeta = |i: usize| &src[i % 2][k0 - i / 2..k0 - i / 2 + l];
+                add_products(&mut acc, zeta, &v[..l]);
+                n += l;
+                k0 += l;
             }
-            n += 1;
         }
         SharedMoments { acc, equations: n }
     }
@@ -184,17 +193,91 @@ impl SharedMoments {
     }
 }
 
+/// `v(k) = [y(k); y(k−1); u(k); …; u(k−1−MAX_DELAY); y(k+1)]`, the columns of [`SharedMoments`].
+fn shared_row(y: [&[f64]; 2], u: [&[f64]; 2], k: usize) -> [f64; SHARED] {
+    let mut v = [0.0f64; SHARED];
+    v[..4].copy_from_slice(&[y[0][k], y[1][k], y[0][k - 1], y[1][k - 1]]);
+    for j in 0..MAX_DELAY + 2 {
+        v[4 + 2 * j] = u[0][k - j];
+        v[5 + 2 * j] = u[1][k - j];
+    }
+    v[SHARED - 2] = y[0][k + 1];
+    v[SHARED - 1] = y[1][k + 1];
+    v
+}
+
+/// `acc[i][c] += zeta(i)[r] · v[r][c]` for r in order: each entry the same products added in
+/// the same order as one instant at a time (a multiply, then an add, never fused), so the same
+/// bits; two rows of `acc` are held in registers over all of `v`.
+fn add_products<'a>(
+    acc: &mut [[f64; SHARED]],
+    zeta: impl Fn(usize) -> &'a [f64],
+    v: &[[f64; SHARED]],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2.
+        unsafe { add_products_avx2(acc, zeta, v) };
+        return;
+    }
+    add_products_any(acc, zeta, v);
+}
+
+/// [`add_products_any`] compiled for AVX2 (four columns to a register).
+///
+/// # Safety
+/// The processor has AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn add_products_avx2<'a>(
+    acc: &mut [[f64; SHARED]],
+    zeta: impl Fn(usize) -> &'a [f64],
+    v: &[[f64; SHARED]],
+) {
+    add_products_any(acc, zeta, v);
+}
+
+/// [`add_products`] on any processor.
+#[inline(always)]
+fn add_products_any<'a>(
+    acc: &mut [[f64; SHARED]],
+    zeta: impl Fn(usize) -> &'a [f64],
+    v: &[[f64; SHARED]],
+) {
+    for (i, rows) in acc.chunks_exact_mut(2).enumerate() {
+        let (za, zb) = (zeta(2 * i), zeta(2 * i + 1));
+        let (mut a, mut b) = (rows[0], rows[1]);
+        for ((vr, &x), &w) in v.iter().zip(za).zip(zb) {
+            for c in 0..SHARED {
+                a[c] += x * vr[c];
+                b[c] += w * vr[c];
+            }
+        }
+        rows[0] = a;
+        rows[1] = b;
+    }
+}
+
 /// The fit of `fit(d)` with the smallest one-step residual `rms` over d = 0..=[`MAX_DELAY`] (the
 /// first on a tie); without any, the last error.
 pub(super) fn best_delay<M: Send>(
     fit: impl Fn(usize) -> Result<M, PlantError> + Sync,
     rms: impl Fn(&M) -> f64,
 ) -> Result<M, PlantError> {
-    let mut best: Option<M> = None;
-    let mut last_err = None;
     // the delays are independent fits: on up to four threads, judged in the order of d
     let delays: Vec<usize> = (0..=MAX_DELAY).collect();
-    for fitted in crate::parallel::map(&delays, |&d| fit(d)) {
+    pick_best(crate::parallel::map(&delays, |&d| fit(d)), rms)
+}
+
+/// Of `fits` (in the order of d), the one with the smallest `rms` (the first on a tie); without
+/// any, the last error.
+fn pick_best<M>(
+    fits: impl IntoIterator<Item = Result<M, PlantError>>,
+    rms: impl Fn(&M) -> f64,
+) -> Result<M, PlantError> {
+    let mut best: Option<M> = None;
+    let mut last_err = None;
+    for fitted in fits {
         match fitted {
             Ok(m) => {
                 if best.as_ref().is_none_or(|b| rms(&m) < rms(b)) {
@@ -209,9 +292,17 @@ pub(super) fn best_delay<M: Send>(
 
 /// The equation instants of the windows: k with k+1 in the window, after the discard.
 pub(super) fn instants(windows: &[Window], discard: usize) -> impl Iterator<Item = usize> + '_ {
-    windows.iter().flat_map(move |w| {
-        (w.first + discard..w.last).filter(|&k| k >= MAX_DELAY + INSTRUMENT_LAGS)
-    })
+    instant_runs(windows, discard).flatten()
+}
+
+/// [`instants`] as one run of consecutive instants per window (empty runs included).
+fn instant_runs(
+    windows: &[Window],
+    discard: usize,
+) -> impl Iterator<Item = std::ops::Range<usize>> + '_ {
+    windows
+        .iter()
+        .map(move |w| (w.first + discard).max(MAX_DELAY + INSTRUMENT_LAGS)..w.last)
 }
 
 /// ψ(k) = [y(k); y(k−1); u(k−d); u(k−1−d)].
@@ -280,6 +371,19 @@ fn model_of(
     discard: usize,
     instrument: Instrument,
     d: usize,
+    moments: (DMatrix<f64>, DMatrix<f64>, usize),
+) -> Result<PlantModel, PlantError> {
+    let mut model = solve_model(s.ts, instrument, d, moments)?;
+    model.residual_rms = residual_rms(&model, s, windows, discard);
+    Ok(model)
+}
+
+/// The model of delay `d` from its moments `R`, `r` over `n` equations, its residual not yet
+/// summed (0).
+fn solve_model(
+    ts: Seconds,
+    instrument: Instrument,
+    d: usize,
     (big_r, r, n): (DMatrix<f64>, DMatrix<f64>, usize),
 ) -> Result<PlantModel, PlantError> {
     if n < 8 * 4 {
@@ -294,8 +398,8 @@ fn model_of(
             theta_t[(c + 1, 1)],
         )
     };
-    let mut model = PlantModel {
-        ts: s.ts,
+    Ok(PlantModel {
+        ts,
         a1: m(0),
         a2: m(2),
         b1: m(4),
@@ -304,9 +408,7 @@ fn model_of(
         residual_rms: 0.0,
         equations: n,
         instrument,
-    };
-    model.residual_rms = residual_rms(&model, s, windows, discard);
-    Ok(model)
+    })
 }
 
 /// `min ‖R x − r‖` with R's columns scaled to unit norm, by SVD (R is q × 8, small).
@@ -358,6 +460,113 @@ fn residual_rms(m: &PlantModel, s: &Signals, windows: &[Window], discard: usize)
     }
 }
 
+/// [`residual_rms`] of each fitted model of `fits` (index d, delay d; 0 for an error), in one
+/// pass over the instants: each model's sum is its own, in the same order, so the same bits.
+fn residual_rms_all(
+    fits: &[Result<PlantModel, PlantError>],
+    s: &Signals,
+    windows: &[Window],
+    discard: usize,
+) -> [f64; MAX_DELAY + 1] {
+    let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
+    let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
+    // a model that failed is summed as zeros and not read
+    let zero = Mat2::zeros();
+    let model = |d: usize| fits.get(d).and_then(|f| f.as_ref().ok());
+    let coef = |pick: fn(&PlantModel) -> &Mat2, i: usize, j: usize| -> [f64; MAX_DELAY + 1] {
+        std::array::from_fn(|d| model(d).map_or(&zero, pick)[(i, j)])
+    };
+    let lanes = Lanes {
+        a1: [0, 1].map(|i| [0, 1].map(|j| coef(|m| &m.a1, i, j))),
+        a2: [0, 1].map(|i| [0, 1].map(|j| coef(|m| &m.a2, i, j))),
+        b1: [0, 1].map(|i| [0, 1].map(|j| coef(|m| &m.b1, i, j))),
+        b2: [0, 1].map(|i| [0, 1].map(|j| coef(|m| &m.b2, i, j))),
+    };
+    let mut ss = [0.0f64; MAX_DELAY + 1];
+    let mut n = 0usize;
+    for run in instant_runs(windows, discard) {
+        lanes.add_run(&mut ss, y, u, run.clone());
+        n += 2 * run.len();
+    }
+    ss.map(|ss| if n == 0 { 0.0 } else { (ss / n as f64).sqrt() })
+}
+
+/// The coefficients of the models of every delay, lane d for delay d: `a1[i][j][d]` is entry
+/// (i, j) of A1 of delay d.
+struct Lanes {
+    a1: [[[f64; L]; 2]; 2],
+    a2: [[[f64; L]; 2]; 2],
+    b1: [[[f64; L]; 2]; 2],
+    b2: [[[f64; L]; 2]; 2],
+}
+
+/// The lanes of [`Lanes`]: one per delay.
+const L: usize = MAX_DELAY + 1;
+
+impl Lanes {
+    /// Adds each delay's squared one-step errors over the instants `run` to `ss`.
+    fn add_run(&self, ss: &mut [f64; L], y: [&[f64]; 2], u: [&[f64]; 2], run: Range<usize>) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2.
+            unsafe { self.add_run_avx2(ss, y, u, run) };
+            return;
+        }
+        self.add_run_any(ss, y, u, run);
+    }
+
+    /// [`Lanes::add_run_any`] compiled for AVX2 (the four delays in one register).
+    ///
+    /// # Safety
+    /// The processor has AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn add_run_avx2(
+        &self,
+        ss: &mut [f64; L],
+        y: [&[f64]; 2],
+        u: [&[f64]; 2],
+        run: Range<usize>,
+    ) {
+        self.add_run_any(ss, y, u, run);
+    }
+
+    /// [`Lanes::add_run`] on any processor: each lane's error as [`PlantModel::step`] and
+    /// [`residual_rms`] form it (multiplies and adds in the same order, never fused).
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // the lanes of several arrays by one index
+    fn add_run_any(&self, ss: &mut [f64; L], y: [&[f64]; 2], u: [&[f64]; 2], run: Range<usize>) {
+        for k in run {
+            let (y0, y1) = ([y[0][k], y[1][k]], [y[0][k - 1], y[1][k - 1]]);
+            let next = [y[0][k + 1], y[1][k + 1]];
+            // lane d: u(k − d) and u(k − 1 − d)
+            let w = [0, 1].map(|c| &u[c][k - L..=k]);
+            let mut u0 = [[0.0f64; L]; 2];
+            let mut u1 = [[0.0f64; L]; 2];
+            for c in 0..2 {
+                for d in 0..L {
+                    u0[c][d] = w[c][L - d];
+                    u1[c][d] = w[c][L - 1 - d];
+                }
+            }
+            let mut e = [[0.0f64; L]; 2];
+            for i in 0..2 {
+                for d in 0..L {
+                    let (a1, a2, b1, b2) = (&self.a1[i], &self.a2[i], &self.b1[i], &self.b2[i]);
+                    let p = (a1[0][d] * y0[0] + a1[1][d] * y0[1])
+                        + (a2[0][d] * y1[0] + a2[1][d] * y1[1])
+                        + (b1[0][d] * u0[0][d] + b1[1][d] * u0[1][d])
+                        + (b2[0][d] * u1[0][d] + b2[1][d] * u1[1][d]);
+                    e[i][d] = p - next[i];
+                }
+            }
+            for d in 0..L {
+                ss[d] += e[0][d].powi(2) + e[1][d].powi(2);
+            }
+        }
+    }
+}
+
 /// The model as the JSON carries it (`plant`).
 #[derive(Clone, Debug, PartialEq, serde::Serialize)]
 pub struct PlantReport {
@@ -398,6 +607,206 @@ impl PlantReport {
             residual_rms: m.residual_rms,
             equations: m.equations,
             instrument: m.instrument.name(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A record of `n` samples with pseudo-random rates, commands and excitation (an LCG).
+    fn record(n: usize, seed: u64) -> Signals {
+        let mut s = Signals::zeros(n, 0.004, 0.0);
+        let mut x = seed;
+        let mut next = move || {
+            x = x
+                .wrapping_mul(6_364_136_223_846_793_005)
+                .wrapping_add(1_442_695_040_888_963_407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        for c in [
+            Channel::RollRate,
+            Channel::PitchRate,
+            Channel::RollCmd,
+            Channel::PitchCmd,
+            Channel::RollExc,
+            Channel::PitchExc,
+            Channel::RollSp,
+            Channel::PitchSp,
+        ] {
+            for v in s.get_mut(c).iter_mut() {
+                *v = next();
+            }
+        }
+        s
+    }
+
+    fn window(first: usize, last: usize) -> Window {
+        Window {
+            axis: None,
+            first,
+            last,
+            source: "manual".into(),
+        }
+    }
+
+    /// The moments as they were formed before the gathered form: one instant at a time.
+    fn moments_one_at_a_time(
+        s: &Signals,
+        windows: &[Window],
+        discard: usize,
+        src: [&[f64]; 2],
+    ) -> Vec<[f64; SHARED]> {
+        let y = [s.get(Channel::RollRate), s.get(Channel::PitchRate)];
+        let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
+        let mut acc = vec![[0.0f64; SHARED]; 2 * INSTRUMENT_LAGS];
+        let mut zeta = [0.0f64; 2 * INSTRUMENT_LAGS];
+        let mut v = [0.0f64; SHARED];
+        for k in windows
+            .iter()
+            .flat_map(|w| (w.first + discard..w.last).filter(|&k| k >= MAX_DELAY + INSTRUMENT_LAGS))
+        {
+            v[..4].copy_from_slice(&[y[0][k], y[1][k], y[0][k - 1], y[1][k - 1]]);
+            for j in 0..MAX_DELAY + 2 {
+                v[4 + 2 * j] = u[0][k - j];
+                v[5 + 2 * j] = u[1][k - j];
+            }
+            v[SHARED - 2] = y[0][k + 1];
+            v[SHARED - 1] = y[1][k + 1];
+            for j in 0..INSTRUMENT_LAGS {
+                zeta[2 * j] = src[0][k - j];
+                zeta[2 * j + 1] = src[1][k - j];
+            }
+            for (row, &z) in acc.iter_mut().zip(&zeta) {
+                for (a, &p) in row.iter_mut().zip(&v) {
+                    *a += z * p;
+                }
+            }
+        }
+        acc
+    }
+
+    fn bits(m: &PlantModel) -> Vec<u64> {
+        [m.a1, m.a2, m.b1, m.b2]
+            .iter()
+            .flat_map(|x| x.iter().map(|v| v.to_bits()).collect::<Vec<_>>())
+            .chain([m.residual_rms.to_bits(), m.equations as u64, m.delay as u64])
+            .collect()
+    }
+
+    /// Windows that start before the first usable instant, end on and off a gathered block,
+    /// are shorter than the discard, and one that holds a single instant.
+    fn windows_of(n: usize) -> Vec<Vec<Window>> {
+        vec![
+            vec![window(0, n - 2)],
+            vec![
+                window(3, 400),
+                window(420, 420 + GATHER + 51),
+                window(900, 960),
+            ],
+            vec![
+                window(100, 100 + 2 * GATHER + 1),
+                window(700, 705),
+                window(800, 851),
+            ],
+        ]
+    }
+
+    #[test]
+    fn the_gathered_moments_are_those_of_one_instant_at_a_time_bit_for_bit() {
+        let s = record(1200, 7);
+        for windows in windows_of(s.len()) {
+            for discard in [0, 50] {
+                let src = [s.get(Channel::RollExc), s.get(Channel::PitchExc)];
+                let got = SharedMoments::new(&s, &windows, discard, src);
+                let want = moments_one_at_a_time(&s, &windows, discard, src);
+                let b = |a: &[[f64; SHARED]]| -> Vec<u64> {
+                    a.iter().flatten().map(|v| v.to_bits()).collect()
+                };
+                assert_eq!(b(&got.acc), b(&want), "{windows:?} discard {discard}");
+                assert_eq!(got.equations, instants(&windows, discard).count());
+                // the AVX2 form and the plain one are the same code: the same bits
+                let mut plain = vec![[0.0f64; SHARED]; 2 * INSTRUMENT_LAGS];
+                let rows: Vec<[f64; SHARED]> = (MAX_DELAY + INSTRUMENT_LAGS..s.len() - 1)
+                    .map(|k| shared_row([src[0], src[1]], [src[1], src[0]], k))
+                    .collect();
+                let k0 = MAX_DELAY + INSTRUMENT_LAGS;
+                let zeta = |i: usize| &src[i % 2][k0 - i / 2..k0 - i / 2 + rows.len()];
+                add_products_any(&mut plain, zeta, &rows);
+                let mut auto = vec![[0.0f64; SHARED]; 2 * INSTRUMENT_LAGS];
+                add_products(&mut auto, zeta, &rows);
+                assert_eq!(b(&plain), b(&auto));
+            }
+        }
+    }
+
+    #[test]
+    fn the_shared_fit_is_each_delays_own_fit_bit_for_bit() {
+        let s = record(1500, 11);
+        for windows in windows_of(s.len()) {
+            for instrument in [
+                Instrument::Excitation,
+                Instrument::Setpoint,
+                Instrument::Input,
+            ] {
+                let own: Vec<Result<PlantModel, PlantError>> = (0..=MAX_DELAY)
+                    .map(|d| fit_delay(&s, &windows, 50, instrument, d))
+                    .collect();
+                let src = instrument_of(&s, instrument).unwrap();
+                let m = SharedMoments::new(&s, &windows, 50, src);
+                let solved: Vec<Result<PlantModel, PlantError>> = (0..=MAX_DELAY)
+                    .map(|d| solve_model(s.ts, instrument, d, m.of_delay(d)))
+                    .collect();
+                let rms = residual_rms_all(&solved, &s, &windows, 50);
+                for (d, (o, f)) in own.iter().zip(&solved).enumerate() {
+                    let o = o.as_ref().unwrap();
+                    let mut f = f.as_ref().unwrap().clone();
+                    f.residual_rms = rms[d];
+                    assert_eq!(bits(&f), bits(o), "{instrument:?} d {d}");
+                }
+                let best = fit(&s, &windows, 50, instrument).unwrap();
+                let want = best_delay(
+                    |d| fit_delay(&s, &windows, 50, instrument, d),
+                    |m| m.residual_rms,
+                )
+                .unwrap();
+                assert_eq!(bits(&best), bits(&want));
+            }
+        }
+    }
+
+    #[test]
+    fn the_residual_of_every_delay_in_one_pass_is_each_ones_own() {
+        // models with distinct coefficients per delay, one of them failed
+        let s = record(900, 3);
+        let windows = vec![window(20, 500), window(600, 880)];
+        let fits: Vec<Result<PlantModel, PlantError>> = (0..=MAX_DELAY)
+            .map(|d| {
+                if d == 2 {
+                    return Err(PlantError::Singular { condition: 1e13 });
+                }
+                let f = d as f64 + 1.0;
+                let m = |a: f64| Matrix2::new(a, -0.1 * f, 0.05 * f, a * 0.9);
+                Ok(PlantModel {
+                    ts: s.ts,
+                    a1: m(1.8 / f),
+                    a2: m(-0.8 / f),
+                    b1: m(0.06 * f),
+                    b2: m(0.05 * f),
+                    delay: d,
+                    residual_rms: 0.0,
+                    equations: 0,
+                    instrument: Instrument::Excitation,
+                })
+            })
+            .collect();
+        let all = residual_rms_all(&fits, &s, &windows, 50);
+        for (d, f) in fits.iter().enumerate() {
+            if let Ok(m) = f {
+                let own = residual_rms(m, &s, &windows, 50);
+                assert_eq!(all[d].to_bits(), own.to_bits(), "d {d}");
+            }
         }
     }
 }
