@@ -236,9 +236,12 @@ pub fn load(
         };
         return Ok(Loaded::from_signals(rec.signals, rec.warnings));
     }
-    let data = log::read(path, format, opts)?;
+    let mut data = log::read(path, format, opts)?;
     let flight_notes = check_flight(path, &data.raw.flight)?;
-    let g = resample::to_grid(&data.raw, None).with_context(|| {
+    let (inner_refusal, outer_refusal) = rate_refusals(&data, format, needs.unwrap_or_default());
+    // the record is not read again: its columns on the grid's instants become the grid's
+    let raw = std::mem::take(&mut data.raw);
+    let g = resample::to_grid_owned(raw, None).with_context(|| {
         format!(
             "cannot build the canonical signals from `{}`",
             path.display()
@@ -258,7 +261,6 @@ pub fn load(
             path.display()
         );
     }
-    let (inner_refusal, outer_refusal) = rate_refusals(&data, format, needs.unwrap_or_default());
     let mut warnings = data.warnings;
     warnings.extend(
         flight_notes

@@ -7,6 +7,8 @@
 //! [`MAX_GRID_PER_SAMPLE`] times the densest stream's samples (plus [`MAX_GRID_EXTRA`]): one bad
 //! stamp cannot make it long.
 
+use std::borrow::Cow;
+
 use super::timebase::{self, Dropped};
 use super::{Channel, Interpolation, RawSignals, Series, Signals};
 use crate::units::Seconds;
@@ -89,6 +91,32 @@ pub fn snap_ts(ts: Seconds) -> Seconds {
 /// [`ResampleError::NoGridStream`] when neither command stream has two samples;
 /// [`ResampleError::SparseGrid`] when even the longest run is over the bound.
 pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, ResampleError> {
+    grid_of(raw, ts, false).map(|(g, _)| g)
+}
+
+/// [`to_grid`] of a record that is not needed after: the value vector of every channel whose
+/// stamps are the grid's instants ([`Plan`]'s identity) becomes its column as it is, neither
+/// copied nor sampled (the same values: on a stamp a channel is its value there).
+///
+/// # Errors
+/// As [`to_grid`].
+pub fn to_grid_owned(mut raw: RawSignals, ts: Option<Seconds>) -> Result<Gridded, ResampleError> {
+    let (mut g, on_grid) = grid_of(&raw, ts, true)?;
+    for c in on_grid {
+        if let Some(s) = raw.series[c.index()].take() {
+            g.signals.data[c.index()] = s.y;
+        }
+    }
+    Ok(g)
+}
+
+/// [`to_grid`]; with `take`, the columns of the channels on the grid's instants read unchanged
+/// from `raw` (not headings, not cleaned) are left empty and listed, for the caller to move in.
+fn grid_of(
+    raw: &RawSignals,
+    ts: Option<Seconds>,
+    take: bool,
+) -> Result<(Gridded, Vec<Channel>), ResampleError> {
     // the streams as cleaned: borrowed where no stamp is dropped, so no copy of the log (the
     // headings, unwrapped in place, are copies)
     let (mut view, dropped) = timebase::clean_view(raw);
@@ -149,15 +177,28 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
             .position(|g| g.t.same(&s.t) && s.y.len() == s.t.len())?;
         plans[k].as_ref()
     };
+    // a channel on the grid, read from `raw` as it is, is the caller's to move in
+    let movable = |c: Channel, p: &Plan| {
+        take && p.identity && matches!(view.get(c.index()), Some(Some(Cow::Borrowed(_))))
+    };
+    let mut on_grid = Vec::new();
     let mut sampled = crate::parallel::map(&Channel::ALL, |&c| match get(c) {
         None if c.is_yaw() => Vec::new(), // absent, not zero-filled ([`wrap_headings`])
         None => vec![0.0; n],
         Some(s) => match plan_of(s) {
+            Some(p) if movable(c, p) => Vec::new(),
             Some(p) => p.sample(s, &time_s, c.interpolation()),
             None => sample_series(s, &time_s, ts, c.interpolation()),
         },
     })
     .into_iter();
+    for c in Channel::ALL {
+        if let Some(p) = get(c).and_then(plan_of) {
+            if movable(c, p) {
+                on_grid.push(c);
+            }
+        }
+    }
     let data = std::array::from_fn(|_| sampled.next().unwrap_or_default());
     let mut g = Gridded {
         signals: Signals {
@@ -171,7 +212,7 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
         dropped,
     };
     wrap_headings(&mut g);
-    Ok(g)
+    Ok((g, on_grid))
 }
 
 /// The heading channels: angles that wrap at ±π.
@@ -299,10 +340,13 @@ fn stamp_groups<'a>(series: &[Option<&'a Series>]) -> Vec<&'a Series> {
 /// Where each grid instant reads a stream with stamps `t`: the index i of [`sample_series`]'s
 /// merge and what it takes there, the same for every channel on those stamps.
 struct Plan {
-    /// i per grid instant (0 before the stream's first stamp).
+    /// i per grid instant (0 before the stream's first stamp); empty for the identity.
     index: Vec<u32>,
-    /// [`AT`], [`BETWEEN`] or [`NEXT`] per grid instant.
+    /// [`AT`], [`BETWEEN`] or [`NEXT`] per grid instant; empty for the identity.
     how: Vec<u8>,
+    /// Grid instant k reads stamp k, on it ([`AT`]), for every k: the stream's values are the
+    /// column.
+    identity: bool,
 }
 
 /// The value at i (on a stamp, before the first or after the last).
@@ -315,6 +359,21 @@ const NEXT: u8 = 2;
 impl Plan {
     /// [`sample_series`]'s merge of `t` with `grid`, once; None for an empty or over-long `t`.
     fn new(t: &[f64], grid: &[Seconds], ts: Seconds) -> Option<Plan> {
+        if t.is_empty() || t.len() > u32::MAX as usize {
+            return None;
+        }
+        if on_stamps(t, grid, 1e-3 * ts) {
+            return Some(Plan {
+                index: Vec::new(),
+                how: Vec::new(),
+                identity: true,
+            });
+        }
+        Plan::merge(t, grid, ts)
+    }
+
+    /// The merge itself, index and kind per grid instant (None as [`Plan::new`]).
+    fn merge(t: &[f64], grid: &[Seconds], ts: Seconds) -> Option<Plan> {
         let (&t_first, n) = (t.first()?, t.len());
         if n > u32::MAX as usize {
             return None;
@@ -324,6 +383,7 @@ impl Plan {
         let mut plan = Plan {
             index: vec![0; before],
             how: vec![AT; before],
+            identity: false,
         };
         plan.index.reserve(grid.len() - before);
         plan.how.reserve(grid.len() - before);
@@ -351,6 +411,10 @@ impl Plan {
         let (t, y) = (&s.t[..], &s.y[..]);
         let mut out = Vec::new();
         super::reserve_column(&mut out, grid.len());
+        if self.identity {
+            out.extend_from_slice(&y[..grid.len()]);
+            return out;
+        }
         match how {
             Interpolation::Hold => out.extend(self.index.iter().map(|&i| y[i as usize])),
             Interpolation::Linear => {
@@ -367,6 +431,29 @@ impl Plan {
         }
         out
     }
+}
+
+/// True when [`sample_series`]'s merge of `t` with `grid` reads stamp k, on it, at every grid
+/// instant k: the same lengths, no instant before the first stamp, and at instant k the merge
+/// reaches stamp k, stops there and finds it within `tol` (its own comparisons, so its own
+/// answer). Checked a block at a time with no exit inside a block.
+fn on_stamps(t: &[f64], grid: &[Seconds], tol: f64) -> bool {
+    let n = t.len();
+    if n != grid.len() || n == 0 || grid[0] + tol < t[0] {
+        return false;
+    }
+    // instant k of those below n − 1: stamp k within tol, and stamp k + 1 not reached
+    let inner = |k: usize, &g: &f64| ((t[k] - g).abs() <= tol) & !(t[k + 1] <= g + tol);
+    // instant k ≥ 1: stamp k reached from stamp k − 1
+    let reached = |k: usize, &g: &f64| t[k] <= g + tol;
+    let blocks = (0..n - 1).step_by(256);
+    blocks.clone().all(|b| {
+        let e = (b + 256).min(n - 1);
+        (b..e).fold(true, |all, k| all & inner(k, &grid[k]))
+    }) && blocks.clone().all(|b| {
+        let e = (b + 256).min(n);
+        (b.max(1)..e).fold(true, |all, k| all & reached(k, &grid[k]))
+    }) && (n == 1 || reached(n - 1, &grid[n - 1]))
 }
 
 /// Samples one series at the grid instants. Outside its span the nearest value is held. The
@@ -452,6 +539,107 @@ mod tests {
             .sample(&one, &grid, Interpolation::Linear)
             .iter()
             .all(|&v| v == 4.0));
+    }
+
+    /// Stamps on a 4 ms grid with the jitter `jitter(k)` (s), and the grid.
+    fn jittered(n: usize, jitter: impl Fn(usize) -> f64) -> (Vec<f64>, Vec<f64>) {
+        let ts = 0.004;
+        let grid: Vec<f64> = (0..n).map(|k| 3.0 + k as f64 * ts).collect();
+        let t = grid
+            .iter()
+            .enumerate()
+            .map(|(k, g)| g + jitter(k))
+            .collect();
+        (t, grid)
+    }
+
+    #[test]
+    fn the_identity_plan_is_taken_exactly_where_the_merge_reads_stamp_k_at_instant_k() {
+        let ts = 0.004;
+        let tol = 1e-3 * ts;
+        let cases: Vec<(&str, (Vec<f64>, Vec<f64>))> = vec![
+            ("on the grid", jittered(1000, |_| 0.0)),
+            (
+                "within the tolerance",
+                jittered(777, |k| tol * ((k % 7) as f64 / 3.5 - 1.0)),
+            ),
+            (
+                "at the tolerance",
+                jittered(600, |k| if k % 2 == 0 { tol } else { -tol }),
+            ),
+            (
+                "one stamp past it",
+                jittered(513, |k| if k == 300 { 1.5 * tol } else { 0.0 }),
+            ),
+            (
+                "the first late",
+                jittered(300, |k| if k == 0 { 2.0 * tol } else { 0.0 }),
+            ),
+            (
+                "the last far off",
+                jittered(257, |k| if k == 256 { 0.5 * ts } else { 0.0 }),
+            ),
+            (
+                "a repeat",
+                jittered(400, |k| if k == 10 { -ts } else { 0.0 }),
+            ),
+            (
+                "a NaN",
+                jittered(400, |k| if k == 99 { f64::NAN } else { 0.0 }),
+            ),
+            ("one sample", jittered(1, |_| 0.0)),
+        ];
+        for (what, (t, grid)) in cases {
+            let merged = Plan::merge(&t, &grid, ts).unwrap();
+            let reads_k = merged.index.len() == grid.len()
+                && merged
+                    .index
+                    .iter()
+                    .enumerate()
+                    .all(|(k, &i)| i as usize == k)
+                && merged.how.iter().all(|&h| h == AT);
+            // the identity only where the merge reads stamp k at instant k, and there except
+            // where the first stamp is late (the merge holds it before, on no stamp)
+            let late = what == "the first late";
+            assert_eq!(on_stamps(&t, &grid, tol), reads_k && !late, "{what}");
+            let plan = Plan::new(&t, &grid, ts).unwrap();
+            assert_eq!(plan.identity, reads_k && !late, "{what}");
+            let y: Vec<f64> = (0..t.len()).map(|k| (k as f64 * 0.37).sin()).collect();
+            let s = series(&t, &y);
+            for how in [Interpolation::Linear, Interpolation::Hold] {
+                let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+                let want = sample_series(&s, &grid, ts, how);
+                assert_eq!(bits(&plan.sample(&s, &grid, how)), bits(&want), "{what}");
+            }
+        }
+        // a grid of another length is never the identity
+        let (t, grid) = jittered(100, |_| 0.0);
+        assert!(!on_stamps(&t[..99], &grid, tol) && !on_stamps(&t, &grid[..99], tol));
+    }
+
+    #[test]
+    fn the_grid_of_an_owned_record_is_that_of_a_borrowed_one() {
+        // channels on the grid's stamps, one on other stamps, a heading, one cleaned
+        let mut raw = flight(3000);
+        let t: Vec<f64> = (0..1500).map(|k| 5.0 + k as f64 * 0.008).collect();
+        let y: Vec<f64> = (0..1500).map(|k| (k as f64 * 0.01).cos()).collect();
+        *raw.series_mut(Channel::Roll) = series(&t, &y);
+        *raw.series_mut(Channel::Yaw) = raw.get(Channel::RollCmd).unwrap().clone();
+        let mut bad = raw.get(Channel::RollCmd).unwrap().clone();
+        bad.t.make_mut()[1200] = f64::NAN;
+        *raw.series_mut(Channel::PitchRate) = bad;
+        let want = to_grid(&raw, None).unwrap();
+        // moved: the channels on the grid's stamps read as they are; not the others
+        let (_, moved) = grid_of(&raw, None, true).unwrap();
+        assert_eq!(moved, [Channel::RollRate, Channel::RollCmd, Channel::PitchCmd]);
+        let got = to_grid_owned(raw, None).unwrap();
+        assert_eq!(got.signals.time_s, want.signals.time_s);
+        for c in Channel::ALL {
+            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(got.signals.get(c)), bits(want.signals.get(c)), "{c:?}");
+        }
+        assert_eq!(got.missing, want.missing);
+        assert_eq!(format!("{:?}", got.warnings), format!("{:?}", want.warnings));
     }
 
     #[test]
