@@ -63,6 +63,7 @@ pub enum Channel {
 }
 
 /// Wraps an angle to (−π, π] (a non-finite angle is returned as it is).
+#[inline]
 pub fn wrap_pi(a: f64) -> f64 {
     use std::f64::consts::PI;
     let two_pi = 2.0 * PI;
@@ -77,6 +78,7 @@ pub fn wrap_pi(a: f64) -> f64 {
 }
 
 /// The heading error `sp − y` as the shorter way round: `wrap_pi(sp − y)`, in (−π, π].
+#[inline]
 pub fn angle_error(sp: f64, y: f64) -> f64 {
     wrap_pi(sp - y)
 }

@@ -177,29 +177,36 @@ fn grid_of(
             .position(|g| g.t.same(&s.t) && s.y.len() == s.t.len())?;
         plans[k].as_ref()
     };
-    // a channel on the grid, read from `raw` as it is, is the caller's to move in
-    let movable = |c: Channel, p: &Plan| {
-        take && p.identity && matches!(view.get(c.index()), Some(Some(Cow::Borrowed(_))))
+    // a channel on the grid is moved in, not copied: from `raw` by the caller when it is read
+    // from there as it is, from `view` when it is a copy made here (an unwrapped heading)
+    let moved = |c: Channel, p: &Plan| match view.get(c.index()) {
+        Some(Some(Cow::Borrowed(_))) => take && p.identity,
+        Some(Some(Cow::Owned(_))) => p.identity,
+        _ => false,
     };
-    let mut on_grid = Vec::new();
     let mut sampled = crate::parallel::map(&Channel::ALL, |&c| match get(c) {
         None if c.is_yaw() => Vec::new(), // absent, not zero-filled ([`wrap_headings`])
         None => vec![0.0; n],
         Some(s) => match plan_of(s) {
-            Some(p) if movable(c, p) => Vec::new(),
+            Some(p) if moved(c, p) => Vec::new(),
             Some(p) => p.sample(s, &time_s, c.interpolation()),
             None => sample_series(s, &time_s, ts, c.interpolation()),
         },
     })
     .into_iter();
-    for c in Channel::ALL {
-        if let Some(p) = get(c).and_then(plan_of) {
-            if movable(c, p) {
-                on_grid.push(c);
-            }
+    let moved: Vec<Channel> = Channel::ALL
+        .into_iter()
+        .filter(|&c| get(c).and_then(plan_of).is_some_and(|p| moved(c, p)))
+        .collect();
+    let mut data: [Vec<f64>; Channel::COUNT] =
+        std::array::from_fn(|_| sampled.next().unwrap_or_default());
+    let mut on_grid = Vec::new();
+    for c in moved {
+        match view[c.index()].take() {
+            Some(Cow::Owned(s)) => data[c.index()] = s.y,
+            _ => on_grid.push(c),
         }
     }
-    let data = std::array::from_fn(|_| sampled.next().unwrap_or_default());
     let mut g = Gridded {
         signals: Signals {
             ts,
@@ -228,12 +235,35 @@ pub fn unwrap_headings(raw: &mut RawSignals) {
     }
 }
 
+/// `f` on each value of `v` in order, compiled for SSE4.1 where the processor has it, so that
+/// the `floor` of [`super::wrap_pi`] is one instruction rather than a call (the same value:
+/// `floor` is exact either way).
+fn for_each_value(v: &mut [f64], f: impl FnMut(&mut f64)) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("sse4.1") {
+        // SAFETY: the processor has SSE4.1.
+        unsafe { for_each_sse41(v, f) };
+        return;
+    }
+    v.iter_mut().for_each(f);
+}
+
+/// [`for_each_value`] compiled for SSE4.1.
+///
+/// # Safety
+/// The processor has SSE4.1.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "sse4.1")]
+unsafe fn for_each_sse41(v: &mut [f64], f: impl FnMut(&mut f64)) {
+    v.iter_mut().for_each(f);
+}
+
 /// One heading series made continuous (see [`unwrap_headings`]).
 fn unwrap_series(s: &mut Series) {
     let mut prev: Option<(f64, f64)> = None; // (raw, unwrapped)
-    for y in s.y.iter_mut() {
+    for_each_value(&mut s.y, |y| {
         if !y.is_finite() {
-            continue;
+            return;
         }
         let u = match prev {
             Some((r, u)) => u + super::angle_error(*y, r),
@@ -241,16 +271,14 @@ fn unwrap_series(s: &mut Series) {
         };
         prev = Some((*y, u));
         *y = u;
-    }
+    });
 }
 
 /// After gridding: the heading channels wrapped back to (−π, π], and the yaw channels the log
 /// lacks left absent (empty) rather than zero-filled and reported missing.
 pub fn wrap_headings(g: &mut Gridded) {
     for c in [Channel::Yaw, Channel::YawSp] {
-        for y in g.signals.get_mut(c).iter_mut() {
-            *y = super::wrap_pi(*y);
-        }
+        for_each_value(g.signals.get_mut(c), |y| *y = super::wrap_pi(*y));
     }
     for c in Channel::YAW {
         if g.missing.contains(&c) {
@@ -624,22 +652,45 @@ mod tests {
         let t: Vec<f64> = (0..1500).map(|k| 5.0 + k as f64 * 0.008).collect();
         let y: Vec<f64> = (0..1500).map(|k| (k as f64 * 0.01).cos()).collect();
         *raw.series_mut(Channel::Roll) = series(&t, &y);
-        *raw.series_mut(Channel::Yaw) = raw.get(Channel::RollCmd).unwrap().clone();
+        // the heading turns through ±π
+        let mut turning = raw.get(Channel::RollCmd).unwrap().clone();
+        for (k, v) in turning.y.iter_mut().enumerate() {
+            *v = crate::signals::wrap_pi(3.0 + 0.01 * k as f64);
+        }
+        *raw.series_mut(Channel::Yaw) = turning.clone();
         let mut bad = raw.get(Channel::RollCmd).unwrap().clone();
         bad.t.make_mut()[1200] = f64::NAN;
         *raw.series_mut(Channel::PitchRate) = bad;
         let want = to_grid(&raw, None).unwrap();
         // moved: the channels on the grid's stamps read as they are; not the others
         let (_, moved) = grid_of(&raw, None, true).unwrap();
-        assert_eq!(moved, [Channel::RollRate, Channel::RollCmd, Channel::PitchCmd]);
+        assert_eq!(
+            moved,
+            [Channel::RollRate, Channel::RollCmd, Channel::PitchCmd]
+        );
         let got = to_grid_owned(raw, None).unwrap();
         assert_eq!(got.signals.time_s, want.signals.time_s);
         for c in Channel::ALL {
             let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(got.signals.get(c)), bits(want.signals.get(c)), "{c:?}");
         }
+        // the heading on the grid (its unwrapped copy moved in) as sampled and wrapped
+        let mut yaw = turning;
+        unwrap_series(&mut yaw);
+        assert!(yaw.y.iter().any(|&v| v > 4.0));
+        let grid = &want.signals.time_s;
+        let sampled = sample_series(&yaw, grid, want.signals.ts, Channel::Yaw.interpolation());
+        let wrapped: Vec<u64> = sampled
+            .iter()
+            .map(|&v| crate::signals::wrap_pi(v).to_bits())
+            .collect();
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(got.signals.get(Channel::Yaw)), wrapped);
         assert_eq!(got.missing, want.missing);
-        assert_eq!(format!("{:?}", got.warnings), format!("{:?}", want.warnings));
+        assert_eq!(
+            format!("{:?}", got.warnings),
+            format!("{:?}", want.warnings)
+        );
     }
 
     #[test]
