@@ -470,7 +470,9 @@ fn on_stamps(t: &[f64], grid: &[Seconds], tol: f64) -> bool {
     if n != grid.len() || n == 0 || grid[0] + tol < t[0] {
         return false;
     }
-    // instant k of those below n − 1: stamp k within tol, and stamp k + 1 not reached
+    // instant k of those below n − 1: stamp k within tol, and stamp k + 1 not reached (the
+    // merge's test negated as it is, so that a NaN stamp answers as it does there)
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     let inner = |k: usize, &g: &f64| ((t[k] - g).abs() <= tol) & !(t[k + 1] <= g + tol);
     // instant k ≥ 1: stamp k reached from stamp k − 1
     let reached = |k: usize, &g: &f64| t[k] <= g + tol;
@@ -585,7 +587,8 @@ mod tests {
     fn the_identity_plan_is_taken_exactly_where_the_merge_reads_stamp_k_at_instant_k() {
         let ts = 0.004;
         let tol = 1e-3 * ts;
-        let cases: Vec<(&str, (Vec<f64>, Vec<f64>))> = vec![
+        type Case = (&'static str, (Vec<f64>, Vec<f64>));
+        let cases: Vec<Case> = vec![
             ("on the grid", jittered(1000, |_| 0.0)),
             (
                 "within the tolerance",
