@@ -662,18 +662,12 @@ mod tests {
         let u = [s.get(Channel::RollCmd), s.get(Channel::PitchCmd)];
         let mut acc = vec![[0.0f64; SHARED]; 2 * INSTRUMENT_LAGS];
         let mut zeta = [0.0f64; 2 * INSTRUMENT_LAGS];
-        let mut v = [0.0f64; SHARED];
         for k in windows
             .iter()
             .flat_map(|w| (w.first + discard..w.last).filter(|&k| k >= MAX_DELAY + INSTRUMENT_LAGS))
         {
-            v[..4].copy_from_slice(&[y[0][k], y[1][k], y[0][k - 1], y[1][k - 1]]);
-            for j in 0..MAX_DELAY + 2 {
-                v[4 + 2 * j] = u[0][k - j];
-                v[5 + 2 * j] = u[1][k - j];
-            }
-            v[SHARED - 2] = y[0][k + 1];
-            v[SHARED - 1] = y[1][k + 1];
+            // the row as gathered (each delay's own fit checks its columns against ψ)
+            let v = shared_row(y, u, k);
             for j in 0..INSTRUMENT_LAGS {
                 zeta[2 * j] = src[0][k - j];
                 zeta[2 * j + 1] = src[1][k - j];
