@@ -20,17 +20,72 @@ pub(super) enum Unpacked {
     Nothing,
 }
 
-/// Decompresses one chunk's data into `buf` (cleared first; it grows with the bytes that
-/// really come out, up to the size the header claims, never allocated from the claim itself).
-/// Returns where the records are and what went wrong (the records before a fault are kept).
+/// What a thread keeps across the chunks it decompresses: the zstd context (made at the first
+/// zstd chunk).
+#[derive(Default)]
+pub(super) struct Unpacker {
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
+}
+
+/// The frame window the streaming decoder accepts (zstd's default `windowLogMax`, 2^27 bytes):
+/// a frame that asks more is left to it, so that it refuses it as before.
+const ZSTD_WINDOW_MAX: u64 = 1 << 27;
+
+impl Unpacker {
+    /// Decompresses `data` in one call into `buf` (cleared; room for `limit` bytes reserved
+    /// first, which the cap on a chunk's declared size bounds) when it is exactly one zstd frame
+    /// that the streaming decoder would accept; true when that gave exactly `limit` bytes, the
+    /// streaming decoder's result for such a frame. Anything else (another layout of frames, a
+    /// fault, another size, no memory) returns false with `buf` empty: the streaming decoder
+    /// then reads it and says what is wrong, as before. No copy out of a window and no zeroing
+    /// of the output, and the context is reused.
+    fn zstd_whole(&mut self, data: &[u8], limit: u64, buf: &mut Vec<u8>) -> bool {
+        use zstd::zstd_safe::{find_frame_compressed_size, get_frame_header, FrameHeaderStatus};
+        buf.clear();
+        let Ok(want) = usize::try_from(limit) else {
+            return false;
+        };
+        let one_frame = match get_frame_header(data) {
+            Ok(FrameHeaderStatus::Complete(h)) => {
+                h.windowSize <= ZSTD_WINDOW_MAX
+                    && find_frame_compressed_size(data) == Ok(data.len())
+            }
+            _ => false,
+        };
+        if !one_frame || buf.try_reserve(want).is_err() {
+            return false;
+        }
+        if self.zstd.is_none() {
+            self.zstd = zstd::bulk::Decompressor::new().ok();
+        }
+        let Some(d) = self.zstd.as_mut() else {
+            return false;
+        };
+        let whole = matches!(d.decompress_to_buffer(data, buf), Ok(n) if n == want);
+        if !whole {
+            buf.clear();
+        }
+        whole
+    }
+}
+
+/// Decompresses one chunk's data into `buf` (cleared first). The streaming decoder's output
+/// grows with the bytes that really come out, up to the size the header claims; the one-call
+/// zstd decoder ([`Unpacker::zstd_whole`]) reserves the claim, which the caller has held to
+/// the cap on one chunk. Returns where the records are and what went wrong (the records before
+/// a fault are kept).
 pub(super) fn unpack(
     header: &mcap::records::ChunkHeader,
     data: &[u8],
     buf: &mut Vec<u8>,
+    unpacker: &mut Unpacker,
 ) -> (Unpacked, Option<String>) {
     buf.clear();
     match header.compression.as_str() {
         "" => (Unpacked::InPlace, None),
+        "zstd" if unpacker.zstd_whole(data, header.uncompressed_size, buf) => {
+            (Unpacked::Buffer, None)
+        }
         "zstd" | "lz4" => {
             use std::io::Read;
             let limit = header.uncompressed_size;
@@ -133,8 +188,10 @@ impl<'a> Pipeline<'a> {
         std::thread::Builder::new()
             .name("mcap-unpack".into())
             .spawn_scoped(sc, move || {
+                let mut unpacker = Unpacker::default();
                 for mut job in work {
-                    let (unpacked, fault) = unpack(&job.header, job.compressed, &mut job.out);
+                    let (unpacked, fault) =
+                        unpack(&job.header, job.compressed, &mut job.out, &mut unpacker);
                     job.unpacked = unpacked;
                     job.fault = fault;
                     if done.send(job).is_err() {

@@ -122,6 +122,8 @@ pub(super) struct Reader {
     pub(super) unknown_channel: BTreeMap<u16, u64>,
     /// Decompressed records of the current chunk (reused).
     pub(super) chunk_buf: Vec<u8>,
+    /// The decompression context of the chunks read on this thread.
+    pub(super) unpacker: Unpacker,
     /// Chunks that could not be read (their messages are lost).
     pub(super) chunk_errors: Vec<String>,
     pub(super) short_messages: u64,
@@ -362,7 +364,7 @@ impl Reader {
             return;
         }
         let mut buf = std::mem::take(&mut self.chunk_buf);
-        let (where_, fault) = unpack(header, data, &mut buf);
+        let (where_, fault) = unpack(header, data, &mut buf, &mut self.unpacker);
         let records: &[u8] = match where_ {
             Unpacked::InPlace => data,
             Unpacked::Buffer => &buf,
