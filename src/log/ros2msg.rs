@@ -946,6 +946,13 @@ impl FlatPlan {
         })
     }
 
+    /// Where number `i` of the message is (its byte offset in the body, its type); None when
+    /// `i` is out of range.
+    #[inline]
+    pub fn cell(&self, i: usize) -> Option<(usize, Primitive)> {
+        self.cells.get(i).copied()
+    }
+
     /// Number `i` of the message (the `i`-th value [`FlatPlan::decode`] gives), read straight
     /// from a checked body; None when `i` is out of range.
     #[inline]
@@ -960,6 +967,15 @@ impl FlatPlan {
 pub struct FlatBody<'a> {
     bytes: &'a [u8],
     little: bool,
+}
+
+impl FlatBody<'_> {
+    /// The number at a cell of the plan that checked this body ([`FlatPlan::cell`]): the same
+    /// as [`FlatPlan::read`] of that cell's index.
+    #[inline(always)]
+    pub fn number_at(self, (off, p): (usize, Primitive)) -> Option<f64> {
+        p.number(self.bytes.get(off..)?, self.little)
+    }
 }
 
 fn align_up(pos: usize, a: usize) -> usize {

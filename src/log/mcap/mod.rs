@@ -33,8 +33,8 @@ use std::sync::{mpsc, Arc};
 use mcap::records::{op, MessageHeader, Record};
 use mcap::{Compression, McapError, WriteOptions};
 
-use super::px4::{base_topic, Px4Mapper, Px4Topic};
-use super::ros2msg::{FlatPlan, Primitive, Schema, Wire};
+use super::px4::{base_topic, Fields, Px4Mapper, Px4Topic};
+use super::ros2msg::{FlatBody, FlatPlan, Primitive, Schema, Wire};
 use super::{Autopilot, LogData, LogError, Marker, ReadOptions, StreamInfo};
 use crate::signals::{Axis, Channel, Signals};
 use crate::warning::{details, Warning};

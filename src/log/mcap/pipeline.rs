@@ -86,35 +86,39 @@ pub(super) fn unpack(
         "zstd" if unpacker.zstd_whole(data, header.uncompressed_size, buf) => {
             (Unpacked::Buffer, None)
         }
-        "zstd" | "lz4" => {
-            use std::io::Read;
-            let limit = header.uncompressed_size;
-            let r = if header.compression == "zstd" {
-                zstd::stream::read::Decoder::with_buffer(data)
-                    .and_then(|d| d.single_frame().take(limit).read_to_end(buf))
-            } else {
-                lz4::Decoder::new(data).and_then(|d| d.take(limit).read_to_end(buf))
-            };
-            let fault = match r {
-                Ok(_) if buf.len() as u64 == limit => None,
-                Ok(n) => Some(format!(
-                    "{} chunk decompresses to {n} bytes, not the {limit} its header gives",
-                    header.compression
-                )),
-                Err(e) => Some(format!(
-                    "{} chunk cannot be decompressed past byte {} of its records: {e}",
-                    header.compression,
-                    buf.len()
-                )),
-            };
-            (Unpacked::Buffer, fault)
-        }
+        "zstd" | "lz4" => (Unpacked::Buffer, streamed(header, data, buf)),
         other => (
             Unpacked::Nothing,
             Some(format!(
                 "chunk compression `{other}` is not supported (zstd, lz4 and none are)"
             )),
         ),
+    }
+}
+
+/// Decompresses a zstd or lz4 chunk's data through the streaming decoder into `buf` (empty),
+/// at most the size the header claims; returns what went wrong (the bytes before a fault are
+/// kept).
+fn streamed(header: &mcap::records::ChunkHeader, data: &[u8], buf: &mut Vec<u8>) -> Option<String> {
+    use std::io::Read;
+    let limit = header.uncompressed_size;
+    let r = if header.compression == "zstd" {
+        zstd::stream::read::Decoder::with_buffer(data)
+            .and_then(|d| d.single_frame().take(limit).read_to_end(buf))
+    } else {
+        lz4::Decoder::new(data).and_then(|d| d.take(limit).read_to_end(buf))
+    };
+    match r {
+        Ok(_) if buf.len() as u64 == limit => None,
+        Ok(n) => Some(format!(
+            "{} chunk decompresses to {n} bytes, not the {limit} its header gives",
+            header.compression
+        )),
+        Err(e) => Some(format!(
+            "{} chunk cannot be decompressed past byte {} of its records: {e}",
+            header.compression,
+            buf.len()
+        )),
     }
 }
 
@@ -726,4 +730,75 @@ fn stopped_at(rd: &mut Reader, path: &Path, data: &[u8], f: Failure) -> Result<(
         detail: format!("{place}; the {} messages before it are used", rd.messages),
     });
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(limit: u64) -> mcap::records::ChunkHeader {
+        mcap::records::ChunkHeader {
+            message_start_time: 0,
+            message_end_time: 0,
+            uncompressed_size: limit,
+            uncompressed_crc: 0,
+            compression: "zstd".into(),
+            compressed_size: 0,
+        }
+    }
+
+    /// Compressible bytes that are not all alike.
+    fn records(n: usize) -> Vec<u8> {
+        (0..n).map(|i| ((i * 7919) % 251 ^ i / 1000) as u8).collect()
+    }
+
+    #[test]
+    fn a_zstd_chunk_unpacks_as_the_streaming_decoder_gives_it() {
+        let raw = records(300_000);
+        let frame = zstd::bulk::compress(&raw, 3).unwrap();
+        let mut checked = zstd::stream::write::Encoder::new(Vec::new(), 3).unwrap();
+        checked.include_checksum(true).unwrap();
+        std::io::Write::write_all(&mut checked, &raw).unwrap();
+        let mut bad_sum = checked.finish().unwrap();
+        let last = bad_sum.len() - 1;
+        bad_sum[last] ^= 0x55;
+        let mut flipped = frame.clone();
+        flipped[frame.len() / 2] ^= 0xff;
+        let n = raw.len() as u64;
+        let cases: Vec<(&str, Vec<u8>, u64)> = vec![
+            ("one frame", frame.clone(), n),
+            ("a claim short of the frame", frame.clone(), n - 10),
+            ("a claim past the frame", frame.clone(), n + 10),
+            ("two frames", [frame.clone(), frame.clone()].concat(), 2 * n),
+            ("bytes after the frame", [frame.clone(), vec![1, 2, 3]].concat(), n),
+            ("a flipped byte", flipped, n),
+            ("a wrong checksum", bad_sum, n),
+            ("a cut frame", frame[..frame.len() - 100].to_vec(), n),
+            ("no frame", vec![0; 64], n),
+            ("nothing", Vec::new(), 0),
+        ];
+        // One context over every case, as a thread keeps it across chunks.
+        let mut unpacker = Unpacker::default();
+        let mut buf = records(5);
+        let (mut whole, mut faults) = (Vec::new(), 0);
+        for (name, data, limit) in &cases {
+            let h = header(*limit);
+            let mut one_call = Vec::new();
+            if unpacker.zstd_whole(data, *limit, &mut one_call) {
+                whole.push(*name);
+            }
+            let (at, fault) = unpack(&h, data, &mut buf, &mut unpacker);
+            let mut want = Vec::new();
+            let want_fault = streamed(&h, data, &mut want);
+            assert_eq!(at, Unpacked::Buffer, "{name}");
+            assert_eq!(fault, want_fault, "{name}");
+            assert!(buf == want, "{name}: {} bytes, not {}", buf.len(), want.len());
+            faults += usize::from(fault.is_some());
+        }
+        // The cases reach both ways: only the good frame takes the one call (a wrong checksum
+        // goes to the streaming decoder, which stops at the claimed size before it); five
+        // faults.
+        assert_eq!((whole, faults), (vec!["one frame"], 5));
+        assert!(unpacker.zstd.is_some());
+    }
 }

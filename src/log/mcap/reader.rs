@@ -66,6 +66,56 @@ pub(super) struct ChannelState {
     /// time or an error than it would have once they were (a two-thread read whose head
     /// learnt them cannot then be joined).
     pub(super) unnamed_diverged: bool,
+    /// The shortest way to this channel's messages, once it is known to apply (see [`Direct`]).
+    pub(super) direct: Option<Direct>,
+}
+
+/// A wanted channel of a flat fixed-layout schema with a root `timestamp` and the same names in
+/// every message, once they are known: its messages are read by [`Reader::direct_message`]
+/// straight from the payload, with the plan's cell of each of [`Px4Mapper::FIELDS`] composed
+/// once (what the fast path of [`Reader::ros_message`] reads through the field table and the
+/// plan, without the steps that only the first message or the other channels need).
+pub(super) struct Direct {
+    plan: FlatPlan,
+    wire: Wire,
+    ts: (usize, Primitive),
+    /// The plan's cell of each of [`Px4Mapper::FIELDS`] (None: the message has no such field).
+    cells: Vec<Option<(usize, Primitive)>>,
+}
+
+/// One message's fields as [`Direct`] reads them (a type of its own, so that each read is put
+/// in place in the mapping instead of called).
+struct DirectFields<'a> {
+    cells: &'a [Option<(usize, Primitive)>],
+    body: FlatBody<'a>,
+}
+
+impl Fields for DirectFields<'_> {
+    #[inline(always)]
+    fn field(&self, i: usize) -> Option<f64> {
+        self.body.number_at(self.cells.get(i).copied().flatten()?)
+    }
+}
+
+impl Direct {
+    /// The direct read of a channel with `ch`'s field table and decoder, when it applies.
+    fn new(ch: &ChannelState, ros: &RosDecoder<'_>) -> Option<Direct> {
+        let plan = ros.plan?;
+        if !ch.wanted || !ch.names_known || ch.align4 || ch.by_field.is_empty() {
+            return None;
+        }
+        let cells = ch
+            .by_field
+            .iter()
+            .map(|i| i.and_then(|i| plan.cell(i)))
+            .collect();
+        Some(Direct {
+            plan: plan.clone(),
+            wire: ros.wire,
+            ts: ros.ts?,
+            cells,
+        })
+    }
 }
 
 /// A message of a topic that feeds no series (status, landing, autotune), as the tail of a
@@ -285,6 +335,7 @@ impl Reader {
             frames: 0,
             align4: false,
             unnamed_diverged: false,
+            direct: None,
         });
         if let Some(slot) = self.by_id.get_mut(usize::from(id)) {
             *slot = (self.channels.len() - 1) as u32;
@@ -292,6 +343,7 @@ impl Reader {
     }
 
     /// One record outside the chunks or inside one; `place` says where it is (for messages).
+    #[inline(never)]
     pub(super) fn record(&mut self, opcode: u8, body: &[u8], place: &dyn Fn() -> String) {
         match opcode {
             op::MESSAGE => self.message(body),
@@ -398,9 +450,13 @@ impl Reader {
                 });
                 break;
             };
-            self.record(opcode, rec, &|| {
-                format!("at byte {pos} of the records of the chunk near byte {approx_offset}")
-            });
+            if opcode == op::MESSAGE {
+                self.message(rec);
+            } else {
+                self.record(opcode, rec, &|| {
+                    format!("at byte {pos} of the records of the chunk near byte {approx_offset}")
+                });
+            }
             pos = start + rec.len();
         }
         if let Some(f) = fault {
@@ -409,6 +465,7 @@ impl Reader {
         }
     }
 
+    #[inline]
     pub(super) fn message(&mut self, body: &[u8]) {
         // Message record: channel_id u16, sequence u32, log_time u64, publish_time u64, data.
         let Some(head @ &[c0, c1, ..]) = body.get(..22) else {
@@ -423,6 +480,15 @@ impl Reader {
             .get(usize::from(channel_id))
             .copied()
             .unwrap_or(u32::MAX);
+        if !self.direct_message(idx, log_time as f64 * 1e-9, payload) {
+            self.other_message(channel_id, idx, log_time, payload);
+        }
+    }
+
+    /// [`Reader::message`] for a message that is not read directly: through its channel's
+    /// decoder (out of line, so that the direct read stays small).
+    #[inline(never)]
+    fn other_message(&mut self, channel_id: u16, idx: u32, log_time: u64, payload: &[u8]) {
         // The channel is taken out of the list for the message (three words moved), so that
         // the steps below can borrow it and the rest of the reader apart.
         let mut channels = std::mem::take(&mut self.channels);
@@ -431,6 +497,41 @@ impl Reader {
             None => *self.unknown_channel.entry(channel_id).or_insert(0) += 1,
         }
         self.channels = channels;
+    }
+
+    /// A message of channel `idx` read directly (see [`Direct`]); false when that does not
+    /// apply (no such channel, no direct read, a payload the plan does not take, the clock not
+    /// yet noted): [`Reader::channel_message`] then reads it. What it does is what that path
+    /// does for such a message.
+    #[inline]
+    fn direct_message(&mut self, idx: u32, log_s: f64, payload: &[u8]) -> bool {
+        let Some(ch) = self.channels.get(idx as usize) else {
+            return false;
+        };
+        let Some(d) = ch.direct.as_ref().filter(|_| ch.clock_noted) else {
+            return false;
+        };
+        let Some(body) = d.plan.body(payload) else {
+            return false;
+        };
+        self.messages += 1;
+        self.fast_messages += 1;
+        let (off, p) = d.ts;
+        let t_s = read_timestamp(payload, d.wire, off, p).unwrap_or(log_s);
+        let field = DirectFields {
+            cells: &d.cells,
+            body,
+        };
+        let sink = Sink {
+            mapper: &mut self.mapper,
+            autotune: &mut self.autotune,
+            deferred: self.deferred.as_mut(),
+        };
+        dispatch(sink, ch.role, ch.px4, t_s, field);
+        if let Some(s) = self.streams.get_mut(ch.stream) {
+            note_time(s, t_s);
+        }
+        true
     }
 
     /// One message of a known channel: decoded by the channel's decoder, its time noted in
@@ -487,13 +588,7 @@ impl Reader {
             }
         }
         if let Some(s) = self.streams.get_mut(ch.stream) {
-            s.count += 1;
-            if s.first_s.is_none_or(|f| t_s < f) {
-                s.first_s = Some(t_s);
-            }
-            if s.last_s.is_none_or(|l| t_s > l) {
-                s.last_s = Some(t_s);
-            }
+            note_time(s, t_s);
         }
     }
 
@@ -568,6 +663,11 @@ impl Reader {
                 let at = |n: &&str| ch.index.get(*n).copied();
                 ch.by_field.extend(Px4Mapper::FIELDS.iter().map(at));
             }
+            ch.direct = if self.general_only {
+                None
+            } else {
+                Direct::new(ch, ros)
+            };
         }
         let stamp = match ros.ts {
             Some(_) => stamp,
@@ -615,6 +715,7 @@ impl Reader {
         match decode_into(schema, payload, wire, Some(4), &mut ch.values, names) {
             Ok(used) if payload.len().saturating_sub(used) < 4 => {
                 ch.align4 = true;
+                ch.direct = None;
                 self.warnings.push(Warning::Xcdr2Alignment {
                     topic: ch.topic.clone(),
                 });
@@ -755,7 +856,7 @@ impl Reader {
     }
 }
 
-/// Hands one decoded message to whoever uses its topic; `field(i)` gives its field
+/// Hands one decoded message to whoever uses its topic; `field.field(i)` gives its field
 /// [`Px4Mapper::FIELDS`]`[i]`.
 #[inline]
 pub(super) fn dispatch(
@@ -763,10 +864,10 @@ pub(super) fn dispatch(
     role: Role,
     topic: Option<Px4Topic>,
     t_s: f64,
-    field: impl Fn(usize) -> Option<f64>,
+    field: impl Fields,
 ) {
     if role == Role::Autotune {
-        if let Some(s) = field(Px4Mapper::STATE) {
+        if let Some(s) = field.field(Px4Mapper::STATE) {
             sink.autotune.push((t_s, s));
         }
     }
@@ -777,7 +878,7 @@ pub(super) fn dispatch(
         Some(list) if !t.is_series() => {
             let answers = std::cell::RefCell::new(Vec::new());
             let asked = |i: usize| {
-                let v = field(i);
+                let v = field.field(i);
                 if let Ok(mut a) = answers.try_borrow_mut() {
                     a.push((i, v));
                 }
@@ -862,6 +963,18 @@ pub(super) fn memo_miss(
         }
     }
     i
+}
+
+/// One more message of a stream, at `t_s`: its count, first and last times.
+#[inline]
+fn note_time(s: &mut StreamInfo, t_s: f64) {
+    s.count += 1;
+    if s.first_s.is_none_or(|f| t_s < f) {
+        s.first_s = Some(t_s);
+    }
+    if s.last_s.is_none_or(|l| t_s > l) {
+        s.last_s = Some(t_s);
+    }
 }
 
 /// Reads a root `timestamp` (µs) at a known offset without decoding the rest.
