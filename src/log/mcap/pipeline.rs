@@ -749,7 +749,9 @@ mod tests {
 
     /// Compressible bytes that are not all alike.
     fn records(n: usize) -> Vec<u8> {
-        (0..n).map(|i| ((i * 7919) % 251 ^ i / 1000) as u8).collect()
+        (0..n)
+            .map(|i| (((i * 7919) % 251) ^ (i / 1000)) as u8)
+            .collect()
     }
 
     #[test]
@@ -770,7 +772,11 @@ mod tests {
             ("a claim short of the frame", frame.clone(), n - 10),
             ("a claim past the frame", frame.clone(), n + 10),
             ("two frames", [frame.clone(), frame.clone()].concat(), 2 * n),
-            ("bytes after the frame", [frame.clone(), vec![1, 2, 3]].concat(), n),
+            (
+                "bytes after the frame",
+                [frame.clone(), vec![1, 2, 3]].concat(),
+                n,
+            ),
             ("a flipped byte", flipped, n),
             ("a wrong checksum", bad_sum, n),
             ("a cut frame", frame[..frame.len() - 100].to_vec(), n),
@@ -792,7 +798,12 @@ mod tests {
             let want_fault = streamed(&h, data, &mut want);
             assert_eq!(at, Unpacked::Buffer, "{name}");
             assert_eq!(fault, want_fault, "{name}");
-            assert!(buf == want, "{name}: {} bytes, not {}", buf.len(), want.len());
+            assert!(
+                buf == want,
+                "{name}: {} bytes, not {}",
+                buf.len(),
+                want.len()
+            );
             faults += usize::from(fault.is_some());
         }
         // The cases reach both ways: only the good frame takes the one call (a wrong checksum
