@@ -1108,22 +1108,39 @@ impl<'a> Prepared<'a> {
         mo: &ReferenceModel,
         go_on: &dyn Fn() -> bool,
     ) -> Result<OuterFit, TuneError> {
-        match self.rate_setpoint(inner) {
+        let (s, class) = (self.ctx.s, self.ctx.opts.controller);
+        let own = virtual_rate_setpoint(s, &inner.p, &inner.i, &inner.d, class);
+        let from_gains = own.is_ok();
+        let ri = or_from_model(class, own, || rate_setpoint_from_model(s, &inner.model));
+        match ri {
             Err(why) => Ok(OuterFit {
                 p: Err(why),
                 loops: Vec::new(),
                 fixed: Vec::new(),
             }),
-            Ok(ri) => {
-                let full = self.outer(&ri, mo)?;
-                match (self.ctx.opts.mode, self.ctx.opts.cross_terms) {
-                    (Mode::Mimo, CrossTerms::Significant) => {
-                        self.outer_significant((inner, &ri), mo, full, go_on)
-                    }
-                    _ => Ok(full),
+            Ok(ri) => match (self.ctx.opts.mode, self.ctx.opts.cross_terms) {
+                (Mode::Mimo, CrossTerms::Significant) => {
+                    // one set of outer blocks for the fit, its intervals and the refit
+                    let ctx = &self.ctx;
+                    let blocks =
+                        par_map(&self.usable, |w| ctx.outer_block(w, &Axis::BOTH, mo, &ri));
+                    let full = self.outer_on(&blocks, &[])?;
+                    self.outer_significant((inner, (&blocks, from_gains)), mo, full, go_on)
                 }
-            }
+                _ => self.outer(&ri, mo),
+            },
         }
+    }
+
+    /// The MIMO outer fit on the outer `blocks` of every usable window (those
+    /// [`Prepared::outer_masked`] builds), the θ entries in `fixed` held at 0.
+    ///
+    /// # Errors
+    /// [`TuneError::Solve`] when the fit fails.
+    pub(super) fn outer_on(&self, blocks: &[Block], fixed: &[bool]) -> Result<OuterFit, TuneError> {
+        let (p, names) = outer_shape(&Axis::BOTH);
+        let fit = |_: usize| self.ctx.fit(blocks, (2, p), &names, fixed);
+        self.outer_from(&fit, fixed)
     }
 
     /// The outer fit of METHOD §7 on the virtual rate set-point `ri`.

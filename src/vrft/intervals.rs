@@ -147,11 +147,13 @@ pub fn bandwidth_of(h: &[&[f64]], n: usize, segments: &[usize]) -> usize {
 }
 
 /// `z(t) = Σ_j h(t, j) scale_j`, the columns added in order for each t (each a contiguous run),
-/// the rows in contiguous shares over the threads.
+/// the rows in contiguous shares over the threads; the first share's buffer holds the whole
+/// of z, the others are appended to it.
 fn standardized_sum(h: &[&[f64]], scale: &[f64], n: usize) -> Vec<f64> {
     let shares = row_shares(n, crate::parallel::threads());
     let parts = crate::parallel::map(&shares, |r| {
-        let mut z = vec![0.0; r.len()];
+        let mut z = Vec::with_capacity(if r.start == 0 { n } else { r.len() });
+        z.resize(r.len(), 0.0);
         for (col, sj) in h.iter().zip(scale) {
             for (zt, hv) in z.iter_mut().zip(&col[r.clone()]) {
                 *zt += hv * sj;
@@ -159,7 +161,12 @@ fn standardized_sum(h: &[&[f64]], scale: &[f64], n: usize) -> Vec<f64> {
         }
         z
     });
-    parts.concat()
+    let mut parts = parts.into_iter();
+    let mut z = parts.next().unwrap_or_default();
+    for p in parts {
+        z.extend_from_slice(&p);
+    }
+    z
 }
 
 /// `0..n` in `parts` contiguous ranges (at least one).

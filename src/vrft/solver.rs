@@ -636,7 +636,7 @@ fn whiten(
 }
 
 /// The influence of every equation on the estimate: rows h(t) (N × |F|, F the free entries of
-/// θ = vec Θ in order) with `θ̂_F − θ_F ≈ (1/N) Σ h(t)`, so that the covariance of θ̂ follows
+/// θ = vec Θ in order; returned as its |F| columns, each N long) with `θ̂_F − θ_F ≈ (1/N) Σ h(t)`, so that the covariance of θ̂ follows
 /// from the long-run covariance of h ([`super::intervals`]). For the IV estimate
 /// `h(t) = A g(t)`, `g = ζ ⊗ (y − Θ̂ψ)`, `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` (with
 /// `Weight::Residual`, W is rebuilt from the final Θ̂, asymptotically the same); for ordinary
@@ -653,7 +653,7 @@ pub fn influence(
     weight: Weight,
     fixed: &[bool],
     ols: bool,
-) -> Result<DMatrix<f64>, SolveError> {
+) -> Result<Vec<Vec<f64>>, SolveError> {
     let (m, p) = theta.shape();
     let n = equations(blocks)?;
     let free = free_entries(m * p, fixed);
@@ -663,6 +663,25 @@ pub fn influence(
         iv_sensitivity(blocks, theta, lag, weight, n, &free)?
     };
     Ok(scores(blocks, theta, lag, ols, &a))
+}
+
+/// [`influence`] as N × |F| matrix (the columns of [`influence_columns`] in one allocation).
+///
+/// # Errors
+/// As [`influence`].
+#[track_caller]
+pub fn influence_matrix(
+    blocks: &[Block],
+    theta: &DMatrix<f64>,
+    lag: usize,
+    weight: Weight,
+    fixed: &[bool],
+    ols: bool,
+) -> Result<DMatrix<f64>, SolveError> {
+    let n: usize = blocks.iter().map(|b| b.count).sum();
+    let cols = influence(blocks, theta, lag, weight, fixed, ols)?;
+    let k = cols.len();
+    Ok(DMatrix::from_iterator(n, k, cols.into_iter().flatten()))
 }
 
 /// `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` by the column-scaled QR of `L⁻¹ R_F` (W = L Lᵀ):
@@ -773,18 +792,20 @@ fn ols_sensitivity(
 }
 
 /// Rows h(t) = A (ζ(t) ⊗ ε(t)) = Σ_a ε_a(t) A_a ζ(t) over all equations, A_a the columns of A
-/// of output a; ζ = ψ for least squares. Chunk by chunk: ζ's columns copied as contiguous runs,
-/// `Z A_aᵀ` as one product per output into a buffer kept across chunks, and each column of h
-/// updated as one contiguous run. The rows of A_a that are exactly 0 (with W = I and for least
-/// squares, A is block-diagonal by output: the unknowns of output b see only ε_b) are left out
-/// of the product and of the update, which would only add zeros.
+/// of output a; ζ = ψ for least squares; as the columns of h. Chunk by chunk: ζ's columns
+/// copied as contiguous runs, `Z A_aᵀ` as one product per output into a buffer kept across
+/// chunks, and each column of h extended (the first output that reaches it) or updated (the
+/// others) as one contiguous run: every entry is `0.0 + ε_a p` then `+ ε_b p` in output order,
+/// the sums of a zeroed matrix added to, without the zeroing. The rows of A_a that are exactly
+/// 0 (with W = I and for least squares, A is block-diagonal by output: the unknowns of output b
+/// see only ε_b) are left out of the product and of the update, which would only add zeros.
 fn scores(
     blocks: &[Block],
     theta: &DMatrix<f64>,
     lag: usize,
     ols: bool,
     a: &DMatrix<f64>,
-) -> DMatrix<f64> {
+) -> Vec<Vec<f64>> {
     let m = theta.nrows();
     let k = a.nrows();
     let q = a.ncols() / m;
@@ -804,7 +825,7 @@ fn scores(
         })
         .collect();
     let n: usize = blocks.iter().map(|b| b.count).sum();
-    let mut h = DMatrix::<f64>::zeros(n, k);
+    let mut h: Vec<Vec<f64>> = (0..k).map(|_| Vec::with_capacity(n)).collect();
     let mut row = 0;
     let mut z = DMatrix::<f64>::zeros(CHUNK, q);
     let mut parts: Vec<DMatrix<f64>> = a_out
@@ -829,23 +850,35 @@ fn scores(
             }
             chunk_residuals(b, theta, t0, len, &mut eps);
             for (o, ((rows, at), part)) in a_out.iter().zip(parts.iter_mut()).enumerate() {
-                let mut part = part.rows_mut(0, len);
-                part.gemm(1.0, &z.rows(0, len), at, 0.0);
+                part.rows_mut(0, len).gemm(1.0, &z.rows(0, len), at, 0.0);
                 let e = &eps[o * CHUNK..o * CHUNK + len];
                 for (y, &x) in rows.iter().enumerate() {
-                    let mut hcol = h.column_mut(x);
-                    let hx = &mut hcol.as_mut_slice()[row..row + len];
-                    let px = part.column(y);
-                    for ((hv, pv), ev) in hx.iter_mut().zip(px.iter()).zip(e) {
-                        *hv += ev * pv;
-                    }
+                    let px = &part.as_slice()[y * CHUNK..y * CHUNK + len];
+                    add_scaled(&mut h[x], row, px, e);
                 }
+            }
+            // the columns no output reaches stay 0
+            for hx in h.iter_mut().filter(|hx| hx.len() == row) {
+                hx.resize(row + len, 0.0);
             }
             row += len;
             t0 += len;
         }
     }
     h
+}
+
+/// Rows `row..row + p.len()` of the column `h` (N long once filled) plus `e p` elementwise:
+/// appended as `0.0 + e p` where the column ends at `row` (the entry a zeroed column would
+/// hold after the addition), added to where it already reaches past `row`.
+fn add_scaled(h: &mut Vec<f64>, row: usize, p: &[f64], e: &[f64]) {
+    if h.len() == row {
+        h.extend(p.iter().zip(e).map(|(pv, ev)| 0.0 + ev * pv));
+    } else {
+        for ((hv, pv), ev) in h[row..row + p.len()].iter_mut().zip(p).zip(e) {
+            *hv += ev * pv;
+        }
+    }
 }
 
 /// ε_o(t) = y_o(t) − Σ_j Θ_oj ψ_j(t) for t in t0..t0 + len, output o at `eps[o * CHUNK..]`.
@@ -1164,6 +1197,104 @@ mod tests {
         m.iter().map(|v| v.to_bits()).collect()
     }
 
+    /// The influence rows as before: a zeroed N × k matrix, each chunk's `ε_a (Z A_aᵀ)` added
+    /// to its columns.
+    fn scores_zeroed(
+        blocks: &[Block],
+        theta: &DMatrix<f64>,
+        lag: usize,
+        ols: bool,
+        a: &DMatrix<f64>,
+    ) -> DMatrix<f64> {
+        let m = theta.nrows();
+        let (k, q) = (a.nrows(), a.ncols() / m);
+        let n: usize = blocks.iter().map(|b| b.count).sum();
+        let mut h = DMatrix::<f64>::zeros(n, k);
+        let mut row = 0;
+        let mut eps = vec![0.0; CHUNK * m];
+        for b in blocks {
+            let ms = b.s.len();
+            let mut t0 = b.first;
+            while t0 < b.first + b.count {
+                let len = CHUNK.min(b.first + b.count - t0);
+                let z = DMatrix::from_fn(len, q, |r, i| {
+                    if ols {
+                        b.psi[i][t0 + r]
+                    } else {
+                        b.s[i % ms][zeta_index(t0, lag, i / ms) + r]
+                    }
+                });
+                chunk_residuals(b, theta, t0, len, &mut eps);
+                for o in 0..m {
+                    let rows: Vec<usize> = (0..k)
+                        .filter(|&x| (0..q).any(|i| a[(x, i * m + o)] != 0.0))
+                        .collect();
+                    let width = if k > 5 { rows.len().max(6) } else { rows.len() };
+                    let at = DMatrix::from_fn(q, width, |i, y| {
+                        rows.get(y).map_or(0.0, |&x| a[(x, i * m + o)])
+                    });
+                    let part = &z * &at;
+                    for (y, &x) in rows.iter().enumerate() {
+                        for r in 0..len {
+                            h[(row + r, x)] += eps[o * CHUNK + r] * part[(r, y)];
+                        }
+                    }
+                }
+                row += len;
+                t0 += len;
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn the_influence_columns_are_the_zeroed_matrix_added_to_bit_for_bit() {
+        let lag = 2;
+        // windows shorter and longer than a chunk, one ending on a chunk's edge
+        let blocks: Vec<Block> = [300, CHUNK + lag, 2 * CHUNK + 517]
+            .iter()
+            .enumerate()
+            .map(|(j, &n)| noisy_problem_seeded(n, lag, 70 + j as u64, 0.5, 0.2))
+            .collect();
+        let n: usize = blocks.iter().map(|b| b.count).sum();
+        for (weight, ols, fixed) in [
+            (Weight::Identity, false, vec![]),
+            (Weight::Residual, false, vec![]),
+            (
+                Weight::Identity,
+                false,
+                vec![false, true, false, false, true],
+            ),
+            (Weight::Identity, true, vec![]),
+            (Weight::Identity, true, vec![false, false, true]),
+        ] {
+            let fit = if ols {
+                solve_ols(&blocks, 2, 3, &names, &fixed).unwrap()
+            } else {
+                solve_iv(&blocks, 2, 3, lag, weight, &names, &fixed).unwrap()
+            };
+            let free = free_entries(6, &fixed);
+            let a = if ols {
+                ols_sensitivity(&blocks, 2, 3, n, &free).unwrap()
+            } else {
+                iv_sensitivity(&blocks, &fit.theta, lag, weight, n, &free).unwrap()
+            };
+            let want = scores_zeroed(&blocks, &fit.theta, lag, ols, &a);
+            let got = influence(&blocks, &fit.theta, lag, weight, &fixed, ols).unwrap();
+            assert_eq!(got.len(), want.ncols());
+            for (x, col) in got.iter().enumerate() {
+                let same = col.len() == n
+                    && col
+                        .iter()
+                        .zip(want.column(x).iter())
+                        .all(|(g, w)| g.to_bits() == w.to_bits());
+                assert!(same, "{weight:?} ols {ols} column {x}");
+            }
+            let whole = influence_matrix(&blocks, &fit.theta, lag, weight, &fixed, ols).unwrap();
+            assert_eq!(bits(&whole), bits(&want));
+        }
+    }
+
     #[test]
     fn an_empty_or_all_free_mask_is_the_unmasked_solve_bit_for_bit() {
         let b = noisy_problem(2000, 3);
@@ -1285,7 +1416,8 @@ mod tests {
                     fit
                 };
                 let fixed_here = fixed;
-                let h = influence(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
+                let h =
+                    influence_matrix(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
                 // the influence rows sum to 0 for W = I (the normal equations)
                 if weight == Weight::Identity {
                     let sum: f64 = h.row_sum().iter().map(|v| v.abs()).sum();

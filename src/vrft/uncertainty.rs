@@ -19,9 +19,7 @@ use super::cascade::{
     Instrument, Mode, OuterFit, Prepared, TuneError, TuneResult,
 };
 use super::controller::Mat2;
-use super::intervals::{
-    columns, covariance, covariance_of, CrossTermChoice, GainIntervals, IntervalFit, Z95,
-};
+use super::intervals::{covariance_of, CrossTermChoice, GainIntervals, IntervalFit, Z95};
 use super::reference::ReferenceModel;
 use super::solver::{influence, solve_iv_theta, solve_ols_theta, Block, SolveError};
 use crate::signals::{Axis, Channel};
@@ -112,7 +110,7 @@ fn free_entries(theta: &DMatrix<f64>, fixed: &[bool]) -> Vec<f64> {
 pub(super) struct Memo {
     covariance: Kept<String, GroupCovariance>,
     inner_blocks: Kept<(ReferenceModel, Vec<Axis>), Arc<Vec<Block>>>,
-    influence: Kept<String, Arc<DMatrix<f64>>>,
+    influence: Kept<String, Arc<Vec<Vec<f64>>>>,
 }
 
 /// The last [`KEPT`] values computed, each with its key, behind a lock (a `Prepared` is shared
@@ -200,6 +198,55 @@ fn segments(blocks: &[Block]) -> Vec<usize> {
     blocks.iter().map(|b| b.count).collect()
 }
 
+/// The columns of influence rows as slices.
+fn slices(cols: &[Vec<f64>]) -> Vec<&[f64]> {
+    cols.iter().map(Vec::as_slice).collect()
+}
+
+/// Rows of one pass of [`add_product`].
+const PRODUCT_ROWS: usize = 1024;
+
+/// `h_o += h_i Jᵀ` (the columns of N × k_o, N × k_i and J k_o × k_i), each entry as nalgebra's
+/// `&h_o + &h_i * j.transpose()` forms it: with a Jᵀ of at most 5 columns its product is
+/// column by column, `p = h_i,0 J_c0`, then `p = h_i,k J_ck + p` for k = 1.., and the sum
+/// `h_o + p`; here in passes of [`PRODUCT_ROWS`] rows through one small buffer instead of two
+/// new N × k_o matrices (every entry's operations and their order are the same).
+///
+/// Preconditions: every column of `h_i` is as long as those of `h_o`, J is k_o × k_i, k_o ≤ 5.
+fn add_product(h_o: &mut [Vec<f64>], h_i: &[Vec<f64>], j: &DMatrix<f64>) {
+    assert!(
+        j.nrows() <= 5 && j.shape() == (h_o.len(), h_i.len()),
+        "J's shape"
+    );
+    let mut p = vec![0.0; PRODUCT_ROWS];
+    for (c, out) in h_o.iter_mut().enumerate() {
+        let n = out.len();
+        for r0 in (0..n).step_by(PRODUCT_ROWS) {
+            let r = r0..(r0 + PRODUCT_ROWS).min(n);
+            let p = &mut p[..r.len()];
+            match h_i.split_first() {
+                // an empty product is 0
+                None => p.fill(0.0),
+                Some((first, rest)) => {
+                    let jc = j[(c, 0)];
+                    for (pv, hv) in p.iter_mut().zip(&first[r.clone()]) {
+                        *pv = hv * jc;
+                    }
+                    for (k, col) in rest.iter().enumerate() {
+                        let jc = j[(c, k + 1)];
+                        for (pv, hv) in p.iter_mut().zip(&col[r.clone()]) {
+                            *pv = hv * jc + *pv;
+                        }
+                    }
+                }
+            }
+            for (ov, pv) in out[r].iter_mut().zip(p.iter()) {
+                *ov = *ov + *pv;
+            }
+        }
+    }
+}
+
 impl Prepared<'_> {
     fn groups(&self) -> Vec<Group> {
         match self.ctx.opts.mode {
@@ -236,7 +283,7 @@ impl Prepared<'_> {
         blocks: &[Block],
         theta: &DMatrix<f64>,
         fixed: &[bool],
-    ) -> Result<DMatrix<f64>, SolveError> {
+    ) -> Result<Vec<Vec<f64>>, SolveError> {
         let o = self.ctx.opts;
         let ols = o.instrument == Instrument::None;
         influence(blocks, theta, o.lag, o.weight, fixed, ols)
@@ -434,7 +481,7 @@ impl Prepared<'_> {
         grp: &Group,
         g: &[f64; 16],
         (inner, outer_fixed): (&InnerFit, Option<&[bool]>),
-        mo: &ReferenceModel,
+        (mo, given): (&ReferenceModel, Option<&[Block]>),
         go_on: &dyn Fn() -> bool,
     ) -> Result<GroupCovariance, SolveError> {
         // an empty mask and an all-free one are the same fit
@@ -461,7 +508,7 @@ impl Prepared<'_> {
             )
         );
         self.memo.covariance.get_or_try(what, || {
-            self.group_covariance_of(grp, g, (inner, outer_fixed), mo, go_on)
+            self.group_covariance_of(grp, g, (inner, outer_fixed), (mo, given), go_on)
         })
     }
 
@@ -472,7 +519,7 @@ impl Prepared<'_> {
         grp: &Group,
         g: &[f64; 16],
         (inner, outer_fixed): (&InnerFit, Option<&[bool]>),
-        mo: &ReferenceModel,
+        (mo, given): (&ReferenceModel, Option<&[Block]>),
         go_on: &dyn Fn() -> bool,
     ) -> Result<GroupCovariance, SolveError> {
         let ctx = &self.ctx;
@@ -497,9 +544,9 @@ impl Prepared<'_> {
         };
         // the inner rows, asked for last on the outer path: the cross-term test beside it
         // computes them meanwhile
-        let inner_rows = || -> Result<Arc<DMatrix<f64>>, SolveError> {
+        let inner_rows = || -> Result<Arc<Vec<Vec<f64>>>, SolveError> {
             if held {
-                return Ok(Arc::new(DMatrix::zeros(n, 0)));
+                return Ok(Arc::new(Vec::new()));
             }
             let th = theta_of(g, &grp.inner_index, m);
             let bits: Vec<u64> = th.iter().map(|v| v.to_bits()).collect();
@@ -511,7 +558,7 @@ impl Prepared<'_> {
         };
         let mut index: Vec<usize> = inner_free.iter().map(|&k| grp.inner_index[k]).collect();
         let Some(outer_fixed) = outer_fixed else {
-            let cov = covariance(&*inner_rows()?, &segs);
+            let cov = covariance_of(&slices(&inner_rows()?), n, &segs);
             return Ok(GroupCovariance {
                 bandwidth: cov.bandwidth,
                 cov: cov.matrix,
@@ -520,9 +567,18 @@ impl Prepared<'_> {
                 equations: n,
             });
         };
-        let outer_blocks = self.outer_blocks(grp, g, mo)?;
+        let built;
+        let outer_blocks = match given {
+            Some(b) => b,
+            None => {
+                built = self.outer_blocks(grp, g, mo)?;
+                &built[..]
+            }
+        };
+        let outer_segs = segments(&outer_blocks);
+        let n_o: usize = outer_segs.iter().sum();
         let th_o = theta_of(g, &grp.outer_index, m);
-        let h_o = self.influence_of(&outer_blocks, &th_o, outer_fixed)?;
+        let mut h_o = self.influence_of(outer_blocks, &th_o, outer_fixed)?;
         let outer_index: Vec<usize> = (0..grp.outer_index.len())
             .filter(|&k| !outer_fixed.get(k).unwrap_or(&false))
             .map(|k| grp.outer_index[k])
@@ -531,37 +587,33 @@ impl Prepared<'_> {
             return Err(perturbed("abandoned".into()));
         }
         // the outer rows' own covariance beside the outer sensitivity
-        let propagated = h_o.nrows() == n && !inner_free.is_empty();
+        let propagated = n_o == n && !inner_free.is_empty();
         let (given, j) = crate::parallel::join(
-            || covariance(&h_o, &segments(&outer_blocks)).matrix,
+            || covariance_of(&slices(&h_o), n_o, &outer_segs).matrix,
             || {
                 propagated
                     .then(|| {
-                        self.outer_sensitivity(
-                            grp,
-                            g,
-                            &inner_free,
-                            outer_fixed,
-                            (mo, &outer_blocks),
-                        )
+                        self.outer_sensitivity(grp, g, &inner_free, outer_fixed, (mo, outer_blocks))
                     })
                     .transpose()
             },
         );
         let h_i = inner_rows()?;
-        let total = match j? {
-            Some(j) => &h_o + &*h_i * j.transpose(),
-            None => h_o,
-        };
-        // the stacked rows [h_i, total] as the columns of both, not copied
-        let mut stacked = columns(&total);
-        if total.nrows() == h_i.nrows() {
-            stacked.splice(0..0, columns(&h_i));
+        // h_o becomes h_o + h_i Jᵀ in place
+        if let Some(j) = j? {
+            add_product(&mut h_o, &h_i, &j);
+        }
+        // the stacked rows [h_i, h_o + h_i Jᵀ] as the columns of both, not copied
+        let mut stacked = slices(&h_o);
+        let segs = if n_o == n {
+            stacked.splice(0..0, slices(&h_i));
             index.extend(&outer_index);
+            segs
         } else {
             index = outer_index.clone();
-        }
-        let cov = covariance_of(&stacked, total.nrows(), &segs);
+            outer_segs
+        };
+        let cov = covariance_of(&stacked, n_o, &segs);
         Ok(GroupCovariance {
             bandwidth: cov.bandwidth,
             cov: cov.matrix,
@@ -590,7 +642,7 @@ impl Prepared<'_> {
         let mut fits = Vec::new();
         for grp in self.groups() {
             let of = outer_p.map(|_| outer.fixed.as_slice());
-            let gc = self.group_covariance(&grp, &g, (inner, of), mo, &|| true)?;
+            let gc = self.group_covariance(&grp, &g, (inner, of), (mo, None), &|| true)?;
             scatter(&mut cov, &gc.cov, &gc.index);
             if let (Some(dst), Some((src, idx))) = (given.as_mut(), &gc.outer_given_inner) {
                 scatter(dst, src, idx);
@@ -617,7 +669,8 @@ impl Prepared<'_> {
     pub(super) fn inner_significant(&self, full: InnerFit) -> Result<InnerFit, TuneError> {
         let g = gain_vector(&full.p, &full.i, &full.d, None);
         let grp = &self.groups()[0];
-        let gc = match self.group_covariance(grp, &g, (&full, None), &full.model, &|| true) {
+        let gc = match self.group_covariance(grp, &g, (&full, None), (&full.model, None), &|| true)
+        {
             Ok(gc) => gc,
             Err(e) => return Ok(kept_all(full, e)),
         };
@@ -645,7 +698,7 @@ impl Prepared<'_> {
     /// [`TuneError::Solve`] when the refit fails.
     pub(super) fn outer_significant(
         &self,
-        (inner, ri): (&InnerFit, &[Vec<f64>; 2]),
+        (inner, (blocks, from_gains)): (&InnerFit, (&[Block], bool)),
         mo: &ReferenceModel,
         full: OuterFit,
         go_on: &dyn Fn() -> bool,
@@ -653,7 +706,8 @@ impl Prepared<'_> {
         let Ok(k) = full.p else { return Ok(full) };
         let g = gain_vector(&inner.p, &inner.i, &inner.d, Some(&k));
         let grp = &self.groups()[0];
-        let gc = match self.group_covariance(grp, &g, (inner, Some(&[])), mo, go_on) {
+        let given = from_gains.then_some(blocks);
+        let gc = match self.group_covariance(grp, &g, (inner, Some(&[])), (mo, given), go_on) {
             Ok(gc) => gc,
             Err(_) => return Ok(full),
         };
@@ -662,7 +716,7 @@ impl Prepared<'_> {
         if !fixed.iter().any(|&f| f) {
             return Ok(OuterFit { fixed, ..full });
         }
-        self.outer_masked(ri, mo, &fixed)
+        self.outer_on(blocks, &fixed)
     }
 }
 
@@ -819,6 +873,47 @@ impl CrossTermChoice {
             mode,
             kept,
             dropped,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn lcg(seed: u64) -> impl FnMut() -> f64 {
+        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
+        move || {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        }
+    }
+
+    #[test]
+    fn the_product_in_place_is_nalgebras_bit_for_bit() {
+        let mut r = lcg(17);
+        // MIMO (4 outer × 12 inner), a masked outer loop, SISO (1 × 3), across pass edges
+        for (k_o, k_i, n) in [(4, 12, 2 * PRODUCT_ROWS + 333), (2, 10, 700), (1, 3, 1025)] {
+            let h_i = DMatrix::from_fn(n, k_i, |_, _| r() * 1e-3);
+            let h_o = DMatrix::from_fn(n, k_o, |_, _| r());
+            let j = DMatrix::from_fn(k_o, k_i, |_, _| r() * 50.0);
+            let want = &h_o + &h_i * j.transpose();
+            let cols = |m: &DMatrix<f64>| -> Vec<Vec<f64>> {
+                m.column_iter()
+                    .map(|c| c.iter().copied().collect())
+                    .collect()
+            };
+            let mut got = cols(&h_o);
+            add_product(&mut got, &cols(&h_i), &j);
+            for (c, col) in got.iter().enumerate() {
+                let same = col
+                    .iter()
+                    .zip(want.column(c).iter())
+                    .all(|(a, b)| a.to_bits() == b.to_bits());
+                assert!(same, "k_o {k_o} k_i {k_i} column {c}");
+            }
         }
     }
 }

@@ -16,7 +16,7 @@ use super::cascade::{
 use super::controller::YawGains;
 use super::intervals::{covariance, Covariance};
 use super::reference::ReferenceModel;
-use super::solver::{influence, Block, SolveError};
+use super::solver::{influence_matrix, Block, SolveError};
 use crate::signals::{angle_error, Channel, Signals};
 use crate::warning::Warning;
 use crate::window::Window;
@@ -325,7 +325,7 @@ impl<'a> YawPrepared<'a> {
         let segs: Vec<usize> = blocks.iter().map(|b| b.count).collect();
         let n: usize = segs.iter().sum();
         let th = DMatrix::from_row_slice(1, 3, &inner.gains);
-        let h_i = influence(&blocks, &th, o.lag, o.weight, &inner.fixed, ols)?;
+        let h_i = influence_matrix(&blocks, &th, o.lag, o.weight, &inner.fixed, ols)?;
         let free: Vec<usize> = (0..3).filter(|&k| !inner.fixed[k]).collect();
         let mut index = free.clone();
         let stacked = match outer_p {
@@ -341,7 +341,7 @@ impl<'a> YawPrepared<'a> {
                     .rate_setpoint(inner.gains, &inner.model)
                     .map_err(unstable)?;
                 let ob = self.outer_blocks(&ri, mo);
-                let h_o = influence(
+                let h_o = influence_matrix(
                     &ob,
                     &DMatrix::from_element(1, 1, kp),
                     o.lag,
