@@ -489,8 +489,8 @@ impl Ctx<'_> {
             equation_range(w.samples(), o.discard, o.lag, o.instrument).unwrap_or((0, 0));
         Block {
             y,
-            psi,
-            s,
+            psi: psi.into(),
+            s: s.into(),
             first,
             count,
         }

@@ -19,16 +19,21 @@ pub enum Weight {
     Residual,
 }
 
+/// Channels of a [`Block`] that its copies share (a copy that changes them gets its own by
+/// `Arc::make_mut`).
+pub type Shared = std::sync::Arc<Vec<Vec<f64>>>;
+
 /// One window's regression data. All channels are indexed by the window's local sample index.
+/// A clone copies the targets and shares the regressors and instruments.
 #[derive(Clone, Debug, Default)]
 pub struct Block {
     /// Target channels y (m of them).
     pub y: Vec<Vec<f64>>,
     /// Regressor channels ψ (p of them).
-    pub psi: Vec<Vec<f64>>,
+    pub psi: Shared,
     /// Filtered instrument channels (ms of them), each with `lag` pre-window samples prepended;
     /// empty for ordinary least squares.
-    pub s: Vec<Vec<f64>>,
+    pub s: Shared,
     /// First local index that gives an equation.
     pub first: usize,
     /// Number of equations.
@@ -824,13 +829,14 @@ fn scores(
             (rows, at)
         })
         .collect();
+    let (products, place) = side_by_side(&a_out);
     let n: usize = blocks.iter().map(|b| b.count).sum();
     let mut h: Vec<Vec<f64>> = (0..k).map(|_| Vec::with_capacity(n)).collect();
     let mut row = 0;
     let mut z = DMatrix::<f64>::zeros(CHUNK, q);
-    let mut parts: Vec<DMatrix<f64>> = a_out
+    let mut parts: Vec<DMatrix<f64>> = products
         .iter()
-        .map(|(_, at)| DMatrix::zeros(CHUNK, at.ncols()))
+        .map(|at| DMatrix::zeros(CHUNK, at.ncols()))
         .collect();
     let mut eps = vec![0.0; CHUNK * m];
     for b in blocks {
@@ -849,12 +855,14 @@ fn scores(
                 z.column_mut(i).as_mut_slice()[..len].copy_from_slice(src);
             }
             chunk_residuals(b, theta, t0, len, &mut eps);
-            for (o, ((rows, at), part)) in a_out.iter().zip(parts.iter_mut()).enumerate() {
+            for (part, at) in parts.iter_mut().zip(&products) {
                 part.rows_mut(0, len).gemm(1.0, &z.rows(0, len), at, 0.0);
+            }
+            for (o, ((rows, _), &(pi, off))) in a_out.iter().zip(&place).enumerate() {
                 let e = &eps[o * CHUNK..o * CHUNK + len];
                 for (y, &x) in rows.iter().enumerate() {
-                    let px = &part.as_slice()[y * CHUNK..y * CHUNK + len];
-                    add_scaled(&mut h[x], row, px, e);
+                    let c = (off + y) * CHUNK;
+                    add_scaled(&mut h[x], row, &parts[pi].as_slice()[c..c + len], e);
                 }
             }
             // the columns no output reaches stay 0
@@ -866,6 +874,30 @@ fn scores(
         }
     }
     h
+}
+
+/// The products of [`scores`] for the outputs' `A_aᵀ` (q × width each) and where output a's
+/// columns are in them (product, first column): all side by side in one product (ζ copied and
+/// packed once a chunk) where nalgebra gives the whole the kernel it gives each (every width
+/// above 5: its GEMM kernel, whose result for a column does not depend on the others; or the
+/// whole at most 5 wide: column by column), else one product per output.
+fn side_by_side(a_out: &[(Vec<usize>, DMatrix<f64>)]) -> (Vec<DMatrix<f64>>, Vec<(usize, usize)>) {
+    let widths: Vec<usize> = a_out.iter().map(|(_, at)| at.ncols()).collect();
+    let total: usize = widths.iter().sum();
+    if a_out.len() > 1 && (widths.iter().all(|&w| w > 5) || total <= 5) {
+        let q = a_out[0].1.nrows();
+        let mut whole = DMatrix::zeros(q, total);
+        let mut offsets = Vec::new();
+        let mut at = 0;
+        for ((_, part), w) in a_out.iter().zip(&widths) {
+            whole.columns_mut(at, *w).copy_from(part);
+            offsets.push((0, at));
+            at += w;
+        }
+        return (vec![whole], offsets);
+    }
+    let each = a_out.iter().map(|(_, at)| at.clone()).collect();
+    (each, (0..a_out.len()).map(|o| (o, 0)).collect())
 }
 
 /// Rows `row..row + p.len()` of the column `h` (N long once filled) plus `e p` elementwise:
@@ -1128,8 +1160,8 @@ mod tests {
             .collect();
         let b = Block {
             y,
-            psi,
-            s: vec![s0, s1],
+            psi: psi.into(),
+            s: vec![s0, s1].into(),
             first: 0,
             count: n - lag,
         };
@@ -1186,8 +1218,8 @@ mod tests {
             .collect();
         Block {
             y,
-            psi,
-            s: vec![s0, s1],
+            psi: psi.into(),
+            s: vec![s0, s1].into(),
             first: 0,
             count: n - lag,
         }
@@ -1249,24 +1281,39 @@ mod tests {
 
     #[test]
     fn the_influence_columns_are_the_zeroed_matrix_added_to_bit_for_bit() {
-        let lag = 2;
-        // windows shorter and longer than a chunk, one ending on a chunk's edge
-        let blocks: Vec<Block> = [300, CHUNK + lag, 2 * CHUNK + 517]
+        for lag in [2, 10] {
+            influence_columns_against_zeroed(lag);
+        }
+    }
+
+    fn influence_columns_against_zeroed(lag: usize) {
+        // windows shorter and longer than a chunk, one ending on a chunk's edge, one whose
+        // last chunk has fewer than 6 rows
+        let blocks: Vec<Block> = [300, CHUNK + lag, 2 * CHUNK + 517, CHUNK + lag + 3]
             .iter()
             .enumerate()
             .map(|(j, &n)| noisy_problem_seeded(n, lag, 70 + j as u64, 0.5, 0.2))
             .collect();
         let n: usize = blocks.iter().map(|b| b.count).sum();
+        // W = I (A block-diagonal by output) and the residual weight (dense), all free and
+        // masked to 5, 4 and 2 free entries, IV and least squares
+        let f4 = vec![false, true, false, false, true, false];
+        let f5 = vec![false, true, false, false, false, false];
+        let f2 = vec![true, true, false, true, true, false];
         for (weight, ols, fixed) in [
             (Weight::Identity, false, vec![]),
             (Weight::Residual, false, vec![]),
+            (Weight::Identity, false, f4.clone()),
+            (Weight::Residual, false, f4),
+            (Weight::Residual, false, f5.clone()),
+            (Weight::Identity, false, f5),
+            (Weight::Identity, false, f2),
+            (Weight::Identity, true, vec![]),
             (
                 Weight::Identity,
-                false,
-                vec![false, true, false, false, true],
+                true,
+                vec![false, false, true, false, false, false],
             ),
-            (Weight::Identity, true, vec![]),
-            (Weight::Identity, true, vec![false, false, true]),
         ] {
             let fit = if ols {
                 solve_ols(&blocks, 2, 3, &names, &fixed).unwrap()
@@ -1320,7 +1367,7 @@ mod tests {
     fn fixing_a_whole_column_equals_the_fit_without_that_regressor() {
         let b = noisy_problem(2000, 3);
         let mut reduced = b.clone();
-        reduced.psi.remove(1);
+        std::sync::Arc::make_mut(&mut reduced.psi).remove(1);
         // Θ column 1 is θ entries 2 and 3 (vec stacks columns)
         let mask = [false, false, true, true, false, false];
         for weight in [Weight::Identity, Weight::Residual] {
@@ -1463,7 +1510,7 @@ mod tests {
         let free = solve_ols(std::slice::from_ref(&b), 2, 3, &names, &[false; 6]).unwrap();
         assert_eq!(bits(&full.theta), bits(&free.theta));
         let mut reduced = b.clone();
-        reduced.psi.remove(0);
+        std::sync::Arc::make_mut(&mut reduced.psi).remove(0);
         let masked = solve_ols(
             &[b],
             2,
@@ -1493,8 +1540,8 @@ mod tests {
         let y = vec![noise(99, n)];
         let b = Block {
             y: y.clone(),
-            psi: psi.clone(),
-            s: vec![],
+            psi: psi.clone().into(),
+            s: vec![].into(),
             first: 0,
             count: n,
         };
@@ -1516,8 +1563,8 @@ mod tests {
         let n = 200;
         let b = Block {
             y: vec![noise(1, n)],
-            psi: vec![noise(2, n), vec![0.0; n]],
-            s: vec![noise(3, n + 2)],
+            psi: vec![noise(2, n), vec![0.0; n]].into(),
+            s: vec![noise(3, n + 2)].into(),
             first: 0,
             count: n - 2,
         };

@@ -377,9 +377,10 @@ impl Prepared<'_> {
             let r = w.first..w.last + 1;
             let raw: Vec<&[f64]> = grp.axes.iter().map(|a| &ri[a.index()][r.clone()]).collect();
             if ctx.opts.instrument == Instrument::Input {
-                let mut outs: Vec<&mut [f64]> = b.s.iter_mut().map(|v| v.as_mut_slice()).collect();
+                let s = Arc::make_mut(&mut b.s);
+                let mut outs: Vec<&mut [f64]> = s.iter_mut().map(|v| v.as_mut_slice()).collect();
                 mo.filter_many_into(&raw, steady, &mut outs);
-                for (y, s) in b.y.iter_mut().zip(&b.s) {
+                for (y, s) in b.y.iter_mut().zip(b.s.iter()) {
                     y.copy_from_slice(&s[lag..]);
                 }
             } else {
