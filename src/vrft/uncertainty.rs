@@ -218,11 +218,12 @@ fn add_product(h_o: &mut [Vec<f64>], h_i: &[Vec<f64>], j: &DMatrix<f64>) {
         j.nrows() <= 5 && j.shape() == (h_o.len(), h_i.len()),
         "J's shape"
     );
+    let n = h_o.first().map_or(0, Vec::len);
     let mut p = vec![0.0; PRODUCT_ROWS];
-    for (c, out) in h_o.iter_mut().enumerate() {
-        let n = out.len();
-        for r0 in (0..n).step_by(PRODUCT_ROWS) {
-            let r = r0..(r0 + PRODUCT_ROWS).min(n);
+    // a pass's rows of h_i stay in cache for every column of h_o
+    for r0 in (0..n).step_by(PRODUCT_ROWS) {
+        let r = r0..(r0 + PRODUCT_ROWS).min(n);
+        for (c, out) in h_o.iter_mut().enumerate() {
             let p = &mut p[..r.len()];
             match h_i.split_first() {
                 // an empty product is 0
@@ -240,7 +241,7 @@ fn add_product(h_o: &mut [Vec<f64>], h_i: &[Vec<f64>], j: &DMatrix<f64>) {
                     }
                 }
             }
-            for (ov, pv) in out[r].iter_mut().zip(p.iter()) {
+            for (ov, pv) in out[r.clone()].iter_mut().zip(p.iter()) {
                 *ov = *ov + *pv;
             }
         }
