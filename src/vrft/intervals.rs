@@ -472,10 +472,11 @@ pub struct CrossTermChoice {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
-    fn lcg(seed: u64) -> impl FnMut() -> f64 {
+    /// A pseudo-random sequence in [-1, 1).
+    pub(crate) fn lcg(seed: u64) -> impl FnMut() -> f64 {
         let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
         move || {
             x = x

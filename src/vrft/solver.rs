@@ -670,23 +670,10 @@ pub fn influence(
     Ok(scores(blocks, theta, lag, ols, &a))
 }
 
-/// [`influence`] as N × |F| matrix (the columns of [`influence_columns`] in one allocation).
-///
-/// # Errors
-/// As [`influence`].
-#[track_caller]
-pub fn influence_matrix(
-    blocks: &[Block],
-    theta: &DMatrix<f64>,
-    lag: usize,
-    weight: Weight,
-    fixed: &[bool],
-    ols: bool,
-) -> Result<DMatrix<f64>, SolveError> {
-    let n: usize = blocks.iter().map(|b| b.count).sum();
-    let cols = influence(blocks, theta, lag, weight, fixed, ols)?;
+/// The columns of [`influence`] (each `n` long) as one N × |F| matrix.
+pub fn rows_matrix(n: usize, cols: Vec<Vec<f64>>) -> DMatrix<f64> {
     let k = cols.len();
-    Ok(DMatrix::from_iterator(n, k, cols.into_iter().flatten()))
+    DMatrix::from_iterator(n, k, cols.into_iter().flatten())
 }
 
 /// `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` by the column-scaled QR of `L⁻¹ R_F` (W = L Lᵀ):
@@ -815,20 +802,7 @@ fn scores(
     let k = a.nrows();
     let q = a.ncols() / m;
     // per output: the rows of A_a with a nonzero entry, and those rows of A_a, transposed (q × k_a)
-    let a_out: Vec<(Vec<usize>, DMatrix<f64>)> = (0..m)
-        .map(|o| {
-            let rows: Vec<usize> = (0..k)
-                .filter(|&x| (0..q).any(|i| a[(x, i * m + o)] != 0.0))
-                .collect();
-            // nalgebra multiplies by its GEMM kernel only when every dimension exceeds 5 (else
-            // column by column); zero columns keep the kernel of the full product, so the bits
-            let width = if k > 5 { rows.len().max(6) } else { rows.len() };
-            let at = DMatrix::from_fn(q, width, |i, y| {
-                rows.get(y).map_or(0.0, |&x| a[(x, i * m + o)])
-            });
-            (rows, at)
-        })
-        .collect();
+    let a_out: Vec<(Vec<usize>, DMatrix<f64>)> = (0..m).map(|o| output_rows(a, m, o)).collect();
     let (products, place) = side_by_side(&a_out);
     let n: usize = blocks.iter().map(|b| b.count).sum();
     let mut h: Vec<Vec<f64>> = (0..k).map(|_| Vec::with_capacity(n)).collect();
@@ -874,6 +848,22 @@ fn scores(
         }
     }
     h
+}
+
+/// The rows of A_o (output o's columns of A, m outputs) with a nonzero entry, and those rows
+/// transposed (q × width), zero columns added up to 6 where A has more than 5 rows.
+fn output_rows(a: &DMatrix<f64>, m: usize, o: usize) -> (Vec<usize>, DMatrix<f64>) {
+    let (k, q) = (a.nrows(), a.ncols() / m);
+    let rows: Vec<usize> = (0..k)
+        .filter(|&x| (0..q).any(|i| a[(x, i * m + o)] != 0.0))
+        .collect();
+    // nalgebra multiplies by its GEMM kernel only when every dimension exceeds 5 (else
+    // column by column); zero columns keep the kernel of the full product, so the bits
+    let width = if k > 5 { rows.len().max(6) } else { rows.len() };
+    let at = DMatrix::from_fn(q, width, |i, y| {
+        rows.get(y).map_or(0.0, |&x| a[(x, i * m + o)])
+    });
+    (rows, at)
 }
 
 /// The products of [`scores`] for the outputs' `A_aᵀ` (q × width each) and where output a's
@@ -1233,10 +1223,8 @@ mod tests {
     /// to its columns.
     fn scores_zeroed(
         blocks: &[Block],
-        theta: &DMatrix<f64>,
-        lag: usize,
-        ols: bool,
-        a: &DMatrix<f64>,
+        (theta, a): (&DMatrix<f64>, &DMatrix<f64>),
+        (lag, ols): (usize, bool),
     ) -> DMatrix<f64> {
         let m = theta.nrows();
         let (k, q) = (a.nrows(), a.ncols() / m);
@@ -1258,13 +1246,7 @@ mod tests {
                 });
                 chunk_residuals(b, theta, t0, len, &mut eps);
                 for o in 0..m {
-                    let rows: Vec<usize> = (0..k)
-                        .filter(|&x| (0..q).any(|i| a[(x, i * m + o)] != 0.0))
-                        .collect();
-                    let width = if k > 5 { rows.len().max(6) } else { rows.len() };
-                    let at = DMatrix::from_fn(q, width, |i, y| {
-                        rows.get(y).map_or(0.0, |&x| a[(x, i * m + o)])
-                    });
+                    let (rows, at) = output_rows(a, m, o);
                     let part = &z * &at;
                     for (y, &x) in rows.iter().enumerate() {
                         for r in 0..len {
@@ -1326,7 +1308,7 @@ mod tests {
             } else {
                 iv_sensitivity(&blocks, &fit.theta, lag, weight, n, &free).unwrap()
             };
-            let want = scores_zeroed(&blocks, &fit.theta, lag, ols, &a);
+            let want = scores_zeroed(&blocks, (&fit.theta, &a), (lag, ols));
             let got = influence(&blocks, &fit.theta, lag, weight, &fixed, ols).unwrap();
             assert_eq!(got.len(), want.ncols());
             for (x, col) in got.iter().enumerate() {
@@ -1337,7 +1319,7 @@ mod tests {
                         .all(|(g, w)| g.to_bits() == w.to_bits());
                 assert!(same, "{weight:?} ols {ols} column {x}");
             }
-            let whole = influence_matrix(&blocks, &fit.theta, lag, weight, &fixed, ols).unwrap();
+            let whole = rows_matrix(n, got);
             assert_eq!(bits(&whole), bits(&want));
         }
     }
@@ -1463,8 +1445,8 @@ mod tests {
                     fit
                 };
                 let fixed_here = fixed;
-                let h =
-                    influence_matrix(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
+                let cols = influence(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
+                let h = rows_matrix(blocks[0].count, cols);
                 // the influence rows sum to 0 for W = I (the normal equations)
                 if weight == Weight::Identity {
                     let sum: f64 = h.row_sum().iter().map(|v| v.abs()).sum();

@@ -236,13 +236,13 @@ fn add_product(h_o: &mut [Vec<f64>], h_i: &[Vec<f64>], j: &DMatrix<f64>) {
                     for (k, col) in rest.iter().enumerate() {
                         let jc = j[(c, k + 1)];
                         for (pv, hv) in p.iter_mut().zip(&col[r.clone()]) {
-                            *pv = hv * jc + *pv;
+                            *pv += hv * jc;
                         }
                     }
                 }
             }
             for (ov, pv) in out[r.clone()].iter_mut().zip(p.iter()) {
-                *ov = *ov + *pv;
+                *ov += *pv;
             }
         }
     }
@@ -577,7 +577,7 @@ impl Prepared<'_> {
                 &built[..]
             }
         };
-        let outer_segs = segments(&outer_blocks);
+        let outer_segs = segments(outer_blocks);
         let n_o: usize = outer_segs.iter().sum();
         let th_o = theta_of(g, &grp.outer_index, m);
         let mut h_o = self.influence_of(outer_blocks, &th_o, outer_fixed)?;
@@ -882,16 +882,7 @@ impl CrossTermChoice {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    fn lcg(seed: u64) -> impl FnMut() -> f64 {
-        let mut x = seed.wrapping_mul(6364136223846793005).wrapping_add(1);
-        move || {
-            x = x
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (x >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        }
-    }
+    use crate::vrft::intervals::tests::lcg;
 
     #[test]
     fn the_product_in_place_is_nalgebras_bit_for_bit() {

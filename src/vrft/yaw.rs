@@ -16,7 +16,7 @@ use super::cascade::{
 use super::controller::YawGains;
 use super::intervals::{covariance, Covariance};
 use super::reference::ReferenceModel;
-use super::solver::{influence_matrix, Block, SolveError};
+use super::solver::{influence, rows_matrix, Block, SolveError};
 use crate::signals::{angle_error, Channel, Signals};
 use crate::warning::Warning;
 use crate::window::Window;
@@ -325,7 +325,10 @@ impl<'a> YawPrepared<'a> {
         let segs: Vec<usize> = blocks.iter().map(|b| b.count).collect();
         let n: usize = segs.iter().sum();
         let th = DMatrix::from_row_slice(1, 3, &inner.gains);
-        let h_i = influence_matrix(&blocks, &th, o.lag, o.weight, &inner.fixed, ols)?;
+        let h_i = rows_matrix(
+            n,
+            influence(&blocks, &th, o.lag, o.weight, &inner.fixed, ols)?,
+        );
         let free: Vec<usize> = (0..3).filter(|&k| !inner.fixed[k]).collect();
         let mut index = free.clone();
         let stacked = match outer_p {
@@ -341,14 +344,9 @@ impl<'a> YawPrepared<'a> {
                     .rate_setpoint(inner.gains, &inner.model)
                     .map_err(unstable)?;
                 let ob = self.outer_blocks(&ri, mo);
-                let h_o = influence_matrix(
-                    &ob,
-                    &DMatrix::from_element(1, 1, kp),
-                    o.lag,
-                    o.weight,
-                    &[],
-                    ols,
-                )?;
+                let theta_o = DMatrix::from_element(1, 1, kp);
+                let n_o = ob.iter().map(|b| b.count).sum();
+                let h_o = rows_matrix(n_o, influence(&ob, &theta_o, o.lag, o.weight, &[], ols)?);
                 let mut j = DMatrix::zeros(1, free.len());
                 for (x, &k) in free.iter().enumerate() {
                     let mut g = inner.gains;
