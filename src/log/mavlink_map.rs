@@ -886,6 +886,7 @@ impl<'a> Row<'a> {
     }
 
     /// Appends one value to a source slot of the row's group, if there is one.
+    #[inline(always)]
     fn put(&mut self, slot: usize, v: Option<f64>) {
         let (Some(v), Some(s)) = (v, self.slots.get_mut(slot)) else {
             return;
@@ -894,16 +895,21 @@ impl<'a> Row<'a> {
             Some(rows) => rows.push(self.row),
             // every row so far holds a value: the value's index is its row
             None if s.y.len() == self.row as usize => {}
-            None => {
-                // below `row`, so it fits
-                let n = u32::try_from(s.y.len()).unwrap_or(self.row);
-                let mut rows: Vec<u32> = (0..n).collect();
-                rows.push(self.row);
-                s.rows = Some(rows);
-            }
+            None => s.rows = Some(rows_until(s.y.len(), self.row)),
         }
         s.y.push(v);
     }
+}
+
+/// The rows of a slot's first `n` values (each at its own row so far) and then `row`, for the
+/// first message of its group that left the slot without a value.
+#[inline(never)]
+fn rows_until(n: usize, row: u32) -> Vec<u32> {
+    // below `row`, so it fits
+    let n = u32::try_from(n).unwrap_or(row);
+    let mut rows: Vec<u32> = (0..n).collect();
+    rows.push(row);
+    rows
 }
 
 /// The samples of the messages that feed source slots (attitude, targets, actuators, PIDs,

@@ -98,7 +98,9 @@ fn split(body: &[u8], n: usize) -> Vec<&[u8]> {
     out
 }
 
-/// The rows of one piece, `None` outside the plain case.
+/// The rows of one piece, `None` outside the plain case. Each value goes to its column as it
+/// is read (a row that turns out wrong makes the whole piece `None`, so a half-pushed row is
+/// never seen); every column is checked to hold one value per row at the end.
 fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piece> {
     let guess = b
         .iter()
@@ -106,34 +108,45 @@ fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piec
         .map_or(1, |l| b.len() / (l + 1) + 1);
     let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|_| Vec::new());
     for &s in present {
-        cols[s].reserve_exact(guess);
+        cols.get_mut(s)?.reserve_exact(guess);
     }
     let mut k = 0usize;
-    let mut row = [0.0f64; SLOTS];
-    while k < b.len() {
-        match b[k] {
+    let mut prev_t = f64::NEG_INFINITY;
+    while let Some(&c) = b.get(k) {
+        match c {
             b'\n' => {
                 k += 1;
                 continue;
             }
             b'#' => {
-                k += comment(&b[k..])?;
+                k += comment(b.get(k..)?)?;
                 continue;
             }
             _ => {}
         }
         let mut field = 0usize;
         loop {
-            k += blanks(&b[k..]);
+            k += blanks(b, k);
+            let rest = b.get(k..)?;
             match slots.get(field) {
                 Some(&s) if s != SKIP => {
-                    let (v, len) = number(&b[k..])?;
-                    row[usize::from(s)] = v;
+                    let (v, len) = number(rest)?;
+                    if v.abs() > MAX_MAGNITUDE {
+                        return None;
+                    }
+                    if s == 0 {
+                        // time increases
+                        if v <= prev_t {
+                            return None;
+                        }
+                        prev_t = v;
+                    }
+                    cols.get_mut(usize::from(s))?.push(v);
                     k += len;
                 }
-                _ => k += other(&b[k..])?,
+                _ => k += other(rest)?,
             }
-            k += blanks(&b[k..]);
+            k += blanks(b, k);
             field += 1;
             match b.get(k) {
                 Some(b',') => k += 1,
@@ -149,17 +162,15 @@ fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piec
                 Some(_) => return None,
             }
         }
-        if field < width || row.iter().any(|v| v.abs() > MAX_MAGNITUDE) {
+        if field < width {
             return None;
-        }
-        if cols[0].last().is_some_and(|&prev| row[0] <= prev) {
-            return None;
-        }
-        for &s in present {
-            cols[s].push(row[s]);
         }
     }
-    Some(Piece { cols })
+    let rows = cols.first()?.len();
+    present
+        .iter()
+        .all(|&s| cols.get(s).is_some_and(|c| c.len() == rows))
+        .then_some(Piece { cols })
 }
 
 /// Length of a comment line with its `\n` (ASCII, no lone `\r`).
@@ -176,9 +187,17 @@ fn comment(b: &[u8]) -> Option<usize> {
     Some((end + 1).min(b.len()))
 }
 
-/// Leading spaces and tabs.
-fn blanks(b: &[u8]) -> usize {
-    b.iter().take_while(|&&c| c == b' ' || c == b'\t').count()
+/// Spaces and tabs in `b` from `k` (none, in the common case, is one test).
+#[inline(always)]
+fn blanks(b: &[u8], k: usize) -> usize {
+    match b.get(k) {
+        Some(b' ' | b'\t') => b
+            .iter()
+            .skip(k)
+            .take_while(|&&c| c == b' ' || c == b'\t')
+            .count(),
+        _ => 0,
+    }
 }
 
 /// Length of a field that is not read: up to the next `,` or line end; printable ASCII only,
@@ -194,32 +213,64 @@ fn other(b: &[u8]) -> Option<usize> {
     plain.then_some(n)
 }
 
-/// Appends the leading decimal digits of `b` to `mant` (eight at a time where it can), `None`
-/// on overflow; returns how many there were.
-fn digits_into(b: &[u8], mant: &mut Option<u64>) -> usize {
-    let mut i = 0;
-    while let Some(chunk) = b.get(i..i + 8) {
-        let mut w = [0u8; 8];
-        w.copy_from_slice(chunk);
-        let v = u64::from_le_bytes(w);
-        // all eight bytes in b'0'..=b'9'
-        let low = v.wrapping_sub(0x3030_3030_3030_3030);
-        let high = v.wrapping_add(0x4646_4646_4646_4646);
-        if (low | high) & 0x8080_8080_8080_8080 != 0 {
-            break;
-        }
-        // pairs, then fours, then all eight (most significant digit first in memory)
-        let v = low.wrapping_mul(10).wrapping_add(low >> 8) & 0x00FF_00FF_00FF_00FF;
-        let v = v.wrapping_mul(100).wrapping_add(v >> 16) & 0x0000_FFFF_0000_FFFF;
-        let v = v.wrapping_mul(10_000).wrapping_add(v >> 32) & 0xFFFF_FFFF;
-        *mant = mant.and_then(|m| m.checked_mul(100_000_000)?.checked_add(v));
-        i += 8;
+/// The decimal digit at `b[i]`, if there is one.
+#[inline(always)]
+fn digit(b: &[u8], i: usize) -> Option<u64> {
+    b.get(i)
+        .map(|c| c.wrapping_sub(b'0'))
+        .filter(|&d| d < 10)
+        .map(u64::from)
+}
+
+/// The eight bytes of `b` from `i` as one integer when all eight are decimal digits.
+#[inline(always)]
+fn eight(b: &[u8], i: usize) -> Option<u64> {
+    let chunk: [u8; 8] = b.get(i..i.checked_add(8)?)?.try_into().ok()?;
+    let v = u64::from_le_bytes(chunk);
+    // all eight bytes in b'0'..=b'9'
+    let low = v.wrapping_sub(0x3030_3030_3030_3030);
+    let high = v.wrapping_add(0x4646_4646_4646_4646);
+    if (low | high) & 0x8080_8080_8080_8080 != 0 {
+        return None;
     }
-    while let Some(d) = b.get(i).map(|c| c.wrapping_sub(b'0')).filter(|&d| d < 10) {
-        *mant = mant.and_then(|m| m.checked_mul(10)?.checked_add(u64::from(d)));
-        i += 1;
+    // pairs, then fours, then all eight (most significant digit first in memory)
+    let v = low.wrapping_mul(10).wrapping_add(low >> 8) & 0x00FF_00FF_00FF_00FF;
+    let v = v.wrapping_mul(100).wrapping_add(v >> 16) & 0x0000_FFFF_0000_FFFF;
+    Some(v.wrapping_mul(10_000).wrapping_add(v >> 32) & 0xFFFF_FFFF)
+}
+
+/// The digits' integer of a number being read, and whether it passed 2^64 (then only
+/// `str::parse` can convert the text).
+struct Mantissa {
+    m: u64,
+    over: bool,
+}
+
+impl Mantissa {
+    /// `m · scale + v`, noting an overflow.
+    #[inline(always)]
+    fn push(&mut self, scale: u64, v: u64) {
+        let (x, o1) = self.m.overflowing_mul(scale);
+        let (y, o2) = x.overflowing_add(v);
+        self.m = y;
+        self.over |= o1 | o2;
     }
-    i
+}
+
+/// Appends the decimal digits of `b` from `i` to `mant` (eight at a time where it can); returns
+/// how many there were.
+#[inline(always)]
+fn digits_into(b: &[u8], i: usize, mant: &mut Mantissa) -> usize {
+    let mut j = i;
+    while let Some(v) = eight(b, j) {
+        mant.push(100_000_000, v);
+        j += 8;
+    }
+    while let Some(d) = digit(b, j) {
+        mant.push(10, d);
+        j += 1;
+    }
+    j - i
 }
 
 /// Exact powers of ten 10^0..=10^22 (each a double).
@@ -263,7 +314,9 @@ fn exact(m: u64, exp: i64) -> Option<f64> {
     // the quotient's bits: at least 55 (the dividend has 55 more bits than the divisor)
     let shift = (55 + d_bits).saturating_sub(m_bits);
     let n = u128::from(m) << shift;
-    let (q, r) = (n / d, n % d);
+    // one division: the remainder from the quotient (q·d ≤ n)
+    let q = n / d;
+    let r = n - q * d;
     // below 2^64 (below 2^56 when shifted), so the cheaper u64 cast, which rounds alike
     let q = u64::try_from(q | u128::from(r != 0)).ok()?;
     // 2^-shift, exact (shift is at most 55 + 70 - 54)
@@ -275,57 +328,58 @@ fn exact(m: u64, exp: i64) -> Option<f64> {
 /// With at most 2^53 as the digits' integer and a power of ten within ±22, both operands are
 /// exact and the one product or quotient is the correctly rounded value (Clinger's fast path);
 /// otherwise the text goes to `str::parse`. Either way the value is `str::parse`'s.
+#[inline(always)]
 fn number(b: &[u8]) -> Option<(f64, usize)> {
-    let mut i = usize::from(matches!(b.first(), Some(b'+' | b'-')));
-    // the digits as one integer (`None` once it overflows), and the power of ten
-    let mut mant = Some(0u64);
-    let start = i;
-    i += digits_into(&b[i..], &mut mant);
-    let mut digits = i - start;
+    let sign = b.first().copied();
+    let mut i = usize::from(matches!(sign, Some(b'+' | b'-')));
+    // the digits as one integer, and the power of ten
+    let mut mant = Mantissa { m: 0, over: false };
+    let int = digits_into(b, i, &mut mant);
+    i += int;
     let mut exp = 0i64;
+    let mut frac = 0;
     if b.get(i) == Some(&b'.') {
         i += 1;
-        let frac = digits_into(&b[i..], &mut mant);
+        frac = digits_into(b, i, &mut mant);
         i += frac;
-        digits += frac;
         exp = -(frac as i64);
     }
-    let digit = |i: usize| b.get(i).map(|c| c.wrapping_sub(b'0')).filter(|&d| d < 10);
-    if digits == 0 {
+    if int + frac == 0 {
         return None;
     }
     if matches!(b.get(i), Some(b'e' | b'E')) {
-        let negative = b.get(i + 1) == Some(&b'-');
-        let mut j = i + 1 + usize::from(matches!(b.get(i + 1), Some(b'+' | b'-')));
-        let first = j;
-        let mut e = 0i64;
-        while let Some(d) = digit(j) {
-            e = (e * 10 + i64::from(d)).min(100_000);
-            j += 1;
-        }
-        if j == first {
-            return None;
-        }
-        exp += if negative { -e } else { e };
-        i = j;
+        let (e, len) = exponent(b.get(i + 1..)?)?;
+        exp += e;
+        i += 1 + len;
     }
-    let fast = mant.and_then(|m| {
-        if m <= 1 << 53 && (-22..=22).contains(&exp) {
+    let m = mant.m;
+    let fast = match POW10.get(exp.unsigned_abs() as usize) {
+        _ if mant.over => None,
+        Some(&p) if m <= 1 << 53 => {
             let m = m as f64;
-            Some(if exp < 0 {
-                m / POW10[exp.unsigned_abs() as usize]
-            } else {
-                m * POW10[exp as usize]
-            })
-        } else {
-            exact(m, exp)
+            Some(if exp < 0 { m / p } else { m * p })
         }
-    });
+        _ => exact(m, exp),
+    };
     if let Some(v) = fast {
-        return Some((if b[0] == b'-' { -v } else { v }, i));
+        return Some((if sign == Some(b'-') { -v } else { v }, i));
     }
-    let v: f64 = std::str::from_utf8(&b[..i]).ok()?.parse().ok()?;
+    let v: f64 = std::str::from_utf8(b.get(..i)?).ok()?.parse().ok()?;
     v.is_finite().then_some((v, i))
+}
+
+/// The exponent after an `e`: `[+-]digits` (held at ±100,000, far past any finite double's),
+/// and its length; None without digits.
+fn exponent(b: &[u8]) -> Option<(i64, usize)> {
+    let negative = b.first() == Some(&b'-');
+    let mut j = usize::from(matches!(b.first(), Some(b'+' | b'-')));
+    let first = j;
+    let mut e = 0i64;
+    while let Some(d) = b.get(j).map(|c| c.wrapping_sub(b'0')).filter(|&d| d < 10) {
+        e = (e * 10 + i64::from(d)).min(100_000);
+        j += 1;
+    }
+    (j > first).then_some((if negative { -e } else { e }, j))
 }
 
 #[cfg(test)]
