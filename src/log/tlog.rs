@@ -53,10 +53,10 @@ pub const SIGNATURE_LEN: usize = 13;
 /// The incompat flag that says a MAVLink 2 frame is signed.
 pub const INCOMPAT_SIGNED: u8 = 0x01;
 
-const fn crc_tables() -> [[u16; 256]; 8] {
+const fn crc_tables() -> [[u16; 256]; 4] {
     // T[0] is the table form of the MCRF4XX byte step MAVLink uses (reflected poly 0x8408);
-    // T[k][i] is the state after byte i then k zero bytes, for eight (or four) bytes per step.
-    let mut t = [[0u16; 256]; 8];
+    // T[k][i] is the state after byte i then k zero bytes, for four bytes per step.
+    let mut t = [[0u16; 256]; 4];
     let mut i = 0;
     while i < 256 {
         let mut c = i as u16;
@@ -73,7 +73,7 @@ const fn crc_tables() -> [[u16; 256]; 8] {
         i += 1;
     }
     let mut k = 1;
-    while k < 8 {
+    while k < 4 {
         let mut i = 0;
         while i < 256 {
             let prev = t[k - 1][i];
@@ -85,7 +85,7 @@ const fn crc_tables() -> [[u16; 256]; 8] {
     t
 }
 
-static CRC_TABLES: [[u16; 256]; 8] = crc_tables();
+static CRC_TABLES: [[u16; 256]; 4] = crc_tables();
 
 /// Bit `v` is set when `v` is an entry of `CRC_TABLES[0]`: the last CRC step
 /// `(c >> 8) ^ T0[(c as u8) ^ extra]` can give `stored` for some CRC_EXTRA exactly when
@@ -200,36 +200,26 @@ pub fn crc_accumulate(crc: u16, b: u8) -> u16 {
     (crc >> 8) ^ CRC_TABLES[0][usize::from((crc as u8) ^ b)]
 }
 
-/// The MAVLink CRC of `bytes` (without CRC_EXTRA), starting from 0xFFFF. Eight bytes per step
-/// (then four, then one): the 16-bit state folds into the first two, and each byte's effect is
-/// looked up by how many bytes follow it in the step.
+/// The MAVLink CRC of `bytes` (without CRC_EXTRA), starting from 0xFFFF. Four bytes per step:
+/// the 16-bit state folds into the first two, and each byte's effect is looked up by how many
+/// bytes follow it in the step.
 pub fn crc16(bytes: &[u8]) -> u16 {
-    let [t0, t1, t2, t3, t4, t5, t6, t7] = &CRC_TABLES;
+    let [t0, t1, t2, t3] = &CRC_TABLES;
     let mut crc: u16 = 0xFFFF;
-    let mut chunks = bytes.chunks_exact(8);
+    let mut chunks = bytes.chunks_exact(4);
     for c in &mut chunks {
-        if let &[b0, b1, b2, b3, b4, b5, b6, b7] = c {
+        if let &[b0, b1, b2, b3] = c {
             let x = crc ^ u16::from_le_bytes([b0, b1]);
-            crc = t7[usize::from(x as u8)]
-                ^ t6[usize::from(x >> 8)]
-                ^ t5[usize::from(b2)]
-                ^ t4[usize::from(b3)]
-                ^ t3[usize::from(b4)]
-                ^ t2[usize::from(b5)]
-                ^ t1[usize::from(b6)]
-                ^ t0[usize::from(b7)];
+            crc = t3[usize::from(x as u8)]
+                ^ t2[usize::from(x >> 8)]
+                ^ t1[usize::from(b2)]
+                ^ t0[usize::from(b3)];
         }
     }
-    let mut rest = chunks.remainder();
-    if let Some((&[b0, b1, b2, b3], tail)) = rest.split_first_chunk::<4>() {
-        let x = crc ^ u16::from_le_bytes([b0, b1]);
-        crc = t3[usize::from(x as u8)]
-            ^ t2[usize::from(x >> 8)]
-            ^ t1[usize::from(b2)]
-            ^ t0[usize::from(b3)];
-        rest = tail;
-    }
-    rest.iter().fold(crc, |c, &b| crc_accumulate(c, b))
+    chunks
+        .remainder()
+        .iter()
+        .fold(crc, |c, &b| crc_accumulate(c, b))
 }
 
 /// CRC_EXTRA and name of a message id in the ardupilotmega dialect, cached.
