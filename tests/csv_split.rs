@@ -28,29 +28,27 @@ fn lines_and_cut(text: &str) -> (Vec<String>, usize) {
 }
 
 /// The read of `bytes` by the split path (`read_bytes`) and by the general path (`read`): the
-/// same record or the same message; returns the message of an error.
+/// same record (every field through its `Debug` text) or the same message; returns the message
+/// of an error.
 fn same_both_ways(bytes: &[u8]) -> Option<String> {
     let path = Path::new("f.csv");
-    let fast = csv::read_bytes(bytes, path, &|_| {});
-    let general = csv::read(bytes, path);
-    match (fast, general) {
-        (Ok(a), Ok(b)) => {
-            assert_eq!(a.signals.time_s, b.signals.time_s);
-            assert_eq!(a.signals.data, b.signals.data);
-            assert_eq!(a.signals.ts, b.signals.ts);
-            assert_eq!(format!("{:?}", a.warnings), format!("{:?}", b.warnings));
-            None
-        }
-        (Err(a), Err(b)) => {
-            assert_eq!(a.to_string(), b.to_string());
-            Some(a.to_string())
-        }
-        (a, b) => panic!(
-            "split read {:?}, general read {:?}",
-            a.map(|_| ()).map_err(|e| e.to_string()),
-            b.map(|_| ()).map_err(|e| e.to_string())
-        ),
-    }
+    let show = |r: Result<csv::CsvRecord, csv::CsvError>| {
+        r.map(|r| format!("{r:?}")).map_err(|e| e.to_string())
+    };
+    let split = show(csv::read_bytes(bytes, path, &|_| {}));
+    assert_eq!(split, show(csv::read(bytes, path)));
+    split.err()
+}
+
+/// A `vrft sim` CSV of 20 s per axis (about 3 MB) in a fresh directory: the directory, the
+/// file and its text.
+fn sim_csv(name: &str) -> (common::Scratch, std::path::PathBuf, String) {
+    let dir = common::tmpdir("csvsplit", name);
+    let path = dir.join("f.csv");
+    common::sim(&path, &["--experiment", "prbs", "--duration", "20"]);
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.len() > 1 << 20, "a file of several pieces");
+    (dir, path, text)
 }
 
 /// `vrft inspect --format json FILE` with `VRFT_THREADS=threads`: exit code, stdout, stderr.
@@ -66,11 +64,7 @@ fn inspect(path: &Path, threads: &str) -> (Option<i32>, Vec<u8>, Vec<u8>) {
 
 #[test]
 fn the_split_read_is_the_one_piece_read_and_the_general_read() {
-    let dir = common::tmpdir("csvsplit", "edits");
-    let path = dir.join("f.csv");
-    common::sim(&path, &["--experiment", "prbs", "--duration", "20"]);
-    let text = std::fs::read_to_string(&path).unwrap();
-    assert!(text.len() > 1 << 20, "a file of several pieces");
+    let (_dir, _, text) = sim_csv("edits");
     let (lines, cut) = lines_and_cut(&text);
     let n = lines.len();
     let join = |v: &[String]| v.join("\n") + "\n";
@@ -141,10 +135,7 @@ fn the_split_read_is_the_one_piece_read_and_the_general_read() {
 
 #[test]
 fn the_binary_reports_the_same_on_one_thread_and_two() {
-    let dir = common::tmpdir("csvsplit", "cli");
-    let path = dir.join("f.csv");
-    common::sim(&path, &["--experiment", "prbs", "--duration", "20"]);
-    let text = std::fs::read_to_string(&path).unwrap();
+    let (dir, path, text) = sim_csv("cli");
     let (lines, cut) = lines_and_cut(&text);
     let bad: Vec<String> = lines
         .iter()
