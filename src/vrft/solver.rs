@@ -19,16 +19,21 @@ pub enum Weight {
     Residual,
 }
 
+/// Channels of a [`Block`] that its copies share (a copy that changes them gets its own by
+/// `Arc::make_mut`).
+pub type Shared = std::sync::Arc<Vec<Vec<f64>>>;
+
 /// One window's regression data. All channels are indexed by the window's local sample index.
+/// A clone copies the targets and shares the regressors and instruments.
 #[derive(Clone, Debug, Default)]
 pub struct Block {
     /// Target channels y (m of them).
     pub y: Vec<Vec<f64>>,
     /// Regressor channels ψ (p of them).
-    pub psi: Vec<Vec<f64>>,
+    pub psi: Shared,
     /// Filtered instrument channels (ms of them), each with `lag` pre-window samples prepended;
     /// empty for ordinary least squares.
-    pub s: Vec<Vec<f64>>,
+    pub s: Shared,
     /// First local index that gives an equation.
     pub first: usize,
     /// Number of equations.
@@ -636,7 +641,7 @@ fn whiten(
 }
 
 /// The influence of every equation on the estimate: rows h(t) (N × |F|, F the free entries of
-/// θ = vec Θ in order) with `θ̂_F − θ_F ≈ (1/N) Σ h(t)`, so that the covariance of θ̂ follows
+/// θ = vec Θ in order; returned as its |F| columns, each N long) with `θ̂_F − θ_F ≈ (1/N) Σ h(t)`, so that the covariance of θ̂ follows
 /// from the long-run covariance of h ([`super::intervals`]). For the IV estimate
 /// `h(t) = A g(t)`, `g = ζ ⊗ (y − Θ̂ψ)`, `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` (with
 /// `Weight::Residual`, W is rebuilt from the final Θ̂, asymptotically the same); for ordinary
@@ -653,7 +658,7 @@ pub fn influence(
     weight: Weight,
     fixed: &[bool],
     ols: bool,
-) -> Result<DMatrix<f64>, SolveError> {
+) -> Result<Vec<Vec<f64>>, SolveError> {
     let (m, p) = theta.shape();
     let n = equations(blocks)?;
     let free = free_entries(m * p, fixed);
@@ -663,6 +668,12 @@ pub fn influence(
         iv_sensitivity(blocks, theta, lag, weight, n, &free)?
     };
     Ok(scores(blocks, theta, lag, ols, &a))
+}
+
+/// The columns of [`influence`] (each `n` long) as one N × |F| matrix.
+pub fn rows_matrix(n: usize, cols: Vec<Vec<f64>>) -> DMatrix<f64> {
+    let k = cols.len();
+    DMatrix::from_iterator(n, k, cols.into_iter().flatten())
 }
 
 /// `A = (R_Fᵀ W⁻¹ R_F)⁻¹ R_Fᵀ W⁻¹` by the column-scaled QR of `L⁻¹ R_F` (W = L Lᵀ):
@@ -773,43 +784,33 @@ fn ols_sensitivity(
 }
 
 /// Rows h(t) = A (ζ(t) ⊗ ε(t)) = Σ_a ε_a(t) A_a ζ(t) over all equations, A_a the columns of A
-/// of output a; ζ = ψ for least squares. Chunk by chunk: ζ's columns copied as contiguous runs,
-/// `Z A_aᵀ` as one product per output into a buffer kept across chunks, and each column of h
-/// updated as one contiguous run. The rows of A_a that are exactly 0 (with W = I and for least
-/// squares, A is block-diagonal by output: the unknowns of output b see only ε_b) are left out
-/// of the product and of the update, which would only add zeros.
+/// of output a; ζ = ψ for least squares; as the columns of h. Chunk by chunk: ζ's columns
+/// copied as contiguous runs, `Z A_aᵀ` as one product per output into a buffer kept across
+/// chunks, and each column of h extended (the first output that reaches it) or updated (the
+/// others) as one contiguous run: every entry is `0.0 + ε_a p` then `+ ε_b p` in output order,
+/// the sums of a zeroed matrix added to, without the zeroing. The rows of A_a that are exactly
+/// 0 (with W = I and for least squares, A is block-diagonal by output: the unknowns of output b
+/// see only ε_b) are left out of the product and of the update, which would only add zeros.
 fn scores(
     blocks: &[Block],
     theta: &DMatrix<f64>,
     lag: usize,
     ols: bool,
     a: &DMatrix<f64>,
-) -> DMatrix<f64> {
+) -> Vec<Vec<f64>> {
     let m = theta.nrows();
     let k = a.nrows();
     let q = a.ncols() / m;
     // per output: the rows of A_a with a nonzero entry, and those rows of A_a, transposed (q × k_a)
-    let a_out: Vec<(Vec<usize>, DMatrix<f64>)> = (0..m)
-        .map(|o| {
-            let rows: Vec<usize> = (0..k)
-                .filter(|&x| (0..q).any(|i| a[(x, i * m + o)] != 0.0))
-                .collect();
-            // nalgebra multiplies by its GEMM kernel only when every dimension exceeds 5 (else
-            // column by column); zero columns keep the kernel of the full product, so the bits
-            let width = if k > 5 { rows.len().max(6) } else { rows.len() };
-            let at = DMatrix::from_fn(q, width, |i, y| {
-                rows.get(y).map_or(0.0, |&x| a[(x, i * m + o)])
-            });
-            (rows, at)
-        })
-        .collect();
+    let a_out: Vec<(Vec<usize>, DMatrix<f64>)> = (0..m).map(|o| output_rows(a, m, o)).collect();
+    let (products, place) = side_by_side(&a_out);
     let n: usize = blocks.iter().map(|b| b.count).sum();
-    let mut h = DMatrix::<f64>::zeros(n, k);
+    let mut h: Vec<Vec<f64>> = (0..k).map(|_| Vec::with_capacity(n)).collect();
     let mut row = 0;
     let mut z = DMatrix::<f64>::zeros(CHUNK, q);
-    let mut parts: Vec<DMatrix<f64>> = a_out
+    let mut parts: Vec<DMatrix<f64>> = products
         .iter()
-        .map(|(_, at)| DMatrix::zeros(CHUNK, at.ncols()))
+        .map(|at| DMatrix::zeros(CHUNK, at.ncols()))
         .collect();
     let mut eps = vec![0.0; CHUNK * m];
     for b in blocks {
@@ -828,24 +829,78 @@ fn scores(
                 z.column_mut(i).as_mut_slice()[..len].copy_from_slice(src);
             }
             chunk_residuals(b, theta, t0, len, &mut eps);
-            for (o, ((rows, at), part)) in a_out.iter().zip(parts.iter_mut()).enumerate() {
-                let mut part = part.rows_mut(0, len);
-                part.gemm(1.0, &z.rows(0, len), at, 0.0);
+            for (part, at) in parts.iter_mut().zip(&products) {
+                part.rows_mut(0, len).gemm(1.0, &z.rows(0, len), at, 0.0);
+            }
+            for (o, ((rows, _), &(pi, off))) in a_out.iter().zip(&place).enumerate() {
                 let e = &eps[o * CHUNK..o * CHUNK + len];
                 for (y, &x) in rows.iter().enumerate() {
-                    let mut hcol = h.column_mut(x);
-                    let hx = &mut hcol.as_mut_slice()[row..row + len];
-                    let px = part.column(y);
-                    for ((hv, pv), ev) in hx.iter_mut().zip(px.iter()).zip(e) {
-                        *hv += ev * pv;
-                    }
+                    let c = (off + y) * CHUNK;
+                    add_scaled(&mut h[x], row, &parts[pi].as_slice()[c..c + len], e);
                 }
+            }
+            // the columns no output reaches stay 0
+            for hx in h.iter_mut().filter(|hx| hx.len() == row) {
+                hx.resize(row + len, 0.0);
             }
             row += len;
             t0 += len;
         }
     }
     h
+}
+
+/// The rows of A_o (output o's columns of A, m outputs) with a nonzero entry, and those rows
+/// transposed (q × width), zero columns added up to 6 where A has more than 5 rows.
+fn output_rows(a: &DMatrix<f64>, m: usize, o: usize) -> (Vec<usize>, DMatrix<f64>) {
+    let (k, q) = (a.nrows(), a.ncols() / m);
+    let rows: Vec<usize> = (0..k)
+        .filter(|&x| (0..q).any(|i| a[(x, i * m + o)] != 0.0))
+        .collect();
+    // nalgebra multiplies by its GEMM kernel only when every dimension exceeds 5 (else
+    // column by column); zero columns keep the kernel of the full product, so the bits
+    let width = if k > 5 { rows.len().max(6) } else { rows.len() };
+    let at = DMatrix::from_fn(q, width, |i, y| {
+        rows.get(y).map_or(0.0, |&x| a[(x, i * m + o)])
+    });
+    (rows, at)
+}
+
+/// The products of [`scores`] for the outputs' `A_aᵀ` (q × width each) and where output a's
+/// columns are in them (product, first column): all side by side in one product (ζ copied and
+/// packed once a chunk) where nalgebra gives the whole the kernel it gives each (every width
+/// above 5: its GEMM kernel, whose result for a column does not depend on the others; or the
+/// whole at most 5 wide: column by column), else one product per output.
+fn side_by_side(a_out: &[(Vec<usize>, DMatrix<f64>)]) -> (Vec<DMatrix<f64>>, Vec<(usize, usize)>) {
+    let widths: Vec<usize> = a_out.iter().map(|(_, at)| at.ncols()).collect();
+    let total: usize = widths.iter().sum();
+    if a_out.len() > 1 && (widths.iter().all(|&w| w > 5) || total <= 5) {
+        let q = a_out[0].1.nrows();
+        let mut whole = DMatrix::zeros(q, total);
+        let mut offsets = Vec::new();
+        let mut at = 0;
+        for ((_, part), w) in a_out.iter().zip(&widths) {
+            whole.columns_mut(at, *w).copy_from(part);
+            offsets.push((0, at));
+            at += w;
+        }
+        return (vec![whole], offsets);
+    }
+    let each = a_out.iter().map(|(_, at)| at.clone()).collect();
+    (each, (0..a_out.len()).map(|o| (o, 0)).collect())
+}
+
+/// Rows `row..row + p.len()` of the column `h` (N long once filled) plus `e p` elementwise:
+/// appended as `0.0 + e p` where the column ends at `row` (the entry a zeroed column would
+/// hold after the addition), added to where it already reaches past `row`.
+fn add_scaled(h: &mut Vec<f64>, row: usize, p: &[f64], e: &[f64]) {
+    if h.len() == row {
+        h.extend(p.iter().zip(e).map(|(pv, ev)| 0.0 + ev * pv));
+    } else {
+        for ((hv, pv), ev) in h[row..row + p.len()].iter_mut().zip(p).zip(e) {
+            *hv += ev * pv;
+        }
+    }
 }
 
 /// ε_o(t) = y_o(t) − Σ_j Θ_oj ψ_j(t) for t in t0..t0 + len, output o at `eps[o * CHUNK..]`.
@@ -1095,8 +1150,8 @@ mod tests {
             .collect();
         let b = Block {
             y,
-            psi,
-            s: vec![s0, s1],
+            psi: psi.into(),
+            s: vec![s0, s1].into(),
             first: 0,
             count: n - lag,
         };
@@ -1153,8 +1208,8 @@ mod tests {
             .collect();
         Block {
             y,
-            psi,
-            s: vec![s0, s1],
+            psi: psi.into(),
+            s: vec![s0, s1].into(),
             first: 0,
             count: n - lag,
         }
@@ -1162,6 +1217,111 @@ mod tests {
 
     fn bits(m: &DMatrix<f64>) -> Vec<u64> {
         m.iter().map(|v| v.to_bits()).collect()
+    }
+
+    /// The influence rows as before: a zeroed N × k matrix, each chunk's `ε_a (Z A_aᵀ)` added
+    /// to its columns.
+    fn scores_zeroed(
+        blocks: &[Block],
+        (theta, a): (&DMatrix<f64>, &DMatrix<f64>),
+        (lag, ols): (usize, bool),
+    ) -> DMatrix<f64> {
+        let m = theta.nrows();
+        let (k, q) = (a.nrows(), a.ncols() / m);
+        let n: usize = blocks.iter().map(|b| b.count).sum();
+        let mut h = DMatrix::<f64>::zeros(n, k);
+        let mut row = 0;
+        let mut eps = vec![0.0; CHUNK * m];
+        for b in blocks {
+            let ms = b.s.len();
+            let mut t0 = b.first;
+            while t0 < b.first + b.count {
+                let len = CHUNK.min(b.first + b.count - t0);
+                let z = DMatrix::from_fn(len, q, |r, i| {
+                    if ols {
+                        b.psi[i][t0 + r]
+                    } else {
+                        b.s[i % ms][zeta_index(t0, lag, i / ms) + r]
+                    }
+                });
+                chunk_residuals(b, theta, t0, len, &mut eps);
+                for o in 0..m {
+                    let (rows, at) = output_rows(a, m, o);
+                    let part = &z * &at;
+                    for (y, &x) in rows.iter().enumerate() {
+                        for r in 0..len {
+                            h[(row + r, x)] += eps[o * CHUNK + r] * part[(r, y)];
+                        }
+                    }
+                }
+                row += len;
+                t0 += len;
+            }
+        }
+        h
+    }
+
+    #[test]
+    fn the_influence_columns_are_the_zeroed_matrix_added_to_bit_for_bit() {
+        for lag in [2, 10] {
+            influence_columns_against_zeroed(lag);
+        }
+    }
+
+    fn influence_columns_against_zeroed(lag: usize) {
+        // windows shorter and longer than a chunk, one ending on a chunk's edge, one whose
+        // last chunk has fewer than 6 rows
+        let blocks: Vec<Block> = [300, CHUNK + lag, 2 * CHUNK + 517, CHUNK + lag + 3]
+            .iter()
+            .enumerate()
+            .map(|(j, &n)| noisy_problem_seeded(n, lag, 70 + j as u64, 0.5, 0.2))
+            .collect();
+        let n: usize = blocks.iter().map(|b| b.count).sum();
+        // W = I (A block-diagonal by output) and the residual weight (dense), all free and
+        // masked to 5, 4 and 2 free entries, IV and least squares
+        let f4 = vec![false, true, false, false, true, false];
+        let f5 = vec![false, true, false, false, false, false];
+        let f2 = vec![true, true, false, true, true, false];
+        for (weight, ols, fixed) in [
+            (Weight::Identity, false, vec![]),
+            (Weight::Residual, false, vec![]),
+            (Weight::Identity, false, f4.clone()),
+            (Weight::Residual, false, f4),
+            (Weight::Residual, false, f5.clone()),
+            (Weight::Identity, false, f5),
+            (Weight::Identity, false, f2),
+            (Weight::Identity, true, vec![]),
+            (
+                Weight::Identity,
+                true,
+                vec![false, false, true, false, false, false],
+            ),
+        ] {
+            let fit = if ols {
+                solve_ols(&blocks, 2, 3, &names, &fixed).unwrap()
+            } else {
+                solve_iv(&blocks, 2, 3, lag, weight, &names, &fixed).unwrap()
+            };
+            let free = free_entries(6, &fixed);
+            let a = if ols {
+                ols_sensitivity(&blocks, 2, 3, n, &free).unwrap()
+            } else {
+                iv_sensitivity(&blocks, &fit.theta, lag, weight, n, &free).unwrap()
+            };
+            let want = scores_zeroed(&blocks, (&fit.theta, &a), (lag, ols));
+            let got = influence(&blocks, &fit.theta, lag, weight, &fixed, ols).unwrap();
+            assert_eq!(got.len(), want.ncols());
+            for (x, col) in got.iter().enumerate() {
+                let same = col.len() == n
+                    && col
+                        .iter()
+                        .zip(want.column(x).iter())
+                        .all(|(g, w)| g.to_bits() == w.to_bits());
+                assert!(same, "{weight:?} ols {ols} column {x}");
+            }
+            let whole = rows_matrix(n, got);
+            assert_eq!(bits(&whole), bits(&want));
+        }
     }
 
     #[test]
@@ -1189,7 +1349,7 @@ mod tests {
     fn fixing_a_whole_column_equals_the_fit_without_that_regressor() {
         let b = noisy_problem(2000, 3);
         let mut reduced = b.clone();
-        reduced.psi.remove(1);
+        std::sync::Arc::make_mut(&mut reduced.psi).remove(1);
         // Θ column 1 is θ entries 2 and 3 (vec stacks columns)
         let mask = [false, false, true, true, false, false];
         for weight in [Weight::Identity, Weight::Residual] {
@@ -1285,7 +1445,8 @@ mod tests {
                     fit
                 };
                 let fixed_here = fixed;
-                let h = influence(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
+                let cols = influence(&blocks, &fit.theta, lag, weight, fixed_here, ols).unwrap();
+                let h = rows_matrix(blocks[0].count, cols);
                 // the influence rows sum to 0 for W = I (the normal equations)
                 if weight == Weight::Identity {
                     let sum: f64 = h.row_sum().iter().map(|v| v.abs()).sum();
@@ -1331,7 +1492,7 @@ mod tests {
         let free = solve_ols(std::slice::from_ref(&b), 2, 3, &names, &[false; 6]).unwrap();
         assert_eq!(bits(&full.theta), bits(&free.theta));
         let mut reduced = b.clone();
-        reduced.psi.remove(0);
+        std::sync::Arc::make_mut(&mut reduced.psi).remove(0);
         let masked = solve_ols(
             &[b],
             2,
@@ -1361,8 +1522,8 @@ mod tests {
         let y = vec![noise(99, n)];
         let b = Block {
             y: y.clone(),
-            psi: psi.clone(),
-            s: vec![],
+            psi: psi.clone().into(),
+            s: vec![].into(),
             first: 0,
             count: n,
         };
@@ -1384,8 +1545,8 @@ mod tests {
         let n = 200;
         let b = Block {
             y: vec![noise(1, n)],
-            psi: vec![noise(2, n), vec![0.0; n]],
-            s: vec![noise(3, n + 2)],
+            psi: vec![noise(2, n), vec![0.0; n]].into(),
+            s: vec![noise(3, n + 2)].into(),
             first: 0,
             count: n - 2,
         };
