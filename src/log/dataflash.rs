@@ -489,7 +489,7 @@ impl Walk {
             // the SystemID run a sample belongs to depends on what came before: a walk over the
             // later part hands it over (split::later)
             if let Some(events) = self.defer.as_mut() {
-                let (time, targ) = (row[0], row[1]);
+                let [time, targ, ..] = row;
                 events.push(split::Event::Sidd { t: ts, time, targ });
                 return true;
             }

@@ -779,11 +779,14 @@ impl<'a> Fields<'a> {
                 rates: [a.body_roll_rate, a.body_pitch_rate, a.body_yaw_rate],
                 type_mask: a.type_mask.bits(),
             },
-            MavMessage::ACTUATOR_CONTROL_TARGET(a) => Fields::ActuatorControlTarget {
-                time_usec: a.time_usec,
-                controls: [a.controls[0], a.controls[1], a.controls[2]],
-                group_mlx: a.group_mlx,
-            },
+            MavMessage::ACTUATOR_CONTROL_TARGET(a) => {
+                let [c0, c1, c2, ..] = a.controls;
+                Fields::ActuatorControlTarget {
+                    time_usec: a.time_usec,
+                    controls: [c0, c1, c2],
+                    group_mlx: a.group_mlx,
+                }
+            }
             MavMessage::PID_TUNING(p) => Fields::PidTuning {
                 axis: p.axis,
                 desired_achieved: [p.desired, p.achieved],

@@ -356,9 +356,9 @@ fn both(a: Option<f64>, b: Option<f64>) -> Option<[f64; 2]> {
 
 /// A (roll, pitch) pair and its yaw from three fields of a message, asked in order.
 #[inline(always)]
-fn push3(axes: &mut Axes, t: f64, msg: &impl Fields, f: [usize; 3]) {
-    let pair = both(msg.field(f[0]), msg.field(f[1]));
-    axes.push(t, pair, finite(msg.field(f[2])));
+fn push3(axes: &mut Axes, t: f64, msg: &impl Fields, [r, p, y]: [usize; 3]) {
+    let pair = both(msg.field(r), msg.field(p));
+    axes.push(t, pair, finite(msg.field(y)));
 }
 
 /// Each kind of channel (its roll, pitch and yaw channels) and the topics it may come from, in
@@ -717,8 +717,8 @@ impl Px4Mapper {
         let cmd_yaw = [torque.1, act.1];
         let rate_i = [&ang_vel.0, &att_speed.0, &sensor.0]
             .iter()
-            .position(|p| !p[0].is_empty());
-        let cmd_i = [&torque.0, &act.0].iter().position(|p| !p[0].is_empty());
+            .position(|[r, _]| !r.is_empty());
+        let cmd_i = [&torque.0, &act.0].iter().position(|[r, _]| !r.is_empty());
         if let Some(s) = rate_i.and_then(|i| rate_yaw.into_iter().nth(i)) {
             put_yaw(Channel::YawRate, s);
         }
@@ -754,7 +754,7 @@ impl Px4Mapper {
             ),
         ] {
             let first = cands.first().map_or("", |c| c.0);
-            if let Some((name, s)) = cands.into_iter().find(|(_, s)| !s[0].is_empty()) {
+            if let Some((name, s)) = cands.into_iter().find(|(_, [r, _])| !r.is_empty()) {
                 if name != first {
                     notes.push(format!("no {first} in the log: {what} taken from {name}"));
                 }

@@ -440,7 +440,8 @@ impl Plan {
         let mut out = Vec::new();
         super::reserve_column(&mut out, grid.len());
         if self.identity {
-            out.extend_from_slice(&y[..grid.len()]);
+            // the identity plan has a stamp, and so a value, at every grid instant
+            out.extend_from_slice(y.get(..grid.len()).unwrap_or(y));
             return out;
         }
         match how {

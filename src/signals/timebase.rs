@@ -114,7 +114,7 @@ pub fn clean_view(raw: &RawSignals) -> (Vec<Option<Cow<'_, Series>>>, Vec<Droppe
                 channel: c,
                 count,
                 first_index,
-                first_t: s.t[first_index],
+                first_t: s.t.get(first_index).copied().unwrap_or(f64::NAN),
                 interval: median_interval(&kept.t).unwrap_or(0.0),
             });
             Some(Cow::Owned(kept))
@@ -475,8 +475,9 @@ fn count_slots(t: &[f64], steps: Steps, cand: &[i64; CANDIDATES]) -> ([usize; SL
         }
     }
     let done = a.len() / 4 * 4;
+    let [first, ..] = &mut tally;
     for (&p, &q) in a.iter().zip(b).skip(done) {
-        count(&mut tally[0], step_key(p, q, steps));
+        count(first, step_key(p, q, steps));
     }
     let mut slots = [0usize; SLOTS];
     for tl in &tally {

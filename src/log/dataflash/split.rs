@@ -143,9 +143,10 @@ fn plan(data: &[u8], split_at: Option<usize>) -> Plan {
     let mut pos = 0usize;
     loop {
         if split_at.is_some_and(|a| pos >= a) && pos < data.len() {
-            flush(&mut tally[0], &mut count, &h);
+            let [before, after] = &mut tally;
+            flush(before, &mut count, &h);
             split = Some((pos, fork(&w)));
-            tally[1] = estimate(&tally[0], pos, data.len() - pos);
+            *after = estimate(before, pos, data.len() - pos);
             break;
         }
         let Some(&[h1, h2, id]) = data.get(pos..pos + HEADER_LEN) else {
