@@ -4,8 +4,6 @@
 //! it, the coupling RMS and the peak |u| over segment plus tail; and the 95 % interval of the
 //! predicted J_r from the gains' covariance (delta method, [`j_r_interval`]).
 
-use nalgebra::DVector;
-
 use super::closed_loop::{margins, ClosedLoop, Margins};
 use super::plant::PlantModel;
 use crate::signals::Axis;
@@ -109,21 +107,16 @@ pub fn predict(
     }
 }
 
-/// The mean predicted J_r of `g` (infinite when there is no doublet to fly).
-fn mean_j_r(plant: &PlantModel, g: &Gains, class: ControllerClass, mo: &ReferenceModel) -> f64 {
-    match doublet_inputs(plant.ts) {
-        Some(inputs) => mean(
-            fly(
-                &ClosedLoop::new(plant, g, class, 1.0, 0),
-                &inputs,
-                mo,
-                plant.ts,
-            )
-            .iter()
-            .map(|a| a.j_r),
-        ),
-        None => f64::INFINITY,
-    }
+/// The mean predicted J_r of `g` flown through `inputs` (the doublets of [`doublet_inputs`]).
+fn mean_j_r(
+    plant: &PlantModel,
+    g: &Gains,
+    class: ControllerClass,
+    mo: &ReferenceModel,
+    inputs: &Inputs,
+) -> f64 {
+    let cl = ClosedLoop::new(plant, g, class, 1.0, 0);
+    mean(fly(&cl, inputs, mo, plant.ts).iter().map(|a| a.j_r))
 }
 
 /// `g` with entry `k` of g = [vec K_P^I; vec K_I^I; vec K_D^I; vec K_P^O] (vec stacks columns)
@@ -156,7 +149,9 @@ pub fn j_r_interval(
     if cov.shape() != (16, 16) {
         return None;
     }
-    let j = mean_j_r(plant, g, class, mo);
+    // no doublet to fly: the predicted J_r is not finite
+    let inputs = doublet_inputs(plant.ts)?;
+    let j = mean_j_r(plant, g, class, mo, &inputs);
     if !j.is_finite() {
         return None;
     }
@@ -164,7 +159,7 @@ pub fn j_r_interval(
         j,
         cov,
         |k| entry(g, k),
-        |k, h| mean_j_r(plant, &nudged(g, k, h), class, mo),
+        |k, h| mean_j_r(plant, &nudged(g, k, h), class, mo, &inputs),
     )
 }
 
@@ -176,13 +171,20 @@ pub(super) fn delta_interval(
     j: f64,
     cov: &nalgebra::DMatrix<f64>,
     value: impl Fn(usize) -> f64,
-    moved: impl Fn(usize, f64) -> f64,
+    moved: impl Fn(usize, f64) -> f64 + Sync,
 ) -> Option<[f64; 2]> {
     let n = cov.nrows();
+    let steps: Vec<(usize, f64)> = (0..n)
+        .filter(|&k| cov[(k, k)] > 0.0)
+        .map(|k| (k, (0.01 * cov[(k, k)].sqrt()).max(1e-6 * value(k).abs())))
+        .collect();
+    // the two moved costs of every step, side by side over the threads (each depends only on
+    // its entry and step)
+    let moves: Vec<(usize, f64)> = steps.iter().flat_map(|&(k, h)| [(k, h), (k, -h)]).collect();
+    let costs = crate::parallel::map(&moves, |&(k, h)| moved(k, h));
     let mut grad = nalgebra::DVector::<f64>::zeros(n);
-    for k in (0..n).filter(|&k| cov[(k, k)] > 0.0) {
-        let h = (0.01 * cov[(k, k)].sqrt()).max(1e-6 * value(k).abs());
-        grad[k] = (moved(k, h) - moved(k, -h)) / (2.0 * h);
+    for (&(k, h), c) in steps.iter().zip(costs.chunks(2)) {
+        grad[k] = (c[0] - c[1]) / (2.0 * h);
     }
     let var = (grad.transpose() * cov * &grad)[(0, 0)];
     let half = crate::vrft::intervals::Z95 * var.max(0.0).sqrt();
@@ -204,23 +206,66 @@ pub struct Response {
 }
 
 /// The response of the closed loop to the set-points `sp`, from rest.
+///
+/// Each step is `u = C_u x + D_u r`, `x ← Φ x + Γ r` with every product formed as nalgebra's
+/// matrix-vector product forms it (`y_i = a_i0 x_0`, then `y_i = a_ij x_j + y_i` for j = 1..,
+/// the columns in order), in two buffers instead of four new vectors a step: the same numbers.
 pub fn response(cl: &ClosedLoop, sp: &[Vec<f64>; 2]) -> Response {
-    let n = sp[0].len();
-    let mut x = DVector::<f64>::zeros(cl.dim());
+    let n = sp[0].len().min(sp[1].len());
+    let dim = cl.dim();
+    let (phi, gamma, c_u) = (cl.phi.as_slice(), cl.gamma.as_slice(), cl.c_u.as_slice());
+    let mut x = vec![0.0; dim];
+    let mut next = vec![0.0; dim];
     let mut out = Response {
         att: [Vec::with_capacity(n), Vec::with_capacity(n)],
         u: [Vec::with_capacity(n), Vec::with_capacity(n)],
     };
-    for (&r0, &r1) in sp[0].iter().zip(&sp[1]).take(n) {
-        let r = nalgebra::Vector2::new(r0, r1);
-        let u = &cl.c_u * &x + cl.d_u * r;
+    for (&r0, &r1) in sp[0].iter().zip(&sp[1]) {
         for i in 0..2 {
+            let cu = gemv_entry(c_u, 2, i, &x);
+            let du = cl.d_u[(i, 1)] * r1 + cl.d_u[(i, 0)] * r0;
             out.att[i].push(x[6 + i]);
-            out.u[i].push(u[i]);
+            out.u[i].push(cu + du);
         }
-        x = &cl.phi * &x + &cl.gamma * r;
+        gemv_into(phi, &x, &mut next);
+        for (i, v) in next.iter_mut().enumerate() {
+            let g = gamma[dim + i] * r1 + gamma[i] * r0;
+            *v += g;
+        }
+        std::mem::swap(&mut x, &mut next);
     }
     out
+}
+
+/// Row `i` of the column-major `rows` × `x.len()` matrix `a` times `x`, in nalgebra's order.
+fn gemv_entry(a: &[f64], rows: usize, i: usize, x: &[f64]) -> f64 {
+    let Some((&x0, rest)) = x.split_first() else {
+        return 0.0;
+    };
+    let mut acc = a[i] * x0;
+    for (j, &xj) in rest.iter().enumerate() {
+        acc = a[(j + 1) * rows + i] * xj + acc;
+    }
+    acc
+}
+
+/// `y = A x` for the column-major square matrix `a` (y as long as x), in nalgebra's order:
+/// `y = a_0 x_0`, then `y = a_j x_j + y` column by column.
+fn gemv_into(a: &[f64], x: &[f64], y: &mut [f64]) {
+    let dim = y.len();
+    let Some((&x0, rest)) = x.split_first() else {
+        y.fill(0.0);
+        return;
+    };
+    for (yv, &av) in y.iter_mut().zip(&a[..dim]) {
+        *yv = av * x0;
+    }
+    for (j, &xj) in rest.iter().enumerate() {
+        let col = &a[(j + 1) * dim..(j + 2) * dim];
+        for (yv, &av) in y.iter_mut().zip(col) {
+            *yv = av * xj + *yv;
+        }
+    }
 }
 
 fn fly(cl: &ClosedLoop, inputs: &Inputs, mo: &ReferenceModel, ts: f64) -> Vec<AxisPrediction> {
@@ -254,4 +299,120 @@ fn fly(cl: &ClosedLoop, inputs: &Inputs, mo: &ReferenceModel, ts: f64) -> Vec<Ax
             }
         })
         .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::vrft::controller::Mat2;
+    use crate::vrft::Instrument;
+    use nalgebra::{DMatrix, DVector};
+
+    /// The response as nalgebra's operators form it, a new vector for every product.
+    fn response_nalgebra(cl: &ClosedLoop, sp: &[Vec<f64>; 2]) -> Response {
+        let n = sp[0].len();
+        let mut x = DVector::<f64>::zeros(cl.dim());
+        let mut out = Response {
+            att: [Vec::new(), Vec::new()],
+            u: [Vec::new(), Vec::new()],
+        };
+        for (&r0, &r1) in sp[0].iter().zip(&sp[1]).take(n) {
+            let r = nalgebra::Vector2::new(r0, r1);
+            let u = &cl.c_u * &x + cl.d_u * r;
+            for i in 0..2 {
+                out.att[i].push(x[6 + i]);
+                out.u[i].push(u[i]);
+            }
+            x = &cl.phi * &x + &cl.gamma * r;
+        }
+        out
+    }
+
+    fn same(a: &Response, b: &Response) -> bool {
+        let bits =
+            |v: &[Vec<f64>; 2]| -> Vec<u64> { v.iter().flatten().map(|x| x.to_bits()).collect() };
+        bits(&a.att) == bits(&b.att) && bits(&a.u) == bits(&b.u)
+    }
+
+    fn plant(delay: usize) -> PlantModel {
+        PlantModel {
+            ts: 0.004,
+            a1: Mat2::new(1.62, 0.03, -0.02, 1.58),
+            a2: Mat2::new(-0.64, -0.01, 0.015, -0.61),
+            b1: Mat2::new(0.9, 0.05, -0.04, 1.1),
+            b2: Mat2::new(0.45, 0.02, 0.01, 0.52),
+            delay,
+            residual_rms: 0.0,
+            equations: 0,
+            instrument: Instrument::Excitation,
+        }
+    }
+
+    #[test]
+    fn the_response_is_nalgebras_bit_for_bit() {
+        let inputs = doublet_inputs(0.004).expect("doublets");
+        let g = Gains::baseline();
+        for (delay, extra, class) in [
+            (0, 0, ControllerClass::Px4),
+            (2, 0, ControllerClass::Ardupilot),
+            (3, 5, ControllerClass::Px4),
+        ] {
+            let cl = ClosedLoop::new(&plant(delay), &g, class, 1.3, extra);
+            let got = response(&cl, &inputs.att_sp);
+            assert!(
+                same(&got, &response_nalgebra(&cl, &inputs.att_sp)),
+                "delay {delay}"
+            );
+        }
+        // arbitrary matrices, signed zeros and set-points of unequal lengths
+        let mut seed = 7u64;
+        let mut r = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64 - 0.5) / 4.0
+        };
+        let dim = 18;
+        let mut cl = ClosedLoop::new(&plant(1), &g, ControllerClass::Px4, 1.0, 1);
+        cl.phi = DMatrix::from_fn(dim, dim, |i, j| if (i + j) % 5 == 0 { -0.0 } else { r() });
+        cl.gamma = DMatrix::from_fn(dim, 2, |_, _| r());
+        cl.c_u = DMatrix::from_fn(2, dim, |i, _| if i == 0 { 0.0 } else { r() });
+        cl.d_u = Mat2::new(r(), -0.0, r(), r());
+        let sp = [
+            (0..300).map(|_| r()).collect(),
+            (0..250).map(|_| r()).collect(),
+        ];
+        assert!(same(&response(&cl, &sp), &response_nalgebra(&cl, &sp)));
+    }
+
+    #[test]
+    fn the_interval_is_that_of_one_flight_after_another() {
+        // the gradient's flights side by side give the serial form's interval to the bit
+        let (p, g) = (plant(1), Gains::baseline());
+        let mo = ReferenceModel::second_order(10.0, 0.7, 0, p.ts).expect("M_o");
+        let inputs = doublet_inputs(p.ts).expect("doublets");
+        let cov = DMatrix::from_fn(16, 16, |i, j| {
+            if i == j && i % 5 != 4 {
+                1e-4 * (1.0 + i as f64)
+            } else if i.abs_diff(j) == 1 {
+                2e-6
+            } else {
+                0.0
+            }
+        });
+        let got = j_r_interval(&p, &g, ControllerClass::Px4, &mo, &cov).expect("an interval");
+        let cost = |g: &Gains| mean_j_r(&p, g, ControllerClass::Px4, &mo, &inputs);
+        let mut grad = DVector::<f64>::zeros(16);
+        for k in (0..16).filter(|&k| cov[(k, k)] > 0.0) {
+            let h = (0.01 * cov[(k, k)].sqrt()).max(1e-6 * entry(&g, k).abs());
+            grad[k] = (cost(&nudged(&g, k, h)) - cost(&nudged(&g, k, -h))) / (2.0 * h);
+        }
+        let half =
+            crate::vrft::intervals::Z95 * (grad.transpose() * &cov * &grad)[(0, 0)].max(0.0).sqrt();
+        let j = cost(&g);
+        assert_eq!(
+            got.map(f64::to_bits),
+            [j - half, j + half].map(f64::to_bits)
+        );
+    }
 }

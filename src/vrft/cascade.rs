@@ -1631,13 +1631,21 @@ fn pair_lanes(mode: Mode, w: &Window) -> WindowLanes {
 /// The first of `channels` that holds a non-finite value.
 pub(super) fn check_finite(s: &Signals, channels: &[Channel]) -> Result<(), TuneError> {
     for &c in channels {
-        // a sum is NaN or infinite exactly when some term is non-finite (or it overflows)
-        let sum: f64 = s.get(c).iter().map(|v| v * 0.0).sum();
-        if !sum.is_finite() {
+        if !all_finite(s.get(c)) {
             return Err(TuneError::NotFinite(c.name()));
         }
     }
     Ok(())
+}
+
+/// Every value of `x` finite: blocks of 8 with no branch inside a block, so that the test is
+/// vectorized instead of a chain of dependent additions.
+fn all_finite(x: &[f64]) -> bool {
+    let mut blocks = x.chunks_exact(8);
+    let whole = blocks
+        .by_ref()
+        .all(|b| b.iter().fold(true, |ok, v| ok & v.is_finite()));
+    whole && blocks.remainder().iter().all(|v| v.is_finite())
 }
 
 /// The warning of an instrument that is biased on closed-loop data.
@@ -1812,11 +1820,12 @@ fn check_window(ctx: &mut Ctx, w: &Window, wl: &WindowLanes) -> Result<(), TuneE
         let exc = &ctx.s.get(lane.exc)[r.clone()];
         let cmd = &ctx.s.get(lane.cmd)[r.clone()];
         let n = cmd.len() as f64;
-        let exc_rms = (exc.iter().map(|v| v * v).sum::<f64>() / n).sqrt();
+        let (exc_sq, cmd_sum) = sums_side_by_side(exc, cmd);
+        let exc_rms = (exc_sq / n).sqrt();
         if exc_rms > 0.0 {
             any_exc = true;
         }
-        let mean = cmd.iter().sum::<f64>() / n;
+        let mean = cmd_sum / n;
         let cmd_rms = (cmd.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n).sqrt();
         if cmd_rms == 0.0 && wl.own.is_none_or(|own| own == lane) {
             return Err(TuneError::DeadCommand {
@@ -1865,6 +1874,17 @@ fn check_window(ctx: &mut Ctx, w: &Window, wl: &WindowLanes) -> Result<(), TuneE
         }
     }
     Ok(())
+}
+
+/// `(Σ e², Σ c)` over `e` and `c` (as long), each added in order from −0.0 as
+/// `Iterator::sum` does, in one pass: the two chains of additions overlap.
+fn sums_side_by_side(e: &[f64], c: &[f64]) -> (f64, f64) {
+    let (mut sq, mut sum) = (-0.0f64, -0.0f64);
+    for (&ev, &cv) in e.iter().zip(c) {
+        sq += ev * ev;
+        sum += cv;
+    }
+    (sq, sum)
 }
 
 /// Why the inverse inner controller cannot be run.
@@ -2086,4 +2106,45 @@ fn companion_radius(c: &[f64]) -> f64 {
 /// The largest modulus of the eigenvalues `eigs` (the spectral radius; 0 for none).
 fn largest_modulus(eigs: &[nalgebra::Complex<f64>]) -> f64 {
     eigs.iter().map(|l| l.norm()).fold(0.0, f64::max)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{all_finite, sums_side_by_side};
+
+    #[test]
+    fn the_finite_test_is_the_sum_of_zeros_test() {
+        // the old form: a sum of v · 0 is finite exactly when every v is
+        let by_sum = |x: &[f64]| x.iter().map(|v| v * 0.0).sum::<f64>().is_finite();
+        for len in [0usize, 1, 7, 8, 9, 16, 23, 1000] {
+            let base: Vec<f64> = (0..len).map(|k| (k as f64 * 0.37).sin() * 1e300).collect();
+            assert_eq!(all_finite(&base), by_sum(&base), "len {len}");
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                for at in [0, len / 2, len.saturating_sub(1)]
+                    .into_iter()
+                    .filter(|&a| a < len)
+                {
+                    let mut x = base.clone();
+                    x[at] = bad;
+                    assert!(!all_finite(&x) && !by_sum(&x), "len {len} at {at}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn the_sums_side_by_side_are_the_iterator_sums() {
+        let e: Vec<f64> = (0..1001).map(|k| (k as f64 * 0.71).cos() * 0.3).collect();
+        let c: Vec<f64> = (0..1001).map(|k| (k as f64 * 0.13).sin() - 0.2).collect();
+        let zeros = vec![-0.0; 5];
+        for (e, c) in [
+            (&e[..], &c[..]),
+            (&zeros[..], &zeros[..]),
+            (&[][..], &[][..]),
+        ] {
+            let (sq, sum) = sums_side_by_side(e, c);
+            assert_eq!(sq.to_bits(), e.iter().map(|v| v * v).sum::<f64>().to_bits());
+            assert_eq!(sum.to_bits(), c.iter().sum::<f64>().to_bits());
+        }
+    }
 }
