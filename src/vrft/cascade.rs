@@ -1999,50 +1999,72 @@ pub(super) fn virtual_rate_setpoints_into<const L: usize>(
     mut ri: [&mut [Vec<f64>; 2]; L],
 ) -> Result<(), String> {
     let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
-    let at = |x: &[f64], k: isize| -> f64 { x[k.max(0) as usize] };
-    let mut ainv = [Mat2::zeros(); L];
+    let mut ainv = [[0.0; 4]; L];
     let mut extra = [None; L];
     for (l, [kp, ki, kd]) in gains.iter().enumerate() {
         let (a, x) = match class {
             ControllerClass::Px4 => (*kp + *ki * ts, None),
             ControllerClass::Ardupilot => (*kp + *ki * ts + *kd / ts, Some(*kd / ts)),
         };
-        ainv[l] = a
+        let inv = a
             .try_inverse()
             .ok_or_else(|| "the inner gain matrix is singular".to_string())?;
-        extra[l] = x;
+        ainv[l] = entries(&inv);
+        extra[l] = x.map(|m| entries(&m));
     }
     for r in ri.iter_mut() {
         for v in r.iter_mut() {
             v.resize(n, 0.0);
         }
     }
-    let mut e1 = [nalgebra::Vector2::<f64>::zeros(); L];
-    let mut e2 = [nalgebra::Vector2::<f64>::zeros(); L];
-    for k in 0..n as isize {
-        let du =
-            nalgebra::Vector2::new(at(u[0], k) - at(u[0], k - 1), at(u[1], k) - at(u[1], k - 1));
-        let d2y = nalgebra::Vector2::new(
-            at(y[0], k) - 2.0 * at(y[0], k - 1) + at(y[0], k - 2),
-            at(y[1], k) - 2.0 * at(y[1], k - 1) + at(y[1], k - 2),
-        );
-        let ku = k as usize;
+    let kp: [[f64; 4]; L] = std::array::from_fn(|l| entries(gains[l][0]));
+    let kd: [[f64; 4]; L] = std::array::from_fn(|l| entries(gains[l][2]));
+    // the signals constant before the first sample
+    let (mut u1, mut y1, mut y2) = ([0.0; 2], [0.0; 2], [0.0; 2]);
+    if n > 0 {
+        u1 = [u[0][0], u[1][0]];
+        y1 = [y[0][0], y[1][0]];
+        y2 = y1;
+    }
+    let mut e1 = [[0.0; 2]; L];
+    let mut e2 = [[0.0; 2]; L];
+    for k in 0..n {
+        let (uk, yk) = ([u[0][k], u[1][k]], [y[0][k], y[1][k]]);
+        let du = [uk[0] - u1[0], uk[1] - u1[1]];
+        let d2y = [yk[0] - 2.0 * y1[0] + y2[0], yk[1] - 2.0 * y1[1] + y2[1]];
+        (u1, y2, y1) = (uk, y1, yk);
         for l in 0..L {
-            let [kp, _, kd] = gains[l];
-            let rhs = match (class, extra[l]) {
-                (ControllerClass::Px4, _) | (_, None) => kp * e1[l] + du + kd * d2y / ts,
+            let p = mat_vec(&kp[l], e1[l]);
+            let w = match (class, extra[l]) {
+                (ControllerClass::Px4, _) | (_, None) => {
+                    let w = mat_vec(&kd[l], d2y);
+                    [w[0] / ts, w[1] / ts]
+                }
                 (ControllerClass::Ardupilot, Some(kdt)) => {
-                    kp * e1[l] + du + kdt * (2.0 * e1[l] - e2[l])
+                    mat_vec(&kdt, [2.0 * e1[l][0] - e2[l][0], 2.0 * e1[l][1] - e2[l][1]])
                 }
             };
-            let e = ainv[l] * rhs;
-            ri[l][0][ku] = e[0] + y[0][ku];
-            ri[l][1][ku] = e[1] + y[1][ku];
+            let rhs = [p[0] + du[0] + w[0], p[1] + du[1] + w[1]];
+            let e = mat_vec(&ainv[l], rhs);
+            ri[l][0][k] = e[0] + yk[0];
+            ri[l][1][k] = e[1] + yk[1];
             e2[l] = e1[l];
             e1[l] = e;
         }
     }
     Ok(())
+}
+
+/// The entries of `m` in column order: (0,0), (1,0), (0,1), (1,1).
+fn entries(m: &Mat2) -> [f64; 4] {
+    [m[(0, 0)], m[(1, 0)], m[(0, 1)], m[(1, 1)]]
+}
+
+/// `m x` for `m` in column order ([`entries`]), as nalgebra forms a 2x2 product: row i is
+/// `m_i1 x_1 + m_i0 x_0`.
+#[inline(always)]
+fn mat_vec(m: &[f64; 4], x: [f64; 2]) -> [f64; 2] {
+    [m[2] * x[1] + m[0] * x[0], m[3] * x[1] + m[1] * x[0]]
 }
 
 /// `r_i = M_i⁻¹ y_i` over the whole record, solved backwards through M_i's numerator (offline, so
@@ -2110,7 +2132,103 @@ fn largest_modulus(eigs: &[nalgebra::Complex<f64>]) -> f64 {
 
 #[cfg(test)]
 mod tests {
-    use super::{all_finite, sums_side_by_side};
+    use super::{
+        all_finite, sums_side_by_side, virtual_rate_setpoints_into, ControllerClass, Mat2,
+    };
+
+    /// The recursion of [`virtual_rate_setpoints_into`] in nalgebra's operators, one gain set.
+    fn setpoint_nalgebra(
+        u: [&[f64]; 2],
+        y: [&[f64]; 2],
+        ts: f64,
+        [kp, ki, kd]: [&Mat2; 3],
+        class: ControllerClass,
+    ) -> [Vec<f64>; 2] {
+        let n = u[0].len().min(u[1].len()).min(y[0].len()).min(y[1].len());
+        let at = |x: &[f64], k: isize| -> f64 { x[k.max(0) as usize] };
+        let (a, extra) = match class {
+            ControllerClass::Px4 => (kp + ki * ts, None),
+            ControllerClass::Ardupilot => (kp + ki * ts + kd / ts, Some(kd / ts)),
+        };
+        let ainv = a.try_inverse().expect("invertible");
+        let mut ri = [vec![0.0; n], vec![0.0; n]];
+        let (mut e1, mut e2) = (nalgebra::Vector2::zeros(), nalgebra::Vector2::zeros());
+        for k in 0..n as isize {
+            let du = nalgebra::Vector2::new(
+                at(u[0], k) - at(u[0], k - 1),
+                at(u[1], k) - at(u[1], k - 1),
+            );
+            let d2y = nalgebra::Vector2::new(
+                at(y[0], k) - 2.0 * at(y[0], k - 1) + at(y[0], k - 2),
+                at(y[1], k) - 2.0 * at(y[1], k - 1) + at(y[1], k - 2),
+            );
+            let rhs = match extra {
+                None => kp * e1 + du + kd * d2y / ts,
+                Some(kdt) => kp * e1 + du + kdt * (2.0 * e1 - e2),
+            };
+            let e = ainv * rhs;
+            let ku = k as usize;
+            ri[0][ku] = e[0] + y[0][ku];
+            ri[1][ku] = e[1] + y[1][ku];
+            e2 = e1;
+            e1 = e;
+        }
+        ri
+    }
+
+    #[test]
+    fn the_setpoint_recursion_is_nalgebras_bit_for_bit() {
+        let sig = |f: f64, n: usize| -> Vec<f64> {
+            (0..n)
+                .map(|k| {
+                    if k % 97 == 3 {
+                        0.0
+                    } else {
+                        (k as f64 * f).sin() * 0.4
+                    }
+                })
+                .collect()
+        };
+        let (ts, n) = (0.004, 3001);
+        let (u0, u1, y0, y1) = (
+            sig(0.011, n),
+            sig(0.017, n),
+            sig(0.023, n),
+            sig(0.029, n - 5),
+        );
+        let gains = [
+            [
+                Mat2::new(0.15, 0.012, -0.02, 0.16),
+                Mat2::new(0.2, 0.01, 0.0, 0.25),
+                Mat2::new(0.003, 0.0004, -0.0002, 0.0035),
+            ],
+            [
+                Mat2::new(0.11, -0.03, 0.0, 0.09),
+                Mat2::new(0.3, 0.0, -0.05, 0.2),
+                Mat2::new(0.002, 0.0, 0.0, 0.0041),
+            ],
+        ];
+        let bits =
+            |r: &[Vec<f64>; 2]| -> Vec<u64> { r.iter().flatten().map(|v| v.to_bits()).collect() };
+        for class in [ControllerClass::Px4, ControllerClass::Ardupilot] {
+            for len in [0, 1, 2, 3, n] {
+                let u = [&u0[..len.min(u0.len())], &u1[..len.min(u1.len())]];
+                let y = [&y0[..len.min(y0.len())], &y1[..len.min(y1.len())]];
+                let want: Vec<[Vec<f64>; 2]> = gains
+                    .iter()
+                    .map(|[p, i, d]| setpoint_nalgebra(u, y, ts, [p, i, d], class))
+                    .collect();
+                let (mut a, mut b) = (<[Vec<f64>; 2]>::default(), <[Vec<f64>; 2]>::default());
+                let g = gains.each_ref().map(|[p, i, d]| [p, i, d]);
+                virtual_rate_setpoints_into(u, y, ts, g, class, [&mut a, &mut b]).expect("pair");
+                assert_eq!(bits(&a), bits(&want[0]), "{class:?} {len}");
+                assert_eq!(bits(&b), bits(&want[1]), "{class:?} {len}");
+                let mut one = <[Vec<f64>; 2]>::default();
+                virtual_rate_setpoints_into(u, y, ts, [g[1]], class, [&mut one]).expect("one");
+                assert_eq!(bits(&one), bits(&want[1]), "{class:?} {len} alone");
+            }
+        }
+    }
 
     #[test]
     fn the_finite_test_is_the_sum_of_zeros_test() {
