@@ -12,11 +12,19 @@ flight in every format vrft reads (docs/benchmarks.md, "Reading and tuning side 
    reader, mavutil on the tlog, and mcap with mcap-ros2-support decoding every message. The
    Python readers are slow (0.3-25 MB/s), so they read a shorter flight made the same way
    (`--python-duration`, default 50 s); their figure is MB/s of that file.
-3. Prints one table: per file and command the median wall time and MB/s over the rounds, and
-   the ratios of vrft's MB/s to cat's and to the Python reader's.
+   Each command is run `--warmup` times (default 1) right before its counted run, so the counted
+   run finds the memory the one before it freed (and every tool is treated alike). The first of
+   those runs is timed as well and shown as `first s`: a command started after another tool has
+   run for a while. On a virtual machine that hands freed pages back to its host (this project's
+   benchmark machine does) that first run pays for touching fresh memory again, about 1.4 ms per
+   MB with huge pages; on a machine that does not, the two columns agree. `--warmup 0` counts
+   the first run alone.
+3. Prints one table: per file and command the median wall time and MB/s over the rounds (of the
+   counted runs), the median wall of the first runs, and the ratios of vrft's MB/s to cat's and
+   to the Python reader's.
 
 Usage: python3 benches/side_by_side.py [--vrft target/release/vrft] [--dir /tmp/vrft-side]
-       [--duration 1000] [--python-duration 50] [--rounds 3] [--choose] [--python PY]
+       [--duration 1000] [--python-duration 50] [--rounds 3] [--warmup 1] [--choose] [--python PY]
 PY is the interpreter with the Python packages (default: this one); without a package its
 reader is skipped with a message. Install them outside the project, e.g.
 `python3 -m venv /tmp/pyvenv && /tmp/pyvenv/bin/pip install pyulog pymavlink mcap
@@ -167,19 +175,24 @@ def main():
     ap.add_argument("--python-duration", type=float, default=50)
     ap.add_argument("--choose", action="store_true")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--warmup", type=int, default=1)
     ap.add_argument("--python", default=sys.executable)
     args = ap.parse_args()
     plan = {name: commands(args, name, *pair) for name, pair in files(args).items()}
     times = {(n, c): [] for n, cmds in plan.items() for c in cmds}
+    first = {(n, c): [] for n, cmds in plan.items() for c in cmds}
     for r in range(args.rounds):
         print(f"round {r + 1} of {args.rounds}", flush=True)
         for name, cmds in plan.items():
             for label, (cmd, _) in cmds.items():
-                t = run(cmd)
-                if t:
-                    times[(name, label)].append(t)
-    print(f"\n{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}; median of {args.rounds} rounds")
-    print(f"{'file':<10} {'command':<28} {'MB':>7} {'wall s':>8} {'CPU s':>7} {'MB/s':>8} {'vs cat':>7} {'vs Python':>9}")
+                runs = [run(cmd) for _ in range(args.warmup + 1)]
+                if runs[0]:
+                    first[(name, label)].append(runs[0][0])
+                if runs[-1]:
+                    times[(name, label)].append(runs[-1])
+    print(f"\n{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}; median of {args.rounds} rounds, "
+          f"{args.warmup} warm-up run(s) before each counted run")
+    print(f"{'file':<10} {'command':<28} {'MB':>7} {'wall s':>8} {'CPU s':>7} {'MB/s':>8} {'vs cat':>7} {'vs Python':>9} {'first s':>8}")
     for name, cmds in plan.items():
         rate = {}
         rows = []
@@ -191,12 +204,13 @@ def main():
             wall = statistics.median(x[0] for x in t)
             cpu = statistics.median(x[1] for x in t)
             rate[label] = mb / wall
-            rows.append((label, mb, wall, cpu))
+            cold = statistics.median(first[(name, label)]) if first[(name, label)] else float("nan")
+            rows.append((label, mb, wall, cpu, cold))
         py = next((v for k, v in rate.items() if k.startswith("python")), None)
-        for label, mb, wall, cpu in rows:
+        for label, mb, wall, cpu, cold in rows:
             ratio = lambda base: (f"{rate[label] / base:.2f}x" if base and label.startswith("vrft") else "")
             print(f"{name:<10} {label:<28} {mb:>7.1f} {wall:>8.3f} {cpu:>7.2f} {rate[label]:>8.1f} "
-                  f"{ratio(rate.get('cat')):>7} {ratio(py):>9}")
+                  f"{ratio(rate.get('cat')):>7} {ratio(py):>9} {cold:>8.3f}")
 
 
 if __name__ == "__main__":
