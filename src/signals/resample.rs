@@ -120,9 +120,18 @@ fn grid_of(
     // the streams as cleaned: borrowed where no stamp is dropped, so no copy of the log (the
     // headings, unwrapped in place, are copies)
     let (mut view, dropped) = timebase::clean_view(raw);
-    for c in HEADINGS {
-        if let Some(Some(s)) = view.get_mut(c.index()) {
-            unwrap_series(s.to_mut());
+    // the two headings side by side (each its own serial chain)
+    if let Ok([yaw, yaw_sp]) = view.get_disjoint_mut(HEADINGS.map(Channel::index)) {
+        let unwrap = |s: &mut Option<Cow<Series>>| {
+            if let Some(s) = s {
+                unwrap_series(s.to_mut());
+            }
+        };
+        if yaw.as_ref().map_or(0, |s| s.len()) < SIDE_BY_SIDE_FROM {
+            unwrap(yaw);
+            unwrap(yaw_sp);
+        } else {
+            crate::parallel::join(|| unwrap(yaw), || unwrap(yaw_sp));
         }
     }
     let series: Vec<Option<&Series>> = view
@@ -222,6 +231,9 @@ fn grid_of(
     Ok((g, on_grid))
 }
 
+/// Samples from which the two headings are unwrapped and wrapped on two threads.
+const SIDE_BY_SIDE_FROM: usize = 1 << 16;
+
 /// The heading channels: angles that wrap at ±π.
 const HEADINGS: [Channel; 2] = [Channel::Yaw, Channel::YawSp];
 
@@ -277,8 +289,18 @@ fn unwrap_series(s: &mut Series) {
 /// After gridding: the heading channels wrapped back to (−π, π], and the yaw channels the log
 /// lacks left absent (empty) rather than zero-filled and reported missing.
 pub fn wrap_headings(g: &mut Gridded) {
-    for c in [Channel::Yaw, Channel::YawSp] {
-        for_each_value(g.signals.get_mut(c), |y| *y = super::wrap_pi(*y));
+    let wrap = |v: &mut Vec<f64>| for_each_value(v, |y| *y = super::wrap_pi(*y));
+    if let Ok([yaw, yaw_sp]) = g
+        .signals
+        .data
+        .get_disjoint_mut(HEADINGS.map(Channel::index))
+    {
+        if yaw.len() < SIDE_BY_SIDE_FROM {
+            wrap(yaw);
+            wrap(yaw_sp);
+        } else {
+            crate::parallel::join(|| wrap(yaw), || wrap(yaw_sp));
+        }
     }
     for c in Channel::YAW {
         if g.missing.contains(&c) {
@@ -713,6 +735,35 @@ mod tests {
         }
         assert!(g.missing.contains(&Channel::PitchExc));
         assert!(!g.missing.contains(&Channel::Yaw) && !g.signals.has(Channel::Yaw));
+    }
+
+    #[test]
+    fn long_headings_on_two_threads_are_those_of_one_after_the_other() {
+        // past SIDE_BY_SIDE_FROM the two headings are unwrapped and wrapped side by side: each
+        // the numbers of its own serial pass (unwrap, sample, wrap)
+        let n = SIDE_BY_SIDE_FROM + 1000;
+        let mut raw = RawSignals::default();
+        let t: Vec<f64> = (0..n).map(|k| k as f64 * 0.004).collect();
+        *raw.series_mut(Channel::RollCmd) = series(&t, &vec![0.0; n]);
+        let ts: Vec<f64> = (0..n / 2).map(|k| 0.001 + k as f64 * 0.008).collect();
+        let turn = |rate: f64| -> Vec<f64> {
+            ts.iter()
+                .map(|&t| crate::signals::wrap_pi(3.0 + rate * t))
+                .collect()
+        };
+        *raw.series_mut(Channel::Yaw) = series(&ts, &turn(1.0));
+        *raw.series_mut(Channel::YawSp) = series(&ts, &turn(-0.7));
+        let g = to_grid(&raw, None).unwrap().signals;
+        for c in HEADINGS {
+            let mut s = raw.series[c.index()].clone().unwrap();
+            unwrap_series(&mut s);
+            let want: Vec<u64> = sample_series(&s, &g.time_s, g.ts, c.interpolation())
+                .into_iter()
+                .map(|v| crate::signals::wrap_pi(v).to_bits())
+                .collect();
+            let got: Vec<u64> = g.get(c).iter().map(|v| v.to_bits()).collect();
+            assert_eq!(got, want, "{}", c.name());
+        }
     }
 
     #[test]

@@ -1630,22 +1630,33 @@ fn pair_lanes(mode: Mode, w: &Window) -> WindowLanes {
 
 /// The first of `channels` that holds a non-finite value.
 pub(super) fn check_finite(s: &Signals, channels: &[Channel]) -> Result<(), TuneError> {
-    for &c in channels {
-        if !all_finite(s.get(c)) {
-            return Err(TuneError::NotFinite(c.name()));
-        }
+    // a long record's channels side by side over the threads, the first bad one named
+    let finite = if s.time_s.len() < SIDE_BY_SIDE_FROM {
+        channels.iter().map(|&c| all_finite(s.get(c))).collect()
+    } else {
+        crate::parallel::map(channels, |&c| all_finite(s.get(c)))
+    };
+    match channels.iter().zip(finite).find(|(_, ok)| !ok) {
+        Some((c, _)) => Err(TuneError::NotFinite(c.name())),
+        None => Ok(()),
     }
-    Ok(())
 }
 
-/// Every value of `x` finite: blocks of 8 with no branch inside a block, so that the test is
-/// vectorized instead of a chain of dependent additions.
+/// Samples from which a record's channels are checked on more than one thread.
+const SIDE_BY_SIDE_FROM: usize = 1 << 16;
+
+/// Every value of `x` finite: eight running sums of `v · 0` (±0 for a finite v, NaN for any
+/// other), independent lanes that are vectorized instead of one chain of dependent additions.
 fn all_finite(x: &[f64]) -> bool {
+    let mut acc = [0.0f64; 8];
     let mut blocks = x.chunks_exact(8);
-    let whole = blocks
-        .by_ref()
-        .all(|b| b.iter().fold(true, |ok, v| ok & v.is_finite()));
-    whole && blocks.remainder().iter().all(|v| v.is_finite())
+    for b in blocks.by_ref() {
+        for (a, v) in acc.iter_mut().zip(b) {
+            *a += v * 0.0;
+        }
+    }
+    let tail = blocks.remainder().iter().all(|v| v.is_finite());
+    tail && acc.iter().all(|a| a.is_finite())
 }
 
 /// The warning of an instrument that is biased on closed-loop data.
