@@ -271,14 +271,14 @@ fn nonzero_rows(a: &[f64], rows: usize) -> Vec<Vec<(usize, f64)>> {
 }
 
 /// `Σ a_j x_j` over a row's nonzero entries ([`nonzero_rows`]) in nalgebra's order: the first
-/// term, then `a_j x_j + sum` (0 for a row without one).
+/// term, then `sum + a_j x_j` (the same sum: IEEE addition commutes; 0 for a row without one).
 fn sparse_dot(row: &[(usize, f64)], x: &[f64]) -> f64 {
     let Some((&(j0, a0), rest)) = row.split_first() else {
         return 0.0;
     };
     let mut acc = a0 * x[j0];
     for &(j, a) in rest {
-        acc = a * x[j] + acc;
+        acc += a * x[j];
     }
     acc
 }
@@ -290,7 +290,7 @@ fn gemv_entry(a: &[f64], rows: usize, i: usize, x: &[f64]) -> f64 {
     };
     let mut acc = a[i] * x0;
     for (j, &xj) in rest.iter().enumerate() {
-        acc = a[(j + 1) * rows + i] * xj + acc;
+        acc += a[(j + 1) * rows + i] * xj;
     }
     acc
 }
@@ -309,7 +309,7 @@ fn gemv_into(a: &[f64], x: &[f64], y: &mut [f64]) {
     for (j, &xj) in rest.iter().enumerate() {
         let col = &a[(j + 1) * dim..(j + 2) * dim];
         for (yv, &av) in y.iter_mut().zip(col) {
-            *yv = av * xj + *yv;
+            *yv += av * xj;
         }
     }
 }
@@ -379,10 +379,14 @@ mod tests {
         let key = |v: &[Vec<f64>; 2]| -> Vec<u64> {
             v.iter()
                 .flatten()
-                .map(|x| match *x {
-                    x if x == 0.0 => 0,
-                    x if x.is_nan() => 1,
-                    x => x.to_bits(),
+                .map(|&x| {
+                    if x == 0.0 {
+                        0
+                    } else if x.is_nan() {
+                        1
+                    } else {
+                        x.to_bits()
+                    }
                 })
                 .collect()
         };

@@ -2265,7 +2265,7 @@ mod tests {
     fn the_sums_side_by_side_are_the_iterator_sums() {
         let e: Vec<f64> = (0..1001).map(|k| (k as f64 * 0.71).cos() * 0.3).collect();
         let c: Vec<f64> = (0..1001).map(|k| (k as f64 * 0.13).sin() - 0.2).collect();
-        let zeros = vec![-0.0; 5];
+        let zeros = [-0.0; 5];
         for (e, c) in [
             (&e[..], &c[..]),
             (&zeros[..], &zeros[..]),
