@@ -209,17 +209,11 @@ pub struct Response {
 ///
 /// Each step is `u = C_u x + D_u r`, `x ← Φ x + Γ r` with every product formed as nalgebra's
 /// matrix-vector product forms it (`y_i = a_i0 x_0`, then `y_i = a_ij x_j + y_i` for j = 1..,
-/// the columns in order), in two buffers instead of four new vectors a step. While the state
-/// is finite, the terms of Φ's and C_u's exact zeros are left out: each adds ±0 to a sum, which
-/// changes at most the sign of a sum that is exactly 0, and no figure read from the response
-/// (squares, magnitudes) sees that sign; from a non-finite state on (0 · ∞ is NaN) every term
-/// is formed.
+/// the columns in order), in two buffers instead of four new vectors a step: the same numbers.
 pub fn response(cl: &ClosedLoop, sp: &[Vec<f64>; 2]) -> Response {
     let n = sp[0].len().min(sp[1].len());
     let dim = cl.dim();
     let (phi, gamma, c_u) = (cl.phi.as_slice(), cl.gamma.as_slice(), cl.c_u.as_slice());
-    let (phi_rows, cu_rows) = (nonzero_rows(phi, dim), nonzero_rows(c_u, 2));
-    let mut finite = true;
     let mut x = vec![0.0; dim];
     let mut next = vec![0.0; dim];
     let mut out = Response {
@@ -228,62 +222,23 @@ pub fn response(cl: &ClosedLoop, sp: &[Vec<f64>; 2]) -> Response {
     };
     for (&r0, &r1) in sp[0].iter().zip(&sp[1]) {
         for i in 0..2 {
-            let cu = if finite {
-                sparse_dot(&cu_rows[i], &x)
-            } else {
-                gemv_entry(c_u, 2, i, &x)
-            };
+            let cu = gemv_entry(c_u, 2, i, &x);
             let du = cl.d_u[(i, 1)] * r1 + cl.d_u[(i, 0)] * r0;
             out.att[i].push(x[6 + i]);
             out.u[i].push(cu + du);
         }
-        if finite {
-            for (v, row) in next.iter_mut().zip(&phi_rows) {
-                *v = sparse_dot(row, &x);
-            }
-        } else {
-            gemv_into(phi, &x, &mut next);
-        }
+        gemv_into(phi, &x, &mut next);
         for (i, v) in next.iter_mut().enumerate() {
             let g = gamma[dim + i] * r1 + gamma[i] * r0;
             *v += g;
         }
         std::mem::swap(&mut x, &mut next);
-        finite = finite && x.iter().fold(true, |ok, v| ok & v.is_finite());
     }
     out
 }
 
-/// The nonzero entries `(column, value)` of each row of the column-major `rows`-row matrix
-/// `a`, in column order.
-fn nonzero_rows(a: &[f64], rows: usize) -> Vec<Vec<(usize, f64)>> {
-    (0..rows)
-        .map(|i| {
-            a.iter()
-                .skip(i)
-                .step_by(rows.max(1))
-                .enumerate()
-                .filter(|(_, v)| **v != 0.0)
-                .map(|(j, &v)| (j, v))
-                .collect()
-        })
-        .collect()
-}
-
-/// `Σ a_j x_j` over a row's nonzero entries ([`nonzero_rows`]) in nalgebra's order: the first
-/// term, then `sum + a_j x_j` (the same sum: IEEE addition commutes; 0 for a row without one).
-fn sparse_dot(row: &[(usize, f64)], x: &[f64]) -> f64 {
-    let Some((&(j0, a0), rest)) = row.split_first() else {
-        return 0.0;
-    };
-    let mut acc = a0 * x[j0];
-    for &(j, a) in rest {
-        acc += a * x[j];
-    }
-    acc
-}
-
-/// Row `i` of the column-major `rows` × `x.len()` matrix `a` times `x`, in nalgebra's order.
+/// Row `i` of the column-major `rows` × `x.len()` matrix `a` times `x`, in nalgebra's order
+/// (each term added to the sum so far: IEEE addition commutes, so the same numbers).
 fn gemv_entry(a: &[f64], rows: usize, i: usize, x: &[f64]) -> f64 {
     let Some((&x0, rest)) = x.split_first() else {
         return 0.0;
@@ -374,20 +329,12 @@ mod tests {
         out
     }
 
-    /// The same numbers, bit for bit but for the sign of an exact zero (NaN where NaN).
+    /// Bit for bit (NaN where NaN: its payload may follow the order of an addition's operands).
     fn same(a: &Response, b: &Response) -> bool {
         let key = |v: &[Vec<f64>; 2]| -> Vec<u64> {
             v.iter()
                 .flatten()
-                .map(|&x| {
-                    if x == 0.0 {
-                        0
-                    } else if x.is_nan() {
-                        1
-                    } else {
-                        x.to_bits()
-                    }
-                })
+                .map(|&x| if x.is_nan() { 1 } else { x.to_bits() })
                 .collect()
         };
         key(&a.att) == key(&b.att) && key(&a.u) == key(&b.u)
@@ -408,7 +355,7 @@ mod tests {
     }
 
     #[test]
-    fn the_response_is_nalgebras_numbers() {
+    fn the_response_is_nalgebras_bit_for_bit() {
         let inputs = doublet_inputs(0.004).expect("doublets");
         let g = Gains::baseline();
         for (delay, extra, class) in [
