@@ -9,6 +9,8 @@
 //! returns for the files it accepts (the same values: a decimal number is converted exactly as
 //! `str::parse::<f64>` does, correctly rounded).
 
+use std::mem::MaybeUninit;
+
 use super::MAX_MAGNITUDE;
 use crate::signals::Channel;
 
@@ -25,14 +27,17 @@ pub(super) struct Rows {
     pub(super) data: [Vec<f64>; Channel::COUNT],
 }
 
-/// One piece's rows.
-struct Piece {
-    cols: [Vec<f64>; SLOTS],
-}
+/// One piece's part of each whole column (empty for a column the file does not have), written
+/// front to back.
+type Part<'a> = [&'a mut [MaybeUninit<f64>]; SLOTS];
 
 /// Parses `body` (what follows the header line) with the file's column `c` read into slot `s`
 /// for each `(s, c)` of `pos` (slot 0 time, 1.. the channels) and rows of at least `width`
 /// fields. `None` outside the plain case (see the module doc).
+///
+/// The rows of each piece are counted first ([`rows_in`]), so that every piece writes its values
+/// straight into its own stretch of the whole columns: each column is allocated once and
+/// touched once, with no growth and no copy of a piece's columns into the whole.
 pub(super) fn parse(body: &[u8], pos: &[(usize, usize)], width: usize) -> Option<Rows> {
     let mut slots = vec![SKIP; width];
     for &(s, c) in pos {
@@ -40,30 +45,79 @@ pub(super) fn parse(body: &[u8], pos: &[(usize, usize)], width: usize) -> Option
     }
     let present: Vec<usize> = pos.iter().map(|p| p.0).collect();
     // one piece per thread (`parallel::map` gives each thread one contiguous run of pieces,
-    // so more pieces would balance nothing and only add copies)
+    // so more pieces would only add edges)
     let pieces = split(body, crate::parallel::threads());
-    let parsed = crate::parallel::map(&pieces, |p| piece(p, &slots, &present, width));
-    let mut parsed: Vec<Piece> = parsed.into_iter().collect::<Option<_>>()?;
-    let total: usize = parsed.iter().map(|p| p.cols[0].len()).sum();
-    // the first piece's columns grow into the whole ones (a large block grows without a copy)
-    let first = parsed.first_mut()?;
-    let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|i| std::mem::take(&mut first.cols[i]));
+    let counts = crate::parallel::map(&pieces, |p| rows_in(p));
+    let total: usize = counts.iter().sum();
+    let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|_| Vec::new());
     for &s in &present {
-        cols[s].reserve_exact(total.saturating_sub(cols[s].len()));
+        cols.get_mut(s)?.try_reserve_exact(total).ok()?;
     }
-    for p in parsed.iter().skip(1) {
-        // time increases across the pieces' edges too
-        if let (Some(&prev), Some(&next)) = (cols[0].last(), p.cols[0].first()) {
+    let mut parts: Vec<Part<'_>> = counts
+        .iter()
+        .map(|_| std::array::from_fn(|_| Default::default()))
+        .collect();
+    for (s, c) in cols.iter_mut().enumerate() {
+        if !present.contains(&s) {
+            continue;
+        }
+        let mut rest = c.spare_capacity_mut();
+        for (part, &n) in parts.iter_mut().zip(&counts) {
+            let (a, b) = std::mem::take(&mut rest).split_at_mut_checked(n)?;
+            *part.get_mut(s)? = a;
+            rest = b;
+        }
+    }
+    let jobs: Vec<std::sync::Mutex<(&[u8], Part<'_>)>> = pieces
+        .iter()
+        .zip(parts)
+        .map(|(&b, part)| std::sync::Mutex::new((b, part)))
+        .collect();
+    let done = crate::parallel::map(&jobs, |job| {
+        let mut job = job.lock().ok()?;
+        let (b, part) = &mut *job;
+        piece(b, part, &slots, &present, width)
+    });
+    done.into_iter().collect::<Option<Vec<()>>>()?;
+    drop(jobs);
+    for &s in &present {
+        let c = cols.get_mut(s)?;
+        // SAFETY: `c` has room for `total` values (reserved above), and its first `total` were
+        // all written: the parts tile them (piece by piece, `counts` long each, summing to
+        // `total`), and every piece returned `Some`, which `piece` gives only after writing every
+        // value of each of its present parts.
+        unsafe { c.set_len(total) };
+    }
+    let [time_s, data @ ..] = cols;
+    // time increases across the pieces' edges too
+    let mut edge = 0usize;
+    for &n in counts.iter().take(counts.len().saturating_sub(1)) {
+        edge += n;
+        let prev = edge.checked_sub(1).and_then(|i| time_s.get(i));
+        if let (Some(&prev), Some(&next)) = (prev, time_s.get(edge)) {
             if next <= prev {
                 return None;
             }
         }
-        for (c, v) in cols.iter_mut().zip(&p.cols) {
-            c.extend_from_slice(v);
-        }
     }
-    let [time_s, data @ ..] = cols;
     Some(Rows { time_s, data })
+}
+
+/// The rows [`piece`] reads from `b` when it accepts it: the lines that are neither empty nor a
+/// comment, i.e. the line starts (at 0 and after each `\n`) whose byte is neither `\n` nor `#`.
+/// Counted 255 bytes at a time into one byte, which the compiler makes vector instructions.
+fn rows_in(b: &[u8]) -> usize {
+    let row = |c: u8| (c != b'\n') & (c != b'#');
+    let first = usize::from(b.first().is_some_and(|&c| row(c)));
+    let (Some(a), Some(c)) = (b.get(..b.len().saturating_sub(1)), b.get(1..)) else {
+        return first;
+    };
+    a.chunks(255).zip(c.chunks(255)).fold(first, |n, (x, y)| {
+        let s = x.iter().zip(y).fold(0u8, |s, (&p, &q)| {
+            s.wrapping_add(u8::from((p == b'\n') & row(q)))
+        });
+        n + usize::from(s)
+    })
 }
 
 /// The line of row `row` (0-based, data rows only) of a body [`parse`] accepted whose first
@@ -98,18 +152,19 @@ fn split(body: &[u8], n: usize) -> Vec<&[u8]> {
     out
 }
 
-/// The rows of one piece, `None` outside the plain case. Each value goes to its column as it
-/// is read (a row that turns out wrong makes the whole piece `None`, so a half-pushed row is
-/// never seen); every column is checked to hold one value per row at the end.
-fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piece> {
-    let guess = b
-        .iter()
-        .position(|&c| c == b'\n')
-        .map_or(1, |l| b.len() / (l + 1) + 1);
-    let mut cols: [Vec<f64>; SLOTS] = std::array::from_fn(|_| Vec::new());
-    for &s in present {
-        cols.get_mut(s)?.reserve_exact(guess);
-    }
+/// The rows of one piece written into `out`, its part of each column; `None` outside the plain
+/// case. Each value goes to its column as it is read (a row that turns out wrong makes the whole
+/// piece `None`, and then no column is used); `Some` only when every present part is filled,
+/// one value per row.
+fn piece(
+    b: &[u8],
+    out: &mut Part<'_>,
+    slots: &[u8],
+    present: &[usize],
+    width: usize,
+) -> Option<()> {
+    // the next value's index in each part
+    let mut at = [0usize; SLOTS];
     let mut k = 0usize;
     let mut prev_t = f64::NEG_INFINITY;
     while let Some(&c) = b.get(k) {
@@ -141,7 +196,10 @@ fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piec
                         }
                         prev_t = v;
                     }
-                    cols.get_mut(usize::from(s))?.push(v);
+                    let s = usize::from(s);
+                    let i = at.get_mut(s)?;
+                    *out.get_mut(s)?.get_mut(*i)? = MaybeUninit::new(v);
+                    *i += 1;
                     k += len;
                 }
                 _ => k += other(rest)?,
@@ -166,11 +224,13 @@ fn piece(b: &[u8], slots: &[u8], present: &[usize], width: usize) -> Option<Piec
             return None;
         }
     }
-    let rows = cols.first()?.len();
     present
         .iter()
-        .all(|&s| cols.get(s).is_some_and(|c| c.len() == rows))
-        .then_some(Piece { cols })
+        .all(|&s| {
+            at.get(s)
+                .is_some_and(|&n| out.get(s).is_some_and(|p| p.len() == n))
+        })
+        .then_some(())
 }
 
 /// Length of a comment line with its `\n` (ASCII, no lone `\r`).
@@ -384,7 +444,66 @@ fn exponent(b: &[u8]) -> Option<(i64, usize)> {
 
 #[cfg(test)]
 mod tests {
-    use super::number;
+    use super::{number, rows_in};
+
+    /// The lines of `b` that are neither empty nor a comment, by splitting it into lines.
+    fn rows_by_lines(b: &[u8]) -> usize {
+        let mut lines: Vec<&[u8]> = b.split(|&c| c == b'\n').collect();
+        if b.last() == Some(&b'\n') || b.is_empty() {
+            lines.pop(); // what follows the last line end is no line
+        }
+        lines
+            .iter()
+            .filter(|l| !matches!(l.first(), None | Some(b'#')))
+            .count()
+    }
+
+    #[test]
+    fn the_row_count_is_that_of_the_lines_split() {
+        let mut cases: Vec<Vec<u8>> = [
+            "",
+            "\n",
+            "\n\n",
+            "#",
+            "#\n",
+            "1",
+            "1\n",
+            "1,2\n3,4",
+            "1\r\n2\r\n",
+            "\r\n",
+            "# a\n\n1,2\n#x\n\n3\n",
+            "a#\n#b\n\n\nc\n",
+        ]
+        .iter()
+        .map(|s| s.as_bytes().to_vec())
+        .collect();
+        // long bodies, past the 255-byte blocks: every mix of the three line kinds
+        let mut x = 7u64;
+        for n in [254usize, 255, 256, 511, 5000] {
+            let mut b = Vec::new();
+            while b.len() < n {
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
+                b.extend_from_slice(match x >> 62 {
+                    0 => &b"\n"[..],
+                    1 => b"# note, 1\n",
+                    _ => b"0.25,-3e2,17\n",
+                });
+            }
+            cases.push(b.clone());
+            b.pop();
+            cases.push(b);
+        }
+        for b in &cases {
+            assert_eq!(
+                rows_in(b),
+                rows_by_lines(b),
+                "{:?}",
+                String::from_utf8_lossy(b)
+            );
+        }
+    }
 
     #[test]
     fn numbers_are_those_of_str_parse() {
