@@ -20,7 +20,7 @@
 use std::borrow::Cow;
 use std::ops::Range;
 
-use super::{Channel, RawSignals, Series};
+use super::{Channel, RawSignals, Series, Stamps};
 use crate::units::Seconds;
 
 /// A gap longer than this many median intervals cuts a stream into runs.
@@ -74,53 +74,110 @@ pub fn clean(raw: &RawSignals) -> (RawSignals, Vec<Dropped>) {
     (out, dropped)
 }
 
-/// [`clean`] in place: only the streams that lose stamps are rewritten.
+/// [`clean`] in place: only the streams that lose stamps are changed, and those in their own
+/// memory (the dropped samples squeezed out; the streams that shared a stamp vector still
+/// share it, cleaned once).
 pub fn clean_in_place(raw: &mut RawSignals) -> Vec<Dropped> {
-    let (series, dropped) = clean_view(raw);
-    let changed: Vec<(Channel, Series)> = Channel::ALL
-        .iter()
-        .zip(series)
-        .filter_map(|(&c, s)| match s? {
-            Cow::Owned(s) => Some((c, s)),
-            Cow::Borrowed(_) => None,
-        })
-        .collect();
-    for (c, s) in changed {
-        *raw.series_mut(c) = s;
+    let (plans, of) = {
+        let (groups, of) = unclean_groups(raw);
+        let agreed = agreed_span_of(raw, &groups, &of);
+        let plans: Vec<Option<Plan>> = groups.iter().map(|g| plan(g, agreed)).collect();
+        (plans, of)
+    };
+    let mut interval = vec![0.0; plans.len()];
+    for (g, p) in plans.iter().enumerate() {
+        let Some(p) = p else { continue };
+        let members: Vec<Channel> = Channel::ALL
+            .iter()
+            .zip(&of)
+            .filter(|(_, o)| **o == Some(g))
+            .map(|(&c, _)| c)
+            .collect();
+        // the vector taken out of every stream that holds it, so that it is changed in place
+        let mut t = Stamps::default();
+        for &c in &members {
+            t = std::mem::take(&mut raw.series_mut(c).t);
+        }
+        squeeze(t.make_mut(), &p.keep);
+        interval[g] = median_interval(&t).unwrap_or(0.0);
+        for &c in &members {
+            let s = raw.series_mut(c);
+            squeeze(&mut s.y, &p.keep);
+            s.t = t.clone();
+        }
     }
-    dropped
+    dropped_list(&plans, &of, &interval)
+}
+
+/// Keeps the values of `v` whose `keep` is true, in order, in `v`'s own memory.
+fn squeeze(v: &mut Vec<f64>, keep: &[bool]) {
+    let mut keep = keep.iter();
+    v.retain(|_| keep.next().copied().unwrap_or(true));
+}
+
+/// Per channel of [`Channel::ALL`] whose vector (`of`, an index into `plans`) loses stamps, what
+/// was dropped; `interval` the kept stamps' median interval per vector.
+fn dropped_list(
+    plans: &[Option<Plan>],
+    of: &[Option<usize>],
+    interval: &[Seconds],
+) -> Vec<Dropped> {
+    Channel::ALL
+        .iter()
+        .zip(of)
+        .filter_map(|(&channel, o)| {
+            let g = (*o)?;
+            let p = plans.get(g)?.as_ref()?;
+            Some(Dropped {
+                channel,
+                count: p.count,
+                first_index: p.first_index,
+                first_t: p.first_t,
+                interval: interval.get(g).copied().unwrap_or(0.0),
+            })
+        })
+        .collect()
 }
 
 /// [`clean`] without copying: per channel of [`Channel::ALL`] (None where `raw` has none), the
-/// stream itself when it keeps every stamp (the usual case), else its cleaned copy.
+/// stream itself when it keeps every stamp (the usual case), else its cleaned copy (the streams
+/// that shared a stamp vector share the cleaned one).
 pub fn clean_view(raw: &RawSignals) -> (Vec<Option<Cow<'_, Series>>>, Vec<Dropped>) {
-    let mut dropped = Vec::new();
-    // each stream's one-pass check, and for the others their runs, made once for the agreed
-    // span and the cleaning below
-    let runs = unclean_runs(raw);
-    let agreed = agreed_span_of(raw, &runs);
+    // each distinct stamp vector's one-pass check, and for the others their runs, made once
+    // for the agreed span and the cleaning below
+    let (groups, of) = unclean_groups(raw);
+    let agreed = agreed_span_of(raw, &groups, &of);
+    let plans: Vec<Option<Plan>> = groups.iter().map(|g| plan(g, agreed)).collect();
+    let kept_t: Vec<Option<Stamps>> = groups
+        .iter()
+        .zip(&plans)
+        .map(|(g, p)| Some(kept(g.stamps, &p.as_ref()?.keep).collect()))
+        .collect();
+    let interval: Vec<Seconds> = kept_t
+        .iter()
+        .map(|t| t.as_ref().and_then(|t| median_interval(t)).unwrap_or(0.0))
+        .collect();
     let series = Channel::ALL
         .iter()
-        .zip(&runs)
-        .map(|(&c, runs)| {
+        .zip(&of)
+        .map(|(&c, o)| {
             let s = raw.get(c)?;
-            let Some(runs) = runs else {
-                return Some(Cow::Borrowed(s));
-            };
-            let Some((kept, (count, first_index))) = clean_runs(s, runs, agreed) else {
-                return Some(Cow::Borrowed(s));
-            };
-            dropped.push(Dropped {
-                channel: c,
-                count,
-                first_index,
-                first_t: s.t.get(first_index).copied().unwrap_or(f64::NAN),
-                interval: median_interval(&kept.t).unwrap_or(0.0),
-            });
-            Some(Cow::Owned(kept))
+            let cleaned = o.and_then(|g| Some((kept_t.get(g)?.as_ref()?, plans.get(g)?.as_ref()?)));
+            Some(match cleaned {
+                None => Cow::Borrowed(s),
+                Some((t, p)) => Cow::Owned(Series {
+                    t: t.clone(),
+                    y: kept(&s.y, &p.keep).collect(),
+                }),
+            })
         })
         .collect();
-    (series, dropped)
+    (series, dropped_list(&plans, &of, &interval))
+}
+
+/// The values of `v` whose `keep` is true, in order.
+fn kept<'a>(v: &'a [f64], keep: &'a [bool]) -> impl Iterator<Item = f64> + 'a {
+    v.iter().zip(keep).filter(|(_, k)| **k).map(|(x, _)| *x)
 }
 
 /// True when `t` keeps every stamp whatever the other streams: at least [`MIN_RUN`] finite
@@ -138,62 +195,88 @@ fn is_clean(t: &[f64]) -> bool {
 /// From the first to the last instant of any stream's longest run (of at least [`MIN_RUN`]
 /// samples; None when there is none).
 pub fn agreed_span(raw: &RawSignals) -> Option<(Seconds, Seconds)> {
-    agreed_span_of(raw, &unclean_runs(raw))
+    let (groups, of) = unclean_groups(raw);
+    agreed_span_of(raw, &groups, &of)
 }
 
-/// Per channel of [`Channel::ALL`], the [`Runs`] of a stream that is not [`is_clean`] (None for
-/// the others and where `raw` has none); each stamp vector the channels share is checked once.
-fn unclean_runs(raw: &RawSignals) -> Vec<Option<Runs>> {
-    let mut checked: Vec<(&super::Stamps, bool)> = Vec::new();
-    Channel::ALL
+/// The distinct stamp vectors of `raw`'s streams that are not [`is_clean`] (each checked and
+/// cut into runs once, however many streams hold it), and per channel of [`Channel::ALL`] the
+/// index of its vector among them (None where `raw` has none or its vector is clean).
+fn unclean_groups(raw: &RawSignals) -> (Vec<Runs<'_>>, Vec<Option<usize>>) {
+    // each vector met, and its group (None: clean)
+    let mut checked: Vec<(&Stamps, Option<usize>)> = Vec::new();
+    let mut groups = Vec::new();
+    let of = Channel::ALL
         .iter()
         .map(|&c| {
             let s = raw.get(c)?;
-            let clean = match checked.iter().find(|(t, _)| t.same(&s.t)) {
-                Some(&(_, clean)) => clean,
-                None => {
-                    let clean = is_clean(&s.t);
-                    checked.push((&s.t, clean));
-                    clean
-                }
-            };
-            (!clean).then(|| Runs::of(s))
+            if let Some(&(_, g)) = checked.iter().find(|(t, _)| t.same(&s.t)) {
+                return g;
+            }
+            let g = (!is_clean(&s.t)).then(|| {
+                groups.push(Runs::of(&s.t));
+                groups.len() - 1
+            });
+            checked.push((&s.t, g));
+            g
         })
-        .collect()
+        .collect();
+    (groups, of)
 }
 
-/// A stream that is not [`is_clean`]: its finite stamps (with their indices in the stream),
-/// the gap that cuts them and the runs it cuts.
-struct Runs {
-    finite: Vec<usize>,
-    t: Vec<f64>,
+/// A stream that is not [`is_clean`]: its finite stamps (with their indices in the stream;
+/// None when every stamp is finite, the stamps themselves then borrowed), the gap that cuts
+/// them and the runs it cuts.
+struct Runs<'a> {
+    /// The stamps as read.
+    stamps: &'a [f64],
+    finite: Option<Vec<usize>>,
+    t: Cow<'a, [f64]>,
     gap: Seconds,
     runs: Vec<Range<usize>>,
 }
 
-impl Runs {
-    fn of(s: &Series) -> Runs {
-        let (finite, t) = finite_stamps(s);
+impl<'a> Runs<'a> {
+    fn of(stamps: &'a [f64]) -> Runs<'a> {
+        let (finite, t) = if stamps.iter().fold(true, |all, x| all & x.is_finite()) {
+            (None, Cow::Borrowed(stamps))
+        } else {
+            let finite: Vec<usize> = (0..stamps.len())
+                .filter(|&i| stamps[i].is_finite())
+                .collect();
+            let t = finite.iter().map(|&i| stamps[i]).collect();
+            (Some(finite), Cow::Owned(t))
+        };
         let gap = gap_of(&t);
         let runs = runs(&t, gap);
         Runs {
+            stamps,
             finite,
             t,
             gap,
             runs,
         }
     }
+
+    /// The index in the stream of finite stamp `k`.
+    fn index(&self, k: usize) -> usize {
+        self.finite.as_ref().map_or(k, |f| f[k])
+    }
 }
 
-/// [`agreed_span`] with each stream's [`Runs`] (in [`Channel::ALL`] order; None for a stream
-/// that [`is_clean`]) known.
-fn agreed_span_of(raw: &RawSignals, runs: &[Option<Runs>]) -> Option<(Seconds, Seconds)> {
+/// [`agreed_span`] with the [`Runs`] of `raw`'s unclean vectors and each channel's group
+/// (`of`, in [`Channel::ALL`] order) known.
+fn agreed_span_of(
+    raw: &RawSignals,
+    groups: &[Runs<'_>],
+    of: &[Option<usize>],
+) -> Option<(Seconds, Seconds)> {
     Channel::ALL
         .iter()
-        .zip(runs)
-        .filter_map(|(c, runs)| Some((raw.get(*c)?, runs)))
-        .filter_map(|(s, runs)| {
-            let Some(Runs { t, runs, .. }) = runs else {
+        .zip(of)
+        .filter_map(|(c, g)| Some((raw.get(*c)?, g.and_then(|g| groups.get(g)))))
+        .filter_map(|(s, g)| {
+            let Some(Runs { t, runs, .. }) = g else {
                 return Some((s.t[0], s.t[s.len() - 1]));
             };
             let r = runs.iter().max_by_key(|r| r.len())?;
@@ -202,65 +285,73 @@ fn agreed_span_of(raw: &RawSignals, runs: &[Option<Runs>]) -> Option<(Seconds, S
         .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)))
 }
 
-fn finite_stamps(s: &Series) -> (Vec<usize>, Vec<f64>) {
-    let finite: Vec<usize> = (0..s.len()).filter(|&i| s.t[i].is_finite()).collect();
-    let t = finite.iter().map(|&i| s.t[i]).collect();
-    (finite, t)
-}
-
 /// One stream with its bad stamps dropped, and (count, first index) of what was dropped;
 /// `agreed` is the span of [`agreed_span`] (None: no such check).
 pub fn clean_series(
     s: &Series,
     agreed: Option<(Seconds, Seconds)>,
 ) -> (Series, Option<(usize, usize)>) {
-    match clean_runs(s, &Runs::of(s), agreed) {
-        Some((kept, d)) => (kept, Some(d)),
+    match plan(&Runs::of(&s.t), agreed) {
+        Some(p) => (
+            Series {
+                t: kept(&s.t, &p.keep).collect(),
+                y: kept(&s.y, &p.keep).collect(),
+            },
+            Some((p.count, p.first_index)),
+        ),
         None => (s.clone(), None),
     }
 }
 
-/// [`clean_series`] with the stream's [`Runs`] known: None when it keeps every stamp.
-fn clean_runs(
-    s: &Series,
-    runs: &Runs,
-    agreed: Option<(Seconds, Seconds)>,
-) -> Option<(Series, (usize, usize))> {
+/// The samples one stamp vector keeps, when it loses some.
+struct Plan {
+    /// Per sample, whether it is kept.
+    keep: Vec<bool>,
+    /// How many are dropped.
+    count: usize,
+    /// The first dropped sample's index and stamp.
+    first_index: usize,
+    first_t: f64,
+}
+
+/// What a stream with these [`Runs`] keeps: None when it keeps every stamp; `agreed` as in
+/// [`clean_series`].
+fn plan(runs: &Runs<'_>, agreed: Option<(Seconds, Seconds)>) -> Option<Plan> {
     let Runs {
-        finite,
-        t,
-        gap,
-        runs,
+        t, gap, runs: rs, ..
     } = runs;
     let gap = *gap;
     let outside = |r: &Range<usize>| {
         agreed.is_some_and(|(lo, hi)| t[r.clone()].iter().all(|x| *x < lo - gap || *x > hi + gap))
     };
-    let mut keep = vec![false; s.len()];
-    let mut last: Option<usize> = None;
-    for (i, r) in runs.iter().enumerate() {
-        if r.len() < MIN_RUN && (out_of_order(t, runs, i) || outside(r)) {
+    let mut keep = vec![false; runs.stamps.len()];
+    // the last stamp kept and its sample's index in the stream
+    let mut last: Option<(f64, usize)> = None;
+    for (i, r) in rs.iter().enumerate() {
+        if r.len() < MIN_RUN && (out_of_order(t, rs, i) || outside(r)) {
             continue;
         }
-        let r = r.clone();
-        for k in r {
+        for (k, &x) in t[r.clone()].iter().enumerate() {
             match last {
-                Some(j) if t[k] < t[j] => continue,
+                Some((p, _)) if x < p => continue,
                 // a repeated stamp: the later sample supersedes the earlier one
-                Some(j) if t[k] == t[j] => keep[finite[j]] = false,
+                Some((p, j)) if x == p => keep[j] = false,
                 _ => {}
             }
-            last = Some(k);
-            keep[finite[k]] = true;
+            let at = runs.index(r.start + k);
+            last = Some((x, at));
+            keep[at] = true;
         }
     }
-    let first_dropped = keep.iter().position(|k| !k)?;
+    let first_index = keep.iter().position(|k| !k)?;
     let count = keep.iter().filter(|k| !**k).count();
-    let kept = Series {
-        t: (0..s.len()).filter(|&i| keep[i]).map(|i| s.t[i]).collect(),
-        y: (0..s.len()).filter(|&i| keep[i]).map(|i| s.y[i]).collect(),
-    };
-    Some((kept, (count, first_dropped)))
+    Some(Plan {
+        keep,
+        count,
+        first_index,
+        // as read, finite or not
+        first_t: runs.stamps.get(first_index).copied().unwrap_or(f64::NAN),
+    })
 }
 
 /// Whether run `i` of `t` lies outside the time between the end of the run before it and the
@@ -635,6 +726,173 @@ mod tests {
         let (kept, dropped) = clean_series(&stream(&[0.0, 100.0]), None);
         assert_eq!(kept.len(), 2);
         assert_eq!(dropped, None);
+    }
+
+    /// The cleaning in its first form, the independent route: every stream on its own (its
+    /// finite stamps copied with their indices, its runs, a keep flag per sample, the kept
+    /// samples copied), the agreed span over the streams' longest runs.
+    fn first_form(raw: &RawSignals) -> (Vec<Option<Series>>, Vec<Dropped>) {
+        let cut = |s: &Series| {
+            let finite: Vec<usize> = (0..s.len()).filter(|&i| s.t[i].is_finite()).collect();
+            let t: Vec<f64> = finite.iter().map(|&i| s.t[i]).collect();
+            let gap = gap_of(&t);
+            let r = runs(&t, gap);
+            (finite, t, gap, r)
+        };
+        let agreed = Channel::ALL
+            .iter()
+            .filter_map(|&c| raw.get(c))
+            .filter_map(|s| {
+                if is_clean(&s.t) {
+                    return Some((s.t[0], s.t[s.len() - 1]));
+                }
+                let (_, t, _, r) = cut(s);
+                let r = r.iter().max_by_key(|r| r.len())?;
+                (r.len() >= MIN_RUN).then(|| (t[r.start], t[r.end - 1]))
+            })
+            .reduce(|(a, b), (c, d)| (a.min(c), b.max(d)));
+        let mut dropped = Vec::new();
+        let series = Channel::ALL
+            .iter()
+            .map(|&c| {
+                let s = raw.get(c)?;
+                if is_clean(&s.t) {
+                    return Some(s.clone());
+                }
+                let (finite, t, gap, rs) = cut(s);
+                let outside = |r: &Range<usize>| {
+                    agreed.is_some_and(|(lo, hi)| {
+                        t[r.clone()].iter().all(|x| *x < lo - gap || *x > hi + gap)
+                    })
+                };
+                let mut keep = vec![false; s.len()];
+                let mut last: Option<usize> = None;
+                for (i, r) in rs.iter().enumerate() {
+                    if r.len() < MIN_RUN && (out_of_order(&t, &rs, i) || outside(r)) {
+                        continue;
+                    }
+                    for k in r.clone() {
+                        match last {
+                            Some(j) if t[k] < t[j] => continue,
+                            Some(j) if t[k] == t[j] => keep[finite[j]] = false,
+                            _ => {}
+                        }
+                        last = Some(k);
+                        keep[finite[k]] = true;
+                    }
+                }
+                let Some(first) = keep.iter().position(|k| !k) else {
+                    return Some(s.clone());
+                };
+                let kept = Series {
+                    t: (0..s.len()).filter(|&i| keep[i]).map(|i| s.t[i]).collect(),
+                    y: (0..s.len()).filter(|&i| keep[i]).map(|i| s.y[i]).collect(),
+                };
+                dropped.push(Dropped {
+                    channel: c,
+                    count: keep.iter().filter(|k| !**k).count(),
+                    first_index: first,
+                    first_t: s.t[first],
+                    interval: median_interval(&kept.t).unwrap_or(0.0),
+                });
+                Some(kept)
+            })
+            .collect();
+        (series, dropped)
+    }
+
+    /// The streams' stamps and values bit for bit, and the drops' texts (which carry every field).
+    fn shown(
+        series: &[Option<Series>],
+        dropped: &[Dropped],
+    ) -> (Vec<Option<(Vec<u64>, Vec<u64>)>>, Vec<String>) {
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        (
+            series
+                .iter()
+                // an emptied stream and none alike
+                .map(|s| {
+                    s.as_ref()
+                        .filter(|s| !s.is_empty())
+                        .map(|s| (bits(&s.t), bits(&s.y)))
+                })
+                .collect(),
+            dropped
+                .iter()
+                .map(|d| format!("{d} {:?} {}", d.channel, d.first_t.to_bits()))
+                .collect(),
+        )
+    }
+
+    #[test]
+    fn the_shared_cleaning_is_the_first_form_on_edge_cases() {
+        let mut cases: Vec<Vec<f64>> = vec![
+            vec![],
+            vec![3.0],
+            vec![f64::NAN],
+            vec![1.0, f64::NAN, 2.0],
+            vec![5.0, 4.0, 3.0, 2.0],
+            vec![0.0, 0.0, 0.0, 0.0],
+        ];
+        let mut t = regular(600);
+        t[50] = f64::NAN;
+        t[51] = f64::INFINITY;
+        t[300] = t[299] - 0.001; // back
+        t[301] = t[300]; // a repeat
+        cases.push(t);
+        let mut t = vec![0.0]; // an anchor
+        t.extend(regular(300));
+        t.extend(regular(300).iter().map(|x| x + 40.0)); // a gap
+        t.push(1.8e13);
+        cases.push(t);
+        let mut t = regular(400);
+        t[0] = f64::NAN;
+        t[200] = -1e9; // a spike back
+        cases.push(t);
+        for (i, a) in cases.iter().enumerate() {
+            for b in [regular(500), cases[(i + 3) % cases.len()].clone()] {
+                // two streams share `a`'s vector (one message's fields), one holds `b`
+                let mut raw = RawSignals::default();
+                let ta = Stamps::from(a.clone());
+                for (k, c) in [Channel::Roll, Channel::Pitch].into_iter().enumerate() {
+                    *raw.series_mut(c) = Series {
+                        t: ta.clone(),
+                        y: (0..a.len()).map(|j| (j * 10 + k) as f64).collect(),
+                    };
+                }
+                *raw.series_mut(Channel::RollRate) = Series {
+                    y: (0..b.len()).map(|j| -(j as f64)).collect(),
+                    t: b.into(),
+                };
+                let want = {
+                    let (s, d) = first_form(&raw);
+                    shown(&s, &d)
+                };
+                let (view, d) = clean_view(&raw);
+                let view: Vec<Option<Series>> =
+                    view.into_iter().map(|s| s.map(Cow::into_owned)).collect();
+                assert_eq!(shown(&view, &d), want, "case {i}: the view");
+                let (out, d) = clean(&raw);
+                let out: Vec<Option<Series>> = Channel::ALL
+                    .iter()
+                    .map(|&c| out.series[c.index()].clone())
+                    .collect();
+                assert_eq!(shown(&out, &d), want, "case {i}: the copy");
+                let d = clean_in_place(&mut raw);
+                let inplace: Vec<Option<Series>> = Channel::ALL
+                    .iter()
+                    .map(|&c| raw.series[c.index()].clone())
+                    .collect();
+                assert_eq!(shown(&inplace, &d), want, "case {i}: in place");
+                let (r, p) = (raw.get(Channel::Roll), raw.get(Channel::Pitch));
+                if let (Some(r), Some(p)) = (r, p) {
+                    assert!(
+                        r.t.same(&p.t),
+                        "case {i}: the cleaned vector is still shared"
+                    );
+                }
+            }
+        }
     }
 
     /// The sorted list's middle element, the independent route.
