@@ -99,7 +99,9 @@ pub fn clean_in_place(raw: &mut RawSignals) -> Vec<Dropped> {
             t = std::mem::take(&mut raw.series_mut(c).t);
         }
         squeeze(t.make_mut(), &p.keep);
-        interval[g] = median_interval(&t).unwrap_or(0.0);
+        if let Some(i) = interval.get_mut(g) {
+            *i = median_interval(&t).unwrap_or(0.0);
+        }
         for &c in &members {
             let s = raw.series_mut(c);
             squeeze(&mut s.y, &p.keep);
@@ -241,10 +243,11 @@ impl<'a> Runs<'a> {
         let (finite, t) = if stamps.iter().fold(true, |all, x| all & x.is_finite()) {
             (None, Cow::Borrowed(stamps))
         } else {
-            let finite: Vec<usize> = (0..stamps.len())
-                .filter(|&i| stamps[i].is_finite())
+            let finite: Vec<usize> = (stamps.iter().enumerate())
+                .filter(|(_, x)| x.is_finite())
+                .map(|(i, _)| i)
                 .collect();
-            let t = finite.iter().map(|&i| stamps[i]).collect();
+            let t = stamps.iter().copied().filter(|x| x.is_finite()).collect();
             (Some(finite), Cow::Owned(t))
         };
         let gap = gap_of(&t);
@@ -260,7 +263,9 @@ impl<'a> Runs<'a> {
 
     /// The index in the stream of finite stamp `k`.
     fn index(&self, k: usize) -> usize {
-        self.finite.as_ref().map_or(k, |f| f[k])
+        self.finite
+            .as_ref()
+            .map_or(k, |f| f.get(k).copied().unwrap_or(k))
     }
 }
 
@@ -331,16 +336,22 @@ fn plan(runs: &Runs<'_>, agreed: Option<(Seconds, Seconds)>) -> Option<Plan> {
         if r.len() < MIN_RUN && (out_of_order(t, rs, i) || outside(r)) {
             continue;
         }
-        for (k, &x) in t[r.clone()].iter().enumerate() {
+        for (k, &x) in t.get(r.clone()).unwrap_or_default().iter().enumerate() {
             match last {
                 Some((p, _)) if x < p => continue,
                 // a repeated stamp: the later sample supersedes the earlier one
-                Some((p, j)) if x == p => keep[j] = false,
+                Some((p, j)) if x == p => {
+                    if let Some(kj) = keep.get_mut(j) {
+                        *kj = false;
+                    }
+                }
                 _ => {}
             }
             let at = runs.index(r.start + k);
             last = Some((x, at));
-            keep[at] = true;
+            if let Some(ka) = keep.get_mut(at) {
+                *ka = true;
+            }
         }
     }
     let first_index = keep.iter().position(|k| !k)?;
