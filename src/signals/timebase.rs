@@ -812,11 +812,11 @@ mod tests {
         (series, dropped)
     }
 
+    /// A stream's stamps and values, bit for bit.
+    type Bits = (Vec<u64>, Vec<u64>);
+
     /// The streams' stamps and values bit for bit, and the drops' texts (which carry every field).
-    fn shown(
-        series: &[Option<Series>],
-        dropped: &[Dropped],
-    ) -> (Vec<Option<(Vec<u64>, Vec<u64>)>>, Vec<String>) {
+    fn shown(series: &[Option<Series>], dropped: &[Dropped]) -> (Vec<Option<Bits>>, Vec<String>) {
         let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
         (
             series
