@@ -33,6 +33,7 @@ use crate::signals::{Axis, Channel, RawSignals, Series};
 use axes::Axes;
 
 mod axes;
+mod lent;
 use crate::units::Hertz;
 use crate::vrft::controller::Gains;
 
@@ -164,6 +165,20 @@ impl Px4Topic {
     pub(crate) fn is_series(self) -> bool {
         !matches!(self.0, Src::Autotune | Src::Status | Src::LandDetected)
     }
+}
+
+/// A part of one topic's final columns, lent to one of the two mappers of a split read so
+/// that each writes its samples in place and the join copies nothing ([`lend`]).
+pub(crate) struct LentPart(Box<axes::Lent>);
+
+/// The head's and the tail's parts of one topic's columns, room for `head` and `tail`
+/// messages; None when the memory cannot be had. Each mapper of the split takes its part
+/// ([`Px4InstanceMapper::take_part`]); joined with [`Px4InstanceMapper::prepend_series`] (or
+/// [`Px4Mapper::append_series`]) the two parts become the columns without a copy, whatever
+/// did not fit being added behind.
+pub(crate) fn lend(head: usize, tail: usize) -> Option<(LentPart, LentPart)> {
+    let (h, t) = axes::lend(head, tail)?;
+    Some((LentPart(h), LentPart(t)))
 }
 
 /// `other`'s series put in front of `d`'s (`other_first`) or behind them, `d`'s other fields
@@ -460,6 +475,12 @@ impl Px4Mapper {
     pub fn reserve(&mut self, topic: Px4Topic, n: usize) {
         let d = &mut self.topics[topic.0 as usize];
         d.axes.reserve(n);
+    }
+
+    /// Writes `topic`'s (roll, pitch, yaw) samples into `part` while it has room (see [`lend`]);
+    /// false when the topic feeds no series or has samples already (the part is dropped).
+    pub(crate) fn take_part(&mut self, topic: Px4Topic, part: LentPart) -> bool {
+        topic.is_series() && self.topics[topic.0 as usize].axes.take(part.0)
     }
 
     /// Takes one message. `t_s` is the message's own `timestamp` in seconds; `field` looks a
@@ -838,6 +859,14 @@ impl Px4InstanceMapper {
         if let Some((_, m)) = self.instances.get_mut(i) {
             m.reserve(topic, n);
         }
+    }
+
+    /// [`Px4Mapper::take_part`] for instance `instance`.
+    pub(crate) fn take_part(&mut self, topic: Px4Topic, instance: u8, part: LentPart) -> bool {
+        let i = self.instance(instance);
+        self.instances
+            .get_mut(i)
+            .is_some_and(|(_, m)| m.take_part(topic, part))
     }
 
     /// The index of instance `instance`'s mapper, made when it is new; it stays the same for

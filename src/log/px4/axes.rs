@@ -1,16 +1,117 @@
 //! A PX4 topic's (roll, pitch) pair and its yaw component: kept on one time vector while every
 //! message gives all three (the usual case), and as two series, each with its own instants,
-//! from the first message that gives only some of them.
+//! from the first message that gives only some of them. A split read may have a topic's joint
+//! samples written in place into windows of its final columns ([`Lent`], see [`super::lent`]).
 
+use super::lent::{self, Window};
 use crate::signals::{Samples, Series};
 
 /// The pair and the yaw of one topic (or `vehicle_attitude`'s older body rates).
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub(super) enum Axes {
     /// Every message so far gave the pair and a finite yaw: roll, pitch, yaw on one time vector.
     Joint(Samples<3>),
     /// The pair and the yaw apart.
     Apart(Samples<2>, Samples<1>),
+    /// Joint samples written into windows lent from the final columns, then what did not go
+    /// there.
+    Lent(Box<Lent>),
+}
+
+/// A part of a topic's columns (time, roll, pitch, yaw) lent to one thread of a split read,
+/// and what that thread's messages gave beyond it: from the first message that does not fit
+/// (the window full, or not all three values given) every message goes to `rest`, so the
+/// samples stay in order.
+#[derive(Debug)]
+pub(crate) struct Lent {
+    cols: [Window; 4],
+    rest: Axes,
+    spilled: bool,
+}
+
+/// The head's and the tail's parts of a topic's columns of `head + tail` samples; None when
+/// the memory cannot be had.
+pub(crate) fn lend(head: usize, tail: usize) -> Option<(Box<Lent>, Box<Lent>)> {
+    let [(h0, t0), (h1, t1), (h2, t2), (h3, t3)] = [
+        lent::split(head, tail)?,
+        lent::split(head, tail)?,
+        lent::split(head, tail)?,
+        lent::split(head, tail)?,
+    ];
+    let part = |cols| {
+        Box::new(Lent {
+            cols,
+            rest: Axes::default(),
+            spilled: false,
+        })
+    };
+    Some((part([h0, h1, h2, h3]), part([t0, t1, t2, t3])))
+}
+
+impl Lent {
+    /// [`Axes::push`] into the window while it takes the message, else into `rest`.
+    #[inline(always)]
+    fn push(&mut self, t: f64, pair: Option<[f64; 2]>, yaw: Option<f64>) {
+        if !self.spilled {
+            match (pair, yaw) {
+                (Some([a, b]), Some(y)) if !self.cols[0].is_full() => {
+                    let [c0, c1, c2, c3] = &mut self.cols;
+                    // the four windows have one size and one fill: each takes the value
+                    let _ = c0.put(t) & c1.put(a) & c2.put(b) & c3.put(y);
+                    return;
+                }
+                (None, None) => return,
+                _ => self.spilled = true,
+            }
+        }
+        self.rest.push(t, pair, yaw);
+    }
+
+    /// The samples written, as owned vectors, followed by `rest`.
+    fn owned(self) -> Option<Axes> {
+        let [t, a, b, c] = self.cols.each_ref().map(|w| w.written().to_vec());
+        let s = Samples { t, y: [a, b, c] };
+        Axes::joined(Axes::Joint(s), self.rest)
+    }
+
+    /// The head's and the tail's part of one topic's columns joined in place (see
+    /// [`lent::rejoin`]), followed by the tail's rest; None when they are not the two parts of
+    /// the same columns or the head has a rest (the caller then copies).
+    fn rejoined(head: Box<Lent>, tail: Box<Lent>) -> Result<Option<Axes>, (Box<Lent>, Box<Lent>)> {
+        let fits = head.rest.is_empty()
+            && head.cols.iter().zip(&tail.cols).all(|(h, t)| lent::fits(h, t));
+        if !fits {
+            return Err((head, tail));
+        }
+        let (Lent { cols: h, .. }, Lent { cols: t, rest, .. }) = (*head, *tail);
+        let [c0, c1, c2, c3] = h;
+        let [d0, d1, d2, d3] = t;
+        let joint = (|| {
+            let t = lent::rejoin(c0, d0).ok()?;
+            let y = [
+                lent::rejoin(c1, d1).ok()?,
+                lent::rejoin(c2, d2).ok()?,
+                lent::rejoin(c3, d3).ok()?,
+            ];
+            Some(Samples { t, y })
+        })();
+        Ok(joint.and_then(|s| Axes::joined(Axes::Joint(s), rest)))
+    }
+}
+
+impl Clone for Axes {
+    /// A lent part is cloned as the owned samples it holds.
+    fn clone(&self) -> Self {
+        match self {
+            Axes::Joint(s) => Axes::Joint(s.clone()),
+            Axes::Apart(p, w) => Axes::Apart(p.clone(), w.clone()),
+            Axes::Lent(l) => {
+                let [t, a, b, c] = l.cols.each_ref().map(|w| w.written().to_vec());
+                let s = Axes::Joint(Samples { t, y: [a, b, c] });
+                Axes::joined(s, l.rest.clone()).unwrap_or_default()
+            }
+        }
+    }
 }
 
 impl Default for Axes {
@@ -23,6 +124,9 @@ impl Axes {
     /// Takes one message's pair (when it gave both) and yaw (when it gave a finite one).
     #[inline(always)]
     pub(super) fn push(&mut self, t: f64, pair: Option<[f64; 2]>, yaw: Option<f64>) {
+        if let Axes::Lent(l) = self {
+            return l.push(t, pair, yaw);
+        }
         if let Axes::Joint(s) = self {
             match (pair, yaw) {
                 (Some([a, b]), Some(y)) => return s.push(t, [a, b, y]),
@@ -38,6 +142,21 @@ impl Axes {
                 w.push(t, [v]);
             }
         }
+    }
+
+    /// Takes a part of the topic's final columns when nothing was collected yet (else leaves
+    /// the part, whose columns are then copied at the join); false when it was left.
+    pub(super) fn take(&mut self, part: Box<Lent>) -> bool {
+        if !matches!(self, Axes::Joint(s) if s.is_empty()) {
+            return false;
+        }
+        *self = Axes::Lent(part);
+        true
+    }
+
+    /// True when no message gave anything.
+    pub(super) fn is_empty(&self) -> bool {
+        self.pair_is_empty() && self.yaw_is_empty()
     }
 
     /// Turns a joint record into the pair and the yaw apart (the same samples).
@@ -60,6 +179,7 @@ impl Axes {
                 )
             }
             Axes::Apart(p, w) => (p, w),
+            Axes::Lent(l) => l.owned().unwrap_or_default().into_apart(),
         }
     }
 
@@ -68,6 +188,7 @@ impl Axes {
         match self {
             Axes::Joint(s) => s.is_empty(),
             Axes::Apart(p, _) => p.is_empty(),
+            Axes::Lent(l) => l.cols[0].len() == 0 && l.rest.pair_is_empty(),
         }
     }
 
@@ -76,6 +197,7 @@ impl Axes {
         match self {
             Axes::Joint(s) => s.is_empty(),
             Axes::Apart(_, w) => w.is_empty(),
+            Axes::Lent(l) => l.cols[0].len() == 0 && l.rest.yaw_is_empty(),
         }
     }
 
@@ -87,6 +209,7 @@ impl Axes {
                 p.reserve(n);
                 w.reserve(n);
             }
+            Axes::Lent(_) => {}
         }
     }
 
@@ -101,12 +224,22 @@ impl Axes {
                 let [y] = w.into_series();
                 (p.into_series(), y)
             }
+            Axes::Lent(l) => l.owned().unwrap_or_default().into_series(),
         }
     }
 
     /// `head`'s messages followed by `tail`'s, as one pass over both would have kept them; None
     /// when the memory for both cannot be had.
     pub(super) fn joined(head: Axes, tail: Axes) -> Option<Axes> {
+        let (head, tail) = match (head, tail) {
+            (Axes::Lent(h), Axes::Lent(t)) => match Lent::rejoined(h, t) {
+                Ok(j) => return j,
+                Err((h, t)) => (h.owned()?, t.owned()?),
+            },
+            (Axes::Lent(h), t) => (h.owned()?, t),
+            (h, Axes::Lent(t)) => (h, t.owned()?),
+            pair => pair,
+        };
         match (head, tail) {
             (Axes::Joint(h), Axes::Joint(t)) => Some(Axes::Joint(joined(h, t)?)),
             (h, t) => {

@@ -16,7 +16,7 @@ use std::rc::Rc;
 use super::format::{self, Format, Layout};
 use crate::log::mapped::Mapped;
 use crate::log::number::Number;
-use crate::log::px4::{Fields, Px4InstanceMapper, Px4Mapper, Px4Topic};
+use crate::log::px4::{self, Fields, LentPart, Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
 use crate::warning::{details, Warning};
@@ -364,6 +364,30 @@ struct State<'p> {
     /// Where a tail pass began to map the series topics (the first message boundary at or
     /// after its split target).
     split_at: Option<u64>,
+    /// A tail pass of a split read: where the head's pass is told the split and handed its
+    /// parts of the series' columns ([`Handoff`]).
+    handoff: Option<std::sync::mpsc::Sender<Handoff>>,
+    /// A head pass: the parts of the series' columns it writes, by instance and topic, taken
+    /// when the topic's first subscription is met.
+    parts: Vec<(u8, Px4Topic, LentPart)>,
+}
+
+/// What the tail pass of a split read tells the head's at the split: where it is (the first
+/// message boundary at or after the target), and the head's parts of each series topic's
+/// final columns, sized for the messages before it (the tail writes the rest of each).
+struct Handoff {
+    at: u64,
+    parts: Vec<(u8, Px4Topic, LentPart)>,
+}
+
+/// How a pass of a split read is tied to the other one.
+enum Link {
+    /// Not split, or no parts to write.
+    None,
+    /// A tail pass: hands the head its parts at the split.
+    Tail(std::sync::mpsc::Sender<Handoff>),
+    /// A head pass: the parts it writes.
+    Head(Vec<(u8, Px4Topic, LentPart)>),
 }
 
 /// Which messages one pass maps. A read split over two threads at a message boundary runs a
@@ -473,6 +497,8 @@ impl<'p> State<'p> {
             notes: Vec::new(),
             counts: None,
             reserved: BTreeSet::new(),
+            handoff: None,
+            parts: Vec::new(),
         }
     }
 
@@ -776,6 +802,11 @@ impl<'p> State<'p> {
     /// the file: each series then grows once, not by doubling. The counts are of messages in
     /// the file, so the room is bounded by the file's size.
     fn size_series(&mut self, topic: Px4Topic, multi_id: u8, msg_id: u16, stream: usize) {
+        if let Some(i) = self.parts.iter().position(|p| (p.0, p.1) == (multi_id, topic)) {
+            let (_, _, part) = self.parts.swap_remove(i);
+            self.mapper.take_part(topic, multi_id, part);
+            return;
+        }
         let Some(&n) = self.counts.and_then(|c| c.get(msg_id as usize)) else {
             return;
         };
@@ -784,16 +815,36 @@ impl<'p> State<'p> {
         }
     }
 
-    /// At a tail's split (byte `at` of `len`): room for the rest of each series topic's
-    /// messages, guessed from its count before the split as [`whole_file_counts`] guesses.
-    fn reserve_rest(&mut self, at: u64, len: u64) {
+    /// At a tail's split (byte `at` of `len`): each series topic's final columns, room for
+    /// its messages before the split (counted) and after it (guessed from the count before, in
+    /// proportion and a little over), the part after the split taken by this pass and the
+    /// part before it handed to the head's ([`Handoff`]); without a head to hand them to (or
+    /// the memory), room for the rest in this pass's own series.
+    fn lend_rest(&mut self, at: u64, len: u64) {
         let (done, rest) = (at.saturating_sub(16).max(1), len.saturating_sub(at));
+        let handoff = self.handoff.take();
+        let mut parts = Vec::new();
         for acc in &self.streams {
             if let Some(t) = Px4Mapper::topic(&acc.topic).filter(|t| t.is_series()) {
                 let n = acc.count.saturating_mul(rest) / done;
                 let n = usize::try_from(n + n / 64).unwrap_or(0);
-                self.mapper.reserve(t, acc.multi_id, n);
+                let head = usize::try_from(acc.count).unwrap_or(0);
+                let lent = match (&handoff, head) {
+                    (Some(_), 1..) => px4::lend(head, n),
+                    _ => None,
+                };
+                match lent {
+                    Some((h, tail)) => match self.mapper.take_part(t, acc.multi_id, tail) {
+                        true => parts.push((acc.multi_id, t, h)),
+                        false => self.mapper.reserve(t, acc.multi_id, n),
+                    },
+                    None => self.mapper.reserve(t, acc.multi_id, n),
+                }
             }
+        }
+        if let Some(tx) = handoff {
+            // a head that is gone drops the parts; the join then does not take place
+            let _ = tx.send(Handoff { at, parts });
         }
     }
 
@@ -931,12 +982,14 @@ const SPLIT_MIN: usize = 4 << 20;
 const SPLIT_NUM: usize = 1;
 const SPLIT_DEN: usize = 2;
 
-/// Reads `bytes` split at the first message boundary at or after `target`: the head pass on a
-/// second thread (its headers walked first, to size the series for the whole file), the tail
-/// pass on this one (see [`Part`]; it sizes the rest of the series at the split from the
-/// counts before it). `Ok(None)` when the two passes do not fit together (they split at
-/// different places, the head was cut short, appended data, a failed thread or allocation):
-/// the caller then reads in one pass. An error is the tail's, which is the one pass's.
+/// Reads `bytes` split at the first message boundary at or after `target`: the tail pass (see
+/// [`Part`]) on this thread, the head pass on a second one, which starts when the tail reaches
+/// the split and hands it the split and its parts of the series' final columns, sized from the
+/// counts before the split ([`State::lend_rest`]): each pass writes its series in place, and
+/// the join moves nothing where the parts were filled as counted. `Ok(None)` when the two
+/// passes do not fit together (the head was cut short, appended data, a failed thread or
+/// allocation): the caller then reads in one pass. An error is the tail's, which is the one
+/// pass's.
 fn read_split(
     bytes: &[u8],
     map: Option<&Mapped>,
@@ -945,12 +998,12 @@ fn read_split(
     target: usize,
 ) -> Result<Option<LogData>, LogError> {
     let instance = opts.instance;
+    let (tx, rx) = std::sync::mpsc::channel::<Handoff>();
     let (head, tail) = std::thread::scope(|sc| {
         let head = sc.spawn(move || {
-            let mut before = vec![0u32; 1 << 16];
-            let at = count_span(bytes, 16, target, &mut before);
-            let head_bytes = bytes.get(..at).filter(|_| at >= target)?;
-            let counts = whole_file_counts(&before, at, bytes.len());
+            let Handoff { at, parts } = rx.recv().ok()?;
+            let end = usize::try_from(at).ok()?;
+            let head_bytes = bytes.get(..end)?;
             let opts = ReadOptions {
                 instance,
                 ..ReadOptions::default()
@@ -961,9 +1014,9 @@ fn read_split(
                 map,
                 released: 0,
             };
-            let len = at as u64;
-            let (st, cut) = pass(&mut inp, len, path, &opts, Some(&counts), Part::Head).ok()?;
-            (cut.is_none() && inp.pos == at).then_some((st.mapper, at as u64))
+            let link = Link::Head(parts);
+            let (st, cut) = pass(&mut inp, at, path, &opts, None, Part::Head, link).ok()?;
+            (cut.is_none() && inp.pos == end).then_some((st.mapper, at))
         });
         let mut inp = Whole {
             bytes,
@@ -973,7 +1026,8 @@ fn read_split(
             released: target.div_ceil(1 << 20) << 20,
         };
         let len = bytes.len() as u64;
-        let tail = pass(&mut inp, len, path, opts, None, Part::Tail(target as u64));
+        let link = Link::Tail(tx);
+        let tail = pass(&mut inp, len, path, opts, None, Part::Tail(target as u64), link);
         (head.join().ok().flatten(), tail)
     });
     let (mut st, cut) = tail?;
@@ -984,20 +1038,6 @@ fn read_split(
         return Ok(None);
     }
     Ok(Some(finish(st, cut)))
-}
-
-/// The data messages per id in a whole file of `len` bytes guessed from those in its first
-/// `at` bytes, a little over in proportion (room only: a short guess costs a regrowth, a long
-/// one address space). Bounded by the file: a data message takes at least 5 bytes.
-fn whole_file_counts(before: &[u32], at: usize, len: usize) -> Vec<u32> {
-    let (done, all) = (at.saturating_sub(16).max(1) as u64, len as u64);
-    before
-        .iter()
-        .map(|&b| {
-            let n = b as u64 * all / done;
-            u32::try_from(n + n / 64).unwrap_or(u32::MAX)
-        })
-        .collect()
 }
 
 /// Counts the data messages per id from the message at `at` on, until the first header at or
@@ -1026,7 +1066,7 @@ fn read_source<S: Source>(
     opts: &ReadOptions,
     counts: Option<&[u32]>,
 ) -> Result<LogData, LogError> {
-    let (st, truncated) = pass(inp, file_len, path, opts, counts, Part::Whole)?;
+    let (st, truncated) = pass(inp, file_len, path, opts, counts, Part::Whole, Link::None)?;
     Ok(finish(st, truncated))
 }
 
@@ -1039,6 +1079,7 @@ fn pass<'p, S: Source>(
     opts: &ReadOptions,
     counts: Option<&'p [u32]>,
     part: Part,
+    link: Link,
 ) -> Result<(State<'p>, Option<String>), LogError> {
     let io_err = |source: io::Error| LogError::Io {
         path: path.to_path_buf(),
@@ -1047,6 +1088,11 @@ fn pass<'p, S: Source>(
     let version = read_header(inp, path)?;
     let mut st = State::new(path, opts, part);
     st.counts = counts;
+    match link {
+        Link::None => {}
+        Link::Tail(tx) => st.handoff = Some(tx),
+        Link::Head(parts) => st.parts = parts,
+    }
     if let Some(v) = version.filter(|&v| v > 1) {
         st.notes.push(format!(
             "ULog version {v}: newer than this reader knows (1); read as version 1"
@@ -1070,7 +1116,7 @@ fn pass<'p, S: Source>(
             // the tail maps the series topics from the first message at or after the target on
             st.split_at = Some(inp.pos());
             st.map_series = true;
-            st.reserve_rest(inp.pos(), file_len);
+            st.lend_rest(inp.pos(), file_len);
             switch = None;
         }
         if let Some(&limit) = st.appended.get(segment) {
@@ -1102,6 +1148,8 @@ fn pass<'p, S: Source>(
             break truncated;
         }
     };
+    // a tail that ended before its split: the head is told so (it waits for the handoff)
+    st.handoff = None;
     Ok((st, truncated))
 }
 
