@@ -334,6 +334,54 @@ mod tests {
         }
     }
 
+    /// Messages pushed into a lent part.
+    fn pushed_into(part: Box<Lent>, m: &[Message]) -> Axes {
+        let mut a = Axes::default();
+        assert!(a.take(part));
+        for &(t, pair, yaw) in m {
+            a.push(t, pair, yaw);
+        }
+        a
+    }
+
+    #[test]
+    fn lent_parts_join_as_one_pass_whatever_their_room() {
+        let m = messages();
+        for n in 0..=m.len() {
+            for k in 0..=n {
+                // room as counted, one short and one over on either side
+                for (dh, dt) in [(0, 0), (1, 0), (0, 1), (-1, 0), (0, -1), (-1, -1)] {
+                    let room = |c: usize, d: isize| c.saturating_add_signed(d);
+                    let (h, t) = lend(room(k, dh), room(n - k, dt)).expect("memory");
+                    let (h, t) = (pushed_into(h, &m[..k]), pushed_into(t, &m[k..n]));
+                    assert_eq!(h.pair_is_empty(), apart(&m[..k]).0[0].is_empty());
+                    let j = Axes::joined(h, t).expect("memory");
+                    assert!(!matches!(j, Axes::Lent(_)));
+                    assert_eq!(j.into_series(), apart(&m[..n]), "{k} of {n}, {dh} {dt}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lent_parts_filled_as_counted_join_in_their_block() {
+        let m = &messages()[..6];
+        for k in 0..=6 {
+            let (h, t) = lend(k, 6 - k).expect("memory");
+            let (h, t) = (pushed_into(h, &m[..k]), pushed_into(t, &m[k..]));
+            let Axes::Lent(l) = &h else {
+                panic!("a part taken")
+            };
+            let block = l.cols.each_ref().map(|w| w.written().as_ptr());
+            let Some(Axes::Joint(s)) = Axes::joined(h, t) else {
+                panic!("joint messages stay joint")
+            };
+            let cols = [&s.t, &s.y[0], &s.y[1], &s.y[2]].map(|c| c.as_ptr());
+            assert!(k == 0 || cols == block, "split {k}: the columns were moved");
+            assert_eq!(Axes::Joint(s).into_series(), apart(m));
+        }
+    }
+
     #[test]
     fn joint_series_share_one_time_vector() {
         let ([r, p], y) = pushed(&messages()[..5]).into_series();

@@ -162,7 +162,10 @@ mod tests {
                 assert!(t.put(100.0 + i as f64));
             }
             assert_eq!(h.is_full(), hw == hn);
-            assert!(!t.put(f64::NAN) || tw < tn);
+            assert_eq!(t.is_full(), tw == tn);
+            if tw == tn {
+                assert!(!t.put(f64::NAN));
+            }
             let v = rejoin(h, t).expect("the two windows of one block");
             let want: Vec<f64> = (0..hw)
                 .map(|i| i as f64)
