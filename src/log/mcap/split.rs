@@ -19,6 +19,7 @@
 //! pass. So are files without a summary or whose chunk index is not in file order.
 
 use super::*;
+use crate::log::px4::LentPart;
 
 /// Files below this size are read in one pass (a second thread would not pay for itself).
 const SPLIT_MIN: usize = 4 << 20;
@@ -70,6 +71,75 @@ fn split_offset(data: &[u8], summary: &SummaryRead, mode: Mode) -> Option<(usize
     (opcode == op::CHUNK).then_some((at, share))
 }
 
+/// The head's and the tail's parts of each series topic's final columns
+/// ([`crate::log::px4::lend`]), sized by the messages of its channels in the chunks before and
+/// from byte `at`, as the chunks' message index records count them (a topic whose counts are
+/// missing or do not add up gets none: its series grow as they are read). The counts are only
+/// claims: a part that is too small takes the rest behind it, one too large leaves a gap the
+/// join closes; all of them together are bounded by the messages the file's bytes could hold.
+#[allow(clippy::type_complexity)]
+fn lend_columns(
+    data: &[u8],
+    summary: &SummaryRead,
+    at: usize,
+) -> (Vec<(Px4Topic, LentPart)>, Vec<(Px4Topic, LentPart)>) {
+    let (mut heads, mut tails) = (Vec::new(), Vec::new());
+    let Ok(Some(summary)) = summary else {
+        return (heads, tails);
+    };
+    // messages before and from `at` per series topic
+    let mut counts: Vec<(Px4Topic, usize, usize)> = Vec::new();
+    for c in &summary.chunk_indexes {
+        let before = c.chunk_start_offset < at as u64;
+        for (id, &off) in &c.message_index_offsets {
+            let topic = summary.channels.get(id).map(|ch| ch.topic.as_str());
+            let Some(t) = topic.and_then(Px4Mapper::topic).filter(|t| t.is_series()) else {
+                continue;
+            };
+            let n = usize::try_from(off).ok().and_then(|o| indexed(data, o, *id));
+            let Some(n) = n else {
+                return (Vec::new(), Vec::new());
+            };
+            let k = match counts.iter().position(|c| c.0 == t) {
+                Some(k) => k,
+                None => {
+                    counts.push((t, 0, 0));
+                    counts.len() - 1
+                }
+            };
+            if let Some(e) = counts.get_mut(k) {
+                match before {
+                    true => e.1 = e.1.saturating_add(n),
+                    false => e.2 = e.2.saturating_add(n),
+                }
+            }
+        }
+    }
+    let mut budget = data.len() / 31;
+    for (t, h, n) in counts {
+        let Some(sum) = h.checked_add(n).filter(|&s| s <= budget) else {
+            continue;
+        };
+        budget -= sum;
+        if let Some((hp, tp)) = crate::log::px4::lend(h, n) {
+            heads.push((t, hp));
+            tails.push((t, tp));
+        }
+    }
+    (heads, tails)
+}
+
+/// The entries of the message index record of channel `id` at byte `at` (16 bytes each);
+/// None when there is no such record there.
+fn indexed(data: &[u8], at: usize, id: u16) -> Option<usize> {
+    let head = data.get(at..at.checked_add(15)?)?;
+    let &[opcode, _, _, _, _, _, _, _, _, c0, c1, l0, l1, l2, l3] = head else {
+        return None;
+    };
+    let len = u32::from_le_bytes([l0, l1, l2, l3]) as usize;
+    (opcode == op::MESSAGE_INDEX && u16::from_le_bytes([c0, c1]) == id).then_some(len / 16)
+}
+
 /// What the tail's reader held before its walk: its warnings (the summary's, which the head
 /// has too) and the schemas and channels it knew.
 struct Start {
@@ -89,22 +159,28 @@ pub(super) fn read_split(
     summary: &SummaryRead,
 ) -> Option<(LogData, u64, usize)> {
     let (at, tail_share) = split_offset(data, summary, mode)?;
-    let reader = |progress, share| {
+    let (head_parts, tail_parts) = lend_columns(data, summary, at);
+    let reader = |progress, share, parts: Vec<(Px4Topic, LentPart)>| {
         let mut rd = Reader::new(&ReadOptions {
             progress,
             ..opts.clone()
         });
         rd.general_only = mode.general_only;
+        for (t, part) in parts {
+            rd.mapper.take_part(t, part);
+        }
         let stats = read_summary(&mut rd, data, summary, share);
         (rd, stats)
     };
     // The head reports the progress, scaled to the whole (its half goes at the pace of the
-    // tail's). It has room for every message, the tail's series are put behind its own in place.
+    // tail's). Each writes its series into its part of their final columns where the chunks'
+    // message indexes counted them, and has room otherwise (the head for every message).
     let (mut head, stats_count) = reader(
         opts.progress.as_ref().map(|p| p.head(at as u64)),
         Share::ALL,
+        head_parts,
     );
-    let (mut tail, _) = reader(None, tail_share);
+    let (mut tail, _) = reader(None, tail_share, tail_parts);
     let start = Start {
         warnings: tail.warnings.len(),
         defs: tail.defs,
