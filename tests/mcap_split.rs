@@ -289,3 +289,40 @@ fn a_chunk_index_that_points_inside_a_record_is_read_in_one_pass() {
     assert_eq!(format!("{log:?}"), one(&bad));
     assert_eq!(format!("{log:?}"), one(&d));
 }
+
+/// `d` with the entry count of every message index record of the chunks from `from` on
+/// changed by `delta` entries (the records' own lengths kept, so the file reads as before):
+/// the counts the split read sizes its columns from, wrong.
+fn miscounted(d: &[u8], from: usize, delta: i64) -> Vec<u8> {
+    let mut d = d.to_vec();
+    let summary = mcap::Summary::read(&d).unwrap().unwrap();
+    for c in summary.chunk_indexes.iter().skip(from) {
+        for &off in c.message_index_offsets.values() {
+            let at = off as usize + 11;
+            let len = u32::from_le_bytes(d[at..at + 4].try_into().unwrap());
+            let len = (len as i64 + 16 * delta).max(0) as u32;
+            d[at..at + 4].copy_from_slice(&len.to_le_bytes());
+        }
+    }
+    d
+}
+
+#[test]
+fn message_indexes_that_miscount_still_read_the_same() {
+    let dir = common::tmpdir("mcapsplit", "miscount");
+    let path = dir.join("sim.mcap");
+    common::sim_prbs(&path, &[]);
+    let d = rewritten(&std::fs::read(&path).unwrap(), None, 64 << 10);
+    let n = chunks(&d);
+    // each count one or many over or under, on both sides of the splits or after one
+    for (from, delta) in [(0, 1), (0, -1), (0, 40), (0, -40), (n / 2, 3), (n / 2, -3)] {
+        let bad = miscounted(&d, from, delta);
+        assert_eq!(
+            one(&bad),
+            one(&d),
+            "{from} {delta}: the file reads otherwise"
+        );
+        let at = [1, n / 3, n / 2, n - 1];
+        assert_eq!(same_at(&bad, at), 4, "{from} {delta}: a read was not split");
+    }
+}

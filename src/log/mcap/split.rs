@@ -96,7 +96,9 @@ fn lend_columns(
             let Some(t) = topic.and_then(Px4Mapper::topic).filter(|t| t.is_series()) else {
                 continue;
             };
-            let n = usize::try_from(off).ok().and_then(|o| indexed(data, o, *id));
+            let n = usize::try_from(off)
+                .ok()
+                .and_then(|o| indexed(data, o, *id));
             let Some(n) = n else {
                 return (Vec::new(), Vec::new());
             };

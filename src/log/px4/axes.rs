@@ -79,7 +79,11 @@ impl Lent {
     /// the same columns or the head has a rest (the caller then copies).
     fn rejoined(head: Box<Lent>, tail: Box<Lent>) -> Result<Option<Axes>, (Box<Lent>, Box<Lent>)> {
         let fits = head.rest.is_empty()
-            && head.cols.iter().zip(&tail.cols).all(|(h, t)| lent::fits(h, t));
+            && head
+                .cols
+                .iter()
+                .zip(&tail.cols)
+                .all(|(h, t)| lent::fits(h, t));
         if !fits {
             return Err((head, tail));
         }

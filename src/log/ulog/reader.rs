@@ -802,7 +802,11 @@ impl<'p> State<'p> {
     /// the file: each series then grows once, not by doubling. The counts are of messages in
     /// the file, so the room is bounded by the file's size.
     fn size_series(&mut self, topic: Px4Topic, multi_id: u8, msg_id: u16, stream: usize) {
-        if let Some(i) = self.parts.iter().position(|p| (p.0, p.1) == (multi_id, topic)) {
+        if let Some(i) = self
+            .parts
+            .iter()
+            .position(|p| (p.0, p.1) == (multi_id, topic))
+        {
             let (_, _, part) = self.parts.swap_remove(i);
             self.mapper.take_part(topic, multi_id, part);
             return;
@@ -1027,7 +1031,15 @@ fn read_split(
         };
         let len = bytes.len() as u64;
         let link = Link::Tail(tx);
-        let tail = pass(&mut inp, len, path, opts, None, Part::Tail(target as u64), link);
+        let tail = pass(
+            &mut inp,
+            len,
+            path,
+            opts,
+            None,
+            Part::Tail(target as u64),
+            link,
+        );
         (head.join().ok().flatten(), tail)
     });
     let (mut st, cut) = tail?;

@@ -224,3 +224,50 @@ fn the_real_logs_split_read_the_same() {
         }
     }
 }
+
+/// A log whose topics change rate after the first third: the tail's room, guessed from the
+/// rate before the split, is a quarter of what comes (the rest of its samples go behind its
+/// part), or four times too much; a topic that starts only late has no messages before most
+/// splits.
+#[test]
+fn a_split_whose_guessed_room_is_off_reads_the_same() {
+    let mut w = Writer::new(Vec::new(), 1000).unwrap();
+    w.format(
+        "vehicle_angular_velocity",
+        "uint64_t timestamp;float[3] xyz;",
+    )
+    .unwrap();
+    w.format(
+        "vehicle_rates_setpoint",
+        "uint64_t timestamp;float roll;float pitch;float yaw;",
+    )
+    .unwrap();
+    w.format(
+        "vehicle_torque_setpoint",
+        "uint64_t timestamp;float[3] xyz;",
+    )
+    .unwrap();
+    let rates = w.subscribe("vehicle_angular_velocity", 0).unwrap();
+    let sp = w.subscribe("vehicle_rates_setpoint", 0).unwrap();
+    let torque = w.subscribe("vehicle_torque_setpoint", 0).unwrap();
+    for k in 0..600u64 {
+        let t = 5000 + 1000 * k;
+        let f = k as f32 * 0.01;
+        let early = k < 200;
+        if !early || k % 4 == 0 {
+            w.data(rates, &payload(t, &[f, -f, 0.5 * f])).unwrap();
+        }
+        if early || k % 4 == 0 {
+            w.data(sp, &payload(t, &[f.sin(), f.cos(), f])).unwrap();
+        }
+        if k >= 450 {
+            w.data(torque, &payload(t, &[f, f, f])).unwrap();
+        }
+    }
+    let bytes = w.finish().unwrap();
+    let opts = ReadOptions::default();
+    let want = one_pass(&bytes, &opts);
+    for &at in boundaries(&bytes).iter().skip(1).step_by(7) {
+        assert_eq!(two_pass(&bytes, at, &opts), want, "split at byte {at}");
+    }
+}
