@@ -118,15 +118,33 @@ fn lend_columns(
         }
     }
     let mut budget = data.len() / 31;
-    for (t, h, n) in counts {
-        let Some(sum) = h.checked_add(n).filter(|&s| s <= budget) else {
-            continue;
-        };
-        budget -= sum;
-        if let Some((hp, tp)) = crate::log::px4::lend(h, n) {
-            heads.push((t, hp));
-            tails.push((t, tp));
-        }
+    counts.retain(
+        |&(_, h, n)| match h.checked_add(n).filter(|&s| s <= budget) {
+            Some(sum) => {
+                budget -= sum;
+                true
+            }
+            None => false,
+        },
+    );
+    // Making a column faults in the huge page at its end (the allocator's mark of the block
+    // after it): half the columns' pages. Two threads make half the columns each.
+    let make = |counts: &[(Px4Topic, usize, usize)]| {
+        let parts = counts
+            .iter()
+            .filter_map(|&(t, h, n)| Some((t, crate::log::px4::lend(h, n)?)));
+        parts.collect::<Vec<_>>()
+    };
+    let (first, second) = counts.split_at(counts.len() / 2);
+    let (mut made, more) = std::thread::scope(|sc| {
+        let other = sc.spawn(|| make(first));
+        let more = make(second);
+        (other.join().unwrap_or_default(), more)
+    });
+    made.extend(more);
+    for (t, (hp, tp)) in made {
+        heads.push((t, hp));
+        tails.push((t, tp));
     }
     (heads, tails)
 }

@@ -364,17 +364,17 @@ struct State<'p> {
     /// Where a tail pass began to map the series topics (the first message boundary at or
     /// after its split target).
     split_at: Option<u64>,
-    /// A tail pass of a split read: where the head's pass is told the split and handed its
-    /// parts of the series' columns ([`Handoff`]).
-    handoff: Option<std::sync::mpsc::Sender<Handoff>>,
+    /// A tail pass of a split read: where it takes, at the split, its parts of the series'
+    /// columns from the head's pass ([`Handoff`]).
+    handoff: Option<std::sync::mpsc::Receiver<Handoff>>,
     /// A head pass: the parts of the series' columns it writes, by instance and topic, taken
     /// when the topic's first subscription is met.
     parts: Vec<(u8, Px4Topic, LentPart)>,
 }
 
-/// What the tail pass of a split read tells the head's at the split: where it is (the first
-/// message boundary at or after the target), and the head's parts of each series topic's
-/// final columns, sized for the messages before it (the tail writes the rest of each).
+/// What the head pass of a split read hands the tail's: where the head ends (the first
+/// message boundary at or after the target), and the tail's parts of each series topic's
+/// final columns, sized for the messages after it (the head writes the front of each).
 struct Handoff {
     at: u64,
     parts: Vec<(u8, Px4Topic, LentPart)>,
@@ -384,8 +384,8 @@ struct Handoff {
 enum Link {
     /// Not split, or no parts to write.
     None,
-    /// A tail pass: hands the head its parts at the split.
-    Tail(std::sync::mpsc::Sender<Handoff>),
+    /// A tail pass: takes its parts from the head at the split.
+    Tail(std::sync::mpsc::Receiver<Handoff>),
     /// A head pass: the parts it writes.
     Head(Vec<(u8, Px4Topic, LentPart)>),
 }
@@ -819,36 +819,29 @@ impl<'p> State<'p> {
         }
     }
 
-    /// At a tail's split (byte `at` of `len`): each series topic's final columns, room for
-    /// its messages before the split (counted) and after it (guessed from the count before, in
-    /// proportion and a little over), the part after the split taken by this pass and the
-    /// part before it handed to the head's ([`Handoff`]); without a head to hand them to (or
-    /// the memory), room for the rest in this pass's own series.
-    fn lend_rest(&mut self, at: u64, len: u64) {
-        let (done, rest) = (at.saturating_sub(16).max(1), len.saturating_sub(at));
-        let handoff = self.handoff.take();
-        let mut parts = Vec::new();
-        for acc in &self.streams {
-            if let Some(t) = Px4Mapper::topic(&acc.topic).filter(|t| t.is_series()) {
-                let n = acc.count.saturating_mul(rest) / done;
-                let n = usize::try_from(n + n / 64).unwrap_or(0);
-                let head = usize::try_from(acc.count).unwrap_or(0);
-                let lent = match (&handoff, head) {
-                    (Some(_), 1..) => px4::lend(head, n),
-                    _ => None,
-                };
-                match lent {
-                    Some((h, tail)) => match self.mapper.take_part(t, acc.multi_id, tail) {
-                        true => parts.push((acc.multi_id, t, h)),
-                        false => self.mapper.reserve(t, acc.multi_id, n),
-                    },
-                    None => self.mapper.reserve(t, acc.multi_id, n),
-                }
+    /// At a tail's split (byte `at` of `len`): the tail's parts of the series' columns from the
+    /// head ([`Handoff`], when it split at the same place), and for every other series topic
+    /// room for the rest of its messages, guessed from its count before the split as
+    /// [`rest_of`] guesses.
+    fn take_rest(&mut self, at: u64, len: u64) {
+        let parts = match self.handoff.take().map(|rx| rx.recv()) {
+            Some(Ok(h)) if h.at == at => h.parts,
+            _ => Vec::new(),
+        };
+        let mut lent = Vec::new();
+        for (multi_id, t, part) in parts {
+            if self.mapper.take_part(t, multi_id, part) {
+                lent.push((multi_id, t));
             }
         }
-        if let Some(tx) = handoff {
-            // a head that is gone drops the parts; the join then does not take place
-            let _ = tx.send(Handoff { at, parts });
+        let done = at.saturating_sub(16).max(1);
+        for acc in &self.streams {
+            if let Some(t) = Px4Mapper::topic(&acc.topic).filter(|t| t.is_series()) {
+                if !lent.contains(&(acc.multi_id, t)) {
+                    let n = rest_of(acc.count, done, len.saturating_sub(at));
+                    self.mapper.reserve(t, acc.multi_id, n);
+                }
+            }
         }
     }
 
@@ -968,7 +961,7 @@ pub(crate) fn read_whole(
         }
     }
     let mut counts = vec![0u32; 1 << 16];
-    count_span(bytes, 16, usize::MAX, &mut counts);
+    count_span(bytes, 16, usize::MAX, &mut counts, None);
     let mut inp = Whole {
         bytes,
         pos: 0,
@@ -986,14 +979,16 @@ const SPLIT_MIN: usize = 4 << 20;
 const SPLIT_NUM: usize = 1;
 const SPLIT_DEN: usize = 2;
 
-/// Reads `bytes` split at the first message boundary at or after `target`: the tail pass (see
-/// [`Part`]) on this thread, the head pass on a second one, which starts when the tail reaches
-/// the split and hands it the split and its parts of the series' final columns, sized from the
-/// counts before the split ([`State::lend_rest`]): each pass writes its series in place, and
-/// the join moves nothing where the parts were filled as counted. `Ok(None)` when the two
-/// passes do not fit together (the head was cut short, appended data, a failed thread or
-/// allocation): the caller then reads in one pass. An error is the tail's, which is the one
-/// pass's.
+/// Reads `bytes` split at the first message boundary at or after `target`: the head pass on a
+/// second thread, the tail pass on this one (see [`Part`]). The head first walks its part's
+/// headers, which counts its messages per id and finds its subscriptions, and makes each
+/// series topic's final columns, room for its messages before the split (counted) and after
+/// (guessed, [`rest_of`]); it writes the front of each and hands the tail the rest, which the
+/// tail takes at the split ([`Handoff`]): each pass writes its series in place, and the join
+/// moves nothing where the parts were filled as counted. `Ok(None)` when the two passes do
+/// not fit together (they split at different places, the head was cut short, appended data, a
+/// failed thread or allocation): the caller then reads in one pass. An error is the tail's,
+/// which is the one pass's.
 fn read_split(
     bytes: &[u8],
     map: Option<&Mapped>,
@@ -1005,9 +1000,16 @@ fn read_split(
     let (tx, rx) = std::sync::mpsc::channel::<Handoff>();
     let (head, tail) = std::thread::scope(|sc| {
         let head = sc.spawn(move || {
-            let Handoff { at, parts } = rx.recv().ok()?;
-            let end = usize::try_from(at).ok()?;
-            let head_bytes = bytes.get(..end)?;
+            let mut before = vec![0u32; 1 << 16];
+            let mut subs = Vec::new();
+            let at = count_span(bytes, 16, target, &mut before, Some(&mut subs));
+            let head_bytes = bytes.get(..at).filter(|_| at >= target)?;
+            let (heads, tails) = lend_parts(&before, &subs, at, bytes.len());
+            // a tail that is gone (an error) drops its parts
+            let _ = tx.send(Handoff {
+                at: at as u64,
+                parts: tails,
+            });
             let opts = ReadOptions {
                 instance,
                 ..ReadOptions::default()
@@ -1018,9 +1020,9 @@ fn read_split(
                 map,
                 released: 0,
             };
-            let link = Link::Head(parts);
-            let (st, cut) = pass(&mut inp, at, path, &opts, None, Part::Head, link).ok()?;
-            (cut.is_none() && inp.pos == end).then_some((st.mapper, at))
+            let (len, link) = (at as u64, Link::Head(heads));
+            let (st, cut) = pass(&mut inp, len, path, &opts, None, Part::Head, link).ok()?;
+            (cut.is_none() && inp.pos == at).then_some((st.mapper, len))
         });
         let mut inp = Whole {
             bytes,
@@ -1030,7 +1032,7 @@ fn read_split(
             released: target.div_ceil(1 << 20) << 20,
         };
         let len = bytes.len() as u64;
-        let link = Link::Tail(tx);
+        let link = Link::Tail(rx);
         let tail = pass(
             &mut inp,
             len,
@@ -1052,9 +1054,75 @@ fn read_split(
     Ok(Some(finish(st, cut)))
 }
 
+/// Subscriptions to series topics a split read's head sizes parts for at most (real logs: a
+/// few dozen); the topics of later ones grow as they are read.
+const MAX_LENT: usize = 1024;
+
+/// A series part of a split read: the instance, the topic and the part of its columns.
+type Lent = (u8, Px4Topic, LentPart);
+
+/// The head's and the tail's parts of each series topic subscribed before byte `at` of a file
+/// of `len` bytes (`subs`: instance, message id and topic), room for the messages of its ids
+/// counted before `at` (`before`) and for those guessed after ([`rest_of`]). The counts are of
+/// message headers, so each part is bounded by the file's size; one that is off costs a copy
+/// at the join, never a sample.
+fn lend_parts(
+    before: &[u32],
+    subs: &[(u8, u16, Px4Topic)],
+    at: usize,
+    len: usize,
+) -> (Vec<Lent>, Vec<Lent>) {
+    let (mut heads, mut tails) = (Vec::new(), Vec::new());
+    let mut seen: Vec<(u8, Px4Topic)> = Vec::new();
+    for &(multi_id, _, t) in subs {
+        if seen.contains(&(multi_id, t)) {
+            continue;
+        }
+        seen.push((multi_id, t));
+        let mut ids: Vec<u16> = subs
+            .iter()
+            .filter(|s| (s.0, s.2) == (multi_id, t))
+            .map(|s| s.1)
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let h: u64 = ids
+            .iter()
+            .map(|&id| before.get(id as usize).map_or(0, |&c| u64::from(c)))
+            .sum();
+        let n = rest_of(
+            h,
+            at.saturating_sub(16).max(1) as u64,
+            len.saturating_sub(at) as u64,
+        );
+        let parts = usize::try_from(h).ok().and_then(|h| px4::lend(h, n));
+        if let Some((hp, tp)) = parts {
+            heads.push((multi_id, t, hp));
+            tails.push((multi_id, t, tp));
+        }
+    }
+    (heads, tails)
+}
+
+/// The messages guessed in the `rest` bytes after a split from the `count` in the `done` bytes
+/// before it: in proportion, a little over (room only: a short guess costs a regrowth, a long
+/// one address space).
+fn rest_of(count: u64, done: u64, rest: u64) -> usize {
+    let n = count.saturating_mul(rest) / done.max(1);
+    usize::try_from(n + n / 64).unwrap_or(0)
+}
+
 /// Counts the data messages per id from the message at `at` on, until the first header at or
-/// after `stop` or the first that cannot be a message; returns where it stopped.
-fn count_span(bytes: &[u8], mut at: usize, stop: usize, counts: &mut [u32]) -> usize {
+/// after `stop` or the first that cannot be a message; returns where it stopped. With `subs`,
+/// also lists the subscriptions to series topics met (instance, message id, topic; the first
+/// [`MAX_LENT`]).
+fn count_span(
+    bytes: &[u8],
+    mut at: usize,
+    stop: usize,
+    counts: &mut [u32],
+    mut subs: Option<&mut Vec<(u8, u16, Px4Topic)>>,
+) -> usize {
     while let Some(&[s0, s1, ty, i0, i1]) = bytes.get(at..at.saturating_add(5)) {
         let size = u16::from_le_bytes([s0, s1]) as usize;
         if at >= stop || min_payload(ty).is_none_or(|m| size < m) {
@@ -1063,6 +1131,15 @@ fn count_span(bytes: &[u8], mut at: usize, stop: usize, counts: &mut [u32]) -> u
         if ty == b'D' {
             if let Some(c) = counts.get_mut(u16::from_le_bytes([i0, i1]) as usize) {
                 *c = c.saturating_add(1);
+            }
+        } else if let (b'A', Some(subs)) = (ty, subs.as_deref_mut().filter(|s| s.len() < MAX_LENT))
+        {
+            let p = bytes.get(at + 3..at + 3 + size).unwrap_or(&[]);
+            if let (Some(&m), Some(id)) = (p.first(), u16_at(p, 1)) {
+                let topic = text(p.get(3..).unwrap_or(&[]));
+                if let Some(t) = Px4Mapper::topic(&topic).filter(|t| t.is_series()) {
+                    subs.push((m, id, t));
+                }
             }
         }
         at += 3 + size;
@@ -1102,7 +1179,7 @@ fn pass<'p, S: Source>(
     st.counts = counts;
     match link {
         Link::None => {}
-        Link::Tail(tx) => st.handoff = Some(tx),
+        Link::Tail(rx) => st.handoff = Some(rx),
         Link::Head(parts) => st.parts = parts,
     }
     if let Some(v) = version.filter(|&v| v > 1) {
@@ -1128,7 +1205,7 @@ fn pass<'p, S: Source>(
             // the tail maps the series topics from the first message at or after the target on
             st.split_at = Some(inp.pos());
             st.map_series = true;
-            st.lend_rest(inp.pos(), file_len);
+            st.take_rest(inp.pos(), file_len);
             switch = None;
         }
         if let Some(&limit) = st.appended.get(segment) {
@@ -1160,8 +1237,6 @@ fn pass<'p, S: Source>(
             break truncated;
         }
     };
-    // a tail that ended before its split: the head is told so (it waits for the handoff)
-    st.handoff = None;
     Ok((st, truncated))
 }
 

@@ -13,7 +13,7 @@ const PATH: &str = "t.ulg";
 
 fn one_pass(bytes: &[u8], opts: &ReadOptions) -> String {
     let mut counts = vec![0u32; 1 << 16];
-    count_span(bytes, 16, usize::MAX, &mut counts);
+    count_span(bytes, 16, usize::MAX, &mut counts, None);
     let mut inp = Whole {
         bytes,
         pos: 0,
