@@ -480,7 +480,8 @@ impl Px4Mapper {
     /// Writes `topic`'s (roll, pitch, yaw) samples into `part` while it has room (see [`lend`]);
     /// false when the topic feeds no series or has samples already (the part is dropped).
     pub(crate) fn take_part(&mut self, topic: Px4Topic, part: LentPart) -> bool {
-        topic.is_series() && self.topics[topic.0 as usize].axes.take(part.0)
+        let d = self.topics.get_mut(topic.0 as usize);
+        topic.is_series() && d.is_some_and(|d| d.axes.take(part.0))
     }
 
     /// Takes one message. `t_s` is the message's own `timestamp` in seconds; `field` looks a

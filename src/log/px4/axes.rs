@@ -49,12 +49,25 @@ pub(crate) fn lend(head: usize, tail: usize) -> Option<(Box<Lent>, Box<Lent>)> {
 }
 
 impl Lent {
+    /// Samples written into the windows (all four hold as many).
+    fn len(&self) -> usize {
+        let [t, ..] = &self.cols;
+        t.len()
+    }
+
+    /// True when the windows are full.
+    #[inline(always)]
+    fn full(&self) -> bool {
+        let [t, ..] = &self.cols;
+        t.is_full()
+    }
+
     /// [`Axes::push`] into the window while it takes the message, else into `rest`.
     #[inline(always)]
     fn push(&mut self, t: f64, pair: Option<[f64; 2]>, yaw: Option<f64>) {
         if !self.spilled {
             match (pair, yaw) {
-                (Some([a, b]), Some(y)) if !self.cols[0].is_full() => {
+                (Some([a, b]), Some(y)) if !self.full() => {
                     let [c0, c1, c2, c3] = &mut self.cols;
                     // the four windows have one size and one fill: each takes the value
                     let _ = c0.put(t) & c1.put(a) & c2.put(b) & c3.put(y);
@@ -91,11 +104,11 @@ impl Lent {
         let [c0, c1, c2, c3] = h;
         let [d0, d1, d2, d3] = t;
         let joint = (|| {
-            let t = lent::rejoin(c0, d0).ok()?;
+            let t = lent::rejoin(c0, d0).ok()??;
             let y = [
-                lent::rejoin(c1, d1).ok()?,
-                lent::rejoin(c2, d2).ok()?,
-                lent::rejoin(c3, d3).ok()?,
+                lent::rejoin(c1, d1).ok()??,
+                lent::rejoin(c2, d2).ok()??,
+                lent::rejoin(c3, d3).ok()??,
             ];
             Some(Samples { t, y })
         })();
@@ -192,7 +205,7 @@ impl Axes {
         match self {
             Axes::Joint(s) => s.is_empty(),
             Axes::Apart(p, _) => p.is_empty(),
-            Axes::Lent(l) => l.cols[0].len() == 0 && l.rest.pair_is_empty(),
+            Axes::Lent(l) => l.len() == 0 && l.rest.pair_is_empty(),
         }
     }
 
@@ -201,7 +214,7 @@ impl Axes {
         match self {
             Axes::Joint(s) => s.is_empty(),
             Axes::Apart(_, w) => w.is_empty(),
-            Axes::Lent(l) => l.cols[0].len() == 0 && l.rest.yaw_is_empty(),
+            Axes::Lent(l) => l.len() == 0 && l.rest.yaw_is_empty(),
         }
     }
 
@@ -314,12 +327,20 @@ mod tests {
         (p.into_series(), y)
     }
 
-    fn pushed(m: &[Message]) -> Axes {
+    /// `m` pushed, into a lent part when one is given.
+    fn pushed_to(part: Option<Box<Lent>>, m: &[Message]) -> Axes {
         let mut a = Axes::default();
+        if let Some(p) = part {
+            assert!(a.take(p));
+        }
         for &(t, pair, yaw) in m {
             a.push(t, pair, yaw);
         }
         a
+    }
+
+    fn pushed(m: &[Message]) -> Axes {
+        pushed_to(None, m)
     }
 
     #[test]
@@ -340,12 +361,7 @@ mod tests {
 
     /// Messages pushed into a lent part.
     fn pushed_into(part: Box<Lent>, m: &[Message]) -> Axes {
-        let mut a = Axes::default();
-        assert!(a.take(part));
-        for &(t, pair, yaw) in m {
-            a.push(t, pair, yaw);
-        }
-        a
+        pushed_to(Some(part), m)
     }
 
     #[test]

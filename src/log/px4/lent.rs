@@ -116,8 +116,8 @@ pub(crate) fn fits(head: &Window, tail: &Window) -> bool {
 
 /// The column the head's and the tail's windows of one block wrote, the head's values then
 /// the tail's, in the block itself; given back unchanged when they are not the two windows of
-/// one block.
-pub(crate) fn rejoin(head: Window, tail: Window) -> Result<Vec<f64>, (Window, Window)> {
+/// one block (`Ok(None)` cannot happen: the two windows hold the block's only references).
+pub(crate) fn rejoin(head: Window, tail: Window) -> Result<Option<Vec<f64>>, (Window, Window)> {
     if !fits(&head, &tail) {
         return Err((head, tail));
     }
@@ -127,7 +127,7 @@ pub(crate) fn rejoin(head: Window, tail: Window) -> Result<Vec<f64>, (Window, Wi
     let Window { block: other, .. } = tail;
     drop(other);
     let Ok(block) = Arc::try_unwrap(block) else {
-        unreachable!("the two windows held the only two references")
+        return Ok(None);
     };
     let block = std::mem::ManuallyDrop::new(block);
     // SAFETY: the block is the whole buffer of a `Vec<f64>` of capacity `cap`, and no window
@@ -144,7 +144,9 @@ pub(crate) fn rejoin(head: Window, tail: Window) -> Result<Vec<f64>, (Window, Wi
     // SAFETY: slots `..h` are the head window's written ones, `h..h + t` now hold the tail
     // window's written ones (moved there above), so the first `h + t` are values; the buffer
     // is the vector's own, with its capacity.
-    Ok(unsafe { Vec::from_raw_parts(v.as_mut_ptr() as *mut f64, v.len(), v.capacity()) })
+    Ok(Some(unsafe {
+        Vec::from_raw_parts(v.as_mut_ptr() as *mut f64, v.len(), v.capacity())
+    }))
 }
 
 #[cfg(test)]
@@ -166,7 +168,10 @@ mod tests {
             if tw == tn {
                 assert!(!t.put(f64::NAN));
             }
-            let v = rejoin(h, t).expect("the two windows of one block");
+            let v = rejoin(h, t)
+                .ok()
+                .flatten()
+                .expect("the two windows of one block");
             let want: Vec<f64> = (0..hw)
                 .map(|i| i as f64)
                 .chain((0..tw).map(|i| 100.0 + i as f64))
