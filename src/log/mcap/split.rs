@@ -73,8 +73,9 @@ fn split_offset(data: &[u8], summary: &SummaryRead, mode: Mode) -> Option<(usize
 
 /// The head's and the tail's parts of each series topic's final columns
 /// ([`crate::log::px4::lend`]), sized by the messages of its channels in the chunks before and
-/// from byte `at`, as the chunks' message index records count them (a topic whose counts are
-/// missing or do not add up gets none: its series grow as they are read). The counts are only
+/// from byte `at`, as the chunks' message index records count them (a topic with a record
+/// that is not where the chunk index says, or whose counts add up to more than the file's
+/// bytes could hold, gets none: its series have the room the summary's statistics give). The counts are only
 /// claims: a part that is too small takes the rest behind it, one too large leaves a gap the
 /// join closes; all of them together are bounded by the messages the file's bytes could hold.
 #[allow(clippy::type_complexity)]
@@ -89,6 +90,7 @@ fn lend_columns(
     };
     // messages before and from `at` per series topic
     let mut counts: Vec<(Px4Topic, usize, usize)> = Vec::new();
+    let mut unknown: Vec<Px4Topic> = Vec::new();
     for c in &summary.chunk_indexes {
         let before = c.chunk_start_offset < at as u64;
         for (id, &off) in &c.message_index_offsets {
@@ -100,7 +102,8 @@ fn lend_columns(
                 .ok()
                 .and_then(|o| indexed(data, o, *id));
             let Some(n) = n else {
-                return (Vec::new(), Vec::new());
+                unknown.push(t);
+                continue;
             };
             let k = match counts.iter().position(|c| c.0 == t) {
                 Some(k) => k,
@@ -117,6 +120,7 @@ fn lend_columns(
             }
         }
     }
+    counts.retain(|c| !unknown.contains(&c.0));
     let mut budget = data.len() / 31;
     counts.retain(
         |&(_, h, n)| match h.checked_add(n).filter(|&s| s <= budget) {
