@@ -267,25 +267,10 @@ impl<const N: usize> Columns<N> {
         }
     }
 
-    /// One record at `t`: field k is `f(k)` times `scale(k)` where it is finite.
+    /// One record at `t` of `msg`, its fields given by `f` ([`column_row`]).
     #[inline]
-    fn push(&mut self, t: f64, f: impl Fn(usize) -> Option<f64>, scale: impl Fn(usize) -> f64) {
-        self.0.push(
-            t,
-            std::array::from_fn(|k| match f(k) {
-                Some(v) if v.is_finite() => v * scale(k),
-                _ => f64::NAN,
-            }),
-        );
-    }
-
-    /// The records of `later` after this one's.
-    fn append(&mut self, later: Columns<N>) {
-        let Samples { t, y } = later.0;
-        self.0.t.extend_from_slice(&t);
-        for (a, b) in self.0.y.iter_mut().zip(y) {
-            a.extend_from_slice(&b);
-        }
+    fn push(&mut self, msg: Message, t: f64, f: impl Fn(usize) -> Option<f64>) {
+        self.0.push(t, column_row(msg, f));
     }
 
     /// One series per field, the records without a value left out.
@@ -309,7 +294,31 @@ impl<const N: usize> Columns<N> {
     }
 }
 
-/// The samples of the messages kept in columns (`ATT`, `ANG`, `RATE`).
+/// The values of one `ATT`/`ANG` (`N` = 6) or `RATE` (`N` = 9) record as its columns hold
+/// them: field k of [`Message::fields`] is `f(k)` in SI units (degrees to radians, the outputs
+/// as they are) where it is finite, NaN otherwise.
+#[inline(always)]
+pub(crate) fn column_row<const N: usize>(
+    msg: Message,
+    f: impl Fn(usize) -> Option<f64>,
+) -> [f64; N] {
+    let rate = msg == Message::Rate;
+    // RATE's outputs (ROut, POut, YOut) are normalised; every other field is in degrees
+    let scale = |k: usize| {
+        if rate && !(k < 4 || k == 6 || k == 7) {
+            1.0
+        } else {
+            DEG
+        }
+    };
+    std::array::from_fn(|k| match f(k) {
+        Some(v) if v.is_finite() => v * scale(k),
+        _ => f64::NAN,
+    })
+}
+
+/// The samples of the messages kept in columns (`ATT`, `ANG`, `RATE`), each row as
+/// [`column_row`] gives it.
 #[derive(Debug, Default)]
 pub(crate) struct MessageColumns {
     att: Columns<6>,
@@ -318,11 +327,13 @@ pub(crate) struct MessageColumns {
 }
 
 impl MessageColumns {
-    /// Appends the samples of `later`, read from the part of the log after these.
-    pub(crate) fn append(&mut self, later: MessageColumns) {
-        self.att.append(later.att);
-        self.ang.append(later.ang);
-        self.rate.append(later.rate);
+    /// The columns of `ATT`, `ANG` and `RATE` samples made elsewhere (rows of [`column_row`]).
+    pub(crate) fn new(att: Samples<6>, ang: Samples<6>, rate: Samples<9>) -> MessageColumns {
+        MessageColumns {
+            att: Columns(att),
+            ang: Columns(ang),
+            rate: Columns(rate),
+        }
     }
 }
 
@@ -441,18 +452,9 @@ impl ArdupilotMapper {
         }
     }
 
-    /// Takes out the `ATT`, `ANG` and `RATE` samples collected so far (a reader that read a
-    /// later part of the log on another thread appends that part's to them, and puts them back
-    /// with [`ArdupilotMapper::put_columns`]; no other message touches them).
-    pub(crate) fn take_columns(&mut self) -> MessageColumns {
-        MessageColumns {
-            att: std::mem::take(&mut self.att),
-            ang: std::mem::take(&mut self.ang),
-            rate: std::mem::take(&mut self.rate),
-        }
-    }
-
-    /// Puts back the samples [`ArdupilotMapper::take_columns`] took.
+    /// Puts in the `ATT`, `ANG` and `RATE` samples a reader collected itself, in place of the
+    /// mapper's own (a reader that writes them straight into their final columns, from two
+    /// threads; no other message touches them).
     pub(crate) fn put_columns(&mut self, c: MessageColumns) {
         self.att = c.att;
         self.ang = c.ang;
@@ -477,7 +479,7 @@ impl ArdupilotMapper {
                 } else {
                     &mut self.ang
                 };
-                dst.push(t_s, f, |_| DEG);
+                dst.push(msg, t_s, f);
             }
             Message::Rate => self.rate(t_s, f),
             Message::PidRoll => self.pid(0, t_s, f),
@@ -509,8 +511,7 @@ impl ArdupilotMapper {
     #[inline]
     fn rate(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         self.saw_rate();
-        let deg_field = |i: usize| i < 4 || i == 6 || i == 7;
-        (self.rate).push(t_s, f, |i| if deg_field(i) { DEG } else { 1.0 });
+        (self.rate).push(Message::Rate, t_s, f);
     }
 
     /// A `PIDR`/`PIDP`/`PIDY` record of axis `a` (0 roll, 1 pitch, 2 yaw), unless `RATE` is in

@@ -13,6 +13,7 @@
 //! file), and a file cut mid-record keeps every record before the cut, with a warning.
 //! See `docs/formats/dataflash.md`.
 
+mod fill;
 pub mod format;
 mod split;
 pub mod writer;
@@ -23,6 +24,7 @@ use std::collections::BTreeMap;
 use std::collections::HashMap;
 use std::path::Path;
 
+use self::fill::Sink;
 use self::format::{
     builtin_multiplier, builtin_unit, clean_multiplier, raw_number, raw_text, MessageFormat, Step,
     FMT_TYPE, HEAD1, HEAD2, HEADER_LEN,
@@ -350,8 +352,8 @@ impl Walk {
     /// the later part of a file on its own thread ([`split`]) keeps only the records it can take
     /// whatever came before and leaves the others, in order, for the first part's walk.
     #[inline]
-    fn record(&mut self, id: usize, pos: usize, rec: &[u8]) {
-        if self.kept_record(id, rec) {
+    fn record(&mut self, sink: &mut Sink<'_>, id: usize, pos: usize, rec: &[u8]) {
+        if self.kept_record(sink, id, rec) {
             return;
         }
         let Some(Some(t)) = self.types.get(id) else {
@@ -366,7 +368,7 @@ impl Walk {
                     len: rec.len(),
                 });
                 if split::defines(handler) {
-                    self.handle(id, handler, rec, time);
+                    self.meta(id, handler, rec, time);
                 }
                 return;
             }
@@ -381,15 +383,9 @@ impl Walk {
                 s.last_s = Some(ts);
             }
         }
-        self.handle(id, handler, rec, time);
-    }
-
-    /// What record `rec` of type `id` means beyond its count.
-    #[inline]
-    fn handle(&mut self, id: usize, handler: Handler, rec: &[u8], time: Option<f64>) {
         match handler {
             Handler::Plain => {}
-            Handler::Mapped(msg) => self.mapped(id, msg, rec, time),
+            Handler::Mapped(msg) => self.mapped(sink, id, msg, rec, time),
             other => self.meta(id, other, rec, time),
         }
     }
@@ -460,11 +456,12 @@ impl Walk {
     }
 
     /// A record of type `id` taken on its fast path ([`Kept`]), exactly as [`Walk::record`]
-    /// takes it: counted, its stamp placed, its fields decoded into the mapper's columns. False
+    /// takes it: counted, its stamp placed, its fields decoded into `sink` (`SIDD` into the
+    /// mapper). False
     /// when the type has none, or the record must take the full path (the first `RATE`, which
     /// does more than add a sample; a stamp that cannot be read).
     #[inline(always)]
-    fn kept_record(&mut self, id: usize, rec: &[u8]) -> bool {
+    fn kept_record(&mut self, sink: &mut Sink<'_>, id: usize, rec: &[u8]) -> bool {
         let Some(Some(k)) = self.kept.get(id) else {
             return false;
         };
@@ -494,7 +491,9 @@ impl Walk {
                 return true;
             }
         }
-        (self.mapper).push_with(k.msg, ts, |i| row.get(i).copied());
+        if !sink.push(k.msg, ts, |i| row.get(i).copied()) {
+            (self.mapper).push_with(k.msg, ts, |i| row.get(i).copied());
+        }
         true
     }
 
@@ -541,9 +540,17 @@ impl Walk {
         }
     }
 
-    /// A record of a message the mapping reads: decoded and handed to the mapper.
+    /// A record of a message the mapping reads: decoded and handed to the mapper (`ATT`,
+    /// `ANG`, `RATE` samples to `sink`).
     #[inline]
-    fn mapped(&mut self, id: usize, msg: Message, rec: &[u8], time: Option<f64>) {
+    fn mapped(
+        &mut self,
+        sink: &mut Sink<'_>,
+        id: usize,
+        msg: Message,
+        rec: &[u8],
+        time: Option<f64>,
+    ) {
         let Some(ts) = time else {
             if let Some(Some(t)) = self.types.get(id) {
                 if !self.untimed.contains(&t.fmt.name) {
@@ -576,7 +583,14 @@ impl Walk {
                 return;
             }
         }
-        (self.mapper).push_with(msg, ts, |i| values.get(i).copied().flatten());
+        let value = |i: usize| values.get(i).copied().flatten();
+        if msg == Message::Rate {
+            // what the first RATE does besides its samples
+            self.mapper.saw_rate();
+        }
+        if !sink.push(msg, ts, value) {
+            (self.mapper).push_with(msg, ts, value);
+        }
     }
 
     fn parm(&mut self, name: String, v: f64, time: Option<f64>) {
@@ -757,9 +771,7 @@ pub fn read_bytes_plain(data: &[u8], path: &Path) -> Result<LogData, LogError> {
     if data.is_empty() {
         return read_split(data, path, None, None).map(|(log, _)| log);
     }
-    let mut w = Walk::new();
-    w.plain = true;
-    let cut = walk(&mut w, data, 0, None);
+    let (w, cut) = split::whole(data, None, &[], true);
     finish_read(data, path, w, cut)
 }
 
@@ -822,6 +834,7 @@ fn followed(data: &[u8], end: usize) -> bool {
 /// record to `w`; returns where the file ended early (a record or header cut short), if it did.
 fn walk(
     w: &mut Walk,
+    sink: &mut Sink<'_>,
     data: &[u8],
     from: usize,
     progress: Option<&super::progress::Progress>,
@@ -876,7 +889,7 @@ fn walk(
                 continue;
             }
         }
-        w.record(usize::from(id), pos, rec);
+        w.record(sink, usize::from(id), pos, rec);
         pos = end;
     }
     truncated
@@ -1021,10 +1034,11 @@ mod tests {
         d.extend(1_000_000u64.to_le_bytes());
         d.extend(123i16.to_le_bytes());
         let mut w = Walk::new();
+        let mut sink = Sink::default();
         let mut pos = 0;
         while let Some(&id) = d.get(pos + 2) {
             let len = w.length_of(id).unwrap();
-            w.record(usize::from(id), pos, &d[pos..pos + len]);
+            w.record(&mut sink, usize::from(id), pos, &d[pos..pos + len]);
             pos += len;
         }
         assert_eq!(w.scales(2), vec![1e-6, 1.0]);

@@ -15,6 +15,7 @@
 //! (SystemID runs, modes, arming, parameters and their changes, warnings in order) is the one
 //! pass's. Counts, skipped bytes and the truncation are then added up.
 
+use super::fill::{Rooms, Sink};
 use super::format::{HEAD1, HEAD2, HEADER_LEN};
 use super::{followed, walk, Cut, Handler, Walk};
 use crate::log::ardupilot::Message;
@@ -176,7 +177,7 @@ fn plan(data: &[u8], split_at: Option<usize>) -> Plan {
                     // as the one it had
                     flush(t, &mut count, &h);
                 }
-                w.handle(i, d, rec, None);
+                w.meta(i, d, rec, None);
                 h = handlers(&w);
             }
             _ => {}
@@ -224,6 +225,46 @@ fn fork(w: &Walk) -> Walk {
     f
 }
 
+/// Makes room for the records of `tally` that the mapper keeps outside the columns
+/// (PIDR/PIDP/PIDY) and for the `SIDD` events a walk over the later part hands over.
+fn reserve(w: &mut Walk, tally: &[(Message, usize)]) {
+    for &(m, n) in tally {
+        if !matches!(m, Message::Att | Message::Ang | Message::Rate) {
+            w.mapper.reserve(m, n);
+        }
+        // one event per SIDD record, room made once (a refusal only means it grows)
+        if let (Message::Sidd, Some(events)) = (m, w.defer.as_mut()) {
+            let _ = events.try_reserve_exact(n.saturating_add(64));
+        }
+    }
+}
+
+/// Walks all of `data` on this thread, the columns sized for `tally` (nothing sized when it
+/// is empty; `plain`: every record on the full path): the walk, and where the file was cut
+/// short.
+pub(super) fn whole(
+    data: &[u8],
+    progress: Option<&Progress>,
+    tally: &[(Message, usize)],
+    plain: bool,
+) -> (Walk, Option<Cut>) {
+    let mut w = Walk::new();
+    w.plain = plain;
+    reserve(&mut w, tally);
+    let mut rooms = Rooms::new(tally);
+    let (mut sink, rest) = rooms.parts(tally);
+    let rest = rest.done();
+    let cut = walk(&mut w, &mut sink, data, 0, progress);
+    let written = sink.done();
+    match rooms.join(written, rest) {
+        Some(cols) => w.mapper.put_columns(cols),
+        // the counts did not fit the room (they cannot): read again without one
+        None if !tally.is_empty() => return whole(data, progress, &[], plain),
+        None => {}
+    }
+    (w, cut)
+}
+
 /// Walks `data`, on two threads when `split_at` gives a split (see the module comment):
 /// the walk with everything the one-thread walk gathers, where the file was cut short, and
 /// the byte the second thread started at (None: one thread).
@@ -237,68 +278,56 @@ pub(super) fn read(
         after,
         split,
     } = plan(data, split_at);
-    let all = || before.iter().chain(&after);
+    let mut all = before.clone();
+    for &(m, n) in &after {
+        add(&mut all, Some(m), n);
+    }
     let one = || {
-        let mut w = Walk::new();
-        for &(m, n) in all() {
-            w.mapper.reserve(m, n);
-        }
-        let cut = walk(&mut w, data, 0, progress);
+        let (w, cut) = whole(data, progress, &all, false);
         (w, cut, None)
     };
     let Some((split, mut later)) = split else {
         return one();
     };
-    for &(m, n) in &after {
-        later.mapper.reserve(m, n);
-        // one event per SIDD record, room made once (a refusal only means it grows)
-        if let (Message::Sidd, Some(events)) = (m, later.defer.as_mut()) {
-            let _ = events.try_reserve_exact(n.saturating_add(64));
-        }
-    }
+    reserve(&mut later, &after);
     let mut first = Walk::new();
-    for &(m, n) in all() {
-        first.mapper.reserve(m, n);
-    }
+    reserve(&mut first, &all);
+    // the columns, sized once: the first part's samples from the start, the second part's
+    // after the first part's count
+    let mut rooms = Rooms::new(&all);
+    let (mut sink, mut other_sink) = rooms.parts(&before);
     let head = data.get(..split).unwrap_or(data);
     let head_progress = progress.map(|p| p.head(split as u64));
     let (cut, done) = std::thread::scope(|s| {
         let other = s.spawn(move || {
-            let cut = walk(&mut later, data, split, None);
-            (later, cut)
+            let cut = walk(&mut later, &mut other_sink, data, split, None);
+            (later, other_sink.done(), cut)
         });
-        let cut = walk(&mut first, head, 0, head_progress.as_ref());
+        let cut = walk(&mut first, &mut sink, head, 0, head_progress.as_ref());
         (cut, other.join())
     });
-    if let (None, Ok((later, cut))) = (cut, done) {
-        if take(&mut first, data, later) {
+    let written = sink.done();
+    if let (None, Ok((later, other_written, cut))) = (cut, done) {
+        let cols = rooms.join(written, other_written);
+        if let (Some(cols), true) = (cols, take(&mut first, data, later)) {
+            first.mapper.put_columns(cols);
             return (first, cut, Some(split));
         }
     }
-    // the first part ends mid-record (it cannot: the first walk framed it) or another thread
-    // failed: read on this one
+    // the first part ends mid-record (it cannot: the first walk framed it), another thread
+    // failed or the parts did not fit their room: read on this one
     one()
 }
 
 /// Takes the second part's walk `later` into `first`, which has walked the records before it:
-/// the events in order (while another thread appends the second part's samples), then the
-/// counts and skipped bytes. False when the appending thread failed (`first` is then not
-/// usable).
-fn take(first: &mut Walk, data: &[u8], mut later: Walk) -> bool {
-    let mut cols = first.mapper.take_columns();
-    let more = later.mapper.take_columns();
-    let appended = std::thread::scope(|s| {
-        let other = s.spawn(move || {
-            cols.append(more);
-            cols
-        });
-        replay(first, data, &later);
-        other.join()
-    });
-    let Ok(cols) = appended else {
+/// the events in order, then the counts and skipped bytes. False when a record the events
+/// hand back gave a column sample (none does: those go to the second part's own columns).
+fn take(first: &mut Walk, data: &[u8], later: Walk) -> bool {
+    let mut scratch = Sink::default();
+    replay(first, &mut scratch, data, &later);
+    if !scratch.done().is_empty() {
         return false;
-    };
-    first.mapper.put_columns(cols);
+    }
     first.records += later.records;
     for s in later.streams.into_iter().filter(|s| s.count > 0) {
         let Some(o) = (first.stream_index.get(&s.name)).and_then(|&i| first.streams.get_mut(i))
@@ -318,13 +347,13 @@ fn take(first: &mut Walk, data: &[u8], mut later: Walk) -> bool {
 }
 
 /// The events of `later` taken by `first`, in order.
-fn replay(first: &mut Walk, data: &[u8], later: &Walk) {
+fn replay(first: &mut Walk, sink: &mut Sink<'_>, data: &[u8], later: &Walk) {
     for event in later.defer.iter().flatten() {
         match *event {
             Event::Record { pos, len } => {
                 let id = data.get(pos + 2).copied();
                 if let (Some(id), Some(rec)) = (id, data.get(pos..pos + len)) {
-                    first.record(usize::from(id), pos, rec);
+                    first.record(sink, usize::from(id), pos, rec);
                 }
             }
             Event::Steps(id) => first.ensure_steps(id),

@@ -1,0 +1,298 @@
+//! The `ATT`, `ANG` and `RATE` samples of a DataFlash read, written where they end up.
+//!
+//! Each message's columns (time and fields) are made once ([`Rooms::new`]) with room for the
+//! samples the sizing walk counted before the split and estimated after it. On two threads the
+//! room is cut in two ([`Rooms::parts`]): the first part's walk writes from the start, the
+//! second part's from the first part's count on, each through a cursor ([`Fill`]). A walk that
+//! finds more samples than its part holds keeps the rest aside, and [`Rooms::join`] puts them
+//! in file order. When the counts hold (the first part's count is exact, the estimate has a
+//! margin) the join only sets the columns' lengths: no second copy of the second part's
+//! columns is made, touched or copied. The values are those of [`column_row`], as the mapper's
+//! own columns hold them, so the result is the one-thread read's whatever the counts.
+
+use std::mem::MaybeUninit;
+
+use crate::log::ardupilot::{column_row, Message, MessageColumns};
+use crate::signals::Samples;
+
+/// A cursor over one part of a message's room: the same number of free slots in each of its
+/// `N + 1` columns, filled front to back, and the samples beyond them kept aside.
+pub(super) struct Fill<'a, const N: usize> {
+    t: &'a mut [MaybeUninit<f64>],
+    y: [&'a mut [MaybeUninit<f64>]; N],
+    /// Slots every column has (the shortest column's length).
+    len: usize,
+    /// Slots written, in every column.
+    n: usize,
+    /// The samples that found no slot, in order.
+    more: Samples<N>,
+}
+
+impl<const N: usize> Default for Fill<'_, N> {
+    /// No slot: every sample is kept aside.
+    fn default() -> Self {
+        Fill {
+            t: Default::default(),
+            y: std::array::from_fn(|_| Default::default()),
+            len: 0,
+            n: 0,
+            more: Samples::default(),
+        }
+    }
+}
+
+impl<'a, const N: usize> Fill<'a, N> {
+    fn new(t: &'a mut [MaybeUninit<f64>], y: [&'a mut [MaybeUninit<f64>]; N]) -> Self {
+        let len = y.iter().map(|c| c.len()).fold(t.len(), usize::min);
+        Fill {
+            t,
+            y,
+            len,
+            n: 0,
+            more: Samples::default(),
+        }
+    }
+
+    /// One sample: into the next slot of every column while there is one, else aside.
+    #[inline(always)]
+    fn push(&mut self, t: f64, row: [f64; N]) {
+        let n = self.n;
+        if n >= self.len {
+            self.more.push(t, row);
+            return;
+        }
+        // every column has slot n (n < len): each is written before the slot is counted
+        if let Some(s) = self.t.get_mut(n) {
+            s.write(t);
+        }
+        for (c, v) in self.y.iter_mut().zip(row) {
+            if let Some(s) = c.get_mut(n) {
+                s.write(v);
+            }
+        }
+        self.n = n + 1;
+    }
+
+    /// The slots written and the samples kept aside.
+    fn done(self) -> Done<N> {
+        Done {
+            n: self.n,
+            more: self.more,
+        }
+    }
+}
+
+/// What one walk wrote into one message's part of the room.
+pub(super) struct Done<const N: usize> {
+    n: usize,
+    more: Samples<N>,
+}
+
+/// Where one walk puts its `ATT`, `ANG` and `RATE` samples.
+#[derive(Default)]
+pub(super) struct Sink<'a> {
+    att: Fill<'a, 6>,
+    ang: Fill<'a, 6>,
+    rate: Fill<'a, 9>,
+}
+
+/// What one walk wrote ([`Sink::done`]).
+pub(super) struct Written {
+    att: Done<6>,
+    ang: Done<6>,
+    rate: Done<9>,
+}
+
+impl Written {
+    /// True when the walk wrote no sample.
+    pub(super) fn is_empty(&self) -> bool {
+        self.att.n + self.ang.n + self.rate.n == 0
+            && self.att.more.is_empty()
+            && self.ang.more.is_empty()
+            && self.rate.more.is_empty()
+    }
+}
+
+impl Sink<'_> {
+    /// Takes a record of `msg` at `t` (seconds) with fields `f` when `msg` is `ATT`, `ANG` or
+    /// `RATE` (true); false for every other message.
+    #[inline(always)]
+    pub(super) fn push(&mut self, msg: Message, t: f64, f: impl Fn(usize) -> Option<f64>) -> bool {
+        match msg {
+            Message::Att => self.att.push(t, column_row(msg, f)),
+            Message::Ang => self.ang.push(t, column_row(msg, f)),
+            Message::Rate => self.rate.push(t, column_row(msg, f)),
+            _ => return false,
+        }
+        true
+    }
+
+    /// What the walk wrote, which ends the sink's hold on the room.
+    pub(super) fn done(self) -> Written {
+        Written {
+            att: self.att.done(),
+            ang: self.ang.done(),
+            rate: self.rate.done(),
+        }
+    }
+}
+
+/// The final columns of one message, with room for `cap` samples in each.
+struct Room<const N: usize> {
+    s: Samples<N>,
+    /// Free slots in every column (none when a reservation was refused).
+    cap: usize,
+    /// Where the second part's slots start.
+    at: usize,
+}
+
+impl<const N: usize> Room<N> {
+    /// Room for `n` samples; none when the allocator refuses any column (the samples are then
+    /// kept aside and the columns grow as they would without a room).
+    fn new(n: usize) -> Self {
+        let mut s = Samples::<N>::default();
+        let ok = s.t.try_reserve_exact(n).is_ok()
+            && s.y.iter_mut().all(|c| c.try_reserve_exact(n).is_ok());
+        if !ok {
+            s = Samples::default();
+        }
+        let free = s.y.iter().map(|c| c.capacity()).fold(s.t.capacity(), usize::min);
+        Room {
+            s,
+            cap: free.min(n),
+            at: 0,
+        }
+    }
+
+    /// The room cut after `head` slots (at most all of it): the first part's cursor and the
+    /// second's.
+    fn parts(&mut self, head: usize) -> (Fill<'_, N>, Fill<'_, N>) {
+        let (cap, at) = (self.cap, head.min(self.cap));
+        self.at = at;
+        let Samples { t, y } = &mut self.s;
+        let (t0, t1) = cut(t, cap, at);
+        let mut tails: [&mut [MaybeUninit<f64>]; N] = std::array::from_fn(|_| Default::default());
+        let mut tail = tails.iter_mut();
+        let heads = y.each_mut().map(|c| {
+            let (a, b) = cut(c, cap, at);
+            if let Some(slot) = tail.next() {
+                *slot = b;
+            }
+            a
+        });
+        (Fill::new(t0, heads), Fill::new(t1, tails))
+    }
+
+    /// The columns with the first part's samples and then the second's, in file order; None
+    /// when what the parts say they wrote does not fit the room (it cannot).
+    fn join(self, first: Done<N>, second: Done<N>) -> Option<Samples<N>> {
+        let Room { mut s, at, .. } = self;
+        let (Done { n: hn, more: hm }, Done { n: tn, more: tm }) = (first, second);
+        let Samples { t, y } = &mut s;
+        let mut ok = join_column(t, at, (hn, &hm.t), (tn, &tm.t));
+        for ((c, h), m) in y.iter_mut().zip(&hm.y).zip(&tm.y) {
+            ok &= join_column(c, at, (hn, h), (tn, m));
+        }
+        ok.then_some(s)
+    }
+}
+
+/// The free slots `[0, cap)` of column `c` (its spare capacity) cut at `at`; two empty parts
+/// where the column has fewer (it cannot: [`Room::new`] made them).
+#[allow(clippy::type_complexity)]
+fn cut(
+    c: &mut Vec<f64>,
+    cap: usize,
+    at: usize,
+) -> (&mut [MaybeUninit<f64>], &mut [MaybeUninit<f64>]) {
+    c.spare_capacity_mut()
+        .get_mut(..cap)
+        .and_then(|free| free.split_at_mut_checked(at))
+        .unwrap_or_default()
+}
+
+/// Makes column `c` hold, in order, the `hn` values written in its free slots from 0, the
+/// values `hm`, the `tn` values written in its free slots from `at`, and the values `tm`. `c`
+/// is empty and no slot but those was written since [`cut`] handed them out; false (and `c`
+/// left empty) when `hn` or `tn` do not fit the slots there are.
+fn join_column(
+    c: &mut Vec<f64>,
+    at: usize,
+    (hn, hm): (usize, &[f64]),
+    (tn, tm): (usize, &[f64]),
+) -> bool {
+    if !c.is_empty() {
+        return false;
+    }
+    let free = c.spare_capacity_mut();
+    if hn > at || at.checked_add(tn).is_none_or(|e| e > free.len()) {
+        return false;
+    }
+    if hn < at {
+        // the first part wrote fewer samples than it was given slots: the second's move down
+        free.copy_within(at..at + tn, hn);
+    }
+    // SAFETY: `c` is empty, so its free slots are its whole buffer, and the two cursors that
+    // [`cut`] made of them have written slots [0, hn) and [at, at + tn) (a `Fill` writes a slot
+    // of every column before it counts it, and `hn`/`tn` are its counts); with hn == at these
+    // are [0, hn + tn), and otherwise the second run was just copied to [hn, hn + tn). Every
+    // one of the first hn + tn elements is therefore an initialised f64, within the capacity.
+    unsafe { c.set_len(hn + tn) };
+    if !hm.is_empty() {
+        c.splice(hn..hn, hm.iter().copied());
+    }
+    c.extend_from_slice(tm);
+    true
+}
+
+/// The rooms of the three messages kept in columns.
+pub(super) struct Rooms {
+    att: Room<6>,
+    ang: Room<6>,
+    rate: Room<9>,
+}
+
+/// The count of `msg` in `tally` (0 where it is absent).
+fn count(tally: &[(Message, usize)], msg: Message) -> usize {
+    tally.iter().filter(|(m, _)| *m == msg).map(|(_, n)| n).sum()
+}
+
+impl Rooms {
+    /// Room for the samples of every message in `tally` (counts, summed by message).
+    pub(super) fn new(tally: &[(Message, usize)]) -> Rooms {
+        Rooms {
+            att: Room::new(count(tally, Message::Att)),
+            ang: Room::new(count(tally, Message::Ang)),
+            rate: Room::new(count(tally, Message::Rate)),
+        }
+    }
+
+    /// The rooms cut after the first part's counts `head`: the first part's sink and the
+    /// second's.
+    pub(super) fn parts(&mut self, head: &[(Message, usize)]) -> (Sink<'_>, Sink<'_>) {
+        let (att0, att1) = self.att.parts(count(head, Message::Att));
+        let (ang0, ang1) = self.ang.parts(count(head, Message::Ang));
+        let (rate0, rate1) = self.rate.parts(count(head, Message::Rate));
+        let first = Sink {
+            att: att0,
+            ang: ang0,
+            rate: rate0,
+        };
+        let second = Sink {
+            att: att1,
+            ang: ang1,
+            rate: rate1,
+        };
+        (first, second)
+    }
+
+    /// The columns with what the first part's sink wrote and then the second's; None when
+    /// they do not fit the rooms (they cannot).
+    pub(super) fn join(self, first: Written, second: Written) -> Option<MessageColumns> {
+        Some(MessageColumns::new(
+            self.att.join(first.att, second.att)?,
+            self.ang.join(first.ang, second.ang)?,
+            self.rate.join(first.rate, second.rate)?,
+        ))
+    }
+}
