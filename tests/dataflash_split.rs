@@ -74,6 +74,143 @@ fn a_sim_log_reads_the_same_split_anywhere() {
     assert_eq!(log.markers.len(), 2);
 }
 
+/// The record boundary the split of `d` at byte `at` starts from (the first record at or
+/// after it), with the next one.
+fn boundary(d: &[u8], at: usize) -> (usize, usize) {
+    let start = |a| {
+        read_bytes_split(d, Path::new("x.bin"), Some(a))
+            .unwrap()
+            .1
+            .unwrap()
+    };
+    let s = start(at);
+    (s, start(s + 1))
+}
+
+#[test]
+fn a_sim_log_edited_at_the_cut_reads_the_same() {
+    let dir = common::tmpdir("dfsplit", "edit");
+    let path = dir.join("sim.bin");
+    common::sim_prbs(&path, &[]);
+    let d = std::fs::read(&path).unwrap();
+    // the cut the reader makes (two fifths of the file) and the record there
+    let (s, next) = boundary(&d, d.len() / 5 * 2);
+    let rec = d[s..next].to_vec();
+    // the record just before the cut
+    let mut before = boundary(&d, s - 200).0;
+    loop {
+        let (b, n) = boundary(&d, before);
+        if n >= s {
+            break;
+        }
+        before = n.max(b + 1);
+    }
+    assert!(before < s);
+    let with = |at: usize, bytes: &[u8], drop: usize| {
+        let mut e = d[..at].to_vec();
+        e.extend_from_slice(bytes);
+        e.extend_from_slice(&d[at + drop..]);
+        e
+    };
+    // the record again with its first field NaN (a sample left out of one channel)
+    let mut nan = rec.clone();
+    nan[11..15].copy_from_slice(&f32::NAN.to_le_bytes());
+    let edits = [
+        ("garbage at the cut", with(s, &[0xA3, 0x95, 0xEE, 1, 2], 0)),
+        ("garbage after the first record", with(next, &[0x55; 7], 0)),
+        (
+            "a record cut short at the cut",
+            with(s, &rec[..rec.len() / 2], 0),
+        ),
+        ("the record at the cut twice", with(s, &rec, 0)),
+        ("a NaN field at the cut", with(s, &nan, 0)),
+        ("a NaN field just before the cut", with(before, &nan, 0)),
+        ("the record at the cut dropped", with(s, &[], rec.len())),
+    ];
+    for (what, e) in edits {
+        let cut = e.len() / 5 * 2;
+        let points = [cut - 1, cut, cut + 1, s - 1, s, s + 1, next, next + 3];
+        let split = same_at(&e, points.into_iter().chain(spread(&e, 9)));
+        assert!(split >= 5, "{what}: only {split} reads were split");
+    }
+}
+
+/// A log whose `ATT` records are eight times denser after `n / 2` than before: the estimate of
+/// the records after a cut in the first half falls short.
+fn denser_later(n: u64) -> Vec<u8> {
+    let mut w = DfWriter::new(Vec::new()).unwrap();
+    w.define(
+        1,
+        "ATT",
+        "Qffffff",
+        "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw",
+    )
+    .unwrap();
+    w.define(
+        2,
+        "RATE",
+        "Qfffffffff",
+        "TimeUS,RDes,R,ROut,PDes,P,POut,YDes,Y,YOut",
+    )
+    .unwrap();
+    for k in 0..n {
+        let x = (k as f64 * 0.01).sin();
+        let t = Value::U(1_000_000 + 2500 * k);
+        if k >= n / 2 || k % 8 == 0 {
+            w.record(
+                1,
+                &[vec![t.clone()], f(&[x, x, -x, -x, 10.0, 12.0])].concat(),
+            )
+            .unwrap();
+        }
+        w.record(2, &[vec![t], f(&[x; 9])].concat()).unwrap();
+    }
+    w.into_inner()
+}
+
+#[test]
+fn a_short_estimate_after_the_cut_reads_the_same() {
+    let d = denser_later(40_000);
+    let log = read_bytes_split(&d, Path::new("d.bin"), None).unwrap().0;
+    let roll = log.raw.get(vrft::signals::Channel::Roll).unwrap();
+    assert_eq!(roll.len(), 20_000 + 2_500);
+    let split = same_at(&d, spread(&d, 31));
+    assert!(split >= 29, "only {split} of the reads were split");
+}
+
+/// A log whose type 1 is an `ATT` without time (counted, never a sample) up to `n / 2`, then
+/// is defined again with `TimeUS`: before a cut after the redefinition, the sizing walk
+/// counts more `ATT` records than the first part's walk writes.
+fn untimed_then_timed(n: u64) -> Vec<u8> {
+    let mut w = DfWriter::new(Vec::new()).unwrap();
+    w.define(1, "ATT", "ff", "Roll,Pitch").unwrap();
+    w.define(2, "RATE", "Qfff", "TimeUS,R,P,ROut").unwrap();
+    for k in 0..n {
+        let t = Value::U(1_000_000 + 2500 * k);
+        if k == n / 2 {
+            w.define(1, "ATT", "Qff", "TimeUS,Roll,Pitch").unwrap();
+        }
+        let att = if k < n / 2 {
+            f(&[1.0, 2.0])
+        } else {
+            [vec![t.clone()], f(&[1.0, 2.0])].concat()
+        };
+        w.record(1, &att).unwrap();
+        w.record(2, &[vec![t], f(&[0.5; 3])].concat()).unwrap();
+    }
+    w.into_inner()
+}
+
+#[test]
+fn records_counted_but_not_kept_before_the_cut_read_the_same() {
+    let d = untimed_then_timed(20_000);
+    let log = read_bytes_split(&d, Path::new("u.bin"), None).unwrap().0;
+    let roll = log.raw.get(vrft::signals::Channel::Roll).unwrap();
+    assert_eq!(roll.len(), 10_000);
+    let split = same_at(&d, spread(&d, 31));
+    assert!(split >= 29, "only {split} of the reads were split");
+}
+
 /// Field values of one record.
 fn f(v: &[f64]) -> Vec<Value<'static>> {
     v.iter().map(|&x| Value::F(x)).collect()

@@ -231,6 +231,9 @@ pub struct ArdupilotMapper {
     armed: StateTrack,
     /// Airborne, from the `EV` landing events (on the ground at arming and disarming).
     airborne: StateTrack,
+    /// `SIDD` samples still expected ([`ArdupilotMapper::reserve`]): a run makes room for them
+    /// at its first sample, so that it grows once.
+    sidd_left: usize,
 }
 
 /// What the mapper found.
@@ -255,8 +258,9 @@ const DEG: f64 = std::f64::consts::PI / 180.0;
 /// The samples of one message with one time vector: `y[k]` holds field k of every record, NaN
 /// where the record gave none or a non-finite one (a finite value times a finite scale is never
 /// NaN), so a record costs one time and N values; [`Columns::into_series`] makes the series.
+/// The second field, where known, has bit k set when column k holds a NaN (None: look).
 #[derive(Debug, Default)]
-struct Columns<const N: usize>(Samples<N>);
+struct Columns<const N: usize>(Samples<N>, Option<u32>);
 
 impl<const N: usize> Columns<N> {
     fn reserve(&mut self, n: usize) {
@@ -275,14 +279,17 @@ impl<const N: usize> Columns<N> {
 
     /// One series per field, the records without a value left out.
     fn into_series(self) -> [Series; N] {
-        let Samples { t, y } = self.0;
+        let Columns(Samples { t, y }, known) = self;
         let t = Stamps::from(t);
         let mut out: [Series; N] = std::array::from_fn(|_| Series::default());
-        for (s, y) in out.iter_mut().zip(y) {
+        for (k, (s, y)) in out.iter_mut().zip(y).enumerate() {
             // one pass without an exit, which the compiler turns into vector instructions
-            let gaps = y
-                .chunks(1024)
-                .any(|c| c.iter().fold(false, |a, v| a | v.is_nan()));
+            let gaps = match known {
+                Some(mask) => (mask >> k) & 1 == 1,
+                None => y
+                    .chunks(1024)
+                    .any(|c| c.iter().fold(false, |a, v| a | v.is_nan())),
+            };
             *s = if gaps {
                 let (t, y): (Vec<f64>, _) = t.iter().zip(&y).filter(|(_, v)| !v.is_nan()).unzip();
                 Series { t: t.into(), y }
@@ -302,6 +309,15 @@ pub(crate) fn column_row<const N: usize>(
     msg: Message,
     f: impl Fn(usize) -> Option<f64>,
 ) -> [f64; N] {
+    column_row_gaps(msg, f).0
+}
+
+/// [`column_row`], with the mask of the fields that are NaN (bit k: field k).
+#[inline(always)]
+pub(crate) fn column_row_gaps<const N: usize>(
+    msg: Message,
+    f: impl Fn(usize) -> Option<f64>,
+) -> ([f64; N], u32) {
     let rate = msg == Message::Rate;
     // RATE's outputs (ROut, POut, YOut) are normalised; every other field is in degrees
     let scale = |k: usize| {
@@ -311,10 +327,15 @@ pub(crate) fn column_row<const N: usize>(
             DEG
         }
     };
-    std::array::from_fn(|k| match f(k) {
+    let mut gaps = 0u32;
+    let row = std::array::from_fn(|k| match f(k) {
         Some(v) if v.is_finite() => v * scale(k),
-        _ => f64::NAN,
-    })
+        _ => {
+            gaps |= 1 << k;
+            f64::NAN
+        }
+    });
+    (row, gaps)
 }
 
 /// The samples of the messages kept in columns (`ATT`, `ANG`, `RATE`), each row as
@@ -327,12 +348,17 @@ pub(crate) struct MessageColumns {
 }
 
 impl MessageColumns {
-    /// The columns of `ATT`, `ANG` and `RATE` samples made elsewhere (rows of [`column_row`]).
-    pub(crate) fn new(att: Samples<6>, ang: Samples<6>, rate: Samples<9>) -> MessageColumns {
+    /// The columns of `ATT`, `ANG` and `RATE` samples made elsewhere (rows of [`column_row`]),
+    /// each with the mask of its columns that hold a NaN (bit k: field k).
+    pub(crate) fn new(
+        (att, att_gaps): (Samples<6>, u32),
+        (ang, ang_gaps): (Samples<6>, u32),
+        (rate, rate_gaps): (Samples<9>, u32),
+    ) -> MessageColumns {
         MessageColumns {
-            att: Columns(att),
-            ang: Columns(ang),
-            rate: Columns(rate),
+            att: Columns(att, Some(att_gaps)),
+            ang: Columns(ang, Some(ang_gaps)),
+            rate: Columns(rate, Some(rate_gaps)),
         }
     }
 }
@@ -415,6 +441,10 @@ impl ArdupilotMapper {
             Message::PidRoll => &mut self.pid[0],
             Message::PidPitch => &mut self.pid[1],
             Message::PidYaw => &mut self.pid[2],
+            Message::Sidd => {
+                self.sidd_left = n;
+                return;
+            }
             _ => &mut [],
         };
         for s in series {
@@ -602,6 +632,14 @@ impl ArdupilotMapper {
             });
         }
         if let Some(run) = self.current.as_mut() {
+            if run.samples.is_empty() && self.sidd_left > 0 {
+                // room for the samples still expected, the zero after the run and the zero
+                // before the first (a refusal only means the run grows)
+                let n = self.sidd_left.saturating_add(2);
+                let Samples { t, y: [y] } = &mut run.samples;
+                let _ = t.try_reserve_exact(n).and_then(|()| y.try_reserve_exact(n));
+            }
+            self.sidd_left = self.sidd_left.saturating_sub(1);
             run.samples.push(t_s, [targ]);
             run.last_time = time;
         }
@@ -704,10 +742,16 @@ fn attitude(out: &mut Mapped, att: [Series; 6], ang: [Series; 6]) {
         Message::Att
     };
     let [roll, pitch, roll_sp, pitch_sp, mut yaw, mut yaw_sp] = att_src;
-    // ArduPilot logs headings in 0-360 degrees
-    for h in [&mut yaw, &mut yaw_sp] {
+    // ArduPilot logs headings in 0-360 degrees; the two headings side by side when long
+    let wrap = |h: &mut Series| {
         h.y.iter_mut()
             .for_each(|y| *y = crate::signals::wrap_pi(*y));
+    };
+    if yaw.len().min(yaw_sp.len()) >= 1 << 16 {
+        crate::parallel::join(|| wrap(&mut yaw), || wrap(&mut yaw_sp));
+    } else {
+        wrap(&mut yaw);
+        wrap(&mut yaw_sp);
     }
     // the fields in the order of `Message::fields`: the roll/pitch angles and targets, then
     // the heading and its target
@@ -900,18 +944,12 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
                 (Some(t0), None) => Some(t0),
                 _ => None,
             };
-            let series = match lead {
-                None => s,
-                Some(t0) => {
-                    let mut t = Vec::with_capacity(s.len() + 1);
-                    let mut y = Vec::with_capacity(s.len() + 1);
-                    t.push(t0);
-                    y.push(0.0);
-                    t.extend_from_slice(&s.t);
-                    y.extend_from_slice(&s.y);
-                    Series { t: t.into(), y }
-                }
-            };
+            let mut series = s;
+            if let Some(t0) = lead {
+                // in place: the run made room for it
+                series.t.make_mut().insert(0, t0);
+                series.y.insert(0, 0.0);
+            }
             if !series.is_empty() {
                 raw.series[c.index()] = Some(series);
             }

@@ -708,19 +708,34 @@ impl Walk {
 /// [`LogError::Corrupt`] when the bytes hold no DataFlash record at all (empty file, another
 /// format). A file that is cut or damaged part-way gives Ok with warnings.
 pub fn read_bytes(data: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
-    read_bytes_with(data, path, opts.progress.as_ref())
+    let watch = Watch {
+        progress: opts.progress.as_ref(),
+        map: None,
+    };
+    read_bytes_with(data, path, watch)
 }
 
+/// What a walk does besides reading: stores the byte it reached in `progress` every few
+/// thousand records, and hands the pages it has passed back to `map` (the file's memory map),
+/// so that they are let go on the reading threads as they go rather than all at the end.
+#[derive(Clone, Copy, Default)]
+struct Watch<'a> {
+    progress: Option<&'a super::progress::Progress>,
+    map: Option<&'a super::mapped::Mapped>,
+}
+
+/// Pages are handed back in steps of this many bytes, a step behind the walk.
+const RELEASE_STEP: usize = 4 << 20;
+
 /// [`read_bytes`], storing the byte offset in `progress` every few thousand records; a file of
-/// [`split::MIN_BYTES`] or more is read on two threads where the machine has them.
-fn read_bytes_with(
-    data: &[u8],
-    path: &Path,
-    progress: Option<&super::progress::Progress>,
-) -> Result<LogData, LogError> {
+/// [`split::MIN_BYTES`] or more is read on two threads where the machine has them, the second
+/// from two fifths of the file on: the first thread also walks its part's headers once before
+/// (the sizing walk), takes the records the second leaves it and allocates the columns, and at
+/// two fifths both walks end together (instructions per thread, 502,000-sample flight).
+fn read_bytes_with(data: &[u8], path: &Path, watch: Watch<'_>) -> Result<LogData, LogError> {
     let split_at = (crate::parallel::threads() > 1 && data.len() >= split::MIN_BYTES)
-        .then_some(data.len() / 2);
-    read_split(data, path, progress, split_at).map(|(log, _)| log)
+        .then_some(data.len() / 5 * 2);
+    read_split(data, path, watch, split_at).map(|(log, _)| log)
 }
 
 /// [`read_bytes`] on two threads, the second from the first record at or after byte `split_at`
@@ -736,13 +751,13 @@ pub fn read_bytes_split(
     path: &Path,
     split_at: Option<usize>,
 ) -> Result<(LogData, Option<usize>), LogError> {
-    read_split(data, path, None, split_at)
+    read_split(data, path, Watch::default(), split_at)
 }
 
 fn read_split(
     data: &[u8],
     path: &Path,
-    progress: Option<&super::progress::Progress>,
+    watch: Watch<'_>,
     split_at: Option<usize>,
 ) -> Result<(LogData, Option<usize>), LogError> {
     let corrupt = |offset: u64, message: String| LogError::Corrupt {
@@ -757,7 +772,7 @@ fn read_split(
             "the file is empty; download the log from the vehicle again".into(),
         ));
     }
-    let (w, cut, split) = split::read(data, progress, split_at);
+    let (w, cut, split) = split::read(data, watch, split_at);
     finish_read(data, path, w, cut).map(|log| (log, split))
 }
 
@@ -769,9 +784,9 @@ fn read_split(
 #[doc(hidden)]
 pub fn read_bytes_plain(data: &[u8], path: &Path) -> Result<LogData, LogError> {
     if data.is_empty() {
-        return read_split(data, path, None, None).map(|(log, _)| log);
+        return read_split(data, path, Watch::default(), None).map(|(log, _)| log);
     }
-    let (w, cut) = split::whole(data, None, &[], true);
+    let (w, cut) = split::whole(data, Watch::default(), &[], true);
     finish_read(data, path, w, cut)
 }
 
@@ -837,16 +852,23 @@ fn walk(
     sink: &mut Sink<'_>,
     data: &[u8],
     from: usize,
-    progress: Option<&super::progress::Progress>,
+    watch: Watch<'_>,
 ) -> Option<Cut> {
     let mut pos = from;
     let mut truncated: Option<Cut> = None;
     let mut seen = 0u32;
+    // the pages before this byte have been handed back (none before the walk's first)
+    let mut released = from.next_multiple_of(RELEASE_STEP);
     while pos < data.len() {
         seen = seen.wrapping_add(1);
         if seen.is_multiple_of(8192) {
-            if let Some(p) = progress {
+            if let Some(p) = watch.progress {
                 p.set(pos as u64);
+            }
+            if let Some(map) = watch.map.filter(|_| pos >= released + 2 * RELEASE_STEP) {
+                let upto = (pos - RELEASE_STEP) / RELEASE_STEP * RELEASE_STEP;
+                map.release(released, upto - released);
+                released = upto;
             }
         }
         let head = data.get(pos..pos + HEADER_LEN);
@@ -961,7 +983,11 @@ impl Walk {
 /// holds no DataFlash record.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
     let map = super::mapped::Mapped::open(path)?;
-    read_bytes(&map, path, opts)
+    let watch = Watch {
+        progress: opts.progress.as_ref(),
+        map: Some(&map),
+    };
+    read_bytes_with(&map, path, watch)
 }
 
 #[cfg(test)]

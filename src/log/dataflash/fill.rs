@@ -12,7 +12,7 @@
 
 use std::mem::MaybeUninit;
 
-use crate::log::ardupilot::{column_row, Message, MessageColumns};
+use crate::log::ardupilot::{column_row_gaps, Message, MessageColumns};
 use crate::signals::Samples;
 
 /// A cursor over one part of a message's room: the same number of free slots in each of its
@@ -26,6 +26,8 @@ pub(super) struct Fill<'a, const N: usize> {
     n: usize,
     /// The samples that found no slot, in order.
     more: Samples<N>,
+    /// Bit k set once a NaN went to column k (the mapper then leaves those samples out).
+    gaps: u32,
 }
 
 impl<const N: usize> Default for Fill<'_, N> {
@@ -37,6 +39,7 @@ impl<const N: usize> Default for Fill<'_, N> {
             len: 0,
             n: 0,
             more: Samples::default(),
+            gaps: 0,
         }
     }
 }
@@ -50,12 +53,14 @@ impl<'a, const N: usize> Fill<'a, N> {
             len,
             n: 0,
             more: Samples::default(),
+            gaps: 0,
         }
     }
 
     /// One sample: into the next slot of every column while there is one, else aside.
     #[inline(always)]
-    fn push(&mut self, t: f64, row: [f64; N]) {
+    fn push(&mut self, t: f64, (row, gaps): ([f64; N], u32)) {
+        self.gaps |= gaps;
         let n = self.n;
         if n >= self.len {
             self.more.push(t, row);
@@ -78,6 +83,7 @@ impl<'a, const N: usize> Fill<'a, N> {
         Done {
             n: self.n,
             more: self.more,
+            gaps: self.gaps,
         }
     }
 }
@@ -86,6 +92,7 @@ impl<'a, const N: usize> Fill<'a, N> {
 pub(super) struct Done<const N: usize> {
     n: usize,
     more: Samples<N>,
+    gaps: u32,
 }
 
 /// Where one walk puts its `ATT`, `ANG` and `RATE` samples.
@@ -119,9 +126,9 @@ impl Sink<'_> {
     #[inline(always)]
     pub(super) fn push(&mut self, msg: Message, t: f64, f: impl Fn(usize) -> Option<f64>) -> bool {
         match msg {
-            Message::Att => self.att.push(t, column_row(msg, f)),
-            Message::Ang => self.ang.push(t, column_row(msg, f)),
-            Message::Rate => self.rate.push(t, column_row(msg, f)),
+            Message::Att => self.att.push(t, column_row_gaps(msg, f)),
+            Message::Ang => self.ang.push(t, column_row_gaps(msg, f)),
+            Message::Rate => self.rate.push(t, column_row_gaps(msg, f)),
             _ => return false,
         }
         true
@@ -156,7 +163,10 @@ impl<const N: usize> Room<N> {
         if !ok {
             s = Samples::default();
         }
-        let free = s.y.iter().map(|c| c.capacity()).fold(s.t.capacity(), usize::min);
+        let free =
+            s.y.iter()
+                .map(|c| c.capacity())
+                .fold(s.t.capacity(), usize::min);
         Room {
             s,
             cap: free.min(n),
@@ -185,15 +195,23 @@ impl<const N: usize> Room<N> {
 
     /// The columns with the first part's samples and then the second's, in file order; None
     /// when what the parts say they wrote does not fit the room (it cannot).
-    fn join(self, first: Done<N>, second: Done<N>) -> Option<Samples<N>> {
+    fn join(self, first: Done<N>, second: Done<N>) -> Option<(Samples<N>, u32)> {
         let Room { mut s, at, .. } = self;
-        let (Done { n: hn, more: hm }, Done { n: tn, more: tm }) = (first, second);
+        let gaps = first.gaps | second.gaps;
+        let (
+            Done {
+                n: hn, more: hm, ..
+            },
+            Done {
+                n: tn, more: tm, ..
+            },
+        ) = (first, second);
         let Samples { t, y } = &mut s;
         let mut ok = join_column(t, at, (hn, &hm.t), (tn, &tm.t));
         for ((c, h), m) in y.iter_mut().zip(&hm.y).zip(&tm.y) {
             ok &= join_column(c, at, (hn, h), (tn, m));
         }
-        ok.then_some(s)
+        ok.then_some((s, gaps))
     }
 }
 
@@ -254,7 +272,11 @@ pub(super) struct Rooms {
 
 /// The count of `msg` in `tally` (0 where it is absent).
 fn count(tally: &[(Message, usize)], msg: Message) -> usize {
-    tally.iter().filter(|(m, _)| *m == msg).map(|(_, n)| n).sum()
+    tally
+        .iter()
+        .filter(|(m, _)| *m == msg)
+        .map(|(_, n)| n)
+        .sum()
 }
 
 impl Rooms {
@@ -294,5 +316,64 @@ impl Rooms {
             self.ang.join(first.ang, second.ang)?,
             self.rate.join(first.rate, second.rate)?,
         ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Room for `cap` samples cut at `at`, `h` samples pushed into the first part and `t` into
+    /// the second (sample k is (k, -k), NaN in field 1 at k = 5): the joined columns, which
+    /// must be the samples in order whatever the counts.
+    fn run(cap: usize, at: usize, h: usize, t: usize) {
+        let row = |k: usize| {
+            let v = k as f64;
+            let w = if k == 5 { f64::NAN } else { -v };
+            ([v, w], u32::from(k == 5) << 1)
+        };
+        let mut room = Room::<2>::new(cap);
+        let (mut first, mut second) = room.parts(at);
+        (0..h).for_each(|k| first.push(k as f64 * 0.5, row(k)));
+        (h..h + t).for_each(|k| second.push(k as f64 * 0.5, row(k)));
+        let (first, second) = (first.done(), second.done());
+        let (s, gaps) = room.join(first, second).unwrap();
+        let want: Vec<f64> = (0..h + t).map(|k| k as f64).collect();
+        assert_eq!(s.y[0], want, "cap {cap} at {at} h {h} t {t}");
+        let times: Vec<f64> = want.iter().map(|k| k * 0.5).collect();
+        assert_eq!(s.t, times);
+        let neg: Vec<bool> = (0..h + t)
+            .map(|k| k == 5 || s.y[1][k] == -(k as f64))
+            .collect();
+        assert!(neg.iter().all(|&b| b) && s.y[1].len() == h + t);
+        assert_eq!(gaps, if h + t > 5 { 2 } else { 0 });
+    }
+
+    #[test]
+    fn both_parts_in_their_room() {
+        run(100, 40, 40, 50);
+        run(100, 40, 40, 60);
+    }
+
+    #[test]
+    fn a_first_part_short_of_its_count_moves_the_second_down() {
+        run(100, 40, 33, 50);
+        run(100, 40, 0, 60);
+    }
+
+    #[test]
+    fn samples_past_either_part_are_kept_aside_in_order() {
+        // the first part over its count, the second over the estimate, both
+        run(100, 40, 47, 20);
+        run(100, 40, 40, 75);
+        run(100, 40, 52, 90);
+        run(10, 10, 12, 3);
+    }
+
+    #[test]
+    fn no_room_keeps_everything_aside() {
+        run(0, 0, 0, 0);
+        run(0, 0, 9, 4);
+        run(0, 30, 9, 4);
     }
 }

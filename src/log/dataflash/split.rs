@@ -17,9 +17,8 @@
 
 use super::fill::{Rooms, Sink};
 use super::format::{HEAD1, HEAD2, HEADER_LEN};
-use super::{followed, walk, Cut, Handler, Walk};
+use super::{followed, walk, Cut, Handler, Walk, Watch};
 use crate::log::ardupilot::Message;
-use crate::log::progress::Progress;
 
 /// Files shorter than this are read on one thread.
 pub(super) const MIN_BYTES: usize = 1 << 20;
@@ -244,7 +243,7 @@ fn reserve(w: &mut Walk, tally: &[(Message, usize)]) {
 /// short.
 pub(super) fn whole(
     data: &[u8],
-    progress: Option<&Progress>,
+    watch: Watch<'_>,
     tally: &[(Message, usize)],
     plain: bool,
 ) -> (Walk, Option<Cut>) {
@@ -254,12 +253,12 @@ pub(super) fn whole(
     let mut rooms = Rooms::new(tally);
     let (mut sink, rest) = rooms.parts(tally);
     let rest = rest.done();
-    let cut = walk(&mut w, &mut sink, data, 0, progress);
+    let cut = walk(&mut w, &mut sink, data, 0, watch);
     let written = sink.done();
     match rooms.join(written, rest) {
         Some(cols) => w.mapper.put_columns(cols),
         // the counts did not fit the room (they cannot): read again without one
-        None if !tally.is_empty() => return whole(data, progress, &[], plain),
+        None if !tally.is_empty() => return whole(data, watch, &[], plain),
         None => {}
     }
     (w, cut)
@@ -270,7 +269,7 @@ pub(super) fn whole(
 /// the byte the second thread started at (None: one thread).
 pub(super) fn read(
     data: &[u8],
-    progress: Option<&Progress>,
+    watch: Watch<'_>,
     split_at: Option<usize>,
 ) -> (Walk, Option<Cut>, Option<usize>) {
     let Plan {
@@ -283,7 +282,7 @@ pub(super) fn read(
         add(&mut all, Some(m), n);
     }
     let one = || {
-        let (w, cut) = whole(data, progress, &all, false);
+        let (w, cut) = whole(data, watch, &all, false);
         (w, cut, None)
     };
     let Some((split, mut later)) = split else {
@@ -297,13 +296,21 @@ pub(super) fn read(
     let mut rooms = Rooms::new(&all);
     let (mut sink, mut other_sink) = rooms.parts(&before);
     let head = data.get(..split).unwrap_or(data);
-    let head_progress = progress.map(|p| p.head(split as u64));
+    let head_progress = watch.progress.map(|p| p.head(split as u64));
+    let head_watch = Watch {
+        progress: head_progress.as_ref(),
+        map: watch.map,
+    };
+    let other_watch = Watch {
+        progress: None,
+        map: watch.map,
+    };
     let (cut, done) = std::thread::scope(|s| {
         let other = s.spawn(move || {
-            let cut = walk(&mut later, &mut other_sink, data, split, None);
+            let cut = walk(&mut later, &mut other_sink, data, split, other_watch);
             (later, other_sink.done(), cut)
         });
-        let cut = walk(&mut first, &mut sink, head, 0, head_progress.as_ref());
+        let cut = walk(&mut first, &mut sink, head, 0, head_watch);
         (cut, other.join())
     });
     let written = sink.done();
