@@ -327,14 +327,13 @@ pub(crate) fn column_row_gaps<const N: usize>(
             DEG
         }
     };
-    let mut gaps = 0u32;
-    let row = std::array::from_fn(|k| match f(k) {
-        Some(v) if v.is_finite() => v * scale(k),
-        _ => {
-            gaps |= 1 << k;
-            f64::NAN
+    let (mut row, mut gaps) = ([f64::NAN; N], 0u32);
+    for (k, r) in row.iter_mut().enumerate() {
+        match f(k) {
+            Some(v) if v.is_finite() => *r = v * scale(k),
+            _ => gaps |= 1 << k,
         }
-    });
+    }
     (row, gaps)
 }
 
@@ -615,9 +614,10 @@ impl ArdupilotMapper {
         self.in_systemid = sysid;
     }
 
-    /// A `SIDD` sample (`time` the chirp's own clock, `targ` its target): a clock that runs
-    /// back starts a new run.
-    fn sidd(&mut self, t_s: f64, time: f64, targ: f64) {
+    /// A `SIDD` sample at `t_s` (`time` the chirp's own clock, `targ` its target; a
+    /// non-finite one is left out): a clock that runs back starts a new run. The same as
+    /// [`ArdupilotMapper::push`] of a `SIDD` record with both fields.
+    pub(crate) fn sidd(&mut self, t_s: f64, time: f64, targ: f64) {
         if !(targ.is_finite() && time.is_finite()) {
             return;
         }

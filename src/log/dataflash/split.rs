@@ -365,9 +365,7 @@ fn replay(first: &mut Walk, sink: &mut Sink<'_>, data: &[u8], later: &Walk) {
             }
             Event::Steps(id) => first.ensure_steps(id),
             Event::RateSeen => first.mapper.saw_rate(),
-            Event::Sidd { t, time, targ } => {
-                (first.mapper).push(Message::Sidd, t, &[Some(time), Some(targ)]);
-            }
+            Event::Sidd { t, time, targ } => first.mapper.sidd(t, time, targ),
         }
     }
 }
