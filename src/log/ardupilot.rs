@@ -645,6 +645,19 @@ impl ArdupilotMapper {
         }
     }
 
+    /// `SIDD` samples at `t` with targets `targ`, each of which [`ArdupilotMapper::sidd`] would
+    /// add to the open run (finite, the chirp's clock not running back from the sample before,
+    /// the first right after that run's last sample), the last one's clock `last_time`.
+    pub(crate) fn more_sidd(&mut self, t: &[f64], targ: &[f64], last_time: f64) {
+        if let Some(run) = self.current.as_mut() {
+            let Samples { t: rt, y: [ry] } = &mut run.samples;
+            rt.extend_from_slice(t);
+            ry.extend_from_slice(targ);
+            run.last_time = last_time;
+            self.sidd_left = self.sidd_left.saturating_sub(t.len());
+        }
+    }
+
     fn event(&mut self, t_s: f64, id: Option<u8>) {
         // an event is a change: before the first one the state was the opposite (disarmed
         // before ARMED, on the ground before NOT_LANDED)

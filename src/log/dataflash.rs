@@ -144,7 +144,7 @@ struct Walk {
     bad_fmt: usize,
     /// On the walk over the later part of a split file: what it leaves for the first part's
     /// walk, in file order (None on every other walk).
-    defer: Option<Vec<split::Event>>,
+    defer: Option<split::Deferred>,
 }
 
 fn fmtu_applies(ids: &[u8], i: usize) -> Option<u8> {
@@ -487,7 +487,7 @@ impl Walk {
             // later part hands it over (split::later)
             if let Some(events) = self.defer.as_mut() {
                 let [time, targ, ..] = row;
-                events.push(split::Event::Sidd { t: ts, time, targ });
+                events.sidd(ts, time, targ);
                 return true;
             }
         }

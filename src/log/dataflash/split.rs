@@ -19,6 +19,7 @@ use super::fill::{Rooms, Sink};
 use super::format::{HEAD1, HEAD2, HEADER_LEN};
 use super::{followed, walk, Cut, Handler, Walk, Watch};
 use crate::log::ardupilot::Message;
+use crate::signals::Samples;
 
 /// Files shorter than this are read on one thread.
 pub(super) const MIN_BYTES: usize = 1 << 20;
@@ -32,9 +33,52 @@ pub(super) enum Event {
     Steps(usize),
     /// The second part's first `RATE` record.
     RateSeen,
-    /// A `SIDD` record's time (s) and its `Time` and `Targ` fields (NaN where absent, which the
-    /// mapper treats alike).
+    /// A `SIDD` record's time (s) and its `Time` and `Targ` fields (both finite: the mapper
+    /// leaves the others out), to be taken as the one-thread walk takes it.
     Sidd { t: f64, time: f64, targ: f64 },
+    /// The next `n` samples of [`Deferred`]'s `SIDD` columns, each a record right after the
+    /// one before (no event between) whose `Time` does not run back, so that each joins the
+    /// run the one before is in; `last` is the last one's `Time`.
+    More { n: usize, last: f64 },
+}
+
+/// What the second part's walk leaves for the first part's: the events in file order, and the
+/// `SIDD` samples (time, `Targ`) of their [`Event::More`] runs.
+#[derive(Default)]
+pub(super) struct Deferred {
+    events: Vec<Event>,
+    sidd: Samples<1>,
+}
+
+impl Deferred {
+    /// One more event.
+    pub(super) fn push(&mut self, event: Event) {
+        self.events.push(event);
+    }
+
+    /// A `SIDD` record at `t` (s) with fields `time` and `targ`: left out when either is not
+    /// finite (as the mapper leaves it out), added to the run of samples before it when it
+    /// comes right after them and its `Time` does not run back (the mapper would add it to
+    /// their run), else an event of its own.
+    pub(super) fn sidd(&mut self, t: f64, time: f64, targ: f64) {
+        if !(time.is_finite() && targ.is_finite()) {
+            return;
+        }
+        match self.events.last_mut() {
+            Some(Event::More { n, last }) if time + 1e-6 >= *last => {
+                *n += 1;
+                *last = time;
+            }
+            Some(Event::Sidd { time: before, .. }) if time + 1e-6 >= *before => {
+                self.events.push(Event::More { n: 1, last: time });
+            }
+            _ => {
+                self.events.push(Event::Sidd { t, time, targ });
+                return;
+            }
+        }
+        self.sidd.push(t, [targ]);
+    }
 }
 
 /// True for the records the second part's walk takes itself (`time` is the record's stamp).
@@ -61,7 +105,7 @@ pub(super) fn defines(handler: Handler) -> bool {
 /// resolved just now when `fresh`): records the events it gives; true when it is handed over
 /// whole (`SIDD`), false when the walk pushes it to its own mapper.
 pub(super) fn later(
-    events: &mut Vec<Event>,
+    events: &mut Deferred,
     mapper: &crate::log::ardupilot::ArdupilotMapper,
     id: usize,
     fresh: bool,
@@ -75,11 +119,7 @@ pub(super) fn later(
     let value = |i: usize| values.get(i).copied().flatten().unwrap_or(f64::NAN);
     match msg {
         Message::Sidd => {
-            events.push(Event::Sidd {
-                t,
-                time: value(0),
-                targ: value(1),
-            });
+            events.sidd(t, value(0), value(1));
             true
         }
         Message::Rate if !mapper.rate_seen() => {
@@ -220,7 +260,7 @@ fn fork(w: &Walk) -> Walk {
     for t in f.types.iter_mut().flatten() {
         t.steps = None;
     }
-    f.defer = Some(Vec::new());
+    f.defer = Some(Deferred::default());
     f
 }
 
@@ -231,9 +271,10 @@ fn reserve(w: &mut Walk, tally: &[(Message, usize)]) {
         if !matches!(m, Message::Att | Message::Ang | Message::Rate) {
             w.mapper.reserve(m, n);
         }
-        // one event per SIDD record, room made once (a refusal only means it grows)
-        if let (Message::Sidd, Some(events)) = (m, w.defer.as_mut()) {
-            let _ = events.try_reserve_exact(n.saturating_add(64));
+        // room for the SIDD samples made once (a refusal only means they grow)
+        if let (Message::Sidd, Some(d)) = (m, w.defer.as_mut()) {
+            let Samples { t, y: [y] } = &mut d.sidd;
+            let _ = t.try_reserve_exact(n).and_then(|()| y.try_reserve_exact(n));
         }
     }
 }
@@ -355,7 +396,12 @@ fn take(first: &mut Walk, data: &[u8], later: Walk) -> bool {
 
 /// The events of `later` taken by `first`, in order.
 fn replay(first: &mut Walk, sink: &mut Sink<'_>, data: &[u8], later: &Walk) {
-    for event in later.defer.iter().flatten() {
+    let Some(deferred) = &later.defer else {
+        return;
+    };
+    let Samples { t: sidd_t, y: [sidd_y] } = &deferred.sidd;
+    let mut taken = 0usize;
+    for event in &deferred.events {
         match *event {
             Event::Record { pos, len } => {
                 let id = data.get(pos + 2).copied();
@@ -366,6 +412,13 @@ fn replay(first: &mut Walk, sink: &mut Sink<'_>, data: &[u8], later: &Walk) {
             Event::Steps(id) => first.ensure_steps(id),
             Event::RateSeen => first.mapper.saw_rate(),
             Event::Sidd { t, time, targ } => first.mapper.sidd(t, time, targ),
+            Event::More { n, last } => {
+                let to = taken.saturating_add(n);
+                if let (Some(t), Some(y)) = (sidd_t.get(taken..to), sidd_y.get(taken..to)) {
+                    first.mapper.more_sidd(t, y, last);
+                }
+                taken = to;
+            }
         }
     }
 }
