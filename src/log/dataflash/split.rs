@@ -48,11 +48,19 @@ pub(super) enum Event {
 pub(super) struct Deferred {
     events: Vec<Event>,
     sidd: Samples<1>,
+    /// True while the last event is a `SIDD` sample or run, so that the next one may join it.
+    open: bool,
+    /// The `Time` of the last `SIDD` sample taken.
+    last: f64,
+    /// Samples of the open run not yet in an [`Event::More`].
+    pending: usize,
 }
 
 impl Deferred {
     /// One more event.
     pub(super) fn push(&mut self, event: Event) {
+        self.flush();
+        self.open = false;
         self.events.push(event);
     }
 
@@ -60,24 +68,31 @@ impl Deferred {
     /// finite (as the mapper leaves it out), added to the run of samples before it when it
     /// comes right after them and its `Time` does not run back (the mapper would add it to
     /// their run), else an event of its own.
+    #[inline]
     pub(super) fn sidd(&mut self, t: f64, time: f64, targ: f64) {
         if !(time.is_finite() && targ.is_finite()) {
             return;
         }
-        match self.events.last_mut() {
-            Some(Event::More { n, last }) if time + 1e-6 >= *last => {
-                *n += 1;
-                *last = time;
-            }
-            Some(Event::Sidd { time: before, .. }) if time + 1e-6 >= *before => {
-                self.events.push(Event::More { n: 1, last: time });
-            }
-            _ => {
-                self.events.push(Event::Sidd { t, time, targ });
-                return;
-            }
+        if self.open && time + 1e-6 >= self.last {
+            self.pending += 1;
+            self.sidd.push(t, [targ]);
+        } else {
+            self.flush();
+            self.events.push(Event::Sidd { t, time, targ });
+            self.open = true;
         }
-        self.sidd.push(t, [targ]);
+        self.last = time;
+    }
+
+    /// Ends the open run's [`Event::More`] (the walk calls it when it ends, too).
+    pub(super) fn flush(&mut self) {
+        if self.pending > 0 {
+            self.events.push(Event::More {
+                n: self.pending,
+                last: self.last,
+            });
+            self.pending = 0;
+        }
     }
 }
 
@@ -370,7 +385,10 @@ pub(super) fn read(
 /// Takes the second part's walk `later` into `first`, which has walked the records before it:
 /// the events in order, then the counts and skipped bytes. False when a record the events
 /// hand back gave a column sample (none does: those go to the second part's own columns).
-fn take(first: &mut Walk, data: &[u8], later: Walk) -> bool {
+fn take(first: &mut Walk, data: &[u8], mut later: Walk) -> bool {
+    if let Some(d) = later.defer.as_mut() {
+        d.flush();
+    }
     let mut scratch = Sink::default();
     replay(first, &mut scratch, data, &later);
     if !scratch.done().is_empty() {
