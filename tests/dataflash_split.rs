@@ -157,11 +157,8 @@ fn denser_later(n: u64) -> Vec<u8> {
         let x = (k as f64 * 0.01).sin();
         let t = Value::U(1_000_000 + 2500 * k);
         if k >= n / 2 || k % 8 == 0 {
-            w.record(
-                1,
-                &[vec![t.clone()], f(&[x, x, -x, -x, 10.0, 12.0])].concat(),
-            )
-            .unwrap();
+            w.record(1, &[vec![t], f(&[x, x, -x, -x, 10.0, 12.0])].concat())
+                .unwrap();
         }
         w.record(2, &[vec![t], f(&[x; 9])].concat()).unwrap();
     }
@@ -193,7 +190,7 @@ fn untimed_then_timed(n: u64) -> Vec<u8> {
         let att = if k < n / 2 {
             f(&[1.0, 2.0])
         } else {
-            [vec![t.clone()], f(&[1.0, 2.0])].concat()
+            [vec![t], f(&[1.0, 2.0])].concat()
         };
         w.record(1, &att).unwrap();
         w.record(2, &[vec![t], f(&[0.5; 3])].concat()).unwrap();

@@ -417,7 +417,10 @@ fn replay(first: &mut Walk, sink: &mut Sink<'_>, data: &[u8], later: &Walk) {
     let Some(deferred) = &later.defer else {
         return;
     };
-    let Samples { t: sidd_t, y: [sidd_y] } = &deferred.sidd;
+    let Samples {
+        t: sidd_t,
+        y: [sidd_y],
+    } = &deferred.sidd;
     let mut taken = 0usize;
     for event in &deferred.events {
         match *event {
