@@ -61,16 +61,21 @@ fn spread(d: &[u8], n: usize) -> Vec<usize> {
     p
 }
 
+/// The bytes of a 10 s `vrft sim --experiment prbs` DataFlash log (`name` its scratch folder).
+fn sim_log(name: &str) -> Vec<u8> {
+    let dir = common::tmpdir("dfsplit", name);
+    let path = dir.join("sim.bin");
+    common::sim_prbs(&path, &[]);
+    std::fs::read(&path).unwrap()
+}
+
 #[test]
 fn a_sim_log_reads_the_same_split_anywhere() {
-    let dir = common::tmpdir("dfsplit", "sim");
-    let path = dir.join("sim.bin");
     // two SystemID runs (roll, then pitch): many of the splits fall inside one
-    common::sim_prbs(&path, &[]);
-    let d = std::fs::read(&path).unwrap();
+    let d = sim_log("sim");
     let splits = same_at(&d, spread(&d, 37));
     assert!(splits >= 35, "only {splits} of the reads were split");
-    let (log, _) = read_bytes_split(&d, &path, Some(d.len() / 2)).unwrap();
+    let (log, _) = read_bytes_split(&d, Path::new("sim.bin"), Some(d.len() / 2)).unwrap();
     assert_eq!(log.markers.len(), 2);
 }
 
@@ -89,10 +94,7 @@ fn boundary(d: &[u8], at: usize) -> (usize, usize) {
 
 #[test]
 fn a_sim_log_edited_at_the_cut_reads_the_same() {
-    let dir = common::tmpdir("dfsplit", "edit");
-    let path = dir.join("sim.bin");
-    common::sim_prbs(&path, &[]);
-    let d = std::fs::read(&path).unwrap();
+    let d = sim_log("edit");
     // the cut the reader makes (two fifths of the file) and the record there
     let (s, next) = boundary(&d, d.len() / 5 * 2);
     let rec = d[s..next].to_vec();
@@ -135,9 +137,8 @@ fn a_sim_log_edited_at_the_cut_reads_the_same() {
     }
 }
 
-/// A log whose `ATT` records are eight times denser after `n / 2` than before: the estimate of
-/// the records after a cut in the first half falls short.
-fn denser_later(n: u64) -> Vec<u8> {
+/// A writer with ArduPilot's `ATT` (type 1) and `RATE` (type 2) defined.
+fn att_and_rate() -> DfWriter<Vec<u8>> {
     let mut w = DfWriter::new(Vec::new()).unwrap();
     w.define(
         1,
@@ -153,6 +154,13 @@ fn denser_later(n: u64) -> Vec<u8> {
         "TimeUS,RDes,R,ROut,PDes,P,POut,YDes,Y,YOut",
     )
     .unwrap();
+    w
+}
+
+/// A log whose `ATT` records are eight times denser after `n / 2` than before: the estimate of
+/// the records after a cut in the first half falls short.
+fn denser_later(n: u64) -> Vec<u8> {
+    let mut w = att_and_rate();
     for k in 0..n {
         let x = (k as f64 * 0.01).sin();
         let t = Value::U(1_000_000 + 2500 * k);
@@ -165,14 +173,19 @@ fn denser_later(n: u64) -> Vec<u8> {
     w.into_inner()
 }
 
+/// `d` holds `rolls` roll samples and reads the same split at 31 points (29 or more on two
+/// threads).
+fn same_with_rolls(d: &[u8], rolls: usize) {
+    let log = read_bytes_split(d, Path::new("d.bin"), None).unwrap().0;
+    let roll = log.raw.get(vrft::signals::Channel::Roll).unwrap();
+    assert_eq!(roll.len(), rolls);
+    let split = same_at(d, spread(d, 31));
+    assert!(split >= 29, "only {split} of the reads were split");
+}
+
 #[test]
 fn a_short_estimate_after_the_cut_reads_the_same() {
-    let d = denser_later(40_000);
-    let log = read_bytes_split(&d, Path::new("d.bin"), None).unwrap().0;
-    let roll = log.raw.get(vrft::signals::Channel::Roll).unwrap();
-    assert_eq!(roll.len(), 20_000 + 2_500);
-    let split = same_at(&d, spread(&d, 31));
-    assert!(split >= 29, "only {split} of the reads were split");
+    same_with_rolls(&denser_later(40_000), 20_000 + 2_500);
 }
 
 /// A log whose type 1 is an `ATT` without time (counted, never a sample) up to `n / 2`, then
@@ -200,12 +213,7 @@ fn untimed_then_timed(n: u64) -> Vec<u8> {
 
 #[test]
 fn records_counted_but_not_kept_before_the_cut_read_the_same() {
-    let d = untimed_then_timed(20_000);
-    let log = read_bytes_split(&d, Path::new("u.bin"), None).unwrap().0;
-    let roll = log.raw.get(vrft::signals::Channel::Roll).unwrap();
-    assert_eq!(roll.len(), 10_000);
-    let split = same_at(&d, spread(&d, 31));
-    assert!(split >= 29, "only {split} of the reads were split");
+    same_with_rolls(&untimed_then_timed(20_000), 10_000);
 }
 
 /// Field values of one record.
@@ -218,21 +226,7 @@ fn f(v: &[f64]) -> Vec<Value<'static>> {
 /// a FMTU that changes the unit of ATT.Roll part-way, a type defined late, a late PIDR (dropped,
 /// RATE is there), a mapped type without time, and garbage.
 fn hand_log(n: u64) -> Vec<u8> {
-    let mut w = DfWriter::new(Vec::new()).unwrap();
-    w.define(
-        1,
-        "ATT",
-        "Qffffff",
-        "TimeUS,DesRoll,Roll,DesPitch,Pitch,DesYaw,Yaw",
-    )
-    .unwrap();
-    w.define(
-        2,
-        "RATE",
-        "Qfffffffff",
-        "TimeUS,RDes,R,ROut,PDes,P,POut,YDes,Y,YOut",
-    )
-    .unwrap();
+    let mut w = att_and_rate();
     w.define(3, "PARM", "QNf", "TimeUS,Name,Value").unwrap();
     w.define(4, "MSG", "QZ", "TimeUS,Message").unwrap();
     w.define(5, "EV", "QB", "TimeUS,Id").unwrap();

@@ -318,23 +318,25 @@ pub(crate) fn column_row_gaps<const N: usize>(
     msg: Message,
     f: impl Fn(usize) -> Option<f64>,
 ) -> ([f64; N], u32) {
-    let rate = msg == Message::Rate;
-    // RATE's outputs (ROut, POut, YOut) are normalised; every other field is in degrees
-    let scale = |k: usize| {
-        if rate && !(k < 4 || k == 6 || k == 7) {
-            1.0
-        } else {
-            DEG
-        }
-    };
     let (mut row, mut gaps) = ([f64::NAN; N], 0u32);
     for (k, r) in row.iter_mut().enumerate() {
         match f(k) {
-            Some(v) if v.is_finite() => *r = v * scale(k),
+            Some(v) if v.is_finite() => *r = v * column_scale(msg, k),
             _ => gaps |= 1 << k,
         }
     }
     (row, gaps)
+}
+
+/// The factor field k of an `ATT`/`ANG`/`RATE` record takes in [`column_row`]: degrees to
+/// radians, except `RATE`'s outputs (`ROut`, `POut`, `YOut`), which are normalised.
+#[inline(always)]
+pub(crate) fn column_scale(msg: Message, k: usize) -> f64 {
+    if msg == Message::Rate && !(k < 4 || k == 6 || k == 7) {
+        1.0
+    } else {
+        DEG
+    }
 }
 
 /// The samples of the messages kept in columns (`ATT`, `ANG`, `RATE`), each row as

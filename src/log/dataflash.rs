@@ -481,6 +481,11 @@ impl Walk {
         }
         s.last_s = Some(ts);
         self.records += 1;
+        if let Some((offsets, scales)) = &k.f32s {
+            if sink.push_f32s(k.msg, ts, rec, (offsets, scales)) {
+                return true;
+            }
+        }
         let row = k.row(rec);
         if k.msg == Message::Sidd {
             // the SystemID run a sample belongs to depends on what came before: a walk over the

@@ -12,7 +12,7 @@
 
 use std::mem::MaybeUninit;
 
-use crate::log::ardupilot::{column_row_gaps, Message, MessageColumns};
+use crate::log::ardupilot::{column_row_gaps, column_scale, Message, MessageColumns};
 use crate::signals::Samples;
 
 /// A cursor over one part of a message's room: the same number of free slots in each of its
@@ -134,6 +134,26 @@ impl Sink<'_> {
         true
     }
 
+    /// [`Sink::push`] of a record `rec` of `msg` whose fields are f32s: field k at byte
+    /// `offsets[k]` (absent where it does not fit) times `scales[k]`, decoded straight into
+    /// the row (the same values as `push` of those fields).
+    #[inline(always)]
+    pub(super) fn push_f32s(
+        &mut self,
+        msg: Message,
+        t: f64,
+        rec: &[u8],
+        (offsets, scales): (&[usize; 9], &[f64; 9]),
+    ) -> bool {
+        match msg {
+            Message::Att => self.att.push(t, f32_row(msg, rec, offsets, scales)),
+            Message::Ang => self.ang.push(t, f32_row(msg, rec, offsets, scales)),
+            Message::Rate => self.rate.push(t, f32_row(msg, rec, offsets, scales)),
+            _ => return false,
+        }
+        true
+    }
+
     /// What the walk wrote, which ends the sink's hold on the room.
     pub(super) fn done(self) -> Written {
         Written {
@@ -142,6 +162,28 @@ impl Sink<'_> {
             rate: self.rate.done(),
         }
     }
+}
+
+/// The row [`column_row_gaps`] makes of the f32 fields of `rec` at `offsets` times `scales`
+/// (NaN and a gap where a field does not fit the record or is not finite).
+#[inline(always)]
+fn f32_row<const N: usize>(
+    msg: Message,
+    rec: &[u8],
+    offsets: &[usize; 9],
+    scales: &[f64; 9],
+) -> ([f64; N], u32) {
+    let (mut row, mut gaps) = ([f64::NAN; N], 0u32);
+    for (k, ((r, &at), &scale)) in row.iter_mut().zip(offsets).zip(scales).enumerate() {
+        let bytes = rec
+            .get(at..at.wrapping_add(4))
+            .and_then(|b| b.try_into().ok());
+        match bytes.map(|b| f64::from(f32::from_le_bytes(b)) * scale) {
+            Some(v) if v.is_finite() => *r = v * column_scale(msg, k),
+            _ => gaps |= 1 << k,
+        }
+    }
+    (row, gaps)
 }
 
 /// The final columns of one message, with room for `cap` samples in each.
@@ -350,30 +392,27 @@ mod tests {
     }
 
     #[test]
-    fn both_parts_in_their_room() {
-        run(100, 40, 40, 50);
-        run(100, 40, 40, 60);
-    }
-
-    #[test]
-    fn a_first_part_short_of_its_count_moves_the_second_down() {
-        run(100, 40, 33, 50);
-        run(100, 40, 0, 60);
-    }
-
-    #[test]
-    fn samples_past_either_part_are_kept_aside_in_order() {
-        // the first part over its count, the second over the estimate, both
-        run(100, 40, 47, 20);
-        run(100, 40, 40, 75);
-        run(100, 40, 52, 90);
-        run(10, 10, 12, 3);
-    }
-
-    #[test]
-    fn no_room_keeps_everything_aside() {
-        run(0, 0, 0, 0);
-        run(0, 0, 9, 4);
-        run(0, 30, 9, 4);
+    fn every_join_path_gives_the_samples_in_order() {
+        // (room, cut, samples of the first part, of the second)
+        let cases = [
+            // both parts in their room, the second's full or not
+            (100, 40, 40, 50),
+            (100, 40, 40, 60),
+            // the first part short of its count: the second's samples move down
+            (100, 40, 33, 50),
+            (100, 40, 0, 60),
+            // past the first part's count, past the estimate, both
+            (100, 40, 47, 20),
+            (100, 40, 40, 75),
+            (100, 40, 52, 90),
+            (10, 10, 12, 3),
+            // no room: everything kept aside
+            (0, 0, 0, 0),
+            (0, 0, 9, 4),
+            (0, 30, 9, 4),
+        ];
+        for (cap, at, h, t) in cases {
+            run(cap, at, h, t);
+        }
     }
 }
