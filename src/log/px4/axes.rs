@@ -1,16 +1,134 @@
 //! A PX4 topic's (roll, pitch) pair and its yaw component: kept on one time vector while every
 //! message gives all three (the usual case), and as two series, each with its own instants,
-//! from the first message that gives only some of them.
+//! from the first message that gives only some of them. A split read may have a topic's joint
+//! samples written in place into windows of its final columns ([`Lent`], see [`super::lent`]).
 
+use super::lent::{self, Window};
 use crate::signals::{Samples, Series};
 
 /// The pair and the yaw of one topic (or `vehicle_attitude`'s older body rates).
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub(super) enum Axes {
     /// Every message so far gave the pair and a finite yaw: roll, pitch, yaw on one time vector.
     Joint(Samples<3>),
     /// The pair and the yaw apart.
     Apart(Samples<2>, Samples<1>),
+    /// Joint samples written into windows lent from the final columns, then what did not go
+    /// there.
+    Lent(Box<Lent>),
+}
+
+/// A part of a topic's columns (time, roll, pitch, yaw) lent to one thread of a split read,
+/// and what that thread's messages gave beyond it: from the first message that does not fit
+/// (the window full, or not all three values given) every message goes to `rest`, so the
+/// samples stay in order.
+#[derive(Debug)]
+pub(crate) struct Lent {
+    cols: [Window; 4],
+    rest: Axes,
+    spilled: bool,
+}
+
+/// The head's and the tail's parts of a topic's columns of `head + tail` samples; None when
+/// the memory cannot be had.
+pub(crate) fn lend(head: usize, tail: usize) -> Option<(Box<Lent>, Box<Lent>)> {
+    let [(h0, t0), (h1, t1), (h2, t2), (h3, t3)] = [
+        lent::split(head, tail)?,
+        lent::split(head, tail)?,
+        lent::split(head, tail)?,
+        lent::split(head, tail)?,
+    ];
+    let part = |cols| {
+        Box::new(Lent {
+            cols,
+            rest: Axes::default(),
+            spilled: false,
+        })
+    };
+    Some((part([h0, h1, h2, h3]), part([t0, t1, t2, t3])))
+}
+
+impl Lent {
+    /// Samples written into the windows (all four hold as many).
+    fn len(&self) -> usize {
+        let [t, ..] = &self.cols;
+        t.len()
+    }
+
+    /// True when the windows are full.
+    #[inline(always)]
+    fn full(&self) -> bool {
+        let [t, ..] = &self.cols;
+        t.is_full()
+    }
+
+    /// [`Axes::push`] into the window while it takes the message, else into `rest`.
+    #[inline(always)]
+    fn push(&mut self, t: f64, pair: Option<[f64; 2]>, yaw: Option<f64>) {
+        if !self.spilled {
+            match (pair, yaw) {
+                (Some([a, b]), Some(y)) if !self.full() => {
+                    let [c0, c1, c2, c3] = &mut self.cols;
+                    // the four windows have one size and one fill: each takes the value
+                    let _ = c0.put(t) & c1.put(a) & c2.put(b) & c3.put(y);
+                    return;
+                }
+                (None, None) => return,
+                _ => self.spilled = true,
+            }
+        }
+        self.rest.push(t, pair, yaw);
+    }
+
+    /// The samples written, as owned vectors, followed by `rest`.
+    fn owned(self) -> Option<Axes> {
+        let [t, a, b, c] = self.cols.each_ref().map(|w| w.written().to_vec());
+        let s = Samples { t, y: [a, b, c] };
+        Axes::joined(Axes::Joint(s), self.rest)
+    }
+
+    /// The head's and the tail's part of one topic's columns joined in place (see
+    /// [`lent::rejoin`]), followed by the tail's rest; None when they are not the two parts of
+    /// the same columns or the head has a rest (the caller then copies).
+    fn rejoined(head: Box<Lent>, tail: Box<Lent>) -> Result<Option<Axes>, (Box<Lent>, Box<Lent>)> {
+        let fits = head.rest.is_empty()
+            && head
+                .cols
+                .iter()
+                .zip(&tail.cols)
+                .all(|(h, t)| lent::fits(h, t));
+        if !fits {
+            return Err((head, tail));
+        }
+        let (Lent { cols: h, .. }, Lent { cols: t, rest, .. }) = (*head, *tail);
+        let [c0, c1, c2, c3] = h;
+        let [d0, d1, d2, d3] = t;
+        let joint = (|| {
+            let t = lent::rejoin(c0, d0).ok()??;
+            let y = [
+                lent::rejoin(c1, d1).ok()??,
+                lent::rejoin(c2, d2).ok()??,
+                lent::rejoin(c3, d3).ok()??,
+            ];
+            Some(Samples { t, y })
+        })();
+        Ok(joint.and_then(|s| Axes::joined(Axes::Joint(s), rest)))
+    }
+}
+
+impl Clone for Axes {
+    /// A lent part is cloned as the owned samples it holds.
+    fn clone(&self) -> Self {
+        match self {
+            Axes::Joint(s) => Axes::Joint(s.clone()),
+            Axes::Apart(p, w) => Axes::Apart(p.clone(), w.clone()),
+            Axes::Lent(l) => {
+                let [t, a, b, c] = l.cols.each_ref().map(|w| w.written().to_vec());
+                let s = Axes::Joint(Samples { t, y: [a, b, c] });
+                Axes::joined(s, l.rest.clone()).unwrap_or_default()
+            }
+        }
+    }
 }
 
 impl Default for Axes {
@@ -23,6 +141,9 @@ impl Axes {
     /// Takes one message's pair (when it gave both) and yaw (when it gave a finite one).
     #[inline(always)]
     pub(super) fn push(&mut self, t: f64, pair: Option<[f64; 2]>, yaw: Option<f64>) {
+        if let Axes::Lent(l) = self {
+            return l.push(t, pair, yaw);
+        }
         if let Axes::Joint(s) = self {
             match (pair, yaw) {
                 (Some([a, b]), Some(y)) => return s.push(t, [a, b, y]),
@@ -38,6 +159,21 @@ impl Axes {
                 w.push(t, [v]);
             }
         }
+    }
+
+    /// Takes a part of the topic's final columns when nothing was collected yet (else leaves
+    /// the part, whose columns are then copied at the join); false when it was left.
+    pub(super) fn take(&mut self, part: Box<Lent>) -> bool {
+        if !matches!(self, Axes::Joint(s) if s.is_empty()) {
+            return false;
+        }
+        *self = Axes::Lent(part);
+        true
+    }
+
+    /// True when no message gave anything.
+    pub(super) fn is_empty(&self) -> bool {
+        self.pair_is_empty() && self.yaw_is_empty()
     }
 
     /// Turns a joint record into the pair and the yaw apart (the same samples).
@@ -60,6 +196,7 @@ impl Axes {
                 )
             }
             Axes::Apart(p, w) => (p, w),
+            Axes::Lent(l) => l.owned().unwrap_or_default().into_apart(),
         }
     }
 
@@ -68,6 +205,7 @@ impl Axes {
         match self {
             Axes::Joint(s) => s.is_empty(),
             Axes::Apart(p, _) => p.is_empty(),
+            Axes::Lent(l) => l.len() == 0 && l.rest.pair_is_empty(),
         }
     }
 
@@ -76,6 +214,7 @@ impl Axes {
         match self {
             Axes::Joint(s) => s.is_empty(),
             Axes::Apart(_, w) => w.is_empty(),
+            Axes::Lent(l) => l.len() == 0 && l.rest.yaw_is_empty(),
         }
     }
 
@@ -87,6 +226,7 @@ impl Axes {
                 p.reserve(n);
                 w.reserve(n);
             }
+            Axes::Lent(_) => {}
         }
     }
 
@@ -101,12 +241,22 @@ impl Axes {
                 let [y] = w.into_series();
                 (p.into_series(), y)
             }
+            Axes::Lent(l) => l.owned().unwrap_or_default().into_series(),
         }
     }
 
     /// `head`'s messages followed by `tail`'s, as one pass over both would have kept them; None
     /// when the memory for both cannot be had.
     pub(super) fn joined(head: Axes, tail: Axes) -> Option<Axes> {
+        let (head, tail) = match (head, tail) {
+            (Axes::Lent(h), Axes::Lent(t)) => match Lent::rejoined(h, t) {
+                Ok(j) => return j,
+                Err((h, t)) => (h.owned()?, t.owned()?),
+            },
+            (Axes::Lent(h), t) => (h.owned()?, t),
+            (h, Axes::Lent(t)) => (h, t.owned()?),
+            pair => pair,
+        };
         match (head, tail) {
             (Axes::Joint(h), Axes::Joint(t)) => Some(Axes::Joint(joined(h, t)?)),
             (h, t) => {
@@ -177,12 +327,20 @@ mod tests {
         (p.into_series(), y)
     }
 
-    fn pushed(m: &[Message]) -> Axes {
+    /// `m` pushed, into a lent part when one is given.
+    fn pushed_to(part: Option<Box<Lent>>, m: &[Message]) -> Axes {
         let mut a = Axes::default();
+        if let Some(p) = part {
+            assert!(a.take(p));
+        }
         for &(t, pair, yaw) in m {
             a.push(t, pair, yaw);
         }
         a
+    }
+
+    fn pushed(m: &[Message]) -> Axes {
+        pushed_to(None, m)
     }
 
     #[test]
@@ -198,6 +356,49 @@ mod tests {
                 let j = Axes::joined(pushed(&m[..k]), pushed(&m[k..n])).expect("memory");
                 assert_eq!(j.into_series(), apart(&m[..n]), "split {k} of {n}");
             }
+        }
+    }
+
+    /// Messages pushed into a lent part.
+    fn pushed_into(part: Box<Lent>, m: &[Message]) -> Axes {
+        pushed_to(Some(part), m)
+    }
+
+    #[test]
+    fn lent_parts_join_as_one_pass_whatever_their_room() {
+        let m = messages();
+        for n in 0..=m.len() {
+            for k in 0..=n {
+                // room as counted, one short and one over on either side
+                for (dh, dt) in [(0, 0), (1, 0), (0, 1), (-1, 0), (0, -1), (-1, -1)] {
+                    let room = |c: usize, d: isize| c.saturating_add_signed(d);
+                    let (h, t) = lend(room(k, dh), room(n - k, dt)).expect("memory");
+                    let (h, t) = (pushed_into(h, &m[..k]), pushed_into(t, &m[k..n]));
+                    assert_eq!(h.pair_is_empty(), apart(&m[..k]).0[0].is_empty());
+                    let j = Axes::joined(h, t).expect("memory");
+                    assert!(!matches!(j, Axes::Lent(_)));
+                    assert_eq!(j.into_series(), apart(&m[..n]), "{k} of {n}, {dh} {dt}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn lent_parts_filled_as_counted_join_in_their_block() {
+        let m = &messages()[..6];
+        for k in 0..=6 {
+            let (h, t) = lend(k, 6 - k).expect("memory");
+            let (h, t) = (pushed_into(h, &m[..k]), pushed_into(t, &m[k..]));
+            let Axes::Lent(l) = &h else {
+                panic!("a part taken")
+            };
+            let block = l.cols.each_ref().map(|w| w.written().as_ptr());
+            let Some(Axes::Joint(s)) = Axes::joined(h, t) else {
+                panic!("joint messages stay joint")
+            };
+            let cols = [&s.t, &s.y[0], &s.y[1], &s.y[2]].map(|c| c.as_ptr());
+            assert!(k == 0 || cols == block, "split {k}: the columns were moved");
+            assert_eq!(Axes::Joint(s).into_series(), apart(m));
         }
     }
 

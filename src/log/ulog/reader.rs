@@ -16,7 +16,7 @@ use std::rc::Rc;
 use super::format::{self, Format, Layout};
 use crate::log::mapped::Mapped;
 use crate::log::number::Number;
-use crate::log::px4::{Fields, Px4InstanceMapper, Px4Mapper, Px4Topic};
+use crate::log::px4::{self, Fields, LentPart, Px4InstanceMapper, Px4Mapper, Px4Topic};
 use crate::log::{Autopilot, LogData, LogError, ReadOptions, StreamInfo};
 use crate::signals::{Channel, RawSignals};
 use crate::warning::{details, Warning};
@@ -364,6 +364,30 @@ struct State<'p> {
     /// Where a tail pass began to map the series topics (the first message boundary at or
     /// after its split target).
     split_at: Option<u64>,
+    /// A tail pass of a split read: where it takes, at the split, its parts of the series'
+    /// columns from the head's pass ([`Handoff`]).
+    handoff: Option<std::sync::mpsc::Receiver<Handoff>>,
+    /// A head pass: the parts of the series' columns it writes, by instance and topic, taken
+    /// when the topic's first subscription is met.
+    parts: Vec<(u8, Px4Topic, LentPart)>,
+}
+
+/// What the head pass of a split read hands the tail's: where the head ends (the first
+/// message boundary at or after the target), and the tail's parts of each series topic's
+/// final columns, sized for the messages after it (the head writes the front of each).
+struct Handoff {
+    at: u64,
+    parts: Vec<(u8, Px4Topic, LentPart)>,
+}
+
+/// How a pass of a split read is tied to the other one.
+enum Link {
+    /// Not split, or no parts to write.
+    None,
+    /// A tail pass: takes its parts from the head at the split.
+    Tail(std::sync::mpsc::Receiver<Handoff>),
+    /// A head pass: the parts it writes.
+    Head(Vec<(u8, Px4Topic, LentPart)>),
 }
 
 /// Which messages one pass maps. A read split over two threads at a message boundary runs a
@@ -473,6 +497,8 @@ impl<'p> State<'p> {
             notes: Vec::new(),
             counts: None,
             reserved: BTreeSet::new(),
+            handoff: None,
+            parts: Vec::new(),
         }
     }
 
@@ -776,6 +802,15 @@ impl<'p> State<'p> {
     /// the file: each series then grows once, not by doubling. The counts are of messages in
     /// the file, so the room is bounded by the file's size.
     fn size_series(&mut self, topic: Px4Topic, multi_id: u8, msg_id: u16, stream: usize) {
+        if let Some(i) = self
+            .parts
+            .iter()
+            .position(|p| (p.0, p.1) == (multi_id, topic))
+        {
+            let (_, _, part) = self.parts.swap_remove(i);
+            self.mapper.take_part(topic, multi_id, part);
+            return;
+        }
         let Some(&n) = self.counts.and_then(|c| c.get(msg_id as usize)) else {
             return;
         };
@@ -784,15 +819,28 @@ impl<'p> State<'p> {
         }
     }
 
-    /// At a tail's split (byte `at` of `len`): room for the rest of each series topic's
-    /// messages, guessed from its count before the split as [`whole_file_counts`] guesses.
-    fn reserve_rest(&mut self, at: u64, len: u64) {
-        let (done, rest) = (at.saturating_sub(16).max(1), len.saturating_sub(at));
+    /// At a tail's split (byte `at` of `len`): the tail's parts of the series' columns from the
+    /// head ([`Handoff`], when it split at the same place), and for every other series topic
+    /// room for the rest of its messages, guessed from its count before the split as
+    /// [`rest_of`] guesses.
+    fn take_rest(&mut self, at: u64, len: u64) {
+        let parts = match self.handoff.take().map(|rx| rx.recv()) {
+            Some(Ok(h)) if h.at == at => h.parts,
+            _ => Vec::new(),
+        };
+        let mut lent = Vec::new();
+        for (multi_id, t, part) in parts {
+            if self.mapper.take_part(t, multi_id, part) {
+                lent.push((multi_id, t));
+            }
+        }
+        let done = at.saturating_sub(16).max(1);
         for acc in &self.streams {
             if let Some(t) = Px4Mapper::topic(&acc.topic).filter(|t| t.is_series()) {
-                let n = acc.count.saturating_mul(rest) / done;
-                let n = usize::try_from(n + n / 64).unwrap_or(0);
-                self.mapper.reserve(t, acc.multi_id, n);
+                if !lent.contains(&(acc.multi_id, t)) {
+                    let n = rest_of(acc.count, done, len.saturating_sub(at));
+                    self.mapper.reserve(t, acc.multi_id, n);
+                }
             }
         }
     }
@@ -913,7 +961,7 @@ pub(crate) fn read_whole(
         }
     }
     let mut counts = vec![0u32; 1 << 16];
-    count_span(bytes, 16, usize::MAX, &mut counts);
+    count_span(bytes, 16, usize::MAX, &mut counts, None);
     let mut inp = Whole {
         bytes,
         pos: 0,
@@ -932,11 +980,15 @@ const SPLIT_NUM: usize = 1;
 const SPLIT_DEN: usize = 2;
 
 /// Reads `bytes` split at the first message boundary at or after `target`: the head pass on a
-/// second thread (its headers walked first, to size the series for the whole file), the tail
-/// pass on this one (see [`Part`]; it sizes the rest of the series at the split from the
-/// counts before it). `Ok(None)` when the two passes do not fit together (they split at
-/// different places, the head was cut short, appended data, a failed thread or allocation):
-/// the caller then reads in one pass. An error is the tail's, which is the one pass's.
+/// second thread, the tail pass on this one (see [`Part`]). The head first walks its part's
+/// headers, which counts its messages per id and finds its subscriptions, and makes each
+/// series topic's final columns, room for its messages before the split (counted) and after
+/// (guessed, [`rest_of`]); it writes the front of each and hands the tail the rest, which the
+/// tail takes at the split ([`Handoff`]): each pass writes its series in place, and the join
+/// moves nothing where the parts were filled as counted. `Ok(None)` when the two passes do
+/// not fit together (they split at different places, the head was cut short, appended data, a
+/// failed thread or allocation): the caller then reads in one pass. An error is the tail's,
+/// which is the one pass's.
 fn read_split(
     bytes: &[u8],
     map: Option<&Mapped>,
@@ -945,12 +997,19 @@ fn read_split(
     target: usize,
 ) -> Result<Option<LogData>, LogError> {
     let instance = opts.instance;
+    let (tx, rx) = std::sync::mpsc::channel::<Handoff>();
     let (head, tail) = std::thread::scope(|sc| {
         let head = sc.spawn(move || {
             let mut before = vec![0u32; 1 << 16];
-            let at = count_span(bytes, 16, target, &mut before);
+            let mut subs = Vec::new();
+            let at = count_span(bytes, 16, target, &mut before, Some(&mut subs));
             let head_bytes = bytes.get(..at).filter(|_| at >= target)?;
-            let counts = whole_file_counts(&before, at, bytes.len());
+            let (heads, tails) = lend_parts(&before, &subs, at, bytes.len());
+            // a tail that is gone (an error) drops its parts
+            let _ = tx.send(Handoff {
+                at: at as u64,
+                parts: tails,
+            });
             let opts = ReadOptions {
                 instance,
                 ..ReadOptions::default()
@@ -961,9 +1020,9 @@ fn read_split(
                 map,
                 released: 0,
             };
-            let len = at as u64;
-            let (st, cut) = pass(&mut inp, len, path, &opts, Some(&counts), Part::Head).ok()?;
-            (cut.is_none() && inp.pos == at).then_some((st.mapper, at as u64))
+            let (len, link) = (at as u64, Link::Head(heads));
+            let (st, cut) = pass(&mut inp, len, path, &opts, None, Part::Head, link).ok()?;
+            (cut.is_none() && inp.pos == at).then_some((st.mapper, len))
         });
         let mut inp = Whole {
             bytes,
@@ -973,7 +1032,16 @@ fn read_split(
             released: target.div_ceil(1 << 20) << 20,
         };
         let len = bytes.len() as u64;
-        let tail = pass(&mut inp, len, path, opts, None, Part::Tail(target as u64));
+        let link = Link::Tail(rx);
+        let tail = pass(
+            &mut inp,
+            len,
+            path,
+            opts,
+            None,
+            Part::Tail(target as u64),
+            link,
+        );
         (head.join().ok().flatten(), tail)
     });
     let (mut st, cut) = tail?;
@@ -986,23 +1054,75 @@ fn read_split(
     Ok(Some(finish(st, cut)))
 }
 
-/// The data messages per id in a whole file of `len` bytes guessed from those in its first
-/// `at` bytes, a little over in proportion (room only: a short guess costs a regrowth, a long
-/// one address space). Bounded by the file: a data message takes at least 5 bytes.
-fn whole_file_counts(before: &[u32], at: usize, len: usize) -> Vec<u32> {
-    let (done, all) = (at.saturating_sub(16).max(1) as u64, len as u64);
-    before
-        .iter()
-        .map(|&b| {
-            let n = b as u64 * all / done;
-            u32::try_from(n + n / 64).unwrap_or(u32::MAX)
-        })
-        .collect()
+/// Subscriptions to series topics a split read's head sizes parts for at most (real logs: a
+/// few dozen); the topics of later ones grow as they are read.
+const MAX_LENT: usize = 1024;
+
+/// A series part of a split read: the instance, the topic and the part of its columns.
+type Lent = (u8, Px4Topic, LentPart);
+
+/// The head's and the tail's parts of each series topic subscribed before byte `at` of a file
+/// of `len` bytes (`subs`: instance, message id and topic), room for the messages of its ids
+/// counted before `at` (`before`) and for those guessed after ([`rest_of`]). The counts are of
+/// message headers, so each part is bounded by the file's size; one that is off costs a copy
+/// at the join, never a sample.
+fn lend_parts(
+    before: &[u32],
+    subs: &[(u8, u16, Px4Topic)],
+    at: usize,
+    len: usize,
+) -> (Vec<Lent>, Vec<Lent>) {
+    let (mut heads, mut tails) = (Vec::new(), Vec::new());
+    let mut seen: Vec<(u8, Px4Topic)> = Vec::new();
+    for &(multi_id, _, t) in subs {
+        if seen.contains(&(multi_id, t)) {
+            continue;
+        }
+        seen.push((multi_id, t));
+        let mut ids: Vec<u16> = subs
+            .iter()
+            .filter(|s| (s.0, s.2) == (multi_id, t))
+            .map(|s| s.1)
+            .collect();
+        ids.sort_unstable();
+        ids.dedup();
+        let h: u64 = ids
+            .iter()
+            .map(|&id| before.get(id as usize).map_or(0, |&c| u64::from(c)))
+            .sum();
+        let n = rest_of(
+            h,
+            at.saturating_sub(16).max(1) as u64,
+            len.saturating_sub(at) as u64,
+        );
+        let parts = usize::try_from(h).ok().and_then(|h| px4::lend(h, n));
+        if let Some((hp, tp)) = parts {
+            heads.push((multi_id, t, hp));
+            tails.push((multi_id, t, tp));
+        }
+    }
+    (heads, tails)
+}
+
+/// The messages guessed in the `rest` bytes after a split from the `count` in the `done` bytes
+/// before it: in proportion, a little over (room only: a short guess costs a regrowth, a long
+/// one address space).
+fn rest_of(count: u64, done: u64, rest: u64) -> usize {
+    let n = count.saturating_mul(rest) / done.max(1);
+    usize::try_from(n + n / 64).unwrap_or(0)
 }
 
 /// Counts the data messages per id from the message at `at` on, until the first header at or
-/// after `stop` or the first that cannot be a message; returns where it stopped.
-fn count_span(bytes: &[u8], mut at: usize, stop: usize, counts: &mut [u32]) -> usize {
+/// after `stop` or the first that cannot be a message; returns where it stopped. With `subs`,
+/// also lists the subscriptions to series topics met (instance, message id, topic; the first
+/// [`MAX_LENT`]).
+fn count_span(
+    bytes: &[u8],
+    mut at: usize,
+    stop: usize,
+    counts: &mut [u32],
+    mut subs: Option<&mut Vec<(u8, u16, Px4Topic)>>,
+) -> usize {
     while let Some(&[s0, s1, ty, i0, i1]) = bytes.get(at..at.saturating_add(5)) {
         let size = u16::from_le_bytes([s0, s1]) as usize;
         if at >= stop || min_payload(ty).is_none_or(|m| size < m) {
@@ -1011,6 +1131,15 @@ fn count_span(bytes: &[u8], mut at: usize, stop: usize, counts: &mut [u32]) -> u
         if ty == b'D' {
             if let Some(c) = counts.get_mut(u16::from_le_bytes([i0, i1]) as usize) {
                 *c = c.saturating_add(1);
+            }
+        } else if let (b'A', Some(subs)) = (ty, subs.as_deref_mut().filter(|s| s.len() < MAX_LENT))
+        {
+            let p = bytes.get(at + 3..at + 3 + size).unwrap_or(&[]);
+            if let (Some(&m), Some(id)) = (p.first(), u16_at(p, 1)) {
+                let topic = text(p.get(3..).unwrap_or(&[]));
+                if let Some(t) = Px4Mapper::topic(&topic).filter(|t| t.is_series()) {
+                    subs.push((m, id, t));
+                }
             }
         }
         at += 3 + size;
@@ -1026,7 +1155,7 @@ fn read_source<S: Source>(
     opts: &ReadOptions,
     counts: Option<&[u32]>,
 ) -> Result<LogData, LogError> {
-    let (st, truncated) = pass(inp, file_len, path, opts, counts, Part::Whole)?;
+    let (st, truncated) = pass(inp, file_len, path, opts, counts, Part::Whole, Link::None)?;
     Ok(finish(st, truncated))
 }
 
@@ -1039,6 +1168,7 @@ fn pass<'p, S: Source>(
     opts: &ReadOptions,
     counts: Option<&'p [u32]>,
     part: Part,
+    link: Link,
 ) -> Result<(State<'p>, Option<String>), LogError> {
     let io_err = |source: io::Error| LogError::Io {
         path: path.to_path_buf(),
@@ -1047,6 +1177,11 @@ fn pass<'p, S: Source>(
     let version = read_header(inp, path)?;
     let mut st = State::new(path, opts, part);
     st.counts = counts;
+    match link {
+        Link::None => {}
+        Link::Tail(rx) => st.handoff = Some(rx),
+        Link::Head(parts) => st.parts = parts,
+    }
     if let Some(v) = version.filter(|&v| v > 1) {
         st.notes.push(format!(
             "ULog version {v}: newer than this reader knows (1); read as version 1"
@@ -1070,7 +1205,7 @@ fn pass<'p, S: Source>(
             // the tail maps the series topics from the first message at or after the target on
             st.split_at = Some(inp.pos());
             st.map_series = true;
-            st.reserve_rest(inp.pos(), file_len);
+            st.take_rest(inp.pos(), file_len);
             switch = None;
         }
         if let Some(&limit) = st.appended.get(segment) {
