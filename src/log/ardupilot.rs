@@ -231,6 +231,9 @@ pub struct ArdupilotMapper {
     armed: StateTrack,
     /// Airborne, from the `EV` landing events (on the ground at arming and disarming).
     airborne: StateTrack,
+    /// `SIDD` samples still expected ([`ArdupilotMapper::reserve`]): a run makes room for them
+    /// at its first sample, so that it grows once.
+    sidd_left: usize,
 }
 
 /// What the mapper found.
@@ -255,8 +258,9 @@ const DEG: f64 = std::f64::consts::PI / 180.0;
 /// The samples of one message with one time vector: `y[k]` holds field k of every record, NaN
 /// where the record gave none or a non-finite one (a finite value times a finite scale is never
 /// NaN), so a record costs one time and N values; [`Columns::into_series`] makes the series.
+/// The second field, where known, has bit k set when column k holds a NaN (None: look).
 #[derive(Debug, Default)]
-struct Columns<const N: usize>(Samples<N>);
+struct Columns<const N: usize>(Samples<N>, Option<u32>);
 
 impl<const N: usize> Columns<N> {
     fn reserve(&mut self, n: usize) {
@@ -267,37 +271,25 @@ impl<const N: usize> Columns<N> {
         }
     }
 
-    /// One record at `t`: field k is `f(k)` times `scale(k)` where it is finite.
+    /// One record at `t` of `msg`, its fields given by `f` ([`column_row`]).
     #[inline]
-    fn push(&mut self, t: f64, f: impl Fn(usize) -> Option<f64>, scale: impl Fn(usize) -> f64) {
-        self.0.push(
-            t,
-            std::array::from_fn(|k| match f(k) {
-                Some(v) if v.is_finite() => v * scale(k),
-                _ => f64::NAN,
-            }),
-        );
-    }
-
-    /// The records of `later` after this one's.
-    fn append(&mut self, later: Columns<N>) {
-        let Samples { t, y } = later.0;
-        self.0.t.extend_from_slice(&t);
-        for (a, b) in self.0.y.iter_mut().zip(y) {
-            a.extend_from_slice(&b);
-        }
+    fn push(&mut self, msg: Message, t: f64, f: impl Fn(usize) -> Option<f64>) {
+        self.0.push(t, column_row(msg, f));
     }
 
     /// One series per field, the records without a value left out.
     fn into_series(self) -> [Series; N] {
-        let Samples { t, y } = self.0;
+        let Columns(Samples { t, y }, known) = self;
         let t = Stamps::from(t);
         let mut out: [Series; N] = std::array::from_fn(|_| Series::default());
-        for (s, y) in out.iter_mut().zip(y) {
+        for (k, (s, y)) in out.iter_mut().zip(y).enumerate() {
             // one pass without an exit, which the compiler turns into vector instructions
-            let gaps = y
-                .chunks(1024)
-                .any(|c| c.iter().fold(false, |a, v| a | v.is_nan()));
+            let gaps = match known {
+                Some(mask) => (mask >> k) & 1 == 1,
+                None => y
+                    .chunks(1024)
+                    .any(|c| c.iter().fold(false, |a, v| a | v.is_nan())),
+            };
             *s = if gaps {
                 let (t, y): (Vec<f64>, _) = t.iter().zip(&y).filter(|(_, v)| !v.is_nan()).unzip();
                 Series { t: t.into(), y }
@@ -309,7 +301,46 @@ impl<const N: usize> Columns<N> {
     }
 }
 
-/// The samples of the messages kept in columns (`ATT`, `ANG`, `RATE`).
+/// The values of one `ATT`/`ANG` (`N` = 6) or `RATE` (`N` = 9) record as its columns hold
+/// them: field k of [`Message::fields`] is `f(k)` in SI units (degrees to radians, the outputs
+/// as they are) where it is finite, NaN otherwise.
+#[inline(always)]
+pub(crate) fn column_row<const N: usize>(
+    msg: Message,
+    f: impl Fn(usize) -> Option<f64>,
+) -> [f64; N] {
+    column_row_gaps(msg, f).0
+}
+
+/// [`column_row`], with the mask of the fields that are NaN (bit k: field k).
+#[inline(always)]
+pub(crate) fn column_row_gaps<const N: usize>(
+    msg: Message,
+    f: impl Fn(usize) -> Option<f64>,
+) -> ([f64; N], u32) {
+    let (mut row, mut gaps) = ([f64::NAN; N], 0u32);
+    for (k, r) in row.iter_mut().enumerate() {
+        match f(k) {
+            Some(v) if v.is_finite() => *r = v * column_scale(msg, k),
+            _ => gaps |= 1 << k,
+        }
+    }
+    (row, gaps)
+}
+
+/// The factor field k of an `ATT`/`ANG`/`RATE` record takes in [`column_row`]: degrees to
+/// radians, except `RATE`'s outputs (`ROut`, `POut`, `YOut`), which are normalised.
+#[inline(always)]
+pub(crate) fn column_scale(msg: Message, k: usize) -> f64 {
+    if msg == Message::Rate && !(k < 4 || k == 6 || k == 7) {
+        1.0
+    } else {
+        DEG
+    }
+}
+
+/// The samples of the messages kept in columns (`ATT`, `ANG`, `RATE`), each row as
+/// [`column_row`] gives it.
 #[derive(Debug, Default)]
 pub(crate) struct MessageColumns {
     att: Columns<6>,
@@ -318,11 +349,18 @@ pub(crate) struct MessageColumns {
 }
 
 impl MessageColumns {
-    /// Appends the samples of `later`, read from the part of the log after these.
-    pub(crate) fn append(&mut self, later: MessageColumns) {
-        self.att.append(later.att);
-        self.ang.append(later.ang);
-        self.rate.append(later.rate);
+    /// The columns of `ATT`, `ANG` and `RATE` samples made elsewhere (rows of [`column_row`]),
+    /// each with the mask of its columns that hold a NaN (bit k: field k).
+    pub(crate) fn new(
+        (att, att_gaps): (Samples<6>, u32),
+        (ang, ang_gaps): (Samples<6>, u32),
+        (rate, rate_gaps): (Samples<9>, u32),
+    ) -> MessageColumns {
+        MessageColumns {
+            att: Columns(att, Some(att_gaps)),
+            ang: Columns(ang, Some(ang_gaps)),
+            rate: Columns(rate, Some(rate_gaps)),
+        }
     }
 }
 
@@ -404,6 +442,10 @@ impl ArdupilotMapper {
             Message::PidRoll => &mut self.pid[0],
             Message::PidPitch => &mut self.pid[1],
             Message::PidYaw => &mut self.pid[2],
+            Message::Sidd => {
+                self.sidd_left = n;
+                return;
+            }
             _ => &mut [],
         };
         for s in series {
@@ -441,18 +483,9 @@ impl ArdupilotMapper {
         }
     }
 
-    /// Takes out the `ATT`, `ANG` and `RATE` samples collected so far (a reader that read a
-    /// later part of the log on another thread appends that part's to them, and puts them back
-    /// with [`ArdupilotMapper::put_columns`]; no other message touches them).
-    pub(crate) fn take_columns(&mut self) -> MessageColumns {
-        MessageColumns {
-            att: std::mem::take(&mut self.att),
-            ang: std::mem::take(&mut self.ang),
-            rate: std::mem::take(&mut self.rate),
-        }
-    }
-
-    /// Puts back the samples [`ArdupilotMapper::take_columns`] took.
+    /// Puts in the `ATT`, `ANG` and `RATE` samples a reader collected itself, in place of the
+    /// mapper's own (a reader that writes them straight into their final columns, from two
+    /// threads; no other message touches them).
     pub(crate) fn put_columns(&mut self, c: MessageColumns) {
         self.att = c.att;
         self.ang = c.ang;
@@ -477,7 +510,7 @@ impl ArdupilotMapper {
                 } else {
                     &mut self.ang
                 };
-                dst.push(t_s, f, |_| DEG);
+                dst.push(msg, t_s, f);
             }
             Message::Rate => self.rate(t_s, f),
             Message::PidRoll => self.pid(0, t_s, f),
@@ -509,8 +542,7 @@ impl ArdupilotMapper {
     #[inline]
     fn rate(&mut self, t_s: f64, f: impl Fn(usize) -> Option<f64>) {
         self.saw_rate();
-        let deg_field = |i: usize| i < 4 || i == 6 || i == 7;
-        (self.rate).push(t_s, f, |i| if deg_field(i) { DEG } else { 1.0 });
+        (self.rate).push(Message::Rate, t_s, f);
     }
 
     /// A `PIDR`/`PIDP`/`PIDY` record of axis `a` (0 roll, 1 pitch, 2 yaw), unless `RATE` is in
@@ -584,9 +616,10 @@ impl ArdupilotMapper {
         self.in_systemid = sysid;
     }
 
-    /// A `SIDD` sample (`time` the chirp's own clock, `targ` its target): a clock that runs
-    /// back starts a new run.
-    fn sidd(&mut self, t_s: f64, time: f64, targ: f64) {
+    /// A `SIDD` sample at `t_s` (`time` the chirp's own clock, `targ` its target; a
+    /// non-finite one is left out): a clock that runs back starts a new run. The same as
+    /// [`ArdupilotMapper::push`] of a `SIDD` record with both fields.
+    pub(crate) fn sidd(&mut self, t_s: f64, time: f64, targ: f64) {
         if !(targ.is_finite() && time.is_finite()) {
             return;
         }
@@ -601,8 +634,29 @@ impl ArdupilotMapper {
             });
         }
         if let Some(run) = self.current.as_mut() {
+            if run.samples.is_empty() && self.sidd_left > 0 {
+                // room for the samples still expected, the zero after the run and the zero
+                // before the first (a refusal only means the run grows)
+                let n = self.sidd_left.saturating_add(2);
+                let Samples { t, y: [y] } = &mut run.samples;
+                let _ = t.try_reserve_exact(n).and_then(|()| y.try_reserve_exact(n));
+            }
+            self.sidd_left = self.sidd_left.saturating_sub(1);
             run.samples.push(t_s, [targ]);
             run.last_time = time;
+        }
+    }
+
+    /// `SIDD` samples at `t` with targets `targ`, each of which [`ArdupilotMapper::sidd`] would
+    /// add to the open run (finite, the chirp's clock not running back from the sample before,
+    /// the first right after that run's last sample), the last one's clock `last_time`.
+    pub(crate) fn more_sidd(&mut self, t: &[f64], targ: &[f64], last_time: f64) {
+        if let Some(run) = self.current.as_mut() {
+            let Samples { t: rt, y: [ry] } = &mut run.samples;
+            rt.extend_from_slice(t);
+            ry.extend_from_slice(targ);
+            run.last_time = last_time;
+            self.sidd_left = self.sidd_left.saturating_sub(t.len());
         }
     }
 
@@ -703,10 +757,16 @@ fn attitude(out: &mut Mapped, att: [Series; 6], ang: [Series; 6]) {
         Message::Att
     };
     let [roll, pitch, roll_sp, pitch_sp, mut yaw, mut yaw_sp] = att_src;
-    // ArduPilot logs headings in 0-360 degrees
-    for h in [&mut yaw, &mut yaw_sp] {
+    // ArduPilot logs headings in 0-360 degrees; the two headings side by side when long
+    let wrap = |h: &mut Series| {
         h.y.iter_mut()
             .for_each(|y| *y = crate::signals::wrap_pi(*y));
+    };
+    if yaw.len().min(yaw_sp.len()) >= 1 << 16 {
+        crate::parallel::join(|| wrap(&mut yaw), || wrap(&mut yaw_sp));
+    } else {
+        wrap(&mut yaw);
+        wrap(&mut yaw_sp);
     }
     // the fields in the order of `Message::fields`: the roll/pitch angles and targets, then
     // the heading and its target
@@ -899,18 +959,12 @@ fn excitation(out: &mut Mapped, runs: Vec<Run>) {
                 (Some(t0), None) => Some(t0),
                 _ => None,
             };
-            let series = match lead {
-                None => s,
-                Some(t0) => {
-                    let mut t = Vec::with_capacity(s.len() + 1);
-                    let mut y = Vec::with_capacity(s.len() + 1);
-                    t.push(t0);
-                    y.push(0.0);
-                    t.extend_from_slice(&s.t);
-                    y.extend_from_slice(&s.y);
-                    Series { t: t.into(), y }
-                }
-            };
+            let mut series = s;
+            if let Some(t0) = lead {
+                // in place: the run made room for it
+                series.t.make_mut().insert(0, t0);
+                series.y.insert(0, 0.0);
+            }
             if !series.is_empty() {
                 raw.series[c.index()] = Some(series);
             }

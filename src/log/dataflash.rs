@@ -13,6 +13,7 @@
 //! file), and a file cut mid-record keeps every record before the cut, with a warning.
 //! See `docs/formats/dataflash.md`.
 
+mod fill;
 pub mod format;
 mod split;
 pub mod writer;
@@ -23,6 +24,7 @@ use std::collections::BTreeMap;
 use std::collections::HashMap;
 use std::path::Path;
 
+use self::fill::Sink;
 use self::format::{
     builtin_multiplier, builtin_unit, clean_multiplier, raw_number, raw_text, MessageFormat, Step,
     FMT_TYPE, HEAD1, HEAD2, HEADER_LEN,
@@ -142,7 +144,7 @@ struct Walk {
     bad_fmt: usize,
     /// On the walk over the later part of a split file: what it leaves for the first part's
     /// walk, in file order (None on every other walk).
-    defer: Option<Vec<split::Event>>,
+    defer: Option<split::Deferred>,
 }
 
 fn fmtu_applies(ids: &[u8], i: usize) -> Option<u8> {
@@ -350,8 +352,8 @@ impl Walk {
     /// the later part of a file on its own thread ([`split`]) keeps only the records it can take
     /// whatever came before and leaves the others, in order, for the first part's walk.
     #[inline]
-    fn record(&mut self, id: usize, pos: usize, rec: &[u8]) {
-        if self.kept_record(id, rec) {
+    fn record(&mut self, sink: &mut Sink<'_>, id: usize, pos: usize, rec: &[u8]) {
+        if self.kept_record(sink, id, rec) {
             return;
         }
         let Some(Some(t)) = self.types.get(id) else {
@@ -366,7 +368,7 @@ impl Walk {
                     len: rec.len(),
                 });
                 if split::defines(handler) {
-                    self.handle(id, handler, rec, time);
+                    self.meta(id, handler, rec, time);
                 }
                 return;
             }
@@ -381,15 +383,9 @@ impl Walk {
                 s.last_s = Some(ts);
             }
         }
-        self.handle(id, handler, rec, time);
-    }
-
-    /// What record `rec` of type `id` means beyond its count.
-    #[inline]
-    fn handle(&mut self, id: usize, handler: Handler, rec: &[u8], time: Option<f64>) {
         match handler {
             Handler::Plain => {}
-            Handler::Mapped(msg) => self.mapped(id, msg, rec, time),
+            Handler::Mapped(msg) => self.mapped(sink, id, msg, rec, time),
             other => self.meta(id, other, rec, time),
         }
     }
@@ -460,11 +456,12 @@ impl Walk {
     }
 
     /// A record of type `id` taken on its fast path ([`Kept`]), exactly as [`Walk::record`]
-    /// takes it: counted, its stamp placed, its fields decoded into the mapper's columns. False
+    /// takes it: counted, its stamp placed, its fields decoded into `sink` (`SIDD` into the
+    /// mapper). False
     /// when the type has none, or the record must take the full path (the first `RATE`, which
     /// does more than add a sample; a stamp that cannot be read).
     #[inline(always)]
-    fn kept_record(&mut self, id: usize, rec: &[u8]) -> bool {
+    fn kept_record(&mut self, sink: &mut Sink<'_>, id: usize, rec: &[u8]) -> bool {
         let Some(Some(k)) = self.kept.get(id) else {
             return false;
         };
@@ -484,17 +481,24 @@ impl Walk {
         }
         s.last_s = Some(ts);
         self.records += 1;
+        if let Some((offsets, scales)) = &k.f32s {
+            if sink.push_f32s(k.msg, ts, rec, (offsets, scales)) {
+                return true;
+            }
+        }
         let row = k.row(rec);
         if k.msg == Message::Sidd {
             // the SystemID run a sample belongs to depends on what came before: a walk over the
             // later part hands it over (split::later)
             if let Some(events) = self.defer.as_mut() {
                 let [time, targ, ..] = row;
-                events.push(split::Event::Sidd { t: ts, time, targ });
+                events.sidd(ts, time, targ);
                 return true;
             }
         }
-        (self.mapper).push_with(k.msg, ts, |i| row.get(i).copied());
+        if !sink.push(k.msg, ts, |i| row.get(i).copied()) {
+            (self.mapper).push_with(k.msg, ts, |i| row.get(i).copied());
+        }
         true
     }
 
@@ -541,9 +545,17 @@ impl Walk {
         }
     }
 
-    /// A record of a message the mapping reads: decoded and handed to the mapper.
+    /// A record of a message the mapping reads: decoded and handed to the mapper (`ATT`,
+    /// `ANG`, `RATE` samples to `sink`).
     #[inline]
-    fn mapped(&mut self, id: usize, msg: Message, rec: &[u8], time: Option<f64>) {
+    fn mapped(
+        &mut self,
+        sink: &mut Sink<'_>,
+        id: usize,
+        msg: Message,
+        rec: &[u8],
+        time: Option<f64>,
+    ) {
         let Some(ts) = time else {
             if let Some(Some(t)) = self.types.get(id) {
                 if !self.untimed.contains(&t.fmt.name) {
@@ -576,7 +588,14 @@ impl Walk {
                 return;
             }
         }
-        (self.mapper).push_with(msg, ts, |i| values.get(i).copied().flatten());
+        let value = |i: usize| values.get(i).copied().flatten();
+        if msg == Message::Rate {
+            // what the first RATE does besides its samples
+            self.mapper.saw_rate();
+        }
+        if !sink.push(msg, ts, value) {
+            (self.mapper).push_with(msg, ts, value);
+        }
     }
 
     fn parm(&mut self, name: String, v: f64, time: Option<f64>) {
@@ -694,19 +713,34 @@ impl Walk {
 /// [`LogError::Corrupt`] when the bytes hold no DataFlash record at all (empty file, another
 /// format). A file that is cut or damaged part-way gives Ok with warnings.
 pub fn read_bytes(data: &[u8], path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
-    read_bytes_with(data, path, opts.progress.as_ref())
+    let watch = Watch {
+        progress: opts.progress.as_ref(),
+        map: None,
+    };
+    read_bytes_with(data, path, watch)
 }
 
+/// What a walk does besides reading: stores the byte it reached in `progress` every few
+/// thousand records, and hands the pages it has passed back to `map` (the file's memory map),
+/// so that they are let go on the reading threads as they go rather than all at the end.
+#[derive(Clone, Copy, Default)]
+struct Watch<'a> {
+    progress: Option<&'a super::progress::Progress>,
+    map: Option<&'a super::mapped::Mapped>,
+}
+
+/// Pages are handed back in steps of this many bytes, a step behind the walk.
+const RELEASE_STEP: usize = 4 << 20;
+
 /// [`read_bytes`], storing the byte offset in `progress` every few thousand records; a file of
-/// [`split::MIN_BYTES`] or more is read on two threads where the machine has them.
-fn read_bytes_with(
-    data: &[u8],
-    path: &Path,
-    progress: Option<&super::progress::Progress>,
-) -> Result<LogData, LogError> {
+/// [`split::MIN_BYTES`] or more is read on two threads where the machine has them, the second
+/// from two fifths of the file on: the first thread also walks its part's headers once before
+/// (the sizing walk), takes the records the second leaves it and allocates the columns, and at
+/// two fifths both walks end together (instructions per thread, 502,000-sample flight).
+fn read_bytes_with(data: &[u8], path: &Path, watch: Watch<'_>) -> Result<LogData, LogError> {
     let split_at = (crate::parallel::threads() > 1 && data.len() >= split::MIN_BYTES)
-        .then_some(data.len() / 2);
-    read_split(data, path, progress, split_at).map(|(log, _)| log)
+        .then_some(data.len() / 5 * 2);
+    read_split(data, path, watch, split_at).map(|(log, _)| log)
 }
 
 /// [`read_bytes`] on two threads, the second from the first record at or after byte `split_at`
@@ -722,13 +756,13 @@ pub fn read_bytes_split(
     path: &Path,
     split_at: Option<usize>,
 ) -> Result<(LogData, Option<usize>), LogError> {
-    read_split(data, path, None, split_at)
+    read_split(data, path, Watch::default(), split_at)
 }
 
 fn read_split(
     data: &[u8],
     path: &Path,
-    progress: Option<&super::progress::Progress>,
+    watch: Watch<'_>,
     split_at: Option<usize>,
 ) -> Result<(LogData, Option<usize>), LogError> {
     let corrupt = |offset: u64, message: String| LogError::Corrupt {
@@ -743,7 +777,7 @@ fn read_split(
             "the file is empty; download the log from the vehicle again".into(),
         ));
     }
-    let (w, cut, split) = split::read(data, progress, split_at);
+    let (w, cut, split) = split::read(data, watch, split_at);
     finish_read(data, path, w, cut).map(|log| (log, split))
 }
 
@@ -755,11 +789,9 @@ fn read_split(
 #[doc(hidden)]
 pub fn read_bytes_plain(data: &[u8], path: &Path) -> Result<LogData, LogError> {
     if data.is_empty() {
-        return read_split(data, path, None, None).map(|(log, _)| log);
+        return read_split(data, path, Watch::default(), None).map(|(log, _)| log);
     }
-    let mut w = Walk::new();
-    w.plain = true;
-    let cut = walk(&mut w, data, 0, None);
+    let (w, cut) = split::whole(data, Watch::default(), &[], true);
     finish_read(data, path, w, cut)
 }
 
@@ -822,18 +854,26 @@ fn followed(data: &[u8], end: usize) -> bool {
 /// record to `w`; returns where the file ended early (a record or header cut short), if it did.
 fn walk(
     w: &mut Walk,
+    sink: &mut Sink<'_>,
     data: &[u8],
     from: usize,
-    progress: Option<&super::progress::Progress>,
+    watch: Watch<'_>,
 ) -> Option<Cut> {
     let mut pos = from;
     let mut truncated: Option<Cut> = None;
     let mut seen = 0u32;
+    // the pages before this byte have been handed back (none before the walk's first)
+    let mut released = from.next_multiple_of(RELEASE_STEP);
     while pos < data.len() {
         seen = seen.wrapping_add(1);
         if seen.is_multiple_of(8192) {
-            if let Some(p) = progress {
+            if let Some(p) = watch.progress {
                 p.set(pos as u64);
+            }
+            if let Some(map) = watch.map.filter(|_| pos >= released + 2 * RELEASE_STEP) {
+                let upto = (pos - RELEASE_STEP) / RELEASE_STEP * RELEASE_STEP;
+                map.release(released, upto - released);
+                released = upto;
             }
         }
         let head = data.get(pos..pos + HEADER_LEN);
@@ -876,7 +916,7 @@ fn walk(
                 continue;
             }
         }
-        w.record(usize::from(id), pos, rec);
+        w.record(sink, usize::from(id), pos, rec);
         pos = end;
     }
     truncated
@@ -948,7 +988,11 @@ impl Walk {
 /// holds no DataFlash record.
 pub fn read(path: &Path, opts: &ReadOptions) -> Result<LogData, LogError> {
     let map = super::mapped::Mapped::open(path)?;
-    read_bytes(&map, path, opts)
+    let watch = Watch {
+        progress: opts.progress.as_ref(),
+        map: Some(&map),
+    };
+    read_bytes_with(&map, path, watch)
 }
 
 #[cfg(test)]
@@ -1021,10 +1065,11 @@ mod tests {
         d.extend(1_000_000u64.to_le_bytes());
         d.extend(123i16.to_le_bytes());
         let mut w = Walk::new();
+        let mut sink = Sink::default();
         let mut pos = 0;
         while let Some(&id) = d.get(pos + 2) {
             let len = w.length_of(id).unwrap();
-            w.record(usize::from(id), pos, &d[pos..pos + len]);
+            w.record(&mut sink, usize::from(id), pos, &d[pos..pos + len]);
             pos += len;
         }
         assert_eq!(w.scales(2), vec![1e-6, 1.0]);

@@ -15,10 +15,11 @@
 //! (SystemID runs, modes, arming, parameters and their changes, warnings in order) is the one
 //! pass's. Counts, skipped bytes and the truncation are then added up.
 
+use super::fill::{Rooms, Sink};
 use super::format::{HEAD1, HEAD2, HEADER_LEN};
-use super::{followed, walk, Cut, Handler, Walk};
+use super::{followed, walk, Cut, Handler, Walk, Watch};
 use crate::log::ardupilot::Message;
-use crate::log::progress::Progress;
+use crate::signals::Samples;
 
 /// Files shorter than this are read on one thread.
 pub(super) const MIN_BYTES: usize = 1 << 20;
@@ -32,9 +33,67 @@ pub(super) enum Event {
     Steps(usize),
     /// The second part's first `RATE` record.
     RateSeen,
-    /// A `SIDD` record's time (s) and its `Time` and `Targ` fields (NaN where absent, which the
-    /// mapper treats alike).
+    /// A `SIDD` record's time (s) and its `Time` and `Targ` fields (both finite: the mapper
+    /// leaves the others out), to be taken as the one-thread walk takes it.
     Sidd { t: f64, time: f64, targ: f64 },
+    /// The next `n` samples of [`Deferred`]'s `SIDD` columns, each a record right after the
+    /// one before (no event between) whose `Time` does not run back, so that each joins the
+    /// run the one before is in; `last` is the last one's `Time`.
+    More { n: usize, last: f64 },
+}
+
+/// What the second part's walk leaves for the first part's: the events in file order, and the
+/// `SIDD` samples (time, `Targ`) of their [`Event::More`] runs.
+#[derive(Default)]
+pub(super) struct Deferred {
+    events: Vec<Event>,
+    sidd: Samples<1>,
+    /// True while the last event is a `SIDD` sample or run, so that the next one may join it.
+    open: bool,
+    /// The `Time` of the last `SIDD` sample taken.
+    last: f64,
+    /// Samples of the open run not yet in an [`Event::More`].
+    pending: usize,
+}
+
+impl Deferred {
+    /// One more event.
+    pub(super) fn push(&mut self, event: Event) {
+        self.flush();
+        self.open = false;
+        self.events.push(event);
+    }
+
+    /// A `SIDD` record at `t` (s) with fields `time` and `targ`: left out when either is not
+    /// finite (as the mapper leaves it out), added to the run of samples before it when it
+    /// comes right after them and its `Time` does not run back (the mapper would add it to
+    /// their run), else an event of its own.
+    #[inline]
+    pub(super) fn sidd(&mut self, t: f64, time: f64, targ: f64) {
+        if !(time.is_finite() && targ.is_finite()) {
+            return;
+        }
+        if self.open && time + 1e-6 >= self.last {
+            self.pending += 1;
+            self.sidd.push(t, [targ]);
+        } else {
+            self.flush();
+            self.events.push(Event::Sidd { t, time, targ });
+            self.open = true;
+        }
+        self.last = time;
+    }
+
+    /// Ends the open run's [`Event::More`] (the walk calls it when it ends, too).
+    pub(super) fn flush(&mut self) {
+        if self.pending > 0 {
+            self.events.push(Event::More {
+                n: self.pending,
+                last: self.last,
+            });
+            self.pending = 0;
+        }
+    }
 }
 
 /// True for the records the second part's walk takes itself (`time` is the record's stamp).
@@ -61,7 +120,7 @@ pub(super) fn defines(handler: Handler) -> bool {
 /// resolved just now when `fresh`): records the events it gives; true when it is handed over
 /// whole (`SIDD`), false when the walk pushes it to its own mapper.
 pub(super) fn later(
-    events: &mut Vec<Event>,
+    events: &mut Deferred,
     mapper: &crate::log::ardupilot::ArdupilotMapper,
     id: usize,
     fresh: bool,
@@ -75,11 +134,7 @@ pub(super) fn later(
     let value = |i: usize| values.get(i).copied().flatten().unwrap_or(f64::NAN);
     match msg {
         Message::Sidd => {
-            events.push(Event::Sidd {
-                t,
-                time: value(0),
-                targ: value(1),
-            });
+            events.sidd(t, value(0), value(1));
             true
         }
         Message::Rate if !mapper.rate_seen() => {
@@ -176,7 +231,7 @@ fn plan(data: &[u8], split_at: Option<usize>) -> Plan {
                     // as the one it had
                     flush(t, &mut count, &h);
                 }
-                w.handle(i, d, rec, None);
+                w.meta(i, d, rec, None);
                 h = handlers(&w);
             }
             _ => {}
@@ -220,8 +275,49 @@ fn fork(w: &Walk) -> Walk {
     for t in f.types.iter_mut().flatten() {
         t.steps = None;
     }
-    f.defer = Some(Vec::new());
+    f.defer = Some(Deferred::default());
     f
+}
+
+/// Makes room for the records of `tally` that the mapper keeps outside the columns
+/// (PIDR/PIDP/PIDY) and for the `SIDD` events a walk over the later part hands over.
+fn reserve(w: &mut Walk, tally: &[(Message, usize)]) {
+    for &(m, n) in tally {
+        if !matches!(m, Message::Att | Message::Ang | Message::Rate) {
+            w.mapper.reserve(m, n);
+        }
+        // room for the SIDD samples made once (a refusal only means they grow)
+        if let (Message::Sidd, Some(d)) = (m, w.defer.as_mut()) {
+            let Samples { t, y: [y] } = &mut d.sidd;
+            let _ = t.try_reserve_exact(n).and_then(|()| y.try_reserve_exact(n));
+        }
+    }
+}
+
+/// Walks all of `data` on this thread, the columns sized for `tally` (nothing sized when it
+/// is empty; `plain`: every record on the full path): the walk, and where the file was cut
+/// short.
+pub(super) fn whole(
+    data: &[u8],
+    watch: Watch<'_>,
+    tally: &[(Message, usize)],
+    plain: bool,
+) -> (Walk, Option<Cut>) {
+    let mut w = Walk::new();
+    w.plain = plain;
+    reserve(&mut w, tally);
+    let mut rooms = Rooms::new(tally);
+    let (mut sink, rest) = rooms.parts(tally);
+    let rest = rest.done();
+    let cut = walk(&mut w, &mut sink, data, 0, watch);
+    let written = sink.done();
+    match rooms.join(written, rest) {
+        Some(cols) => w.mapper.put_columns(cols),
+        // the counts did not fit the room (they cannot): read again without one
+        None if !tally.is_empty() => return whole(data, watch, &[], plain),
+        None => {}
+    }
+    (w, cut)
 }
 
 /// Walks `data`, on two threads when `split_at` gives a split (see the module comment):
@@ -229,7 +325,7 @@ fn fork(w: &Walk) -> Walk {
 /// the byte the second thread started at (None: one thread).
 pub(super) fn read(
     data: &[u8],
-    progress: Option<&Progress>,
+    watch: Watch<'_>,
     split_at: Option<usize>,
 ) -> (Walk, Option<Cut>, Option<usize>) {
     let Plan {
@@ -237,68 +333,67 @@ pub(super) fn read(
         after,
         split,
     } = plan(data, split_at);
-    let all = || before.iter().chain(&after);
+    let mut all = before.clone();
+    for &(m, n) in &after {
+        add(&mut all, Some(m), n);
+    }
     let one = || {
-        let mut w = Walk::new();
-        for &(m, n) in all() {
-            w.mapper.reserve(m, n);
-        }
-        let cut = walk(&mut w, data, 0, progress);
+        let (w, cut) = whole(data, watch, &all, false);
         (w, cut, None)
     };
     let Some((split, mut later)) = split else {
         return one();
     };
-    for &(m, n) in &after {
-        later.mapper.reserve(m, n);
-        // one event per SIDD record, room made once (a refusal only means it grows)
-        if let (Message::Sidd, Some(events)) = (m, later.defer.as_mut()) {
-            let _ = events.try_reserve_exact(n.saturating_add(64));
-        }
-    }
+    reserve(&mut later, &after);
     let mut first = Walk::new();
-    for &(m, n) in all() {
-        first.mapper.reserve(m, n);
-    }
+    reserve(&mut first, &all);
+    // the columns, sized once: the first part's samples from the start, the second part's
+    // after the first part's count
+    let mut rooms = Rooms::new(&all);
+    let (mut sink, mut other_sink) = rooms.parts(&before);
     let head = data.get(..split).unwrap_or(data);
-    let head_progress = progress.map(|p| p.head(split as u64));
+    let head_progress = watch.progress.map(|p| p.head(split as u64));
+    let head_watch = Watch {
+        progress: head_progress.as_ref(),
+        map: watch.map,
+    };
+    let other_watch = Watch {
+        progress: None,
+        map: watch.map,
+    };
     let (cut, done) = std::thread::scope(|s| {
         let other = s.spawn(move || {
-            let cut = walk(&mut later, data, split, None);
-            (later, cut)
+            let cut = walk(&mut later, &mut other_sink, data, split, other_watch);
+            (later, other_sink.done(), cut)
         });
-        let cut = walk(&mut first, head, 0, head_progress.as_ref());
+        let cut = walk(&mut first, &mut sink, head, 0, head_watch);
         (cut, other.join())
     });
-    if let (None, Ok((later, cut))) = (cut, done) {
-        if take(&mut first, data, later) {
+    let written = sink.done();
+    if let (None, Ok((later, other_written, cut))) = (cut, done) {
+        let cols = rooms.join(written, other_written);
+        if let (Some(cols), true) = (cols, take(&mut first, data, later)) {
+            first.mapper.put_columns(cols);
             return (first, cut, Some(split));
         }
     }
-    // the first part ends mid-record (it cannot: the first walk framed it) or another thread
-    // failed: read on this one
+    // the first part ends mid-record (it cannot: the first walk framed it), another thread
+    // failed or the parts did not fit their room: read on this one
     one()
 }
 
 /// Takes the second part's walk `later` into `first`, which has walked the records before it:
-/// the events in order (while another thread appends the second part's samples), then the
-/// counts and skipped bytes. False when the appending thread failed (`first` is then not
-/// usable).
+/// the events in order, then the counts and skipped bytes. False when a record the events
+/// hand back gave a column sample (none does: those go to the second part's own columns).
 fn take(first: &mut Walk, data: &[u8], mut later: Walk) -> bool {
-    let mut cols = first.mapper.take_columns();
-    let more = later.mapper.take_columns();
-    let appended = std::thread::scope(|s| {
-        let other = s.spawn(move || {
-            cols.append(more);
-            cols
-        });
-        replay(first, data, &later);
-        other.join()
-    });
-    let Ok(cols) = appended else {
+    if let Some(d) = later.defer.as_mut() {
+        d.flush();
+    }
+    let mut scratch = Sink::default();
+    replay(first, &mut scratch, data, &later);
+    if !scratch.done().is_empty() {
         return false;
-    };
-    first.mapper.put_columns(cols);
+    }
     first.records += later.records;
     for s in later.streams.into_iter().filter(|s| s.count > 0) {
         let Some(o) = (first.stream_index.get(&s.name)).and_then(|&i| first.streams.get_mut(i))
@@ -318,19 +413,32 @@ fn take(first: &mut Walk, data: &[u8], mut later: Walk) -> bool {
 }
 
 /// The events of `later` taken by `first`, in order.
-fn replay(first: &mut Walk, data: &[u8], later: &Walk) {
-    for event in later.defer.iter().flatten() {
+fn replay(first: &mut Walk, sink: &mut Sink<'_>, data: &[u8], later: &Walk) {
+    let Some(deferred) = &later.defer else {
+        return;
+    };
+    let Samples {
+        t: sidd_t,
+        y: [sidd_y],
+    } = &deferred.sidd;
+    let mut taken = 0usize;
+    for event in &deferred.events {
         match *event {
             Event::Record { pos, len } => {
                 let id = data.get(pos + 2).copied();
                 if let (Some(id), Some(rec)) = (id, data.get(pos..pos + len)) {
-                    first.record(usize::from(id), pos, rec);
+                    first.record(sink, usize::from(id), pos, rec);
                 }
             }
             Event::Steps(id) => first.ensure_steps(id),
             Event::RateSeen => first.mapper.saw_rate(),
-            Event::Sidd { t, time, targ } => {
-                (first.mapper).push(Message::Sidd, t, &[Some(time), Some(targ)]);
+            Event::Sidd { t, time, targ } => first.mapper.sidd(t, time, targ),
+            Event::More { n, last } => {
+                let to = taken.saturating_add(n);
+                if let (Some(t), Some(y)) = (sidd_t.get(taken..to), sidd_y.get(taken..to)) {
+                    first.mapper.more_sidd(t, y, last);
+                }
+                taken = to;
             }
         }
     }
