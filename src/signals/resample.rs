@@ -103,8 +103,9 @@ pub fn to_grid(raw: &RawSignals, ts: Option<Seconds>) -> Result<Gridded, Resampl
 pub fn to_grid_owned(mut raw: RawSignals, ts: Option<Seconds>) -> Result<Gridded, ResampleError> {
     let (mut g, on_grid) = grid_of(&raw, ts, true)?;
     for c in on_grid {
-        if let Some(s) = raw.series[c.index()].take() {
-            g.signals.data[c.index()] = s.y;
+        let taken = raw.series.get_mut(c.index()).and_then(Option::take);
+        if let (Some(s), Some(column)) = (taken, g.signals.data.get_mut(c.index())) {
+            *column = s.y;
         }
     }
     Ok(g)
@@ -211,8 +212,9 @@ fn grid_of(
         std::array::from_fn(|_| sampled.next().unwrap_or_default());
     let mut on_grid = Vec::new();
     for c in moved {
-        match view[c.index()].take() {
-            Some(Cow::Owned(s)) => data[c.index()] = s.y,
+        let taken = view.get_mut(c.index()).and_then(Option::take);
+        match (taken, data.get_mut(c.index())) {
+            (Some(Cow::Owned(s)), Some(column)) => *column = s.y,
             _ => on_grid.push(c),
         }
     }
@@ -489,24 +491,34 @@ impl Plan {
 /// reaches stamp k, stops there and finds it within `tol` (its own comparisons, so its own
 /// answer). Checked a block at a time with no exit inside a block.
 fn on_stamps(t: &[f64], grid: &[Seconds], tol: f64) -> bool {
-    let n = t.len();
-    if n != grid.len() || n == 0 || grid[0] + tol < t[0] {
+    let (Some(&t0), Some(&g0)) = (t.first(), grid.first()) else {
+        return false;
+    };
+    if t.len() != grid.len() || g0 + tol < t0 {
         return false;
     }
+    const BLOCK: usize = 256;
+    let (t1, g1) = (
+        t.get(1..).unwrap_or_default(),
+        grid.get(1..).unwrap_or_default(),
+    );
     // instant k of those below n − 1: stamp k within tol, and stamp k + 1 not reached (the
     // merge's test negated as it is, so that a NaN stamp answers as it does there)
     #[allow(clippy::neg_cmp_op_on_partial_ord)]
-    let inner = |k: usize, &g: &f64| ((t[k] - g).abs() <= tol) & !(t[k + 1] <= g + tol);
+    let inner = |((&a, &b), &g): ((&f64, &f64), &f64)| ((a - g).abs() <= tol) & !(b <= g + tol);
     // instant k ≥ 1: stamp k reached from stamp k − 1
-    let reached = |k: usize, &g: &f64| t[k] <= g + tol;
-    let blocks = (0..n - 1).step_by(256);
-    blocks.clone().all(|b| {
-        let e = (b + 256).min(n - 1);
-        (b..e).fold(true, |all, k| all & inner(k, &grid[k]))
-    }) && blocks.clone().all(|b| {
-        let e = (b + 256).min(n);
-        (b.max(1)..e).fold(true, |all, k| all & reached(k, &grid[k]))
-    }) && (n == 1 || reached(n - 1, &grid[n - 1]))
+    let reached = |(&a, &g): (&f64, &f64)| a <= g + tol;
+    let blocks = t
+        .chunks(BLOCK)
+        .zip(t1.chunks(BLOCK))
+        .zip(grid.chunks(BLOCK));
+    blocks
+        .into_iter()
+        .all(|((a, b), g)| a.iter().zip(b).zip(g).fold(true, |all, x| all & inner(x)))
+        && t1
+            .chunks(BLOCK)
+            .zip(g1.chunks(BLOCK))
+            .all(|(a, g)| a.iter().zip(g).fold(true, |all, x| all & reached(x)))
 }
 
 /// Samples one series at the grid instants. Outside its span the nearest value is held. The

@@ -230,44 +230,42 @@ fn the_real_logs_split_read_the_same() {
 /// part), or four times too much; a topic that starts only late has no messages before most
 /// splits.
 #[test]
-fn a_split_whose_guessed_room_is_off_reads_the_same() {
-    let mut w = Writer::new(Vec::new(), 1000).unwrap();
+fn a_split_whose_guessed_room_is_off_reads_the_same() -> Result<(), Box<dyn std::error::Error>> {
+    let mut w = Writer::new(Vec::new(), 1000)?;
     w.format(
         "vehicle_angular_velocity",
         "uint64_t timestamp;float[3] xyz;",
-    )
-    .unwrap();
+    )?;
     w.format(
         "vehicle_rates_setpoint",
         "uint64_t timestamp;float roll;float pitch;float yaw;",
-    )
-    .unwrap();
+    )?;
     w.format(
         "vehicle_torque_setpoint",
         "uint64_t timestamp;float[3] xyz;",
-    )
-    .unwrap();
-    let rates = w.subscribe("vehicle_angular_velocity", 0).unwrap();
-    let sp = w.subscribe("vehicle_rates_setpoint", 0).unwrap();
-    let torque = w.subscribe("vehicle_torque_setpoint", 0).unwrap();
+    )?;
+    let rates = w.subscribe("vehicle_angular_velocity", 0)?;
+    let sp = w.subscribe("vehicle_rates_setpoint", 0)?;
+    let torque = w.subscribe("vehicle_torque_setpoint", 0)?;
     for k in 0..600u64 {
         let t = 5000 + 1000 * k;
         let f = k as f32 * 0.01;
         let early = k < 200;
         if !early || k % 4 == 0 {
-            w.data(rates, &payload(t, &[f, -f, 0.5 * f])).unwrap();
+            w.data(rates, &payload(t, &[f, -f, 0.5 * f]))?;
         }
         if early || k % 4 == 0 {
-            w.data(sp, &payload(t, &[f.sin(), f.cos(), f])).unwrap();
+            w.data(sp, &payload(t, &[f.sin(), f.cos(), f]))?;
         }
         if k >= 450 {
-            w.data(torque, &payload(t, &[f, f, f])).unwrap();
+            w.data(torque, &payload(t, &[f, f, f]))?;
         }
     }
-    let bytes = w.finish().unwrap();
+    let bytes = w.finish()?;
     let opts = ReadOptions::default();
     let want = one_pass(&bytes, &opts);
     for &at in boundaries(&bytes).iter().skip(1).step_by(7) {
         assert_eq!(two_pass(&bytes, at, &opts), want, "split at byte {at}");
     }
+    Ok(())
 }
